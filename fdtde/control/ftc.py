@@ -1,0 +1,151 @@
+"""The paper's fault-tolerant controller: FBL + adaptive integral sliding mode + TDE.
+
+Eq. (24)-(38):
+
+* errors ``e_i = ψ_id − ψ_i`` (24), integral sliding surface
+  ``s = k0∫e1 + k1·e1 + k2·e2 + e3`` (26) with pole-placement gains
+  ``k0 = ϖ³, k1 = 3ϖ², k2 = 3ϖ`` (27)-(28);
+* ``v* = ⃛y_d + k0·e1 + k1·e2 + k2·e3 + k_s·s + η̂·sat(s/ε) − δ̂`` (30)-(32), (37);
+* adaptive gain ``η̂̇ = |s|/Γ`` outside the dead zone ``|s| > ε_d`` (33), (38),
+  integrated by forward Euler at the control period;
+* ``u = (v* − L_φ³ξ) / L_φL_φ²ξ`` (34), saturated at ``±u_max``.
+
+Eq. (33) is written ``Γ⁻¹|s|`` in the paper and used with ``Γ = 80``; the
+defaults here follow it. ``ε`` and ``ε_d`` are not given in the paper; the
+defaults were chosen so that ``|s|`` spends most of a healthy run inside the
+boundary layer (measured in tests/test_ftc.py). The integral of ``e1`` is frozen
+while the command is saturated and the error would drive it further (conditional
+integration anti-windup).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numba as nb
+import numpy as np
+
+from fdtde.control.base import Controller
+from fdtde.errors import UsageError
+from fdtde.estimation.fbl import invert
+from fdtde.model.params import I_UMAX
+
+G_K0, G_K1, G_K2, G_KS, G_GAMMA, G_EPS, G_EPSD, G_ETA0, G_TDE = range(9)
+C_INT, C_ETA, C_S = range(3)
+
+
+@nb.njit(cache=True)
+def ftc_kernel(cs: np.ndarray, g: np.ndarray, p: np.ndarray, psi1: float, psi2: float,
+               psi3: float, dhat: float, pl: float, yd: float, yd1: float, yd2: float,
+               yd3: float, tau: float) -> float:
+    """One control period of the FTC; see the module docstring."""
+    e1 = yd - psi1
+    e2 = yd1 - psi2
+    e3 = yd2 - psi3
+    integral = cs[C_INT] + e1 * tau
+    s = g[G_K0] * integral + g[G_K1] * e1 + g[G_K2] * e2 + e3
+    eta = cs[C_ETA]
+    if abs(s) > g[G_EPSD]:
+        eta += tau * abs(s) / g[G_GAMMA]
+    sat = s / g[G_EPS]
+    if sat > 1.0:
+        sat = 1.0
+    elif sat < -1.0:
+        sat = -1.0
+    v_star = (yd3 + g[G_K0] * e1 + g[G_K1] * e2 + g[G_K2] * e3 + g[G_KS] * s + eta * sat
+              - g[G_TDE] * dhat)
+    u = invert(v_star, psi2, pl, p)
+    umax = p[I_UMAX]
+    saturated = False
+    if u > umax:
+        u = umax
+        saturated = e1 > 0.0
+    elif u < -umax:
+        u = -umax
+        saturated = e1 < 0.0
+    if not saturated:
+        cs[C_INT] = integral
+    cs[C_ETA] = eta
+    cs[C_S] = s
+    return u
+
+
+@dataclass(frozen=True)
+class FtcGains:
+    """Gains of the proposed FTC (defaults: the paper's Section IV).
+
+    Attributes
+    ----------
+    varpi : float
+        Triple pole ``ϖ`` of (27) [1/s].
+    k_s : float
+        Reaching gain ``k_s`` of ``v_z = k_s·s``.
+    gamma : float
+        Adaptation parameter ``Γ`` of (33).
+    epsilon : float
+        Boundary layer ``ε`` of (37) [m/s²].
+    epsilon_d : float
+        Dead zone ``ε_d`` of (38) [m/s²].
+    eta0 : float
+        Initial adaptive gain ``η̂(0)`` [m/s³].
+    """
+
+    varpi: float = 40.0
+    k_s: float = 5.5
+    gamma: float = 80.0
+    epsilon: float = 0.05
+    epsilon_d: float = 0.02
+    eta0: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("varpi", "k_s", "gamma", "epsilon", "epsilon_d"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise UsageError(f"FTC gain {name} must be positive, got {v}")
+        if not (math.isfinite(self.eta0) and self.eta0 >= 0):
+            raise UsageError(f"FTC gain eta0 must be >= 0, got {self.eta0}")
+
+
+class Ftc(Controller):
+    """The proposed FTC of eq. (24)-(38).
+
+    Parameters
+    ----------
+    gains : FtcGains
+        Validated gains; defaults are the paper's.
+    """
+
+    name = "ftc"
+    state_names = ("integral_e1", "eta_hat", "s")
+
+    def __init__(self, *, gains: FtcGains | None = None) -> None:
+        self.gains = gains or FtcGains()
+
+    def gains_vector(self) -> np.ndarray:
+        g = self.gains
+        w = g.varpi
+        v = np.empty(9)
+        v[G_K0], v[G_K1], v[G_K2] = w ** 3, 3 * w ** 2, 3 * w
+        v[G_KS], v[G_GAMMA], v[G_EPS], v[G_EPSD], v[G_ETA0] = (g.k_s, g.gamma, g.epsilon,
+                                                               g.epsilon_d, g.eta0)
+        v[G_TDE] = 1.0
+        return v
+
+    def kernel(self) -> Callable[..., float]:
+        return ftc_kernel
+
+    def initial_state(self) -> np.ndarray:
+        cs = np.zeros(self.state_size)
+        cs[C_ETA] = self.gains.eta0
+        return cs
+
+    def to_dict(self) -> dict[str, Any]:
+        g = self.gains
+        w = g.varpi
+        return {"name": self.name, "gains": {"varpi": w, "k_s": g.k_s, "gamma": g.gamma,
+                                             "epsilon": g.epsilon, "epsilon_d": g.epsilon_d,
+                                             "eta0": g.eta0, "k0": w ** 3, "k1": 3 * w ** 2,
+                                             "k2": 3 * w}}
+

@@ -1,0 +1,158 @@
+"""Time-delay estimation (TDE) of the lumped disturbance δ, eq. (20)-(22).
+
+Not to be confused with estimating a time delay (cross-correlation): here a
+*delayed* copy of the known dynamics estimates the unknown disturbance,
+``δ̂(t) = ψ̇3(t − t_d) − v(t − t_d)`` with ``t_d`` one sample period.
+
+Discrete form used everywhere (closed loop and offline replay alike, through
+:func:`residual_step`)::
+
+    δ̂_k = (ψ3_k − ψ3_{k−1}) / τ − v(ψ2_{k−1}, P_L,k−1, u_{k−1})
+
+The forward difference over ``[t_{k−1}, t_k]`` pairs with the command ``u_{k−1}``
+held by the zero-order hold over exactly that interval, so δ̂_k is the average of
+δ over the last period: the estimate is delayed by half a period to one period.
+
+ψ comes from the SOED (:mod:`fdtde.estimation.soed`). ``ψ3`` has two sources:
+
+* ``"model"`` (default): ``ψ3 = g_a·P_L − g_b·ψ2`` from the pressure sensors. Its jerk
+  is ``v + g_a·Δ − g_b·d1``, so δ̂ estimates ``δ − ḋ1`` (``ḋ1`` is a few percent of δ).
+* ``"soed"``: ``ψ3`` is the differentiator's second derivative of the position, as
+  in eq. (19); the jerk is then a difference of a position-only estimate, which at
+  5 ms and 5 µm quantization is far noisier (measured in tests/test_tde.py).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numba as nb
+import numpy as np
+
+from fdtde.errors import UsageError
+from fdtde.estimation.fbl import model_acceleration, virtual_input
+from fdtde.estimation.soed import N_SETTINGS, Soed, soed_step
+
+PSI3_SOURCES = {"model": 0, "soed": 1}
+
+# Estimator state vector: SOED (3), previous ψ2, P_L, ψ3, and a started flag.
+E_Z, E_PSI2, E_PL, E_PSI3, E_STARTED = 0, 3, 4, 5, 6
+N_ESTATE = 7
+# Settings: the SOED settings followed by the ψ3 source.
+S_PSI3 = N_SETTINGS
+N_ESETTINGS = N_SETTINGS + 1
+
+
+@nb.njit(cache=True, inline="always")
+def residual_step(es: np.ndarray, st: np.ndarray, p: np.ndarray, y: float, pl: float,
+                  u_prev: float, tau: float):
+    """One sample of ψ and δ̂; the single implementation used online and offline.
+
+    Parameters
+    ----------
+    es : ndarray, shape (N_ESTATE,)
+        Estimator state, updated in place.
+    st : ndarray
+        Settings (:meth:`ResidualEstimator.settings`).
+    p : ndarray
+        Packed model parameters the estimator assumes.
+    y, pl : float
+        New position [m] and load pressure [Pa] samples.
+    u_prev : float
+        Command held over the last period [V].
+    tau : float
+        Sample period [s].
+
+    Returns
+    -------
+    tuple of float
+        ``(ψ1, ψ2, ψ3, δ̂)``; δ̂ is 0 on the first sample.
+    """
+    if es[E_STARTED] == 0.0:
+        es[E_Z] = y
+        es[E_Z + 1] = 0.0
+        es[E_Z + 2] = 0.0
+        psi1, psi2, psi3 = y, 0.0, 0.0
+    else:
+        psi1, psi2, psi3 = soed_step(es, E_Z, y, tau, st)
+    if st[S_PSI3] == 0.0:
+        psi3 = model_acceleration(psi2, pl, p)
+    if es[E_STARTED] == 0.0:
+        dhat = 0.0
+        es[E_STARTED] = 1.0
+    else:
+        dhat = (psi3 - es[E_PSI3]) / tau - virtual_input(es[E_PSI2], es[E_PL], u_prev, p)
+    es[E_PSI2] = psi2
+    es[E_PL] = pl
+    es[E_PSI3] = psi3
+    return psi1, psi2, psi3, dhat
+
+
+@nb.njit(cache=True)
+def _residual_run(y: np.ndarray, pl: np.ndarray, u: np.ndarray, st: np.ndarray, p: np.ndarray,
+                  tau: float) -> np.ndarray:
+    T = y.shape[0]
+    out = np.empty((T, 4))
+    es = np.zeros(N_ESTATE)
+    u_prev = 0.0
+    for k in range(T):
+        a, b, c, d = residual_step(es, st, p, y[k], pl[k], u_prev, tau)
+        out[k, 0] = a
+        out[k, 1] = b
+        out[k, 2] = c
+        out[k, 3] = d
+        u_prev = u[k]
+    return out
+
+
+@dataclass(frozen=True)
+class ResidualEstimator:
+    """SOED + FBL + TDE: from samples ``(y, P_L, u)`` to ``ψ`` and the residual ``δ̂``.
+
+    Parameters
+    ----------
+    soed : Soed
+        The differentiator for ``ψ1, ψ2`` (and ``ψ3`` when ``psi3 == "soed"``).
+    psi3 : {"model", "soed"}
+        Source of the acceleration ``ψ3`` (see the module docstring).
+    """
+
+    soed: Soed = field(default_factory=Soed)
+    psi3: str = "model"
+
+    def __post_init__(self) -> None:
+        if self.psi3 not in PSI3_SOURCES:
+            raise UsageError(f"unknown psi3 source {self.psi3!r} (known: {', '.join(PSI3_SOURCES)})")
+
+    def settings(self) -> np.ndarray:
+        """Settings vector read by :func:`residual_step`."""
+        st = np.empty(N_ESETTINGS)
+        st[:N_SETTINGS] = self.soed.settings()
+        st[S_PSI3] = PSI3_SOURCES[self.psi3]
+        return st
+
+    def to_dict(self) -> dict[str, object]:
+        """Settings for provenance."""
+        return {"differentiator": self.soed.to_dict(), "psi3": self.psi3,
+                "tde_delay": "one sample period"}
+
+    def run(self, y: np.ndarray, pl: np.ndarray, u: np.ndarray, *, params: np.ndarray,
+            dt: float) -> np.ndarray:
+        """Residual over whole records (offline replay of a log).
+
+        Parameters
+        ----------
+        y, pl, u : ndarray, shape (T,)
+            Position [m], load pressure [Pa] and command [V] at the samples.
+        params : ndarray
+            Packed model parameters (:meth:`EhaParams.pack`).
+        dt : float
+            Sample period [s].
+
+        Returns
+        -------
+        ndarray, shape (T, 4)
+            Columns ``ψ1, ψ2, ψ3, δ̂``.
+        """
+        arrays = [np.ascontiguousarray(a, dtype=float) for a in (y, pl, u)]
+        return _residual_run(*arrays, self.settings(), np.ascontiguousarray(params), float(dt))

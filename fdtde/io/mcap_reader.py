@@ -1,0 +1,373 @@
+"""Read fdtde MCAP logs into a :class:`~fdtde.run.Run`, fast, with clear errors.
+
+The fast path walks the file's records itself: top-level records in Python (a
+few per second of signal), the records inside each decompressed chunk with a
+compiled loop, and the fixed-size CDR payloads are copied into float64 columns
+in one pass. Anything it does not recognise (another compression, a payload of
+another size, big-endian CDR) falls back to the ``mcap`` library's reader. Both
+paths return the same arrays (tests/test_mcap_io.py).
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+import zlib
+from pathlib import Path
+
+import numba as nb
+import numpy as np
+
+from fdtde.errors import InputError
+from fdtde.io.logformat import (CDR_LE_HEADER, EXTRA_TOPIC, METADATA_NAME, SAMPLE_FIELDS,
+                                SAMPLES_TOPIC, parse_schema_fields)
+from fdtde.run import CORE_SIGNALS, Run
+
+MAGIC = b"\x89MCAP0\r\n"
+OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 5, 6
+OP_METADATA, OP_DATA_END = 0x0C, 0x0F
+#: refuse chunks claiming to decompress to more than this (hostile length fields)
+MAX_CHUNK_BYTES = 1 << 30
+_MSG_HEAD = 9 + 22  # opcode + length, then channel u16, sequence u32, log_time, publish_time
+
+
+class _Fallback(Exception):
+    """The fast path met something it does not handle; use the reference reader."""
+
+
+def _str(buf: memoryview, pos: int) -> tuple[str, int]:
+    (n,) = struct.unpack_from("<I", buf, pos)
+    return bytes(buf[pos + 4:pos + 4 + n]).decode("utf-8"), pos + 4 + n
+
+
+def _string_map(buf: memoryview, pos: int) -> tuple[dict[str, str], int]:
+    (size,) = struct.unpack_from("<I", buf, pos)
+    end = pos + 4 + size
+    pos += 4
+    out = {}
+    while pos < end:
+        k, pos = _str(buf, pos)
+        v, pos = _str(buf, pos)
+        out[k] = v
+    return out, end
+
+
+@nb.njit(cache=True)
+def _walk(buf: np.ndarray):
+    # Offsets of the records in a concatenation of chunk record areas.
+    n = buf.shape[0]
+    cap = max(16, n // 40)
+    msg_off = np.empty(cap, np.int64)
+    other = np.empty((64, 2), np.int64)
+    nm = 0
+    no = 0
+    pos = 0
+    while pos + 9 <= n:
+        op = buf[pos]
+        length = 0
+        for b in range(8):
+            length |= np.int64(buf[pos + 1 + b]) << (8 * b)
+        if length < 0 or pos + 9 + length > n:
+            return msg_off[:nm], other[:no], pos
+        if op == 5:
+            if nm == msg_off.shape[0]:
+                grown = np.empty(msg_off.shape[0] * 2, np.int64)
+                grown[:nm] = msg_off[:nm]
+                msg_off = grown
+            msg_off[nm] = pos
+            nm += 1
+        elif op == 3 or op == 4:
+            if no == other.shape[0]:
+                g2 = np.empty((other.shape[0] * 2, 2), np.int64)
+                g2[:no] = other[:no]
+                other = g2
+            other[no, 0] = pos
+            other[no, 1] = op
+            no += 1
+        pos += 9 + length
+    return msg_off[:nm], other[:no], pos
+
+
+@nb.njit(cache=True)
+def _gather(buf: np.ndarray, offs: np.ndarray, chans: np.ndarray, want: int, size: int):
+    # Little-endian words of the payloads (after the 4-byte CDR header) and the log
+    # times of channel `want`; the caller views the words as float64.
+    nf = (size - 4) // 8
+    cnt = 0
+    for i in range(offs.shape[0]):
+        if chans[i] == want:
+            cnt += 1
+    data = np.empty((cnt, nf), np.uint64)
+    times = np.empty(cnt, np.int64)
+    j = 0
+    bad = 0
+    for i in range(offs.shape[0]):
+        if chans[i] != want:
+            continue
+        o = offs[i]
+        length = np.int64(0)
+        for b in range(8):
+            length |= np.int64(buf[o + 1 + b]) << (8 * b)
+        if length - 22 != size or buf[o + _MSG_HEAD] != 0 or buf[o + _MSG_HEAD + 1] != 1:
+            bad += 1
+            continue
+        t = np.int64(0)
+        for b in range(8):
+            t |= np.int64(buf[o + 15 + b]) << (8 * b)
+        times[j] = t
+        src = o + _MSG_HEAD + 4
+        for f in range(nf):
+            w = np.uint64(0)
+            base = src + 8 * f
+            for b in range(8):
+                w |= np.uint64(buf[base + b]) << np.uint64(8 * b)
+            data[j, f] = w
+        j += 1
+    return data[:j], times[:j], bad
+
+
+def _parse_schema(buf: memoryview, pos: int) -> tuple[int, str, str, bytes]:
+    (sid,) = struct.unpack_from("<H", buf, pos)
+    name, p = _str(buf, pos + 2)
+    enc, p = _str(buf, p)
+    (n,) = struct.unpack_from("<I", buf, p)
+    return sid, name, enc, bytes(buf[p + 4:p + 4 + n])
+
+
+def _parse_channel(buf: memoryview, pos: int) -> tuple[int, int, str, str]:
+    cid, sid = struct.unpack_from("<HH", buf, pos)
+    topic, p = _str(buf, pos + 4)
+    enc, p = _str(buf, p)
+    return cid, sid, topic, enc
+
+
+_ZSTD = None
+
+
+def _decompress(compression: str, data: memoryview, size: int, path: Path, offset: int) -> bytes:
+    global _ZSTD
+    if size > MAX_CHUNK_BYTES:
+        raise InputError(f"chunk at byte {offset} claims {size} bytes uncompressed "
+                         f"(limit {MAX_CHUNK_BYTES}); the file is corrupt", path=path)
+    if compression == "":
+        return data
+    if compression == "zstd":
+        import zstandard
+        if _ZSTD is None:
+            _ZSTD = zstandard.ZstdDecompressor()
+        try:
+            return _ZSTD.decompress(data, max_output_size=size)
+        except zstandard.ZstdError as exc:
+            raise InputError(f"chunk at byte {offset} does not decompress ({exc})", path=path) from None
+    if compression == "lz4":
+        import lz4.frame
+        try:
+            return lz4.frame.decompress(bytes(data))
+        except RuntimeError as exc:
+            raise InputError(f"chunk at byte {offset} does not decompress ({exc})", path=path) from None
+    raise _Fallback(compression)
+
+
+def _fast(path: Path, raw: bytes):
+    buf = memoryview(raw)
+    pos = len(MAGIC)
+    end = len(raw)
+    schemas: dict[int, tuple[str, str, bytes]] = {}
+    channels: dict[int, tuple[int, str, str]] = {}
+    metadata: dict[str, str] = {}
+    blobs: list[bytes] = []
+    complete = False
+    while pos < end:
+        if pos + 9 > end:
+            break
+        op = raw[pos]
+        (length,) = struct.unpack_from("<Q", buf, pos + 1)
+        body = pos + 9
+        if body + length > end:
+            break
+        if op == OP_CHUNK:
+            size, crc = struct.unpack_from("<QI", buf, body + 16)
+            comp, p = _str(buf, body + 28)
+            (rlen,) = struct.unpack_from("<Q", buf, p)
+            if p + 8 + rlen > body + length:
+                raise InputError(f"chunk at byte {pos} is malformed", path=path)
+            records = _decompress(comp, buf[p + 8:p + 8 + rlen], size, path, pos)
+            if crc and zlib.crc32(records) != crc:
+                raise InputError(f"chunk at byte {pos} fails its CRC check (corrupt data)", path=path)
+            blobs.append(records)
+        elif op == OP_SCHEMA:
+            sid, name, enc, data = _parse_schema(buf, body)
+            schemas[sid] = (name, enc, data)
+        elif op == OP_CHANNEL:
+            cid, sid, topic, enc = _parse_channel(buf, body)
+            channels[cid] = (sid, topic, enc)
+        elif op == OP_MESSAGE:
+            raise _Fallback("unchunked messages")
+        elif op == OP_METADATA:
+            name, p = _str(buf, body)
+            if name == METADATA_NAME:
+                metadata, _ = _string_map(buf, p)
+        elif op == OP_DATA_END:
+            complete = True
+            break
+        elif op == OP_FOOTER:
+            complete = True
+            break
+        pos = body + length
+    if not complete:
+        raise InputError(f"truncated at byte {pos} of {end}: the recording was cut off before "
+                         "its end (no data-end record)", path=path)
+    allrec = np.frombuffer(b"".join(blobs), dtype=np.uint8)
+    offs, others, stop = _walk(allrec)
+    if stop != allrec.shape[0]:
+        raise InputError("a chunk holds a malformed record", path=path)
+    inner = memoryview(allrec)
+    for o, op in others:
+        if op == OP_SCHEMA:
+            sid, name, enc, data = _parse_schema(inner, int(o) + 9)
+            schemas[sid] = (name, enc, data)
+        else:
+            cid, sid, topic, enc = _parse_channel(inner, int(o) + 9)
+            channels[cid] = (sid, topic, enc)
+    chans = (allrec[offs[:, None] + np.array([9, 10])] if offs.size else
+             np.empty((0, 2), np.uint8)).astype(np.int64)
+    chan_ids = chans[:, 0] | (chans[:, 1] << 8) if offs.size else np.empty(0, np.int64)
+    columns: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    topics = {}
+    for cid, (sid, topic, enc) in channels.items():
+        topics[topic] = cid
+        if topic not in (SAMPLES_TOPIC, EXTRA_TOPIC):
+            continue
+        if enc != "cdr" or sid not in schemas:
+            raise _Fallback("encoding")
+        fields = parse_schema_fields(schemas[sid][2].decode("utf-8", "replace"))
+        if fields is None:
+            raise InputError(f"topic {topic} has a schema fdtde does not know", path=path)
+        size = 4 + 8 * len(fields)
+        data, times, bad = _gather(allrec, offs, chan_ids, cid, size)
+        if bad:
+            raise _Fallback("payload layout")
+        cols = data.view(np.float64) if data.size else np.empty((0, len(fields)))
+        columns[topic] = (times, cols, fields)
+    return columns, topics, metadata
+
+
+def _reference(path: Path):
+    from mcap.reader import make_reader
+
+    columns: dict[str, list] = {}
+    topics: dict[str, int] = {}
+    metadata: dict[str, str] = {}
+    try:
+        with path.open("rb") as fh:
+            reader = make_reader(fh)
+            for md in reader.iter_metadata():
+                if md.name == METADATA_NAME:
+                    metadata = dict(md.metadata)
+            for schema, channel, message in reader.iter_messages(log_time_order=False):
+                topics[channel.topic] = channel.id
+                if channel.topic not in (SAMPLES_TOPIC, EXTRA_TOPIC):
+                    continue
+                fields = parse_schema_fields(schema.data.decode("utf-8", "replace")) if schema else None
+                if fields is None:
+                    raise InputError(f"topic {channel.topic} has a schema fdtde does not know", path=path)
+                d = message.data
+                if len(d) != 4 + 8 * len(fields) or d[:2] not in (b"\x00\x01", b"\x00\x00"):
+                    raise InputError(f"topic {channel.topic}: a message of {len(d)} bytes does not "
+                                     f"match its schema ({4 + 8 * len(fields)} bytes)", path=path)
+                dtype = "<f8" if d[:2] == b"\x00\x01" else ">f8"
+                entry = columns.setdefault(channel.topic, [[], [], fields])
+                entry[0].append(message.log_time)
+                entry[1].append(np.frombuffer(d, dtype=dtype, offset=4))
+    except InputError:
+        raise
+    except Exception as exc:  # the reference reader raises many unrelated types
+        raise InputError(f"not a readable MCAP file ({type(exc).__name__}: {exc})", path=path) from None
+    out = {}
+    for topic, (t, rows, fields) in columns.items():
+        out[topic] = (np.asarray(t, np.int64), np.asarray(rows, float).reshape(-1, len(fields)), fields)
+    return out, topics, metadata
+
+
+def _validate_times(path: Path, ns: np.ndarray) -> None:
+    d = np.diff(ns)
+    if (d <= 0).any():
+        k = int(np.argmax(d <= 0)) + 1
+        what = "repeat" if d[k - 1] == 0 else "go backwards"
+        raise InputError(f"timestamps {what} at sample {k} (t = {(ns[k] - ns[0]) / 1e9:.6f} s)",
+                         path=path)
+
+
+def read_run(path: str | Path, *, fast: bool = True) -> Run:
+    """Read an fdtde MCAP log.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.mcap`` file.
+    fast : bool
+        Use the fast path (falls back to the reference reader by itself when needed).
+
+    Returns
+    -------
+    Run
+
+    Raises
+    ------
+    InputError
+        Missing, empty, non-MCAP or truncated file; missing topics (the message lists
+        the topics present); non-finite samples; timestamps that repeat or go backwards.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError("no such file", path=path)
+    raw = path.read_bytes()
+    if not raw:
+        raise InputError("empty file (0 bytes), not an MCAP log", path=path)
+    if not raw.startswith(MAGIC):
+        raise InputError("not an MCAP file (it does not start with the MCAP magic bytes)", path=path)
+    try:
+        columns, topics, metadata = _fast(path, raw) if fast else _reference(path)
+    except _Fallback:
+        columns, topics, metadata = _reference(path)
+    except (struct.error, UnicodeDecodeError, IndexError, ValueError) as exc:
+        raise InputError(f"malformed MCAP record ({exc})", path=path) from None
+    if SAMPLES_TOPIC not in columns:
+        have = ", ".join(sorted(topics)) or "none"
+        raise InputError(f"no {SAMPLES_TOPIC} topic, so not an fdtde log (topics in the file: {have})",
+                         path=path)
+    ns, cols, fields = columns[SAMPLES_TOPIC]
+    if ns.shape[0] == 0:
+        raise InputError(f"topic {SAMPLES_TOPIC} has no messages", path=path)
+    missing = [f for f in SAMPLE_FIELDS if f not in fields]
+    if missing:
+        raise InputError(f"{SAMPLES_TOPIC} lacks field(s) {', '.join(missing)}", path=path)
+    _validate_times(path, ns)
+    signals = {f: np.ascontiguousarray(cols[:, fields.index(f)]) for f in CORE_SIGNALS}
+    if EXTRA_TOPIC in columns:
+        xns, xcols, xfields = columns[EXTRA_TOPIC]
+        if xns.shape == ns.shape and (xns == ns).all():
+            for j, f in enumerate(xfields):
+                signals[f] = np.ascontiguousarray(xcols[:, j])
+    for name in CORE_SIGNALS:
+        bad = ~np.isfinite(signals[name])
+        if bad.any():
+            k = int(np.argmax(bad))
+            raise InputError(f"{int(bad.sum())} non-finite sample(s) (NaN or infinite) in {name}, "
+                             f"first at sample {k} (t = {(ns[k] - ns[0]) / 1e9:.6f} s)", path=path)
+    meta: dict = {}
+    if "json" in metadata:
+        try:
+            meta = json.loads(metadata["json"])
+        except json.JSONDecodeError:
+            raise InputError("the fdtde metadata record holds invalid JSON", path=path) from None
+    # The float64 `t` field is the exact time written; log_time (ns) is its rounded copy.
+    time = np.ascontiguousarray(cols[:, fields.index("t")])
+    if not np.isfinite(time).all():
+        raise InputError("non-finite time field t", path=path)
+    return Run(time=time, signals=signals, metadata=meta, start_ns=int(ns[0]))
+
+
+def read_topics(path: str | Path) -> list[str]:
+    """Topics of an MCAP file (for error messages and inspection)."""
+    return sorted(_reference(Path(path))[1])

@@ -1,0 +1,208 @@
+"""EHA parameters (Table 1) as a frozen dataclass, and the presets that hold them.
+
+Presets are TOML files in ``datasets/presets`` (shipped inside the wheel as
+``fdtde/_data/presets``). A preset has a ``[plant]`` table (:class:`EhaParams`)
+and a ``[sensors]`` table (:class:`SensorParams`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from dataclasses import dataclass, fields
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fdtde.errors import InputError, UsageError
+
+# Index of each field in the packed float64 vector the compiled kernels take.
+PLANT_FIELDS = ("g_a", "g_b", "h_a", "h_b", "h_c", "k_t", "P_s", "f_c", "F_ext",
+                "k_f", "Q_Li", "alpha", "u_max", "stroke")
+I_GA, I_GB, I_HA, I_HB, I_HC, I_KT, I_PS, I_FC, I_FEXT, I_KF, I_QLI, I_ALPHA, I_UMAX, \
+    I_STROKE = range(len(PLANT_FIELDS))
+I_HD = len(PLANT_FIELDS)  # derived h_d = h_a / k_t, appended by pack()
+N_PACKED = I_HD + 1
+
+
+@dataclass(frozen=True)
+class EhaParams:
+    """Parameters of the third-order EHA model, eq. (6)-(8), in SI units.
+
+    Attributes
+    ----------
+    g_a, g_b : float
+        ``A/m`` [m²/kg] and ``B/m`` [1/s].
+    h_a, h_b, h_c : float
+        ``4β_e k_t/V_c``, ``4β_e C_0/V_c`` [1/s], ``4β_e A/V_c`` [Pa/m].
+    k_t : float
+        Servo-valve flow gain; with ``h_a`` it gives ``h_d = h_a/k_t = 4β_e/V_c``.
+    P_s : float
+        Supply pressure [Pa].
+    f_c, F_ext, k_f : float
+        Coulomb friction, external load and viscous friction per unit mass, eq. (8).
+    Q_Li : float
+        Flow deviation of the matched disturbance ``d2 = h_d·Q_Li``.
+    alpha : float
+        The paper's fault evolution rate [1/s] (a default; faults carry their own).
+    u_max : float
+        Valve command saturation [V].
+    stroke : float
+        Half stroke [m], used by plausibility checks.
+    """
+
+    g_a: float
+    g_b: float
+    h_a: float
+    h_b: float
+    h_c: float
+    k_t: float
+    P_s: float
+    f_c: float
+    F_ext: float
+    k_f: float
+    Q_Li: float
+    alpha: float = 8.0
+    u_max: float = 10.0
+    stroke: float = 0.025
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if not np.isfinite(v):
+                raise UsageError(f"plant parameter {f.name} = {v} is not finite")
+        for name in ("g_a", "h_a", "k_t", "P_s", "u_max"):
+            if getattr(self, name) <= 0:
+                raise UsageError(f"plant parameter {name} must be positive, got {getattr(self, name)}")
+
+    @property
+    def h_d(self) -> float:
+        """``4β_e/V_c = h_a/k_t`` [Pa/m³]."""
+        return self.h_a / self.k_t
+
+    def pack(self) -> np.ndarray:
+        """Return the parameters as the float64 vector the compiled kernels read."""
+        v = np.empty(N_PACKED)
+        for i, name in enumerate(PLANT_FIELDS):
+            v[i] = getattr(self, name)
+        v[I_HD] = self.h_d
+        return v
+
+    def to_dict(self) -> dict[str, float]:
+        """Plain dictionary of every field."""
+        return dataclasses.asdict(self)
+
+    def replace(self, **changes: float) -> "EhaParams":
+        """Return a copy with some fields changed."""
+        return dataclasses.replace(self, **changes)
+
+
+@dataclass(frozen=True)
+class SensorParams:
+    """Sampling and sensor model (Section IV and Table 3).
+
+    Attributes
+    ----------
+    sample_period : float
+        Sampling and control period [s].
+    position_quantum : float
+        Resolution of the displacement transducer [m]; 0 disables quantization.
+    pressure_noise_std : float
+        Standard deviation of white noise added to each chamber pressure [Pa].
+    """
+
+    sample_period: float = 0.005
+    position_quantum: float = 5e-6
+    pressure_noise_std: float = 5e3
+
+    def __post_init__(self) -> None:
+        if not (self.sample_period > 0 and np.isfinite(self.sample_period)):
+            raise UsageError(f"sample_period must be positive, got {self.sample_period}")
+        if self.position_quantum < 0 or self.pressure_noise_std < 0:
+            raise UsageError("position_quantum and pressure_noise_std must be >= 0")
+
+    def to_dict(self) -> dict[str, float]:
+        """Plain dictionary of every field."""
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class Preset:
+    """A named model: plant parameters, sensor model, and where they came from."""
+
+    name: str
+    description: str
+    plant: EhaParams
+    sensors: SensorParams
+    source: str
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dictionary for logs and calibration files."""
+        return {"name": self.name, "description": self.description, "source": self.source,
+                "plant": self.plant.to_dict(), "sensors": self.sensors.to_dict()}
+
+
+def presets_dir() -> Path:
+    """Folder holding the shipped presets, in a wheel or in a source checkout."""
+    packaged = resources.files("fdtde") / "_data" / "presets"
+    if packaged.is_dir():
+        return Path(str(packaged))
+    return Path(__file__).resolve().parents[2] / "datasets" / "presets"
+
+
+def available_presets() -> list[str]:
+    """Names of the shipped presets."""
+    return sorted(p.stem for p in presets_dir().glob("*.toml"))
+
+
+def _build(cls: type, table: dict[str, Any], where: str) -> Any:
+    known = {f.name for f in fields(cls)}
+    unknown = sorted(set(table) - known)
+    if unknown:
+        raise InputError(f"unknown key(s) {', '.join(unknown)} (known: {', '.join(sorted(known))})",
+                         path=where)
+    try:
+        return cls(**{k: float(v) for k, v in table.items()})
+    except TypeError as exc:
+        raise InputError(f"incomplete table: {exc}", path=where) from None
+    except (ValueError, UsageError) as exc:
+        raise InputError(str(exc), path=where) from None
+
+
+def preset_from_dict(data: dict[str, Any], *, source: str) -> Preset:
+    """Build a :class:`Preset` from the parsed TOML (or the JSON copy in a log)."""
+    if "plant" not in data:
+        raise InputError("no [plant] table", path=source)
+    return Preset(name=str(data.get("name", Path(source).stem)),
+                  description=str(data.get("description", "")),
+                  plant=_build(EhaParams, dict(data["plant"]), source),
+                  sensors=_build(SensorParams, dict(data.get("sensors", {})), source),
+                  source=source)
+
+
+def load_preset(name_or_path: str | Path) -> Preset:
+    """Load a shipped preset by name (``paper``, ``paper-literal``) or a TOML file by path.
+
+    Raises
+    ------
+    UsageError
+        Unknown preset name.
+    InputError
+        The file is missing, is not TOML, or has unknown or missing keys.
+    """
+    text = str(name_or_path)
+    path = Path(text)
+    if not (text.endswith(".toml") or path.exists()):
+        path = presets_dir() / f"{text}.toml"
+        if not path.is_file():
+            raise UsageError(f"unknown preset {text!r} (shipped: {', '.join(available_presets())}; "
+                             "or give a path to a .toml file)")
+    if not path.is_file():
+        raise InputError("no such preset file", path=path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(f"not a valid TOML file ({exc})", path=path) from None
+    return preset_from_dict(data, source=str(path) if path.parent != presets_dir() else path.stem)

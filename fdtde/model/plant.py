@@ -1,0 +1,127 @@
+"""The EHA plant, eq. (6)-(8): pure functions, compiled kernels with numpy wrappers.
+
+State ``x = [y, ẏ, P_L]`` (m, m/s, Pa). The Coulomb term uses ``tanh(x2)``
+(Remark 2). Every square root is taken of a non-negative number or as a signed
+root, so no state produces NaN: the valve term is
+``h_a·u·ssqrt(P_s − sign(u)·P_L)`` with ``ssqrt(a) = sign(a)·√|a|`` (flow reverses
+when the load pressure exceeds the supply, as through a real orifice).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from fdtde.model.params import (I_FC, I_FEXT, I_GA, I_GB, I_HA, I_HB, I_HC, I_HD, I_KF,
+                                I_PS, I_QLI, EhaParams)
+
+
+@nb.njit(cache=True, inline="always")
+def ssqrt(a: float) -> float:
+    """Signed square root ``sign(a)·√|a|``."""
+    return math.sqrt(a) if a >= 0.0 else -math.sqrt(-a)
+
+
+@nb.njit(cache=True, inline="always")
+def sgn(a: float) -> float:
+    """Signum with ``sgn(0) = 0``."""
+    return 1.0 if a > 0.0 else (-1.0 if a < 0.0 else 0.0)
+
+
+@nb.njit(cache=True, inline="always")
+def mismatched_disturbance(x2: float, p: np.ndarray) -> float:
+    """``d1 = −k_f·x2 − f_c·tanh(x2) − F_ext``, eq. (8) with Remark 2."""
+    return -p[I_KF] * x2 - p[I_FC] * math.tanh(x2) - p[I_FEXT]
+
+
+@nb.njit(cache=True, inline="always")
+def hydraulic_disturbance(x3: float, ct: float, p: np.ndarray) -> float:
+    """``Δ = d2 + f_a = h_d·Q_Li − h_d·C_t·√|P_L|·sign(P_L)``, eq. (7)."""
+    return p[I_HD] * (p[I_QLI] - ct * ssqrt(x3))
+
+
+@nb.njit(cache=True, inline="always")
+def rhs(x1: float, x2: float, x3: float, u: float, ct: float, p: np.ndarray):
+    """Right-hand side of eq. (6) for one actuator; returns ``(ẋ1, ẋ2, ẋ3)``."""
+    d1 = mismatched_disturbance(x2, p)
+    dx2 = p[I_GA] * x3 - p[I_GB] * x2 + d1
+    valve = p[I_HA] * u * ssqrt(p[I_PS] - sgn(u) * x3)
+    dx3 = -p[I_HB] * x3 - p[I_HC] * x2 + valve + hydraulic_disturbance(x3, ct, p)
+    return x2, dx2, dx3
+
+
+@nb.njit(cache=True, inline="always")
+def lumped_disturbance(x2: float, x3: float, ct: float, p: np.ndarray) -> float:
+    """True lumped disturbance ``δ = ḋ1 − g_b·d1 + g_a·Δ`` of Appendix A.
+
+    ``ḋ1 = −(k_f + f_c·(1 − tanh²x2))·ẋ2`` with the true acceleration ``ẋ2``.
+    """
+    d1 = mismatched_disturbance(x2, p)
+    dx2 = p[I_GA] * x3 - p[I_GB] * x2 + d1
+    th = math.tanh(x2)
+    dd1 = -(p[I_KF] + p[I_FC] * (1.0 - th * th)) * dx2
+    return dd1 - p[I_GB] * d1 + p[I_GA] * hydraulic_disturbance(x3, ct, p)
+
+
+@nb.njit(cache=True, inline="always")
+def rk4_step(x1: float, x2: float, x3: float, u: float, ct: float, h: float, p: np.ndarray):
+    """One classical Runge-Kutta step of length ``h`` with ``u`` and ``C_t`` held."""
+    a1, a2, a3 = rhs(x1, x2, x3, u, ct, p)
+    b1, b2, b3 = rhs(x1 + 0.5 * h * a1, x2 + 0.5 * h * a2, x3 + 0.5 * h * a3, u, ct, p)
+    c1, c2, c3 = rhs(x1 + 0.5 * h * b1, x2 + 0.5 * h * b2, x3 + 0.5 * h * b3, u, ct, p)
+    e1, e2, e3 = rhs(x1 + h * c1, x2 + h * c2, x3 + h * c3, u, ct, p)
+    s = h / 6.0
+    return (x1 + s * (a1 + 2 * b1 + 2 * c1 + e1),
+            x2 + s * (a2 + 2 * b2 + 2 * c2 + e2),
+            x3 + s * (a3 + 2 * b3 + 2 * c3 + e3))
+
+
+@nb.njit(cache=True)
+def _derivatives_batch(x: np.ndarray, u: np.ndarray, ct: np.ndarray, p: np.ndarray) -> np.ndarray:
+    out = np.empty_like(x)
+    for i in range(x.shape[0]):
+        out[i, 0], out[i, 1], out[i, 2] = rhs(x[i, 0], x[i, 1], x[i, 2], u[i], ct[i], p)
+    return out
+
+
+@nb.njit(cache=True)
+def _delta_batch(x: np.ndarray, ct: np.ndarray, p: np.ndarray) -> np.ndarray:
+    out = np.empty(x.shape[0])
+    for i in range(x.shape[0]):
+        out[i] = lumped_disturbance(x[i, 1], x[i, 2], ct[i], p)
+    return out
+
+
+def derivatives(x: np.ndarray, u: np.ndarray, ct: np.ndarray | float, params: EhaParams) -> np.ndarray:
+    """State derivative of eq. (6) for a batch of actuators.
+
+    Parameters
+    ----------
+    x : ndarray, shape (n, 3)
+        States ``[y, ẏ, P_L]`` in m, m/s, Pa.
+    u : ndarray, shape (n,)
+        Valve commands [V] (not saturated here; the controller saturates).
+    ct : ndarray, shape (n,), or float
+        Leakage fault coefficient ``C_t`` of eq. (3)-(4).
+    params : EhaParams
+        Plant parameters.
+
+    Returns
+    -------
+    ndarray, shape (n, 3)
+        ``ẋ``; no hidden state, inputs are not modified.
+    """
+    x = np.ascontiguousarray(np.atleast_2d(x), dtype=float)
+    n = x.shape[0]
+    u = np.broadcast_to(np.asarray(u, dtype=float), (n,)).copy()
+    ct = np.broadcast_to(np.asarray(ct, dtype=float), (n,)).copy()
+    return _derivatives_batch(x, u, ct, params.pack())
+
+
+def true_lumped_disturbance(x: np.ndarray, ct: np.ndarray | float, params: EhaParams) -> np.ndarray:
+    """True ``δ`` of Appendix A for a batch of states, shape (n, 3) -> (n,)."""
+    x = np.ascontiguousarray(np.atleast_2d(x), dtype=float)
+    ct = np.broadcast_to(np.asarray(ct, dtype=float), (x.shape[0],)).copy()
+    return _delta_batch(x, ct, params.pack())

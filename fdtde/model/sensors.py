@@ -1,0 +1,36 @@
+"""Sensor model: sampled, quantized position and noisy chamber pressures.
+
+The plant state holds the load pressure ``P_L`` only. The chamber pressures are
+obtained as ``P1 = (P_s + P_L)/2`` and ``P2 = (P_s − P_L)/2``: for a double-rod
+(symmetric) cylinder fed by a matched, critically centred servo valve with zero
+return pressure, the two chamber flows are equal and opposite and
+``P1 + P2 = P_s`` holds (Merritt, Hydraulic Control Systems, sec. 5.2). Each
+chamber pressure then gets independent white noise; the logged ``P_L = P1 − P2``
+therefore carries noise of ``√2`` times the per-chamber level. The position is
+rounded to the transducer resolution (0.005 mm, Table 3).
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+
+@nb.njit(cache=True, inline="always")
+def quantize(y: float, quantum: float) -> float:
+    """Round ``y`` to a multiple of ``quantum`` (no rounding when ``quantum == 0``)."""
+    if quantum <= 0.0:
+        return y
+    return np.round(y / quantum) * quantum
+
+
+def chamber_pressures(pl: np.ndarray, supply: float) -> tuple[np.ndarray, np.ndarray]:
+    """Noise-free ``(P1, P2)`` from the load pressure ``P_L`` and the supply ``P_s``."""
+    pl = np.asarray(pl, dtype=float)
+    return 0.5 * (supply + pl), 0.5 * (supply - pl)
+
+
+def pressure_noise(seed: int, n_samples: int, std: float) -> np.ndarray:
+    """Seeded white noise for both chambers, shape (n_samples, 2) [Pa]."""
+    rng = np.random.default_rng(seed)
+    return rng.standard_normal((n_samples, 2)) * std

@@ -1,0 +1,83 @@
+"""Sampled-data closed loop, batched over scenarios (batch dimension first).
+
+At each sample ``t_k = k·τ`` the sensors are read (quantized position, noisy
+chamber pressures), :func:`fdtde.estimation.lumped_tde.residual_step` gives ψ and
+δ̂, the controller kernel gives ``u_k``, and the plant is integrated over
+``[t_k, t_{k+1}]`` by ``substeps`` fixed RK4 steps with ``u_k`` held (zero-order
+hold) and ``C_t`` evaluated at each substep's start. Runs are independent and
+spread over the cores by Numba's ``prange``; noise is drawn per run from its own
+seed before the loop, so results do not depend on the number of threads.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+from fdtde.estimation.lumped_tde import N_ESTATE, residual_step
+from fdtde.model.fault import leakage_coefficient
+from fdtde.model.params import I_PS
+from fdtde.model.plant import lumped_disturbance, rk4_step
+from fdtde.model.sensors import quantize
+
+# Recorded signals, axis 1 of the output array.
+SIGNALS = ("y", "p1", "p2", "u", "delta_hat", "psi1", "psi2", "psi3",
+           "x1", "x2", "x3", "c_t", "delta")
+(O_Y, O_P1, O_P2, O_U, O_DHAT, O_PSI1, O_PSI2, O_PSI3, O_X1, O_X2, O_X3, O_CT,
+ O_DELTA) = range(len(SIGNALS))
+
+
+@nb.njit(cache=True, parallel=True)
+def closed_loop(kernel, plant_p, model_p, fault, x0, ref, noise, quantum, tau, substeps,
+                est_settings, gains, cs0, out, cs_out):
+    """Run ``n`` closed loops for ``T = ref.shape[0]`` samples.
+
+    Shapes: ``plant_p, model_p (n, P)``; ``fault (n, 3)`` as ``[onset, α, C_t0]``;
+    ``x0 (n, 3)``; ``ref (T, 4)``; ``noise (n, T, 2)`` [Pa]; ``cs0 (n, C)``;
+    ``out (n, len(SIGNALS), T)`` and ``cs_out (n, C, T)`` are filled in place.
+    """
+    n = x0.shape[0]
+    T = ref.shape[0]
+    h = tau / substeps
+    for i in nb.prange(n):
+        p = plant_p[i]
+        m = model_p[i]
+        es = np.zeros(N_ESTATE)
+        cs = cs0[i].copy()
+        x1 = x0[i, 0]
+        x2 = x0[i, 1]
+        x3 = x0[i, 2]
+        onset = fault[i, 0]
+        alpha = fault[i, 1]
+        ct0 = fault[i, 2]
+        ps = p[I_PS]
+        u = 0.0
+        for k in range(T):
+            t = k * tau
+            y = quantize(x1, quantum)
+            p1 = 0.5 * (ps + x3) + noise[i, k, 0]
+            p2 = 0.5 * (ps - x3) + noise[i, k, 1]
+            pl = p1 - p2
+            psi1, psi2, psi3, dhat = residual_step(es, est_settings, m, y, pl, u, tau)
+            u = kernel(cs, gains, m, psi1, psi2, psi3, dhat, pl,
+                       ref[k, 0], ref[k, 1], ref[k, 2], ref[k, 3], tau)
+            ct = leakage_coefficient(t, onset, alpha, ct0)
+            o = out[i]
+            o[O_Y, k] = y
+            o[O_P1, k] = p1
+            o[O_P2, k] = p2
+            o[O_U, k] = u
+            o[O_DHAT, k] = dhat
+            o[O_PSI1, k] = psi1
+            o[O_PSI2, k] = psi2
+            o[O_PSI3, k] = psi3
+            o[O_X1, k] = x1
+            o[O_X2, k] = x2
+            o[O_X3, k] = x3
+            o[O_CT, k] = ct
+            o[O_DELTA, k] = lumped_disturbance(x2, x3, ct, p)
+            for j in range(cs.shape[0]):
+                cs_out[i, j, k] = cs[j]
+            for j in range(substeps):
+                ct = leakage_coefficient(t + j * h, onset, alpha, ct0)
+                x1, x2, x3 = rk4_step(x1, x2, x3, u, ct, h, p)

@@ -1,0 +1,126 @@
+"""Simulate batches of closed-loop EHA runs and return them as :class:`SimBatch`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from fdtde import __version__
+from fdtde.control import Controller, Ftc
+from fdtde.errors import UsageError
+from fdtde.estimation.lumped_tde import ResidualEstimator
+from fdtde.model.params import I_FEXT, I_GA, Preset
+from fdtde.run import Run
+from fdtde.sim.loop import O_Y, SIGNALS, closed_loop
+from fdtde.sim.scenarios import Scenario
+
+
+@dataclass
+class SimBatch:
+    """Output of :func:`simulate`: ``data (n, len(SIGNALS), T)``, controller states, metadata."""
+
+    time: np.ndarray
+    data: np.ndarray
+    controller_states: np.ndarray
+    state_names: tuple[str, ...]
+    reference: np.ndarray
+    metadata: list[dict]
+
+    def __len__(self) -> int:
+        return self.data.shape[0]
+
+    def signal(self, name: str) -> np.ndarray:
+        """Signal ``name`` of every run, shape (n, T)."""
+        if name == "y_d":
+            return np.broadcast_to(self.reference[:, 0], (len(self), self.time.size))
+        if name in self.state_names:
+            return self.controller_states[:, self.state_names.index(name)]
+        return self.data[:, SIGNALS.index(name)]
+
+    def run(self, i: int) -> Run:
+        """Run ``i`` as a :class:`Run` (copies)."""
+        sig = {name: self.data[i, j].copy() for j, name in enumerate(SIGNALS)}
+        sig["y_d"] = self.reference[:, 0].copy()
+        for j, name in enumerate(self.state_names):
+            sig[name] = self.controller_states[i, j].copy()
+        return Run(time=self.time.copy(), signals=sig, metadata=dict(self.metadata[i]))
+
+
+def simulate(preset: Preset, scenarios: Scenario | Sequence[Scenario], *,
+             seeds: Sequence[int] | int = 0, controller: Controller | None = None,
+             estimator: ResidualEstimator | None = None, substeps: int = 10,
+             model: Preset | None = None) -> SimBatch:
+    """Simulate closed-loop runs, one per (scenario, seed) pair.
+
+    Parameters
+    ----------
+    preset : Preset
+        The plant (true parameters) and sensors.
+    scenarios : Scenario or sequence of Scenario
+        One scenario for all seeds, or one per run (then ``len(seeds)`` must match).
+    seeds : int or sequence of int
+        Noise seeds, one per run.
+    controller : Controller, optional
+        Default :class:`~fdtde.control.Ftc` with the paper's gains.
+    estimator : ResidualEstimator, optional
+        SOED + TDE settings used inside the loop.
+    substeps : int
+        RK4 steps per control period.
+    model : Preset, optional
+        Parameters the controller and estimator assume (default: the plant's).
+
+    Returns
+    -------
+    SimBatch
+    """
+    controller = controller or Ftc()
+    estimator = estimator or ResidualEstimator()
+    seeds = [seeds] if isinstance(seeds, (int, np.integer)) else list(seeds)
+    scen = [scenarios] * len(seeds) if isinstance(scenarios, Scenario) else list(scenarios)
+    if len(scen) != len(seeds):
+        raise UsageError(f"{len(scen)} scenarios but {len(seeds)} seeds")
+    if not seeds:
+        raise UsageError("nothing to simulate: no seeds")
+    if substeps < 1:
+        raise UsageError("substeps must be >= 1")
+    durations = {s.duration for s in scen}
+    refs = {s.reference for s in scen}
+    if len(durations) != 1 or len(refs) != 1:
+        raise UsageError("runs in one batch must share duration and reference")
+    tau = preset.sensors.sample_period
+    T = int(round(scen[0].duration / tau)) + 1
+    time = np.arange(T) * tau
+    ref = np.ascontiguousarray(scen[0].reference.derivatives(time))
+    n = len(seeds)
+    model = model or preset
+    plant_p = np.tile(preset.plant.pack(), (n, 1))
+    model_p = np.tile(model.plant.pack(), (n, 1))
+    fault = np.array([[s.fault.onset, s.fault.alpha, s.fault.ct0] for s in scen])
+    x0 = np.zeros((n, 3))
+    x0[:, 0] = ref[0, 0]
+    x0[:, 2] = plant_p[:, I_FEXT] / plant_p[:, I_GA]  # static balance of the load
+    std = preset.sensors.pressure_noise_std
+    noise = np.empty((n, T, 2))
+    for i, seed in enumerate(seeds):
+        noise[i] = np.random.default_rng(int(seed)).standard_normal((T, 2)) * std
+    cs0 = np.tile(controller.initial_state(), (n, 1))
+    out = np.empty((n, len(SIGNALS), T))
+    cs_out = np.empty((n, controller.state_size, T))
+    closed_loop(controller.kernel(), plant_p, model_p, fault, x0, ref, noise,
+                preset.sensors.position_quantum, tau, int(substeps), estimator.settings(),
+                controller.gains_vector(), cs0, out, cs_out)
+    if not np.isfinite(out[:, O_Y]).all():
+        raise UsageError("simulation diverged (non-finite position); check the preset and gains")
+    meta = []
+    for s, seed in zip(scen, seeds):
+        meta.append({"source": "simulation", "software_version": __version__,
+                     "preset": preset.to_dict(), "model": model.to_dict(),
+                     "scenario": s.name, "duration_s": s.duration, "seed": int(seed),
+                     "healthy": s.fault.healthy, "fault": s.fault.to_dict(),
+                     "reference": s.reference.to_dict(), "controller": controller.to_dict(),
+                     "estimator": estimator.to_dict(), "substeps": int(substeps),
+                     "sample_period_s": tau})
+    return SimBatch(time=time, data=out, controller_states=cs_out,
+                    state_names=controller.state_names, reference=ref, metadata=meta)
