@@ -1,0 +1,255 @@
+"""The ``fdtde`` command: subcommands over simulation, logs, calibration and detection.
+
+Errors meant for users (:class:`fdtde.errors.FdtdeError`) print one line,
+``fdtde: error: <file>: <what is wrong>``, and exit with the error's code:
+2 usage, 3 bad input, 4 calibration refused, 1 other. No traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from typing import Any, Sequence
+
+from fdtde import __version__
+from fdtde.errors import FdtdeError, UsageError
+
+EPILOG_EXIT = ("exit codes: 0 success, 1 error, 2 usage error, 3 bad input file, "
+               "4 calibration refused, 130 interrupted")
+
+
+def _positive(kind: type = float):
+    def parse(text: str):
+        try:
+            v = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+        if not (math.isfinite(v) and v > 0):
+            raise argparse.ArgumentTypeError(f"must be positive: {text!r}")
+        return v
+    return parse
+
+
+def _nonneg(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"must be >= 0: {text!r}")
+    return v
+
+
+def _estimator_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("residual estimator (default: the log's own settings)")
+    g.add_argument("--lipschitz", type=_positive(), metavar="L",
+                   help="SOED Lipschitz constant, a bound on the jerk |y'''| [m/s^3] (default 1)")
+    g.add_argument("--discretization", choices=["implicit", "euler"],
+                   help="SOED discretization (default implicit)")
+    g.add_argument("--psi3", choices=["model", "soed"],
+                   help="source of the acceleration psi3: pressure model or SOED (default model)")
+
+
+def _estimator(args: argparse.Namespace):
+    if args.lipschitz is None and args.discretization is None and args.psi3 is None:
+        return None
+    from fdtde.estimation.lumped_tde import ResidualEstimator
+    from fdtde.estimation.soed import Soed
+    return ResidualEstimator(soed=Soed(lipschitz=args.lipschitz or 1.0,
+                                       discretization=args.discretization or "implicit"),
+                             psi3=args.psi3 or "model")
+
+
+def _emit(args: argparse.Namespace, result: dict[str, Any], text: str) -> None:
+    if getattr(args, "json", False):
+        print(json.dumps(result, indent=2, allow_nan=False))
+    else:
+        print(text)
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from fdtde.commands import simulate_to_file
+    r = simulate_to_file(preset=args.preset, scenario=args.scenario, out=args.output,
+                         controller=args.controller, duration=args.duration, seed=args.seed,
+                         ct0=args.ct0, alpha=args.alpha, fault_time=args.fault_time,
+                         estimator=_estimator(args))
+    _emit(args, r, f"wrote {r['output']}: {r['samples']} samples, scenario {r['scenario']}, "
+                   f"RMS error {r['rms_error_mm']:.4f} mm, RMS command {r['rms_effort_v']:.3f} V")
+    return 0
+
+
+def cmd_residual(args: argparse.Namespace) -> int:
+    from fdtde.commands import residual_to_csv
+    r = residual_to_csv(args.log, args.output, preset=args.preset, estimator=_estimator(args))
+    _emit(args, r, f"wrote {r['output']}: {r['samples']} samples, max |delta_hat| "
+                   f"{r['max_abs_delta_hat']:.3f} m/s^3")
+    return 0
+
+
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    from fdtde.commands import calibrate_files, check_inputs_exist
+    from fdtde.detect.calibration import CalibrationSettings
+    check_inputs_exist(args.logs)
+    settings = CalibrationSettings(method=args.method,
+                                   margin=args.margin if args.margin is not None else
+                                   (1.2 if args.method == "max-margin" else 1.0),
+                                   settle_s=args.settle, quantile=args.quantile,
+                                   window_s=args.window)
+    cal = calibrate_files(args.logs, args.output, settings=settings, preset=args.preset,
+                          estimator=_estimator(args))
+    d = cal.to_dict()
+    _emit(args, d, f"wrote {args.output}: mu = {cal.mu:.4g} m/s^3 ({cal.method}, "
+                   f"{cal.healthy['runs']} healthy run(s), {cal.healthy['duration_s']:.0f} s)")
+    return 0
+
+
+def cmd_detect(args: argparse.Namespace) -> int:
+    from fdtde.commands import detect_file
+    r = detect_file(args.log, args.calibration)
+    if r["alarm"]:
+        text = (f"{args.log}: ALARM, {r['alarms']} event(s), first at {r['first_alarm_s']:.3f} s"
+                + (f", detection delay {r['detection_delay_s']:.3f} s"
+                   if r["detection_delay_s"] is not None else ""))
+    else:
+        text = (f"{args.log}: no alarm (peak |delta_hat| = {r['peak_over_mu']:.2f} mu"
+                f"{' after the fault onset' if r['fault'] else ''})")
+    _emit(args, r, text)
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from fdtde.demo import run_demo
+    quiet = args.json
+    summary = run_demo(args.output, progress=None if quiet else (lambda m: print(f"[demo] {m}")))
+    if quiet:
+        print(json.dumps(summary, indent=2))
+    else:
+        for name, r in summary["results"].items():
+            delay = r["detection_delay_s"]
+            print(f"  {name:12s} alarm={'yes' if r['alarm'] else 'no ':3s} "
+                  f"first={r['first_alarm_s'] if r['first_alarm_s'] is None else round(r['first_alarm_s'], 3)} "
+                  f"delay={delay if delay is None else round(delay, 3)} "
+                  f"peak/mu={r['peak_over_mu']:.2f}")
+        print(f"see {args.output}/summary.md")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``fdtde`` command."""
+    from fdtde.control import CONTROLLERS
+    from fdtde.sim.scenarios import SCENARIOS
+
+    top = argparse.ArgumentParser(
+        prog="fdtde",
+        description="Fault diagnosis of electro-hydraulic actuators from recorded or simulated logs: "
+                    "SOED differentiation, TDE residuals, threshold calibration, leak detection.",
+        epilog=EXTRA_HELP + "\n" + EPILOG_EXIT, formatter_class=argparse.RawDescriptionHelpFormatter)
+    top.add_argument("--version", action="version", version=f"fdtde {__version__}")
+    sub = top.add_subparsers(dest="command", metavar="COMMAND")
+
+    def add(name: str, help_: str, desc: str) -> argparse.ArgumentParser:
+        return sub.add_parser(name, help=help_, description=desc, epilog=EPILOG_EXIT,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+
+    p = add("demo", "simulate, calibrate, detect and report on built-in defaults",
+            "Simulate healthy and faulty closed-loop runs of the paper's EHA, write them as MCAP "
+            "logs, calibrate mu on two healthy runs, detect on an unseen healthy run and on two "
+            "abrupt leaks (2x and 1x the paper's C_t0), and write a figure like the paper's Fig. 3 "
+            "and a Markdown summary.")
+    p.add_argument("-o", "--output", default="reports/demo", help="output folder (default reports/demo)")
+    p.add_argument("--json", action="store_true", help="print the results as JSON, no progress lines")
+    p.set_defaults(func=cmd_demo)
+
+    p = add("simulate", "simulate one closed-loop run and write an MCAP log",
+            "Simulate the EHA of eq. (6)-(8) under the chosen controller, sampled at 5 ms with "
+            "quantized position and noisy pressures, and write the run (with ground truth) as an "
+            "MCAP log that opens in Foxglove and PlotJuggler.")
+    p.add_argument("--preset", default="paper", help="preset name (paper, paper-literal) or TOML path")
+    p.add_argument("--scenario", default="healthy", choices=sorted(SCENARIOS),
+                   help="healthy, leak-abrupt (alpha 8) or leak-incipient (alpha 0.2); default healthy")
+    p.add_argument("--controller", default="ftc", choices=sorted(CONTROLLERS), help="default ftc")
+    p.add_argument("--duration", type=_positive(), metavar="S", help="seconds (default 30)")
+    p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    p.add_argument("--ct0", type=_nonneg, metavar="X", help="leak size C_t0 [m^3/(s Pa^0.5)] (default 2.5e-8)")
+    p.add_argument("--alpha", type=_positive(), metavar="X", help="fault evolution rate [1/s]")
+    p.add_argument("--fault-time", type=_nonneg, metavar="S", help="fault onset T_m [s] (default 6)")
+    p.add_argument("-o", "--output", required=True, help="output .mcap file")
+    p.add_argument("--json", action="store_true", help="print a JSON summary")
+    _estimator_args(p)
+    p.set_defaults(func=cmd_simulate)
+
+    p = add("residual", "write psi and the TDE residual of a log as CSV",
+            "Reconstruct psi = [y, y', y''] with the SOED and compute the TDE residual delta_hat "
+            "(eq. 20-22) of a log, offline; write columns t, psi1, psi2, psi3, delta_hat (SI units).")
+    p.add_argument("log", help="input .mcap log")
+    p.add_argument("-o", "--output", required=True, help="output .csv file")
+    p.add_argument("--preset", help="model for the residual (default: the log's own, else paper)")
+    p.add_argument("--json", action="store_true", help="print a JSON summary")
+    _estimator_args(p)
+    p.set_defaults(func=cmd_residual)
+
+    p = add("calibrate", "compute the threshold mu from healthy logs",
+            "Compute the detection threshold mu from the TDE residuals of healthy logs. "
+            "max-margin: margin x the largest healthy |delta_hat| (the paper's practice); "
+            "quantile: margin x the q-quantile of window maxima of |delta_hat|. Logs whose "
+            "metadata says they are faulty are refused.")
+    p.add_argument("logs", nargs="+", help="healthy .mcap logs")
+    p.add_argument("-o", "--output", default="calibration.json", help="default calibration.json")
+    p.add_argument("--method", choices=["max-margin", "quantile"], default="max-margin")
+    p.add_argument("--margin", type=_positive(), help="factor on the statistic (default 1.2 max-margin, 1.0 quantile)")
+    p.add_argument("--quantile", type=_positive(), default=0.95, metavar="Q", help="quantile method: q (default 0.95)")
+    p.add_argument("--window", type=_positive(), default=1.0, metavar="S", help="quantile method: window [s] (default 1)")
+    p.add_argument("--settle", type=_nonneg, default=1.0, metavar="S",
+                   help="ignore the first S seconds of each log (default 1)")
+    p.add_argument("--preset", help="model for the residual (default: the logs' own, else paper)")
+    p.add_argument("--json", action="store_true", help="print the calibration as JSON")
+    _estimator_args(p)
+    p.set_defaults(func=cmd_calibrate)
+
+    p = add("detect", "raise alarms on a log against a calibration",
+            "Compute the TDE residual of a log with the calibration's model and estimator "
+            "settings and raise an alarm while |delta_hat| > mu. Reports alarm times, the first "
+            "alarm and, when the log carries simulated ground truth, the detection delay.")
+    p.add_argument("log", help="input .mcap log")
+    p.add_argument("--calibration", required=True, help="calibration.json from `fdtde calibrate`")
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON object (alarm, first_alarm_s, detection_delay_s, ...)")
+    p.set_defaults(func=cmd_detect)
+    return top
+
+
+EXTRA_HELP = """examples:
+  fdtde demo
+  fdtde simulate --scenario healthy --seed 1 -o h1.mcap
+  fdtde simulate --scenario leak-abrupt --ct0 5e-8 -o leak.mcap
+  fdtde calibrate h1.mcap h2.mcap -o calibration.json
+  fdtde detect leak.mcap --calibration calibration.json --json
+  fdtde residual leak.mcap -o residual.csv
+"""
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``fdtde`` command; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except FdtdeError as exc:
+        print(f"fdtde: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("fdtde: interrupted", file=sys.stderr)
+        return 130
+    except OSError as exc:
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        print(f"fdtde: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

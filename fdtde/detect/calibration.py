@@ -1,0 +1,210 @@
+"""Calibrate the threshold μ from healthy residuals, and read/write calibration files.
+
+Methods (design.md §9: residuals are strongly autocorrelated, so statistics are
+taken over run-level or window-level maxima, never over samples as if independent):
+
+``max-margin``
+    The paper's practice (Section III-B): μ above the upper bound of the healthy
+    residual, ``μ = margin · max|δ̂|`` over every healthy run after ``settle_s``.
+    Needs at least ``min_healthy_s`` of healthy signal.
+``quantile``
+    ``μ = margin · Q_q`` where ``Q_q`` is the empirical ``q``-quantile of the maxima
+    of ``|δ̂|`` over non-overlapping windows of ``window_s``. Needs at least
+    ``1/(1 − q)`` windows (fewer cannot place the quantile inside the data). With
+    ``margin = 1`` a healthy window exceeds μ with probability about ``1 − q``;
+    the file records that expectation as false alarms per hour.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from fdtde import __version__
+from fdtde.detect.threshold import ThresholdDetector
+from fdtde.errors import CalibrationError, InputError, UsageError
+from fdtde.io.atomic import write_text_atomic
+from fdtde.residual import Residual, estimator_from_dict
+
+METHODS = ("max-margin", "quantile")
+FORMAT = "fdtde-calibration/1"
+
+
+@dataclass(frozen=True)
+class CalibrationSettings:
+    """Settings of a calibration method (see the module docstring)."""
+
+    method: str = "max-margin"
+    margin: float = 1.2
+    settle_s: float = 1.0
+    quantile: float = 0.95
+    window_s: float = 1.0
+    min_healthy_s: float = 20.0
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise UsageError(f"unknown calibration method {self.method!r} (known: {', '.join(METHODS)})")
+        if not (math.isfinite(self.margin) and self.margin >= 1.0):
+            raise UsageError(f"margin must be >= 1, got {self.margin}")
+        if not (0.0 < self.quantile < 1.0):
+            raise UsageError(f"quantile must be in (0, 1), got {self.quantile}")
+        if not (self.window_s > 0 and self.settle_s >= 0 and self.min_healthy_s >= 0):
+            raise UsageError("window_s must be > 0; settle_s and min_healthy_s >= 0")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The settings that apply to the method."""
+        d: dict[str, Any] = {"margin": self.margin, "settle_s": self.settle_s}
+        if self.method == "quantile":
+            d.update(quantile=self.quantile, window_s=self.window_s)
+        else:
+            d.update(min_healthy_s=self.min_healthy_s)
+        return d
+
+
+@dataclass
+class Calibration:
+    """A calibrated threshold with everything needed to reproduce and trust it."""
+
+    mu: float
+    method: str
+    settings: dict[str, Any]
+    estimator: dict[str, Any]
+    model: dict[str, Any]
+    inputs: list[dict[str, Any]]
+    healthy: dict[str, Any]
+    expected: dict[str, Any]
+    software_version: str = __version__
+    created: str = field(default_factory=lambda: _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"))
+
+    def detector(self) -> ThresholdDetector:
+        """The threshold detector this calibration defines."""
+        return ThresholdDetector(mu=self.mu, settle_s=float(self.settings.get("settle_s", 1.0)))
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dictionary."""
+        return {"format": FORMAT, "mu": self.mu, "method": self.method, "settings": self.settings,
+                "expected": self.expected, "healthy": self.healthy, "inputs": self.inputs,
+                "estimator": self.estimator, "preset": self.model,
+                "software_version": self.software_version, "created": self.created}
+
+    def save(self, path: str | Path) -> None:
+        """Write the calibration file atomically."""
+        write_text_atomic(path, json.dumps(self.to_dict(), indent=2, allow_nan=False) + "\n")
+
+
+def load_calibration(path: str | Path) -> Calibration:
+    """Read a calibration file written by :meth:`Calibration.save`.
+
+    Raises
+    ------
+    InputError
+        Missing file, not JSON, or not an fdtde calibration.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError("no such calibration file", path=path)
+    try:
+        d = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(f"not a JSON file ({exc})", path=path) from None
+    if not isinstance(d, dict) or d.get("format") != FORMAT:
+        raise InputError(f"not an fdtde calibration file (format must be {FORMAT!r})", path=path)
+    try:
+        mu = float(d["mu"])
+        cal = Calibration(mu=mu, method=d["method"], settings=d["settings"], estimator=d["estimator"],
+                          model=d["preset"], inputs=d["inputs"], healthy=d["healthy"],
+                          expected=d["expected"], software_version=d["software_version"],
+                          created=d["created"])
+        estimator_from_dict(cal.estimator)
+    except (KeyError, TypeError, ValueError, UsageError) as exc:
+        raise InputError(f"incomplete calibration file ({exc})", path=path) from None
+    if not (math.isfinite(mu) and mu > 0):
+        raise InputError(f"calibration mu = {mu} is not a positive number", path=path)
+    return cal
+
+
+def window_maxima(time: np.ndarray, values: np.ndarray, window_s: float, start: float) -> np.ndarray:
+    """Maxima of ``|values|`` over complete non-overlapping windows starting at ``start``."""
+    keep = time >= start
+    t, v = time[keep], np.abs(values[keep])
+    if t.size == 0:
+        return np.empty(0)
+    idx = np.floor((t - start) / window_s + 1e-9).astype(np.int64)
+    tau = float(np.median(np.diff(time))) if time.size > 1 else window_s
+    n_full = int(math.floor((t[-1] - start + tau) / window_s + 1e-9))
+    if n_full <= 0:
+        return np.empty(0)
+    sel = idx < n_full
+    out = np.full(n_full, -np.inf)
+    np.maximum.at(out, idx[sel], v[sel])
+    return out
+
+
+def calibrate(residuals: Sequence[Residual], inputs: list[dict[str, Any]],
+              settings: CalibrationSettings) -> Calibration:
+    """Compute μ from healthy residuals.
+
+    Parameters
+    ----------
+    residuals : sequence of Residual
+        One per healthy input, all made with the same estimator settings.
+    inputs : list of dict
+        Provenance of each input (path, sha256, samples...), stored as is.
+    settings : CalibrationSettings
+        Method and its settings.
+
+    Raises
+    ------
+    CalibrationError
+        No input, inputs made with different settings, or too little data.
+    """
+    if not residuals:
+        raise CalibrationError("no healthy input to calibrate on")
+    est = {json.dumps(r.estimator.to_dict(), sort_keys=True) for r in residuals}
+    if len(est) > 1:
+        raise CalibrationError("inputs were processed with different estimator settings")
+    s = settings
+    peaks, maxima, healthy_s = [], [], 0.0
+    for r in residuals:
+        keep = r.time >= s.settle_s
+        if keep.sum() < 2:
+            continue
+        tau = float(np.median(np.diff(r.time)))
+        healthy_s += keep.sum() * tau
+        peaks.append(float(np.max(np.abs(r.delta_hat[keep]))))
+        maxima.append(window_maxima(r.time, r.delta_hat, s.window_s, s.settle_s))
+    wmax = np.concatenate(maxima) if maxima else np.empty(0)
+    stats = {"runs": len(residuals), "duration_s": round(healthy_s, 6),
+             "max_abs": max(peaks) if peaks else None, "windows": int(wmax.size),
+             "window_max_median": float(np.median(wmax)) if wmax.size else None}
+    expected: dict[str, Any] = {}
+    if s.method == "max-margin":
+        if healthy_s < s.min_healthy_s:
+            raise CalibrationError(f"max-margin needs at least {s.min_healthy_s:g} s of healthy signal "
+                                   f"after the first {s.settle_s:g} s; got {healthy_s:.1f} s")
+        mu = s.margin * max(peaks)
+        expected["note"] = ("above every healthy sample seen; the false-alarm rate is not "
+                            "estimated by this method (use quantile, or more healthy data)")
+    else:
+        need = int(math.ceil(1.0 / (1.0 - s.quantile) - 1e-9))
+        if wmax.size < need:
+            raise CalibrationError(f"quantile q = {s.quantile:g} needs at least {need} windows of "
+                                   f"{s.window_s:g} s; the inputs give {wmax.size}")
+        q = float(np.quantile(wmax, s.quantile))
+        mu = s.margin * q
+        p_exceed = float(np.mean(wmax > mu))
+        expected.update(window_exceedance=p_exceed,
+                        far_per_hour=p_exceed * 3600.0 / s.window_s,
+                        note="fraction of healthy calibration windows above mu, as a rate")
+    if not (math.isfinite(mu) and mu > 0):
+        raise CalibrationError(f"calibration gave mu = {mu}; the healthy residual is all zero or invalid")
+    return Calibration(mu=float(mu), method=s.method, settings=s.to_dict(),
+                       estimator=residuals[0].estimator.to_dict(),
+                       model=residuals[0].model.to_dict(), inputs=inputs, healthy=stats,
+                       expected=expected)

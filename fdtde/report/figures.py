@@ -1,0 +1,74 @@
+"""Figures people would rather look at than read (matplotlib, Agg backend)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from fdtde.io.atomic import atomic_output  # noqa: E402
+
+
+def residual_figure(panels: Sequence[dict], mu: float, out: str | Path, *,
+                    title: str = "Lumped disturbance estimate against the threshold") -> None:
+    """A figure like the paper's Fig. 3: δ̂ of each run against ``±μ``.
+
+    Parameters
+    ----------
+    panels : sequence of dict
+        Each with ``time``, ``delta_hat``, ``label`` and optional ``onset``,
+        ``first_alarm``.
+    mu : float
+        The calibrated threshold.
+    out : path
+        PNG file, written atomically.
+    """
+    fig, axes = plt.subplots(len(panels), 1, figsize=(9, 2.6 * len(panels)), sharex=True,
+                             squeeze=False)
+    for ax, p in zip(axes[:, 0], panels):
+        ax.plot(p["time"], p["delta_hat"], lw=0.6, color="tab:blue", label=r"$\hat\delta$ (TDE)")
+        if "delta" in p:
+            ax.plot(p["time"], p["delta"], lw=0.8, color="k", alpha=0.6, label=r"true $\delta$")
+        ax.axhline(mu, color="tab:red", ls="--", lw=1, label=rf"$\pm\mu$ = {mu:.1f}")
+        ax.axhline(-mu, color="tab:red", ls="--", lw=1)
+        if p.get("onset") is not None:
+            ax.axvline(p["onset"], color="tab:orange", lw=1, label=f"fault onset {p['onset']:g} s")
+        if p.get("first_alarm") is not None:
+            ax.axvline(p["first_alarm"], color="tab:green", ls=":", lw=1.5,
+                       label=f"first alarm {p['first_alarm']:.3f} s")
+        ax.set_ylabel(r"$\hat\delta$ [m/s$^3$]")
+        ax.set_title(p["label"], fontsize=10, loc="left")
+        ax.legend(loc="upper right", fontsize=7, ncol=3)
+        ax.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("time [s]")
+    fig.suptitle(title, fontsize=11)
+    fig.tight_layout()
+    with atomic_output(out, "wb") as fh:
+        fig.savefig(fh, format="png", dpi=110)
+    plt.close(fig)
+
+
+def tracking_figure(time: np.ndarray, runs: Sequence[dict], out: str | Path) -> None:
+    """Position against reference, tracking error and command of runs (``y, y_d, u, label``)."""
+    fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+    for r in runs:
+        axes[0].plot(time, r["y"] * 1e3, lw=0.8, label=r["label"])
+        axes[1].plot(time, (r["y_d"] - r["y"]) * 1e3, lw=0.6, label=r["label"])
+        axes[2].plot(time, r["u"], lw=0.6, label=r["label"])
+    axes[0].plot(time, runs[0]["y_d"] * 1e3, "k--", lw=0.8, label="reference")
+    axes[0].set_ylabel("position [mm]")
+    axes[1].set_ylabel("error [mm]")
+    axes[2].set_ylabel("command [V]")
+    axes[2].set_xlabel("time [s]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper right")
+    fig.tight_layout()
+    with atomic_output(out, "wb") as fh:
+        fig.savefig(fh, format="png", dpi=110)
+    plt.close(fig)
