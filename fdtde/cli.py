@@ -48,8 +48,9 @@ def _estimator_args(p: argparse.ArgumentParser) -> None:
                    help="SOED Lipschitz constant, a bound on the jerk |y'''| [m/s^3] (default 1)")
     g.add_argument("--discretization", choices=["implicit", "euler"],
                    help="SOED discretization (default implicit)")
-    g.add_argument("--psi3", choices=["model", "soed"],
-                   help="source of the acceleration psi3: pressure model or SOED (default model)")
+    g.add_argument("--psi3", choices=["fused", "model", "soed"],
+                   help="acceleration psi3: pressure model corrected at low frequency by the SOED "
+                        "(fused, default), pressure model only (model), or SOED only (soed)")
 
 
 def _estimator(args: argparse.Namespace):
@@ -59,7 +60,7 @@ def _estimator(args: argparse.Namespace):
     from fdtde.estimation.soed import Soed
     return ResidualEstimator(soed=Soed(lipschitz=args.lipschitz or 1.0,
                                        discretization=args.discretization or "implicit"),
-                             psi3=args.psi3 or "model")
+                             psi3=args.psi3 or "fused")
 
 
 def _emit(args: argparse.Namespace, result: dict[str, Any], text: str) -> None:

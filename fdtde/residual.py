@@ -43,7 +43,7 @@ def estimator_from_dict(d: dict) -> ResidualEstimator:
     return ResidualEstimator(soed=Soed(lipschitz=float(diff.get("lipschitz", 1.0)),
                                        discretization=str(diff.get("discretization", "implicit")),
                                        gains=tuple(diff.get("gains", (2.0, 2.12, 1.1)))),
-                             psi3=str(d.get("psi3", "model")))
+                             psi3=str(d.get("psi3", "fused")), psi3_tc=float(d.get("psi3_tc", 0.05)))
 
 
 def model_of(run: Run, preset: str | Preset | None = None) -> Preset:
@@ -64,6 +64,9 @@ def uniform_period(run: Run, path: str | None = None) -> float:
         raise InputError(f"only {len(run)} samples; at least 3 are needed", path=path)
     d = np.diff(run.time)
     tau = float(np.median(d))
+    recorded = run.metadata.get("sample_period_s")
+    if isinstance(recorded, (int, float)) and abs(recorded - tau) <= 1e-9 * tau:
+        tau = float(recorded)  # the exact period the run was sampled with
     worst = float(np.max(np.abs(d - tau)))
     if worst > JITTER_TOLERANCE * tau:
         k = int(np.argmax(np.abs(d - tau)))

@@ -11,9 +11,11 @@ Eq. (24)-(38):
 * ``u = (v* − L_φ³ξ) / L_φL_φ²ξ`` (34), saturated at ``±u_max``.
 
 Eq. (33) is written ``Γ⁻¹|s|`` in the paper and used with ``Γ = 80``; the
-defaults here follow it. ``ε`` and ``ε_d`` are not given in the paper; the
-defaults were chosen so that ``|s|`` spends most of a healthy run inside the
-boundary layer (measured in tests/test_ftc.py). The integral of ``e1`` is frozen
+defaults here follow it. ``ε`` and ``ε_d`` are not given in the paper. The defaults
+``ε = 0.5``, ``ε_d = 0.25`` m/s² sit above the healthy sliding variable (99th
+percentile of ``|s|`` about 0.2 m/s² with the default estimator, paper preset),
+so that the gain adapts to faults and start-up transients, not to sensor noise
+(tests/test_ftc.py). The integral of ``e1`` is frozen
 while the command is saturated and the error would drive it further (conditional
 integration anti-windup).
 """
@@ -95,8 +97,8 @@ class FtcGains:
     varpi: float = 40.0
     k_s: float = 5.5
     gamma: float = 80.0
-    epsilon: float = 0.05
-    epsilon_d: float = 0.02
+    epsilon: float = 0.5
+    epsilon_d: float = 0.25
     eta0: float = 0.0
 
     def __post_init__(self) -> None:

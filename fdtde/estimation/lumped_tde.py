@@ -13,13 +13,23 @@ The forward difference over ``[t_{k−1}, t_k]`` pairs with the command ``u_{k�
 held by the zero-order hold over exactly that interval, so δ̂_k is the average of
 δ over the last period: the estimate is delayed by half a period to one period.
 
-ψ comes from the SOED (:mod:`fdtde.estimation.soed`). ``ψ3`` has two sources:
+ψ1 and ψ2 come from the SOED (:mod:`fdtde.estimation.soed`). The acceleration ψ3,
+used by the controller and differenced by the TDE for the jerk ``ψ̇3``, has three
+sources (``psi3``):
 
-* ``"model"`` (default): ``ψ3 = g_a·P_L − g_b·ψ2`` from the pressure sensors. Its jerk
-  is ``v + g_a·Δ − g_b·d1``, so δ̂ estimates ``δ − ḋ1`` (``ḋ1`` is a few percent of δ).
-* ``"soed"``: ``ψ3`` is the differentiator's second derivative of the position, as
-  in eq. (19); the jerk is then a difference of a position-only estimate, which at
-  5 ms and 5 µm quantization is far noisier (measured in tests/test_tde.py).
+* ``"fused"`` (default): ``ψ3 = a + d̂1`` with the model acceleration
+  ``a = g_a·P_L − g_b·ψ2`` from the pressure sensors and ``d̂1`` a first-order
+  low-pass (time constant ``psi3_tc``) of ``ψ3_SOED − a``: a complementary filter.
+  The fast part of the acceleration comes from the pressures, the slowly varying
+  mismatched disturbance ``d1`` (which ``a`` lacks) from the position.
+* ``"model"``: ``ψ3 = a``. Its derivative is ``v + g_a·Δ − g_b·d1``, so δ̂ estimates
+  ``δ − ḋ1``; but in the controller the missing ``d1`` biases the sliding variable
+  to ``s ≈ −k2·d1/k_s`` (about 4 m/s² here), outside the boundary layer, and the
+  adaptive gain then grows without end.
+* ``"soed"``: ``ψ3`` is the SOED's second derivative of the position, as eq. (19)
+  has it. At 5 ms and 0.005 mm quantization it is both noisy and slow: its jerk
+  makes δ̂ tens of times noisier, and in the loop the tracking error grows to about
+  1 mm (measured in tests/test_tde.py).
 """
 
 from __future__ import annotations
@@ -33,14 +43,14 @@ from fdtde.errors import UsageError
 from fdtde.estimation.fbl import model_acceleration, virtual_input
 from fdtde.estimation.soed import N_SETTINGS, Soed, soed_step
 
-PSI3_SOURCES = {"model": 0, "soed": 1}
+PSI3_SOURCES = {"fused": 0, "model": 1, "soed": 2}
 
-# Estimator state vector: SOED (3), previous ψ2, P_L, ψ3, and a started flag.
-E_Z, E_PSI2, E_PL, E_PSI3, E_STARTED = 0, 3, 4, 5, 6
-N_ESTATE = 7
-# Settings: the SOED settings followed by the ψ3 source.
-S_PSI3 = N_SETTINGS
-N_ESETTINGS = N_SETTINGS + 1
+# Estimator state vector: SOED (3), previous ψ2, P_L, ψ3, started flag, low-passed d̂1.
+E_Z, E_PSI2, E_PL, E_PSI3, E_STARTED, E_D1 = 0, 3, 4, 5, 6, 7
+N_ESTATE = 8
+# Settings: the SOED settings, the ψ3 source, the fusion time constant.
+S_PSI3, S_TC = N_SETTINGS, N_SETTINGS + 1
+N_ESETTINGS = N_SETTINGS + 2
 
 
 @nb.njit(cache=True, inline="always")
@@ -75,8 +85,16 @@ def residual_step(es: np.ndarray, st: np.ndarray, p: np.ndarray, y: float, pl: f
         psi1, psi2, psi3 = y, 0.0, 0.0
     else:
         psi1, psi2, psi3 = soed_step(es, E_Z, y, tau, st)
-    if st[S_PSI3] == 0.0:
-        psi3 = model_acceleration(psi2, pl, p)
+    src = st[S_PSI3]
+    if src != 2.0:
+        a = model_acceleration(psi2, pl, p)
+        if src == 0.0:
+            if es[E_STARTED] != 0.0:
+                beta = tau / (st[S_TC] + tau)
+                es[E_D1] += beta * (psi3 - a - es[E_D1])
+            psi3 = a + es[E_D1]
+        else:
+            psi3 = a
     if es[E_STARTED] == 0.0:
         dhat = 0.0
         es[E_STARTED] = 1.0
@@ -112,28 +130,34 @@ class ResidualEstimator:
     Parameters
     ----------
     soed : Soed
-        The differentiator for ``ψ1, ψ2`` (and ``ψ3`` when ``psi3 == "soed"``).
-    psi3 : {"model", "soed"}
-        Source of the acceleration ``ψ3`` (see the module docstring).
+        The differentiator giving ψ.
+    psi3 : {"fused", "model", "soed"}
+        Source of the acceleration ψ3 (see the module docstring).
+    psi3_tc : float
+        Time constant of the low-pass in the ``"fused"`` source [s].
     """
 
     soed: Soed = field(default_factory=Soed)
-    psi3: str = "model"
+    psi3: str = "fused"
+    psi3_tc: float = 0.05
 
     def __post_init__(self) -> None:
         if self.psi3 not in PSI3_SOURCES:
             raise UsageError(f"unknown psi3 source {self.psi3!r} (known: {', '.join(PSI3_SOURCES)})")
+        if not self.psi3_tc > 0:
+            raise UsageError(f"psi3_tc must be positive, got {self.psi3_tc}")
 
     def settings(self) -> np.ndarray:
         """Settings vector read by :func:`residual_step`."""
         st = np.empty(N_ESETTINGS)
         st[:N_SETTINGS] = self.soed.settings()
         st[S_PSI3] = PSI3_SOURCES[self.psi3]
+        st[S_TC] = self.psi3_tc
         return st
 
     def to_dict(self) -> dict[str, object]:
         """Settings for provenance."""
-        return {"differentiator": self.soed.to_dict(), "psi3": self.psi3,
+        return {"differentiator": self.soed.to_dict(), "psi3": self.psi3, "psi3_tc": self.psi3_tc,
                 "tde_delay": "one sample period"}
 
     def run(self, y: np.ndarray, pl: np.ndarray, u: np.ndarray, *, params: np.ndarray,

@@ -1,0 +1,92 @@
+"""The plant: eq. (6)-(8), no NaN, purity, the presets' tracking behaviour."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fdtde.errors import InputError, UsageError
+from fdtde.model.fault import LeakageFault
+from fdtde.model.params import available_presets, load_preset
+from fdtde.model.plant import derivatives, true_lumped_disturbance
+from fdtde.sim.scenarios import make_scenario
+from fdtde.sim.simulate import simulate
+
+
+def test_presets_ship_and_differ_only_in_f_ext():
+    assert {"paper", "paper-literal"} <= set(available_presets())
+    lit, pap = load_preset("paper-literal"), load_preset("paper")
+    assert lit.plant.F_ext == 2.5 and pap.plant.F_ext == 0.0
+    assert lit.plant.replace(F_ext=0.0) == pap.plant
+    assert pap.plant.h_d == pytest.approx(1.6e5 / 3.2e-8)
+
+
+def test_equation_6_by_hand(paper):
+    p = paper.plant
+    x = np.array([[0.01, 0.005, 2e6]])
+    u, ct = 1.5, 1e-8
+    d1 = -p.k_f * 0.005 - p.f_c * np.tanh(0.005) - p.F_ext
+    dx2 = p.g_a * 2e6 - p.g_b * 0.005 + d1
+    dx3 = (-p.h_b * 2e6 - p.h_c * 0.005 + p.h_a * np.sqrt(p.P_s - 2e6) * u
+           + p.h_d * p.Q_Li - p.h_d * ct * np.sqrt(2e6))
+    np.testing.assert_allclose(derivatives(x, np.array([u]), ct, p)[0], [0.005, dx2, dx3], rtol=1e-12)
+
+
+def test_no_nan_for_extreme_states(paper):
+    p = paper.plant
+    x = np.array([[0, 0, 3 * p.P_s], [0, 0, -3 * p.P_s], [0, 1, 0.0], [0, -1, p.P_s]])
+    u = np.array([10.0, -10.0, 0.0, 10.0])
+    dx = derivatives(x, u, 5e-8, p)
+    assert np.isfinite(dx).all()
+    assert np.isfinite(true_lumped_disturbance(x, 5e-8, p)).all()
+
+
+def test_derivatives_is_pure_and_batched(paper):
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(5, 3)) * [0.01, 0.01, 1e6]
+    u = rng.normal(size=5)
+    x_copy, u_copy = x.copy(), u.copy()
+    batch = derivatives(x, u, 0.0, paper.plant)
+    np.testing.assert_array_equal(x, x_copy)
+    np.testing.assert_array_equal(u, u_copy)
+    for i in range(5):
+        np.testing.assert_array_equal(derivatives(x[i:i + 1], u[i:i + 1], 0.0, paper.plant)[0], batch[i])
+
+
+def test_leakage_coefficient_equation_4():
+    f = LeakageFault(onset=6.0, alpha=8.0, ct0=2.5e-8)
+    t = np.array([0.0, 5.999, 6.0, 6.125, 100.0])
+    np.testing.assert_allclose(f.coefficient(t), [0, 0, 0, (1 - np.exp(-1)) * 2.5e-8, 2.5e-8])
+    with pytest.raises(UsageError):
+        LeakageFault(alpha=0.0)
+    with pytest.raises(UsageError):
+        LeakageFault(ct0=-1e-9)
+
+
+def test_paper_literal_saturates_and_cannot_track():
+    b = simulate(load_preset("paper-literal"), make_scenario("healthy"), seeds=[0])
+    err = b.signal("x1")[0] - b.signal("y_d")[0]
+    assert np.sqrt(np.mean(err ** 2)) > 0.01          # tens of mm (measured 44 mm)
+    assert np.mean(np.abs(b.signal("u")[0]) >= 10.0 - 1e-9) > 0.5
+    # the load alone needs more than the supply: F_ext / g_a > P_s
+    p = load_preset("paper-literal").plant
+    assert p.F_ext / p.g_a > p.P_s
+
+
+def test_paper_tracks(healthy_batch):
+    err = healthy_batch.signal("x1") - healthy_batch.signal("y_d")
+    late = healthy_batch.time > 1.0
+    rms = np.sqrt(np.mean(err[:, late] ** 2, axis=1))
+    assert (rms < 1e-4).all()                         # measured 0.038 mm
+    assert np.abs(healthy_batch.signal("u")).max() < 10.0
+    p = load_preset("paper").plant
+    assert np.abs(healthy_batch.signal("x3")).max() < 0.8 * p.P_s
+
+
+def test_preset_file_with_unknown_key_is_refused(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[plant]\ng_a = 1.5e-7\nbogus = 1\n')
+    with pytest.raises(InputError, match="bogus"):
+        load_preset(bad)
+    with pytest.raises(UsageError, match="unknown preset"):
+        load_preset("no-such-preset")
