@@ -1,0 +1,92 @@
+"""Alarm events, detection delay, calibration methods and their refusals."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fdtde.detect.base import events
+from fdtde.detect.calibration import (CalibrationSettings, calibrate, load_calibration,
+                                      window_maxima)
+from fdtde.detect.threshold import ThresholdDetector
+from fdtde.errors import CalibrationError, InputError, UsageError
+from fdtde.estimation.lumped_tde import ResidualEstimator
+from fdtde.model.params import load_preset
+from fdtde.residual import Residual
+
+
+def test_events_delay_and_false_alarms_on_hand_made_sequences():
+    t = np.arange(10.0)
+    a = events(t, [0, 1, 1, 0, 0, 1, 0, 1, 1, 1])
+    np.testing.assert_array_equal(a.times, [1, 5, 7])
+    assert a.first == 1
+    assert a.before(4.0) == 1
+    assert a.delay(4.0) == 1.0          # first alarm at or after onset 4 is at 5
+    assert a.delay(5.0) == 0.0
+    assert a.delay(8.0) is None         # a miss: no alarm starts at or after 8
+    none = events(t, np.zeros(10))
+    assert none.first is None and none.delay(0.0) is None and none.before(5.0) == 0
+
+
+def test_threshold_uses_magnitude_and_settling_time():
+    t = np.arange(0, 3, 0.5)
+    r = np.array([100, 0, 0, -5, 0, 5.0])
+    al = ThresholdDetector(mu=4.0, settle_s=1.0).alarms(t, r)
+    np.testing.assert_array_equal(al.times, [1.5, 2.5])
+    with pytest.raises(UsageError):
+        ThresholdDetector(mu=0.0)
+
+
+def _residual(values, tau=0.005):
+    t = np.arange(len(values)) * tau
+    return Residual(time=t, psi=np.zeros((len(values), 3)), delta_hat=np.asarray(values, float),
+                    estimator=ResidualEstimator(), model=load_preset("paper"))
+
+
+def test_window_maxima():
+    t = np.arange(0, 3.0, 0.5)
+    np.testing.assert_array_equal(window_maxima(t, np.array([1, -7, 2, 3, -1, 4.0]), 1.0, 0.0),
+                                  [7, 3, 4])
+    np.testing.assert_array_equal(window_maxima(t, np.array([1, -7, 2, 3, -1, 4.0]), 1.0, 0.5),
+                                  [7, 3])  # the incomplete last window is dropped
+
+
+def test_max_margin_is_margin_times_healthy_peak():
+    rng = np.random.default_rng(0)
+    runs = [_residual(rng.normal(size=6000)) for _ in range(2)]
+    runs[1].delta_hat[3000] = 9.0
+    runs[0].delta_hat[10] = 50.0            # inside the settling time: ignored
+    cal = calibrate(runs, [], CalibrationSettings(margin=1.25))
+    assert cal.mu == pytest.approx(1.25 * 9.0)
+    assert cal.healthy["runs"] == 2
+
+
+def test_quantile_method_and_its_data_requirement():
+    rng = np.random.default_rng(1)
+    runs = [_residual(rng.normal(size=6001)) for _ in range(2)]  # 2 x 29 windows of 1 s
+    cal = calibrate(runs, [], CalibrationSettings(method="quantile", quantile=0.95, margin=1.0))
+    wmax = np.concatenate([window_maxima(r.time, r.delta_hat, 1.0, 1.0) for r in runs])
+    assert cal.mu == pytest.approx(np.quantile(wmax, 0.95))
+    assert 0 < cal.expected["far_per_hour"] < 0.1 * 3600
+    with pytest.raises(CalibrationError, match="needs at least 1000 windows"):
+        calibrate(runs, [], CalibrationSettings(method="quantile", quantile=0.999))
+
+
+def test_too_little_data_is_refused():
+    with pytest.raises(CalibrationError, match="at least 20 s"):
+        calibrate([_residual(np.ones(1000))], [], CalibrationSettings())
+    with pytest.raises(CalibrationError, match="no healthy input"):
+        calibrate([], [], CalibrationSettings())
+
+
+def test_bad_settings_and_files(tmp_path):
+    with pytest.raises(UsageError):
+        CalibrationSettings(method="magic")
+    with pytest.raises(UsageError):
+        CalibrationSettings(margin=0.5)
+    (tmp_path / "c.json").write_text("{not json")
+    with pytest.raises(InputError, match="not a JSON file"):
+        load_calibration(tmp_path / "c.json")
+    (tmp_path / "d.json").write_text('{"mu": 3}')
+    with pytest.raises(InputError, match="not an fdtde calibration"):
+        load_calibration(tmp_path / "d.json")

@@ -1,0 +1,162 @@
+"""MCAP log format: bit-exact round trip, fast path = reference reader, bad files refused."""
+
+from __future__ import annotations
+
+import io
+import json
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap.writer import Writer
+
+from fdtde.errors import InputError
+from fdtde.io.logformat import SAMPLES_TOPIC
+from fdtde.io.mcap_reader import read_run
+from fdtde.io.mcap_writer import write_run
+from fdtde.run import Run
+
+
+def _synthetic(T=2000, seed=0, **meta):
+    rng = np.random.default_rng(seed)
+    t = np.arange(T) * 0.005
+    sig = {k: rng.standard_normal(T) for k in ("y", "y_d", "p1", "p2", "u")}
+    return Run(time=t, signals=sig, metadata={"source": "test", "healthy": True, **meta},
+               start_ns=1_700_000_000_000_000_000)
+
+
+def _same(a: Run, b: Run):
+    assert set(a.signals) == set(b.signals)
+    for k in a.signals:
+        np.testing.assert_array_equal(a.signals[k], b.signals[k])
+    np.testing.assert_array_equal(a.time, b.time)
+    assert a.metadata == b.metadata
+    assert a.start_ns == b.start_ns
+
+
+def test_round_trip_of_a_simulated_run_is_bit_exact(leak_batch, tmp_path):
+    run = leak_batch.run(0)
+    write_run(run, tmp_path / "r.mcap")
+    back = read_run(tmp_path / "r.mcap")
+    run.start_ns = 0
+    _same(run, back)
+    assert back.metadata["fault"]["ct0"] == 2.5e-8
+    assert back.metadata["preset"]["plant"]["g_a"] == 1.5e-7
+    assert back.metadata["controller"]["gains"]["varpi"] == 40.0
+
+
+@pytest.mark.parametrize("compression", ["zstd", "lz4", "none"])
+def test_fast_path_equals_reference_reader(compression, tmp_path):
+    run = _synthetic(extra_key="x")
+    run.signals["delta_hat"] = np.linspace(-1, 1, len(run))
+    write_run(run, tmp_path / "s.mcap", compression=compression)
+    fast = read_run(tmp_path / "s.mcap", fast=True)
+    ref = read_run(tmp_path / "s.mcap", fast=False)
+    _same(fast, ref)
+    _same(run, fast)
+
+
+def test_unchunked_file_from_another_writer_falls_back(tmp_path):
+    # a writer without chunks: the fast path hands over to the mcap library
+    run = _synthetic(T=50)
+    buf = io.BytesIO()
+    write_run(run, buf)
+    src = make_reader(io.BytesIO(buf.getvalue()))
+    out = tmp_path / "plain.mcap"
+    with out.open("wb") as fh:
+        w = Writer(fh, use_chunking=False)
+        w.start()
+        ids = {}
+        for schema, channel, message in src.iter_messages():
+            if channel.topic not in ids:
+                sid = w.register_schema(schema.name, schema.encoding, schema.data)
+                ids[channel.topic] = w.register_channel(channel.topic, channel.message_encoding, sid)
+            w.add_message(ids[channel.topic], message.log_time, message.data, message.publish_time)
+        w.finish()
+    back = read_run(out)
+    np.testing.assert_array_equal(back["y"], run["y"])
+
+
+def test_viewers_can_decode_it(tmp_path):
+    # Foxglove and PlotJuggler need a registered schema and publish_time = log_time.
+    write_run(_synthetic(T=10), tmp_path / "v.mcap")
+    with (tmp_path / "v.mcap").open("rb") as fh:
+        r = make_reader(fh)
+        summary = r.get_summary()
+        schemas = {s.name: s for s in summary.schemas.values()}
+        assert schemas["fdtde_msgs/msg/EhaSample"].encoding == "ros2msg"
+        assert b"float64 y" in schemas["fdtde_msgs/msg/EhaSample"].data
+        for _, channel, msg in r.iter_messages():
+            assert channel.message_encoding == "cdr"
+            assert msg.publish_time == msg.log_time
+        assert summary.statistics.message_count == 10
+
+
+def test_writer_flushes_every_second_of_signal(tmp_path):
+    write_run(_synthetic(T=1000), tmp_path / "c.mcap")   # 5 s at 5 ms
+    with (tmp_path / "c.mcap").open("rb") as fh:
+        chunks = make_reader(fh).get_summary().chunk_indexes
+    assert len(chunks) >= 5
+    assert max(c.message_end_time - c.message_start_time for c in chunks) < 1_000_000_000
+
+
+def test_failed_write_leaves_nothing(tmp_path):
+    run = _synthetic(T=10)
+    run.metadata["bad"] = float("nan")   # not JSON-serializable with allow_nan=False
+    with pytest.raises(ValueError):
+        write_run(run, tmp_path / "x.mcap")
+    assert list(tmp_path.iterdir()) == []
+
+
+def _bad(tmp_path, name, data: bytes):
+    p = tmp_path / name
+    p.write_bytes(data)
+    return p
+
+
+def test_bad_files(tmp_path):
+    with pytest.raises(InputError, match="no such file"):
+        read_run(tmp_path / "missing.mcap")
+    with pytest.raises(InputError, match="empty file"):
+        read_run(_bad(tmp_path, "empty.mcap", b""))
+    with pytest.raises(InputError, match="not an MCAP file"):
+        read_run(_bad(tmp_path, "text.mcap", b"time,y\n0,1\n"))
+    good = tmp_path / "good.mcap"
+    write_run(_synthetic(T=1000), good)
+    raw = good.read_bytes()
+    with pytest.raises(InputError, match="truncated"):
+        read_run(_bad(tmp_path, "cut.mcap", raw[: len(raw) // 2]))
+
+
+def test_file_without_the_samples_topic_lists_what_it_has(tmp_path):
+    p = tmp_path / "other.mcap"
+    with p.open("wb") as fh:
+        w = Writer(fh)
+        w.start()
+        sid = w.register_schema("Foo", "jsonschema", b"{}")
+        cid = w.register_channel("/joint_states", "json", sid)
+        w.add_message(cid, 1, json.dumps({"a": 1}).encode(), 1)
+        w.finish()
+    with pytest.raises(InputError, match=r"no /eha/samples topic.*/joint_states"):
+        read_run(p)
+
+
+@pytest.mark.parametrize("case", ["nan", "inf", "backwards", "repeat"])
+def test_bad_samples(case, tmp_path):
+    run = _synthetic(T=100)
+    if case == "nan":
+        run.signals["p1"][40] = np.nan
+        msg = "non-finite.*p1.*sample 40"
+    elif case == "inf":
+        run.signals["u"][7] = np.inf
+        msg = "non-finite.*u"
+    elif case == "backwards":
+        run.time[50] = run.time[48]
+        msg = "go backwards at sample 50"
+    else:
+        run.time[50] = run.time[49]
+        msg = "repeat at sample 50"
+    write_run(run, tmp_path / f"{case}.mcap")
+    with pytest.raises(InputError, match=msg):
+        read_run(tmp_path / f"{case}.mcap")
+    assert SAMPLES_TOPIC == "/eha/samples"
