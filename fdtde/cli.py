@@ -71,6 +71,7 @@ def _emit(args: argparse.Namespace, result: dict[str, Any], text: str) -> None:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    """``fdtde simulate``: one closed-loop run to an MCAP log."""
     from fdtde.commands import simulate_to_file
     r = simulate_to_file(preset=args.preset, scenario=args.scenario, out=args.output,
                          controller=args.controller, duration=args.duration, seed=args.seed,
@@ -82,6 +83,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def cmd_residual(args: argparse.Namespace) -> int:
+    """``fdtde residual``: ψ and δ̂ of a log to CSV."""
     from fdtde.commands import residual_to_csv
     r = residual_to_csv(args.log, args.output, preset=args.preset, estimator=_estimator(args))
     _emit(args, r, f"wrote {r['output']}: {r['samples']} samples, max |delta_hat| "
@@ -90,6 +92,7 @@ def cmd_residual(args: argparse.Namespace) -> int:
 
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
+    """``fdtde calibrate``: μ from healthy logs."""
     from fdtde.commands import calibrate_files, check_inputs_exist
     from fdtde.detect.calibration import CalibrationSettings
     check_inputs_exist(args.logs)
@@ -107,6 +110,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
 
 def cmd_detect(args: argparse.Namespace) -> int:
+    """``fdtde detect``: alarms of a log against a calibration."""
     from fdtde.commands import detect_file
     r = detect_file(args.log, args.calibration)
     if r["alarm"]:
@@ -121,6 +125,7 @@ def cmd_detect(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
+    """``fdtde demo``: the whole chain on built-in defaults."""
     from fdtde.demo import run_demo
     quiet = args.json
     summary = run_demo(args.output, progress=None if quiet else (lambda m: print(f"[demo] {m}")))
@@ -134,6 +139,25 @@ def cmd_demo(args: argparse.Namespace) -> int:
                   f"delay={delay if delay is None else round(delay, 3)} "
                   f"peak/mu={r['peak_over_mu']:.2f}")
         print(f"see {args.output}/summary.md")
+    return 0
+
+
+def cmd_samples(args: argparse.Namespace) -> int:
+    """``fdtde samples``: list or copy the shipped sample logs."""
+    import shutil
+    from pathlib import Path
+
+    from fdtde.datasets import sample_logs
+    logs = sample_logs()
+    copied = {}
+    if args.copy:
+        dest = Path(args.copy)
+        dest.mkdir(parents=True, exist_ok=True)
+        for name, src in logs.items():
+            copied[name] = str(shutil.copyfile(src, dest / src.name))
+    result = {"samples": {k: str(v) for k, v in logs.items()}, "copied": copied}
+    lines = [f"{k:12s} {v}" for k, v in (copied or result["samples"]).items()]
+    _emit(args, result, "\n".join(lines))
     return 0
 
 
@@ -162,6 +186,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", default="reports/demo", help="output folder (default reports/demo)")
     p.add_argument("--json", action="store_true", help="print the results as JSON, no progress lines")
     p.set_defaults(func=cmd_demo)
+
+    p = add("samples", "list (or copy) the sample logs shipped with fdtde",
+            "The sample logs: two healthy 30 s runs (healthy-1, healthy-2) and an abrupt leak of "
+            "C_t0 = 5e-8 at 6 s (leak-5e-8), paper preset, FTC, with ground truth.")
+    p.add_argument("--copy", metavar="DIR", help="copy them into DIR")
+    p.add_argument("--json", action="store_true", help="print paths as JSON")
+    p.set_defaults(func=cmd_samples)
 
     p = add("simulate", "simulate one closed-loop run and write an MCAP log",
             "Simulate the EHA of eq. (6)-(8) under the chosen controller, sampled at 5 ms with "
@@ -223,6 +254,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 EXTRA_HELP = """examples:
   fdtde demo
+  fdtde samples --copy logs/
   fdtde simulate --scenario healthy --seed 1 -o h1.mcap
   fdtde simulate --scenario leak-abrupt --ct0 5e-8 -o leak.mcap
   fdtde calibrate h1.mcap h2.mcap -o calibration.json

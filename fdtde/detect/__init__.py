@@ -1,0 +1,1 @@
+"""Detectors, alarm events and calibration of their thresholds."""

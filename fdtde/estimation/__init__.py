@@ -1,0 +1,1 @@
+"""Estimation: the SOED differentiator, feedback-linearization quantities, the TDE residual."""

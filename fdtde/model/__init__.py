@@ -1,0 +1,1 @@
+"""The EHA model: parameters and presets, plant, leakage fault, sensors."""

@@ -10,12 +10,12 @@ from __future__ import annotations
 import dataclasses
 import tomllib
 from dataclasses import dataclass, fields
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from fdtde.datasets import shipped_dir
 from fdtde.errors import InputError, UsageError
 
 # Index of each field in the packed float64 vector the compiled kernels take.
@@ -146,10 +146,7 @@ class Preset:
 
 def presets_dir() -> Path:
     """Folder holding the shipped presets, in a wheel or in a source checkout."""
-    packaged = resources.files("fdtde") / "_data" / "presets"
-    if packaged.is_dir():
-        return Path(str(packaged))
-    return Path(__file__).resolve().parents[2] / "datasets" / "presets"
+    return shipped_dir("presets")
 
 
 def available_presets() -> list[str]:

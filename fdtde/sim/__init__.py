@@ -1,0 +1,1 @@
+"""Simulation: scenarios and the batched sampled-data closed loop."""

@@ -1,0 +1,68 @@
+"""Speed targets of the spine, measured with pytest-benchmark (not run by the unit suite).
+
+Run: ``pytest tests/benchmarks -m benchmark --benchmark-columns=min,mean,max``
+
+* 1000 closed-loop runs of 30 s (paper preset, FTC, all signals recorded): <= 15 s.
+* Offline SOED + TDE over one hour of 1 kHz samples (3.6 M): <= 2 s.
+* Loading 1 M samples of fdtde's MCAP format into arrays: <= 0.5 s.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fdtde.estimation.lumped_tde import ResidualEstimator
+from fdtde.io.mcap_reader import read_run
+from fdtde.io.mcap_writer import write_run
+from fdtde.model.params import load_preset
+from fdtde.run import Run
+from fdtde.sim.scenarios import make_scenario
+from fdtde.sim.simulate import simulate
+
+pytestmark = pytest.mark.benchmark
+
+
+def test_closed_loop_1000_runs(benchmark):
+    preset = load_preset("paper")
+    scen = make_scenario("leak-abrupt")
+    simulate(preset, scen, seeds=range(2))  # compile outside the measurement
+    batch = benchmark.pedantic(simulate, args=(preset, scen), kwargs={"seeds": range(1000)},
+                               rounds=3, iterations=1)
+    assert batch.data.shape == (1000, 13, 6001) and np.isfinite(batch.data).all()
+
+
+def test_offline_residual_one_hour_at_1khz(benchmark):
+    n = 3_600_000
+    t = np.arange(n) * 1e-3
+    y = np.round(0.02 * np.sin(0.2 * np.pi * t) / 5e-6) * 5e-6
+    pl = 5e6 * np.cos(0.2 * np.pi * t) + np.random.default_rng(0).normal(0, 7e3, n)
+    u = 0.8 * np.cos(0.2 * np.pi * t)
+    est = ResidualEstimator()
+    p = load_preset("paper").plant.pack()
+    est.run(y[:1000], pl[:1000], u[:1000], params=p, dt=1e-3)
+    out = benchmark.pedantic(est.run, args=(y, pl, u), kwargs={"params": p, "dt": 1e-3},
+                             rounds=3, iterations=1)
+    assert out.shape == (n, 4) and np.isfinite(out).all()
+
+
+@pytest.fixture(scope="module")
+def million_sample_log(tmp_path_factory):
+    n = 1_000_000
+    rng = np.random.default_rng(0)
+    t = np.arange(n) * 0.005
+    sig = {"y": np.round(0.02 * np.sin(0.2 * np.pi * t) / 5e-6) * 5e-6,
+           "y_d": 0.02 * np.sin(0.2 * np.pi * t),
+           "p1": 8e6 + 2e6 * np.cos(0.2 * np.pi * t) + rng.normal(0, 5e3, n),
+           "p2": 8e6 - 2e6 * np.cos(0.2 * np.pi * t) + rng.normal(0, 5e3, n),
+           "u": 0.8 * np.cos(0.2 * np.pi * t)}
+    path = tmp_path_factory.mktemp("big") / "million.mcap"
+    write_run(Run(time=t, signals=sig, metadata={"source": "benchmark"}), path)
+    return path, sig
+
+
+def test_load_one_million_samples(benchmark, million_sample_log):
+    path, sig = million_sample_log
+    read_run(path)
+    run = benchmark.pedantic(read_run, args=(path,), rounds=5, iterations=1)
+    np.testing.assert_array_equal(run["p1"], sig["p1"])

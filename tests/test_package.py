@@ -1,0 +1,53 @@
+"""Package-level checks: shipped data, docstrings on the public API, error family."""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+import pkgutil
+
+import pytest
+
+import fdtde
+from fdtde.commands import calibrate_files, detect_file
+from fdtde.datasets import sample_logs
+from fdtde.detect.calibration import CalibrationSettings
+from fdtde.errors import CalibrationError, FdtdeError, InputError, UsageError
+
+
+def _public_modules():
+    for info in pkgutil.walk_packages(fdtde.__path__, "fdtde."):
+        if not any(part.startswith("_") for part in info.name.split(".")):
+            yield importlib.import_module(info.name)
+
+
+def test_every_public_function_and_class_has_a_docstring():
+    missing = []
+    for mod in _public_modules():
+        if not mod.__doc__:
+            missing.append(mod.__name__)
+        for name, obj in vars(mod).items():
+            if name.startswith("_") or getattr(obj, "__module__", None) != mod.__name__:
+                continue
+            if inspect.isclass(obj) or inspect.isfunction(obj) or hasattr(obj, "py_func"):
+                if not inspect.getdoc(obj):
+                    missing.append(f"{mod.__name__}.{name}")
+    assert not missing, missing
+
+
+def test_error_family_and_exit_codes():
+    assert issubclass(InputError, FdtdeError) and InputError.exit_code == 3
+    assert UsageError.exit_code == 2 and CalibrationError.exit_code == 4
+    e = InputError("bad thing", path="x.mcap")
+    assert str(e) == "x.mcap: bad thing"
+
+
+def test_shipped_samples_calibrate_and_detect(tmp_path):
+    logs = sample_logs()
+    assert set(logs) == {"healthy-1", "healthy-2", "leak-5e-8"}
+    cal = calibrate_files([str(logs["healthy-1"]), str(logs["healthy-2"])], str(tmp_path / "c.json"),
+                          settings=CalibrationSettings())
+    assert detect_file(str(logs["leak-5e-8"]), cal)["alarm"] is True
+    with pytest.raises(CalibrationError):
+        calibrate_files([str(logs["leak-5e-8"])], str(tmp_path / "d.json"),
+                        settings=CalibrationSettings())
