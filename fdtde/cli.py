@@ -76,7 +76,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     r = simulate_to_file(preset=args.preset, scenario=args.scenario, out=args.output,
                          controller=args.controller, duration=args.duration, seed=args.seed,
                          ct0=args.ct0, alpha=args.alpha, fault_time=args.fault_time,
-                         estimator=_estimator(args))
+                         estimator=_estimator(args), pressure_noise=args.pressure_noise,
+                         position_quantum=args.position_quantum)
     _emit(args, r, f"wrote {r['output']}: {r['samples']} samples, scenario {r['scenario']}, "
                    f"RMS error {r['rms_error_mm']:.4f} mm, RMS command {r['rms_effort_v']:.3f} V")
     return 0
@@ -207,6 +208,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ct0", type=_nonneg, metavar="X", help="leak size C_t0 [m^3/(s Pa^0.5)] (default 2.5e-8)")
     p.add_argument("--alpha", type=_positive(), metavar="X", help="fault evolution rate [1/s]")
     p.add_argument("--fault-time", type=_nonneg, metavar="S", help="fault onset T_m [s] (default 6)")
+    p.add_argument("--pressure-noise", type=_nonneg, metavar="PA",
+                   help="std of the white noise on each chamber pressure [Pa] (default: the preset's)")
+    p.add_argument("--position-quantum", type=_nonneg, metavar="M",
+                   help="position transducer resolution [m], 0 for none (default: the preset's)")
     p.add_argument("-o", "--output", required=True, help="output .mcap file")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     _estimator_args(p)

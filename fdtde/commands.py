@@ -6,6 +6,7 @@ Python too.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 from pathlib import Path
 from typing import Any, Sequence
@@ -38,9 +39,15 @@ def sha256_of(path: str | Path) -> str:
 def simulate_to_file(*, preset: str, scenario: str, out: str, controller: str = "ftc",
                      duration: float | None = None, seed: int = 0, ct0: float | None = None,
                      alpha: float | None = None, fault_time: float | None = None,
-                     estimator: ResidualEstimator | None = None) -> dict[str, Any]:
+                     estimator: ResidualEstimator | None = None,
+                     pressure_noise: float | None = None,
+                     position_quantum: float | None = None) -> dict[str, Any]:
     """Simulate one run and write it as an MCAP log; returns a summary."""
     p = load_preset(preset)
+    changes = {k: v for k, v in (("pressure_noise_std", pressure_noise),
+                                 ("position_quantum", position_quantum)) if v is not None}
+    if changes:
+        p = dataclasses.replace(p, sensors=dataclasses.replace(p.sensors, **changes))
     scen = make_scenario(scenario, duration=duration, ct0=ct0, alpha=alpha, fault_time=fault_time)
     batch = simulate(p, scen, seeds=[seed], controller=make_controller(controller),
                      estimator=estimator)

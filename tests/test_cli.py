@@ -89,10 +89,16 @@ def test_papers_leak_is_at_the_edge_of_the_threshold(calibration, log_dir):
 def test_simulate_and_residual(tmp_path):
     out = tmp_path / "run.mcap"
     proc = fdtde("simulate", "--scenario", "leak-abrupt", "--duration", "5", "--seed", "3",
-                 "--ct0", "5e-8", "--fault-time", "2", "-o", out, "--json")
+                 "--ct0", "5e-8", "--fault-time", "2", "--pressure-noise", "0",
+                 "--position-quantum", "1e-5", "-o", out, "--json")
     assert proc.returncode == 0, proc.stderr
     s = json.loads(proc.stdout)
     assert s["samples"] == 1001 and s["fault"]["onset_s"] == 2.0
+    from fdtde.io.mcap_reader import read_run
+    run = read_run(out)
+    assert run.metadata["preset"]["sensors"]["pressure_noise_std"] == 0.0
+    np.testing.assert_allclose(run["p1"] + run["p2"], 16e6, rtol=1e-12)   # no noise
+    np.testing.assert_allclose(run["y"] / 1e-5, np.round(run["y"] / 1e-5), atol=1e-6)
     csv = tmp_path / "res.csv"
     assert fdtde("residual", out, "-o", csv).returncode == 0
     df = pd.read_csv(csv)

@@ -92,6 +92,22 @@ def test_viewers_can_decode_it(tmp_path):
         assert summary.statistics.message_count == 10
 
 
+def test_ros2_tooling_decodes_the_messages(tmp_path):
+    # The ROS 2 decoder of mcap-ros2-support parses the registered .msg text, as viewers do.
+    from mcap_ros2.decoder import DecoderFactory
+
+    run = _synthetic(T=20)
+    run.signals["delta_hat"] = np.arange(20.0)
+    write_run(run, tmp_path / "d.mcap")
+    with (tmp_path / "d.mcap").open("rb") as fh:
+        got = {"/eha/samples": [], "/fdtde/extra": []}
+        for _, channel, _, msg in make_reader(fh, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            got[channel.topic].append(msg)
+    assert [m.p2 for m in got["/eha/samples"]] == list(run["p2"])
+    assert [m.t for m in got["/eha/samples"]] == list(run.time)
+    assert [m.delta_hat for m in got["/fdtde/extra"]] == list(range(20))
+
+
 def test_writer_flushes_every_second_of_signal(tmp_path):
     write_run(_synthetic(T=1000), tmp_path / "c.mcap")   # 5 s at 5 ms
     with (tmp_path / "c.mcap").open("rb") as fh:
