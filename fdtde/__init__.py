@@ -9,6 +9,10 @@ threshold μ from healthy runs and detects internal leakage faults.
 
 __version__ = "0.1.0"
 
+from fdtde import _jitcache  # noqa: E402
+
+_jitcache.configure()
+
 from fdtde.errors import FdtdeError, InputError, UsageError, CalibrationError  # noqa: E402
 
 __all__ = ["__version__", "FdtdeError", "InputError", "UsageError", "CalibrationError"]

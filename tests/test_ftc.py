@@ -65,5 +65,5 @@ def test_gains_violating_the_design_conditions_are_refused(bad):
 
 
 def test_unknown_controller_is_refused():
-    with pytest.raises(UsageError, match="known: ftc"):
+    with pytest.raises(UsageError, match="known: pid, bctde"):
         make_controller("lqr")

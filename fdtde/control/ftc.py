@@ -24,17 +24,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 import numba as nb
 import numpy as np
 
-from fdtde.control.base import Controller
+from fdtde.control.base import Controller, check_positive
 from fdtde.errors import UsageError
 from fdtde.estimation.fbl import invert
 from fdtde.model.params import I_UMAX
 
-G_K0, G_K1, G_K2, G_KS, G_GAMMA, G_EPS, G_EPSD, G_ETA0, G_TDE = range(9)
+G_K0, G_K1, G_K2, G_KS, G_GAMMA, G_EPS, G_EPSD, G_ETA0, G_TDE, G_ADAPT = range(10)
 C_INT, C_ETA, C_S = range(3)
 
 
@@ -49,7 +49,7 @@ def ftc_kernel(cs: np.ndarray, g: np.ndarray, p: np.ndarray, psi1: float, psi2: 
     integral = cs[C_INT] + e1 * tau
     s = g[G_K0] * integral + g[G_K1] * e1 + g[G_K2] * e2 + e3
     eta = cs[C_ETA]
-    if abs(s) > g[G_EPSD]:
+    if g[G_ADAPT] != 0.0 and abs(s) > g[G_EPSD]:
         eta += tau * abs(s) / g[G_GAMMA]
     sat = s / g[G_EPS]
     if sat > 1.0:
@@ -102,41 +102,46 @@ class FtcGains:
     eta0: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("varpi", "k_s", "gamma", "epsilon", "epsilon_d"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise UsageError(f"FTC gain {name} must be positive, got {v}")
+        check_positive("FTC", self, ("varpi", "k_s", "gamma", "epsilon", "epsilon_d"))
         if not (math.isfinite(self.eta0) and self.eta0 >= 0):
             raise UsageError(f"FTC gain eta0 must be >= 0, got {self.eta0}")
 
 
 class Ftc(Controller):
-    """The proposed FTC of eq. (24)-(38).
+    """The proposed FTC of eq. (24)-(38), and its two ablations.
 
     Parameters
     ----------
     gains : FtcGains
         Validated gains; defaults are the paper's.
+    use_tde : bool
+        False drops the TDE compensation ``v_ide = −δ̂`` (ablation ``ftc-notde``).
+    adaptive : bool
+        False holds ``η̂ = eta0`` fixed instead of adapting it (ablation ``ftc-fixed``).
     """
 
     name = "ftc"
+    kernel_id = 0
     state_names = ("integral_e1", "eta_hat", "s")
 
-    def __init__(self, *, gains: FtcGains | None = None) -> None:
+    def __init__(self, *, gains: FtcGains | None = None, use_tde: bool = True,
+                 adaptive: bool = True) -> None:
         self.gains = gains or FtcGains()
+        self.use_tde = bool(use_tde)
+        self.adaptive = bool(adaptive)
+        if not (self.use_tde and self.adaptive):
+            self.name = "ftc" + ("" if self.use_tde else "-notde") + ("" if self.adaptive else "-fixed")
 
     def gains_vector(self) -> np.ndarray:
         g = self.gains
         w = g.varpi
-        v = np.empty(9)
+        v = np.empty(10)
         v[G_K0], v[G_K1], v[G_K2] = w ** 3, 3 * w ** 2, 3 * w
         v[G_KS], v[G_GAMMA], v[G_EPS], v[G_EPSD], v[G_ETA0] = (g.k_s, g.gamma, g.epsilon,
                                                                g.epsilon_d, g.eta0)
-        v[G_TDE] = 1.0
+        v[G_TDE] = 1.0 if self.use_tde else 0.0
+        v[G_ADAPT] = 1.0 if self.adaptive else 0.0
         return v
-
-    def kernel(self) -> Callable[..., float]:
-        return ftc_kernel
 
     def initial_state(self) -> np.ndarray:
         cs = np.zeros(self.state_size)
@@ -144,10 +149,9 @@ class Ftc(Controller):
         return cs
 
     def to_dict(self) -> dict[str, Any]:
-        g = self.gains
-        w = g.varpi
-        return {"name": self.name, "gains": {"varpi": w, "k_s": g.k_s, "gamma": g.gamma,
-                                             "epsilon": g.epsilon, "epsilon_d": g.epsilon_d,
-                                             "eta0": g.eta0, "k0": w ** 3, "k1": 3 * w ** 2,
-                                             "k2": 3 * w}}
+        d = super().to_dict()
+        w = self.gains.varpi
+        d["gains"].update(k0=w ** 3, k1=3 * w ** 2, k2=3 * w)
+        d.update(use_tde=self.use_tde, adaptive=self.adaptive)
+        return d
 

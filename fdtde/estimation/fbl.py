@@ -34,11 +34,17 @@ def drift(x2: float, x3: float, p: np.ndarray) -> float:
 
 
 @nb.njit(cache=True, inline="always")
-def input_gain(x3: float, u_sign: float, p: np.ndarray) -> float:
-    """``L_φ L_φ²ξ = g_a·h_a·√(P_s − x3·sign(u))``, argument floored at ``GAIN_FLOOR·P_s``."""
+def valve_gain(x3: float, u_sign: float, p: np.ndarray) -> float:
+    """``h_a·√(P_s − x3·sign(u))`` of the pressure equation, argument floored at ``GAIN_FLOOR·P_s``."""
     a = p[I_PS] - x3 * u_sign
     floor = GAIN_FLOOR * p[I_PS]
-    return p[I_GA] * p[I_HA] * math.sqrt(a if a > floor else floor)
+    return p[I_HA] * math.sqrt(a if a > floor else floor)
+
+
+@nb.njit(cache=True, inline="always")
+def input_gain(x3: float, u_sign: float, p: np.ndarray) -> float:
+    """``L_φ L_φ²ξ = g_a·h_a·√(P_s − x3·sign(u))`` (see :func:`valve_gain`)."""
+    return p[I_GA] * valve_gain(x3, u_sign, p)
 
 
 @nb.njit(cache=True, inline="always")

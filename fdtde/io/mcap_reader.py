@@ -368,6 +368,3 @@ def read_run(path: str | Path, *, fast: bool = True) -> Run:
     return Run(time=time, signals=signals, metadata=meta, start_ns=int(ns[0]))
 
 
-def read_topics(path: str | Path) -> list[str]:
-    """Topics of an MCAP file (for error messages and inspection)."""
-    return sorted(_reference(Path(path))[1])

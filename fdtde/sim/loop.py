@@ -14,6 +14,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from fdtde.control.dispatch import controller_step
 from fdtde.estimation.lumped_tde import N_ESTATE, residual_step
 from fdtde.model.fault import leakage_coefficient
 from fdtde.model.params import I_PS
@@ -28,9 +29,9 @@ SIGNALS = ("y", "p1", "p2", "u", "delta_hat", "psi1", "psi2", "psi3",
 
 
 @nb.njit(cache=True, parallel=True)
-def closed_loop(kernel, plant_p, model_p, fault, x0, ref, noise, quantum, tau, substeps,
+def closed_loop(kernel_id, plant_p, model_p, fault, x0, ref, noise, quantum, tau, substeps,
                 est_settings, gains, cs0, out, cs_out):
-    """Run ``n`` closed loops for ``T = ref.shape[0]`` samples.
+    """Run ``n`` closed loops for ``T = ref.shape[0]`` samples under controller ``kernel_id``.
 
     Shapes: ``plant_p, model_p (n, P)``; ``fault (n, 3)`` as ``[onset, α, C_t0]``;
     ``x0 (n, 3)``; ``ref (T, 4)``; ``noise (n, T, 2)`` [Pa]; ``cs0 (n, C)``;
@@ -59,8 +60,8 @@ def closed_loop(kernel, plant_p, model_p, fault, x0, ref, noise, quantum, tau, s
             p2 = 0.5 * (ps - x3) + noise[i, k, 1]
             pl = p1 - p2
             psi1, psi2, psi3, dhat = residual_step(es, est_settings, m, y, pl, u, tau)
-            u = kernel(cs, gains, m, psi1, psi2, psi3, dhat, pl,
-                       ref[k, 0], ref[k, 1], ref[k, 2], ref[k, 3], tau)
+            u = controller_step(kernel_id, cs, gains, m, psi1, psi2, psi3, dhat, pl,
+                                ref[k, 0], ref[k, 1], ref[k, 2], ref[k, 3], tau)
             ct = leakage_coefficient(t, onset, alpha, ct0)
             o = out[i]
             o[O_Y, k] = y

@@ -108,7 +108,7 @@ def simulate(preset: Preset, scenarios: Scenario | Sequence[Scenario], *,
     cs0 = np.tile(controller.initial_state(), (n, 1))
     out = np.empty((n, len(SIGNALS), T))
     cs_out = np.empty((n, controller.state_size, T))
-    closed_loop(controller.kernel(), plant_p, model_p, fault, x0, ref, noise,
+    closed_loop(controller.kernel_id, plant_p, model_p, fault, x0, ref, noise,
                 preset.sensors.position_quantum, tau, int(substeps), estimator.settings(),
                 controller.gains_vector(), cs0, out, cs_out)
     if not np.isfinite(out[:, O_Y]).all():

@@ -1,0 +1,85 @@
+"""PID controller of Appendix B, eq. (40): ``u = K_p·e + K_d·ė + K_i·∫e``.
+
+``e = y_d − ψ1`` in metres, ``ė = ẏ_d − ψ2`` from the SOED, so the gains are in
+V/m, V·s/m and V/(m·s). Anti-windup: conditional integration (clamping): the
+integral is frozen while the command is saturated at ``±u_max`` and the error
+would drive it further into saturation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+
+from fdtde.control.base import Controller, check_positive
+from fdtde.model.params import I_UMAX
+
+G_KP, G_KI, G_KD = range(3)
+C_INT = 0
+
+
+@nb.njit(cache=True)
+def pid_kernel(cs: np.ndarray, g: np.ndarray, p: np.ndarray, psi1: float, psi2: float,
+               psi3: float, dhat: float, pl: float, yd: float, yd1: float, yd2: float,
+               yd3: float, tau: float) -> float:
+    """One control period of the PID (eq. 40)."""
+    e = yd - psi1
+    integral = cs[C_INT] + e * tau
+    u = g[G_KP] * e + g[G_KD] * (yd1 - psi2) + g[G_KI] * integral
+    umax = p[I_UMAX]
+    if u > umax:
+        u = umax
+        if e < 0.0:
+            cs[C_INT] = integral
+    elif u < -umax:
+        u = -umax
+        if e > 0.0:
+            cs[C_INT] = integral
+    else:
+        cs[C_INT] = integral
+    return u
+
+
+@dataclass(frozen=True)
+class PidGains:
+    """PID gains (defaults: the paper's Ziegler-Nichols tuning, Section IV).
+
+    Attributes
+    ----------
+    kp : float
+        Proportional gain [V/m].
+    ki : float
+        Integral gain [V/(m·s)].
+    kd : float
+        Derivative gain [V·s/m].
+    """
+
+    kp: float = 120.0
+    ki: float = 20.0
+    kd: float = 0.001
+
+    def __post_init__(self) -> None:
+        check_positive("PID", self, ("kp", "ki", "kd"))
+
+
+class Pid(Controller):
+    """The paper's PID comparison controller (eq. 40).
+
+    Parameters
+    ----------
+    gains : PidGains, optional
+        Defaults are the paper's.
+    """
+
+    name = "pid"
+    kernel_id = 1
+    state_names = ("integral_e1",)
+
+    def __init__(self, *, gains: PidGains | None = None) -> None:
+        self.gains = gains or PidGains()
+
+    def gains_vector(self) -> np.ndarray:
+        g = self.gains
+        return np.array([g.kp, g.ki, g.kd], dtype=float)
