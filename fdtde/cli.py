@@ -77,7 +77,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                          controller=args.controller, duration=args.duration, seed=args.seed,
                          ct0=args.ct0, alpha=args.alpha, fault_time=args.fault_time,
                          estimator=_estimator(args), pressure_noise=args.pressure_noise,
-                         position_quantum=args.position_quantum)
+                         position_quantum=args.position_quantum, gains=args.gains)
     _emit(args, r, f"wrote {r['output']}: {r['samples']} samples, scenario {r['scenario']}, "
                    f"RMS error {r['rms_error_mm']:.4f} mm, RMS command {r['rms_effort_v']:.3f} V")
     return 0
@@ -143,6 +143,43 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_compare(args: argparse.Namespace) -> int:
+    """``fdtde compare``: the paper's performance indices per controller."""
+    from fdtde.compare import compare, healthy_threshold, scenario_name, write_figures
+    from fdtde.control import load_gains, parse_controller_list
+    from fdtde.io.atomic import write_text_atomic
+    from fdtde.model.params import load_preset
+
+    scenario_name(args.scenario)
+    names = parse_controller_list(args.controllers)
+    gains = load_gains(args.gains) if args.gains else None
+    preset = load_preset(args.preset)
+    cmp = compare(preset, int(args.scenario), names, seeds=args.seeds, gains=gains,
+                  gains_source=args.gains or "defaults", keep_traces=bool(args.output))
+    result = cmp.to_dict()
+    if args.output:
+        result["figures"] = write_figures(cmp, args.output, mu=healthy_threshold(preset))
+        write_text_atomic(f"{args.output}/results.json", json.dumps(result, indent=2) + "\n")
+    lines = [f"scenario {cmp.scenario}, preset {cmp.preset}, {args.seeds} seed(s)",
+             f"{'controller':12s} {'index 1 [mm]':>14s} {'index 2 [V]':>12s} {'paper 1':>9s} {'paper 2':>9s}"]
+    for name, d in result["controllers"].items():
+        lines.append(f"{name:12s} {d['rms_error_mm']:14.4f} {d['rms_effort_v']:12.4f} "
+                     f"{d.get('paper_rms_error_mm', float('nan')):9.4f} "
+                     f"{d.get('paper_rms_effort_v', float('nan')):9.4f}")
+    _emit(args, result, "\n".join(lines))
+    return 0
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    """``fdtde reproduce``: the reproduction report of the paper's Section IV."""
+    from fdtde.reproduce import run_reproduction
+    r = run_reproduction(args.output, seeds=args.seeds,
+                         progress=None if args.json else (lambda m: print(f"[reproduce] {m}")))
+    if args.json:
+        print(json.dumps(r, indent=2, default=float))
+    return 0
+
+
 def cmd_samples(args: argparse.Namespace) -> int:
     """``fdtde samples``: list or copy the shipped sample logs."""
     import shutil
@@ -202,7 +239,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--preset", default="paper", help="preset name (paper, paper-literal) or TOML path")
     p.add_argument("--scenario", default="healthy", choices=sorted(SCENARIOS),
                    help="healthy, leak-abrupt (alpha 8) or leak-incipient (alpha 0.2); default healthy")
-    p.add_argument("--controller", default="ftc", choices=sorted(CONTROLLERS), help="default ftc")
+    p.add_argument("--controller", default="ftc", choices=CONTROLLERS, help="default ftc")
+    p.add_argument("--gains", metavar="FILE", help="controller gains TOML (default: the paper's)")
     p.add_argument("--duration", type=_positive(), metavar="S", help="seconds (default 30)")
     p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
     p.add_argument("--ct0", type=_nonneg, metavar="X", help="leak size C_t0 [m^3/(s Pa^0.5)] (default 2.5e-8)")
@@ -216,6 +254,33 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     _estimator_args(p)
     p.set_defaults(func=cmd_simulate)
+
+    p = add("compare", "performance indices of controllers on the paper's scenarios (Table 2)",
+            "Simulate each controller on scenario 1 (disturbances, no fault) or 2 (plus the abrupt "
+            "leak C_t0 = 2.5e-8 at 6 s) and print index 1 (RMS tracking error, mm) and index 2 "
+            "(RMS command, V) of eq. (39), with the paper's Table 2 beside them. With -o, also "
+            "figures like Figs. 3-5 and 11 and results.json. Controllers: pid, bctde, bctde-notde, "
+            "ftc, ftc-notde, ftc-fixed.")
+    p.add_argument("--preset", default="paper", help="preset name or TOML path (default paper)")
+    p.add_argument("--scenario", default="1", help="1 or 2 (default 1)")
+    p.add_argument("--controllers", default="pid,bctde,ftc", help="comma-separated (default pid,bctde,ftc)")
+    p.add_argument("--seeds", type=_positive(int), default=1, metavar="N",
+                   help="noise seeds; mean and spread are reported (default 1)")
+    p.add_argument("--gains", metavar="FILE", help="controller gains TOML (default: the paper's)")
+    p.add_argument("-o", "--output", metavar="DIR", help="write figures and results.json here")
+    p.add_argument("--json", action="store_true", help='print {"scenario": ..., "controllers": {...}}')
+    p.set_defaults(func=cmd_compare)
+
+    p = add("reproduce", "regenerate the reproduction report of the paper's simulations",
+            "Run both scenarios with every controller and ablation, the measurements that explain "
+            "each difference from the paper's Table 2 (derivative source, sensors, PID gain units, "
+            "sampling, Table 1 as printed) and a robustness table (parameter mismatch, pressure "
+            "noise); write README.md, figures and CSV tables.")
+    p.add_argument("-o", "--output", default="reports/reproduction",
+                   help="output folder (default reports/reproduction)")
+    p.add_argument("--seeds", type=_positive(int), default=20, metavar="N", help="seeds per cell (default 20)")
+    p.add_argument("--json", action="store_true", help="print the results as JSON")
+    p.set_defaults(func=cmd_reproduce)
 
     p = add("residual", "write psi and the TDE residual of a log as CSV",
             "Reconstruct psi = [y, y', y''] with the SOED and compute the TDE residual delta_hat "
@@ -265,6 +330,8 @@ EXTRA_HELP = """examples:
   fdtde calibrate h1.mcap h2.mcap -o calibration.json
   fdtde detect leak.mcap --calibration calibration.json --json
   fdtde residual leak.mcap -o residual.csv
+  fdtde compare --scenario 2 --controllers pid,bctde,ftc --seeds 20 --json
+  fdtde reproduce -o reports/reproduction
 """
 
 

@@ -13,7 +13,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from fdtde.control import make_controller
+from fdtde.control import load_gains, make_controller
 from fdtde.detect.calibration import Calibration, CalibrationSettings, calibrate, load_calibration
 from fdtde.errors import CalibrationError, InputError
 from fdtde.estimation.lumped_tde import ResidualEstimator
@@ -41,7 +41,8 @@ def simulate_to_file(*, preset: str, scenario: str, out: str, controller: str = 
                      alpha: float | None = None, fault_time: float | None = None,
                      estimator: ResidualEstimator | None = None,
                      pressure_noise: float | None = None,
-                     position_quantum: float | None = None) -> dict[str, Any]:
+                     position_quantum: float | None = None,
+                     gains: str | None = None) -> dict[str, Any]:
     """Simulate one run and write it as an MCAP log; returns a summary."""
     p = load_preset(preset)
     changes = {k: v for k, v in (("pressure_noise_std", pressure_noise),
@@ -49,7 +50,8 @@ def simulate_to_file(*, preset: str, scenario: str, out: str, controller: str = 
     if changes:
         p = dataclasses.replace(p, sensors=dataclasses.replace(p.sensors, **changes))
     scen = make_scenario(scenario, duration=duration, ct0=ct0, alpha=alpha, fault_time=fault_time)
-    batch = simulate(p, scen, seeds=[seed], controller=make_controller(controller),
+    config = load_gains(gains) if gains else None
+    batch = simulate(p, scen, seeds=[seed], controller=make_controller(controller, config, gains or "defaults"),
                      estimator=estimator)
     run = batch.run(0)
     write_run(run, out)

@@ -5,6 +5,7 @@ Run: ``pytest tests/benchmarks -m benchmark --benchmark-columns=min,mean,max``
 * 1000 closed-loop runs of 30 s (paper preset, FTC, all signals recorded): <= 15 s.
 * Offline SOED + TDE over one hour of 1 kHz samples (3.6 M): <= 2 s.
 * Loading 1 M samples of fdtde's MCAP format into arrays: <= 0.5 s.
+* `fdtde compare` for both scenarios, all controllers, 20 seeds each: <= 10 s wall.
 """
 
 from __future__ import annotations
@@ -66,3 +67,18 @@ def test_load_one_million_samples(benchmark, million_sample_log):
     read_run(path)
     run = benchmark.pedantic(read_run, args=(path,), rounds=5, iterations=1)
     np.testing.assert_array_equal(run["p1"], sig["p1"])
+
+
+def _compare_both_scenarios():
+    import subprocess
+    import sys
+    for s in ("1", "2"):
+        subprocess.run([sys.executable, "-m", "fdtde.cli", "compare", "--scenario", s, "--seeds", "20",
+                        "--controllers", "pid,bctde,bctde-notde,ftc,ftc-notde,ftc-fixed", "--json"],
+                       check=True, capture_output=True)
+
+
+def test_compare_both_scenarios_all_controllers_20_seeds(benchmark):
+    """``fdtde compare`` twice (scenarios 1 and 2), 6 controllers x 20 seeds: <= 10 s wall."""
+    _compare_both_scenarios()  # warm the compiled-code cache
+    benchmark.pedantic(_compare_both_scenarios, rounds=3, iterations=1)

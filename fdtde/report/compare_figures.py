@@ -1,0 +1,82 @@
+"""Figures of the controller comparison (paper's Figs. 3, 4, 5 and 11)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from fdtde.io.atomic import atomic_output  # noqa: E402
+
+if TYPE_CHECKING:  # pragma: no cover
+    from fdtde.compare import Comparison
+    from fdtde.sim.simulate import SimBatch
+
+
+def _save(fig, path: Path) -> str:
+    with atomic_output(path, "wb") as fh:
+        fig.savefig(fh, format="png", dpi=100)
+    plt.close(fig)
+    return path.name
+
+
+def controllers_figure(cmp: "Comparison", path: Path) -> str:
+    """Position and reference, tracking error, command per controller (first seed): Figs. 4-5."""
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    first = next(iter(cmp.traces.values()))
+    t = first.time
+    axes[0].plot(t, first.signal("y_d")[0] * 1e3, "k--", lw=1, label="reference")
+    for name, b in cmp.traces.items():
+        axes[0].plot(t, b.signal("x1")[0] * 1e3, lw=0.8, label=name)
+        axes[1].plot(t, (b.signal("y_d")[0] - b.signal("x1")[0]) * 1e3, lw=0.7, label=name)
+        axes[2].plot(t, b.signal("u")[0], lw=0.6, label=name)
+    axes[0].set_ylabel("position [mm]")
+    axes[1].set_ylabel("tracking error [mm]")
+    axes[1].set_yscale("symlog", linthresh=1e-3)
+    axes[2].set_ylabel("command u [V]")
+    axes[2].set_xlabel("time [s]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, ncol=4, loc="upper right")
+    fig.suptitle(f"Scenario {cmp.scenario}, preset {cmp.preset}: tracking, error (symlog) and command")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def residual_panel_figure(batch: "SimBatch", mu: float, paper_mu: float, scenario: int,
+                          path: Path) -> str:
+    """The FTC's δ̂ against the calibrated μ and the paper's μ = 150 (Fig. 3)."""
+    fig, ax = plt.subplots(figsize=(9, 3.2))
+    t = batch.time
+    ax.plot(t, batch.signal("delta_hat")[0], lw=0.6, label=r"$\hat\delta$ (FTC's TDE)")
+    ax.plot(t, batch.signal("delta")[0], "k", lw=0.8, alpha=0.6, label=r"true $\delta$")
+    for sign in (1, -1):
+        ax.axhline(sign * mu, color="tab:red", ls="--", lw=1,
+                   label=rf"calibrated $\mu$ = {mu:.1f}" if sign > 0 else None)
+        ax.axhline(sign * paper_mu, color="tab:gray", ls=":", lw=1,
+                   label=rf"paper's $\mu$ = {paper_mu:g}" if sign > 0 else None)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(r"$\hat\delta$ [m/s$^3$]")
+    ax.set_title(f"Scenario {scenario}: lumped disturbance estimate (Fig. 3)", fontsize=10)
+    ax.legend(fontsize=7, ncol=4, loc="lower right")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def adaptive_gain_figure(batches: dict, scenario: int, path: Path) -> str:
+    """Adaptive gain η̂ of the FTC variants (Fig. 11)."""
+    fig, ax = plt.subplots(figsize=(9, 3.2))
+    for name, b in batches.items():
+        ax.plot(b.time, b.signal("eta_hat")[0], lw=1, label=name)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(r"$\hat\eta$ [m/s$^3$]")
+    ax.set_title(f"Scenario {scenario}: adaptive gain (Fig. 11)", fontsize=10)
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return _save(fig, path)
