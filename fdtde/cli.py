@@ -97,13 +97,17 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     from fdtde.commands import calibrate_files, check_inputs_exist
     from fdtde.detect.calibration import CalibrationSettings
     check_inputs_exist(args.logs)
-    settings = CalibrationSettings(method=args.method,
+    method = args.method or ("pot" if args.target_far_per_hour is not None else "max-margin")
+    if method != "pot" and args.target_far_per_hour is not None:
+        raise UsageError("--target-far-per-hour goes with --method pot (or no --method)")
+    window = args.window if args.window is not None else (5.0 if method == "pot" else 1.0)
+    settings = CalibrationSettings(method=method,
                                    margin=args.margin if args.margin is not None else
-                                   (1.2 if args.method == "max-margin" else 1.0),
-                                   settle_s=args.settle, quantile=args.quantile,
-                                   window_s=args.window)
+                                   (1.2 if method == "max-margin" else 1.0),
+                                   settle_s=args.settle, quantile=args.quantile, window_s=window,
+                                   target_far_per_hour=args.target_far_per_hour or 0.01)
     cal = calibrate_files(args.logs, args.output, settings=settings, preset=args.preset,
-                          estimator=_estimator(args))
+                          estimator=_estimator(args), detector=args.detector)
     d = cal.to_dict()
     _emit(args, d, f"wrote {args.output}: mu = {cal.mu:.4g} m/s^3 ({cal.method}, "
                    f"{cal.healthy['runs']} healthy run(s), {cal.healthy['duration_s']:.0f} s)")
@@ -295,14 +299,23 @@ def build_parser() -> argparse.ArgumentParser:
     p = add("calibrate", "compute the threshold mu from healthy logs",
             "Compute the detection threshold mu from the TDE residuals of healthy logs. "
             "max-margin: margin x the largest healthy |delta_hat| (the paper's practice); "
-            "quantile: margin x the q-quantile of window maxima of |delta_hat|. Logs whose "
-            "metadata says they are faulty are refused.")
+            "quantile: margin x the q-quantile of window maxima of |delta_hat|; pot: the level "
+            "giving --target-far-per-hour false alarms per hour, from a generalized Pareto fit "
+            "to window maxima. --detector cusum or leakage calibrates those statistics instead. "
+            "Logs whose metadata says they are faulty are refused.")
     p.add_argument("logs", nargs="+", help="healthy .mcap logs")
     p.add_argument("-o", "--output", default="calibration.json", help="default calibration.json")
-    p.add_argument("--method", choices=["max-margin", "quantile"], default="max-margin")
+    p.add_argument("--method", choices=["max-margin", "quantile", "pot"],
+                   help="default max-margin, or pot when --target-far-per-hour is given")
+    p.add_argument("--detector", choices=["threshold", "cusum", "leakage"], default="threshold",
+                   help="statistic to calibrate: |delta_hat| (the paper's), a CUSUM of it, or the "
+                        "leakage estimate C_t_hat (default threshold)")
+    p.add_argument("--target-far-per-hour", type=_positive(), metavar="X",
+                   help="pot method: threshold for X false alarms per healthy hour (GPD tail fit)")
     p.add_argument("--margin", type=_positive(), help="factor on the statistic (default 1.2 max-margin, 1.0 quantile)")
     p.add_argument("--quantile", type=_positive(), default=0.95, metavar="Q", help="quantile method: q (default 0.95)")
-    p.add_argument("--window", type=_positive(), default=1.0, metavar="S", help="quantile method: window [s] (default 1)")
+    p.add_argument("--window", type=_positive(), metavar="S",
+                   help="quantile and pot methods: window [s] (default 1, pot 5)")
     p.add_argument("--settle", type=_nonneg, default=1.0, metavar="S",
                    help="ignore the first S seconds of each log (default 1)")
     p.add_argument("--preset", help="model for the residual (default: the logs' own, else paper)")

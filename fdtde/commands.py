@@ -14,6 +14,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from fdtde.control import load_gains, make_controller
+from fdtde.detect import make_detector
 from fdtde.detect.calibration import Calibration, CalibrationSettings, calibrate, load_calibration
 from fdtde.errors import CalibrationError, InputError
 from fdtde.estimation.lumped_tde import ResidualEstimator
@@ -79,8 +80,8 @@ def _describe_fault(run: Run) -> str:
 
 
 def calibrate_files(paths: Sequence[str], out: str, *, settings: CalibrationSettings,
-                    preset: str | None = None,
-                    estimator: ResidualEstimator | None = None) -> Calibration:
+                    preset: str | None = None, estimator: ResidualEstimator | None = None,
+                    detector: str = "threshold") -> Calibration:
     """Calibrate μ on healthy logs and write the calibration file."""
     residuals: list[Residual] = []
     inputs = []
@@ -98,7 +99,7 @@ def calibrate_files(paths: Sequence[str], out: str, *, settings: CalibrationSett
                        "duration_s": float(run.time[-1] - run.time[0]),
                        "scenario": run.metadata.get("scenario"), "seed": run.metadata.get("seed"),
                        "healthy_in_metadata": run.healthy})
-    cal = calibrate(residuals, inputs, settings)
+    cal = calibrate(residuals, inputs, settings, make_detector(detector))
     cal.save(out)
     return cal
 
@@ -110,17 +111,22 @@ def detect_file(path: str, calibration: str | Calibration) -> dict[str, Any]:
     model = preset_from_dict(cal.model, source="calibration")
     res = compute_residual(run, preset=model, estimator=estimator_from_dict(cal.estimator), path=path)
     det = cal.detector()
-    al = det.alarms(res.time, res.delta_hat)
+    z = det.statistic(res)
+    al = det.alarms(res, cal.mu, settle_s=cal.settle_s)
     fault = run.fault if run.healthy is False else None
     onset = fault["onset_s"] if fault else None
-    settle = det.settle_s
-    after = res.time >= (onset if onset is not None else settle)
-    peak = float(np.max(np.abs(res.delta_hat[after]))) if after.any() else 0.0
-    return {"input": str(path), "alarm": bool(al.times.size), "first_alarm_s": al.first,
+    after = res.time >= (onset if onset is not None else cal.settle_s)
+    peak = float(np.max(z[after])) if after.any() else 0.0
+    extra: dict[str, Any] = {}
+    if det.name == "leakage":
+        c, sd = det.estimate(res)
+        extra = {"ct_hat": float(c[-1] - det.bias), "ct_hat_std": float(sd[-1])}
+    return {"input": str(path), "detector": det.name, "alarm": bool(al.times.size),
+            "first_alarm_s": al.first, **extra,
             "detection_delay_s": al.delay(onset) if onset is not None else None,
             "alarm_times_s": [float(t) for t in al.times], "alarms": int(al.times.size),
             "alarms_before_onset": al.before(onset) if onset is not None else None,
-            "mu": cal.mu, "peak_abs_delta_hat": peak, "peak_over_mu": peak / cal.mu,
+            "mu": cal.mu, "peak_statistic": peak, "peak_over_mu": peak / cal.mu,
             "fault": fault, "healthy_in_metadata": run.healthy, "samples": len(run)}
 
 

@@ -23,13 +23,14 @@ JITTER_TOLERANCE = 0.01
 
 @dataclass
 class Residual:
-    """``time (T,)``, ``psi (T, 3)``, ``delta_hat (T,)`` and the settings that made them."""
+    """``time (T,)``, ``psi (T, 3)``, ``delta_hat (T,)``, ``p_l (T,)`` and the settings that made them."""
 
     time: np.ndarray
     psi: np.ndarray
     delta_hat: np.ndarray
     estimator: ResidualEstimator
     model: Preset
+    p_l: np.ndarray | None = None
 
     def to_dataframe(self) -> pd.DataFrame:
         """Columns ``t, psi1, psi2, psi3, delta_hat``."""
@@ -99,4 +100,16 @@ def compute_residual(run: Run, *, preset: str | Preset | None = None,
     pl = run["p1"] - run["p2"]
     out = estimator.run(run["y"], pl, run["u"], params=model.plant.pack(), dt=tau)
     return Residual(time=run.time, psi=out[:, :3], delta_hat=out[:, 3], estimator=estimator,
-                    model=model)
+                    model=model, p_l=pl)
+
+
+def residuals_of_batch(batch, model: Preset, estimator: ResidualEstimator) -> list[Residual]:
+    """The in-loop residuals of a simulated batch (identical to replaying its logs offline)."""
+    from fdtde.sim.loop import O_P1, O_P2, O_PSI1, O_PSI3
+
+    out = []
+    for i in range(len(batch)):
+        d = batch.data[i]
+        out.append(Residual(time=batch.time, psi=d[O_PSI1:O_PSI3 + 1].T, delta_hat=batch.signal("delta_hat")[i],
+                            estimator=estimator, model=model, p_l=d[O_P1] - d[O_P2]))
+    return out

@@ -29,12 +29,9 @@ def test_events_delay_and_false_alarms_on_hand_made_sequences():
 
 
 def test_threshold_uses_magnitude_and_settling_time():
-    t = np.arange(0, 3, 0.5)
-    r = np.array([100, 0, 0, -5, 0, 5.0])
-    al = ThresholdDetector(mu=4.0, settle_s=1.0).alarms(t, r)
+    res = _residual([100, 0, 0, -5, 0, 5.0], tau=0.5)
+    al = ThresholdDetector().alarms(res, 4.0, settle_s=1.0)
     np.testing.assert_array_equal(al.times, [1.5, 2.5])
-    with pytest.raises(UsageError):
-        ThresholdDetector(mu=0.0)
 
 
 def _residual(values, tau=0.005):
@@ -45,9 +42,9 @@ def _residual(values, tau=0.005):
 
 def test_window_maxima():
     t = np.arange(0, 3.0, 0.5)
-    np.testing.assert_array_equal(window_maxima(t, np.array([1, -7, 2, 3, -1, 4.0]), 1.0, 0.0),
+    np.testing.assert_array_equal(window_maxima(t, np.array([1, 7, 2, 3, -1, 4.0]), 1.0, 0.0),
                                   [7, 3, 4])
-    np.testing.assert_array_equal(window_maxima(t, np.array([1, -7, 2, 3, -1, 4.0]), 1.0, 0.5),
+    np.testing.assert_array_equal(window_maxima(t, np.array([1, 7, 2, 3, -1, -4.0]), 1.0, 0.5),
                                   [7, 3])  # the incomplete last window is dropped
 
 
@@ -65,7 +62,7 @@ def test_quantile_method_and_its_data_requirement():
     rng = np.random.default_rng(1)
     runs = [_residual(rng.normal(size=6001)) for _ in range(2)]  # 2 x 29 windows of 1 s
     cal = calibrate(runs, [], CalibrationSettings(method="quantile", quantile=0.95, margin=1.0))
-    wmax = np.concatenate([window_maxima(r.time, r.delta_hat, 1.0, 1.0) for r in runs])
+    wmax = np.concatenate([window_maxima(r.time, np.abs(r.delta_hat), 1.0, 1.0) for r in runs])
     assert cal.mu == pytest.approx(np.quantile(wmax, 0.95))
     assert 0 < cal.expected["far_per_hour"] < 0.1 * 3600
     with pytest.raises(CalibrationError, match="needs at least 1000 windows"):

@@ -1,11 +1,21 @@
-"""Detector interface and alarm events shared by every detector."""
+"""Detector interface and alarm events shared by every detector.
+
+A detector turns a residual record into a scalar statistic ``z(t)`` (``statistic``)
+and alarms while ``z > h``. ``fit`` learns what it needs from healthy records only
+(a reference level, a bias); the threshold ``h`` is set separately by calibration
+(:mod:`fdtde.detect.calibration`), so every detector is calibrated the same way.
+"""
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
+
+if TYPE_CHECKING:  # pragma: no cover
+    from fdtde.residual import Residual
 
 
 @dataclass(frozen=True)
@@ -47,10 +57,22 @@ def events(time: np.ndarray, active: np.ndarray) -> Alarms:
 
 
 class Detector(ABC):
-    """A detector reads a residual and raises alarms; its settings come from calibration."""
+    """A residual-to-statistic transform; alarms while the statistic exceeds a threshold."""
 
     name: str = "detector"
 
+    def fit(self, healthy: Sequence["Residual"], *, settle_s: float = 1.0) -> None:
+        """Learn reference levels from healthy records (default: nothing to learn)."""
+
     @abstractmethod
-    def alarms(self, time: np.ndarray, residual: np.ndarray) -> Alarms:
-        """Alarm events for one residual record."""
+    def statistic(self, res: "Residual") -> np.ndarray:
+        """The detection statistic ``z`` of one record, one value per sample."""
+
+    def params(self) -> dict[str, Any]:
+        """Settings and fitted values, for calibration files."""
+        return {}
+
+    def alarms(self, res: "Residual", threshold: float, *, settle_s: float = 1.0) -> Alarms:
+        """Alarm events of one record against ``threshold``, none before ``settle_s``."""
+        z = self.statistic(res)
+        return events(res.time, (z > threshold) & (res.time >= settle_s))

@@ -1,7 +1,10 @@
-"""Calibrate the threshold μ from healthy residuals, and read/write calibration files.
+"""Calibrate a detector's threshold μ from healthy residuals; read/write calibration files.
 
-Methods (design.md §9: residuals are strongly autocorrelated, so statistics are
-taken over run-level or window-level maxima, never over samples as if independent):
+The detector (default ``threshold``: ``z = |δ̂|``) first learns its reference
+levels from the healthy records (:meth:`Detector.fit`), then μ is set on its
+statistic ``z``. Methods (design.md §9: residuals are strongly autocorrelated, so
+statistics are taken over run-level or window-level maxima, never over samples as
+if independent):
 
 ``max-margin``
     The paper's practice (Section III-B): μ above the upper bound of the healthy
@@ -13,6 +16,15 @@ taken over run-level or window-level maxima, never over samples as if independen
     ``1/(1 − q)`` windows (fewer cannot place the quantile inside the data). With
     ``margin = 1`` a healthy window exceeds μ with probability about ``1 − q``;
     the file records that expectation as false alarms per hour.
+``pot``
+    Calibration to a target false-alarm rate ``target_far_per_hour``
+    (peaks over threshold): the maxima of ``z`` over windows of ``window_s`` above
+    their ``pot_quantile`` level ``u`` are fitted by a generalized Pareto
+    distribution (``scipy.stats.genpareto``, location 0), and μ is the level a
+    window exceeds with probability ``target·window_s/3600``:
+    ``μ = u + GPD⁻¹(1 − p/p_u)``, ``p_u`` the fraction of windows above ``u``.
+    Needs at least 30 exceedances. An alarm event is then expected about
+    ``target`` times per healthy hour; the sweep measures what it gets.
 """
 
 from __future__ import annotations
@@ -27,12 +39,14 @@ from typing import Any, Sequence
 import numpy as np
 
 from fdtde import __version__
+from fdtde.detect.base import Alarms, Detector
 from fdtde.detect.threshold import ThresholdDetector
 from fdtde.errors import CalibrationError, InputError, UsageError
 from fdtde.io.atomic import write_text_atomic
 from fdtde.residual import Residual, estimator_from_dict
 
-METHODS = ("max-margin", "quantile")
+METHODS = ("max-margin", "quantile", "pot")
+MIN_EXCEEDANCES = 30
 FORMAT = "fdtde-calibration/1"
 
 
@@ -46,6 +60,8 @@ class CalibrationSettings:
     quantile: float = 0.95
     window_s: float = 1.0
     min_healthy_s: float = 20.0
+    target_far_per_hour: float = 0.01
+    pot_quantile: float = 0.9
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -56,12 +72,19 @@ class CalibrationSettings:
             raise UsageError(f"quantile must be in (0, 1), got {self.quantile}")
         if not (self.window_s > 0 and self.settle_s >= 0 and self.min_healthy_s >= 0):
             raise UsageError("window_s must be > 0; settle_s and min_healthy_s >= 0")
+        if not (math.isfinite(self.target_far_per_hour) and self.target_far_per_hour > 0):
+            raise UsageError(f"target false-alarm rate must be positive, got {self.target_far_per_hour}")
+        if not (0.0 < self.pot_quantile < 1.0):
+            raise UsageError(f"pot_quantile must be in (0, 1), got {self.pot_quantile}")
 
     def to_dict(self) -> dict[str, Any]:
         """The settings that apply to the method."""
         d: dict[str, Any] = {"margin": self.margin, "settle_s": self.settle_s}
         if self.method == "quantile":
             d.update(quantile=self.quantile, window_s=self.window_s)
+        elif self.method == "pot":
+            d.update(target_far_per_hour=self.target_far_per_hour, window_s=self.window_s,
+                     pot_quantile=self.pot_quantile)
         else:
             d.update(min_healthy_s=self.min_healthy_s)
         return d
@@ -74,6 +97,7 @@ class Calibration:
     mu: float
     method: str
     settings: dict[str, Any]
+    detector_spec: dict[str, Any]
     estimator: dict[str, Any]
     model: dict[str, Any]
     inputs: list[dict[str, Any]]
@@ -82,13 +106,24 @@ class Calibration:
     software_version: str = __version__
     created: str = field(default_factory=lambda: _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"))
 
-    def detector(self) -> ThresholdDetector:
-        """The threshold detector this calibration defines."""
-        return ThresholdDetector(mu=self.mu, settle_s=float(self.settings.get("settle_s", 1.0)))
+    @property
+    def settle_s(self) -> float:
+        """Initial time without alarms [s]."""
+        return float(self.settings.get("settle_s", 1.0))
+
+    def detector(self) -> Detector:
+        """The fitted detector this calibration is for (its threshold is :attr:`mu`)."""
+        from fdtde.detect import make_detector
+        return make_detector(self.detector_spec["name"], self.detector_spec.get("params"))
+
+    def alarms(self, res: Residual) -> Alarms:
+        """Alarm events of a residual record against this calibration."""
+        return self.detector().alarms(res, self.mu, settle_s=self.settle_s)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary."""
         return {"format": FORMAT, "mu": self.mu, "method": self.method, "settings": self.settings,
+                "detector": self.detector_spec,
                 "expected": self.expected, "healthy": self.healthy, "inputs": self.inputs,
                 "estimator": self.estimator, "preset": self.model,
                 "software_version": self.software_version, "created": self.created}
@@ -117,11 +152,14 @@ def load_calibration(path: str | Path) -> Calibration:
         raise InputError(f"not an fdtde calibration file (format must be {FORMAT!r})", path=path)
     try:
         mu = float(d["mu"])
-        cal = Calibration(mu=mu, method=d["method"], settings=d["settings"], estimator=d["estimator"],
+        cal = Calibration(mu=mu, method=d["method"], settings=d["settings"],
+                          detector_spec=d.get("detector", {"name": "threshold", "params": {}}),
+                          estimator=d["estimator"],
                           model=d["preset"], inputs=d["inputs"], healthy=d["healthy"],
                           expected=d["expected"], software_version=d["software_version"],
                           created=d["created"])
         estimator_from_dict(cal.estimator)
+        cal.detector()
     except (KeyError, TypeError, ValueError, UsageError) as exc:
         raise InputError(f"incomplete calibration file ({exc})", path=path) from None
     if not (math.isfinite(mu) and mu > 0):
@@ -130,9 +168,9 @@ def load_calibration(path: str | Path) -> Calibration:
 
 
 def window_maxima(time: np.ndarray, values: np.ndarray, window_s: float, start: float) -> np.ndarray:
-    """Maxima of ``|values|`` over complete non-overlapping windows starting at ``start``."""
+    """Maxima of ``values`` over complete non-overlapping windows starting at ``start``."""
     keep = time >= start
-    t, v = time[keep], np.abs(values[keep])
+    t, v = time[keep], values[keep]
     if t.size == 0:
         return np.empty(0)
     idx = np.floor((t - start) / window_s + 1e-9).astype(np.int64)
@@ -146,9 +184,65 @@ def window_maxima(time: np.ndarray, values: np.ndarray, window_s: float, start: 
     return out
 
 
+def pot_threshold(maxima: np.ndarray, *, target_per_window: float, quantile: float) -> tuple[float, dict]:
+    """Level exceeded by a window maximum with probability ``target_per_window`` (GPD tail fit).
+
+    Raises
+    ------
+    CalibrationError
+        Fewer than :data:`MIN_EXCEEDANCES` window maxima above the ``quantile`` level.
+    """
+    from scipy.stats import genpareto
+
+    u = float(np.quantile(maxima, quantile))
+    exc = maxima[maxima > u] - u
+    if exc.size < MIN_EXCEEDANCES:
+        raise CalibrationError(f"pot needs at least {MIN_EXCEEDANCES} window maxima above the "
+                               f"{quantile:g} quantile; the inputs give {exc.size} "
+                               f"({maxima.size} windows): add healthy data")
+    p_u = exc.size / maxima.size
+    if target_per_window >= p_u:
+        return float(np.quantile(maxima, 1.0 - target_per_window)), {"u": u, "p_u": p_u, "fit": "empirical"}
+    shape, _, scale = genpareto.fit(exc, floc=0.0)
+    level = u + float(genpareto.ppf(1.0 - target_per_window / p_u, shape, loc=0.0, scale=scale))
+    return level, {"u": u, "p_u": p_u, "gpd_shape": float(shape), "gpd_scale": float(scale),
+                   "exceedances": int(exc.size)}
+
+
+def threshold_from_maxima(method: str, s: CalibrationSettings, peaks: list[float], wmax: np.ndarray,
+                          healthy_s: float) -> tuple[float, dict[str, Any]]:
+    """μ and the expected false-alarm information from run peaks and window maxima of ``z``."""
+    expected: dict[str, Any] = {}
+    if method == "max-margin":
+        if healthy_s < s.min_healthy_s:
+            raise CalibrationError(f"max-margin needs at least {s.min_healthy_s:g} s of healthy signal "
+                                   f"after the first {s.settle_s:g} s; got {healthy_s:.1f} s")
+        mu = s.margin * max(peaks)
+        expected["note"] = ("above every healthy sample seen; the false-alarm rate is not "
+                            "estimated by this method (use quantile or pot, and more healthy data)")
+    elif method == "quantile":
+        need = int(math.ceil(1.0 / (1.0 - s.quantile) - 1e-9))
+        if wmax.size < need:
+            raise CalibrationError(f"quantile q = {s.quantile:g} needs at least {need} windows of "
+                                   f"{s.window_s:g} s; the inputs give {wmax.size}")
+        mu = s.margin * float(np.quantile(wmax, s.quantile))
+        p_exceed = float(np.mean(wmax > mu))
+        expected.update(window_exceedance=p_exceed, far_per_hour=p_exceed * 3600.0 / s.window_s,
+                        note="fraction of healthy calibration windows above mu, as a rate")
+    else:
+        p = s.target_far_per_hour * s.window_s / 3600.0
+        level, fit = pot_threshold(wmax, target_per_window=p, quantile=s.pot_quantile)
+        mu = s.margin * level
+        expected.update(far_per_hour=s.target_far_per_hour, window_exceedance=p, fit=fit,
+                        note="generalized Pareto tail of healthy window maxima")
+    if not (math.isfinite(mu) and mu > 0):
+        raise CalibrationError(f"calibration gave mu = {mu}; the healthy statistic is all zero or invalid")
+    return float(mu), expected
+
+
 def calibrate(residuals: Sequence[Residual], inputs: list[dict[str, Any]],
-              settings: CalibrationSettings) -> Calibration:
-    """Compute μ from healthy residuals.
+              settings: CalibrationSettings, detector: Detector | None = None) -> Calibration:
+    """Fit ``detector`` on healthy residuals and compute its threshold μ.
 
     Parameters
     ----------
@@ -158,6 +252,8 @@ def calibrate(residuals: Sequence[Residual], inputs: list[dict[str, Any]],
         Provenance of each input (path, sha256, samples...), stored as is.
     settings : CalibrationSettings
         Method and its settings.
+    detector : Detector, optional
+        Default :class:`ThresholdDetector` (the paper's ``|δ̂| > μ``).
 
     Raises
     ------
@@ -169,42 +265,26 @@ def calibrate(residuals: Sequence[Residual], inputs: list[dict[str, Any]],
     est = {json.dumps(r.estimator.to_dict(), sort_keys=True) for r in residuals}
     if len(est) > 1:
         raise CalibrationError("inputs were processed with different estimator settings")
+    detector = detector or ThresholdDetector()
     s = settings
+    detector.fit(residuals, settle_s=s.settle_s)
     peaks, maxima, healthy_s = [], [], 0.0
-    for r in residuals:
-        keep = r.time >= s.settle_s
+    for time, z in ((r.time, detector.statistic(r)) for r in residuals):
+        keep = time >= s.settle_s
         if keep.sum() < 2:
             continue
-        tau = float(np.median(np.diff(r.time)))
-        healthy_s += keep.sum() * tau
-        peaks.append(float(np.max(np.abs(r.delta_hat[keep]))))
-        maxima.append(window_maxima(r.time, r.delta_hat, s.window_s, s.settle_s))
+        healthy_s += keep.sum() * float(np.median(np.diff(time)))
+        peaks.append(float(np.max(z[keep])))
+        maxima.append(window_maxima(time, z, s.window_s, s.settle_s))
     wmax = np.concatenate(maxima) if maxima else np.empty(0)
     stats = {"runs": len(residuals), "duration_s": round(healthy_s, 6),
              "max_abs": max(peaks) if peaks else None, "windows": int(wmax.size),
              "window_max_median": float(np.median(wmax)) if wmax.size else None}
-    expected: dict[str, Any] = {}
-    if s.method == "max-margin":
-        if healthy_s < s.min_healthy_s:
-            raise CalibrationError(f"max-margin needs at least {s.min_healthy_s:g} s of healthy signal "
-                                   f"after the first {s.settle_s:g} s; got {healthy_s:.1f} s")
-        mu = s.margin * max(peaks)
-        expected["note"] = ("above every healthy sample seen; the false-alarm rate is not "
-                            "estimated by this method (use quantile, or more healthy data)")
-    else:
-        need = int(math.ceil(1.0 / (1.0 - s.quantile) - 1e-9))
-        if wmax.size < need:
-            raise CalibrationError(f"quantile q = {s.quantile:g} needs at least {need} windows of "
-                                   f"{s.window_s:g} s; the inputs give {wmax.size}")
-        q = float(np.quantile(wmax, s.quantile))
-        mu = s.margin * q
-        p_exceed = float(np.mean(wmax > mu))
-        expected.update(window_exceedance=p_exceed,
-                        far_per_hour=p_exceed * 3600.0 / s.window_s,
-                        note="fraction of healthy calibration windows above mu, as a rate")
-    if not (math.isfinite(mu) and mu > 0):
-        raise CalibrationError(f"calibration gave mu = {mu}; the healthy residual is all zero or invalid")
-    return Calibration(mu=float(mu), method=s.method, settings=s.to_dict(),
+    if not peaks:
+        raise CalibrationError("no healthy signal after the settling time")
+    mu, expected = threshold_from_maxima(s.method, s, peaks, wmax, healthy_s)
+    return Calibration(mu=mu, method=s.method, settings=s.to_dict(),
+                       detector_spec={"name": detector.name, "params": detector.params()},
                        estimator=residuals[0].estimator.to_dict(),
                        model=residuals[0].model.to_dict(), inputs=inputs, healthy=stats,
                        expected=expected)

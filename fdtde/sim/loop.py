@@ -17,7 +17,7 @@ import numpy as np
 from fdtde.control.dispatch import controller_step
 from fdtde.estimation.lumped_tde import N_ESTATE, residual_step
 from fdtde.model.fault import leakage_coefficient
-from fdtde.model.params import I_PS
+from fdtde.model.params import I_FEXT, I_PS
 from fdtde.model.plant import lumped_disturbance, rk4_step
 from fdtde.model.sensors import quantize
 
@@ -29,20 +29,23 @@ SIGNALS = ("y", "p1", "p2", "u", "delta_hat", "psi1", "psi2", "psi3",
 
 
 @nb.njit(cache=True, parallel=True)
-def closed_loop(kernel_id, plant_p, model_p, fault, x0, ref, noise, quantum, tau, substeps,
-                est_settings, gains, cs0, out, cs_out):
+def closed_loop(kernel_id, plant_p, model_p, fault, load_step, x0, ref, noise, quantum, tau,
+                substeps, est_settings, gains, cs0, out, cs_out):
     """Run ``n`` closed loops for ``T = ref.shape[0]`` samples under controller ``kernel_id``.
 
     Shapes: ``plant_p, model_p (n, P)``; ``fault (n, 3)`` as ``[onset, α, C_t0]``;
-    ``x0 (n, 3)``; ``ref (T, 4)``; ``noise (n, T, 2)`` [Pa]; ``cs0 (n, C)``;
+    ``load_step (n, 2)`` as ``[t_step, ΔF_ext]`` (a step of the external load per unit mass at
+    ``t_step``; ``inf`` for none); ``x0 (n, 3)``; ``ref (T, 4)``; ``noise (n, T, 2)`` [Pa]; ``cs0 (n, C)``;
     ``out (n, len(SIGNALS), T)`` and ``cs_out (n, C, T)`` are filled in place.
     """
     n = x0.shape[0]
     T = ref.shape[0]
     h = tau / substeps
     for i in nb.prange(n):
-        p = plant_p[i]
+        p = plant_p[i].copy()
         m = model_p[i]
+        t_step = load_step[i, 0]
+        stepped = False
         es = np.zeros(N_ESTATE)
         cs = cs0[i].copy()
         x1 = x0[i, 0]
@@ -55,6 +58,9 @@ def closed_loop(kernel_id, plant_p, model_p, fault, x0, ref, noise, quantum, tau
         u = 0.0
         for k in range(T):
             t = k * tau
+            if not stepped and t >= t_step:
+                p[I_FEXT] += load_step[i, 1]
+                stepped = True
             y = quantize(x1, quantum)
             p1 = 0.5 * (ps + x3) + noise[i, k, 0]
             p2 = 0.5 * (ps - x3) + noise[i, k, 1]

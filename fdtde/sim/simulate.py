@@ -51,7 +51,8 @@ class SimBatch:
 def simulate(preset: Preset, scenarios: Scenario | Sequence[Scenario], *,
              seeds: Sequence[int] | int = 0, controller: Controller | None = None,
              estimator: ResidualEstimator | None = None, substeps: int = 10,
-             model: Preset | None = None) -> SimBatch:
+             model: Preset | None = None, plant_params: np.ndarray | None = None,
+             load_steps: np.ndarray | None = None) -> SimBatch:
     """Simulate closed-loop runs, one per (scenario, seed) pair.
 
     Parameters
@@ -70,6 +71,10 @@ def simulate(preset: Preset, scenarios: Scenario | Sequence[Scenario], *,
         RK4 steps per control period.
     model : Preset, optional
         Parameters the controller and estimator assume (default: the plant's).
+    plant_params : ndarray, shape (n, P), optional
+        Packed plant parameters per run (parameter spread); default the preset's for all.
+    load_steps : ndarray, shape (n, 2), optional
+        ``[t_step, ΔF_ext]`` per run: a step of the external load; default none.
 
     Returns
     -------
@@ -95,7 +100,13 @@ def simulate(preset: Preset, scenarios: Scenario | Sequence[Scenario], *,
     ref = np.ascontiguousarray(scen[0].reference.derivatives(time))
     n = len(seeds)
     model = model or preset
-    plant_p = np.tile(preset.plant.pack(), (n, 1))
+    plant_p = (np.tile(preset.plant.pack(), (n, 1)) if plant_params is None
+               else np.ascontiguousarray(plant_params, dtype=float))
+    if plant_p.shape != (n, preset.plant.pack().size):
+        raise UsageError(f"plant_params must have shape ({n}, {preset.plant.pack().size})")
+    steps = np.full((n, 2), [np.inf, 0.0]) if load_steps is None else np.ascontiguousarray(load_steps, float)
+    if steps.shape != (n, 2):
+        raise UsageError(f"load_steps must have shape ({n}, 2)")
     model_p = np.tile(model.plant.pack(), (n, 1))
     fault = np.array([[s.fault.onset, s.fault.alpha, s.fault.ct0] for s in scen])
     x0 = np.zeros((n, 3))
@@ -108,7 +119,7 @@ def simulate(preset: Preset, scenarios: Scenario | Sequence[Scenario], *,
     cs0 = np.tile(controller.initial_state(), (n, 1))
     out = np.empty((n, len(SIGNALS), T))
     cs_out = np.empty((n, controller.state_size, T))
-    closed_loop(controller.kernel_id, plant_p, model_p, fault, x0, ref, noise,
+    closed_loop(controller.kernel_id, plant_p, model_p, fault, steps, x0, ref, noise,
                 preset.sensors.position_quantum, tau, int(substeps), estimator.settings(),
                 controller.gains_vector(), cs0, out, cs_out)
     if not np.isfinite(out[:, O_Y]).all():

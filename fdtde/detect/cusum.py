@@ -1,0 +1,62 @@
+"""A one-sided CUSUM on the magnitude of the TDE residual.
+
+``g_k = max(0, g_{k−1} + |δ̂_k| − ν)``: it accumulates the excess of ``|δ̂|`` over a
+reference level ``ν`` learned from healthy records (their ``quantile`` of ``|δ̂|``,
+default the 0.9 quantile), so a small persistent rise, such as a leak's, builds up
+where a fixed threshold on ``|δ̂|`` would need it to exceed the healthy peaks.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import numba as nb
+import numpy as np
+
+from fdtde.detect.base import Detector
+from fdtde.errors import UsageError
+
+
+@nb.njit(cache=True)
+def cusum(x: np.ndarray, nu: float) -> np.ndarray:
+    """``g_k = max(0, g_{k−1} + x_k − ν)`` with ``g_{−1} = 0``."""
+    g = np.empty_like(x)
+    acc = 0.0
+    for k in range(x.shape[0]):
+        acc = acc + x[k] - nu
+        if acc < 0.0:
+            acc = 0.0
+        g[k] = acc
+    return g
+
+
+class CusumDetector(Detector):
+    """CUSUM of ``|δ̂| − ν``.
+
+    Parameters
+    ----------
+    quantile : float
+        Healthy quantile of ``|δ̂|`` used as the reference ``ν`` by :meth:`fit`.
+    nu : float, optional
+        Reference level [m/s³], when known (skips fitting).
+    """
+
+    name = "cusum"
+
+    def __init__(self, *, quantile: float = 0.9, nu: float | None = None) -> None:
+        if not 0.0 < quantile < 1.0:
+            raise UsageError(f"cusum quantile must be in (0, 1), got {quantile}")
+        self.quantile = float(quantile)
+        self.nu = None if nu is None else float(nu)
+
+    def fit(self, healthy: Sequence, *, settle_s: float = 1.0) -> None:
+        vals = np.concatenate([np.abs(r.delta_hat[r.time >= settle_s]) for r in healthy])
+        self.nu = float(np.quantile(vals, self.quantile))
+
+    def statistic(self, res) -> np.ndarray:
+        if self.nu is None:
+            raise UsageError("cusum detector used before fit()")
+        return cusum(np.ascontiguousarray(np.abs(res.delta_hat)), self.nu)
+
+    def params(self) -> dict[str, Any]:
+        return {"quantile": self.quantile, "nu": self.nu}

@@ -1,0 +1,130 @@
+"""Online estimate Ĉ_t of the internal leakage coefficient, and a detector on it.
+
+The leak enters the TDE residual through a known signature (eq. 7 and Appendix A):
+``g_a·f_a = C_t·φ`` with ``φ = −g_a·h_d·√|P_L|·sign(P_L)``. The healthy part of δ
+is, to first order, ``−g_b·d1 + ḋ1 ≈ a + b·ẏ + c·ÿ`` (viscous and Coulomb friction,
+load; ``tanh x2 ≈ x2`` at these speeds). So δ̂ is regressed on
+``h = [1, ψ2, ψ3, φ]`` by a Kalman filter with a random-walk model of the
+coefficients θ (``Q``: how fast each may drift), measurement noise ``r`` (the TDE
+error level), and ``C_t = θ3``. Unlike a regression on φ alone (design.md §6),
+the friction and load terms have regressors of their own, so the healthy bias of
+Ĉ_t is small; what remains is learned from healthy records by :meth:`fit` and
+subtracted. The detector's statistic is ``Ĉ_t − bias`` (one-sided: a leak only adds
+flow), and it reports the estimated fault size with its standard deviation.
+
+Regressors are scaled to order one inside (ψ2 in mm/s, ψ3 in mm/s², φ per 1e-8
+of C_t); the filter is the textbook one with the Joseph-form update, cross-checked
+against ``filterpy.kalman.KalmanFilter`` in tests/test_leakage.py.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Sequence
+
+import numba as nb
+import numpy as np
+
+from fdtde.detect.base import Detector
+from fdtde.errors import UsageError
+from fdtde.model.params import I_GA, I_HD
+
+#: scale of C_t inside the filter
+CT_UNIT = 1e-8
+SCALES = (1.0, 1e3, 1e3, CT_UNIT)  # multipliers of [1, ψ2, ψ3, φ]
+
+
+def regressors(psi2: np.ndarray, psi3: np.ndarray, p_l: np.ndarray, params: np.ndarray) -> np.ndarray:
+    """``H (T, 4)``: ``[1, ψ2·1e3, ψ3·1e3, φ·1e-8]`` with ``φ = −g_a·h_d·√|P_L|·sign(P_L)``."""
+    phi = -params[I_GA] * params[I_HD] * np.sqrt(np.abs(p_l)) * np.sign(p_l)
+    return np.ascontiguousarray(np.stack([np.ones_like(psi2), psi2 * SCALES[1], psi3 * SCALES[2],
+                                          phi * SCALES[3]], axis=1))
+
+
+@nb.njit(cache=True)
+def kalman_regression(H: np.ndarray, y: np.ndarray, q: np.ndarray, r: float,
+                      p0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Random-walk Kalman filter of ``y_k = H_k·θ_k + v``; returns ``θ (T, n)`` and ``var θ (T, n)``."""
+    T, n = H.shape
+    theta = np.zeros(n)
+    P = np.diag(p0.copy())
+    out = np.empty((T, n))
+    var = np.empty((T, n))
+    R = r * r
+    Ph = np.empty(n)
+    K = np.empty(n)
+    A = np.empty((n, n))
+    for k in range(T):
+        for i in range(n):
+            P[i, i] += q[i] * q[i]
+        s = R
+        for i in range(n):
+            acc = 0.0
+            for j in range(n):
+                acc += P[i, j] * H[k, j]
+            Ph[i] = acc
+            s += H[k, i] * acc
+        e = y[k]
+        for i in range(n):
+            e -= H[k, i] * theta[i]
+        for i in range(n):
+            K[i] = Ph[i] / s
+            theta[i] += K[i] * e
+        # Joseph form: P = (I - K h^T) P (I - K h^T)^T + K R K^T
+        for i in range(n):
+            for j in range(n):
+                A[i, j] = (1.0 if i == j else 0.0) - K[i] * H[k, j]
+        B = A @ P
+        P = B @ A.T
+        for i in range(n):
+            for j in range(n):
+                P[i, j] += K[i] * R * K[j]
+        for i in range(n):
+            out[k, i] = theta[i]
+            var[k, i] = P[i, i]
+    return out, var
+
+
+class LeakageDetector(Detector):
+    """Kalman estimate of ``C_t`` from the TDE residual; alarms on ``Ĉ_t − bias``.
+
+    Parameters
+    ----------
+    r : float
+        Measurement noise of δ̂ [m/s³] (about the RMS TDE error, 2.1 measured).
+    q : tuple of float
+        Random-walk step per sample of ``[const, ψ2, ψ3, C_t]`` coefficients (scaled units).
+    bias : float, optional
+        Healthy bias of Ĉ_t [m³/(s·Pa½)], learned by :meth:`fit` when not given.
+    """
+
+    name = "leakage"
+
+    def __init__(self, *, r: float = 2.0, q: tuple[float, float, float, float] = (0.05, 0.002, 0.002, 0.02),
+                 bias: float | None = None) -> None:
+        if not (math.isfinite(r) and r > 0) or len(q) != 4 or min(q) < 0:
+            raise UsageError("leakage detector needs r > 0 and four q >= 0")
+        self.r = float(r)
+        self.q = tuple(float(v) for v in q)
+        self.bias = None if bias is None else float(bias)
+
+    def estimate(self, res) -> tuple[np.ndarray, np.ndarray]:
+        """``Ĉ_t (T,)`` and its standard deviation ``(T,)``, in m³/(s·Pa½), before bias removal."""
+        if res.p_l is None:
+            raise UsageError("the leakage estimate needs the load pressure of the record")
+        H = regressors(res.psi[:, 1], res.psi[:, 2], res.p_l, res.model.plant.pack())
+        theta, var = kalman_regression(H, np.ascontiguousarray(res.delta_hat, dtype=float),
+                                       np.asarray(self.q), self.r, np.array([1e3, 1e2, 1e2, 1e2]))
+        return theta[:, 3] * CT_UNIT, np.sqrt(var[:, 3]) * CT_UNIT
+
+    def fit(self, healthy: Sequence, *, settle_s: float = 1.0) -> None:
+        vals = np.concatenate([self.estimate(r)[0][r.time >= settle_s] for r in healthy])
+        self.bias = float(np.median(vals))
+
+    def statistic(self, res) -> np.ndarray:
+        if self.bias is None:
+            raise UsageError("leakage detector used before fit()")
+        return self.estimate(res)[0] - self.bias
+
+    def params(self) -> dict[str, Any]:
+        return {"r": self.r, "q": list(self.q), "bias": self.bias}
