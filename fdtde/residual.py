@@ -103,13 +103,22 @@ def compute_residual(run: Run, *, preset: str | Preset | None = None,
                     model=model, p_l=pl)
 
 
-def residuals_of_batch(batch, model: Preset, estimator: ResidualEstimator) -> list[Residual]:
-    """The in-loop residuals of a simulated batch (identical to replaying its logs offline)."""
+def residuals_of_batch(batch, model: Preset, estimator: ResidualEstimator,
+                       model_params: np.ndarray | None = None) -> list[Residual]:
+    """The in-loop residuals of a simulated batch (identical to replaying its logs offline).
+
+    ``model_params (n, P)``, when given, are the per-run parameters the loop assumed.
+    """
+    import dataclasses
+
+    from fdtde.model.params import EhaParams
     from fdtde.sim.loop import O_P1, O_P2, O_PSI1, O_PSI3
 
     out = []
     for i in range(len(batch)):
         d = batch.data[i]
+        m = model if model_params is None else dataclasses.replace(
+            model, plant=EhaParams.from_packed(model_params[i]))
         out.append(Residual(time=batch.time, psi=d[O_PSI1:O_PSI3 + 1].T, delta_hat=batch.signal("delta_hat")[i],
-                            estimator=estimator, model=model, p_l=d[O_P1] - d[O_P2]))
+                            estimator=estimator, model=m, p_l=d[O_P1] - d[O_P2]))
     return out

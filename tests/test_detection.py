@@ -24,6 +24,11 @@ def test_events_delay_and_false_alarms_on_hand_made_sequences():
     assert a.delay(4.0) == 1.0          # first alarm at or after onset 4 is at 5
     assert a.delay(5.0) == 0.0
     assert a.delay(8.0) is None         # a miss: no alarm starts at or after 8
+    # with a re-arm time, an alarm back within that time of its last active sample is the same event
+    seq = [0, 1, 1, 0, 0, 1, 0, 1, 1, 1]       # on 1-2, 5, 7-9
+    np.testing.assert_array_equal(events(t, seq, rearm_s=2.0).times, [1, 5, 7])   # gaps 3 and 2
+    np.testing.assert_array_equal(events(t, seq, rearm_s=2.5).times, [1, 5])
+    np.testing.assert_array_equal(events(t, seq, rearm_s=3.5).times, [1])
     none = events(t, np.zeros(10))
     assert none.first is None and none.delay(0.0) is None and none.before(5.0) == 0
 

@@ -48,12 +48,31 @@ class Alarms:
         return int(np.count_nonzero(self.times < onset))
 
 
-def events(time: np.ndarray, active: np.ndarray) -> Alarms:
-    """Alarm events from a boolean alarm signal: the samples where it turns on."""
+#: an alarm that turns on again within this time of turning off continues the same event [s]
+REARM_S = 1.0
+
+
+def events(time: np.ndarray, active: np.ndarray, rearm_s: float = 0.0) -> Alarms:
+    """Alarm events from a boolean alarm signal.
+
+    An event starts where the alarm turns on, unless it was off for less than
+    ``rearm_s`` since the previous event's last active sample (then it is the same
+    event: a statistic hovering at its threshold raises one alarm, not dozens).
+    """
     active = np.asarray(active, dtype=bool)
+    time = np.asarray(time)
     rising = active.copy()
     rising[1:] &= ~active[:-1]
-    return Alarms(times=np.asarray(time)[rising], active=active)
+    starts = np.flatnonzero(rising)
+    if rearm_s > 0 and starts.size > 1:
+        falling = np.flatnonzero(active & ~np.append(active[1:], False))  # last active sample
+        keep = [starts[0]]
+        for s in starts[1:]:
+            prev_end = falling[falling < s][-1]
+            if time[s] - time[prev_end] >= rearm_s:
+                keep.append(s)
+        starts = np.asarray(keep)
+    return Alarms(times=time[starts], active=active)
 
 
 class Detector(ABC):
@@ -72,7 +91,8 @@ class Detector(ABC):
         """Settings and fitted values, for calibration files."""
         return {}
 
-    def alarms(self, res: "Residual", threshold: float, *, settle_s: float = 1.0) -> Alarms:
+    def alarms(self, res: "Residual", threshold: float, *, settle_s: float = 1.0,
+               rearm_s: float = REARM_S) -> Alarms:
         """Alarm events of one record against ``threshold``, none before ``settle_s``."""
         z = self.statistic(res)
-        return events(res.time, (z > threshold) & (res.time >= settle_s))
+        return events(res.time, (z > threshold) & (res.time >= settle_s), rearm_s)

@@ -90,6 +90,11 @@ class EhaParams:
         v[I_HD] = self.h_d
         return v
 
+    @classmethod
+    def from_packed(cls, v: np.ndarray) -> "EhaParams":
+        """Inverse of :meth:`pack` (``h_d`` is derived, not read)."""
+        return cls(**{name: float(v[i]) for i, name in enumerate(PLANT_FIELDS)})
+
     def to_dict(self) -> dict[str, float]:
         """Plain dictionary of every field."""
         return dataclasses.asdict(self)

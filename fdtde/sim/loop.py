@@ -88,3 +88,7 @@ def closed_loop(kernel_id, plant_p, model_p, fault, load_step, x0, ref, noise, q
             for j in range(substeps):
                 ct = leakage_coefficient(t + j * h, onset, alpha, ct0)
                 x1, x2, x3 = rk4_step(x1, x2, x3, u, ct, h, p)
+
+
+#: the same loop without Numba's threads, for worker processes that parallelize over chunks
+closed_loop_serial = nb.njit(cache=True)(closed_loop.py_func)

@@ -13,7 +13,7 @@ from fdtde.errors import UsageError
 from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.model.params import I_FEXT, I_GA, Preset
 from fdtde.run import Run
-from fdtde.sim.loop import O_Y, SIGNALS, closed_loop
+from fdtde.sim.loop import O_Y, SIGNALS, closed_loop, closed_loop_serial
 from fdtde.sim.scenarios import Scenario
 
 
@@ -52,7 +52,8 @@ def simulate(preset: Preset, scenarios: Scenario | Sequence[Scenario], *,
              seeds: Sequence[int] | int = 0, controller: Controller | None = None,
              estimator: ResidualEstimator | None = None, substeps: int = 10,
              model: Preset | None = None, plant_params: np.ndarray | None = None,
-             load_steps: np.ndarray | None = None) -> SimBatch:
+             model_params: np.ndarray | None = None, load_steps: np.ndarray | None = None,
+             threads: bool = True) -> SimBatch:
     """Simulate closed-loop runs, one per (scenario, seed) pair.
 
     Parameters
@@ -73,8 +74,13 @@ def simulate(preset: Preset, scenarios: Scenario | Sequence[Scenario], *,
         Parameters the controller and estimator assume (default: the plant's).
     plant_params : ndarray, shape (n, P), optional
         Packed plant parameters per run (parameter spread); default the preset's for all.
+    model_params : ndarray, shape (n, P), optional
+        Packed parameters the controller and estimator assume, per run; default ``model``'s.
     load_steps : ndarray, shape (n, 2), optional
         ``[t_step, ΔF_ext]`` per run: a step of the external load; default none.
+    threads : bool
+        Spread runs over Numba's threads (default); False runs them in this thread
+        (worker processes of a sweep, which parallelize over chunks instead).
 
     Returns
     -------
@@ -107,7 +113,10 @@ def simulate(preset: Preset, scenarios: Scenario | Sequence[Scenario], *,
     steps = np.full((n, 2), [np.inf, 0.0]) if load_steps is None else np.ascontiguousarray(load_steps, float)
     if steps.shape != (n, 2):
         raise UsageError(f"load_steps must have shape ({n}, 2)")
-    model_p = np.tile(model.plant.pack(), (n, 1))
+    model_p = (np.tile(model.plant.pack(), (n, 1)) if model_params is None
+               else np.ascontiguousarray(model_params, dtype=float))
+    if model_p.shape != plant_p.shape:
+        raise UsageError(f"model_params must have shape {plant_p.shape}")
     fault = np.array([[s.fault.onset, s.fault.alpha, s.fault.ct0] for s in scen])
     x0 = np.zeros((n, 3))
     x0[:, 0] = ref[0, 0]
@@ -119,7 +128,8 @@ def simulate(preset: Preset, scenarios: Scenario | Sequence[Scenario], *,
     cs0 = np.tile(controller.initial_state(), (n, 1))
     out = np.empty((n, len(SIGNALS), T))
     cs_out = np.empty((n, controller.state_size, T))
-    closed_loop(controller.kernel_id, plant_p, model_p, fault, steps, x0, ref, noise,
+    loop = closed_loop if threads else closed_loop_serial
+    loop(controller.kernel_id, plant_p, model_p, fault, steps, x0, ref, noise,
                 preset.sensors.position_quantum, tau, int(substeps), estimator.settings(),
                 controller.gains_vector(), cs0, out, cs_out)
     if not np.isfinite(out[:, O_Y]).all():
