@@ -17,7 +17,14 @@ from fdtde import __version__
 from fdtde.errors import FdtdeError, UsageError
 
 EPILOG_EXIT = ("exit codes: 0 success, 1 error, 2 usage error, 3 bad input file, "
-               "4 calibration refused, 130 interrupted")
+               "4 calibration refused, 5 sweep finished with failed chunks, 130 interrupted")
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line (``fdtde: error: ...``), exit 2."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 def _positive(kind: type = float):
@@ -184,6 +191,55 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """``fdtde sweep``: detection delay and false alarms over α × C_t0."""
+    from pathlib import Path
+
+    from fdtde.control import load_gains, parse_controller_list
+    from fdtde.detect import parse_detector_list
+    from fdtde.io.atomic import write_text_atomic
+    from fdtde.model.params import load_preset
+    from fdtde.sweep.grid import parse_values
+    from fdtde.sweep.output import check_output_path, heatmaps, tradeoff_figure, write_tables
+    from fdtde.sweep.runner import Executor, SweepConfig, run_sweep
+
+    cfg = SweepConfig(alphas=parse_values(args.alpha, "alpha"), ct0s=parse_values(args.ct0, "ct0"),
+                      seeds=args.seeds, controllers=parse_controller_list(args.controllers),
+                      detectors=parse_detector_list(args.detectors), healthy_hours=args.healthy_hours,
+                      target_far_per_hour=args.target_far_per_hour, nuisance=not args.no_nuisance,
+                      mismatch=args.mismatch, preset=args.preset,
+                      gains=load_gains(args.gains) if args.gains else None)
+    load_preset(cfg.preset)
+    if args.output:
+        check_output_path(args.output)
+    state = args.state or (f"{args.output}.state" if args.output else None)
+    progress = None
+    if not args.quiet:
+        from tqdm import tqdm
+        progress = lambda total, label: tqdm(total=total, desc=label, unit="chunk", file=sys.stderr)  # noqa: E731
+    ex = Executor(workers=args.workers, scheduler=args.scheduler, state_dir=state, progress=progress)
+    try:
+        result = run_sweep(cfg, ex)
+    finally:
+        ex.close()
+    doc = result.to_dict()
+    if args.output:
+        doc["tables"] = write_tables(result, args.output)
+    if args.figures:
+        Path(args.figures).mkdir(parents=True, exist_ok=True)
+        doc["figures"] = heatmaps(result, args.figures) + [tradeoff_figure(result, args.figures)]
+        write_text_atomic(Path(args.figures) / "sweep.json", json.dumps(doc, indent=2, default=float) + "\n")
+    lines = [f"{len(result.cells)} cells, {cfg.seeds} seeds each; thresholds for "
+             f"{cfg.target_far_per_hour:g} false alarms per healthy hour"]
+    for h in result.healthy:
+        lines.append(f"  {h['controller']}/{h['detector']:9s} healthy {h['hours']:.1f} h: "
+                     f"{h['false_alarms']} false alarms ({h['far_per_hour']:.3g}/h)")
+    for f in result.failures:
+        lines.append(f"  FAILED chunk {f}")
+    _emit(args, doc, "\n".join(lines))
+    return 5 if result.failures else 0
+
+
 def cmd_samples(args: argparse.Namespace) -> int:
     """``fdtde samples``: list or copy the shipped sample logs."""
     import shutil
@@ -208,13 +264,13 @@ def build_parser() -> argparse.ArgumentParser:
     from fdtde.control import CONTROLLERS
     from fdtde.sim.scenarios import SCENARIOS
 
-    top = argparse.ArgumentParser(
+    top = _Parser(
         prog="fdtde",
         description="Fault diagnosis of electro-hydraulic actuators from recorded or simulated logs: "
                     "SOED differentiation, TDE residuals, threshold calibration, leak detection.",
         epilog=EXTRA_HELP + "\n" + EPILOG_EXIT, formatter_class=argparse.RawDescriptionHelpFormatter)
     top.add_argument("--version", action="version", version=f"fdtde {__version__}")
-    sub = top.add_subparsers(dest="command", metavar="COMMAND")
+    sub = top.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
 
     def add(name: str, help_: str, desc: str) -> argparse.ArgumentParser:
         return sub.add_parser(name, help=help_, description=desc, epilog=EPILOG_EXIT,
@@ -286,6 +342,40 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     p.set_defaults(func=cmd_reproduce)
 
+    p = add("sweep", "detection delay and false-alarm rate over fault rate alpha x size C_t0",
+            "Sweep the fault evolution rate alpha and the leakage coefficient C_t0: for each "
+            "(controller, detector, alpha, C_t0) cell, simulate --seeds faulty runs and report "
+            "runs, detections, miss rate, median and 95th-percentile delay (misses right-censored); "
+            "calibrate every detector on --healthy-hours of healthy runs to --target-far-per-hour "
+            "and measure false alarms on as many held-out healthy hours. Healthy and faulty runs "
+            "get nuisance variation (+-10 %% plant parameters, a load step, noise) unless "
+            "--no-nuisance. Runs on all local cores, or on a Dask cluster with --scheduler. "
+            "Finished chunks are kept in the state folder and skipped when rerun. Values: a list "
+            "(1,2,4), lin:start:stop:num or log:start:stop:num. Exit code 5: some chunks failed "
+            "(listed), the rest completed.")
+    p.add_argument("--alpha", required=True, help="fault evolution rates [1/s], e.g. log:0.5:16:6")
+    p.add_argument("--ct0", required=True, help="leak sizes [m^3/(s Pa^0.5)], e.g. log:5e-9:5e-8:6")
+    p.add_argument("--seeds", type=int, default=10, help="faulty runs per cell (default 10)")
+    p.add_argument("--controllers", default="ftc", help="comma-separated (default ftc)")
+    p.add_argument("--detectors", default="threshold,cusum,leakage", help="default threshold,cusum,leakage")
+    p.add_argument("--healthy-hours", type=_positive(), default=1.0, metavar="H",
+                   help="healthy hours per controller, for calibration and again for measuring false alarms (default 1)")
+    p.add_argument("--target-far-per-hour", type=_positive(), default=0.01, metavar="X",
+                   help="false-alarm rate the thresholds are calibrated for (default 0.01: one per 100 h)")
+    p.add_argument("--no-nuisance", action="store_true", help="no parameter spread or load steps")
+    p.add_argument("--mismatch", action="store_true",
+                   help="with nuisance: controllers keep the nominal model instead of each run's own")
+    p.add_argument("--preset", default="paper", help="preset (default paper)")
+    p.add_argument("--gains", metavar="FILE", help="controller gains TOML")
+    p.add_argument("--workers", type=_positive(int), help="local worker processes (default: all cores)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="run chunks on this Dask scheduler (tcp://host:8786)")
+    p.add_argument("--state", metavar="DIR", help="folder of finished chunks (default <output>.state)")
+    p.add_argument("-o", "--output", metavar="FILE", help="results .csv or .parquet (cells; .healthy and .tradeoff beside)")
+    p.add_argument("--figures", metavar="DIR", help="write heatmaps, the trade-off curve and sweep.json here")
+    p.add_argument("--json", action="store_true", help='print {"cells": [...], "healthy": [...], ...}')
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_sweep)
+
     p = add("residual", "write psi and the TDE residual of a log as CSV",
             "Reconstruct psi = [y, y', y''] with the SOED and compute the TDE residual delta_hat "
             "(eq. 20-22) of a log, offline; write columns t, psi1, psi2, psi3, delta_hat (SI units).")
@@ -345,6 +435,7 @@ EXTRA_HELP = """examples:
   fdtde residual leak.mcap -o residual.csv
   fdtde compare --scenario 2 --controllers pid,bctde,ftc --seeds 20 --json
   fdtde reproduce -o reports/reproduction
+  fdtde sweep --alpha log:0.5:16:6 --ct0 log:5e-9:5e-8:6 --seeds 10 -o sweep.csv --figures sweep/
 """
 
 

@@ -29,7 +29,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from fdtde.detect import make_detector
-from fdtde.detect.calibration import pot_threshold
+from fdtde.detect.calibration import MIN_EXCEEDANCES, pot_threshold
 from fdtde.errors import CalibrationError, UsageError
 from fdtde.io.atomic import write_text_atomic
 from fdtde.model.params import load_preset
@@ -37,6 +37,7 @@ from fdtde.sweep.worker import init_worker, run_chunk, simulate_chunk, spec_key
 
 #: false-alarm targets [per hour] of the trade-off curve (the operating target is added)
 TRADEOFF_TARGETS = (10.0, 1.0, 0.1, 0.01, 0.001)
+POT_QUANTILE = 0.9
 
 
 @dataclass
@@ -71,6 +72,11 @@ class SweepConfig:
             raise UsageError("--target-far-per-hour must be positive")
         if not 0 < self.onset < self.duration:
             raise UsageError("the fault onset must lie inside the run")
+        windows = self.healthy_runs * int((self.duration - self.settle_s) // self.window_s)
+        if windows * (1 - POT_QUANTILE) < MIN_EXCEEDANCES - 1e-6:
+            need = MIN_EXCEEDANCES / (1 - POT_QUANTILE) * self.window_s / 3600.0
+            raise UsageError(f"--healthy-hours {self.healthy_hours:g} gives {windows} windows of "
+                             f"{self.window_s:g} s; the tail fit needs about {need:.2g} h or more")
 
     @property
     def targets(self) -> list[float]:
@@ -125,9 +131,13 @@ class Executor:
         if self.state:
             self.state.mkdir(parents=True, exist_ok=True)
         self.progress = progress
+        self._pool: ProcessPoolExecutor | None = None
 
     def close(self) -> None:
-        """Release the Dask client."""
+        """Release the worker processes or the Dask client."""
+        if self._pool is not None:
+            self._pool.shutdown(cancel_futures=True)
+            self._pool = None
         if self.client is not None:
             self.client.close()
 
@@ -175,15 +185,16 @@ class Executor:
             for s, i in zip(specs, idx):
                 yield i, run_chunk(s)
             return
-        with ProcessPoolExecutor(max_workers=min(self.workers, len(specs)),
-                                 mp_context=mp.get_context("spawn"), initializer=init_worker) as pool:
-            futures = {pool.submit(run_chunk, s): i for s, i in zip(specs, idx)}
-            for fut in as_completed(futures):
-                try:
-                    res = fut.result()
-                except Exception as exc:  # the worker process died
-                    res = {"ok": False, "error": f"{type(exc).__name__}: {exc}", "where": {}}
-                yield futures[fut], res
+        if self._pool is None:  # one pool for every phase: workers start (and load code) once
+            self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=mp.get_context("spawn"),
+                                             initializer=init_worker)
+        futures = {self._pool.submit(run_chunk, s): i for s, i in zip(specs, idx)}
+        for fut in as_completed(futures):
+            try:
+                res = fut.result()
+            except Exception as exc:  # the worker process died
+                res = {"ok": False, "error": f"{type(exc).__name__}: {exc}", "where": {}}
+            yield futures[fut], res
 
 
 def _base_spec(cfg: SweepConfig, preset: dict, controller: str) -> dict[str, Any]:
@@ -234,7 +245,7 @@ def run_sweep(cfg: SweepConfig, executor: Executor) -> SweepResult:
             levels, fits = [], []
             for target in targets:
                 h, fit = pot_threshold(maxima, target_per_window=target * cfg.window_s / 3600.0,
-                                       quantile=0.9)
+                                       quantile=POT_QUANTILE)
                 levels.append(h)
                 fits.append(fit)
             thresholds[ctrl][name] = {"params": params[name], "targets_per_hour": targets,

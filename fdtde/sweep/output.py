@@ -1,0 +1,126 @@
+"""Write sweep results: tables (CSV or Parquet) and figures (heatmaps, trade-off curves)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from fdtde.errors import UsageError  # noqa: E402
+from fdtde.io.atomic import atomic_output  # noqa: E402
+
+if TYPE_CHECKING:  # pragma: no cover
+    from fdtde.sweep.runner import SweepResult
+
+
+def check_output_path(path: str | Path) -> None:
+    """Refuse an output that cannot be written, before any work."""
+    suffix = Path(path).suffix.lower()
+    if suffix not in (".csv", ".parquet"):
+        raise UsageError(f"{path}: the results file must end in .csv or .parquet")
+    if suffix == ".parquet":
+        try:
+            import pyarrow  # noqa: F401
+        except ImportError:
+            raise UsageError(f"{path}: writing Parquet needs pyarrow (pip install 'fdtde[parquet]'), "
+                             "or write .csv") from None
+
+
+def write_tables(result: "SweepResult", path: str | Path) -> list[str]:
+    """``path`` holds the cells; ``<stem>.healthy<ext>`` and ``<stem>.tradeoff<ext>`` beside it."""
+    path = Path(path)
+    written = []
+    for suffix, rows in (("", result.cells), (".healthy", result.healthy), (".tradeoff", result.tradeoff)):
+        target = path.with_name(path.stem + suffix + path.suffix)
+        df = pd.DataFrame(rows)
+        with atomic_output(target, "wb") as fh:
+            if path.suffix.lower() == ".parquet":
+                df.to_parquet(fh, index=False)
+            else:
+                fh.write(df.to_csv(index=False).encode())
+        written.append(str(target))
+    return written
+
+
+def _grid(cells: list[dict], key: str, alphas: list[float], ct0s: list[float]) -> np.ndarray:
+    g = np.full((len(alphas), len(ct0s)), np.nan)
+    for c in cells:
+        v = c[key]
+        if v is None:
+            v = np.inf
+        g[alphas.index(c["alpha"]), ct0s.index(c["ct0"])] = v
+    return g
+
+
+def heatmaps(result: "SweepResult", out: str | Path) -> list[str]:
+    """One PNG per controller: median delay and miss rate over α × C_t0, a column per detector."""
+    cfg = result.config
+    alphas, ct0s = list(cfg["alphas"]), list(cfg["ct0s"])
+    names = []
+    for ctrl in cfg["controllers"]:
+        dets = cfg["detectors"]
+        fig, axes = plt.subplots(2, len(dets), figsize=(4.2 * len(dets), 7), squeeze=False)
+        for j, det in enumerate(dets):
+            cells = [c for c in result.cells if c["controller"] == ctrl and c["detector"] == det]
+            for i, (key, label, cmap) in enumerate((("median_delay_s", "median delay [s]", "viridis_r"),
+                                                    ("miss_rate", "miss rate", "magma_r"))):
+                g = _grid(cells, key, alphas, ct0s)
+                finite = np.where(np.isfinite(g), g, np.nan)
+                vmax = np.nanmax(finite) if np.isfinite(finite).any() else 1.0
+                shown = np.where(np.isinf(g), vmax, g)
+                ax = axes[i, j]
+                im = ax.imshow(shown, origin="lower", aspect="auto", cmap=cmap,
+                               vmin=0, vmax=1.0 if key == "miss_rate" else max(vmax, 1e-3))
+                for a in range(len(alphas)):
+                    for c in range(len(ct0s)):
+                        v = g[a, c]
+                        txt = "miss" if np.isinf(v) else ("" if np.isnan(v) else f"{v:.2g}")
+                        ax.text(c, a, txt, ha="center", va="center", fontsize=6, color="w")
+                ax.set_xticks(range(len(ct0s)), [f"{c:.1e}" for c in ct0s], rotation=60, fontsize=6)
+                ax.set_yticks(range(len(alphas)), [f"{a:g}" for a in alphas], fontsize=6)
+                ax.set_xlabel(r"$C_{t0}$ [m$^3$/(s Pa$^{1/2}$)]")
+                ax.set_ylabel(r"$\alpha$ [1/s]")
+                ax.set_title(f"{det}: {label}", fontsize=9)
+                fig.colorbar(im, ax=ax, fraction=0.046, label=label)
+        fig.suptitle(f"{ctrl}: at {cfg['target_far_per_hour']:g} false alarms per healthy hour "
+                     "(\"miss\": more than half the runs undetected)", fontsize=10)
+        fig.tight_layout()
+        target = Path(out) / f"heatmap_{ctrl}.png"
+        with atomic_output(target, "wb") as fh:
+            fig.savefig(fh, format="png", dpi=100)
+        plt.close(fig)
+        names.append(target.name)
+    return names
+
+
+def tradeoff_figure(result: "SweepResult", out: str | Path) -> str:
+    """Median delay against measured false-alarm rate, one curve per (controller, detector)."""
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    ref = None
+    for ctrl in result.config["controllers"]:
+        for det in result.config["detectors"]:
+            rows = [t for t in result.tradeoff if t["controller"] == ctrl and t["detector"] == det]
+            ref = rows[0]
+            far = [max(t["far_per_hour"], 1e-4) for t in rows]
+            delay = [t["median_delay_s"] if t["median_delay_s"] is not None else np.nan for t in rows]
+            ax.plot(far, delay, "o-", label=f"{ctrl} / {det}")
+    ax.set_xscale("log")
+    ax.set_xlabel("measured false alarms per healthy hour (0 plotted at 1e-4)")
+    ax.set_ylabel("median detection delay [s] (missing: more than half missed)")
+    if ref:
+        ax.set_title(f"Trade-off at α = {ref['alpha']:g}, C_t0 = {ref['ct0']:.2g}: thresholds calibrated "
+                     "for 10 ... 0.001 alarms/h", fontsize=9)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    target = Path(out) / "tradeoff.png"
+    with atomic_output(target, "wb") as fh:
+        fig.savefig(fh, format="png", dpi=100)
+    plt.close(fig)
+    return target.name
