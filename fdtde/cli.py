@@ -200,7 +200,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from fdtde.io.atomic import write_text_atomic
     from fdtde.model.params import load_preset
     from fdtde.sweep.grid import parse_values
-    from fdtde.sweep.output import check_output_path, heatmaps, tradeoff_figure, write_tables
+    from fdtde.sweep.output import (check_output_path, heatmaps, markdown_report, tradeoff_figure,
+                                    write_tables)
     from fdtde.sweep.runner import Executor, SweepConfig, run_sweep
 
     cfg = SweepConfig(alphas=parse_values(args.alpha, "alpha"), ct0s=parse_values(args.ct0, "ct0"),
@@ -229,6 +230,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         Path(args.figures).mkdir(parents=True, exist_ok=True)
         doc["figures"] = heatmaps(result, args.figures) + [tradeoff_figure(result, args.figures)]
         write_text_atomic(Path(args.figures) / "sweep.json", json.dumps(doc, indent=2, default=float) + "\n")
+        command = "fdtde sweep " + " ".join(a for a in sys.argv[2:] if a not in ("--json", "-q", "--quiet"))
+        write_text_atomic(Path(args.figures) / "README.md", markdown_report(result, command))
     lines = [f"{len(result.cells)} cells, {cfg.seeds} seeds each; thresholds for "
              f"{cfg.target_far_per_hour:g} false alarms per healthy hour"]
     for h in result.healthy:

@@ -92,3 +92,23 @@ def test_bad_settings_and_files(tmp_path):
     (tmp_path / "d.json").write_text('{"mu": 3}')
     with pytest.raises(InputError, match="not an fdtde calibration"):
         load_calibration(tmp_path / "d.json")
+
+
+def test_calibration_to_a_target_rate_holds_on_held_out_runs(paper):
+    """pot on 1 h of healthy runs for X = 10 alarms/h; measured on another hour: within 3x."""
+    from fdtde.residual import residuals_of_batch
+    from fdtde.sim.scenarios import make_scenario
+    from fdtde.sim.simulate import simulate
+
+    def hour(first):
+        b = simulate(paper, make_scenario("healthy"), seeds=range(first, first + 120))
+        return residuals_of_batch(b, paper, ResidualEstimator())
+
+    cal = calibrate(hour(5000), [], CalibrationSettings(method="pot", margin=1.0, window_s=5.0,
+                                                        target_far_per_hour=10.0))
+    assert cal.expected["far_per_hour"] == 10.0
+    test = hour(9000)
+    n = sum(cal.alarms(r).times.size for r in test)
+    hours = sum(r.time[-1] - cal.settle_s for r in test) / 3600.0
+    print(f"target 10/h, measured {n / hours:.2f}/h over {hours:.2f} h")
+    assert 10.0 / 3 <= n / hours <= 10.0 * 3

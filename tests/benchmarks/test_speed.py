@@ -6,6 +6,7 @@ Run: ``pytest tests/benchmarks -m benchmark --benchmark-columns=min,mean,max``
 * Offline SOED + TDE over one hour of 1 kHz samples (3.6 M): <= 2 s.
 * Loading 1 M samples of fdtde's MCAP format into arrays: <= 0.5 s.
 * `fdtde compare` for both scenarios, all controllers, 20 seeds each: <= 10 s wall.
+* `fdtde sweep` of 10 x 10 x 10 = 1000 runs: <= 15 s wall, linear in runs.
 """
 
 from __future__ import annotations
@@ -82,3 +83,22 @@ def test_compare_both_scenarios_all_controllers_20_seeds(benchmark):
     """``fdtde compare`` twice (scenarios 1 and 2), 6 controllers x 20 seeds: <= 10 s wall."""
     _compare_both_scenarios()  # warm the compiled-code cache
     benchmark.pedantic(_compare_both_scenarios, rounds=3, iterations=1)
+
+
+def _sweep(n_ct0: int):
+    import subprocess
+    import sys
+    subprocess.run([sys.executable, "-m", "fdtde.cli", "sweep", "--alpha", "log:0.5:16:10",
+                    "--ct0", f"log:5e-9:5e-8:{n_ct0}", "--seeds", "10", "--healthy-hours", "0.5",
+                    "-q", "--json"], check=True, capture_output=True)
+
+
+def test_sweep_1000_runs(benchmark):
+    """10 x 10 grid x 10 seeds = 1000 faulty runs (+140 healthy), all cores: <= 15 s wall."""
+    _sweep(2)  # warm the compiled-code cache of the workers
+    benchmark.pedantic(_sweep, args=(10,), rounds=2, iterations=1)
+
+
+def test_sweep_500_runs(benchmark):
+    """Half the grid, to show the growth with runs."""
+    benchmark.pedantic(_sweep, args=(5,), rounds=2, iterations=1)
