@@ -17,7 +17,8 @@ from fdtde import __version__
 from fdtde.errors import FdtdeError, UsageError
 
 EPILOG_EXIT = ("exit codes: 0 success, 1 error, 2 usage error, 3 bad input file, "
-               "4 calibration refused, 5 sweep finished with failed chunks, 130 interrupted")
+               "4 calibration refused, 5 sweep finished with failed chunks, 6 salvaged with data lost, "
+               "130 interrupted")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -60,6 +61,32 @@ def _estimator_args(p: argparse.ArgumentParser) -> None:
                         "(fused, default), pressure model only (model), or SOED only (soed)")
 
 
+def _input_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("reading logs of other tools")
+    g.add_argument("--map", metavar="FILE",
+                   help="signal map (TOML) for an MCAP, CSV, MAT or TDMS log not written by fdtde")
+    g.add_argument("--repair", action="store_true",
+                   help="drop repeated, backward and NaN samples and bridge gaps up to 0.05 s (counted)")
+    g.add_argument("--salvage", action="store_true",
+                   help="recover the complete chunks of a cut-short MCAP file (exit code 6 when data was lost)")
+
+
+def _load_options(args: argparse.Namespace) -> dict:
+    return {"map_file": args.map, "repair": args.repair, "salvage": args.salvage}
+
+
+def _salvage_exit(reports) -> int:
+    lossy = [r for r in reports if r.lossy]
+    for r in lossy:
+        s = r.salvage
+        lost = s.get("lost_s", s.get("lost_s_at_least"))
+        print(f"fdtde: warning: {r.path}: salvaged, recovered until t = {s.get('recovered_until_s', 0):.3f} s"
+              + (f", {lost:.3f} s lost" if lost is not None else "")
+              + (f", corrupt chunk(s) at byte {s['corrupt_chunks_at_byte']}" if "corrupt_chunks_at_byte" in s else ""),
+              file=sys.stderr)
+    return 6 if lossy else 0
+
+
 def _estimator(args: argparse.Namespace):
     if args.lipschitz is None and args.discretization is None and args.psi3 is None:
         return None
@@ -93,10 +120,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 def cmd_residual(args: argparse.Namespace) -> int:
     """``fdtde residual``: ψ and δ̂ of a log to CSV."""
     from fdtde.commands import residual_to_csv
-    r = residual_to_csv(args.log, args.output, preset=args.preset, estimator=_estimator(args))
+    reports: list = []
+    r = residual_to_csv(args.log, args.output, preset=args.preset, estimator=_estimator(args),
+                        load=_load_options(args), reports=reports)
     _emit(args, r, f"wrote {r['output']}: {r['samples']} samples, max |delta_hat| "
                    f"{r['max_abs_delta_hat']:.3f} m/s^3")
-    return 0
+    return _salvage_exit(reports)
 
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
@@ -113,27 +142,30 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
                                    (1.2 if method == "max-margin" else 1.0),
                                    settle_s=args.settle, quantile=args.quantile, window_s=window,
                                    target_far_per_hour=args.target_far_per_hour or 0.01)
+    reports: list = []
     cal = calibrate_files(args.logs, args.output, settings=settings, preset=args.preset,
-                          estimator=_estimator(args), detector=args.detector)
+                          estimator=_estimator(args), detector=args.detector,
+                          load=_load_options(args), reports=reports)
     d = cal.to_dict()
-    _emit(args, d, f"wrote {args.output}: mu = {cal.mu:.4g} m/s^3 ({cal.method}, "
+    _emit(args, d, f"wrote {args.output}: mu = {cal.mu:.4g} ({args.detector}, {cal.method}, "
                    f"{cal.healthy['runs']} healthy run(s), {cal.healthy['duration_s']:.0f} s)")
-    return 0
+    return _salvage_exit(reports)
 
 
 def cmd_detect(args: argparse.Namespace) -> int:
     """``fdtde detect``: alarms of a log against a calibration."""
     from fdtde.commands import detect_file
-    r = detect_file(args.log, args.calibration)
+    reports: list = []
+    r = detect_file(args.log, args.calibration, load=_load_options(args), reports=reports)
     if r["alarm"]:
         text = (f"{args.log}: ALARM, {r['alarms']} event(s), first at {r['first_alarm_s']:.3f} s"
                 + (f", detection delay {r['detection_delay_s']:.3f} s"
                    if r["detection_delay_s"] is not None else ""))
     else:
-        text = (f"{args.log}: no alarm (peak |delta_hat| = {r['peak_over_mu']:.2f} mu"
+        text = (f"{args.log}: no alarm (peak statistic = {r['peak_over_mu']:.2f} mu"
                 f"{' after the fault onset' if r['fault'] else ''})")
     _emit(args, r, text)
-    return 0
+    return _salvage_exit(reports)
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
@@ -387,6 +419,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--preset", help="model for the residual (default: the log's own, else paper)")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     _estimator_args(p)
+    _input_args(p)
     p.set_defaults(func=cmd_residual)
 
     p = add("calibrate", "compute the threshold mu from healthy logs",
@@ -414,6 +447,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--preset", help="model for the residual (default: the logs' own, else paper)")
     p.add_argument("--json", action="store_true", help="print the calibration as JSON")
     _estimator_args(p)
+    _input_args(p)
     p.set_defaults(func=cmd_calibrate)
 
     p = add("detect", "raise alarms on a log against a calibration",
@@ -424,6 +458,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--calibration", required=True, help="calibration.json from `fdtde calibrate`")
     p.add_argument("--json", action="store_true",
                    help="print one JSON object (alarm, first_alarm_s, detection_delay_s, ...)")
+    _input_args(p)
     p.set_defaults(func=cmd_detect)
     return top
 

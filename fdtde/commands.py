@@ -19,7 +19,7 @@ from fdtde.detect.calibration import Calibration, CalibrationSettings, calibrate
 from fdtde.errors import CalibrationError, InputError
 from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.io.atomic import atomic_output
-from fdtde.io.mcap_reader import read_run
+from fdtde.io.load import LoadReport, load_log
 from fdtde.io.mcap_writer import write_run
 from fdtde.model.params import load_preset, preset_from_dict
 from fdtde.residual import Residual, compute_residual, estimator_from_dict
@@ -63,11 +63,29 @@ def simulate_to_file(*, preset: str, scenario: str, out: str, controller: str = 
             "rms_effort_v": float(np.sqrt(np.mean(run["u"] ** 2)))}
 
 
+#: keyword arguments of :func:`fdtde.io.load.load_log` (map_file, repair, salvage)
+LoadOptions = dict
+
+
+def _load(path: str, load: LoadOptions | None, preset: str | None,
+          reports: list[LoadReport] | None) -> Run:
+    run, report = load_log(path, preset=preset, **(load or {}))
+    if reports is not None:
+        reports.append(report)
+    return run
+
+
+def _model_preset(run: Run, preset: str | None) -> str | None:
+    # a log read through a map carries the preset it was read with
+    return preset if preset is not None or "map" not in run.metadata else None
+
+
 def residual_to_csv(path: str, out: str, *, preset: str | None = None,
-                    estimator: ResidualEstimator | None = None) -> dict[str, Any]:
+                    estimator: ResidualEstimator | None = None, load: LoadOptions | None = None,
+                    reports: list[LoadReport] | None = None) -> dict[str, Any]:
     """Write ``t, psi1, psi2, psi3, delta_hat`` of a log to CSV (atomically)."""
-    run = read_run(path)
-    res = compute_residual(run, preset=preset, estimator=estimator, path=path)
+    run = _load(path, load, preset, reports)
+    res = compute_residual(run, preset=_model_preset(run, preset), estimator=estimator, path=path)
     with atomic_output(out, "w") as fh:
         res.to_dataframe().to_csv(fh, index=False, float_format="%.17g")
     return {"input": str(path), "output": str(out), "samples": len(run),
@@ -81,16 +99,17 @@ def _describe_fault(run: Run) -> str:
 
 def calibrate_files(paths: Sequence[str], out: str, *, settings: CalibrationSettings,
                     preset: str | None = None, estimator: ResidualEstimator | None = None,
-                    detector: str = "threshold") -> Calibration:
+                    detector: str = "threshold", load: LoadOptions | None = None,
+                    reports: list[LoadReport] | None = None) -> Calibration:
     """Calibrate μ on healthy logs and write the calibration file."""
     residuals: list[Residual] = []
     inputs = []
     for path in paths:
-        run = read_run(path)
+        run = _load(path, load, preset, reports)
         if run.healthy is False:
             raise CalibrationError(f"{path}: its metadata says the run is faulty ({_describe_fault(run)}); "
                                    "calibrate on healthy runs only")
-        res = compute_residual(run, preset=preset, estimator=estimator, path=path)
+        res = compute_residual(run, preset=_model_preset(run, preset), estimator=estimator, path=path)
         if residuals and res.model.plant != residuals[0].model.plant:
             raise CalibrationError(f"{path}: recorded with other model parameters than "
                                    f"{paths[0]}; pass --preset to use one model for all")
@@ -104,10 +123,11 @@ def calibrate_files(paths: Sequence[str], out: str, *, settings: CalibrationSett
     return cal
 
 
-def detect_file(path: str, calibration: str | Calibration) -> dict[str, Any]:
+def detect_file(path: str, calibration: str | Calibration, *, load: LoadOptions | None = None,
+                reports: list[LoadReport] | None = None) -> dict[str, Any]:
     """Alarms of a log against a calibration; detection delay when the log has ground truth."""
     cal = calibration if isinstance(calibration, Calibration) else load_calibration(calibration)
-    run = read_run(path)
+    run = _load(path, load, None, reports)
     model = preset_from_dict(cal.model, source="calibration")
     res = compute_residual(run, preset=model, estimator=estimator_from_dict(cal.estimator), path=path)
     det = cal.detector()

@@ -13,7 +13,7 @@ from fdtde import __version__
 from fdtde.commands import calibrate_files, detect_file
 from fdtde.detect.calibration import CalibrationSettings
 from fdtde.io.atomic import write_text_atomic
-from fdtde.io.mcap_reader import read_run
+from fdtde.io.mcap_reader import read_run  # the demo reads its own logs back
 from fdtde.io.mcap_writer import write_run
 from fdtde.model.params import load_preset
 from fdtde.residual import compute_residual

@@ -168,8 +168,9 @@ def _decompress(compression: str, data: memoryview, size: int, path: Path, offse
     raise _Fallback(compression)
 
 
-def _fast(path: Path, raw: bytes):
+def _fast(path: Path, raw: bytes, salvage: bool = False):
     buf = memoryview(raw)
+    lost: dict = {}
     pos = len(MAGIC)
     end = len(raw)
     schemas: dict[int, tuple[str, str, bytes]] = {}
@@ -184,17 +185,27 @@ def _fast(path: Path, raw: bytes):
         (length,) = struct.unpack_from("<Q", buf, pos + 1)
         body = pos + 9
         if body + length > end:
+            if op == OP_CHUNK and body + 16 <= end:
+                t0, t1 = struct.unpack_from("<QQ", buf, body)
+                lost["partial_chunk_ns"] = [int(t0), int(t1)]
             break
         if op == OP_CHUNK:
-            size, crc = struct.unpack_from("<QI", buf, body + 16)
-            comp, p = _str(buf, body + 28)
-            (rlen,) = struct.unpack_from("<Q", buf, p)
-            if p + 8 + rlen > body + length:
-                raise InputError(f"chunk at byte {pos} is malformed", path=path)
-            records = _decompress(comp, buf[p + 8:p + 8 + rlen], size, path, pos)
-            if crc and zlib.crc32(records) != crc:
-                raise InputError(f"chunk at byte {pos} fails its CRC check (corrupt data)", path=path)
-            blobs.append(records)
+            try:
+                size, crc = struct.unpack_from("<QI", buf, body + 16)
+                comp, p = _str(buf, body + 28)
+                (rlen,) = struct.unpack_from("<Q", buf, p)
+                if p + 8 + rlen > body + length:
+                    raise InputError(f"chunk at byte {pos} is malformed", path=path)
+                records = _decompress(comp, buf[p + 8:p + 8 + rlen], size, path, pos)
+                if crc and zlib.crc32(records) != crc:
+                    raise InputError(f"chunk at byte {pos} fails its CRC check (corrupt data)", path=path)
+                blobs.append(records)
+            except (InputError, struct.error, UnicodeDecodeError) as exc:
+                if not salvage:
+                    if isinstance(exc, InputError):
+                        raise
+                    raise InputError(f"chunk at byte {pos} is malformed ({exc})", path=path) from None
+                lost.setdefault("corrupt_chunks_at_byte", []).append(pos)
         elif op == OP_SCHEMA:
             sid, name, enc, data = _parse_schema(buf, body)
             schemas[sid] = (name, enc, data)
@@ -215,8 +226,14 @@ def _fast(path: Path, raw: bytes):
             break
         pos = body + length
     if not complete:
-        raise InputError(f"truncated at byte {pos} of {end}: the recording was cut off before "
-                         "its end (no data-end record)", path=path)
+        if not salvage:
+            raise InputError(f"truncated at byte {pos} of {end}: the recording was cut off before "
+                             "its end (no data-end record); --salvage recovers the complete chunks",
+                             path=path)
+        lost["cut_at_byte"] = pos
+        lost["file_bytes"] = end
+    if lost:
+        lost["lossy"] = True
     allrec = np.frombuffer(b"".join(blobs), dtype=np.uint8)
     offs, others, stop = _walk(allrec)
     if stop != allrec.shape[0]:
@@ -249,6 +266,9 @@ def _fast(path: Path, raw: bytes):
             raise _Fallback("payload layout")
         cols = data.view(np.float64) if data.size else np.empty((0, len(fields)))
         columns[topic] = (times, cols, fields)
+    if lost:
+        metadata = dict(metadata)
+        metadata["_salvage"] = lost
     return columns, topics, metadata
 
 
@@ -298,7 +318,7 @@ def _validate_times(path: Path, ns: np.ndarray) -> None:
                          path=path)
 
 
-def read_run(path: str | Path, *, fast: bool = True) -> Run:
+def read_run(path: str | Path, *, fast: bool = True, salvage: bool = False) -> Run:
     """Read an fdtde MCAP log.
 
     Parameters
@@ -307,6 +327,9 @@ def read_run(path: str | Path, *, fast: bool = True) -> Run:
         The ``.mcap`` file.
     fast : bool
         Use the fast path (falls back to the reference reader by itself when needed).
+    salvage : bool
+        Recover the complete chunks of a cut-short or partly corrupt file; what was lost is
+        put in ``run.metadata["_salvage"]`` (``lossy``, ``cut_at_byte``, ``lost_s``, ...).
 
     Returns
     -------
@@ -327,7 +350,7 @@ def read_run(path: str | Path, *, fast: bool = True) -> Run:
     if not raw.startswith(MAGIC):
         raise InputError("not an MCAP file (it does not start with the MCAP magic bytes)", path=path)
     try:
-        columns, topics, metadata = _fast(path, raw) if fast else _reference(path)
+        columns, topics, metadata = _fast(path, raw, salvage) if fast else _reference(path)
     except _Fallback:
         columns, topics, metadata = _reference(path)
     except (struct.error, UnicodeDecodeError, IndexError, ValueError) as exc:
@@ -356,6 +379,7 @@ def read_run(path: str | Path, *, fast: bool = True) -> Run:
             raise InputError(f"{int(bad.sum())} non-finite sample(s) (NaN or infinite) in {name}, "
                              f"first at sample {k} (t = {(ns[k] - ns[0]) / 1e9:.6f} s)", path=path)
     meta: dict = {}
+    salvaged = metadata.get("_salvage") if isinstance(metadata, dict) else None
     if "json" in metadata:
         try:
             meta = json.loads(metadata["json"])
@@ -365,6 +389,13 @@ def read_run(path: str | Path, *, fast: bool = True) -> Run:
     time = np.ascontiguousarray(cols[:, fields.index("t")])
     if not np.isfinite(time).all():
         raise InputError("non-finite time field t", path=path)
+    if salvaged:
+        salvaged["recovered_until_s"] = float(time[-1])
+        if "partial_chunk_ns" in salvaged:
+            salvaged["lost_s_at_least"] = max(0.0, (salvaged["partial_chunk_ns"][1] - ns[-1]) / 1e9)
+        if "duration_s" in meta:
+            salvaged["lost_s"] = max(0.0, float(meta["duration_s"]) - float(time[-1]))
+        meta["_salvage"] = salvaged
     return Run(time=time, signals=signals, metadata=meta, start_ns=int(ns[0]))
 
 

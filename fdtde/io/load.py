@@ -1,0 +1,79 @@
+"""One entry point for every command that reads a log: fdtde's own MCAP, or any log through a map."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from fdtde.errors import InputError
+from fdtde.io.mcap_reader import read_run
+from fdtde.io.resample import align, plausibility
+from fdtde.io.signalmap import SignalMap, load_map
+from fdtde.io.sources import read_sources
+from fdtde.model.params import load_preset
+from fdtde.run import Run
+
+
+@dataclass
+class LoadReport:
+    """How a log was read: the map, the resampling, and what salvage recovered."""
+
+    path: str
+    map: str | None = None
+    ingest: dict[str, Any] = field(default_factory=dict)
+    salvage: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def lossy(self) -> bool:
+        """True when salvage had to drop data."""
+        return bool(self.salvage.get("lossy"))
+
+
+def load_log(path: str | Path, *, map_file: str | SignalMap | None = None, preset: str | None = None,
+             repair: bool = False, salvage: bool = False) -> tuple[Run, LoadReport]:
+    """Read ``path`` into a :class:`Run` (uniform samples in SI, metadata).
+
+    Parameters
+    ----------
+    path : path
+        An fdtde MCAP log, or (with ``map_file``) an MCAP, CSV, MAT or TDMS log of another tool.
+    map_file : path or SignalMap, optional
+        Where the signals are in a foreign log.
+    preset : str, optional
+        Model for a log without fdtde metadata (default ``paper``): supply pressure and stroke
+        for the plausibility checks, and the model of the residual.
+    repair : bool
+        Drop repeated, backward and non-finite samples and bridge short gaps (counted).
+    salvage : bool
+        Recover the complete chunks of a cut-short MCAP file.
+    """
+    path = Path(path)
+    report = LoadReport(path=str(path))
+    if map_file is None:
+        run = read_run(path, salvage=salvage)
+        report.salvage = run.metadata.pop("_salvage", {})
+        return run, report
+    smap = map_file if isinstance(map_file, SignalMap) else load_map(map_file)
+    report.map = smap.path
+    series, src = read_sources(path, smap, salvage=salvage)
+    model = load_preset(preset or "paper")
+    time, sig, ingest = align(series, period=smap.time.period, repair=repair, path=str(path))
+    signals = {"y": sig["y"], "y_d": sig["y_d"], "u": sig["u"]}
+    if "P1" in sig and "P2" in sig:
+        signals["p1"], signals["p2"] = sig["P1"], sig["P2"]
+    else:
+        ps = model.plant.P_s
+        signals["p1"], signals["p2"] = 0.5 * (ps + sig["P_L"]), 0.5 * (ps - sig["P_L"])
+        ingest["pressures"] = "P1, P2 = (P_s ± P_L)/2 from the preset's P_s"
+    p = model.plant
+    plausibility(signals, stroke=p.stroke, supply=p.P_s, u_max=p.u_max, path=str(path))
+    report.ingest = ingest
+    if src.truncated:
+        report.salvage = {"lossy": True, **src.lost, "recovered_until_s": float(time[-1])}
+    run = Run(time=time, signals=signals,
+              metadata={"source": f"{src.kind} via map", "map": smap.path, "model": model.to_dict(),
+                        "sample_period_s": ingest["period_s"], "ingest": ingest})
+    if not time.size:
+        raise InputError("no samples", path=path)
+    return run, report

@@ -1,0 +1,303 @@
+"""Readers of other tools' logs through a signal map: MCAP (json, ROS 2 cdr, protobuf), CSV, MAT, TDMS.
+
+Each returns, per mapped signal, raw ``(time [s], value [SI])`` arrays with the
+map's scale and offset applied. Alignment onto one uniform time base is
+:mod:`fdtde.io.resample`'s job. The file type is taken from the content (magic
+bytes) and must agree with the extension.
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from fdtde.errors import InputError
+from fdtde.io.fieldpath import FieldError, as_seconds, get_path
+from fdtde.io.signalmap import SignalMap, parse_field_path
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+Series = dict[str, tuple[np.ndarray, np.ndarray]]
+
+
+@dataclass
+class SourceReport:
+    """What the reader saw: the file kind, and salvage information for cut-short MCAP files."""
+
+    kind: str
+    truncated: bool = False
+    lost: dict[str, Any] = field(default_factory=dict)
+
+
+def sniff(path: Path) -> str:
+    """``mcap``, ``mat5``, ``mat73``, ``tdms`` or ``csv``, from the content; checked against the extension."""
+    with path.open("rb") as fh:
+        head = fh.read(1024)
+    if not head:
+        raise InputError("empty file (0 bytes)", path=path)
+    if head.startswith(MCAP_MAGIC):
+        kind = "mcap"
+    elif head.startswith(b"TDSm"):
+        kind = "tdms"
+    elif head.startswith(b"MATLAB 5.0 MAT-file"):
+        kind = "mat73" if b"MATLAB 7.3" in head[:128] else "mat5"
+    elif b"\x00" in head:
+        kind = "binary"
+    else:
+        kind = "csv"
+    ext = path.suffix.lower()
+    expected = {".mcap": {"mcap"}, ".csv": {"csv"}, ".txt": {"csv"}, ".mat": {"mat5", "mat73"},
+                ".tdms": {"tdms"}}.get(ext)
+    if expected is not None and kind not in expected:
+        raise InputError(f"the extension says {ext[1:]} but the content is {kind}", path=path)
+    if kind == "binary":
+        raise InputError("unknown binary format (not MCAP, MAT or TDMS)", path=path)
+    return kind
+
+
+def _apply(spec, raw: np.ndarray) -> np.ndarray:
+    return raw.astype(float) * spec.scale + spec.offset
+
+
+def read_sources(path: str | Path, smap: SignalMap, *, salvage: bool = False) -> tuple[Series, SourceReport]:
+    """Raw series of every mapped signal of ``path``.
+
+    Raises
+    ------
+    InputError
+        Unreadable file, missing topic, column or field (the message lists what exists).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError("no such file", path=path)
+    kind = sniff(path)
+    if kind == "mcap":
+        return _read_mcap(path, smap, salvage)
+    if kind in ("mat5", "mat73"):
+        return _read_columns(path, smap, _mat_columns(path, kind)), SourceReport(kind)
+    if kind == "tdms":
+        return _read_columns(path, smap, _tdms_columns(path)), SourceReport(kind)
+    return _read_columns(path, smap, _csv_columns(path)), SourceReport(kind)
+
+
+# --- column formats -------------------------------------------------------------------------
+
+def _csv_columns(path: Path) -> dict[str, np.ndarray]:
+    import pandas as pd
+    try:
+        df = pd.read_csv(path, sep=None, engine="python", comment="#")
+    except (ValueError, pd.errors.ParserError, UnicodeDecodeError) as exc:
+        raise InputError(f"not a readable CSV file ({exc})", path=path) from None
+    out = {}
+    for c in df.columns:
+        col = pd.to_numeric(df[c], errors="coerce")
+        out[str(c).strip()] = col.to_numpy(dtype=float)
+    return out
+
+
+def _mat_columns(path: Path, kind: str) -> dict[str, np.ndarray]:
+    if kind == "mat73":
+        try:
+            import h5py
+        except ImportError:
+            raise InputError("MATLAB v7.3 files are HDF5: install h5py (pip install 'fdtde[mat73]') "
+                             "or save with -v7", path=path) from None
+        out = {}
+        with h5py.File(path, "r") as f:
+            def visit(name, obj):
+                if isinstance(obj, h5py.Dataset) and obj.dtype.kind in "fiu":
+                    out[name] = np.asarray(obj[()], dtype=float).ravel()
+            f.visititems(visit)
+        return out
+    from scipy.io import loadmat
+    try:
+        m = loadmat(path, squeeze_me=True, struct_as_record=False)
+    except (ValueError, NotImplementedError, TypeError) as exc:
+        raise InputError(f"not a readable MAT file ({exc})", path=path) from None
+    out = {}
+
+    def walk(prefix: str, v: Any) -> None:
+        if hasattr(v, "_fieldnames"):
+            for f in v._fieldnames:
+                walk(f"{prefix}.{f}" if prefix else f, getattr(v, f))
+        elif isinstance(v, np.ndarray) and v.dtype.kind in "fiu":
+            out[prefix] = v.astype(float).ravel()
+        elif isinstance(v, (int, float)):
+            out[prefix] = np.array([float(v)])
+    for k, v in m.items():
+        if not k.startswith("__"):
+            walk(k, v)
+    return out
+
+
+def _tdms_columns(path: Path) -> dict[str, np.ndarray]:
+    try:
+        from nptdms import TdmsFile
+    except ImportError:
+        raise InputError("reading TDMS needs npTDMS: pip install 'fdtde[tdms]'", path=path) from None
+    try:
+        f = TdmsFile.read(path)
+    except Exception as exc:  # npTDMS raises many types on damaged files
+        raise InputError(f"not a readable TDMS file ({type(exc).__name__}: {exc})", path=path) from None
+    out = {}
+    for g in f.groups():
+        for ch in g.channels():
+            data = np.asarray(ch[:])
+            if data.dtype.kind in "fiu":
+                out[f"{g.name}/{ch.name}"] = data.astype(float)
+    return out
+
+
+def _read_columns(path: Path, smap: SignalMap, cols: dict[str, np.ndarray]) -> Series:
+    tcol = smap.time.column
+    if not tcol:
+        raise InputError("column formats need [time] column = \"...\" in the map", path=path)
+    have = ", ".join(sorted(cols)) or "none"
+    if tcol not in cols:
+        raise InputError(f"no time column {tcol!r} (columns: {have})", path=path)
+    t = cols[tcol] * smap.time.scale + smap.time.offset
+    out = {}
+    for name, spec in smap.signals.items():
+        if not spec.column:
+            raise InputError(f"signal {name} needs a column = \"...\" for this file type", path=path)
+        if spec.column not in cols:
+            raise InputError(f"no column {spec.column!r} for signal {name} (columns: {have})", path=path)
+        v = cols[spec.column]
+        if v.shape != t.shape:
+            raise InputError(f"column {spec.column!r} has {v.size} values, the time column {t.size}", path=path)
+        out[name] = (t, _apply(spec, v))
+    return out
+
+
+# --- MCAP -------------------------------------------------------------------------------------
+
+class _JsonDecoderFactory:
+    """``json`` messages (with or without a jsonschema) as Python objects."""
+
+    def decoder_for(self, message_encoding: str, schema: Any) -> Callable[[bytes], Any] | None:
+        return json.loads if message_encoding == "json" else None
+
+
+def _factories() -> list:
+    out: list = [_JsonDecoderFactory()]
+    try:
+        from mcap_ros2.decoder import DecoderFactory as Ros2
+        out.append(Ros2())
+    except ImportError:  # pragma: no cover - a core extra in practice
+        pass
+    try:
+        from mcap_protobuf.decoder import DecoderFactory as Proto
+        out.append(Proto())
+    except ImportError:
+        pass
+    return out
+
+
+def _check_lengths(path: Path, raw: bytes) -> None:
+    """Walk top-level records; refuse a length field pointing past the end (hostile or cut)."""
+    pos = len(MCAP_MAGIC)
+    end = len(raw)
+    while pos + 9 <= end:
+        (length,) = struct.unpack_from("<Q", raw, pos + 1)
+        if raw[pos] == 0x02:  # footer
+            return
+        if pos + 9 + length > end:
+            raise _Cut(pos)
+        pos += 9 + length
+    raise _Cut(pos)
+
+
+class _Cut(Exception):
+    def __init__(self, offset: int) -> None:
+        self.offset = offset
+
+
+def _read_mcap(path: Path, smap: SignalMap, salvage: bool) -> tuple[Series, SourceReport]:
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+
+    raw = path.read_bytes()
+    report = SourceReport("mcap")
+    try:
+        _check_lengths(path, raw)
+    except _Cut as cut:
+        if not salvage:
+            raise InputError(f"truncated at byte {cut.offset} of {len(raw)}: the recording was cut off; "
+                             "--salvage recovers the complete chunks", path=path) from None
+        report.truncated = True
+        report.lost = {"cut_at_byte": cut.offset, "file_bytes": len(raw)}
+        raw = raw[:cut.offset]
+    topics_wanted = {s.topic for s in smap.signals.values() if s.topic}
+    paths = {n: (parse_field_path(s.field) if s.field else []) for n, s in smap.signals.items()}
+    tpath = (None if smap.time.source in ("log_time", "publish_time")
+             else parse_field_path(smap.time.source))
+    acc: dict[str, tuple[list, list]] = {n: ([], []) for n in smap.signals}
+    seen: dict[str, int] = {}
+    import io
+    reader = make_reader(io.BytesIO(raw), decoder_factories=_factories()) if not report.truncated else None
+    try:
+        if reader is None:
+            from mcap.reader import NonSeekingReader
+            reader = NonSeekingReader(io.BytesIO(raw), decoder_factories=_factories())
+        it = reader.iter_decoded_messages(topics=sorted(topics_wanted) or None, log_time_order=False)
+        for schema, channel, message, decoded in it:
+            seen[channel.topic] = seen.get(channel.topic, 0) + 1
+            for name, spec in smap.signals.items():
+                if spec.topic != channel.topic:
+                    continue
+                try:
+                    v = get_path(decoded, paths[name], spec.field or "") if paths[name] else decoded
+                except FieldError as exc:
+                    raise InputError(f"topic {channel.topic}: {exc}", path=path) from None
+                t = message.log_time * 1e-9
+                if tpath is None:
+                    t = getattr(message, smap.time.source) * 1e-9
+                else:  # a stamp field where the message has one; log_time elsewhere
+                    try:
+                        t = as_seconds(get_path(decoded, tpath, smap.time.source))
+                    except (FieldError, TypeError):
+                        pass
+                acc[name][0].append(t)
+                acc[name][1].append(float(v))
+    except InputError:
+        raise
+    except (McapError, struct.error, ValueError, EOFError, KeyError, TypeError) as exc:
+        if not salvage:
+            raise InputError(f"not a readable MCAP file ({type(exc).__name__}: {exc})", path=path) from None
+        report.truncated = True
+        report.lost.setdefault("error", f"{type(exc).__name__}: {exc}")
+    except Exception as exc:  # zstd/lz4/CRC errors are not McapErrors
+        if not salvage:
+            raise InputError(f"corrupt MCAP data ({type(exc).__name__}: {exc})", path=path) from None
+        report.truncated = True
+        report.lost.setdefault("error", f"{type(exc).__name__}: {exc}")
+    missing = sorted(t for t in topics_wanted if t not in seen)
+    if missing and not report.truncated:
+        all_topics = _all_topics(raw)
+        raise InputError(f"no message on topic(s) {', '.join(missing)} "
+                         f"(topics in the file: {', '.join(all_topics) or 'none'})", path=path)
+    out = {}
+    for name, (ts, vs) in acc.items():
+        if not ts:
+            raise InputError(f"no sample of signal {name} in "
+                             + ("a complete chunk of this cut-short file" if report.truncated else "the file"),
+                             path=path)
+        out[name] = (np.asarray(ts), _apply(smap.signals[name], np.asarray(vs)))
+    return out, report
+
+
+def _all_topics(raw: bytes) -> list[str]:
+    import io
+
+    from mcap.reader import make_reader
+    try:
+        summary = make_reader(io.BytesIO(raw)).get_summary()
+        if summary is not None:
+            return sorted({c.topic for c in summary.channels.values()})
+    except Exception:  # best effort for an error message
+        pass
+    return []
