@@ -26,8 +26,15 @@ from fdtde.run import CORE_SIGNALS, Run
 MAGIC = b"\x89MCAP0\r\n"
 OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 5, 6
 OP_METADATA, OP_DATA_END = 0x0C, 0x0F
-#: refuse chunks claiming to decompress to more than this (hostile length fields)
+#: refuse chunks claiming to decompress to more than this (hostile length fields) ...
 MAX_CHUNK_BYTES = 1 << 30
+#: ... or to more than this many times their compressed size (plus 1 MiB)
+MAX_RATIO = 200
+
+
+def plausible_chunk_size(uncompressed: int, compressed: int) -> bool:
+    """Whether a chunk's declared uncompressed size is one fdtde will allocate."""
+    return uncompressed <= min(MAX_CHUNK_BYTES, MAX_RATIO * compressed + (1 << 20))
 _MSG_HEAD = 9 + 22  # opcode + length, then channel u16, sequence u32, log_time, publish_time
 
 
@@ -146,9 +153,9 @@ _ZSTD = None
 
 def _decompress(compression: str, data: memoryview, size: int, path: Path, offset: int) -> bytes:
     global _ZSTD
-    if size > MAX_CHUNK_BYTES:
-        raise InputError(f"chunk at byte {offset} claims {size} bytes uncompressed "
-                         f"(limit {MAX_CHUNK_BYTES}); the file is corrupt", path=path)
+    if not plausible_chunk_size(size, len(data)):
+        raise InputError(f"chunk at byte {offset} claims {size} bytes uncompressed from {len(data)}; "
+                         "the file is corrupt", path=path)
     if compression == "":
         return data
     if compression == "zstd":

@@ -199,6 +199,8 @@ def _factories() -> list:
 
 def _check_lengths(path: Path, raw: bytes) -> None:
     """Walk top-level records; refuse a length field pointing past the end (hostile or cut)."""
+    from fdtde.io.mcap_reader import plausible_chunk_size
+
     pos = len(MCAP_MAGIC)
     end = len(raw)
     while pos + 9 <= end:
@@ -207,6 +209,11 @@ def _check_lengths(path: Path, raw: bytes) -> None:
             return
         if pos + 9 + length > end:
             raise _Cut(pos)
+        if raw[pos] == 0x06 and length >= 32:  # chunk: never let a hostile size reach the decompressor
+            (size,) = struct.unpack_from("<Q", raw, pos + 9 + 16)
+            if not plausible_chunk_size(size, length):
+                raise InputError(f"chunk at byte {pos} claims {size} bytes uncompressed from {length}; "
+                                 "the file is corrupt", path=path)
         pos += 9 + length
     raise _Cut(pos)
 
