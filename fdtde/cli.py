@@ -275,6 +275,34 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return 5 if result.failures else 0
 
 
+def cmd_identify(args: argparse.Namespace) -> int:
+    """``fdtde identify``: plant parameters by least squares from a healthy log."""
+    from pathlib import Path
+
+    from fdtde.identify import fit_figure, identify, write_preset
+    from fdtde.io.load import load_log
+    from fdtde.residual import model_of
+
+    run, report = load_log(args.log, map_file=args.map, preset=args.preset, repair=args.repair,
+                           salvage=args.salvage)
+    if run.healthy is False:
+        raise UsageError(f"{args.log}: its metadata says the run is faulty; identify on a healthy log")
+    base = model_of(run, args.preset)
+    result = identify(run, base, window_s=args.window)
+    write_preset(result, base, args.output, str(args.log))
+    figure = args.figure or str(Path(args.output).with_suffix(".png"))
+    fit_figure(result, figure)
+    doc = {k: v for k, v in result.items() if k != "fit"} | {"output": args.output, "figure": figure}
+    lines = [f"wrote {args.output} (base {base.name}) and {figure}"]
+    for k, v in result["estimates"].items():
+        lo, hi = result["ci95"][k]
+        fixed = " (held: not identifiable)" if k in result.get("fixed", {}) else ""
+        lines.append(f"  {k:4s} = {v:.6g}  95% [{lo:.6g}, {hi:.6g}]{fixed}")
+    lines.append(f"  fit R^2: mechanics {result['r2']['mechanics']:.5f}, hydraulics {result['r2']['hydraulics']:.5f}")
+    _emit(args, doc, "\n".join(lines))
+    return _salvage_exit([report])
+
+
 def cmd_samples(args: argparse.Namespace) -> int:
     """``fdtde samples``: list or copy the shipped sample logs."""
     import shutil
@@ -410,6 +438,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help='print {"cells": [...], "healthy": [...], ...}')
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_sweep)
+
+    p = add("identify", "identify g_a, g_b, h_a, h_b, h_c from a healthy log and write a preset",
+            "Least squares on eq. (6) in integral form over short windows (no measured signal is "
+            "differentiated), with 95 % intervals and a fit figure. Friction (k_f, f_c) and the "
+            "supply pressure come from the base preset (--preset, default the log's own or paper); "
+            "h_c cannot be told from the data at these speeds and is held at the base value. The "
+            "output is a preset the other commands accept (--preset FILE).")
+    p.add_argument("log", help="healthy log (.mcap, or any format with --map)")
+    p.add_argument("-o", "--output", required=True, help="preset .toml to write")
+    p.add_argument("--preset", help="base preset (friction, supply, sensors); default the log's own, else paper")
+    p.add_argument("--window", type=_positive(), default=0.5, metavar="S", help="integration window [s] (default 0.5)")
+    p.add_argument("--figure", metavar="PNG", help="fit figure (default: beside the output)")
+    p.add_argument("--json", action="store_true", help="print estimates, intervals and R^2 as JSON")
+    _input_args(p)
+    p.set_defaults(func=cmd_identify)
 
     p = add("residual", "write psi and the TDE residual of a log as CSV",
             "Reconstruct psi = [y, y', y''] with the SOED and compute the TDE residual delta_hat "
