@@ -303,6 +303,34 @@ def cmd_identify(args: argparse.Namespace) -> int:
     return _salvage_exit([report])
 
 
+def cmd_replay(args: argparse.Namespace) -> int:
+    """``fdtde replay``: a log through alternative controllers (shadow or twin)."""
+    from pathlib import Path
+
+    from fdtde.control import load_gains, parse_controller_list
+    from fdtde.io.atomic import write_text_atomic
+    from fdtde.io.load import load_log
+    from fdtde.replay import replay, replay_figure
+
+    names = parse_controller_list(args.controllers)
+    gains = load_gains(args.gains) if args.gains else None
+    run, report = load_log(args.log, map_file=args.map, preset=args.preset, repair=args.repair,
+                           salvage=args.salvage)
+    result = replay(run, names, args.mode, preset=args.preset if args.map is None else None,
+                    gains=gains, path=str(args.log))
+    doc = {k: v for k, v in result.items() if k != "traces"}
+    if args.output:
+        Path(args.output).mkdir(parents=True, exist_ok=True)
+        replay_figure(run, result, Path(args.output) / f"replay_{args.mode}.png")
+        write_text_atomic(Path(args.output) / f"replay_{args.mode}.json", json.dumps(doc, indent=2) + "\n")
+    key = "rms_command_diff_v" if args.mode == "shadow" else "rms_error_mm"
+    lines = [f"{args.log}: {args.mode} replay on model {result['model']}"]
+    for name, d in result["controllers"].items():
+        lines.append(f"  {name:12s} {key} = {d[key]:.4g}   rms_effort_v = {d['rms_effort_v']:.4g}")
+    _emit(args, doc, "\n".join(lines))
+    return _salvage_exit([report])
+
+
 def cmd_samples(args: argparse.Namespace) -> int:
     """``fdtde samples``: list or copy the shipped sample logs."""
     import shutil
@@ -453,6 +481,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print estimates, intervals and R^2 as JSON")
     _input_args(p)
     p.set_defaults(func=cmd_identify)
+
+    p = add("replay", "replay a log through alternative controllers (shadow or twin)",
+            "shadow: feed each controller the recorded measurements and reference and compare its "
+            "commands with the logged command (the controller that made a simulated log reproduces "
+            "it exactly). twin: close each controller's loop on the model (--preset, e.g. one from "
+            "`fdtde identify`, else the log's own) driven by the log's reference and by the part of "
+            "the TDE-reconstructed lumped disturbance the model lacks (a leak in the log reaches "
+            "the twin); Table-2 indices per controller.")
+    p.add_argument("log", help="log (.mcap, or any format with --map)")
+    p.add_argument("--controllers", default="pid,bctde,ftc", help="comma-separated (default pid,bctde,ftc)")
+    p.add_argument("--mode", choices=["shadow", "twin"], default="shadow", help="default shadow")
+    p.add_argument("--preset", help="model (default: the log's own, else paper)")
+    p.add_argument("--gains", metavar="FILE", help="controller gains TOML")
+    p.add_argument("-o", "--output", metavar="DIR", help="write the figure and the JSON here")
+    p.add_argument("--json", action="store_true",
+                   help='print {"mode": ..., "controllers": {"ftc": {"rms_effort_v": ..., ...}}}')
+    _input_args(p)
+    p.set_defaults(func=cmd_replay)
 
     p = add("residual", "write psi and the TDE residual of a log as CSV",
             "Reconstruct psi = [y, y', y''] with the SOED and compute the TDE residual delta_hat "

@@ -66,8 +66,13 @@ def lumped_disturbance(x2: float, x3: float, ct: float, p: np.ndarray) -> float:
 
 
 @nb.njit(cache=True, inline="always")
-def rk4_step(x1: float, x2: float, x3: float, u: float, ct: float, h: float, p: np.ndarray):
-    """One classical Runge-Kutta step of length ``h`` with ``u`` and ``C_t`` held."""
+def rk4_step(x1: float, x2: float, x3: float, u: float, ct: float, h: float, p: np.ndarray,
+             w: float = 0.0):
+    """One classical Runge-Kutta step of length ``h`` with ``u``, ``C_t`` and ``w`` held.
+
+    ``w`` is an extra load-pressure rate [Pa/s] (the digital twin injects a reconstructed
+    lumped disturbance through it); 0 for the model of eq. (6) alone.
+    """
     a1, a2, a3 = rhs(x1, x2, x3, u, ct, p)
     b1, b2, b3 = rhs(x1 + 0.5 * h * a1, x2 + 0.5 * h * a2, x3 + 0.5 * h * a3, u, ct, p)
     c1, c2, c3 = rhs(x1 + 0.5 * h * b1, x2 + 0.5 * h * b2, x3 + 0.5 * h * b3, u, ct, p)
@@ -75,7 +80,7 @@ def rk4_step(x1: float, x2: float, x3: float, u: float, ct: float, h: float, p: 
     s = h / 6.0
     return (x1 + s * (a1 + 2 * b1 + 2 * c1 + e1),
             x2 + s * (a2 + 2 * b2 + 2 * c2 + e2),
-            x3 + s * (a3 + 2 * b3 + 2 * c3 + e3))
+            x3 + s * (a3 + 2 * b3 + 2 * c3 + e3) + h * w)
 
 
 @nb.njit(cache=True)

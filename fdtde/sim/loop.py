@@ -30,10 +30,11 @@ SIGNALS = ("y", "p1", "p2", "u", "delta_hat", "psi1", "psi2", "psi3",
 
 @nb.njit(cache=True, parallel=True)
 def closed_loop(kernel_id, plant_p, model_p, fault, load_step, x0, ref, noise, quantum, tau,
-                substeps, est_settings, gains, cs0, out, cs_out):
+                substeps, est_settings, gains, cs0, out, cs_out, w_ext):
     """Run ``n`` closed loops for ``T = ref.shape[0]`` samples under controller ``kernel_id``.
 
     Shapes: ``plant_p, model_p (n, P)``; ``fault (n, 3)`` as ``[onset, α, C_t0]``;
+    ``w_ext (n, T)`` is an extra load-pressure rate held over each period (zeros: none);
     ``load_step (n, 2)`` as ``[t_step, ΔF_ext]`` (a step of the external load per unit mass at
     ``t_step``; ``inf`` for none); ``x0 (n, 3)``; ``ref (T, 4)``; ``noise (n, T, 2)`` [Pa]; ``cs0 (n, C)``;
     ``out (n, len(SIGNALS), T)`` and ``cs_out (n, C, T)`` are filled in place.
@@ -87,7 +88,7 @@ def closed_loop(kernel_id, plant_p, model_p, fault, load_step, x0, ref, noise, q
                 cs_out[i, j, k] = cs[j]
             for j in range(substeps):
                 ct = leakage_coefficient(t + j * h, onset, alpha, ct0)
-                x1, x2, x3 = rk4_step(x1, x2, x3, u, ct, h, p)
+                x1, x2, x3 = rk4_step(x1, x2, x3, u, ct, h, p, w_ext[i, k])
 
 
 #: the same loop without Numba's threads, for worker processes that parallelize over chunks

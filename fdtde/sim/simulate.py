@@ -53,7 +53,8 @@ def simulate(preset: Preset, scenarios: Scenario | Sequence[Scenario], *,
              estimator: ResidualEstimator | None = None, substeps: int = 10,
              model: Preset | None = None, plant_params: np.ndarray | None = None,
              model_params: np.ndarray | None = None, load_steps: np.ndarray | None = None,
-             threads: bool = True) -> SimBatch:
+             threads: bool = True, reference: np.ndarray | None = None,
+             pressure_rate: np.ndarray | None = None) -> SimBatch:
     """Simulate closed-loop runs, one per (scenario, seed) pair.
 
     Parameters
@@ -81,6 +82,10 @@ def simulate(preset: Preset, scenarios: Scenario | Sequence[Scenario], *,
     threads : bool
         Spread runs over Numba's threads (default); False runs them in this thread
         (worker processes of a sweep, which parallelize over chunks instead).
+    reference : ndarray, shape (T, 4), optional
+        ``[y_d, ẏ_d, ÿ_d, ⃛y_d]`` at the samples, replacing the scenario's sine (replay twin).
+    pressure_rate : ndarray, shape (n, T), optional
+        Extra load-pressure rate [Pa/s] held over each period (a reconstructed disturbance).
 
     Returns
     -------
@@ -102,8 +107,11 @@ def simulate(preset: Preset, scenarios: Scenario | Sequence[Scenario], *,
         raise UsageError("runs in one batch must share duration and reference")
     tau = preset.sensors.sample_period
     T = int(round(scen[0].duration / tau)) + 1
+    if reference is not None:
+        T = int(reference.shape[0])
     time = np.arange(T) * tau
-    ref = np.ascontiguousarray(scen[0].reference.derivatives(time))
+    ref = np.ascontiguousarray(scen[0].reference.derivatives(time) if reference is None else reference,
+                               dtype=float)
     n = len(seeds)
     model = model or preset
     plant_p = (np.tile(preset.plant.pack(), (n, 1)) if plant_params is None
@@ -126,12 +134,14 @@ def simulate(preset: Preset, scenarios: Scenario | Sequence[Scenario], *,
     for i, seed in enumerate(seeds):
         noise[i] = np.random.default_rng(int(seed)).standard_normal((T, 2)) * std
     cs0 = np.tile(controller.initial_state(), (n, 1))
+    w_ext = (np.zeros((n, T)) if pressure_rate is None
+             else np.ascontiguousarray(np.broadcast_to(pressure_rate, (n, T)), dtype=float))
     out = np.empty((n, len(SIGNALS), T))
     cs_out = np.empty((n, controller.state_size, T))
     loop = closed_loop if threads else closed_loop_serial
     loop(controller.kernel_id, plant_p, model_p, fault, steps, x0, ref, noise,
                 preset.sensors.position_quantum, tau, int(substeps), estimator.settings(),
-                controller.gains_vector(), cs0, out, cs_out)
+                controller.gains_vector(), cs0, out, cs_out, w_ext)
     if not np.isfinite(out[:, O_Y]).all():
         raise UsageError("simulation diverged (non-finite position); check the preset and gains")
     meta = []
