@@ -83,7 +83,7 @@ def _walk(buf: np.ndarray):
                 msg_off = grown
             msg_off[nm] = pos
             nm += 1
-        elif op == 3 or op == 4:
+        elif op == 3 or op == 4 or op == 6:
             if no == other.shape[0]:
                 g2 = np.empty((other.shape[0] * 2, 2), np.int64)
                 g2[:no] = other[:no]

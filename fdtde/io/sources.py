@@ -223,7 +223,7 @@ class _Cut(Exception):
         self.offset = offset
 
 
-def _read_mcap(path: Path, smap: SignalMap, salvage: bool) -> tuple[Series, SourceReport]:
+def _read_mcap(path: Path, smap: SignalMap, salvage: bool, fast: bool = True) -> tuple[Series, SourceReport]:
     from mcap.exceptions import McapError
     from mcap.reader import make_reader
 
@@ -238,6 +238,11 @@ def _read_mcap(path: Path, smap: SignalMap, salvage: bool) -> tuple[Series, Sour
         report.truncated = True
         report.lost = {"cut_at_byte": cut.offset, "file_bytes": len(raw)}
         raw = raw[:cut.offset]
+    if fast and not report.truncated:
+        from fdtde.io.fastmap import fast_series
+        fast = fast_series(raw, smap, path)
+        if fast is not None:
+            return fast, report
     topics_wanted = {s.topic for s in smap.signals.values() if s.topic}
     paths = {n: (parse_field_path(s.field) if s.field else []) for n, s in smap.signals.items()}
     tpath = (None if smap.time.source in ("log_time", "publish_time")

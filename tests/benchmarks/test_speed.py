@@ -102,3 +102,84 @@ def test_sweep_1000_runs(benchmark):
 def test_sweep_500_runs(benchmark):
     """Half the grid, to show the growth with runs."""
     benchmark.pedantic(_sweep, args=(5,), rounds=2, iterations=1)
+
+
+def _bench_map(tmp, topic_fields, time_source="log_time"):
+    lines = [f"[time]\nsource = \"{time_source}\"\n"]
+    for sig, (topic, field) in topic_fields.items():
+        lines.append(f"[signals.{sig}]\ntopic = \"{topic}\"\nfield = \"{field}\"\n")
+    p = tmp / "bench-map.toml"
+    p.write_text("\n".join(lines))
+    from fdtde.io.signalmap import load_map
+    return load_map(p)
+
+
+@pytest.fixture(scope="module")
+def million_foreign(tmp_path_factory):
+    """1 M messages each: a ROS 2 Float64MultiArray log and a per-sample JSON log."""
+    import json as _json
+    import struct as _struct
+
+    from mcap.writer import Writer
+
+    d = tmp_path_factory.mktemp("foreign1m")
+    n = 1_000_000
+    rng = np.random.default_rng(1)
+    vals = np.column_stack([rng.normal(0, 0.01, n), rng.normal(0, 0.01, n), 8e6 + rng.normal(0, 1e5, n),
+                            8e6 + rng.normal(0, 1e5, n), rng.normal(0, 1, n)])
+    # CDR of std_msgs/Float64MultiArray with no dims and 5 values: 4 + 16 + 40 bytes
+    head = b"\x00\x01\x00\x00" + _struct.pack("<III", 0, 0, 5) + b"\x00" * 4
+    payload = np.empty((n, 60), np.uint8)
+    payload[:, :20] = np.frombuffer(head, np.uint8)
+    payload[:, 20:] = vals.astype("<f8").view(np.uint8).reshape(n, 40)
+    arr_def = ("std_msgs/MultiArrayLayout layout\nfloat64[] data\n" + "=" * 80 + "\nMSG: std_msgs/MultiArrayLayout\n"
+               "MultiArrayDimension[] dim\nuint32 data_offset\n" + "=" * 80 + "\nMSG: std_msgs/MultiArrayDimension\n"
+               "string label\nuint32 size\nuint32 stride\n")
+    files = {}
+    for fmt in ("ros2", "json"):
+        p = d / f"{fmt}.mcap"
+        with p.open("wb") as fh:
+            w = Writer(fh)
+            w.start(profile="ros2")
+            if fmt == "ros2":
+                sid = w.register_schema("std_msgs/msg/Float64MultiArray", "ros2msg", arr_def.encode())
+                cid = w.register_channel("/eha/all", "cdr", sid)
+                for k in range(n):
+                    w.add_message(cid, log_time=k * 5_000_000, data=payload[k].tobytes(), publish_time=k * 5_000_000)
+            else:
+                sid = w.register_schema("bench.State", "jsonschema", b'{"type": "object"}')
+                cid = w.register_channel("/bench/state", "json", sid)
+                for k in range(n):
+                    w.add_message(cid, log_time=k * 5_000_000, data=_json.dumps(
+                        {"y": vals[k, 0], "yd": vals[k, 1], "p": [vals[k, 2], vals[k, 3]], "u": vals[k, 4]}).encode(),
+                        publish_time=k * 5_000_000)
+            w.finish()
+        files[fmt] = p
+    return files
+
+
+@pytest.mark.parametrize("fmt", ["ros2", "json"])
+def test_fast_ingest_of_one_million_foreign_messages(benchmark, fmt, million_foreign, tmp_path):
+    """Fast mapped ingest against the mcap library's decoded iteration: >= 10x on 1 M messages."""
+    import time as _time
+
+    from fdtde.io.fastmap import fast_series
+    from fdtde.io.sources import _read_mcap
+    fields = ({"y": ("/eha/all", "data[0]"), "y_d": ("/eha/all", "data[1]"), "P1": ("/eha/all", "data[2]"),
+               "P2": ("/eha/all", "data[3]"), "u": ("/eha/all", "data[4]")} if fmt == "ros2" else
+              {"y": ("/bench/state", "y"), "y_d": ("/bench/state", "yd"), "P1": ("/bench/state", "p[0]"),
+               "P2": ("/bench/state", "p[1]"), "u": ("/bench/state", "u")})
+    smap = _bench_map(tmp_path, fields)
+    path = million_foreign[fmt]
+    raw = path.read_bytes()
+    fast = benchmark.pedantic(fast_series, args=(raw, smap, path), rounds=3, iterations=1)
+    assert fast is not None
+    t0 = _time.perf_counter()
+    ref, _ = _read_mcap(path, smap, salvage=False, fast=False)
+    ref_s = _time.perf_counter() - t0
+    for name in ref:
+        np.testing.assert_array_equal(fast[name][1], ref[name][1])
+    benchmark.extra_info["reference_s"] = ref_s
+    benchmark.extra_info["speedup"] = ref_s / benchmark.stats.stats.mean
+    print(f"\n{fmt}: fast {benchmark.stats.stats.mean:.3f} s, reference {ref_s:.2f} s, "
+          f"speed-up {ref_s / benchmark.stats.stats.mean:.1f}x")

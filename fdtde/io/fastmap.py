@@ -1,0 +1,314 @@
+"""Fast path for mapped MCAP logs of other tools: per-sample JSON and ROS 2 (CDR) messages.
+
+The ``mcap`` library decodes one message at a time in Python (about 5-10 µs of overhead,
+plus 10-20 µs for a CDR decode). Here the records are walked by compiled code (top
+level and inside each decompressed chunk), and then:
+
+* ``cdr`` channels whose messages all have one length (a bench's JointState, Float64,
+  Float64MultiArray with fixed names and sizes): the first message is decoded with the
+  reference decoder, the byte offset of each mapped field (and of the header stamp) is
+  *learned* by searching its value in the payload, the offset is checked against the
+  reference decoding of 64 messages spread over the file, and all values are then read
+  with one strided gather;
+* ``json`` channels whose messages share one layout of numbers (the usual per-sample
+  message): the numbers of all payloads are parsed by one vectorized pass and one C
+  call, and each field's column is learned from the first message and checked on 64;
+  other ``json`` channels are parsed in one ``orjson`` call and the fields extracted in
+  one pass.
+
+Anything else (protobuf, variable-length CDR, an offset that fails the check) returns
+None and the caller uses the reference reader; both give the same arrays
+(tests/test_fastmap.py, over chunked and unchunked files, every compression, with and
+without indexes).
+"""
+
+from __future__ import annotations
+
+import struct
+from typing import Any
+
+import numba as nb
+import numpy as np
+
+from fdtde.io.fieldpath import FieldError, as_seconds, get_path
+from fdtde.io.mcap_reader import MAGIC, _decompress, _Fallback, _parse_channel, _parse_schema, _walk
+from fdtde.io.signalmap import SignalMap, parse_field_path
+
+CHECKS = 64
+
+
+def _records(raw: bytes, path) -> tuple[np.ndarray, np.ndarray, dict, dict]:
+    """All message records (offsets into one buffer), that buffer, schemas and channels."""
+    top = np.frombuffer(raw, dtype=np.uint8)[len(MAGIC):]
+    offs, others, _ = _walk(top)
+    blobs = [top]
+    msg = [offs]
+    base = top.size
+    buf_top = memoryview(raw)[len(MAGIC):]
+    schemas: dict[int, tuple] = {}
+    channels: dict[int, tuple] = {}
+    pending = [(buf_top, others)]
+    for o, op in others:
+        if op == 6:
+            body = int(o) + 9
+            size, = struct.unpack_from("<Q", buf_top, body + 16)
+            (clen,) = struct.unpack_from("<I", buf_top, body + 28)
+            comp = bytes(buf_top[body + 32:body + 32 + clen]).decode()
+            p = body + 32 + clen
+            (rlen,) = struct.unpack_from("<Q", buf_top, p)
+            recs = _decompress(comp, buf_top[p + 8:p + 8 + rlen], size, path, int(o))
+            arr = np.frombuffer(recs, dtype=np.uint8)
+            co, cother, _ = _walk(arr)
+            blobs.append(arr)
+            msg.append(co + base)
+            base += arr.size
+            pending.append((memoryview(recs), cother))
+    for buf, oth in pending:
+        for o, op in oth:
+            if op == 3:
+                sid, name, enc, data = _parse_schema(buf, int(o) + 9)
+                schemas[sid] = (name, enc, data)
+            elif op == 4:
+                cid, sid, topic, enc = _parse_channel(buf, int(o) + 9)
+                channels[cid] = (sid, topic, enc)
+    allbuf = np.concatenate(blobs) if len(blobs) > 1 else blobs[0]
+    return np.concatenate(msg), allbuf, schemas, channels
+
+
+def _u64(buf: np.ndarray, offs: np.ndarray, at: int) -> np.ndarray:
+    idx = offs[:, None] + at + np.arange(8)
+    return buf[idx].copy().view("<u8").ravel()
+
+
+def fast_series(raw: bytes, smap: SignalMap, path) -> dict[str, tuple[np.ndarray, np.ndarray]] | None:
+    """Series of every mapped signal, or None when the fast path does not apply."""
+    try:
+        return _fast_series(raw, smap, path)
+    except (_Fallback, struct.error, UnicodeDecodeError, ValueError, IndexError, FieldError, TypeError):
+        return None
+
+
+def _fast_series(raw: bytes, smap: SignalMap, path):
+    offs, buf, schemas, channels = _records(raw, path)
+    if offs.size == 0:
+        return None
+    chan = buf[offs[:, None] + np.array([9, 10])].astype(np.int64)
+    chan_ids = chan[:, 0] | (chan[:, 1] << 8)
+    lengths = _u64(buf, offs, 1).astype(np.int64)
+    by_topic = {topic: (cid, sid, enc) for cid, (sid, topic, enc) in channels.items()}
+    out = {}
+    cache: dict[str, Any] = {}
+    for name, spec in smap.signals.items():
+        if spec.topic not in by_topic:
+            return None  # the reference reader words the error
+        cid, sid, enc = by_topic[spec.topic]
+        sel = offs[chan_ids == cid]
+        if sel.size == 0:
+            return None
+        if spec.topic not in cache:
+            cache[spec.topic] = _topic_reader(buf, sel, lengths[chan_ids == cid], enc,
+                                              schemas.get(sid), smap)
+        reader = cache[spec.topic]
+        if reader is None:
+            return None
+        t, v = reader(spec.field)
+        out[name] = (t, v.astype(float) * spec.scale + spec.offset)
+    return out
+
+
+def _numeric_leaves(obj, prefix=()):
+    """Paths of the numeric leaves of a decoded JSON value, in document order."""
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            yield from _numeric_leaves(v, prefix + (k,))
+    elif isinstance(obj, list):
+        for i, v in enumerate(obj):
+            yield from _numeric_leaves(v, prefix + (i,))
+    elif isinstance(obj, (int, float)) and not isinstance(obj, bool):
+        yield prefix
+
+
+@nb.njit(cache=True)
+def _blank_non_numbers(buf: np.ndarray, starts: np.ndarray, ends: np.ndarray):
+    """One pass over the payloads ``buf[starts[m]:ends[m]]``: keep the bytes of numbers
+    outside strings, blank the rest (a blank between messages), count numbers per message.
+
+    Returns ``(text, counts, ok)``; ``ok`` is False for escapes or literals (true/false/null),
+    which the vectorized parse does not handle.
+    """
+    n = starts.shape[0]
+    size = 0
+    for m in range(n):
+        size += ends[m] - starts[m] + 1
+    out = np.empty(size, np.uint8)
+    counts = np.zeros(n, np.int64)
+    j = 0
+    for msg in range(n):
+        in_str = False
+        in_num = False
+        for i in range(starts[msg], ends[msg]):
+            c = buf[i]
+            if in_str:
+                out[j] = 32
+                j += 1
+                if c == 34:
+                    in_str = False
+                elif c == 92:
+                    return out, counts, False
+                continue
+            if c == 34:
+                in_str = True
+                in_num = False
+                out[j] = 32
+                j += 1
+                continue
+            isnum = (48 <= c <= 57) or c == 45 or c == 43 or c == 46 or (in_num and (c == 101 or c == 69))
+            if isnum:
+                if not in_num:
+                    counts[msg] += 1
+                    in_num = True
+                out[j] = c
+                j += 1
+                continue
+            in_num = False
+            out[j] = 32
+            j += 1
+            if 97 <= c <= 122:
+                return out, counts, False
+        out[j] = 32
+        j += 1
+    return out, counts, True
+
+
+def _regular_json(buf: np.ndarray, sel: np.ndarray, lens: np.ndarray, smap: SignalMap):
+    """Vectorized parse of JSON messages that all have the same layout, or None.
+
+    Outside string literals, the bytes of numbers are kept and everything else blanked;
+    one C-level ``numpy.fromstring`` parses all numbers; a message layout with the same
+    count of numbers everywhere gives a table whose columns are the numeric leaves, in
+    document order. The column of each mapped field is taken from the first message and
+    checked against ``json.loads`` of 64 messages.
+    """
+    import json
+
+    if smap.time.source not in ("log_time", "publish_time"):
+        return None
+    starts = sel + 31
+    ends = sel + 9 + lens
+    n = sel.size
+    text, counts, ok = _blank_non_numbers(buf, starts, ends)
+    if not ok or np.any(counts != counts[0]):
+        return None
+    k = int(counts[0])
+    total = k * n
+    values = np.fromstring(text.tobytes(), dtype=float, sep=" ")
+    if values.size != total:
+        return None
+    table = values.reshape(n, k)
+    def payload(i):
+        return buf[starts[i]:ends[i]].tobytes()
+    first = json.loads(payload(0))
+    leaves = list(_numeric_leaves(first))
+    if len(leaves) != k:
+        return None
+    checks = np.unique(np.linspace(0, n - 1, min(CHECKS, n)).astype(int))
+    decoded = {i: json.loads(payload(i)) for i in checks}
+    times = _times(buf, sel, smap)
+
+    def read(field):
+        parts = tuple(parse_field_path(field)) if field else ()
+        if parts not in leaves:
+            raise _Fallback("field is not a numeric leaf")
+        col = table[:, leaves.index(parts)]
+        for i in checks:
+            if col[i] != float(get_path(decoded[i], list(parts), field)):
+                raise _Fallback("irregular layout")
+        return times, col.copy()
+    return read
+
+
+def _extract(msgs: list, parts: list, text: str) -> list:
+    """``[m[parts...] for m in msgs]`` without a per-element function call for short paths."""
+    try:
+        if len(parts) == 1:
+            a, = parts
+            return [m[a] for m in msgs]
+        if len(parts) == 2:
+            a, b = parts
+            return [m[a][b] for m in msgs]
+        if len(parts) == 3:
+            a, b, c = parts
+            return [m[a][b][c] for m in msgs]
+    except (KeyError, IndexError, TypeError):
+        pass  # the generic path below names what is missing
+    return [get_path(m, parts, text) for m in msgs]
+
+
+def _times(buf, sel, smap: SignalMap, stamp_of=None):
+    if smap.time.source in ("log_time", "publish_time"):
+        at = 15 if smap.time.source == "log_time" else 23
+        return _u64(buf, sel, at).astype(np.int64) * 1e-9
+    return stamp_of() if stamp_of is not None else None
+
+
+def _topic_reader(buf, sel, lens, enc, schema, smap):
+    if enc == "json":
+        regular = _regular_json(buf, sel, lens, smap)
+        if regular is not None:
+            return regular
+        bb = buf.tobytes()
+        payloads = [bb[o + 31:o + 9 + n] for o, n in zip(sel.tolist(), lens.tolist())]
+        import orjson
+        msgs = orjson.loads(b"[" + b",".join(payloads) + b"]")
+        tpath = None if smap.time.source in ("log_time", "publish_time") else parse_field_path(smap.time.source)
+
+        def stamp():
+            try:
+                return np.array([as_seconds(get_path(m, tpath, smap.time.source)) for m in msgs])
+            except (FieldError, TypeError):
+                return _u64(buf, sel, 15).astype(np.int64) * 1e-9
+
+        def read(field):
+            parts = parse_field_path(field) if field else []
+            vals = np.array(_extract(msgs, parts, field or ""), dtype=float)
+            return _times(buf, sel, smap, stamp), vals
+        return read
+    if enc != "cdr" or schema is None or np.any(lens != lens[0]):
+        return None
+    from mcap.records import Schema
+    from mcap_ros2.decoder import DecoderFactory
+    name, senc, data = schema
+    decode = DecoderFactory().decoder_for("cdr", Schema(id=0, name=name, encoding=senc, data=data))
+    if decode is None:
+        return None
+    size = int(lens[0]) - 22
+    start = 31
+    payload = buf[sel[:, None] + start + np.arange(size)]          # (n, size) bytes, fixed layout
+    checks = np.unique(np.linspace(0, sel.size - 1, min(CHECKS, sel.size)).astype(int))
+    decoded = {i: decode(payload[i].tobytes()) for i in checks}
+
+    def learn(getter, dtype, width):
+        first = decoded[checks[0]]
+        target = np.array([getter(first)], dtype=dtype).view(np.uint8)
+        for p in range(0, size - width + 1):
+            if not np.array_equal(payload[checks[0], p:p + width], target):
+                continue
+            col = payload[:, p:p + width].copy().view(dtype).ravel()
+            if all(col[i] == getter(decoded[i]) for i in checks):
+                return col
+        raise _Fallback("no stable offset")
+
+    def stamp():
+        parts = parse_field_path(smap.time.source)
+        try:
+            sec = learn(lambda m: get_path(m, parts + ["sec"], smap.time.source), "<i4", 4)
+            nsec = learn(lambda m: get_path(m, parts + ["nanosec"], smap.time.source), "<u4", 4)
+        except FieldError:
+            return _u64(buf, sel, 15).astype(np.int64) * 1e-9
+        return sec.astype(float) + nsec.astype(float) * 1e-9
+
+    def read(field):
+        parts = parse_field_path(field) if field else []
+        vals = learn(lambda m: float(get_path(m, parts, field or "")), "<f8", 8)
+        return _times(buf, sel, smap, stamp), vals
+    return read
