@@ -18,7 +18,6 @@ controller family; an ablation reads its family's table and then its own::
 from __future__ import annotations
 
 import dataclasses
-import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +25,7 @@ from fdtde.control.base import Controller
 from fdtde.control.bctde import Bctde, BctdeGains
 from fdtde.control.ftc import Ftc, FtcGains
 from fdtde.control.pid import Pid, PidGains
+from fdtde.io.tomlfile import read_toml
 from fdtde.errors import InputError, UsageError
 
 #: fixed robust gain of ``ftc-fixed`` [m/s³]: about the RMS TDE error of a healthy run
@@ -82,12 +82,7 @@ def make_controller(name: str, config: dict[str, Any] | None = None,
 def load_gains(path: str | Path) -> dict[str, Any]:
     """Parse a gains TOML file, refusing tables that name no controller."""
     path = Path(path)
-    if not path.is_file():
-        raise InputError("no such gains file", path=path)
-    try:
-        config = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"not a valid TOML file ({exc})", path=path) from None
+    config = read_toml(path, "gains file")
     unknown = sorted(k for k in config if k not in _FAMILY or not isinstance(config[k], dict))
     if unknown:
         raise InputError(f"unknown table(s) {', '.join(unknown)} (known: {', '.join(CONTROLLERS)})",

@@ -22,10 +22,10 @@ from __future__ import annotations
 
 import math
 import re
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
+from fdtde.io.tomlfile import read_toml
 from fdtde.errors import InputError
 
 SIGNAL_NAMES = ("y", "y_d", "P1", "P2", "P_L", "u")
@@ -99,12 +99,7 @@ def load_map(path: str | Path) -> SignalMap:
         Missing file, bad TOML, unknown tables or keys, a missing signal, a bad field path.
     """
     path = Path(path)
-    if not path.is_file():
-        raise InputError("no such signal map", path=path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"not a valid TOML file ({exc})", path=path) from None
+    data = read_toml(path, "signal map")
     try:
         return _build(data, str(path))
     except InputError as exc:

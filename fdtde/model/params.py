@@ -8,7 +8,6 @@ and a ``[sensors]`` table (:class:`SensorParams`).
 from __future__ import annotations
 
 import dataclasses
-import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -16,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from fdtde.datasets import shipped_dir
+from fdtde.io.tomlfile import read_toml
 from fdtde.errors import InputError, UsageError
 
 # Index of each field in the packed float64 vector the compiled kernels take.
@@ -201,10 +201,5 @@ def load_preset(name_or_path: str | Path) -> Preset:
         if not path.is_file():
             raise UsageError(f"unknown preset {text!r} (shipped: {', '.join(available_presets())}; "
                              "or give a path to a .toml file)")
-    if not path.is_file():
-        raise InputError("no such preset file", path=path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"not a valid TOML file ({exc})", path=path) from None
+    data = read_toml(path, "preset file")
     return preset_from_dict(data, source=str(path) if path.parent != presets_dir() else path.stem)
