@@ -97,6 +97,18 @@ def _write_mat(run, path):
                            "PL": run["p1"] - run["p2"], "u": run["u"]}})
 
 
+def _write_mat73(run, path):
+    import h5py
+    with h5py.File(path, "w", userblock_size=512) as f:   # MATLAB's v7.3: HDF5 behind a 512-byte header
+        g = f.create_group("eha")
+        for k, v in {"t": run.time, "y": run["y"], "yd": run["y_d"], "PL": run["p1"] - run["p2"],
+                     "u": run["u"]}.items():
+            g.create_dataset(k, data=v[None, :])
+    with open(path, "r+b") as fh:
+        fh.write(b"MATLAB 7.3 MAT-file, Platform: GLNXA64, HDF5 schema 1.00 .".ljust(116, b" ")
+                 + b"\x00" * 8 + b"\x00\x02IM")
+
+
 def _write_tdms(run, path):
     from nptdms import ChannelObject, TdmsWriter
     with TdmsWriter(str(path)) as w:
@@ -110,7 +122,8 @@ def _write_tdms(run, path):
 
 FORMATS = {"ros2": (_write_ros2, "ros2-bench.toml", ".mcap"), "protobuf": (_write_protobuf, "protobuf-bench.toml", ".mcap"),
            "json": (_write_json, "json-bench.toml", ".mcap"), "csv": (_write_csv, "csv-bench.toml", ".csv"),
-           "mat": (_write_mat, "mat-bench.toml", ".mat"), "tdms": (_write_tdms, "tdms-bench.toml", ".tdms")}
+           "mat": (_write_mat, "mat-bench.toml", ".mat"), "mat73": (_write_mat73, "mat-bench.toml", ".mat"),
+           "tdms": (_write_tdms, "tdms-bench.toml", ".tdms")}
 
 
 @pytest.fixture(scope="module")

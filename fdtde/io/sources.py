@@ -43,8 +43,8 @@ def sniff(path: Path) -> str:
         kind = "mcap"
     elif head.startswith(b"TDSm"):
         kind = "tdms"
-    elif head.startswith(b"MATLAB 5.0 MAT-file"):
-        kind = "mat73" if b"MATLAB 7.3" in head[:128] else "mat5"
+    elif head.startswith(b"MATLAB ") and b"MAT-file" in head[:32]:
+        kind = "mat73" if head.startswith(b"MATLAB 7.3") else "mat5"
     elif b"\x00" in head:
         kind = "binary"
     else:
@@ -110,7 +110,7 @@ def _mat_columns(path: Path, kind: str) -> dict[str, np.ndarray]:
         with h5py.File(path, "r") as f:
             def visit(name, obj):
                 if isinstance(obj, h5py.Dataset) and obj.dtype.kind in "fiu":
-                    out[name] = np.asarray(obj[()], dtype=float).ravel()
+                    out[name.replace("/", ".")] = np.asarray(obj[()], dtype=float).ravel()
             f.visititems(visit)
         return out
     from scipy.io import loadmat
