@@ -11,8 +11,9 @@ level and inside each decompressed chunk), and then:
   reference decoding of 64 messages spread over the file, and all values are then read
   with one strided gather;
 * ``json`` channels whose messages share one layout of numbers (the usual per-sample
-  message): the numbers of all payloads are parsed by one vectorized pass and one C
-  call, and each field's column is learned from the first message and checked on 64;
+  message): the numbers of all payloads are found by one compiled pass and converted
+  exactly by a compiled Eisel–Lemire parser (:mod:`fdtde.io.floatparse`), and each
+  field's column is learned from the first message and checked on 64;
   other ``json`` channels are parsed in one ``orjson`` call and the fields extracted in
   one pass.
 
@@ -31,6 +32,7 @@ import numba as nb
 import numpy as np
 
 from fdtde.io.fieldpath import FieldError, as_seconds, get_path
+from fdtde.io.floatparse import T_HI, T_LO, parse_numbers
 from fdtde.io.mcap_reader import MAGIC, _decompress, _Fallback, _parse_channel, _parse_schema, _walk
 from fdtde.io.signalmap import SignalMap, parse_field_path
 
@@ -75,9 +77,21 @@ def _records(raw: bytes, path) -> tuple[np.ndarray, np.ndarray, dict, dict]:
     return np.concatenate(msg), allbuf, schemas, channels
 
 
+@nb.njit(cache=True)
+def _uint_at(buf: np.ndarray, offs: np.ndarray, at: int, width: int) -> np.ndarray:
+    out = np.empty(offs.shape[0], np.uint64)
+    for i in range(offs.shape[0]):
+        v = np.uint64(0)
+        o = offs[i] + at
+        for b in range(width):
+            v |= np.uint64(buf[o + b]) << np.uint64(8 * b)
+        out[i] = v
+    return out
+
+
 def _u64(buf: np.ndarray, offs: np.ndarray, at: int) -> np.ndarray:
-    idx = offs[:, None] + at + np.arange(8)
-    return buf[idx].copy().view("<u8").ravel()
+    """The little-endian uint64 at ``offs + at`` of every record."""
+    return _uint_at(buf, offs, at, 8)
 
 
 def fast_series(raw: bytes, smap: SignalMap, path) -> dict[str, tuple[np.ndarray, np.ndarray]] | None:
@@ -92,8 +106,7 @@ def _fast_series(raw: bytes, smap: SignalMap, path):
     offs, buf, schemas, channels = _records(raw, path)
     if offs.size == 0:
         return None
-    chan = buf[offs[:, None] + np.array([9, 10])].astype(np.int64)
-    chan_ids = chan[:, 0] | (chan[:, 1] << 8)
+    chan_ids = _uint_at(buf, offs, 9, 2).astype(np.int64)
     lengths = _u64(buf, offs, 1).astype(np.int64)
     by_topic = {topic: (cid, sid, enc) for cid, (sid, topic, enc) in channels.items()}
     out = {}
@@ -129,62 +142,61 @@ def _numeric_leaves(obj, prefix=()):
 
 
 @nb.njit(cache=True)
-def _blank_non_numbers(buf: np.ndarray, starts: np.ndarray, ends: np.ndarray):
-    """One pass over the payloads ``buf[starts[m]:ends[m]]``: keep the bytes of numbers
-    outside strings, blank the rest (a blank between messages), count numbers per message.
+def _number_spans(buf: np.ndarray, starts: np.ndarray, ends: np.ndarray):
+    """One pass over the payloads ``buf[starts[m]:ends[m]]``: the byte spans of the numbers
+    outside strings, and their count per message.
 
-    Returns ``(text, counts, ok)``; ``ok`` is False for escapes or literals (true/false/null),
-    which the vectorized parse does not handle.
+    Returns ``(begin, end, counts, ok)``; ``ok`` is False for escapes or literals
+    (true/false/null), which the vectorized parse does not handle.
     """
     n = starts.shape[0]
-    size = 0
+    cap = 16
     for m in range(n):
-        size += ends[m] - starts[m] + 1
-    out = np.empty(size, np.uint8)
+        cap += (ends[m] - starts[m]) // 2 + 1
+    sb = np.empty(cap, np.int64)
+    se = np.empty(cap, np.int64)
     counts = np.zeros(n, np.int64)
-    j = 0
+    k = 0
     for msg in range(n):
         in_str = False
         in_num = False
         for i in range(starts[msg], ends[msg]):
             c = buf[i]
             if in_str:
-                out[j] = 32
-                j += 1
                 if c == 34:
                     in_str = False
                 elif c == 92:
-                    return out, counts, False
+                    return sb[:k], se[:k], counts, False
                 continue
             if c == 34:
                 in_str = True
+                if in_num:
+                    se[k - 1] = i
                 in_num = False
-                out[j] = 32
-                j += 1
                 continue
             isnum = (48 <= c <= 57) or c == 45 or c == 43 or c == 46 or (in_num and (c == 101 or c == 69))
             if isnum:
                 if not in_num:
                     counts[msg] += 1
+                    sb[k] = i
+                    k += 1
                     in_num = True
-                out[j] = c
-                j += 1
                 continue
+            if in_num:
+                se[k - 1] = i
             in_num = False
-            out[j] = 32
-            j += 1
             if 97 <= c <= 122:
-                return out, counts, False
-        out[j] = 32
-        j += 1
-    return out, counts, True
+                return sb[:k], se[:k], counts, False
+        if in_num:
+            se[k - 1] = ends[msg]
+    return sb[:k], se[:k], counts, True
 
 
 def _regular_json(buf: np.ndarray, sel: np.ndarray, lens: np.ndarray, smap: SignalMap):
     """Vectorized parse of JSON messages that all have the same layout, or None.
 
-    Outside string literals, the bytes of numbers are kept and everything else blanked;
-    one C-level ``numpy.fromstring`` parses all numbers; a message layout with the same
+    One compiled pass finds the numbers outside string literals and
+    :mod:`fdtde.io.floatparse` converts them exactly; a message layout with the same
     count of numbers everywhere gives a table whose columns are the numeric leaves, in
     document order. The column of each mapped field is taken from the first message and
     checked against ``json.loads`` of 64 messages.
@@ -196,12 +208,14 @@ def _regular_json(buf: np.ndarray, sel: np.ndarray, lens: np.ndarray, smap: Sign
     starts = sel + 31
     ends = sel + 9 + lens
     n = sel.size
-    text, counts, ok = _blank_non_numbers(buf, starts, ends)
+    sb, se, counts, ok = _number_spans(buf, starts, ends)
     if not ok or np.any(counts != counts[0]):
         return None
     k = int(counts[0])
     total = k * n
-    values = np.fromstring(text.tobytes(), dtype=float, sep=" ")
+    values, good = parse_numbers(buf, sb, se, T_HI, T_LO)
+    for i in np.flatnonzero(~good):              # the rare numbers Eisel-Lemire leaves undecided
+        values[i] = float(buf[sb[i]:se[i]].tobytes())
     if values.size != total:
         return None
     table = values.reshape(n, k)
