@@ -250,7 +250,7 @@ def _fast(path: Path, raw: bytes, salvage: bool = False):
         if op == OP_SCHEMA:
             sid, name, enc, data = _parse_schema(inner, int(o) + 9)
             schemas[sid] = (name, enc, data)
-        else:
+        elif op == OP_CHANNEL:
             cid, sid, topic, enc = _parse_channel(inner, int(o) + 9)
             channels[cid] = (sid, topic, enc)
     chans = (allrec[offs[:, None] + np.array([9, 10])] if offs.size else
