@@ -182,6 +182,10 @@ def cmd_demo(args: argparse.Namespace) -> int:
                   f"first={r['first_alarm_s'] if r['first_alarm_s'] is None else round(r['first_alarm_s'], 3)} "
                   f"delay={delay if delay is None else round(delay, 3)} "
                   f"peak/mu={r['peak_over_mu']:.2f}")
+        for name, r in summary["leakage"]["results"].items():
+            print(f"  {name:12s} leakage detector: alarm={'yes' if r['alarm'] else 'no '} "
+                  f"delay={r['detection_delay_s'] if r['detection_delay_s'] is None else round(r['detection_delay_s'], 3)} "
+                  f"C_t estimate={r['ct_hat']:.3g}")
         print(f"see {args.output}/summary.md")
     return 0
 

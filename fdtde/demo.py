@@ -49,10 +49,15 @@ def run_demo(out: str | Path = "reports/demo", *, preset: str = "paper",
     say("calibrating mu on healthy-1 and healthy-2 (max-margin)")
     cal = calibrate_files([str(paths["healthy-1"]), str(paths["healthy-2"])],
                           str(out / "calibration.json"), settings=CalibrationSettings())
-    results = {}
+    say("calibrating the leakage detector (Ĉ_t, max-margin) on the same runs")
+    cal_leak = calibrate_files([str(paths["healthy-1"]), str(paths["healthy-2"])],
+                               str(out / "calibration-leakage.json"), settings=CalibrationSettings(),
+                               detector="leakage")
+    results, leakage = {}, {}
     for name in ("healthy-3", "leak-5e-8", "leak-2.5e-8"):
         say(f"detecting on {name}")
         results[name] = detect_file(str(paths[name]), cal)
+        leakage[name] = detect_file(str(paths[name]), cal_leak)
     panels = []
     for name, label in (("healthy-3", "healthy (unseen seed 3)"),
                         ("leak-5e-8", "abrupt leak C_t0 = 5e-8 (twice the paper's), onset 6 s"),
@@ -73,6 +78,7 @@ def run_demo(out: str | Path = "reports/demo", *, preset: str = "paper",
     elapsed = _time.perf_counter() - t0
     summary = {"software_version": __version__, "preset": p.name, "mu": cal.mu,
                "calibration": cal.to_dict()["healthy"], "results": results,
+               "leakage": {"mu": cal_leak.mu, "results": leakage},
                "elapsed_s": round(elapsed, 2)}
     write_text_atomic(out / "results.json", json.dumps(summary, indent=2) + "\n")
     write_text_atomic(out / "summary.md", _markdown(summary, cal.mu))
@@ -109,6 +115,17 @@ def _markdown(summary: dict, mu: float) -> str:
         "The paper's own fault, C_t0 = 2.5e-8, sits at the edge of what the plain threshold sees: "
         f"its peak residual after onset is {r['leak-2.5e-8']['peak_over_mu']:.2f} μ. "
         "Twice that size is caught right after the onset.",
+        "",
+        "**The leakage detector** (an online estimate Ĉ_t of the leak coefficient, calibrated on the "
+        f"same two healthy runs, threshold {summary['leakage']['mu']:.3g} m³/(s·Pa½)):",
+        "",
+        "| run | alarm | detection delay [s] | estimated C_t at the end | true C_t0 |",
+        "|---|---|---|---|---|",
+    ]
+    for (name, d), true in zip(summary["leakage"]["results"].items(), ("0", "5e-8", "2.5e-8")):
+        lines.append(f"| {name} | {'yes' if d['alarm'] else 'no'} | {_fmt(d['detection_delay_s'])} | "
+                     f"{d['ct_hat']:.3g} ± {d['ct_hat_std']:.2g} | {true} |")
+    lines += [
         "",
         "![tracking](fig_tracking.png)",
         "",

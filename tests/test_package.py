@@ -51,3 +51,15 @@ def test_shipped_samples_calibrate_and_detect(tmp_path):
     with pytest.raises(CalibrationError):
         calibrate_files([str(logs["leak-5e-8"])], str(tmp_path / "d.json"),
                         settings=CalibrationSettings())
+
+
+def test_demo_writes_its_report(tmp_path):
+    from fdtde.demo import run_demo
+    s = run_demo(tmp_path / "demo")
+    for f in ("summary.md", "fig3_residual.png", "fig_tracking.png", "results.json", "calibration.json",
+              "calibration-leakage.json"):
+        assert (tmp_path / "demo" / f).stat().st_size > 100
+    assert s["results"]["healthy-3"]["alarm"] is False and s["results"]["leak-5e-8"]["alarm"] is True
+    leak = s["leakage"]["results"]["leak-2.5e-8"]
+    assert leak["alarm"] is True and leak["detection_delay_s"] < 0.5
+    assert abs(leak["ct_hat"] - 2.5e-8) < 0.3e-8
