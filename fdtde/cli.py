@@ -335,6 +335,25 @@ def cmd_replay(args: argparse.Namespace) -> int:
     return _salvage_exit([report])
 
 
+def cmd_report(args: argparse.Namespace) -> int:
+    """``fdtde report``: one self-contained report folder from result JSON files."""
+    import tempfile
+    from pathlib import Path
+
+    from fdtde.report.html import write_report
+    from fdtde.report.inputs import BUILDERS, load_results
+
+    groups = load_results(args.results)
+    with tempfile.TemporaryDirectory() as figdir:
+        sections = [BUILDERS[k](items, Path(figdir)) for k, items in groups.items()]
+        out = write_report(args.output, args.title, sections, figures_dir=figdir,
+                           intro=f"{len(args.results)} result file(s): "
+                                 + ", ".join(Path(p).name for p in args.results))
+    doc = {"output": str(out), "sections": [s.title for s in sections]}
+    _emit(args, doc, f"wrote {out}/index.html ({', '.join(doc['sections'])})")
+    return 0
+
+
 def cmd_samples(args: argparse.Namespace) -> int:
     """``fdtde samples``: list or copy the shipped sample logs."""
     import shutil
@@ -503,6 +522,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help='print {"mode": ..., "controllers": {"ftc": {"rms_effort_v": ..., ...}}}')
     _input_args(p)
     p.set_defaults(func=cmd_replay)
+
+    p = add("report", "an offline HTML + Markdown report from results of detect, compare, sweep, replay",
+            "Collect the JSON results of `fdtde detect --json`, `compare --json`, `sweep --json` and "
+            "`replay --json` (saved to files) into one self-contained folder: index.html (no scripts, "
+            "fonts or CDNs), summary.md, PNG figures with units and captions, CSV tables.")
+    p.add_argument("results", nargs="+", help="result .json files")
+    p.add_argument("-o", "--output", default="reports/report", help="output folder (default reports/report)")
+    p.add_argument("--title", default="fdtde report", help="report title")
+    p.add_argument("--json", action="store_true", help="print what was written as JSON")
+    p.set_defaults(func=cmd_report)
 
     p = add("residual", "write psi and the TDE residual of a log as CSV",
             "Reconstruct psi = [y, y', y''] with the SOED and compute the TDE residual delta_hat "
