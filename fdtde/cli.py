@@ -354,6 +354,22 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_nightly(args: argparse.Namespace) -> int:
+    """``fdtde nightly``: the scheduled pipeline (see fdtde.nightly)."""
+    import os
+
+    from fdtde.nightly import EXIT_LOCKED, Locked, run_nightly
+    crash = os.environ.get("FDTDE_NIGHTLY_CRASH_AFTER")  # tests only: kill after N logs
+    try:
+        code = run_nightly(args.config, night=args.date, crash_after=int(crash) if crash else None)
+    except Locked as exc:
+        print(f"fdtde: another nightly run is in progress (lock {exc}); exiting", file=sys.stderr)
+        return EXIT_LOCKED
+    if args.verbose:
+        print({0: "new logs processed", 7: "nothing new", 8: "some logs rejected"}.get(code, str(code)))
+    return code
+
+
 def cmd_samples(args: argparse.Namespace) -> int:
     """``fdtde samples``: list or copy the shipped sample logs."""
     import shutil
@@ -532,6 +548,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--title", default="fdtde report", help="report title")
     p.add_argument("--json", action="store_true", help="print what was written as JSON")
     p.set_defaults(func=cmd_report)
+
+    p = add("nightly", "the scheduled pipeline: new inbox logs -> history, night report, trend page",
+            "Process the logs in the inbox that the history does not know, record them (one transaction "
+            "per log), write reports/<date>/ and the trend page. Quiet; logs to <reports>/nightly.log. "
+            "Idempotent, crash-safe, one run at a time. Exit codes: 0 new logs processed, 7 nothing new, "
+            "8 some logs rejected (moved to <inbox>/rejected/), 9 another run holds the lock, 1 failure.")
+    p.add_argument("--config", required=True, help="nightly.toml (see pipelines/nightly.toml)")
+    p.add_argument("--date", help="night to file the logs under (default today, YYYY-MM-DD)")
+    p.add_argument("-v", "--verbose", action="store_true", help="say what happened")
+    p.set_defaults(func=cmd_nightly)
 
     p = add("residual", "write psi and the TDE residual of a log as CSV",
             "Reconstruct psi = [y, y', y''] with the SOED and compute the TDE residual delta_hat "

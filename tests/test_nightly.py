@@ -1,0 +1,101 @@
+"""The nightly pipeline: reports, idempotence, crash safety, the lock, bad logs set aside."""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import shutil
+import sqlite3
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+CAL = Path(__file__).resolve().parents[1] / "pipelines" / "calibration.json"
+
+
+def _setup(root: Path, log_dir: Path, corrupt: bool = True) -> Path:
+    (root / "inbox").mkdir(parents=True)
+    for name in ("h1", "h2", "h3", "leak5", "leak25"):
+        shutil.copy(log_dir / f"{name}.mcap", root / "inbox" / f"{name}.mcap")
+    if corrupt:
+        raw = (log_dir / "h1.mcap").read_bytes()
+        (root / "inbox" / "cut.mcap").write_bytes(raw[: len(raw) // 2])
+    shutil.copy(CAL, root / "calibration.json")
+    cfg = root / "nightly.toml"
+    cfg.write_text('inbox = "inbox"\nreports = "reports"\nhistory = "history.sqlite"\n'
+                   'calibration = "calibration.json"\npreset = "paper"\nmap = ""\nmaintenance_limit_ct = 2e-8\n')
+    return cfg
+
+
+def _nightly(cfg, *extra, env=None):
+    return subprocess.run([sys.executable, "-m", "fdtde.cli", "nightly", "--config", cfg, "--date", "2026-12-14",
+                           *extra], capture_output=True, text=True, timeout=300, env=env)
+
+
+def _history(root: Path):
+    db = sqlite3.connect(root / "history.sqlite")
+    rows = db.execute("SELECT sha256, path, night, status, alarms, ct_hat, reason FROM logs ORDER BY sha256").fetchall()
+    db.close()
+    return [(r[0], Path(r[1]).name) + r[2:] for r in rows]
+
+
+def test_night_report_trend_and_rejects(tmp_path, log_dir):
+    cfg = _setup(tmp_path, log_dir)
+    proc = _nightly(cfg)
+    assert proc.returncode == 8, proc.stderr          # some logs rejected, the rest processed
+    assert proc.stdout == "" and proc.stderr == ""    # quiet by default
+    night = (tmp_path / "reports" / "2026-12-14" / "summary.md").read_text()
+    leak_row = next(line for line in night.splitlines() if line.startswith("| leak5.mcap"))
+    assert leak_row.split("|")[2].strip() != "0"      # the leak raised an alarm
+    healthy_row = next(line for line in night.splitlines() if line.startswith("| h3.mcap"))
+    assert healthy_row.split("|")[2].strip() == "0"
+    assert (tmp_path / "reports" / "trend" / "trend.png").stat().st_size > 10_000
+    assert (tmp_path / "inbox" / "rejected" / "cut.mcap").exists()
+    assert "truncated" in (tmp_path / "inbox" / "rejected" / "cut.mcap.reason.txt").read_text()
+    statuses = sorted(r[3] for r in _history(tmp_path))
+    assert statuses == ["ok"] * 5 + ["rejected"]
+    assert "processed leak5.mcap" in (tmp_path / "reports" / "nightly.log").read_text()
+
+
+def test_second_run_changes_nothing(tmp_path, log_dir):
+    cfg = _setup(tmp_path, log_dir)
+    _nightly(cfg)
+    before = _history(tmp_path)
+    report = tmp_path / "reports" / "2026-12-14" / "index.html"
+    stamp = report.stat().st_mtime_ns
+    proc = _nightly(cfg)
+    assert proc.returncode == 7                       # nothing new
+    assert _history(tmp_path) == before
+    assert report.stat().st_mtime_ns == stamp
+
+
+def test_a_killed_run_is_finished_by_the_next(tmp_path, log_dir):
+    ref = tmp_path / "ref"
+    _nightly(_setup(ref, log_dir))
+    crashed = tmp_path / "crashed"
+    cfg = _setup(crashed, log_dir)
+    env = dict(os.environ, FDTDE_NIGHTLY_CRASH_AFTER="2")
+    assert _nightly(cfg, env=env).returncode == 99    # killed after two logs
+    assert len(_history(crashed)) == 2
+    assert _nightly(cfg).returncode == 0             # the corrupt log was set aside before the kill
+    assert _history(crashed) == _history(ref)
+    assert (crashed / "reports" / "2026-12-14" / "summary.md").read_text().count(".mcap |") == \
+        (ref / "reports" / "2026-12-14" / "summary.md").read_text().count(".mcap |")
+
+
+def test_a_concurrent_run_is_refused(tmp_path, log_dir):
+    cfg = _setup(tmp_path, log_dir, corrupt=False)
+    with open(tmp_path / "history.sqlite.lock", "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        proc = _nightly(cfg)
+    assert proc.returncode == 9 and "another nightly run" in proc.stderr
+    assert not (tmp_path / "history.sqlite").exists()
+
+
+def test_bad_configuration(tmp_path):
+    cfg = tmp_path / "n.toml"
+    cfg.write_text('inbox = "i"\nreports = "r"\nhistory = "h"\ncalibration = "c"\ncolour = "red"\n')
+    proc = _nightly(cfg)
+    assert proc.returncode == 3 and "unknown key(s) colour" in proc.stderr
