@@ -38,7 +38,7 @@ def _history(root: Path):
     db = sqlite3.connect(root / "history.sqlite")
     rows = db.execute("SELECT sha256, path, night, status, alarms, ct_hat, reason FROM logs ORDER BY sha256").fetchall()
     db.close()
-    return [(r[0], Path(r[1]).name) + r[2:] for r in rows]
+    return [(r[0], Path(r[1]).name) + r[2:6] + ((r[6] or "").replace(str(root), "<root>"),) for r in rows]
 
 
 def test_night_report_trend_and_rejects(tmp_path, log_dir):
