@@ -120,7 +120,8 @@ def process_log(path: Path, cfg: NightlyConfig, cal, night: str) -> dict[str, An
             "ct_hat": float(np.mean(c[late]) - (leak.bias or 0.0)), "ct_hat_std": float(np.mean(sd[late])),
             "rms_error_mm": float(np.sqrt(np.mean((run["y"] - run["y_d"]) ** 2)) * 1e3),
             "rms_effort_v": float(np.sqrt(np.mean(run["u"] ** 2))),
-            "healthy_level": float(np.quantile(np.abs(res.delta_hat[res.time >= cal.settle_s]), 0.95))}
+            # drift indicator: the detector statistic's level, in units of mu (as the calibration's)
+            "healthy_level": float(np.quantile(det.statistic(res)[res.time >= cal.settle_s], 0.95) / cal.mu)}
 
 
 def run_nightly(config: str | Path, *, night: str | None = None, crash_after: int | None = None) -> int:
@@ -259,11 +260,13 @@ def write_trend(hist: History, cfg: NightlyConfig, cal) -> Path:
         axes[1].legend(fontsize=7)
         level = [np.median([r["healthy_level"] for r in rows if r["night"] == n and not r["alarms"]] or [np.nan])
                  for n in nights]
-        axes[2].plot(nights, level, "o-", label="0.95 quantile of |δ̂|, logs without alarm")
+        axes[2].plot(nights, level, "o-", label="0.95 quantile of the statistic, logs without alarm")
         ref = cal.healthy.get("window_max_median")
         if ref:
-            axes[2].axhline(ref, color="tab:gray", ls="--", label="calibration: median window max of |δ̂|")
-        axes[2].set_ylabel("residual level [m/s³]")
+            axes[2].axhline(ref / cal.mu, color="tab:gray", ls="--",
+                            label="calibration: median 1 s maximum of the statistic")
+        axes[2].axhline(1.0, color="tab:red", ls=":", label="threshold μ")
+        axes[2].set_ylabel(f"{cal.detector().name} statistic / μ [1]")
         axes[2].legend(fontsize=7)
         for a in axes[1:]:
             a.tick_params(axis="x", labelrotation=30, labelsize=7)
@@ -280,6 +283,6 @@ def write_trend(hist: History, cfg: NightlyConfig, cal) -> Path:
                                      table, [Figure("trend.png", "Top: the leakage estimate per log with its ±2σ "
                                                     "band and the linear forecast to the maintenance limit; "
                                                     "middle: logs with an alarm per night; bottom: the healthy "
-                                                    "residual level against the calibration's (a drift means "
-                                                    "recalibrate).")], csv="nights.csv")],
+                                                    "level of the detector statistic against the calibration's "
+                                                    "(a drift towards μ means recalibrate).")], csv="nights.csv")],
                             figures_dir=figdir)

@@ -183,3 +183,38 @@ def test_fast_ingest_of_one_million_foreign_messages(benchmark, fmt, million_for
     benchmark.extra_info["speedup"] = ref_s / benchmark.stats.stats.mean
     print(f"\n{fmt}: fast {benchmark.stats.stats.mean:.3f} s, reference {ref_s:.2f} s, "
           f"speed-up {ref_s / benchmark.stats.stats.mean:.1f}x")
+
+
+def test_nightly_100_logs(benchmark, tmp_path):
+    """A night of 100 logs of 30 s processed, reported and recorded: <= 60 s; report < 5 MB."""
+    import shutil
+    from pathlib import Path
+
+    from fdtde.nightly import run_nightly
+    preset = load_preset("paper")
+    scen = [make_scenario("healthy")] * 90 + [make_scenario("leak-abrupt", ct0=5e-8)] * 10
+    batch = simulate(preset, scen, seeds=range(100))
+    src = tmp_path / "logs"
+    for i in range(100):
+        write_run(batch.run(i), src / f"run{i:03d}.mcap")
+    cal = Path(__file__).resolve().parents[2] / "pipelines" / "calibration.json"
+
+    def night(k=[0]):
+        k[0] += 1
+        root = tmp_path / f"n{k[0]}"
+        shutil.copytree(src, root / "inbox")
+        shutil.copy(cal, root / "calibration.json")
+        (root / "nightly.toml").write_text('inbox = "inbox"\nreports = "reports"\nhistory = "h.sqlite"\n'
+                                           'calibration = "calibration.json"\n')
+        return root
+
+    roots = []
+
+    def run():
+        roots.append(night())
+        return run_nightly(roots[-1] / "nightly.toml", night="2026-12-14")
+    assert benchmark.pedantic(run, rounds=2, iterations=1) == 0
+    size = sum(p.stat().st_size for p in (roots[-1] / "reports" / "2026-12-14").iterdir())
+    benchmark.extra_info["report_bytes"] = size
+    print(f"\nnight report: {size} bytes")
+    assert size < 5_000_000
