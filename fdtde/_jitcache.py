@@ -40,3 +40,18 @@ def configure() -> None:
     except OSError:
         return  # keep Numba's default locations
     numba.config.CACHE_DIR = str(target)
+    _prune(target)
+
+
+def _prune(current: Path, days: float = 30.0) -> None:
+    """Remove cache folders of other fdtde sources not touched for ``days`` (best effort)."""
+    import shutil
+    import time
+
+    limit = time.time() - days * 86400.0
+    try:
+        for d in current.parent.glob("fdtde-*"):
+            if d != current and d.is_dir() and d.stat().st_mtime < limit:
+                shutil.rmtree(d, ignore_errors=True)
+    except OSError:
+        pass
