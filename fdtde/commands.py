@@ -15,6 +15,8 @@ import numpy as np
 
 from fdtde.control import load_gains, make_controller
 from fdtde.detect import make_detector
+from fdtde.detect.base import threshold_alarms
+from fdtde.detect.leakage import LeakageDetector
 from fdtde.detect.calibration import Calibration, CalibrationSettings, calibrate, load_calibration
 from fdtde.errors import CalibrationError, InputError
 from fdtde.estimation.lumped_tde import ResidualEstimator
@@ -131,16 +133,17 @@ def detect_file(path: str, calibration: str | Calibration, *, load: LoadOptions 
     model = preset_from_dict(cal.model, source="calibration")
     res = compute_residual(run, preset=model, estimator=estimator_from_dict(cal.estimator), path=path)
     det = cal.detector()
-    z = det.statistic(res)
-    al = det.alarms(res, cal.mu, settle_s=cal.settle_s)
+    extra: dict[str, Any] = {}
+    if isinstance(det, LeakageDetector):          # one filter run gives the statistic and Ĉ_t ± σ
+        z, sd = det.statistic_and_std(res)
+        extra = {"ct_hat": float(z[-1]), "ct_hat_std": float(sd[-1])}
+    else:
+        z = det.statistic(res)
+    al = threshold_alarms(res.time, z, cal.mu, settle_s=cal.settle_s)
     fault = run.fault if run.healthy is False else None
     onset = fault["onset_s"] if fault else None
     after = res.time >= (onset if onset is not None else cal.settle_s)
     peak = float(np.max(z[after])) if after.any() else 0.0
-    extra: dict[str, Any] = {}
-    if det.name == "leakage":
-        c, sd = det.estimate(res)
-        extra = {"ct_hat": float(c[-1] - det.bias), "ct_hat_std": float(sd[-1])}
     return {"input": str(path), "detector": det.name, "alarm": bool(al.times.size),
             "first_alarm_s": al.first, **extra,
             "detection_delay_s": al.delay(onset) if onset is not None else None,

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from fdtde.commands import sha256_of
+from fdtde.detect.base import threshold_alarms
 from fdtde.detect.calibration import load_calibration
 from fdtde.detect.leakage import LeakageDetector
 from fdtde.errors import FdtdeError, InputError, UsageError
@@ -109,19 +110,20 @@ def process_log(path: Path, cfg: NightlyConfig, cal, night: str) -> dict[str, An
     run, _ = load_log(path, map_file=cfg.map, preset=cfg.preset)
     model = preset_from_dict(cal.model, source="calibration")
     res = compute_residual(run, preset=model, estimator=estimator_from_dict(cal.estimator), path=str(path))
-    al = cal.alarms(res)
     det = cal.detector()
     leak = det if isinstance(det, LeakageDetector) else LeakageDetector(bias=0.0)
-    c, sd = leak.estimate(res)
+    c, sd = leak.statistic_and_std(res)            # Ĉ_t − bias, one filter run
+    z = c if leak is det else det.statistic(res)
+    al = threshold_alarms(res.time, z, cal.mu, settle_s=cal.settle_s)
     late = res.time >= res.time[-1] - 5.0          # the estimate over the last 5 s of the log
     return {"path": str(path), "night": night, "status": "ok", "t_start_s": float(run.start_ns) / 1e9,
             "t_end_s": float(run.start_ns) / 1e9 + float(run.time[-1]),
             "detector": det.name, "mu": cal.mu, "alarms": int(al.times.size), "first_alarm_s": al.first,
-            "ct_hat": float(np.mean(c[late]) - (leak.bias or 0.0)), "ct_hat_std": float(np.mean(sd[late])),
+            "ct_hat": float(np.mean(c[late])), "ct_hat_std": float(np.mean(sd[late])),
             "rms_error_mm": float(np.sqrt(np.mean((run["y"] - run["y_d"]) ** 2)) * 1e3),
             "rms_effort_v": float(np.sqrt(np.mean(run["u"] ** 2))),
             # drift indicator: the detector statistic's level, in units of mu (as the calibration's)
-            "healthy_level": float(np.quantile(det.statistic(res)[res.time >= cal.settle_s], 0.95) / cal.mu)}
+            "healthy_level": float(np.quantile(z[res.time >= cal.settle_s], 0.95) / cal.mu)}
 
 
 def run_nightly(config: str | Path, *, night: str | None = None, crash_after: int | None = None) -> int:

@@ -75,6 +75,13 @@ def events(time: np.ndarray, active: np.ndarray, rearm_s: float = 0.0) -> Alarms
     return Alarms(times=time[starts], active=active)
 
 
+def threshold_alarms(time: np.ndarray, z: np.ndarray, threshold: float, *, settle_s: float = 1.0,
+                     rearm_s: float = REARM_S) -> Alarms:
+    """Alarm events of a statistic ``z`` against ``threshold``, none before ``settle_s``."""
+    time = np.asarray(time)
+    return events(time, (np.asarray(z) > threshold) & (time >= settle_s), rearm_s)
+
+
 class Detector(ABC):
     """A residual-to-statistic transform; alarms while the statistic exceeds a threshold."""
 
@@ -94,5 +101,4 @@ class Detector(ABC):
     def alarms(self, res: "Residual", threshold: float, *, settle_s: float = 1.0,
                rearm_s: float = REARM_S) -> Alarms:
         """Alarm events of one record against ``threshold``, none before ``settle_s``."""
-        z = self.statistic(res)
-        return events(res.time, (z > threshold) & (res.time >= settle_s), rearm_s)
+        return threshold_alarms(res.time, self.statistic(res), threshold, settle_s=settle_s, rearm_s=rearm_s)

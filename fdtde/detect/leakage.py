@@ -122,9 +122,14 @@ class LeakageDetector(Detector):
         self.bias = float(np.median(vals))
 
     def statistic(self, res) -> np.ndarray:
+        return self.statistic_and_std(res)[0]
+
+    def statistic_and_std(self, res) -> tuple[np.ndarray, np.ndarray]:
+        """``Ĉ_t − bias`` and its standard deviation from one filter run."""
         if self.bias is None:
             raise UsageError("leakage detector used before fit()")
-        return self.estimate(res)[0] - self.bias
+        c, sd = self.estimate(res)
+        return c - self.bias, sd
 
     def params(self) -> dict[str, Any]:
         return {"r": self.r, "q": list(self.q), "bias": self.bias}

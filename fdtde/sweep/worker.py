@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from fdtde.detect import make_detector
-from fdtde.detect.base import REARM_S, events
+from fdtde.detect.base import threshold_alarms
 from fdtde.detect.calibration import window_maxima
 from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.model.fault import LeakageFault
@@ -78,7 +78,7 @@ def _chunk(spec: dict[str, Any]) -> dict[str, Any]:
         for h in d["thresholds"]:
             n_alarms, delays, before = [], [], []
             for zi in z:
-                times = events(t, (zi > h) & (t >= settle), REARM_S).times
+                times = threshold_alarms(t, zi, h, settle_s=settle).times
                 if spec["kind"] == "healthy-test":
                     n_alarms.append(int(times.size))
                 else:
