@@ -5,14 +5,38 @@ differentiator, replays the time-delay estimate δ̂ of the lumped disturbance
 (eq. 20-22 of the paper), simulates the EHA of eq. (1)-(8) in closed loop with
 the FBL + adaptive integral sliding-mode + TDE controller, calibrates the alarm
 threshold μ from healthy runs and detects internal leakage faults.
+
+The public API (:mod:`fdtde.api`) is available at the top level and imported on
+first use, so ``import fdtde`` stays cheap::
+
+    import fdtde
+    cal = fdtde.calibrate(["healthy-1.mcap", "healthy-2.mcap"])
+    det = cal.evaluate(fdtde.load_log("leak.mcap"))
 """
 
-__version__ = "0.1.0"
-
-from fdtde import _jitcache  # noqa: E402
+from fdtde._util.version import __version__
+from fdtde._util import jitcache as _jitcache
 
 _jitcache.configure()
 
-from fdtde.errors import FdtdeError, InputError, UsageError, CalibrationError  # noqa: E402
+from fdtde._util.errors import CalibrationError, ExitCode, FdtdeError, InputError, UsageError  # noqa: E402
 
-__all__ = ["__version__", "FdtdeError", "InputError", "UsageError", "CalibrationError"]
+_API = ("load_log", "residual", "calibrate", "load_calibration", "evaluate", "simulate", "identify",
+        "replay", "compare", "sweep", "write_series", "Run", "Residual", "Calibration", "Detection",
+        "Identification", "Replay", "Comparison", "SweepResult", "ResidualEstimator")
+
+__all__ = ["__version__", "FdtdeError", "InputError", "UsageError", "CalibrationError", "ExitCode",
+           *_API]
+
+
+def __getattr__(name: str):
+    if name in _API:
+        from fdtde import api
+        value = getattr(api, name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'fdtde' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_API))

@@ -12,7 +12,7 @@ import pytest
 from mcap.writer import Writer
 
 from fdtde.io.mcap_writer import write_run
-from fdtde.run import Run
+from fdtde.io.run import Run
 
 
 def fdtde(*args, cwd=None):

@@ -9,9 +9,9 @@ import sys
 import numpy as np
 import pytest
 
-from fdtde.compare import compare, indices
+from fdtde.paper.compare import compare, indices
 from fdtde.control import CONTROLLERS, load_gains, make_controller, parse_controller_list
-from fdtde.errors import InputError, UsageError
+from fdtde._util.errors import InputError, UsageError
 from fdtde.sim.scenarios import make_scenario
 from fdtde.sim.simulate import simulate
 
@@ -125,7 +125,7 @@ def test_compare_json_and_bad_input(tmp_path):
 
 
 def test_reproduction_report_is_generated(tmp_path):
-    from fdtde.reproduce import run_reproduction
+    from fdtde.paper.reproduce import run_reproduction
     r = run_reproduction(tmp_path, seeds=2, small_seeds=2)
     doc = (tmp_path / "README.md").read_text()
     for heading in ("## Summary", "## Table 2", "## Ablations", "## Why our numbers differ",

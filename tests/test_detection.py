@@ -9,10 +9,10 @@ from fdtde.detect.base import events
 from fdtde.detect.calibration import (CalibrationSettings, calibrate, load_calibration,
                                       window_maxima)
 from fdtde.detect.threshold import ThresholdDetector
-from fdtde.errors import CalibrationError, InputError, UsageError
+from fdtde._util.errors import CalibrationError, InputError, UsageError
 from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.model.params import load_preset
-from fdtde.residual import Residual
+from fdtde.estimation.residual import Residual
 
 
 def test_events_delay_and_false_alarms_on_hand_made_sequences():
@@ -35,7 +35,8 @@ def test_events_delay_and_false_alarms_on_hand_made_sequences():
 
 def test_threshold_uses_magnitude_and_settling_time():
     res = _residual([100, 0, 0, -5, 0, 5.0], tau=0.5)
-    al = ThresholdDetector().alarms(res, 4.0, settle_s=1.0)
+    det = ThresholdDetector()
+    al = det.alarms(res.time, det.statistic(res), 4.0, settle_s=1.0)
     np.testing.assert_array_equal(al.times, [1.5, 2.5])
 
 
@@ -96,19 +97,19 @@ def test_bad_settings_and_files(tmp_path):
 
 def test_calibration_to_a_target_rate_holds_on_held_out_runs(paper):
     """pot on 1 h of healthy runs for X = 10 alarms/h; measured on another hour: within 3x."""
-    from fdtde.residual import residuals_of_batch
+    
     from fdtde.sim.scenarios import make_scenario
     from fdtde.sim.simulate import simulate
 
     def hour(first):
         b = simulate(paper, make_scenario("healthy"), seeds=range(first, first + 120))
-        return residuals_of_batch(b, paper, ResidualEstimator())
+        return b.residuals(paper, ResidualEstimator())
 
     cal = calibrate(hour(5000), [], CalibrationSettings(method="pot", margin=1.0, window_s=5.0,
                                                         target_far_per_hour=10.0))
     assert cal.expected["far_per_hour"] == 10.0
     test = hour(9000)
-    n = sum(cal.alarms(r).times.size for r in test)
+    n = sum(cal.evaluate(r).alarms for r in test)
     hours = sum(r.time[-1] - cal.settle_s for r in test) / 3600.0
     print(f"target 10/h, measured {n / hours:.2f}/h over {hours:.2f} h")
     assert 10.0 / 3 <= n / hours <= 10.0 * 3

@@ -10,7 +10,7 @@ import pytest
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, IndexType, Writer
 
-from fdtde.datasets import sample_logs, shipped_dir
+from fdtde._util.shipped import sample_logs, shipped_dir
 from fdtde.io.fastmap import fast_series
 from fdtde.io.mcap_reader import read_run
 from fdtde.io.signalmap import load_map

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from fdtde.control import FtcGains, make_controller
-from fdtde.errors import UsageError
+from fdtde._util.errors import UsageError
 from fdtde.sim.scenarios import make_scenario
 from fdtde.sim.simulate import simulate
 

@@ -13,11 +13,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from fdtde.errors import FdtdeError
+from fdtde._util.errors import FdtdeError
 from fdtde.io.load import load_log
 from fdtde.io.mcap_reader import read_run
 from fdtde.io.mcap_writer import write_run
-from fdtde.run import Run
+from fdtde.io.run import Run
 
 SETTINGS = settings(max_examples=120, deadline=2000, derandomize=True,
                     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
@@ -78,8 +78,8 @@ def test_mutated_logs_through_a_map(valid, tmp_path, data):
         for s, f in (("y", "y"), ("y_d", "y_d"), ("P1", "p1"), ("P2", "p2"), ("u", "u"))))
     p = tmp_path / "m.mcap"
     p.write_bytes(_mutate(valid, data))
-    _check(lambda: load_log(p, map_file=m, repair=True))
-    _check(lambda: load_log(p, map_file=m, salvage=True, repair=True))
+    _check(lambda: load_log(p, map=m, repair=True))
+    _check(lambda: load_log(p, map=m, salvage=True, repair=True))
 
 
 def test_truncation_at_every_chunk_boundary_is_recovered_or_refused(valid, tmp_path):

@@ -6,8 +6,8 @@ import sqlite3
 
 import pytest
 
-from fdtde.errors import InputError
-from fdtde.history import SCHEMA_VERSION, History
+from fdtde._util.errors import InputError
+from fdtde.ops.history import SCHEMA_VERSION, History
 
 
 def _row(sha, night="2026-12-14", **kw):

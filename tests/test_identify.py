@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from fdtde.identify import identify
+from fdtde.analysis.identify import identify
 from fdtde.model.params import load_preset
 from fdtde.sim.scenarios import make_scenario
 from fdtde.sim.simulate import simulate
@@ -26,9 +26,9 @@ def test_recovers_the_true_parameters(paper, controller):
     r = identify(b.run(0), paper)
     for k, tol in TOL.items():
         true = getattr(paper.plant, k)
-        assert abs(r["estimates"][k] / true - 1) < tol, (k, r["estimates"][k], true)
-    assert r["estimates"]["h_c"] == paper.plant.h_c and "h_c" in r["fixed"]
-    assert r["r2"]["mechanics"] > 0.999 and r["r2"]["hydraulics"] > 0.99
+        assert abs(r.estimates[k] / true - 1) < tol, (k, r.estimates[k], true)
+    assert r.estimates["h_c"] == paper.plant.h_c and "h_c" in r.fixed
+    assert r.r2["mechanics"] > 0.999 and r.r2["hydraulics"] > 0.99
 
 
 def test_cli_writes_a_preset_the_other_commands_accept(tmp_path, log_dir):

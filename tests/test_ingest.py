@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from mcap.writer import Writer
 
-from fdtde.commands import calibrate_files, detect_file
-from fdtde.datasets import sample_logs, shipped_dir
+import fdtde
+from fdtde._util.shipped import sample_logs, shipped_dir
 from fdtde.detect.calibration import CalibrationSettings
-from fdtde.errors import InputError
+from fdtde._util.errors import InputError
 from fdtde.io.load import load_log
 from fdtde.io.mcap_reader import read_run
 from fdtde.io.signalmap import load_map
@@ -145,7 +145,8 @@ def foreign(tmp_path_factory, samples):
 
 @pytest.mark.parametrize("fmt", list(FORMATS))
 def test_read_through_a_map_matches_the_original(fmt, foreign, samples):
-    run, report = load_log(foreign[fmt, "healthy-1"], map_file=MAPS / FORMATS[fmt][1])
+    run = load_log(foreign[fmt, "healthy-1"], map=MAPS / FORMATS[fmt][1])
+    report = run.report
     ref = samples["healthy-1"]
     n = min(len(run), len(ref))
     assert n > 0.95 * len(ref)
@@ -160,26 +161,25 @@ def test_read_through_a_map_matches_the_original(fmt, foreign, samples):
 
 @pytest.mark.parametrize("fmt", ["ros2", "csv", "mat", "protobuf"])
 def test_calibrate_and_detect_a_leak_through_maps(fmt, foreign, tmp_path):
-    m = {"map_file": str(MAPS / FORMATS[fmt][1])}
-    cal = calibrate_files([str(foreign[fmt, "healthy-1"]), str(foreign[fmt, "healthy-2"])],
-                          str(tmp_path / "cal.json"), settings=CalibrationSettings(), load=m)
-    healthy = detect_file(str(foreign[fmt, "healthy-2"]), cal, load=m)
-    leak = detect_file(str(foreign[fmt, "leak-5e-8"]), cal, load=m)
-    assert healthy["alarm"] is False
-    assert leak["alarm"] is True and leak["first_alarm_s"] > 5.5   # the leak starts at 6 s of the log
+    m = str(MAPS / FORMATS[fmt][1])
+    cal = fdtde.calibrate([foreign[fmt, "healthy-1"], foreign[fmt, "healthy-2"]], map=m)
+    healthy = fdtde.evaluate(foreign[fmt, "healthy-2"], cal, map=m)
+    leak = fdtde.evaluate(foreign[fmt, "leak-5e-8"], cal, map=m)
+    assert healthy.alarm is False
+    assert leak.alarm is True and leak.first_alarm_s > 5.5   # the leak starts at 6 s of the log
 
 
 def test_map_errors_name_what_exists(tmp_path, foreign):
     bad = tmp_path / "m.toml"
     bad.write_text(open(MAPS / "ros2-bench.toml").read().replace("/eha/valve_cmd", "/eha/valve"))
     with pytest.raises(InputError, match=r"/eha/valve.*topics in the file: .*/eha/valve_cmd"):
-        load_log(foreign["ros2", "healthy-1"], map_file=bad)
+        load_log(foreign["ros2", "healthy-1"], map=bad)
     bad.write_text(open(MAPS / "ros2-bench.toml").read().replace("position[0]", "positions[0]"))
     with pytest.raises(InputError, match=r"no field 'positions'.*position"):
-        load_log(foreign["ros2", "healthy-1"], map_file=bad)
+        load_log(foreign["ros2", "healthy-1"], map=bad)
     bad.write_text(open(MAPS / "csv-bench.toml").read().replace("pos_mm", "position"))
     with pytest.raises(InputError, match=r"no column 'position'.*pos_mm"):
-        load_log(foreign["csv", "healthy-1"], map_file=bad)
+        load_log(foreign["csv", "healthy-1"], map=bad)
     bad.write_text("[signals.y]\ncolumn = 'a'\nunits = 'mm'\n")
     with pytest.raises(InputError, match="unknown key.*units"):
         load_map(bad)
@@ -192,7 +192,7 @@ def test_extension_and_content_must_agree(tmp_path, foreign):
     p = tmp_path / "really-csv.mcap"
     p.write_bytes(foreign["csv", "healthy-1"].read_bytes())
     with pytest.raises(InputError, match="extension says mcap but the content is csv"):
-        load_log(p, map_file=MAPS / "csv-bench.toml")
+        load_log(p, map=MAPS / "csv-bench.toml")
 
 
 def test_unit_mistakes_are_caught_with_the_scale_that_fits(tmp_path, foreign):
@@ -200,11 +200,11 @@ def test_unit_mistakes_are_caught_with_the_scale_that_fits(tmp_path, foreign):
     bad.write_text(open(MAPS / "csv-bench.toml").read().replace("[signals.y]\ncolumn = \"pos_mm\"\nscale = 0.001",
                                                                 "[signals.y]\ncolumn = \"pos_mm\""))
     with pytest.raises(InputError, match=r"signal y.*scale = 0.001 \(millimetres"):
-        load_log(foreign["csv", "healthy-1"], map_file=bad)
+        load_log(foreign["csv", "healthy-1"], map=bad)
     bad.write_text(open(MAPS / "csv-bench.toml").read().replace(
         "[signals.P1]\ncolumn = \"p1_bar\"\nscale = 1e5", "[signals.P1]\ncolumn = \"p1_bar\""))
     with pytest.raises(InputError, match=r"signal p1.*scale = 100000 \(bar"):
-        load_log(foreign["csv", "healthy-1"], map_file=bad)
+        load_log(foreign["csv", "healthy-1"], map=bad)
 
 
 def test_gaps_duplicates_and_nan_policy(tmp_path, samples):
@@ -224,8 +224,9 @@ def test_gaps_duplicates_and_nan_policy(tmp_path, samples):
             fh.write(",".join(f"{cols[c][i]:.12g}" for c in cols) + "\n")
     m = MAPS / "csv-bench.toml"
     with pytest.raises(InputError, match="signal y: timestamps repeat at sample 3000.*--repair"):
-        load_log(p, map_file=m)
-    run2, rep = load_log(p, map_file=m, repair=True)
+        load_log(p, map=m)
+    run2 = load_log(p, map=m, repair=True)
+    rep = run2.report
     sig = rep.ingest["signals"]
     assert sig["u"]["non_finite"] == 1 and sig["y"]["duplicates"] == 1 and sig["y"]["gaps_bridged"] == 1
     assert len(run2) == len(run)

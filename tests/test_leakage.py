@@ -9,7 +9,7 @@ from filterpy.kalman import KalmanFilter
 from fdtde.detect import make_detector
 from fdtde.detect.leakage import LeakageDetector, kalman_regression
 from fdtde.estimation.lumped_tde import ResidualEstimator
-from fdtde.residual import residuals_of_batch
+
 from fdtde.sim.scenarios import make_scenario
 from fdtde.sim.simulate import simulate
 
@@ -18,14 +18,14 @@ from fdtde.sim.simulate import simulate
 def fitted(paper):
     b = simulate(paper, make_scenario("healthy"), seeds=[21, 22, 23])
     det = LeakageDetector()
-    det.fit(residuals_of_batch(b, paper, ResidualEstimator()))
+    det.fit(b.residuals(paper, ResidualEstimator()))
     return det
 
 
 @pytest.mark.parametrize("ct0", [1.5e-8, 2.5e-8, 5e-8])
 def test_recovers_the_injected_leak(ct0, paper, fitted):
     b = simulate(paper, make_scenario("leak-abrupt", ct0=ct0), seeds=[31, 32])
-    for res in residuals_of_batch(b, paper, ResidualEstimator()):
+    for res in b.residuals(paper, ResidualEstimator()):
         c, sd = fitted.estimate(res)
         late = res.time > 12.0
         est = np.mean(c[late]) - fitted.bias
@@ -36,7 +36,7 @@ def test_recovers_the_injected_leak(ct0, paper, fitted):
 
 def test_reads_near_zero_when_healthy(paper, fitted):
     b = simulate(paper, make_scenario("healthy"), seeds=[41, 42, 43])
-    for res in residuals_of_batch(b, paper, ResidualEstimator()):
+    for res in b.residuals(paper, ResidualEstimator()):
         z = fitted.statistic(res)[res.time > 1.0]
         assert abs(np.mean(z)) < 2e-9           # measured: within 1e-9
         assert np.max(np.abs(z)) < 1e-8         # measured: 6e-9, a quarter of the paper's leak

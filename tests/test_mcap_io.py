@@ -10,11 +10,11 @@ import pytest
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
-from fdtde.errors import InputError
+from fdtde._util.errors import InputError
 from fdtde.io.logformat import SAMPLES_TOPIC
 from fdtde.io.mcap_reader import read_run
 from fdtde.io.mcap_writer import write_run
-from fdtde.run import Run
+from fdtde.io.run import Run
 
 
 def _synthetic(T=2000, seed=0, **meta):

@@ -9,10 +9,9 @@ import pkgutil
 import pytest
 
 import fdtde
-from fdtde.commands import calibrate_files, detect_file
-from fdtde.datasets import sample_logs
+from fdtde._util.shipped import sample_logs
 from fdtde.detect.calibration import CalibrationSettings
-from fdtde.errors import CalibrationError, FdtdeError, InputError, UsageError
+from fdtde._util.errors import CalibrationError, FdtdeError, InputError, UsageError
 
 
 def _public_modules():
@@ -45,16 +44,14 @@ def test_error_family_and_exit_codes():
 def test_shipped_samples_calibrate_and_detect(tmp_path):
     logs = sample_logs()
     assert set(logs) == {"healthy-1", "healthy-2", "leak-5e-8"}
-    cal = calibrate_files([str(logs["healthy-1"]), str(logs["healthy-2"])], str(tmp_path / "c.json"),
-                          settings=CalibrationSettings())
-    assert detect_file(str(logs["leak-5e-8"]), cal)["alarm"] is True
+    cal = fdtde.calibrate([logs["healthy-1"], logs["healthy-2"]])
+    assert fdtde.evaluate(logs["leak-5e-8"], cal).alarm is True
     with pytest.raises(CalibrationError):
-        calibrate_files([str(logs["leak-5e-8"])], str(tmp_path / "d.json"),
-                        settings=CalibrationSettings())
+        fdtde.calibrate([logs["leak-5e-8"]])
 
 
 def test_demo_writes_its_report(tmp_path):
-    from fdtde.demo import run_demo
+    from fdtde.paper.demo import run_demo
     s = run_demo(tmp_path / "demo")
     for f in ("summary.md", "fig3_residual.png", "fig_tracking.png", "results.json", "calibration.json",
               "calibration-leakage.json"):

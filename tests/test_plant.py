@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fdtde.errors import InputError, UsageError
+from fdtde._util.errors import InputError, UsageError
 from fdtde.model.fault import LeakageFault
 from fdtde.model.params import available_presets, load_preset
 from fdtde.model.plant import derivatives, true_lumped_disturbance

@@ -9,11 +9,11 @@ import sys
 import numpy as np
 import pytest
 
-from fdtde.compare import indices
+from fdtde.paper.compare import indices
 from fdtde.control import make_controller
 from fdtde.io.mcap_reader import read_run
 from fdtde.io.mcap_writer import write_run
-from fdtde.replay import replay
+from fdtde.analysis.replay import replay
 from fdtde.sim.scenarios import make_scenario
 from fdtde.sim.simulate import simulate
 
@@ -24,8 +24,8 @@ def test_shadow_of_the_controller_that_made_the_log_reproduces_its_command(name,
     write_run(b.run(0), tmp_path / "run.mcap")
     run = read_run(tmp_path / "run.mcap")
     r = replay(run, [name], "shadow")
-    assert r["controllers"][name]["rms_command_diff_v"] < 1e-9
-    np.testing.assert_allclose(r["traces"][name]["u"], run["u"], atol=1e-9)
+    assert r.controllers[name]["rms_command_diff_v"] < 1e-9
+    np.testing.assert_allclose(r.traces[name]["u"], run["u"], atol=1e-9)
 
 
 def test_twin_reproduces_the_simulated_indices(paper, tmp_path):
@@ -36,14 +36,14 @@ def test_twin_reproduces_the_simulated_indices(paper, tmp_path):
     r = replay(run, ["pid", "bctde", "ftc"], "twin")
     for name, tol in (("pid", 0.05), ("bctde", 0.3), ("ftc", 0.3)):
         own = indices(simulate(paper, make_scenario("healthy"), seeds=[7], controller=make_controller(name)))[0][0]
-        assert abs(r["controllers"][name]["rms_error_mm"] / own - 1) < tol, (name, r["controllers"][name], own)
+        assert abs(r.controllers[name]["rms_error_mm"] / own - 1) < tol, (name, r.controllers[name], own)
 
 
 def test_twin_carries_the_leak_of_the_log(paper):
     run = simulate(paper, make_scenario("leak-abrupt", ct0=5e-8), seeds=[8]).run(0)
     r = replay(run, ["bctde", "bctde-notde"], "twin")
     # without its TDE the backstepping loop feels the leak the log revealed (measured 3.0 mm)
-    assert r["controllers"]["bctde-notde"]["rms_error_mm"] > 10 * r["controllers"]["bctde"]["rms_error_mm"]
+    assert r.controllers["bctde-notde"]["rms_error_mm"] > 10 * r.controllers["bctde"]["rms_error_mm"]
 
 
 def test_cli_json(log_dir, tmp_path):

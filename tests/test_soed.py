@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fdtde.errors import UsageError
+from fdtde._util.errors import UsageError
 from fdtde.estimation.soed import (RECURSIVE_GAINS, Soed, rhs_nonrecursive, rhs_recursive)
 
 TAU = 0.005

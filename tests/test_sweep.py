@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from fdtde.detect.calibration import pot_threshold
-from fdtde.errors import UsageError
-from fdtde.sweep import worker
-from fdtde.sweep.grid import parse_values
-from fdtde.sweep.runner import Executor, SweepConfig, _censored_quantile, run_sweep
+from fdtde._util.errors import UsageError
+from fdtde.analysis.sweep import worker
+from fdtde.analysis.sweep.grid import parse_values
+from fdtde.analysis.sweep.runner import Executor, SweepConfig, _censored_quantile, run_sweep
 
 SMALL = dict(alphas=[8.0], ct0s=[2.5e-8, 5e-8], seeds=4, healthy_hours=0.1, window_s=1.0,
              chunk_runs=4, fit_runs=4)
@@ -96,7 +96,7 @@ def test_interrupted_sweep_resumes_from_persisted_chunks(tmp_path, monkeypatch, 
 
     def boom(spec):
         raise AssertionError("a persisted chunk was run again")
-    monkeypatch.setattr("fdtde.sweep.runner.run_chunk", boom)
+    monkeypatch.setattr("fdtde.analysis.sweep.runner.run_chunk", boom)
     again = run_sweep(cfg, Executor(workers=1, state_dir=tmp_path)).to_dict()
     assert again["cells"] == first["cells"]
     assert sorted(p.name for p in tmp_path.iterdir()) == saved
@@ -128,7 +128,7 @@ def _cli(*args):
     (("--alpha", "8", "--ct0=-1e-8"), "not allowed"),
     (("--alpha", "8", "--ct0", "1e-8", "--seeds", "0"), "--seeds must be >= 1"),
     (("--alpha", "8", "--ct0", "1e-8", "--scheduler", "tcp://127.0.0.1:9"), "cannot reach the Dask scheduler"),
-    (("--alpha", "8", "--ct0", "1e-8", "-o", "r.xlsx"), ".csv or .parquet"),
+    (("--alpha", "8", "--ct0", "1e-8", "-o", "r.xlsx"), "use one of .csv, .parquet"),
     (("--alpha", "8", "--ct0", "1e-8", "--detectors", "magic"), "unknown detector"),
 ])
 def test_bad_input_fails_before_any_work(args, words):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from fdtde.estimation.lumped_tde import ResidualEstimator
-from fdtde.residual import compute_residual
+from fdtde.estimation.residual import compute_residual
 from fdtde.sim.scenarios import make_scenario
 from fdtde.sim.simulate import simulate
 

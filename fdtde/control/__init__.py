@@ -25,8 +25,8 @@ from fdtde.control.base import Controller
 from fdtde.control.bctde import Bctde, BctdeGains
 from fdtde.control.ftc import Ftc, FtcGains
 from fdtde.control.pid import Pid, PidGains
-from fdtde.io.tomlfile import read_toml
-from fdtde.errors import InputError, UsageError
+from fdtde._util.tomlfile import read_toml
+from fdtde._util.errors import InputError, UsageError
 
 #: fixed robust gain of ``ftc-fixed`` [m/s³]: about the RMS TDE error of a healthy run
 #: (2.1 measured, tests/test_tde.py), the bound D that Assumption 2 asks η to exceed

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from fdtde.errors import UsageError
+from fdtde._util.errors import UsageError
 
 
 def check_positive(owner: str, obj: Any, names: tuple[str, ...]) -> None:

@@ -30,7 +30,7 @@ import numba as nb
 import numpy as np
 
 from fdtde.control.base import Controller, check_positive
-from fdtde.errors import UsageError
+from fdtde._util.errors import UsageError
 from fdtde.estimation.fbl import invert
 from fdtde.model.params import I_UMAX
 

@@ -1,9 +1,13 @@
 """Detector interface and alarm events shared by every detector.
 
-A detector turns a residual record into a scalar statistic ``z(t)`` (``statistic``)
-and alarms while ``z > h``. ``fit`` learns what it needs from healthy records only
-(a reference level, a bias); the threshold ``h`` is set separately by calibration
-(:mod:`fdtde.detect.calibration`), so every detector is calibrated the same way.
+A detector turns a residual record into a :class:`Score`: a scalar statistic ``z(t)``
+and, where the detector estimates one, the fault size with its standard deviation
+(the leakage detector's Ĉ_t ± σ). Its alarm rule is ``z > h`` held off during the
+estimator's start-up (:data:`~fdtde.estimation.residual.SETTLE_S`), with alarm events
+merged when they re-arm within :data:`REARM_S`. ``fit`` learns what the detector
+needs from healthy records only (a reference level, a bias); the threshold ``h`` is
+set separately by calibration (:mod:`fdtde.detect.calibration`), so every detector
+is calibrated the same way.
 """
 
 from __future__ import annotations
@@ -14,8 +18,13 @@ from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 
+from fdtde.estimation.residual import SETTLE_S
+
 if TYPE_CHECKING:  # pragma: no cover
-    from fdtde.residual import Residual
+    from fdtde.estimation.residual import Residual
+
+#: an alarm that turns on again within this time of turning off continues the same event [s]
+REARM_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -39,7 +48,7 @@ class Alarms:
         return float(self.times[0]) if self.times.size else None
 
     def delay(self, onset: float) -> float | None:
-        """First alarm at or after ``onset`` minus ``onset`` (design.md §9), or None (a miss)."""
+        """First alarm at or after ``onset`` minus ``onset`` (docs/detection.md), or None (a miss)."""
         after = self.times[self.times >= onset]
         return float(after[0] - onset) if after.size else None
 
@@ -48,16 +57,25 @@ class Alarms:
         return int(np.count_nonzero(self.times < onset))
 
 
-#: an alarm that turns on again within this time of turning off continues the same event [s]
-REARM_S = 1.0
-
-
 def events(time: np.ndarray, active: np.ndarray, rearm_s: float = 0.0) -> Alarms:
     """Alarm events from a boolean alarm signal.
 
     An event starts where the alarm turns on, unless it was off for less than
     ``rearm_s`` since the previous event's last active sample (then it is the same
     event: a statistic hovering at its threshold raises one alarm, not dozens).
+
+    Parameters
+    ----------
+    time : ndarray, shape (T,)
+        Sample times [s].
+    active : ndarray of bool, shape (T,)
+        The alarm signal.
+    rearm_s : float
+        Minimum quiet time between two events [s].
+
+    Returns
+    -------
+    Alarms
     """
     active = np.asarray(active, dtype=bool)
     time = np.asarray(time)
@@ -75,30 +93,95 @@ def events(time: np.ndarray, active: np.ndarray, rearm_s: float = 0.0) -> Alarms
     return Alarms(times=time[starts], active=active)
 
 
-def threshold_alarms(time: np.ndarray, z: np.ndarray, threshold: float, *, settle_s: float = 1.0,
-                     rearm_s: float = REARM_S) -> Alarms:
-    """Alarm events of a statistic ``z`` against ``threshold``, none before ``settle_s``."""
-    time = np.asarray(time)
-    return events(time, (np.asarray(z) > threshold) & (time >= settle_s), rearm_s)
+@dataclass(frozen=True)
+class Score:
+    """What a detector makes of one residual record.
+
+    Attributes
+    ----------
+    statistic : ndarray, shape (T,)
+        The detection statistic ``z``, one value per sample.
+    size : ndarray, shape (T,), optional
+        Estimated fault size (Ĉ_t [m³/(s·Pa½)] for the leakage detector), when the detector has one.
+    size_std : ndarray, shape (T,), optional
+        Standard deviation of ``size``.
+    """
+
+    statistic: np.ndarray
+    size: np.ndarray | None = None
+    size_std: np.ndarray | None = None
 
 
 class Detector(ABC):
-    """A residual-to-statistic transform; alarms while the statistic exceeds a threshold."""
+    """A residual-to-statistic transform with an alarm rule ``z > threshold``.
+
+    Subclasses implement :meth:`statistic` (or :meth:`score` when they estimate a
+    fault size too), and :meth:`fit` and :meth:`params` when they learn from
+    healthy data. Every parameter is an explicit keyword argument of ``__init__``,
+    and ``type(d)(**d.params())`` rebuilds a fitted detector.
+    """
 
     name: str = "detector"
 
-    def fit(self, healthy: Sequence["Residual"], *, settle_s: float = 1.0) -> None:
-        """Learn reference levels from healthy records (default: nothing to learn)."""
+    def fit(self, healthy: Sequence["Residual"], *, settle_s: float = SETTLE_S) -> "Detector":
+        """Learn reference levels from healthy records (default: nothing to learn).
+
+        Parameters
+        ----------
+        healthy : sequence of Residual
+            Residuals of healthy runs.
+        settle_s : float
+            Samples before this time [s] are ignored.
+
+        Returns
+        -------
+        Detector
+            ``self``, fitted.
+        """
+        return self
 
     @abstractmethod
     def statistic(self, res: "Residual") -> np.ndarray:
         """The detection statistic ``z`` of one record, one value per sample."""
 
+    def score(self, res: "Residual") -> Score:
+        """Statistic and, where the detector estimates one, the fault size of one record.
+
+        Parameters
+        ----------
+        res : Residual
+            One residual record.
+
+        Returns
+        -------
+        Score
+        """
+        return Score(statistic=self.statistic(res))
+
     def params(self) -> dict[str, Any]:
-        """Settings and fitted values, for calibration files."""
+        """Settings and fitted values, for calibration files (keyword arguments of ``__init__``)."""
         return {}
 
-    def alarms(self, res: "Residual", threshold: float, *, settle_s: float = 1.0,
+    def alarms(self, time: np.ndarray, z: np.ndarray, threshold: float, *, settle_s: float = SETTLE_S,
                rearm_s: float = REARM_S) -> Alarms:
-        """Alarm events of one record against ``threshold``, none before ``settle_s``."""
-        return threshold_alarms(res.time, self.statistic(res), threshold, settle_s=settle_s, rearm_s=rearm_s)
+        """The alarm rule: events while ``z > threshold``, none before ``settle_s``.
+
+        Parameters
+        ----------
+        time : ndarray, shape (T,)
+            Sample times [s].
+        z : ndarray, shape (T,)
+            The statistic (:meth:`statistic`).
+        threshold : float
+            The calibrated threshold μ.
+        settle_s : float
+            No alarm before this time [s].
+        rearm_s : float
+            Events closer than this are one event [s].
+
+        Returns
+        -------
+        Alarms
+        """
+        time = np.asarray(time)
+        return events(time, (np.asarray(z) > threshold) & (time >= settle_s), rearm_s)

@@ -38,27 +38,60 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from fdtde import __version__
-from fdtde.detect.base import Alarms, Detector
+from fdtde._util.version import __version__
+from fdtde._util.atomic import write_text_atomic
+from fdtde._util.errors import CalibrationError, InputError, UsageError
+from fdtde.detect.base import Detector, Score
+from fdtde.detect.detection import Detection, evaluate
+from fdtde.detect.leakage import LeakageDetector
 from fdtde.detect.threshold import ThresholdDetector
-from fdtde.errors import CalibrationError, InputError, UsageError
-from fdtde.io.atomic import write_text_atomic
-from fdtde.residual import Residual, estimator_from_dict
+from fdtde.estimation.lumped_tde import ResidualEstimator
+from fdtde.estimation.residual import SETTLE_S, Residual, compute_residual
+from fdtde.io.run import Run
+from fdtde.model.params import Preset, preset_from_dict
 
 METHODS = ("max-margin", "quantile", "pot")
 MIN_EXCEEDANCES = 30
 FORMAT = "fdtde-calibration/1"
 
 
+#: defaults that depend on the method: (margin, window_s)
+METHOD_DEFAULTS = {"max-margin": (1.2, 1.0), "quantile": (1.0, 1.0), "pot": (1.0, 5.0)}
+
+
 @dataclass(frozen=True)
 class CalibrationSettings:
-    """Settings of a calibration method (see the module docstring)."""
+    """Settings of a calibration method (see the module docstring).
+
+    The defaults live here and nowhere else: ``margin`` and ``window_s`` left as None
+    take the method's (:data:`METHOD_DEFAULTS`: max-margin 1.2 and 1 s, quantile 1.0 and
+    1 s, pot 1.0 and 5 s).
+
+    Parameters
+    ----------
+    method : {"max-margin", "quantile", "pot"}
+        How μ is set.
+    margin : float, optional
+        Factor on the calibrated level (>= 1).
+    settle_s : float
+        Samples before this time [s] are ignored.
+    quantile : float
+        Quantile of the window maxima (quantile method).
+    window_s : float, optional
+        Window of the maxima [s] (quantile and pot methods).
+    min_healthy_s : float
+        Least healthy signal max-margin accepts [s].
+    target_far_per_hour : float
+        False alarms per healthy hour the pot method aims at.
+    pot_quantile : float
+        Level above which window maxima are fitted by the GPD (pot method).
+    """
 
     method: str = "max-margin"
-    margin: float = 1.2
-    settle_s: float = 1.0
+    margin: float | None = None
+    settle_s: float = SETTLE_S
     quantile: float = 0.95
-    window_s: float = 1.0
+    window_s: float | None = None
     min_healthy_s: float = 20.0
     target_far_per_hour: float = 0.01
     pot_quantile: float = 0.9
@@ -66,6 +99,11 @@ class CalibrationSettings:
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise UsageError(f"unknown calibration method {self.method!r} (known: {', '.join(METHODS)})")
+        margin, window = METHOD_DEFAULTS[self.method]
+        if self.margin is None:
+            object.__setattr__(self, "margin", margin)
+        if self.window_s is None:
+            object.__setattr__(self, "window_s", window)
         if not (math.isfinite(self.margin) and self.margin >= 1.0):
             raise UsageError(f"margin must be >= 1, got {self.margin}")
         if not (0.0 < self.quantile < 1.0):
@@ -109,16 +147,60 @@ class Calibration:
     @property
     def settle_s(self) -> float:
         """Initial time without alarms [s]."""
-        return float(self.settings.get("settle_s", 1.0))
+        return float(self.settings.get("settle_s", SETTLE_S))
 
     def detector(self) -> Detector:
         """The fitted detector this calibration is for (its threshold is :attr:`mu`)."""
-        from fdtde.detect import make_detector
+        from fdtde.detect.factory import make_detector
         return make_detector(self.detector_spec["name"], self.detector_spec.get("params"))
 
-    def alarms(self, res: Residual) -> Alarms:
-        """Alarm events of a residual record against this calibration."""
-        return self.detector().alarms(res, self.mu, settle_s=self.settle_s)
+    def residual(self, run: Run, *, path: str | None = None) -> Residual:
+        """The residual of ``run`` with this calibration's model and estimator settings.
+
+        Parameters
+        ----------
+        run : Run
+            A log.
+        path : str, optional
+            Named in error messages.
+
+        Returns
+        -------
+        Residual
+        """
+        return compute_residual(run, preset=preset_from_dict(self.model, source="calibration"),
+                                estimator=ResidualEstimator.from_dict(self.estimator), path=path)
+
+    def evaluate(self, run: Run | Residual, *, size: bool = False, path: str | None = None) -> Detection:
+        """Alarms of a log against this calibration (what ``fdtde detect`` reports).
+
+        Parameters
+        ----------
+        run : Run or Residual
+            A log (its residual is computed with the calibration's settings), or a residual
+            already computed with them.
+        size : bool
+            Also estimate the leak size Ĉ_t ± σ when the detector does not (the nightly trend).
+        path : str, optional
+            The log's path, named in errors and copied into the result.
+
+        Returns
+        -------
+        Detection
+        """
+        res = run if isinstance(run, Residual) else self.residual(run, path=path)
+        meta = {} if isinstance(run, Residual) else run.metadata
+        det = self.detector()
+        score = det.score(res)
+        if size and score.size is None:          # Ĉ_t ± σ beside another detector's statistic
+            leak = LeakageDetector(bias=0.0).score(res)
+            score = Score(statistic=score.statistic, size=leak.size, size_std=leak.size_std)
+        healthy = meta.get("healthy")
+        fault = meta.get("fault") if healthy is False else None
+        return evaluate(res, det, self.mu, settle_s=self.settle_s, score=score,
+                        onset_s=fault.get("onset_s") if fault else None, fault=fault,
+                        healthy_in_metadata=None if healthy is None else bool(healthy),
+                        input=None if path is None else str(path))
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary."""
@@ -129,7 +211,13 @@ class Calibration:
                 "software_version": self.software_version, "created": self.created}
 
     def save(self, path: str | Path) -> None:
-        """Write the calibration file atomically."""
+        """Write the calibration file atomically.
+
+        Parameters
+        ----------
+        path : str or Path
+            A ``.json`` file; read back with :func:`load_calibration`.
+        """
         write_text_atomic(path, json.dumps(self.to_dict(), indent=2, allow_nan=False) + "\n")
 
 
@@ -158,7 +246,7 @@ def load_calibration(path: str | Path) -> Calibration:
                           model=d["preset"], inputs=d["inputs"], healthy=d["healthy"],
                           expected=d["expected"], software_version=d["software_version"],
                           created=d["created"])
-        estimator_from_dict(cal.estimator)
+        ResidualEstimator.from_dict(cal.estimator)
         cal.detector()
     except (KeyError, TypeError, ValueError, UsageError) as exc:
         raise InputError(f"incomplete calibration file ({exc})", path=path) from None
@@ -269,7 +357,7 @@ def calibrate(residuals: Sequence[Residual], inputs: list[dict[str, Any]],
     s = settings
     detector.fit(residuals, settle_s=s.settle_s)
     peaks, maxima, healthy_s = [], [], 0.0
-    for time, z in ((r.time, detector.statistic(r)) for r in residuals):
+    for time, z in ((r.time, detector.score(r).statistic) for r in residuals):
         keep = time >= s.settle_s
         if keep.sum() < 2:
             continue
@@ -288,3 +376,70 @@ def calibrate(residuals: Sequence[Residual], inputs: list[dict[str, Any]],
                        estimator=residuals[0].estimator.to_dict(),
                        model=residuals[0].model.to_dict(), inputs=inputs, healthy=stats,
                        expected=expected)
+
+
+def _describe_fault(run: Run) -> str:
+    f = run.fault or {}
+    return f"scenario {run.metadata.get('scenario', '?')}, C_t0 = {f.get('ct0', '?')}"
+
+
+def calibrate_runs(runs: Sequence[Run | str | Path], *, detector: str | Detector = "threshold",
+                   settings: CalibrationSettings | None = None, preset: str | Preset | None = None,
+                   estimator: ResidualEstimator | None = None, map: str | Path | None = None,
+                   repair: bool = False, salvage: bool = False) -> Calibration:
+    """Calibrate a detector on healthy logs (paths or runs): residuals, fit, threshold.
+
+    Parameters
+    ----------
+    runs : sequence of Run, str or Path
+        Healthy logs; paths are read with :func:`fdtde.io.load.load_log`. A run read from a
+        file is recorded with its path and SHA-256 (from ``run.report``).
+    detector : str or Detector
+        ``"threshold"`` (the paper's ``|δ̂| > μ``), ``"cusum"``, ``"leakage"``, or an unfitted detector.
+    settings : CalibrationSettings, optional
+        Method and its settings (default max-margin).
+    preset : str or Preset, optional
+        Model for the residual; default each log's own, else ``paper``.
+    estimator : ResidualEstimator, optional
+        SOED and TDE settings; default each log's own, else the defaults.
+    map : path, optional
+        Signal map for logs of other tools.
+    repair, salvage : bool
+        Passed to :func:`fdtde.io.load.load_log`.
+
+    Returns
+    -------
+    Calibration
+
+    Raises
+    ------
+    CalibrationError
+        A log whose metadata says it is faulty, logs of different models, too little data.
+    """
+    from fdtde._util.files import sha256_of
+    from fdtde.detect.factory import make_detector
+    from fdtde.io.load import load_log
+
+    residuals: list[Residual] = []
+    inputs = []
+    for item in runs:
+        path = str(item) if not isinstance(item, Run) else (item.report.path if item.report else None)
+        run = item if isinstance(item, Run) else load_log(item, map=map, preset=preset if isinstance(preset, str) else None,
+                                                           repair=repair, salvage=salvage)
+        name = path or f"run {len(residuals)}"
+        if run.healthy is False:
+            raise CalibrationError(f"{name}: its metadata says the run is faulty ({_describe_fault(run)}); "
+                                   "calibrate on healthy runs only")
+        # a log read through a map carries the preset it was read with
+        model = preset if preset is not None or "map" not in run.metadata else None
+        res = compute_residual(run, preset=model, estimator=estimator, path=path)
+        if residuals and res.model.plant != residuals[0].model.plant:
+            raise CalibrationError(f"{name}: recorded with other model parameters than the first "
+                                   "input; pass a preset to use one model for all")
+        residuals.append(res)
+        inputs.append({"path": path, "sha256": sha256_of(path) if path else None, "samples": len(run),
+                       "duration_s": float(run.time[-1] - run.time[0]),
+                       "scenario": run.metadata.get("scenario"), "seed": run.metadata.get("seed"),
+                       "healthy_in_metadata": run.healthy})
+    det = make_detector(detector) if isinstance(detector, str) else detector
+    return calibrate(residuals, inputs, settings or CalibrationSettings(), det)

@@ -14,7 +14,8 @@ import numba as nb
 import numpy as np
 
 from fdtde.detect.base import Detector
-from fdtde.errors import UsageError
+from fdtde.estimation.residual import SETTLE_S
+from fdtde._util.errors import UsageError
 
 
 @nb.njit(cache=True)
@@ -49,14 +50,18 @@ class CusumDetector(Detector):
         self.quantile = float(quantile)
         self.nu = None if nu is None else float(nu)
 
-    def fit(self, healthy: Sequence, *, settle_s: float = 1.0) -> None:
+    def fit(self, healthy: Sequence, *, settle_s: float = SETTLE_S) -> "CusumDetector":
+        """Set ``ν`` to the healthy ``quantile`` of ``|δ̂|`` after ``settle_s``; returns ``self``."""
         vals = np.concatenate([np.abs(r.delta_hat[r.time >= settle_s]) for r in healthy])
         self.nu = float(np.quantile(vals, self.quantile))
+        return self
 
     def statistic(self, res) -> np.ndarray:
+        """The CUSUM ``g`` of ``|δ̂| − ν`` [m/s³·samples]."""
         if self.nu is None:
             raise UsageError("cusum detector used before fit()")
         return cusum(np.ascontiguousarray(np.abs(res.delta_hat)), self.nu)
 
     def params(self) -> dict[str, Any]:
+        """``quantile`` and the fitted ``nu``."""
         return {"quantile": self.quantile, "nu": self.nu}

@@ -25,8 +25,9 @@ from typing import Any, Sequence
 import numba as nb
 import numpy as np
 
-from fdtde.detect.base import Detector
-from fdtde.errors import UsageError
+from fdtde.detect.base import Detector, Score
+from fdtde.estimation.residual import SETTLE_S
+from fdtde._util.errors import UsageError
 from fdtde.model.params import I_GA, I_HD
 
 #: scale of C_t inside the filter
@@ -117,19 +118,24 @@ class LeakageDetector(Detector):
                                        np.asarray(self.q), self.r, np.array([1e3, 1e2, 1e2, 1e2]))
         return theta[:, 3] * CT_UNIT, np.sqrt(var[:, 3]) * CT_UNIT
 
-    def fit(self, healthy: Sequence, *, settle_s: float = 1.0) -> None:
+    def fit(self, healthy: Sequence, *, settle_s: float = SETTLE_S) -> "LeakageDetector":
+        """Set the bias to the median healthy Ĉ_t after ``settle_s``; returns ``self``."""
         vals = np.concatenate([self.estimate(r)[0][r.time >= settle_s] for r in healthy])
         self.bias = float(np.median(vals))
+        return self
 
     def statistic(self, res) -> np.ndarray:
-        return self.statistic_and_std(res)[0]
+        """``Ĉ_t − bias`` [m³/(s·Pa½)]."""
+        return self.score(res).statistic
 
-    def statistic_and_std(self, res) -> tuple[np.ndarray, np.ndarray]:
-        """``Ĉ_t − bias`` and its standard deviation from one filter run."""
+    def score(self, res) -> Score:
+        """``Ĉ_t − bias`` as the statistic and as the fault size, with its standard deviation (one filter run)."""
         if self.bias is None:
             raise UsageError("leakage detector used before fit()")
         c, sd = self.estimate(res)
-        return c - self.bias, sd
+        c = c - self.bias
+        return Score(statistic=c, size=c, size_std=sd)
 
     def params(self) -> dict[str, Any]:
+        """``r``, ``q`` and the fitted ``bias``."""
         return {"r": self.r, "q": list(self.q), "bias": self.bias}

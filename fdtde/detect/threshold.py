@@ -17,4 +17,5 @@ class ThresholdDetector(Detector):
     name = "threshold"
 
     def statistic(self, res) -> np.ndarray:
+        """``|δ̂|`` of the record [m/s³]."""
         return np.abs(res.delta_hat)

@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 import numba as nb
 import numpy as np
 
-from fdtde.errors import UsageError
+from fdtde._util.errors import UsageError
 from fdtde.estimation.fbl import model_acceleration, virtual_input
 from fdtde.estimation.soed import N_SETTINGS, Soed, soed_step
 
@@ -159,6 +159,28 @@ class ResidualEstimator:
         """Settings for provenance."""
         return {"differentiator": self.soed.to_dict(), "psi3": self.psi3, "psi3_tc": self.psi3_tc,
                 "tde_delay": "one sample period"}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "ResidualEstimator":
+        """Rebuild an estimator from :meth:`to_dict` (logs, calibration files).
+
+        Keys that are missing take the class defaults, so the defaults live here only.
+
+        Parameters
+        ----------
+        d : dict
+            A dictionary written by :meth:`to_dict`.
+
+        Returns
+        -------
+        ResidualEstimator
+        """
+        diff = dict(d.get("differentiator") or {})
+        soed_kw = {k: diff[k] for k in ("lipschitz", "discretization") if k in diff}
+        if "gains" in diff:
+            soed_kw["gains"] = tuple(float(g) for g in diff["gains"])
+        kw = {k: d[k] for k in ("psi3", "psi3_tc") if k in d}
+        return cls(soed=Soed(**soed_kw), **kw)
 
     def run(self, y: np.ndarray, pl: np.ndarray, u: np.ndarray, *, params: np.ndarray,
             dt: float) -> np.ndarray:

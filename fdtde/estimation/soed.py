@@ -39,7 +39,7 @@ from abc import ABC, abstractmethod
 import numba as nb
 import numpy as np
 
-from fdtde.errors import UsageError
+from fdtde._util.errors import UsageError
 
 NONRECURSIVE_GAINS = (2.0, 2.12, 1.1)
 RECURSIVE_GAINS = (2.0, 1.5, 1.1)  # (λ2, λ1, λ0) of a1, a2, a3 in eq. (18)

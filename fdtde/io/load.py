@@ -6,13 +6,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from fdtde.errors import InputError
+from fdtde._util.errors import InputError
 from fdtde.io.mcap_reader import read_run
 from fdtde.io.resample import align, plausibility
 from fdtde.io.signalmap import SignalMap, load_map
 from fdtde.io.sources import read_sources
 from fdtde.model.params import load_preset
-from fdtde.run import Run
+from fdtde.io.run import Run
 
 
 @dataclass
@@ -30,15 +30,15 @@ class LoadReport:
         return bool(self.salvage.get("lossy"))
 
 
-def load_log(path: str | Path, *, map_file: str | SignalMap | None = None, preset: str | None = None,
-             repair: bool = False, salvage: bool = False) -> tuple[Run, LoadReport]:
+def load_log(path: str | Path, *, map: str | Path | SignalMap | None = None, preset: str | None = None,
+             repair: bool = False, salvage: bool = False) -> Run:
     """Read ``path`` into a :class:`Run` (uniform samples in SI, metadata).
 
     Parameters
     ----------
     path : path
-        An fdtde MCAP log, or (with ``map_file``) an MCAP, CSV, MAT or TDMS log of another tool.
-    map_file : path or SignalMap, optional
+        An fdtde MCAP log, or (with ``map``) an MCAP, CSV, MAT or TDMS log of another tool.
+    map : path or SignalMap, optional
         Where the signals are in a foreign log.
     preset : str, optional
         Model for a log without fdtde metadata (default ``paper``): supply pressure and stroke
@@ -47,13 +47,25 @@ def load_log(path: str | Path, *, map_file: str | SignalMap | None = None, prese
         Drop repeated, backward and non-finite samples and bridge short gaps (counted).
     salvage : bool
         Recover the complete chunks of a cut-short MCAP file.
+
+    Returns
+    -------
+    Run
+        With :attr:`Run.report` saying how it was read (``report.lossy`` after a lossy salvage).
+
+    Raises
+    ------
+    InputError
+        Missing, unreadable, malformed or implausible log.
     """
+    map_file = map
     path = Path(path)
     report = LoadReport(path=str(path))
     if map_file is None:
         run = read_run(path, salvage=salvage)
         report.salvage = run.metadata.pop("_salvage", {})
-        return run, report
+        run.report = report
+        return run
     smap = map_file if isinstance(map_file, SignalMap) else load_map(map_file)
     report.map = smap.path
     series, src = read_sources(path, smap, salvage=salvage)
@@ -73,7 +85,7 @@ def load_log(path: str | Path, *, map_file: str | SignalMap | None = None, prese
         report.salvage = {"lossy": True, **src.lost, "recovered_until_s": float(time[-1])}
     run = Run(time=time, signals=signals,
               metadata={"source": f"{src.kind} via map", "map": smap.path, "model": model.to_dict(),
-                        "sample_period_s": ingest["period_s"], "ingest": ingest})
+                        "sample_period_s": ingest["period_s"], "ingest": ingest}, report=report)
     if not time.size:
         raise InputError("no samples", path=path)
-    return run, report
+    return run

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import re
 
-from fdtde.run import CORE_SIGNALS, UNITS
+from fdtde.io.run import CORE_SIGNALS, UNITS
 
 FORMAT = "fdtde-log"
 FORMAT_VERSION = "1"

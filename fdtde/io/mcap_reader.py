@@ -1,4 +1,4 @@
-"""Read fdtde MCAP logs into a :class:`~fdtde.run.Run`, fast, with clear errors.
+"""Read fdtde MCAP logs into a :class:`~fdtde.io.run.Run`, fast, with clear errors.
 
 The fast path walks the file's records itself: top-level records in Python (a
 few per second of signal), the records inside each decompressed chunk with a
@@ -18,10 +18,10 @@ from pathlib import Path
 import numba as nb
 import numpy as np
 
-from fdtde.errors import InputError
+from fdtde._util.errors import InputError
 from fdtde.io.logformat import (CDR_LE_HEADER, EXTRA_TOPIC, METADATA_NAME, SAMPLE_FIELDS,
                                 SAMPLES_TOPIC, parse_schema_fields)
-from fdtde.run import CORE_SIGNALS, Run
+from fdtde.io.run import CORE_SIGNALS, Run
 
 MAGIC = b"\x89MCAP0\r\n"
 OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 5, 6

@@ -1,4 +1,4 @@
-"""Write a :class:`~fdtde.run.Run` as an fdtde MCAP log."""
+"""Write a :class:`~fdtde.io.run.Run` as an fdtde MCAP log."""
 
 from __future__ import annotations
 
@@ -10,13 +10,13 @@ from typing import IO
 import numpy as np
 from mcap.writer import CompressionType, Writer
 
-from fdtde import __version__
-from fdtde.errors import UsageError
-from fdtde.io.atomic import atomic_output
+from fdtde._util.version import __version__
+from fdtde._util.errors import UsageError
+from fdtde._util.atomic import atomic_output
 from fdtde.io.logformat import (CDR_LE_HEADER, EXTRA_SCHEMA, EXTRA_TOPIC, FORMAT,
                                 FORMAT_VERSION, METADATA_NAME, SAMPLE_FIELDS, SAMPLES_SCHEMA,
                                 SAMPLES_TOPIC, schema_text)
-from fdtde.run import CORE_SIGNALS, Run
+from fdtde.io.run import CORE_SIGNALS, Run
 
 #: a chunk is closed and flushed to disk after this much signal time
 FLUSH_EVERY_S = 1.0
@@ -60,7 +60,7 @@ def write_run(run: Run, dest: str | Path | IO[bytes], *, extra: tuple[str, ...] 
     Parameters
     ----------
     run : Run
-        Must hold every signal of :data:`~fdtde.run.CORE_SIGNALS`.
+        Must hold every signal of :data:`~fdtde.io.run.CORE_SIGNALS`.
     dest : path or binary file
         A path is written atomically (temporary file, then rename); an open file is
         written as is (a recorder that must survive a crash passes its file).

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from fdtde.errors import InputError
+from fdtde._util.errors import InputError
 
 GAP_FACTOR = 1.5
 MAX_GAP_S = 0.05

@@ -25,8 +25,8 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from fdtde.io.tomlfile import read_toml
-from fdtde.errors import InputError
+from fdtde._util.tomlfile import read_toml
+from fdtde._util.errors import InputError
 
 SIGNAL_NAMES = ("y", "y_d", "P1", "P2", "P_L", "u")
 _SIGNAL_KEYS = {"topic", "column", "field", "scale", "offset"}

@@ -16,7 +16,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from fdtde.errors import InputError
+from fdtde._util.errors import InputError
 from fdtde.io.fieldpath import FieldError, as_seconds, get_path
 from fdtde.io.signalmap import SignalMap, parse_field_path
 

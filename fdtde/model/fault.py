@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from fdtde.errors import UsageError
+from fdtde._util.errors import UsageError
 
 
 @dataclass(frozen=True)

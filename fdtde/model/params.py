@@ -14,9 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from fdtde.datasets import shipped_dir
-from fdtde.io.tomlfile import read_toml
-from fdtde.errors import InputError, UsageError
+from fdtde._util.shipped import shipped_dir
+from fdtde._util.tomlfile import read_toml
+from fdtde._util.errors import InputError, UsageError
 
 # Index of each field in the packed float64 vector the compiled kernels take.
 PLANT_FIELDS = ("g_a", "g_b", "h_a", "h_b", "h_c", "k_t", "P_s", "f_c", "F_ext",

@@ -10,11 +10,44 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from fdtde.io.atomic import atomic_output  # noqa: E402
+from fdtde._util.atomic import atomic_output  # noqa: E402
 
 if TYPE_CHECKING:  # pragma: no cover
-    from fdtde.compare import Comparison
+    from fdtde.paper.compare import Comparison
     from fdtde.sim.simulate import SimBatch
+
+
+def write_comparison_figures(cmp: "Comparison", out: str | Path, *, mu: float | None = None,
+                             paper_mu: float | None = None) -> list[str]:
+    """Figures like the paper's Figs. 3-5 and 11 for one scenario; returns the file names.
+
+    Parameters
+    ----------
+    cmp : Comparison
+        A comparison with its traces kept.
+    out : str or Path
+        Folder to write into.
+    mu : float, optional
+        Calibrated threshold for the residual figure (no residual figure without it).
+    paper_mu : float, optional
+        The paper's fixed threshold, drawn beside ``mu``.
+
+    Returns
+    -------
+    list of str
+    """
+    out = Path(out)
+    s = cmp.scenario
+    names = []
+    if cmp.traces:
+        names.append(controllers_figure(cmp, out / f"fig_scenario{s}_controllers.png"))
+    ftcs = {k: b for k, b in cmp.traces.items() if k.startswith("ftc")}
+    if "ftc" in ftcs and mu is not None:
+        names.append(residual_panel_figure(ftcs["ftc"], mu, paper_mu, s,
+                                           out / f"fig_scenario{s}_residual.png"))
+    if ftcs:
+        names.append(adaptive_gain_figure(ftcs, s, out / f"fig_scenario{s}_adaptive_gain.png"))
+    return names
 
 
 def _save(fig, path: Path) -> str:

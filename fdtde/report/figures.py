@@ -11,7 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from fdtde.io.atomic import atomic_output  # noqa: E402
+from fdtde._util.atomic import atomic_output  # noqa: E402
 
 
 def residual_figure(panels: Sequence[dict], mu: float, out: str | Path, *,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import matplotlib
 
@@ -12,7 +12,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from fdtde.errors import InputError  # noqa: E402
+from fdtde._util.errors import InputError  # noqa: E402
 from fdtde.report.html import Figure, Section  # noqa: E402
 
 
@@ -136,3 +136,31 @@ def replay_section(items: list[tuple[str, dict]], figdir: Path) -> Section:
 
 BUILDERS = {"detect": detect_section, "compare": compare_section, "sweep": sweep_section,
             "replay": replay_section}
+
+
+def write_results_report(results: Sequence[str | Path], output: str | Path, title: str) -> tuple[Path, list[str]]:
+    """One report folder from result JSON files of detect, compare, sweep and replay.
+
+    Parameters
+    ----------
+    results : sequence of path
+        ``--json`` outputs saved to files.
+    output : path
+        The report folder (swapped in atomically).
+    title : str
+        The report's title.
+
+    Returns
+    -------
+    tuple
+        The folder written and the section titles.
+    """
+    import tempfile
+
+    from fdtde.report.html import write_report
+    groups = load_results([str(p) for p in results])
+    with tempfile.TemporaryDirectory() as figdir:
+        sections = [BUILDERS[k](items, Path(figdir)) for k, items in groups.items()]
+        out = write_report(output, title, sections, figures_dir=figdir,
+                           intro=f"{len(results)} result file(s): " + ", ".join(Path(p).name for p in results))
+    return Path(out), [s.title for s in sections]

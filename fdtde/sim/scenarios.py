@@ -13,7 +13,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from fdtde.errors import UsageError
+from fdtde._util.errors import UsageError
 from fdtde.model.fault import LeakageFault
 
 

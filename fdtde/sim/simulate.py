@@ -2,17 +2,19 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
 
-from fdtde import __version__
+from fdtde._util.version import __version__
 from fdtde.control import Controller, Ftc
-from fdtde.errors import UsageError
+from fdtde._util.errors import UsageError
 from fdtde.estimation.lumped_tde import ResidualEstimator
-from fdtde.model.params import I_FEXT, I_GA, Preset
-from fdtde.run import Run
+from fdtde.estimation.residual import Residual
+from fdtde.model.params import I_FEXT, I_GA, EhaParams, Preset
+from fdtde.io.run import Run
 from fdtde.sim.loop import O_Y, SIGNALS, closed_loop, closed_loop_serial
 from fdtde.sim.scenarios import Scenario
 
@@ -38,6 +40,43 @@ class SimBatch:
         if name in self.state_names:
             return self.controller_states[:, self.state_names.index(name)]
         return self.data[:, SIGNALS.index(name)]
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        """Signal ``name`` of every run, shape (n, T) (same as :meth:`signal`)."""
+        return self.signal(name)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Names of the recorded signals and controller states."""
+        return SIGNALS + ("y_d",) + self.state_names
+
+    def residuals(self, model: Preset, estimator: ResidualEstimator,
+                  model_params: np.ndarray | None = None) -> list[Residual]:
+        """The in-loop residuals of every run (identical to replaying their logs offline).
+
+        Parameters
+        ----------
+        model : Preset
+            The model the loop's estimator assumed.
+        estimator : ResidualEstimator
+            The loop's estimator settings.
+        model_params : ndarray, shape (n, P), optional
+            Per-run packed parameters the loop assumed (parameter spread), else ``model``'s.
+
+        Returns
+        -------
+        list of Residual
+        """
+        psi = np.stack([self.signal(k) for k in ("psi1", "psi2", "psi3")], axis=2)
+        p_l = self.signal("p1") - self.signal("p2")
+        dhat = self.signal("delta_hat")
+        out = []
+        for i in range(len(self)):
+            m = model if model_params is None else dataclasses.replace(
+                model, plant=EhaParams.from_packed(model_params[i]))
+            out.append(Residual(time=self.time, psi=psi[i], delta_hat=dhat[i], estimator=estimator,
+                                model=m, p_l=p_l[i]))
+        return out
 
     def run(self, i: int) -> Run:
         """Run ``i`` as a :class:`Run` (copies)."""

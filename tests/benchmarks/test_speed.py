@@ -18,7 +18,7 @@ from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.io.mcap_reader import read_run
 from fdtde.io.mcap_writer import write_run
 from fdtde.model.params import load_preset
-from fdtde.run import Run
+from fdtde.io.run import Run
 from fdtde.sim.scenarios import make_scenario
 from fdtde.sim.simulate import simulate
 
@@ -190,7 +190,7 @@ def test_nightly_100_logs(benchmark, tmp_path):
     import shutil
     from pathlib import Path
 
-    from fdtde.nightly import run_nightly
+    from fdtde.ops.nightly import run_nightly
     preset = load_preset("paper")
     scen = [make_scenario("healthy")] * 90 + [make_scenario("leak-abrupt", ct0=5e-8)] * 10
     batch = simulate(preset, scen, seeds=range(100))

@@ -1,0 +1,57 @@
+"""Point Numba's on-disk cache at a folder keyed by a hash of fdtde's source.
+
+Numba invalidates a cached function only when *its own* file changes, not when a
+function it calls changes (numba issue 6845): after an edit or an upgrade the
+closed loop would run stale controller code. Keying the cache folder by the hash
+of every source file of the package makes any change start a fresh cache.
+Imported by ``fdtde/__init__.py`` before any compiled module.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+
+
+def source_hash() -> str:
+    """SHA-1 of the package's Python sources (names and contents), 16 hex digits."""
+    root = Path(__file__).resolve().parents[1]  # the fdtde package
+    h = hashlib.sha1()
+    for path in sorted(root.rglob("*.py")):
+        h.update(str(path.relative_to(root)).encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def configure() -> None:
+    """Set ``numba.config.CACHE_DIR`` to ``<base>/fdtde-<hash>`` if that folder is writable."""
+    import numba
+
+    base = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
+        "fdtde", "numba")
+    target = Path(base) / f"fdtde-{source_hash()}"
+    try:
+        target.mkdir(parents=True, exist_ok=True)
+        probe = target / ".write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError:
+        return  # keep Numba's default locations
+    numba.config.CACHE_DIR = str(target)
+    _prune(target)
+
+
+def _prune(current: Path, days: float = 30.0) -> None:
+    """Remove cache folders of other fdtde sources not touched for ``days`` (best effort)."""
+    import shutil
+    import time
+
+    limit = time.time() - days * 86400.0
+    try:
+        for d in current.parent.glob("fdtde-*"):
+            if d != current and d.is_dir() and d.stat().st_mtime < limit:
+                shutil.rmtree(d, ignore_errors=True)
+    except OSError:
+        pass

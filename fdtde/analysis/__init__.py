@@ -1,0 +1,1 @@
+"""Workflows over logs and simulations: identification, replay through other controllers, sweeps."""

@@ -1,0 +1,229 @@
+"""``fdtde replay``: how would other controllers have done on this log?
+
+``shadow``
+    Each controller is fed the recorded measurements and reference sample by sample,
+    through the same estimator (:func:`~fdtde.estimation.lumped_tde.residual_step`, with
+    the *logged* command as the held input) and the same kernel dispatch as the
+    simulator; its commands are compared with the logged command. Replaying the
+    controller that produced a simulated log reproduces its command exactly (tested).
+``twin``
+    Each controller closes the loop on a model (the log's own, ``--preset``, or an
+    identified preset), driven by the log's reference, with the part of the lumped
+    disturbance that the log reveals and the model lacks: ``δ̂ − δ_model`` (δ̂ of the log,
+    smoothed at zero phase over 50 ms to drop the TDE's own noise; ``δ_model`` the model's
+    own friction, load and matched terms along the logged trajectory), injected as the
+    load-pressure rate ``(δ̂ − δ_model)/g_a``. A leak in the log thus reaches the twin; the
+    model's friction stays (the paper's FTC limit-cycles on this plant without it:
+    measured 1.75 mm, 7.5 V RMS). Indices as in Table 2.
+
+The reference derivatives come from the log's metadata when it was simulated, else
+from a Savitzky–Golay differentiation of the logged ``y_d`` (zero phase, 0.1 s).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import numba as nb
+import numpy as np
+import pandas as pd
+
+from fdtde._util.metrics import rms, tracking_indices
+
+from fdtde.control import make_controller
+from fdtde.control.dispatch import controller_step
+from fdtde._util.errors import UsageError
+from fdtde.estimation.lumped_tde import N_ESTATE, ResidualEstimator, residual_step
+from fdtde.model.fault import LeakageFault
+from fdtde.model.params import Preset
+from fdtde.estimation.residual import compute_residual, estimator_of, model_of, uniform_period
+from fdtde.io.run import Run
+from fdtde.sim.scenarios import Scenario, SineReference
+from fdtde.sim.simulate import simulate
+
+MODES = ("shadow", "twin")
+SMOOTH_S = 0.05
+
+
+@nb.njit(cache=True)
+def shadow_run(kernel_id: int, gains: np.ndarray, cs0: np.ndarray, model_p: np.ndarray,
+               est: np.ndarray, y: np.ndarray, pl: np.ndarray, u_log: np.ndarray, ref: np.ndarray,
+               tau: float) -> np.ndarray:
+    """Commands a controller would have given on a recorded run (the logged ``u`` drove the plant)."""
+    T = y.shape[0]
+    out = np.empty(T)
+    es = np.zeros(N_ESTATE)
+    cs = cs0.copy()
+    u_prev = 0.0
+    for k in range(T):
+        psi1, psi2, psi3, dhat = residual_step(es, est, model_p, y[k], pl[k], u_prev, tau)
+        out[k] = controller_step(kernel_id, cs, gains, model_p, psi1, psi2, psi3, dhat, pl[k],
+                                 ref[k, 0], ref[k, 1], ref[k, 2], ref[k, 3], tau)
+        u_prev = u_log[k]
+    return out
+
+
+def reference_of(run: Run, tau: float) -> np.ndarray:
+    """``[y_d, ẏ_d, ÿ_d, ⃛y_d]`` at the samples: exact from simulation metadata, else differentiated."""
+    ref_md = run.metadata.get("reference")
+    if isinstance(ref_md, dict) and ref_md.get("type") == "sine":
+        sine = SineReference(amplitude=ref_md["amplitude_m"], frequency=ref_md["frequency_hz"],
+                             phase=ref_md["phase_rad"], offset=ref_md["offset_m"])
+        return np.ascontiguousarray(sine.derivatives(run.time))
+    from scipy.signal import savgol_filter
+    w = max(7, int(round(0.1 / tau)) | 1)
+    yd = run["y_d"]
+    return np.ascontiguousarray(np.stack([yd] + [savgol_filter(yd, w, 4, deriv=d, delta=tau)
+                                                  for d in (1, 2, 3)], axis=1))
+
+
+@dataclass(frozen=True)
+class Replay:
+    """Indices of each controller replayed on a log, and their traces.
+
+    Attributes
+    ----------
+    mode : {"shadow", "twin"}
+        How the log was replayed (see the module docstring).
+    model : str
+        Name of the model preset.
+    controllers : dict of str to dict
+        Per controller: ``rms_effort_v`` and ``rms_command_diff_v`` (shadow) or
+        ``rms_error_mm`` (twin).
+    logged : dict
+        The same indices of the logged run.
+    time : ndarray, shape (T,)
+        Sample times [s].
+    traces : dict of str to dict of ndarray
+        Per controller: ``u`` (and ``y`` in twin mode).
+    """
+
+    mode: str
+    model: str
+    controllers: dict[str, dict[str, float]]
+    logged: dict[str, float]
+    time: np.ndarray
+    traces: dict[str, dict[str, np.ndarray]]
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready: mode, model, indices per controller and of the log (no traces)."""
+        return {"mode": self.mode, "model": self.model, "controllers": self.controllers,
+                "logged": self.logged}
+
+    def to_dataframe(self) -> pd.DataFrame:
+        """Traces as columns ``t, <controller>_u`` (and ``<controller>_y`` in twin mode)."""
+        d: dict[str, np.ndarray] = {"t": self.time}
+        for name, tr in self.traces.items():
+            d.update({f"{name}_{k}": v for k, v in tr.items()})
+        return pd.DataFrame(d)
+
+
+def replay(run: Run, controllers: Sequence[str], mode: str, *, preset: str | Preset | None = None,
+           gains: dict | None = None, path: str | None = None) -> Replay:
+    """Replay ``run`` through ``controllers`` in ``mode``.
+
+    Parameters
+    ----------
+    run : Run
+        A log.
+    controllers : sequence of str
+        Controller names (:data:`fdtde.control.CONTROLLERS`).
+    mode : {"shadow", "twin"}
+        See the module docstring.
+    preset : str or Preset, optional
+        Model; default the log's own, else ``paper``.
+    gains : dict, optional
+        Parsed gains TOML.
+    path : str, optional
+        Named in error messages.
+
+    Returns
+    -------
+    Replay
+    """
+    if mode not in MODES:
+        raise UsageError(f"unknown replay mode {mode!r} (known: shadow, twin)")
+    model = model_of(run, preset)
+    tau = uniform_period(run, path)
+    est = estimator_of(run)
+    ref = reference_of(run, tau)
+    pl = run["p1"] - run["p2"]
+    out: dict[str, Any] = {"mode": mode, "model": model.name, "controllers": {}, "traces": {},
+                           "time": run.time}
+    if mode == "shadow":
+        for name in controllers:
+            c = make_controller(name, gains)
+            u = shadow_run(c.kernel_id, c.gains_vector(), c.initial_state(), model.plant.pack(),
+                           est.settings(), np.ascontiguousarray(run["y"]), np.ascontiguousarray(pl),
+                           np.ascontiguousarray(run["u"]), ref, tau)
+            out["controllers"][name] = {"rms_effort_v": rms(u), "rms_command_diff_v": rms(u - run["u"])}
+            out["traces"][name] = {"u": u}
+        out["logged"] = {"rms_effort_v": rms(run["u"])}
+        return Replay(**out)
+    res = compute_residual(run, preset=model, estimator=est, path=path)
+    p = model.plant
+    twin = model
+    from scipy.signal import savgol_filter
+    from fdtde.model.plant import true_lumped_disturbance
+    # the log's δ̂ carries the TDE's own noise (RMS ~2 m/s³ per sample); injected raw, the
+    # twin's TDE would see it twice. Smoothed at zero phase over SMOOTH_S it keeps the leak's step.
+    win = max(5, int(round(SMOOTH_S / tau)) | 1)
+    delta = savgol_filter(np.nan_to_num(res.delta_hat), win, 2)
+    # what the model already produces along the logged trajectory is not injected again
+    own = true_lumped_disturbance(np.column_stack([res.psi[:, 0], res.psi[:, 1], pl]), 0.0, p)
+    w = (delta - own) / p.g_a                          # an extra δ enters as g_a·(pressure rate)
+    w = np.concatenate([w[1:], w[-1:]])               # δ̂_k describes the period before sample k
+    scen = Scenario(name="twin", fault=LeakageFault(ct0=0.0), duration=float(run.time[-1]))
+    for name in controllers:
+        b = simulate(twin, scen, seeds=[0], controller=make_controller(name, gains), estimator=est,
+                     reference=ref, pressure_rate=w[None, :])
+        u = b.signal("u")[0]
+        e_mm, u_v = tracking_indices(b.signal("x1")[0] - ref[:, 0], u)
+        out["controllers"][name] = {"rms_error_mm": e_mm, "rms_effort_v": u_v}
+        out["traces"][name] = {"y": b.signal("x1")[0], "u": u}
+    e_mm, u_v = tracking_indices(run["y"] - run["y_d"], run["u"])
+    out["logged"] = {"rms_error_mm": e_mm, "rms_effort_v": u_v}
+    return Replay(**out)
+
+
+def replay_figure(run: Run, result: Replay, path) -> None:
+    """Logged against replayed commands (shadow) or positions and commands (twin).
+
+    Parameters
+    ----------
+    run : Run
+        The log that was replayed.
+    result : Replay
+        What :func:`replay` returned.
+    path : str or Path
+        The PNG file to write.
+    """
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from fdtde._util.atomic import atomic_output
+    twin = result.mode == "twin"
+    fig, axes = plt.subplots(2 if twin else 1, 1, figsize=(9, 6 if twin else 3.5), sharex=True, squeeze=False)
+    t = run.time
+    if twin:
+        axes[0, 0].plot(t, run["y_d"] * 1e3, "k--", lw=0.8, label="reference")
+        axes[0, 0].plot(t, run["y"] * 1e3, lw=0.8, label="logged")
+        for name, tr in result.traces.items():
+            axes[0, 0].plot(t, tr["y"] * 1e3, lw=0.7, label=name)
+        axes[0, 0].set_ylabel("position [mm]")
+    ax = axes[-1, 0]
+    ax.plot(t, run["u"], "k", lw=0.8, label="logged command")
+    for name, tr in result.traces.items():
+        ax.plot(t, tr["u"], lw=0.6, label=name)
+    ax.set_ylabel("command u [V]")
+    ax.set_xlabel("time [s]")
+    for a in axes[:, 0]:
+        a.legend(fontsize=7, ncol=3)
+        a.grid(alpha=0.3)
+    fig.suptitle(f"replay ({result.mode}, model {result.model})", fontsize=10)
+    fig.tight_layout()
+    with atomic_output(path, "wb") as fh:
+        fig.savefig(fh, format="png", dpi=100)
+    plt.close(fig)

@@ -1,0 +1,439 @@
+"""Run a sweep: fit detectors, calibrate their thresholds, measure delays and false alarms.
+
+Phases (design.md §9 for the metric definitions):
+
+1. *fit*: a few healthy runs per controller, in this process, fit each detector's
+   reference levels (CUSUM reference, leakage bias);
+2. *calibrate*: healthy runs (as many hours as ``--healthy-hours``) give window
+   maxima of each statistic; a generalized Pareto tail gives the threshold for the
+   operating false-alarm target and for the other targets of the trade-off curve;
+3. *measure*: held-out healthy runs (the same number of hours, other seeds) count
+   false alarms; faulty runs on the α × C_t0 grid give detection delays.
+
+Phases 2 and 3 run as chunks on local processes (default: all cores) or on a Dask
+cluster; each finished chunk is saved under the state folder and skipped on a
+rerun, so an interrupted sweep resumes.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import multiprocessing as mp
+import os
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Callable, Sequence
+
+import numpy as np
+
+if TYPE_CHECKING:  # pragma: no cover
+    import pandas as pd
+
+from fdtde.detect import make_detector
+from fdtde.detect.calibration import MIN_EXCEEDANCES, pot_threshold
+from fdtde._util.errors import CalibrationError, UsageError
+from fdtde._util.atomic import write_text_atomic
+from fdtde.model.params import load_preset
+from fdtde.analysis.sweep.worker import init_worker, run_chunk, simulate_chunk, spec_key
+from fdtde.estimation.residual import SETTLE_S
+
+#: false-alarm targets [per hour] of the trade-off curve (the operating target is added)
+TRADEOFF_TARGETS = (10.0, 1.0, 0.1, 0.01, 0.001)
+POT_QUANTILE = 0.9
+
+
+@dataclass
+class SweepConfig:
+    """Everything that defines a sweep's numbers (not how it is executed)."""
+
+    alphas: list[float]
+    ct0s: list[float]
+    seeds: int = 10
+    controllers: list[str] = field(default_factory=lambda: ["ftc"])
+    detectors: list[str] = field(default_factory=lambda: ["threshold", "cusum", "leakage"])
+    healthy_hours: float = 1.0
+    target_far_per_hour: float = 0.01
+    nuisance: bool = True
+    mismatch: bool = False
+    preset: str = "paper"
+    duration: float = 30.0
+    onset: float = 6.0
+    settle_s: float = SETTLE_S
+    window_s: float = 5.0
+    base_seed: int = 0
+    chunk_runs: int = 50
+    fit_runs: int = 20
+    gains: dict | None = None
+
+    def __post_init__(self) -> None:
+        if self.seeds < 1:
+            raise UsageError(f"--seeds must be >= 1, got {self.seeds}")
+        if not (self.healthy_hours > 0 and math.isfinite(self.healthy_hours)):
+            raise UsageError(f"--healthy-hours must be positive, got {self.healthy_hours}")
+        if not (self.target_far_per_hour > 0):
+            raise UsageError("--target-far-per-hour must be positive")
+        if not 0 < self.onset < self.duration:
+            raise UsageError("the fault onset must lie inside the run")
+        windows = self.healthy_runs * int((self.duration - self.settle_s) // self.window_s)
+        if windows * (1 - POT_QUANTILE) < MIN_EXCEEDANCES - 1e-6:
+            need = MIN_EXCEEDANCES / (1 - POT_QUANTILE) * self.window_s / 3600.0
+            raise UsageError(f"--healthy-hours {self.healthy_hours:g} gives {windows} windows of "
+                             f"{self.window_s:g} s; the tail fit needs about {need:.2g} h or more")
+
+    @property
+    def targets(self) -> list[float]:
+        """False-alarm targets computed: the trade-off's and the operating one, descending."""
+        return sorted(set(TRADEOFF_TARGETS) | {self.target_far_per_hour}, reverse=True)
+
+    @property
+    def healthy_runs(self) -> int:
+        """Healthy runs per controller in each of the calibration and the test sets."""
+        return max(1, int(math.ceil(self.healthy_hours * 3600.0 / self.duration)))
+
+
+@dataclass
+class SweepResult:
+    """Tables of a finished sweep.
+
+    Attributes
+    ----------
+    cells : list of dict
+        Per (controller, detector, α, C_t0): runs, detections, miss rate, delays.
+    healthy : list of dict
+        Per (controller, detector): held-out healthy hours and false alarms.
+    tradeoff : list of dict
+        Delay against false-alarm rate for several calibration targets.
+    smallest_ct0 : list of dict
+        Smallest leak detected in 95 % of runs within 5 s, per α.
+    thresholds : dict
+        Calibrated thresholds.
+    failures : list of dict
+        Chunks that failed, with their parameters.
+    config : dict
+        The sweep's configuration.
+    """
+
+    cells: list[dict[str, Any]]
+    healthy: list[dict[str, Any]]
+    tradeoff: list[dict[str, Any]]
+    smallest_ct0: list[dict[str, Any]]
+    thresholds: dict[str, Any]
+    failures: list[dict[str, Any]]
+    config: dict[str, Any]
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``--json`` document."""
+        return {"cells": self.cells, "healthy": self.healthy, "tradeoff": self.tradeoff,
+                "smallest_ct0_95pct_within_5s": self.smallest_ct0, "thresholds": self.thresholds,
+                "failures": self.failures, "config": self.config}
+
+    def to_dataframe(self) -> "pd.DataFrame":
+        """One row per (controller, detector, α, C_t0) cell."""
+        import pandas as pd
+        return pd.DataFrame(self.cells)
+
+
+class Executor:
+    """Runs chunk specs locally (processes) or on Dask, persisting each result."""
+
+    def __init__(self, *, workers: int | None = None, scheduler: str | None = None,
+                 state_dir: str | Path | None = None,
+                 progress: Callable[[int, str], Any] | None = None) -> None:
+        self.workers = workers or os.cpu_count() or 1
+        if self.workers < 1:
+            raise UsageError(f"--workers must be >= 1, got {workers}")
+        self.client = None
+        if scheduler:
+            try:
+                from distributed import Client
+            except ImportError:
+                raise UsageError("--scheduler needs dask.distributed: pip install 'fdtde[dask]'") from None
+            try:
+                self.client = Client(scheduler, timeout="5s")
+            except (OSError, TimeoutError) as exc:
+                raise UsageError(f"cannot reach the Dask scheduler at {scheduler} ({exc})") from None
+        self.state = Path(state_dir) if state_dir else None
+        if self.state:
+            self.state.mkdir(parents=True, exist_ok=True)
+        self.progress = progress
+        self._pool: ProcessPoolExecutor | None = None
+
+    def close(self) -> None:
+        """Release the worker processes or the Dask client."""
+        if self._pool is not None:
+            self._pool.shutdown(cancel_futures=True)
+            self._pool = None
+        if self.client is not None:
+            self.client.close()
+
+    def run(self, specs: Sequence[dict[str, Any]], label: str) -> list[dict[str, Any]]:
+        """Results of ``specs`` in order, from the state folder when already there."""
+        results: list[dict[str, Any] | None] = [None] * len(specs)
+        todo = []
+        for i, spec in enumerate(specs):
+            f = self._file(spec)
+            if f is not None and f.is_file():
+                results[i] = json.loads(f.read_text())
+            else:
+                todo.append(i)
+        bar = self.progress(len(specs), label) if self.progress else None
+        if bar is not None:
+            bar.update(len(specs) - len(todo))
+        for i, res in self._execute([specs[i] for i in todo], todo):
+            results[i] = res
+            f = self._file(specs[i])
+            if f is not None and res.get("ok"):
+                write_text_atomic(f, json.dumps(res))
+            if bar is not None:
+                bar.update(1)
+        if bar is not None:
+            bar.close()
+        return results  # type: ignore[return-value]
+
+    def _file(self, spec: dict[str, Any]) -> Path | None:
+        return self.state / f"{spec_key(spec)}.json" if self.state else None
+
+    def _execute(self, specs: list[dict[str, Any]], idx: list[int]):
+        if not specs:
+            return
+        if self.client is not None:
+            from distributed import as_completed as dask_completed
+            futures = {self.client.submit(run_chunk, s, pure=False): i for s, i in zip(specs, idx)}
+            for fut in dask_completed(futures):
+                try:
+                    res = fut.result()
+                except Exception as exc:  # a lost worker
+                    res = {"ok": False, "error": f"{type(exc).__name__}: {exc}", "where": {}}
+                yield futures[fut], res
+            return
+        if self.workers == 1:
+            for s, i in zip(specs, idx):
+                yield i, run_chunk(s)
+            return
+        if self._pool is None:  # one pool for every phase: workers start (and load code) once
+            self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=mp.get_context("spawn"),
+                                             initializer=init_worker)
+        futures = {self._pool.submit(run_chunk, s): i for s, i in zip(specs, idx)}
+        for fut in as_completed(futures):
+            try:
+                res = fut.result()
+            except Exception as exc:  # the worker process died
+                res = {"ok": False, "error": f"{type(exc).__name__}: {exc}", "where": {}}
+            yield futures[fut], res
+
+
+def _base_spec(cfg: SweepConfig, preset: dict, controller: str) -> dict[str, Any]:
+    return {"preset": preset, "controller": controller, "gains": cfg.gains, "duration": cfg.duration,
+            "onset": cfg.onset, "settle_s": cfg.settle_s, "window_s": cfg.window_s,
+            "base_seed": cfg.base_seed, "nuisance": cfg.nuisance, "mismatch": cfg.mismatch}
+
+
+def _chunks(base: dict, kind: str, alpha: float, ct0: float, runs: int, size: int,
+            detectors: dict) -> list[dict[str, Any]]:
+    return [dict(base, kind=kind, alpha=alpha, ct0=ct0, first=first, count=min(size, runs - first),
+                 detectors=detectors) for first in range(0, runs, size)]
+
+
+def fit_detectors(cfg: SweepConfig, preset: dict, controller: str) -> dict[str, dict[str, Any]]:
+    """Phase 1: fit every detector on ``fit_runs`` healthy runs; returns their parameters."""
+    spec = dict(_base_spec(cfg, preset, controller), kind="healthy-fit", alpha=0.0, ct0=0.0,
+                first=0, count=cfg.fit_runs)
+    _, residuals = simulate_chunk(spec, threads=True)
+    out = {}
+    for name in cfg.detectors:
+        det = make_detector(name)
+        det.fit(residuals, settle_s=cfg.settle_s)
+        out[name] = det.params()
+    return out
+
+
+def run_sweep(cfg: SweepConfig, executor: Executor) -> SweepResult:
+    """Run all phases; see the module docstring."""
+    preset = load_preset(cfg.preset).to_dict()
+    targets = cfg.targets
+    thresholds: dict[str, Any] = {}
+    failures: list[dict[str, Any]] = []
+    measure_specs: list[dict[str, Any]] = []
+    for ctrl in cfg.controllers:
+        params = fit_detectors(cfg, preset, ctrl)
+        base = _base_spec(cfg, preset, ctrl)
+        dets = {n: {"params": p} for n, p in params.items()}
+        cal = executor.run(_chunks(base, "healthy-cal", 0.0, 0.0, cfg.healthy_runs, cfg.chunk_runs, dets),
+                           f"{ctrl}: calibrating on {cfg.healthy_runs} healthy runs")
+        failures += [r for r in cal if not r.get("ok")]
+        good = [r for r in cal if r.get("ok")]
+        if not good:
+            raise CalibrationError(f"every calibration chunk of {ctrl} failed: {cal[0].get('error')}")
+        thresholds[ctrl] = {}
+        for name in cfg.detectors:
+            maxima = np.concatenate([np.asarray(r["detectors"][name]["maxima"]) for r in good])
+            levels, fits = [], []
+            for target in targets:
+                h, fit = pot_threshold(maxima, target_per_window=target * cfg.window_s / 3600.0,
+                                       quantile=POT_QUANTILE)
+                levels.append(h)
+                fits.append(fit)
+            thresholds[ctrl][name] = {"params": params[name], "targets_per_hour": targets,
+                                      "thresholds": levels, "fits": fits, "windows": int(maxima.size)}
+            dets[name] = {"params": params[name], "thresholds": levels}
+        measure_specs += _chunks(base, "healthy-test", 0.0, 0.0, cfg.healthy_runs, cfg.chunk_runs, dets)
+        for alpha in cfg.alphas:
+            for ct0 in cfg.ct0s:
+                measure_specs += _chunks(base, "fault", alpha, ct0, cfg.seeds, cfg.chunk_runs, dets)
+    measured = executor.run(measure_specs, "measuring: held-out healthy runs and the fault grid")
+    failures += [dict(r["where"], error=r["error"]) for r in measured if not r.get("ok")]
+    failures = [f if "error" in f and "kind" in f else dict(f.get("where", {}), error=f.get("error"))
+                for f in failures]
+    return _aggregate(cfg, measure_specs, measured, thresholds, failures)
+
+
+def _censored_quantile(delays: list[float | None], q: float) -> float | None:
+    """Quantile with misses as +inf (right-censored); None when it falls among the misses."""
+    if not delays:
+        return None
+    arr = np.sort(np.array([np.inf if d is None else d for d in delays]))
+    k = max(0, int(math.ceil(q * arr.size)) - 1)
+    return None if not np.isfinite(arr[k]) else float(arr[k])
+
+
+def _aggregate(cfg: SweepConfig, specs, results, thresholds, failures) -> SweepResult:
+    targets = cfg.targets
+    j_op = targets.index(cfg.target_far_per_hour)
+    acc: dict[tuple, dict[str, Any]] = {}
+    for spec, res in zip(specs, results):
+        if not res.get("ok"):
+            continue
+        for name, d in res["detectors"].items():
+            key = (spec["controller"], name, spec["kind"], spec["alpha"], spec["ct0"])
+            a = acc.setdefault(key, {"alarms": [[] for _ in targets], "delays": [[] for _ in targets],
+                                     "before": [[] for _ in targets], "healthy_s": 0.0, "runs": 0})
+            for j in range(len(targets)):
+                a["alarms"][j] += d["alarms"][j]
+                a["delays"][j] += d["delays"][j]
+                a["before"][j] += d["before"][j]
+            a["healthy_s"] += res["healthy_s_per_run"] * res["runs"]
+            a["runs"] += res["runs"]
+    cells, healthy, tradeoff = [], [], []
+    ref_alpha = min(cfg.alphas, key=lambda a: abs(math.log(a / 8.0)))
+    ref_ct0 = min(cfg.ct0s, key=lambda c: abs(math.log(c / 2.5e-8)) if c > 0 else math.inf)
+    for ctrl in cfg.controllers:
+        for name in cfg.detectors:
+            hkey = (ctrl, name, "healthy-test", 0.0, 0.0)
+            fkeys = [k for k in acc if k[:3] == (ctrl, name, "fault")]
+
+            def far(j: int) -> tuple[float, int, float, float]:
+                h = acc.get(hkey)
+                fa = sum(h["alarms"][j]) if h else 0
+                secs = h["healthy_s"] if h else 0.0
+                for k in fkeys:
+                    fa += sum(acc[k]["before"][j])
+                    secs += acc[k]["healthy_s"]
+                hours = secs / 3600.0
+                with_alarm = float(np.mean([n > 0 for n in h["alarms"][j]])) if h and h["alarms"][j] else 0.0
+                return hours, fa, fa / hours if hours else float("nan"), with_alarm
+
+            hours, fa, rate, frac = far(j_op)
+            healthy.append({"controller": ctrl, "detector": name, "hours": round(hours, 4),
+                            "false_alarms": int(fa), "far_per_hour": rate, "runs_with_alarm": frac,
+                            "target_far_per_hour": cfg.target_far_per_hour,
+                            "threshold": thresholds[ctrl][name]["thresholds"][j_op]})
+            for alpha in cfg.alphas:
+                for ct0 in cfg.ct0s:
+                    a = acc.get((ctrl, name, "fault", alpha, ct0))
+                    if a is None:
+                        continue
+                    delays = a["delays"][j_op]
+                    det = [d for d in delays if d is not None]
+                    within = np.mean([d is not None and d <= 5.0 for d in delays]) if delays else 0.0
+                    cells.append({"controller": ctrl, "detector": name, "alpha": alpha, "ct0": ct0,
+                                  "runs": len(delays), "detected": len(det),
+                                  "miss_rate": 1.0 - len(det) / len(delays) if delays else None,
+                                  "median_delay_s": _censored_quantile(delays, 0.5),
+                                  "p95_delay_s": _censored_quantile(delays, 0.95),
+                                  "detected_within_5s": float(within)})
+            ref = acc.get((ctrl, name, "fault", ref_alpha, ref_ct0))
+            for j, target in enumerate(targets):
+                hours, fa, rate, frac = far(j)
+                tradeoff.append({"controller": ctrl, "detector": name, "target_far_per_hour": target,
+                                 "far_per_hour": rate, "false_alarms": int(fa), "hours": hours,
+                                 "alpha": ref_alpha, "ct0": ref_ct0,
+                                 "median_delay_s": _censored_quantile(ref["delays"][j], 0.5) if ref else None,
+                                 "miss_rate": (float(np.mean([d is None for d in ref["delays"][j]]))
+                                               if ref else None)})
+    smallest = []
+    for ctrl in cfg.controllers:
+        for name in cfg.detectors:
+            for alpha in cfg.alphas:
+                ok = [c["ct0"] for c in cells if (c["controller"], c["detector"], c["alpha"]) ==
+                      (ctrl, name, alpha) and c["detected_within_5s"] >= 0.95]
+                smallest.append({"controller": ctrl, "detector": name, "alpha": alpha,
+                                 "smallest_ct0": min(ok) if ok else None})
+    config = asdict(cfg)
+    config.pop("gains", None)
+    return SweepResult(cells=cells, healthy=healthy, tradeoff=tradeoff, smallest_ct0=smallest,
+                       thresholds=thresholds, failures=failures, config=config)
+
+
+def sweep(*, alpha: str | Sequence[float], ct0: str | Sequence[float], seeds: int = 10,
+          controllers: str | Sequence[str] = "ftc", detectors: str | Sequence[str] = "threshold,cusum,leakage",
+          healthy_hours: float = 1.0, target_far_per_hour: float = 0.01, nuisance: bool = True,
+          mismatch: bool = False, preset: str = "paper", gains: str | Path | None = None,
+          workers: int | None = None, scheduler: str | None = None, state: str | Path | None = None,
+          progress: Callable | None = None) -> SweepResult:
+    """Detection delay and false-alarm rate over fault evolution rate α × leak size C_t0.
+
+    Parameters
+    ----------
+    alpha, ct0 : str or sequence of float
+        Values: a list, or ``"lin:start:stop:num"`` / ``"log:start:stop:num"``.
+    seeds : int
+        Faulty runs per cell.
+    controllers, detectors : str or sequence of str
+        Names (comma-separated in a string).
+    healthy_hours : float
+        Healthy hours per controller, for calibration and again for measuring false alarms.
+    target_far_per_hour : float
+        False-alarm rate the thresholds are calibrated for.
+    nuisance : bool
+        Parameter spread (±10 %), a load step and noise in every run.
+    mismatch : bool
+        With nuisance: controllers keep the nominal model.
+    preset : str
+        The plant.
+    gains : path, optional
+        Controller gains TOML.
+    workers : int, optional
+        Local worker processes (default: all cores).
+    scheduler : str, optional
+        Dask scheduler address (``tcp://host:8786``).
+    state : path, optional
+        Folder of finished chunks (resumed when rerun).
+    progress : callable, optional
+        ``progress(total, label)`` returning a tqdm-like bar.
+
+    Returns
+    -------
+    SweepResult
+    """
+    from fdtde.analysis.sweep.grid import parse_values
+    from fdtde.control import load_gains, parse_controller_list
+    from fdtde.detect.factory import parse_detector_list
+
+    def values(v, name):
+        return parse_values(v, name) if isinstance(v, str) else [float(x) for x in v]
+
+    def names(v, parse):
+        return parse(v) if isinstance(v, str) else parse(",".join(v))
+    cfg = SweepConfig(alphas=values(alpha, "alpha"), ct0s=values(ct0, "ct0"), seeds=seeds,
+                      controllers=names(controllers, parse_controller_list),
+                      detectors=names(detectors, parse_detector_list), healthy_hours=healthy_hours,
+                      target_far_per_hour=target_far_per_hour, nuisance=nuisance, mismatch=mismatch,
+                      preset=preset, gains=load_gains(gains) if gains else None)
+    load_preset(cfg.preset)
+    ex = Executor(workers=workers, scheduler=scheduler, state_dir=state, progress=progress)
+    try:
+        return run_sweep(cfg, ex)
+    finally:
+        ex.close()

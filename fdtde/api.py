@@ -1,0 +1,298 @@
+"""The public Python API: what every ``fdtde`` subcommand calls, for notebooks and scripts.
+
+Each function takes explicit keyword arguments whose defaults are the command line's
+defaults (they are defined once, in the classes underneath), and returns a typed result
+with ``to_dict()`` (exactly the command's ``--json`` output) and, where it holds series,
+``to_dataframe()``::
+
+    import fdtde
+    cal = fdtde.calibrate(["healthy-1.mcap", "healthy-2.mcap"], detector="leakage")
+    cal.save("calibration.json")
+    det = cal.evaluate(fdtde.load_log("leak.mcap"))
+    det.alarm, det.first_alarm_s, det.detection_delay_s, det.ct_hat
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any, Sequence
+
+from fdtde.analysis.identify import Identification
+from fdtde.analysis.identify import identify as _identify
+from fdtde.analysis.replay import Replay
+from fdtde.analysis.replay import replay as _replay
+from fdtde.analysis.sweep.runner import SweepResult, sweep
+from fdtde.control import load_gains, make_controller
+from fdtde.detect.calibration import Calibration, CalibrationSettings, calibrate_runs, load_calibration
+from fdtde.detect.detection import Detection
+from fdtde.estimation.lumped_tde import ResidualEstimator
+from fdtde.estimation.residual import SETTLE_S, Residual, compute_residual, model_of
+from fdtde.io.load import load_log
+from fdtde.io.run import Run
+from fdtde.io.series import write_series
+from fdtde.model.params import Preset, load_preset
+from fdtde.paper.compare import Comparison, scenario_name
+from fdtde.paper.compare import compare as _compare
+from fdtde.sim.scenarios import make_scenario
+from fdtde.sim.simulate import simulate as _simulate_batch
+
+__all__ = ["load_log", "residual", "calibrate", "load_calibration", "evaluate", "simulate", "identify",
+           "replay", "compare", "sweep", "write_series", "Run", "Residual", "Calibration", "Detection",
+           "Identification", "Replay", "Comparison", "SweepResult", "ResidualEstimator"]
+
+
+def _as_run(run: Run | str | Path, *, map: str | Path | None = None, preset: str | None = None,
+            repair: bool = False, salvage: bool = False) -> Run:
+    return run if isinstance(run, Run) else load_log(run, map=map, preset=preset, repair=repair,
+                                                      salvage=salvage)
+
+
+def residual(run: Run | str | Path, *, preset: str | Preset | None = None,
+             estimator: ResidualEstimator | None = None, map: str | Path | None = None,
+             repair: bool = False, salvage: bool = False) -> Residual:
+    """ψ = [y, ẏ, ÿ] (SOED, eq. 18) and the TDE residual δ̂ (eq. 20-22) of a log, offline.
+
+    Parameters
+    ----------
+    run : Run, str or Path
+        A log (a path is read with :func:`load_log`).
+    preset : str or Preset, optional
+        Model; default the log's own (its metadata), else ``paper``.
+    estimator : ResidualEstimator, optional
+        SOED and ψ3 settings; default the log's own, else the defaults.
+    map : path, optional
+        Signal map for a log of another tool (it is then read with ``preset``).
+    repair, salvage : bool
+        See :func:`load_log`.
+
+    Returns
+    -------
+    Residual
+        ``time, psi, delta_hat, p_l``; ``to_dataframe()`` gives ``t, psi1, psi2, psi3, delta_hat``.
+    """
+    path = None if isinstance(run, Run) else str(run)
+    r = _as_run(run, map=map, preset=preset if isinstance(preset, str) else None, repair=repair,
+                salvage=salvage)
+    return compute_residual(r, preset=preset, estimator=estimator, path=path)
+
+
+def calibrate(runs: Sequence[Run | str | Path], *, detector: str = "threshold", method: str | None = None,
+              target_far_per_hour: float | None = None, margin: float | None = None,
+              quantile: float = 0.95, window_s: float | None = None, settle_s: float = SETTLE_S,
+              preset: str | Preset | None = None, estimator: ResidualEstimator | None = None,
+              map: str | Path | None = None, repair: bool = False, salvage: bool = False) -> Calibration:
+    """Calibrate a detector's threshold μ on healthy logs.
+
+    Parameters
+    ----------
+    runs : sequence of Run, str or Path
+        Healthy logs; one whose metadata says it is faulty is refused.
+    detector : {"threshold", "cusum", "leakage"}
+        The statistic: ``|δ̂|`` (the paper's), a CUSUM of it, or the leak-size estimate Ĉ_t.
+    method : {"max-margin", "quantile", "pot"}, optional
+        Default ``pot`` when ``target_far_per_hour`` is given, else ``max-margin``.
+    target_far_per_hour : float, optional
+        pot: the threshold for this many false alarms per healthy hour.
+    margin : float, optional
+        Factor on the calibrated level; default 1.2 for max-margin, 1.0 otherwise.
+    quantile : float
+        quantile method: the quantile of window maxima.
+    window_s : float, optional
+        Window of the maxima [s]; default 1 s (quantile) or 5 s (pot).
+    settle_s : float
+        Ignore the first seconds of each log [s].
+    preset : str or Preset, optional
+        Model for the residual; default the logs' own, else ``paper``.
+    estimator : ResidualEstimator, optional
+        SOED and ψ3 settings; default the logs' own.
+    map : path, optional
+        Signal map for logs of other tools.
+    repair, salvage : bool
+        See :func:`load_log`.
+
+    Returns
+    -------
+    Calibration
+        ``save(path)`` writes it; ``evaluate(run)`` detects.
+
+    Raises
+    ------
+    CalibrationError
+        Faulty or too few inputs, or an unusable result.
+    """
+    from fdtde._util.errors import UsageError
+    method = method or ("pot" if target_far_per_hour is not None else "max-margin")
+    if method != "pot" and target_far_per_hour is not None:
+        raise UsageError("a target false-alarm rate goes with method 'pot' (or no method)")
+    kw: dict[str, Any] = {} if target_far_per_hour is None else {"target_far_per_hour": target_far_per_hour}
+    settings = CalibrationSettings(method=method, margin=margin, settle_s=settle_s, quantile=quantile,
+                                   window_s=window_s, **kw)
+    return calibrate_runs(runs, detector=detector, settings=settings, preset=preset, estimator=estimator,
+                          map=map, repair=repair, salvage=salvage)
+
+
+def evaluate(run: Run | str | Path, calibration: Calibration | str | Path, *, map: str | Path | None = None,
+           repair: bool = False, salvage: bool = False) -> Detection:
+    """Alarms of a log against a calibration (``fdtde detect``; the same as ``calibration.evaluate(run)``).
+
+    Parameters
+    ----------
+    run : Run, str or Path
+        The log.
+    calibration : Calibration, str or Path
+        A calibration or its file.
+    map : path, optional
+        Signal map for a log of another tool.
+    repair, salvage : bool
+        See :func:`load_log`.
+
+    Returns
+    -------
+    Detection
+        ``alarm``, ``first_alarm_s``, ``detection_delay_s`` (simulated logs), ``to_dict()``.
+    """
+    cal = calibration if isinstance(calibration, Calibration) else load_calibration(calibration)
+    path = None if isinstance(run, Run) else str(run)
+    return cal.evaluate(_as_run(run, map=map, repair=repair, salvage=salvage), path=path)
+
+
+def simulate(*, preset: str | Preset = "paper", scenario: str = "healthy", controller: str = "ftc",
+             gains: str | Path | None = None, duration: float | None = None, seed: int = 0,
+             ct0: float | None = None, alpha: float | None = None, fault_time: float | None = None,
+             estimator: ResidualEstimator | None = None, pressure_noise: float | None = None,
+             position_quantum: float | None = None) -> Run:
+    """One closed-loop run of the EHA (eq. 6-8) with sensors and an optional leak (eq. 3-4).
+
+    Parameters
+    ----------
+    preset : str or Preset
+        Plant and sensors (``paper``, ``paper-literal`` or a TOML path).
+    scenario : {"healthy", "leak-abrupt", "leak-incipient"}
+        The fault scenario.
+    controller : str
+        ``ftc`` (the paper's), ``bctde``, ``pid`` or an ablation.
+    gains : path, optional
+        Controller gains TOML; default the paper's.
+    duration : float, optional
+        Seconds (default 30).
+    seed : int
+        Noise seed.
+    ct0, alpha, fault_time : float, optional
+        Leak size C_t0 [m³/(s·Pa½)], evolution rate α [1/s], onset T_m [s].
+    estimator : ResidualEstimator, optional
+        SOED and TDE settings in the loop.
+    pressure_noise : float, optional
+        Std of each chamber pressure's noise [Pa]; default the preset's.
+    position_quantum : float, optional
+        Position resolution [m]; default the preset's.
+
+    Returns
+    -------
+    Run
+        Measurements and ground truth (``x1, x2, x3, c_t, delta``); write it with
+        :func:`fdtde.io.mcap_writer.write_run`.
+    """
+    p = preset if isinstance(preset, Preset) else load_preset(preset)
+    changes = {k: v for k, v in (("pressure_noise_std", pressure_noise),
+                                 ("position_quantum", position_quantum)) if v is not None}
+    if changes:
+        p = dataclasses.replace(p, sensors=dataclasses.replace(p.sensors, **changes))
+    scen = make_scenario(scenario, duration=duration, ct0=ct0, alpha=alpha, fault_time=fault_time)
+    ctrl = make_controller(controller, load_gains(gains) if gains else None, str(gains or "defaults"))
+    return _simulate_batch(p, scen, seeds=[seed], controller=ctrl, estimator=estimator).run(0)
+
+
+def identify(run: Run | str | Path, *, preset: str | Preset | None = None, window_s: float = 0.5,
+             map: str | Path | None = None, repair: bool = False, salvage: bool = False) -> Identification:
+    """Identify g_a, g_b, h_a, h_b (h_c held) from a healthy log by integral-form least squares.
+
+    Parameters
+    ----------
+    run : Run, str or Path
+        A healthy log.
+    preset : str or Preset, optional
+        Base preset (friction, supply, sensors); default the log's own, else ``paper``.
+    window_s : float
+        Integration window [s].
+    map : path, optional
+        Signal map for a log of another tool.
+    repair, salvage : bool
+        See :func:`load_log`.
+
+    Returns
+    -------
+    Identification
+    """
+    from fdtde._util.errors import UsageError
+    r = _as_run(run, map=map, preset=preset if isinstance(preset, str) else None, repair=repair,
+                salvage=salvage)
+    if r.healthy is False:
+        raise UsageError(f"{run if not isinstance(run, Run) else 'run'}: its metadata says the run is "
+                         "faulty; identify on a healthy log")
+    return _identify(r, model_of(r, preset), window_s=window_s)
+
+
+def replay(run: Run | str | Path, controllers: Sequence[str] = ("pid", "bctde", "ftc"), *,
+           mode: str = "shadow", preset: str | Preset | None = None, gains: str | Path | None = None,
+           map: str | Path | None = None, repair: bool = False, salvage: bool = False) -> Replay:
+    """Replay a log through alternative controllers (``shadow`` or ``twin``).
+
+    Parameters
+    ----------
+    run : Run, str or Path
+        The log.
+    controllers : sequence of str
+        Controller names.
+    mode : {"shadow", "twin"}
+        shadow: each controller's commands on the recorded measurements; twin: each
+        controller's loop closed on the model plus the log's extra disturbance.
+    preset : str or Preset, optional
+        Model; default the log's own, else ``paper``.
+    gains : path, optional
+        Controller gains TOML.
+    map : path, optional
+        Signal map for a log of another tool.
+    repair, salvage : bool
+        See :func:`load_log`.
+
+    Returns
+    -------
+    Replay
+    """
+    path = None if isinstance(run, Run) else str(run)
+    r = _as_run(run, map=map, preset=preset if isinstance(preset, str) else None, repair=repair,
+                salvage=salvage)
+    return _replay(r, list(controllers), mode, preset=preset if map is None else None,
+                   gains=load_gains(gains) if gains else None, path=path)
+
+
+def compare(scenario: int | str = 1, controllers: Sequence[str] = ("pid", "bctde", "ftc"), *,
+            seeds: int = 1, preset: str | Preset = "paper", gains: str | Path | None = None,
+            keep_traces: bool = False) -> Comparison:
+    """The paper's performance indices (eq. 39) per controller on scenario 1 or 2 (Table 2).
+
+    Parameters
+    ----------
+    scenario : {1, 2}
+        1: disturbances, no fault; 2: plus the abrupt leak C_t0 = 2.5e-8 at 6 s.
+    controllers : sequence of str
+        Controller names.
+    seeds : int
+        Noise seeds (mean and spread are reported).
+    preset : str or Preset
+        The plant.
+    gains : path, optional
+        Controller gains TOML.
+    keep_traces : bool
+        Keep the simulated runs (for figures).
+
+    Returns
+    -------
+    Comparison
+    """
+    scenario_name(scenario)
+    p = preset if isinstance(preset, Preset) else load_preset(preset)
+    return _compare(p, int(scenario), list(controllers), seeds=seeds,
+                    gains=load_gains(gains) if gains else None, gains_source=str(gains or "defaults"),
+                    keep_traces=keep_traces)

@@ -1,0 +1,89 @@
+"""The ``fdtde`` command: one small module per subcommand, each a parser and a call into the API.
+
+Errors meant for users (:class:`fdtde.FdtdeError`) print one line,
+``fdtde: error: <file>: <what is wrong>``, and exit with the error's
+:class:`~fdtde._util.errors.ExitCode`. No traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from typing import Sequence
+
+from fdtde._util.errors import ExitCode, FdtdeError
+from fdtde._util.version import __version__
+from fdtde.cli.common import EPILOG_EXIT, Parser
+
+#: subcommand modules, in the order ``--help`` lists them
+COMMANDS = ("demo", "samples", "simulate", "residual", "calibrate", "detect", "identify", "replay",
+            "compare", "reproduce", "sweep", "report", "nightly")
+
+EXAMPLES = """examples:
+  fdtde demo
+  fdtde samples --copy logs/
+  fdtde simulate --scenario healthy --seed 1 -o h1.mcap
+  fdtde simulate --scenario leak-abrupt --ct0 5e-8 -o leak.mcap
+  fdtde calibrate h1.mcap h2.mcap -o calibration.json
+  fdtde detect leak.mcap --calibration calibration.json --json
+  fdtde residual leak.mcap -o residual.parquet
+  fdtde compare --scenario 2 --controllers pid,bctde,ftc --seeds 20 --json
+  fdtde reproduce -o reports/reproduction
+  fdtde sweep --alpha log:0.5:16:6 --ct0 log:5e-9:5e-8:6 --seeds 10 -o sweep.csv --figures sweep/
+"""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``fdtde`` command.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+    """
+    top = Parser(prog="fdtde",
+                 description="Fault diagnosis of electro-hydraulic actuators from recorded or simulated "
+                             "logs: SOED differentiation, TDE residuals, threshold calibration, leak "
+                             "detection.",
+                 epilog=EXAMPLES + "\n" + EPILOG_EXIT, formatter_class=argparse.RawDescriptionHelpFormatter)
+    top.add_argument("--version", action="version", version=f"fdtde {__version__}")
+    sub = top.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
+    for name in COMMANDS:
+        mod = importlib.import_module(f"fdtde.cli.{name}")
+        p = sub.add_parser(mod.NAME, help=mod.HELP, description=mod.DESCRIPTION, epilog=EPILOG_EXIT,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+        mod.add_arguments(p)
+        p.set_defaults(func=mod.run)
+    return top
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``fdtde`` command.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        Arguments (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        The exit code (:class:`~fdtde._util.errors.ExitCode`).
+    """
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return int(ExitCode.USAGE)
+    try:
+        return int(args.func(args) or 0)
+    except FdtdeError as exc:
+        print(f"fdtde: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("fdtde: interrupted", file=sys.stderr)
+        return int(ExitCode.INTERRUPTED)
+    except OSError as exc:
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        print(f"fdtde: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return int(ExitCode.ERROR)

@@ -1,0 +1,108 @@
+"""What the subcommands share: the one-line argument parser, argument groups, printing, exit codes."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from typing import Any, Sequence
+
+from fdtde._util.errors import ExitCode, exit_codes_text
+
+
+class Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line (``fdtde: error: ...``), exit 2."""
+
+    def error(self, message: str):  # type: ignore[override]
+        """Print ``message`` on one line and exit with :attr:`ExitCode.USAGE`."""
+        self.exit(int(ExitCode.USAGE), f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+EPILOG_EXIT = exit_codes_text()
+
+
+def positive(kind: type = float):
+    """An argparse type: a finite number > 0 of ``kind``."""
+    def parse(text: str):
+        try:
+            v = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+        if not (math.isfinite(v) and v > 0):
+            raise argparse.ArgumentTypeError(f"must be positive: {text!r}")
+        return v
+    return parse
+
+
+def nonneg(text: str) -> float:
+    """An argparse type: a finite number >= 0."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"must be >= 0: {text!r}")
+    return v
+
+
+def add_estimator_args(p: argparse.ArgumentParser) -> None:
+    """``--lipschitz``, ``--discretization``, ``--psi3``: the residual estimator's settings."""
+    g = p.add_argument_group("residual estimator (default: the log's own settings)")
+    g.add_argument("--lipschitz", type=positive(), metavar="L",
+                   help="SOED Lipschitz constant, a bound on the jerk |y'''| [m/s^3] (default 1)")
+    g.add_argument("--discretization", choices=["implicit", "euler"],
+                   help="SOED discretization (default implicit)")
+    g.add_argument("--psi3", choices=["fused", "model", "soed"],
+                   help="acceleration psi3: pressure model corrected at low frequency by the SOED "
+                        "(fused, default), pressure model only (model), or SOED only (soed)")
+
+
+def estimator(args: argparse.Namespace):
+    """The estimator the arguments ask for, or None for the log's own (defaults in the classes)."""
+    if args.lipschitz is None and args.discretization is None and args.psi3 is None:
+        return None
+    from fdtde.estimation.lumped_tde import ResidualEstimator
+    d: dict[str, Any] = {"differentiator": {k: v for k, v in (("lipschitz", args.lipschitz),
+                                                               ("discretization", args.discretization))
+                                            if v is not None}}
+    if args.psi3 is not None:
+        d["psi3"] = args.psi3
+    return ResidualEstimator.from_dict(d)
+
+
+def add_input_args(p: argparse.ArgumentParser) -> None:
+    """``--map``, ``--repair``, ``--salvage``: reading logs of other tools."""
+    g = p.add_argument_group("reading logs of other tools")
+    g.add_argument("--map", metavar="FILE",
+                   help="signal map (TOML) for an MCAP, CSV, MAT or TDMS log not written by fdtde")
+    g.add_argument("--repair", action="store_true",
+                   help="drop repeated, backward and NaN samples and bridge gaps up to 0.05 s (counted)")
+    g.add_argument("--salvage", action="store_true",
+                   help="recover the complete chunks of a cut-short MCAP file (exit code 6 when data was lost)")
+
+
+def input_options(args: argparse.Namespace) -> dict[str, Any]:
+    """Keyword arguments of :func:`fdtde.load_log` from the input arguments."""
+    return {"map": args.map, "repair": args.repair, "salvage": args.salvage}
+
+
+def salvage_exit(reports: Sequence[Any]) -> int:
+    """Warn about each lossy salvage; :attr:`ExitCode.SALVAGED_WITH_LOSS` if there was one."""
+    lossy = [r for r in reports if r is not None and r.lossy]
+    for r in lossy:
+        s = r.salvage
+        lost = s.get("lost_s", s.get("lost_s_at_least"))
+        print(f"fdtde: warning: {r.path}: salvaged, recovered until t = {s.get('recovered_until_s', 0):.3f} s"
+              + (f", {lost:.3f} s lost" if lost is not None else "")
+              + (f", corrupt chunk(s) at byte {s['corrupt_chunks_at_byte']}" if "corrupt_chunks_at_byte" in s else ""),
+              file=sys.stderr)
+    return int(ExitCode.SALVAGED_WITH_LOSS if lossy else ExitCode.OK)
+
+
+def emit(args: argparse.Namespace, result: dict[str, Any], text: str) -> None:
+    """Print ``result`` as JSON with ``--json``, else ``text``."""
+    if getattr(args, "json", False):
+        print(json.dumps(result, indent=2, allow_nan=False, default=float))
+    else:
+        print(text)

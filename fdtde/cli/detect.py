@@ -1,0 +1,49 @@
+"""``fdtde detect``: alarms of a log against a calibration."""
+
+from __future__ import annotations
+
+import argparse
+
+from fdtde.cli.common import add_input_args, emit, input_options, salvage_exit
+
+NAME = "detect"
+HELP = "raise alarms on a log against a calibration"
+DESCRIPTION = ("Compute the TDE residual of a log with the calibration's model and estimator "
+               "settings and raise an alarm while the calibrated detector's statistic exceeds mu. "
+               "Reports alarm times, the first alarm, the leak-size estimate (leakage detector) and, "
+               "when the log carries simulated ground truth, the detection delay. With -o, writes "
+               "the statistic and the alarm signal as .csv, .parquet or .mcap.")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Arguments of ``fdtde detect``."""
+    p.add_argument("log", help="input log (.mcap, or any format with --map)")
+    p.add_argument("--calibration", required=True, help="calibration.json from `fdtde calibrate`")
+    p.add_argument("-o", "--output", metavar="FILE", help="write t, statistic, alarm (.csv, .parquet, .mcap)")
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON object (alarm, first_alarm_s, detection_delay_s, ...)")
+    add_input_args(p)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Detect and print the result."""
+    from fdtde import api
+    from fdtde.io.series import output_format, write_series
+    if args.output:
+        output_format(args.output)
+    cal = api.load_calibration(args.calibration)
+    log = api.load_log(args.log, **input_options(args))
+    r = cal.evaluate(log, path=args.log)
+    if args.output:
+        df = r.to_dataframe()
+        write_series(args.output, {k: df[k].to_numpy(dtype=float) for k in df.columns}, run=log)
+    if r.alarm:
+        text = (f"{args.log}: ALARM, {r.alarms} event(s), first at {r.first_alarm_s:.3f} s"
+                + (f", detection delay {r.detection_delay_s:.3f} s" if r.detection_delay_s is not None else "")
+                + (f", leak estimate {r.ct_hat:.3g} ± {r.ct_hat_std:.2g} m^3/(s Pa^0.5)"
+                   if r.ct_hat is not None else ""))
+    else:
+        text = (f"{args.log}: no alarm (peak statistic = {r.peak_over_mu:.2f} mu"
+                f"{' after the fault onset' if r.fault else ''})")
+    emit(args, r.to_dict(), text)
+    return salvage_exit([log.report])

@@ -1,0 +1,53 @@
+"""``fdtde identify``: plant parameters by least squares from a healthy log."""
+
+from __future__ import annotations
+
+import argparse
+
+from fdtde.cli.common import add_input_args, emit, input_options, positive, salvage_exit
+
+NAME = "identify"
+HELP = "identify g_a, g_b, h_a, h_b, h_c from a healthy log and write a preset"
+DESCRIPTION = ("Least squares on eq. (6) in integral form over short windows (no measured signal is "
+               "differentiated), with 95 % intervals and a fit figure. Friction (k_f, f_c) and the "
+               "supply pressure come from the base preset (--preset, default the log's own or paper); "
+               "h_c cannot be told from the data at these speeds and is held at the base value. The "
+               "output is a preset the other commands accept (--preset FILE).")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Arguments of ``fdtde identify``."""
+    p.add_argument("log", help="healthy log (.mcap, or any format with --map)")
+    p.add_argument("-o", "--output", required=True, help="preset .toml to write")
+    p.add_argument("--preset", help="base preset (friction, supply, sensors); default the log's own, else paper")
+    p.add_argument("--window", type=positive(), default=0.5, metavar="S", help="integration window [s] (default 0.5)")
+    p.add_argument("--figure", metavar="PNG", help="fit figure (default: beside the output)")
+    p.add_argument("--json", action="store_true", help="print estimates, intervals and R^2 as JSON")
+    add_input_args(p)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Identify, write the preset and the figure."""
+    from pathlib import Path
+
+    from fdtde import api
+    from fdtde.analysis.identify import fit_figure, write_preset
+    from fdtde.estimation.residual import model_of
+    from fdtde.io.series import output_format
+    output_format(args.output, (".toml",))
+    figure = args.figure or str(Path(args.output).with_suffix(".png"))
+    output_format(figure, (".png",))
+    log = api.load_log(args.log, preset=args.preset, **input_options(args))
+    result = api.identify(log, preset=args.preset, window_s=args.window)
+    base = model_of(log, args.preset)
+    write_preset(result, base, args.output, str(args.log))
+    fit_figure(result, figure)
+    doc = result.to_dict() | {"output": args.output, "figure": figure}
+    lines = [f"wrote {args.output} (base {base.name}) and {figure}"]
+    for k, v in result.estimates.items():
+        lo, hi = result.ci95[k]
+        fixed = " (held: not identifiable)" if k in result.fixed else ""
+        lines.append(f"  {k:4s} = {v:.6g}  95% [{lo:.6g}, {hi:.6g}]{fixed}")
+    lines.append(f"  fit R^2: mechanics {result.r2['mechanics']:.5f}, hydraulics {result.r2['hydraulics']:.5f}")
+    emit(args, doc, "\n".join(lines))
+    return salvage_exit([log.report])

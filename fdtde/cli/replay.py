@@ -1,0 +1,59 @@
+"""``fdtde replay``: a log through alternative controllers (shadow or twin)."""
+
+from __future__ import annotations
+
+import argparse
+
+from fdtde.cli.common import add_input_args, emit, input_options, salvage_exit
+
+NAME = "replay"
+HELP = "replay a log through alternative controllers (shadow or twin)"
+DESCRIPTION = ("shadow: feed each controller the recorded measurements and reference and compare its "
+               "commands with the logged command (the controller that made a simulated log reproduces "
+               "it exactly). twin: close each controller's loop on the model (--preset, e.g. one from "
+               "`fdtde identify`, else the log's own) driven by the log's reference and by the part of "
+               "the TDE-reconstructed lumped disturbance the model lacks (a leak in the log reaches "
+               "the twin); Table-2 indices per controller.")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Arguments of ``fdtde replay``."""
+    from fdtde.analysis.replay import MODES
+    p.add_argument("log", help="log (.mcap, or any format with --map)")
+    p.add_argument("--controllers", default="pid,bctde,ftc", help="comma-separated (default pid,bctde,ftc)")
+    p.add_argument("--mode", choices=MODES, default="shadow", help="default shadow")
+    p.add_argument("--preset", help="model (default: the log's own, else paper)")
+    p.add_argument("--gains", metavar="FILE", help="controller gains TOML")
+    p.add_argument("-o", "--output", metavar="DIR", help="write the figure, the JSON and the traces here")
+    p.add_argument("--json", action="store_true",
+                   help='print {"mode": ..., "controllers": {"ftc": {"rms_effort_v": ..., ...}}}')
+    add_input_args(p)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Replay and print the indices."""
+    import json
+    from pathlib import Path
+
+    from fdtde import api
+    from fdtde._util.atomic import write_text_atomic
+    from fdtde.analysis.replay import replay_figure
+    from fdtde.control import parse_controller_list
+    from fdtde.io.series import write_series
+    names = parse_controller_list(args.controllers)
+    log = api.load_log(args.log, preset=args.preset, **input_options(args))
+    result = api.replay(log, names, mode=args.mode, preset=args.preset if args.map is None else None,
+                        gains=args.gains)
+    doc = result.to_dict()
+    if args.output:
+        out = Path(args.output)
+        replay_figure(log, result, out / f"replay_{args.mode}.png")
+        write_text_atomic(out / f"replay_{args.mode}.json", json.dumps(doc, indent=2) + "\n")
+        df = result.to_dataframe()
+        write_series(out / f"replay_{args.mode}.parquet", {k: df[k].to_numpy() for k in df.columns})
+    key = "rms_command_diff_v" if args.mode == "shadow" else "rms_error_mm"
+    lines = [f"{args.log}: {args.mode} replay on model {result.model}"]
+    for name, d in result.controllers.items():
+        lines.append(f"  {name:12s} {key} = {d[key]:.4g}   rms_effort_v = {d['rms_effort_v']:.4g}")
+    emit(args, doc, "\n".join(lines))
+    return salvage_exit([log.report])

@@ -1,0 +1,44 @@
+"""``fdtde residual``: ψ and δ̂ of a log to CSV, Parquet or MCAP."""
+
+from __future__ import annotations
+
+import argparse
+
+from fdtde.cli.common import (add_estimator_args, add_input_args, emit, estimator, input_options,
+                              salvage_exit)
+
+NAME = "residual"
+HELP = "write psi and the TDE residual of a log (CSV, Parquet or MCAP)"
+DESCRIPTION = ("Reconstruct psi = [y, y', y''] with the SOED and compute the TDE residual delta_hat "
+               "(eq. 20-22) of a log, offline; write columns t, psi1, psi2, psi3, delta_hat (SI units). "
+               "The format follows the output's extension: .csv, .parquet, or .mcap (the log's own "
+               "signals with the residual beside them, for Foxglove and PlotJuggler).")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Arguments of ``fdtde residual``."""
+    p.add_argument("log", help="input log (.mcap, or any format with --map)")
+    p.add_argument("-o", "--output", required=True, help="output .csv, .parquet or .mcap file")
+    p.add_argument("--preset", help="model for the residual (default: the log's own, else paper)")
+    p.add_argument("--json", action="store_true", help="print a JSON summary")
+    add_estimator_args(p)
+    add_input_args(p)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Compute the residual and write it."""
+    import numpy as np
+
+    from fdtde import api
+    from fdtde.io.series import output_format, write_series
+    fmt = output_format(args.output)
+    log = api.load_log(args.log, preset=args.preset, **input_options(args))
+    res = api.residual(log, preset=args.preset if args.map is None else None, estimator=estimator(args))
+    cols = {"t": res.time, "psi1": res.psi[:, 0], "psi2": res.psi[:, 1], "psi3": res.psi[:, 2],
+            "delta_hat": res.delta_hat}
+    write_series(args.output, cols, run=log)
+    doc = {"input": str(args.log), "output": str(args.output), "format": fmt.lstrip("."),
+           "samples": len(log), "max_abs_delta_hat": float(np.max(np.abs(res.delta_hat)))}
+    emit(args, doc, f"wrote {args.output} ({doc['format']}): {len(log)} samples, max |delta_hat| "
+                    f"{doc['max_abs_delta_hat']:.3f} m/s^3")
+    return salvage_exit([log.report])

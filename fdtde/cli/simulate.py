@@ -1,0 +1,58 @@
+"""``fdtde simulate``: one closed-loop run to an MCAP log."""
+
+from __future__ import annotations
+
+import argparse
+
+from fdtde.cli.common import add_estimator_args, emit, estimator, nonneg, positive
+
+NAME = "simulate"
+HELP = "simulate one closed-loop run and write an MCAP log"
+DESCRIPTION = ("Simulate the EHA of eq. (6)-(8) under the chosen controller, sampled at 5 ms with "
+               "quantized position and noisy pressures, and write the run (with ground truth) as an "
+               "MCAP log that opens in Foxglove and PlotJuggler.")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Arguments of ``fdtde simulate``."""
+    from fdtde.control import CONTROLLERS
+    from fdtde.sim.scenarios import SCENARIOS
+    p.add_argument("--preset", default="paper", help="preset name (paper, paper-literal) or TOML path")
+    p.add_argument("--scenario", default="healthy", choices=sorted(SCENARIOS),
+                   help="healthy, leak-abrupt (alpha 8) or leak-incipient (alpha 0.2); default healthy")
+    p.add_argument("--controller", default="ftc", choices=CONTROLLERS, help="default ftc")
+    p.add_argument("--gains", metavar="FILE", help="controller gains TOML (default: the paper's)")
+    p.add_argument("--duration", type=positive(), metavar="S", help="seconds (default 30)")
+    p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    p.add_argument("--ct0", type=nonneg, metavar="X", help="leak size C_t0 [m^3/(s Pa^0.5)] (default 2.5e-8)")
+    p.add_argument("--alpha", type=positive(), metavar="X", help="fault evolution rate [1/s]")
+    p.add_argument("--fault-time", type=nonneg, metavar="S", help="fault onset T_m [s] (default 6)")
+    p.add_argument("--pressure-noise", type=nonneg, metavar="PA",
+                   help="std of the white noise on each chamber pressure [Pa] (default: the preset's)")
+    p.add_argument("--position-quantum", type=nonneg, metavar="M",
+                   help="position transducer resolution [m], 0 for none (default: the preset's)")
+    p.add_argument("-o", "--output", required=True, help="output .mcap file")
+    p.add_argument("--json", action="store_true", help="print a JSON summary")
+    add_estimator_args(p)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Simulate, write the log, print a summary."""
+    from fdtde import api
+    from fdtde._util.metrics import tracking_indices
+    from fdtde.io.mcap_writer import write_run
+    from fdtde.io.series import output_format
+    output_format(args.output, (".mcap",))
+    r = api.simulate(preset=args.preset, scenario=args.scenario, controller=args.controller,
+                     gains=args.gains, duration=args.duration, seed=args.seed, ct0=args.ct0,
+                     alpha=args.alpha, fault_time=args.fault_time, estimator=estimator(args),
+                     pressure_noise=args.pressure_noise, position_quantum=args.position_quantum)
+    write_run(r, args.output)
+    e_mm, u_v = tracking_indices(r["x1"] - r["y_d"], r["u"])
+    md = r.metadata
+    doc = {"output": str(args.output), "samples": len(r), "preset": md["preset"]["name"],
+           "scenario": md["scenario"], "seed": md["seed"], "fault": md["fault"],
+           "controller": args.controller, "rms_error_mm": e_mm, "rms_effort_v": u_v}
+    emit(args, doc, f"wrote {args.output}: {len(r)} samples, scenario {md['scenario']}, "
+                    f"RMS error {e_mm:.4f} mm, RMS command {u_v:.3f} V")
+    return 0

@@ -1,0 +1,110 @@
+"""The TDE residual of a recorded run: ψ and δ̂ from ``(y, P1, P2, u)``, offline.
+
+It calls the same :func:`~fdtde.estimation.lumped_tde.residual_step` as the
+simulated loop, so replaying a simulated log reproduces the in-loop δ̂ exactly.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from fdtde._util.errors import InputError
+from fdtde.estimation.lumped_tde import ResidualEstimator
+from fdtde.model.params import Preset, load_preset, preset_from_dict
+from fdtde.io.run import Run
+
+#: the estimator's start-up transient [s]: statistics, alarms and fits ignore the samples before it
+SETTLE_S = 1.0
+
+#: sample periods may differ from the median by this fraction before a log is refused
+JITTER_TOLERANCE = 0.01
+
+
+@dataclass
+class Residual:
+    """``time (T,)``, ``psi (T, 3)``, ``delta_hat (T,)``, ``p_l (T,)`` and the settings that made them."""
+
+    time: np.ndarray
+    psi: np.ndarray
+    delta_hat: np.ndarray
+    estimator: ResidualEstimator
+    model: Preset
+    p_l: np.ndarray | None = None
+
+    def to_dataframe(self) -> pd.DataFrame:
+        """Columns ``t, psi1, psi2, psi3, delta_hat``."""
+        return pd.DataFrame({"t": self.time, "psi1": self.psi[:, 0], "psi2": self.psi[:, 1],
+                             "psi3": self.psi[:, 2], "delta_hat": self.delta_hat})
+
+
+def estimator_of(run: Run) -> ResidualEstimator:
+    """The estimator settings a log was made with (its ``estimator`` metadata), else the defaults.
+
+    Parameters
+    ----------
+    run : Run
+        A log.
+
+    Returns
+    -------
+    ResidualEstimator
+    """
+    md = run.metadata.get("estimator")
+    return ResidualEstimator.from_dict(md) if isinstance(md, dict) else ResidualEstimator()
+
+
+def model_of(run: Run, preset: str | Preset | None = None) -> Preset:
+    """The model to replay ``run`` with: an explicit preset, else the log's own, else ``paper``."""
+    if isinstance(preset, Preset):
+        return preset
+    if preset is not None:
+        return load_preset(preset)
+    md = run.metadata.get("model") or run.metadata.get("preset")
+    if isinstance(md, dict) and "plant" in md:
+        return preset_from_dict(md, source="log metadata")
+    return load_preset("paper")
+
+
+def uniform_period(run: Run, path: str | None = None) -> float:
+    """The sample period of ``run``, refusing logs that are not uniformly sampled."""
+    if len(run) < 3:
+        raise InputError(f"only {len(run)} samples; at least 3 are needed", path=path)
+    d = np.diff(run.time)
+    tau = float(np.median(d))
+    recorded = run.metadata.get("sample_period_s")
+    if isinstance(recorded, (int, float)) and abs(recorded - tau) <= 1e-9 * tau:
+        tau = float(recorded)  # the exact period the run was sampled with
+    worst = float(np.max(np.abs(d - tau)))
+    if worst > JITTER_TOLERANCE * tau:
+        k = int(np.argmax(np.abs(d - tau)))
+        raise InputError(f"not uniformly sampled: step {d[k]:.6g} s at t = {run.time[k]:.6f} s "
+                         f"against a median of {tau:.6g} s", path=path)
+    return tau
+
+
+def compute_residual(run: Run, *, preset: str | Preset | None = None,
+                     estimator: ResidualEstimator | None = None,
+                     path: str | None = None) -> Residual:
+    """ψ and δ̂ of a run.
+
+    Parameters
+    ----------
+    run : Run
+        A log with ``y, p1, p2, u``.
+    preset : str or Preset, optional
+        Model parameters; default the log's own (``model`` metadata), else ``paper``.
+    estimator : ResidualEstimator, optional
+        SOED and ψ3 settings; default the log's own, else the defaults.
+    path : str, optional
+        Used in error messages.
+    """
+    model = model_of(run, preset)
+    estimator = estimator or estimator_of(run)
+    tau = uniform_period(run, path)
+    pl = run["p1"] - run["p2"]
+    out = estimator.run(run["y"], pl, run["u"], params=model.plant.pack(), dt=tau)
+    return Residual(time=run.time, psi=out[:, :3], delta_hat=out[:, 3], estimator=estimator,
+                    model=model, p_l=pl)

@@ -1,0 +1,1 @@
+"""Operations: the nightly pipeline and the history database it keeps."""

@@ -1,0 +1,120 @@
+"""Figures of the nightly pipeline: a log's statistic against μ with Ĉ_t ± σ, and the trend page."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING, Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from fdtde._util.atomic import atomic_output  # noqa: E402
+
+if TYPE_CHECKING:  # pragma: no cover
+    from fdtde.detect.detection import Detection
+    from fdtde.ops.trend import Forecast
+
+
+def _save(fig, path: Path) -> None:
+    fig.tight_layout()
+    with atomic_output(path, "wb") as fh:
+        fig.savefig(fh, format="png", dpi=90)
+    plt.close(fig)
+
+
+def detection_figure(det: "Detection", name: str, path: str | Path, *, onset_s: float | None = None) -> None:
+    """The detector statistic against μ (alarms and onset marked) above Ĉ_t ± σ.
+
+    Parameters
+    ----------
+    det : Detection
+        One log's detection, with the leak-size estimate.
+    name : str
+        The log's name, in the title.
+    path : str or Path
+        PNG file to write.
+    onset_s : float, optional
+        Fault onset [s] when known (simulated logs); else the first alarm is marked.
+    """
+    fig, axes = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
+    t = det.time
+    ax = axes[0]
+    ax.plot(t, det.statistic, lw=0.6, label=f"{det.detector} statistic")
+    ax.axhline(det.mu, color="tab:red", ls="--", lw=1, label=f"μ = {det.mu:.3g}")
+    for k, ta in enumerate(det.alarm_events.times):
+        ax.axvline(ta, color="tab:orange", lw=1, label="alarm" if k == 0 else None)
+    if onset_s is not None:
+        ax.axvline(onset_s, color="k", ls=":", lw=1.2, label=f"fault onset {onset_s:g} s")
+    ax.set_ylabel("statistic")
+    ax.legend(fontsize=7, loc="upper left")
+    ax = axes[1]
+    if det.size is not None:
+        ax.fill_between(t, det.size - det.size_std, det.size + det.size_std, alpha=0.3, label="± σ")
+        ax.plot(t, det.size, lw=0.8, label="Ĉ_t")
+    ax.set_ylabel("Ĉ_t [m³/(s·Pa½)]")
+    ax.set_xlabel("time [s]")
+    ax.legend(fontsize=7, loc="upper left")
+    for a in axes:
+        a.grid(alpha=0.3)
+    fig.suptitle(name, fontsize=10)
+    _save(fig, Path(path))
+
+
+def trend_figure(x: np.ndarray, c: np.ndarray, s: np.ndarray, nights: Sequence[str], counts: Sequence[int],
+                 level: Sequence[float], *, limit: float, fc: "Forecast", fit_from: float | None, day0: str,
+                 ref_level: float | None, detector: str, path: str | Path) -> None:
+    """Ĉ_t per log with ±2σ and the forecast line, alarms per night, the healthy level against μ.
+
+    Parameters
+    ----------
+    x, c, s : ndarray
+        Day since ``day0``, Ĉ_t and σ of each log.
+    nights : sequence of str
+        The nights, sorted.
+    counts : sequence of int
+        Logs with an alarm per night.
+    level : sequence of float
+        Per night, the median 0.95 quantile of the statistic / μ of logs without alarm.
+    limit : float
+        Maintenance limit.
+    fc : Forecast
+        The forecast (its line is drawn over the stretch it was fitted on).
+    fit_from : float, optional
+        Day of the first log of that stretch.
+    day0 : str
+        The first night.
+    ref_level : float, optional
+        The calibration's median window maximum / μ.
+    detector : str
+        Detector name.
+    path : str or Path
+        PNG file to write.
+    """
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8))
+    ax = axes[0]
+    ax.fill_between(x, c - 2 * s, c + 2 * s, alpha=0.3, label="±2σ")
+    ax.plot(x, c, "o-", ms=3, label="Ĉ_t per log")
+    ax.axhline(limit, color="tab:red", ls="--", label="maintenance limit")
+    if fc.reach_day is not None and fc.slope is not None and fit_from is not None:
+        xs = np.linspace(fit_from, max(x.max(), fc.reach_day), 50)
+        ax.plot(xs, fc.slope * xs + fc.intercept, "k:",
+                label=f"trend over {fc.points} logs: limit at day {fc.reach_day:.1f}")
+    ax.set_ylabel("Ĉ_t [m³/(s·Pa½)]")
+    ax.set_xlabel(f"days since {day0}")
+    ax.legend(fontsize=7)
+    axes[1].bar(list(nights), counts, label="logs with an alarm")
+    axes[1].set_ylabel("logs with an alarm [1]")
+    axes[1].legend(fontsize=7)
+    axes[2].plot(list(nights), level, "o-", label="0.95 quantile of the statistic, logs without alarm")
+    if ref_level:
+        axes[2].axhline(ref_level, color="tab:gray", ls="--",
+                        label="calibration: median window maximum of the statistic")
+    axes[2].axhline(1.0, color="tab:red", ls=":", label="threshold μ")
+    axes[2].set_ylabel(f"{detector} statistic / μ [1]")
+    axes[2].legend(fontsize=7)
+    for a in axes[1:]:
+        a.tick_params(axis="x", labelrotation=30, labelsize=7)
+    _save(fig, Path(path))
