@@ -18,6 +18,7 @@ import dataclasses
 from pathlib import Path
 from typing import Any, Sequence
 
+from fdtde._util.shipped import sample_logs
 from fdtde.analysis.identify import Identification
 from fdtde.analysis.identify import identify as _identify
 from fdtde.analysis.replay import Replay
@@ -38,7 +39,7 @@ from fdtde.sim.scenarios import make_scenario
 from fdtde.sim.simulate import simulate as _simulate_batch
 
 __all__ = ["load_log", "residual", "calibrate", "load_calibration", "evaluate", "simulate", "identify",
-           "replay", "compare", "sweep", "write_series", "Run", "Residual", "Calibration", "Detection",
+           "replay", "compare", "sweep", "write_series", "sample_logs", "Run", "Residual", "Calibration", "Detection",
            "Identification", "Replay", "Comparison", "SweepResult", "ResidualEstimator"]
 
 

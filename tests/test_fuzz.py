@@ -53,11 +53,16 @@ def _mutate(raw: bytes, data) -> bytes:
 
 
 def _check(fn):
+    """A mutated file is refused with an FdtdeError, or read into a well-formed Run."""
     try:
         out = fn()
     except FdtdeError:
         return
-    assert out is not None
+    assert isinstance(out, Run)
+    n = len(out.time)
+    assert n >= 1 and np.isfinite(out.time).all()
+    assert all(np.asarray(v).shape == (n,) for v in out.signals.values()), \
+        {k: np.asarray(v).shape for k, v in out.signals.items()}
 
 
 @SETTINGS

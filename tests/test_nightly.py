@@ -52,6 +52,12 @@ def test_night_report_trend_and_rejects(tmp_path, log_dir):
     healthy_row = next(line for line in night.splitlines() if line.startswith("| h3.mcap"))
     assert healthy_row.split("|")[2].strip() == "0"
     assert (tmp_path / "reports" / "trend" / "trend.png").stat().st_size > 10_000
+    # each log with an alarm has its figure beside index.html, and the page names the log
+    page = (tmp_path / "reports" / "2026-12-14" / "index.html").read_text()
+    for name in ("leak5", "leak25"):
+        fig = tmp_path / "reports" / "2026-12-14" / f"alarm_{name}.png"
+        assert fig.stat().st_size > 10_000 and fig.name in page and f"{name}.mcap" in page
+    assert not (tmp_path / "reports" / "2026-12-14" / "alarm_h3.png").exists()
     assert (tmp_path / "inbox" / "rejected" / "cut.mcap").exists()
     assert "truncated" in (tmp_path / "inbox" / "rejected" / "cut.mcap.reason.txt").read_text()
     statuses = sorted(r[3] for r in _history(tmp_path))

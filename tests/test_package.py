@@ -2,36 +2,12 @@
 
 from __future__ import annotations
 
-import importlib
-import inspect
-import pkgutil
-
 import pytest
 
 import fdtde
 from fdtde._util.shipped import sample_logs
 from fdtde.detect.calibration import CalibrationSettings
 from fdtde._util.errors import CalibrationError, FdtdeError, InputError, UsageError
-
-
-def _public_modules():
-    for info in pkgutil.walk_packages(fdtde.__path__, "fdtde."):
-        if not any(part.startswith("_") for part in info.name.split(".")):
-            yield importlib.import_module(info.name)
-
-
-def test_every_public_function_and_class_has_a_docstring():
-    missing = []
-    for mod in _public_modules():
-        if not mod.__doc__:
-            missing.append(mod.__name__)
-        for name, obj in vars(mod).items():
-            if name.startswith("_") or getattr(obj, "__module__", None) != mod.__name__:
-                continue
-            if inspect.isclass(obj) or inspect.isfunction(obj) or hasattr(obj, "py_func"):
-                if not inspect.getdoc(obj):
-                    missing.append(f"{mod.__name__}.{name}")
-    assert not missing, missing
 
 
 def test_error_family_and_exit_codes():

@@ -44,12 +44,20 @@ def atomic_output(path: str | Path, mode: str = "wb") -> Iterator[IO]:
         os.replace(tmp, path)
     except OSError as exc:
         _discard(tmp)
-        if exc.filename is None or str(exc.filename) in (str(tmp), str(path.parent)):
+        if _ours(exc.filename, path):
             raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from None
         raise
     except BaseException:
         _discard(tmp)
         raise
+
+
+def _ours(filename, path: Path) -> bool:
+    """Whether an error's file is the output, its folder or its temporary file (or unnamed)."""
+    if filename is None:
+        return True
+    f = Path(str(filename))
+    return f in (path, path.parent) or (f.parent == path.parent and f.name.startswith(f".{path.name}."))
 
 
 def _discard(tmp: str | None) -> None:

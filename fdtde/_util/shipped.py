@@ -15,5 +15,11 @@ def shipped_dir(kind: str) -> Path:
 
 
 def sample_logs() -> dict[str, Path]:
-    """The shipped sample MCAP logs by name (see ``datasets/make_samples.py``)."""
+    """The shipped sample MCAP logs by name (see ``datasets/make_samples.py``).
+
+    Returns
+    -------
+    dict of str to Path
+        ``healthy-1``, ``healthy-2`` (30 s, paper preset, FTC) and ``leak-5e-8`` (abrupt leak at 6 s).
+    """
     return {p.stem: p for p in sorted(shipped_dir("samples").glob("*.mcap"))}

@@ -50,7 +50,32 @@ SMOOTH_S = 0.05
 def shadow_run(kernel_id: int, gains: np.ndarray, cs0: np.ndarray, model_p: np.ndarray,
                est: np.ndarray, y: np.ndarray, pl: np.ndarray, u_log: np.ndarray, ref: np.ndarray,
                tau: float) -> np.ndarray:
-    """Commands a controller would have given on a recorded run (the logged ``u`` drove the plant)."""
+    """Commands a controller would have given on a recorded run (the logged ``u`` drove the plant).
+
+    Parameters
+    ----------
+    kernel_id : int
+        Controller kernel.
+    gains : ndarray
+        Its gains vector.
+    cs0 : ndarray
+        Its initial state.
+    model_p : ndarray
+        Packed model parameters.
+    est : ndarray
+        Estimator settings.
+    y, pl, u_log : ndarray, shape (T,)
+        Logged position, load pressure and command.
+    ref : ndarray, shape (T, 4)
+        Reference and its derivatives.
+    tau : float
+        Sample period [s].
+
+    Returns
+    -------
+    ndarray, shape (T,)
+        The commands [V].
+    """
     T = y.shape[0]
     out = np.empty(T)
     es = np.zeros(N_ESTATE)
@@ -65,7 +90,19 @@ def shadow_run(kernel_id: int, gains: np.ndarray, cs0: np.ndarray, model_p: np.n
 
 
 def reference_of(run: Run, tau: float) -> np.ndarray:
-    """``[y_d, ẏ_d, ÿ_d, ⃛y_d]`` at the samples: exact from simulation metadata, else differentiated."""
+    """``[y_d, ẏ_d, ÿ_d, ⃛y_d]`` at the samples: exact from simulation metadata, else differentiated.
+
+    Parameters
+    ----------
+    run : Run
+        The log.
+    tau : float
+        Sample period [s].
+
+    Returns
+    -------
+    ndarray, shape (T, 4)
+    """
     ref_md = run.metadata.get("reference")
     if isinstance(ref_md, dict) and ref_md.get("type") == "sine":
         sine = SineReference(amplitude=ref_md["amplitude_m"], frequency=ref_md["frequency_hz"],

@@ -101,7 +101,17 @@ def salvage_exit(reports: Sequence[Any]) -> int:
 
 
 def emit(args: argparse.Namespace, result: dict[str, Any], text: str) -> None:
-    """Print ``result`` as JSON with ``--json``, else ``text``."""
+    """Print ``result`` as JSON with ``--json``, else ``text``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed arguments.
+    result : dict
+        The machine-readable result.
+    text : str
+        The human-readable one.
+    """
     if getattr(args, "json", False):
         print(json.dumps(result, indent=2, allow_nan=False, default=float))
     else:

@@ -61,13 +61,26 @@ def make_controller(name: str, config: dict[str, Any] | None = None,
                     source: str = "defaults") -> Controller:
     """Return the controller called ``name``, with gains from ``config`` (parsed TOML) or defaults.
 
+    Parameters
+    ----------
+    name : str
+        One of :data:`CONTROLLERS`.
+    config : dict, optional
+        Parsed gains TOML (tables per controller).
+    source : str
+        Where the gains came from, recorded in the controller's metadata.
+
+    Returns
+    -------
+    Controller
+
     Raises
     ------
     UsageError
         Unknown name (the message lists the known ones) or gains that violate the
         design conditions (non-positive gains, ϖ ≤ 0, Γ ≤ 0).
     InputError
-        Unknown or non-numeric keys in ``config``.
+        Unknown or non-numeric keys in the gains file.
     """
     if name not in _FAMILY:
         raise UsageError(f"unknown controller {name!r} (known: {', '.join(CONTROLLERS)})")

@@ -30,7 +30,17 @@ from fdtde._util.errors import UsageError
 
 
 def check_positive(owner: str, obj: Any, names: tuple[str, ...]) -> None:
-    """Raise :class:`UsageError` unless every named field of ``obj`` is finite and > 0."""
+    """Raise :class:`UsageError` unless every named field of ``obj`` is finite and > 0.
+
+    Parameters
+    ----------
+    owner : str
+        Who the gains belong to, for the message.
+    obj : object
+        The gains dataclass.
+    names : tuple of str
+        Fields to check.
+    """
     for name in names:
         v = getattr(obj, name)
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):

@@ -39,7 +39,32 @@ C_D1, C_D2, C_X3D, C_PSI2, C_PL, C_U, C_STARTED, C_PSI3 = range(8)
 def bctde_kernel(cs: np.ndarray, g: np.ndarray, p: np.ndarray, psi1: float, psi2: float,
                  psi3: float, dhat: float, pl: float, yd: float, yd1: float, yd2: float,
                  yd3: float, tau: float) -> float:
-    """One control period of the BCTDE (eq. 41-42)."""
+    """One control period of the BCTDE (eq. 41-42).
+
+    Parameters
+    ----------
+    cs : ndarray
+        Controller state, updated in place.
+    g : ndarray
+        Gains vector (``Controller.gains_vector()``).
+    p : ndarray
+        Packed model parameters the controller assumes.
+    psi1, psi2, psi3 : float
+        Position, velocity and acceleration estimates ψ.
+    dhat : float
+        TDE residual δ̂ [m/s³].
+    pl : float
+        Load pressure [Pa].
+    yd, yd1, yd2, yd3 : float
+        Reference and its first three derivatives.
+    tau : float
+        Sample period [s].
+
+    Returns
+    -------
+    float
+        The valve command u [V], saturated.
+    """
     ga = p[I_GA]
     gb = p[I_GB]
     started = cs[C_STARTED] != 0.0

@@ -42,7 +42,32 @@ C_INT, C_ETA, C_S = range(3)
 def ftc_kernel(cs: np.ndarray, g: np.ndarray, p: np.ndarray, psi1: float, psi2: float,
                psi3: float, dhat: float, pl: float, yd: float, yd1: float, yd2: float,
                yd3: float, tau: float) -> float:
-    """One control period of the FTC; see the module docstring."""
+    """One control period of the FTC (eq. 24-38); see the module docstring.
+
+    Parameters
+    ----------
+    cs : ndarray
+        Controller state, updated in place.
+    g : ndarray
+        Gains vector (``Controller.gains_vector()``).
+    p : ndarray
+        Packed model parameters the controller assumes.
+    psi1, psi2, psi3 : float
+        Position, velocity and acceleration estimates ψ.
+    dhat : float
+        TDE residual δ̂ [m/s³].
+    pl : float
+        Load pressure [Pa].
+    yd, yd1, yd2, yd3 : float
+        Reference and its first three derivatives.
+    tau : float
+        Sample period [s].
+
+    Returns
+    -------
+    float
+        The valve command u [V], saturated.
+    """
     e1 = yd - psi1
     e2 = yd1 - psi2
     e3 = yd2 - psi3

@@ -24,7 +24,32 @@ C_INT = 0
 def pid_kernel(cs: np.ndarray, g: np.ndarray, p: np.ndarray, psi1: float, psi2: float,
                psi3: float, dhat: float, pl: float, yd: float, yd1: float, yd2: float,
                yd3: float, tau: float) -> float:
-    """One control period of the PID (eq. 40)."""
+    """One control period of the PID (eq. 40).
+
+    Parameters
+    ----------
+    cs : ndarray
+        Controller state, updated in place.
+    g : ndarray
+        Gains vector (``Controller.gains_vector()``).
+    p : ndarray
+        Packed model parameters the controller assumes.
+    psi1, psi2, psi3 : float
+        Position, velocity and acceleration estimates ψ.
+    dhat : float
+        TDE residual δ̂ [m/s³].
+    pl : float
+        Load pressure [Pa].
+    yd, yd1, yd2, yd3 : float
+        Reference and its first three derivatives.
+    tau : float
+        Sample period [s].
+
+    Returns
+    -------
+    float
+        The valve command u [V], saturated.
+    """
     e = yd - psi1
     integral = cs[C_INT] + e * tau
     u = g[G_KP] * e + g[G_KD] * (yd1 - psi2) + g[G_KI] * integral

@@ -256,7 +256,23 @@ def load_calibration(path: str | Path) -> Calibration:
 
 
 def window_maxima(time: np.ndarray, values: np.ndarray, window_s: float, start: float) -> np.ndarray:
-    """Maxima of ``values`` over complete non-overlapping windows starting at ``start``."""
+    """Maxima of ``values`` over complete non-overlapping windows starting at ``start``.
+
+    Parameters
+    ----------
+    time : ndarray
+        Sample times [s].
+    values : ndarray
+        The statistic.
+    window_s : float
+        Window [s].
+    start : float
+        Start of the first window [s].
+
+    Returns
+    -------
+    ndarray
+    """
     keep = time >= start
     t, v = time[keep], values[keep]
     if t.size == 0:
@@ -274,6 +290,20 @@ def window_maxima(time: np.ndarray, values: np.ndarray, window_s: float, start: 
 
 def pot_threshold(maxima: np.ndarray, *, target_per_window: float, quantile: float) -> tuple[float, dict]:
     """Level exceeded by a window maximum with probability ``target_per_window`` (GPD tail fit).
+
+    Parameters
+    ----------
+    maxima : ndarray
+        Healthy window maxima of the statistic.
+    target_per_window : float
+        Exceedance probability per window.
+    quantile : float
+        Level above which maxima are fitted.
+
+    Returns
+    -------
+    tuple
+        The level and the fit's parameters.
 
     Raises
     ------
@@ -299,7 +329,26 @@ def pot_threshold(maxima: np.ndarray, *, target_per_window: float, quantile: flo
 
 def threshold_from_maxima(method: str, s: CalibrationSettings, peaks: list[float], wmax: np.ndarray,
                           healthy_s: float) -> tuple[float, dict[str, Any]]:
-    """μ and the expected false-alarm information from run peaks and window maxima of ``z``."""
+    """μ and the expected false-alarm information from run peaks and window maxima of ``z``.
+
+    Parameters
+    ----------
+    method : str
+        Calibration method.
+    s : CalibrationSettings
+        Its settings.
+    peaks : list of float
+        Per-run maxima.
+    wmax : ndarray
+        Window maxima.
+    healthy_s : float
+        Healthy signal after settling [s].
+
+    Returns
+    -------
+    tuple
+        ``(mu, expected)``.
+    """
     expected: dict[str, Any] = {}
     if method == "max-margin":
         if healthy_s < s.min_healthy_s:
@@ -342,6 +391,10 @@ def calibrate(residuals: Sequence[Residual], inputs: list[dict[str, Any]],
         Method and its settings.
     detector : Detector, optional
         Default :class:`ThresholdDetector` (the paper's ``|δ̂| > μ``).
+
+    Returns
+    -------
+    Calibration
 
     Raises
     ------

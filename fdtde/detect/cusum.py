@@ -20,7 +20,19 @@ from fdtde._util.errors import UsageError
 
 @nb.njit(cache=True)
 def cusum(x: np.ndarray, nu: float) -> np.ndarray:
-    """``g_k = max(0, g_{k−1} + x_k − ν)`` with ``g_{−1} = 0``."""
+    """``g_k = max(0, g_{k−1} + x_k − ν)`` with ``g_{−1} = 0``.
+
+    Parameters
+    ----------
+    x : ndarray
+        Input sequence.
+    nu : float
+        Reference level.
+
+    Returns
+    -------
+    ndarray
+    """
     g = np.empty_like(x)
     acc = 0.0
     for k in range(x.shape[0]):

@@ -36,7 +36,21 @@ SCALES = (1.0, 1e3, 1e3, CT_UNIT)  # multipliers of [1, ψ2, ψ3, φ]
 
 
 def regressors(psi2: np.ndarray, psi3: np.ndarray, p_l: np.ndarray, params: np.ndarray) -> np.ndarray:
-    """``H (T, 4)``: ``[1, ψ2·1e3, ψ3·1e3, φ·1e-8]`` with ``φ = −g_a·h_d·√|P_L|·sign(P_L)``."""
+    """``H (T, 4)``: ``[1, ψ2·1e3, ψ3·1e3, φ·1e-8]`` with ``φ = −g_a·h_d·√|P_L|·sign(P_L)``.
+
+    Parameters
+    ----------
+    psi2, psi3 : ndarray
+        Velocity and acceleration estimates.
+    p_l : ndarray
+        Load pressure [Pa].
+    params : ndarray
+        Packed model parameters.
+
+    Returns
+    -------
+    ndarray, shape (T, 4)
+    """
     phi = -params[I_GA] * params[I_HD] * np.sqrt(np.abs(p_l)) * np.sign(p_l)
     return np.ascontiguousarray(np.stack([np.ones_like(psi2), psi2 * SCALES[1], psi3 * SCALES[2],
                                           phi * SCALES[3]], axis=1))
@@ -45,7 +59,26 @@ def regressors(psi2: np.ndarray, psi3: np.ndarray, p_l: np.ndarray, params: np.n
 @nb.njit(cache=True)
 def kalman_regression(H: np.ndarray, y: np.ndarray, q: np.ndarray, r: float,
                       p0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Random-walk Kalman filter of ``y_k = H_k·θ_k + v``; returns ``θ (T, n)`` and ``var θ (T, n)``."""
+    """Random-walk Kalman filter of ``y_k = H_k·θ_k + v``.
+
+    Parameters
+    ----------
+    H : ndarray, shape (T, n)
+        Regressors.
+    y : ndarray, shape (T,)
+        Measurements.
+    q : ndarray, shape (n,)
+        Random-walk step of each coefficient per sample.
+    r : float
+        Measurement noise standard deviation.
+    p0 : ndarray, shape (n,)
+        Initial variances.
+
+    Returns
+    -------
+    tuple of ndarray
+        ``θ (T, n)`` and ``var θ (T, n)``.
+    """
     T, n = H.shape
     theta = np.zeros(n)
     P = np.diag(p0.copy())

@@ -27,7 +27,21 @@ GAIN_FLOOR = 0.01
 
 @nb.njit(cache=True, inline="always")
 def drift(x2: float, x3: float, p: np.ndarray) -> float:
-    """``L_φ³ξ`` at velocity ``x2`` and load pressure ``x3``."""
+    """``L_φ³ξ`` at velocity ``x2`` and load pressure ``x3``.
+
+    Parameters
+    ----------
+    x2 : float
+        Velocity [m/s].
+    x3 : float
+        Load pressure [Pa].
+    p : ndarray
+        Packed model parameters.
+
+    Returns
+    -------
+    float
+    """
     ga = p[I_GA]
     gb = p[I_GB]
     return -gb * (ga * x3 - gb * x2) - ga * (p[I_HB] * x3 + p[I_HC] * x2)
@@ -35,7 +49,21 @@ def drift(x2: float, x3: float, p: np.ndarray) -> float:
 
 @nb.njit(cache=True, inline="always")
 def valve_gain(x3: float, u_sign: float, p: np.ndarray) -> float:
-    """``h_a·√(P_s − x3·sign(u))`` of the pressure equation, argument floored at ``GAIN_FLOOR·P_s``."""
+    """``h_a·√(P_s − x3·sign(u))`` of the pressure equation, argument floored at ``GAIN_FLOOR·P_s``.
+
+    Parameters
+    ----------
+    x3 : float
+        Load pressure [Pa].
+    u_sign : float
+        Sign of the command.
+    p : ndarray
+        Packed model parameters.
+
+    Returns
+    -------
+    float
+    """
     a = p[I_PS] - x3 * u_sign
     floor = GAIN_FLOOR * p[I_PS]
     return p[I_HA] * math.sqrt(a if a > floor else floor)
@@ -43,13 +71,44 @@ def valve_gain(x3: float, u_sign: float, p: np.ndarray) -> float:
 
 @nb.njit(cache=True, inline="always")
 def input_gain(x3: float, u_sign: float, p: np.ndarray) -> float:
-    """``L_φ L_φ²ξ = g_a·h_a·√(P_s − x3·sign(u))`` (see :func:`valve_gain`)."""
+    """``L_φ L_φ²ξ = g_a·h_a·√(P_s − x3·sign(u))`` (see :func:`valve_gain`).
+
+    Parameters
+    ----------
+    x3 : float
+        Load pressure [Pa].
+    u_sign : float
+        Sign of the command.
+    p : ndarray
+        Packed model parameters.
+
+    Returns
+    -------
+    float
+    """
     return p[I_GA] * valve_gain(x3, u_sign, p)
 
 
 @nb.njit(cache=True, inline="always")
 def virtual_input(x2: float, x3: float, u: float, p: np.ndarray) -> float:
-    """``v = L_φ³ξ + L_φ L_φ²ξ·u`` of eq. (16)."""
+    """``v = L_φ³ξ + L_φ L_φ²ξ·u`` of eq. (16).
+
+    Parameters
+    ----------
+    x2 : float
+        Velocity [m/s].
+    x3 : float
+        Load pressure [Pa].
+    u : float
+        Command [V].
+    p : ndarray
+        Packed model parameters.
+
+    Returns
+    -------
+    float
+        [m/s³]
+    """
     us = 1.0 if u > 0.0 else (-1.0 if u < 0.0 else 0.0)
     return drift(x2, x3, p) + input_gain(x3, us, p) * u
 
@@ -59,6 +118,22 @@ def invert(v_star: float, x2: float, x3: float, p: np.ndarray) -> float:
     """Control law (34): the ``u`` with ``virtual_input(x2, x3, u) = v_star`` (unsaturated).
 
     The gain is positive, so ``sign(u) = sign(v_star − L_φ³ξ)`` and the inverse is explicit.
+
+    Parameters
+    ----------
+    v_star : float
+        Desired virtual input v* [m/s³].
+    x2 : float
+        Velocity [m/s].
+    x3 : float
+        Load pressure [Pa].
+    p : ndarray
+        Packed model parameters.
+
+    Returns
+    -------
+    float
+        The command u [V].
     """
     num = v_star - drift(x2, x3, p)
     us = 1.0 if num > 0.0 else (-1.0 if num < 0.0 else 0.0)
@@ -67,5 +142,20 @@ def invert(v_star: float, x2: float, x3: float, p: np.ndarray) -> float:
 
 @nb.njit(cache=True, inline="always")
 def model_acceleration(x2: float, x3: float, p: np.ndarray) -> float:
-    """``L_φ²ξ = g_a·x3 − g_b·x2``."""
+    """``L_φ²ξ = g_a·x3 − g_b·x2``.
+
+    Parameters
+    ----------
+    x2 : float
+        Velocity [m/s].
+    x3 : float
+        Load pressure [Pa].
+    p : ndarray
+        Packed model parameters.
+
+    Returns
+    -------
+    float
+        [m/s²]
+    """
     return p[I_GA] * x3 - p[I_GB] * x2

@@ -57,7 +57,19 @@ def estimator_of(run: Run) -> ResidualEstimator:
 
 
 def model_of(run: Run, preset: str | Preset | None = None) -> Preset:
-    """The model to replay ``run`` with: an explicit preset, else the log's own, else ``paper``."""
+    """The model to replay ``run`` with: an explicit preset, else the log's own, else ``paper``.
+
+    Parameters
+    ----------
+    run : Run
+        The log.
+    preset : str or Preset, optional
+        An explicit choice.
+
+    Returns
+    -------
+    Preset
+    """
     if isinstance(preset, Preset):
         return preset
     if preset is not None:
@@ -69,7 +81,25 @@ def model_of(run: Run, preset: str | Preset | None = None) -> Preset:
 
 
 def uniform_period(run: Run, path: str | None = None) -> float:
-    """The sample period of ``run``, refusing logs that are not uniformly sampled."""
+    """The sample period of ``run``, refusing logs that are not uniformly sampled.
+
+    Parameters
+    ----------
+    run : Run
+        The log.
+    path : str, optional
+        Named in errors.
+
+    Returns
+    -------
+    float
+        [s]
+
+    Raises
+    ------
+    InputError
+        Fewer than 3 samples, or steps off the median by more than 1 %.
+    """
     if len(run) < 3:
         raise InputError(f"only {len(run)} samples; at least 3 are needed", path=path)
     d = np.diff(run.time)
@@ -100,6 +130,15 @@ def compute_residual(run: Run, *, preset: str | Preset | None = None,
         SOED and ψ3 settings; default the log's own, else the defaults.
     path : str, optional
         Used in error messages.
+
+    Returns
+    -------
+    Residual
+
+    Raises
+    ------
+    InputError
+        A log that is not uniformly sampled or too short.
     """
     model = model_of(run, preset)
     estimator = estimator or estimator_of(run)

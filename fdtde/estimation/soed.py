@@ -53,7 +53,23 @@ N_SETTINGS = 5
 
 def rhs_nonrecursive(z: np.ndarray, f: float, L: float,
                      gains: tuple[float, float, float] = NONRECURSIVE_GAINS) -> np.ndarray:
-    """Continuous-time vector field of the non-recursive form."""
+    """Continuous-time vector field of the non-recursive form.
+
+    Parameters
+    ----------
+    z : ndarray, shape (3,)
+        Differentiator state.
+    f : float
+        The signal.
+    L : float
+        Lipschitz constant.
+    gains : tuple of float
+        ``(k1, k2, k3)``.
+
+    Returns
+    -------
+    ndarray, shape (3,)
+    """
     k1, k2, k3 = gains
     s = z[0] - f
     a = abs(s)
@@ -65,7 +81,23 @@ def rhs_nonrecursive(z: np.ndarray, f: float, L: float,
 
 def rhs_recursive(z: np.ndarray, f: float, L: float,
                   gains: tuple[float, float, float] = RECURSIVE_GAINS) -> np.ndarray:
-    """Continuous-time vector field of the recursive form of eq. (18)."""
+    """Continuous-time vector field of the recursive form of eq. (18).
+
+    Parameters
+    ----------
+    z : ndarray, shape (3,)
+        Differentiator state.
+    f : float
+        The signal.
+    L : float
+        Lipschitz constant.
+    gains : tuple of float
+        ``(λ0, λ1, λ2)`` (1.1, 1.5, 2 scaled as in the module docstring).
+
+    Returns
+    -------
+    ndarray, shape (3,)
+    """
     l2, l1, l0 = gains
     s0 = z[0] - f
     w0 = -l2 * L ** (1 / 3) * abs(s0) ** (2 / 3) * np.sign(s0) + z[1]
@@ -93,7 +125,23 @@ def _cubic_root(rho: float, k1: float, k2: float, k3: float) -> float:
 def soed_step(z: np.ndarray, o: int, f: float, tau: float, st: np.ndarray):
     """Advance the SOED held in ``z[o:o+3]`` by one sample ``f`` taken ``tau`` after the last.
 
-    Returns ``(ψ1, ψ2, ψ3)`` estimates of ``(f, f', f'')`` at the new sample.
+    Parameters
+    ----------
+    z : ndarray
+        State vector holding the differentiator at offset ``o``; updated in place.
+    o : int
+        Offset.
+    f : float
+        New sample.
+    tau : float
+        Time since the previous sample [s].
+    st : ndarray
+        Settings (``Soed.settings()``).
+
+    Returns
+    -------
+    tuple of float
+        ``(ψ1, ψ2, ψ3)`` estimates of ``(f, f', f'')`` at the new sample.
     """
     L = st[S_L]
     k1 = st[S_K1]
@@ -164,11 +212,36 @@ class Differentiator(ABC):
 
     @abstractmethod
     def step(self, y: np.ndarray, dt: float) -> np.ndarray:
-        """Feed one new sample per differentiator; returns ψ of shape (n, 3)."""
+        """Feed one new sample per differentiator.
+
+        Parameters
+        ----------
+        y : ndarray, shape (n,)
+            New samples.
+        dt : float
+            Time since the previous sample [s].
+
+        Returns
+        -------
+        ndarray, shape (n, 3)
+            ψ = [f, f', f''] estimates.
+        """
 
     @abstractmethod
     def run(self, y: np.ndarray, dt: float) -> np.ndarray:
-        """Differentiate whole records ``y`` of shape (T,) or (n, T); returns (..., T, 3)."""
+        """Differentiate whole records.
+
+        Parameters
+        ----------
+        y : ndarray, shape (T,) or (n, T)
+            Uniformly sampled records.
+        dt : float
+            Sample period [s].
+
+        Returns
+        -------
+        ndarray, shape (..., T, 3)
+        """
 
 
 class Soed(Differentiator):

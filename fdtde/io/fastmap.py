@@ -95,7 +95,22 @@ def _u64(buf: np.ndarray, offs: np.ndarray, at: int) -> np.ndarray:
 
 
 def fast_series(raw: bytes, smap: SignalMap, path) -> dict[str, tuple[np.ndarray, np.ndarray]] | None:
-    """Series of every mapped signal, or None when the fast path does not apply."""
+    """Series of every mapped signal, or None when the fast path does not apply.
+
+    Parameters
+    ----------
+    raw : bytes
+        The MCAP file's content.
+    smap : SignalMap
+        The signal map.
+    path : str or Path
+        Named in errors.
+
+    Returns
+    -------
+    dict or None
+        ``{signal: (time, values)}``.
+    """
     try:
         return _fast_series(raw, smap, path)
     except (_Fallback, struct.error, UnicodeDecodeError, ValueError, IndexError, FieldError, TypeError):

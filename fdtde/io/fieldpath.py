@@ -26,7 +26,21 @@ def _names(obj: Any) -> list[str]:
 
 
 def get_path(obj: Any, parts: list[str | int], text: str) -> Any:
-    """Follow ``parts`` (from :func:`fdtde.io.signalmap.parse_field_path`) into ``obj``."""
+    """Follow ``parts`` (from :func:`fdtde.io.signalmap.parse_field_path`) into ``obj``.
+
+    Parameters
+    ----------
+    obj : object
+        A decoded message.
+    parts : list of str or int
+        Attribute names and indices.
+    text : str
+        The path as written, for messages.
+
+    Returns
+    -------
+    object
+    """
     cur = obj
     for p in parts:
         if isinstance(p, int):

@@ -71,7 +71,22 @@ def _clz(x):
 
 @nb.njit(cache=True)
 def to_double(w, q, t_hi, t_lo):
-    """``w·10^q`` correctly rounded, as ``(value, ok)``; ``ok`` False: use an exact parser."""
+    """``w·10^q`` correctly rounded.
+
+    Parameters
+    ----------
+    w : int
+        Decimal significand.
+    q : int
+        Decimal exponent.
+    t_hi, t_lo : ndarray
+        The power-of-five tables.
+
+    Returns
+    -------
+    tuple
+        ``(value, ok)``; ``ok`` False: use an exact parser.
+    """
     if w == np.uint64(0):
         return 0.0, True
     if q < Q_MIN or q > Q_MAX:
@@ -112,7 +127,22 @@ def to_double(w, q, t_hi, t_lo):
 
 @nb.njit(cache=True)
 def parse_numbers(buf, starts, ends, t_hi, t_lo):
-    """Parse the JSON numbers ``buf[starts[i]:ends[i]]``; returns values and an ok mask."""
+    """Parse the JSON numbers ``buf[starts[i]:ends[i]]``.
+
+    Parameters
+    ----------
+    buf : ndarray of uint8
+        The text.
+    starts, ends : ndarray of int64
+        Byte range of each number.
+    t_hi, t_lo : ndarray
+        The Eisel-Lemire power-of-five tables.
+
+    Returns
+    -------
+    tuple of ndarray
+        Values and an ok mask (False: parse with the exact fallback).
+    """
     n = starts.shape[0]
     vals = np.empty(n)
     ok = np.ones(n, np.bool_)

@@ -6,12 +6,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from fdtde._util.errors import InputError
 from fdtde.io.mcap_reader import read_run
 from fdtde.io.resample import align, plausibility
 from fdtde.io.signalmap import SignalMap, load_map
 from fdtde.io.sources import read_sources
 from fdtde.model.params import load_preset
+from fdtde.model.sensors import chamber_pressures
 from fdtde.io.run import Run
 
 
@@ -72,11 +75,10 @@ def load_log(path: str | Path, *, map: str | Path | SignalMap | None = None, pre
     model = load_preset(preset or "paper")
     time, sig, ingest = align(series, period=smap.time.period, repair=repair, path=str(path))
     signals = {"y": sig["y"], "y_d": sig["y_d"], "u": sig["u"]}
-    if "P1" in sig and "P2" in sig:
+    if not smap.needs_pressure_split:
         signals["p1"], signals["p2"] = sig["P1"], sig["P2"]
     else:
-        ps = model.plant.P_s
-        signals["p1"], signals["p2"] = 0.5 * (ps + sig["P_L"]), 0.5 * (ps - sig["P_L"])
+        signals["p1"], signals["p2"] = chamber_pressures(np.asarray(sig["P_L"], dtype=float), model.plant.P_s)
         ingest["pressures"] = "P1, P2 = (P_s ± P_L)/2 from the preset's P_s"
     p = model.plant
     plausibility(signals, stroke=p.stroke, supply=p.P_s, u_max=p.u_max, path=str(path))

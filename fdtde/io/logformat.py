@@ -38,7 +38,19 @@ _DESCRIPTIONS = {"t": "time since the start of the recording", "y": "rod positio
 
 
 def schema_text(fields: tuple[str, ...], title: str) -> str:
-    """ROS 2 ``.msg`` text with one float64 per field, units in comments."""
+    """ROS 2 ``.msg`` text with one float64 per field, units in comments.
+
+    Parameters
+    ----------
+    fields : tuple of str
+        Field names.
+    title : str
+        Message name.
+
+    Returns
+    -------
+    str
+    """
     lines = [f"# {title}: fdtde log, SI units"]
     for f in fields:
         desc = _DESCRIPTIONS.get(f, f)

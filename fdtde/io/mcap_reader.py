@@ -33,7 +33,19 @@ MAX_RATIO = 200
 
 
 def plausible_chunk_size(uncompressed: int, compressed: int) -> bool:
-    """Whether a chunk's declared uncompressed size is one fdtde will allocate."""
+    """Whether a chunk's declared uncompressed size is one fdtde will allocate.
+
+    Parameters
+    ----------
+    uncompressed : int
+        Declared size [bytes].
+    compressed : int
+        Stored size [bytes].
+
+    Returns
+    -------
+    bool
+    """
     return uncompressed <= min(MAX_CHUNK_BYTES, MAX_RATIO * compressed + (1 << 20))
 _MSG_HEAD = 9 + 22  # opcode + length, then channel u16, sequence u32, log_time, publish_time
 

@@ -69,7 +69,26 @@ def _clean(name: str, t: np.ndarray, v: np.ndarray, period: float, repair: bool,
 
 def align(series: dict[str, tuple[np.ndarray, np.ndarray]], *, period: float | None, repair: bool = False,
           max_gap_s: float = MAX_GAP_S, path: str = "") -> tuple[np.ndarray, dict[str, np.ndarray], dict]:
-    """Resample every signal onto one uniform grid; returns ``(time, signals, report)``."""
+    """Resample every signal onto one uniform grid.
+
+    Parameters
+    ----------
+    series : dict of str to (ndarray, ndarray)
+        Time and values of each signal.
+    period : float, optional
+        Grid period [s]; default the median step of the position.
+    repair : bool
+        Drop repeated, backward and non-finite samples and bridge short gaps.
+    max_gap_s : float
+        Longest gap bridged [s].
+    path : str
+        Named in errors.
+
+    Returns
+    -------
+    tuple
+        ``(time, signals, report)``.
+    """
     if "y" not in series:
         raise InputError("no position signal y", path=path)
     # work relative to the first timestamp: epoch seconds leave float64 only 0.2 µs resolution
@@ -109,7 +128,21 @@ SCALES = {1e-3: "millimetres -> metres", 1e-2: "centimetres -> metres", 1e5: "ba
 
 def plausibility(signals: dict[str, np.ndarray], *, stroke: float, supply: float, u_max: float,
                  path: str = "") -> None:
-    """Refuse values no EHA of this model can have, naming the scale that would fit."""
+    """Refuse values no EHA of this model can have, naming the scale that would fit.
+
+    Parameters
+    ----------
+    signals : dict of str to ndarray
+        The aligned signals in SI.
+    stroke : float
+        Half stroke [m].
+    supply : float
+        Supply pressure [Pa].
+    u_max : float
+        Command limit [V].
+    path : str
+        Named in errors.
+    """
     checks = [("y", 2.0 * stroke, "position", (1e-3, 1e-2)), ("y_d", 2.0 * stroke, "reference", (1e-3, 1e-2)),
               ("p1", 2.0 * supply, "pressure", (1e5, 1e6, 6894.757, 1e3)),
               ("p2", 2.0 * supply, "pressure", (1e5, 1e6, 6894.757, 1e3)),

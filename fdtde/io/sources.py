@@ -66,6 +66,20 @@ def _apply(spec, raw: np.ndarray) -> np.ndarray:
 def read_sources(path: str | Path, smap: SignalMap, *, salvage: bool = False) -> tuple[Series, SourceReport]:
     """Raw series of every mapped signal of ``path``.
 
+    Parameters
+    ----------
+    path : str or Path
+        The log.
+    smap : SignalMap
+        Where the signals are.
+    salvage : bool
+        Recover the complete chunks of a cut-short MCAP file.
+
+    Returns
+    -------
+    tuple
+        ``(series, report)``.
+
     Raises
     ------
     InputError

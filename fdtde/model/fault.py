@@ -54,7 +54,23 @@ class LeakageFault:
 
 @nb.njit(cache=True, inline="always")
 def leakage_coefficient(t: float, onset: float, alpha: float, ct0: float) -> float:
-    """Compiled ``C_t(t)`` of eq. (4) for the simulator."""
+    """Compiled ``C_t(t)`` of eq. (4) for the simulator.
+
+    Parameters
+    ----------
+    t : float
+        Time [s].
+    onset : float
+        Fault onset T_m [s].
+    alpha : float
+        Evolution rate α [1/s].
+    ct0 : float
+        Final size C_t0 [m³/(s·Pa½)].
+
+    Returns
+    -------
+    float
+    """
     if t < onset or ct0 == 0.0:
         return 0.0
     return -math.expm1(-alpha * (t - onset)) * ct0

@@ -174,7 +174,24 @@ def _build(cls: type, table: dict[str, Any], where: str) -> Any:
 
 
 def preset_from_dict(data: dict[str, Any], *, source: str) -> Preset:
-    """Build a :class:`Preset` from the parsed TOML (or the JSON copy in a log)."""
+    """Build a :class:`Preset` from the parsed TOML (or the JSON copy in a log).
+
+    Parameters
+    ----------
+    data : dict
+        ``name``, ``description``, ``[plant]`` and ``[sensors]`` tables.
+    source : str
+        Where the data came from, for messages.
+
+    Returns
+    -------
+    Preset
+
+    Raises
+    ------
+    InputError
+        Unknown or missing keys, or non-physical values.
+    """
     if "plant" not in data:
         raise InputError("no [plant] table", path=source)
     return Preset(name=str(data.get("name", Path(source).stem)),

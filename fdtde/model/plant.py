@@ -32,19 +32,64 @@ def sgn(a: float) -> float:
 
 @nb.njit(cache=True, inline="always")
 def mismatched_disturbance(x2: float, p: np.ndarray) -> float:
-    """``d1 = −k_f·x2 − f_c·tanh(x2) − F_ext``, eq. (8) with Remark 2."""
+    """``d1 = −k_f·x2 − f_c·tanh(x2) − F_ext``, eq. (8) with Remark 2.
+
+    Parameters
+    ----------
+    x2 : float
+        Velocity [m/s].
+    p : ndarray
+        Packed plant parameters.
+
+    Returns
+    -------
+    float
+        [m/s²]
+    """
     return -p[I_KF] * x2 - p[I_FC] * math.tanh(x2) - p[I_FEXT]
 
 
 @nb.njit(cache=True, inline="always")
 def hydraulic_disturbance(x3: float, ct: float, p: np.ndarray) -> float:
-    """``Δ = d2 + f_a = h_d·Q_Li − h_d·C_t·√|P_L|·sign(P_L)``, eq. (7)."""
+    """``Δ = d2 + f_a = h_d·Q_Li − h_d·C_t·√|P_L|·sign(P_L)``, eq. (7).
+
+    Parameters
+    ----------
+    x3 : float
+        Load pressure [Pa].
+    ct : float
+        Leakage coefficient C_t [m³/(s·Pa½)].
+    p : ndarray
+        Packed plant parameters.
+
+    Returns
+    -------
+    float
+        [Pa/s]
+    """
     return p[I_HD] * (p[I_QLI] - ct * ssqrt(x3))
 
 
 @nb.njit(cache=True, inline="always")
 def rhs(x1: float, x2: float, x3: float, u: float, ct: float, p: np.ndarray):
-    """Right-hand side of eq. (6) for one actuator; returns ``(ẋ1, ẋ2, ẋ3)``."""
+    """Right-hand side of eq. (6) for one actuator.
+
+    Parameters
+    ----------
+    x1, x2, x3 : float
+        Position [m], velocity [m/s], load pressure [Pa].
+    u : float
+        Command [V].
+    ct : float
+        Leakage coefficient C_t.
+    p : ndarray
+        Packed plant parameters.
+
+    Returns
+    -------
+    tuple of float
+        ``(ẋ1, ẋ2, ẋ3)``.
+    """
     d1 = mismatched_disturbance(x2, p)
     dx2 = p[I_GA] * x3 - p[I_GB] * x2 + d1
     valve = p[I_HA] * u * ssqrt(p[I_PS] - sgn(u) * x3)
@@ -57,6 +102,22 @@ def lumped_disturbance(x2: float, x3: float, ct: float, p: np.ndarray) -> float:
     """True lumped disturbance ``δ = ḋ1 − g_b·d1 + g_a·Δ`` of Appendix A.
 
     ``ḋ1 = −(k_f + f_c·(1 − tanh²x2))·ẋ2`` with the true acceleration ``ẋ2``.
+
+    Parameters
+    ----------
+    x2 : float
+        Velocity [m/s].
+    x3 : float
+        Load pressure [Pa].
+    ct : float
+        Leakage coefficient C_t.
+    p : ndarray
+        Packed plant parameters.
+
+    Returns
+    -------
+    float
+        δ [m/s³]
     """
     d1 = mismatched_disturbance(x2, p)
     dx2 = p[I_GA] * x3 - p[I_GB] * x2 + d1
@@ -70,8 +131,26 @@ def rk4_step(x1: float, x2: float, x3: float, u: float, ct: float, h: float, p: 
              w: float = 0.0):
     """One classical Runge-Kutta step of length ``h`` with ``u``, ``C_t`` and ``w`` held.
 
-    ``w`` is an extra load-pressure rate [Pa/s] (the digital twin injects a reconstructed
-    lumped disturbance through it); 0 for the model of eq. (6) alone.
+    Parameters
+    ----------
+    x1, x2, x3 : float
+        State.
+    u : float
+        Command [V].
+    ct : float
+        Leakage coefficient C_t.
+    h : float
+        Step [s].
+    p : ndarray
+        Packed plant parameters.
+    w : float
+        Extra load-pressure rate [Pa/s] (the digital twin injects a reconstructed lumped
+        disturbance through it); 0 for the model of eq. (6) alone.
+
+    Returns
+    -------
+    tuple of float
+        The state after the step.
     """
     a1, a2, a3 = rhs(x1, x2, x3, u, ct, p)
     b1, b2, b3 = rhs(x1 + 0.5 * h * a1, x2 + 0.5 * h * a2, x3 + 0.5 * h * a3, u, ct, p)
@@ -126,7 +205,21 @@ def derivatives(x: np.ndarray, u: np.ndarray, ct: np.ndarray | float, params: Eh
 
 
 def true_lumped_disturbance(x: np.ndarray, ct: np.ndarray | float, params: EhaParams) -> np.ndarray:
-    """True ``δ`` of Appendix A for a batch of states, shape (n, 3) -> (n,)."""
+    """True ``δ`` of Appendix A for a batch of states.
+
+    Parameters
+    ----------
+    x : ndarray, shape (n, 3)
+        States ``[x1, x2, x3]``.
+    ct : ndarray or float
+        Leakage coefficient C_t per state.
+    params : EhaParams
+        The plant.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+    """
     x = np.ascontiguousarray(np.atleast_2d(x), dtype=float)
     ct = np.broadcast_to(np.asarray(ct, dtype=float), (x.shape[0],)).copy()
     return _delta_batch(x, ct, params.pack())

@@ -18,19 +18,60 @@ import numpy as np
 
 @nb.njit(cache=True, inline="always")
 def quantize(y: float, quantum: float) -> float:
-    """Round ``y`` to a multiple of ``quantum`` (no rounding when ``quantum == 0``)."""
+    """Round ``y`` to a multiple of ``quantum`` (no rounding when ``quantum == 0``).
+
+    Parameters
+    ----------
+    y : float
+        Position [m].
+    quantum : float
+        Resolution [m].
+
+    Returns
+    -------
+    float
+    """
     if quantum <= 0.0:
         return y
     return np.round(y / quantum) * quantum
 
 
-def chamber_pressures(pl: np.ndarray, supply: float) -> tuple[np.ndarray, np.ndarray]:
-    """Noise-free ``(P1, P2)`` from the load pressure ``P_L`` and the supply ``P_s``."""
-    pl = np.asarray(pl, dtype=float)
+@nb.njit(cache=True, inline="always")
+def chamber_pressures(pl, supply: float):
+    """Noise-free ``(P1, P2) = ((P_s + P_L)/2, (P_s − P_L)/2)`` (floats or arrays).
+
+    Used by the simulated sensors and by ingest of logs that record ``P_L`` only.
+
+    Parameters
+    ----------
+    pl : float or ndarray
+        Load pressure [Pa].
+    supply : float
+        Supply pressure P_s [Pa].
+
+    Returns
+    -------
+    tuple
+        ``(P1, P2)`` [Pa].
+    """
     return 0.5 * (supply + pl), 0.5 * (supply - pl)
 
 
 def pressure_noise(seed: int, n_samples: int, std: float) -> np.ndarray:
-    """Seeded white noise for both chambers, shape (n_samples, 2) [Pa]."""
+    """Seeded white noise for both chambers, shape (n_samples, 2) [Pa].
+
+    Parameters
+    ----------
+    seed : int
+        The run's noise seed.
+    n_samples : int
+        Samples.
+    std : float
+        Standard deviation per chamber [Pa].
+
+    Returns
+    -------
+    ndarray
+    """
     rng = np.random.default_rng(seed)
     return rng.standard_normal((n_samples, 2)) * std

@@ -90,7 +90,19 @@ class History:
             raise
 
     def rows(self, where: str = "", params: Iterable[Any] = ()) -> list[dict[str, Any]]:
-        """Rows as dictionaries, oldest first (``where`` is an SQL condition with ``?`` parameters)."""
+        """Rows as dictionaries, oldest first.
+
+        Parameters
+        ----------
+        where : str
+            An SQL condition with ``?`` parameters.
+        params : iterable
+            Its parameters.
+
+        Returns
+        -------
+        list of dict
+        """
         cur = self.db.execute(f"SELECT {', '.join(COLUMNS)} FROM logs {('WHERE ' + where) if where else ''} "
                               "ORDER BY night, id", tuple(params))
         return [dict(zip(COLUMNS, r)) for r in cur.fetchall()]

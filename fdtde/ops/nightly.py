@@ -138,7 +138,22 @@ def process_log(path: Path, cfg: NightlyConfig, cal: Calibration, night: str) ->
 
 
 def run_nightly(config: str | Path, *, night: str | None = None, crash_after: int | None = None) -> int:
-    """Run the pipeline once; returns the exit code (see the module docstring)."""
+    """Run the pipeline once.
+
+    Parameters
+    ----------
+    config : str or Path
+        ``nightly.toml``.
+    night : str, optional
+        Night to file the logs under (default today).
+    crash_after : int, optional
+        Tests only: kill the process after this many logs.
+
+    Returns
+    -------
+    int
+        The exit code (see the module docstring).
+    """
     cfg = load_config(config)
     cfg.reports.mkdir(parents=True, exist_ok=True)
     log = logging.getLogger("fdtde.ops.nightly")

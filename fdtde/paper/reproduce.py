@@ -41,7 +41,24 @@ def _index1(p: Preset, scenario: int, ctrl: str, seeds: int, **kw: Any) -> float
 def run_reproduction(out: str | Path = "reports/reproduction", *, seeds: int = 20,
                      small_seeds: int = 5,
                      progress: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """Compute every table and figure of the reproduction report and write it to ``out``."""
+    """Compute every table and figure of the reproduction report and write it to ``out``.
+
+    Parameters
+    ----------
+    out : str or Path
+        Output folder.
+    seeds : int
+        Seeds per cell of Table 2.
+    small_seeds : int
+        Seeds per cell of the explanations (twice that for robustness).
+    progress : callable, optional
+        Called with a line of progress text.
+
+    Returns
+    -------
+    dict
+        The results written to ``results.json``.
+    """
     say = progress or (lambda m: None)
     t0 = _time.perf_counter()
     out = Path(out)

@@ -58,7 +58,20 @@ def _save(fig, path: Path) -> str:
 
 
 def controllers_figure(cmp: "Comparison", path: Path) -> str:
-    """Position and reference, tracking error, command per controller (first seed): Figs. 4-5."""
+    """Position and reference, tracking error, command per controller (first seed): Figs. 4-5.
+
+    Parameters
+    ----------
+    cmp : Comparison
+        With traces.
+    path : Path
+        PNG file.
+
+    Returns
+    -------
+    str
+        File name.
+    """
     fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
     first = next(iter(cmp.traces.values()))
     t = first.time
@@ -82,7 +95,26 @@ def controllers_figure(cmp: "Comparison", path: Path) -> str:
 
 def residual_panel_figure(batch: "SimBatch", mu: float, paper_mu: float, scenario: int,
                           path: Path) -> str:
-    """The FTC's δ̂ against the calibrated μ and the paper's μ = 150 (Fig. 3)."""
+    """The FTC's δ̂ against the calibrated μ and the paper's μ = 150 (Fig. 3).
+
+    Parameters
+    ----------
+    batch : SimBatch
+        The FTC's runs.
+    mu : float
+        Calibrated threshold.
+    paper_mu : float
+        The paper's.
+    scenario : int
+        1 or 2.
+    path : Path
+        PNG file.
+
+    Returns
+    -------
+    str
+        File name.
+    """
     fig, ax = plt.subplots(figsize=(9, 3.2))
     t = batch.time
     ax.plot(t, batch.signal("delta_hat")[0], lw=0.6, label=r"$\hat\delta$ (FTC's TDE)")
@@ -102,7 +134,22 @@ def residual_panel_figure(batch: "SimBatch", mu: float, paper_mu: float, scenari
 
 
 def adaptive_gain_figure(batches: dict, scenario: int, path: Path) -> str:
-    """Adaptive gain η̂ of the FTC variants (Fig. 11)."""
+    """Adaptive gain η̂ of the FTC variants (Fig. 11).
+
+    Parameters
+    ----------
+    batches : dict of str to SimBatch
+        FTC variants.
+    scenario : int
+        1 or 2.
+    path : Path
+        PNG file.
+
+    Returns
+    -------
+    str
+        File name.
+    """
     fig, ax = plt.subplots(figsize=(9, 3.2))
     for name, b in batches.items():
         ax.plot(b.time, b.signal("eta_hat")[0], lw=1, label=name)

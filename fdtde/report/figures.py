@@ -27,6 +27,8 @@ def residual_figure(panels: Sequence[dict], mu: float, out: str | Path, *,
         The calibrated threshold.
     out : path
         PNG file, written atomically.
+    title : str
+        Figure title.
     """
     fig, axes = plt.subplots(len(panels), 1, figsize=(9, 2.6 * len(panels)), sharex=True,
                              squeeze=False)
@@ -54,7 +56,17 @@ def residual_figure(panels: Sequence[dict], mu: float, out: str | Path, *,
 
 
 def tracking_figure(time: np.ndarray, runs: Sequence[dict], out: str | Path) -> None:
-    """Position against reference, tracking error and command of runs (``y, y_d, u, label``)."""
+    """Position against reference, tracking error and command of runs.
+
+    Parameters
+    ----------
+    time : ndarray
+        Sample times [s].
+    runs : sequence of dict
+        Each with ``y, y_d, u, label``.
+    out : str or Path
+        PNG file.
+    """
     fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
     for r in runs:
         axes[0].plot(time, r["y"] * 1e3, lw=0.8, label=r["label"])

@@ -54,7 +54,22 @@ def write_report(out: str | Path, title: str, sections: Sequence[Section], *, in
                  figures_dir: str | Path | None = None) -> Path:
     """Write ``index.html``, ``summary.md`` and the tables into ``out``, atomically as a folder.
 
-    ``figures_dir`` holds the PNG files the sections name; they are copied in.
+    Parameters
+    ----------
+    out : str or Path
+        The report folder (replaced as a whole).
+    title : str
+        Page title.
+    sections : sequence of Section
+        The content.
+    intro : str
+        A paragraph under the title.
+    figures_dir : str or Path, optional
+        Holds the PNG files the sections name; they are copied in.
+
+    Returns
+    -------
+    Path
     """
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)

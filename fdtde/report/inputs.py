@@ -54,7 +54,19 @@ def _save(fig, path: Path) -> None:
 
 
 def detect_section(items: list[tuple[str, dict]], figdir: Path) -> Section:
-    """Alarms per log, with the peak statistic against μ."""
+    """Alarms per log, with the peak statistic against μ.
+
+    Parameters
+    ----------
+    items : list of (str, dict)
+        Result files and their parsed JSON.
+    figdir : Path
+        Folder for the section's figures.
+
+    Returns
+    -------
+    Section
+    """
     rows = [[Path(d["input"]).name, d.get("detector", "threshold"), "yes" if d["alarm"] else "no",
              d["first_alarm_s"], d["detection_delay_s"], d["peak_over_mu"], d.get("ct_hat")] for _, d in items]
     fig, ax = plt.subplots(figsize=(8, 0.4 * len(rows) + 1.8))
@@ -72,7 +84,19 @@ def detect_section(items: list[tuple[str, dict]], figdir: Path) -> Section:
 
 
 def compare_section(items: list[tuple[str, dict]], figdir: Path) -> Section:
-    """Performance indices per controller and scenario, the paper's beside."""
+    """Performance indices per controller and scenario, the paper's beside.
+
+    Parameters
+    ----------
+    items : list of (str, dict)
+        Result files and their parsed JSON.
+    figdir : Path
+        Folder for the section's figures.
+
+    Returns
+    -------
+    Section
+    """
     rows = []
     for _, d in items:
         for c, v in d["controllers"].items():
@@ -94,7 +118,19 @@ def compare_section(items: list[tuple[str, dict]], figdir: Path) -> Section:
 
 
 def sweep_section(items: list[tuple[str, dict]], figdir: Path) -> Section:
-    """False alarms and delays of a sweep."""
+    """False alarms and delays of a sweep.
+
+    Parameters
+    ----------
+    items : list of (str, dict)
+        Result files and their parsed JSON.
+    figdir : Path
+        Folder for the section's figures.
+
+    Returns
+    -------
+    Section
+    """
     _, d = items[0]
     rows = [[h["controller"], h["detector"], h["hours"], h["false_alarms"], h["far_per_hour"]] for h in d["healthy"]]
     fig, ax = plt.subplots(figsize=(8, 3.5))
@@ -117,7 +153,19 @@ def sweep_section(items: list[tuple[str, dict]], figdir: Path) -> Section:
 
 
 def replay_section(items: list[tuple[str, dict]], figdir: Path) -> Section:
-    """Replay indices per controller."""
+    """Replay indices per controller.
+
+    Parameters
+    ----------
+    items : list of (str, dict)
+        Result files and their parsed JSON.
+    figdir : Path
+        Folder for the section's figures.
+
+    Returns
+    -------
+    Section
+    """
     rows = []
     for p, d in items:
         for c, v in d["controllers"].items():

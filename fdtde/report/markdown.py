@@ -8,7 +8,19 @@ from typing import Any, Sequence
 
 
 def fmt(v: Any, digits: int = 4) -> str:
-    """Numbers to compact text (``—`` for None)."""
+    """Numbers to compact text (``—`` for None).
+
+    Parameters
+    ----------
+    v : object
+        A cell.
+    digits : int
+        Significant digits.
+
+    Returns
+    -------
+    str
+    """
     if v is None:
         return "—"
     if isinstance(v, float):
@@ -19,7 +31,19 @@ def fmt(v: Any, digits: int = 4) -> str:
 
 
 def md_table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
-    """A GitHub-flavoured Markdown table (cells escaped for ``|``)."""
+    """A GitHub-flavoured Markdown table (cells escaped for ``|``).
+
+    Parameters
+    ----------
+    headers : sequence of str
+        Column names.
+    rows : sequence of sequence
+        Cells.
+
+    Returns
+    -------
+    str
+    """
     def cell(v: Any) -> str:
         return fmt(v).replace("|", "\\|")
     lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
@@ -28,7 +52,19 @@ def md_table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
 
 
 def csv_text(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
-    """The same table as CSV text."""
+    """The same table as CSV text.
+
+    Parameters
+    ----------
+    headers : sequence of str
+        Column names.
+    rows : sequence of sequence
+        Cells.
+
+    Returns
+    -------
+    str
+    """
     buf = io.StringIO()
     w = csv.writer(buf)
     w.writerow(headers)

@@ -19,7 +19,7 @@ from fdtde.estimation.lumped_tde import N_ESTATE, residual_step
 from fdtde.model.fault import leakage_coefficient
 from fdtde.model.params import I_FEXT, I_PS
 from fdtde.model.plant import lumped_disturbance, rk4_step
-from fdtde.model.sensors import quantize
+from fdtde.model.sensors import chamber_pressures, quantize
 
 # Recorded signals, axis 1 of the output array.
 SIGNALS = ("y", "p1", "p2", "u", "delta_hat", "psi1", "psi2", "psi3",
@@ -33,11 +33,40 @@ def closed_loop(kernel_id, plant_p, model_p, fault, load_step, x0, ref, noise, q
                 substeps, est_settings, gains, cs0, out, cs_out, w_ext):
     """Run ``n`` closed loops for ``T = ref.shape[0]`` samples under controller ``kernel_id``.
 
-    Shapes: ``plant_p, model_p (n, P)``; ``fault (n, 3)`` as ``[onset, α, C_t0]``;
-    ``w_ext (n, T)`` is an extra load-pressure rate held over each period (zeros: none);
-    ``load_step (n, 2)`` as ``[t_step, ΔF_ext]`` (a step of the external load per unit mass at
-    ``t_step``; ``inf`` for none); ``x0 (n, 3)``; ``ref (T, 4)``; ``noise (n, T, 2)`` [Pa]; ``cs0 (n, C)``;
-    ``out (n, len(SIGNALS), T)`` and ``cs_out (n, C, T)`` are filled in place.
+    Parameters
+    ----------
+    kernel_id : int
+        Controller kernel.
+    plant_p, model_p : ndarray, shape (n, P)
+        True and assumed packed parameters per run.
+    fault : ndarray, shape (n, 3)
+        ``[onset, α, C_t0]``.
+    load_step : ndarray, shape (n, 2)
+        ``[t_step, ΔF_ext]``: a step of the external load per unit mass (``inf``: none).
+    x0 : ndarray, shape (n, 3)
+        Initial states.
+    ref : ndarray, shape (T, 4)
+        Reference and its derivatives.
+    noise : ndarray, shape (n, T, 2)
+        Chamber pressure noise [Pa].
+    quantum : float
+        Position resolution [m].
+    tau : float
+        Sample period [s].
+    substeps : int
+        RK4 steps per period.
+    est_settings : ndarray
+        Estimator settings.
+    gains : ndarray
+        Controller gains vector.
+    cs0 : ndarray, shape (n, C)
+        Initial controller states.
+    out : ndarray, shape (n, len(SIGNALS), T)
+        Filled in place.
+    cs_out : ndarray, shape (n, C, T)
+        Controller states, filled in place.
+    w_ext : ndarray, shape (n, T)
+        Extra load-pressure rate held over each period (zeros: none).
     """
     n = x0.shape[0]
     T = ref.shape[0]
@@ -63,8 +92,9 @@ def closed_loop(kernel_id, plant_p, model_p, fault, load_step, x0, ref, noise, q
                 p[I_FEXT] += load_step[i, 1]
                 stepped = True
             y = quantize(x1, quantum)
-            p1 = 0.5 * (ps + x3) + noise[i, k, 0]
-            p2 = 0.5 * (ps - x3) + noise[i, k, 1]
+            p1, p2 = chamber_pressures(x3, ps)
+            p1 += noise[i, k, 0]
+            p2 += noise[i, k, 1]
             pl = p1 - p2
             psi1, psi2, psi3, dhat = residual_step(es, est_settings, m, y, pl, u, tau)
             u = controller_step(kernel_id, cs, gains, m, psi1, psi2, psi3, dhat, pl,

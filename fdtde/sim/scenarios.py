@@ -72,6 +72,19 @@ def make_scenario(name: str, *, duration: float | None = None, ct0: float | None
                   alpha: float | None = None, fault_time: float | None = None) -> Scenario:
     """Scenario by name, with optional overrides of the fault and the duration.
 
+    Parameters
+    ----------
+    name : str
+        ``healthy``, ``leak-abrupt`` or ``leak-incipient``.
+    duration : float, optional
+        Seconds (default 30).
+    ct0, alpha, fault_time : float, optional
+        Leak size, evolution rate, onset.
+
+    Returns
+    -------
+    Scenario
+
     Raises
     ------
     UsageError

@@ -15,6 +15,7 @@ from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.estimation.residual import Residual
 from fdtde.model.params import I_FEXT, I_GA, EhaParams, Preset
 from fdtde.io.run import Run
+from fdtde.model.sensors import pressure_noise
 from fdtde.sim.loop import O_Y, SIGNALS, closed_loop, closed_loop_serial
 from fdtde.sim.scenarios import Scenario
 
@@ -171,7 +172,7 @@ def simulate(preset: Preset, scenarios: Scenario | Sequence[Scenario], *,
     std = preset.sensors.pressure_noise_std
     noise = np.empty((n, T, 2))
     for i, seed in enumerate(seeds):
-        noise[i] = np.random.default_rng(int(seed)).standard_normal((T, 2)) * std
+        noise[i] = pressure_noise(int(seed), T, std)
     cs0 = np.tile(controller.initial_state(), (n, 1))
     w_ext = (np.zeros((n, T)) if pressure_rate is None
              else np.ascontiguousarray(np.broadcast_to(pressure_rate, (n, T)), dtype=float))

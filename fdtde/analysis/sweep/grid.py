@@ -12,6 +12,19 @@ from fdtde._util.errors import UsageError
 def parse_values(text: str, name: str, *, allow_zero: bool = False) -> list[float]:
     """Values of ``--name``; refuses empty or inverted ranges and negative (or zero) values.
 
+    Parameters
+    ----------
+    text : str
+        A list (``1,2,4``), ``lin:start:stop:num`` or ``log:start:stop:num``.
+    name : str
+        The option, for messages.
+    allow_zero : bool
+        Accept 0.
+
+    Returns
+    -------
+    list of float
+
     Examples
     --------
     >>> parse_values("1,2,4", "alpha")

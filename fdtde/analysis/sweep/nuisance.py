@@ -29,7 +29,22 @@ SPREAD_FIELDS = (I_GA, I_GB, I_HA, I_HB, I_HC)
 
 
 def draw(seeds: list[int], plant: EhaParams, duration: float) -> tuple[np.ndarray, np.ndarray]:
-    """Per-run packed plant parameters ``(n, P)`` and load steps ``(n, 2)`` from each run's seed."""
+    """Per-run packed plant parameters and load steps from each run's seed.
+
+    Parameters
+    ----------
+    seeds : list of int
+        One per run.
+    plant : EhaParams
+        The nominal plant.
+    duration : float
+        Run length [s] (the load step falls inside it).
+
+    Returns
+    -------
+    tuple of ndarray
+        ``(plant_params (n, P), load_steps (n, 2))``.
+    """
     base = plant.pack()
     params = np.tile(base, (len(seeds), 1))
     steps = np.empty((len(seeds), 2))

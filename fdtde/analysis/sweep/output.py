@@ -59,7 +59,20 @@ def write_outputs(result: "SweepResult", *, output: str | Path | None, figures: 
 
 
 def write_tables(result: "SweepResult", path: str | Path) -> list[str]:
-    """``path`` holds the cells; ``<stem>.healthy<ext>`` and ``<stem>.tradeoff<ext>`` beside it."""
+    """``path`` holds the cells; ``<stem>.healthy<ext>`` and ``<stem>.tradeoff<ext>`` beside it.
+
+    Parameters
+    ----------
+    result : SweepResult
+        A finished sweep.
+    path : str or Path
+        ``.csv`` or ``.parquet``.
+
+    Returns
+    -------
+    list of str
+        Files written.
+    """
     path = Path(path)
     written = []
     for suffix, rows in (("", result.cells), (".healthy", result.healthy), (".tradeoff", result.tradeoff)):
@@ -85,7 +98,20 @@ def _grid(cells: list[dict], key: str, alphas: list[float], ct0s: list[float]) -
 
 
 def heatmaps(result: "SweepResult", out: str | Path) -> list[str]:
-    """One PNG per controller: median delay and miss rate over α × C_t0, a column per detector."""
+    """One PNG per controller: median delay and miss rate over α × C_t0, a column per detector.
+
+    Parameters
+    ----------
+    result : SweepResult
+        A finished sweep.
+    out : str or Path
+        Folder.
+
+    Returns
+    -------
+    list of str
+        File names written.
+    """
     cfg = result.config
     alphas, ct0s = list(cfg["alphas"]), list(cfg["ct0s"])
     names = []
@@ -129,7 +155,20 @@ def heatmaps(result: "SweepResult", out: str | Path) -> list[str]:
 
 
 def tradeoff_figure(result: "SweepResult", out: str | Path) -> str:
-    """Median delay against measured false-alarm rate, one curve per (controller, detector)."""
+    """Median delay against measured false-alarm rate, one curve per (controller, detector).
+
+    Parameters
+    ----------
+    result : SweepResult
+        A finished sweep.
+    out : str or Path
+        Folder.
+
+    Returns
+    -------
+    str
+        File name written.
+    """
     fig, ax = plt.subplots(figsize=(7, 4.5))
     ref = None
     for ctrl in result.config["controllers"]:
@@ -156,7 +195,19 @@ def tradeoff_figure(result: "SweepResult", out: str | Path) -> str:
 
 
 def markdown_report(result: "SweepResult", command: str) -> str:
-    """README.md of a sweep's figures folder: what was run and what it found."""
+    """README.md of a sweep's figures folder: what was run and what it found.
+
+    Parameters
+    ----------
+    result : SweepResult
+        A finished sweep.
+    command : str
+        The command line that ran it.
+
+    Returns
+    -------
+    str
+    """
     from fdtde.report.markdown import fmt, md_table
 
     cfg = result.config

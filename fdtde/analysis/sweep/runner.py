@@ -169,7 +169,19 @@ class Executor:
             self.client.close()
 
     def run(self, specs: Sequence[dict[str, Any]], label: str) -> list[dict[str, Any]]:
-        """Results of ``specs`` in order, from the state folder when already there."""
+        """Results of ``specs`` in order, from the state folder when already there.
+
+        Parameters
+        ----------
+        specs : sequence of dict
+            Chunk specifications.
+        label : str
+            Progress bar label.
+
+        Returns
+        -------
+        list of dict
+        """
         results: list[dict[str, Any] | None] = [None] * len(specs)
         todo = []
         for i, spec in enumerate(specs):
@@ -237,7 +249,22 @@ def _chunks(base: dict, kind: str, alpha: float, ct0: float, runs: int, size: in
 
 
 def fit_detectors(cfg: SweepConfig, preset: dict, controller: str) -> dict[str, dict[str, Any]]:
-    """Phase 1: fit every detector on ``fit_runs`` healthy runs; returns their parameters."""
+    """Phase 1: fit every detector on ``fit_runs`` healthy runs.
+
+    Parameters
+    ----------
+    cfg : SweepConfig
+        The sweep.
+    preset : dict
+        The plant preset as a dictionary.
+    controller : str
+        Controller name.
+
+    Returns
+    -------
+    dict
+        Fitted parameters per detector.
+    """
     spec = dict(_base_spec(cfg, preset, controller), kind="healthy-fit", alpha=0.0, ct0=0.0,
                 first=0, count=cfg.fit_runs)
     _, residuals = simulate_chunk(spec, threads=True)
@@ -250,7 +277,19 @@ def fit_detectors(cfg: SweepConfig, preset: dict, controller: str) -> dict[str, 
 
 
 def run_sweep(cfg: SweepConfig, executor: Executor) -> SweepResult:
-    """Run all phases; see the module docstring."""
+    """Run all phases; see the module docstring.
+
+    Parameters
+    ----------
+    cfg : SweepConfig
+        What to sweep.
+    executor : Executor
+        Where the chunks run.
+
+    Returns
+    -------
+    SweepResult
+    """
     preset = load_preset(cfg.preset).to_dict()
     targets = cfg.targets
     thresholds: dict[str, Any] = {}

@@ -28,7 +28,25 @@ from fdtde.analysis.sweep import nuisance
 
 
 def run_seed(base_seed: int, kind: str, controller: str, alpha: float, ct0: float, index: int) -> int:
-    """Seed of one run from its identity (stable across processes and machines)."""
+    """Seed of one run from its identity (stable across processes and machines).
+
+    Parameters
+    ----------
+    base_seed : int
+        The sweep's seed.
+    kind : str
+        ``healthy-cal``, ``healthy-test`` or ``fault``.
+    controller : str
+        Controller name.
+    alpha, ct0 : float
+        The cell.
+    index : int
+        Run number in the cell.
+
+    Returns
+    -------
+    int
+    """
     key = json.dumps([int(base_seed), kind, controller, float(alpha), float(ct0), int(index)])
     return int.from_bytes(hashlib.sha256(key.encode()).digest()[:8], "little") & (2 ** 63 - 1)
 
@@ -39,7 +57,20 @@ def spec_key(spec: dict[str, Any]) -> str:
 
 
 def simulate_chunk(spec: dict[str, Any], *, threads: bool = False):
-    """Simulate the runs of ``spec``; returns the batch, its residuals and the detectors."""
+    """Simulate the runs of ``spec``.
+
+    Parameters
+    ----------
+    spec : dict
+        A chunk specification.
+    threads : bool
+        Spread runs over Numba threads.
+
+    Returns
+    -------
+    tuple
+        The batch and its residuals.
+    """
     from fdtde.control import make_controller
 
     preset = preset_from_dict(spec["preset"], source="sweep spec")
