@@ -2,7 +2,7 @@
 
 The detector (default ``threshold``: ``z = |δ̂|``) first learns its reference
 levels from the healthy records (:meth:`Detector.fit`), then μ is set on its
-statistic ``z``. Methods (design.md §9: residuals are strongly autocorrelated, so
+statistic ``z``. Methods (docs/detection.md: residuals are strongly autocorrelated, so
 statistics are taken over run-level or window-level maxima, never over samples as
 if independent):
 

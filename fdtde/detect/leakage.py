@@ -6,7 +6,7 @@ is, to first order, ``−g_b·d1 + ḋ1 ≈ a + b·ẏ + c·ÿ`` (viscous and Co
 load; ``tanh x2 ≈ x2`` at these speeds). So δ̂ is regressed on
 ``h = [1, ψ2, ψ3, φ]`` by a Kalman filter with a random-walk model of the
 coefficients θ (``Q``: how fast each may drift), measurement noise ``r`` (the TDE
-error level), and ``C_t = θ3``. Unlike a regression on φ alone (design.md §6),
+error level), and ``C_t = θ3``. Unlike a regression on φ alone (docs/design.md, "Measured facts"),
 the friction and load terms have regressors of their own, so the healthy bias of
 Ĉ_t is small; what remains is learned from healthy records by :meth:`fit` and
 subtracted. The detector's statistic is ``Ĉ_t − bias`` (one-sided: a leak only adds

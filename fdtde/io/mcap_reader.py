@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import struct
+import threading
 import zlib
 from pathlib import Path
 
@@ -107,28 +108,34 @@ def _walk(buf: np.ndarray):
     return msg_off[:nm], other[:no], pos
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, parallel=True)
 def _gather(buf: np.ndarray, offs: np.ndarray, chans: np.ndarray, want: int, size: int):
     # Little-endian words of the payloads (after the 4-byte CDR header) and the log
-    # times of channel `want`; the caller views the words as float64.
+    # times of channel `want`; the caller views the words as float64. Messages of another
+    # length or without a little-endian CDR header are counted as bad and left out.
     nf = (size - 4) // 8
+    m = offs.shape[0]
+    slot = np.empty(m, np.int64)
     cnt = 0
-    for i in range(offs.shape[0]):
+    for i in range(m):
         if chans[i] == want:
+            slot[i] = cnt
             cnt += 1
+        else:
+            slot[i] = -1
     data = np.empty((cnt, nf), np.uint64)
     times = np.empty(cnt, np.int64)
-    j = 0
-    bad = 0
-    for i in range(offs.shape[0]):
-        if chans[i] != want:
+    good = np.ones(cnt, np.bool_)
+    for i in nb.prange(m):
+        j = slot[i]
+        if j < 0:
             continue
         o = offs[i]
         length = np.int64(0)
         for b in range(8):
             length |= np.int64(buf[o + 1 + b]) << (8 * b)
         if length - 22 != size or buf[o + _MSG_HEAD] != 0 or buf[o + _MSG_HEAD + 1] != 1:
-            bad += 1
+            good[j] = False
             continue
         t = np.int64(0)
         for b in range(8):
@@ -141,8 +148,14 @@ def _gather(buf: np.ndarray, offs: np.ndarray, chans: np.ndarray, want: int, siz
             for b in range(8):
                 w |= np.uint64(buf[base + b]) << np.uint64(8 * b)
             data[j, f] = w
-        j += 1
-    return data[:j], times[:j], bad
+    n_good = 0
+    for j in range(cnt):
+        if good[j]:
+            n_good += 1
+    bad = cnt - n_good
+    if bad == 0:
+        return data, times, 0
+    return data[good], times[good], bad
 
 
 def _parse_schema(buf: memoryview, pos: int) -> tuple[int, str, str, bytes]:
@@ -160,11 +173,10 @@ def _parse_channel(buf: memoryview, pos: int) -> tuple[int, int, str, str]:
     return cid, sid, topic, enc
 
 
-_ZSTD = None
+_LOCAL = threading.local()   # one zstd decompressor per thread (they are not thread-safe)
 
 
 def _decompress(compression: str, data: memoryview, size: int, path: Path, offset: int) -> bytes:
-    global _ZSTD
     if not plausible_chunk_size(size, len(data)):
         raise InputError(f"chunk at byte {offset} claims {size} bytes uncompressed from {len(data)}; "
                          "the file is corrupt", path=path)
@@ -172,10 +184,11 @@ def _decompress(compression: str, data: memoryview, size: int, path: Path, offse
         return data
     if compression == "zstd":
         import zstandard
-        if _ZSTD is None:
-            _ZSTD = zstandard.ZstdDecompressor()
+        dec = getattr(_LOCAL, "zstd", None)
+        if dec is None:
+            dec = _LOCAL.zstd = zstandard.ZstdDecompressor()
         try:
-            return _ZSTD.decompress(data, max_output_size=size)
+            return dec.decompress(data, max_output_size=size)
         except zstandard.ZstdError as exc:
             raise InputError(f"chunk at byte {offset} does not decompress ({exc})", path=path) from None
     if compression == "lz4":
@@ -187,6 +200,46 @@ def _decompress(compression: str, data: memoryview, size: int, path: Path, offse
     raise _Fallback(compression)
 
 
+def _inflate(buf: memoryview, pos: int, path: Path) -> bytes:
+    """The records of the chunk record at ``pos``: decompressed and CRC-checked."""
+    body = pos + 9
+    (length,) = struct.unpack_from("<Q", buf, pos + 1)
+    size, crc = struct.unpack_from("<QI", buf, body + 16)
+    comp, p = _str(buf, body + 28)
+    (rlen,) = struct.unpack_from("<Q", buf, p)
+    if p + 8 + rlen > body + length:
+        raise InputError(f"chunk at byte {pos} is malformed", path=path)
+    records = _decompress(comp, buf[p + 8:p + 8 + rlen], size, path, pos)
+    if crc and zlib.crc32(records) != crc:
+        raise InputError(f"chunk at byte {pos} fails its CRC check (corrupt data)", path=path)
+    return records
+
+
+def _inflate_some(buf: memoryview, positions: list[int], path: Path) -> list:
+    out: list = []
+    for pos in positions:
+        try:
+            out.append(_inflate(buf, pos, path))
+        except (InputError, struct.error, UnicodeDecodeError) as exc:
+            out.append(exc)
+    return out
+
+
+#: files with fewer chunks are inflated on one thread (thread start-up would cost more)
+PARALLEL_CHUNKS = 64
+
+
+def _inflate_all(buf: memoryview, positions: list[int], path: Path) -> list:
+    """Every chunk's records (or the error it raised), in order; zstd and crc32 release the GIL."""
+    if len(positions) < PARALLEL_CHUNKS:
+        return _inflate_some(buf, positions, path)
+    from concurrent.futures import ThreadPoolExecutor
+    half = len(positions) // 2
+    with ThreadPoolExecutor(2) as ex:
+        parts = list(ex.map(lambda ps: _inflate_some(buf, ps, path), (positions[:half], positions[half:])))
+    return parts[0] + parts[1]
+
+
 def _fast(path: Path, raw: bytes, salvage: bool = False):
     buf = memoryview(raw)
     lost: dict = {}
@@ -195,7 +248,7 @@ def _fast(path: Path, raw: bytes, salvage: bool = False):
     schemas: dict[int, tuple[str, str, bytes]] = {}
     channels: dict[int, tuple[int, str, str]] = {}
     metadata: dict[str, str] = {}
-    blobs: list[bytes] = []
+    pending: list[int] = []      # chunk offsets, inflated after the walk (on two threads)
     complete = False
     while pos < end:
         if pos + 9 > end:
@@ -209,22 +262,7 @@ def _fast(path: Path, raw: bytes, salvage: bool = False):
                 lost["partial_chunk_ns"] = [int(t0), int(t1)]
             break
         if op == OP_CHUNK:
-            try:
-                size, crc = struct.unpack_from("<QI", buf, body + 16)
-                comp, p = _str(buf, body + 28)
-                (rlen,) = struct.unpack_from("<Q", buf, p)
-                if p + 8 + rlen > body + length:
-                    raise InputError(f"chunk at byte {pos} is malformed", path=path)
-                records = _decompress(comp, buf[p + 8:p + 8 + rlen], size, path, pos)
-                if crc and zlib.crc32(records) != crc:
-                    raise InputError(f"chunk at byte {pos} fails its CRC check (corrupt data)", path=path)
-                blobs.append(records)
-            except (InputError, struct.error, UnicodeDecodeError) as exc:
-                if not salvage:
-                    if isinstance(exc, InputError):
-                        raise
-                    raise InputError(f"chunk at byte {pos} is malformed ({exc})", path=path) from None
-                lost.setdefault("corrupt_chunks_at_byte", []).append(pos)
+            pending.append(pos)
         elif op == OP_SCHEMA:
             sid, name, enc, data = _parse_schema(buf, body)
             schemas[sid] = (name, enc, data)
@@ -251,6 +289,16 @@ def _fast(path: Path, raw: bytes, salvage: bool = False):
                              path=path)
         lost["cut_at_byte"] = pos
         lost["file_bytes"] = end
+    blobs: list[bytes] = []
+    for pos, records in zip(pending, _inflate_all(buf, pending, path)):
+        if isinstance(records, Exception):
+            if not salvage:
+                if isinstance(records, InputError):
+                    raise records
+                raise InputError(f"chunk at byte {pos} is malformed ({records})", path=path) from None
+            lost.setdefault("corrupt_chunks_at_byte", []).append(pos)
+        else:
+            blobs.append(records)
     if lost:
         lost["lossy"] = True
     allrec = np.frombuffer(b"".join(blobs), dtype=np.uint8)

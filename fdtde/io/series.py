@@ -91,7 +91,36 @@ def write_series(path: str | Path, columns: Mapping[str, np.ndarray], *, run: Ru
             import pyarrow.parquet as pq
             pq.write_table(table, fh, compression="snappy", use_dictionary=False)
         else:
-            import pyarrow.csv as pc
             fh.write((",".join(table.column_names) + "\n").encode())
-            pc.write_csv(table, fh, pc.WriteOptions(include_header=False, quoting_style="none"))
+            for text in _csv_blocks(table):
+                fh.write(text)
     return ext
+
+
+#: rows per CSV block; blocks are formatted on two threads and written in order
+CSV_BLOCK_ROWS = 100_000
+
+
+def _csv_blocks(table):
+    """CSV text of ``table`` (no header) block by block, formatted two at a time (pyarrow frees the GIL)."""
+    import io
+    from concurrent.futures import ThreadPoolExecutor
+
+    import pyarrow.csv as pc
+    opts = pc.WriteOptions(include_header=False, quoting_style="none")
+
+    def fmt(start: int) -> bytes:
+        out = io.BytesIO()
+        pc.write_csv(table.slice(start, CSV_BLOCK_ROWS), out, opts)
+        return out.getvalue()
+    starts = range(0, table.num_rows, CSV_BLOCK_ROWS)
+    if len(starts) < 2:
+        yield from map(fmt, starts)
+        return
+    with ThreadPoolExecutor(2) as ex:               # two blocks in flight, written in order
+        pending = [ex.submit(fmt, s) for s in starts[:2]]
+        for nxt in starts[2:]:
+            yield pending.pop(0).result()
+            pending.append(ex.submit(fmt, nxt))
+        for f in pending:
+            yield f.result()

@@ -54,6 +54,12 @@ def detection_figure(det: "Detection", name: str, path: str | Path, *, onset_s: 
     if det.size is not None:
         ax.fill_between(t, det.size - det.size_std, det.size + det.size_std, alpha=0.3, label="± σ")
         ax.plot(t, det.size, lw=0.8, label="Ĉ_t")
+        late = t >= det.settle_s                      # the filter's start-up variance is not of interest
+        if late.any():
+            lo = float(np.min(det.size[late] - det.size_std[late]))
+            hi = float(np.max(det.size[late] + det.size_std[late]))
+            pad = 0.1 * (hi - lo) or abs(hi) or 1e-9
+            ax.set_ylim(lo - pad, hi + pad)
     ax.set_ylabel("Ĉ_t [m³/(s·Pa½)]")
     ax.set_xlabel("time [s]")
     ax.legend(fontsize=7, loc="upper left")

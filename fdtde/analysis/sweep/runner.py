@@ -1,6 +1,6 @@
 """Run a sweep: fit detectors, calibrate their thresholds, measure delays and false alarms.
 
-Phases (design.md §9 for the metric definitions):
+Phases (docs/detection.md for the metric definitions):
 
 1. *fit*: a few healthy runs per controller, in this process, fit each detector's
    reference levels (CUSUM reference, leakage bias);
