@@ -22,7 +22,8 @@ _jitcache.configure()
 from fdtde._util.errors import CalibrationError, ExitCode, FdtdeError, InputError, UsageError  # noqa: E402
 
 _API = ("load_log", "residual", "calibrate", "load_calibration", "evaluate", "simulate", "identify",
-        "replay", "compare", "sweep", "write_series", "sample_logs", "Run", "Residual", "Calibration", "Detection",
+        "replay", "compare", "sweep", "write_series", "sample_logs", "run_demo", "run_nightly",
+        "run_reproduction", "write_results_report", "Run", "Residual", "Calibration", "Detection",
         "Identification", "Replay", "Comparison", "SweepResult", "ResidualEstimator")
 
 __all__ = ["__version__", "FdtdeError", "InputError", "UsageError", "CalibrationError", "ExitCode",

@@ -34,12 +34,17 @@ from fdtde.io.run import Run
 from fdtde.io.series import write_series
 from fdtde.model.params import Preset, load_preset
 from fdtde.paper.compare import Comparison, scenario_name
+from fdtde.ops.nightly import run_nightly
 from fdtde.paper.compare import compare as _compare
+from fdtde.paper.demo import run_demo
+from fdtde.paper.reproduce import run_reproduction
+from fdtde.report.inputs import write_results_report
 from fdtde.sim.scenarios import make_scenario
 from fdtde.sim.simulate import simulate as _simulate_batch
 
 __all__ = ["load_log", "residual", "calibrate", "load_calibration", "evaluate", "simulate", "identify",
-           "replay", "compare", "sweep", "write_series", "sample_logs", "Run", "Residual", "Calibration", "Detection",
+           "replay", "compare", "sweep", "write_series", "sample_logs", "run_demo", "run_nightly",
+           "run_reproduction", "write_results_report", "Run", "Residual", "Calibration", "Detection",
            "Identification", "Replay", "Comparison", "SweepResult", "ResidualEstimator"]
 
 

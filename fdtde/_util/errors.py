@@ -10,43 +10,6 @@ from enum import IntEnum
 from pathlib import Path
 
 
-class FdtdeError(Exception):
-    """Base class of every error meant for a user, not a developer.
-
-    Parameters
-    ----------
-    message : str
-        What is wrong, in one line.
-    path : str or Path, optional
-        The file the problem is in; it is put at the front of the message.
-    """
-
-    exit_code = 1  # ExitCode.ERROR
-
-    def __init__(self, message: str, *, path: str | Path | None = None) -> None:
-        self.path = None if path is None else str(path)
-        self.message = message
-        super().__init__(f"{self.path}: {message}" if self.path else message)
-
-
-class UsageError(FdtdeError):
-    """A wrong option, an unknown name, an impossible combination of settings."""
-
-    exit_code = 2  # ExitCode.USAGE
-
-
-class InputError(FdtdeError):
-    """An input file that is missing, unreadable, malformed or implausible."""
-
-    exit_code = 3  # ExitCode.BAD_INPUT
-
-
-class CalibrationError(FdtdeError):
-    """Calibration refused: faulty inputs, too little data, or an unusable result."""
-
-    exit_code = 4  # ExitCode.CALIBRATION_REFUSED
-
-
 class ExitCode(IntEnum):
     """Exit codes of every ``fdtde`` command; the ``--help`` epilog is generated from this list."""
 
@@ -82,3 +45,40 @@ _MEANINGS = {
 def exit_codes_text() -> str:
     """One line listing every exit code, for ``--help``."""
     return "exit codes: " + ", ".join(f"{int(c)} {c.meaning}" for c in ExitCode)
+
+
+class FdtdeError(Exception):
+    """Base class of every error meant for a user, not a developer.
+
+    Parameters
+    ----------
+    message : str
+        What is wrong, in one line.
+    path : str or Path, optional
+        The file the problem is in; it is put at the front of the message.
+    """
+
+    exit_code = int(ExitCode.ERROR)
+
+    def __init__(self, message: str, *, path: str | Path | None = None) -> None:
+        self.path = None if path is None else str(path)
+        self.message = message
+        super().__init__(f"{self.path}: {message}" if self.path else message)
+
+
+class UsageError(FdtdeError):
+    """A wrong option, an unknown name, an impossible combination of settings."""
+
+    exit_code = int(ExitCode.USAGE)
+
+
+class InputError(FdtdeError):
+    """An input file that is missing, unreadable, malformed or implausible."""
+
+    exit_code = int(ExitCode.BAD_INPUT)
+
+
+class CalibrationError(FdtdeError):
+    """Calibration refused: faulty inputs, too little data, or an unusable result."""
+
+    exit_code = int(ExitCode.CALIBRATION_REFUSED)

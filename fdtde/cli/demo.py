@@ -21,7 +21,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the demo and print its results."""
-    from fdtde.paper.demo import run_demo
+    from fdtde.api import run_demo
     quiet = args.json
     summary = run_demo(args.output, progress=None if quiet else (lambda m: print(f"[demo] {m}")))
     if quiet:

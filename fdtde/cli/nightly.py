@@ -25,7 +25,8 @@ def run(args: argparse.Namespace) -> int:
     import os
 
     from fdtde._util.errors import ExitCode
-    from fdtde.ops.nightly import Locked, run_nightly
+    from fdtde.api import run_nightly
+    from fdtde.ops.nightly import Locked
     crash = os.environ.get("FDTDE_NIGHTLY_CRASH_AFTER")  # tests only: kill after N logs
     try:
         code = run_nightly(args.config, night=args.date, crash_after=int(crash) if crash else None)

@@ -23,7 +23,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Write the report."""
-    from fdtde.report.inputs import write_results_report
+    from fdtde.api import write_results_report
     out, titles = write_results_report(args.results, args.output, args.title)
     emit(args, {"output": str(out), "sections": titles}, f"wrote {out}/index.html ({', '.join(titles)})")
     return 0

@@ -25,7 +25,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Regenerate the report."""
-    from fdtde.paper.reproduce import run_reproduction
+    from fdtde.api import run_reproduction
     r = run_reproduction(args.output, seeds=args.seeds,
                          progress=None if args.json else (lambda m: print(f"[reproduce] {m}")))
     if args.json:

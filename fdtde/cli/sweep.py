@@ -51,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
     """Run the sweep, write tables and figures, print the healthy summary."""
     from fdtde._util.errors import ExitCode
     from fdtde.analysis.sweep.output import check_output_path, write_outputs
-    from fdtde.analysis.sweep.runner import sweep
+    from fdtde.api import sweep
 
     if args.output:
         check_output_path(args.output)

@@ -1,0 +1,90 @@
+"""The public Python API: complete, the same numbers as the command line, typed results."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import fdtde
+from fdtde.detect.calibration import CalibrationSettings
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "fdtde.cli", *map(str, args)], capture_output=True, text=True)
+
+
+def test_every_exported_name_resolves():
+    for name in fdtde.__all__:
+        assert getattr(fdtde, name) is not None, name
+    assert "calibrate" in dir(fdtde)
+
+
+def test_detect_json_is_exactly_the_detection_to_dict(log_dir, tmp_path):
+    cal_path = tmp_path / "cal.json"
+    assert _cli("calibrate", log_dir / "h1.mcap", log_dir / "h2.mcap", "--detector", "leakage",
+                "-o", cal_path).returncode == 0
+    proc = _cli("detect", log_dir / "leak5.mcap", "--calibration", cal_path, "--json")
+    assert proc.returncode == 0, proc.stderr
+    api = fdtde.evaluate(log_dir / "leak5.mcap", cal_path).to_dict()
+    assert json.loads(proc.stdout) == json.loads(json.dumps(api))
+    assert api["alarm"] and api["detection_delay_s"] < 0.5 and abs(api["ct_hat"] - 5e-8) < 1e-8
+
+
+def test_calibration_through_the_api_equals_the_command_line(log_dir, tmp_path):
+    cal_path = tmp_path / "cal.json"
+    assert _cli("calibrate", log_dir / "h1.mcap", log_dir / "h2.mcap", "--method", "quantile",
+                "-o", cal_path).returncode == 0
+    cli = fdtde.load_calibration(cal_path)
+    api = fdtde.calibrate([log_dir / "h1.mcap", log_dir / "h2.mcap"], method="quantile")
+    assert cli.mu == api.mu and cli.settings == api.settings
+    assert [i["sha256"] for i in cli.inputs] == [i["sha256"] for i in api.inputs]
+
+
+@pytest.mark.parametrize("method,margin,window", [("max-margin", 1.2, 1.0), ("quantile", 1.0, 1.0), ("pot", 1.0, 5.0)])
+def test_calibration_defaults_live_in_one_place(method, margin, window):
+    s = CalibrationSettings(method=method)
+    assert (s.margin, s.window_s) == (margin, window)
+    assert CalibrationSettings(method=method, margin=1.5, window_s=2.0).margin == 1.5
+
+
+def test_runs_and_paths_calibrate_alike(log_dir):
+    runs = [fdtde.load_log(log_dir / "h1.mcap"), fdtde.load_log(log_dir / "h2.mcap")]
+    by_run = fdtde.calibrate(runs)
+    by_path = fdtde.calibrate([log_dir / "h1.mcap", log_dir / "h2.mcap"])
+    assert by_run.mu == by_path.mu and by_run.inputs[0]["sha256"] == by_path.inputs[0]["sha256"]
+
+
+def test_simulate_matches_the_command_line_log(tmp_path):
+    out = tmp_path / "s.mcap"
+    assert _cli("simulate", "--scenario", "leak-abrupt", "--seed", "5", "--duration", "8", "-o", out).returncode == 0
+    cli = fdtde.load_log(out)
+    api = fdtde.simulate(scenario="leak-abrupt", seed=5, duration=8)
+    for k in ("y", "p1", "p2", "u", "delta_hat"):
+        np.testing.assert_array_equal(cli[k], api[k])
+    assert api.fault["ct0"] == 2.5e-8 and api.healthy is False
+
+
+def test_typed_results_convert(log_dir):
+    res = fdtde.residual(log_dir / "h1.mcap")
+    assert list(res.to_dataframe().columns) == ["t", "psi1", "psi2", "psi3", "delta_hat"]
+    rep = fdtde.replay(log_dir / "h1.mcap", ["ftc"], mode="shadow")
+    assert rep.to_dict()["controllers"]["ftc"]["rms_command_diff_v"] < 1e-9
+    assert list(rep.to_dataframe().columns) == ["t", "ftc_u"]
+    ident = fdtde.identify(log_dir / "h1.mcap")
+    assert set(ident.to_dict()["estimates"]) == {"g_a", "g_b", "h_a", "h_b", "h_c"}
+    assert isinstance(ident.to_dataframe(), pd.DataFrame) and "acc_fit" in ident.to_dataframe()
+    cmp = fdtde.compare(1, ["ftc"], seeds=2)
+    assert len(cmp.to_dataframe()) == 2 and cmp.to_dict()["controllers"]["ftc"]["rms_error_mm"] < 0.02
+
+
+def test_help_lists_every_exit_code():
+    text = _cli("--help").stdout
+    for code in fdtde.ExitCode:
+        assert f"{int(code)} {code.meaning}" in text
+    sub = _cli("nightly", "--help").stdout
+    assert "9 nightly: another run holds the lock" in sub.replace("\n", " ").replace("  ", " ")
