@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from fdtde.detect.base import events
-from fdtde.detect.calibration import (CalibrationSettings, calibrate, load_calibration,
-                                      window_maxima)
+from fdtde.detect.calibration import CalibrationSettings, calibrate, load_calibration
+from fdtde.detect.thresholds import window_maxima
 from fdtde.detect.threshold import ThresholdDetector
 from fdtde._util.errors import CalibrationError, InputError, UsageError
 from fdtde.estimation.lumped_tde import ResidualEstimator

@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from fdtde.detect.calibration import pot_threshold
+from fdtde.detect.thresholds import pot_threshold
 from fdtde._util.errors import UsageError
 from fdtde.analysis.sweep import worker
 from fdtde.analysis.sweep.grid import parse_values
@@ -96,7 +96,7 @@ def test_interrupted_sweep_resumes_from_persisted_chunks(tmp_path, monkeypatch, 
 
     def boom(spec):
         raise AssertionError("a persisted chunk was run again")
-    monkeypatch.setattr("fdtde.analysis.sweep.runner.run_chunk", boom)
+    monkeypatch.setattr("fdtde.analysis.sweep.executor.run_chunk", boom)
     again = run_sweep(cfg, Executor(workers=1, state_dir=tmp_path)).to_dict()
     assert again["cells"] == first["cells"]
     assert sorted(p.name for p in tmp_path.iterdir()) == saved

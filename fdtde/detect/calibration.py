@@ -45,13 +45,13 @@ from fdtde.detect.base import Detector, Score
 from fdtde.detect.detection import Detection, evaluate
 from fdtde.detect.leakage import LeakageDetector
 from fdtde.detect.threshold import ThresholdDetector
+from fdtde.detect.thresholds import threshold_from_maxima, window_maxima
 from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.estimation.residual import SETTLE_S, Residual, compute_residual
 from fdtde.io.run import Run
 from fdtde.model.params import Preset, preset_from_dict
 
 METHODS = ("max-margin", "quantile", "pot")
-MIN_EXCEEDANCES = 30
 FORMAT = "fdtde-calibration/1"
 
 
@@ -253,128 +253,6 @@ def load_calibration(path: str | Path) -> Calibration:
     if not (math.isfinite(mu) and mu > 0):
         raise InputError(f"calibration mu = {mu} is not a positive number", path=path)
     return cal
-
-
-def window_maxima(time: np.ndarray, values: np.ndarray, window_s: float, start: float) -> np.ndarray:
-    """Maxima of ``values`` over complete non-overlapping windows starting at ``start``.
-
-    Parameters
-    ----------
-    time : ndarray
-        Sample times [s].
-    values : ndarray
-        The statistic.
-    window_s : float
-        Window [s].
-    start : float
-        Start of the first window [s].
-
-    Returns
-    -------
-    ndarray
-    """
-    keep = time >= start
-    t, v = time[keep], values[keep]
-    if t.size == 0:
-        return np.empty(0)
-    idx = np.floor((t - start) / window_s + 1e-9).astype(np.int64)
-    tau = float(np.median(np.diff(time))) if time.size > 1 else window_s
-    n_full = int(math.floor((t[-1] - start + tau) / window_s + 1e-9))
-    if n_full <= 0:
-        return np.empty(0)
-    sel = idx < n_full
-    out = np.full(n_full, -np.inf)
-    np.maximum.at(out, idx[sel], v[sel])
-    return out
-
-
-def pot_threshold(maxima: np.ndarray, *, target_per_window: float, quantile: float) -> tuple[float, dict]:
-    """Level exceeded by a window maximum with probability ``target_per_window`` (GPD tail fit).
-
-    Parameters
-    ----------
-    maxima : ndarray
-        Healthy window maxima of the statistic.
-    target_per_window : float
-        Exceedance probability per window.
-    quantile : float
-        Level above which maxima are fitted.
-
-    Returns
-    -------
-    tuple
-        The level and the fit's parameters.
-
-    Raises
-    ------
-    CalibrationError
-        Fewer than :data:`MIN_EXCEEDANCES` window maxima above the ``quantile`` level.
-    """
-    from scipy.stats import genpareto
-
-    u = float(np.quantile(maxima, quantile))
-    exc = maxima[maxima > u] - u
-    if exc.size < MIN_EXCEEDANCES:
-        raise CalibrationError(f"pot needs at least {MIN_EXCEEDANCES} window maxima above the "
-                               f"{quantile:g} quantile; the inputs give {exc.size} "
-                               f"({maxima.size} windows): add healthy data")
-    p_u = exc.size / maxima.size
-    if target_per_window >= p_u:
-        return float(np.quantile(maxima, 1.0 - target_per_window)), {"u": u, "p_u": p_u, "fit": "empirical"}
-    shape, _, scale = genpareto.fit(exc, floc=0.0)
-    level = u + float(genpareto.ppf(1.0 - target_per_window / p_u, shape, loc=0.0, scale=scale))
-    return level, {"u": u, "p_u": p_u, "gpd_shape": float(shape), "gpd_scale": float(scale),
-                   "exceedances": int(exc.size)}
-
-
-def threshold_from_maxima(method: str, s: CalibrationSettings, peaks: list[float], wmax: np.ndarray,
-                          healthy_s: float) -> tuple[float, dict[str, Any]]:
-    """μ and the expected false-alarm information from run peaks and window maxima of ``z``.
-
-    Parameters
-    ----------
-    method : str
-        Calibration method.
-    s : CalibrationSettings
-        Its settings.
-    peaks : list of float
-        Per-run maxima.
-    wmax : ndarray
-        Window maxima.
-    healthy_s : float
-        Healthy signal after settling [s].
-
-    Returns
-    -------
-    tuple
-        ``(mu, expected)``.
-    """
-    expected: dict[str, Any] = {}
-    if method == "max-margin":
-        if healthy_s < s.min_healthy_s:
-            raise CalibrationError(f"max-margin needs at least {s.min_healthy_s:g} s of healthy signal "
-                                   f"after the first {s.settle_s:g} s; got {healthy_s:.1f} s")
-        mu = s.margin * max(peaks)
-        expected["note"] = ("above every healthy sample seen; the false-alarm rate is not "
-                            "estimated by this method (use quantile or pot, and more healthy data)")
-    elif method == "quantile":
-        need = int(math.ceil(1.0 / (1.0 - s.quantile) - 1e-9))
-        if wmax.size < need:
-            raise CalibrationError(f"quantile q = {s.quantile:g} needs at least {need} windows of "
-                                   f"{s.window_s:g} s; the inputs give {wmax.size}")
-        mu = s.margin * float(np.quantile(wmax, s.quantile))
-        p_exceed = float(np.mean(wmax > mu))
-        expected.update(window_exceedance=p_exceed, far_per_hour=p_exceed * 3600.0 / s.window_s,
-                        note="fraction of healthy calibration windows above mu, as a rate")
-    else:
-        p = s.target_far_per_hour * s.window_s / 3600.0
-        level, fit = pot_threshold(wmax, target_per_window=p, quantile=s.pot_quantile)
-        mu = s.margin * level
-        expected.update(far_per_hour=s.target_far_per_hour, window_exceedance=p, fit=fit,
-                        note="generalized Pareto tail of healthy window maxima")
-    if not (math.isfinite(mu) and mu > 0):
-        raise CalibrationError(f"calibration gave mu = {mu}; the healthy statistic is all zero or invalid")
-    return float(mu), expected
 
 
 def calibrate(residuals: Sequence[Residual], inputs: list[dict[str, Any]],

@@ -15,12 +15,10 @@ import subprocess
 import sys
 import time
 
-import numpy as np
 import pytest
+from synthetic import synthetic_log
 
 from fdtde.cli import main
-from fdtde.io.mcap_writer import write_run
-from fdtde.io.run import Run
 
 pytestmark = pytest.mark.benchmark
 N = 720_000
@@ -28,15 +26,8 @@ N = 720_000
 
 @pytest.fixture(scope="module")
 def hour_log(tmp_path_factory):
-    rng = np.random.default_rng(0)
-    t = np.arange(N) * 0.005
-    sig = {"y": np.round(0.02 * np.sin(0.2 * np.pi * t) / 5e-6) * 5e-6,
-           "y_d": 0.02 * np.sin(0.2 * np.pi * t),
-           "p1": 8e6 + 2e6 * np.cos(0.2 * np.pi * t) + rng.normal(0, 5e3, N),
-           "p2": 8e6 - 2e6 * np.cos(0.2 * np.pi * t) + rng.normal(0, 5e3, N),
-           "u": 0.8 * np.cos(0.2 * np.pi * t)}
     path = tmp_path_factory.mktemp("hour") / "hour.mcap"
-    write_run(Run(time=t, signals=sig, metadata={"source": "benchmark", "sample_period_s": 0.005}), path)
+    synthetic_log(path, N)
     return path
 
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from synthetic import synthetic_log
 
 from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.io.mcap_reader import read_run
@@ -50,17 +51,8 @@ def test_offline_residual_one_hour_at_1khz(benchmark):
 
 @pytest.fixture(scope="module")
 def million_sample_log(tmp_path_factory):
-    n = 1_000_000
-    rng = np.random.default_rng(0)
-    t = np.arange(n) * 0.005
-    sig = {"y": np.round(0.02 * np.sin(0.2 * np.pi * t) / 5e-6) * 5e-6,
-           "y_d": 0.02 * np.sin(0.2 * np.pi * t),
-           "p1": 8e6 + 2e6 * np.cos(0.2 * np.pi * t) + rng.normal(0, 5e3, n),
-           "p2": 8e6 - 2e6 * np.cos(0.2 * np.pi * t) + rng.normal(0, 5e3, n),
-           "u": 0.8 * np.cos(0.2 * np.pi * t)}
     path = tmp_path_factory.mktemp("big") / "million.mcap"
-    write_run(Run(time=t, signals=sig, metadata={"source": "benchmark"}), path)
-    return path, sig
+    return path, synthetic_log(path, 1_000_000)
 
 
 def test_load_one_million_samples(benchmark, million_sample_log):

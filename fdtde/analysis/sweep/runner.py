@@ -19,9 +19,6 @@ from __future__ import annotations
 
 import json
 import math
-import multiprocessing as mp
-import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable, Sequence
@@ -32,11 +29,12 @@ if TYPE_CHECKING:  # pragma: no cover
     import pandas as pd
 
 from fdtde.detect import make_detector
-from fdtde.detect.calibration import MIN_EXCEEDANCES, pot_threshold
+from fdtde.detect.thresholds import MIN_EXCEEDANCES, pot_threshold
 from fdtde._util.errors import CalibrationError, UsageError
 from fdtde._util.atomic import write_text_atomic
 from fdtde.model.params import load_preset
-from fdtde.analysis.sweep.worker import init_worker, run_chunk, simulate_chunk, spec_key
+from fdtde.analysis.sweep.executor import Executor
+from fdtde.analysis.sweep.worker import simulate_chunk
 from fdtde.estimation.residual import SETTLE_S
 
 #: false-alarm targets [per hour] of the trade-off curve (the operating target is added)
@@ -133,107 +131,6 @@ class SweepResult:
         """One row per (controller, detector, α, C_t0) cell."""
         import pandas as pd
         return pd.DataFrame(self.cells)
-
-
-class Executor:
-    """Runs chunk specs locally (processes) or on Dask, persisting each result."""
-
-    def __init__(self, *, workers: int | None = None, scheduler: str | None = None,
-                 state_dir: str | Path | None = None,
-                 progress: Callable[[int, str], Any] | None = None) -> None:
-        self.workers = workers or os.cpu_count() or 1
-        if self.workers < 1:
-            raise UsageError(f"--workers must be >= 1, got {workers}")
-        self.client = None
-        if scheduler:
-            try:
-                from distributed import Client
-            except ImportError:
-                raise UsageError("--scheduler needs dask.distributed: pip install 'fdtde[dask]'") from None
-            try:
-                self.client = Client(scheduler, timeout="5s")
-            except (OSError, TimeoutError) as exc:
-                raise UsageError(f"cannot reach the Dask scheduler at {scheduler} ({exc})") from None
-        self.state = Path(state_dir) if state_dir else None
-        if self.state:
-            self.state.mkdir(parents=True, exist_ok=True)
-        self.progress = progress
-        self._pool: ProcessPoolExecutor | None = None
-
-    def close(self) -> None:
-        """Release the worker processes or the Dask client."""
-        if self._pool is not None:
-            self._pool.shutdown(cancel_futures=True)
-            self._pool = None
-        if self.client is not None:
-            self.client.close()
-
-    def run(self, specs: Sequence[dict[str, Any]], label: str) -> list[dict[str, Any]]:
-        """Results of ``specs`` in order, from the state folder when already there.
-
-        Parameters
-        ----------
-        specs : sequence of dict
-            Chunk specifications.
-        label : str
-            Progress bar label.
-
-        Returns
-        -------
-        list of dict
-        """
-        results: list[dict[str, Any] | None] = [None] * len(specs)
-        todo = []
-        for i, spec in enumerate(specs):
-            f = self._file(spec)
-            if f is not None and f.is_file():
-                results[i] = json.loads(f.read_text())
-            else:
-                todo.append(i)
-        bar = self.progress(len(specs), label) if self.progress else None
-        if bar is not None:
-            bar.update(len(specs) - len(todo))
-        for i, res in self._execute([specs[i] for i in todo], todo):
-            results[i] = res
-            f = self._file(specs[i])
-            if f is not None and res.get("ok"):
-                write_text_atomic(f, json.dumps(res))
-            if bar is not None:
-                bar.update(1)
-        if bar is not None:
-            bar.close()
-        return results  # type: ignore[return-value]
-
-    def _file(self, spec: dict[str, Any]) -> Path | None:
-        return self.state / f"{spec_key(spec)}.json" if self.state else None
-
-    def _execute(self, specs: list[dict[str, Any]], idx: list[int]):
-        if not specs:
-            return
-        if self.client is not None:
-            from distributed import as_completed as dask_completed
-            futures = {self.client.submit(run_chunk, s, pure=False): i for s, i in zip(specs, idx)}
-            for fut in dask_completed(futures):
-                try:
-                    res = fut.result()
-                except Exception as exc:  # a lost worker
-                    res = {"ok": False, "error": f"{type(exc).__name__}: {exc}", "where": {}}
-                yield futures[fut], res
-            return
-        if self.workers == 1:
-            for s, i in zip(specs, idx):
-                yield i, run_chunk(s)
-            return
-        if self._pool is None:  # one pool for every phase: workers start (and load code) once
-            self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=mp.get_context("spawn"),
-                                             initializer=init_worker)
-        futures = {self._pool.submit(run_chunk, s): i for s, i in zip(specs, idx)}
-        for fut in as_completed(futures):
-            try:
-                res = fut.result()
-            except Exception as exc:  # the worker process died
-                res = {"ok": False, "error": f"{type(exc).__name__}: {exc}", "where": {}}
-            yield futures[fut], res
 
 
 def _base_spec(cfg: SweepConfig, preset: dict, controller: str) -> dict[str, Any]:

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from fdtde.detect.calibration import window_maxima
+from fdtde.detect.thresholds import window_maxima
 from fdtde.detect.detection import evaluate
 from fdtde.detect.factory import make_detector
 from fdtde.estimation.lumped_tde import ResidualEstimator
