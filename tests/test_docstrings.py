@@ -14,7 +14,6 @@ import inspect
 import pkgutil
 import warnings
 
-import pytest
 from numpydoc.docscrape import FunctionDoc
 
 import fdtde

@@ -12,7 +12,6 @@ from mcap.writer import Writer
 
 import fdtde
 from fdtde._util.shipped import sample_logs, shipped_dir
-from fdtde.detect.calibration import CalibrationSettings
 from fdtde._util.errors import InputError
 from fdtde.io.load import load_log
 from fdtde.io.mcap_reader import read_run

@@ -105,6 +105,6 @@ def test_isinstance_on_detectors_stays_inside_detect():
             continue
         text = path.read_text(encoding="utf-8")
         for name in ("LeakageDetector", "CusumDetector", "ThresholdDetector"):
-            if f"isinstance(" in text and f", {name})" in text:
+            if "isinstance(" in text and f", {name})" in text:
                 bad.append(f"{rel}: isinstance(..., {name})")
     assert not bad, "\n".join(bad)

@@ -6,7 +6,6 @@ import pytest
 
 import fdtde
 from fdtde._util.shipped import sample_logs
-from fdtde.detect.calibration import CalibrationSettings
 from fdtde._util.errors import CalibrationError, FdtdeError, InputError, UsageError
 
 

@@ -222,7 +222,7 @@ def write_preset(result: Identification, base: Preset, path: str | Path, source:
     lines += [f"#   {k} in [{lo:.6g}, {hi:.6g}]" for k, (lo, hi) in result.ci95.items()]
     lines += ["# damping b = g_b + k_f + f_c identified; g_b = b - k_f - f_c with k_f, f_c from the base"]
     lines += [f"# fit R^2: mechanics {result.r2['mechanics']:.4f}, hydraulics {result.r2['hydraulics']:.4f}",
-              f'name = "identified"', f'description = "identified from {Path(source).name}"', "", "[plant]"]
+              'name = "identified"', f'description = "identified from {Path(source).name}"', "", "[plant]"]
     lines += [f"{k} = {getattr(plant, k)!r}" for k in plant.to_dict()]
     lines += ["", "[sensors]"] + [f"{k} = {v!r}" for k, v in base.sensors.to_dict().items()]
     write_text_atomic(path, "\n".join(lines) + "\n")

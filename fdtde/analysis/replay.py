@@ -34,7 +34,7 @@ from fdtde._util.metrics import rms, tracking_indices
 from fdtde.control import make_controller
 from fdtde.control.dispatch import controller_step
 from fdtde._util.errors import UsageError
-from fdtde.estimation.lumped_tde import N_ESTATE, ResidualEstimator, residual_step
+from fdtde.estimation.lumped_tde import N_ESTATE, residual_step
 from fdtde.model.fault import LeakageFault
 from fdtde.model.params import Preset
 from fdtde.estimation.residual import compute_residual, estimator_of, model_of, uniform_period

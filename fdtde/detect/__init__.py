@@ -6,8 +6,6 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 from fdtde.detect.base import Alarms, Detector, Score, events
 from fdtde.detect.calibration import Calibration, CalibrationSettings, calibrate, load_calibration
 from fdtde.detect.cusum import CusumDetector

@@ -20,7 +20,7 @@ import numba as nb
 import numpy as np
 
 from fdtde._util.errors import InputError
-from fdtde.io.logformat import (CDR_LE_HEADER, EXTRA_TOPIC, METADATA_NAME, SAMPLE_FIELDS,
+from fdtde.io.logformat import (EXTRA_TOPIC, METADATA_NAME, SAMPLE_FIELDS,
                                 SAMPLES_TOPIC, parse_schema_fields)
 from fdtde.io.run import CORE_SIGNALS, Run
 

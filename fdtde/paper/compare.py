@@ -8,7 +8,6 @@ the true (simulated) position; index 2 the RMS command [V]. Scenario 1 is
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np

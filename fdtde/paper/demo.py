@@ -7,7 +7,6 @@ import time as _time
 from pathlib import Path
 from typing import Any, Callable
 
-import numpy as np
 
 from fdtde._util.version import __version__
 from fdtde._util.atomic import write_text_atomic

@@ -19,7 +19,6 @@ from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.io.mcap_reader import read_run
 from fdtde.io.mcap_writer import write_run
 from fdtde.model.params import load_preset
-from fdtde.io.run import Run
 from fdtde.sim.scenarios import make_scenario
 from fdtde.sim.simulate import simulate
 

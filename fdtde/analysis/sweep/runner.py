@@ -17,7 +17,6 @@ rerun, so an interrupted sweep resumes.
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -31,7 +30,6 @@ if TYPE_CHECKING:  # pragma: no cover
 from fdtde.detect import make_detector
 from fdtde.detect.thresholds import MIN_EXCEEDANCES, pot_threshold
 from fdtde._util.errors import CalibrationError, UsageError
-from fdtde._util.atomic import write_text_atomic
 from fdtde.model.params import load_preset
 from fdtde.analysis.sweep.executor import Executor
 from fdtde.analysis.sweep.worker import simulate_chunk
