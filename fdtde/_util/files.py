@@ -7,19 +7,27 @@ from pathlib import Path
 
 
 def sha256_of(path: str | Path) -> str:
-    """Hex SHA-256 of a file's content.
+    """Hex SHA-256 of a file's content, or of a directory's files (a rosbag2 bag).
+
+    A directory hashes the relative name and the content of every file below it, in sorted
+    order, so the same bag gives the same hash wherever it lies.
 
     Parameters
     ----------
     path : str or Path
-        The file.
+        The file or directory.
 
     Returns
     -------
     str
     """
+    path = Path(path)
     h = hashlib.sha256()
-    with Path(path).open("rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
+    files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
+    for f in files:
+        if path.is_dir():
+            h.update(str(f.relative_to(path)).encode() + b"\0")
+        with f.open("rb") as fh:
+            for block in iter(lambda: fh.read(1 << 20), b""):
+                h.update(block)
     return h.hexdigest()

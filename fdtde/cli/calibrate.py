@@ -22,7 +22,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     from fdtde.detect.calibration import METHODS
     from fdtde.detect.factory import DETECTORS
     from fdtde.estimation.residual import SETTLE_S
-    p.add_argument("logs", nargs="+", help="healthy logs (.mcap, or any format with --map)")
+    p.add_argument("logs", nargs="+", help="healthy logs (.mcap; any format, or a rosbag2 directory, with --map)")
     p.add_argument("-o", "--output", default="calibration.json", help="default calibration.json")
     p.add_argument("--method", choices=METHODS,
                    help="max-margin, quantile or pot; default max-margin, or pot when "

@@ -75,7 +75,8 @@ def add_input_args(p: argparse.ArgumentParser) -> None:
     """``--map``, ``--repair``, ``--salvage``: reading logs of other tools."""
     g = p.add_argument_group("reading logs of other tools")
     g.add_argument("--map", metavar="FILE",
-                   help="signal map (TOML) for an MCAP, CSV, MAT or TDMS log not written by fdtde")
+                   help="signal map (TOML) for an MCAP, CSV, MAT or TDMS log or a rosbag2 bag directory "
+                        "not written by fdtde")
     g.add_argument("--repair", action="store_true",
                    help="drop repeated, backward and NaN samples and bridge gaps up to 0.05 s (counted)")
     g.add_argument("--salvage", action="store_true",

@@ -17,7 +17,7 @@ DESCRIPTION = ("Compute the TDE residual of a log with the calibration's model a
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of ``fdtde detect``."""
-    p.add_argument("log", help="input log (.mcap, or any format with --map)")
+    p.add_argument("log", help="input log (.mcap; any format, or a rosbag2 directory, with --map)")
     p.add_argument("--calibration", required=True, help="calibration.json from `fdtde calibrate`")
     p.add_argument("-o", "--output", metavar="FILE", help="write t, statistic, alarm (.csv, .parquet, .mcap)")
     p.add_argument("--json", action="store_true",

@@ -17,7 +17,7 @@ DESCRIPTION = ("Least squares on eq. (6) in integral form over short windows (no
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of ``fdtde identify``."""
-    p.add_argument("log", help="healthy log (.mcap, or any format with --map)")
+    p.add_argument("log", help="healthy log (.mcap; any format, or a rosbag2 directory, with --map)")
     p.add_argument("-o", "--output", required=True, help="preset .toml to write")
     p.add_argument("--preset", help="base preset (friction, supply, sensors); default the log's own, else paper")
     p.add_argument("--window", type=positive(), default=0.5, metavar="S", help="integration window [s] (default 0.5)")

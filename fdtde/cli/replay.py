@@ -19,7 +19,7 @@ DESCRIPTION = ("shadow: feed each controller the recorded measurements and refer
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of ``fdtde replay``."""
     from fdtde.analysis.replay import MODES
-    p.add_argument("log", help="log (.mcap, or any format with --map)")
+    p.add_argument("log", help="log (.mcap; any format, or a rosbag2 directory, with --map)")
     p.add_argument("--controllers", default="pid,bctde,ftc", help="comma-separated (default pid,bctde,ftc)")
     p.add_argument("--mode", choices=MODES, default="shadow", help="default shadow")
     p.add_argument("--preset", help="model (default: the log's own, else paper)")

@@ -17,7 +17,7 @@ DESCRIPTION = ("Reconstruct psi = [y, y', y''] with the SOED and compute the TDE
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of ``fdtde residual``."""
-    p.add_argument("log", help="input log (.mcap, or any format with --map)")
+    p.add_argument("log", help="input log (.mcap; any format, or a rosbag2 directory, with --map)")
     p.add_argument("-o", "--output", required=True, help="output .csv, .parquet or .mcap file")
     p.add_argument("--preset", help="model for the residual (default: the log's own, else paper)")
     p.add_argument("--json", action="store_true", help="print a JSON summary")

@@ -40,7 +40,8 @@ def load_log(path: str | Path, *, map: str | Path | SignalMap | None = None, pre
     Parameters
     ----------
     path : path
-        An fdtde MCAP log, or (with ``map``) an MCAP, CSV, MAT or TDMS log of another tool.
+        An fdtde MCAP log, or (with ``map``) an MCAP, CSV, MAT or TDMS log of another tool, or a
+        rosbag2 bag directory (MCAP or SQLite storage, split files joined in order).
     map : path or SignalMap, optional
         Where the signals are in a foreign log.
     preset : str, optional
@@ -62,6 +63,11 @@ def load_log(path: str | Path, *, map: str | Path | SignalMap | None = None, pre
         Missing, unreadable, malformed or implausible log.
     """
     map_file = map
+    if Path(path).is_dir() and map_file is None:
+        from fdtde.io.rosbag2 import bag_layout
+        bag_layout(path)                                 # says what a directory that is not a bag lacks
+        raise InputError("a rosbag2 bag is read through a signal map saying which topics hold the "
+                         "signals: pass --map FILE (e.g. datasets/maps/ros2-bench.toml)", path=path)
     path = Path(path)
     report = LoadReport(path=str(path))
     if map_file is None:

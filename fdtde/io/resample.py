@@ -67,6 +67,10 @@ def _clean(name: str, t: np.ndarray, v: np.ndarray, period: float, repair: bool,
     return t, v, rep
 
 
+#: a command this fraction of a period after a grid instant still counts as at it (ZOH)
+HOLD_TOL = 1e-3
+
+
 def align(series: dict[str, tuple[np.ndarray, np.ndarray]], *, period: float | None, repair: bool = False,
           max_gap_s: float = MAX_GAP_S, path: str = "") -> tuple[np.ndarray, dict[str, np.ndarray], dict]:
     """Resample every signal onto one uniform grid.
@@ -111,7 +115,9 @@ def align(series: dict[str, tuple[np.ndarray, np.ndarray]], *, period: float | N
     out = {}
     for name, (t, v) in cleaned.items():
         if name == "u":
-            idx = np.clip(np.searchsorted(t, grid + 1e-9 * tau, side="right") - 1, 0, t.size - 1)
+            # a command stamped at a grid instant is held from that instant: "at" within HOLD_TOL of a
+            # period, because epoch stamps read as float seconds resolve only ~0.24 µs
+            idx = np.clip(np.searchsorted(t, grid + HOLD_TOL * tau, side="right") - 1, 0, t.size - 1)
             out[name] = v[idx]
         else:
             out[name] = np.interp(grid, t, v)

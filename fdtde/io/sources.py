@@ -69,7 +69,7 @@ def read_sources(path: str | Path, smap: SignalMap, *, salvage: bool = False) ->
     Parameters
     ----------
     path : str or Path
-        The log.
+        The log: a file, or a rosbag2 bag directory (:mod:`fdtde.io.rosbag2`).
     smap : SignalMap
         Where the signals are.
     salvage : bool
@@ -86,6 +86,9 @@ def read_sources(path: str | Path, smap: SignalMap, *, salvage: bool = False) ->
         Unreadable file, missing topic, column or field (the message lists what exists).
     """
     path = Path(path)
+    if path.is_dir():                                    # a rosbag2 bag, as ROS 2 writes it
+        from fdtde.io.rosbag2 import read_bag
+        return read_bag(path, smap, salvage=salvage)
     if not path.is_file():
         raise InputError("no such file", path=path)
     kind = sniff(path)
