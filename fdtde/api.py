@@ -167,7 +167,7 @@ def simulate(*, preset: str | Preset = "paper", scenario: str = "healthy", contr
              gains: str | Path | None = None, duration: float | None = None, seed: int = 0,
              ct0: float | None = None, alpha: float | None = None, fault_time: float | None = None,
              estimator: ResidualEstimator | None = None, pressure_noise: float | None = None,
-             position_quantum: float | None = None) -> Run:
+             position_quantum: float | None = None, profile: str = "sine", profile_seed: int = 0) -> Run:
     """One closed-loop run of the EHA (eq. 6-8) with sensors and an optional leak (eq. 3-4).
 
     Parameters
@@ -192,6 +192,11 @@ def simulate(*, preset: str | Preset = "paper", scenario: str = "healthy", contr
         Std of each chamber pressure's noise [Pa]; default the preset's.
     position_quantum : float, optional
         Position resolution [m]; default the preset's.
+    profile : str
+        Reference: ``sine`` (the paper's), ``multisine``, ``trapezoid``, ``pick-and-place`` or
+        ``csv:FILE`` (columns ``t`` [s], ``y_d`` [m]); see :mod:`fdtde.sim.references`.
+    profile_seed : int
+        Seed of a pick-and-place profile.
 
     Returns
     -------
@@ -204,7 +209,8 @@ def simulate(*, preset: str | Preset = "paper", scenario: str = "healthy", contr
                                  ("position_quantum", position_quantum)) if v is not None}
     if changes:
         p = dataclasses.replace(p, sensors=dataclasses.replace(p.sensors, **changes))
-    scen = make_scenario(scenario, duration=duration, ct0=ct0, alpha=alpha, fault_time=fault_time)
+    scen = make_scenario(scenario, duration=duration, ct0=ct0, alpha=alpha, fault_time=fault_time,
+                         profile=profile, profile_seed=profile_seed)
     ctrl = make_controller(controller, load_gains(gains) if gains else None, str(gains or "defaults"))
     return _simulate_batch(p, scen, seeds=[seed], controller=ctrl, estimator=estimator).run(0)
 

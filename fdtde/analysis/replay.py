@@ -39,7 +39,8 @@ from fdtde.model.fault import LeakageFault
 from fdtde.model.params import Preset
 from fdtde.estimation.residual import compute_residual, estimator_of, model_of, uniform_period
 from fdtde.io.run import Run
-from fdtde.sim.scenarios import Scenario, SineReference
+from fdtde.sim.references import reference_from_dict
+from fdtde.sim.scenarios import Scenario
 from fdtde.sim.simulate import simulate
 
 MODES = ("shadow", "twin")
@@ -104,10 +105,9 @@ def reference_of(run: Run, tau: float) -> np.ndarray:
     ndarray, shape (T, 4)
     """
     ref_md = run.metadata.get("reference")
-    if isinstance(ref_md, dict) and ref_md.get("type") == "sine":
-        sine = SineReference(amplitude=ref_md["amplitude_m"], frequency=ref_md["frequency_hz"],
-                             phase=ref_md["phase_rad"], offset=ref_md["offset_m"])
-        return np.ascontiguousarray(sine.derivatives(run.time))
+    ref = reference_from_dict(ref_md) if isinstance(ref_md, dict) else None
+    if ref is not None:
+        return np.ascontiguousarray(ref.derivatives(run.time))
     from scipy.signal import savgol_filter
     w = max(7, int(round(0.1 / tau)) | 1)
     yd = run["y_d"]

@@ -23,6 +23,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controller", default="ftc", choices=CONTROLLERS, help="default ftc")
     p.add_argument("--gains", metavar="FILE", help="controller gains TOML (default: the paper's)")
     p.add_argument("--duration", type=positive(), metavar="S", help="seconds (default 30)")
+    p.add_argument("--profile", default="sine", metavar="NAME",
+                   help="reference: sine (the paper's, default), multisine, trapezoid (moves with holds), "
+                        "pick-and-place (seeded random jerk-limited moves) or csv:FILE (columns t [s], y_d [m])")
+    p.add_argument("--profile-seed", type=int, default=0, metavar="N", help="seed of a pick-and-place profile")
     p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
     p.add_argument("--ct0", type=nonneg, metavar="X", help="leak size C_t0 [m^3/(s Pa^0.5)] (default 2.5e-8)")
     p.add_argument("--alpha", type=positive(), metavar="X", help="fault evolution rate [1/s]")
@@ -46,13 +50,15 @@ def run(args: argparse.Namespace) -> int:
     r = api.simulate(preset=args.preset, scenario=args.scenario, controller=args.controller,
                      gains=args.gains, duration=args.duration, seed=args.seed, ct0=args.ct0,
                      alpha=args.alpha, fault_time=args.fault_time, estimator=estimator(args),
-                     pressure_noise=args.pressure_noise, position_quantum=args.position_quantum)
+                     pressure_noise=args.pressure_noise, position_quantum=args.position_quantum,
+                     profile=args.profile, profile_seed=args.profile_seed)
     write_run(r, args.output)
     e_mm, u_v = tracking_indices(r["x1"] - r["y_d"], r["u"])
     md = r.metadata
     doc = {"output": str(args.output), "samples": len(r), "preset": md["preset"]["name"],
            "scenario": md["scenario"], "seed": md["seed"], "fault": md["fault"],
            "controller": args.controller, "rms_error_mm": e_mm, "rms_effort_v": u_v}
-    emit(args, doc, f"wrote {args.output}: {len(r)} samples, scenario {md['scenario']}, "
+    doc["profile"] = md["reference"]["type"]
+    emit(args, doc, f"wrote {args.output}: {len(r)} samples, scenario {md['scenario']}, {doc['profile']} reference, "
                     f"RMS error {e_mm:.4f} mm, RMS command {u_v:.3f} V")
     return 0

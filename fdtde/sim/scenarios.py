@@ -11,33 +11,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 
-import numpy as np
 
 from fdtde._util.errors import UsageError
 from fdtde.model.fault import LeakageFault
-
-
-@dataclass(frozen=True)
-class SineReference:
-    """``y_d = offset + amplitude·sin(ω·t + phase)`` with ``ω = 2π·frequency``."""
-
-    amplitude: float = 0.020
-    frequency: float = 0.1
-    phase: float = -math.pi / 2
-    offset: float = 0.0
-
-    def derivatives(self, t: np.ndarray) -> np.ndarray:
-        """``[y_d, ẏ_d, ÿ_d, ⃛y_d]`` at times ``t``; shape (len(t), 4)."""
-        w = 2 * math.pi * self.frequency
-        a = w * np.asarray(t, dtype=float) + self.phase
-        s, c = np.sin(a), np.cos(a)
-        A = self.amplitude
-        return np.stack([self.offset + A * s, A * w * c, -A * w * w * s, -A * w ** 3 * c], axis=1)
-
-    def to_dict(self) -> dict[str, float | str]:
-        """Plain dictionary for metadata."""
-        return {"type": "sine", "amplitude_m": self.amplitude, "frequency_hz": self.frequency,
-                "phase_rad": self.phase, "offset_m": self.offset}
+from fdtde.sim.references import Reference, SineReference, make_reference  # noqa: F401 (SineReference re-exported)
 
 
 @dataclass(frozen=True)
@@ -47,7 +24,7 @@ class Scenario:
     name: str
     fault: LeakageFault
     duration: float = 30.0
-    reference: SineReference = field(default_factory=SineReference)
+    reference: Reference = field(default_factory=SineReference)
 
     def __post_init__(self) -> None:
         if not (self.duration > 0 and math.isfinite(self.duration)):
@@ -69,7 +46,8 @@ SCENARIOS = {
 
 
 def make_scenario(name: str, *, duration: float | None = None, ct0: float | None = None,
-                  alpha: float | None = None, fault_time: float | None = None) -> Scenario:
+                  alpha: float | None = None, fault_time: float | None = None, profile: str = "sine",
+                  profile_seed: int = 0) -> Scenario:
     """Scenario by name, with optional overrides of the fault and the duration.
 
     Parameters
@@ -80,6 +58,11 @@ def make_scenario(name: str, *, duration: float | None = None, ct0: float | None
         Seconds (default 30).
     ct0, alpha, fault_time : float, optional
         Leak size, evolution rate, onset.
+    profile : str
+        Reference profile (:func:`fdtde.sim.references.make_reference`): ``sine`` (the paper's),
+        ``multisine``, ``trapezoid``, ``pick-and-place`` or ``csv:FILE``.
+    profile_seed : int
+        Seed of a pick-and-place profile.
 
     Returns
     -------
@@ -97,4 +80,6 @@ def make_scenario(name: str, *, duration: float | None = None, ct0: float | None
         raise UsageError("scenario 'healthy' has no fault; use leak-abrupt or leak-incipient with --ct0")
     changes = {k: v for k, v in (("ct0", ct0), ("alpha", alpha), ("onset", fault_time)) if v is not None}
     fault = replace(fault, **changes) if changes else fault
-    return Scenario(name=name, fault=fault, duration=30.0 if duration is None else duration)
+    duration = 30.0 if duration is None else duration
+    return Scenario(name=name, fault=fault, duration=duration,
+                    reference=make_reference(profile, duration=duration, seed=profile_seed))
