@@ -167,7 +167,8 @@ def simulate(*, preset: str | Preset = "paper", scenario: str = "healthy", contr
              gains: str | Path | None = None, duration: float | None = None, seed: int = 0,
              ct0: float | None = None, alpha: float | None = None, fault_time: float | None = None,
              estimator: ResidualEstimator | None = None, pressure_noise: float | None = None,
-             position_quantum: float | None = None, profile: str = "sine", profile_seed: int = 0) -> Run:
+             position_quantum: float | None = None, profile: str = "sine", profile_seed: int = 0,
+             day: int = 0) -> Run:
     """One closed-loop run of the EHA (eq. 6-8) with sensors and an optional leak (eq. 3-4).
 
     Parameters
@@ -197,6 +198,8 @@ def simulate(*, preset: str | Preset = "paper", scenario: str = "healthy", contr
         ``csv:FILE`` (columns ``t`` [s], ``y_d`` [m]); see :mod:`fdtde.sim.references`.
     profile_seed : int
         Seed of a pick-and-place profile.
+    day : int
+        Day seed of a bench-grade preset (oil temperature, pressure-sensor biases).
 
     Returns
     -------
@@ -212,7 +215,7 @@ def simulate(*, preset: str | Preset = "paper", scenario: str = "healthy", contr
     scen = make_scenario(scenario, duration=duration, ct0=ct0, alpha=alpha, fault_time=fault_time,
                          profile=profile, profile_seed=profile_seed)
     ctrl = make_controller(controller, load_gains(gains) if gains else None, str(gains or "defaults"))
-    return _simulate_batch(p, scen, seeds=[seed], controller=ctrl, estimator=estimator).run(0)
+    return _simulate_batch(p, scen, seeds=[seed], controller=ctrl, estimator=estimator, days=[day]).run(0)
 
 
 def identify(run: Run | str | Path, *, preset: str | Preset | None = None, window_s: float = 0.5,

@@ -17,7 +17,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of ``fdtde simulate``."""
     from fdtde.control import CONTROLLERS
     from fdtde.sim.scenarios import SCENARIOS
-    p.add_argument("--preset", default="paper", help="preset name (paper, paper-literal) or TOML path")
+    p.add_argument("--preset", default="paper",
+                   help="preset name (paper, paper-literal, bench: the bench-grade plant) or TOML path")
     p.add_argument("--scenario", default="healthy", choices=sorted(SCENARIOS),
                    help="healthy, leak-abrupt (alpha 8) or leak-incipient (alpha 0.2); default healthy")
     p.add_argument("--controller", default="ftc", choices=CONTROLLERS, help="default ftc")
@@ -28,6 +29,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "pick-and-place (seeded random jerk-limited moves) or csv:FILE (columns t [s], y_d [m])")
     p.add_argument("--profile-seed", type=int, default=0, metavar="N", help="seed of a pick-and-place profile")
     p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    p.add_argument("--day", type=int, default=0, metavar="N",
+                   help="day seed of a bench preset: oil temperature and pressure-sensor biases (default 0)")
     p.add_argument("--ct0", type=nonneg, metavar="X", help="leak size C_t0 [m^3/(s Pa^0.5)] (default 2.5e-8)")
     p.add_argument("--alpha", type=positive(), metavar="X", help="fault evolution rate [1/s]")
     p.add_argument("--fault-time", type=nonneg, metavar="S", help="fault onset T_m [s] (default 6)")
@@ -51,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
                      gains=args.gains, duration=args.duration, seed=args.seed, ct0=args.ct0,
                      alpha=args.alpha, fault_time=args.fault_time, estimator=estimator(args),
                      pressure_noise=args.pressure_noise, position_quantum=args.position_quantum,
-                     profile=args.profile, profile_seed=args.profile_seed)
+                     profile=args.profile, profile_seed=args.profile_seed, day=args.day)
     write_run(r, args.output)
     e_mm, u_v = tracking_indices(r["x1"] - r["y_d"], r["u"])
     md = r.metadata

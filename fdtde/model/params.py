@@ -135,18 +135,35 @@ class SensorParams:
 
 @dataclass(frozen=True)
 class Preset:
-    """A named model: plant parameters, sensor model, and where they came from."""
+    """A named model: plant parameters, sensor model, and where they came from.
+
+    Attributes
+    ----------
+    name, description, source : str
+        What it is and where it was read from.
+    plant : EhaParams
+        The normalized parameters of eq. (6): the model controllers and estimators assume.
+    sensors : SensorParams
+        Sampling and sensors.
+    bench : BenchEffects, optional
+        When set (a ``[bench]`` table), the simulator runs the bench-grade plant of
+        :mod:`fdtde.model.bench` built from ``plant`` instead of eq. (6).
+    """
 
     name: str
     description: str
     plant: EhaParams
     sensors: SensorParams
     source: str
+    bench: Any = None
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dictionary for logs and calibration files."""
-        return {"name": self.name, "description": self.description, "source": self.source,
-                "plant": self.plant.to_dict(), "sensors": self.sensors.to_dict()}
+        d = {"name": self.name, "description": self.description, "source": self.source,
+             "plant": self.plant.to_dict(), "sensors": self.sensors.to_dict()}
+        if self.bench is not None:
+            d["bench"] = self.bench.to_dict()
+        return d
 
 
 def presets_dir() -> Path:
@@ -194,11 +211,15 @@ def preset_from_dict(data: dict[str, Any], *, source: str) -> Preset:
     """
     if "plant" not in data:
         raise InputError("no [plant] table", path=source)
+    bench = None
+    if data.get("bench") is not None:
+        from fdtde.model.bench import bench_from_dict
+        bench = bench_from_dict(dict(data["bench"]), source)
     return Preset(name=str(data.get("name", Path(source).stem)),
                   description=str(data.get("description", "")),
                   plant=_build(EhaParams, dict(data["plant"]), source),
                   sensors=_build(SensorParams, dict(data.get("sensors", {})), source),
-                  source=source)
+                  source=source, bench=bench)
 
 
 def load_preset(name_or_path: str | Path) -> Preset:

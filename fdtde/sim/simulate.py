@@ -94,7 +94,7 @@ def simulate(preset: Preset, scenarios: Scenario | Sequence[Scenario], *,
              model: Preset | None = None, plant_params: np.ndarray | None = None,
              model_params: np.ndarray | None = None, load_steps: np.ndarray | None = None,
              threads: bool = True, reference: np.ndarray | None = None,
-             pressure_rate: np.ndarray | None = None) -> SimBatch:
+             pressure_rate: np.ndarray | None = None, days: Sequence[int] | int = 0) -> SimBatch:
     """Simulate closed-loop runs, one per (scenario, seed) pair.
 
     Parameters
@@ -126,6 +126,9 @@ def simulate(preset: Preset, scenarios: Scenario | Sequence[Scenario], *,
         ``[y_d, ẏ_d, ÿ_d, ⃛y_d]`` at the samples, replacing the scenario's sine (replay twin).
     pressure_rate : ndarray, shape (n, T), optional
         Extra load-pressure rate [Pa/s] held over each period (a reconstructed disturbance).
+    days : int or sequence of int
+        Day seeds of a bench-grade plant (``preset.bench``): the oil temperature offset and the
+        pressure sensors' biases of that day, apart from the noise seed. Ignored for eq. (6).
 
     Returns
     -------
@@ -178,10 +181,19 @@ def simulate(preset: Preset, scenarios: Scenario | Sequence[Scenario], *,
              else np.ascontiguousarray(np.broadcast_to(pressure_rate, (n, T)), dtype=float))
     out = np.empty((n, len(SIGNALS), T))
     cs_out = np.empty((n, controller.state_size, T))
-    loop = closed_loop if threads else closed_loop_serial
-    loop(controller.kernel_id, plant_p, model_p, fault, steps, x0, ref, noise,
-                preset.sensors.position_quantum, tau, int(substeps), estimator.settings(),
-                controller.gains_vector(), cs0, out, cs_out, w_ext)
+    days = [int(days)] * n if isinstance(days, (int, np.integer)) else [int(d) for d in days]
+    if len(days) != n:
+        raise UsageError(f"{len(days)} day seeds for {n} runs")
+    if preset.bench is not None:
+        if pressure_rate is not None:
+            raise UsageError("an extra pressure rate (replay twin) needs the model plant, not a bench preset")
+        _run_bench(preset, controller, plant_p, model_p, fault, steps, ref, noise, days, tau, substeps,
+                   estimator, cs0, out, cs_out, threads)
+    else:
+        loop = closed_loop if threads else closed_loop_serial
+        loop(controller.kernel_id, plant_p, model_p, fault, steps, x0, ref, noise,
+             preset.sensors.position_quantum, tau, int(substeps), estimator.settings(),
+             controller.gains_vector(), cs0, out, cs_out, w_ext)
     if not np.isfinite(out[:, O_Y]).all():
         raise UsageError("simulation diverged (non-finite position); check the preset and gains")
     meta = []
@@ -192,6 +204,48 @@ def simulate(preset: Preset, scenarios: Scenario | Sequence[Scenario], *,
                      "healthy": s.fault.healthy, "fault": s.fault.to_dict(),
                      "reference": s.reference.to_dict(), "controller": controller.to_dict(),
                      "estimator": estimator.to_dict(), "substeps": int(substeps),
-                     "sample_period_s": tau})
+                     "sample_period_s": tau, "plant_kind": "bench" if preset.bench is not None else "eq6"})
+    if preset.bench is not None:
+        for md, day in zip(meta, days):
+            md["day"] = day
     return SimBatch(time=time, data=out, controller_states=cs_out,
                     state_names=controller.state_names, reference=ref, metadata=meta)
+
+
+def day_conditions(day: int, bench) -> tuple[float, np.ndarray]:
+    """The slow conditions of a bench day: oil temperature offset [K] and pressure biases [Pa].
+
+    Parameters
+    ----------
+    day : int
+        The day seed (independent of the noise seed).
+    bench : BenchEffects
+        The bench's effects.
+
+    Returns
+    -------
+    tuple
+        ``(temperature_offset_k, biases (2,))``.
+    """
+    rng = np.random.default_rng([int(day), 20261214])
+    temp = float(rng.uniform(-1.0, 1.0)) * bench.temp_day_k
+    return temp, rng.standard_normal(2) * bench.p_bias_std
+
+
+def _run_bench(preset, controller, plant_p, model_p, fault, steps, ref, noise, days, tau, substeps,
+               estimator, cs0, out, cs_out, threads) -> None:
+    from fdtde.model.params import EhaParams
+    from fdtde.sim.bench_loop import bench_closed_loop, bench_closed_loop_serial, bench_initial_state
+
+    bench = preset.bench
+    n = plant_p.shape[0]
+    bench_p, bias, x0 = [], np.empty((n, 2)), np.empty((n, 5))
+    for i in range(n):
+        temp, bias[i] = day_conditions(days[i], bench)
+        bp = bench.pack(EhaParams.from_packed(plant_p[i]), day_temp_k=temp)
+        bench_p.append(bp)
+        x0[i] = bench_initial_state(bp, ref[0, 0])
+    loop = bench_closed_loop if threads else bench_closed_loop_serial
+    loop(controller.kernel_id, np.ascontiguousarray(bench_p), model_p, fault, steps, x0, ref, noise, bias,
+         preset.sensors.position_quantum, tau, int(substeps), bench.p_lag_s, int(bench.delay_samples),
+         estimator.settings(), controller.gains_vector(), cs0, out, cs_out)

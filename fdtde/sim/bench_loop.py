@@ -1,0 +1,149 @@
+"""The sampled-data closed loop on the bench-grade plant (:mod:`fdtde.model.bench`).
+
+The same estimator (:func:`~fdtde.estimation.lumped_tde.residual_step`) and controller
+kernels as :mod:`fdtde.sim.loop`, on the five-state bench plant, with the bench's sensors:
+each chamber pressure seen through a first-order lag, with a per-day bias and white noise;
+the command reaching the valve ``delay`` periods after the one logged. Output layout is
+:data:`fdtde.sim.loop.SIGNALS`; ``x3`` is ``P1 − P2`` and ``delta`` the lumped disturbance the
+normalized model would need (``v_true − v_model`` is not defined for this plant: NaN).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from fdtde.control.dispatch import controller_step
+from fdtde.estimation.lumped_tde import N_ESTATE, residual_step
+from fdtde.model.bench import B_A, B_FEXT, B_M, B_PS, bench_rk4
+from fdtde.model.fault import leakage_coefficient
+from fdtde.model.sensors import quantize
+from fdtde.sim.loop import (O_CT, O_DELTA, O_DHAT, O_P1, O_P2, O_PSI1, O_PSI2, O_PSI3, O_U, O_X1, O_X2,
+                            O_X3, O_Y)
+
+
+@nb.njit(cache=True, parallel=True)
+def bench_closed_loop(kernel_id, bench_p, model_p, fault, load_step, x0, ref, noise, bias, quantum, tau,
+                      substeps, lag_s, delay, est_settings, gains, cs0, out, cs_out):
+    """Run ``n`` closed loops on the bench plant for ``T = ref.shape[0]`` samples.
+
+    Parameters
+    ----------
+    kernel_id : int
+        Controller kernel.
+    bench_p : ndarray, shape (n, N_BENCH)
+        Packed bench parameters per run (its day's temperature included).
+    model_p : ndarray, shape (n, P)
+        Packed normalized parameters the controller and estimator assume.
+    fault : ndarray, shape (n, 3)
+        ``[onset, α, C_t0]``.
+    load_step : ndarray, shape (n, 2)
+        ``[t_step, ΔF_ext]`` per unit mass (``inf``: none).
+    x0 : ndarray, shape (n, 5)
+        Initial states ``[y, ẏ, P1, P2, x_v]``.
+    ref : ndarray, shape (T, 4)
+        Reference and its derivatives.
+    noise : ndarray, shape (n, T, 2)
+        Pressure sensor noise [Pa].
+    bias : ndarray, shape (n, 2)
+        Pressure sensor biases [Pa].
+    quantum : float
+        Position resolution [m].
+    tau : float
+        Sample period [s].
+    substeps : int
+        RK4 steps per period.
+    lag_s : float
+        Pressure sensor time constant [s] (0: none).
+    delay : int
+        Periods between the logged command and the valve.
+    est_settings : ndarray
+        Estimator settings.
+    gains : ndarray
+        Controller gains.
+    cs0 : ndarray, shape (n, C)
+        Initial controller states.
+    out : ndarray, shape (n, len(SIGNALS), T)
+        Filled in place.
+    cs_out : ndarray, shape (n, C, T)
+        Filled in place.
+    """
+    n = x0.shape[0]
+    T = ref.shape[0]
+    h = tau / substeps
+    keep = math.exp(-h / lag_s) if lag_s > 0.0 else 0.0
+    for i in nb.prange(n):
+        b = bench_p[i].copy()
+        m = model_p[i]
+        x = x0[i].copy()
+        scratch = np.empty((5, 5))
+        es = np.zeros(N_ESTATE)
+        cs = cs0[i].copy()
+        pf1 = x[2]
+        pf2 = x[3]
+        t_step = load_step[i, 0]
+        stepped = False
+        onset, alpha, ct0 = fault[i, 0], fault[i, 1], fault[i, 2]
+        u = 0.0
+        u_prev = 0.0
+        for k in range(T):
+            t = k * tau
+            if not stepped and t >= t_step:
+                b[B_FEXT] += load_step[i, 1] * b[B_M]
+                stepped = True
+            y = quantize(x[0], quantum)
+            p1 = pf1 + bias[i, 0] + noise[i, k, 0]
+            p2 = pf2 + bias[i, 1] + noise[i, k, 1]
+            pl = p1 - p2
+            psi1, psi2, psi3, dhat = residual_step(es, est_settings, m, y, pl, u, tau)
+            u_prev = u
+            u = controller_step(kernel_id, cs, gains, m, psi1, psi2, psi3, dhat, pl,
+                                ref[k, 0], ref[k, 1], ref[k, 2], ref[k, 3], tau)
+            ct = leakage_coefficient(t, onset, alpha, ct0)
+            o = out[i]
+            o[O_Y, k] = y
+            o[O_P1, k] = p1
+            o[O_P2, k] = p2
+            o[O_U, k] = u
+            o[O_DHAT, k] = dhat
+            o[O_PSI1, k] = psi1
+            o[O_PSI2, k] = psi2
+            o[O_PSI3, k] = psi3
+            o[O_X1, k] = x[0]
+            o[O_X2, k] = x[1]
+            o[O_X3, k] = x[2] - x[3]
+            o[O_CT, k] = ct
+            o[O_DELTA, k] = np.nan
+            for j in range(cs.shape[0]):
+                cs_out[i, j, k] = cs[j]
+            u_valve = u_prev if delay > 0 else u
+            for j in range(substeps):
+                ct = leakage_coefficient(t + j * h, onset, alpha, ct0)
+                bench_rk4(x, u_valve, ct, t + j * h, h, b, scratch)
+                pf1 = keep * pf1 + (1.0 - keep) * x[2]
+                pf2 = keep * pf2 + (1.0 - keep) * x[3]
+
+
+#: the same loop without Numba's threads, for worker processes that parallelize over chunks
+bench_closed_loop_serial = nb.njit(cache=True)(bench_closed_loop.py_func)
+
+
+def bench_initial_state(bench_p: np.ndarray, y0: float) -> np.ndarray:
+    """At rest at ``y0``, chamber pressures balancing the load around ``P_s/2``.
+
+    Parameters
+    ----------
+    bench_p : ndarray, shape (N_BENCH,)
+        Packed bench parameters.
+    y0 : float
+        Initial position [m].
+
+    Returns
+    -------
+    ndarray, shape (5,)
+    """
+    pl = bench_p[B_FEXT] / bench_p[B_A]
+    ps = bench_p[B_PS]
+    return np.array([y0, 0.0, 0.5 * (ps + pl), 0.5 * (ps - pl), 0.0])
