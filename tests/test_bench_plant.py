@@ -97,11 +97,27 @@ def test_day_seeds_set_the_slow_conditions_apart_from_the_noise(bench):
     assert run.metadata[0]["day"] == 3 and run.metadata[0]["plant_kind"] == "bench"
 
 
-def test_the_ftc_tracks_the_bench_on_a_temperate_day_with_every_profile(bench):
+def test_the_ftc_tracks_the_bench_on_every_day_with_every_profile(bench):
+    assert bench.estimator == {"psi3_tc": 0.1}
     for profile in ("sine", "multisine", "trapezoid", "pick-and-place"):
-        r = simulate(bench, make_scenario("healthy", profile=profile, profile_seed=1), seeds=[1], days=[1])
-        rms = np.sqrt(np.mean((r["x1"][0] - r["y_d"][0]) ** 2))
-        assert rms < 5e-5, (profile, rms)
+        r = simulate(bench, make_scenario("healthy", profile=profile, profile_seed=1), seeds=[1] * 6, days=range(6))
+        rms = np.sqrt(np.mean((r["x1"] - r["y_d"]) ** 2, axis=1))
+        assert rms.max() < 1e-4, (profile, rms)
+        assert r.metadata[0]["estimator"]["psi3_tc"] == 0.1
+
+
+def test_the_fused_psi3_time_constant_decides_whether_a_damping_mismatch_is_survived(paper):
+    """Eq. (6) with 17 % less damping than the model: 0.05 s limit-cycles, 0.1 s holds (the bench preset's)."""
+    from fdtde.estimation.lumped_tde import ResidualEstimator
+    from fdtde.model.params import I_FC, I_GB, I_KF
+    true = paper.plant.pack()[None, :].copy()
+    true[0, [I_GB, I_KF, I_FC]] *= 0.83
+    rms = {}
+    for tc in (0.05, 0.1):
+        r = simulate(paper, make_scenario("healthy"), seeds=[1], plant_params=true,
+                     model_params=paper.plant.pack()[None, :], estimator=ResidualEstimator(psi3_tc=tc))
+        rms[tc] = float(np.sqrt(np.mean((r["x1"] - r["y_d"]) ** 2)))
+    assert rms[0.05] > 1e-3 and rms[0.1] < 2e-5, rms
 
 
 def test_a_bench_preset_refuses_nonsense(tmp_path):

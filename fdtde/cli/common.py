@@ -56,11 +56,13 @@ def add_estimator_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--psi3", choices=["fused", "model", "soed"],
                    help="acceleration psi3: pressure model corrected at low frequency by the SOED "
                         "(fused, default), pressure model only (model), or SOED only (soed)")
+    g.add_argument("--psi3-tc", type=positive(), metavar="S",
+                   help="time constant of the fused psi3's SOED correction [s] (default 0.05)")
 
 
 def estimator(args: argparse.Namespace):
     """The estimator the arguments ask for, or None for the log's own (defaults in the classes)."""
-    if args.lipschitz is None and args.discretization is None and args.psi3 is None:
+    if args.lipschitz is None and args.discretization is None and args.psi3 is None and args.psi3_tc is None:
         return None
     from fdtde.estimation.lumped_tde import ResidualEstimator
     d: dict[str, Any] = {"differentiator": {k: v for k, v in (("lipschitz", args.lipschitz),
@@ -68,6 +70,8 @@ def estimator(args: argparse.Namespace):
                                             if v is not None}}
     if args.psi3 is not None:
         d["psi3"] = args.psi3
+    if args.psi3_tc is not None:
+        d["psi3_tc"] = args.psi3_tc
     return ResidualEstimator.from_dict(d)
 
 

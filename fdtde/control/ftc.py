@@ -34,8 +34,8 @@ from fdtde._util.errors import UsageError
 from fdtde.estimation.fbl import invert
 from fdtde.model.params import I_UMAX
 
-G_K0, G_K1, G_K2, G_KS, G_GAMMA, G_EPS, G_EPSD, G_ETA0, G_TDE, G_ADAPT = range(10)
-C_INT, C_ETA, C_S = range(3)
+G_K0, G_K1, G_K2, G_KS, G_GAMMA, G_EPS, G_EPSD, G_ETA0, G_TDE, G_ADAPT, G_LPF = range(11)
+C_INT, C_ETA, C_S, C_DF = range(4)
 
 
 @nb.njit(cache=True)
@@ -81,8 +81,12 @@ def ftc_kernel(cs: np.ndarray, g: np.ndarray, p: np.ndarray, psi1: float, psi2: 
         sat = 1.0
     elif sat < -1.0:
         sat = -1.0
+    dh = dhat
+    if g[G_LPF] > 0.0:                     # optional first-order low-pass of the TDE compensation
+        dh = cs[C_DF] + (1.0 - math.exp(-2.0 * math.pi * g[G_LPF] * tau)) * (dhat - cs[C_DF])
+        cs[C_DF] = dh
     v_star = (yd3 + g[G_K0] * e1 + g[G_K1] * e2 + g[G_K2] * e3 + g[G_KS] * s + eta * sat
-              - g[G_TDE] * dhat)
+              - g[G_TDE] * dh)
     u = invert(v_star, psi2, pl, p)
     umax = p[I_UMAX]
     saturated = False
@@ -117,6 +121,10 @@ class FtcGains:
         Dead zone ``ε_d`` of (38) [m/s²].
     eta0 : float
         Initial adaptive gain ``η̂(0)`` [m/s³].
+    dhat_lowpass_hz : float
+        Cut-off of a first-order low-pass on the TDE compensation ``v_ide`` [Hz]; 0 (the paper's)
+        applies δ̂ unfiltered. Not in the paper: benches with a command delay or a damping the
+        model lacks need it (docs/model.md).
     """
 
     varpi: float = 40.0
@@ -125,11 +133,14 @@ class FtcGains:
     epsilon: float = 0.5
     epsilon_d: float = 0.25
     eta0: float = 0.0
+    dhat_lowpass_hz: float = 0.0
 
     def __post_init__(self) -> None:
         check_positive("FTC", self, ("varpi", "k_s", "gamma", "epsilon", "epsilon_d"))
         if not (math.isfinite(self.eta0) and self.eta0 >= 0):
             raise UsageError(f"FTC gain eta0 must be >= 0, got {self.eta0}")
+        if not (math.isfinite(self.dhat_lowpass_hz) and self.dhat_lowpass_hz >= 0):
+            raise UsageError(f"FTC dhat_lowpass_hz must be >= 0, got {self.dhat_lowpass_hz}")
 
 
 class Ftc(Controller):
@@ -147,7 +158,7 @@ class Ftc(Controller):
 
     name = "ftc"
     kernel_id = 0
-    state_names = ("integral_e1", "eta_hat", "s")
+    state_names = ("integral_e1", "eta_hat", "s", "dhat_f")
 
     def __init__(self, *, gains: FtcGains | None = None, use_tde: bool = True,
                  adaptive: bool = True) -> None:
@@ -160,12 +171,13 @@ class Ftc(Controller):
     def gains_vector(self) -> np.ndarray:
         g = self.gains
         w = g.varpi
-        v = np.empty(10)
+        v = np.empty(11)
         v[G_K0], v[G_K1], v[G_K2] = w ** 3, 3 * w ** 2, 3 * w
         v[G_KS], v[G_GAMMA], v[G_EPS], v[G_EPSD], v[G_ETA0] = (g.k_s, g.gamma, g.epsilon,
                                                                g.epsilon_d, g.eta0)
         v[G_TDE] = 1.0 if self.use_tde else 0.0
         v[G_ADAPT] = 1.0 if self.adaptive else 0.0
+        v[G_LPF] = g.dhat_lowpass_hz
         return v
 
     def initial_state(self) -> np.ndarray:

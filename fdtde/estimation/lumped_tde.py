@@ -161,6 +161,23 @@ class ResidualEstimator:
                 "tde_delay": "one sample period"}
 
     @classmethod
+    def from_preset_table(cls, table: dict | None) -> "ResidualEstimator":
+        """The estimator of a preset's ``[estimator]`` table (flat keys), or the defaults.
+
+        Parameters
+        ----------
+        table : dict, optional
+            ``psi3``, ``psi3_tc``, ``lipschitz``, ``discretization``.
+
+        Returns
+        -------
+        ResidualEstimator
+        """
+        t = dict(table or {})
+        diff = {k: t.pop(k) for k in ("lipschitz", "discretization") if k in t}
+        return cls.from_dict({"differentiator": diff, **t})
+
+    @classmethod
     def from_dict(cls, d: dict) -> "ResidualEstimator":
         """Rebuild an estimator from :meth:`to_dict` (logs, calibration files).
 

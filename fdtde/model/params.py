@@ -148,6 +148,9 @@ class Preset:
     bench : BenchEffects, optional
         When set (a ``[bench]`` table), the simulator runs the bench-grade plant of
         :mod:`fdtde.model.bench` built from ``plant`` instead of eq. (6).
+    estimator : dict, optional
+        An ``[estimator]`` table (``psi3``, ``psi3_tc``, ``lipschitz``, ``discretization``): the
+        residual estimator the simulator's loop uses when none is given (default: the defaults).
     """
 
     name: str
@@ -156,6 +159,7 @@ class Preset:
     sensors: SensorParams
     source: str
     bench: Any = None
+    estimator: Any = None
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dictionary for logs and calibration files."""
@@ -163,7 +167,13 @@ class Preset:
              "plant": self.plant.to_dict(), "sensors": self.sensors.to_dict()}
         if self.bench is not None:
             d["bench"] = self.bench.to_dict()
+        if self.estimator is not None:
+            d["estimator"] = dict(self.estimator)
         return d
+
+
+#: keys of a preset's [estimator] table (validated where the estimator is built)
+ESTIMATOR_KEYS = {"psi3", "psi3_tc", "lipschitz", "discretization"}
 
 
 def presets_dir() -> Path:
@@ -215,11 +225,18 @@ def preset_from_dict(data: dict[str, Any], *, source: str) -> Preset:
     if data.get("bench") is not None:
         from fdtde.model.bench import bench_from_dict
         bench = bench_from_dict(dict(data["bench"]), source)
+    estimator = None
+    if data.get("estimator") is not None:
+        estimator = dict(data["estimator"])
+        unknown = sorted(set(estimator) - ESTIMATOR_KEYS)
+        if unknown:
+            raise InputError(f"unknown [estimator] key(s) {', '.join(unknown)} (known: "
+                             f"{', '.join(sorted(ESTIMATOR_KEYS))})", path=source)
     return Preset(name=str(data.get("name", Path(source).stem)),
                   description=str(data.get("description", "")),
                   plant=_build(EhaParams, dict(data["plant"]), source),
                   sensors=_build(SensorParams, dict(data.get("sensors", {})), source),
-                  source=source, bench=bench)
+                  source=source, bench=bench, estimator=estimator)
 
 
 def load_preset(name_or_path: str | Path) -> Preset:

@@ -108,7 +108,8 @@ def simulate(preset: Preset, scenarios: Scenario | Sequence[Scenario], *,
     controller : Controller, optional
         Default :class:`~fdtde.control.Ftc` with the paper's gains.
     estimator : ResidualEstimator, optional
-        SOED + TDE settings used inside the loop.
+        SOED + TDE settings used inside the loop; default the preset's ``[estimator]`` table,
+        else the defaults.
     substeps : int
         RK4 steps per control period.
     model : Preset, optional
@@ -135,7 +136,7 @@ def simulate(preset: Preset, scenarios: Scenario | Sequence[Scenario], *,
     SimBatch
     """
     controller = controller or Ftc()
-    estimator = estimator or ResidualEstimator()
+    estimator = estimator or ResidualEstimator.from_preset_table(preset.estimator)
     seeds = [seeds] if isinstance(seeds, (int, np.integer)) else list(seeds)
     scen = [scenarios] * len(seeds) if isinstance(scenarios, Scenario) else list(scenarios)
     if len(scen) != len(seeds):
