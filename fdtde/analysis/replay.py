@@ -22,6 +22,7 @@ from a Savitzky–Golay differentiation of the logged ``y_d`` (zero phase, 0.1 s
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any, Sequence
 
@@ -200,7 +201,7 @@ def replay(run: Run, controllers: Sequence[str], mode: str, *, preset: str | Pre
         return Replay(**out)
     res = compute_residual(run, preset=model, estimator=est, path=path)
     p = model.plant
-    twin = model
+    twin = dataclasses.replace(model, bench=None)   # the twin is the model of eq. (6), whatever made the log
     from scipy.signal import savgol_filter
     from fdtde.model.plant import true_lumped_disturbance
     # the log's δ̂ carries the TDE's own noise (RMS ~2 m/s³ per sample); injected raw, the

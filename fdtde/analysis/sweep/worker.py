@@ -84,9 +84,12 @@ def simulate_chunk(spec: dict[str, Any], *, threads: bool = False):
         kw["plant_params"], kw["load_steps"] = nuisance.draw(seeds, preset.plant, spec["duration"])
         if not spec.get("mismatch", False):
             kw["model_params"] = kw["plant_params"]  # each unit's model identified
-    est = ResidualEstimator()
+    est = ResidualEstimator.from_preset_table(preset.estimator)
+    # a bench preset's slow conditions (oil temperature, sensor biases) get a day per run, from its identity
+    days = [run_seed(spec["base_seed"], "day:" + spec["kind"], spec["controller"], spec["alpha"], spec["ct0"], i)
+            % 100_000 for i in range(spec["first"], spec["first"] + spec["count"])]
     batch = simulate(preset, scen, seeds=seeds, controller=make_controller(spec["controller"], spec.get("gains")),
-                     estimator=est, threads=threads, **kw)
+                     estimator=est, threads=threads, days=days, **kw)
     return batch, batch.residuals(preset, est, kw.get("model_params"))
 
 
