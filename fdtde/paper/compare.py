@@ -114,7 +114,8 @@ def compare(preset: Preset, scenario: int, controllers: Sequence[str], *, seeds:
     controllers : sequence of str
         Controller names (see :mod:`fdtde.control`).
     seeds : int
-        Number of noise seeds (0 .. seeds-1), the same for every controller.
+        Number of noise seeds (0 .. seeds-1), the same for every controller (a bench preset's
+        day seeds are the same numbers).
     gains : dict, optional
         Parsed gains TOML.
     model : Preset, optional
@@ -137,7 +138,7 @@ def compare(preset: Preset, scenario: int, controllers: Sequence[str], *, seeds:
     seed_list = list(range(seeds))
     result = Comparison(scenario=int(scenario), preset=preset.name, seeds=seed_list, indices={})
     for ctrl in ctrls:
-        batch = simulate(preset, scen, seeds=seed_list, controller=ctrl, model=model,
+        batch = simulate(preset, scen, seeds=seed_list, days=seed_list, controller=ctrl, model=model,
                          estimator=estimator)
         result.indices[ctrl.name] = indices(batch)
         if keep_traces:
