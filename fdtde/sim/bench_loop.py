@@ -20,8 +20,7 @@ from fdtde.estimation.lumped_tde import N_ESTATE, residual_step
 from fdtde.model.bench import B_A, B_FEXT, B_M, B_PS, bench_rk4
 from fdtde.model.fault import leakage_coefficient
 from fdtde.model.sensors import quantize
-from fdtde.sim.loop import (O_CT, O_DELTA, O_DHAT, O_P1, O_P2, O_PSI1, O_PSI2, O_PSI3, O_U, O_X1, O_X2,
-                            O_X3, O_Y)
+from fdtde.sim.loop import record_sample
 
 
 @nb.njit(cache=True, parallel=True)
@@ -102,22 +101,8 @@ def bench_closed_loop(kernel_id, bench_p, model_p, fault, load_step, x0, ref, no
             u = controller_step(kernel_id, cs, gains, m, psi1, psi2, psi3, dhat, pl,
                                 ref[k, 0], ref[k, 1], ref[k, 2], ref[k, 3], tau)
             ct = leakage_coefficient(t, onset, alpha, ct0)
-            o = out[i]
-            o[O_Y, k] = y
-            o[O_P1, k] = p1
-            o[O_P2, k] = p2
-            o[O_U, k] = u
-            o[O_DHAT, k] = dhat
-            o[O_PSI1, k] = psi1
-            o[O_PSI2, k] = psi2
-            o[O_PSI3, k] = psi3
-            o[O_X1, k] = x[0]
-            o[O_X2, k] = x[1]
-            o[O_X3, k] = x[2] - x[3]
-            o[O_CT, k] = ct
-            o[O_DELTA, k] = np.nan
-            for j in range(cs.shape[0]):
-                cs_out[i, j, k] = cs[j]
+            record_sample(out[i], cs_out[i], k, y, p1, p2, u, dhat, psi1, psi2, psi3, x[0], x[1], x[2] - x[3],
+                          ct, np.nan, cs)
             u_valve = u_prev if delay > 0 else u
             for j in range(substeps):
                 ct = leakage_coefficient(t + j * h, onset, alpha, ct0)

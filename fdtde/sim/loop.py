@@ -28,6 +28,40 @@ SIGNALS = ("y", "p1", "p2", "u", "delta_hat", "psi1", "psi2", "psi3",
  O_DELTA) = range(len(SIGNALS))
 
 
+@nb.njit(cache=True, inline="always")
+def record_sample(o, cso, k, y, p1, p2, u, dhat, psi1, psi2, psi3, x1, x2, x3, ct, delta, cs):
+    """Store sample ``k`` of one run: the signals of :data:`SIGNALS` and the controller state.
+
+    Parameters
+    ----------
+    o : ndarray, shape (len(SIGNALS), T)
+        The run's output.
+    cso : ndarray, shape (C, T)
+        The run's controller states.
+    k : int
+        Sample index.
+    y, p1, p2, u, dhat, psi1, psi2, psi3, x1, x2, x3, ct, delta : float
+        The values, in the order of :data:`SIGNALS`.
+    cs : ndarray, shape (C,)
+        The controller state after the sample.
+    """
+    o[O_Y, k] = y
+    o[O_P1, k] = p1
+    o[O_P2, k] = p2
+    o[O_U, k] = u
+    o[O_DHAT, k] = dhat
+    o[O_PSI1, k] = psi1
+    o[O_PSI2, k] = psi2
+    o[O_PSI3, k] = psi3
+    o[O_X1, k] = x1
+    o[O_X2, k] = x2
+    o[O_X3, k] = x3
+    o[O_CT, k] = ct
+    o[O_DELTA, k] = delta
+    for j in range(cs.shape[0]):
+        cso[j, k] = cs[j]
+
+
 @nb.njit(cache=True, parallel=True)
 def closed_loop(kernel_id, plant_p, model_p, fault, load_step, x0, ref, noise, quantum, tau,
                 substeps, est_settings, gains, cs0, out, cs_out, w_ext):
@@ -100,22 +134,8 @@ def closed_loop(kernel_id, plant_p, model_p, fault, load_step, x0, ref, noise, q
             u = controller_step(kernel_id, cs, gains, m, psi1, psi2, psi3, dhat, pl,
                                 ref[k, 0], ref[k, 1], ref[k, 2], ref[k, 3], tau)
             ct = leakage_coefficient(t, onset, alpha, ct0)
-            o = out[i]
-            o[O_Y, k] = y
-            o[O_P1, k] = p1
-            o[O_P2, k] = p2
-            o[O_U, k] = u
-            o[O_DHAT, k] = dhat
-            o[O_PSI1, k] = psi1
-            o[O_PSI2, k] = psi2
-            o[O_PSI3, k] = psi3
-            o[O_X1, k] = x1
-            o[O_X2, k] = x2
-            o[O_X3, k] = x3
-            o[O_CT, k] = ct
-            o[O_DELTA, k] = lumped_disturbance(x2, x3, ct, p)
-            for j in range(cs.shape[0]):
-                cs_out[i, j, k] = cs[j]
+            record_sample(out[i], cs_out[i], k, y, p1, p2, u, dhat, psi1, psi2, psi3, x1, x2, x3, ct,
+                          lumped_disturbance(x2, x3, ct, p), cs)
             for j in range(substeps):
                 ct = leakage_coefficient(t + j * h, onset, alpha, ct0)
                 x1, x2, x3 = rk4_step(x1, x2, x3, u, ct, h, p, w_ext[i, k])
