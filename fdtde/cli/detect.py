@@ -38,12 +38,18 @@ def run(args: argparse.Namespace) -> int:
         df = r.to_dataframe()
         write_series(args.output, {k: df[k].to_numpy(dtype=float) for k in df.columns}, run=log)
     if r.alarm:
+        n_out = int(r.alarm_outside_calibration.sum())
         text = (f"{args.log}: ALARM, {r.alarms} event(s), first at {r.first_alarm_s:.3f} s"
                 + (f", detection delay {r.detection_delay_s:.3f} s" if r.detection_delay_s is not None else "")
                 + (f", leak estimate {r.ct_hat:.3g} ± {r.ct_hat_std:.2g} m^3/(s Pa^0.5)"
-                   if r.ct_hat is not None else ""))
+                   if r.ct_hat is not None else "")
+                + (f"; {n_out} of them OUTSIDE CALIBRATION (the log left the operating envelope the "
+                   "calibration saw: not evidence of a leak)" if n_out else ""))
     else:
         text = (f"{args.log}: no alarm (peak statistic = {r.peak_over_mu:.2f} mu"
                 f"{' after the fault onset' if r.fault else ''})")
+    frac = r.to_dict()["outside_envelope_fraction"]
+    if frac:
+        text += f"\n  {frac:.2%} of the log is outside the calibration's operating envelope"
     emit(args, r.to_dict(), text)
     return salvage_exit([log.report])

@@ -43,6 +43,7 @@ from fdtde._util.atomic import write_text_atomic
 from fdtde._util.errors import CalibrationError, InputError, UsageError
 from fdtde.detect.base import Detector, Score
 from fdtde.detect.detection import Detection, evaluate
+from fdtde.detect.envelope import learn_envelope
 from fdtde.detect.leakage import LeakageDetector
 from fdtde.detect.threshold import ThresholdDetector
 from fdtde.detect.thresholds import threshold_from_maxima, window_maxima
@@ -141,6 +142,7 @@ class Calibration:
     inputs: list[dict[str, Any]]
     healthy: dict[str, Any]
     expected: dict[str, Any]
+    envelope: dict[str, list[float]] = field(default_factory=dict)
     software_version: str = __version__
     created: str = field(default_factory=lambda: _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"))
 
@@ -200,14 +202,14 @@ class Calibration:
         return evaluate(res, det, self.mu, settle_s=self.settle_s, score=score,
                         onset_s=fault.get("onset_s") if fault else None, fault=fault,
                         healthy_in_metadata=None if healthy is None else bool(healthy),
-                        input=None if path is None else str(path))
+                        input=None if path is None else str(path), envelope=self.envelope)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary."""
         return {"format": FORMAT, "mu": self.mu, "method": self.method, "settings": self.settings,
                 "detector": self.detector_spec,
                 "expected": self.expected, "healthy": self.healthy, "inputs": self.inputs,
-                "estimator": self.estimator, "preset": self.model,
+                "estimator": self.estimator, "preset": self.model, "envelope": self.envelope,
                 "software_version": self.software_version, "created": self.created}
 
     def save(self, path: str | Path) -> None:
@@ -244,8 +246,8 @@ def load_calibration(path: str | Path) -> Calibration:
                           detector_spec=d.get("detector", {"name": "threshold", "params": {}}),
                           estimator=d["estimator"],
                           model=d["preset"], inputs=d["inputs"], healthy=d["healthy"],
-                          expected=d["expected"], software_version=d["software_version"],
-                          created=d["created"])
+                          expected=d["expected"], envelope=d.get("envelope", {}),
+                          software_version=d["software_version"], created=d["created"])
         ResidualEstimator.from_dict(cal.estimator)
         cal.detector()
     except (KeyError, TypeError, ValueError, UsageError) as exc:
@@ -306,7 +308,7 @@ def calibrate(residuals: Sequence[Residual], inputs: list[dict[str, Any]],
                        detector_spec={"name": detector.name, "params": detector.params()},
                        estimator=residuals[0].estimator.to_dict(),
                        model=residuals[0].model.to_dict(), inputs=inputs, healthy=stats,
-                       expected=expected)
+                       expected=expected, envelope=learn_envelope(residuals, settle_s=s.settle_s))
 
 
 def _describe_fault(run: Run) -> str:

@@ -54,6 +54,8 @@ class Detection:
         What the log's metadata says.
     input : str, optional
         The log's path.
+    outside_envelope : ndarray of bool, shape (T,), optional
+        Where the record left the calibration's operating envelope (:mod:`fdtde.detect.envelope`).
     """
 
     detector: str
@@ -68,6 +70,7 @@ class Detection:
     fault: dict[str, Any] | None = None
     healthy_in_metadata: bool | None = None
     input: str | None = None
+    outside_envelope: np.ndarray | None = None
 
     @property
     def alarm(self) -> bool:
@@ -93,6 +96,14 @@ class Detection:
     def alarms_before_onset(self) -> int | None:
         """False alarms: events before the known onset; None without ground truth."""
         return None if self.onset_s is None else self.alarm_events.before(self.onset_s)
+
+    @property
+    def alarm_outside_calibration(self) -> np.ndarray:
+        """Per alarm event: raised while the record was outside the calibration's envelope."""
+        from fdtde.detect.envelope import alarms_outside
+        if self.outside_envelope is None:
+            return np.zeros(self.alarms, dtype=bool)
+        return alarms_outside(self.time, self.alarm_events.times, self.outside_envelope)
 
     @property
     def peak_statistic(self) -> float:
@@ -136,7 +147,10 @@ class Detection:
                 "alarms_before_onset": self.alarms_before_onset, "mu": self.mu,
                 "peak_statistic": self.peak_statistic, "peak_over_mu": self.peak_over_mu,
                 "fault": self.fault, "healthy_in_metadata": self.healthy_in_metadata,
-                "samples": int(self.time.size)}
+                "samples": int(self.time.size),
+                "outside_envelope_fraction": (None if self.outside_envelope is None
+                                              else float(self.outside_envelope.mean())),
+                "alarms_outside_calibration": int(np.count_nonzero(self.alarm_outside_calibration))}
 
     def to_dataframe(self) -> pd.DataFrame:
         """Columns ``t, statistic, alarm`` (and ``ct_hat, ct_hat_std`` when estimated)."""
@@ -147,7 +161,8 @@ class Detection:
 
 
 def evaluate(res: "Residual", detector: Detector, mu: float, *, settle_s: float = SETTLE_S,
-             onset_s: float | None = None, score: Score | None = None, **context: Any) -> Detection:
+             onset_s: float | None = None, score: Score | None = None,
+             envelope: dict[str, list[float]] | None = None, **context: Any) -> Detection:
     """Alarms of a residual record against threshold ``mu``: the one detection path.
 
     Parameters
@@ -164,6 +179,8 @@ def evaluate(res: "Residual", detector: Detector, mu: float, *, settle_s: float 
         Known fault onset (simulated logs), for the delay and false alarms before it.
     score : Score, optional
         ``detector.score(res)`` when already computed (sweeps evaluate many thresholds).
+    envelope : dict, optional
+        The calibration's operating envelope; the result then says where the record left it.
     **context
         ``fault``, ``healthy_in_metadata``, ``input``: provenance copied into the result.
 
@@ -171,8 +188,10 @@ def evaluate(res: "Residual", detector: Detector, mu: float, *, settle_s: float 
     -------
     Detection
     """
+    from fdtde.detect.envelope import outside
     score = score if score is not None else detector.score(res)
     alarms = detector.alarms(res.time, score.statistic, mu, settle_s=settle_s)
+    mask = outside(res, envelope) if envelope else None
     return Detection(detector=detector.name, mu=float(mu), settle_s=float(settle_s), time=res.time,
                      statistic=score.statistic, alarm_events=alarms, size=score.size,
-                     size_std=score.size_std, onset_s=onset_s, **context)
+                     size_std=score.size_std, onset_s=onset_s, outside_envelope=mask, **context)

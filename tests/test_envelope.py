@@ -1,0 +1,80 @@
+"""The calibration's operating envelope: recorded, reported, and alarms outside it marked as such."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from fdtde.detect import CalibrationSettings, ThresholdDetector, calibrate, evaluate, load_calibration
+from fdtde.detect.envelope import alarms_outside, learn_envelope, outside
+from fdtde.estimation.lumped_tde import ResidualEstimator
+from fdtde.estimation.residual import Residual
+from fdtde.sim.scenarios import make_scenario
+from fdtde.sim.simulate import simulate
+
+
+def _res(paper, speed, dhat):
+    t = np.arange(speed.size) * 0.005
+    psi = np.column_stack([np.zeros_like(t), speed, np.zeros_like(t)])
+    return Residual(time=t, psi=psi, delta_hat=np.asarray(dhat, float), estimator=ResidualEstimator(),
+                    model=paper, p_l=np.zeros_like(t))
+
+
+def test_the_envelope_holds_its_own_calibration_data(paper):
+    est = ResidualEstimator()
+    b = simulate(paper, make_scenario("healthy"), seeds=[1, 2], estimator=est)
+    res = b.residuals(paper, est)
+    env = learn_envelope(res)
+    assert set(env) == {"speed_m_s", "acceleration_m_s2", "load_pressure_pa"}
+    assert 0.0126 < env["speed_m_s"][1] < 0.016           # the sine's 12.6 mm/s, padded by 5 % of the span
+    for r in res:
+        assert outside(r, env)[r.time >= 1.0].mean() < 0.005
+    faster = simulate(paper, make_scenario("healthy", profile="pick-and-place", profile_seed=1), seeds=[3])
+    assert outside(faster.residuals(paper, est)[0], env).mean() > 0.01   # its accelerations are not in the sine's
+
+
+def test_alarms_raised_outside_the_envelope_are_marked(paper):
+    n = 2000
+    speed = np.full(n, 0.005)
+    speed[1200:1300] = 0.05                                # the log leaves the envelope here
+    dhat = np.zeros(n)
+    dhat[600:610] = 100.0                                  # an alarm inside the envelope
+    dhat[1250:1260] = 100.0                                # and one outside
+    env = {"speed_m_s": [-0.01, 0.01]}
+    d = evaluate(_res(paper, speed, dhat), ThresholdDetector(), 50.0, envelope=env)
+    assert d.alarms == 2
+    np.testing.assert_array_equal(d.alarm_outside_calibration, [False, True])
+    doc = d.to_dict()
+    assert doc["alarms_outside_calibration"] == 1 and doc["outside_envelope_fraction"] == pytest.approx(0.05)
+    none = evaluate(_res(paper, speed, dhat), ThresholdDetector(), 50.0)
+    assert none.to_dict()["outside_envelope_fraction"] is None and none.to_dict()["alarms_outside_calibration"] == 0
+
+
+def test_alarms_outside_looks_near_each_start():
+    t = np.arange(100) * 0.1
+    mask = np.zeros(100, bool)
+    mask[50] = True                                        # outside at t = 5.0 s only
+    np.testing.assert_array_equal(alarms_outside(t, np.array([1.0, 4.6, 5.4, 6.0]), mask), [False, True, True, False])
+
+
+def test_the_envelope_travels_in_the_calibration_file(log_dir, tmp_path):
+    cal = tmp_path / "c.json"
+    assert subprocess.run([sys.executable, "-m", "fdtde.cli", "calibrate", log_dir / "h1.mcap", log_dir / "h2.mcap",
+                           "-o", cal], capture_output=True).returncode == 0
+    env = json.loads(cal.read_text())["envelope"]
+    assert load_calibration(cal).envelope == env and env["load_pressure_pa"][1] > 5e6
+    old = json.loads(cal.read_text())
+    del old["envelope"]                                   # files of earlier versions still load
+    (tmp_path / "old.json").write_text(json.dumps(old))
+    assert load_calibration(tmp_path / "old.json").envelope == {}
+
+
+def test_calibrate_records_the_envelope(paper):
+    est = ResidualEstimator()
+    b = simulate(paper, make_scenario("healthy"), seeds=[1, 2], estimator=est)
+    cal = calibrate(b.residuals(paper, est), [], CalibrationSettings())
+    assert cal.envelope and cal.to_dict()["envelope"] == cal.envelope
