@@ -54,3 +54,21 @@ def test_migrates_an_older_database_and_refuses_a_newer_one(tmp_path):
     (tmp_path / "junk.sqlite").write_bytes(b"not a database at all" * 100)
     with pytest.raises(InputError, match="not a history database"):
         History(tmp_path / "junk.sqlite")
+
+
+def test_a_version_1_history_is_upgraded_in_place(tmp_path):
+    from fdtde.ops.history import MIGRATIONS
+    db = sqlite3.connect(tmp_path / "old.sqlite")
+    for stmt in MIGRATIONS[0]:
+        db.execute(stmt)
+    db.execute("PRAGMA user_version = 1")
+    db.execute("INSERT INTO logs (sha256, path, night, processed_at, status, alarms) "
+               "VALUES ('a', 'p', '2026-12-01', 't', 'ok', 1)")
+    db.commit()
+    db.close()
+    h = History(tmp_path / "old.sqlite")
+    assert h.version == SCHEMA_VERSION == 2
+    row = h.rows()[0]
+    assert row["alarms"] == 1 and row["alarms_outside"] is None
+    h.record(_row("b", alarms=2, alarms_outside=1, outside_fraction=0.07))
+    assert h.rows("sha256 = ?", ["b"])[0]["alarms_outside"] == 1

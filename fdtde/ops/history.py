@@ -33,11 +33,15 @@ MIGRATIONS: list[list[str]] = [
         )""",
         "CREATE INDEX logs_night ON logs (night)",
     ],
+    [   # 2: alarms raised outside the calibration's operating envelope, and how much of the log is outside
+        "ALTER TABLE logs ADD COLUMN alarms_outside INTEGER",
+        "ALTER TABLE logs ADD COLUMN outside_fraction REAL",
+    ],
 ]
 SCHEMA_VERSION = len(MIGRATIONS)
 COLUMNS = ("sha256", "path", "night", "processed_at", "status", "reason", "t_start_s", "t_end_s",
            "calibration_sha256", "detector", "mu", "alarms", "first_alarm_s", "ct_hat", "ct_hat_std",
-           "rms_error_mm", "rms_effort_v", "healthy_level")
+           "rms_error_mm", "rms_effort_v", "healthy_level", "alarms_outside", "outside_fraction")
 
 
 class History:

@@ -133,7 +133,10 @@ def process_log(path: Path, cfg: NightlyConfig, cal: Calibration, night: str) ->
            "detector": det.detector, "mu": cal.mu, "alarms": det.alarms, "first_alarm_s": det.first_alarm_s,
            "ct_hat": ct, "ct_hat_std": ct_sd, "rms_error_mm": idx[0], "rms_effort_v": idx[1],
            # drift indicator: the detector statistic's level, in units of mu (as the calibration's)
-           "healthy_level": det.level(0.95)}
+           "healthy_level": det.level(0.95),
+           # alarms raised where the log left the calibration's operating envelope: counted apart
+           "alarms_outside": int(det.alarm_outside_calibration.sum()),
+           "outside_fraction": det.to_dict()["outside_envelope_fraction"]}
     return row, det
 
 
@@ -257,15 +260,20 @@ def write_night(hist: History, cfg: NightlyConfig, night: str, cal: Calibration)
 
     rows = hist.rows("night = ?", [night])
     ok = [r for r in rows if r["status"] == "ok"]
-    table = [[Path(r["path"]).name, r["alarms"], r["first_alarm_s"], r["ct_hat"], r["ct_hat_std"],
-              r["rms_error_mm"], r["rms_effort_v"]] for r in ok]
+    table = [[Path(r["path"]).name, r["alarms"], r["alarms_outside"], r["outside_fraction"], r["first_alarm_s"],
+              r["ct_hat"], r["ct_hat_std"], r["rms_error_mm"], r["rms_effort_v"]] for r in ok]
     rej = [[Path(r["path"]).name, r["reason"]] for r in rows if r["status"] == "rejected"]
     alarmed = [r for r in ok if r["alarms"]]
     worst = max(ok, key=lambda r: r["ct_hat"], default=None)
     text = (f"{len(ok)} log(s) processed, {len(alarmed)} with an alarm ({cal.detector().name}, μ = {cal.mu:.4g}); "
             + (f"largest leakage estimate {worst['ct_hat']:.3g} in {Path(worst['path']).name} "
                f"(maintenance limit {cfg.maintenance_limit_ct:.3g})." if worst else ""))
-    sections = [Section("Logs", text, ["log", "alarms", "first alarm [s]", "Ĉ_t [m³/(s·Pa½)]", "σ(Ĉ_t)",
+    outside_alarms = sum(r["alarms_outside"] or 0 for r in ok)
+    if outside_alarms:
+        text += (f" {outside_alarms} alarm(s) were raised outside the operating envelope the calibration saw "
+                 "(column 'outside calibration'): not evidence of a leak.")
+    sections = [Section("Logs", text, ["log", "alarms", "outside calibration", "share outside envelope",
+                                       "first alarm [s]", "Ĉ_t [m³/(s·Pa½)]", "σ(Ĉ_t)",
                                        "RMS error [mm]", "RMS command [V]"], table, csv="logs.csv")]
     figures = []
     for r in alarmed:
