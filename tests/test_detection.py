@@ -113,3 +113,14 @@ def test_calibration_to_a_target_rate_holds_on_held_out_runs(paper):
     hours = sum(r.time[-1] - cal.settle_s for r in test) / 3600.0
     print(f"target 10/h, measured {n / hours:.2f}/h over {hours:.2f} h")
     assert 10.0 / 3 <= n / hours <= 10.0 * 3
+
+
+def test_pot_says_how_many_hours_of_healthy_data_it_needs(paper):
+    from fdtde._util.errors import CalibrationError
+    from fdtde.estimation.lumped_tde import ResidualEstimator
+    from fdtde.sim.scenarios import make_scenario
+    from fdtde.sim.simulate import simulate
+    est = ResidualEstimator()
+    b = simulate(paper, make_scenario("healthy"), seeds=[1, 2], estimator=est)
+    with pytest.raises(CalibrationError, match=r"0\.02 h of healthy signal and pot needs about 0\.42 h .*add 0\.40 h"):
+        calibrate(b.residuals(paper, est), [], CalibrationSettings(method="pot"))

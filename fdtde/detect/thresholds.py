@@ -132,7 +132,14 @@ def threshold_from_maxima(method: str, s: "CalibrationSettings", peaks: list[flo
                         note="fraction of healthy calibration windows above mu, as a rate")
     else:
         p = s.target_far_per_hour * s.window_s / 3600.0
-        level, fit = pot_threshold(wmax, target_per_window=p, quantile=s.pot_quantile)
+        try:
+            level, fit = pot_threshold(wmax, target_per_window=p, quantile=s.pot_quantile)
+        except CalibrationError as exc:            # say it in hours of healthy data
+            need_h = MIN_EXCEEDANCES / (1.0 - s.pot_quantile) * s.window_s / 3600.0
+            base = exc.message.replace(": add healthy data", "")
+            raise CalibrationError(f"{base}; the inputs hold {healthy_s / 3600.0:.2f} h of healthy signal and pot "
+                                   f"needs about {need_h:.2f} h (windows of {s.window_s:g} s): add "
+                                   f"{max(0.0, need_h - healthy_s / 3600.0):.2f} h of healthy logs") from None
         mu = s.margin * level
         expected.update(far_per_hour=s.target_far_per_hour, window_exceedance=p, fit=fit,
                         note="generalized Pareto tail of healthy window maxima")
