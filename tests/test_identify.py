@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 import subprocess
 import sys
 
@@ -48,3 +49,49 @@ def test_cli_writes_a_preset_the_other_commands_accept(tmp_path, log_dir):
     bad = subprocess.run([sys.executable, "-m", "fdtde.cli", "identify", log_dir / "leak5.mcap", "-o",
                           tmp_path / "y.toml"], capture_output=True, text=True)
     assert bad.returncode == 2 and "faulty" in bad.stderr
+
+
+def test_identification_is_refused_when_it_does_not_predict_held_out_data(tmp_path):
+    """The paper's sine on the bench-grade plant: eq. (6) fits its own windows and nothing else."""
+    import subprocess
+    import sys
+
+    import fdtde
+    from fdtde.io.mcap_writer import write_run
+    log = tmp_path / "bench-sine.mcap"
+    write_run(fdtde.simulate(preset="bench", seed=3, day=1, duration=60.0), log)
+    out = tmp_path / "p.toml"
+    proc = subprocess.run([sys.executable, "-m", "fdtde.cli", "identify", log, "-o", out],
+                          capture_output=True, text=True)
+    assert proc.returncode == 10 and "held-out" in proc.stderr and proc.stderr.count("\n") == 1
+    assert not out.exists()
+    proc = subprocess.run([sys.executable, "-m", "fdtde.cli", "identify", log, "-o", out, "--force", "--json"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    doc = __import__("json").loads(proc.stdout)
+    assert doc["trusted"] is False and doc["refused"] and doc["held_out_r2"]["hydraulics"] < 0.9
+    text = out.read_text()
+    assert "REFUSED" in text and "WRITTEN WITH --force" in text
+
+
+def test_refusal_rules():
+    from fdtde.analysis.identify import refusal_reasons
+    good = {"g_a": 1.5e-7, "g_b": 100.0, "h_a": 1.6e5, "h_b": 50.0, "h_c": 2e7}
+    ci = {k: [0.99 * v, 1.01 * v] for k, v in good.items()}
+    assert refusal_reasons(good, ci, {"mechanics": 0.99, "hydraulics": 0.98}) == []
+    bad = dict(good, g_b=-13.0)
+    reasons = refusal_reasons(bad, dict(ci, g_b=[-20.0, -6.0]), {"mechanics": 0.99, "hydraulics": 0.06})
+    assert any("g_b = -13 is non-physical" in r for r in reasons)
+    assert any("hydraulics R² on held-out data is 0.060" in r for r in reasons)
+    assert any("g_b's 95 % interval" in r for r in reasons)
+
+
+def test_calibrate_refuses_a_non_physical_preset(tmp_path, log_dir):
+    import subprocess
+    import sys
+    src = (Path(__file__).resolve().parents[1] / "datasets" / "presets" / "paper.toml").read_text()
+    bad = tmp_path / "bad.toml"
+    bad.write_text(src.replace("g_b = 100.0", "g_b = -13.0"))
+    proc = subprocess.run([sys.executable, "-m", "fdtde.cli", "calibrate", log_dir / "h1.mcap", log_dir / "h2.mcap",
+                           "--preset", bad, "-o", tmp_path / "c.json"], capture_output=True, text=True)
+    assert proc.returncode == 4 and "non-physical" in proc.stderr and "g_b = -13 is negative" in proc.stderr

@@ -23,6 +23,7 @@ class ExitCode(IntEnum):
     NOTHING_NEW = 7
     REJECTED = 8
     LOCKED = 9
+    IDENTIFICATION_REFUSED = 10
     INTERRUPTED = 130
 
     @property
@@ -38,7 +39,8 @@ _MEANINGS = {
     ExitCode.SWEEP_CHUNKS_FAILED: "sweep finished with failed chunks",
     ExitCode.SALVAGED_WITH_LOSS: "salvaged with data lost",
     ExitCode.NOTHING_NEW: "nightly: nothing new", ExitCode.REJECTED: "nightly: some logs rejected",
-    ExitCode.LOCKED: "nightly: another run holds the lock", ExitCode.INTERRUPTED: "interrupted",
+    ExitCode.LOCKED: "nightly: another run holds the lock",
+    ExitCode.IDENTIFICATION_REFUSED: "identification refused", ExitCode.INTERRUPTED: "interrupted",
 }
 
 
@@ -82,3 +84,9 @@ class CalibrationError(FdtdeError):
     """Calibration refused: faulty inputs, too little data, or an unusable result."""
 
     exit_code = int(ExitCode.CALIBRATION_REFUSED)
+
+
+class IdentificationError(FdtdeError):
+    """Identification refused: a poor fit on held-out data, a non-physical or undetermined parameter."""
+
+    exit_code = int(ExitCode.IDENTIFICATION_REFUSED)

@@ -21,7 +21,7 @@ bootstrap standard error (the residuals are autocorrelated).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -90,6 +90,10 @@ class Identification:
         Window, settling time, number of windows.
     base : str
         Name of the base preset (friction, supply, sensors).
+    held_out_r2 : dict of str to float
+        R² of each equation on the last 30 % of the windows, with parameters fitted on the first 70 %.
+    refused : list of str
+        Why the result cannot be trusted (empty when it can); see :func:`refusal_reasons`.
     """
 
     estimates: dict[str, float]
@@ -100,10 +104,18 @@ class Identification:
     fit: dict[str, np.ndarray]
     settings: dict[str, Any]
     base: str
+    held_out_r2: dict[str, float] = field(default_factory=dict)
+    refused: list[str] = field(default_factory=list)
+
+    @property
+    def trusted(self) -> bool:
+        """True when no refusal rule (:func:`refusal_reasons`) fired."""
+        return not self.refused
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready: everything but the fit data."""
-        return {"estimates": self.estimates, "ci95": self.ci95, "r2": self.r2, "extras": self.extras,
+        return {"estimates": self.estimates, "ci95": self.ci95, "r2": self.r2, "held_out_r2": self.held_out_r2,
+                "trusted": self.trusted, "refused": self.refused, "extras": self.extras,
                 "fixed": self.fixed, "settings": self.settings, "base": self.base}
 
     def to_dataframe(self) -> pd.DataFrame:
@@ -181,12 +193,13 @@ def identify(run: Run, base: Preset, *, window_s: float = 0.5, settle_s: float =
     est = {"g_a": g_a, "g_b": b - friction, "h_a": h_a, "h_b": h_b, "h_c": h_c}
     se = {"g_a": mech["se"][0], "g_b": mech["se"][1], "h_a": hyd["se"][1], "h_b": hyd["se"][0],
           "h_c": 0.0}
-    if est["g_a"] <= 0 or est["h_a"] <= 0:
-        raise InputError("identification failed: the log does not excite the actuator enough "
-                         f"(g_a = {est['g_a']:.3g}, h_a = {est['h_a']:.3g})")
+    held_out = _held_out_r2(rows_m, ym, rows_h, yh, starts, t_all, n_w)
+    ci = {k: [float(est[k] - 1.96 * se[k]), float(est[k] + 1.96 * se[k])] for k in est}
     return Identification(
+        refused=refusal_reasons(est, ci, held_out),
+        held_out_r2=held_out,
         estimates={k: float(v_) for k, v_ in est.items()},
-        ci95={k: [float(est[k] - 1.96 * se[k]), float(est[k] + 1.96 * se[k])] for k in est},
+        ci95=ci,
         r2={"mechanics": mech["r2"], "hydraulics": hyd["r2"]},
         extras={"damping_b": float(b), "F_ext": float(-c), "d2": float(d), "friction_from_preset": friction},
         fixed={"h_c": "held at the base preset's value: h_c·ẏ is below 0.1 % of the valve "
@@ -195,6 +208,88 @@ def identify(run: Run, base: Preset, *, window_s: float = 0.5, settle_s: float =
              "acc": np.concatenate(ym), "acc_fit": np.concatenate(ym) - mech["residual"],
              "dpl": np.concatenate(yh), "dpl_fit": np.concatenate(yh) - hyd["residual"]},
         settings={"window_s": window_s, "settle_s": settle_s, "windows": int(starts.size)}, base=base.name)
+
+
+#: refusal rules: the least held-out R² of each equation, the widest 95 % interval (relative)
+MIN_HELD_OUT_R2 = 0.9
+MAX_REL_CI = 0.25
+HELD_OUT = 0.3
+
+
+def _held_out_r2(rows_m, ym, rows_h, yh, starts, t_all, n_w) -> dict[str, float]:
+    """R² of both equations on the last HELD_OUT of the windows, fitted on the others."""
+    n_fit = int(round(len(starts) * (1 - HELD_OUT)))
+    if n_fit < 2 or len(starts) - n_fit < 1:
+        return {}
+    tt = [t_all[s0:s0 + n_w] - t_all[s0] for s0 in starts]
+    Xm = np.vstack(rows_m[:n_fit])
+    V = np.zeros((Xm.shape[0], n_fit))
+    row = 0
+    for j in range(n_fit):
+        V[row:row + tt[j].size, j] = tt[j]
+        row += tt[j].size
+    bm, *_ = np.linalg.lstsq(np.hstack([Xm, V]) / _scale(np.hstack([Xm, V])), np.concatenate(ym[:n_fit]), rcond=None)
+    bm = (bm / _scale(np.hstack([Xm, V])))[:3]
+    Xh = np.vstack(rows_h[:n_fit])
+    bh, *_ = np.linalg.lstsq(Xh / _scale(Xh), np.concatenate(yh[:n_fit]), rcond=None)
+    bh = bh / _scale(Xh)
+    em, eh, ym_ho, yh_ho = [], [], [], []
+    for j in range(n_fit, len(starts)):
+        r = ym[j] - rows_m[j] @ bm
+        t = tt[j]
+        v0 = float(t @ r) / float(t @ t) if t @ t > 0 else 0.0      # each window's own initial speed
+        em.append(r - v0 * t)
+        ym_ho.append(ym[j])
+        eh.append(yh[j] - rows_h[j] @ bh)
+        yh_ho.append(yh[j])
+
+    def r2(e, y):
+        e, y = np.concatenate(e), np.concatenate(y)
+        return float(1.0 - (e @ e) / np.sum((y - y.mean()) ** 2))
+    return {"mechanics": r2(em, ym_ho), "hydraulics": r2(eh, yh_ho)}
+
+
+def _scale(X: np.ndarray) -> np.ndarray:
+    s = np.std(X, axis=0)
+    s[s == 0] = 1.0
+    return s
+
+
+def refusal_reasons(est: dict[str, float], ci: dict[str, list[float]], held_out: dict[str, float]) -> list[str]:
+    """Why an identification cannot be trusted; empty when it can.
+
+    Rules: a non-physical parameter (``g_a``, ``h_a`` not positive; ``g_b``, ``h_b`` negative);
+    a held-out R² below :data:`MIN_HELD_OUT_R2` for either equation; a 95 % interval wider than
+    :data:`MAX_REL_CI` of its estimate on either side.
+
+    Parameters
+    ----------
+    est : dict
+        Estimates.
+    ci : dict
+        Their 95 % intervals.
+    held_out : dict
+        Held-out R² per equation.
+
+    Returns
+    -------
+    list of str
+    """
+    out = []
+    for k, positive in (("g_a", True), ("h_a", True), ("g_b", False), ("h_b", False)):
+        v = est[k]
+        if (v <= 0) if positive else (v < 0):
+            out.append(f"{k} = {v:.3g} is non-physical ({'must be > 0' if positive else 'must be >= 0'})")
+    for eq, r2 in held_out.items():
+        if not r2 >= MIN_HELD_OUT_R2:
+            out.append(f"{eq} R² on held-out data is {r2:.3f} (< {MIN_HELD_OUT_R2:g}): the model does not "
+                       "predict data it was not fitted on")
+    for k in ("g_a", "g_b", "h_a", "h_b"):
+        lo, hi = ci[k]
+        v = est[k]
+        if v != 0 and max(abs(hi - v), abs(v - lo)) > MAX_REL_CI * abs(v):
+            out.append(f"{k}'s 95 % interval [{lo:.3g}, {hi:.3g}] is wider than ±{MAX_REL_CI:.0%} of it")
+    return out
 
 
 def write_preset(result: Identification, base: Preset, path: str | Path, source: str) -> Preset:
@@ -221,8 +316,16 @@ def write_preset(result: Identification, base: Preset, path: str | Path, source:
              "# 95 % intervals (OLS with a block-bootstrap floor):"]
     lines += [f"#   {k} in [{lo:.6g}, {hi:.6g}]" for k, (lo, hi) in result.ci95.items()]
     lines += ["# damping b = g_b + k_f + f_c identified; g_b = b - k_f - f_c with k_f, f_c from the base"]
+    if result.held_out_r2:
+        lines += [f"# held-out R^2: mechanics {result.held_out_r2['mechanics']:.4f}, "
+                  f"hydraulics {result.held_out_r2['hydraulics']:.4f}"]
+    if result.refused:
+        lines += ["# WRITTEN WITH --force: the identification was refused because"]
+        lines += [f"#   {r}" for r in result.refused]
     lines += [f"# fit R^2: mechanics {result.r2['mechanics']:.4f}, hydraulics {result.r2['hydraulics']:.4f}",
-              'name = "identified"', f'description = "identified from {Path(source).name}"', "", "[plant]"]
+              'name = "identified"',
+              f'description = "identified from {Path(source).name}'
+              + (" (REFUSED, written with --force)" if result.refused else "") + '"', "", "[plant]"]
     lines += [f"{k} = {getattr(plant, k)!r}" for k in plant.to_dict()]
     lines += ["", "[sensors]"] + [f"{k} = {v!r}" for k, v in base.sensors.to_dict().items()]
     write_text_atomic(path, "\n".join(lines) + "\n")

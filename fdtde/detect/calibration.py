@@ -366,6 +366,10 @@ def calibrate_runs(runs: Sequence[Run | str | Path], *, detector: str | Detector
         # a log read through a map carries the preset it was read with
         model = preset if preset is not None or "map" not in run.metadata else None
         res = compute_residual(run, preset=model, estimator=estimator, path=path)
+        problems = res.model.plant.physical_problems()
+        if problems:
+            raise CalibrationError(f"{name}: the model {res.model.name!r} is non-physical ({'; '.join(problems)}); "
+                                   "calibrate with a physical preset")
         if residuals and res.model.plant != residuals[0].model.plant:
             raise CalibrationError(f"{name}: recorded with other model parameters than the first "
                                    "input; pass a preset to use one model for all")

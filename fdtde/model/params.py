@@ -82,6 +82,17 @@ class EhaParams:
         """``4β_e/V_c = h_a/k_t`` [Pa/m³]."""
         return self.h_a / self.k_t
 
+    def physical_problems(self) -> list[str]:
+        """Parameters no real actuator has (negative damping, leakage, stiffness or friction).
+
+        Returns
+        -------
+        list of str
+            One line per problem; empty for a physical parameter set.
+        """
+        return [f"{k} = {getattr(self, k):.3g} is negative" for k in ("g_b", "h_b", "h_c", "k_f", "f_c")
+                if getattr(self, k) < 0]
+
     def pack(self) -> np.ndarray:
         """Return the parameters as the float64 vector the compiled kernels read."""
         v = np.empty(N_PACKED)
