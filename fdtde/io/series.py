@@ -82,7 +82,7 @@ def write_series(path: str | Path, columns: Mapping[str, np.ndarray], *, run: Ru
         extra = {k: np.asarray(v, dtype=float) for k, v in columns.items() if k != "t"}
         out = Run(time=run.time, signals={**run.signals, **extra}, metadata=run.metadata,
                   start_ns=run.start_ns)
-        write_run(out, path, extra=tuple(k for k in out.signals if k not in ("y", "y_d", "p1", "p2", "u")))
+        write_run(out, path)                                # every non-core signal goes on /fdtde/extra
         return ext
     import pyarrow as pa
     table = pa.table({k: np.asarray(v) for k, v in columns.items()})
