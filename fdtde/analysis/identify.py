@@ -228,11 +228,14 @@ def _held_out_r2(rows_m, ym, rows_h, yh, starts, t_all, n_w) -> dict[str, float]
     for j in range(n_fit):
         V[row:row + tt[j].size, j] = tt[j]
         row += tt[j].size
-    bm, *_ = np.linalg.lstsq(np.hstack([Xm, V]) / _scale(np.hstack([Xm, V])), np.concatenate(ym[:n_fit]), rcond=None)
-    bm = (bm / _scale(np.hstack([Xm, V])))[:3]
+    XV = np.hstack([Xm, V])
+    sc = _scale(XV)
+    bm, *_ = np.linalg.lstsq(XV / sc, np.concatenate(ym[:n_fit]), rcond=None)
+    bm = (bm / sc)[:3]
     Xh = np.vstack(rows_h[:n_fit])
-    bh, *_ = np.linalg.lstsq(Xh / _scale(Xh), np.concatenate(yh[:n_fit]), rcond=None)
-    bh = bh / _scale(Xh)
+    sh = _scale(Xh)
+    bh, *_ = np.linalg.lstsq(Xh / sh, np.concatenate(yh[:n_fit]), rcond=None)
+    bh = bh / sh
     em, eh, ym_ho, yh_ho = [], [], [], []
     for j in range(n_fit, len(starts)):
         r = ym[j] - rows_m[j] @ bm

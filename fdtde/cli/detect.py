@@ -48,8 +48,9 @@ def run(args: argparse.Namespace) -> int:
     else:
         text = (f"{args.log}: no alarm (peak statistic = {r.peak_over_mu:.2f} mu"
                 f"{' after the fault onset' if r.fault else ''})")
-    frac = r.to_dict()["outside_envelope_fraction"]
+    doc = r.to_dict()
+    frac = doc["outside_envelope_fraction"]
     if frac:
         text += f"\n  {frac:.2%} of the log is outside the calibration's operating envelope"
-    emit(args, r.to_dict(), text)
+    emit(args, doc, text)
     return salvage_exit([log.report])
