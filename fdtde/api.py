@@ -214,7 +214,8 @@ def simulate(*, preset: str | Preset = "paper", scenario: str = "healthy", contr
         p = dataclasses.replace(p, sensors=dataclasses.replace(p.sensors, **changes))
     scen = make_scenario(scenario, duration=duration, ct0=ct0, alpha=alpha, fault_time=fault_time,
                          profile=profile, profile_seed=profile_seed)
-    ctrl = make_controller(controller, load_gains(gains) if gains else None, str(gains or "defaults"))
+    source = str(gains) if gains else (f"preset {p.name}" if p.controllers else "defaults")
+    ctrl = make_controller(controller, p.gains(load_gains(gains) if gains else None), source)
     return _simulate_batch(p, scen, seeds=[seed], controller=ctrl, estimator=estimator, days=[day]).run(0)
 
 

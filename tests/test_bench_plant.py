@@ -37,7 +37,8 @@ def test_linearized_bench_has_the_presets_parameters(bench, paper):
 
 
 def test_the_bench_with_every_effect_off_behaves_like_eq6(bench, paper):
-    quiet = _with(bench, **OFF)
+    # with the paper's estimator and gains, not the bench's tuning, so that only the plant differs
+    quiet = dataclasses.replace(_with(bench, **OFF), estimator=None, controllers=None)
     a = simulate(quiet, make_scenario("healthy"), seeds=[2])
     b = simulate(paper, make_scenario("healthy"), seeds=[2])
     rms = [np.sqrt(np.mean((r["x1"][0] - r["y_d"][0]) ** 2)) for r in (a, b)]
@@ -98,12 +99,12 @@ def test_day_seeds_set_the_slow_conditions_apart_from_the_noise(bench):
 
 
 def test_the_ftc_tracks_the_bench_on_every_day_with_every_profile(bench):
-    assert bench.estimator == {"psi3_tc": 0.1}
+    assert bench.estimator == {"psi3_tc": 0.15, "damping_tc": 5.0} and bench.gains() == {"ftc": {"varpi": 70.0}}
     for profile in ("sine", "multisine", "trapezoid", "pick-and-place"):
         r = simulate(bench, make_scenario("healthy", profile=profile, profile_seed=1), seeds=[1] * 6, days=range(6))
         rms = np.sqrt(np.mean((r["x1"] - r["y_d"]) ** 2, axis=1))
         assert rms.max() < 1e-4, (profile, rms)
-        assert r.metadata[0]["estimator"]["psi3_tc"] == 0.1
+        assert r.metadata[0]["estimator"]["psi3_tc"] == 0.15
 
 
 def test_the_fused_psi3_time_constant_decides_whether_a_damping_mismatch_is_survived(paper):

@@ -184,14 +184,14 @@ def replay(run: Run, controllers: Sequence[str], mode: str, *, preset: str | Pre
         raise UsageError(f"unknown replay mode {mode!r} (known: shadow, twin)")
     model = model_of(run, preset)
     tau = uniform_period(run, path)
-    est = estimator_of(run)
+    est = estimator_of(run, model)
     ref = reference_of(run, tau)
     pl = run["p1"] - run["p2"]
     out: dict[str, Any] = {"mode": mode, "model": model.name, "controllers": {}, "traces": {},
                            "time": run.time}
     if mode == "shadow":
         for name in controllers:
-            c = make_controller(name, gains)
+            c = make_controller(name, model.gains(gains))
             u = shadow_run(c.kernel_id, c.gains_vector(), c.initial_state(), model.plant.pack(),
                            est.settings(), np.ascontiguousarray(run["y"]), np.ascontiguousarray(pl),
                            np.ascontiguousarray(run["u"]), ref, tau)
@@ -214,7 +214,7 @@ def replay(run: Run, controllers: Sequence[str], mode: str, *, preset: str | Pre
     w = np.concatenate([w[1:], w[-1:]])               # δ̂_k describes the period before sample k
     scen = Scenario(name="twin", fault=LeakageFault(ct0=0.0), duration=float(run.time[-1]))
     for name in controllers:
-        b = simulate(twin, scen, seeds=[0], controller=make_controller(name, gains), estimator=est,
+        b = simulate(twin, scen, seeds=[0], controller=make_controller(name, model.gains(gains)), estimator=est,
                      reference=ref, pressure_rate=w[None, :])
         u = b.signal("u")[0]
         e_mm, u_v = tracking_indices(b.signal("x1")[0] - ref[:, 0], u)

@@ -4,7 +4,8 @@ With ``ξ = y`` and states ``x = [y, ẏ, P_L]``:
 
 * ``L_φ³ξ = −g_b·(g_a·x3 − g_b·x2) − g_a·(h_b·x3 + h_c·x2)`` (the drift of ``ψ3``);
 * ``L_φ L_φ²ξ = g_a·h_a·√(P_s − x3·sign(u))`` (the input gain);
-* ``v = L_φ³ξ + L_φ L_φ²ξ·u`` (eq. 16);
+* ``v = L_φ³ξ + L_φ L_φ²ξ·u`` (eq. 16), with ``u`` through the valve's dead band when
+  the model states one (``overlap_v``, not in the paper);
 * the model acceleration ``ψ3 = g_a·x3 − g_b·x2`` (``L_φ²ξ``), used when ``ψ3`` is
   taken from the pressure sensors instead of the differentiator.
 
@@ -20,7 +21,8 @@ import math
 import numba as nb
 import numpy as np
 
-from fdtde.model.params import I_GA, I_GB, I_HA, I_HB, I_HC, I_PS
+from fdtde.model.params import I_GA, I_GB, I_HA, I_HB, I_HC, I_OVL, I_PS
+from fdtde.model.plant import effective_command
 
 GAIN_FLOOR = 0.01
 
@@ -109,15 +111,17 @@ def virtual_input(x2: float, x3: float, u: float, p: np.ndarray) -> float:
     float
         [m/s³]
     """
-    us = 1.0 if u > 0.0 else (-1.0 if u < 0.0 else 0.0)
-    return drift(x2, x3, p) + input_gain(x3, us, p) * u
+    ue = effective_command(u, p)
+    us = 1.0 if ue > 0.0 else (-1.0 if ue < 0.0 else 0.0)
+    return drift(x2, x3, p) + input_gain(x3, us, p) * ue
 
 
 @nb.njit(cache=True, inline="always")
 def invert(v_star: float, x2: float, x3: float, p: np.ndarray) -> float:
     """Control law (34): the ``u`` with ``virtual_input(x2, x3, u) = v_star`` (unsaturated).
 
-    The gain is positive, so ``sign(u) = sign(v_star − L_φ³ξ)`` and the inverse is explicit.
+    The gain is positive, so ``sign(u) = sign(v_star − L_φ³ξ)`` and the inverse is explicit;
+    a valve dead band (``overlap_v``) is added back outside it (dead-band inverse).
 
     Parameters
     ----------
@@ -137,7 +141,11 @@ def invert(v_star: float, x2: float, x3: float, p: np.ndarray) -> float:
     """
     num = v_star - drift(x2, x3, p)
     us = 1.0 if num > 0.0 else (-1.0 if num < 0.0 else 0.0)
-    return num / input_gain(x3, us, p)
+    u = num / input_gain(x3, us, p)
+    o = p[I_OVL]
+    if o > 0.0:
+        u += us * o
+    return u
 
 
 @nb.njit(cache=True, inline="always")

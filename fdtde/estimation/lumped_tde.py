@@ -45,12 +45,50 @@ from fdtde.estimation.soed import N_SETTINGS, Soed, soed_step
 
 PSI3_SOURCES = {"fused": 0, "model": 1, "soed": 2}
 
-# Estimator state vector: SOED (3), previous ψ2, P_L, ψ3, started flag, low-passed d̂1.
-E_Z, E_PSI2, E_PL, E_PSI3, E_STARTED, E_D1 = 0, 3, 4, 5, 6, 7
-N_ESTATE = 8
-# Settings: the SOED settings, the ψ3 source, the fusion time constant.
-S_PSI3, S_TC = N_SETTINGS, N_SETTINGS + 1
-N_ESETTINGS = N_SETTINGS + 2
+#: longest command delay (periods between the logged command and the valve) the estimator replays
+MAX_DELAY = 4
+# Estimator state vector: SOED (3), previous ψ2, P_L, ψ3, started flag, low-passed d̂1, the
+# commands logged over the last MAX_DELAY periods (newest first).
+# Then the damping correction Δb̂ and its five exponentially weighted sums (see _adapt_damping).
+E_Z, E_PSI2, E_PL, E_PSI3, E_STARTED, E_D1, E_U = 0, 3, 4, 5, 6, 7, 8
+E_DB = E_U + MAX_DELAY
+E_SUMS = E_DB + 1
+E_ZF, E_XF = E_SUMS + 5, E_SUMS + 6
+N_ESTATE = E_SUMS + 7
+# Settings: the SOED settings, the ψ3 source, the fusion time constant, the command delay,
+# the damping adaptation's time constant (0: off) and its prior velocity.
+S_PSI3, S_TC, S_DELAY, S_DAMP, S_DPRIOR = (N_SETTINGS, N_SETTINGS + 1, N_SETTINGS + 2, N_SETTINGS + 3,
+                                           N_SETTINGS + 4)
+N_ESETTINGS = N_SETTINGS + 5
+
+
+@nb.njit(cache=True, inline="always")
+def _adapt_damping(es: np.ndarray, st: np.ndarray, z: float, x: float, tau: float) -> float:
+    """Exponentially weighted least squares of ``z = −Δb·x + c``; returns Δb̂.
+
+    ``z = ψ3_SOED − a`` is what the model acceleration misses, ``x = ψ2`` the velocity, both
+    low-passed with the fusion's time constant first: above it the SOED's lag makes ``z``
+    lead to a negative apparent damping, which in the loop would feed an oscillation. The
+    sums forget with the time constant ``st[S_DAMP]``; a ridge prior ``Δb = 0`` weighted as
+    data of RMS velocity ``st[S_DPRIOR]`` keeps Δb̂ at 0 through holds (no covariance wind-up).
+    """
+    f = tau / (st[S_TC] + tau)
+    es[E_ZF] += f * (z - es[E_ZF])
+    es[E_XF] += f * (x - es[E_XF])
+    z = es[E_ZF]
+    x = es[E_XF]
+    w = tau / (st[S_DAMP] + tau)
+    k = E_SUMS
+    es[k] += w * (x * x - es[k])
+    es[k + 1] += w * (x - es[k + 1])
+    es[k + 2] += w * (1.0 - es[k + 2])
+    es[k + 3] += w * (z * x - es[k + 3])
+    es[k + 4] += w * (z - es[k + 4])
+    n = es[k + 2]
+    var = es[k] * n - es[k + 1] * es[k + 1]
+    cov = es[k + 3] * n - es[k + 4] * es[k + 1]
+    prior = st[S_DPRIOR] * st[S_DPRIOR] * n * n
+    return -cov / (var + prior)
 
 
 @nb.njit(cache=True, inline="always")
@@ -69,7 +107,9 @@ def residual_step(es: np.ndarray, st: np.ndarray, p: np.ndarray, y: float, pl: f
     y, pl : float
         New position [m] and load pressure [Pa] samples.
     u_prev : float
-        Command held over the last period [V].
+        Command logged one period ago [V]. With a command delay of ``d`` periods
+        (settings), the valve held the one logged ``d`` periods before it, which the
+        estimator keeps in its state.
     tau : float
         Sample period [s].
 
@@ -90,16 +130,27 @@ def residual_step(es: np.ndarray, st: np.ndarray, p: np.ndarray, y: float, pl: f
         a = model_acceleration(psi2, pl, p)
         if src == 0.0:
             if es[E_STARTED] != 0.0:
+                if st[S_DAMP] > 0.0:
+                    es[E_DB] = _adapt_damping(es, st, psi3 - a, psi2, tau)
+                    a -= es[E_DB] * psi2
                 beta = tau / (st[S_TC] + tau)
                 es[E_D1] += beta * (psi3 - a - es[E_D1])
             psi3 = a + es[E_D1]
         else:
             psi3 = a
+    d = int(st[S_DELAY])
+    if d > 0:
+        u_valve = es[E_U + d - 1]
+        for j in range(d - 1, 0, -1):
+            es[E_U + j] = es[E_U + j - 1]
+        es[E_U] = u_prev
+    else:
+        u_valve = u_prev
     if es[E_STARTED] == 0.0:
         dhat = 0.0
         es[E_STARTED] = 1.0
     else:
-        dhat = (psi3 - es[E_PSI3]) / tau - virtual_input(es[E_PSI2], es[E_PL], u_prev, p)
+        dhat = (psi3 - es[E_PSI3]) / tau - virtual_input(es[E_PSI2], es[E_PL], u_valve, p)
     es[E_PSI2] = psi2
     es[E_PL] = pl
     es[E_PSI3] = psi3
@@ -135,17 +186,39 @@ class ResidualEstimator:
         Source of the acceleration ψ3 (see the module docstring).
     psi3_tc : float
         Time constant of the low-pass in the ``"fused"`` source [s].
+    command_delay : int
+        Periods between a logged command and the valve acting on it (a controller's
+        computation time; ``fdtde identify`` estimates it). The TDE pairs each interval
+        with the command the valve held over it.
+    damping_tc : float
+        Time constant [s] of the damping adaptation in the ``"fused"`` source; 0 (default, the
+        paper's) is off. When on, the model acceleration ``a`` is corrected by ``−Δb̂·ψ2`` with
+        ``Δb̂`` the damping the model lacks, fitted by exponentially weighted least squares
+        to ``ψ3_SOED − a`` (oil temperature moves the viscous friction by ±20 % over days on a
+        bench; docs/estimation.md).
+    damping_prior_v : float
+        RMS velocity [m/s] the ridge prior ``Δb = 0`` weighs as; below it Δb̂ stays near 0.
     """
 
     soed: Soed = field(default_factory=Soed)
     psi3: str = "fused"
     psi3_tc: float = 0.05
+    command_delay: int = 0
+    damping_tc: float = 0.0
+    damping_prior_v: float = 1e-3
 
     def __post_init__(self) -> None:
         if self.psi3 not in PSI3_SOURCES:
             raise UsageError(f"unknown psi3 source {self.psi3!r} (known: {', '.join(PSI3_SOURCES)})")
         if not self.psi3_tc > 0:
             raise UsageError(f"psi3_tc must be positive, got {self.psi3_tc}")
+        if self.command_delay != int(self.command_delay) or not 0 <= self.command_delay <= MAX_DELAY:
+            raise UsageError(f"command_delay must be a whole number of periods 0..{MAX_DELAY}, "
+                             f"got {self.command_delay}")
+        object.__setattr__(self, "command_delay", int(self.command_delay))
+        if not (self.damping_tc >= 0 and self.damping_prior_v > 0):
+            raise UsageError("damping_tc must be >= 0 and damping_prior_v > 0, got "
+                             f"{self.damping_tc}, {self.damping_prior_v}")
 
     def settings(self) -> np.ndarray:
         """Settings vector read by :func:`residual_step`."""
@@ -153,12 +226,16 @@ class ResidualEstimator:
         st[:N_SETTINGS] = self.soed.settings()
         st[S_PSI3] = PSI3_SOURCES[self.psi3]
         st[S_TC] = self.psi3_tc
+        st[S_DELAY] = self.command_delay
+        st[S_DAMP] = self.damping_tc
+        st[S_DPRIOR] = self.damping_prior_v
         return st
 
     def to_dict(self) -> dict[str, object]:
         """Settings for provenance."""
         return {"differentiator": self.soed.to_dict(), "psi3": self.psi3, "psi3_tc": self.psi3_tc,
-                "tde_delay": "one sample period"}
+                "command_delay": self.command_delay, "damping_tc": self.damping_tc,
+                "damping_prior_v": self.damping_prior_v, "tde_delay": "one sample period"}
 
     @classmethod
     def from_preset_table(cls, table: dict | None) -> "ResidualEstimator":
@@ -167,7 +244,8 @@ class ResidualEstimator:
         Parameters
         ----------
         table : dict, optional
-            ``psi3``, ``psi3_tc``, ``lipschitz``, ``discretization``.
+            ``psi3``, ``psi3_tc``, ``command_delay``, ``damping_tc``, ``damping_prior_v``,
+            ``lipschitz``, ``discretization``.
 
         Returns
         -------
@@ -196,7 +274,7 @@ class ResidualEstimator:
         soed_kw = {k: diff[k] for k in ("lipschitz", "discretization") if k in diff}
         if "gains" in diff:
             soed_kw["gains"] = tuple(float(g) for g in diff["gains"])
-        kw = {k: d[k] for k in ("psi3", "psi3_tc") if k in d}
+        kw = {k: d[k] for k in ("psi3", "psi3_tc", "command_delay", "damping_tc", "damping_prior_v") if k in d}
         return cls(soed=Soed(**soed_kw), **kw)
 
     def run(self, y: np.ndarray, pl: np.ndarray, u: np.ndarray, *, params: np.ndarray,

@@ -40,20 +40,25 @@ class Residual:
                              "psi3": self.psi[:, 2], "delta_hat": self.delta_hat})
 
 
-def estimator_of(run: Run) -> ResidualEstimator:
-    """The estimator settings a log was made with (its ``estimator`` metadata), else the defaults.
+def estimator_of(run: Run, model: Preset | None = None) -> ResidualEstimator:
+    """The estimator a log was made with (its ``estimator`` metadata), else the model preset's, else the defaults.
 
     Parameters
     ----------
     run : Run
         A log.
+    model : Preset, optional
+        The preset it is replayed with; its ``[estimator]`` table serves logs that carry no
+        estimator (bench logs, other tools' files).
 
     Returns
     -------
     ResidualEstimator
     """
     md = run.metadata.get("estimator")
-    return ResidualEstimator.from_dict(md) if isinstance(md, dict) else ResidualEstimator()
+    if isinstance(md, dict):
+        return ResidualEstimator.from_dict(md)
+    return ResidualEstimator.from_preset_table(model.estimator if model is not None else None)
 
 
 def model_of(run: Run, preset: str | Preset | None = None) -> Preset:
@@ -141,7 +146,7 @@ def compute_residual(run: Run, *, preset: str | Preset | None = None,
         A log that is not uniformly sampled or too short.
     """
     model = model_of(run, preset)
-    estimator = estimator or estimator_of(run)
+    estimator = estimator or estimator_of(run, model)
     tau = uniform_period(run, path)
     pl = run["p1"] - run["p2"]
     out = estimator.run(run["y"], pl, run["u"], params=model.plant.pack(), dt=tau)

@@ -20,9 +20,9 @@ from fdtde._util.errors import InputError, UsageError
 
 # Index of each field in the packed float64 vector the compiled kernels take.
 PLANT_FIELDS = ("g_a", "g_b", "h_a", "h_b", "h_c", "k_t", "P_s", "f_c", "F_ext",
-                "k_f", "Q_Li", "alpha", "u_max", "stroke")
+                "k_f", "Q_Li", "alpha", "u_max", "stroke", "overlap_v")
 I_GA, I_GB, I_HA, I_HB, I_HC, I_KT, I_PS, I_FC, I_FEXT, I_KF, I_QLI, I_ALPHA, I_UMAX, \
-    I_STROKE = range(len(PLANT_FIELDS))
+    I_STROKE, I_OVL = range(len(PLANT_FIELDS))
 I_HD = len(PLANT_FIELDS)  # derived h_d = h_a / k_t, appended by pack()
 N_PACKED = I_HD + 1
 
@@ -51,6 +51,11 @@ class EhaParams:
         Valve command saturation [V].
     stroke : float
         Half stroke [m], used by plausibility checks.
+    overlap_v : float
+        Valve dead band (spool overlap) in command units [V]: the valve passes flow for
+        ``sign(u)·max(|u| − overlap_v, 0)``. 0 (eq. 6, the paper's) is an ideal valve; a bench
+        preset states its valve's overlap (data sheet or ``fdtde identify``), and the control
+        law adds it back (:func:`fdtde.estimation.fbl.invert`).
     """
 
     g_a: float
@@ -67,6 +72,7 @@ class EhaParams:
     alpha: float = 8.0
     u_max: float = 10.0
     stroke: float = 0.025
+    overlap_v: float = 0.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -76,6 +82,8 @@ class EhaParams:
         for name in ("g_a", "h_a", "k_t", "P_s", "u_max"):
             if getattr(self, name) <= 0:
                 raise UsageError(f"plant parameter {name} must be positive, got {getattr(self, name)}")
+        if not 0.0 <= self.overlap_v < self.u_max:
+            raise UsageError(f"plant parameter overlap_v must be in [0, u_max), got {self.overlap_v}")
 
     @property
     def h_d(self) -> float:
@@ -160,8 +168,11 @@ class Preset:
         When set (a ``[bench]`` table), the simulator runs the bench-grade plant of
         :mod:`fdtde.model.bench` built from ``plant`` instead of eq. (6).
     estimator : dict, optional
-        An ``[estimator]`` table (``psi3``, ``psi3_tc``, ``lipschitz``, ``discretization``): the
-        residual estimator the simulator's loop uses when none is given (default: the defaults).
+        An ``[estimator]`` table (``psi3``, ``psi3_tc``, ``command_delay``, ``damping_tc``, ...):
+        the residual estimator the simulator's loop uses when none is given (default: the defaults).
+    controllers : dict, optional
+        ``[controllers.NAME]`` tables of gains (as in a gains file): this plant's tuning, used
+        when no gains file is given; a gains file overrides them key by key.
     """
 
     name: str
@@ -171,6 +182,7 @@ class Preset:
     source: str
     bench: Any = None
     estimator: Any = None
+    controllers: Any = None
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dictionary for logs and calibration files."""
@@ -180,11 +192,32 @@ class Preset:
             d["bench"] = self.bench.to_dict()
         if self.estimator is not None:
             d["estimator"] = dict(self.estimator)
+        if self.controllers is not None:
+            d["controllers"] = {k: dict(v) for k, v in self.controllers.items()}
         return d
+
+    def gains(self, config: dict[str, Any] | None = None) -> dict[str, Any]:
+        """Controller gains: this preset's ``[controllers]`` tables, overridden key by key by ``config``.
+
+        Parameters
+        ----------
+        config : dict, optional
+            A parsed gains file (tables per controller).
+
+        Returns
+        -------
+        dict
+            Tables per controller.
+        """
+        out = {k: dict(v) for k, v in (self.controllers or {}).items()}
+        for k, v in (config or {}).items():
+            out[k] = {**out.get(k, {}), **dict(v)}
+        return out
 
 
 #: keys of a preset's [estimator] table (validated where the estimator is built)
-ESTIMATOR_KEYS = {"psi3", "psi3_tc", "lipschitz", "discretization"}
+ESTIMATOR_KEYS = {"psi3", "psi3_tc", "command_delay", "damping_tc", "damping_prior_v", "lipschitz",
+                  "discretization"}
 
 
 def presets_dir() -> Path:
@@ -243,11 +276,18 @@ def preset_from_dict(data: dict[str, Any], *, source: str) -> Preset:
         if unknown:
             raise InputError(f"unknown [estimator] key(s) {', '.join(unknown)} (known: "
                              f"{', '.join(sorted(ESTIMATOR_KEYS))})", path=source)
+    controllers = None
+    if data.get("controllers") is not None:
+        controllers = data["controllers"]
+        if not (isinstance(controllers, dict) and all(isinstance(v, dict) for v in controllers.values())):
+            raise InputError("[controllers] must hold one table of gains per controller, e.g. "
+                             "[controllers.ftc]", path=source)
+        controllers = {str(k): dict(v) for k, v in controllers.items()}
     return Preset(name=str(data.get("name", Path(source).stem)),
                   description=str(data.get("description", "")),
                   plant=_build(EhaParams, dict(data["plant"]), source),
                   sensors=_build(SensorParams, dict(data.get("sensors", {})), source),
-                  source=source, bench=bench, estimator=estimator)
+                  source=source, bench=bench, estimator=estimator, controllers=controllers)
 
 
 def load_preset(name_or_path: str | Path) -> Preset:

@@ -14,7 +14,7 @@ import math
 import numba as nb
 import numpy as np
 
-from fdtde.model.params import (I_FC, I_FEXT, I_GA, I_GB, I_HA, I_HB, I_HC, I_HD, I_KF,
+from fdtde.model.params import (I_OVL, I_FC, I_FEXT, I_GA, I_GB, I_HA, I_HB, I_HC, I_HD, I_KF,
                                 I_PS, I_QLI, EhaParams)
 
 
@@ -71,6 +71,32 @@ def hydraulic_disturbance(x3: float, ct: float, p: np.ndarray) -> float:
 
 
 @nb.njit(cache=True, inline="always")
+def effective_command(u: float, p: np.ndarray) -> float:
+    """The command the valve passes flow for: ``sign(u)·max(|u| − overlap_v, 0)``.
+
+    Parameters
+    ----------
+    u : float
+        Command [V].
+    p : ndarray
+        Packed model parameters (``overlap_v`` 0: ``u`` itself).
+
+    Returns
+    -------
+    float
+        [V]
+    """
+    o = p[I_OVL]
+    if o <= 0.0:
+        return u
+    if u > o:
+        return u - o
+    if u < -o:
+        return u + o
+    return 0.0
+
+
+@nb.njit(cache=True, inline="always")
 def rhs(x1: float, x2: float, x3: float, u: float, ct: float, p: np.ndarray):
     """Right-hand side of eq. (6) for one actuator.
 
@@ -92,7 +118,8 @@ def rhs(x1: float, x2: float, x3: float, u: float, ct: float, p: np.ndarray):
     """
     d1 = mismatched_disturbance(x2, p)
     dx2 = p[I_GA] * x3 - p[I_GB] * x2 + d1
-    valve = p[I_HA] * u * ssqrt(p[I_PS] - sgn(u) * x3)
+    ue = effective_command(u, p)
+    valve = p[I_HA] * ue * ssqrt(p[I_PS] - sgn(ue) * x3)
     dx3 = -p[I_HB] * x3 - p[I_HC] * x2 + valve + hydraulic_disturbance(x3, ct, p)
     return x2, dx2, dx3
 

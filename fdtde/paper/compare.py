@@ -134,7 +134,7 @@ def compare(preset: Preset, scenario: int, controllers: Sequence[str], *, seeds:
     if seeds < 1:
         raise UsageError(f"seeds must be >= 1, got {seeds}")
     scen = make_scenario(scenario_name(scenario))
-    ctrls = [make_controller(c, gains, gains_source) for c in controllers]
+    ctrls = [make_controller(c, preset.gains(gains), gains_source) for c in controllers]
     seed_list = list(range(seeds))
     result = Comparison(scenario=int(scenario), preset=preset.name, seeds=seed_list, indices={})
     for ctrl in ctrls:
@@ -164,6 +164,6 @@ def calibrated_mu(preset: Preset, *, seeds: Sequence[int] = (1001, 1002)) -> flo
     -------
     float
     """
-    est = ResidualEstimator()
+    est = ResidualEstimator.from_preset_table(preset.estimator)
     b = simulate(preset, make_scenario("healthy"), seeds=list(seeds), estimator=est)
     return calibrate(b.residuals(preset, est), [], CalibrationSettings()).mu

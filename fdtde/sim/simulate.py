@@ -9,7 +9,7 @@ from typing import Sequence
 import numpy as np
 
 from fdtde._util.version import __version__
-from fdtde.control import Controller, Ftc
+from fdtde.control import Controller, make_controller
 from fdtde._util.errors import UsageError
 from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.estimation.residual import Residual
@@ -106,7 +106,7 @@ def simulate(preset: Preset, scenarios: Scenario | Sequence[Scenario], *,
     seeds : int or sequence of int
         Noise seeds, one per run.
     controller : Controller, optional
-        Default :class:`~fdtde.control.Ftc` with the paper's gains.
+        Default the FTC with the preset's ``[controllers.ftc]`` gains, else the paper's.
     estimator : ResidualEstimator, optional
         SOED + TDE settings used inside the loop; default the preset's ``[estimator]`` table,
         else the defaults.
@@ -135,7 +135,7 @@ def simulate(preset: Preset, scenarios: Scenario | Sequence[Scenario], *,
     -------
     SimBatch
     """
-    controller = controller or Ftc()
+    controller = controller or make_controller("ftc", preset.gains(), f"preset {preset.name}")
     estimator = estimator or ResidualEstimator.from_preset_table(preset.estimator)
     seeds = [seeds] if isinstance(seeds, (int, np.integer)) else list(seeds)
     scen = [scenarios] * len(seeds) if isinstance(scenarios, Scenario) else list(scenarios)

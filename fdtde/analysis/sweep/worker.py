@@ -88,7 +88,7 @@ def simulate_chunk(spec: dict[str, Any], *, threads: bool = False):
     # a bench preset's slow conditions (oil temperature, sensor biases) get a day per run, from its identity
     days = [run_seed(spec["base_seed"], "day:" + spec["kind"], spec["controller"], spec["alpha"], spec["ct0"], i)
             % 100_000 for i in range(spec["first"], spec["first"] + spec["count"])]
-    batch = simulate(preset, scen, seeds=seeds, controller=make_controller(spec["controller"], spec.get("gains")),
+    batch = simulate(preset, scen, seeds=seeds, controller=make_controller(spec["controller"], preset.gains(spec.get("gains"))),
                      estimator=est, threads=threads, days=days, **kw)
     return batch, batch.residuals(preset, est, kw.get("model_params"))
 
