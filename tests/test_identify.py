@@ -7,6 +7,7 @@ from pathlib import Path
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from fdtde.analysis.identify import identify
@@ -29,7 +30,11 @@ def test_recovers_the_true_parameters(paper, controller):
         true = getattr(paper.plant, k)
         assert abs(r.estimates[k] / true - 1) < tol, (k, r.estimates[k], true)
     assert r.estimates["h_c"] == paper.plant.h_c and "h_c" in r.fixed
-    assert r.r2["mechanics"] > 0.999 and r.r2["hydraulics"] > 0.99
+    # R² of the mechanics is over y − y0 with each window's initial speed projected out (0.998 measured)
+    assert r.r2["mechanics"] > 0.995 and r.r2["hydraulics"] > 0.99
+    assert r.terms == {}, "eq. (6)'s own log needs no term beyond eq. (6)"
+    assert r.held_out_r2["mechanics"] > 0.99 and r.held_out_r2["hydraulics"] > 0.99
+    assert r.free_run["p_l_relative"] < 0.05
 
 
 def test_cli_writes_a_preset_the_other_commands_accept(tmp_path, log_dir):
@@ -51,27 +56,94 @@ def test_cli_writes_a_preset_the_other_commands_accept(tmp_path, log_dir):
     assert bad.returncode == 2 and "faulty" in bad.stderr
 
 
-def test_identification_is_refused_when_it_does_not_predict_held_out_data(tmp_path):
-    """The paper's sine on the bench-grade plant: eq. (6) fits its own windows and nothing else."""
-    import subprocess
-    import sys
+def test_the_papers_sine_on_the_bench_is_within_15_percent_or_refused(tmp_path):
+    """The paper's sine on the bench-grade plant: identified within 15 % of the day's truth, or refused."""
+    import fdtde
+    from fdtde.io.mcap_writer import write_run
+    bench = load_preset("bench")
+    for seed, day in ((3, 1), (4, 3)):
+        log = tmp_path / f"bench-sine-{day}.mcap"
+        write_run(fdtde.simulate(preset="bench", seed=seed, day=day, duration=60.0), log)
+        out = tmp_path / f"p{day}.toml"
+        proc = subprocess.run([sys.executable, "-m", "fdtde.cli", "identify", log, "-o", out, "--json"],
+                              capture_output=True, text=True)
+        if proc.returncode == 10:
+            assert "refused" in proc.stderr and proc.stderr.count("\n") == 1 and not out.exists()
+            continue
+        assert proc.returncode == 0, proc.stderr
+        est = json.loads(proc.stdout)["estimates"]
+        truth = _day_truth(bench, day)
+        for k in ("g_a", "g_b", "h_a", "h_b"):
+            assert abs(est[k] / truth[k] - 1) < 0.15, (day, k, est[k], truth[k])
+
+
+def _day_truth(bench, day: int, duration: float = 60.0) -> dict:
+    """The bench's linearized g_a, g_b, h_a, h_b on a day: its viscous friction at that day's mean oil temperature."""
+    import math
+    from fdtde.sim.simulate import day_conditions
+    temp, _ = day_conditions(day, bench.bench)
+    e = bench.bench
+    warm = e.warmup_k * (1 - e.warmup_s / duration * (1 - math.exp(-duration / e.warmup_s)))   # mean over the run
+    p = bench.plant
+    b = (p.g_b + p.k_f + p.f_c) * math.exp(-e.temp_coeff * (temp + warm))
+    return {"g_a": p.g_a, "g_b": b - p.k_f - p.f_c, "h_a": p.h_a, "h_b": p.h_b}
+
+
+@pytest.fixture(scope="module")
+def excitation(tmp_path_factory):
+    d = tmp_path_factory.mktemp("excite")
+    proc = subprocess.run([sys.executable, "-m", "fdtde.cli", "excite", "--preset", "bench", "-o", d / "ex.csv",
+                           "--no-mcap"], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    return d / "ex.csv"
+
+
+def test_bench_excitation_log_identifies_within_15_percent_with_its_terms(excitation, tmp_path):
+    """Target of issue 10: one 60 s excitation log of the bench, g_a ... h_b within 15 % of the linearized values."""
+    import fdtde
+    bench = load_preset("bench")
+    run = fdtde.simulate(preset="bench", profile=f"csv:{excitation}", duration=60.0, seed=1, day=1)
+    r = identify(run, bench)
+    truth = _day_truth(bench, 1)
+    err = {k: r.estimates[k] / truth[k] - 1 for k in truth}
+    assert all(abs(v) < 0.15 for v in err.values()), err          # measured: +7, +9, -3, -4 %
+    assert r.trusted, r.refused
+    assert r.terms.get("overlap_v") == pytest.approx(0.1) and r.terms.get("delay_samples", 0) == 0
+    assert r.held_out_r2["hydraulics"] > 0.99                     # 0.74 without the overlap term
+    assert r.selection[0]["held_out_r2_before"] < r.selection[0]["held_out_r2_after"]
+
+
+def test_the_command_delay_is_found_exactly_and_written_to_the_preset(excitation, tmp_path):
+    """A bench with a one-period computation delay (under the backstepping controller, which holds it)."""
+    import dataclasses
 
     import fdtde
     from fdtde.io.mcap_writer import write_run
-    log = tmp_path / "bench-sine.mcap"
-    write_run(fdtde.simulate(preset="bench", seed=3, day=1, duration=60.0), log)
-    out = tmp_path / "p.toml"
-    proc = subprocess.run([sys.executable, "-m", "fdtde.cli", "identify", log, "-o", out],
-                          capture_output=True, text=True)
-    assert proc.returncode == 10 and "held-out" in proc.stderr and proc.stderr.count("\n") == 1
-    assert not out.exists()
+    bench = load_preset("bench")
+    delayed = dataclasses.replace(bench, bench=dataclasses.replace(bench.bench, delay_samples=1.0))
+    run = fdtde.simulate(preset=delayed, profile=f"csv:{excitation}", duration=60.0, seed=1, day=1,
+                         controller="bctde")
+    log = tmp_path / "delayed.mcap"
+    write_run(run, log)
+    out = tmp_path / "ident.toml"
     proc = subprocess.run([sys.executable, "-m", "fdtde.cli", "identify", log, "-o", out, "--force", "--json"],
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
-    doc = __import__("json").loads(proc.stdout)
-    assert doc["trusted"] is False and doc["refused"] and doc["held_out_r2"]["hydraulics"] < 0.9
-    text = out.read_text()
-    assert "REFUSED" in text and "WRITTEN WITH --force" in text
+    doc = json.loads(proc.stdout)
+    assert doc["terms"]["delay_samples"] == 1
+    truth = _day_truth(bench, 1)
+    for k in ("h_a", "h_b"):
+        assert abs(doc["estimates"][k] / truth[k] - 1) < 0.15, k   # measured -4, -5 %
+    ident = load_preset(out)
+    assert ident.estimator["command_delay"] == 1 and ident.plant.overlap_v == pytest.approx(0.1)
+    # the residual replays with the recorded delay (the preset's, over the log's own estimator), and δ̂
+    # is quieter with it (measured 12.8 against 14.0 m/s³: the unmodelled spool lag keeps the rest)
+    from fdtde.estimation.residual import compute_residual
+    with_delay = compute_residual(run, preset=ident)
+    without = compute_residual(run, preset=dataclasses.replace(ident, estimator={**ident.estimator, "command_delay": 0}))
+    assert with_delay.estimator.command_delay == 1 and without.estimator.command_delay == 0
+    ok = run.time > 1.0
+    assert np.std(with_delay.delta_hat[ok]) < 0.95 * np.std(without.delta_hat[ok])
 
 
 def test_refusal_rules():

@@ -21,6 +21,7 @@ bootstrap standard error (the residuals are autocorrelated).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -30,42 +31,14 @@ import pandas as pd
 
 from fdtde._util.errors import InputError
 from fdtde._util.atomic import write_text_atomic
-from fdtde.model.params import Preset
+from fdtde.analysis.idterms import (HELD_OUT, Terms, hydraulics_design, held_out_r2, mechanics_design, ols,
+                                    select_terms, valve_command, windows)
+from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.estimation.residual import SETTLE_S
 from fdtde.io.run import Run
+from fdtde.model.params import EhaParams, Preset
 
 PARAMS = ("g_a", "g_b", "h_a", "h_b", "h_c")
-
-
-def _ols(X: np.ndarray, y: np.ndarray, blocks: int = 20, seed: int = 0) -> dict[str, Any]:
-    scale = np.std(X, axis=0)
-    scale[scale == 0] = 1.0
-    Xs = X / scale                                 # the columns differ by 1e13 in size
-    bs, *_ = np.linalg.lstsq(Xs, y, rcond=None)
-    beta = bs / scale
-    r = y - X @ beta
-    dof = max(1, X.shape[0] - X.shape[1])
-    cov = (r @ r / dof) * np.linalg.pinv(Xs.T @ Xs) / np.outer(scale, scale)
-    se = np.sqrt(np.abs(np.diag(cov)))
-    # moving-block bootstrap of the coefficient spread, for autocorrelated residuals
-    rng = np.random.default_rng(seed)
-    n = X.shape[0]
-    size = max(10, n // blocks)
-    boot = []
-    for _ in range(100):
-        starts = rng.integers(0, n - size, blocks)
-        idx = np.concatenate([np.arange(s, s + size) for s in starts])
-        b, *_ = np.linalg.lstsq(Xs[idx], y[idx], rcond=None)
-        boot.append(b / scale)
-    se_boot = np.std(np.array(boot), axis=0, ddof=1)
-    r2 = 1.0 - (r @ r) / np.sum((y - y.mean()) ** 2)
-    return {"beta": beta, "se": np.maximum(se, se_boot), "se_ols": se, "r2": float(r2), "residual": r}
-
-
-def _cumtrapz(x: np.ndarray, tau: float) -> np.ndarray:
-    out = np.zeros_like(x)
-    out[1:] = np.cumsum(0.5 * (x[1:] + x[:-1])) * tau
-    return out
 
 
 @dataclass(frozen=True)
@@ -94,6 +67,12 @@ class Identification:
         R² of each equation on the last 30 % of the windows, with parameters fitted on the first 70 %.
     refused : list of str
         Why the result cannot be trusted (empty when it can); see :func:`refusal_reasons`.
+    terms : dict
+        Model terms beyond eq. (6) the held-out data chose (:mod:`fdtde.analysis.idterms`).
+    selection : list of dict
+        Each step of that choice: term, value, held-out R² before and after.
+    free_run : dict
+        Open-loop prediction error of the identified model (:func:`free_run_error`).
     """
 
     estimates: dict[str, float]
@@ -106,6 +85,9 @@ class Identification:
     base: str
     held_out_r2: dict[str, float] = field(default_factory=dict)
     refused: list[str] = field(default_factory=list)
+    terms: dict[str, Any] = field(default_factory=dict)
+    selection: list[dict[str, Any]] = field(default_factory=list)
+    free_run: dict[str, Any] = field(default_factory=dict)
 
     @property
     def trusted(self) -> bool:
@@ -115,7 +97,8 @@ class Identification:
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready: everything but the fit data."""
         return {"estimates": self.estimates, "ci95": self.ci95, "r2": self.r2, "held_out_r2": self.held_out_r2,
-                "trusted": self.trusted, "refused": self.refused, "extras": self.extras,
+                "trusted": self.trusted, "refused": self.refused, "terms": self.terms,
+                "selection": self.selection, "free_run": self.free_run, "extras": self.extras,
                 "fixed": self.fixed, "settings": self.settings, "base": self.base}
 
     def to_dataframe(self) -> pd.DataFrame:
@@ -123,15 +106,19 @@ class Identification:
         return pd.DataFrame(self.fit)
 
 
-def identify(run: Run, base: Preset, *, window_s: float = 0.5, settle_s: float = SETTLE_S) -> Identification:
-    """Identify the plant parameters of ``run``.
+def identify(run: Run, base: Preset, *, window_s: float = 0.5, settle_s: float = SETTLE_S,
+             terms: Terms | None = None) -> Identification:
+    """Identify the plant parameters of ``run``, and the model terms beyond eq. (6) it needs.
 
     Integral form, so no measured signal is differentiated (the position is quantized):
     over windows of ``window_s`` starting at ``t0``, with ``I[x](t) = ∫_{t0}^{t} x``,
 
     * ``y − y0 = v0·(t − t0) + g_a·I[I[P_L]] − b·I[y − y0] + c·(t − t0)²/2`` (one unknown
       initial speed ``v0`` per window);
-    * ``P_L − P_L0 + h_c·(y − y0) = −h_b·I[P_L] + h_a·I[√(P_s − P_L·sign u)·u] + d·(t − t0)``.
+    * ``P_L − P_L0 + h_c·(y − y0) = −h_b·I[P_L] + h_a·I[√(P_s − P_L·sign u)·u] + d·(t − t0)``,
+
+    with the terms of :mod:`fdtde.analysis.idterms` (command delay, spool overlap and lag,
+    Coulomb friction, drifting viscous friction) added where held-out windows demand them.
 
     Parameters
     ----------
@@ -143,6 +130,8 @@ def identify(run: Run, base: Preset, *, window_s: float = 0.5, settle_s: float =
         Integration window [s].
     settle_s : float
         Samples before this time [s] are not used.
+    terms : Terms, optional
+        Use these terms instead of choosing them.
 
     Returns
     -------
@@ -156,106 +145,106 @@ def identify(run: Run, base: Preset, *, window_s: float = 0.5, settle_s: float =
     tau = run.sample_period
     if not (tau > 0) or len(run) < 200:
         raise InputError("identification needs at least 200 uniformly sampled points")
-    n_w = max(2, int(round(window_s / tau)))
     p = base.plant
-    t_all = run.time
-    y_all, pl_all, u_all = run["y"], run["p1"] - run["p2"], run["u"]
-    starts = np.arange(np.searchsorted(t_all, settle_s), len(run) - n_w, n_w)
-    if starts.size < 3:
-        raise InputError(f"identification needs at least {3 * window_s + settle_s:g} s of log")
-    rows_m, rows_h, ym, yh, win = [], [], [], [], []
-    for j, s0 in enumerate(starts):
-        sl = slice(s0, s0 + n_w)
-        t = t_all[sl] - t_all[s0]
-        y, pl, u = y_all[sl], pl_all[sl], u_all[sl]
-        ipl = _cumtrapz(pl, tau)
-        rows_m.append(np.column_stack([_cumtrapz(ipl, tau), -_cumtrapz(y - y[0], tau), 0.5 * t * t]))
-        ym.append(y - y[0])
-        # u is held over each period (zero-order hold): integrate the valve term with the command
-        # of the period's start and the mean pressure of the period
-        pm = 0.5 * (pl[1:] + pl[:-1])
-        vh = np.sqrt(np.maximum(p.P_s - pm * np.sign(u[:-1]), 0.0)) * u[:-1]
-        ivalve = np.concatenate([[0.0], np.cumsum(vh) * tau])
-        rows_h.append(np.column_stack([-ipl, ivalve, t]))
-        yh.append(pl - pl[0] + p.h_c * (y - y[0]))   # h_c held (see the module docstring)
-        win.append(np.full(t.size, j))
-    Xm = np.vstack(rows_m)
-    win = np.concatenate(win)
-    tt = np.concatenate([t_all[s0:s0 + n_w] - t_all[s0] for s0 in starts])
-    V = np.zeros((tt.size, starts.size))
-    V[np.arange(tt.size), win] = tt            # one initial speed per window
-    mech = _ols(np.hstack([Xm, V]), np.concatenate(ym))
-    hyd = _ols(np.vstack(rows_h), np.concatenate(yh))
-    g_a, b, c = mech["beta"][:3]
+    pl_all = run["p1"] - run["p2"]
+    psi2 = ResidualEstimator().run(run["y"], pl_all, run["u"], params=p.pack(), dt=tau)[:, 1]
+    w = windows(run.time, run["y"], pl_all, run["u"], psi2, tau=tau, window_s=window_s, settle_s=settle_s)
+    steps: list[dict[str, Any]] = []
+    if terms is None:
+        terms, steps = select_terms(w, p)
+    Xm, ym, names_m = mechanics_design(w, terms)
+    Xh, yh, names_h = hydraulics_design(w, terms, p)
+    mech = ols(Xm.reshape(-1, Xm.shape[2]), ym.ravel())
+    hyd = ols(Xh.reshape(-1, Xh.shape[2]), yh.ravel())
+    bm = dict(zip(names_m, mech["beta"]))
+    sm = dict(zip(names_m, mech["se"]))
     h_b, h_a, d = hyd["beta"]
-    h_c = p.h_c
     friction = p.k_f + p.f_c
-    est = {"g_a": g_a, "g_b": b - friction, "h_a": h_a, "h_b": h_b, "h_c": h_c}
-    se = {"g_a": mech["se"][0], "g_b": mech["se"][1], "h_a": hyd["se"][1], "h_b": hyd["se"][0],
-          "h_c": 0.0}
-    held_out = _held_out_r2(rows_m, ym, rows_h, yh, starts, t_all, n_w)
+    est = {"g_a": bm["g_a"], "g_b": bm["b"] - friction, "h_a": h_a, "h_b": h_b, "h_c": p.h_c}
+    se = {"g_a": sm["g_a"], "g_b": sm["b"], "h_a": hyd["se"][1], "h_b": hyd["se"][0], "h_c": 0.0}
+    held_out = {"mechanics": held_out_r2(Xm, ym), "hydraulics": held_out_r2(Xh, yh)}
     ci = {k: [float(est[k] - 1.96 * se[k]), float(est[k] + 1.96 * se[k])] for k in est}
+    extras = {"damping_b": float(bm["b"]), "F_ext": float(-bm["c"]), "d2": float(d),
+              "friction_from_preset": friction}
+    if "coulomb" in bm:
+        extras["coulomb_per_kg"] = float(bm["coulomb"])
+    if "b_drift" in bm:
+        extras["damping_drift"] = float(bm["b_drift"])
+    identified = p.replace(**{k: float(v) for k, v in est.items()}, overlap_v=float(terms.overlap_v))
+    fr = free_run_error(run, identified, terms, psi2)
+    n = w.y.shape[1]
+    time = (w.start_s[:, None] + w.t[None, :]).ravel()
     return Identification(
         refused=refusal_reasons(est, ci, held_out),
         held_out_r2=held_out,
         estimates={k: float(v_) for k, v_ in est.items()},
         ci95=ci,
         r2={"mechanics": mech["r2"], "hydraulics": hyd["r2"]},
-        extras={"damping_b": float(b), "F_ext": float(-c), "d2": float(d), "friction_from_preset": friction},
+        extras=extras,
         fixed={"h_c": "held at the base preset's value: h_c·ẏ is below 0.1 % of the valve "
                       "flow, so the data cannot tell it (free, it came out 100-4000x off)"},
-        fit={"time": np.concatenate([t_all[s0:s0 + n_w] for s0 in starts]),
-             "acc": np.concatenate(ym), "acc_fit": np.concatenate(ym) - mech["residual"],
-             "dpl": np.concatenate(yh), "dpl_fit": np.concatenate(yh) - hyd["residual"]},
-        settings={"window_s": window_s, "settle_s": settle_s, "windows": int(starts.size)}, base=base.name)
+        fit={"time": time, "acc": ym.ravel(), "acc_fit": ym.ravel() - mech["residual"],
+             "dpl": yh.ravel(), "dpl_fit": yh.ravel() - hyd["residual"]},
+        settings={"window_s": window_s, "settle_s": settle_s, "windows": int(w.y.shape[0]),
+                  "samples_per_window": int(n), "held_out_fraction": HELD_OUT},
+        base=base.name, terms=terms.active(), selection=steps, free_run=fr)
+
+
+#: length of each free-run segment [s]
+FREE_RUN_S = 2.0
+
+
+def free_run_error(run: Run, model: EhaParams, terms: Terms, psi2: np.ndarray) -> dict[str, Any]:
+    """Open-loop prediction error of the identified model against the log.
+
+    From the logged state at the start of each ``FREE_RUN_S`` segment (``y``, the SOED's
+    ``ψ2``, ``P_L``), eq. (6) with the identified parameters and terms is simulated under the
+    logged command (delayed and lagged as identified) and compared with the log.
+
+    Parameters
+    ----------
+    run : Run
+        The log.
+    model : EhaParams
+        Identified parameters (with the identified overlap).
+    terms : Terms
+        Identified terms (delay, spool lag).
+    psi2 : ndarray
+        SOED velocity of the log.
+
+    Returns
+    -------
+    dict
+        ``segment_s``, ``segments``, and the median over segments of the RMS errors of ``y``
+        [m] and ``P_L`` [Pa], each also relative to the segment's own RMS variation.
+    """
+    from fdtde.model.plant import free_run
+    tau = run.sample_period
+    n = int(round(FREE_RUN_S / tau))
+    first = int(np.searchsorted(run.time, SETTLE_S))
+    S = (len(run) - first) // n
+    if S < 1:
+        return {}
+    pl = run["p1"] - run["p2"]
+    valve_terms = dataclasses.replace(terms, overlap_v=0.0)   # the model applies its own overlap
+    ue = valve_command(run["u"], valve_terms, tau)
+    cut = slice(first, first + S * n)
+    y, p_l, u = (a[cut].reshape(S, n) for a in (run["y"], pl, ue))
+    x0 = np.column_stack([y[:, 0], psi2[cut].reshape(S, n)[:, 0], p_l[:, 0]])
+    sim = free_run(x0, u, model, tau)
+    ey = np.sqrt(np.mean((sim[:, :, 0] - y) ** 2, axis=1))
+    ep = np.sqrt(np.mean((sim[:, :, 2] - p_l) ** 2, axis=1))
+    vy = np.sqrt(np.mean((y - y[:, :1]) ** 2, axis=1))
+    vp = np.sqrt(np.mean((p_l - p_l.mean(axis=1, keepdims=True)) ** 2, axis=1))
+    return {"segment_s": FREE_RUN_S, "segments": int(S),
+            "y_rms_m": float(np.median(ey)), "p_l_rms_pa": float(np.median(ep)),
+            "y_relative": float(np.median(ey / np.maximum(vy, 1e-12))),
+            "p_l_relative": float(np.median(ep / np.maximum(vp, 1e-9)))}
 
 
 #: refusal rules: the least held-out R² of each equation, the widest 95 % interval (relative)
 MIN_HELD_OUT_R2 = 0.9
 MAX_REL_CI = 0.25
-HELD_OUT = 0.3
-
-
-def _held_out_r2(rows_m, ym, rows_h, yh, starts, t_all, n_w) -> dict[str, float]:
-    """R² of both equations on the last HELD_OUT of the windows, fitted on the others."""
-    n_fit = int(round(len(starts) * (1 - HELD_OUT)))
-    if n_fit < 2 or len(starts) - n_fit < 1:
-        return {}
-    tt = [t_all[s0:s0 + n_w] - t_all[s0] for s0 in starts]
-    Xm = np.vstack(rows_m[:n_fit])
-    V = np.zeros((Xm.shape[0], n_fit))
-    row = 0
-    for j in range(n_fit):
-        V[row:row + tt[j].size, j] = tt[j]
-        row += tt[j].size
-    XV = np.hstack([Xm, V])
-    sc = _scale(XV)
-    bm, *_ = np.linalg.lstsq(XV / sc, np.concatenate(ym[:n_fit]), rcond=None)
-    bm = (bm / sc)[:3]
-    Xh = np.vstack(rows_h[:n_fit])
-    sh = _scale(Xh)
-    bh, *_ = np.linalg.lstsq(Xh / sh, np.concatenate(yh[:n_fit]), rcond=None)
-    bh = bh / sh
-    em, eh, ym_ho, yh_ho = [], [], [], []
-    for j in range(n_fit, len(starts)):
-        r = ym[j] - rows_m[j] @ bm
-        t = tt[j]
-        v0 = float(t @ r) / float(t @ t) if t @ t > 0 else 0.0      # each window's own initial speed
-        em.append(r - v0 * t)
-        ym_ho.append(ym[j])
-        eh.append(yh[j] - rows_h[j] @ bh)
-        yh_ho.append(yh[j])
-
-    def r2(e, y):
-        e, y = np.concatenate(e), np.concatenate(y)
-        return float(1.0 - (e @ e) / np.sum((y - y.mean()) ** 2))
-    return {"mechanics": r2(em, ym_ho), "hydraulics": r2(eh, yh_ho)}
-
-
-def _scale(X: np.ndarray) -> np.ndarray:
-    s = np.std(X, axis=0)
-    s[s == 0] = 1.0
-    return s
 
 
 def refusal_reasons(est: dict[str, float], ci: dict[str, list[float]], held_out: dict[str, float]) -> list[str]:
@@ -314,11 +303,22 @@ def write_preset(result: Identification, base: Preset, path: str | Path, source:
     Preset
     """
     est = result.estimates
-    plant = replace(base.plant, **est)
+    plant = replace(base.plant, **est, overlap_v=float(result.terms.get("overlap_v", 0.0)))
+    estimator = dict(base.estimator or {})
+    estimator["command_delay"] = int(result.terms.get("delay_samples", 0))
     lines = [f"# Identified by `fdtde identify` from {source}", f"# base preset: {base.name}",
              "# 95 % intervals (OLS with a block-bootstrap floor):"]
     lines += [f"#   {k} in [{lo:.6g}, {hi:.6g}]" for k, (lo, hi) in result.ci95.items()]
     lines += ["# damping b = g_b + k_f + f_c identified; g_b = b - k_f - f_c with k_f, f_c from the base"]
+    lines += ["# model terms beyond eq. (6), chosen on held-out windows: "
+              + (", ".join(f"{k} = {v}" for k, v in result.terms.items()) or "none")]
+    lines += ["#   (overlap_v goes to [plant], the delay to [estimator] command_delay; a spool lag, Coulomb"
+              " friction or a viscous drift are reported, not modelled by eq. (6))"]
+    if result.free_run:
+        fr = result.free_run
+        lines += [f"# free run over {fr['segments']} segments of {fr['segment_s']:g} s: median RMS error "
+                  f"y {fr['y_rms_m'] * 1e3:.4g} mm ({fr['y_relative']:.1%}), P_L {fr['p_l_rms_pa'] / 1e6:.4g} MPa "
+                  f"({fr['p_l_relative']:.1%})"]
     if result.held_out_r2:
         lines += [f"# held-out R^2: mechanics {result.held_out_r2['mechanics']:.4f}, "
                   f"hydraulics {result.held_out_r2['hydraulics']:.4f}"]
@@ -331,8 +331,11 @@ def write_preset(result: Identification, base: Preset, path: str | Path, source:
               + (" (REFUSED, written with --force)" if result.refused else "") + '"', "", "[plant]"]
     lines += [f"{k} = {getattr(plant, k)!r}" for k in plant.to_dict()]
     lines += ["", "[sensors]"] + [f"{k} = {v!r}" for k, v in base.sensors.to_dict().items()]
+    lines += ["", "[estimator]"] + [f"{k} = {v!r}" for k, v in estimator.items()]
+    for name, table in (base.controllers or {}).items():
+        lines += ["", f"[controllers.{name}]"] + [f"{k} = {v!r}" for k, v in table.items()]
     write_text_atomic(path, "\n".join(lines) + "\n")
-    return replace(base, name="identified", plant=plant)
+    return replace(base, name="identified", plant=plant, bench=None, estimator=estimator)
 
 
 def fit_figure(result: Identification, path: str | Path) -> None:

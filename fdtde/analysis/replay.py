@@ -184,7 +184,7 @@ def replay(run: Run, controllers: Sequence[str], mode: str, *, preset: str | Pre
         raise UsageError(f"unknown replay mode {mode!r} (known: shadow, twin)")
     model = model_of(run, preset)
     tau = uniform_period(run, path)
-    est = estimator_of(run, model)
+    est = estimator_of(run, model, explicit=preset is not None)
     ref = reference_of(run, tau)
     pl = run["p1"] - run["p2"]
     out: dict[str, Any] = {"mode": mode, "model": model.name, "controllers": {}, "traces": {},

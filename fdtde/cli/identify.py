@@ -62,6 +62,12 @@ def run(args: argparse.Namespace) -> int:
     if result.held_out_r2:
         lines.append(f"  held-out R^2: mechanics {result.held_out_r2['mechanics']:.5f}, "
                      f"hydraulics {result.held_out_r2['hydraulics']:.5f}")
+    lines.append("  terms beyond eq. (6), chosen on held-out windows: "
+                 + (", ".join(f"{k} = {v}" for k, v in result.terms.items()) or "none"))
+    if result.free_run:
+        fr = result.free_run
+        lines.append(f"  free run ({fr['segments']} x {fr['segment_s']:g} s from the logged state): median RMS error "
+                     f"y {fr['y_relative']:.1%}, P_L {fr['p_l_relative']:.1%} of their variation")
     for r in result.refused:
         lines.append(f"  REFUSED (written because of --force): {r}")
     emit(args, doc, "\n".join(lines))

@@ -40,21 +40,28 @@ class Residual:
                              "psi3": self.psi[:, 2], "delta_hat": self.delta_hat})
 
 
-def estimator_of(run: Run, model: Preset | None = None) -> ResidualEstimator:
-    """The estimator a log was made with (its ``estimator`` metadata), else the model preset's, else the defaults.
+def estimator_of(run: Run, model: Preset | None = None, *, explicit: bool = False) -> ResidualEstimator:
+    """The estimator to replay a log with.
+
+    An explicitly chosen preset's ``[estimator]`` table first (it states the bench's command
+    delay, which an identification found), else the estimator the log was made with (its
+    ``estimator`` metadata), else the model preset's table, else the defaults.
 
     Parameters
     ----------
     run : Run
         A log.
     model : Preset, optional
-        The preset it is replayed with; its ``[estimator]`` table serves logs that carry no
-        estimator (bench logs, other tools' files).
+        The preset it is replayed with.
+    explicit : bool
+        ``model`` was chosen by the user (``--preset``), not read from the log.
 
     Returns
     -------
     ResidualEstimator
     """
+    if explicit and model is not None and model.estimator is not None:
+        return ResidualEstimator.from_preset_table(model.estimator)
     md = run.metadata.get("estimator")
     if isinstance(md, dict):
         return ResidualEstimator.from_dict(md)
@@ -146,7 +153,7 @@ def compute_residual(run: Run, *, preset: str | Preset | None = None,
         A log that is not uniformly sampled or too short.
     """
     model = model_of(run, preset)
-    estimator = estimator or estimator_of(run, model)
+    estimator = estimator or estimator_of(run, model, explicit=preset is not None)
     tau = uniform_period(run, path)
     pl = run["p1"] - run["p2"]
     out = estimator.run(run["y"], pl, run["u"], params=model.plant.pack(), dt=tau)

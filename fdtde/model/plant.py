@@ -250,3 +250,42 @@ def true_lumped_disturbance(x: np.ndarray, ct: np.ndarray | float, params: EhaPa
     x = np.ascontiguousarray(np.atleast_2d(x), dtype=float)
     ct = np.broadcast_to(np.asarray(ct, dtype=float), (x.shape[0],)).copy()
     return _delta_batch(x, ct, params.pack())
+
+
+@nb.njit(cache=True)
+def _free_run(x0: np.ndarray, u: np.ndarray, p: np.ndarray, tau: float, substeps: int) -> np.ndarray:
+    n, T = u.shape
+    out = np.empty((n, T, 3))
+    h = tau / substeps
+    for i in range(n):
+        x1, x2, x3 = x0[i, 0], x0[i, 1], x0[i, 2]
+        for k in range(T):
+            out[i, k, 0], out[i, k, 1], out[i, k, 2] = x1, x2, x3
+            for _ in range(substeps):
+                x1, x2, x3 = rk4_step(x1, x2, x3, u[i, k], 0.0, h, p)
+    return out
+
+
+def free_run(x0: np.ndarray, u: np.ndarray, params: EhaParams, tau: float, substeps: int = 10) -> np.ndarray:
+    """Open-loop simulation of eq. (6) from given states under given commands, no fault.
+
+    Parameters
+    ----------
+    x0 : ndarray, shape (n, 3)
+        Initial states ``[y, ẏ, P_L]``.
+    u : ndarray, shape (n, T)
+        Command held over each period [V] (through the model's ``overlap_v``).
+    params : EhaParams
+        The model.
+    tau : float
+        Period [s].
+    substeps : int
+        RK4 steps per period.
+
+    Returns
+    -------
+    ndarray, shape (n, T, 3)
+        The state at each sample (the first is ``x0``).
+    """
+    return _free_run(np.ascontiguousarray(np.atleast_2d(x0), dtype=float),
+                     np.ascontiguousarray(np.atleast_2d(u), dtype=float), params.pack(), float(tau), int(substeps))
