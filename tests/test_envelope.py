@@ -29,12 +29,41 @@ def test_the_envelope_holds_its_own_calibration_data(paper):
     b = simulate(paper, make_scenario("healthy"), seeds=[1, 2], estimator=est)
     res = b.residuals(paper, est)
     env = learn_envelope(res)
-    assert set(env) == {"speed_m_s", "acceleration_m_s2", "load_pressure_pa"}
+    assert set(env) == {"speed_m_s", "acceleration_m_s2", "load_pressure_pa", "command_v", "conditions"}
+    assert env["conditions"] == {"at_rest": 0.0, "breakaway": 0.0}   # the sine never rests
     assert 0.0126 < env["speed_m_s"][1] < 0.016           # the sine's 12.6 mm/s, padded by 5 % of the span
     for r in res:
         assert outside(r, env)[r.time >= 1.0].mean() < 0.005
     faster = simulate(paper, make_scenario("healthy", profile="pick-and-place", profile_seed=1), seeds=[3])
     assert outside(faster.residuals(paper, est)[0], env).mean() > 0.01   # its accelerations are not in the sine's
+
+
+def test_rest_and_breakaway_unseen_at_calibration_are_outside(paper):
+    n = 2000
+    speed = np.full(n, 0.005)
+    speed[800:1000] = 0.0                                  # 1 s at rest from t = 4 s, then moving again
+    res = _res(paper, speed, np.zeros(n))
+    from fdtde.detect.envelope import BREAKAWAY_S, HOLD_S, conditions
+    c = conditions(res)
+    t = res.time
+    assert not c["at_rest"][(t >= 4.0) & (t < 4.0 + HOLD_S - 0.01)].any()      # not yet a hold
+    assert c["at_rest"][(t >= 4.0 + HOLD_S) & (t < 5.0)].all()
+    assert c["breakaway"][(t >= 5.0) & (t < 5.0 + BREAKAWAY_S - 0.01)].all()
+    assert not c["breakaway"][t >= 5.0 + BREAKAWAY_S + 0.01].any()
+    env = {"speed_m_s": [-0.01, 0.01], "conditions": {"at_rest": 0.0, "breakaway": 0.0}}
+    mask = outside(res, env)
+    assert mask[(t >= 4.0 + HOLD_S) & (t < 5.0 + BREAKAWAY_S - 0.01)].all() and not mask[t < 4.0].any()
+    seen = {"speed_m_s": [-0.01, 0.01], "conditions": {"at_rest": 0.05, "breakaway": 0.05}}
+    assert not outside(res, seen).any()
+
+
+def test_load_pressure_and_command_are_recorded_not_judged(paper):
+    """A leak needs more flow for the same motion: an alarm where P_L or u leave the range is what a fault looks like."""
+    n = 400
+    res = _res(paper, np.full(n, 0.005), np.zeros(n))
+    res.u = np.full(n, 5.0)
+    env = {"speed_m_s": [-0.01, 0.01], "command_v": [-1.0, 1.0], "load_pressure_pa": [1e6, 2e6]}
+    assert not outside(res, env).any()
 
 
 def test_alarms_raised_outside_the_envelope_are_marked(paper):

@@ -142,7 +142,8 @@ class Calibration:
     inputs: list[dict[str, Any]]
     healthy: dict[str, Any]
     expected: dict[str, Any]
-    envelope: dict[str, list[float]] = field(default_factory=dict)
+    envelope: dict[str, Any] = field(default_factory=dict)
+    sizer: dict[str, Any] = field(default_factory=dict)
     software_version: str = __version__
     created: str = field(default_factory=lambda: _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"))
 
@@ -195,7 +196,7 @@ class Calibration:
         det = self.detector()
         score = det.score(res)
         if size and score.size is None:          # Ĉ_t ± σ beside another detector's statistic
-            leak = LeakageDetector(bias=0.0).score(res)
+            leak = LeakageDetector(**{"bias": 0.0, **self.sizer}).score(res)
             score = Score(statistic=score.statistic, size=leak.size, size_std=leak.size_std)
         healthy = meta.get("healthy")
         fault = meta.get("fault") if healthy is False else None
@@ -210,6 +211,7 @@ class Calibration:
                 "detector": self.detector_spec,
                 "expected": self.expected, "healthy": self.healthy, "inputs": self.inputs,
                 "estimator": self.estimator, "preset": self.model, "envelope": self.envelope,
+                "sizer": self.sizer,
                 "software_version": self.software_version, "created": self.created}
 
     def save(self, path: str | Path) -> None:
@@ -246,7 +248,7 @@ def load_calibration(path: str | Path) -> Calibration:
                           detector_spec=d.get("detector", {"name": "threshold", "params": {}}),
                           estimator=d["estimator"],
                           model=d["preset"], inputs=d["inputs"], healthy=d["healthy"],
-                          expected=d["expected"], envelope=d.get("envelope", {}),
+                          expected=d["expected"], envelope=d.get("envelope", {}), sizer=d.get("sizer", {}),
                           software_version=d["software_version"], created=d["created"])
         ResidualEstimator.from_dict(cal.estimator)
         cal.detector()
@@ -304,7 +306,11 @@ def calibrate(residuals: Sequence[Residual], inputs: list[dict[str, Any]],
     if not peaks:
         raise CalibrationError("no healthy signal after the settling time")
     mu, expected = threshold_from_maxima(s.method, s, peaks, wmax, healthy_s)
-    return Calibration(mu=mu, method=s.method, settings=s.to_dict(),
+    sizer: dict[str, Any] = {}
+    if detector.score(residuals[0]).size is None and all(r.p_l is not None for r in residuals):
+        # the leak size Ĉ_t ± σ reported beside this detector, its healthy bias learned here too
+        sizer = LeakageDetector().fit(residuals, settle_s=s.settle_s).params()
+    return Calibration(sizer=sizer, mu=mu, method=s.method, settings=s.to_dict(),
                        detector_spec={"name": detector.name, "params": detector.params()},
                        estimator=residuals[0].estimator.to_dict(),
                        model=residuals[0].model.to_dict(), inputs=inputs, healthy=stats,

@@ -5,9 +5,16 @@ accelerates harder or loads the cylinder more than any calibration run did can r
 healthy residual alone explains. The calibration therefore records, over its healthy samples
 after settling, the range of speed ψ2, acceleration ψ3 and load pressure P_L (the
 ``ENVELOPE_QUANTILE`` and ``1 − ENVELOPE_QUANTILE`` quantiles, widened by ``MARGIN`` of the span, so
-that a single spike does not define it). ``detect`` reports the fraction of a log outside it and
-marks each alarm raised while the log is outside (within ``NEAR_S`` of the alarm's start) as
-*outside calibration* — a separate count, never silently a leak.
+that a single spike does not define it), of the command ``u``, and how much of it was spent in two
+*conditions* the ranges cannot see: the piston **at rest** (``|ψ2| < V_HOLD`` for ``HOLD_S`` or
+longer) and **breaking away** (the ``BREAKAWAY_S`` after leaving rest: stiction, the valve's
+overlap and the loop's reaction make the healthy residual largest there). A condition that
+covered less than ``MIN_CONDITION`` of the calibration's samples was not seen; a later log's
+samples in it are outside. ``detect`` reports the fraction of a log outside and marks each alarm
+raised while the log is outside (within ``NEAR_S`` of the alarm's start) as *outside
+calibration* — a separate count, never silently a leak. Only the motion (speed, acceleration,
+the conditions) decides *outside*: the load pressure and command ranges are recorded for the
+report, but a leak itself pushes them out (``MOTION``).
 """
 
 from __future__ import annotations
@@ -25,15 +32,55 @@ ENVELOPE_QUANTILE = 0.001
 MARGIN = 0.05
 #: an alarm counts as outside calibration when the log left the envelope this close to its start [s]
 NEAR_S = 0.5
-QUANTITIES = {"speed_m_s": "ψ2", "acceleration_m_s2": "ψ3", "load_pressure_pa": "P_L"}
+QUANTITIES = {"speed_m_s": "ψ2", "acceleration_m_s2": "ψ3", "load_pressure_pa": "P_L", "command_v": "u"}
+#: the piston is at rest below this speed [m/s] held this long [s]; breaking away for this long after [s]
+V_HOLD = 5e-4
+HOLD_S = 0.3
+BREAKAWAY_S = 0.5
+#: a condition covering less than this share of the calibration's samples was not seen
+MIN_CONDITION = 0.002
+CONDITIONS = ("at_rest", "breakaway")
+#: the quantities a log is judged outside on: the motion the reference asks for. The load pressure
+#: and the command are recorded but not judged: a leak itself moves them (more flow for the same
+#: motion), so an alarm where they leave the calibrated range is what a fault looks like.
+MOTION = ("speed_m_s", "acceleration_m_s2")
 
 
 def _columns(res: "Residual") -> dict[str, np.ndarray]:
-    p_l = res.p_l if res.p_l is not None else np.full(res.time.shape, np.nan)
-    return {"speed_m_s": res.psi[:, 1], "acceleration_m_s2": res.psi[:, 2], "load_pressure_pa": p_l}
+    nan = np.full(res.time.shape, np.nan)
+    return {"speed_m_s": res.psi[:, 1], "acceleration_m_s2": res.psi[:, 2],
+            "load_pressure_pa": res.p_l if res.p_l is not None else nan,
+            "command_v": res.u if res.u is not None else nan}
 
 
-def learn_envelope(residuals: Sequence["Residual"], *, settle_s: float = SETTLE_S) -> dict[str, list[float]]:
+def conditions(res: "Residual") -> dict[str, np.ndarray]:
+    """Per sample: the piston at rest, and breaking away from rest (see the module docstring).
+
+    Parameters
+    ----------
+    res : Residual
+        A record.
+
+    Returns
+    -------
+    dict of str to ndarray of bool
+        ``at_rest`` and ``breakaway``.
+    """
+    t = res.time
+    slow = np.abs(res.psi[:, 1]) < V_HOLD
+    # start of the current slow stretch, per sample
+    idx = np.arange(t.size)
+    start = np.maximum.accumulate(np.where(~slow, idx + 1, 0))
+    start = np.minimum(start, t.size - 1)
+    at_rest = slow & (t - t[start] >= HOLD_S - 1e-9)
+    # time since the piston last was at rest
+    last = np.maximum.accumulate(np.where(at_rest, idx, -1))
+    since = np.where(last >= 0, t - t[np.maximum(last, 0)], np.inf)
+    breakaway = ~at_rest & (since <= BREAKAWAY_S + 1e-9)
+    return {"at_rest": at_rest, "breakaway": breakaway}
+
+
+def learn_envelope(residuals: Sequence["Residual"], *, settle_s: float = SETTLE_S) -> dict[str, Any]:
     """The operating envelope of healthy residuals.
 
     Parameters
@@ -45,8 +92,9 @@ def learn_envelope(residuals: Sequence["Residual"], *, settle_s: float = SETTLE_
 
     Returns
     -------
-    dict of str to [float, float]
-        ``speed_m_s``, ``acceleration_m_s2``, ``load_pressure_pa``: low and high bounds.
+    dict
+        ``speed_m_s``, ``acceleration_m_s2``, ``load_pressure_pa``, ``command_v``: low and high
+        bounds; ``conditions``: the share of samples at rest and breaking away.
     """
     out = {}
     for key in QUANTITIES:
@@ -57,10 +105,31 @@ def learn_envelope(residuals: Sequence["Residual"], *, settle_s: float = SETTLE_
         lo, hi = np.quantile(vals, [ENVELOPE_QUANTILE, 1 - ENVELOPE_QUANTILE])
         pad = MARGIN * (hi - lo)
         out[key] = [float(lo - pad), float(hi + pad)]
+    n = sum(int(np.count_nonzero(r.time >= settle_s)) for r in residuals)
+    seen = {}
+    for c in CONDITIONS:
+        k = sum(int(np.count_nonzero(conditions(r)[c][r.time >= settle_s])) for r in residuals)
+        seen[c] = k / n if n else 0.0
+    out["conditions"] = seen
     return out
 
 
-def outside(res: "Residual", envelope: dict[str, list[float]]) -> np.ndarray:
+def unseen_conditions(envelope: dict[str, Any]) -> list[str]:
+    """Conditions the calibration covered less than :data:`MIN_CONDITION` of.
+
+    Parameters
+    ----------
+    envelope : dict
+        From :func:`learn_envelope`.
+
+    Returns
+    -------
+    list of str
+    """
+    return [c for c, f in (envelope.get("conditions") or {}).items() if f < MIN_CONDITION]
+
+
+def outside(res: "Residual", envelope: dict[str, Any]) -> np.ndarray:
     """Per sample: True where the record is outside the envelope in any quantity it has.
 
     Parameters
@@ -76,10 +145,16 @@ def outside(res: "Residual", envelope: dict[str, list[float]]) -> np.ndarray:
     """
     cols = _columns(res)
     mask = np.zeros(res.time.shape, dtype=bool)
-    for key, (lo, hi) in envelope.items():
-        v = cols.get(key)
+    for key, bounds in envelope.items():
+        v = cols.get(key) if key in MOTION else None
         if v is not None:
+            lo, hi = bounds
             mask |= np.isfinite(v) & ((v < lo) | (v > hi))
+    unseen = unseen_conditions(envelope)
+    if unseen:
+        cond = conditions(res)
+        for c in unseen:
+            mask |= cond[c]
     return mask
 
 

@@ -8,10 +8,13 @@ from fdtde._util.errors import UsageError
 from fdtde.detect.base import Detector
 from fdtde.detect.cusum import CusumDetector
 from fdtde.detect.leakage import LeakageDetector
+from fdtde.detect.normalized import NormalizedCusumDetector, NormalizedThresholdDetector
 from fdtde.detect.threshold import ThresholdDetector
 
 DETECTORS: dict[str, type[Detector]] = {"threshold": ThresholdDetector, "cusum": CusumDetector,
-                                        "leakage": LeakageDetector}
+                                        "leakage": LeakageDetector,
+                                        "threshold-normalized": NormalizedThresholdDetector,
+                                        "cusum-normalized": NormalizedCusumDetector}
 
 
 def make_detector(name: str, params: dict[str, Any] | None = None) -> Detector:
@@ -36,8 +39,9 @@ def make_detector(name: str, params: dict[str, Any] | None = None) -> Detector:
     if name not in DETECTORS:
         raise UsageError(f"unknown detector {name!r} (known: {', '.join(DETECTORS)})")
     p = dict(params or {})
-    if "q" in p:
-        p["q"] = tuple(p["q"])
+    for key in ("q", "nuisance"):
+        if key in p:
+            p[key] = tuple(p[key])
     try:
         return DETECTORS[name](**p)
     except TypeError as exc:

@@ -35,6 +35,31 @@ CT_UNIT = 1e-8
 SCALES = (1.0, 1e3, 1e3, CT_UNIT)  # multipliers of [1, ψ2, ψ3, φ]
 
 
+NUISANCE = ("coulomb", "at_rest", "breakaway")
+
+
+def nuisance_regressors(res, names: Sequence[str]) -> np.ndarray:
+    """Columns of the :data:`NUISANCE` terms ``names`` for one record, shape ``(T, len(names))``.
+
+    Parameters
+    ----------
+    res : Residual
+        One record.
+    names : sequence of str
+        Terms, in :data:`NUISANCE` order.
+
+    Returns
+    -------
+    ndarray
+    """
+    from fdtde.detect.envelope import conditions
+    cols = []
+    cond = conditions(res) if {"at_rest", "breakaway"} & set(names) else {}
+    for n in names:
+        cols.append(np.tanh(res.psi[:, 1] / 1e-3) if n == "coulomb" else cond[n].astype(float))
+    return np.column_stack(cols)
+
+
 def regressors(psi2: np.ndarray, psi3: np.ndarray, p_l: np.ndarray, params: np.ndarray) -> np.ndarray:
     """``H (T, 4)``: ``[1, ψ2·1e3, ψ3·1e3, φ·1e-8]`` with ``φ = −g_a·h_d·√|P_L|·sign(P_L)``.
 
@@ -130,26 +155,42 @@ class LeakageDetector(Detector):
         Random-walk step per sample of ``[const, ψ2, ψ3, C_t]`` coefficients (scaled units).
     bias : float, optional
         Healthy bias of Ĉ_t [m³/(s·Pa½)], learned by :meth:`fit` when not given.
+    nuisance : tuple of str
+        Extra regressors beside ``[1, ψ2, ψ3]`` (:data:`NUISANCE`): ``coulomb`` (the friction's
+        sign, ``tanh(ψ2/1 mm/s)``), ``at_rest`` and ``breakaway`` (level shifts of δ̂ while the
+        piston rests and just after, :func:`fdtde.detect.envelope.conditions`). A bench's
+        friction and valve overlap put steps in δ̂ that, without them, the filter can only
+        explain by a change of Ĉ_t.
     """
 
     name = "leakage"
 
     def __init__(self, *, r: float = 2.0, q: tuple[float, float, float, float] = (0.05, 0.002, 0.002, 0.02),
-                 bias: float | None = None) -> None:
+                 bias: float | None = None, nuisance: tuple[str, ...] = ()) -> None:
         if not (math.isfinite(r) and r > 0) or len(q) != 4 or min(q) < 0:
             raise UsageError("leakage detector needs r > 0 and four q >= 0")
+        unknown = sorted(set(nuisance) - set(NUISANCE))
+        if unknown:
+            raise UsageError(f"unknown leakage nuisance term(s) {', '.join(unknown)} (known: {', '.join(NUISANCE)})")
         self.r = float(r)
         self.q = tuple(float(v) for v in q)
         self.bias = None if bias is None else float(bias)
+        self.nuisance = tuple(n for n in NUISANCE if n in nuisance)
 
     def estimate(self, res) -> tuple[np.ndarray, np.ndarray]:
         """``Ĉ_t (T,)`` and its standard deviation ``(T,)``, in m³/(s·Pa½), before bias removal."""
         if res.p_l is None:
             raise UsageError("the leakage estimate needs the load pressure of the record")
         H = regressors(res.psi[:, 1], res.psi[:, 2], res.p_l, res.model.plant.pack())
+        q, p0 = list(self.q), [1e3, 1e2, 1e2, 1e2]
+        if self.nuisance:
+            extra = nuisance_regressors(res, self.nuisance)
+            H = np.ascontiguousarray(np.column_stack([H[:, :3], extra, H[:, 3]]))
+            q = q[:3] + [self.q[0]] * extra.shape[1] + q[3:]
+            p0 = p0[:3] + [1e2] * extra.shape[1] + p0[3:]
         theta, var = kalman_regression(H, np.ascontiguousarray(res.delta_hat, dtype=float),
-                                       np.asarray(self.q), self.r, np.array([1e3, 1e2, 1e2, 1e2]))
-        return theta[:, 3] * CT_UNIT, np.sqrt(var[:, 3]) * CT_UNIT
+                                       np.asarray(q), self.r, np.asarray(p0))
+        return theta[:, -1] * CT_UNIT, np.sqrt(var[:, -1]) * CT_UNIT
 
     def fit(self, healthy: Sequence, *, settle_s: float = SETTLE_S) -> "LeakageDetector":
         """Set the bias to the median healthy Ĉ_t after ``settle_s``; returns ``self``."""
@@ -170,5 +211,5 @@ class LeakageDetector(Detector):
         return Score(statistic=c, size=c, size_std=sd)
 
     def params(self) -> dict[str, Any]:
-        """``r``, ``q`` and the fitted ``bias``."""
-        return {"r": self.r, "q": list(self.q), "bias": self.bias}
+        """``r``, ``q``, the nuisance terms and the fitted ``bias``."""
+        return {"r": self.r, "q": list(self.q), "bias": self.bias, "nuisance": list(self.nuisance)}

@@ -25,7 +25,7 @@ JITTER_TOLERANCE = 0.01
 
 @dataclass
 class Residual:
-    """``time (T,)``, ``psi (T, 3)``, ``delta_hat (T,)``, ``p_l (T,)`` and the settings that made them."""
+    """``time (T,)``, ``psi (T, 3)``, ``delta_hat (T,)``, ``p_l (T,)``, ``u (T,)`` and the settings that made them."""
 
     time: np.ndarray
     psi: np.ndarray
@@ -33,6 +33,7 @@ class Residual:
     estimator: ResidualEstimator
     model: Preset
     p_l: np.ndarray | None = None
+    u: np.ndarray | None = None
 
     def to_dataframe(self) -> pd.DataFrame:
         """Columns ``t, psi1, psi2, psi3, delta_hat``."""
@@ -158,4 +159,4 @@ def compute_residual(run: Run, *, preset: str | Preset | None = None,
     pl = run["p1"] - run["p2"]
     out = estimator.run(run["y"], pl, run["u"], params=model.plant.pack(), dt=tau)
     return Residual(time=run.time, psi=out[:, :3], delta_hat=out[:, 3], estimator=estimator,
-                    model=model, p_l=pl)
+                    model=model, p_l=pl, u=np.asarray(run["u"], float))

@@ -71,12 +71,13 @@ class SimBatch:
         psi = np.stack([self.signal(k) for k in ("psi1", "psi2", "psi3")], axis=2)
         p_l = self.signal("p1") - self.signal("p2")
         dhat = self.signal("delta_hat")
+        u = self.signal("u")
         out = []
         for i in range(len(self)):
             m = model if model_params is None else dataclasses.replace(
                 model, plant=EhaParams.from_packed(model_params[i]))
             out.append(Residual(time=self.time, psi=psi[i], delta_hat=dhat[i], estimator=estimator,
-                                model=m, p_l=p_l[i]))
+                                model=m, p_l=p_l[i], u=u[i]))
         return out
 
     def run(self, i: int) -> Run:

@@ -1,0 +1,117 @@
+"""Threshold and CUSUM detectors on the operating-point-normalized residual.
+
+Both learn :class:`~fdtde.detect.operating_point.OperatingPointModel` from the healthy records at
+calibration and work on ``z = (δ̂ − m(x)) / s(x)`` instead of ``δ̂``: ``threshold-normalized``
+alarms while ``|z| > μ`` (an adaptive threshold ``|δ̂ − m(x)| > μ·s(x)`` in the residual's own
+units), ``cusum-normalized`` accumulates ``|z| − ν``. The paper's ``threshold`` and the plain
+``cusum`` are unchanged beside them.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import numpy as np
+
+from fdtde._util.errors import UsageError
+from fdtde.detect.base import Detector
+from fdtde.detect.cusum import cusum
+from fdtde.detect.operating_point import OperatingPointModel
+from fdtde.estimation.residual import SETTLE_S
+
+
+class _Normalizing(Detector):
+    def __init__(self, *, smooth_s: float = 0.05, model: dict[str, Any] | None = None) -> None:
+        if not smooth_s >= 0:
+            raise UsageError(f"{self.name}: smooth_s must be >= 0, got {smooth_s}")
+        self.smooth_s = float(smooth_s)
+        self.model = None if model is None else OperatingPointModel.from_dict(model)
+
+    def _fit_model(self, healthy: Sequence, settle_s: float) -> None:
+        self.model = OperatingPointModel.fit(healthy, smooth_s=self.smooth_s, settle_s=settle_s)
+
+    def normalized(self, res) -> np.ndarray:
+        """``z`` of one record (see :mod:`fdtde.detect.operating_point`).
+
+        Parameters
+        ----------
+        res : Residual
+            One residual record.
+
+        Returns
+        -------
+        ndarray, shape (T,)
+        """
+        if self.model is None:
+            raise UsageError(f"{self.name} detector used before fit()")
+        return self.model.normalize(res)
+
+    def params(self) -> dict[str, Any]:
+        """``smooth_s`` and the fitted operating-point model."""
+        return {"smooth_s": self.smooth_s, "model": None if self.model is None else self.model.to_dict()}
+
+
+class NormalizedThresholdDetector(_Normalizing):
+    """Statistic ``|z|``: the paper's threshold test on the operating-point-normalized residual.
+
+    Parameters
+    ----------
+    smooth_s : float
+        Causal moving average on ``δ̂ − m(x)`` [s].
+    model : dict, optional
+        A fitted :class:`OperatingPointModel` (``to_dict``), as a calibration file records it.
+    """
+
+    name = "threshold-normalized"
+
+    def fit(self, healthy: Sequence, *, settle_s: float = SETTLE_S) -> "NormalizedThresholdDetector":
+        """Learn ``m(x)`` and ``s(x)`` from healthy records; returns ``self``."""
+        self._fit_model(healthy, settle_s)
+        return self
+
+    def statistic(self, res) -> np.ndarray:
+        """``|z|`` (dimensionless: healthy spreads at that operating point)."""
+        return np.abs(self.normalized(res))
+
+
+class NormalizedCusumDetector(_Normalizing):
+    """CUSUM of ``|z| − ν`` with ``ν`` the healthy ``quantile`` of ``|z|``.
+
+    Parameters
+    ----------
+    smooth_s : float
+        Causal moving average on ``δ̂ − m(x)`` [s].
+    quantile : float
+        Healthy quantile of ``|z|`` used as ``ν``.
+    nu : float, optional
+        Fitted reference level.
+    model : dict, optional
+        A fitted :class:`OperatingPointModel` (``to_dict``).
+    """
+
+    name = "cusum-normalized"
+
+    def __init__(self, *, smooth_s: float = 0.05, quantile: float = 0.9, nu: float | None = None,
+                 model: dict[str, Any] | None = None) -> None:
+        super().__init__(smooth_s=smooth_s, model=model)
+        if not 0.0 < quantile < 1.0:
+            raise UsageError(f"cusum quantile must be in (0, 1), got {quantile}")
+        self.quantile = float(quantile)
+        self.nu = None if nu is None else float(nu)
+
+    def fit(self, healthy: Sequence, *, settle_s: float = SETTLE_S) -> "NormalizedCusumDetector":
+        """Learn ``m(x)``, ``s(x)`` and ``ν`` from healthy records; returns ``self``."""
+        self._fit_model(healthy, settle_s)
+        vals = np.concatenate([np.abs(self.normalized(r))[r.time >= settle_s] for r in healthy])
+        self.nu = float(np.quantile(vals, self.quantile))
+        return self
+
+    def statistic(self, res) -> np.ndarray:
+        """The CUSUM of ``|z| − ν``."""
+        if self.nu is None:
+            raise UsageError("cusum-normalized detector used before fit()")
+        return cusum(np.ascontiguousarray(np.abs(self.normalized(res))), self.nu)
+
+    def params(self) -> dict[str, Any]:
+        """``smooth_s``, ``quantile``, the fitted ``nu`` and operating-point model."""
+        return {**super().params(), "quantile": self.quantile, "nu": self.nu}

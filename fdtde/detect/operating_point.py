@@ -1,0 +1,188 @@
+"""How the healthy residual depends on the operating point: ``z = (δ̂ − m(x)) / s(x)``.
+
+On a bench the healthy TDE residual is not white noise around zero: friction the model lacks
+leaves a mean that follows the velocity's sign and size, the valve's overlap one that follows
+the command, and its spread grows with speed and acceleration (the loop works harder). A
+fixed threshold on ``|δ̂|`` must then sit above the worst operating point seen, and a profile
+that dwells where the residual is large raises alarms the residual alone explains.
+
+:class:`OperatingPointModel`, learned from healthy records only, removes both:
+
+* the mean ``m(x) = θ·f(x)`` with ``f = [1, tanh(ψ2/v_c), ψ2, ψ3, P_L, |ψ2|, rest, breakaway]``
+  (constant, Coulomb sign, viscous velocity, inertia, load, speed-dependent friction, the piston
+  at rest and breaking away from rest, :func:`fdtde.detect.envelope.conditions`; scaled to order
+  one), fitted by least squares;
+* the spread ``s(x) = exp(w·g(x))`` with ``g = [1, |ψ2|, |ψ3|, |P_L|, rest, breakaway]``, fitted by least
+  squares on ``log|r|`` (a multiplicative-heteroscedasticity model; ``+ 0.635`` corrects
+  ``E log|N(0, σ²)| = log σ − 0.635``), floored at ``S_FLOOR`` of its median;
+
+after a causal moving average of ``smooth_s`` on ``δ̂ − m(x)`` (the loop's 20-30 Hz chatter on a
+bench averages out; a leak, slower than ``1/α``, does not). ``z`` is in units of the healthy
+spread *at that operating point*, so one threshold serves every operating point the
+calibration covered. Operating points it did not cover are the envelope's business
+(:mod:`fdtde.detect.envelope`): an alarm there is reported as outside calibration.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Sequence
+
+import numpy as np
+
+from fdtde.estimation.residual import SETTLE_S
+
+if TYPE_CHECKING:  # pragma: no cover
+    from fdtde.estimation.residual import Residual
+
+#: velocity scale of the Coulomb sign [m/s]
+V_COULOMB = 1e-3
+#: scales that make the features of order one
+V_SCALE, A_SCALE, P_SCALE = 1e-2, 0.1, 1e7
+S_FLOOR = 0.1
+LOG_BIAS = 0.635
+MEAN_FEATURES = ("const", "coulomb_sign", "velocity", "acceleration", "load_pressure", "speed", "at_rest",
+                 "breakaway")
+SPREAD_FEATURES = ("const", "speed", "abs_acceleration", "abs_load_pressure", "at_rest", "breakaway")
+
+
+def _features(res: "Residual") -> tuple[np.ndarray, np.ndarray]:
+    from fdtde.detect.envelope import conditions
+    v, a = res.psi[:, 1], res.psi[:, 2]
+    p = res.p_l if res.p_l is not None else np.zeros_like(v)
+    cond = conditions(res)
+    hold, brk = cond["at_rest"].astype(float), cond["breakaway"].astype(float)
+    one = np.ones_like(v)
+    f = np.column_stack([one, np.tanh(v / V_COULOMB), v / V_SCALE, a / A_SCALE, p / P_SCALE, np.abs(v) / V_SCALE,
+                         hold, brk])
+    g = np.column_stack([one, np.abs(v) / V_SCALE, np.abs(a) / A_SCALE, np.abs(p) / P_SCALE, hold, brk])
+    return f, g
+
+
+def trailing_mean(x: np.ndarray, n: int) -> np.ndarray:
+    """Causal moving average over the last ``n`` samples (fewer at the start).
+
+    Parameters
+    ----------
+    x : ndarray, shape (T,)
+        Input.
+    n : int
+        Window length in samples (1: ``x`` itself).
+
+    Returns
+    -------
+    ndarray, shape (T,)
+    """
+    if n <= 1:
+        return np.asarray(x, float).copy()
+    c = np.concatenate([[0.0], np.cumsum(x)])
+    k = np.arange(1, x.size + 1)
+    lo = np.maximum(k - n, 0)
+    return (c[k] - c[lo]) / (k - lo)
+
+
+@dataclass(frozen=True)
+class OperatingPointModel:
+    """``m(x)`` and ``s(x)`` of the module docstring; ``fit`` learns them, ``normalize`` applies them.
+
+    Parameters
+    ----------
+    mean : tuple of float
+        Coefficients of ``m`` on :data:`MEAN_FEATURES` [m/s³].
+    spread : tuple of float
+        Coefficients of ``log s`` on :data:`SPREAD_FEATURES`.
+    floor : float
+        Least ``s`` [m/s³].
+    smooth_s : float
+        Causal moving average on ``δ̂ − m`` [s].
+    """
+
+    mean: tuple[float, ...]
+    spread: tuple[float, ...]
+    floor: float
+    smooth_s: float
+
+    @classmethod
+    def fit(cls, healthy: Sequence["Residual"], *, smooth_s: float = 0.05,
+            settle_s: float = SETTLE_S) -> "OperatingPointModel":
+        """Learn ``m`` and ``s`` from healthy residuals.
+
+        Parameters
+        ----------
+        healthy : sequence of Residual
+            Healthy records.
+        smooth_s : float
+            Causal moving average on ``δ̂ − m`` [s].
+        settle_s : float
+            Samples before this time [s] are ignored.
+
+        Returns
+        -------
+        OperatingPointModel
+        """
+        F, d = [], []
+        for r in healthy:
+            f, _ = _features(r)
+            ok = (r.time >= settle_s) & np.isfinite(r.delta_hat)
+            F.append(f[ok])
+            d.append(r.delta_hat[ok])
+        F, d = np.vstack(F), np.concatenate(d)
+        ridge = 1e-6 * len(d)
+        theta = np.linalg.solve(F.T @ F + ridge * np.eye(F.shape[1]), F.T @ d)
+        G, lr = [], []
+        for r in healthy:
+            _, g = _features(r)
+            ok = r.time >= settle_s
+            e = cls._smoothed(r, theta, smooth_s)[ok]
+            G.append(g[ok])
+            lr.append(np.log(np.abs(e) + 1e-9))
+        G, lr = np.vstack(G), np.concatenate(lr)
+        w = np.linalg.solve(G.T @ G + ridge * np.eye(G.shape[1]), G.T @ lr)
+        w[0] += LOG_BIAS
+        s = np.exp(G @ w)
+        return cls(mean=tuple(float(v) for v in theta), spread=tuple(float(v) for v in w),
+                   floor=float(S_FLOOR * np.median(s)), smooth_s=float(smooth_s))
+
+    @staticmethod
+    def _smoothed(res: "Residual", theta, smooth_s: float) -> np.ndarray:
+        f, _ = _features(res)
+        tau = float(np.median(np.diff(res.time))) if res.time.size > 1 else 1.0
+        return trailing_mean(np.nan_to_num(res.delta_hat - f @ np.asarray(theta)), max(1, int(round(smooth_s / tau))))
+
+    def normalize(self, res: "Residual") -> np.ndarray:
+        """``z = MA(δ̂ − m(x)) / s(x)`` of one record, one value per sample.
+
+        Parameters
+        ----------
+        res : Residual
+            One residual record.
+
+        Returns
+        -------
+        ndarray, shape (T,)
+        """
+        _, g = _features(res)
+        s = np.maximum(np.exp(g @ np.asarray(self.spread)), self.floor)
+        return self._smoothed(res, self.mean, self.smooth_s) / s
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready, with the feature names."""
+        return {"mean": list(self.mean), "spread": list(self.spread), "floor": self.floor,
+                "smooth_s": self.smooth_s, "mean_features": list(MEAN_FEATURES),
+                "spread_features": list(SPREAD_FEATURES)}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "OperatingPointModel":
+        """Inverse of :meth:`to_dict`.
+
+        Parameters
+        ----------
+        d : dict
+            A dictionary written by :meth:`to_dict`.
+
+        Returns
+        -------
+        OperatingPointModel
+        """
+        return cls(mean=tuple(d["mean"]), spread=tuple(d["spread"]), floor=float(d["floor"]),
+                   smooth_s=float(d["smooth_s"]))
