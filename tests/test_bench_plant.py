@@ -99,7 +99,7 @@ def test_day_seeds_set_the_slow_conditions_apart_from_the_noise(bench):
 
 
 def test_the_ftc_tracks_the_bench_on_every_day_with_every_profile(bench):
-    assert bench.estimator == {"psi3_tc": 0.15, "damping_tc": 5.0} and bench.gains() == {"ftc": {"varpi": 70.0}}
+    assert bench.estimator == {"psi3_tc": 0.15} and bench.gains() == {}
     for profile in ("sine", "multisine", "trapezoid", "pick-and-place"):
         r = simulate(bench, make_scenario("healthy", profile=profile, profile_seed=1), seeds=[1] * 6, days=range(6))
         rms = np.sqrt(np.mean((r["x1"] - r["y_d"]) ** 2, axis=1))

@@ -243,7 +243,10 @@ def free_run_error(run: Run, model: EhaParams, terms: Terms, psi2: np.ndarray) -
 
 
 #: refusal rules: the least held-out R² of each equation, the widest 95 % interval (relative)
-MIN_HELD_OUT_R2 = 0.9
+#: the pressures are measured to 5 kPa, so a valve model that is right explains > 99 % of the held-out
+#: pressure (0.999 on the bench's excitation log); one that leaves a spool lag out explains 95 % and its
+#: h_a is 20 % off (the paper's sine on the bench). The position's 5 µm quantization limits the mechanics.
+MIN_HELD_OUT_R2 = {"mechanics": 0.95, "hydraulics": 0.98}
 MAX_REL_CI = 0.25
 
 
@@ -251,7 +254,7 @@ def refusal_reasons(est: dict[str, float], ci: dict[str, list[float]], held_out:
     """Why an identification cannot be trusted; empty when it can.
 
     Rules: a non-physical parameter (``g_a``, ``h_a`` not positive; ``g_b``, ``h_b`` negative);
-    a held-out R² below :data:`MIN_HELD_OUT_R2` for either equation; a 95 % interval wider than
+    a held-out R² below :data:`MIN_HELD_OUT_R2` (per equation); a 95 % interval wider than
     :data:`MAX_REL_CI` of its estimate on either side.
 
     Parameters
@@ -273,8 +276,9 @@ def refusal_reasons(est: dict[str, float], ci: dict[str, list[float]], held_out:
         if (v <= 0) if positive else (v < 0):
             out.append(f"{k} = {v:.3g} is non-physical ({'must be > 0' if positive else 'must be >= 0'})")
     for eq, r2 in held_out.items():
-        if not r2 >= MIN_HELD_OUT_R2:
-            out.append(f"{eq} R² on held-out data is {r2:.3f} (< {MIN_HELD_OUT_R2:g}): the model does not "
+        least = MIN_HELD_OUT_R2.get(eq, 0.95)
+        if not r2 >= least:
+            out.append(f"{eq} R² on held-out data is {r2:.3f} (< {least:g}): the model does not "
                        "predict data it was not fitted on")
     for k in ("g_a", "g_b", "h_a", "h_b"):
         lo, hi = ci[k]

@@ -17,7 +17,13 @@ day-to-day oil temperature and sensor biases, :mod:`fdtde.model.bench`):
    reported as "outside calibration", not as a leak), delay, and the leak-size estimate Ĉ_t
    5 s after onset against the truth;
 4. **smallest leak**: per profile, the smallest ``C_t0`` of a grid detected in ≥ 95 % of
-   runs within 5 s (α = 8).
+   runs within 5 s (α = 8);
+5. **slow drift against slow leak**: healthy runs in which the oil warms by ``drift_warmup_k``
+   (the viscous friction falls by ~2 %/K over ``drift_warmup_s``) must stay quiet, while a leak
+   growing as slowly (``slow_leak``, time constant ``1/α`` of minutes) must be caught. The two
+   differ in signature, not only in time scale: the warming changes the damping, a force ∝ ẏ
+   in the mechanics (the estimator's damping adaptation and ``m(x)``'s velocity term absorb it),
+   the leak a flow ∝ √|P_L| in the hydraulics, which neither absorbs.
 
 Every figure carries its run count. ``models`` maps a label to the preset the estimator and
 the detectors assume (the nominal one, an identified one); the plant is always ``plant``.
@@ -33,7 +39,7 @@ import numpy as np
 
 from fdtde.detect.calibration import Calibration, CalibrationSettings, calibrate
 from fdtde.estimation.lumped_tde import ResidualEstimator
-from fdtde.estimation.residual import SETTLE_S, Residual
+from fdtde.estimation.residual import Residual
 from fdtde.model.params import Preset
 from fdtde.sim.scenarios import make_scenario
 from fdtde.sim.simulate import simulate
@@ -70,6 +76,16 @@ class StudyDesign:
         Detector names (:func:`fdtde.detect.factory.make_detector`).
     target_far_per_hour : float
         Calibration target.
+    drift_profiles : tuple of str
+        Profiles of the drift experiment (step 5).
+    drift_runs : int
+        Runs per drift profile, for the warming and for the slow leak.
+    drift_s, drift_warmup_k, drift_warmup_s : float
+        Length of a warming run [s], its temperature rise [K] and time constant [s].
+    slow_leak : (float, float)
+        ``(C_t0, α)`` of the slow leak.
+    slow_s, slow_onset_s : float
+        Length of a slow-leak run and its onset [s].
     """
 
     calibration_profiles: tuple[str, ...] = ("sine", "multisine")
@@ -86,6 +102,14 @@ class StudyDesign:
     smallest_runs: int = 20
     detectors: tuple[str, ...] = ("threshold", "cusum", "leakage")
     target_far_per_hour: float = 0.1
+    drift_profiles: tuple[str, ...] = ("multisine", "pick-and-place")
+    drift_runs: int = 3
+    drift_s: float = 1800.0
+    drift_warmup_k: float = 15.0
+    drift_warmup_s: float = 600.0
+    slow_leak: tuple[float, float] = (5e-8, 0.02)
+    slow_s: float = 600.0
+    slow_onset_s: float = 60.0
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dictionary (the report's provenance)."""
@@ -178,6 +202,14 @@ def run_study(plant: Preset, models: dict[str, Preset], design: StudyDesign = St
                 days = [design.evaluation_days[i % len(design.evaluation_days)] for i in range(design.smallest_runs)]
                 grid[(p, ct0)] = _runs(plant, model, p, days, _seeds(f"s{ct0}{p}", design.smallest_runs),
                                        design.fault_s, (ct0, 8.0), design.onset_s, 4)
+        say(f"{label}: drift and slow-leak runs")
+        warm = dataclasses.replace(plant, bench=dataclasses.replace(
+            plant.bench, warmup_k=design.drift_warmup_k, warmup_s=design.drift_warmup_s)) if plant.bench else plant
+        days = design.evaluation_days[:design.drift_runs]
+        drift = {p: _runs(warm, model, p, days, _seeds("d" + p, len(days)), design.drift_s, None, 0.0, 5)
+                 for p in design.drift_profiles}
+        slow = {p: _runs(plant, model, p, days, _seeds("sl" + p, len(days)), design.slow_s, design.slow_leak,
+                         design.slow_onset_s, 6) for p in design.drift_profiles}
         for name, cal in cals.items():
             say(f"{label}: evaluating {name}")
             if isinstance(cal, str):
@@ -187,7 +219,10 @@ def run_study(plant: Preset, models: dict[str, Preset], design: StudyDesign = St
                                         "detection": {f"{ct0:g}@{a:g}": _detection(cal, faulty[(ct0, a)], ct0, a,
                                                                                     design.onset_s)
                                                       for ct0, a in design.faults},
-                                        "smallest_ct0": _smallest(cal, grid, design)}
+                                        "smallest_ct0": _smallest(cal, grid, design),
+                                        "drift": {"warming": _false_alarms(cal, drift),
+                                                  "slow_leak": _detection(cal, slow, *design.slow_leak,
+                                                                          design.slow_onset_s)}}
         out.models[label] = entry
     return out
 
