@@ -130,3 +130,23 @@ def test_a_bench_preset_refuses_nonsense(tmp_path):
                  'P_s = 16e6\nf_c = 10\nF_ext = 0\nk_f = 10\nQ_Li = 1.4e-10\n[bench]\ncolour = 1\n')
     with pytest.raises(InputError, match="unknown \\[bench\\] key"):
         load_preset(p)
+
+
+def test_jittered_time_stamps_are_read_as_samples_taken_on_time(tmp_path):
+    """The bench's logger stamps samples with 0.2 ms jitter; replaying its log gives the in-loop δ̂ exactly."""
+    import fdtde
+    from fdtde._util.errors import InputError
+    from fdtde.estimation.residual import compute_residual
+    from fdtde.io.mcap_writer import write_run
+    from fdtde.io.run import Run
+    run = fdtde.simulate(preset="bench", duration=10.0, seed=4, day=2)
+    steps = np.diff(run.time)
+    assert steps.max() - steps.min() > 0.2 * 0.005            # far beyond the 1 % a uniform log allows
+    write_run(run, tmp_path / "j.mcap")
+    back = fdtde.load_log(tmp_path / "j.mcap")
+    res = compute_residual(back)
+    np.testing.assert_array_equal(res.delta_hat, run["delta_hat"])
+    dropped = Run(time=np.delete(run.time, 500), signals={k: np.delete(v, 500) for k, v in run.signals.items()},
+                  metadata=run.metadata)
+    with pytest.raises(InputError, match="missing or extra"):
+        compute_residual(dropped)

@@ -34,7 +34,7 @@ from fdtde._util.atomic import write_text_atomic
 from fdtde.analysis.idterms import (HELD_OUT, Terms, hydraulics_design, held_out_r2, mechanics_design, ols,
                                     select_terms, valve_command, windows)
 from fdtde.estimation.lumped_tde import ResidualEstimator
-from fdtde.estimation.residual import SETTLE_S
+from fdtde.estimation.residual import SETTLE_S, uniform_period
 from fdtde.io.run import Run
 from fdtde.model.params import EhaParams, Preset
 
@@ -142,7 +142,7 @@ def identify(run: Run, base: Preset, *, window_s: float = 0.5, settle_s: float =
     InputError
         Too short a log, or one that does not excite the actuator enough.
     """
-    tau = run.sample_period
+    tau = uniform_period(run) if len(run) >= 3 else float("nan")
     if not (tau > 0) or len(run) < 200:
         raise InputError("identification needs at least 200 uniformly sampled points")
     p = base.plant
@@ -219,7 +219,7 @@ def free_run_error(run: Run, model: EhaParams, terms: Terms, psi2: np.ndarray) -
         [m] and ``P_L`` [Pa], each also relative to the segment's own RMS variation.
     """
     from fdtde.model.plant import free_run
-    tau = run.sample_period
+    tau = uniform_period(run)
     n = int(round(FREE_RUN_S / tau))
     first = int(np.searchsorted(run.time, SETTLE_S))
     S = (len(run) - first) // n

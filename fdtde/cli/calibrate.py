@@ -56,6 +56,11 @@ def run(args: argparse.Namespace) -> int:
                         quantile=args.quantile, window_s=args.window, settle_s=args.settle,
                         preset=args.preset, estimator=estimator(args))
     cal.save(args.output)
-    emit(args, cal.to_dict(), f"wrote {args.output}: mu = {cal.mu:.4g} ({args.detector}, {cal.method}, "
-                              f"{cal.healthy['runs']} healthy run(s), {cal.healthy['duration_s']:.0f} s)")
+    import sys
+    warnings = cal.coverage_warnings(args.target_far_per_hour)
+    for w in warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    emit(args, cal.to_dict() | {"warnings": warnings},
+         f"wrote {args.output}: mu = {cal.mu:.4g} ({args.detector}, {cal.method}, "
+         f"{cal.healthy['runs']} healthy run(s), {cal.healthy['duration_s']:.0f} s)")
     return salvage_exit([r.report for r in runs])

@@ -174,6 +174,39 @@ class Calibration:
         return compute_residual(run, preset=preset_from_dict(self.model, source="calibration"),
                                 estimator=ResidualEstimator.from_dict(self.estimator), path=path)
 
+    def coverage_warnings(self, target_far_per_hour: float | None = None) -> list[str]:
+        """What the healthy data did not cover: conditions never seen, and hours too few for a rate.
+
+        A false-alarm rate can be verified on healthy data only down to ``3/H`` per hour after
+        ``H`` hours without an alarm (the rule of three, 95 %); a target below it needs more.
+
+        Parameters
+        ----------
+        target_far_per_hour : float, optional
+            The rate the threshold is meant for (default the calibration's own target, else 0.1).
+
+        Returns
+        -------
+        list of str
+            One line per warning; empty when the data cover what they should.
+        """
+        from fdtde.detect.envelope import unseen_conditions
+        out = []
+        what = {"at_rest": "rest (|speed| < 0.5 mm/s for 0.3 s or more)",
+                "breakaway": "break away from rest"}
+        for c in unseen_conditions(self.envelope):
+            out.append(f"the healthy logs never {what.get(c, c)}: a later log's samples there are outside "
+                       "calibration and its alarms there are not reported as a leak; calibrate on healthy logs "
+                       "that do (a profile with holds)")
+        target = target_far_per_hour or self.settings.get("target_far_per_hour") or 0.1
+        hours = float(self.healthy.get("duration_s", 0.0)) / 3600.0
+        need = 3.0 / target
+        if hours < need:
+            out.append(f"{hours:.2f} h of healthy data verify a false-alarm rate only down to "
+                       f"{3.0 / max(hours, 1e-9):.3g} per hour; {target:g} per hour needs {need:.3g} h "
+                       f"({need - hours:.3g} h more)")
+        return out
+
     def evaluate(self, run: Run | Residual, *, size: bool = False, path: str | None = None) -> Detection:
         """Alarms of a log against this calibration (what ``fdtde detect`` reports).
 

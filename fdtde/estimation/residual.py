@@ -19,8 +19,11 @@ from fdtde.io.run import Run
 #: the estimator's start-up transient [s]: statistics, alarms and fits ignore the samples before it
 SETTLE_S = 1.0
 
-#: sample periods may differ from the median by this fraction before a log is refused
+#: sample periods may differ from the median by this fraction before a log is checked for stamp jitter
 JITTER_TOLERANCE = 0.01
+#: time stamps within this fraction of a period of a uniform grid are taken as jittered stamps of
+#: samples taken on time (a logging thread's jitter); a missing or extra sample moves them by a period
+STAMP_JITTER_MAX = 0.45
 
 
 @dataclass
@@ -108,10 +111,14 @@ def uniform_period(run: Run, path: str | None = None) -> float:
     float
         [s]
 
+    Steps off the median by more than 1 % are accepted when every stamp lies within
+    :data:`STAMP_JITTER_MAX` of a period of a straight line through them (samples taken on
+    time, stamped with jitter); the period is then the line's slope.
+
     Raises
     ------
     InputError
-        Fewer than 3 samples, or steps off the median by more than 1 %.
+        Fewer than 3 samples, or steps that are neither uniform nor stamp jitter.
     """
     if len(run) < 3:
         raise InputError(f"only {len(run)} samples; at least 3 are needed", path=path)
@@ -122,9 +129,17 @@ def uniform_period(run: Run, path: str | None = None) -> float:
         tau = float(recorded)  # the exact period the run was sampled with
     worst = float(np.max(np.abs(d - tau)))
     if worst > JITTER_TOLERANCE * tau:
+        k_idx = np.arange(len(run), dtype=float)
+        slope, icpt = np.polyfit(k_idx, run.time - run.time[0], 1)
+        dev = run.time - run.time[0] - (icpt + slope * k_idx)
+        if float(np.max(np.abs(dev))) < STAMP_JITTER_MAX * slope:
+            if isinstance(recorded, (int, float)) and abs(recorded - slope) <= 1e-6 * slope:
+                return float(recorded)
+            return float(slope)           # jittered stamps of uniformly taken samples
         k = int(np.argmax(np.abs(d - tau)))
         raise InputError(f"not uniformly sampled: step {d[k]:.6g} s at t = {run.time[k]:.6f} s "
-                         f"against a median of {tau:.6g} s", path=path)
+                         f"against a median of {tau:.6g} s (and not a stamp jitter of uniformly taken "
+                         "samples: a sample is missing or extra)", path=path)
     return tau
 
 

@@ -19,7 +19,8 @@ plant has, each effect switchable in the preset's ``[bench]`` table:
   day's temperature offset drawn from the *day seed* (±``temp_day_k``) and a warm-up of
   ``warmup_k`` over ``warmup_s`` within a run.
 * **Sensors** (applied by the loop): pressure bias per chamber drawn from the day seed
-  (``p_bias_std``), a first-order pressure-sensor lag ``p_lag_s``, and ``delay_samples``
+  (``p_bias_std``), a first-order pressure-sensor lag ``p_lag_s``, jittered log time stamps
+  (``stamp_jitter_s``), and ``delay_samples``
   periods between the logged command and the valve (a controller's computation time).
 
 The physical parameters come from the preset's normalized ones (Table 1), so that linearized
@@ -88,6 +89,9 @@ class BenchEffects:
         Periods between the logged command and the valve (0 or 1).
     op_speed : float
         Speed of the operating point the linearization is stated at [m/s].
+    stamp_jitter_s : float
+        Scale of the logged time stamps' jitter [s]: samples are taken on time, a logging thread
+        stamps each one late by ``|N(0, σ²)|``, at most 40 % of a period.
     """
 
     beta_op: float = 1.0e9
@@ -107,6 +111,7 @@ class BenchEffects:
     p_lag_s: float = 1e-3
     delay_samples: float = 0.0
     op_speed: float = 0.01
+    stamp_jitter_s: float = 2e-4
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):

@@ -30,6 +30,7 @@ class SimBatch:
     state_names: tuple[str, ...]
     reference: np.ndarray
     metadata: list[dict]
+    stamp_offsets: np.ndarray | None = None
 
     def __len__(self) -> int:
         return self.data.shape[0]
@@ -86,7 +87,8 @@ class SimBatch:
         sig["y_d"] = self.reference[:, 0].copy()
         for j, name in enumerate(self.state_names):
             sig[name] = self.controller_states[i, j].copy()
-        return Run(time=self.time.copy(), signals=sig, metadata=dict(self.metadata[i]))
+        time = self.time.copy() if self.stamp_offsets is None else self.time + self.stamp_offsets[i]
+        return Run(time=time, signals=sig, metadata=dict(self.metadata[i]))
 
 
 def simulate(preset: Preset, scenarios: Scenario | Sequence[Scenario], *,
@@ -207,11 +209,17 @@ def simulate(preset: Preset, scenarios: Scenario | Sequence[Scenario], *,
                      "reference": s.reference.to_dict(), "controller": controller.to_dict(),
                      "estimator": estimator.to_dict(), "substeps": int(substeps),
                      "sample_period_s": tau, "plant_kind": "bench" if preset.bench is not None else "eq6"})
+    offsets = None
     if preset.bench is not None:
         for md, day in zip(meta, days):
             md["day"] = day
+        if preset.bench.stamp_jitter_s > 0:
+            # the logging thread's jitter on the time stamps, per run from its noise seed
+            # (a logger stamps a sample after it was taken: late, never early)
+            offsets = np.stack([np.minimum(np.abs(np.random.default_rng([int(s), 7]).normal(
+                0.0, preset.bench.stamp_jitter_s, time.size)), 0.4 * tau) for s in seeds])
     return SimBatch(time=time, data=out, controller_states=cs_out,
-                    state_names=controller.state_names, reference=ref, metadata=meta)
+                    state_names=controller.state_names, reference=ref, metadata=meta, stamp_offsets=offsets)
 
 
 def day_conditions(day: int, bench) -> tuple[float, np.ndarray]:
