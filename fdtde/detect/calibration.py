@@ -416,6 +416,10 @@ def calibrate_runs(runs: Sequence[Run | str | Path], *, detector: str | Detector
         inputs.append({"path": path, "sha256": sha256_of(path) if path else None, "samples": len(run),
                        "duration_s": float(run.time[-1] - run.time[0]),
                        "scenario": run.metadata.get("scenario"), "seed": run.metadata.get("seed"),
+                       "profile": (run.metadata.get("reference") or {}).get("type"),
                        "healthy_in_metadata": run.healthy})
     det = make_detector(detector) if isinstance(detector, str) else detector
-    return calibrate(residuals, inputs, settings or CalibrationSettings(), det)
+    cal = calibrate(residuals, inputs, settings or CalibrationSettings(), det)
+    # the reference profiles the healthy logs followed (where the logs say), for the report
+    cal.envelope["profiles"] = sorted({i["profile"] for i in inputs if i["profile"]})
+    return cal
