@@ -106,7 +106,7 @@ def test_bench_excitation_log_identifies_within_15_percent_with_its_terms(excita
     r = identify(run, bench)
     truth = _day_truth(bench, 1)
     err = {k: r.estimates[k] / truth[k] - 1 for k in truth}
-    assert all(abs(v) < 0.15 for v in err.values()), err          # measured: +7, +9, -3, -4 %
+    assert all(abs(v) < 0.15 for v in err.values()), err          # measured: +10, +13, -4, -5 %
     assert r.trusted, r.refused
     assert r.terms.get("overlap_v") == pytest.approx(0.1) and r.terms.get("delay_samples", 0) == 0
     assert r.held_out_r2["hydraulics"] > 0.99                     # 0.74 without the overlap term
