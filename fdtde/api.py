@@ -32,6 +32,8 @@ from fdtde.estimation.residual import SETTLE_S, Residual, compute_residual, mode
 from fdtde.io.load import load_log
 from fdtde.io.run import Run
 from fdtde.io.series import write_series
+from fdtde._util.errors import UsageError
+from fdtde.model.faults import FaultSpec
 from fdtde.model.params import Preset, load_preset
 from fdtde.paper.compare import Comparison, scenario_name
 from fdtde.ops.nightly import run_nightly
@@ -39,7 +41,7 @@ from fdtde.paper.compare import compare as _compare
 from fdtde.paper.demo import run_demo
 from fdtde.paper.reproduce import run_reproduction
 from fdtde.report.inputs import write_results_report
-from fdtde.sim.scenarios import make_scenario
+from fdtde.sim.scenarios import fault_scenario, make_scenario
 from fdtde.sim.simulate import simulate as _simulate_batch
 
 __all__ = ["load_log", "residual", "calibrate", "load_calibration", "evaluate", "simulate", "identify",
@@ -168,7 +170,7 @@ def simulate(*, preset: str | Preset = "paper", scenario: str = "healthy", contr
              ct0: float | None = None, alpha: float | None = None, fault_time: float | None = None,
              estimator: ResidualEstimator | None = None, pressure_noise: float | None = None,
              position_quantum: float | None = None, profile: str = "sine", profile_seed: int = 0,
-             day: int = 0) -> Run:
+             day: int = 0, faults: Sequence[FaultSpec] | None = None) -> Run:
     """One closed-loop run of the EHA (eq. 6-8) with sensors and an optional leak (eq. 3-4).
 
     Parameters
@@ -193,6 +195,9 @@ def simulate(*, preset: str | Preset = "paper", scenario: str = "healthy", contr
         Std of each chamber pressure's noise [Pa]; default the preset's.
     position_quantum : float, optional
         Position resolution [m]; default the preset's.
+    faults : sequence of FaultSpec, optional
+        Faults of :mod:`fdtde.model.faults` (any of them, one or several at once), instead of
+        ``scenario``'s leak; each carries its own size, α and onset.
     profile : str
         Reference: ``sine`` (the paper's), ``multisine``, ``trapezoid``, ``pick-and-place`` or
         ``csv:FILE`` (columns ``t`` [s], ``y_d`` [m]); see :mod:`fdtde.sim.references`.
@@ -212,8 +217,14 @@ def simulate(*, preset: str | Preset = "paper", scenario: str = "healthy", contr
                                  ("position_quantum", position_quantum)) if v is not None}
     if changes:
         p = dataclasses.replace(p, sensors=dataclasses.replace(p.sensors, **changes))
-    scen = make_scenario(scenario, duration=duration, ct0=ct0, alpha=alpha, fault_time=fault_time,
-                         profile=profile, profile_seed=profile_seed)
+    if faults:
+        if scenario != "healthy" or ct0 is not None:
+            raise UsageError("give either a leak scenario (--scenario, --ct0) or faults (--fault), not both")
+        scen = fault_scenario(list(faults), duration=30.0 if duration is None else duration, profile=profile,
+                              profile_seed=profile_seed)
+    else:
+        scen = make_scenario(scenario, duration=duration, ct0=ct0, alpha=alpha, fault_time=fault_time,
+                             profile=profile, profile_seed=profile_seed)
     source = str(gains) if gains else (f"preset {p.name}" if p.controllers else "defaults")
     ctrl = make_controller(controller, p.gains(load_gains(gains) if gains else None), source)
     return _simulate_batch(p, scen, seeds=[seed], controller=ctrl, estimator=estimator, days=[day]).run(0)

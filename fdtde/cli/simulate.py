@@ -32,8 +32,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--day", type=int, default=0, metavar="N",
                    help="day seed of a bench preset: oil temperature and pressure-sensor biases (default 0)")
     p.add_argument("--ct0", type=nonneg, metavar="X", help="leak size C_t0 [m^3/(s Pa^0.5)] (default 2.5e-8)")
-    p.add_argument("--alpha", type=positive(), metavar="X", help="fault evolution rate [1/s]")
-    p.add_argument("--fault-time", type=nonneg, metavar="S", help="fault onset T_m [s] (default 6)")
+    from fdtde.model.faults import ALL, UNITS
+    p.add_argument("--fault", action="append", choices=ALL, metavar="NAME",
+                   help="a fault (repeatable, each with its --fault-size; --alpha and --fault-time once for all "
+                        "or once per fault): " + ", ".join(f"{n} [{UNITS[n]}]" for n in ALL))
+    p.add_argument("--fault-size", action="append", type=float, metavar="X", help="size of each --fault, in its unit")
+    p.add_argument("--alpha", type=positive(), metavar="X", action="append", help="fault evolution rate [1/s]")
+    p.add_argument("--fault-time", type=nonneg, metavar="S", action="append", help="fault onset T_m [s] (default 6)")
     p.add_argument("--pressure-noise", type=nonneg, metavar="PA",
                    help="std of the white noise on each chamber pressure [Pa] (default: the preset's)")
     p.add_argument("--position-quantum", type=nonneg, metavar="M",
@@ -50,18 +55,46 @@ def run(args: argparse.Namespace) -> int:
     from fdtde.io.mcap_writer import write_run
     from fdtde.io.series import output_format
     output_format(args.output, (".mcap",))
+    faults = _faults(args)
+    one = (lambda v: None if not v else v[0]) if not faults else (lambda v: None)
     r = api.simulate(preset=args.preset, scenario=args.scenario, controller=args.controller,
                      gains=args.gains, duration=args.duration, seed=args.seed, ct0=args.ct0,
-                     alpha=args.alpha, fault_time=args.fault_time, estimator=estimator(args),
+                     alpha=one(args.alpha), fault_time=one(args.fault_time), estimator=estimator(args), faults=faults,
                      pressure_noise=args.pressure_noise, position_quantum=args.position_quantum,
                      profile=args.profile, profile_seed=args.profile_seed, day=args.day)
     write_run(r, args.output)
     e_mm, u_v = tracking_indices(r["x1"] - r["y_d"], r["u"])
     md = r.metadata
     doc = {"output": str(args.output), "samples": len(r), "preset": md["preset"]["name"],
-           "scenario": md["scenario"], "seed": md["seed"], "fault": md["fault"],
+           "scenario": md["scenario"], "seed": md["seed"], "fault": md["fault"], "faults": md["faults"],
            "controller": args.controller, "rms_error_mm": e_mm, "rms_effort_v": u_v}
     doc["profile"] = md["reference"]["type"]
     emit(args, doc, f"wrote {args.output}: {len(r)} samples, scenario {md['scenario']}, {doc['profile']} reference, "
                     f"RMS error {e_mm:.4f} mm, RMS command {u_v:.3f} V")
     return 0
+
+
+def _faults(args: argparse.Namespace) -> list:
+    """``--fault NAME --fault-size X`` pairs, with ``--alpha``/``--fault-time`` once for all or once each."""
+    from fdtde._util.errors import UsageError
+    from fdtde.model.faults import FaultSpec
+    names, sizes = args.fault or [], args.fault_size or []
+    if not names:
+        if sizes:
+            raise UsageError("--fault-size needs a --fault")
+        if len(args.alpha or []) > 1 or len(args.fault_time or []) > 1:
+            raise UsageError("--alpha and --fault-time are given once without --fault")
+        return []
+    if len(sizes) != len(names):
+        raise UsageError(f"{len(names)} --fault but {len(sizes)} --fault-size: give one size per fault")
+
+    def per(values, default, what):
+        values = values or []
+        if len(values) in (0, 1):
+            return [values[0] if values else default] * len(names)
+        if len(values) != len(names):
+            raise UsageError(f"give {what} once for all faults or once per fault ({len(names)})")
+        return values
+    alphas = per(args.alpha, 8.0, "--alpha")
+    onsets = per(args.fault_time, 6.0, "--fault-time")
+    return [FaultSpec(n, s, a, t) for n, s, a, t in zip(names, sizes, alphas, onsets)]

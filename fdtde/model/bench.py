@@ -42,6 +42,7 @@ import numba as nb
 import numpy as np
 
 from fdtde._util.errors import UsageError
+from fdtde.model.faults import K_EXT, K_FRICTION, K_GAIN, K_SUPPLY, level
 from fdtde.model.params import EhaParams
 
 P_ATM = 1e5
@@ -49,8 +50,8 @@ T_REF_K = 0.0   # temperatures are offsets from the reference at which B holds
 
 # packed vector of the compiled bench plant
 (B_A, B_M, B_V0, B_KV, B_C0, B_B, B_FEXT, B_QLI, B_PS, B_PT, B_BMAX, B_PAIR, B_BOP, B_WSP, B_OVL,
- B_FC, B_FS, B_VS, B_VEPS, B_TC, B_TDAY, B_WARM, B_WARMS, B_UMAX) = range(24)
-N_BENCH = 24
+ B_FC, B_FS, B_VS, B_VEPS, B_TC, B_TDAY, B_WARM, B_WARMS, B_UMAX, B_CE) = range(25)
+N_BENCH = 25    # B_CE: an external leak out of chamber 1 (a fault, 0 when healthy)
 
 
 @dataclass(frozen=True)
@@ -275,7 +276,8 @@ def bench_rhs(x: np.ndarray, dx: np.ndarray, u_valve: float, ct: float, t: float
     fric = (b[B_FC] + (b[B_FS] - b[B_FC]) * math.exp(-(v / b[B_VS]) ** 2)) * math.tanh(v / b[B_VEPS])
     dx[0] = v
     dx[1] = (A * pl - visc * v - fric - b[B_FEXT]) / b[B_M]
-    dx[2] = bulk_modulus(p1, b) / V1 * (q1 - A * v - qi + b[B_QLI])
+    qe = b[B_CE] * _ssqrt(p1 - pt) if b[B_CE] != 0.0 else 0.0     # external leak to tank (a fault)
+    dx[2] = bulk_modulus(p1, b) / V1 * (q1 - A * v - qi + b[B_QLI] - qe)
     dx[3] = bulk_modulus(p2, b) / V2 * (q2 + A * v + qi - b[B_QLI])
     dx[4] = (u_valve - xv) * b[B_WSP] if b[B_WSP] > 0.0 else 0.0
 
@@ -345,3 +347,31 @@ def bench_from_dict(table: dict[str, Any], where: str) -> BenchEffects:
         return BenchEffects(**{k: float(v) for k, v in table.items() if k != "kind"})
     except (ValueError, UsageError) as exc:
         raise InputError(str(exc), path=where) from None
+
+
+@nb.njit(cache=True, inline="always")
+def apply_bench_faults(b: np.ndarray, b0: np.ndarray, f: np.ndarray, t: float) -> None:
+    """Set the faulty bench parameters at ``t`` in ``b`` from the healthy ``b0``.
+
+    Valve gain loss scales the orifice coefficient ``k_v``, a supply drop ``P_s``, a friction
+    increase the viscous, Coulomb and breakaway forces; an external leak sets ``B_CE``
+    (:mod:`fdtde.model.faults`).
+
+    Parameters
+    ----------
+    b : ndarray, shape (N_BENCH,)
+        The run's packed bench parameters, updated in place.
+    b0 : ndarray, shape (N_BENCH,)
+        The healthy ones.
+    f : ndarray, shape (K, 3)
+        :func:`fdtde.model.faults.fault_array`.
+    t : float
+        Time [s].
+    """
+    b[B_KV] = b0[B_KV] * (1.0 - level(t, f, K_GAIN))
+    b[B_PS] = b0[B_PS] * (1.0 - level(t, f, K_SUPPLY))
+    fr = 1.0 + level(t, f, K_FRICTION)
+    b[B_B] = b0[B_B] * fr
+    b[B_FC] = b0[B_FC] * fr
+    b[B_FS] = b0[B_FS] * fr
+    b[B_CE] = level(t, f, K_EXT)

@@ -17,7 +17,8 @@ import numpy as np
 
 from fdtde.control.dispatch import controller_step
 from fdtde.estimation.lumped_tde import N_ESTATE, residual_step
-from fdtde.model.bench import B_A, B_FEXT, B_M, B_PS, bench_rk4
+from fdtde.model.bench import B_A, B_FEXT, B_M, B_PS, apply_bench_faults, bench_rk4
+from fdtde.model.faults import K_PBIAS, drift_offset, level
 from fdtde.model.fault import leakage_coefficient
 from fdtde.model.sensors import quantize
 from fdtde.sim.loop import record_sample
@@ -25,7 +26,7 @@ from fdtde.sim.loop import record_sample
 
 @nb.njit(cache=True, parallel=True)
 def bench_closed_loop(kernel_id, bench_p, model_p, fault, load_step, x0, ref, noise, bias, quantum, tau,
-                      substeps, lag_s, delay, est_settings, gains, cs0, out, cs_out):
+                      substeps, lag_s, delay, est_settings, gains, cs0, out, cs_out, faults):
     """Run ``n`` closed loops on the bench plant for ``T = ref.shape[0]`` samples.
 
     Parameters
@@ -68,6 +69,8 @@ def bench_closed_loop(kernel_id, bench_p, model_p, fault, load_step, x0, ref, no
         Filled in place.
     cs_out : ndarray, shape (n, C, T)
         Filled in place.
+    faults : ndarray, shape (n, K, 3)
+        The other faults of :mod:`fdtde.model.faults` per run (zeros: none).
     """
     n = x0.shape[0]
     T = ref.shape[0]
@@ -75,6 +78,12 @@ def bench_closed_loop(kernel_id, bench_p, model_p, fault, load_step, x0, ref, no
     keep = math.exp(-h / lag_s) if lag_s > 0.0 else 0.0
     for i in nb.prange(n):
         b = bench_p[i].copy()
+        b0 = bench_p[i]
+        fi = faults[i]
+        faulty = False
+        for kk in range(fi.shape[0]):
+            if fi[kk, 2] != 0.0:
+                faulty = True
         m = model_p[i]
         x = x0[i].copy()
         scratch = np.empty((5, 5))
@@ -92,8 +101,13 @@ def bench_closed_loop(kernel_id, bench_p, model_p, fault, load_step, x0, ref, no
             if not stepped and t >= t_step:
                 b[B_FEXT] += load_step[i, 1] * b[B_M]
                 stepped = True
-            y = quantize(x[0], quantum)
-            p1 = pf1 + bias[i, 0] + noise[i, k, 0]
+            if faulty:
+                apply_bench_faults(b, b0, fi, t)
+                y = quantize(x[0] + drift_offset(t, fi), quantum)
+                p1 = pf1 + bias[i, 0] + noise[i, k, 0] + level(t, fi, K_PBIAS)
+            else:
+                y = quantize(x[0], quantum)
+                p1 = pf1 + bias[i, 0] + noise[i, k, 0]
             p2 = pf2 + bias[i, 1] + noise[i, k, 1]
             pl = p1 - p2
             psi1, psi2, psi3, dhat = residual_step(es, est_settings, m, y, pl, u, tau)
@@ -106,6 +120,8 @@ def bench_closed_loop(kernel_id, bench_p, model_p, fault, load_step, x0, ref, no
             u_valve = u_prev if delay > 0 else u
             for j in range(substeps):
                 ct = leakage_coefficient(t + j * h, onset, alpha, ct0)
+                if faulty:
+                    apply_bench_faults(b, b0, fi, t + j * h)
                 bench_rk4(x, u_valve, ct, t + j * h, h, b, scratch)
                 pf1 = keep * pf1 + (1.0 - keep) * x[2]
                 pf2 = keep * pf2 + (1.0 - keep) * x[3]

@@ -17,6 +17,7 @@ import numpy as np
 from fdtde.control.dispatch import controller_step
 from fdtde.estimation.lumped_tde import N_ESTATE, residual_step
 from fdtde.model.fault import leakage_coefficient
+from fdtde.model.faults import K_PBIAS, apply_eq6, drift_offset, external_leak_rate, level
 from fdtde.model.params import I_FEXT, I_PS
 from fdtde.model.plant import lumped_disturbance, rk4_step
 from fdtde.model.sensors import chamber_pressures, quantize
@@ -64,7 +65,7 @@ def record_sample(o, cso, k, y, p1, p2, u, dhat, psi1, psi2, psi3, x1, x2, x3, c
 
 @nb.njit(cache=True, parallel=True)
 def closed_loop(kernel_id, plant_p, model_p, fault, load_step, x0, ref, noise, quantum, tau,
-                substeps, est_settings, gains, cs0, out, cs_out, w_ext):
+                substeps, est_settings, gains, cs0, out, cs_out, w_ext, faults):
     """Run ``n`` closed loops for ``T = ref.shape[0]`` samples under controller ``kernel_id``.
 
     Parameters
@@ -101,12 +102,21 @@ def closed_loop(kernel_id, plant_p, model_p, fault, load_step, x0, ref, noise, q
         Controller states, filled in place.
     w_ext : ndarray, shape (n, T)
         Extra load-pressure rate held over each period (zeros: none).
+    faults : ndarray, shape (n, K, 3)
+        The other faults of :mod:`fdtde.model.faults` per run (zeros: none). With any of them
+        the recorded true δ is NaN (eq. 6's disturbance terms do not describe them).
     """
     n = x0.shape[0]
     T = ref.shape[0]
     h = tau / substeps
     for i in nb.prange(n):
         p = plant_p[i].copy()
+        p0 = plant_p[i]
+        fi = faults[i]
+        faulty = False
+        for kk in range(fi.shape[0]):
+            if fi[kk, 2] != 0.0:
+                faulty = True
         m = model_p[i]
         t_step = load_step[i, 0]
         stepped = False
@@ -118,15 +128,20 @@ def closed_loop(kernel_id, plant_p, model_p, fault, load_step, x0, ref, noise, q
         onset = fault[i, 0]
         alpha = fault[i, 1]
         ct0 = fault[i, 2]
-        ps = p[I_PS]
         u = 0.0
         for k in range(T):
             t = k * tau
             if not stepped and t >= t_step:
                 p[I_FEXT] += load_step[i, 1]
                 stepped = True
-            y = quantize(x1, quantum)
-            p1, p2 = chamber_pressures(x3, ps)
+            if faulty:
+                apply_eq6(p, p0, fi, t)
+                y = quantize(x1 + drift_offset(t, fi), quantum)
+            else:
+                y = quantize(x1, quantum)
+            p1, p2 = chamber_pressures(x3, p[I_PS])
+            if faulty:
+                p1 += level(t, fi, K_PBIAS)
             p1 += noise[i, k, 0]
             p2 += noise[i, k, 1]
             pl = p1 - p2
@@ -135,10 +150,14 @@ def closed_loop(kernel_id, plant_p, model_p, fault, load_step, x0, ref, noise, q
                                 ref[k, 0], ref[k, 1], ref[k, 2], ref[k, 3], tau)
             ct = leakage_coefficient(t, onset, alpha, ct0)
             record_sample(out[i], cs_out[i], k, y, p1, p2, u, dhat, psi1, psi2, psi3, x1, x2, x3, ct,
-                          lumped_disturbance(x2, x3, ct, p), cs)
+                          np.nan if faulty else lumped_disturbance(x2, x3, ct, p), cs)
             for j in range(substeps):
                 ct = leakage_coefficient(t + j * h, onset, alpha, ct0)
-                x1, x2, x3 = rk4_step(x1, x2, x3, u, ct, h, p, w_ext[i, k])
+                w = w_ext[i, k]
+                if faulty:
+                    ce = apply_eq6(p, p0, fi, t + j * h)
+                    w += external_leak_rate(x3, ce, p)
+                x1, x2, x3 = rk4_step(x1, x2, x3, u, ct, h, p, w)
 
 
 #: the same loop without Numba's threads, for worker processes that parallelize over chunks

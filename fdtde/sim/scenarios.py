@@ -19,12 +19,39 @@ from fdtde.sim.references import Reference, SineReference, make_reference  # noq
 
 @dataclass(frozen=True)
 class Scenario:
-    """A named simulated experiment."""
+    """A named simulated experiment.
+
+    Attributes
+    ----------
+    name : str
+        Its name.
+    fault : LeakageFault
+        The internal leak (``ct0 = 0``: none).
+    duration : float
+        Length [s].
+    reference : Reference
+        The reference profile.
+    faults : tuple of FaultSpec
+        The other faults of :mod:`fdtde.model.faults`, at most one of each kind.
+    """
 
     name: str
     fault: LeakageFault
     duration: float = 30.0
     reference: Reference = field(default_factory=SineReference)
+    faults: tuple = ()
+
+    @property
+    def healthy(self) -> bool:
+        """True when no fault has a size."""
+        return self.fault.healthy and all(f.size == f.neutral for f in self.faults)
+
+    def fault_specs(self) -> list:
+        """Every fault as a :class:`~fdtde.model.faults.FaultSpec` (the internal leak included), for metadata."""
+        from fdtde.model.faults import FaultSpec
+        out = [] if self.fault.healthy else [FaultSpec("internal-leakage", self.fault.ct0, self.fault.alpha,
+                                                       self.fault.onset)]
+        return out + [f for f in self.faults if f.size != f.neutral]
 
     def __post_init__(self) -> None:
         if not (self.duration > 0 and math.isfinite(self.duration)):
@@ -34,7 +61,7 @@ class Scenario:
         """Plain dictionary for metadata."""
         return {"name": self.name, "duration_s": self.duration,
                 "reference": self.reference.to_dict(), "fault": self.fault.to_dict(),
-                "healthy": self.fault.healthy}
+                "faults": [f.to_dict() for f in self.fault_specs()], "healthy": self.healthy}
 
 
 PAPER_CT0 = 2.5e-8
@@ -82,4 +109,33 @@ def make_scenario(name: str, *, duration: float | None = None, ct0: float | None
     fault = replace(fault, **changes) if changes else fault
     duration = 30.0 if duration is None else duration
     return Scenario(name=name, fault=fault, duration=duration,
+                    reference=make_reference(profile, duration=duration, seed=profile_seed))
+
+
+def fault_scenario(specs, *, duration: float = 30.0, profile: str = "sine", profile_seed: int = 0) -> Scenario:
+    """A scenario with any faults of :mod:`fdtde.model.faults` (one or several at once).
+
+    Parameters
+    ----------
+    specs : sequence of FaultSpec
+        The faults; ``internal-leakage`` becomes the scenario's :class:`LeakageFault`.
+    duration : float
+        Length [s].
+    profile : str
+        Reference profile (:func:`make_scenario`).
+    profile_seed : int
+        Seed of a pick-and-place profile.
+
+    Returns
+    -------
+    Scenario
+    """
+    from fdtde.model.faults import fault_array
+    fault_array(specs)                       # refuses a kind given twice
+    leak = next((s for s in specs if s.name == "internal-leakage"), None)
+    fault = (LeakageFault(onset=leak.onset, alpha=leak.alpha, ct0=leak.size) if leak is not None
+             else LeakageFault(ct0=0.0))
+    others = tuple(s for s in specs if s.name != "internal-leakage")
+    name = "+".join(s.name for s in specs) or "healthy"
+    return Scenario(name=name, fault=fault, duration=duration, faults=others,
                     reference=make_reference(profile, duration=duration, seed=profile_seed))

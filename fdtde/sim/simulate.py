@@ -13,6 +13,7 @@ from fdtde.control import Controller, make_controller
 from fdtde._util.errors import UsageError
 from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.estimation.residual import Residual
+from fdtde.model.faults import fault_array
 from fdtde.model.params import I_FEXT, I_GA, EhaParams, Preset
 from fdtde.io.run import Run
 from fdtde.model.sensors import pressure_noise
@@ -173,6 +174,7 @@ def simulate(preset: Preset, scenarios: Scenario | Sequence[Scenario], *,
     if model_p.shape != plant_p.shape:
         raise UsageError(f"model_params must have shape {plant_p.shape}")
     fault = np.array([[s.fault.onset, s.fault.alpha, s.fault.ct0] for s in scen])
+    faults = np.ascontiguousarray(np.stack([fault_array(s.faults) for s in scen]))
     x0 = np.zeros((n, 3))
     x0[:, 0] = ref[0, 0]
     x0[:, 2] = plant_p[:, I_FEXT] / plant_p[:, I_GA]  # static balance of the load
@@ -192,12 +194,12 @@ def simulate(preset: Preset, scenarios: Scenario | Sequence[Scenario], *,
         if pressure_rate is not None:
             raise UsageError("an extra pressure rate (replay twin) needs the model plant, not a bench preset")
         _run_bench(preset, controller, plant_p, model_p, fault, steps, ref, noise, days, tau, substeps,
-                   estimator, cs0, out, cs_out, threads)
+                   estimator, cs0, out, cs_out, threads, faults)
     else:
         loop = closed_loop if threads else closed_loop_serial
         loop(controller.kernel_id, plant_p, model_p, fault, steps, x0, ref, noise,
              preset.sensors.position_quantum, tau, int(substeps), estimator.settings(),
-             controller.gains_vector(), cs0, out, cs_out, w_ext)
+             controller.gains_vector(), cs0, out, cs_out, w_ext, faults)
     if not np.isfinite(out[:, O_Y]).all():
         raise UsageError("simulation diverged (non-finite position); check the preset and gains")
     meta = []
@@ -205,7 +207,8 @@ def simulate(preset: Preset, scenarios: Scenario | Sequence[Scenario], *,
         meta.append({"source": "simulation", "software_version": __version__,
                      "preset": preset.to_dict(), "model": model.to_dict(),
                      "scenario": s.name, "duration_s": s.duration, "seed": int(seed),
-                     "healthy": s.fault.healthy, "fault": s.fault.to_dict(),
+                     "healthy": s.healthy, "fault": s.fault.to_dict(),
+                     "faults": [f.to_dict() for f in s.fault_specs()],
                      "reference": s.reference.to_dict(), "controller": controller.to_dict(),
                      "estimator": estimator.to_dict(), "substeps": int(substeps),
                      "sample_period_s": tau, "plant_kind": "bench" if preset.bench is not None else "eq6"})
@@ -243,7 +246,7 @@ def day_conditions(day: int, bench) -> tuple[float, np.ndarray]:
 
 
 def _run_bench(preset, controller, plant_p, model_p, fault, steps, ref, noise, days, tau, substeps,
-               estimator, cs0, out, cs_out, threads) -> None:
+               estimator, cs0, out, cs_out, threads, faults) -> None:
     from fdtde.model.params import EhaParams
     from fdtde.sim.bench_loop import bench_closed_loop, bench_closed_loop_serial, bench_initial_state
 
@@ -258,4 +261,4 @@ def _run_bench(preset, controller, plant_p, model_p, fault, steps, ref, noise, d
     loop = bench_closed_loop if threads else bench_closed_loop_serial
     loop(controller.kernel_id, np.ascontiguousarray(bench_p), model_p, fault, steps, x0, ref, noise, bias,
          preset.sensors.position_quantum, tau, int(substeps), bench.p_lag_s, int(bench.delay_samples),
-         estimator.settings(), controller.gains_vector(), cs0, out, cs_out)
+         estimator.settings(), controller.gains_vector(), cs0, out, cs_out, faults)
