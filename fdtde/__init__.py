@@ -21,10 +21,10 @@ _jitcache.configure()
 
 from fdtde._util.errors import CalibrationError, ExitCode, FdtdeError, InputError, UsageError  # noqa: E402
 
-_API = ("load_log", "residual", "calibrate", "load_calibration", "evaluate", "simulate", "identify",
+_API = ("load_log", "residual", "calibrate", "load_calibration", "evaluate", "diagnose", "simulate", "identify",
         "replay", "compare", "sweep", "write_series", "sample_logs", "run_demo", "run_nightly",
         "run_reproduction", "write_results_report", "Run", "Residual", "Calibration", "Detection",
-        "Identification", "Replay", "Comparison", "SweepResult", "ResidualEstimator")
+        "Identification", "Replay", "Comparison", "SweepResult", "ResidualEstimator", "Diagnosis", "FaultSpec")
 
 __all__ = ["__version__", "FdtdeError", "InputError", "UsageError", "CalibrationError", "ExitCode",
            *_API]

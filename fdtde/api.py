@@ -27,6 +27,7 @@ from fdtde.analysis.sweep.runner import SweepResult, sweep
 from fdtde.control import load_gains, make_controller
 from fdtde.detect.calibration import Calibration, CalibrationSettings, calibrate_runs, load_calibration
 from fdtde.detect.detection import Detection
+from fdtde.detect.diagnosis import Diagnosis
 from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.estimation.residual import SETTLE_S, Residual, compute_residual, model_of
 from fdtde.io.load import load_log
@@ -44,10 +45,10 @@ from fdtde.report.inputs import write_results_report
 from fdtde.sim.scenarios import fault_scenario, make_scenario
 from fdtde.sim.simulate import simulate as _simulate_batch
 
-__all__ = ["load_log", "residual", "calibrate", "load_calibration", "evaluate", "simulate", "identify",
+__all__ = ["load_log", "residual", "calibrate", "load_calibration", "evaluate", "diagnose", "simulate", "identify",
            "replay", "compare", "sweep", "write_series", "sample_logs", "run_demo", "run_nightly",
            "run_reproduction", "write_results_report", "Run", "Residual", "Calibration", "Detection",
-           "Identification", "Replay", "Comparison", "SweepResult", "ResidualEstimator"]
+           "Identification", "Replay", "Comparison", "SweepResult", "ResidualEstimator", "Diagnosis", "FaultSpec"]
 
 
 def _as_run(run: Run | str | Path, *, map: str | Path | None = None, preset: str | None = None,
@@ -163,6 +164,33 @@ def evaluate(run: Run | str | Path, calibration: Calibration | str | Path, *, ma
     cal = calibration if isinstance(calibration, Calibration) else load_calibration(calibration)
     path = None if isinstance(run, Run) else str(run)
     return cal.evaluate(_as_run(run, map=map, repair=repair, salvage=salvage), path=path)
+
+
+def diagnose(run: Run | str | Path, calibration: Calibration | str | Path, *, window_s: float = 3.0,
+             map: str | Path | None = None, repair: bool = False, salvage: bool = False) -> Diagnosis:
+    """Which fault a log's alarm is, and how big (``fdtde diagnose``; ``calibration.diagnose(run)``).
+
+    Parameters
+    ----------
+    run : Run, str or Path
+        The log.
+    calibration : Calibration, str or Path
+        A calibration or its file.
+    window_s : float
+        Seconds after the first alarm that are fitted.
+    map : path, optional
+        Signal map for a log of another tool.
+    repair, salvage : bool
+        See :func:`load_log`.
+
+    Returns
+    -------
+    Diagnosis
+        ``diagnosis``, ``candidates`` (size, 95 % interval, score), ``to_dict()``.
+    """
+    cal = calibration if isinstance(calibration, Calibration) else load_calibration(calibration)
+    path = None if isinstance(run, Run) else str(run)
+    return cal.diagnose(_as_run(run, map=map, repair=repair, salvage=salvage), window_s=window_s, path=path)
 
 
 def simulate(*, preset: str | Preset = "paper", scenario: str = "healthy", controller: str = "ftc",

@@ -17,7 +17,8 @@ from fdtde._util.version import __version__
 from fdtde.cli.common import EPILOG_EXIT, Parser
 
 #: subcommand modules, in the order ``--help`` lists them
-COMMANDS = ("demo", "samples", "preset", "simulate", "residual", "calibrate", "detect", "excite", "identify", "replay",
+COMMANDS = ("demo", "samples", "preset", "simulate", "residual", "calibrate", "detect", "diagnose", "isolability",
+            "excite", "identify", "replay",
             "compare", "reproduce", "sweep", "report", "nightly")
 
 EXAMPLES = """examples:

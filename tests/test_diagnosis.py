@@ -1,0 +1,136 @@
+"""Diagnosis: each fault injected into a simulation and recovered (or honestly not), against the truth.
+
+Measured on the runs below (one noise seed each unless said): paper plant, threshold detector
+calibrated on two healthy sine runs; bench plant, cusum-normalized on 20 min of healthy multisine
+and pick-and-place.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import fdtde
+from fdtde.detect.calibration import CalibrationSettings, calibrate
+from fdtde.detect.diagnosis import decide
+from fdtde.detect.factory import make_detector
+from fdtde.estimation.lumped_tde import ResidualEstimator
+from fdtde.model.faults import FaultSpec
+from fdtde.model.params import load_preset
+from fdtde.sim.scenarios import fault_scenario, make_scenario
+from fdtde.sim.simulate import simulate
+
+
+def _calibration(preset, detector, profiles, duration):
+    est = ResidualEstimator.from_preset_table(preset.estimator)
+    res = []
+    for p in profiles:
+        b = simulate(preset, make_scenario("healthy", duration=duration, profile=p, profile_seed=1), seeds=[1, 2],
+                     days=[0, 1])
+        res += b.residuals(preset, est)
+    return calibrate(res, [], CalibrationSettings(method="max-margin"), make_detector(detector))
+
+
+@pytest.fixture(scope="module")
+def paper_cal():
+    return _calibration(load_preset("paper"), "threshold", ("sine",), 60.0)
+
+
+@pytest.fixture(scope="module")
+def bench_cal():
+    return _calibration(load_preset("bench"), "cusum-normalized", ("multisine", "pick-and-place"), 300.0)
+
+
+def _run(preset, specs, seed=5, profile="sine", duration=20.0):
+    return simulate(preset, fault_scenario(specs, duration=duration, profile=profile, profile_seed=3),
+                    seeds=[seed], days=[100]).run(0)
+
+
+@pytest.mark.parametrize("name,size,tol", [
+    ("external-leakage", 3e-8, 0.10),          # measured 3.02e-8
+    ("supply-pressure-drop", 0.3, 0.30),       # measured 0.377: the linearized signature overshoots
+    ("pressure-sensor-bias", 3e5, 0.25),       # measured 3.5e5 (the issue's target: within 25 %)
+])
+def test_paper_plant_faults_are_isolated_and_sized(paper_cal, name, size, tol):
+    d = paper_cal.diagnose(_run(load_preset("paper"), [FaultSpec(name, size)]))
+    assert d.diagnosis == name, d.to_dict()
+    best = d.candidates[0]
+    assert best["fault"] == name and abs(best["size"] / size - 1) < tol, best
+    lo, hi = best["size_ci95"]
+    assert lo < best["size"] < hi
+    assert d.first_alarm_s >= 6.0 and d.isolated_at_s is not None and d.isolated_at_s >= d.first_alarm_s
+
+
+def test_bench_valve_gain_loss_is_isolated_and_sized(bench_cal):
+    d = bench_cal.diagnose(_run(load_preset("bench"), [FaultSpec("valve-gain-loss", 0.3)], profile="multisine"))
+    assert d.diagnosis == "valve-gain-loss", d.to_dict()
+    assert d.candidates[0]["size"] == pytest.approx(0.3, rel=0.25)      # measured 0.25
+
+
+def test_internal_leakage_and_valve_gain_loss_look_alike_and_are_reported_so(bench_cal):
+    """Both act in the hydraulics only; where P_L follows the flow (viscous load) their shapes coincide."""
+    d = bench_cal.diagnose(_run(load_preset("bench"), [FaultSpec("internal-leakage", 2.5e-8)], profile="multisine"))
+    assert d.diagnosis == "unknown" and set(d.indistinguishable) == {"internal-leakage", "valve-gain-loss"}
+    leak = next(c for c in d.candidates if c["fault"] == "internal-leakage")
+    assert leak["size"] == pytest.approx(2.5e-8, rel=0.1)                # the size is right all the same
+
+
+def test_healthy_runs_are_diagnosed_healthy(paper_cal, bench_cal):
+    for preset, cal, profile in ((load_preset("paper"), paper_cal, "sine"),
+                                 (load_preset("bench"), bench_cal, "multisine")):
+        for seed in (7, 8):
+            assert cal.diagnose(_run(preset, [], seed=seed, profile=profile)).diagnosis == "healthy"
+
+
+def test_a_change_no_hypothesis_explains_is_unknown(paper_cal):
+    """An oscillating pressure disturbance (not in the fault library) raises the alarm; nothing fits it."""
+    paper = load_preset("paper")
+    t = np.arange(4001) * 0.005
+    w = np.where(t > 6.0, 1e8 * np.sin(2 * np.pi * 3.0 * t), 0.0)
+    run = simulate(paper, make_scenario("healthy", duration=20.0), seeds=[5], pressure_rate=w[None, :]).run(0)
+    d = paper_cal.diagnose(run)
+    assert d.first_alarm_s is not None and d.diagnosis == "unknown", d.to_dict()
+    assert "explains" in d.reason
+
+
+def test_two_faults_at_once_the_bank_names_one_of_them(paper_cal):
+    """The bank is single-fault: with two at once its best candidate is one of them (or it says unknown)."""
+    d = paper_cal.diagnose(_run(load_preset("paper"), [FaultSpec("external-leakage", 3e-8),
+                                                       FaultSpec("pressure-sensor-bias", 3e5, onset=8.0)]))
+    assert d.candidates[0]["fault"] in {"external-leakage", "pressure-sensor-bias"}
+    assert d.diagnosis in {"external-leakage", "pressure-sensor-bias", "unknown"}
+
+
+def test_decision_rule():
+    c = lambda f, s, e=0.9, ok=True: {"fault": f, "score": s, "explained": e, "physical": ok}   # noqa: E731
+    assert decide([c("a", 500.0), c("b", 100.0)])[0] == "a"
+    assert decide([c("a", 500.0), c("b", 497.0)])[0] == "unknown"           # within the relative margin
+    assert decide([c("a", 20.0), c("b", 1.0)])[0] == "unknown"              # below the least score
+    assert decide([c("a", 500.0, e=0.05)])[0] == "unknown"                  # explains too little
+    assert decide([c("a", 500.0, ok=False)])[0] == "unknown"                # a non-physical size
+
+
+def test_cli_diagnose_and_isolability(tmp_path):
+    run = lambda *a: subprocess.run([sys.executable, "-m", "fdtde.cli", *map(str, a)], capture_output=True, text=True)  # noqa: E731
+    for seed in (1, 2):
+        assert run("simulate", "--seed", seed, "--duration", 20, "-o", tmp_path / f"h{seed}.mcap").returncode == 0
+    assert run("simulate", "--fault", "external-leakage", "--fault-size", "3e-8", "--duration", 20,
+               "-o", tmp_path / "ext.mcap").returncode == 0
+    assert run("calibrate", tmp_path / "h1.mcap", tmp_path / "h2.mcap", "-o", tmp_path / "c.json").returncode == 0
+    p = run("diagnose", tmp_path / "ext.mcap", "--calibration", tmp_path / "c.json", "--json")
+    assert p.returncode == 0, p.stderr
+    doc = json.loads(p.stdout)
+    assert doc["diagnosis"] == "external-leakage" and doc["first_alarm_s"] > 6.0
+    assert {"fault", "size", "size_ci95", "unit", "score"} <= set(doc["candidates"][0])
+    api = fdtde.diagnose(tmp_path / "ext.mcap", tmp_path / "c.json")
+    assert api.to_dict()["candidates"] == doc["candidates"]
+    p = run("isolability", "--json")
+    doc = json.loads(p.stdout)
+    assert ["internal-leakage", "valve-gain-loss", "only by signature shape"] in doc["pairs"]
+    assert ["internal-leakage", "external-leakage", "isolable"] in doc["pairs"]        # the chamber sum
+    p = run("isolability", "--preset", "paper", "--json")
+    assert ["internal-leakage", "external-leakage", "only by signature shape"] in json.loads(p.stdout)["pairs"]
