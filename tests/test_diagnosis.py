@@ -134,3 +134,17 @@ def test_cli_diagnose_and_isolability(tmp_path):
     assert ["internal-leakage", "external-leakage", "isolable"] in doc["pairs"]        # the chamber sum
     p = run("isolability", "--preset", "paper", "--json")
     assert ["internal-leakage", "external-leakage", "only by signature shape"] in json.loads(p.stdout)["pairs"]
+
+
+def test_sweep_faults_measures_the_confusion_matrix(tmp_path):
+    out = tmp_path / "d.json"
+    p = subprocess.run([sys.executable, "-m", "fdtde.cli", "sweep", "--faults", "valve-gain-loss", "--seeds", "2",
+                        "--preset", "bench", "-q", "-o", out], capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    doc = json.loads(out.read_text())
+    assert set(doc["confusion"]) == {"healthy", "valve-gain-loss 0.1", "valve-gain-loss 0.3", "valve-gain-loss 0.5"}
+    assert sum(doc["confusion"]["valve-gain-loss 0.5"].values()) == 2 and doc["detector"] == "cusum-normalized"
+    big = next(c for c in doc["cells"] if c["fault"] == "valve-gain-loss" and c["size"] == 0.5)
+    assert big["runs"] == 2 and big["correct"] == 1.0          # measured over 50 runs: 100 %
+    bad = subprocess.run([sys.executable, "-m", "fdtde.cli", "sweep", "--faults", "rust"], capture_output=True, text=True)
+    assert bad.returncode == 2 and "unknown fault" in bad.stderr

@@ -62,6 +62,14 @@ def test_night_report_trend_and_rejects(tmp_path, log_dir):
     statuses = sorted(r[3] for r in _history(tmp_path))
     assert statuses == ["ok"] * 5 + ["rejected"]
     assert "processed leak5.mcap" in (tmp_path / "reports" / "nightly.log").read_text()
+    # the logs with an alarm are diagnosed and the diagnosis kept; the trend page lists it
+    db = sqlite3.connect(tmp_path / "history.sqlite")
+    diag = dict(db.execute("SELECT path, diagnosis FROM logs WHERE status = 'ok'").fetchall())
+    db.close()
+    by_name = {Path(k).name: v for k, v in diag.items()}
+    assert by_name["h3.mcap"] is None and by_name["leak5.mcap"] is not None
+    trend = (tmp_path / "reports" / "trend" / "index.html").read_text()
+    assert "Diagnoses" in trend and by_name["leak5.mcap"] in trend
 
 
 def test_second_run_changes_nothing(tmp_path, log_dir):

@@ -23,8 +23,13 @@ DESCRIPTION = ("Sweep the fault evolution rate alpha and the leakage coefficient
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of ``fdtde sweep``."""
-    p.add_argument("--alpha", required=True, help="fault evolution rates [1/s], e.g. log:0.5:16:6")
-    p.add_argument("--ct0", required=True, help="leak sizes [m^3/(s Pa^0.5)], e.g. log:5e-9:5e-8:6")
+    p.add_argument("--alpha", help="fault evolution rates [1/s], e.g. log:0.5:16:6 (required without --faults)")
+    p.add_argument("--ct0", help="leak sizes [m^3/(s Pa^0.5)], e.g. log:5e-9:5e-8:6 (required without --faults)")
+    p.add_argument("--faults", metavar="NAMES",
+                   help="measure diagnosis instead: these faults (comma-separated, or all), each at three sizes, "
+                        "--seeds runs per cell on --preset (use bench), diagnosed after the first of --detectors "
+                        "(default cusum-normalized; calibrated on healthy multisine and pick-and-place); prints and writes (-o .json) the "
+                        "confusion matrix, isolation delay and size error (docs/diagnosis.md); local only")
     p.add_argument("--seeds", type=int, default=10, help="faulty runs per cell (default 10)")
     p.add_argument("--controllers", default="ftc", help="comma-separated (default ftc)")
     p.add_argument("--detectors", default="threshold,cusum,leakage", help="default threshold,cusum,leakage")
@@ -53,6 +58,11 @@ def run(args: argparse.Namespace) -> int:
     from fdtde.analysis.sweep.output import check_output_path, write_outputs
     from fdtde.api import sweep
 
+    if args.faults:
+        return _diagnosis_sweep(args)
+    if args.alpha is None or args.ct0 is None:
+        from fdtde._util.errors import UsageError
+        raise UsageError("give --alpha and --ct0 (or --faults for a diagnosis sweep)")
     if args.output:
         check_output_path(args.output)
     progress = None
@@ -76,3 +86,41 @@ def run(args: argparse.Namespace) -> int:
         lines.append(f"  FAILED chunk {f}")
     emit(args, doc, "\n".join(lines))
     return int(ExitCode.SWEEP_CHUNKS_FAILED if result.failures else ExitCode.OK)
+
+
+def _diagnosis_sweep(args: argparse.Namespace) -> int:
+    """``fdtde sweep --faults``: the diagnosis study of :mod:`fdtde.analysis.diagnosis_study`."""
+    import json
+
+    from fdtde._util.atomic import write_text_atomic
+    from fdtde._util.errors import UsageError
+    from fdtde.analysis.diagnosis_study import DiagnosisDesign, default_calibration, run_diagnosis_study
+    from fdtde.cli.common import emit
+    from fdtde.model.faults import ALL
+    from fdtde.model.params import load_preset
+    names = list(ALL) if args.faults.strip() == "all" else [n.strip() for n in args.faults.split(",") if n.strip()]
+    unknown = [n for n in names if n not in ALL]
+    if unknown or not names:
+        raise UsageError(f"unknown fault(s) {', '.join(unknown) or args.faults!r} (known: {', '.join(ALL)})")
+    if args.output and not str(args.output).endswith(".json"):
+        raise UsageError(f"{args.output}: a diagnosis sweep writes .json")
+    preset = load_preset(args.preset)
+    # the leak sweep's default detectors are the paper's; diagnosis starts from the bench's best
+    detector = ("cusum-normalized" if args.detectors == "threshold,cusum,leakage"
+                else args.detectors.split(",")[0].strip())
+    cal = default_calibration(preset, detector)
+    say = None if args.quiet else (lambda m: print(f"diagnosing {m}", file=sys.stderr, flush=True))
+    study = run_diagnosis_study(preset, cal, DiagnosisDesign(faults=tuple(names), runs=args.seeds,
+                                                             healthy_runs=max(args.seeds, 20)), progress=say)
+    doc = study.to_dict() | {"detector": detector, "mu": cal.mu, "preset": preset.name}
+    if args.output:
+        write_text_atomic(args.output, json.dumps(doc, indent=1, default=float))
+    lines = [f"{len(study.cells) - 1} cells, {args.seeds} runs each, {detector} on {preset.name}"]
+    for c in study.cells:
+        if c["fault"] == "healthy":
+            lines.append(f"  healthy: {c['healthy_share']:.1%} of {c['runs']} diagnosed healthy")
+        else:
+            lines.append(f"  {c['fault']:22s} {c['size']:<8g} detected {c['detected']:.0%}, correct {c['correct']:.0%}, "
+                         f"indistinguishable {c['indistinguishable']:.0%}, unknown {c['unknown']:.0%}")
+    emit(args, doc, "\n".join(lines))
+    return 0

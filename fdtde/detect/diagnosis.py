@@ -41,6 +41,8 @@ MARGIN = 10.0
 #: the runner-up must trail by this share of the best score too: the signatures are first-order
 #: models of a plant that is not exactly eq. (6), so a tiny relative lead is not evidence
 REL_MARGIN = 0.01
+#: least healthy spread of a residual, as a share of its robust scale over the log
+SD_FLOOR = 0.1
 #: least healthy time before the alarm to learn the residuals on [s]
 MIN_BASELINE_S = 2.0
 
@@ -129,7 +131,11 @@ def fit_bank(res, plant, base: slice, win: slice, sigs: dict | None = None) -> l
         rb = res.r[base, j]
         coef, *_ = np.linalg.lstsq(Xb, rb, rcond=None)
         eb = rb - Xb @ coef
-        sd = float(np.std(eb)) or 1.0
+        # a piston at rest makes a residual all but constant (the position is quantized): floor the
+        # spread at SD_FLOOR of the equation's robust scale over the whole log
+        full = res.r[:, j]
+        floor = SD_FLOOR * 1.4826 * float(np.median(np.abs(full - np.median(full))))
+        sd = max(float(np.std(eb)), floor) or 1.0
         c = _ar1_factor(eb / sd)
         w = np.sqrt(c) / sd
         ys.append((res.r[win, j] - Xw @ coef) * w)

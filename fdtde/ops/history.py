@@ -37,11 +37,17 @@ MIGRATIONS: list[list[str]] = [
         "ALTER TABLE logs ADD COLUMN alarms_outside INTEGER",
         "ALTER TABLE logs ADD COLUMN outside_fraction REAL",
     ],
+    [   # 3: the diagnosis of a log with an alarm (fdtde.detect.diagnosis): fault, size, unit
+        "ALTER TABLE logs ADD COLUMN diagnosis TEXT",
+        "ALTER TABLE logs ADD COLUMN diagnosis_size REAL",
+        "ALTER TABLE logs ADD COLUMN diagnosis_unit TEXT",
+    ],
 ]
 SCHEMA_VERSION = len(MIGRATIONS)
 COLUMNS = ("sha256", "path", "night", "processed_at", "status", "reason", "t_start_s", "t_end_s",
            "calibration_sha256", "detector", "mu", "alarms", "first_alarm_s", "ct_hat", "ct_hat_std",
-           "rms_error_mm", "rms_effort_v", "healthy_level", "alarms_outside", "outside_fraction")
+           "rms_error_mm", "rms_effort_v", "healthy_level", "alarms_outside", "outside_fraction",
+           "diagnosis", "diagnosis_size", "diagnosis_unit")
 
 
 class History:

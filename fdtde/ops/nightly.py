@@ -137,6 +137,12 @@ def process_log(path: Path, cfg: NightlyConfig, cal: Calibration, night: str) ->
            # alarms raised where the log left the calibration's operating envelope: counted apart
            "alarms_outside": int(det.alarm_outside_calibration.sum()),
            "outside_fraction": det.to_dict()["outside_envelope_fraction"]}
+    if det.alarms > row["alarms_outside"]:            # an alarm inside the envelope: which fault, how big
+        diag = cal.diagnose(run, path=str(path))
+        row["diagnosis"] = diag.diagnosis
+        best = next((c for c in diag.candidates if c["fault"] == diag.diagnosis), None)
+        if best is not None:
+            row["diagnosis_size"], row["diagnosis_unit"] = best["size"], best["unit"]
     return row, det
 
 
@@ -347,5 +353,31 @@ def write_trend(hist: History, cfg: NightlyConfig, cal: Calibration) -> Path:
                                                     "stretch it was fitted on; middle: logs with an alarm per "
                                                     "night; bottom: the healthy level of the detector statistic "
                                                     "against the calibration's (a drift towards μ means "
-                                                    "recalibrate).")], csv="nights.csv")],
+                                                    "recalibrate).")], csv="nights.csv")]
+                            + _diagnosis_section(rows, nights, day0, Path(figdir)),
                             figures_dir=figdir)
+
+
+def _diagnosis_section(rows: list[dict], nights: list[str], day0: _dt.date, figdir: Path) -> list:
+    """The trend page's diagnoses: each fault's estimated size over the nights, and a table."""
+    from fdtde.report.html import Figure, Section
+    from fdtde.report.nightly_figures import fault_sizes_figure
+    diag = [r for r in rows if r.get("diagnosis")]
+    if not diag:
+        return [Section("Diagnoses", "No log had an alarm inside the calibration envelope: nothing to diagnose.")]
+    table = [[r["night"], Path(r["path"]).name, r["diagnosis"],
+              "" if r.get("diagnosis_size") is None else f"{r['diagnosis_size']:.3g} {r['diagnosis_unit']}"]
+             for r in diag]
+    by_fault: dict[str, list[tuple[float, float]]] = {}
+    for r in diag:
+        if r.get("diagnosis_size") is not None:
+            x = (_dt.date.fromisoformat(r["night"]) - day0).days
+            by_fault.setdefault(f"{r['diagnosis']} [{r['diagnosis_unit']}]", []).append((x, r["diagnosis_size"]))
+    figs = []
+    if by_fault:
+        fault_sizes_figure(by_fault, day0.isoformat(), figdir / "fault_sizes.png")
+        figs = [Figure("fault_sizes.png", "Each diagnosed fault's estimated size per log, over the nights.")]
+    n_unknown = sum(1 for r in diag if r["diagnosis"] == "unknown")
+    text = (f"{len(diag)} log(s) with an alarm were diagnosed over {len(nights)} night(s); "
+            f"{n_unknown} unknown (no fault hypothesis explained the change, or two explained it alike).")
+    return [Section("Diagnoses", text, ["night", "log", "diagnosis", "size"], table, figs)]

@@ -124,3 +124,26 @@ def trend_figure(x: np.ndarray, c: np.ndarray, s: np.ndarray, nights: Sequence[s
     for a in axes[1:]:
         a.tick_params(axis="x", labelrotation=30, labelsize=7)
     _save(fig, Path(path))
+
+
+def fault_sizes_figure(by_fault: dict[str, list[tuple[float, float]]], day0: str, path: str | Path) -> None:
+    """Each diagnosed fault's size per log against the night, one panel per fault.
+
+    Parameters
+    ----------
+    by_fault : dict of str to list of (float, float)
+        ``"fault [unit]"`` → ``(days since day0, size)`` per log.
+    day0 : str
+        The first night (``YYYY-MM-DD``), for the axis label.
+    path : str or Path
+        PNG file to write.
+    """
+    n = len(by_fault)
+    fig, axes = plt.subplots(n, 1, figsize=(9, 2.2 * n + 0.6), sharex=True, squeeze=False)
+    for ax, (name, pts) in zip(axes[:, 0], sorted(by_fault.items())):
+        x, y = np.array(pts).T
+        ax.plot(x, y, "o", ms=4)
+        ax.set_ylabel(name, fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel(f"days since {day0}")
+    _save(fig, Path(path))

@@ -1,0 +1,190 @@
+"""Diagnosis measured: confusion matrix, isolation delay and size error over simulated faults.
+
+:func:`run_diagnosis_study` calibrates a detector on healthy runs (as the robustness study does),
+injects every fault of :mod:`fdtde.model.faults` at three sizes spanning its detectability into
+``runs`` runs per cell (held-out days and noise seeds, the profiles alternating), diagnoses each
+with :func:`fdtde.detect.diagnosis.diagnose` and counts:
+
+* the **confusion matrix**: true fault and size (and ``healthy``) × answer (a fault, ``healthy``,
+  ``unknown``); an ``unknown`` whose ``indistinguishable`` pair holds the true fault and that
+  :mod:`fdtde.detect.isolability` calls confusable is counted apart as *indistinguishable*, not as
+  an error;
+* per cell: share correct, share detected, median isolation delay after the first alarm and after
+  the onset, median relative size error of the correct answers (against the size at the end of the
+  fitted window, ``size·(1 − e^{−α·t})``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from fdtde.detect.calibration import Calibration
+from fdtde.detect.isolability import structural
+from fdtde.model.faults import ALL, FaultSpec
+from fdtde.model.params import Preset
+from fdtde.sim.scenarios import fault_scenario, make_scenario
+from fdtde.sim.simulate import simulate
+
+#: three sizes per fault, small to large (below, near and above what the bench's detectors see)
+SIZES: dict[str, tuple[float, float, float]] = {
+    "internal-leakage": (1e-8, 2.5e-8, 5e-8),
+    "external-leakage": (1e-8, 3e-8, 6e-8),
+    "valve-gain-loss": (0.1, 0.3, 0.5),
+    "supply-pressure-drop": (0.1, 0.2, 0.4),
+    "friction-increase": (1.5, 2.0, 3.0),
+    "pressure-sensor-bias": (1e5, 3e5, 1e6),
+    "position-sensor-drift": (2e-5, 1e-4, 5e-4),
+}
+
+
+@dataclass(frozen=True)
+class DiagnosisDesign:
+    """What the study runs.
+
+    Parameters
+    ----------
+    faults : tuple of str
+        Faults injected (default all).
+    runs : int
+        Runs per (fault, size) cell.
+    healthy_runs : int
+        Healthy runs.
+    duration, onset, alpha : float
+        Run length [s], fault onset [s] and evolution rate [1/s].
+    profiles : tuple of str
+        Reference profiles, alternating over the runs.
+    days : tuple of int
+        Held-out day seeds, alternating.
+    window_s : float
+        Diagnosis window after the first alarm [s].
+    """
+
+    faults: tuple[str, ...] = ALL
+    runs: int = 50
+    healthy_runs: int = 200
+    duration: float = 20.0
+    onset: float = 6.0
+    alpha: float = 8.0
+    profiles: tuple[str, ...] = ("multisine", "pick-and-place")
+    days: tuple[int, ...] = tuple(range(100, 110))
+    window_s: float = 3.0
+
+
+@dataclass
+class DiagnosisStudy:
+    """Results: the confusion matrix and per-cell metrics, with run counts."""
+
+    design: dict[str, Any]
+    confusion: dict[str, dict[str, int]] = field(default_factory=dict)
+    cells: list[dict[str, Any]] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready."""
+        return {"design": self.design, "confusion": self.confusion, "cells": self.cells}
+
+
+def _confusable(two_chambers: bool) -> set[frozenset]:
+    return {frozenset((a, b)) for a, b, v in structural(two_chambers)["pairs"] if v != "isolable"}
+
+
+def run_diagnosis_study(plant: Preset, calibration: Calibration, design: DiagnosisDesign = DiagnosisDesign(), *,
+                        progress: Callable[[str], None] | None = None) -> DiagnosisStudy:
+    """Inject, diagnose, count (module docstring).
+
+    Parameters
+    ----------
+    plant : Preset
+        The simulated plant.
+    calibration : Calibration
+        The detector the diagnosis starts from.
+    design : DiagnosisDesign
+        What to run.
+    progress : callable, optional
+        Called with a short message per cell.
+
+    Returns
+    -------
+    DiagnosisStudy
+    """
+    say = progress or (lambda _m: None)
+    confusable = _confusable(plant.bench is not None)
+    out = DiagnosisStudy(design=dataclasses.asdict(design))
+    answers = list(ALL) + ["healthy", "unknown", "indistinguishable"]
+    cells = [("healthy", 0.0)] + [(f, s) for f in design.faults for s in SIZES[f]]
+    for name, size in cells:
+        say(f"{name} {size:g}")
+        n = design.healthy_runs if name == "healthy" else design.runs
+        row = out.confusion.setdefault(name if name == "healthy" else f"{name} {size:g}", {a: 0 for a in answers})
+        iso_alarm, iso_onset, errs, detected = [], [], [], 0
+        for j, p in enumerate(design.profiles):
+            idx = list(range(j, n, len(design.profiles)))
+            if not idx:
+                continue
+            specs = [] if name == "healthy" else [FaultSpec(name, size, design.alpha, design.onset)]
+            scen = (make_scenario("healthy", duration=design.duration, profile=p, profile_seed=j + 1) if not specs
+                    else fault_scenario(specs, duration=design.duration, profile=p, profile_seed=j + 1))
+            days = [design.days[i % len(design.days)] for i in idx]
+            seeds = [10_000 * (1 + ALL.index(name) if name != "healthy" else 0) + i for i in idx]
+            batch = simulate(plant, scen, seeds=seeds, days=days)
+            for k in range(len(idx)):
+                d = calibration.diagnose(batch.run(k), window_s=design.window_s)
+                ans = d.diagnosis
+                if ans == "unknown" and name in d.indistinguishable and \
+                        frozenset(d.indistinguishable) in confusable:
+                    ans = "indistinguishable"
+                row[ans] += 1
+                detected += d.first_alarm_s is not None
+                if name != "healthy" and ans == name:
+                    if d.isolated_at_s is not None:
+                        iso_alarm.append(d.isolated_at_s - d.first_alarm_s)
+                        iso_onset.append(d.isolated_at_s - design.onset)
+                    best = d.candidates[0]
+                    t_end = d.first_alarm_s + design.window_s - design.onset
+                    neutral = 1.0 if name == "friction-increase" else 0.0
+                    truth = neutral + (size - neutral) * (1.0 - np.exp(-design.alpha * t_end))
+                    errs.append(abs((best["size"] - neutral) / (truth - neutral) - 1.0))
+        if name == "healthy":
+            out.cells.append({"fault": name, "size": 0.0, "runs": n, "healthy_share": row["healthy"] / n})
+            continue
+        out.cells.append({
+            "fault": name, "size": size, "runs": n, "detected": detected / n, "correct": row[name] / n,
+            "indistinguishable": row["indistinguishable"] / n, "unknown": row["unknown"] / n,
+            "median_isolation_after_alarm_s": float(np.median(iso_alarm)) if iso_alarm else None,
+            "median_isolation_after_onset_s": float(np.median(iso_onset)) if iso_onset else None,
+            "median_size_error": float(np.median(errs)) if errs else None,
+            "size_within_25pct": float(np.mean(np.array(errs) <= 0.25)) if errs else None})
+    return out
+
+
+def default_calibration(plant: Preset, detector: str = "cusum-normalized", seconds: float = 600.0) -> Calibration:
+    """The calibration the diagnosis report uses: healthy multisine and pick-and-place on days 0-2.
+
+    Peaks over threshold for 0.1 false alarms per hour, as in reports/robustness/.
+
+    Parameters
+    ----------
+    plant : Preset
+        The simulated plant.
+    detector : str
+        Detector name.
+    seconds : float
+        Length of each of the six healthy runs [s].
+
+    Returns
+    -------
+    Calibration
+    """
+    from fdtde.detect.calibration import CalibrationSettings, calibrate
+    from fdtde.detect.factory import make_detector
+    from fdtde.estimation.lumped_tde import ResidualEstimator
+    est = ResidualEstimator.from_preset_table(plant.estimator)
+    res = []
+    for j, p in enumerate(("multisine", "pick-and-place")):
+        b = simulate(plant, make_scenario("healthy", duration=seconds, profile=p, profile_seed=1),
+                     seeds=[900 + 3 * j + d for d in range(3)], days=[0, 1, 2])
+        res += b.residuals(plant, est)
+    return calibrate(res, [], CalibrationSettings(method="pot", target_far_per_hour=0.1), make_detector(detector))
