@@ -5,7 +5,8 @@
 1. the calibration's detector says whether and when there is an alarm (inside the calibration
    envelope; an alarm outside it is not a fault diagnosis: ``"unknown"``);
 2. the three residual equations of the log (:mod:`fdtde.detect.signatures`) are learned where it is
-   still healthy — the segment before the alarm (ending 0.5 s before it), regressed per equation on what a healthy bench
+   still healthy — the first ``BASELINE_S`` after settling, ending 0.5 s before the alarm at the latest
+   (a detector that alarms late must not put the fault into it), regressed per equation on what a healthy bench
    adds to the model (an offset, viscous and Coulomb friction: ``[1, ẏ, tanh(ẏ/1 mm/s)]``) — and
    whitened by that segment's spread;
 3. in a window of ``window_s`` after the alarm the change of the residuals is fitted by each
@@ -43,6 +44,8 @@ MARGIN = 10.0
 REL_MARGIN = 0.01
 #: least healthy spread of a residual, as a share of its robust scale over the log
 SD_FLOOR = 0.1
+#: longest healthy segment learned on, from the start of the log [s]
+BASELINE_S = 4.0
 #: least healthy time before the alarm to learn the residuals on [s]
 MIN_BASELINE_S = 2.0
 
@@ -225,7 +228,9 @@ def diagnose(run, calibration, *, window_s: float = 3.0, path: str | None = None
                              command_delay=int(calibration.estimator.get("command_delay", 0)))
     t = res.time
     b0 = int(np.searchsorted(t, t[0] + max(SETTLE_S, calibration.settle_s) + 0.5))
-    b1 = int(np.searchsorted(t, t_alarm - 0.5))
+    # the healthy segment: from settling for at most BASELINE_S, and ending 0.5 s before the alarm (a
+    # detector that alarms late would otherwise put the fault itself into the "healthy" segment)
+    b1 = int(np.searchsorted(t, min(t_alarm - 0.5, t[b0] + BASELINE_S)))
     if t[min(b1, t.size - 1)] - t[b0] < MIN_BASELINE_S:
         return Diagnosis("unknown", first_alarm_s=t_alarm, window_s=window_s,
                          reason=f"less than {MIN_BASELINE_S:g} s of healthy log before the alarm to learn its residuals on")
