@@ -44,6 +44,7 @@ MARGIN = 10.0
 REL_MARGIN = 0.01
 #: least healthy spread of a residual, as a share of its robust scale over the log
 SD_FLOOR = 0.1
+SUM_FLOOR = 0.005
 #: longest healthy segment learned on, from the start of the log [s]
 BASELINE_S = 4.0
 #: least healthy time before the alarm to learn the residuals on [s]
@@ -138,6 +139,11 @@ def fit_bank(res, plant, base: slice, win: slice, sigs: dict | None = None) -> l
         # spread at SD_FLOOR of the equation's robust scale over the whole log
         full = res.r[:, j]
         floor = SD_FLOOR * 1.4826 * float(np.median(np.abs(full - np.median(full))))
+        if EQUATIONS[j] == "chamber_sum":
+            # the level of P1 + P2 moves by MPa where a fault moves it, against a healthy spread of kPa:
+            # unweighted it decides alone and every hypothesis that moves it ties; weigh it as if its
+            # spread were SUM_FLOOR of the supply, so the hydraulics and mechanics still count
+            floor = max(floor, SUM_FLOOR * plant.P_s)
         sd = max(float(np.std(eb)), floor) or 1.0
         c = _ar1_factor(eb / sd)
         w = np.sqrt(c) / sd
