@@ -58,3 +58,18 @@ def test_psi3_sources_measured(paper):
     assert peak["fused"] < 1.1 * peak["model"]
     assert rms["fused"] < 0.5 * rms["model"] and rms["fused"] < 0.05 * rms["soed"]
     assert s_med["model"] > 10 * s_med["fused"]      # the d1 bias of the model-only ψ3
+
+
+def test_damping_adaptation_corrects_the_fused_acceleration(paper):
+    """Eq. (6)'s model acceleration lacks k_f + f_c; adapting the damping cuts the FTC's multisine error (19 → 6 µm)."""
+    import numpy as np
+    from fdtde.estimation.lumped_tde import ResidualEstimator
+    from fdtde.sim.scenarios import make_scenario
+    from fdtde.sim.simulate import simulate
+    rms = {}
+    for tc in (0.0, 5.0):
+        r = simulate(paper, make_scenario("healthy", profile="multisine", duration=30), seeds=[1],
+                     estimator=ResidualEstimator(psi3_tc=0.1, damping_tc=tc))
+        rms[tc] = float(np.sqrt(np.mean((r["x1"] - r["y_d"]) ** 2)))
+    assert rms[5.0] < 0.5 * rms[0.0], rms
+    assert ResidualEstimator.from_dict(ResidualEstimator(damping_tc=5.0).to_dict()).damping_tc == 5.0

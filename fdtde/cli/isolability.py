@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from fdtde.cli.common import add_input_args, emit, input_options
+from fdtde.cli.common import add_input_args, emit, input_options, salvage_exit
 
 NAME = "isolability"
 HELP = "which pairs of faults y, P1, P2 and u can tell apart"
@@ -56,9 +56,5 @@ def run(args: argparse.Namespace) -> int:
         doc["on_log"] = {"log": str(args.log), "from_s": float(split), "pairs": on_log(res, model.plant, base, win)}
         lines.append(f"on {args.log} (from {split:.2f} s): pairs alike (|cos| > 0.99), not isolable there:")
         lines += [f"  {a} / {b}: {c:.3f}" for a, b, c, v in doc["on_log"]["pairs"] if v != "isolable"] or ["  none"]
-        return_log = [log.report]
-    else:
-        return_log = []
     emit(args, doc, "\n".join(lines))
-    from fdtde.cli.common import salvage_exit
-    return salvage_exit(return_log)
+    return salvage_exit([log.report] if args.log else [])

@@ -56,10 +56,12 @@ def run(args: argparse.Namespace) -> int:
     from fdtde.io.series import output_format
     output_format(args.output, (".mcap",))
     faults = _faults(args)
-    one = (lambda v: None if not v else v[0]) if not faults else (lambda v: None)
+    # without --fault, --alpha and --fault-time (given at most once) shape the scenario's leak
+    alpha = None if faults or not args.alpha else args.alpha[0]
+    fault_time = None if faults or not args.fault_time else args.fault_time[0]
     r = api.simulate(preset=args.preset, scenario=args.scenario, controller=args.controller,
                      gains=args.gains, duration=args.duration, seed=args.seed, ct0=args.ct0,
-                     alpha=one(args.alpha), fault_time=one(args.fault_time), estimator=estimator(args), faults=faults,
+                     alpha=alpha, fault_time=fault_time, estimator=estimator(args), faults=faults,
                      pressure_noise=args.pressure_noise, position_quantum=args.position_quantum,
                      profile=args.profile, profile_seed=args.profile_seed, day=args.day)
     write_run(r, args.output)

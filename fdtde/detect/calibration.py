@@ -174,7 +174,7 @@ class Calibration:
         return compute_residual(run, preset=preset_from_dict(self.model, source="calibration"),
                                 estimator=ResidualEstimator.from_dict(self.estimator), path=path)
 
-    def diagnose(self, run: Run, *, window_s: float = 3.0, path: str | None = None):
+    def diagnose(self, run: Run, *, window_s: float = 3.0, path: str | None = None, detection=None):
         """Which fault a log's alarm is, and its size (:func:`fdtde.detect.diagnosis.diagnose`).
 
         Parameters
@@ -185,13 +185,15 @@ class Calibration:
             Seconds after the first alarm that are fitted.
         path : str, optional
             Named in errors.
+        detection : Detection, optional
+            :meth:`evaluate` of ``run`` when already made (not computed again).
 
         Returns
         -------
         Diagnosis
         """
         from fdtde.detect.diagnosis import diagnose
-        return diagnose(run, self, window_s=window_s, path=path)
+        return diagnose(run, self, window_s=window_s, path=path, detection=detection)
 
     def coverage_warnings(self, target_far_per_hour: float | None = None) -> list[str]:
         """What the healthy data did not cover: conditions never seen, and hours too few for a rate.

@@ -204,7 +204,7 @@ def decide(cands: list[dict[str, Any]]) -> tuple[str, str, list[str]]:
     return best["fault"], f"{best['fault']} explains {best['explained']:.0%} of the change (score {best['score']:.1f})", []
 
 
-def diagnose(run, calibration, *, window_s: float = 3.0, path: str | None = None) -> Diagnosis:
+def diagnose(run, calibration, *, window_s: float = 3.0, path: str | None = None, detection=None) -> Diagnosis:
     """Diagnose a log: detect with ``calibration``, then isolate and size (module docstring).
 
     Parameters
@@ -217,12 +217,14 @@ def diagnose(run, calibration, *, window_s: float = 3.0, path: str | None = None
         Window after the first alarm that is fitted [s].
     path : str, optional
         Named in errors.
+    detection : Detection, optional
+        ``calibration.evaluate(run)`` when the caller already has it (not computed again).
 
     Returns
     -------
     Diagnosis
     """
-    det = calibration.evaluate(run, path=path)
+    det = detection if detection is not None else calibration.evaluate(run, path=path)
     times = det.alarm_events.times[~det.alarm_outside_calibration]
     if times.size == 0:
         why = ("no alarm" if det.alarms == 0 else

@@ -168,19 +168,23 @@ def drift_offset(t: float, f: np.ndarray) -> float:
     return rate * (s + math.expm1(-a * s) / a)
 
 
+@nb.njit(cache=True)
 def any_active(f: np.ndarray) -> bool:
-    """True when an array from :func:`fault_array` holds a fault.
+    """True when a ``(K, 3)`` array from :func:`fault_array` holds a fault.
 
     Parameters
     ----------
-    f : ndarray
-        One or many ``(K, 3)`` arrays.
+    f : ndarray, shape (K, 3)
+        One run's faults.
 
     Returns
     -------
     bool
     """
-    return bool(np.any(np.asarray(f)[..., 2] != 0.0))
+    for k in range(f.shape[0]):
+        if f[k, 2] != 0.0:
+            return True
+    return False
 
 
 @nb.njit(cache=True, inline="always")

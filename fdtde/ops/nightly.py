@@ -138,7 +138,7 @@ def process_log(path: Path, cfg: NightlyConfig, cal: Calibration, night: str) ->
            "alarms_outside": int(det.alarm_outside_calibration.sum()),
            "outside_fraction": det.to_dict()["outside_envelope_fraction"]}
     if det.alarms > row["alarms_outside"]:            # an alarm inside the envelope: which fault, how big
-        diag = cal.diagnose(run, path=str(path))
+        diag = cal.diagnose(run, path=str(path), detection=det)
         row["diagnosis"] = diag.diagnosis
         best = next((c for c in diag.candidates if c["fault"] == diag.diagnosis), None)
         if best is not None:

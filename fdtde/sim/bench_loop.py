@@ -18,7 +18,7 @@ import numpy as np
 from fdtde.control.dispatch import controller_step
 from fdtde.estimation.lumped_tde import N_ESTATE, residual_step
 from fdtde.model.bench import B_A, B_FEXT, B_M, B_PS, apply_bench_faults, bench_rk4
-from fdtde.model.faults import K_PBIAS, drift_offset, level
+from fdtde.model.faults import K_PBIAS, any_active, drift_offset, level
 from fdtde.model.fault import leakage_coefficient
 from fdtde.model.sensors import quantize
 from fdtde.sim.loop import record_sample
@@ -80,10 +80,7 @@ def bench_closed_loop(kernel_id, bench_p, model_p, fault, load_step, x0, ref, no
         b = bench_p[i].copy()
         b0 = bench_p[i]
         fi = faults[i]
-        faulty = False
-        for kk in range(fi.shape[0]):
-            if fi[kk, 2] != 0.0:
-                faulty = True
+        faulty = any_active(fi)
         m = model_p[i]
         x = x0[i].copy()
         scratch = np.empty((5, 5))

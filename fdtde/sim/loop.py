@@ -17,7 +17,7 @@ import numpy as np
 from fdtde.control.dispatch import controller_step
 from fdtde.estimation.lumped_tde import N_ESTATE, residual_step
 from fdtde.model.fault import leakage_coefficient
-from fdtde.model.faults import K_PBIAS, apply_eq6, drift_offset, external_leak_rate, level
+from fdtde.model.faults import K_PBIAS, any_active, apply_eq6, drift_offset, external_leak_rate, level
 from fdtde.model.params import I_FEXT, I_PS
 from fdtde.model.plant import lumped_disturbance, rk4_step
 from fdtde.model.sensors import chamber_pressures, quantize
@@ -113,10 +113,7 @@ def closed_loop(kernel_id, plant_p, model_p, fault, load_step, x0, ref, noise, q
         p = plant_p[i].copy()
         p0 = plant_p[i]
         fi = faults[i]
-        faulty = False
-        for kk in range(fi.shape[0]):
-            if fi[kk, 2] != 0.0:
-                faulty = True
+        faulty = any_active(fi)
         m = model_p[i]
         t_step = load_step[i, 0]
         stepped = False
