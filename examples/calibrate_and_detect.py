@@ -44,3 +44,10 @@ ax.legend()
 fig.tight_layout()
 fig.savefig(out / "leak_estimate.png", dpi=90)
 print(f"wrote {out / 'leak_estimate.png'}")
+
+# 4. which fault: on the paper's sine an internal leak and a valve gain loss look alike, and the
+#    diagnosis says so ("unknown", both named), while sizing the leak all the same
+diag = cal.diagnose(run)
+leak = next(c for c in diag.candidates if c["fault"] == "internal-leakage")
+print(f"diagnosis: {diag.diagnosis} ({diag.reason}); internal-leakage sized {leak['size']:.3g} {leak['unit']}")
+assert diag.diagnosis in ("internal-leakage", "unknown") and abs(leak["size"] - 5e-8) < 1e-8
