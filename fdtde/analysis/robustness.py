@@ -286,7 +286,7 @@ def _detection(cal: Calibration, runs_by_profile: dict[str, list[Residual]], ct0
         det_all += len(delays)
     return {"runs": n_all, "detected": det_all, "rate": det_all / n_all if n_all else float("nan"),
             "median_delay_s": float(np.median(all_delays)) if all_delays else None,
-            "within_10s": float(np.mean(np.array(all_delays) <= 10.0)) * det_all / n_all if all_delays else 0.0,
+            "within_10s": sum(d <= 10.0 for d in all_delays) / n_all if n_all else float("nan"),
             "size_within_30pct": float(np.mean(np.abs(all_err) <= 0.3)) if all_err else None,
             "per_profile": per}
 
