@@ -32,12 +32,12 @@ from fdtde.sim.simulate import simulate
 #: three sizes per fault, small to large (below, near and above what the bench's detectors see)
 SIZES: dict[str, tuple[float, float, float]] = {
     "internal-leakage": (1e-8, 2.5e-8, 5e-8),
-    "external-leakage": (1e-8, 3e-8, 6e-8),
+    "external-leakage": (1e-9, 3e-9, 1e-8),
     "valve-gain-loss": (0.1, 0.3, 0.5),
     "supply-pressure-drop": (0.1, 0.2, 0.4),
     "friction-increase": (1.5, 2.0, 3.0),
     "pressure-sensor-bias": (1e5, 3e5, 1e6),
-    "position-sensor-drift": (2e-5, 1e-4, 5e-4),
+    "position-sensor-drift": (1e-4, 5e-4, 1e-3),
 }
 
 
@@ -65,7 +65,7 @@ class DiagnosisDesign:
 
     faults: tuple[str, ...] = ALL
     runs: int = 50
-    healthy_runs: int = 200
+    healthy_runs: int = 3000
     duration: float = 20.0
     onset: float = 6.0
     alpha: float = 8.0
@@ -182,9 +182,14 @@ def default_calibration(plant: Preset, detector: str = "cusum-normalized", secon
     from fdtde.detect.factory import make_detector
     from fdtde.estimation.lumped_tde import ResidualEstimator
     est = ResidualEstimator.from_preset_table(plant.estimator)
-    res = []
+    from fdtde.detect.calibration import calibrate_bank
+    res, runs = [], []
     for j, p in enumerate(("multisine", "pick-and-place")):
         b = simulate(plant, make_scenario("healthy", duration=seconds, profile=p, profile_seed=1),
                      seeds=[900 + 3 * j + d for d in range(3)], days=[0, 1, 2])
         res += b.residuals(plant, est)
-    return calibrate(res, [], CalibrationSettings(method="pot", target_far_per_hour=0.1), make_detector(detector))
+        runs += [b.run(k) for k in range(3)]
+    cal = calibrate(res, [], CalibrationSettings(method="pot", target_far_per_hour=0.1), make_detector(detector))
+    cal.bank = calibrate_bank(runs, plant.plant, settle_s=cal.settle_s,
+                              command_delay=int(cal.estimator.get("command_delay", 0)))
+    return cal

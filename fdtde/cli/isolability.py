@@ -30,7 +30,7 @@ def run(args: argparse.Namespace) -> int:
     from fdtde import api
     from fdtde._util.errors import UsageError
     from fdtde.detect.isolability import on_log, structural
-    from fdtde.detect.signatures import residual_equations
+    from fdtde.detect.signatures import log_residuals
     from fdtde.model.params import load_preset, preset_from_dict
     preset = load_preset(args.preset)
     doc = {"preset": preset.name, **structural(two_chambers=preset.bench is not None)}
@@ -46,8 +46,7 @@ def run(args: argparse.Namespace) -> int:
         cal = api.load_calibration(args.calibration)
         log = api.load_log(args.log, **input_options(args))
         model = preset_from_dict(cal.model, source="calibration")
-        res = residual_equations(log.time, log["y"], log["p1"], log["p2"], log["u"], model.plant,
-                                 command_delay=int(cal.estimator.get("command_delay", 0)))
+        res = log_residuals(log, model.plant, command_delay=int(cal.estimator.get("command_delay", 0)))
         t = res.time
         first = cal.evaluate(log).first_alarm_s
         split = first if first is not None and first > t[0] + 3.0 else t[0] + 0.5 * (t[-1] - t[0])

@@ -144,6 +144,7 @@ class Calibration:
     expected: dict[str, Any]
     envelope: dict[str, Any] = field(default_factory=dict)
     sizer: dict[str, Any] = field(default_factory=dict)
+    bank: dict[str, Any] = field(default_factory=dict)
     software_version: str = __version__
     created: str = field(default_factory=lambda: _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"))
 
@@ -265,7 +266,7 @@ class Calibration:
                 "detector": self.detector_spec,
                 "expected": self.expected, "healthy": self.healthy, "inputs": self.inputs,
                 "estimator": self.estimator, "preset": self.model, "envelope": self.envelope,
-                "sizer": self.sizer,
+                "sizer": self.sizer, "bank": self.bank,
                 "software_version": self.software_version, "created": self.created}
 
     def save(self, path: str | Path) -> None:
@@ -303,6 +304,7 @@ def load_calibration(path: str | Path) -> Calibration:
                           estimator=d["estimator"],
                           model=d["preset"], inputs=d["inputs"], healthy=d["healthy"],
                           expected=d["expected"], envelope=d.get("envelope", {}), sizer=d.get("sizer", {}),
+                          bank=d.get("bank", {}),
                           software_version=d["software_version"], created=d["created"])
         ResidualEstimator.from_dict(cal.estimator)
         cal.detector()
@@ -414,6 +416,7 @@ def calibrate_runs(runs: Sequence[Run | str | Path], *, detector: str | Detector
     from fdtde.io.load import load_log
 
     residuals: list[Residual] = []
+    loaded: list[Run] = []
     inputs = []
     for item in runs:
         path = str(item) if not isinstance(item, Run) else (item.report.path if item.report else None)
@@ -434,6 +437,7 @@ def calibrate_runs(runs: Sequence[Run | str | Path], *, detector: str | Detector
             raise CalibrationError(f"{name}: recorded with other model parameters than the first "
                                    "input; pass a preset to use one model for all")
         residuals.append(res)
+        loaded.append(run)
         inputs.append({"path": path, "sha256": sha256_of(path) if path else None, "samples": len(run),
                        "duration_s": float(run.time[-1] - run.time[0]),
                        "scenario": run.metadata.get("scenario"), "seed": run.metadata.get("seed"),
@@ -441,6 +445,32 @@ def calibrate_runs(runs: Sequence[Run | str | Path], *, detector: str | Detector
                        "healthy_in_metadata": run.healthy})
     det = make_detector(detector) if isinstance(detector, str) else detector
     cal = calibrate(residuals, inputs, settings or CalibrationSettings(), det)
+    cal.bank = calibrate_bank(loaded, residuals[0].model.plant, settle_s=cal.settle_s,
+                              command_delay=int(cal.estimator.get("command_delay", 0)))
     # the reference profiles the healthy logs followed (where the logs say), for the report
     cal.envelope["profiles"] = sorted({i["profile"] for i in inputs if i["profile"]})
     return cal
+
+
+def calibrate_bank(runs: Sequence[Run], plant, *, settle_s: float, command_delay: int = 0) -> dict[str, Any]:
+    """The diagnosis bank's own change threshold from healthy logs (:mod:`fdtde.detect.bank_scan`).
+
+    Parameters
+    ----------
+    runs : sequence of Run
+        Healthy logs (with both chamber pressures).
+    plant : EhaParams
+        The model.
+    settle_s : float
+        Settling time [s].
+    command_delay : int
+        Periods between the logged command and the valve.
+
+    Returns
+    -------
+    dict
+        :func:`fdtde.detect.bank_scan.threshold_from`'s; empty when no log is long enough.
+    """
+    from fdtde.detect.bank_scan import threshold_from
+    from fdtde.detect.diagnosis import bank_healthy_max
+    return threshold_from([bank_healthy_max(r, plant, settle_s=settle_s, command_delay=command_delay) for r in runs])

@@ -31,7 +31,8 @@ from typing import Any
 
 import numpy as np
 
-from fdtde.detect.signatures import EQUATIONS, residual_equations, signatures
+from fdtde.detect.bank_scan import SCAN_S, first_change, held_max, scan
+from fdtde.detect.signatures import EQUATIONS, log_residuals, signatures
 from fdtde.estimation.residual import SETTLE_S
 from fdtde.model.faults import UNITS
 from fdtde.model.params import preset_from_dict
@@ -44,7 +45,6 @@ MARGIN = 10.0
 REL_MARGIN = 0.01
 #: least healthy spread of a residual, as a share of its robust scale over the log
 SD_FLOOR = 0.1
-SUM_FLOOR = 0.005
 #: longest healthy segment learned on, from the start of the log [s]
 BASELINE_S = 4.0
 #: least healthy time before the alarm to learn the residuals on [s]
@@ -76,6 +76,9 @@ class Diagnosis:
     onset_s : float or None
         Start of the fitted window (the first alarm): a fault the detector saw late was already in
         the healthy segment, and its change is underestimated (docs/detection.md).
+    detected_by : str or None
+        ``"detector"`` (the calibration's) or ``"bank"`` (the residual equations saw the change
+        first, :mod:`fdtde.detect.bank_scan`).
     """
 
     diagnosis: str
@@ -86,13 +89,14 @@ class Diagnosis:
     indistinguishable: list[str] = field(default_factory=list)
     window_s: float = 0.0
     onset_s: float | None = None
+    detected_by: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready."""
         return {"diagnosis": self.diagnosis, "candidates": self.candidates, "first_alarm_s": self.first_alarm_s,
                 "isolated_at_s": self.isolated_at_s, "reason": self.reason,
                 "indistinguishable": self.indistinguishable, "window_s": self.window_s,
-                "onset_s": self.onset_s}
+                "onset_s": self.onset_s, "detected_by": self.detected_by}
 
 
 def _nuisance(res, sl) -> np.ndarray:
@@ -106,6 +110,59 @@ def _ar1_factor(e: np.ndarray) -> float:
     rho = float(np.corrcoef(e[:-1], e[1:])[0, 1])
     rho = min(max(rho, 0.0), 0.999)
     return (1.0 - rho) / (1.0 + rho)
+
+
+def whiten(res, plant, base: slice, sl: slice, sigs: dict | None = None):
+    """Residual change and signatures over ``sl``, whitened against the healthy segment ``base``.
+
+    Per equation: the healthy segment's nuisance regression is removed, and the result and every
+    signature divided by the healthy spread (floored; with the equation's per-sample model error
+    added) and multiplied by the square root of the AR(1) effective-sample factor.
+
+    Parameters
+    ----------
+    res : Residuals
+        :func:`~fdtde.detect.signatures.residual_equations` of the log.
+    plant : EhaParams
+        The model.
+    base, sl : slice
+        Sample ranges: healthy, and judged.
+    sigs : dict, optional
+        :func:`~fdtde.detect.signatures.signatures` of ``res``, when already computed.
+
+    Returns
+    -------
+    y : ndarray, shape (n, E)
+    cols : dict of str to ndarray, shape (n, E, k)
+    n_eff_per_sample : float
+    """
+    Xb, Xw = _nuisance(res, base), _nuisance(res, sl)
+    sigs = sigs if sigs is not None else signatures(res, plant)
+    n = sl.stop - sl.start
+    E = len(EQUATIONS)
+    y = np.empty((n, E))
+    W = np.empty((n, E))
+    c_sum = 0.0
+    for j in range(E):
+        rb = res.r[base, j]
+        coef, *_ = np.linalg.lstsq(Xb, rb, rcond=None)
+        eb = rb - Xb @ coef
+        # a piston at rest makes a residual all but constant (the position is quantized): floor the
+        # spread at SD_FLOOR of the equation's robust scale over the whole log
+        full = res.r[:, j]
+        floor = SD_FLOOR * 1.4826 * float(np.median(np.abs(full - np.median(full))))
+        sd = max(float(np.std(eb)), floor) or 1.0
+        if not np.any(full):               # an equation the log cannot have (eq. 6's chamber rate)
+            W[:, j], y[:, j] = 0.0, 0.0
+            continue
+        c = _ar1_factor(eb / sd)
+        # per sample: the healthy spread, and where the equation's model error grows with the
+        # operating point (res.model_error), that too
+        W[:, j] = np.sqrt(c) / np.sqrt(sd ** 2 + res.model_error[sl, j] ** 2)
+        y[:, j] = (res.r[sl, j] - Xw @ coef) * W[:, j]
+        c_sum += c
+    cols = {name: s[sl] * W[:, :, None] for name, s in sigs.items()}
+    return y, cols, c_sum
 
 
 def fit_bank(res, plant, base: slice, win: slice, sigs: dict | None = None) -> list[dict[str, Any]]:
@@ -127,35 +184,13 @@ def fit_bank(res, plant, base: slice, win: slice, sigs: dict | None = None) -> l
     list of dict
         Per hypothesis ``fault, size, size_ci95, unit, score, explained, physical``, best first.
     """
-    Xb, Xw = _nuisance(res, base), _nuisance(res, win)
-    ys, sig_cols = [], {}
-    sigs = sigs if sigs is not None else signatures(res, plant)
-    n_eff = 0.0
-    for j in range(len(EQUATIONS)):
-        rb = res.r[base, j]
-        coef, *_ = np.linalg.lstsq(Xb, rb, rcond=None)
-        eb = rb - Xb @ coef
-        # a piston at rest makes a residual all but constant (the position is quantized): floor the
-        # spread at SD_FLOOR of the equation's robust scale over the whole log
-        full = res.r[:, j]
-        floor = SD_FLOOR * 1.4826 * float(np.median(np.abs(full - np.median(full))))
-        if EQUATIONS[j] == "chamber_sum":
-            # the level of P1 + P2 moves by MPa where a fault moves it, against a healthy spread of kPa:
-            # unweighted it decides alone and every hypothesis that moves it ties; weigh it as if its
-            # spread were SUM_FLOOR of the supply, so the hydraulics and mechanics still count
-            floor = max(floor, SUM_FLOOR * plant.P_s)
-        sd = max(float(np.std(eb)), floor) or 1.0
-        c = _ar1_factor(eb / sd)
-        w = np.sqrt(c) / sd
-        ys.append((res.r[win, j] - Xw @ coef) * w)
-        n_eff += c * (win.stop - win.start)
-        for name, s in sigs.items():
-            sig_cols.setdefault(name, []).append(s[win, j, :] * w)
-    y = np.concatenate(ys)
+    yw, colw, c_sum = whiten(res, plant, base, win, sigs)
+    y = yw.T.ravel()
+    n_eff = c_sum * (win.stop - win.start)
     ssr0 = float(y @ y)
     out = []
-    for name, cols in sig_cols.items():
-        S = np.concatenate(cols, axis=0)
+    for name, cw in colw.items():
+        S = np.concatenate([cw[:, j, :] for j in range(cw.shape[1])], axis=0)
         keep = np.any(S != 0.0, axis=0)
         if not keep[0]:
             continue
@@ -175,8 +210,28 @@ def fit_bank(res, plant, base: slice, win: slice, sigs: dict | None = None) -> l
         out.append({"fault": name, "size": size, "size_ci95": [lo_ci, hi_ci], "unit": UNITS[name],
                     "score": glr - S.shape[1] * np.log(max(n_eff, 2.0)), "explained": glr / ssr0 if ssr0 else 0.0,
                     "physical": bool(physical)})
+    _supply_from_level(out, res, plant, base, win)
     out.sort(key=lambda c: (c["physical"], c["score"]), reverse=True)
     return out
+
+
+def _supply_from_level(cands, res, plant, base: slice, win: slice) -> None:
+    """Size a supply drop from where the chamber sum settles, when the log has chamber pressures.
+
+    A symmetric valve holds ``P1 + P2`` at the supply pressure; the linearized hydraulics
+    signature overshoots a large drop (measured 30 % on the bench), the level does not.
+    """
+    if not np.any(res.r[:, 2]):
+        return
+    tail = slice(max(win.start, win.stop - max(2, (win.stop - win.start) // 4)), win.stop)
+    s_base = res.p1[base] + res.p2[base]
+    s_tail = res.p1[tail] + res.p2[tail]
+    for c in cands:
+        if c["fault"] == "supply-pressure-drop":
+            f = float(np.median(s_base) - np.median(s_tail)) / plant.P_s
+            se = float(np.std(s_tail) + np.std(s_base)) / plant.P_s / np.sqrt(max(tail.stop - tail.start, 1) / 20.0)
+            c["size"], c["size_ci95"] = f, [f - 1.96 * se, f + 1.96 * se]
+            c["physical"] = bool(c["physical"] and 0.0 < f < 1.0)
 
 
 def decide(cands: list[dict[str, Any]]) -> tuple[str, str, list[str]]:
@@ -226,29 +281,40 @@ def diagnose(run, calibration, *, window_s: float = 3.0, path: str | None = None
     """
     det = detection if detection is not None else calibration.evaluate(run, path=path)
     times = det.alarm_events.times[~det.alarm_outside_calibration]
-    if times.size == 0:
-        why = ("no alarm" if det.alarms == 0 else
-               f"{det.alarms} alarm(s), all outside the calibration envelope: not a fault diagnosis")
-        return Diagnosis("healthy" if det.alarms == 0 else "unknown", reason=why, window_s=window_s)
-    t_alarm = float(times[0])
+    if det.alarms and times.size == 0:
+        return Diagnosis("unknown", window_s=window_s,
+                         reason=f"{det.alarms} alarm(s), all outside the calibration envelope: not a fault diagnosis")
+    t_det = float(times[0]) if times.size else None
     model = preset_from_dict(calibration.model, source="calibration")
-    res = residual_equations(run.time, run["y"], run["p1"], run["p2"], run["u"], model.plant,
-                             command_delay=int(calibration.estimator.get("command_delay", 0)))
+    res = log_residuals(run, model.plant, command_delay=int(calibration.estimator.get("command_delay", 0)))
     t = res.time
-    b0 = int(np.searchsorted(t, t[0] + max(SETTLE_S, calibration.settle_s) + 0.5))
-    # the healthy segment: from settling for at most BASELINE_S, and ending 0.5 s before the alarm (a
-    # detector that alarms late would otherwise put the fault itself into the "healthy" segment)
-    b1 = int(np.searchsorted(t, min(t_alarm - 0.5, t[b0] + BASELINE_S)))
-    if t[min(b1, t.size - 1)] - t[b0] < MIN_BASELINE_S:
-        return Diagnosis("unknown", first_alarm_s=t_alarm, window_s=window_s,
+    b0, b1 = healthy_segment(t, calibration.settle_s, t_det)
+    if t[min(b1, t.size - 1)] - t[min(b0, t.size - 1)] < MIN_BASELINE_S:
+        if t_det is None:
+            return Diagnosis("healthy", window_s=window_s,
+                             reason=f"no alarm (the log is too short for the bank: under {MIN_BASELINE_S:g} s after settling)")
+        return Diagnosis("unknown", first_alarm_s=t_det, window_s=window_s,
                          reason=f"less than {MIN_BASELINE_S:g} s of healthy log before the alarm to learn its residuals on")
+    sigs = signatures(res, model.plant)
+    base = slice(b0, b1)
+    threshold = (calibration.bank or {}).get("threshold")
+    t_bank = None
+    if threshold is not None:
+        st, score = bank_scores(res, model.plant, base, sigs)
+        t_bank = first_change(st, score, 0, threshold=float(threshold))
+    detected_by = "detector"
+    if t_bank is not None and (t_det is None or t_bank < t_det):
+        t_alarm, detected_by = t_bank, "bank"
+    elif t_det is not None:
+        t_alarm = t_det
+    else:
+        return Diagnosis("healthy", window_s=window_s, reason="no alarm, and no change in the residual equations")
     w1 = int(np.searchsorted(t, t_alarm + window_s))
     if w1 - int(np.searchsorted(t, t_alarm)) < 20:
-        return Diagnosis("unknown", first_alarm_s=t_alarm, window_s=window_s,
+        return Diagnosis("unknown", first_alarm_s=t_alarm, window_s=window_s, detected_by=detected_by,
                          reason="the log ends too soon after the alarm to isolate")
-    sigs = signatures(res, model.plant)
     onset = t_alarm
-    base, w0 = slice(b0, b1), int(np.searchsorted(t, t_alarm))
+    w0 = int(np.searchsorted(t, t_alarm))
     cands = fit_bank(res, model.plant, base, slice(w0, w1), sigs)
     name, why, same = decide(cands)
     settled = None
@@ -264,4 +330,85 @@ def diagnose(run, calibration, *, window_s: float = 3.0, path: str | None = None
     return Diagnosis(name, candidates=[{k: c[k] for k in ("fault", "size", "size_ci95", "unit", "score")}
                                        for c in cands],
                      first_alarm_s=t_alarm, isolated_at_s=settled, reason=why, indistinguishable=same,
-                     window_s=window_s, onset_s=onset)
+                     window_s=window_s, onset_s=onset, detected_by=detected_by)
+
+
+def healthy_segment(t: np.ndarray, settle_s: float, t_alarm: float | None = None) -> tuple[int, int]:
+    """Sample range the residuals are learned on: from settling for at most ``BASELINE_S``.
+
+    It ends 0.5 s before ``t_alarm`` at the latest: a detector that alarms late would otherwise put
+    the fault itself into the "healthy" segment.
+
+    Parameters
+    ----------
+    t : ndarray
+        Time stamps [s].
+    settle_s : float
+        The calibration's settling time [s].
+    t_alarm : float, optional
+        The first alarm.
+
+    Returns
+    -------
+    tuple of int
+    """
+    b0 = int(np.searchsorted(t, t[0] + max(SETTLE_S, settle_s) + 0.5))
+    end = t[min(b0, t.size - 1)] + BASELINE_S
+    return b0, int(np.searchsorted(t, end if t_alarm is None else min(t_alarm - 0.5, end)))
+
+
+def bank_scores(res, plant, base: slice, sigs: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The bank's best physical score on every window of ``SCAN_S`` after ``base`` (:mod:`~fdtde.detect.bank_scan`).
+
+    Parameters
+    ----------
+    res : Residuals
+        The log's residual equations.
+    plant : EhaParams
+        The model.
+    base : slice
+        The healthy segment.
+    sigs : dict, optional
+        :func:`~fdtde.detect.signatures.signatures` of ``res``.
+
+    Returns
+    -------
+    time, score : ndarray
+        Window end times (from a full window after ``base``) and their scores.
+    """
+    t = res.time
+    tau = float(np.median(np.diff(t)))
+    n = max(2, int(round(SCAN_S / tau)))
+    sl = slice(base.stop, t.size)
+    if sl.stop - sl.start <= n:
+        return t[:0], np.zeros(0)
+    y, cols, c_sum = whiten(res, plant, base, sl, sigs)
+    score = scan(y, cols, c_sum, n, PHYSICAL)
+    return t[sl][n:], score[n:]
+
+
+def bank_healthy_max(run, plant, *, settle_s: float, command_delay: int = 0) -> float | None:
+    """Highest held bank score on a healthy log (what :func:`fdtde.detect.bank_scan.threshold_from` needs).
+
+    Parameters
+    ----------
+    run : Run
+        A healthy log.
+    plant : EhaParams
+        The model.
+    settle_s : float
+        Settling time [s].
+    command_delay : int
+        Periods between the logged command and the valve.
+
+    Returns
+    -------
+    float or None
+        None when the log is too short for the bank.
+    """
+    res = log_residuals(run, plant, command_delay=command_delay)
+    b0, b1 = healthy_segment(res.time, settle_s)
+    if b1 - b0 < 2 or res.time[min(b1, res.time.size - 1)] - res.time[b0] < MIN_BASELINE_S:
+        return None
+    st, score = bank_scores(res, plant, slice(b0, b1))
+    return held_max(st, score) if st.size else None

@@ -29,15 +29,14 @@ from fdtde.model.faults import ALL
 #: the fault signature matrix: equations each fault enters (docs/diagnosis.md)
 FSM: dict[str, tuple[str, ...]] = {
     "internal-leakage": ("hydraulics",),
-    "external-leakage": ("hydraulics", "chamber_sum"),
+    "external-leakage": ("hydraulics", "chamber_rate"),
     "valve-gain-loss": ("hydraulics",),
-    "supply-pressure-drop": ("hydraulics", "chamber_sum"),
+    "supply-pressure-drop": ("hydraulics", "chamber_rate"),
     "friction-increase": ("mechanics",),
-    "pressure-sensor-bias": ("mechanics", "hydraulics", "chamber_sum"),
+    "pressure-sensor-bias": ("mechanics", "hydraulics", "chamber_rate"),
     "position-sensor-drift": ("mechanics", "hydraulics"),
 }
-#: on eq. (6) P1 + P2 is P_s by construction: the chamber sum sees only the supply and a sensor bias
-EQ6_SUM = ("supply-pressure-drop", "pressure-sensor-bias")
+#: on eq. (6) P1 + P2 is P_s by construction: there is no chamber-rate equation
 ALIKE = 0.99
 
 
@@ -54,7 +53,7 @@ def structural(two_chambers: bool = True) -> dict[str, Any]:
     dict
         ``matrix`` (fault → equations), ``pairs`` (``[a, b, verdict]``), ``equations``.
     """
-    fsm = {f: tuple(e for e in eqs if two_chambers or e != "chamber_sum" or f in EQ6_SUM) for f, eqs in FSM.items()}
+    fsm = {f: tuple(e for e in eqs if two_chambers or e != "chamber_rate") for f, eqs in FSM.items()}
     pairs = []
     for a, b in combinations(ALL, 2):
         sa, sb = set(fsm[a]), set(fsm[b])

@@ -6,27 +6,32 @@ With the logged ``y, P1, P2, u`` and the model (a preset), offline and at zero p
 * **mechanics** ``r_m = ÿ − g_a·P_L + b·ẏ`` with ``b = g_b + k_f + f_c`` [m/s²];
 * **hydraulics** ``r_h = Ṗ_L + h_b·P_L + h_c·ẏ − h_a·√(P_s − P_L·sign u_e)·u_e`` [Pa/s], ``u_e`` the
   command through the model's valve overlap;
-* **chamber sum** ``r_s = P1 + P2`` [Pa]: its level is the supply pressure's business (eq. 6 fixes
-  it at ``P_s``; two chamber pressures let it move).
+* **chamber rate** ``r_r = Ṗ1 + Ṗ2 − (q̇1 + q̇2)`` [Pa/s], ``q̇1, q̇2`` the valve's per-land pressure
+  rates with the measured chamber pressures (:func:`_lands`; half of eq. 6's valve term each when
+  ``P1 + P2 = P_s``). The piston flow and an internal leak cancel in it; a leak to tank, the supply
+  and the lands' own flows do not. (Eq. 6's logs have no such equation: their P1, P2 are
+  ``(P_s ± P_L)/2``.) It is a small difference of two large land flows, so its model error is taken
+  as :data:`LAND_ERROR` of their magnitudes, per sample.
 
 A fault of size θ changes them by ``θ·s(x)``, its *signature* (first order in θ; the columns of
 :func:`signatures`, one row per equation):
 
 =========================  =========================  ===========================  ==============
-fault (size)               mechanics                  hydraulics                   chamber sum
+fault (size)               mechanics                  hydraulics                   chamber rate
 =========================  =========================  ===========================  ==============
 internal-leakage (C_t)     —                          −h_d·√|P_L|·sign P_L         —
-external-leakage (C_e)     —                          −(h_d/2)·√P1                 free level ↓
-valve-gain-loss (f)        —                          −h_a·√(P_s − P_L·sgn u)·u    —
-supply-pressure-drop (f)   —                          −h_a·u·P_s/(2√(P_s − P_L·sgn u))  −P_s
+external-leakage (C_e)     —                          −(h_d/2)·√P1                 −(h_d/2)·√P1
+valve-gain-loss (f)        —                          −h_a·√(P_s − P_L·sgn u)·u    −(q̇1 + q̇2)
+supply-pressure-drop (f)   —                          −h_a·u·P_s/(2√(P_s − P_L·sgn u))  −P_s·∂(q̇1 + q̇2)/∂P_s
 friction-increase (k − 1)  −b·ẏ                       —                            —
-pressure-sensor-bias (b)   −g_a                       +h_b                         +1
+pressure-sensor-bias (b)   −g_a                       +h_b                         −∂q̇1/∂P1
 position-sensor-drift (r)  +b                         +h_c                         —
 =========================  =========================  ===========================  ==============
 
-(An external leak's effect on the level depends on the valve's flows, so it gets a free level
-parameter of its own.) The bank (:mod:`fdtde.detect.diagnosis`) fits each column to the change of
-the residuals after an alarm.
+The chamber-sum level ``P1 + P2`` is not an equation: it is a state, not algebraic in a fault (a leak
+to tank pulls it down over seconds), but where it settles sizes a supply drop
+(:mod:`fdtde.detect.diagnosis`). The bank fits each column to the change of the residuals after an
+alarm.
 """
 
 from __future__ import annotations
@@ -39,7 +44,12 @@ from fdtde.model.params import EhaParams
 
 #: window of the zero-phase derivatives [s]
 SG_S = 0.1
-EQUATIONS = ("mechanics", "hydraulics", "chamber_sum")
+#: the chamber-sum rate is a small difference of two large land flows: its model error is taken as
+#: this share of their magnitudes (per sample), added to the healthy spread
+LAND_ERROR = 0.01
+#: the same for the mechanics and hydraulics: a share of the magnitude of their model terms
+TERM_ERROR = 0.02
+EQUATIONS = ("mechanics", "hydraulics", "chamber_rate")
 
 
 @dataclass(frozen=True)
@@ -49,11 +59,13 @@ class Residuals:
     Attributes
     ----------
     time : ndarray, shape (T,)
-    r : ndarray, shape (T, 3)
+    r : ndarray, shape (T, 4)
         ``r_m, r_h, r_s`` (:data:`EQUATIONS`).
-    v, a, p_l, p1, u_e, sq : ndarray, shape (T,)
-        Velocity, acceleration, load pressure, chamber-1 pressure, effective command and
-        ``√(P_s − P_L·sign u_e)``.
+    v, a, p_l, p1, u_e, sq, p2 : ndarray, shape (T,)
+        Velocity, acceleration, load pressure, chamber-1 pressure, effective command,
+        ``√(P_s − P_L·sign u_e)`` and chamber-2 pressure.
+    model_error : ndarray, shape (T, 3)
+        Per-sample model-error scale of each equation (added to the healthy spread when whitening).
     """
 
     time: np.ndarray
@@ -64,10 +76,12 @@ class Residuals:
     p1: np.ndarray
     u_e: np.ndarray
     sq: np.ndarray
+    p2: np.ndarray
+    model_error: np.ndarray
 
 
 def residual_equations(time: np.ndarray, y: np.ndarray, p1: np.ndarray, p2: np.ndarray, u: np.ndarray,
-                       plant: EhaParams, *, command_delay: int = 0) -> Residuals:
+                       plant: EhaParams, *, command_delay: int = 0, chambers: bool = True) -> Residuals:
     """The three residuals of the module docstring.
 
     Parameters
@@ -78,6 +92,9 @@ def residual_equations(time: np.ndarray, y: np.ndarray, p1: np.ndarray, p2: np.n
         The model.
     command_delay : int
         Periods between the logged command and the valve.
+    chambers : bool
+        The chamber pressures are measured states. False for a log of eq. (6), whose ``P1, P2``
+        are ``(P_s ± P_L)/2``: its chamber-rate residual is then left out (all zero).
 
     Returns
     -------
@@ -101,16 +118,57 @@ def residual_equations(time: np.ndarray, y: np.ndarray, p1: np.ndarray, p2: np.n
     b = plant.g_b + plant.k_f + plant.f_c
     r_m = a - plant.g_a * plf + b * v
     r_h = dpl + plant.h_b * plf + plant.h_c * v - plant.h_a * sq * ue
-    r_s = savgol_filter(p1 + p2, win, 1)
-    return Residuals(time=np.asarray(time, float), r=np.column_stack([r_m, r_h, r_s]), v=v, a=a, p_l=plf,
-                     p1=savgol_filter(p1, win, 1), u_e=ue, sq=sq)
+    p1f, p2f = savgol_filter(p1, win, 1), savgol_filter(p2, win, 1)
+    land = _lands(p1f, p2f, ue, plant)
+    r_r = savgol_filter(p1 + p2, win, 2, deriv=1, delta=tau) - (land[0] + land[1])
+    if not chambers:
+        r_r = np.zeros_like(r_r)
+    err = np.column_stack([TERM_ERROR * (np.abs(plant.g_a * plf) + np.abs(b * v)),
+                           TERM_ERROR * (np.abs(plant.h_b * plf) + np.abs(plant.h_c * v) + np.abs(plant.h_a * sq * ue)),
+                           LAND_ERROR * (np.abs(land[0]) + np.abs(land[1])) * chambers])
+    return Residuals(time=np.asarray(time, float), r=np.column_stack([r_m, r_h, r_r]), v=v, a=a, p_l=plf,
+                     p1=p1f, u_e=ue, sq=sq, p2=p2f, model_error=err)
+
+
+def _lands(p1: np.ndarray, p2: np.ndarray, ue: np.ndarray, plant: EhaParams, p_s: float | None = None):
+    """Per-chamber valve pressure rates ``(Ṗ1, Ṗ2)`` of a symmetric critical-centre valve [Pa/s].
+
+    Half of eq. (6)'s ``h_a·√(P_s − P_L·sign u)·u`` per chamber when ``P1 + P2 = P_s``; with the
+    measured pressures otherwise (tank at 0).
+    """
+    ps = plant.P_s if p_s is None else p_s
+    k = plant.h_a / np.sqrt(2.0)
+    pos = ue >= 0.0
+    q1 = k * ue * np.sqrt(np.maximum(np.where(pos, ps - p1, p1), 0.0))
+    q2 = -k * ue * np.sqrt(np.maximum(np.where(pos, p2, ps - p2), 0.0))
+    return q1, q2
+
+
+def log_residuals(run, plant: EhaParams, *, command_delay: int = 0) -> Residuals:
+    """:func:`residual_equations` of a log (its chamber-rate residual left out for a log of eq. 6).
+
+    Parameters
+    ----------
+    run : Run
+        The log.
+    plant : EhaParams
+        The model.
+    command_delay : int
+        Periods between the logged command and the valve.
+
+    Returns
+    -------
+    Residuals
+    """
+    return residual_equations(run.time, run["y"], run["p1"], run["p2"], run["u"], plant, command_delay=command_delay,
+                              chambers=run.metadata.get("plant_kind") != "eq6")
 
 
 def signatures(res: Residuals, plant: EhaParams) -> dict[str, np.ndarray]:
     """Each fault's signature, shape ``(T, 3, k)``: ``k`` columns (size, and free nuisance parameters).
 
     The first column of each is the fault's size in its unit (:data:`fdtde.model.faults.UNITS`;
-    ``friction-increase``: ``k − 1``); the external leak's second column is its free level.
+    ``friction-increase``: ``k − 1``); ``k = 1`` for every fault here.
 
     Parameters
     ----------
@@ -129,16 +187,29 @@ def signatures(res: Residuals, plant: EhaParams) -> dict[str, np.ndarray]:
     b = plant.g_b + plant.k_f + plant.f_c
     h_d = plant.h_d
 
-    def col(m, h, s):
-        return np.stack([m, h, s], axis=1)
+    def col(m, h, s, r=z):
+        return np.stack([m, h, r], axis=1)
+    q1, q2 = _lands(res.p1, res.p2, res.u_e, plant)
+    # the sum rate's change per unit fault, by a small step of the model (supply, P1 offset)
+    eps_s = 1e-3
+    s1, s2 = _lands(res.p1, res.p2, res.u_e, plant, p_s=plant.P_s * (1.0 - eps_s))
+    d_supply = ((s1 + s2) - (q1 + q2)) / eps_s
+    eps_p = 1e3
+    b1, _ = _lands(res.p1 + eps_p, res.p2, res.u_e, plant)
+    d_bias = -(b1 - q1) / eps_p
+    leak1 = -0.5 * h_d * np.sqrt(np.maximum(res.p1, 0.0))
+    if not np.any(res.r[:, 2]):           # no chamber-rate equation (eq. 6's log)
+        d_supply, d_bias, q1, q2 = z, z, z, z
+        leak_r = z
+    else:
+        leak_r = leak1
     return {
         "internal-leakage": col(z, -h_d * np.sqrt(np.abs(res.p_l)) * np.sign(res.p_l), z)[:, :, None],
-        "external-leakage": np.stack([col(z, -0.5 * h_d * np.sqrt(np.maximum(res.p1, 0.0)), z),
-                                      col(z, z, -one)], axis=2),
-        "valve-gain-loss": col(z, -plant.h_a * res.sq * res.u_e, z)[:, :, None],
+        "external-leakage": col(z, leak1, z, leak_r)[:, :, None],
+        "valve-gain-loss": col(z, -plant.h_a * res.sq * res.u_e, z, -(q1 + q2))[:, :, None],
         "supply-pressure-drop": col(z, -plant.h_a * res.u_e * plant.P_s / (2.0 * res.sq),
-                                    -plant.P_s * one)[:, :, None],
+                                    -plant.P_s * one, d_supply)[:, :, None],
         "friction-increase": col(-b * res.v, z, z)[:, :, None],
-        "pressure-sensor-bias": col(-plant.g_a * one, plant.h_b * one, one)[:, :, None],
+        "pressure-sensor-bias": col(-plant.g_a * one, plant.h_b * one, one, d_bias)[:, :, None],
         "position-sensor-drift": col(b * one, plant.h_c * one, z)[:, :, None],
     }
