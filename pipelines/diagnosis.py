@@ -27,14 +27,17 @@ def write_readme(out: Path, doc: dict, elapsed: float) -> None:
              f"{' and '.join(d['profiles'])}, on held-out days {d['days'][0]}-{d['days'][-1]}; "
              f"**diagnosis** `fdtde diagnose` with a {d['window_s']:g} s window (docs/diagnosis.md). "
              "*Indistinguishable*: `unknown` naming the true fault and a partner that the isolability "
-             "analysis calls confusable — not counted as an error.", "",
-             "| fault | size | runs | detected | correct | indistinguishable | unknown | median isolation after alarm [s] | median size error | size within 25 % |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "analysis calls confusable — not counted as an error. *Detected* counts the detector's alarms and "
+             "the bank's own (its GLR over 1 s windows above "
+             f"{doc['bank'].get('threshold', float('nan')):.0f}, twice the highest held score on the "
+             f"{doc['bank'].get('runs', 0)} healthy calibration logs); *by the bank*: runs the bank saw first.", "",
+             "| fault | size | runs | detected | by the bank | correct | indistinguishable | unknown | median isolation after alarm [s] | median size error | size within 25 % |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for c in doc["cells"]:
         if c["fault"] == "healthy":
             continue
         f = lambda v, s=".2f": "—" if v is None else format(v, s)   # noqa: E731
-        lines.append(f"| {c['fault']} | {c['size']:g} | {c['runs']} | {c['detected']:.0%} | {c['correct']:.0%} | "
+        lines.append(f"| {c['fault']} | {c['size']:g} | {c['runs']} | {c['detected']:.0%} | {c.get('detected_by_bank', 0):.0%} | {c['correct']:.0%} | "
                      f"{c['indistinguishable']:.0%} | {c['unknown']:.0%} | {f(c['median_isolation_after_alarm_s'])} | "
                      f"{f(c['median_size_error'], '.0%')} | {f(c['size_within_25pct'], '.0%')} |")
     h = next(c for c in doc["cells"] if c["fault"] == "healthy")
@@ -66,7 +69,7 @@ def main(argv=None) -> int:
     design = DiagnosisDesign(runs=6, healthy_runs=20) if args.quick else DiagnosisDesign()
     study = run_diagnosis_study(bench, cal, design,
                                 progress=lambda m: print(f"[{time.time() - t0:6.0f} s] {m}", file=sys.stderr, flush=True))
-    doc = study.to_dict() | {"detector": "cusum-normalized", "mu": cal.mu}
+    doc = study.to_dict() | {"detector": "cusum-normalized", "mu": cal.mu, "bank": cal.bank}
     tmp = out / "results.json.tmp"
     tmp.write_text(json.dumps(doc, indent=1, default=float))
     tmp.replace(out / "results.json")

@@ -107,6 +107,14 @@ def test_the_bank_detects_a_friction_increase_the_detector_does_not_see(bench_ca
     assert old.diagnose(run).diagnosis == "healthy"
 
 
+def test_bench_position_sensor_drift_is_recovered(bench_cal):
+    """1 mm/s of drift: the loop follows it, so δ̂ barely moves; the hydraulics see h_c·r. Measured: 0.97e-3."""
+    d = bench_cal.diagnose(_run(load_preset("bench"), [FaultSpec("position-sensor-drift", 1e-3)],
+                                profile="multisine", seed=1))
+    assert d.diagnosis == "position-sensor-drift", d.to_dict()
+    assert d.candidates[0]["size"] == pytest.approx(1e-3, rel=0.1)
+
+
 def test_the_windowed_scan_equals_a_least_squares_fit_of_each_window(bench_cal):
     """scan() from cumulative sums against fit_bank's direct solve on the same windows (1e-6 relative)."""
     bench = load_preset("bench")

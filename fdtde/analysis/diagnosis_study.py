@@ -119,7 +119,7 @@ def run_diagnosis_study(plant: Preset, calibration: Calibration, design: Diagnos
         say(f"{name} {size:g}")
         n = design.healthy_runs if name == "healthy" else design.runs
         row = out.confusion.setdefault(name if name == "healthy" else f"{name} {size:g}", {a: 0 for a in answers})
-        iso_alarm, iso_onset, errs, detected = [], [], [], 0
+        iso_alarm, iso_onset, errs, detected, by_bank = [], [], [], 0, 0
         for j, p in enumerate(design.profiles):
             idx = list(range(j, n, len(design.profiles)))
             if not idx:
@@ -138,6 +138,7 @@ def run_diagnosis_study(plant: Preset, calibration: Calibration, design: Diagnos
                     ans = "indistinguishable"
                 row[ans] += 1
                 detected += d.first_alarm_s is not None
+                by_bank += d.detected_by == "bank"
                 if name != "healthy" and ans == name:
                     if d.isolated_at_s is not None:
                         iso_alarm.append(d.isolated_at_s - d.first_alarm_s)
@@ -148,10 +149,12 @@ def run_diagnosis_study(plant: Preset, calibration: Calibration, design: Diagnos
                     truth = neutral + (size - neutral) * (1.0 - np.exp(-design.alpha * t_end))
                     errs.append(abs((best["size"] - neutral) / (truth - neutral) - 1.0))
         if name == "healthy":
-            out.cells.append({"fault": name, "size": 0.0, "runs": n, "healthy_share": row["healthy"] / n})
+            out.cells.append({"fault": name, "size": 0.0, "runs": n, "healthy_share": row["healthy"] / n,
+                              "detected_by_bank": by_bank / n})
             continue
         out.cells.append({
-            "fault": name, "size": size, "runs": n, "detected": detected / n, "correct": row[name] / n,
+            "fault": name, "size": size, "runs": n, "detected": detected / n, "detected_by_bank": by_bank / n,
+            "correct": row[name] / n,
             "indistinguishable": row["indistinguishable"] / n, "unknown": row["unknown"] / n,
             "median_isolation_after_alarm_s": float(np.median(iso_alarm)) if iso_alarm else None,
             "median_isolation_after_onset_s": float(np.median(iso_onset)) if iso_onset else None,

@@ -3,7 +3,9 @@
 :func:`diagnose` takes a log and a calibration:
 
 1. the calibration's detector says whether and when there is an alarm (inside the calibration
-   envelope; an alarm outside it is not a fault diagnosis: ``"unknown"``);
+   envelope; an alarm outside it is not a fault diagnosis: ``"unknown"``) — or the bank itself, when
+   the calibration learned its threshold and it sees the change first (:mod:`fdtde.detect.bank_scan`;
+   ``detected_by``);
 2. the three residual equations of the log (:mod:`fdtde.detect.signatures`) are learned where it is
    still healthy — the first ``BASELINE_S`` after settling, ending 0.5 s before the alarm at the latest
    (a detector that alarms late must not put the fault into it), regressed per equation on what a healthy bench
