@@ -34,14 +34,15 @@ def write_readme(out: Path, doc: dict, elapsed: float) -> None:
              "| fault | size | runs | detected | by the bank | correct | indistinguishable | unknown | median isolation after alarm [s] | median size error | size within 25 % |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for c in doc["cells"]:
-        if c["fault"] == "healthy":
+        if c["fault"].startswith("healthy"):
             continue
         f = lambda v, s=".2f": "—" if v is None else format(v, s)   # noqa: E731
         lines.append(f"| {c['fault']} | {c['size']:g} | {c['runs']} | {c['detected']:.0%} | {c.get('detected_by_bank', 0):.0%} | {c['correct']:.0%} | "
                      f"{c['indistinguishable']:.0%} | {c['unknown']:.0%} | {f(c['median_isolation_after_alarm_s'])} | "
                      f"{f(c['median_size_error'], '.0%')} | {f(c['size_within_25pct'], '.0%')} |")
-    h = next(c for c in doc["cells"] if c["fault"] == "healthy")
-    lines += ["", f"Healthy runs diagnosed healthy: {h['healthy_share']:.1%} of {h['runs']}.", "",
+    lines += [""] + [f"Healthy runs diagnosed healthy ({'the calibrated profiles' if h['fault'] == 'healthy' else h['fault'][9:]}): "
+                     f"{h['healthy_share']:.1%} of {h['runs']}; the bank alarmed first in {h.get('detected_by_bank', 0):.1%}."
+                     for h in doc["cells"] if h["fault"].startswith("healthy")] + ["",
               "## Confusion matrix (true fault and size × answer, run counts)", ""]
     answers = [a for a in next(iter(doc["confusion"].values()))]
     used = [a for a in answers if any(row[a] for row in doc["confusion"].values())]

@@ -202,7 +202,8 @@ def test_sweep_faults_measures_the_confusion_matrix(tmp_path):
                         "--preset", "bench", "-q", "-o", out], capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr
     doc = json.loads(out.read_text())
-    assert set(doc["confusion"]) == {"healthy", "valve-gain-loss 0.1", "valve-gain-loss 0.3", "valve-gain-loss 0.5"}
+    assert set(doc["confusion"]) == {"healthy", "healthy, unseen trapezoid", "healthy, unseen sine",
+                                     "valve-gain-loss 0.1", "valve-gain-loss 0.3", "valve-gain-loss 0.5"}
     assert sum(doc["confusion"]["valve-gain-loss 0.5"].values()) == 2 and doc["detector"] == "cusum-normalized"
     big = next(c for c in doc["cells"] if c["fault"] == "valve-gain-loss" and c["size"] == 0.5)
     assert big["runs"] == 2 and big["correct"] == 1.0          # measured over 50 runs: 100 %

@@ -35,7 +35,7 @@ SIZES: dict[str, tuple[float, float, float]] = {
     "external-leakage": (1e-9, 3e-9, 1e-8),
     "valve-gain-loss": (0.1, 0.3, 0.5),
     "supply-pressure-drop": (0.1, 0.2, 0.4),
-    "friction-increase": (1.5, 2.0, 3.0),
+    "friction-increase": (1.2, 1.5, 3.0),
     "pressure-sensor-bias": (1e5, 3e5, 1e6),
     "position-sensor-drift": (1e-4, 5e-4, 1e-3),
 }
@@ -61,6 +61,11 @@ class DiagnosisDesign:
         Held-out day seeds, alternating.
     window_s : float
         Diagnosis window after the first alarm [s].
+    unseen_profiles : tuple of str
+        Profiles the calibration never saw, each run healthy ``unseen_runs`` times (false diagnoses
+        where the healthy logs did not reach).
+    unseen_runs : int
+        Healthy runs per unseen profile.
     """
 
     faults: tuple[str, ...] = ALL
@@ -72,6 +77,8 @@ class DiagnosisDesign:
     profiles: tuple[str, ...] = ("multisine", "pick-and-place")
     days: tuple[int, ...] = tuple(range(100, 110))
     window_s: float = 3.0
+    unseen_profiles: tuple[str, ...] = ("trapezoid", "sine")
+    unseen_runs: int = 500
 
 
 @dataclass
@@ -114,14 +121,16 @@ def run_diagnosis_study(plant: Preset, calibration: Calibration, design: Diagnos
     confusable = _confusable(plant.bench is not None)
     out = DiagnosisStudy(design=dataclasses.asdict(design))
     answers = list(ALL) + ["healthy", "unknown", "indistinguishable"]
-    cells = [("healthy", 0.0)] + [(f, s) for f in design.faults for s in SIZES[f]]
-    for name, size in cells:
-        say(f"{name} {size:g}")
-        n = design.healthy_runs if name == "healthy" else design.runs
-        row = out.confusion.setdefault(name if name == "healthy" else f"{name} {size:g}", {a: 0 for a in answers})
+    cells = ([("healthy", 0.0, design.profiles, "healthy")]
+             + [("healthy", 0.0, (p,), f"healthy, unseen {p}") for p in design.unseen_profiles]
+             + [(f, s, design.profiles, f"{f} {s:g}") for f in design.faults for s in SIZES[f]])
+    for name, size, profiles, label in cells:
+        say(label)
+        n = (design.healthy_runs if label == "healthy" else design.unseen_runs) if name == "healthy" else design.runs
+        row = out.confusion.setdefault(label, {a: 0 for a in answers})
         iso_alarm, iso_onset, errs, detected, by_bank = [], [], [], 0, 0
-        for j, p in enumerate(design.profiles):
-            idx = list(range(j, n, len(design.profiles)))
+        for j, p in enumerate(profiles):
+            idx = list(range(j, n, len(profiles)))
             if not idx:
                 continue
             specs = [] if name == "healthy" else [FaultSpec(name, size, design.alpha, design.onset)]
@@ -149,7 +158,7 @@ def run_diagnosis_study(plant: Preset, calibration: Calibration, design: Diagnos
                     truth = neutral + (size - neutral) * (1.0 - np.exp(-design.alpha * t_end))
                     errs.append(abs((best["size"] - neutral) / (truth - neutral) - 1.0))
         if name == "healthy":
-            out.cells.append({"fault": name, "size": 0.0, "runs": n, "healthy_share": row["healthy"] / n,
+            out.cells.append({"fault": label, "size": 0.0, "runs": n, "healthy_share": row["healthy"] / n,
                               "detected_by_bank": by_bank / n})
             continue
         out.cells.append({

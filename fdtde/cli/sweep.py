@@ -111,14 +111,16 @@ def _diagnosis_sweep(args: argparse.Namespace) -> int:
     cal = default_calibration(preset, detector)
     say = None if args.quiet else (lambda m: print(f"diagnosing {m}", file=sys.stderr, flush=True))
     study = run_diagnosis_study(preset, cal, DiagnosisDesign(faults=tuple(names), runs=args.seeds,
-                                                             healthy_runs=max(args.seeds, 20)), progress=say)
+                                                             healthy_runs=max(args.seeds, 20),
+                                                             unseen_runs=max(args.seeds, 10)), progress=say)
     doc = study.to_dict() | {"detector": detector, "mu": cal.mu, "preset": preset.name}
     if args.output:
         write_text_atomic(args.output, json.dumps(doc, indent=1, default=float))
-    lines = [f"{len(study.cells) - 1} cells, {args.seeds} runs each, {detector} on {preset.name}"]
+    faulty = [c for c in study.cells if not c["fault"].startswith("healthy")]
+    lines = [f"{len(faulty)} cells, {args.seeds} runs each, {detector} on {preset.name}"]
     for c in study.cells:
-        if c["fault"] == "healthy":
-            lines.append(f"  healthy: {c['healthy_share']:.1%} of {c['runs']} diagnosed healthy")
+        if c["fault"].startswith("healthy"):
+            lines.append(f"  {c['fault']}: {c['healthy_share']:.1%} of {c['runs']} diagnosed healthy")
         else:
             lines.append(f"  {c['fault']:22s} {c['size']:<8g} detected {c['detected']:.0%}, correct {c['correct']:.0%}, "
                          f"indistinguishable {c['indistinguishable']:.0%}, unknown {c['unknown']:.0%}")

@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from fdtde.detect.bank_scan import SCAN_S, first_change, held_max, scan
+from fdtde.detect.envelope import V_HOLD
 from fdtde.detect.signatures import EQUATIONS, log_residuals, signatures
 from fdtde.estimation.residual import SETTLE_S
 from fdtde.model.faults import UNITS
@@ -49,6 +50,10 @@ REL_MARGIN = 0.01
 SD_FLOOR = 0.1
 #: longest healthy segment learned on, from the start of the log [s]
 BASELINE_S = 4.0
+#: the bank detects only where the velocity is within the healthy segment's range, widened by this share
+COVER_MARGIN = 0.1
+#: ... and by no more than this [m/s] (a segment that moved one way only must not cover the other)
+COVER_MAX_V = 1e-4
 #: least healthy time before the alarm to learn the residuals on [s]
 MIN_BASELINE_S = 2.0
 
@@ -385,8 +390,27 @@ def bank_scores(res, plant, base: slice, sigs: dict | None = None) -> tuple[np.n
     if sl.stop - sl.start <= n:
         return t[:0], np.zeros(0)
     y, cols, c_sum = whiten(res, plant, base, sl, sigs)
+    keep = covered(res, base, sl)
+    y = y * keep[:, None]
+    cols = {k: c * keep[:, None, None] for k, c in cols.items()}
     score = scan(y, cols, c_sum, n, PHYSICAL)
     return t[sl][n:], score[n:]
+
+
+def covered(res, base: slice, sl: slice) -> np.ndarray:
+    """Samples of ``sl`` in motion whose velocity lies within the healthy segment's range (± a tenth of it, ≤ 0.1 mm/s).
+
+    The healthy segment's regression is extrapolated elsewhere, and a healthy log that later moves
+    faster or the other way scored like a fault (pick-and-place: ~450 against ~20 on multisine). At
+    rest (``|ẏ| <`` the envelope's ``V_HOLD``) static friction holds any load pressure and the spool's
+    overlap any small command: the model says nothing there (a trapezoid's holds scored ~1200). The
+    velocity follows the reference, not the fault, so a fault does not move itself out of coverage.
+    """
+    vb = res.v[base]
+    lo, hi = float(vb.min()), float(vb.max())
+    m = min(COVER_MARGIN * (hi - lo), COVER_MAX_V)
+    v = res.v[sl]
+    return ((v >= lo - m) & (v <= hi + m) & (np.abs(v) >= V_HOLD)).astype(float)
 
 
 def bank_healthy_max(run, plant, *, settle_s: float, command_delay: int = 0) -> float | None:
