@@ -302,8 +302,8 @@ def diagnose(run, calibration, *, window_s: float = 3.0, path: str | None = None
                              reason=f"no alarm (the log is too short for the bank: under {MIN_BASELINE_S:g} s after settling)")
         return Diagnosis("unknown", first_alarm_s=t_det, window_s=window_s,
                          reason=f"less than {MIN_BASELINE_S:g} s of healthy log before the alarm to learn its residuals on")
-    sigs = signatures(res, model.plant)
     base = slice(b0, b1)
+    sigs = signatures(res, model.plant, damping=measured_damping(res, model.plant, base))
     threshold = (calibration.bank or {}).get("threshold")
     t_bank = None
     if threshold is not None:
@@ -338,6 +338,31 @@ def diagnose(run, calibration, *, window_s: float = 3.0, path: str | None = None
                                        for c in cands],
                      first_alarm_s=t_alarm, isolated_at_s=settled, reason=why, indistinguishable=same,
                      window_s=window_s, onset_s=onset, detected_by=detected_by)
+
+
+def measured_damping(res, plant, base: slice) -> float | None:
+    """The damping ``b`` the healthy segment shows: the model's minus the mechanics residual's slope in ẏ.
+
+    ``r_m = ÿ − g_a·P_L + b·ẏ`` of a plant damped by ``b'`` is ``(b − b')·ẏ``; the baseline regression's
+    velocity coefficient is ``b − b'``. None (the model's) when the segment barely moves or the
+    result is not positive.
+
+    Parameters
+    ----------
+    res : Residuals
+    plant : EhaParams
+    base : slice
+
+    Returns
+    -------
+    float or None
+    """
+    X = _nuisance(res, base)
+    if X.shape[0] < 10 or float(np.ptp(res.v[base])) < 2 * V_HOLD:
+        return None
+    coef, *_ = np.linalg.lstsq(X, res.r[base, 0], rcond=None)
+    b = plant.g_b + plant.k_f + plant.f_c - float(coef[1])
+    return b if np.isfinite(b) and b > 0 else None
 
 
 def healthy_segment(t: np.ndarray, settle_s: float, t_alarm: float | None = None) -> tuple[int, int]:
@@ -436,5 +461,6 @@ def bank_healthy_max(run, plant, *, settle_s: float, command_delay: int = 0) -> 
     b0, b1 = healthy_segment(res.time, settle_s)
     if b1 - b0 < 2 or res.time[min(b1, res.time.size - 1)] - res.time[b0] < MIN_BASELINE_S:
         return None
-    st, score = bank_scores(res, plant, slice(b0, b1))
+    base = slice(b0, b1)
+    st, score = bank_scores(res, plant, base, signatures(res, plant, damping=measured_damping(res, plant, base)))
     return held_max(st, score) if st.size else None

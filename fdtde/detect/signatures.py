@@ -164,7 +164,7 @@ def log_residuals(run, plant: EhaParams, *, command_delay: int = 0) -> Residuals
                               chambers=run.metadata.get("plant_kind") != "eq6")
 
 
-def signatures(res: Residuals, plant: EhaParams) -> dict[str, np.ndarray]:
+def signatures(res: Residuals, plant: EhaParams, *, damping: float | None = None) -> dict[str, np.ndarray]:
     """Each fault's signature, shape ``(T, 3, k)``: ``k`` columns (size, and free nuisance parameters).
 
     The first column of each is the fault's size in its unit (:data:`fdtde.model.faults.UNITS`;
@@ -176,6 +176,9 @@ def signatures(res: Residuals, plant: EhaParams) -> dict[str, np.ndarray]:
         :func:`residual_equations` of the log.
     plant : EhaParams
         The model.
+    damping : float, optional
+        The log's own damping ``b`` [1/s] where a healthy segment measured it (oil temperature moves
+        it by tens of percent); friction and a position drift act through it. Default the model's.
 
     Returns
     -------
@@ -184,7 +187,7 @@ def signatures(res: Residuals, plant: EhaParams) -> dict[str, np.ndarray]:
     T = res.time.size
     z = np.zeros(T)
     one = np.ones(T)
-    b = plant.g_b + plant.k_f + plant.f_c
+    b = plant.g_b + plant.k_f + plant.f_c if damping is None else float(damping)
     h_d = plant.h_d
 
     def col(m, h, s, r=z):
