@@ -17,7 +17,7 @@ import pytest
 import fdtde
 from fdtde.detect.bank_scan import scan
 from fdtde.detect.calibration import CalibrationSettings, calibrate, calibrate_bank
-from fdtde.detect.diagnosis import PHYSICAL, decide, fit_bank, whiten
+from fdtde.detect.diagnosis import PHYSICAL, covered, decide, fit_bank, healthy_segment, whiten
 from fdtde.detect.signatures import log_residuals, signatures
 from fdtde.detect.factory import make_detector
 from fdtde.estimation.lumped_tde import ResidualEstimator
@@ -108,11 +108,14 @@ def test_the_bank_detects_a_friction_increase_the_detector_does_not_see(bench_ca
 
 
 def test_bench_position_sensor_drift_is_recovered(bench_cal):
-    """1 mm/s of drift: the loop follows it, so δ̂ barely moves; the hydraulics see h_c·r. Measured: 0.97e-3."""
+    """1 mm/s of drift: the loop follows it, so δ̂ barely moves; the mechanics see b·r (b the log's damping).
+
+    Measured 1.12e-3 (the issue's target: within 25 %).
+    """
     d = bench_cal.diagnose(_run(load_preset("bench"), [FaultSpec("position-sensor-drift", 1e-3)],
                                 profile="multisine", seed=1))
     assert d.diagnosis == "position-sensor-drift", d.to_dict()
-    assert d.candidates[0]["size"] == pytest.approx(1e-3, rel=0.1)
+    assert d.candidates[0]["size"] == pytest.approx(1e-3, rel=0.25)
 
 
 def test_the_windowed_scan_equals_a_least_squares_fit_of_each_window(bench_cal):
@@ -129,6 +132,22 @@ def test_the_windowed_scan_equals_a_least_squares_fit_of_each_window(bench_cal):
         win = slice(sl.start + end - n + 1, sl.start + end + 1)
         best = max(c["score"] for c in fit_bank(res, bench.plant, base, win, sigs) if c["physical"])
         assert score[end] == pytest.approx(best, rel=1e-6, abs=1e-6)
+
+
+def test_the_bank_does_not_judge_rest_or_a_saturated_valve(bench_cal):
+    """A healthy trapezoid holds still between ramps: static friction and the spool overlap hold any P_L and
+    small command there, which the model cannot say (it scored ~1200 before rest was left out)."""
+    bench = load_preset("bench")
+    run = _run(bench, [], profile="trapezoid", seed=2)
+    res = log_residuals(run, bench.plant)
+    b0, b1 = healthy_segment(res.time, bench_cal.settle_s)
+    base, sl = slice(b0, b1), slice(b1, res.time.size)
+    judged = covered(res, base, sl, bench.plant)
+    still = np.abs(res.v[sl]) < 5e-4
+    assert still.any() and not judged[still].any()
+    sat = np.abs(res.u_e[sl]) >= 0.95 * bench.plant.u_max
+    assert not judged[sat, 1:].any()                 # the hydraulics are not judged where the valve saturates
+    assert bench_cal.diagnose(run).diagnosis == "healthy"
 
 
 def test_internal_leakage_and_valve_gain_loss_look_alike_and_are_reported_so(bench_cal):
@@ -181,6 +200,8 @@ def test_cli_diagnose_and_isolability(tmp_path):
     assert run("simulate", "--fault", "external-leakage", "--fault-size", "3e-8", "--duration", 20,
                "-o", tmp_path / "ext.mcap").returncode == 0
     assert run("calibrate", tmp_path / "h1.mcap", tmp_path / "h2.mcap", "-o", tmp_path / "c.json").returncode == 0
+    bank = json.loads((tmp_path / "c.json").read_text())["bank"]          # the bank's threshold, learned too
+    assert bank["runs"] == 2 and bank["threshold"] >= max(2.0 * bank["healthy_max"], 100.0)
     p = run("diagnose", tmp_path / "ext.mcap", "--calibration", tmp_path / "c.json", "--json")
     assert p.returncode == 0, p.stderr
     doc = json.loads(p.stdout)

@@ -172,7 +172,8 @@ def run_diagnosis_study(plant: Preset, calibration: Calibration, design: Diagnos
     return out
 
 
-def default_calibration(plant: Preset, detector: str = "cusum-normalized", seconds: float = 600.0) -> Calibration:
+def default_calibration(plant: Preset, detector: str = "cusum-normalized", seconds: float = 600.0,
+                        model: Preset | None = None) -> Calibration:
     """The calibration the diagnosis report uses: healthy multisine and pick-and-place on days 0-2.
 
     Peaks over threshold for 0.1 false alarms per hour, as in reports/robustness/.
@@ -185,23 +186,28 @@ def default_calibration(plant: Preset, detector: str = "cusum-normalized", secon
         Detector name.
     seconds : float
         Length of each of the six healthy runs [s].
+    model : Preset, optional
+        The model the residuals assume (e.g. what ``fdtde identify`` wrote); default ``plant``
+        itself. The loop's controller always runs on ``plant``'s own preset.
 
     Returns
     -------
     Calibration
     """
-    from fdtde.detect.calibration import CalibrationSettings, calibrate
+    from fdtde.detect.calibration import CalibrationSettings, calibrate, calibrate_bank
     from fdtde.detect.factory import make_detector
     from fdtde.estimation.lumped_tde import ResidualEstimator
-    est = ResidualEstimator.from_preset_table(plant.estimator)
-    from fdtde.detect.calibration import calibrate_bank
+    from fdtde.estimation.residual import compute_residual
+    model = model or plant
+    est = ResidualEstimator.from_preset_table(model.estimator)
     res, runs = [], []
     for j, p in enumerate(("multisine", "pick-and-place")):
         b = simulate(plant, make_scenario("healthy", duration=seconds, profile=p, profile_seed=1),
                      seeds=[900 + 3 * j + d for d in range(3)], days=[0, 1, 2])
-        res += b.residuals(plant, est)
         runs += [b.run(k) for k in range(3)]
+        res += (b.residuals(plant, est) if model is plant else
+                [compute_residual(r, preset=model, estimator=est) for r in runs[-3:]])
     cal = calibrate(res, [], CalibrationSettings(method="pot", target_far_per_hour=0.1), make_detector(detector))
-    cal.bank = calibrate_bank(runs, plant.plant, settle_s=cal.settle_s,
+    cal.bank = calibrate_bank(runs, model.plant, settle_s=cal.settle_s,
                               command_delay=int(cal.estimator.get("command_delay", 0)))
     return cal

@@ -39,7 +39,8 @@ def _window_sums(x: np.ndarray, n: int) -> np.ndarray:
 
 
 def scan(y: np.ndarray, cols: dict[str, np.ndarray], n_eff_per_sample: float, window: int,
-         physical: dict[str, tuple[float, float]]) -> np.ndarray:
+         physical: dict[str, tuple[float, float]], judged: np.ndarray | None = None,
+         min_share: float = 0.5) -> np.ndarray:
     """Best physical hypothesis score of the window ending at each sample.
 
     Parameters
@@ -54,30 +55,42 @@ def scan(y: np.ndarray, cols: dict[str, np.ndarray], n_eff_per_sample: float, wi
         Window length [samples].
     physical : dict of str to (float, float)
         Open interval of physical sizes per hypothesis.
+    judged : ndarray, shape (T, E), optional
+        1 where an equation's sample may be judged, 0 where it may not (outside the model's range);
+        default all.
+    min_share : float
+        An equation counts in a window only where at least this share of its samples are judged
+        (a window mostly outside the range is not judged on the few samples left in it).
 
     Returns
     -------
     ndarray, shape (T,)
-        The best score (``-inf`` where no hypothesis is physical).
+        The best score (``-inf`` where no hypothesis is physical or no equation counts).
     """
-    T = y.shape[0]
+    T, E = y.shape
     best = np.full(T, -np.inf)
     n = np.minimum(np.arange(1, T + 1), window) * n_eff_per_sample
     pen = np.log(np.maximum(n, 2.0))
+    if judged is None:
+        judged = np.ones((T, E))
+    y = y * judged
+    active = (_window_sums(judged, window) >= min_share * window).astype(float)      # (T, E)
+    if not np.any(active):
+        return best
     for name, S in cols.items():
         keep = np.any(S != 0.0, axis=(0, 1))
         if not keep[0]:
             continue
-        S = S[:, :, keep]
+        S = S[:, :, keep] * judged[:, :, None]
         k = S.shape[2]
-        G = _window_sums(np.einsum("tei,tej->tij", S, S), window)
-        b = _window_sums(np.einsum("tei,te->ti", S, y), window)
+        G = np.einsum("te,teij->tij", active, _window_sums(np.einsum("tei,tej->teij", S, S), window))
+        b = np.einsum("te,tei->ti", active, _window_sums(np.einsum("tei,te->tei", S, y), window))
         G = G + 1e-12 * np.eye(k)[None] * np.maximum(np.trace(G, axis1=1, axis2=2), 1e-300)[:, None, None]
         theta = np.linalg.solve(G, b[:, :, None])[:, :, 0]
         glr = np.einsum("ti,ti->t", b, theta)
         lo, hi = physical[name]
         ok = (theta[:, 0] > lo) & (theta[:, 0] < hi)
-        score = np.where(ok, glr - k * pen, -np.inf)
+        score = np.where(ok & (np.trace(G, axis1=1, axis2=2) > 0), glr - k * pen, -np.inf)
         best = np.maximum(best, score)
     return best
 

@@ -54,6 +54,10 @@ BASELINE_S = 4.0
 COVER_MARGIN = 0.1
 #: ... and by no more than this [m/s] (a segment that moved one way only must not cover the other)
 COVER_MAX_V = 1e-4
+#: ... where the metering land still drops this share of the supply pressure
+VALVE_MIN_DROP = 0.2
+#: least share of a bank window's samples an equation must have judged to count in that window
+MIN_COVERED = 0.5
 #: least healthy time before the alarm to learn the residuals on [s]
 MIN_BASELINE_S = 2.0
 
@@ -415,27 +419,47 @@ def bank_scores(res, plant, base: slice, sigs: dict | None = None) -> tuple[np.n
     if sl.stop - sl.start <= n:
         return t[:0], np.zeros(0)
     y, cols, c_sum = whiten(res, plant, base, sl, sigs)
-    keep = covered(res, base, sl)
-    y = y * keep[:, None]
-    cols = {k: c * keep[:, None, None] for k, c in cols.items()}
-    score = scan(y, cols, c_sum, n, PHYSICAL)
+    judged = covered(res, base, sl, plant)
+    score = scan(y, cols, c_sum, n, PHYSICAL, judged, MIN_COVERED)
     return t[sl][n:], score[n:]
 
 
-def covered(res, base: slice, sl: slice) -> np.ndarray:
-    """Samples of ``sl`` in motion whose velocity lies within the healthy segment's range (± a tenth of it, ≤ 0.1 mm/s).
+def covered(res, base: slice, sl: slice, plant) -> np.ndarray:
+    """Samples of ``sl`` the bank may judge: moving within the healthy segment's velocity range, the valve in its range.
+
+    The velocity range is the segment's ± a tenth of it (at most 0.1 mm/s).
 
     The healthy segment's regression is extrapolated elsewhere, and a healthy log that later moves
     faster or the other way scored like a fault (pick-and-place: ~450 against ~20 on multisine). At
     rest (``|ẏ| <`` the envelope's ``V_HOLD``) static friction holds any load pressure and the spool's
     overlap any small command: the model says nothing there (a trapezoid's holds scored ~1200). The
     velocity follows the reference, not the fault, so a fault does not move itself out of coverage.
+    A saturated command or a pressure drop across the metering land below ``VALVE_MIN_DROP`` of the
+    supply leaves the orifice model (a pick-and-place slamming into ±P_s at ±10 V scored ~1500 with
+    the identified model): the hydraulics and chamber rate are not judged there, the mechanics are.
+
+    Parameters
+    ----------
+    res : Residuals
+    base, sl : slice
+        The healthy segment and the judged samples.
+    plant : EhaParams
+        The model (``P_s``, ``u_max``).
+
+    Returns
+    -------
+    ndarray, shape (n, 3)
+        Per equation (:data:`~fdtde.detect.signatures.EQUATIONS`): 1.0 where judged, else 0.0.
+        The mechanics need only the motion; the hydraulics and chamber rate the valve in range too.
     """
     vb = res.v[base]
     lo, hi = float(vb.min()), float(vb.max())
     m = min(COVER_MARGIN * (hi - lo), COVER_MAX_V)
     v = res.v[sl]
-    return ((v >= lo - m) & (v <= hi + m) & (np.abs(v) >= V_HOLD)).astype(float)
+    valve = (res.sq[sl] ** 2 > VALVE_MIN_DROP * plant.P_s) & (np.abs(res.u_e[sl]) < 0.95 * plant.u_max)
+    motion = (v >= lo - m) & (v <= hi + m) & (np.abs(v) >= V_HOLD)
+    # the mechanics do not involve the valve: a saturated command still says what the friction does
+    return np.column_stack([motion, motion & valve, motion & valve]).astype(float)
 
 
 def bank_healthy_max(run, plant, *, settle_s: float, command_delay: int = 0) -> float | None:
