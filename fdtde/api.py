@@ -16,14 +16,9 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
-from typing import Any, Sequence
+from typing import TYPE_CHECKING, Any, Sequence
 
 from fdtde._util.shipped import sample_logs
-from fdtde.analysis.identify import Identification
-from fdtde.analysis.identify import identify as _identify
-from fdtde.analysis.replay import Replay
-from fdtde.analysis.replay import replay as _replay
-from fdtde.analysis.sweep.runner import SweepResult, sweep
 from fdtde.control import load_gains, make_controller
 from fdtde.detect.calibration import Calibration, CalibrationSettings, calibrate_runs, load_calibration
 from fdtde.detect.detection import Detection
@@ -32,18 +27,45 @@ from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.estimation.residual import SETTLE_S, Residual, compute_residual, model_of
 from fdtde.io.load import load_log
 from fdtde.io.run import Run
-from fdtde.io.series import write_series
 from fdtde._util.errors import UsageError
 from fdtde.model.faults import FaultSpec
 from fdtde.model.params import Preset, load_preset
-from fdtde.paper.compare import Comparison, scenario_name
-from fdtde.ops.nightly import run_nightly
-from fdtde.paper.compare import compare as _compare
-from fdtde.paper.demo import run_demo
-from fdtde.paper.reproduce import run_reproduction
-from fdtde.report.inputs import write_results_report
 from fdtde.sim.scenarios import fault_scenario, make_scenario
 from fdtde.sim.simulate import simulate as _simulate_batch
+
+if TYPE_CHECKING:                  # the lazy names below, for type checkers and linters
+    from fdtde.analysis.identify import Identification
+    from fdtde.analysis.replay import Replay
+    from fdtde.analysis.sweep.runner import SweepResult, sweep
+    from fdtde.io.series import write_series
+    from fdtde.ops.nightly import run_nightly
+    from fdtde.paper.compare import Comparison
+    from fdtde.paper.demo import run_demo
+    from fdtde.paper.reproduce import run_reproduction
+    from fdtde.report.inputs import write_results_report
+
+#: re-exported names whose modules are heavy (SciPy fits, Matplotlib, Dask, pandas): imported on
+#: first use, so that ``fdtde detect`` does not pay for ``fdtde identify``'s or the reports' imports
+_LAZY = {"Identification": ("fdtde.analysis.identify", "Identification"),
+         "Replay": ("fdtde.analysis.replay", "Replay"),
+         "SweepResult": ("fdtde.analysis.sweep.runner", "SweepResult"),
+         "sweep": ("fdtde.analysis.sweep.runner", "sweep"),
+         "write_series": ("fdtde.io.series", "write_series"),
+         "Comparison": ("fdtde.paper.compare", "Comparison"),
+         "run_nightly": ("fdtde.ops.nightly", "run_nightly"),
+         "run_demo": ("fdtde.paper.demo", "run_demo"),
+         "run_reproduction": ("fdtde.paper.reproduce", "run_reproduction"),
+         "write_results_report": ("fdtde.report.inputs", "write_results_report")}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+        mod, attr = _LAZY[name]
+        value = getattr(importlib.import_module(mod), attr)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'fdtde.api' has no attribute {name!r}")
 
 __all__ = ["load_log", "residual", "calibrate", "load_calibration", "evaluate", "diagnose", "simulate", "identify",
            "replay", "compare", "sweep", "write_series", "sample_logs", "run_demo", "run_nightly",
@@ -285,6 +307,7 @@ def identify(run: Run | str | Path, *, preset: str | Preset | None = None, windo
     if r.healthy is False:
         raise UsageError(f"{run if not isinstance(run, Run) else 'run'}: its metadata says the run is "
                          "faulty; identify on a healthy log")
+    from fdtde.analysis.identify import identify as _identify
     return _identify(r, model_of(r, preset), window_s=window_s)
 
 
@@ -318,6 +341,7 @@ def replay(run: Run | str | Path, controllers: Sequence[str] = ("pid", "bctde", 
     path = None if isinstance(run, Run) else str(run)
     r = _as_run(run, map=map, preset=preset if isinstance(preset, str) else None, repair=repair,
                 salvage=salvage)
+    from fdtde.analysis.replay import replay as _replay
     return _replay(r, list(controllers), mode, preset=preset if map is None else None,
                    gains=load_gains(gains) if gains else None, path=path)
 
@@ -346,6 +370,7 @@ def compare(scenario: int | str = 1, controllers: Sequence[str] = ("pid", "bctde
     -------
     Comparison
     """
+    from fdtde.paper.compare import compare as _compare, scenario_name
     scenario_name(scenario)
     p = preset if isinstance(preset, Preset) else load_preset(preset)
     return _compare(p, int(scenario), list(controllers), seeds=seeds,

@@ -5,6 +5,11 @@ function it calls changes (numba issue 6845): after an edit or an upgrade the
 closed loop would run stale controller code. Keying the cache folder by the hash
 of every source file of the package makes any change start a fresh cache.
 Imported by ``fdtde/__init__.py`` before any compiled module.
+
+Numba itself is not imported here (it costs ~0.3 s, and ``fdtde --help`` must not pay it): when it is
+not loaded yet, ``NUMBA_CACHE_DIR`` is set for it to read at its own import, and the user's original
+base is kept in ``FDTDE_NUMBA_CACHE_BASE`` so child processes (workers, subprocesses) key the same
+folder instead of nesting a second one inside it.
 """
 
 from __future__ import annotations
@@ -12,6 +17,9 @@ from __future__ import annotations
 import hashlib
 import os
 from pathlib import Path
+
+#: where the user's own cache base is kept once NUMBA_CACHE_DIR points at the keyed folder
+BASE_ENV = "FDTDE_NUMBA_CACHE_BASE"
 
 
 def source_hash() -> str:
@@ -25,10 +33,10 @@ def source_hash() -> str:
 
 
 def configure() -> None:
-    """Set ``numba.config.CACHE_DIR`` to ``<base>/fdtde-<hash>`` if that folder is writable."""
-    import numba
+    """Point Numba's cache at ``<base>/fdtde-<hash>`` if that folder is writable (module docstring)."""
+    import sys
 
-    base = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(
+    base = os.environ.get(BASE_ENV) or os.environ.get("NUMBA_CACHE_DIR") or os.path.join(
         os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
         "fdtde", "numba")
     target = Path(base) / f"fdtde-{source_hash()}"
@@ -39,7 +47,11 @@ def configure() -> None:
         probe.unlink()
     except OSError:
         return  # keep Numba's default locations
-    numba.config.CACHE_DIR = str(target)
+    os.environ[BASE_ENV] = base
+    os.environ["NUMBA_CACHE_DIR"] = str(target)
+    numba = sys.modules.get("numba")
+    if numba is not None:              # already imported by the caller: it has read its config
+        numba.config.CACHE_DIR = str(target)
     _prune(target)
 
 

@@ -35,8 +35,15 @@ EXAMPLES = """examples:
 """
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     """The argument parser of the ``fdtde`` command.
+
+    Parameters
+    ----------
+    only : str, optional
+        Build the arguments of this subcommand only (the others are listed with their one-line
+        help but get no arguments): what :func:`main` does, so that ``fdtde --help`` and each
+        command do not import what the other commands' options need (``fdtde --help`` ≤ 0.3 s).
 
     Returns
     -------
@@ -53,7 +60,8 @@ def build_parser() -> argparse.ArgumentParser:
         mod = importlib.import_module(f"fdtde.cli.{name}")
         p = sub.add_parser(mod.NAME, help=mod.HELP, description=mod.DESCRIPTION, epilog=EPILOG_EXIT,
                            formatter_class=argparse.RawDescriptionHelpFormatter)
-        mod.add_arguments(p)
+        if only is None or only == mod.NAME:
+            mod.add_arguments(p)
         p.set_defaults(func=mod.run)
     return top
 
@@ -71,7 +79,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     int
         The exit code (:class:`~fdtde._util.errors.ExitCode`).
     """
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    names = set(COMMANDS)
+    # the subcommand is the first word that names one; options before it are the top level's
+    chosen = next((a for a in argv if a in names), None)
+    parser = build_parser(only=chosen or "")
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()

@@ -1,0 +1,48 @@
+"""Start-up of the ``fdtde`` command (issue 12 §3), each in a fresh process.
+
+Run: ``pytest tests/benchmarks/test_startup.py -m benchmark -s``
+
+* ``fdtde --help``: <= 0.3 s (the top level lists the subcommands without building their options
+  and without importing Numba; ``fdtde/cli/__init__.py``, ``fdtde/_util/jitcache.py``).
+* A first ``fdtde detect`` with an empty Numba cache (what a fresh install pays once: JIT compile),
+  against the same command with the cache warm. Reported, not bounded: it depends on the machine.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.benchmark
+
+
+def _fdtde(*args, env=None) -> float:
+    t0 = time.perf_counter()
+    p = subprocess.run([sys.executable, "-m", "fdtde.cli", *map(str, args)], capture_output=True, text=True, env=env)
+    assert p.returncode == 0, p.stderr
+    return time.perf_counter() - t0
+
+
+def test_help_starts_within_0_3_s():
+    _fdtde("--help")                                     # warm the OS file cache
+    best = min(_fdtde("--help") for _ in range(5))
+    print(f"\nfdtde --help: {best:.3f} s (best of 5)")
+    assert best <= 0.3
+
+
+def test_first_detect_after_install(tmp_path: Path):
+    logs = tmp_path / "logs"
+    _fdtde("samples", "--copy", logs)
+    cal = tmp_path / "c.json"
+    _fdtde("calibrate", logs / "healthy-1.mcap", logs / "healthy-2.mcap", "-o", cal)
+    env = dict(os.environ, FDTDE_NUMBA_CACHE_BASE=str(tmp_path / "numba"))
+    env.pop("NUMBA_CACHE_DIR", None)
+    cold = _fdtde("detect", logs / "leak-5e-8.mcap", "--calibration", cal, env=env)
+    warm = min(_fdtde("detect", logs / "leak-5e-8.mcap", "--calibration", cal, env=env) for _ in range(3))
+    print(f"\nfirst fdtde detect (empty JIT cache): {cold:.1f} s; warm: {warm:.2f} s")
+    assert warm < cold
