@@ -74,38 +74,46 @@ def _string_map(buf: memoryview, pos: int) -> tuple[dict[str, str], int]:
 
 @nb.njit(cache=True)
 def _walk(buf: np.ndarray):
-    # Offsets of the records in a concatenation of chunk record areas.
+    # Offsets of the records in a concatenation of chunk record areas: messages (op 5) and the
+    # schema, channel and message-index-free records (ops 3, 4, 6), and where the walk stopped (at
+    # the first record that does not fit). Two passes over the record headers (count, then fill)
+    # rather than growing arrays: the growing version took Numba 7 s to compile, this one 0.2 s.
     n = buf.shape[0]
-    cap = max(16, n // 40)
-    msg_off = np.empty(cap, np.int64)
-    other = np.empty((64, 2), np.int64)
     nm = 0
     no = 0
     pos = 0
     while pos + 9 <= n:
-        op = buf[pos]
-        length = 0
+        length = np.int64(0)
         for b in range(8):
             length |= np.int64(buf[pos + 1 + b]) << (8 * b)
         if length < 0 or pos + 9 + length > n:
-            return msg_off[:nm], other[:no], pos
+            break
+        op = buf[pos]
         if op == 5:
-            if nm == msg_off.shape[0]:
-                grown = np.empty(msg_off.shape[0] * 2, np.int64)
-                grown[:nm] = msg_off[:nm]
-                msg_off = grown
+            nm += 1
+        elif op == 3 or op == 4 or op == 6:
+            no += 1
+        pos += 9 + length
+    end = pos
+    msg_off = np.empty(nm, np.int64)
+    other = np.empty((no, 2), np.int64)
+    nm = 0
+    no = 0
+    pos = 0
+    while pos < end:
+        length = np.int64(0)
+        for b in range(8):
+            length |= np.int64(buf[pos + 1 + b]) << (8 * b)
+        op = buf[pos]
+        if op == 5:
             msg_off[nm] = pos
             nm += 1
         elif op == 3 or op == 4 or op == 6:
-            if no == other.shape[0]:
-                g2 = np.empty((other.shape[0] * 2, 2), np.int64)
-                g2[:no] = other[:no]
-                other = g2
             other[no, 0] = pos
             other[no, 1] = op
             no += 1
         pos += 9 + length
-    return msg_off[:nm], other[:no], pos
+    return msg_off, other, end
 
 
 @nb.njit(cache=True, parallel=True)
