@@ -75,3 +75,23 @@ def test_unknown_layouts_fall_back(originals, tmp_path):
     p = tmp_path / "pb.mcap"
     _write_protobuf(type(run)(time=run.time[:300], signals={k: v[:300] for k, v in run.signals.items()}), p)
     assert fast_series(p.read_bytes(), load_map(MAPS / "protobuf-bench.toml"), p) is None
+
+
+def test_joint_states_of_a_few_lengths_stay_on_the_fast_path(tmp_path):
+    """A driver that renames its frame now and then writes JointStates of two lengths: each length
+    gets its own learned layout, checked, and the columns are put back in log order."""
+    run = read_run(sample_logs()["leak-5e-8"])
+    short = type(run)(time=run.time[:1200], signals={k: v[:1200] for k, v in run.signals.items()}, metadata={})
+    p = tmp_path / "two.mcap"
+    _write_ros2(short, p, frame_id=lambda k: "rod" if (k // 300) % 2 == 0 else "rod_link_1")
+    smap = load_map(MAPS / "ros2-bench.toml")
+    fast = fast_series(p.read_bytes(), smap, p)
+    assert fast is not None, "the fast path fell back"
+    ref, _ = _read_mcap(p, smap, salvage=False, fast=False)
+    for name in ref:
+        np.testing.assert_array_equal(fast[name][0], ref[name][0])
+        np.testing.assert_array_equal(fast[name][1], ref[name][1])
+    # a frame_id that changes every message (many lengths): the reference reader takes the channel
+    q = tmp_path / "many.mcap"
+    _write_ros2(short, q, frame_id=lambda k: "r" * (1 + k % 40))
+    assert fast_series(q.read_bytes(), smap, q) is None

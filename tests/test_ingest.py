@@ -29,7 +29,7 @@ ARRAY = ("std_msgs/MultiArrayLayout layout\nfloat64[] data\n" + SEP + "MSG: std_
          "string label\nuint32 size\nuint32 stride\n")
 
 
-def _write_ros2(run, path, jitter_seed=0):
+def _write_ros2(run, path, jitter_seed=0, frame_id=lambda k: "rod"):
     from mcap_ros2.writer import Writer as Ros2Writer
     rng = np.random.default_rng(jitter_seed)
     with open(path, "wb") as fh:
@@ -42,7 +42,7 @@ def _write_ros2(run, path, jitter_seed=0):
             ns = int(t0 * 1e9 + t * 1e9)
             stamp = ns + int(rng.integers(-200_000, 200_000))       # ±0.2 ms jitter in the stamp
             w.write_message("/eha/joint_states", js, {
-                "header": {"stamp": {"sec": stamp // 10**9, "nanosec": stamp % 10**9}, "frame_id": "rod"},
+                "header": {"stamp": {"sec": stamp // 10**9, "nanosec": stamp % 10**9}, "frame_id": frame_id(k)},
                 "name": ["rod"], "position": [run["y"][k]], "velocity": [], "effort": []},
                 log_time=ns + 300_000, publish_time=ns + 300_000)   # the bag records 0.3 ms later
             w.write_message("/eha/pressures", arr, {"layout": {"dim": [], "data_offset": 0},

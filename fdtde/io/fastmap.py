@@ -9,7 +9,9 @@ level and inside each decompressed chunk), and then:
   reference decoder, the byte offset of each mapped field (and of the header stamp) is
   *learned* by searching its value in the payload, the offset is checked against the
   reference decoding of 64 messages spread over the file, and all values are then read
-  with one strided gather;
+  with one strided gather; a channel whose messages have a few lengths (up to
+  :data:`MAX_LAYOUTS`, each at least :data:`MIN_LAYOUT_MESSAGES` times: a frame_id or a joint
+  name that changes) is read so per length and put back in log order;
 * ``json`` channels whose messages share one layout of numbers (the usual per-sample
   message): the numbers of all payloads are found by one compiled pass and converted
   exactly by a compiled Eisel–Lemire parser (:mod:`fdtde.io.floatparse`), and each
@@ -17,7 +19,7 @@ level and inside each decompressed chunk), and then:
   other ``json`` channels are parsed in one ``orjson`` call and the fields extracted in
   one pass.
 
-Anything else (protobuf, variable-length CDR, an offset that fails the check) returns
+Anything else (protobuf, CDR of many lengths, an offset that fails the check) returns
 None and the caller uses the reference reader; both give the same arrays
 (tests/test_fastmap.py, over chunked and unchunked files, every compression, with and
 without indexes).
@@ -37,6 +39,10 @@ from fdtde.io.mcap_reader import MAGIC, _decompress, _Fallback, _parse_channel, 
 from fdtde.io.signalmap import SignalMap, parse_field_path
 
 CHECKS = 64
+#: most distinct message lengths of one CDR channel read by the fast path (each its own layout) ...
+MAX_LAYOUTS = 8
+#: ... each with at least this many messages (fewer: the reference decoder reads the channel)
+MIN_LAYOUT_MESSAGES = 256
 
 
 def _records(raw: bytes, path) -> tuple[np.ndarray, np.ndarray, dict, dict]:
@@ -302,7 +308,7 @@ def _topic_reader(buf, sel, lens, enc, schema, smap):
             vals = np.array(_extract(msgs, parts, field or ""), dtype=float)
             return _times(buf, sel, smap, stamp), vals
         return read
-    if enc != "cdr" or schema is None or np.any(lens != lens[0]):
+    if enc != "cdr" or schema is None:
         return None
     from mcap.records import Schema
     from mcap_ros2.decoder import DecoderFactory
@@ -310,7 +316,32 @@ def _topic_reader(buf, sel, lens, enc, schema, smap):
     decode = DecoderFactory().decoder_for("cdr", Schema(id=0, name=name, encoding=senc, data=data))
     if decode is None:
         return None
-    size = int(lens[0]) - 22
+    sizes, inverse = np.unique(lens, return_inverse=True)
+    if sizes.size == 1:
+        return _fixed_cdr(buf, sel, int(lens[0]) - 22, decode, smap)
+    # messages of a few lengths (a frame_id or joint names that change now and then): each length
+    # has a fixed layout of its own; learn and check each, then put the columns back in log order
+    groups = [np.flatnonzero(inverse == g) for g in range(sizes.size)]
+    if sizes.size > MAX_LAYOUTS or min(g.size for g in groups) < MIN_LAYOUT_MESSAGES:
+        return None
+    readers = [_fixed_cdr(buf, sel[g], int(sizes[k]) - 22, decode, smap) for k, g in enumerate(groups)]
+
+    def read_all(field):
+        t_out, v_out = np.empty(sel.size), np.empty(sel.size)
+        t_none = False
+        for g, rd in zip(groups, readers):
+            t, v = rd(field)
+            v_out[g] = v
+            if t is None:
+                t_none = True
+            else:
+                t_out[g] = t
+        return (None if t_none else t_out), v_out
+    return read_all
+
+
+def _fixed_cdr(buf, sel, size, decode, smap):
+    """Reader of CDR messages that all have ``size`` payload bytes (offsets learned, checked)."""
     start = 31
     payload = buf[sel[:, None] + start + np.arange(size)]          # (n, size) bytes, fixed layout
     checks = np.unique(np.linspace(0, sel.size - 1, min(CHECKS, sel.size)).astype(int))

@@ -146,21 +146,65 @@ def million_foreign(tmp_path_factory):
                         publish_time=k * 5_000_000)
             w.finish()
         files[fmt] = p
+    files["jointstate"] = _million_joint_states(d / "jointstate.mcap", vals)
     return files
 
 
-@pytest.mark.parametrize("fmt", ["ros2", "json"])
+def _million_joint_states(path, vals):
+    """1 M sensor_msgs/JointState (three named joints, a header stamp), the frame renamed every
+    250 k messages (two message lengths): CDR payloads built from two encoder-made templates."""
+    from mcap.writer import Writer
+    from mcap_ros2._dynamic import serialize_dynamic
+
+    sep = "=" * 80 + "\n"
+    msgdef = ("std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\nfloat64[] effort\n"
+              + sep + "MSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id\n" + sep
+              + "MSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n")
+    enc = serialize_dynamic("sensor_msgs/msg/JointState", msgdef)["sensor_msgs/msg/JointState"]
+    n = vals.shape[0]
+    marks = [1.25, 2.25, 3.25, 4.25, 5.25]          # distinctive values to find each field's offset
+
+    def template(frame):
+        b = np.frombuffer(enc({"header": {"stamp": {"sec": 123456789, "nanosec": 987654321}, "frame_id": frame},
+                               "name": ["rod", "chamber_1", "chamber_2"], "position": marks[:3],
+                               "velocity": [marks[3]], "effort": [marks[4]]}), np.uint8)
+        offs = [bytes(b).index(np.float64(m).tobytes()) for m in marks]
+        return b, bytes(b).index(np.int32(123456789).tobytes()), offs
+    ns = np.arange(n, dtype=np.int64) * 5_000_000 + 1_700_000_000 * 10**9
+    with path.open("wb") as fh:
+        w = Writer(fh)
+        w.start(profile="ros2")
+        sid = w.register_schema("sensor_msgs/msg/JointState", "ros2msg", msgdef.encode())
+        cid = w.register_channel("/eha/joint_states", "cdr", sid)
+        for block, frame in enumerate(["rod", "rod_link", "rod", "rod_link"]):
+            lo, hi = block * n // 4, (block + 1) * n // 4
+            tmpl, at_sec, offs = template(frame)
+            pay = np.tile(tmpl, (hi - lo, 1))
+            pay[:, at_sec:at_sec + 4] = (ns[lo:hi] // 10**9).astype("<i4").view(np.uint8).reshape(-1, 4)
+            pay[:, at_sec + 4:at_sec + 8] = (ns[lo:hi] % 10**9).astype("<u4").view(np.uint8).reshape(-1, 4)
+            for j, o in enumerate(offs):
+                pay[:, o:o + 8] = vals[lo:hi, j].astype("<f8").view(np.uint8).reshape(-1, 8)
+            for k in range(hi - lo):
+                w.add_message(cid, log_time=int(ns[lo + k]), data=pay[k].tobytes(), publish_time=int(ns[lo + k]))
+        w.finish()
+    return path
+
+
+@pytest.mark.parametrize("fmt", ["ros2", "json", "jointstate"])
 def test_fast_ingest_of_one_million_foreign_messages(benchmark, fmt, million_foreign, tmp_path):
     """Fast mapped ingest against the mcap library's decoded iteration: >= 10x on 1 M messages."""
     import time as _time
 
     from fdtde.io.fastmap import fast_series
     from fdtde.io.sources import _read_mcap
-    fields = ({"y": ("/eha/all", "data[0]"), "y_d": ("/eha/all", "data[1]"), "P1": ("/eha/all", "data[2]"),
-               "P2": ("/eha/all", "data[3]"), "u": ("/eha/all", "data[4]")} if fmt == "ros2" else
-              {"y": ("/bench/state", "y"), "y_d": ("/bench/state", "yd"), "P1": ("/bench/state", "p[0]"),
-               "P2": ("/bench/state", "p[1]"), "u": ("/bench/state", "u")})
-    smap = _bench_map(tmp_path, fields)
+    js = "/eha/joint_states"
+    fields = {"ros2": {"y": ("/eha/all", "data[0]"), "y_d": ("/eha/all", "data[1]"), "P1": ("/eha/all", "data[2]"),
+                       "P2": ("/eha/all", "data[3]"), "u": ("/eha/all", "data[4]")},
+              "json": {"y": ("/bench/state", "y"), "y_d": ("/bench/state", "yd"), "P1": ("/bench/state", "p[0]"),
+                       "P2": ("/bench/state", "p[1]"), "u": ("/bench/state", "u")},
+              "jointstate": {"y": (js, "position[0]"), "y_d": (js, "position[1]"), "P1": (js, "position[2]"),
+                             "P2": (js, "velocity[0]"), "u": (js, "effort[0]")}}[fmt]
+    smap = _bench_map(tmp_path, fields, "header.stamp" if fmt == "jointstate" else "log_time")
     path = million_foreign[fmt]
     raw = path.read_bytes()
     fast = benchmark.pedantic(fast_series, args=(raw, smap, path), rounds=3, iterations=1)
