@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.estimation.residual import compute_residual
@@ -73,3 +74,24 @@ def test_damping_adaptation_corrects_the_fused_acceleration(paper):
         rms[tc] = float(np.sqrt(np.mean((r["x1"] - r["y_d"]) ** 2)))
     assert rms[5.0] < 0.5 * rms[0.0], rms
     assert ResidualEstimator.from_dict(ResidualEstimator(damping_tc=5.0).to_dict()).damping_tc == 5.0
+
+
+@pytest.mark.parametrize("settings", [{}, {"damping_tc": 2.0, "command_delay": 1}])
+def test_a_record_in_chunks_gives_the_whole_record_bit_for_bit(settings):
+    """Chunks cut anywhere (one sample, a few, thousands) continue the estimator exactly (issue 12 §1)."""
+    from fdtde.estimation.lumped_tde import EstimatorState
+    from fdtde.model.params import load_preset as _load
+    from fdtde.sim.scenarios import make_scenario as _scen
+    from fdtde.sim.simulate import simulate as _sim
+    bench = _load("bench")
+    run = _sim(bench, _scen("leak-abrupt", duration=20.0, profile="multisine"), seeds=[3], days=[1]).run(0)
+    est = ResidualEstimator.from_preset_table({**(bench.estimator or {}), **settings})
+    y, pl, u = run["y"], run["p1"] - run["p2"], run["u"]
+    whole = est.run(y, pl, u, params=bench.plant.pack(), dt=0.005)
+    rng = np.random.default_rng(0)
+    cuts = np.unique(np.concatenate([[0, 1, 2, 3, 17, 4000], rng.integers(0, y.size, 40), [y.size]]))
+    state, parts = EstimatorState(), []
+    for a, b in zip(cuts[:-1], cuts[1:]):
+        parts.append(est.run_chunk(state, y[a:b], pl[a:b], u[a:b], params=bench.plant.pack(), dt=0.005))
+    assert state.samples == y.size
+    np.testing.assert_array_equal(np.concatenate(parts), whole)

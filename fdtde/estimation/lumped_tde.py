@@ -159,11 +159,12 @@ def residual_step(es: np.ndarray, st: np.ndarray, p: np.ndarray, y: float, pl: f
 
 @nb.njit(cache=True)
 def _residual_run(y: np.ndarray, pl: np.ndarray, u: np.ndarray, st: np.ndarray, p: np.ndarray,
-                  tau: float) -> np.ndarray:
+                  tau: float, es: np.ndarray, carry: np.ndarray) -> np.ndarray:
+    # es (the estimator's state) and carry[0] (the previous command) are read and left as they
+    # are after the last sample: the next chunk of the same record continues exactly
     T = y.shape[0]
     out = np.empty((T, 4))
-    es = np.zeros(N_ESTATE)
-    u_prev = 0.0
+    u_prev = carry[0]
     for k in range(T):
         a, b, c, d = residual_step(es, st, p, y[k], pl[k], u_prev, tau)
         out[k, 0] = a
@@ -171,7 +172,27 @@ def _residual_run(y: np.ndarray, pl: np.ndarray, u: np.ndarray, st: np.ndarray, 
         out[k, 2] = c
         out[k, 3] = d
         u_prev = u[k]
+    carry[0] = u_prev
     return out
+
+
+@dataclass
+class EstimatorState:
+    """What :meth:`ResidualEstimator.run_chunk` carries from one chunk of a record to the next.
+
+    Attributes
+    ----------
+    es : ndarray, shape (N_ESTATE,)
+        SOED, filter, TDE and damping-adaptation state.
+    carry : ndarray, shape (1,)
+        The previous sample's command.
+    samples : int
+        Samples processed so far.
+    """
+
+    es: np.ndarray = field(default_factory=lambda: np.zeros(N_ESTATE))
+    carry: np.ndarray = field(default_factory=lambda: np.zeros(1))
+    samples: int = 0
 
 
 @dataclass(frozen=True)
@@ -295,5 +316,33 @@ class ResidualEstimator:
         ndarray, shape (T, 4)
             Columns ``ψ1, ψ2, ψ3, δ̂``.
         """
+        return self.run_chunk(EstimatorState(), y, pl, u, params=params, dt=dt)
+
+    def run_chunk(self, state: EstimatorState, y: np.ndarray, pl: np.ndarray, u: np.ndarray, *,
+                  params: np.ndarray, dt: float) -> np.ndarray:
+        """Residual of the next chunk of a record, continuing from ``state`` (updated in place).
+
+        A record cut into chunks anywhere gives, chunk after chunk, exactly the samples
+        :meth:`run` gives for the whole record (bit for bit; ``tests/test_tde.py``): :meth:`run`
+        is this with one chunk.
+
+        Parameters
+        ----------
+        state : EstimatorState
+            ``EstimatorState()`` for a record's first chunk, then the same object.
+        y, pl, u : ndarray, shape (T,)
+            The chunk's position [m], load pressure [Pa] and command [V].
+        params : ndarray
+            Packed model parameters (:meth:`EhaParams.pack`).
+        dt : float
+            Sample period [s].
+
+        Returns
+        -------
+        ndarray, shape (T, 4)
+            Columns ``ψ1, ψ2, ψ3, δ̂``.
+        """
         arrays = [np.ascontiguousarray(a, dtype=float) for a in (y, pl, u)]
-        return _residual_run(*arrays, self.settings(), np.ascontiguousarray(params), float(dt))
+        out = _residual_run(*arrays, self.settings(), np.ascontiguousarray(params), float(dt), state.es, state.carry)
+        state.samples += out.shape[0]
+        return out
