@@ -26,7 +26,7 @@ CT0 = (0.0, 0.0, 0.3e-8, 0.5e-8, 0.8e-8, 1.0e-8, 1.3e-8, 1.5e-8)   # two logs a 
 
 
 def main() -> None:
-    cfg = load_config(CONFIG)
+    cfg = load_config(CONFIG).benches[0]
     for old in (cfg.reports, cfg.inbox):
         if old.exists():
             shutil.rmtree(old)

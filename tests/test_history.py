@@ -67,9 +67,9 @@ def test_a_version_1_history_is_upgraded_in_place(tmp_path):
     db.commit()
     db.close()
     h = History(tmp_path / "old.sqlite")
-    assert h.version == SCHEMA_VERSION == 3
+    assert h.version == SCHEMA_VERSION == 4
     row = h.rows()[0]
-    assert row["alarms"] == 1 and row["alarms_outside"] is None and row["diagnosis"] is None
+    assert row["alarms"] == 1 and row["alarms_outside"] is None and row["diagnosis"] is None and row["bench"] is None
     h.record(_row("b", alarms=2, alarms_outside=1, outside_fraction=0.07, diagnosis="external-leakage",
                   diagnosis_size=3e-8, diagnosis_unit="m^3/(s Pa^0.5)"))
     got = h.rows("sha256 = ?", ["b"])[0]

@@ -112,3 +112,42 @@ def test_bad_configuration(tmp_path):
     cfg.write_text('inbox = "i"\nreports = "r"\nhistory = "h"\ncalibration = "c"\ncolour = "red"\n')
     proc = _nightly(cfg)
     assert proc.returncode == 3 and "unknown key(s) colour" in proc.stderr
+
+
+def test_a_fleet_of_benches_shares_one_history(tmp_path, log_dir):
+    """Two benches, each its inbox; one history; pages per bench and a fleet overview ranking them."""
+    from fdtde.ops.history import History
+    from fdtde.ops.nightly import fleet_status, load_config
+    for bench, logs in (("east", ("h1", "h3")), ("west", ("h2", "leak5", "leak25"))):
+        (tmp_path / bench).mkdir()
+        for name in logs:
+            shutil.copy(log_dir / f"{name}.mcap", tmp_path / bench / f"{name}.mcap")
+    shutil.copy(CAL, tmp_path / "calibration.json")
+    cfg = tmp_path / "nightly.toml"
+    cfg.write_text('reports = "reports"\nhistory = "history.sqlite"\npreset = "paper"\n'
+                   '[benches.east]\ninbox = "east"\ncalibration = "calibration.json"\n'
+                   '[benches.west]\ninbox = "west"\ncalibration = "calibration.json"\nmaintenance_limit_ct = 2e-8\n')
+    proc = _nightly(cfg)
+    assert proc.returncode == 0, proc.stderr
+    rows = {Path(r[1]).name: r for r in _history(tmp_path)}
+    assert len(rows) == 5
+    db = sqlite3.connect(tmp_path / "history.sqlite")
+    benches = dict(db.execute("SELECT path, bench FROM logs").fetchall())
+    db.close()
+    assert {Path(p).parent.name: b for p, b in benches.items()} == {"east": "east", "west": "west"}
+    for bench in ("east", "west"):
+        assert (tmp_path / "reports" / bench / "2026-12-14" / "index.html").is_file()
+        assert (tmp_path / "reports" / bench / "trend" / "index.html").is_file()
+    overview = (tmp_path / "reports" / "fleet" / "index.html").read_text()
+    assert "east" in overview and "west" in overview
+    fleet = load_config(cfg)
+    h = History(fleet.history)
+    status = fleet_status(h, fleet)
+    h.close()
+    # west holds a 5e-8 leak, above its 2e-8 limit: it needs maintenance first
+    assert [s["bench"] for s in status] == ["west", "east"] and status[0]["share_of_limit"] > 1
+    assert _nightly(cfg).returncode == 7                      # nothing new on either bench
+    bad = tmp_path / "bad.toml"
+    bad.write_text('reports = "r"\nhistory = "h.sqlite"\n[benches.a]\ninbox = "east"\n')
+    p = _nightly(bad)
+    assert p.returncode != 0 and "bench 'a': missing key(s) calibration" in p.stderr

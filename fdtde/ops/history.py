@@ -42,12 +42,15 @@ MIGRATIONS: list[list[str]] = [
         "ALTER TABLE logs ADD COLUMN diagnosis_size REAL",
         "ALTER TABLE logs ADD COLUMN diagnosis_unit TEXT",
     ],
+    [   # 4: the bench a log came from (a fleet's nightly.toml names several; '' for a single bench)
+        "ALTER TABLE logs ADD COLUMN bench TEXT",
+    ],
 ]
 SCHEMA_VERSION = len(MIGRATIONS)
 COLUMNS = ("sha256", "path", "night", "processed_at", "status", "reason", "t_start_s", "t_end_s",
            "calibration_sha256", "detector", "mu", "alarms", "first_alarm_s", "ct_hat", "ct_hat_std",
            "rms_error_mm", "rms_effort_v", "healthy_level", "alarms_outside", "outside_fraction",
-           "diagnosis", "diagnosis_size", "diagnosis_unit")
+           "diagnosis", "diagnosis_size", "diagnosis_unit", "bench")
 
 
 class History:

@@ -14,6 +14,12 @@ that night's report (``reports/<date>/``) and the trend page across nights
 * Bad logs are moved to ``<inbox>/rejected/`` with ``<name>.reason.txt`` and recorded as
   rejected; they never stop the rest.
 
+A **fleet**: ``nightly.toml`` may name several benches, each a ``[benches.NAME]`` table with its
+own ``inbox``, ``calibration``, ``preset``, ``map`` and ``maintenance_limit_ct``, sharing one
+``history`` (each row carries its bench) and ``reports`` folder: each bench gets its night and trend
+pages under ``reports/NAME/``, and ``reports/fleet/`` ranks the benches by which needs maintenance
+first. A configuration without ``[benches]`` is one bench whose pages are at the top of ``reports``.
+
 Exit codes: 0 new logs processed, 7 nothing new, 8 some logs rejected (the rest processed),
 9 another run holds the lock, 1 failure (logged).
 """
@@ -43,12 +49,17 @@ from fdtde.io.load import load_log
 from fdtde.ops.history import History
 
 LOG_SUFFIXES = (".mcap", ".csv", ".mat", ".tdms")
-_KEYS = {"inbox", "reports", "history", "calibration", "preset", "map", "maintenance_limit_ct", "log_file"}
+_KEYS = {"inbox", "reports", "history", "calibration", "preset", "map", "maintenance_limit_ct", "log_file", "benches"}
+_BENCH_KEYS = {"inbox", "calibration", "preset", "map", "maintenance_limit_ct"}
 
 
 @dataclass(frozen=True)
 class NightlyConfig:
-    """The pipeline's configuration; relative paths are relative to the configuration file."""
+    """One bench's configuration; relative paths are relative to the configuration file.
+
+    ``reports`` is where this bench's night and trend pages go (the configuration's ``reports`` for
+    a single bench, ``reports/NAME`` in a fleet); ``bench`` is its name (``""`` for a single bench).
+    """
 
     inbox: Path
     reports: Path
@@ -58,30 +69,69 @@ class NightlyConfig:
     map: Path | None
     maintenance_limit_ct: float
     log_file: Path
+    bench: str = ""
 
 
-def load_config(path: str | Path) -> NightlyConfig:
-    """Read and validate ``nightly.toml``."""
+@dataclass(frozen=True)
+class FleetConfig:
+    """``nightly.toml``: the benches, and the history, reports folder and log they share."""
+
+    benches: tuple[NightlyConfig, ...]
+    reports: Path
+    history: Path
+    log_file: Path
+
+    @property
+    def is_fleet(self) -> bool:
+        """The configuration names its benches (``[benches.NAME]``)."""
+        return bool(self.benches and self.benches[0].bench)
+
+
+def load_config(path: str | Path) -> FleetConfig:
+    """Read and validate ``nightly.toml`` (one bench, or ``[benches.NAME]`` tables of a fleet)."""
     path = Path(path)
     d = read_toml(path, "nightly configuration")
     unknown = sorted(set(d) - _KEYS)
     if unknown:
         raise InputError(f"unknown key(s) {', '.join(unknown)} (known: {', '.join(sorted(_KEYS))})", path=path)
-    missing = sorted({"inbox", "reports", "history", "calibration"} - set(d))
+    fleet = d.get("benches")
+    need = {"reports", "history"} | (set() if fleet else {"inbox", "calibration"})
+    missing = sorted(need - set(d))
     if missing:
         raise InputError(f"missing key(s) {', '.join(missing)}", path=path)
     base = path.resolve().parent
 
     def rel(v: str) -> Path:
         return (base / v).resolve()
-    limit = float(d.get("maintenance_limit_ct", 2e-8))
-    if not (limit > 0 and math.isfinite(limit)):
-        raise InputError("maintenance_limit_ct must be positive", path=path)
-    reports = rel(d["reports"])
-    return NightlyConfig(inbox=rel(d["inbox"]), reports=reports, history=rel(d["history"]),
-                         calibration=rel(d["calibration"]), preset=str(d.get("preset", "paper")),
-                         map=rel(d["map"]) if d.get("map") else None, maintenance_limit_ct=limit,
-                         log_file=rel(d["log_file"]) if d.get("log_file") else reports / "nightly.log")
+    reports, history = rel(d["reports"]), rel(d["history"])
+    log_file = rel(d["log_file"]) if d.get("log_file") else reports / "nightly.log"
+
+    def bench(name: str, t: dict, where: Path) -> NightlyConfig:
+        lacking = sorted({"inbox", "calibration"} - set(t))
+        if lacking:
+            raise InputError(f"{'bench ' + repr(name) + ': ' if name else ''}missing key(s) {', '.join(lacking)}",
+                             path=path)
+        limit = float(t.get("maintenance_limit_ct", d.get("maintenance_limit_ct", 2e-8)))
+        if not (limit > 0 and math.isfinite(limit)):
+            raise InputError("maintenance_limit_ct must be positive", path=path)
+        return NightlyConfig(inbox=rel(t["inbox"]), reports=where, history=history,
+                             calibration=rel(t["calibration"]), preset=str(t.get("preset", d.get("preset", "paper"))),
+                             map=rel(t["map"]) if t.get("map") else None, maintenance_limit_ct=limit,
+                             log_file=log_file, bench=name)
+    if not fleet:
+        return FleetConfig(benches=(bench("", d, reports),), reports=reports, history=history, log_file=log_file)
+    if not isinstance(fleet, dict) or not all(isinstance(t, dict) for t in fleet.values()):
+        raise InputError("benches must be tables: [benches.NAME] with inbox, calibration, ...", path=path)
+    benches = []
+    for name, t in fleet.items():
+        bad = sorted(set(t) - _BENCH_KEYS)
+        if bad:
+            raise InputError(f"bench {name!r}: unknown key(s) {', '.join(bad)} (known: {', '.join(sorted(_BENCH_KEYS))})",
+                             path=path)
+        if not name or name in ("fleet", ".figures") or "/" in name:
+            raise InputError(f"bench name {name!r} is not usable as a folder name", path=path)
+        benches.append(bench(name, t, reports / name))
+    return FleetConfig(benches=tuple(benches), reports=reports, history=history, log_file=log_file)
 
 
 class Locked(Exception):
@@ -163,21 +213,29 @@ def run_nightly(config: str | Path, *, night: str | None = None, crash_after: in
     int
         The exit code (see the module docstring).
     """
-    cfg = load_config(config)
-    cfg.reports.mkdir(parents=True, exist_ok=True)
+    fleet = load_config(config)
+    fleet.reports.mkdir(parents=True, exist_ok=True)
     log = logging.getLogger("fdtde.ops.nightly")
     log.setLevel(logging.INFO)
-    handler = logging.FileHandler(cfg.log_file)
+    handler = logging.FileHandler(fleet.log_file)
     handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s"))
     log.addHandler(handler)
     try:
-        lock = _Lock(cfg.history.with_name(cfg.history.name + ".lock"))
+        lock = _Lock(fleet.history.with_name(fleet.history.name + ".lock"))
     except Locked:
         log.info("another nightly run holds the lock; exiting")
         log.removeHandler(handler)
         raise
     try:
-        return _run(cfg, night or _dt.date.today().isoformat(), log, crash_after)
+        night = night or _dt.date.today().isoformat()
+        codes = []
+        for cfg in fleet.benches:
+            codes.append(_run(cfg, night, log, crash_after))
+        if fleet.is_fleet:
+            write_fleet(fleet)
+        if ExitCode.REJECTED in codes:
+            return ExitCode.REJECTED
+        return ExitCode.OK if ExitCode.OK in codes else ExitCode.NOTHING_NEW
     except Exception:
         log.exception("nightly failed")
         raise
@@ -197,6 +255,8 @@ def _run(cfg: NightlyConfig, night: str, log: logging.Logger, crash_after: int |
     new = rejected = 0
     try:
         known_rejected = {r["sha256"] for r in hist.rows("status = 'rejected'")}
+        if cfg.bench:
+            log.info("bench %s", cfg.bench)
         for path in sorted(p for p in cfg.inbox.iterdir() if p.is_file() and p.suffix.lower() in LOG_SUFFIXES):
             sha = sha256_of(path)
             if hist.has(sha):
@@ -209,12 +269,13 @@ def _run(cfg: NightlyConfig, night: str, log: logging.Logger, crash_after: int |
                 if det.alarm:                      # its figure, kept for every rebuild of the night's page
                     from fdtde.report.nightly_figures import detection_figure
                     detection_figure(det, path.name, _figure_path(cfg, sha), onset_s=det.onset_s)
-                hist.record(dict(row, sha256=sha, processed_at=now, calibration_sha256=cal_sha))
+                hist.record(dict(row, sha256=sha, processed_at=now, calibration_sha256=cal_sha, bench=cfg.bench))
                 new += 1
                 log.info("processed %s: %d alarm(s), C_t %.3g", path.name, row["alarms"], row["ct_hat"])
             except FdtdeError as exc:
                 hist.record({"sha256": sha, "path": str(path), "night": night, "processed_at": now,
-                             "status": "rejected", "reason": str(exc), "calibration_sha256": cal_sha})
+                             "status": "rejected", "reason": str(exc), "calibration_sha256": cal_sha,
+                             "bench": cfg.bench})
                 _set_aside(path, rejected_dir, str(exc))
                 rejected += 1
                 log.warning("rejected %s: %s", path.name, exc)
@@ -225,7 +286,7 @@ def _run(cfg: NightlyConfig, night: str, log: logging.Logger, crash_after: int |
             write_trend(hist, cfg, cal)
     finally:
         hist.close()
-    log.info("night %s: %d new, %d rejected", night, new, rejected)
+    log.info("night %s%s: %d new, %d rejected", night, f" ({cfg.bench})" if cfg.bench else "", new, rejected)
     if rejected:
         return ExitCode.REJECTED
     return ExitCode.OK if new else ExitCode.NOTHING_NEW
@@ -264,7 +325,7 @@ def write_night(hist: History, cfg: NightlyConfig, night: str, cal: Calibration)
     """
     from fdtde.report.html import Figure, Section, write_report
 
-    rows = hist.rows("night = ?", [night])
+    rows = hist.rows("night = ? AND COALESCE(bench, '') = ?", [night, cfg.bench])
     ok = [r for r in rows if r["status"] == "ok"]
     table = [[Path(r["path"]).name, r["alarms"], r["alarms_outside"], r["outside_fraction"], r["first_alarm_s"],
               r["ct_hat"], r["ct_hat_std"], r["rms_error_mm"], r["rms_effort_v"]] for r in ok]
@@ -300,7 +361,8 @@ def write_night(hist: History, cfg: NightlyConfig, night: str, cal: Calibration)
     with tempfile.TemporaryDirectory() as figdir:
         for src, f in figures:
             shutil.copyfile(src, Path(figdir) / f.file)
-        return write_report(cfg.reports / night, f"fdtde nightly report, {night}", sections, figures_dir=figdir,
+        return write_report(cfg.reports / night, f"fdtde nightly report, {night}" + (f", {cfg.bench}" if cfg.bench else ""),
+                            sections, figures_dir=figdir,
                             intro=f"History {cfg.history.name}, calibration {cfg.calibration.name}.")
 
 
@@ -325,7 +387,7 @@ def write_trend(hist: History, cfg: NightlyConfig, cal: Calibration) -> Path:
     from fdtde.report.html import Figure, Section, write_report
     from fdtde.report.nightly_figures import trend_figure
 
-    rows = hist.rows("status = 'ok'")
+    rows = hist.rows("status = 'ok' AND COALESCE(bench, '') = ?", [cfg.bench])
     nights = sorted({r["night"] for r in rows})
     day0 = _dt.date.fromisoformat(nights[0]) if nights else _dt.date.today()
     x = np.array([(_dt.date.fromisoformat(r["night"]) - day0).days + 0.5 * i / max(1, len(rows)) for i, r in
@@ -346,7 +408,7 @@ def write_trend(hist: History, cfg: NightlyConfig, cal: Calibration) -> Path:
                      path=Path(figdir) / "trend.png")
         text = f"{len(rows)} log(s) over {len(nights)} night(s). {fc.text}"
         table = [[n, sum(1 for r in rows if r["night"] == n), cnt] for n, cnt in zip(nights, counts)]
-        return write_report(cfg.reports / "trend", "fdtde trend across nights",
+        return write_report(cfg.reports / "trend", "fdtde trend across nights" + (f", {cfg.bench}" if cfg.bench else ""),
                             [Section("Leakage, alarms and calibration drift", text, ["night", "logs", "with alarm"],
                                      table, [Figure("trend.png", "Top: the leakage estimate per log with its ±2σ "
                                                     "band and, when there is one, the forecast line over the "
@@ -381,3 +443,84 @@ def _diagnosis_section(rows: list[dict], nights: list[str], day0: _dt.date, figd
     text = (f"{len(diag)} log(s) with an alarm were diagnosed over {len(nights)} night(s); "
             f"{n_unknown} unknown (no fault hypothesis explained the change, or two explained it alike).")
     return [Section("Diagnoses", text, ["night", "log", "diagnosis", "size"], table, figs)]
+
+
+def fleet_status(hist: History, fleet: FleetConfig) -> list[dict[str, Any]]:
+    """Each bench's standing, the one that needs maintenance first first.
+
+    The order: a bench already at or above its limit, then by the nights until the forecast
+    reaches it (sooner first), then by the latest Ĉ_t as a share of its limit.
+
+    Parameters
+    ----------
+    hist : History
+        The shared history.
+    fleet : FleetConfig
+        The benches.
+
+    Returns
+    -------
+    list of dict
+        ``bench, logs, nights, last_night, alarms_last_night, ct_latest, limit, share_of_limit,
+        forecast, diagnosis``.
+    """
+    from fdtde.ops.trend import forecast
+    out = []
+    for cfg in fleet.benches:
+        rows = hist.rows("status = 'ok' AND COALESCE(bench, '') = ?", [cfg.bench])
+        nights = sorted({r["night"] for r in rows})
+        if not rows:
+            out.append({"bench": cfg.bench, "logs": 0, "nights": 0, "last_night": None, "alarms_last_night": 0,
+                        "ct_latest": None, "limit": cfg.maintenance_limit_ct, "share_of_limit": None,
+                        "forecast": "no logs yet", "diagnosis": None, "_key": (3, math.inf, 0.0)})
+            continue
+        day0 = _dt.date.fromisoformat(nights[0])
+        x = np.array([(_dt.date.fromisoformat(r["night"]) - day0).days + 0.5 * i / len(rows)
+                      for i, r in enumerate(rows)])
+        c = np.array([r["ct_hat"] for r in rows])
+        fc = forecast([r["night"] for r in rows], [Path(r["path"]).name for r in rows], x, c,
+                      np.array([r["ct_hat_std"] for r in rows]), cfg.maintenance_limit_ct)
+        last = [r for r in rows if r["night"] == nights[-1]]
+        share = float(c[-1] / cfg.maintenance_limit_ct)
+        diag = next((r["diagnosis"] for r in reversed(rows) if r.get("diagnosis")), None)
+        days_left = (fc.reach_day - x[-1]) if fc.reach_day is not None else math.inf
+        key = (0 if fc.exceeded else 1 if math.isfinite(days_left) else 2, days_left, -share)
+        out.append({"bench": cfg.bench, "logs": len(rows), "nights": len(nights), "last_night": nights[-1],
+                    "alarms_last_night": sum(1 for r in last if r["alarms"]), "ct_latest": float(c[-1]),
+                    "limit": cfg.maintenance_limit_ct, "share_of_limit": share, "forecast": fc.text,
+                    "diagnosis": diag, "_key": key})
+    out.sort(key=lambda r: r.pop("_key"))
+    return out
+
+
+def write_fleet(fleet: FleetConfig) -> Path:
+    """The fleet overview ``reports/fleet/``: every bench, the one that needs maintenance first first.
+
+    Parameters
+    ----------
+    fleet : FleetConfig
+        The benches.
+
+    Returns
+    -------
+    Path
+        The overview folder.
+    """
+    from fdtde.report.html import Section, write_report
+    hist = History(fleet.history)
+    try:
+        status = fleet_status(hist, fleet)
+    finally:
+        hist.close()
+    table = [[s["bench"], s["logs"], s["last_night"] or "", s["alarms_last_night"],
+              "" if s["ct_latest"] is None else f"{s['ct_latest']:.3g}",
+              "" if s["share_of_limit"] is None else f"{s['share_of_limit']:.0%}",
+              s["diagnosis"] or "", s["forecast"]] for s in status]
+    first = status[0] if status else None
+    text = (f"{len(status)} bench(es). " + (f"Maintenance first: **{first['bench']}** ({first['forecast']})"
+                                            if first and first["logs"] else "")
+            + " Each bench's pages: reports/NAME/trend/ and reports/NAME/NIGHT/.")
+    return write_report(fleet.reports / "fleet", "fdtde fleet overview",
+                        [Section("Benches, the one that needs maintenance first first", text,
+                                 ["bench", "logs", "last night", "alarms last night", "latest Ĉ_t", "of limit",
+                                  "last diagnosis", "forecast"], table, csv="benches.csv")])
