@@ -10,6 +10,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 
 CAL = Path(__file__).resolve().parents[1] / "pipelines" / "calibration.json"
 
@@ -151,3 +153,23 @@ def test_a_fleet_of_benches_shares_one_history(tmp_path, log_dir):
     bad.write_text('reports = "r"\nhistory = "h.sqlite"\n[benches.a]\ninbox = "east"\n')
     p = _nightly(bad)
     assert p.returncode != 0 and "bench 'a': missing key(s) calibration" in p.stderr
+
+
+def test_the_per_log_work_on_a_dask_cluster_gives_the_same_history(tmp_path, log_dir):
+    """scheduler = a LocalCluster: workers process the logs, the coordinator alone writes the history."""
+    distributed = pytest.importorskip("distributed")
+    from fdtde.ops.nightly import run_nightly
+    roots = {}
+    for kind in ("local", "dask"):
+        root = tmp_path / kind
+        roots[kind] = (root, _setup(root, log_dir))
+    assert run_nightly(roots["local"][1], night="2026-12-14") == 8          # the cut log is rejected
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        cfg = roots["dask"][1]
+        cfg.write_text(cfg.read_text() + f'scheduler = "{cluster.scheduler_address}"\n')
+        assert run_nightly(cfg, night="2026-12-14") == 8
+    local, dask = (_history(roots[k][0]) for k in ("local", "dask"))
+    assert local == dask and len(local) == 6
+    for k in ("local", "dask"):
+        assert len(list((roots[k][0] / "reports" / ".figures").glob("*.png"))) == 2      # the two leaks

@@ -49,7 +49,8 @@ from fdtde.io.load import load_log
 from fdtde.ops.history import History
 
 LOG_SUFFIXES = (".mcap", ".csv", ".mat", ".tdms")
-_KEYS = {"inbox", "reports", "history", "calibration", "preset", "map", "maintenance_limit_ct", "log_file", "benches"}
+_KEYS = {"inbox", "reports", "history", "calibration", "preset", "map", "maintenance_limit_ct", "log_file", "benches",
+         "scheduler"}
 _BENCH_KEYS = {"inbox", "calibration", "preset", "map", "maintenance_limit_ct"}
 
 
@@ -80,6 +81,7 @@ class FleetConfig:
     reports: Path
     history: Path
     log_file: Path
+    scheduler: str | None = None
 
     @property
     def is_fleet(self) -> bool:
@@ -118,8 +120,10 @@ def load_config(path: str | Path) -> FleetConfig:
                              calibration=rel(t["calibration"]), preset=str(t.get("preset", d.get("preset", "paper"))),
                              map=rel(t["map"]) if t.get("map") else None, maintenance_limit_ct=limit,
                              log_file=log_file, bench=name)
+    scheduler = str(d["scheduler"]) if d.get("scheduler") else None
     if not fleet:
-        return FleetConfig(benches=(bench("", d, reports),), reports=reports, history=history, log_file=log_file)
+        return FleetConfig(benches=(bench("", d, reports),), reports=reports, history=history, log_file=log_file,
+                           scheduler=scheduler)
     if not isinstance(fleet, dict) or not all(isinstance(t, dict) for t in fleet.values()):
         raise InputError("benches must be tables: [benches.NAME] with inbox, calibration, ...", path=path)
     benches = []
@@ -131,7 +135,8 @@ def load_config(path: str | Path) -> FleetConfig:
         if not name or name in ("fleet", ".figures") or "/" in name:
             raise InputError(f"bench name {name!r} is not usable as a folder name", path=path)
         benches.append(bench(name, t, reports / name))
-    return FleetConfig(benches=tuple(benches), reports=reports, history=history, log_file=log_file)
+    return FleetConfig(benches=tuple(benches), reports=reports, history=history, log_file=log_file,
+                       scheduler=scheduler)
 
 
 class Locked(Exception):
@@ -229,8 +234,9 @@ def run_nightly(config: str | Path, *, night: str | None = None, crash_after: in
     try:
         night = night or _dt.date.today().isoformat()
         codes = []
-        for cfg in fleet.benches:
-            codes.append(_run(cfg, night, log, crash_after))
+        with _Workers(fleet.scheduler) as work:
+            for cfg in fleet.benches:
+                codes.append(_run(cfg, night, log, crash_after, work))
         if fleet.is_fleet:
             write_fleet(fleet)
         if ExitCode.REJECTED in codes:
@@ -245,7 +251,7 @@ def run_nightly(config: str | Path, *, night: str | None = None, crash_after: in
         handler.close()
 
 
-def _run(cfg: NightlyConfig, night: str, log: logging.Logger, crash_after: int | None) -> int:
+def _run(cfg: NightlyConfig, night: str, log: logging.Logger, crash_after: int | None, work: "_Workers") -> int:
     cal = load_calibration(cfg.calibration)
     cal_sha = sha256_of(cfg.calibration)
     if not cfg.inbox.is_dir():
@@ -257,28 +263,35 @@ def _run(cfg: NightlyConfig, night: str, log: logging.Logger, crash_after: int |
         known_rejected = {r["sha256"] for r in hist.rows("status = 'rejected'")}
         if cfg.bench:
             log.info("bench %s", cfg.bench)
+        todo = []
         for path in sorted(p for p in cfg.inbox.iterdir() if p.is_file() and p.suffix.lower() in LOG_SUFFIXES):
             sha = sha256_of(path)
             if hist.has(sha):
                 if sha in known_rejected:          # recorded, but the move did not happen
                     _set_aside(path, rejected_dir, None)
                 continue
+            todo.append((path, sha))
+        # the per-log work runs here or on the cluster; the history is written here only, in log order
+        for (path, sha), out in zip(todo, work.map(cfg, cal_sha, night, [str(p) for p, _ in todo])):
             now = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
-            try:
-                row, det = process_log(path, cfg, cal, night)
-                if det.alarm:                      # its figure, kept for every rebuild of the night's page
-                    from fdtde.report.nightly_figures import detection_figure
-                    detection_figure(det, path.name, _figure_path(cfg, sha), onset_s=det.onset_s)
+            if "row" in out:
+                row = out["row"]
+                if out["png"] is not None:         # its figure, kept for every rebuild of the night's page
+                    fig = _figure_path(cfg, sha)
+                    fig.parent.mkdir(parents=True, exist_ok=True)
+                    tmp = fig.with_name(fig.name + ".tmp")
+                    tmp.write_bytes(out["png"])
+                    tmp.replace(fig)
                 hist.record(dict(row, sha256=sha, processed_at=now, calibration_sha256=cal_sha, bench=cfg.bench))
                 new += 1
                 log.info("processed %s: %d alarm(s), C_t %.3g", path.name, row["alarms"], row["ct_hat"])
-            except FdtdeError as exc:
+            else:
                 hist.record({"sha256": sha, "path": str(path), "night": night, "processed_at": now,
-                             "status": "rejected", "reason": str(exc), "calibration_sha256": cal_sha,
+                             "status": "rejected", "reason": out["error"], "calibration_sha256": cal_sha,
                              "bench": cfg.bench})
-                _set_aside(path, rejected_dir, str(exc))
+                _set_aside(path, rejected_dir, out["error"])
                 rejected += 1
-                log.warning("rejected %s: %s", path.name, exc)
+                log.warning("rejected %s: %s", path.name, out["error"])
             if crash_after is not None and new + rejected >= crash_after:
                 os._exit(99)                        # tests: a kill in the middle of a night
         if new or rejected:
@@ -290,6 +303,77 @@ def _run(cfg: NightlyConfig, night: str, log: logging.Logger, crash_after: int |
     if rejected:
         return ExitCode.REJECTED
     return ExitCode.OK if new else ExitCode.NOTHING_NEW
+
+
+_CALIBRATIONS: dict[tuple[str, str], Calibration] = {}
+
+
+def work_on_log(path: str, cfg: NightlyConfig, cal_sha: str, night: str) -> dict[str, Any]:
+    """One log's work wherever it runs (here or on a Dask worker): its history row and figure.
+
+    Parameters
+    ----------
+    path : str
+        The log (on a file system the worker sees).
+    cfg : NightlyConfig
+        Its bench's configuration.
+    cal_sha : str
+        SHA-256 of the calibration file (a worker keeps the calibration it loaded per file and hash).
+    night : str
+        The night (``YYYY-MM-DD``).
+
+    Returns
+    -------
+    dict
+        ``{"row": ..., "png": bytes | None}``, or ``{"error": one line}`` for a bad log.
+    """
+    key = (str(cfg.calibration), cal_sha)
+    cal = _CALIBRATIONS.get(key)
+    if cal is None:
+        cal = _CALIBRATIONS.setdefault(key, load_calibration(cfg.calibration))
+    try:
+        row, det = process_log(Path(path), cfg, cal, night)
+    except FdtdeError as exc:
+        return {"error": str(exc)}
+    png = None
+    if det.alarm:
+        from fdtde.report.nightly_figures import detection_figure
+        with tempfile.TemporaryDirectory() as d:
+            f = Path(d) / "alarm.png"
+            detection_figure(det, Path(path).name, f, onset_s=det.onset_s)
+            png = f.read_bytes()
+    return {"row": row, "png": png}
+
+
+class _Workers:
+    """Where the per-log work runs: in this process, or on the Dask scheduler of ``nightly.toml``."""
+
+    def __init__(self, scheduler: str | None) -> None:
+        self.scheduler = scheduler
+        self.client = None
+
+    def __enter__(self) -> "_Workers":
+        if self.scheduler:
+            try:
+                from distributed import Client
+            except ImportError:
+                raise UsageError("scheduler needs dask.distributed: pip install 'fdtde[dask]'") from None
+            try:
+                self.client = Client(self.scheduler, timeout="5s")
+            except (OSError, TimeoutError) as exc:
+                raise UsageError(f"cannot reach the Dask scheduler at {self.scheduler} ({exc})") from None
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.client is not None:
+            self.client.close()
+
+    def map(self, cfg: NightlyConfig, cal_sha: str, night: str, paths: list[str]):
+        """Results of :func:`work_on_log` for ``paths``, in their order (lazily when local)."""
+        if self.client is None or not paths:
+            return (work_on_log(p, cfg, cal_sha, night) for p in paths)
+        futures = self.client.map(work_on_log, paths, cfg=cfg, cal_sha=cal_sha, night=night, pure=False)
+        return self.client.gather(futures)
 
 
 def _figure_path(cfg: NightlyConfig, sha: str) -> Path:
