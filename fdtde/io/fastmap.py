@@ -343,19 +343,22 @@ def _topic_reader(buf, sel, lens, enc, schema, smap):
 def _fixed_cdr(buf, sel, size, decode, smap):
     """Reader of CDR messages that all have ``size`` payload bytes (offsets learned, checked)."""
     start = 31
-    payload = buf[sel[:, None] + start + np.arange(size)]          # (n, size) bytes, fixed layout
     checks = np.unique(np.linspace(0, sel.size - 1, min(CHECKS, sel.size)).astype(int))
-    decoded = {i: decode(payload[i].tobytes()) for i in checks}
+    # only the checked messages are gathered whole; a learned field is then read as one column
+    # (an (n, size) gather of every payload cost 2.3 s for 1 M JointStates)
+    sample = buf[sel[checks][:, None] + start + np.arange(size)]
+    decoded = {i: decode(sample[j].tobytes()) for j, i in enumerate(checks)}
 
     def learn(getter, dtype, width):
         first = decoded[checks[0]]
         target = np.array([getter(first)], dtype=dtype).view(np.uint8)
+        want = np.array([getter(decoded[i]) for i in checks], dtype=dtype)
         for p in range(0, size - width + 1):
-            if not np.array_equal(payload[checks[0], p:p + width], target):
+            if not np.array_equal(sample[0, p:p + width], target):
                 continue
-            col = payload[:, p:p + width].copy().view(dtype).ravel()
-            if all(col[i] == getter(decoded[i]) for i in checks):
-                return col
+            if not np.array_equal(sample[:, p:p + width].copy().view(dtype).ravel(), want):
+                continue
+            return buf[sel[:, None] + (start + p) + np.arange(width)].view(dtype).ravel()
         raise _Fallback("no stable offset")
 
     def stamp():

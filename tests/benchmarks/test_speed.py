@@ -116,7 +116,7 @@ def million_foreign(tmp_path_factory):
     d = tmp_path_factory.mktemp("foreign1m")
     n = 1_000_000
     rng = np.random.default_rng(1)
-    vals = np.column_stack([rng.normal(0, 0.01, n), rng.normal(0, 0.01, n), 8e6 + rng.normal(0, 1e5, n),
+    vals = np.column_stack([rng.normal(0, 0.002, n), rng.normal(0, 0.002, n), 8e6 + rng.normal(0, 1e5, n),
                             8e6 + rng.normal(0, 1e5, n), rng.normal(0, 1, n)])
     # CDR of std_msgs/Float64MultiArray with no dims and 5 values: 4 + 16 + 40 bytes
     head = b"\x00\x01\x00\x00" + _struct.pack("<III", 0, 0, 5) + b"\x00" * 4
@@ -253,3 +253,39 @@ def test_nightly_100_logs(benchmark, tmp_path):
     benchmark.extra_info["report_bytes"] = size
     print(f"\nnight report: {size} bytes")
     assert size < 5_000_000
+
+
+@pytest.mark.parametrize("fmt", ["json", "jointstate"])
+def test_whole_calibrate_command_on_one_million_foreign_messages(fmt, million_foreign, tmp_path):
+    """`fdtde calibrate` of the 1 M-message log, the whole command in a fresh process, against the
+    mcap library's iteration alone (decoded messages; for JSON `iter_messages` + `json.loads`),
+    measured in one run (issue 12 §3 asks for >= 10x; reported here, not asserted)."""
+    import json as _json
+    import subprocess
+    import sys
+    import time as _time
+
+    from mcap.reader import make_reader
+    js = "/eha/joint_states"
+    fields = ({"y": ("/bench/state", "y"), "y_d": ("/bench/state", "yd"), "P1": ("/bench/state", "p[0]"),
+               "P2": ("/bench/state", "p[1]"), "u": ("/bench/state", "u")} if fmt == "json" else
+              {"y": (js, "position[0]"), "y_d": (js, "position[1]"), "P1": (js, "position[2]"),
+               "P2": (js, "velocity[0]"), "u": (js, "effort[0]")})
+    _bench_map(tmp_path, fields, "header.stamp" if fmt == "jointstate" else "log_time")
+    path = million_foreign[fmt]
+    t0 = _time.perf_counter()
+    with open(path, "rb") as fh:
+        if fmt == "json":
+            for _s, _c, m in make_reader(fh).iter_messages():
+                _json.loads(m.data)
+        else:
+            from mcap_ros2.decoder import DecoderFactory
+            for _m in make_reader(fh, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+                pass
+    ref = _time.perf_counter() - t0
+    t0 = _time.perf_counter()
+    p = subprocess.run([sys.executable, "-m", "fdtde.cli", "calibrate", str(path), "--map", str(tmp_path / "bench-map.toml"),
+                        "--preset", "paper", "-o", str(tmp_path / "c.json")], capture_output=True, text=True)
+    cmd = _time.perf_counter() - t0
+    print(f"\n{fmt}: fdtde calibrate (whole command) {cmd:.2f} s, library iteration {ref:.2f} s: "
+          f"{ref / cmd:.1f}x (exit {p.returncode}: {p.stderr.strip().splitlines()[-1] if p.stderr.strip() else ''})")
