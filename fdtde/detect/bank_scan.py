@@ -83,14 +83,25 @@ def scan(y: np.ndarray, cols: dict[str, np.ndarray], n_eff_per_sample: float, wi
             continue
         S = S[:, :, keep] * judged[:, :, None]
         k = S.shape[2]
-        G = np.einsum("te,teij->tij", active, _window_sums(np.einsum("tei,tej->teij", S, S), window))
-        b = np.einsum("te,tei->ti", active, _window_sums(np.einsum("tei,te->tei", S, y), window))
-        G = G + 1e-12 * np.eye(k)[None] * np.maximum(np.trace(G, axis1=1, axis2=2), 1e-300)[:, None, None]
-        theta = np.linalg.solve(G, b[:, :, None])[:, :, 0]
-        glr = np.einsum("ti,ti->t", b, theta)
+        if k == 1:                         # one column (every fault here): scalars, no solves
+            s1 = S[:, :, 0]
+            G1 = np.einsum("te,te->t", active, _window_sums(s1 * s1, window))
+            b1 = np.einsum("te,te->t", active, _window_sums(s1 * y, window))
+            ok_g = G1 > 0
+            theta0 = np.where(ok_g, b1 / np.where(ok_g, G1, 1.0), 0.0)
+            glr = theta0 * b1
+            trace_pos = ok_g
+        else:
+            G = np.einsum("te,teij->tij", active, _window_sums(np.einsum("tei,tej->teij", S, S), window))
+            b = np.einsum("te,tei->ti", active, _window_sums(np.einsum("tei,te->tei", S, y), window))
+            G = G + 1e-12 * np.eye(k)[None] * np.maximum(np.trace(G, axis1=1, axis2=2), 1e-300)[:, None, None]
+            theta = np.linalg.solve(G, b[:, :, None])[:, :, 0]
+            glr = np.einsum("ti,ti->t", b, theta)
+            theta0 = theta[:, 0]
+            trace_pos = np.trace(G, axis1=1, axis2=2) > 0
         lo, hi = physical[name]
-        ok = (theta[:, 0] > lo) & (theta[:, 0] < hi)
-        score = np.where(ok & (np.trace(G, axis1=1, axis2=2) > 0), glr - k * pen, -np.inf)
+        ok = (theta0 > lo) & (theta0 < hi)
+        score = np.where(ok & trace_pos, glr - k * pen, -np.inf)
         best = np.maximum(best, score)
     return best
 
