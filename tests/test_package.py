@@ -35,3 +35,18 @@ def test_demo_writes_its_report(tmp_path):
     leak = s["leakage"]["results"]["leak-2.5e-8"]
     assert leak["alarm"] is True and leak["detection_delay_s"] < 0.5
     assert abs(leak["ct_hat"] - 2.5e-8) < 0.3e-8
+
+
+def test_every_file_the_readme_and_docs_link_to_is_in_the_repository():
+    """A link to a report or page that is not committed (reports/ is git-ignored but for the
+    reference reports) is a broken front door on a clean clone; CI runs this on one."""
+    import re
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[1]
+    missing = []
+    for page in [root / "README.md", *sorted((root / "docs").glob("*.md"))]:
+        for target in re.findall(r"\]\(((?:\.\./)?(?:reports|docs|examples|pipelines)/[^)#\s]+)", page.read_text()):
+            path = (page.parent / target).resolve() if target.startswith("..") or page.parent != root else root / target
+            if not path.exists():
+                missing.append(f"{page.relative_to(root)} -> {target}")
+    assert not missing, missing
