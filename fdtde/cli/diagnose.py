@@ -8,10 +8,11 @@ from fdtde.cli.common import add_input_args, emit, input_options, positive, salv
 
 NAME = "diagnose"
 HELP = "tell which fault a log's alarm is, and its size"
-DESCRIPTION = ("Detect with the calibration, then fit each fault hypothesis (internal and external leakage, "
+DESCRIPTION = ("Detect with the calibration (its detector, and the bank's own change test where the "
+               "calibration learned its threshold), then fit each fault hypothesis (internal and external leakage, "
                "valve gain loss, supply pressure drop, friction increase, pressure-sensor bias, position-sensor "
                "drift) to the change of the log's three residual equations (mechanics, hydraulics, chamber "
-               "sum) after the first alarm, against the healthy segment before it. Prints the diagnosis "
+               "rate) after the first alarm, against the healthy segment before it. Prints the diagnosis "
                "(a fault, healthy, or unknown when no hypothesis explains the change or two explain it alike), "
                "each candidate's size with a 95 % interval and its score. See docs/diagnosis.md.")
 
