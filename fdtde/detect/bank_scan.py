@@ -10,10 +10,10 @@ for ``HOLD_S`` on end. The threshold is learned at calibration (:func:`threshold
 ``MARGIN`` times the highest held score over the healthy logs, each scanned from its own healthy
 start to its end — so a calibration on long logs covers how far a log drifts from its first seconds.
 
-For a hypothesis with whitened signature columns ``S`` (k ≤ 2) and whitened residual change
-``y``, both stacked over the equations, the window's ``GLR = bᵀG⁻¹b`` with ``G = SᵀS`` and
-``b = Sᵀy``; ``G`` and ``b`` of every window come from cumulative sums, so a day-long log costs a few
-array passes per hypothesis, not a least-squares solve per window.
+For a hypothesis with whitened signature ``s`` (one column, its size) and whitened residual
+change ``y``, both stacked over the equations, the window's ``GLR = b²/G`` with ``G = Σ s²`` and
+``b = Σ s·y``; ``G`` and ``b`` of every window come from cumulative sums, so a day-long log costs a
+few array passes per hypothesis, not a least-squares solve per window.
 """
 
 from __future__ import annotations
@@ -47,8 +47,9 @@ def scan(y: np.ndarray, cols: dict[str, np.ndarray], n_eff_per_sample: float, wi
     ----------
     y : ndarray, shape (T, E)
         Whitened residual change per equation.
-    cols : dict of str to ndarray, shape (T, E, k)
-        Whitened signature columns per hypothesis (the first is the size).
+    cols : dict of str to ndarray, shape (T, E, 1)
+        Whitened signature of each hypothesis (one column: its size; every fault of
+        :mod:`fdtde.detect.signatures` has one).
     n_eff_per_sample : float
         Effective samples per time sample (AR(1)-corrected, summed over the equations).
     window : int
@@ -78,30 +79,19 @@ def scan(y: np.ndarray, cols: dict[str, np.ndarray], n_eff_per_sample: float, wi
     if not np.any(active):
         return best
     for name, S in cols.items():
-        keep = np.any(S != 0.0, axis=(0, 1))
-        if not keep[0]:
+        if S.shape[2] != 1:
+            raise ValueError(f"{name}: the scan takes one-column signatures (the size), got {S.shape[2]}")
+        if not np.any(S):
             continue
-        S = S[:, :, keep] * judged[:, :, None]
-        k = S.shape[2]
-        if k == 1:                         # one column (every fault here): scalars, no solves
-            s1 = S[:, :, 0]
-            G1 = np.einsum("te,te->t", active, _window_sums(s1 * s1, window))
-            b1 = np.einsum("te,te->t", active, _window_sums(s1 * y, window))
-            ok_g = G1 > 0
-            theta0 = np.where(ok_g, b1 / np.where(ok_g, G1, 1.0), 0.0)
-            glr = theta0 * b1
-            trace_pos = ok_g
-        else:
-            G = np.einsum("te,teij->tij", active, _window_sums(np.einsum("tei,tej->teij", S, S), window))
-            b = np.einsum("te,tei->ti", active, _window_sums(np.einsum("tei,te->tei", S, y), window))
-            G = G + 1e-12 * np.eye(k)[None] * np.maximum(np.trace(G, axis1=1, axis2=2), 1e-300)[:, None, None]
-            theta = np.linalg.solve(G, b[:, :, None])[:, :, 0]
-            glr = np.einsum("ti,ti->t", b, theta)
-            theta0 = theta[:, 0]
-            trace_pos = np.trace(G, axis1=1, axis2=2) > 0
+        s1 = S[:, :, 0] * judged
+        G = np.einsum("te,te->t", active, _window_sums(s1 * s1, window))
+        b = np.einsum("te,te->t", active, _window_sums(s1 * y, window))
+        seen = G > 0
+        theta0 = np.where(seen, b / np.where(seen, G, 1.0), 0.0)
+        glr = theta0 * b
         lo, hi = physical[name]
         ok = (theta0 > lo) & (theta0 < hi)
-        score = np.where(ok & trace_pos, glr - k * pen, -np.inf)
+        score = np.where(ok & seen, glr - pen, -np.inf)
         best = np.maximum(best, score)
     return best
 

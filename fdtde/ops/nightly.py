@@ -254,6 +254,7 @@ def run_nightly(config: str | Path, *, night: str | None = None, crash_after: in
 def _run(cfg: NightlyConfig, night: str, log: logging.Logger, crash_after: int | None, work: "_Workers") -> int:
     cal = load_calibration(cfg.calibration)
     cal_sha = sha256_of(cfg.calibration)
+    _CALIBRATIONS[(str(cfg.calibration), cal_sha)] = cal     # the local work uses this one, not a second load
     if not cfg.inbox.is_dir():
         raise UsageError(f"{cfg.inbox}: the inbox folder does not exist")
     rejected_dir = cfg.inbox / "rejected"
