@@ -18,6 +18,8 @@ import dataclasses
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Sequence
 
+import numpy as np
+
 from fdtde._util.shipped import sample_logs
 from fdtde.control import load_gains, make_controller
 from fdtde.detect.calibration import Calibration, CalibrationSettings, calibrate_runs, load_calibration
@@ -25,13 +27,14 @@ from fdtde.detect.detection import Detection
 from fdtde.detect.diagnosis import Diagnosis
 from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.estimation.residual import SETTLE_S, Residual, compute_residual, model_of
+from fdtde.io.chunks import CHUNK_SAMPLES, LogChunks, open_log
 from fdtde.io.load import load_log
-from fdtde.io.run import Run
+from fdtde.io.run import CORE_SIGNALS, Run
 from fdtde._util.errors import UsageError
 from fdtde.model.faults import FaultSpec
 from fdtde.model.params import Preset, load_preset
 from fdtde.sim.scenarios import fault_scenario, make_scenario
-from fdtde.sim.simulate import simulate as _simulate_batch
+from fdtde.sim.simulate import ClosedLoop
 
 if TYPE_CHECKING:                  # the lazy names below, for type checkers and linters
     from fdtde.analysis.identify import Identification
@@ -67,7 +70,7 @@ def __getattr__(name: str):
         return value
     raise AttributeError(f"module 'fdtde.api' has no attribute {name!r}")
 
-__all__ = ["load_log", "residual", "calibrate", "load_calibration", "evaluate", "diagnose", "simulate", "identify",
+__all__ = ["load_log", "open_log", "simulate_to", "LogChunks", "residual", "calibrate", "load_calibration", "evaluate", "diagnose", "simulate", "identify",
            "replay", "compare", "sweep", "write_series", "sample_logs", "run_demo", "run_nightly",
            "run_reproduction", "write_results_report", "Run", "Residual", "Calibration", "Detection",
            "Identification", "Replay", "Comparison", "SweepResult", "ResidualEstimator", "Diagnosis", "FaultSpec"]
@@ -163,13 +166,17 @@ def calibrate(runs: Sequence[Run | str | Path], *, detector: str = "threshold", 
                           map=map, repair=repair, salvage=salvage)
 
 
-def evaluate(run: Run | str | Path, calibration: Calibration | str | Path, *, map: str | Path | None = None,
-           repair: bool = False, salvage: bool = False) -> Detection:
+def evaluate(run: Run | LogChunks | str | Path, calibration: Calibration | str | Path, *,
+             map: str | Path | None = None, repair: bool = False, salvage: bool = False,
+             keep_series: bool = True) -> Detection:
     """Alarms of a log against a calibration (``fdtde detect``; the same as ``calibration.evaluate(run)``).
+
+    A path is read chunk by chunk (:func:`open_log`): with ``keep_series=False`` a log of any
+    length is processed in bounded memory.
 
     Parameters
     ----------
-    run : Run, str or Path
+    run : Run, LogChunks, str or Path
         The log.
     calibration : Calibration, str or Path
         A calibration or its file.
@@ -177,6 +184,8 @@ def evaluate(run: Run | str | Path, calibration: Calibration | str | Path, *, ma
         Signal map for a log of another tool.
     repair, salvage : bool
         See :func:`load_log`.
+    keep_series : bool
+        Keep the per-sample statistic, alarm signal and Ĉ_t (``to_dataframe()``, figures).
 
     Returns
     -------
@@ -184,8 +193,10 @@ def evaluate(run: Run | str | Path, calibration: Calibration | str | Path, *, ma
         ``alarm``, ``first_alarm_s``, ``detection_delay_s`` (simulated logs), ``to_dict()``.
     """
     cal = calibration if isinstance(calibration, Calibration) else load_calibration(calibration)
-    path = None if isinstance(run, Run) else str(run)
-    return cal.evaluate(_as_run(run, map=map, repair=repair, salvage=salvage), path=path)
+    path = None if isinstance(run, (Run, LogChunks)) else str(run)
+    log = run if isinstance(run, (Run, LogChunks)) else open_log(run, map=map, repair=repair, salvage=salvage)
+    return cal.evaluate(log, path=path if path is not None else getattr(log, "path", None) and str(log.path),
+                        keep_series=keep_series)
 
 
 def diagnose(run: Run | str | Path, calibration: Calibration | str | Path, *, window_s: float = 3.0,
@@ -262,6 +273,18 @@ def simulate(*, preset: str | Preset = "paper", scenario: str = "healthy", contr
         Measurements and ground truth (``x1, x2, x3, c_t, delta``); write it with
         :func:`fdtde.io.mcap_writer.write_run`.
     """
+    return _closed_loop(preset=preset, scenario=scenario, controller=controller, gains=gains, duration=duration,
+                        seed=seed, ct0=ct0, alpha=alpha, fault_time=fault_time, estimator=estimator,
+                        pressure_noise=pressure_noise, position_quantum=position_quantum, profile=profile,
+                        profile_seed=profile_seed, day=day, faults=faults).advance().run(0)
+
+
+def _closed_loop(*, preset: str | Preset = "paper", scenario: str = "healthy", controller: str = "ftc",
+             gains: str | Path | None = None, duration: float | None = None, seed: int = 0,
+             ct0: float | None = None, alpha: float | None = None, fault_time: float | None = None,
+             estimator: ResidualEstimator | None = None, pressure_noise: float | None = None,
+             position_quantum: float | None = None, profile: str = "sine", profile_seed: int = 0,
+             day: int = 0, faults: Sequence[FaultSpec] | None = None) -> ClosedLoop:
     p = preset if isinstance(preset, Preset) else load_preset(preset)
     changes = {k: v for k, v in (("pressure_noise_std", pressure_noise),
                                  ("position_quantum", position_quantum)) if v is not None}
@@ -277,7 +300,55 @@ def simulate(*, preset: str | Preset = "paper", scenario: str = "healthy", contr
                              profile=profile, profile_seed=profile_seed)
     source = str(gains) if gains else (f"preset {p.name}" if p.controllers else "defaults")
     ctrl = make_controller(controller, p.gains(load_gains(gains) if gains else None), source)
-    return _simulate_batch(p, scen, seeds=[seed], controller=ctrl, estimator=estimator, days=[day]).run(0)
+    return ClosedLoop(p, scen, seeds=[seed], controller=ctrl, estimator=estimator, days=[day])
+
+
+def simulate_to(path: str | Path, *, chunk_samples: int = CHUNK_SAMPLES, progress: Any = None,
+                **kwargs: Any) -> dict[str, Any]:
+    """Simulate one run (the arguments of :func:`simulate`) and write it as an fdtde MCAP log, chunk by chunk.
+
+    Memory holds one chunk, so a day at 1 kHz (``duration=86400``) is written in bounded memory;
+    the log is the one ``write_run(simulate(...), path)`` writes (tests/test_stream.py).
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.mcap`` file (written atomically: a temporary file, then renamed).
+    chunk_samples : int
+        Samples simulated and written at a time.
+    progress : callable, optional
+        ``progress(total_samples)`` returning a tqdm-like bar (``update(n)``, ``close()``).
+    **kwargs
+        As :func:`simulate`.
+
+    Returns
+    -------
+    dict
+        ``samples``, ``metadata`` and the tracking indices ``rms_error_mm``, ``rms_effort_v``.
+    """
+    from fdtde._util.atomic import atomic_output
+    from fdtde.io.mcap_writer import RunWriter
+    loop = _closed_loop(**kwargs)
+    bar = progress(loop.samples) if progress else None
+    sq_e = sq_u = 0.0
+    with atomic_output(path) as fh:
+        writer = None
+        while not loop.done:
+            run = loop.advance(chunk_samples).run(0)
+            if writer is None:
+                writer = RunWriter(fh, metadata=run.metadata, start_ns=run.start_ns, period=loop.tau,
+                                   extra=tuple(k for k in run.signals if k not in CORE_SIGNALS))
+            writer.write(run)
+            sq_e += float(np.sum((run["x1"] - run["y_d"]) ** 2))
+            sq_u += float(np.sum(run["u"] ** 2))
+            if bar is not None:
+                bar.update(len(run))
+        writer.close()
+    if bar is not None:
+        bar.close()
+    n = loop.samples
+    return {"samples": n, "metadata": loop.metadata[0], "rms_error_mm": float(np.sqrt(sq_e / n)) * 1e3,
+            "rms_effort_v": float(np.sqrt(sq_u / n))}
 
 
 def identify(run: Run | str | Path, *, preset: str | Preset | None = None, window_s: float = 0.5,

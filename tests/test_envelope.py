@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from fdtde.detect import CalibrationSettings, ThresholdDetector, calibrate, evaluate, load_calibration
-from fdtde.detect.envelope import alarms_outside, learn_envelope, outside
+from fdtde.detect.envelope import learn_envelope, outside
+from fdtde.detect.stream import DetectionStream
 from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.estimation.residual import Residual
 from fdtde.sim.scenarios import make_scenario
@@ -83,11 +84,25 @@ def test_alarms_raised_outside_the_envelope_are_marked(paper):
     assert none.to_dict()["outside_envelope_fraction"] is None and none.to_dict()["alarms_outside_calibration"] == 0
 
 
-def test_alarms_outside_looks_near_each_start():
-    t = np.arange(100) * 0.1
-    mask = np.zeros(100, bool)
-    mask[50] = True                                        # outside at t = 5.0 s only
-    np.testing.assert_array_equal(alarms_outside(t, np.array([1.0, 4.6, 5.4, 6.0]), mask), [False, True, True, False])
+@pytest.mark.parametrize("cut", [100, 47, 46, 50, 54, 7])
+def test_alarms_outside_looks_near_each_start_across_chunks(paper, cut):
+    # outside at t = 5.0 s only; alarms start at 1.0, 4.6, 5.4 and 6.0 s: the two within 0.5 s are
+    # marked, whichever chunk boundary falls between the alarm and the outside sample
+    speed = np.zeros(100)
+    speed[50] = 1.0
+    dhat = np.zeros(100)
+    dhat[[10, 46, 54, 60]] = 10.0
+    res = _res(paper, speed, dhat)
+    res.time = np.arange(100) * 0.1
+    stream = DetectionStream(ThresholdDetector(), 5.0, settle_s=0.0, envelope={"speed_m_s": [-0.5, 0.5]},
+                             rearm_s=0.0)
+    for a in range(0, 100, cut):
+        sl = slice(a, a + cut)
+        stream.push(Residual(time=res.time[sl], psi=res.psi[sl], delta_hat=res.delta_hat[sl],
+                             estimator=res.estimator, model=paper, p_l=res.p_l[sl], dt=0.1))
+    d = stream.result()
+    np.testing.assert_allclose(d.alarm_events.times, [1.0, 4.6, 5.4, 6.0])
+    np.testing.assert_array_equal(d.alarm_outside_calibration, [False, True, True, False])
 
 
 def test_the_envelope_travels_in_the_calibration_file(log_dir, tmp_path):

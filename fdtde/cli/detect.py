@@ -32,11 +32,13 @@ def run(args: argparse.Namespace) -> int:
     if args.output:
         output_format(args.output)
     cal = api.load_calibration(args.calibration)
-    log = api.load_log(args.log, **input_options(args))
-    r = cal.evaluate(log, path=args.log)
+    log = api.open_log(args.log, **input_options(args))
+    # the per-sample series are kept only to be written: without -o memory does not grow with the log
+    r = cal.evaluate(log, path=args.log, keep_series=bool(args.output))
     if args.output:
         df = r.to_dataframe()
-        write_series(args.output, {k: df[k].to_numpy(dtype=float) for k in df.columns}, run=log)
+        run = log.read() if args.output.endswith(".mcap") else None
+        write_series(args.output, {k: df[k].to_numpy(dtype=float) for k in df.columns}, run=run)
     if r.alarm:
         n_out = int(r.alarm_outside_calibration.sum())
         text = (f"{args.log}: ALARM, {r.alarms} event(s), first at {r.first_alarm_s:.3f} s"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from fdtde.cli.common import add_estimator_args, emit, estimator, nonneg, positive
 
@@ -51,27 +52,31 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Simulate, write the log, print a summary."""
     from fdtde import api
-    from fdtde._util.metrics import tracking_indices
-    from fdtde.io.mcap_writer import write_run
     from fdtde.io.series import output_format
     output_format(args.output, (".mcap",))
     faults = _faults(args)
     # without --fault, --alpha and --fault-time (given at most once) shape the scenario's leak
     alpha = None if faults or not args.alpha else args.alpha[0]
     fault_time = None if faults or not args.fault_time else args.fault_time[0]
-    r = api.simulate(preset=args.preset, scenario=args.scenario, controller=args.controller,
-                     gains=args.gains, duration=args.duration, seed=args.seed, ct0=args.ct0,
-                     alpha=alpha, fault_time=fault_time, estimator=estimator(args), faults=faults,
-                     pressure_noise=args.pressure_noise, position_quantum=args.position_quantum,
-                     profile=args.profile, profile_seed=args.profile_seed, day=args.day)
-    write_run(r, args.output)
-    e_mm, u_v = tracking_indices(r["x1"] - r["y_d"], r["u"])
-    md = r.metadata
-    doc = {"output": str(args.output), "samples": len(r), "preset": md["preset"]["name"],
+    kw = dict(preset=args.preset, scenario=args.scenario, controller=args.controller,
+              gains=args.gains, duration=args.duration, seed=args.seed, ct0=args.ct0,
+              alpha=alpha, fault_time=fault_time, estimator=estimator(args), faults=faults,
+              pressure_noise=args.pressure_noise, position_quantum=args.position_quantum,
+              profile=args.profile, profile_seed=args.profile_seed, day=args.day)
+    # simulated and written chunk by chunk: a day at 1 kHz in bounded memory, with a progress bar
+    # on stderr when it takes a while (more than about a minute of simulated time)
+    def bar(total):
+        from tqdm import tqdm
+        return tqdm(total=total, unit="sample", unit_scale=True, file=sys.stderr, desc="simulate",
+                    disable=total < 60_000 or not sys.stderr.isatty())
+    r = api.simulate_to(args.output, progress=bar, **kw)
+    e_mm, u_v = r["rms_error_mm"], r["rms_effort_v"]
+    md = r["metadata"]
+    doc = {"output": str(args.output), "samples": r["samples"], "preset": md["preset"]["name"],
            "scenario": md["scenario"], "seed": md["seed"], "fault": md["fault"], "faults": md["faults"],
            "controller": args.controller, "rms_error_mm": e_mm, "rms_effort_v": u_v}
     doc["profile"] = md["reference"]["type"]
-    emit(args, doc, f"wrote {args.output}: {len(r)} samples, scenario {md['scenario']}, {doc['profile']} reference, "
+    emit(args, doc, f"wrote {args.output}: {r['samples']} samples, scenario {md['scenario']}, {doc['profile']} reference, "
                     f"RMS error {e_mm:.4f} mm, RMS command {u_v:.3f} V")
     return 0
 

@@ -35,12 +35,12 @@ class Alarms:
     ----------
     times : ndarray
         Start time of each alarm event [s] (a rising edge of the alarm signal).
-    active : ndarray of bool
-        The alarm signal, one value per sample.
+    active : ndarray of bool, optional
+        The alarm signal, one value per sample (None when the series were not kept).
     """
 
     times: np.ndarray
-    active: np.ndarray
+    active: np.ndarray | None
 
     @property
     def first(self) -> float | None:
@@ -57,12 +57,60 @@ class Alarms:
         return int(np.count_nonzero(self.times < onset))
 
 
-def events(time: np.ndarray, active: np.ndarray, rearm_s: float = 0.0) -> Alarms:
-    """Alarm events from a boolean alarm signal.
+class EventTracker:
+    """Alarm events of a record whose alarm signal arrives in chunks.
 
-    An event starts where the alarm turns on, unless it was off for less than
-    ``rearm_s`` since the previous event's last active sample (then it is the same
-    event: a statistic hovering at its threshold raises one alarm, not dozens).
+    An event starts where the alarm turns on, unless it was off for less than ``rearm_s``
+    since the last active sample before (then it is the same event: a statistic hovering at its
+    threshold raises one alarm, not dozens); the last active sample is carried across chunks.
+
+    Parameters
+    ----------
+    rearm_s : float
+        Minimum quiet time between two events [s].
+    """
+
+    def __init__(self, rearm_s: float = 0.0) -> None:
+        self.rearm_s = float(rearm_s)
+        self.starts: list[float] = []
+        self._prev = False
+        self._last_active_t: float | None = None
+
+    def push(self, time: np.ndarray, active: np.ndarray) -> int:
+        """Take the next chunk of the alarm signal.
+
+        Parameters
+        ----------
+        time : ndarray, shape (T,)
+            The chunk's sample times [s].
+        active : ndarray of bool, shape (T,)
+            The chunk's alarm signal.
+
+        Returns
+        -------
+        int
+            Events that started in the chunk (appended to :attr:`starts`).
+        """
+        time, active = np.asarray(time), np.asarray(active, dtype=bool)
+        if not time.size:
+            return 0
+        before = len(self.starts)
+        starts = np.flatnonzero(active & ~np.concatenate([[self._prev], active[:-1]]))
+        if starts.size:
+            last = np.maximum.accumulate(np.where(active, np.arange(time.size), -1))
+            for s in starts:
+                j = last[s - 1] if s > 0 else -1
+                prev_end = time[j] if j >= 0 else self._last_active_t
+                if prev_end is None or self.rearm_s <= 0 or time[s] - prev_end >= self.rearm_s:
+                    self.starts.append(float(time[s]))
+        if active.any():
+            self._last_active_t = float(time[np.flatnonzero(active)[-1]])
+        self._prev = bool(active[-1])
+        return len(self.starts) - before
+
+
+def events(time: np.ndarray, active: np.ndarray, rearm_s: float = 0.0) -> Alarms:
+    """Alarm events from a boolean alarm signal (a record of one chunk of :class:`EventTracker`).
 
     Parameters
     ----------
@@ -78,19 +126,9 @@ def events(time: np.ndarray, active: np.ndarray, rearm_s: float = 0.0) -> Alarms
     Alarms
     """
     active = np.asarray(active, dtype=bool)
-    time = np.asarray(time)
-    rising = active.copy()
-    rising[1:] &= ~active[:-1]
-    starts = np.flatnonzero(rising)
-    if rearm_s > 0 and starts.size > 1:
-        falling = np.flatnonzero(active & ~np.append(active[1:], False))  # last active sample
-        keep = [starts[0]]
-        for s in starts[1:]:
-            prev_end = falling[falling < s][-1]
-            if time[s] - time[prev_end] >= rearm_s:
-                keep.append(s)
-        starts = np.asarray(keep)
-    return Alarms(times=time[starts], active=active)
+    tracker = EventTracker(rearm_s)
+    tracker.push(time, active)
+    return Alarms(times=np.asarray(tracker.starts, dtype=float), active=active)
 
 
 @dataclass(frozen=True)
@@ -147,10 +185,36 @@ class Detector(ABC):
     def score(self, res: "Residual") -> Score:
         """Statistic and, where the detector estimates one, the fault size of one record.
 
+        The record is one chunk: ``score_chunk(res, start())``.
+
         Parameters
         ----------
         res : Residual
             One residual record.
+
+        Returns
+        -------
+        Score
+        """
+        return self.score_chunk(res, self.start())
+
+    def start(self) -> dict[str, Any]:
+        """The state of a record's first chunk (see :meth:`score_chunk`): empty by default."""
+        return {}
+
+    def score_chunk(self, res: "Residual", state: dict[str, Any]) -> Score:
+        """:meth:`score` of the next chunk of a record, continuing from ``state`` (updated in place).
+
+        A record cut into chunks anywhere scores, chunk after chunk, exactly as the whole record
+        does (bit for bit; tests/test_stream.py). The default is a memoryless statistic;
+        detectors with memory (a CUSUM, a filter, a moving average) carry it in ``state``.
+
+        Parameters
+        ----------
+        res : Residual
+            The chunk.
+        state : dict
+            :meth:`start` for a record's first chunk, then the same object.
 
         Returns
         -------

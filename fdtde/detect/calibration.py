@@ -41,14 +41,15 @@ import numpy as np
 from fdtde._util.version import __version__
 from fdtde._util.atomic import write_text_atomic
 from fdtde._util.errors import CalibrationError, InputError, UsageError
-from fdtde.detect.base import Detector, Score
-from fdtde.detect.detection import Detection, evaluate
+from fdtde.detect.base import Detector
+from fdtde.detect.detection import Detection
 from fdtde.detect.envelope import learn_envelope
 from fdtde.detect.leakage import LeakageDetector
 from fdtde.detect.threshold import ThresholdDetector
 from fdtde.detect.thresholds import threshold_from_maxima, window_maxima
 from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.estimation.residual import SETTLE_S, Residual, compute_residual
+from fdtde.io.chunks import LogChunks
 from fdtde.io.run import Run
 from fdtde.model.params import Preset, preset_from_dict
 
@@ -229,36 +230,50 @@ class Calibration:
                        f"({need - hours:.3g} h more)")
         return out
 
-    def evaluate(self, run: Run | Residual, *, size: bool = False, path: str | None = None) -> Detection:
+    def evaluate(self, run: Run | Residual | LogChunks, *, size: bool = False, path: str | None = None,
+                 keep_series: bool = True) -> Detection:
         """Alarms of a log against this calibration (what ``fdtde detect`` reports).
+
+        The log is processed in chunks (:mod:`fdtde.detect.stream`): a log read with
+        :func:`fdtde.io.chunks.open_log` in bounded memory, whatever its length.
 
         Parameters
         ----------
-        run : Run or Residual
-            A log (its residual is computed with the calibration's settings), or a residual
-            already computed with them.
+        run : Run, Residual or LogChunks
+            A log (its residual is computed with the calibration's settings), a residual
+            already computed with them, or a log read chunk by chunk.
         size : bool
             Also estimate the leak size Ĉ_t ± σ when the detector does not (the nightly trend).
         path : str, optional
             The log's path, named in errors and copied into the result.
+        keep_series : bool
+            Keep the per-sample series (``to_dataframe``, figures); off, memory stays bounded.
 
         Returns
         -------
         Detection
         """
-        res = run if isinstance(run, Residual) else self.residual(run, path=path)
+        from fdtde.detect.stream import DetectionStream
+        from fdtde.estimation.residual import ResidualStream
+        from fdtde.io.chunks import chunks_of
         meta = {} if isinstance(run, Residual) else run.metadata
         det = self.detector()
-        score = det.score(res)
-        if size and score.size is None:          # Ĉ_t ± σ beside another detector's statistic
-            leak = LeakageDetector(**{"bias": 0.0, **self.sizer}).score(res)
-            score = Score(statistic=score.statistic, size=leak.size, size_std=leak.size_std)
+        sizer = None
+        if size and det.name != "leakage":       # Ĉ_t ± σ beside another detector's statistic
+            sizer = LeakageDetector(**{"bias": 0.0, **self.sizer})
         healthy = meta.get("healthy")
         fault = meta.get("fault") if healthy is False else None
-        return evaluate(res, det, self.mu, settle_s=self.settle_s, score=score,
-                        onset_s=fault.get("onset_s") if fault else None, fault=fault,
-                        healthy_in_metadata=None if healthy is None else bool(healthy),
-                        input=None if path is None else str(path), envelope=self.envelope)
+        stream = DetectionStream(det, self.mu, settle_s=self.settle_s, onset_s=fault.get("onset_s") if fault else None,
+                                 envelope=self.envelope, sizer=sizer, keep_series=keep_series)
+        if isinstance(run, Residual):
+            stream.push(run)
+        else:
+            rs = ResidualStream(preset_from_dict(self.model, source="calibration"),
+                                ResidualEstimator.from_dict(self.estimator), path=path)
+            for chunk in (chunks_of(run) if isinstance(run, Run) else run):
+                stream.push(rs.push(chunk))
+        return stream.result(fault=fault, healthy_in_metadata=None if healthy is None else bool(healthy),
+                             input=None if path is None else str(path))
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary."""

@@ -13,14 +13,14 @@ from typing import Any, Sequence
 import numba as nb
 import numpy as np
 
-from fdtde.detect.base import Detector
+from fdtde.detect.base import Detector, Score
 from fdtde.estimation.residual import SETTLE_S
 from fdtde._util.errors import UsageError
 
 
-@nb.njit(cache=True)
-def cusum(x: np.ndarray, nu: float) -> np.ndarray:
-    """``g_k = max(0, g_{k−1} + x_k − ν)`` with ``g_{−1} = 0``.
+@nb.njit(cache=True, nogil=True)
+def cusum(x: np.ndarray, nu: float, g0: float = 0.0) -> np.ndarray:
+    """``g_k = max(0, g_{k−1} + x_k − ν)`` with ``g_{−1} = g0`` (0 at a record's start).
 
     Parameters
     ----------
@@ -28,13 +28,15 @@ def cusum(x: np.ndarray, nu: float) -> np.ndarray:
         Input sequence.
     nu : float
         Reference level.
+    g0 : float
+        The statistic before ``x[0]``: the last value of the record's previous chunk.
 
     Returns
     -------
     ndarray
     """
     g = np.empty_like(x)
-    acc = 0.0
+    acc = g0
     for k in range(x.shape[0]):
         acc = acc + x[k] - nu
         if acc < 0.0:
@@ -70,9 +72,16 @@ class CusumDetector(Detector):
 
     def statistic(self, res) -> np.ndarray:
         """The CUSUM ``g`` of ``|δ̂| − ν`` [m/s³·samples]."""
+        return self.score(res).statistic
+
+    def score_chunk(self, res, state: dict) -> Score:
+        """The CUSUM of the next chunk of a record, continuing from ``state`` (:meth:`Detector.score_chunk`)."""
         if self.nu is None:
             raise UsageError("cusum detector used before fit()")
-        return cusum(np.ascontiguousarray(np.abs(res.delta_hat)), self.nu)
+        g = cusum(np.ascontiguousarray(np.abs(res.delta_hat)), self.nu, state.get("g", 0.0))
+        if g.size:
+            state["g"] = float(g[-1])
+        return Score(statistic=g)
 
     def params(self) -> dict[str, Any]:
         """``quantile`` and the fitted ``nu``."""

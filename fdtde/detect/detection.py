@@ -3,19 +3,21 @@
 ``fdtde detect``, the nightly pipeline and the sweep workers all call :func:`evaluate`
 (through :meth:`fdtde.detect.calibration.Calibration.evaluate` where a log is read);
 the sweep passes the score it already computed so that one filter run serves many
-thresholds. Metric definitions (docs/detection.md): the detection delay is the first
+thresholds. A record of any length is processed in chunks by
+:class:`fdtde.detect.stream.DetectionStream`; :func:`evaluate` is a record of one chunk. Metric definitions (docs/detection.md): the detection delay is the first
 alarm at or after the fault onset minus the onset, a run without one is a miss; alarm
 events before the onset are false alarms.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
 
+from fdtde._util.errors import UsageError
 from fdtde.detect.base import Alarms, Detector, Score
 from fdtde.estimation.residual import SETTLE_S
 
@@ -26,9 +28,75 @@ if TYPE_CHECKING:  # pragma: no cover
 SIZE_WINDOW_S = 5.0
 
 
+class LevelHistogram:
+    """Counts of a statistic in units of μ, for its quantiles without keeping every sample.
+
+    Bins are uniform in ``asinh(x / 1e-3)`` over ``|x| <= 1e6``: 0.15 % of the value wide above
+    10⁻² μ, finer below; quantiles are interpolated inside a bin. Counts add across chunks, so a
+    record cut into chunks gives the same histogram as the whole record.
+    """
+
+    SCALE = 1e-3
+    SPAN = float(np.arcsinh(1e6 / 1e-3))
+    BINS = 40_000
+
+    def __init__(self) -> None:
+        self.counts = np.zeros(self.BINS, dtype=np.int64)
+
+    def add(self, x: np.ndarray) -> None:
+        """Count the values ``x`` (NaN are ignored)."""
+        x = x[np.isfinite(x)]
+        if x.size:
+            y = np.arcsinh(x / self.SCALE)
+            k = np.clip(((y + self.SPAN) * (self.BINS / (2 * self.SPAN))).astype(np.int64), 0, self.BINS - 1)
+            self.counts += np.bincount(k, minlength=self.BINS)
+
+    def quantile(self, q: float) -> float:
+        """The ``q``-quantile of the counted values (NaN when there are none)."""
+        n = int(self.counts.sum())
+        if n == 0:
+            return float("nan")
+        c = np.cumsum(self.counts)
+        target = q * (n - 1) + 1                  # rank of the quantile among 1..n
+        k = int(np.searchsorted(c, target))
+        below = c[k - 1] if k else 0
+        frac = (target - below) / self.counts[k]
+        y = (k + min(max(frac, 0.0), 1.0)) * (2 * self.SPAN / self.BINS) - self.SPAN
+        return float(np.sinh(y) * self.SCALE)
+
+
+@dataclass(frozen=True)
+class DetectionSeries:
+    """The per-sample series behind a :class:`Detection` (kept when asked; a day-long log is not).
+
+    Attributes
+    ----------
+    time : ndarray, shape (T,)
+        Sample times [s].
+    statistic : ndarray, shape (T,)
+        The detector's statistic.
+    active : ndarray of bool, shape (T,)
+        The alarm signal.
+    size, size_std : ndarray, shape (T,), optional
+        Ĉ_t and its standard deviation [m³/(s·Pa½)], when estimated.
+    outside_envelope : ndarray of bool, shape (T,), optional
+        Where the record left the calibration's operating envelope.
+    """
+
+    time: np.ndarray
+    statistic: np.ndarray
+    active: np.ndarray
+    size: np.ndarray | None = None
+    size_std: np.ndarray | None = None
+    outside_envelope: np.ndarray | None = None
+
+
 @dataclass(frozen=True)
 class Detection:
     """Alarms of one record against a threshold, with the statistic and fault size behind them.
+
+    Made by :class:`fdtde.detect.stream.DetectionStream`, chunk by chunk: the summaries are always
+    there; the per-sample series (:attr:`series`) only when kept (``keep_series``).
 
     Attributes
     ----------
@@ -38,14 +106,24 @@ class Detection:
         Threshold the statistic was compared with.
     settle_s : float
         No alarm before this time [s].
-    time : ndarray, shape (T,)
-        Sample times [s].
-    statistic : ndarray, shape (T,)
-        The detector's statistic.
     alarm_events : Alarms
-        Alarm events and the alarm signal.
-    size, size_std : ndarray, shape (T,), optional
-        Estimated leak size Ĉ_t and its standard deviation [m³/(s·Pa½)], when estimated.
+        Alarm events (``active``, the alarm signal, only with the series).
+    samples : int
+        Samples of the record.
+    peak_statistic : float
+        Largest statistic after the onset (or after settling when there is none).
+    ct_hat, ct_hat_std : float, optional
+        Final leak-size estimate Ĉ_t and its standard deviation [m³/(s·Pa½)], when estimated.
+    outside_fraction : float, optional
+        Share of the samples outside the calibration's envelope (None without an envelope).
+    alarm_outside_calibration : ndarray of bool
+        Per alarm event: raised while the record was outside the envelope (within ``NEAR_S``).
+    level_histogram : LevelHistogram, optional
+        The statistic after settling in units of μ, for :meth:`level`.
+    size_tail : tuple of ndarray, optional
+        ``(time, Ĉ_t, σ)`` of the record's last :data:`SIZE_WINDOW_S`, for :meth:`size_summary`.
+    series : DetectionSeries, optional
+        The per-sample series.
     onset_s : float, optional
         Ground-truth fault onset [s] of a simulated faulty log.
     fault : dict, optional
@@ -54,23 +132,56 @@ class Detection:
         What the log's metadata says.
     input : str, optional
         The log's path.
-    outside_envelope : ndarray of bool, shape (T,), optional
-        Where the record left the calibration's operating envelope (:mod:`fdtde.detect.envelope`).
     """
 
     detector: str
     mu: float
     settle_s: float
-    time: np.ndarray
-    statistic: np.ndarray
     alarm_events: Alarms
-    size: np.ndarray | None = None
-    size_std: np.ndarray | None = None
+    samples: int
+    peak_statistic: float
+    ct_hat: float | None = None
+    ct_hat_std: float | None = None
+    outside_fraction: float | None = None
+    alarm_outside_calibration: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
+    level_histogram: LevelHistogram | None = None
+    size_tail: tuple | None = None
+    series: DetectionSeries | None = None
     onset_s: float | None = None
     fault: dict[str, Any] | None = None
     healthy_in_metadata: bool | None = None
     input: str | None = None
-    outside_envelope: np.ndarray | None = None
+
+    def _series(self) -> DetectionSeries:
+        if self.series is None:
+            raise UsageError("this detection kept no per-sample series (a long log is processed without "
+                             "them); evaluate with keep_series=True, or write them with -o")
+        return self.series
+
+    @property
+    def time(self) -> np.ndarray:
+        """Sample times [s] (needs the series)."""
+        return self._series().time
+
+    @property
+    def statistic(self) -> np.ndarray:
+        """The detector's statistic (needs the series)."""
+        return self._series().statistic
+
+    @property
+    def size(self) -> np.ndarray | None:
+        """Ĉ_t per sample, when estimated (needs the series)."""
+        return self._series().size
+
+    @property
+    def size_std(self) -> np.ndarray | None:
+        """σ of Ĉ_t per sample (needs the series)."""
+        return self._series().size_std
+
+    @property
+    def outside_envelope(self) -> np.ndarray | None:
+        """Per sample: outside the calibration's envelope (needs the series)."""
+        return self._series().outside_envelope
 
     @property
     def alarm(self) -> bool:
@@ -98,45 +209,27 @@ class Detection:
         return None if self.onset_s is None else self.alarm_events.before(self.onset_s)
 
     @property
-    def alarm_outside_calibration(self) -> np.ndarray:
-        """Per alarm event: raised while the record was outside the calibration's envelope."""
-        from fdtde.detect.envelope import alarms_outside
-        if self.outside_envelope is None:
-            return np.zeros(self.alarms, dtype=bool)
-        return alarms_outside(self.time, self.alarm_events.times, self.outside_envelope)
-
-    @property
-    def peak_statistic(self) -> float:
-        """Largest statistic after the onset (or after settling when there is none)."""
-        after = self.time >= (self.onset_s if self.onset_s is not None else self.settle_s)
-        return float(np.max(self.statistic[after])) if after.any() else 0.0
-
-    @property
     def peak_over_mu(self) -> float:
         """:attr:`peak_statistic` in units of μ."""
         return self.peak_statistic / self.mu
 
-    @property
-    def ct_hat(self) -> float | None:
-        """Final leak-size estimate Ĉ_t [m³/(s·Pa½)], or None when not estimated."""
-        return None if self.size is None else float(self.size[-1])
-
-    @property
-    def ct_hat_std(self) -> float | None:
-        """Standard deviation of :attr:`ct_hat`."""
-        return None if self.size_std is None else float(self.size_std[-1])
-
     def size_summary(self, window_s: float = SIZE_WINDOW_S) -> tuple[float, float] | None:
         """Mean Ĉ_t and mean σ over the last ``window_s`` of the record, or None."""
-        if self.size is None or self.size_std is None:
+        if self.ct_hat is None:
             return None
-        late = self.time >= self.time[-1] - window_s
-        return float(np.mean(self.size[late])), float(np.mean(self.size_std[late]))
+        if window_s <= SIZE_WINDOW_S and self.size_tail is not None:
+            t, c, sd = self.size_tail
+        else:
+            t, c, sd = self.time, self.size, self.size_std
+        late = t >= t[-1] - window_s
+        return float(np.mean(c[late])), float(np.mean(sd[late]))
 
     def level(self, q: float = 0.95) -> float:
-        """The ``q``-quantile of the statistic after settling, in units of μ (a drift indicator)."""
-        z = self.statistic[self.time >= self.settle_s]
-        return float(np.quantile(z, q) / self.mu) if z.size else float("nan")
+        """The ``q``-quantile of the statistic after settling, in units of μ (a drift indicator).
+
+        From :attr:`level_histogram` (to 0.15 % of the value).
+        """
+        return float("nan") if self.level_histogram is None else self.level_histogram.quantile(q)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary (what ``fdtde detect --json`` prints)."""
@@ -147,23 +240,24 @@ class Detection:
                 "alarms_before_onset": self.alarms_before_onset, "mu": self.mu,
                 "peak_statistic": self.peak_statistic, "peak_over_mu": self.peak_over_mu,
                 "fault": self.fault, "healthy_in_metadata": self.healthy_in_metadata,
-                "samples": int(self.time.size),
-                "outside_envelope_fraction": (None if self.outside_envelope is None
-                                              else float(self.outside_envelope.mean())),
+                "samples": int(self.samples),
+                "outside_envelope_fraction": self.outside_fraction,
                 "alarms_outside_calibration": int(np.count_nonzero(self.alarm_outside_calibration))}
 
     def to_dataframe(self) -> pd.DataFrame:
-        """Columns ``t, statistic, alarm`` (and ``ct_hat, ct_hat_std`` when estimated)."""
-        d = {"t": self.time, "statistic": self.statistic, "alarm": self.alarm_events.active}
-        if self.size is not None:
-            d.update(ct_hat=self.size, ct_hat_std=self.size_std)
+        """Columns ``t, statistic, alarm`` (and ``ct_hat, ct_hat_std`` when estimated); needs the series."""
+        ser = self._series()
+        d = {"t": ser.time, "statistic": ser.statistic, "alarm": ser.active}
+        if ser.size is not None:
+            d.update(ct_hat=ser.size, ct_hat_std=ser.size_std)
         return pd.DataFrame(d)
 
 
 def evaluate(res: "Residual", detector: Detector, mu: float, *, settle_s: float = SETTLE_S,
              onset_s: float | None = None, score: Score | None = None,
-             envelope: dict[str, list[float]] | None = None, **context: Any) -> Detection:
-    """Alarms of a residual record against threshold ``mu``: the one detection path.
+             envelope: dict[str, list[float]] | None = None, sizer: Detector | None = None,
+             keep_series: bool = True, **context: Any) -> Detection:
+    """Alarms of a residual record against threshold ``mu``: a record of one chunk.
 
     Parameters
     ----------
@@ -181,6 +275,10 @@ def evaluate(res: "Residual", detector: Detector, mu: float, *, settle_s: float 
         ``detector.score(res)`` when already computed (sweeps evaluate many thresholds).
     envelope : dict, optional
         The calibration's operating envelope; the result then says where the record left it.
+    sizer : Detector, optional
+        A leakage detector for Ĉ_t ± σ beside another detector's statistic.
+    keep_series : bool
+        Keep the per-sample series.
     **context
         ``fault``, ``healthy_in_metadata``, ``input``: provenance copied into the result.
 
@@ -188,10 +286,8 @@ def evaluate(res: "Residual", detector: Detector, mu: float, *, settle_s: float 
     -------
     Detection
     """
-    from fdtde.detect.envelope import outside
-    score = score if score is not None else detector.score(res)
-    alarms = detector.alarms(res.time, score.statistic, mu, settle_s=settle_s)
-    mask = outside(res, envelope) if envelope else None
-    return Detection(detector=detector.name, mu=float(mu), settle_s=float(settle_s), time=res.time,
-                     statistic=score.statistic, alarm_events=alarms, size=score.size,
-                     size_std=score.size_std, onset_s=onset_s, outside_envelope=mask, **context)
+    from fdtde.detect.stream import DetectionStream
+    stream = DetectionStream(detector, mu, settle_s=settle_s, onset_s=onset_s, envelope=envelope, sizer=sizer,
+                             keep_series=keep_series)
+    stream.push(res, score)
+    return stream.result(**context)

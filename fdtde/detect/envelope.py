@@ -19,6 +19,7 @@ report, but a leak itself pushes them out (``MOTION``).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
@@ -56,6 +57,9 @@ def _columns(res: "Residual") -> dict[str, np.ndarray]:
 def conditions(res: "Residual") -> dict[str, np.ndarray]:
     """Per sample: the piston at rest, and breaking away from rest (see the module docstring).
 
+    A chunk of a longer record (``res.cond`` set by :class:`fdtde.detect.stream.ResidualStream`)
+    carries its conditions, computed with the record's earlier chunks (:func:`conditions_chunk`).
+
     Parameters
     ----------
     res : Residual
@@ -66,17 +70,59 @@ def conditions(res: "Residual") -> dict[str, np.ndarray]:
     dict of str to ndarray of bool
         ``at_rest`` and ``breakaway``.
     """
-    t = res.time
-    slow = np.abs(res.psi[:, 1]) < V_HOLD
-    # start of the current slow stretch, per sample
-    idx = np.arange(t.size)
+    if getattr(res, "cond", None) is not None:
+        return res.cond
+    return conditions_chunk(res.time, res.psi[:, 1], ConditionState())
+
+
+@dataclass
+class ConditionState:
+    """What :func:`conditions_chunk` carries between chunks of a record.
+
+    Attributes
+    ----------
+    slow_since : float
+        Start time of the slow stretch the last sample is in [s] (NaN: the last sample was not slow).
+    rest_at : float
+        Time of the last sample at rest [s] (−inf: none yet).
+    """
+
+    slow_since: float = float("nan")
+    rest_at: float = -float("inf")
+
+
+def conditions_chunk(t: np.ndarray, v: np.ndarray, state: ConditionState) -> dict[str, np.ndarray]:
+    """:func:`conditions` of the next chunk of a record, continuing from ``state`` (updated).
+
+    Parameters
+    ----------
+    t, v : ndarray, shape (T,)
+        Times [s] and speed ψ2 [m/s] of the chunk.
+    state : ConditionState
+        ``ConditionState()`` for a record's first chunk, then the same object.
+
+    Returns
+    -------
+    dict of str to ndarray of bool
+        ``at_rest`` and ``breakaway``.
+    """
+    T = t.size
+    slow = np.abs(v) < V_HOLD
+    idx = np.arange(T)
+    # start of the current slow stretch, per sample (before the chunk's first fast sample: the
+    # stretch the previous chunk ended in, if it ended slow)
     start = np.maximum.accumulate(np.where(~slow, idx + 1, 0))
-    start = np.minimum(start, t.size - 1)
-    at_rest = slow & (t - t[start] >= HOLD_S - 1e-9)
-    # time since the piston last was at rest
+    t_start = t[np.minimum(start, T - 1)] if T else t
+    if T and not np.isnan(state.slow_since):
+        t_start = np.where(start == 0, state.slow_since, t_start)
+    at_rest = slow & (t - t_start >= HOLD_S - 1e-9)
     last = np.maximum.accumulate(np.where(at_rest, idx, -1))
-    since = np.where(last >= 0, t - t[np.maximum(last, 0)], np.inf)
+    t_last = np.where(last >= 0, t[np.maximum(last, 0)] if T else t, state.rest_at)
+    since = t - t_last
     breakaway = ~at_rest & (since <= BREAKAWAY_S + 1e-9)
+    if T:
+        state.slow_since = float(t_start[-1]) if slow[-1] else float("nan")
+        state.rest_at = float(t_last[-1])
     return {"at_rest": at_rest, "breakaway": breakaway}
 
 
@@ -156,46 +202,3 @@ def outside(res: "Residual", envelope: dict[str, Any]) -> np.ndarray:
         for c in unseen:
             mask |= cond[c]
     return mask
-
-
-def alarms_outside(time: np.ndarray, starts: np.ndarray, mask: np.ndarray, near_s: float = NEAR_S) -> np.ndarray:
-    """For each alarm start time: whether the record was outside the envelope near it.
-
-    Parameters
-    ----------
-    time : ndarray, shape (T,)
-        Sample times [s].
-    starts : ndarray
-        Alarm start times [s].
-    mask : ndarray of bool, shape (T,)
-        :func:`outside`.
-    near_s : float
-        How close before or after the start counts [s].
-
-    Returns
-    -------
-    ndarray of bool
-    """
-    if not mask.any():
-        return np.zeros(len(starts), dtype=bool)
-    out_t = time[mask]
-    idx = np.searchsorted(out_t, np.asarray(starts) - near_s)
-    return np.array([i < out_t.size and out_t[i] <= s + near_s for i, s in zip(idx, starts)], dtype=bool)
-
-
-def summary(mask: np.ndarray, flags: np.ndarray) -> dict[str, Any]:
-    """``outside_envelope_fraction`` and ``alarms_outside_calibration`` for a result's JSON.
-
-    Parameters
-    ----------
-    mask : ndarray of bool
-        :func:`outside`.
-    flags : ndarray of bool
-        :func:`alarms_outside`.
-
-    Returns
-    -------
-    dict
-    """
-    return {"outside_envelope_fraction": float(mask.mean()) if mask.size else 0.0,
-            "alarms_outside_calibration": int(np.count_nonzero(flags))}

@@ -81,9 +81,9 @@ def regressors(psi2: np.ndarray, psi3: np.ndarray, p_l: np.ndarray, params: np.n
                                           phi * SCALES[3]], axis=1))
 
 
-@nb.njit(cache=True)
 def kalman_regression(H: np.ndarray, y: np.ndarray, q: np.ndarray, r: float,
-                      p0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                      p0: np.ndarray, state: tuple[np.ndarray, np.ndarray] | None = None
+                      ) -> tuple[np.ndarray, np.ndarray]:
     """Random-walk Kalman filter of ``y_k = H_k·θ_k + v``.
 
     Parameters
@@ -98,15 +98,26 @@ def kalman_regression(H: np.ndarray, y: np.ndarray, q: np.ndarray, r: float,
         Measurement noise standard deviation.
     p0 : ndarray, shape (n,)
         Initial variances.
+    state : tuple of ndarray, optional
+        ``(θ (n,), P (n, n))`` after the previous chunk of the record, updated in place (a record
+        cut into chunks gives the same estimates bit for bit); default a record's start (θ = 0,
+        ``P = diag(p0)``).
 
     Returns
     -------
     tuple of ndarray
         ``θ (T, n)`` and ``var θ (T, n)``.
     """
+    if state is None:
+        state = (np.zeros(H.shape[1]), np.diag(np.asarray(p0, float)))
+    return _kalman(np.ascontiguousarray(H, dtype=float), np.ascontiguousarray(y, dtype=float),
+                   np.asarray(q, float), float(r), state[0], state[1])
+
+
+@nb.njit(cache=True, nogil=True)
+def _kalman(H: np.ndarray, y: np.ndarray, q: np.ndarray, r: float, theta: np.ndarray,
+            P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     T, n = H.shape
-    theta = np.zeros(n)
-    P = np.diag(p0.copy())
     out = np.empty((T, n))
     var = np.empty((T, n))
     R = r * r
@@ -134,10 +145,10 @@ def kalman_regression(H: np.ndarray, y: np.ndarray, q: np.ndarray, r: float,
             for j in range(n):
                 A[i, j] = (1.0 if i == j else 0.0) - K[i] * H[k, j]
         B = A @ P
-        P = B @ A.T
+        C = B @ A.T
         for i in range(n):
             for j in range(n):
-                P[i, j] += K[i] * R * K[j]
+                P[i, j] = C[i, j] + K[i] * R * K[j]
         for i in range(n):
             out[k, i] = theta[i]
             var[k, i] = P[i, i]
@@ -177,8 +188,20 @@ class LeakageDetector(Detector):
         self.bias = None if bias is None else float(bias)
         self.nuisance = tuple(n for n in NUISANCE if n in nuisance)
 
-    def estimate(self, res) -> tuple[np.ndarray, np.ndarray]:
-        """``Ĉ_t (T,)`` and its standard deviation ``(T,)``, in m³/(s·Pa½), before bias removal."""
+    def estimate(self, res, state: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """``Ĉ_t (T,)`` and its standard deviation ``(T,)``, in m³/(s·Pa½), before bias removal.
+
+        Parameters
+        ----------
+        res : Residual
+            A record, or the next chunk of one.
+        state : dict, optional
+            The record's state (:meth:`Detector.start`) when it comes in chunks.
+
+        Returns
+        -------
+        tuple of ndarray
+        """
         if res.p_l is None:
             raise UsageError("the leakage estimate needs the load pressure of the record")
         H = regressors(res.psi[:, 1], res.psi[:, 2], res.p_l, res.model.plant.pack())
@@ -188,8 +211,10 @@ class LeakageDetector(Detector):
             H = np.ascontiguousarray(np.column_stack([H[:, :3], extra, H[:, 3]]))
             q = q[:3] + [self.q[0]] * extra.shape[1] + q[3:]
             p0 = p0[:3] + [1e2] * extra.shape[1] + p0[3:]
-        theta, var = kalman_regression(H, np.ascontiguousarray(res.delta_hat, dtype=float),
-                                       np.asarray(q), self.r, np.asarray(p0))
+        kf = None
+        if state is not None:
+            kf = state.setdefault("kalman", (np.zeros(len(p0)), np.diag(np.asarray(p0, float))))
+        theta, var = kalman_regression(H, res.delta_hat, np.asarray(q), self.r, np.asarray(p0), kf)
         return theta[:, -1] * CT_UNIT, np.sqrt(var[:, -1]) * CT_UNIT
 
     def fit(self, healthy: Sequence, *, settle_s: float = SETTLE_S) -> "LeakageDetector":
@@ -202,11 +227,11 @@ class LeakageDetector(Detector):
         """``Ĉ_t − bias`` [m³/(s·Pa½)]."""
         return self.score(res).statistic
 
-    def score(self, res) -> Score:
+    def score_chunk(self, res, state: dict) -> Score:
         """``Ĉ_t − bias`` as the statistic and as the fault size, with its standard deviation (one filter run)."""
         if self.bias is None:
             raise UsageError("leakage detector used before fit()")
-        c, sd = self.estimate(res)
+        c, sd = self.estimate(res, state)
         c = c - self.bias
         return Score(statistic=c, size=c, size_std=sd)
 

@@ -14,9 +14,9 @@ from typing import Any, Sequence
 import numpy as np
 
 from fdtde._util.errors import UsageError
-from fdtde.detect.base import Detector
+from fdtde.detect.base import Detector, Score
 from fdtde.detect.cusum import cusum
-from fdtde.detect.operating_point import OperatingPointModel
+from fdtde.detect.operating_point import OperatingPointModel, moving_state
 from fdtde.estimation.residual import SETTLE_S
 
 
@@ -30,13 +30,15 @@ class _Normalizing(Detector):
     def _fit_model(self, healthy: Sequence, settle_s: float) -> None:
         self.model = OperatingPointModel.fit(healthy, smooth_s=self.smooth_s, settle_s=settle_s)
 
-    def normalized(self, res) -> np.ndarray:
+    def normalized(self, res, state: dict | None = None) -> np.ndarray:
         """``z`` of one record (see :mod:`fdtde.detect.operating_point`).
 
         Parameters
         ----------
         res : Residual
-            One residual record.
+            One residual record, or the next chunk of one.
+        state : dict, optional
+            The record's state (:meth:`Detector.start`) when it comes in chunks.
 
         Returns
         -------
@@ -44,7 +46,11 @@ class _Normalizing(Detector):
         """
         if self.model is None:
             raise UsageError(f"{self.name} detector used before fit()")
-        return self.model.normalize(res)
+        if state is None:
+            return self.model.normalize(res)
+        if "ma" not in state:
+            state["ma"] = moving_state(self.model.window(res, self.model.smooth_s))
+        return self.model.normalize(res, state["ma"])
 
     def params(self) -> dict[str, Any]:
         """``smooth_s`` and the fitted operating-point model."""
@@ -71,7 +77,11 @@ class NormalizedThresholdDetector(_Normalizing):
 
     def statistic(self, res) -> np.ndarray:
         """``|z|`` (dimensionless: healthy spreads at that operating point)."""
-        return np.abs(self.normalized(res))
+        return self.score(res).statistic
+
+    def score_chunk(self, res, state: dict) -> Score:
+        """``|z|`` of the next chunk of a record (:meth:`Detector.score_chunk`)."""
+        return Score(statistic=np.abs(self.normalized(res, state)))
 
 
 class NormalizedCusumDetector(_Normalizing):
@@ -108,9 +118,16 @@ class NormalizedCusumDetector(_Normalizing):
 
     def statistic(self, res) -> np.ndarray:
         """The CUSUM of ``|z| − ν``."""
+        return self.score(res).statistic
+
+    def score_chunk(self, res, state: dict) -> Score:
+        """The CUSUM of ``|z| − ν`` of the next chunk of a record (:meth:`Detector.score_chunk`)."""
         if self.nu is None:
             raise UsageError("cusum-normalized detector used before fit()")
-        return cusum(np.ascontiguousarray(np.abs(self.normalized(res))), self.nu)
+        g = cusum(np.ascontiguousarray(np.abs(self.normalized(res, state))), self.nu, state.get("g", 0.0))
+        if g.size:
+            state["g"] = float(g[-1])
+        return Score(statistic=g)
 
     def params(self) -> dict[str, Any]:
         """``smooth_s``, ``quantile``, the fitted ``nu`` and operating-point model."""

@@ -28,6 +28,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Sequence
 
+import numba as nb
 import numpy as np
 
 from fdtde.estimation.residual import SETTLE_S
@@ -59,8 +60,20 @@ def _features(res: "Residual") -> tuple[np.ndarray, np.ndarray]:
     return f, g
 
 
-def trailing_mean(x: np.ndarray, n: int) -> np.ndarray:
+def _rowdot(F: np.ndarray, w) -> np.ndarray:
+    # F @ w summed column by column: the same rounding for every row whatever the number of rows
+    # (a BLAS product's summation order depends on the matrix size, so chunks would differ in the last bit)
+    out = F[:, 0] * w[0]
+    for j in range(1, F.shape[1]):
+        out = out + F[:, j] * w[j]
+    return out
+
+
+def trailing_mean(x: np.ndarray, n: int, state: np.ndarray | None = None) -> np.ndarray:
     """Causal moving average over the last ``n`` samples (fewer at the start).
+
+    A running sum, summed afresh over the window every ``n`` samples of the record (so it does
+    not drift over a day and a record cut into chunks gives the same values bit for bit).
 
     Parameters
     ----------
@@ -68,6 +81,9 @@ def trailing_mean(x: np.ndarray, n: int) -> np.ndarray:
         Input.
     n : int
         Window length in samples (1: ``x`` itself).
+    state : ndarray, shape (n + 2,), optional
+        :func:`moving_state` for a record's first chunk, then the same array (updated in place);
+        default a record of one chunk.
 
     Returns
     -------
@@ -75,10 +91,36 @@ def trailing_mean(x: np.ndarray, n: int) -> np.ndarray:
     """
     if n <= 1:
         return np.asarray(x, float).copy()
-    c = np.concatenate([[0.0], np.cumsum(x)])
-    k = np.arange(1, x.size + 1)
-    lo = np.maximum(k - n, 0)
-    return (c[k] - c[lo]) / (k - lo)
+    st = moving_state(n) if state is None else state
+    return _moving_mean(np.ascontiguousarray(x, dtype=float), n, st)
+
+
+def moving_state(n: int) -> np.ndarray:
+    """The state of :func:`trailing_mean` at a record's start: samples seen, running sum, window."""
+    return np.zeros(max(n, 1) + 2)
+
+
+@nb.njit(cache=True, nogil=True)
+def _moving_mean(x: np.ndarray, n: int, st: np.ndarray) -> np.ndarray:
+    out = np.empty(x.shape[0])
+    k = int(st[0])
+    acc = st[1]
+    ring = st[2:]
+    for i in range(x.shape[0]):
+        j = k % n
+        if k >= n:
+            acc -= ring[j]
+        ring[j] = x[i]
+        acc += x[i]
+        k += 1
+        if k % n == 0:              # the window afresh, oldest first
+            acc = 0.0
+            for m in range(n):
+                acc += ring[m]
+        out[i] = acc / min(k, n)
+    st[0] = k
+    st[1] = acc
+    return out
 
 
 @dataclass(frozen=True)
@@ -144,26 +186,47 @@ class OperatingPointModel:
                    floor=float(S_FLOOR * np.median(s)), smooth_s=float(smooth_s))
 
     @staticmethod
-    def _smoothed(res: "Residual", theta, smooth_s: float) -> np.ndarray:
-        f, _ = _features(res)
-        tau = float(np.median(np.diff(res.time))) if res.time.size > 1 else 1.0
-        return trailing_mean(np.nan_to_num(res.delta_hat - f @ np.asarray(theta)), max(1, int(round(smooth_s / tau))))
+    def window(res: "Residual", smooth_s: float) -> int:
+        """Samples in the moving average of ``smooth_s`` at ``res``'s sample period.
 
-    def normalize(self, res: "Residual") -> np.ndarray:
+        Parameters
+        ----------
+        res : Residual
+            A record (its :attr:`~fdtde.estimation.residual.Residual.period`).
+        smooth_s : float
+            Averaging time [s].
+
+        Returns
+        -------
+        int
+            At least 1.
+        """
+        tau = res.period
+        return max(1, int(round(smooth_s / tau)))
+
+    @staticmethod
+    def _smoothed(res: "Residual", theta, smooth_s: float, state: np.ndarray | None = None) -> np.ndarray:
+        f, _ = _features(res)
+        return trailing_mean(np.nan_to_num(res.delta_hat - _rowdot(f, theta)),
+                             OperatingPointModel.window(res, smooth_s), state)
+
+    def normalize(self, res: "Residual", state: np.ndarray | None = None) -> np.ndarray:
         """``z = MA(δ̂ − m(x)) / s(x)`` of one record, one value per sample.
 
         Parameters
         ----------
         res : Residual
-            One residual record.
+            One residual record, or the next chunk of one.
+        state : ndarray, optional
+            The moving average's state (:func:`moving_state`) for a record cut into chunks.
 
         Returns
         -------
         ndarray, shape (T,)
         """
         _, g = _features(res)
-        s = np.maximum(np.exp(g @ np.asarray(self.spread)), self.floor)
-        return self._smoothed(res, self.mean, self.smooth_s) / s
+        s = np.maximum(np.exp(_rowdot(g, self.spread)), self.floor)
+        return self._smoothed(res, self.mean, self.smooth_s, state) / s
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready, with the feature names."""

@@ -157,7 +157,7 @@ def residual_step(es: np.ndarray, st: np.ndarray, p: np.ndarray, y: float, pl: f
     return psi1, psi2, psi3, dhat
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _residual_run(y: np.ndarray, pl: np.ndarray, u: np.ndarray, st: np.ndarray, p: np.ndarray,
                   tau: float, es: np.ndarray, carry: np.ndarray) -> np.ndarray:
     # es (the estimator's state) and carry[0] (the previous command) are read and left as they

@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 
 from fdtde._util.errors import InputError
-from fdtde.estimation.lumped_tde import ResidualEstimator
+from fdtde.estimation.lumped_tde import EstimatorState, ResidualEstimator
 from fdtde.model.params import Preset, load_preset, preset_from_dict
 from fdtde.io.run import Run
 
@@ -28,7 +28,12 @@ STAMP_JITTER_MAX = 0.45
 
 @dataclass
 class Residual:
-    """``time (T,)``, ``psi (T, 3)``, ``delta_hat (T,)``, ``p_l (T,)``, ``u (T,)`` and the settings that made them."""
+    """``time (T,)``, ``psi (T, 3)``, ``delta_hat (T,)``, ``p_l (T,)``, ``u (T,)`` and the settings that made them.
+
+    A chunk of a longer record (:class:`fdtde.detect.stream.ResidualStream`) also carries the
+    record's sample period ``dt`` and its operating conditions ``cond``
+    (:func:`fdtde.detect.envelope.conditions`), which depend on the chunks before it.
+    """
 
     time: np.ndarray
     psi: np.ndarray
@@ -37,6 +42,15 @@ class Residual:
     model: Preset
     p_l: np.ndarray | None = None
     u: np.ndarray | None = None
+    dt: float | None = None
+    cond: dict | None = None
+
+    @property
+    def period(self) -> float:
+        """The sample period the residual was computed with [s] (else the median step; 1 for one sample)."""
+        if self.dt is not None:
+            return float(self.dt)
+        return float(np.median(np.diff(self.time))) if self.time.size > 1 else 1.0
 
     def to_dataframe(self) -> pd.DataFrame:
         """Columns ``t, psi1, psi2, psi3, delta_hat``."""
@@ -170,8 +184,94 @@ def compute_residual(run: Run, *, preset: str | Preset | None = None,
     """
     model = model_of(run, preset)
     estimator = estimator or estimator_of(run, model, explicit=preset is not None)
-    tau = uniform_period(run, path)
-    pl = run["p1"] - run["p2"]
-    out = estimator.run(run["y"], pl, run["u"], params=model.plant.pack(), dt=tau)
-    return Residual(time=run.time, psi=out[:, :3], delta_hat=out[:, 3], estimator=estimator,
-                    model=model, p_l=pl, u=np.asarray(run["u"], float))
+    return ResidualStream(model, estimator, path=path).push(run)     # a record of one chunk
+
+
+def _on_grid(t: np.ndarray, period: float) -> bool:
+    """Whether stamps ``t`` lie within ``STAMP_JITTER_MAX`` of a grid of ``period`` (uniform, or jittered)."""
+    dev = t - t[0] - np.arange(t.size) * period
+    dev -= np.median(dev)
+    return bool(np.max(np.abs(dev)) < STAMP_JITTER_MAX * period)
+
+
+class ResidualStream:
+    """ψ and δ̂ of a record that arrives in chunks: :func:`compute_residual` is a record of one chunk.
+
+    The SOED, TDE and damping state is carried from chunk to chunk (a record cut anywhere gives
+    the whole record's residual bit for bit, tests/test_stream.py); the first chunk sets the
+    sample period (the recorded one when the stamps lie on its grid, else
+    :func:`uniform_period`'s), and every later step, also across a boundary, is checked against it.
+
+    Parameters
+    ----------
+    model : Preset
+        The model.
+    estimator : ResidualEstimator
+        SOED and ψ3 settings.
+    path : str, optional
+        Named in errors.
+    """
+
+    def __init__(self, model: Preset, estimator: ResidualEstimator, *, path: str | None = None) -> None:
+        self.model = model
+        self.estimator = estimator
+        self.path = path
+        self.dt: float | None = None
+        self._params = np.ascontiguousarray(model.plant.pack())
+        self._state = EstimatorState()
+        self._last_t: float | None = None
+        self.samples = 0
+
+    def _check(self, run: Run) -> None:
+        t = run.time
+        if self.dt is None:
+            # the first chunk sets the period: the recorded one when the stamps lie on its grid (so
+            # the period does not depend on where the record is cut), else uniform_period's
+            recorded = run.metadata.get("sample_period_s")
+            if isinstance(recorded, (int, float)) and recorded > 0 and t.size and _on_grid(t, float(recorded)):
+                self.dt = float(recorded)
+            else:
+                self.dt = uniform_period(run, self.path)
+            return
+        if not t.size:
+            return
+        tt = np.concatenate([[self._last_t], t])
+        steps = np.diff(tt)
+        worst = np.abs(steps - self.dt)
+        if float(worst.max()) > JITTER_TOLERANCE * self.dt:
+            # stamps with jitter of samples taken on time lie within STAMP_JITTER_MAX of a line
+            k = np.arange(tt.size, dtype=float)
+            slope, icpt = np.polyfit(k, tt - tt[0], 1)
+            if float(np.max(np.abs(tt - tt[0] - (icpt + slope * k)))) >= STAMP_JITTER_MAX * slope:
+                j = int(np.argmax(worst))
+                raise InputError(f"not uniformly sampled: step {steps[j]:.6g} s at t = {t[j]:.6f} s against "
+                                 f"a period of {self.dt:.6g} s (and not a stamp jitter of uniformly taken "
+                                 "samples: a sample is missing or extra)", path=self.path)
+
+    def push(self, run: Run) -> Residual:
+        """The residual of the record's next chunk.
+
+        Parameters
+        ----------
+        run : Run
+            The chunk (its ``time`` is the record's time).
+
+        Returns
+        -------
+        Residual
+            With ``dt``.
+
+        Raises
+        ------
+        InputError
+            Time stamps that are not uniform (also across the boundary with the previous chunk).
+        """
+        self._check(run)
+        pl = run["p1"] - run["p2"]
+        out = self.estimator.run_chunk(self._state, run["y"], pl, run["u"], params=self._params, dt=self.dt)
+        res = Residual(time=run.time, psi=out[:, :3], delta_hat=out[:, 3], estimator=self.estimator,
+                       model=self.model, p_l=pl, u=np.asarray(run["u"], float), dt=self.dt)
+        if run.time.size:
+            self._last_t = float(run.time[-1])
+        self.samples += run.time.size
+        return res

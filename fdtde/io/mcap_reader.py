@@ -72,7 +72,7 @@ def _string_map(buf: memoryview, pos: int) -> tuple[dict[str, str], int]:
     return out, end
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _walk(buf: np.ndarray):
     # Offsets of the records in a concatenation of chunk record areas: messages (op 5) and the
     # schema, channel and message-index-free records (ops 3, 4, 6), and where the walk stopped (at
@@ -116,7 +116,7 @@ def _walk(buf: np.ndarray):
     return msg_off, other, end
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, parallel=True, nogil=True)
 def _gather(buf: np.ndarray, offs: np.ndarray, chans: np.ndarray, want: int, size: int):
     # Little-endian words of the payloads (after the 4-byte CDR header) and the log
     # times of channel `want`; the caller views the words as float64. Messages of another

@@ -32,12 +32,12 @@ def _payloads(columns: list[np.ndarray]) -> np.ndarray:
     return np.concatenate([header, block.view(np.uint8).reshape(T, -1)], axis=1)
 
 
-def _metadata_record(run: Run, start_ns: int) -> dict[str, str]:
-    md = run.metadata
+def _metadata_record(md: dict, period: float, start_ns: int) -> dict[str, str]:
+    healthy = md.get("healthy")
     rec = {"format": FORMAT, "format_version": FORMAT_VERSION,
            "software_version": str(md.get("software_version", __version__)),
-           "start_ns": str(start_ns), "sample_period_s": repr(run.sample_period),
-           "healthy": {True: "true", False: "false", None: "unknown"}[run.healthy],
+           "start_ns": str(start_ns), "sample_period_s": repr(period),
+           "healthy": {True: "true", False: "false", None: "unknown"}[None if healthy is None else bool(healthy)],
            "source": str(md.get("source", "unknown"))}
     for key in ("scenario", "seed"):
         if key in md:
@@ -72,48 +72,88 @@ def write_run(run: Run, dest: str | Path | IO[bytes], *, extra: tuple[str, ...] 
     Notes
     -----
     A chunk is closed and flushed every :data:`FLUSH_EVERY_S` of signal, so a
-    crash while writing loses at most that much.
+    crash while writing loses at most that much. A log too long for memory is written
+    chunk by chunk with :class:`RunWriter` (``write_run`` is one chunk of it).
     """
     missing = [s for s in CORE_SIGNALS if s not in run.signals]
     if missing:
         raise UsageError(f"run lacks core signal(s) {', '.join(missing)}")
-    if extra is None:
-        extra = tuple(k for k in run.signals if k not in CORE_SIGNALS)
     if isinstance(dest, (str, Path)):
         with atomic_output(dest) as fh:
-            _write(run, fh, extra, compression)
+            _one(run, fh, extra, compression)
     else:
-        _write(run, dest, extra, compression)
+        _one(run, dest, extra, compression)
 
 
-def _write(run: Run, fh: IO[bytes], extra: tuple[str, ...], compression: str) -> None:
-    comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
-            "none": CompressionType.NONE}.get(compression)
-    if comp is None:
-        raise UsageError(f"unknown compression {compression!r} (zstd, lz4, none)")
-    times = np.asarray(run.time, dtype=float)
-    start_ns = int(run.start_ns)
-    log_ns = start_ns + np.round(times * 1e9).astype(np.int64)
-    writer = Writer(fh, chunk_size=8 << 20, compression=comp)
-    writer.start(profile="ros2", library=f"fdtde {__version__}")
-    writer.add_metadata(METADATA_NAME, _metadata_record(run, start_ns))
-    topics = []
-    sid = writer.register_schema(SAMPLES_SCHEMA, "ros2msg",
-                                 schema_text(SAMPLE_FIELDS, SAMPLES_SCHEMA).encode())
-    cid = writer.register_channel(SAMPLES_TOPIC, "cdr", sid)
-    topics.append((cid, _payloads([times] + [run.signals[s] for s in CORE_SIGNALS])))
-    if extra:
-        xid = writer.register_schema(EXTRA_SCHEMA, "ros2msg",
-                                     schema_text(tuple(extra), EXTRA_SCHEMA).encode())
-        xcid = writer.register_channel(EXTRA_TOPIC, "cdr", xid)
-        topics.append((xcid, _payloads([run.signals[s] for s in extra])))
-    period = run.sample_period if len(run) > 1 else FLUSH_EVERY_S
-    per_flush = max(1, int(math.floor(FLUSH_EVERY_S / period))) if period > 0 else 1
-    rows = [[bytes(r) for r in payload] for _, payload in topics]
-    for k in range(len(times)):
-        t = int(log_ns[k])
-        for (cid_k, _), r in zip(topics, rows):
-            writer.add_message(cid_k, log_time=t, publish_time=t, data=r[k], sequence=k)
-        if (k + 1) % per_flush == 0:
-            writer.flush()
-    writer.finish()
+def _one(run: Run, fh: IO[bytes], extra, compression: str) -> None:
+    w = RunWriter(fh, metadata=run.metadata, start_ns=run.start_ns, period=run.sample_period,
+                  extra=extra if extra is not None else tuple(k for k in run.signals if k not in CORE_SIGNALS),
+                  compression=compression)
+    w.write(run)
+    w.close()
+
+
+class RunWriter:
+    """An fdtde MCAP log written chunk by chunk: memory holds one chunk, whatever the log's length.
+
+    Parameters
+    ----------
+    fh : binary file
+        Open for writing (:func:`~fdtde._util.atomic.atomic_output` for a path).
+    metadata : dict
+        The log's metadata (written first, so that a reader knows it before the samples).
+    start_ns : int
+        Absolute time of the first sample [ns].
+    period : float
+        Sample period [s] (recorded in the metadata).
+    extra : tuple of str
+        Non-core signals every chunk carries, on ``/fdtde/extra``.
+    compression : {"zstd", "lz4", "none"}
+        Chunk compression.
+    """
+
+    def __init__(self, fh: IO[bytes], *, metadata: dict, start_ns: int = 0, period: float = float("nan"),
+                 extra: tuple[str, ...] = (), compression: str = "zstd") -> None:
+        comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
+                "none": CompressionType.NONE}.get(compression)
+        if comp is None:
+            raise UsageError(f"unknown compression {compression!r} (zstd, lz4, none)")
+        self.start_ns, self.extra, self.period = int(start_ns), tuple(extra), float(period)
+        self._w = Writer(fh, chunk_size=8 << 20, compression=comp)
+        self._w.start(profile="ros2", library=f"fdtde {__version__}")
+        self._w.add_metadata(METADATA_NAME, _metadata_record(metadata, self.period, self.start_ns))
+        sid = self._w.register_schema(SAMPLES_SCHEMA, "ros2msg", schema_text(SAMPLE_FIELDS, SAMPLES_SCHEMA).encode())
+        self._cids = [self._w.register_channel(SAMPLES_TOPIC, "cdr", sid)]
+        if self.extra:
+            xid = self._w.register_schema(EXTRA_SCHEMA, "ros2msg", schema_text(self.extra, EXTRA_SCHEMA).encode())
+            self._cids.append(self._w.register_channel(EXTRA_TOPIC, "cdr", xid))
+        self._k = 0
+        p = self.period if math.isfinite(self.period) and self.period > 0 else FLUSH_EVERY_S
+        self._per_flush = max(1, int(math.floor(FLUSH_EVERY_S / p)))
+
+    def write(self, run: Run) -> None:
+        """Append the log's next chunk (its ``time`` is the log's time)."""
+        missing = [s for s in CORE_SIGNALS if s not in run.signals]
+        if missing:
+            raise UsageError(f"run lacks core signal(s) {', '.join(missing)}")
+        missing = [s for s in self.extra if s not in run.signals]
+        if missing:
+            raise UsageError(f"chunk lacks signal(s) {', '.join(missing)} of the log's first chunk")
+        times = np.asarray(run.time, dtype=float)
+        log_ns = self.start_ns + np.round(times * 1e9).astype(np.int64)
+        payloads = [_payloads([times] + [run.signals[s] for s in CORE_SIGNALS])]
+        if self.extra:
+            payloads.append(_payloads([run.signals[s] for s in self.extra]))
+        rows = [[bytes(r) for r in p] for p in payloads]
+        w = self._w
+        for i in range(times.size):
+            t = int(log_ns[i])
+            for cid, r in zip(self._cids, rows):
+                w.add_message(cid, log_time=t, publish_time=t, data=r[i], sequence=self._k)
+            self._k += 1
+            if self._k % self._per_flush == 0:
+                w.flush()
+
+    def close(self) -> None:
+        """Write the summary and the footer."""
+        self._w.finish()

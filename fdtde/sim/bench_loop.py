@@ -24,9 +24,24 @@ from fdtde.model.sensors import quantize
 from fdtde.sim.loop import record_sample
 
 
+#: the bench loop's carry per run: plant state (5), lagged pressures, the last two commands,
+#: load step taken, estimator state
+BC_PF1, BC_PF2, BC_U, BC_UPREV, BC_STEP, BC_ES = 5, 6, 7, 8, 9, 10
+N_BCARRY = BC_ES + N_ESTATE
+
+
+def bench_initial_carry(x0: np.ndarray) -> np.ndarray:
+    """The carry of :func:`bench_closed_loop` at the runs' start from initial plant states ``x0 (n, 5)``."""
+    c = np.zeros((x0.shape[0], N_BCARRY))
+    c[:, :5] = x0
+    c[:, BC_PF1] = x0[:, 2]
+    c[:, BC_PF2] = x0[:, 3]
+    return c
+
+
 @nb.njit(cache=True, parallel=True)
-def bench_closed_loop(kernel_id, bench_p, model_p, fault, load_step, x0, ref, noise, bias, quantum, tau,
-                      substeps, lag_s, delay, est_settings, gains, cs0, out, cs_out, faults):
+def bench_closed_loop(kernel_id, bench_p, model_p, fault, load_step, carry, ref, noise, bias, quantum, tau,
+                      substeps, lag_s, delay, est_settings, gains, cs0, out, cs_out, faults, k0):
     """Run ``n`` closed loops on the bench plant for ``T = ref.shape[0]`` samples.
 
     Parameters
@@ -41,8 +56,10 @@ def bench_closed_loop(kernel_id, bench_p, model_p, fault, load_step, x0, ref, no
         ``[onset, α, C_t0]``.
     load_step : ndarray, shape (n, 2)
         ``[t_step, ΔF_ext]`` per unit mass (``inf``: none).
-    x0 : ndarray, shape (n, 5)
-        Initial states ``[y, ẏ, P1, P2, x_v]``.
+    carry : ndarray, shape (n, N_BCARRY)
+        Per run: plant state ``[y, ẏ, P1, P2, x_v]``, lagged pressures, last two commands, load step
+        taken, estimator state (:func:`bench_initial_carry` at a run's start); updated in place, so
+        that a run simulated chunk after chunk is the run simulated at once, bit for bit.
     ref : ndarray, shape (T, 4)
         Reference and its derivatives.
     noise : ndarray, shape (n, T, 2)
@@ -64,15 +81,17 @@ def bench_closed_loop(kernel_id, bench_p, model_p, fault, load_step, x0, ref, no
     gains : ndarray
         Controller gains.
     cs0 : ndarray, shape (n, C)
-        Initial controller states.
+        Controller states before the first sample; updated in place.
     out : ndarray, shape (n, len(SIGNALS), T)
         Filled in place.
     cs_out : ndarray, shape (n, C, T)
         Filled in place.
     faults : ndarray, shape (n, K, 3)
         The other faults of :mod:`fdtde.model.faults` per run (zeros: none).
+    k0 : int
+        Index of the chunk's first sample in the run (time ``k0·τ``).
     """
-    n = x0.shape[0]
+    n = carry.shape[0]
     T = ref.shape[0]
     h = tau / substeps
     keep = math.exp(-h / lag_s) if lag_s > 0.0 else 0.0
@@ -82,19 +101,22 @@ def bench_closed_loop(kernel_id, bench_p, model_p, fault, load_step, x0, ref, no
         fi = faults[i]
         faulty = any_active(fi)
         m = model_p[i]
-        x = x0[i].copy()
+        c = carry[i]
+        x = c[:5].copy()
         scratch = np.empty((5, 5))
-        es = np.zeros(N_ESTATE)
+        es = c[BC_ES:].copy()
         cs = cs0[i].copy()
-        pf1 = x[2]
-        pf2 = x[3]
+        pf1 = c[BC_PF1]
+        pf2 = c[BC_PF2]
         t_step = load_step[i, 0]
-        stepped = False
+        stepped = c[BC_STEP] != 0.0
+        if stepped:
+            b[B_FEXT] += load_step[i, 1] * b[B_M]
         onset, alpha, ct0 = fault[i, 0], fault[i, 1], fault[i, 2]
-        u = 0.0
-        u_prev = 0.0
+        u = c[BC_U]
+        u_prev = c[BC_UPREV]
         for k in range(T):
-            t = k * tau
+            t = (k0 + k) * tau
             if not stepped and t >= t_step:
                 b[B_FEXT] += load_step[i, 1] * b[B_M]
                 stepped = True
@@ -122,6 +144,14 @@ def bench_closed_loop(kernel_id, bench_p, model_p, fault, load_step, x0, ref, no
                 bench_rk4(x, u_valve, ct, t + j * h, h, b, scratch)
                 pf1 = keep * pf1 + (1.0 - keep) * x[2]
                 pf2 = keep * pf2 + (1.0 - keep) * x[3]
+        c[:5] = x
+        c[BC_PF1] = pf1
+        c[BC_PF2] = pf2
+        c[BC_U] = u
+        c[BC_UPREV] = u_prev
+        c[BC_STEP] = 1.0 if stepped else 0.0
+        c[BC_ES:] = es
+        cs0[i] = cs
 
 
 #: the same loop without Numba's threads, for worker processes that parallelize over chunks

@@ -29,6 +29,18 @@ SIGNALS = ("y", "p1", "p2", "u", "delta_hat", "psi1", "psi2", "psi3",
  O_DELTA) = range(len(SIGNALS))
 
 
+#: the loop's carry per run: plant state, last command, load step taken, estimator state
+C_U, C_STEP, C_ES = 3, 4, 5
+N_CARRY = C_ES + N_ESTATE
+
+
+def initial_carry(x0: np.ndarray) -> np.ndarray:
+    """The carry of :func:`closed_loop` at the runs' start from initial plant states ``x0 (n, 3)``."""
+    c = np.zeros((x0.shape[0], N_CARRY))
+    c[:, :3] = x0
+    return c
+
+
 @nb.njit(cache=True, inline="always")
 def record_sample(o, cso, k, y, p1, p2, u, dhat, psi1, psi2, psi3, x1, x2, x3, ct, delta, cs):
     """Store sample ``k`` of one run: the signals of :data:`SIGNALS` and the controller state.
@@ -64,9 +76,12 @@ def record_sample(o, cso, k, y, p1, p2, u, dhat, psi1, psi2, psi3, x1, x2, x3, c
 
 
 @nb.njit(cache=True, parallel=True)
-def closed_loop(kernel_id, plant_p, model_p, fault, load_step, x0, ref, noise, quantum, tau,
-                substeps, est_settings, gains, cs0, out, cs_out, w_ext, faults):
-    """Run ``n`` closed loops for ``T = ref.shape[0]`` samples under controller ``kernel_id``.
+def closed_loop(kernel_id, plant_p, model_p, fault, load_step, carry, ref, noise, quantum, tau,
+                substeps, est_settings, gains, cs0, out, cs_out, w_ext, faults, k0):
+    """Run ``n`` closed loops for the ``T = ref.shape[0]`` samples from sample ``k0`` under controller ``kernel_id``.
+
+    The loop resumes from ``carry`` and ``cs0`` and leaves them as they are after the last
+    sample, so that a run simulated chunk after chunk is the run simulated at once, bit for bit.
 
     Parameters
     ----------
@@ -78,8 +93,9 @@ def closed_loop(kernel_id, plant_p, model_p, fault, load_step, x0, ref, noise, q
         ``[onset, α, C_t0]``.
     load_step : ndarray, shape (n, 2)
         ``[t_step, ΔF_ext]``: a step of the external load per unit mass (``inf``: none).
-    x0 : ndarray, shape (n, 3)
-        Initial states.
+    carry : ndarray, shape (n, N_CARRY)
+        Per run: plant state ``x1, x2, x3``, the last command, whether the load step happened,
+        and the estimator's state (:func:`initial_carry` at a run's start); updated in place.
     ref : ndarray, shape (T, 4)
         Reference and its derivatives.
     noise : ndarray, shape (n, T, 2)
@@ -95,7 +111,7 @@ def closed_loop(kernel_id, plant_p, model_p, fault, load_step, x0, ref, noise, q
     gains : ndarray
         Controller gains vector.
     cs0 : ndarray, shape (n, C)
-        Initial controller states.
+        Controller states before the first sample; updated in place.
     out : ndarray, shape (n, len(SIGNALS), T)
         Filled in place.
     cs_out : ndarray, shape (n, C, T)
@@ -105,8 +121,10 @@ def closed_loop(kernel_id, plant_p, model_p, fault, load_step, x0, ref, noise, q
     faults : ndarray, shape (n, K, 3)
         The other faults of :mod:`fdtde.model.faults` per run (zeros: none). With any of them
         the recorded true δ is NaN (eq. 6's disturbance terms do not describe them).
+    k0 : int
+        Index of the chunk's first sample in the run (time ``k0·τ``).
     """
-    n = x0.shape[0]
+    n = carry.shape[0]
     T = ref.shape[0]
     h = tau / substeps
     for i in nb.prange(n):
@@ -116,18 +134,21 @@ def closed_loop(kernel_id, plant_p, model_p, fault, load_step, x0, ref, noise, q
         faulty = any_active(fi)
         m = model_p[i]
         t_step = load_step[i, 0]
-        stepped = False
-        es = np.zeros(N_ESTATE)
+        c = carry[i]
+        stepped = c[C_STEP] != 0.0
+        if stepped:
+            p[I_FEXT] += load_step[i, 1]
+        es = c[C_ES:].copy()
         cs = cs0[i].copy()
-        x1 = x0[i, 0]
-        x2 = x0[i, 1]
-        x3 = x0[i, 2]
+        x1 = c[0]
+        x2 = c[1]
+        x3 = c[2]
         onset = fault[i, 0]
         alpha = fault[i, 1]
         ct0 = fault[i, 2]
-        u = 0.0
+        u = c[C_U]
         for k in range(T):
-            t = k * tau
+            t = (k0 + k) * tau
             if not stepped and t >= t_step:
                 p[I_FEXT] += load_step[i, 1]
                 stepped = True
@@ -155,6 +176,13 @@ def closed_loop(kernel_id, plant_p, model_p, fault, load_step, x0, ref, noise, q
                     ce = apply_eq6(p, p0, fi, t + j * h)
                     w += external_leak_rate(x3, ce, p)
                 x1, x2, x3 = rk4_step(x1, x2, x3, u, ct, h, p, w)
+        c[0] = x1
+        c[1] = x2
+        c[2] = x3
+        c[C_U] = u
+        c[C_STEP] = 1.0 if stepped else 0.0
+        c[C_ES:] = es
+        cs0[i] = cs
 
 
 #: the same loop without Numba's threads, for worker processes that parallelize over chunks

@@ -16,7 +16,6 @@ from fdtde.estimation.residual import Residual
 from fdtde.model.faults import fault_array
 from fdtde.model.params import I_FEXT, I_GA, EhaParams, Preset
 from fdtde.io.run import Run
-from fdtde.model.sensors import pressure_noise
 from fdtde.sim.loop import O_Y, SIGNALS, closed_loop, closed_loop_serial
 from fdtde.sim.scenarios import Scenario
 
@@ -138,91 +137,175 @@ def simulate(preset: Preset, scenarios: Scenario | Sequence[Scenario], *,
     Returns
     -------
     SimBatch
+
+    Notes
+    -----
+    This is :class:`ClosedLoop` advanced over the whole duration in one chunk; a run too long
+    for memory is simulated chunk by chunk with it (``fdtde simulate --duration 86400``).
     """
-    controller = controller or make_controller("ftc", preset.gains(), f"preset {preset.name}")
-    estimator = estimator or ResidualEstimator.from_preset_table(preset.estimator)
-    seeds = [seeds] if isinstance(seeds, (int, np.integer)) else list(seeds)
-    scen = [scenarios] * len(seeds) if isinstance(scenarios, Scenario) else list(scenarios)
-    if len(scen) != len(seeds):
-        raise UsageError(f"{len(scen)} scenarios but {len(seeds)} seeds")
-    if not seeds:
-        raise UsageError("nothing to simulate: no seeds")
-    if substeps < 1:
-        raise UsageError("substeps must be >= 1")
-    durations = {s.duration for s in scen}
-    refs = {s.reference for s in scen}
-    if len(durations) != 1 or len(refs) != 1:
-        raise UsageError("runs in one batch must share duration and reference")
-    tau = preset.sensors.sample_period
-    T = int(round(scen[0].duration / tau)) + 1
-    if reference is not None:
-        T = int(reference.shape[0])
-    time = np.arange(T) * tau
-    ref = np.ascontiguousarray(scen[0].reference.derivatives(time) if reference is None else reference,
-                               dtype=float)
-    n = len(seeds)
-    model = model or preset
-    plant_p = (np.tile(preset.plant.pack(), (n, 1)) if plant_params is None
-               else np.ascontiguousarray(plant_params, dtype=float))
-    if plant_p.shape != (n, preset.plant.pack().size):
-        raise UsageError(f"plant_params must have shape ({n}, {preset.plant.pack().size})")
-    steps = np.full((n, 2), [np.inf, 0.0]) if load_steps is None else np.ascontiguousarray(load_steps, float)
-    if steps.shape != (n, 2):
-        raise UsageError(f"load_steps must have shape ({n}, 2)")
-    model_p = (np.tile(model.plant.pack(), (n, 1)) if model_params is None
-               else np.ascontiguousarray(model_params, dtype=float))
-    if model_p.shape != plant_p.shape:
-        raise UsageError(f"model_params must have shape {plant_p.shape}")
-    fault = np.array([[s.fault.onset, s.fault.alpha, s.fault.ct0] for s in scen])
-    faults = np.ascontiguousarray(np.stack([fault_array(s.faults) for s in scen]))
-    x0 = np.zeros((n, 3))
-    x0[:, 0] = ref[0, 0]
-    x0[:, 2] = plant_p[:, I_FEXT] / plant_p[:, I_GA]  # static balance of the load
-    std = preset.sensors.pressure_noise_std
-    noise = np.empty((n, T, 2))
-    for i, seed in enumerate(seeds):
-        noise[i] = pressure_noise(int(seed), T, std)
-    cs0 = np.tile(controller.initial_state(), (n, 1))
-    w_ext = (np.zeros((n, T)) if pressure_rate is None
-             else np.ascontiguousarray(np.broadcast_to(pressure_rate, (n, T)), dtype=float))
-    out = np.empty((n, len(SIGNALS), T))
-    cs_out = np.empty((n, controller.state_size, T))
-    days = [int(days)] * n if isinstance(days, (int, np.integer)) else [int(d) for d in days]
-    if len(days) != n:
-        raise UsageError(f"{len(days)} day seeds for {n} runs")
-    if preset.bench is not None:
-        if pressure_rate is not None:
+    return ClosedLoop(preset, scenarios, seeds=seeds, controller=controller, estimator=estimator,
+                      substeps=substeps, model=model, plant_params=plant_params, model_params=model_params,
+                      load_steps=load_steps, threads=threads, reference=reference,
+                      pressure_rate=pressure_rate, days=days).advance()
+
+
+class ClosedLoop:
+    """A batch of closed-loop runs simulated chunk after chunk (the arguments of :func:`simulate`).
+
+    Everything a run carries from one sample to the next — plant, sensor lags, controller and
+    estimator state, the noise generators — is kept between calls of :meth:`advance`, so a run
+    simulated in chunks is the run simulated at once, bit for bit (tests/test_stream.py), and
+    memory holds one chunk. Point-to-point and periodic references are evaluated per chunk; a
+    CSV reference is smoothed over each chunk (exact away from the chunk's ends only).
+    """
+
+    def __init__(self, preset: Preset, scenarios: Scenario | Sequence[Scenario], *,
+                 seeds: Sequence[int] | int = 0, controller: Controller | None = None,
+                 estimator: ResidualEstimator | None = None, substeps: int = 10,
+                 model: Preset | None = None, plant_params: np.ndarray | None = None,
+                 model_params: np.ndarray | None = None, load_steps: np.ndarray | None = None,
+                 threads: bool = True, reference: np.ndarray | None = None,
+                 pressure_rate: np.ndarray | None = None, days: Sequence[int] | int = 0) -> None:
+        controller = controller or make_controller("ftc", preset.gains(), f"preset {preset.name}")
+        estimator = estimator or ResidualEstimator.from_preset_table(preset.estimator)
+        seeds = [seeds] if isinstance(seeds, (int, np.integer)) else list(seeds)
+        scen = [scenarios] * len(seeds) if isinstance(scenarios, Scenario) else list(scenarios)
+        if len(scen) != len(seeds):
+            raise UsageError(f"{len(scen)} scenarios but {len(seeds)} seeds")
+        if not seeds:
+            raise UsageError("nothing to simulate: no seeds")
+        if substeps < 1:
+            raise UsageError("substeps must be >= 1")
+        durations = {s.duration for s in scen}
+        refs = {s.reference for s in scen}
+        if len(durations) != 1 or len(refs) != 1:
+            raise UsageError("runs in one batch must share duration and reference")
+        tau = preset.sensors.sample_period
+        T = int(round(scen[0].duration / tau)) + 1
+        if reference is not None:
+            T = int(reference.shape[0])
+        n = len(seeds)
+        model = model or preset
+        plant_p = (np.tile(preset.plant.pack(), (n, 1)) if plant_params is None
+                   else np.ascontiguousarray(plant_params, dtype=float))
+        if plant_p.shape != (n, preset.plant.pack().size):
+            raise UsageError(f"plant_params must have shape ({n}, {preset.plant.pack().size})")
+        steps = np.full((n, 2), [np.inf, 0.0]) if load_steps is None else np.ascontiguousarray(load_steps, float)
+        if steps.shape != (n, 2):
+            raise UsageError(f"load_steps must have shape ({n}, 2)")
+        model_p = (np.tile(model.plant.pack(), (n, 1)) if model_params is None
+                   else np.ascontiguousarray(model_params, dtype=float))
+        if model_p.shape != plant_p.shape:
+            raise UsageError(f"model_params must have shape {plant_p.shape}")
+        days = [int(days)] * n if isinstance(days, (int, np.integer)) else [int(d) for d in days]
+        if len(days) != n:
+            raise UsageError(f"{len(days)} day seeds for {n} runs")
+        if preset.bench is not None and pressure_rate is not None:
             raise UsageError("an extra pressure rate (replay twin) needs the model plant, not a bench preset")
-        _run_bench(preset, controller, plant_p, model_p, fault, steps, ref, noise, days, tau, substeps,
-                   estimator, cs0, out, cs_out, threads, faults)
-    else:
-        loop = closed_loop if threads else closed_loop_serial
-        loop(controller.kernel_id, plant_p, model_p, fault, steps, x0, ref, noise,
-             preset.sensors.position_quantum, tau, int(substeps), estimator.settings(),
-             controller.gains_vector(), cs0, out, cs_out, w_ext, faults)
-    if not np.isfinite(out[:, O_Y]).all():
-        raise UsageError("simulation diverged (non-finite position); check the preset and gains")
-    meta = []
-    for s, seed in zip(scen, seeds):
-        meta.append({"source": "simulation", "software_version": __version__,
-                     "preset": preset.to_dict(), "model": model.to_dict(),
-                     "scenario": s.name, "duration_s": s.duration, "seed": int(seed),
-                     "healthy": s.healthy, "fault": s.fault.to_dict(),
-                     "faults": [f.to_dict() for f in s.fault_specs()],
-                     "reference": s.reference.to_dict(), "controller": controller.to_dict(),
-                     "estimator": estimator.to_dict(), "substeps": int(substeps),
-                     "sample_period_s": tau, "plant_kind": "bench" if preset.bench is not None else "eq6"})
-    offsets = None
-    if preset.bench is not None:
-        for md, day in zip(meta, days):
-            md["day"] = day
-        if preset.bench.stamp_jitter_s > 0:
+        self.preset, self.model, self.scen, self.seeds, self.days = preset, model, scen, seeds, days
+        self.controller, self.estimator, self.substeps, self.threads = controller, estimator, int(substeps), threads
+        self.tau, self.samples, self.k = tau, T, 0
+        self._reference, self._pressure_rate = reference, pressure_rate
+        self.plant_p, self.model_p, self.steps = plant_p, model_p, steps
+        self.fault = np.array([[s.fault.onset, s.fault.alpha, s.fault.ct0] for s in scen])
+        self.faults = np.ascontiguousarray(np.stack([fault_array(s.faults) for s in scen]))
+        self.cs = np.tile(controller.initial_state(), (n, 1))
+        self._noise = [np.random.default_rng(int(seed)) for seed in seeds]      # as pressure_noise draws
+        y0 = float(self._ref(0, 1)[0, 0])
+        if preset.bench is None:
+            from fdtde.sim.loop import initial_carry
+            x0 = np.zeros((n, 3))
+            x0[:, 0] = y0
+            x0[:, 2] = plant_p[:, I_FEXT] / plant_p[:, I_GA]  # static balance of the load
+            self.carry = initial_carry(x0)
+        else:
+            from fdtde.sim.bench_loop import bench_initial_carry, bench_initial_state
+            bench = preset.bench
+            bench_p, self.bias, x0 = [], np.empty((n, 2)), np.empty((n, 5))
+            for i in range(n):
+                temp, self.bias[i] = day_conditions(days[i], bench)
+                bp = bench.pack(EhaParams.from_packed(plant_p[i]), day_temp_k=temp)
+                bench_p.append(bp)
+                x0[i] = bench_initial_state(bp, y0)
+            self.bench_p = np.ascontiguousarray(bench_p)
+            self.carry = bench_initial_carry(x0)
+        self._jitter = None
+        if preset.bench is not None and preset.bench.stamp_jitter_s > 0:
+            self._jitter = [np.random.default_rng([int(s), 7]) for s in seeds]
+        self.metadata = []
+        for s, seed, day in zip(scen, seeds, days):
+            md = {"source": "simulation", "software_version": __version__,
+                  "preset": preset.to_dict(), "model": model.to_dict(),
+                  "scenario": s.name, "duration_s": s.duration, "seed": int(seed),
+                  "healthy": s.healthy, "fault": s.fault.to_dict(),
+                  "faults": [f.to_dict() for f in s.fault_specs()],
+                  "reference": s.reference.to_dict(), "controller": controller.to_dict(),
+                  "estimator": estimator.to_dict(), "substeps": int(substeps),
+                  "sample_period_s": tau, "plant_kind": "bench" if preset.bench is not None else "eq6"}
+            if preset.bench is not None:
+                md["day"] = day
+            self.metadata.append(md)
+
+    def _ref(self, k0: int, m: int) -> np.ndarray:
+        if self._reference is not None:
+            return np.ascontiguousarray(self._reference[k0:k0 + m], dtype=float)
+        return np.ascontiguousarray(self.scen[0].reference.derivatives(np.arange(k0, k0 + m) * self.tau), dtype=float)
+
+    @property
+    def done(self) -> bool:
+        """True when every sample has been simulated."""
+        return self.k >= self.samples
+
+    def advance(self, samples: int | None = None) -> SimBatch:
+        """Simulate the next ``samples`` samples (default all that are left) of every run.
+
+        Parameters
+        ----------
+        samples : int, optional
+            Chunk length.
+
+        Returns
+        -------
+        SimBatch
+            The chunk (its ``time`` is the runs' time).
+        """
+        k0 = self.k
+        m = self.samples - k0 if samples is None else min(int(samples), self.samples - k0)
+        n, tau = len(self.seeds), self.tau
+        time = np.arange(k0, k0 + m) * tau
+        ref = self._ref(k0, m)
+        std = self.preset.sensors.pressure_noise_std
+        noise = np.empty((n, m, 2))
+        for i, rng in enumerate(self._noise):
+            noise[i] = rng.standard_normal((m, 2)) * std
+        out = np.empty((n, len(SIGNALS), m))
+        cs_out = np.empty((n, self.controller.state_size, m))
+        est, ctl = self.estimator.settings(), self.controller
+        if self.preset.bench is not None:
+            from fdtde.sim.bench_loop import bench_closed_loop, bench_closed_loop_serial
+            bench = self.preset.bench
+            loop = bench_closed_loop if self.threads else bench_closed_loop_serial
+            loop(ctl.kernel_id, self.bench_p, self.model_p, self.fault, self.steps, self.carry, ref, noise, self.bias,
+                 self.preset.sensors.position_quantum, tau, self.substeps, bench.p_lag_s, int(bench.delay_samples),
+                 est, ctl.gains_vector(), self.cs, out, cs_out, self.faults, k0)
+        else:
+            w_ext = (np.zeros((n, m)) if self._pressure_rate is None else np.ascontiguousarray(
+                np.broadcast_to(self._pressure_rate, (n, self.samples))[:, k0:k0 + m], dtype=float))
+            loop = closed_loop if self.threads else closed_loop_serial
+            loop(ctl.kernel_id, self.plant_p, self.model_p, self.fault, self.steps, self.carry, ref, noise,
+                 self.preset.sensors.position_quantum, tau, self.substeps, est, ctl.gains_vector(), self.cs,
+                 out, cs_out, w_ext, self.faults, k0)
+        if not np.isfinite(out[:, O_Y]).all():
+            raise UsageError("simulation diverged (non-finite position); check the preset and gains")
+        offsets = None
+        if self._jitter is not None:
             # the logging thread's jitter on the time stamps, per run from its noise seed
             # (a logger stamps a sample after it was taken: late, never early)
-            offsets = np.stack([np.minimum(np.abs(np.random.default_rng([int(s), 7]).normal(
-                0.0, preset.bench.stamp_jitter_s, time.size)), 0.4 * tau) for s in seeds])
-    return SimBatch(time=time, data=out, controller_states=cs_out,
-                    state_names=controller.state_names, reference=ref, metadata=meta, stamp_offsets=offsets)
+            offsets = np.stack([np.minimum(np.abs(g.normal(0.0, self.preset.bench.stamp_jitter_s, m)), 0.4 * tau)
+                                for g in self._jitter])
+        self.k = k0 + m
+        return SimBatch(time=time, data=out, controller_states=cs_out, state_names=ctl.state_names,
+                        reference=ref, metadata=[dict(md) for md in self.metadata], stamp_offsets=offsets)
 
 
 def day_conditions(day: int, bench) -> tuple[float, np.ndarray]:
@@ -243,22 +326,3 @@ def day_conditions(day: int, bench) -> tuple[float, np.ndarray]:
     rng = np.random.default_rng([int(day), 20261214])
     temp = float(rng.uniform(-1.0, 1.0)) * bench.temp_day_k
     return temp, rng.standard_normal(2) * bench.p_bias_std
-
-
-def _run_bench(preset, controller, plant_p, model_p, fault, steps, ref, noise, days, tau, substeps,
-               estimator, cs0, out, cs_out, threads, faults) -> None:
-    from fdtde.model.params import EhaParams
-    from fdtde.sim.bench_loop import bench_closed_loop, bench_closed_loop_serial, bench_initial_state
-
-    bench = preset.bench
-    n = plant_p.shape[0]
-    bench_p, bias, x0 = [], np.empty((n, 2)), np.empty((n, 5))
-    for i in range(n):
-        temp, bias[i] = day_conditions(days[i], bench)
-        bp = bench.pack(EhaParams.from_packed(plant_p[i]), day_temp_k=temp)
-        bench_p.append(bp)
-        x0[i] = bench_initial_state(bp, ref[0, 0])
-    loop = bench_closed_loop if threads else bench_closed_loop_serial
-    loop(controller.kernel_id, np.ascontiguousarray(bench_p), model_p, fault, steps, x0, ref, noise, bias,
-         preset.sensors.position_quantum, tau, int(substeps), bench.p_lag_s, int(bench.delay_samples),
-         estimator.settings(), controller.gains_vector(), cs0, out, cs_out, faults)

@@ -26,7 +26,7 @@ def test_detect_on_a_long_1khz_log(tmp_path):
     n = int(hours * 3600 * 1000)
     log = tmp_path / "long.mcap"
     t0 = time.perf_counter()
-    synthetic_log(log, n, period=0.001)
+    synthetic_log(log, n, period=0.001, keep=False)
     write_s = time.perf_counter() - t0
     cal_log = tmp_path / "healthy.mcap"
     synthetic_log(cal_log, 600_000, period=0.001)

@@ -1,0 +1,169 @@
+"""A record in chunks: residual and detection that carry their state from one chunk to the next.
+
+Every log is processed this way — a short log is one chunk — so a day-long log runs in bounded
+memory and gives exactly (bit for bit, tests/test_stream.py) what processing it whole gives:
+
+* :class:`~fdtde.estimation.residual.ResidualStream` turns chunks of a
+  :class:`~fdtde.io.run.Run` into chunks of a :class:`~fdtde.estimation.residual.Residual` (SOED,
+  TDE and damping state carried; the sample period and the continuity of the time stamps checked
+  across chunk boundaries);
+* :class:`DetectionStream` adds the rest/breakaway conditions
+  (:class:`~fdtde.detect.envelope.ConditionState` carried), scores them (:meth:`~fdtde.detect.base.Detector.score_chunk`), finds
+  the alarm events with their re-arm rule across boundaries, marks alarms raised outside the
+  calibration's envelope (looking :data:`~fdtde.detect.envelope.NEAR_S` back and ahead), and
+  keeps only summaries — the peak, the final and recent leak size, a histogram of the statistic
+  for its quantiles — unless asked to keep the series.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from fdtde.detect.base import REARM_S, Alarms, Detector, EventTracker, Score
+from fdtde.detect.detection import SIZE_WINDOW_S, Detection, DetectionSeries, LevelHistogram
+from fdtde.detect.envelope import NEAR_S, ConditionState, conditions_chunk, outside
+from fdtde.estimation.residual import SETTLE_S, Residual
+
+
+class DetectionStream:
+    """Alarms of a record that arrives in residual chunks (:func:`~fdtde.detect.detection.evaluate` per chunk).
+
+    Parameters
+    ----------
+    detector : Detector
+        A fitted detector.
+    mu : float
+        Threshold.
+    settle_s : float
+        No alarm before this time [s].
+    onset_s : float, optional
+        Known fault onset (simulated logs).
+    envelope : dict, optional
+        The calibration's operating envelope.
+    sizer : Detector, optional
+        A leakage detector whose Ĉ_t ± σ is reported beside another detector's statistic.
+    keep_series : bool
+        Keep the per-sample series (time, statistic, alarm signal, size, envelope mask) for
+        ``to_dataframe`` and figures; off, memory does not grow with the record.
+    rearm_s : float
+        Events closer than this are one event [s].
+    """
+
+    def __init__(self, detector: Detector, mu: float, *, settle_s: float = SETTLE_S,
+                 onset_s: float | None = None, envelope: dict | None = None, sizer: Detector | None = None,
+                 keep_series: bool = True, rearm_s: float = REARM_S) -> None:
+        self.detector, self.mu, self.settle_s, self.onset_s = detector, float(mu), float(settle_s), onset_s
+        self.envelope, self.sizer, self.keep, self.rearm_s = envelope or None, sizer, keep_series, rearm_s
+        self._state = detector.start()
+        self._cond = ConditionState()
+        self._size_state = sizer.start() if sizer is not None else None
+        self._n = 0
+        self._events = EventTracker(rearm_s)
+        self._starts = self._events.starts
+        self._flags: list[bool] = []          # per start: outside the envelope near it
+        self._pending: list[int] = []         # starts whose NEAR_S look-ahead is not complete
+        self._last_out_t = -np.inf
+        self._n_out = 0
+        self._peak = -np.inf
+        self._hist = LevelHistogram()
+        self._size = self._size_std = None
+        self._tail: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._series: dict[str, list[np.ndarray]] = {}
+
+    def push(self, res: Residual, score: Score | None = None) -> None:
+        """Process the record's next chunk.
+
+        Parameters
+        ----------
+        res : Residual
+            The chunk.
+        score : Score, optional
+            ``detector.score_chunk`` of it when already computed (a sweep scores once, thresholds many).
+        """
+        t = res.time
+        if res.cond is None:                    # the conditions, continued from the previous chunk
+            res.cond = conditions_chunk(t, res.psi[:, 1], self._cond)
+        if score is None:
+            score = self.detector.score_chunk(res, self._state)
+        if self.sizer is not None and score.size is None:
+            leak = self.sizer.score_chunk(res, self._size_state)
+            score = Score(statistic=score.statistic, size=leak.size, size_std=leak.size_std)
+        z = score.statistic
+        active = (z > self.mu) & (t >= self.settle_s)
+        for _ in range(self._events.push(t, active)):
+            self._flags.append(False)
+            self._pending.append(len(self._flags) - 1)
+        mask = outside(res, self.envelope) if self.envelope else None
+        self._outside(t, mask)
+        after = t >= (self.onset_s if self.onset_s is not None else self.settle_s)
+        if after.any():
+            self._peak = max(self._peak, float(np.max(z[after])))
+        self._hist.add(z[t >= self.settle_s] / self.mu)
+        if score.size is not None and t.size:
+            self._size, self._size_std = float(score.size[-1]), float(score.size_std[-1])
+            self._keep_tail(t, score.size, score.size_std)
+        self._n += t.size
+        if self.keep:
+            for k, v in (("time", t), ("statistic", z), ("active", active), ("size", score.size),
+                         ("size_std", score.size_std), ("outside", mask)):
+                if v is not None:
+                    self._series.setdefault(k, []).append(v)
+
+    def _outside(self, t: np.ndarray, mask: np.ndarray | None) -> None:
+        if mask is None or not t.size:
+            self._pending = [] if mask is None else self._pending
+            return
+        out_t = t[mask]
+        self._n_out += int(out_t.size)
+        keep = []
+        for i in self._pending:
+            s = self._starts[i]
+            hit = s - NEAR_S <= self._last_out_t <= s + NEAR_S
+            if not hit and out_t.size:
+                k = int(np.searchsorted(out_t, s - NEAR_S))
+                hit = k < out_t.size and out_t[k] <= s + NEAR_S
+            if hit:
+                self._flags[i] = True
+            elif t[-1] <= s + NEAR_S:
+                keep.append(i)              # later samples may still fall within NEAR_S
+        self._pending = keep
+        if out_t.size:
+            self._last_out_t = float(out_t[-1])
+
+    def _keep_tail(self, t: np.ndarray, size: np.ndarray, sd: np.ndarray) -> None:
+        if self._tail is not None:
+            t = np.concatenate([self._tail[0], t])
+            size = np.concatenate([self._tail[1], size])
+            sd = np.concatenate([self._tail[2], sd])
+        late = t >= t[-1] - SIZE_WINDOW_S
+        self._tail = (t[late], size[late], sd[late])
+
+    def result(self, **context: Any) -> Detection:
+        """The detection of the record so far.
+
+        Parameters
+        ----------
+        **context
+            ``fault``, ``healthy_in_metadata``, ``input``: provenance copied into the result.
+
+        Returns
+        -------
+        Detection
+        """
+        series = None
+        if self.keep:
+            cat = {k: np.concatenate(v) for k, v in self._series.items()}
+            n = self._n
+            series = DetectionSeries(time=cat.get("time", np.empty(0)), statistic=cat.get("statistic", np.empty(0)),
+                                     active=cat.get("active", np.zeros(n, bool)), size=cat.get("size"),
+                                     size_std=cat.get("size_std"), outside_envelope=cat.get("outside"))
+        alarms = Alarms(times=np.asarray(self._starts, dtype=float),
+                        active=None if series is None else series.active)
+        return Detection(detector=self.detector.name, mu=self.mu, settle_s=self.settle_s, alarm_events=alarms,
+                         samples=self._n, peak_statistic=float(self._peak) if np.isfinite(self._peak) else 0.0,
+                         ct_hat=self._size, ct_hat_std=self._size_std,
+                         outside_fraction=(self._n_out / self._n if self._n else 0.0) if self.envelope else None,
+                         alarm_outside_calibration=np.asarray(self._flags, dtype=bool), level_histogram=self._hist,
+                         size_tail=self._tail, series=series, onset_s=self.onset_s, **context)

@@ -1,0 +1,349 @@
+"""A log read chunk by chunk: what every command processes, so that a day-long log fits in memory.
+
+:func:`open_log` returns a :class:`LogChunks`: the log's metadata at once, then its samples as
+consecutive :class:`~fdtde.io.run.Run` chunks. An fdtde MCAP log is streamed: its top-level
+records are indexed first (so a cut-off file is refused before any work), then groups of its
+MCAP chunks are read, decompressed and gathered on a background thread while the caller
+processes the previous group; memory holds a few groups, whatever the log's length. Other logs
+(another tool's, through a signal map; a salvaged file; an MCAP layout the fast reader does not
+know) are read whole by :func:`~fdtde.io.load.load_log` and then cut into chunks, so the
+processing after reading is the same for every log.
+"""
+
+from __future__ import annotations
+
+import queue
+import struct
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterable, Iterator
+
+import numpy as np
+
+from fdtde._util.errors import InputError
+from fdtde.io.logformat import EXTRA_TOPIC, SAMPLE_FIELDS, SAMPLES_TOPIC, parse_schema_fields
+from fdtde.io.run import CORE_SIGNALS, Run
+
+#: samples per chunk (a group of MCAP chunks is read until it holds at least this many records)
+CHUNK_SAMPLES = 1 << 18
+#: groups read ahead of the one being processed
+READ_AHEAD = 2
+
+
+@dataclass
+class LogChunks:
+    """A log as consecutive chunks of samples.
+
+    Attributes
+    ----------
+    path : Path
+        The log.
+    metadata : dict
+        The log's metadata (as :attr:`Run.metadata`).
+    start_ns : int
+        Absolute time of the first sample [ns].
+    report : LoadReport, optional
+        How the log was read.
+    streamed : bool
+        True when the log is read chunk by chunk from the file (bounded memory); False when it
+        was read whole and is cut into chunks in memory.
+    """
+
+    path: Path
+    metadata: dict[str, Any]
+    start_ns: int
+    report: Any = None
+    streamed: bool = False
+    _chunks: Callable[[], Iterator[Run]] | None = field(default=None, repr=False)
+
+    def __iter__(self) -> Iterator[Run]:
+        return self._chunks()
+
+    @property
+    def healthy(self) -> bool | None:
+        """What the metadata says (as :attr:`Run.healthy`)."""
+        h = self.metadata.get("healthy")
+        return None if h is None else bool(h)
+
+    @classmethod
+    def of_run(cls, run: Run, path: str | Path = "", samples: int = CHUNK_SAMPLES) -> "LogChunks":
+        """A run already in memory, cut into chunks of ``samples``.
+
+        Parameters
+        ----------
+        run : Run
+            The log.
+        path : str or Path
+            Its file.
+        samples : int
+            Chunk length.
+
+        Returns
+        -------
+        LogChunks
+        """
+        return cls(path=Path(path), metadata=run.metadata, start_ns=run.start_ns, report=run.report,
+                   streamed=False, _chunks=lambda: iter(chunks_of(run, samples)))
+
+    def read(self) -> Run:
+        """The whole log as one :class:`Run` (for the commands that need it whole: identify, replay)."""
+        parts = list(self)
+        keys = parts[0].signals.keys()
+        return Run(time=np.concatenate([p.time for p in parts]),
+                   signals={k: np.concatenate([p.signals[k] for p in parts]) for k in keys},
+                   metadata=self.metadata, start_ns=self.start_ns, report=self.report)
+
+
+def chunks_of(run: Run, samples: int = CHUNK_SAMPLES) -> Iterable[Run]:
+    """A run cut into consecutive runs of at most ``samples`` samples (views, no copies).
+
+    Parameters
+    ----------
+    run : Run
+        A record.
+    samples : int
+        Chunk length.
+
+    Yields
+    ------
+    Run
+        Chunks with the run's metadata and report; ``time`` stays the record's time.
+    """
+    n = len(run)
+    for a in range(0, max(n, 1), samples):
+        b = min(n, a + samples)
+        yield Run(time=run.time[a:b], signals={k: v[a:b] for k, v in run.signals.items()},
+                  metadata=run.metadata, start_ns=run.start_ns, report=run.report)
+
+
+def open_log(path: str | Path, *, map: Any = None, preset: str | None = None, repair: bool = False,
+             salvage: bool = False, samples: int = CHUNK_SAMPLES) -> LogChunks:
+    """Open a log for chunked processing.
+
+    Parameters
+    ----------
+    path : path
+        As :func:`~fdtde.io.load.load_log`.
+    map, preset, repair, salvage
+        As :func:`~fdtde.io.load.load_log`.
+    samples : int
+        About this many samples per chunk.
+
+    Returns
+    -------
+    LogChunks
+
+    Raises
+    ------
+    InputError
+        As :func:`~fdtde.io.load.load_log`; a streamed log can also raise while its chunks are
+        read (a corrupt chunk, a time stamp that goes backwards).
+    """
+    from fdtde.io.load import LoadReport, load_log
+    p = Path(path)
+    if map is None and not salvage and p.is_file():
+        index = _index(p)
+        if index is not None:
+            return _streamed(p, index, samples, LoadReport(path=str(p)))
+    run = load_log(path, map=map, preset=preset, repair=repair, salvage=salvage)
+    return LogChunks.of_run(run, path, samples)
+
+
+@dataclass
+class _Index:
+    chunks: list[tuple[int, int]]            # (offset, total record length) of each chunk record
+    metadata: dict[str, str]
+    schemas: dict
+    channels: dict
+
+
+def _index(path: Path) -> _Index | None:
+    """The top-level records of an fdtde MCAP file, or None when the fast reader does not handle it."""
+    from fdtde.io.mcap_reader import (MAGIC, OP_CHANNEL, OP_CHUNK, OP_DATA_END, OP_FOOTER, OP_MESSAGE,
+                                      OP_METADATA, OP_SCHEMA, _parse_channel, _parse_schema, _str, _string_map)
+    from fdtde.io.logformat import METADATA_NAME
+    size = path.stat().st_size
+    chunks, schemas, channels, metadata = [], {}, {}, {}
+    with path.open("rb") as fh:
+        if fh.read(len(MAGIC)) != MAGIC:
+            return None                        # load_log says what is wrong with it
+        pos = len(MAGIC)
+        while pos + 9 <= size:
+            fh.seek(pos)
+            head = fh.read(9)
+            op = head[0]
+            (length,) = struct.unpack_from("<Q", head, 1)
+            if pos + 9 + length > size:
+                return None                    # cut off: load_log refuses it (or salvages)
+            if op == OP_CHUNK:
+                chunks.append((pos, 9 + length))
+            elif op in (OP_SCHEMA, OP_CHANNEL, OP_METADATA):
+                body = memoryview(fh.read(length))
+                if op == OP_SCHEMA:
+                    sid, name, enc, data = _parse_schema(body, 0)
+                    schemas[sid] = (name, enc, data)
+                elif op == OP_CHANNEL:
+                    cid, sid, topic, enc = _parse_channel(body, 0)
+                    channels[cid] = (sid, topic, enc)
+                else:
+                    name, q = _str(body, 0)
+                    if name == METADATA_NAME:
+                        metadata, _ = _string_map(body, q)
+            elif op == OP_MESSAGE:
+                return None                    # unchunked messages: the reference reader
+            elif op in (OP_DATA_END, OP_FOOTER):
+                return _Index(chunks, metadata, schemas, channels) if chunks else None
+            pos += 9 + length
+    return None
+
+
+def _streamed(path: Path, index: _Index, samples: int, report: Any) -> LogChunks:
+    import json
+    meta: dict = {}
+    if "json" in index.metadata:
+        try:
+            meta = json.loads(index.metadata["json"])
+        except json.JSONDecodeError:
+            raise InputError("the fdtde metadata record holds invalid JSON", path=path) from None
+    first = _first_ns(path, index)
+    log = LogChunks(path=path, metadata=meta, start_ns=first, report=report, streamed=True)
+    log._chunks = lambda: _read_ahead(lambda: _groups(path, index, samples, meta, first))
+    return log
+
+
+def _first_ns(path: Path, index: _Index) -> int:
+    pos, _ = index.chunks[0]
+    with path.open("rb") as fh:
+        fh.seek(pos + 9)
+        (t0,) = struct.unpack("<Q", fh.read(8))   # the first chunk's message_start_time
+    return int(t0)
+
+
+def _read_ahead(make: Callable[[], Iterator[Run]]) -> Iterator[Run]:
+    """Iterate ``make()`` on a background thread, :data:`READ_AHEAD` items ahead."""
+    q: queue.Queue = queue.Queue(READ_AHEAD)
+    done = object()
+    stop = threading.Event()
+
+    def work() -> None:
+        try:
+            for item in make():
+                while not stop.is_set():
+                    try:
+                        q.put(item, timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
+                if stop.is_set():
+                    return
+            q.put(done)
+        except BaseException as exc:            # re-raised in the consumer
+            q.put(exc)
+
+    th = threading.Thread(target=work, name="fdtde-read", daemon=True)
+    th.start()
+    try:
+        while True:
+            item = q.get()
+            if item is done:
+                return
+            if isinstance(item, BaseException):
+                raise item
+            yield item
+    finally:
+        stop.set()
+
+
+def _groups(path: Path, index: _Index, samples: int, meta: dict, first_ns: int) -> Iterator[Run]:
+    from fdtde.io.mcap_reader import (OP_CHANNEL, OP_SCHEMA, _gather, _inflate, _parse_channel,
+                                      _parse_schema, _walk)
+    schemas, channels = dict(index.schemas), dict(index.channels)
+    last_ns = None
+    k0 = 0                                                  # samples before this group
+    per_chunk = None
+    todo = list(index.chunks)
+    with path.open("rb") as fh:
+        while todo:
+            n = max(1, samples // per_chunk) if per_chunk else 1
+            group, todo = todo[:n], todo[n:]
+            start = group[0][0]
+            end = group[-1][0] + group[-1][1]
+            fh.seek(start)
+            raw = memoryview(fh.read(end - start))
+            blobs = []
+            for pos, _ in group:
+                try:
+                    blobs.append(_inflate(raw, pos - start, path))
+                except (struct.error, UnicodeDecodeError) as exc:
+                    raise InputError(f"chunk at byte {pos} is malformed ({exc})", path=path) from None
+            allrec = np.frombuffer(b"".join(blobs), dtype=np.uint8)
+            offs, others, stop = _walk(allrec)
+            if stop != allrec.shape[0]:
+                raise InputError("a chunk holds a malformed record", path=path)
+            inner = memoryview(allrec)
+            for o, op in others:
+                if op == OP_SCHEMA:
+                    sid, name, enc, data = _parse_schema(inner, int(o) + 9)
+                    schemas[sid] = (name, enc, data)
+                elif op == OP_CHANNEL:
+                    cid, sid, topic, enc = _parse_channel(inner, int(o) + 9)
+                    channels[cid] = (sid, topic, enc)
+            chans = allrec[offs[:, None] + np.array([9, 10])].astype(np.int64) if offs.size else np.empty((0, 2), np.int64)
+            chan_ids = chans[:, 0] | (chans[:, 1] << 8)
+            cols = {}
+            for cid, (sid, topic, enc) in channels.items():
+                if topic not in (SAMPLES_TOPIC, EXTRA_TOPIC):
+                    continue
+                if enc != "cdr" or sid not in schemas:
+                    raise InputError(f"topic {topic} is not CDR with a schema", path=path)
+                fields = parse_schema_fields(schemas[sid][2].decode("utf-8", "replace"))
+                if fields is None:
+                    raise InputError(f"topic {topic} has a schema fdtde does not know", path=path)
+                data, times, bad = _gather(allrec, offs, chan_ids, cid, 4 + 8 * len(fields))
+                if bad:
+                    raise InputError(f"topic {topic}: {bad} message(s) do not match the schema's layout "
+                                     f"(in the chunks from byte {start})", path=path)
+                cols[topic] = (times, data.view(np.float64) if data.size else np.empty((0, len(fields))), fields)
+            if SAMPLES_TOPIC not in cols:
+                have = ", ".join(sorted({t for _, t, _ in channels.values()})) or "none"
+                raise InputError(f"no {SAMPLES_TOPIC} topic, so not an fdtde log (topics in the file: {have})",
+                                 path=path)
+            ns, block, fields = cols[SAMPLES_TOPIC]
+            missing = [f for f in SAMPLE_FIELDS if f not in fields]
+            if missing:
+                raise InputError(f"{SAMPLES_TOPIC} lacks field(s) {', '.join(missing)}", path=path)
+            if per_chunk is None:
+                per_chunk = max(1, ns.size // len(group))
+            if not ns.size:
+                continue
+            _check_times(path, ns, last_ns, k0, first_ns)
+            signals = {f: np.ascontiguousarray(block[:, fields.index(f)]) for f in CORE_SIGNALS}
+            if EXTRA_TOPIC in cols:
+                xns, xblock, xfields = cols[EXTRA_TOPIC]
+                if xns.shape == ns.shape and (xns == ns).all():
+                    for j, f in enumerate(xfields):
+                        signals[f] = np.ascontiguousarray(xblock[:, j])
+            for name in CORE_SIGNALS:
+                bad = ~np.isfinite(signals[name])
+                if bad.any():
+                    k = int(np.argmax(bad))
+                    raise InputError(f"non-finite sample(s) (NaN or infinite) in {name}, first at sample {k0 + k} "
+                                     f"(t = {(ns[k] - first_ns) / 1e9:.6f} s)", path=path)
+            time = np.ascontiguousarray(block[:, fields.index("t")])
+            if not np.isfinite(time).all():
+                raise InputError("non-finite time field t", path=path)
+            last_ns = int(ns[-1])
+            k0 += ns.size
+            yield Run(time=time, signals=signals, metadata=meta, start_ns=first_ns)
+    if k0 == 0:
+        raise InputError(f"topic {SAMPLES_TOPIC} has no messages", path=path)
+
+
+def _check_times(path: Path, ns: np.ndarray, last_ns: int | None, k0: int, first_ns: int) -> None:
+    d = np.diff(ns if last_ns is None else np.concatenate([[last_ns], ns]))
+    if (d <= 0).any():
+        j = int(np.argmax(d <= 0))
+        k = j + 1 if last_ns is None else j
+        what = "repeat" if d[j] == 0 else "go backwards"
+        raise InputError(f"timestamps {what} at sample {k0 + k} (t = {(ns[k] - first_ns) / 1e9:.6f} s)", path=path)

@@ -1,0 +1,170 @@
+"""Chunked processing is exact: a log cut into chunks anywhere gives what the whole log gives, bit for bit.
+
+The bench plant on a pick-and-place profile (holds, break-aways: the envelope's conditions and
+the nuisance regressors carry state across boundaries), with an internal leak so that alarms,
+re-arms and Ĉ_t are all exercised; every detector, with the envelope and the leak sizer.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fdtde import api
+from fdtde.detect.detection import LevelHistogram
+from fdtde.io.chunks import LogChunks, chunks_of, open_log
+from fdtde.io.mcap_reader import read_run
+from fdtde.io.mcap_writer import write_run
+
+DETECTORS = ("threshold", "cusum", "leakage", "threshold-normalized", "cusum-normalized")
+
+
+@pytest.fixture(scope="module")
+def bench_runs():
+    kw = dict(preset="bench", profile="pick-and-place", duration=24.0)
+    healthy = [api.simulate(seed=s, profile_seed=s, **kw) for s in (1, 2)]
+    leak = api.simulate(seed=5, profile_seed=5, scenario="leak-incipient", ct0=3e-8, fault_time=12.0, **kw)
+    return healthy, leak
+
+
+@pytest.fixture(scope="module")
+def calibrations(bench_runs):
+    healthy, _ = bench_runs
+    return {d: api.calibrate(healthy, detector=d) for d in DETECTORS}
+
+
+def _same(a, b):
+    assert a.to_dict() == b.to_dict()
+    assert a.level(0.95) == b.level(0.95) and a.size_summary() == b.size_summary()
+    np.testing.assert_array_equal(a.alarm_outside_calibration, b.alarm_outside_calibration)
+    for k in ("time", "statistic", "active", "size", "size_std", "outside_envelope"):
+        x, y = getattr(a.series, k), getattr(b.series, k)
+        assert (x is None) == (y is None), k
+        if x is not None:
+            np.testing.assert_array_equal(x, y, err_msg=k)
+
+
+@pytest.mark.parametrize("detector", DETECTORS)
+def test_any_chunking_gives_the_whole_record(bench_runs, calibrations, detector):
+    _, leak = bench_runs
+    cal = calibrations[detector]
+    whole = cal.evaluate(leak, size=True)
+    assert whole.alarm and whole.ct_hat is not None and whole.samples == len(leak)
+    for n in (997, 4096, 3):
+        if n == 3 and detector != "cusum-normalized":
+            continue                                  # three samples a chunk (the least): slow, once is enough
+        chunked = cal.evaluate(LogChunks.of_run(leak, samples=n), size=True)
+        _same(whole, chunked)
+
+
+def test_without_series_the_summary_is_the_same(bench_runs, calibrations):
+    _, leak = bench_runs
+    cal = calibrations["cusum-normalized"]
+    full = cal.evaluate(leak, size=True)
+    lean = cal.evaluate(LogChunks.of_run(leak, samples=3000), size=True, keep_series=False)
+    assert lean.series is None and lean.alarm_events.active is None
+    assert lean.to_dict() == full.to_dict() and lean.size_summary() == full.size_summary()
+    with pytest.raises(Exception, match="kept no per-sample series"):
+        lean.to_dataframe()
+
+
+def test_the_residual_in_chunks_is_the_whole_residual(bench_runs):
+    from fdtde.estimation.residual import ResidualStream
+    from fdtde.estimation.residual import compute_residual, estimator_of, model_of
+    _, leak = bench_runs
+    whole = compute_residual(leak)
+    model = model_of(leak)
+    rs = ResidualStream(model, estimator_of(leak, model))
+    parts = [rs.push(c) for c in chunks_of(leak, 1234)]
+    np.testing.assert_array_equal(np.concatenate([p.psi for p in parts]), whole.psi)
+    np.testing.assert_array_equal(np.concatenate([p.delta_hat for p in parts]), whole.delta_hat)
+    from fdtde.detect.envelope import ConditionState, conditions, conditions_chunk
+    at_once = conditions(whole)
+    state = ConditionState()
+    cut = [conditions_chunk(p.time, p.psi[:, 1], state) for p in parts]
+    for c in ("at_rest", "breakaway"):
+        np.testing.assert_array_equal(np.concatenate([x[c] for x in cut]), at_once[c])
+    assert at_once["at_rest"].any() and at_once["breakaway"].any()   # the profile rests
+
+
+def test_a_streamed_mcap_log_reads_as_the_whole_file(bench_runs, tmp_path):
+    _, leak = bench_runs
+    path = tmp_path / "leak.mcap"
+    write_run(leak, path)
+    whole = read_run(path)
+    log = open_log(path, samples=1500)
+    assert log.streamed and log.metadata == whole.metadata and log.start_ns == whole.start_ns
+    parts = list(log)
+    assert len(parts) > 3
+    got = log.read()
+    np.testing.assert_array_equal(got.time, whole.time)
+    assert got.signals.keys() == whole.signals.keys()
+    for k in whole.signals:
+        np.testing.assert_array_equal(got.signals[k], whole.signals[k])
+
+
+def test_a_gap_between_chunks_is_refused_with_its_time(bench_runs):
+    _, leak = bench_runs
+    cut = leak.time.size // 2
+    keep = np.ones(leak.time.size, bool)
+    keep[cut] = False                                  # one sample missing, right at a boundary
+    holed = type(leak)(time=leak.time[keep], signals={k: v[keep] for k, v in leak.signals.items()},
+                       metadata=leak.metadata)
+    from fdtde.estimation.residual import ResidualStream
+    from fdtde.estimation.residual import estimator_of, model_of
+    from fdtde._util.errors import InputError
+    model = model_of(holed)
+    rs = ResidualStream(model, estimator_of(holed, model), path="holed.mcap")
+    with pytest.raises(InputError, match=r"holed.mcap.*not uniformly sampled.*t = "):
+        for c in chunks_of(holed, cut):
+            rs.push(c)
+
+
+def test_level_histogram_quantiles_are_close_to_exact():
+    rng = np.random.default_rng(0)
+    x = np.abs(rng.normal(0, 0.3, 200_000))
+    h = LevelHistogram()
+    h.add(x[:70_000])
+    h.add(x[70_000:])
+    for q in (0.5, 0.95, 0.999):
+        assert h.quantile(q) == pytest.approx(np.quantile(x, q), rel=2e-3)
+    assert np.isnan(LevelHistogram().quantile(0.5))
+
+
+@pytest.mark.parametrize("preset", ["paper", "bench"])
+def test_a_run_simulated_in_chunks_is_the_run_simulated_at_once(preset):
+    from fdtde.model.params import load_preset
+    from fdtde.sim.scenarios import make_scenario
+    from fdtde.sim.simulate import ClosedLoop, simulate
+    p = load_preset(preset)
+    scen = make_scenario("leak-incipient", duration=6.0, fault_time=2.0, profile="pick-and-place", profile_seed=2)
+    steps = np.array([[3.0, 50.0], [np.inf, 0.0]])
+    whole = simulate(p, scen, seeds=[3, 4], load_steps=steps, days=[1, 2])
+    loop = ClosedLoop(p, scen, seeds=[3, 4], load_steps=steps, days=[1, 2])
+    parts = []
+    for n in (1, 2, 500, 333, 10_000):                 # ragged chunks, the last one short
+        if not loop.done:
+            parts.append(loop.advance(n))
+    assert loop.done and sum(b.time.size for b in parts) == whole.time.size
+    np.testing.assert_array_equal(np.concatenate([b.time for b in parts]), whole.time)
+    np.testing.assert_array_equal(np.concatenate([b.data for b in parts], axis=2), whole.data)
+    np.testing.assert_array_equal(np.concatenate([b.controller_states for b in parts], axis=2),
+                                  whole.controller_states)
+    if whole.stamp_offsets is not None:
+        np.testing.assert_array_equal(np.concatenate([b.stamp_offsets for b in parts], axis=1), whole.stamp_offsets)
+    assert parts[0].metadata == whole.metadata
+
+
+def test_simulate_to_writes_the_log_write_run_writes(tmp_path):
+    kw = dict(preset="bench", scenario="leak-abrupt", duration=4.0, seed=2, profile="trapezoid")
+    a, b = tmp_path / "a.mcap", tmp_path / "b.mcap"
+    write_run(api.simulate(**kw), a)
+    summary = api.simulate_to(b, chunk_samples=123, **kw)
+    ra, rb = read_run(a), read_run(b)
+    assert summary["samples"] == len(ra) and ra.metadata == rb.metadata
+    np.testing.assert_array_equal(ra.time, rb.time)
+    for k in ra.signals:
+        np.testing.assert_array_equal(ra.signals[k], rb.signals[k], err_msg=k)
+    from fdtde._util.metrics import tracking_indices
+    e, u = tracking_indices(ra["x1"] - ra["y_d"], ra["u"])
+    assert summary["rms_error_mm"] == pytest.approx(e, rel=1e-9) and summary["rms_effort_v"] == pytest.approx(u, rel=1e-9)
