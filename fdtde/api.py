@@ -27,7 +27,7 @@ from fdtde.detect.detection import Detection
 from fdtde.detect.diagnosis import Diagnosis
 from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.estimation.residual import SETTLE_S, Residual, compute_residual, model_of
-from fdtde.io.chunks import CHUNK_SAMPLES, LogChunks, open_log
+from fdtde.io.chunks import CHUNK_SAMPLES, LogChunks, chunks_of, open_log
 from fdtde.io.load import load_log
 from fdtde.io.run import CORE_SIGNALS, Run
 from fdtde._util.errors import UsageError
@@ -70,7 +70,7 @@ def __getattr__(name: str):
         return value
     raise AttributeError(f"module 'fdtde.api' has no attribute {name!r}")
 
-__all__ = ["load_log", "open_log", "simulate_to", "LogChunks", "residual", "calibrate", "load_calibration", "evaluate", "diagnose", "simulate", "identify",
+__all__ = ["load_log", "open_log", "simulate_to", "write_residual", "LogChunks", "residual", "calibrate", "load_calibration", "evaluate", "diagnose", "simulate", "identify",
            "replay", "compare", "sweep", "write_series", "sample_logs", "run_demo", "run_nightly",
            "run_reproduction", "write_results_report", "Run", "Residual", "Calibration", "Detection",
            "Identification", "Replay", "Comparison", "SweepResult", "ResidualEstimator", "Diagnosis", "FaultSpec"]
@@ -109,6 +109,49 @@ def residual(run: Run | str | Path, *, preset: str | Preset | None = None,
     r = _as_run(run, map=map, preset=preset if isinstance(preset, str) else None, repair=repair,
                 salvage=salvage)
     return compute_residual(r, preset=preset, estimator=estimator, path=path)
+
+
+def write_residual(run: Run | LogChunks | str | Path, output: str | Path, *, preset: str | Preset | None = None,
+                   estimator: ResidualEstimator | None = None, map: str | Path | None = None,
+                   repair: bool = False, salvage: bool = False) -> dict[str, Any]:
+    """ψ and δ̂ of a log written to CSV, Parquet or MCAP chunk by chunk (``fdtde residual``).
+
+    Memory holds one chunk: a day-long log is written in bounded memory. The columns are those
+    of :meth:`Residual.to_dataframe`; an MCAP output carries the log's signals beside them.
+
+    Parameters
+    ----------
+    run : Run, LogChunks, str or Path
+        The log (a path is opened with :func:`open_log`).
+    output : str or Path
+        ``.csv``, ``.parquet`` or ``.mcap``.
+    preset, estimator, map, repair, salvage
+        As :func:`residual` (with ``map``, ``preset`` is the model the log is read with).
+
+    Returns
+    -------
+    dict
+        ``input``, ``output``, ``format``, ``samples``, ``max_abs_delta_hat``.
+    """
+    from fdtde.estimation.residual import ResidualStream, estimator_of
+    from fdtde.io.series import SeriesWriter
+    path = None if isinstance(run, (Run, LogChunks)) else str(run)
+    log = run if isinstance(run, (Run, LogChunks)) else open_log(
+        run, map=map, preset=preset if isinstance(preset, str) else None, repair=repair, salvage=salvage)
+    explicit = preset if map is None else None
+    model = model_of(log, explicit)
+    rs = ResidualStream(model, estimator or estimator_of(log, model, explicit=explicit is not None), path=path)
+    n, peak = 0, 0.0
+    with SeriesWriter(output) as w:
+        for chunk in (chunks_of(log) if isinstance(log, Run) else log):
+            res = rs.push(chunk)
+            w.write({"t": res.time, "psi1": res.psi[:, 0], "psi2": res.psi[:, 1], "psi3": res.psi[:, 2],
+                     "delta_hat": res.delta_hat}, run=chunk)
+            n += res.time.size
+            if res.time.size:
+                peak = max(peak, float(np.max(np.abs(res.delta_hat))))
+    return {"input": path, "output": str(output), "format": w.format.lstrip("."), "samples": n,
+            "max_abs_delta_hat": peak, "report": getattr(log, "report", None)}
 
 
 def calibrate(runs: Sequence[Run | str | Path], *, detector: str = "threshold", method: str | None = None,

@@ -27,18 +27,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Compute the residual and write it."""
-    import numpy as np
-
     from fdtde import api
-    from fdtde.io.series import output_format, write_series
-    fmt = output_format(args.output)
-    log = api.load_log(args.log, preset=args.preset, **input_options(args))
-    res = api.residual(log, preset=args.preset if args.map is None else None, estimator=estimator(args))
-    cols = {"t": res.time, "psi1": res.psi[:, 0], "psi2": res.psi[:, 1], "psi3": res.psi[:, 2],
-            "delta_hat": res.delta_hat}
-    write_series(args.output, cols, run=log)
-    doc = {"input": str(args.log), "output": str(args.output), "format": fmt.lstrip("."),
-           "samples": len(log), "max_abs_delta_hat": float(np.max(np.abs(res.delta_hat)))}
-    emit(args, doc, f"wrote {args.output} ({doc['format']}): {len(log)} samples, max |delta_hat| "
+    from fdtde.io.series import output_format
+    output_format(args.output)
+    # read, computed and written chunk by chunk: memory does not grow with the log
+    doc = api.write_residual(args.log, args.output, preset=args.preset, estimator=estimator(args),
+                             **input_options(args))
+    report = doc.pop("report")
+    doc["input"] = str(args.log)
+    emit(args, doc, f"wrote {args.output} ({doc['format']}): {doc['samples']} samples, max |delta_hat| "
                     f"{doc['max_abs_delta_hat']:.3f} m/s^3")
-    return salvage_exit([log.report])
+    return salvage_exit([report])

@@ -8,7 +8,6 @@ from pathlib import Path
 from typing import IO
 
 import numpy as np
-from mcap.writer import CompressionType, Writer
 
 from fdtde._util.version import __version__
 from fdtde._util.errors import UsageError
@@ -16,6 +15,7 @@ from fdtde._util.atomic import atomic_output
 from fdtde.io.logformat import (CDR_LE_HEADER, EXTRA_SCHEMA, EXTRA_TOPIC, FORMAT,
                                 FORMAT_VERSION, METADATA_NAME, SAMPLE_FIELDS, SAMPLES_SCHEMA,
                                 SAMPLES_TOPIC, schema_text)
+from fdtde.io.mcap_records import ChunkedFile
 from fdtde.io.run import CORE_SIGNALS, Run
 
 #: a chunk is closed and flushed to disk after this much signal time
@@ -96,6 +96,9 @@ def _one(run: Run, fh: IO[bytes], extra, compression: str) -> None:
 class RunWriter:
     """An fdtde MCAP log written chunk by chunk: memory holds one chunk, whatever the log's length.
 
+    The MCAP records are built by :class:`~fdtde.io.mcap_records.ChunkedFile` (one NumPy record
+    array a chunk); an MCAP chunk is closed every :data:`FLUSH_EVERY_S` of signal.
+
     Parameters
     ----------
     fh : binary file
@@ -114,25 +117,32 @@ class RunWriter:
 
     def __init__(self, fh: IO[bytes], *, metadata: dict, start_ns: int = 0, period: float = float("nan"),
                  extra: tuple[str, ...] = (), compression: str = "zstd") -> None:
-        comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
-                "none": CompressionType.NONE}.get(compression)
+        comp = {"zstd": "zstd", "lz4": "lz4", "none": ""}.get(compression)
         if comp is None:
             raise UsageError(f"unknown compression {compression!r} (zstd, lz4, none)")
         self.start_ns, self.extra, self.period = int(start_ns), tuple(extra), float(period)
-        self._w = Writer(fh, chunk_size=8 << 20, compression=comp)
-        self._w.start(profile="ros2", library=f"fdtde {__version__}")
-        self._w.add_metadata(METADATA_NAME, _metadata_record(metadata, self.period, self.start_ns))
-        sid = self._w.register_schema(SAMPLES_SCHEMA, "ros2msg", schema_text(SAMPLE_FIELDS, SAMPLES_SCHEMA).encode())
-        self._cids = [self._w.register_channel(SAMPLES_TOPIC, "cdr", sid)]
+        self._f = ChunkedFile(fh, profile="ros2", library=f"fdtde {__version__}", compression=comp)
+        self._f.metadata(METADATA_NAME, _metadata_record(metadata, self.period, self.start_ns))
+        self._f.schema(1, SAMPLES_SCHEMA, "ros2msg", schema_text(SAMPLE_FIELDS, SAMPLES_SCHEMA).encode())
+        self._f.channel(1, 1, SAMPLES_TOPIC, "cdr")
+        self._cids = [1]
         if self.extra:
-            xid = self._w.register_schema(EXTRA_SCHEMA, "ros2msg", schema_text(self.extra, EXTRA_SCHEMA).encode())
-            self._cids.append(self._w.register_channel(EXTRA_TOPIC, "cdr", xid))
+            self._f.schema(2, EXTRA_SCHEMA, "ros2msg", schema_text(self.extra, EXTRA_SCHEMA).encode())
+            self._f.channel(2, 2, EXTRA_TOPIC, "cdr")
+            self._cids.append(2)
         self._k = 0
         p = self.period if math.isfinite(self.period) and self.period > 0 else FLUSH_EVERY_S
         self._per_flush = max(1, int(math.floor(FLUSH_EVERY_S / p)))
+        self._pending: list[tuple[np.ndarray, list[np.ndarray]]] = []
 
     def write(self, run: Run) -> None:
-        """Append the log's next chunk (its ``time`` is the log's time)."""
+        """Append the log's next chunk (its ``time`` is the log's time).
+
+        Parameters
+        ----------
+        run : Run
+            The chunk, with the core signals and the writer's ``extra`` ones.
+        """
         missing = [s for s in CORE_SIGNALS if s not in run.signals]
         if missing:
             raise UsageError(f"run lacks core signal(s) {', '.join(missing)}")
@@ -144,16 +154,31 @@ class RunWriter:
         payloads = [_payloads([times] + [run.signals[s] for s in CORE_SIGNALS])]
         if self.extra:
             payloads.append(_payloads([run.signals[s] for s in self.extra]))
-        rows = [[bytes(r) for r in p] for p in payloads]
-        w = self._w
-        for i in range(times.size):
-            t = int(log_ns[i])
-            for cid, r in zip(self._cids, rows):
-                w.add_message(cid, log_time=t, publish_time=t, data=r[i], sequence=self._k)
-            self._k += 1
-            if self._k % self._per_flush == 0:
-                w.flush()
+        self._pending.append((log_ns, payloads))
+        have = sum(x[0].size for x in self._pending)
+        # MCAP chunks close at multiples of per_flush samples of the whole log
+        full = ((self._k + have) // self._per_flush) * self._per_flush - self._k
+        if full > 0:
+            ns, pl = self._take()
+            a = 0
+            while a < full:
+                b = a + min(self._per_flush - (self._k % self._per_flush), full - a)
+                self._f.chunk(self._cids, [p[a:b] for p in pl], ns[a:b], self._k)
+                self._k += b - a
+                a = b
+            if a < ns.size:
+                self._pending = [(ns[a:], [p[a:] for p in pl])]
+
+    def _take(self) -> tuple[np.ndarray, list[np.ndarray]]:
+        ns = np.concatenate([x[0] for x in self._pending])
+        pl = [np.concatenate([x[1][j] for x in self._pending]) for j in range(len(self._cids))]
+        self._pending = []
+        return ns, pl
 
     def close(self) -> None:
-        """Write the summary and the footer."""
-        self._w.finish()
+        """Write the last samples, the summary and the footer."""
+        if self._pending:
+            ns, pl = self._take()
+            self._f.chunk(self._cids, pl, ns, self._k)
+            self._k += ns.size
+        self._f.close()

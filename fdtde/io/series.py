@@ -74,27 +74,82 @@ def write_series(path: str | Path, columns: Mapping[str, np.ndarray], *, run: Ru
     str
         The format written (the extension).
     """
-    ext = output_format(path, allowed)
-    if ext == ".mcap":
-        if run is None:
-            raise UsageError(f"{path}: an MCAP output needs the log the series belong to")
-        from fdtde.io.mcap_writer import write_run
-        extra = {k: np.asarray(v, dtype=float) for k, v in columns.items() if k != "t"}
-        out = Run(time=run.time, signals={**run.signals, **extra}, metadata=run.metadata,
-                  start_ns=run.start_ns)
-        write_run(out, path)                                # every non-core signal goes on /fdtde/extra
-        return ext
-    import pyarrow as pa
-    table = pa.table({k: np.asarray(v) for k, v in columns.items()})
-    with atomic_output(path, "wb") as fh:
-        if ext == ".parquet":
-            import pyarrow.parquet as pq
-            pq.write_table(table, fh, compression="snappy", use_dictionary=False)
-        else:
-            fh.write((",".join(table.column_names) + "\n").encode())
-            for text in _csv_blocks(table):
-                fh.write(text)
-    return ext
+    with SeriesWriter(path, allowed=allowed) as w:          # one chunk
+        w.write(columns, run=run)
+    return w.format
+
+
+class SeriesWriter:
+    """Series written chunk by chunk to CSV, Parquet or MCAP (a context manager; atomic on exit).
+
+    A chunk's columns are appended as CSV rows, a Parquet row group, or MCAP chunks beside the
+    log's own signals; memory holds one chunk. Leaving the ``with`` block by an exception leaves
+    no file behind.
+
+    Parameters
+    ----------
+    path : str or Path
+        ``.csv``, ``.parquet`` or ``.mcap``.
+    allowed : sequence of str
+        Extensions the caller accepts.
+    """
+
+    def __init__(self, path: str | Path, *, allowed: Sequence[str] = SERIES_FORMATS) -> None:
+        self.path = Path(path)
+        self.format = output_format(path, allowed)
+        self._out = None
+        self._fh = None
+        self._sink = None
+
+    def __enter__(self) -> "SeriesWriter":
+        self._out = atomic_output(self.path, "wb")
+        self._fh = self._out.__enter__()
+        return self
+
+    def write(self, columns: Mapping[str, np.ndarray], *, run: Run | None = None) -> None:
+        """Append the next chunk.
+
+        Parameters
+        ----------
+        columns : mapping of str to ndarray
+            The chunk's series (the same names every chunk).
+        run : Run, optional
+            The chunk of the log they belong to (needed for ``.mcap``).
+        """
+        if self.format == ".mcap":
+            if run is None:
+                raise UsageError(f"{self.path}: an MCAP output needs the log the series belong to")
+            extra = {k: np.asarray(v, dtype=float) for k, v in columns.items() if k != "t"}
+            chunk = Run(time=run.time, signals={**run.signals, **extra}, metadata=run.metadata,
+                        start_ns=run.start_ns)
+            if self._sink is None:
+                from fdtde.io.mcap_writer import RunWriter
+                from fdtde.io.run import CORE_SIGNALS
+                period = run.metadata.get("sample_period_s", chunk.sample_period)
+                self._sink = RunWriter(self._fh, metadata=run.metadata, start_ns=run.start_ns, period=float(period),
+                                       extra=tuple(k for k in chunk.signals if k not in CORE_SIGNALS))
+            self._sink.write(chunk)                 # every non-core signal goes on /fdtde/extra
+            return
+        import pyarrow as pa
+        table = pa.table({k: np.asarray(v) for k, v in columns.items()})
+        if self.format == ".parquet":
+            if self._sink is None:
+                import pyarrow.parquet as pq
+                self._sink = pq.ParquetWriter(self._fh, table.schema, compression="snappy", use_dictionary=False)
+            self._sink.write_table(table)
+            return
+        if self._sink is None:
+            self._fh.write((",".join(table.column_names) + "\n").encode())
+            self._sink = True
+        for text in _csv_blocks(table):
+            self._fh.write(text)
+
+    def __exit__(self, *exc) -> None:
+        try:
+            if exc[0] is None and self._sink is not None and self._sink is not True:
+                self._sink.close()
+        finally:
+            self._out.__exit__(*exc)
 
 
 #: rows per CSV block; blocks are formatted on two threads and written in order

@@ -1,46 +1,76 @@
-"""`fdtde detect` of a long 1 kHz log: speed and peak memory (issue 12 §1), the whole command.
+"""Long logs in bounded memory (issue 12 §1): `fdtde detect` and `fdtde simulate`, whole commands.
 
-Run: ``pytest tests/benchmarks/test_long_log.py -m benchmark -s`` (``FDTDE_LONG_HOURS`` sets the
-length, default 1 h = 3.6 M samples; the issue's target is 24 h at >= 3 M samples/s end to end with
-peak RSS <= 1.5 GiB, which needs chunked processing — not built yet). The figures are printed, and
-the memory per sample, which a day-long log multiplies by 86.4 M, is what to watch; nothing is
-asserted but that the command succeeds.
+Run: ``pytest tests/benchmarks/test_long_log.py -m benchmark -s``. ``FDTDE_LONG_HOURS`` sets the
+detect log's length (default 1 h at 1 kHz = 3.6 M samples; the issue's target is 24 h at
+>= 3 M samples/s end to end, peak RSS <= 1.5 GiB), ``FDTDE_SIM_HOURS`` the simulated run's
+(default 0.25 h at 1 kHz). Each prints wall time, rate and peak RSS; the memory check is that the
+peak does not grow with the length: the same command on a log a quarter as long is measured
+beside it, and the longer one may use at most 15 % more.
 """
 
 from __future__ import annotations
 
 import os
-import resource
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 from synthetic import synthetic_log
 
 pytestmark = pytest.mark.benchmark
 
+CLI = [sys.executable, "-m", "fdtde.cli"]
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _measured(args: list[str]) -> tuple[float, float, subprocess.CompletedProcess]:
+    """Wall time [s] and peak RSS [GiB] of one command (GNU time's maximum resident set size)."""
+    t0 = time.perf_counter()
+    p = subprocess.run(["/usr/bin/time", "-f", "%M", *args], capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    peak_kib = int(p.stderr.strip().splitlines()[-1])
+    return wall, peak_kib / 2**20, p
+
 
 def test_detect_on_a_long_1khz_log(tmp_path):
     hours = float(os.environ.get("FDTDE_LONG_HOURS", "1"))
-    n = int(hours * 3600 * 1000)
-    log = tmp_path / "long.mcap"
-    t0 = time.perf_counter()
-    synthetic_log(log, n, period=0.001, keep=False)
-    write_s = time.perf_counter() - t0
     cal_log = tmp_path / "healthy.mcap"
-    synthetic_log(cal_log, 600_000, period=0.001)
-    cli = [sys.executable, "-m", "fdtde.cli"]
-    subprocess.run([*cli, "calibrate", str(cal_log), "--preset", "paper", "-o", str(tmp_path / "c.json")],
-                   check=True, capture_output=True)
-    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    t0 = time.perf_counter()
-    p = subprocess.run([*cli, "detect", str(log), "--calibration", str(tmp_path / "c.json"), "--json"],
-                       capture_output=True, text=True)
-    wall = time.perf_counter() - t0
-    peak_kib = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    assert p.returncode in (0, 3), p.stderr          # 3: refused as bad input is a result too, reported
-    peak = max(peak_kib, before) / 2**20              # GiB (ru_maxrss is in KiB on Linux)
-    print(f"\n{hours:g} h at 1 kHz ({n / 1e6:.1f} M samples, written in {write_s:.1f} s): fdtde detect "
-          f"{wall:.1f} s = {n / wall / 1e6:.2f} M samples/s, peak RSS {peak:.2f} GiB "
-          f"({peak * 2**30 / n:.0f} bytes a sample; exit {p.returncode})")
+    synthetic_log(cal_log, 600_000, period=0.001, keep=False)
+    cal = tmp_path / "c.json"
+    subprocess.run([*CLI, "calibrate", str(cal_log), "--preset", "paper", "-o", str(cal)], check=True,
+                   capture_output=True)
+    rows = []
+    for h in (hours / 4, hours):
+        n = int(h * 3600 * 1000)
+        log = tmp_path / "long.mcap"
+        t0 = time.perf_counter()
+        synthetic_log(log, n, period=0.001, keep=False)
+        write_s = time.perf_counter() - t0
+        wall, peak, p = _measured([*CLI, "detect", str(log), "--calibration", str(cal), "--json"])
+        assert p.returncode == 0, p.stderr
+        rows.append((h, n, wall, peak))
+        print(f"\n{h:g} h at 1 kHz ({n / 1e6:.1f} M samples, {log.stat().st_size / 2**30:.2f} GiB, written in "
+              f"{write_s:.1f} s): fdtde detect {wall:.1f} s = {n / wall / 1e6:.2f} M samples/s, peak RSS {peak:.2f} GiB")
+        log.unlink()
+    assert rows[1][3] <= 1.15 * rows[0][3] + 0.05, "peak memory grows with the log's length"
+
+
+def test_simulate_a_long_1khz_run(tmp_path):
+    hours = float(os.environ.get("FDTDE_SIM_HOURS", "0.25"))
+    preset = tmp_path / "paper-1khz.toml"
+    text = (ROOT / "datasets" / "presets" / "paper.toml").read_text()
+    preset.write_text(text.replace("sample_period = 0.005", "sample_period = 0.001"))
+    rows = []
+    for h in (hours / 4, hours):
+        out = tmp_path / "sim.mcap"
+        wall, peak, p = _measured([*CLI, "simulate", "--preset", str(preset), "--duration", str(h * 3600),
+                                   "-o", str(out)])
+        assert p.returncode == 0, p.stderr
+        n = int(h * 3600 * 1000) + 1
+        rows.append(peak)
+        print(f"\nfdtde simulate {h:g} h at 1 kHz ({n / 1e6:.1f} M samples, {out.stat().st_size / 2**30:.2f} GiB): "
+              f"{wall:.1f} s = {n / wall / 1e6:.2f} M samples/s, peak RSS {peak:.2f} GiB")
+        out.unlink()
+    assert rows[1] <= 1.15 * rows[0] + 0.05, "peak memory grows with the run's length"
