@@ -255,89 +255,127 @@ def _read_ahead(make: Callable[[], Iterator[Run]]) -> Iterator[Run]:
         stop.set()
 
 
-def _groups(path: Path, index: _Index, samples: int, meta: dict, first_ns: int) -> Iterator[Run]:
-    from fdtde.io.mcap_reader import (OP_CHANNEL, OP_SCHEMA, _gather, _inflate, _parse_channel,
+@dataclass
+class _Group:
+    ns: np.ndarray
+    block: np.ndarray
+    fields: list[str]
+    extra: tuple[np.ndarray, np.ndarray, list[str]] | None
+    start: int
+
+
+def _decode(path: Path, group: list[tuple[int, int]], schemas: dict, channels: dict) -> _Group:
+    """Read, decompress and gather one group of MCAP chunks (learns schemas and channels it holds)."""
+    from fdtde.io.mcap_reader import (OP_CHANNEL, OP_SCHEMA, _gather_serial, _inflate, _parse_channel,
                                       _parse_schema, _walk)
-    schemas, channels = dict(index.schemas), dict(index.channels)
-    last_ns = None
-    k0 = 0                                                  # samples before this group
-    per_chunk = None
-    todo = list(index.chunks)
+    start = group[0][0]
+    end = group[-1][0] + group[-1][1]
     with path.open("rb") as fh:
-        while todo:
-            n = max(1, samples // per_chunk) if per_chunk else 1
-            group, todo = todo[:n], todo[n:]
-            start = group[0][0]
-            end = group[-1][0] + group[-1][1]
-            fh.seek(start)
-            raw = memoryview(fh.read(end - start))
-            blobs = []
-            for pos, _ in group:
-                try:
-                    blobs.append(_inflate(raw, pos - start, path))
-                except (struct.error, UnicodeDecodeError) as exc:
-                    raise InputError(f"chunk at byte {pos} is malformed ({exc})", path=path) from None
-            allrec = np.frombuffer(b"".join(blobs), dtype=np.uint8)
-            offs, others, stop = _walk(allrec)
-            if stop != allrec.shape[0]:
-                raise InputError("a chunk holds a malformed record", path=path)
-            inner = memoryview(allrec)
-            for o, op in others:
-                if op == OP_SCHEMA:
-                    sid, name, enc, data = _parse_schema(inner, int(o) + 9)
-                    schemas[sid] = (name, enc, data)
-                elif op == OP_CHANNEL:
-                    cid, sid, topic, enc = _parse_channel(inner, int(o) + 9)
-                    channels[cid] = (sid, topic, enc)
-            chans = allrec[offs[:, None] + np.array([9, 10])].astype(np.int64) if offs.size else np.empty((0, 2), np.int64)
-            chan_ids = chans[:, 0] | (chans[:, 1] << 8)
-            cols = {}
-            for cid, (sid, topic, enc) in channels.items():
-                if topic not in (SAMPLES_TOPIC, EXTRA_TOPIC):
+        fh.seek(start)
+        raw = memoryview(fh.read(end - start))
+    blobs = []
+    for pos, _ in group:
+        try:
+            blobs.append(_inflate(raw, pos - start, path))
+        except (struct.error, UnicodeDecodeError) as exc:
+            raise InputError(f"chunk at byte {pos} is malformed ({exc})", path=path) from None
+    allrec = np.frombuffer(b"".join(blobs) if len(blobs) > 1 else blobs[0], dtype=np.uint8)
+    offs, others, stop = _walk(allrec)
+    if stop != allrec.shape[0]:
+        raise InputError("a chunk holds a malformed record", path=path)
+    inner = memoryview(allrec)
+    for o, op in others:
+        if op == OP_SCHEMA:
+            sid, name, enc, data = _parse_schema(inner, int(o) + 9)
+            schemas[sid] = (name, enc, data)
+        elif op == OP_CHANNEL:
+            cid, sid, topic, enc = _parse_channel(inner, int(o) + 9)
+            channels[cid] = (sid, topic, enc)
+    chan_ids = (allrec[offs + 9].astype(np.int64) | (allrec[offs + 10].astype(np.int64) << 8)) if offs.size \
+        else np.empty(0, np.int64)
+    cols = {}
+    for cid, (sid, topic, enc) in list(channels.items()):
+        if topic not in (SAMPLES_TOPIC, EXTRA_TOPIC):
+            continue
+        if enc != "cdr" or sid not in schemas:
+            raise InputError(f"topic {topic} is not CDR with a schema", path=path)
+        fields = parse_schema_fields(schemas[sid][2].decode("utf-8", "replace"))
+        if fields is None:
+            raise InputError(f"topic {topic} has a schema fdtde does not know", path=path)
+        data, times, bad = _gather_serial(allrec, offs, chan_ids, cid, 4 + 8 * len(fields))
+        if bad:
+            raise InputError(f"topic {topic}: {bad} message(s) do not match the schema's layout "
+                             f"(in the chunks from byte {start})", path=path)
+        cols[topic] = (times, data.view(np.float64) if data.size else np.empty((0, len(fields))), fields)
+    if SAMPLES_TOPIC not in cols:
+        have = ", ".join(sorted({t for _, t, _ in channels.values()})) or "none"
+        raise InputError(f"no {SAMPLES_TOPIC} topic, so not an fdtde log (topics in the file: {have})", path=path)
+    ns, block, fields = cols[SAMPLES_TOPIC]
+    missing = [f for f in SAMPLE_FIELDS if f not in fields]
+    if missing:
+        raise InputError(f"{SAMPLES_TOPIC} lacks field(s) {', '.join(missing)}", path=path)
+    return _Group(ns=ns, block=block, fields=list(fields), extra=cols.get(EXTRA_TOPIC), start=start)
+
+
+#: threads that read and decompress groups (the caller's processing runs beside them)
+READ_THREADS = 2
+
+
+def _groups(path: Path, index: _Index, samples: int, meta: dict, first_ns: int) -> Iterator[Run]:
+    from concurrent.futures import ThreadPoolExecutor
+    schemas, channels = dict(index.schemas), dict(index.channels)
+    todo = list(index.chunks)
+    first = _decode(path, todo[:1], schemas, channels)      # learns the channels; sizes the groups
+    per_chunk = max(1, first.ns.size)
+    n = max(1, samples // per_chunk)
+    groups = [todo[a:a + n] for a in range(1, len(todo), n)]
+    last_ns, k0 = None, 0
+    with ThreadPoolExecutor(READ_THREADS, thread_name_prefix="fdtde-inflate") as ex:
+        pending = [ex.submit(_decode, path, g, dict(schemas), dict(channels)) for g in groups[:READ_AHEAD + 1]]
+        nxt = len(pending)
+
+        def results() -> Iterator[_Group]:
+            nonlocal nxt
+            yield first
+            while pending:
+                g = pending.pop(0).result()
+                if nxt < len(groups):
+                    pending.append(ex.submit(_decode, path, groups[nxt], dict(schemas), dict(channels)))
+                    nxt += 1
+                yield g
+        try:
+            for g in results():
+                if not g.ns.size:
                     continue
-                if enc != "cdr" or sid not in schemas:
-                    raise InputError(f"topic {topic} is not CDR with a schema", path=path)
-                fields = parse_schema_fields(schemas[sid][2].decode("utf-8", "replace"))
-                if fields is None:
-                    raise InputError(f"topic {topic} has a schema fdtde does not know", path=path)
-                data, times, bad = _gather(allrec, offs, chan_ids, cid, 4 + 8 * len(fields))
-                if bad:
-                    raise InputError(f"topic {topic}: {bad} message(s) do not match the schema's layout "
-                                     f"(in the chunks from byte {start})", path=path)
-                cols[topic] = (times, data.view(np.float64) if data.size else np.empty((0, len(fields))), fields)
-            if SAMPLES_TOPIC not in cols:
-                have = ", ".join(sorted({t for _, t, _ in channels.values()})) or "none"
-                raise InputError(f"no {SAMPLES_TOPIC} topic, so not an fdtde log (topics in the file: {have})",
-                                 path=path)
-            ns, block, fields = cols[SAMPLES_TOPIC]
-            missing = [f for f in SAMPLE_FIELDS if f not in fields]
-            if missing:
-                raise InputError(f"{SAMPLES_TOPIC} lacks field(s) {', '.join(missing)}", path=path)
-            if per_chunk is None:
-                per_chunk = max(1, ns.size // len(group))
-            if not ns.size:
-                continue
-            _check_times(path, ns, last_ns, k0, first_ns)
-            signals = {f: np.ascontiguousarray(block[:, fields.index(f)]) for f in CORE_SIGNALS}
-            if EXTRA_TOPIC in cols:
-                xns, xblock, xfields = cols[EXTRA_TOPIC]
-                if xns.shape == ns.shape and (xns == ns).all():
-                    for j, f in enumerate(xfields):
-                        signals[f] = np.ascontiguousarray(xblock[:, j])
-            for name in CORE_SIGNALS:
-                bad = ~np.isfinite(signals[name])
-                if bad.any():
-                    k = int(np.argmax(bad))
-                    raise InputError(f"non-finite sample(s) (NaN or infinite) in {name}, first at sample {k0 + k} "
-                                     f"(t = {(ns[k] - first_ns) / 1e9:.6f} s)", path=path)
-            time = np.ascontiguousarray(block[:, fields.index("t")])
-            if not np.isfinite(time).all():
-                raise InputError("non-finite time field t", path=path)
-            last_ns = int(ns[-1])
-            k0 += ns.size
-            yield Run(time=time, signals=signals, metadata=meta, start_ns=first_ns)
+                _check_times(path, g.ns, last_ns, k0, first_ns)
+                yield _chunk_run(path, g, meta, first_ns, k0)
+                last_ns = int(g.ns[-1])
+                k0 += g.ns.size
+        finally:
+            for f in pending:
+                f.cancel()
     if k0 == 0:
         raise InputError(f"topic {SAMPLES_TOPIC} has no messages", path=path)
+
+
+def _chunk_run(path: Path, g: _Group, meta: dict, first_ns: int, k0: int) -> Run:
+    fields, block, ns = g.fields, g.block, g.ns
+    signals = {f: np.ascontiguousarray(block[:, fields.index(f)]) for f in CORE_SIGNALS}
+    if g.extra is not None:
+        xns, xblock, xfields = g.extra
+        if xns.shape == ns.shape and (xns == ns).all():
+            for j, f in enumerate(xfields):
+                signals[f] = np.ascontiguousarray(xblock[:, j])
+    for name in CORE_SIGNALS:
+        bad = ~np.isfinite(signals[name])
+        if bad.any():
+            k = int(np.argmax(bad))
+            raise InputError(f"{int(bad.sum())} non-finite sample(s) (NaN or infinite) in {name} in the samples "
+                             f"from {k0}, first at sample {k0 + k} (t = {(ns[k] - first_ns) / 1e9:.6f} s)", path=path)
+    time = np.ascontiguousarray(block[:, fields.index("t")])
+    if not np.isfinite(time).all():
+        raise InputError("non-finite time field t", path=path)
+    return Run(time=time, signals=signals, metadata=meta, start_ns=first_ns)
 
 
 def _check_times(path: Path, ns: np.ndarray, last_ns: int | None, k0: int, first_ns: int) -> None:

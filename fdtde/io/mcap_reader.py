@@ -166,6 +166,11 @@ def _gather(buf: np.ndarray, offs: np.ndarray, chans: np.ndarray, want: int, siz
     return data[good], times[good], bad
 
 
+#: the same gather on the calling thread only (the streaming reader runs several at once, and Numba's
+#: parallel regions must not be entered from two threads)
+_gather_serial = nb.njit(cache=True, nogil=True)(_gather.py_func)
+
+
 def _parse_schema(buf: memoryview, pos: int) -> tuple[int, str, str, bytes]:
     (sid,) = struct.unpack_from("<H", buf, pos)
     name, p = _str(buf, pos + 2)
