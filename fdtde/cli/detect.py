@@ -27,18 +27,22 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Detect and print the result."""
+    import numpy as np
+
     from fdtde import api
-    from fdtde.io.series import output_format, write_series
+    from fdtde.io.series import SeriesWriter, output_format
     if args.output:
         output_format(args.output)
     cal = api.load_calibration(args.calibration)
     log = api.open_log(args.log, **input_options(args))
-    # the per-sample series are kept only to be written: without -o memory does not grow with the log
-    r = cal.evaluate(log, path=args.log, keep_series=bool(args.output))
+    # read, detected and written chunk by chunk: memory does not grow with the log
     if args.output:
-        df = r.to_dataframe()
-        run = log.read() if args.output.endswith(".mcap") else None
-        write_series(args.output, {k: df[k].to_numpy(dtype=float) for k in df.columns}, run=run)
+        with SeriesWriter(args.output) as w:
+            r = cal.evaluate(log, path=args.log, keep_series=False,
+                             on_chunk=lambda chunk, cols: w.write({k: np.asarray(v, dtype=float) for k, v in cols.items()},
+                                                                  run=chunk))
+    else:
+        r = cal.evaluate(log, path=args.log, keep_series=False)
     if r.alarm:
         n_out = int(r.alarm_outside_calibration.sum())
         text = (f"{args.log}: ALARM, {r.alarms} event(s), first at {r.first_alarm_s:.3f} s"

@@ -231,7 +231,7 @@ class Calibration:
         return out
 
     def evaluate(self, run: Run | Residual | LogChunks, *, size: bool = False, path: str | None = None,
-                 keep_series: bool = True) -> Detection:
+                 keep_series: bool = True, on_chunk=None) -> Detection:
         """Alarms of a log against this calibration (what ``fdtde detect`` reports).
 
         The log is processed in chunks (:mod:`fdtde.detect.stream`): a log read with
@@ -248,6 +248,9 @@ class Calibration:
             The log's path, named in errors and copied into the result.
         keep_series : bool
             Keep the per-sample series (``to_dataframe``, figures); off, memory stays bounded.
+        on_chunk : callable, optional
+            ``on_chunk(run_chunk, columns)`` after each chunk, with the chunk's series (the
+            columns of ``to_dataframe``): ``fdtde detect -o`` writes them as they come.
 
         Returns
         -------
@@ -271,7 +274,9 @@ class Calibration:
             rs = ResidualStream(preset_from_dict(self.model, source="calibration"),
                                 ResidualEstimator.from_dict(self.estimator), path=path)
             for chunk in (chunks_of(run) if isinstance(run, Run) else run):
-                stream.push(rs.push(chunk))
+                cols = stream.push(rs.push(chunk))
+                if on_chunk is not None:
+                    on_chunk(chunk, cols)
         return stream.result(fault=fault, healthy_in_metadata=None if healthy is None else bool(healthy),
                              input=None if path is None else str(path))
 

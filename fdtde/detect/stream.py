@@ -72,7 +72,7 @@ class DetectionStream:
         self._tail: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._series: dict[str, list[np.ndarray]] = {}
 
-    def push(self, res: Residual, score: Score | None = None) -> None:
+    def push(self, res: Residual, score: Score | None = None) -> dict[str, np.ndarray]:
         """Process the record's next chunk.
 
         Parameters
@@ -81,6 +81,13 @@ class DetectionStream:
             The chunk.
         score : Score, optional
             ``detector.score_chunk`` of it when already computed (a sweep scores once, thresholds many).
+
+        Returns
+        -------
+        dict of str to ndarray
+            The chunk's series, as :meth:`~fdtde.detect.detection.Detection.to_dataframe` names them
+            (``t, statistic, alarm``, and ``ct_hat, ct_hat_std`` when estimated): what a caller
+            writing them chunk by chunk needs.
         """
         t = res.time
         if res.cond is None:                    # the conditions, continued from the previous chunk
@@ -110,6 +117,10 @@ class DetectionStream:
                          ("size_std", score.size_std), ("outside", mask)):
                 if v is not None:
                     self._series.setdefault(k, []).append(v)
+        cols = {"t": t, "statistic": z, "alarm": active}
+        if score.size is not None:
+            cols.update(ct_hat=score.size, ct_hat_std=score.size_std)
+        return cols
 
     def _outside(self, t: np.ndarray, mask: np.ndarray | None) -> None:
         if mask is None or not t.size:

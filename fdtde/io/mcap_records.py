@@ -128,20 +128,46 @@ class ChunkedFile:
         self._pos += len(b)
 
     def schema(self, sid: int, name: str, encoding: str, data: bytes) -> None:
-        """Write a schema record (and keep it for the summary)."""
+        """Write a schema record (and keep it for the summary).
+
+        Parameters
+        ----------
+        sid : int
+            Schema id.
+        name, encoding : str
+            Schema name and encoding (``ros2msg``).
+        data : bytes
+            The schema text.
+        """
         r = record(OP_SCHEMA, struct.pack("<H", sid) + _s(name) + _s(encoding) + struct.pack("<I", len(data)) + data)
         self._schemas.append(r)
         self._write(r)
 
     def channel(self, cid: int, sid: int, topic: str, encoding: str) -> None:
-        """Write a channel record (and keep it for the summary)."""
+        """Write a channel record (and keep it for the summary).
+
+        Parameters
+        ----------
+        cid, sid : int
+            Channel id and its schema's id.
+        topic, encoding : str
+            Topic and message encoding (``cdr``).
+        """
         r = record(OP_CHANNEL, struct.pack("<HH", cid, sid) + _s(topic) + _s(encoding) + _map({}))
         self._channels.append(r)
         self._counts[cid] = 0
         self._write(r)
 
     def metadata(self, name: str, values: dict[str, str]) -> None:
-        """Write a metadata record (indexed in the summary)."""
+        """Write a metadata record (indexed in the summary).
+
+        Parameters
+        ----------
+        name : str
+            Record name.
+        values : dict of str to str
+            Its string map.
+        """
         r = record(OP_METADATA, _s(name) + _map(values))
         self._metadata_index.append(record(OP_METADATA_INDEX, struct.pack("<QQ", self._pos, len(r)) + _s(name)))
         self._write(r)

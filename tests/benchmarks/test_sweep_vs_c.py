@@ -1,0 +1,124 @@
+"""`fdtde sweep` against a plain C loop of the same runs (issue 12 §3).
+
+``cloop/closed_loop.c`` is the paper's closed loop (FTC, implicit SOED, fused ψ3, eq. (6) by RK4,
+the leak of eq. (3)-(4)) written as plain C, operation for operation as fdtde's compiled loop, so
+that it can first be checked to give fdtde's samples (to 1e-9 of each signal's scale) — the
+reference must be the same work, not a simpler loop. It is built with ``gcc -O2
+-ffp-contract=off -fopenmp`` and timed over the sweep's runs (1000 faulty + 140 healthy runs of
+30 s at 200 Hz) on one thread and on every core; the sweep is ``fdtde sweep`` of the 10 × 10 grid
+× 10 seeds with 0.5 h + 0.5 h of healthy runs (``test_speed.py``'s), which also scores three
+detectors and calibrates thresholds — work the C loop does not do.
+
+Run: ``pytest tests/benchmarks/test_sweep_vs_c.py -m benchmark -s``. Figures are printed; the
+check that the C loop computes the same samples is asserted.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fdtde.control import make_controller
+from fdtde.estimation.lumped_tde import ResidualEstimator
+from fdtde.model.params import (I_FC, I_FEXT, I_GA, I_GB, I_HA, I_HB, I_HC, I_HD, I_KF, I_OVL, I_PS,
+                                I_QLI, I_UMAX, load_preset)
+from fdtde.sim.references import make_reference
+from fdtde.sim.scenarios import make_scenario
+from fdtde.sim.simulate import simulate
+
+pytestmark = pytest.mark.benchmark
+
+HERE = Path(__file__).parent
+ORDER = (I_GA, I_GB, I_HA, I_HB, I_HC, I_HD, I_KF, I_FC, I_FEXT, I_QLI, I_PS, I_UMAX, I_OVL)
+
+
+@pytest.fixture(scope="module")
+def cloop(tmp_path_factory):
+    if shutil.which("gcc") is None:
+        pytest.skip("no C compiler")
+    lib = tmp_path_factory.mktemp("cloop") / "libcloop.so"
+    subprocess.run(["gcc", "-O2", "-ffp-contract=off", "-fopenmp", "-shared", "-fPIC",
+                    str(HERE / "cloop" / "closed_loop.c"), "-o", str(lib), "-lm"], check=True)
+    c = ctypes.CDLL(str(lib))
+    d = ctypes.POINTER(ctypes.c_double)
+    c.closed_loop.argtypes = [ctypes.c_int, ctypes.c_int, d, d, d, d, d, ctypes.c_double, ctypes.c_double,
+                              ctypes.c_int, d, d, d, d]
+    c.set_threads.argtypes = [ctypes.c_int]
+    return c
+
+
+def _inputs(seeds, ct0s, alpha=8.0, duration=30.0):
+    paper = load_preset("paper")
+    est = ResidualEstimator.from_preset_table(paper.estimator)
+    assert est.psi3 == "fused" and est.command_delay == 0 and est.damping_tc == 0.0
+    assert est.soed.to_dict().get("discretization", "implicit") == "implicit"
+    ctl = make_controller("ftc", paper.gains())
+    tau = paper.sensors.sample_period
+    T = int(round(duration / tau)) + 1
+    time_ = np.arange(T) * tau
+    ref = np.ascontiguousarray(make_reference("sine", duration=duration).derivatives(time_))
+    n = len(seeds)
+    p = paper.plant.pack()
+    plant = np.ascontiguousarray(np.tile(p[list(ORDER)], (n, 1)))
+    fault = np.array([[6.0, alpha, c] for c in ct0s])
+    std = paper.sensors.pressure_noise_std
+    noise = np.ascontiguousarray(np.stack([np.random.default_rng(int(s)).standard_normal((T, 2)) * std for s in seeds]))
+    st = est.settings()
+    from fdtde.estimation.lumped_tde import S_TC
+    from fdtde.estimation.soed import S_K1, S_K2, S_K3, S_L
+    settings = np.array([st[S_L], st[S_K1], st[S_K2], st[S_K3], st[S_TC]])
+    gv = ctl.gains_vector()
+    return dict(paper=paper, est=est, ctl=ctl, tau=tau, T=T, ref=ref, plant=plant, fault=fault, noise=noise,
+                settings=settings, gains=np.ascontiguousarray(gv), quantum=paper.sensors.position_quantum)
+
+
+def _run_c(c, inp, threads):
+    n, T = inp["plant"].shape[0], inp["T"]
+    out = np.empty((n, 13, T))
+    cs = np.empty((n, 4, T))
+    ptr = lambda a: a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))  # noqa: E731
+    c.set_threads(threads)
+    t0 = time.perf_counter()
+    c.closed_loop(n, T, ptr(inp["plant"]), ptr(inp["plant"]), ptr(inp["fault"]), ptr(inp["ref"]), ptr(inp["noise"]),
+                  inp["quantum"], inp["tau"], 10, ptr(inp["settings"]), ptr(inp["gains"]), ptr(out), ptr(cs))
+    return time.perf_counter() - t0, out, cs
+
+
+def test_the_c_loop_computes_fdtdes_samples(cloop):
+    seeds, ct0s = [3, 4, 5], [0.0, 2.5e-8, 5e-8]
+    inp = _inputs(seeds, ct0s)
+    _, out, cs = _run_c(cloop, inp, 1)
+    scen = [make_scenario("leak-incipient", duration=30.0, ct0=c, alpha=8.0, fault_time=6.0) if c else
+            make_scenario("healthy", duration=30.0) for c in ct0s]
+    b = simulate(inp["paper"], scen, seeds=seeds, controller=inp["ctl"], estimator=inp["est"])
+    scale = np.max(np.abs(b.data), axis=(0, 2), keepdims=True) + 1e-300
+    worst = float(np.nanmax(np.abs(out - b.data) / scale))
+    print(f"\nC loop against fdtde's loop: largest difference {worst:.2e} of each signal's range")
+    assert worst < 1e-9
+    np.testing.assert_allclose(cs, b.controller_states, rtol=1e-9, atol=1e-9)
+
+
+def test_sweep_against_the_c_loop(cloop):
+    n_faulty, n_healthy = 1000, 140
+    inp = _inputs(list(range(n_faulty + n_healthy)), [2.5e-8] * n_faulty + [0.0] * n_healthy)
+    one, _, _ = _run_c(cloop, inp, 1)
+    cores = os.cpu_count() or 1
+    allc, _, _ = _run_c(cloop, inp, cores)
+    def cmd(n_ct0):
+        return [sys.executable, "-m", "fdtde.cli", "sweep", "--alpha", "log:0.5:16:10", "--ct0",
+                f"log:5e-9:5e-8:{n_ct0}", "--seeds", "10", "--healthy-hours", "0.5", "-q", "--json"]
+    subprocess.run(cmd(2), check=True, capture_output=True)                # warm the workers' JIT cache
+    t0 = time.perf_counter()
+    subprocess.run(cmd(10), check=True, capture_output=True)
+    sweep = time.perf_counter() - t0
+    print(f"\n{n_faulty + n_healthy} runs of 30 s: plain C loop {one:.2f} s on 1 core, {allc:.2f} s on {cores} cores; "
+          f"fdtde sweep (whole command, 3 detectors, thresholds) {sweep:.2f} s = {sweep / allc:.2f}x the C loop "
+          f"on all cores (target <= 1.2x)")
