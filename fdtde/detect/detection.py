@@ -229,7 +229,9 @@ class Detection:
 
         From :attr:`level_histogram` (to 0.15 % of the value).
         """
-        return float("nan") if self.level_histogram is None else self.level_histogram.quantile(q)
+        if self.level_histogram is None:
+            raise UsageError("this detection was evaluated without its level histogram (level=False)")
+        return self.level_histogram.quantile(q)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary (what ``fdtde detect --json`` prints)."""
@@ -256,7 +258,7 @@ class Detection:
 def evaluate(res: "Residual", detector: Detector, mu: float, *, settle_s: float = SETTLE_S,
              onset_s: float | None = None, score: Score | None = None,
              envelope: dict[str, list[float]] | None = None, sizer: Detector | None = None,
-             keep_series: bool = True, **context: Any) -> Detection:
+             keep_series: bool = True, level: bool = True, **context: Any) -> Detection:
     """Alarms of a residual record against threshold ``mu``: a record of one chunk.
 
     Parameters
@@ -279,6 +281,8 @@ def evaluate(res: "Residual", detector: Detector, mu: float, *, settle_s: float 
         A leakage detector for Ĉ_t ± σ beside another detector's statistic.
     keep_series : bool
         Keep the per-sample series.
+    level : bool
+        Count the statistic's histogram for :meth:`Detection.level`.
     **context
         ``fault``, ``healthy_in_metadata``, ``input``: provenance copied into the result.
 
@@ -288,6 +292,6 @@ def evaluate(res: "Residual", detector: Detector, mu: float, *, settle_s: float 
     """
     from fdtde.detect.stream import DetectionStream
     stream = DetectionStream(detector, mu, settle_s=settle_s, onset_s=onset_s, envelope=envelope, sizer=sizer,
-                             keep_series=keep_series)
+                             keep_series=keep_series, level=level)
     stream.push(res, score)
     return stream.result(**context)

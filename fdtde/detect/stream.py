@@ -49,11 +49,15 @@ class DetectionStream:
         ``to_dataframe`` and figures; off, memory does not grow with the record.
     rearm_s : float
         Events closer than this are one event [s].
+    level : bool
+        Count the statistic in a :class:`~fdtde.detect.detection.LevelHistogram` for
+        :meth:`~fdtde.detect.detection.Detection.level` (a sweep, which evaluates thousands of
+        thresholds, does without).
     """
 
     def __init__(self, detector: Detector, mu: float, *, settle_s: float = SETTLE_S,
                  onset_s: float | None = None, envelope: dict | None = None, sizer: Detector | None = None,
-                 keep_series: bool = True, rearm_s: float = REARM_S) -> None:
+                 keep_series: bool = True, rearm_s: float = REARM_S, level: bool = True) -> None:
         self.detector, self.mu, self.settle_s, self.onset_s = detector, float(mu), float(settle_s), onset_s
         self.envelope, self.sizer, self.keep, self.rearm_s = envelope or None, sizer, keep_series, rearm_s
         self._state = detector.start()
@@ -67,7 +71,7 @@ class DetectionStream:
         self._last_out_t = -np.inf
         self._n_out = 0
         self._peak = -np.inf
-        self._hist = LevelHistogram()
+        self._hist = LevelHistogram() if level else None
         self._size = self._size_std = None
         self._tail: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._series: dict[str, list[np.ndarray]] = {}
@@ -107,7 +111,8 @@ class DetectionStream:
         after = t >= (self.onset_s if self.onset_s is not None else self.settle_s)
         if after.any():
             self._peak = max(self._peak, float(np.max(z[after])))
-        self._hist.add(z[t >= self.settle_s] / self.mu)
+        if self._hist is not None:
+            self._hist.add(z[t >= self.settle_s] / self.mu)
         if score.size is not None and t.size:
             self._size, self._size_std = float(score.size[-1]), float(score.size_std[-1])
             self._keep_tail(t, score.size, score.size_std)

@@ -109,7 +109,7 @@ def _chunk(spec: dict[str, Any]) -> dict[str, Any]:
             continue
         res: dict[str, Any] = {"alarms": [], "delays": [], "before": []}
         for h in d["thresholds"]:
-            found = [evaluate(r, det, h, settle_s=settle, onset_s=onset, score=sc)
+            found = [evaluate(r, det, h, settle_s=settle, onset_s=onset, score=sc, keep_series=False, level=False)
                      for r, sc in zip(residuals, scores)]
             if onset is None:
                 res["alarms"].append([f.alarms for f in found])
