@@ -168,3 +168,18 @@ def test_simulate_to_writes_the_log_write_run_writes(tmp_path):
     from fdtde._util.metrics import tracking_indices
     e, u = tracking_indices(ra["x1"] - ra["y_d"], ra["u"])
     assert summary["rms_error_mm"] == pytest.approx(e, rel=1e-9) and summary["rms_effort_v"] == pytest.approx(u, rel=1e-9)
+
+
+def test_a_corrupt_chunk_far_into_a_streamed_log_is_named_by_its_file_offset(bench_runs, tmp_path):
+    from fdtde._util.errors import InputError
+    _, leak = bench_runs
+    path = tmp_path / "leak.mcap"
+    write_run(leak, path)
+    data = bytearray(path.read_bytes())
+    data[int(len(data) * 0.7)] ^= 0xFF
+    path.write_bytes(bytes(data))
+    with pytest.raises(InputError) as whole:
+        read_run(path)
+    with pytest.raises(InputError) as streamed:
+        list(open_log(path, samples=500))
+    assert str(streamed.value) == str(whole.value) and "at byte" in str(whole.value)

@@ -276,7 +276,7 @@ def _decode(path: Path, group: list[tuple[int, int]], schemas: dict, channels: d
     blobs = []
     for pos, _ in group:
         try:
-            blobs.append(_inflate(raw, pos - start, path))
+            blobs.append(_inflate(raw, pos - start, path, at=pos))
         except (struct.error, UnicodeDecodeError) as exc:
             raise InputError(f"chunk at byte {pos} is malformed ({exc})", path=path) from None
     allrec = np.frombuffer(b"".join(blobs) if len(blobs) > 1 else blobs[0], dtype=np.uint8)

@@ -213,18 +213,22 @@ def _decompress(compression: str, data: memoryview, size: int, path: Path, offse
     raise _Fallback(compression)
 
 
-def _inflate(buf: memoryview, pos: int, path: Path) -> bytes:
-    """The records of the chunk record at ``pos``: decompressed and CRC-checked."""
+def _inflate(buf: memoryview, pos: int, path: Path, at: int | None = None) -> bytes:
+    """The records of the chunk record at ``pos``: decompressed and CRC-checked.
+
+    ``at`` is the record's offset in the file when ``buf`` is a part of it (for the messages).
+    """
+    at = pos if at is None else at
     body = pos + 9
     (length,) = struct.unpack_from("<Q", buf, pos + 1)
     size, crc = struct.unpack_from("<QI", buf, body + 16)
     comp, p = _str(buf, body + 28)
     (rlen,) = struct.unpack_from("<Q", buf, p)
     if p + 8 + rlen > body + length:
-        raise InputError(f"chunk at byte {pos} is malformed", path=path)
-    records = _decompress(comp, buf[p + 8:p + 8 + rlen], size, path, pos)
+        raise InputError(f"chunk at byte {at} is malformed", path=path)
+    records = _decompress(comp, buf[p + 8:p + 8 + rlen], size, path, at)
     if crc and zlib.crc32(records) != crc:
-        raise InputError(f"chunk at byte {pos} fails its CRC check (corrupt data)", path=path)
+        raise InputError(f"chunk at byte {at} fails its CRC check (corrupt data)", path=path)
     return records
 
 
