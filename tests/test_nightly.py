@@ -173,3 +173,24 @@ def test_the_per_log_work_on_a_dask_cluster_gives_the_same_history(tmp_path, log
     assert local == dask and len(local) == 6
     for k in ("local", "dask"):
         assert len(list((roots[k][0] / "reports" / ".figures").glob("*.png"))) == 2      # the two leaks
+
+
+def test_a_long_log_is_diagnosed_on_the_window_before_its_alarm(tmp_path, monkeypatch):
+    # a log longer than DIAGNOSE_WHOLE_SAMPLES is detected chunk by chunk and diagnosed on the window
+    # from DIAGNOSE_BEFORE_S before its first alarm: the same answer as diagnosing it whole
+    from fdtde import api
+    from fdtde.detect.calibration import load_calibration
+    from fdtde.io.mcap_writer import write_run
+    from fdtde.ops import nightly
+    log = tmp_path / "late-leak.mcap"
+    write_run(api.simulate(scenario="leak-abrupt", ct0=5e-8, fault_time=75.0, duration=90.0, seed=4), log)
+    cfg = nightly.NightlyConfig(inbox=tmp_path, reports=tmp_path, history=tmp_path / "h.sqlite", calibration=CAL,
+                                preset="paper", map=None, maintenance_limit_ct=2e-8, log_file=tmp_path / "n.log")
+    cal = load_calibration(CAL)
+    whole, det, _ = nightly.process_log(log, cfg, cal, "2026-12-14")
+    assert det.alarm and det.first_alarm_s > 75.0 and whole["diagnosis"] not in (None, "healthy")
+    monkeypatch.setattr(nightly, "DIAGNOSE_WHOLE_SAMPLES", 100)
+    cut, det2, preview = nightly.process_log(log, cfg, cal, "2026-12-14")
+    assert det2.to_dict() == det.to_dict()
+    assert cut == whole                                    # the diagnosis too
+    assert preview.arrays()["statistic"].max() == pytest.approx(det.peak_statistic)

@@ -183,3 +183,33 @@ def test_a_corrupt_chunk_far_into_a_streamed_log_is_named_by_its_file_offset(ben
     with pytest.raises(InputError) as streamed:
         list(open_log(path, samples=500))
     assert str(streamed.value) == str(whole.value) and "at byte" in str(whole.value)
+
+
+def test_a_series_preview_stays_small_and_keeps_the_peaks():
+    from fdtde.detect.stream import SeriesPreview
+    rng = np.random.default_rng(2)
+    n = 1_000_003
+    t = np.arange(n) * 1e-3
+    z = np.abs(rng.normal(size=n))
+    z[777_777] = 50.0                                    # one alarm-sized spike
+    c = np.linspace(0.0, 1e-8, n)
+    pv = SeriesPreview(points=500)
+    for a in range(0, n, 65_537):
+        sl = slice(a, a + 65_537)
+        pv.add({"t": t[sl], "statistic": z[sl], "ct_hat": c[sl], "ct_hat_std": c[sl] * 0.1})
+    out = pv.arrays()
+    assert 500 <= out["time"].size <= 1000 and np.all(np.diff(out["time"]) > 0)
+    assert out["statistic"].max() == 50.0 and out["time"][0] == 0.0
+    np.testing.assert_allclose(out["size"][[0, -1]], [c[: pv.width].mean(), c[-1]], rtol=0.01, atol=1e-11)
+
+
+def test_a_window_of_a_streamed_log_reads_the_same_samples(bench_runs, tmp_path):
+    _, leak = bench_runs
+    path = tmp_path / "leak.mcap"
+    write_run(leak, path)
+    streamed, whole = open_log(path, samples=700), LogChunks.of_run(read_run(path), samples=700)
+    a, b = streamed.window(7.3, 15.1), whole.window(7.3, 15.1)
+    assert a.time[0] >= 7.3 and a.time[-1] <= 15.1 and a.time.size > 1000
+    np.testing.assert_array_equal(a.time, b.time)
+    for k in b.signals:
+        np.testing.assert_array_equal(a.signals[k], b.signals[k])

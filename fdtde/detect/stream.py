@@ -183,3 +183,92 @@ class DetectionStream:
                          outside_fraction=(self._n_out / self._n if self._n else 0.0) if self.envelope else None,
                          alarm_outside_calibration=np.asarray(self._flags, dtype=bool), level_histogram=self._hist,
                          size_tail=self._tail, series=series, onset_s=self.onset_s, **context)
+
+
+class SeriesPreview:
+    """A detection's series for a figure, in at most ``2·points`` buckets whatever the log's length.
+
+    Fed chunk by chunk (:meth:`add`, e.g. as ``on_chunk`` of
+    :meth:`~fdtde.detect.calibration.Calibration.evaluate`). Each bucket keeps the largest
+    statistic in it (an alarm's peak is never decimated away) and the mean Ĉ_t and σ; when the
+    buckets fill up, neighbours merge in pairs (their width doubles).
+
+    Parameters
+    ----------
+    points : int
+        Buckets kept at least (until the first merge, one sample each).
+    """
+
+    def __init__(self, points: int = 4000) -> None:
+        self.points = int(points)
+        self.width = 1                                   # samples per bucket
+        self._t: list[float] = []
+        self._z: list[float] = []
+        self._c: list[float] = []
+        self._s: list[float] = []
+        self._n: list[int] = []
+        self._sized = False
+
+    def add(self, cols: dict[str, np.ndarray]) -> None:
+        """Take the next chunk's series (``t, statistic``, optionally ``ct_hat, ct_hat_std``).
+
+        Parameters
+        ----------
+        cols : dict of str to ndarray
+            As :meth:`DetectionStream.push` returns them.
+        """
+        t, z = cols["t"], cols["statistic"]
+        c, s = cols.get("ct_hat"), cols.get("ct_hat_std")
+        self._sized = c is not None
+        i = 0
+        while i < t.size:
+            if self._n and self._n[-1] < self.width:      # fill the open bucket
+                room = min(self.width - self._n[-1], t.size - i)
+                sl = slice(i, i + room)
+                k = self._n[-1]
+                self._z[-1] = max(self._z[-1], float(np.max(z[sl])))
+                if c is not None:
+                    self._c[-1] = (self._c[-1] * k + float(np.sum(c[sl]))) / (k + room)
+                    self._s[-1] = (self._s[-1] * k + float(np.sum(s[sl]))) / (k + room)
+                self._n[-1] = k + room
+                i += room
+                continue
+            m = (t.size - i) // self.width                 # whole buckets at once
+            if m:
+                sl = slice(i, i + m * self.width)
+                self._t.extend(t[sl][:: self.width].tolist())
+                self._z.extend(z[sl].reshape(m, self.width).max(axis=1).tolist())
+                if c is not None:
+                    self._c.extend(c[sl].reshape(m, self.width).mean(axis=1).tolist())
+                    self._s.extend(s[sl].reshape(m, self.width).mean(axis=1).tolist())
+                self._n.extend([self.width] * m)
+                i += m * self.width
+            else:                                          # open a bucket with the rest
+                self._t.append(float(t[i]))
+                self._z.append(-np.inf)
+                self._c.append(0.0)
+                self._s.append(0.0)
+                self._n.append(0)
+            while len(self._n) > 2 * self.points:
+                self._merge()
+
+    def _merge(self) -> None:
+        n = len(self._n) // 2 * 2
+        t = self._t[:n:2]
+        z = [max(a, b) for a, b in zip(self._z[:n:2], self._z[1:n:2])]
+        w = [a + b for a, b in zip(self._n[:n:2], self._n[1:n:2])]
+        c = [(a * na + b * nb) / (na + nb) for a, b, na, nb in zip(self._c[:n:2], self._c[1:n:2],
+                                                                   self._n[:n:2], self._n[1:n:2])]
+        s = [(a * na + b * nb) / (na + nb) for a, b, na, nb in zip(self._s[:n:2], self._s[1:n:2],
+                                                                   self._n[:n:2], self._n[1:n:2])]
+        rest = slice(n, None)
+        self._t, self._z, self._n = t + self._t[rest], z + self._z[rest], w + self._n[rest]
+        self._c, self._s = c + self._c[rest], s + self._s[rest]
+        self.width *= 2
+
+    def arrays(self) -> dict[str, np.ndarray | None]:
+        """``time, statistic, size, size_std`` per bucket (``size`` None when not estimated)."""
+        t = np.asarray(self._t)
+        return {"time": t, "statistic": np.asarray(self._z),
+                "size": np.asarray(self._c) if self._sized else None,
+                "size_std": np.asarray(self._s) if self._sized else None}

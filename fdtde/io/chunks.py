@@ -86,9 +86,40 @@ class LogChunks:
         return cls(path=Path(path), metadata=run.metadata, start_ns=run.start_ns, report=run.report,
                    streamed=False, _chunks=lambda: iter(chunks_of(run, samples)))
 
+    _between: Callable[[float, float], Iterator[Run]] | None = field(default=None, repr=False)
+
     def read(self) -> Run:
         """The whole log as one :class:`Run` (for the commands that need it whole: identify, replay)."""
-        parts = list(self)
+        return self._join(list(self))
+
+    def window(self, t0: float, t1: float) -> Run:
+        """The samples with ``t0 <= time <= t1`` as one :class:`Run`.
+
+        A streamed log reads only the MCAP chunks that hold them (and its first, which may hold
+        the channel definitions).
+
+        Parameters
+        ----------
+        t0, t1 : float
+            Log time [s].
+
+        Returns
+        -------
+        Run
+        """
+        parts = []
+        for chunk in (self._between(t0, t1) if self._between is not None else iter(self)):
+            keep = (chunk.time >= t0) & (chunk.time <= t1)
+            if keep.any():
+                parts.append(Run(time=chunk.time[keep], signals={k: v[keep] for k, v in chunk.signals.items()},
+                                 metadata=chunk.metadata, start_ns=chunk.start_ns))
+            if chunk.time.size and chunk.time[-1] > t1:
+                break
+        if not parts:
+            raise InputError(f"no samples between t = {t0:g} s and {t1:g} s", path=self.path)
+        return self._join(parts)
+
+    def _join(self, parts: list[Run]) -> Run:
         keys = parts[0].signals.keys()
         return Run(time=np.concatenate([p.time for p in parts]),
                    signals={k: np.concatenate([p.signals[k] for p in parts]) for k in keys},
@@ -152,7 +183,7 @@ def open_log(path: str | Path, *, map: Any = None, preset: str | None = None, re
 
 @dataclass
 class _Index:
-    chunks: list[tuple[int, int]]            # (offset, total record length) of each chunk record
+    chunks: list[tuple[int, int, int, int]]  # offset, record length, first and last log time [ns] per chunk
     metadata: dict[str, str]
     schemas: dict
     channels: dict
@@ -171,14 +202,18 @@ def _index(path: Path) -> _Index | None:
         pos = len(MAGIC)
         while pos + 9 <= size:
             fh.seek(pos)
-            head = fh.read(9)
+            head = fh.read(25)
             op = head[0]
             (length,) = struct.unpack_from("<Q", head, 1)
             if pos + 9 + length > size:
                 return None                    # cut off: load_log refuses it (or salvages)
             if op == OP_CHUNK:
-                chunks.append((pos, 9 + length))
+                if len(head) < 25:
+                    return None
+                t0, t1 = struct.unpack_from("<QQ", head, 9)
+                chunks.append((pos, 9 + length, int(t0), int(t1)))
             elif op in (OP_SCHEMA, OP_CHANNEL, OP_METADATA):
+                fh.seek(pos + 9)
                 body = memoryview(fh.read(length))
                 if op == OP_SCHEMA:
                     sid, name, enc, data = _parse_schema(body, 0)
@@ -209,11 +244,18 @@ def _streamed(path: Path, index: _Index, samples: int, report: Any) -> LogChunks
     first = _first_ns(path, index)
     log = LogChunks(path=path, metadata=meta, start_ns=first, report=report, streamed=True)
     log._chunks = lambda: _read_ahead(lambda: _groups(path, index, samples, meta, first))
+
+    def between(t0: float, t1: float) -> Iterator[Run]:
+        lo, hi = first + int(t0 * 1e9) - 1, first + int(t1 * 1e9) + 1
+        some = [c for i, c in enumerate(index.chunks) if i == 0 or (c[3] >= lo and c[2] <= hi)]
+        sub = _Index(some, index.metadata, index.schemas, index.channels)
+        return _groups(path, sub, samples, meta, first)
+    log._between = between
     return log
 
 
 def _first_ns(path: Path, index: _Index) -> int:
-    pos, _ = index.chunks[0]
+    pos = index.chunks[0][0]
     with path.open("rb") as fh:
         fh.seek(pos + 9)
         (t0,) = struct.unpack("<Q", fh.read(8))   # the first chunk's message_start_time
@@ -274,7 +316,7 @@ def _decode(path: Path, group: list[tuple[int, int]], schemas: dict, channels: d
         fh.seek(start)
         raw = memoryview(fh.read(end - start))
     blobs = []
-    for pos, _ in group:
+    for pos, *_ in group:
         try:
             blobs.append(_inflate(raw, pos - start, path, at=pos))
         except (struct.error, UnicodeDecodeError) as exc:

@@ -41,11 +41,11 @@ import numpy as np
 
 from fdtde._util.errors import ExitCode, FdtdeError, InputError, UsageError
 from fdtde._util.files import sha256_of
-from fdtde._util.metrics import tracking_indices
 from fdtde._util.tomlfile import read_toml
 from fdtde.detect.calibration import Calibration, load_calibration
 from fdtde.detect.detection import Detection
-from fdtde.io.load import load_log
+from fdtde.detect.stream import SeriesPreview
+from fdtde.io.chunks import open_log
 from fdtde.ops.history import History
 
 LOG_SUFFIXES = (".mcap", ".csv", ".mat", ".tdms")
@@ -158,8 +158,22 @@ class _Lock:
         self.fh.close()
 
 
-def process_log(path: Path, cfg: NightlyConfig, cal: Calibration, night: str) -> tuple[dict[str, Any], Detection]:
-    """Numbers of one log for the history, and its detection (raises FdtdeError for a bad log).
+#: logs up to this many samples are diagnosed whole; a longer one (a day at 1 kHz) on the window
+#: around its first alarm, from DIAGNOSE_BEFORE_S before it (the healthy segment the bank learns on)
+DIAGNOSE_WHOLE_SAMPLES = 1 << 20
+DIAGNOSE_BEFORE_S = 60.0
+#: seconds after the first alarm the diagnosis fits (``fdtde diagnose``'s default)
+DIAGNOSE_WINDOW_S = 3.0
+
+
+def process_log(path: Path, cfg: NightlyConfig, cal: Calibration, night: str
+                ) -> tuple[dict[str, Any], Detection, SeriesPreview]:
+    """Numbers of one log for the history, its detection and a preview of its series (raises FdtdeError for a bad log).
+
+    The log is read and detected chunk by chunk (:func:`fdtde.io.chunks.open_log`), keeping
+    summaries and a figure's worth of the series, so a day-long log fits in memory; one with an
+    alarm is diagnosed whole up to :data:`DIAGNOSE_WHOLE_SAMPLES`, else on the window from
+    :data:`DIAGNOSE_BEFORE_S` before its first alarm.
 
     Parameters
     ----------
@@ -177,28 +191,47 @@ def process_log(path: Path, cfg: NightlyConfig, cal: Calibration, night: str) ->
     row : dict
         The history row.
     detection : Detection
-        The detection, with Ĉ_t ± σ, for the night report's figures.
+        The detection, with Ĉ_t ± σ (summaries).
+    preview : SeriesPreview
+        Its statistic and Ĉ_t ± σ in a few thousand points, for the night report's figure.
     """
-    run = load_log(path, map=cfg.map, preset=cfg.preset)
-    det = cal.evaluate(run, size=True, path=str(path))
+    log = open_log(path, map=cfg.map, preset=cfg.preset)
+    preview = SeriesPreview()
+    acc = {"e2": 0.0, "u2": 0.0, "n": 0, "t_end": 0.0}
+
+    def on_chunk(chunk, cols) -> None:
+        preview.add(cols)
+        e, u = chunk["y"] - chunk["y_d"], np.asarray(chunk["u"], float)
+        acc["e2"] += float(e @ e)
+        acc["u2"] += float(u @ u)
+        acc["n"] += len(chunk)
+        if len(chunk):
+            acc["t_end"] = float(chunk.time[-1])
+    det = cal.evaluate(log, size=True, path=str(path), keep_series=False, on_chunk=on_chunk)
     ct, ct_sd = det.size_summary()
-    idx = tracking_indices(run["y"] - run["y_d"], run["u"])
-    row = {"path": str(path), "night": night, "status": "ok", "t_start_s": float(run.start_ns) / 1e9,
-           "t_end_s": float(run.start_ns) / 1e9 + float(run.time[-1]),
+    n = max(acc["n"], 1)
+    row = {"path": str(path), "night": night, "status": "ok", "t_start_s": float(log.start_ns) / 1e9,
+           "t_end_s": float(log.start_ns) / 1e9 + acc["t_end"],
            "detector": det.detector, "mu": cal.mu, "alarms": det.alarms, "first_alarm_s": det.first_alarm_s,
-           "ct_hat": ct, "ct_hat_std": ct_sd, "rms_error_mm": idx[0], "rms_effort_v": idx[1],
+           "ct_hat": ct, "ct_hat_std": ct_sd, "rms_error_mm": math.sqrt(acc["e2"] / n) * 1e3,
+           "rms_effort_v": math.sqrt(acc["u2"] / n),
            # drift indicator: the detector statistic's level, in units of mu (as the calibration's)
            "healthy_level": det.level(0.95),
            # alarms raised where the log left the calibration's operating envelope: counted apart
            "alarms_outside": int(det.alarm_outside_calibration.sum()),
            "outside_fraction": det.to_dict()["outside_envelope_fraction"]}
     if det.alarms > row["alarms_outside"]:            # an alarm inside the envelope: which fault, how big
-        diag = cal.diagnose(run, path=str(path), detection=det)
+        if det.samples <= DIAGNOSE_WHOLE_SAMPLES:
+            run = log.read()
+        else:
+            t_a = float(det.alarm_events.times[~det.alarm_outside_calibration][0])
+            run = log.window(max(0.0, t_a - DIAGNOSE_BEFORE_S), t_a + DIAGNOSE_WINDOW_S + 1.0)
+        diag = cal.diagnose(run, path=str(path), detection=det, window_s=DIAGNOSE_WINDOW_S)
         row["diagnosis"] = diag.diagnosis
         best = next((c for c in diag.candidates if c["fault"] == diag.diagnosis), None)
         if best is not None:
             row["diagnosis_size"], row["diagnosis_unit"] = best["size"], best["unit"]
-    return row, det
+    return row, det, preview
 
 
 def run_nightly(config: str | Path, *, night: str | None = None, crash_after: int | None = None) -> int:
@@ -333,7 +366,7 @@ def work_on_log(path: str, cfg: NightlyConfig, cal_sha: str, night: str) -> dict
     if cal is None:
         cal = _CALIBRATIONS.setdefault(key, load_calibration(cfg.calibration))
     try:
-        row, det = process_log(Path(path), cfg, cal, night)
+        row, det, preview = process_log(Path(path), cfg, cal, night)
     except FdtdeError as exc:
         return {"error": str(exc)}
     png = None
@@ -341,7 +374,7 @@ def work_on_log(path: str, cfg: NightlyConfig, cal_sha: str, night: str) -> dict
         from fdtde.report.nightly_figures import detection_figure
         with tempfile.TemporaryDirectory() as d:
             f = Path(d) / "alarm.png"
-            detection_figure(det, Path(path).name, f, onset_s=det.onset_s)
+            detection_figure(det, Path(path).name, f, onset_s=det.onset_s, preview=preview)
             png = f.read_bytes()
     return {"row": row, "png": png}
 

@@ -25,7 +25,8 @@ def _save(fig, path: Path) -> None:
     plt.close(fig)
 
 
-def detection_figure(det: "Detection", name: str, path: str | Path, *, onset_s: float | None = None) -> None:
+def detection_figure(det: "Detection", name: str, path: str | Path, *, onset_s: float | None = None,
+                     preview=None) -> None:
     """The detector statistic against μ (alarms and onset marked) above Ĉ_t ± σ.
 
     Parameters
@@ -38,11 +39,18 @@ def detection_figure(det: "Detection", name: str, path: str | Path, *, onset_s: 
         PNG file to write.
     onset_s : float, optional
         Fault onset [s] when known (simulated logs); else the first alarm is marked.
+    preview : SeriesPreview, optional
+        The series in buckets (:class:`fdtde.detect.stream.SeriesPreview`: the statistic's
+        maximum, Ĉ_t's mean per bucket), for a detection that kept no series (a long log).
     """
+    if preview is not None:
+        a = preview.arrays()
+        t, stat, size, size_std = a["time"], a["statistic"], a["size"], a["size_std"]
+    else:
+        t, stat, size, size_std = det.time, det.statistic, det.size, det.size_std
     fig, axes = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
-    t = det.time
     ax = axes[0]
-    ax.plot(t, det.statistic, lw=0.6, label=f"{det.detector} statistic")
+    ax.plot(t, stat, lw=0.6, label=f"{det.detector} statistic")
     ax.axhline(det.mu, color="tab:red", ls="--", lw=1, label=f"μ = {det.mu:.3g}")
     for k, ta in enumerate(det.alarm_events.times):
         ax.axvline(ta, color="tab:orange", lw=1, label="alarm" if k == 0 else None)
@@ -51,13 +59,13 @@ def detection_figure(det: "Detection", name: str, path: str | Path, *, onset_s: 
     ax.set_ylabel("statistic")
     ax.legend(fontsize=7, loc="upper left")
     ax = axes[1]
-    if det.size is not None:
-        ax.fill_between(t, det.size - det.size_std, det.size + det.size_std, alpha=0.3, label="± σ")
-        ax.plot(t, det.size, lw=0.8, label="Ĉ_t")
+    if size is not None:
+        ax.fill_between(t, size - size_std, size + size_std, alpha=0.3, label="± σ")
+        ax.plot(t, size, lw=0.8, label="Ĉ_t")
         late = t >= det.settle_s                      # the filter's start-up variance is not of interest
         if late.any():
-            lo = float(np.min(det.size[late] - det.size_std[late]))
-            hi = float(np.max(det.size[late] + det.size_std[late]))
+            lo = float(np.min(size[late] - size_std[late]))
+            hi = float(np.max(size[late] + size_std[late]))
             pad = 0.1 * (hi - lo) or abs(hi) or 1e-9
             ax.set_ylim(lo - pad, hi + pad)
     ax.set_ylabel("Ĉ_t [m³/(s·Pa½)]")
