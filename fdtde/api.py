@@ -242,13 +242,17 @@ def evaluate(run: Run | LogChunks | str | Path, calibration: Calibration | str |
                         keep_series=keep_series)
 
 
-def diagnose(run: Run | str | Path, calibration: Calibration | str | Path, *, window_s: float = 3.0,
+def diagnose(run: Run | LogChunks | str | Path, calibration: Calibration | str | Path, *, window_s: float = 3.0,
              map: str | Path | None = None, repair: bool = False, salvage: bool = False) -> Diagnosis:
     """Which fault a log's alarm is, and how big (``fdtde diagnose``; ``calibration.diagnose(run)``).
 
+    A path is opened with :func:`open_log` and detected chunk by chunk; a log of over
+    :data:`fdtde.detect.diagnosis.WHOLE_SAMPLES` samples is diagnosed on the window before its
+    first alarm.
+
     Parameters
     ----------
-    run : Run, str or Path
+    run : Run, LogChunks, str or Path
         The log.
     calibration : Calibration, str or Path
         A calibration or its file.
@@ -266,7 +270,8 @@ def diagnose(run: Run | str | Path, calibration: Calibration | str | Path, *, wi
     """
     cal = calibration if isinstance(calibration, Calibration) else load_calibration(calibration)
     path = None if isinstance(run, Run) else str(run)
-    return cal.diagnose(_as_run(run, map=map, repair=repair, salvage=salvage), window_s=window_s, path=path)
+    log = run if isinstance(run, (Run, LogChunks)) else open_log(run, map=map, repair=repair, salvage=salvage)
+    return cal.diagnose(log, window_s=window_s, path=path)
 
 
 def simulate(*, preset: str | Preset = "paper", scenario: str = "healthy", controller: str = "ftc",

@@ -176,8 +176,8 @@ def test_the_per_log_work_on_a_dask_cluster_gives_the_same_history(tmp_path, log
 
 
 def test_a_long_log_is_diagnosed_on_the_window_before_its_alarm(tmp_path, monkeypatch):
-    # a log longer than DIAGNOSE_WHOLE_SAMPLES is detected chunk by chunk and diagnosed on the window
-    # from DIAGNOSE_BEFORE_S before its first alarm: the same answer as diagnosing it whole
+    # a log longer than diagnosis.WHOLE_SAMPLES is detected chunk by chunk and diagnosed on the window
+    # from diagnosis.BEFORE_S before its first alarm: the same answer as diagnosing it whole
     from fdtde import api
     from fdtde.detect.calibration import load_calibration
     from fdtde.io.mcap_writer import write_run
@@ -189,7 +189,8 @@ def test_a_long_log_is_diagnosed_on_the_window_before_its_alarm(tmp_path, monkey
     cal = load_calibration(CAL)
     whole, det, _ = nightly.process_log(log, cfg, cal, "2026-12-14")
     assert det.alarm and det.first_alarm_s > 75.0 and whole["diagnosis"] not in (None, "healthy")
-    monkeypatch.setattr(nightly, "DIAGNOSE_WHOLE_SAMPLES", 100)
+    from fdtde.detect import diagnosis
+    monkeypatch.setattr(diagnosis, "WHOLE_SAMPLES", 100)
     cut, det2, preview = nightly.process_log(log, cfg, cal, "2026-12-14")
     assert det2.to_dict() == det.to_dict()
     assert cut == whole                                    # the diagnosis too

@@ -31,7 +31,7 @@ def run(args: argparse.Namespace) -> int:
     """Diagnose and print."""
     from fdtde import api
     cal = api.load_calibration(args.calibration)
-    log = api.load_log(args.log, **input_options(args))
+    log = api.open_log(args.log, **input_options(args))
     d = cal.diagnose(log, window_s=args.window, path=args.log)
     lines = [f"{args.log}: {d.diagnosis.upper()}" + (f" (first alarm at {d.first_alarm_s:.3f} s"
                                                      + (f", isolated at {d.isolated_at_s:.3f} s" if d.isolated_at_s else "")

@@ -176,13 +176,13 @@ class Calibration:
         return compute_residual(run, preset=preset_from_dict(self.model, source="calibration"),
                                 estimator=ResidualEstimator.from_dict(self.estimator), path=path)
 
-    def diagnose(self, run: Run, *, window_s: float = 3.0, path: str | None = None, detection=None):
+    def diagnose(self, run: Run | LogChunks, *, window_s: float = 3.0, path: str | None = None, detection=None):
         """Which fault a log's alarm is, and its size (:func:`fdtde.detect.diagnosis.diagnose`).
 
         Parameters
         ----------
-        run : Run
-            A log.
+        run : Run or LogChunks
+            A log (read chunk by chunk: a long one is diagnosed on the window before its alarm).
         window_s : float
             Seconds after the first alarm that are fitted.
         path : str, optional

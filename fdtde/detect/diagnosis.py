@@ -37,6 +37,7 @@ from fdtde.detect.bank_scan import SCAN_S, first_change, held_max, scan
 from fdtde.detect.envelope import V_HOLD
 from fdtde.detect.signatures import EQUATIONS, log_residuals, signatures
 from fdtde.estimation.residual import SETTLE_S
+from fdtde.io.chunks import LogChunks
 from fdtde.model.faults import UNITS
 from fdtde.model.params import preset_from_dict
 
@@ -60,6 +61,10 @@ VALVE_MIN_DROP = 0.2
 MIN_COVERED = 0.5
 #: least healthy time before the alarm to learn the residuals on [s]
 MIN_BASELINE_S = 2.0
+#: logs up to this many samples are diagnosed whole; a longer one on the window from BEFORE_S [s]
+#: before its first alarm (its healthy segment)
+WHOLE_SAMPLES = 1 << 20
+BEFORE_S = 60.0
 
 PHYSICAL = {"internal-leakage": (0.0, np.inf), "external-leakage": (0.0, np.inf), "valve-gain-loss": (0.0, 1.0),
             "supply-pressure-drop": (0.0, 1.0), "friction-increase": (0.0, np.inf),
@@ -273,9 +278,14 @@ def decide(cands: list[dict[str, Any]]) -> tuple[str, str, list[str]]:
 def diagnose(run, calibration, *, window_s: float = 3.0, path: str | None = None, detection=None) -> Diagnosis:
     """Diagnose a log: detect with ``calibration``, then isolate and size (module docstring).
 
+    A log read chunk by chunk (:class:`~fdtde.io.chunks.LogChunks`) is detected in bounded memory,
+    then diagnosed whole up to :data:`WHOLE_SAMPLES`; a longer one (a day at 1 kHz) on the window
+    from :data:`BEFORE_S` before its first alarm to ``window_s + 1`` after it, whose first seconds
+    are then the healthy segment (the bank's own scan covers that window only).
+
     Parameters
     ----------
-    run : Run
+    run : Run or LogChunks
         The log.
     calibration : Calibration
         Its detector, threshold, model and estimator.
@@ -290,6 +300,19 @@ def diagnose(run, calibration, *, window_s: float = 3.0, path: str | None = None
     -------
     Diagnosis
     """
+    if isinstance(run, LogChunks):                # a log read chunk by chunk: whole if short, else the window
+        det = detection if detection is not None else calibration.evaluate(run, path=path, keep_series=False)
+        times = det.alarm_events.times[~det.alarm_outside_calibration]
+        if det.samples <= WHOLE_SAMPLES:
+            run = run.read()
+        elif times.size:
+            t_a = float(times[0])
+            run = run.window(max(0.0, t_a - BEFORE_S), t_a + window_s + 1.0)
+        elif not det.alarms:
+            return Diagnosis("healthy", window_s=window_s,
+                             reason=f"no alarm (the bank scans a log of over {WHOLE_SAMPLES} samples only around "
+                                    "an alarm of the detector)")
+        detection = det
     det = detection if detection is not None else calibration.evaluate(run, path=path)
     times = det.alarm_events.times[~det.alarm_outside_calibration]
     if det.alarms and times.size == 0:

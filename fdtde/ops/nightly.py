@@ -158,22 +158,14 @@ class _Lock:
         self.fh.close()
 
 
-#: logs up to this many samples are diagnosed whole; a longer one (a day at 1 kHz) on the window
-#: around its first alarm, from DIAGNOSE_BEFORE_S before it (the healthy segment the bank learns on)
-DIAGNOSE_WHOLE_SAMPLES = 1 << 20
-DIAGNOSE_BEFORE_S = 60.0
-#: seconds after the first alarm the diagnosis fits (``fdtde diagnose``'s default)
-DIAGNOSE_WINDOW_S = 3.0
-
-
 def process_log(path: Path, cfg: NightlyConfig, cal: Calibration, night: str
                 ) -> tuple[dict[str, Any], Detection, SeriesPreview]:
     """Numbers of one log for the history, its detection and a preview of its series (raises FdtdeError for a bad log).
 
     The log is read and detected chunk by chunk (:func:`fdtde.io.chunks.open_log`), keeping
     summaries and a figure's worth of the series, so a day-long log fits in memory; one with an
-    alarm is diagnosed whole up to :data:`DIAGNOSE_WHOLE_SAMPLES`, else on the window from
-    :data:`DIAGNOSE_BEFORE_S` before its first alarm.
+    alarm is diagnosed whole up to :data:`fdtde.detect.diagnosis.WHOLE_SAMPLES`, else on the
+    window before its first alarm (:func:`fdtde.detect.diagnosis.diagnose`).
 
     Parameters
     ----------
@@ -221,12 +213,7 @@ def process_log(path: Path, cfg: NightlyConfig, cal: Calibration, night: str
            "alarms_outside": int(det.alarm_outside_calibration.sum()),
            "outside_fraction": det.to_dict()["outside_envelope_fraction"]}
     if det.alarms > row["alarms_outside"]:            # an alarm inside the envelope: which fault, how big
-        if det.samples <= DIAGNOSE_WHOLE_SAMPLES:
-            run = log.read()
-        else:
-            t_a = float(det.alarm_events.times[~det.alarm_outside_calibration][0])
-            run = log.window(max(0.0, t_a - DIAGNOSE_BEFORE_S), t_a + DIAGNOSE_WINDOW_S + 1.0)
-        diag = cal.diagnose(run, path=str(path), detection=det, window_s=DIAGNOSE_WINDOW_S)
+        diag = cal.diagnose(log, path=str(path), detection=det)
         row["diagnosis"] = diag.diagnosis
         best = next((c for c in diag.candidates if c["fault"] == diag.diagnosis), None)
         if best is not None:

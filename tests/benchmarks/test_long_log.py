@@ -74,3 +74,23 @@ def test_simulate_a_long_1khz_run(tmp_path):
               f"{wall:.1f} s = {n / wall / 1e6:.2f} M samples/s, peak RSS {peak:.2f} GiB")
         out.unlink()
     assert rows[1] <= 1.15 * rows[0] + 0.05, "peak memory grows with the run's length"
+
+
+def test_nightly_on_a_long_1khz_log(tmp_path):
+    hours = float(os.environ.get("FDTDE_LONG_HOURS", "1"))
+    cal_log = tmp_path / "healthy.mcap"
+    synthetic_log(cal_log, 600_000, period=0.001, keep=False)
+    cal = tmp_path / "calibration.json"
+    subprocess.run([*CLI, "calibrate", str(cal_log), "--preset", "paper", "-o", str(cal)], check=True,
+                   capture_output=True)
+    (tmp_path / "inbox").mkdir()
+    n = int(hours * 3600 * 1000)
+    synthetic_log(tmp_path / "inbox" / "day.mcap", n, period=0.001, keep=False)
+    cfg = tmp_path / "nightly.toml"
+    cfg.write_text('inbox = "inbox"\nreports = "reports"\nhistory = "history.sqlite"\n'
+                   'calibration = "calibration.json"\npreset = "paper"\nmap = ""\nmaintenance_limit_ct = 2e-8\n')
+    wall, peak, p = _measured([*CLI, "nightly", "--config", str(cfg), "--date", "2026-12-15"])
+    assert p.returncode == 0, p.stderr
+    print(f"\nfdtde nightly of one {hours:g} h log at 1 kHz ({n / 1e6:.1f} M samples): {wall:.1f} s = "
+          f"{n / wall / 1e6:.2f} M samples/s, peak RSS {peak:.2f} GiB")
+    assert peak < 1.5
