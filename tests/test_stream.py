@@ -213,3 +213,28 @@ def test_a_window_of_a_streamed_log_reads_the_same_samples(bench_runs, tmp_path)
     np.testing.assert_array_equal(a.time, b.time)
     for k in b.signals:
         np.testing.assert_array_equal(a.signals[k], b.signals[k])
+
+
+def test_what_the_fast_reader_cannot_stream_is_read_whole_the_same(tmp_path):
+    # big-endian CDR payloads: only the reference reader decodes them; open_log falls back to it
+    from mcap.writer import Writer
+
+    from fdtde.io.logformat import SAMPLE_FIELDS, SAMPLES_SCHEMA, SAMPLES_TOPIC, schema_text
+    path = tmp_path / "be.mcap"
+    n = 3000
+    t = np.arange(n) * 0.005
+    cols = np.column_stack([t, 0.01 * np.sin(t), 0.01 * np.sin(t), 8e6 + 0 * t, 7e6 + 0 * t, 0.1 * np.cos(t)])
+    with path.open("wb") as fh:
+        w = Writer(fh)
+        w.start(profile="ros2")
+        sid = w.register_schema(SAMPLES_SCHEMA, "ros2msg", schema_text(SAMPLE_FIELDS, SAMPLES_SCHEMA).encode())
+        cid = w.register_channel(SAMPLES_TOPIC, "cdr", sid)
+        for k in range(n):
+            w.add_message(cid, log_time=int(t[k] * 1e9), publish_time=int(t[k] * 1e9),
+                          data=b"\x00\x00\x00\x00" + cols[k].astype(">f8").tobytes())
+        w.finish()
+    log = open_log(path)
+    assert not log.streamed
+    got, whole = log.read(), read_run(path)
+    np.testing.assert_array_equal(got.time, whole.time)
+    np.testing.assert_array_equal(got.signals["p2"], cols[:, 4])

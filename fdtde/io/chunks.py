@@ -175,8 +175,9 @@ def open_log(path: str | Path, *, map: Any = None, preset: str | None = None, re
     p = Path(path)
     if map is None and not salvage and p.is_file():
         index = _index(p)
-        if index is not None:
-            return _streamed(p, index, samples, LoadReport(path=str(p)))
+        log = None if index is None else _streamed(p, index, samples, LoadReport(path=str(p)))
+        if log is not None:
+            return log
     run = load_log(path, map=map, preset=preset, repair=repair, salvage=salvage)
     return LogChunks.of_run(run, path, samples)
 
@@ -233,7 +234,7 @@ def _index(path: Path) -> _Index | None:
     return None
 
 
-def _streamed(path: Path, index: _Index, samples: int, report: Any) -> LogChunks:
+def _streamed(path: Path, index: _Index, samples: int, report: Any) -> LogChunks | None:
     import json
     meta: dict = {}
     if "json" in index.metadata:
@@ -241,6 +242,11 @@ def _streamed(path: Path, index: _Index, samples: int, report: Any) -> LogChunks
             meta = json.loads(index.metadata["json"])
         except json.JSONDecodeError:
             raise InputError("the fdtde metadata record holds invalid JSON", path=path) from None
+    from fdtde.io.mcap_reader import _Fallback
+    try:            # what the fast path cannot read is read whole by load_log (its reference reader)
+        _decode(path, index.chunks[:1], dict(index.schemas), dict(index.channels), probe=True)
+    except (_Fallback, InputError):
+        return None
     first = _first_ns(path, index)
     log = LogChunks(path=path, metadata=meta, start_ns=first, report=report, streamed=True)
     log._chunks = lambda: _read_ahead(lambda: _groups(path, index, samples, meta, first))
@@ -306,9 +312,14 @@ class _Group:
     start: int
 
 
-def _decode(path: Path, group: list[tuple[int, int]], schemas: dict, channels: dict) -> _Group:
-    """Read, decompress and gather one group of MCAP chunks (learns schemas and channels it holds)."""
-    from fdtde.io.mcap_reader import (OP_CHANNEL, OP_SCHEMA, _gather_serial, _inflate, _parse_channel,
+def _decode(path: Path, group: list[tuple[int, int, int, int]], schemas: dict, channels: dict,
+            probe: bool = False) -> _Group:
+    """Read, decompress and gather one group of MCAP chunks (learns schemas and channels it holds).
+
+    ``probe``: raise ``_Fallback`` for what only the reference reader handles (another
+    compression, another payload layout such as big-endian CDR), so the log is read whole by it.
+    """
+    from fdtde.io.mcap_reader import (OP_CHANNEL, OP_SCHEMA, _Fallback, _gather_serial, _inflate, _parse_channel,
                                       _parse_schema, _walk)
     start = group[0][0]
     end = group[-1][0] + group[-1][1]
@@ -321,6 +332,11 @@ def _decode(path: Path, group: list[tuple[int, int]], schemas: dict, channels: d
             blobs.append(_inflate(raw, pos - start, path, at=pos))
         except (struct.error, UnicodeDecodeError) as exc:
             raise InputError(f"chunk at byte {pos} is malformed ({exc})", path=path) from None
+        except _Fallback as exc:
+            if probe:
+                raise
+            raise InputError(f"chunk at byte {pos} uses compression {exc} (the log's first chunk did not)",
+                             path=path) from None
     allrec = np.frombuffer(b"".join(blobs) if len(blobs) > 1 else blobs[0], dtype=np.uint8)
     offs, others, stop = _walk(allrec)
     if stop != allrec.shape[0]:
@@ -345,6 +361,8 @@ def _decode(path: Path, group: list[tuple[int, int]], schemas: dict, channels: d
         if fields is None:
             raise InputError(f"topic {topic} has a schema fdtde does not know", path=path)
         data, times, bad = _gather_serial(allrec, offs, chan_ids, cid, 4 + 8 * len(fields))
+        if bad and probe:
+            raise _Fallback("payload layout")
         if bad:
             raise InputError(f"topic {topic}: {bad} message(s) do not match the schema's layout "
                              f"(in the chunks from byte {start})", path=path)
