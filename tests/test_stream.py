@@ -238,3 +238,23 @@ def test_what_the_fast_reader_cannot_stream_is_read_whole_the_same(tmp_path):
     got, whole = log.read(), read_run(path)
     np.testing.assert_array_equal(got.time, whole.time)
     np.testing.assert_array_equal(got.signals["p2"], cols[:, 4])
+
+
+def test_a_log_too_large_to_read_whole_is_refused_by_the_whole_log_commands(bench_runs, tmp_path, monkeypatch):
+    import subprocess
+    import sys
+    from fdtde._util.errors import InputError
+    from fdtde.io import mcap_reader
+    _, leak = bench_runs
+    path = tmp_path / "day.mcap"
+    write_run(leak, path)
+    monkeypatch.setattr(mcap_reader, "available_memory", lambda: 1000)     # as if the log were too large
+    with pytest.raises(InputError, match=r"day.mcap.*reading it whole needs about .* GiB.*shorter log"):
+        read_run(path)
+    assert len(list(open_log(path))) >= 1                                    # streaming reads it anyway
+    p = subprocess.run([sys.executable, "-c", "import sys\nfrom fdtde.io import mcap_reader\n"
+                        "mcap_reader.available_memory = lambda: 1000\nfrom fdtde.cli import main\n"
+                        f"sys.exit(main(['calibrate', r'{path}', '-o', r'{tmp_path / 'c.json'}']))"],
+                       capture_output=True, text=True)
+    assert p.returncode == 3 and len(p.stderr.strip().splitlines()) == 1 and "shorter log" in p.stderr
+    assert not (tmp_path / "c.json").exists()

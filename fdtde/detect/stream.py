@@ -128,8 +128,10 @@ class DetectionStream:
         return cols
 
     def _outside(self, t: np.ndarray, mask: np.ndarray | None) -> None:
-        if mask is None or not t.size:
-            self._pending = [] if mask is None else self._pending
+        if mask is None:                 # no envelope: no alarm is outside it
+            self._pending = []
+            return
+        if not t.size:
             return
         out_t = t[mask]
         self._n_out += int(out_t.size)

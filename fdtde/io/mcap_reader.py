@@ -393,6 +393,32 @@ def _reference(path: Path):
     return out, topics, metadata
 
 
+#: peak memory of reading a log whole, per byte of file (measured: 1.2 GB for a 238 MB log at 1 kHz)
+WHOLE_READ_FACTOR = 5.5
+
+
+def available_memory() -> int | None:
+    """Bytes of memory available to a new allocation (Linux ``MemAvailable``), or None when unknown."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
+def _check_memory(path: Path, size: int) -> None:
+    avail = available_memory()
+    need = size * WHOLE_READ_FACTOR
+    if avail is not None and need > avail:
+        raise InputError(f"{size / 2**30:.2f} GiB: reading it whole needs about {need / 2**30:.1f} GiB, more than "
+                         f"the {avail / 2**30:.1f} GiB available; detect, diagnose, residual, simulate and nightly "
+                         "stream a log in bounded memory, but this command reads it whole: give it a shorter log",
+                         path=path)
+
+
 def _validate_times(path: Path, ns: np.ndarray) -> None:
     d = np.diff(ns)
     if (d <= 0).any():
@@ -423,11 +449,13 @@ def read_run(path: str | Path, *, fast: bool = True, salvage: bool = False) -> R
     ------
     InputError
         Missing, empty, non-MCAP or truncated file; missing topics (the message lists
-        the topics present); non-finite samples; timestamps that repeat or go backwards.
+        the topics present); non-finite samples; timestamps that repeat or go backwards;
+        a file too large to read whole in the memory available (:data:`WHOLE_READ_FACTOR`).
     """
     path = Path(path)
     if not path.is_file():
         raise InputError("no such file", path=path)
+    _check_memory(path, path.stat().st_size)
     raw = path.read_bytes()
     if not raw:
         raise InputError("empty file (0 bytes), not an MCAP log", path=path)
