@@ -385,10 +385,10 @@ def _groups(path: Path, index: _Index, samples: int, meta: dict, first_ns: int) 
     from concurrent.futures import ThreadPoolExecutor
     schemas, channels = dict(index.schemas), dict(index.channels)
     todo = list(index.chunks)
-    first = _decode(path, todo[:1], schemas, channels)      # learns the channels; sizes the groups
-    per_chunk = max(1, first.ns.size)
+    probe = _decode(path, todo[:1], schemas, channels)      # learns the channels; sizes the groups
+    per_chunk = max(1, probe.ns.size)
     n = max(1, samples // per_chunk)
-    groups = [todo[a:a + n] for a in range(1, len(todo), n)]
+    groups = [todo[a:a + n] for a in range(0, len(todo), n)]   # the first chunk again: a full first group
     last_ns, k0 = None, 0
     with ThreadPoolExecutor(READ_THREADS, thread_name_prefix="fdtde-inflate") as ex:
         pending = [ex.submit(_decode, path, g, dict(schemas), dict(channels)) for g in groups[:READ_AHEAD + 1]]
@@ -396,7 +396,6 @@ def _groups(path: Path, index: _Index, samples: int, meta: dict, first_ns: int) 
 
         def results() -> Iterator[_Group]:
             nonlocal nxt
-            yield first
             while pending:
                 g = pending.pop(0).result()
                 if nxt < len(groups):
