@@ -123,7 +123,8 @@ def _kalman(H: np.ndarray, y: np.ndarray, q: np.ndarray, r: float, theta: np.nda
     R = r * r
     Ph = np.empty(n)
     K = np.empty(n)
-    A = np.empty((n, n))
+    B = np.empty((n, n))
+    Bh = np.empty(n)
     for k in range(T):
         for i in range(n):
             P[i, i] += q[i] * q[i]
@@ -140,15 +141,21 @@ def _kalman(H: np.ndarray, y: np.ndarray, q: np.ndarray, r: float, theta: np.nda
         for i in range(n):
             K[i] = Ph[i] / s
             theta[i] += K[i] * e
-        # Joseph form: P = (I - K h^T) P (I - K h^T)^T + K R K^T
+        # Joseph form P = (I − K hᵀ) P (I − K hᵀ)ᵀ + K R Kᵀ, in O(n²): with P symmetric,
+        # (I − K hᵀ) P = P − K (P h)ᵀ = B, and B (I − h Kᵀ) = B − (B h) Kᵀ. Loops of our own, no
+        # allocation per sample, and a summation order that does not depend on the BLAS library
         for i in range(n):
             for j in range(n):
-                A[i, j] = (1.0 if i == j else 0.0) - K[i] * H[k, j]
-        B = A @ P
-        C = B @ A.T
+                B[i, j] = P[i, j] - K[i] * Ph[j]
         for i in range(n):
+            acc = 0.0
             for j in range(n):
-                P[i, j] = C[i, j] + K[i] * R * K[j]
+                acc += B[i, j] * H[k, j]
+            Bh[i] = acc
+        for i in range(n):                      # the upper triangle, mirrored: P stays symmetric
+            for j in range(i, n):
+                P[i, j] = B[i, j] - Bh[i] * K[j] + K[i] * R * K[j]
+                P[j, i] = P[i, j]
         for i in range(n):
             out[k, i] = theta[i]
             var[k, i] = P[i, i]
