@@ -19,6 +19,7 @@ from pathlib import Path
 import numba as nb
 import numpy as np
 
+from fdtde._util.twin import renamed
 from fdtde._util.errors import InputError
 from fdtde.io.logformat import (EXTRA_TOPIC, METADATA_NAME, SAMPLE_FIELDS,
                                 SAMPLES_TOPIC, parse_schema_fields)
@@ -168,7 +169,7 @@ def _gather(buf: np.ndarray, offs: np.ndarray, chans: np.ndarray, want: int, siz
 
 #: the same gather on the calling thread only (the streaming reader runs several at once, and Numba's
 #: parallel regions must not be entered from two threads)
-_gather_serial = nb.njit(cache=True, nogil=True)(_gather.py_func)
+_gather_serial = nb.njit(cache=True, nogil=True)(renamed(_gather.py_func, "_gather_serial"))
 
 
 def _parse_schema(buf: memoryview, pos: int) -> tuple[int, str, str, bytes]:

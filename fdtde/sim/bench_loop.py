@@ -15,6 +15,7 @@ import math
 import numba as nb
 import numpy as np
 
+from fdtde._util.twin import renamed
 from fdtde.control.dispatch import controller_step
 from fdtde.estimation.lumped_tde import N_ESTATE, residual_step
 from fdtde.model.bench import B_A, B_FEXT, B_M, B_PS, apply_bench_faults, bench_rk4
@@ -155,7 +156,7 @@ def bench_closed_loop(kernel_id, bench_p, model_p, fault, load_step, carry, ref,
 
 
 #: the same loop without Numba's threads, for worker processes that parallelize over chunks
-bench_closed_loop_serial = nb.njit(cache=True)(bench_closed_loop.py_func)
+bench_closed_loop_serial = nb.njit(cache=True)(renamed(bench_closed_loop.py_func, "bench_closed_loop_serial"))
 
 
 def bench_initial_state(bench_p: np.ndarray, y0: float) -> np.ndarray:

@@ -14,6 +14,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from fdtde._util.twin import renamed
 from fdtde.control.dispatch import controller_step
 from fdtde.estimation.lumped_tde import N_ESTATE, residual_step
 from fdtde.model.fault import leakage_coefficient
@@ -186,4 +187,4 @@ def closed_loop(kernel_id, plant_p, model_p, fault, load_step, carry, ref, noise
 
 
 #: the same loop without Numba's threads, for worker processes that parallelize over chunks
-closed_loop_serial = nb.njit(cache=True)(closed_loop.py_func)
+closed_loop_serial = nb.njit(cache=True)(renamed(closed_loop.py_func, "closed_loop_serial"))
