@@ -135,9 +135,9 @@ def write_residual(run: Run | LogChunks | str | Path, output: str | Path, *, pre
     """
     from fdtde.estimation.residual import ResidualStream, estimator_of
     from fdtde.io.series import SeriesWriter
-    path = None if isinstance(run, (Run, LogChunks)) else str(run)
     log = run if isinstance(run, (Run, LogChunks)) else open_log(
         run, map=map, preset=preset if isinstance(preset, str) else None, repair=repair, salvage=salvage)
+    path = str(run) if isinstance(run, (str, Path)) else (None if isinstance(log, Run) else str(log.path))
     explicit = preset if map is None else None
     model = model_of(log, explicit)
     rs = ResidualStream(model, estimator or estimator_of(log, model, explicit=explicit is not None), path=path)
@@ -151,7 +151,7 @@ def write_residual(run: Run | LogChunks | str | Path, output: str | Path, *, pre
             if res.time.size:
                 peak = max(peak, float(np.max(np.abs(res.delta_hat))))
     return {"input": path, "output": str(output), "format": w.format.lstrip("."), "samples": n,
-            "max_abs_delta_hat": peak, "report": getattr(log, "report", None)}
+            "max_abs_delta_hat": peak}
 
 
 def calibrate(runs: Sequence[Run | str | Path], *, detector: str = "threshold", method: str | None = None,
@@ -236,10 +236,9 @@ def evaluate(run: Run | LogChunks | str | Path, calibration: Calibration | str |
         ``alarm``, ``first_alarm_s``, ``detection_delay_s`` (simulated logs), ``to_dict()``.
     """
     cal = calibration if isinstance(calibration, Calibration) else load_calibration(calibration)
-    path = None if isinstance(run, (Run, LogChunks)) else str(run)
     log = run if isinstance(run, (Run, LogChunks)) else open_log(run, map=map, repair=repair, salvage=salvage)
-    return cal.evaluate(log, path=path if path is not None else getattr(log, "path", None) and str(log.path),
-                        keep_series=keep_series)
+    path = str(run) if isinstance(run, (str, Path)) else (None if isinstance(log, Run) else str(log.path))
+    return cal.evaluate(log, path=path, keep_series=keep_series)
 
 
 def diagnose(run: Run | LogChunks | str | Path, calibration: Calibration | str | Path, *, window_s: float = 3.0,

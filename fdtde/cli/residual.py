@@ -31,10 +31,11 @@ def run(args: argparse.Namespace) -> int:
     from fdtde.io.series import output_format
     output_format(args.output)
     # read, computed and written chunk by chunk: memory does not grow with the log
-    doc = api.write_residual(args.log, args.output, preset=args.preset, estimator=estimator(args),
-                             **input_options(args))
-    report = doc.pop("report")
+    log = api.open_log(args.log, preset=args.preset, **input_options(args))
+    # a log read through a map carries the preset it was read with
+    doc = api.write_residual(log, args.output, preset=args.preset if args.map is None else None,
+                             estimator=estimator(args))
     doc["input"] = str(args.log)
     emit(args, doc, f"wrote {args.output} ({doc['format']}): {doc['samples']} samples, max |delta_hat| "
                     f"{doc['max_abs_delta_hat']:.3f} m/s^3")
-    return salvage_exit([report])
+    return salvage_exit([log.report])

@@ -22,7 +22,7 @@ from typing import Any, Callable, Iterable, Iterator
 import numpy as np
 
 from fdtde._util.errors import InputError
-from fdtde.io.logformat import EXTRA_TOPIC, SAMPLE_FIELDS, SAMPLES_TOPIC, parse_schema_fields
+from fdtde.io.logformat import EXTRA_TOPIC, SAMPLE_FIELDS, SAMPLES_TOPIC
 from fdtde.io.run import CORE_SIGNALS, Run
 
 #: samples per chunk (a group of MCAP chunks is read until it holds at least this many records)
@@ -59,12 +59,6 @@ class LogChunks:
 
     def __iter__(self) -> Iterator[Run]:
         return self._chunks()
-
-    @property
-    def healthy(self) -> bool | None:
-        """What the metadata says (as :attr:`Run.healthy`)."""
-        h = self.metadata.get("healthy")
-        return None if h is None else bool(h)
 
     @classmethod
     def of_run(cls, run: Run, path: str | Path = "", samples: int = CHUNK_SAMPLES) -> "LogChunks":
@@ -188,6 +182,7 @@ class _Index:
     metadata: dict[str, str]
     schemas: dict
     channels: dict
+    per_chunk: int = 1                       # samples in the first chunk (sizes the groups)
 
 
 def _index(path: Path) -> _Index | None:
@@ -244,28 +239,21 @@ def _streamed(path: Path, index: _Index, samples: int, report: Any) -> LogChunks
             raise InputError("the fdtde metadata record holds invalid JSON", path=path) from None
     from fdtde.io.mcap_reader import _Fallback
     try:            # what the fast path cannot read is read whole by load_log (its reference reader)
-        _decode(path, index.chunks[:1], dict(index.schemas), dict(index.channels), probe=True)
+        probe = _decode(path, index.chunks[:1], index.schemas, index.channels, probe=True)
     except (_Fallback, InputError):
         return None
-    first = _first_ns(path, index)
+    index.per_chunk = max(1, probe.ns.size)  # the probe also learned the channels the first chunk defines
+    first = index.chunks[0][2]                # the first chunk's message_start_time
     log = LogChunks(path=path, metadata=meta, start_ns=first, report=report, streamed=True)
     log._chunks = lambda: _read_ahead(lambda: _groups(path, index, samples, meta, first))
 
     def between(t0: float, t1: float) -> Iterator[Run]:
         lo, hi = first + int(t0 * 1e9) - 1, first + int(t1 * 1e9) + 1
         some = [c for i, c in enumerate(index.chunks) if i == 0 or (c[3] >= lo and c[2] <= hi)]
-        sub = _Index(some, index.metadata, index.schemas, index.channels)
+        sub = _Index(some, index.metadata, index.schemas, index.channels, index.per_chunk)
         return _groups(path, sub, samples, meta, first)
     log._between = between
     return log
-
-
-def _first_ns(path: Path, index: _Index) -> int:
-    pos = index.chunks[0][0]
-    with path.open("rb") as fh:
-        fh.seek(pos + 9)
-        (t0,) = struct.unpack("<Q", fh.read(8))   # the first chunk's message_start_time
-    return int(t0)
 
 
 def _read_ahead(make: Callable[[], Iterator[Run]]) -> Iterator[Run]:
@@ -319,8 +307,7 @@ def _decode(path: Path, group: list[tuple[int, int, int, int]], schemas: dict, c
     ``probe``: raise ``_Fallback`` for what only the reference reader handles (another
     compression, another payload layout such as big-endian CDR), so the log is read whole by it.
     """
-    from fdtde.io.mcap_reader import (OP_CHANNEL, OP_SCHEMA, _Fallback, _gather_serial, _inflate, _parse_channel,
-                                      _parse_schema, _walk)
+    from fdtde.io.mcap_reader import _Fallback, _gather_serial, _inflate, topic_columns
     start = group[0][0]
     end = group[-1][0] + group[-1][1]
     with path.open("rb") as fh:
@@ -338,35 +325,13 @@ def _decode(path: Path, group: list[tuple[int, int, int, int]], schemas: dict, c
             raise InputError(f"chunk at byte {pos} uses compression {exc} (the log's first chunk did not)",
                              path=path) from None
     allrec = np.frombuffer(b"".join(blobs) if len(blobs) > 1 else blobs[0], dtype=np.uint8)
-    offs, others, stop = _walk(allrec)
-    if stop != allrec.shape[0]:
-        raise InputError("a chunk holds a malformed record", path=path)
-    inner = memoryview(allrec)
-    for o, op in others:
-        if op == OP_SCHEMA:
-            sid, name, enc, data = _parse_schema(inner, int(o) + 9)
-            schemas[sid] = (name, enc, data)
-        elif op == OP_CHANNEL:
-            cid, sid, topic, enc = _parse_channel(inner, int(o) + 9)
-            channels[cid] = (sid, topic, enc)
-    chan_ids = (allrec[offs + 9].astype(np.int64) | (allrec[offs + 10].astype(np.int64) << 8)) if offs.size \
-        else np.empty(0, np.int64)
-    cols = {}
-    for cid, (sid, topic, enc) in list(channels.items()):
-        if topic not in (SAMPLES_TOPIC, EXTRA_TOPIC):
-            continue
-        if enc != "cdr" or sid not in schemas:
-            raise InputError(f"topic {topic} is not CDR with a schema", path=path)
-        fields = parse_schema_fields(schemas[sid][2].decode("utf-8", "replace"))
-        if fields is None:
-            raise InputError(f"topic {topic} has a schema fdtde does not know", path=path)
-        data, times, bad = _gather_serial(allrec, offs, chan_ids, cid, 4 + 8 * len(fields))
-        if bad and probe:
-            raise _Fallback("payload layout")
-        if bad:
-            raise InputError(f"topic {topic}: {bad} message(s) do not match the schema's layout "
-                             f"(in the chunks from byte {start})", path=path)
-        cols[topic] = (times, data.view(np.float64) if data.size else np.empty((0, len(fields))), fields)
+    try:
+        cols = topic_columns(allrec, schemas, channels, path, _gather_serial)
+    except _Fallback as exc:
+        if probe:
+            raise
+        raise InputError(f"the chunks from byte {start} hold messages of another {exc} than the log's first",
+                         path=path) from None
     if SAMPLES_TOPIC not in cols:
         have = ", ".join(sorted({t for _, t, _ in channels.values()})) or "none"
         raise InputError(f"no {SAMPLES_TOPIC} topic, so not an fdtde log (topics in the file: {have})", path=path)
@@ -383,12 +348,10 @@ READ_THREADS = 2
 
 def _groups(path: Path, index: _Index, samples: int, meta: dict, first_ns: int) -> Iterator[Run]:
     from concurrent.futures import ThreadPoolExecutor
-    schemas, channels = dict(index.schemas), dict(index.channels)
+    schemas, channels = index.schemas, index.channels
     todo = list(index.chunks)
-    probe = _decode(path, todo[:1], schemas, channels)      # learns the channels; sizes the groups
-    per_chunk = max(1, probe.ns.size)
-    n = max(1, samples // per_chunk)
-    groups = [todo[a:a + n] for a in range(0, len(todo), n)]   # the first chunk again: a full first group
+    n = max(1, samples // index.per_chunk)
+    groups = [todo[a:a + n] for a in range(0, len(todo), n)]
     last_ns, k0 = None, 0
     with ThreadPoolExecutor(READ_THREADS, thread_name_prefix="fdtde-inflate") as ex:
         pending = [ex.submit(_decode, path, g, dict(schemas), dict(channels)) for g in groups[:READ_AHEAD + 1]]

@@ -172,6 +172,66 @@ def _gather(buf: np.ndarray, offs: np.ndarray, chans: np.ndarray, want: int, siz
 _gather_serial = nb.njit(cache=True, nogil=True)(renamed(_gather.py_func, "_gather_serial"))
 
 
+def topic_columns(allrec: np.ndarray, schemas: dict, channels: dict, path: Path, gather=None) -> dict:
+    """The fdtde topics' columns in a concatenation of chunk record areas (both readers' shared step).
+
+    Walks the records, learns the schema and channel records among them (``schemas`` and
+    ``channels`` are updated in place) and gathers the float64 fields of ``/eha/samples`` and
+    ``/fdtde/extra``.
+
+    Parameters
+    ----------
+    allrec : ndarray of uint8
+        Decompressed chunk records.
+    schemas, channels : dict
+        Known so far (the top-level records); updated.
+    path : Path
+        Named in errors.
+    gather : callable, optional
+        ``_gather`` (parallel, default) or ``_gather_serial`` (for a caller on several threads).
+
+    Returns
+    -------
+    dict
+        ``topic -> (log times ns, columns (n, fields), field names)``.
+
+    Raises
+    ------
+    InputError
+        A malformed record, an unknown schema.
+    _Fallback
+        What only the reference reader decodes: another encoding, another payload layout.
+    """
+    gather = gather or _gather
+    offs, others, stop = _walk(allrec)
+    if stop != allrec.shape[0]:
+        raise InputError("a chunk holds a malformed record", path=path)
+    inner = memoryview(allrec)
+    for o, op in others:
+        if op == OP_SCHEMA:
+            sid, name, enc, data = _parse_schema(inner, int(o) + 9)
+            schemas[sid] = (name, enc, data)
+        elif op == OP_CHANNEL:
+            cid, sid, topic, enc = _parse_channel(inner, int(o) + 9)
+            channels[cid] = (sid, topic, enc)
+    chan_ids = (allrec[offs + 9].astype(np.int64) | (allrec[offs + 10].astype(np.int64) << 8)) if offs.size \
+        else np.empty(0, np.int64)
+    columns = {}
+    for cid, (sid, topic, enc) in list(channels.items()):
+        if topic not in (SAMPLES_TOPIC, EXTRA_TOPIC):
+            continue
+        if enc != "cdr" or sid not in schemas:
+            raise _Fallback("encoding")
+        fields = parse_schema_fields(schemas[sid][2].decode("utf-8", "replace"))
+        if fields is None:
+            raise InputError(f"topic {topic} has a schema fdtde does not know", path=path)
+        data, times, bad = gather(allrec, offs, chan_ids, cid, 4 + 8 * len(fields))
+        if bad:
+            raise _Fallback("payload layout")
+        columns[topic] = (times, data.view(np.float64) if data.size else np.empty((0, len(fields))), fields)
+    return columns
+
+
 def _parse_schema(buf: memoryview, pos: int) -> tuple[int, str, str, bytes]:
     (sid,) = struct.unpack_from("<H", buf, pos)
     name, p = _str(buf, pos + 2)
@@ -320,37 +380,8 @@ def _fast(path: Path, raw: bytes, salvage: bool = False):
     if lost:
         lost["lossy"] = True
     allrec = np.frombuffer(b"".join(blobs), dtype=np.uint8)
-    offs, others, stop = _walk(allrec)
-    if stop != allrec.shape[0]:
-        raise InputError("a chunk holds a malformed record", path=path)
-    inner = memoryview(allrec)
-    for o, op in others:
-        if op == OP_SCHEMA:
-            sid, name, enc, data = _parse_schema(inner, int(o) + 9)
-            schemas[sid] = (name, enc, data)
-        elif op == OP_CHANNEL:
-            cid, sid, topic, enc = _parse_channel(inner, int(o) + 9)
-            channels[cid] = (sid, topic, enc)
-    chans = (allrec[offs[:, None] + np.array([9, 10])] if offs.size else
-             np.empty((0, 2), np.uint8)).astype(np.int64)
-    chan_ids = chans[:, 0] | (chans[:, 1] << 8) if offs.size else np.empty(0, np.int64)
-    columns: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-    topics = {}
-    for cid, (sid, topic, enc) in channels.items():
-        topics[topic] = cid
-        if topic not in (SAMPLES_TOPIC, EXTRA_TOPIC):
-            continue
-        if enc != "cdr" or sid not in schemas:
-            raise _Fallback("encoding")
-        fields = parse_schema_fields(schemas[sid][2].decode("utf-8", "replace"))
-        if fields is None:
-            raise InputError(f"topic {topic} has a schema fdtde does not know", path=path)
-        size = 4 + 8 * len(fields)
-        data, times, bad = _gather(allrec, offs, chan_ids, cid, size)
-        if bad:
-            raise _Fallback("payload layout")
-        cols = data.view(np.float64) if data.size else np.empty((0, len(fields)))
-        columns[topic] = (times, cols, fields)
+    columns = topic_columns(allrec, schemas, channels, path, _gather)
+    topics = {topic: cid for cid, (_, topic, _) in channels.items()}
     if lost:
         metadata = dict(metadata)
         metadata["_salvage"] = lost
