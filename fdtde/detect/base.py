@@ -166,8 +166,9 @@ class Detector(ABC):
 
         Parameters
         ----------
-        healthy : sequence of Residual
-            Residuals of healthy runs.
+        healthy : sequence of Residual or HealthyRecords
+            Residuals of healthy runs, or records read chunk by chunk
+            (:class:`~fdtde.detect.healthy.HealthyRecords`: a fit may read them more than once).
         settle_s : float
             Samples before this time [s] are ignored.
 

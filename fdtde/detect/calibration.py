@@ -46,7 +46,8 @@ from fdtde.detect.detection import Detection
 from fdtde.detect.envelope import learn_envelope
 from fdtde.detect.leakage import LeakageDetector
 from fdtde.detect.threshold import ThresholdDetector
-from fdtde.detect.thresholds import threshold_from_maxima, window_maxima
+from fdtde.detect.healthy import HealthyRecords
+from fdtde.detect.thresholds import WindowMaxima, threshold_from_maxima
 from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.estimation.residual import SETTLE_S, Residual, compute_residual
 from fdtde.io.chunks import LogChunks
@@ -335,14 +336,19 @@ def load_calibration(path: str | Path) -> Calibration:
     return cal
 
 
-def calibrate(residuals: Sequence[Residual], inputs: list[dict[str, Any]],
+def calibrate(residuals: "Sequence[Residual] | HealthyRecords", inputs: list[dict[str, Any]],
               settings: CalibrationSettings, detector: Detector | None = None) -> Calibration:
     """Fit ``detector`` on healthy residuals and compute its threshold μ.
 
+    Every step reads the records chunk by chunk (:mod:`fdtde.detect.healthy`): the fits' exact
+    quantiles and least squares, the window maxima, the envelope; memory does not grow with the
+    records' length, and the result does not depend on how they are cut.
+
     Parameters
     ----------
-    residuals : sequence of Residual
-        One per healthy input, all made with the same estimator settings.
+    residuals : sequence of Residual, or HealthyRecords
+        One per healthy input, all made with the same estimator settings (records in memory, or
+        read chunk by chunk and again for each pass).
     inputs : list of dict
         Provenance of each input (path, sha256, samples...), stored as is.
     settings : CalibrationSettings
@@ -359,56 +365,70 @@ def calibrate(residuals: Sequence[Residual], inputs: list[dict[str, Any]],
     CalibrationError
         No input, inputs made with different settings, or too little data.
     """
-    if not residuals:
+    h = HealthyRecords.of(residuals)
+    if not len(h):
         raise CalibrationError("no healthy input to calibrate on")
-    est = {json.dumps(r.estimator.to_dict(), sort_keys=True) for r in residuals}
+    firsts = h.first_chunks()
+    est = {json.dumps(r.estimator.to_dict(), sort_keys=True) for r in firsts}
     if len(est) > 1:
         raise CalibrationError("inputs were processed with different estimator settings")
     detector = detector or ThresholdDetector()
     s = settings
-    detector.fit(residuals, settle_s=s.settle_s)
+    detector.fit(h, settle_s=s.settle_s)
     peaks, maxima, healthy_s = [], [], 0.0
-    for time, z in ((r.time, detector.score(r).statistic) for r in residuals):
-        keep = time >= s.settle_s
-        if keep.sum() < 2:
+    for rec in h:                               # one pass: the statistic's peaks and window maxima
+        state, wm, kept, peak, period = detector.start(), WindowMaxima(s.window_s, s.settle_s), 0, -np.inf, 1.0
+        for r in rec:
+            z = detector.score_chunk(r, state).statistic
+            keep = r.time >= s.settle_s
+            if keep.any():
+                kept += int(np.count_nonzero(keep))
+                peak = float(np.maximum(peak, np.max(z[keep])))
+            wm.push(r.time, z)
+            period = r.period
+        if kept < 2:
             continue
-        healthy_s += keep.sum() * float(np.median(np.diff(time)))
-        peaks.append(float(np.max(z[keep])))
-        maxima.append(window_maxima(time, z, s.window_s, s.settle_s))
+        healthy_s += kept * period
+        peaks.append(peak)
+        maxima.append(wm.result(period))
     wmax = np.concatenate(maxima) if maxima else np.empty(0)
-    stats = {"runs": len(residuals), "duration_s": round(healthy_s, 6),
+    stats = {"runs": len(h), "duration_s": round(healthy_s, 6),
              "max_abs": max(peaks) if peaks else None, "windows": int(wmax.size),
              "window_max_median": float(np.median(wmax)) if wmax.size else None}
     if not peaks:
         raise CalibrationError("no healthy signal after the settling time")
     mu, expected = threshold_from_maxima(s.method, s, peaks, wmax, healthy_s)
     sizer: dict[str, Any] = {}
-    if detector.score(residuals[0]).size is None and all(r.p_l is not None for r in residuals):
+    if detector.score(firsts[0]).size is None and all(r.p_l is not None for r in firsts):
         # the leak size Ĉ_t ± σ reported beside this detector, its healthy bias learned here too
-        sizer = LeakageDetector().fit(residuals, settle_s=s.settle_s).params()
+        sizer = LeakageDetector().fit(h, settle_s=s.settle_s).params()
     return Calibration(sizer=sizer, mu=mu, method=s.method, settings=s.to_dict(),
                        detector_spec={"name": detector.name, "params": detector.params()},
-                       estimator=residuals[0].estimator.to_dict(),
-                       model=residuals[0].model.to_dict(), inputs=inputs, healthy=stats,
-                       expected=expected, envelope=learn_envelope(residuals, settle_s=s.settle_s))
+                       estimator=firsts[0].estimator.to_dict(),
+                       model=firsts[0].model.to_dict(), inputs=inputs, healthy=stats,
+                       expected=expected, envelope=learn_envelope(h, settle_s=s.settle_s))
 
 
-def _describe_fault(run: Run) -> str:
-    f = run.fault or {}
-    return f"scenario {run.metadata.get('scenario', '?')}, C_t0 = {f.get('ct0', '?')}"
+def _describe_fault(metadata: dict[str, Any]) -> str:
+    f = metadata.get("fault") or {}
+    return f"scenario {metadata.get('scenario', '?')}, C_t0 = {f.get('ct0', '?')}"
 
 
-def calibrate_runs(runs: Sequence[Run | str | Path], *, detector: str | Detector = "threshold",
+def calibrate_runs(runs: Sequence[Run | LogChunks | str | Path], *, detector: str | Detector = "threshold",
                    settings: CalibrationSettings | None = None, preset: str | Preset | None = None,
                    estimator: ResidualEstimator | None = None, map: str | Path | None = None,
                    repair: bool = False, salvage: bool = False) -> Calibration:
     """Calibrate a detector on healthy logs (paths or runs): residuals, fit, threshold.
 
+    A log is read chunk by chunk (:func:`fdtde.io.chunks.open_log`) and again for each pass the
+    fits need (a log of up to :data:`fdtde.detect.healthy.KEEP_SAMPLES` samples has its residual
+    kept between passes): a day-long healthy log calibrates in bounded memory.
+
     Parameters
     ----------
-    runs : sequence of Run, str or Path
-        Healthy logs; paths are read with :func:`fdtde.io.load.load_log`. A run read from a
-        file is recorded with its path and SHA-256 (from ``run.report``).
+    runs : sequence of Run, LogChunks, str or Path
+        Healthy logs; paths are opened with :func:`fdtde.io.chunks.open_log`. A log read from a
+        file is recorded with its path and SHA-256.
     detector : str or Detector
         ``"threshold"`` (the paper's ``|δ̂| > μ``), ``"cusum"``, ``"leakage"``, or an unfitted detector.
     settings : CalibrationSettings, optional
@@ -433,51 +453,64 @@ def calibrate_runs(runs: Sequence[Run | str | Path], *, detector: str | Detector
     """
     from fdtde._util.files import sha256_of
     from fdtde.detect.factory import make_detector
-    from fdtde.io.load import load_log
+    from fdtde.detect.healthy import LogResiduals
+    from fdtde.estimation.residual import estimator_of, model_of
+    from fdtde.io.chunks import open_log
 
-    residuals: list[Residual] = []
-    loaded: list[Run] = []
-    inputs = []
+    records: list[LogResiduals] = []
+    logs: list[LogChunks] = []
     for item in runs:
-        path = str(item) if not isinstance(item, Run) else (item.report.path if item.report else None)
-        run = item if isinstance(item, Run) else load_log(item, map=map, preset=preset if isinstance(preset, str) else None,
-                                                           repair=repair, salvage=salvage)
-        name = path or f"run {len(residuals)}"
-        if run.healthy is False:
-            raise CalibrationError(f"{name}: its metadata says the run is faulty ({_describe_fault(run)}); "
+        if isinstance(item, Run):
+            path = item.report.path if item.report else None
+            log = LogChunks.of_run(item, path or "")
+        elif isinstance(item, LogChunks):
+            path, log = (item.report.path if item.report is not None else None), item
+        else:
+            path = str(item)
+            log = open_log(item, map=map, preset=preset if isinstance(preset, str) else None,
+                           repair=repair, salvage=salvage)
+        name = path or f"run {len(records)}"
+        if log.metadata.get("healthy") is not None and not log.metadata["healthy"]:
+            raise CalibrationError(f"{name}: its metadata says the run is faulty ({_describe_fault(log.metadata)}); "
                                    "calibrate on healthy runs only")
         # a log read through a map carries the preset it was read with
-        model = preset if preset is not None or "map" not in run.metadata else None
-        res = compute_residual(run, preset=model, estimator=estimator, path=path)
-        problems = res.model.plant.physical_problems()
+        chosen = preset if preset is not None or "map" not in log.metadata else None
+        model = model_of(log, chosen)
+        problems = model.plant.physical_problems()
         if problems:
-            raise CalibrationError(f"{name}: the model {res.model.name!r} is non-physical ({'; '.join(problems)}); "
+            raise CalibrationError(f"{name}: the model {model.name!r} is non-physical ({'; '.join(problems)}); "
                                    "calibrate with a physical preset")
-        if residuals and res.model.plant != residuals[0].model.plant:
+        if records and model.plant != records[0].model.plant:
             raise CalibrationError(f"{name}: recorded with other model parameters than the first "
                                    "input; pass a preset to use one model for all")
-        residuals.append(res)
-        loaded.append(run)
-        inputs.append({"path": path, "sha256": sha256_of(path) if path else None, "samples": len(run),
-                       "duration_s": float(run.time[-1] - run.time[0]),
-                       "scenario": run.metadata.get("scenario"), "seed": run.metadata.get("seed"),
-                       "profile": (run.metadata.get("reference") or {}).get("type"),
-                       "healthy_in_metadata": run.healthy})
+        records.append(LogResiduals(log, model, estimator or estimator_of(log, model, explicit=chosen is not None),
+                                    path=path))
+        logs.append(log)
     det = make_detector(detector) if isinstance(detector, str) else detector
-    cal = calibrate(residuals, inputs, settings or CalibrationSettings(), det)
-    cal.bank = calibrate_bank(loaded, residuals[0].model.plant, settle_s=cal.settle_s,
+    cal = calibrate(HealthyRecords(records), [], settings or CalibrationSettings(), det)
+    cal.inputs = [{"path": r.path, "sha256": sha256_of(r.path) if r.path else None, "samples": r.samples,
+                   "duration_s": float(r.t_last - r.t_first),
+                   "scenario": log.metadata.get("scenario"), "seed": log.metadata.get("seed"),
+                   "profile": (log.metadata.get("reference") or {}).get("type"),
+                   "healthy_in_metadata": None if log.metadata.get("healthy") is None else bool(log.metadata["healthy"])}
+                  for r, log in zip(records, logs)]
+    cal.bank = calibrate_bank(logs, records[0].model.plant, settle_s=cal.settle_s,
                               command_delay=int(cal.estimator.get("command_delay", 0)))
     # the reference profiles the healthy logs followed (where the logs say), for the report
-    cal.envelope["profiles"] = sorted({i["profile"] for i in inputs if i["profile"]})
+    cal.envelope["profiles"] = sorted({i["profile"] for i in cal.inputs if i["profile"]})
     return cal
 
 
-def calibrate_bank(runs: Sequence[Run], plant, *, settle_s: float, command_delay: int = 0) -> dict[str, Any]:
+def calibrate_bank(runs: Sequence[Run | LogChunks], plant, *, settle_s: float, command_delay: int = 0) -> dict[str, Any]:
     """The diagnosis bank's own change threshold from healthy logs (:mod:`fdtde.detect.bank_scan`).
+
+    A log longer than :data:`fdtde.detect.diagnosis.WHOLE_SAMPLES` is scanned in consecutive
+    stretches of that many samples, each with its own healthy segment at its start: what
+    :func:`fdtde.detect.diagnosis.diagnose` scans of a long log is a window no longer than one.
 
     Parameters
     ----------
-    runs : sequence of Run
+    runs : sequence of Run or LogChunks
         Healthy logs (with both chamber pressures).
     plant : EhaParams
         The model.
@@ -492,5 +525,11 @@ def calibrate_bank(runs: Sequence[Run], plant, *, settle_s: float, command_delay
         :func:`fdtde.detect.bank_scan.threshold_from`'s; empty when no log is long enough.
     """
     from fdtde.detect.bank_scan import threshold_from
-    from fdtde.detect.diagnosis import bank_healthy_max
-    return threshold_from([bank_healthy_max(r, plant, settle_s=settle_s, command_delay=command_delay) for r in runs])
+    from fdtde.detect.diagnosis import WHOLE_SAMPLES, bank_healthy_max
+    out = []
+    for r in runs:
+        parts = [r] if isinstance(r, Run) else r.stretches(WHOLE_SAMPLES)
+        vals = [v for v in (bank_healthy_max(p, plant, settle_s=settle_s, command_delay=command_delay)
+                            for p in parts) if v is not None]
+        out.append(max(vals) if vals else None)
+    return threshold_from(out)

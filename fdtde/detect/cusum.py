@@ -65,9 +65,9 @@ class CusumDetector(Detector):
         self.nu = None if nu is None else float(nu)
 
     def fit(self, healthy: Sequence, *, settle_s: float = SETTLE_S) -> "CusumDetector":
-        """Set ``ν`` to the healthy ``quantile`` of ``|δ̂|`` after ``settle_s``; returns ``self``."""
-        vals = np.concatenate([np.abs(r.delta_hat[r.time >= settle_s]) for r in healthy])
-        self.nu = float(np.quantile(vals, self.quantile))
+        """Set ``ν`` to the healthy ``quantile`` of ``|δ̂|`` after ``settle_s`` (records or :class:`~fdtde.detect.healthy.HealthyRecords`); returns ``self``."""
+        from fdtde.detect.healthy import healthy_quantile
+        self.nu = healthy_quantile(healthy, lambda r, st: np.abs(r.delta_hat[r.time >= settle_s]), self.quantile)
         return self
 
     def statistic(self, res) -> np.ndarray:

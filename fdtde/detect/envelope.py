@@ -131,8 +131,8 @@ def learn_envelope(residuals: Sequence["Residual"], *, settle_s: float = SETTLE_
 
     Parameters
     ----------
-    residuals : sequence of Residual
-        The calibration's healthy records.
+    residuals : sequence of Residual or HealthyRecords
+        The calibration's healthy records (read twice: exact quantiles in bounded memory).
     settle_s : float
         Samples before this time [s] are not used.
 
@@ -142,21 +142,30 @@ def learn_envelope(residuals: Sequence["Residual"], *, settle_s: float = SETTLE_
         ``speed_m_s``, ``acceleration_m_s2``, ``load_pressure_pa``, ``command_v``: low and high
         bounds; ``conditions``: the share of samples at rest and breaking away.
     """
-    out = {}
+    from fdtde._util.exact_quantile import exact_quantiles
+    from fdtde.detect.healthy import HealthyRecords
+    h = HealthyRecords.of(residuals)
+    n, seen = [0], dict.fromkeys(CONDITIONS, 0)
+
+    def passes(k: int):
+        for r, _ in h.chunks():
+            keep = r.time >= settle_s
+            if k == 0:                          # the conditions' shares, counted on the first pass
+                n[0] += int(np.count_nonzero(keep))
+                cond = conditions(r)
+                for c in CONDITIONS:
+                    seen[c] += int(np.count_nonzero(cond[c][keep]))
+            cols = _columns(r)
+            yield {key: cols[key][keep] for key in QUANTITIES}
+    qs = exact_quantiles(passes, dict.fromkeys(QUANTITIES, [ENVELOPE_QUANTILE, 1 - ENVELOPE_QUANTILE]))
+    out: dict[str, Any] = {}
     for key in QUANTITIES:
-        vals = np.concatenate([_columns(r)[key][r.time >= settle_s] for r in residuals])
-        vals = vals[np.isfinite(vals)]
-        if vals.size == 0:
+        if qs[key] is None:
             continue
-        lo, hi = np.quantile(vals, [ENVELOPE_QUANTILE, 1 - ENVELOPE_QUANTILE])
+        lo, hi = qs[key]
         pad = MARGIN * (hi - lo)
         out[key] = [float(lo - pad), float(hi + pad)]
-    n = sum(int(np.count_nonzero(r.time >= settle_s)) for r in residuals)
-    seen = {}
-    for c in CONDITIONS:
-        k = sum(int(np.count_nonzero(conditions(r)[c][r.time >= settle_s])) for r in residuals)
-        seen[c] = k / n if n else 0.0
-    out["conditions"] = seen
+    out["conditions"] = {c: seen[c] / n[0] if n[0] else 0.0 for c in CONDITIONS}
     return out
 
 

@@ -225,9 +225,9 @@ class LeakageDetector(Detector):
         return theta[:, -1] * CT_UNIT, np.sqrt(var[:, -1]) * CT_UNIT
 
     def fit(self, healthy: Sequence, *, settle_s: float = SETTLE_S) -> "LeakageDetector":
-        """Set the bias to the median healthy Ĉ_t after ``settle_s``; returns ``self``."""
-        vals = np.concatenate([self.estimate(r)[0][r.time >= settle_s] for r in healthy])
-        self.bias = float(np.median(vals))
+        """Set the bias to the median healthy Ĉ_t after ``settle_s`` (the filter run record by record); returns ``self``."""
+        from fdtde.detect.healthy import healthy_quantile
+        self.bias = healthy_quantile(healthy, lambda r, st: self.estimate(r, st)[0][r.time >= settle_s], 0.5)
         return self
 
     def statistic(self, res) -> np.ndarray:

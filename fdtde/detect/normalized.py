@@ -112,8 +112,9 @@ class NormalizedCusumDetector(_Normalizing):
     def fit(self, healthy: Sequence, *, settle_s: float = SETTLE_S) -> "NormalizedCusumDetector":
         """Learn ``m(x)``, ``s(x)`` and ``ν`` from healthy records; returns ``self``."""
         self._fit_model(healthy, settle_s)
-        vals = np.concatenate([np.abs(self.normalized(r))[r.time >= settle_s] for r in healthy])
-        self.nu = float(np.quantile(vals, self.quantile))
+        from fdtde.detect.healthy import healthy_quantile
+        self.nu = healthy_quantile(healthy, lambda r, st: np.abs(self.normalized(r, st))[r.time >= settle_s],
+                                   self.quantile)
         return self
 
     def statistic(self, res) -> np.ndarray:

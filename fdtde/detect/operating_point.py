@@ -41,6 +41,8 @@ V_COULOMB = 1e-3
 #: scales that make the features of order one
 V_SCALE, A_SCALE, P_SCALE = 1e-2, 0.1, 1e7
 S_FLOOR = 0.1
+#: ridge of both least-squares fits, per row
+RIDGE = 1e-6
 LOG_BIAS = 0.635
 MEAN_FEATURES = ("const", "coulomb_sign", "velocity", "acceleration", "load_pressure", "speed", "at_rest",
                  "breakaway")
@@ -151,7 +153,7 @@ class OperatingPointModel:
 
         Parameters
         ----------
-        healthy : sequence of Residual
+        healthy : sequence of Residual or HealthyRecords
             Healthy records.
         smooth_s : float
             Causal moving average on ``δ̂ − m`` [s].
@@ -162,28 +164,28 @@ class OperatingPointModel:
         -------
         OperatingPointModel
         """
-        F, d = [], []
-        for r in healthy:
+        from fdtde.detect.healthy import HealthyRecords, NormalSums, healthy_quantile
+        h = HealthyRecords.of(healthy)
+        mean = NormalSums(len(MEAN_FEATURES))
+        for r, _ in h.chunks():                 # pass 1: the mean
             f, _ = _features(r)
             ok = (r.time >= settle_s) & np.isfinite(r.delta_hat)
-            F.append(f[ok])
-            d.append(r.delta_hat[ok])
-        F, d = np.vstack(F), np.concatenate(d)
-        ridge = 1e-6 * len(d)
-        theta = np.linalg.solve(F.T @ F + ridge * np.eye(F.shape[1]), F.T @ d)
-        G, lr = [], []
-        for r in healthy:
+            mean.add(f[ok], r.delta_hat[ok])
+        theta = mean.solve(RIDGE)
+        spread = NormalSums(len(SPREAD_FEATURES))
+        for r, st in h.chunks():                # pass 2: the spread of the smoothed remainder
             _, g = _features(r)
             ok = r.time >= settle_s
-            e = cls._smoothed(r, theta, smooth_s)[ok]
-            G.append(g[ok])
-            lr.append(np.log(np.abs(e) + 1e-9))
-        G, lr = np.vstack(G), np.concatenate(lr)
-        w = np.linalg.solve(G.T @ G + ridge * np.eye(G.shape[1]), G.T @ lr)
+            if "ma" not in st:
+                st["ma"] = moving_state(cls.window(r, smooth_s))
+            e = cls._smoothed(r, theta, smooth_s, st["ma"])[ok]
+            spread.add(g[ok], np.log(np.abs(e) + 1e-9))
+        w = spread.solve(RIDGE)
         w[0] += LOG_BIAS
-        s = np.exp(G @ w)
+        # passes 3-4: the median spread, for the floor
+        med = healthy_quantile(h, lambda r, st: np.exp(_rowdot(_features(r)[1][r.time >= settle_s], w)), 0.5)
         return cls(mean=tuple(float(v) for v in theta), spread=tuple(float(v) for v in w),
-                   floor=float(S_FLOOR * np.median(s)), smooth_s=float(smooth_s))
+                   floor=float(S_FLOOR * med), smooth_s=float(smooth_s))
 
     @staticmethod
     def window(res: "Residual", smooth_s: float) -> int:

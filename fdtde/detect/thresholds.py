@@ -37,19 +37,68 @@ def window_maxima(time: np.ndarray, values: np.ndarray, window_s: float, start: 
     -------
     ndarray
     """
-    keep = time >= start
-    t, v = time[keep], values[keep]
-    if t.size == 0:
-        return np.empty(0)
-    idx = np.floor((t - start) / window_s + 1e-9).astype(np.int64)
     tau = float(np.median(np.diff(time))) if time.size > 1 else window_s
-    n_full = int(math.floor((t[-1] - start + tau) / window_s + 1e-9))
-    if n_full <= 0:
-        return np.empty(0)
-    sel = idx < n_full
-    out = np.full(n_full, -np.inf)
-    np.maximum.at(out, idx[sel], v[sel])
-    return out
+    return WindowMaxima(window_s, start).push(time, values).result(tau)
+
+
+class WindowMaxima:
+    """:func:`window_maxima` of a record that comes in chunks (the same values however it is cut).
+
+    Parameters
+    ----------
+    window_s : float
+        Window [s].
+    start : float
+        Start of the first window [s].
+    """
+
+    def __init__(self, window_s: float, start: float) -> None:
+        self.window_s, self.start = float(window_s), float(start)
+        self._max = np.full(0, -np.inf)
+        self._t_last: float | None = None
+
+    def push(self, time: np.ndarray, values: np.ndarray) -> "WindowMaxima":
+        """Add the next chunk's samples.
+
+        Parameters
+        ----------
+        time, values : ndarray, shape (T,)
+
+        Returns
+        -------
+        WindowMaxima
+            ``self``.
+        """
+        keep = time >= self.start
+        t, v = time[keep], values[keep]
+        if t.size == 0:
+            return self
+        idx = np.floor((t - self.start) / self.window_s + 1e-9).astype(np.int64)
+        top = int(idx[-1]) + 1
+        if top > self._max.size:
+            self._max = np.concatenate([self._max, np.full(max(top - self._max.size, self._max.size), -np.inf)])
+        np.maximum.at(self._max, idx, v)
+        self._t_last = float(t[-1])
+        return self
+
+    def result(self, period: float) -> np.ndarray:
+        """Maxima of the complete windows, given the record's sample period [s].
+
+        Parameters
+        ----------
+        period : float
+
+        Returns
+        -------
+        ndarray
+        """
+        if self._t_last is None:
+            return np.empty(0)
+        n_full = int(math.floor((self._t_last - self.start + period) / self.window_s + 1e-9))
+        out = np.full(max(n_full, 0), -np.inf)
+        m = min(out.size, self._max.size)
+        out[:m] = self._max[:m]
+        return out
 
 
 def pot_threshold(maxima: np.ndarray, *, target_per_window: float, quantile: float) -> tuple[float, dict]:

@@ -113,6 +113,36 @@ class LogChunks:
             raise InputError(f"no samples between t = {t0:g} s and {t1:g} s", path=self.path)
         return self._join(parts)
 
+    def stretches(self, samples: int) -> Iterator[Run]:
+        """The log as consecutive runs of exactly ``samples`` samples (the last one shorter).
+
+        The cut does not depend on how the log is read in chunks.
+
+        Parameters
+        ----------
+        samples : int
+            Samples per stretch.
+
+        Yields
+        ------
+        Run
+        """
+        parts: list[Run] = []
+        held = 0
+        for chunk in self:
+            while len(chunk):
+                take = min(samples - held, len(chunk))
+                parts.append(Run(time=chunk.time[:take], signals={k: v[:take] for k, v in chunk.signals.items()},
+                                 metadata=chunk.metadata, start_ns=chunk.start_ns))
+                chunk = Run(time=chunk.time[take:], signals={k: v[take:] for k, v in chunk.signals.items()},
+                            metadata=chunk.metadata, start_ns=chunk.start_ns)
+                held += take
+                if held == samples:
+                    yield self._join(parts)
+                    parts, held = [], 0
+        if parts:
+            yield self._join(parts)
+
     def _join(self, parts: list[Run]) -> Run:
         keys = parts[0].signals.keys()
         return Run(time=np.concatenate([p.time for p in parts]),

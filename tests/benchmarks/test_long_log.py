@@ -1,7 +1,7 @@
-"""Long logs in bounded memory (issue 12 §1): `fdtde detect` and `fdtde simulate`, whole commands.
+"""Long logs in bounded memory (issue 12 §1): `fdtde detect`, `calibrate`, `nightly` and `simulate`, whole commands.
 
 Run: ``pytest tests/benchmarks/test_long_log.py -m benchmark -s``. ``FDTDE_LONG_HOURS`` sets the
-detect log's length (default 1 h at 1 kHz = 3.6 M samples; the issue's target is 24 h at
+detect, calibrate and nightly logs' length (default 1 h at 1 kHz = 3.6 M samples; the issue's target is 24 h at
 >= 3 M samples/s end to end, peak RSS <= 1.5 GiB), ``FDTDE_SIM_HOURS`` the simulated run's
 (default 0.25 h at 1 kHz). Each prints wall time, rate and peak RSS; the memory check is that the
 peak does not grow with the length: the same command on a log a quarter as long is measured
@@ -55,6 +55,23 @@ def test_detect_on_a_long_1khz_log(tmp_path):
               f"{write_s:.1f} s): fdtde detect {wall:.1f} s = {n / wall / 1e6:.2f} M samples/s, peak RSS {peak:.2f} GiB")
         log.unlink()
     assert rows[1][3] <= 1.15 * rows[0][3] + 0.05, "peak memory grows with the log's length"
+
+
+def test_calibrate_on_a_long_1khz_log(tmp_path):
+    hours = float(os.environ.get("FDTDE_LONG_HOURS", "1"))
+    rows = []
+    for h in (hours / 4, hours):
+        n = int(h * 3600 * 1000)
+        log = tmp_path / "healthy-long.mcap"
+        synthetic_log(log, n, period=0.001, keep=False)
+        out = tmp_path / "c.json"
+        wall, peak, p = _measured([*CLI, "calibrate", str(log), "--preset", "paper", "-o", str(out), "--json"])
+        assert p.returncode == 0, p.stderr
+        rows.append(peak)
+        print(f"\nfdtde calibrate of one {h:g} h healthy log at 1 kHz ({n / 1e6:.1f} M samples): {wall:.1f} s = "
+              f"{n / wall / 1e6:.2f} M samples/s, peak RSS {peak:.2f} GiB")
+        log.unlink()
+    assert rows[1] <= 1.15 * rows[0] + 0.05, "peak memory grows with the log's length"
 
 
 def test_simulate_a_long_1khz_run(tmp_path):

@@ -1,0 +1,112 @@
+"""Calibration reads its healthy logs chunk by chunk: the result does not depend on the cut.
+
+A calibration needs exact quantiles (the CUSUM's ν, the leak sizer's bias, the envelope), least
+squares (the operating-point model), window maxima and the diagnosis bank's threshold over every
+healthy sample. Each is computed pass by pass over chunks; here every detector and method is
+calibrated on the bench plant's healthy logs whole, cut into ragged chunks, and streamed from
+their MCAP files with the residual recomputed on every pass, and the calibration files must be
+equal (every number, bit for bit).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fdtde import api
+from fdtde.detect import healthy as healthy_mod
+from fdtde.detect.calibration import calibrate_bank
+from fdtde.detect.diagnosis import bank_healthy_max
+from fdtde.io.chunks import LogChunks, open_log
+from fdtde.io.mcap_writer import write_run
+
+DETECTORS = ("threshold", "cusum", "leakage", "threshold-normalized", "cusum-normalized")
+
+
+@pytest.fixture(scope="module")
+def healthy_logs(tmp_path_factory):
+    kw = dict(preset="bench", profile="pick-and-place", duration=24.0)
+    runs = [api.simulate(seed=s, profile_seed=s, **kw) for s in (11, 12)]
+    d = tmp_path_factory.mktemp("healthy")
+    paths = []
+    for i, r in enumerate(runs):
+        paths.append(d / f"healthy-{i}.mcap")
+        write_run(r, paths[-1])
+    return runs, paths
+
+
+def _content(cal):
+    d = cal.to_dict()
+    d.pop("created")
+    d["inputs"] = [{k: v for k, v in i.items() if k not in ("path", "sha256")} for i in d["inputs"]]
+    return d
+
+
+@pytest.fixture
+def small_blocks(monkeypatch):
+    # blocks of the normal equations and the kept residuals far shorter than a log: every
+    # boundary is crossed, and every pass recomputes the residual from the file
+    monkeypatch.setattr(healthy_mod, "BLOCK_ROWS", 1000)
+    monkeypatch.setattr(healthy_mod, "KEEP_SAMPLES", 0)
+
+
+@pytest.mark.parametrize("detector,method", [("threshold", "max-margin"), ("cusum", "quantile"),
+                                             ("leakage", "max-margin"), ("threshold-normalized", "pot"),
+                                             ("cusum-normalized", "max-margin")])
+def test_chunked_calibration_equals_whole(healthy_logs, small_blocks, detector, method):
+    runs, paths = healthy_logs
+    kw = dict(detector=detector, method=method, window_s=0.1 if method == "pot" else None)
+    whole = api.calibrate(runs, **kw)
+    ragged = api.calibrate([LogChunks.of_run(r, samples=n) for r, n in zip(runs, (997, 4099))], **kw)
+    streamed = api.calibrate([open_log(p, samples=3000) for p in paths], **kw)
+    assert open_log(paths[0], samples=3000).streamed
+    assert _content(ragged) == _content(whole)
+    assert _content(streamed) == _content(whole)
+    assert whole.inputs[0]["samples"] == len(runs[0])
+    if detector == "threshold":
+        assert whole.sizer and whole.bank              # the leak sizer and the bank were learned too
+
+
+def test_residual_kept_between_passes_when_short(healthy_logs):
+    runs, paths = healthy_logs
+    from fdtde.detect.healthy import HealthyRecords, LogResiduals
+    from fdtde.estimation.lumped_tde import ResidualEstimator
+    from fdtde.estimation.residual import compute_residual, model_of
+    log = open_log(paths[0], samples=3000)
+    rec = LogResiduals(log, model_of(log), ResidualEstimator.from_dict(log.metadata["estimator"]))
+    h = HealthyRecords([rec])
+    first = [r.delta_hat.copy() for r, _ in h.chunks()]
+    again = [r.delta_hat for r, _ in h.chunks()]
+    assert rec.passes == 1 and rec.samples == len(runs[0])
+    whole = compute_residual(runs[0])
+    np.testing.assert_array_equal(np.concatenate(first), whole.delta_hat)
+    np.testing.assert_array_equal(np.concatenate(again), whole.delta_hat)
+
+
+def test_bank_on_stretches_of_a_long_log(healthy_logs, monkeypatch):
+    # a log longer than the diagnosis window is scanned in stretches of it, each with its own
+    # healthy segment; the stretches do not depend on the chunks the log is read in
+    runs, paths = healthy_logs
+    import fdtde.detect.diagnosis as diag
+    from fdtde.model.params import load_preset
+    n = len(runs[0]) // 2 + 17
+    monkeypatch.setattr(diag, "WHOLE_SAMPLES", n)
+    plant = load_preset("bench").plant
+    got = calibrate_bank([open_log(p, samples=3000) for p in paths], plant, settle_s=2.0)
+    want = []
+    for r in runs:
+        vals = []
+        for sl in (slice(0, n), slice(n, None)):
+            part = type(r)(time=r.time[sl], signals={k: v[sl] for k, v in r.signals.items()},
+                           metadata=r.metadata, start_ns=r.start_ns)
+            v = bank_healthy_max(part, plant, settle_s=2.0)
+            if v is not None:
+                vals.append(v)
+        assert len(vals) == 2                     # both halves are long enough for the bank
+        want.append(max(vals))
+    assert got["healthy_max"] == max(want) and got["runs"] == 2
+    whole = calibrate_bank(runs, plant, settle_s=2.0)
+    assert whole["healthy_max"] != got["healthy_max"]   # the whole log is not what was scanned
+    stretches = list(LogChunks.of_run(runs[0], samples=777).stretches(n))
+    assert [len(s) for s in stretches] == [n, len(runs[0]) - n]
+    np.testing.assert_array_equal(np.concatenate([s.time for s in stretches]), runs[0].time)
