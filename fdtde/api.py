@@ -154,7 +154,7 @@ def write_residual(run: Run | LogChunks | str | Path, output: str | Path, *, pre
             "max_abs_delta_hat": peak}
 
 
-def calibrate(runs: Sequence[Run | str | Path], *, detector: str = "threshold", method: str | None = None,
+def calibrate(runs: Sequence[Run | LogChunks | str | Path], *, detector: str = "threshold", method: str | None = None,
               target_far_per_hour: float | None = None, margin: float | None = None,
               quantile: float = 0.95, window_s: float | None = None, settle_s: float = SETTLE_S,
               preset: str | Preset | None = None, estimator: ResidualEstimator | None = None,
@@ -163,8 +163,9 @@ def calibrate(runs: Sequence[Run | str | Path], *, detector: str = "threshold", 
 
     Parameters
     ----------
-    runs : sequence of Run, str or Path
-        Healthy logs; one whose metadata says it is faulty is refused.
+    runs : sequence of Run, LogChunks, str or Path
+        Healthy logs (paths are opened with :func:`open_log` and read chunk by chunk, once per
+        pass the fits need); one whose metadata says it is faulty is refused.
     detector : {"threshold", "cusum", "leakage"}
         The statistic: ``|δ̂|`` (the paper's), a CUSUM of it, or the leak-size estimate Ĉ_t.
     method : {"max-margin", "quantile", "pot"}, optional

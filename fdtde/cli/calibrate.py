@@ -50,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
     from fdtde import api
     from fdtde.io.series import output_format
     output_format(args.output, (".json",))
-    runs = [api.load_log(p, preset=args.preset, **input_options(args)) for p in args.logs]
+    runs = [api.open_log(p, preset=args.preset, **input_options(args)) for p in args.logs]
     cal = api.calibrate(runs, detector=args.detector, method=args.method,
                         target_far_per_hour=args.target_far_per_hour, margin=args.margin,
                         quantile=args.quantile, window_s=args.window, settle_s=args.settle,

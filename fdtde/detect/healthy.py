@@ -124,6 +124,10 @@ class HealthyRecords:
     def values(self, fn: Callable[["Residual", dict[str, Any]], dict[str, np.ndarray]]) -> Callable[[int], Iterator]:
         """What :func:`~fdtde._util.exact_quantile.exact_quantiles` takes: ``fn(chunk, state)`` on every pass.
 
+        The first pass's values are kept for the second while they hold at most
+        :data:`KEEP_SAMPLES` samples (a filter run on short records is not run twice); beyond
+        that, ``fn`` is evaluated again.
+
         Parameters
         ----------
         fn : callable
@@ -133,7 +137,23 @@ class HealthyRecords:
         -------
         callable
         """
-        return lambda k: (fn(res, state) for res, state in self.chunks())
+        memo: list | None = []
+
+        def passes(k: int) -> Iterator:
+            nonlocal memo
+            if k > 0 and memo is not None:
+                yield from memo
+                return
+            held = 0
+            for res, state in self.chunks():
+                v = fn(res, state)
+                if k == 0 and memo is not None:
+                    held += res.time.size
+                    memo = memo if held <= KEEP_SAMPLES else None
+                    if memo is not None:
+                        memo.append(v)
+                yield v
+        return passes
 
     def first_chunks(self) -> list["Residual"]:
         """Each record's first chunk (read once)."""

@@ -446,8 +446,8 @@ def _check_memory(path: Path, size: int) -> None:
     need = size * WHOLE_READ_FACTOR
     if avail is not None and need > avail:
         raise InputError(f"{size / 2**30:.2f} GiB: reading it whole needs about {need / 2**30:.1f} GiB, more than "
-                         f"the {avail / 2**30:.1f} GiB available; detect, diagnose, residual, simulate and nightly "
-                         "stream a log in bounded memory, but this command reads it whole: give it a shorter log",
+                         f"the {avail / 2**30:.1f} GiB available; calibrate, detect, diagnose, residual, simulate "
+                         "and nightly stream a log in bounded memory, but this command reads it whole: give it a shorter log",
                          path=path)
 
 

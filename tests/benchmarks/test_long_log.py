@@ -60,7 +60,8 @@ def test_detect_on_a_long_1khz_log(tmp_path):
 def test_calibrate_on_a_long_1khz_log(tmp_path):
     hours = float(os.environ.get("FDTDE_LONG_HOURS", "1"))
     rows = []
-    for h in (hours / 4, hours):
+    # both logs longer than the diagnosis bank's stretch (2^20 samples), which bounds the memory
+    for h in (max(hours / 4, 0.5), hours):
         n = int(h * 3600 * 1000)
         log = tmp_path / "healthy-long.mcap"
         synthetic_log(log, n, period=0.001, keep=False)
