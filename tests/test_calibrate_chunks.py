@@ -110,3 +110,17 @@ def test_bank_on_stretches_of_a_long_log(healthy_logs, monkeypatch):
     stretches = list(LogChunks.of_run(runs[0], samples=777).stretches(n))
     assert [len(s) for s in stretches] == [n, len(runs[0]) - n]
     np.testing.assert_array_equal(np.concatenate([s.time for s in stretches]), runs[0].time)
+
+
+def test_calibrate_streams_a_log_too_large_to_read_whole(healthy_logs, tmp_path):
+    import json
+    import subprocess
+    import sys
+    _, paths = healthy_logs
+    out = tmp_path / "c.json"
+    p = subprocess.run([sys.executable, "-c", "import sys\nfrom fdtde.io import mcap_reader\n"
+                        "mcap_reader.available_memory = lambda: 1000\nfrom fdtde.cli import main\n"
+                        f"sys.exit(main(['calibrate', r'{paths[0]}', r'{paths[1]}', '-o', r'{out}']))"],
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    assert json.loads(out.read_text())["mu"] == api.calibrate(paths).mu

@@ -66,7 +66,7 @@ def _write_protobuf(run, path):
     from google.protobuf.wrappers_pb2 import DoubleValue
     from mcap_protobuf.writer import Writer as PbWriter
     with open(path, "wb") as fh:
-        w = PbWriter(fh)
+        w = PbWriter(fh, chunk_size=32768)     # many chunks, as a long recording has
         for k, t in enumerate(run.time):
             ns = int(1e9 + t * 1e9)
             for topic, v in (("/bench/position_m", run["y"][k]), ("/bench/reference_m", run["y_d"][k]),
@@ -78,7 +78,7 @@ def _write_protobuf(run, path):
 
 def _write_json(run, path):
     with open(path, "wb") as fh:
-        w = Writer(fh)
+        w = Writer(fh, chunk_size=32768)
         w.start()
         sid = w.register_schema("bench.State", "jsonschema", b'{"type": "object"}')
         cid = w.register_channel("/bench/state", "json", sid)

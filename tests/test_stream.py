@@ -254,7 +254,7 @@ def test_a_log_too_large_to_read_whole_is_refused_by_the_whole_log_commands(benc
     assert len(list(open_log(path))) >= 1                                    # streaming reads it anyway
     p = subprocess.run([sys.executable, "-c", "import sys\nfrom fdtde.io import mcap_reader\n"
                         "mcap_reader.available_memory = lambda: 1000\nfrom fdtde.cli import main\n"
-                        f"sys.exit(main(['calibrate', r'{path}', '-o', r'{tmp_path / 'c.json'}']))"],
+                        f"sys.exit(main(['identify', r'{path}', '-o', r'{tmp_path / 'p.toml'}']))"],
                        capture_output=True, text=True)
     assert p.returncode == 3 and len(p.stderr.strip().splitlines()) == 1 and "shorter log" in p.stderr
-    assert not (tmp_path / "c.json").exists()
+    assert not (tmp_path / "p.toml").exists()

@@ -202,6 +202,13 @@ def open_log(path: str | Path, *, map: Any = None, preset: str | None = None, re
         log = None if index is None else _streamed(p, index, samples, LoadReport(path=str(p)))
         if log is not None:
             return log
+    if map is not None and not (Path(path).is_dir() and map is None):
+        from fdtde.io.mapped_chunks import open_mapped
+        from fdtde.io.signalmap import SignalMap, load_map
+        smap = map if isinstance(map, SignalMap) else load_map(map)
+        if not p.exists():
+            raise InputError("no such file", path=p)
+        return open_mapped(path, smap, preset=preset, repair=repair, salvage=salvage, samples=samples)
     run = load_log(path, map=map, preset=preset, repair=repair, salvage=salvage)
     return LogChunks.of_run(run, path, samples)
 
@@ -216,7 +223,14 @@ class _Index:
 
 
 def _index(path: Path) -> _Index | None:
-    """The top-level records of an fdtde MCAP file, or None when the fast reader does not handle it."""
+    """The top-level records of an MCAP file, or None when the fast reader does not handle it (or they do not parse)."""
+    try:
+        return _index_records(path)
+    except (struct.error, UnicodeDecodeError, ValueError, IndexError):
+        return None                            # load_log's reader words what is wrong
+
+
+def _index_records(path: Path) -> _Index | None:
     from fdtde.io.mcap_reader import (MAGIC, OP_CHANNEL, OP_CHUNK, OP_DATA_END, OP_FOOTER, OP_MESSAGE,
                                       OP_METADATA, OP_SCHEMA, _parse_channel, _parse_schema, _str, _string_map)
     from fdtde.io.logformat import METADATA_NAME

@@ -100,17 +100,23 @@ def _u64(buf: np.ndarray, offs: np.ndarray, at: int) -> np.ndarray:
     return _uint_at(buf, offs, at, 8)
 
 
-def fast_series(raw: bytes, smap: SignalMap, path) -> dict[str, tuple[np.ndarray, np.ndarray]] | None:
+def fast_series(raw: bytes, smap: SignalMap, path, *, records=None,
+                allow_missing: bool = False) -> dict[str, tuple[np.ndarray, np.ndarray]] | None:
     """Series of every mapped signal, or None when the fast path does not apply.
 
     Parameters
     ----------
     raw : bytes
-        The MCAP file's content.
+        The MCAP file's content (or, for a file read in pieces, the magic and a stretch of its
+        top-level records).
     smap : SignalMap
         The signal map.
     path : str or Path
         Named in errors.
+    records : tuple, optional
+        :func:`message_records` of ``raw``, when already walked.
+    allow_missing : bool
+        A signal without a message in ``raw`` gets empty arrays (a piece of a file) instead of None.
 
     Returns
     -------
@@ -118,14 +124,39 @@ def fast_series(raw: bytes, smap: SignalMap, path) -> dict[str, tuple[np.ndarray
         ``{signal: (time, values)}``.
     """
     try:
-        return _fast_series(raw, smap, path)
+        return _fast_series(records or _records(raw, path), smap, allow_missing)
     except (_Fallback, struct.error, UnicodeDecodeError, ValueError, IndexError, FieldError, TypeError):
         return None
 
 
-def _fast_series(raw: bytes, smap: SignalMap, path):
+def message_records(raw: bytes, path, known: tuple[dict, dict] | None = None) -> tuple:
+    """Message records of ``raw`` (offsets into one buffer), that buffer, schemas and channels.
+
+    Parameters
+    ----------
+    raw : bytes
+        The magic and top-level records.
+    path : str or Path
+        Named in errors.
+    known : tuple of dict, optional
+        Schemas and channels defined earlier in the file: updated with those of ``raw``, and used.
+
+    Returns
+    -------
+    tuple
+        ``(offsets, buffer, schemas, channels)``.
+    """
     offs, buf, schemas, channels = _records(raw, path)
-    if offs.size == 0:
+    if known is not None:
+        known[0].update(schemas)
+        known[1].update(channels)
+        schemas, channels = known
+    return offs, buf, schemas, channels
+
+
+def _fast_series(records: tuple, smap: SignalMap, allow_missing: bool = False):
+    offs, buf, schemas, channels = records
+    if offs.size == 0 and not allow_missing:
         return None
     chan_ids = _uint_at(buf, offs, 9, 2).astype(np.int64)
     lengths = _u64(buf, offs, 1).astype(np.int64)
@@ -133,12 +164,13 @@ def _fast_series(raw: bytes, smap: SignalMap, path):
     out = {}
     cache: dict[str, Any] = {}
     for name, spec in smap.signals.items():
-        if spec.topic not in by_topic:
-            return None  # the reference reader words the error
-        cid, sid, enc = by_topic[spec.topic]
-        sel = offs[chan_ids == cid]
+        sel = offs[chan_ids == by_topic[spec.topic][0]] if spec.topic in by_topic else offs[:0]
         if sel.size == 0:
-            return None
+            if not allow_missing:
+                return None  # the reference reader words the error
+            out[name] = (np.empty(0), np.empty(0))
+            continue
+        cid, sid, enc = by_topic[spec.topic]
         if spec.topic not in cache:
             cache[spec.topic] = _topic_reader(buf, sel, lengths[chan_ids == cid], enc,
                                               schemas.get(sid), smap)

@@ -6,15 +6,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 
 from fdtde._util.errors import InputError
 from fdtde.io.mcap_reader import read_run
-from fdtde.io.resample import align, plausibility
 from fdtde.io.signalmap import SignalMap, load_map
-from fdtde.io.sources import read_sources
-from fdtde.model.params import load_preset
-from fdtde.model.sensors import chamber_pressures
 from fdtde.io.run import Run
 
 
@@ -76,24 +71,6 @@ def load_log(path: str | Path, *, map: str | Path | SignalMap | None = None, pre
         run.report = report
         return run
     smap = map_file if isinstance(map_file, SignalMap) else load_map(map_file)
-    report.map = smap.path
-    series, src = read_sources(path, smap, salvage=salvage)
-    model = load_preset(preset or "paper")
-    time, sig, ingest = align(series, period=smap.time.period, repair=repair, path=str(path))
-    signals = {"y": sig["y"], "y_d": sig["y_d"], "u": sig["u"]}
-    if not smap.needs_pressure_split:
-        signals["p1"], signals["p2"] = sig["P1"], sig["P2"]
-    else:
-        signals["p1"], signals["p2"] = chamber_pressures(np.asarray(sig["P_L"], dtype=float), model.plant.P_s)
-        ingest["pressures"] = "P1, P2 = (P_s ± P_L)/2 from the preset's P_s"
-    p = model.plant
-    plausibility(signals, stroke=p.stroke, supply=p.P_s, u_max=p.u_max, path=str(path))
-    report.ingest = ingest
-    if src.truncated:
-        report.salvage = {"lossy": True, **src.lost, "recovered_until_s": float(time[-1])}
-    run = Run(time=time, signals=signals,
-              metadata={"source": f"{src.kind} via map", "map": smap.path, "model": model.to_dict(),
-                        "sample_period_s": ingest["period_s"], "ingest": ingest}, report=report)
-    if not time.size:
-        raise InputError("no samples", path=path)
-    return run
+    # the chunked reading read to its end: a whole read and a chunked one cannot differ
+    from fdtde.io.mapped_chunks import open_mapped
+    return open_mapped(path, smap, preset=preset, repair=repair, salvage=salvage, report=report).read()

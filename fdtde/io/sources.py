@@ -261,11 +261,7 @@ def _read_mcap(path: Path, smap: SignalMap, salvage: bool, fast: bool = True) ->
         if fast is not None:
             return fast, report
     topics_wanted = {s.topic for s in smap.signals.values() if s.topic}
-    paths = {n: (parse_field_path(s.field) if s.field else []) for n, s in smap.signals.items()}
-    tpath = (None if smap.time.source in ("log_time", "publish_time")
-             else parse_field_path(smap.time.source))
-    acc: dict[str, tuple[list, list]] = {n: ([], []) for n in smap.signals}
-    seen: dict[str, int] = {}
+    samples = Samples(smap, path)
     import io
     reader = make_reader(io.BytesIO(raw), decoder_factories=_factories()) if not report.truncated else None
     try:
@@ -274,24 +270,7 @@ def _read_mcap(path: Path, smap: SignalMap, salvage: bool, fast: bool = True) ->
             reader = NonSeekingReader(io.BytesIO(raw), decoder_factories=_factories())
         it = reader.iter_decoded_messages(topics=sorted(topics_wanted) or None, log_time_order=False)
         for schema, channel, message, decoded in it:
-            seen[channel.topic] = seen.get(channel.topic, 0) + 1
-            for name, spec in smap.signals.items():
-                if spec.topic != channel.topic:
-                    continue
-                try:
-                    v = get_path(decoded, paths[name], spec.field or "") if paths[name] else decoded
-                except FieldError as exc:
-                    raise InputError(f"topic {channel.topic}: {exc}", path=path) from None
-                t = message.log_time * 1e-9
-                if tpath is None:
-                    t = getattr(message, smap.time.source) * 1e-9
-                else:  # a stamp field where the message has one; log_time elsewhere
-                    try:
-                        t = as_seconds(get_path(decoded, tpath, smap.time.source))
-                    except (FieldError, TypeError):
-                        pass
-                acc[name][0].append(t)
-                acc[name][1].append(float(v))
+            samples.add(channel.topic, decoded, message.log_time, message.publish_time)
     except InputError:
         raise
     except (McapError, struct.error, ValueError, EOFError, KeyError, TypeError) as exc:
@@ -304,19 +283,80 @@ def _read_mcap(path: Path, smap: SignalMap, salvage: bool, fast: bool = True) ->
             raise InputError(f"corrupt MCAP data ({type(exc).__name__}: {exc})", path=path) from None
         report.truncated = True
         report.lost.setdefault("error", f"{type(exc).__name__}: {exc}")
-    missing = sorted(t for t in topics_wanted if t not in seen)
+    missing = sorted(t for t in topics_wanted if t not in samples.seen)
     if missing and not report.truncated:
         all_topics = _all_topics(raw)
         raise InputError(f"no message on topic(s) {', '.join(missing)} "
                          f"(topics in the file: {', '.join(all_topics) or 'none'})", path=path)
-    out = {}
-    for name, (ts, vs) in acc.items():
+    for name, (ts, _) in samples.acc.items():
         if not ts:
             raise InputError(f"no sample of signal {name} in "
                              + ("a complete chunk of this cut-short file" if report.truncated else "the file"),
                              path=path)
-        out[name] = (np.asarray(ts), _apply(smap.signals[name], np.asarray(vs)))
-    return out, report
+    return samples.series(), report
+
+
+class Samples:
+    """The mapped signals' samples of decoded messages, in the order they come (the reference path).
+
+    Parameters
+    ----------
+    smap : SignalMap
+        Where the signals are.
+    path : str or Path
+        Named in errors.
+    """
+
+    def __init__(self, smap: SignalMap, path) -> None:
+        self.smap, self.path = smap, path
+        self.paths = {n: (parse_field_path(s.field) if s.field else []) for n, s in smap.signals.items()}
+        self.tpath = (None if smap.time.source in ("log_time", "publish_time")
+                      else parse_field_path(smap.time.source))
+        self.acc: dict[str, tuple[list, list]] = {n: ([], []) for n in smap.signals}
+        self.seen: dict[str, int] = {}
+
+    def add(self, topic: str, decoded: Any, log_time: int, publish_time: int) -> None:
+        """Take the mapped fields of one decoded message.
+
+        Parameters
+        ----------
+        topic : str
+        decoded : object
+            The decoded message.
+        log_time, publish_time : int
+            The record's times [ns].
+        """
+        smap = self.smap
+        self.seen[topic] = self.seen.get(topic, 0) + 1
+        for name, spec in smap.signals.items():
+            if spec.topic != topic:
+                continue
+            try:
+                v = get_path(decoded, self.paths[name], spec.field or "") if self.paths[name] else decoded
+            except FieldError as exc:
+                raise InputError(f"topic {topic}: {exc}", path=self.path) from None
+            t = log_time * 1e-9
+            if self.tpath is None:
+                t = (log_time if smap.time.source == "log_time" else publish_time) * 1e-9
+            else:  # a stamp field where the message has one; log_time elsewhere
+                try:
+                    t = as_seconds(get_path(decoded, self.tpath, smap.time.source))
+                except (FieldError, TypeError):
+                    pass
+            self.acc[name][0].append(t)
+            self.acc[name][1].append(float(v))
+
+    def series(self) -> Series:
+        """Time and scaled values of every signal (empty where none came); the samples are then cleared.
+
+        Returns
+        -------
+        dict of str to (ndarray, ndarray)
+        """
+        out = {name: (np.asarray(ts, dtype=float), _apply(self.smap.signals[name], np.asarray(vs, dtype=float)))
+               for name, (ts, vs) in self.acc.items()}
+        self.acc = {n: ([], []) for n in self.smap.signals}
+        return out
 
 
 def _all_topics(raw: bytes) -> list[str]:

@@ -284,8 +284,11 @@ def test_whole_calibrate_command_on_one_million_foreign_messages(fmt, million_fo
                 pass
     ref = _time.perf_counter() - t0
     t0 = _time.perf_counter()
-    p = subprocess.run([sys.executable, "-m", "fdtde.cli", "calibrate", str(path), "--map", str(tmp_path / "bench-map.toml"),
-                        "--preset", "paper", "-o", str(tmp_path / "c.json")], capture_output=True, text=True)
+    p = subprocess.run(["/usr/bin/time", "-f", "%M", sys.executable, "-m", "fdtde.cli", "calibrate", str(path),
+                        "--map", str(tmp_path / "bench-map.toml"), "--preset", "paper", "-o", str(tmp_path / "c.json")],
+                       capture_output=True, text=True)
     cmd = _time.perf_counter() - t0
-    print(f"\n{fmt}: fdtde calibrate (whole command) {cmd:.2f} s, library iteration {ref:.2f} s: "
-          f"{ref / cmd:.1f}x (exit {p.returncode}: {p.stderr.strip().splitlines()[-1] if p.stderr.strip() else ''})")
+    lines = p.stderr.strip().splitlines()
+    peak = int(lines[-1]) / 2**20 if lines and lines[-1].isdigit() else float("nan")
+    print(f"\n{fmt}: fdtde calibrate (whole command) {cmd:.2f} s, peak RSS {peak:.2f} GiB, library iteration "
+          f"{ref:.2f} s: {ref / cmd:.1f}x (exit {p.returncode}: {lines[-2] if len(lines) > 1 else ''})")

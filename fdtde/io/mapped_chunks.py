@@ -1,0 +1,261 @@
+"""Logs of other tools through a signal map, chunk by chunk: the same samples as a whole read, in bounded memory.
+
+Every mapped log becomes a :class:`~fdtde.io.chunks.LogChunks` here: its raw series are fed
+to a :class:`~fdtde.io.resample.Aligner` (the resampler's state carried from piece to piece)
+and come out as uniform :class:`~fdtde.io.run.Run` chunks in SI, checked for plausibility as
+they come. An MCAP file (a ROS 2 bag's storage, a Foxglove recording) is read in groups of its
+chunks (:data:`GROUP_BYTES`): each group through the compiled fast path
+(:func:`fdtde.io.fastmap.fast_series`) or, where that does not apply to the group, the
+reference decoders, one message at a time. CSV, MAT and TDMS files, bag directories and
+salvaged files are read whole and then aligned the same way. :func:`fdtde.io.load.load_log`
+of a mapped log is this log read to its end, so the two cannot differ
+(tests/test_mapped_chunks.py).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Callable, Iterator
+
+import numpy as np
+
+from fdtde._util.errors import InputError
+from fdtde.io.chunks import CHUNK_SAMPLES, LogChunks
+from fdtde.io.resample import Aligner, plausibility
+from fdtde.io.run import Run
+from fdtde.io.signalmap import SignalMap
+
+#: compressed bytes of MCAP chunks read and decoded at a time
+GROUP_BYTES = 16 << 20
+
+Series = dict[str, tuple[np.ndarray, np.ndarray]]
+
+
+def mapped_log(path: Path, smap: SignalMap, pieces: Callable[[], Iterator[Series]], *, model, repair: bool,
+               report, source: str, samples: int = CHUNK_SAMPLES, streamed: bool = False,
+               on_end: Callable[[np.ndarray], None] | None = None) -> LogChunks:
+    """A mapped log whose raw series come in pieces, as uniform chunks.
+
+    Parameters
+    ----------
+    path : Path
+        The log.
+    smap : SignalMap
+        Its map.
+    pieces : callable
+        Returns an iterator of raw series pieces (``{signal: (time, values)}``, scaled by the map).
+    model : Preset
+        The model: the plausibility checks and the residual's.
+    repair : bool
+        As :func:`~fdtde.io.resample.align`.
+    report : LoadReport
+        Completed with the ingest report when the log has been read to its end.
+    source : str
+        What the log is (``"mcap"``, ``"csv"``...), for the metadata.
+    samples : int
+        At most this many samples per chunk.
+    streamed : bool
+        The pieces are read from the file as they are needed.
+    on_end : callable, optional
+        Called with the last chunk's time when the log has been read (a salvage note).
+
+    Returns
+    -------
+    LogChunks
+    """
+    meta: dict[str, Any] = {"source": f"{source} via map", "map": smap.path, "model": model.to_dict()}
+    p = model.plant
+
+    def signals_of(sig: dict[str, np.ndarray], ingest: dict) -> dict[str, np.ndarray]:
+        out = {"y": sig["y"], "y_d": sig["y_d"], "u": sig["u"]}
+        if not smap.needs_pressure_split:
+            out["p1"], out["p2"] = sig["P1"], sig["P2"]
+        else:
+            from fdtde.model.sensors import chamber_pressures
+            out["p1"], out["p2"] = chamber_pressures(np.asarray(sig["P_L"], dtype=float), p.P_s)
+            ingest["pressures"] = "P1, P2 = (P_s ± P_L)/2 from the preset's P_s"
+        return out
+
+    def chunks() -> Iterator[Run]:
+        al = Aligner(period=smap.time.period, repair=repair, path=str(path))
+        ingest: dict[str, Any] = {}
+        peaks: dict[str, float] = {}
+        last = None
+
+        def emit(t: np.ndarray, sig: dict[str, np.ndarray]) -> Iterator[Run]:
+            nonlocal last
+            if not t.size:
+                return
+            if "sample_period_s" not in meta:
+                meta["sample_period_s"] = al.tau
+                meta["ingest"] = ingest
+            out = signals_of(sig, ingest)
+            plausibility(out, stroke=p.stroke, supply=p.P_s, u_max=p.u_max, path=str(path), small=False)
+            for k, v in out.items():
+                peaks[k] = max(peaks.get(k, 0.0), float(np.max(np.abs(v))))
+            for a in range(0, t.size, samples):
+                last = t[min(t.size, a + samples) - 1]
+                yield Run(time=t[a:a + samples], signals={k: v[a:a + samples] for k, v in out.items()},
+                          metadata=meta, report=report)
+
+        for piece in pieces():
+            yield from emit(*al.push(piece))
+        t, sig, rep = al.finish()
+        ingest.update(rep)
+        yield from emit(t, sig)
+        # a pressure recorded in bar or MPa is tiny, not huge: judged on the whole log's peaks
+        plausibility({k: np.array([v]) for k, v in peaks.items()}, stroke=p.stroke, supply=p.P_s,
+                     u_max=p.u_max, path=str(path))
+        report.ingest = ingest
+        if on_end is not None and last is not None:
+            on_end(last)
+
+    return LogChunks(path=path, metadata=meta, start_ns=0, report=report, streamed=streamed, _chunks=chunks)
+
+
+def open_mapped(path: str | Path, smap: SignalMap, *, preset: str | None = None, repair: bool = False,
+                salvage: bool = False, report=None, samples: int = CHUNK_SAMPLES) -> LogChunks:
+    """Any mapped log as chunks: an MCAP file group by group, anything else read whole first.
+
+    Parameters
+    ----------
+    path : str or Path
+        The log (a file, or a rosbag2 bag directory).
+    smap : SignalMap
+        Its map.
+    preset : str, optional
+        Model for the plausibility checks and the residual (default ``paper``).
+    repair, salvage : bool
+        As :func:`~fdtde.io.load.load_log`.
+    report : LoadReport, optional
+        The load report to complete (default a new one).
+    samples : int
+        At most this many samples per chunk.
+
+    Returns
+    -------
+    LogChunks
+    """
+    from fdtde.io.load import LoadReport
+    from fdtde.io.sources import read_sources, sniff
+    from fdtde.model.params import load_preset
+    path = Path(path)
+    report = report or LoadReport(path=str(path))
+    report.map = smap.path
+    model = load_preset(preset or "paper")
+    if not salvage and path.is_file() and sniff(path) == "mcap":
+        log = open_mapped_mcap(path, smap, model=model, repair=repair, report=report, samples=samples)
+        if log is not None:
+            return log
+    series, src = read_sources(path, smap, salvage=salvage)
+
+    def salvaged(t_end: float) -> None:
+        report.salvage = {"lossy": True, **src.lost, "recovered_until_s": float(t_end)}
+    return mapped_log(path, smap, lambda: iter([series]), model=model, repair=repair, report=report,
+                      source=src.kind, samples=samples, on_end=salvaged if src.truncated else None)
+
+
+def open_mapped_mcap(path: Path, smap: SignalMap, *, model, repair: bool, report,
+                     samples: int = CHUNK_SAMPLES) -> LogChunks | None:
+    """An MCAP log of another tool read group by group of its chunks, or None when it cannot be.
+
+    None (the caller reads it whole) for a file whose top-level records are not all chunks (an
+    unchunked file) or that is cut off.
+
+    Parameters
+    ----------
+    path : Path
+        The file.
+    smap : SignalMap
+        Its map.
+    model : Preset
+        The model.
+    repair : bool
+        As :func:`~fdtde.io.resample.align`.
+    report : LoadReport
+        The load report.
+    samples : int
+        At most this many samples per chunk.
+
+    Returns
+    -------
+    LogChunks or None
+    """
+    from fdtde.io.chunks import _index
+    index = _index(path)
+    if index is None:
+        return None
+    return mapped_log(path, smap, lambda: _pieces(path, index, smap), model=model, repair=repair,
+                      report=report, source="mcap", samples=samples, streamed=True)
+
+
+def _pieces(path: Path, index, smap: SignalMap) -> Iterator[Series]:
+    from fdtde.io.fastmap import fast_series, message_records
+    from fdtde.io.mcap_reader import MAGIC
+    known = (dict(index.schemas), dict(index.channels))
+    groups, cur, size = [], [], 0
+    for c in index.chunks:
+        cur.append(c)
+        size += c[1]
+        if size >= GROUP_BYTES:
+            groups.append(cur)
+            cur, size = [], 0
+    if cur:
+        groups.append(cur)
+    counts = dict.fromkeys(smap.signals, 0)
+    with path.open("rb") as fh:
+        for g in groups:
+            a, b = g[0][0], g[-1][0] + g[-1][1]
+            fh.seek(a)
+            raw = MAGIC + fh.read(b - a)
+            try:
+                rec = message_records(raw, path, known)
+                piece = fast_series(raw, smap, path, records=rec, allow_missing=True)
+                if piece is None:
+                    piece = _reference(rec, smap, path)
+            except InputError:
+                raise
+            except Exception as exc:            # a corrupt chunk: decoders raise what they raise
+                raise InputError(f"corrupt MCAP data in the chunks at bytes {a}-{b} "
+                                 f"({type(exc).__name__}: {exc})", path=path) from None
+            for k, (t, _) in piece.items():
+                counts[k] += t.size
+            yield piece
+    missing = sorted({smap.signals[k].topic for k, n in counts.items() if n == 0})
+    if missing:
+        topics = sorted({topic for _, topic, _ in known[1].values()})
+        raise InputError(f"no message on topic(s) {', '.join(missing)} "
+                         f"(topics in the file: {', '.join(topics) or 'none'})", path=path)
+
+
+def _reference(records: tuple, smap: SignalMap, path: Path) -> Series:
+    """A group's messages through the reference decoders, one at a time (what the fast path does not read)."""
+    from mcap.records import Schema
+
+    from fdtde.io.fastmap import _u64, _uint_at
+    from fdtde.io.sources import Samples, _factories
+    offs, buf, schemas, channels = records
+    samples = Samples(smap, path)
+    wanted = {s.topic for s in smap.signals.values()}
+    chan = _uint_at(buf, offs, 9, 2).astype(np.int64)
+    lens, logt, pubt = (_u64(buf, offs, at).astype(np.int64) for at in (1, 15, 23))
+    decoders: dict[int, Any] = {}
+    for i, o in enumerate(offs.tolist()):
+        cid = int(chan[i])
+        if cid not in channels or channels[cid][1] not in wanted:
+            continue
+        sid, topic, enc = channels[cid]
+        if cid not in decoders:
+            sch = schemas.get(sid)
+            schema = None if sch is None else Schema(id=sid, name=sch[0], encoding=sch[1], data=sch[2])
+            dec = None
+            for f in _factories():
+                dec = f.decoder_for(enc, schema)
+                if dec is not None:
+                    break
+            if dec is None:
+                raise InputError(f"topic {topic}: no decoder for message encoding {enc!r}", path=path)
+            decoders[cid] = dec
+        data = buf[o + 31:o + 9 + int(lens[i])].tobytes()
+        samples.add(topic, decoders[cid](data), int(logt[i]), int(pubt[i]))
+    return samples.series()
