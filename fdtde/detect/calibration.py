@@ -368,10 +368,8 @@ def calibrate(residuals: "Sequence[Residual] | HealthyRecords", inputs: list[dic
     h = HealthyRecords.of(residuals)
     if not len(h):
         raise CalibrationError("no healthy input to calibrate on")
-    firsts = h.first_chunks()
-    est = {json.dumps(r.estimator.to_dict(), sort_keys=True) for r in firsts}
-    if len(est) > 1:
-        raise CalibrationError("inputs were processed with different estimator settings")
+    if not isinstance(residuals, HealthyRecords):
+        _same_estimator(h.first_chunks())      # records in memory: checked before any work
     detector = detector or ThresholdDetector()
     s = settings
     detector.fit(h, settle_s=s.settle_s)
@@ -391,6 +389,8 @@ def calibrate(residuals: "Sequence[Residual] | HealthyRecords", inputs: list[dic
         healthy_s += kept * period
         peaks.append(peak)
         maxima.append(wm.result(period))
+    firsts = h.first_chunks()                   # after a full pass: kept (a short log) or one chunk read
+    _same_estimator(firsts)
     wmax = np.concatenate(maxima) if maxima else np.empty(0)
     stats = {"runs": len(h), "duration_s": round(healthy_s, 6),
              "max_abs": max(peaks) if peaks else None, "windows": int(wmax.size),
@@ -407,6 +407,11 @@ def calibrate(residuals: "Sequence[Residual] | HealthyRecords", inputs: list[dic
                        estimator=firsts[0].estimator.to_dict(),
                        model=firsts[0].model.to_dict(), inputs=inputs, healthy=stats,
                        expected=expected, envelope=learn_envelope(h, settle_s=s.settle_s))
+
+
+def _same_estimator(firsts: Sequence[Residual]) -> None:
+    if len({json.dumps(r.estimator.to_dict(), sort_keys=True) for r in firsts}) > 1:
+        raise CalibrationError("inputs were processed with different estimator settings")
 
 
 def _describe_fault(metadata: dict[str, Any]) -> str:
@@ -458,7 +463,6 @@ def calibrate_runs(runs: Sequence[Run | LogChunks | str | Path], *, detector: st
     from fdtde.io.chunks import open_log
 
     records: list[LogResiduals] = []
-    logs: list[LogChunks] = []
     for item in runs:
         if isinstance(item, Run):
             path = item.report.path if item.report else None
@@ -485,16 +489,16 @@ def calibrate_runs(runs: Sequence[Run | LogChunks | str | Path], *, detector: st
                                    "input; pass a preset to use one model for all")
         records.append(LogResiduals(log, model, estimator or estimator_of(log, model, explicit=chosen is not None),
                                     path=path))
-        logs.append(log)
     det = make_detector(detector) if isinstance(detector, str) else detector
     cal = calibrate(HealthyRecords(records), [], settings or CalibrationSettings(), det)
     cal.inputs = [{"path": r.path, "sha256": sha256_of(r.path) if r.path else None, "samples": r.samples,
                    "duration_s": float(r.t_last - r.t_first),
-                   "scenario": log.metadata.get("scenario"), "seed": log.metadata.get("seed"),
-                   "profile": (log.metadata.get("reference") or {}).get("type"),
-                   "healthy_in_metadata": None if log.metadata.get("healthy") is None else bool(log.metadata["healthy"])}
-                  for r, log in zip(records, logs)]
-    cal.bank = calibrate_bank(logs, records[0].model.plant, settle_s=cal.settle_s,
+                    "scenario": r.log.metadata.get("scenario"), "seed": r.log.metadata.get("seed"),
+                   "profile": (r.log.metadata.get("reference") or {}).get("type"),
+                   "healthy_in_metadata": (None if r.log.metadata.get("healthy") is None
+                                           else bool(r.log.metadata["healthy"]))}
+                  for r in records]
+    cal.bank = calibrate_bank([r.raw() for r in records], records[0].model.plant, settle_s=cal.settle_s,
                               command_delay=int(cal.estimator.get("command_delay", 0)))
     # the reference profiles the healthy logs followed (where the logs say), for the report
     cal.envelope["profiles"] = sorted({i["profile"] for i in cal.inputs if i["profile"]})

@@ -53,6 +53,20 @@ class LogResiduals:
         self.t_last: float | None = None
         self.passes = 0
         self._kept: list | None = None
+        self._raw: list | None = None
+
+    def raw(self) -> "LogChunks":
+        """The log's samples, as chunks: those kept from the last pass when short, else read again.
+
+        Returns
+        -------
+        LogChunks
+        """
+        from dataclasses import replace
+        if self._raw is None:
+            return self.log
+        kept = self._raw
+        return replace(self.log, streamed=False, _chunks=lambda: iter(kept), _between=None)
 
     def __iter__(self) -> Iterator["Residual"]:
         if self._kept is not None:
@@ -62,6 +76,7 @@ class LogResiduals:
         self.passes += 1
         rs, cond = ResidualStream(self.model, self.estimator, path=self.path), ConditionState()
         kept: list | None = []
+        raw: list = []
         n = 0
         for chunk in self.log:
             res = rs.push(chunk)
@@ -75,9 +90,11 @@ class LogResiduals:
                 kept = kept if n <= KEEP_SAMPLES else None
                 if kept is not None:
                     kept.append(res)
+                    raw.append(chunk)
             yield res
         self.samples = n
         self._kept = kept
+        self._raw = raw if kept is not None else None
 
 
 class HealthyRecords:

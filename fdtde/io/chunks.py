@@ -202,7 +202,7 @@ def open_log(path: str | Path, *, map: Any = None, preset: str | None = None, re
         log = None if index is None else _streamed(p, index, samples, LoadReport(path=str(p)))
         if log is not None:
             return log
-    if map is not None and not (Path(path).is_dir() and map is None):
+    if map is not None:
         from fdtde.io.mapped_chunks import open_mapped
         from fdtde.io.signalmap import SignalMap, load_map
         smap = map if isinstance(map, SignalMap) else load_map(map)

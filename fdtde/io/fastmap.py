@@ -390,7 +390,8 @@ def _fixed_cdr(buf, sel, size, decode, smap):
                 continue
             if not np.array_equal(sample[:, p:p + width].copy().view(dtype).ravel(), want):
                 continue
-            return buf[sel[:, None] + (start + p) + np.arange(width)].view(dtype).ravel()
+            # one compiled pass over the records (a fancy-index gather built an (n, width) index)
+            return _uint_at(buf, sel, start + p, width).astype(f"<u{width}").view(dtype)
         raise _Fallback("no stable offset")
 
     def stamp():

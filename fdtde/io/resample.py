@@ -111,7 +111,7 @@ class Aligner:
     chunks gives the same grid and values, bit for bit: the base time, period and each signal's
     median step come from the first :data:`PERIOD_S` of samples (pushes are held until every
     signal has that much, or the log ends), interpolation carries each signal's last samples,
-    and a grid instant is given out once every signal has a sample at or after it.
+    and a grid instant is given out once every signal has a sample after it.
 
     Parameters
     ----------

@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 
 import pytest
-from synthetic import synthetic_log
+from synthetic import ROS2_MAP, synthetic_log, synthetic_ros2_log
 
 pytestmark = pytest.mark.benchmark
 
@@ -71,6 +71,30 @@ def test_calibrate_on_a_long_1khz_log(tmp_path):
         rows.append(peak)
         print(f"\nfdtde calibrate of one {h:g} h healthy log at 1 kHz ({n / 1e6:.1f} M samples): {wall:.1f} s = "
               f"{n / wall / 1e6:.2f} M samples/s, peak RSS {peak:.2f} GiB")
+        log.unlink()
+    assert rows[1] <= 1.15 * rows[0] + 0.05, "peak memory grows with the log's length"
+
+
+def test_detect_on_a_long_mapped_ros2_log(tmp_path):
+    # a ROS 2 recording through a signal map: read group by group of its chunks and resampled
+    hours = float(os.environ.get("FDTDE_LONG_HOURS", "1"))
+    m = tmp_path / "map.toml"
+    m.write_text(ROS2_MAP.format(period=0.001))
+    cal_log = tmp_path / "healthy.mcap"
+    synthetic_ros2_log(cal_log, 600_000)
+    cal = tmp_path / "c.json"
+    subprocess.run([*CLI, "calibrate", str(cal_log), "--map", str(m), "--preset", "paper", "-o", str(cal)],
+                   check=True, capture_output=True)
+    rows = []
+    for h in (hours / 4, hours):
+        n = int(h * 3600 * 1000)
+        log = tmp_path / "long-ros2.mcap"
+        synthetic_ros2_log(log, n)
+        wall, peak, p = _measured([*CLI, "detect", str(log), "--map", str(m), "--calibration", str(cal), "--json"])
+        assert p.returncode == 0, p.stderr
+        rows.append(peak)
+        print(f"\n{h:g} h ROS 2 log at 1 kHz through a map ({n / 1e6:.1f} M messages, {log.stat().st_size / 2**30:.2f} GiB): "
+              f"fdtde detect {wall:.1f} s = {n / wall / 1e6:.2f} M samples/s, peak RSS {peak:.2f} GiB")
         log.unlink()
     assert rows[1] <= 1.15 * rows[0] + 0.05, "peak memory grows with the log's length"
 
