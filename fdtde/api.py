@@ -22,7 +22,8 @@ import numpy as np
 
 from fdtde._util.shipped import sample_logs
 from fdtde.control import load_gains, make_controller
-from fdtde.detect.calibration import Calibration, CalibrationSettings, calibrate_runs, load_calibration
+from fdtde.detect.calibration import Calibration, CalibrationSettings, load_calibration
+from fdtde.detect.fitting import calibrate_runs
 from fdtde.detect.detection import Detection
 from fdtde.detect.diagnosis import Diagnosis
 from fdtde.estimation.lumped_tde import ResidualEstimator

@@ -15,7 +15,7 @@ import pytest
 
 from fdtde import api
 from fdtde.detect import healthy as healthy_mod
-from fdtde.detect.calibration import calibrate_bank
+from fdtde.detect.fitting import calibrate_bank
 from fdtde.detect.diagnosis import bank_healthy_max
 from fdtde.io.chunks import LogChunks, open_log
 from fdtde.io.mcap_writer import write_run

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from fdtde.detect.base import events
-from fdtde.detect.calibration import CalibrationSettings, calibrate, load_calibration
+from fdtde.detect.calibration import CalibrationSettings, load_calibration
+from fdtde.detect.fitting import calibrate
 from fdtde.detect.thresholds import window_maxima
 from fdtde.detect.threshold import ThresholdDetector
 from fdtde._util.errors import CalibrationError, InputError, UsageError

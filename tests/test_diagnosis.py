@@ -16,7 +16,8 @@ import pytest
 
 import fdtde
 from fdtde.detect.bank_scan import scan
-from fdtde.detect.calibration import CalibrationSettings, calibrate, calibrate_bank
+from fdtde.detect.calibration import CalibrationSettings
+from fdtde.detect.fitting import calibrate, calibrate_bank
 from fdtde.detect.diagnosis import PHYSICAL, covered, decide, fit_bank, healthy_segment, whiten
 from fdtde.detect.signatures import log_residuals, signatures
 from fdtde.detect.factory import make_detector

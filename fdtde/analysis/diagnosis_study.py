@@ -194,7 +194,8 @@ def default_calibration(plant: Preset, detector: str = "cusum-normalized", secon
     -------
     Calibration
     """
-    from fdtde.detect.calibration import CalibrationSettings, calibrate, calibrate_bank
+    from fdtde.detect.calibration import CalibrationSettings
+    from fdtde.detect.fitting import calibrate, calibrate_bank
     from fdtde.detect.factory import make_detector
     from fdtde.estimation.lumped_tde import ResidualEstimator
     from fdtde.estimation.residual import compute_residual

@@ -37,7 +37,8 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from fdtde.detect.calibration import Calibration, CalibrationSettings, calibrate
+from fdtde.detect.calibration import Calibration, CalibrationSettings
+from fdtde.detect.fitting import calibrate
 from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.estimation.residual import Residual
 from fdtde.model.params import Preset

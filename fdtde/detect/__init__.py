@@ -7,7 +7,8 @@
 from __future__ import annotations
 
 from fdtde.detect.base import Alarms, Detector, Score, events
-from fdtde.detect.calibration import Calibration, CalibrationSettings, calibrate, load_calibration
+from fdtde.detect.calibration import Calibration, CalibrationSettings, load_calibration
+from fdtde.detect.fitting import calibrate
 from fdtde.detect.cusum import CusumDetector
 from fdtde.detect.detection import Detection, evaluate
 from fdtde.detect.factory import DETECTORS, make_detector, parse_detector_list

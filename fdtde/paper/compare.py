@@ -15,7 +15,8 @@ import pandas as pd
 
 from fdtde._util.metrics import tracking_indices
 from fdtde.control import make_controller
-from fdtde.detect.calibration import CalibrationSettings, calibrate
+from fdtde.detect.calibration import CalibrationSettings
+from fdtde.detect.fitting import calibrate
 from fdtde._util.errors import UsageError
 from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.model.params import Preset

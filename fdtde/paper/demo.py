@@ -10,7 +10,7 @@ from typing import Any, Callable
 
 from fdtde._util.version import __version__
 from fdtde._util.atomic import write_text_atomic
-from fdtde.detect.calibration import calibrate_runs
+from fdtde.detect.fitting import calibrate_runs
 from fdtde.io.load import load_log  # the demo reads its own logs back
 from fdtde.io.mcap_writer import write_run
 from fdtde.model.params import load_preset
