@@ -162,3 +162,20 @@ def test_a_bag_without_a_map_is_refused_with_the_way_out(bags):
     files, _ = bags
     with pytest.raises(InputError, match="pass --map"):
         load_log(files["sqlite3", "healthy-1", 1])
+
+
+def test_an_mcap_bag_is_streamed_split_after_split(bags, monkeypatch):
+    # the MCAP splits are read group by group of chunks, the resampler carried across files: the
+    # same samples as the SQLite bag, which rosbags reads whole
+    from fdtde.io import mapped_chunks
+    from fdtde.io.chunks import open_log
+    files, _ = bags
+    monkeypatch.setattr(mapped_chunks, "GROUP_BYTES", 20_000)
+    log = open_log(files["mcap", "leak-5e-8", 2], map=MAP, samples=777)
+    assert log.streamed and log.metadata["source"].startswith("rosbag2 (mcap, 2 files)")
+    parts = list(log)
+    assert len(parts) > 3
+    whole = load_log(files["sqlite3", "leak-5e-8", 2], map=MAP)
+    assert not open_log(files["sqlite3", "leak-5e-8", 2], map=MAP).streamed
+    for k in ("y", "y_d", "p1", "p2", "u"):
+        np.testing.assert_array_equal(np.concatenate([p[k] for p in parts]), whole[k])

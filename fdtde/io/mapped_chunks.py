@@ -6,8 +6,9 @@ and come out as uniform :class:`~fdtde.io.run.Run` chunks in SI, checked for pla
 they come. An MCAP file (a ROS 2 bag's storage, a Foxglove recording) is read in groups of its
 chunks (:data:`GROUP_BYTES`): each group through the compiled fast path
 (:func:`fdtde.io.fastmap.fast_series`) or, where that does not apply to the group, the
-reference decoders, one message at a time. CSV, MAT and TDMS files, bag directories and
-salvaged files are read whole and then aligned the same way. :func:`fdtde.io.load.load_log`
+reference decoders, one message at a time; a rosbag2 directory with MCAP storage so, split after
+split. CSV, MAT and TDMS files, SQLite bags and salvaged files are read whole and then aligned
+the same way. :func:`fdtde.io.load.load_log`
 of a mapped log is this log read to its end, so the two cannot differ
 (tests/test_mapped_chunks.py).
 """
@@ -147,6 +148,10 @@ def open_mapped(path: str | Path, smap: SignalMap, *, preset: str | None = None,
         log = open_mapped_mcap(path, smap, model=model, repair=repair, report=report, samples=samples)
         if log is not None:
             return log
+    if not salvage and path.is_dir():
+        log = _open_mcap_bag(path, smap, model=model, repair=repair, report=report, samples=samples)
+        if log is not None:
+            return log
     series, src = read_sources(path, smap, salvage=salvage)
 
     def salvaged(t_end: float) -> None:
@@ -185,11 +190,57 @@ def open_mapped_mcap(path: Path, smap: SignalMap, *, model, repair: bool, report
     index = _index(path)
     if index is None:
         return None
-    return mapped_log(path, smap, lambda: _pieces(path, index, smap), model=model, repair=repair,
-                      report=report, source="mcap", samples=samples, streamed=True)
+    return mapped_log(path, smap, lambda: _checked(_pieces(path, index, smap, {}), smap, path), model=model,
+                      repair=repair, report=report, source="mcap", samples=samples, streamed=True)
 
 
-def _pieces(path: Path, index, smap: SignalMap) -> Iterator[Series]:
+def _open_mcap_bag(path: Path, smap: SignalMap, *, model, repair: bool, report, samples: int) -> LogChunks | None:
+    """A rosbag2 bag with MCAP storage files, streamed file after file (None: read it whole)."""
+    from fdtde.io.chunks import _index
+    from fdtde.io.rosbag2 import bag_layout, check_topics
+    layout = bag_layout(path)
+    if layout["storage"] != "mcap" or layout["compression"] == "file":
+        return None
+    check_topics(path, layout, smap)
+    files = layout["files"]
+    indexes = [_index(f) for f in files]
+    if any(i is None for i in indexes):
+        return None
+
+    def pieces() -> Iterator[Series]:
+        channels: dict = {}
+        for f, index in zip(files, indexes):
+            yield from _pieces(f, index, smap, channels)
+        return channels
+    kind = f"rosbag2 (mcap, {len(files)} file{'s' if len(files) > 1 else ''})"
+    return mapped_log(path, smap, lambda: _checked(pieces(), smap, path), model=model, repair=repair,
+                      report=report, source=kind, samples=samples, streamed=True)
+
+
+def _checked(pieces: Iterator[Series], smap: SignalMap, path: Path) -> Iterator[Series]:
+    """The pieces, then a check that every signal got a sample (naming the topics there were)."""
+    counts = dict.fromkeys(smap.signals, 0)
+    channels = yield from _counted(pieces, counts)
+    missing = sorted({smap.signals[k].topic for k, n in counts.items() if n == 0})
+    if missing:
+        topics = sorted({topic for _, topic, _ in (channels or {}).values()})
+        raise InputError(f"no message on topic(s) {', '.join(missing)} "
+                         f"(topics in the file: {', '.join(topics) or 'none'})", path=path)
+
+
+def _counted(pieces: Iterator[Series], counts: dict[str, int]):
+    while True:
+        try:
+            piece = next(pieces)
+        except StopIteration as stop:
+            return stop.value
+        for k, (t, _) in piece.items():
+            counts[k] += t.size
+        yield piece
+
+
+def _pieces(path: Path, index, smap: SignalMap, channels: dict) -> Iterator[Series]:
+    """Raw series of each group of ``path``'s chunks; returns the channels seen (also into ``channels``)."""
     from fdtde.io.fastmap import fast_series, message_records
     from fdtde.io.mcap_reader import MAGIC
     known = (dict(index.schemas), dict(index.channels))
@@ -202,7 +253,6 @@ def _pieces(path: Path, index, smap: SignalMap) -> Iterator[Series]:
             cur, size = [], 0
     if cur:
         groups.append(cur)
-    counts = dict.fromkeys(smap.signals, 0)
     with path.open("rb") as fh:
         for g in groups:
             a, b = g[0][0], g[-1][0] + g[-1][1]
@@ -218,14 +268,9 @@ def _pieces(path: Path, index, smap: SignalMap) -> Iterator[Series]:
             except Exception as exc:            # a corrupt chunk: decoders raise what they raise
                 raise InputError(f"corrupt MCAP data in the chunks at bytes {a}-{b} "
                                  f"({type(exc).__name__}: {exc})", path=path) from None
-            for k, (t, _) in piece.items():
-                counts[k] += t.size
             yield piece
-    missing = sorted({smap.signals[k].topic for k, n in counts.items() if n == 0})
-    if missing:
-        topics = sorted({topic for _, topic, _ in known[1].values()})
-        raise InputError(f"no message on topic(s) {', '.join(missing)} "
-                         f"(topics in the file: {', '.join(topics) or 'none'})", path=path)
+    channels.update(known[1])
+    return channels
 
 
 def _reference(records: tuple, smap: SignalMap, path: Path) -> Series:

@@ -6,7 +6,8 @@ duration (``bag_0.mcap``, ``bag_1.mcap``, … or ``.db3`` for the SQLite plugin)
 
 * **MCAP storage** — each storage file is read in order by fdtde's own MCAP path (the fast
   offset-learning path for fixed-length messages, the ``mcap-ros2-support`` decoder otherwise),
-  and the series of the splits are joined.
+  and the series of the splits are joined; :func:`fdtde.io.chunks.open_log` streams the splits
+  group by group of their chunks instead (:mod:`fdtde.io.mapped_chunks`).
 * **SQLite storage** (``.db3``), and bags whose files are compressed as a whole — read with
   ``rosbags`` (a maintained pure-Python rosbag reader): it parses the metadata, opens the
   splits in order and deserializes CDR messages from the definitions stored in the bag
@@ -127,11 +128,7 @@ def read_bag(path: str | Path, smap: SignalMap, *, salvage: bool = False):
     layout = bag_layout(path)
     files = layout["files"]
     kind = f"rosbag2 ({layout['storage']}, {len(files)} file{'s' if len(files) > 1 else ''})"
-    wanted = {s.topic for s in smap.signals.values() if s.topic}
-    absent = sorted(wanted - set(layout["topics"])) if layout["topics"] else []
-    if absent:
-        raise InputError(f"no topic(s) {', '.join(absent)} in the bag (topics: "
-                         f"{', '.join(sorted(layout['topics'])) or 'none'})", path=path)
+    check_topics(path, layout, smap)
     if layout["storage"] == "mcap" and layout["compression"] != "file":
         parts, report = [], SourceReport(kind)
         for i, f in enumerate(files):
@@ -141,6 +138,25 @@ def read_bag(path: str | Path, smap: SignalMap, *, salvage: bool = False):
                 report.truncated, report.lost = True, dict(rep.lost, file=f.name)
         return _join(parts), report
     return _read_with_rosbags(Path(path), smap), SourceReport(kind)
+
+
+def check_topics(path: str | Path, layout: dict[str, Any], smap: SignalMap) -> None:
+    """Refuse a map naming a topic the bag's metadata does not list (naming those it does).
+
+    Parameters
+    ----------
+    path : str or Path
+        The bag.
+    layout : dict
+        :func:`bag_layout` of it.
+    smap : SignalMap
+        The map.
+    """
+    wanted = {s.topic for s in smap.signals.values() if s.topic}
+    absent = sorted(wanted - set(layout["topics"])) if layout["topics"] else []
+    if absent:
+        raise InputError(f"no topic(s) {', '.join(absent)} in the bag (topics: "
+                         f"{', '.join(sorted(layout['topics'])) or 'none'})", path=path)
 
 
 def _join(parts: list[dict[str, tuple[np.ndarray, np.ndarray]]]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
