@@ -109,7 +109,7 @@ def reference_of(run: Run, tau: float) -> np.ndarray:
     ref = reference_from_dict(ref_md) if isinstance(ref_md, dict) else None
     if ref is not None:
         return np.ascontiguousarray(ref.derivatives(run.time))
-    from scipy.signal import savgol_filter
+    from fdtde._util.savgol import savgol_filter
     w = max(7, int(round(0.1 / tau)) | 1)
     yd = run["y_d"]
     return np.ascontiguousarray(np.stack([yd] + [savgol_filter(yd, w, 4, deriv=d, delta=tau)
@@ -202,7 +202,7 @@ def replay(run: Run, controllers: Sequence[str], mode: str, *, preset: str | Pre
     res = compute_residual(run, preset=model, estimator=est, path=path)
     p = model.plant
     twin = dataclasses.replace(model, bench=None)   # the twin is the model of eq. (6), whatever made the log
-    from scipy.signal import savgol_filter
+    from fdtde._util.savgol import savgol_filter
     from fdtde.model.plant import true_lumped_disturbance
     # the log's δ̂ carries the TDE's own noise (RMS ~2 m/s³ per sample); injected raw, the
     # twin's TDE would see it twice. Smoothed at zero phase over SMOOTH_S it keeps the leak's step.

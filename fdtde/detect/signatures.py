@@ -100,7 +100,7 @@ def residual_equations(time: np.ndarray, y: np.ndarray, p1: np.ndarray, p2: np.n
     -------
     Residuals
     """
-    from scipy.signal import savgol_filter
+    from fdtde._util.savgol import savgol_filter
     tau = float(np.median(np.diff(time)))
     win = max(7, int(round(SG_S / tau)) | 1)
     v = savgol_filter(y, win, 3, deriv=1, delta=tau)

@@ -309,7 +309,7 @@ class CsvReference(Reference):
 
     def derivatives(self, t: np.ndarray) -> np.ndarray:
         """``[y_d, ẏ_d, ÿ_d, ⃛y_d]`` at times ``t`` (held at the ends); shape (len(t), 4)."""
-        from scipy.signal import savgol_filter
+        from fdtde._util.savgol import savgol_filter
         t = np.asarray(t, dtype=float)
         tt, yy = (np.asarray(a) for a in self._data)
         y = np.interp(t, tt, yy)
