@@ -4,10 +4,11 @@
 consecutive :class:`~fdtde.io.run.Run` chunks. An fdtde MCAP log is streamed: its top-level
 records are indexed first (so a cut-off file is refused before any work), then groups of its
 MCAP chunks are read, decompressed and gathered on a background thread while the caller
-processes the previous group; memory holds a few groups, whatever the log's length. Other logs
-(another tool's, through a signal map; a salvaged file; an MCAP layout the fast reader does not
-know) are read whole by :func:`~fdtde.io.load.load_log` and then cut into chunks, so the
-processing after reading is the same for every log.
+processes the previous group; memory holds a few groups, whatever the log's length. A log of
+another tool through a signal map is read by :mod:`fdtde.io.mapped_chunks` (an MCAP file or a
+bag of MCAP splits group by group of its chunks, resampled as it comes). Other logs (a salvaged
+file; an MCAP layout the fast reader does not know; CSV, MAT, TDMS, SQLite bags) are read whole
+and then cut into chunks, so the processing after reading is the same for every log.
 """
 
 from __future__ import annotations
