@@ -161,6 +161,8 @@ class HealthyRecords:
             if k > 0 and memo is not None:
                 yield from memo
                 return
+            if k == 0:
+                memo = []                       # a first pass (again): keep its values afresh
             held = 0
             for res, state in self.chunks():
                 v = fn(res, state)

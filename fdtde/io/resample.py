@@ -93,7 +93,7 @@ class _Signal:
             self.t = np.concatenate([self.t, t])
             self.v = np.concatenate([self.v, v])
 
-    def report(self, repair: bool) -> dict[str, Any]:
+    def report(self) -> dict[str, Any]:
         out = dict(self.rep)
         out["median_dt_s"] = self.med
         out["max_jitter_s"] = self.jitter
@@ -174,7 +174,7 @@ class Aligner:
             raise InputError("the signals overlap in time for fewer than 3 samples", path=self.path)
         report = {"period_s": self.tau, "samples": self.k, "start_s": float(self.t0),
                   "end_s": float(self.t0 + (self.k - 1) * self.tau), "time_base_s": self.base,
-                  "repair": self.repair, "signals": {n: s.report(self.repair) for n, s in self._sig.items()},
+                  "repair": self.repair, "signals": {n: s.report() for n, s in self._sig.items()},
                   "method": "linear interpolation; u held (zero-order hold)"}
         return time, out, report
 
