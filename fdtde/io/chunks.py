@@ -207,8 +207,6 @@ def open_log(path: str | Path, *, map: Any = None, preset: str | None = None, re
         from fdtde.io.mapped_chunks import open_mapped
         from fdtde.io.signalmap import SignalMap, load_map
         smap = map if isinstance(map, SignalMap) else load_map(map)
-        if not p.exists():
-            raise InputError("no such file", path=p)
         return open_mapped(path, smap, preset=preset, repair=repair, salvage=salvage, samples=samples)
     run = load_log(path, map=map, preset=preset, repair=repair, salvage=salvage)
     return LogChunks.of_run(run, path, samples)

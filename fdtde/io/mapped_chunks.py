@@ -190,7 +190,7 @@ def open_mapped_mcap(path: Path, smap: SignalMap, *, model, repair: bool, report
     index = _index(path)
     if index is None:
         return None
-    return mapped_log(path, smap, lambda: _checked(_pieces(path, index, smap, {}), smap, path), model=model,
+    return mapped_log(path, smap, lambda: _files([(path, index)], smap, path), model=model,
                       repair=repair, report=report, source="mcap", samples=samples, streamed=True)
 
 
@@ -207,40 +207,29 @@ def _open_mcap_bag(path: Path, smap: SignalMap, *, model, repair: bool, report, 
     if any(i is None for i in indexes):
         return None
 
-    def pieces() -> Iterator[Series]:
-        channels: dict = {}
-        for f, index in zip(files, indexes):
-            yield from _pieces(f, index, smap, channels)
-        return channels
     kind = f"rosbag2 (mcap, {len(files)} file{'s' if len(files) > 1 else ''})"
-    return mapped_log(path, smap, lambda: _checked(pieces(), smap, path), model=model, repair=repair,
-                      report=report, source=kind, samples=samples, streamed=True)
+    return mapped_log(path, smap, lambda: _files(list(zip(files, indexes)), smap, path), model=model,
+                      repair=repair, report=report, source=kind, samples=samples, streamed=True)
 
 
-def _checked(pieces: Iterator[Series], smap: SignalMap, path: Path) -> Iterator[Series]:
-    """The pieces, then a check that every signal got a sample (naming the topics there were)."""
+def _files(files: list, smap: SignalMap, path: Path) -> Iterator[Series]:
+    """The pieces of MCAP files one after the other, then a check that every signal got a sample."""
     counts = dict.fromkeys(smap.signals, 0)
-    channels = yield from _counted(pieces, counts)
+    channels: dict = {}
+    for f, index in files:
+        for piece in _pieces(f, index, smap, channels):
+            for k, (t, _) in piece.items():
+                counts[k] += t.size
+            yield piece
     missing = sorted({smap.signals[k].topic for k, n in counts.items() if n == 0})
     if missing:
-        topics = sorted({topic for _, topic, _ in (channels or {}).values()})
+        topics = sorted({topic for _, topic, _ in channels.values()})
         raise InputError(f"no message on topic(s) {', '.join(missing)} "
                          f"(topics in the file: {', '.join(topics) or 'none'})", path=path)
 
 
-def _counted(pieces: Iterator[Series], counts: dict[str, int]):
-    while True:
-        try:
-            piece = next(pieces)
-        except StopIteration as stop:
-            return stop.value
-        for k, (t, _) in piece.items():
-            counts[k] += t.size
-        yield piece
-
-
 def _pieces(path: Path, index, smap: SignalMap, channels: dict) -> Iterator[Series]:
-    """Raw series of each group of ``path``'s chunks; returns the channels seen (also into ``channels``)."""
+    """Raw series of each group of ``path``'s chunks; the channels it defines are added to ``channels``."""
     from fdtde.io.fastmap import fast_series, message_records
     from fdtde.io.mcap_reader import MAGIC
     known = (dict(index.schemas), dict(index.channels))
@@ -270,7 +259,6 @@ def _pieces(path: Path, index, smap: SignalMap, channels: dict) -> Iterator[Seri
                                  f"({type(exc).__name__}: {exc})", path=path) from None
             yield piece
     channels.update(known[1])
-    return channels
 
 
 def _reference(records: tuple, smap: SignalMap, path: Path) -> Series:
