@@ -12,22 +12,25 @@ first use, so ``import fdtde`` stays cheap::
     import fdtde
     cal = fdtde.calibrate(["healthy-1.mcap", "healthy-2.mcap"])
     det = cal.evaluate(fdtde.load_log("leak.mcap"))
+
+Importing fdtde changes nothing outside it: no environment variable, no matplotlib backend, no
+file. The ``fdtde`` command points Numba's on-disk cache at a folder keyed by fdtde's sources
+(:func:`configure_jit_cache`); a script or notebook that wants the same calls it first.
 """
 
+from fdtde._util.errors import CalibrationError, ExitCode, FdtdeError, InputError, UsageError
+from fdtde._util.jitcache import configure as configure_jit_cache
 from fdtde._util.version import __version__
-from fdtde._util import jitcache as _jitcache
 
-_jitcache.configure()
-
-from fdtde._util.errors import CalibrationError, ExitCode, FdtdeError, InputError, UsageError  # noqa: E402
-
-_API = ("load_log", "residual", "calibrate", "load_calibration", "evaluate", "diagnose", "simulate", "identify",
-        "replay", "compare", "sweep", "write_series", "sample_logs", "run_demo", "run_nightly",
-        "run_reproduction", "write_results_report", "Run", "Residual", "Calibration", "Detection",
-        "Identification", "Replay", "Comparison", "SweepResult", "ResidualEstimator", "Diagnosis", "FaultSpec")
+#: the names of :mod:`fdtde.api` (its ``__all__``; tests/test_api.py checks they are the same)
+_API = ("load_log", "open_log", "simulate_to", "write_residual", "LogChunks", "residual", "calibrate",
+        "load_calibration", "evaluate", "diagnose", "simulate", "identify", "replay", "compare", "sweep",
+        "write_series", "sample_logs", "run_demo", "run_nightly", "run_reproduction", "write_results_report",
+        "Run", "Residual", "Calibration", "Detection", "Identification", "Replay", "Comparison", "SweepResult",
+        "ResidualEstimator", "Diagnosis", "FaultSpec")
 
 __all__ = ["__version__", "FdtdeError", "InputError", "UsageError", "CalibrationError", "ExitCode",
-           *_API]
+           "configure_jit_cache", *_API]
 
 
 def __getattr__(name: str):

@@ -77,6 +77,16 @@ __all__ = ["load_log", "open_log", "simulate_to", "write_residual", "LogChunks",
            "Identification", "Replay", "Comparison", "SweepResult", "ResidualEstimator", "Diagnosis", "FaultSpec"]
 
 
+def _path_of(run: Run | LogChunks | str | Path) -> str | None:
+    """The path a result names: the file given, an open log's file, none for a run in memory."""
+    if isinstance(run, (str, Path)):
+        return str(run)
+    if isinstance(run, LogChunks):
+        p = str(run.path)
+        return p if p not in ("", ".") else None
+    return None
+
+
 def _as_run(run: Run | str | Path, *, map: str | Path | None = None, preset: str | None = None,
             repair: bool = False, salvage: bool = False) -> Run:
     return run if isinstance(run, Run) else load_log(run, map=map, preset=preset, repair=repair,
@@ -106,7 +116,7 @@ def residual(run: Run | str | Path, *, preset: str | Preset | None = None,
     Residual
         ``time, psi, delta_hat, p_l``; ``to_dataframe()`` gives ``t, psi1, psi2, psi3, delta_hat``.
     """
-    path = None if isinstance(run, Run) else str(run)
+    path = _path_of(run)
     r = _as_run(run, map=map, preset=preset if isinstance(preset, str) else None, repair=repair,
                 salvage=salvage)
     return compute_residual(r, preset=preset, estimator=estimator, path=path)
@@ -138,7 +148,7 @@ def write_residual(run: Run | LogChunks | str | Path, output: str | Path, *, pre
     from fdtde.io.series import SeriesWriter
     log = run if isinstance(run, (Run, LogChunks)) else open_log(
         run, map=map, preset=preset if isinstance(preset, str) else None, repair=repair, salvage=salvage)
-    path = str(run) if isinstance(run, (str, Path)) else (None if isinstance(log, Run) else str(log.path))
+    path = _path_of(run)
     explicit = preset if map is None else None
     model = model_of(log, explicit)
     rs = ResidualStream(model, estimator or estimator_of(log, model, explicit=explicit is not None), path=path)
@@ -239,7 +249,7 @@ def evaluate(run: Run | LogChunks | str | Path, calibration: Calibration | str |
     """
     cal = calibration if isinstance(calibration, Calibration) else load_calibration(calibration)
     log = run if isinstance(run, (Run, LogChunks)) else open_log(run, map=map, repair=repair, salvage=salvage)
-    path = str(run) if isinstance(run, (str, Path)) else (None if isinstance(log, Run) else str(log.path))
+    path = _path_of(run)
     return cal.evaluate(log, path=path, keep_series=keep_series)
 
 
@@ -270,7 +280,7 @@ def diagnose(run: Run | LogChunks | str | Path, calibration: Calibration | str |
         ``diagnosis``, ``candidates`` (size, 95 % interval, score), ``to_dict()``.
     """
     cal = calibration if isinstance(calibration, Calibration) else load_calibration(calibration)
-    path = None if isinstance(run, Run) else str(run)
+    path = _path_of(run)
     log = run if isinstance(run, (Run, LogChunks)) else open_log(run, map=map, repair=repair, salvage=salvage)
     return cal.diagnose(log, window_s=window_s, path=path)
 
@@ -458,7 +468,7 @@ def replay(run: Run | str | Path, controllers: Sequence[str] = ("pid", "bctde", 
     -------
     Replay
     """
-    path = None if isinstance(run, Run) else str(run)
+    path = _path_of(run)
     r = _as_run(run, map=map, preset=preset if isinstance(preset, str) else None, repair=repair,
                 salvage=salvage)
     from fdtde.analysis.replay import replay as _replay

@@ -6,6 +6,10 @@ import dataclasses
 
 import pytest
 
+import fdtde
+
+fdtde.configure_jit_cache()      # what the command does; importing fdtde no longer does it
+
 from fdtde.io.mcap_writer import write_run
 from fdtde.model.params import load_preset
 from fdtde.sim.scenarios import make_scenario

@@ -88,3 +88,9 @@ def test_help_lists_every_exit_code():
         assert f"{int(code)} {code.meaning}" in text
     sub = _cli("nightly", "--help").stdout
     assert "9 nightly: another run holds the lock" in sub.replace("\n", " ").replace("  ", " ")
+
+
+def test_an_open_log_is_named_by_its_file(log_dir):
+    cal = fdtde.calibrate([log_dir / "h1.mcap", log_dir / "h2.mcap"], detector="leakage")
+    det = fdtde.evaluate(fdtde.open_log(log_dir / "leak5.mcap"), cal)
+    assert det.to_dict()["input"] == str(log_dir / "leak5.mcap")

@@ -91,8 +91,10 @@ def test_a_killed_run_is_finished_by_the_next(tmp_path, log_dir):
     _nightly(_setup(ref, log_dir))
     crashed = tmp_path / "crashed"
     cfg = _setup(crashed, log_dir)
-    env = dict(os.environ, FDTDE_NIGHTLY_CRASH_AFTER="2")
-    assert _nightly(cfg, env=env).returncode == 99    # killed after two logs
+    killed = subprocess.run([sys.executable, str(Path(__file__).parent / "helpers" / "nightly_killed.py"), "2",
+                             "nightly", "--config", cfg, "--date", "2026-12-14"], capture_output=True, text=True,
+                            timeout=300)
+    assert killed.returncode == 99, killed.stderr    # killed after two logs
     assert len(_history(crashed)) == 2
     assert _nightly(cfg).returncode == 0             # the corrupt log was set aside before the kill
     assert _history(crashed) == _history(ref)

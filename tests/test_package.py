@@ -50,3 +50,22 @@ def test_every_file_the_readme_and_docs_link_to_is_in_the_repository():
             if not path.exists():
                 missing.append(f"{page.relative_to(root)} -> {target}")
     assert not missing, missing
+
+
+def test_import_has_no_side_effects():
+    """``import fdtde`` (and its plotting modules) sets no environment variable and no backend."""
+    import subprocess
+    import sys
+    code = ("import os, sys; before = dict(os.environ); import fdtde, fdtde.api, fdtde.report.figures, "
+            "fdtde.analysis.sweep.output; assert dict(os.environ) == before, 'environment changed'; "
+            "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot imported'")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+
+
+def test_top_level_names_are_the_api():
+    import fdtde
+    import fdtde.api
+    assert set(fdtde._API) == set(fdtde.api.__all__)
+    for name in fdtde.api.__all__:
+        assert getattr(fdtde, name) is getattr(fdtde.api, name)

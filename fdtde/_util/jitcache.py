@@ -4,7 +4,8 @@ Numba invalidates a cached function only when *its own* file changes, not when a
 function it calls changes (numba issue 6845): after an edit or an upgrade the
 closed loop would run stale controller code. Keying the cache folder by the hash
 of every source file of the package makes any change start a fresh cache.
-Imported by ``fdtde/__init__.py`` before any compiled module.
+Called by the ``fdtde`` command (:func:`fdtde.cli.main`) before any compiled module is imported;
+the library never calls it on import. A script may call :func:`fdtde.configure_jit_cache` first.
 
 Numba itself is not imported here (it costs ~0.3 s, and ``fdtde --help`` must not pay it): when it is
 not loaded yet, ``NUMBA_CACHE_DIR`` is set for it to read at its own import, and the user's original
@@ -33,7 +34,12 @@ def source_hash() -> str:
 
 
 def configure() -> None:
-    """Point Numba's cache at ``<base>/fdtde-<hash>`` if that folder is writable (module docstring)."""
+    """Point Numba's cache at ``<base>/fdtde-<hash>`` if that folder is writable (module docstring).
+
+    Sets ``NUMBA_CACHE_DIR`` (and ``FDTDE_NUMBA_CACHE_BASE``, read by child processes) and removes
+    cache folders of other fdtde sources unused for 30 days. Call it before the first compiled
+    function runs.
+    """
     import sys
 
     base = os.environ.get(BASE_ENV) or os.environ.get("NUMBA_CACHE_DIR") or os.path.join(

@@ -352,13 +352,11 @@ def fit_figure(result: Identification, path: str | Path) -> None:
     path : str or Path
         The PNG file to write.
     """
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from fdtde._util.figure import subplots
 
     from fdtde._util.atomic import atomic_output
     f = result.fit
-    fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    fig, axes = subplots(2, 1, figsize=(9, 6), sharex=True)
     axes[0].plot(f["time"], f["acc"] * 1e3, ".", ms=1, label="measured y − y0")
     axes[0].plot(f["time"], f["acc_fit"] * 1e3, ".", ms=1, label=f"fit, R² = {result.r2['mechanics']:.4f}")
     axes[0].set_ylabel("y − y0 in each window [mm]")
@@ -373,4 +371,3 @@ def fit_figure(result: Identification, path: str | Path) -> None:
     fig.tight_layout()
     with atomic_output(path, "wb") as fh:
         fig.savefig(fh, format="png", dpi=100)
-    plt.close(fig)

@@ -237,13 +237,11 @@ def replay_figure(run: Run, result: Replay, path) -> None:
     path : str or Path
         The PNG file to write.
     """
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from fdtde._util.figure import subplots
 
     from fdtde._util.atomic import atomic_output
     twin = result.mode == "twin"
-    fig, axes = plt.subplots(2 if twin else 1, 1, figsize=(9, 6 if twin else 3.5), sharex=True, squeeze=False)
+    fig, axes = subplots(2 if twin else 1, 1, figsize=(9, 6 if twin else 3.5), sharex=True, squeeze=False)
     t = run.time
     if twin:
         axes[0, 0].plot(t, run["y_d"] * 1e3, "k--", lw=0.8, label="reference")
@@ -264,4 +262,3 @@ def replay_figure(run: Run, result: Replay, path) -> None:
     fig.tight_layout()
     with atomic_output(path, "wb") as fh:
         fig.savefig(fh, format="png", dpi=100)
-    plt.close(fig)

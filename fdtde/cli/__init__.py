@@ -13,6 +13,7 @@ import sys
 from typing import Sequence
 
 from fdtde._util.errors import ExitCode, FdtdeError
+from fdtde._util.jitcache import configure as configure_jit_cache
 from fdtde._util.version import __version__
 from fdtde.cli.common import EPILOG_EXIT, Parser
 
@@ -80,6 +81,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         The exit code (:class:`~fdtde._util.errors.ExitCode`).
     """
     argv = list(sys.argv[1:] if argv is None else argv)
+    configure_jit_cache()            # the command's, not the library's: import has no side effects
     names = set(COMMANDS)
     # the subcommand is the first word that names one; options before it are the top level's
     chosen = next((a for a in argv if a in names), None)

@@ -24,14 +24,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the pipeline once."""
-    import os
-
     from fdtde._util.errors import ExitCode
     from fdtde.api import run_nightly
     from fdtde.ops.nightly import Locked
-    crash = os.environ.get("FDTDE_NIGHTLY_CRASH_AFTER")  # tests only: kill after N logs
     try:
-        code = run_nightly(args.config, night=args.date, crash_after=int(crash) if crash else None)
+        code = run_nightly(args.config, night=args.date)
     except Locked as exc:
         print(f"fdtde: another nightly run is in progress (lock {exc}); exiting", file=sys.stderr)
         return int(ExitCode.LOCKED)

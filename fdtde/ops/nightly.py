@@ -30,7 +30,6 @@ import datetime as _dt
 import fcntl
 import logging
 import math
-import os
 import shutil
 import tempfile
 from dataclasses import dataclass
@@ -221,7 +220,7 @@ def process_log(path: Path, cfg: NightlyConfig, cal: Calibration, night: str
     return row, det, preview
 
 
-def run_nightly(config: str | Path, *, night: str | None = None, crash_after: int | None = None) -> int:
+def run_nightly(config: str | Path, *, night: str | None = None) -> int:
     """Run the pipeline once.
 
     Parameters
@@ -230,8 +229,6 @@ def run_nightly(config: str | Path, *, night: str | None = None, crash_after: in
         ``nightly.toml``.
     night : str, optional
         Night to file the logs under (default today).
-    crash_after : int, optional
-        Tests only: kill the process after this many logs.
 
     Returns
     -------
@@ -256,7 +253,7 @@ def run_nightly(config: str | Path, *, night: str | None = None, crash_after: in
         codes = []
         with _Workers(fleet.scheduler) as work:
             for cfg in fleet.benches:
-                codes.append(_run(cfg, night, log, crash_after, work))
+                codes.append(_run(cfg, night, log, work))
         if fleet.is_fleet:
             write_fleet(fleet)
         if ExitCode.REJECTED in codes:
@@ -271,7 +268,7 @@ def run_nightly(config: str | Path, *, night: str | None = None, crash_after: in
         handler.close()
 
 
-def _run(cfg: NightlyConfig, night: str, log: logging.Logger, crash_after: int | None, work: "_Workers") -> int:
+def _run(cfg: NightlyConfig, night: str, log: logging.Logger, work: "_Workers") -> int:
     cal = load_calibration(cfg.calibration)
     cal_sha = sha256_of(cfg.calibration)
     _CALIBRATIONS[(str(cfg.calibration), cal_sha)] = cal     # the local work uses this one, not a second load
@@ -313,8 +310,6 @@ def _run(cfg: NightlyConfig, night: str, log: logging.Logger, crash_after: int |
                 _set_aside(path, rejected_dir, out["error"])
                 rejected += 1
                 log.warning("rejected %s: %s", path.name, out["error"])
-            if crash_after is not None and new + rejected >= crash_after:
-                os._exit(99)                        # tests: a kill in the middle of a night
         if new or rejected:
             write_night(hist, cfg, night, cal)
             write_trend(hist, cfg, cal)

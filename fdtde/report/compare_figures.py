@@ -5,10 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+from fdtde._util.figure import subplots
 
 from fdtde._util.atomic import atomic_output  # noqa: E402
 
@@ -53,7 +50,6 @@ def write_comparison_figures(cmp: "Comparison", out: str | Path, *, mu: float | 
 def _save(fig, path: Path) -> str:
     with atomic_output(path, "wb") as fh:
         fig.savefig(fh, format="png", dpi=100)
-    plt.close(fig)
     return path.name
 
 
@@ -72,7 +68,7 @@ def controllers_figure(cmp: "Comparison", path: Path) -> str:
     str
         File name.
     """
-    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    fig, axes = subplots(3, 1, figsize=(9, 8), sharex=True)
     first = next(iter(cmp.traces.values()))
     t = first.time
     axes[0].plot(t, first.signal("y_d")[0] * 1e3, "k--", lw=1, label="reference")
@@ -115,7 +111,7 @@ def residual_panel_figure(batch: "SimBatch", mu: float, paper_mu: float, scenari
     str
         File name.
     """
-    fig, ax = plt.subplots(figsize=(9, 3.2))
+    fig, ax = subplots(figsize=(9, 3.2))
     t = batch.time
     ax.plot(t, batch.signal("delta_hat")[0], lw=0.6, label=r"$\hat\delta$ (FTC's TDE)")
     ax.plot(t, batch.signal("delta")[0], "k", lw=0.8, alpha=0.6, label=r"true $\delta$")
@@ -150,7 +146,7 @@ def adaptive_gain_figure(batches: dict, scenario: int, path: Path) -> str:
     str
         File name.
     """
-    fig, ax = plt.subplots(figsize=(9, 3.2))
+    fig, ax = subplots(figsize=(9, 3.2))
     for name, b in batches.items():
         ax.plot(b.time, b.signal("eta_hat")[0], lw=1, label=name)
     ax.set_xlabel("time [s]")

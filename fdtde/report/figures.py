@@ -5,10 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Sequence
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+from fdtde._util.figure import subplots
 import numpy as np  # noqa: E402
 
 from fdtde._util.atomic import atomic_output  # noqa: E402
@@ -30,7 +27,7 @@ def residual_figure(panels: Sequence[dict], mu: float, out: str | Path, *,
     title : str
         Figure title.
     """
-    fig, axes = plt.subplots(len(panels), 1, figsize=(9, 2.6 * len(panels)), sharex=True,
+    fig, axes = subplots(len(panels), 1, figsize=(9, 2.6 * len(panels)), sharex=True,
                              squeeze=False)
     for ax, p in zip(axes[:, 0], panels):
         ax.plot(p["time"], p["delta_hat"], lw=0.6, color="tab:blue", label=r"$\hat\delta$ (TDE)")
@@ -52,7 +49,6 @@ def residual_figure(panels: Sequence[dict], mu: float, out: str | Path, *,
     fig.tight_layout()
     with atomic_output(out, "wb") as fh:
         fig.savefig(fh, format="png", dpi=110)
-    plt.close(fig)
 
 
 def tracking_figure(time: np.ndarray, runs: Sequence[dict], out: str | Path) -> None:
@@ -67,7 +63,7 @@ def tracking_figure(time: np.ndarray, runs: Sequence[dict], out: str | Path) -> 
     out : str or Path
         PNG file.
     """
-    fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+    fig, axes = subplots(3, 1, figsize=(9, 7), sharex=True)
     for r in runs:
         axes[0].plot(time, r["y"] * 1e3, lw=0.8, label=r["label"])
         axes[1].plot(time, (r["y_d"] - r["y"]) * 1e3, lw=0.6, label=r["label"])
@@ -83,4 +79,3 @@ def tracking_figure(time: np.ndarray, runs: Sequence[dict], out: str | Path) -> 
     fig.tight_layout()
     with atomic_output(out, "wb") as fh:
         fig.savefig(fh, format="png", dpi=110)
-    plt.close(fig)

@@ -6,10 +6,7 @@ import json
 from pathlib import Path
 from typing import Any, Sequence
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+from fdtde._util.figure import subplots
 import numpy as np  # noqa: E402
 
 from fdtde._util.errors import InputError  # noqa: E402
@@ -50,7 +47,6 @@ def load_results(paths: list[str]) -> dict[str, list[tuple[str, dict]]]:
 def _save(fig, path: Path) -> None:
     fig.tight_layout()
     fig.savefig(path, format="png", dpi=100)
-    plt.close(fig)
 
 
 def detect_section(items: list[tuple[str, dict]], figdir: Path) -> Section:
@@ -69,7 +65,7 @@ def detect_section(items: list[tuple[str, dict]], figdir: Path) -> Section:
     """
     rows = [[Path(d["input"]).name, d.get("detector", "threshold"), "yes" if d["alarm"] else "no",
              d["first_alarm_s"], d["detection_delay_s"], d["peak_over_mu"], d.get("ct_hat")] for _, d in items]
-    fig, ax = plt.subplots(figsize=(8, 0.4 * len(rows) + 1.8))
+    fig, ax = subplots(figsize=(8, 0.4 * len(rows) + 1.8))
     names = [r[0] for r in rows]
     vals = [r[5] for r in rows]
     ax.barh(names, vals, color=["tab:red" if r[2] == "yes" else "tab:blue" for r in rows], label="peak / μ")
@@ -102,7 +98,7 @@ def compare_section(items: list[tuple[str, dict]], figdir: Path) -> Section:
         for c, v in d["controllers"].items():
             rows.append([d["scenario"], c, v["rms_error_mm"], v.get("paper_rms_error_mm"), v["rms_effort_v"],
                          v.get("paper_rms_effort_v")])
-    fig, ax = plt.subplots(figsize=(8, 3.5))
+    fig, ax = subplots(figsize=(8, 3.5))
     labels = [f"sc.{r[0]} {r[1]}" for r in rows]
     ax.bar(np.arange(len(rows)) - 0.2, [r[2] for r in rows], 0.4, label="fdtde")
     ax.bar(np.arange(len(rows)) + 0.2, [r[3] or np.nan for r in rows], 0.4, label="paper (Table 2)")
@@ -133,7 +129,7 @@ def sweep_section(items: list[tuple[str, dict]], figdir: Path) -> Section:
     """
     _, d = items[0]
     rows = [[h["controller"], h["detector"], h["hours"], h["false_alarms"], h["far_per_hour"]] for h in d["healthy"]]
-    fig, ax = plt.subplots(figsize=(8, 3.5))
+    fig, ax = subplots(figsize=(8, 3.5))
     alphas = sorted({c["alpha"] for c in d["cells"]})
     a_ref = min(alphas, key=lambda a: abs(np.log(a / 8.0)))
     for det in sorted({c["detector"] for c in d["cells"]}):
@@ -171,7 +167,7 @@ def replay_section(items: list[tuple[str, dict]], figdir: Path) -> Section:
         for c, v in d["controllers"].items():
             rows.append([Path(p).name, d["mode"], c, v.get("rms_error_mm"), v.get("rms_command_diff_v"),
                          v["rms_effort_v"]])
-    fig, ax = plt.subplots(figsize=(8, 3.2))
+    fig, ax = subplots(figsize=(8, 3.2))
     ax.bar([f"{r[2]} ({r[1]})" for r in rows], [r[5] for r in rows], label="RMS command")
     ax.set_ylabel("RMS valve command [V]")
     ax.legend(fontsize=8)

@@ -5,10 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING, Sequence
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+from fdtde._util.figure import subplots
 import numpy as np  # noqa: E402
 
 from fdtde._util.atomic import atomic_output  # noqa: E402
@@ -22,7 +19,6 @@ def _save(fig, path: Path) -> None:
     fig.tight_layout()
     with atomic_output(path, "wb") as fh:
         fig.savefig(fh, format="png", dpi=90)
-    plt.close(fig)
 
 
 def detection_figure(det: "Detection", name: str, path: str | Path, *, onset_s: float | None = None,
@@ -48,7 +44,7 @@ def detection_figure(det: "Detection", name: str, path: str | Path, *, onset_s: 
         t, stat, size, size_std = a["time"], a["statistic"], a["size"], a["size_std"]
     else:
         t, stat, size, size_std = det.time, det.statistic, det.size, det.size_std
-    fig, axes = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
+    fig, axes = subplots(2, 1, figsize=(9, 5), sharex=True)
     ax = axes[0]
     ax.plot(t, stat, lw=0.6, label=f"{det.detector} statistic")
     ax.axhline(det.mu, color="tab:red", ls="--", lw=1, label=f"μ = {det.mu:.3g}")
@@ -107,7 +103,7 @@ def trend_figure(x: np.ndarray, c: np.ndarray, s: np.ndarray, nights: Sequence[s
     path : str or Path
         PNG file to write.
     """
-    fig, axes = plt.subplots(3, 1, figsize=(9, 8))
+    fig, axes = subplots(3, 1, figsize=(9, 8))
     ax = axes[0]
     ax.fill_between(x, c - 2 * s, c + 2 * s, alpha=0.3, label="±2σ")
     ax.plot(x, c, "o-", ms=3, label="Ĉ_t per log")
@@ -147,7 +143,7 @@ def fault_sizes_figure(by_fault: dict[str, list[tuple[float, float]]], day0: str
         PNG file to write.
     """
     n = len(by_fault)
-    fig, axes = plt.subplots(n, 1, figsize=(9, 2.2 * n + 0.6), sharex=True, squeeze=False)
+    fig, axes = subplots(n, 1, figsize=(9, 2.2 * n + 0.6), sharex=True, squeeze=False)
     for ax, (name, pts) in zip(axes[:, 0], sorted(by_fault.items())):
         x, y = np.array(pts).T
         ax.plot(x, y, "o", ms=4)

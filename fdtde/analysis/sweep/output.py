@@ -5,10 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+from fdtde._util.figure import subplots
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
@@ -117,7 +114,7 @@ def heatmaps(result: "SweepResult", out: str | Path) -> list[str]:
     names = []
     for ctrl in cfg["controllers"]:
         dets = cfg["detectors"]
-        fig, axes = plt.subplots(2, len(dets), figsize=(4.2 * len(dets), 7), squeeze=False)
+        fig, axes = subplots(2, len(dets), figsize=(4.2 * len(dets), 7), squeeze=False)
         for j, det in enumerate(dets):
             cells = [c for c in result.cells if c["controller"] == ctrl and c["detector"] == det]
             for i, (key, label, cmap) in enumerate((("median_delay_s", "median delay [s]", "viridis_r"),
@@ -149,7 +146,6 @@ def heatmaps(result: "SweepResult", out: str | Path) -> list[str]:
         target = Path(out) / f"heatmap_{ctrl}.png"
         with atomic_output(target, "wb") as fh:
             fig.savefig(fh, format="png", dpi=100)
-        plt.close(fig)
         names.append(target.name)
     return names
 
@@ -169,7 +165,7 @@ def tradeoff_figure(result: "SweepResult", out: str | Path) -> str:
     str
         File name written.
     """
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fig, ax = subplots(figsize=(7, 4.5))
     ref = None
     for ctrl in result.config["controllers"]:
         for det in result.config["detectors"]:
@@ -190,7 +186,6 @@ def tradeoff_figure(result: "SweepResult", out: str | Path) -> str:
     target = Path(out) / "tradeoff.png"
     with atomic_output(target, "wb") as fh:
         fig.savefig(fh, format="png", dpi=100)
-    plt.close(fig)
     return target.name
 
 
