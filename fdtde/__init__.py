@@ -23,19 +23,57 @@ from fdtde._util.jitcache import configure as configure_jit_cache
 from fdtde._util.version import __version__
 
 #: the names of :mod:`fdtde.api` (its ``__all__``; tests/test_api.py checks they are the same)
-_API = ("load_log", "open_log", "simulate_to", "write_residual", "LogChunks", "residual", "calibrate",
-        "load_calibration", "evaluate", "diagnose", "simulate", "identify", "replay", "compare", "sweep",
-        "write_series", "sample_logs", "run_demo", "run_nightly", "run_reproduction", "write_results_report",
-        "Run", "Residual", "Calibration", "Detection", "Identification", "Replay", "Comparison", "SweepResult",
-        "ResidualEstimator", "Diagnosis", "FaultSpec")
+_API = (
+    "load_log",
+    "open_log",
+    "simulate_to",
+    "write_residual",
+    "LogChunks",
+    "residual",
+    "calibrate",
+    "load_calibration",
+    "evaluate",
+    "diagnose",
+    "simulate",
+    "identify",
+    "replay",
+    "compare",
+    "sweep",
+    "write_series",
+    "sample_logs",
+    "run_demo",
+    "run_nightly",
+    "run_reproduction",
+    "write_results_report",
+    "Run",
+    "Residual",
+    "Calibration",
+    "Detection",
+    "Identification",
+    "Replay",
+    "Comparison",
+    "SweepResult",
+    "ResidualEstimator",
+    "Diagnosis",
+    "FaultSpec",
+)
 
-__all__ = ["__version__", "FdtdeError", "InputError", "UsageError", "CalibrationError", "ExitCode",
-           "configure_jit_cache", *_API]
+__all__ = [
+    "__version__",
+    "FdtdeError",
+    "InputError",
+    "UsageError",
+    "CalibrationError",
+    "ExitCode",
+    "configure_jit_cache",
+    *_API,
+]
 
 
 def __getattr__(name: str):
     if name in _API:
         from fdtde import api
+
         value = getattr(api, name)
         globals()[name] = value
         return value

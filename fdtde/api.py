@@ -16,28 +16,31 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Sequence
+from typing import TYPE_CHECKING, Any
+from collections.abc import Sequence
 
 import numpy as np
 
 from fdtde._util.shipped import sample_logs
 from fdtde.control import load_gains, make_controller
-from fdtde.detect.calibration import Calibration, CalibrationSettings, load_calibration
-from fdtde.detect.fitting import calibrate_runs
+from fdtde.calibration.result import Calibration, CalibrationSettings, load_calibration
+from fdtde.calibration.fitting import calibrate_runs
 from fdtde.detect.detection import Detection
-from fdtde.detect.diagnosis import Diagnosis
+from fdtde.diagnosis.bank import Diagnosis
 from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.estimation.residual import SETTLE_S, Residual, compute_residual, model_of
-from fdtde.io.chunks import CHUNK_SAMPLES, LogChunks, chunks_of, open_log
-from fdtde.io.load import load_log
+from fdtde.io.chunks import CHUNK_SAMPLES, LogChunks, chunks_of
+from fdtde.io.reader import open_log
+from fdtde.io.reader import load_log
 from fdtde.io.run import CORE_SIGNALS, Run
 from fdtde._util.errors import UsageError
 from fdtde.model.faults import FaultSpec
-from fdtde.model.params import Preset, load_preset
+from fdtde.model.params import Preset
+from fdtde.model.presets import load_preset
 from fdtde.sim.scenarios import fault_scenario, make_scenario
 from fdtde.sim.simulate import ClosedLoop
 
-if TYPE_CHECKING:                  # the lazy names below, for type checkers and linters
+if TYPE_CHECKING:  # the lazy names below, for type checkers and linters
     from fdtde.analysis.identify import Identification
     from fdtde.analysis.replay import Replay
     from fdtde.analysis.sweep.runner import SweepResult, sweep
@@ -50,31 +53,65 @@ if TYPE_CHECKING:                  # the lazy names below, for type checkers and
 
 #: re-exported names whose modules are heavy (SciPy fits, Matplotlib, Dask, pandas): imported on
 #: first use, so that ``fdtde detect`` does not pay for ``fdtde identify``'s or the reports' imports
-_LAZY = {"Identification": ("fdtde.analysis.identify", "Identification"),
-         "Replay": ("fdtde.analysis.replay", "Replay"),
-         "SweepResult": ("fdtde.analysis.sweep.runner", "SweepResult"),
-         "sweep": ("fdtde.analysis.sweep.runner", "sweep"),
-         "write_series": ("fdtde.io.series", "write_series"),
-         "Comparison": ("fdtde.paper.compare", "Comparison"),
-         "run_nightly": ("fdtde.ops.nightly", "run_nightly"),
-         "run_demo": ("fdtde.paper.demo", "run_demo"),
-         "run_reproduction": ("fdtde.paper.reproduce", "run_reproduction"),
-         "write_results_report": ("fdtde.report.inputs", "write_results_report")}
+_LAZY = {
+    "Identification": ("fdtde.analysis.identify", "Identification"),
+    "Replay": ("fdtde.analysis.replay", "Replay"),
+    "SweepResult": ("fdtde.analysis.sweep.runner", "SweepResult"),
+    "sweep": ("fdtde.analysis.sweep.runner", "sweep"),
+    "write_series": ("fdtde.io.series", "write_series"),
+    "Comparison": ("fdtde.paper.compare", "Comparison"),
+    "run_nightly": ("fdtde.ops.nightly", "run_nightly"),
+    "run_demo": ("fdtde.paper.demo", "run_demo"),
+    "run_reproduction": ("fdtde.paper.reproduce", "run_reproduction"),
+    "write_results_report": ("fdtde.report.inputs", "write_results_report"),
+}
 
 
 def __getattr__(name: str):
     if name in _LAZY:
         import importlib
+
         mod, attr = _LAZY[name]
         value = getattr(importlib.import_module(mod), attr)
         globals()[name] = value
         return value
     raise AttributeError(f"module 'fdtde.api' has no attribute {name!r}")
 
-__all__ = ["load_log", "open_log", "simulate_to", "write_residual", "LogChunks", "residual", "calibrate", "load_calibration", "evaluate", "diagnose", "simulate", "identify",
-           "replay", "compare", "sweep", "write_series", "sample_logs", "run_demo", "run_nightly",
-           "run_reproduction", "write_results_report", "Run", "Residual", "Calibration", "Detection",
-           "Identification", "Replay", "Comparison", "SweepResult", "ResidualEstimator", "Diagnosis", "FaultSpec"]
+
+__all__ = [
+    "load_log",
+    "open_log",
+    "simulate_to",
+    "write_residual",
+    "LogChunks",
+    "residual",
+    "calibrate",
+    "load_calibration",
+    "evaluate",
+    "diagnose",
+    "simulate",
+    "identify",
+    "replay",
+    "compare",
+    "sweep",
+    "write_series",
+    "sample_logs",
+    "run_demo",
+    "run_nightly",
+    "run_reproduction",
+    "write_results_report",
+    "Run",
+    "Residual",
+    "Calibration",
+    "Detection",
+    "Identification",
+    "Replay",
+    "Comparison",
+    "SweepResult",
+    "ResidualEstimator",
+    "Diagnosis",
+    "FaultSpec",
+]
 
 
 def _path_of(run: Run | LogChunks | str | Path) -> str | None:
@@ -87,15 +124,26 @@ def _path_of(run: Run | LogChunks | str | Path) -> str | None:
     return None
 
 
-def _as_run(run: Run | str | Path, *, map: str | Path | None = None, preset: str | None = None,
-            repair: bool = False, salvage: bool = False) -> Run:
-    return run if isinstance(run, Run) else load_log(run, map=map, preset=preset, repair=repair,
-                                                      salvage=salvage)
+def _as_run(
+    run: Run | str | Path,
+    *,
+    map: str | Path | None = None,
+    preset: str | None = None,
+    repair: bool = False,
+    salvage: bool = False,
+) -> Run:
+    return run if isinstance(run, Run) else load_log(run, map=map, preset=preset, repair=repair, salvage=salvage)
 
 
-def residual(run: Run | str | Path, *, preset: str | Preset | None = None,
-             estimator: ResidualEstimator | None = None, map: str | Path | None = None,
-             repair: bool = False, salvage: bool = False) -> Residual:
+def residual(
+    run: Run | str | Path,
+    *,
+    preset: str | Preset | None = None,
+    estimator: ResidualEstimator | None = None,
+    map: str | Path | None = None,
+    repair: bool = False,
+    salvage: bool = False,
+) -> Residual:
     """ψ = [y, ẏ, ÿ] (SOED, eq. 18) and the TDE residual δ̂ (eq. 20-22) of a log, offline.
 
     Parameters
@@ -117,14 +165,20 @@ def residual(run: Run | str | Path, *, preset: str | Preset | None = None,
         ``time, psi, delta_hat, p_l``; ``to_dataframe()`` gives ``t, psi1, psi2, psi3, delta_hat``.
     """
     path = _path_of(run)
-    r = _as_run(run, map=map, preset=preset if isinstance(preset, str) else None, repair=repair,
-                salvage=salvage)
+    r = _as_run(run, map=map, preset=preset if isinstance(preset, str) else None, repair=repair, salvage=salvage)
     return compute_residual(r, preset=preset, estimator=estimator, path=path)
 
 
-def write_residual(run: Run | LogChunks | str | Path, output: str | Path, *, preset: str | Preset | None = None,
-                   estimator: ResidualEstimator | None = None, map: str | Path | None = None,
-                   repair: bool = False, salvage: bool = False) -> dict[str, Any]:
+def write_residual(
+    run: Run | LogChunks | str | Path,
+    output: str | Path,
+    *,
+    preset: str | Preset | None = None,
+    estimator: ResidualEstimator | None = None,
+    map: str | Path | None = None,
+    repair: bool = False,
+    salvage: bool = False,
+) -> dict[str, Any]:
     """ψ and δ̂ of a log written to CSV, Parquet or MCAP chunk by chunk (``fdtde residual``).
 
     Memory holds one chunk: a day-long log is written in bounded memory. The columns are those
@@ -146,30 +200,58 @@ def write_residual(run: Run | LogChunks | str | Path, output: str | Path, *, pre
     """
     from fdtde.estimation.residual import ResidualStream, estimator_of
     from fdtde.io.series import SeriesWriter
-    log = run if isinstance(run, (Run, LogChunks)) else open_log(
-        run, map=map, preset=preset if isinstance(preset, str) else None, repair=repair, salvage=salvage)
+
+    log = (
+        run
+        if isinstance(run, (Run, LogChunks))
+        else open_log(run, map=map, preset=preset if isinstance(preset, str) else None, repair=repair, salvage=salvage)
+    )
     path = _path_of(run)
     explicit = preset if map is None else None
     model = model_of(log, explicit)
     rs = ResidualStream(model, estimator or estimator_of(log, model, explicit=explicit is not None), path=path)
     n, peak = 0, 0.0
     with SeriesWriter(output) as w:
-        for chunk in (chunks_of(log) if isinstance(log, Run) else log):
+        for chunk in chunks_of(log) if isinstance(log, Run) else log:
             res = rs.push(chunk)
-            w.write({"t": res.time, "psi1": res.psi[:, 0], "psi2": res.psi[:, 1], "psi3": res.psi[:, 2],
-                     "delta_hat": res.delta_hat}, run=chunk)
+            w.write(
+                {
+                    "t": res.time,
+                    "psi1": res.psi[:, 0],
+                    "psi2": res.psi[:, 1],
+                    "psi3": res.psi[:, 2],
+                    "delta_hat": res.delta_hat,
+                },
+                run=chunk,
+            )
             n += res.time.size
             if res.time.size:
                 peak = max(peak, float(np.max(np.abs(res.delta_hat))))
-    return {"input": path, "output": str(output), "format": w.format.lstrip("."), "samples": n,
-            "max_abs_delta_hat": peak}
+    return {
+        "input": path,
+        "output": str(output),
+        "format": w.format.lstrip("."),
+        "samples": n,
+        "max_abs_delta_hat": peak,
+    }
 
 
-def calibrate(runs: Sequence[Run | LogChunks | str | Path], *, detector: str = "threshold", method: str | None = None,
-              target_far_per_hour: float | None = None, margin: float | None = None,
-              quantile: float = 0.95, window_s: float | None = None, settle_s: float = SETTLE_S,
-              preset: str | Preset | None = None, estimator: ResidualEstimator | None = None,
-              map: str | Path | None = None, repair: bool = False, salvage: bool = False) -> Calibration:
+def calibrate(
+    runs: Sequence[Run | LogChunks | str | Path],
+    *,
+    detector: str = "threshold",
+    method: str | None = None,
+    target_far_per_hour: float | None = None,
+    margin: float | None = None,
+    quantile: float = 0.95,
+    window_s: float | None = None,
+    settle_s: float = SETTLE_S,
+    preset: str | Preset | None = None,
+    estimator: ResidualEstimator | None = None,
+    map: str | Path | None = None,
+    repair: bool = False,
+    salvage: bool = False,
+) -> Calibration:
     """Calibrate a detector's threshold μ on healthy logs.
 
     Parameters
@@ -211,19 +293,35 @@ def calibrate(runs: Sequence[Run | LogChunks | str | Path], *, detector: str = "
         Faulty or too few inputs, or an unusable result.
     """
     from fdtde._util.errors import UsageError
+
     method = method or ("pot" if target_far_per_hour is not None else "max-margin")
     if method != "pot" and target_far_per_hour is not None:
         raise UsageError("a target false-alarm rate goes with method 'pot' (or no method)")
     kw: dict[str, Any] = {} if target_far_per_hour is None else {"target_far_per_hour": target_far_per_hour}
-    settings = CalibrationSettings(method=method, margin=margin, settle_s=settle_s, quantile=quantile,
-                                   window_s=window_s, **kw)
-    return calibrate_runs(runs, detector=detector, settings=settings, preset=preset, estimator=estimator,
-                          map=map, repair=repair, salvage=salvage)
+    settings = CalibrationSettings(
+        method=method, margin=margin, settle_s=settle_s, quantile=quantile, window_s=window_s, **kw
+    )
+    return calibrate_runs(
+        runs,
+        detector=detector,
+        settings=settings,
+        preset=preset,
+        estimator=estimator,
+        map=map,
+        repair=repair,
+        salvage=salvage,
+    )
 
 
-def evaluate(run: Run | LogChunks | str | Path, calibration: Calibration | str | Path, *,
-             map: str | Path | None = None, repair: bool = False, salvage: bool = False,
-             keep_series: bool = True) -> Detection:
+def evaluate(
+    run: Run | LogChunks | str | Path,
+    calibration: Calibration | str | Path,
+    *,
+    map: str | Path | None = None,
+    repair: bool = False,
+    salvage: bool = False,
+    keep_series: bool = True,
+) -> Detection:
     """Alarms of a log against a calibration (``fdtde detect``; the same as ``calibration.evaluate(run)``).
 
     A path is read chunk by chunk (:func:`open_log`): with ``keep_series=False`` a log of any
@@ -253,12 +351,19 @@ def evaluate(run: Run | LogChunks | str | Path, calibration: Calibration | str |
     return cal.evaluate(log, path=path, keep_series=keep_series)
 
 
-def diagnose(run: Run | LogChunks | str | Path, calibration: Calibration | str | Path, *, window_s: float = 3.0,
-             map: str | Path | None = None, repair: bool = False, salvage: bool = False) -> Diagnosis:
+def diagnose(
+    run: Run | LogChunks | str | Path,
+    calibration: Calibration | str | Path,
+    *,
+    window_s: float = 3.0,
+    map: str | Path | None = None,
+    repair: bool = False,
+    salvage: bool = False,
+) -> Diagnosis:
     """Which fault a log's alarm is, and how big (``fdtde diagnose``; ``calibration.diagnose(run)``).
 
     A path is opened with :func:`open_log` and detected chunk by chunk; a log of over
-    :data:`fdtde.detect.diagnosis.WHOLE_SAMPLES` samples is diagnosed on the window before its
+    :data:`fdtde.diagnosis.bank.WHOLE_SAMPLES` samples is diagnosed on the window before its
     first alarm.
 
     Parameters
@@ -285,12 +390,25 @@ def diagnose(run: Run | LogChunks | str | Path, calibration: Calibration | str |
     return cal.diagnose(log, window_s=window_s, path=path)
 
 
-def simulate(*, preset: str | Preset = "paper", scenario: str = "healthy", controller: str = "ftc",
-             gains: str | Path | None = None, duration: float | None = None, seed: int = 0,
-             ct0: float | None = None, alpha: float | None = None, fault_time: float | None = None,
-             estimator: ResidualEstimator | None = None, pressure_noise: float | None = None,
-             position_quantum: float | None = None, profile: str = "sine", profile_seed: int = 0,
-             day: int = 0, faults: Sequence[FaultSpec] | None = None) -> Run:
+def simulate(
+    *,
+    preset: str | Preset = "paper",
+    scenario: str = "healthy",
+    controller: str = "ftc",
+    gains: str | Path | None = None,
+    duration: float | None = None,
+    seed: int = 0,
+    ct0: float | None = None,
+    alpha: float | None = None,
+    fault_time: float | None = None,
+    estimator: ResidualEstimator | None = None,
+    pressure_noise: float | None = None,
+    position_quantum: float | None = None,
+    profile: str = "sine",
+    profile_seed: int = 0,
+    day: int = 0,
+    faults: Sequence[FaultSpec] | None = None,
+) -> Run:
     """One closed-loop run of the EHA (eq. 6-8) with sensors and an optional leak (eq. 3-4).
 
     Parameters
@@ -332,38 +450,81 @@ def simulate(*, preset: str | Preset = "paper", scenario: str = "healthy", contr
         Measurements and ground truth (``x1, x2, x3, c_t, delta``); write it with
         :func:`fdtde.io.mcap_writer.write_run`.
     """
-    return _closed_loop(preset=preset, scenario=scenario, controller=controller, gains=gains, duration=duration,
-                        seed=seed, ct0=ct0, alpha=alpha, fault_time=fault_time, estimator=estimator,
-                        pressure_noise=pressure_noise, position_quantum=position_quantum, profile=profile,
-                        profile_seed=profile_seed, day=day, faults=faults).advance().run(0)
+    return (
+        _closed_loop(
+            preset=preset,
+            scenario=scenario,
+            controller=controller,
+            gains=gains,
+            duration=duration,
+            seed=seed,
+            ct0=ct0,
+            alpha=alpha,
+            fault_time=fault_time,
+            estimator=estimator,
+            pressure_noise=pressure_noise,
+            position_quantum=position_quantum,
+            profile=profile,
+            profile_seed=profile_seed,
+            day=day,
+            faults=faults,
+        )
+        .advance()
+        .run(0)
+    )
 
 
-def _closed_loop(*, preset: str | Preset = "paper", scenario: str = "healthy", controller: str = "ftc",
-             gains: str | Path | None = None, duration: float | None = None, seed: int = 0,
-             ct0: float | None = None, alpha: float | None = None, fault_time: float | None = None,
-             estimator: ResidualEstimator | None = None, pressure_noise: float | None = None,
-             position_quantum: float | None = None, profile: str = "sine", profile_seed: int = 0,
-             day: int = 0, faults: Sequence[FaultSpec] | None = None) -> ClosedLoop:
+def _closed_loop(
+    *,
+    preset: str | Preset = "paper",
+    scenario: str = "healthy",
+    controller: str = "ftc",
+    gains: str | Path | None = None,
+    duration: float | None = None,
+    seed: int = 0,
+    ct0: float | None = None,
+    alpha: float | None = None,
+    fault_time: float | None = None,
+    estimator: ResidualEstimator | None = None,
+    pressure_noise: float | None = None,
+    position_quantum: float | None = None,
+    profile: str = "sine",
+    profile_seed: int = 0,
+    day: int = 0,
+    faults: Sequence[FaultSpec] | None = None,
+) -> ClosedLoop:
     p = preset if isinstance(preset, Preset) else load_preset(preset)
-    changes = {k: v for k, v in (("pressure_noise_std", pressure_noise),
-                                 ("position_quantum", position_quantum)) if v is not None}
+    changes = {
+        k: v
+        for k, v in (("pressure_noise_std", pressure_noise), ("position_quantum", position_quantum))
+        if v is not None
+    }
     if changes:
         p = dataclasses.replace(p, sensors=dataclasses.replace(p.sensors, **changes))
     if faults:
         if scenario != "healthy" or ct0 is not None:
             raise UsageError("give either a leak scenario (--scenario, --ct0) or faults (--fault), not both")
-        scen = fault_scenario(list(faults), duration=30.0 if duration is None else duration, profile=profile,
-                              profile_seed=profile_seed)
+        scen = fault_scenario(
+            list(faults), duration=30.0 if duration is None else duration, profile=profile, profile_seed=profile_seed
+        )
     else:
-        scen = make_scenario(scenario, duration=duration, ct0=ct0, alpha=alpha, fault_time=fault_time,
-                             profile=profile, profile_seed=profile_seed)
+        scen = make_scenario(
+            scenario,
+            duration=duration,
+            ct0=ct0,
+            alpha=alpha,
+            fault_time=fault_time,
+            profile=profile,
+            profile_seed=profile_seed,
+        )
     source = str(gains) if gains else (f"preset {p.name}" if p.controllers else "defaults")
     ctrl = make_controller(controller, p.gains(load_gains(gains) if gains else None), source)
     return ClosedLoop(p, scen, seeds=[seed], controller=ctrl, estimator=estimator, days=[day])
 
 
-def simulate_to(path: str | Path, *, chunk_samples: int = CHUNK_SAMPLES, progress: Any = None,
-                **kwargs: Any) -> dict[str, Any]:
+def simulate_to(
+    path: str | Path, *, chunk_samples: int = CHUNK_SAMPLES, progress: Any = None, **kwargs: Any
+) -> dict[str, Any]:
     """Simulate one run (the arguments of :func:`simulate`) and write it as an fdtde MCAP log, chunk by chunk.
 
     Memory holds one chunk, so a day at 1 kHz (``duration=86400``) is written in bounded memory;
@@ -387,6 +548,7 @@ def simulate_to(path: str | Path, *, chunk_samples: int = CHUNK_SAMPLES, progres
     """
     from fdtde._util.atomic import atomic_output
     from fdtde.io.mcap_writer import RunWriter
+
     loop = _closed_loop(**kwargs)
     bar = progress(loop.samples) if progress else None
     sq_e = sq_u = 0.0
@@ -395,8 +557,13 @@ def simulate_to(path: str | Path, *, chunk_samples: int = CHUNK_SAMPLES, progres
         while not loop.done:
             run = loop.advance(chunk_samples).run(0)
             if writer is None:
-                writer = RunWriter(fh, metadata=run.metadata, start_ns=run.start_ns, period=loop.tau,
-                                   extra=tuple(k for k in run.signals if k not in CORE_SIGNALS))
+                writer = RunWriter(
+                    fh,
+                    metadata=run.metadata,
+                    start_ns=run.start_ns,
+                    period=loop.tau,
+                    extra=tuple(k for k in run.signals if k not in CORE_SIGNALS),
+                )
             writer.write(run)
             sq_e += float(np.sum((run["x1"] - run["y_d"]) ** 2))
             sq_u += float(np.sum(run["u"] ** 2))
@@ -406,12 +573,23 @@ def simulate_to(path: str | Path, *, chunk_samples: int = CHUNK_SAMPLES, progres
     if bar is not None:
         bar.close()
     n = loop.samples
-    return {"samples": n, "metadata": loop.metadata[0], "rms_error_mm": float(np.sqrt(sq_e / n)) * 1e3,
-            "rms_effort_v": float(np.sqrt(sq_u / n))}
+    return {
+        "samples": n,
+        "metadata": loop.metadata[0],
+        "rms_error_mm": float(np.sqrt(sq_e / n)) * 1e3,
+        "rms_effort_v": float(np.sqrt(sq_u / n)),
+    }
 
 
-def identify(run: Run | str | Path, *, preset: str | Preset | None = None, window_s: float = 0.5,
-             map: str | Path | None = None, repair: bool = False, salvage: bool = False) -> Identification:
+def identify(
+    run: Run | str | Path,
+    *,
+    preset: str | Preset | None = None,
+    window_s: float = 0.5,
+    map: str | Path | None = None,
+    repair: bool = False,
+    salvage: bool = False,
+) -> Identification:
     """Identify g_a, g_b, h_a, h_b (h_c held) from a healthy log by integral-form least squares.
 
     Parameters
@@ -432,18 +610,29 @@ def identify(run: Run | str | Path, *, preset: str | Preset | None = None, windo
     Identification
     """
     from fdtde._util.errors import UsageError
-    r = _as_run(run, map=map, preset=preset if isinstance(preset, str) else None, repair=repair,
-                salvage=salvage)
+
+    r = _as_run(run, map=map, preset=preset if isinstance(preset, str) else None, repair=repair, salvage=salvage)
     if r.healthy is False:
-        raise UsageError(f"{run if not isinstance(run, Run) else 'run'}: its metadata says the run is "
-                         "faulty; identify on a healthy log")
+        raise UsageError(
+            f"{run if not isinstance(run, Run) else 'run'}: its metadata says the run is "
+            "faulty; identify on a healthy log"
+        )
     from fdtde.analysis.identify import identify as _identify
+
     return _identify(r, model_of(r, preset), window_s=window_s)
 
 
-def replay(run: Run | str | Path, controllers: Sequence[str] = ("pid", "bctde", "ftc"), *,
-           mode: str = "shadow", preset: str | Preset | None = None, gains: str | Path | None = None,
-           map: str | Path | None = None, repair: bool = False, salvage: bool = False) -> Replay:
+def replay(
+    run: Run | str | Path,
+    controllers: Sequence[str] = ("pid", "bctde", "ftc"),
+    *,
+    mode: str = "shadow",
+    preset: str | Preset | None = None,
+    gains: str | Path | None = None,
+    map: str | Path | None = None,
+    repair: bool = False,
+    salvage: bool = False,
+) -> Replay:
     """Replay a log through alternative controllers (``shadow`` or ``twin``).
 
     Parameters
@@ -469,16 +658,28 @@ def replay(run: Run | str | Path, controllers: Sequence[str] = ("pid", "bctde", 
     Replay
     """
     path = _path_of(run)
-    r = _as_run(run, map=map, preset=preset if isinstance(preset, str) else None, repair=repair,
-                salvage=salvage)
+    r = _as_run(run, map=map, preset=preset if isinstance(preset, str) else None, repair=repair, salvage=salvage)
     from fdtde.analysis.replay import replay as _replay
-    return _replay(r, list(controllers), mode, preset=preset if map is None else None,
-                   gains=load_gains(gains) if gains else None, path=path)
+
+    return _replay(
+        r,
+        list(controllers),
+        mode,
+        preset=preset if map is None else None,
+        gains=load_gains(gains) if gains else None,
+        path=path,
+    )
 
 
-def compare(scenario: int | str = 1, controllers: Sequence[str] = ("pid", "bctde", "ftc"), *,
-            seeds: int = 1, preset: str | Preset = "paper", gains: str | Path | None = None,
-            keep_traces: bool = False) -> Comparison:
+def compare(
+    scenario: int | str = 1,
+    controllers: Sequence[str] = ("pid", "bctde", "ftc"),
+    *,
+    seeds: int = 1,
+    preset: str | Preset = "paper",
+    gains: str | Path | None = None,
+    keep_traces: bool = False,
+) -> Comparison:
     """The paper's performance indices (eq. 39) per controller on scenario 1 or 2 (Table 2).
 
     Parameters
@@ -501,8 +702,15 @@ def compare(scenario: int | str = 1, controllers: Sequence[str] = ("pid", "bctde
     Comparison
     """
     from fdtde.paper.compare import compare as _compare, scenario_name
+
     scenario_name(scenario)
     p = preset if isinstance(preset, Preset) else load_preset(preset)
-    return _compare(p, int(scenario), list(controllers), seeds=seeds,
-                    gains=load_gains(gains) if gains else None, gains_source=str(gains or "defaults"),
-                    keep_traces=keep_traces)
+    return _compare(
+        p,
+        int(scenario),
+        list(controllers),
+        seeds=seeds,
+        gains=load_gains(gains) if gains else None,
+        gains_source=str(gains or "defaults"),
+        keep_traces=keep_traces,
+    )

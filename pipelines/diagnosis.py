@@ -78,7 +78,7 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="6 runs per cell, for trying changes")
     args = ap.parse_args(argv)
     from fdtde.analysis.diagnosis_study import DiagnosisDesign, default_calibration, run_diagnosis_study
-    from fdtde.model.params import load_preset
+    from fdtde.model.presets import load_preset
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.time()

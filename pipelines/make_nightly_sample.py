@@ -14,7 +14,7 @@ import shutil
 from pathlib import Path
 
 from fdtde.io.mcap_writer import write_run
-from fdtde.model.params import load_preset
+from fdtde.model.presets import load_preset
 from fdtde.ops.nightly import load_config, run_nightly
 from fdtde.sim.scenarios import make_scenario
 from fdtde.sim.simulate import simulate

@@ -32,7 +32,7 @@ def identified_preset(out: Path):
     import fdtde
     from fdtde.analysis.excite import excitation, write_excitation
     from fdtde.analysis.identify import identify, write_preset
-    from fdtde.model.params import load_preset
+    from fdtde.model.presets import load_preset
     bench = load_preset("bench")
     with tempfile.TemporaryDirectory() as tmp:
         ref = Path(tmp) / "excite.csv"
@@ -169,7 +169,7 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="a small design, for trying changes")
     args = ap.parse_args(argv)
     from fdtde.analysis.robustness import run_study
-    from fdtde.model.params import load_preset
+    from fdtde.model.presets import load_preset
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.time()

@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 
 import fdtde
-from fdtde.detect.calibration import CalibrationSettings
+from fdtde.calibration.result import CalibrationSettings
 
 
 def _cli(*args):

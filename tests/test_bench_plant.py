@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from fdtde.model.bench import B_WSP, BenchEffects, bench_rhs, bench_rk4, bulk_modulus
-from fdtde.model.params import load_preset
+from fdtde.model.presets import load_preset
 from fdtde.sim.scenarios import make_scenario
 from fdtde.sim.simulate import day_conditions, simulate
 

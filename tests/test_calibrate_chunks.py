@@ -14,10 +14,13 @@ import numpy as np
 import pytest
 
 from fdtde import api
-from fdtde.detect import healthy as healthy_mod
-from fdtde.detect.fitting import calibrate_bank
-from fdtde.detect.diagnosis import bank_healthy_max
-from fdtde.io.chunks import LogChunks, open_log
+from fdtde._util import normal_sums
+from fdtde.calibration import healthy as healthy_mod
+from fdtde.detect import records as records_mod
+from fdtde.calibration.fitting import calibrate_bank
+from fdtde.diagnosis.bank import bank_healthy_max
+from fdtde.io.chunks import LogChunks
+from fdtde.io.reader import open_log
 from fdtde.io.mcap_writer import write_run
 
 DETECTORS = ("threshold", "cusum", "leakage", "threshold-normalized", "cusum-normalized")
@@ -46,8 +49,9 @@ def _content(cal):
 def small_blocks(monkeypatch):
     # blocks of the normal equations and the kept residuals far shorter than a log: every
     # boundary is crossed, and every pass recomputes the residual from the file
-    monkeypatch.setattr(healthy_mod, "BLOCK_ROWS", 1000)
+    monkeypatch.setattr(normal_sums, "BLOCK_ROWS", 1000)
     monkeypatch.setattr(healthy_mod, "KEEP_SAMPLES", 0)
+    monkeypatch.setattr(records_mod, "KEEP_SAMPLES", 0)
 
 
 @pytest.mark.parametrize("detector,method", [("threshold", "max-margin"), ("cusum", "quantile"),
@@ -69,11 +73,12 @@ def test_chunked_calibration_equals_whole(healthy_logs, small_blocks, detector, 
 
 def test_residual_kept_between_passes_when_short(healthy_logs):
     runs, paths = healthy_logs
-    from fdtde.detect.healthy import HealthyRecords, LogResiduals
+    from fdtde.detect.records import HealthyRecords
+    from fdtde.calibration.healthy import HealthyLog
     from fdtde.estimation.lumped_tde import ResidualEstimator
     from fdtde.estimation.residual import compute_residual, model_of
     log = open_log(paths[0], samples=3000)
-    rec = LogResiduals(log, model_of(log), ResidualEstimator.from_dict(log.metadata["estimator"]))
+    rec = HealthyLog(log, model_of(log), ResidualEstimator.from_dict(log.metadata["estimator"]))
     h = HealthyRecords([rec])
     first = [r.delta_hat.copy() for r, _ in h.chunks()]
     again = [r.delta_hat for r, _ in h.chunks()]
@@ -87,8 +92,8 @@ def test_bank_on_stretches_of_a_long_log(healthy_logs, monkeypatch):
     # a log longer than the diagnosis window is scanned in stretches of it, each with its own
     # healthy segment; the stretches do not depend on the chunks the log is read in
     runs, paths = healthy_logs
-    import fdtde.detect.diagnosis as diag
-    from fdtde.model.params import load_preset
+    import fdtde.diagnosis.bank as diag
+    from fdtde.model.presets import load_preset
     n = len(runs[0]) // 2 + 17
     monkeypatch.setattr(diag, "WHOLE_SAMPLES", n)
     plant = load_preset("bench").plant

@@ -26,13 +26,13 @@ BOUND_MM = {"pid": 8.0,            # 6.55
 
 @pytest.fixture(scope="module")
 def scenario1():
-    from fdtde.model.params import load_preset
+    from fdtde.model.presets import load_preset
     return compare(load_preset("paper"), 1, list(CONTROLLERS), seeds=3)
 
 
 @pytest.fixture(scope="module")
 def scenario2():
-    from fdtde.model.params import load_preset
+    from fdtde.model.presets import load_preset
     return compare(load_preset("paper"), 2, list(CONTROLLERS), seeds=3)
 
 

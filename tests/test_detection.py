@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 
 from fdtde.detect.base import events
-from fdtde.detect.calibration import CalibrationSettings, load_calibration
-from fdtde.detect.fitting import calibrate
-from fdtde.detect.thresholds import window_maxima
+from fdtde.calibration.result import CalibrationSettings, load_calibration
+from fdtde.calibration.fitting import calibrate_residuals
+from fdtde.calibration.thresholds import window_maxima
 from fdtde.detect.threshold import ThresholdDetector
 from fdtde._util.errors import CalibrationError, InputError, UsageError
 from fdtde.estimation.lumped_tde import ResidualEstimator
-from fdtde.model.params import load_preset
+from fdtde.model.presets import load_preset
 from fdtde.estimation.residual import Residual
 
 
@@ -60,7 +60,7 @@ def test_max_margin_is_margin_times_healthy_peak():
     runs = [_residual(rng.normal(size=6000)) for _ in range(2)]
     runs[1].delta_hat[3000] = 9.0
     runs[0].delta_hat[10] = 50.0            # inside the settling time: ignored
-    cal = calibrate(runs, [], CalibrationSettings(margin=1.25))
+    cal = calibrate_residuals(runs, [], CalibrationSettings(margin=1.25))
     assert cal.mu == pytest.approx(1.25 * 9.0)
     assert cal.healthy["runs"] == 2
 
@@ -68,19 +68,19 @@ def test_max_margin_is_margin_times_healthy_peak():
 def test_quantile_method_and_its_data_requirement():
     rng = np.random.default_rng(1)
     runs = [_residual(rng.normal(size=6001)) for _ in range(2)]  # 2 x 29 windows of 1 s
-    cal = calibrate(runs, [], CalibrationSettings(method="quantile", quantile=0.95, margin=1.0))
+    cal = calibrate_residuals(runs, [], CalibrationSettings(method="quantile", quantile=0.95, margin=1.0))
     wmax = np.concatenate([window_maxima(r.time, np.abs(r.delta_hat), 1.0, 1.0) for r in runs])
     assert cal.mu == pytest.approx(np.quantile(wmax, 0.95))
     assert 0 < cal.expected["far_per_hour"] < 0.1 * 3600
     with pytest.raises(CalibrationError, match="needs at least 1000 windows"):
-        calibrate(runs, [], CalibrationSettings(method="quantile", quantile=0.999))
+        calibrate_residuals(runs, [], CalibrationSettings(method="quantile", quantile=0.999))
 
 
 def test_too_little_data_is_refused():
     with pytest.raises(CalibrationError, match="at least 20 s"):
-        calibrate([_residual(np.ones(1000))], [], CalibrationSettings())
+        calibrate_residuals([_residual(np.ones(1000))], [], CalibrationSettings())
     with pytest.raises(CalibrationError, match="no healthy input"):
-        calibrate([], [], CalibrationSettings())
+        calibrate_residuals([], [], CalibrationSettings())
 
 
 def test_bad_settings_and_files(tmp_path):
@@ -106,7 +106,7 @@ def test_calibration_to_a_target_rate_holds_on_held_out_runs(paper):
         b = simulate(paper, make_scenario("healthy"), seeds=range(first, first + 120))
         return b.residuals(paper, ResidualEstimator())
 
-    cal = calibrate(hour(5000), [], CalibrationSettings(method="pot", margin=1.0, window_s=5.0,
+    cal = calibrate_residuals(hour(5000), [], CalibrationSettings(method="pot", margin=1.0, window_s=5.0,
                                                         target_far_per_hour=10.0))
     assert cal.expected["far_per_hour"] == 10.0
     test = hour(9000)
@@ -124,4 +124,4 @@ def test_pot_says_how_many_hours_of_healthy_data_it_needs(paper):
     est = ResidualEstimator()
     b = simulate(paper, make_scenario("healthy"), seeds=[1, 2], estimator=est)
     with pytest.raises(CalibrationError, match=r"0\.02 h of healthy signal and pot needs about 0\.42 h .*add 0\.40 h"):
-        calibrate(b.residuals(paper, est), [], CalibrationSettings(method="pot"))
+        calibrate_residuals(b.residuals(paper, est), [], CalibrationSettings(method="pot"))

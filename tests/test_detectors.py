@@ -9,7 +9,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fdtde.detect import DETECTORS, CalibrationSettings, CusumDetector, calibrate, evaluate, make_detector
+from fdtde.detect import DETECTORS, CusumDetector, evaluate, make_detector
+from fdtde.calibration import CalibrationSettings, calibrate_residuals
 from fdtde.detect.cusum import cusum
 from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.sim.scenarios import make_scenario
@@ -60,7 +61,7 @@ def test_alarms_are_monotone_in_the_threshold(fitted, records):
 
 
 def test_a_healthy_run_is_quiet_and_a_5e8_leak_alarms(fitted, records):
-    cal = calibrate(records["calibration"], [], CalibrationSettings(), fitted)
+    cal = calibrate_residuals(records["calibration"], [], CalibrationSettings(), fitted)
     det = cal.detector()
     quiet = evaluate(records["healthy"], det, cal.mu, settle_s=cal.settle_s)
     assert not quiet.alarm, (det.name, quiet.peak_over_mu)

@@ -15,15 +15,16 @@ import numpy as np
 import pytest
 
 import fdtde
-from fdtde.detect.bank_scan import scan
-from fdtde.detect.calibration import CalibrationSettings
-from fdtde.detect.fitting import calibrate, calibrate_bank
-from fdtde.detect.diagnosis import PHYSICAL, covered, decide, fit_bank, healthy_segment, whiten
-from fdtde.detect.signatures import log_residuals, signatures
+from fdtde.diagnosis.bank_scan import scan
+from fdtde.calibration.result import CalibrationSettings
+from fdtde.calibration.fitting import calibrate_residuals, calibrate_bank
+from fdtde.diagnosis.bank import PHYSICAL, covered, decide, fit_bank, healthy_segment, whiten
+from fdtde.diagnosis.equations import equation_residuals
+from fdtde.diagnosis.signatures import signatures
 from fdtde.detect.factory import make_detector
 from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.model.faults import FaultSpec
-from fdtde.model.params import load_preset
+from fdtde.model.presets import load_preset
 from fdtde.sim.scenarios import fault_scenario, make_scenario
 from fdtde.sim.simulate import simulate
 
@@ -36,7 +37,7 @@ def _calibration(preset, detector, profiles, duration):
                      days=[0, 1])
         res += b.residuals(preset, est)
         runs += [b.run(0), b.run(1)]
-    cal = calibrate(res, [], CalibrationSettings(method="max-margin"), make_detector(detector))
+    cal = calibrate_residuals(res, [], CalibrationSettings(method="max-margin"), make_detector(detector))
     cal.bank = calibrate_bank(runs, preset.plant, settle_s=cal.settle_s)
     return cal
 
@@ -123,7 +124,7 @@ def test_the_windowed_scan_equals_a_least_squares_fit_of_each_window(bench_cal):
     """scan() from cumulative sums against fit_bank's direct solve on the same windows (1e-6 relative)."""
     bench = load_preset("bench")
     run = _run(bench, [FaultSpec("valve-gain-loss", 0.3)], profile="multisine")
-    res = log_residuals(run, bench.plant)
+    res = equation_residuals(run, bench.plant)
     base, n = slice(300, 1100), 200
     sl = slice(1100, res.time.size)
     sigs = signatures(res, bench.plant)
@@ -140,7 +141,7 @@ def test_the_bank_does_not_judge_rest_or_a_saturated_valve(bench_cal):
     small command there, which the model cannot say (it scored ~1200 before rest was left out)."""
     bench = load_preset("bench")
     run = _run(bench, [], profile="trapezoid", seed=2)
-    res = log_residuals(run, bench.plant)
+    res = equation_residuals(run, bench.plant)
     b0, b1 = healthy_segment(res.time, bench_cal.settle_s)
     base, sl = slice(b0, b1), slice(b1, res.time.size)
     judged = covered(res, base, sl, bench.plant)

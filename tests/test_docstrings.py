@@ -95,7 +95,7 @@ OBJECTS = list(_public_objects())
 
 def test_the_check_sees_the_public_api():
     names = {q for q, _, _ in OBJECTS}
-    for must in ("fdtde.api.calibrate", "fdtde.detect.calibration.Calibration.evaluate",
+    for must in ("fdtde.api.calibrate", "fdtde.calibration.result.Calibration.evaluate",
                  "fdtde.detect.detection.Detection", "fdtde.estimation.soed.Soed"):
         assert must in names
 

@@ -9,8 +9,10 @@ import sys
 import numpy as np
 import pytest
 
-from fdtde.detect import CalibrationSettings, ThresholdDetector, calibrate, evaluate, load_calibration
-from fdtde.detect.envelope import learn_envelope, outside
+from fdtde.calibration import CalibrationSettings, calibrate_residuals, load_calibration
+from fdtde.detect import ThresholdDetector, evaluate
+from fdtde.calibration.envelope import learn_envelope
+from fdtde.detect.conditions import outside
 from fdtde.detect.stream import DetectionStream
 from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.estimation.residual import Residual
@@ -44,7 +46,7 @@ def test_rest_and_breakaway_unseen_at_calibration_are_outside(paper):
     speed = np.full(n, 0.005)
     speed[800:1000] = 0.0                                  # 1 s at rest from t = 4 s, then moving again
     res = _res(paper, speed, np.zeros(n))
-    from fdtde.detect.envelope import BREAKAWAY_S, HOLD_S, conditions
+    from fdtde.detect.conditions import BREAKAWAY_S, HOLD_S, conditions
     c = conditions(res)
     t = res.time
     assert not c["at_rest"][(t >= 4.0) & (t < 4.0 + HOLD_S - 0.01)].any()      # not yet a hold
@@ -120,5 +122,5 @@ def test_the_envelope_travels_in_the_calibration_file(log_dir, tmp_path):
 def test_calibrate_records_the_envelope(paper):
     est = ResidualEstimator()
     b = simulate(paper, make_scenario("healthy"), seeds=[1, 2], estimator=est)
-    cal = calibrate(b.residuals(paper, est), [], CalibrationSettings())
+    cal = calibrate_residuals(b.residuals(paper, est), [], CalibrationSettings())
     assert cal.envelope and cal.to_dict()["envelope"] == cal.envelope

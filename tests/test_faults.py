@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from fdtde.model.faults import ALL, FaultSpec, drift_offset, fault_array
-from fdtde.model.params import I_FC, I_GB, I_HA, I_KF, I_PS, load_preset
+from fdtde.model.params import I_FC, I_GB, I_HA, I_KF, I_PS
+from fdtde.model.presets import load_preset
 from fdtde.sim.scenarios import fault_scenario, make_scenario
 from fdtde.sim.simulate import simulate
 

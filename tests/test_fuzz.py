@@ -14,7 +14,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from fdtde._util.errors import FdtdeError
-from fdtde.io.load import load_log
+from fdtde.io.reader import load_log
 from fdtde.io.mcap_reader import read_run
 from fdtde.io.mcap_writer import write_run
 from fdtde.io.run import Run

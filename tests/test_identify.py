@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from fdtde.analysis.identify import identify
-from fdtde.model.params import load_preset
+from fdtde.model.presets import load_preset
 from fdtde.sim.scenarios import make_scenario
 from fdtde.sim.simulate import simulate
 from fdtde.control import make_controller

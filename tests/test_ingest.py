@@ -13,7 +13,7 @@ from mcap.writer import Writer
 import fdtde
 from fdtde._util.shipped import sample_logs, shipped_dir
 from fdtde._util.errors import InputError
-from fdtde.io.load import load_log
+from fdtde.io.reader import load_log
 from fdtde.io.mcap_reader import read_run
 from fdtde.io.signalmap import load_map
 

@@ -10,7 +10,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1] / "fdtde"
 
 #: the flow, lowest first; a package may import only itself and those before it
-LAYERS = ["_util", "model", "io", "estimation", "control", "sim", "detect", "report",
+LAYERS = ["_util", "model", "io", "estimation", "control", "sim", "detect", "diagnosis", "calibration", "report",
           "analysis", "paper", "ops", "api", "cli"]
 
 
@@ -22,16 +22,10 @@ def _package_of(module: str) -> str | None:
 
 
 def _imports(path: Path) -> list[tuple[int, str]]:
+    """Every import of ``path``: at the top, inside functions and under ``if TYPE_CHECKING:`` alike."""
     tree = ast.parse(path.read_text(encoding="utf-8"))
-    skip: set[int] = set()
-    for node in ast.walk(tree):          # imports under `if TYPE_CHECKING:` are for annotations only
-        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
-            for sub in ast.walk(node):
-                skip.add(id(sub))
     out = []
     for node in ast.walk(tree):
-        if id(node) in skip:
-            continue
         if isinstance(node, ast.Import):
             out += [(node.lineno, a.name) for a in node.names]
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
@@ -108,3 +102,66 @@ def test_isinstance_on_detectors_stays_inside_detect():
             if "isinstance(" in text and f", {name})" in text:
                 bad.append(f"{rel}: isinstance(..., {name})")
     assert not bad, "\n".join(bad)
+
+
+def _module_of(path: Path) -> str:
+    rel = path.relative_to(ROOT.parent).with_suffix("")
+    return ".".join(rel.parts[:-1] if rel.name == "__init__" else rel.parts)
+
+
+def _module_graph() -> dict[str, set[str]]:
+    """Module -> the fdtde modules it imports (``from pkg import name`` of a submodule counts as that module)."""
+    modules = {_module_of(p): p for p in ROOT.rglob("*.py")}
+
+    def resolve(name: str) -> str | None:
+        while name and name not in modules:
+            name = name.rpartition(".")[0]
+        return name or None
+
+    graph: dict[str, set[str]] = {}
+    for mod, path in modules.items():
+        out = graph.setdefault(mod, set())
+        for _, target in _imports(path):
+            got = resolve(target)
+            if got and got != mod:
+                out.add(got)
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for node in ast.walk(tree):       # `from fdtde.io import chunks`: the submodule itself
+            if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                for a in node.names:
+                    if f"{node.module}.{a.name}" in modules:
+                        out.add(f"{node.module}.{a.name}")
+    return graph
+
+
+def test_no_cycles_between_modules():
+    """No import cycle anywhere in the tree, inside a package and through type-checking imports included."""
+    graph = _module_graph()
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    cycles = []
+
+    def strong(v: str) -> None:            # Tarjan's strongly connected components
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in sorted(graph.get(v, ())):
+            if w not in index:
+                strong(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                cycles.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            strong(v)
+    assert not cycles, "import cycles:\n" + "\n".join(" <-> ".join(c) for c in cycles)

@@ -17,8 +17,8 @@ from test_ingest import FORMATS, MAPS, _write_ros2
 from fdtde._util.errors import InputError
 from fdtde._util.shipped import sample_logs
 from fdtde.io import mapped_chunks
-from fdtde.io.chunks import open_log
-from fdtde.io.load import load_log
+from fdtde.io.reader import open_log
+from fdtde.io.reader import load_log
 from fdtde.io.mcap_reader import read_run
 
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import fcntl
-import os
 import shutil
 import sqlite3
 import subprocess
@@ -181,7 +180,7 @@ def test_a_long_log_is_diagnosed_on_the_window_before_its_alarm(tmp_path, monkey
     # a log longer than diagnosis.WHOLE_SAMPLES is detected chunk by chunk and diagnosed on the window
     # from diagnosis.BEFORE_S before its first alarm: the same answer as diagnosing it whole
     from fdtde import api
-    from fdtde.detect.calibration import load_calibration
+    from fdtde.calibration.result import load_calibration
     from fdtde.io.mcap_writer import write_run
     from fdtde.ops import nightly
     log = tmp_path / "late-leak.mcap"
@@ -191,7 +190,7 @@ def test_a_long_log_is_diagnosed_on_the_window_before_its_alarm(tmp_path, monkey
     cal = load_calibration(CAL)
     whole, det, _ = nightly.process_log(log, cfg, cal, "2026-12-14")
     assert det.alarm and det.first_alarm_s > 75.0 and whole["diagnosis"] not in (None, "healthy")
-    from fdtde.detect import diagnosis
+    from fdtde.diagnosis import diagnosis
     monkeypatch.setattr(diagnosis, "WHOLE_SAMPLES", 100)
     cut, det2, preview = nightly.process_log(log, cfg, cal, "2026-12-14")
     assert det2.to_dict() == det.to_dict()

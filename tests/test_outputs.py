@@ -12,7 +12,7 @@ import pytest
 
 from fdtde._util.atomic import atomic_output, write_text_atomic
 from fdtde._util.errors import UsageError
-from fdtde.io.load import load_log
+from fdtde.io.reader import load_log
 from fdtde.io.series import output_format
 
 

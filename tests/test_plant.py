@@ -7,7 +7,7 @@ import pytest
 
 from fdtde._util.errors import InputError, UsageError
 from fdtde.model.fault import LeakageFault
-from fdtde.model.params import available_presets, load_preset
+from fdtde.model.presets import available_presets, load_preset
 from fdtde.model.plant import derivatives, true_lumped_disturbance
 from fdtde.sim.scenarios import make_scenario
 from fdtde.sim.simulate import simulate

@@ -18,7 +18,7 @@ import pytest
 
 from fdtde._util.errors import InputError
 from fdtde._util.shipped import sample_logs
-from fdtde.io.load import load_log
+from fdtde.io.reader import load_log
 from fdtde.io.mcap_reader import read_run
 
 MAP = Path(__file__).resolve().parents[1] / "datasets" / "maps" / "ros2-bench.toml"
@@ -168,7 +168,7 @@ def test_an_mcap_bag_is_streamed_split_after_split(bags, monkeypatch):
     # the MCAP splits are read group by group of chunks, the resampler carried across files: the
     # same samples as the SQLite bag, which rosbags reads whole
     from fdtde.io import mapped_chunks
-    from fdtde.io.chunks import open_log
+    from fdtde.io.reader import open_log
     files, _ = bags
     monkeypatch.setattr(mapped_chunks, "GROUP_BYTES", 20_000)
     log = open_log(files["mcap", "leak-5e-8", 2], map=MAP, samples=777)

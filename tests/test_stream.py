@@ -12,7 +12,8 @@ import pytest
 
 from fdtde import api
 from fdtde.detect.detection import LevelHistogram
-from fdtde.io.chunks import LogChunks, chunks_of, open_log
+from fdtde.io.chunks import LogChunks, chunks_of
+from fdtde.io.reader import open_log
 from fdtde.io.mcap_reader import read_run
 from fdtde.io.mcap_writer import write_run
 
@@ -78,7 +79,7 @@ def test_the_residual_in_chunks_is_the_whole_residual(bench_runs):
     parts = [rs.push(c) for c in chunks_of(leak, 1234)]
     np.testing.assert_array_equal(np.concatenate([p.psi for p in parts]), whole.psi)
     np.testing.assert_array_equal(np.concatenate([p.delta_hat for p in parts]), whole.delta_hat)
-    from fdtde.detect.envelope import ConditionState, conditions, conditions_chunk
+    from fdtde.detect.conditions import ConditionState, conditions, conditions_chunk
     at_once = conditions(whole)
     state = ConditionState()
     cut = [conditions_chunk(p.time, p.psi[:, 1], state) for p in parts]
@@ -133,7 +134,7 @@ def test_level_histogram_quantiles_are_close_to_exact():
 
 @pytest.mark.parametrize("preset", ["paper", "bench"])
 def test_a_run_simulated_in_chunks_is_the_run_simulated_at_once(preset):
-    from fdtde.model.params import load_preset
+    from fdtde.model.presets import load_preset
     from fdtde.sim.scenarios import make_scenario
     from fdtde.sim.simulate import ClosedLoop, simulate
     p = load_preset(preset)

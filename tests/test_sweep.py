@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from fdtde.detect.thresholds import pot_threshold
+from fdtde.calibration.thresholds import pot_threshold
 from fdtde._util.errors import UsageError
 from fdtde.analysis.sweep import worker
 from fdtde.analysis.sweep.grid import parse_values

@@ -80,7 +80,7 @@ def test_damping_adaptation_corrects_the_fused_acceleration(paper):
 def test_a_record_in_chunks_gives_the_whole_record_bit_for_bit(settings):
     """Chunks cut anywhere (one sample, a few, thousands) continue the estimator exactly (issue 12 §1)."""
     from fdtde.estimation.lumped_tde import EstimatorState
-    from fdtde.model.params import load_preset as _load
+    from fdtde.model.presets import load_preset as _load
     from fdtde.sim.scenarios import make_scenario as _scen
     from fdtde.sim.simulate import simulate as _sim
     bench = _load("bench")

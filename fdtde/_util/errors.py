@@ -33,14 +33,18 @@ class ExitCode(IntEnum):
 
 
 _MEANINGS = {
-    ExitCode.OK: "success", ExitCode.ERROR: "error",
-    ExitCode.USAGE: "usage error", ExitCode.BAD_INPUT: "bad input file",
+    ExitCode.OK: "success",
+    ExitCode.ERROR: "error",
+    ExitCode.USAGE: "usage error",
+    ExitCode.BAD_INPUT: "bad input file",
     ExitCode.CALIBRATION_REFUSED: "calibration refused",
     ExitCode.SWEEP_CHUNKS_FAILED: "sweep finished with failed chunks",
     ExitCode.SALVAGED_WITH_LOSS: "salvaged with data lost",
-    ExitCode.NOTHING_NEW: "nightly: nothing new", ExitCode.REJECTED: "nightly: some logs rejected",
+    ExitCode.NOTHING_NEW: "nightly: nothing new",
+    ExitCode.REJECTED: "nightly: some logs rejected",
     ExitCode.LOCKED: "nightly: another run holds the lock",
-    ExitCode.IDENTIFICATION_REFUSED: "identification refused", ExitCode.INTERRUPTED: "interrupted",
+    ExitCode.IDENTIFICATION_REFUSED: "identification refused",
+    ExitCode.INTERRUPTED: "interrupted",
 }
 
 

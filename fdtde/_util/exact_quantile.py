@@ -16,7 +16,7 @@ whatever the cut into chunks. Non-finite values are left out.
 
 from __future__ import annotations
 
-from typing import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -48,8 +48,8 @@ class _Quantity:
 
     def count(self, x: np.ndarray) -> None:
         if x.size:
-            x = x + 0.0                         # -0.0 is 0.0: one bin
-            if x.size < 1 << 14:                # a small chunk: no full-length bincount
+            x = x + 0.0  # -0.0 is 0.0: one bin
+            if x.size < 1 << 14:  # a small chunk: no full-length bincount
                 np.add.at(self.counts, _bins(x), 1)
             else:
                 self.counts += np.bincount(_bins(x), minlength=self.counts.size)
@@ -70,7 +70,7 @@ class _Quantity:
         for r in need:
             self.want[int(np.searchsorted(below, r, side="right")) - 1] = True
         self.below = below
-        self.counts = None                      # 8 MB freed before the second pass
+        self.counts = None  # 8 MB freed before the second pass
 
     def collect(self, x: np.ndarray) -> None:
         if x.size:
@@ -97,8 +97,9 @@ class _Quantity:
         return float(uniq[int(np.searchsorted(cum, k, side="right"))])
 
 
-def exact_quantiles(passes: Callable[[int], Iterable[Mapping[str, np.ndarray]]],
-                    quantiles: Mapping[str, Sequence[float]]) -> dict[str, list[float] | None]:
+def exact_quantiles(
+    passes: Callable[[int], Iterable[Mapping[str, np.ndarray]]], quantiles: Mapping[str, Sequence[float]]
+) -> dict[str, list[float] | None]:
     """Quantiles of several quantities whose values come in chunks, exactly, in two passes.
 
     Parameters

@@ -42,9 +42,13 @@ def configure() -> None:
     """
     import sys
 
-    base = os.environ.get(BASE_ENV) or os.environ.get("NUMBA_CACHE_DIR") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
-        "fdtde", "numba")
+    base = (
+        os.environ.get(BASE_ENV)
+        or os.environ.get("NUMBA_CACHE_DIR")
+        or os.path.join(
+            os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"), "fdtde", "numba"
+        )
+    )
     target = Path(base) / f"fdtde-{source_hash()}"
     try:
         target.mkdir(parents=True, exist_ok=True)
@@ -56,7 +60,7 @@ def configure() -> None:
     os.environ[BASE_ENV] = base
     os.environ["NUMBA_CACHE_DIR"] = str(target)
     numba = sys.modules.get("numba")
-    if numba is not None:              # already imported by the caller: it has read its config
+    if numba is not None:  # already imported by the caller: it has read its config
         numba.config.CACHE_DIR = str(target)
     _prune(target)
 

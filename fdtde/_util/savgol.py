@@ -33,10 +33,10 @@ def savgol_coeffs(window: int, order: int, deriv: int = 0, delta: float = 1.0) -
     ndarray, shape (window,)
     """
     half = window // 2
-    x = np.arange(half, -half - 1, -1, dtype=float)      # reversed: coefficients for a convolution
+    x = np.arange(half, -half - 1, -1, dtype=float)  # reversed: coefficients for a convolution
     A = x ** np.arange(order + 1).reshape(-1, 1)
     y = np.zeros(order + 1)
-    y[deriv] = math.factorial(deriv) / delta ** deriv
+    y[deriv] = math.factorial(deriv) / delta**deriv
     return np.linalg.lstsq(A, y, rcond=None)[0]
 
 
@@ -66,8 +66,8 @@ def savgol_filter(x: np.ndarray, window: int, order: int, deriv: int = 0, delta:
     y = np.convolve(x, savgol_coeffs(window, order, deriv, delta), mode="same")
     half = window // 2
     for lo, at in ((0, slice(0, half)), (x.size - window, slice(x.size - half, x.size))):
-        p = np.polyfit(np.arange(window, dtype=float), x[lo:lo + window], order)
+        p = np.polyfit(np.arange(window, dtype=float), x[lo : lo + window], order)
         for _ in range(deriv):
             p = np.polyder(p)
-        y[at] = np.polyval(p, np.arange(at.start - lo, at.stop - lo, dtype=float)) / delta ** deriv
+        y[at] = np.polyval(p, np.arange(at.start - lo, at.stop - lo, dtype=float)) / delta**deriv
     return y

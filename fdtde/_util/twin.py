@@ -10,7 +10,7 @@ of the function under another name gets its own cache.
 from __future__ import annotations
 
 import types
-from typing import Callable
+from collections.abc import Callable
 
 
 def renamed(func: Callable, name: str) -> Callable:

@@ -3,11 +3,11 @@
 :func:`run_diagnosis_study` calibrates a detector on healthy runs (as the robustness study does),
 injects every fault of :mod:`fdtde.model.faults` at three sizes spanning its detectability into
 ``runs`` runs per cell (held-out days and noise seeds, the profiles alternating), diagnoses each
-with :func:`fdtde.detect.diagnosis.diagnose` and counts:
+with :func:`fdtde.diagnosis.bank.diagnose` and counts:
 
 * the **confusion matrix**: true fault and size (and ``healthy``) × answer (a fault, ``healthy``,
   ``unknown``); an ``unknown`` whose ``indistinguishable`` pair holds the true fault and that
-  :mod:`fdtde.detect.isolability` calls confusable is counted apart as *indistinguishable*, not as
+  :mod:`fdtde.diagnosis.isolability` calls confusable is counted apart as *indistinguishable*, not as
   an error;
 * per cell: share correct, share detected, median isolation delay after the first alarm and after
   the onset, median relative size error of the correct answers (against the size at the end of the
@@ -18,12 +18,13 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
+from collections.abc import Callable
 
 import numpy as np
 
-from fdtde.detect.calibration import Calibration
-from fdtde.detect.isolability import structural
+from fdtde.calibration.result import Calibration
+from fdtde.diagnosis.isolability import structural
 from fdtde.model.faults import ALL, FaultSpec
 from fdtde.model.params import Preset
 from fdtde.sim.scenarios import fault_scenario, make_scenario
@@ -98,8 +99,13 @@ def _confusable(two_chambers: bool) -> set[frozenset]:
     return {frozenset((a, b)) for a, b, v in structural(two_chambers)["pairs"] if v != "isolable"}
 
 
-def run_diagnosis_study(plant: Preset, calibration: Calibration, design: DiagnosisDesign = DiagnosisDesign(), *,
-                        progress: Callable[[str], None] | None = None) -> DiagnosisStudy:
+def run_diagnosis_study(
+    plant: Preset,
+    calibration: Calibration,
+    design: DiagnosisDesign = DiagnosisDesign(),
+    *,
+    progress: Callable[[str], None] | None = None,
+) -> DiagnosisStudy:
     """Inject, diagnose, count (module docstring).
 
     Parameters
@@ -121,9 +127,11 @@ def run_diagnosis_study(plant: Preset, calibration: Calibration, design: Diagnos
     confusable = _confusable(plant.bench is not None)
     out = DiagnosisStudy(design=dataclasses.asdict(design))
     answers = list(ALL) + ["healthy", "unknown", "indistinguishable"]
-    cells = ([("healthy", 0.0, design.profiles, "healthy")]
-             + [("healthy", 0.0, (p,), f"healthy, unseen {p}") for p in design.unseen_profiles]
-             + [(f, s, design.profiles, f"{f} {s:g}") for f in design.faults for s in SIZES[f]])
+    cells = (
+        [("healthy", 0.0, design.profiles, "healthy")]
+        + [("healthy", 0.0, (p,), f"healthy, unseen {p}") for p in design.unseen_profiles]
+        + [(f, s, design.profiles, f"{f} {s:g}") for f in design.faults for s in SIZES[f]]
+    )
     for name, size, profiles, label in cells:
         say(label)
         n = (design.healthy_runs if label == "healthy" else design.unseen_runs) if name == "healthy" else design.runs
@@ -134,16 +142,18 @@ def run_diagnosis_study(plant: Preset, calibration: Calibration, design: Diagnos
             if not idx:
                 continue
             specs = [] if name == "healthy" else [FaultSpec(name, size, design.alpha, design.onset)]
-            scen = (make_scenario("healthy", duration=design.duration, profile=p, profile_seed=j + 1) if not specs
-                    else fault_scenario(specs, duration=design.duration, profile=p, profile_seed=j + 1))
+            scen = (
+                make_scenario("healthy", duration=design.duration, profile=p, profile_seed=j + 1)
+                if not specs
+                else fault_scenario(specs, duration=design.duration, profile=p, profile_seed=j + 1)
+            )
             days = [design.days[i % len(design.days)] for i in idx]
             seeds = [10_000 * (1 + ALL.index(name) if name != "healthy" else 0) + i for i in idx]
             batch = simulate(plant, scen, seeds=seeds, days=days)
             for k in range(len(idx)):
                 d = calibration.diagnose(batch.run(k), window_s=design.window_s)
                 ans = d.diagnosis
-                if ans == "unknown" and name in d.indistinguishable and \
-                        frozenset(d.indistinguishable) in confusable:
+                if ans == "unknown" and name in d.indistinguishable and frozenset(d.indistinguishable) in confusable:
                     ans = "indistinguishable"
                 row[ans] += 1
                 detected += d.first_alarm_s is not None
@@ -158,22 +168,38 @@ def run_diagnosis_study(plant: Preset, calibration: Calibration, design: Diagnos
                     truth = neutral + (size - neutral) * (1.0 - np.exp(-design.alpha * t_end))
                     errs.append(abs((best["size"] - neutral) / (truth - neutral) - 1.0))
         if name == "healthy":
-            out.cells.append({"fault": label, "size": 0.0, "runs": n, "healthy_share": row["healthy"] / n,
-                              "detected_by_bank": by_bank / n})
+            out.cells.append(
+                {
+                    "fault": label,
+                    "size": 0.0,
+                    "runs": n,
+                    "healthy_share": row["healthy"] / n,
+                    "detected_by_bank": by_bank / n,
+                }
+            )
             continue
-        out.cells.append({
-            "fault": name, "size": size, "runs": n, "detected": detected / n, "detected_by_bank": by_bank / n,
-            "correct": row[name] / n,
-            "indistinguishable": row["indistinguishable"] / n, "unknown": row["unknown"] / n,
-            "median_isolation_after_alarm_s": float(np.median(iso_alarm)) if iso_alarm else None,
-            "median_isolation_after_onset_s": float(np.median(iso_onset)) if iso_onset else None,
-            "median_size_error": float(np.median(errs)) if errs else None,
-            "size_within_25pct": float(np.mean(np.array(errs) <= 0.25)) if errs else None})
+        out.cells.append(
+            {
+                "fault": name,
+                "size": size,
+                "runs": n,
+                "detected": detected / n,
+                "detected_by_bank": by_bank / n,
+                "correct": row[name] / n,
+                "indistinguishable": row["indistinguishable"] / n,
+                "unknown": row["unknown"] / n,
+                "median_isolation_after_alarm_s": float(np.median(iso_alarm)) if iso_alarm else None,
+                "median_isolation_after_onset_s": float(np.median(iso_onset)) if iso_onset else None,
+                "median_size_error": float(np.median(errs)) if errs else None,
+                "size_within_25pct": float(np.mean(np.array(errs) <= 0.25)) if errs else None,
+            }
+        )
     return out
 
 
-def default_calibration(plant: Preset, detector: str = "cusum-normalized", seconds: float = 600.0,
-                        model: Preset | None = None) -> Calibration:
+def default_calibration(
+    plant: Preset, detector: str = "cusum-normalized", seconds: float = 600.0, model: Preset | None = None
+) -> Calibration:
     """The calibration the diagnosis report uses: healthy multisine and pick-and-place on days 0-2.
 
     Peaks over threshold for 0.1 false alarms per hour, as in reports/robustness/.
@@ -194,21 +220,32 @@ def default_calibration(plant: Preset, detector: str = "cusum-normalized", secon
     -------
     Calibration
     """
-    from fdtde.detect.calibration import CalibrationSettings
-    from fdtde.detect.fitting import calibrate, calibrate_bank
+    from fdtde.calibration.result import CalibrationSettings
+    from fdtde.calibration.fitting import calibrate_residuals, calibrate_bank
     from fdtde.detect.factory import make_detector
     from fdtde.estimation.lumped_tde import ResidualEstimator
     from fdtde.estimation.residual import compute_residual
+
     model = model or plant
     est = ResidualEstimator.from_preset_table(model.estimator)
     res, runs = [], []
     for j, p in enumerate(("multisine", "pick-and-place")):
-        b = simulate(plant, make_scenario("healthy", duration=seconds, profile=p, profile_seed=1),
-                     seeds=[900 + 3 * j + d for d in range(3)], days=[0, 1, 2])
+        b = simulate(
+            plant,
+            make_scenario("healthy", duration=seconds, profile=p, profile_seed=1),
+            seeds=[900 + 3 * j + d for d in range(3)],
+            days=[0, 1, 2],
+        )
         runs += [b.run(k) for k in range(3)]
-        res += (b.residuals(plant, est) if model is plant else
-                [compute_residual(r, preset=model, estimator=est) for r in runs[-3:]])
-    cal = calibrate(res, [], CalibrationSettings(method="pot", target_far_per_hour=0.1), make_detector(detector))
-    cal.bank = calibrate_bank(runs, model.plant, settle_s=cal.settle_s,
-                              command_delay=int(cal.estimator.get("command_delay", 0)))
+        res += (
+            b.residuals(plant, est)
+            if model is plant
+            else [compute_residual(r, preset=model, estimator=est) for r in runs[-3:]]
+        )
+    cal = calibrate_residuals(
+        res, [], CalibrationSettings(method="pot", target_far_per_hour=0.1), make_detector(detector)
+    )
+    cal.bank = calibrate_bank(
+        runs, model.plant, settle_s=cal.settle_s, command_delay=int(cal.estimator.get("command_delay", 0))
+    )
     return cal

@@ -63,14 +63,29 @@ class Excitation:
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary: settings, limits and the peaks reached."""
         d = self.derivatives
-        return {"settings": self.settings, "limits": self.limits,
-                "peaks": {"travel_m": float(np.max(np.abs(d[:, 0]))), "speed_m_s": float(np.max(np.abs(d[:, 1]))),
-                          "acceleration_m_s2": float(np.max(np.abs(d[:, 2])))}}
+        return {
+            "settings": self.settings,
+            "limits": self.limits,
+            "peaks": {
+                "travel_m": float(np.max(np.abs(d[:, 0]))),
+                "speed_m_s": float(np.max(np.abs(d[:, 1]))),
+                "acceleration_m_s2": float(np.max(np.abs(d[:, 2]))),
+            },
+        }
 
 
-def excitation(preset: Preset, *, kind: str = "multisine", duration: float = 60.0, travel: float = 0.015,
-               speed: float = 0.010, pressure: float | None = None, f_min: float = 0.05, f_max: float = 2.0,
-               components: int = 8) -> Excitation:
+def excitation(
+    preset: Preset,
+    *,
+    kind: str = "multisine",
+    duration: float = 60.0,
+    travel: float = 0.015,
+    speed: float = 0.010,
+    pressure: float | None = None,
+    f_min: float = 0.05,
+    f_max: float = 2.0,
+    components: int = 8,
+) -> Excitation:
     """An identification reference within travel, speed and load-pressure limits.
 
     Parameters
@@ -107,11 +122,15 @@ def excitation(preset: Preset, *, kind: str = "multisine", duration: float = 60.
     p = preset.plant
     pressure = 0.6 * p.P_s if pressure is None else float(pressure)
     if not (0 < f_min < f_max and duration > 10.0 and travel > 0 and speed > 0 and pressure > 0):
-        raise UsageError("excitation needs 0 < f_min < f_max, a duration over 10 s and positive travel, speed, pressure")
+        raise UsageError(
+            "excitation needs 0 < f_min < f_max, a duration over 10 s and positive travel, speed, pressure"
+        )
     acc = p.g_a * pressure - (p.g_b + p.k_f) * speed
     if acc <= 0:
-        raise UsageError(f"the damping at {speed * 1e3:g} mm/s alone needs {(p.g_b + p.k_f) * speed / p.g_a / 1e6:.3g} "
-                         f"MPa, more than the {pressure / 1e6:.3g} MPa allowed: lower the speed")
+        raise UsageError(
+            f"the damping at {speed * 1e3:g} mm/s alone needs {(p.g_b + p.k_f) * speed / p.g_a / 1e6:.3g} "
+            f"MPa, more than the {pressure / 1e6:.3g} MPa allowed: lower the speed"
+        )
     tau = preset.sensors.sample_period
     t = np.arange(int(round(duration / tau)) + 1) * tau
     if kind == "multisine":
@@ -120,12 +139,20 @@ def excitation(preset: Preset, *, kind: str = "multisine", duration: float = 60.
     else:
         d = _chirp(t, f_min, f_max, travel, speed, acc)
     peaks = np.max(np.abs(d[:, :3]), axis=0)
-    d = d * min(1.0, *(lim / pk for lim, pk in zip((travel, speed, acc), peaks) if pk > 0))   # every limit holds
-    return Excitation(time=t, derivatives=np.ascontiguousarray(d),
-                      limits={"travel_m": travel, "speed_m_s": speed, "acceleration_m_s2": acc,
-                              "load_pressure_pa": pressure},
-                      settings={"kind": kind, "f_min_hz": f_min, "f_max_hz": f_max, "duration_s": duration,
-                                "sample_period_s": tau, "preset": preset.name})
+    d = d * min(1.0, *(lim / pk for lim, pk in zip((travel, speed, acc), peaks) if pk > 0))  # every limit holds
+    return Excitation(
+        time=t,
+        derivatives=np.ascontiguousarray(d),
+        limits={"travel_m": travel, "speed_m_s": speed, "acceleration_m_s2": acc, "load_pressure_pa": pressure},
+        settings={
+            "kind": kind,
+            "f_min_hz": f_min,
+            "f_max_hz": f_max,
+            "duration_s": duration,
+            "sample_period_s": tau,
+            "preset": preset.name,
+        },
+    )
 
 
 def _chirp(t: np.ndarray, f0: float, f1: float, travel: float, speed: float, acc: float) -> np.ndarray:
@@ -134,14 +161,14 @@ def _chirp(t: np.ndarray, f0: float, f1: float, travel: float, speed: float, acc
     k = math.log(f1 / f0) / T
     phase = 2 * math.pi * f0 * (np.exp(k * t) - 1) / k
     w = 2 * math.pi * f0 * np.exp(k * t)
-    amp = np.minimum(travel, np.minimum(speed / w, acc / w ** 2)) * 0.95
+    amp = np.minimum(travel, np.minimum(speed / w, acc / w**2)) * 0.95
     y = amp * np.sin(phase)
     fade = np.minimum(_septic(t / 2.0)[:, 0], _septic((T - t) / 2.0)[:, 0])
     y = y * fade
     out = np.empty((t.size, 4))
     out[:, 0] = y
     dt = float(t[1] - t[0])
-    for j in (1, 2, 3):                     # smooth signal, fine sampling: central differences suffice
+    for j in (1, 2, 3):  # smooth signal, fine sampling: central differences suffice
         out[:, j] = np.gradient(out[:, j - 1], dt)
     return out
 
@@ -164,12 +191,20 @@ def write_excitation(exc: Excitation, csv_path: str | Path, mcap_path: str | Pat
         Files written.
     """
     from fdtde.io.series import write_series
+
     write_series(csv_path, {"t": exc.time, "y_d": exc.derivatives[:, 0]}, allowed=(".csv",))
     written = [str(csv_path)]
     if mcap_path is not None:
         from mcap.writer import CompressionType, Writer
-        schema = {"type": "object", "properties": {"y_d": {"type": "number", "description": "reference [m]"},
-                                                   "v_d": {"type": "number"}, "a_d": {"type": "number"}}}
+
+        schema = {
+            "type": "object",
+            "properties": {
+                "y_d": {"type": "number", "description": "reference [m]"},
+                "v_d": {"type": "number"},
+                "a_d": {"type": "number"},
+            },
+        }
         with atomic_output(mcap_path, "wb") as fh:
             w = Writer(fh, compression=CompressionType.ZSTD)
             w.start(profile="", library="fdtde excite")
@@ -179,8 +214,13 @@ def write_excitation(exc: Excitation, csv_path: str | Path, mcap_path: str | Pat
             for k, t in enumerate(exc.time):
                 ns = int(round(t * 1e9))
                 d = exc.derivatives[k]
-                w.add_message(cid, log_time=ns, publish_time=ns, sequence=k,
-                              data=json.dumps({"y_d": d[0], "v_d": d[1], "a_d": d[2]}).encode())
+                w.add_message(
+                    cid,
+                    log_time=ns,
+                    publish_time=ns,
+                    sequence=k,
+                    data=json.dumps({"y_d": d[0], "v_d": d[1], "a_d": d[2]}).encode(),
+                )
             w.finish()
         written.append(str(mcap_path))
     return written

@@ -31,8 +31,17 @@ import pandas as pd
 
 from fdtde._util.errors import InputError
 from fdtde._util.atomic import write_text_atomic
-from fdtde.analysis.idterms import (HELD_OUT, Terms, hydraulics_design, held_out_r2, mechanics_design, ols,
-                                    select_terms, valve_command, windows)
+from fdtde.analysis.idterms import (
+    HELD_OUT,
+    Terms,
+    hydraulics_design,
+    held_out_r2,
+    mechanics_design,
+    ols,
+    select_terms,
+    valve_command,
+    windows,
+)
 from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.estimation.residual import SETTLE_S, uniform_period
 from fdtde.io.run import Run
@@ -96,18 +105,30 @@ class Identification:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready: everything but the fit data."""
-        return {"estimates": self.estimates, "ci95": self.ci95, "r2": self.r2, "held_out_r2": self.held_out_r2,
-                "trusted": self.trusted, "refused": self.refused, "terms": self.terms,
-                "selection": self.selection, "free_run": self.free_run, "extras": self.extras,
-                "fixed": self.fixed, "settings": self.settings, "base": self.base}
+        return {
+            "estimates": self.estimates,
+            "ci95": self.ci95,
+            "r2": self.r2,
+            "held_out_r2": self.held_out_r2,
+            "trusted": self.trusted,
+            "refused": self.refused,
+            "terms": self.terms,
+            "selection": self.selection,
+            "free_run": self.free_run,
+            "extras": self.extras,
+            "fixed": self.fixed,
+            "settings": self.settings,
+            "base": self.base,
+        }
 
     def to_dataframe(self) -> pd.DataFrame:
         """The fit data: window time, measured and fitted ``y − y0`` and ``P_L − P_L0``."""
         return pd.DataFrame(self.fit)
 
 
-def identify(run: Run, base: Preset, *, window_s: float = 0.5, settle_s: float = SETTLE_S,
-             terms: Terms | None = None) -> Identification:
+def identify(
+    run: Run, base: Preset, *, window_s: float = 0.5, settle_s: float = SETTLE_S, terms: Terms | None = None
+) -> Identification:
     """Identify the plant parameters of ``run``, and the model terms beyond eq. (6) it needs.
 
     Integral form, so no measured signal is differentiated (the position is quantized):
@@ -164,8 +185,7 @@ def identify(run: Run, base: Preset, *, window_s: float = 0.5, settle_s: float =
     se = {"g_a": sm["g_a"], "g_b": sm["b"], "h_a": hyd["se"][1], "h_b": hyd["se"][0], "h_c": 0.0}
     held_out = {"mechanics": held_out_r2(Xm, ym), "hydraulics": held_out_r2(Xh, yh)}
     ci = {k: [float(est[k] - 1.96 * se[k]), float(est[k] + 1.96 * se[k])] for k in est}
-    extras = {"damping_b": float(bm["b"]), "F_ext": float(-bm["c"]), "d2": float(d),
-              "friction_from_preset": friction}
+    extras = {"damping_b": float(bm["b"]), "F_ext": float(-bm["c"]), "d2": float(d), "friction_from_preset": friction}
     if "coulomb" in bm:
         extras["coulomb_per_kg"] = float(bm["coulomb"])
     if "b_drift" in bm:
@@ -181,13 +201,29 @@ def identify(run: Run, base: Preset, *, window_s: float = 0.5, settle_s: float =
         ci95=ci,
         r2={"mechanics": mech["r2"], "hydraulics": hyd["r2"]},
         extras=extras,
-        fixed={"h_c": "held at the base preset's value: h_c·ẏ is below 0.1 % of the valve "
-                      "flow, so the data cannot tell it (free, it came out 100-4000x off)"},
-        fit={"time": time, "acc": ym.ravel(), "acc_fit": ym.ravel() - mech["residual"],
-             "dpl": yh.ravel(), "dpl_fit": yh.ravel() - hyd["residual"]},
-        settings={"window_s": window_s, "settle_s": settle_s, "windows": int(w.y.shape[0]),
-                  "samples_per_window": int(n), "held_out_fraction": HELD_OUT},
-        base=base.name, terms=terms.active(), selection=steps, free_run=fr)
+        fixed={
+            "h_c": "held at the base preset's value: h_c·ẏ is below 0.1 % of the valve "
+            "flow, so the data cannot tell it (free, it came out 100-4000x off)"
+        },
+        fit={
+            "time": time,
+            "acc": ym.ravel(),
+            "acc_fit": ym.ravel() - mech["residual"],
+            "dpl": yh.ravel(),
+            "dpl_fit": yh.ravel() - hyd["residual"],
+        },
+        settings={
+            "window_s": window_s,
+            "settle_s": settle_s,
+            "windows": int(w.y.shape[0]),
+            "samples_per_window": int(n),
+            "held_out_fraction": HELD_OUT,
+        },
+        base=base.name,
+        terms=terms.active(),
+        selection=steps,
+        free_run=fr,
+    )
 
 
 #: length of each free-run segment [s]
@@ -219,6 +255,7 @@ def free_run_error(run: Run, model: EhaParams, terms: Terms, psi2: np.ndarray) -
         [m] and ``P_L`` [Pa], each also relative to the segment's own RMS variation.
     """
     from fdtde.model.plant import free_run
+
     tau = uniform_period(run)
     n = int(round(FREE_RUN_S / tau))
     first = int(np.searchsorted(run.time, SETTLE_S))
@@ -226,7 +263,7 @@ def free_run_error(run: Run, model: EhaParams, terms: Terms, psi2: np.ndarray) -
     if S < 1:
         return {}
     pl = run["p1"] - run["p2"]
-    valve_terms = dataclasses.replace(terms, overlap_v=0.0)   # the model applies its own overlap
+    valve_terms = dataclasses.replace(terms, overlap_v=0.0)  # the model applies its own overlap
     ue = valve_command(run["u"], valve_terms, tau)
     cut = slice(first, first + S * n)
     y, p_l, u = (a[cut].reshape(S, n) for a in (run["y"], pl, ue))
@@ -236,10 +273,14 @@ def free_run_error(run: Run, model: EhaParams, terms: Terms, psi2: np.ndarray) -
     ep = np.sqrt(np.mean((sim[:, :, 2] - p_l) ** 2, axis=1))
     vy = np.sqrt(np.mean((y - y[:, :1]) ** 2, axis=1))
     vp = np.sqrt(np.mean((p_l - p_l.mean(axis=1, keepdims=True)) ** 2, axis=1))
-    return {"segment_s": FREE_RUN_S, "segments": int(S),
-            "y_rms_m": float(np.median(ey)), "p_l_rms_pa": float(np.median(ep)),
-            "y_relative": float(np.median(ey / np.maximum(vy, 1e-12))),
-            "p_l_relative": float(np.median(ep / np.maximum(vp, 1e-9)))}
+    return {
+        "segment_s": FREE_RUN_S,
+        "segments": int(S),
+        "y_rms_m": float(np.median(ey)),
+        "p_l_rms_pa": float(np.median(ep)),
+        "y_relative": float(np.median(ey / np.maximum(vy, 1e-12))),
+        "p_l_relative": float(np.median(ep / np.maximum(vp, 1e-9))),
+    }
 
 
 #: refusal rules: the least held-out R² of each equation, the widest 95 % interval (relative)
@@ -278,8 +319,10 @@ def refusal_reasons(est: dict[str, float], ci: dict[str, list[float]], held_out:
     for eq, r2 in held_out.items():
         least = MIN_HELD_OUT_R2.get(eq, 0.95)
         if not r2 >= least:
-            out.append(f"{eq} R² on held-out data is {r2:.3f} (< {least:g}): the model does not "
-                       "predict data it was not fitted on")
+            out.append(
+                f"{eq} R² on held-out data is {r2:.3f} (< {least:g}): the model does not "
+                "predict data it was not fitted on"
+            )
     for k in ("g_a", "g_b", "h_a", "h_b"):
         lo, hi = ci[k]
         v = est[k]
@@ -310,29 +353,45 @@ def write_preset(result: Identification, base: Preset, path: str | Path, source:
     plant = replace(base.plant, **est, overlap_v=float(result.terms.get("overlap_v", 0.0)))
     estimator = dict(base.estimator or {})
     estimator["command_delay"] = int(result.terms.get("delay_samples", 0))
-    lines = [f"# Identified by `fdtde identify` from {source}", f"# base preset: {base.name}",
-             "# 95 % intervals (OLS with a block-bootstrap floor):"]
+    lines = [
+        f"# Identified by `fdtde identify` from {source}",
+        f"# base preset: {base.name}",
+        "# 95 % intervals (OLS with a block-bootstrap floor):",
+    ]
     lines += [f"#   {k} in [{lo:.6g}, {hi:.6g}]" for k, (lo, hi) in result.ci95.items()]
     lines += ["# damping b = g_b + k_f + f_c identified; g_b = b - k_f - f_c with k_f, f_c from the base"]
-    lines += ["# model terms beyond eq. (6), chosen on held-out windows: "
-              + (", ".join(f"{k} = {v}" for k, v in result.terms.items()) or "none")]
-    lines += ["#   (overlap_v goes to [plant], the delay to [estimator] command_delay; a spool lag, Coulomb"
-              " friction or a viscous drift are reported, not modelled by eq. (6))"]
+    lines += [
+        "# model terms beyond eq. (6), chosen on held-out windows: "
+        + (", ".join(f"{k} = {v}" for k, v in result.terms.items()) or "none")
+    ]
+    lines += [
+        "#   (overlap_v goes to [plant], the delay to [estimator] command_delay; a spool lag, Coulomb"
+        " friction or a viscous drift are reported, not modelled by eq. (6))"
+    ]
     if result.free_run:
         fr = result.free_run
-        lines += [f"# free run over {fr['segments']} segments of {fr['segment_s']:g} s: median RMS error "
-                  f"y {fr['y_rms_m'] * 1e3:.4g} mm ({fr['y_relative']:.1%}), P_L {fr['p_l_rms_pa'] / 1e6:.4g} MPa "
-                  f"({fr['p_l_relative']:.1%})"]
+        lines += [
+            f"# free run over {fr['segments']} segments of {fr['segment_s']:g} s: median RMS error "
+            f"y {fr['y_rms_m'] * 1e3:.4g} mm ({fr['y_relative']:.1%}), P_L {fr['p_l_rms_pa'] / 1e6:.4g} MPa "
+            f"({fr['p_l_relative']:.1%})"
+        ]
     if result.held_out_r2:
-        lines += [f"# held-out R^2: mechanics {result.held_out_r2['mechanics']:.4f}, "
-                  f"hydraulics {result.held_out_r2['hydraulics']:.4f}"]
+        lines += [
+            f"# held-out R^2: mechanics {result.held_out_r2['mechanics']:.4f}, "
+            f"hydraulics {result.held_out_r2['hydraulics']:.4f}"
+        ]
     if result.refused:
         lines += ["# WRITTEN WITH --force: the identification was refused because"]
         lines += [f"#   {r}" for r in result.refused]
-    lines += [f"# fit R^2: mechanics {result.r2['mechanics']:.4f}, hydraulics {result.r2['hydraulics']:.4f}",
-              'name = "identified"',
-              f'description = "identified from {Path(source).name}'
-              + (" (REFUSED, written with --force)" if result.refused else "") + '"', "", "[plant]"]
+    lines += [
+        f"# fit R^2: mechanics {result.r2['mechanics']:.4f}, hydraulics {result.r2['hydraulics']:.4f}",
+        'name = "identified"',
+        f'description = "identified from {Path(source).name}'
+        + (" (REFUSED, written with --force)" if result.refused else "")
+        + '"',
+        "",
+        "[plant]",
+    ]
     lines += [f"{k} = {getattr(plant, k)!r}" for k in plant.to_dict()]
     lines += ["", "[sensors]"] + [f"{k} = {v!r}" for k, v in base.sensors.to_dict().items()]
     lines += ["", "[estimator]"] + [f"{k} = {v!r}" for k, v in estimator.items()]
@@ -355,6 +414,7 @@ def fit_figure(result: Identification, path: str | Path) -> None:
     from fdtde._util.figure import subplots
 
     from fdtde._util.atomic import atomic_output
+
     f = result.fit
     fig, axes = subplots(2, 1, figsize=(9, 6), sharex=True)
     axes[0].plot(f["time"], f["acc"] * 1e3, ".", ms=1, label="measured y − y0")

@@ -108,11 +108,20 @@ class Windows:
     def block(self, x: np.ndarray) -> np.ndarray:
         """A whole-log signal cut like the windows."""
         W, n = self.y.shape
-        return x[self.first:self.first + W * n].reshape(W, n)
+        return x[self.first : self.first + W * n].reshape(W, n)
 
 
-def windows(time: np.ndarray, y: np.ndarray, pl: np.ndarray, u: np.ndarray, psi2: np.ndarray, *,
-            tau: float, window_s: float, settle_s: float) -> Windows:
+def windows(
+    time: np.ndarray,
+    y: np.ndarray,
+    pl: np.ndarray,
+    u: np.ndarray,
+    psi2: np.ndarray,
+    *,
+    tau: float,
+    window_s: float,
+    settle_s: float,
+) -> Windows:
     """Cut a log into consecutive windows of ``window_s`` after ``settle_s``.
 
     Parameters
@@ -139,9 +148,15 @@ def windows(time: np.ndarray, y: np.ndarray, pl: np.ndarray, u: np.ndarray, psi2
     if W < 4:
         raise InputError(f"identification needs at least {4 * window_s + settle_s:g} s of log")
     cut = slice(first, first + W * n)
-    return Windows(y=y[cut].reshape(W, n), pl=pl[cut].reshape(W, n), psi2=psi2[cut].reshape(W, n),
-                   u_full=np.asarray(u, float), first=first, tau=tau,
-                   start_s=time[first:first + W * n:n].copy())
+    return Windows(
+        y=y[cut].reshape(W, n),
+        pl=pl[cut].reshape(W, n),
+        psi2=psi2[cut].reshape(W, n),
+        u_full=np.asarray(u, float),
+        first=first,
+        tau=tau,
+        start_s=time[first : first + W * n : n].copy(),
+    )
 
 
 def _cumtrapz(x: np.ndarray, tau: float) -> np.ndarray:
@@ -167,11 +182,12 @@ def valve_command(u: np.ndarray, terms: Terms, tau: float) -> np.ndarray:
     ndarray, shape (T,)
     """
     d = int(terms.delay_samples)
-    ue = np.concatenate([np.zeros(d), u[:u.size - d]]) if d else np.asarray(u, float)
+    ue = np.concatenate([np.zeros(d), u[: u.size - d]]) if d else np.asarray(u, float)
     if terms.overlap_v > 0:
         ue = np.sign(ue) * np.maximum(np.abs(ue) - terms.overlap_v, 0.0)
     if terms.spool_hz > 0:
         from scipy.signal import lfilter
+
         a = np.exp(-2.0 * np.pi * terms.spool_hz * tau)
         ue = lfilter([1.0 - a], [1.0, -a], ue)
     return ue
@@ -247,7 +263,7 @@ def hydraulics_design(w: Windows, terms: Terms, plant: EhaParams) -> tuple[np.nd
 
 def _scaled_lstsq(X: np.ndarray, y: np.ndarray) -> np.ndarray:
     s = np.std(X, axis=0)
-    s[s == 0] = 1.0                           # the columns differ by 1e13 in size
+    s[s == 0] = 1.0  # the columns differ by 1e13 in size
     b, *_ = np.linalg.lstsq(X / s, y, rcond=None)
     return b / s
 
@@ -354,8 +370,15 @@ def select_terms(w: Windows, plant: EhaParams) -> tuple[Terms, list[dict[str, An
             best = max(trials, key=lambda x: x[0] if np.isfinite(x[0]) else -np.inf)
             if not (np.isfinite(best[0]) and (1 - best[0]) < (1 - MIN_GAIN) * (1 - current)):
                 break
-            steps.append({"equation": equation, "term": best[1], "value": best[2],
-                          "held_out_r2_before": current, "held_out_r2_after": best[0]})
+            steps.append(
+                {
+                    "equation": equation,
+                    "term": best[1],
+                    "value": best[2],
+                    "held_out_r2_before": current,
+                    "held_out_r2_after": best[0],
+                }
+            )
             terms, current = best[3], best[0]
             names.remove(best[1])
     return terms, steps

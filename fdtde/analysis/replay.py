@@ -24,7 +24,8 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any
+from collections.abc import Sequence
 
 import numba as nb
 import numpy as np
@@ -49,9 +50,18 @@ SMOOTH_S = 0.05
 
 
 @nb.njit(cache=True)
-def shadow_run(kernel_id: int, gains: np.ndarray, cs0: np.ndarray, model_p: np.ndarray,
-               est: np.ndarray, y: np.ndarray, pl: np.ndarray, u_log: np.ndarray, ref: np.ndarray,
-               tau: float) -> np.ndarray:
+def shadow_run(
+    kernel_id: int,
+    gains: np.ndarray,
+    cs0: np.ndarray,
+    model_p: np.ndarray,
+    est: np.ndarray,
+    y: np.ndarray,
+    pl: np.ndarray,
+    u_log: np.ndarray,
+    ref: np.ndarray,
+    tau: float,
+) -> np.ndarray:
     """Commands a controller would have given on a recorded run (the logged ``u`` drove the plant).
 
     Parameters
@@ -85,8 +95,22 @@ def shadow_run(kernel_id: int, gains: np.ndarray, cs0: np.ndarray, model_p: np.n
     u_prev = 0.0
     for k in range(T):
         psi1, psi2, psi3, dhat = residual_step(es, est, model_p, y[k], pl[k], u_prev, tau)
-        out[k] = controller_step(kernel_id, cs, gains, model_p, psi1, psi2, psi3, dhat, pl[k],
-                                 ref[k, 0], ref[k, 1], ref[k, 2], ref[k, 3], tau)
+        out[k] = controller_step(
+            kernel_id,
+            cs,
+            gains,
+            model_p,
+            psi1,
+            psi2,
+            psi3,
+            dhat,
+            pl[k],
+            ref[k, 0],
+            ref[k, 1],
+            ref[k, 2],
+            ref[k, 3],
+            tau,
+        )
         u_prev = u_log[k]
     return out
 
@@ -110,10 +134,12 @@ def reference_of(run: Run, tau: float) -> np.ndarray:
     if ref is not None:
         return np.ascontiguousarray(ref.derivatives(run.time))
     from fdtde._util.savgol import savgol_filter
+
     w = max(7, int(round(0.1 / tau)) | 1)
     yd = run["y_d"]
-    return np.ascontiguousarray(np.stack([yd] + [savgol_filter(yd, w, 4, deriv=d, delta=tau)
-                                                  for d in (1, 2, 3)], axis=1))
+    return np.ascontiguousarray(
+        np.stack([yd] + [savgol_filter(yd, w, 4, deriv=d, delta=tau) for d in (1, 2, 3)], axis=1)
+    )
 
 
 @dataclass(frozen=True)
@@ -146,8 +172,7 @@ class Replay:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready: mode, model, indices per controller and of the log (no traces)."""
-        return {"mode": self.mode, "model": self.model, "controllers": self.controllers,
-                "logged": self.logged}
+        return {"mode": self.mode, "model": self.model, "controllers": self.controllers, "logged": self.logged}
 
     def to_dataframe(self) -> pd.DataFrame:
         """Traces as columns ``t, <controller>_u`` (and ``<controller>_y`` in twin mode)."""
@@ -157,8 +182,15 @@ class Replay:
         return pd.DataFrame(d)
 
 
-def replay(run: Run, controllers: Sequence[str], mode: str, *, preset: str | Preset | None = None,
-           gains: dict | None = None, path: str | None = None) -> Replay:
+def replay(
+    run: Run,
+    controllers: Sequence[str],
+    mode: str,
+    *,
+    preset: str | Preset | None = None,
+    gains: dict | None = None,
+    path: str | None = None,
+) -> Replay:
     """Replay ``run`` through ``controllers`` in ``mode``.
 
     Parameters
@@ -187,35 +219,51 @@ def replay(run: Run, controllers: Sequence[str], mode: str, *, preset: str | Pre
     est = estimator_of(run, model, explicit=preset is not None)
     ref = reference_of(run, tau)
     pl = run["p1"] - run["p2"]
-    out: dict[str, Any] = {"mode": mode, "model": model.name, "controllers": {}, "traces": {},
-                           "time": run.time}
+    out: dict[str, Any] = {"mode": mode, "model": model.name, "controllers": {}, "traces": {}, "time": run.time}
     if mode == "shadow":
         for name in controllers:
             c = make_controller(name, model.gains(gains))
-            u = shadow_run(c.kernel_id, c.gains_vector(), c.initial_state(), model.plant.pack(),
-                           est.settings(), np.ascontiguousarray(run["y"]), np.ascontiguousarray(pl),
-                           np.ascontiguousarray(run["u"]), ref, tau)
+            u = shadow_run(
+                c.kernel_id,
+                c.gains_vector(),
+                c.initial_state(),
+                model.plant.pack(),
+                est.settings(),
+                np.ascontiguousarray(run["y"]),
+                np.ascontiguousarray(pl),
+                np.ascontiguousarray(run["u"]),
+                ref,
+                tau,
+            )
             out["controllers"][name] = {"rms_effort_v": rms(u), "rms_command_diff_v": rms(u - run["u"])}
             out["traces"][name] = {"u": u}
         out["logged"] = {"rms_effort_v": rms(run["u"])}
         return Replay(**out)
     res = compute_residual(run, preset=model, estimator=est, path=path)
     p = model.plant
-    twin = dataclasses.replace(model, bench=None)   # the twin is the model of eq. (6), whatever made the log
+    twin = dataclasses.replace(model, bench=None)  # the twin is the model of eq. (6), whatever made the log
     from fdtde._util.savgol import savgol_filter
     from fdtde.model.plant import true_lumped_disturbance
+
     # the log's δ̂ carries the TDE's own noise (RMS ~2 m/s³ per sample); injected raw, the
     # twin's TDE would see it twice. Smoothed at zero phase over SMOOTH_S it keeps the leak's step.
     win = max(5, int(round(SMOOTH_S / tau)) | 1)
     delta = savgol_filter(np.nan_to_num(res.delta_hat), win, 2)
     # what the model already produces along the logged trajectory is not injected again
     own = true_lumped_disturbance(np.column_stack([res.psi[:, 0], res.psi[:, 1], pl]), 0.0, p)
-    w = (delta - own) / p.g_a                          # an extra δ enters as g_a·(pressure rate)
-    w = np.concatenate([w[1:], w[-1:]])               # δ̂_k describes the period before sample k
+    w = (delta - own) / p.g_a  # an extra δ enters as g_a·(pressure rate)
+    w = np.concatenate([w[1:], w[-1:]])  # δ̂_k describes the period before sample k
     scen = Scenario(name="twin", fault=LeakageFault(ct0=0.0), duration=float(run.time[-1]))
     for name in controllers:
-        b = simulate(twin, scen, seeds=[0], controller=make_controller(name, model.gains(gains)), estimator=est,
-                     reference=ref, pressure_rate=w[None, :])
+        b = simulate(
+            twin,
+            scen,
+            seeds=[0],
+            controller=make_controller(name, model.gains(gains)),
+            estimator=est,
+            reference=ref,
+            pressure_rate=w[None, :],
+        )
         u = b.signal("u")[0]
         e_mm, u_v = tracking_indices(b.signal("x1")[0] - ref[:, 0], u)
         out["controllers"][name] = {"rms_error_mm": e_mm, "rms_effort_v": u_v}
@@ -240,6 +288,7 @@ def replay_figure(run: Run, result: Replay, path) -> None:
     from fdtde._util.figure import subplots
 
     from fdtde._util.atomic import atomic_output
+
     twin = result.mode == "twin"
     fig, axes = subplots(2 if twin else 1, 1, figsize=(9, 6 if twin else 3.5), sharex=True, squeeze=False)
     t = run.time

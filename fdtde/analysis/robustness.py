@@ -11,7 +11,7 @@ day-to-day oil temperature and sensor biases, :mod:`fdtde.model.bench`):
    detector calibrated by the peaks-over-threshold method for ``target_far_per_hour``;
 2. **false alarms**: healthy runs of every evaluation profile on held-out days (other day
    seeds, other noise seeds), alarms per hour, split into inside and outside the calibration
-   envelope (:mod:`fdtde.detect.envelope`);
+   envelope (:mod:`fdtde.detect.conditions`);
 3. **detection**: faulty runs of every evaluation profile on held-out days for each
    ``(C_t0, α)``: share detected (by an alarm inside the calibration envelope: one outside is
    reported as "outside calibration", not as a leak), delay, and the leak-size estimate Ĉ_t
@@ -33,12 +33,13 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Any, Callable, Sequence
+from typing import Any
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from fdtde.detect.calibration import Calibration, CalibrationSettings
-from fdtde.detect.fitting import calibrate
+from fdtde.calibration.result import Calibration, CalibrationSettings
+from fdtde.calibration.fitting import calibrate_residuals
 from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.estimation.residual import Residual
 from fdtde.model.params import Preset
@@ -130,14 +131,30 @@ class StudyResult:
         return {"design": self.design, "plant": self.plant, "models": self.models}
 
 
-def _runs(plant: Preset, model: Preset, profile: str, days: Sequence[int], seeds: Sequence[int], duration: float,
-          fault: tuple[float, float] | None, onset: float, profile_seed: int) -> list[Residual]:
+def _runs(
+    plant: Preset,
+    model: Preset,
+    profile: str,
+    days: Sequence[int],
+    seeds: Sequence[int],
+    duration: float,
+    fault: tuple[float, float] | None,
+    onset: float,
+    profile_seed: int,
+) -> list[Residual]:
     """Simulate one batch and return the residuals as the model would compute them offline."""
     if fault is None:
         scen = make_scenario("healthy", duration=duration, profile=profile, profile_seed=profile_seed)
     else:
-        scen = make_scenario("leak-abrupt", duration=duration, ct0=fault[0], alpha=fault[1], fault_time=onset,
-                             profile=profile, profile_seed=profile_seed)
+        scen = make_scenario(
+            "leak-abrupt",
+            duration=duration,
+            ct0=fault[0],
+            alpha=fault[1],
+            fault_time=onset,
+            profile=profile,
+            profile_seed=profile_seed,
+        )
     est = ResidualEstimator.from_preset_table(model.estimator)
     batch = simulate(plant, scen, seeds=list(seeds), days=list(days), model=model, estimator=est)
     return batch.residuals(model, est)
@@ -146,20 +163,30 @@ def _runs(plant: Preset, model: Preset, profile: str, days: Sequence[int], seeds
 def _calibrate(residuals: list[Residual], detector: str, target: float) -> Calibration | str:
     from fdtde._util.errors import CalibrationError
     from fdtde.detect.factory import make_detector
+
     try:
-        return calibrate(residuals, [{"path": None, "samples": len(r.time)} for r in residuals],
-                         CalibrationSettings(method="pot", target_far_per_hour=target), make_detector(detector))
+        return calibrate_residuals(
+            residuals,
+            [{"path": None, "samples": len(r.time)} for r in residuals],
+            CalibrationSettings(method="pot", target_far_per_hour=target),
+            make_detector(detector),
+        )
     except CalibrationError as exc:
         return str(exc)
 
 
 def _seeds(label: str, n: int) -> list[int]:
-    base = sum(ord(c) * 131 ** i for i, c in enumerate(label)) % 1_000_000
+    base = sum(ord(c) * 131**i for i, c in enumerate(label)) % 1_000_000
     return [base + i for i in range(n)]
 
 
-def run_study(plant: Preset, models: dict[str, Preset], design: StudyDesign = StudyDesign(), *,
-              progress: Callable[[str], None] | None = None) -> StudyResult:
+def run_study(
+    plant: Preset,
+    models: dict[str, Preset],
+    design: StudyDesign = StudyDesign(),
+    *,
+    progress: Callable[[str], None] | None = None,
+) -> StudyResult:
     """Run the study of the module docstring.
 
     Parameters
@@ -181,49 +208,109 @@ def run_study(plant: Preset, models: dict[str, Preset], design: StudyDesign = St
     out = StudyResult(design=design.to_dict(), plant=plant.name)
     for label, model in models.items():
         say(f"{label}: calibration runs")
-        cal_res = [r for p in design.calibration_profiles
-                   for r in _runs(plant, model, p, design.calibration_days,
-                                  _seeds("cal" + p, len(design.calibration_days)), design.calibration_s, None, 0.0, 1)]
+        cal_res = [
+            r
+            for p in design.calibration_profiles
+            for r in _runs(
+                plant,
+                model,
+                p,
+                design.calibration_days,
+                _seeds("cal" + p, len(design.calibration_days)),
+                design.calibration_s,
+                None,
+                0.0,
+                1,
+            )
+        ]
         cals = {d: _calibrate(cal_res, d, design.target_far_per_hour) for d in design.detectors}
-        entry: dict[str, Any] = {"model": model.name, "calibration_hours": sum(float(r.time[-1]) for r in cal_res) / 3600,
-                                 "calibration_runs": len(cal_res), "detectors": {}}
+        entry: dict[str, Any] = {
+            "model": model.name,
+            "calibration_hours": sum(float(r.time[-1]) for r in cal_res) / 3600,
+            "calibration_runs": len(cal_res),
+            "detectors": {},
+        }
         healthy = {}
         faulty: dict[tuple, dict[str, list[Residual]]] = {}
         for p in design.evaluation_profiles:
             say(f"{label}: healthy and faulty runs, {p}")
-            healthy[p] = _runs(plant, model, p, design.evaluation_days, _seeds("h" + p, len(design.evaluation_days)),
-                               design.healthy_s, None, 0.0, 2)
+            healthy[p] = _runs(
+                plant,
+                model,
+                p,
+                design.evaluation_days,
+                _seeds("h" + p, len(design.evaluation_days)),
+                design.healthy_s,
+                None,
+                0.0,
+                2,
+            )
             for f in design.faults:
                 days = [design.evaluation_days[i % len(design.evaluation_days)] for i in range(design.faulty_runs)]
-                faulty.setdefault(f, {})[p] = _runs(plant, model, p, days, _seeds(f"f{f}{p}", design.faulty_runs),
-                                                    design.fault_s, f, design.onset_s, 3)
+                faulty.setdefault(f, {})[p] = _runs(
+                    plant, model, p, days, _seeds(f"f{f}{p}", design.faulty_runs), design.fault_s, f, design.onset_s, 3
+                )
         grid = {}
         for p in design.evaluation_profiles:
             for ct0 in design.smallest_grid:
                 days = [design.evaluation_days[i % len(design.evaluation_days)] for i in range(design.smallest_runs)]
-                grid[(p, ct0)] = _runs(plant, model, p, days, _seeds(f"s{ct0}{p}", design.smallest_runs),
-                                       design.fault_s, (ct0, 8.0), design.onset_s, 4)
+                grid[(p, ct0)] = _runs(
+                    plant,
+                    model,
+                    p,
+                    days,
+                    _seeds(f"s{ct0}{p}", design.smallest_runs),
+                    design.fault_s,
+                    (ct0, 8.0),
+                    design.onset_s,
+                    4,
+                )
         say(f"{label}: drift and slow-leak runs")
-        warm = dataclasses.replace(plant, bench=dataclasses.replace(
-            plant.bench, warmup_k=design.drift_warmup_k, warmup_s=design.drift_warmup_s)) if plant.bench else plant
-        days = design.evaluation_days[:design.drift_runs]
-        drift = {p: _runs(warm, model, p, days, _seeds("d" + p, len(days)), design.drift_s, None, 0.0, 5)
-                 for p in design.drift_profiles}
-        slow = {p: _runs(plant, model, p, days, _seeds("sl" + p, len(days)), design.slow_s, design.slow_leak,
-                         design.slow_onset_s, 6) for p in design.drift_profiles}
+        warm = (
+            dataclasses.replace(
+                plant,
+                bench=dataclasses.replace(plant.bench, warmup_k=design.drift_warmup_k, warmup_s=design.drift_warmup_s),
+            )
+            if plant.bench
+            else plant
+        )
+        days = list(design.evaluation_days[: design.drift_runs])
+        drift = {
+            p: _runs(warm, model, p, days, _seeds("d" + p, len(days)), design.drift_s, None, 0.0, 5)
+            for p in design.drift_profiles
+        }
+        slow = {
+            p: _runs(
+                plant,
+                model,
+                p,
+                days,
+                _seeds("sl" + p, len(days)),
+                design.slow_s,
+                design.slow_leak,
+                design.slow_onset_s,
+                6,
+            )
+            for p in design.drift_profiles
+        }
         for name, cal in cals.items():
             say(f"{label}: evaluating {name}")
             if isinstance(cal, str):
                 entry["detectors"][name] = {"refused": cal}
                 continue
-            entry["detectors"][name] = {"mu": cal.mu, "false_alarms": _false_alarms(cal, healthy),
-                                        "detection": {f"{ct0:g}@{a:g}": _detection(cal, faulty[(ct0, a)], ct0, a,
-                                                                                    design.onset_s)
-                                                      for ct0, a in design.faults},
-                                        "smallest_ct0": _smallest(cal, grid, design),
-                                        "drift": {"warming": _false_alarms(cal, drift),
-                                                  "slow_leak": _detection(cal, slow, *design.slow_leak,
-                                                                          design.slow_onset_s)}}
+            entry["detectors"][name] = {
+                "mu": cal.mu,
+                "false_alarms": _false_alarms(cal, healthy),
+                "detection": {
+                    f"{ct0:g}@{a:g}": _detection(cal, faulty[(ct0, a)], ct0, a, design.onset_s)
+                    for ct0, a in design.faults
+                },
+                "smallest_ct0": _smallest(cal, grid, design),
+                "drift": {
+                    "warming": _false_alarms(cal, drift),
+                    "slow_leak": _detection(cal, slow, *design.slow_leak, design.slow_onset_s),
+                },
+            }
         out.models[label] = entry
     return out
 
@@ -239,13 +326,23 @@ def _false_alarms(cal: Calibration, healthy: dict[str, list[Residual]]) -> dict[
             n_out += int(np.count_nonzero(outside))
             n_in += int(outside.size - np.count_nonzero(outside))
             hours += float(r.time[-1] - cal.settle_s) / 3600.0
-        per[p] = {"runs": len(runs), "hours": hours, "alarms": n_in, "alarms_outside_envelope": n_out,
-                  "per_hour": n_in / hours if hours else float("nan")}
+        per[p] = {
+            "runs": len(runs),
+            "hours": hours,
+            "alarms": n_in,
+            "alarms_outside_envelope": n_out,
+            "per_hour": n_in / hours if hours else float("nan"),
+        }
         tot_h += hours
         tot_in += n_in
         tot_out += n_out
-    return {"hours": tot_h, "alarms": tot_in, "alarms_outside_envelope": tot_out,
-            "per_hour": tot_in / tot_h if tot_h else float("nan"), "per_profile": per}
+    return {
+        "hours": tot_h,
+        "alarms": tot_in,
+        "alarms_outside_envelope": tot_out,
+        "per_hour": tot_in / tot_h if tot_h else float("nan"),
+        "per_profile": per,
+    }
 
 
 def _leak_alarms(d) -> np.ndarray:
@@ -260,8 +357,9 @@ def _size_at(d, onset: float) -> float | None:
     return float(d.size[min(k, d.size.size - 1)])
 
 
-def _detection(cal: Calibration, runs_by_profile: dict[str, list[Residual]], ct0: float, alpha: float,
-               onset: float) -> dict[str, Any]:
+def _detection(
+    cal: Calibration, runs_by_profile: dict[str, list[Residual]], ct0: float, alpha: float, onset: float
+) -> dict[str, Any]:
     per = {}
     all_delays, all_err, n_all, det_all = [], [], 0, 0
     for p, runs in runs_by_profile.items():
@@ -276,20 +374,28 @@ def _detection(cal: Calibration, runs_by_profile: dict[str, list[Residual]], ct0
             size = _size_at(d, onset)
             if size is not None:
                 errs.append(size / (ct0 * (1.0 - np.exp(-alpha * SIZE_AT_S))) - 1.0)
-        per[p] = {"runs": len(runs), "detected": len(delays), "rate": len(delays) / len(runs),
-                  "median_delay_s": float(np.median(delays)) if delays else None,
-                  "alarms_before_onset": before,
-                  "size_within_30pct": float(np.mean(np.abs(errs) <= 0.3)) if errs else None,
-                  "median_size_error": float(np.median(errs)) if errs else None}
+        per[p] = {
+            "runs": len(runs),
+            "detected": len(delays),
+            "rate": len(delays) / len(runs),
+            "median_delay_s": float(np.median(delays)) if delays else None,
+            "alarms_before_onset": before,
+            "size_within_30pct": float(np.mean(np.abs(errs) <= 0.3)) if errs else None,
+            "median_size_error": float(np.median(errs)) if errs else None,
+        }
         all_delays += delays
         all_err += errs
         n_all += len(runs)
         det_all += len(delays)
-    return {"runs": n_all, "detected": det_all, "rate": det_all / n_all if n_all else float("nan"),
-            "median_delay_s": float(np.median(all_delays)) if all_delays else None,
-            "within_10s": sum(d <= 10.0 for d in all_delays) / n_all if n_all else float("nan"),
-            "size_within_30pct": float(np.mean(np.abs(all_err) <= 0.3)) if all_err else None,
-            "per_profile": per}
+    return {
+        "runs": n_all,
+        "detected": det_all,
+        "rate": det_all / n_all if n_all else float("nan"),
+        "median_delay_s": float(np.median(all_delays)) if all_delays else None,
+        "within_10s": sum(d <= 10.0 for d in all_delays) / n_all if n_all else float("nan"),
+        "size_within_30pct": float(np.mean(np.abs(all_err) <= 0.3)) if all_err else None,
+        "per_profile": per,
+    }
 
 
 def _smallest(cal: Calibration, grid: dict[tuple, list[Residual]], design: StudyDesign) -> dict[str, Any]:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
-from typing import Sequence
+from collections.abc import Sequence
 
 from fdtde._util.errors import ExitCode, FdtdeError
 from fdtde._util.jitcache import configure as configure_jit_cache
@@ -18,9 +18,25 @@ from fdtde._util.version import __version__
 from fdtde.cli.common import EPILOG_EXIT, Parser
 
 #: subcommand modules, in the order ``--help`` lists them
-COMMANDS = ("demo", "samples", "preset", "simulate", "residual", "calibrate", "detect", "diagnose", "isolability",
-            "excite", "identify", "replay",
-            "compare", "reproduce", "sweep", "report", "nightly")
+COMMANDS = (
+    "demo",
+    "samples",
+    "preset",
+    "simulate",
+    "residual",
+    "calibrate",
+    "detect",
+    "diagnose",
+    "isolability",
+    "excite",
+    "identify",
+    "replay",
+    "compare",
+    "reproduce",
+    "sweep",
+    "report",
+    "nightly",
+)
 
 EXAMPLES = """examples:
   fdtde demo
@@ -50,17 +66,25 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     -------
     argparse.ArgumentParser
     """
-    top = Parser(prog="fdtde",
-                 description="Fault diagnosis of electro-hydraulic actuators from recorded or simulated "
-                             "logs: SOED differentiation, TDE residuals, threshold calibration, leak "
-                             "detection.",
-                 epilog=EXAMPLES + "\n" + EPILOG_EXIT, formatter_class=argparse.RawDescriptionHelpFormatter)
+    top = Parser(
+        prog="fdtde",
+        description="Fault diagnosis of electro-hydraulic actuators from recorded or simulated "
+        "logs: SOED differentiation, TDE residuals, threshold calibration, leak "
+        "detection.",
+        epilog=EXAMPLES + "\n" + EPILOG_EXIT,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     top.add_argument("--version", action="version", version=f"fdtde {__version__}")
     sub = top.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
     for name in COMMANDS:
         mod = importlib.import_module(f"fdtde.cli.{name}")
-        p = sub.add_parser(mod.NAME, help=mod.HELP, description=mod.DESCRIPTION, epilog=EPILOG_EXIT,
-                           formatter_class=argparse.RawDescriptionHelpFormatter)
+        p = sub.add_parser(
+            mod.NAME,
+            help=mod.HELP,
+            description=mod.DESCRIPTION,
+            epilog=EPILOG_EXIT,
+            formatter_class=argparse.RawDescriptionHelpFormatter,
+        )
         if only is None or only == mod.NAME:
             mod.add_arguments(p)
         p.set_defaults(func=mod.run)
@@ -81,7 +105,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         The exit code (:class:`~fdtde._util.errors.ExitCode`).
     """
     argv = list(sys.argv[1:] if argv is None else argv)
-    configure_jit_cache()            # the command's, not the library's: import has no side effects
+    configure_jit_cache()  # the command's, not the library's: import has no side effects
     names = set(COMMANDS)
     # the subcommand is the first word that names one; options before it are the top level's
     chosen = next((a for a in argv if a in names), None)

@@ -4,41 +4,71 @@ from __future__ import annotations
 
 import argparse
 
-from fdtde.cli.common import (add_estimator_args, add_input_args, emit, estimator, input_options, nonneg,
-                              positive, salvage_exit)
+from fdtde.cli.common import (
+    add_estimator_args,
+    add_input_args,
+    emit,
+    estimator,
+    input_options,
+    nonneg,
+    positive,
+    salvage_exit,
+)
 
 NAME = "calibrate"
 HELP = "compute the threshold mu from healthy logs"
-DESCRIPTION = ("Compute the detection threshold mu from the TDE residuals of healthy logs. "
-               "max-margin: margin x the largest healthy |delta_hat| (the paper's practice); "
-               "quantile: margin x the q-quantile of window maxima of |delta_hat|; pot: the level "
-               "giving --target-far-per-hour false alarms per hour, from a generalized Pareto fit "
-               "to window maxima. --detector cusum or leakage calibrates those statistics instead. "
-               "Logs whose metadata says they are faulty are refused.")
+DESCRIPTION = (
+    "Compute the detection threshold mu from the TDE residuals of healthy logs. "
+    "max-margin: margin x the largest healthy |delta_hat| (the paper's practice); "
+    "quantile: margin x the q-quantile of window maxima of |delta_hat|; pot: the level "
+    "giving --target-far-per-hour false alarms per hour, from a generalized Pareto fit "
+    "to window maxima. --detector cusum or leakage calibrates those statistics instead. "
+    "Logs whose metadata says they are faulty are refused."
+)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of ``fdtde calibrate``."""
-    from fdtde.detect.calibration import METHODS
+    from fdtde.calibration.result import METHODS
     from fdtde.detect.factory import DETECTORS
     from fdtde.estimation.residual import SETTLE_S
+
     p.add_argument("logs", nargs="+", help="healthy logs (.mcap; any format, or a rosbag2 directory, with --map)")
     p.add_argument("-o", "--output", default="calibration.json", help="default calibration.json")
-    p.add_argument("--method", choices=METHODS,
-                   help="max-margin, quantile or pot; default max-margin, or pot when "
-                        "--target-far-per-hour is given")
-    p.add_argument("--detector", choices=list(DETECTORS), default="threshold",
-                   help="statistic to calibrate: |delta_hat| (the paper's), a CUSUM of it, or the "
-                        "leakage estimate C_t_hat (default threshold)")
-    p.add_argument("--target-far-per-hour", type=positive(), metavar="X",
-                   help="pot method: threshold for X false alarms per healthy hour (GPD tail fit)")
-    p.add_argument("--margin", type=positive(),
-                   help="factor on the calibrated level (default 1.2 max-margin, 1.0 quantile and pot)")
+    p.add_argument(
+        "--method",
+        choices=METHODS,
+        help="max-margin, quantile or pot; default max-margin, or pot when --target-far-per-hour is given",
+    )
+    p.add_argument(
+        "--detector",
+        choices=list(DETECTORS),
+        default="threshold",
+        help="statistic to calibrate: |delta_hat| (the paper's), a CUSUM of it, or the "
+        "leakage estimate C_t_hat (default threshold)",
+    )
+    p.add_argument(
+        "--target-far-per-hour",
+        type=positive(),
+        metavar="X",
+        help="pot method: threshold for X false alarms per healthy hour (GPD tail fit)",
+    )
+    p.add_argument(
+        "--margin",
+        type=positive(),
+        help="factor on the calibrated level (default 1.2 max-margin, 1.0 quantile and pot)",
+    )
     p.add_argument("--quantile", type=positive(), default=0.95, metavar="Q", help="quantile method: q (default 0.95)")
-    p.add_argument("--window", type=positive(), metavar="S",
-                   help="quantile and pot methods: window [s] (default 1, pot 5)")
-    p.add_argument("--settle", type=nonneg, default=SETTLE_S, metavar="S",
-                   help=f"ignore the first S seconds of each log (default {SETTLE_S:g})")
+    p.add_argument(
+        "--window", type=positive(), metavar="S", help="quantile and pot methods: window [s] (default 1, pot 5)"
+    )
+    p.add_argument(
+        "--settle",
+        type=nonneg,
+        default=SETTLE_S,
+        metavar="S",
+        help=f"ignore the first S seconds of each log (default {SETTLE_S:g})",
+    )
     p.add_argument("--preset", help="model for the residual (default: the logs' own, else paper)")
     p.add_argument("--json", action="store_true", help="print the calibration as JSON")
     add_estimator_args(p)
@@ -49,18 +79,31 @@ def run(args: argparse.Namespace) -> int:
     """Calibrate and write the calibration file."""
     from fdtde import api
     from fdtde.io.series import output_format
+
     output_format(args.output, (".json",))
     runs = [api.open_log(p, preset=args.preset, **input_options(args)) for p in args.logs]
-    cal = api.calibrate(runs, detector=args.detector, method=args.method,
-                        target_far_per_hour=args.target_far_per_hour, margin=args.margin,
-                        quantile=args.quantile, window_s=args.window, settle_s=args.settle,
-                        preset=args.preset, estimator=estimator(args))
+    cal = api.calibrate(
+        runs,
+        detector=args.detector,
+        method=args.method,
+        target_far_per_hour=args.target_far_per_hour,
+        margin=args.margin,
+        quantile=args.quantile,
+        window_s=args.window,
+        settle_s=args.settle,
+        preset=args.preset,
+        estimator=estimator(args),
+    )
     cal.save(args.output)
     import sys
+
     warnings = cal.coverage_warnings(args.target_far_per_hour)
     for w in warnings:
         print(f"warning: {w}", file=sys.stderr)
-    emit(args, cal.to_dict() | {"warnings": warnings},
-         f"wrote {args.output}: mu = {cal.mu:.4g} ({args.detector}, {cal.method}, "
-         f"{cal.healthy['runs']} healthy run(s), {cal.healthy['duration_s']:.0f} s)")
+    emit(
+        args,
+        cal.to_dict() | {"warnings": warnings},
+        f"wrote {args.output}: mu = {cal.mu:.4g} ({args.detector}, {cal.method}, "
+        f"{cal.healthy['runs']} healthy run(s), {cal.healthy['duration_s']:.0f} s)",
+    )
     return salvage_exit([r.report for r in runs])

@@ -6,7 +6,8 @@ import argparse
 import json
 import math
 import sys
-from typing import Any, Sequence
+from typing import Any
+from collections.abc import Sequence
 
 from fdtde._util.errors import ExitCode, exit_codes_text
 
@@ -14,7 +15,7 @@ from fdtde._util.errors import ExitCode, exit_codes_text
 class Parser(argparse.ArgumentParser):
     """An argument parser whose usage errors are one line (``fdtde: error: ...``), exit 2."""
 
-    def error(self, message: str):  # type: ignore[override]
+    def error(self, message: str):
         """Print ``message`` on one line and exit with :attr:`ExitCode.USAGE`."""
         self.exit(int(ExitCode.USAGE), f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
@@ -24,6 +25,7 @@ EPILOG_EXIT = exit_codes_text()
 
 def positive(kind: type = float):
     """An argparse type: a finite number > 0 of ``kind``."""
+
     def parse(text: str):
         try:
             v = kind(text)
@@ -32,6 +34,7 @@ def positive(kind: type = float):
         if not (math.isfinite(v) and v > 0):
             raise argparse.ArgumentTypeError(f"must be positive: {text!r}")
         return v
+
     return parse
 
 
@@ -49,15 +52,25 @@ def nonneg(text: str) -> float:
 def add_estimator_args(p: argparse.ArgumentParser) -> None:
     """``--lipschitz``, ``--discretization``, ``--psi3``: the residual estimator's settings."""
     g = p.add_argument_group("residual estimator (default: the log's own settings)")
-    g.add_argument("--lipschitz", type=positive(), metavar="L",
-                   help="SOED Lipschitz constant, a bound on the jerk |y'''| [m/s^3] (default 1)")
-    g.add_argument("--discretization", choices=["implicit", "euler"],
-                   help="SOED discretization (default implicit)")
-    g.add_argument("--psi3", choices=["fused", "model", "soed"],
-                   help="acceleration psi3: pressure model corrected at low frequency by the SOED "
-                        "(fused, default), pressure model only (model), or SOED only (soed)")
-    g.add_argument("--psi3-tc", type=positive(), metavar="S",
-                   help="time constant of the fused psi3's SOED correction [s] (default 0.05)")
+    g.add_argument(
+        "--lipschitz",
+        type=positive(),
+        metavar="L",
+        help="SOED Lipschitz constant, a bound on the jerk |y'''| [m/s^3] (default 1)",
+    )
+    g.add_argument("--discretization", choices=["implicit", "euler"], help="SOED discretization (default implicit)")
+    g.add_argument(
+        "--psi3",
+        choices=["fused", "model", "soed"],
+        help="acceleration psi3: pressure model corrected at low frequency by the SOED "
+        "(fused, default), pressure model only (model), or SOED only (soed)",
+    )
+    g.add_argument(
+        "--psi3-tc",
+        type=positive(),
+        metavar="S",
+        help="time constant of the fused psi3's SOED correction [s] (default 0.05)",
+    )
 
 
 def estimator(args: argparse.Namespace):
@@ -65,9 +78,12 @@ def estimator(args: argparse.Namespace):
     if args.lipschitz is None and args.discretization is None and args.psi3 is None and args.psi3_tc is None:
         return None
     from fdtde.estimation.lumped_tde import ResidualEstimator
-    d: dict[str, Any] = {"differentiator": {k: v for k, v in (("lipschitz", args.lipschitz),
-                                                               ("discretization", args.discretization))
-                                            if v is not None}}
+
+    d: dict[str, Any] = {
+        "differentiator": {
+            k: v for k, v in (("lipschitz", args.lipschitz), ("discretization", args.discretization)) if v is not None
+        }
+    }
     if args.psi3 is not None:
         d["psi3"] = args.psi3
     if args.psi3_tc is not None:
@@ -78,13 +94,21 @@ def estimator(args: argparse.Namespace):
 def add_input_args(p: argparse.ArgumentParser) -> None:
     """``--map``, ``--repair``, ``--salvage``: reading logs of other tools."""
     g = p.add_argument_group("reading logs of other tools")
-    g.add_argument("--map", metavar="FILE",
-                   help="signal map (TOML) for an MCAP, CSV, MAT or TDMS log or a rosbag2 bag directory "
-                        "not written by fdtde")
-    g.add_argument("--repair", action="store_true",
-                   help="drop repeated, backward and NaN samples and bridge gaps up to 0.05 s (counted)")
-    g.add_argument("--salvage", action="store_true",
-                   help="recover the complete chunks of a cut-short MCAP file (exit code 6 when data was lost)")
+    g.add_argument(
+        "--map",
+        metavar="FILE",
+        help="signal map (TOML) for an MCAP, CSV, MAT or TDMS log or a rosbag2 bag directory not written by fdtde",
+    )
+    g.add_argument(
+        "--repair",
+        action="store_true",
+        help="drop repeated, backward and NaN samples and bridge gaps up to 0.05 s (counted)",
+    )
+    g.add_argument(
+        "--salvage",
+        action="store_true",
+        help="recover the complete chunks of a cut-short MCAP file (exit code 6 when data was lost)",
+    )
 
 
 def input_options(args: argparse.Namespace) -> dict[str, Any]:
@@ -98,10 +122,12 @@ def salvage_exit(reports: Sequence[Any]) -> int:
     for r in lossy:
         s = r.salvage
         lost = s.get("lost_s", s.get("lost_s_at_least"))
-        print(f"fdtde: warning: {r.path}: salvaged, recovered until t = {s.get('recovered_until_s', 0):.3f} s"
-              + (f", {lost:.3f} s lost" if lost is not None else "")
-              + (f", corrupt chunk(s) at byte {s['corrupt_chunks_at_byte']}" if "corrupt_chunks_at_byte" in s else ""),
-              file=sys.stderr)
+        print(
+            f"fdtde: warning: {r.path}: salvaged, recovered until t = {s.get('recovered_until_s', 0):.3f} s"
+            + (f", {lost:.3f} s lost" if lost is not None else "")
+            + (f", corrupt chunk(s) at byte {s['corrupt_chunks_at_byte']}" if "corrupt_chunks_at_byte" in s else ""),
+            file=sys.stderr,
+        )
     return int(ExitCode.SALVAGED_WITH_LOSS if lossy else ExitCode.OK)
 
 

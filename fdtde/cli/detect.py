@@ -8,11 +8,13 @@ from fdtde.cli.common import add_input_args, emit, input_options, salvage_exit
 
 NAME = "detect"
 HELP = "raise alarms on a log against a calibration"
-DESCRIPTION = ("Compute the TDE residual of a log with the calibration's model and estimator "
-               "settings and raise an alarm while the calibrated detector's statistic exceeds mu. "
-               "Reports alarm times, the first alarm, the leak-size estimate (leakage detector) and, "
-               "when the log carries simulated ground truth, the detection delay. With -o, writes "
-               "the statistic and the alarm signal as .csv, .parquet or .mcap.")
+DESCRIPTION = (
+    "Compute the TDE residual of a log with the calibration's model and estimator "
+    "settings and raise an alarm while the calibrated detector's statistic exceeds mu. "
+    "Reports alarm times, the first alarm, the leak-size estimate (leakage detector) and, "
+    "when the log carries simulated ground truth, the detection delay. With -o, writes "
+    "the statistic and the alarm signal as .csv, .parquet or .mcap."
+)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -20,8 +22,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("log", help="input log (.mcap; any format, or a rosbag2 directory, with --map)")
     p.add_argument("--calibration", required=True, help="calibration.json from `fdtde calibrate`")
     p.add_argument("-o", "--output", metavar="FILE", help="write t, statistic, alarm (.csv, .parquet, .mcap)")
-    p.add_argument("--json", action="store_true",
-                   help="print one JSON object (alarm, first_alarm_s, detection_delay_s, ...)")
+    p.add_argument(
+        "--json", action="store_true", help="print one JSON object (alarm, first_alarm_s, detection_delay_s, ...)"
+    )
     add_input_args(p)
 
 
@@ -31,6 +34,7 @@ def run(args: argparse.Namespace) -> int:
 
     from fdtde import api
     from fdtde.io.series import SeriesWriter, output_format
+
     if args.output:
         output_format(args.output)
     cal = api.load_calibration(args.calibration)
@@ -38,22 +42,34 @@ def run(args: argparse.Namespace) -> int:
     # read, detected and written chunk by chunk: memory does not grow with the log
     if args.output:
         with SeriesWriter(args.output) as w:
-            r = cal.evaluate(log, path=args.log, keep_series=False,
-                             on_chunk=lambda chunk, cols: w.write({k: np.asarray(v, dtype=float) for k, v in cols.items()},
-                                                                  run=chunk))
+            r = cal.evaluate(
+                log,
+                path=args.log,
+                keep_series=False,
+                on_chunk=lambda chunk, cols: w.write(
+                    {k: np.asarray(v, dtype=float) for k, v in cols.items()}, run=chunk
+                ),
+            )
     else:
         r = cal.evaluate(log, path=args.log, keep_series=False)
     if r.alarm:
         n_out = int(r.alarm_outside_calibration.sum())
-        text = (f"{args.log}: ALARM, {r.alarms} event(s), first at {r.first_alarm_s:.3f} s"
-                + (f", detection delay {r.detection_delay_s:.3f} s" if r.detection_delay_s is not None else "")
-                + (f", leak estimate {r.ct_hat:.3g} ± {r.ct_hat_std:.2g} m^3/(s Pa^0.5)"
-                   if r.ct_hat is not None else "")
-                + (f"; {n_out} of them OUTSIDE CALIBRATION (the log left the operating envelope the "
-                   "calibration saw: not evidence of a leak)" if n_out else ""))
+        text = (
+            f"{args.log}: ALARM, {r.alarms} event(s), first at {r.first_alarm_s:.3f} s"
+            + (f", detection delay {r.detection_delay_s:.3f} s" if r.detection_delay_s is not None else "")
+            + (f", leak estimate {r.ct_hat:.3g} ± {r.ct_hat_std:.2g} m^3/(s Pa^0.5)" if r.ct_hat is not None else "")
+            + (
+                f"; {n_out} of them OUTSIDE CALIBRATION (the log left the operating envelope the "
+                "calibration saw: not evidence of a leak)"
+                if n_out
+                else ""
+            )
+        )
     else:
-        text = (f"{args.log}: no alarm (peak statistic = {r.peak_over_mu:.2f} mu"
-                f"{' after the fault onset' if r.fault else ''})")
+        text = (
+            f"{args.log}: no alarm (peak statistic = {r.peak_over_mu:.2f} mu"
+            f"{' after the fault onset' if r.fault else ''})"
+        )
     doc = r.to_dict()
     frac = doc["outside_envelope_fraction"]
     if frac:

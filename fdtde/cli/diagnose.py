@@ -8,21 +8,28 @@ from fdtde.cli.common import add_input_args, emit, input_options, positive, salv
 
 NAME = "diagnose"
 HELP = "tell which fault a log's alarm is, and its size"
-DESCRIPTION = ("Detect with the calibration (its detector, and the bank's own change test where the "
-               "calibration learned its threshold), then fit each fault hypothesis (internal and external leakage, "
-               "valve gain loss, supply pressure drop, friction increase, pressure-sensor bias, position-sensor "
-               "drift) to the change of the log's three residual equations (mechanics, hydraulics, chamber "
-               "rate) after the first alarm, against the healthy segment before it. Prints the diagnosis "
-               "(a fault, healthy, or unknown when no hypothesis explains the change or two explain it alike), "
-               "each candidate's size with a 95 % interval and its score. See docs/diagnosis.md.")
+DESCRIPTION = (
+    "Detect with the calibration (its detector, and the bank's own change test where the "
+    "calibration learned its threshold), then fit each fault hypothesis (internal and external leakage, "
+    "valve gain loss, supply pressure drop, friction increase, pressure-sensor bias, position-sensor "
+    "drift) to the change of the log's three residual equations (mechanics, hydraulics, chamber "
+    "rate) after the first alarm, against the healthy segment before it. Prints the diagnosis "
+    "(a fault, healthy, or unknown when no hypothesis explains the change or two explain it alike), "
+    "each candidate's size with a 95 % interval and its score. See docs/diagnosis.md."
+)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of ``fdtde diagnose``."""
     p.add_argument("log", help="input log (.mcap; any format, or a rosbag2 directory, with --map)")
     p.add_argument("--calibration", required=True, help="calibration.json from `fdtde calibrate`")
-    p.add_argument("--window", type=positive(), default=3.0, metavar="S",
-                   help="seconds after the first alarm that are fitted (default 3)")
+    p.add_argument(
+        "--window",
+        type=positive(),
+        default=3.0,
+        metavar="S",
+        help="seconds after the first alarm that are fitted (default 3)",
+    )
     p.add_argument("--json", action="store_true", help="print the diagnosis and every candidate as JSON")
     add_input_args(p)
 
@@ -30,15 +37,25 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Diagnose and print."""
     from fdtde import api
+
     cal = api.load_calibration(args.calibration)
     log = api.open_log(args.log, **input_options(args))
     d = cal.diagnose(log, window_s=args.window, path=args.log)
-    lines = [f"{args.log}: {d.diagnosis.upper()}" + (f" (first alarm at {d.first_alarm_s:.3f} s"
-                                                     + (f", isolated at {d.isolated_at_s:.3f} s" if d.isolated_at_s else "")
-                                                     + ")" if d.first_alarm_s is not None else ""),
-             f"  {d.reason}"]
+    lines = [
+        f"{args.log}: {d.diagnosis.upper()}"
+        + (
+            f" (first alarm at {d.first_alarm_s:.3f} s"
+            + (f", isolated at {d.isolated_at_s:.3f} s" if d.isolated_at_s else "")
+            + ")"
+            if d.first_alarm_s is not None
+            else ""
+        ),
+        f"  {d.reason}",
+    ]
     for c in d.candidates[:4]:
         lo, hi = c["size_ci95"]
-        lines.append(f"  {c['fault']:22s} size {c['size']:.3g} [{lo:.3g}, {hi:.3g}] {c['unit']:15s} score {c['score']:.1f}")
+        lines.append(
+            f"  {c['fault']:22s} size {c['size']:.3g} [{lo:.3g}, {hi:.3g}] {c['unit']:15s} score {c['score']:.1f}"
+        )
     emit(args, d.to_dict(), "\n".join(lines))
     return salvage_exit([log.report])

@@ -8,10 +8,12 @@ from fdtde.cli.common import add_input_args, emit, input_options, salvage_exit
 
 NAME = "isolability"
 HELP = "which pairs of faults y, P1, P2 and u can tell apart"
-DESCRIPTION = ("Print the fault signature matrix (which of the mechanics, hydraulics and chamber-sum residuals "
-               "each fault enters) and, for every pair of faults, whether they are structurally isolable or only "
-               "by the shape of their signatures. With --log and --calibration, also how alike each pair looks "
-               "on that log (cosine of their whitened signatures after its first alarm, or over the whole log).")
+DESCRIPTION = (
+    "Print the fault signature matrix (which of the mechanics, hydraulics and chamber-sum residuals "
+    "each fault enters) and, for every pair of faults, whether they are structurally isolable or only "
+    "by the shape of their signatures. With --log and --calibration, also how alike each pair looks "
+    "on that log (cosine of their whitened signatures after its first alarm, or over the whole log)."
+)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -29,13 +31,17 @@ def run(args: argparse.Namespace) -> int:
 
     from fdtde import api
     from fdtde._util.errors import UsageError
-    from fdtde.detect.isolability import on_log, structural
-    from fdtde.detect.signatures import log_residuals
-    from fdtde.model.params import load_preset, preset_from_dict
+    from fdtde.diagnosis.isolability import on_log, structural
+    from fdtde.diagnosis.equations import equation_residuals
+    from fdtde.model.presets import load_preset, preset_from_dict
+
     preset = load_preset(args.preset)
     doc = {"preset": preset.name, **structural(two_chambers=preset.bench is not None)}
-    lines = [f"fault signature matrix ({preset.name}: "
-             + ("two chamber pressures" if preset.bench is not None else "eq. (6), P1 + P2 = P_s") + ")"]
+    lines = [
+        f"fault signature matrix ({preset.name}: "
+        + ("two chamber pressures" if preset.bench is not None else "eq. (6), P1 + P2 = P_s")
+        + ")"
+    ]
     for f, eqs in doc["matrix"].items():
         lines.append(f"  {f:22s} " + (", ".join(eqs) or "— (not detectable)"))
     lines.append("pairs not structurally isolable (only by signature shape):")
@@ -46,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
         cal = api.load_calibration(args.calibration)
         log = api.load_log(args.log, **input_options(args))
         model = preset_from_dict(cal.model, source="calibration")
-        res = log_residuals(log, model.plant, command_delay=int(cal.estimator.get("command_delay", 0)))
+        res = equation_residuals(log, model.plant, command_delay=int(cal.estimator.get("command_delay", 0)))
         t = res.time
         first = cal.evaluate(log).first_alarm_s
         split = first if first is not None and first > t[0] + 3.0 else t[0] + 0.5 * (t[-1] - t[0])

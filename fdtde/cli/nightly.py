@@ -7,12 +7,14 @@ import sys
 
 NAME = "nightly"
 HELP = "the scheduled pipeline: new inbox logs -> history, night report, trend page"
-DESCRIPTION = ("Process the logs in the inbox that the history does not know, record them (one transaction "
-               "per log), write reports/<date>/ and the trend page. Quiet; logs to <reports>/nightly.log. "
-               "Idempotent, crash-safe, one run at a time. Exit codes: 0 new logs processed, 7 nothing new, "
-               "8 some logs rejected (moved to <inbox>/rejected/), 9 another run holds the lock, 1 failure. "
-               "A configuration with [benches.NAME] tables runs a fleet: one history, pages per bench under "
-               "<reports>/NAME/ and <reports>/fleet/ ranking the benches (docs/reports-and-nightly.md).")
+DESCRIPTION = (
+    "Process the logs in the inbox that the history does not know, record them (one transaction "
+    "per log), write reports/<date>/ and the trend page. Quiet; logs to <reports>/nightly.log. "
+    "Idempotent, crash-safe, one run at a time. Exit codes: 0 new logs processed, 7 nothing new, "
+    "8 some logs rejected (moved to <inbox>/rejected/), 9 another run holds the lock, 1 failure. "
+    "A configuration with [benches.NAME] tables runs a fleet: one history, pages per bench under "
+    "<reports>/NAME/ and <reports>/fleet/ ranking the benches (docs/reports-and-nightly.md)."
+)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -27,6 +29,7 @@ def run(args: argparse.Namespace) -> int:
     from fdtde._util.errors import ExitCode
     from fdtde.api import run_nightly
     from fdtde.ops.nightly import Locked
+
     try:
         code = run_nightly(args.config, night=args.date)
     except Locked as exc:

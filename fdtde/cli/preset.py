@@ -8,10 +8,12 @@ from fdtde.cli.common import emit
 
 NAME = "preset"
 HELP = "list presets, or show one (parameters, and a bench plant's physics and linearization)"
-DESCRIPTION = ("`fdtde preset list` names the shipped presets; `fdtde preset show NAME` (or a .toml path) "
-               "prints its normalized parameters (Table 1), its sensors and, for a bench-grade preset, the "
-               "physical parameters built from them and the plant linearized at the stated operating point "
-               "beside the preset's values.")
+DESCRIPTION = (
+    "`fdtde preset list` names the shipped presets; `fdtde preset show NAME` (or a .toml path) "
+    "prints its normalized parameters (Table 1), its sensors and, for a bench-grade preset, the "
+    "physical parameters built from them and the plant linearized at the stated operating point "
+    "beside the preset's values."
+)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -24,7 +26,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """List or show presets."""
     from fdtde._util.errors import UsageError
-    from fdtde.model.params import available_presets, load_preset
+    from fdtde.model.presets import available_presets, load_preset
+
     if args.action == "list":
         names = available_presets()
         emit(args, {"presets": names}, "\n".join(names))

@@ -8,25 +8,29 @@ from fdtde.cli.common import add_input_args, emit, input_options, salvage_exit
 
 NAME = "replay"
 HELP = "replay a log through alternative controllers (shadow or twin)"
-DESCRIPTION = ("shadow: feed each controller the recorded measurements and reference and compare its "
-               "commands with the logged command (the controller that made a simulated log reproduces "
-               "it exactly). twin: close each controller's loop on the model (--preset, e.g. one from "
-               "`fdtde identify`, else the log's own) driven by the log's reference and by the part of "
-               "the TDE-reconstructed lumped disturbance the model lacks (a leak in the log reaches "
-               "the twin); Table-2 indices per controller.")
+DESCRIPTION = (
+    "shadow: feed each controller the recorded measurements and reference and compare its "
+    "commands with the logged command (the controller that made a simulated log reproduces "
+    "it exactly). twin: close each controller's loop on the model (--preset, e.g. one from "
+    "`fdtde identify`, else the log's own) driven by the log's reference and by the part of "
+    "the TDE-reconstructed lumped disturbance the model lacks (a leak in the log reaches "
+    "the twin); Table-2 indices per controller."
+)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of ``fdtde replay``."""
     from fdtde.analysis.replay import MODES
+
     p.add_argument("log", help="log (.mcap; any format, or a rosbag2 directory, with --map)")
     p.add_argument("--controllers", default="pid,bctde,ftc", help="comma-separated (default pid,bctde,ftc)")
     p.add_argument("--mode", choices=MODES, default="shadow", help="default shadow")
     p.add_argument("--preset", help="model (default: the log's own, else paper)")
     p.add_argument("--gains", metavar="FILE", help="controller gains TOML")
     p.add_argument("-o", "--output", metavar="DIR", help="write the figure, the JSON and the traces here")
-    p.add_argument("--json", action="store_true",
-                   help='print {"mode": ..., "controllers": {"ftc": {"rms_effort_v": ..., ...}}}')
+    p.add_argument(
+        "--json", action="store_true", help='print {"mode": ..., "controllers": {"ftc": {"rms_effort_v": ..., ...}}}'
+    )
     add_input_args(p)
 
 
@@ -40,10 +44,10 @@ def run(args: argparse.Namespace) -> int:
     from fdtde.analysis.replay import replay_figure
     from fdtde.control import parse_controller_list
     from fdtde.io.series import write_series
+
     names = parse_controller_list(args.controllers)
     log = api.load_log(args.log, preset=args.preset, **input_options(args))
-    result = api.replay(log, names, mode=args.mode, preset=args.preset if args.map is None else None,
-                        gains=args.gains)
+    result = api.replay(log, names, mode=args.mode, preset=args.preset if args.map is None else None, gains=args.gains)
     doc = result.to_dict()
     if args.output:
         out = Path(args.output)

@@ -8,9 +8,11 @@ from fdtde.cli.common import emit
 
 NAME = "report"
 HELP = "an offline HTML + Markdown report from results of detect, compare, sweep, replay"
-DESCRIPTION = ("Collect the JSON results of `fdtde detect --json`, `compare --json`, `sweep --json` and "
-               "`replay --json` (saved to files) into one self-contained folder: index.html (no scripts, "
-               "fonts or CDNs), summary.md, PNG figures with units and captions, CSV tables.")
+DESCRIPTION = (
+    "Collect the JSON results of `fdtde detect --json`, `compare --json`, `sweep --json` and "
+    "`replay --json` (saved to files) into one self-contained folder: index.html (no scripts, "
+    "fonts or CDNs), summary.md, PNG figures with units and captions, CSV tables."
+)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -24,6 +26,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Write the report."""
     from fdtde.api import write_results_report
+
     out, titles = write_results_report(args.results, args.output, args.title)
     emit(args, {"output": str(out), "sections": titles}, f"wrote {out}/index.html ({', '.join(titles)})")
     return 0

@@ -4,15 +4,16 @@ from __future__ import annotations
 
 import argparse
 
-from fdtde.cli.common import (add_estimator_args, add_input_args, emit, estimator, input_options,
-                              salvage_exit)
+from fdtde.cli.common import add_estimator_args, add_input_args, emit, estimator, input_options, salvage_exit
 
 NAME = "residual"
 HELP = "write psi and the TDE residual of a log (CSV, Parquet or MCAP)"
-DESCRIPTION = ("Reconstruct psi = [y, y', y''] with the SOED and compute the TDE residual delta_hat "
-               "(eq. 20-22) of a log, offline; write columns t, psi1, psi2, psi3, delta_hat (SI units). "
-               "The format follows the output's extension: .csv, .parquet, or .mcap (the log's own "
-               "signals with the residual beside them, for Foxglove and PlotJuggler).")
+DESCRIPTION = (
+    "Reconstruct psi = [y, y', y''] with the SOED and compute the TDE residual delta_hat "
+    "(eq. 20-22) of a log, offline; write columns t, psi1, psi2, psi3, delta_hat (SI units). "
+    "The format follows the output's extension: .csv, .parquet, or .mcap (the log's own "
+    "signals with the residual beside them, for Foxglove and PlotJuggler)."
+)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -29,13 +30,19 @@ def run(args: argparse.Namespace) -> int:
     """Compute the residual and write it."""
     from fdtde import api
     from fdtde.io.series import output_format
+
     output_format(args.output)
     # read, computed and written chunk by chunk: memory does not grow with the log
     log = api.open_log(args.log, preset=args.preset, **input_options(args))
     # a log read through a map carries the preset it was read with
-    doc = api.write_residual(log, args.output, preset=args.preset if args.map is None else None,
-                             estimator=estimator(args))
+    doc = api.write_residual(
+        log, args.output, preset=args.preset if args.map is None else None, estimator=estimator(args)
+    )
     doc["input"] = str(args.log)
-    emit(args, doc, f"wrote {args.output} ({doc['format']}): {doc['samples']} samples, max |delta_hat| "
-                    f"{doc['max_abs_delta_hat']:.3f} m/s^3")
+    emit(
+        args,
+        doc,
+        f"wrote {args.output} ({doc['format']}): {doc['samples']} samples, max |delta_hat| "
+        f"{doc['max_abs_delta_hat']:.3f} m/s^3",
+    )
     return salvage_exit([log.report])

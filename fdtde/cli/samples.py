@@ -8,8 +8,10 @@ from fdtde.cli.common import emit
 
 NAME = "samples"
 HELP = "list (or copy) the sample logs shipped with fdtde"
-DESCRIPTION = ("The sample logs: two healthy 30 s runs (healthy-1, healthy-2) and an abrupt leak of "
-               "C_t0 = 5e-8 at 6 s (leak-5e-8), paper preset, FTC, with ground truth.")
+DESCRIPTION = (
+    "The sample logs: two healthy 30 s runs (healthy-1, healthy-2) and an abrupt leak of "
+    "C_t0 = 5e-8 at 6 s (leak-5e-8), paper preset, FTC, with ground truth."
+)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -24,6 +26,7 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from fdtde._util.shipped import sample_logs
+
     logs = sample_logs()
     copied = {}
     if args.copy:

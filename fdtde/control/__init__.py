@@ -32,9 +32,14 @@ from fdtde._util.errors import InputError, UsageError
 #: (2.1 measured, tests/test_tde.py), the bound D that Assumption 2 asks η to exceed
 FIXED_ETA = 2.0
 
-_FAMILY = {"pid": ("pid", PidGains), "bctde": ("bctde", BctdeGains),
-           "bctde-notde": ("bctde", BctdeGains), "ftc": ("ftc", FtcGains),
-           "ftc-notde": ("ftc", FtcGains), "ftc-fixed": ("ftc", FtcGains)}
+_FAMILY: dict[str, tuple[str, Any]] = {
+    "pid": ("pid", PidGains),
+    "bctde": ("bctde", BctdeGains),
+    "bctde-notde": ("bctde", BctdeGains),
+    "ftc": ("ftc", FtcGains),
+    "ftc-notde": ("ftc", FtcGains),
+    "ftc-fixed": ("ftc", FtcGains),
+}
 CONTROLLERS: tuple[str, ...] = tuple(_FAMILY)
 PAPER_CONTROLLERS = ("pid", "bctde", "ftc")
 
@@ -47,8 +52,9 @@ def _gains(name: str, config: dict[str, Any], source: str) -> Any:
     known = {f.name for f in dataclasses.fields(cls)}
     unknown = sorted(set(values) - known)
     if unknown:
-        raise InputError(f"unknown gain(s) {', '.join(unknown)} for {name} "
-                         f"(known: {', '.join(sorted(known))})", path=source)
+        raise InputError(
+            f"unknown gain(s) {', '.join(unknown)} for {name} (known: {', '.join(sorted(known))})", path=source
+        )
     try:
         return cls(**{k: float(v) for k, v in values.items()})
     except (TypeError, ValueError) as exc:
@@ -57,8 +63,7 @@ def _gains(name: str, config: dict[str, Any], source: str) -> Any:
         raise UsageError(f"{source}: {exc}") from None
 
 
-def make_controller(name: str, config: dict[str, Any] | None = None,
-                    source: str = "defaults") -> Controller:
+def make_controller(name: str, config: dict[str, Any] | None = None, source: str = "defaults") -> Controller:
     """Return the controller called ``name``, with gains from ``config`` (parsed TOML) or defaults.
 
     Parameters
@@ -98,8 +103,7 @@ def load_gains(path: str | Path) -> dict[str, Any]:
     config = read_toml(path, "gains file")
     unknown = sorted(k for k in config if k not in _FAMILY or not isinstance(config[k], dict))
     if unknown:
-        raise InputError(f"unknown table(s) {', '.join(unknown)} (known: {', '.join(CONTROLLERS)})",
-                         path=path)
+        raise InputError(f"unknown table(s) {', '.join(unknown)} (known: {', '.join(CONTROLLERS)})", path=path)
     for name in CONTROLLERS:  # validate every table now, before any work
         make_controller(name, config, str(path))
     return config
@@ -118,5 +122,17 @@ def parse_controller_list(text: str) -> list[str]:
     return names
 
 
-__all__ = ["CONTROLLERS", "PAPER_CONTROLLERS", "Controller", "Ftc", "FtcGains", "Pid", "PidGains",
-           "Bctde", "BctdeGains", "make_controller", "load_gains", "parse_controller_list"]
+__all__ = [
+    "CONTROLLERS",
+    "PAPER_CONTROLLERS",
+    "Controller",
+    "Ftc",
+    "FtcGains",
+    "Pid",
+    "PidGains",
+    "Bctde",
+    "BctdeGains",
+    "make_controller",
+    "load_gains",
+    "parse_controller_list",
+]

@@ -36,9 +36,21 @@ C_D1, C_D2, C_X3D, C_PSI2, C_PL, C_U, C_STARTED, C_PSI3 = range(8)
 
 
 @nb.njit(cache=True)
-def bctde_kernel(cs: np.ndarray, g: np.ndarray, p: np.ndarray, psi1: float, psi2: float,
-                 psi3: float, dhat: float, pl: float, yd: float, yd1: float, yd2: float,
-                 yd3: float, tau: float) -> float:
+def bctde_kernel(
+    cs: np.ndarray,
+    g: np.ndarray,
+    p: np.ndarray,
+    psi1: float,
+    psi2: float,
+    psi3: float,
+    dhat: float,
+    pl: float,
+    yd: float,
+    yd1: float,
+    yd2: float,
+    yd3: float,
+    tau: float,
+) -> float:
     """One control period of the BCTDE (eq. 41-42).
 
     Parameters
@@ -140,8 +152,7 @@ class Bctde(Controller):
 
     name = "bctde"
     kernel_id = 2
-    state_names = ("d1_hat", "d2_hat", "x3d", "prev_psi2", "prev_pl", "prev_u", "started",
-                   "prev_psi3")
+    state_names = ("d1_hat", "d2_hat", "x3d", "prev_psi2", "prev_pl", "prev_u", "started", "prev_psi3")
 
     def __init__(self, *, gains: BctdeGains | None = None, use_tde: bool = True) -> None:
         self.gains = gains or BctdeGains()

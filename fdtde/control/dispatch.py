@@ -15,9 +15,22 @@ from fdtde.control.pid import pid_kernel
 
 
 @nb.njit(cache=True)
-def controller_step(kernel_id: int, cs: np.ndarray, g: np.ndarray, p: np.ndarray, psi1: float,
-                    psi2: float, psi3: float, dhat: float, pl: float, yd: float, yd1: float,
-                    yd2: float, yd3: float, tau: float) -> float:
+def controller_step(
+    kernel_id: int,
+    cs: np.ndarray,
+    g: np.ndarray,
+    p: np.ndarray,
+    psi1: float,
+    psi2: float,
+    psi3: float,
+    dhat: float,
+    pl: float,
+    yd: float,
+    yd1: float,
+    yd2: float,
+    yd3: float,
+    tau: float,
+) -> float:
     """Run the kernel ``kernel_id`` (0 FTC, 1 PID, 2 BCTDE) for one control period.
 
     Parameters

@@ -39,9 +39,21 @@ C_INT, C_ETA, C_S, C_DF = range(4)
 
 
 @nb.njit(cache=True)
-def ftc_kernel(cs: np.ndarray, g: np.ndarray, p: np.ndarray, psi1: float, psi2: float,
-               psi3: float, dhat: float, pl: float, yd: float, yd1: float, yd2: float,
-               yd3: float, tau: float) -> float:
+def ftc_kernel(
+    cs: np.ndarray,
+    g: np.ndarray,
+    p: np.ndarray,
+    psi1: float,
+    psi2: float,
+    psi3: float,
+    dhat: float,
+    pl: float,
+    yd: float,
+    yd1: float,
+    yd2: float,
+    yd3: float,
+    tau: float,
+) -> float:
     """One control period of the FTC (eq. 24-38); see the module docstring.
 
     Parameters
@@ -82,11 +94,10 @@ def ftc_kernel(cs: np.ndarray, g: np.ndarray, p: np.ndarray, psi1: float, psi2: 
     elif sat < -1.0:
         sat = -1.0
     dh = dhat
-    if g[G_LPF] > 0.0:                     # optional first-order low-pass of the TDE compensation
+    if g[G_LPF] > 0.0:  # optional first-order low-pass of the TDE compensation
         dh = cs[C_DF] + (1.0 - math.exp(-2.0 * math.pi * g[G_LPF] * tau)) * (dhat - cs[C_DF])
         cs[C_DF] = dh
-    v_star = (yd3 + g[G_K0] * e1 + g[G_K1] * e2 + g[G_K2] * e3 + g[G_KS] * s + eta * sat
-              - g[G_TDE] * dh)
+    v_star = yd3 + g[G_K0] * e1 + g[G_K1] * e2 + g[G_K2] * e3 + g[G_KS] * s + eta * sat - g[G_TDE] * dh
     u = invert(v_star, psi2, pl, p)
     umax = p[I_UMAX]
     saturated = False
@@ -160,8 +171,7 @@ class Ftc(Controller):
     kernel_id = 0
     state_names = ("integral_e1", "eta_hat", "s", "dhat_f")
 
-    def __init__(self, *, gains: FtcGains | None = None, use_tde: bool = True,
-                 adaptive: bool = True) -> None:
+    def __init__(self, *, gains: FtcGains | None = None, use_tde: bool = True, adaptive: bool = True) -> None:
         self.gains = gains or FtcGains()
         self.use_tde = bool(use_tde)
         self.adaptive = bool(adaptive)
@@ -172,9 +182,8 @@ class Ftc(Controller):
         g = self.gains
         w = g.varpi
         v = np.empty(11)
-        v[G_K0], v[G_K1], v[G_K2] = w ** 3, 3 * w ** 2, 3 * w
-        v[G_KS], v[G_GAMMA], v[G_EPS], v[G_EPSD], v[G_ETA0] = (g.k_s, g.gamma, g.epsilon,
-                                                               g.epsilon_d, g.eta0)
+        v[G_K0], v[G_K1], v[G_K2] = w**3, 3 * w**2, 3 * w
+        v[G_KS], v[G_GAMMA], v[G_EPS], v[G_EPSD], v[G_ETA0] = (g.k_s, g.gamma, g.epsilon, g.epsilon_d, g.eta0)
         v[G_TDE] = 1.0 if self.use_tde else 0.0
         v[G_ADAPT] = 1.0 if self.adaptive else 0.0
         v[G_LPF] = g.dhat_lowpass_hz
@@ -188,7 +197,6 @@ class Ftc(Controller):
     def to_dict(self) -> dict[str, Any]:
         d = super().to_dict()
         w = self.gains.varpi
-        d["gains"].update(k0=w ** 3, k1=3 * w ** 2, k2=3 * w)
+        d["gains"].update(k0=w**3, k1=3 * w**2, k2=3 * w)
         d.update(use_tde=self.use_tde, adaptive=self.adaptive)
         return d
-

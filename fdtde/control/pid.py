@@ -21,9 +21,21 @@ C_INT = 0
 
 
 @nb.njit(cache=True)
-def pid_kernel(cs: np.ndarray, g: np.ndarray, p: np.ndarray, psi1: float, psi2: float,
-               psi3: float, dhat: float, pl: float, yd: float, yd1: float, yd2: float,
-               yd3: float, tau: float) -> float:
+def pid_kernel(
+    cs: np.ndarray,
+    g: np.ndarray,
+    p: np.ndarray,
+    psi1: float,
+    psi2: float,
+    psi3: float,
+    dhat: float,
+    pl: float,
+    yd: float,
+    yd1: float,
+    yd2: float,
+    yd3: float,
+    tau: float,
+) -> float:
     """One control period of the PID (eq. 40).
 
     Parameters

@@ -1,20 +1,38 @@
-"""Detectors behind one interface, alarm events, calibration of their thresholds.
+"""Detectors behind one interface, their streams over a log's chunks, and the alarm logic.
 
-``threshold`` (the paper's ``|δ̂| > μ``), ``cusum`` (a CUSUM on ``|δ̂|``) and
-``leakage`` (an online Kalman estimate of the leakage coefficient Ĉ_t).
+Five detectors (:data:`DETECTORS`): ``threshold`` (the paper's ``|δ̂| > μ``), ``cusum`` (a CUSUM
+on ``|δ̂|``), ``leakage`` (an online Kalman estimate of the leakage coefficient Ĉ_t), and
+``threshold-normalized`` and ``cusum-normalized`` (the same two on δ̂ normalized by a healthy
+operating-point model). :func:`evaluate` and :class:`~fdtde.detect.stream.DetectionStream` turn a
+residual into alarms and a :class:`Detection`. Fitting a detector and its threshold on healthy
+logs is :mod:`fdtde.calibration`; telling which fault an alarm is, :mod:`fdtde.diagnosis`.
 """
 
 from __future__ import annotations
 
 from fdtde.detect.base import Alarms, Detector, Score, events
-from fdtde.detect.calibration import Calibration, CalibrationSettings, load_calibration
-from fdtde.detect.fitting import calibrate
 from fdtde.detect.cusum import CusumDetector
-from fdtde.detect.detection import Detection, evaluate
+from fdtde.detect.detection import Detection
 from fdtde.detect.factory import DETECTORS, make_detector, parse_detector_list
 from fdtde.detect.leakage import LeakageDetector
+from fdtde.detect.normalized import NormalizedCusumDetector, NormalizedThresholdDetector
+from fdtde.detect.stream import DetectionStream, evaluate
 from fdtde.detect.threshold import ThresholdDetector
 
-__all__ = ["Alarms", "Detector", "Score", "events", "DETECTORS", "make_detector", "parse_detector_list",
-           "ThresholdDetector", "CusumDetector", "LeakageDetector", "Detection", "evaluate",
-           "Calibration", "CalibrationSettings", "calibrate", "load_calibration"]
+__all__ = [
+    "DETECTORS",
+    "Alarms",
+    "CusumDetector",
+    "Detection",
+    "DetectionStream",
+    "Detector",
+    "LeakageDetector",
+    "NormalizedCusumDetector",
+    "NormalizedThresholdDetector",
+    "Score",
+    "ThresholdDetector",
+    "evaluate",
+    "events",
+    "make_detector",
+    "parse_detector_list",
+]

@@ -6,7 +6,7 @@ and, where the detector estimates one, the fault size with its standard deviatio
 estimator's start-up (:data:`~fdtde.estimation.residual.SETTLE_S`), with alarm events
 merged when they re-arm within :data:`REARM_S`. ``fit`` learns what the detector
 needs from healthy records only (a reference level, a bias); the threshold ``h`` is
-set separately by calibration (:mod:`fdtde.detect.calibration`), so every detector
+set separately by calibration (:mod:`fdtde.calibration.result`), so every detector
 is calibrated the same way.
 """
 
@@ -14,10 +14,12 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Sequence
+from typing import TYPE_CHECKING, Any
+from collections.abc import Sequence
 
 import numpy as np
 
+from fdtde.detect.records import HealthyRecords
 from fdtde.estimation.residual import SETTLE_S
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -161,14 +163,14 @@ class Detector(ABC):
 
     name: str = "detector"
 
-    def fit(self, healthy: Sequence["Residual"], *, settle_s: float = SETTLE_S) -> "Detector":
+    def fit(self, healthy: "Sequence[Residual] | HealthyRecords", *, settle_s: float = SETTLE_S) -> "Detector":
         """Learn reference levels from healthy records (default: nothing to learn).
 
         Parameters
         ----------
         healthy : sequence of Residual or HealthyRecords
-            Residuals of healthy runs, or records read chunk by chunk
-            (:class:`~fdtde.detect.healthy.HealthyRecords`: a fit may read them more than once).
+            EquationResiduals of healthy runs, or records read chunk by chunk
+            (:class:`~fdtde.detect.records.HealthyRecords`: a fit may read them more than once).
         settle_s : float
             Samples before this time [s] are ignored.
 
@@ -227,8 +229,9 @@ class Detector(ABC):
         """Settings and fitted values, for calibration files (keyword arguments of ``__init__``)."""
         return {}
 
-    def alarms(self, time: np.ndarray, z: np.ndarray, threshold: float, *, settle_s: float = SETTLE_S,
-               rearm_s: float = REARM_S) -> Alarms:
+    def alarms(
+        self, time: np.ndarray, z: np.ndarray, threshold: float, *, settle_s: float = SETTLE_S, rearm_s: float = REARM_S
+    ) -> Alarms:
         """The alarm rule: events while ``z > threshold``, none before ``settle_s``.
 
         Parameters

@@ -8,13 +8,15 @@ where a fixed threshold on ``|δ̂|`` would need it to exceed the healthy peaks.
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from typing import Any
+from collections.abc import Sequence
 
 import numba as nb
 import numpy as np
 
 from fdtde.detect.base import Detector, Score
-from fdtde.estimation.residual import SETTLE_S
+from fdtde.detect.records import HealthyRecords
+from fdtde.estimation.residual import SETTLE_S, Residual
 from fdtde._util.errors import UsageError
 
 
@@ -64,9 +66,13 @@ class CusumDetector(Detector):
         self.quantile = float(quantile)
         self.nu = None if nu is None else float(nu)
 
-    def fit(self, healthy: Sequence, *, settle_s: float = SETTLE_S) -> "CusumDetector":
-        """Set ``ν`` to the healthy ``quantile`` of ``|δ̂|`` after ``settle_s`` (records or :class:`~fdtde.detect.healthy.HealthyRecords`); returns ``self``."""
-        from fdtde.detect.healthy import healthy_quantile
+    def fit(self, healthy: "Sequence[Residual] | HealthyRecords", *, settle_s: float = SETTLE_S) -> "CusumDetector":
+        """Set ``ν`` to the healthy ``quantile`` of ``|δ̂|`` after ``settle_s``; returns ``self``.
+
+        The records are residuals or :class:`~fdtde.detect.records.HealthyRecords`.
+        """
+        from fdtde.detect.records import healthy_quantile
+
         self.nu = healthy_quantile(healthy, lambda r, st: np.abs(r.delta_hat[r.time >= settle_s]), self.quantile)
         return self
 

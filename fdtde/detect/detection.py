@@ -1,10 +1,11 @@
 """One detection path: residual → detector score → alarms → :class:`Detection`.
 
 ``fdtde detect``, the nightly pipeline and the sweep workers all call :func:`evaluate`
-(through :meth:`fdtde.detect.calibration.Calibration.evaluate` where a log is read);
+(through :meth:`fdtde.calibration.result.Calibration.evaluate` where a log is read);
 the sweep passes the score it already computed so that one filter run serves many
 thresholds. A record of any length is processed in chunks by
-:class:`fdtde.detect.stream.DetectionStream`; :func:`evaluate` is a record of one chunk. Metric definitions (docs/detection.md): the detection delay is the first
+:class:`fdtde.detect.stream.DetectionStream`; :func:`fdtde.detect.stream.evaluate` is a record of one chunk.
+Metric definitions (docs/detection.md): the detection delay is the first
 alarm at or after the fault onset minus the onset, a run without one is a miss; alarm
 events before the onset are false alarms.
 """
@@ -12,17 +13,13 @@ events before the onset are false alarms.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
 from fdtde._util.errors import UsageError
-from fdtde.detect.base import Alarms, Detector, Score
-from fdtde.estimation.residual import SETTLE_S
-
-if TYPE_CHECKING:  # pragma: no cover
-    from fdtde.estimation.residual import Residual
+from fdtde.detect.base import Alarms
 
 #: Ĉ_t of a log is summarized as its mean over this final stretch [s]
 SIZE_WINDOW_S = 5.0
@@ -57,7 +54,7 @@ class LevelHistogram:
         if n == 0:
             return float("nan")
         c = np.cumsum(self.counts)
-        target = q * (n - 1) + 1                  # rank of the quantile among 1..n
+        target = q * (n - 1) + 1  # rank of the quantile among 1..n
         k = int(np.searchsorted(c, target))
         below = c[k - 1] if k else 0
         frac = (target - below) / self.counts[k]
@@ -154,8 +151,10 @@ class Detection:
 
     def _series(self) -> DetectionSeries:
         if self.series is None:
-            raise UsageError("this detection kept no per-sample series (a long log is processed without "
-                             "them); evaluate with keep_series=True, or write them with -o")
+            raise UsageError(
+                "this detection kept no per-sample series (a long log is processed without "
+                "them); evaluate with keep_series=True, or write them with -o"
+            )
         return self.series
 
     @property
@@ -235,16 +234,26 @@ class Detection:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary (what ``fdtde detect --json`` prints)."""
-        return {"input": self.input, "detector": self.detector, "alarm": self.alarm,
-                "first_alarm_s": self.first_alarm_s, "ct_hat": self.ct_hat, "ct_hat_std": self.ct_hat_std,
-                "detection_delay_s": self.detection_delay_s,
-                "alarm_times_s": [float(t) for t in self.alarm_events.times], "alarms": self.alarms,
-                "alarms_before_onset": self.alarms_before_onset, "mu": self.mu,
-                "peak_statistic": self.peak_statistic, "peak_over_mu": self.peak_over_mu,
-                "fault": self.fault, "healthy_in_metadata": self.healthy_in_metadata,
-                "samples": int(self.samples),
-                "outside_envelope_fraction": self.outside_fraction,
-                "alarms_outside_calibration": int(np.count_nonzero(self.alarm_outside_calibration))}
+        return {
+            "input": self.input,
+            "detector": self.detector,
+            "alarm": self.alarm,
+            "first_alarm_s": self.first_alarm_s,
+            "ct_hat": self.ct_hat,
+            "ct_hat_std": self.ct_hat_std,
+            "detection_delay_s": self.detection_delay_s,
+            "alarm_times_s": [float(t) for t in self.alarm_events.times],
+            "alarms": self.alarms,
+            "alarms_before_onset": self.alarms_before_onset,
+            "mu": self.mu,
+            "peak_statistic": self.peak_statistic,
+            "peak_over_mu": self.peak_over_mu,
+            "fault": self.fault,
+            "healthy_in_metadata": self.healthy_in_metadata,
+            "samples": int(self.samples),
+            "outside_envelope_fraction": self.outside_fraction,
+            "alarms_outside_calibration": int(np.count_nonzero(self.alarm_outside_calibration)),
+        }
 
     def to_dataframe(self) -> pd.DataFrame:
         """Columns ``t, statistic, alarm`` (and ``ct_hat, ct_hat_std`` when estimated); needs the series."""
@@ -253,45 +262,3 @@ class Detection:
         if ser.size is not None:
             d.update(ct_hat=ser.size, ct_hat_std=ser.size_std)
         return pd.DataFrame(d)
-
-
-def evaluate(res: "Residual", detector: Detector, mu: float, *, settle_s: float = SETTLE_S,
-             onset_s: float | None = None, score: Score | None = None,
-             envelope: dict[str, list[float]] | None = None, sizer: Detector | None = None,
-             keep_series: bool = True, level: bool = True, **context: Any) -> Detection:
-    """Alarms of a residual record against threshold ``mu``: a record of one chunk.
-
-    Parameters
-    ----------
-    res : Residual
-        The record.
-    detector : Detector
-        A fitted detector.
-    mu : float
-        Threshold.
-    settle_s : float
-        No alarm before this time [s].
-    onset_s : float, optional
-        Known fault onset (simulated logs), for the delay and false alarms before it.
-    score : Score, optional
-        ``detector.score(res)`` when already computed (sweeps evaluate many thresholds).
-    envelope : dict, optional
-        The calibration's operating envelope; the result then says where the record left it.
-    sizer : Detector, optional
-        A leakage detector for Ĉ_t ± σ beside another detector's statistic.
-    keep_series : bool
-        Keep the per-sample series.
-    level : bool
-        Count the statistic's histogram for :meth:`Detection.level`.
-    **context
-        ``fault``, ``healthy_in_metadata``, ``input``: provenance copied into the result.
-
-    Returns
-    -------
-    Detection
-    """
-    from fdtde.detect.stream import DetectionStream
-    stream = DetectionStream(detector, mu, settle_s=settle_s, onset_s=onset_s, envelope=envelope, sizer=sizer,
-                             keep_series=keep_series, level=level)
-    stream.push(res, score)
-    return stream.result(**context)

@@ -11,10 +11,13 @@ from fdtde.detect.leakage import LeakageDetector
 from fdtde.detect.normalized import NormalizedCusumDetector, NormalizedThresholdDetector
 from fdtde.detect.threshold import ThresholdDetector
 
-DETECTORS: dict[str, type[Detector]] = {"threshold": ThresholdDetector, "cusum": CusumDetector,
-                                        "leakage": LeakageDetector,
-                                        "threshold-normalized": NormalizedThresholdDetector,
-                                        "cusum-normalized": NormalizedCusumDetector}
+DETECTORS: dict[str, type[Detector]] = {
+    "threshold": ThresholdDetector,
+    "cusum": CusumDetector,
+    "leakage": LeakageDetector,
+    "threshold-normalized": NormalizedThresholdDetector,
+    "cusum-normalized": NormalizedCusumDetector,
+}
 
 
 def make_detector(name: str, params: dict[str, Any] | None = None) -> Detector:
@@ -67,5 +70,3 @@ def parse_detector_list(text: str) -> list[str]:
         if n not in DETECTORS:
             raise UsageError(f"unknown detector {n!r} (known: {', '.join(DETECTORS)})")
     return names
-
-

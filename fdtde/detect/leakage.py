@@ -20,13 +20,15 @@ against ``filterpy.kalman.KalmanFilter`` in tests/test_leakage.py.
 from __future__ import annotations
 
 import math
-from typing import Any, Sequence
+from typing import Any
+from collections.abc import Sequence
 
 import numba as nb
 import numpy as np
 
 from fdtde.detect.base import Detector, Score
-from fdtde.estimation.residual import SETTLE_S
+from fdtde.detect.records import HealthyRecords
+from fdtde.estimation.residual import SETTLE_S, Residual
 from fdtde._util.errors import UsageError
 from fdtde.model.params import I_GA, I_HD
 
@@ -52,7 +54,8 @@ def nuisance_regressors(res, names: Sequence[str]) -> np.ndarray:
     -------
     ndarray
     """
-    from fdtde.detect.envelope import conditions
+    from fdtde.detect.conditions import conditions
+
     cols = []
     cond = conditions(res) if {"at_rest", "breakaway"} & set(names) else {}
     for n in names:
@@ -77,13 +80,19 @@ def regressors(psi2: np.ndarray, psi3: np.ndarray, p_l: np.ndarray, params: np.n
     ndarray, shape (T, 4)
     """
     phi = -params[I_GA] * params[I_HD] * np.sqrt(np.abs(p_l)) * np.sign(p_l)
-    return np.ascontiguousarray(np.stack([np.ones_like(psi2), psi2 * SCALES[1], psi3 * SCALES[2],
-                                          phi * SCALES[3]], axis=1))
+    return np.ascontiguousarray(
+        np.stack([np.ones_like(psi2), psi2 * SCALES[1], psi3 * SCALES[2], phi * SCALES[3]], axis=1)
+    )
 
 
-def kalman_regression(H: np.ndarray, y: np.ndarray, q: np.ndarray, r: float,
-                      p0: np.ndarray, state: tuple[np.ndarray, np.ndarray] | None = None
-                      ) -> tuple[np.ndarray, np.ndarray]:
+def kalman_regression(
+    H: np.ndarray,
+    y: np.ndarray,
+    q: np.ndarray,
+    r: float,
+    p0: np.ndarray,
+    state: tuple[np.ndarray, np.ndarray] | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """Random-walk Kalman filter of ``y_k = H_k·θ_k + v``.
 
     Parameters
@@ -110,13 +119,20 @@ def kalman_regression(H: np.ndarray, y: np.ndarray, q: np.ndarray, r: float,
     """
     if state is None:
         state = (np.zeros(H.shape[1]), np.diag(np.asarray(p0, float)))
-    return _kalman(np.ascontiguousarray(H, dtype=float), np.ascontiguousarray(y, dtype=float),
-                   np.asarray(q, float), float(r), state[0], state[1])
+    return _kalman(
+        np.ascontiguousarray(H, dtype=float),
+        np.ascontiguousarray(y, dtype=float),
+        np.asarray(q, float),
+        float(r),
+        state[0],
+        state[1],
+    )
 
 
 @nb.njit(cache=True, nogil=True)
-def _kalman(H: np.ndarray, y: np.ndarray, q: np.ndarray, r: float, theta: np.ndarray,
-            P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _kalman(
+    H: np.ndarray, y: np.ndarray, q: np.ndarray, r: float, theta: np.ndarray, P: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     T, n = H.shape
     out = np.empty((T, n))
     var = np.empty((T, n))
@@ -152,7 +168,7 @@ def _kalman(H: np.ndarray, y: np.ndarray, q: np.ndarray, r: float, theta: np.nda
             for j in range(n):
                 acc += B[i, j] * H[k, j]
             Bh[i] = acc
-        for i in range(n):                      # the upper triangle, mirrored: P stays symmetric
+        for i in range(n):  # the upper triangle, mirrored: P stays symmetric
             for j in range(i, n):
                 P[i, j] = B[i, j] - Bh[i] * K[j] + K[i] * R * K[j]
                 P[j, i] = P[i, j]
@@ -176,15 +192,21 @@ class LeakageDetector(Detector):
     nuisance : tuple of str
         Extra regressors beside ``[1, ψ2, ψ3]`` (:data:`NUISANCE`): ``coulomb`` (the friction's
         sign, ``tanh(ψ2/1 mm/s)``), ``at_rest`` and ``breakaway`` (level shifts of δ̂ while the
-        piston rests and just after, :func:`fdtde.detect.envelope.conditions`). A bench's
+        piston rests and just after, :func:`fdtde.detect.conditions.conditions`). A bench's
         friction and valve overlap put steps in δ̂ that, without them, the filter can only
         explain by a change of Ĉ_t.
     """
 
     name = "leakage"
 
-    def __init__(self, *, r: float = 2.0, q: tuple[float, float, float, float] = (0.05, 0.002, 0.002, 0.02),
-                 bias: float | None = None, nuisance: tuple[str, ...] = ()) -> None:
+    def __init__(
+        self,
+        *,
+        r: float = 2.0,
+        q: tuple[float, float, float, float] = (0.05, 0.002, 0.002, 0.02),
+        bias: float | None = None,
+        nuisance: tuple[str, ...] = (),
+    ) -> None:
         if not (math.isfinite(r) and r > 0) or len(q) != 4 or min(q) < 0:
             raise UsageError("leakage detector needs r > 0 and four q >= 0")
         unknown = sorted(set(nuisance) - set(NUISANCE))
@@ -224,9 +246,13 @@ class LeakageDetector(Detector):
         theta, var = kalman_regression(H, res.delta_hat, np.asarray(q), self.r, np.asarray(p0), kf)
         return theta[:, -1] * CT_UNIT, np.sqrt(var[:, -1]) * CT_UNIT
 
-    def fit(self, healthy: Sequence, *, settle_s: float = SETTLE_S) -> "LeakageDetector":
-        """Set the bias to the median healthy Ĉ_t after ``settle_s`` (the filter run record by record); returns ``self``."""
-        from fdtde.detect.healthy import healthy_quantile
+    def fit(self, healthy: "Sequence[Residual] | HealthyRecords", *, settle_s: float = SETTLE_S) -> "LeakageDetector":
+        """Set the bias to the median healthy Ĉ_t after ``settle_s``; returns ``self``.
+
+        The filter is run record by record.
+        """
+        from fdtde.detect.records import healthy_quantile
+
         self.bias = healthy_quantile(healthy, lambda r, st: self.estimate(r, st)[0][r.time >= settle_s], 0.5)
         return self
 

@@ -9,7 +9,8 @@ units), ``cusum-normalized`` accumulates ``|z| − ν``. The paper's ``threshold
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from typing import Any
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -17,7 +18,8 @@ from fdtde._util.errors import UsageError
 from fdtde.detect.base import Detector, Score
 from fdtde.detect.cusum import cusum
 from fdtde.detect.operating_point import OperatingPointModel, moving_state
-from fdtde.estimation.residual import SETTLE_S
+from fdtde.detect.records import HealthyRecords
+from fdtde.estimation.residual import SETTLE_S, Residual
 
 
 class _Normalizing(Detector):
@@ -27,7 +29,7 @@ class _Normalizing(Detector):
         self.smooth_s = float(smooth_s)
         self.model = None if model is None else OperatingPointModel.from_dict(model)
 
-    def _fit_model(self, healthy: Sequence, settle_s: float) -> None:
+    def _fit_model(self, healthy: "Sequence[Residual] | HealthyRecords", settle_s: float) -> None:
         self.model = OperatingPointModel.fit(healthy, smooth_s=self.smooth_s, settle_s=settle_s)
 
     def normalized(self, res, state: dict | None = None) -> np.ndarray:
@@ -70,7 +72,9 @@ class NormalizedThresholdDetector(_Normalizing):
 
     name = "threshold-normalized"
 
-    def fit(self, healthy: Sequence, *, settle_s: float = SETTLE_S) -> "NormalizedThresholdDetector":
+    def fit(
+        self, healthy: "Sequence[Residual] | HealthyRecords", *, settle_s: float = SETTLE_S
+    ) -> "NormalizedThresholdDetector":
         """Learn ``m(x)`` and ``s(x)`` from healthy records; returns ``self``."""
         self._fit_model(healthy, settle_s)
         return self
@@ -101,20 +105,30 @@ class NormalizedCusumDetector(_Normalizing):
 
     name = "cusum-normalized"
 
-    def __init__(self, *, smooth_s: float = 0.05, quantile: float = 0.9, nu: float | None = None,
-                 model: dict[str, Any] | None = None) -> None:
+    def __init__(
+        self,
+        *,
+        smooth_s: float = 0.05,
+        quantile: float = 0.9,
+        nu: float | None = None,
+        model: dict[str, Any] | None = None,
+    ) -> None:
         super().__init__(smooth_s=smooth_s, model=model)
         if not 0.0 < quantile < 1.0:
             raise UsageError(f"cusum quantile must be in (0, 1), got {quantile}")
         self.quantile = float(quantile)
         self.nu = None if nu is None else float(nu)
 
-    def fit(self, healthy: Sequence, *, settle_s: float = SETTLE_S) -> "NormalizedCusumDetector":
+    def fit(
+        self, healthy: "Sequence[Residual] | HealthyRecords", *, settle_s: float = SETTLE_S
+    ) -> "NormalizedCusumDetector":
         """Learn ``m(x)``, ``s(x)`` and ``ν`` from healthy records; returns ``self``."""
         self._fit_model(healthy, settle_s)
-        from fdtde.detect.healthy import healthy_quantile
-        self.nu = healthy_quantile(healthy, lambda r, st: np.abs(self.normalized(r, st))[r.time >= settle_s],
-                                   self.quantile)
+        from fdtde.detect.records import healthy_quantile
+
+        self.nu = healthy_quantile(
+            healthy, lambda r, st: np.abs(self.normalized(r, st))[r.time >= settle_s], self.quantile
+        )
         return self
 
     def statistic(self, res) -> np.ndarray:

@@ -10,7 +10,7 @@ that dwells where the residual is large raises alarms the residual alone explain
 
 * the mean ``m(x) = θ·f(x)`` with ``f = [1, tanh(ψ2/v_c), ψ2, ψ3, P_L, |ψ2|, rest, breakaway]``
   (constant, Coulomb sign, viscous velocity, inertia, load, speed-dependent friction, the piston
-  at rest and breaking away from rest, :func:`fdtde.detect.envelope.conditions`; scaled to order
+  at rest and breaking away from rest, :func:`fdtde.detect.conditions.conditions`; scaled to order
   one), fitted by least squares;
 * the spread ``s(x) = exp(w·g(x))`` with ``g = [1, |ψ2|, |ψ3|, |P_L|, rest, breakaway]``, fitted by least
   squares on ``log|r|`` (a multiplicative-heteroscedasticity model; ``+ 0.635`` corrects
@@ -20,13 +20,14 @@ after a causal moving average of ``smooth_s`` on ``δ̂ − m(x)`` (the loop's 2
 bench averages out; a leak, slower than ``1/α``, does not). ``z`` is in units of the healthy
 spread *at that operating point*, so one threshold serves every operating point the
 calibration covered. Operating points it did not cover are the envelope's business
-(:mod:`fdtde.detect.envelope`): an alarm there is reported as outside calibration.
+(:mod:`fdtde.detect.conditions`): an alarm there is reported as outside calibration.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Sequence
+from typing import TYPE_CHECKING, Any
+from collections.abc import Sequence
 
 import numba as nb
 import numpy as np
@@ -35,6 +36,7 @@ from fdtde.estimation.residual import SETTLE_S
 
 if TYPE_CHECKING:  # pragma: no cover
     from fdtde.estimation.residual import Residual
+    from fdtde.detect.records import HealthyRecords
 
 #: velocity scale of the Coulomb sign [m/s]
 V_COULOMB = 1e-3
@@ -44,20 +46,21 @@ S_FLOOR = 0.1
 #: ridge of both least-squares fits, per row
 RIDGE = 1e-6
 LOG_BIAS = 0.635
-MEAN_FEATURES = ("const", "coulomb_sign", "velocity", "acceleration", "load_pressure", "speed", "at_rest",
-                 "breakaway")
+MEAN_FEATURES = ("const", "coulomb_sign", "velocity", "acceleration", "load_pressure", "speed", "at_rest", "breakaway")
 SPREAD_FEATURES = ("const", "speed", "abs_acceleration", "abs_load_pressure", "at_rest", "breakaway")
 
 
 def _features(res: "Residual") -> tuple[np.ndarray, np.ndarray]:
-    from fdtde.detect.envelope import conditions
+    from fdtde.detect.conditions import conditions
+
     v, a = res.psi[:, 1], res.psi[:, 2]
     p = res.p_l if res.p_l is not None else np.zeros_like(v)
     cond = conditions(res)
     hold, brk = cond["at_rest"].astype(float), cond["breakaway"].astype(float)
     one = np.ones_like(v)
-    f = np.column_stack([one, np.tanh(v / V_COULOMB), v / V_SCALE, a / A_SCALE, p / P_SCALE, np.abs(v) / V_SCALE,
-                         hold, brk])
+    f = np.column_stack(
+        [one, np.tanh(v / V_COULOMB), v / V_SCALE, a / A_SCALE, p / P_SCALE, np.abs(v) / V_SCALE, hold, brk]
+    )
     g = np.column_stack([one, np.abs(v) / V_SCALE, np.abs(a) / A_SCALE, np.abs(p) / P_SCALE, hold, brk])
     return f, g
 
@@ -115,7 +118,7 @@ def _moving_mean(x: np.ndarray, n: int, st: np.ndarray) -> np.ndarray:
         ring[j] = x[i]
         acc += x[i]
         k += 1
-        if k % n == 0:              # the window afresh, oldest first
+        if k % n == 0:  # the window afresh, oldest first
             acc = 0.0
             for m in range(n):
                 acc += ring[m]
@@ -147,8 +150,9 @@ class OperatingPointModel:
     smooth_s: float
 
     @classmethod
-    def fit(cls, healthy: Sequence["Residual"], *, smooth_s: float = 0.05,
-            settle_s: float = SETTLE_S) -> "OperatingPointModel":
+    def fit(
+        cls, healthy: "Sequence[Residual] | HealthyRecords", *, smooth_s: float = 0.05, settle_s: float = SETTLE_S
+    ) -> "OperatingPointModel":
         """Learn ``m`` and ``s`` from healthy residuals.
 
         Parameters
@@ -164,16 +168,18 @@ class OperatingPointModel:
         -------
         OperatingPointModel
         """
-        from fdtde.detect.healthy import HealthyRecords, NormalSums, healthy_quantile
+        from fdtde.detect.records import HealthyRecords, healthy_quantile
+        from fdtde._util.normal_sums import NormalSums
+
         h = HealthyRecords.of(healthy)
         mean = NormalSums(len(MEAN_FEATURES))
-        for r, _ in h.chunks():                 # pass 1: the mean
+        for r, _ in h.chunks():  # pass 1: the mean
             f, _ = _features(r)
             ok = (r.time >= settle_s) & np.isfinite(r.delta_hat)
             mean.add(f[ok], r.delta_hat[ok])
         theta = mean.solve(RIDGE)
         spread = NormalSums(len(SPREAD_FEATURES))
-        for r, st in h.chunks():                # pass 2: the spread of the smoothed remainder
+        for r, st in h.chunks():  # pass 2: the spread of the smoothed remainder
             _, g = _features(r)
             ok = r.time >= settle_s
             if "ma" not in st:
@@ -184,8 +190,12 @@ class OperatingPointModel:
         w[0] += LOG_BIAS
         # passes 3-4: the median spread, for the floor
         med = healthy_quantile(h, lambda r, st: np.exp(_rowdot(_features(r)[1][r.time >= settle_s], w)), 0.5)
-        return cls(mean=tuple(float(v) for v in theta), spread=tuple(float(v) for v in w),
-                   floor=float(S_FLOOR * med), smooth_s=float(smooth_s))
+        return cls(
+            mean=tuple(float(v) for v in theta),
+            spread=tuple(float(v) for v in w),
+            floor=float(S_FLOOR * med),
+            smooth_s=float(smooth_s),
+        )
 
     @staticmethod
     def window(res: "Residual", smooth_s: float) -> int:
@@ -209,8 +219,9 @@ class OperatingPointModel:
     @staticmethod
     def _smoothed(res: "Residual", theta, smooth_s: float, state: np.ndarray | None = None) -> np.ndarray:
         f, _ = _features(res)
-        return trailing_mean(np.nan_to_num(res.delta_hat - _rowdot(f, theta)),
-                             OperatingPointModel.window(res, smooth_s), state)
+        return trailing_mean(
+            np.nan_to_num(res.delta_hat - _rowdot(f, theta)), OperatingPointModel.window(res, smooth_s), state
+        )
 
     def normalize(self, res: "Residual", state: np.ndarray | None = None) -> np.ndarray:
         """``z = MA(δ̂ − m(x)) / s(x)`` of one record, one value per sample.
@@ -232,9 +243,14 @@ class OperatingPointModel:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready, with the feature names."""
-        return {"mean": list(self.mean), "spread": list(self.spread), "floor": self.floor,
-                "smooth_s": self.smooth_s, "mean_features": list(MEAN_FEATURES),
-                "spread_features": list(SPREAD_FEATURES)}
+        return {
+            "mean": list(self.mean),
+            "spread": list(self.spread),
+            "floor": self.floor,
+            "smooth_s": self.smooth_s,
+            "mean_features": list(MEAN_FEATURES),
+            "spread_features": list(SPREAD_FEATURES),
+        }
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "OperatingPointModel":
@@ -249,5 +265,6 @@ class OperatingPointModel:
         -------
         OperatingPointModel
         """
-        return cls(mean=tuple(d["mean"]), spread=tuple(d["spread"]), floor=float(d["floor"]),
-                   smooth_s=float(d["smooth_s"]))
+        return cls(
+            mean=tuple(d["mean"]), spread=tuple(d["spread"]), floor=float(d["floor"]), smooth_s=float(d["smooth_s"])
+        )

@@ -8,9 +8,10 @@ memory and gives exactly (bit for bit, tests/test_stream.py) what processing it 
   TDE and damping state carried; the sample period and the continuity of the time stamps checked
   across chunk boundaries);
 * :class:`DetectionStream` adds the rest/breakaway conditions
-  (:class:`~fdtde.detect.envelope.ConditionState` carried), scores them (:meth:`~fdtde.detect.base.Detector.score_chunk`), finds
+  (:class:`~fdtde.detect.conditions.ConditionState` carried), scores them
+  (:meth:`~fdtde.detect.base.Detector.score_chunk`), finds
   the alarm events with their re-arm rule across boundaries, marks alarms raised outside the
-  calibration's envelope (looking :data:`~fdtde.detect.envelope.NEAR_S` back and ahead), and
+  calibration's envelope (looking :data:`~fdtde.detect.conditions.NEAR_S` back and ahead), and
   keeps only summaries — the peak, the final and recent leak size, a histogram of the statistic
   for its quantiles — unless asked to keep the series.
 """
@@ -23,12 +24,12 @@ import numpy as np
 
 from fdtde.detect.base import REARM_S, Alarms, Detector, EventTracker, Score
 from fdtde.detect.detection import SIZE_WINDOW_S, Detection, DetectionSeries, LevelHistogram
-from fdtde.detect.envelope import NEAR_S, ConditionState, conditions_chunk, outside
+from fdtde.detect.conditions import NEAR_S, ConditionState, conditions_chunk, outside
 from fdtde.estimation.residual import SETTLE_S, Residual
 
 
 class DetectionStream:
-    """Alarms of a record that arrives in residual chunks (:func:`~fdtde.detect.detection.evaluate` per chunk).
+    """Alarms of a record that arrives in residual chunks (:func:`~fdtde.detect.stream.evaluate` per chunk).
 
     Parameters
     ----------
@@ -55,9 +56,19 @@ class DetectionStream:
         thresholds, does without).
     """
 
-    def __init__(self, detector: Detector, mu: float, *, settle_s: float = SETTLE_S,
-                 onset_s: float | None = None, envelope: dict | None = None, sizer: Detector | None = None,
-                 keep_series: bool = True, rearm_s: float = REARM_S, level: bool = True) -> None:
+    def __init__(
+        self,
+        detector: Detector,
+        mu: float,
+        *,
+        settle_s: float = SETTLE_S,
+        onset_s: float | None = None,
+        envelope: dict | None = None,
+        sizer: Detector | None = None,
+        keep_series: bool = True,
+        rearm_s: float = REARM_S,
+        level: bool = True,
+    ) -> None:
         self.detector, self.mu, self.settle_s, self.onset_s = detector, float(mu), float(settle_s), onset_s
         self.envelope, self.sizer, self.keep, self.rearm_s = envelope or None, sizer, keep_series, rearm_s
         self._state = detector.start()
@@ -66,13 +77,14 @@ class DetectionStream:
         self._n = 0
         self._events = EventTracker(rearm_s)
         self._starts = self._events.starts
-        self._flags: list[bool] = []          # per start: outside the envelope near it
-        self._pending: list[int] = []         # starts whose NEAR_S look-ahead is not complete
+        self._flags: list[bool] = []  # per start: outside the envelope near it
+        self._pending: list[int] = []  # starts whose NEAR_S look-ahead is not complete
         self._last_out_t = -np.inf
         self._n_out = 0
         self._peak = -np.inf
         self._hist = LevelHistogram() if level else None
-        self._size = self._size_std = None
+        self._size: float | None = None
+        self._size_std: float | None = None
         self._tail: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._series: dict[str, list[np.ndarray]] = {}
 
@@ -94,7 +106,7 @@ class DetectionStream:
             writing them chunk by chunk needs.
         """
         t = res.time
-        if res.cond is None:                    # the conditions, continued from the previous chunk
+        if res.cond is None:  # the conditions, continued from the previous chunk
             res.cond = conditions_chunk(t, res.psi[:, 1], self._cond)
         if score is None:
             score = self.detector.score_chunk(res, self._state)
@@ -118,8 +130,14 @@ class DetectionStream:
             self._keep_tail(t, score.size, score.size_std)
         self._n += t.size
         if self.keep:
-            for k, v in (("time", t), ("statistic", z), ("active", active), ("size", score.size),
-                         ("size_std", score.size_std), ("outside", mask)):
+            for k, v in (
+                ("time", t),
+                ("statistic", z),
+                ("active", active),
+                ("size", score.size),
+                ("size_std", score.size_std),
+                ("outside", mask),
+            ):
                 if v is not None:
                     self._series.setdefault(k, []).append(v)
         cols = {"t": t, "statistic": z, "alarm": active}
@@ -128,7 +146,7 @@ class DetectionStream:
         return cols
 
     def _outside(self, t: np.ndarray, mask: np.ndarray | None) -> None:
-        if mask is None:                 # no envelope: no alarm is outside it
+        if mask is None:  # no envelope: no alarm is outside it
             self._pending = []
             return
         if not t.size:
@@ -145,7 +163,7 @@ class DetectionStream:
             if hit:
                 self._flags[i] = True
             elif t[-1] <= s + NEAR_S:
-                keep.append(i)              # later samples may still fall within NEAR_S
+                keep.append(i)  # later samples may still fall within NEAR_S
         self._pending = keep
         if out_t.size:
             self._last_out_t = float(out_t[-1])
@@ -174,24 +192,39 @@ class DetectionStream:
         if self.keep:
             cat = {k: np.concatenate(v) for k, v in self._series.items()}
             n = self._n
-            series = DetectionSeries(time=cat.get("time", np.empty(0)), statistic=cat.get("statistic", np.empty(0)),
-                                     active=cat.get("active", np.zeros(n, bool)), size=cat.get("size"),
-                                     size_std=cat.get("size_std"), outside_envelope=cat.get("outside"))
-        alarms = Alarms(times=np.asarray(self._starts, dtype=float),
-                        active=None if series is None else series.active)
-        return Detection(detector=self.detector.name, mu=self.mu, settle_s=self.settle_s, alarm_events=alarms,
-                         samples=self._n, peak_statistic=float(self._peak) if np.isfinite(self._peak) else 0.0,
-                         ct_hat=self._size, ct_hat_std=self._size_std,
-                         outside_fraction=(self._n_out / self._n if self._n else 0.0) if self.envelope else None,
-                         alarm_outside_calibration=np.asarray(self._flags, dtype=bool), level_histogram=self._hist,
-                         size_tail=self._tail, series=series, onset_s=self.onset_s, **context)
+            series = DetectionSeries(
+                time=cat.get("time", np.empty(0)),
+                statistic=cat.get("statistic", np.empty(0)),
+                active=cat.get("active", np.zeros(n, bool)),
+                size=cat.get("size"),
+                size_std=cat.get("size_std"),
+                outside_envelope=cat.get("outside"),
+            )
+        alarms = Alarms(times=np.asarray(self._starts, dtype=float), active=None if series is None else series.active)
+        return Detection(
+            detector=self.detector.name,
+            mu=self.mu,
+            settle_s=self.settle_s,
+            alarm_events=alarms,
+            samples=self._n,
+            peak_statistic=float(self._peak) if np.isfinite(self._peak) else 0.0,
+            ct_hat=self._size,
+            ct_hat_std=self._size_std,
+            outside_fraction=(self._n_out / self._n if self._n else 0.0) if self.envelope else None,
+            alarm_outside_calibration=np.asarray(self._flags, dtype=bool),
+            level_histogram=self._hist,
+            size_tail=self._tail,
+            series=series,
+            onset_s=self.onset_s,
+            **context,
+        )
 
 
 class SeriesPreview:
     """A detection's series for a figure, in at most ``2·points`` buckets whatever the log's length.
 
     Fed chunk by chunk (:meth:`add`, e.g. as ``on_chunk`` of
-    :meth:`~fdtde.detect.calibration.Calibration.evaluate`). Each bucket keeps the largest
+    :meth:`~fdtde.calibration.result.Calibration.evaluate`). Each bucket keeps the largest
     statistic in it (an alarm's peak is never decimated away) and the mean Ĉ_t and σ; when the
     buckets fill up, neighbours merge in pairs (their width doubles).
 
@@ -203,7 +236,7 @@ class SeriesPreview:
 
     def __init__(self, points: int = 4000) -> None:
         self.points = int(points)
-        self.width = 1                                   # samples per bucket
+        self.width = 1  # samples per bucket
         self._t: list[float] = []
         self._z: list[float] = []
         self._c: list[float] = []
@@ -224,7 +257,7 @@ class SeriesPreview:
         self._sized = c is not None
         i = 0
         while i < t.size:
-            if self._n and self._n[-1] < self.width:      # fill the open bucket
+            if self._n and self._n[-1] < self.width:  # fill the open bucket
                 room = min(self.width - self._n[-1], t.size - i)
                 sl = slice(i, i + room)
                 k = self._n[-1]
@@ -235,7 +268,7 @@ class SeriesPreview:
                 self._n[-1] = k + room
                 i += room
                 continue
-            m = (t.size - i) // self.width                 # whole buckets at once
+            m = (t.size - i) // self.width  # whole buckets at once
             if m:
                 sl = slice(i, i + m * self.width)
                 self._t.extend(t[sl][:: self.width].tolist())
@@ -245,7 +278,7 @@ class SeriesPreview:
                     self._s.extend(s[sl].reshape(m, self.width).mean(axis=1).tolist())
                 self._n.extend([self.width] * m)
                 i += m * self.width
-            else:                                          # open a bucket with the rest
+            else:  # open a bucket with the rest
                 self._t.append(float(t[i]))
                 self._z.append(-np.inf)
                 self._c.append(0.0)
@@ -259,10 +292,14 @@ class SeriesPreview:
         t = self._t[:n:2]
         z = [max(a, b) for a, b in zip(self._z[:n:2], self._z[1:n:2])]
         w = [a + b for a, b in zip(self._n[:n:2], self._n[1:n:2])]
-        c = [(a * na + b * nb) / (na + nb) for a, b, na, nb in zip(self._c[:n:2], self._c[1:n:2],
-                                                                   self._n[:n:2], self._n[1:n:2])]
-        s = [(a * na + b * nb) / (na + nb) for a, b, na, nb in zip(self._s[:n:2], self._s[1:n:2],
-                                                                   self._n[:n:2], self._n[1:n:2])]
+        c = [
+            (a * na + b * nb) / (na + nb)
+            for a, b, na, nb in zip(self._c[:n:2], self._c[1:n:2], self._n[:n:2], self._n[1:n:2])
+        ]
+        s = [
+            (a * na + b * nb) / (na + nb)
+            for a, b, na, nb in zip(self._s[:n:2], self._s[1:n:2], self._n[:n:2], self._n[1:n:2])
+        ]
         rest = slice(n, None)
         self._t, self._z, self._n = t + self._t[rest], z + self._z[rest], w + self._n[rest]
         self._c, self._s = c + self._c[rest], s + self._s[rest]
@@ -271,6 +308,68 @@ class SeriesPreview:
     def arrays(self) -> dict[str, np.ndarray | None]:
         """``time, statistic, size, size_std`` per bucket (``size`` None when not estimated)."""
         t = np.asarray(self._t)
-        return {"time": t, "statistic": np.asarray(self._z),
-                "size": np.asarray(self._c) if self._sized else None,
-                "size_std": np.asarray(self._s) if self._sized else None}
+        return {
+            "time": t,
+            "statistic": np.asarray(self._z),
+            "size": np.asarray(self._c) if self._sized else None,
+            "size_std": np.asarray(self._s) if self._sized else None,
+        }
+
+
+def evaluate(
+    res: "Residual",
+    detector: Detector,
+    mu: float,
+    *,
+    settle_s: float = SETTLE_S,
+    onset_s: float | None = None,
+    score: Score | None = None,
+    envelope: dict[str, list[float]] | None = None,
+    sizer: Detector | None = None,
+    keep_series: bool = True,
+    level: bool = True,
+    **context: Any,
+) -> Detection:
+    """Alarms of a residual record against threshold ``mu``: a record of one chunk.
+
+    Parameters
+    ----------
+    res : Residual
+        The record.
+    detector : Detector
+        A fitted detector.
+    mu : float
+        Threshold.
+    settle_s : float
+        No alarm before this time [s].
+    onset_s : float, optional
+        Known fault onset (simulated logs), for the delay and false alarms before it.
+    score : Score, optional
+        ``detector.score(res)`` when already computed (sweeps evaluate many thresholds).
+    envelope : dict, optional
+        The calibration's operating envelope; the result then says where the record left it.
+    sizer : Detector, optional
+        A leakage detector for Ĉ_t ± σ beside another detector's statistic.
+    keep_series : bool
+        Keep the per-sample series.
+    level : bool
+        Count the statistic's histogram for :meth:`Detection.level`.
+    **context
+        ``fault``, ``healthy_in_metadata``, ``input``: provenance copied into the result.
+
+    Returns
+    -------
+    Detection
+    """
+    stream = DetectionStream(
+        detector,
+        mu,
+        settle_s=settle_s,
+        onset_s=onset_s,
+        envelope=envelope,
+        sizer=sizer,
+        keep_series=keep_series,
+        level=level,
+    )
+    stream.push(res, score)
+    return stream.result(**context)

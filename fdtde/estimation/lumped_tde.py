@@ -34,6 +34,8 @@ sources (``psi3``):
 
 from __future__ import annotations
 
+from typing import Any
+
 from dataclasses import dataclass, field
 
 import numba as nb
@@ -57,8 +59,7 @@ E_ZF, E_XF = E_SUMS + 5, E_SUMS + 6
 N_ESTATE = E_SUMS + 7
 # Settings: the SOED settings, the ψ3 source, the fusion time constant, the command delay,
 # the damping adaptation's time constant (0: off) and its prior velocity.
-S_PSI3, S_TC, S_DELAY, S_DAMP, S_DPRIOR = (N_SETTINGS, N_SETTINGS + 1, N_SETTINGS + 2, N_SETTINGS + 3,
-                                           N_SETTINGS + 4)
+S_PSI3, S_TC, S_DELAY, S_DAMP, S_DPRIOR = (N_SETTINGS, N_SETTINGS + 1, N_SETTINGS + 2, N_SETTINGS + 3, N_SETTINGS + 4)
 N_ESETTINGS = N_SETTINGS + 5
 
 
@@ -92,8 +93,7 @@ def _adapt_damping(es: np.ndarray, st: np.ndarray, z: float, x: float, tau: floa
 
 
 @nb.njit(cache=True, inline="always")
-def residual_step(es: np.ndarray, st: np.ndarray, p: np.ndarray, y: float, pl: float,
-                  u_prev: float, tau: float):
+def residual_step(es: np.ndarray, st: np.ndarray, p: np.ndarray, y: float, pl: float, u_prev: float, tau: float):
     """One sample of ψ and δ̂; the single implementation used online and offline.
 
     Parameters
@@ -158,8 +158,16 @@ def residual_step(es: np.ndarray, st: np.ndarray, p: np.ndarray, y: float, pl: f
 
 
 @nb.njit(cache=True, nogil=True)
-def _residual_run(y: np.ndarray, pl: np.ndarray, u: np.ndarray, st: np.ndarray, p: np.ndarray,
-                  tau: float, es: np.ndarray, carry: np.ndarray) -> np.ndarray:
+def _residual_run(
+    y: np.ndarray,
+    pl: np.ndarray,
+    u: np.ndarray,
+    st: np.ndarray,
+    p: np.ndarray,
+    tau: float,
+    es: np.ndarray,
+    carry: np.ndarray,
+) -> np.ndarray:
     # es (the estimator's state) and carry[0] (the previous command) are read and left as they
     # are after the last sample: the next chunk of the same record continues exactly
     T = y.shape[0]
@@ -234,12 +242,14 @@ class ResidualEstimator:
         if not self.psi3_tc > 0:
             raise UsageError(f"psi3_tc must be positive, got {self.psi3_tc}")
         if self.command_delay != int(self.command_delay) or not 0 <= self.command_delay <= MAX_DELAY:
-            raise UsageError(f"command_delay must be a whole number of periods 0..{MAX_DELAY}, "
-                             f"got {self.command_delay}")
+            raise UsageError(
+                f"command_delay must be a whole number of periods 0..{MAX_DELAY}, got {self.command_delay}"
+            )
         object.__setattr__(self, "command_delay", int(self.command_delay))
         if not (self.damping_tc >= 0 and self.damping_prior_v > 0):
-            raise UsageError("damping_tc must be >= 0 and damping_prior_v > 0, got "
-                             f"{self.damping_tc}, {self.damping_prior_v}")
+            raise UsageError(
+                f"damping_tc must be >= 0 and damping_prior_v > 0, got {self.damping_tc}, {self.damping_prior_v}"
+            )
 
     def settings(self) -> np.ndarray:
         """Settings vector read by :func:`residual_step`."""
@@ -254,9 +264,15 @@ class ResidualEstimator:
 
     def to_dict(self) -> dict[str, object]:
         """Settings for provenance."""
-        return {"differentiator": self.soed.to_dict(), "psi3": self.psi3, "psi3_tc": self.psi3_tc,
-                "command_delay": self.command_delay, "damping_tc": self.damping_tc,
-                "damping_prior_v": self.damping_prior_v, "tde_delay": "one sample period"}
+        return {
+            "differentiator": self.soed.to_dict(),
+            "psi3": self.psi3,
+            "psi3_tc": self.psi3_tc,
+            "command_delay": self.command_delay,
+            "damping_tc": self.damping_tc,
+            "damping_prior_v": self.damping_prior_v,
+            "tde_delay": "one sample period",
+        }
 
     @classmethod
     def from_preset_table(cls, table: dict | None) -> "ResidualEstimator":
@@ -298,8 +314,7 @@ class ResidualEstimator:
         kw = {k: d[k] for k in ("psi3", "psi3_tc", "command_delay", "damping_tc", "damping_prior_v") if k in d}
         return cls(soed=Soed(**soed_kw), **kw)
 
-    def run(self, y: np.ndarray, pl: np.ndarray, u: np.ndarray, *, params: np.ndarray,
-            dt: float) -> np.ndarray:
+    def run(self, y: np.ndarray, pl: np.ndarray, u: np.ndarray, *, params: np.ndarray, dt: float) -> np.ndarray:
         """Residual over whole records (offline replay of a log).
 
         Parameters
@@ -318,8 +333,9 @@ class ResidualEstimator:
         """
         return self.run_chunk(EstimatorState(), y, pl, u, params=params, dt=dt)
 
-    def run_chunk(self, state: EstimatorState, y: np.ndarray, pl: np.ndarray, u: np.ndarray, *,
-                  params: np.ndarray, dt: float) -> np.ndarray:
+    def run_chunk(
+        self, state: EstimatorState, y: np.ndarray, pl: np.ndarray, u: np.ndarray, *, params: np.ndarray, dt: float
+    ) -> np.ndarray:
         """Residual of the next chunk of a record, continuing from ``state`` (updated in place).
 
         A record cut into chunks anywhere gives, chunk after chunk, exactly the samples
@@ -343,6 +359,7 @@ class ResidualEstimator:
             Columns ``ψ1, ψ2, ψ3, δ̂``.
         """
         arrays = [np.ascontiguousarray(a, dtype=float) for a in (y, pl, u)]
-        out = _residual_run(*arrays, self.settings(), np.ascontiguousarray(params), float(dt), state.es, state.carry)
+        kernel: Any = _residual_run  # a Numba dispatcher: its signature is not the Python one's
+        out = kernel(*arrays, self.settings(), np.ascontiguousarray(params), float(dt), state.es, state.carry)
         state.samples += out.shape[0]
         return out

@@ -13,7 +13,9 @@ import pandas as pd
 
 from fdtde._util.errors import InputError
 from fdtde.estimation.lumped_tde import EstimatorState, ResidualEstimator
-from fdtde.model.params import Preset, load_preset, preset_from_dict
+from fdtde.model.params import Preset
+from fdtde.model.presets import load_preset, preset_from_dict
+from fdtde.io.chunks import LogChunks
 from fdtde.io.run import Run
 
 #: the estimator's start-up transient [s]: statistics, alarms and fits ignore the samples before it
@@ -32,7 +34,7 @@ class Residual:
 
     A chunk of a longer record (:class:`fdtde.detect.stream.ResidualStream`) also carries the
     record's sample period ``dt`` and its operating conditions ``cond``
-    (:func:`fdtde.detect.envelope.conditions`), which depend on the chunks before it.
+    (:func:`fdtde.detect.conditions.conditions`), which depend on the chunks before it.
     """
 
     time: np.ndarray
@@ -54,11 +56,18 @@ class Residual:
 
     def to_dataframe(self) -> pd.DataFrame:
         """Columns ``t, psi1, psi2, psi3, delta_hat``."""
-        return pd.DataFrame({"t": self.time, "psi1": self.psi[:, 0], "psi2": self.psi[:, 1],
-                             "psi3": self.psi[:, 2], "delta_hat": self.delta_hat})
+        return pd.DataFrame(
+            {
+                "t": self.time,
+                "psi1": self.psi[:, 0],
+                "psi2": self.psi[:, 1],
+                "psi3": self.psi[:, 2],
+                "delta_hat": self.delta_hat,
+            }
+        )
 
 
-def estimator_of(run: Run, model: Preset | None = None, *, explicit: bool = False) -> ResidualEstimator:
+def estimator_of(run: Run | LogChunks, model: Preset | None = None, *, explicit: bool = False) -> ResidualEstimator:
     """The estimator to replay a log with.
 
     An explicitly chosen preset's ``[estimator]`` table first (it states the bench's command
@@ -86,7 +95,7 @@ def estimator_of(run: Run, model: Preset | None = None, *, explicit: bool = Fals
     return ResidualEstimator.from_preset_table(model.estimator if model is not None else None)
 
 
-def model_of(run: Run, preset: str | Preset | None = None) -> Preset:
+def model_of(run: Run | LogChunks, preset: str | Preset | None = None) -> Preset:
     """The model to replay ``run`` with: an explicit preset, else the log's own, else ``paper``.
 
     Parameters
@@ -149,17 +158,20 @@ def uniform_period(run: Run, path: str | None = None) -> float:
         if float(np.max(np.abs(dev))) < STAMP_JITTER_MAX * slope:
             if isinstance(recorded, (int, float)) and abs(recorded - slope) <= 1e-6 * slope:
                 return float(recorded)
-            return float(slope)           # jittered stamps of uniformly taken samples
+            return float(slope)  # jittered stamps of uniformly taken samples
         k = int(np.argmax(np.abs(d - tau)))
-        raise InputError(f"not uniformly sampled: step {d[k]:.6g} s at t = {run.time[k]:.6f} s "
-                         f"against a median of {tau:.6g} s (and not a stamp jitter of uniformly taken "
-                         "samples: a sample is missing or extra)", path=path)
+        raise InputError(
+            f"not uniformly sampled: step {d[k]:.6g} s at t = {run.time[k]:.6f} s "
+            f"against a median of {tau:.6g} s (and not a stamp jitter of uniformly taken "
+            "samples: a sample is missing or extra)",
+            path=path,
+        )
     return tau
 
 
-def compute_residual(run: Run, *, preset: str | Preset | None = None,
-                     estimator: ResidualEstimator | None = None,
-                     path: str | None = None) -> Residual:
+def compute_residual(
+    run: Run, *, preset: str | Preset | None = None, estimator: ResidualEstimator | None = None, path: str | None = None
+) -> Residual:
     """ψ and δ̂ of a run.
 
     Parameters
@@ -184,7 +196,7 @@ def compute_residual(run: Run, *, preset: str | Preset | None = None,
     """
     model = model_of(run, preset)
     estimator = estimator or estimator_of(run, model, explicit=preset is not None)
-    return ResidualStream(model, estimator, path=path).push(run)     # a record of one chunk
+    return ResidualStream(model, estimator, path=path).push(run)  # a record of one chunk
 
 
 def _on_grid(t: np.ndarray, period: float) -> bool:
@@ -244,9 +256,12 @@ class ResidualStream:
             slope, icpt = np.polyfit(k, tt - tt[0], 1)
             if float(np.max(np.abs(tt - tt[0] - (icpt + slope * k)))) >= STAMP_JITTER_MAX * slope:
                 j = int(np.argmax(worst))
-                raise InputError(f"not uniformly sampled: step {steps[j]:.6g} s at t = {t[j]:.6f} s against "
-                                 f"a period of {self.dt:.6g} s (and not a stamp jitter of uniformly taken "
-                                 "samples: a sample is missing or extra)", path=self.path)
+                raise InputError(
+                    f"not uniformly sampled: step {steps[j]:.6g} s at t = {t[j]:.6f} s against "
+                    f"a period of {self.dt:.6g} s (and not a stamp jitter of uniformly taken "
+                    "samples: a sample is missing or extra)",
+                    path=self.path,
+                )
 
     def push(self, run: Run) -> Residual:
         """The residual of the record's next chunk.
@@ -269,8 +284,16 @@ class ResidualStream:
         self._check(run)
         pl = run["p1"] - run["p2"]
         out = self.estimator.run_chunk(self._state, run["y"], pl, run["u"], params=self._params, dt=self.dt)
-        res = Residual(time=run.time, psi=out[:, :3], delta_hat=out[:, 3], estimator=self.estimator,
-                       model=self.model, p_l=pl, u=np.asarray(run["u"], float), dt=self.dt)
+        res = Residual(
+            time=run.time,
+            psi=out[:, :3],
+            delta_hat=out[:, 3],
+            estimator=self.estimator,
+            model=self.model,
+            p_l=pl,
+            u=np.asarray(run["u"], float),
+            dt=self.dt,
+        )
         if run.time.size:
             self._last_t = float(run.time[-1])
         self.samples += run.time.size

@@ -51,8 +51,9 @@ S_L, S_METHOD, S_K1, S_K2, S_K3 = range(5)
 N_SETTINGS = 5
 
 
-def rhs_nonrecursive(z: np.ndarray, f: float, L: float,
-                     gains: tuple[float, float, float] = NONRECURSIVE_GAINS) -> np.ndarray:
+def rhs_nonrecursive(
+    z: np.ndarray, f: float, L: float, gains: tuple[float, float, float] = NONRECURSIVE_GAINS
+) -> np.ndarray:
     """Continuous-time vector field of the non-recursive form.
 
     Parameters
@@ -74,13 +75,12 @@ def rhs_nonrecursive(z: np.ndarray, f: float, L: float,
     s = z[0] - f
     a = abs(s)
     sg = np.sign(s)
-    return np.array([-k1 * L ** (1 / 3) * a ** (2 / 3) * sg + z[1],
-                     -k2 * L ** (2 / 3) * a ** (1 / 3) * sg + z[2],
-                     -k3 * L * sg])
+    return np.array(
+        [-k1 * L ** (1 / 3) * a ** (2 / 3) * sg + z[1], -k2 * L ** (2 / 3) * a ** (1 / 3) * sg + z[2], -k3 * L * sg]
+    )
 
 
-def rhs_recursive(z: np.ndarray, f: float, L: float,
-                  gains: tuple[float, float, float] = RECURSIVE_GAINS) -> np.ndarray:
+def rhs_recursive(z: np.ndarray, f: float, L: float, gains: tuple[float, float, float] = RECURSIVE_GAINS) -> np.ndarray:
     """Continuous-time vector field of the recursive form of eq. (18).
 
     Parameters
@@ -102,7 +102,7 @@ def rhs_recursive(z: np.ndarray, f: float, L: float,
     s0 = z[0] - f
     w0 = -l2 * L ** (1 / 3) * abs(s0) ** (2 / 3) * np.sign(s0) + z[1]
     s1 = z[1] - w0
-    w1 = -l1 * L ** 0.5 * abs(s1) ** 0.5 * np.sign(s1) + z[2]
+    w1 = -l1 * L**0.5 * abs(s1) ** 0.5 * np.sign(s1) + z[2]
     return np.array([w0, w1, -l0 * L * np.sign(z[2] - w1)])
 
 
@@ -257,13 +257,17 @@ class Soed(Differentiator):
         Non-recursive gains ``(k1, k2, k3)``; default ``(2, 2.12, 1.1)``.
     """
 
-    def __init__(self, *, lipschitz: float = 1.0, discretization: str = "implicit",
-                 gains: tuple[float, float, float] = NONRECURSIVE_GAINS) -> None:
+    def __init__(
+        self,
+        *,
+        lipschitz: float = 1.0,
+        discretization: str = "implicit",
+        gains: tuple[float, float, float] = NONRECURSIVE_GAINS,
+    ) -> None:
         if not (lipschitz > 0 and math.isfinite(lipschitz)):
             raise UsageError(f"SOED Lipschitz constant must be positive, got {lipschitz}")
         if discretization not in METHODS:
-            raise UsageError(f"unknown SOED discretization {discretization!r} "
-                             f"(known: {', '.join(METHODS)})")
+            raise UsageError(f"unknown SOED discretization {discretization!r} (known: {', '.join(METHODS)})")
         if len(gains) != 3 or min(gains) <= 0:
             raise UsageError(f"SOED gains must be three positive numbers, got {gains}")
         self.lipschitz = float(lipschitz)
@@ -281,8 +285,12 @@ class Soed(Differentiator):
 
     def to_dict(self) -> dict[str, object]:
         """Settings for provenance (logs, calibration files)."""
-        return {"type": "soed", "lipschitz": self.lipschitz,
-                "discretization": self.discretization, "gains": list(self.gains)}
+        return {
+            "type": "soed",
+            "lipschitz": self.lipschitz,
+            "discretization": self.discretization,
+            "gains": list(self.gains),
+        }
 
     def reset(self, y0: np.ndarray) -> None:
         y0 = np.atleast_1d(np.asarray(y0, dtype=float))

@@ -18,7 +18,8 @@ import struct
 import threading
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, Iterator
+from typing import Any
+from collections.abc import Callable, Iterable, Iterator
 
 import numpy as np
 
@@ -78,13 +79,23 @@ class LogChunks:
         -------
         LogChunks
         """
-        return cls(path=Path(path), metadata=run.metadata, start_ns=run.start_ns, report=run.report,
-                   streamed=False, _chunks=lambda: iter(chunks_of(run, samples)))
+        return cls(
+            path=Path(path),
+            metadata=run.metadata,
+            start_ns=run.start_ns,
+            report=run.report,
+            streamed=False,
+            _chunks=lambda: iter(chunks_of(run, samples)),
+            _run=run,
+        )
 
     _between: Callable[[float, float], Iterator[Run]] | None = field(default=None, repr=False)
+    _run: Run | None = field(default=None, repr=False)
 
     def read(self) -> Run:
         """The whole log as one :class:`Run` (for the commands that need it whole: identify, replay)."""
+        if self._run is not None:  # a run in memory is itself, not a copy
+            return self._run
         return self._join(list(self))
 
     def window(self, t0: float, t1: float) -> Run:
@@ -103,11 +114,17 @@ class LogChunks:
         Run
         """
         parts = []
-        for chunk in (self._between(t0, t1) if self._between is not None else iter(self)):
+        for chunk in self._between(t0, t1) if self._between is not None else iter(self):
             keep = (chunk.time >= t0) & (chunk.time <= t1)
             if keep.any():
-                parts.append(Run(time=chunk.time[keep], signals={k: v[keep] for k, v in chunk.signals.items()},
-                                 metadata=chunk.metadata, start_ns=chunk.start_ns))
+                parts.append(
+                    Run(
+                        time=chunk.time[keep],
+                        signals={k: v[keep] for k, v in chunk.signals.items()},
+                        metadata=chunk.metadata,
+                        start_ns=chunk.start_ns,
+                    )
+                )
             if chunk.time.size and chunk.time[-1] > t1:
                 break
         if not parts:
@@ -133,10 +150,20 @@ class LogChunks:
         for chunk in self:
             while len(chunk):
                 take = min(samples - held, len(chunk))
-                parts.append(Run(time=chunk.time[:take], signals={k: v[:take] for k, v in chunk.signals.items()},
-                                 metadata=chunk.metadata, start_ns=chunk.start_ns))
-                chunk = Run(time=chunk.time[take:], signals={k: v[take:] for k, v in chunk.signals.items()},
-                            metadata=chunk.metadata, start_ns=chunk.start_ns)
+                parts.append(
+                    Run(
+                        time=chunk.time[:take],
+                        signals={k: v[:take] for k, v in chunk.signals.items()},
+                        metadata=chunk.metadata,
+                        start_ns=chunk.start_ns,
+                    )
+                )
+                chunk = Run(
+                    time=chunk.time[take:],
+                    signals={k: v[take:] for k, v in chunk.signals.items()},
+                    metadata=chunk.metadata,
+                    start_ns=chunk.start_ns,
+                )
                 held += take
                 if held == samples:
                     yield self._join(parts)
@@ -146,9 +173,13 @@ class LogChunks:
 
     def _join(self, parts: list[Run]) -> Run:
         keys = parts[0].signals.keys()
-        return Run(time=np.concatenate([p.time for p in parts]),
-                   signals={k: np.concatenate([p.signals[k] for p in parts]) for k in keys},
-                   metadata=self.metadata, start_ns=self.start_ns, report=self.report)
+        return Run(
+            time=np.concatenate([p.time for p in parts]),
+            signals={k: np.concatenate([p.signals[k] for p in parts]) for k in keys},
+            metadata=self.metadata,
+            start_ns=self.start_ns,
+            report=self.report,
+        )
 
 
 def chunks_of(run: Run, samples: int = CHUNK_SAMPLES) -> Iterable[Run]:
@@ -169,47 +200,13 @@ def chunks_of(run: Run, samples: int = CHUNK_SAMPLES) -> Iterable[Run]:
     n = len(run)
     for a in range(0, max(n, 1), samples):
         b = min(n, a + samples)
-        yield Run(time=run.time[a:b], signals={k: v[a:b] for k, v in run.signals.items()},
-                  metadata=run.metadata, start_ns=run.start_ns, report=run.report)
-
-
-def open_log(path: str | Path, *, map: Any = None, preset: str | None = None, repair: bool = False,
-             salvage: bool = False, samples: int = CHUNK_SAMPLES) -> LogChunks:
-    """Open a log for chunked processing.
-
-    Parameters
-    ----------
-    path : path
-        As :func:`~fdtde.io.load.load_log`.
-    map, preset, repair, salvage
-        As :func:`~fdtde.io.load.load_log`.
-    samples : int
-        About this many samples per chunk.
-
-    Returns
-    -------
-    LogChunks
-
-    Raises
-    ------
-    InputError
-        As :func:`~fdtde.io.load.load_log`; a streamed log can also raise while its chunks are
-        read (a corrupt chunk, a time stamp that goes backwards).
-    """
-    from fdtde.io.load import LoadReport, load_log
-    p = Path(path)
-    if map is None and not salvage and p.is_file():
-        index = _index(p)
-        log = None if index is None else _streamed(p, index, samples, LoadReport(path=str(p)))
-        if log is not None:
-            return log
-    if map is not None:
-        from fdtde.io.mapped_chunks import open_mapped
-        from fdtde.io.signalmap import SignalMap, load_map
-        smap = map if isinstance(map, SignalMap) else load_map(map)
-        return open_mapped(path, smap, preset=preset, repair=repair, salvage=salvage, samples=samples)
-    run = load_log(path, map=map, preset=preset, repair=repair, salvage=salvage)
-    return LogChunks.of_run(run, path, samples)
+        yield Run(
+            time=run.time[a:b],
+            signals={k: v[a:b] for k, v in run.signals.items()},
+            metadata=run.metadata,
+            start_ns=run.start_ns,
+            report=run.report,
+        )
 
 
 @dataclass
@@ -218,26 +215,42 @@ class _Index:
     metadata: dict[str, str]
     schemas: dict
     channels: dict
-    per_chunk: int = 1                       # samples in the first chunk (sizes the groups)
+    per_chunk: int = 1  # samples in the first chunk (sizes the groups)
 
 
-def _index(path: Path) -> _Index | None:
+def mcap_index(path: Path) -> _Index | None:
     """The top-level records of an MCAP file, or None when the fast reader does not handle it (or they do not parse)."""
     try:
         return _index_records(path)
     except (struct.error, UnicodeDecodeError, ValueError, IndexError):
-        return None                            # load_log's reader words what is wrong
+        return None  # load_log's reader words what is wrong
 
 
 def _index_records(path: Path) -> _Index | None:
-    from fdtde.io.mcap_reader import (MAGIC, OP_CHANNEL, OP_CHUNK, OP_DATA_END, OP_FOOTER, OP_MESSAGE,
-                                      OP_METADATA, OP_SCHEMA, _parse_channel, _parse_schema, _str, _string_map)
+    from fdtde.io.mcap_reader import (
+        MAGIC,
+        OP_CHANNEL,
+        OP_CHUNK,
+        OP_DATA_END,
+        OP_FOOTER,
+        OP_MESSAGE,
+        OP_METADATA,
+        OP_SCHEMA,
+        _parse_channel,
+        _parse_schema,
+        _str,
+        _string_map,
+    )
     from fdtde.io.logformat import METADATA_NAME
+
     size = path.stat().st_size
-    chunks, schemas, channels, metadata = [], {}, {}, {}
+    chunks: list[tuple[int, int, int, int]] = []
+    schemas: dict[int, Any] = {}
+    channels: dict[int, Any] = {}
+    metadata: dict[str, str] = {}
     with path.open("rb") as fh:
         if fh.read(len(MAGIC)) != MAGIC:
-            return None                        # load_log says what is wrong with it
+            return None  # load_log says what is wrong with it
         pos = len(MAGIC)
         while pos + 9 <= size:
             fh.seek(pos)
@@ -245,7 +258,7 @@ def _index_records(path: Path) -> _Index | None:
             op = head[0]
             (length,) = struct.unpack_from("<Q", head, 1)
             if pos + 9 + length > size:
-                return None                    # cut off: load_log refuses it (or salvages)
+                return None  # cut off: load_log refuses it (or salvages)
             if op == OP_CHUNK:
                 if len(head) < 25:
                     return None
@@ -265,15 +278,16 @@ def _index_records(path: Path) -> _Index | None:
                     if name == METADATA_NAME:
                         metadata, _ = _string_map(body, q)
             elif op == OP_MESSAGE:
-                return None                    # unchunked messages: the reference reader
+                return None  # unchunked messages: the reference reader
             elif op in (OP_DATA_END, OP_FOOTER):
                 return _Index(chunks, metadata, schemas, channels) if chunks else None
             pos += 9 + length
     return None
 
 
-def _streamed(path: Path, index: _Index, samples: int, report: Any) -> LogChunks | None:
+def streamed_log(path: Path, index: _Index, samples: int, report: Any) -> LogChunks | None:
     import json
+
     meta: dict = {}
     if "json" in index.metadata:
         try:
@@ -281,12 +295,13 @@ def _streamed(path: Path, index: _Index, samples: int, report: Any) -> LogChunks
         except json.JSONDecodeError:
             raise InputError("the fdtde metadata record holds invalid JSON", path=path) from None
     from fdtde.io.mcap_reader import _Fallback
-    try:            # what the fast path cannot read is read whole by load_log (its reference reader)
+
+    try:  # what the fast path cannot read is read whole by load_log (its reference reader)
         probe = _decode(path, index.chunks[:1], index.schemas, index.channels, probe=True)
     except (_Fallback, InputError):
         return None
     index.per_chunk = max(1, probe.ns.size)  # the probe also learned the channels the first chunk defines
-    first = index.chunks[0][2]                # the first chunk's message_start_time
+    first = index.chunks[0][2]  # the first chunk's message_start_time
     log = LogChunks(path=path, metadata=meta, start_ns=first, report=report, streamed=True)
     log._chunks = lambda: _read_ahead(lambda: _groups(path, index, samples, meta, first))
 
@@ -295,6 +310,7 @@ def _streamed(path: Path, index: _Index, samples: int, report: Any) -> LogChunks
         some = [c for i, c in enumerate(index.chunks) if i == 0 or (c[3] >= lo and c[2] <= hi)]
         sub = _Index(some, index.metadata, index.schemas, index.channels, index.per_chunk)
         return _groups(path, sub, samples, meta, first)
+
     log._between = between
     return log
 
@@ -317,7 +333,7 @@ def _read_ahead(make: Callable[[], Iterator[Run]]) -> Iterator[Run]:
                 if stop.is_set():
                     return
             q.put(done)
-        except BaseException as exc:            # re-raised in the consumer
+        except BaseException as exc:  # re-raised in the consumer
             q.put(exc)
 
     th = threading.Thread(target=work, name="fdtde-read", daemon=True)
@@ -343,14 +359,16 @@ class _Group:
     start: int
 
 
-def _decode(path: Path, group: list[tuple[int, int, int, int]], schemas: dict, channels: dict,
-            probe: bool = False) -> _Group:
+def _decode(
+    path: Path, group: list[tuple[int, int, int, int]], schemas: dict, channels: dict, probe: bool = False
+) -> _Group:
     """Read, decompress and gather one group of MCAP chunks (learns schemas and channels it holds).
 
     ``probe``: raise ``_Fallback`` for what only the reference reader handles (another
     compression, another payload layout such as big-endian CDR), so the log is read whole by it.
     """
     from fdtde.io.mcap_reader import _Fallback, _gather_serial, _inflate, topic_columns
+
     start = group[0][0]
     end = group[-1][0] + group[-1][1]
     with path.open("rb") as fh:
@@ -365,16 +383,18 @@ def _decode(path: Path, group: list[tuple[int, int, int, int]], schemas: dict, c
         except _Fallback as exc:
             if probe:
                 raise
-            raise InputError(f"chunk at byte {pos} uses compression {exc} (the log's first chunk did not)",
-                             path=path) from None
+            raise InputError(
+                f"chunk at byte {pos} uses compression {exc} (the log's first chunk did not)", path=path
+            ) from None
     allrec = np.frombuffer(b"".join(blobs) if len(blobs) > 1 else blobs[0], dtype=np.uint8)
     try:
         cols = topic_columns(allrec, schemas, channels, path, _gather_serial)
     except _Fallback as exc:
         if probe:
             raise
-        raise InputError(f"the chunks from byte {start} hold messages of another {exc} than the log's first",
-                         path=path) from None
+        raise InputError(
+            f"the chunks from byte {start} hold messages of another {exc} than the log's first", path=path
+        ) from None
     if SAMPLES_TOPIC not in cols:
         have = ", ".join(sorted({t for _, t, _ in channels.values()})) or "none"
         raise InputError(f"no {SAMPLES_TOPIC} topic, so not an fdtde log (topics in the file: {have})", path=path)
@@ -391,13 +411,14 @@ READ_THREADS = 2
 
 def _groups(path: Path, index: _Index, samples: int, meta: dict, first_ns: int) -> Iterator[Run]:
     from concurrent.futures import ThreadPoolExecutor
+
     schemas, channels = index.schemas, index.channels
     todo = list(index.chunks)
     n = max(1, samples // index.per_chunk)
-    groups = [todo[a:a + n] for a in range(0, len(todo), n)]
+    groups = [todo[a : a + n] for a in range(0, len(todo), n)]
     last_ns, k0 = None, 0
     with ThreadPoolExecutor(READ_THREADS, thread_name_prefix="fdtde-inflate") as ex:
-        pending = [ex.submit(_decode, path, g, dict(schemas), dict(channels)) for g in groups[:READ_AHEAD + 1]]
+        pending = [ex.submit(_decode, path, g, dict(schemas), dict(channels)) for g in groups[: READ_AHEAD + 1]]
         nxt = len(pending)
 
         def results() -> Iterator[_Group]:
@@ -408,6 +429,7 @@ def _groups(path: Path, index: _Index, samples: int, meta: dict, first_ns: int) 
                     pending.append(ex.submit(_decode, path, groups[nxt], dict(schemas), dict(channels)))
                     nxt += 1
                 yield g
+
         try:
             for g in results():
                 if not g.ns.size:
@@ -435,8 +457,11 @@ def _chunk_run(path: Path, g: _Group, meta: dict, first_ns: int, k0: int) -> Run
         bad = ~np.isfinite(signals[name])
         if bad.any():
             k = int(np.argmax(bad))
-            raise InputError(f"{int(bad.sum())} non-finite sample(s) (NaN or infinite) in {name} in the samples "
-                             f"from {k0}, first at sample {k0 + k} (t = {(ns[k] - first_ns) / 1e9:.6f} s)", path=path)
+            raise InputError(
+                f"{int(bad.sum())} non-finite sample(s) (NaN or infinite) in {name} in the samples "
+                f"from {k0}, first at sample {k0 + k} (t = {(ns[k] - first_ns) / 1e9:.6f} s)",
+                path=path,
+            )
     time = np.ascontiguousarray(block[:, fields.index("t")])
     if not np.isfinite(time).all():
         raise InputError("non-finite time field t", path=path)

@@ -47,24 +47,24 @@ MIN_LAYOUT_MESSAGES = 256
 
 def _records(raw: bytes, path) -> tuple[np.ndarray, np.ndarray, dict, dict]:
     """All message records (offsets into one buffer), that buffer, schemas and channels."""
-    top = np.frombuffer(raw, dtype=np.uint8)[len(MAGIC):]
+    top = np.frombuffer(raw, dtype=np.uint8)[len(MAGIC) :]
     offs, others, _ = _walk(top)
     blobs = [top]
     msg = [offs]
     base = top.size
-    buf_top = memoryview(raw)[len(MAGIC):]
+    buf_top = memoryview(raw)[len(MAGIC) :]
     schemas: dict[int, tuple] = {}
     channels: dict[int, tuple] = {}
     pending = [(buf_top, others)]
     for o, op in others:
         if op == 6:
             body = int(o) + 9
-            size, = struct.unpack_from("<Q", buf_top, body + 16)
+            (size,) = struct.unpack_from("<Q", buf_top, body + 16)
             (clen,) = struct.unpack_from("<I", buf_top, body + 28)
-            comp = bytes(buf_top[body + 32:body + 32 + clen]).decode()
+            comp = bytes(buf_top[body + 32 : body + 32 + clen]).decode()
             p = body + 32 + clen
             (rlen,) = struct.unpack_from("<Q", buf_top, p)
-            recs = _decompress(comp, buf_top[p + 8:p + 8 + rlen], size, path, int(o))
+            recs = _decompress(comp, buf_top[p + 8 : p + 8 + rlen], size, path, int(o))
             arr = np.frombuffer(recs, dtype=np.uint8)
             co, cother, _ = _walk(arr)
             blobs.append(arr)
@@ -100,8 +100,9 @@ def _u64(buf: np.ndarray, offs: np.ndarray, at: int) -> np.ndarray:
     return _uint_at(buf, offs, at, 8)
 
 
-def fast_series(raw: bytes, smap: SignalMap, path, *, records=None,
-                allow_missing: bool = False) -> dict[str, tuple[np.ndarray, np.ndarray]] | None:
+def fast_series(
+    raw: bytes, smap: SignalMap, path, *, records=None, allow_missing: bool = False
+) -> dict[str, tuple[np.ndarray, np.ndarray]] | None:
     """Series of every mapped signal, or None when the fast path does not apply.
 
     Parameters
@@ -172,8 +173,7 @@ def _fast_series(records: tuple, smap: SignalMap, allow_missing: bool = False):
             continue
         cid, sid, enc = by_topic[spec.topic]
         if spec.topic not in cache:
-            cache[spec.topic] = _topic_reader(buf, sel, lengths[chan_ids == cid], enc,
-                                              schemas.get(sid), smap)
+            cache[spec.topic] = _topic_reader(buf, sel, lengths[chan_ids == cid], enc, schemas.get(sid), smap)
         reader = cache[spec.topic]
         if reader is None:
             return None
@@ -267,13 +267,15 @@ def _regular_json(buf: np.ndarray, sel: np.ndarray, lens: np.ndarray, smap: Sign
     k = int(counts[0])
     total = k * n
     values, good = parse_numbers(buf, sb, se, T_HI, T_LO)
-    for i in np.flatnonzero(~good):              # the rare numbers Eisel-Lemire leaves undecided
-        values[i] = float(buf[sb[i]:se[i]].tobytes())
+    for i in np.flatnonzero(~good):  # the rare numbers Eisel-Lemire leaves undecided
+        values[i] = float(buf[sb[i] : se[i]].tobytes())
     if values.size != total:
         return None
     table = values.reshape(n, k)
+
     def payload(i):
-        return buf[starts[i]:ends[i]].tobytes()
+        return buf[starts[i] : ends[i]].tobytes()
+
     first = json.loads(payload(0))
     leaves = list(_numeric_leaves(first))
     if len(leaves) != k:
@@ -291,6 +293,7 @@ def _regular_json(buf: np.ndarray, sel: np.ndarray, lens: np.ndarray, smap: Sign
             if col[i] != float(get_path(decoded[i], list(parts), field)):
                 raise _Fallback("irregular layout")
         return times, col.copy()
+
     return read
 
 
@@ -298,7 +301,7 @@ def _extract(msgs: list, parts: list, text: str) -> list:
     """``[m[parts...] for m in msgs]`` without a per-element function call for short paths."""
     try:
         if len(parts) == 1:
-            a, = parts
+            (a,) = parts
             return [m[a] for m in msgs]
         if len(parts) == 2:
             a, b = parts
@@ -324,8 +327,9 @@ def _topic_reader(buf, sel, lens, enc, schema, smap):
         if regular is not None:
             return regular
         bb = buf.tobytes()
-        payloads = [bb[o + 31:o + 9 + n] for o, n in zip(sel.tolist(), lens.tolist())]
+        payloads = [bb[o + 31 : o + 9 + n] for o, n in zip(sel.tolist(), lens.tolist())]
         import orjson
+
         msgs = orjson.loads(b"[" + b",".join(payloads) + b"]")
         tpath = None if smap.time.source in ("log_time", "publish_time") else parse_field_path(smap.time.source)
 
@@ -339,11 +343,13 @@ def _topic_reader(buf, sel, lens, enc, schema, smap):
             parts = parse_field_path(field) if field else []
             vals = np.array(_extract(msgs, parts, field or ""), dtype=float)
             return _times(buf, sel, smap, stamp), vals
+
         return read
     if enc != "cdr" or schema is None:
         return None
     from mcap.records import Schema
     from mcap_ros2.decoder import DecoderFactory
+
     name, senc, data = schema
     decode = DecoderFactory().decoder_for("cdr", Schema(id=0, name=name, encoding=senc, data=data))
     if decode is None:
@@ -369,6 +375,7 @@ def _topic_reader(buf, sel, lens, enc, schema, smap):
             else:
                 t_out[g] = t
         return (None if t_none else t_out), v_out
+
     return read_all
 
 
@@ -386,9 +393,9 @@ def _fixed_cdr(buf, sel, size, decode, smap):
         target = np.array([getter(first)], dtype=dtype).view(np.uint8)
         want = np.array([getter(decoded[i]) for i in checks], dtype=dtype)
         for p in range(0, size - width + 1):
-            if not np.array_equal(sample[0, p:p + width], target):
+            if not np.array_equal(sample[0, p : p + width], target):
                 continue
-            if not np.array_equal(sample[:, p:p + width].copy().view(dtype).ravel(), want):
+            if not np.array_equal(sample[:, p : p + width].copy().view(dtype).ravel(), want):
                 continue
             # one compiled pass over the records (a fancy-index gather built an (n, width) index)
             return _uint_at(buf, sel, start + p, width).astype(f"<u{width}").view(dtype)
@@ -407,4 +414,5 @@ def _fixed_cdr(buf, sel, size, decode, smap):
         parts = parse_field_path(field) if field else []
         vals = learn(lambda m: float(get_path(m, parts, field or "")), "<f8", 8)
         return _times(buf, sel, smap, stamp), vals
+
     return read

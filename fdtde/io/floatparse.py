@@ -23,16 +23,16 @@ def _table() -> tuple[np.ndarray, np.ndarray]:
     lo = np.empty_like(hi)
     for i, q in enumerate(range(Q_MIN, Q_MAX + 1)):
         if q >= 0:
-            v = 5 ** q
+            v = 5**q
             bits = v.bit_length()
-            v = v << (128 - bits) if bits < 128 else v >> (bits - 128)   # truncated
+            v = v << (128 - bits) if bits < 128 else v >> (bits - 128)  # truncated
         else:
             d = 5 ** (-q)
             b = d.bit_length() + 127
             v = (1 << b) // d
             if v.bit_length() < 128:
                 v = (1 << (b + 1)) // d
-            v += 1                                                        # rounded up
+            v += 1  # rounded up
             if v.bit_length() > 128:
                 v >>= 1
         hi[i] = v >> 64

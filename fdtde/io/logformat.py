@@ -32,9 +32,14 @@ METADATA_NAME = "fdtde"
 CDR_LE_HEADER = b"\x00\x01\x00\x00"
 #: fields of the samples message, in order: time since start, then the core signals
 SAMPLE_FIELDS = ("t",) + CORE_SIGNALS
-_DESCRIPTIONS = {"t": "time since the start of the recording", "y": "rod position",
-                 "y_d": "reference position", "p1": "chamber 1 pressure",
-                 "p2": "chamber 2 pressure", "u": "servo-valve command"}
+_DESCRIPTIONS = {
+    "t": "time since the start of the recording",
+    "y": "rod position",
+    "y_d": "reference position",
+    "p1": "chamber 1 pressure",
+    "p2": "chamber 2 pressure",
+    "u": "servo-valve command",
+}
 
 
 def schema_text(fields: tuple[str, ...], title: str) -> str:

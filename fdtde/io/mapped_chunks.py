@@ -8,7 +8,7 @@ chunks (:data:`GROUP_BYTES`): each group through the compiled fast path
 (:func:`fdtde.io.fastmap.fast_series`) or, where that does not apply to the group, the
 reference decoders, one message at a time; a rosbag2 directory with MCAP storage so, split after
 split. CSV, MAT and TDMS files, SQLite bags and salvaged files are read whole and then aligned
-the same way. :func:`fdtde.io.load.load_log`
+the same way. :func:`fdtde.io.reader.load_log`
 of a mapped log is this log read to its end, so the two cannot differ
 (tests/test_mapped_chunks.py).
 """
@@ -16,12 +16,14 @@ of a mapped log is this log read to its end, so the two cannot differ
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Any
+from collections.abc import Callable, Iterator
 
 import numpy as np
 
 from fdtde._util.errors import InputError
-from fdtde.io.chunks import CHUNK_SAMPLES, LogChunks
+from fdtde.io.chunks import CHUNK_SAMPLES, LogChunks, mcap_index
+from fdtde.io.report import LoadReport
 from fdtde.io.resample import Aligner, plausibility
 from fdtde.io.run import Run
 from fdtde.io.signalmap import SignalMap
@@ -32,9 +34,19 @@ GROUP_BYTES = 16 << 20
 Series = dict[str, tuple[np.ndarray, np.ndarray]]
 
 
-def mapped_log(path: Path, smap: SignalMap, pieces: Callable[[], Iterator[Series]], *, model, repair: bool,
-               report, source: str, samples: int = CHUNK_SAMPLES, streamed: bool = False,
-               on_end: Callable[[np.ndarray], None] | None = None) -> LogChunks:
+def mapped_log(
+    path: Path,
+    smap: SignalMap,
+    pieces: Callable[[], Iterator[Series]],
+    *,
+    model,
+    repair: bool,
+    report,
+    source: str,
+    samples: int = CHUNK_SAMPLES,
+    streamed: bool = False,
+    on_end: Callable[[float], None] | None = None,
+) -> LogChunks:
     """A mapped log whose raw series come in pieces, as uniform chunks.
 
     Parameters
@@ -73,6 +85,7 @@ def mapped_log(path: Path, smap: SignalMap, pieces: Callable[[], Iterator[Series
             out["p1"], out["p2"] = sig["P1"], sig["P2"]
         else:
             from fdtde.model.sensors import chamber_pressures
+
             out["p1"], out["p2"] = chamber_pressures(np.asarray(sig["P_L"], dtype=float), p.P_s)
             ingest["pressures"] = "P1, P2 = (P_s ± P_L)/2 from the preset's P_s"
         return out
@@ -96,8 +109,12 @@ def mapped_log(path: Path, smap: SignalMap, pieces: Callable[[], Iterator[Series
                 peaks[k] = max(peaks.get(k, 0.0), float(np.max(np.abs(v))))
             for a in range(0, t.size, samples):
                 last = t[min(t.size, a + samples) - 1]
-                yield Run(time=t[a:a + samples], signals={k: v[a:a + samples] for k, v in out.items()},
-                          metadata=meta, report=report)
+                yield Run(
+                    time=t[a : a + samples],
+                    signals={k: v[a : a + samples] for k, v in out.items()},
+                    metadata=meta,
+                    report=report,
+                )
 
         for piece in pieces():
             yield from emit(*al.push(piece))
@@ -105,8 +122,9 @@ def mapped_log(path: Path, smap: SignalMap, pieces: Callable[[], Iterator[Series
         ingest.update(rep)
         yield from emit(t, sig)
         # a pressure recorded in bar or MPa is tiny, not huge: judged on the whole log's peaks
-        plausibility({k: np.array([v]) for k, v in peaks.items()}, stroke=p.stroke, supply=p.P_s,
-                     u_max=p.u_max, path=str(path))
+        plausibility(
+            {k: np.array([v]) for k, v in peaks.items()}, stroke=p.stroke, supply=p.P_s, u_max=p.u_max, path=str(path)
+        )
         report.ingest = ingest
         if on_end is not None and last is not None:
             on_end(last)
@@ -114,8 +132,16 @@ def mapped_log(path: Path, smap: SignalMap, pieces: Callable[[], Iterator[Series
     return LogChunks(path=path, metadata=meta, start_ns=0, report=report, streamed=streamed, _chunks=chunks)
 
 
-def open_mapped(path: str | Path, smap: SignalMap, *, preset: str | None = None, repair: bool = False,
-                salvage: bool = False, report=None, samples: int = CHUNK_SAMPLES) -> LogChunks:
+def open_mapped(
+    path: str | Path,
+    smap: SignalMap,
+    *,
+    preset: str | None = None,
+    repair: bool = False,
+    salvage: bool = False,
+    report=None,
+    samples: int = CHUNK_SAMPLES,
+) -> LogChunks:
     """Any mapped log as chunks: an MCAP file group by group, anything else read whole first.
 
     Parameters
@@ -127,7 +153,7 @@ def open_mapped(path: str | Path, smap: SignalMap, *, preset: str | None = None,
     preset : str, optional
         Model for the plausibility checks and the residual (default ``paper``).
     repair, salvage : bool
-        As :func:`~fdtde.io.load.load_log`.
+        As :func:`~fdtde.io.reader.load_log`.
     report : LoadReport, optional
         The load report to complete (default a new one).
     samples : int
@@ -137,9 +163,9 @@ def open_mapped(path: str | Path, smap: SignalMap, *, preset: str | None = None,
     -------
     LogChunks
     """
-    from fdtde.io.load import LoadReport
     from fdtde.io.sources import read_sources, sniff
-    from fdtde.model.params import load_preset
+    from fdtde.model.presets import load_preset
+
     path = Path(path)
     report = report or LoadReport(path=str(path))
     report.map = smap.path
@@ -156,12 +182,23 @@ def open_mapped(path: str | Path, smap: SignalMap, *, preset: str | None = None,
 
     def salvaged(t_end: float) -> None:
         report.salvage = {"lossy": True, **src.lost, "recovered_until_s": float(t_end)}
-    return mapped_log(path, smap, lambda: iter([series]), model=model, repair=repair, report=report,
-                      source=src.kind, samples=samples, on_end=salvaged if src.truncated else None)
+
+    return mapped_log(
+        path,
+        smap,
+        lambda: iter([series]),
+        model=model,
+        repair=repair,
+        report=report,
+        source=src.kind,
+        samples=samples,
+        on_end=salvaged if src.truncated else None,
+    )
 
 
-def open_mapped_mcap(path: Path, smap: SignalMap, *, model, repair: bool, report,
-                     samples: int = CHUNK_SAMPLES) -> LogChunks | None:
+def open_mapped_mcap(
+    path: Path, smap: SignalMap, *, model, repair: bool, report, samples: int = CHUNK_SAMPLES
+) -> LogChunks | None:
     """An MCAP log of another tool read group by group of its chunks, or None when it cannot be.
 
     None (the caller reads it whole) for a file whose top-level records are not all chunks (an
@@ -186,30 +223,47 @@ def open_mapped_mcap(path: Path, smap: SignalMap, *, model, repair: bool, report
     -------
     LogChunks or None
     """
-    from fdtde.io.chunks import _index
-    index = _index(path)
+    index = mcap_index(path)
     if index is None:
         return None
-    return mapped_log(path, smap, lambda: _files([(path, index)], smap, path), model=model,
-                      repair=repair, report=report, source="mcap", samples=samples, streamed=True)
+    return mapped_log(
+        path,
+        smap,
+        lambda: _files([(path, index)], smap, path),
+        model=model,
+        repair=repair,
+        report=report,
+        source="mcap",
+        samples=samples,
+        streamed=True,
+    )
 
 
 def _open_mcap_bag(path: Path, smap: SignalMap, *, model, repair: bool, report, samples: int) -> LogChunks | None:
     """A rosbag2 bag with MCAP storage files, streamed file after file (None: read it whole)."""
-    from fdtde.io.chunks import _index
     from fdtde.io.rosbag2 import bag_layout, check_topics
+
     layout = bag_layout(path)
     if layout["storage"] != "mcap" or layout["compression"] == "file":
         return None
     check_topics(path, layout, smap)
     files = layout["files"]
-    indexes = [_index(f) for f in files]
+    indexes = [mcap_index(f) for f in files]
     if any(i is None for i in indexes):
         return None
 
     kind = f"rosbag2 (mcap, {len(files)} file{'s' if len(files) > 1 else ''})"
-    return mapped_log(path, smap, lambda: _files(list(zip(files, indexes)), smap, path), model=model,
-                      repair=repair, report=report, source=kind, samples=samples, streamed=True)
+    return mapped_log(
+        path,
+        smap,
+        lambda: _files(list(zip(files, indexes)), smap, path),
+        model=model,
+        repair=repair,
+        report=report,
+        source=kind,
+        samples=samples,
+        streamed=True,
+    )
 
 
 def _files(files: list, smap: SignalMap, path: Path) -> Iterator[Series]:
@@ -224,14 +278,17 @@ def _files(files: list, smap: SignalMap, path: Path) -> Iterator[Series]:
     missing = sorted({smap.signals[k].topic for k, n in counts.items() if n == 0})
     if missing:
         topics = sorted({topic for _, topic, _ in channels.values()})
-        raise InputError(f"no message on topic(s) {', '.join(missing)} "
-                         f"(topics in the file: {', '.join(topics) or 'none'})", path=path)
+        raise InputError(
+            f"no message on topic(s) {', '.join(missing)} (topics in the file: {', '.join(topics) or 'none'})",
+            path=path,
+        )
 
 
 def _pieces(path: Path, index, smap: SignalMap, channels: dict) -> Iterator[Series]:
     """Raw series of each group of ``path``'s chunks; the channels it defines are added to ``channels``."""
     from fdtde.io.fastmap import fast_series, message_records
     from fdtde.io.mcap_reader import MAGIC
+
     known = (dict(index.schemas), dict(index.channels))
     groups, cur, size = [], [], 0
     for c in index.chunks:
@@ -254,9 +311,10 @@ def _pieces(path: Path, index, smap: SignalMap, channels: dict) -> Iterator[Seri
                     piece = _reference(rec, smap, path)
             except InputError:
                 raise
-            except Exception as exc:            # a corrupt chunk: decoders raise what they raise
-                raise InputError(f"corrupt MCAP data in the chunks at bytes {a}-{b} "
-                                 f"({type(exc).__name__}: {exc})", path=path) from None
+            except Exception as exc:  # a corrupt chunk: decoders raise what they raise
+                raise InputError(
+                    f"corrupt MCAP data in the chunks at bytes {a}-{b} ({type(exc).__name__}: {exc})", path=path
+                ) from None
             yield piece
     channels.update(known[1])
 
@@ -267,6 +325,7 @@ def _reference(records: tuple, smap: SignalMap, path: Path) -> Series:
 
     from fdtde.io.fastmap import _u64, _uint_at
     from fdtde.io.sources import Samples, _factories
+
     offs, buf, schemas, channels = records
     samples = Samples(smap, path)
     wanted = {s.topic for s in smap.signals.values()}
@@ -289,6 +348,6 @@ def _reference(records: tuple, smap: SignalMap, path: Path) -> Series:
             if dec is None:
                 raise InputError(f"topic {topic}: no decoder for message encoding {enc!r}", path=path)
             decoders[cid] = dec
-        data = buf[o + 31:o + 9 + int(lens[i])].tobytes()
+        data = buf[o + 31 : o + 9 + int(lens[i])].tobytes()
         samples.add(topic, decoders[cid](data), int(logt[i]), int(pubt[i]))
     return samples.series()

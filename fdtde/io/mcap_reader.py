@@ -21,8 +21,7 @@ import numpy as np
 
 from fdtde._util.twin import renamed
 from fdtde._util.errors import InputError
-from fdtde.io.logformat import (EXTRA_TOPIC, METADATA_NAME, SAMPLE_FIELDS,
-                                SAMPLES_TOPIC, parse_schema_fields)
+from fdtde.io.logformat import EXTRA_TOPIC, METADATA_NAME, SAMPLE_FIELDS, SAMPLES_TOPIC, parse_schema_fields
 from fdtde.io.run import CORE_SIGNALS, Run
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -49,6 +48,8 @@ def plausible_chunk_size(uncompressed: int, compressed: int) -> bool:
     bool
     """
     return uncompressed <= min(MAX_CHUNK_BYTES, MAX_RATIO * compressed + (1 << 20))
+
+
 _MSG_HEAD = 9 + 22  # opcode + length, then channel u16, sequence u32, log_time, publish_time
 
 
@@ -58,7 +59,7 @@ class _Fallback(Exception):
 
 def _str(buf: memoryview, pos: int) -> tuple[str, int]:
     (n,) = struct.unpack_from("<I", buf, pos)
-    return bytes(buf[pos + 4:pos + 4 + n]).decode("utf-8"), pos + 4 + n
+    return bytes(buf[pos + 4 : pos + 4 + n]).decode("utf-8"), pos + 4 + n
 
 
 def _string_map(buf: memoryview, pos: int) -> tuple[dict[str, str], int]:
@@ -94,7 +95,7 @@ def _walk(buf: np.ndarray):
             nm += 1
         elif op == 3 or op == 4 or op == 6:
             no += 1
-        pos += 9 + length
+        pos += 9 + length  # type: ignore[assignment]  # int64 in Numba
     end = pos
     msg_off = np.empty(nm, np.int64)
     other = np.empty((no, 2), np.int64)
@@ -113,7 +114,7 @@ def _walk(buf: np.ndarray):
             other[no, 0] = pos
             other[no, 1] = op
             no += 1
-        pos += 9 + length
+        pos += 9 + length  # type: ignore[assignment]  # int64 in Numba
     return msg_off, other, end
 
 
@@ -206,7 +207,7 @@ def topic_columns(allrec: np.ndarray, schemas: dict, channels: dict, path: Path,
     offs, others, stop = _walk(allrec)
     if stop != allrec.shape[0]:
         raise InputError("a chunk holds a malformed record", path=path)
-    inner = memoryview(allrec)
+    inner = memoryview(allrec)  # type: ignore[arg-type]  # ndarray has the buffer protocol
     for o, op in others:
         if op == OP_SCHEMA:
             sid, name, enc, data = _parse_schema(inner, int(o) + 9)
@@ -214,8 +215,11 @@ def topic_columns(allrec: np.ndarray, schemas: dict, channels: dict, path: Path,
         elif op == OP_CHANNEL:
             cid, sid, topic, enc = _parse_channel(inner, int(o) + 9)
             channels[cid] = (sid, topic, enc)
-    chan_ids = (allrec[offs + 9].astype(np.int64) | (allrec[offs + 10].astype(np.int64) << 8)) if offs.size \
+    chan_ids = (
+        (allrec[offs + 9].astype(np.int64) | (allrec[offs + 10].astype(np.int64) << 8))
+        if offs.size
         else np.empty(0, np.int64)
+    )
     columns = {}
     for cid, (sid, topic, enc) in list(channels.items()):
         if topic not in (SAMPLES_TOPIC, EXTRA_TOPIC):
@@ -237,7 +241,7 @@ def _parse_schema(buf: memoryview, pos: int) -> tuple[int, str, str, bytes]:
     name, p = _str(buf, pos + 2)
     enc, p = _str(buf, p)
     (n,) = struct.unpack_from("<I", buf, p)
-    return sid, name, enc, bytes(buf[p + 4:p + 4 + n])
+    return sid, name, enc, bytes(buf[p + 4 : p + 4 + n])
 
 
 def _parse_channel(buf: memoryview, pos: int) -> tuple[int, int, str, str]:
@@ -247,17 +251,19 @@ def _parse_channel(buf: memoryview, pos: int) -> tuple[int, int, str, str]:
     return cid, sid, topic, enc
 
 
-_LOCAL = threading.local()   # one zstd decompressor per thread (they are not thread-safe)
+_LOCAL = threading.local()  # one zstd decompressor per thread (they are not thread-safe)
 
 
-def _decompress(compression: str, data: memoryview, size: int, path: Path, offset: int) -> bytes:
+def _decompress(compression: str, data: memoryview, size: int, path: Path, offset: int) -> bytes | memoryview:
     if not plausible_chunk_size(size, len(data)):
-        raise InputError(f"chunk at byte {offset} claims {size} bytes uncompressed from {len(data)}; "
-                         "the file is corrupt", path=path)
+        raise InputError(
+            f"chunk at byte {offset} claims {size} bytes uncompressed from {len(data)}; the file is corrupt", path=path
+        )
     if compression == "":
         return data
     if compression == "zstd":
         import zstandard
+
         dec = getattr(_LOCAL, "zstd", None)
         if dec is None:
             dec = _LOCAL.zstd = zstandard.ZstdDecompressor()
@@ -267,6 +273,7 @@ def _decompress(compression: str, data: memoryview, size: int, path: Path, offse
             raise InputError(f"chunk at byte {offset} does not decompress ({exc})", path=path) from None
     if compression == "lz4":
         import lz4.frame
+
         try:
             return lz4.frame.decompress(bytes(data))
         except RuntimeError as exc:
@@ -274,7 +281,7 @@ def _decompress(compression: str, data: memoryview, size: int, path: Path, offse
     raise _Fallback(compression)
 
 
-def _inflate(buf: memoryview, pos: int, path: Path, at: int | None = None) -> bytes:
+def _inflate(buf: memoryview, pos: int, path: Path, at: int | None = None) -> bytes | memoryview:
     """The records of the chunk record at ``pos``: decompressed and CRC-checked.
 
     ``at`` is the record's offset in the file when ``buf`` is a part of it (for the messages).
@@ -287,7 +294,7 @@ def _inflate(buf: memoryview, pos: int, path: Path, at: int | None = None) -> by
     (rlen,) = struct.unpack_from("<Q", buf, p)
     if p + 8 + rlen > body + length:
         raise InputError(f"chunk at byte {at} is malformed", path=path)
-    records = _decompress(comp, buf[p + 8:p + 8 + rlen], size, path, at)
+    records = _decompress(comp, buf[p + 8 : p + 8 + rlen], size, path, at)
     if crc and zlib.crc32(records) != crc:
         raise InputError(f"chunk at byte {at} fails its CRC check (corrupt data)", path=path)
     return records
@@ -312,6 +319,7 @@ def _inflate_all(buf: memoryview, positions: list[int], path: Path) -> list:
     if len(positions) < PARALLEL_CHUNKS:
         return _inflate_some(buf, positions, path)
     from concurrent.futures import ThreadPoolExecutor
+
     half = len(positions) // 2
     with ThreadPoolExecutor(2) as ex:
         parts = list(ex.map(lambda ps: _inflate_some(buf, ps, path), (positions[:half], positions[half:])))
@@ -326,7 +334,7 @@ def _fast(path: Path, raw: bytes, salvage: bool = False):
     schemas: dict[int, tuple[str, str, bytes]] = {}
     channels: dict[int, tuple[int, str, str]] = {}
     metadata: dict[str, str] = {}
-    pending: list[int] = []      # chunk offsets, inflated after the walk (on two threads)
+    pending: list[int] = []  # chunk offsets, inflated after the walk (on two threads)
     complete = False
     while pos < end:
         if pos + 9 > end:
@@ -362,9 +370,11 @@ def _fast(path: Path, raw: bytes, salvage: bool = False):
         pos = body + length
     if not complete:
         if not salvage:
-            raise InputError(f"truncated at byte {pos} of {end}: the recording was cut off before "
-                             "its end (no data-end record); --salvage recovers the complete chunks",
-                             path=path)
+            raise InputError(
+                f"truncated at byte {pos} of {end}: the recording was cut off before "
+                "its end (no data-end record); --salvage recovers the complete chunks",
+                path=path,
+            )
         lost["cut_at_byte"] = pos
         lost["file_bytes"] = end
     blobs: list[bytes] = []
@@ -383,8 +393,7 @@ def _fast(path: Path, raw: bytes, salvage: bool = False):
     columns = topic_columns(allrec, schemas, channels, path, _gather)
     topics = {topic: cid for cid, (_, topic, _) in channels.items()}
     if lost:
-        metadata = dict(metadata)
-        metadata["_salvage"] = lost
+        metadata = {**metadata, "_salvage": lost}  # type: ignore[dict-item]  # the salvage report rides along
     return columns, topics, metadata
 
 
@@ -409,8 +418,11 @@ def _reference(path: Path):
                     raise InputError(f"topic {channel.topic} has a schema fdtde does not know", path=path)
                 d = message.data
                 if len(d) != 4 + 8 * len(fields) or d[:2] not in (b"\x00\x01", b"\x00\x00"):
-                    raise InputError(f"topic {channel.topic}: a message of {len(d)} bytes does not "
-                                     f"match its schema ({4 + 8 * len(fields)} bytes)", path=path)
+                    raise InputError(
+                        f"topic {channel.topic}: a message of {len(d)} bytes does not "
+                        f"match its schema ({4 + 8 * len(fields)} bytes)",
+                        path=path,
+                    )
                 dtype = "<f8" if d[:2] == b"\x00\x01" else ">f8"
                 entry = columns.setdefault(channel.topic, [[], [], fields])
                 entry[0].append(message.log_time)
@@ -441,14 +453,16 @@ def available_memory() -> int | None:
     return None
 
 
-def _check_memory(path: Path, size: int) -> None:
+def check_memory(path: Path, size: int) -> None:
     avail = available_memory()
     need = size * WHOLE_READ_FACTOR
     if avail is not None and need > avail:
-        raise InputError(f"{size / 2**30:.2f} GiB: reading it whole needs about {need / 2**30:.1f} GiB, more than "
-                         f"the {avail / 2**30:.1f} GiB available; calibrate, detect, diagnose, residual, simulate "
-                         "and nightly stream a log in bounded memory, but this command reads it whole: give it a shorter log",
-                         path=path)
+        raise InputError(
+            f"{size / 2**30:.2f} GiB: reading it whole needs about {need / 2**30:.1f} GiB, more than "
+            f"the {avail / 2**30:.1f} GiB available; calibrate, detect, diagnose, residual, simulate "
+            "and nightly stream a log in bounded memory, but this command reads it whole: give it a shorter log",
+            path=path,
+        )
 
 
 def _validate_times(path: Path, ns: np.ndarray) -> None:
@@ -456,8 +470,7 @@ def _validate_times(path: Path, ns: np.ndarray) -> None:
     if (d <= 0).any():
         k = int(np.argmax(d <= 0)) + 1
         what = "repeat" if d[k - 1] == 0 else "go backwards"
-        raise InputError(f"timestamps {what} at sample {k} (t = {(ns[k] - ns[0]) / 1e9:.6f} s)",
-                         path=path)
+        raise InputError(f"timestamps {what} at sample {k} (t = {(ns[k] - ns[0]) / 1e9:.6f} s)", path=path)
 
 
 def read_run(path: str | Path, *, fast: bool = True, salvage: bool = False) -> Run:
@@ -487,7 +500,7 @@ def read_run(path: str | Path, *, fast: bool = True, salvage: bool = False) -> R
     path = Path(path)
     if not path.is_file():
         raise InputError("no such file", path=path)
-    _check_memory(path, path.stat().st_size)
+    check_memory(path, path.stat().st_size)
     raw = path.read_bytes()
     if not raw:
         raise InputError("empty file (0 bytes), not an MCAP log", path=path)
@@ -501,8 +514,7 @@ def read_run(path: str | Path, *, fast: bool = True, salvage: bool = False) -> R
         raise InputError(f"malformed MCAP record ({exc})", path=path) from None
     if SAMPLES_TOPIC not in columns:
         have = ", ".join(sorted(topics)) or "none"
-        raise InputError(f"no {SAMPLES_TOPIC} topic, so not an fdtde log (topics in the file: {have})",
-                         path=path)
+        raise InputError(f"no {SAMPLES_TOPIC} topic, so not an fdtde log (topics in the file: {have})", path=path)
     ns, cols, fields = columns[SAMPLES_TOPIC]
     if ns.shape[0] == 0:
         raise InputError(f"topic {SAMPLES_TOPIC} has no messages", path=path)
@@ -520,8 +532,11 @@ def read_run(path: str | Path, *, fast: bool = True, salvage: bool = False) -> R
         bad = ~np.isfinite(signals[name])
         if bad.any():
             k = int(np.argmax(bad))
-            raise InputError(f"{int(bad.sum())} non-finite sample(s) (NaN or infinite) in {name}, "
-                             f"first at sample {k} (t = {(ns[k] - ns[0]) / 1e9:.6f} s)", path=path)
+            raise InputError(
+                f"{int(bad.sum())} non-finite sample(s) (NaN or infinite) in {name}, "
+                f"first at sample {k} (t = {(ns[k] - ns[0]) / 1e9:.6f} s)",
+                path=path,
+            )
     meta: dict = {}
     salvaged = metadata.get("_salvage") if isinstance(metadata, dict) else None
     if "json" in metadata:
@@ -541,5 +556,3 @@ def read_run(path: str | Path, *, fast: bool = True, salvage: bool = False) -> R
             salvaged["lost_s"] = max(0.0, float(meta["duration_s"]) - float(time[-1]))
         meta["_salvage"] = salvaged
     return Run(time=time, signals=signals, metadata=meta, start_ns=int(ns[0]))
-
-

@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import struct
 import zlib
-from typing import IO, Sequence
+from collections.abc import Callable
+from typing import IO, Any
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -49,8 +51,9 @@ def record(op: int, body: bytes) -> bytes:
     return struct.pack("<BQ", op, len(body)) + body
 
 
-def message_block(channels: Sequence[int], payloads: Sequence[np.ndarray], log_ns: np.ndarray,
-                  seq0: int) -> tuple[bytes, list[np.ndarray]]:
+def message_block(
+    channels: Sequence[int], payloads: Sequence[np.ndarray], log_ns: np.ndarray, seq0: int
+) -> tuple[bytes, list[np.ndarray]]:
     """The message records of ``m`` samples, one message per channel per sample, interleaved by sample.
 
     Parameters
@@ -72,8 +75,15 @@ def message_block(channels: Sequence[int], payloads: Sequence[np.ndarray], log_n
     m = log_ns.shape[0]
     fields = []
     for j, p in enumerate(payloads):
-        fields += [(f"op{j}", "u1"), (f"len{j}", "<u8"), (f"ch{j}", "<u2"), (f"seq{j}", "<u4"),
-                   (f"log{j}", "<u8"), (f"pub{j}", "<u8"), (f"data{j}", "u1", (p.shape[1],))]
+        fields += [
+            (f"op{j}", "u1"),
+            (f"len{j}", "<u8"),
+            (f"ch{j}", "<u2"),
+            (f"seq{j}", "<u4"),
+            (f"log{j}", "<u8"),
+            (f"pub{j}", "<u8"),
+            (f"data{j}", "u1", (p.shape[1],)),
+        ]
     rec = np.empty(m, dtype=np.dtype(fields))
     seq = (seq0 + np.arange(m)).astype(np.uint32)
     offsets, base = [], 0
@@ -105,11 +115,14 @@ class ChunkedFile:
 
     def __init__(self, fh: IO[bytes], *, profile: str, library: str, compression: str = "zstd") -> None:
         self.fh, self.compression = fh, compression
+        self._compress: Callable[[Any], Any]
         if compression == "zstd":
             import zstandard
+
             self._compress = zstandard.ZstdCompressor(level=3).compress
         elif compression == "lz4":
             import lz4.frame
+
             self._compress = lz4.frame.compress
         else:
             self._compress = lambda b: b
@@ -186,8 +199,12 @@ class ChunkedFile:
         records, offsets = message_block(channels, payloads, log_ns, seq0)
         data = self._compress(records)
         t0, t1 = int(log_ns[0]), int(log_ns[-1])
-        body = (struct.pack("<QQQI", t0, t1, len(records), zlib.crc32(records)) + _s(self.compression)
-                + struct.pack("<Q", len(data)) + data)
+        body = (
+            struct.pack("<QQQI", t0, t1, len(records), zlib.crc32(records))
+            + _s(self.compression)
+            + struct.pack("<Q", len(data))
+            + data
+        )
         start = self._pos
         rec = record(OP_CHUNK, body)
         self._write(rec)
@@ -203,10 +220,17 @@ class ChunkedFile:
             self._write(record(OP_MESSAGE_INDEX, struct.pack("<HI", c, len(eb)) + eb))
             self._counts[c] += m
         idx_map = b"".join(struct.pack("<HQ", c, o) for c, o in index_offsets)
-        self._chunk_index.append(record(OP_CHUNK_INDEX, struct.pack("<QQQQ", t0, t1, start, len(rec))
-                                        + struct.pack("<I", len(idx_map)) + idx_map
-                                        + struct.pack("<Q", self._pos - index_start) + _s(self.compression)
-                                        + struct.pack("<QQ", len(data), len(records))))
+        self._chunk_index.append(
+            record(
+                OP_CHUNK_INDEX,
+                struct.pack("<QQQQ", t0, t1, start, len(rec))
+                + struct.pack("<I", len(idx_map))
+                + idx_map
+                + struct.pack("<Q", self._pos - index_start)
+                + _s(self.compression)
+                + struct.pack("<QQ", len(data), len(records)),
+            )
+        )
         self._t0 = t0 if self._t0 is None else self._t0
         self._t1 = t1
         self.fh.flush()
@@ -217,12 +241,33 @@ class ChunkedFile:
         summary_start = self._pos
         offsets = []
         counts = b"".join(struct.pack("<HQ", c, n) for c, n in self._counts.items())
-        groups = [(OP_SCHEMA, self._schemas), (OP_CHANNEL, self._channels),
-                  (OP_STATISTICS, [record(OP_STATISTICS, struct.pack(
-                      "<QHIIIIQQ", sum(self._counts.values()), len(self._schemas), len(self._channels), 0,
-                      len(self._metadata_index), len(self._chunk_index), self._t0 or 0, self._t1)
-                      + struct.pack("<I", len(counts)) + counts)]),
-                  (OP_CHUNK_INDEX, self._chunk_index), (OP_METADATA_INDEX, self._metadata_index)]
+        groups = [
+            (OP_SCHEMA, self._schemas),
+            (OP_CHANNEL, self._channels),
+            (
+                OP_STATISTICS,
+                [
+                    record(
+                        OP_STATISTICS,
+                        struct.pack(
+                            "<QHIIIIQQ",
+                            sum(self._counts.values()),
+                            len(self._schemas),
+                            len(self._channels),
+                            0,
+                            len(self._metadata_index),
+                            len(self._chunk_index),
+                            self._t0 or 0,
+                            self._t1,
+                        )
+                        + struct.pack("<I", len(counts))
+                        + counts,
+                    )
+                ],
+            ),
+            (OP_CHUNK_INDEX, self._chunk_index),
+            (OP_METADATA_INDEX, self._metadata_index),
+        ]
         for op, recs in groups:
             if recs:
                 start = self._pos

@@ -12,9 +12,18 @@ import numpy as np
 from fdtde._util.version import __version__
 from fdtde._util.errors import UsageError
 from fdtde._util.atomic import atomic_output
-from fdtde.io.logformat import (CDR_LE_HEADER, EXTRA_SCHEMA, EXTRA_TOPIC, FORMAT,
-                                FORMAT_VERSION, METADATA_NAME, SAMPLE_FIELDS, SAMPLES_SCHEMA,
-                                SAMPLES_TOPIC, schema_text)
+from fdtde.io.logformat import (
+    CDR_LE_HEADER,
+    EXTRA_SCHEMA,
+    EXTRA_TOPIC,
+    FORMAT,
+    FORMAT_VERSION,
+    METADATA_NAME,
+    SAMPLE_FIELDS,
+    SAMPLES_SCHEMA,
+    SAMPLES_TOPIC,
+    schema_text,
+)
 from fdtde.io.mcap_records import ChunkedFile
 from fdtde.io.run import CORE_SIGNALS, Run
 
@@ -34,11 +43,15 @@ def _payloads(columns: list[np.ndarray]) -> np.ndarray:
 
 def _metadata_record(md: dict, period: float, start_ns: int) -> dict[str, str]:
     healthy = md.get("healthy")
-    rec = {"format": FORMAT, "format_version": FORMAT_VERSION,
-           "software_version": str(md.get("software_version", __version__)),
-           "start_ns": str(start_ns), "sample_period_s": repr(period),
-           "healthy": {True: "true", False: "false", None: "unknown"}[None if healthy is None else bool(healthy)],
-           "source": str(md.get("source", "unknown"))}
+    rec = {
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "software_version": str(md.get("software_version", __version__)),
+        "start_ns": str(start_ns),
+        "sample_period_s": repr(period),
+        "healthy": {True: "true", False: "false", None: "unknown"}[None if healthy is None else bool(healthy)],
+        "source": str(md.get("source", "unknown")),
+    }
     for key in ("scenario", "seed"):
         if key in md:
             rec[key] = str(md[key])
@@ -53,8 +66,9 @@ def _metadata_record(md: dict, period: float, start_ns: int) -> dict[str, str]:
     return rec
 
 
-def write_run(run: Run, dest: str | Path | IO[bytes], *, extra: tuple[str, ...] | None = None,
-              compression: str = "zstd") -> None:
+def write_run(
+    run: Run, dest: str | Path | IO[bytes], *, extra: tuple[str, ...] | None = None, compression: str = "zstd"
+) -> None:
     """Write ``run`` to an MCAP file.
 
     Parameters
@@ -86,9 +100,14 @@ def write_run(run: Run, dest: str | Path | IO[bytes], *, extra: tuple[str, ...] 
 
 
 def _one(run: Run, fh: IO[bytes], extra, compression: str) -> None:
-    w = RunWriter(fh, metadata=run.metadata, start_ns=run.start_ns, period=run.sample_period,
-                  extra=extra if extra is not None else tuple(k for k in run.signals if k not in CORE_SIGNALS),
-                  compression=compression)
+    w = RunWriter(
+        fh,
+        metadata=run.metadata,
+        start_ns=run.start_ns,
+        period=run.sample_period,
+        extra=extra if extra is not None else tuple(k for k in run.signals if k not in CORE_SIGNALS),
+        compression=compression,
+    )
     w.write(run)
     w.close()
 
@@ -115,8 +134,16 @@ class RunWriter:
         Chunk compression.
     """
 
-    def __init__(self, fh: IO[bytes], *, metadata: dict, start_ns: int = 0, period: float = float("nan"),
-                 extra: tuple[str, ...] = (), compression: str = "zstd") -> None:
+    def __init__(
+        self,
+        fh: IO[bytes],
+        *,
+        metadata: dict,
+        start_ns: int = 0,
+        period: float = float("nan"),
+        extra: tuple[str, ...] = (),
+        compression: str = "zstd",
+    ) -> None:
         comp = {"zstd": "zstd", "lz4": "lz4", "none": ""}.get(compression)
         if comp is None:
             raise UsageError(f"unknown compression {compression!r} (zstd, lz4, none)")

@@ -38,8 +38,8 @@ class _Signal:
         self.name = name
         self.t = np.empty(0)
         self.v = np.empty(0)
-        self.raw = 0                    # raw samples seen
-        self.last_t = -np.inf           # last kept stamp (its running maximum with repair)
+        self.raw = 0  # raw samples seen
+        self.last_t = -np.inf  # last kept stamp (its running maximum with repair)
         self.med: float | None = None
         self.rep: dict[str, Any] = {"raw_samples": 0, "non_finite": 0, "backward": 0, "duplicates": 0}
         self.gaps = 0
@@ -58,8 +58,11 @@ class _Signal:
             self.rep["non_finite"] += int(bad.sum())
             if not repair:
                 k = int(np.argmax(bad))
-                raise InputError(f"signal {self.name}: a non-finite sample at index {idx[k]} "
-                                 f"(t = {t[k]:.6f} s); --repair drops them and interpolates", path=path)
+                raise InputError(
+                    f"signal {self.name}: a non-finite sample at index {idx[k]} "
+                    f"(t = {t[k]:.6f} s); --repair drops them and interpolates",
+                    path=path,
+                )
             t, v, idx = t[~bad], v[~bad], idx[~bad]
         d = np.diff(np.concatenate([[self.last_t], t]))
         back, dup = d < 0, d == 0
@@ -69,8 +72,11 @@ class _Signal:
             if not repair:
                 k = int(np.argmax(back | dup))
                 what = "go backwards" if back[k] else "repeat"
-                raise InputError(f"signal {self.name}: timestamps {what} at sample {idx[k]} (t = {t[k]:.6f} s); "
-                                 "--repair drops such samples", path=path)
+                raise InputError(
+                    f"signal {self.name}: timestamps {what} at sample {idx[k]} (t = {t[k]:.6f} s); "
+                    "--repair drops such samples",
+                    path=path,
+                )
             keep = t > np.maximum.accumulate(np.concatenate([[self.last_t], t]))[:-1]
             t, v = t[keep], v[keep]
         if t.size:
@@ -85,9 +91,11 @@ class _Signal:
                     long = gaps[d[gaps] > max_gap_s]
                     if not repair or long.size:
                         k = int((long if long.size else gaps)[0])
-                        raise InputError(f"signal {self.name}: a gap of {d[k]:.4g} s at t = {prev[k]:.6f} s"
-                                         + ("" if repair else f"; --repair bridges gaps up to {max_gap_s:g} s"),
-                                         path=path)
+                        raise InputError(
+                            f"signal {self.name}: a gap of {d[k]:.4g} s at t = {prev[k]:.6f} s"
+                            + ("" if repair else f"; --repair bridges gaps up to {max_gap_s:g} s"),
+                            path=path,
+                        )
             self.last_t = float(t[-1])
             self.kept += t.size
             self.t = np.concatenate([self.t, t])
@@ -125,13 +133,14 @@ class Aligner:
         Named in errors.
     """
 
-    def __init__(self, *, period: float | None, repair: bool = False, max_gap_s: float = MAX_GAP_S,
-                 path: str = "") -> None:
+    def __init__(
+        self, *, period: float | None, repair: bool = False, max_gap_s: float = MAX_GAP_S, path: str = ""
+    ) -> None:
         self.period, self.repair, self.max_gap_s, self.path = period, repair, max_gap_s, path
         self.tau: float | None = None
         self.base: float | None = None
         self.t0: float | None = None
-        self.k = 0                      # next grid index
+        self.k = 0  # next grid index
         self._held: dict[str, list] = {}
         self._sig: dict[str, _Signal] = {}
 
@@ -172,10 +181,16 @@ class Aligner:
         time, out = self._emit(final=True)
         if self.k < 3:
             raise InputError("the signals overlap in time for fewer than 3 samples", path=self.path)
-        report = {"period_s": self.tau, "samples": self.k, "start_s": float(self.t0),
-                  "end_s": float(self.t0 + (self.k - 1) * self.tau), "time_base_s": self.base,
-                  "repair": self.repair, "signals": {n: s.report() for n, s in self._sig.items()},
-                  "method": "linear interpolation; u held (zero-order hold)"}
+        report = {
+            "period_s": self.tau,
+            "samples": self.k,
+            "start_s": float(self.t0),
+            "end_s": float(self.t0 + (self.k - 1) * self.tau),
+            "time_base_s": self.base,
+            "repair": self.repair,
+            "signals": {n: s.report() for n, s in self._sig.items()},
+            "method": "linear interpolation; u held (zero-order hold)",
+        }
         return time, out, report
 
     # -- internals ---------------------------------------------------------------------------
@@ -211,7 +226,7 @@ class Aligner:
             self.tau = float(np.median(np.diff(head))) if head.size > 1 else 0.0
         if not self.tau > 0:
             raise InputError("cannot infer a sample period from y (give [time] period in the map)", path=self.path)
-        for name, (t, v) in joined.items():
+        for name, (t, _v) in joined.items():
             s = self._sig[name] = _Signal(name)
             tt = t - self.base
             ok = tt[np.isfinite(tt)]
@@ -241,7 +256,7 @@ class Aligner:
         if final:
             t1 = min(float(s.t[-1]) for s in self._sig.values())
             n = int(np.floor((t1 - t0) / tau + 1e-9)) + 1
-        else:                           # every signal has a sample after the instant
+        else:  # every signal has a sample after the instant
             lim = min(float(s.t[-1]) - (HOLD_TOL * tau if s.name == "u" else 0.0) for s in self._sig.values())
             n = int(np.ceil((lim - t0) / tau)) if lim > t0 else 0
             while n > self.k and not t0 + (n - 1) * tau < lim:
@@ -265,8 +280,14 @@ class Aligner:
         return k * tau, out
 
 
-def align(series: dict[str, tuple[np.ndarray, np.ndarray]], *, period: float | None, repair: bool = False,
-          max_gap_s: float = MAX_GAP_S, path: str = "") -> tuple[np.ndarray, dict[str, np.ndarray], dict]:
+def align(
+    series: dict[str, tuple[np.ndarray, np.ndarray]],
+    *,
+    period: float | None,
+    repair: bool = False,
+    max_gap_s: float = MAX_GAP_S,
+    path: str = "",
+) -> tuple[np.ndarray, dict[str, np.ndarray], dict]:
     """Resample every signal onto one uniform grid (an :class:`Aligner` given the whole series at once).
 
     Parameters
@@ -293,12 +314,19 @@ def align(series: dict[str, tuple[np.ndarray, np.ndarray]], *, period: float | N
     return (np.concatenate([t_a, t_b]), {n: np.concatenate([s_a[n], s_b[n]]) for n in s_b}, report)
 
 
-SCALES = {1e-3: "millimetres -> metres", 1e-2: "centimetres -> metres", 1e5: "bar -> Pa",
-          1e6: "MPa -> Pa", 6894.757: "psi -> Pa", 1e3: "kPa -> Pa"}
+SCALES = {
+    1e-3: "millimetres -> metres",
+    1e-2: "centimetres -> metres",
+    1e5: "bar -> Pa",
+    1e6: "MPa -> Pa",
+    6894.757: "psi -> Pa",
+    1e3: "kPa -> Pa",
+}
 
 
-def plausibility(signals: dict[str, np.ndarray], *, stroke: float, supply: float, u_max: float,
-                 path: str = "", small: bool = True) -> None:
+def plausibility(
+    signals: dict[str, np.ndarray], *, stroke: float, supply: float, u_max: float, path: str = "", small: bool = True
+) -> None:
     """Refuse values no EHA of this model can have, naming the scale that would fit.
 
     Parameters
@@ -317,10 +345,13 @@ def plausibility(signals: dict[str, np.ndarray], *, stroke: float, supply: float
         Also refuse pressures too small for the supply (a log in bar or MPa); off for a chunk of
         a log, whose quiet stretch says nothing about the units.
     """
-    checks = [("y", 2.0 * stroke, "position", (1e-3, 1e-2)), ("y_d", 2.0 * stroke, "reference", (1e-3, 1e-2)),
-              ("p1", 2.0 * supply, "pressure", (1e5, 1e6, 6894.757, 1e3)),
-              ("p2", 2.0 * supply, "pressure", (1e5, 1e6, 6894.757, 1e3)),
-              ("u", 1.5 * u_max, "command", ())]
+    checks = [
+        ("y", 2.0 * stroke, "position", (1e-3, 1e-2)),
+        ("y_d", 2.0 * stroke, "reference", (1e-3, 1e-2)),
+        ("p1", 2.0 * supply, "pressure", (1e5, 1e6, 6894.757, 1e3)),
+        ("p2", 2.0 * supply, "pressure", (1e5, 1e6, 6894.757, 1e3)),
+        ("u", 1.5 * u_max, "command", ()),
+    ]
     for name, limit, kind, scales in checks:
         v = signals.get(name)
         if v is None:
@@ -330,12 +361,17 @@ def plausibility(signals: dict[str, np.ndarray], *, stroke: float, supply: float
             # a pressure recorded in bar or MPa is tiny, not huge: check both ways
             fits = [s for s in scales if 0.01 * supply <= peak * s <= 2.0 * supply]
             if peak > limit or (small and peak < 1e-3 * supply and fits):
-                hint = (f"; scale = {fits[0]:g} ({SCALES[fits[0]]}) would fit" if fits else "")
-                raise InputError(f"signal {name}: peak {peak:.4g} Pa is implausible for a {supply / 1e6:g} MPa "
-                                 f"supply{hint}", path=path)
+                hint = f"; scale = {fits[0]:g} ({SCALES[fits[0]]}) would fit" if fits else ""
+                raise InputError(
+                    f"signal {name}: peak {peak:.4g} Pa is implausible for a {supply / 1e6:g} MPa supply{hint}",
+                    path=path,
+                )
             continue
         if peak > limit:
             fits = [s for s in scales if peak * s <= limit]
             hint = f"; scale = {fits[0]:g} ({SCALES[fits[0]]}) would fit" if fits else ""
-            raise InputError(f"signal {name}: peak {peak:.4g} is beyond the plausible {kind} range "
-                             f"(|{name}| <= {limit:.4g} in SI){hint}", path=path)
+            raise InputError(
+                f"signal {name}: peak {peak:.4g} is beyond the plausible {kind} range "
+                f"(|{name}| <= {limit:.4g} in SI){hint}",
+                path=path,
+            )

@@ -6,7 +6,7 @@ duration (``bag_0.mcap``, ``bag_1.mcap``, … or ``.db3`` for the SQLite plugin)
 
 * **MCAP storage** — each storage file is read in order by fdtde's own MCAP path (the fast
   offset-learning path for fixed-length messages, the ``mcap-ros2-support`` decoder otherwise),
-  and the series of the splits are joined; :func:`fdtde.io.chunks.open_log` streams the splits
+  and the series of the splits are joined; :func:`fdtde.io.reader.open_log` streams the splits
   group by group of their chunks instead (:mod:`fdtde.io.mapped_chunks`).
 * **SQLite storage** (``.db3``), and bags whose files are compressed as a whole — read with
   ``rosbags`` (a maintained pure-Python rosbag reader): it parses the metadata, opens the
@@ -72,24 +72,28 @@ def bag_layout(path: str | Path) -> dict[str, Any]:
     meta_file = path / "metadata.yaml"
     if not meta_file.is_file():
         present = sorted(p.name for p in path.iterdir())[:8]
-        raise InputError("a directory, but not a rosbag2 bag: it has no metadata.yaml (a bag holds "
-                         "metadata.yaml and its .mcap or .db3 storage files; here: "
-                         f"{', '.join(present) or 'nothing'})", path=path)
+        raise InputError(
+            "a directory, but not a rosbag2 bag: it has no metadata.yaml (a bag holds "
+            "metadata.yaml and its .mcap or .db3 storage files; here: "
+            f"{', '.join(present) or 'nothing'})",
+            path=path,
+        )
     from ruamel.yaml import YAML, YAMLError
+
     try:
         doc = YAML(typ="safe").load(meta_file.read_text(encoding="utf-8"))
         info = doc["rosbag2_bagfile_information"]
         storage = str(info["storage_identifier"])
         names = [PurePath(str(x)).name for x in info["relative_file_paths"]]
-        topics = {t["topic_metadata"]["name"]: t["topic_metadata"]["type"]
-                  for t in info.get("topics_with_message_count", [])}
+        topics = {
+            t["topic_metadata"]["name"]: t["topic_metadata"]["type"] for t in info.get("topics_with_message_count", [])
+        }
     except (YAMLError, UnicodeDecodeError) as exc:
         raise InputError(f"unreadable YAML ({type(exc).__name__})", path=meta_file) from None
     except (KeyError, TypeError) as exc:
         raise InputError(f"not rosbag2 metadata (missing {exc})", path=meta_file) from None
     if storage not in STORAGES:
-        raise InputError(f"storage plugin {storage!r} is not one fdtde reads ({', '.join(STORAGES)})",
-                         path=meta_file)
+        raise InputError(f"storage plugin {storage!r} is not one fdtde reads ({', '.join(STORAGES)})", path=meta_file)
     files = [path / n for n in names]
     missing = [f.name for f in files if not f.is_file()]
     if missing:
@@ -97,47 +101,7 @@ def bag_layout(path: str | Path) -> dict[str, Any]:
     if not files:
         raise InputError("metadata.yaml lists no storage file", path=path)
     mode = str(info.get("compression_mode", "") or "").lower()
-    return {"storage": storage, "compression": "" if mode in ("", "none") else mode, "files": files,
-            "topics": topics}
-
-
-def read_bag(path: str | Path, smap: SignalMap, *, salvage: bool = False):
-    """Raw series of every mapped signal of a bag, its splits joined in order.
-
-    Parameters
-    ----------
-    path : str or Path
-        The bag directory.
-    smap : SignalMap
-        Where the signals are (topics and field paths, as for an MCAP file).
-    salvage : bool
-        Recover the complete chunks of a cut-short last MCAP split.
-
-    Returns
-    -------
-    tuple
-        ``(series, report)`` as :func:`fdtde.io.sources.read_sources` returns them.
-
-    Raises
-    ------
-    InputError
-        Not a bag, a missing storage file or topic, a field the messages lack.
-    """
-    from fdtde.io.sources import SourceReport, _read_mcap
-
-    layout = bag_layout(path)
-    files = layout["files"]
-    kind = f"rosbag2 ({layout['storage']}, {len(files)} file{'s' if len(files) > 1 else ''})"
-    check_topics(path, layout, smap)
-    if layout["storage"] == "mcap" and layout["compression"] != "file":
-        parts, report = [], SourceReport(kind)
-        for i, f in enumerate(files):
-            series, rep = _read_mcap(f, smap, salvage and i == len(files) - 1)
-            parts.append(series)
-            if rep.truncated:
-                report.truncated, report.lost = True, dict(rep.lost, file=f.name)
-        return _join(parts), report
-    return _read_with_rosbags(Path(path), smap), SourceReport(kind)
+    return {"storage": storage, "compression": "" if mode in ("", "none") else mode, "files": files, "topics": topics}
 
 
 def check_topics(path: str | Path, layout: dict[str, Any], smap: SignalMap) -> None:
@@ -155,21 +119,23 @@ def check_topics(path: str | Path, layout: dict[str, Any], smap: SignalMap) -> N
     wanted = {s.topic for s in smap.signals.values() if s.topic}
     absent = sorted(wanted - set(layout["topics"])) if layout["topics"] else []
     if absent:
-        raise InputError(f"no topic(s) {', '.join(absent)} in the bag (topics: "
-                         f"{', '.join(sorted(layout['topics'])) or 'none'})", path=path)
+        raise InputError(
+            f"no topic(s) {', '.join(absent)} in the bag (topics: {', '.join(sorted(layout['topics'])) or 'none'})",
+            path=path,
+        )
 
 
-def _join(parts: list[dict[str, tuple[np.ndarray, np.ndarray]]]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    return {name: (np.concatenate([p[name][0] for p in parts]), np.concatenate([p[name][1] for p in parts]))
-            for name in parts[0]}
+def join_parts(parts: list[dict[str, tuple[np.ndarray, np.ndarray]]]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    return {
+        name: (np.concatenate([p[name][0] for p in parts]), np.concatenate([p[name][1] for p in parts]))
+        for name in parts[0]
+    }
 
 
-def _read_with_rosbags(path: Path, smap: SignalMap) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+def read_with_rosbags(path: Path, smap: SignalMap) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     from rosbags.highlevel import AnyReader, AnyReaderError
     from rosbags.rosbag2 import ReaderError
     from rosbags.typesys import Stores, get_typestore
-
-    from fdtde.io.sources import _apply
 
     paths = {n: (parse_field_path(s.field) if s.field else []) for n, s in smap.signals.items()}
     tpath = None if smap.time.source in ("log_time", "publish_time") else parse_field_path(smap.time.source)
@@ -180,7 +146,7 @@ def _read_with_rosbags(path: Path, smap: SignalMap) -> dict[str, tuple[np.ndarra
             for conn, stamp, raw in reader.messages(connections=conns):
                 msg = reader.deserialize(raw, conn.msgtype)
                 t = stamp * 1e-9
-                if tpath is not None:              # the message's own stamp where it has one
+                if tpath is not None:  # the message's own stamp where it has one
                     try:
                         t = as_seconds(get_path(msg, tpath, smap.time.source))
                     except (FieldError, TypeError):
@@ -193,7 +159,7 @@ def _read_with_rosbags(path: Path, smap: SignalMap) -> dict[str, tuple[np.ndarra
                     except FieldError as exc:
                         raise InputError(f"topic {conn.topic}: {exc}", path=path) from None
                     acc[name][0].append(t)
-                    acc[name][1].append(float(v))
+                    acc[name][1].append(float(v))  # type: ignore[arg-type]  # a numeric field
     except InputError:
         raise
     except (AnyReaderError, ReaderError, FileNotFoundError) as exc:
@@ -204,5 +170,5 @@ def _read_with_rosbags(path: Path, smap: SignalMap) -> dict[str, tuple[np.ndarra
     for name, (ts, vs) in acc.items():
         if not ts:
             raise InputError(f"no sample of signal {name} (topic {smap.signals[name].topic})", path=path)
-        out[name] = (np.asarray(ts), _apply(smap.signals[name], np.asarray(vs)))
+        out[name] = (np.asarray(ts), smap.signals[name].to_si(np.asarray(vs)))
     return out

@@ -10,10 +10,26 @@ import pandas as pd
 
 #: the signals every log carries, in SI units
 CORE_SIGNALS = ("y", "y_d", "p1", "p2", "u")
-UNITS = {"t": "s", "y": "m", "y_d": "m", "p1": "Pa", "p2": "Pa", "p_l": "Pa", "u": "V",
-         "delta_hat": "m/s^3", "eta_hat": "m/s^3", "s": "m/s^2", "psi1": "m", "psi2": "m/s",
-         "psi3": "m/s^2", "x1": "m", "x2": "m/s", "x3": "Pa", "c_t": "m^3/(s Pa^0.5)",
-         "delta": "m/s^3"}
+UNITS = {
+    "t": "s",
+    "y": "m",
+    "y_d": "m",
+    "p1": "Pa",
+    "p2": "Pa",
+    "p_l": "Pa",
+    "u": "V",
+    "delta_hat": "m/s^3",
+    "eta_hat": "m/s^3",
+    "s": "m/s^2",
+    "psi1": "m",
+    "psi2": "m/s",
+    "psi3": "m/s^2",
+    "x1": "m",
+    "x2": "m/s",
+    "x3": "Pa",
+    "c_t": "m^3/(s Pa^0.5)",
+    "delta": "m/s^3",
+}
 
 
 @dataclass

@@ -15,7 +15,8 @@ refused with the list of those it can. Every file is written atomically.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Any
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -48,13 +49,19 @@ def output_format(path: str | Path, allowed: Sequence[str] = SERIES_FORMATS) -> 
     """
     ext = Path(path).suffix.lower()
     if ext not in allowed:
-        raise UsageError(f"{path}: cannot write {ext or 'a file without extension'} here; "
-                         f"use one of {', '.join(allowed)}")
+        raise UsageError(
+            f"{path}: cannot write {ext or 'a file without extension'} here; use one of {', '.join(allowed)}"
+        )
     return ext
 
 
-def write_series(path: str | Path, columns: Mapping[str, np.ndarray], *, run: Run | None = None,
-                 allowed: Sequence[str] = SERIES_FORMATS) -> str:
+def write_series(
+    path: str | Path,
+    columns: Mapping[str, np.ndarray],
+    *,
+    run: Run | None = None,
+    allowed: Sequence[str] = SERIES_FORMATS,
+) -> str:
     """Write named columns of equal length to ``path`` in the format of its extension.
 
     Parameters
@@ -74,7 +81,7 @@ def write_series(path: str | Path, columns: Mapping[str, np.ndarray], *, run: Ru
     str
         The format written (the extension).
     """
-    with SeriesWriter(path, allowed=allowed) as w:          # one chunk
+    with SeriesWriter(path, allowed=allowed) as w:  # one chunk
         w.write(columns, run=run)
     return w.format
 
@@ -97,9 +104,9 @@ class SeriesWriter:
     def __init__(self, path: str | Path, *, allowed: Sequence[str] = SERIES_FORMATS) -> None:
         self.path = Path(path)
         self.format = output_format(path, allowed)
-        self._out = None
-        self._fh = None
-        self._sink = None
+        self._out: Any = None
+        self._fh: Any = None
+        self._sink: Any = None
 
     def __enter__(self) -> "SeriesWriter":
         self._out = atomic_output(self.path, "wb")
@@ -120,21 +127,28 @@ class SeriesWriter:
             if run is None:
                 raise UsageError(f"{self.path}: an MCAP output needs the log the series belong to")
             extra = {k: np.asarray(v, dtype=float) for k, v in columns.items() if k != "t"}
-            chunk = Run(time=run.time, signals={**run.signals, **extra}, metadata=run.metadata,
-                        start_ns=run.start_ns)
+            chunk = Run(time=run.time, signals={**run.signals, **extra}, metadata=run.metadata, start_ns=run.start_ns)
             if self._sink is None:
                 from fdtde.io.mcap_writer import RunWriter
                 from fdtde.io.run import CORE_SIGNALS
+
                 period = run.metadata.get("sample_period_s", chunk.sample_period)
-                self._sink = RunWriter(self._fh, metadata=run.metadata, start_ns=run.start_ns, period=float(period),
-                                       extra=tuple(k for k in chunk.signals if k not in CORE_SIGNALS))
-            self._sink.write(chunk)                 # every non-core signal goes on /fdtde/extra
+                self._sink = RunWriter(
+                    self._fh,
+                    metadata=run.metadata,
+                    start_ns=run.start_ns,
+                    period=float(period),
+                    extra=tuple(k for k in chunk.signals if k not in CORE_SIGNALS),
+                )
+            self._sink.write(chunk)  # every non-core signal goes on /fdtde/extra
             return
         import pyarrow as pa
+
         table = pa.table({k: np.asarray(v) for k, v in columns.items()})
         if self.format == ".parquet":
             if self._sink is None:
                 import pyarrow.parquet as pq
+
                 self._sink = pq.ParquetWriter(self._fh, table.schema, compression="snappy", use_dictionary=False)
             self._sink.write_table(table)
             return
@@ -162,17 +176,19 @@ def _csv_blocks(table):
     from concurrent.futures import ThreadPoolExecutor
 
     import pyarrow.csv as pc
+
     opts = pc.WriteOptions(include_header=False, quoting_style="none")
 
     def fmt(start: int) -> bytes:
         out = io.BytesIO()
         pc.write_csv(table.slice(start, CSV_BLOCK_ROWS), out, opts)
         return out.getvalue()
+
     starts = range(0, table.num_rows, CSV_BLOCK_ROWS)
     if len(starts) < 2:
         yield from map(fmt, starts)
         return
-    with ThreadPoolExecutor(2) as ex:               # two blocks in flight, written in order
+    with ThreadPoolExecutor(2) as ex:  # two blocks in flight, written in order
         pending = [ex.submit(fmt, s) for s in starts[:2]]
         for nxt in starts[2:]:
             yield pending.pop(0).result()

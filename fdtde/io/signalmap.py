@@ -20,6 +20,8 @@ With only ``P_L`` mapped, the chamber pressures are taken as ``P1, P2 = (P_s ± 
 
 from __future__ import annotations
 
+import numpy as np
+
 import math
 import re
 from dataclasses import dataclass
@@ -44,6 +46,10 @@ class SignalSpec:
     field: str | None = None
     scale: float = 1.0
     offset: float = 0.0
+
+    def to_si(self, raw: np.ndarray) -> np.ndarray:
+        """The raw values in SI: ``raw · scale + offset`` (as float)."""
+        return raw.astype(float) * self.scale + self.offset
 
 
 @dataclass(frozen=True)
@@ -123,8 +129,13 @@ def _build(data: dict, source: str) -> SignalMap:
             parse_field_path(src)
         except ValueError as exc:
             raise InputError(f"time.source: {exc}") from None
-    time = TimeSpec(source=src, column=t.get("column"), scale=_num(t, "scale", "time", 1.0),
-                    offset=_num(t, "offset", "time", 0.0), period=None if period is None else float(period))
+    time = TimeSpec(
+        source=src,
+        column=t.get("column"),
+        scale=_num(t, "scale", "time", 1.0),
+        offset=_num(t, "offset", "time", 0.0),
+        period=None if period is None else float(period),
+    )
     sigs = data.get("signals", {})
     unknown = sorted(set(sigs) - set(SIGNAL_NAMES))
     if unknown:
@@ -135,8 +146,9 @@ def _build(data: dict, source: str) -> SignalMap:
             raise InputError(f"signals.{name} must be a table")
         bad = sorted(set(table) - _SIGNAL_KEYS)
         if bad:
-            raise InputError(f"unknown key(s) {', '.join(bad)} in [signals.{name}] "
-                             f"(known: {', '.join(sorted(_SIGNAL_KEYS))})")
+            raise InputError(
+                f"unknown key(s) {', '.join(bad)} in [signals.{name}] (known: {', '.join(sorted(_SIGNAL_KEYS))})"
+            )
         if not (table.get("topic") or table.get("column")):
             raise InputError(f"signals.{name} needs a topic (MCAP) or a column (CSV, MAT, TDMS)")
         if table.get("field"):
@@ -144,9 +156,14 @@ def _build(data: dict, source: str) -> SignalMap:
                 parse_field_path(str(table["field"]))
             except ValueError as exc:
                 raise InputError(f"signals.{name}.field: {exc}") from None
-        out[name] = SignalSpec(name=name, topic=table.get("topic"), column=table.get("column"),
-                               field=table.get("field"), scale=_num(table, "scale", f"signals.{name}", 1.0),
-                               offset=_num(table, "offset", f"signals.{name}", 0.0))
+        out[name] = SignalSpec(
+            name=name,
+            topic=table.get("topic"),
+            column=table.get("column"),
+            field=table.get("field"),
+            scale=_num(table, "scale", f"signals.{name}", 1.0),
+            offset=_num(table, "offset", f"signals.{name}", 0.0),
+        )
     missing = [s for s in ("y", "y_d", "u") if s not in out]
     if not (("P1" in out and "P2" in out) or "P_L" in out):
         missing.append("P1 and P2 (or P_L)")

@@ -12,12 +12,14 @@ import json
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
+from collections.abc import Callable
 
 import numpy as np
 
 from fdtde._util.errors import InputError
 from fdtde.io.fieldpath import FieldError, as_seconds, get_path
+from fdtde.io.rosbag2 import bag_layout, check_topics, join_parts, read_with_rosbags
 from fdtde.io.signalmap import SignalMap, parse_field_path
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -50,17 +52,14 @@ def sniff(path: Path) -> str:
     else:
         kind = "csv"
     ext = path.suffix.lower()
-    expected = {".mcap": {"mcap"}, ".csv": {"csv"}, ".txt": {"csv"}, ".mat": {"mat5", "mat73"},
-                ".tdms": {"tdms"}}.get(ext)
+    expected = {".mcap": {"mcap"}, ".csv": {"csv"}, ".txt": {"csv"}, ".mat": {"mat5", "mat73"}, ".tdms": {"tdms"}}.get(
+        ext
+    )
     if expected is not None and kind not in expected:
         raise InputError(f"the extension says {ext[1:]} but the content is {kind}", path=path)
     if kind == "binary":
         raise InputError("unknown binary format (not MCAP, MAT or TDMS)", path=path)
     return kind
-
-
-def _apply(spec, raw: np.ndarray) -> np.ndarray:
-    return raw.astype(float) * spec.scale + spec.offset
 
 
 def read_sources(path: str | Path, smap: SignalMap, *, salvage: bool = False) -> tuple[Series, SourceReport]:
@@ -86,8 +85,7 @@ def read_sources(path: str | Path, smap: SignalMap, *, salvage: bool = False) ->
         Unreadable file, missing topic, column or field (the message lists what exists).
     """
     path = Path(path)
-    if path.is_dir():                                    # a rosbag2 bag, as ROS 2 writes it
-        from fdtde.io.rosbag2 import read_bag
+    if path.is_dir():  # a rosbag2 bag, as ROS 2 writes it
         return read_bag(path, smap, salvage=salvage)
     if not path.is_file():
         raise InputError("no such file", path=path)
@@ -103,8 +101,10 @@ def read_sources(path: str | Path, smap: SignalMap, *, salvage: bool = False) ->
 
 # --- column formats -------------------------------------------------------------------------
 
+
 def _csv_columns(path: Path) -> dict[str, np.ndarray]:
     import pandas as pd
+
     try:
         df = pd.read_csv(path, sep=None, engine="python", comment="#")
     except (ValueError, pd.errors.ParserError, UnicodeDecodeError) as exc:
@@ -121,16 +121,20 @@ def _mat_columns(path: Path, kind: str) -> dict[str, np.ndarray]:
         try:
             import h5py
         except ImportError:
-            raise InputError("MATLAB v7.3 files are HDF5: install h5py (pip install 'fdtde[mat73]') "
-                             "or save with -v7", path=path) from None
+            raise InputError(
+                "MATLAB v7.3 files are HDF5: install h5py (pip install 'fdtde[mat73]') or save with -v7", path=path
+            ) from None
         out = {}
         with h5py.File(path, "r") as f:
+
             def visit(name, obj):
                 if isinstance(obj, h5py.Dataset) and obj.dtype.kind in "fiu":
                     out[name.replace("/", ".")] = np.asarray(obj[()], dtype=float).ravel()
+
             f.visititems(visit)
         return out
     from scipy.io import loadmat
+
     try:
         m = loadmat(path, squeeze_me=True, struct_as_record=False)
     except (ValueError, NotImplementedError, TypeError) as exc:
@@ -145,6 +149,7 @@ def _mat_columns(path: Path, kind: str) -> dict[str, np.ndarray]:
             out[prefix] = v.astype(float).ravel()
         elif isinstance(v, (int, float)):
             out[prefix] = np.array([float(v)])
+
     for k, v in m.items():
         if not k.startswith("__"):
             walk(k, v)
@@ -172,7 +177,7 @@ def _tdms_columns(path: Path) -> dict[str, np.ndarray]:
 def _read_columns(path: Path, smap: SignalMap, cols: dict[str, np.ndarray]) -> Series:
     tcol = smap.time.column
     if not tcol:
-        raise InputError("column formats need [time] column = \"...\" in the map", path=path)
+        raise InputError('column formats need [time] column = "..." in the map', path=path)
     have = ", ".join(sorted(cols)) or "none"
     if tcol not in cols:
         raise InputError(f"no time column {tcol!r} (columns: {have})", path=path)
@@ -180,17 +185,18 @@ def _read_columns(path: Path, smap: SignalMap, cols: dict[str, np.ndarray]) -> S
     out = {}
     for name, spec in smap.signals.items():
         if not spec.column:
-            raise InputError(f"signal {name} needs a column = \"...\" for this file type", path=path)
+            raise InputError(f'signal {name} needs a column = "..." for this file type', path=path)
         if spec.column not in cols:
             raise InputError(f"no column {spec.column!r} for signal {name} (columns: {have})", path=path)
         v = cols[spec.column]
         if v.shape != t.shape:
             raise InputError(f"column {spec.column!r} has {v.size} values, the time column {t.size}", path=path)
-        out[name] = (t, _apply(spec, v))
+        out[name] = (t, spec.to_si(v))
     return out
 
 
 # --- MCAP -------------------------------------------------------------------------------------
+
 
 class _JsonDecoderFactory:
     """``json`` messages (with or without a jsonschema) as Python objects."""
@@ -203,11 +209,13 @@ def _factories() -> list:
     out: list = [_JsonDecoderFactory()]
     try:
         from mcap_ros2.decoder import DecoderFactory as Ros2
+
         out.append(Ros2())
     except ImportError:  # pragma: no cover - a core extra in practice
         pass
     try:
         from mcap_protobuf.decoder import DecoderFactory as Proto
+
         out.append(Proto())
     except ImportError:
         pass
@@ -229,8 +237,10 @@ def _check_lengths(path: Path, raw: bytes) -> None:
         if raw[pos] == 0x06 and length >= 32:  # chunk: never let a hostile size reach the decompressor
             (size,) = struct.unpack_from("<Q", raw, pos + 9 + 16)
             if not plausible_chunk_size(size, length):
-                raise InputError(f"chunk at byte {pos} claims {size} bytes uncompressed from {length}; "
-                                 "the file is corrupt", path=path)
+                raise InputError(
+                    f"chunk at byte {pos} claims {size} bytes uncompressed from {length}; the file is corrupt",
+                    path=path,
+                )
         pos += 9 + length
     raise _Cut(pos)
 
@@ -250,26 +260,32 @@ def _read_mcap(path: Path, smap: SignalMap, salvage: bool, fast: bool = True) ->
         _check_lengths(path, raw)
     except _Cut as cut:
         if not salvage:
-            raise InputError(f"truncated at byte {cut.offset} of {len(raw)}: the recording was cut off; "
-                             "--salvage recovers the complete chunks", path=path) from None
+            raise InputError(
+                f"truncated at byte {cut.offset} of {len(raw)}: the recording was cut off; "
+                "--salvage recovers the complete chunks",
+                path=path,
+            ) from None
         report.truncated = True
         report.lost = {"cut_at_byte": cut.offset, "file_bytes": len(raw)}
-        raw = raw[:cut.offset]
+        raw = raw[: cut.offset]
     if fast and not report.truncated:
         from fdtde.io.fastmap import fast_series
-        fast = fast_series(raw, smap, path)
-        if fast is not None:
-            return fast, report
+
+        got = fast_series(raw, smap, path)
+        if got is not None:
+            return got, report
     topics_wanted = {s.topic for s in smap.signals.values() if s.topic}
     samples = Samples(smap, path)
     import io
+
     reader = make_reader(io.BytesIO(raw), decoder_factories=_factories()) if not report.truncated else None
     try:
         if reader is None:
             from mcap.reader import NonSeekingReader
+
             reader = NonSeekingReader(io.BytesIO(raw), decoder_factories=_factories())
         it = reader.iter_decoded_messages(topics=sorted(topics_wanted) or None, log_time_order=False)
-        for schema, channel, message, decoded in it:
+        for _schema, channel, message, decoded in it:
             samples.add(channel.topic, decoded, message.log_time, message.publish_time)
     except InputError:
         raise
@@ -286,13 +302,17 @@ def _read_mcap(path: Path, smap: SignalMap, salvage: bool, fast: bool = True) ->
     missing = sorted(t for t in topics_wanted if t not in samples.seen)
     if missing and not report.truncated:
         all_topics = _all_topics(raw)
-        raise InputError(f"no message on topic(s) {', '.join(missing)} "
-                         f"(topics in the file: {', '.join(all_topics) or 'none'})", path=path)
+        raise InputError(
+            f"no message on topic(s) {', '.join(missing)} (topics in the file: {', '.join(all_topics) or 'none'})",
+            path=path,
+        )
     for name, (ts, _) in samples.acc.items():
         if not ts:
-            raise InputError(f"no sample of signal {name} in "
-                             + ("a complete chunk of this cut-short file" if report.truncated else "the file"),
-                             path=path)
+            raise InputError(
+                f"no sample of signal {name} in "
+                + ("a complete chunk of this cut-short file" if report.truncated else "the file"),
+                path=path,
+            )
     return samples.series(), report
 
 
@@ -310,8 +330,7 @@ class Samples:
     def __init__(self, smap: SignalMap, path) -> None:
         self.smap, self.path = smap, path
         self.paths = {n: (parse_field_path(s.field) if s.field else []) for n, s in smap.signals.items()}
-        self.tpath = (None if smap.time.source in ("log_time", "publish_time")
-                      else parse_field_path(smap.time.source))
+        self.tpath = None if smap.time.source in ("log_time", "publish_time") else parse_field_path(smap.time.source)
         self.acc: dict[str, tuple[list, list]] = {n: ([], []) for n in smap.signals}
         self.seen: dict[str, int] = {}
 
@@ -353,8 +372,10 @@ class Samples:
         -------
         dict of str to (ndarray, ndarray)
         """
-        out = {name: (np.asarray(ts, dtype=float), _apply(self.smap.signals[name], np.asarray(vs, dtype=float)))
-               for name, (ts, vs) in self.acc.items()}
+        out = {
+            name: (np.asarray(ts, dtype=float), self.smap.signals[name].to_si(np.asarray(vs, dtype=float)))
+            for name, (ts, vs) in self.acc.items()
+        }
         self.acc = {n: ([], []) for n in self.smap.signals}
         return out
 
@@ -363,6 +384,7 @@ def _all_topics(raw: bytes) -> list[str]:
     import io
 
     from mcap.reader import make_reader
+
     try:
         summary = make_reader(io.BytesIO(raw)).get_summary()
         if summary is not None:
@@ -370,3 +392,40 @@ def _all_topics(raw: bytes) -> list[str]:
     except Exception:  # best effort for an error message
         pass
     return []
+
+
+def read_bag(path: str | Path, smap: SignalMap, *, salvage: bool = False):
+    """Raw series of every mapped signal of a bag, its splits joined in order.
+
+    Parameters
+    ----------
+    path : str or Path
+        The bag directory.
+    smap : SignalMap
+        Where the signals are (topics and field paths, as for an MCAP file).
+    salvage : bool
+        Recover the complete chunks of a cut-short last MCAP split.
+
+    Returns
+    -------
+    tuple
+        ``(series, report)`` as :func:`read_sources` returns them.
+
+    Raises
+    ------
+    InputError
+        Not a bag, a missing storage file or topic, a field the messages lack.
+    """
+    layout = bag_layout(path)
+    files = layout["files"]
+    kind = f"rosbag2 ({layout['storage']}, {len(files)} file{'s' if len(files) > 1 else ''})"
+    check_topics(path, layout, smap)
+    if layout["storage"] == "mcap" and layout["compression"] != "file":
+        parts, report = [], SourceReport(kind)
+        for i, f in enumerate(files):
+            series, rep = _read_mcap(f, smap, salvage and i == len(files) - 1)
+            parts.append(series)
+            if rep.truncated:
+                report.truncated, report.lost = True, dict(rep.lost, file=f.name)
+        return join_parts(parts), report
+    return read_with_rosbags(Path(path), smap), SourceReport(kind)

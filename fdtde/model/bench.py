@@ -46,12 +46,37 @@ from fdtde.model.faults import K_EXT, K_FRICTION, K_GAIN, K_SUPPLY, level
 from fdtde.model.params import EhaParams
 
 P_ATM = 1e5
-T_REF_K = 0.0   # temperatures are offsets from the reference at which B holds
+T_REF_K = 0.0  # temperatures are offsets from the reference at which B holds
 
 # packed vector of the compiled bench plant
-(B_A, B_M, B_V0, B_KV, B_C0, B_B, B_FEXT, B_QLI, B_PS, B_PT, B_BMAX, B_PAIR, B_BOP, B_WSP, B_OVL,
- B_FC, B_FS, B_VS, B_VEPS, B_TC, B_TDAY, B_WARM, B_WARMS, B_UMAX, B_CE) = range(25)
-N_BENCH = 25    # B_CE: an external leak out of chamber 1 (a fault, 0 when healthy)
+(
+    B_A,
+    B_M,
+    B_V0,
+    B_KV,
+    B_C0,
+    B_B,
+    B_FEXT,
+    B_QLI,
+    B_PS,
+    B_PT,
+    B_BMAX,
+    B_PAIR,
+    B_BOP,
+    B_WSP,
+    B_OVL,
+    B_FC,
+    B_FS,
+    B_VS,
+    B_VEPS,
+    B_TC,
+    B_TDAY,
+    B_WARM,
+    B_WARMS,
+    B_UMAX,
+    B_CE,
+) = range(25)
+N_BENCH = 25  # B_CE: an external leak out of chamber 1 (a fault, 0 when healthy)
 
 
 @dataclass(frozen=True)
@@ -149,9 +174,16 @@ class BenchEffects:
             beta_max = self.beta_op / (1.0 - math.exp(-(0.5 * plant.P_s + P_ATM) / self.p_air))
         else:
             beta_max = self.beta_op
-        return {"A": A, "m": m, "V0": 2.0 * self.beta_op / h_d, "k_v": math.sqrt(2.0) * plant.k_t,
-                "C0": plant.h_b / h_d, "B": (plant.g_b + plant.k_f + plant.f_c) * m,
-                "F_ext": plant.F_ext * m, "beta_max": beta_max}
+        return {
+            "A": A,
+            "m": m,
+            "V0": 2.0 * self.beta_op / h_d,
+            "k_v": math.sqrt(2.0) * plant.k_t,
+            "C0": plant.h_b / h_d,
+            "B": (plant.g_b + plant.k_f + plant.f_c) * m,
+            "F_ext": plant.F_ext * m,
+            "beta_max": beta_max,
+        }
 
     def pack(self, plant: EhaParams, *, day_temp_k: float = 0.0) -> np.ndarray:
         """The vector the compiled bench plant reads, for a day ``day_temp_k`` off the reference.
@@ -171,7 +203,13 @@ class BenchEffects:
         v = np.zeros(N_BENCH)
         v[B_A], v[B_M], v[B_V0], v[B_KV], v[B_C0] = ph["A"], ph["m"], ph["V0"], ph["k_v"], ph["C0"]
         v[B_B], v[B_FEXT], v[B_QLI] = ph["B"], ph["F_ext"], plant.Q_Li
-        v[B_PS], v[B_PT], v[B_BMAX], v[B_PAIR], v[B_BOP] = plant.P_s, self.p_tank, ph["beta_max"], self.p_air, self.beta_op
+        v[B_PS], v[B_PT], v[B_BMAX], v[B_PAIR], v[B_BOP] = (
+            plant.P_s,
+            self.p_tank,
+            ph["beta_max"],
+            self.p_air,
+            self.beta_op,
+        )
         v[B_WSP] = 2 * math.pi * self.spool_hz
         v[B_OVL] = self.overlap_v
         v[B_FC], v[B_FS], v[B_VS], v[B_VEPS] = self.coulomb_n, self.stribeck_n, self.stribeck_v, self.smooth_v
@@ -198,13 +236,18 @@ class BenchEffects:
         ph = self.physical(plant)
         v = self.op_speed
         x = v / self.smooth_v
-        fric = (self.coulomb_n + (self.stribeck_n - self.coulomb_n) * math.exp(-(v / self.stribeck_v) ** 2))
-        dfric = (fric * (1.0 - math.tanh(x) ** 2) / self.smooth_v
-                 + (self.stribeck_n - self.coulomb_n) * math.exp(-(v / self.stribeck_v) ** 2)
-                 * (-2 * v / self.stribeck_v ** 2) * math.tanh(x))
-        h_d = 2.0 * self.beta_op / ph["V0"]            # 4β/V_c with V_c = 2·V0
-        return {"g_a": ph["A"] / ph["m"], "g_b": (ph["B"] + dfric) / ph["m"] - plant.k_f - plant.f_c,
-                "h_a": h_d * ph["k_v"] / math.sqrt(2.0), "h_b": h_d * ph["C0"], "h_c": h_d * ph["A"]}
+        fric = self.coulomb_n + (self.stribeck_n - self.coulomb_n) * math.exp(-((v / self.stribeck_v) ** 2))
+        dfric = fric * (1.0 - math.tanh(x) ** 2) / self.smooth_v + (self.stribeck_n - self.coulomb_n) * math.exp(
+            -((v / self.stribeck_v) ** 2)
+        ) * (-2 * v / self.stribeck_v**2) * math.tanh(x)
+        h_d = 2.0 * self.beta_op / ph["V0"]  # 4β/V_c with V_c = 2·V0
+        return {
+            "g_a": ph["A"] / ph["m"],
+            "g_b": (ph["B"] + dfric) / ph["m"] - plant.k_f - plant.f_c,
+            "h_a": h_d * ph["k_v"] / math.sqrt(2.0),
+            "h_b": h_d * ph["C0"],
+            "h_c": h_d * ph["A"],
+        }
 
 
 @nb.njit(cache=True, inline="always")
@@ -273,18 +316,17 @@ def bench_rhs(x: np.ndarray, dx: np.ndarray, u_valve: float, ct: float, t: float
     V2 = b[B_V0] - A * y
     temp = b[B_TDAY] + b[B_WARM] * (1.0 - math.exp(-t / b[B_WARMS]))
     visc = b[B_B] * math.exp(-b[B_TC] * temp)
-    fric = (b[B_FC] + (b[B_FS] - b[B_FC]) * math.exp(-(v / b[B_VS]) ** 2)) * math.tanh(v / b[B_VEPS])
+    fric = (b[B_FC] + (b[B_FS] - b[B_FC]) * math.exp(-((v / b[B_VS]) ** 2))) * math.tanh(v / b[B_VEPS])
     dx[0] = v
     dx[1] = (A * pl - visc * v - fric - b[B_FEXT]) / b[B_M]
-    qe = b[B_CE] * _ssqrt(p1 - pt) if b[B_CE] != 0.0 else 0.0     # external leak to tank (a fault)
+    qe = b[B_CE] * _ssqrt(p1 - pt) if b[B_CE] != 0.0 else 0.0  # external leak to tank (a fault)
     dx[2] = bulk_modulus(p1, b) / V1 * (q1 - A * v - qi + b[B_QLI] - qe)
     dx[3] = bulk_modulus(p2, b) / V2 * (q2 + A * v + qi - b[B_QLI])
     dx[4] = (u_valve - xv) * b[B_WSP] if b[B_WSP] > 0.0 else 0.0
 
 
 @nb.njit(cache=True)
-def bench_rk4(x: np.ndarray, u_valve: float, ct: float, t: float, h: float, b: np.ndarray,
-              k: np.ndarray) -> None:
+def bench_rk4(x: np.ndarray, u_valve: float, ct: float, t: float, h: float, b: np.ndarray, k: np.ndarray) -> None:
     """One classical Runge-Kutta step of ``h`` in place (``k``: scratch, shape (5, 5)).
 
     Parameters
@@ -305,7 +347,7 @@ def bench_rk4(x: np.ndarray, u_valve: float, ct: float, t: float, h: float, b: n
         Scratch space.
     """
     if b[B_WSP] <= 0.0:
-        x[4] = u_valve                       # an ideal spool follows the command
+        x[4] = u_valve  # an ideal spool follows the command
     n = 5
     for i in range(n):
         k[4, i] = x[i]
@@ -338,11 +380,11 @@ def bench_from_dict(table: dict[str, Any], where: str) -> BenchEffects:
     BenchEffects
     """
     from fdtde._util.errors import InputError
+
     known = {f.name for f in dataclasses.fields(BenchEffects)}
     unknown = sorted(set(table) - known - {"kind"})
     if unknown:
-        raise InputError(f"unknown [bench] key(s) {', '.join(unknown)} (known: {', '.join(sorted(known))})",
-                         path=where)
+        raise InputError(f"unknown [bench] key(s) {', '.join(unknown)} (known: {', '.join(sorted(known))})", path=where)
     try:
         return BenchEffects(**{k: float(v) for k, v in table.items() if k != "kind"})
     except (ValueError, UsageError) as exc:

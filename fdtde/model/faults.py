@@ -3,17 +3,17 @@
 Each fault appears at ``T_m`` and grows with the paper's profile ``1 − e^{−α(t − T_m)}`` to its
 size (eq. 4 for the internal leak, which stays :class:`~fdtde.model.fault.LeakageFault`):
 
-========================  ======================================  ==============================
-name                      what it changes                         size (unit)
-========================  ======================================  ==============================
-``internal-leakage``      ``C_t·√|P_L|`` across the piston        ``C_t0`` [m³/(s·Pa½)]
-``external-leakage``      ``C_e·√(P1 − P_t)`` out of chamber 1    ``C_e`` [m³/(s·Pa½)]
-``valve-gain-loss``       the valve's flow gain × (1 − f)         ``f`` [1] (fraction lost)
-``supply-pressure-drop``  ``P_s`` × (1 − f)                       ``f`` [1] (fraction lost)
-``friction-increase``     viscous and Coulomb friction × k         ``k`` [1] (factor, > 1)
-``pressure-sensor-bias``  the P1 reading + b                      ``b`` [Pa]
-``position-sensor-drift`` the y reading + r·∫profile dt           ``r`` [m/s]
-========================  ======================================  ==============================
+=========================  ======================================  ==============================
+name                       what it changes                         size (unit)
+=========================  ======================================  ==============================
+``internal-leakage``       ``C_t·√|P_L|`` across the piston        ``C_t0`` [m³/(s·Pa½)]
+``external-leakage``       ``C_e·√(P1 − P_t)`` out of chamber 1    ``C_e`` [m³/(s·Pa½)]
+``valve-gain-loss``        the valve's flow gain × (1 − f)         ``f`` [1] (fraction lost)
+``supply-pressure-drop``   ``P_s`` × (1 − f)                       ``f`` [1] (fraction lost)
+``friction-increase``      viscous and Coulomb friction × k         ``k`` [1] (factor, > 1)
+``pressure-sensor-bias``   the P1 reading + b                      ``b`` [Pa]
+``position-sensor-drift``  the y reading + r·∫profile dt           ``r`` [m/s]
+=========================  ======================================  ==============================
 
 On eq. (6), whose state is ``P_L`` alone, chamber 1 is ``P1 = (P_s + P_L)/2`` and its volume half
 the total, so an external leak adds ``−(h_d/2)·C_e·√P1`` to ``Ṗ_L``; friction scales ``g_b``,
@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Sequence
+from collections.abc import Sequence
 
 import numba as nb
 import numpy as np
@@ -35,17 +35,35 @@ from fdtde._util.errors import UsageError
 from fdtde.model.params import I_FC, I_GB, I_HA, I_HD, I_KF, I_PS
 
 #: the faults the loops inject beside the internal leak, in their array order
-KINDS = ("external-leakage", "valve-gain-loss", "supply-pressure-drop", "friction-increase",
-         "pressure-sensor-bias", "position-sensor-drift")
+KINDS = (
+    "external-leakage",
+    "valve-gain-loss",
+    "supply-pressure-drop",
+    "friction-increase",
+    "pressure-sensor-bias",
+    "position-sensor-drift",
+)
 K_EXT, K_GAIN, K_SUPPLY, K_FRICTION, K_PBIAS, K_YDRIFT = range(len(KINDS))
 ALL = ("internal-leakage",) + KINDS
-UNITS = {"internal-leakage": "m^3/(s Pa^0.5)", "external-leakage": "m^3/(s Pa^0.5)", "valve-gain-loss": "1",
-         "supply-pressure-drop": "1", "friction-increase": "1", "pressure-sensor-bias": "Pa",
-         "position-sensor-drift": "m/s"}
+UNITS = {
+    "internal-leakage": "m^3/(s Pa^0.5)",
+    "external-leakage": "m^3/(s Pa^0.5)",
+    "valve-gain-loss": "1",
+    "supply-pressure-drop": "1",
+    "friction-increase": "1",
+    "pressure-sensor-bias": "Pa",
+    "position-sensor-drift": "m/s",
+}
 #: (least, largest) physical size of each fault
-BOUNDS = {"internal-leakage": (0.0, 1e-6), "external-leakage": (0.0, 1e-6), "valve-gain-loss": (0.0, 0.9),
-          "supply-pressure-drop": (0.0, 0.9), "friction-increase": (1.0, 20.0),
-          "pressure-sensor-bias": (-5e6, 5e6), "position-sensor-drift": (-1e-3, 1e-3)}
+BOUNDS = {
+    "internal-leakage": (0.0, 1e-6),
+    "external-leakage": (0.0, 1e-6),
+    "valve-gain-loss": (0.0, 0.9),
+    "supply-pressure-drop": (0.0, 0.9),
+    "friction-increase": (1.0, 20.0),
+    "pressure-sensor-bias": (-5e6, 5e6),
+    "position-sensor-drift": (-1e-3, 1e-3),
+}
 
 
 @dataclass(frozen=True)
@@ -87,8 +105,13 @@ class FaultSpec:
 
     def to_dict(self) -> dict[str, float | str]:
         """Ground truth for a log's metadata."""
-        return {"fault": self.name, "size": self.size, "unit": UNITS[self.name], "alpha": self.alpha,
-                "onset_s": self.onset}
+        return {
+            "fault": self.name,
+            "size": self.size,
+            "unit": UNITS[self.name],
+            "alpha": self.alpha,
+            "onset_s": self.onset,
+        }
 
 
 def fault_array(specs: Sequence[FaultSpec]) -> np.ndarray:

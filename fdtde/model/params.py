@@ -9,20 +9,33 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, fields
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from fdtde._util.shipped import shipped_dir
-from fdtde._util.tomlfile import read_toml
-from fdtde._util.errors import InputError, UsageError
+from fdtde._util.errors import UsageError
 
 # Index of each field in the packed float64 vector the compiled kernels take.
-PLANT_FIELDS = ("g_a", "g_b", "h_a", "h_b", "h_c", "k_t", "P_s", "f_c", "F_ext",
-                "k_f", "Q_Li", "alpha", "u_max", "stroke", "overlap_v")
-I_GA, I_GB, I_HA, I_HB, I_HC, I_KT, I_PS, I_FC, I_FEXT, I_KF, I_QLI, I_ALPHA, I_UMAX, \
-    I_STROKE, I_OVL = range(len(PLANT_FIELDS))
+PLANT_FIELDS = (
+    "g_a",
+    "g_b",
+    "h_a",
+    "h_b",
+    "h_c",
+    "k_t",
+    "P_s",
+    "f_c",
+    "F_ext",
+    "k_f",
+    "Q_Li",
+    "alpha",
+    "u_max",
+    "stroke",
+    "overlap_v",
+)
+I_GA, I_GB, I_HA, I_HB, I_HC, I_KT, I_PS, I_FC, I_FEXT, I_KF, I_QLI, I_ALPHA, I_UMAX, I_STROKE, I_OVL = range(
+    len(PLANT_FIELDS)
+)
 I_HD = len(PLANT_FIELDS)  # derived h_d = h_a / k_t, appended by pack()
 N_PACKED = I_HD + 1
 
@@ -98,8 +111,11 @@ class EhaParams:
         list of str
             One line per problem; empty for a physical parameter set.
         """
-        return [f"{k} = {getattr(self, k):.3g} is negative" for k in ("g_b", "h_b", "h_c", "k_f", "f_c")
-                if getattr(self, k) < 0]
+        return [
+            f"{k} = {getattr(self, k):.3g} is negative"
+            for k in ("g_b", "h_b", "h_c", "k_f", "f_c")
+            if getattr(self, k) < 0
+        ]
 
     def pack(self) -> np.ndarray:
         """Return the parameters as the float64 vector the compiled kernels read."""
@@ -186,8 +202,13 @@ class Preset:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dictionary for logs and calibration files."""
-        d = {"name": self.name, "description": self.description, "source": self.source,
-             "plant": self.plant.to_dict(), "sensors": self.sensors.to_dict()}
+        d = {
+            "name": self.name,
+            "description": self.description,
+            "source": self.source,
+            "plant": self.plant.to_dict(),
+            "sensors": self.sensors.to_dict(),
+        }
         if self.bench is not None:
             d["bench"] = self.bench.to_dict()
         if self.estimator is not None:
@@ -213,99 +234,3 @@ class Preset:
         for k, v in (config or {}).items():
             out[k] = {**out.get(k, {}), **dict(v)}
         return out
-
-
-#: keys of a preset's [estimator] table (validated where the estimator is built)
-ESTIMATOR_KEYS = {"psi3", "psi3_tc", "command_delay", "damping_tc", "damping_prior_v", "lipschitz",
-                  "discretization"}
-
-
-def presets_dir() -> Path:
-    """Folder holding the shipped presets, in a wheel or in a source checkout."""
-    return shipped_dir("presets")
-
-
-def available_presets() -> list[str]:
-    """Names of the shipped presets."""
-    return sorted(p.stem for p in presets_dir().glob("*.toml"))
-
-
-def _build(cls: type, table: dict[str, Any], where: str) -> Any:
-    known = {f.name for f in fields(cls)}
-    unknown = sorted(set(table) - known)
-    if unknown:
-        raise InputError(f"unknown key(s) {', '.join(unknown)} (known: {', '.join(sorted(known))})",
-                         path=where)
-    try:
-        return cls(**{k: float(v) for k, v in table.items()})
-    except TypeError as exc:
-        raise InputError(f"incomplete table: {exc}", path=where) from None
-    except (ValueError, UsageError) as exc:
-        raise InputError(str(exc), path=where) from None
-
-
-def preset_from_dict(data: dict[str, Any], *, source: str) -> Preset:
-    """Build a :class:`Preset` from the parsed TOML (or the JSON copy in a log).
-
-    Parameters
-    ----------
-    data : dict
-        ``name``, ``description``, ``[plant]`` and ``[sensors]`` tables.
-    source : str
-        Where the data came from, for messages.
-
-    Returns
-    -------
-    Preset
-
-    Raises
-    ------
-    InputError
-        Unknown or missing keys, or non-physical values.
-    """
-    if "plant" not in data:
-        raise InputError("no [plant] table", path=source)
-    bench = None
-    if data.get("bench") is not None:
-        from fdtde.model.bench import bench_from_dict
-        bench = bench_from_dict(dict(data["bench"]), source)
-    estimator = None
-    if data.get("estimator") is not None:
-        estimator = dict(data["estimator"])
-        unknown = sorted(set(estimator) - ESTIMATOR_KEYS)
-        if unknown:
-            raise InputError(f"unknown [estimator] key(s) {', '.join(unknown)} (known: "
-                             f"{', '.join(sorted(ESTIMATOR_KEYS))})", path=source)
-    controllers = None
-    if data.get("controllers") is not None:
-        controllers = data["controllers"]
-        if not (isinstance(controllers, dict) and all(isinstance(v, dict) for v in controllers.values())):
-            raise InputError("[controllers] must hold one table of gains per controller, e.g. "
-                             "[controllers.ftc]", path=source)
-        controllers = {str(k): dict(v) for k, v in controllers.items()}
-    return Preset(name=str(data.get("name", Path(source).stem)),
-                  description=str(data.get("description", "")),
-                  plant=_build(EhaParams, dict(data["plant"]), source),
-                  sensors=_build(SensorParams, dict(data.get("sensors", {})), source),
-                  source=source, bench=bench, estimator=estimator, controllers=controllers)
-
-
-def load_preset(name_or_path: str | Path) -> Preset:
-    """Load a shipped preset by name (``paper``, ``paper-literal``) or a TOML file by path.
-
-    Raises
-    ------
-    UsageError
-        Unknown preset name.
-    InputError
-        The file is missing, is not TOML, or has unknown or missing keys.
-    """
-    text = str(name_or_path)
-    path = Path(text)
-    if not (text.endswith(".toml") or path.exists()):
-        path = presets_dir() / f"{text}.toml"
-        if not path.is_file():
-            raise UsageError(f"unknown preset {text!r} (shipped: {', '.join(available_presets())}; "
-                             "or give a path to a .toml file)")
-    data = read_toml(path, "preset file")
-    return preset_from_dict(data, source=str(path) if path.parent != presets_dir() else path.stem)

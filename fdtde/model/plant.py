@@ -14,8 +14,7 @@ import math
 import numba as nb
 import numpy as np
 
-from fdtde.model.params import (I_OVL, I_FC, I_FEXT, I_GA, I_GB, I_HA, I_HB, I_HC, I_HD, I_KF,
-                                I_PS, I_QLI, EhaParams)
+from fdtde.model.params import I_OVL, I_FC, I_FEXT, I_GA, I_GB, I_HA, I_HB, I_HC, I_HD, I_KF, I_PS, I_QLI, EhaParams
 
 
 @nb.njit(cache=True, inline="always")
@@ -154,8 +153,7 @@ def lumped_disturbance(x2: float, x3: float, ct: float, p: np.ndarray) -> float:
 
 
 @nb.njit(cache=True, inline="always")
-def rk4_step(x1: float, x2: float, x3: float, u: float, ct: float, h: float, p: np.ndarray,
-             w: float = 0.0):
+def rk4_step(x1: float, x2: float, x3: float, u: float, ct: float, h: float, p: np.ndarray, w: float = 0.0):
     """One classical Runge-Kutta step of length ``h`` with ``u``, ``C_t`` and ``w`` held.
 
     Parameters
@@ -184,9 +182,11 @@ def rk4_step(x1: float, x2: float, x3: float, u: float, ct: float, h: float, p: 
     c1, c2, c3 = rhs(x1 + 0.5 * h * b1, x2 + 0.5 * h * b2, x3 + 0.5 * h * b3, u, ct, p)
     e1, e2, e3 = rhs(x1 + h * c1, x2 + h * c2, x3 + h * c3, u, ct, p)
     s = h / 6.0
-    return (x1 + s * (a1 + 2 * b1 + 2 * c1 + e1),
-            x2 + s * (a2 + 2 * b2 + 2 * c2 + e2),
-            x3 + s * (a3 + 2 * b3 + 2 * c3 + e3) + h * w)
+    return (
+        x1 + s * (a1 + 2 * b1 + 2 * c1 + e1),
+        x2 + s * (a2 + 2 * b2 + 2 * c2 + e2),
+        x3 + s * (a3 + 2 * b3 + 2 * c3 + e3) + h * w,
+    )
 
 
 @nb.njit(cache=True)
@@ -287,5 +287,10 @@ def free_run(x0: np.ndarray, u: np.ndarray, params: EhaParams, tau: float, subst
     ndarray, shape (n, T, 3)
         The state at each sample (the first is ``x0``).
     """
-    return _free_run(np.ascontiguousarray(np.atleast_2d(x0), dtype=float),
-                     np.ascontiguousarray(np.atleast_2d(u), dtype=float), params.pack(), float(tau), int(substeps))
+    return _free_run(
+        np.ascontiguousarray(np.atleast_2d(x0), dtype=float),
+        np.ascontiguousarray(np.atleast_2d(u), dtype=float),
+        params.pack(),
+        float(tau),
+        int(substeps),
+    )

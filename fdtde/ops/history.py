@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import sqlite3
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
+from collections.abc import Iterable
 
 from fdtde._util.errors import InputError
 
@@ -33,24 +34,46 @@ MIGRATIONS: list[list[str]] = [
         )""",
         "CREATE INDEX logs_night ON logs (night)",
     ],
-    [   # 2: alarms raised outside the calibration's operating envelope, and how much of the log is outside
+    [  # 2: alarms raised outside the calibration's operating envelope, and how much of the log is outside
         "ALTER TABLE logs ADD COLUMN alarms_outside INTEGER",
         "ALTER TABLE logs ADD COLUMN outside_fraction REAL",
     ],
-    [   # 3: the diagnosis of a log with an alarm (fdtde.detect.diagnosis): fault, size, unit
+    [  # 3: the diagnosis of a log with an alarm (fdtde.diagnosis.bank): fault, size, unit
         "ALTER TABLE logs ADD COLUMN diagnosis TEXT",
         "ALTER TABLE logs ADD COLUMN diagnosis_size REAL",
         "ALTER TABLE logs ADD COLUMN diagnosis_unit TEXT",
     ],
-    [   # 4: the bench a log came from (a fleet's nightly.toml names several; '' for a single bench)
+    [  # 4: the bench a log came from (a fleet's nightly.toml names several; '' for a single bench)
         "ALTER TABLE logs ADD COLUMN bench TEXT",
     ],
 ]
 SCHEMA_VERSION = len(MIGRATIONS)
-COLUMNS = ("sha256", "path", "night", "processed_at", "status", "reason", "t_start_s", "t_end_s",
-           "calibration_sha256", "detector", "mu", "alarms", "first_alarm_s", "ct_hat", "ct_hat_std",
-           "rms_error_mm", "rms_effort_v", "healthy_level", "alarms_outside", "outside_fraction",
-           "diagnosis", "diagnosis_size", "diagnosis_unit", "bench")
+COLUMNS = (
+    "sha256",
+    "path",
+    "night",
+    "processed_at",
+    "status",
+    "reason",
+    "t_start_s",
+    "t_end_s",
+    "calibration_sha256",
+    "detector",
+    "mu",
+    "alarms",
+    "first_alarm_s",
+    "ct_hat",
+    "ct_hat_std",
+    "rms_error_mm",
+    "rms_effort_v",
+    "healthy_level",
+    "alarms_outside",
+    "outside_fraction",
+    "diagnosis",
+    "diagnosis_size",
+    "diagnosis_unit",
+    "bench",
+)
 
 
 class History:
@@ -95,8 +118,9 @@ class History:
         cols = [c for c in COLUMNS if c in row]
         self.db.execute("BEGIN IMMEDIATE")
         try:
-            self.db.execute(f"INSERT INTO logs ({', '.join(cols)}) VALUES ({', '.join('?' * len(cols))})",
-                            [row[c] for c in cols])
+            self.db.execute(
+                f"INSERT INTO logs ({', '.join(cols)}) VALUES ({', '.join('?' * len(cols))})", [row[c] for c in cols]
+            )
             self.db.execute("COMMIT")
         except BaseException:
             self.db.execute("ROLLBACK")
@@ -116,8 +140,10 @@ class History:
         -------
         list of dict
         """
-        cur = self.db.execute(f"SELECT {', '.join(COLUMNS)} FROM logs {('WHERE ' + where) if where else ''} "
-                              "ORDER BY night, id", tuple(params))
+        cur = self.db.execute(
+            f"SELECT {', '.join(COLUMNS)} FROM logs {('WHERE ' + where) if where else ''} ORDER BY night, id",
+            tuple(params),
+        )
         return [dict(zip(COLUMNS, r)) for r in cur.fetchall()]
 
     def close(self) -> None:

@@ -41,15 +41,25 @@ import numpy as np
 from fdtde._util.errors import ExitCode, FdtdeError, InputError, UsageError
 from fdtde._util.files import sha256_of
 from fdtde._util.tomlfile import read_toml
-from fdtde.detect.calibration import Calibration, load_calibration
+from fdtde.calibration.result import Calibration, load_calibration
 from fdtde.detect.detection import Detection
 from fdtde.detect.stream import SeriesPreview
-from fdtde.io.chunks import open_log
+from fdtde.io.reader import open_log
 from fdtde.ops.history import History
 
 LOG_SUFFIXES = (".mcap", ".csv", ".mat", ".tdms")
-_KEYS = {"inbox", "reports", "history", "calibration", "preset", "map", "maintenance_limit_ct", "log_file", "benches",
-         "scheduler"}
+_KEYS = {
+    "inbox",
+    "reports",
+    "history",
+    "calibration",
+    "preset",
+    "map",
+    "maintenance_limit_ct",
+    "log_file",
+    "benches",
+    "scheduler",
+}
 _BENCH_KEYS = {"inbox", "calibration", "preset", "map", "maintenance_limit_ct"}
 
 
@@ -104,38 +114,49 @@ def load_config(path: str | Path) -> FleetConfig:
 
     def rel(v: str) -> Path:
         return (base / v).resolve()
+
     reports, history = rel(d["reports"]), rel(d["history"])
     log_file = rel(d["log_file"]) if d.get("log_file") else reports / "nightly.log"
 
     def bench(name: str, t: dict, where: Path) -> NightlyConfig:
         lacking = sorted({"inbox", "calibration"} - set(t))
         if lacking:
-            raise InputError(f"{'bench ' + repr(name) + ': ' if name else ''}missing key(s) {', '.join(lacking)}",
-                             path=path)
+            raise InputError(
+                f"{'bench ' + repr(name) + ': ' if name else ''}missing key(s) {', '.join(lacking)}", path=path
+            )
         limit = float(t.get("maintenance_limit_ct", d.get("maintenance_limit_ct", 2e-8)))
         if not (limit > 0 and math.isfinite(limit)):
             raise InputError("maintenance_limit_ct must be positive", path=path)
-        return NightlyConfig(inbox=rel(t["inbox"]), reports=where, history=history,
-                             calibration=rel(t["calibration"]), preset=str(t.get("preset", d.get("preset", "paper"))),
-                             map=rel(t["map"]) if t.get("map") else None, maintenance_limit_ct=limit,
-                             log_file=log_file, bench=name)
+        return NightlyConfig(
+            inbox=rel(t["inbox"]),
+            reports=where,
+            history=history,
+            calibration=rel(t["calibration"]),
+            preset=str(t.get("preset", d.get("preset", "paper"))),
+            map=rel(t["map"]) if t.get("map") else None,
+            maintenance_limit_ct=limit,
+            log_file=log_file,
+            bench=name,
+        )
+
     scheduler = str(d["scheduler"]) if d.get("scheduler") else None
     if not fleet:
-        return FleetConfig(benches=(bench("", d, reports),), reports=reports, history=history, log_file=log_file,
-                           scheduler=scheduler)
+        return FleetConfig(
+            benches=(bench("", d, reports),), reports=reports, history=history, log_file=log_file, scheduler=scheduler
+        )
     if not isinstance(fleet, dict) or not all(isinstance(t, dict) for t in fleet.values()):
         raise InputError("benches must be tables: [benches.NAME] with inbox, calibration, ...", path=path)
     benches = []
     for name, t in fleet.items():
         bad = sorted(set(t) - _BENCH_KEYS)
         if bad:
-            raise InputError(f"bench {name!r}: unknown key(s) {', '.join(bad)} (known: {', '.join(sorted(_BENCH_KEYS))})",
-                             path=path)
+            raise InputError(
+                f"bench {name!r}: unknown key(s) {', '.join(bad)} (known: {', '.join(sorted(_BENCH_KEYS))})", path=path
+            )
         if not name or name in ("fleet", ".figures") or "/" in name:
             raise InputError(f"bench name {name!r} is not usable as a folder name", path=path)
         benches.append(bench(name, t, reports / name))
-    return FleetConfig(benches=tuple(benches), reports=reports, history=history, log_file=log_file,
-                       scheduler=scheduler)
+    return FleetConfig(benches=tuple(benches), reports=reports, history=history, log_file=log_file, scheduler=scheduler)
 
 
 class Locked(Exception):
@@ -157,14 +178,15 @@ class _Lock:
         self.fh.close()
 
 
-def process_log(path: Path, cfg: NightlyConfig, cal: Calibration, night: str
-                ) -> tuple[dict[str, Any], Detection, SeriesPreview]:
+def process_log(
+    path: Path, cfg: NightlyConfig, cal: Calibration, night: str
+) -> tuple[dict[str, Any], Detection, SeriesPreview]:
     """Numbers of one log for the history, its detection and a preview of its series (raises FdtdeError for a bad log).
 
-    The log is read and detected chunk by chunk (:func:`fdtde.io.chunks.open_log`), keeping
+    The log is read and detected chunk by chunk (:func:`fdtde.io.reader.open_log`), keeping
     summaries and a figure's worth of the series, so a day-long log fits in memory; one with an
-    alarm is diagnosed whole up to :data:`fdtde.detect.diagnosis.WHOLE_SAMPLES`, else on the
-    window before its first alarm (:func:`fdtde.detect.diagnosis.diagnose`).
+    alarm is diagnosed whole up to :data:`fdtde.diagnosis.bank.WHOLE_SAMPLES`, else on the
+    window before its first alarm (:func:`fdtde.diagnosis.bank.diagnose`).
 
     Parameters
     ----------
@@ -198,20 +220,31 @@ def process_log(path: Path, cfg: NightlyConfig, cal: Calibration, night: str
         acc["n"] += len(chunk)
         if len(chunk):
             acc["t_end"] = float(chunk.time[-1])
+
     det = cal.evaluate(log, size=True, path=str(path), keep_series=False, on_chunk=on_chunk)
     ct, ct_sd = det.size_summary()
     n = max(acc["n"], 1)
-    row = {"path": str(path), "night": night, "status": "ok", "t_start_s": float(log.start_ns) / 1e9,
-           "t_end_s": float(log.start_ns) / 1e9 + acc["t_end"],
-           "detector": det.detector, "mu": cal.mu, "alarms": det.alarms, "first_alarm_s": det.first_alarm_s,
-           "ct_hat": ct, "ct_hat_std": ct_sd, "rms_error_mm": math.sqrt(acc["e2"] / n) * 1e3,
-           "rms_effort_v": math.sqrt(acc["u2"] / n),
-           # drift indicator: the detector statistic's level, in units of mu (as the calibration's)
-           "healthy_level": det.level(0.95),
-           # alarms raised where the log left the calibration's operating envelope: counted apart
-           "alarms_outside": int(det.alarm_outside_calibration.sum()),
-           "outside_fraction": det.to_dict()["outside_envelope_fraction"]}
-    if det.alarms > row["alarms_outside"]:            # an alarm inside the envelope: which fault, how big
+    row = {
+        "path": str(path),
+        "night": night,
+        "status": "ok",
+        "t_start_s": float(log.start_ns) / 1e9,
+        "t_end_s": float(log.start_ns) / 1e9 + acc["t_end"],
+        "detector": det.detector,
+        "mu": cal.mu,
+        "alarms": det.alarms,
+        "first_alarm_s": det.first_alarm_s,
+        "ct_hat": ct,
+        "ct_hat_std": ct_sd,
+        "rms_error_mm": math.sqrt(acc["e2"] / n) * 1e3,
+        "rms_effort_v": math.sqrt(acc["u2"] / n),
+        # drift indicator: the detector statistic's level, in units of mu (as the calibration's)
+        "healthy_level": det.level(0.95),
+        # alarms raised where the log left the calibration's operating envelope: counted apart
+        "alarms_outside": int(det.alarm_outside_calibration.sum()),
+        "outside_fraction": det.to_dict()["outside_envelope_fraction"],
+    }
+    if det.alarms > row["alarms_outside"]:  # an alarm inside the envelope: which fault, how big
         diag = cal.diagnose(log, path=str(path), detection=det)
         row["diagnosis"] = diag.diagnosis
         best = next((c for c in diag.candidates if c["fault"] == diag.diagnosis), None)
@@ -271,7 +304,7 @@ def run_nightly(config: str | Path, *, night: str | None = None) -> int:
 def _run(cfg: NightlyConfig, night: str, log: logging.Logger, work: "_Workers") -> int:
     cal = load_calibration(cfg.calibration)
     cal_sha = sha256_of(cfg.calibration)
-    _CALIBRATIONS[(str(cfg.calibration), cal_sha)] = cal     # the local work uses this one, not a second load
+    _CALIBRATIONS[(str(cfg.calibration), cal_sha)] = cal  # the local work uses this one, not a second load
     if not cfg.inbox.is_dir():
         raise UsageError(f"{cfg.inbox}: the inbox folder does not exist")
     rejected_dir = cfg.inbox / "rejected"
@@ -285,16 +318,16 @@ def _run(cfg: NightlyConfig, night: str, log: logging.Logger, work: "_Workers") 
         for path in sorted(p for p in cfg.inbox.iterdir() if p.is_file() and p.suffix.lower() in LOG_SUFFIXES):
             sha = sha256_of(path)
             if hist.has(sha):
-                if sha in known_rejected:          # recorded, but the move did not happen
+                if sha in known_rejected:  # recorded, but the move did not happen
                     _set_aside(path, rejected_dir, None)
                 continue
             todo.append((path, sha))
         # the per-log work runs here or on the cluster; the history is written here only, in log order
         for (path, sha), out in zip(todo, work.map(cfg, cal_sha, night, [str(p) for p, _ in todo])):
-            now = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+            now = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
             if "row" in out:
                 row = out["row"]
-                if out["png"] is not None:         # its figure, kept for every rebuild of the night's page
+                if out["png"] is not None:  # its figure, kept for every rebuild of the night's page
                     fig = _figure_path(cfg, sha)
                     fig.parent.mkdir(parents=True, exist_ok=True)
                     tmp = fig.with_name(fig.name + ".tmp")
@@ -304,9 +337,18 @@ def _run(cfg: NightlyConfig, night: str, log: logging.Logger, work: "_Workers") 
                 new += 1
                 log.info("processed %s: %d alarm(s), C_t %.3g", path.name, row["alarms"], row["ct_hat"])
             else:
-                hist.record({"sha256": sha, "path": str(path), "night": night, "processed_at": now,
-                             "status": "rejected", "reason": out["error"], "calibration_sha256": cal_sha,
-                             "bench": cfg.bench})
+                hist.record(
+                    {
+                        "sha256": sha,
+                        "path": str(path),
+                        "night": night,
+                        "processed_at": now,
+                        "status": "rejected",
+                        "reason": out["error"],
+                        "calibration_sha256": cal_sha,
+                        "bench": cfg.bench,
+                    }
+                )
                 _set_aside(path, rejected_dir, out["error"])
                 rejected += 1
                 log.warning("rejected %s: %s", path.name, out["error"])
@@ -353,7 +395,8 @@ def work_on_log(path: str, cfg: NightlyConfig, cal_sha: str, night: str) -> dict
         return {"error": str(exc)}
     png = None
     if det.alarm:
-        from fdtde.report.nightly_figures import detection_figure
+        from fdtde.ops.nightly_figures import detection_figure
+
         with tempfile.TemporaryDirectory() as d:
             f = Path(d) / "alarm.png"
             detection_figure(det, Path(path).name, f, onset_s=det.onset_s, preview=preview)
@@ -366,7 +409,7 @@ class _Workers:
 
     def __init__(self, scheduler: str | None) -> None:
         self.scheduler = scheduler
-        self.client = None
+        self.client: Any = None
 
     def __enter__(self) -> "_Workers":
         if self.scheduler:
@@ -427,43 +470,92 @@ def write_night(hist: History, cfg: NightlyConfig, night: str, cal: Calibration)
 
     rows = hist.rows("night = ? AND COALESCE(bench, '') = ?", [night, cfg.bench])
     ok = [r for r in rows if r["status"] == "ok"]
-    table = [[Path(r["path"]).name, r["alarms"], r["alarms_outside"], r["outside_fraction"], r["first_alarm_s"],
-              r["ct_hat"], r["ct_hat_std"], r["rms_error_mm"], r["rms_effort_v"]] for r in ok]
+    table = [
+        [
+            Path(r["path"]).name,
+            r["alarms"],
+            r["alarms_outside"],
+            r["outside_fraction"],
+            r["first_alarm_s"],
+            r["ct_hat"],
+            r["ct_hat_std"],
+            r["rms_error_mm"],
+            r["rms_effort_v"],
+        ]
+        for r in ok
+    ]
     rej = [[Path(r["path"]).name, r["reason"]] for r in rows if r["status"] == "rejected"]
     alarmed = [r for r in ok if r["alarms"]]
     worst = max(ok, key=lambda r: r["ct_hat"], default=None)
-    text = (f"{len(ok)} log(s) processed, {len(alarmed)} with an alarm ({cal.detector().name}, μ = {cal.mu:.4g}); "
-            + (f"largest leakage estimate {worst['ct_hat']:.3g} in {Path(worst['path']).name} "
-               f"(maintenance limit {cfg.maintenance_limit_ct:.3g})." if worst else ""))
+    text = f"{len(ok)} log(s) processed, {len(alarmed)} with an alarm ({cal.detector().name}, μ = {cal.mu:.4g}); " + (
+        f"largest leakage estimate {worst['ct_hat']:.3g} in {Path(worst['path']).name} "
+        f"(maintenance limit {cfg.maintenance_limit_ct:.3g})."
+        if worst
+        else ""
+    )
     outside_alarms = sum(r["alarms_outside"] or 0 for r in ok)
     if outside_alarms:
-        text += (f" {outside_alarms} alarm(s) were raised outside the operating envelope the calibration saw "
-                 "(column 'outside calibration'): not evidence of a leak.")
-    sections = [Section("Logs", text, ["log", "alarms", "outside calibration", "share outside envelope",
-                                       "first alarm [s]", "Ĉ_t [m³/(s·Pa½)]", "σ(Ĉ_t)",
-                                       "RMS error [mm]", "RMS command [V]"], table, csv="logs.csv")]
+        text += (
+            f" {outside_alarms} alarm(s) were raised outside the operating envelope the calibration saw "
+            "(column 'outside calibration'): not evidence of a leak."
+        )
+    sections = [
+        Section(
+            "Logs",
+            text,
+            [
+                "log",
+                "alarms",
+                "outside calibration",
+                "share outside envelope",
+                "first alarm [s]",
+                "Ĉ_t [m³/(s·Pa½)]",
+                "σ(Ĉ_t)",
+                "RMS error [mm]",
+                "RMS command [V]",
+            ],
+            table,
+            csv="logs.csv",
+        )
+    ]
     figures = []
     for r in alarmed:
         fig = _figure_path(cfg, r["sha256"])
         if fig.is_file():
             name = Path(r["path"]).name
-            figures.append((fig, Figure(f"alarm_{Path(name).stem}.png",
-                                        f"{name}: the {r['detector']} statistic against μ = {r['mu']:.4g} "
-                                        f"(alarms in orange, the fault onset dotted when the log knows it), "
-                                        f"and below the leak-size estimate Ĉ_t ± σ.")))
+            figures.append(
+                (
+                    fig,
+                    Figure(
+                        f"alarm_{Path(name).stem}.png",
+                        f"{name}: the {r['detector']} statistic against μ = {r['mu']:.4g} "
+                        f"(alarms in orange, the fault onset dotted when the log knows it), "
+                        f"and below the leak-size estimate Ĉ_t ± σ.",
+                    ),
+                )
+            )
     if figures:
-        sections.append(Section("Logs with an alarm", f"{len(figures)} log(s): "
-                                + ", ".join(Path(r["path"]).name for r in alarmed) + ".",
-                                figures=[f for _, f in figures]))
+        sections.append(
+            Section(
+                "Logs with an alarm",
+                f"{len(figures)} log(s): " + ", ".join(Path(r["path"]).name for r in alarmed) + ".",
+                figures=[f for _, f in figures],
+            )
+        )
     if rej:
-        sections.append(Section("Rejected logs", "Moved to the inbox's rejected/ folder with the reason.",
-                                ["log", "reason"], rej))
+        sections.append(
+            Section("Rejected logs", "Moved to the inbox's rejected/ folder with the reason.", ["log", "reason"], rej)
+        )
     with tempfile.TemporaryDirectory() as figdir:
         for src, f in figures:
             shutil.copyfile(src, Path(figdir) / f.file)
-        return write_report(cfg.reports / night, f"fdtde nightly report, {night}" + (f", {cfg.bench}" if cfg.bench else ""),
-                            sections, figures_dir=figdir,
-                            intro=f"History {cfg.history.name}, calibration {cfg.calibration.name}.")
+        return write_report(
+            cfg.reports / night,
+            f"fdtde nightly report, {night}" + (f", {cfg.bench}" if cfg.bench else ""),
+            sections,
+            figures_dir=figdir,
+            intro=f"History {cfg.history.name}, calibration {cfg.calibration.name}.",
+        )
 
 
 def write_trend(hist: History, cfg: NightlyConfig, cal: Calibration) -> Path:
@@ -485,51 +577,87 @@ def write_trend(hist: History, cfg: NightlyConfig, cal: Calibration) -> Path:
     """
     from fdtde.ops.trend import forecast
     from fdtde.report.html import Figure, Section, write_report
-    from fdtde.report.nightly_figures import trend_figure
+    from fdtde.ops.nightly_figures import trend_figure
 
     rows = hist.rows("status = 'ok' AND COALESCE(bench, '') = ?", [cfg.bench])
     nights = sorted({r["night"] for r in rows})
     day0 = _dt.date.fromisoformat(nights[0]) if nights else _dt.date.today()
-    x = np.array([(_dt.date.fromisoformat(r["night"]) - day0).days + 0.5 * i / max(1, len(rows)) for i, r in
-                  enumerate(rows)])
+    x = np.array(
+        [(_dt.date.fromisoformat(r["night"]) - day0).days + 0.5 * i / max(1, len(rows)) for i, r in enumerate(rows)]
+    )
     c = np.array([r["ct_hat"] for r in rows])
     s = np.array([r["ct_hat_std"] for r in rows])
     log_nights = [r["night"] for r in rows]
     fc = forecast(log_nights, [Path(r["path"]).name for r in rows], x, c, s, cfg.maintenance_limit_ct)
     fit = np.asarray(log_nights) >= fc.first_night if fc.first_night else np.zeros(len(rows), bool)
     counts = [sum(1 for r in rows if r["night"] == n and r["alarms"]) for n in nights]
-    level = [np.median([r["healthy_level"] for r in rows if r["night"] == n and not r["alarms"]] or [np.nan])
-             for n in nights]
+    level = [
+        np.median([r["healthy_level"] for r in rows if r["night"] == n and not r["alarms"]] or [np.nan]) for n in nights
+    ]
     ref = cal.healthy.get("window_max_median")
     with tempfile.TemporaryDirectory() as figdir:
-        trend_figure(x, c, s, nights, counts, level, limit=cfg.maintenance_limit_ct, fc=fc,
-                     fit_from=float(x[fit].min()) if fit.any() else None, day0=day0.isoformat(),
-                     ref_level=ref / cal.mu if ref else None, detector=cal.detector().name,
-                     path=Path(figdir) / "trend.png")
+        trend_figure(
+            x,
+            c,
+            s,
+            nights,
+            counts,
+            level,
+            limit=cfg.maintenance_limit_ct,
+            fc=fc,
+            fit_from=float(x[fit].min()) if fit.any() else None,
+            day0=day0.isoformat(),
+            ref_level=ref / cal.mu if ref else None,
+            detector=cal.detector().name,
+            path=Path(figdir) / "trend.png",
+        )
         text = f"{len(rows)} log(s) over {len(nights)} night(s). {fc.text}"
         table = [[n, sum(1 for r in rows if r["night"] == n), cnt] for n, cnt in zip(nights, counts)]
-        return write_report(cfg.reports / "trend", "fdtde trend across nights" + (f", {cfg.bench}" if cfg.bench else ""),
-                            [Section("Leakage, alarms and calibration drift", text, ["night", "logs", "with alarm"],
-                                     table, [Figure("trend.png", "Top: the leakage estimate per log with its ±2σ "
-                                                    "band and, when there is one, the forecast line over the "
-                                                    "stretch it was fitted on; middle: logs with an alarm per "
-                                                    "night; bottom: the healthy level of the detector statistic "
-                                                    "against the calibration's (a drift towards μ means "
-                                                    "recalibrate).")], csv="nights.csv")]
-                            + _diagnosis_section(rows, nights, day0, Path(figdir)),
-                            figures_dir=figdir)
+        return write_report(
+            cfg.reports / "trend",
+            "fdtde trend across nights" + (f", {cfg.bench}" if cfg.bench else ""),
+            [
+                Section(
+                    "Leakage, alarms and calibration drift",
+                    text,
+                    ["night", "logs", "with alarm"],
+                    table,
+                    [
+                        Figure(
+                            "trend.png",
+                            "Top: the leakage estimate per log with its ±2σ "
+                            "band and, when there is one, the forecast line over the "
+                            "stretch it was fitted on; middle: logs with an alarm per "
+                            "night; bottom: the healthy level of the detector statistic "
+                            "against the calibration's (a drift towards μ means "
+                            "recalibrate).",
+                        )
+                    ],
+                    csv="nights.csv",
+                )
+            ]
+            + _diagnosis_section(rows, nights, day0, Path(figdir)),
+            figures_dir=figdir,
+        )
 
 
 def _diagnosis_section(rows: list[dict], nights: list[str], day0: _dt.date, figdir: Path) -> list:
     """The trend page's diagnoses: each fault's estimated size over the nights, and a table."""
     from fdtde.report.html import Figure, Section
-    from fdtde.report.nightly_figures import fault_sizes_figure
+    from fdtde.ops.nightly_figures import fault_sizes_figure
+
     diag = [r for r in rows if r.get("diagnosis")]
     if not diag:
         return [Section("Diagnoses", "No log had an alarm inside the calibration envelope: nothing to diagnose.")]
-    table = [[r["night"], Path(r["path"]).name, r["diagnosis"],
-              "" if r.get("diagnosis_size") is None else f"{r['diagnosis_size']:.3g} {r['diagnosis_unit']}"]
-             for r in diag]
+    table = [
+        [
+            r["night"],
+            Path(r["path"]).name,
+            r["diagnosis"],
+            "" if r.get("diagnosis_size") is None else f"{r['diagnosis_size']:.3g} {r['diagnosis_unit']}",
+        ]
+        for r in diag
+    ]
     by_fault: dict[str, list[tuple[float, float]]] = {}
     for r in diag:
         if r.get("diagnosis_size") is not None:
@@ -540,8 +668,10 @@ def _diagnosis_section(rows: list[dict], nights: list[str], day0: _dt.date, figd
         fault_sizes_figure(by_fault, day0.isoformat(), figdir / "fault_sizes.png")
         figs = [Figure("fault_sizes.png", "Each diagnosed fault's estimated size per log, over the nights.")]
     n_unknown = sum(1 for r in diag if r["diagnosis"] == "unknown")
-    text = (f"{len(diag)} log(s) with an alarm were diagnosed over {len(nights)} night(s); "
-            f"{n_unknown} unknown (no fault hypothesis explained the change, or two explained it alike).")
+    text = (
+        f"{len(diag)} log(s) with an alarm were diagnosed over {len(nights)} night(s); "
+        f"{n_unknown} unknown (no fault hypothesis explained the change, or two explained it alike)."
+    )
     return [Section("Diagnoses", text, ["night", "log", "diagnosis", "size"], table, figs)]
 
 
@@ -565,30 +695,61 @@ def fleet_status(hist: History, fleet: FleetConfig) -> list[dict[str, Any]]:
         forecast, diagnosis``.
     """
     from fdtde.ops.trend import forecast
-    out = []
+
+    out: list[dict[str, Any]] = []
     for cfg in fleet.benches:
         rows = hist.rows("status = 'ok' AND COALESCE(bench, '') = ?", [cfg.bench])
         nights = sorted({r["night"] for r in rows})
         if not rows:
-            out.append({"bench": cfg.bench, "logs": 0, "nights": 0, "last_night": None, "alarms_last_night": 0,
-                        "ct_latest": None, "limit": cfg.maintenance_limit_ct, "share_of_limit": None,
-                        "forecast": "no logs yet", "diagnosis": None, "_key": (3, math.inf, 0.0)})
+            out.append(
+                {
+                    "bench": cfg.bench,
+                    "logs": 0,
+                    "nights": 0,
+                    "last_night": None,
+                    "alarms_last_night": 0,
+                    "ct_latest": None,
+                    "limit": cfg.maintenance_limit_ct,
+                    "share_of_limit": None,
+                    "forecast": "no logs yet",
+                    "diagnosis": None,
+                    "_key": (3, math.inf, 0.0),
+                }
+            )
             continue
         day0 = _dt.date.fromisoformat(nights[0])
-        x = np.array([(_dt.date.fromisoformat(r["night"]) - day0).days + 0.5 * i / len(rows)
-                      for i, r in enumerate(rows)])
+        x = np.array(
+            [(_dt.date.fromisoformat(r["night"]) - day0).days + 0.5 * i / len(rows) for i, r in enumerate(rows)]
+        )
         c = np.array([r["ct_hat"] for r in rows])
-        fc = forecast([r["night"] for r in rows], [Path(r["path"]).name for r in rows], x, c,
-                      np.array([r["ct_hat_std"] for r in rows]), cfg.maintenance_limit_ct)
+        fc = forecast(
+            [r["night"] for r in rows],
+            [Path(r["path"]).name for r in rows],
+            x,
+            c,
+            np.array([r["ct_hat_std"] for r in rows]),
+            cfg.maintenance_limit_ct,
+        )
         last = [r for r in rows if r["night"] == nights[-1]]
         share = float(c[-1] / cfg.maintenance_limit_ct)
         diag = next((r["diagnosis"] for r in reversed(rows) if r.get("diagnosis")), None)
         days_left = (fc.reach_day - x[-1]) if fc.reach_day is not None else math.inf
         key = (0 if fc.exceeded else 1 if math.isfinite(days_left) else 2, days_left, -share)
-        out.append({"bench": cfg.bench, "logs": len(rows), "nights": len(nights), "last_night": nights[-1],
-                    "alarms_last_night": sum(1 for r in last if r["alarms"]), "ct_latest": float(c[-1]),
-                    "limit": cfg.maintenance_limit_ct, "share_of_limit": share, "forecast": fc.text,
-                    "diagnosis": diag, "_key": key})
+        out.append(
+            {
+                "bench": cfg.bench,
+                "logs": len(rows),
+                "nights": len(nights),
+                "last_night": nights[-1],
+                "alarms_last_night": sum(1 for r in last if r["alarms"]),
+                "ct_latest": float(c[-1]),
+                "limit": cfg.maintenance_limit_ct,
+                "share_of_limit": share,
+                "forecast": fc.text,
+                "diagnosis": diag,
+                "_key": key,
+            }
+        )
     out.sort(key=lambda r: r.pop("_key"))
     return out
 
@@ -607,20 +768,50 @@ def write_fleet(fleet: FleetConfig) -> Path:
         The overview folder.
     """
     from fdtde.report.html import Section, write_report
+
     hist = History(fleet.history)
     try:
         status = fleet_status(hist, fleet)
     finally:
         hist.close()
-    table = [[s["bench"], s["logs"], s["last_night"] or "", s["alarms_last_night"],
-              "" if s["ct_latest"] is None else f"{s['ct_latest']:.3g}",
-              "" if s["share_of_limit"] is None else f"{s['share_of_limit']:.0%}",
-              s["diagnosis"] or "", s["forecast"]] for s in status]
+    table = [
+        [
+            s["bench"],
+            s["logs"],
+            s["last_night"] or "",
+            s["alarms_last_night"],
+            "" if s["ct_latest"] is None else f"{s['ct_latest']:.3g}",
+            "" if s["share_of_limit"] is None else f"{s['share_of_limit']:.0%}",
+            s["diagnosis"] or "",
+            s["forecast"],
+        ]
+        for s in status
+    ]
     first = status[0] if status else None
-    text = (f"{len(status)} bench(es). " + (f"Maintenance first: **{first['bench']}** ({first['forecast']})"
-                                            if first and first["logs"] else "")
-            + " Each bench's pages: reports/NAME/trend/ and reports/NAME/NIGHT/.")
-    return write_report(fleet.reports / "fleet", "fdtde fleet overview",
-                        [Section("Benches, the one that needs maintenance first first", text,
-                                 ["bench", "logs", "last night", "alarms last night", "latest Ĉ_t", "of limit",
-                                  "last diagnosis", "forecast"], table, csv="benches.csv")])
+    text = (
+        f"{len(status)} bench(es). "
+        + (f"Maintenance first: **{first['bench']}** ({first['forecast']})" if first and first["logs"] else "")
+        + " Each bench's pages: reports/NAME/trend/ and reports/NAME/NIGHT/."
+    )
+    return write_report(
+        fleet.reports / "fleet",
+        "fdtde fleet overview",
+        [
+            Section(
+                "Benches, the one that needs maintenance first first",
+                text,
+                [
+                    "bench",
+                    "logs",
+                    "last night",
+                    "alarms last night",
+                    "latest Ĉ_t",
+                    "of limit",
+                    "last diagnosis",
+                    "forecast",
+                ],
+                table,
+                csv="benches.csv",
+            )
+        ],
+    )

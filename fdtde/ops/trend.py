@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import datetime as _dt
 from dataclasses import dataclass
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -56,8 +56,9 @@ class Forecast:
     intercept: float | None = None
 
 
-def forecast(nights: Sequence[str], logs: Sequence[str], x: np.ndarray, c: np.ndarray, sd: np.ndarray,
-             limit: float) -> Forecast:
+def forecast(
+    nights: Sequence[str], logs: Sequence[str], x: np.ndarray, c: np.ndarray, sd: np.ndarray, limit: float
+) -> Forecast:
     """Apply the rules of the module docstring.
 
     Parameters
@@ -82,9 +83,11 @@ def forecast(nights: Sequence[str], logs: Sequence[str], x: np.ndarray, c: np.nd
     over = np.flatnonzero(c >= limit)
     if over.size:
         i = int(over[0])
-        return Forecast(text=f"Limit exceeded in {logs[i]} on {nights[i]}: Ĉ_t = {c[i]:.3g} against the "
-                             f"maintenance limit {limit:.3g}. Maintenance is due; no forecast.",
-                        exceeded=(logs[i], nights[i]))
+        return Forecast(
+            text=f"Limit exceeded in {logs[i]} on {nights[i]}: Ĉ_t = {c[i]:.3g} against the "
+            f"maintenance limit {limit:.3g}. Maintenance is due; no forecast.",
+            exceeded=(logs[i], nights[i]),
+        )
     order = sorted(set(nights))
     med = np.array([np.median(c[[n == k for n in nights]]) for k in order])
     start = len(order) - 1
@@ -92,7 +95,7 @@ def forecast(nights: Sequence[str], logs: Sequence[str], x: np.ndarray, c: np.nd
         start -= 1
     noise = float(np.median(sd)) if len(sd) else 0.0
     rise = med[-1] - med[start]
-    for j in range(len(order) - 1, start, -1):           # the last abrupt step starts a new trend
+    for j in range(len(order) - 1, start, -1):  # the last abrupt step starts a new trend
         jump = med[j] - med[j - 1]
         if jump > STEP_SIGMAS * noise and jump > 0.5 * rise and j - 1 >= start:
             start = j
@@ -101,19 +104,34 @@ def forecast(nights: Sequence[str], logs: Sequence[str], x: np.ndarray, c: np.nd
     n_pts, n_nights = int(keep.sum()), len(order) - start
     rests = f"{n_pts} log(s) over {n_nights} night(s) since {order[start]}"
     if n_pts < MIN_POINTS or n_nights < 2:
-        return Forecast(text=f"No forecast: the current monotone stretch of Ĉ_t has {rests}; at least "
-                             f"{MIN_POINTS} logs over 2 nights are needed.", first_night=order[start],
-                        points=n_pts, nights=n_nights)
+        return Forecast(
+            text=f"No forecast: the current monotone stretch of Ĉ_t has {rests}; at least "
+            f"{MIN_POINTS} logs over 2 nights are needed.",
+            first_night=order[start],
+            points=n_pts,
+            nights=n_nights,
+        )
     k, b = np.polyfit(x[keep], c[keep], 1)
     if not k > 0:
-        return Forecast(text=f"No rising trend of Ĉ_t over the current stretch ({rests}).",
-                        first_night=order[start], points=n_pts, nights=n_nights, slope=float(k),
-                        intercept=float(b))
+        return Forecast(
+            text=f"No rising trend of Ĉ_t over the current stretch ({rests}).",
+            first_night=order[start],
+            points=n_pts,
+            nights=n_nights,
+            slope=float(k),
+            intercept=float(b),
+        )
     reach = float((limit - b) / k)
     day0 = _dt.date.fromisoformat(order[0])
     when = day0 + _dt.timedelta(days=int(np.floor(reach)))
-    return Forecast(text=f"At the trend of the last {rests} (a line fitted to those logs only), Ĉ_t "
-                         f"reaches the maintenance limit {limit:.3g} about {reach:.1f} days after "
-                         f"{order[0]} (around {when.isoformat()}).",
-                    reach_day=reach, first_night=order[start], points=n_pts, nights=n_nights,
-                    slope=float(k), intercept=float(b))
+    return Forecast(
+        text=f"At the trend of the last {rests} (a line fitted to those logs only), Ĉ_t "
+        f"reaches the maintenance limit {limit:.3g} about {reach:.1f} days after "
+        f"{order[0]} (around {when.isoformat()}).",
+        reach_day=reach,
+        first_night=order[start],
+        points=n_pts,
+        nights=n_nights,
+        slope=float(k),
+        intercept=float(b),
+    )

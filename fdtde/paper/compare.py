@@ -8,15 +8,16 @@ the true (simulated) position; index 2 the RMS command [V]. Scenario 1 is
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any
+from collections.abc import Sequence
 
 import numpy as np
 import pandas as pd
 
 from fdtde._util.metrics import tracking_indices
 from fdtde.control import make_controller
-from fdtde.detect.calibration import CalibrationSettings
-from fdtde.detect.fitting import calibrate
+from fdtde.calibration.result import CalibrationSettings
+from fdtde.calibration.fitting import calibrate_residuals
 from fdtde._util.errors import UsageError
 from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.model.params import Preset
@@ -25,8 +26,10 @@ from fdtde.sim.simulate import SimBatch, simulate
 
 SCENARIO_IDS = {1: "healthy", 2: "leak-abrupt"}
 #: Table 2 of the paper: (index 1 [mm], index 2 [V])
-PAPER_TABLE2 = {1: {"pid": (0.6031, 1.4671), "bctde": (0.0410, 1.4464), "ftc": (0.0229, 1.3527)},
-                2: {"pid": (0.8301, 2.0179), "bctde": (0.3812, 1.9940), "ftc": (0.1824, 1.9776)}}
+PAPER_TABLE2 = {
+    1: {"pid": (0.6031, 1.4671), "bctde": (0.0410, 1.4464), "ftc": (0.0229, 1.3527)},
+    2: {"pid": (0.8301, 2.0179), "bctde": (0.3812, 1.9940), "ftc": (0.1824, 1.9776)},
+}
 PAPER_MU = 150.0
 
 
@@ -80,13 +83,16 @@ class Comparison:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready: mean and spread over seeds, the paper's value beside ours."""
-        out: dict[str, Any] = {"scenario": self.scenario, "preset": self.preset,
-                               "seeds": len(self.seeds), "controllers": {}}
+        out: dict[str, Any] = {
+            "scenario": self.scenario,
+            "preset": self.preset,
+            "seeds": len(self.seeds),
+            "controllers": {},
+        }
         for name, (e, u) in self.indices.items():
             d = {"rms_error_mm": float(np.mean(e)), "rms_effort_v": float(np.mean(u))}
             if len(e) > 1:
-                d.update(rms_error_mm_std=float(np.std(e, ddof=1)),
-                         rms_effort_v_std=float(np.std(u, ddof=1)))
+                d.update(rms_error_mm_std=float(np.std(e, ddof=1)), rms_effort_v_std=float(np.std(u, ddof=1)))
             paper = PAPER_TABLE2.get(self.scenario, {}).get(name)
             if paper:
                 d.update(paper_rms_error_mm=paper[0], paper_rms_effort_v=paper[1])
@@ -95,15 +101,26 @@ class Comparison:
 
     def to_dataframe(self) -> pd.DataFrame:
         """One row per (controller, seed): ``controller, seed, rms_error_mm, rms_effort_v``."""
-        rows = [(name, seed, float(e[i]), float(u[i])) for name, (e, u) in self.indices.items()
-                for i, seed in enumerate(self.seeds)]
+        rows = [
+            (name, seed, float(e[i]), float(u[i]))
+            for name, (e, u) in self.indices.items()
+            for i, seed in enumerate(self.seeds)
+        ]
         return pd.DataFrame(rows, columns=["controller", "seed", "rms_error_mm", "rms_effort_v"])
 
 
-def compare(preset: Preset, scenario: int, controllers: Sequence[str], *, seeds: int = 1,
-            gains: dict[str, Any] | None = None, gains_source: str = "defaults",
-            model: Preset | None = None, estimator: ResidualEstimator | None = None,
-            keep_traces: bool = True) -> Comparison:
+def compare(
+    preset: Preset,
+    scenario: int,
+    controllers: Sequence[str],
+    *,
+    seeds: int = 1,
+    gains: dict[str, Any] | None = None,
+    gains_source: str = "defaults",
+    model: Preset | None = None,
+    estimator: ResidualEstimator | None = None,
+    keep_traces: bool = True,
+) -> Comparison:
     """Simulate every controller on the scenario over ``seeds`` noise seeds.
 
     Parameters
@@ -139,8 +156,9 @@ def compare(preset: Preset, scenario: int, controllers: Sequence[str], *, seeds:
     seed_list = list(range(seeds))
     result = Comparison(scenario=int(scenario), preset=preset.name, seeds=seed_list, indices={})
     for ctrl in ctrls:
-        batch = simulate(preset, scen, seeds=seed_list, days=seed_list, controller=ctrl, model=model,
-                         estimator=estimator)
+        batch = simulate(
+            preset, scen, seeds=seed_list, days=seed_list, controller=ctrl, model=model, estimator=estimator
+        )
         result.indices[ctrl.name] = indices(batch)
         if keep_traces:
             result.traces[ctrl.name] = batch
@@ -167,4 +185,4 @@ def calibrated_mu(preset: Preset, *, seeds: Sequence[int] = (1001, 1002)) -> flo
     """
     est = ResidualEstimator.from_preset_table(preset.estimator)
     b = simulate(preset, make_scenario("healthy"), seeds=list(seeds), estimator=est)
-    return calibrate(b.residuals(preset, est), [], CalibrationSettings()).mu
+    return calibrate_residuals(b.residuals(preset, est), [], CalibrationSettings()).mu

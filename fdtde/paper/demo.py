@@ -5,15 +5,16 @@ from __future__ import annotations
 import json
 import time as _time
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
+from collections.abc import Callable
 
 
 from fdtde._util.version import __version__
 from fdtde._util.atomic import write_text_atomic
-from fdtde.detect.fitting import calibrate_runs
-from fdtde.io.load import load_log  # the demo reads its own logs back
+from fdtde.calibration.fitting import calibrate_runs
+from fdtde.io.reader import load_log  # the demo reads its own logs back
 from fdtde.io.mcap_writer import write_run
-from fdtde.model.params import load_preset
+from fdtde.model.presets import load_preset
 from fdtde.sim.scenarios import PAPER_CT0, make_scenario
 from fdtde.sim.simulate import simulate
 from fdtde.report.figures import residual_figure, tracking_figure
@@ -28,8 +29,9 @@ RUNS = (  # name, scenario, C_t0, seed
 )
 
 
-def run_demo(out: str | Path = "reports/demo", *, preset: str = "paper",
-             progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+def run_demo(
+    out: str | Path = "reports/demo", *, preset: str = "paper", progress: Callable[[str], None] | None = None
+) -> dict[str, Any]:
     """Run the whole chain and write ``out/`` (logs, calibration, figures, summary).
 
     Parameters
@@ -66,29 +68,57 @@ def run_demo(out: str | Path = "reports/demo", *, preset: str = "paper",
     cal_leak = calibrate_runs(healthy, detector="leakage")
     cal_leak.save(out / "calibration-leakage.json")
     results, leakage, panels = {}, {}, []
-    for name, label in (("healthy-3", "healthy (unseen seed 3)"),
-                        ("leak-5e-8", "abrupt leak C_t0 = 5e-8 (twice the paper's), onset 6 s"),
-                        ("leak-2.5e-8", "abrupt leak C_t0 = 2.5e-8 (the paper's), onset 6 s")):
+    for name, label in (
+        ("healthy-3", "healthy (unseen seed 3)"),
+        ("leak-5e-8", "abrupt leak C_t0 = 5e-8 (twice the paper's), onset 6 s"),
+        ("leak-2.5e-8", "abrupt leak C_t0 = 2.5e-8 (the paper's), onset 6 s"),
+    ):
         say(f"detecting on {name}")
         run = load_log(paths[name])
         det = cal.evaluate(run, path=str(paths[name]))
         res = cal.residual(run)
         results[name] = det.to_dict()
         leakage[name] = cal_leak.evaluate(run, path=str(paths[name])).to_dict()
-        panels.append({"time": res.time, "delta_hat": res.delta_hat, "delta": run["delta"],
-                       "label": label, "onset": det.onset_s, "first_alarm": det.first_alarm_s})
+        panels.append(
+            {
+                "time": res.time,
+                "delta_hat": res.delta_hat,
+                "delta": run["delta"],
+                "label": label,
+                "onset": det.onset_s,
+                "first_alarm": det.first_alarm_s,
+            }
+        )
     residual_figure(panels, cal.mu, out / "fig3_residual.png")
     i_h, i_f = 2, 3
-    tracking_figure(batch.time, [
-        {"y": batch.signal("x1")[i_h], "y_d": batch.signal("y_d")[i_h], "u": batch.signal("u")[i_h],
-         "label": "healthy"},
-        {"y": batch.signal("x1")[i_f], "y_d": batch.signal("y_d")[i_f], "u": batch.signal("u")[i_f],
-         "label": "leak 5e-8"}], out / "fig_tracking.png")
+    tracking_figure(
+        batch.time,
+        [
+            {
+                "y": batch.signal("x1")[i_h],
+                "y_d": batch.signal("y_d")[i_h],
+                "u": batch.signal("u")[i_h],
+                "label": "healthy",
+            },
+            {
+                "y": batch.signal("x1")[i_f],
+                "y_d": batch.signal("y_d")[i_f],
+                "u": batch.signal("u")[i_f],
+                "label": "leak 5e-8",
+            },
+        ],
+        out / "fig_tracking.png",
+    )
     elapsed = _time.perf_counter() - t0
-    summary = {"software_version": __version__, "preset": p.name, "mu": cal.mu,
-               "calibration": cal.to_dict()["healthy"], "results": results,
-               "leakage": {"mu": cal_leak.mu, "results": leakage},
-               "elapsed_s": round(elapsed, 2)}
+    summary = {
+        "software_version": __version__,
+        "preset": p.name,
+        "mu": cal.mu,
+        "calibration": cal.to_dict()["healthy"],
+        "results": results,
+        "leakage": {"mu": cal_leak.mu, "results": leakage},
+        "elapsed_s": round(elapsed, 2),
+    }
     write_text_atomic(out / "results.json", json.dumps(summary, indent=2) + "\n")
     write_text_atomic(out / "summary.md", _markdown(summary, cal.mu))
     say(f"wrote {out}/ in {elapsed:.1f} s")
@@ -115,8 +145,10 @@ def _markdown(summary: dict, mu: float) -> str:
         "|---|---|---|---|---|",
     ]
     for name, d in r.items():
-        lines.append(f"| {name} | {'yes' if d['alarm'] else 'no'} | {_fmt(d['first_alarm_s'])} | "
-                     f"{_fmt(d['detection_delay_s'])} | {d['peak_over_mu']:.2f} |")
+        lines.append(
+            f"| {name} | {'yes' if d['alarm'] else 'no'} | {_fmt(d['first_alarm_s'])} | "
+            f"{_fmt(d['detection_delay_s'])} | {d['peak_over_mu']:.2f} |"
+        )
     lines += [
         "",
         "![δ̂ against μ](fig3_residual.png)",
@@ -132,8 +164,10 @@ def _markdown(summary: dict, mu: float) -> str:
         "|---|---|---|---|---|",
     ]
     for (name, d), true in zip(summary["leakage"]["results"].items(), ("0", "5e-8", "2.5e-8")):
-        lines.append(f"| {name} | {'yes' if d['alarm'] else 'no'} | {_fmt(d['detection_delay_s'])} | "
-                     f"{d['ct_hat']:.3g} ± {d['ct_hat_std']:.2g} | {true} |")
+        lines.append(
+            f"| {name} | {'yes' if d['alarm'] else 'no'} | {_fmt(d['detection_delay_s'])} | "
+            f"{d['ct_hat']:.3g} ± {d['ct_hat_std']:.2g} | {true} |"
+        )
     lines += [
         "",
         "![tracking](fig_tracking.png)",

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Sequence
+from collections.abc import Sequence
 
 from fdtde._util.figure import subplots
 import numpy as np  # noqa: E402
@@ -11,8 +11,13 @@ import numpy as np  # noqa: E402
 from fdtde._util.atomic import atomic_output  # noqa: E402
 
 
-def residual_figure(panels: Sequence[dict], mu: float, out: str | Path, *,
-                    title: str = "Lumped disturbance estimate against the threshold") -> None:
+def residual_figure(
+    panels: Sequence[dict],
+    mu: float,
+    out: str | Path,
+    *,
+    title: str = "Lumped disturbance estimate against the threshold",
+) -> None:
     """A figure like the paper's Fig. 3: δ̂ of each run against ``±μ``.
 
     Parameters
@@ -27,8 +32,7 @@ def residual_figure(panels: Sequence[dict], mu: float, out: str | Path, *,
     title : str
         Figure title.
     """
-    fig, axes = subplots(len(panels), 1, figsize=(9, 2.6 * len(panels)), sharex=True,
-                             squeeze=False)
+    fig, axes = subplots(len(panels), 1, figsize=(9, 2.6 * len(panels)), sharex=True, squeeze=False)
     for ax, p in zip(axes[:, 0], panels):
         ax.plot(p["time"], p["delta_hat"], lw=0.6, color="tab:blue", label=r"$\hat\delta$ (TDE)")
         if "delta" in p:
@@ -38,8 +42,9 @@ def residual_figure(panels: Sequence[dict], mu: float, out: str | Path, *,
         if p.get("onset") is not None:
             ax.axvline(p["onset"], color="tab:orange", lw=1, label=f"fault onset {p['onset']:g} s")
         if p.get("first_alarm") is not None:
-            ax.axvline(p["first_alarm"], color="tab:green", ls=":", lw=1.5,
-                       label=f"first alarm {p['first_alarm']:.3f} s")
+            ax.axvline(
+                p["first_alarm"], color="tab:green", ls=":", lw=1.5, label=f"first alarm {p['first_alarm']:.3f} s"
+            )
         ax.set_ylabel(r"$\hat\delta$ [m/s$^3$]")
         ax.set_title(p["label"], fontsize=10, loc="left")
         ax.legend(loc="upper right", fontsize=7, ncol=3)

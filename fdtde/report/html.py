@@ -13,7 +13,8 @@ import shutil
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
+from collections.abc import Sequence
 
 from fdtde.report.markdown import csv_text, fmt, md_table
 
@@ -50,8 +51,9 @@ def _table_html(headers, rows) -> str:
     return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
 
 
-def write_report(out: str | Path, title: str, sections: Sequence[Section], *, intro: str = "",
-                 figures_dir: str | Path | None = None) -> Path:
+def write_report(
+    out: str | Path, title: str, sections: Sequence[Section], *, intro: str = "", figures_dir: str | Path | None = None
+) -> Path:
     """Write ``index.html``, ``summary.md`` and the tables into ``out``, atomically as a folder.
 
     Parameters
@@ -75,9 +77,11 @@ def write_report(out: str | Path, title: str, sections: Sequence[Section], *, in
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     try:
-        parts = [f"<!doctype html><html lang=en><head><meta charset=utf-8><title>{html.escape(title)}</title>"
-                 f"<meta name=viewport content='width=device-width,initial-scale=1'><style>{CSS}</style></head>"
-                 f"<body><h1>{html.escape(title)}</h1>"]
+        parts = [
+            f"<!doctype html><html lang=en><head><meta charset=utf-8><title>{html.escape(title)}</title>"
+            f"<meta name=viewport content='width=device-width,initial-scale=1'><style>{CSS}</style></head>"
+            f"<body><h1>{html.escape(title)}</h1>"
+        ]
         md = [f"# {title}", ""]
         if intro:
             parts.append(f"<p class=note>{html.escape(intro)}</p>")
@@ -97,8 +101,10 @@ def write_report(out: str | Path, title: str, sections: Sequence[Section], *, in
             for f in s.figures:
                 if figures_dir is not None and (Path(figures_dir) / f.file).is_file():
                     shutil.copyfile(Path(figures_dir) / f.file, tmp / f.file)
-                parts.append(f"<figure><img src='{html.escape(f.file)}' alt='{html.escape(f.caption)}'>"
-                             f"<figcaption>{html.escape(f.caption)}</figcaption></figure>")
+                parts.append(
+                    f"<figure><img src='{html.escape(f.file)}' alt='{html.escape(f.caption)}'>"
+                    f"<figcaption>{html.escape(f.caption)}</figcaption></figure>"
+                )
                 md += [f"![{f.caption}]({f.file})", "", f"*{f.caption}*", ""]
         parts.append("</body></html>")
         (tmp / "index.html").write_text("".join(parts), encoding="utf-8")

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
+from collections.abc import Sequence
 
 from fdtde._util.figure import subplots
 import numpy as np  # noqa: E402
@@ -63,8 +64,18 @@ def detect_section(items: list[tuple[str, dict]], figdir: Path) -> Section:
     -------
     Section
     """
-    rows = [[Path(d["input"]).name, d.get("detector", "threshold"), "yes" if d["alarm"] else "no",
-             d["first_alarm_s"], d["detection_delay_s"], d["peak_over_mu"], d.get("ct_hat")] for _, d in items]
+    rows = [
+        [
+            Path(d["input"]).name,
+            d.get("detector", "threshold"),
+            "yes" if d["alarm"] else "no",
+            d["first_alarm_s"],
+            d["detection_delay_s"],
+            d["peak_over_mu"],
+            d.get("ct_hat"),
+        ]
+        for _, d in items
+    ]
     fig, ax = subplots(figsize=(8, 0.4 * len(rows) + 1.8))
     names = [r[0] for r in rows]
     vals = [r[5] for r in rows]
@@ -73,10 +84,20 @@ def detect_section(items: list[tuple[str, dict]], figdir: Path) -> Section:
     ax.set_xlabel("peak detector statistic after onset (or settling) / μ  [1]")
     ax.legend(fontsize=8)
     _save(fig, figdir / "detect_peaks.png")
-    return Section("Detection", "One row per log: red bars raised an alarm.",
-                   ["log", "detector", "alarm", "first alarm [s]", "delay [s]", "peak / μ", "Ĉ_t [m³/(s·Pa½)]"],
-                   rows, [Figure("detect_peaks.png", "Peak statistic over μ per log: a bar past the dashed "
-                                 "line is an alarm; look for healthy logs close to it.")], csv="detect.csv")
+    return Section(
+        "Detection",
+        "One row per log: red bars raised an alarm.",
+        ["log", "detector", "alarm", "first alarm [s]", "delay [s]", "peak / μ", "Ĉ_t [m³/(s·Pa½)]"],
+        rows,
+        [
+            Figure(
+                "detect_peaks.png",
+                "Peak statistic over μ per log: a bar past the dashed "
+                "line is an alarm; look for healthy logs close to it.",
+            )
+        ],
+        csv="detect.csv",
+    )
 
 
 def compare_section(items: list[tuple[str, dict]], figdir: Path) -> Section:
@@ -96,8 +117,16 @@ def compare_section(items: list[tuple[str, dict]], figdir: Path) -> Section:
     rows = []
     for _, d in items:
         for c, v in d["controllers"].items():
-            rows.append([d["scenario"], c, v["rms_error_mm"], v.get("paper_rms_error_mm"), v["rms_effort_v"],
-                         v.get("paper_rms_effort_v")])
+            rows.append(
+                [
+                    d["scenario"],
+                    c,
+                    v["rms_error_mm"],
+                    v.get("paper_rms_error_mm"),
+                    v["rms_effort_v"],
+                    v.get("paper_rms_effort_v"),
+                ]
+            )
     fig, ax = subplots(figsize=(8, 3.5))
     labels = [f"sc.{r[0]} {r[1]}" for r in rows]
     ax.bar(np.arange(len(rows)) - 0.2, [r[2] for r in rows], 0.4, label="fdtde")
@@ -107,10 +136,19 @@ def compare_section(items: list[tuple[str, dict]], figdir: Path) -> Section:
     ax.set_ylabel("RMS tracking error (index 1) [mm]")
     ax.legend(fontsize=8)
     _save(fig, figdir / "compare_index1.png")
-    return Section("Controller comparison", "Indices of eq. (39); the paper's Table 2 where it has a value.",
-                   ["scenario", "controller", "index 1 [mm]", "paper [mm]", "index 2 [V]", "paper [V]"], rows,
-                   [Figure("compare_index1.png", "Index 1 per controller (log scale): lower is better; compare "
-                           "each pair of bars with the paper's.")], csv="compare.csv")
+    return Section(
+        "Controller comparison",
+        "Indices of eq. (39); the paper's Table 2 where it has a value.",
+        ["scenario", "controller", "index 1 [mm]", "paper [mm]", "index 2 [V]", "paper [V]"],
+        rows,
+        [
+            Figure(
+                "compare_index1.png",
+                "Index 1 per controller (log scale): lower is better; compare each pair of bars with the paper's.",
+            )
+        ],
+        csv="compare.csv",
+    )
 
 
 def sweep_section(items: list[tuple[str, dict]], figdir: Path) -> Section:
@@ -134,18 +172,32 @@ def sweep_section(items: list[tuple[str, dict]], figdir: Path) -> Section:
     a_ref = min(alphas, key=lambda a: abs(np.log(a / 8.0)))
     for det in sorted({c["detector"] for c in d["cells"]}):
         cells = sorted((c for c in d["cells"] if c["detector"] == det and c["alpha"] == a_ref), key=lambda c: c["ct0"])
-        ax.plot([c["ct0"] for c in cells], [c["median_delay_s"] if c["median_delay_s"] is not None else np.nan
-                                             for c in cells], "o-", label=det)
+        ax.plot(
+            [c["ct0"] for c in cells],
+            [c["median_delay_s"] if c["median_delay_s"] is not None else np.nan for c in cells],
+            "o-",
+            label=det,
+        )
     ax.set_xscale("log")
     ax.set_xlabel("leak size C_t0 [m³/(s·Pa½)]")
     ax.set_ylabel("median detection delay [s]")
     ax.set_title(f"α = {a_ref:g} 1/s (missing points: more than half missed)", fontsize=9)
     ax.legend(fontsize=8)
     _save(fig, figdir / "sweep_delay.png")
-    return Section("Detection sweep", "False alarms on held-out healthy hours at the operating threshold.",
-                   ["controller", "detector", "healthy hours", "false alarms", "per hour"], rows,
-                   [Figure("sweep_delay.png", "Median delay against leak size: the lower and further left a "
-                           "detector's curve, the earlier and smaller the leaks it catches.")], csv="sweep.csv")
+    return Section(
+        "Detection sweep",
+        "False alarms on held-out healthy hours at the operating threshold.",
+        ["controller", "detector", "healthy hours", "false alarms", "per hour"],
+        rows,
+        [
+            Figure(
+                "sweep_delay.png",
+                "Median delay against leak size: the lower and further left a "
+                "detector's curve, the earlier and smaller the leaks it catches.",
+            )
+        ],
+        csv="sweep.csv",
+    )
 
 
 def replay_section(items: list[tuple[str, dict]], figdir: Path) -> Section:
@@ -165,21 +217,31 @@ def replay_section(items: list[tuple[str, dict]], figdir: Path) -> Section:
     rows = []
     for p, d in items:
         for c, v in d["controllers"].items():
-            rows.append([Path(p).name, d["mode"], c, v.get("rms_error_mm"), v.get("rms_command_diff_v"),
-                         v["rms_effort_v"]])
+            rows.append(
+                [Path(p).name, d["mode"], c, v.get("rms_error_mm"), v.get("rms_command_diff_v"), v["rms_effort_v"]]
+            )
     fig, ax = subplots(figsize=(8, 3.2))
     ax.bar([f"{r[2]} ({r[1]})" for r in rows], [r[5] for r in rows], label="RMS command")
     ax.set_ylabel("RMS valve command [V]")
     ax.legend(fontsize=8)
     _save(fig, figdir / "replay_effort.png")
-    return Section("Replay", "How other controllers would have done on these logs.",
-                   ["result", "mode", "controller", "index 1 [mm]", "command diff [V]", "index 2 [V]"], rows,
-                   [Figure("replay_effort.png", "Control effort per replayed controller: a controller that "
-                           "tracks as well with less command is the better choice.")], csv="replay.csv")
+    return Section(
+        "Replay",
+        "How other controllers would have done on these logs.",
+        ["result", "mode", "controller", "index 1 [mm]", "command diff [V]", "index 2 [V]"],
+        rows,
+        [
+            Figure(
+                "replay_effort.png",
+                "Control effort per replayed controller: a controller that "
+                "tracks as well with less command is the better choice.",
+            )
+        ],
+        csv="replay.csv",
+    )
 
 
-BUILDERS = {"detect": detect_section, "compare": compare_section, "sweep": sweep_section,
-            "replay": replay_section}
+BUILDERS = {"detect": detect_section, "compare": compare_section, "sweep": sweep_section, "replay": replay_section}
 
 
 def write_results_report(results: Sequence[str | Path], output: str | Path, title: str) -> tuple[Path, list[str]]:
@@ -202,9 +264,15 @@ def write_results_report(results: Sequence[str | Path], output: str | Path, titl
     import tempfile
 
     from fdtde.report.html import write_report
+
     groups = load_results([str(p) for p in results])
     with tempfile.TemporaryDirectory() as figdir:
         sections = [BUILDERS[k](items, Path(figdir)) for k, items in groups.items()]
-        out = write_report(output, title, sections, figures_dir=figdir,
-                           intro=f"{len(results)} result file(s): " + ", ".join(Path(p).name for p in results))
+        out = write_report(
+            output,
+            title,
+            sections,
+            figures_dir=figdir,
+            intro=f"{len(results)} result file(s): " + ", ".join(Path(p).name for p in results),
+        )
     return Path(out), [s.title for s in sections]

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import csv
 import io
-from typing import Any, Sequence
+from typing import Any
+from collections.abc import Sequence
 
 
 def fmt(v: Any, digits: int = 4) -> str:
@@ -44,8 +45,10 @@ def md_table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
     -------
     str
     """
+
     def cell(v: Any) -> str:
         return fmt(v).replace("|", "\\|")
+
     lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
     lines += ["| " + " | ".join(cell(v) for v in r) + " |" for r in rows]
     return "\n".join(lines)

@@ -41,8 +41,29 @@ def bench_initial_carry(x0: np.ndarray) -> np.ndarray:
 
 
 @nb.njit(cache=True, parallel=True)
-def bench_closed_loop(kernel_id, bench_p, model_p, fault, load_step, carry, ref, noise, bias, quantum, tau,
-                      substeps, lag_s, delay, est_settings, gains, cs0, out, cs_out, faults, k0):
+def bench_closed_loop(
+    kernel_id,
+    bench_p,
+    model_p,
+    fault,
+    load_step,
+    carry,
+    ref,
+    noise,
+    bias,
+    quantum,
+    tau,
+    substeps,
+    lag_s,
+    delay,
+    est_settings,
+    gains,
+    cs0,
+    out,
+    cs_out,
+    faults,
+    k0,
+):
     """Run ``n`` closed loops on the bench plant for ``T = ref.shape[0]`` samples.
 
     Parameters
@@ -132,11 +153,13 @@ def bench_closed_loop(kernel_id, bench_p, model_p, fault, load_step, carry, ref,
             pl = p1 - p2
             psi1, psi2, psi3, dhat = residual_step(es, est_settings, m, y, pl, u, tau)
             u_prev = u
-            u = controller_step(kernel_id, cs, gains, m, psi1, psi2, psi3, dhat, pl,
-                                ref[k, 0], ref[k, 1], ref[k, 2], ref[k, 3], tau)
+            u = controller_step(
+                kernel_id, cs, gains, m, psi1, psi2, psi3, dhat, pl, ref[k, 0], ref[k, 1], ref[k, 2], ref[k, 3], tau
+            )
             ct = leakage_coefficient(t, onset, alpha, ct0)
-            record_sample(out[i], cs_out[i], k, y, p1, p2, u, dhat, psi1, psi2, psi3, x[0], x[1], x[2] - x[3],
-                          ct, np.nan, cs)
+            record_sample(
+                out[i], cs_out[i], k, y, p1, p2, u, dhat, psi1, psi2, psi3, x[0], x[1], x[2] - x[3], ct, np.nan, cs
+            )
             u_valve = u_prev if delay > 0 else u
             for j in range(substeps):
                 ct = leakage_coefficient(t + j * h, onset, alpha, ct0)

@@ -24,10 +24,8 @@ from fdtde.model.plant import lumped_disturbance, rk4_step
 from fdtde.model.sensors import chamber_pressures, quantize
 
 # Recorded signals, axis 1 of the output array.
-SIGNALS = ("y", "p1", "p2", "u", "delta_hat", "psi1", "psi2", "psi3",
-           "x1", "x2", "x3", "c_t", "delta")
-(O_Y, O_P1, O_P2, O_U, O_DHAT, O_PSI1, O_PSI2, O_PSI3, O_X1, O_X2, O_X3, O_CT,
- O_DELTA) = range(len(SIGNALS))
+SIGNALS = ("y", "p1", "p2", "u", "delta_hat", "psi1", "psi2", "psi3", "x1", "x2", "x3", "c_t", "delta")
+(O_Y, O_P1, O_P2, O_U, O_DHAT, O_PSI1, O_PSI2, O_PSI3, O_X1, O_X2, O_X3, O_CT, O_DELTA) = range(len(SIGNALS))
 
 
 #: the loop's carry per run: plant state, last command, load step taken, estimator state
@@ -77,8 +75,27 @@ def record_sample(o, cso, k, y, p1, p2, u, dhat, psi1, psi2, psi3, x1, x2, x3, c
 
 
 @nb.njit(cache=True, parallel=True)
-def closed_loop(kernel_id, plant_p, model_p, fault, load_step, carry, ref, noise, quantum, tau,
-                substeps, est_settings, gains, cs0, out, cs_out, w_ext, faults, k0):
+def closed_loop(
+    kernel_id,
+    plant_p,
+    model_p,
+    fault,
+    load_step,
+    carry,
+    ref,
+    noise,
+    quantum,
+    tau,
+    substeps,
+    est_settings,
+    gains,
+    cs0,
+    out,
+    cs_out,
+    w_ext,
+    faults,
+    k0,
+):
     """Run ``n`` closed loops for the ``T = ref.shape[0]`` samples from sample ``k0`` under controller ``kernel_id``.
 
     The loop resumes from ``carry`` and ``cs0`` and leaves them as they are after the last
@@ -165,11 +182,29 @@ def closed_loop(kernel_id, plant_p, model_p, fault, load_step, carry, ref, noise
             p2 += noise[i, k, 1]
             pl = p1 - p2
             psi1, psi2, psi3, dhat = residual_step(es, est_settings, m, y, pl, u, tau)
-            u = controller_step(kernel_id, cs, gains, m, psi1, psi2, psi3, dhat, pl,
-                                ref[k, 0], ref[k, 1], ref[k, 2], ref[k, 3], tau)
+            u = controller_step(
+                kernel_id, cs, gains, m, psi1, psi2, psi3, dhat, pl, ref[k, 0], ref[k, 1], ref[k, 2], ref[k, 3], tau
+            )
             ct = leakage_coefficient(t, onset, alpha, ct0)
-            record_sample(out[i], cs_out[i], k, y, p1, p2, u, dhat, psi1, psi2, psi3, x1, x2, x3, ct,
-                          np.nan if faulty else lumped_disturbance(x2, x3, ct, p), cs)
+            record_sample(
+                out[i],
+                cs_out[i],
+                k,
+                y,
+                p1,
+                p2,
+                u,
+                dhat,
+                psi1,
+                psi2,
+                psi3,
+                x1,
+                x2,
+                x3,
+                ct,
+                np.nan if faulty else lumped_disturbance(x2, x3, ct, p),
+                cs,
+            )
             for j in range(substeps):
                 ct = leakage_coefficient(t + j * h, onset, alpha, ct0)
                 w = w_ext[i, k]

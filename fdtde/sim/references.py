@@ -77,12 +77,17 @@ class SineReference(Reference):
         a = w * np.asarray(t, dtype=float) + self.phase
         s, c = np.sin(a), np.cos(a)
         A = self.amplitude
-        return np.stack([self.offset + A * s, A * w * c, -A * w * w * s, -A * w ** 3 * c], axis=1)
+        return np.stack([self.offset + A * s, A * w * c, -A * w * w * s, -A * w**3 * c], axis=1)
 
     def to_dict(self) -> dict[str, float | str]:
         """Plain dictionary for metadata."""
-        return {"type": "sine", "amplitude_m": self.amplitude, "frequency_hz": self.frequency,
-                "phase_rad": self.phase, "offset_m": self.offset}
+        return {
+            "type": "sine",
+            "amplitude_m": self.amplitude,
+            "frequency_hz": self.frequency,
+            "phase_rad": self.phase,
+            "offset_m": self.offset,
+        }
 
 
 @dataclass(frozen=True)
@@ -118,8 +123,8 @@ class MultisineReference(Reference):
     def _parts(self) -> tuple[np.ndarray, np.ndarray, float]:
         f = np.asarray(self.frequencies, dtype=float)
         k = np.arange(1, f.size + 1)
-        phases = -np.pi * k * (k - 1) / f.size                     # Schroeder: a low crest factor
-        period = 100.0 / float(np.gcd.reduce(np.round(f * 100).astype(int)))   # common period [s]
+        phases = -np.pi * k * (k - 1) / f.size  # Schroeder: a low crest factor
+        period = 100.0 / float(np.gcd.reduce(np.round(f * 100).astype(int)))  # common period [s]
         grid = np.linspace(0.0, period, 40001)
         arg = 2 * np.pi * np.outer(grid, f) + phases
         peak = float(np.max(np.abs(np.sin(arg).sum(axis=1))))
@@ -132,30 +137,41 @@ class MultisineReference(Reference):
         t = np.asarray(t, dtype=float)
         arg = np.outer(t, w) + ph
         s, c = np.sin(arg), np.cos(arg)
-        m = np.stack([a * s.sum(1), a * (w * c).sum(1), -a * (w ** 2 * s).sum(1), -a * (w ** 3 * c).sum(1)], axis=1)
-        if self.fade_s > 0:                       # product rule with the ramp r(t) = s(t / fade_s)
+        m = np.stack([a * s.sum(1), a * (w * c).sum(1), -a * (w**2 * s).sum(1), -a * (w**3 * c).sum(1)], axis=1)
+        if self.fade_s > 0:  # product rule with the ramp r(t) = s(t / fade_s)
             r = _septic(t / self.fade_s)
-            r[:, 1:] /= np.array([self.fade_s, self.fade_s ** 2, self.fade_s ** 3])
-            m = np.stack([r[:, 0] * m[:, 0], r[:, 1] * m[:, 0] + r[:, 0] * m[:, 1],
-                          r[:, 2] * m[:, 0] + 2 * r[:, 1] * m[:, 1] + r[:, 0] * m[:, 2],
-                          r[:, 3] * m[:, 0] + 3 * r[:, 2] * m[:, 1] + 3 * r[:, 1] * m[:, 2] + r[:, 0] * m[:, 3]],
-                         axis=1)
+            r[:, 1:] /= np.array([self.fade_s, self.fade_s**2, self.fade_s**3])
+            m = np.stack(
+                [
+                    r[:, 0] * m[:, 0],
+                    r[:, 1] * m[:, 0] + r[:, 0] * m[:, 1],
+                    r[:, 2] * m[:, 0] + 2 * r[:, 1] * m[:, 1] + r[:, 0] * m[:, 2],
+                    r[:, 3] * m[:, 0] + 3 * r[:, 2] * m[:, 1] + 3 * r[:, 1] * m[:, 2] + r[:, 0] * m[:, 3],
+                ],
+                axis=1,
+            )
         m[:, 0] += self.offset
         return m
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dictionary for metadata."""
-        return {"type": "multisine", "amplitude_m": self.amplitude, "frequencies_hz": list(self.frequencies),
-                "v_max_m_s": self.v_max, "fade_s": self.fade_s, "offset_m": self.offset}
+        return {
+            "type": "multisine",
+            "amplitude_m": self.amplitude,
+            "frequencies_hz": list(self.frequencies),
+            "v_max_m_s": self.v_max,
+            "fade_s": self.fade_s,
+            "offset_m": self.offset,
+        }
 
 
 def _septic(tau: np.ndarray) -> np.ndarray:
     """``s, s', s'', s'''`` of ``35τ⁴ − 84τ⁵ + 70τ⁶ − 20τ⁷`` on ``[0, 1]``; shape (len, 4)."""
     x = np.clip(tau, 0.0, 1.0)
-    s = x ** 4 * (35 - 84 * x + 70 * x ** 2 - 20 * x ** 3)
-    d1 = 140 * x ** 3 * (1 - x) ** 3
-    d2 = 420 * x ** 2 * (1 - x) ** 2 * (1 - 2 * x)
-    d3 = 840 * x * (1 - x) * (1 - 5 * x + 5 * x ** 2)
+    s = x**4 * (35 - 84 * x + 70 * x**2 - 20 * x**3)
+    d1 = 140 * x**3 * (1 - x) ** 3
+    d2 = 420 * x**2 * (1 - x) ** 2 * (1 - 2 * x)
+    d3 = 840 * x * (1 - x) * (1 - 5 * x + 5 * x**2)
     inside = (tau > 0) & (tau < 1)
     return np.stack([s, d1 * inside, d2 * inside, d3 * inside], axis=1)
 
@@ -201,7 +217,7 @@ class PointToPointReference(Reference):
             d = self.positions[k + 1] - self.positions[k]
             sel = t >= start
             sp = _septic((t[sel] - start) / m)
-            scale = np.array([d, d / m, d / m ** 2, d / m ** 3])
+            scale = np.array([d, d / m, d / m**2, d / m**3])
             out[sel, 0] = self.positions[k] + sp[:, 0] * scale[0]
             out[sel, 1:] = sp[:, 1:] * scale[1:]
             start += m
@@ -209,12 +225,18 @@ class PointToPointReference(Reference):
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dictionary for metadata."""
-        return {"type": self.kind, "positions_m": list(self.positions), "moves_s": list(self.moves),
-                "holds_s": list(self.holds), "seed": self.seed}
+        return {
+            "type": self.kind,
+            "positions_m": list(self.positions),
+            "moves_s": list(self.moves),
+            "holds_s": list(self.holds),
+            "seed": self.seed,
+        }
 
 
-def trapezoid(*, amplitude: float = 0.010, v_max: float = 0.010, hold_s: float = 1.5,
-              duration: float = 30.0) -> PointToPointReference:
+def trapezoid(
+    *, amplitude: float = 0.010, v_max: float = 0.010, hold_s: float = 1.5, duration: float = 30.0
+) -> PointToPointReference:
     """Moves between ``−amplitude`` and ``+amplitude`` with holds, filling ``duration``.
 
     Parameters
@@ -238,8 +260,15 @@ def trapezoid(*, amplitude: float = 0.010, v_max: float = 0.010, hold_s: float =
     return PointToPointReference(positions=tuple(pos), moves=(move_s,) * n, holds=(hold_s,) * n, kind="trapezoid")
 
 
-def pick_and_place(*, seed: int = 0, amplitude: float = 0.015, v_max: float = 0.010, hold_s: float = 0.5,
-                   min_move_s: float = 0.4, duration: float = 30.0) -> PointToPointReference:
+def pick_and_place(
+    *,
+    seed: int = 0,
+    amplitude: float = 0.015,
+    v_max: float = 0.010,
+    hold_s: float = 0.5,
+    min_move_s: float = 0.4,
+    duration: float = 30.0,
+) -> PointToPointReference:
     """Seeded random targets within ``±amplitude``, moves at most ``v_max`` fast, random holds.
 
     Parameters
@@ -271,8 +300,9 @@ def pick_and_place(*, seed: int = 0, amplitude: float = 0.015, v_max: float = 0.
         moves.append(m)
         holds.append(h)
         t += m + h
-    return PointToPointReference(positions=tuple(pos), moves=tuple(moves), holds=tuple(holds),
-                                 kind="pick-and-place", seed=int(seed))
+    return PointToPointReference(
+        positions=tuple(pos), moves=tuple(moves), holds=tuple(holds), kind="pick-and-place", seed=int(seed)
+    )
 
 
 @dataclass(frozen=True)
@@ -290,6 +320,7 @@ class CsvReference(Reference):
 
     def __post_init__(self) -> None:
         import pandas as pd
+
         p = Path(self.path)
         if not p.is_file():
             raise InputError("no such reference file", path=p)
@@ -298,8 +329,9 @@ class CsvReference(Reference):
         except (ValueError, pd.errors.ParserError, UnicodeDecodeError) as exc:
             raise InputError(f"not a readable CSV reference ({exc})", path=p) from None
         if not {"t", "y_d"} <= set(df.columns):
-            raise InputError(f"a reference CSV needs columns t [s] and y_d [m] (it has: "
-                             f"{', '.join(map(str, df.columns))})", path=p)
+            raise InputError(
+                f"a reference CSV needs columns t [s] and y_d [m] (it has: {', '.join(map(str, df.columns))})", path=p
+            )
         t, y = df["t"].to_numpy(float), df["y_d"].to_numpy(float)
         if t.size < 10 or not (np.isfinite(t).all() and np.isfinite(y).all()) or (np.diff(t) <= 0).any():
             raise InputError("the reference needs at least 10 finite samples with increasing t", path=p)
@@ -310,13 +342,14 @@ class CsvReference(Reference):
     def derivatives(self, t: np.ndarray) -> np.ndarray:
         """``[y_d, ẏ_d, ÿ_d, ⃛y_d]`` at times ``t`` (held at the ends); shape (len(t), 4)."""
         from fdtde._util.savgol import savgol_filter
+
         t = np.asarray(t, dtype=float)
         tt, yy = (np.asarray(a) for a in self._data)
         y = np.interp(t, tt, yy)
         if t.size < 9:
             return np.column_stack([y, np.zeros((t.size, 3))])
         dt = float(np.median(np.diff(t)))
-        w = max(7, int(round(0.1 / dt)) | 1)             # 0.1 s, odd
+        w = max(7, int(round(0.1 / dt)) | 1)  # 0.1 s, odd
         if w > t.size:
             w = t.size if t.size % 2 == 1 else t.size - 1
         return np.stack([y] + [savgol_filter(y, w, 4, deriv=d, delta=dt) for d in (1, 2, 3)], axis=1)
@@ -377,12 +410,23 @@ def reference_from_dict(d: dict[str, Any]) -> Reference | None:
     """
     kind = d.get("type")
     if kind == "sine":
-        return SineReference(amplitude=d["amplitude_m"], frequency=d["frequency_hz"], phase=d["phase_rad"],
-                             offset=d["offset_m"])
+        return SineReference(
+            amplitude=d["amplitude_m"], frequency=d["frequency_hz"], phase=d["phase_rad"], offset=d["offset_m"]
+        )
     if kind == "multisine":
-        return MultisineReference(amplitude=d["amplitude_m"], frequencies=tuple(d["frequencies_hz"]),
-                                  v_max=d["v_max_m_s"], fade_s=d["fade_s"], offset=d["offset_m"])
+        return MultisineReference(
+            amplitude=d["amplitude_m"],
+            frequencies=tuple(d["frequencies_hz"]),
+            v_max=d["v_max_m_s"],
+            fade_s=d["fade_s"],
+            offset=d["offset_m"],
+        )
     if kind in ("trapezoid", "pick-and-place"):
-        return PointToPointReference(positions=tuple(d["positions_m"]), moves=tuple(d["moves_s"]),
-                                     holds=tuple(d["holds_s"]), kind=kind, seed=d.get("seed"))
+        return PointToPointReference(
+            positions=tuple(d["positions_m"]),
+            moves=tuple(d["moves_s"]),
+            holds=tuple(d["holds_s"]),
+            kind=kind,
+            seed=d.get("seed"),
+        )
     return None

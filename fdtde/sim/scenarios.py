@@ -49,8 +49,12 @@ class Scenario:
     def fault_specs(self) -> list:
         """Every fault as a :class:`~fdtde.model.faults.FaultSpec` (the internal leak included), for metadata."""
         from fdtde.model.faults import FaultSpec
-        out = [] if self.fault.healthy else [FaultSpec("internal-leakage", self.fault.ct0, self.fault.alpha,
-                                                       self.fault.onset)]
+
+        out = (
+            []
+            if self.fault.healthy
+            else [FaultSpec("internal-leakage", self.fault.ct0, self.fault.alpha, self.fault.onset)]
+        )
         return out + [f for f in self.faults if f.size != f.neutral]
 
     def __post_init__(self) -> None:
@@ -59,9 +63,14 @@ class Scenario:
 
     def to_dict(self) -> dict[str, object]:
         """Plain dictionary for metadata."""
-        return {"name": self.name, "duration_s": self.duration,
-                "reference": self.reference.to_dict(), "fault": self.fault.to_dict(),
-                "faults": [f.to_dict() for f in self.fault_specs()], "healthy": self.healthy}
+        return {
+            "name": self.name,
+            "duration_s": self.duration,
+            "reference": self.reference.to_dict(),
+            "fault": self.fault.to_dict(),
+            "faults": [f.to_dict() for f in self.fault_specs()],
+            "healthy": self.healthy,
+        }
 
 
 PAPER_CT0 = 2.5e-8
@@ -72,9 +81,16 @@ SCENARIOS = {
 }
 
 
-def make_scenario(name: str, *, duration: float | None = None, ct0: float | None = None,
-                  alpha: float | None = None, fault_time: float | None = None, profile: str = "sine",
-                  profile_seed: int = 0) -> Scenario:
+def make_scenario(
+    name: str,
+    *,
+    duration: float | None = None,
+    ct0: float | None = None,
+    alpha: float | None = None,
+    fault_time: float | None = None,
+    profile: str = "sine",
+    profile_seed: int = 0,
+) -> Scenario:
     """Scenario by name, with optional overrides of the fault and the duration.
 
     Parameters
@@ -108,8 +124,12 @@ def make_scenario(name: str, *, duration: float | None = None, ct0: float | None
     changes = {k: v for k, v in (("ct0", ct0), ("alpha", alpha), ("onset", fault_time)) if v is not None}
     fault = replace(fault, **changes) if changes else fault
     duration = 30.0 if duration is None else duration
-    return Scenario(name=name, fault=fault, duration=duration,
-                    reference=make_reference(profile, duration=duration, seed=profile_seed))
+    return Scenario(
+        name=name,
+        fault=fault,
+        duration=duration,
+        reference=make_reference(profile, duration=duration, seed=profile_seed),
+    )
 
 
 def fault_scenario(specs, *, duration: float = 30.0, profile: str = "sine", profile_seed: int = 0) -> Scenario:
@@ -131,11 +151,18 @@ def fault_scenario(specs, *, duration: float = 30.0, profile: str = "sine", prof
     Scenario
     """
     from fdtde.model.faults import fault_array
-    fault_array(specs)                       # refuses a kind given twice
+
+    fault_array(specs)  # refuses a kind given twice
     leak = next((s for s in specs if s.name == "internal-leakage"), None)
-    fault = (LeakageFault(onset=leak.onset, alpha=leak.alpha, ct0=leak.size) if leak is not None
-             else LeakageFault(ct0=0.0))
+    fault = (
+        LeakageFault(onset=leak.onset, alpha=leak.alpha, ct0=leak.size) if leak is not None else LeakageFault(ct0=0.0)
+    )
     others = tuple(s for s in specs if s.name != "internal-leakage")
     name = "+".join(s.name for s in specs) or "healthy"
-    return Scenario(name=name, fault=fault, duration=duration, faults=others,
-                    reference=make_reference(profile, duration=duration, seed=profile_seed))
+    return Scenario(
+        name=name,
+        fault=fault,
+        duration=duration,
+        faults=others,
+        reference=make_reference(profile, duration=duration, seed=profile_seed),
+    )

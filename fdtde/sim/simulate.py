@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import dataclasses
 from dataclasses import dataclass
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -52,8 +54,9 @@ class SimBatch:
         """Names of the recorded signals and controller states."""
         return SIGNALS + ("y_d",) + self.state_names
 
-    def residuals(self, model: Preset, estimator: ResidualEstimator,
-                  model_params: np.ndarray | None = None) -> list[Residual]:
+    def residuals(
+        self, model: Preset, estimator: ResidualEstimator, model_params: np.ndarray | None = None
+    ) -> list[Residual]:
         """The in-loop residuals of every run (identical to replaying their logs offline).
 
         Parameters
@@ -75,10 +78,16 @@ class SimBatch:
         u = self.signal("u")
         out = []
         for i in range(len(self)):
-            m = model if model_params is None else dataclasses.replace(
-                model, plant=EhaParams.from_packed(model_params[i]))
-            out.append(Residual(time=self.time, psi=psi[i], delta_hat=dhat[i], estimator=estimator,
-                                model=m, p_l=p_l[i], u=u[i]))
+            m = (
+                model
+                if model_params is None
+                else dataclasses.replace(model, plant=EhaParams.from_packed(model_params[i]))
+            )
+            out.append(
+                Residual(
+                    time=self.time, psi=psi[i], delta_hat=dhat[i], estimator=estimator, model=m, p_l=p_l[i], u=u[i]
+                )
+            )
         return out
 
     def run(self, i: int) -> Run:
@@ -91,13 +100,23 @@ class SimBatch:
         return Run(time=time, signals=sig, metadata=dict(self.metadata[i]))
 
 
-def simulate(preset: Preset, scenarios: Scenario | Sequence[Scenario], *,
-             seeds: Sequence[int] | int = 0, controller: Controller | None = None,
-             estimator: ResidualEstimator | None = None, substeps: int = 10,
-             model: Preset | None = None, plant_params: np.ndarray | None = None,
-             model_params: np.ndarray | None = None, load_steps: np.ndarray | None = None,
-             threads: bool = True, reference: np.ndarray | None = None,
-             pressure_rate: np.ndarray | None = None, days: Sequence[int] | int = 0) -> SimBatch:
+def simulate(
+    preset: Preset,
+    scenarios: Scenario | Sequence[Scenario],
+    *,
+    seeds: Sequence[int] | int = 0,
+    controller: Controller | None = None,
+    estimator: ResidualEstimator | None = None,
+    substeps: int = 10,
+    model: Preset | None = None,
+    plant_params: np.ndarray | None = None,
+    model_params: np.ndarray | None = None,
+    load_steps: np.ndarray | None = None,
+    threads: bool = True,
+    reference: np.ndarray | None = None,
+    pressure_rate: np.ndarray | None = None,
+    days: Sequence[int] | int = 0,
+) -> SimBatch:
     """Simulate closed-loop runs, one per (scenario, seed) pair.
 
     Parameters
@@ -143,10 +162,22 @@ def simulate(preset: Preset, scenarios: Scenario | Sequence[Scenario], *,
     This is :class:`ClosedLoop` advanced over the whole duration in one chunk; a run too long
     for memory is simulated chunk by chunk with it (``fdtde simulate --duration 86400``).
     """
-    return ClosedLoop(preset, scenarios, seeds=seeds, controller=controller, estimator=estimator,
-                      substeps=substeps, model=model, plant_params=plant_params, model_params=model_params,
-                      load_steps=load_steps, threads=threads, reference=reference,
-                      pressure_rate=pressure_rate, days=days).advance()
+    return ClosedLoop(
+        preset,
+        scenarios,
+        seeds=seeds,
+        controller=controller,
+        estimator=estimator,
+        substeps=substeps,
+        model=model,
+        plant_params=plant_params,
+        model_params=model_params,
+        load_steps=load_steps,
+        threads=threads,
+        reference=reference,
+        pressure_rate=pressure_rate,
+        days=days,
+    ).advance()
 
 
 class ClosedLoop:
@@ -159,13 +190,24 @@ class ClosedLoop:
     CSV reference is smoothed over each chunk (exact away from the chunk's ends only).
     """
 
-    def __init__(self, preset: Preset, scenarios: Scenario | Sequence[Scenario], *,
-                 seeds: Sequence[int] | int = 0, controller: Controller | None = None,
-                 estimator: ResidualEstimator | None = None, substeps: int = 10,
-                 model: Preset | None = None, plant_params: np.ndarray | None = None,
-                 model_params: np.ndarray | None = None, load_steps: np.ndarray | None = None,
-                 threads: bool = True, reference: np.ndarray | None = None,
-                 pressure_rate: np.ndarray | None = None, days: Sequence[int] | int = 0) -> None:
+    def __init__(
+        self,
+        preset: Preset,
+        scenarios: Scenario | Sequence[Scenario],
+        *,
+        seeds: Sequence[int] | int = 0,
+        controller: Controller | None = None,
+        estimator: ResidualEstimator | None = None,
+        substeps: int = 10,
+        model: Preset | None = None,
+        plant_params: np.ndarray | None = None,
+        model_params: np.ndarray | None = None,
+        load_steps: np.ndarray | None = None,
+        threads: bool = True,
+        reference: np.ndarray | None = None,
+        pressure_rate: np.ndarray | None = None,
+        days: Sequence[int] | int = 0,
+    ) -> None:
         controller = controller or make_controller("ftc", preset.gains(), f"preset {preset.name}")
         estimator = estimator or ResidualEstimator.from_preset_table(preset.estimator)
         seeds = [seeds] if isinstance(seeds, (int, np.integer)) else list(seeds)
@@ -186,15 +228,21 @@ class ClosedLoop:
             T = int(reference.shape[0])
         n = len(seeds)
         model = model or preset
-        plant_p = (np.tile(preset.plant.pack(), (n, 1)) if plant_params is None
-                   else np.ascontiguousarray(plant_params, dtype=float))
+        plant_p = (
+            np.tile(preset.plant.pack(), (n, 1))
+            if plant_params is None
+            else np.ascontiguousarray(plant_params, dtype=float)
+        )
         if plant_p.shape != (n, preset.plant.pack().size):
             raise UsageError(f"plant_params must have shape ({n}, {preset.plant.pack().size})")
         steps = np.full((n, 2), [np.inf, 0.0]) if load_steps is None else np.ascontiguousarray(load_steps, float)
         if steps.shape != (n, 2):
             raise UsageError(f"load_steps must have shape ({n}, 2)")
-        model_p = (np.tile(model.plant.pack(), (n, 1)) if model_params is None
-                   else np.ascontiguousarray(model_params, dtype=float))
+        model_p = (
+            np.tile(model.plant.pack(), (n, 1))
+            if model_params is None
+            else np.ascontiguousarray(model_params, dtype=float)
+        )
         if model_p.shape != plant_p.shape:
             raise UsageError(f"model_params must have shape {plant_p.shape}")
         days = [int(days)] * n if isinstance(days, (int, np.integer)) else [int(d) for d in days]
@@ -210,16 +258,18 @@ class ClosedLoop:
         self.fault = np.array([[s.fault.onset, s.fault.alpha, s.fault.ct0] for s in scen])
         self.faults = np.ascontiguousarray(np.stack([fault_array(s.faults) for s in scen]))
         self.cs = np.tile(controller.initial_state(), (n, 1))
-        self._noise = [np.random.default_rng(int(seed)) for seed in seeds]      # as pressure_noise draws
+        self._noise = [np.random.default_rng(int(seed)) for seed in seeds]  # as pressure_noise draws
         y0 = float(self._ref(0, 1)[0, 0])
         if preset.bench is None:
             from fdtde.sim.loop import initial_carry
+
             x0 = np.zeros((n, 3))
             x0[:, 0] = y0
             x0[:, 2] = plant_p[:, I_FEXT] / plant_p[:, I_GA]  # static balance of the load
             self.carry = initial_carry(x0)
         else:
             from fdtde.sim.bench_loop import bench_initial_carry, bench_initial_state
+
             bench = preset.bench
             bench_p, self.bias, x0 = [], np.empty((n, 2)), np.empty((n, 5))
             for i in range(n):
@@ -234,21 +284,31 @@ class ClosedLoop:
             self._jitter = [np.random.default_rng([int(s), 7]) for s in seeds]
         self.metadata = []
         for s, seed, day in zip(scen, seeds, days):
-            md = {"source": "simulation", "software_version": __version__,
-                  "preset": preset.to_dict(), "model": model.to_dict(),
-                  "scenario": s.name, "duration_s": s.duration, "seed": int(seed),
-                  "healthy": s.healthy, "fault": s.fault.to_dict(),
-                  "faults": [f.to_dict() for f in s.fault_specs()],
-                  "reference": s.reference.to_dict(), "controller": controller.to_dict(),
-                  "estimator": estimator.to_dict(), "substeps": int(substeps),
-                  "sample_period_s": tau, "plant_kind": "bench" if preset.bench is not None else "eq6"}
+            md = {
+                "source": "simulation",
+                "software_version": __version__,
+                "preset": preset.to_dict(),
+                "model": model.to_dict(),
+                "scenario": s.name,
+                "duration_s": s.duration,
+                "seed": int(seed),
+                "healthy": s.healthy,
+                "fault": s.fault.to_dict(),
+                "faults": [f.to_dict() for f in s.fault_specs()],
+                "reference": s.reference.to_dict(),
+                "controller": controller.to_dict(),
+                "estimator": estimator.to_dict(),
+                "substeps": int(substeps),
+                "sample_period_s": tau,
+                "plant_kind": "bench" if preset.bench is not None else "eq6",
+            }
             if preset.bench is not None:
                 md["day"] = day
             self.metadata.append(md)
 
     def _ref(self, k0: int, m: int) -> np.ndarray:
         if self._reference is not None:
-            return np.ascontiguousarray(self._reference[k0:k0 + m], dtype=float)
+            return np.ascontiguousarray(self._reference[k0 : k0 + m], dtype=float)
         return np.ascontiguousarray(self.scen[0].reference.derivatives(np.arange(k0, k0 + m) * self.tau), dtype=float)
 
     @property
@@ -283,29 +343,84 @@ class ClosedLoop:
         est, ctl = self.estimator.settings(), self.controller
         if self.preset.bench is not None:
             from fdtde.sim.bench_loop import bench_closed_loop, bench_closed_loop_serial
+
             bench = self.preset.bench
             loop = bench_closed_loop if self.threads else bench_closed_loop_serial
-            loop(ctl.kernel_id, self.bench_p, self.model_p, self.fault, self.steps, self.carry, ref, noise, self.bias,
-                 self.preset.sensors.position_quantum, tau, self.substeps, bench.p_lag_s, int(bench.delay_samples),
-                 est, ctl.gains_vector(), self.cs, out, cs_out, self.faults, k0)
+            loop(
+                ctl.kernel_id,
+                self.bench_p,
+                self.model_p,
+                self.fault,
+                self.steps,
+                self.carry,
+                ref,
+                noise,
+                self.bias,
+                self.preset.sensors.position_quantum,
+                tau,
+                self.substeps,
+                bench.p_lag_s,
+                int(bench.delay_samples),
+                est,
+                ctl.gains_vector(),
+                self.cs,
+                out,
+                cs_out,
+                self.faults,
+                k0,
+            )
         else:
-            w_ext = (np.zeros((n, m)) if self._pressure_rate is None else np.ascontiguousarray(
-                np.broadcast_to(self._pressure_rate, (n, self.samples))[:, k0:k0 + m], dtype=float))
-            loop = closed_loop if self.threads else closed_loop_serial
-            loop(ctl.kernel_id, self.plant_p, self.model_p, self.fault, self.steps, self.carry, ref, noise,
-                 self.preset.sensors.position_quantum, tau, self.substeps, est, ctl.gains_vector(), self.cs,
-                 out, cs_out, w_ext, self.faults, k0)
+            w_ext = (
+                np.zeros((n, m))
+                if self._pressure_rate is None
+                else np.ascontiguousarray(
+                    np.broadcast_to(self._pressure_rate, (n, self.samples))[:, k0 : k0 + m], dtype=float
+                )
+            )
+            plain: Any = closed_loop if self.threads else closed_loop_serial
+            plain(
+                ctl.kernel_id,
+                self.plant_p,
+                self.model_p,
+                self.fault,
+                self.steps,
+                self.carry,
+                ref,
+                noise,
+                self.preset.sensors.position_quantum,
+                tau,
+                self.substeps,
+                est,
+                ctl.gains_vector(),
+                self.cs,
+                out,
+                cs_out,
+                w_ext,
+                self.faults,
+                k0,
+            )
         if not np.isfinite(out[:, O_Y]).all():
             raise UsageError("simulation diverged (non-finite position); check the preset and gains")
         offsets = None
         if self._jitter is not None:
             # the logging thread's jitter on the time stamps, per run from its noise seed
             # (a logger stamps a sample after it was taken: late, never early)
-            offsets = np.stack([np.minimum(np.abs(g.normal(0.0, self.preset.bench.stamp_jitter_s, m)), 0.4 * tau)
-                                for g in self._jitter])
+            offsets = np.stack(
+                [
+                    np.minimum(np.abs(g.normal(0.0, self.preset.bench.stamp_jitter_s, m)), 0.4 * tau)
+                    for g in self._jitter
+                ]
+            )
         self.k = k0 + m
-        return SimBatch(time=time, data=out, controller_states=cs_out, state_names=ctl.state_names,
-                        reference=ref, metadata=[dict(md) for md in self.metadata], stamp_offsets=offsets)
+        return SimBatch(
+            time=time,
+            data=out,
+            controller_states=cs_out,
+            state_names=ctl.state_names,
+            reference=ref,
+            metadata=[dict(md) for md in self.metadata],
+            stamp_offsets=offsets,
+        )
 
 
 def day_conditions(day: int, bench) -> tuple[float, np.ndarray]:

@@ -28,8 +28,8 @@ import pytest
 
 from fdtde.control import make_controller
 from fdtde.estimation.lumped_tde import ResidualEstimator
-from fdtde.model.params import (I_FC, I_FEXT, I_GA, I_GB, I_HA, I_HB, I_HC, I_HD, I_KF, I_OVL, I_PS,
-                                I_QLI, I_UMAX, load_preset)
+from fdtde.model.params import I_FC, I_FEXT, I_GA, I_GB, I_HA, I_HB, I_HC, I_HD, I_KF, I_OVL, I_PS, I_QLI, I_UMAX
+from fdtde.model.presets import load_preset
 from fdtde.sim.references import make_reference
 from fdtde.sim.scenarios import make_scenario
 from fdtde.sim.simulate import simulate

@@ -7,7 +7,8 @@ import multiprocessing as mp
 import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
+from collections.abc import Callable, Sequence
 
 from fdtde._util.atomic import write_text_atomic
 from fdtde._util.errors import UsageError
@@ -17,9 +18,14 @@ from fdtde.analysis.sweep.worker import init_worker, run_chunk, spec_key
 class Executor:
     """Runs chunk specs locally (processes) or on Dask, persisting each result."""
 
-    def __init__(self, *, workers: int | None = None, scheduler: str | None = None,
-                 state_dir: str | Path | None = None,
-                 progress: Callable[[int, str], Any] | None = None) -> None:
+    def __init__(
+        self,
+        *,
+        workers: int | None = None,
+        scheduler: str | None = None,
+        state_dir: str | Path | None = None,
+        progress: Callable[[int, str], Any] | None = None,
+    ) -> None:
         self.workers = workers or os.cpu_count() or 1
         if self.workers < 1:
             raise UsageError(f"--workers must be >= 1, got {workers}")
@@ -81,7 +87,7 @@ class Executor:
                 bar.update(1)
         if bar is not None:
             bar.close()
-        return results  # type: ignore[return-value]
+        return results
 
     def _file(self, spec: dict[str, Any]) -> Path | None:
         return self.state / f"{spec_key(spec)}.json" if self.state else None
@@ -91,7 +97,8 @@ class Executor:
             return
         if self.client is not None:
             from distributed import as_completed as dask_completed
-            futures = {self.client.submit(run_chunk, s, pure=False): i for s, i in zip(specs, idx)}
+
+            futures: dict[Any, int] = {self.client.submit(run_chunk, s, pure=False): i for s, i in zip(specs, idx)}
             for fut in dask_completed(futures):
                 try:
                     res = fut.result()
@@ -104,12 +111,13 @@ class Executor:
                 yield i, run_chunk(s)
             return
         if self._pool is None:  # one pool for every phase: workers start (and load code) once
-            self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=mp.get_context("spawn"),
-                                             initializer=init_worker)
-        futures = {self._pool.submit(run_chunk, s): i for s, i in zip(specs, idx)}
-        for fut in as_completed(futures):
+            self._pool = ProcessPoolExecutor(
+                max_workers=self.workers, mp_context=mp.get_context("spawn"), initializer=init_worker
+            )
+        pooled: dict[Any, int] = {self._pool.submit(run_chunk, s): i for s, i in zip(specs, idx)}
+        for fut in as_completed(pooled):
             try:
                 res = fut.result()
             except Exception as exc:  # the worker process died
                 res = {"ok": False, "error": f"{type(exc).__name__}: {exc}", "where": {}}
-            yield futures[fut], res
+            yield pooled[fut], res

@@ -53,14 +53,14 @@ def parse_values(text: str, name: str, *, allow_zero: bool = False) -> list[floa
         else:
             values = [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
-        raise UsageError(f"--{name} {text!r}: not a list (a,b,c) or range (lin:start:stop:num, "
-                         "log:start:stop:num)") from None
+        raise UsageError(
+            f"--{name} {text!r}: not a list (a,b,c) or range (lin:start:stop:num, log:start:stop:num)"
+        ) from None
     if not values:
         raise UsageError(f"--{name} is empty")
     for v in values:
         if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
-            raise UsageError(f"--{name}: {v:g} is not allowed (values must be "
-                             f"{'>= 0' if allow_zero else 'positive'})")
+            raise UsageError(f"--{name}: {v:g} is not allowed (values must be {'>= 0' if allow_zero else 'positive'})")
     if len(set(values)) != len(values):
         raise UsageError(f"--{name} {text!r}: repeated values")
     return values

@@ -21,8 +21,9 @@ def check_output_path(path: str | Path) -> None:
     output_format(path, (".csv", ".parquet"))
 
 
-def write_outputs(result: "SweepResult", *, output: str | Path | None, figures: str | Path | None,
-                  command: str) -> dict:
+def write_outputs(
+    result: "SweepResult", *, output: str | Path | None, figures: str | Path | None, command: str
+) -> dict:
     """Tables, figures, ``sweep.json`` and the Markdown report of a sweep; returns the JSON document.
 
     Parameters
@@ -44,6 +45,7 @@ def write_outputs(result: "SweepResult", *, output: str | Path | None, figures: 
     import json
 
     from fdtde._util.atomic import write_text_atomic
+
     doc = result.to_dict()
     if output:
         doc["tables"] = write_tables(result, output)
@@ -78,7 +80,7 @@ def write_tables(result: "SweepResult", path: str | Path) -> list[str]:
         with atomic_output(target, "wb") as fh:
             if path.suffix.lower() == ".parquet":
                 df.to_parquet(fh, index=False)
-            else:                               # a few hundred rows: pandas formats them well enough
+            else:  # a few hundred rows: pandas formats them well enough
                 fh.write(df.to_csv(index=False).encode())
         written.append(str(target))
     return written
@@ -117,31 +119,40 @@ def heatmaps(result: "SweepResult", out: str | Path) -> list[str]:
         fig, axes = subplots(2, len(dets), figsize=(4.2 * len(dets), 7), squeeze=False)
         for j, det in enumerate(dets):
             cells = [c for c in result.cells if c["controller"] == ctrl and c["detector"] == det]
-            for i, (key, label, cmap) in enumerate((("median_delay_s", "median delay [s]", "viridis_r"),
-                                                    ("miss_rate", "miss rate", "magma_r"))):
+            for i, (key, label, cmap) in enumerate(
+                (("median_delay_s", "median delay [s]", "viridis_r"), ("miss_rate", "miss rate", "magma_r"))
+            ):
                 g = _grid(cells, key, alphas, ct0s)
                 finite = np.where(np.isfinite(g), g, np.nan)
                 vmax = np.nanmax(finite) if np.isfinite(finite).any() else 1.0
                 shown = np.where(np.isinf(g), vmax, g)
                 ax = axes[i, j]
-                im = ax.imshow(shown, origin="lower", aspect="auto", cmap=cmap,
-                               vmin=0, vmax=1.0 if key == "miss_rate" else max(vmax, 1e-3))
+                im = ax.imshow(
+                    shown,
+                    origin="lower",
+                    aspect="auto",
+                    cmap=cmap,
+                    vmin=0,
+                    vmax=1.0 if key == "miss_rate" else max(vmax, 1e-3),
+                )
                 top = 1.0 if key == "miss_rate" else max(vmax, 1e-3)
                 for a in range(len(alphas)):
                     for c in range(len(ct0s)):
                         v = g[a, c]
                         txt = "miss" if np.isinf(v) else ("" if np.isnan(v) else f"{v:.2g}")
                         light = np.isfinite(v) and v < 0.5 * top  # light end of both colormaps
-                        ax.text(c, a, txt, ha="center", va="center", fontsize=6,
-                                color="k" if light else "w")
+                        ax.text(c, a, txt, ha="center", va="center", fontsize=6, color="k" if light else "w")
                 ax.set_xticks(range(len(ct0s)), [f"{c:.1e}" for c in ct0s], rotation=60, fontsize=6)
                 ax.set_yticks(range(len(alphas)), [f"{a:g}" for a in alphas], fontsize=6)
                 ax.set_xlabel(r"$C_{t0}$ [m$^3$/(s Pa$^{1/2}$)]")
                 ax.set_ylabel(r"$\alpha$ [1/s]")
                 ax.set_title(f"{det}: {label}", fontsize=9)
                 fig.colorbar(im, ax=ax, fraction=0.046, label=label)
-        fig.suptitle(f"{ctrl}: at {cfg['target_far_per_hour']:g} false alarms per healthy hour "
-                     "(\"miss\": more than half the runs undetected)", fontsize=10)
+        fig.suptitle(
+            f"{ctrl}: at {cfg['target_far_per_hour']:g} false alarms per healthy hour "
+            '("miss": more than half the runs undetected)',
+            fontsize=10,
+        )
         fig.tight_layout()
         target = Path(out) / f"heatmap_{ctrl}.png"
         with atomic_output(target, "wb") as fh:
@@ -178,8 +189,11 @@ def tradeoff_figure(result: "SweepResult", out: str | Path) -> str:
     ax.set_xlabel("measured false alarms per healthy hour (0 plotted at 1e-4)")
     ax.set_ylabel("median detection delay [s] (missing: more than half missed)")
     if ref:
-        ax.set_title(f"Trade-off at α = {ref['alpha']:g}, C_t0 = {ref['ct0']:.2g}: thresholds calibrated "
-                     "for 10 ... 0.001 alarms/h", fontsize=9)
+        ax.set_title(
+            f"Trade-off at α = {ref['alpha']:g}, C_t0 = {ref['ct0']:.2g}: thresholds calibrated "
+            "for 10 ... 0.001 alarms/h",
+            fontsize=9,
+        )
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
     fig.tight_layout()
@@ -206,41 +220,104 @@ def markdown_report(result: "SweepResult", command: str) -> str:
     from fdtde.report.markdown import fmt, md_table
 
     cfg = result.config
-    lines = ["# Detection sweep", "", f"Generated by `{command}`.", "",
-             f"Preset `{cfg['preset']}`, controllers {', '.join(cfg['controllers'])}, "
-             f"{cfg['seeds']} faulty runs per cell (fault at {cfg['onset']:g} s of {cfg['duration']:g} s), "
-             f"nuisance {'on' if cfg['nuisance'] else 'off'}"
-             f"{' (controllers keep the nominal model)' if cfg.get('mismatch') else ''}; thresholds "
-             f"calibrated by a generalized Pareto fit on {cfg['healthy_hours']:g} healthy hours per "
-             f"controller for {cfg['target_far_per_hour']:g} false alarms per hour, false alarms "
-             "counted on as many held-out healthy hours and in the pre-fault segments.", "",
-             "## False alarms at the operating threshold", "",
-             md_table(["controller", "detector", "healthy hours", "false alarms", "per hour",
-                       "runs with an alarm", "threshold"],
-                      [[h["controller"], h["detector"], fmt(h["hours"]), h["false_alarms"],
-                        fmt(h["far_per_hour"]), fmt(h["runs_with_alarm"]), fmt(h["threshold"])]
-                       for h in result.healthy]), ""]
+    lines = [
+        "# Detection sweep",
+        "",
+        f"Generated by `{command}`.",
+        "",
+        f"Preset `{cfg['preset']}`, controllers {', '.join(cfg['controllers'])}, "
+        f"{cfg['seeds']} faulty runs per cell (fault at {cfg['onset']:g} s of {cfg['duration']:g} s), "
+        f"nuisance {'on' if cfg['nuisance'] else 'off'}"
+        f"{' (controllers keep the nominal model)' if cfg.get('mismatch') else ''}; thresholds "
+        f"calibrated by a generalized Pareto fit on {cfg['healthy_hours']:g} healthy hours per "
+        f"controller for {cfg['target_far_per_hour']:g} false alarms per hour, false alarms "
+        "counted on as many held-out healthy hours and in the pre-fault segments.",
+        "",
+        "## False alarms at the operating threshold",
+        "",
+        md_table(
+            ["controller", "detector", "healthy hours", "false alarms", "per hour", "runs with an alarm", "threshold"],
+            [
+                [
+                    h["controller"],
+                    h["detector"],
+                    fmt(h["hours"]),
+                    h["false_alarms"],
+                    fmt(h["far_per_hour"]),
+                    fmt(h["runs_with_alarm"]),
+                    fmt(h["threshold"]),
+                ]
+                for h in result.healthy
+            ],
+        ),
+        "",
+    ]
     ref = result.tradeoff[0] if result.tradeoff else None
     if ref:
-        lines += [f"## Trade-off at α = {ref['alpha']:g}, C_t0 = {ref['ct0']:.3g}", "",
-                  "Each row: the threshold calibrated for the target rate, the rate measured on the "
-                  "held-out healthy hours, and the median delay (— : more than half the runs missed).", "",
-                  md_table(["controller", "detector", "target per hour", "measured per hour",
-                            "false alarms", "median delay [s]", "miss rate"],
-                           [[t["controller"], t["detector"], fmt(t["target_far_per_hour"]),
-                             fmt(t["far_per_hour"]), t["false_alarms"], fmt(t["median_delay_s"]),
-                             fmt(t["miss_rate"])] for t in result.tradeoff]), ""]
-    lines += ["## Smallest C_t0 detected in at least 95 % of runs within 5 s", "",
-              md_table(["controller", "detector", "α [1/s]", "smallest C_t0"],
-                       [[s_["controller"], s_["detector"], fmt(s_["alpha"]),
-                         fmt(s_["smallest_ct0"]) if s_["smallest_ct0"] else "none in the grid"]
-                        for s_ in result.smallest_ct0]), ""]
-    lines += ["## Figures", "",
-              "Median delay and miss rate over α × C_t0 at the operating threshold; a cell reads "
-              "'miss' when more than half of its runs went undetected:", ""]
+        lines += [
+            f"## Trade-off at α = {ref['alpha']:g}, C_t0 = {ref['ct0']:.3g}",
+            "",
+            "Each row: the threshold calibrated for the target rate, the rate measured on the "
+            "held-out healthy hours, and the median delay (— : more than half the runs missed).",
+            "",
+            md_table(
+                [
+                    "controller",
+                    "detector",
+                    "target per hour",
+                    "measured per hour",
+                    "false alarms",
+                    "median delay [s]",
+                    "miss rate",
+                ],
+                [
+                    [
+                        t["controller"],
+                        t["detector"],
+                        fmt(t["target_far_per_hour"]),
+                        fmt(t["far_per_hour"]),
+                        t["false_alarms"],
+                        fmt(t["median_delay_s"]),
+                        fmt(t["miss_rate"]),
+                    ]
+                    for t in result.tradeoff
+                ],
+            ),
+            "",
+        ]
+    lines += [
+        "## Smallest C_t0 detected in at least 95 % of runs within 5 s",
+        "",
+        md_table(
+            ["controller", "detector", "α [1/s]", "smallest C_t0"],
+            [
+                [
+                    s_["controller"],
+                    s_["detector"],
+                    fmt(s_["alpha"]),
+                    fmt(s_["smallest_ct0"]) if s_["smallest_ct0"] else "none in the grid",
+                ]
+                for s_ in result.smallest_ct0
+            ],
+        ),
+        "",
+    ]
+    lines += [
+        "## Figures",
+        "",
+        "Median delay and miss rate over α × C_t0 at the operating threshold; a cell reads "
+        "'miss' when more than half of its runs went undetected:",
+        "",
+    ]
     lines += [f"![heatmap {c}](heatmap_{c}.png)" for c in cfg["controllers"]]
-    lines += ["", "Median delay against the measured false-alarm rate, thresholds calibrated for "
-              "10, 1, 0.1, 0.01 and 0.001 alarms per hour:", "", "![trade-off](tradeoff.png)", ""]
+    lines += [
+        "",
+        "Median delay against the measured false-alarm rate, thresholds calibrated for "
+        "10, 1, 0.1, 0.01 and 0.001 alarms per hour:",
+        "",
+        "![trade-off](tradeoff.png)",
+        "",
+    ]
     if result.failures:
         lines += ["## Failed chunks", ""] + [f"* {f}" for f in result.failures] + [""]
     return "\n".join(lines)

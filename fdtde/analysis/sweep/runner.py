@@ -20,7 +20,8 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Sequence
+from typing import TYPE_CHECKING, Any
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -28,9 +29,9 @@ if TYPE_CHECKING:  # pragma: no cover
     import pandas as pd
 
 from fdtde.detect import make_detector
-from fdtde.detect.thresholds import MIN_EXCEEDANCES, pot_threshold
+from fdtde.calibration.thresholds import MIN_EXCEEDANCES, pot_threshold
 from fdtde._util.errors import CalibrationError, UsageError
-from fdtde.model.params import load_preset
+from fdtde.model.presets import load_preset
 from fdtde.analysis.sweep.executor import Executor
 from fdtde.analysis.sweep.worker import simulate_chunk
 from fdtde.estimation.residual import SETTLE_S
@@ -75,8 +76,10 @@ class SweepConfig:
         windows = self.healthy_runs * int((self.duration - self.settle_s) // self.window_s)
         if windows * (1 - POT_QUANTILE) < MIN_EXCEEDANCES - 1e-6:
             need = MIN_EXCEEDANCES / (1 - POT_QUANTILE) * self.window_s / 3600.0
-            raise UsageError(f"--healthy-hours {self.healthy_hours:g} gives {windows} windows of "
-                             f"{self.window_s:g} s; the tail fit needs about {need:.2g} h or more")
+            raise UsageError(
+                f"--healthy-hours {self.healthy_hours:g} gives {windows} windows of "
+                f"{self.window_s:g} s; the tail fit needs about {need:.2g} h or more"
+            )
 
     @property
     def targets(self) -> list[float]:
@@ -121,26 +124,45 @@ class SweepResult:
 
     def to_dict(self) -> dict[str, Any]:
         """The ``--json`` document."""
-        return {"cells": self.cells, "healthy": self.healthy, "tradeoff": self.tradeoff,
-                "smallest_ct0_95pct_within_5s": self.smallest_ct0, "thresholds": self.thresholds,
-                "failures": self.failures, "config": self.config}
+        return {
+            "cells": self.cells,
+            "healthy": self.healthy,
+            "tradeoff": self.tradeoff,
+            "smallest_ct0_95pct_within_5s": self.smallest_ct0,
+            "thresholds": self.thresholds,
+            "failures": self.failures,
+            "config": self.config,
+        }
 
     def to_dataframe(self) -> "pd.DataFrame":
         """One row per (controller, detector, α, C_t0) cell."""
         import pandas as pd
+
         return pd.DataFrame(self.cells)
 
 
 def _base_spec(cfg: SweepConfig, preset: dict, controller: str) -> dict[str, Any]:
-    return {"preset": preset, "controller": controller, "gains": cfg.gains, "duration": cfg.duration,
-            "onset": cfg.onset, "settle_s": cfg.settle_s, "window_s": cfg.window_s,
-            "base_seed": cfg.base_seed, "nuisance": cfg.nuisance, "mismatch": cfg.mismatch}
+    return {
+        "preset": preset,
+        "controller": controller,
+        "gains": cfg.gains,
+        "duration": cfg.duration,
+        "onset": cfg.onset,
+        "settle_s": cfg.settle_s,
+        "window_s": cfg.window_s,
+        "base_seed": cfg.base_seed,
+        "nuisance": cfg.nuisance,
+        "mismatch": cfg.mismatch,
+    }
 
 
-def _chunks(base: dict, kind: str, alpha: float, ct0: float, runs: int, size: int,
-            detectors: dict) -> list[dict[str, Any]]:
-    return [dict(base, kind=kind, alpha=alpha, ct0=ct0, first=first, count=min(size, runs - first),
-                 detectors=detectors) for first in range(0, runs, size)]
+def _chunks(
+    base: dict, kind: str, alpha: float, ct0: float, runs: int, size: int, detectors: dict
+) -> list[dict[str, Any]]:
+    return [
+        dict(base, kind=kind, alpha=alpha, ct0=ct0, first=first, count=min(size, runs - first), detectors=detectors)
+        for first in range(0, runs, size)
+    ]
 
 
 def fit_detectors(cfg: SweepConfig, preset: dict, controller: str) -> dict[str, dict[str, Any]]:
@@ -160,8 +182,9 @@ def fit_detectors(cfg: SweepConfig, preset: dict, controller: str) -> dict[str, 
     dict
         Fitted parameters per detector.
     """
-    spec = dict(_base_spec(cfg, preset, controller), kind="healthy-fit", alpha=0.0, ct0=0.0,
-                first=0, count=cfg.fit_runs)
+    spec = dict(
+        _base_spec(cfg, preset, controller), kind="healthy-fit", alpha=0.0, ct0=0.0, first=0, count=cfg.fit_runs
+    )
     _, residuals = simulate_chunk(spec, threads=True)
     out = {}
     for name in cfg.detectors:
@@ -193,9 +216,11 @@ def run_sweep(cfg: SweepConfig, executor: Executor) -> SweepResult:
     for ctrl in cfg.controllers:
         params = fit_detectors(cfg, preset, ctrl)
         base = _base_spec(cfg, preset, ctrl)
-        dets = {n: {"params": p} for n, p in params.items()}
-        cal = executor.run(_chunks(base, "healthy-cal", 0.0, 0.0, cfg.healthy_runs, cfg.chunk_runs, dets),
-                           f"{ctrl}: calibrating on {cfg.healthy_runs} healthy runs")
+        dets: dict[str, dict[str, Any]] = {n: {"params": p} for n, p in params.items()}
+        cal = executor.run(
+            _chunks(base, "healthy-cal", 0.0, 0.0, cfg.healthy_runs, cfg.chunk_runs, dets),
+            f"{ctrl}: calibrating on {cfg.healthy_runs} healthy runs",
+        )
         failures += [r for r in cal if not r.get("ok")]
         good = [r for r in cal if r.get("ok")]
         if not good:
@@ -205,12 +230,16 @@ def run_sweep(cfg: SweepConfig, executor: Executor) -> SweepResult:
             maxima = np.concatenate([np.asarray(r["detectors"][name]["maxima"]) for r in good])
             levels, fits = [], []
             for target in targets:
-                h, fit = pot_threshold(maxima, target_per_window=target * cfg.window_s / 3600.0,
-                                       quantile=POT_QUANTILE)
+                h, fit = pot_threshold(maxima, target_per_window=target * cfg.window_s / 3600.0, quantile=POT_QUANTILE)
                 levels.append(h)
                 fits.append(fit)
-            thresholds[ctrl][name] = {"params": params[name], "targets_per_hour": targets,
-                                      "thresholds": levels, "fits": fits, "windows": int(maxima.size)}
+            thresholds[ctrl][name] = {
+                "params": params[name],
+                "targets_per_hour": targets,
+                "thresholds": levels,
+                "fits": fits,
+                "windows": int(maxima.size),
+            }
             dets[name] = {"params": params[name], "thresholds": levels}
         measure_specs += _chunks(base, "healthy-test", 0.0, 0.0, cfg.healthy_runs, cfg.chunk_runs, dets)
         for alpha in cfg.alphas:
@@ -218,8 +247,7 @@ def run_sweep(cfg: SweepConfig, executor: Executor) -> SweepResult:
                 measure_specs += _chunks(base, "fault", alpha, ct0, cfg.seeds, cfg.chunk_runs, dets)
     measured = executor.run(measure_specs, "measuring: held-out healthy runs and the fault grid")
     failures += [dict(r["where"], error=r["error"]) for r in measured if not r.get("ok")]
-    failures = [f if "error" in f and "kind" in f else dict(f.get("where", {}), error=f.get("error"))
-                for f in failures]
+    failures = [f if "error" in f and "kind" in f else dict(f.get("where", {}), error=f.get("error")) for f in failures]
     return _aggregate(cfg, measure_specs, measured, thresholds, failures)
 
 
@@ -241,8 +269,16 @@ def _aggregate(cfg: SweepConfig, specs, results, thresholds, failures) -> SweepR
             continue
         for name, d in res["detectors"].items():
             key = (spec["controller"], name, spec["kind"], spec["alpha"], spec["ct0"])
-            a = acc.setdefault(key, {"alarms": [[] for _ in targets], "delays": [[] for _ in targets],
-                                     "before": [[] for _ in targets], "healthy_s": 0.0, "runs": 0})
+            a = acc.setdefault(
+                key,
+                {
+                    "alarms": [[] for _ in targets],
+                    "delays": [[] for _ in targets],
+                    "before": [[] for _ in targets],
+                    "healthy_s": 0.0,
+                    "runs": 0,
+                },
+            )
             for j in range(len(targets)):
                 a["alarms"][j] += d["alarms"][j]
                 a["delays"][j] += d["delays"][j]
@@ -257,7 +293,7 @@ def _aggregate(cfg: SweepConfig, specs, results, thresholds, failures) -> SweepR
             hkey = (ctrl, name, "healthy-test", 0.0, 0.0)
             fkeys = [k for k in acc if k[:3] == (ctrl, name, "fault")]
 
-            def far(j: int) -> tuple[float, int, float, float]:
+            def far(j: int, hkey=hkey, fkeys=fkeys) -> tuple[float, int, float, float]:
                 h = acc.get(hkey)
                 fa = sum(h["alarms"][j]) if h else 0
                 secs = h["healthy_s"] if h else 0.0
@@ -269,10 +305,18 @@ def _aggregate(cfg: SweepConfig, specs, results, thresholds, failures) -> SweepR
                 return hours, fa, fa / hours if hours else float("nan"), with_alarm
 
             hours, fa, rate, frac = far(j_op)
-            healthy.append({"controller": ctrl, "detector": name, "hours": round(hours, 4),
-                            "false_alarms": int(fa), "far_per_hour": rate, "runs_with_alarm": frac,
-                            "target_far_per_hour": cfg.target_far_per_hour,
-                            "threshold": thresholds[ctrl][name]["thresholds"][j_op]})
+            healthy.append(
+                {
+                    "controller": ctrl,
+                    "detector": name,
+                    "hours": round(hours, 4),
+                    "false_alarms": int(fa),
+                    "far_per_hour": rate,
+                    "runs_with_alarm": frac,
+                    "target_far_per_hour": cfg.target_far_per_hour,
+                    "threshold": thresholds[ctrl][name]["thresholds"][j_op],
+                }
+            )
             for alpha in cfg.alphas:
                 for ct0 in cfg.ct0s:
                     a = acc.get((ctrl, name, "fault", alpha, ct0))
@@ -281,41 +325,81 @@ def _aggregate(cfg: SweepConfig, specs, results, thresholds, failures) -> SweepR
                     delays = a["delays"][j_op]
                     det = [d for d in delays if d is not None]
                     within = np.mean([d is not None and d <= 5.0 for d in delays]) if delays else 0.0
-                    cells.append({"controller": ctrl, "detector": name, "alpha": alpha, "ct0": ct0,
-                                  "runs": len(delays), "detected": len(det),
-                                  "miss_rate": 1.0 - len(det) / len(delays) if delays else None,
-                                  "median_delay_s": _censored_quantile(delays, 0.5),
-                                  "p95_delay_s": _censored_quantile(delays, 0.95),
-                                  "detected_within_5s": float(within)})
+                    cells.append(
+                        {
+                            "controller": ctrl,
+                            "detector": name,
+                            "alpha": alpha,
+                            "ct0": ct0,
+                            "runs": len(delays),
+                            "detected": len(det),
+                            "miss_rate": 1.0 - len(det) / len(delays) if delays else None,
+                            "median_delay_s": _censored_quantile(delays, 0.5),
+                            "p95_delay_s": _censored_quantile(delays, 0.95),
+                            "detected_within_5s": float(within),
+                        }
+                    )
             ref = acc.get((ctrl, name, "fault", ref_alpha, ref_ct0))
             for j, target in enumerate(targets):
                 hours, fa, rate, frac = far(j)
-                tradeoff.append({"controller": ctrl, "detector": name, "target_far_per_hour": target,
-                                 "far_per_hour": rate, "false_alarms": int(fa), "hours": hours,
-                                 "alpha": ref_alpha, "ct0": ref_ct0,
-                                 "median_delay_s": _censored_quantile(ref["delays"][j], 0.5) if ref else None,
-                                 "miss_rate": (float(np.mean([d is None for d in ref["delays"][j]]))
-                                               if ref else None)})
+                tradeoff.append(
+                    {
+                        "controller": ctrl,
+                        "detector": name,
+                        "target_far_per_hour": target,
+                        "far_per_hour": rate,
+                        "false_alarms": int(fa),
+                        "hours": hours,
+                        "alpha": ref_alpha,
+                        "ct0": ref_ct0,
+                        "median_delay_s": _censored_quantile(ref["delays"][j], 0.5) if ref else None,
+                        "miss_rate": (float(np.mean([d is None for d in ref["delays"][j]])) if ref else None),
+                    }
+                )
     smallest = []
     for ctrl in cfg.controllers:
         for name in cfg.detectors:
             for alpha in cfg.alphas:
-                ok = [c["ct0"] for c in cells if (c["controller"], c["detector"], c["alpha"]) ==
-                      (ctrl, name, alpha) and c["detected_within_5s"] >= 0.95]
-                smallest.append({"controller": ctrl, "detector": name, "alpha": alpha,
-                                 "smallest_ct0": min(ok) if ok else None})
+                ok: list[Any] = [
+                    c["ct0"]
+                    for c in cells
+                    if (c["controller"], c["detector"], c["alpha"]) == (ctrl, name, alpha)
+                    and c["detected_within_5s"] >= 0.95  # type: ignore[operator]
+                ]
+                smallest.append(
+                    {"controller": ctrl, "detector": name, "alpha": alpha, "smallest_ct0": min(ok) if ok else None}
+                )
     config = asdict(cfg)
     config.pop("gains", None)
-    return SweepResult(cells=cells, healthy=healthy, tradeoff=tradeoff, smallest_ct0=smallest,
-                       thresholds=thresholds, failures=failures, config=config)
+    return SweepResult(
+        cells=cells,
+        healthy=healthy,
+        tradeoff=tradeoff,
+        smallest_ct0=smallest,
+        thresholds=thresholds,
+        failures=failures,
+        config=config,
+    )
 
 
-def sweep(*, alpha: str | Sequence[float], ct0: str | Sequence[float], seeds: int = 10,
-          controllers: str | Sequence[str] = "ftc", detectors: str | Sequence[str] = "threshold,cusum,leakage",
-          healthy_hours: float = 1.0, target_far_per_hour: float = 0.01, nuisance: bool = True,
-          mismatch: bool = False, preset: str = "paper", gains: str | Path | None = None,
-          workers: int | None = None, scheduler: str | None = None, state: str | Path | None = None,
-          progress: Callable | None = None) -> SweepResult:
+def sweep(
+    *,
+    alpha: str | Sequence[float],
+    ct0: str | Sequence[float],
+    seeds: int = 10,
+    controllers: str | Sequence[str] = "ftc",
+    detectors: str | Sequence[str] = "threshold,cusum,leakage",
+    healthy_hours: float = 1.0,
+    target_far_per_hour: float = 0.01,
+    nuisance: bool = True,
+    mismatch: bool = False,
+    preset: str = "paper",
+    gains: str | Path | None = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    state: str | Path | None = None,
+    progress: Callable | None = None,
+) -> SweepResult:
     """Detection delay and false-alarm rate over fault evolution rate α × leak size C_t0.
 
     Parameters
@@ -360,11 +444,20 @@ def sweep(*, alpha: str | Sequence[float], ct0: str | Sequence[float], seeds: in
 
     def names(v, parse):
         return parse(v) if isinstance(v, str) else parse(",".join(v))
-    cfg = SweepConfig(alphas=values(alpha, "alpha"), ct0s=values(ct0, "ct0"), seeds=seeds,
-                      controllers=names(controllers, parse_controller_list),
-                      detectors=names(detectors, parse_detector_list), healthy_hours=healthy_hours,
-                      target_far_per_hour=target_far_per_hour, nuisance=nuisance, mismatch=mismatch,
-                      preset=preset, gains=load_gains(gains) if gains else None)
+
+    cfg = SweepConfig(
+        alphas=values(alpha, "alpha"),
+        ct0s=values(ct0, "ct0"),
+        seeds=seeds,
+        controllers=names(controllers, parse_controller_list),
+        detectors=names(detectors, parse_detector_list),
+        healthy_hours=healthy_hours,
+        target_far_per_hour=target_far_per_hour,
+        nuisance=nuisance,
+        mismatch=mismatch,
+        preset=preset,
+        gains=load_gains(gains) if gains else None,
+    )
     load_preset(cfg.preset)
     ex = Executor(workers=workers, scheduler=scheduler, state_dir=state, progress=progress)
     try:

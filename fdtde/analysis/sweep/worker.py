@@ -15,12 +15,12 @@ from typing import Any
 
 import numpy as np
 
-from fdtde.detect.thresholds import window_maxima
-from fdtde.detect.detection import evaluate
+from fdtde.calibration.thresholds import window_maxima
+from fdtde.detect.stream import evaluate
 from fdtde.detect.factory import make_detector
 from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.model.fault import LeakageFault
-from fdtde.model.params import preset_from_dict
+from fdtde.model.presets import preset_from_dict
 
 from fdtde.sim.scenarios import Scenario
 from fdtde.sim.simulate import simulate
@@ -48,7 +48,7 @@ def run_seed(base_seed: int, kind: str, controller: str, alpha: float, ct0: floa
     int
     """
     key = json.dumps([int(base_seed), kind, controller, float(alpha), float(ct0), int(index)])
-    return int.from_bytes(hashlib.sha256(key.encode()).digest()[:8], "little") & (2 ** 63 - 1)
+    return int.from_bytes(hashlib.sha256(key.encode()).digest()[:8], "little") & (2**63 - 1)
 
 
 def spec_key(spec: dict[str, Any]) -> str:
@@ -74,10 +74,11 @@ def simulate_chunk(spec: dict[str, Any], *, threads: bool = False):
     from fdtde.control import make_controller
 
     preset = preset_from_dict(spec["preset"], source="sweep spec")
-    seeds = [run_seed(spec["base_seed"], spec["kind"], spec["controller"], spec["alpha"],
-                      spec["ct0"], i) for i in range(spec["first"], spec["first"] + spec["count"])]
-    fault = LeakageFault(onset=spec["onset"], alpha=spec["alpha"] if spec["alpha"] > 0 else 1.0,
-                         ct0=spec["ct0"])
+    seeds = [
+        run_seed(spec["base_seed"], spec["kind"], spec["controller"], spec["alpha"], spec["ct0"], i)
+        for i in range(spec["first"], spec["first"] + spec["count"])
+    ]
+    fault = LeakageFault(onset=spec["onset"], alpha=spec["alpha"] if spec["alpha"] > 0 else 1.0, ct0=spec["ct0"])
     scen = Scenario(name=spec["kind"], fault=fault, duration=spec["duration"])
     kw: dict[str, Any] = {}
     if spec["nuisance"]:
@@ -86,10 +87,20 @@ def simulate_chunk(spec: dict[str, Any], *, threads: bool = False):
             kw["model_params"] = kw["plant_params"]  # each unit's model identified
     est = ResidualEstimator.from_preset_table(preset.estimator)
     # a bench preset's slow conditions (oil temperature, sensor biases) get a day per run, from its identity
-    days = [run_seed(spec["base_seed"], "day:" + spec["kind"], spec["controller"], spec["alpha"], spec["ct0"], i)
-            % 100_000 for i in range(spec["first"], spec["first"] + spec["count"])]
-    batch = simulate(preset, scen, seeds=seeds, controller=make_controller(spec["controller"], preset.gains(spec.get("gains"))),
-                     estimator=est, threads=threads, days=days, **kw)
+    days = [
+        run_seed(spec["base_seed"], "day:" + spec["kind"], spec["controller"], spec["alpha"], spec["ct0"], i) % 100_000
+        for i in range(spec["first"], spec["first"] + spec["count"])
+    ]
+    batch = simulate(
+        preset,
+        scen,
+        seeds=seeds,
+        controller=make_controller(spec["controller"], preset.gains(spec.get("gains"))),
+        estimator=est,
+        threads=threads,
+        days=days,
+        **kw,
+    )
     return batch, batch.residuals(preset, est, kw.get("model_params"))
 
 
@@ -102,15 +113,17 @@ def _chunk(spec: dict[str, Any]) -> dict[str, Any]:
     tau = float(t[1] - t[0])
     for name, d in spec["detectors"].items():
         det = make_detector(name, d["params"])
-        scores = [det.score(r) for r in residuals]          # one statistic per run, many thresholds
+        scores = [det.score(r) for r in residuals]  # one statistic per run, many thresholds
         if spec["kind"] == "healthy-cal":
             maxima = [window_maxima(t, sc.statistic, window, settle) for sc in scores]
             out["detectors"][name] = {"maxima": np.concatenate(maxima).tolist()}
             continue
         res: dict[str, Any] = {"alarms": [], "delays": [], "before": []}
         for h in d["thresholds"]:
-            found = [evaluate(r, det, h, settle_s=settle, onset_s=onset, score=sc, keep_series=False, level=False)
-                     for r, sc in zip(residuals, scores)]
+            found = [
+                evaluate(r, det, h, settle_s=settle, onset_s=onset, score=sc, keep_series=False, level=False)
+                for r, sc in zip(residuals, scores)
+            ]
             if onset is None:
                 res["alarms"].append([f.alarms for f in found])
                 res["delays"].append([])
@@ -132,12 +145,16 @@ def run_chunk(spec: dict[str, Any]) -> dict[str, Any]:
         result["ok"] = True
         return result
     except Exception as exc:  # a crash in one chunk must not stop the sweep
-        return {"ok": False, "error": f"{type(exc).__name__}: {exc}",
-                "where": {k: spec[k] for k in ("kind", "controller", "alpha", "ct0", "first", "count")},
-                "traceback": traceback.format_exc(limit=5)}
+        return {
+            "ok": False,
+            "error": f"{type(exc).__name__}: {exc}",
+            "where": {k: spec[k] for k in ("kind", "controller", "alpha", "ct0", "first", "count")},
+            "traceback": traceback.format_exc(limit=5),
+        }
 
 
 def init_worker() -> None:
     """Process-pool initializer: one Numba thread per worker process."""
     import numba
+
     numba.set_num_threads(1)

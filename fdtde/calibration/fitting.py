@@ -1,28 +1,29 @@
 """Fit a calibration on healthy records: the detector, its threshold μ, the envelope, the leak sizer and the bank.
 
-Every step reads the records chunk by chunk (:mod:`fdtde.detect.healthy`), so a day-long healthy
+Every step reads the records chunk by chunk (:mod:`fdtde.calibration.healthy`), so a day-long healthy
 log calibrates in bounded memory and the result does not depend on how the records are cut:
 :func:`calibrate` takes residual records, :func:`calibrate_runs` logs (paths, runs or
 :class:`~fdtde.io.chunks.LogChunks`), :func:`calibrate_bank` the diagnosis bank's own threshold.
-The calibration methods themselves are described in :mod:`fdtde.detect.calibration`.
+The calibration methods themselves are described in :mod:`fdtde.calibration.result`.
 """
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
+from collections.abc import Sequence
 
 import numpy as np
 
 from fdtde._util.errors import CalibrationError
 from fdtde.detect.base import Detector
-from fdtde.detect.calibration import Calibration, CalibrationSettings
-from fdtde.detect.envelope import learn_envelope
-from fdtde.detect.healthy import HealthyRecords
+from fdtde.calibration.result import Calibration, CalibrationSettings
+from fdtde.calibration.envelope import learn_envelope
+from fdtde.detect.records import HealthyRecords
 from fdtde.detect.leakage import LeakageDetector
 from fdtde.detect.threshold import ThresholdDetector
-from fdtde.detect.thresholds import WindowMaxima, threshold_from_maxima
+from fdtde.calibration.thresholds import WindowMaxima, threshold_from_maxima
 from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.estimation.residual import Residual
 from fdtde.io.chunks import LogChunks
@@ -30,11 +31,15 @@ from fdtde.io.run import Run
 from fdtde.model.params import Preset
 
 
-def calibrate(residuals: "Sequence[Residual] | HealthyRecords", inputs: list[dict[str, Any]],
-              settings: CalibrationSettings, detector: Detector | None = None) -> Calibration:
+def calibrate_residuals(
+    residuals: "Sequence[Residual] | HealthyRecords",
+    inputs: list[dict[str, Any]],
+    settings: CalibrationSettings,
+    detector: Detector | None = None,
+) -> Calibration:
     """Fit ``detector`` on healthy residuals and compute its threshold μ.
 
-    Every step reads the records chunk by chunk (:mod:`fdtde.detect.healthy`): the fits' exact
+    Every step reads the records chunk by chunk (:mod:`fdtde.calibration.healthy`): the fits' exact
     quantiles and least squares, the window maxima, the envelope; memory does not grow with the
     records' length, and the result does not depend on how they are cut.
 
@@ -63,12 +68,12 @@ def calibrate(residuals: "Sequence[Residual] | HealthyRecords", inputs: list[dic
     if not len(h):
         raise CalibrationError("no healthy input to calibrate on")
     if not isinstance(residuals, HealthyRecords):
-        _same_estimator(h.first_chunks())      # records in memory: checked before any work
+        _same_estimator(h.first_chunks())  # records in memory: checked before any work
     detector = detector or ThresholdDetector()
     s = settings
     detector.fit(h, settle_s=s.settle_s)
     peaks, maxima, healthy_s = [], [], 0.0
-    for rec in h:                               # one pass: the statistic's peaks and window maxima
+    for rec in h:  # one pass: the statistic's peaks and window maxima
         state, wm, kept, peak, period = detector.start(), WindowMaxima(s.window_s, s.settle_s), 0, -np.inf, 1.0
         for r in rec:
             z = detector.score_chunk(r, state).statistic
@@ -83,12 +88,16 @@ def calibrate(residuals: "Sequence[Residual] | HealthyRecords", inputs: list[dic
         healthy_s += kept * period
         peaks.append(peak)
         maxima.append(wm.result(period))
-    firsts = h.first_chunks()                   # after a full pass: kept (a short log) or one chunk read
+    firsts = h.first_chunks()  # after a full pass: kept (a short log) or one chunk read
     _same_estimator(firsts)
     wmax = np.concatenate(maxima) if maxima else np.empty(0)
-    stats = {"runs": len(h), "duration_s": round(healthy_s, 6),
-             "max_abs": max(peaks) if peaks else None, "windows": int(wmax.size),
-             "window_max_median": float(np.median(wmax)) if wmax.size else None}
+    stats = {
+        "runs": len(h),
+        "duration_s": round(healthy_s, 6),
+        "max_abs": max(peaks) if peaks else None,
+        "windows": int(wmax.size),
+        "window_max_median": float(np.median(wmax)) if wmax.size else None,
+    }
     if not peaks:
         raise CalibrationError("no healthy signal after the settling time")
     mu, expected = threshold_from_maxima(s.method, s, peaks, wmax, healthy_s)
@@ -96,11 +105,19 @@ def calibrate(residuals: "Sequence[Residual] | HealthyRecords", inputs: list[dic
     if detector.score(firsts[0]).size is None and all(r.p_l is not None for r in firsts):
         # the leak size Ĉ_t ± σ reported beside this detector, its healthy bias learned here too
         sizer = LeakageDetector().fit(h, settle_s=s.settle_s).params()
-    return Calibration(sizer=sizer, mu=mu, method=s.method, settings=s.to_dict(),
-                       detector_spec={"name": detector.name, "params": detector.params()},
-                       estimator=firsts[0].estimator.to_dict(),
-                       model=firsts[0].model.to_dict(), inputs=inputs, healthy=stats,
-                       expected=expected, envelope=learn_envelope(h, settle_s=s.settle_s))
+    return Calibration(
+        sizer=sizer,
+        mu=mu,
+        method=s.method,
+        settings=s.to_dict(),
+        detector_spec={"name": detector.name, "params": detector.params()},
+        estimator=firsts[0].estimator.to_dict(),
+        model=firsts[0].model.to_dict(),
+        inputs=inputs,
+        healthy=stats,
+        expected=expected,
+        envelope=learn_envelope(h, settle_s=s.settle_s),
+    )
 
 
 def _same_estimator(firsts: Sequence[Residual]) -> None:
@@ -113,20 +130,27 @@ def _describe_fault(metadata: dict[str, Any]) -> str:
     return f"scenario {metadata.get('scenario', '?')}, C_t0 = {f.get('ct0', '?')}"
 
 
-def calibrate_runs(runs: Sequence[Run | LogChunks | str | Path], *, detector: str | Detector = "threshold",
-                   settings: CalibrationSettings | None = None, preset: str | Preset | None = None,
-                   estimator: ResidualEstimator | None = None, map: str | Path | None = None,
-                   repair: bool = False, salvage: bool = False) -> Calibration:
+def calibrate_runs(
+    runs: Sequence[Run | LogChunks | str | Path],
+    *,
+    detector: str | Detector = "threshold",
+    settings: CalibrationSettings | None = None,
+    preset: str | Preset | None = None,
+    estimator: ResidualEstimator | None = None,
+    map: str | Path | None = None,
+    repair: bool = False,
+    salvage: bool = False,
+) -> Calibration:
     """Calibrate a detector on healthy logs (paths or runs): residuals, fit, threshold.
 
-    A log is read chunk by chunk (:func:`fdtde.io.chunks.open_log`) and again for each pass the
-    fits need (a log of up to :data:`fdtde.detect.healthy.KEEP_SAMPLES` samples has its residual
+    A log is read chunk by chunk (:func:`fdtde.io.reader.open_log`) and again for each pass the
+    fits need (a log of up to :data:`fdtde.detect.records.KEEP_SAMPLES` samples has its residual
     kept between passes): a day-long healthy log calibrates in bounded memory.
 
     Parameters
     ----------
     runs : sequence of Run, LogChunks, str or Path
-        Healthy logs; paths are opened with :func:`fdtde.io.chunks.open_log`. A log read from a
+        Healthy logs; paths are opened with :func:`fdtde.io.reader.open_log`. A log read from a
         file is recorded with its path and SHA-256.
     detector : str or Detector
         ``"threshold"`` (the paper's ``|δ̂| > μ``), ``"cusum"``, ``"leakage"``, or an unfitted detector.
@@ -139,7 +163,7 @@ def calibrate_runs(runs: Sequence[Run | LogChunks | str | Path], *, detector: st
     map : path, optional
         Signal map for logs of other tools.
     repair, salvage : bool
-        Passed to :func:`fdtde.io.load.load_log`.
+        Passed to :func:`fdtde.io.reader.load_log`.
 
     Returns
     -------
@@ -152,11 +176,11 @@ def calibrate_runs(runs: Sequence[Run | LogChunks | str | Path], *, detector: st
     """
     from fdtde._util.files import sha256_of
     from fdtde.detect.factory import make_detector
-    from fdtde.detect.healthy import LogResiduals
+    from fdtde.calibration.healthy import HealthyLog
     from fdtde.estimation.residual import estimator_of, model_of
-    from fdtde.io.chunks import open_log
+    from fdtde.io.reader import open_log
 
-    records: list[LogResiduals] = []
+    records: list[HealthyLog] = []
     for item in runs:
         if isinstance(item, Run):
             path = item.report.path if item.report else None
@@ -165,46 +189,66 @@ def calibrate_runs(runs: Sequence[Run | LogChunks | str | Path], *, detector: st
             path, log = (item.report.path if item.report is not None else None), item
         else:
             path = str(item)
-            log = open_log(item, map=map, preset=preset if isinstance(preset, str) else None,
-                           repair=repair, salvage=salvage)
+            log = open_log(
+                item, map=map, preset=preset if isinstance(preset, str) else None, repair=repair, salvage=salvage
+            )
         name = path or f"run {len(records)}"
         if log.metadata.get("healthy") is not None and not log.metadata["healthy"]:
-            raise CalibrationError(f"{name}: its metadata says the run is faulty ({_describe_fault(log.metadata)}); "
-                                   "calibrate on healthy runs only")
+            raise CalibrationError(
+                f"{name}: its metadata says the run is faulty ({_describe_fault(log.metadata)}); "
+                "calibrate on healthy runs only"
+            )
         # a log read through a map carries the preset it was read with
         chosen = preset if preset is not None or "map" not in log.metadata else None
         model = model_of(log, chosen)
         problems = model.plant.physical_problems()
         if problems:
-            raise CalibrationError(f"{name}: the model {model.name!r} is non-physical ({'; '.join(problems)}); "
-                                   "calibrate with a physical preset")
+            raise CalibrationError(
+                f"{name}: the model {model.name!r} is non-physical ({'; '.join(problems)}); "
+                "calibrate with a physical preset"
+            )
         if records and model.plant != records[0].model.plant:
-            raise CalibrationError(f"{name}: recorded with other model parameters than the first "
-                                   "input; pass a preset to use one model for all")
-        records.append(LogResiduals(log, model, estimator or estimator_of(log, model, explicit=chosen is not None),
-                                    path=path))
+            raise CalibrationError(
+                f"{name}: recorded with other model parameters than the first "
+                "input; pass a preset to use one model for all"
+            )
+        records.append(
+            HealthyLog(log, model, estimator or estimator_of(log, model, explicit=chosen is not None), path=path)
+        )
     det = make_detector(detector) if isinstance(detector, str) else detector
-    cal = calibrate(HealthyRecords(records), [], settings or CalibrationSettings(), det)
-    cal.inputs = [{"path": r.path, "sha256": sha256_of(r.path) if r.path else None, "samples": r.samples,
-                   "duration_s": float(r.t_last - r.t_first),
-                    "scenario": r.log.metadata.get("scenario"), "seed": r.log.metadata.get("seed"),
-                   "profile": (r.log.metadata.get("reference") or {}).get("type"),
-                   "healthy_in_metadata": (None if r.log.metadata.get("healthy") is None
-                                           else bool(r.log.metadata["healthy"]))}
-                  for r in records]
-    cal.bank = calibrate_bank([r.raw() for r in records], records[0].model.plant, settle_s=cal.settle_s,
-                              command_delay=int(cal.estimator.get("command_delay", 0)))
+    cal = calibrate_residuals(HealthyRecords(records), [], settings or CalibrationSettings(), det)
+    cal.inputs = [
+        {
+            "path": r.path,
+            "sha256": sha256_of(r.path) if r.path else None,
+            "samples": r.samples,
+            "duration_s": float(r.t_last - r.t_first),
+            "scenario": r.log.metadata.get("scenario"),
+            "seed": r.log.metadata.get("seed"),
+            "profile": (r.log.metadata.get("reference") or {}).get("type"),
+            "healthy_in_metadata": (None if r.log.metadata.get("healthy") is None else bool(r.log.metadata["healthy"])),
+        }
+        for r in records
+    ]
+    cal.bank = calibrate_bank(
+        [r.raw() for r in records],
+        records[0].model.plant,
+        settle_s=cal.settle_s,
+        command_delay=int(cal.estimator.get("command_delay", 0)),
+    )
     # the reference profiles the healthy logs followed (where the logs say), for the report
     cal.envelope["profiles"] = sorted({i["profile"] for i in cal.inputs if i["profile"]})
     return cal
 
 
-def calibrate_bank(runs: Sequence[Run | LogChunks], plant, *, settle_s: float, command_delay: int = 0) -> dict[str, Any]:
-    """The diagnosis bank's own change threshold from healthy logs (:mod:`fdtde.detect.bank_scan`).
+def calibrate_bank(
+    runs: Sequence[Run | LogChunks], plant, *, settle_s: float, command_delay: int = 0
+) -> dict[str, Any]:
+    """The diagnosis bank's own change threshold from healthy logs (:mod:`fdtde.diagnosis.bank_scan`).
 
-    A log longer than :data:`fdtde.detect.diagnosis.WHOLE_SAMPLES` is scanned in consecutive
+    A log longer than :data:`fdtde.diagnosis.bank.WHOLE_SAMPLES` is scanned in consecutive
     stretches of that many samples, each with its own healthy segment at its start: what
-    :func:`fdtde.detect.diagnosis.diagnose` scans of a long log is a window no longer than one.
+    :func:`fdtde.diagnosis.bank.diagnose` scans of a long log is a window no longer than one.
 
     Parameters
     ----------
@@ -220,14 +264,18 @@ def calibrate_bank(runs: Sequence[Run | LogChunks], plant, *, settle_s: float, c
     Returns
     -------
     dict
-        :func:`fdtde.detect.bank_scan.threshold_from`'s; empty when no log is long enough.
+        :func:`fdtde.diagnosis.bank_scan.threshold_from`'s; empty when no log is long enough.
     """
-    from fdtde.detect.bank_scan import threshold_from
-    from fdtde.detect.diagnosis import WHOLE_SAMPLES, bank_healthy_max
+    from fdtde.diagnosis.bank_scan import threshold_from
+    from fdtde.diagnosis.bank import WHOLE_SAMPLES, bank_healthy_max
+
     out = []
     for r in runs:
         parts = [r] if isinstance(r, Run) else r.stretches(WHOLE_SAMPLES)
-        vals = [v for v in (bank_healthy_max(p, plant, settle_s=settle_s, command_delay=command_delay)
-                            for p in parts) if v is not None]
+        vals = [
+            v
+            for v in (bank_healthy_max(p, plant, settle_s=settle_s, command_delay=command_delay) for p in parts)
+            if v is not None
+        ]
         out.append(max(vals) if vals else None)
     return threshold_from(out)

@@ -47,7 +47,7 @@ from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.estimation.residual import SETTLE_S, Residual, compute_residual
 from fdtde.io.chunks import LogChunks
 from fdtde.io.run import Run
-from fdtde.model.params import preset_from_dict
+from fdtde.model.presets import preset_from_dict
 
 METHODS = ("max-margin", "quantile", "pot")
 FORMAT = "fdtde-calibration/1"
@@ -119,8 +119,9 @@ class CalibrationSettings:
         if self.method == "quantile":
             d.update(quantile=self.quantile, window_s=self.window_s)
         elif self.method == "pot":
-            d.update(target_far_per_hour=self.target_far_per_hour, window_s=self.window_s,
-                     pot_quantile=self.pot_quantile)
+            d.update(
+                target_far_per_hour=self.target_far_per_hour, window_s=self.window_s, pot_quantile=self.pot_quantile
+            )
         else:
             d.update(min_healthy_s=self.min_healthy_s)
         return d
@@ -143,7 +144,7 @@ class Calibration:
     sizer: dict[str, Any] = field(default_factory=dict)
     bank: dict[str, Any] = field(default_factory=dict)
     software_version: str = __version__
-    created: str = field(default_factory=lambda: _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"))
+    created: str = field(default_factory=lambda: _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"))
 
     @property
     def settle_s(self) -> float:
@@ -153,6 +154,7 @@ class Calibration:
     def detector(self) -> Detector:
         """The fitted detector this calibration is for (its threshold is :attr:`mu`)."""
         from fdtde.detect.factory import make_detector
+
         return make_detector(self.detector_spec["name"], self.detector_spec.get("params"))
 
     def residual(self, run: Run, *, path: str | None = None) -> Residual:
@@ -169,11 +171,15 @@ class Calibration:
         -------
         Residual
         """
-        return compute_residual(run, preset=preset_from_dict(self.model, source="calibration"),
-                                estimator=ResidualEstimator.from_dict(self.estimator), path=path)
+        return compute_residual(
+            run,
+            preset=preset_from_dict(self.model, source="calibration"),
+            estimator=ResidualEstimator.from_dict(self.estimator),
+            path=path,
+        )
 
     def diagnose(self, run: Run | LogChunks, *, window_s: float = 3.0, path: str | None = None, detection=None):
-        """Which fault a log's alarm is, and its size (:func:`fdtde.detect.diagnosis.diagnose`).
+        """Which fault a log's alarm is, and its size (:func:`fdtde.diagnosis.bank.diagnose`).
 
         Parameters
         ----------
@@ -190,7 +196,8 @@ class Calibration:
         -------
         Diagnosis
         """
-        from fdtde.detect.diagnosis import diagnose
+        from fdtde.diagnosis.bank import diagnose
+
         return diagnose(run, self, window_s=window_s, path=path, detection=detection)
 
     def coverage_warnings(self, target_far_per_hour: float | None = None) -> list[str]:
@@ -209,29 +216,40 @@ class Calibration:
         list of str
             One line per warning; empty when the data cover what they should.
         """
-        from fdtde.detect.envelope import unseen_conditions
+        from fdtde.detect.conditions import unseen_conditions
+
         out = []
-        what = {"at_rest": "rest (|speed| < 0.5 mm/s for 0.3 s or more)",
-                "breakaway": "break away from rest"}
+        what = {"at_rest": "rest (|speed| < 0.5 mm/s for 0.3 s or more)", "breakaway": "break away from rest"}
         for c in unseen_conditions(self.envelope):
-            out.append(f"the healthy logs never {what.get(c, c)}: a later log's samples there are outside "
-                       "calibration and its alarms there are not reported as a leak; calibrate on healthy logs "
-                       "that do (a profile with holds)")
+            out.append(
+                f"the healthy logs never {what.get(c, c)}: a later log's samples there are outside "
+                "calibration and its alarms there are not reported as a leak; calibrate on healthy logs "
+                "that do (a profile with holds)"
+            )
         target = target_far_per_hour or self.settings.get("target_far_per_hour") or 0.1
         hours = float(self.healthy.get("duration_s", 0.0)) / 3600.0
         need = 3.0 / target
         if hours < need:
-            out.append(f"{hours:.2f} h of healthy data verify a false-alarm rate only down to "
-                       f"{3.0 / max(hours, 1e-9):.3g} per hour; {target:g} per hour needs {need:.3g} h "
-                       f"({need - hours:.3g} h more)")
+            out.append(
+                f"{hours:.2f} h of healthy data verify a false-alarm rate only down to "
+                f"{3.0 / max(hours, 1e-9):.3g} per hour; {target:g} per hour needs {need:.3g} h "
+                f"({need - hours:.3g} h more)"
+            )
         return out
 
-    def evaluate(self, run: Run | Residual | LogChunks, *, size: bool = False, path: str | None = None,
-                 keep_series: bool = True, on_chunk=None) -> Detection:
+    def evaluate(
+        self,
+        run: Run | Residual | LogChunks,
+        *,
+        size: bool = False,
+        path: str | None = None,
+        keep_series: bool = True,
+        on_chunk=None,
+    ) -> Detection:
         """Alarms of a log against this calibration (what ``fdtde detect`` reports).
 
         The log is processed in chunks (:mod:`fdtde.detect.stream`): a log read with
-        :func:`fdtde.io.chunks.open_log` in bounded memory, whatever its length.
+        :func:`fdtde.io.reader.open_log` in bounded memory, whatever its length.
 
         Parameters
         ----------
@@ -255,35 +273,60 @@ class Calibration:
         from fdtde.detect.stream import DetectionStream
         from fdtde.estimation.residual import ResidualStream
         from fdtde.io.chunks import chunks_of
+
         meta = {} if isinstance(run, Residual) else run.metadata
         det = self.detector()
         sizer = None
-        if size and det.name != "leakage":       # Ĉ_t ± σ beside another detector's statistic
+        if size and det.name != "leakage":  # Ĉ_t ± σ beside another detector's statistic
             sizer = LeakageDetector(**{"bias": 0.0, **self.sizer})
         healthy = meta.get("healthy")
         fault = meta.get("fault") if healthy is False else None
-        stream = DetectionStream(det, self.mu, settle_s=self.settle_s, onset_s=fault.get("onset_s") if fault else None,
-                                 envelope=self.envelope, sizer=sizer, keep_series=keep_series)
+        stream = DetectionStream(
+            det,
+            self.mu,
+            settle_s=self.settle_s,
+            onset_s=fault.get("onset_s") if fault else None,
+            envelope=self.envelope,
+            sizer=sizer,
+            keep_series=keep_series,
+        )
         if isinstance(run, Residual):
             stream.push(run)
         else:
-            rs = ResidualStream(preset_from_dict(self.model, source="calibration"),
-                                ResidualEstimator.from_dict(self.estimator), path=path)
-            for chunk in (chunks_of(run) if isinstance(run, Run) else run):
+            rs = ResidualStream(
+                preset_from_dict(self.model, source="calibration"),
+                ResidualEstimator.from_dict(self.estimator),
+                path=path,
+            )
+            for chunk in chunks_of(run) if isinstance(run, Run) else run:
                 cols = stream.push(rs.push(chunk))
                 if on_chunk is not None:
                     on_chunk(chunk, cols)
-        return stream.result(fault=fault, healthy_in_metadata=None if healthy is None else bool(healthy),
-                             input=None if path is None else str(path))
+        return stream.result(
+            fault=fault,
+            healthy_in_metadata=None if healthy is None else bool(healthy),
+            input=None if path is None else str(path),
+        )
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary."""
-        return {"format": FORMAT, "mu": self.mu, "method": self.method, "settings": self.settings,
-                "detector": self.detector_spec,
-                "expected": self.expected, "healthy": self.healthy, "inputs": self.inputs,
-                "estimator": self.estimator, "preset": self.model, "envelope": self.envelope,
-                "sizer": self.sizer, "bank": self.bank,
-                "software_version": self.software_version, "created": self.created}
+        return {
+            "format": FORMAT,
+            "mu": self.mu,
+            "method": self.method,
+            "settings": self.settings,
+            "detector": self.detector_spec,
+            "expected": self.expected,
+            "healthy": self.healthy,
+            "inputs": self.inputs,
+            "estimator": self.estimator,
+            "preset": self.model,
+            "envelope": self.envelope,
+            "sizer": self.sizer,
+            "bank": self.bank,
+            "software_version": self.software_version,
+            "created": self.created,
+        }
 
     def save(self, path: str | Path) -> None:
         """Write the calibration file atomically.
@@ -315,13 +358,22 @@ def load_calibration(path: str | Path) -> Calibration:
         raise InputError(f"not an fdtde calibration file (format must be {FORMAT!r})", path=path)
     try:
         mu = float(d["mu"])
-        cal = Calibration(mu=mu, method=d["method"], settings=d["settings"],
-                          detector_spec=d.get("detector", {"name": "threshold", "params": {}}),
-                          estimator=d["estimator"],
-                          model=d["preset"], inputs=d["inputs"], healthy=d["healthy"],
-                          expected=d["expected"], envelope=d.get("envelope", {}), sizer=d.get("sizer", {}),
-                          bank=d.get("bank", {}),
-                          software_version=d["software_version"], created=d["created"])
+        cal = Calibration(
+            mu=mu,
+            method=d["method"],
+            settings=d["settings"],
+            detector_spec=d.get("detector", {"name": "threshold", "params": {}}),
+            estimator=d["estimator"],
+            model=d["preset"],
+            inputs=d["inputs"],
+            healthy=d["healthy"],
+            expected=d["expected"],
+            envelope=d.get("envelope", {}),
+            sizer=d.get("sizer", {}),
+            bank=d.get("bank", {}),
+            software_version=d["software_version"],
+            created=d["created"],
+        )
         ResidualEstimator.from_dict(cal.estimator)
         cal.detector()
     except (KeyError, TypeError, ValueError, UsageError) as exc:

@@ -1,6 +1,6 @@
 """Thresholds from healthy window maxima: the max-margin, quantile and pot (GPD tail) rules.
 
-See :mod:`fdtde.detect.calibration` for what each method means and when to use it.
+See :mod:`fdtde.calibration.result` for what each method means and when to use it.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import numpy as np
 from fdtde._util.errors import CalibrationError
 
 if TYPE_CHECKING:  # pragma: no cover
-    from fdtde.detect.calibration import CalibrationSettings
+    from fdtde.calibration.result import CalibrationSettings
 
 #: the pot method needs at least this many window maxima above its quantile level
 MIN_EXCEEDANCES = 30
@@ -128,20 +128,28 @@ def pot_threshold(maxima: np.ndarray, *, target_per_window: float, quantile: flo
     u = float(np.quantile(maxima, quantile))
     exc = maxima[maxima > u] - u
     if exc.size < MIN_EXCEEDANCES:
-        raise CalibrationError(f"pot needs at least {MIN_EXCEEDANCES} window maxima above the "
-                               f"{quantile:g} quantile; the inputs give {exc.size} "
-                               f"({maxima.size} windows): add healthy data")
+        raise CalibrationError(
+            f"pot needs at least {MIN_EXCEEDANCES} window maxima above the "
+            f"{quantile:g} quantile; the inputs give {exc.size} "
+            f"({maxima.size} windows): add healthy data"
+        )
     p_u = exc.size / maxima.size
     if target_per_window >= p_u:
         return float(np.quantile(maxima, 1.0 - target_per_window)), {"u": u, "p_u": p_u, "fit": "empirical"}
     shape, _, scale = genpareto.fit(exc, floc=0.0)
     level = u + float(genpareto.ppf(1.0 - target_per_window / p_u, shape, loc=0.0, scale=scale))
-    return level, {"u": u, "p_u": p_u, "gpd_shape": float(shape), "gpd_scale": float(scale),
-                   "exceedances": int(exc.size)}
+    return level, {
+        "u": u,
+        "p_u": p_u,
+        "gpd_shape": float(shape),
+        "gpd_scale": float(scale),
+        "exceedances": int(exc.size),
+    }
 
 
-def threshold_from_maxima(method: str, s: "CalibrationSettings", peaks: list[float], wmax: np.ndarray,
-                          healthy_s: float) -> tuple[float, dict[str, Any]]:
+def threshold_from_maxima(
+    method: str, s: "CalibrationSettings", peaks: list[float], wmax: np.ndarray, healthy_s: float
+) -> tuple[float, dict[str, Any]]:
     """μ and the expected false-alarm information from run peaks and window maxima of ``z``.
 
     Parameters
@@ -165,33 +173,48 @@ def threshold_from_maxima(method: str, s: "CalibrationSettings", peaks: list[flo
     expected: dict[str, Any] = {}
     if method == "max-margin":
         if healthy_s < s.min_healthy_s:
-            raise CalibrationError(f"max-margin needs at least {s.min_healthy_s:g} s of healthy signal "
-                                   f"after the first {s.settle_s:g} s; got {healthy_s:.1f} s")
+            raise CalibrationError(
+                f"max-margin needs at least {s.min_healthy_s:g} s of healthy signal "
+                f"after the first {s.settle_s:g} s; got {healthy_s:.1f} s"
+            )
         mu = s.margin * max(peaks)
-        expected["note"] = ("above every healthy sample seen; the false-alarm rate is not "
-                            "estimated by this method (use quantile or pot, and more healthy data)")
+        expected["note"] = (
+            "above every healthy sample seen; the false-alarm rate is not "
+            "estimated by this method (use quantile or pot, and more healthy data)"
+        )
     elif method == "quantile":
         need = int(math.ceil(1.0 / (1.0 - s.quantile) - 1e-9))
         if wmax.size < need:
-            raise CalibrationError(f"quantile q = {s.quantile:g} needs at least {need} windows of "
-                                   f"{s.window_s:g} s; the inputs give {wmax.size}")
+            raise CalibrationError(
+                f"quantile q = {s.quantile:g} needs at least {need} windows of "
+                f"{s.window_s:g} s; the inputs give {wmax.size}"
+            )
         mu = s.margin * float(np.quantile(wmax, s.quantile))
         p_exceed = float(np.mean(wmax > mu))
-        expected.update(window_exceedance=p_exceed, far_per_hour=p_exceed * 3600.0 / s.window_s,
-                        note="fraction of healthy calibration windows above mu, as a rate")
+        expected.update(
+            window_exceedance=p_exceed,
+            far_per_hour=p_exceed * 3600.0 / s.window_s,
+            note="fraction of healthy calibration windows above mu, as a rate",
+        )
     else:
         p = s.target_far_per_hour * s.window_s / 3600.0
         try:
             level, fit = pot_threshold(wmax, target_per_window=p, quantile=s.pot_quantile)
-        except CalibrationError as exc:            # say it in hours of healthy data
+        except CalibrationError as exc:  # say it in hours of healthy data
             need_h = MIN_EXCEEDANCES / (1.0 - s.pot_quantile) * s.window_s / 3600.0
             base = exc.message.replace(": add healthy data", "")
-            raise CalibrationError(f"{base}; the inputs hold {healthy_s / 3600.0:.2f} h of healthy signal and pot "
-                                   f"needs about {need_h:.2f} h (windows of {s.window_s:g} s): add "
-                                   f"{max(0.0, need_h - healthy_s / 3600.0):.2f} h of healthy logs") from None
+            raise CalibrationError(
+                f"{base}; the inputs hold {healthy_s / 3600.0:.2f} h of healthy signal and pot "
+                f"needs about {need_h:.2f} h (windows of {s.window_s:g} s): add "
+                f"{max(0.0, need_h - healthy_s / 3600.0):.2f} h of healthy logs"
+            ) from None
         mu = s.margin * level
-        expected.update(far_per_hour=s.target_far_per_hour, window_exceedance=p, fit=fit,
-                        note="generalized Pareto tail of healthy window maxima")
+        expected.update(
+            far_per_hour=s.target_far_per_hour,
+            window_exceedance=p,
+            fit=fit,
+            note="generalized Pareto tail of healthy window maxima",
+        )
     if not (math.isfinite(mu) and mu > 0):
         raise CalibrationError(f"calibration gave mu = {mu}; the healthy statistic is all zero or invalid")
     return float(mu), expected

@@ -14,8 +14,9 @@ if TYPE_CHECKING:  # pragma: no cover
     from fdtde.sim.simulate import SimBatch
 
 
-def write_comparison_figures(cmp: "Comparison", out: str | Path, *, mu: float | None = None,
-                             paper_mu: float | None = None) -> list[str]:
+def write_comparison_figures(
+    cmp: "Comparison", out: str | Path, *, mu: float | None = None, paper_mu: float | None = None
+) -> list[str]:
     """Figures like the paper's Figs. 3-5 and 11 for one scenario; returns the file names.
 
     Parameters
@@ -40,8 +41,7 @@ def write_comparison_figures(cmp: "Comparison", out: str | Path, *, mu: float | 
         names.append(controllers_figure(cmp, out / f"fig_scenario{s}_controllers.png"))
     ftcs = {k: b for k, b in cmp.traces.items() if k.startswith("ftc")}
     if "ftc" in ftcs and mu is not None:
-        names.append(residual_panel_figure(ftcs["ftc"], mu, paper_mu, s,
-                                           out / f"fig_scenario{s}_residual.png"))
+        names.append(residual_panel_figure(ftcs["ftc"], mu, paper_mu, s, out / f"fig_scenario{s}_residual.png"))
     if ftcs:
         names.append(adaptive_gain_figure(ftcs, s, out / f"fig_scenario{s}_adaptive_gain.png"))
     return names
@@ -89,8 +89,7 @@ def controllers_figure(cmp: "Comparison", path: Path) -> str:
     return _save(fig, path)
 
 
-def residual_panel_figure(batch: "SimBatch", mu: float, paper_mu: float, scenario: int,
-                          path: Path) -> str:
+def residual_panel_figure(batch: "SimBatch", mu: float, paper_mu: float, scenario: int, path: Path) -> str:
     """The FTC's δ̂ against the calibrated μ and the paper's μ = 150 (Fig. 3).
 
     Parameters
@@ -116,10 +115,16 @@ def residual_panel_figure(batch: "SimBatch", mu: float, paper_mu: float, scenari
     ax.plot(t, batch.signal("delta_hat")[0], lw=0.6, label=r"$\hat\delta$ (FTC's TDE)")
     ax.plot(t, batch.signal("delta")[0], "k", lw=0.8, alpha=0.6, label=r"true $\delta$")
     for sign in (1, -1):
-        ax.axhline(sign * mu, color="tab:red", ls="--", lw=1,
-                   label=rf"calibrated $\mu$ = {mu:.1f}" if sign > 0 else None)
-        ax.axhline(sign * paper_mu, color="tab:gray", ls=":", lw=1,
-                   label=rf"paper's $\mu$ = {paper_mu:g}" if sign > 0 else None)
+        ax.axhline(
+            sign * mu, color="tab:red", ls="--", lw=1, label=rf"calibrated $\mu$ = {mu:.1f}" if sign > 0 else None
+        )
+        ax.axhline(
+            sign * paper_mu,
+            color="tab:gray",
+            ls=":",
+            lw=1,
+            label=rf"paper's $\mu$ = {paper_mu:g}" if sign > 0 else None,
+        )
     ax.set_xlabel("time [s]")
     ax.set_ylabel(r"$\hat\delta$ [m/s$^3$]")
     ax.set_title(f"Scenario {scenario}: lumped disturbance estimate (Fig. 3)", fontsize=10)

@@ -1,7 +1,7 @@
 """Which faults the logged sensors (y, P1, P2, u) can tell apart: structurally, and on a given log.
 
 **Structural** (from the model's structure alone): each fault enters a set of the three residual
-equations of :mod:`fdtde.detect.signatures` (its column of the fault signature matrix). A fault
+equations of :mod:`fdtde.diagnosis.equations` (its column of the fault signature matrix). A fault
 entering none is not detectable; two faults with different sets are structurally isolable; two
 with the same set can only be told apart by the *shape* of their signatures over time, which
 depends on how the log excites the actuator.
@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from fdtde.detect.signatures import EQUATIONS
+from fdtde.diagnosis.equations import EQUATIONS
 from fdtde.model.faults import ALL
 
 #: the fault signature matrix: equations each fault enters (docs/diagnosis.md)
@@ -57,7 +57,7 @@ def structural(two_chambers: bool = True) -> dict[str, Any]:
     pairs = []
     for a, b in combinations(ALL, 2):
         sa, sb = set(fsm[a]), set(fsm[b])
-        verdict = ("isolable" if sa != sb else "only by signature shape")
+        verdict = "isolable" if sa != sb else "only by signature shape"
         pairs.append([a, b, verdict])
     return {"equations": list(EQUATIONS), "matrix": {f: list(v) for f, v in fsm.items()}, "pairs": pairs}
 
@@ -67,8 +67,8 @@ def on_log(res, plant, base: slice, win: slice) -> list[list[Any]]:
 
     Parameters
     ----------
-    res : Residuals
-        :func:`~fdtde.detect.signatures.residual_equations` of the log.
+    res : EquationResiduals
+        :func:`~fdtde.diagnosis.equations.residual_equations` of the log.
     plant : EhaParams
         The model.
     base, win : slice
@@ -79,7 +79,8 @@ def on_log(res, plant, base: slice, win: slice) -> list[list[Any]]:
     list of [str, str, float, str]
         ``[a, b, |cos|, "isolable" | "not isolable on this log"]``.
     """
-    from fdtde.detect.signatures import signatures
+    from fdtde.diagnosis.signatures import signatures
+
     sig = signatures(res, plant)
     sd = np.array([float(np.std(res.r[base, j])) or 1.0 for j in range(len(EQUATIONS))])
     vec = {f: (s[win, :, 0] / sd).ravel() for f, s in sig.items()}

@@ -4,9 +4,9 @@
 
 1. the calibration's detector says whether and when there is an alarm (inside the calibration
    envelope; an alarm outside it is not a fault diagnosis: ``"unknown"``) — or the bank itself, when
-   the calibration learned its threshold and it sees the change first (:mod:`fdtde.detect.bank_scan`;
+   the calibration learned its threshold and it sees the change first (:mod:`fdtde.diagnosis.bank_scan`;
    ``detected_by``);
-2. the three residual equations of the log (:mod:`fdtde.detect.signatures`) are learned where it is
+2. the three residual equations of the log (:mod:`fdtde.diagnosis.equations`) are learned where it is
    still healthy — the first ``BASELINE_S`` after settling, ending 0.5 s before the alarm at the latest
    (a detector that alarms late must not put the fault into it), regressed per equation on what a healthy bench
    adds to the model (an offset, viscous and Coulomb friction: ``[1, ẏ, tanh(ẏ/1 mm/s)]``) — and
@@ -33,13 +33,14 @@ from typing import Any
 
 import numpy as np
 
-from fdtde.detect.bank_scan import SCAN_S, first_change, held_max, scan
-from fdtde.detect.envelope import V_HOLD
-from fdtde.detect.signatures import EQUATIONS, log_residuals, signatures
+from fdtde.diagnosis.bank_scan import SCAN_S, first_change, held_max, scan
+from fdtde.detect.conditions import V_HOLD
+from fdtde.diagnosis.equations import EQUATIONS, equation_residuals
+from fdtde.diagnosis.signatures import signatures
 from fdtde.estimation.residual import SETTLE_S
 from fdtde.io.chunks import LogChunks
 from fdtde.model.faults import UNITS
-from fdtde.model.params import preset_from_dict
+from fdtde.model.presets import preset_from_dict
 
 MIN_SCORE = 30.0
 MIN_EXPLAINED = 0.2
@@ -66,9 +67,15 @@ MIN_BASELINE_S = 2.0
 WHOLE_SAMPLES = 1 << 20
 BEFORE_S = 60.0
 
-PHYSICAL = {"internal-leakage": (0.0, np.inf), "external-leakage": (0.0, np.inf), "valve-gain-loss": (0.0, 1.0),
-            "supply-pressure-drop": (0.0, 1.0), "friction-increase": (0.0, np.inf),
-            "pressure-sensor-bias": (-np.inf, np.inf), "position-sensor-drift": (-np.inf, np.inf)}
+PHYSICAL = {
+    "internal-leakage": (0.0, np.inf),
+    "external-leakage": (0.0, np.inf),
+    "valve-gain-loss": (0.0, 1.0),
+    "supply-pressure-drop": (0.0, 1.0),
+    "friction-increase": (0.0, np.inf),
+    "pressure-sensor-bias": (-np.inf, np.inf),
+    "position-sensor-drift": (-np.inf, np.inf),
+}
 
 
 @dataclass
@@ -94,7 +101,7 @@ class Diagnosis:
         the healthy segment, and its change is underestimated (docs/detection.md).
     detected_by : str or None
         ``"detector"`` (the calibration's) or ``"bank"`` (the residual equations saw the change
-        first, :mod:`fdtde.detect.bank_scan`).
+        first, :mod:`fdtde.diagnosis.bank_scan`).
     """
 
     diagnosis: str
@@ -109,10 +116,17 @@ class Diagnosis:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready."""
-        return {"diagnosis": self.diagnosis, "candidates": self.candidates, "first_alarm_s": self.first_alarm_s,
-                "isolated_at_s": self.isolated_at_s, "reason": self.reason,
-                "indistinguishable": self.indistinguishable, "window_s": self.window_s,
-                "onset_s": self.onset_s, "detected_by": self.detected_by}
+        return {
+            "diagnosis": self.diagnosis,
+            "candidates": self.candidates,
+            "first_alarm_s": self.first_alarm_s,
+            "isolated_at_s": self.isolated_at_s,
+            "reason": self.reason,
+            "indistinguishable": self.indistinguishable,
+            "window_s": self.window_s,
+            "onset_s": self.onset_s,
+            "detected_by": self.detected_by,
+        }
 
 
 def _nuisance(res, sl) -> np.ndarray:
@@ -137,14 +151,14 @@ def whiten(res, plant, base: slice, sl: slice, sigs: dict | None = None):
 
     Parameters
     ----------
-    res : Residuals
-        :func:`~fdtde.detect.signatures.residual_equations` of the log.
+    res : EquationResiduals
+        :func:`~fdtde.diagnosis.equations.residual_equations` of the log.
     plant : EhaParams
         The model.
     base, sl : slice
         Sample ranges: healthy, and judged.
     sigs : dict, optional
-        :func:`~fdtde.detect.signatures.signatures` of ``res``, when already computed.
+        :func:`~fdtde.diagnosis.signatures.signatures` of ``res``, when already computed.
 
     Returns
     -------
@@ -168,13 +182,13 @@ def whiten(res, plant, base: slice, sl: slice, sigs: dict | None = None):
         full = res.r[:, j]
         floor = SD_FLOOR * 1.4826 * float(np.median(np.abs(full - np.median(full))))
         sd = max(float(np.std(eb)), floor) or 1.0
-        if not np.any(full):               # an equation the log cannot have (eq. 6's chamber rate)
+        if not np.any(full):  # an equation the log cannot have (eq. 6's chamber rate)
             W[:, j], y[:, j] = 0.0, 0.0
             continue
         c = _ar1_factor(eb / sd)
         # per sample: the healthy spread, and where the equation's model error grows with the
         # operating point (res.model_error), that too
-        W[:, j] = np.sqrt(c) / np.sqrt(sd ** 2 + res.model_error[sl, j] ** 2)
+        W[:, j] = np.sqrt(c) / np.sqrt(sd**2 + res.model_error[sl, j] ** 2)
         y[:, j] = (res.r[sl, j] - Xw @ coef) * W[:, j]
         c_sum += c
     cols = {name: s[sl] * W[:, :, None] for name, s in sigs.items()}
@@ -186,14 +200,14 @@ def fit_bank(res, plant, base: slice, win: slice, sigs: dict | None = None) -> l
 
     Parameters
     ----------
-    res : Residuals
-        :func:`~fdtde.detect.signatures.residual_equations` of the log.
+    res : EquationResiduals
+        :func:`~fdtde.diagnosis.equations.residual_equations` of the log.
     plant : EhaParams
         The model.
     base, win : slice
         Sample ranges: healthy, and after the alarm.
     sigs : dict, optional
-        :func:`~fdtde.detect.signatures.signatures` of ``res``, when already computed.
+        :func:`~fdtde.diagnosis.signatures.signatures` of ``res``, when already computed.
 
     Returns
     -------
@@ -219,13 +233,21 @@ def fit_bank(res, plant, base: slice, win: slice, sigs: dict | None = None) -> l
         size = float(theta[0])
         lo, hi = PHYSICAL[name]
         physical = lo < size < hi
-        if name == "friction-increase":             # reported as the factor k
+        if name == "friction-increase":  # reported as the factor k
             size, lo_ci, hi_ci = 1.0 + size, 1.0 + size - 1.96 * se, 1.0 + size + 1.96 * se
         else:
             lo_ci, hi_ci = size - 1.96 * se, size + 1.96 * se
-        out.append({"fault": name, "size": size, "size_ci95": [lo_ci, hi_ci], "unit": UNITS[name],
-                    "score": glr - S.shape[1] * np.log(max(n_eff, 2.0)), "explained": glr / ssr0 if ssr0 else 0.0,
-                    "physical": bool(physical)})
+        out.append(
+            {
+                "fault": name,
+                "size": size,
+                "size_ci95": [lo_ci, hi_ci],
+                "unit": UNITS[name],
+                "score": glr - S.shape[1] * np.log(max(n_eff, 2.0)),
+                "explained": glr / ssr0 if ssr0 else 0.0,
+                "physical": bool(physical),
+            }
+        )
     _supply_from_level(out, res, plant, base, win)
     out.sort(key=lambda c: (c["physical"], c["score"]), reverse=True)
     return out
@@ -267,12 +289,28 @@ def decide(cands: list[dict[str, Any]]) -> tuple[str, str, list[str]]:
         return "unknown", "no hypothesis has a physical size", []
     best = phys[0]
     if best["score"] < MIN_SCORE or best["explained"] < MIN_EXPLAINED:
-        return "unknown", (f"no hypothesis explains the change (best {best['fault']}: score {best['score']:.1f}, "
-                           f"{best['explained']:.0%} explained)"), []
+        return (
+            "unknown",
+            (
+                f"no hypothesis explains the change (best {best['fault']}: score {best['score']:.1f}, "
+                f"{best['explained']:.0%} explained)"
+            ),
+            [],
+        )
     if len(phys) > 1 and phys[1]["score"] > best["score"] - max(MARGIN, REL_MARGIN * best["score"]):
-        return "unknown", (f"{best['fault']} and {phys[1]['fault']} explain it alike on this log "
-                           f"(scores {best['score']:.1f}, {phys[1]['score']:.1f})"), [best["fault"], phys[1]["fault"]]
-    return best["fault"], f"{best['fault']} explains {best['explained']:.0%} of the change (score {best['score']:.1f})", []
+        return (
+            "unknown",
+            (
+                f"{best['fault']} and {phys[1]['fault']} explain it alike on this log "
+                f"(scores {best['score']:.1f}, {phys[1]['score']:.1f})"
+            ),
+            [best["fault"], phys[1]["fault"]],
+        )
+    return (
+        best["fault"],
+        f"{best['fault']} explains {best['explained']:.0%} of the change (score {best['score']:.1f})",
+        [],
+    )
 
 
 def diagnose(run, calibration, *, window_s: float = 3.0, path: str | None = None, detection=None) -> Diagnosis:
@@ -300,7 +338,7 @@ def diagnose(run, calibration, *, window_s: float = 3.0, path: str | None = None
     -------
     Diagnosis
     """
-    if isinstance(run, LogChunks):                # a log read chunk by chunk: whole if short, else the window
+    if isinstance(run, LogChunks):  # a log read chunk by chunk: whole if short, else the window
         det = detection if detection is not None else calibration.evaluate(run, path=path, keep_series=False)
         times = det.alarm_events.times[~det.alarm_outside_calibration]
         if det.samples <= WHOLE_SAMPLES:
@@ -309,26 +347,39 @@ def diagnose(run, calibration, *, window_s: float = 3.0, path: str | None = None
             t_a = float(times[0])
             run = run.window(max(0.0, t_a - BEFORE_S), t_a + window_s + 1.0)
         elif not det.alarms:
-            return Diagnosis("healthy", window_s=window_s,
-                             reason=f"no alarm (the bank scans a log of over {WHOLE_SAMPLES} samples only around "
-                                    "an alarm of the detector)")
+            return Diagnosis(
+                "healthy",
+                window_s=window_s,
+                reason=f"no alarm (the bank scans a log of over {WHOLE_SAMPLES} samples only around "
+                "an alarm of the detector)",
+            )
         detection = det
     det = detection if detection is not None else calibration.evaluate(run, path=path)
     times = det.alarm_events.times[~det.alarm_outside_calibration]
     if det.alarms and times.size == 0:
-        return Diagnosis("unknown", window_s=window_s,
-                         reason=f"{det.alarms} alarm(s), all outside the calibration envelope: not a fault diagnosis")
+        return Diagnosis(
+            "unknown",
+            window_s=window_s,
+            reason=f"{det.alarms} alarm(s), all outside the calibration envelope: not a fault diagnosis",
+        )
     t_det = float(times[0]) if times.size else None
     model = preset_from_dict(calibration.model, source="calibration")
-    res = log_residuals(run, model.plant, command_delay=int(calibration.estimator.get("command_delay", 0)))
+    res = equation_residuals(run, model.plant, command_delay=int(calibration.estimator.get("command_delay", 0)))
     t = res.time
     b0, b1 = healthy_segment(t, calibration.settle_s, t_det)
     if t[min(b1, t.size - 1)] - t[min(b0, t.size - 1)] < MIN_BASELINE_S:
         if t_det is None:
-            return Diagnosis("healthy", window_s=window_s,
-                             reason=f"no alarm (the log is too short for the bank: under {MIN_BASELINE_S:g} s after settling)")
-        return Diagnosis("unknown", first_alarm_s=t_det, window_s=window_s,
-                         reason=f"less than {MIN_BASELINE_S:g} s of healthy log before the alarm to learn its residuals on")
+            return Diagnosis(
+                "healthy",
+                window_s=window_s,
+                reason=f"no alarm (the log is too short for the bank: under {MIN_BASELINE_S:g} s after settling)",
+            )
+        return Diagnosis(
+            "unknown",
+            first_alarm_s=t_det,
+            window_s=window_s,
+            reason=f"less than {MIN_BASELINE_S:g} s of healthy log before the alarm to learn its residuals on",
+        )
     base = slice(b0, b1)
     sigs = signatures(res, model.plant, damping=measured_damping(res, model.plant, base))
     threshold = (calibration.bank or {}).get("threshold")
@@ -345,8 +396,13 @@ def diagnose(run, calibration, *, window_s: float = 3.0, path: str | None = None
         return Diagnosis("healthy", window_s=window_s, reason="no alarm, and no change in the residual equations")
     w1 = int(np.searchsorted(t, t_alarm + window_s))
     if w1 - int(np.searchsorted(t, t_alarm)) < 20:
-        return Diagnosis("unknown", first_alarm_s=t_alarm, window_s=window_s, detected_by=detected_by,
-                         reason="the log ends too soon after the alarm to isolate")
+        return Diagnosis(
+            "unknown",
+            first_alarm_s=t_alarm,
+            window_s=window_s,
+            detected_by=detected_by,
+            reason="the log ends too soon after the alarm to isolate",
+        )
     onset = t_alarm
     w0 = int(np.searchsorted(t, t_alarm))
     cands = fit_bank(res, model.plant, base, slice(w0, w1), sigs)
@@ -361,10 +417,17 @@ def diagnose(run, calibration, *, window_s: float = 3.0, path: str | None = None
             settled = settled if settled is not None else float(end)
         else:
             settled = None
-    return Diagnosis(name, candidates=[{k: c[k] for k in ("fault", "size", "size_ci95", "unit", "score")}
-                                       for c in cands],
-                     first_alarm_s=t_alarm, isolated_at_s=settled, reason=why, indistinguishable=same,
-                     window_s=window_s, onset_s=onset, detected_by=detected_by)
+    return Diagnosis(
+        name,
+        candidates=[{k: c[k] for k in ("fault", "size", "size_ci95", "unit", "score")} for c in cands],
+        first_alarm_s=t_alarm,
+        isolated_at_s=settled,
+        reason=why,
+        indistinguishable=same,
+        window_s=window_s,
+        onset_s=onset,
+        detected_by=detected_by,
+    )
 
 
 def measured_damping(res, plant, base: slice) -> float | None:
@@ -376,7 +439,7 @@ def measured_damping(res, plant, base: slice) -> float | None:
 
     Parameters
     ----------
-    res : Residuals
+    res : EquationResiduals
     plant : EhaParams
     base : slice
 
@@ -417,18 +480,18 @@ def healthy_segment(t: np.ndarray, settle_s: float, t_alarm: float | None = None
 
 
 def bank_scores(res, plant, base: slice, sigs: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """The bank's best physical score on every window of ``SCAN_S`` after ``base`` (:mod:`~fdtde.detect.bank_scan`).
+    """The bank's best physical score on every window of ``SCAN_S`` after ``base`` (:mod:`~fdtde.diagnosis.bank_scan`).
 
     Parameters
     ----------
-    res : Residuals
+    res : EquationResiduals
         The log's residual equations.
     plant : EhaParams
         The model.
     base : slice
         The healthy segment.
     sigs : dict, optional
-        :func:`~fdtde.detect.signatures.signatures` of ``res``.
+        :func:`~fdtde.diagnosis.signatures.signatures` of ``res``.
 
     Returns
     -------
@@ -463,7 +526,7 @@ def covered(res, base: slice, sl: slice, plant) -> np.ndarray:
 
     Parameters
     ----------
-    res : Residuals
+    res : EquationResiduals
     base, sl : slice
         The healthy segment and the judged samples.
     plant : EhaParams
@@ -472,7 +535,7 @@ def covered(res, base: slice, sl: slice, plant) -> np.ndarray:
     Returns
     -------
     ndarray, shape (n, 3)
-        Per equation (:data:`~fdtde.detect.signatures.EQUATIONS`): 1.0 where judged, else 0.0.
+        Per equation (:data:`~fdtde.diagnosis.equations.EQUATIONS`): 1.0 where judged, else 0.0.
         The mechanics need only the motion; the hydraulics and chamber rate the valve in range too.
     """
     vb = res.v[base]
@@ -486,7 +549,7 @@ def covered(res, base: slice, sl: slice, plant) -> np.ndarray:
 
 
 def bank_healthy_max(run, plant, *, settle_s: float, command_delay: int = 0) -> float | None:
-    """Highest held bank score on a healthy log (what :func:`fdtde.detect.bank_scan.threshold_from` needs).
+    """Highest held bank score on a healthy log (what :func:`fdtde.diagnosis.bank_scan.threshold_from` needs).
 
     Parameters
     ----------
@@ -504,7 +567,7 @@ def bank_healthy_max(run, plant, *, settle_s: float, command_delay: int = 0) -> 
     float or None
         None when the log is too short for the bank.
     """
-    res = log_residuals(run, plant, command_delay=command_delay)
+    res = equation_residuals(run, plant, command_delay=command_delay)
     b0, b1 = healthy_segment(res.time, settle_s)
     if b1 - b0 < 2 or res.time[min(b1, res.time.size - 1)] - res.time[b0] < MIN_BASELINE_S:
         return None

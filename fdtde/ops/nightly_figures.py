@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Sequence
+from typing import TYPE_CHECKING
+from collections.abc import Sequence
 
 from fdtde._util.figure import subplots
 import numpy as np  # noqa: E402
@@ -21,8 +22,9 @@ def _save(fig, path: Path) -> None:
         fig.savefig(fh, format="png", dpi=90)
 
 
-def detection_figure(det: "Detection", name: str, path: str | Path, *, onset_s: float | None = None,
-                     preview=None) -> None:
+def detection_figure(
+    det: "Detection", name: str, path: str | Path, *, onset_s: float | None = None, preview=None
+) -> None:
     """The detector statistic against μ (alarms and onset marked) above Ĉ_t ± σ.
 
     Parameters
@@ -58,7 +60,7 @@ def detection_figure(det: "Detection", name: str, path: str | Path, *, onset_s: 
     if size is not None:
         ax.fill_between(t, size - size_std, size + size_std, alpha=0.3, label="± σ")
         ax.plot(t, size, lw=0.8, label="Ĉ_t")
-        late = t >= det.settle_s                      # the filter's start-up variance is not of interest
+        late = t >= det.settle_s  # the filter's start-up variance is not of interest
         if late.any():
             lo = float(np.min(size[late] - size_std[late]))
             hi = float(np.max(size[late] + size_std[late]))
@@ -73,9 +75,22 @@ def detection_figure(det: "Detection", name: str, path: str | Path, *, onset_s: 
     _save(fig, Path(path))
 
 
-def trend_figure(x: np.ndarray, c: np.ndarray, s: np.ndarray, nights: Sequence[str], counts: Sequence[int],
-                 level: Sequence[float], *, limit: float, fc: "Forecast", fit_from: float | None, day0: str,
-                 ref_level: float | None, detector: str, path: str | Path) -> None:
+def trend_figure(
+    x: np.ndarray,
+    c: np.ndarray,
+    s: np.ndarray,
+    nights: Sequence[str],
+    counts: Sequence[int],
+    level: Sequence[float],
+    *,
+    limit: float,
+    fc: "Forecast",
+    fit_from: float | None,
+    day0: str,
+    ref_level: float | None,
+    detector: str,
+    path: str | Path,
+) -> None:
     """Ĉ_t per log with ±2σ and the forecast line, alarms per night, the healthy level against μ.
 
     Parameters
@@ -110,8 +125,12 @@ def trend_figure(x: np.ndarray, c: np.ndarray, s: np.ndarray, nights: Sequence[s
     ax.axhline(limit, color="tab:red", ls="--", label="maintenance limit")
     if fc.reach_day is not None and fc.slope is not None and fit_from is not None:
         xs = np.linspace(fit_from, max(x.max(), fc.reach_day), 50)
-        ax.plot(xs, fc.slope * xs + fc.intercept, "k:",
-                label=f"trend over {fc.points} logs: limit at day {fc.reach_day:.1f}")
+        ax.plot(
+            xs,
+            fc.slope * xs + fc.intercept,
+            "k:",
+            label=f"trend over {fc.points} logs: limit at day {fc.reach_day:.1f}",
+        )
     ax.set_ylabel("Ĉ_t [m³/(s·Pa½)]")
     ax.set_xlabel(f"days since {day0}")
     ax.legend(fontsize=7)
@@ -120,8 +139,9 @@ def trend_figure(x: np.ndarray, c: np.ndarray, s: np.ndarray, nights: Sequence[s
     axes[1].legend(fontsize=7)
     axes[2].plot(list(nights), level, "o-", label="0.95 quantile of the statistic, logs without alarm")
     if ref_level:
-        axes[2].axhline(ref_level, color="tab:gray", ls="--",
-                        label="calibration: median window maximum of the statistic")
+        axes[2].axhline(
+            ref_level, color="tab:gray", ls="--", label="calibration: median window maximum of the statistic"
+        )
     axes[2].axhline(1.0, color="tab:red", ls=":", label="threshold μ")
     axes[2].set_ylabel(f"{detector} statistic / μ [1]")
     axes[2].legend(fontsize=7)

@@ -20,11 +20,10 @@ report, but a leak itself pushes them out (``MOTION``).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from fdtde.estimation.residual import SETTLE_S
 
 if TYPE_CHECKING:  # pragma: no cover
     from fdtde.estimation.residual import Residual
@@ -47,11 +46,14 @@ CONDITIONS = ("at_rest", "breakaway")
 MOTION = ("speed_m_s", "acceleration_m_s2")
 
 
-def _columns(res: "Residual") -> dict[str, np.ndarray]:
+def envelope_columns(res: "Residual") -> dict[str, np.ndarray]:
     nan = np.full(res.time.shape, np.nan)
-    return {"speed_m_s": res.psi[:, 1], "acceleration_m_s2": res.psi[:, 2],
-            "load_pressure_pa": res.p_l if res.p_l is not None else nan,
-            "command_v": res.u if res.u is not None else nan}
+    return {
+        "speed_m_s": res.psi[:, 1],
+        "acceleration_m_s2": res.psi[:, 2],
+        "load_pressure_pa": res.p_l if res.p_l is not None else nan,
+        "command_v": res.u if res.u is not None else nan,
+    }
 
 
 def conditions(res: "Residual") -> dict[str, np.ndarray]:
@@ -126,49 +128,6 @@ def conditions_chunk(t: np.ndarray, v: np.ndarray, state: ConditionState) -> dic
     return {"at_rest": at_rest, "breakaway": breakaway}
 
 
-def learn_envelope(residuals: Sequence["Residual"], *, settle_s: float = SETTLE_S) -> dict[str, Any]:
-    """The operating envelope of healthy residuals.
-
-    Parameters
-    ----------
-    residuals : sequence of Residual or HealthyRecords
-        The calibration's healthy records (read twice: exact quantiles in bounded memory).
-    settle_s : float
-        Samples before this time [s] are not used.
-
-    Returns
-    -------
-    dict
-        ``speed_m_s``, ``acceleration_m_s2``, ``load_pressure_pa``, ``command_v``: low and high
-        bounds; ``conditions``: the share of samples at rest and breaking away.
-    """
-    from fdtde._util.exact_quantile import exact_quantiles
-    from fdtde.detect.healthy import HealthyRecords
-    h = HealthyRecords.of(residuals)
-    n, seen = [0], dict.fromkeys(CONDITIONS, 0)
-
-    def passes(k: int):
-        for r, _ in h.chunks():
-            keep = r.time >= settle_s
-            if k == 0:                          # the conditions' shares, counted on the first pass
-                n[0] += int(np.count_nonzero(keep))
-                cond = conditions(r)
-                for c in CONDITIONS:
-                    seen[c] += int(np.count_nonzero(cond[c][keep]))
-            cols = _columns(r)
-            yield {key: cols[key][keep] for key in QUANTITIES}
-    qs = exact_quantiles(passes, dict.fromkeys(QUANTITIES, [ENVELOPE_QUANTILE, 1 - ENVELOPE_QUANTILE]))
-    out: dict[str, Any] = {}
-    for key in QUANTITIES:
-        if qs[key] is None:
-            continue
-        lo, hi = qs[key]
-        pad = MARGIN * (hi - lo)
-        out[key] = [float(lo - pad), float(hi + pad)]
-    out["conditions"] = {c: seen[c] / n[0] if n[0] else 0.0 for c in CONDITIONS}
-    return out
-
-
 def unseen_conditions(envelope: dict[str, Any]) -> list[str]:
     """Conditions the calibration covered less than :data:`MIN_CONDITION` of.
 
@@ -198,7 +157,7 @@ def outside(res: "Residual", envelope: dict[str, Any]) -> np.ndarray:
     -------
     ndarray of bool, shape (T,)
     """
-    cols = _columns(res)
+    cols = envelope_columns(res)
     mask = np.zeros(res.time.shape, dtype=bool)
     for key, bounds in envelope.items():
         v = cols.get(key) if key in MOTION else None

@@ -3,8 +3,8 @@
 The calibration's detector watches δ̂ alone; a friction increase or a chamber leaking to tank can
 move the mechanics or chamber-rate residual by hundreds of healthy spreads while δ̂ stays inside its
 band (the controller absorbs it). :func:`scan` therefore scores each fault hypothesis of
-:mod:`fdtde.detect.signatures` on the window of ``SCAN_S`` ending at each sample, against the same
-healthy segment and whitening as :func:`fdtde.detect.diagnosis.fit_bank`, and
+:mod:`fdtde.diagnosis.equations` on the window of ``SCAN_S`` ending at each sample, against the same
+healthy segment and whitening as :func:`fdtde.diagnosis.bank.fit_bank`, and
 :func:`first_change` returns the first time any *physical* hypothesis scores above the threshold
 for ``HOLD_S`` on end. The threshold is learned at calibration (:func:`threshold_from`):
 ``MARGIN`` times the highest held score over the healthy logs, each scanned from its own healthy
@@ -38,9 +38,15 @@ def _window_sums(x: np.ndarray, n: int) -> np.ndarray:
     return out
 
 
-def scan(y: np.ndarray, cols: dict[str, np.ndarray], n_eff_per_sample: float, window: int,
-         physical: dict[str, tuple[float, float]], judged: np.ndarray | None = None,
-         min_share: float = 0.5) -> np.ndarray:
+def scan(
+    y: np.ndarray,
+    cols: dict[str, np.ndarray],
+    n_eff_per_sample: float,
+    window: int,
+    physical: dict[str, tuple[float, float]],
+    judged: np.ndarray | None = None,
+    min_share: float = 0.5,
+) -> np.ndarray:
     """Best physical hypothesis score of the window ending at each sample.
 
     Parameters
@@ -49,7 +55,7 @@ def scan(y: np.ndarray, cols: dict[str, np.ndarray], n_eff_per_sample: float, wi
         Whitened residual change per equation.
     cols : dict of str to ndarray, shape (T, E, 1)
         Whitened signature of each hypothesis (one column: its size; every fault of
-        :mod:`fdtde.detect.signatures` has one).
+        :mod:`fdtde.diagnosis.equations` has one).
     n_eff_per_sample : float
         Effective samples per time sample (AR(1)-corrected, summed over the equations).
     window : int
@@ -75,7 +81,7 @@ def scan(y: np.ndarray, cols: dict[str, np.ndarray], n_eff_per_sample: float, wi
     if judged is None:
         judged = np.ones((T, E))
     y = y * judged
-    active = (_window_sums(judged, window) >= min_share * window).astype(float)      # (T, E)
+    active = (_window_sums(judged, window) >= min_share * window).astype(float)  # (T, E)
     if not np.any(active):
         return best
     for name, S in cols.items():
@@ -121,7 +127,7 @@ def threshold_from(healthy_max: list[float], margin: float = MARGIN) -> dict:
     Parameters
     ----------
     healthy_max : list of float
-        :func:`fdtde.detect.diagnosis.bank_healthy_max` of each healthy log.
+        :func:`fdtde.diagnosis.bank.bank_healthy_max` of each healthy log.
     margin : float
 
     Returns
@@ -137,8 +143,9 @@ def threshold_from(healthy_max: list[float], margin: float = MARGIN) -> dict:
     return {"threshold": max(margin * top, FLOOR), "healthy_max": top, "runs": len(vals), "margin": margin}
 
 
-def first_change(time: np.ndarray, score: np.ndarray, start: int, *, threshold: float,
-                 hold_s: float = HOLD_S) -> float | None:
+def first_change(
+    time: np.ndarray, score: np.ndarray, start: int, *, threshold: float, hold_s: float = HOLD_S
+) -> float | None:
     """First time at or after sample ``start`` where ``score`` stays above ``threshold`` for ``hold_s``.
 
     Parameters

@@ -7,7 +7,7 @@ With the logged ``y, P1, P2, u`` and the model (a preset), offline and at zero p
 * **hydraulics** ``r_h = Ṗ_L + h_b·P_L + h_c·ẏ − h_a·√(P_s − P_L·sign u_e)·u_e`` [Pa/s], ``u_e`` the
   command through the model's valve overlap;
 * **chamber rate** ``r_r = Ṗ1 + Ṗ2 − (q̇1 + q̇2)`` [Pa/s], ``q̇1, q̇2`` the valve's per-land pressure
-  rates with the measured chamber pressures (:func:`_lands`; half of eq. 6's valve term each when
+  rates with the measured chamber pressures (:func:`lands`; half of eq. 6's valve term each when
   ``P1 + P2 = P_s``). The piston flow and an internal leak cancel in it; a leak to tank, the supply
   and the lands' own flows do not. (Eq. 6's logs have no such equation: their P1, P2 are
   ``(P_s ± P_L)/2``.) It is a small difference of two large land flows, so its model error is taken
@@ -30,7 +30,7 @@ position-sensor-drift (r)  +b                         +h_c                      
 
 The chamber-sum level ``P1 + P2`` is not an equation: it is a state, not algebraic in a fault (a leak
 to tank pulls it down over seconds), but where it settles sizes a supply drop
-(:mod:`fdtde.detect.diagnosis`). The bank fits each column to the change of the residuals after an
+(:mod:`fdtde.diagnosis.bank`). The bank fits each column to the change of the residuals after an
 alarm.
 """
 
@@ -53,7 +53,7 @@ EQUATIONS = ("mechanics", "hydraulics", "chamber_rate")
 
 
 @dataclass(frozen=True)
-class Residuals:
+class EquationResiduals:
     """Per-sample residual equations of a log and the signals the signatures need.
 
     Attributes
@@ -80,8 +80,17 @@ class Residuals:
     model_error: np.ndarray
 
 
-def residual_equations(time: np.ndarray, y: np.ndarray, p1: np.ndarray, p2: np.ndarray, u: np.ndarray,
-                       plant: EhaParams, *, command_delay: int = 0, chambers: bool = True) -> Residuals:
+def residual_equations(
+    time: np.ndarray,
+    y: np.ndarray,
+    p1: np.ndarray,
+    p2: np.ndarray,
+    u: np.ndarray,
+    plant: EhaParams,
+    *,
+    command_delay: int = 0,
+    chambers: bool = True,
+) -> EquationResiduals:
     """The three residuals of the module docstring.
 
     Parameters
@@ -98,9 +107,10 @@ def residual_equations(time: np.ndarray, y: np.ndarray, p1: np.ndarray, p2: np.n
 
     Returns
     -------
-    Residuals
+    EquationResiduals
     """
     from fdtde._util.savgol import savgol_filter
+
     tau = float(np.median(np.diff(time)))
     win = max(7, int(round(SG_S / tau)) | 1)
     v = savgol_filter(y, win, 3, deriv=1, delta=tau)
@@ -109,7 +119,7 @@ def residual_equations(time: np.ndarray, y: np.ndarray, p1: np.ndarray, p2: np.n
     plf = savgol_filter(pl, win, 2)
     dpl = savgol_filter(pl, win, 2, deriv=1, delta=tau)
     d = int(command_delay)
-    ud = np.concatenate([np.zeros(d), u[:u.size - d]]) if d else np.asarray(u, float)
+    ud = np.concatenate([np.zeros(d), u[: u.size - d]]) if d else np.asarray(u, float)
     o = plant.overlap_v
     ue = np.sign(ud) * np.maximum(np.abs(ud) - o, 0.0) if o > 0 else ud
     # the valve acts on the command held over each period: centre it like the derivatives
@@ -119,18 +129,32 @@ def residual_equations(time: np.ndarray, y: np.ndarray, p1: np.ndarray, p2: np.n
     r_m = a - plant.g_a * plf + b * v
     r_h = dpl + plant.h_b * plf + plant.h_c * v - plant.h_a * sq * ue
     p1f, p2f = savgol_filter(p1, win, 1), savgol_filter(p2, win, 1)
-    land = _lands(p1f, p2f, ue, plant)
+    land = lands(p1f, p2f, ue, plant)
     r_r = savgol_filter(p1 + p2, win, 2, deriv=1, delta=tau) - (land[0] + land[1])
     if not chambers:
         r_r = np.zeros_like(r_r)
-    err = np.column_stack([TERM_ERROR * (np.abs(plant.g_a * plf) + np.abs(b * v)),
-                           TERM_ERROR * (np.abs(plant.h_b * plf) + np.abs(plant.h_c * v) + np.abs(plant.h_a * sq * ue)),
-                           LAND_ERROR * (np.abs(land[0]) + np.abs(land[1])) * chambers])
-    return Residuals(time=np.asarray(time, float), r=np.column_stack([r_m, r_h, r_r]), v=v, a=a, p_l=plf,
-                     p1=p1f, u_e=ue, sq=sq, p2=p2f, model_error=err)
+    err = np.column_stack(
+        [
+            TERM_ERROR * (np.abs(plant.g_a * plf) + np.abs(b * v)),
+            TERM_ERROR * (np.abs(plant.h_b * plf) + np.abs(plant.h_c * v) + np.abs(plant.h_a * sq * ue)),
+            LAND_ERROR * (np.abs(land[0]) + np.abs(land[1])) * chambers,
+        ]
+    )
+    return EquationResiduals(
+        time=np.asarray(time, float),
+        r=np.column_stack([r_m, r_h, r_r]),
+        v=v,
+        a=a,
+        p_l=plf,
+        p1=p1f,
+        u_e=ue,
+        sq=sq,
+        p2=p2f,
+        model_error=err,
+    )
 
 
-def _lands(p1: np.ndarray, p2: np.ndarray, ue: np.ndarray, plant: EhaParams, p_s: float | None = None):
+def lands(p1: np.ndarray, p2: np.ndarray, ue: np.ndarray, plant: EhaParams, p_s: float | None = None):
     """Per-chamber valve pressure rates ``(Ṗ1, Ṗ2)`` of a symmetric critical-centre valve [Pa/s].
 
     Half of eq. (6)'s ``h_a·√(P_s − P_L·sign u)·u`` per chamber when ``P1 + P2 = P_s``; with the
@@ -144,7 +168,7 @@ def _lands(p1: np.ndarray, p2: np.ndarray, ue: np.ndarray, plant: EhaParams, p_s
     return q1, q2
 
 
-def log_residuals(run, plant: EhaParams, *, command_delay: int = 0) -> Residuals:
+def equation_residuals(run, plant: EhaParams, *, command_delay: int = 0) -> EquationResiduals:
     """:func:`residual_equations` of a log (its chamber-rate residual left out for a log of eq. 6).
 
     Parameters
@@ -158,61 +182,15 @@ def log_residuals(run, plant: EhaParams, *, command_delay: int = 0) -> Residuals
 
     Returns
     -------
-    Residuals
+    EquationResiduals
     """
-    return residual_equations(run.time, run["y"], run["p1"], run["p2"], run["u"], plant, command_delay=command_delay,
-                              chambers=run.metadata.get("plant_kind") != "eq6")
-
-
-def signatures(res: Residuals, plant: EhaParams, *, damping: float | None = None) -> dict[str, np.ndarray]:
-    """Each fault's signature, shape ``(T, 3, k)``: ``k`` columns (size, and free nuisance parameters).
-
-    The first column of each is the fault's size in its unit (:data:`fdtde.model.faults.UNITS`;
-    ``friction-increase``: ``k − 1``); ``k = 1`` for every fault here.
-
-    Parameters
-    ----------
-    res : Residuals
-        :func:`residual_equations` of the log.
-    plant : EhaParams
-        The model.
-    damping : float, optional
-        The log's own damping ``b`` [1/s] where a healthy segment measured it (oil temperature moves
-        it by tens of percent); friction and a position drift act through it. Default the model's.
-
-    Returns
-    -------
-    dict of str to ndarray
-    """
-    T = res.time.size
-    z = np.zeros(T)
-    one = np.ones(T)
-    b = plant.g_b + plant.k_f + plant.f_c if damping is None else float(damping)
-    h_d = plant.h_d
-
-    def col(m, h, s, r=z):
-        return np.stack([m, h, r], axis=1)
-    q1, q2 = _lands(res.p1, res.p2, res.u_e, plant)
-    # the sum rate's change per unit fault, by a small step of the model (supply, P1 offset)
-    eps_s = 1e-3
-    s1, s2 = _lands(res.p1, res.p2, res.u_e, plant, p_s=plant.P_s * (1.0 - eps_s))
-    d_supply = ((s1 + s2) - (q1 + q2)) / eps_s
-    eps_p = 1e3
-    b1, _ = _lands(res.p1 + eps_p, res.p2, res.u_e, plant)
-    d_bias = -(b1 - q1) / eps_p
-    leak1 = -0.5 * h_d * np.sqrt(np.maximum(res.p1, 0.0))
-    if not np.any(res.r[:, 2]):           # no chamber-rate equation (eq. 6's log)
-        d_supply, d_bias, q1, q2 = z, z, z, z
-        leak_r = z
-    else:
-        leak_r = leak1
-    return {
-        "internal-leakage": col(z, -h_d * np.sqrt(np.abs(res.p_l)) * np.sign(res.p_l), z)[:, :, None],
-        "external-leakage": col(z, leak1, z, leak_r)[:, :, None],
-        "valve-gain-loss": col(z, -plant.h_a * res.sq * res.u_e, z, -(q1 + q2))[:, :, None],
-        "supply-pressure-drop": col(z, -plant.h_a * res.u_e * plant.P_s / (2.0 * res.sq),
-                                    -plant.P_s * one, d_supply)[:, :, None],
-        "friction-increase": col(-b * res.v, z, z)[:, :, None],
-        "pressure-sensor-bias": col(-plant.g_a * one, plant.h_b * one, one, d_bias)[:, :, None],
-        "position-sensor-drift": col(b * one, plant.h_c * one, z)[:, :, None],
-    }
+    return residual_equations(
+        run.time,
+        run["y"],
+        run["p1"],
+        run["p2"],
+        run["u"],
+        plant,
+        command_delay=command_delay,
+        chambers=run.metadata.get("plant_kind") != "eq6",
+    )

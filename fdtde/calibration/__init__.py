@@ -1,0 +1,24 @@
+"""Calibration on healthy logs: a detector's fit, its threshold μ, the envelope, the diagnosis bank.
+
+:func:`calibrate` reads healthy logs chunk by chunk (:mod:`fdtde.calibration.healthy`), fits the
+detector, sets μ for the target false-alarm rate (:mod:`fdtde.calibration.thresholds`), learns the
+operating envelope (:mod:`fdtde.calibration.envelope`) and the diagnosis bank's own threshold, and
+returns a :class:`Calibration` that evaluates and diagnoses later logs.
+"""
+
+from __future__ import annotations
+
+from fdtde.calibration.result import Calibration, CalibrationSettings, load_calibration
+from fdtde.calibration.fitting import calibrate_residuals, calibrate_runs
+
+#: calibrate healthy logs (paths, runs or open logs): the whole calibration, the bank included
+calibrate = calibrate_runs
+
+__all__ = [
+    "Calibration",
+    "CalibrationSettings",
+    "calibrate",
+    "calibrate_residuals",
+    "calibrate_runs",
+    "load_calibration",
+]

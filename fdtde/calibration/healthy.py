@@ -1,0 +1,92 @@
+"""Healthy logs as records for fitting, read again for every pass a fit needs: calibration in bounded memory.
+
+A detector's fit, the envelope and the threshold read the healthy records through
+:class:`fdtde.detect.records.HealthyRecords`, as many times as they ask. A log read chunk by chunk
+(:func:`fdtde.io.reader.open_log`) is one :class:`HealthyLog`: its residual is computed again on
+each pass unless it is short enough to keep (:data:`fdtde.detect.records.KEEP_SAMPLES`). Every fit
+gives the same result however the records are cut (tests/test_calibrate_chunks.py).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+from collections.abc import Iterator
+
+from fdtde.detect.conditions import ConditionState, conditions_chunk
+from fdtde.detect.records import KEEP_SAMPLES
+
+if TYPE_CHECKING:  # pragma: no cover
+    from fdtde.estimation.lumped_tde import ResidualEstimator
+    from fdtde.estimation.residual import Residual
+    from fdtde.io.chunks import LogChunks
+    from fdtde.model.params import Preset
+
+
+class HealthyLog:
+    """The residual of one log, chunk by chunk, computed afresh on every pass (or kept when short).
+
+    Parameters
+    ----------
+    log : LogChunks
+        The log.
+    model : Preset
+        The model.
+    estimator : ResidualEstimator
+        SOED and ψ3 settings.
+    path : str, optional
+        Named in errors.
+    """
+
+    def __init__(
+        self, log: "LogChunks", model: "Preset", estimator: "ResidualEstimator", *, path: str | None = None
+    ) -> None:
+        self.log, self.model, self.estimator, self.path = log, model, estimator, path
+        self.samples: int | None = None
+        self.t_first: float | None = None
+        self.t_last: float | None = None
+        self.passes = 0
+        self._kept: list | None = None
+        self._raw: list | None = None
+
+    def raw(self) -> "LogChunks":
+        """The log's samples, as chunks: those kept from the last pass when short, else read again.
+
+        Returns
+        -------
+        LogChunks
+        """
+        from dataclasses import replace
+
+        if self._raw is None:
+            return self.log
+        kept = self._raw
+        return replace(self.log, streamed=False, _chunks=lambda: iter(kept), _between=None)
+
+    def __iter__(self) -> Iterator["Residual"]:
+        if self._kept is not None:
+            yield from self._kept
+            return
+        from fdtde.estimation.residual import ResidualStream
+
+        self.passes += 1
+        rs, cond = ResidualStream(self.model, self.estimator, path=self.path), ConditionState()
+        kept: list | None = []
+        raw: list = []
+        n = 0
+        for chunk in self.log:
+            res = rs.push(chunk)
+            res.cond = conditions_chunk(res.time, res.psi[:, 1], cond)
+            if res.time.size and self.t_first is None:
+                self.t_first = float(res.time[0])
+            if res.time.size:
+                self.t_last = float(res.time[-1])
+            n += res.time.size
+            if kept is not None:
+                kept = kept if n <= KEEP_SAMPLES else None
+                if kept is not None:
+                    kept.append(res)
+                    raw.append(chunk)
+            yield res
+        self.samples = n
+        self._kept = kept
+        self._raw = raw if kept is not None else None

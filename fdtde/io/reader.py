@@ -1,0 +1,116 @@
+"""One entry point for every command that reads a log: :func:`open_log` chooses the reader once.
+
+fdtde's own MCAP logs are streamed chunk by chunk (:mod:`fdtde.io.chunks`), or read whole by the
+reference reader where the streamed one does not apply (salvage, unchunked files); a log of
+another tool goes through its signal map (:mod:`fdtde.io.mapped_chunks`). :func:`load_log` is
+``open_log(...).read()`` for every format: a whole read and a chunked one cannot differ.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from fdtde._util.errors import InputError
+from fdtde.io.chunks import CHUNK_SAMPLES, LogChunks, mcap_index, streamed_log
+from fdtde.io.mapped_chunks import open_mapped
+from fdtde.io.mcap_reader import check_memory, read_run
+from fdtde.io.report import LoadReport
+from fdtde.io.run import Run
+from fdtde.io.signalmap import SignalMap, load_map
+
+
+def open_log(
+    path: str | Path,
+    *,
+    map: Any = None,
+    preset: str | None = None,
+    repair: bool = False,
+    salvage: bool = False,
+    samples: int = CHUNK_SAMPLES,
+) -> LogChunks:
+    """Open a log for chunked processing.
+
+    Parameters
+    ----------
+    path : path
+        As :func:`load_log`.
+    map, preset, repair, salvage
+        As :func:`load_log`.
+    samples : int
+        About this many samples per chunk.
+
+    Returns
+    -------
+    LogChunks
+
+    Raises
+    ------
+    InputError
+        As :func:`load_log`; a streamed log can also raise while its chunks are
+        read (a corrupt chunk, a time stamp that goes backwards).
+    """
+    p = Path(path)
+    if map is None and not salvage and p.is_file():
+        index = mcap_index(p)
+        log = None if index is None else streamed_log(p, index, samples, LoadReport(path=str(p)))
+        if log is not None:
+            return log
+    if map is not None:
+        smap = map if isinstance(map, SignalMap) else load_map(map)
+        return open_mapped(path, smap, preset=preset, repair=repair, salvage=salvage, samples=samples)
+    if p.is_dir():
+        from fdtde.io.rosbag2 import bag_layout
+
+        bag_layout(p)  # says what a directory that is not a bag lacks
+        raise InputError(
+            "a rosbag2 bag is read through a signal map saying which topics hold the "
+            "signals: pass --map FILE (e.g. datasets/maps/ros2-bench.toml)",
+            path=p,
+        )
+    # what the streamed reader does not take (salvage, unchunked files, a damaged index): the
+    # whole-file reference reader, which also words what is wrong with a bad file
+    run = read_run(p, salvage=salvage)
+    run.report = LoadReport(path=str(p), salvage=run.metadata.pop("_salvage", {}))
+    return LogChunks.of_run(run, path, samples)
+
+
+def load_log(
+    path: str | Path,
+    *,
+    map: str | Path | SignalMap | None = None,
+    preset: str | None = None,
+    repair: bool = False,
+    salvage: bool = False,
+) -> Run:
+    """Read ``path`` into a :class:`Run` (uniform samples in SI, metadata).
+
+    Parameters
+    ----------
+    path : path
+        An fdtde MCAP log, or (with ``map``) an MCAP, CSV, MAT or TDMS log of another tool, or a
+        rosbag2 bag directory (MCAP or SQLite storage, split files joined in order).
+    map : path or SignalMap, optional
+        Where the signals are in a foreign log.
+    preset : str, optional
+        Model for a log without fdtde metadata (default ``paper``): supply pressure and stroke
+        for the plausibility checks, and the model of the residual.
+    repair : bool
+        Drop repeated, backward and non-finite samples and bridge short gaps (counted).
+    salvage : bool
+        Recover the complete chunks of a cut-short MCAP file.
+
+    Returns
+    -------
+    Run
+        With :attr:`Run.report` saying how it was read (``report.lossy`` after a lossy salvage).
+
+    Raises
+    ------
+    InputError
+        Missing, unreadable, malformed or implausible log.
+    """
+    log = open_log(path, map=map, preset=preset, repair=repair, salvage=salvage)
+    if log.streamed and map is None:
+        check_memory(Path(path), Path(path).stat().st_size)  # refused as the whole-file reader refuses
+    return log.read()

@@ -1,0 +1,119 @@
+"""Presets: the shipped ``datasets/presets/*.toml`` and the user's, read into a :class:`Preset`.
+
+The loader sits above the plant's parameters (:mod:`fdtde.model.params`), the bench-grade
+physics (:mod:`fdtde.model.bench`) and the faults, because a preset may hold all three.
+"""
+
+from __future__ import annotations
+
+from dataclasses import fields
+from pathlib import Path
+from typing import Any
+
+from fdtde._util.errors import InputError, UsageError
+from fdtde._util.shipped import shipped_dir
+from fdtde._util.tomlfile import read_toml
+from fdtde.model.bench import bench_from_dict
+from fdtde.model.params import EhaParams, Preset, SensorParams
+
+
+#: keys of a preset's [estimator] table (validated where the estimator is built)
+ESTIMATOR_KEYS = {"psi3", "psi3_tc", "command_delay", "damping_tc", "damping_prior_v", "lipschitz", "discretization"}
+
+
+def presets_dir() -> Path:
+    """Folder holding the shipped presets, in a wheel or in a source checkout."""
+    return shipped_dir("presets")
+
+
+def available_presets() -> list[str]:
+    """Names of the shipped presets."""
+    return sorted(p.stem for p in presets_dir().glob("*.toml"))
+
+
+def _build(cls: type, table: dict[str, Any], where: str) -> Any:
+    known = {f.name for f in fields(cls)}
+    unknown = sorted(set(table) - known)
+    if unknown:
+        raise InputError(f"unknown key(s) {', '.join(unknown)} (known: {', '.join(sorted(known))})", path=where)
+    try:
+        return cls(**{k: float(v) for k, v in table.items()})
+    except TypeError as exc:
+        raise InputError(f"incomplete table: {exc}", path=where) from None
+    except (ValueError, UsageError) as exc:
+        raise InputError(str(exc), path=where) from None
+
+
+def preset_from_dict(data: dict[str, Any], *, source: str) -> Preset:
+    """Build a :class:`Preset` from the parsed TOML (or the JSON copy in a log).
+
+    Parameters
+    ----------
+    data : dict
+        ``name``, ``description``, ``[plant]`` and ``[sensors]`` tables.
+    source : str
+        Where the data came from, for messages.
+
+    Returns
+    -------
+    Preset
+
+    Raises
+    ------
+    InputError
+        Unknown or missing keys, or non-physical values.
+    """
+    if "plant" not in data:
+        raise InputError("no [plant] table", path=source)
+    bench = None
+    if data.get("bench") is not None:
+        bench = bench_from_dict(dict(data["bench"]), source)
+    estimator = None
+    if data.get("estimator") is not None:
+        estimator = dict(data["estimator"])
+        unknown = sorted(set(estimator) - ESTIMATOR_KEYS)
+        if unknown:
+            raise InputError(
+                f"unknown [estimator] key(s) {', '.join(unknown)} (known: {', '.join(sorted(ESTIMATOR_KEYS))})",
+                path=source,
+            )
+    controllers = None
+    if data.get("controllers") is not None:
+        controllers = data["controllers"]
+        if not (isinstance(controllers, dict) and all(isinstance(v, dict) for v in controllers.values())):
+            raise InputError(
+                "[controllers] must hold one table of gains per controller, e.g. [controllers.ftc]", path=source
+            )
+        controllers = {str(k): dict(v) for k, v in controllers.items()}
+    return Preset(
+        name=str(data.get("name", Path(source).stem)),
+        description=str(data.get("description", "")),
+        plant=_build(EhaParams, dict(data["plant"]), source),
+        sensors=_build(SensorParams, dict(data.get("sensors", {})), source),
+        source=source,
+        bench=bench,
+        estimator=estimator,
+        controllers=controllers,
+    )
+
+
+def load_preset(name_or_path: str | Path) -> Preset:
+    """Load a shipped preset by name (``paper``, ``paper-literal``) or a TOML file by path.
+
+    Raises
+    ------
+    UsageError
+        Unknown preset name.
+    InputError
+        The file is missing, is not TOML, or has unknown or missing keys.
+    """
+    text = str(name_or_path)
+    path = Path(text)
+    if not (text.endswith(".toml") or path.exists()):
+        path = presets_dir() / f"{text}.toml"
+        if not path.is_file():
+            raise UsageError(
+                f"unknown preset {text!r} (shipped: {', '.join(available_presets())}; or give a path to a .toml file)"
+            )
+    data = read_toml(path, "preset file")
+    return preset_from_dict(data, source=str(path) if path.parent != presets_dir() else path.stem)
