@@ -190,7 +190,7 @@ def test_a_long_log_is_diagnosed_on_the_window_before_its_alarm(tmp_path, monkey
     cal = load_calibration(CAL)
     whole, det, _ = nightly.process_log(log, cfg, cal, "2026-12-14")
     assert det.alarm and det.first_alarm_s > 75.0 and whole["diagnosis"] not in (None, "healthy")
-    from fdtde.diagnosis import diagnosis
+    from fdtde.diagnosis import bank as diagnosis
     monkeypatch.setattr(diagnosis, "WHOLE_SAMPLES", 100)
     cut, det2, preview = nightly.process_log(log, cfg, cal, "2026-12-14")
     assert det2.to_dict() == det.to_dict()

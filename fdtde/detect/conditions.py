@@ -47,6 +47,17 @@ MOTION = ("speed_m_s", "acceleration_m_s2")
 
 
 def envelope_columns(res: "Residual") -> dict[str, np.ndarray]:
+    """The quantities the envelope bounds, per sample (:data:`QUANTITIES`; NaN where the record lacks one).
+
+    Parameters
+    ----------
+    res : Residual
+        A record.
+
+    Returns
+    -------
+    dict of str to ndarray
+    """
     nan = np.full(res.time.shape, np.nan)
     return {
         "speed_m_s": res.psi[:, 1],

@@ -16,17 +16,17 @@ With the logged ``y, P1, P2, u`` and the model (a preset), offline and at zero p
 A fault of size θ changes them by ``θ·s(x)``, its *signature* (first order in θ; the columns of
 :func:`signatures`, one row per equation):
 
-=========================  =========================  ===========================  ==============
-fault (size)               mechanics                  hydraulics                   chamber rate
-=========================  =========================  ===========================  ==============
-internal-leakage (C_t)     —                          −h_d·√|P_L|·sign P_L         —
-external-leakage (C_e)     —                          −(h_d/2)·√P1                 −(h_d/2)·√P1
-valve-gain-loss (f)        —                          −h_a·√(P_s − P_L·sgn u)·u    −(q̇1 + q̇2)
-supply-pressure-drop (f)   —                          −h_a·u·P_s/(2√(P_s − P_L·sgn u))  −P_s·∂(q̇1 + q̇2)/∂P_s
-friction-increase (k − 1)  −b·ẏ                       —                            —
-pressure-sensor-bias (b)   −g_a                       +h_b                         −∂q̇1/∂P1
-position-sensor-drift (r)  +b                         +h_c                         —
-=========================  =========================  ===========================  ==============
+=========================  =========  ================================  ======================
+fault (size)               mechanics  hydraulics                        chamber rate
+=========================  =========  ================================  ======================
+internal-leakage (C_t)     —          −h_d·√|P_L|·sign P_L              —
+external-leakage (C_e)     —          −(h_d/2)·√P1                      −(h_d/2)·√P1
+valve-gain-loss (f)        —          −h_a·√(P_s − P_L·sgn u)·u         −(q̇1 + q̇2)
+supply-pressure-drop (f)   —          −h_a·u·P_s/(2√(P_s − P_L·sgn u))  −P_s·∂(q̇1 + q̇2)/∂P_s
+friction-increase (k − 1)  −b·ẏ       —                                 —
+pressure-sensor-bias (b)   −g_a       +h_b                              −∂q̇1/∂P1
+position-sensor-drift (r)  +b         +h_c                              —
+=========================  =========  ================================  ======================
 
 The chamber-sum level ``P1 + P2`` is not an equation: it is a state, not algebraic in a fault (a leak
 to tank pulls it down over seconds), but where it settles sizes a supply drop
@@ -159,6 +159,22 @@ def lands(p1: np.ndarray, p2: np.ndarray, ue: np.ndarray, plant: EhaParams, p_s:
 
     Half of eq. (6)'s ``h_a·√(P_s − P_L·sign u)·u`` per chamber when ``P1 + P2 = P_s``; with the
     measured pressures otherwise (tank at 0).
+
+    Parameters
+    ----------
+    p1, p2 : ndarray, shape (T,)
+        Chamber pressures [Pa].
+    ue : ndarray, shape (T,)
+        The command through the valve's overlap [V].
+    plant : EhaParams
+        The model (``h_a``, ``P_s``).
+    p_s : float, optional
+        Supply pressure [Pa]; default the model's.
+
+    Returns
+    -------
+    q1, q2 : ndarray, shape (T,)
+        The lands' pressure rates [Pa/s].
     """
     ps = plant.P_s if p_s is None else p_s
     k = plant.h_a / np.sqrt(2.0)

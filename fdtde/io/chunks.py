@@ -286,6 +286,25 @@ def _index_records(path: Path) -> _Index | None:
 
 
 def streamed_log(path: Path, index: _Index, samples: int, report: Any) -> LogChunks | None:
+    """An fdtde MCAP log read chunk by chunk from the file, or None where the streamed reader does not apply.
+
+    Parameters
+    ----------
+    path : Path
+        The log.
+    index : _Index
+        :func:`mcap_index` of it.
+    samples : int
+        About this many samples per chunk.
+    report : LoadReport
+        Carried by the log.
+
+    Returns
+    -------
+    LogChunks or None
+        None when the first chunk does not decode on the fast path (the whole-file reader then
+        reads it and words what is wrong).
+    """
     import json
 
     meta: dict = {}

@@ -454,6 +454,20 @@ def available_memory() -> int | None:
 
 
 def check_memory(path: Path, size: int) -> None:
+    """Refuse to read a file of ``size`` bytes whole when that needs more than the memory available.
+
+    Parameters
+    ----------
+    path : Path
+        Named in the error.
+    size : int
+        The file's size [bytes] (:data:`WHOLE_READ_FACTOR` times it is needed).
+
+    Raises
+    ------
+    InputError
+        Too large; the message says to use the chunked commands.
+    """
     avail = available_memory()
     need = size * WHOLE_READ_FACTOR
     if avail is not None and need > avail:

@@ -126,6 +126,18 @@ def check_topics(path: str | Path, layout: dict[str, Any], smap: SignalMap) -> N
 
 
 def join_parts(parts: list[dict[str, tuple[np.ndarray, np.ndarray]]]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """The series of a bag's splits joined in order.
+
+    Parameters
+    ----------
+    parts : list of dict
+        One ``{signal: (times, values)}`` per split.
+
+    Returns
+    -------
+    dict
+        ``{signal: (times, values)}``.
+    """
     return {
         name: (np.concatenate([p[name][0] for p in parts]), np.concatenate([p[name][1] for p in parts]))
         for name in parts[0]
@@ -133,6 +145,25 @@ def join_parts(parts: list[dict[str, tuple[np.ndarray, np.ndarray]]]) -> dict[st
 
 
 def read_with_rosbags(path: Path, smap: SignalMap) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """The mapped signals of a bag read by the rosbags library (SQLite storage, file-compressed MCAP).
+
+    Parameters
+    ----------
+    path : Path
+        The bag directory.
+    smap : SignalMap
+        Where the signals are.
+
+    Returns
+    -------
+    dict
+        ``{signal: (times [s], values in SI)}``.
+
+    Raises
+    ------
+    InputError
+        An unreadable or damaged bag, a field the messages lack, a signal without samples.
+    """
     from rosbags.highlevel import AnyReader, AnyReaderError
     from rosbags.rosbag2 import ReaderError
     from rosbags.typesys import Stores, get_typestore
