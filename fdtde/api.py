@@ -26,6 +26,7 @@ from fdtde.control import load_gains, make_controller
 from fdtde.calibration.result import Calibration, CalibrationSettings, load_calibration
 from fdtde.calibration.fitting import calibrate_runs
 from fdtde.detect.detection import Detection
+from fdtde.diagnosis.bank import WINDOW_S as DIAGNOSIS_WINDOW_S
 from fdtde.diagnosis.bank import Diagnosis
 from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.estimation.residual import SETTLE_S, Residual, compute_residual, model_of
@@ -355,7 +356,7 @@ def diagnose(
     run: Run | LogChunks | str | Path,
     calibration: Calibration | str | Path,
     *,
-    window_s: float = 3.0,
+    window_s: float = DIAGNOSIS_WINDOW_S,
     map: str | Path | None = None,
     repair: bool = False,
     salvage: bool = False,

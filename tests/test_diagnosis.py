@@ -232,3 +232,20 @@ def test_sweep_faults_measures_the_confusion_matrix(tmp_path):
     assert big["runs"] == 2 and big["correct"] == 1.0          # measured over 50 runs: 100 %
     bad = subprocess.run([sys.executable, "-m", "fdtde.cli", "sweep", "--faults", "rust"], capture_output=True, text=True)
     assert bad.returncode == 2 and "unknown fault" in bad.stderr
+
+
+def test_the_diagnosis_window_default_is_written_once():
+    import inspect
+
+    import fdtde
+    from fdtde.analysis.diagnosis_study import DiagnosisDesign
+    from fdtde.calibration.result import Calibration
+    from fdtde.cli import build_parser
+    from fdtde.diagnosis.bank import WINDOW_S, diagnose
+
+    defaults = [inspect.signature(f).parameters["window_s"].default
+                for f in (fdtde.diagnose, diagnose, Calibration.diagnose)]
+    defaults.append(DiagnosisDesign().window_s)
+    args = build_parser(only="diagnose").parse_args(["diagnose", "x.mcap", "--calibration", "c.json"])
+    defaults.append(args.window)
+    assert defaults == [WINDOW_S] * 5

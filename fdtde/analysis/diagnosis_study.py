@@ -24,6 +24,7 @@ from collections.abc import Callable
 import numpy as np
 
 from fdtde.calibration.result import Calibration
+from fdtde.diagnosis.bank import WINDOW_S as DIAGNOSIS_WINDOW_S
 from fdtde.diagnosis.isolability import structural
 from fdtde.model.faults import ALL, FaultSpec
 from fdtde.model.params import Preset
@@ -77,7 +78,7 @@ class DiagnosisDesign:
     alpha: float = 8.0
     profiles: tuple[str, ...] = ("multisine", "pick-and-place")
     days: tuple[int, ...] = tuple(range(100, 110))
-    window_s: float = 3.0
+    window_s: float = DIAGNOSIS_WINDOW_S
     unseen_profiles: tuple[str, ...] = ("trapezoid", "sine")
     unseen_runs: int = 500
 

@@ -48,6 +48,7 @@ from fdtde.estimation.residual import SETTLE_S, Residual, compute_residual
 from fdtde.io.chunks import LogChunks
 from fdtde.io.run import Run
 from fdtde.model.presets import preset_from_dict
+from fdtde.diagnosis.bank import WINDOW_S as DIAGNOSIS_WINDOW_S
 
 METHODS = ("max-margin", "quantile", "pot")
 FORMAT = "fdtde-calibration/1"
@@ -178,7 +179,9 @@ class Calibration:
             path=path,
         )
 
-    def diagnose(self, run: Run | LogChunks, *, window_s: float = 3.0, path: str | None = None, detection=None):
+    def diagnose(
+        self, run: Run | LogChunks, *, window_s: float = DIAGNOSIS_WINDOW_S, path: str | None = None, detection=None
+    ):
         """Which fault a log's alarm is, and its size (:func:`fdtde.diagnosis.bank.diagnose`).
 
         Parameters

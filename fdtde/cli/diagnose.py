@@ -23,10 +23,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of ``fdtde diagnose``."""
     p.add_argument("log", help="input log (.mcap; any format, or a rosbag2 directory, with --map)")
     p.add_argument("--calibration", required=True, help="calibration.json from `fdtde calibrate`")
+    from fdtde.diagnosis.bank import WINDOW_S
+
     p.add_argument(
         "--window",
         type=positive(),
-        default=3.0,
+        default=WINDOW_S,
         metavar="S",
         help="seconds after the first alarm that are fitted (default 3)",
     )

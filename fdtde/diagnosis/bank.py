@@ -67,6 +67,9 @@ MIN_BASELINE_S = 2.0
 WHOLE_SAMPLES = 1 << 20
 BEFORE_S = 60.0
 
+#: seconds after the first alarm that the bank fits, unless the caller says otherwise
+WINDOW_S = 3.0
+
 PHYSICAL = {
     "internal-leakage": (0.0, np.inf),
     "external-leakage": (0.0, np.inf),
@@ -313,7 +316,7 @@ def decide(cands: list[dict[str, Any]]) -> tuple[str, str, list[str]]:
     )
 
 
-def diagnose(run, calibration, *, window_s: float = 3.0, path: str | None = None, detection=None) -> Diagnosis:
+def diagnose(run, calibration, *, window_s: float = WINDOW_S, path: str | None = None, detection=None) -> Diagnosis:
     """Diagnose a log: detect with ``calibration``, then isolate and size (module docstring).
 
     A log read chunk by chunk (:class:`~fdtde.io.chunks.LogChunks`) is detected in bounded memory,
