@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 
 import fdtde  # noqa: E402
-from fdtde.io.mcap_writer import write_run  # noqa: E402
+from fdtde.io.mcap.writer import write_run  # noqa: E402
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else "example-output")
 out.mkdir(parents=True, exist_ok=True)

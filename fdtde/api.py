@@ -449,7 +449,7 @@ def simulate(
     -------
     Run
         Measurements and ground truth (``x1, x2, x3, c_t, delta``); write it with
-        :func:`fdtde.io.mcap_writer.write_run`.
+        :func:`fdtde.io.mcap.writer.write_run`.
     """
     return (
         _closed_loop(
@@ -548,7 +548,7 @@ def simulate_to(
         ``samples``, ``metadata`` and the tracking indices ``rms_error_mm``, ``rms_effort_v``.
     """
     from fdtde._util.atomic import atomic_output
-    from fdtde.io.mcap_writer import RunWriter
+    from fdtde.io.mcap.writer import RunWriter
 
     loop = _closed_loop(**kwargs)
     bar = progress(loop.samples) if progress else None

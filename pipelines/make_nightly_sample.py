@@ -13,7 +13,7 @@ import datetime as dt
 import shutil
 from pathlib import Path
 
-from fdtde.io.mcap_writer import write_run
+from fdtde.io.mcap.writer import write_run
 from fdtde.model.presets import load_preset
 from fdtde.ops.nightly import load_config, run_nightly
 from fdtde.sim.scenarios import make_scenario

@@ -10,7 +10,7 @@ import fdtde
 
 fdtde.configure_jit_cache()      # what the command does; importing fdtde no longer does it
 
-from fdtde.io.mcap_writer import write_run
+from fdtde.io.mcap.writer import write_run
 from fdtde.model.presets import load_preset
 from fdtde.sim.scenarios import make_scenario
 from fdtde.sim.simulate import simulate

@@ -137,7 +137,7 @@ def test_jittered_time_stamps_are_read_as_samples_taken_on_time(tmp_path):
     import fdtde
     from fdtde._util.errors import InputError
     from fdtde.estimation.residual import compute_residual
-    from fdtde.io.mcap_writer import write_run
+    from fdtde.io.mcap.writer import write_run
     from fdtde.io.run import Run
     run = fdtde.simulate(preset="bench", duration=10.0, seed=4, day=2)
     steps = np.diff(run.time)

@@ -21,7 +21,7 @@ from fdtde.calibration.fitting import calibrate_bank
 from fdtde.diagnosis.bank import bank_healthy_max
 from fdtde.io.chunks import LogChunks
 from fdtde.io.reader import open_log
-from fdtde.io.mcap_writer import write_run
+from fdtde.io.mcap.writer import write_run
 
 DETECTORS = ("threshold", "cusum", "leakage", "threshold-normalized", "cusum-normalized")
 
@@ -123,7 +123,7 @@ def test_calibrate_streams_a_log_too_large_to_read_whole(healthy_logs, tmp_path)
     import sys
     _, paths = healthy_logs
     out = tmp_path / "c.json"
-    p = subprocess.run([sys.executable, "-c", "import sys\nfrom fdtde.io import mcap_reader\n"
+    p = subprocess.run([sys.executable, "-c", "import sys\nfrom fdtde.io.mcap import reader as mcap_reader\n"
                         "mcap_reader.available_memory = lambda: 1000\nfrom fdtde.cli import main\n"
                         f"sys.exit(main(['calibrate', r'{paths[0]}', r'{paths[1]}', '-o', r'{out}']))"],
                        capture_output=True, text=True)

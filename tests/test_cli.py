@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 from mcap.writer import Writer
 
-from fdtde.io.mcap_writer import write_run
+from fdtde.io.mcap.writer import write_run
 from fdtde.io.run import Run
 
 
@@ -94,7 +94,7 @@ def test_simulate_and_residual(tmp_path):
     assert proc.returncode == 0, proc.stderr
     s = json.loads(proc.stdout)
     assert s["samples"] == 1001 and s["fault"]["onset_s"] == 2.0
-    from fdtde.io.mcap_reader import read_run
+    from fdtde.io.mcap.reader import read_run
     run = read_run(out)
     assert run.metadata["preset"]["sensors"]["pressure_noise_std"] == 0.0
     np.testing.assert_allclose(run["p1"] + run["p2"], 16e6, rtol=1e-12)   # no noise

@@ -11,10 +11,10 @@ from mcap.reader import make_reader
 from mcap.writer import CompressionType, IndexType, Writer
 
 from fdtde._util.shipped import sample_logs, shipped_dir
-from fdtde.io.fastmap import fast_series
-from fdtde.io.mcap_reader import read_run
-from fdtde.io.signalmap import load_map
-from fdtde.io.sources import _read_mcap
+from fdtde.io.foreign.fastmap import fast_series
+from fdtde.io.mcap.reader import read_run
+from fdtde.io.foreign.signalmap import load_map
+from fdtde.io.foreign.sources import _read_mcap
 
 from test_ingest import _write_json, _write_ros2  # noqa: E402  (the same foreign writers)
 

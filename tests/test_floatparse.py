@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from fdtde.io.floatparse import T_HI, T_LO, parse_numbers
+from fdtde.io.foreign.floatparse import T_HI, T_LO, parse_numbers
 
 
 def _parse(tokens: list[bytes]):

@@ -15,8 +15,8 @@ from hypothesis import strategies as st
 
 from fdtde._util.errors import FdtdeError
 from fdtde.io.reader import load_log
-from fdtde.io.mcap_reader import read_run
-from fdtde.io.mcap_writer import write_run
+from fdtde.io.mcap.reader import read_run
+from fdtde.io.mcap.writer import write_run
 from fdtde.io.run import Run
 
 SETTINGS = settings(max_examples=120, deadline=2000, derandomize=True,

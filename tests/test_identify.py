@@ -59,7 +59,7 @@ def test_cli_writes_a_preset_the_other_commands_accept(tmp_path, log_dir):
 def test_the_papers_sine_on_the_bench_is_within_15_percent_or_refused(tmp_path):
     """The paper's sine on the bench-grade plant: identified within 15 % of the day's truth, or refused."""
     import fdtde
-    from fdtde.io.mcap_writer import write_run
+    from fdtde.io.mcap.writer import write_run
     bench = load_preset("bench")
     for seed, day in ((3, 1), (4, 3)):
         log = tmp_path / f"bench-sine-{day}.mcap"
@@ -118,7 +118,7 @@ def test_the_command_delay_is_found_exactly_and_written_to_the_preset(excitation
     import dataclasses
 
     import fdtde
-    from fdtde.io.mcap_writer import write_run
+    from fdtde.io.mcap.writer import write_run
     bench = load_preset("bench")
     delayed = dataclasses.replace(bench, bench=dataclasses.replace(bench.bench, delay_samples=1.0))
     run = fdtde.simulate(preset=delayed, profile=f"csv:{excitation}", duration=60.0, seed=1, day=1,

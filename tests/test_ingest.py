@@ -14,8 +14,8 @@ import fdtde
 from fdtde._util.shipped import sample_logs, shipped_dir
 from fdtde._util.errors import InputError
 from fdtde.io.reader import load_log
-from fdtde.io.mcap_reader import read_run
-from fdtde.io.signalmap import load_map
+from fdtde.io.mcap.reader import read_run
+from fdtde.io.foreign.signalmap import load_map
 
 MAPS = shipped_dir("maps")
 HEADER = "builtin_interfaces/Time stamp\nstring frame_id\n"

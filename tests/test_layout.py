@@ -165,3 +165,18 @@ def test_no_cycles_between_modules():
         if v not in index:
             strong(v)
     assert not cycles, "import cycles:\n" + "\n".join(" <-> ".join(c) for c in cycles)
+
+
+def test_the_mcap_format_is_written_once():
+    """The magic and the opcodes live in fdtde/io/mcap/format.py; nobody compares a bare opcode."""
+    import re
+
+    bad = []
+    for path in sorted(ROOT.rglob("*.py")):
+        rel = path.relative_to(ROOT)
+        text = path.read_text(encoding="utf-8")
+        if str(rel) != "io/mcap/format.py" and "MCAP0" in text:
+            bad.append(f"{rel}: defines the MCAP magic")
+        for m in re.finditer(r"\bop\s*(==|!=)\s*(0x[0-9a-fA-F]+|\d+)\b", text):
+            bad.append(f"{rel}: compares a bare opcode ({m.group(0)})")
+    assert not bad, "\n".join(bad)

@@ -16,10 +16,10 @@ from test_ingest import FORMATS, MAPS, _write_ros2
 
 from fdtde._util.errors import InputError
 from fdtde._util.shipped import sample_logs
-from fdtde.io import mapped_chunks
+from fdtde.io.foreign import mapped as mapped_chunks
 from fdtde.io.reader import open_log
 from fdtde.io.reader import load_log
-from fdtde.io.mcap_reader import read_run
+from fdtde.io.mcap.reader import read_run
 
 
 @pytest.fixture(scope="module")

@@ -11,9 +11,9 @@ from mcap.reader import make_reader
 from mcap.writer import Writer
 
 from fdtde._util.errors import InputError
-from fdtde.io.logformat import SAMPLES_TOPIC
-from fdtde.io.mcap_reader import read_run
-from fdtde.io.mcap_writer import write_run
+from fdtde.io.mcap.logformat import SAMPLES_TOPIC
+from fdtde.io.mcap.reader import read_run
+from fdtde.io.mcap.writer import write_run
 from fdtde.io.run import Run
 
 

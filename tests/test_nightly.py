@@ -181,7 +181,7 @@ def test_a_long_log_is_diagnosed_on_the_window_before_its_alarm(tmp_path, monkey
     # from diagnosis.BEFORE_S before its first alarm: the same answer as diagnosing it whole
     from fdtde import api
     from fdtde.calibration.result import load_calibration
-    from fdtde.io.mcap_writer import write_run
+    from fdtde.io.mcap.writer import write_run
     from fdtde.ops import nightly
     log = tmp_path / "late-leak.mcap"
     write_run(api.simulate(scenario="leak-abrupt", ct0=5e-8, fault_time=75.0, duration=90.0, seed=4), log)

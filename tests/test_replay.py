@@ -11,8 +11,8 @@ import pytest
 
 from fdtde.paper.compare import indices
 from fdtde.control import make_controller
-from fdtde.io.mcap_reader import read_run
-from fdtde.io.mcap_writer import write_run
+from fdtde.io.mcap.reader import read_run
+from fdtde.io.mcap.writer import write_run
 from fdtde.analysis.replay import replay
 from fdtde.sim.scenarios import make_scenario
 from fdtde.sim.simulate import simulate

@@ -19,7 +19,7 @@ import pytest
 from fdtde._util.errors import InputError
 from fdtde._util.shipped import sample_logs
 from fdtde.io.reader import load_log
-from fdtde.io.mcap_reader import read_run
+from fdtde.io.mcap.reader import read_run
 
 MAP = Path(__file__).resolve().parents[1] / "datasets" / "maps" / "ros2-bench.toml"
 T0 = 1_700_000_000 * 10**9
@@ -167,7 +167,7 @@ def test_a_bag_without_a_map_is_refused_with_the_way_out(bags):
 def test_an_mcap_bag_is_streamed_split_after_split(bags, monkeypatch):
     # the MCAP splits are read group by group of chunks, the resampler carried across files: the
     # same samples as the SQLite bag, which rosbags reads whole
-    from fdtde.io import mapped_chunks
+    from fdtde.io.foreign import mapped as mapped_chunks
     from fdtde.io.reader import open_log
     files, _ = bags
     monkeypatch.setattr(mapped_chunks, "GROUP_BYTES", 20_000)

@@ -14,8 +14,8 @@ from fdtde import api
 from fdtde.detect.detection import LevelHistogram
 from fdtde.io.chunks import LogChunks, chunks_of
 from fdtde.io.reader import open_log
-from fdtde.io.mcap_reader import read_run
-from fdtde.io.mcap_writer import write_run
+from fdtde.io.mcap.reader import read_run
+from fdtde.io.mcap.writer import write_run
 
 DETECTORS = ("threshold", "cusum", "leakage", "threshold-normalized", "cusum-normalized")
 
@@ -220,7 +220,7 @@ def test_what_the_fast_reader_cannot_stream_is_read_whole_the_same(tmp_path):
     # big-endian CDR payloads: only the reference reader decodes them; open_log falls back to it
     from mcap.writer import Writer
 
-    from fdtde.io.logformat import SAMPLE_FIELDS, SAMPLES_SCHEMA, SAMPLES_TOPIC, schema_text
+    from fdtde.io.mcap.logformat import SAMPLE_FIELDS, SAMPLES_SCHEMA, SAMPLES_TOPIC, schema_text
     path = tmp_path / "be.mcap"
     n = 3000
     t = np.arange(n) * 0.005
@@ -245,7 +245,7 @@ def test_a_log_too_large_to_read_whole_is_refused_by_the_whole_log_commands(benc
     import subprocess
     import sys
     from fdtde._util.errors import InputError
-    from fdtde.io import mcap_reader
+    from fdtde.io.mcap import reader as mcap_reader
     _, leak = bench_runs
     path = tmp_path / "day.mcap"
     write_run(leak, path)
@@ -253,7 +253,7 @@ def test_a_log_too_large_to_read_whole_is_refused_by_the_whole_log_commands(benc
     with pytest.raises(InputError, match=r"day.mcap.*reading it whole needs about .* GiB.*shorter log"):
         read_run(path)
     assert len(list(open_log(path))) >= 1                                    # streaming reads it anyway
-    p = subprocess.run([sys.executable, "-c", "import sys\nfrom fdtde.io import mcap_reader\n"
+    p = subprocess.run([sys.executable, "-c", "import sys\nfrom fdtde.io.mcap import reader as mcap_reader\n"
                         "mcap_reader.available_memory = lambda: 1000\nfrom fdtde.cli import main\n"
                         f"sys.exit(main(['identify', r'{path}', '-o', r'{tmp_path / 'p.toml'}']))"],
                        capture_output=True, text=True)

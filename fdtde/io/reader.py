@@ -2,7 +2,7 @@
 
 fdtde's own MCAP logs are streamed chunk by chunk (:mod:`fdtde.io.chunks`), or read whole by the
 reference reader where the streamed one does not apply (salvage, unchunked files); a log of
-another tool goes through its signal map (:mod:`fdtde.io.mapped_chunks`). :func:`load_log` is
+another tool goes through its signal map (:mod:`fdtde.io.foreign.mapped`). :func:`load_log` is
 ``open_log(...).read()`` for every format: a whole read and a chunked one cannot differ.
 """
 
@@ -12,12 +12,13 @@ from pathlib import Path
 from typing import Any
 
 from fdtde._util.errors import InputError
-from fdtde.io.chunks import CHUNK_SAMPLES, LogChunks, mcap_index, streamed_log
-from fdtde.io.mapped_chunks import open_mapped
-from fdtde.io.mcap_reader import check_memory, read_run
+from fdtde.io.chunks import CHUNK_SAMPLES, LogChunks
+from fdtde.io.mcap.streamed import mcap_index, streamed_log
+from fdtde.io.foreign.mapped import open_mapped
+from fdtde.io.mcap.reader import check_memory, read_run
 from fdtde.io.report import LoadReport
 from fdtde.io.run import Run
-from fdtde.io.signalmap import SignalMap, load_map
+from fdtde.io.foreign.signalmap import SignalMap, load_map
 
 
 def open_log(
@@ -60,7 +61,7 @@ def open_log(
         smap = map if isinstance(map, SignalMap) else load_map(map)
         return open_mapped(path, smap, preset=preset, repair=repair, salvage=salvage, samples=samples)
     if p.is_dir():
-        from fdtde.io.rosbag2 import bag_layout
+        from fdtde.io.foreign.rosbag2 import bag_layout
 
         bag_layout(p)  # says what a directory that is not a bag lacks
         raise InputError(

@@ -7,7 +7,7 @@ refused with the list of those it can. Every file is written atomically.
   reads back to the same double (pyarrow's C++ writer: ~2 M rows/s, where pandas'
   ``to_csv`` formats ~50 k rows/s).
 * ``.parquet``: one column per signal, float64, snappy-compressed (pyarrow).
-* ``.mcap``: fdtde's log format (:mod:`fdtde.io.mcap_writer`): the run's own signals on
+* ``.mcap``: fdtde's log format (:mod:`fdtde.io.mcap.writer`): the run's own signals on
   ``/eha/samples`` and the series as extra channels on ``/fdtde/extra``, so that
   Foxglove and PlotJuggler plot the residual beside the measurements.
 """
@@ -129,7 +129,7 @@ class SeriesWriter:
             extra = {k: np.asarray(v, dtype=float) for k, v in columns.items() if k != "t"}
             chunk = Run(time=run.time, signals={**run.signals, **extra}, metadata=run.metadata, start_ns=run.start_ns)
             if self._sink is None:
-                from fdtde.io.mcap_writer import RunWriter
+                from fdtde.io.mcap.writer import RunWriter
                 from fdtde.io.run import CORE_SIGNALS
 
                 period = run.metadata.get("sample_period_s", chunk.sample_period)

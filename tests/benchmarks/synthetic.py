@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from fdtde._util.atomic import atomic_output
-from fdtde.io.mcap_writer import RunWriter
+from fdtde.io.mcap.writer import RunWriter
 from fdtde.io.run import Run
 
 #: samples generated and written at a time (a day at 1 kHz is written in bounded memory)
@@ -59,7 +59,7 @@ def synthetic_ros2_log(path: Path, n: int, period: float = 0.001) -> None:
     storage writes them), written piece by piece with fdtde's record writer."""
     import struct
 
-    from fdtde.io.mcap_records import ChunkedFile
+    from fdtde.io.mcap.records import ChunkedFile
     rng = np.random.default_rng(0)
     head = np.frombuffer(b"\x00\x01\x00\x00" + struct.pack("<III", 0, 0, 5) + b"\x00" * 4, np.uint8)
     with atomic_output(path) as fh:

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from fdtde.io.mcap_writer import write_run
+from fdtde.io.mcap.writer import write_run
 from fdtde.model.presets import load_preset
 from fdtde.sim.scenarios import make_scenario
 from fdtde.sim.simulate import simulate

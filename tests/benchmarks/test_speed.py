@@ -16,8 +16,8 @@ import pytest
 from synthetic import synthetic_log
 
 from fdtde.estimation.lumped_tde import ResidualEstimator
-from fdtde.io.mcap_reader import read_run
-from fdtde.io.mcap_writer import write_run
+from fdtde.io.mcap.reader import read_run
+from fdtde.io.mcap.writer import write_run
 from fdtde.model.presets import load_preset
 from fdtde.sim.scenarios import make_scenario
 from fdtde.sim.simulate import simulate
@@ -101,7 +101,7 @@ def _bench_map(tmp, topic_fields, time_source="log_time"):
         lines.append(f"[signals.{sig}]\ntopic = \"{topic}\"\nfield = \"{field}\"\n")
     p = tmp / "bench-map.toml"
     p.write_text("\n".join(lines))
-    from fdtde.io.signalmap import load_map
+    from fdtde.io.foreign.signalmap import load_map
     return load_map(p)
 
 
@@ -195,8 +195,8 @@ def test_fast_ingest_of_one_million_foreign_messages(benchmark, fmt, million_for
     """Fast mapped ingest against the mcap library's decoded iteration: >= 10x on 1 M messages."""
     import time as _time
 
-    from fdtde.io.fastmap import fast_series
-    from fdtde.io.sources import _read_mcap
+    from fdtde.io.foreign.fastmap import fast_series
+    from fdtde.io.foreign.sources import _read_mcap
     js = "/eha/joint_states"
     fields = {"ros2": {"y": ("/eha/all", "data[0]"), "y_d": ("/eha/all", "data[1]"), "P1": ("/eha/all", "data[2]"),
                        "P2": ("/eha/all", "data[3]"), "u": ("/eha/all", "data[4]")},

@@ -14,7 +14,7 @@ level and inside each decompressed chunk), and then:
   name that changes) is read so per length and put back in log order;
 * ``json`` channels whose messages share one layout of numbers (the usual per-sample
   message): the numbers of all payloads are found by one compiled pass and converted
-  exactly by a compiled Eisel–Lemire parser (:mod:`fdtde.io.floatparse`), and each
+  exactly by a compiled Eisel–Lemire parser (:mod:`fdtde.io.foreign.floatparse`), and each
   field's column is learned from the first message and checked on 64;
   other ``json`` channels are parsed in one ``orjson`` call and the fields extracted in
   one pass.
@@ -33,10 +33,10 @@ from typing import Any
 import numba as nb
 import numpy as np
 
-from fdtde.io.fieldpath import FieldError, as_seconds, get_path
-from fdtde.io.floatparse import T_HI, T_LO, parse_numbers
-from fdtde.io.mcap_reader import MAGIC, _decompress, _Fallback, _parse_channel, _parse_schema, _walk
-from fdtde.io.signalmap import SignalMap, parse_field_path
+from fdtde.io.foreign.fieldpath import FieldError, as_seconds, get_path
+from fdtde.io.foreign.floatparse import T_HI, T_LO, parse_numbers
+from fdtde.io.mcap.format import MAGIC, Fallback, Op, inflate, parse_channel, parse_schema, walk_chunk_records
+from fdtde.io.foreign.signalmap import SignalMap, parse_field_path
 
 CHECKS = 64
 #: most distinct message lengths of one CDR channel read by the fast path (each its own layout) ...
@@ -48,7 +48,7 @@ MIN_LAYOUT_MESSAGES = 256
 def _records(raw: bytes, path) -> tuple[np.ndarray, np.ndarray, dict, dict]:
     """All message records (offsets into one buffer), that buffer, schemas and channels."""
     top = np.frombuffer(raw, dtype=np.uint8)[len(MAGIC) :]
-    offs, others, _ = _walk(top)
+    offs, others, _ = walk_chunk_records(top)
     blobs = [top]
     msg = [offs]
     base = top.size
@@ -57,34 +57,44 @@ def _records(raw: bytes, path) -> tuple[np.ndarray, np.ndarray, dict, dict]:
     channels: dict[int, tuple] = {}
     pending = [(buf_top, others)]
     for o, op in others:
-        if op == 6:
-            body = int(o) + 9
-            (size,) = struct.unpack_from("<Q", buf_top, body + 16)
-            (clen,) = struct.unpack_from("<I", buf_top, body + 28)
-            comp = bytes(buf_top[body + 32 : body + 32 + clen]).decode()
-            p = body + 32 + clen
-            (rlen,) = struct.unpack_from("<Q", buf_top, p)
-            recs = _decompress(comp, buf_top[p + 8 : p + 8 + rlen], size, path, int(o))
+        if op == Op.CHUNK:
+            recs = inflate(buf_top, int(o), path)
             arr = np.frombuffer(recs, dtype=np.uint8)
-            co, cother, _ = _walk(arr)
+            co, cother, _ = walk_chunk_records(arr)
             blobs.append(arr)
             msg.append(co + base)
             base += arr.size
             pending.append((memoryview(recs), cother))
     for buf, oth in pending:
         for o, op in oth:
-            if op == 3:
-                sid, name, enc, data = _parse_schema(buf, int(o) + 9)
+            if op == Op.SCHEMA:
+                sid, name, enc, data = parse_schema(buf, int(o) + 9)
                 schemas[sid] = (name, enc, data)
-            elif op == 4:
-                cid, sid, topic, enc = _parse_channel(buf, int(o) + 9)
+            elif op == Op.CHANNEL:
+                cid, sid, topic, enc = parse_channel(buf, int(o) + 9)
                 channels[cid] = (sid, topic, enc)
     allbuf = np.concatenate(blobs) if len(blobs) > 1 else blobs[0]
     return np.concatenate(msg), allbuf, schemas, channels
 
 
 @nb.njit(cache=True)
-def _uint_at(buf: np.ndarray, offs: np.ndarray, at: int, width: int) -> np.ndarray:
+def uint_at(buf: np.ndarray, offs: np.ndarray, at: int, width: int) -> np.ndarray:
+    """The little-endian unsigned integer of ``width`` bytes at ``offs + at`` of every record (compiled).
+
+    Parameters
+    ----------
+    buf : ndarray of uint8
+    offs : ndarray of int64
+        Record offsets.
+    at : int
+        Offset of the field in a record.
+    width : int
+        Bytes (1 to 8).
+
+    Returns
+    -------
+    ndarray of uint64
+    """
     out = np.empty(offs.shape[0], np.uint64)
     for i in range(offs.shape[0]):
         v = np.uint64(0)
@@ -95,9 +105,20 @@ def _uint_at(buf: np.ndarray, offs: np.ndarray, at: int, width: int) -> np.ndarr
     return out
 
 
-def _u64(buf: np.ndarray, offs: np.ndarray, at: int) -> np.ndarray:
-    """The little-endian uint64 at ``offs + at`` of every record."""
-    return _uint_at(buf, offs, at, 8)
+def u64_at(buf: np.ndarray, offs: np.ndarray, at: int) -> np.ndarray:
+    """The little-endian uint64 at ``offs + at`` of every record.
+
+    Parameters
+    ----------
+    buf : ndarray of uint8
+    offs : ndarray of int64
+    at : int
+
+    Returns
+    -------
+    ndarray of uint64
+    """
+    return uint_at(buf, offs, at, 8)
 
 
 def fast_series(
@@ -126,7 +147,7 @@ def fast_series(
     """
     try:
         return _fast_series(records or _records(raw, path), smap, allow_missing)
-    except (_Fallback, struct.error, UnicodeDecodeError, ValueError, IndexError, FieldError, TypeError):
+    except (Fallback, struct.error, UnicodeDecodeError, ValueError, IndexError, FieldError, TypeError):
         return None
 
 
@@ -159,8 +180,8 @@ def _fast_series(records: tuple, smap: SignalMap, allow_missing: bool = False):
     offs, buf, schemas, channels = records
     if offs.size == 0 and not allow_missing:
         return None
-    chan_ids = _uint_at(buf, offs, 9, 2).astype(np.int64)
-    lengths = _u64(buf, offs, 1).astype(np.int64)
+    chan_ids = uint_at(buf, offs, 9, 2).astype(np.int64)
+    lengths = u64_at(buf, offs, 1).astype(np.int64)
     by_topic = {topic: (cid, sid, enc) for cid, (sid, topic, enc) in channels.items()}
     out = {}
     cache: dict[str, Any] = {}
@@ -249,7 +270,7 @@ def _regular_json(buf: np.ndarray, sel: np.ndarray, lens: np.ndarray, smap: Sign
     """Vectorized parse of JSON messages that all have the same layout, or None.
 
     One compiled pass finds the numbers outside string literals and
-    :mod:`fdtde.io.floatparse` converts them exactly; a message layout with the same
+    :mod:`fdtde.io.foreign.floatparse` converts them exactly; a message layout with the same
     count of numbers everywhere gives a table whose columns are the numeric leaves, in
     document order. The column of each mapped field is taken from the first message and
     checked against ``json.loads`` of 64 messages.
@@ -287,11 +308,11 @@ def _regular_json(buf: np.ndarray, sel: np.ndarray, lens: np.ndarray, smap: Sign
     def read(field):
         parts = tuple(parse_field_path(field)) if field else ()
         if parts not in leaves:
-            raise _Fallback("field is not a numeric leaf")
+            raise Fallback("field is not a numeric leaf")
         col = table[:, leaves.index(parts)]
         for i in checks:
             if col[i] != float(get_path(decoded[i], list(parts), field)):
-                raise _Fallback("irregular layout")
+                raise Fallback("irregular layout")
         return times, col.copy()
 
     return read
@@ -317,7 +338,7 @@ def _extract(msgs: list, parts: list, text: str) -> list:
 def _times(buf, sel, smap: SignalMap, stamp_of=None):
     if smap.time.source in ("log_time", "publish_time"):
         at = 15 if smap.time.source == "log_time" else 23
-        return _u64(buf, sel, at).astype(np.int64) * 1e-9
+        return u64_at(buf, sel, at).astype(np.int64) * 1e-9
     return stamp_of() if stamp_of is not None else None
 
 
@@ -337,7 +358,7 @@ def _topic_reader(buf, sel, lens, enc, schema, smap):
             try:
                 return np.array([as_seconds(get_path(m, tpath, smap.time.source)) for m in msgs])
             except (FieldError, TypeError):
-                return _u64(buf, sel, 15).astype(np.int64) * 1e-9
+                return u64_at(buf, sel, 15).astype(np.int64) * 1e-9
 
         def read(field):
             parts = parse_field_path(field) if field else []
@@ -398,8 +419,8 @@ def _fixed_cdr(buf, sel, size, decode, smap):
             if not np.array_equal(sample[:, p : p + width].copy().view(dtype).ravel(), want):
                 continue
             # one compiled pass over the records (a fancy-index gather built an (n, width) index)
-            return _uint_at(buf, sel, start + p, width).astype(f"<u{width}").view(dtype)
-        raise _Fallback("no stable offset")
+            return uint_at(buf, sel, start + p, width).astype(f"<u{width}").view(dtype)
+        raise Fallback("no stable offset")
 
     def stamp():
         parts = parse_field_path(smap.time.source)
@@ -407,7 +428,7 @@ def _fixed_cdr(buf, sel, size, decode, smap):
             sec = learn(lambda m: get_path(m, parts + ["sec"], smap.time.source), "<i4", 4)
             nsec = learn(lambda m: get_path(m, parts + ["nanosec"], smap.time.source), "<u4", 4)
         except FieldError:
-            return _u64(buf, sel, 15).astype(np.int64) * 1e-9
+            return u64_at(buf, sel, 15).astype(np.int64) * 1e-9
         return sec.astype(float) + nsec.astype(float) * 1e-9
 
     def read(field):

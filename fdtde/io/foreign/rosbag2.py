@@ -7,7 +7,7 @@ duration (``bag_0.mcap``, ``bag_1.mcap``, … or ``.db3`` for the SQLite plugin)
 * **MCAP storage** — each storage file is read in order by fdtde's own MCAP path (the fast
   offset-learning path for fixed-length messages, the ``mcap-ros2-support`` decoder otherwise),
   and the series of the splits are joined; :func:`fdtde.io.reader.open_log` streams the splits
-  group by group of their chunks instead (:mod:`fdtde.io.mapped_chunks`).
+  group by group of their chunks instead (:mod:`fdtde.io.foreign.mapped`).
 * **SQLite storage** (``.db3``), and bags whose files are compressed as a whole — read with
   ``rosbags`` (a maintained pure-Python rosbag reader): it parses the metadata, opens the
   splits in order and deserializes CDR messages from the definitions stored in the bag
@@ -26,8 +26,8 @@ from typing import Any
 import numpy as np
 
 from fdtde._util.errors import InputError
-from fdtde.io.fieldpath import FieldError, as_seconds, get_path
-from fdtde.io.signalmap import SignalMap, parse_field_path
+from fdtde.io.foreign.fieldpath import FieldError, as_seconds, get_path
+from fdtde.io.foreign.signalmap import SignalMap, parse_field_path
 
 #: storage plugins fdtde reads
 STORAGES = ("mcap", "sqlite3")

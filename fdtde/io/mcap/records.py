@@ -18,10 +18,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-MAGIC = b"\x89MCAP0\r\n"
-OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
-OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_STATISTICS, OP_METADATA = 0x07, 0x08, 0x0B, 0x0C
-OP_METADATA_INDEX, OP_SUMMARY_OFFSET, OP_DATA_END = 0x0D, 0x0E, 0x0F
+from fdtde.io.mcap.format import MAGIC, Op
 
 
 def _s(text: str) -> bytes:
@@ -88,7 +85,7 @@ def message_block(
     seq = (seq0 + np.arange(m)).astype(np.uint32)
     offsets, base = [], 0
     for j, (c, p) in enumerate(zip(channels, payloads)):
-        rec[f"op{j}"] = OP_MESSAGE
+        rec[f"op{j}"] = Op.MESSAGE
         rec[f"len{j}"] = 22 + p.shape[1]
         rec[f"ch{j}"] = c
         rec[f"seq{j}"] = seq
@@ -134,7 +131,7 @@ class ChunkedFile:
         self._counts: dict[int, int] = {}
         self._t0: int | None = None
         self._t1 = 0
-        self._write(MAGIC + record(OP_HEADER, _s(profile) + _s(library)))
+        self._write(MAGIC + record(Op.HEADER, _s(profile) + _s(library)))
 
     def _write(self, b: bytes) -> None:
         self.fh.write(b)
@@ -152,7 +149,7 @@ class ChunkedFile:
         data : bytes
             The schema text.
         """
-        r = record(OP_SCHEMA, struct.pack("<H", sid) + _s(name) + _s(encoding) + struct.pack("<I", len(data)) + data)
+        r = record(Op.SCHEMA, struct.pack("<H", sid) + _s(name) + _s(encoding) + struct.pack("<I", len(data)) + data)
         self._schemas.append(r)
         self._write(r)
 
@@ -166,7 +163,7 @@ class ChunkedFile:
         topic, encoding : str
             Topic and message encoding (``cdr``).
         """
-        r = record(OP_CHANNEL, struct.pack("<HH", cid, sid) + _s(topic) + _s(encoding) + _map({}))
+        r = record(Op.CHANNEL, struct.pack("<HH", cid, sid) + _s(topic) + _s(encoding) + _map({}))
         self._channels.append(r)
         self._counts[cid] = 0
         self._write(r)
@@ -181,8 +178,8 @@ class ChunkedFile:
         values : dict of str to str
             Its string map.
         """
-        r = record(OP_METADATA, _s(name) + _map(values))
-        self._metadata_index.append(record(OP_METADATA_INDEX, struct.pack("<QQ", self._pos, len(r)) + _s(name)))
+        r = record(Op.METADATA, _s(name) + _map(values))
+        self._metadata_index.append(record(Op.METADATA_INDEX, struct.pack("<QQ", self._pos, len(r)) + _s(name)))
         self._write(r)
 
     def chunk(self, channels: Sequence[int], payloads: Sequence[np.ndarray], log_ns: np.ndarray, seq0: int) -> None:
@@ -206,7 +203,7 @@ class ChunkedFile:
             + data
         )
         start = self._pos
-        rec = record(OP_CHUNK, body)
+        rec = record(Op.CHUNK, body)
         self._write(rec)
         index_start = self._pos
         index_offsets = []
@@ -217,12 +214,12 @@ class ChunkedFile:
             entries[:, 1] = off
             eb = entries.tobytes()
             index_offsets.append((c, self._pos))
-            self._write(record(OP_MESSAGE_INDEX, struct.pack("<HI", c, len(eb)) + eb))
+            self._write(record(Op.MESSAGE_INDEX, struct.pack("<HI", c, len(eb)) + eb))
             self._counts[c] += m
         idx_map = b"".join(struct.pack("<HQ", c, o) for c, o in index_offsets)
         self._chunk_index.append(
             record(
-                OP_CHUNK_INDEX,
+                Op.CHUNK_INDEX,
                 struct.pack("<QQQQ", t0, t1, start, len(rec))
                 + struct.pack("<I", len(idx_map))
                 + idx_map
@@ -237,18 +234,18 @@ class ChunkedFile:
 
     def close(self) -> None:
         """Write data end, the summary and the footer."""
-        self._write(record(OP_DATA_END, struct.pack("<I", 0)))
+        self._write(record(Op.DATA_END, struct.pack("<I", 0)))
         summary_start = self._pos
         offsets = []
         counts = b"".join(struct.pack("<HQ", c, n) for c, n in self._counts.items())
         groups = [
-            (OP_SCHEMA, self._schemas),
-            (OP_CHANNEL, self._channels),
+            (Op.SCHEMA, self._schemas),
+            (Op.CHANNEL, self._channels),
             (
-                OP_STATISTICS,
+                Op.STATISTICS,
                 [
                     record(
-                        OP_STATISTICS,
+                        Op.STATISTICS,
                         struct.pack(
                             "<QHIIIIQQ",
                             sum(self._counts.values()),
@@ -265,8 +262,8 @@ class ChunkedFile:
                     )
                 ],
             ),
-            (OP_CHUNK_INDEX, self._chunk_index),
-            (OP_METADATA_INDEX, self._metadata_index),
+            (Op.CHUNK_INDEX, self._chunk_index),
+            (Op.METADATA_INDEX, self._metadata_index),
         ]
         for op, recs in groups:
             if recs:
@@ -276,6 +273,6 @@ class ChunkedFile:
                 offsets.append((op, start, self._pos - start))
         offset_start = self._pos
         for op, start, length in offsets:
-            self._write(record(OP_SUMMARY_OFFSET, struct.pack("<BQQ", op, start, length)))
-        self._write(record(OP_FOOTER, struct.pack("<QQI", summary_start, offset_start, 0)) + MAGIC)
+            self._write(record(Op.SUMMARY_OFFSET, struct.pack("<BQQ", op, start, length)))
+        self._write(record(Op.FOOTER, struct.pack("<QQI", summary_start, offset_start, 0)) + MAGIC)
         self.fh.flush()

@@ -2,7 +2,7 @@
 
 Each returns, per mapped signal, raw ``(time [s], value [SI])`` arrays with the
 map's scale and offset applied. Alignment onto one uniform time base is
-:mod:`fdtde.io.resample`'s job. The file type is taken from the content (magic
+:mod:`fdtde.io.foreign.resample`'s job. The file type is taken from the content (magic
 bytes) and must agree with the extension.
 """
 
@@ -18,11 +18,11 @@ from collections.abc import Callable
 import numpy as np
 
 from fdtde._util.errors import InputError
-from fdtde.io.fieldpath import FieldError, as_seconds, get_path
-from fdtde.io.rosbag2 import bag_layout, check_topics, join_parts, read_with_rosbags
-from fdtde.io.signalmap import SignalMap, parse_field_path
+from fdtde.io.mcap.format import MAGIC, Cut, Op, buffer_reader, plausible_chunk_size, top_records
+from fdtde.io.foreign.fieldpath import FieldError, as_seconds, get_path
+from fdtde.io.foreign.rosbag2 import bag_layout, check_topics, join_parts, read_with_rosbags
+from fdtde.io.foreign.signalmap import SignalMap, parse_field_path
 
-MCAP_MAGIC = b"\x89MCAP0\r\n"
 Series = dict[str, tuple[np.ndarray, np.ndarray]]
 
 
@@ -41,7 +41,7 @@ def sniff(path: Path) -> str:
         head = fh.read(1024)
     if not head:
         raise InputError("empty file (0 bytes)", path=path)
-    if head.startswith(MCAP_MAGIC):
+    if head.startswith(MAGIC):
         kind = "mcap"
     elif head.startswith(b"TDSm"):
         kind = "tdms"
@@ -68,7 +68,7 @@ def read_sources(path: str | Path, smap: SignalMap, *, salvage: bool = False) ->
     Parameters
     ----------
     path : str or Path
-        The log: a file, or a rosbag2 bag directory (:mod:`fdtde.io.rosbag2`).
+        The log: a file, or a rosbag2 bag directory (:mod:`fdtde.io.foreign.rosbag2`).
     smap : SignalMap
         Where the signals are.
     salvage : bool
@@ -205,7 +205,13 @@ class _JsonDecoderFactory:
         return json.loads if message_encoding == "json" else None
 
 
-def _factories() -> list:
+def decoder_factories() -> list:
+    """The ``mcap`` decoder factories fdtde reads messages with: JSON, and ROS 2 and protobuf where installed.
+
+    Returns
+    -------
+    list
+    """
     out: list = [_JsonDecoderFactory()]
     try:
         from mcap_ros2.decoder import DecoderFactory as Ros2
@@ -224,25 +230,19 @@ def _factories() -> list:
 
 def _check_lengths(path: Path, raw: bytes) -> None:
     """Walk top-level records; refuse a length field pointing past the end (hostile or cut)."""
-    from fdtde.io.mcap_reader import plausible_chunk_size
-
-    pos = len(MCAP_MAGIC)
-    end = len(raw)
-    while pos + 9 <= end:
-        (length,) = struct.unpack_from("<Q", raw, pos + 1)
-        if raw[pos] == 0x02:  # footer
-            return
-        if pos + 9 + length > end:
-            raise _Cut(pos)
-        if raw[pos] == 0x06 and length >= 32:  # chunk: never let a hostile size reach the decompressor
-            (size,) = struct.unpack_from("<Q", raw, pos + 9 + 16)
-            if not plausible_chunk_size(size, length):
-                raise InputError(
-                    f"chunk at byte {pos} claims {size} bytes uncompressed from {length}; the file is corrupt",
-                    path=path,
-                )
-        pos += 9 + length
-    raise _Cut(pos)
+    view = memoryview(raw)
+    try:
+        for rec in top_records(buffer_reader(view), len(raw), stop_at=(Op.FOOTER,)):
+            if rec.op == Op.CHUNK and rec.length >= 32:  # never let a hostile size reach the decompressor
+                (size,) = struct.unpack_from("<Q", view, rec.body + 16)
+                if not plausible_chunk_size(size, rec.length):
+                    raise InputError(
+                        f"chunk at byte {rec.pos} claims {size} bytes uncompressed from {rec.length}; "
+                        "the file is corrupt",
+                        path=path,
+                    )
+    except Cut as cut:
+        raise _Cut(cut.offset) from None
 
 
 class _Cut(Exception):
@@ -269,7 +269,7 @@ def _read_mcap(path: Path, smap: SignalMap, salvage: bool, fast: bool = True) ->
         report.lost = {"cut_at_byte": cut.offset, "file_bytes": len(raw)}
         raw = raw[: cut.offset]
     if fast and not report.truncated:
-        from fdtde.io.fastmap import fast_series
+        from fdtde.io.foreign.fastmap import fast_series
 
         got = fast_series(raw, smap, path)
         if got is not None:
@@ -278,12 +278,12 @@ def _read_mcap(path: Path, smap: SignalMap, salvage: bool, fast: bool = True) ->
     samples = Samples(smap, path)
     import io
 
-    reader = make_reader(io.BytesIO(raw), decoder_factories=_factories()) if not report.truncated else None
+    reader = make_reader(io.BytesIO(raw), decoder_factories=decoder_factories()) if not report.truncated else None
     try:
         if reader is None:
             from mcap.reader import NonSeekingReader
 
-            reader = NonSeekingReader(io.BytesIO(raw), decoder_factories=_factories())
+            reader = NonSeekingReader(io.BytesIO(raw), decoder_factories=decoder_factories())
         it = reader.iter_decoded_messages(topics=sorted(topics_wanted) or None, log_time_order=False)
         for _schema, channel, message, decoded in it:
             samples.add(channel.topic, decoded, message.log_time, message.publish_time)

@@ -1,11 +1,11 @@
 """Logs of other tools through a signal map, chunk by chunk: the same samples as a whole read, in bounded memory.
 
 Every mapped log becomes a :class:`~fdtde.io.chunks.LogChunks` here: its raw series are fed
-to a :class:`~fdtde.io.resample.Aligner` (the resampler's state carried from piece to piece)
+to a :class:`~fdtde.io.foreign.resample.Aligner` (the resampler's state carried from piece to piece)
 and come out as uniform :class:`~fdtde.io.run.Run` chunks in SI, checked for plausibility as
 they come. An MCAP file (a ROS 2 bag's storage, a Foxglove recording) is read in groups of its
 chunks (:data:`GROUP_BYTES`): each group through the compiled fast path
-(:func:`fdtde.io.fastmap.fast_series`) or, where that does not apply to the group, the
+(:func:`fdtde.io.foreign.fastmap.fast_series`) or, where that does not apply to the group, the
 reference decoders, one message at a time; a rosbag2 directory with MCAP storage so, split after
 split. CSV, MAT and TDMS files, SQLite bags and salvaged files are read whole and then aligned
 the same way. :func:`fdtde.io.reader.load_log`
@@ -22,11 +22,12 @@ from collections.abc import Callable, Iterator
 import numpy as np
 
 from fdtde._util.errors import InputError
-from fdtde.io.chunks import CHUNK_SAMPLES, LogChunks, mcap_index
+from fdtde.io.chunks import CHUNK_SAMPLES, LogChunks
+from fdtde.io.mcap.streamed import mcap_index
 from fdtde.io.report import LoadReport
-from fdtde.io.resample import Aligner, plausibility
+from fdtde.io.foreign.resample import Aligner, plausibility
 from fdtde.io.run import Run
-from fdtde.io.signalmap import SignalMap
+from fdtde.io.foreign.signalmap import SignalMap
 
 #: compressed bytes of MCAP chunks read and decoded at a time
 GROUP_BYTES = 16 << 20
@@ -60,7 +61,7 @@ def mapped_log(
     model : Preset
         The model: the plausibility checks and the residual's.
     repair : bool
-        As :func:`~fdtde.io.resample.align`.
+        As :func:`~fdtde.io.foreign.resample.align`.
     report : LoadReport
         Completed with the ingest report when the log has been read to its end.
     source : str
@@ -163,7 +164,7 @@ def open_mapped(
     -------
     LogChunks
     """
-    from fdtde.io.sources import read_sources, sniff
+    from fdtde.io.foreign.sources import read_sources, sniff
     from fdtde.model.presets import load_preset
 
     path = Path(path)
@@ -213,7 +214,7 @@ def open_mapped_mcap(
     model : Preset
         The model.
     repair : bool
-        As :func:`~fdtde.io.resample.align`.
+        As :func:`~fdtde.io.foreign.resample.align`.
     report : LoadReport
         The load report.
     samples : int
@@ -241,7 +242,7 @@ def open_mapped_mcap(
 
 def _open_mcap_bag(path: Path, smap: SignalMap, *, model, repair: bool, report, samples: int) -> LogChunks | None:
     """A rosbag2 bag with MCAP storage files, streamed file after file (None: read it whole)."""
-    from fdtde.io.rosbag2 import bag_layout, check_topics
+    from fdtde.io.foreign.rosbag2 import bag_layout, check_topics
 
     layout = bag_layout(path)
     if layout["storage"] != "mcap" or layout["compression"] == "file":
@@ -286,8 +287,8 @@ def _files(files: list, smap: SignalMap, path: Path) -> Iterator[Series]:
 
 def _pieces(path: Path, index, smap: SignalMap, channels: dict) -> Iterator[Series]:
     """Raw series of each group of ``path``'s chunks; the channels it defines are added to ``channels``."""
-    from fdtde.io.fastmap import fast_series, message_records
-    from fdtde.io.mcap_reader import MAGIC
+    from fdtde.io.foreign.fastmap import fast_series, message_records
+    from fdtde.io.mcap.format import MAGIC
 
     known = (dict(index.schemas), dict(index.channels))
     groups, cur, size = [], [], 0
@@ -323,14 +324,14 @@ def _reference(records: tuple, smap: SignalMap, path: Path) -> Series:
     """A group's messages through the reference decoders, one at a time (what the fast path does not read)."""
     from mcap.records import Schema
 
-    from fdtde.io.fastmap import _u64, _uint_at
-    from fdtde.io.sources import Samples, _factories
+    from fdtde.io.foreign.fastmap import u64_at, uint_at
+    from fdtde.io.foreign.sources import Samples, decoder_factories
 
     offs, buf, schemas, channels = records
     samples = Samples(smap, path)
     wanted = {s.topic for s in smap.signals.values()}
-    chan = _uint_at(buf, offs, 9, 2).astype(np.int64)
-    lens, logt, pubt = (_u64(buf, offs, at).astype(np.int64) for at in (1, 15, 23))
+    chan = uint_at(buf, offs, 9, 2).astype(np.int64)
+    lens, logt, pubt = (u64_at(buf, offs, at).astype(np.int64) for at in (1, 15, 23))
     decoders: dict[int, Any] = {}
     for i, o in enumerate(offs.tolist()):
         cid = int(chan[i])
@@ -341,7 +342,7 @@ def _reference(records: tuple, smap: SignalMap, path: Path) -> Series:
             sch = schemas.get(sid)
             schema = None if sch is None else Schema(id=sid, name=sch[0], encoding=sch[1], data=sch[2])
             dec = None
-            for f in _factories():
+            for f in decoder_factories():
                 dec = f.decoder_for(enc, schema)
                 if dec is not None:
                     break

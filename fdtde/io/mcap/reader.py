@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import json
 import struct
-import threading
-import zlib
 from pathlib import Path
 
 import numba as nb
@@ -21,105 +19,48 @@ import numpy as np
 
 from fdtde._util.twin import renamed
 from fdtde._util.errors import InputError
-from fdtde.io.logformat import EXTRA_TOPIC, METADATA_NAME, SAMPLE_FIELDS, SAMPLES_TOPIC, parse_schema_fields
+from fdtde.io.mcap.format import (
+    MAGIC,
+    Cut,
+    Fallback,
+    Op,
+    buffer_reader,
+    inflate,
+    parse_channel,
+    parse_schema,
+    read_str,
+    read_string_map,
+    top_records,
+    walk_chunk_records,
+)
+from fdtde.io.mcap.logformat import EXTRA_TOPIC, METADATA_NAME, SAMPLE_FIELDS, SAMPLES_TOPIC, parse_schema_fields
 from fdtde.io.run import CORE_SIGNALS, Run
-
-MAGIC = b"\x89MCAP0\r\n"
-OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 5, 6
-OP_METADATA, OP_DATA_END = 0x0C, 0x0F
-#: refuse chunks claiming to decompress to more than this (hostile length fields) ...
-MAX_CHUNK_BYTES = 1 << 30
-#: ... or to more than this many times their compressed size (plus 1 MiB)
-MAX_RATIO = 200
-
-
-def plausible_chunk_size(uncompressed: int, compressed: int) -> bool:
-    """Whether a chunk's declared uncompressed size is one fdtde will allocate.
-
-    Parameters
-    ----------
-    uncompressed : int
-        Declared size [bytes].
-    compressed : int
-        Stored size [bytes].
-
-    Returns
-    -------
-    bool
-    """
-    return uncompressed <= min(MAX_CHUNK_BYTES, MAX_RATIO * compressed + (1 << 20))
-
 
 _MSG_HEAD = 9 + 22  # opcode + length, then channel u16, sequence u32, log_time, publish_time
 
 
-class _Fallback(Exception):
-    """The fast path met something it does not handle; use the reference reader."""
-
-
-def _str(buf: memoryview, pos: int) -> tuple[str, int]:
-    (n,) = struct.unpack_from("<I", buf, pos)
-    return bytes(buf[pos + 4 : pos + 4 + n]).decode("utf-8"), pos + 4 + n
-
-
-def _string_map(buf: memoryview, pos: int) -> tuple[dict[str, str], int]:
-    (size,) = struct.unpack_from("<I", buf, pos)
-    end = pos + 4 + size
-    pos += 4
-    out = {}
-    while pos < end:
-        k, pos = _str(buf, pos)
-        v, pos = _str(buf, pos)
-        out[k] = v
-    return out, end
-
-
-@nb.njit(cache=True, nogil=True)
-def _walk(buf: np.ndarray):
-    # Offsets of the records in a concatenation of chunk record areas: messages (op 5) and the
-    # schema, channel and message-index-free records (ops 3, 4, 6), and where the walk stopped (at
-    # the first record that does not fit). Two passes over the record headers (count, then fill)
-    # rather than growing arrays: the growing version took Numba 7 s to compile, this one 0.2 s.
-    n = buf.shape[0]
-    nm = 0
-    no = 0
-    pos = 0
-    while pos + 9 <= n:
-        length = np.int64(0)
-        for b in range(8):
-            length |= np.int64(buf[pos + 1 + b]) << (8 * b)
-        if length < 0 or pos + 9 + length > n:
-            break
-        op = buf[pos]
-        if op == 5:
-            nm += 1
-        elif op == 3 or op == 4 or op == 6:
-            no += 1
-        pos += 9 + length  # type: ignore[assignment]  # int64 in Numba
-    end = pos
-    msg_off = np.empty(nm, np.int64)
-    other = np.empty((no, 2), np.int64)
-    nm = 0
-    no = 0
-    pos = 0
-    while pos < end:
-        length = np.int64(0)
-        for b in range(8):
-            length |= np.int64(buf[pos + 1 + b]) << (8 * b)
-        op = buf[pos]
-        if op == 5:
-            msg_off[nm] = pos
-            nm += 1
-        elif op == 3 or op == 4 or op == 6:
-            other[no, 0] = pos
-            other[no, 1] = op
-            no += 1
-        pos += 9 + length  # type: ignore[assignment]  # int64 in Numba
-    return msg_off, other, end
-
-
 @nb.njit(cache=True, parallel=True, nogil=True)
 def _gather(buf: np.ndarray, offs: np.ndarray, chans: np.ndarray, want: int, size: int):
+    """The payload words and log times of channel ``want``'s messages of ``size`` bytes (compiled).
+
+    Parameters
+    ----------
+    buf : ndarray of uint8
+        The records.
+    offs : ndarray of int64
+        Offsets of the message records.
+    chans : ndarray
+        Channel id of each message.
+    want : int
+        The channel.
+    size : int
+        Payload length [bytes] of its messages.
+
+    Returns
+    -------
+    tuple of ndarray
+        The words (viewed as float64 by the caller), the log times and the count of bad messages.
+    """
     # Little-endian words of the payloads (after the 4-byte CDR header) and the log
     # times of channel `want`; the caller views the words as float64. Messages of another
     # length or without a little-endian CDR header are counted as bad and left out.
@@ -170,7 +111,7 @@ def _gather(buf: np.ndarray, offs: np.ndarray, chans: np.ndarray, want: int, siz
 
 #: the same gather on the calling thread only (the streaming reader runs several at once, and Numba's
 #: parallel regions must not be entered from two threads)
-_gather_serial = nb.njit(cache=True, nogil=True)(renamed(_gather.py_func, "_gather_serial"))
+gather_serial = nb.njit(cache=True, nogil=True)(renamed(_gather.py_func, "gather_serial"))
 
 
 def topic_columns(allrec: np.ndarray, schemas: dict, channels: dict, path: Path, gather=None) -> dict:
@@ -189,7 +130,7 @@ def topic_columns(allrec: np.ndarray, schemas: dict, channels: dict, path: Path,
     path : Path
         Named in errors.
     gather : callable, optional
-        ``_gather`` (parallel, default) or ``_gather_serial`` (for a caller on several threads).
+        ``_gather`` (parallel, default) or ``gather_serial`` (for a caller on several threads).
 
     Returns
     -------
@@ -200,20 +141,20 @@ def topic_columns(allrec: np.ndarray, schemas: dict, channels: dict, path: Path,
     ------
     InputError
         A malformed record, an unknown schema.
-    _Fallback
+    Fallback
         What only the reference reader decodes: another encoding, another payload layout.
     """
     gather = gather or _gather
-    offs, others, stop = _walk(allrec)
+    offs, others, stop = walk_chunk_records(allrec)
     if stop != allrec.shape[0]:
         raise InputError("a chunk holds a malformed record", path=path)
     inner = memoryview(allrec)  # type: ignore[arg-type]  # ndarray has the buffer protocol
     for o, op in others:
-        if op == OP_SCHEMA:
-            sid, name, enc, data = _parse_schema(inner, int(o) + 9)
+        if op == Op.SCHEMA:
+            sid, name, enc, data = parse_schema(inner, int(o) + 9)
             schemas[sid] = (name, enc, data)
-        elif op == OP_CHANNEL:
-            cid, sid, topic, enc = _parse_channel(inner, int(o) + 9)
+        elif op == Op.CHANNEL:
+            cid, sid, topic, enc = parse_channel(inner, int(o) + 9)
             channels[cid] = (sid, topic, enc)
     chan_ids = (
         (allrec[offs + 9].astype(np.int64) | (allrec[offs + 10].astype(np.int64) << 8))
@@ -225,86 +166,22 @@ def topic_columns(allrec: np.ndarray, schemas: dict, channels: dict, path: Path,
         if topic not in (SAMPLES_TOPIC, EXTRA_TOPIC):
             continue
         if enc != "cdr" or sid not in schemas:
-            raise _Fallback("encoding")
+            raise Fallback("encoding")
         fields = parse_schema_fields(schemas[sid][2].decode("utf-8", "replace"))
         if fields is None:
             raise InputError(f"topic {topic} has a schema fdtde does not know", path=path)
         data, times, bad = gather(allrec, offs, chan_ids, cid, 4 + 8 * len(fields))
         if bad:
-            raise _Fallback("payload layout")
+            raise Fallback("payload layout")
         columns[topic] = (times, data.view(np.float64) if data.size else np.empty((0, len(fields))), fields)
     return columns
-
-
-def _parse_schema(buf: memoryview, pos: int) -> tuple[int, str, str, bytes]:
-    (sid,) = struct.unpack_from("<H", buf, pos)
-    name, p = _str(buf, pos + 2)
-    enc, p = _str(buf, p)
-    (n,) = struct.unpack_from("<I", buf, p)
-    return sid, name, enc, bytes(buf[p + 4 : p + 4 + n])
-
-
-def _parse_channel(buf: memoryview, pos: int) -> tuple[int, int, str, str]:
-    cid, sid = struct.unpack_from("<HH", buf, pos)
-    topic, p = _str(buf, pos + 4)
-    enc, p = _str(buf, p)
-    return cid, sid, topic, enc
-
-
-_LOCAL = threading.local()  # one zstd decompressor per thread (they are not thread-safe)
-
-
-def _decompress(compression: str, data: memoryview, size: int, path: Path, offset: int) -> bytes | memoryview:
-    if not plausible_chunk_size(size, len(data)):
-        raise InputError(
-            f"chunk at byte {offset} claims {size} bytes uncompressed from {len(data)}; the file is corrupt", path=path
-        )
-    if compression == "":
-        return data
-    if compression == "zstd":
-        import zstandard
-
-        dec = getattr(_LOCAL, "zstd", None)
-        if dec is None:
-            dec = _LOCAL.zstd = zstandard.ZstdDecompressor()
-        try:
-            return dec.decompress(data, max_output_size=size)
-        except zstandard.ZstdError as exc:
-            raise InputError(f"chunk at byte {offset} does not decompress ({exc})", path=path) from None
-    if compression == "lz4":
-        import lz4.frame
-
-        try:
-            return lz4.frame.decompress(bytes(data))
-        except RuntimeError as exc:
-            raise InputError(f"chunk at byte {offset} does not decompress ({exc})", path=path) from None
-    raise _Fallback(compression)
-
-
-def _inflate(buf: memoryview, pos: int, path: Path, at: int | None = None) -> bytes | memoryview:
-    """The records of the chunk record at ``pos``: decompressed and CRC-checked.
-
-    ``at`` is the record's offset in the file when ``buf`` is a part of it (for the messages).
-    """
-    at = pos if at is None else at
-    body = pos + 9
-    (length,) = struct.unpack_from("<Q", buf, pos + 1)
-    size, crc = struct.unpack_from("<QI", buf, body + 16)
-    comp, p = _str(buf, body + 28)
-    (rlen,) = struct.unpack_from("<Q", buf, p)
-    if p + 8 + rlen > body + length:
-        raise InputError(f"chunk at byte {at} is malformed", path=path)
-    records = _decompress(comp, buf[p + 8 : p + 8 + rlen], size, path, at)
-    if crc and zlib.crc32(records) != crc:
-        raise InputError(f"chunk at byte {at} fails its CRC check (corrupt data)", path=path)
-    return records
 
 
 def _inflate_some(buf: memoryview, positions: list[int], path: Path) -> list:
     out: list = []
     for pos in positions:
         try:
-            out.append(_inflate(buf, pos, path))
+            out.append(inflate(buf, pos, path))
         except (InputError, struct.error, UnicodeDecodeError) as exc:
             out.append(exc)
     return out
@@ -329,45 +206,38 @@ def _inflate_all(buf: memoryview, positions: list[int], path: Path) -> list:
 def _fast(path: Path, raw: bytes, salvage: bool = False):
     buf = memoryview(raw)
     lost: dict = {}
-    pos = len(MAGIC)
     end = len(raw)
     schemas: dict[int, tuple[str, str, bytes]] = {}
     channels: dict[int, tuple[int, str, str]] = {}
     metadata: dict[str, str] = {}
     pending: list[int] = []  # chunk offsets, inflated after the walk (on two threads)
     complete = False
-    while pos < end:
-        if pos + 9 > end:
-            break
-        op = raw[pos]
-        (length,) = struct.unpack_from("<Q", buf, pos + 1)
-        body = pos + 9
-        if body + length > end:
-            if op == OP_CHUNK and body + 16 <= end:
-                t0, t1 = struct.unpack_from("<QQ", buf, body)
-                lost["partial_chunk_ns"] = [int(t0), int(t1)]
-            break
-        if op == OP_CHUNK:
-            pending.append(pos)
-        elif op == OP_SCHEMA:
-            sid, name, enc, data = _parse_schema(buf, body)
-            schemas[sid] = (name, enc, data)
-        elif op == OP_CHANNEL:
-            cid, sid, topic, enc = _parse_channel(buf, body)
-            channels[cid] = (sid, topic, enc)
-        elif op == OP_MESSAGE:
-            raise _Fallback("unchunked messages")
-        elif op == OP_METADATA:
-            name, p = _str(buf, body)
-            if name == METADATA_NAME:
-                metadata, _ = _string_map(buf, p)
-        elif op == OP_DATA_END:
-            complete = True
-            break
-        elif op == OP_FOOTER:
-            complete = True
-            break
-        pos = body + length
+    try:
+        for rec in top_records(buffer_reader(buf), end):
+            op, body = rec.op, rec.body
+            if op == Op.CHUNK:
+                pending.append(rec.pos)
+            elif op == Op.SCHEMA:
+                sid, name, enc, data = parse_schema(buf, body)
+                schemas[sid] = (name, enc, data)
+            elif op == Op.CHANNEL:
+                cid, sid, topic, enc = parse_channel(buf, body)
+                channels[cid] = (sid, topic, enc)
+            elif op == Op.MESSAGE:
+                raise Fallback("unchunked messages")
+            elif op == Op.METADATA:
+                name, q = read_str(buf, body)
+                if name == METADATA_NAME:
+                    metadata, _ = read_string_map(buf, q)
+            elif op in (Op.DATA_END, Op.FOOTER):
+                complete = True
+        pos = end
+    except Cut as cut:
+        pos = cut.offset
+        rec = cut.record
+        if rec is not None and rec.op == Op.CHUNK and rec.body + 16 <= end:
+            t0, t1 = struct.unpack_from("<QQ", buf, rec.body)
+            lost["partial_chunk_ns"] = [int(t0), int(t1)]
     if not complete:
         if not salvage:
             raise InputError(
@@ -522,7 +392,7 @@ def read_run(path: str | Path, *, fast: bool = True, salvage: bool = False) -> R
         raise InputError("not an MCAP file (it does not start with the MCAP magic bytes)", path=path)
     try:
         columns, topics, metadata = _fast(path, raw, salvage) if fast else _reference(path)
-    except _Fallback:
+    except Fallback:
         columns, topics, metadata = _reference(path)
     except (struct.error, UnicodeDecodeError, IndexError, ValueError) as exc:
         raise InputError(f"malformed MCAP record ({exc})", path=path) from None

@@ -26,7 +26,7 @@ def _names(obj: Any) -> list[str]:
 
 
 def get_path(obj: Any, parts: list[str | int], text: str) -> Any:
-    """Follow ``parts`` (from :func:`fdtde.io.signalmap.parse_field_path`) into ``obj``.
+    """Follow ``parts`` (from :func:`fdtde.io.foreign.signalmap.parse_field_path`) into ``obj``.
 
     Parameters
     ----------

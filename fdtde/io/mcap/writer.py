@@ -12,7 +12,7 @@ import numpy as np
 from fdtde._util.version import __version__
 from fdtde._util.errors import UsageError
 from fdtde._util.atomic import atomic_output
-from fdtde.io.logformat import (
+from fdtde.io.mcap.logformat import (
     CDR_LE_HEADER,
     EXTRA_SCHEMA,
     EXTRA_TOPIC,
@@ -24,7 +24,7 @@ from fdtde.io.logformat import (
     SAMPLES_TOPIC,
     schema_text,
 )
-from fdtde.io.mcap_records import ChunkedFile
+from fdtde.io.mcap.records import ChunkedFile
 from fdtde.io.run import CORE_SIGNALS, Run
 
 #: a chunk is closed and flushed to disk after this much signal time
@@ -115,7 +115,7 @@ def _one(run: Run, fh: IO[bytes], extra, compression: str) -> None:
 class RunWriter:
     """An fdtde MCAP log written chunk by chunk: memory holds one chunk, whatever the log's length.
 
-    The MCAP records are built by :class:`~fdtde.io.mcap_records.ChunkedFile` (one NumPy record
+    The MCAP records are built by :class:`~fdtde.io.mcap.records.ChunkedFile` (one NumPy record
     array a chunk); an MCAP chunk is closed every :data:`FLUSH_EVERY_S` of signal.
 
     Parameters
