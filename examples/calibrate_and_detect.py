@@ -23,7 +23,7 @@ logs = fdtde.sample_logs()
 # 1. calibrate: fit the detector on healthy logs and set mu (max-margin, the paper's practice)
 cal = fdtde.calibrate([logs["healthy-1"], logs["healthy-2"]], detector="leakage")
 cal.save(out / "calibration.json")
-print(f"mu = {cal.mu:.3g} from {cal.healthy['runs']} healthy runs ({cal.healthy['duration_s']:.0f} s)")
+print(f"mu = {cal.mu:.3g} from {cal.healthy.n_runs} healthy runs ({cal.healthy.duration_s:.0f} s)")
 
 # 2. evaluate a log against it
 run = fdtde.load_log(logs["leak-5e-8"])
@@ -48,6 +48,7 @@ print(f"wrote {out / 'leak_estimate.png'}")
 # 4. which fault: on the paper's sine an internal leak and a valve gain loss look alike, and the
 #    diagnosis says so ("unknown", both named), while sizing the leak all the same
 diag = cal.diagnose(run)
-leak = next(c for c in diag.candidates if c["fault"] == "internal-leakage")
-print(f"diagnosis: {diag.diagnosis} ({diag.reason}); internal-leakage sized {leak['size']:.3g} {leak['unit']}")
-assert diag.diagnosis in ("internal-leakage", "unknown") and abs(leak["size"] - 5e-8) < 1e-8
+leak = diag.candidate("internal-leakage")
+print(f"diagnosis: {diag.diagnosis} ({diag.reason}); internal-leakage sized {leak.size:.3g} {leak.unit}")
+assert diag.diagnosis in ("internal-leakage", "unknown") and abs(leak.size - 5e-8) < 1e-8
+print(diag.to_dataframe().head(3))                          # every hypothesis, best first

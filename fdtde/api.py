@@ -26,8 +26,8 @@ from fdtde.control import load_gains, make_controller
 from fdtde.calibration.result import Calibration, CalibrationSettings, load_calibration
 from fdtde.calibration.fitting import calibrate_runs
 from fdtde.detect.detection import Detection
-from fdtde.diagnosis.bank import WINDOW_S as DIAGNOSIS_WINDOW_S
 from fdtde.diagnosis.bank import Diagnosis
+from fdtde.diagnosis.settings import DiagnosisSettings
 from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.estimation.residual import SETTLE_S, Residual, compute_residual, model_of
 from fdtde.io.chunks import CHUNK_SAMPLES, LogChunks, chunks_of
@@ -252,6 +252,7 @@ def calibrate(
     map: str | Path | None = None,
     repair: bool = False,
     salvage: bool = False,
+    diagnosis: DiagnosisSettings | dict[str, Any] | None = None,
 ) -> Calibration:
     """Calibrate a detector's threshold μ on healthy logs.
 
@@ -282,6 +283,9 @@ def calibrate(
         Signal map for logs of other tools.
     repair, salvage : bool
         See :func:`load_log`.
+    diagnosis : DiagnosisSettings or dict, optional
+        The diagnosis bank's settings (or some of them by name), saved in the calibration and used
+        by every diagnosis made with it; default the defaults.
 
     Returns
     -------
@@ -311,6 +315,7 @@ def calibrate(
         map=map,
         repair=repair,
         salvage=salvage,
+        diagnosis=DiagnosisSettings.from_dict(diagnosis) if isinstance(diagnosis, dict) else diagnosis,
     )
 
 
@@ -356,7 +361,7 @@ def diagnose(
     run: Run | LogChunks | str | Path,
     calibration: Calibration | str | Path,
     *,
-    window_s: float = DIAGNOSIS_WINDOW_S,
+    window_s: float | None = None,
     map: str | Path | None = None,
     repair: bool = False,
     salvage: bool = False,
@@ -373,8 +378,9 @@ def diagnose(
         The log.
     calibration : Calibration, str or Path
         A calibration or its file.
-    window_s : float
-        Seconds after the first alarm that are fitted.
+    window_s : float, optional
+        Seconds after the first alarm that are fitted; default the calibration's
+        (``calibration.diagnosis.window_s``, 3 s unless the calibration says otherwise).
     map : path, optional
         Signal map for a log of another tool.
     repair, salvage : bool

@@ -92,7 +92,7 @@ def main(argv=None) -> int:
         cal = default_calibration(bench, "cusum-normalized", 300.0 if args.quick else 600.0, model=model)
         study = run_diagnosis_study(bench, cal, design, progress=lambda m, name=name: print(
             f"[{time.time() - t0:6.0f} s] {name}: {m}", file=sys.stderr, flush=True))
-        docs[name] = study.to_dict() | {"detector": "cusum-normalized", "mu": cal.mu, "bank": cal.bank}
+        docs[name] = study.to_dict() | {"detector": "cusum-normalized", "mu": cal.mu, "bank": cal.bank.to_dict() if cal.bank else {}}
     tmp = out / "results.json.tmp"
     tmp.write_text(json.dumps(docs, indent=1, default=float))
     tmp.replace(out / "results.json")

@@ -92,12 +92,12 @@ def test_bank_on_stretches_of_a_long_log(healthy_logs, monkeypatch):
     # a log longer than the diagnosis window is scanned in stretches of it, each with its own
     # healthy segment; the stretches do not depend on the chunks the log is read in
     runs, paths = healthy_logs
-    import fdtde.diagnosis.bank as diag
+    from fdtde.diagnosis.settings import DiagnosisSettings
     from fdtde.model.presets import load_preset
     n = len(runs[0]) // 2 + 17
-    monkeypatch.setattr(diag, "WHOLE_SAMPLES", n)
+    settings = DiagnosisSettings(whole_samples=n)
     plant = load_preset("bench").plant
-    got = calibrate_bank([open_log(p, samples=3000) for p in paths], plant, settle_s=2.0)
+    got = calibrate_bank([open_log(p, samples=3000) for p in paths], plant, settle_s=2.0, settings=settings)
     want = []
     for r in runs:
         vals = []
@@ -109,9 +109,9 @@ def test_bank_on_stretches_of_a_long_log(healthy_logs, monkeypatch):
                 vals.append(v)
         assert len(vals) == 2                     # both halves are long enough for the bank
         want.append(max(vals))
-    assert got["healthy_max"] == max(want) and got["runs"] == 2
+    assert got.healthy_max == max(want) and got.n_runs == 2
     whole = calibrate_bank(runs, plant, settle_s=2.0)
-    assert whole["healthy_max"] != got["healthy_max"]   # the whole log is not what was scanned
+    assert whole.healthy_max != got.healthy_max   # the whole log is not what was scanned
     stretches = list(LogChunks.of_run(runs[0], samples=777).stretches(n))
     assert [len(s) for s in stretches] == [n, len(runs[0]) - n]
     np.testing.assert_array_equal(np.concatenate([s.time for s in stretches]), runs[0].time)

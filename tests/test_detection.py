@@ -62,7 +62,7 @@ def test_max_margin_is_margin_times_healthy_peak():
     runs[0].delta_hat[10] = 50.0            # inside the settling time: ignored
     cal = calibrate_residuals(runs, [], CalibrationSettings(margin=1.25))
     assert cal.mu == pytest.approx(1.25 * 9.0)
-    assert cal.healthy["runs"] == 2
+    assert cal.healthy.n_runs == 2
 
 
 def test_quantile_method_and_its_data_requirement():

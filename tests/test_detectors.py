@@ -62,7 +62,7 @@ def test_alarms_are_monotone_in_the_threshold(fitted, records):
 
 def test_a_healthy_run_is_quiet_and_a_5e8_leak_alarms(fitted, records):
     cal = calibrate_residuals(records["calibration"], [], CalibrationSettings(), fitted)
-    det = cal.detector()
+    det = cal.detector.make()
     quiet = evaluate(records["healthy"], det, cal.mu, settle_s=cal.settle_s)
     assert not quiet.alarm, (det.name, quiet.peak_over_mu)
     leak = evaluate(records["leak"], det, cal.mu, settle_s=cal.settle_s, onset_s=6.0)

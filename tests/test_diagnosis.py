@@ -66,16 +66,16 @@ def test_paper_plant_faults_are_isolated_and_sized(paper_cal, name, size, tol):
     d = paper_cal.diagnose(_run(load_preset("paper"), [FaultSpec(name, size)]))
     assert d.diagnosis == name, d.to_dict()
     best = d.candidates[0]
-    assert best["fault"] == name and abs(best["size"] / size - 1) < tol, best
-    lo, hi = best["size_ci95"]
-    assert lo < best["size"] < hi
+    assert best.fault == name and abs(best.size / size - 1) < tol, best
+    lo, hi = best.size_ci95
+    assert lo < best.size < hi
     assert d.first_alarm_s >= 6.0 and d.isolated_at_s is not None and d.isolated_at_s >= d.first_alarm_s
 
 
 def test_bench_valve_gain_loss_is_isolated_and_sized(bench_cal):
     d = bench_cal.diagnose(_run(load_preset("bench"), [FaultSpec("valve-gain-loss", 0.3)], profile="multisine"))
     assert d.diagnosis == "valve-gain-loss", d.to_dict()
-    assert d.candidates[0]["size"] == pytest.approx(0.3, rel=0.25)      # measured 0.25
+    assert d.candidates[0].size == pytest.approx(0.3, rel=0.25)      # measured 0.25
 
 
 def test_bench_external_leak_is_told_from_a_supply_drop(bench_cal):
@@ -86,10 +86,10 @@ def test_bench_external_leak_is_told_from_a_supply_drop(bench_cal):
     bench = load_preset("bench")
     d = bench_cal.diagnose(_run(bench, [FaultSpec("external-leakage", 1e-8)], profile="multisine"))
     assert d.diagnosis == "external-leakage", d.to_dict()
-    assert d.candidates[0]["size"] == pytest.approx(1e-8, rel=0.5)         # measured 1.3e-8 (β(P) of the bench)
+    assert d.candidates[0].size == pytest.approx(1e-8, rel=0.5)         # measured 1.3e-8 (β(P) of the bench)
     d = bench_cal.diagnose(_run(bench, [FaultSpec("supply-pressure-drop", 0.4)], profile="multisine"))
     assert d.diagnosis == "supply-pressure-drop", d.to_dict()
-    assert d.candidates[0]["size"] == pytest.approx(0.4, rel=0.05)         # from where P1 + P2 settles: 0.40
+    assert d.candidates[0].size == pytest.approx(0.4, rel=0.05)         # from where P1 + P2 settles: 0.40
 
 
 def test_the_bank_detects_a_friction_increase_the_detector_does_not_see(bench_cal):
@@ -103,9 +103,9 @@ def test_the_bank_detects_a_friction_increase_the_detector_does_not_see(bench_ca
     d = bench_cal.diagnose(run)
     assert d.detected_by == "bank" and d.diagnosis == "friction-increase", d.to_dict()
     assert 6.0 <= d.first_alarm_s <= 8.0
-    assert d.candidates[0]["size"] == pytest.approx(2.0, rel=0.1)
-    assert bench_cal.bank["threshold"] == pytest.approx(max(2.0 * bench_cal.bank["healthy_max"], 100.0))
-    old = type(bench_cal)(**{**bench_cal.__dict__, "bank": {}})     # a calibration from before the bank
+    assert d.candidates[0].size == pytest.approx(2.0, rel=0.1)
+    assert bench_cal.bank.threshold == pytest.approx(max(2.0 * bench_cal.bank.healthy_max, 100.0))
+    old = type(bench_cal)(**{**bench_cal.__dict__, "bank": None})   # a calibration from before the bank
     assert old.diagnose(run).diagnosis == "healthy"
 
 
@@ -117,7 +117,7 @@ def test_bench_position_sensor_drift_is_recovered(bench_cal):
     d = bench_cal.diagnose(_run(load_preset("bench"), [FaultSpec("position-sensor-drift", 1e-3)],
                                 profile="multisine", seed=1))
     assert d.diagnosis == "position-sensor-drift", d.to_dict()
-    assert d.candidates[0]["size"] == pytest.approx(1e-3, rel=0.25)
+    assert d.candidates[0].size == pytest.approx(1e-3, rel=0.25)
 
 
 def test_the_windowed_scan_equals_a_least_squares_fit_of_each_window(bench_cal):
@@ -156,8 +156,8 @@ def test_internal_leakage_and_valve_gain_loss_look_alike_and_are_reported_so(ben
     """Both act in the hydraulics only; where P_L follows the flow (viscous load) their shapes coincide."""
     d = bench_cal.diagnose(_run(load_preset("bench"), [FaultSpec("internal-leakage", 2.5e-8)], profile="multisine"))
     assert d.diagnosis == "unknown" and set(d.indistinguishable) == {"internal-leakage", "valve-gain-loss"}
-    leak = next(c for c in d.candidates if c["fault"] == "internal-leakage")
-    assert leak["size"] == pytest.approx(2.5e-8, rel=0.1)                # the size is right all the same
+    leak = d.candidate("internal-leakage")
+    assert leak.size == pytest.approx(2.5e-8, rel=0.1)                # the size is right all the same
 
 
 def test_healthy_runs_are_diagnosed_healthy(paper_cal, bench_cal):
@@ -182,7 +182,7 @@ def test_two_faults_at_once_the_bank_names_one_of_them(paper_cal):
     """The bank is single-fault: with two at once its best candidate is one of them (or it says unknown)."""
     d = paper_cal.diagnose(_run(load_preset("paper"), [FaultSpec("external-leakage", 3e-8),
                                                        FaultSpec("pressure-sensor-bias", 3e5, onset=8.0)]))
-    assert d.candidates[0]["fault"] in {"external-leakage", "pressure-sensor-bias"}
+    assert d.candidates[0].fault in {"external-leakage", "pressure-sensor-bias"}
     assert d.diagnosis in {"external-leakage", "pressure-sensor-bias", "unknown"}
 
 
@@ -203,7 +203,7 @@ def test_cli_diagnose_and_isolability(tmp_path):
                "-o", tmp_path / "ext.mcap").returncode == 0
     assert run("calibrate", tmp_path / "h1.mcap", tmp_path / "h2.mcap", "-o", tmp_path / "c.json").returncode == 0
     bank = json.loads((tmp_path / "c.json").read_text())["bank"]          # the bank's threshold, learned too
-    assert bank["runs"] == 2 and bank["threshold"] >= max(2.0 * bank["healthy_max"], 100.0)
+    assert bank["n_runs"] == 2 and bank["threshold"] >= max(2.0 * bank["healthy_max"], 100.0)
     p = run("diagnose", tmp_path / "ext.mcap", "--calibration", tmp_path / "c.json", "--json")
     assert p.returncode == 0, p.stderr
     doc = json.loads(p.stdout)
@@ -241,11 +241,80 @@ def test_the_diagnosis_window_default_is_written_once():
     from fdtde.analysis.diagnosis_study import DiagnosisDesign
     from fdtde.calibration.result import Calibration
     from fdtde.cli import build_parser
-    from fdtde.diagnosis.bank import WINDOW_S, diagnose
+    from fdtde.diagnosis.bank import diagnose
+    from fdtde.diagnosis.settings import DiagnosisSettings
 
+    # the callers leave it to the calibration's settings, whose default is the one place
     defaults = [inspect.signature(f).parameters["window_s"].default
                 for f in (fdtde.diagnose, diagnose, Calibration.diagnose)]
-    defaults.append(DiagnosisDesign().window_s)
     args = build_parser(only="diagnose").parse_args(["diagnose", "x.mcap", "--calibration", "c.json"])
-    defaults.append(args.window)
-    assert defaults == [WINDOW_S] * 5
+    assert defaults + [args.window] == [None] * 4
+    assert DiagnosisDesign().window_s == DiagnosisSettings().window_s == 3.0
+
+
+def test_diagnosis_settings_travel_in_the_calibration_and_are_honoured(tmp_path):
+    """The bank's settings are saved with the calibration, loaded back, and what diagnose uses."""
+    import dataclasses
+
+    from fdtde.calibration.result import load_calibration
+    from fdtde.diagnosis.settings import DiagnosisSettings
+
+    logs = fdtde.sample_logs()
+    strict = DiagnosisSettings(min_score=1e12)             # no hypothesis can reach it
+    cal = fdtde.calibration.calibrate([logs["healthy-1"], logs["healthy-2"]], detector="leakage", diagnosis=strict)
+    cal.save(tmp_path / "c.json")
+    doc = json.loads((tmp_path / "c.json").read_text())
+    assert doc["format"] == "fdtde-calibration/2" and doc["diagnosis"]["min_score"] == 1e12
+    back = load_calibration(tmp_path / "c.json")
+    assert back.diagnosis == strict and back.healthy.n_runs == 2
+    assert back.estimator.to_dict() == cal.estimator.to_dict() and back.preset.plant == cal.preset.plant
+    assert back.to_dict() == cal.to_dict()                 # typed records write the file they read
+    d = back.diagnose(fdtde.open_log(logs["leak-5e-8"]))
+    assert d.diagnosis == "unknown" and "no hypothesis explains" in d.reason
+    relaxed = dataclasses.replace(back, diagnosis=DiagnosisSettings())
+    assert relaxed.diagnose(fdtde.open_log(logs["leak-5e-8"])).candidate("internal-leakage").size > 0
+    # a file of format 1 (no diagnosis settings, counts without n_) loads with the defaults
+    old = dict(doc, format="fdtde-calibration/1")
+    del old["diagnosis"]
+    old["healthy"] = {("runs" if k == "n_runs" else "windows" if k == "n_windows" else k): v
+                      for k, v in doc["healthy"].items()}
+    old["bank"] = {("runs" if k == "n_runs" else k): v for k, v in doc["bank"].items()}
+    (tmp_path / "old.json").write_text(json.dumps(old))
+    was = load_calibration(tmp_path / "old.json")
+    assert was.diagnosis == DiagnosisSettings() and was.healthy == back.healthy and was.bank == back.bank
+
+
+def test_diagnosis_settings_refuse_nonsense():
+    from fdtde._util.errors import UsageError
+    from fdtde.diagnosis.settings import DiagnosisSettings
+
+    with pytest.raises(UsageError):
+        DiagnosisSettings(window_s=0.0)
+    with pytest.raises(UsageError):
+        DiagnosisSettings.from_dict({"min_scor": 3.0})
+
+
+def test_a_diagnosis_is_typed():
+    logs = fdtde.sample_logs()
+    cal = fdtde.calibrate([logs["healthy-1"], logs["healthy-2"]], detector="leakage")
+    d = cal.diagnose(fdtde.open_log(logs["leak-5e-8"]))
+    df = d.to_dataframe()
+    assert list(df.columns) == ["fault", "size", "ci95_low", "ci95_high", "unit", "score"]
+    assert list(df["fault"]) == [c.fault for c in d.candidates] and len(df) == 7
+    assert d.best is d.candidate(d.diagnosis)
+    assert set(d.to_dict()) == {"diagnosis", "candidates", "first_alarm_s", "isolated_at_s", "reason",
+                                "indistinguishable", "window_s", "detected_by"}
+
+
+def test_cli_calibrate_takes_diagnosis_settings(tmp_path):
+    logs = fdtde.sample_logs()
+    run = lambda *a: subprocess.run([sys.executable, "-m", "fdtde.cli", *map(str, a)], capture_output=True, text=True)  # noqa: E731
+    out = tmp_path / "c.json"
+    p = run("calibrate", logs["healthy-1"], logs["healthy-2"], "--diagnosis", "min_score=50",
+            "--diagnosis", "window_s=4", "-o", out)
+    assert p.returncode == 0, p.stderr
+    settings = json.loads(out.read_text())["diagnosis"]
+    assert settings["min_score"] == 50.0 and settings["window_s"] == 4.0 and settings["ci_z"] == 1.96
+    bad = run("calibrate", logs["healthy-1"], "--diagnosis", "min_scor=50", "-o", tmp_path / "bad.json")
+    assert bad.returncode == 2 and "min_scor" in bad.stderr and "Traceback" not in bad.stderr
+    assert not (tmp_path / "bad.json").exists()

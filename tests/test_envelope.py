@@ -12,6 +12,7 @@ import pytest
 from fdtde.calibration import CalibrationSettings, calibrate_residuals, load_calibration
 from fdtde.detect import ThresholdDetector, evaluate
 from fdtde.calibration.envelope import learn_envelope
+from fdtde.detect.conditions import Envelope
 from fdtde.detect.conditions import outside
 from fdtde.detect.stream import DetectionStream
 from fdtde.estimation.lumped_tde import ResidualEstimator
@@ -32,9 +33,9 @@ def test_the_envelope_holds_its_own_calibration_data(paper):
     b = simulate(paper, make_scenario("healthy"), seeds=[1, 2], estimator=est)
     res = b.residuals(paper, est)
     env = learn_envelope(res)
-    assert set(env) == {"speed_m_s", "acceleration_m_s2", "load_pressure_pa", "command_v", "conditions"}
-    assert env["conditions"] == {"at_rest": 0.0, "breakaway": 0.0}   # the sine never rests
-    assert 0.0126 < env["speed_m_s"][1] < 0.016           # the sine's 12.6 mm/s, padded by 5 % of the span
+    assert set(env.bounds()) == {"speed_m_s", "acceleration_m_s2", "load_pressure_pa", "command_v"}
+    assert env.conditions == {"at_rest": 0.0, "breakaway": 0.0}   # the sine never rests
+    assert 0.0126 < env.speed_m_s[1] < 0.016           # the sine's 12.6 mm/s, padded by 5 % of the span
     for r in res:
         assert outside(r, env)[r.time >= 1.0].mean() < 0.005
     faster = simulate(paper, make_scenario("healthy", profile="pick-and-place", profile_seed=1), seeds=[3])
@@ -53,10 +54,10 @@ def test_rest_and_breakaway_unseen_at_calibration_are_outside(paper):
     assert c["at_rest"][(t >= 4.0 + HOLD_S) & (t < 5.0)].all()
     assert c["breakaway"][(t >= 5.0) & (t < 5.0 + BREAKAWAY_S - 0.01)].all()
     assert not c["breakaway"][t >= 5.0 + BREAKAWAY_S + 0.01].any()
-    env = {"speed_m_s": [-0.01, 0.01], "conditions": {"at_rest": 0.0, "breakaway": 0.0}}
+    env = Envelope.from_dict({"speed_m_s": [-0.01, 0.01], "conditions": {"at_rest": 0.0, "breakaway": 0.0}})
     mask = outside(res, env)
     assert mask[(t >= 4.0 + HOLD_S) & (t < 5.0 + BREAKAWAY_S - 0.01)].all() and not mask[t < 4.0].any()
-    seen = {"speed_m_s": [-0.01, 0.01], "conditions": {"at_rest": 0.05, "breakaway": 0.05}}
+    seen = Envelope.from_dict({"speed_m_s": [-0.01, 0.01], "conditions": {"at_rest": 0.05, "breakaway": 0.05}})
     assert not outside(res, seen).any()
 
 
@@ -65,7 +66,7 @@ def test_load_pressure_and_command_are_recorded_not_judged(paper):
     n = 400
     res = _res(paper, np.full(n, 0.005), np.zeros(n))
     res.u = np.full(n, 5.0)
-    env = {"speed_m_s": [-0.01, 0.01], "command_v": [-1.0, 1.0], "load_pressure_pa": [1e6, 2e6]}
+    env = Envelope.from_dict({"speed_m_s": [-0.01, 0.01], "command_v": [-1.0, 1.0], "load_pressure_pa": [1e6, 2e6]})
     assert not outside(res, env).any()
 
 
@@ -76,7 +77,7 @@ def test_alarms_raised_outside_the_envelope_are_marked(paper):
     dhat = np.zeros(n)
     dhat[600:610] = 100.0                                  # an alarm inside the envelope
     dhat[1250:1260] = 100.0                                # and one outside
-    env = {"speed_m_s": [-0.01, 0.01]}
+    env = Envelope(speed_m_s=(-0.01, 0.01))
     d = evaluate(_res(paper, speed, dhat), ThresholdDetector(), 50.0, envelope=env)
     assert d.alarms == 2
     np.testing.assert_array_equal(d.alarm_outside_calibration, [False, True])
@@ -96,7 +97,7 @@ def test_alarms_outside_looks_near_each_start_across_chunks(paper, cut):
     dhat[[10, 46, 54, 60]] = 10.0
     res = _res(paper, speed, dhat)
     res.time = np.arange(100) * 0.1
-    stream = DetectionStream(ThresholdDetector(), 5.0, settle_s=0.0, envelope={"speed_m_s": [-0.5, 0.5]},
+    stream = DetectionStream(ThresholdDetector(), 5.0, settle_s=0.0, envelope=Envelope(speed_m_s=(-0.5, 0.5)),
                              rearm_s=0.0)
     for a in range(0, 100, cut):
         sl = slice(a, a + cut)
@@ -112,15 +113,15 @@ def test_the_envelope_travels_in_the_calibration_file(log_dir, tmp_path):
     assert subprocess.run([sys.executable, "-m", "fdtde.cli", "calibrate", log_dir / "h1.mcap", log_dir / "h2.mcap",
                            "-o", cal], capture_output=True).returncode == 0
     env = json.loads(cal.read_text())["envelope"]
-    assert load_calibration(cal).envelope == env and env["load_pressure_pa"][1] > 5e6
+    assert load_calibration(cal).envelope.to_dict() == env and env["load_pressure_pa"][1] > 5e6
     old = json.loads(cal.read_text())
     del old["envelope"]                                   # files of earlier versions still load
     (tmp_path / "old.json").write_text(json.dumps(old))
-    assert load_calibration(tmp_path / "old.json").envelope == {}
+    assert load_calibration(tmp_path / "old.json").envelope is None
 
 
 def test_calibrate_records_the_envelope(paper):
     est = ResidualEstimator()
     b = simulate(paper, make_scenario("healthy"), seeds=[1, 2], estimator=est)
     cal = calibrate_residuals(b.residuals(paper, est), [], CalibrationSettings())
-    assert cal.envelope and cal.to_dict()["envelope"] == cal.envelope
+    assert cal.envelope is not None and cal.to_dict()["envelope"] == cal.envelope.to_dict()

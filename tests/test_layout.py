@@ -180,3 +180,14 @@ def test_the_mcap_format_is_written_once():
         for m in re.finditer(r"\bop\s*(==|!=)\s*(0x[0-9a-fA-F]+|\d+)\b", text):
             bad.append(f"{rel}: compares a bare opcode ({m.group(0)})")
     assert not bad, "\n".join(bad)
+
+
+def test_no_private_name_crosses_modules():
+    """``from fdtde.x import _name`` is a sign that a piece lives in the wrong module."""
+    bad = []
+    for path in sorted(ROOT.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("fdtde"):
+                bad += [f"{path.relative_to(ROOT)}: {node.module}.{a.name}" for a in node.names
+                        if a.name.startswith("_") and not a.name.startswith("__")]
+    assert not bad, "\n".join(bad)

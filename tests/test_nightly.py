@@ -177,8 +177,8 @@ def test_the_per_log_work_on_a_dask_cluster_gives_the_same_history(tmp_path, log
 
 
 def test_a_long_log_is_diagnosed_on_the_window_before_its_alarm(tmp_path, monkeypatch):
-    # a log longer than diagnosis.WHOLE_SAMPLES is detected chunk by chunk and diagnosed on the window
-    # from diagnosis.BEFORE_S before its first alarm: the same answer as diagnosing it whole
+    # a log longer than the calibration's diagnosis.whole_samples is detected chunk by chunk and
+    # diagnosed on the window from diagnosis.before_s before its first alarm: the same answer as whole
     from fdtde import api
     from fdtde.calibration.result import load_calibration
     from fdtde.io.mcap.writer import write_run
@@ -190,9 +190,11 @@ def test_a_long_log_is_diagnosed_on_the_window_before_its_alarm(tmp_path, monkey
     cal = load_calibration(CAL)
     whole, det, _ = nightly.process_log(log, cfg, cal, "2026-12-14")
     assert det.alarm and det.first_alarm_s > 75.0 and whole["diagnosis"] not in (None, "healthy")
-    from fdtde.diagnosis import bank as diagnosis
-    monkeypatch.setattr(diagnosis, "WHOLE_SAMPLES", 100)
-    cut, det2, preview = nightly.process_log(log, cfg, cal, "2026-12-14")
+    import dataclasses
+
+    from fdtde.diagnosis.settings import DiagnosisSettings
+    short = dataclasses.replace(cal, diagnosis=DiagnosisSettings(whole_samples=100))   # honoured from the calibration
+    cut, det2, preview = nightly.process_log(log, cfg, short, "2026-12-14")
     assert det2.to_dict() == det.to_dict()
     assert cut == whole                                    # the diagnosis too
     assert preview.arrays()["statistic"].max() == pytest.approx(det.peak_statistic)

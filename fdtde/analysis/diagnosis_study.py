@@ -24,7 +24,7 @@ from collections.abc import Callable
 import numpy as np
 
 from fdtde.calibration.result import Calibration
-from fdtde.diagnosis.bank import WINDOW_S as DIAGNOSIS_WINDOW_S
+from fdtde.diagnosis.settings import DEFAULT as DIAGNOSIS_DEFAULT
 from fdtde.diagnosis.isolability import structural
 from fdtde.model.faults import ALL, FaultSpec
 from fdtde.model.params import Preset
@@ -78,7 +78,7 @@ class DiagnosisDesign:
     alpha: float = 8.0
     profiles: tuple[str, ...] = ("multisine", "pick-and-place")
     days: tuple[int, ...] = tuple(range(100, 110))
-    window_s: float = DIAGNOSIS_WINDOW_S
+    window_s: float = DIAGNOSIS_DEFAULT.window_s
     unseen_profiles: tuple[str, ...] = ("trapezoid", "sine")
     unseen_runs: int = 500
 
@@ -167,7 +167,7 @@ def run_diagnosis_study(
                     t_end = d.first_alarm_s + design.window_s - design.onset
                     neutral = 1.0 if name == "friction-increase" else 0.0
                     truth = neutral + (size - neutral) * (1.0 - np.exp(-design.alpha * t_end))
-                    errs.append(abs((best["size"] - neutral) / (truth - neutral) - 1.0))
+                    errs.append(abs((best.size - neutral) / (truth - neutral) - 1.0))
         if name == "healthy":
             out.cells.append(
                 {
@@ -247,6 +247,6 @@ def default_calibration(
         res, [], CalibrationSettings(method="pot", target_far_per_hour=0.1), make_detector(detector)
     )
     cal.bank = calibrate_bank(
-        runs, model.plant, settle_s=cal.settle_s, command_delay=int(cal.estimator.get("command_delay", 0))
+        runs, model.plant, settle_s=cal.settle_s, command_delay=cal.estimator.command_delay, settings=cal.diagnosis
     )
     return cal

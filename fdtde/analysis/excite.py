@@ -34,7 +34,7 @@ import numpy as np
 from fdtde._util.atomic import atomic_output
 from fdtde._util.errors import UsageError
 from fdtde.model.params import Preset
-from fdtde.sim.references import MultisineReference, _septic
+from fdtde.sim.references import MultisineReference, septic_blend
 
 KINDS = ("multisine", "chirp")
 
@@ -163,7 +163,7 @@ def _chirp(t: np.ndarray, f0: float, f1: float, travel: float, speed: float, acc
     w = 2 * math.pi * f0 * np.exp(k * t)
     amp = np.minimum(travel, np.minimum(speed / w, acc / w**2)) * 0.95
     y = amp * np.sin(phase)
-    fade = np.minimum(_septic(t / 2.0)[:, 0], _septic((T - t) / 2.0)[:, 0])
+    fade = np.minimum(septic_blend(t / 2.0)[:, 0], septic_blend((T - t) / 2.0)[:, 0])
     y = y * fade
     out = np.empty((t.size, 4))
     out[:, 0] = y

@@ -12,7 +12,15 @@ from collections.abc import Sequence
 import numpy as np
 
 from fdtde._util.exact_quantile import exact_quantiles
-from fdtde.detect.conditions import CONDITIONS, ENVELOPE_QUANTILE, MARGIN, QUANTITIES, envelope_columns, conditions
+from fdtde.detect.conditions import (
+    CONDITIONS,
+    ENVELOPE_QUANTILE,
+    MARGIN,
+    QUANTITIES,
+    Envelope,
+    conditions,
+    envelope_columns,
+)
 from fdtde.detect.records import HealthyRecords
 from fdtde.estimation.residual import SETTLE_S, Residual
 
@@ -20,7 +28,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from fdtde.estimation.residual import Residual
 
 
-def learn_envelope(residuals: "Sequence[Residual] | HealthyRecords", *, settle_s: float = SETTLE_S) -> dict[str, Any]:
+def learn_envelope(residuals: "Sequence[Residual] | HealthyRecords", *, settle_s: float = SETTLE_S) -> Envelope:
     """The operating envelope of healthy residuals.
 
     Parameters
@@ -32,9 +40,9 @@ def learn_envelope(residuals: "Sequence[Residual] | HealthyRecords", *, settle_s
 
     Returns
     -------
-    dict
-        ``speed_m_s``, ``acceleration_m_s2``, ``load_pressure_pa``, ``command_v``: low and high
-        bounds; ``conditions``: the share of samples at rest and breaking away.
+    Envelope
+        Low and high bounds of ``speed_m_s``, ``acceleration_m_s2``, ``load_pressure_pa``,
+        ``command_v``, and the share of samples at rest and breaking away.
     """
     h = HealthyRecords.of(residuals)
     n, seen = [0], dict.fromkeys(CONDITIONS, 0)
@@ -51,12 +59,11 @@ def learn_envelope(residuals: "Sequence[Residual] | HealthyRecords", *, settle_s
             yield {key: cols[key][keep] for key in QUANTITIES}
 
     qs = exact_quantiles(passes, dict.fromkeys(QUANTITIES, [ENVELOPE_QUANTILE, 1 - ENVELOPE_QUANTILE]))
-    out: dict[str, Any] = {}
+    bounds: dict[str, Any] = {}
     for key in QUANTITIES:
         if qs[key] is None:
             continue
         lo, hi = qs[key]
         pad = MARGIN * (hi - lo)
-        out[key] = [float(lo - pad), float(hi + pad)]
-    out["conditions"] = {c: seen[c] / n[0] if n[0] else 0.0 for c in CONDITIONS}
-    return out
+        bounds[key] = (float(lo - pad), float(hi + pad))
+    return Envelope(**bounds, conditions={c: seen[c] / n[0] if n[0] else 0.0 for c in CONDITIONS})

@@ -10,6 +10,7 @@ The calibration methods themselves are described in :mod:`fdtde.calibration.resu
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 from collections.abc import Sequence
@@ -18,7 +19,7 @@ import numpy as np
 
 from fdtde._util.errors import CalibrationError
 from fdtde.detect.base import Detector
-from fdtde.calibration.result import Calibration, CalibrationSettings
+from fdtde.calibration.result import Calibration, CalibrationSettings, DetectorSpec, HealthySummary
 from fdtde.calibration.envelope import learn_envelope
 from fdtde.detect.records import HealthyRecords
 from fdtde.detect.leakage import LeakageDetector
@@ -29,6 +30,9 @@ from fdtde.estimation.residual import Residual
 from fdtde.io.chunks import LogChunks
 from fdtde.io.run import Run
 from fdtde.model.params import Preset
+from fdtde.diagnosis.bank import bank_healthy_max
+from fdtde.diagnosis.bank_scan import BankThreshold, threshold_from
+from fdtde.diagnosis.settings import DiagnosisSettings
 
 
 def calibrate_residuals(
@@ -36,8 +40,14 @@ def calibrate_residuals(
     inputs: list[dict[str, Any]],
     settings: CalibrationSettings,
     detector: Detector | None = None,
+    *,
+    diagnosis: DiagnosisSettings | None = None,
 ) -> Calibration:
     """Fit ``detector`` on healthy residuals and compute its threshold μ.
+
+    Residuals carry no chamber pressures, so the diagnosis bank's own threshold is not learned here
+    (``bank`` is None: a diagnosis with this calibration relies on the detector's alarms alone);
+    :func:`calibrate_runs` learns it from the logs, and :func:`calibrate_bank` adds it.
 
     Every step reads the records chunk by chunk (:mod:`fdtde.calibration.healthy`): the fits' exact
     quantiles and least squares, the window maxima, the envelope; memory does not grow with the
@@ -54,6 +64,8 @@ def calibrate_residuals(
         Method and its settings.
     detector : Detector, optional
         Default :class:`ThresholdDetector` (the paper's ``|δ̂| > μ``).
+    diagnosis : DiagnosisSettings, optional
+        The diagnosis bank's settings, stored in the calibration (default the defaults).
 
     Returns
     -------
@@ -91,13 +103,13 @@ def calibrate_residuals(
     firsts = h.first_chunks()  # after a full pass: kept (a short log) or one chunk read
     _same_estimator(firsts)
     wmax = np.concatenate(maxima) if maxima else np.empty(0)
-    stats = {
-        "runs": len(h),
-        "duration_s": round(healthy_s, 6),
-        "max_abs": max(peaks) if peaks else None,
-        "windows": int(wmax.size),
-        "window_max_median": float(np.median(wmax)) if wmax.size else None,
-    }
+    stats = HealthySummary(
+        n_runs=len(h),
+        duration_s=round(healthy_s, 6),
+        max_abs=max(peaks) if peaks else None,
+        n_windows=int(wmax.size),
+        window_max_median=float(np.median(wmax)) if wmax.size else None,
+    )
     if not peaks:
         raise CalibrationError("no healthy signal after the settling time")
     mu, expected = threshold_from_maxima(s.method, s, peaks, wmax, healthy_s)
@@ -108,15 +120,15 @@ def calibrate_residuals(
     return Calibration(
         sizer=sizer,
         mu=mu,
-        method=s.method,
-        settings=s.to_dict(),
-        detector_spec={"name": detector.name, "params": detector.params()},
-        estimator=firsts[0].estimator.to_dict(),
-        model=firsts[0].model.to_dict(),
+        settings=s,
+        detector=DetectorSpec(detector.name, detector.params()),
+        estimator=firsts[0].estimator,
+        preset=firsts[0].model,
         inputs=inputs,
         healthy=stats,
         expected=expected,
         envelope=learn_envelope(h, settle_s=s.settle_s),
+        diagnosis=diagnosis or DiagnosisSettings(),
     )
 
 
@@ -140,8 +152,9 @@ def calibrate_runs(
     map: str | Path | None = None,
     repair: bool = False,
     salvage: bool = False,
+    diagnosis: DiagnosisSettings | None = None,
 ) -> Calibration:
-    """Calibrate a detector on healthy logs (paths or runs): residuals, fit, threshold.
+    """Calibrate a detector on healthy logs (paths or runs): residuals, fit, threshold, the bank.
 
     A log is read chunk by chunk (:func:`fdtde.io.reader.open_log`) and again for each pass the
     fits need (a log of up to :data:`fdtde.detect.records.KEEP_SAMPLES` samples has its residual
@@ -164,6 +177,9 @@ def calibrate_runs(
         Signal map for logs of other tools.
     repair, salvage : bool
         Passed to :func:`fdtde.io.reader.load_log`.
+    diagnosis : DiagnosisSettings, optional
+        The diagnosis bank's settings: its threshold is learned with them, and they are stored in
+        the calibration for every later diagnosis (default the defaults).
 
     Returns
     -------
@@ -216,7 +232,8 @@ def calibrate_runs(
             HealthyLog(log, model, estimator or estimator_of(log, model, explicit=chosen is not None), path=path)
         )
     det = make_detector(detector) if isinstance(detector, str) else detector
-    cal = calibrate_residuals(HealthyRecords(records), [], settings or CalibrationSettings(), det)
+    diagnosis = diagnosis or DiagnosisSettings()
+    cal = calibrate_residuals(HealthyRecords(records), [], settings or CalibrationSettings(), det, diagnosis=diagnosis)
     cal.inputs = [
         {
             "path": r.path,
@@ -234,19 +251,26 @@ def calibrate_runs(
         [r.raw() for r in records],
         records[0].model.plant,
         settle_s=cal.settle_s,
-        command_delay=int(cal.estimator.get("command_delay", 0)),
+        command_delay=cal.estimator.command_delay,
+        settings=diagnosis,
     )
     # the reference profiles the healthy logs followed (where the logs say), for the report
-    cal.envelope["profiles"] = sorted({i["profile"] for i in cal.inputs if i["profile"]})
+    if cal.envelope is not None:
+        cal.envelope = replace(cal.envelope, profiles=tuple(sorted({i["profile"] for i in cal.inputs if i["profile"]})))
     return cal
 
 
 def calibrate_bank(
-    runs: Sequence[Run | LogChunks], plant, *, settle_s: float, command_delay: int = 0
-) -> dict[str, Any]:
+    runs: Sequence[Run | LogChunks],
+    plant,
+    *,
+    settle_s: float,
+    command_delay: int = 0,
+    settings: DiagnosisSettings | None = None,
+) -> BankThreshold | None:
     """The diagnosis bank's own change threshold from healthy logs (:mod:`fdtde.diagnosis.bank_scan`).
 
-    A log longer than :data:`fdtde.diagnosis.bank.WHOLE_SAMPLES` is scanned in consecutive
+    A log longer than ``settings.whole_samples`` is scanned in consecutive
     stretches of that many samples, each with its own healthy segment at its start: what
     :func:`fdtde.diagnosis.bank.diagnose` scans of a long log is a window no longer than one.
 
@@ -260,22 +284,20 @@ def calibrate_bank(
         Settling time [s].
     command_delay : int
         Periods between the logged command and the valve.
+    settings : DiagnosisSettings, optional
+        The bank's settings (default the defaults).
 
     Returns
     -------
-    dict
-        :func:`fdtde.diagnosis.bank_scan.threshold_from`'s; empty when no log is long enough.
+    BankThreshold or None
+        :func:`fdtde.diagnosis.bank_scan.threshold_from`'s; None when no log is long enough.
     """
-    from fdtde.diagnosis.bank_scan import threshold_from
-    from fdtde.diagnosis.bank import WHOLE_SAMPLES, bank_healthy_max
+    s = settings or DiagnosisSettings()
 
     out = []
     for r in runs:
-        parts = [r] if isinstance(r, Run) else r.stretches(WHOLE_SAMPLES)
-        vals = [
-            v
-            for v in (bank_healthy_max(p, plant, settle_s=settle_s, command_delay=command_delay) for p in parts)
-            if v is not None
-        ]
+        parts = [r] if isinstance(r, Run) else r.stretches(s.whole_samples)
+        maxima = (bank_healthy_max(p, plant, settle_s=settle_s, command_delay=command_delay, settings=s) for p in parts)
+        vals = [v for v in maxima if v is not None]
         out.append(max(vals) if vals else None)
-    return threshold_from(out)
+    return threshold_from(out, margin=s.bank_margin, floor=s.bank_floor)

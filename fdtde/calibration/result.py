@@ -47,11 +47,17 @@ from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.estimation.residual import SETTLE_S, Residual, compute_residual
 from fdtde.io.chunks import LogChunks
 from fdtde.io.run import Run
+from fdtde.model.params import Preset
 from fdtde.model.presets import preset_from_dict
-from fdtde.diagnosis.bank import WINDOW_S as DIAGNOSIS_WINDOW_S
+from fdtde.detect.conditions import Envelope
+from fdtde.diagnosis.bank_scan import BankThreshold
+from fdtde.diagnosis.settings import DiagnosisSettings
 
 METHODS = ("max-margin", "quantile", "pot")
-FORMAT = "fdtde-calibration/1"
+#: the format written; 2 names counts ``n_`` and stores the diagnosis settings
+FORMAT = "fdtde-calibration/2"
+#: the formats read (a file of format 1 loads with the diagnosis defaults of its day)
+FORMATS = ("fdtde-calibration/1", FORMAT)
 
 
 #: defaults that depend on the method: (margin, window_s)
@@ -115,7 +121,7 @@ class CalibrationSettings:
             raise UsageError(f"pot_quantile must be in (0, 1), got {self.pot_quantile}")
 
     def to_dict(self) -> dict[str, Any]:
-        """The settings that apply to the method."""
+        """The settings that apply to the method (``method`` is stored beside them)."""
         d: dict[str, Any] = {"margin": self.margin, "settle_s": self.settle_s}
         if self.method == "quantile":
             d.update(quantile=self.quantile, window_s=self.window_s)
@@ -128,35 +134,162 @@ class CalibrationSettings:
         return d
 
 
+#: the settings a calibration file may hold
+_SETTINGS_FIELDS = (
+    "margin",
+    "settle_s",
+    "quantile",
+    "window_s",
+    "min_healthy_s",
+    "target_far_per_hour",
+    "pot_quantile",
+)
+
+
+@dataclass(frozen=True)
+class HealthySummary:
+    """What the healthy data of a calibration held.
+
+    Attributes
+    ----------
+    n_runs : int
+        Healthy records.
+    duration_s : float
+        Healthy signal after settling [s].
+    max_abs : float or None
+        Highest statistic after settling.
+    n_windows : int
+        Windows of the window maxima.
+    window_max_median : float or None
+        Median of the window maxima.
+    """
+
+    n_runs: int
+    duration_s: float
+    max_abs: float | None
+    n_windows: int
+    window_max_median: float | None
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready: the attributes by name."""
+        return {
+            "n_runs": self.n_runs,
+            "duration_s": self.duration_s,
+            "max_abs": self.max_abs,
+            "n_windows": self.n_windows,
+            "window_max_median": self.window_max_median,
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> HealthySummary:
+        """From a calibration file (``runs``/``windows`` of files before format 2 read as ``n_``).
+
+        Parameters
+        ----------
+        d : dict
+
+        Returns
+        -------
+        HealthySummary
+        """
+        return cls(
+            int(d.get("n_runs", d.get("runs", 0))),
+            float(d["duration_s"]),
+            d.get("max_abs"),
+            int(d.get("n_windows", d.get("windows", 0))),
+            d.get("window_max_median"),
+        )
+
+
+@dataclass(frozen=True)
+class DetectorSpec:
+    """Which detector a calibration is for, with its fitted parameters.
+
+    Attributes
+    ----------
+    name : str
+        A name of :data:`fdtde.detect.factory.DETECTORS`.
+    params : dict
+        Its fitted parameters (:meth:`~fdtde.detect.base.Detector.params`).
+    """
+
+    name: str
+    params: dict[str, Any] = field(default_factory=dict)
+
+    def make(self) -> Detector:
+        """The fitted detector.
+
+        Returns
+        -------
+        Detector
+        """
+        from fdtde.detect.factory import make_detector
+
+        return make_detector(self.name, self.params)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready: ``name`` and ``params``."""
+        return {"name": self.name, "params": self.params}
+
+
 @dataclass
 class Calibration:
-    """A calibrated threshold with everything needed to reproduce and trust it."""
+    """A calibrated threshold with everything needed to reproduce and trust it.
+
+    Attributes
+    ----------
+    mu : float
+        The threshold on the detector's statistic.
+    settings : CalibrationSettings
+        The method and its settings.
+    detector : DetectorSpec
+        The detector and its fitted parameters (``detector.make()`` builds it).
+    expected : dict
+        What the method expects of the threshold (false alarms per hour where it says).
+    healthy : HealthySummary
+        What the healthy data held.
+    inputs : list of dict
+        Provenance of each healthy log (path, SHA-256, samples, profile...).
+    estimator : ResidualEstimator
+        The SOED and TDE settings the residuals were made with.
+    preset : Preset
+        The model the residuals were made with.
+    envelope : Envelope or None
+        The operating envelope the healthy logs covered.
+    sizer : dict
+        Parameters of the leak sizer reported beside another detector (empty: none).
+    bank : BankThreshold or None
+        The diagnosis bank's own threshold (None: no healthy log was long enough).
+    diagnosis : DiagnosisSettings
+        The diagnosis bank's settings, honoured by every diagnosis made with this calibration.
+    software_version, created : str
+        Which fdtde made it, and when.
+    """
 
     mu: float
-    method: str
-    settings: dict[str, Any]
-    detector_spec: dict[str, Any]
-    estimator: dict[str, Any]
-    model: dict[str, Any]
-    inputs: list[dict[str, Any]]
-    healthy: dict[str, Any]
+    settings: CalibrationSettings
+    detector: DetectorSpec
     expected: dict[str, Any]
-    envelope: dict[str, Any] = field(default_factory=dict)
+    healthy: HealthySummary
+    inputs: list[dict[str, Any]]
+    estimator: ResidualEstimator
+    preset: Preset
+    envelope: Envelope | None = None
     sizer: dict[str, Any] = field(default_factory=dict)
-    bank: dict[str, Any] = field(default_factory=dict)
+    bank: BankThreshold | None = None
+    diagnosis: DiagnosisSettings = field(default_factory=DiagnosisSettings)
     software_version: str = __version__
     created: str = field(default_factory=lambda: _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"))
 
     @property
+    def method(self) -> str:
+        """The calibration method (``settings.method``)."""
+        return self.settings.method
+
+    @property
     def settle_s(self) -> float:
         """Initial time without alarms [s]."""
-        return float(self.settings.get("settle_s", SETTLE_S))
-
-    def detector(self) -> Detector:
-        """The fitted detector this calibration is for (its threshold is :attr:`mu`)."""
-        from fdtde.detect.factory import make_detector
-
-        return make_detector(self.detector_spec["name"], self.detector_spec.get("params"))
+        return float(self.settings.settle_s)
 
     def residual(self, run: Run, *, path: str | None = None) -> Residual:
         """The residual of ``run`` with this calibration's model and estimator settings.
@@ -172,15 +305,16 @@ class Calibration:
         -------
         Residual
         """
-        return compute_residual(
-            run,
-            preset=preset_from_dict(self.model, source="calibration"),
-            estimator=ResidualEstimator.from_dict(self.estimator),
-            path=path,
-        )
+        return compute_residual(run, preset=self.preset, estimator=self.estimator, path=path)
 
     def diagnose(
-        self, run: Run | LogChunks, *, window_s: float = DIAGNOSIS_WINDOW_S, path: str | None = None, detection=None
+        self,
+        run: Run | LogChunks,
+        *,
+        window_s: float | None = None,
+        settings: DiagnosisSettings | None = None,
+        path: str | None = None,
+        detection=None,
     ):
         """Which fault a log's alarm is, and its size (:func:`fdtde.diagnosis.bank.diagnose`).
 
@@ -188,8 +322,11 @@ class Calibration:
         ----------
         run : Run or LogChunks
             A log (read chunk by chunk: a long one is diagnosed on the window before its alarm).
-        window_s : float
-            Seconds after the first alarm that are fitted.
+        window_s : float, optional
+            Seconds after the first alarm that are fitted; default this calibration's
+            (``diagnosis.window_s``).
+        settings : DiagnosisSettings, optional
+            The bank's settings; default this calibration's (:attr:`diagnosis`).
         path : str, optional
             Named in errors.
         detection : Detection, optional
@@ -201,7 +338,7 @@ class Calibration:
         """
         from fdtde.diagnosis.bank import diagnose
 
-        return diagnose(run, self, window_s=window_s, path=path, detection=detection)
+        return diagnose(run, self, window_s=window_s, settings=settings, path=path, detection=detection)
 
     def coverage_warnings(self, target_far_per_hour: float | None = None) -> list[str]:
         """What the healthy data did not cover: conditions never seen, and hours too few for a rate.
@@ -223,14 +360,15 @@ class Calibration:
 
         out = []
         what = {"at_rest": "rest (|speed| < 0.5 mm/s for 0.3 s or more)", "breakaway": "break away from rest"}
-        for c in unseen_conditions(self.envelope):
+        for c in unseen_conditions(self.envelope) if self.envelope is not None else []:
             out.append(
                 f"the healthy logs never {what.get(c, c)}: a later log's samples there are outside "
                 "calibration and its alarms there are not reported as a leak; calibrate on healthy logs "
                 "that do (a profile with holds)"
             )
-        target = target_far_per_hour or self.settings.get("target_far_per_hour") or 0.1
-        hours = float(self.healthy.get("duration_s", 0.0)) / 3600.0
+        own = self.settings.target_far_per_hour if self.settings.method == "pot" else None
+        target = target_far_per_hour or own or 0.1
+        hours = float(self.healthy.duration_s) / 3600.0
         need = 3.0 / target
         if hours < need:
             out.append(
@@ -278,7 +416,7 @@ class Calibration:
         from fdtde.io.chunks import chunks_of
 
         meta = {} if isinstance(run, Residual) else run.metadata
-        det = self.detector()
+        det = self.detector.make()
         sizer = None
         if size and det.name != "leakage":  # Ĉ_t ± σ beside another detector's statistic
             sizer = LeakageDetector(**{"bias": 0.0, **self.sizer})
@@ -296,11 +434,7 @@ class Calibration:
         if isinstance(run, Residual):
             stream.push(run)
         else:
-            rs = ResidualStream(
-                preset_from_dict(self.model, source="calibration"),
-                ResidualEstimator.from_dict(self.estimator),
-                path=path,
-            )
+            rs = ResidualStream(self.preset, self.estimator, path=path)
             for chunk in chunks_of(run) if isinstance(run, Run) else run:
                 cols = stream.push(rs.push(chunk))
                 if on_chunk is not None:
@@ -312,21 +446,22 @@ class Calibration:
         )
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dictionary."""
+        """JSON-ready dictionary: what the calibration file holds (format :data:`FORMAT`)."""
         return {
             "format": FORMAT,
             "mu": self.mu,
             "method": self.method,
-            "settings": self.settings,
-            "detector": self.detector_spec,
+            "settings": self.settings.to_dict(),
+            "detector": self.detector.to_dict(),
             "expected": self.expected,
-            "healthy": self.healthy,
+            "healthy": self.healthy.to_dict(),
             "inputs": self.inputs,
-            "estimator": self.estimator,
-            "preset": self.model,
-            "envelope": self.envelope,
+            "estimator": self.estimator.to_dict(),
+            "preset": self.preset.to_dict(),
+            "envelope": self.envelope.to_dict() if self.envelope is not None else {},
             "sizer": self.sizer,
-            "bank": self.bank,
+            "bank": self.bank.to_dict() if self.bank is not None else {},
+            "diagnosis": self.diagnosis.to_dict(),
             "software_version": self.software_version,
             "created": self.created,
         }
@@ -357,28 +492,29 @@ def load_calibration(path: str | Path) -> Calibration:
         d = json.loads(path.read_text(encoding="utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise InputError(f"not a JSON file ({exc})", path=path) from None
-    if not isinstance(d, dict) or d.get("format") != FORMAT:
+    if not isinstance(d, dict) or d.get("format") not in FORMATS:
         raise InputError(f"not an fdtde calibration file (format must be {FORMAT!r})", path=path)
     try:
         mu = float(d["mu"])
+        preset = d["preset"]
+        settings = {k: v for k, v in d["settings"].items() if k in _SETTINGS_FIELDS}
         cal = Calibration(
             mu=mu,
-            method=d["method"],
-            settings=d["settings"],
-            detector_spec=d.get("detector", {"name": "threshold", "params": {}}),
-            estimator=d["estimator"],
-            model=d["preset"],
-            inputs=d["inputs"],
-            healthy=d["healthy"],
+            settings=CalibrationSettings(method=d["method"], **settings),
+            detector=DetectorSpec(**d.get("detector", {"name": "threshold", "params": {}})),
             expected=d["expected"],
-            envelope=d.get("envelope", {}),
+            healthy=HealthySummary.from_dict(d["healthy"]),
+            inputs=d["inputs"],
+            estimator=ResidualEstimator.from_dict(d["estimator"]),
+            preset=preset_from_dict(preset, source=str(preset.get("source") or path)),
+            envelope=Envelope.from_dict(d.get("envelope")),
             sizer=d.get("sizer", {}),
-            bank=d.get("bank", {}),
+            bank=BankThreshold.from_dict(d.get("bank")),
+            diagnosis=DiagnosisSettings.from_dict(d.get("diagnosis")),
             software_version=d["software_version"],
             created=d["created"],
         )
-        ResidualEstimator.from_dict(cal.estimator)
-        cal.detector()
+        cal.detector.make()
     except (KeyError, TypeError, ValueError, UsageError) as exc:
         raise InputError(f"incomplete calibration file ({exc})", path=path) from None
     if not (math.isfinite(mu) and mu > 0):

@@ -70,6 +70,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help=f"ignore the first S seconds of each log (default {SETTLE_S:g})",
     )
     p.add_argument("--preset", help="model for the residual (default: the logs' own, else paper)")
+    p.add_argument(
+        "--diagnosis",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a setting of the diagnosis bank, saved in the calibration (repeatable; e.g. min_score=50, "
+        "window_s=4; every name: docs/diagnosis.md)",
+    )
     p.add_argument("--json", action="store_true", help="print the calibration as JSON")
     add_estimator_args(p)
     add_input_args(p)
@@ -93,6 +101,7 @@ def run(args: argparse.Namespace) -> int:
         settle_s=args.settle,
         preset=args.preset,
         estimator=estimator(args),
+        diagnosis=_diagnosis_settings(args.diagnosis),
     )
     cal.save(args.output)
     import sys
@@ -104,6 +113,22 @@ def run(args: argparse.Namespace) -> int:
         args,
         cal.to_dict() | {"warnings": warnings},
         f"wrote {args.output}: mu = {cal.mu:.4g} ({args.detector}, {cal.method}, "
-        f"{cal.healthy['runs']} healthy run(s), {cal.healthy['duration_s']:.0f} s)",
+        f"{cal.healthy.n_runs} healthy run(s), {cal.healthy.duration_s:.0f} s)",
     )
     return salvage_exit([r.report for r in runs])
+
+
+def _diagnosis_settings(pairs: list[str]) -> dict[str, float]:
+    """``NAME=VALUE`` pairs as settings by name (validated by :class:`~fdtde.diagnosis.settings.DiagnosisSettings`)."""
+    from fdtde._util.errors import UsageError
+
+    out: dict[str, float] = {}
+    for pair in pairs:
+        name, sep, value = pair.partition("=")
+        try:
+            out[name.strip()] = float(value)
+        except ValueError:
+            sep = ""
+        if not sep:
+            raise UsageError(f"--diagnosis {pair!r}: expected NAME=NUMBER (e.g. min_score=50)")
+    return out

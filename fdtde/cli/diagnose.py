@@ -23,14 +23,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of ``fdtde diagnose``."""
     p.add_argument("log", help="input log (.mcap; any format, or a rosbag2 directory, with --map)")
     p.add_argument("--calibration", required=True, help="calibration.json from `fdtde calibrate`")
-    from fdtde.diagnosis.bank import WINDOW_S
-
     p.add_argument(
         "--window",
         type=positive(),
-        default=WINDOW_S,
+        default=None,
         metavar="S",
-        help="seconds after the first alarm that are fitted (default 3)",
+        help="seconds after the first alarm that are fitted (default: the calibration's diagnosis settings, 3 s)",
     )
     p.add_argument("--json", action="store_true", help="print the diagnosis and every candidate as JSON")
     add_input_args(p)
@@ -55,9 +53,7 @@ def run(args: argparse.Namespace) -> int:
         f"  {d.reason}",
     ]
     for c in d.candidates[:4]:
-        lo, hi = c["size_ci95"]
-        lines.append(
-            f"  {c['fault']:22s} size {c['size']:.3g} [{lo:.3g}, {hi:.3g}] {c['unit']:15s} score {c['score']:.1f}"
-        )
+        lo, hi = c.size_ci95
+        lines.append(f"  {c.fault:22s} size {c.size:.3g} [{lo:.3g}, {hi:.3g}] {c.unit:15s} score {c.score:.1f}")
     emit(args, d.to_dict(), "\n".join(lines))
     return salvage_exit([log.report])

@@ -33,7 +33,7 @@ def run(args: argparse.Namespace) -> int:
     from fdtde._util.errors import UsageError
     from fdtde.diagnosis.isolability import on_log, structural
     from fdtde.diagnosis.equations import equation_residuals
-    from fdtde.model.presets import load_preset, preset_from_dict
+    from fdtde.model.presets import load_preset
 
     preset = load_preset(args.preset)
     doc = {"preset": preset.name, **structural(two_chambers=preset.bench is not None)}
@@ -51,14 +51,17 @@ def run(args: argparse.Namespace) -> int:
             raise UsageError("--log needs --calibration (the model to compute the residuals with)")
         cal = api.load_calibration(args.calibration)
         log = api.load_log(args.log, **input_options(args))
-        model = preset_from_dict(cal.model, source="calibration")
-        res = equation_residuals(log, model.plant, command_delay=int(cal.estimator.get("command_delay", 0)))
+        res = equation_residuals(log, cal.preset.plant, command_delay=cal.estimator.command_delay)
         t = res.time
         first = cal.evaluate(log).first_alarm_s
         split = first if first is not None and first > t[0] + 3.0 else t[0] + 0.5 * (t[-1] - t[0])
         base = slice(int(np.searchsorted(t, t[0] + 1.0)), int(np.searchsorted(t, split - 0.5)))
         win = slice(int(np.searchsorted(t, split)), t.size)
-        doc["on_log"] = {"log": str(args.log), "from_s": float(split), "pairs": on_log(res, model.plant, base, win)}
+        doc["on_log"] = {
+            "log": str(args.log),
+            "from_s": float(split),
+            "pairs": on_log(res, cal.preset.plant, base, win),
+        }
         lines.append(f"on {args.log} (from {split:.2f} s): pairs alike (|cos| > 0.99), not isolable there:")
         lines += [f"  {a} / {b}: {c:.3f}" for a, b, c, v in doc["on_log"]["pairs"] if v != "isolable"] or ["  none"]
     emit(args, doc, "\n".join(lines))

@@ -19,7 +19,7 @@ report, but a leak itself pushes them out (``MOTION``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -44,6 +44,65 @@ CONDITIONS = ("at_rest", "breakaway")
 #: and the command are recorded but not judged: a leak itself moves them (more flow for the same
 #: motion), so an alarm where they leave the calibrated range is what a fault looks like.
 MOTION = ("speed_m_s", "acceleration_m_s2")
+
+
+Bounds = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class Envelope:
+    """The operating envelope a calibration saw (see the module docstring).
+
+    Attributes
+    ----------
+    speed_m_s, acceleration_m_s2, load_pressure_pa, command_v : tuple of float, optional
+        Low and high bound of each quantity (None: the records did not have it).
+    conditions : dict of str to float
+        Share of the calibration's samples at rest and breaking away.
+    profiles : tuple of str
+        The reference profiles the healthy logs followed, where their metadata said.
+    """
+
+    speed_m_s: Bounds | None = None
+    acceleration_m_s2: Bounds | None = None
+    load_pressure_pa: Bounds | None = None
+    command_v: Bounds | None = None
+    conditions: dict[str, float] = field(default_factory=dict)
+    profiles: tuple[str, ...] = ()
+
+    def bounds(self) -> dict[str, Bounds]:
+        """The quantities that have bounds, in :data:`QUANTITIES` order.
+
+        Returns
+        -------
+        dict of str to tuple of float
+        """
+        return {k: b for k in QUANTITIES if (b := getattr(self, k)) is not None}
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready: the bounds present as ``[low, high]``, ``conditions``, ``profiles``."""
+        out: dict[str, Any] = {k: [float(b[0]), float(b[1])] for k, b in self.bounds().items()}
+        out["conditions"] = dict(self.conditions)
+        if self.profiles:
+            out["profiles"] = list(self.profiles)
+        return out
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any] | None) -> Envelope | None:
+        """The envelope of a calibration file (None: the file has none).
+
+        Parameters
+        ----------
+        d : dict or None
+
+        Returns
+        -------
+        Envelope or None
+        """
+        if not d:
+            return None
+        kw: dict[str, Any] = {k: (float(d[k][0]), float(d[k][1])) for k in QUANTITIES if d.get(k) is not None}
+        return cls(**kw, conditions=dict(d.get("conditions") or {}), profiles=tuple(d.get("profiles") or ()))
 
 
 def envelope_columns(res: "Residual") -> dict[str, np.ndarray]:
@@ -139,30 +198,30 @@ def conditions_chunk(t: np.ndarray, v: np.ndarray, state: ConditionState) -> dic
     return {"at_rest": at_rest, "breakaway": breakaway}
 
 
-def unseen_conditions(envelope: dict[str, Any]) -> list[str]:
+def unseen_conditions(envelope: Envelope) -> list[str]:
     """Conditions the calibration covered less than :data:`MIN_CONDITION` of.
 
     Parameters
     ----------
-    envelope : dict
-        From :func:`learn_envelope`.
+    envelope : Envelope
+        From :func:`fdtde.calibration.envelope.learn_envelope`.
 
     Returns
     -------
     list of str
     """
-    return [c for c, f in (envelope.get("conditions") or {}).items() if f < MIN_CONDITION]
+    return [c for c, f in envelope.conditions.items() if f < MIN_CONDITION]
 
 
-def outside(res: "Residual", envelope: dict[str, Any]) -> np.ndarray:
+def outside(res: "Residual", envelope: Envelope) -> np.ndarray:
     """Per sample: True where the record is outside the envelope in any quantity it has.
 
     Parameters
     ----------
     res : Residual
         A record.
-    envelope : dict
-        From :func:`learn_envelope` (an empty one: nothing is outside).
+    envelope : Envelope
+        From :func:`fdtde.calibration.envelope.learn_envelope`.
 
     Returns
     -------
@@ -170,10 +229,9 @@ def outside(res: "Residual", envelope: dict[str, Any]) -> np.ndarray:
     """
     cols = envelope_columns(res)
     mask = np.zeros(res.time.shape, dtype=bool)
-    for key, bounds in envelope.items():
+    for key, (lo, hi) in envelope.bounds().items():
         v = cols.get(key) if key in MOTION else None
         if v is not None:
-            lo, hi = bounds
             mask |= np.isfinite(v) & ((v < lo) | (v > hi))
     unseen = unseen_conditions(envelope)
     if unseen:

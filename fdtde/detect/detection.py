@@ -111,7 +111,7 @@ class Detection:
         Largest statistic after the onset (or after settling when there is none).
     ct_hat, ct_hat_std : float, optional
         Final leak-size estimate Ĉ_t and its standard deviation [m³/(s·Pa½)], when estimated.
-    outside_fraction : float, optional
+    outside_envelope_fraction : float, optional
         Share of the samples outside the calibration's envelope (None without an envelope).
     alarm_outside_calibration : ndarray of bool
         Per alarm event: raised while the record was outside the envelope (within ``NEAR_S``).
@@ -139,7 +139,7 @@ class Detection:
     peak_statistic: float
     ct_hat: float | None = None
     ct_hat_std: float | None = None
-    outside_fraction: float | None = None
+    outside_envelope_fraction: float | None = None
     alarm_outside_calibration: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
     level_histogram: LevelHistogram | None = None
     size_tail: tuple | None = None
@@ -251,7 +251,7 @@ class Detection:
             "fault": self.fault,
             "healthy_in_metadata": self.healthy_in_metadata,
             "samples": int(self.samples),
-            "outside_envelope_fraction": self.outside_fraction,
+            "outside_envelope_fraction": self.outside_envelope_fraction,
             "alarms_outside_calibration": int(np.count_nonzero(self.alarm_outside_calibration)),
         }
 

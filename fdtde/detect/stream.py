@@ -24,7 +24,7 @@ import numpy as np
 
 from fdtde.detect.base import REARM_S, Alarms, Detector, EventTracker, Score
 from fdtde.detect.detection import SIZE_WINDOW_S, Detection, DetectionSeries, LevelHistogram
-from fdtde.detect.conditions import NEAR_S, ConditionState, conditions_chunk, outside
+from fdtde.detect.conditions import NEAR_S, ConditionState, Envelope, conditions_chunk, outside
 from fdtde.estimation.residual import SETTLE_S, Residual
 
 
@@ -41,7 +41,7 @@ class DetectionStream:
         No alarm before this time [s].
     onset_s : float, optional
         Known fault onset (simulated logs).
-    envelope : dict, optional
+    envelope : Envelope, optional
         The calibration's operating envelope.
     sizer : Detector, optional
         A leakage detector whose Ĉ_t ± σ is reported beside another detector's statistic.
@@ -63,14 +63,14 @@ class DetectionStream:
         *,
         settle_s: float = SETTLE_S,
         onset_s: float | None = None,
-        envelope: dict | None = None,
+        envelope: Envelope | None = None,
         sizer: Detector | None = None,
         keep_series: bool = True,
         rearm_s: float = REARM_S,
         level: bool = True,
     ) -> None:
         self.detector, self.mu, self.settle_s, self.onset_s = detector, float(mu), float(settle_s), onset_s
-        self.envelope, self.sizer, self.keep, self.rearm_s = envelope or None, sizer, keep_series, rearm_s
+        self.envelope, self.sizer, self.keep, self.rearm_s = envelope, sizer, keep_series, rearm_s
         self._state = detector.start()
         self._cond = ConditionState()
         self._size_state = sizer.start() if sizer is not None else None
@@ -118,7 +118,7 @@ class DetectionStream:
         for _ in range(self._events.push(t, active)):
             self._flags.append(False)
             self._pending.append(len(self._flags) - 1)
-        mask = outside(res, self.envelope) if self.envelope else None
+        mask = outside(res, self.envelope) if self.envelope is not None else None
         self._outside(t, mask)
         after = t >= (self.onset_s if self.onset_s is not None else self.settle_s)
         if after.any():
@@ -210,7 +210,9 @@ class DetectionStream:
             peak_statistic=float(self._peak) if np.isfinite(self._peak) else 0.0,
             ct_hat=self._size,
             ct_hat_std=self._size_std,
-            outside_fraction=(self._n_out / self._n if self._n else 0.0) if self.envelope else None,
+            outside_envelope_fraction=(self._n_out / self._n if self._n else 0.0)
+            if self.envelope is not None
+            else None,
             alarm_outside_calibration=np.asarray(self._flags, dtype=bool),
             level_histogram=self._hist,
             size_tail=self._tail,
@@ -324,7 +326,7 @@ def evaluate(
     settle_s: float = SETTLE_S,
     onset_s: float | None = None,
     score: Score | None = None,
-    envelope: dict[str, list[float]] | None = None,
+    envelope: Envelope | None = None,
     sizer: Detector | None = None,
     keep_series: bool = True,
     level: bool = True,
@@ -346,7 +348,7 @@ def evaluate(
         Known fault onset (simulated logs), for the delay and false alarms before it.
     score : Score, optional
         ``detector.score(res)`` when already computed (sweeps evaluate many thresholds).
-    envelope : dict, optional
+    envelope : Envelope, optional
         The calibration's operating envelope; the result then says where the record left it.
     sizer : Detector, optional
         A leakage detector for Ĉ_t ± σ beside another detector's statistic.

@@ -7,7 +7,7 @@
    the calibration learned its threshold and it sees the change first (:mod:`fdtde.diagnosis.bank_scan`;
    ``detected_by``);
 2. the three residual equations of the log (:mod:`fdtde.diagnosis.equations`) are learned where it is
-   still healthy — the first ``BASELINE_S`` after settling, ending 0.5 s before the alarm at the latest
+   still healthy — the first ``baseline_s`` after settling, ending ``alarm_guard_s`` before the alarm at the latest
    (a detector that alarms late must not put the fault into it), regressed per equation on what a healthy bench
    adds to the model (an offset, viscous and Coulomb friction: ``[1, ẏ, tanh(ẏ/1 mm/s)]``) — and
    whitened by that segment's spread;
@@ -17,58 +17,34 @@
    change" is ``GLR = ΔSSR`` in whitened units, corrected for the residuals' autocorrelation (an
    AR(1) effective sample size), and scored with a BIC penalty ``k·ln n_eff``;
 4. the decision: the best-scoring hypothesis whose size is physical (a leak ≥ 0, a loss in
-   (0, 1), more friction) — unless its score is below :data:`MIN_SCORE`, it explains less than
-   :data:`MIN_EXPLAINED` of the change (then ``"unknown"``: no hypothesis explains the residual), or
-   the runner-up scores within :data:`MARGIN` or :data:`REL_MARGIN` of it (then ``"unknown"``,
+   (0, 1), more friction) — unless its score is below ``min_score``, it explains less than
+   ``min_explained`` of the change (then ``"unknown"``: no hypothesis explains the residual), or
+   the runner-up scores within ``score_margin`` or ``score_rel_margin`` of it (then ``"unknown"``,
    naming both as indistinguishable on this log).
 
-Sizes come with 95 % intervals from the whitened least squares (autocorrelation-corrected).
+Every number named here is a :class:`~fdtde.diagnosis.settings.DiagnosisSettings` field, saved in
+the calibration. Sizes come with 95 % intervals from the whitened least squares (autocorrelation-corrected).
 ``isolated_at_s`` is the first time after which growing windows keep the final answer.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from fdtde.diagnosis.bank_scan import SCAN_S, first_change, held_max, scan
+from fdtde.diagnosis.bank_scan import first_change, held_max, scan
+from fdtde.diagnosis.settings import DEFAULT, DiagnosisSettings
 from fdtde.detect.conditions import V_HOLD
 from fdtde.diagnosis.equations import EQUATIONS, equation_residuals
 from fdtde.diagnosis.signatures import signatures
 from fdtde.estimation.residual import SETTLE_S
 from fdtde.io.chunks import LogChunks
 from fdtde.model.faults import UNITS
-from fdtde.model.presets import preset_from_dict
 
-MIN_SCORE = 30.0
-MIN_EXPLAINED = 0.2
-MARGIN = 10.0
-#: the runner-up must trail by this share of the best score too: the signatures are first-order
-#: models of a plant that is not exactly eq. (6), so a tiny relative lead is not evidence
-REL_MARGIN = 0.01
-#: least healthy spread of a residual, as a share of its robust scale over the log
-SD_FLOOR = 0.1
-#: longest healthy segment learned on, from the start of the log [s]
-BASELINE_S = 4.0
-#: the bank detects only where the velocity is within the healthy segment's range, widened by this share
-COVER_MARGIN = 0.1
-#: ... and by no more than this [m/s] (a segment that moved one way only must not cover the other)
-COVER_MAX_V = 1e-4
-#: ... where the metering land still drops this share of the supply pressure
-VALVE_MIN_DROP = 0.2
-#: least share of a bank window's samples an equation must have judged to count in that window
-MIN_COVERED = 0.5
-#: least healthy time before the alarm to learn the residuals on [s]
-MIN_BASELINE_S = 2.0
-#: logs up to this many samples are diagnosed whole; a longer one on the window from BEFORE_S [s]
-#: before its first alarm (its healthy segment)
-WHOLE_SAMPLES = 1 << 20
-BEFORE_S = 60.0
-
-#: seconds after the first alarm that the bank fits, unless the caller says otherwise
-WINDOW_S = 3.0
+if TYPE_CHECKING:  # pragma: no cover
+    import pandas as pd
 
 PHYSICAL = {
     "internal-leakage": (0.0, np.inf),
@@ -81,6 +57,41 @@ PHYSICAL = {
 }
 
 
+@dataclass(frozen=True)
+class Candidate:
+    """One fault hypothesis fitted by the bank.
+
+    Attributes
+    ----------
+    fault : str
+        The fault (:data:`fdtde.model.faults.ALL`).
+    size : float
+        Its fitted size, in ``unit``.
+    size_ci95 : tuple of float
+        The 95 % interval of the size (``ci_z`` of the settings).
+    unit : str
+        The size's unit.
+    score : float
+        Its BIC-penalized GLR score (higher: better).
+    """
+
+    fault: str
+    size: float
+    size_ci95: tuple[float, float]
+    unit: str
+    score: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready: the attributes by name."""
+        return {
+            "fault": self.fault,
+            "size": self.size,
+            "size_ci95": list(self.size_ci95),
+            "unit": self.unit,
+            "score": self.score,
+        }
+
+
 @dataclass
 class Diagnosis:
     """The answer of :func:`diagnose` (``to_dict()`` is what ``fdtde diagnose --json`` prints).
@@ -89,52 +100,86 @@ class Diagnosis:
     ----------
     diagnosis : str
         A fault name, ``"healthy"`` or ``"unknown"``.
-    candidates : list of dict
-        Every hypothesis: ``fault, size, size_ci95, unit, score`` (best first).
+    candidates : list of Candidate
+        Every hypothesis, best first.
     first_alarm_s, isolated_at_s : float or None
-        The first alarm, and when the diagnosis settled.
+        The first alarm (where the fitted window starts: a fault the detector saw late was already
+        in the healthy segment, and its change is underestimated, docs/detection.md), and when the
+        diagnosis settled.
     reason : str
         Why, in one line.
     indistinguishable : list of str
         Hypotheses this log could not tell apart.
     window_s : float
         The window after the alarm that was fitted.
-    onset_s : float or None
-        Start of the fitted window (the first alarm): a fault the detector saw late was already in
-        the healthy segment, and its change is underestimated (docs/detection.md).
     detected_by : str or None
         ``"detector"`` (the calibration's) or ``"bank"`` (the residual equations saw the change
         first, :mod:`fdtde.diagnosis.bank_scan`).
     """
 
     diagnosis: str
-    candidates: list[dict[str, Any]] = field(default_factory=list)
+    candidates: list[Candidate] = field(default_factory=list)
     first_alarm_s: float | None = None
     isolated_at_s: float | None = None
     reason: str = ""
     indistinguishable: list[str] = field(default_factory=list)
     window_s: float = 0.0
-    onset_s: float | None = None
     detected_by: str | None = None
+
+    @property
+    def best(self) -> Candidate | None:
+        """The candidate of the diagnosed fault (None when the answer is ``healthy`` or ``unknown``)."""
+        return self.candidate(self.diagnosis)
+
+    def candidate(self, fault: str) -> Candidate | None:
+        """The hypothesis ``fault`` as the bank fitted it (None when it was not fitted).
+
+        Parameters
+        ----------
+        fault : str
+
+        Returns
+        -------
+        Candidate or None
+        """
+        return next((c for c in self.candidates if c.fault == fault), None)
+
+    def to_dataframe(self) -> pd.DataFrame:
+        """One row per candidate: ``fault, size, ci95_low, ci95_high, unit, score`` (best first)."""
+        import pandas as pd
+
+        return pd.DataFrame(
+            [
+                {
+                    "fault": c.fault,
+                    "size": c.size,
+                    "ci95_low": c.size_ci95[0],
+                    "ci95_high": c.size_ci95[1],
+                    "unit": c.unit,
+                    "score": c.score,
+                }
+                for c in self.candidates
+            ],
+            columns=["fault", "size", "ci95_low", "ci95_high", "unit", "score"],
+        )
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready."""
         return {
             "diagnosis": self.diagnosis,
-            "candidates": self.candidates,
+            "candidates": [c.to_dict() for c in self.candidates],
             "first_alarm_s": self.first_alarm_s,
             "isolated_at_s": self.isolated_at_s,
             "reason": self.reason,
             "indistinguishable": self.indistinguishable,
             "window_s": self.window_s,
-            "onset_s": self.onset_s,
             "detected_by": self.detected_by,
         }
 
 
-def _nuisance(res, sl) -> np.ndarray:
+def _nuisance(res, sl, friction_v: float) -> np.ndarray:
     v = res.v[sl]
-    return np.column_stack([np.ones_like(v), v, np.tanh(v / 1e-3)])
+    return np.column_stack([np.ones_like(v), v, np.tanh(v / friction_v)])
 
 
 def _ar1_factor(e: np.ndarray) -> float:
@@ -145,7 +190,7 @@ def _ar1_factor(e: np.ndarray) -> float:
     return (1.0 - rho) / (1.0 + rho)
 
 
-def whiten(res, plant, base: slice, sl: slice, sigs: dict | None = None):
+def whiten(res, plant, base: slice, sl: slice, sigs: dict | None = None, settings: DiagnosisSettings = DEFAULT):
     """Residual change and signatures over ``sl``, whitened against the healthy segment ``base``.
 
     Per equation: the healthy segment's nuisance regression is removed, and the result and every
@@ -162,6 +207,8 @@ def whiten(res, plant, base: slice, sl: slice, sigs: dict | None = None):
         Sample ranges: healthy, and judged.
     sigs : dict, optional
         :func:`~fdtde.diagnosis.signatures.signatures` of ``res``, when already computed.
+    settings : DiagnosisSettings
+        The bank's settings (``sd_floor``, ``friction_v``).
 
     Returns
     -------
@@ -169,7 +216,7 @@ def whiten(res, plant, base: slice, sl: slice, sigs: dict | None = None):
     cols : dict of str to ndarray, shape (n, E, k)
     n_eff_per_sample : float
     """
-    Xb, Xw = _nuisance(res, base), _nuisance(res, sl)
+    Xb, Xw = _nuisance(res, base, settings.friction_v), _nuisance(res, sl, settings.friction_v)
     sigs = sigs if sigs is not None else signatures(res, plant)
     n = sl.stop - sl.start
     E = len(EQUATIONS)
@@ -181,9 +228,9 @@ def whiten(res, plant, base: slice, sl: slice, sigs: dict | None = None):
         coef, *_ = np.linalg.lstsq(Xb, rb, rcond=None)
         eb = rb - Xb @ coef
         # a piston at rest makes a residual all but constant (the position is quantized): floor the
-        # spread at SD_FLOOR of the equation's robust scale over the whole log
+        # spread at settings.sd_floor of the equation's robust scale over the whole log
         full = res.r[:, j]
-        floor = SD_FLOOR * 1.4826 * float(np.median(np.abs(full - np.median(full))))
+        floor = settings.sd_floor * 1.4826 * float(np.median(np.abs(full - np.median(full))))
         sd = max(float(np.std(eb)), floor) or 1.0
         if not np.any(full):  # an equation the log cannot have (eq. 6's chamber rate)
             W[:, j], y[:, j] = 0.0, 0.0
@@ -198,7 +245,9 @@ def whiten(res, plant, base: slice, sl: slice, sigs: dict | None = None):
     return y, cols, c_sum
 
 
-def fit_bank(res, plant, base: slice, win: slice, sigs: dict | None = None) -> list[dict[str, Any]]:
+def fit_bank(
+    res, plant, base: slice, win: slice, sigs: dict | None = None, settings: DiagnosisSettings = DEFAULT
+) -> list[dict[str, Any]]:
     """Fit every hypothesis on the window ``win`` against the healthy segment ``base``.
 
     Parameters
@@ -211,13 +260,15 @@ def fit_bank(res, plant, base: slice, win: slice, sigs: dict | None = None) -> l
         Sample ranges: healthy, and after the alarm.
     sigs : dict, optional
         :func:`~fdtde.diagnosis.signatures.signatures` of ``res``, when already computed.
+    settings : DiagnosisSettings
+        The bank's settings.
 
     Returns
     -------
     list of dict
         Per hypothesis ``fault, size, size_ci95, unit, score, explained, physical``, best first.
     """
-    yw, colw, c_sum = whiten(res, plant, base, win, sigs)
+    yw, colw, c_sum = whiten(res, plant, base, win, sigs, settings)
     y = yw.T.ravel()
     n_eff = c_sum * (win.stop - win.start)
     ssr0 = float(y @ y)
@@ -237,9 +288,10 @@ def fit_bank(res, plant, base: slice, win: slice, sigs: dict | None = None) -> l
         lo, hi = PHYSICAL[name]
         physical = lo < size < hi
         if name == "friction-increase":  # reported as the factor k
-            size, lo_ci, hi_ci = 1.0 + size, 1.0 + size - 1.96 * se, 1.0 + size + 1.96 * se
+            z = settings.ci_z
+            size, lo_ci, hi_ci = 1.0 + size, 1.0 + size - z * se, 1.0 + size + z * se
         else:
-            lo_ci, hi_ci = size - 1.96 * se, size + 1.96 * se
+            lo_ci, hi_ci = size - settings.ci_z * se, size + settings.ci_z * se
         out.append(
             {
                 "fault": name,
@@ -251,12 +303,12 @@ def fit_bank(res, plant, base: slice, win: slice, sigs: dict | None = None) -> l
                 "physical": bool(physical),
             }
         )
-    _supply_from_level(out, res, plant, base, win)
+    _supply_from_level(out, res, plant, base, win, settings.ci_z)
     out.sort(key=lambda c: (c["physical"], c["score"]), reverse=True)
     return out
 
 
-def _supply_from_level(cands, res, plant, base: slice, win: slice) -> None:
+def _supply_from_level(cands, res, plant, base: slice, win: slice, ci_z: float) -> None:
     """Size a supply drop from where the chamber sum settles, when the log has chamber pressures.
 
     A symmetric valve holds ``P1 + P2`` at the supply pressure; the linearized hydraulics
@@ -271,17 +323,19 @@ def _supply_from_level(cands, res, plant, base: slice, win: slice) -> None:
         if c["fault"] == "supply-pressure-drop":
             f = float(np.median(s_base) - np.median(s_tail)) / plant.P_s
             se = float(np.std(s_tail) + np.std(s_base)) / plant.P_s / np.sqrt(max(tail.stop - tail.start, 1) / 20.0)
-            c["size"], c["size_ci95"] = f, [f - 1.96 * se, f + 1.96 * se]
+            c["size"], c["size_ci95"] = f, [f - ci_z * se, f + ci_z * se]
             c["physical"] = bool(c["physical"] and 0.0 < f < 1.0)
 
 
-def decide(cands: list[dict[str, Any]]) -> tuple[str, str, list[str]]:
+def decide(cands: list[dict[str, Any]], settings: DiagnosisSettings = DEFAULT) -> tuple[str, str, list[str]]:
     """The decision rule of the module docstring: ``(diagnosis, reason, indistinguishable)``.
 
     Parameters
     ----------
     cands : list of dict
         :func:`fit_bank`'s output.
+    settings : DiagnosisSettings
+        The bank's settings (``min_score``, ``min_explained``, ``score_margin``, ``score_rel_margin``).
 
     Returns
     -------
@@ -291,7 +345,7 @@ def decide(cands: list[dict[str, Any]]) -> tuple[str, str, list[str]]:
     if not phys:
         return "unknown", "no hypothesis has a physical size", []
     best = phys[0]
-    if best["score"] < MIN_SCORE or best["explained"] < MIN_EXPLAINED:
+    if best["score"] < settings.min_score or best["explained"] < settings.min_explained:
         return (
             "unknown",
             (
@@ -300,7 +354,9 @@ def decide(cands: list[dict[str, Any]]) -> tuple[str, str, list[str]]:
             ),
             [],
         )
-    if len(phys) > 1 and phys[1]["score"] > best["score"] - max(MARGIN, REL_MARGIN * best["score"]):
+    if len(phys) > 1 and phys[1]["score"] > best["score"] - max(
+        settings.score_margin, settings.score_rel_margin * best["score"]
+    ):
         return (
             "unknown",
             (
@@ -316,12 +372,20 @@ def decide(cands: list[dict[str, Any]]) -> tuple[str, str, list[str]]:
     )
 
 
-def diagnose(run, calibration, *, window_s: float = WINDOW_S, path: str | None = None, detection=None) -> Diagnosis:
+def diagnose(
+    run,
+    calibration,
+    *,
+    window_s: float | None = None,
+    settings: DiagnosisSettings | None = None,
+    path: str | None = None,
+    detection=None,
+) -> Diagnosis:
     """Diagnose a log: detect with ``calibration``, then isolate and size (module docstring).
 
     A log read chunk by chunk (:class:`~fdtde.io.chunks.LogChunks`) is detected in bounded memory,
-    then diagnosed whole up to :data:`WHOLE_SAMPLES`; a longer one (a day at 1 kHz) on the window
-    from :data:`BEFORE_S` before its first alarm to ``window_s + 1`` after it, whose first seconds
+    then diagnosed whole up to ``settings.whole_samples``; a longer one (a day at 1 kHz) on the window
+    from ``settings.before_s`` before its first alarm to ``window_s + 1`` after it, whose first seconds
     are then the healthy segment (the bank's own scan covers that window only).
 
     Parameters
@@ -330,8 +394,10 @@ def diagnose(run, calibration, *, window_s: float = WINDOW_S, path: str | None =
         The log.
     calibration : Calibration
         Its detector, threshold, model and estimator.
-    window_s : float
-        Window after the first alarm that is fitted [s].
+    window_s : float, optional
+        Window after the first alarm that is fitted [s]; default ``settings.window_s``.
+    settings : DiagnosisSettings, optional
+        The bank's settings; default the calibration's (``calibration.diagnosis``).
     path : str, optional
         Named in errors.
     detection : Detection, optional
@@ -341,19 +407,21 @@ def diagnose(run, calibration, *, window_s: float = WINDOW_S, path: str | None =
     -------
     Diagnosis
     """
+    st_ = settings if settings is not None else getattr(calibration, "diagnosis", DEFAULT)
+    window_s = st_.window_s if window_s is None else float(window_s)
     if isinstance(run, LogChunks):  # a log read chunk by chunk: whole if short, else the window
         det = detection if detection is not None else calibration.evaluate(run, path=path, keep_series=False)
         times = det.alarm_events.times[~det.alarm_outside_calibration]
-        if det.samples <= WHOLE_SAMPLES:
+        if det.samples <= st_.whole_samples:
             run = run.read()
         elif times.size:
             t_a = float(times[0])
-            run = run.window(max(0.0, t_a - BEFORE_S), t_a + window_s + 1.0)
+            run = run.window(max(0.0, t_a - st_.before_s), t_a + window_s + 1.0)
         elif not det.alarms:
             return Diagnosis(
                 "healthy",
                 window_s=window_s,
-                reason=f"no alarm (the bank scans a log of over {WHOLE_SAMPLES} samples only around "
+                reason=f"no alarm (the bank scans a log of over {st_.whole_samples} samples only around "
                 "an alarm of the detector)",
             )
         detection = det
@@ -366,30 +434,30 @@ def diagnose(run, calibration, *, window_s: float = WINDOW_S, path: str | None =
             reason=f"{det.alarms} alarm(s), all outside the calibration envelope: not a fault diagnosis",
         )
     t_det = float(times[0]) if times.size else None
-    model = preset_from_dict(calibration.model, source="calibration")
-    res = equation_residuals(run, model.plant, command_delay=int(calibration.estimator.get("command_delay", 0)))
+    model = calibration.preset
+    res = equation_residuals(run, model.plant, command_delay=calibration.estimator.command_delay)
     t = res.time
-    b0, b1 = healthy_segment(t, calibration.settle_s, t_det)
-    if t[min(b1, t.size - 1)] - t[min(b0, t.size - 1)] < MIN_BASELINE_S:
+    b0, b1 = healthy_segment(t, calibration.settle_s, t_det, st_)
+    if t[min(b1, t.size - 1)] - t[min(b0, t.size - 1)] < st_.min_baseline_s:
         if t_det is None:
             return Diagnosis(
                 "healthy",
                 window_s=window_s,
-                reason=f"no alarm (the log is too short for the bank: under {MIN_BASELINE_S:g} s after settling)",
+                reason=f"no alarm (the log is too short for the bank: under {st_.min_baseline_s:g} s after settling)",
             )
         return Diagnosis(
             "unknown",
             first_alarm_s=t_det,
             window_s=window_s,
-            reason=f"less than {MIN_BASELINE_S:g} s of healthy log before the alarm to learn its residuals on",
+            reason=f"less than {st_.min_baseline_s:g} s of healthy log before the alarm to learn its residuals on",
         )
     base = slice(b0, b1)
-    sigs = signatures(res, model.plant, damping=measured_damping(res, model.plant, base))
-    threshold = (calibration.bank or {}).get("threshold")
+    sigs = signatures(res, model.plant, damping=measured_damping(res, model.plant, base, st_.friction_v))
+    threshold = calibration.bank.threshold if calibration.bank is not None else None
     t_bank = None
     if threshold is not None:
-        st, score = bank_scores(res, model.plant, base, sigs)
-        t_bank = first_change(st, score, 0, threshold=float(threshold))
+        st, score = bank_scores(res, model.plant, base, sigs, st_)
+        t_bank = first_change(st, score, 0, threshold=float(threshold), hold_s=st_.bank_hold_s)
     detected_by = "detector"
     if t_bank is not None and (t_det is None or t_bank < t_det):
         t_alarm, detected_by = t_bank, "bank"
@@ -406,34 +474,35 @@ def diagnose(run, calibration, *, window_s: float = WINDOW_S, path: str | None =
             detected_by=detected_by,
             reason="the log ends too soon after the alarm to isolate",
         )
-    onset = t_alarm
     w0 = int(np.searchsorted(t, t_alarm))
-    cands = fit_bank(res, model.plant, base, slice(w0, w1), sigs)
-    name, why, same = decide(cands)
+    cands = fit_bank(res, model.plant, base, slice(w0, w1), sigs, st_)
+    name, why, same = decide(cands, st_)
     settled = None
-    for end in np.arange(t_alarm + 0.5, t[w1 - 1] + 1e-9, 0.25):
+    for end in np.arange(t_alarm + st_.first_isolation_s, t[w1 - 1] + 1e-9, st_.isolation_step_s):
         e = int(np.searchsorted(t, end))
         if e - w0 < 20:
             continue
-        n2, _, _ = decide(fit_bank(res, model.plant, base, slice(w0, e), sigs))
+        n2, _, _ = decide(fit_bank(res, model.plant, base, slice(w0, e), sigs, st_), st_)
         if n2 == name:
             settled = settled if settled is not None else float(end)
         else:
             settled = None
     return Diagnosis(
         name,
-        candidates=[{k: c[k] for k in ("fault", "size", "size_ci95", "unit", "score")} for c in cands],
+        candidates=[
+            Candidate(c["fault"], c["size"], (c["size_ci95"][0], c["size_ci95"][1]), c["unit"], c["score"])
+            for c in cands
+        ],
         first_alarm_s=t_alarm,
         isolated_at_s=settled,
         reason=why,
         indistinguishable=same,
         window_s=window_s,
-        onset_s=onset,
         detected_by=detected_by,
     )
 
 
-def measured_damping(res, plant, base: slice) -> float | None:
+def measured_damping(res, plant, base: slice, friction_v: float = DEFAULT.friction_v) -> float | None:
     """The damping ``b`` the healthy segment shows: the model's minus the mechanics residual's slope in ẏ.
 
     ``r_m = ÿ − g_a·P_L + b·ẏ`` of a plant damped by ``b'`` is ``(b − b')·ẏ``; the baseline regression's
@@ -445,12 +514,14 @@ def measured_damping(res, plant, base: slice) -> float | None:
     res : EquationResiduals
     plant : EhaParams
     base : slice
+    friction_v : float
+        Speed scale of the healthy regression's Coulomb term [m/s].
 
     Returns
     -------
     float or None
     """
-    X = _nuisance(res, base)
+    X = _nuisance(res, base, friction_v)
     if X.shape[0] < 10 or float(np.ptp(res.v[base])) < 2 * V_HOLD:
         return None
     coef, *_ = np.linalg.lstsq(X, res.r[base, 0], rcond=None)
@@ -458,10 +529,13 @@ def measured_damping(res, plant, base: slice) -> float | None:
     return b if np.isfinite(b) and b > 0 else None
 
 
-def healthy_segment(t: np.ndarray, settle_s: float, t_alarm: float | None = None) -> tuple[int, int]:
-    """Sample range the residuals are learned on: from settling for at most ``BASELINE_S``.
+def healthy_segment(
+    t: np.ndarray, settle_s: float, t_alarm: float | None = None, settings: DiagnosisSettings = DEFAULT
+) -> tuple[int, int]:
+    """Sample range the residuals are learned on: from settling for at most ``settings.baseline_s``.
 
-    It ends 0.5 s before ``t_alarm`` at the latest: a detector that alarms late would otherwise put
+    It starts ``settings.settle_guard_s`` after settling and ends ``settings.alarm_guard_s`` before
+    ``t_alarm`` at the latest: a detector that alarms late would otherwise put
     the fault itself into the "healthy" segment.
 
     Parameters
@@ -472,18 +546,25 @@ def healthy_segment(t: np.ndarray, settle_s: float, t_alarm: float | None = None
         The calibration's settling time [s].
     t_alarm : float, optional
         The first alarm.
+    settings : DiagnosisSettings
+        The bank's settings.
 
     Returns
     -------
     tuple of int
     """
-    b0 = int(np.searchsorted(t, t[0] + max(SETTLE_S, settle_s) + 0.5))
-    end = t[min(b0, t.size - 1)] + BASELINE_S
-    return b0, int(np.searchsorted(t, end if t_alarm is None else min(t_alarm - 0.5, end)))
+    s = settings
+    b0 = int(np.searchsorted(t, t[0] + max(SETTLE_S, settle_s) + s.settle_guard_s))
+    end = t[min(b0, t.size - 1)] + s.baseline_s
+    return b0, int(np.searchsorted(t, end if t_alarm is None else min(t_alarm - s.alarm_guard_s, end)))
 
 
-def bank_scores(res, plant, base: slice, sigs: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """The bank's best physical score on every window of ``SCAN_S`` after ``base`` (:mod:`~fdtde.diagnosis.bank_scan`).
+def bank_scores(
+    res, plant, base: slice, sigs: dict | None = None, settings: DiagnosisSettings = DEFAULT
+) -> tuple[np.ndarray, np.ndarray]:
+    """The bank's best physical score on every window of ``settings.scan_s`` after ``base``.
+
+    See :mod:`~fdtde.diagnosis.bank_scan`.
 
     Parameters
     ----------
@@ -495,6 +576,8 @@ def bank_scores(res, plant, base: slice, sigs: dict | None = None) -> tuple[np.n
         The healthy segment.
     sigs : dict, optional
         :func:`~fdtde.diagnosis.signatures.signatures` of ``res``.
+    settings : DiagnosisSettings
+        The bank's settings.
 
     Returns
     -------
@@ -503,27 +586,28 @@ def bank_scores(res, plant, base: slice, sigs: dict | None = None) -> tuple[np.n
     """
     t = res.time
     tau = float(np.median(np.diff(t)))
-    n = max(2, int(round(SCAN_S / tau)))
+    n = max(2, int(round(settings.scan_s / tau)))
     sl = slice(base.stop, t.size)
     if sl.stop - sl.start <= n:
         return t[:0], np.zeros(0)
-    y, cols, c_sum = whiten(res, plant, base, sl, sigs)
-    judged = covered(res, base, sl, plant)
-    score = scan(y, cols, c_sum, n, PHYSICAL, judged, MIN_COVERED)
+    y, cols, c_sum = whiten(res, plant, base, sl, sigs, settings)
+    judged = covered(res, base, sl, plant, settings)
+    score = scan(y, cols, c_sum, n, PHYSICAL, judged, settings.min_covered)
     return t[sl][n:], score[n:]
 
 
-def covered(res, base: slice, sl: slice, plant) -> np.ndarray:
+def covered(res, base: slice, sl: slice, plant, settings: DiagnosisSettings = DEFAULT) -> np.ndarray:
     """Samples of ``sl`` the bank may judge: moving within the healthy segment's velocity range, the valve in its range.
 
-    The velocity range is the segment's ± a tenth of it (at most 0.1 mm/s).
+    The velocity range is the segment's ± ``settings.cover_margin`` of it (at most ``cover_max_v``).
 
     The healthy segment's regression is extrapolated elsewhere, and a healthy log that later moves
     faster or the other way scored like a fault (pick-and-place: ~450 against ~20 on multisine). At
     rest (``|ẏ| <`` the envelope's ``V_HOLD``) static friction holds any load pressure and the spool's
     overlap any small command: the model says nothing there (a trapezoid's holds scored ~1200). The
     velocity follows the reference, not the fault, so a fault does not move itself out of coverage.
-    A saturated command or a pressure drop across the metering land below ``VALVE_MIN_DROP`` of the
+    A saturated command (``settings.saturation`` of ``u_max``) or a pressure drop across the metering
+    land below ``settings.valve_min_drop`` of the
     supply leaves the orifice model (a pick-and-place slamming into ±P_s at ±10 V scored ~1500 with
     the identified model): the hydraulics and chamber rate are not judged there, the mechanics are.
 
@@ -534,6 +618,8 @@ def covered(res, base: slice, sl: slice, plant) -> np.ndarray:
         The healthy segment and the judged samples.
     plant : EhaParams
         The model (``P_s``, ``u_max``).
+    settings : DiagnosisSettings
+        The bank's settings.
 
     Returns
     -------
@@ -543,15 +629,19 @@ def covered(res, base: slice, sl: slice, plant) -> np.ndarray:
     """
     vb = res.v[base]
     lo, hi = float(vb.min()), float(vb.max())
-    m = min(COVER_MARGIN * (hi - lo), COVER_MAX_V)
+    m = min(settings.cover_margin * (hi - lo), settings.cover_max_v)
     v = res.v[sl]
-    valve = (res.sq[sl] ** 2 > VALVE_MIN_DROP * plant.P_s) & (np.abs(res.u_e[sl]) < 0.95 * plant.u_max)
+    valve = (res.sq[sl] ** 2 > settings.valve_min_drop * plant.P_s) & (
+        np.abs(res.u_e[sl]) < settings.saturation * plant.u_max
+    )
     motion = (v >= lo - m) & (v <= hi + m) & (np.abs(v) >= V_HOLD)
     # the mechanics do not involve the valve: a saturated command still says what the friction does
     return np.column_stack([motion, motion & valve, motion & valve]).astype(float)
 
 
-def bank_healthy_max(run, plant, *, settle_s: float, command_delay: int = 0) -> float | None:
+def bank_healthy_max(
+    run, plant, *, settle_s: float, command_delay: int = 0, settings: DiagnosisSettings = DEFAULT
+) -> float | None:
     """Highest held bank score on a healthy log (what :func:`fdtde.diagnosis.bank_scan.threshold_from` needs).
 
     Parameters
@@ -564,6 +654,8 @@ def bank_healthy_max(run, plant, *, settle_s: float, command_delay: int = 0) -> 
         Settling time [s].
     command_delay : int
         Periods between the logged command and the valve.
+    settings : DiagnosisSettings
+        The bank's settings.
 
     Returns
     -------
@@ -571,9 +663,10 @@ def bank_healthy_max(run, plant, *, settle_s: float, command_delay: int = 0) -> 
         None when the log is too short for the bank.
     """
     res = equation_residuals(run, plant, command_delay=command_delay)
-    b0, b1 = healthy_segment(res.time, settle_s)
-    if b1 - b0 < 2 or res.time[min(b1, res.time.size - 1)] - res.time[b0] < MIN_BASELINE_S:
+    b0, b1 = healthy_segment(res.time, settle_s, settings=settings)
+    if b1 - b0 < 2 or res.time[min(b1, res.time.size - 1)] - res.time[b0] < settings.min_baseline_s:
         return None
     base = slice(b0, b1)
-    st, score = bank_scores(res, plant, base, signatures(res, plant, damping=measured_damping(res, plant, base)))
-    return held_max(st, score) if st.size else None
+    damping = measured_damping(res, plant, base, settings.friction_v)
+    st, score = bank_scores(res, plant, base, signatures(res, plant, damping=damping), settings)
+    return held_max(st, score, settings.bank_hold_s) if st.size else None

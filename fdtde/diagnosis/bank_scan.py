@@ -3,11 +3,11 @@
 The calibration's detector watches δ̂ alone; a friction increase or a chamber leaking to tank can
 move the mechanics or chamber-rate residual by hundreds of healthy spreads while δ̂ stays inside its
 band (the controller absorbs it). :func:`scan` therefore scores each fault hypothesis of
-:mod:`fdtde.diagnosis.equations` on the window of ``SCAN_S`` ending at each sample, against the same
+:mod:`fdtde.diagnosis.equations` on the window of ``scan_s`` ending at each sample, against the same
 healthy segment and whitening as :func:`fdtde.diagnosis.bank.fit_bank`, and
 :func:`first_change` returns the first time any *physical* hypothesis scores above the threshold
-for ``HOLD_S`` on end. The threshold is learned at calibration (:func:`threshold_from`):
-``MARGIN`` times the highest held score over the healthy logs, each scanned from its own healthy
+for ``bank_hold_s`` on end. The threshold is learned at calibration (:func:`threshold_from`):
+``bank_margin`` times the highest held score over the healthy logs, each scanned from its own healthy
 start to its end — so a calibration on long logs covers how far a log drifts from its first seconds.
 
 For a hypothesis with whitened signature ``s`` (one column, its size) and whitened residual
@@ -18,16 +18,16 @@ few array passes per hypothesis, not a least-squares solve per window.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import Any
+
 import numpy as np
 
-#: sliding window [s]
-SCAN_S = 1.0
-#: the score must stay above the threshold this long [s]
-HOLD_S = 0.25
-#: the threshold is this factor on the highest held score over the calibration's healthy logs
-MARGIN = 2.0
-#: and never below this score (on a plant as clean as eq. 6 the healthy maxima are ~1)
-FLOOR = 100.0
+from fdtde.diagnosis.settings import DEFAULT
+
+# the window (scan_s), the hold (bank_hold_s), the threshold's margin on the highest held healthy
+# score (bank_margin) and its floor (bank_floor: on a plant as clean as eq. 6 the healthy maxima
+# are ~1) are DiagnosisSettings (fdtde.diagnosis.settings)
 
 
 def _window_sums(x: np.ndarray, n: int) -> np.ndarray:
@@ -102,7 +102,7 @@ def scan(
     return best
 
 
-def held_max(time: np.ndarray, score: np.ndarray, hold_s: float = HOLD_S) -> float:
+def held_max(time: np.ndarray, score: np.ndarray, hold_s: float = DEFAULT.bank_hold_s) -> float:
     """Highest level ``score`` stays above for ``hold_s`` on end.
 
     Parameters
@@ -121,30 +121,81 @@ def held_max(time: np.ndarray, score: np.ndarray, hold_s: float = HOLD_S) -> flo
     return float(np.lib.stride_tricks.sliding_window_view(score, need).min(axis=1).max())
 
 
-def threshold_from(healthy_max: list[float], margin: float = MARGIN) -> dict:
-    """The bank's threshold from the held maxima of healthy logs: ``margin`` times the highest, at least :data:`FLOOR`.
+@dataclass(frozen=True)
+class BankThreshold:
+    """The bank's own change threshold, learned on healthy logs (stored in the calibration as ``bank``).
+
+    Attributes
+    ----------
+    threshold : float
+        The held score that is a change.
+    healthy_max : float
+        The highest held score of the healthy logs.
+    n_runs : int
+        Healthy logs it was learned on.
+    margin : float
+        The factor on ``healthy_max`` (the threshold is at least the settings' ``bank_floor``).
+    """
+
+    threshold: float
+    healthy_max: float
+    n_runs: int
+    margin: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready: the attributes by name."""
+        return {
+            "threshold": self.threshold,
+            "healthy_max": self.healthy_max,
+            "n_runs": self.n_runs,
+            "margin": self.margin,
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any] | None) -> BankThreshold | None:
+        """The bank threshold of a calibration file (None: none learned; ``runs`` of old files read as ``n_runs``).
+
+        Parameters
+        ----------
+        d : dict or None
+
+        Returns
+        -------
+        BankThreshold or None
+        """
+        if not d:
+            return None
+        return cls(
+            float(d["threshold"]), float(d["healthy_max"]), int(d.get("n_runs", d.get("runs", 0))), float(d["margin"])
+        )
+
+
+def threshold_from(
+    healthy_max: list[float], margin: float = DEFAULT.bank_margin, floor: float = DEFAULT.bank_floor
+) -> BankThreshold | None:
+    """The bank's threshold from the held maxima of healthy logs: ``margin`` times the highest, at least ``floor``.
 
     Parameters
     ----------
     healthy_max : list of float
         :func:`fdtde.diagnosis.bank.bank_healthy_max` of each healthy log.
-    margin : float
+    margin, floor : float
+        :class:`~fdtde.diagnosis.settings.DiagnosisSettings` ``bank_margin`` and ``bank_floor``.
 
     Returns
     -------
-    dict
-        ``threshold, healthy_max, runs, margin`` (stored in the calibration as ``bank``); empty when
-        there is no log to learn from.
+    BankThreshold or None
+        None when there is no log to learn from.
     """
     vals = [float(v) for v in healthy_max if v is not None and np.isfinite(v)]
     if not vals:
-        return {}
+        return None
     top = max(vals)
-    return {"threshold": max(margin * top, FLOOR), "healthy_max": top, "runs": len(vals), "margin": margin}
+    return BankThreshold(threshold=max(margin * top, floor), healthy_max=top, n_runs=len(vals), margin=margin)
 
 
 def first_change(
-    time: np.ndarray, score: np.ndarray, start: int, *, threshold: float, hold_s: float = HOLD_S
+    time: np.ndarray, score: np.ndarray, start: int, *, threshold: float, hold_s: float = DEFAULT.bank_hold_s
 ) -> float | None:
     """First time at or after sample ``start`` where ``score`` stays above ``threshold`` for ``hold_s``.
 
@@ -170,4 +221,4 @@ def first_change(
     return float(time[start + hit[0]]) if hit.size else None
 
 
-__all__ = ["SCAN_S", "HOLD_S", "MARGIN", "scan", "held_max", "threshold_from", "first_change"]
+__all__ = ["BankThreshold", "first_change", "held_max", "scan", "threshold_from"]

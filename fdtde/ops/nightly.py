@@ -241,15 +241,15 @@ def process_log(
         # drift indicator: the detector statistic's level, in units of mu (as the calibration's)
         "healthy_level": det.level(0.95),
         # alarms raised where the log left the calibration's operating envelope: counted apart
-        "alarms_outside": int(det.alarm_outside_calibration.sum()),
-        "outside_fraction": det.to_dict()["outside_envelope_fraction"],
+        "alarms_outside": (n_outside := int(det.alarm_outside_calibration.sum())),
+        "outside_fraction": det.outside_envelope_fraction,
     }
-    if det.alarms > row["alarms_outside"]:  # an alarm inside the envelope: which fault, how big
+    if det.alarms > n_outside:  # an alarm inside the envelope: which fault, how big
         diag = cal.diagnose(log, path=str(path), detection=det)
         row["diagnosis"] = diag.diagnosis
-        best = next((c for c in diag.candidates if c["fault"] == diag.diagnosis), None)
+        best = diag.best
         if best is not None:
-            row["diagnosis_size"], row["diagnosis_unit"] = best["size"], best["unit"]
+            row["diagnosis_size"], row["diagnosis_unit"] = best.size, best.unit
     return row, det, preview
 
 
@@ -487,7 +487,7 @@ def write_night(hist: History, cfg: NightlyConfig, night: str, cal: Calibration)
     rej = [[Path(r["path"]).name, r["reason"]] for r in rows if r["status"] == "rejected"]
     alarmed = [r for r in ok if r["alarms"]]
     worst = max(ok, key=lambda r: r["ct_hat"], default=None)
-    text = f"{len(ok)} log(s) processed, {len(alarmed)} with an alarm ({cal.detector().name}, μ = {cal.mu:.4g}); " + (
+    text = f"{len(ok)} log(s) processed, {len(alarmed)} with an alarm ({cal.detector.name}, μ = {cal.mu:.4g}); " + (
         f"largest leakage estimate {worst['ct_hat']:.3g} in {Path(worst['path']).name} "
         f"(maintenance limit {cfg.maintenance_limit_ct:.3g})."
         if worst
@@ -594,7 +594,7 @@ def write_trend(hist: History, cfg: NightlyConfig, cal: Calibration) -> Path:
     level = [
         np.median([r["healthy_level"] for r in rows if r["night"] == n and not r["alarms"]] or [np.nan]) for n in nights
     ]
-    ref = cal.healthy.get("window_max_median")
+    ref = cal.healthy.window_max_median
     with tempfile.TemporaryDirectory() as figdir:
         trend_figure(
             x,
@@ -608,7 +608,7 @@ def write_trend(hist: History, cfg: NightlyConfig, cal: Calibration) -> Path:
             fit_from=float(x[fit].min()) if fit.any() else None,
             day0=day0.isoformat(),
             ref_level=ref / cal.mu if ref else None,
-            detector=cal.detector().name,
+            detector=cal.detector.name,
             path=Path(figdir) / "trend.png",
         )
         text = f"{len(rows)} log(s) over {len(nights)} night(s). {fc.text}"

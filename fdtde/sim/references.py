@@ -139,7 +139,7 @@ class MultisineReference(Reference):
         s, c = np.sin(arg), np.cos(arg)
         m = np.stack([a * s.sum(1), a * (w * c).sum(1), -a * (w**2 * s).sum(1), -a * (w**3 * c).sum(1)], axis=1)
         if self.fade_s > 0:  # product rule with the ramp r(t) = s(t / fade_s)
-            r = _septic(t / self.fade_s)
+            r = septic_blend(t / self.fade_s)
             r[:, 1:] /= np.array([self.fade_s, self.fade_s**2, self.fade_s**3])
             m = np.stack(
                 [
@@ -165,8 +165,18 @@ class MultisineReference(Reference):
         }
 
 
-def _septic(tau: np.ndarray) -> np.ndarray:
-    """``s, s', s'', s'''`` of ``35τ⁴ − 84τ⁵ + 70τ⁶ − 20τ⁷`` on ``[0, 1]``; shape (len, 4)."""
+def septic_blend(tau: np.ndarray) -> np.ndarray:
+    """``s, s', s'', s'''`` of ``35τ⁴ − 84τ⁵ + 70τ⁶ − 20τ⁷`` on ``[0, 1]``.
+
+    Parameters
+    ----------
+    tau : ndarray
+        Normalized time (clipped to [0, 1]).
+
+    Returns
+    -------
+    ndarray, shape (len, 4)
+    """
     x = np.clip(tau, 0.0, 1.0)
     s = x**4 * (35 - 84 * x + 70 * x**2 - 20 * x**3)
     d1 = 140 * x**3 * (1 - x) ** 3
@@ -216,7 +226,7 @@ class PointToPointReference(Reference):
             start += h
             d = self.positions[k + 1] - self.positions[k]
             sel = t >= start
-            sp = _septic((t[sel] - start) / m)
+            sp = septic_blend((t[sel] - start) / m)
             scale = np.array([d, d / m, d / m**2, d / m**3])
             out[sel, 0] = self.positions[k] + sp[:, 0] * scale[0]
             out[sel, 1:] = sp[:, 1:] * scale[1:]
