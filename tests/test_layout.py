@@ -191,3 +191,14 @@ def test_no_private_name_crosses_modules():
                 bad += [f"{path.relative_to(ROOT)}: {node.module}.{a.name}" for a in node.names
                         if a.name.startswith("_") and not a.name.startswith("__")]
     assert not bad, "\n".join(bad)
+
+
+def test_the_estimation_record_carries_no_detection_state():
+    """Operating conditions are the detection layer's (ConditionedResidual), not a field of Residual."""
+    from dataclasses import fields
+
+    from fdtde.detect.conditions import ConditionedResidual
+    from fdtde.estimation.residual import Residual
+
+    assert "cond" not in {f.name for f in fields(Residual)}
+    assert issubclass(ConditionedResidual, Residual)

@@ -12,7 +12,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 from collections.abc import Iterator
 
-from fdtde.detect.conditions import ConditionState, conditions_chunk
+from fdtde.detect.conditions import ConditionedResidual, ConditionState
 from fdtde.detect.records import KEEP_SAMPLES
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -74,8 +74,7 @@ class HealthyLog:
         raw: list = []
         n = 0
         for chunk in self.log:
-            res = rs.push(chunk)
-            res.cond = conditions_chunk(res.time, res.psi[:, 1], cond)
+            res = ConditionedResidual.of(rs.push(chunk), cond)
             if res.time.size and self.t_first is None:
                 self.t_first = float(res.time[0])
             if res.time.size:

@@ -19,14 +19,12 @@ report, but a leak itself pushes them out (``MOTION``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from dataclasses import dataclass, field, fields
+from typing import Any
 
 import numpy as np
 
-
-if TYPE_CHECKING:  # pragma: no cover
-    from fdtde.estimation.residual import Residual
+from fdtde.estimation.residual import Residual
 
 ENVELOPE_QUANTILE = 0.001
 MARGIN = 0.05
@@ -126,11 +124,50 @@ def envelope_columns(res: "Residual") -> dict[str, np.ndarray]:
     }
 
 
-def conditions(res: "Residual") -> dict[str, np.ndarray]:
+@dataclass
+class ConditionedResidual(Residual):
+    """A chunk of a record with its operating conditions, computed with the record's earlier chunks.
+
+    What a detection stream (:class:`fdtde.detect.stream.DetectionStream`) and the calibration's
+    healthy records (:class:`fdtde.calibration.healthy.HealthyLog`) hand to the detectors: the
+    estimation layer's :class:`~fdtde.estimation.residual.Residual` and, beside it, ``cond``
+    (:func:`conditions_chunk` continued from the chunks before).
+
+    Attributes
+    ----------
+    cond : dict of str to ndarray of bool
+        ``at_rest`` and ``breakaway`` per sample.
+    """
+
+    cond: dict[str, np.ndarray] = field(default_factory=dict)
+
+    @classmethod
+    def of(cls, res: Residual, state: ConditionState) -> ConditionedResidual:
+        """``res`` with its conditions, continuing the record's ``state`` (updated).
+
+        Parameters
+        ----------
+        res : Residual
+            The record's next chunk.
+        state : ConditionState
+            ``ConditionState()`` for a record's first chunk, then the same object.
+
+        Returns
+        -------
+        ConditionedResidual
+            Sharing ``res``'s arrays (no copy).
+        """
+        if isinstance(res, ConditionedResidual):
+            return res
+        base = {f.name: getattr(res, f.name) for f in fields(Residual)}
+        return cls(**base, cond=conditions_chunk(res.time, res.psi[:, 1], state))
+
+
+def conditions(res: Residual) -> dict[str, np.ndarray]:
     """Per sample: the piston at rest, and breaking away from rest (see the module docstring).
 
-    A chunk of a longer record (``res.cond`` set by :class:`fdtde.detect.stream.ResidualStream`)
-    carries its conditions, computed with the record's earlier chunks (:func:`conditions_chunk`).
+    A chunk of a longer record (a :class:`ConditionedResidual`) carries its conditions, computed
+    with the record's earlier chunks; a record in one piece has them computed here.
 
     Parameters
     ----------
@@ -142,7 +179,7 @@ def conditions(res: "Residual") -> dict[str, np.ndarray]:
     dict of str to ndarray of bool
         ``at_rest`` and ``breakaway``.
     """
-    if getattr(res, "cond", None) is not None:
+    if isinstance(res, ConditionedResidual):
         return res.cond
     return conditions_chunk(res.time, res.psi[:, 1], ConditionState())
 

@@ -22,9 +22,10 @@ from typing import Any
 
 import numpy as np
 
+from fdtde._util.errors import UsageError
 from fdtde.detect.base import REARM_S, Alarms, Detector, EventTracker, Score
 from fdtde.detect.detection import SIZE_WINDOW_S, Detection, DetectionSeries, LevelHistogram
-from fdtde.detect.conditions import NEAR_S, ConditionState, Envelope, conditions_chunk, outside
+from fdtde.detect.conditions import NEAR_S, ConditionedResidual, ConditionState, Envelope, outside
 from fdtde.estimation.residual import SETTLE_S, Residual
 
 
@@ -73,6 +74,7 @@ class DetectionStream:
         self.envelope, self.sizer, self.keep, self.rearm_s = envelope, sizer, keep_series, rearm_s
         self._state = detector.start()
         self._cond = ConditionState()
+        self._conditioned: bool | None = None
         self._size_state = sizer.start() if sizer is not None else None
         self._n = 0
         self._events = EventTracker(rearm_s)
@@ -105,9 +107,16 @@ class DetectionStream:
             (``t, statistic, alarm``, and ``ct_hat, ct_hat_std`` when estimated): what a caller
             writing them chunk by chunk needs.
         """
+        # the operating conditions, continued from the previous chunk, where anything reads them: the
+        # detector (no score given) or the envelope. A sweep hands every stream the score and no
+        # envelope, and pays for none; a stream decides on its first chunk and keeps to it.
+        if self._conditioned is None:
+            self._conditioned = score is None or self.envelope is not None
+        if self._conditioned:
+            res = ConditionedResidual.of(res, self._cond)
+        elif score is None:
+            raise UsageError("a stream given the score of its first chunk is given the score of every chunk")
         t = res.time
-        if res.cond is None:  # the conditions, continued from the previous chunk
-            res.cond = conditions_chunk(t, res.psi[:, 1], self._cond)
         if score is None:
             score = self.detector.score_chunk(res, self._state)
         if self.sizer is not None and score.size is None:

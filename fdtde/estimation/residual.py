@@ -32,9 +32,9 @@ STAMP_JITTER_MAX = 0.45
 class Residual:
     """``time (T,)``, ``psi (T, 3)``, ``delta_hat (T,)``, ``p_l (T,)``, ``u (T,)`` and the settings that made them.
 
-    A chunk of a longer record (:class:`fdtde.detect.stream.ResidualStream`) also carries the
-    record's sample period ``dt`` and its operating conditions ``cond``
-    (:func:`fdtde.detect.conditions.conditions`), which depend on the chunks before it.
+    A chunk of a longer record (:class:`ResidualStream`) also carries the record's sample period
+    ``dt``. (The operating conditions a detection needs, which depend on the chunks before it, are
+    the detection layer's: :class:`fdtde.detect.conditions.ConditionedResidual`.)
     """
 
     time: np.ndarray
@@ -45,7 +45,6 @@ class Residual:
     p_l: np.ndarray | None = None
     u: np.ndarray | None = None
     dt: float | None = None
-    cond: dict | None = None
 
     @property
     def period(self) -> float:
