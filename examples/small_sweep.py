@@ -20,7 +20,7 @@ import fdtde  # noqa: E402
 out = Path(sys.argv[1] if len(sys.argv) > 1 else "example-output")
 out.mkdir(parents=True, exist_ok=True)
 
-result = fdtde.sweep(alpha=[8.0], ct0=[1e-8, 2.5e-8, 5e-8], seeds=5, detectors="threshold,leakage",
+result = fdtde.sweep(alpha=[8.0], ct0=[1e-8, 2.5e-8, 5e-8], n_seeds=5, detectors="threshold,leakage",
                      healthy_hours=0.5, target_far_per_hour=0.1, workers=1)
 cells = result.to_dataframe()
 print(cells[["detector", "ct0", "runs", "detected", "miss_rate", "median_delay_s"]].to_string(index=False))

@@ -403,11 +403,11 @@ def simulate(
     scenario: str = "healthy",
     controller: str = "ftc",
     gains: str | Path | None = None,
-    duration: float | None = None,
+    duration_s: float | None = None,
     seed: int = 0,
     ct0: float | None = None,
     alpha: float | None = None,
-    fault_time: float | None = None,
+    onset_s: float | None = None,
     estimator: ResidualEstimator | None = None,
     pressure_noise: float | None = None,
     position_quantum: float | None = None,
@@ -428,11 +428,11 @@ def simulate(
         ``ftc`` (the paper's), ``bctde``, ``pid`` or an ablation.
     gains : path, optional
         Controller gains TOML; default the paper's.
-    duration : float, optional
+    duration_s : float, optional
         Seconds (default 30).
     seed : int
         Noise seed.
-    ct0, alpha, fault_time : float, optional
+    ct0, alpha, onset_s : float, optional
         Leak size C_t0 [m³/(s·Pa½)], evolution rate α [1/s], onset T_m [s].
     estimator : ResidualEstimator, optional
         SOED and TDE settings in the loop.
@@ -463,11 +463,11 @@ def simulate(
             scenario=scenario,
             controller=controller,
             gains=gains,
-            duration=duration,
+            duration_s=duration_s,
             seed=seed,
             ct0=ct0,
             alpha=alpha,
-            fault_time=fault_time,
+            onset_s=onset_s,
             estimator=estimator,
             pressure_noise=pressure_noise,
             position_quantum=position_quantum,
@@ -487,11 +487,11 @@ def _closed_loop(
     scenario: str = "healthy",
     controller: str = "ftc",
     gains: str | Path | None = None,
-    duration: float | None = None,
+    duration_s: float | None = None,
     seed: int = 0,
     ct0: float | None = None,
     alpha: float | None = None,
-    fault_time: float | None = None,
+    onset_s: float | None = None,
     estimator: ResidualEstimator | None = None,
     pressure_noise: float | None = None,
     position_quantum: float | None = None,
@@ -512,15 +512,18 @@ def _closed_loop(
         if scenario != "healthy" or ct0 is not None:
             raise UsageError("give either a leak scenario (--scenario, --ct0) or faults (--fault), not both")
         scen = fault_scenario(
-            list(faults), duration=30.0 if duration is None else duration, profile=profile, profile_seed=profile_seed
+            list(faults),
+            duration_s=30.0 if duration_s is None else duration_s,
+            profile=profile,
+            profile_seed=profile_seed,
         )
     else:
         scen = make_scenario(
             scenario,
-            duration=duration,
+            duration_s=duration_s,
             ct0=ct0,
             alpha=alpha,
-            fault_time=fault_time,
+            onset_s=onset_s,
             profile=profile,
             profile_seed=profile_seed,
         )
@@ -682,7 +685,7 @@ def compare(
     scenario: int | str = 1,
     controllers: Sequence[str] = ("pid", "bctde", "ftc"),
     *,
-    seeds: int = 1,
+    n_seeds: int = 1,
     preset: str | Preset = "paper",
     gains: str | Path | None = None,
     keep_traces: bool = False,
@@ -695,7 +698,7 @@ def compare(
         1: disturbances, no fault; 2: plus the abrupt leak C_t0 = 2.5e-8 at 6 s.
     controllers : sequence of str
         Controller names.
-    seeds : int
+    n_seeds : int
         Noise seeds (mean and spread are reported).
     preset : str or Preset
         The plant.
@@ -716,7 +719,7 @@ def compare(
         p,
         int(scenario),
         list(controllers),
-        seeds=seeds,
+        n_seeds=n_seeds,
         gains=load_gains(gains) if gains else None,
         gains_source=str(gains or "defaults"),
         keep_traces=keep_traces,

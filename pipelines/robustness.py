@@ -37,7 +37,7 @@ def identified_preset(out: Path):
     with tempfile.TemporaryDirectory() as tmp:
         ref = Path(tmp) / "excite.csv"
         write_excitation(excitation(bench), ref, None)
-        run = fdtde.simulate(preset=bench, profile=f"csv:{ref}", duration=60.0, seed=1, day=1)
+        run = fdtde.simulate(preset=bench, profile=f"csv:{ref}", duration_s=60.0, seed=1, day=1)
     result = identify(run, bench)
     if result.refused:
         raise SystemExit(f"identification refused: {result.refused[0]}")

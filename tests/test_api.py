@@ -63,7 +63,7 @@ def test_simulate_matches_the_command_line_log(tmp_path):
     out = tmp_path / "s.mcap"
     assert _cli("simulate", "--scenario", "leak-abrupt", "--seed", "5", "--duration", "8", "-o", out).returncode == 0
     cli = fdtde.load_log(out)
-    api = fdtde.simulate(scenario="leak-abrupt", seed=5, duration=8)
+    api = fdtde.simulate(scenario="leak-abrupt", seed=5, duration_s=8)
     for k in ("y", "p1", "p2", "u", "delta_hat"):
         np.testing.assert_array_equal(cli[k], api[k])
     assert api.fault["ct0"] == 2.5e-8 and api.healthy is False
@@ -78,7 +78,7 @@ def test_typed_results_convert(log_dir):
     ident = fdtde.identify(log_dir / "h1.mcap")
     assert set(ident.to_dict()["estimates"]) == {"g_a", "g_b", "h_a", "h_b", "h_c"}
     assert isinstance(ident.to_dataframe(), pd.DataFrame) and "acc_fit" in ident.to_dataframe()
-    cmp = fdtde.compare(1, ["ftc"], seeds=2)
+    cmp = fdtde.compare(1, ["ftc"], n_seeds=2)
     assert len(cmp.to_dataframe()) == 2 and cmp.to_dict()["controllers"]["ftc"]["rms_error_mm"] < 0.02
 
 

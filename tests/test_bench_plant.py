@@ -91,7 +91,7 @@ def test_day_seeds_set_the_slow_conditions_apart_from_the_noise(bench):
     t3, b3 = day_conditions(3, bench.bench)
     t5, b5 = day_conditions(5, bench.bench)
     assert t3 != t5 and abs(t3) <= bench.bench.temp_day_k and not np.allclose(b3, b5)
-    run = simulate(bench, make_scenario("healthy", duration=5.0), seeds=[1, 1], days=[3, 5])
+    run = simulate(bench, make_scenario("healthy", duration_s=5.0), seeds=[1, 1], days=[3, 5])
     # same noise seed, same state at t = 0, other days: the first logged pressures differ by the biases
     assert run["p1"][1][0] - run["p1"][0][0] == pytest.approx(b5[0] - b3[0], rel=1e-9)
     assert run["p2"][1][0] - run["p2"][0][0] == pytest.approx(b5[1] - b3[1], rel=1e-9)
@@ -139,7 +139,7 @@ def test_jittered_time_stamps_are_read_as_samples_taken_on_time(tmp_path):
     from fdtde.estimation.residual import compute_residual
     from fdtde.io.mcap.writer import write_run
     from fdtde.io.run import Run
-    run = fdtde.simulate(preset="bench", duration=10.0, seed=4, day=2)
+    run = fdtde.simulate(preset="bench", duration_s=10.0, seed=4, day=2)
     steps = np.diff(run.time)
     assert steps.max() - steps.min() > 0.2 * 0.005            # far beyond the 1 % a uniform log allows
     write_run(run, tmp_path / "j.mcap")

@@ -28,7 +28,7 @@ DETECTORS = ("threshold", "cusum", "leakage", "threshold-normalized", "cusum-nor
 
 @pytest.fixture(scope="module")
 def healthy_logs(tmp_path_factory):
-    kw = dict(preset="bench", profile="pick-and-place", duration=24.0)
+    kw = dict(preset="bench", profile="pick-and-place", duration_s=24.0)
     runs = [api.simulate(seed=s, profile_seed=s, **kw) for s in (11, 12)]
     d = tmp_path_factory.mktemp("healthy")
     paths = []

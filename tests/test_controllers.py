@@ -27,13 +27,13 @@ BOUND_MM = {"pid": 8.0,            # 6.55
 @pytest.fixture(scope="module")
 def scenario1():
     from fdtde.model.presets import load_preset
-    return compare(load_preset("paper"), 1, list(CONTROLLERS), seeds=3)
+    return compare(load_preset("paper"), 1, list(CONTROLLERS), n_seeds=3)
 
 
 @pytest.fixture(scope="module")
 def scenario2():
     from fdtde.model.presets import load_preset
-    return compare(load_preset("paper"), 2, list(CONTROLLERS), seeds=3)
+    return compare(load_preset("paper"), 2, list(CONTROLLERS), n_seeds=3)
 
 
 @pytest.mark.parametrize("name", CONTROLLERS)
@@ -126,7 +126,7 @@ def test_compare_json_and_bad_input(tmp_path):
 
 def test_reproduction_report_is_generated(tmp_path):
     from fdtde.paper.reproduce import run_reproduction
-    r = run_reproduction(tmp_path, seeds=2, small_seeds=2)
+    r = run_reproduction(tmp_path, n_seeds=2, n_small_seeds=2)
     doc = (tmp_path / "README.md").read_text()
     for heading in ("## Summary", "## Table 2", "## Ablations", "## Why our numbers differ",
                     "## Beyond the paper: robustness", "## Figures"):

@@ -29,11 +29,11 @@ from fdtde.sim.scenarios import fault_scenario, make_scenario
 from fdtde.sim.simulate import simulate
 
 
-def _calibration(preset, detector, profiles, duration):
+def _calibration(preset, detector, profiles, duration_s):
     est = ResidualEstimator.from_preset_table(preset.estimator)
     res, runs = [], []
     for p in profiles:
-        b = simulate(preset, make_scenario("healthy", duration=duration, profile=p, profile_seed=1), seeds=[1, 2],
+        b = simulate(preset, make_scenario("healthy", duration_s=duration_s, profile=p, profile_seed=1), seeds=[1, 2],
                      days=[0, 1])
         res += b.residuals(preset, est)
         runs += [b.run(0), b.run(1)]
@@ -52,8 +52,8 @@ def bench_cal():
     return _calibration(load_preset("bench"), "cusum-normalized", ("multisine", "pick-and-place"), 300.0)
 
 
-def _run(preset, specs, seed=5, profile="sine", duration=20.0):
-    return simulate(preset, fault_scenario(specs, duration=duration, profile=profile, profile_seed=3),
+def _run(preset, specs, seed=5, profile="sine", duration_s=20.0):
+    return simulate(preset, fault_scenario(specs, duration_s=duration_s, profile=profile, profile_seed=3),
                     seeds=[seed], days=[100]).run(0)
 
 
@@ -172,7 +172,7 @@ def test_a_change_no_hypothesis_explains_is_unknown(paper_cal):
     paper = load_preset("paper")
     t = np.arange(4001) * 0.005
     w = np.where(t > 6.0, 1e8 * np.sin(2 * np.pi * 3.0 * t), 0.0)
-    run = simulate(paper, make_scenario("healthy", duration=20.0), seeds=[5], pressure_rate=w[None, :]).run(0)
+    run = simulate(paper, make_scenario("healthy", duration_s=20.0), seeds=[5], pressure_rate=w[None, :]).run(0)
     d = paper_cal.diagnose(run)
     assert d.first_alarm_s is not None and d.diagnosis == "unknown", d.to_dict()
     assert "explains" in d.reason

@@ -16,7 +16,7 @@ from fdtde.sim.references import make_reference
 
 @pytest.mark.parametrize("kind", ["multisine", "chirp"])
 def test_the_reference_stays_within_its_limits_and_starts_at_rest(kind, paper):
-    exc = excitation(paper, kind=kind, duration=40.0, travel=0.012, speed=0.008, pressure=9e6)
+    exc = excitation(paper, kind=kind, duration_s=40.0, travel=0.012, speed=0.008, pressure=9e6)
     d = exc.derivatives
     assert np.max(np.abs(d[:, 0])) <= 0.012 + 1e-9 and np.max(np.abs(d[:, 1])) <= 0.008 * 1.001
     acc_limit = paper.plant.g_a * 9e6 - (paper.plant.g_b + paper.plant.k_f) * 0.008
@@ -27,7 +27,7 @@ def test_the_reference_stays_within_its_limits_and_starts_at_rest(kind, paper):
 
 
 def test_the_files_read_back(paper, tmp_path):
-    exc = excitation(paper, duration=20.0)
+    exc = excitation(paper, duration_s=20.0)
     files = write_excitation(exc, tmp_path / "e.csv", tmp_path / "e.mcap")
     assert files == [str(tmp_path / "e.csv"), str(tmp_path / "e.mcap")]
     ref = make_reference(f"csv:{tmp_path / 'e.csv'}")

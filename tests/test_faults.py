@@ -32,11 +32,11 @@ def quiet():
 ])
 def test_parameter_faults_on_eq6_are_the_plant_with_that_parameter(quiet, name, size, scale):
     """At full size from t = 0, the faulty run is the healthy run of a plant with the parameter changed."""
-    faulty = simulate(quiet, fault_scenario([FaultSpec(name, size, **ABRUPT)], duration=5.0), seeds=[1])
+    faulty = simulate(quiet, fault_scenario([FaultSpec(name, size, **ABRUPT)], duration_s=5.0), seeds=[1])
     true = quiet.plant.pack()[None, :].copy()
     for i, k in scale.items():
         true[0, i] *= k
-    ref = simulate(quiet, make_scenario("healthy", duration=5.0), seeds=[1], plant_params=true,
+    ref = simulate(quiet, make_scenario("healthy", duration_s=5.0), seeds=[1], plant_params=true,
                    model_params=quiet.plant.pack()[None, :])
     np.testing.assert_allclose(faulty["x1"], ref["x1"], rtol=0, atol=1e-12)
     np.testing.assert_allclose(faulty["x3"], ref["x3"], rtol=1e-9, atol=1e-3)
@@ -46,14 +46,14 @@ def test_parameter_faults_on_eq6_are_the_plant_with_that_parameter(quiet, name, 
 
 def test_sensor_faults_change_the_readings_by_their_size(quiet):
     bias = simulate(quiet, fault_scenario([FaultSpec("pressure-sensor-bias", 2e5, alpha=2.0, onset=3.0)],
-                                          duration=8.0), seeds=[1])
+                                          duration_s=8.0), seeds=[1])
     t = bias.time
     read = bias["p1"][0] - 0.5 * (quiet.plant.P_s + bias["x3"][0])        # no noise: the reading's error
     truth = np.where(t < 3.0, 0.0, 2e5 * -np.expm1(-2.0 * (t - 3.0)))
     np.testing.assert_allclose(read, truth, atol=1e-6)
     np.testing.assert_allclose(bias["p2"][0], 0.5 * (quiet.plant.P_s - bias["x3"][0]), atol=1e-6)
     drift = simulate(quiet, fault_scenario([FaultSpec("position-sensor-drift", 1e-4, alpha=1.0, onset=2.0)],
-                                           duration=8.0), seeds=[1])
+                                           duration_s=8.0), seeds=[1])
     f = fault_array([FaultSpec("position-sensor-drift", 1e-4, alpha=1.0, onset=2.0)])
     offset = np.array([drift_offset(tk, f) for tk in drift.time])
     assert offset[-1] == pytest.approx(1e-4 * (6.0 - (1 - np.exp(-6.0))), rel=1e-9)
@@ -67,8 +67,8 @@ def test_an_external_leak_shows_in_the_chamber_pressures_of_the_bench_only():
     bench, paper = load_preset("bench"), load_preset("paper")
     leak = [FaultSpec("external-leakage", 3e-8, alpha=8.0, onset=5.0)]
     for preset, drops in ((bench, True), (paper, False)):
-        h = simulate(preset, make_scenario("healthy", duration=15.0), seeds=[2])
-        f = simulate(preset, fault_scenario(leak, duration=15.0), seeds=[2])
+        h = simulate(preset, make_scenario("healthy", duration_s=15.0), seeds=[2])
+        f = simulate(preset, fault_scenario(leak, duration_s=15.0), seeds=[2])
         late = h.time > 10.0
         s_h = np.mean((h["p1"][0] + h["p2"][0])[late])
         s_f = np.mean((f["p1"][0] + f["p2"][0])[late])
@@ -80,11 +80,11 @@ def test_an_external_leak_shows_in_the_chamber_pressures_of_the_bench_only():
 
 def test_every_fault_on_the_bench_moves_what_it_should():
     bench = load_preset("bench")
-    h = simulate(bench, make_scenario("healthy", duration=12.0), seeds=[3])
+    h = simulate(bench, make_scenario("healthy", duration_s=12.0), seeds=[3])
     late = h.time > 8.0
 
     def run(*specs):
-        return simulate(bench, fault_scenario(list(specs), duration=12.0), seeds=[3])
+        return simulate(bench, fault_scenario(list(specs), duration_s=12.0), seeds=[3])
     gain = run(FaultSpec("valve-gain-loss", 0.4, alpha=8.0, onset=4.0))
     rms = lambda r: np.sqrt(np.mean(r["u"][0][late] ** 2))                     # noqa: E731
     assert rms(gain) > 1.3 * rms(h)                                             # the loop opens the valve more

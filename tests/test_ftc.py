@@ -41,14 +41,14 @@ def paper_rate(s, g):
 
 
 def test_adaptive_gain_stays_bounded_in_scenario_1(paper):
-    b = simulate(paper, make_scenario("healthy", duration=60.0), seeds=[0])
+    b = simulate(paper, make_scenario("healthy", duration_s=60.0), seeds=[0])
     eta = b.signal("eta_hat")[0]
     half = eta[b.time <= 30.0][-1]
     # bounded: after the start-up the healthy |s| stays in the dead zone, so the second
     # half adds less than the first (measured: 1e-4 at 30 s and at 60 s)
     assert eta[-1] - half <= half
     assert eta[-1] < 0.01
-    leak = simulate(paper, make_scenario("leak-abrupt", ct0=5e-8, duration=60.0), seeds=[0])
+    leak = simulate(paper, make_scenario("leak-abrupt", ct0=5e-8, duration_s=60.0), seeds=[0])
     assert leak.signal("eta_hat")[0, -1] > 10 * eta[-1]   # the fault makes it adapt
 
 

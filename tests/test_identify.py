@@ -23,7 +23,7 @@ TOL = {"g_a": 0.05, "g_b": 0.05, "h_a": 0.03, "h_b": 0.03}
 
 @pytest.mark.parametrize("controller", ["ftc", "pid"])
 def test_recovers_the_true_parameters(paper, controller):
-    b = simulate(paper, make_scenario("healthy", duration=60.0), seeds=[3],
+    b = simulate(paper, make_scenario("healthy", duration_s=60.0), seeds=[3],
                  controller=make_controller(controller))
     r = identify(b.run(0), paper)
     for k, tol in TOL.items():
@@ -63,7 +63,7 @@ def test_the_papers_sine_on_the_bench_is_within_15_percent_or_refused(tmp_path):
     bench = load_preset("bench")
     for seed, day in ((3, 1), (4, 3)):
         log = tmp_path / f"bench-sine-{day}.mcap"
-        write_run(fdtde.simulate(preset="bench", seed=seed, day=day, duration=60.0), log)
+        write_run(fdtde.simulate(preset="bench", seed=seed, day=day, duration_s=60.0), log)
         out = tmp_path / f"p{day}.toml"
         proc = subprocess.run([sys.executable, "-m", "fdtde.cli", "identify", log, "-o", out, "--json"],
                               capture_output=True, text=True)
@@ -77,13 +77,13 @@ def test_the_papers_sine_on_the_bench_is_within_15_percent_or_refused(tmp_path):
             assert abs(est[k] / truth[k] - 1) < 0.15, (day, k, est[k], truth[k])
 
 
-def _day_truth(bench, day: int, duration: float = 60.0) -> dict:
+def _day_truth(bench, day: int, duration_s: float = 60.0) -> dict:
     """The bench's linearized g_a, g_b, h_a, h_b on a day: its viscous friction at that day's mean oil temperature."""
     import math
     from fdtde.sim.simulate import day_conditions
     temp, _ = day_conditions(day, bench.bench)
     e = bench.bench
-    warm = e.warmup_k * (1 - e.warmup_s / duration * (1 - math.exp(-duration / e.warmup_s)))   # mean over the run
+    warm = e.warmup_k * (1 - e.warmup_s / duration_s * (1 - math.exp(-duration_s / e.warmup_s)))   # mean over the run
     p = bench.plant
     b = (p.g_b + p.k_f + p.f_c) * math.exp(-e.temp_coeff * (temp + warm))
     return {"g_a": p.g_a, "g_b": b - p.k_f - p.f_c, "h_a": p.h_a, "h_b": p.h_b}
@@ -102,7 +102,7 @@ def test_bench_excitation_log_identifies_within_15_percent_with_its_terms(excita
     """Target of issue 10: one 60 s excitation log of the bench, g_a ... h_b within 15 % of the linearized values."""
     import fdtde
     bench = load_preset("bench")
-    run = fdtde.simulate(preset="bench", profile=f"csv:{excitation}", duration=60.0, seed=1, day=1)
+    run = fdtde.simulate(preset="bench", profile=f"csv:{excitation}", duration_s=60.0, seed=1, day=1)
     r = identify(run, bench)
     truth = _day_truth(bench, 1)
     err = {k: r.estimates[k] / truth[k] - 1 for k in truth}
@@ -121,7 +121,7 @@ def test_the_command_delay_is_found_exactly_and_written_to_the_preset(excitation
     from fdtde.io.mcap.writer import write_run
     bench = load_preset("bench")
     delayed = dataclasses.replace(bench, bench=dataclasses.replace(bench.bench, delay_samples=1.0))
-    run = fdtde.simulate(preset=delayed, profile=f"csv:{excitation}", duration=60.0, seed=1, day=1,
+    run = fdtde.simulate(preset=delayed, profile=f"csv:{excitation}", duration_s=60.0, seed=1, day=1,
                          controller="bctde")
     log = tmp_path / "delayed.mcap"
     write_run(run, log)

@@ -184,7 +184,7 @@ def test_a_long_log_is_diagnosed_on_the_window_before_its_alarm(tmp_path, monkey
     from fdtde.io.mcap.writer import write_run
     from fdtde.ops import nightly
     log = tmp_path / "late-leak.mcap"
-    write_run(api.simulate(scenario="leak-abrupt", ct0=5e-8, fault_time=75.0, duration=90.0, seed=4), log)
+    write_run(api.simulate(scenario="leak-abrupt", ct0=5e-8, onset_s=75.0, duration_s=90.0, seed=4), log)
     cfg = nightly.NightlyConfig(inbox=tmp_path, reports=tmp_path, history=tmp_path / "h.sqlite", calibration=CAL,
                                 preset="paper", map=None, maintenance_limit_ct=2e-8, log_file=tmp_path / "n.log")
     cal = load_calibration(CAL)

@@ -22,9 +22,9 @@ DETECTORS = ("threshold", "cusum", "leakage", "threshold-normalized", "cusum-nor
 
 @pytest.fixture(scope="module")
 def bench_runs():
-    kw = dict(preset="bench", profile="pick-and-place", duration=24.0)
+    kw = dict(preset="bench", profile="pick-and-place", duration_s=24.0)
     healthy = [api.simulate(seed=s, profile_seed=s, **kw) for s in (1, 2)]
-    leak = api.simulate(seed=5, profile_seed=5, scenario="leak-incipient", ct0=3e-8, fault_time=12.0, **kw)
+    leak = api.simulate(seed=5, profile_seed=5, scenario="leak-incipient", ct0=3e-8, onset_s=12.0, **kw)
     return healthy, leak
 
 
@@ -138,7 +138,7 @@ def test_a_run_simulated_in_chunks_is_the_run_simulated_at_once(preset):
     from fdtde.sim.scenarios import make_scenario
     from fdtde.sim.simulate import ClosedLoop, simulate
     p = load_preset(preset)
-    scen = make_scenario("leak-incipient", duration=6.0, fault_time=2.0, profile="pick-and-place", profile_seed=2)
+    scen = make_scenario("leak-incipient", duration_s=6.0, onset_s=2.0, profile="pick-and-place", profile_seed=2)
     steps = np.array([[3.0, 50.0], [np.inf, 0.0]])
     whole = simulate(p, scen, seeds=[3, 4], load_steps=steps, days=[1, 2])
     loop = ClosedLoop(p, scen, seeds=[3, 4], load_steps=steps, days=[1, 2])
@@ -157,7 +157,7 @@ def test_a_run_simulated_in_chunks_is_the_run_simulated_at_once(preset):
 
 
 def test_simulate_to_writes_the_log_write_run_writes(tmp_path):
-    kw = dict(preset="bench", scenario="leak-abrupt", duration=4.0, seed=2, profile="trapezoid")
+    kw = dict(preset="bench", scenario="leak-abrupt", duration_s=4.0, seed=2, profile="trapezoid")
     a, b = tmp_path / "a.mcap", tmp_path / "b.mcap"
     write_run(api.simulate(**kw), a)
     summary = api.simulate_to(b, chunk_samples=123, **kw)

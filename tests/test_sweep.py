@@ -15,7 +15,7 @@ from fdtde.analysis.sweep import worker
 from fdtde.analysis.sweep.grid import parse_values
 from fdtde.analysis.sweep.runner import Executor, SweepConfig, _censored_quantile, run_sweep
 
-SMALL = dict(alphas=[8.0], ct0s=[2.5e-8, 5e-8], seeds=4, healthy_hours=0.1, window_s=1.0,
+SMALL = dict(alphas=[8.0], ct0s=[2.5e-8, 5e-8], n_seeds=4, healthy_hours=0.1, window_s=1.0,
              chunk_runs=4, fit_runs=4)
 
 

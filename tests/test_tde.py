@@ -69,7 +69,7 @@ def test_damping_adaptation_corrects_the_fused_acceleration(paper):
     from fdtde.sim.simulate import simulate
     rms = {}
     for tc in (0.0, 5.0):
-        r = simulate(paper, make_scenario("healthy", profile="multisine", duration=30), seeds=[1],
+        r = simulate(paper, make_scenario("healthy", profile="multisine", duration_s=30), seeds=[1],
                      estimator=ResidualEstimator(psi3_tc=0.1, damping_tc=tc))
         rms[tc] = float(np.sqrt(np.mean((r["x1"] - r["y_d"]) ** 2)))
     assert rms[5.0] < 0.5 * rms[0.0], rms
@@ -84,7 +84,7 @@ def test_a_record_in_chunks_gives_the_whole_record_bit_for_bit(settings):
     from fdtde.sim.scenarios import make_scenario as _scen
     from fdtde.sim.simulate import simulate as _sim
     bench = _load("bench")
-    run = _sim(bench, _scen("leak-abrupt", duration=20.0, profile="multisine"), seeds=[3], days=[1]).run(0)
+    run = _sim(bench, _scen("leak-abrupt", duration_s=20.0, profile="multisine"), seeds=[3], days=[1]).run(0)
     est = ResidualEstimator.from_preset_table({**(bench.estimator or {}), **settings})
     y, pl, u = run["y"], run["p1"] - run["p2"], run["u"]
     whole = est.run(y, pl, u, params=bench.plant.pack(), dt=0.005)

@@ -73,7 +73,7 @@ class DiagnosisDesign:
     faults: tuple[str, ...] = ALL
     runs: int = 50
     healthy_runs: int = 3000
-    duration: float = 20.0
+    duration_s: float = 20.0
     onset: float = 6.0
     alpha: float = 8.0
     profiles: tuple[str, ...] = ("multisine", "pick-and-place")
@@ -144,9 +144,9 @@ def run_diagnosis_study(
                 continue
             specs = [] if name == "healthy" else [FaultSpec(name, size, design.alpha, design.onset)]
             scen = (
-                make_scenario("healthy", duration=design.duration, profile=p, profile_seed=j + 1)
+                make_scenario("healthy", duration_s=design.duration_s, profile=p, profile_seed=j + 1)
                 if not specs
-                else fault_scenario(specs, duration=design.duration, profile=p, profile_seed=j + 1)
+                else fault_scenario(specs, duration_s=design.duration_s, profile=p, profile_seed=j + 1)
             )
             days = [design.days[i % len(design.days)] for i in idx]
             seeds = [10_000 * (1 + ALL.index(name) if name != "healthy" else 0) + i for i in idx]
@@ -233,7 +233,7 @@ def default_calibration(
     for j, p in enumerate(("multisine", "pick-and-place")):
         b = simulate(
             plant,
-            make_scenario("healthy", duration=seconds, profile=p, profile_seed=1),
+            make_scenario("healthy", duration_s=seconds, profile=p, profile_seed=1),
             seeds=[900 + 3 * j + d for d in range(3)],
             days=[0, 1, 2],
         )

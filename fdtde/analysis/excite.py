@@ -78,7 +78,7 @@ def excitation(
     preset: Preset,
     *,
     kind: str = "multisine",
-    duration: float = 60.0,
+    duration_s: float = 60.0,
     travel: float = 0.015,
     speed: float = 0.010,
     pressure: float | None = None,
@@ -94,7 +94,7 @@ def excitation(
         The bench's preset (``g_a``, ``g_b`` turn the pressure limit into an acceleration limit).
     kind : {"multisine", "chirp"}
         The signal.
-    duration : float
+    duration_s : float
         Length [s].
     travel : float
         Largest |y_d| [m].
@@ -121,7 +121,7 @@ def excitation(
         raise UsageError(f"unknown excitation {kind!r} (known: {', '.join(KINDS)})")
     p = preset.plant
     pressure = 0.6 * p.P_s if pressure is None else float(pressure)
-    if not (0 < f_min < f_max and duration > 10.0 and travel > 0 and speed > 0 and pressure > 0):
+    if not (0 < f_min < f_max and duration_s > 10.0 and travel > 0 and speed > 0 and pressure > 0):
         raise UsageError(
             "excitation needs 0 < f_min < f_max, a duration over 10 s and positive travel, speed, pressure"
         )
@@ -132,7 +132,7 @@ def excitation(
             f"MPa, more than the {pressure / 1e6:.3g} MPa allowed: lower the speed"
         )
     tau = preset.sensors.sample_period
-    t = np.arange(int(round(duration / tau)) + 1) * tau
+    t = np.arange(int(round(duration_s / tau)) + 1) * tau
     if kind == "multisine":
         freqs = tuple(float(f) for f in np.geomspace(f_min, f_max, components).round(4))
         d = MultisineReference(amplitude=travel, frequencies=freqs, v_max=speed, fade_s=2.0).derivatives(t)
@@ -148,7 +148,7 @@ def excitation(
             "kind": kind,
             "f_min_hz": f_min,
             "f_max_hz": f_max,
-            "duration_s": duration,
+            "duration_s": duration_s,
             "sample_period_s": tau,
             "preset": preset.name,
         },

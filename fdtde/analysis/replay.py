@@ -253,7 +253,7 @@ def replay(
     own = true_lumped_disturbance(np.column_stack([res.psi[:, 0], res.psi[:, 1], pl]), 0.0, p)
     w = (delta - own) / p.g_a  # an extra δ enters as g_a·(pressure rate)
     w = np.concatenate([w[1:], w[-1:]])  # δ̂_k describes the period before sample k
-    scen = Scenario(name="twin", fault=LeakageFault(ct0=0.0), duration=float(run.time[-1]))
+    scen = Scenario(name="twin", fault=LeakageFault(ct0=0.0), duration_s=float(run.time[-1]))
     for name in controllers:
         b = simulate(
             twin,

@@ -137,21 +137,21 @@ def _runs(
     profile: str,
     days: Sequence[int],
     seeds: Sequence[int],
-    duration: float,
+    duration_s: float,
     fault: tuple[float, float] | None,
     onset: float,
     profile_seed: int,
 ) -> list[Residual]:
     """Simulate one batch and return the residuals as the model would compute them offline."""
     if fault is None:
-        scen = make_scenario("healthy", duration=duration, profile=profile, profile_seed=profile_seed)
+        scen = make_scenario("healthy", duration_s=duration_s, profile=profile, profile_seed=profile_seed)
     else:
         scen = make_scenario(
             "leak-abrupt",
-            duration=duration,
+            duration_s=duration_s,
             ct0=fault[0],
             alpha=fault[1],
-            fault_time=onset,
+            onset_s=onset,
             profile=profile,
             profile_seed=profile_seed,
         )

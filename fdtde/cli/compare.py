@@ -48,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
     names = parse_controller_list(args.controllers)
     preset = load_preset(args.preset)
     cmp = api.compare(
-        args.scenario, names, seeds=args.seeds, preset=preset, gains=args.gains, keep_traces=bool(args.output)
+        args.scenario, names, n_seeds=args.seeds, preset=preset, gains=args.gains, keep_traces=bool(args.output)
     )
     result = cmp.to_dict()
     if args.output:

@@ -46,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     exc = excitation(
         load_preset(args.preset),
         kind=args.kind,
-        duration=args.duration,
+        duration_s=args.duration,
         travel=args.travel,
         speed=args.speed,
         pressure=args.pressure,

@@ -31,7 +31,7 @@ def run(args: argparse.Namespace) -> int:
     from fdtde.api import run_reproduction
 
     r = run_reproduction(
-        args.output, seeds=args.seeds, progress=None if args.json else (lambda m: print(f"[reproduce] {m}"))
+        args.output, n_seeds=args.seeds, progress=None if args.json else (lambda m: print(f"[reproduce] {m}"))
     )
     if args.json:
         print(json.dumps(r, indent=2, default=float))

@@ -91,17 +91,17 @@ def run(args: argparse.Namespace) -> int:
     faults = _faults(args)
     # without --fault, --alpha and --fault-time (given at most once) shape the scenario's leak
     alpha = None if faults or not args.alpha else args.alpha[0]
-    fault_time = None if faults or not args.fault_time else args.fault_time[0]
+    onset_s = None if faults or not args.fault_time else args.fault_time[0]
     kw = dict(
         preset=args.preset,
         scenario=args.scenario,
         controller=args.controller,
         gains=args.gains,
-        duration=args.duration,
+        duration_s=args.duration,
         seed=args.seed,
         ct0=args.ct0,
         alpha=alpha,
-        fault_time=fault_time,
+        onset_s=onset_s,
         estimator=estimator(args),
         faults=faults,
         pressure_noise=args.pressure_noise,

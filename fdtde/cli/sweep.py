@@ -94,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
     result = sweep(
         alpha=args.alpha,
         ct0=args.ct0,
-        seeds=args.seeds,
+        n_seeds=args.seeds,
         controllers=args.controllers,
         detectors=args.detectors,
         healthy_hours=args.healthy_hours,

@@ -86,7 +86,7 @@ class Comparison:
         out: dict[str, Any] = {
             "scenario": self.scenario,
             "preset": self.preset,
-            "seeds": len(self.seeds),
+            "n_seeds": len(self.seeds),
             "controllers": {},
         }
         for name, (e, u) in self.indices.items():
@@ -114,14 +114,14 @@ def compare(
     scenario: int,
     controllers: Sequence[str],
     *,
-    seeds: int = 1,
+    n_seeds: int = 1,
     gains: dict[str, Any] | None = None,
     gains_source: str = "defaults",
     model: Preset | None = None,
     estimator: ResidualEstimator | None = None,
     keep_traces: bool = True,
 ) -> Comparison:
-    """Simulate every controller on the scenario over ``seeds`` noise seeds.
+    """Simulate every controller on the scenario over ``n_seeds`` noise seeds.
 
     Parameters
     ----------
@@ -131,8 +131,8 @@ def compare(
         1 (healthy) or 2 (abrupt leak), as in the paper.
     controllers : sequence of str
         Controller names (see :mod:`fdtde.control`).
-    seeds : int
-        Number of noise seeds (0 .. seeds-1), the same for every controller (a bench preset's
+    n_seeds : int
+        Number of noise seeds (0 .. n_seeds-1), the same for every controller (a bench preset's
         day seeds are the same numbers).
     gains : dict, optional
         Parsed gains TOML.
@@ -149,11 +149,11 @@ def compare(
     -------
     Comparison
     """
-    if seeds < 1:
-        raise UsageError(f"seeds must be >= 1, got {seeds}")
+    if n_seeds < 1:
+        raise UsageError(f"n_seeds must be >= 1, got {n_seeds}")
     scen = make_scenario(scenario_name(scenario))
     ctrls = [make_controller(c, preset.gains(gains), gains_source) for c in controllers]
-    seed_list = list(range(seeds))
+    seed_list = list(range(n_seeds))
     result = Comparison(scenario=int(scenario), preset=preset.name, seeds=seed_list, indices={})
     for ctrl in ctrls:
         batch = simulate(

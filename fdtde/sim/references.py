@@ -245,7 +245,7 @@ class PointToPointReference(Reference):
 
 
 def trapezoid(
-    *, amplitude: float = 0.010, v_max: float = 0.010, hold_s: float = 1.5, duration: float = 30.0
+    *, amplitude: float = 0.010, v_max: float = 0.010, hold_s: float = 1.5, duration_s: float = 30.0
 ) -> PointToPointReference:
     """Moves between ``−amplitude`` and ``+amplitude`` with holds, filling ``duration``.
 
@@ -257,7 +257,7 @@ def trapezoid(
         Peak speed of a move [m/s] (sets its duration).
     hold_s : float
         Hold at each end [s].
-    duration : float
+    duration_s : float
         Length of the run [s].
 
     Returns
@@ -265,7 +265,7 @@ def trapezoid(
     PointToPointReference
     """
     move_s = SEPTIC_PEAK_SPEED * 2 * amplitude / v_max
-    n = max(1, int(duration // (move_s + hold_s)) + 1)
+    n = max(1, int(duration_s // (move_s + hold_s)) + 1)
     pos = [-amplitude] + [(amplitude if k % 2 == 0 else -amplitude) for k in range(n)]
     return PointToPointReference(positions=tuple(pos), moves=(move_s,) * n, holds=(hold_s,) * n, kind="trapezoid")
 
@@ -277,7 +277,7 @@ def pick_and_place(
     v_max: float = 0.010,
     hold_s: float = 0.5,
     min_move_s: float = 0.4,
-    duration: float = 30.0,
+    duration_s: float = 30.0,
 ) -> PointToPointReference:
     """Seeded random targets within ``±amplitude``, moves at most ``v_max`` fast, random holds.
 
@@ -293,7 +293,7 @@ def pick_and_place(
         Holds are drawn in ``[hold_s, 2·hold_s]`` [s].
     min_move_s : float
         Shortest move [s].
-    duration : float
+    duration_s : float
         Length of the run [s].
 
     Returns
@@ -302,7 +302,7 @@ def pick_and_place(
     """
     rng = np.random.default_rng(seed)
     pos, moves, holds, t = [0.0], [], [], 0.0
-    while t < duration:
+    while t < duration_s:
         target = float(rng.uniform(-amplitude, amplitude))
         m = max(min_move_s, SEPTIC_PEAK_SPEED * abs(target - pos[-1]) / v_max)
         h = float(rng.uniform(hold_s, 2 * hold_s))
@@ -372,14 +372,14 @@ class CsvReference(Reference):
 PROFILES = ("sine", "multisine", "trapezoid", "pick-and-place")
 
 
-def make_reference(profile: str, *, duration: float = 30.0, seed: int = 0) -> Reference:
+def make_reference(profile: str, *, duration_s: float = 30.0, seed: int = 0) -> Reference:
     """A reference by name: one of :data:`PROFILES`, or ``csv:FILE``.
 
     Parameters
     ----------
     profile : str
         ``sine`` (the paper's), ``multisine``, ``trapezoid``, ``pick-and-place`` or ``csv:FILE``.
-    duration : float
+    duration_s : float
         Length of the run [s] (point-to-point profiles fill it).
     seed : int
         Seed of a pick-and-place profile.
@@ -400,9 +400,9 @@ def make_reference(profile: str, *, duration: float = 30.0, seed: int = 0) -> Re
     if profile == "multisine":
         return MultisineReference()
     if profile == "trapezoid":
-        return trapezoid(duration=duration)
+        return trapezoid(duration_s=duration_s)
     if profile == "pick-and-place":
-        return pick_and_place(seed=seed, duration=duration)
+        return pick_and_place(seed=seed, duration_s=duration_s)
     raise UsageError(f"unknown reference profile {profile!r} (known: {', '.join(PROFILES)}, csv:FILE)")
 
 

@@ -27,7 +27,7 @@ class Scenario:
         Its name.
     fault : LeakageFault
         The internal leak (``ct0 = 0``: none).
-    duration : float
+    duration_s : float
         Length [s].
     reference : Reference
         The reference profile.
@@ -37,7 +37,7 @@ class Scenario:
 
     name: str
     fault: LeakageFault
-    duration: float = 30.0
+    duration_s: float = 30.0
     reference: Reference = field(default_factory=SineReference)
     faults: tuple = ()
 
@@ -58,14 +58,14 @@ class Scenario:
         return out + [f for f in self.faults if f.size != f.neutral]
 
     def __post_init__(self) -> None:
-        if not (self.duration > 0 and math.isfinite(self.duration)):
-            raise UsageError(f"duration must be positive, got {self.duration}")
+        if not (self.duration_s > 0 and math.isfinite(self.duration_s)):
+            raise UsageError(f"duration must be positive, got {self.duration_s}")
 
     def to_dict(self) -> dict[str, object]:
         """Plain dictionary for metadata."""
         return {
             "name": self.name,
-            "duration_s": self.duration,
+            "duration_s": self.duration_s,
             "reference": self.reference.to_dict(),
             "fault": self.fault.to_dict(),
             "faults": [f.to_dict() for f in self.fault_specs()],
@@ -84,10 +84,10 @@ SCENARIOS = {
 def make_scenario(
     name: str,
     *,
-    duration: float | None = None,
+    duration_s: float | None = None,
     ct0: float | None = None,
     alpha: float | None = None,
-    fault_time: float | None = None,
+    onset_s: float | None = None,
     profile: str = "sine",
     profile_seed: int = 0,
 ) -> Scenario:
@@ -97,9 +97,9 @@ def make_scenario(
     ----------
     name : str
         ``healthy``, ``leak-abrupt`` or ``leak-incipient``.
-    duration : float, optional
+    duration_s : float, optional
         Seconds (default 30).
-    ct0, alpha, fault_time : float, optional
+    ct0, alpha, onset_s : float, optional
         Leak size, evolution rate, onset.
     profile : str
         Reference profile (:func:`fdtde.sim.references.make_reference`): ``sine`` (the paper's),
@@ -121,25 +121,25 @@ def make_scenario(
     fault = SCENARIOS[name]
     if name == "healthy" and ct0 not in (None, 0.0):
         raise UsageError("scenario 'healthy' has no fault; use leak-abrupt or leak-incipient with --ct0")
-    changes = {k: v for k, v in (("ct0", ct0), ("alpha", alpha), ("onset", fault_time)) if v is not None}
+    changes = {k: v for k, v in (("ct0", ct0), ("alpha", alpha), ("onset", onset_s)) if v is not None}
     fault = replace(fault, **changes) if changes else fault
-    duration = 30.0 if duration is None else duration
+    duration_s = 30.0 if duration_s is None else duration_s
     return Scenario(
         name=name,
         fault=fault,
-        duration=duration,
-        reference=make_reference(profile, duration=duration, seed=profile_seed),
+        duration_s=duration_s,
+        reference=make_reference(profile, duration_s=duration_s, seed=profile_seed),
     )
 
 
-def fault_scenario(specs, *, duration: float = 30.0, profile: str = "sine", profile_seed: int = 0) -> Scenario:
+def fault_scenario(specs, *, duration_s: float = 30.0, profile: str = "sine", profile_seed: int = 0) -> Scenario:
     """A scenario with any faults of :mod:`fdtde.model.faults` (one or several at once).
 
     Parameters
     ----------
     specs : sequence of FaultSpec
         The faults; ``internal-leakage`` becomes the scenario's :class:`LeakageFault`.
-    duration : float
+    duration_s : float
         Length [s].
     profile : str
         Reference profile (:func:`make_scenario`).
@@ -162,7 +162,7 @@ def fault_scenario(specs, *, duration: float = 30.0, profile: str = "sine", prof
     return Scenario(
         name=name,
         fault=fault,
-        duration=duration,
+        duration_s=duration_s,
         faults=others,
-        reference=make_reference(profile, duration=duration, seed=profile_seed),
+        reference=make_reference(profile, duration_s=duration_s, seed=profile_seed),
     )

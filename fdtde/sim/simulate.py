@@ -218,12 +218,12 @@ class ClosedLoop:
             raise UsageError("nothing to simulate: no seeds")
         if substeps < 1:
             raise UsageError("substeps must be >= 1")
-        durations = {s.duration for s in scen}
+        durations = {s.duration_s for s in scen}
         refs = {s.reference for s in scen}
         if len(durations) != 1 or len(refs) != 1:
             raise UsageError("runs in one batch must share duration and reference")
         tau = preset.sensors.sample_period
-        T = int(round(scen[0].duration / tau)) + 1
+        T = int(round(scen[0].duration_s / tau)) + 1
         if reference is not None:
             T = int(reference.shape[0])
         n = len(seeds)
@@ -290,7 +290,7 @@ class ClosedLoop:
                 "preset": preset.to_dict(),
                 "model": model.to_dict(),
                 "scenario": s.name,
-                "duration_s": s.duration,
+                "duration_s": s.duration_s,
                 "seed": int(seed),
                 "healthy": s.healthy,
                 "fault": s.fault.to_dict(),

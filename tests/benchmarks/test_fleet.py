@@ -42,8 +42,8 @@ def test_1000_logs_on_a_local_cluster_within_twice_the_local_run(tmp_path):
     logs.mkdir()
     paper = load_preset("paper")
     for start in range(0, N, 100):
-        scen = [make_scenario("leak-abrupt", duration=60.0, ct0=3e-8) if (start + i) % 10 == 0 else
-                make_scenario("healthy", duration=60.0) for i in range(100)]
+        scen = [make_scenario("leak-abrupt", duration_s=60.0, ct0=3e-8) if (start + i) % 10 == 0 else
+                make_scenario("healthy", duration_s=60.0) for i in range(100)]
         batch = simulate(paper, scen, seeds=list(range(start, start + 100)))
         for i in range(100):
             write_run(batch.run(i), logs / f"log-{start + i:04d}.mcap")

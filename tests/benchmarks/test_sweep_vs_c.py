@@ -55,16 +55,16 @@ def cloop(tmp_path_factory):
     return c
 
 
-def _inputs(seeds, ct0s, alpha=8.0, duration=30.0):
+def _inputs(seeds, ct0s, alpha=8.0, duration_s=30.0):
     paper = load_preset("paper")
     est = ResidualEstimator.from_preset_table(paper.estimator)
     assert est.psi3 == "fused" and est.command_delay == 0 and est.damping_tc == 0.0
     assert est.soed.to_dict().get("discretization", "implicit") == "implicit"
     ctl = make_controller("ftc", paper.gains())
     tau = paper.sensors.sample_period
-    T = int(round(duration / tau)) + 1
+    T = int(round(duration_s / tau)) + 1
     time_ = np.arange(T) * tau
-    ref = np.ascontiguousarray(make_reference("sine", duration=duration).derivatives(time_))
+    ref = np.ascontiguousarray(make_reference("sine", duration_s=duration_s).derivatives(time_))
     n = len(seeds)
     p = paper.plant.pack()
     plant = np.ascontiguousarray(np.tile(p[list(ORDER)], (n, 1)))
@@ -96,8 +96,8 @@ def test_the_c_loop_computes_fdtdes_samples(cloop):
     seeds, ct0s = [3, 4, 5], [0.0, 2.5e-8, 5e-8]
     inp = _inputs(seeds, ct0s)
     _, out, cs = _run_c(cloop, inp, 1)
-    scen = [make_scenario("leak-incipient", duration=30.0, ct0=c, alpha=8.0, fault_time=6.0) if c else
-            make_scenario("healthy", duration=30.0) for c in ct0s]
+    scen = [make_scenario("leak-incipient", duration_s=30.0, ct0=c, alpha=8.0, onset_s=6.0) if c else
+            make_scenario("healthy", duration_s=30.0) for c in ct0s]
     b = simulate(inp["paper"], scen, seeds=seeds, controller=inp["ctl"], estimator=inp["est"])
     scale = np.max(np.abs(b.data), axis=(0, 2), keepdims=True) + 1e-300
     worst = float(np.nanmax(np.abs(out - b.data) / scale))

@@ -28,7 +28,7 @@ LOAD_STEP = 0.1
 SPREAD_FIELDS = (I_GA, I_GB, I_HA, I_HB, I_HC)
 
 
-def draw(seeds: list[int], plant: EhaParams, duration: float) -> tuple[np.ndarray, np.ndarray]:
+def draw(seeds: list[int], plant: EhaParams, duration_s: float) -> tuple[np.ndarray, np.ndarray]:
     """Per-run packed plant parameters and load steps from each run's seed.
 
     Parameters
@@ -37,7 +37,7 @@ def draw(seeds: list[int], plant: EhaParams, duration: float) -> tuple[np.ndarra
         One per run.
     plant : EhaParams
         The nominal plant.
-    duration : float
+    duration_s : float
         Run length [s] (the load step falls inside it).
 
     Returns
@@ -52,7 +52,7 @@ def draw(seeds: list[int], plant: EhaParams, duration: float) -> tuple[np.ndarra
         rng = np.random.default_rng([int(seed), 7])  # a stream apart from the noise's
         for j in SPREAD_FIELDS:
             params[i, j] = base[j] * (1.0 + rng.uniform(-SPREAD, SPREAD))
-        steps[i] = rng.uniform(0.0, duration), rng.uniform(-LOAD_STEP, LOAD_STEP)
+        steps[i] = rng.uniform(0.0, duration_s), rng.uniform(-LOAD_STEP, LOAD_STEP)
     # h_d = h_a / k_t follows h_a
     params[:, I_HD] = params[:, I_HA] / params[:, I_KT]
     return params, steps

@@ -47,7 +47,7 @@ class SweepConfig:
 
     alphas: list[float]
     ct0s: list[float]
-    seeds: int = 10
+    n_seeds: int = 10
     controllers: list[str] = field(default_factory=lambda: ["ftc"])
     detectors: list[str] = field(default_factory=lambda: ["threshold", "cusum", "leakage"])
     healthy_hours: float = 1.0
@@ -55,7 +55,7 @@ class SweepConfig:
     nuisance: bool = True
     mismatch: bool = False
     preset: str = "paper"
-    duration: float = 30.0
+    duration_s: float = 30.0
     onset: float = 6.0
     settle_s: float = SETTLE_S
     window_s: float = 5.0
@@ -65,15 +65,15 @@ class SweepConfig:
     gains: dict | None = None
 
     def __post_init__(self) -> None:
-        if self.seeds < 1:
-            raise UsageError(f"--seeds must be >= 1, got {self.seeds}")
+        if self.n_seeds < 1:
+            raise UsageError(f"--seeds must be >= 1, got {self.n_seeds}")
         if not (self.healthy_hours > 0 and math.isfinite(self.healthy_hours)):
             raise UsageError(f"--healthy-hours must be positive, got {self.healthy_hours}")
         if not (self.target_far_per_hour > 0):
             raise UsageError("--target-far-per-hour must be positive")
-        if not 0 < self.onset < self.duration:
+        if not 0 < self.onset < self.duration_s:
             raise UsageError("the fault onset must lie inside the run")
-        windows = self.healthy_runs * int((self.duration - self.settle_s) // self.window_s)
+        windows = self.healthy_runs * int((self.duration_s - self.settle_s) // self.window_s)
         if windows * (1 - POT_QUANTILE) < MIN_EXCEEDANCES - 1e-6:
             need = MIN_EXCEEDANCES / (1 - POT_QUANTILE) * self.window_s / 3600.0
             raise UsageError(
@@ -89,7 +89,7 @@ class SweepConfig:
     @property
     def healthy_runs(self) -> int:
         """Healthy runs per controller in each of the calibration and the test sets."""
-        return max(1, int(math.ceil(self.healthy_hours * 3600.0 / self.duration)))
+        return max(1, int(math.ceil(self.healthy_hours * 3600.0 / self.duration_s)))
 
 
 @dataclass
@@ -146,7 +146,7 @@ def _base_spec(cfg: SweepConfig, preset: dict, controller: str) -> dict[str, Any
         "preset": preset,
         "controller": controller,
         "gains": cfg.gains,
-        "duration": cfg.duration,
+        "duration": cfg.duration_s,
         "onset": cfg.onset,
         "settle_s": cfg.settle_s,
         "window_s": cfg.window_s,
@@ -244,7 +244,7 @@ def run_sweep(cfg: SweepConfig, executor: Executor) -> SweepResult:
         measure_specs += _chunks(base, "healthy-test", 0.0, 0.0, cfg.healthy_runs, cfg.chunk_runs, dets)
         for alpha in cfg.alphas:
             for ct0 in cfg.ct0s:
-                measure_specs += _chunks(base, "fault", alpha, ct0, cfg.seeds, cfg.chunk_runs, dets)
+                measure_specs += _chunks(base, "fault", alpha, ct0, cfg.n_seeds, cfg.chunk_runs, dets)
     measured = executor.run(measure_specs, "measuring: held-out healthy runs and the fault grid")
     failures += [dict(r["where"], error=r["error"]) for r in measured if not r.get("ok")]
     failures = [f if "error" in f and "kind" in f else dict(f.get("where", {}), error=f.get("error")) for f in failures]
@@ -386,7 +386,7 @@ def sweep(
     *,
     alpha: str | Sequence[float],
     ct0: str | Sequence[float],
-    seeds: int = 10,
+    n_seeds: int = 10,
     controllers: str | Sequence[str] = "ftc",
     detectors: str | Sequence[str] = "threshold,cusum,leakage",
     healthy_hours: float = 1.0,
@@ -406,7 +406,7 @@ def sweep(
     ----------
     alpha, ct0 : str or sequence of float
         Values: a list, or ``"lin:start:stop:num"`` / ``"log:start:stop:num"``.
-    seeds : int
+    n_seeds : int
         Faulty runs per cell.
     controllers, detectors : str or sequence of str
         Names (comma-separated in a string).
@@ -448,7 +448,7 @@ def sweep(
     cfg = SweepConfig(
         alphas=values(alpha, "alpha"),
         ct0s=values(ct0, "ct0"),
-        seeds=seeds,
+        n_seeds=n_seeds,
         controllers=names(controllers, parse_controller_list),
         detectors=names(detectors, parse_detector_list),
         healthy_hours=healthy_hours,

@@ -79,7 +79,7 @@ def simulate_chunk(spec: dict[str, Any], *, threads: bool = False):
         for i in range(spec["first"], spec["first"] + spec["count"])
     ]
     fault = LeakageFault(onset=spec["onset"], alpha=spec["alpha"] if spec["alpha"] > 0 else 1.0, ct0=spec["ct0"])
-    scen = Scenario(name=spec["kind"], fault=fault, duration=spec["duration"])
+    scen = Scenario(name=spec["kind"], fault=fault, duration_s=spec["duration"])
     kw: dict[str, Any] = {}
     if spec["nuisance"]:
         kw["plant_params"], kw["load_steps"] = nuisance.draw(seeds, preset.plant, spec["duration"])
