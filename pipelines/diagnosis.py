@@ -22,7 +22,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def _model_section(name: str, doc: dict) -> list[str]:
     lines = [f"## Model: {name}", "",
              f"Detector threshold μ = {doc['mu']:.4g}; bank threshold {doc['bank'].get('threshold', float('nan')):.0f} "
-             f"(twice the highest held bank score on the {doc['bank'].get('runs', 0)} healthy calibration logs, "
+             f"(twice the highest held bank score on the {doc['bank'].get('n_runs', 0)} healthy calibration logs, "
              f"{doc['bank'].get('healthy_max', float('nan')):.3g}, and at least 100).", "",
              "| fault | size | runs | detected | by the bank | correct | indistinguishable | unknown | median isolation after alarm [s] | median size error | size within 25 % |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]

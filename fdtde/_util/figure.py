@@ -7,7 +7,10 @@ changes the backend: inline plots in a notebook keep working, a headless run nee
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
+
+from fdtde._util.atomic import atomic_output
 
 
 def subplots(nrows: int = 1, ncols: int = 1, *, figsize: tuple[float, float], **kw: Any) -> tuple[Any, Any]:
@@ -31,3 +34,28 @@ def subplots(nrows: int = 1, ncols: int = 1, *, figsize: tuple[float, float], **
 
     fig = Figure(figsize=figsize)
     return fig, fig.subplots(nrows, ncols, **kw)
+
+
+def save_png(fig: Any, path: str | Path, *, dpi: int = 100, tight: bool = True) -> str:
+    """Write ``fig`` as a PNG atomically (a temporary file, then renamed): the one way figures are saved.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+    path : str or Path
+        The ``.png`` file.
+    dpi : int
+        Resolution.
+    tight : bool
+        Lay the figure out tightly first.
+
+    Returns
+    -------
+    str
+        The file's name.
+    """
+    if tight:
+        fig.tight_layout()
+    with atomic_output(Path(path), "wb") as fh:
+        fig.savefig(fh, format="png", dpi=dpi)
+    return Path(path).name

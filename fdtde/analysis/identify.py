@@ -411,9 +411,7 @@ def fit_figure(result: Identification, path: str | Path) -> None:
     path : str or Path
         The PNG file to write.
     """
-    from fdtde._util.figure import subplots
-
-    from fdtde._util.atomic import atomic_output
+    from fdtde._util.figure import save_png, subplots
 
     f = result.fit
     fig, axes = subplots(2, 1, figsize=(9, 6), sharex=True)
@@ -428,6 +426,4 @@ def fit_figure(result: Identification, path: str | Path) -> None:
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3)
     fig.suptitle("Identification fit: mechanics (top) and hydraulics (bottom) of eq. (6)")
-    fig.tight_layout()
-    with atomic_output(path, "wb") as fh:
-        fig.savefig(fh, format="png", dpi=100)
+    save_png(fig, path, dpi=100)

@@ -285,9 +285,7 @@ def replay_figure(run: Run, result: Replay, path) -> None:
     path : str or Path
         The PNG file to write.
     """
-    from fdtde._util.figure import subplots
-
-    from fdtde._util.atomic import atomic_output
+    from fdtde._util.figure import save_png, subplots
 
     twin = result.mode == "twin"
     fig, axes = subplots(2 if twin else 1, 1, figsize=(9, 6 if twin else 3.5), sharex=True, squeeze=False)
@@ -308,6 +306,4 @@ def replay_figure(run: Run, result: Replay, path) -> None:
         a.legend(fontsize=7, ncol=3)
         a.grid(alpha=0.3)
     fig.suptitle(f"replay ({result.mode}, model {result.model})", fontsize=10)
-    fig.tight_layout()
-    with atomic_output(path, "wb") as fh:
-        fig.savefig(fh, format="png", dpi=100)
+    save_png(fig, path, dpi=100)

@@ -6,20 +6,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 from collections.abc import Sequence
 
-from fdtde._util.figure import subplots
+from fdtde._util.figure import save_png, subplots
 import numpy as np  # noqa: E402
 
-from fdtde._util.atomic import atomic_output  # noqa: E402
 
 if TYPE_CHECKING:  # pragma: no cover
     from fdtde.detect.detection import Detection
     from fdtde.ops.trend import Forecast
-
-
-def _save(fig, path: Path) -> None:
-    fig.tight_layout()
-    with atomic_output(path, "wb") as fh:
-        fig.savefig(fh, format="png", dpi=90)
 
 
 def detection_figure(
@@ -72,7 +65,7 @@ def detection_figure(
     for a in axes:
         a.grid(alpha=0.3)
     fig.suptitle(name, fontsize=10)
-    _save(fig, Path(path))
+    save_png(fig, Path(path), dpi=90)
 
 
 def trend_figure(
@@ -147,7 +140,7 @@ def trend_figure(
     axes[2].legend(fontsize=7)
     for a in axes[1:]:
         a.tick_params(axis="x", labelrotation=30, labelsize=7)
-    _save(fig, Path(path))
+    save_png(fig, Path(path), dpi=90)
 
 
 def fault_sizes_figure(by_fault: dict[str, list[tuple[float, float]]], day0: str, path: str | Path) -> None:
@@ -170,4 +163,4 @@ def fault_sizes_figure(by_fault: dict[str, list[tuple[float, float]]], day0: str
         ax.set_ylabel(name, fontsize=8)
         ax.grid(alpha=0.3)
     axes[-1, 0].set_xlabel(f"days since {day0}")
-    _save(fig, Path(path))
+    save_png(fig, Path(path), dpi=90)

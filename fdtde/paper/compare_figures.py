@@ -5,9 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from fdtde._util.figure import subplots
+from fdtde._util.figure import save_png, subplots
 
-from fdtde._util.atomic import atomic_output  # noqa: E402
 
 if TYPE_CHECKING:  # pragma: no cover
     from fdtde.paper.compare import Comparison
@@ -47,12 +46,6 @@ def write_comparison_figures(
     return names
 
 
-def _save(fig, path: Path) -> str:
-    with atomic_output(path, "wb") as fh:
-        fig.savefig(fh, format="png", dpi=100)
-    return path.name
-
-
 def controllers_figure(cmp: "Comparison", path: Path) -> str:
     """Position and reference, tracking error, command per controller (first seed): Figs. 4-5.
 
@@ -86,7 +79,7 @@ def controllers_figure(cmp: "Comparison", path: Path) -> str:
         ax.legend(fontsize=7, ncol=4, loc="upper right")
     fig.suptitle(f"Scenario {cmp.scenario}, preset {cmp.preset}: tracking, error (symlog) and command")
     fig.tight_layout()
-    return _save(fig, path)
+    return save_png(fig, path, dpi=100, tight=False)
 
 
 def residual_panel_figure(batch: "SimBatch", mu: float, paper_mu: float, scenario: int, path: Path) -> str:
@@ -131,7 +124,7 @@ def residual_panel_figure(batch: "SimBatch", mu: float, paper_mu: float, scenari
     ax.legend(fontsize=7, ncol=4, loc="lower right")
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_png(fig, path, dpi=100, tight=False)
 
 
 def adaptive_gain_figure(batches: dict, scenario: int, path: Path) -> str:
@@ -160,4 +153,4 @@ def adaptive_gain_figure(batches: dict, scenario: int, path: Path) -> str:
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_png(fig, path, dpi=100, tight=False)

@@ -139,7 +139,7 @@ def _markdown(summary: dict, mu: float) -> str:
         "0.005 mm position quantization, noisy chamber pressures.",
         "",
         f"**Threshold** μ = {mu:.2f} m/s³ (max-margin: 1.2 × the largest healthy |δ̂| over "
-        f"{cal['runs']} healthy runs, {cal['duration_s']:.0f} s, peak {cal['max_abs']:.2f}).",
+        f"{cal['n_runs']} healthy runs, {cal['duration_s']:.0f} s, peak {cal['max_abs']:.2f}).",
         "",
         "| run | alarm | first alarm [s] | detection delay [s] | peak \\|δ̂\\| / μ after onset |",
         "|---|---|---|---|---|",

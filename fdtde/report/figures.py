@@ -5,10 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 from collections.abc import Sequence
 
-from fdtde._util.figure import subplots
+from fdtde._util.figure import save_png, subplots
 import numpy as np  # noqa: E402
-
-from fdtde._util.atomic import atomic_output  # noqa: E402
 
 
 def residual_figure(
@@ -51,9 +49,7 @@ def residual_figure(
         ax.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("time [s]")
     fig.suptitle(title, fontsize=11)
-    fig.tight_layout()
-    with atomic_output(out, "wb") as fh:
-        fig.savefig(fh, format="png", dpi=110)
+    save_png(fig, out, dpi=110)
 
 
 def tracking_figure(time: np.ndarray, runs: Sequence[dict], out: str | Path) -> None:
@@ -81,6 +77,4 @@ def tracking_figure(time: np.ndarray, runs: Sequence[dict], out: str | Path) -> 
     for ax in axes:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="upper right")
-    fig.tight_layout()
-    with atomic_output(out, "wb") as fh:
-        fig.savefig(fh, format="png", dpi=110)
+    save_png(fig, out, dpi=110)

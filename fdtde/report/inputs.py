@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 from collections.abc import Sequence
 
-from fdtde._util.figure import subplots
+from fdtde._util.figure import save_png, subplots
 import numpy as np  # noqa: E402
 
 from fdtde._util.errors import InputError  # noqa: E402
@@ -45,11 +45,6 @@ def load_results(paths: list[str]) -> dict[str, list[tuple[str, dict]]]:
     return out
 
 
-def _save(fig, path: Path) -> None:
-    fig.tight_layout()
-    fig.savefig(path, format="png", dpi=100)
-
-
 def detect_section(items: list[tuple[str, dict]], figdir: Path) -> Section:
     """Alarms per log, with the peak statistic against μ.
 
@@ -83,7 +78,7 @@ def detect_section(items: list[tuple[str, dict]], figdir: Path) -> Section:
     ax.axvline(1.0, color="k", ls="--", lw=1, label="threshold μ")
     ax.set_xlabel("peak detector statistic after onset (or settling) / μ  [1]")
     ax.legend(fontsize=8)
-    _save(fig, figdir / "detect_peaks.png")
+    save_png(fig, figdir / "detect_peaks.png")
     return Section(
         "Detection",
         "One row per log: red bars raised an alarm.",
@@ -135,7 +130,7 @@ def compare_section(items: list[tuple[str, dict]], figdir: Path) -> Section:
     ax.set_yscale("log")
     ax.set_ylabel("RMS tracking error (index 1) [mm]")
     ax.legend(fontsize=8)
-    _save(fig, figdir / "compare_index1.png")
+    save_png(fig, figdir / "compare_index1.png")
     return Section(
         "Controller comparison",
         "Indices of eq. (39); the paper's Table 2 where it has a value.",
@@ -183,7 +178,7 @@ def sweep_section(items: list[tuple[str, dict]], figdir: Path) -> Section:
     ax.set_ylabel("median detection delay [s]")
     ax.set_title(f"α = {a_ref:g} 1/s (missing points: more than half missed)", fontsize=9)
     ax.legend(fontsize=8)
-    _save(fig, figdir / "sweep_delay.png")
+    save_png(fig, figdir / "sweep_delay.png")
     return Section(
         "Detection sweep",
         "False alarms on held-out healthy hours at the operating threshold.",
@@ -224,7 +219,7 @@ def replay_section(items: list[tuple[str, dict]], figdir: Path) -> Section:
     ax.bar([f"{r[2]} ({r[1]})" for r in rows], [r[5] for r in rows], label="RMS command")
     ax.set_ylabel("RMS valve command [V]")
     ax.legend(fontsize=8)
-    _save(fig, figdir / "replay_effort.png")
+    save_png(fig, figdir / "replay_effort.png")
     return Section(
         "Replay",
         "How other controllers would have done on these logs.",

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from fdtde._util.figure import subplots
+from fdtde._util.figure import save_png, subplots
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
@@ -153,11 +153,7 @@ def heatmaps(result: "SweepResult", out: str | Path) -> list[str]:
             '("miss": more than half the runs undetected)',
             fontsize=10,
         )
-        fig.tight_layout()
-        target = Path(out) / f"heatmap_{ctrl}.png"
-        with atomic_output(target, "wb") as fh:
-            fig.savefig(fh, format="png", dpi=100)
-        names.append(target.name)
+        names.append(save_png(fig, Path(out) / f"heatmap_{ctrl}.png", dpi=100))
     return names
 
 
@@ -196,11 +192,7 @@ def tradeoff_figure(result: "SweepResult", out: str | Path) -> str:
         )
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    target = Path(out) / "tradeoff.png"
-    with atomic_output(target, "wb") as fh:
-        fig.savefig(fh, format="png", dpi=100)
-    return target.name
+    return save_png(fig, Path(out) / "tradeoff.png", dpi=100)
 
 
 def markdown_report(result: "SweepResult", command: str) -> str:
