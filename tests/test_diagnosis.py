@@ -181,7 +181,7 @@ def test_a_change_no_hypothesis_explains_is_unknown(paper_cal):
 def test_two_faults_at_once_the_bank_names_one_of_them(paper_cal):
     """The bank is single-fault: with two at once its best candidate is one of them (or it says unknown)."""
     d = paper_cal.diagnose(_run(load_preset("paper"), [FaultSpec("external-leakage", 3e-8),
-                                                       FaultSpec("pressure-sensor-bias", 3e5, onset=8.0)]))
+                                                       FaultSpec("pressure-sensor-bias", 3e5, onset_s=8.0)]))
     assert d.candidates[0].fault in {"external-leakage", "pressure-sensor-bias"}
     assert d.diagnosis in {"external-leakage", "pressure-sensor-bias", "unknown"}
 

@@ -16,7 +16,7 @@ from fdtde.model.presets import load_preset
 from fdtde.sim.scenarios import fault_scenario, make_scenario
 from fdtde.sim.simulate import simulate
 
-ABRUPT = dict(alpha=1e6, onset=-1.0)           # there before the run began: at full size throughout
+ABRUPT = dict(alpha=1e6, onset_s=-1.0)           # there before the run began: at full size throughout
 
 
 @pytest.fixture(scope="module")
@@ -45,16 +45,16 @@ def test_parameter_faults_on_eq6_are_the_plant_with_that_parameter(quiet, name, 
 
 
 def test_sensor_faults_change_the_readings_by_their_size(quiet):
-    bias = simulate(quiet, fault_scenario([FaultSpec("pressure-sensor-bias", 2e5, alpha=2.0, onset=3.0)],
+    bias = simulate(quiet, fault_scenario([FaultSpec("pressure-sensor-bias", 2e5, alpha=2.0, onset_s=3.0)],
                                           duration_s=8.0), seeds=[1])
     t = bias.time
     read = bias["p1"][0] - 0.5 * (quiet.plant.P_s + bias["x3"][0])        # no noise: the reading's error
     truth = np.where(t < 3.0, 0.0, 2e5 * -np.expm1(-2.0 * (t - 3.0)))
     np.testing.assert_allclose(read, truth, atol=1e-6)
     np.testing.assert_allclose(bias["p2"][0], 0.5 * (quiet.plant.P_s - bias["x3"][0]), atol=1e-6)
-    drift = simulate(quiet, fault_scenario([FaultSpec("position-sensor-drift", 1e-4, alpha=1.0, onset=2.0)],
+    drift = simulate(quiet, fault_scenario([FaultSpec("position-sensor-drift", 1e-4, alpha=1.0, onset_s=2.0)],
                                            duration_s=8.0), seeds=[1])
-    f = fault_array([FaultSpec("position-sensor-drift", 1e-4, alpha=1.0, onset=2.0)])
+    f = fault_array([FaultSpec("position-sensor-drift", 1e-4, alpha=1.0, onset_s=2.0)])
     offset = np.array([drift_offset(tk, f) for tk in drift.time])
     assert offset[-1] == pytest.approx(1e-4 * (6.0 - (1 - np.exp(-6.0))), rel=1e-9)
     q = quiet.sensors.position_quantum
@@ -65,7 +65,7 @@ def test_sensor_faults_change_the_readings_by_their_size(quiet):
 
 def test_an_external_leak_shows_in_the_chamber_pressures_of_the_bench_only():
     bench, paper = load_preset("bench"), load_preset("paper")
-    leak = [FaultSpec("external-leakage", 3e-8, alpha=8.0, onset=5.0)]
+    leak = [FaultSpec("external-leakage", 3e-8, alpha=8.0, onset_s=5.0)]
     for preset, drops in ((bench, True), (paper, False)):
         h = simulate(preset, make_scenario("healthy", duration_s=15.0), seeds=[2])
         f = simulate(preset, fault_scenario(leak, duration_s=15.0), seeds=[2])
@@ -85,14 +85,14 @@ def test_every_fault_on_the_bench_moves_what_it_should():
 
     def run(*specs):
         return simulate(bench, fault_scenario(list(specs), duration_s=12.0), seeds=[3])
-    gain = run(FaultSpec("valve-gain-loss", 0.4, alpha=8.0, onset=4.0))
+    gain = run(FaultSpec("valve-gain-loss", 0.4, alpha=8.0, onset_s=4.0))
     rms = lambda r: np.sqrt(np.mean(r["u"][0][late] ** 2))                     # noqa: E731
     assert rms(gain) > 1.3 * rms(h)                                             # the loop opens the valve more
-    sup = run(FaultSpec("supply-pressure-drop", 0.3, alpha=8.0, onset=4.0))
+    sup = run(FaultSpec("supply-pressure-drop", 0.3, alpha=8.0, onset_s=4.0))
     assert np.mean((sup["p1"][0] + sup["p2"][0])[late]) < 0.8 * np.mean((h["p1"][0] + h["p2"][0])[late])
-    fr = run(FaultSpec("friction-increase", 3.0, alpha=8.0, onset=4.0))
+    fr = run(FaultSpec("friction-increase", 3.0, alpha=8.0, onset_s=4.0))
     assert np.mean(np.abs(fr["p1"][0] - fr["p2"][0])[late]) > 1.5 * np.mean(np.abs(h["p1"][0] - h["p2"][0])[late])
-    two = run(FaultSpec("valve-gain-loss", 0.4, alpha=8.0, onset=4.0), FaultSpec("pressure-sensor-bias", 3e5, onset=4.0))
+    two = run(FaultSpec("valve-gain-loss", 0.4, alpha=8.0, onset_s=4.0), FaultSpec("pressure-sensor-bias", 3e5, onset_s=4.0))
     assert [f["fault"] for f in two.metadata[0]["faults"]] == ["valve-gain-loss", "pressure-sensor-bias"]
     assert np.mean((two["p1"][0] - gain["p1"][0])[late]) == pytest.approx(3e5, rel=0.1)
 

@@ -54,7 +54,7 @@ def test_derivatives_is_pure_and_batched(paper):
 
 
 def test_leakage_coefficient_equation_4():
-    f = LeakageFault(onset=6.0, alpha=8.0, ct0=2.5e-8)
+    f = LeakageFault(onset_s=6.0, alpha=8.0, ct0=2.5e-8)
     t = np.array([0.0, 5.999, 6.0, 6.125, 100.0])
     np.testing.assert_allclose(f.coefficient(t), [0, 0, 0, (1 - np.exp(-1)) * 2.5e-8, 2.5e-8])
     with pytest.raises(UsageError):

@@ -55,7 +55,7 @@ class DiagnosisDesign:
         Runs per (fault, size) cell.
     healthy_runs : int
         Healthy runs.
-    duration, onset, alpha : float
+    duration_s, onset_s, alpha : float
         Run length [s], fault onset [s] and evolution rate [1/s].
     profiles : tuple of str
         Reference profiles, alternating over the runs.
@@ -74,7 +74,7 @@ class DiagnosisDesign:
     runs: int = 50
     healthy_runs: int = 3000
     duration_s: float = 20.0
-    onset: float = 6.0
+    onset_s: float = 6.0
     alpha: float = 8.0
     profiles: tuple[str, ...] = ("multisine", "pick-and-place")
     days: tuple[int, ...] = tuple(range(100, 110))
@@ -142,7 +142,7 @@ def run_diagnosis_study(
             idx = list(range(j, n, len(profiles)))
             if not idx:
                 continue
-            specs = [] if name == "healthy" else [FaultSpec(name, size, design.alpha, design.onset)]
+            specs = [] if name == "healthy" else [FaultSpec(name, size, design.alpha, design.onset_s)]
             scen = (
                 make_scenario("healthy", duration_s=design.duration_s, profile=p, profile_seed=j + 1)
                 if not specs
@@ -162,9 +162,9 @@ def run_diagnosis_study(
                 if name != "healthy" and ans == name:
                     if d.isolated_at_s is not None:
                         iso_alarm.append(d.isolated_at_s - d.first_alarm_s)
-                        iso_onset.append(d.isolated_at_s - design.onset)
+                        iso_onset.append(d.isolated_at_s - design.onset_s)
                     best = d.candidates[0]
-                    t_end = d.first_alarm_s + design.window_s - design.onset
+                    t_end = d.first_alarm_s + design.window_s - design.onset_s
                     neutral = 1.0 if name == "friction-increase" else 0.0
                     truth = neutral + (size - neutral) * (1.0 - np.exp(-design.alpha * t_end))
                     errs.append(abs((best.size - neutral) / (truth - neutral) - 1.0))

@@ -78,14 +78,14 @@ class FaultSpec:
         Final size in the unit of :data:`UNITS`.
     alpha : float
         Evolution rate α [1/s] of ``1 − e^{−α(t − T_m)}``.
-    onset : float
+    onset_s : float
         Onset ``T_m`` [s]; negative: the fault was there before the log began.
     """
 
     name: str
     size: float
     alpha: float = 8.0
-    onset: float = 6.0
+    onset_s: float = 6.0
 
     def __post_init__(self) -> None:
         if self.name not in ALL:
@@ -95,8 +95,8 @@ class FaultSpec:
             raise UsageError(f"{self.name} size must be in [{lo:g}, {hi:g}] {UNITS[self.name]}, got {self.size}")
         if not (self.alpha > 0 and math.isfinite(self.alpha)):
             raise UsageError(f"fault alpha must be positive, got {self.alpha}")
-        if not math.isfinite(self.onset) or (self.name == "internal-leakage" and self.onset < 0):
-            raise UsageError(f"fault onset must be a finite time [s] (>= 0 for internal-leakage), got {self.onset}")
+        if not math.isfinite(self.onset_s) or (self.name == "internal-leakage" and self.onset_s < 0):
+            raise UsageError(f"fault onset must be a finite time [s] (>= 0 for internal-leakage), got {self.onset_s}")
 
     @property
     def neutral(self) -> float:
@@ -110,7 +110,7 @@ class FaultSpec:
             "size": self.size,
             "unit": UNITS[self.name],
             "alpha": self.alpha,
-            "onset_s": self.onset,
+            "onset_s": self.onset_s,
         }
 
 
@@ -141,7 +141,7 @@ def fault_array(specs: Sequence[FaultSpec]) -> np.ndarray:
         seen.add(s.name)
         if s.name == "internal-leakage":
             continue
-        out[KINDS.index(s.name)] = [s.onset, s.alpha, s.size - s.neutral]
+        out[KINDS.index(s.name)] = [s.onset_s, s.alpha, s.size - s.neutral]
     return out
 
 

@@ -53,7 +53,7 @@ class Scenario:
         out = (
             []
             if self.fault.healthy
-            else [FaultSpec("internal-leakage", self.fault.ct0, self.fault.alpha, self.fault.onset)]
+            else [FaultSpec("internal-leakage", self.fault.ct0, self.fault.alpha, self.fault.onset_s)]
         )
         return out + [f for f in self.faults if f.size != f.neutral]
 
@@ -75,9 +75,9 @@ class Scenario:
 
 PAPER_CT0 = 2.5e-8
 SCENARIOS = {
-    "healthy": LeakageFault(onset=6.0, alpha=8.0, ct0=0.0),
-    "leak-abrupt": LeakageFault(onset=6.0, alpha=8.0, ct0=PAPER_CT0),
-    "leak-incipient": LeakageFault(onset=6.0, alpha=0.2, ct0=PAPER_CT0),
+    "healthy": LeakageFault(onset_s=6.0, alpha=8.0, ct0=0.0),
+    "leak-abrupt": LeakageFault(onset_s=6.0, alpha=8.0, ct0=PAPER_CT0),
+    "leak-incipient": LeakageFault(onset_s=6.0, alpha=0.2, ct0=PAPER_CT0),
 }
 
 
@@ -155,7 +155,9 @@ def fault_scenario(specs, *, duration_s: float = 30.0, profile: str = "sine", pr
     fault_array(specs)  # refuses a kind given twice
     leak = next((s for s in specs if s.name == "internal-leakage"), None)
     fault = (
-        LeakageFault(onset=leak.onset, alpha=leak.alpha, ct0=leak.size) if leak is not None else LeakageFault(ct0=0.0)
+        LeakageFault(onset_s=leak.onset_s, alpha=leak.alpha, ct0=leak.size)
+        if leak is not None
+        else LeakageFault(ct0=0.0)
     )
     others = tuple(s for s in specs if s.name != "internal-leakage")
     name = "+".join(s.name for s in specs) or "healthy"

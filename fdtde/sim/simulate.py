@@ -255,7 +255,7 @@ class ClosedLoop:
         self.tau, self.samples, self.k = tau, T, 0
         self._reference, self._pressure_rate = reference, pressure_rate
         self.plant_p, self.model_p, self.steps = plant_p, model_p, steps
-        self.fault = np.array([[s.fault.onset, s.fault.alpha, s.fault.ct0] for s in scen])
+        self.fault = np.array([[s.fault.onset_s, s.fault.alpha, s.fault.ct0] for s in scen])
         self.faults = np.ascontiguousarray(np.stack([fault_array(s.faults) for s in scen]))
         self.cs = np.tile(controller.initial_state(), (n, 1))
         self._noise = [np.random.default_rng(int(seed)) for seed in seeds]  # as pressure_noise draws

@@ -56,7 +56,7 @@ class SweepConfig:
     mismatch: bool = False
     preset: str = "paper"
     duration_s: float = 30.0
-    onset: float = 6.0
+    onset_s: float = 6.0
     settle_s: float = SETTLE_S
     window_s: float = 5.0
     base_seed: int = 0
@@ -71,7 +71,7 @@ class SweepConfig:
             raise UsageError(f"--healthy-hours must be positive, got {self.healthy_hours}")
         if not (self.target_far_per_hour > 0):
             raise UsageError("--target-far-per-hour must be positive")
-        if not 0 < self.onset < self.duration_s:
+        if not 0 < self.onset_s < self.duration_s:
             raise UsageError("the fault onset must lie inside the run")
         windows = self.healthy_runs * int((self.duration_s - self.settle_s) // self.window_s)
         if windows * (1 - POT_QUANTILE) < MIN_EXCEEDANCES - 1e-6:
@@ -147,7 +147,7 @@ def _base_spec(cfg: SweepConfig, preset: dict, controller: str) -> dict[str, Any
         "controller": controller,
         "gains": cfg.gains,
         "duration": cfg.duration_s,
-        "onset": cfg.onset,
+        "onset": cfg.onset_s,
         "settle_s": cfg.settle_s,
         "window_s": cfg.window_s,
         "base_seed": cfg.base_seed,

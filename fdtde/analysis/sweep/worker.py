@@ -78,7 +78,7 @@ def simulate_chunk(spec: dict[str, Any], *, threads: bool = False):
         run_seed(spec["base_seed"], spec["kind"], spec["controller"], spec["alpha"], spec["ct0"], i)
         for i in range(spec["first"], spec["first"] + spec["count"])
     ]
-    fault = LeakageFault(onset=spec["onset"], alpha=spec["alpha"] if spec["alpha"] > 0 else 1.0, ct0=spec["ct0"])
+    fault = LeakageFault(onset_s=spec["onset"], alpha=spec["alpha"] if spec["alpha"] > 0 else 1.0, ct0=spec["ct0"])
     scen = Scenario(name=spec["kind"], fault=fault, duration_s=spec["duration"])
     kw: dict[str, Any] = {}
     if spec["nuisance"]:
@@ -107,7 +107,7 @@ def simulate_chunk(spec: dict[str, Any], *, threads: bool = False):
 def _chunk(spec: dict[str, Any]) -> dict[str, Any]:
     _, residuals = simulate_chunk(spec)
     settle, window = spec["settle_s"], spec["window_s"]
-    onset = spec["onset"] if spec["kind"] == "fault" else None
+    onset_s = spec["onset"] if spec["kind"] == "fault" else None
     out: dict[str, Any] = {"kind": spec["kind"], "runs": len(residuals), "detectors": {}}
     t = residuals[0].time
     tau = float(t[1] - t[0])
@@ -121,10 +121,10 @@ def _chunk(spec: dict[str, Any]) -> dict[str, Any]:
         res: dict[str, Any] = {"alarms": [], "delays": [], "before": []}
         for h in d["thresholds"]:
             found = [
-                evaluate(r, det, h, settle_s=settle, onset_s=onset, score=sc, keep_series=False, level=False)
+                evaluate(r, det, h, settle_s=settle, onset_s=onset_s, score=sc, keep_series=False, level=False)
                 for r, sc in zip(residuals, scores)
             ]
-            if onset is None:
+            if onset_s is None:
                 res["alarms"].append([f.alarms for f in found])
                 res["delays"].append([])
                 res["before"].append([])
@@ -133,7 +133,7 @@ def _chunk(spec: dict[str, Any]) -> dict[str, Any]:
                 res["delays"].append([f.detection_delay_s for f in found])
                 res["before"].append([f.alarms_before_onset for f in found])
         out["detectors"][name] = res
-    healthy_s = (t[-1] - settle + tau) if onset is None else max(0.0, onset - settle)
+    healthy_s = (t[-1] - settle + tau) if onset_s is None else max(0.0, onset_s - settle)
     out["healthy_s_per_run"] = float(healthy_s)
     return out
 
