@@ -121,7 +121,7 @@ def make_scenario(
     fault = SCENARIOS[name]
     if name == "healthy" and ct0 not in (None, 0.0):
         raise UsageError("scenario 'healthy' has no fault; use leak-abrupt or leak-incipient with --ct0")
-    changes = {k: v for k, v in (("ct0", ct0), ("alpha", alpha), ("onset", onset_s)) if v is not None}
+    changes = {k: v for k, v in (("ct0", ct0), ("alpha", alpha), ("onset_s", onset_s)) if v is not None}
     fault = replace(fault, **changes) if changes else fault
     duration_s = 30.0 if duration_s is None else duration_s
     return Scenario(
