@@ -22,7 +22,8 @@ from fdtde._util.errors import CalibrationError, ExitCode, FdtdeError, InputErro
 from fdtde._util.jitcache import configure as configure_jit_cache
 from fdtde._util.version import __version__
 
-#: the names of :mod:`fdtde.api` (its ``__all__``; tests/test_api.py checks they are the same)
+#: the names of :mod:`fdtde.api` (its ``__all__``, which linters need written out there; the two
+#: lists are held equal by tests/test_package.py)
 _API = (
     "load_log",
     "open_log",
@@ -48,6 +49,7 @@ _API = (
     "Run",
     "Residual",
     "Calibration",
+    "CalibrationSettings",
     "Detection",
     "Identification",
     "Replay",
@@ -55,6 +57,7 @@ _API = (
     "SweepResult",
     "ResidualEstimator",
     "Diagnosis",
+    "DiagnosisSettings",
     "FaultSpec",
 )
 

@@ -104,6 +104,7 @@ __all__ = [
     "Run",
     "Residual",
     "Calibration",
+    "CalibrationSettings",
     "Detection",
     "Identification",
     "Replay",
@@ -111,6 +112,7 @@ __all__ = [
     "SweepResult",
     "ResidualEstimator",
     "Diagnosis",
+    "DiagnosisSettings",
     "FaultSpec",
 ]
 
