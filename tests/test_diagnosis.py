@@ -267,6 +267,7 @@ def test_diagnosis_settings_travel_in_the_calibration_and_are_honoured(tmp_path)
     assert doc["format"] == "fdtde-calibration/2" and doc["diagnosis"]["min_score"] == 1e12
     back = load_calibration(tmp_path / "c.json")
     assert back.diagnosis == strict and back.healthy.n_runs == 2
+    assert back.bank is not None and back.bank.n_runs == 2        # fdtde.calibration.calibrate learns the bank
     assert back.estimator.to_dict() == cal.estimator.to_dict() and back.preset.plant == cal.preset.plant
     assert back.to_dict() == cal.to_dict()                 # typed records write the file they read
     d = back.diagnose(fdtde.open_log(logs["leak-5e-8"]))

@@ -202,3 +202,25 @@ def test_the_estimation_record_carries_no_detection_state():
 
     assert "cond" not in {f.name for f in fields(Residual)}
     assert issubclass(ConditionedResidual, Residual)
+
+
+def test_every_public_parameter_has_a_type_hint():
+    """Public functions and methods hint every parameter; Numba kernels are exempt (Numba types them
+    from the arrays it is called with, and their numpydoc docstrings give the shapes)."""
+    missing = []
+    for path in sorted(ROOT.rglob("*.py")):
+        rel = path.relative_to(ROOT)
+        if any(p.startswith("_") and p != "__init__.py" for p in rel.parts):
+            continue
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        defs = [n for n in tree.body if isinstance(n, ast.FunctionDef)]
+        defs += [m for c in tree.body if isinstance(c, ast.ClassDef) and not c.name.startswith("_")
+                 for m in c.body if isinstance(m, ast.FunctionDef)]
+        for node in defs:
+            if node.name.startswith("_") or any("njit" in ast.unparse(d) for d in node.decorator_list):
+                continue
+            a = node.args
+            for x in a.posonlyargs + a.args + a.kwonlyargs + [v for v in (a.vararg, a.kwarg) if v]:
+                if x.arg not in ("self", "cls") and x.annotation is None:
+                    missing.append(f"{rel}:{node.lineno} {node.name}({x.arg})")
+    assert not missing, f"{len(missing)} public parameter(s) without a hint:\n" + "\n".join(missing)

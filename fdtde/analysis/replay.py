@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 from collections.abc import Sequence
 
 import numba as nb
@@ -44,6 +44,9 @@ from fdtde.io.run import Run
 from fdtde.sim.references import reference_from_dict
 from fdtde.sim.scenarios import Scenario
 from fdtde.sim.simulate import simulate
+
+if TYPE_CHECKING:  # pragma: no cover
+    from pathlib import Path
 
 MODES = ("shadow", "twin")
 SMOOTH_S = 0.05
@@ -273,7 +276,7 @@ def replay(
     return Replay(**out)
 
 
-def replay_figure(run: Run, result: Replay, path) -> None:
+def replay_figure(run: Run, result: Replay, path: str | Path) -> None:
     """Logged against replayed commands (shadow) or positions and commands (twin).
 
     Parameters

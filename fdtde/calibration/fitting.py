@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 from collections.abc import Sequence
 
 import numpy as np
@@ -33,6 +33,9 @@ from fdtde.model.params import Preset
 from fdtde.diagnosis.bank import bank_healthy_max
 from fdtde.diagnosis.bank_scan import BankThreshold, threshold_from
 from fdtde.diagnosis.settings import DiagnosisSettings
+
+if TYPE_CHECKING:  # pragma: no cover
+    from fdtde.model.params import EhaParams
 
 
 def calibrate_residuals(
@@ -262,7 +265,7 @@ def calibrate_runs(
 
 def calibrate_bank(
     runs: Sequence[Run | LogChunks],
-    plant,
+    plant: EhaParams,
     *,
     settle_s: float,
     command_delay: int = 0,

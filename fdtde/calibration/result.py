@@ -34,7 +34,7 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 
 from fdtde._util.version import __version__
@@ -50,8 +50,13 @@ from fdtde.io.run import Run
 from fdtde.model.params import Preset
 from fdtde.model.presets import preset_from_dict
 from fdtde.detect.conditions import Envelope
+from fdtde.diagnosis.bank import diagnose
 from fdtde.diagnosis.bank_scan import BankThreshold
 from fdtde.diagnosis.settings import DiagnosisSettings
+
+if TYPE_CHECKING:  # pragma: no cover
+    from collections.abc import Callable
+    import numpy as np
 
 METHODS = ("max-margin", "quantile", "pot")
 #: the format written; 2 names counts ``n_`` and stores the diagnosis settings
@@ -314,7 +319,7 @@ class Calibration:
         window_s: float | None = None,
         settings: DiagnosisSettings | None = None,
         path: str | None = None,
-        detection=None,
+        detection: Detection | None = None,
     ):
         """Which fault a log's alarm is, and its size (:func:`fdtde.diagnosis.bank.diagnose`).
 
@@ -336,8 +341,6 @@ class Calibration:
         -------
         Diagnosis
         """
-        from fdtde.diagnosis.bank import diagnose
-
         return diagnose(run, self, window_s=window_s, settings=settings, path=path, detection=detection)
 
     def coverage_warnings(self, target_far_per_hour: float | None = None) -> list[str]:
@@ -385,7 +388,7 @@ class Calibration:
         size: bool = False,
         path: str | None = None,
         keep_series: bool = True,
-        on_chunk=None,
+        on_chunk: Callable[[Run, dict[str, np.ndarray]], None] | None = None,
     ) -> Detection:
         """Alarms of a log against this calibration (what ``fdtde detect`` reports).
 

@@ -76,11 +76,11 @@ class CusumDetector(Detector):
         self.nu = healthy_quantile(healthy, lambda r, st: np.abs(r.delta_hat[r.time >= settle_s]), self.quantile)
         return self
 
-    def statistic(self, res) -> np.ndarray:
+    def statistic(self, res: Residual) -> np.ndarray:
         """The CUSUM ``g`` of ``|δ̂| − ν`` [m/s³·samples]."""
         return self.score(res).statistic
 
-    def score_chunk(self, res, state: dict) -> Score:
+    def score_chunk(self, res: Residual, state: dict) -> Score:
         """The CUSUM of the next chunk of a record, continuing from ``state`` (:meth:`Detector.score_chunk`)."""
         if self.nu is None:
             raise UsageError("cusum detector used before fit()")

@@ -40,7 +40,7 @@ SCALES = (1.0, 1e3, 1e3, CT_UNIT)  # multipliers of [1, ψ2, ψ3, φ]
 NUISANCE = ("coulomb", "at_rest", "breakaway")
 
 
-def nuisance_regressors(res, names: Sequence[str]) -> np.ndarray:
+def nuisance_regressors(res: Residual, names: Sequence[str]) -> np.ndarray:
     """Columns of the :data:`NUISANCE` terms ``names`` for one record, shape ``(T, len(names))``.
 
     Parameters
@@ -217,7 +217,7 @@ class LeakageDetector(Detector):
         self.bias = None if bias is None else float(bias)
         self.nuisance = tuple(n for n in NUISANCE if n in nuisance)
 
-    def estimate(self, res, state: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def estimate(self, res: Residual, state: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
         """``Ĉ_t (T,)`` and its standard deviation ``(T,)``, in m³/(s·Pa½), before bias removal.
 
         Parameters
@@ -256,11 +256,11 @@ class LeakageDetector(Detector):
         self.bias = healthy_quantile(healthy, lambda r, st: self.estimate(r, st)[0][r.time >= settle_s], 0.5)
         return self
 
-    def statistic(self, res) -> np.ndarray:
+    def statistic(self, res: Residual) -> np.ndarray:
         """``Ĉ_t − bias`` [m³/(s·Pa½)]."""
         return self.score(res).statistic
 
-    def score_chunk(self, res, state: dict) -> Score:
+    def score_chunk(self, res: Residual, state: dict) -> Score:
         """``Ĉ_t − bias`` as the statistic and as the fault size, with its standard deviation (one filter run)."""
         if self.bias is None:
             raise UsageError("leakage detector used before fit()")

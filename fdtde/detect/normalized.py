@@ -32,7 +32,7 @@ class _Normalizing(Detector):
     def _fit_model(self, healthy: "Sequence[Residual] | HealthyRecords", settle_s: float) -> None:
         self.model = OperatingPointModel.fit(healthy, smooth_s=self.smooth_s, settle_s=settle_s)
 
-    def normalized(self, res, state: dict | None = None) -> np.ndarray:
+    def normalized(self, res: Residual, state: dict | None = None) -> np.ndarray:
         """``z`` of one record (see :mod:`fdtde.detect.operating_point`).
 
         Parameters
@@ -79,11 +79,11 @@ class NormalizedThresholdDetector(_Normalizing):
         self._fit_model(healthy, settle_s)
         return self
 
-    def statistic(self, res) -> np.ndarray:
+    def statistic(self, res: Residual) -> np.ndarray:
         """``|z|`` (dimensionless: healthy spreads at that operating point)."""
         return self.score(res).statistic
 
-    def score_chunk(self, res, state: dict) -> Score:
+    def score_chunk(self, res: Residual, state: dict) -> Score:
         """``|z|`` of the next chunk of a record (:meth:`Detector.score_chunk`)."""
         return Score(statistic=np.abs(self.normalized(res, state)))
 
@@ -131,11 +131,11 @@ class NormalizedCusumDetector(_Normalizing):
         )
         return self
 
-    def statistic(self, res) -> np.ndarray:
+    def statistic(self, res: Residual) -> np.ndarray:
         """The CUSUM of ``|z| − ν``."""
         return self.score(res).statistic
 
-    def score_chunk(self, res, state: dict) -> Score:
+    def score_chunk(self, res: Residual, state: dict) -> Score:
         """The CUSUM of ``|z| − ν`` of the next chunk of a record (:meth:`Detector.score_chunk`)."""
         if self.nu is None:
             raise UsageError("cusum-normalized detector used before fit()")

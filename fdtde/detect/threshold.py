@@ -6,9 +6,14 @@ The paper writes ``Ω̂ > μ``; the leakage term ``g_a·f_a`` changes sign with
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from fdtde.detect.base import Detector
+
+if TYPE_CHECKING:  # pragma: no cover
+    from fdtde.estimation.residual import Residual
 
 
 class ThresholdDetector(Detector):
@@ -16,6 +21,6 @@ class ThresholdDetector(Detector):
 
     name = "threshold"
 
-    def statistic(self, res) -> np.ndarray:
+    def statistic(self, res: Residual) -> np.ndarray:
         """``|δ̂|`` of the record [m/s³]."""
         return np.abs(res.delta_hat)

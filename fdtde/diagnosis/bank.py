@@ -30,7 +30,7 @@ the calibration. Sizes come with 95 % intervals from the whitened least squares 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol, cast
 
 import numpy as np
 
@@ -44,6 +44,13 @@ from fdtde.io.chunks import LogChunks
 from fdtde.model.faults import UNITS
 
 if TYPE_CHECKING:  # pragma: no cover
+    from fdtde.diagnosis.bank_scan import BankThreshold
+    from fdtde.estimation.lumped_tde import ResidualEstimator
+    from fdtde.model.params import Preset
+    from fdtde.diagnosis.equations import EquationResiduals
+    from fdtde.model.params import EhaParams
+    from fdtde.io.run import Run
+    from fdtde.detect.detection import Detection
     import pandas as pd
 
 PHYSICAL = {
@@ -55,6 +62,38 @@ PHYSICAL = {
     "pressure-sensor-bias": (-np.inf, np.inf),
     "position-sensor-drift": (-np.inf, np.inf),
 }
+
+
+class CalibrationLike(Protocol):
+    """What :func:`diagnose` reads of a calibration (:class:`fdtde.calibration.result.Calibration` has it)."""
+
+    preset: Preset
+    estimator: ResidualEstimator
+    bank: BankThreshold | None
+    diagnosis: DiagnosisSettings
+
+    @property
+    def settle_s(self) -> float:
+        """Initial time without alarms [s]."""
+        ...
+
+    def evaluate(self, run: Any, *, path: str | None = None, keep_series: bool = True) -> Detection:
+        """Alarms of a log.
+
+        Parameters
+        ----------
+        run : Run or LogChunks
+            The log.
+        path : str, optional
+            Named in errors.
+        keep_series : bool
+            Keep the per-sample series.
+
+        Returns
+        -------
+        Detection
+        """
+        ...
 
 
 @dataclass(frozen=True)
@@ -190,7 +229,14 @@ def _ar1_factor(e: np.ndarray) -> float:
     return (1.0 - rho) / (1.0 + rho)
 
 
-def whiten(res, plant, base: slice, sl: slice, sigs: dict | None = None, settings: DiagnosisSettings = DEFAULT):
+def whiten(
+    res: EquationResiduals,
+    plant: EhaParams,
+    base: slice,
+    sl: slice,
+    sigs: dict | None = None,
+    settings: DiagnosisSettings = DEFAULT,
+):
     """Residual change and signatures over ``sl``, whitened against the healthy segment ``base``.
 
     Per equation: the healthy segment's nuisance regression is removed, and the result and every
@@ -246,7 +292,12 @@ def whiten(res, plant, base: slice, sl: slice, sigs: dict | None = None, setting
 
 
 def fit_bank(
-    res, plant, base: slice, win: slice, sigs: dict | None = None, settings: DiagnosisSettings = DEFAULT
+    res: EquationResiduals,
+    plant: EhaParams,
+    base: slice,
+    win: slice,
+    sigs: dict | None = None,
+    settings: DiagnosisSettings = DEFAULT,
 ) -> list[dict[str, Any]]:
     """Fit every hypothesis on the window ``win`` against the healthy segment ``base``.
 
@@ -373,13 +424,13 @@ def decide(cands: list[dict[str, Any]], settings: DiagnosisSettings = DEFAULT) -
 
 
 def diagnose(
-    run,
-    calibration,
+    run: Run | LogChunks,
+    calibration: CalibrationLike,
     *,
     window_s: float | None = None,
     settings: DiagnosisSettings | None = None,
     path: str | None = None,
-    detection=None,
+    detection: Detection | None = None,
 ) -> Diagnosis:
     """Diagnose a log: detect with ``calibration``, then isolate and size (module docstring).
 
@@ -435,7 +486,8 @@ def diagnose(
         )
     t_det = float(times[0]) if times.size else None
     model = calibration.preset
-    res = equation_residuals(run, model.plant, command_delay=calibration.estimator.command_delay)
+    whole = cast("Run", run)  # a log read chunk by chunk was read (or cut to its window) above
+    res = equation_residuals(whole, model.plant, command_delay=calibration.estimator.command_delay)
     t = res.time
     b0, b1 = healthy_segment(t, calibration.settle_s, t_det, st_)
     if t[min(b1, t.size - 1)] - t[min(b0, t.size - 1)] < st_.min_baseline_s:
@@ -502,7 +554,9 @@ def diagnose(
     )
 
 
-def measured_damping(res, plant, base: slice, friction_v: float = DEFAULT.friction_v) -> float | None:
+def measured_damping(
+    res: EquationResiduals, plant: EhaParams, base: slice, friction_v: float = DEFAULT.friction_v
+) -> float | None:
     """The damping ``b`` the healthy segment shows: the model's minus the mechanics residual's slope in ẏ.
 
     ``r_m = ÿ − g_a·P_L + b·ẏ`` of a plant damped by ``b'`` is ``(b − b')·ẏ``; the baseline regression's
@@ -560,7 +614,11 @@ def healthy_segment(
 
 
 def bank_scores(
-    res, plant, base: slice, sigs: dict | None = None, settings: DiagnosisSettings = DEFAULT
+    res: EquationResiduals,
+    plant: EhaParams,
+    base: slice,
+    sigs: dict | None = None,
+    settings: DiagnosisSettings = DEFAULT,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The bank's best physical score on every window of ``settings.scan_s`` after ``base``.
 
@@ -596,7 +654,9 @@ def bank_scores(
     return t[sl][n:], score[n:]
 
 
-def covered(res, base: slice, sl: slice, plant, settings: DiagnosisSettings = DEFAULT) -> np.ndarray:
+def covered(
+    res: EquationResiduals, base: slice, sl: slice, plant: EhaParams, settings: DiagnosisSettings = DEFAULT
+) -> np.ndarray:
     """Samples of ``sl`` the bank may judge: moving within the healthy segment's velocity range, the valve in its range.
 
     The velocity range is the segment's ± ``settings.cover_margin`` of it (at most ``cover_max_v``).
@@ -640,7 +700,12 @@ def covered(res, base: slice, sl: slice, plant, settings: DiagnosisSettings = DE
 
 
 def bank_healthy_max(
-    run, plant, *, settle_s: float, command_delay: int = 0, settings: DiagnosisSettings = DEFAULT
+    run: Run,
+    plant: EhaParams,
+    *,
+    settle_s: float,
+    command_delay: int = 0,
+    settings: DiagnosisSettings = DEFAULT,
 ) -> float | None:
     """Highest held bank score on a healthy log (what :func:`fdtde.diagnosis.bank_scan.threshold_from` needs).
 

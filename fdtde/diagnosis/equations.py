@@ -36,11 +36,16 @@ alarm.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from dataclasses import dataclass
 
 import numpy as np
 
 from fdtde.model.params import EhaParams
+
+if TYPE_CHECKING:  # pragma: no cover
+    from fdtde.io.run import Run
 
 #: window of the zero-phase derivatives [s]
 SG_S = 0.1
@@ -184,7 +189,7 @@ def lands(p1: np.ndarray, p2: np.ndarray, ue: np.ndarray, plant: EhaParams, p_s:
     return q1, q2
 
 
-def equation_residuals(run, plant: EhaParams, *, command_delay: int = 0) -> EquationResiduals:
+def equation_residuals(run: Run, plant: EhaParams, *, command_delay: int = 0) -> EquationResiduals:
     """:func:`residual_equations` of a log (its chamber-rate residual left out for a log of eq. 6).
 
     Parameters

@@ -19,12 +19,16 @@ analyses structure only, not the shape on a log; docs/diagnosis.md).
 from __future__ import annotations
 
 from itertools import combinations
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from fdtde.diagnosis.equations import EQUATIONS
 from fdtde.model.faults import ALL
+
+if TYPE_CHECKING:  # pragma: no cover
+    from fdtde.diagnosis.equations import EquationResiduals
+    from fdtde.model.params import EhaParams
 
 #: the fault signature matrix: equations each fault enters (docs/diagnosis.md)
 FSM: dict[str, tuple[str, ...]] = {
@@ -62,7 +66,7 @@ def structural(two_chambers: bool = True) -> dict[str, Any]:
     return {"equations": list(EQUATIONS), "matrix": {f: list(v) for f, v in fsm.items()}, "pairs": pairs}
 
 
-def on_log(res, plant, base: slice, win: slice) -> list[list[Any]]:
+def on_log(res: EquationResiduals, plant: EhaParams, base: slice, win: slice) -> list[list[Any]]:
     """Cosine of each pair's whitened size signatures over ``win`` of a log.
 
     Parameters

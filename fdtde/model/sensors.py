@@ -37,7 +37,7 @@ def quantize(y: float, quantum: float) -> float:
 
 
 @nb.njit(cache=True, inline="always")
-def chamber_pressures(pl, supply: float):
+def chamber_pressures(pl: np.ndarray, supply: float):
     """Noise-free ``(P1, P2) = ((P_s + P_L)/2, (P_s − P_L)/2)`` (floats or arrays).
 
     Used by the simulated sensors and by ingest of logs that record ``P_L`` only.

@@ -11,12 +11,13 @@ import numpy as np  # noqa: E402
 
 
 if TYPE_CHECKING:  # pragma: no cover
+    from typing import Any
     from fdtde.detect.detection import Detection
     from fdtde.ops.trend import Forecast
 
 
 def detection_figure(
-    det: "Detection", name: str, path: str | Path, *, onset_s: float | None = None, preview=None
+    det: "Detection", name: str, path: str | Path, *, onset_s: float | None = None, preview: Any = None
 ) -> None:
     """The detector statistic against μ (alarms and onset marked) above Ĉ_t ± σ.
 

@@ -8,6 +8,8 @@ onset 6 s (scenario 2). ``leak-incipient``: the same size growing with ``α = 0.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import math
 from dataclasses import dataclass, field, replace
 
@@ -15,6 +17,10 @@ from dataclasses import dataclass, field, replace
 from fdtde._util.errors import UsageError
 from fdtde.model.fault import LeakageFault
 from fdtde.sim.references import Reference, SineReference, make_reference  # noqa: F401 (SineReference re-exported)
+
+if TYPE_CHECKING:  # pragma: no cover
+    from collections.abc import Sequence
+    from fdtde.model.faults import FaultSpec
 
 
 @dataclass(frozen=True)
@@ -132,7 +138,9 @@ def make_scenario(
     )
 
 
-def fault_scenario(specs, *, duration_s: float = 30.0, profile: str = "sine", profile_seed: int = 0) -> Scenario:
+def fault_scenario(
+    specs: Sequence[FaultSpec], *, duration_s: float = 30.0, profile: str = "sine", profile_seed: int = 0
+) -> Scenario:
     """A scenario with any faults of :mod:`fdtde.model.faults` (one or several at once).
 
     Parameters

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import dataclasses
 from dataclasses import dataclass
@@ -20,6 +20,9 @@ from fdtde.model.params import I_FEXT, I_GA, EhaParams, Preset
 from fdtde.io.run import Run
 from fdtde.sim.loop import O_Y, SIGNALS, closed_loop, closed_loop_serial
 from fdtde.sim.scenarios import Scenario
+
+if TYPE_CHECKING:  # pragma: no cover
+    from fdtde.model.bench import BenchEffects
 
 
 @dataclass
@@ -423,7 +426,7 @@ class ClosedLoop:
         )
 
 
-def day_conditions(day: int, bench) -> tuple[float, np.ndarray]:
+def day_conditions(day: int, bench: BenchEffects | None) -> tuple[float, np.ndarray]:
     """The slow conditions of a bench day: oil temperature offset [K] and pressure biases [Pa].
 
     Parameters

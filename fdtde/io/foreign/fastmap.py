@@ -28,7 +28,7 @@ without indexes).
 from __future__ import annotations
 
 import struct
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numba as nb
 import numpy as np
@@ -37,6 +37,9 @@ from fdtde.io.foreign.fieldpath import FieldError, as_seconds, get_path
 from fdtde.io.foreign.floatparse import T_HI, T_LO, parse_numbers
 from fdtde.io.mcap.format import MAGIC, Fallback, Op, inflate, parse_channel, parse_schema, walk_chunk_records
 from fdtde.io.foreign.signalmap import SignalMap, parse_field_path
+
+if TYPE_CHECKING:  # pragma: no cover
+    from pathlib import Path
 
 CHECKS = 64
 #: most distinct message lengths of one CDR channel read by the fast path (each its own layout) ...
@@ -122,7 +125,7 @@ def u64_at(buf: np.ndarray, offs: np.ndarray, at: int) -> np.ndarray:
 
 
 def fast_series(
-    raw: bytes, smap: SignalMap, path, *, records=None, allow_missing: bool = False
+    raw: bytes, smap: SignalMap, path: str | Path, *, records: tuple | None = None, allow_missing: bool = False
 ) -> dict[str, tuple[np.ndarray, np.ndarray]] | None:
     """Series of every mapped signal, or None when the fast path does not apply.
 
@@ -151,7 +154,7 @@ def fast_series(
         return None
 
 
-def message_records(raw: bytes, path, known: tuple[dict, dict] | None = None) -> tuple:
+def message_records(raw: bytes, path: str | Path, known: tuple[dict, dict] | None = None) -> tuple:
     """Message records of ``raw`` (offsets into one buffer), that buffer, schemas and channels.
 
     Parameters

@@ -16,7 +16,7 @@ of a mapped log is this log read to its end, so the two cannot differ
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 from collections.abc import Callable, Iterator
 
 import numpy as np
@@ -29,6 +29,9 @@ from fdtde.io.foreign.resample import Aligner, plausibility
 from fdtde.io.run import Run
 from fdtde.io.foreign.signalmap import SignalMap
 
+if TYPE_CHECKING:  # pragma: no cover
+    from fdtde.model.params import Preset
+
 #: compressed bytes of MCAP chunks read and decoded at a time
 GROUP_BYTES = 16 << 20
 
@@ -40,9 +43,9 @@ def mapped_log(
     smap: SignalMap,
     pieces: Callable[[], Iterator[Series]],
     *,
-    model,
+    model: Preset,
     repair: bool,
-    report,
+    report: LoadReport | None,
     source: str,
     samples: int = CHUNK_SAMPLES,
     streamed: bool = False,
@@ -140,7 +143,7 @@ def open_mapped(
     preset: str | None = None,
     repair: bool = False,
     salvage: bool = False,
-    report=None,
+    report: LoadReport | None = None,
     samples: int = CHUNK_SAMPLES,
 ) -> LogChunks:
     """Any mapped log as chunks: an MCAP file group by group, anything else read whole first.
@@ -198,7 +201,7 @@ def open_mapped(
 
 
 def open_mapped_mcap(
-    path: Path, smap: SignalMap, *, model, repair: bool, report, samples: int = CHUNK_SAMPLES
+    path: Path, smap: SignalMap, *, model: Preset, repair: bool, report: LoadReport | None, samples: int = CHUNK_SAMPLES
 ) -> LogChunks | None:
     """An MCAP log of another tool read group by group of its chunks, or None when it cannot be.
 

@@ -10,9 +10,12 @@ paths return the same arrays (tests/test_mcap_io.py).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import json
 import struct
 from pathlib import Path
+from typing import Any
 
 import numba as nb
 import numpy as np
@@ -35,6 +38,9 @@ from fdtde.io.mcap.format import (
 )
 from fdtde.io.mcap.logformat import EXTRA_TOPIC, METADATA_NAME, SAMPLE_FIELDS, SAMPLES_TOPIC, parse_schema_fields
 from fdtde.io.run import CORE_SIGNALS, Run
+
+if TYPE_CHECKING:  # pragma: no cover
+    from collections.abc import Callable
 
 _MSG_HEAD = 9 + 22  # opcode + length, then channel u16, sequence u32, log_time, publish_time
 
@@ -114,7 +120,9 @@ def _gather(buf: np.ndarray, offs: np.ndarray, chans: np.ndarray, want: int, siz
 gather_serial = nb.njit(cache=True, nogil=True)(renamed(_gather.py_func, "gather_serial"))
 
 
-def topic_columns(allrec: np.ndarray, schemas: dict, channels: dict, path: Path, gather=None) -> dict:
+def topic_columns(
+    allrec: np.ndarray, schemas: dict, channels: dict, path: Path, gather: Callable[..., Any] | None = None
+) -> dict:
     """The fdtde topics' columns in a concatenation of chunk record areas (both readers' shared step).
 
     Walks the records, learns the schema and channel records among them (``schemas`` and
