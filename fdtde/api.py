@@ -539,7 +539,7 @@ def simulate_to(
 ) -> dict[str, Any]:
     """Simulate one run (the arguments of :func:`simulate`) and write it as an fdtde MCAP log, chunk by chunk.
 
-    Memory holds one chunk, so a day at 1 kHz (``duration=86400``) is written in bounded memory;
+    Memory holds one chunk, so a day at 1 kHz (``duration_s=86400``) is written in bounded memory;
     the log is the one ``write_run(simulate(...), path)`` writes (tests/test_stream.py).
 
     Parameters
