@@ -581,7 +581,8 @@ def simulate_to(
             sq_u += float(np.sum(run["u"] ** 2))
             if bar is not None:
                 bar.update(len(run))
-        writer.close()
+        if writer is not None:  # a run has at least one chunk
+            writer.close()
     if bar is not None:
         bar.close()
     n = loop.samples

@@ -70,7 +70,7 @@ class _Quantity:
         for r in need:
             self.want[int(np.searchsorted(below, r, side="right")) - 1] = True
         self.below = below
-        self.counts = None  # 8 MB freed before the second pass
+        self.counts = np.zeros(0, dtype=np.int64)  # 8 MB freed before the second pass
 
     def collect(self, x: np.ndarray) -> None:
         if x.size:

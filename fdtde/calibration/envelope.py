@@ -61,9 +61,10 @@ def learn_envelope(residuals: "Sequence[Residual] | HealthyRecords", *, settle_s
     qs = exact_quantiles(passes, dict.fromkeys(QUANTITIES, [ENVELOPE_QUANTILE, 1 - ENVELOPE_QUANTILE]))
     bounds: dict[str, Any] = {}
     for key in QUANTITIES:
-        if qs[key] is None:
+        got = qs[key]
+        if got is None:
             continue
-        lo, hi = qs[key]
+        lo, hi = got
         pad = MARGIN * (hi - lo)
         bounds[key] = (float(lo - pad), float(hi + pad))
     return Envelope(**bounds, conditions={c: seen[c] / n[0] if n[0] else 0.0 for c in CONDITIONS})

@@ -89,7 +89,7 @@ def calibrate_residuals(
     detector.fit(h, settle_s=s.settle_s)
     peaks, maxima, healthy_s = [], [], 0.0
     for rec in h:  # one pass: the statistic's peaks and window maxima
-        state, wm, kept, peak, period = detector.start(), WindowMaxima(s.window_s, s.settle_s), 0, -np.inf, 1.0
+        state, wm, kept, peak, period = detector.start(), WindowMaxima(s.resolved()[1], s.settle_s), 0, -np.inf, 1.0
         for r in rec:
             z = detector.score_chunk(r, state).statistic
             keep = r.time >= s.settle_s
@@ -242,7 +242,7 @@ def calibrate_runs(
             "path": r.path,
             "sha256": sha256_of(r.path) if r.path else None,
             "samples": r.samples,
-            "duration_s": float(r.t_last - r.t_first),
+            "duration_s": float(r.t_last - r.t_first) if r.t_last is not None and r.t_first is not None else 0.0,
             "scenario": r.log.metadata.get("scenario"),
             "seed": r.log.metadata.get("seed"),
             "profile": (r.log.metadata.get("reference") or {}).get("type"),

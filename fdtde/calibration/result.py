@@ -109,21 +109,31 @@ class CalibrationSettings:
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise UsageError(f"unknown calibration method {self.method!r} (known: {', '.join(METHODS)})")
-        margin, window = METHOD_DEFAULTS[self.method]
-        if self.margin is None:
-            object.__setattr__(self, "margin", margin)
-        if self.window_s is None:
-            object.__setattr__(self, "window_s", window)
-        if not (math.isfinite(self.margin) and self.margin >= 1.0):
-            raise UsageError(f"margin must be >= 1, got {self.margin}")
+        default_margin, default_window = METHOD_DEFAULTS[self.method]
+        margin = default_margin if self.margin is None else self.margin
+        window = default_window if self.window_s is None else self.window_s
+        object.__setattr__(self, "margin", margin)
+        object.__setattr__(self, "window_s", window)
+        if not (math.isfinite(margin) and margin >= 1.0):
+            raise UsageError(f"margin must be >= 1, got {margin}")
         if not (0.0 < self.quantile < 1.0):
             raise UsageError(f"quantile must be in (0, 1), got {self.quantile}")
-        if not (self.window_s > 0 and self.settle_s >= 0 and self.min_healthy_s >= 0):
+        if not (window > 0 and self.settle_s >= 0 and self.min_healthy_s >= 0):
             raise UsageError("window_s must be > 0; settle_s and min_healthy_s >= 0")
         if not (math.isfinite(self.target_far_per_hour) and self.target_far_per_hour > 0):
             raise UsageError(f"target false-alarm rate must be positive, got {self.target_far_per_hour}")
         if not (0.0 < self.pot_quantile < 1.0):
             raise UsageError(f"pot_quantile must be in (0, 1), got {self.pot_quantile}")
+
+    def resolved(self) -> tuple[float, float]:
+        """``(margin, window_s)`` as the method uses them (the method's defaults filled in).
+
+        Returns
+        -------
+        tuple of float
+        """
+        assert self.margin is not None and self.window_s is not None  # filled by __post_init__
+        return self.margin, self.window_s
 
     def to_dict(self) -> dict[str, Any]:
         """The settings that apply to the method (``method`` is stored beside them)."""

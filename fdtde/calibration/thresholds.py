@@ -171,13 +171,14 @@ def threshold_from_maxima(
         ``(mu, expected)``.
     """
     expected: dict[str, Any] = {}
+    margin, window_s = s.resolved()
     if method == "max-margin":
         if healthy_s < s.min_healthy_s:
             raise CalibrationError(
                 f"max-margin needs at least {s.min_healthy_s:g} s of healthy signal "
                 f"after the first {s.settle_s:g} s; got {healthy_s:.1f} s"
             )
-        mu = s.margin * max(peaks)
+        mu = margin * max(peaks)
         expected["note"] = (
             "above every healthy sample seen; the false-alarm rate is not "
             "estimated by this method (use quantile or pot, and more healthy data)"
@@ -187,28 +188,28 @@ def threshold_from_maxima(
         if wmax.size < need:
             raise CalibrationError(
                 f"quantile q = {s.quantile:g} needs at least {need} windows of "
-                f"{s.window_s:g} s; the inputs give {wmax.size}"
+                f"{window_s:g} s; the inputs give {wmax.size}"
             )
-        mu = s.margin * float(np.quantile(wmax, s.quantile))
+        mu = margin * float(np.quantile(wmax, s.quantile))
         p_exceed = float(np.mean(wmax > mu))
         expected.update(
             window_exceedance=p_exceed,
-            far_per_hour=p_exceed * 3600.0 / s.window_s,
+            far_per_hour=p_exceed * 3600.0 / window_s,
             note="fraction of healthy calibration windows above mu, as a rate",
         )
     else:
-        p = s.target_far_per_hour * s.window_s / 3600.0
+        p = s.target_far_per_hour * window_s / 3600.0
         try:
             level, fit = pot_threshold(wmax, target_per_window=p, quantile=s.pot_quantile)
         except CalibrationError as exc:  # say it in hours of healthy data
-            need_h = MIN_EXCEEDANCES / (1.0 - s.pot_quantile) * s.window_s / 3600.0
+            need_h = MIN_EXCEEDANCES / (1.0 - s.pot_quantile) * window_s / 3600.0
             base = exc.message.replace(": add healthy data", "")
             raise CalibrationError(
                 f"{base}; the inputs hold {healthy_s / 3600.0:.2f} h of healthy signal and pot "
-                f"needs about {need_h:.2f} h (windows of {s.window_s:g} s): add "
+                f"needs about {need_h:.2f} h (windows of {window_s:g} s): add "
                 f"{max(0.0, need_h - healthy_s / 3600.0):.2f} h of healthy logs"
             ) from None
-        mu = s.margin * level
+        mu = margin * level
         expected.update(
             far_per_hour=s.target_far_per_hour,
             window_exceedance=p,

@@ -259,6 +259,6 @@ class Detection:
         """Columns ``t, statistic, alarm`` (and ``ct_hat, ct_hat_std`` when estimated); needs the series."""
         ser = self._series()
         d = {"t": ser.time, "statistic": ser.statistic, "alarm": ser.active}
-        if ser.size is not None:
+        if ser.size is not None and ser.size_std is not None:
             d.update(ct_hat=ser.size, ct_hat_std=ser.size_std)
         return pd.DataFrame(d)

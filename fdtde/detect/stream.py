@@ -120,6 +120,7 @@ class DetectionStream:
         if score is None:
             score = self.detector.score_chunk(res, self._state)
         if self.sizer is not None and score.size is None:
+            assert self._size_state is not None  # started with the sizer
             leak = self.sizer.score_chunk(res, self._size_state)
             score = Score(statistic=score.statistic, size=leak.size, size_std=leak.size_std)
         z = score.statistic
@@ -134,7 +135,7 @@ class DetectionStream:
             self._peak = max(self._peak, float(np.max(z[after])))
         if self._hist is not None:
             self._hist.add(z[t >= self.settle_s] / self.mu)
-        if score.size is not None and t.size:
+        if score.size is not None and score.size_std is not None and t.size:
             self._size, self._size_std = float(score.size[-1]), float(score.size_std[-1])
             self._keep_tail(t, score.size, score.size_std)
         self._n += t.size
@@ -150,7 +151,7 @@ class DetectionStream:
                 if v is not None:
                     self._series.setdefault(k, []).append(v)
         cols = {"t": t, "statistic": z, "alarm": active}
-        if score.size is not None:
+        if score.size is not None and score.size_std is not None:
             cols.update(ct_hat=score.size, ct_hat_std=score.size_std)
         return cols
 
@@ -273,7 +274,7 @@ class SeriesPreview:
                 sl = slice(i, i + room)
                 k = self._n[-1]
                 self._z[-1] = max(self._z[-1], float(np.max(z[sl])))
-                if c is not None:
+                if c is not None and s is not None:
                     self._c[-1] = (self._c[-1] * k + float(np.sum(c[sl]))) / (k + room)
                     self._s[-1] = (self._s[-1] * k + float(np.sum(s[sl]))) / (k + room)
                 self._n[-1] = k + room
@@ -284,7 +285,7 @@ class SeriesPreview:
                 sl = slice(i, i + m * self.width)
                 self._t.extend(t[sl][:: self.width].tolist())
                 self._z.extend(z[sl].reshape(m, self.width).max(axis=1).tolist())
-                if c is not None:
+                if c is not None and s is not None:
                     self._c.extend(c[sl].reshape(m, self.width).mean(axis=1).tolist())
                     self._s.extend(s[sl].reshape(m, self.width).mean(axis=1).tolist())
                 self._n.extend([self.width] * m)

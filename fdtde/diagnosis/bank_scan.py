@@ -19,6 +19,7 @@ few array passes per hypothesis, not a least-squares solve per window.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -171,7 +172,7 @@ class BankThreshold:
 
 
 def threshold_from(
-    healthy_max: list[float], margin: float = DEFAULT.bank_margin, floor: float = DEFAULT.bank_floor
+    healthy_max: Sequence[float | None], margin: float = DEFAULT.bank_margin, floor: float = DEFAULT.bank_floor
 ) -> BankThreshold | None:
     """The bank's threshold from the held maxima of healthy logs: ``margin`` times the highest, at least ``floor``.
 

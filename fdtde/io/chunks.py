@@ -53,6 +53,8 @@ class LogChunks:
     _chunks: Callable[[], Iterator[Run]] | None = field(default=None, repr=False)
 
     def __iter__(self) -> Iterator[Run]:
+        if self._chunks is None:
+            raise ValueError("a LogChunks without a chunk source (make one with open_log or LogChunks.of_run)")
         return self._chunks()
 
     @classmethod

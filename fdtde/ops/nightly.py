@@ -222,7 +222,9 @@ def process_log(
             acc["t_end"] = float(chunk.time[-1])
 
     det = cal.evaluate(log, size=True, path=str(path), keep_series=False, on_chunk=on_chunk)
-    ct, ct_sd = det.size_summary()
+    summary = det.size_summary()
+    assert summary is not None  # evaluated with size=True: the leak size is estimated
+    ct, ct_sd = summary
     n = max(acc["n"], 1)
     row = {
         "path": str(path),

@@ -117,7 +117,7 @@ def trend_figure(
     ax.fill_between(x, c - 2 * s, c + 2 * s, alpha=0.3, label="±2σ")
     ax.plot(x, c, "o-", ms=3, label="Ĉ_t per log")
     ax.axhline(limit, color="tab:red", ls="--", label="maintenance limit")
-    if fc.reach_day is not None and fc.slope is not None and fit_from is not None:
+    if fc.reach_day is not None and fc.slope is not None and fc.intercept is not None and fit_from is not None:
         xs = np.linspace(fit_from, max(x.max(), fc.reach_day), 50)
         ax.plot(
             xs,

@@ -39,7 +39,7 @@ def write_comparison_figures(
     if cmp.traces:
         names.append(controllers_figure(cmp, out / f"fig_scenario{s}_controllers.png"))
     ftcs = {k: b for k, b in cmp.traces.items() if k.startswith("ftc")}
-    if "ftc" in ftcs and mu is not None:
+    if "ftc" in ftcs and mu is not None and paper_mu is not None:
         names.append(residual_panel_figure(ftcs["ftc"], mu, paper_mu, s, out / f"fig_scenario{s}_residual.png"))
     if ftcs:
         names.append(adaptive_gain_figure(ftcs, s, out / f"fig_scenario{s}_adaptive_gain.png"))

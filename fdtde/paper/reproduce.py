@@ -226,7 +226,7 @@ def _robustness(paper: Preset, n: int) -> dict[str, Any]:
         rob["noise"][f"{level:g} Pa"] = {c: _index1(p, 2, c, n) for c in PAPER_CONTROLLERS}
     worst = {c: max(v[c] / rob["nominal"][c] for v in rob["mismatch"].values()) for c in PAPER_CONTROLLERS}
     rob["worst_mismatch_ratio"] = worst
-    rob["degrades_first"] = max(worst, key=worst.get)
+    rob["degrades_first"] = max(worst, key=lambda c: worst[c])
     return rob
 
 

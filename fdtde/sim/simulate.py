@@ -442,5 +442,7 @@ def day_conditions(day: int, bench: BenchEffects | None) -> tuple[float, np.ndar
         ``(temperature_offset_k, biases (2,))``.
     """
     rng = np.random.default_rng([int(day), 20261214])
+    if bench is None:
+        raise UsageError("day conditions need the bench-grade plant ([bench] in the preset)")
     temp = float(rng.uniform(-1.0, 1.0)) * bench.temp_day_k
     return temp, rng.standard_normal(2) * bench.p_bias_std

@@ -87,7 +87,7 @@ class Executor:
                 bar.update(1)
         if bar is not None:
             bar.close()
-        return results
+        return [r for r in results if r is not None]  # every spec has its result by now
 
     def _file(self, spec: dict[str, Any]) -> Path | None:
         return self.state / f"{spec_key(spec)}.json" if self.state else None

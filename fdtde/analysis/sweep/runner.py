@@ -319,9 +319,10 @@ def _aggregate(cfg: SweepConfig, specs, results, thresholds, failures) -> SweepR
             )
             for alpha in cfg.alphas:
                 for ct0 in cfg.ct0s:
-                    a = acc.get((ctrl, name, "fault", alpha, ct0))
-                    if a is None:
+                    got = acc.get((ctrl, name, "fault", alpha, ct0))
+                    if got is None:
                         continue
+                    a = got
                     delays = a["delays"][j_op]
                     det = [d for d in delays if d is not None]
                     within = np.mean([d is not None and d <= 5.0 for d in delays]) if delays else 0.0

@@ -195,10 +195,11 @@ def _fast_series(records: tuple, smap: SignalMap, allow_missing: bool = False):
                 return None  # the reference reader words the error
             out[name] = (np.empty(0), np.empty(0))
             continue
-        cid, sid, enc = by_topic[spec.topic]
-        if spec.topic not in cache:
-            cache[spec.topic] = _topic_reader(buf, sel, lengths[chan_ids == cid], enc, schemas.get(sid), smap)
-        reader = cache[spec.topic]
+        topic = str(spec.topic)
+        cid, sid, enc = by_topic[topic]
+        if topic not in cache:
+            cache[topic] = _topic_reader(buf, sel, lengths[chan_ids == cid], enc, schemas.get(sid), smap)
+        reader = cache[topic]
         if reader is None:
             return None
         t, v = reader(spec.field)

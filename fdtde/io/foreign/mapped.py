@@ -129,7 +129,8 @@ def mapped_log(
         plausibility(
             {k: np.array([v]) for k, v in peaks.items()}, stroke=p.stroke, supply=p.P_s, u_max=p.u_max, path=str(path)
         )
-        report.ingest = ingest
+        if report is not None:
+            report.ingest = ingest
         if on_end is not None and last is not None:
             on_end(last)
 
@@ -279,7 +280,7 @@ def _files(files: list, smap: SignalMap, path: Path) -> Iterator[Series]:
             for k, (t, _) in piece.items():
                 counts[k] += t.size
             yield piece
-    missing = sorted({smap.signals[k].topic for k, n in counts.items() if n == 0})
+    missing = sorted({str(smap.signals[k].topic) for k, n in counts.items() if n == 0})
     if missing:
         topics = sorted({topic for _, topic, _ in channels.values()})
         raise InputError(

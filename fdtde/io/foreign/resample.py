@@ -83,8 +83,9 @@ class _Signal:
             prev = np.concatenate([[self.last_t], t[:-1]]) if self.kept else t[:-1]
             d = (t if self.kept else t[1:]) - prev
             if d.size:
-                self.jitter = max(self.jitter, float(np.max(np.abs(d - self.med))))
-                gaps = np.flatnonzero(d > GAP_FACTOR * max(period, self.med))
+                med = period if self.med is None else self.med
+                self.jitter = max(self.jitter, float(np.max(np.abs(d - med))))
+                gaps = np.flatnonzero(d > GAP_FACTOR * max(period, med))
                 if gaps.size:
                     self.gaps += int(gaps.size)
                     self.longest = max(self.longest, float(d[gaps].max()))
@@ -179,7 +180,7 @@ class Aligner:
             if s.kept < 2:
                 raise InputError(f"signal {s.name}: fewer than 2 usable samples", path=self.path)
         time, out = self._emit(final=True)
-        if self.k < 3:
+        if self.k < 3 or self.tau is None or self.t0 is None:
             raise InputError("the signals overlap in time for fewer than 3 samples", path=self.path)
         report = {
             "period_s": self.tau,
@@ -242,6 +243,7 @@ class Aligner:
             self._held[name] = []
             if name not in self._sig:
                 raise InputError(f"signal {name} first appears after the others' first {PERIOD_S:g} s", path=self.path)
+            assert self.tau is not None  # set by _start before anything is fed
             self._sig[name].clean(t - self.base, v, self.tau, self.repair, self.max_gap_s, self.path)
         if self.t0 is None and all(s.t.size for s in self._sig.values()):
             self.t0 = max(float(s.t[0]) for s in self._sig.values())
@@ -250,7 +252,7 @@ class Aligner:
         return np.empty(0), {n: np.empty(0) for n in self._held}
 
     def _emit(self, final: bool) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        if self.t0 is None:
+        if self.t0 is None or self.tau is None:
             return np.empty(0), {n: np.empty(0) for n in self._sig}
         tau, t0 = self.tau, self.t0
         if final:

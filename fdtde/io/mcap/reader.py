@@ -242,9 +242,9 @@ def _fast(path: Path, raw: bytes, salvage: bool = False):
         pos = end
     except Cut as cut:
         pos = cut.offset
-        rec = cut.record
-        if rec is not None and rec.op == Op.CHUNK and rec.body + 16 <= end:
-            t0, t1 = struct.unpack_from("<QQ", buf, rec.body)
+        part = cut.record
+        if part is not None and part.op == Op.CHUNK and part.body + 16 <= end:
+            t0, t1 = struct.unpack_from("<QQ", buf, part.body)
             lost["partial_chunk_ns"] = [int(t0), int(t1)]
     if not complete:
         if not salvage:
