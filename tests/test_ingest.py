@@ -248,3 +248,29 @@ def test_cli_with_map_and_salvage(tmp_path, foreign):
     assert proc.returncode == 6, proc.stderr
     assert json.loads(proc.stdout)["alarm"] is True
     assert "salvaged" in proc.stderr
+
+
+def test_a_long_stroke_with_a_right_scale_is_never_told_to_rescale(tmp_path, samples):
+    """A cylinder travelling ±60 mm, logged in mm and mapped with scale = 0.001 (right), read with a
+    preset of ±25 mm stroke: refused for the preset, never with a wrong unit scale; a preset of the
+    actuator's own stroke reads it."""
+    import pandas as pd
+
+    from fdtde.model.presets import load_preset
+
+    run = samples["healthy-1"]
+    t, travel = run.time, 0.06 * np.sin(2 * np.pi * 0.5 * run.time)     # 60 mm: beyond the paper preset
+    cols = {"t_ms": t * 1e3, "pos_mm": travel * 1e3, "ref_mm": travel * 1e3, "p1_bar": run["p1"] / 1e5,
+            "p2_bar": run["p2"] / 1e5, "u_V": run["u"]}
+    log = tmp_path / "long-stroke.csv"
+    pd.DataFrame(cols).to_csv(log, index=False)
+    with pytest.raises(InputError) as err:
+        load_log(log, map=MAPS / "csv-bench.toml")
+    msg = str(err.value)
+    assert "would fit" not in msg and "scale = " not in msg, msg
+    assert "preset 'paper'" in msg and "--preset" in msg and "the map already scales y" in msg
+    plant = {**load_preset("paper").plant.__dict__, "stroke": 0.07}    # the actuator's own stroke
+    long = tmp_path / "long.toml"
+    long.write_text("[plant]\n" + "".join(f"{k} = {v!r}\n" for k, v in plant.items()))
+    got = load_log(log, map=MAPS / "csv-bench.toml", preset=str(long))
+    assert np.max(np.abs(got["y"])) == pytest.approx(0.06, rel=1e-3)

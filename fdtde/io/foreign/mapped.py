@@ -82,6 +82,23 @@ def mapped_log(
     """
     meta: dict[str, Any] = {"source": f"{source} via map", "map": smap.path, "model": model.to_dict()}
     p = model.plant
+    # the signals the map converts already (the pressures split from P_L follow P_L's scale)
+    key = {"y": "y", "y_d": "y_d", "u": "u", "p1": "P1", "p2": "P2"}
+    if smap.needs_pressure_split:
+        key.update(p1="P_L", p2="P_L")
+    scaled = {k for k, m in key.items() if m in smap.signals and smap.signals[m].scale != 1.0}
+
+    def check(signals: dict[str, np.ndarray], *, small: bool) -> None:
+        plausibility(
+            signals,
+            stroke=p.stroke,
+            supply=p.P_s,
+            u_max=p.u_max,
+            path=str(path),
+            small=small,
+            scaled=scaled,
+            preset=model.name,
+        )
 
     def signals_of(sig: dict[str, np.ndarray], ingest: dict) -> dict[str, np.ndarray]:
         out = {"y": sig["y"], "y_d": sig["y_d"], "u": sig["u"]}
@@ -108,7 +125,7 @@ def mapped_log(
                 meta["sample_period_s"] = al.tau
                 meta["ingest"] = ingest
             out = signals_of(sig, ingest)
-            plausibility(out, stroke=p.stroke, supply=p.P_s, u_max=p.u_max, path=str(path), small=False)
+            check(out, small=False)
             for k, v in out.items():
                 peaks[k] = max(peaks.get(k, 0.0), float(np.max(np.abs(v))))
             for a in range(0, t.size, samples):
@@ -126,9 +143,7 @@ def mapped_log(
         ingest.update(rep)
         yield from emit(t, sig)
         # a pressure recorded in bar or MPa is tiny, not huge: judged on the whole log's peaks
-        plausibility(
-            {k: np.array([v]) for k, v in peaks.items()}, stroke=p.stroke, supply=p.P_s, u_max=p.u_max, path=str(path)
-        )
+        check({k: np.array([v]) for k, v in peaks.items()}, small=True)
         if report is not None:
             report.ingest = ingest
         if on_end is not None and last is not None:

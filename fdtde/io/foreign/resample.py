@@ -14,6 +14,8 @@ median) is reported, not refused: resampling absorbs it.
 
 from __future__ import annotations
 
+from collections.abc import Collection
+
 from typing import Any
 
 import numpy as np
@@ -327,9 +329,22 @@ SCALES = {
 
 
 def plausibility(
-    signals: dict[str, np.ndarray], *, stroke: float, supply: float, u_max: float, path: str = "", small: bool = True
+    signals: dict[str, np.ndarray],
+    *,
+    stroke: float,
+    supply: float,
+    u_max: float,
+    path: str = "",
+    small: bool = True,
+    scaled: Collection[str] = (),
+    preset: str | None = None,
 ) -> None:
     """Refuse values no EHA of this model can have, naming the scale that would fit.
+
+    The limits are the preset's (its stroke, supply and command range), not constants: a real
+    cylinder of a longer stroke is read with its own preset. A signal the map already scales is
+    never told to take another unit scale (its scale may well be right): the refusal says that the
+    preset, not the unit, may be what does not fit.
 
     Parameters
     ----------
@@ -346,7 +361,23 @@ def plausibility(
     small : bool
         Also refuse pressures too small for the supply (a log in bar or MPa); off for a chunk of
         a log, whose quiet stretch says nothing about the units.
+    scaled : collection of str
+        Signals (``y, y_d, p1, p2, u``) whose map gives a scale other than 1.
+    preset : str, optional
+        The preset's name, for the message.
     """
+    model = f"preset {preset!r}" if preset else "the preset"
+
+    def advice(name: str, fits: list[float]) -> str:
+        if name in scaled:  # the map converts this signal already: another unit would be a guess
+            return (
+                f"; the map already scales {name}: if that scale is right, {model} does not describe this "
+                "actuator — pass --preset with its stroke and supply (or `fdtde identify` one)"
+            )
+        if fits:
+            return f"; scale = {fits[0]:g} ({SCALES[fits[0]]}) would fit, or {model} is not this actuator's"
+        return f"; {model} may not be this actuator's (pass --preset)"
+
     checks = [
         ("y", 2.0 * stroke, "position", (1e-3, 1e-2)),
         ("y_d", 2.0 * stroke, "reference", (1e-3, 1e-2)),
@@ -363,17 +394,16 @@ def plausibility(
             # a pressure recorded in bar or MPa is tiny, not huge: check both ways
             fits = [s for s in scales if 0.01 * supply <= peak * s <= 2.0 * supply]
             if peak > limit or (small and peak < 1e-3 * supply and fits):
-                hint = f"; scale = {fits[0]:g} ({SCALES[fits[0]]}) would fit" if fits else ""
                 raise InputError(
-                    f"signal {name}: peak {peak:.4g} Pa is implausible for a {supply / 1e6:g} MPa supply{hint}",
+                    f"signal {name}: peak {peak:.4g} Pa is implausible for the {supply / 1e6:g} MPa supply of "
+                    f"{model}{advice(name, fits)}",
                     path=path,
                 )
             continue
         if peak > limit:
             fits = [s for s in scales if peak * s <= limit]
-            hint = f"; scale = {fits[0]:g} ({SCALES[fits[0]]}) would fit" if fits else ""
             raise InputError(
-                f"signal {name}: peak {peak:.4g} is beyond the plausible {kind} range "
-                f"(|{name}| <= {limit:.4g} in SI){hint}",
+                f"signal {name}: peak {peak:.4g} is beyond the plausible {kind} range of {model} "
+                f"(|{name}| <= {limit:.4g} in SI){advice(name, fits)}",
                 path=path,
             )
