@@ -371,7 +371,7 @@ def diagnose(
     """Which fault a log's alarm is, and how big (``fdtde diagnose``; ``calibration.diagnose(run)``).
 
     A path is opened with :func:`open_log` and detected chunk by chunk; a log of over
-    :data:`fdtde.diagnosis.bank.WHOLE_SAMPLES` samples is diagnosed on the window before its
+    ``calibration.diagnosis.whole_samples`` samples is diagnosed on the window before its
     first alarm.
 
     Parameters

@@ -15,7 +15,6 @@ import pytest
 
 from fdtde import api
 from fdtde._util import normal_sums
-from fdtde.calibration import healthy as healthy_mod
 from fdtde.detect import records as records_mod
 from fdtde.calibration.fitting import calibrate_bank
 from fdtde.diagnosis.bank import bank_healthy_max
@@ -50,7 +49,6 @@ def small_blocks(monkeypatch):
     # blocks of the normal equations and the kept residuals far shorter than a log: every
     # boundary is crossed, and every pass recomputes the residual from the file
     monkeypatch.setattr(normal_sums, "BLOCK_ROWS", 1000)
-    monkeypatch.setattr(healthy_mod, "KEEP_SAMPLES", 0)
     monkeypatch.setattr(records_mod, "KEEP_SAMPLES", 0)
 
 

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 from collections.abc import Iterator
 
 from fdtde.detect.conditions import ConditionedResidual, ConditionState
-from fdtde.detect.records import KEEP_SAMPLES
+from fdtde.detect import records
 
 if TYPE_CHECKING:  # pragma: no cover
     from fdtde.estimation.lumped_tde import ResidualEstimator
@@ -81,7 +81,7 @@ class HealthyLog:
                 self.t_last = float(res.time[-1])
             n += res.time.size
             if kept is not None:
-                kept = kept if n <= KEEP_SAMPLES else None
+                kept = kept if n <= records.KEEP_SAMPLES else None
                 if kept is not None:
                     kept.append(res)
                     raw.append(chunk)

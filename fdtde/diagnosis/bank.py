@@ -458,21 +458,21 @@ def diagnose(
     -------
     Diagnosis
     """
-    st_ = settings if settings is not None else getattr(calibration, "diagnosis", DEFAULT)
-    window_s = st_.window_s if window_s is None else float(window_s)
+    cfg = settings if settings is not None else calibration.diagnosis
+    window_s = cfg.window_s if window_s is None else float(window_s)
     if isinstance(run, LogChunks):  # a log read chunk by chunk: whole if short, else the window
         det = detection if detection is not None else calibration.evaluate(run, path=path, keep_series=False)
         times = det.alarm_events.times[~det.alarm_outside_calibration]
-        if det.samples <= st_.whole_samples:
+        if det.samples <= cfg.whole_samples:
             run = run.read()
         elif times.size:
             t_a = float(times[0])
-            run = run.window(max(0.0, t_a - st_.before_s), t_a + window_s + 1.0)
+            run = run.window(max(0.0, t_a - cfg.before_s), t_a + window_s + 1.0)
         elif not det.alarms:
             return Diagnosis(
                 "healthy",
                 window_s=window_s,
-                reason=f"no alarm (the bank scans a log of over {st_.whole_samples} samples only around "
+                reason=f"no alarm (the bank scans a log of over {cfg.whole_samples} samples only around "
                 "an alarm of the detector)",
             )
         detection = det
@@ -489,27 +489,27 @@ def diagnose(
     whole = cast("Run", run)  # a log read chunk by chunk was read (or cut to its window) above
     res = equation_residuals(whole, model.plant, command_delay=calibration.estimator.command_delay)
     t = res.time
-    b0, b1 = healthy_segment(t, calibration.settle_s, t_det, st_)
-    if t[min(b1, t.size - 1)] - t[min(b0, t.size - 1)] < st_.min_baseline_s:
+    b0, b1 = healthy_segment(t, calibration.settle_s, t_det, cfg)
+    if t[min(b1, t.size - 1)] - t[min(b0, t.size - 1)] < cfg.min_baseline_s:
         if t_det is None:
             return Diagnosis(
                 "healthy",
                 window_s=window_s,
-                reason=f"no alarm (the log is too short for the bank: under {st_.min_baseline_s:g} s after settling)",
+                reason=f"no alarm (the log is too short for the bank: under {cfg.min_baseline_s:g} s after settling)",
             )
         return Diagnosis(
             "unknown",
             first_alarm_s=t_det,
             window_s=window_s,
-            reason=f"less than {st_.min_baseline_s:g} s of healthy log before the alarm to learn its residuals on",
+            reason=f"less than {cfg.min_baseline_s:g} s of healthy log before the alarm to learn its residuals on",
         )
     base = slice(b0, b1)
-    sigs = signatures(res, model.plant, damping=measured_damping(res, model.plant, base, st_.friction_v))
+    sigs = signatures(res, model.plant, damping=measured_damping(res, model.plant, base, cfg.friction_v))
     threshold = calibration.bank.threshold if calibration.bank is not None else None
     t_bank = None
     if threshold is not None:
-        st, score = bank_scores(res, model.plant, base, sigs, st_)
-        t_bank = first_change(st, score, 0, threshold=float(threshold), hold_s=st_.bank_hold_s)
+        st, score = bank_scores(res, model.plant, base, sigs, cfg)
+        t_bank = first_change(st, score, 0, threshold=float(threshold), hold_s=cfg.bank_hold_s)
     detected_by = "detector"
     if t_bank is not None and (t_det is None or t_bank < t_det):
         t_alarm, detected_by = t_bank, "bank"
@@ -527,14 +527,14 @@ def diagnose(
             reason="the log ends too soon after the alarm to isolate",
         )
     w0 = int(np.searchsorted(t, t_alarm))
-    cands = fit_bank(res, model.plant, base, slice(w0, w1), sigs, st_)
-    name, why, same = decide(cands, st_)
+    cands = fit_bank(res, model.plant, base, slice(w0, w1), sigs, cfg)
+    name, why, same = decide(cands, cfg)
     settled = None
-    for end in np.arange(t_alarm + st_.first_isolation_s, t[w1 - 1] + 1e-9, st_.isolation_step_s):
+    for end in np.arange(t_alarm + cfg.first_isolation_s, t[w1 - 1] + 1e-9, cfg.isolation_step_s):
         e = int(np.searchsorted(t, end))
         if e - w0 < 20:
             continue
-        n2, _, _ = decide(fit_bank(res, model.plant, base, slice(w0, e), sigs, st_), st_)
+        n2, _, _ = decide(fit_bank(res, model.plant, base, slice(w0, e), sigs, cfg), cfg)
         if n2 == name:
             settled = settled if settled is not None else float(end)
         else:

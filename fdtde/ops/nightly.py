@@ -185,7 +185,7 @@ def process_log(
 
     The log is read and detected chunk by chunk (:func:`fdtde.io.reader.open_log`), keeping
     summaries and a figure's worth of the series, so a day-long log fits in memory; one with an
-    alarm is diagnosed whole up to :data:`fdtde.diagnosis.bank.WHOLE_SAMPLES`, else on the
+    alarm is diagnosed whole up to the calibration's ``diagnosis.whole_samples``, else on the
     window before its first alarm (:func:`fdtde.diagnosis.bank.diagnose`).
 
     Parameters
