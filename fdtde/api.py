@@ -29,6 +29,7 @@ from fdtde.detect.detection import Detection
 from fdtde.diagnosis.bank import Diagnosis
 from fdtde.diagnosis.settings import DiagnosisSettings
 from fdtde.estimation.lumped_tde import ResidualEstimator
+from fdtde.estimation.modelfit import FLOOR as MODEL_FIT_FLOOR
 from fdtde.estimation.residual import SETTLE_S, Residual, compute_residual, model_of
 from fdtde.io.chunks import CHUNK_SAMPLES, LogChunks, chunks_of
 from fdtde.io.reader import open_log
@@ -255,6 +256,7 @@ def calibrate(
     repair: bool = False,
     salvage: bool = False,
     diagnosis: DiagnosisSettings | dict[str, Any] | None = None,
+    min_model_fit: float | None = MODEL_FIT_FLOOR,
 ) -> Calibration:
     """Calibrate a detector's threshold μ on healthy logs.
 
@@ -288,16 +290,21 @@ def calibrate(
     diagnosis : DiagnosisSettings or dict, optional
         The diagnosis bank's settings (or some of them by name), saved in the calibration and used
         by every diagnosis made with it; default the defaults.
+    min_model_fit : float or None
+        Refused when the preset's model explains less of the healthy logs than this R² of the
+        pressure equation (:mod:`fdtde.estimation.modelfit`; default 0.5); None: measured and
+        stored, never refused.
 
     Returns
     -------
     Calibration
-        ``save(path)`` writes it; ``evaluate(run)`` detects.
+        ``save(path)`` writes it; ``evaluate(run)`` detects; ``model_fit`` says how well the
+        preset describes the logs.
 
     Raises
     ------
     CalibrationError
-        Faulty or too few inputs, or an unusable result.
+        Faulty or too few inputs, a preset whose model does not describe the logs, or an unusable result.
     """
     from fdtde._util.errors import UsageError
 
@@ -318,6 +325,7 @@ def calibrate(
         repair=repair,
         salvage=salvage,
         diagnosis=DiagnosisSettings.from_dict(diagnosis) if isinstance(diagnosis, dict) else diagnosis,
+        min_model_fit=min_model_fit,
     )
 
 

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from fdtde._util.errors import InputError
+from fdtde._util.errors import InputError, UsageError
 from fdtde._util.atomic import write_text_atomic
 from fdtde.analysis.idterms import (
     HELD_OUT,
@@ -103,6 +103,11 @@ class Identification:
         """True when no refusal rule (:func:`refusal_reasons`) fired."""
         return not self.refused
 
+    @property
+    def physical(self) -> bool:
+        """False when an estimate is non-physical: such a result cannot be written even with ``--force``."""
+        return not any("non-physical" in r or "no model can be built" in r for r in self.refused)
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready: everything but the fit data."""
         return {
@@ -167,7 +172,7 @@ def identify(
     if not (tau > 0) or len(run) < 200:
         raise InputError("identification needs at least 200 uniformly sampled points")
     p = base.plant
-    pl_all = run["p1"] - run["p2"]
+    pl_all = p.load_pressure(run["p1"], run["p2"])
     psi2 = ResidualEstimator().run(run["y"], pl_all, run["u"], params=p.pack(), dt=tau)[:, 1]
     w = windows(run.time, run["y"], pl_all, run["u"], psi2, tau=tau, window_s=window_s, settle_s=settle_s)
     steps: list[dict[str, Any]] = []
@@ -190,12 +195,18 @@ def identify(
         extras["coulomb_per_kg"] = float(bm["coulomb"])
     if "b_drift" in bm:
         extras["damping_drift"] = float(bm["b_drift"])
-    identified = p.replace(**{k: float(v) for k, v in est.items()}, overlap_v=float(terms.overlap_v))
-    fr = free_run_error(run, identified, terms, psi2)
+    refused = refusal_reasons(est, ci, held_out)
+    try:
+        identified = p.replace(**{k: float(v) for k, v in est.items()}, overlap_v=float(terms.overlap_v))
+    except UsageError as exc:  # a non-physical estimate: no model to run, a refusal (never a usage error)
+        refused.append(f"no model can be built from these estimates ({exc}); free run not computed")
+        fr: dict[str, Any] = {}
+    else:
+        fr = free_run_error(run, identified, terms, psi2)
     n = w.y.shape[1]
     time = (w.start_s[:, None] + w.t[None, :]).ravel()
     return Identification(
-        refused=refusal_reasons(est, ci, held_out),
+        refused=refused,
         held_out_r2=held_out,
         estimates={k: float(v_) for k, v_ in est.items()},
         ci95=ci,
@@ -262,7 +273,7 @@ def free_run_error(run: Run, model: EhaParams, terms: Terms, psi2: np.ndarray) -
     S = (len(run) - first) // n
     if S < 1:
         return {}
-    pl = run["p1"] - run["p2"]
+    pl = model.load_pressure(run["p1"], run["p2"])
     valve_terms = dataclasses.replace(terms, overlap_v=0.0)  # the model applies its own overlap
     ue = valve_command(run["u"], valve_terms, tau)
     cut = slice(first, first + S * n)

@@ -29,6 +29,7 @@ import numpy as np
 from fdtde._util.errors import InputError
 from fdtde.estimation.lumped_tde import MAX_DELAY
 from fdtde.model.params import EhaParams
+from fdtde.model.plant import input_factor
 
 #: share of the windows, at the end of the log, held out from every fit that chooses a term
 HELD_OUT = 0.3
@@ -254,7 +255,7 @@ def hydraulics_design(w: Windows, terms: Terms, plant: EhaParams) -> tuple[np.nd
     """
     ue = w.block(valve_command(w.u_full, terms, w.tau))
     pm = 0.5 * (w.pl[:, 1:] + w.pl[:, :-1])
-    vh = np.sqrt(np.maximum(plant.P_s - pm * np.sign(ue[:, :-1]), 0.0)) * ue[:, :-1]
+    vh = input_factor(pm, ue[:, :-1], plant, floor=0.0) * ue[:, :-1]
     ivalve = np.concatenate([np.zeros((vh.shape[0], 1)), np.cumsum(vh, axis=1) * w.tau], axis=1)
     X = np.stack([-_cumtrapz(w.pl, w.tau), ivalve, np.broadcast_to(w.t, w.pl.shape)], axis=-1)
     target = w.pl - w.pl[:, :1] + plant.h_c * (w.y - w.y[:, :1])

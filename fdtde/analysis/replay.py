@@ -221,7 +221,7 @@ def replay(
     tau = uniform_period(run, path)
     est = estimator_of(run, model, explicit=preset is not None)
     ref = reference_of(run, tau)
-    pl = run["p1"] - run["p2"]
+    pl = model.plant.load_pressure(run["p1"], run["p2"])
     out: dict[str, Any] = {"mode": mode, "model": model.name, "controllers": {}, "traces": {}, "time": run.time}
     if mode == "shadow":
         for name in controllers:

@@ -26,6 +26,7 @@ from fdtde.detect.leakage import LeakageDetector
 from fdtde.detect.threshold import ThresholdDetector
 from fdtde.calibration.thresholds import WindowMaxima, threshold_from_maxima
 from fdtde.estimation.lumped_tde import ResidualEstimator
+from fdtde.estimation.modelfit import FLOOR as MODEL_FLOOR
 from fdtde.estimation.residual import Residual
 from fdtde.io.chunks import LogChunks
 from fdtde.io.run import Run
@@ -156,6 +157,7 @@ def calibrate_runs(
     repair: bool = False,
     salvage: bool = False,
     diagnosis: DiagnosisSettings | None = None,
+    min_model_fit: float | None = MODEL_FLOOR,
 ) -> Calibration:
     """Calibrate a detector on healthy logs (paths or runs): residuals, fit, threshold, the bank.
 
@@ -183,6 +185,10 @@ def calibrate_runs(
     diagnosis : DiagnosisSettings, optional
         The diagnosis bank's settings: its threshold is learned with them, and they are stored in
         the calibration for every later diagnosis (default the defaults).
+    min_model_fit : float or None
+        Refuse when the preset's model explains less of the healthy logs than this R²
+        (:mod:`fdtde.estimation.modelfit`, default its ``FLOOR``); None measures and stores the
+        figure without refusing.
 
     Returns
     -------
@@ -191,7 +197,8 @@ def calibrate_runs(
     Raises
     ------
     CalibrationError
-        A log whose metadata says it is faulty, logs of different models, too little data.
+        A log whose metadata says it is faulty, logs of different models, too little data, a
+        model that does not describe the logs (R² below ``min_model_fit``).
     """
     from fdtde._util.files import sha256_of
     from fdtde.detect.factory import make_detector
@@ -234,6 +241,7 @@ def calibrate_runs(
         records.append(
             HealthyLog(log, model, estimator or estimator_of(log, model, explicit=chosen is not None), path=path)
         )
+    fit = check_model_fit(records, min_r2=min_model_fit, settle_s=(settings or CalibrationSettings()).settle_s)
     det = make_detector(detector) if isinstance(detector, str) else detector
     diagnosis = diagnosis or DiagnosisSettings()
     cal = calibrate_residuals(HealthyRecords(records), [], settings or CalibrationSettings(), det, diagnosis=diagnosis)
@@ -250,6 +258,7 @@ def calibrate_runs(
         }
         for r in records
     ]
+    cal.model_fit = fit
     cal.bank = calibrate_bank(
         [r.raw() for r in records],
         records[0].model.plant,
@@ -261,6 +270,56 @@ def calibrate_runs(
     if cal.envelope is not None:
         cal.envelope = replace(cal.envelope, profiles=tuple(sorted({i["profile"] for i in cal.inputs if i["profile"]})))
     return cal
+
+
+def check_model_fit(records: Sequence[Any], *, min_r2: float | None, settle_s: float) -> dict[str, Any]:
+    """The model-fit figure of healthy records (:func:`fdtde.estimation.modelfit.model_fit`), refused below ``min_r2``.
+
+    Parameters
+    ----------
+    records : sequence of HealthyLog
+        The healthy logs with their model.
+    min_r2 : float or None
+        The floor (None: measure only).
+    settle_s : float
+        Settling time [s].
+
+    Returns
+    -------
+    dict
+        ``r2`` (pooled), ``per_log``, ``floor``, ``windows``, ``duration_s``, ``equation``.
+
+    Raises
+    ------
+    CalibrationError
+        The pooled R² is below ``min_r2``.
+    """
+    from fdtde.estimation.modelfit import ModelFit, model_fit
+
+    fits = [model_fit(iter(r), r.model.plant, settle_s=settle_s) for r in records]
+    pooled = ModelFit.pooled(fits)
+    model = records[0].model
+    doc = {
+        "equation": "pressure, flow form",
+        "r2": _finite(pooled.r2),
+        "per_log": [_finite(f.r2) for f in fits],
+        "floor": min_r2,
+        "windows": pooled.windows,
+        "duration_s": pooled.duration_s,
+    }
+    if min_r2 is not None and not pooled.r2 >= min_r2:
+        worst = int(np.nanargmin([f.r2 for f in fits])) if any(np.isfinite(f.r2) for f in fits) else 0
+        raise CalibrationError(
+            f"preset {model.name!r} does not describe these logs: its model explains R² = {pooled.r2:.3g} of "
+            f"the healthy pressure dynamics over {pooled.windows} windows (floor {min_r2:g}; worst "
+            f"{records[worst].path or 'log ' + str(worst)}: {fits[worst].r2:.3g}); every threshold built on it "
+            "would measure model error — identify this actuator (`fdtde identify`) and calibrate with that preset",
+        )
+    return doc
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if np.isfinite(x) else None
 
 
 def calibrate_bank(

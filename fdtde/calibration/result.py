@@ -32,10 +32,12 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+
+import numpy as np
 
 from fdtde._util.version import __version__
 from fdtde._util.atomic import write_text_atomic
@@ -44,6 +46,7 @@ from fdtde.detect.base import Detector
 from fdtde.detect.detection import Detection
 from fdtde.detect.leakage import LeakageDetector
 from fdtde.estimation.lumped_tde import ResidualEstimator
+from fdtde.estimation.modelfit import ModelFit, ModelFitStream
 from fdtde.estimation.residual import SETTLE_S, Residual, compute_residual
 from fdtde.io.chunks import LogChunks
 from fdtde.io.run import Run
@@ -277,6 +280,10 @@ class Calibration:
         The diagnosis bank's own threshold (None: no healthy log was long enough).
     diagnosis : DiagnosisSettings
         The diagnosis bank's settings, honoured by every diagnosis made with this calibration.
+    model_fit : dict
+        How much of the healthy logs the preset's model explains (:mod:`fdtde.estimation.modelfit`):
+        ``r2`` pooled over the logs, ``per_log``, ``floor``, ``windows``, ``duration_s`` (empty for a
+        calibration of residuals alone, or a file older than the figure).
     software_version, created : str
         Which fdtde made it, and when.
     """
@@ -293,6 +300,7 @@ class Calibration:
     sizer: dict[str, Any] = field(default_factory=dict)
     bank: BankThreshold | None = None
     diagnosis: DiagnosisSettings = field(default_factory=DiagnosisSettings)
+    model_fit: dict[str, Any] = field(default_factory=dict)
     software_version: str = __version__
     created: str = field(default_factory=lambda: _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"))
 
@@ -444,19 +452,32 @@ class Calibration:
             sizer=sizer,
             keep_series=keep_series,
         )
+        fit = ModelFitStream(self.preset.plant, settle_s=self.settle_s)
         if isinstance(run, Residual):
             stream.push(run)
+            fit.push(run)
         else:
             rs = ResidualStream(self.preset, self.estimator, path=path)
             for chunk in chunks_of(run) if isinstance(run, Run) else run:
-                cols = stream.push(rs.push(chunk))
+                res = rs.push(chunk)
+                cols = stream.push(res)
+                fit.push(res)
                 if on_chunk is not None:
                     on_chunk(chunk, cols)
-        return stream.result(
+        det = stream.result(
             fault=fault,
             healthy_in_metadata=None if healthy is None else bool(healthy),
             input=None if path is None else str(path),
         )
+        return self._with_model_fit(det, fit.result())
+
+    def _with_model_fit(self, det: Detection, fit: ModelFit) -> Detection:
+        """The detection with the log's model-fit figure, marked when much worse than calibration's."""
+        ref = self.model_fit.get("r2") if self.model_fit else None
+        doc: dict[str, Any] = fit.to_dict() | {"r2": fit.r2 if np.isfinite(fit.r2) else None}
+        doc["calibration_r2"] = ref
+        doc["worse_than_calibration"] = bool(ref is not None and fit.worse_than(float(ref)))
+        return replace(det, model_fit=doc)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary: what the calibration file holds (format :data:`FORMAT`)."""
@@ -475,6 +496,7 @@ class Calibration:
             "sizer": self.sizer,
             "bank": self.bank.to_dict() if self.bank is not None else {},
             "diagnosis": self.diagnosis.to_dict(),
+            "model_fit": self.model_fit,
             "software_version": self.software_version,
             "created": self.created,
         }
@@ -524,6 +546,7 @@ def load_calibration(path: str | Path) -> Calibration:
             sizer=d.get("sizer", {}),
             bank=BankThreshold.from_dict(d.get("bank")),
             diagnosis=DiagnosisSettings.from_dict(d.get("diagnosis")),
+            model_fit=dict(d.get("model_fit") or {}),
             software_version=d["software_version"],
             created=d["created"],
         )

@@ -78,6 +78,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="a setting of the diagnosis bank, saved in the calibration (repeatable; e.g. min_score=50, "
         "window_s=4; every name: docs/diagnosis.md)",
     )
+    p.add_argument(
+        "--min-model-fit",
+        type=_r2_floor,
+        default=0.5,
+        metavar="R2",
+        help="refuse (exit 4) when the preset's model explains less of the healthy logs than this R^2 of "
+        "its pressure equation (default 0.5; 'off' measures and stores it without refusing)",
+    )
     p.add_argument("--json", action="store_true", help="print the calibration as JSON")
     add_estimator_args(p)
     add_input_args(p)
@@ -102,6 +110,7 @@ def run(args: argparse.Namespace) -> int:
         preset=args.preset,
         estimator=estimator(args),
         diagnosis=_diagnosis_settings(args.diagnosis),
+        min_model_fit=args.min_model_fit,
     )
     cal.save(args.output)
     import sys
@@ -113,9 +122,37 @@ def run(args: argparse.Namespace) -> int:
         args,
         cal.to_dict() | {"warnings": warnings},
         f"wrote {args.output}: mu = {cal.mu:.4g} ({args.detector}, {cal.method}, "
-        f"{cal.healthy.n_runs} healthy run(s), {cal.healthy.duration_s:.0f} s)",
+        f"{cal.healthy.n_runs} healthy run(s), {cal.healthy.duration_s:.0f} s)\n" + model_fit_line(cal),
     )
     return salvage_exit([r.report for r in runs])
+
+
+def _r2_floor(text: str) -> float | None:
+    """``--min-model-fit``: an R² or ``off``."""
+    if text.strip().lower() in ("off", "none"):
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an R^2 or 'off', got {text!r}") from None
+
+
+def model_fit_line(cal: object) -> str:
+    """One line: how much of the healthy logs the calibration's model explains."""
+    fit = getattr(cal, "model_fit", None) or {}
+    if not fit:
+        return "model fit: not measured (a calibration of residuals alone, or an older file)"
+    r2 = fit.get("r2")
+    logs = fit.get("per_log") or []
+    worst = min((v for v in logs if v is not None), default=None)
+    floor = fit.get("floor")
+    return (
+        f"model fit: preset {cal.preset.name!r} explains R^2 = "  # type: ignore[attr-defined]
+        f"{'n/a' if r2 is None else format(r2, '.3f')} of the healthy pressure dynamics "
+        f"({fit.get('windows', 0)} windows, {fit.get('duration_s', 0):.0f} s"
+        + (f"; worst log {worst:.3f}" if worst is not None and len(logs) > 1 else "")
+        + (f"; floor {floor:g})" if floor is not None else "; not checked against a floor)")
+    )
 
 
 def _diagnosis_settings(pairs: list[str]) -> dict[str, float]:

@@ -147,3 +147,18 @@ def emit(args: argparse.Namespace, result: dict[str, Any], text: str) -> None:
         print(json.dumps(result, indent=2, allow_nan=False, default=float))
     else:
         print(text)
+
+
+def model_fit_text(fit: dict | None) -> str:
+    """One line: how much of a log the calibration's model explains, marked when much worse than calibration's."""
+    if not fit or fit.get("r2") is None:
+        return "model fit: not measured (too short a log)"
+    ref = fit.get("calibration_r2")
+    text = f"model fit: R^2 = {fit['r2']:.3f} of the pressure dynamics ({fit.get('windows', 0)} windows"
+    text += f"; calibration {ref:.3f})" if ref is not None else "; the calibration did not measure it)"
+    if fit.get("worse_than_calibration"):
+        text += (
+            " -- MUCH WORSE THAN CALIBRATION: the model does not describe this log as it did the healthy "
+            "ones; its alarms (or their absence) rest on model error"
+        )
+    return text

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from fdtde.cli.common import add_input_args, emit, input_options, salvage_exit
+from fdtde.cli.common import add_input_args, emit, input_options, model_fit_text, salvage_exit
 
 NAME = "detect"
 HELP = "raise alarms on a log against a calibration"
@@ -38,7 +38,7 @@ def run(args: argparse.Namespace) -> int:
     if args.output:
         output_format(args.output)
     cal = api.load_calibration(args.calibration)
-    log = api.open_log(args.log, **input_options(args))
+    log = api.open_log(args.log, preset=cal.preset, **input_options(args))  # a map reads with its model
     # read, detected and written chunk by chunk: memory does not grow with the log
     if args.output:
         with SeriesWriter(args.output) as w:
@@ -74,5 +74,6 @@ def run(args: argparse.Namespace) -> int:
     frac = doc["outside_envelope_fraction"]
     if frac:
         text += f"\n  {frac:.2%} of the log is outside the calibration's operating envelope"
+    text += "\n  " + model_fit_text(r.model_fit)
     emit(args, doc, text)
     return salvage_exit([log.report])

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from fdtde.cli.common import add_input_args, emit, input_options, positive, salvage_exit
+from fdtde.cli.common import add_input_args, emit, input_options, model_fit_text, positive, salvage_exit
 
 NAME = "diagnose"
 HELP = "tell which fault a log's alarm is, and its size"
@@ -39,8 +39,9 @@ def run(args: argparse.Namespace) -> int:
     from fdtde import api
 
     cal = api.load_calibration(args.calibration)
-    log = api.open_log(args.log, **input_options(args))
-    d = cal.diagnose(log, window_s=args.window, path=args.log)
+    log = api.open_log(args.log, preset=cal.preset, **input_options(args))  # a map reads with its model
+    det = cal.evaluate(log, path=args.log, keep_series=False)
+    d = cal.diagnose(log, window_s=args.window, path=args.log, detection=det)
     lines = [
         f"{args.log}: {d.diagnosis.upper()}"
         + (
@@ -51,9 +52,10 @@ def run(args: argparse.Namespace) -> int:
             else ""
         ),
         f"  {d.reason}",
+        "  " + model_fit_text(det.model_fit),
     ]
     for c in d.candidates[:4]:
         lo, hi = c.size_ci95
         lines.append(f"  {c.fault:22s} size {c.size:.3g} [{lo:.3g}, {hi:.3g}] {c.unit:15s} score {c.score:.1f}")
-    emit(args, d.to_dict(), "\n".join(lines))
+    emit(args, d.to_dict() | {"model_fit": det.model_fit}, "\n".join(lines))
     return salvage_exit([log.report])

@@ -53,6 +53,13 @@ def run(args: argparse.Namespace) -> int:
     from fdtde._util.errors import IdentificationError
 
     result = api.identify(log, preset=args.preset, window_s=args.window)
+    if result.refused and not result.physical:
+        raise IdentificationError(
+            f"identification refused: {result.refused[0]}; a non-physical model is not written, "
+            "even with --force (the log may not excite the actuator, or the base preset's kind "
+            "may not be this actuator's: see docs/bench-logs.md)",
+            path=args.log,
+        )
     if result.refused and not args.force:
         raise IdentificationError(
             f"identification refused: {result.refused[0]}"

@@ -37,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
     p = load_preset(args.name)
     doc = p.to_dict()
     lines = [f"{p.name}: {p.description}", "plant (normalized, what controllers and estimators assume):"]
-    lines += [f"  {k:7s} = {v:.6g}" for k, v in p.plant.to_dict().items()]
+    lines += [f"  {k:10s} = {v if isinstance(v, str) else format(v, '.6g')}" for k, v in p.plant.to_dict().items()]
     lines += ["sensors:"] + [f"  {k:18s} = {v:.6g}" for k, v in p.sensors.to_dict().items()]
     if p.bench is not None:
         phys = p.bench.physical(p.plant)
@@ -47,5 +47,13 @@ def run(args: argparse.Namespace) -> int:
         lines += ["  physical: " + ", ".join(f"{k} = {v:.4g}" for k, v in phys.items())]
         lines += [f"linearized at y = 0, P1 = P2 = P_s/2, {p.bench.op_speed * 1e3:g} mm/s (against the preset):"]
         lines += [f"  {k:4s} = {v:.6g}   (preset {getattr(p.plant, k):.6g})" for k, v in lin.items()]
+    if p.identification is not None:
+        ident = p.identification
+        lines += [f"identified from {len(ident.get('runs', []))} runs ({ident.get('method', '')}):"]
+        for k, ci in dict(ident.get("ci95", {})).items():
+            lines += [f"  {k:10s} 95 % interval [{ci[0]:.4g}, {ci[1]:.4g}]"]
+        for k, v in dict(ident.get("held_out_r2", {})).items():
+            lines += [f"  held-out R² {k}: {v:.3f}"]
+        lines += [f"  not identified: {n}" for n in ident.get("not_identified", [])]
     emit(args, doc, "\n".join(lines))
     return 0

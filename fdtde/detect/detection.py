@@ -129,6 +129,9 @@ class Detection:
         What the log's metadata says.
     input : str, optional
         The log's path.
+    model_fit : dict, optional
+        How much of this log the calibration's model explains (:mod:`fdtde.estimation.modelfit`):
+        ``r2``, ``windows``, ``calibration_r2`` and ``worse_than_calibration``.
     """
 
     detector: str
@@ -148,6 +151,7 @@ class Detection:
     fault: dict[str, Any] | None = None
     healthy_in_metadata: bool | None = None
     input: str | None = None
+    model_fit: dict[str, Any] | None = None
 
     def _series(self) -> DetectionSeries:
         if self.series is None:
@@ -253,6 +257,7 @@ class Detection:
             "samples": int(self.samples),
             "outside_envelope_fraction": self.outside_envelope_fraction,
             "alarms_outside_calibration": int(np.count_nonzero(self.alarm_outside_calibration)),
+            "model_fit": self.model_fit,
         }
 
     def to_dataframe(self) -> pd.DataFrame:

@@ -43,6 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fdtde.model.params import EhaParams
+from fdtde.model.plant import input_factor
 
 if TYPE_CHECKING:  # pragma: no cover
     from fdtde.io.run import Run
@@ -120,7 +121,7 @@ def residual_equations(
     win = max(7, int(round(SG_S / tau)) | 1)
     v = savgol_filter(y, win, 3, deriv=1, delta=tau)
     a = savgol_filter(y, win, 3, deriv=2, delta=tau)
-    pl = p1 - p2
+    pl = plant.load_pressure(p1, p2)
     plf = savgol_filter(pl, win, 2)
     dpl = savgol_filter(pl, win, 2, deriv=1, delta=tau)
     d = int(command_delay)
@@ -129,7 +130,7 @@ def residual_equations(
     ue = np.sign(ud) * np.maximum(np.abs(ud) - o, 0.0) if o > 0 else ud
     # the valve acts on the command held over each period: centre it like the derivatives
     ue = 0.5 * (ue + np.concatenate([ue[:1], ue[:-1]]))
-    sq = np.sqrt(np.maximum(plant.P_s - plf * np.sign(ue), 0.01 * plant.P_s))
+    sq = input_factor(plf, ue, plant)
     b = plant.g_b + plant.k_f + plant.f_c
     r_m = a - plant.g_a * plf + b * v
     r_h = dpl + plant.h_b * plf + plant.h_c * v - plant.h_a * sq * ue

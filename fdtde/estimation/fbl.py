@@ -3,7 +3,8 @@
 With ``ξ = y`` and states ``x = [y, ẏ, P_L]``:
 
 * ``L_φ³ξ = −g_b·(g_a·x3 − g_b·x2) − g_a·(h_b·x3 + h_c·x2)`` (the drift of ``ψ3``);
-* ``L_φ L_φ²ξ = g_a·h_a·√(P_s − x3·sign(u))`` (the input gain);
+* ``L_φ L_φ²ξ = g_a·h_a·√(P_s − x3·sign(u))`` (the input gain; ``g_a·h_a``, a constant, for a
+  pump-controlled plant whose input is the motor speed);
 * ``v = L_φ³ξ + L_φ L_φ²ξ·u`` (eq. 16), with ``u`` through the valve's dead band when
   the model states one (``overlap_v``, not in the paper);
 * the model acceleration ``ψ3 = g_a·x3 − g_b·x2`` (``L_φ²ξ``), used when ``ψ3`` is
@@ -21,7 +22,7 @@ import math
 import numba as nb
 import numpy as np
 
-from fdtde.model.params import I_GA, I_GB, I_HA, I_HB, I_HC, I_OVL, I_PS
+from fdtde.model.params import I_GA, I_GB, I_HA, I_HB, I_HC, I_OVL, I_PS, I_PUMP
 from fdtde.model.plant import effective_command
 
 GAIN_FLOOR = 0.01
@@ -51,7 +52,7 @@ def drift(x2: float, x3: float, p: np.ndarray) -> float:
 
 @nb.njit(cache=True, inline="always")
 def valve_gain(x3: float, u_sign: float, p: np.ndarray) -> float:
-    """``h_a·√(P_s − x3·sign(u))`` of the pressure equation, argument floored at ``GAIN_FLOOR·P_s``.
+    """``h_a·√(P_s − x3·sign(u))`` of the pressure equation, argument floored at ``GAIN_FLOOR·P_s``; ``h_a`` for a pump.
 
     Parameters
     ----------
@@ -66,6 +67,8 @@ def valve_gain(x3: float, u_sign: float, p: np.ndarray) -> float:
     -------
     float
     """
+    if p[I_PUMP] > 0.0:  # a pump's flow h_a·u does not depend on the load pressure
+        return p[I_HA]
     a = p[I_PS] - x3 * u_sign
     floor = GAIN_FLOOR * p[I_PS]
     return p[I_HA] * math.sqrt(a if a > floor else floor)

@@ -281,7 +281,7 @@ class ResidualStream:
             Time stamps that are not uniform (also across the boundary with the previous chunk).
         """
         self._check(run)
-        pl = run["p1"] - run["p2"]
+        pl = self.model.plant.load_pressure(run["p1"], run["p2"])
         assert self.dt is not None  # set by _check on the first chunk
         out = self.estimator.run_chunk(self._state, run["y"], pl, run["u"], params=self._params, dt=self.dt)
         res = Residual(

@@ -25,7 +25,7 @@ def open_log(
     path: str | Path,
     *,
     map: Any = None,
-    preset: str | None = None,
+    preset: Any = None,
     repair: bool = False,
     salvage: bool = False,
     samples: int = CHUNK_SAMPLES,

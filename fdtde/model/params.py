@@ -32,17 +32,49 @@ PLANT_FIELDS = (
     "u_max",
     "stroke",
     "overlap_v",
+    "area_ratio",
+    "charge_p",
+    "load_k",
+    "load_y",
 )
-I_GA, I_GB, I_HA, I_HB, I_HC, I_KT, I_PS, I_FC, I_FEXT, I_KF, I_QLI, I_ALPHA, I_UMAX, I_STROKE, I_OVL = range(
-    len(PLANT_FIELDS)
-)
+(
+    I_GA,
+    I_GB,
+    I_HA,
+    I_HB,
+    I_HC,
+    I_KT,
+    I_PS,
+    I_FC,
+    I_FEXT,
+    I_KF,
+    I_QLI,
+    I_ALPHA,
+    I_UMAX,
+    I_STROKE,
+    I_OVL,
+    I_AR,
+    I_PC,
+    I_LK,
+    I_LY,
+) = range(len(PLANT_FIELDS))
 I_HD = len(PLANT_FIELDS)  # derived h_d = h_a / k_t, appended by pack()
-N_PACKED = I_HD + 1
+I_PUMP = I_HD + 1  # 1.0 for a pump-controlled plant (kind = "pump"), else 0.0
+N_PACKED = I_PUMP + 1
+
+#: the plant kinds a preset's ``[plant] kind`` may name: the paper's valve-controlled eq. (6),
+#: the bench-grade valve-controlled plant (a ``[bench]`` table), a pump-controlled EHA
+KINDS = ("eq6", "bench", "pump")
 
 
 @dataclass(frozen=True)
 class EhaParams:
     """Parameters of the third-order EHA model, eq. (6)-(8), in SI units.
+
+    The same normalized form describes a valve-controlled EHA (``kind`` ``eq6`` or ``bench``:
+    the input gain is ``h_a·√(P_s − P_L·sign u)``) and a pump-controlled one (``kind = "pump"``:
+    a motor-driven fixed-displacement pump, the input is the motor speed and the input gain is the
+    constant ``h_a = h_d·D_p``); see docs/model.md, "Pump-controlled".
 
     Attributes
     ----------
@@ -69,6 +101,19 @@ class EhaParams:
         ``sign(u)·max(|u| − overlap_v, 0)``. 0 (eq. 6, the paper's) is an ideal valve; a bench
         preset states its valve's overlap (data sheet or ``fdtde identify``), and the control
         law adds it back (:func:`fdtde.estimation.fbl.invert`).
+    area_ratio : float
+        ``A_B/A_A`` of a single-rod cylinder (1: double rod, the paper's): the load pressure is
+        ``P_L = P_A − area_ratio·P_B`` (force over the cap-side area).
+    charge_p : float
+        Pump-controlled: the charge (pre-charge) pressure the low-pressure chamber sits at [Pa].
+    load_k, load_y : float
+        A position-dependent external load per unit mass: ``load_k·max(y − load_y, 0)``
+        [N/(kg·m)] beyond the travel ``load_y`` [m] (0: none, the paper's).
+    kind : str
+        ``eq6``, ``bench`` or ``pump`` (:data:`KINDS`). For ``pump``: ``u`` is the motor speed in
+        the log's unit (rpm on the shipped ``real-eha``), ``k_t`` the pump's flow per unit of it
+        (``D_p·η_v``), ``h_a = h_d·k_t``, ``u_max`` the speed limit and ``P_s`` the relief pressure
+        (the highest a chamber can reach; it bounds plausibility, not the flow).
     """
 
     g_a: float
@@ -86,9 +131,18 @@ class EhaParams:
     u_max: float = 10.0
     stroke: float = 0.025
     overlap_v: float = 0.0
+    area_ratio: float = 1.0
+    charge_p: float = 0.0
+    load_k: float = 0.0
+    load_y: float = 0.0
+    kind: str = "eq6"
 
     def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise UsageError(f"plant kind must be one of {', '.join(KINDS)}, got {self.kind!r}")
         for f in fields(self):
+            if f.name == "kind":
+                continue
             v = getattr(self, f.name)
             if not np.isfinite(v):
                 raise UsageError(f"plant parameter {f.name} = {v} is not finite")
@@ -97,6 +151,19 @@ class EhaParams:
                 raise UsageError(f"plant parameter {name} must be positive, got {getattr(self, name)}")
         if not 0.0 <= self.overlap_v < self.u_max:
             raise UsageError(f"plant parameter overlap_v must be in [0, u_max), got {self.overlap_v}")
+        if not 0.0 < self.area_ratio <= 1.0:
+            raise UsageError(f"plant parameter area_ratio (A_B/A_A) must be in (0, 1], got {self.area_ratio}")
+
+    @property
+    def pump(self) -> bool:
+        """True for a pump-controlled plant (``kind = "pump"``)."""
+        return self.kind == "pump"
+
+    def load_pressure(self, p1: Any, p2: Any) -> Any:
+        """``P_L = P_A − area_ratio·P_B`` from the chamber pressures (floats or arrays) [Pa]."""
+        if self.area_ratio == 1.0:
+            return p1 - p2
+        return p1 - self.area_ratio * p2
 
     @property
     def h_d(self) -> float:
@@ -113,7 +180,7 @@ class EhaParams:
         """
         return [
             f"{k} = {getattr(self, k):.3g} is negative"
-            for k in ("g_b", "h_b", "h_c", "k_f", "f_c")
+            for k in ("g_b", "h_b", "h_c", "k_f", "f_c", "load_k")
             if getattr(self, k) < 0
         ]
 
@@ -123,18 +190,21 @@ class EhaParams:
         for i, name in enumerate(PLANT_FIELDS):
             v[i] = getattr(self, name)
         v[I_HD] = self.h_d
+        v[I_PUMP] = 1.0 if self.pump else 0.0
         return v
 
     @classmethod
-    def from_packed(cls, v: np.ndarray) -> "EhaParams":
-        """Inverse of :meth:`pack` (``h_d`` is derived, not read)."""
-        return cls(**{name: float(v[i]) for i, name in enumerate(PLANT_FIELDS)})
+    def from_packed(cls, v: np.ndarray, *, kind: str | None = None) -> "EhaParams":
+        """Inverse of :meth:`pack` (``h_d`` is derived, not read; ``kind`` ``eq6`` or ``pump`` from the flag)."""
+        if kind is None:
+            kind = "pump" if v.shape[-1] > I_PUMP and v[I_PUMP] > 0.0 else "eq6"
+        return cls(**{name: float(v[i]) for i, name in enumerate(PLANT_FIELDS)}, kind=kind)
 
-    def to_dict(self) -> dict[str, float]:
+    def to_dict(self) -> dict[str, Any]:
         """Plain dictionary of every field."""
         return dataclasses.asdict(self)
 
-    def replace(self, **changes: float) -> "EhaParams":
+    def replace(self, **changes: Any) -> "EhaParams":
         """Return a copy with some fields changed."""
         return dataclasses.replace(self, **changes)
 
@@ -189,6 +259,9 @@ class Preset:
     controllers : dict, optional
         ``[controllers.NAME]`` tables of gains (as in a gains file): this plant's tuning, used
         when no gains file is given; a gains file overrides them key by key.
+    identification : dict, optional
+        An ``[identification]`` table: how the numbers were found (``method``, ``runs``,
+        ``ci95``, ``held_out_r2``, ``not_identified``), shown by ``fdtde preset show``.
     """
 
     name: str
@@ -199,6 +272,7 @@ class Preset:
     bench: Any = None
     estimator: Any = None
     controllers: Any = None
+    identification: Any = None
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dictionary for logs and calibration files."""
@@ -215,6 +289,8 @@ class Preset:
             d["estimator"] = dict(self.estimator)
         if self.controllers is not None:
             d["controllers"] = {k: dict(v) for k, v in self.controllers.items()}
+        if self.identification is not None:
+            d["identification"] = dict(self.identification)
         return d
 
     def gains(self, config: dict[str, Any] | None = None) -> dict[str, Any]:

@@ -4,7 +4,10 @@ State ``x = [y, ẏ, P_L]`` (m, m/s, Pa). The Coulomb term uses ``tanh(x2)``
 (Remark 2). Every square root is taken of a non-negative number or as a signed
 root, so no state produces NaN: the valve term is
 ``h_a·u·ssqrt(P_s − sign(u)·P_L)`` with ``ssqrt(a) = sign(a)·√|a|`` (flow reverses
-when the load pressure exceeds the supply, as through a real orifice).
+when the load pressure exceeds the supply, as through a real orifice). A pump-controlled
+plant (``kind = "pump"``, the packed flag ``I_PUMP``) has no orifice: its flow is ``h_a·u`` with
+``u`` the motor speed (:func:`flow_factor`), and its load may depend on position
+(``load_k``, ``load_y``).
 """
 
 from __future__ import annotations
@@ -14,7 +17,24 @@ import math
 import numba as nb
 import numpy as np
 
-from fdtde.model.params import I_OVL, I_FC, I_FEXT, I_GA, I_GB, I_HA, I_HB, I_HC, I_HD, I_KF, I_PS, I_QLI, EhaParams
+from fdtde.model.params import (
+    I_FC,
+    I_FEXT,
+    I_GA,
+    I_GB,
+    I_HA,
+    I_HB,
+    I_HC,
+    I_HD,
+    I_KF,
+    I_LK,
+    I_LY,
+    I_OVL,
+    I_PS,
+    I_PUMP,
+    I_QLI,
+    EhaParams,
+)
 
 
 @nb.njit(cache=True, inline="always")
@@ -30,11 +50,32 @@ def sgn(a: float) -> float:
 
 
 @nb.njit(cache=True, inline="always")
-def mismatched_disturbance(x2: float, p: np.ndarray) -> float:
-    """``d1 = −k_f·x2 − f_c·tanh(x2) − F_ext``, eq. (8) with Remark 2.
+def position_load(x1: float, p: np.ndarray) -> float:
+    """The position-dependent load per unit mass ``load_k·max(x1 − load_y, 0)`` [m/s²] (0 in eq. 8).
 
     Parameters
     ----------
+    x1 : float
+        Position [m].
+    p : ndarray
+        Packed plant parameters.
+
+    Returns
+    -------
+    float
+    """
+    e = x1 - p[I_LY]
+    return p[I_LK] * e if e > 0.0 else 0.0
+
+
+@nb.njit(cache=True, inline="always")
+def mismatched_disturbance(x1: float, x2: float, p: np.ndarray) -> float:
+    """``d1 = −k_f·x2 − f_c·tanh(x2) − F_ext − load_k·max(x1 − load_y, 0)``, eq. (8) with Remark 2.
+
+    Parameters
+    ----------
+    x1 : float
+        Position [m] (only the position-dependent load reads it).
     x2 : float
         Velocity [m/s].
     p : ndarray
@@ -45,7 +86,30 @@ def mismatched_disturbance(x2: float, p: np.ndarray) -> float:
     float
         [m/s²]
     """
-    return -p[I_KF] * x2 - p[I_FC] * math.tanh(x2) - p[I_FEXT]
+    return -p[I_KF] * x2 - p[I_FC] * math.tanh(x2) - p[I_FEXT] - position_load(x1, p)
+
+
+@nb.njit(cache=True, inline="always")
+def flow_factor(x3: float, ue: float, p: np.ndarray) -> float:
+    """What multiplies ``h_a·u`` in the pressure equation: ``ssqrt(P_s − sign(u)·P_L)`` or 1 (pump).
+
+    Parameters
+    ----------
+    x3 : float
+        Load pressure [Pa].
+    ue : float
+        Effective command (after the dead band).
+    p : ndarray
+        Packed plant parameters.
+
+    Returns
+    -------
+    float
+        [Pa^½] for a valve; 1 for a pump (its flow does not depend on the load pressure).
+    """
+    if p[I_PUMP] > 0.0:
+        return 1.0
+    return ssqrt(p[I_PS] - sgn(ue) * x3)
 
 
 @nb.njit(cache=True, inline="always")
@@ -115,22 +179,24 @@ def rhs(x1: float, x2: float, x3: float, u: float, ct: float, p: np.ndarray):
     tuple of float
         ``(ẋ1, ẋ2, ẋ3)``.
     """
-    d1 = mismatched_disturbance(x2, p)
+    d1 = mismatched_disturbance(x1, x2, p)
     dx2 = p[I_GA] * x3 - p[I_GB] * x2 + d1
     ue = effective_command(u, p)
-    valve = p[I_HA] * ue * ssqrt(p[I_PS] - sgn(ue) * x3)
+    valve = p[I_HA] * ue * flow_factor(x3, ue, p)
     dx3 = -p[I_HB] * x3 - p[I_HC] * x2 + valve + hydraulic_disturbance(x3, ct, p)
     return x2, dx2, dx3
 
 
 @nb.njit(cache=True, inline="always")
-def lumped_disturbance(x2: float, x3: float, ct: float, p: np.ndarray) -> float:
+def lumped_disturbance(x1: float, x2: float, x3: float, ct: float, p: np.ndarray) -> float:
     """True lumped disturbance ``δ = ḋ1 − g_b·d1 + g_a·Δ`` of Appendix A.
 
-    ``ḋ1 = −(k_f + f_c·(1 − tanh²x2))·ẋ2`` with the true acceleration ``ẋ2``.
+    ``ḋ1 = −(k_f + f_c·(1 − tanh²x2))·ẋ2 − load_k·ẋ1·[x1 > load_y]`` with the true acceleration ``ẋ2``.
 
     Parameters
     ----------
+    x1 : float
+        Position [m].
     x2 : float
         Velocity [m/s].
     x3 : float
@@ -145,10 +211,12 @@ def lumped_disturbance(x2: float, x3: float, ct: float, p: np.ndarray) -> float:
     float
         δ [m/s³]
     """
-    d1 = mismatched_disturbance(x2, p)
+    d1 = mismatched_disturbance(x1, x2, p)
     dx2 = p[I_GA] * x3 - p[I_GB] * x2 + d1
     th = math.tanh(x2)
     dd1 = -(p[I_KF] + p[I_FC] * (1.0 - th * th)) * dx2
+    if x1 > p[I_LY]:
+        dd1 -= p[I_LK] * x2
     return dd1 - p[I_GB] * d1 + p[I_GA] * hydraulic_disturbance(x3, ct, p)
 
 
@@ -201,8 +269,36 @@ def _derivatives_batch(x: np.ndarray, u: np.ndarray, ct: np.ndarray, p: np.ndarr
 def _delta_batch(x: np.ndarray, ct: np.ndarray, p: np.ndarray) -> np.ndarray:
     out = np.empty(x.shape[0])
     for i in range(x.shape[0]):
-        out[i] = lumped_disturbance(x[i, 1], x[i, 2], ct[i], p)
+        out[i] = lumped_disturbance(x[i, 0], x[i, 1], x[i, 2], ct[i], p)
     return out
+
+
+def input_factor(p_l: np.ndarray, ue: np.ndarray, params: EhaParams, floor: float = 0.01) -> np.ndarray:
+    """``√(P_s − P_L·sign u)`` (argument floored at ``floor·P_s``) for a valve, ones for a pump, per sample.
+
+    The array form of the factor that multiplies ``h_a·u`` (:func:`flow_factor`, and the
+    floored one of :func:`fdtde.estimation.fbl.valve_gain`), for the regressions of
+    identification and diagnosis.
+
+    Parameters
+    ----------
+    p_l : ndarray
+        Load pressure [Pa].
+    ue : ndarray
+        Effective command (its sign is what matters).
+    params : EhaParams
+        The model.
+    floor : float
+        Fraction of ``P_s`` the root's argument is floored at.
+
+    Returns
+    -------
+    ndarray
+    """
+    p_l = np.asarray(p_l, dtype=float)
+    if params.pump:
+        return np.ones(np.broadcast(p_l, np.asarray(ue)).shape)
+    return np.sqrt(np.maximum(params.P_s - p_l * np.sign(ue), floor * params.P_s))
 
 
 def derivatives(x: np.ndarray, u: np.ndarray, ct: np.ndarray | float, params: EhaParams) -> np.ndarray:

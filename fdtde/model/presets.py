@@ -14,7 +14,7 @@ from fdtde._util.errors import InputError, UsageError
 from fdtde._util.shipped import shipped_dir
 from fdtde._util.tomlfile import read_toml
 from fdtde.model.bench import bench_from_dict
-from fdtde.model.params import EhaParams, Preset, SensorParams
+from fdtde.model.params import KINDS, EhaParams, Preset, SensorParams
 
 
 #: keys of a preset's [estimator] table (validated where the estimator is built)
@@ -37,7 +37,7 @@ def _build(cls: type, table: dict[str, Any], where: str) -> Any:
     if unknown:
         raise InputError(f"unknown key(s) {', '.join(unknown)} (known: {', '.join(sorted(known))})", path=where)
     try:
-        return cls(**{k: float(v) for k, v in table.items()})
+        return cls(**{k: (str(v) if k == "kind" else float(v)) for k, v in table.items()})
     except TypeError as exc:
         raise InputError(f"incomplete table: {exc}", path=where) from None
     except (ValueError, UsageError) as exc:
@@ -66,6 +66,16 @@ def preset_from_dict(data: dict[str, Any], *, source: str) -> Preset:
     if "plant" not in data:
         raise InputError("no [plant] table", path=source)
     bench = None
+    plant_table = dict(data["plant"])
+    kind = str(plant_table.get("kind", "bench" if data.get("bench") is not None else "eq6"))
+    if kind not in KINDS:
+        raise InputError(f"[plant] kind must be one of {', '.join(KINDS)}, got {kind!r}", path=source)
+    if (kind == "bench") != (data.get("bench") is not None):
+        raise InputError(
+            '[plant] kind = "bench" goes with a [bench] table, and a [bench] table with kind "bench"',
+            path=source,
+        )
+    plant_table["kind"] = kind
     if data.get("bench") is not None:
         bench = bench_from_dict(dict(data["bench"]), source)
     estimator = None
@@ -88,12 +98,13 @@ def preset_from_dict(data: dict[str, Any], *, source: str) -> Preset:
     return Preset(
         name=str(data.get("name", Path(source).stem)),
         description=str(data.get("description", "")),
-        plant=_build(EhaParams, dict(data["plant"]), source),
+        plant=_build(EhaParams, plant_table, source),
         sensors=_build(SensorParams, dict(data.get("sensors", {})), source),
         source=source,
         bench=bench,
         estimator=estimator,
         controllers=controllers,
+        identification=dict(data["identification"]) if isinstance(data.get("identification"), dict) else None,
     )
 
 

@@ -15,6 +15,8 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from fdtde.model.params import I_AR, I_PC, I_PS, I_PUMP
+
 
 @nb.njit(cache=True, inline="always")
 def quantize(y: float, quantum: float) -> float:
@@ -55,6 +57,36 @@ def chamber_pressures(pl: np.ndarray, supply: float):
         ``(P1, P2)`` [Pa].
     """
     return 0.5 * (supply + pl), 0.5 * (supply - pl)
+
+
+@nb.njit(cache=True, inline="always")
+def chambers(pl: float, p: np.ndarray):
+    """Noise-free chamber pressures ``(P_A, P_B)`` of the load pressure ``pl`` for the packed model ``p``.
+
+    A valve-controlled plant: :func:`chamber_pressures`. A pump-controlled one (closed circuit with
+    a charge pressure ``charge_p`` kept on the low-pressure side by check valves): for ``P_L ≥ 0``
+    ``P_B = charge_p`` and ``P_A = P_L + area_ratio·charge_p``, else ``P_A = charge_p`` and
+    ``P_B = (charge_p − P_L)/area_ratio``; either way ``P_A − area_ratio·P_B = P_L``.
+
+    Parameters
+    ----------
+    pl : float
+        Load pressure [Pa].
+    p : ndarray
+        Packed model parameters.
+
+    Returns
+    -------
+    tuple of float
+        ``(P_A, P_B)`` [Pa].
+    """
+    if p[I_PUMP] > 0.0:
+        pc = p[I_PC]
+        r = p[I_AR]
+        if pl >= 0.0:
+            return pl + r * pc, pc
+        return pc, (pc - pl) / r
+    return 0.5 * (p[I_PS] + pl), 0.5 * (p[I_PS] - pl)
 
 
 def pressure_noise(seed: int, n_samples: int, std: float) -> np.ndarray:

@@ -46,6 +46,10 @@ MIGRATIONS: list[list[str]] = [
     [  # 4: the bench a log came from (a fleet's nightly.toml names several; '' for a single bench)
         "ALTER TABLE logs ADD COLUMN bench TEXT",
     ],
+    [  # 5: how much of the log the calibration's model explains, and whether much worse than calibration's
+        "ALTER TABLE logs ADD COLUMN model_fit_r2 REAL",
+        "ALTER TABLE logs ADD COLUMN model_fit_worse INTEGER",
+    ],
 ]
 SCHEMA_VERSION = len(MIGRATIONS)
 COLUMNS = (
@@ -73,6 +77,8 @@ COLUMNS = (
     "diagnosis_size",
     "diagnosis_unit",
     "bench",
+    "model_fit_r2",
+    "model_fit_worse",
 )
 
 

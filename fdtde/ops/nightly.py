@@ -245,6 +245,9 @@ def process_log(
         # alarms raised where the log left the calibration's operating envelope: counted apart
         "alarms_outside": (n_outside := int(det.alarm_outside_calibration.sum())),
         "outside_fraction": det.outside_envelope_fraction,
+        # how much of this log the calibration's model explains, and whether much worse than calibration's
+        "model_fit_r2": (det.model_fit or {}).get("r2"),
+        "model_fit_worse": bool((det.model_fit or {}).get("worse_than_calibration")),
     }
     if det.alarms > n_outside:  # an alarm inside the envelope: which fault, how big
         diag = cal.diagnose(log, path=str(path), detection=det)
@@ -483,6 +486,8 @@ def write_night(hist: History, cfg: NightlyConfig, night: str, cal: Calibration)
             r["ct_hat_std"],
             r["rms_error_mm"],
             r["rms_effort_v"],
+            r["model_fit_r2"],
+            "MUCH WORSE" if r["model_fit_worse"] else "",
         ]
         for r in ok
     ]
@@ -495,6 +500,12 @@ def write_night(hist: History, cfg: NightlyConfig, night: str, cal: Calibration)
         if worst
         else ""
     )
+    worse = [Path(r["path"]).name for r in ok if r["model_fit_worse"]]
+    if worse:
+        text += (
+            f" The calibration's model describes {len(worse)} log(s) much worse than the healthy ones it was "
+            f"calibrated on (column 'model fit R²': {', '.join(worse[:5])}): their results rest on model error."
+        )
     outside_alarms = sum(r["alarms_outside"] or 0 for r in ok)
     if outside_alarms:
         text += (
@@ -515,6 +526,8 @@ def write_night(hist: History, cfg: NightlyConfig, night: str, cal: Calibration)
                 "σ(Ĉ_t)",
                 "RMS error [mm]",
                 "RMS command [V]",
+                "model fit R²",
+                "against calibration",
             ],
             table,
             csv="logs.csv",

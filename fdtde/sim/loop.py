@@ -19,9 +19,9 @@ from fdtde.control.dispatch import controller_step
 from fdtde.estimation.lumped_tde import N_ESTATE, residual_step
 from fdtde.model.fault import leakage_coefficient
 from fdtde.model.faults import K_PBIAS, any_active, apply_eq6, drift_offset, external_leak_rate, level
-from fdtde.model.params import I_FEXT, I_PS
+from fdtde.model.params import I_AR, I_FEXT
 from fdtde.model.plant import lumped_disturbance, rk4_step
-from fdtde.model.sensors import chamber_pressures, quantize
+from fdtde.model.sensors import chambers, quantize
 
 # Recorded signals, axis 1 of the output array.
 SIGNALS = ("y", "p1", "p2", "u", "delta_hat", "psi1", "psi2", "psi3", "x1", "x2", "x3", "c_t", "delta")
@@ -175,12 +175,12 @@ def closed_loop(
                 y = quantize(x1 + drift_offset(t, fi), quantum)
             else:
                 y = quantize(x1, quantum)
-            p1, p2 = chamber_pressures(x3, p[I_PS])
+            p1, p2 = chambers(x3, p)
             if faulty:
                 p1 += level(t, fi, K_PBIAS)
             p1 += noise[i, k, 0]
             p2 += noise[i, k, 1]
-            pl = p1 - p2
+            pl = p1 - m[I_AR] * p2
             psi1, psi2, psi3, dhat = residual_step(es, est_settings, m, y, pl, u, tau)
             u = controller_step(
                 kernel_id, cs, gains, m, psi1, psi2, psi3, dhat, pl, ref[k, 0], ref[k, 1], ref[k, 2], ref[k, 3], tau
@@ -202,7 +202,7 @@ def closed_loop(
                 x2,
                 x3,
                 ct,
-                np.nan if faulty else lumped_disturbance(x2, x3, ct, p),
+                np.nan if faulty else lumped_disturbance(x1, x2, x3, ct, p),
                 cs,
             )
             for j in range(substeps):

@@ -84,7 +84,7 @@ class SimBatch:
             m = (
                 model
                 if model_params is None
-                else dataclasses.replace(model, plant=EhaParams.from_packed(model_params[i]))
+                else dataclasses.replace(model, plant=EhaParams.from_packed(model_params[i], kind=model.plant.kind))
             )
             out.append(
                 Residual(

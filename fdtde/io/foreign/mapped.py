@@ -102,6 +102,7 @@ def mapped_log(
 
     def signals_of(sig: dict[str, np.ndarray], ingest: dict) -> dict[str, np.ndarray]:
         out = {"y": sig["y"], "y_d": sig["y_d"], "u": sig["u"]}
+        out.update({k: v for k, v in sig.items() if k.startswith("aux_")})
         if not smap.needs_pressure_split:
             out["p1"], out["p2"] = sig["P1"], sig["P2"]
         else:
@@ -156,7 +157,7 @@ def open_mapped(
     path: str | Path,
     smap: SignalMap,
     *,
-    preset: str | None = None,
+    preset: Any = None,
     repair: bool = False,
     salvage: bool = False,
     report: LoadReport | None = None,
@@ -170,7 +171,7 @@ def open_mapped(
         The log (a file, or a rosbag2 bag directory).
     smap : SignalMap
         Its map.
-    preset : str, optional
+    preset : str or Preset, optional
         Model for the plausibility checks and the residual (default ``paper``).
     repair, salvage : bool
         As :func:`~fdtde.io.reader.load_log`.
@@ -184,12 +185,13 @@ def open_mapped(
     LogChunks
     """
     from fdtde.io.foreign.sources import read_sources, sniff
+    from fdtde.model.params import Preset
     from fdtde.model.presets import load_preset
 
     path = Path(path)
     report = report or LoadReport(path=str(path))
     report.map = smap.path
-    model = load_preset(preset or "paper")
+    model = preset if isinstance(preset, Preset) else load_preset(preset or "paper")
     if not salvage and path.is_file() and sniff(path) == "mcap":
         log = open_mapped_mcap(path, smap, model=model, repair=repair, report=report, samples=samples)
         if log is not None:

@@ -8,7 +8,7 @@ A map is a TOML file (examples in ``datasets/maps/``)::
     # CSV, MAT, TDMS: column = "t", scale = 1.0   (seconds = raw * scale + offset)
     period = 0.005               # optional: resample onto this period [s] (default: median spacing of y)
 
-    [signals.y]                  # one table per signal: y, y_d, P1, P2 (or P_L), u
+    [signals.y]                  # one table per signal: y, y_d, P1, P2 (or P_L), u, and any aux_NAME
     topic = "/eha/joint_states"  # MCAP topic; CSV, MAT and TDMS use column = "..." (TDMS: "group/channel")
     field = "position[0]"        # path inside the decoded message (MCAP only)
     scale = 1.0                  # SI value = raw * scale + offset
@@ -33,6 +33,9 @@ from fdtde._util.errors import InputError
 SIGNAL_NAMES = ("y", "y_d", "P1", "P2", "P_L", "u")
 _SIGNAL_KEYS = {"topic", "column", "field", "scale", "offset"}
 _TIME_KEYS = {"source", "column", "field", "topic", "scale", "offset", "period"}
+#: auxiliary signals (``aux_speed``, ``aux_current``...): read, converted and carried into the log
+#: beside the core ones, for identification and reports; no command needs them
+_AUX_RE = re.compile(r"^aux_[a-z0-9_]+$")
 _PATH_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\[\d+\])*(\.[A-Za-z_][A-Za-z0-9_]*(\[\d+\])*)*$")
 
 
@@ -137,9 +140,12 @@ def _build(data: dict, source: str) -> SignalMap:
         period=None if period is None else float(period),
     )
     sigs = data.get("signals", {})
-    unknown = sorted(set(sigs) - set(SIGNAL_NAMES))
+    unknown = sorted(n for n in set(sigs) - set(SIGNAL_NAMES) if not _AUX_RE.match(n))
     if unknown:
-        raise InputError(f"unknown signal(s) {', '.join(unknown)} (known: {', '.join(SIGNAL_NAMES)})")
+        raise InputError(
+            f"unknown signal(s) {', '.join(unknown)} (known: {', '.join(SIGNAL_NAMES)}, "
+            "and auxiliary ones named aux_NAME)"
+        )
     out = {}
     for name, table in sigs.items():
         if not isinstance(table, dict):
