@@ -22,7 +22,7 @@ from fdtde.sim.simulate import simulate
 HERE = Path(__file__).resolve().parent
 CONFIG = HERE / "nightly.toml"
 FIRST_NIGHT = dt.date(2026, 12, 11)
-CT0 = (0.0, 0.0, 0.3e-8, 0.5e-8, 0.8e-8, 1.0e-8, 1.3e-8, 1.5e-8)   # two logs a night
+CT0 = (0.0, 0.0, 0.3e-8, 0.5e-8, 0.8e-8, 1.0e-8, 1.3e-8, 1.5e-8)  # two logs a night
 
 
 def main() -> None:

@@ -26,8 +26,10 @@ def test_every_exported_name_resolves():
 
 def test_detect_json_is_exactly_the_detection_to_dict(log_dir, tmp_path):
     cal_path = tmp_path / "cal.json"
-    assert _cli("calibrate", log_dir / "h1.mcap", log_dir / "h2.mcap", "--detector", "leakage",
-                "-o", cal_path).returncode == 0
+    assert (
+        _cli("calibrate", log_dir / "h1.mcap", log_dir / "h2.mcap", "--detector", "leakage", "-o", cal_path).returncode
+        == 0
+    )
     proc = _cli("detect", log_dir / "leak5.mcap", "--calibration", cal_path, "--json")
     assert proc.returncode == 0, proc.stderr
     api = fdtde.evaluate(log_dir / "leak5.mcap", cal_path).to_dict()
@@ -37,8 +39,10 @@ def test_detect_json_is_exactly_the_detection_to_dict(log_dir, tmp_path):
 
 def test_calibration_through_the_api_equals_the_command_line(log_dir, tmp_path):
     cal_path = tmp_path / "cal.json"
-    assert _cli("calibrate", log_dir / "h1.mcap", log_dir / "h2.mcap", "--method", "quantile",
-                "-o", cal_path).returncode == 0
+    assert (
+        _cli("calibrate", log_dir / "h1.mcap", log_dir / "h2.mcap", "--method", "quantile", "-o", cal_path).returncode
+        == 0
+    )
     cli = fdtde.load_calibration(cal_path)
     api = fdtde.calibrate([log_dir / "h1.mcap", log_dir / "h2.mcap"], method="quantile")
     assert cli.mu == api.mu and cli.settings == api.settings

@@ -16,8 +16,19 @@ from fdtde.model.presets import load_preset
 from fdtde.sim.scenarios import make_scenario
 from fdtde.sim.simulate import day_conditions, simulate
 
-OFF = dict(p_air=0.0, spool_hz=0.0, overlap_v=0.0, coulomb_n=0.0, stribeck_n=0.0, temp_coeff=0.0, temp_day_k=0.0,
-           warmup_k=0.0, p_bias_std=0.0, p_lag_s=0.0, delay_samples=0.0)
+OFF = dict(
+    p_air=0.0,
+    spool_hz=0.0,
+    overlap_v=0.0,
+    coulomb_n=0.0,
+    stribeck_n=0.0,
+    temp_coeff=0.0,
+    temp_day_k=0.0,
+    warmup_k=0.0,
+    p_bias_std=0.0,
+    p_lag_s=0.0,
+    delay_samples=0.0,
+)
 
 
 @pytest.fixture(scope="module")
@@ -50,13 +61,13 @@ def test_chamber_pressures_are_states_with_their_own_volumes(bench):
     b = bench.bench.pack(bench.plant)
     ps = bench.plant.P_s
     dx = np.empty(5)
-    for y in (-0.02, 0.02):                       # the same flow, other volumes: P1 + P2 moves
+    for y in (-0.02, 0.02):  # the same flow, other volumes: P1 + P2 moves
         bench_rhs(np.array([y, 0.005, 0.5 * ps, 0.5 * ps, 2.0]), dx, 2.0, 0.0, 0.0, b)
         assert abs(dx[2] + dx[3]) > 1e3
     bench_rhs(np.array([0.02, 0.005, 0.5 * ps, 0.5 * ps, 2.0]), dx, 2.0, 0.0, 0.0, b)
     hi = dx[2]
     bench_rhs(np.array([-0.02, 0.005, 0.5 * ps, 0.5 * ps, 2.0]), dx, 2.0, 0.0, 0.0, b)
-    assert dx[2] > hi                               # a smaller chamber 1 pressurizes faster
+    assert dx[2] > hi  # a smaller chamber 1 pressurizes faster
 
 
 def test_overlap_passes_no_flow_and_air_softens_low_pressure(bench):
@@ -65,7 +76,7 @@ def test_overlap_passes_no_flow_and_air_softens_low_pressure(bench):
     x = np.array([0.0, 0.0, 0.5 * ps, 0.5 * ps, 0.0])
     ref, dx = np.empty(5), np.empty(5)
     bench_rhs(x, ref, 0.0, 0.0, 0.0, b)
-    x[4] = 0.09                                     # inside the 0.1 V overlap
+    x[4] = 0.09  # inside the 0.1 V overlap
     bench_rhs(x, dx, 0.09, 0.0, 0.0, b)
     assert dx[2] == ref[2] and dx[3] == ref[3]
     x[4] = 0.5
@@ -111,23 +122,33 @@ def test_the_fused_psi3_time_constant_decides_whether_a_damping_mismatch_is_surv
     """Eq. (6) with 17 % less damping than the model: 0.05 s limit-cycles, 0.1 s holds (the bench preset's)."""
     from fdtde.estimation.lumped_tde import ResidualEstimator
     from fdtde.model.params import I_FC, I_GB, I_KF
+
     true = paper.plant.pack()[None, :].copy()
     true[0, [I_GB, I_KF, I_FC]] *= 0.83
     rms = {}
     for tc in (0.05, 0.1):
-        r = simulate(paper, make_scenario("healthy"), seeds=[1], plant_params=true,
-                     model_params=paper.plant.pack()[None, :], estimator=ResidualEstimator(psi3_tc=tc))
+        r = simulate(
+            paper,
+            make_scenario("healthy"),
+            seeds=[1],
+            plant_params=true,
+            model_params=paper.plant.pack()[None, :],
+            estimator=ResidualEstimator(psi3_tc=tc),
+        )
         rms[tc] = float(np.sqrt(np.mean((r["x1"] - r["y_d"]) ** 2)))
     assert rms[0.05] > 1e-3 and rms[0.1] < 2e-5, rms
 
 
 def test_a_bench_preset_refuses_nonsense(tmp_path):
     from fdtde._util.errors import InputError
+
     with pytest.raises(Exception, match="delay_samples must be 0 or 1"):
         BenchEffects(delay_samples=2.0)
     p = tmp_path / "b.toml"
-    p.write_text('name = "x"\n[plant]\ng_a = 1.5e-7\ng_b = 100\nh_a = 1.6e5\nh_b = 50\nh_c = 2e7\nk_t = 3.2e-8\n'
-                 'P_s = 16e6\nf_c = 10\nF_ext = 0\nk_f = 10\nQ_Li = 1.4e-10\n[bench]\ncolour = 1\n')
+    p.write_text(
+        'name = "x"\n[plant]\ng_a = 1.5e-7\ng_b = 100\nh_a = 1.6e5\nh_b = 50\nh_c = 2e7\nk_t = 3.2e-8\n'
+        "P_s = 16e6\nf_c = 10\nF_ext = 0\nk_f = 10\nQ_Li = 1.4e-10\n[bench]\ncolour = 1\n"
+    )
     with pytest.raises(InputError, match="unknown \\[bench\\] key"):
         load_preset(p)
 
@@ -139,14 +160,18 @@ def test_jittered_time_stamps_are_read_as_samples_taken_on_time(tmp_path):
     from fdtde.estimation.residual import compute_residual
     from fdtde.io.mcap.writer import write_run
     from fdtde.io.run import Run
+
     run = fdtde.simulate(preset="bench", duration_s=10.0, seed=4, day=2)
     steps = np.diff(run.time)
-    assert steps.max() - steps.min() > 0.2 * 0.005            # far beyond the 1 % a uniform log allows
+    assert steps.max() - steps.min() > 0.2 * 0.005  # far beyond the 1 % a uniform log allows
     write_run(run, tmp_path / "j.mcap")
     back = fdtde.load_log(tmp_path / "j.mcap")
     res = compute_residual(back)
     np.testing.assert_array_equal(res.delta_hat, run["delta_hat"])
-    dropped = Run(time=np.delete(run.time, 500), signals={k: np.delete(v, 500) for k, v in run.signals.items()},
-                  metadata=run.metadata)
+    dropped = Run(
+        time=np.delete(run.time, 500),
+        signals={k: np.delete(v, 500) for k, v in run.signals.items()},
+        metadata=run.metadata,
+    )
     with pytest.raises(InputError, match="missing or extra"):
         compute_residual(dropped)

@@ -52,9 +52,16 @@ def small_blocks(monkeypatch):
     monkeypatch.setattr(records_mod, "KEEP_SAMPLES", 0)
 
 
-@pytest.mark.parametrize("detector,method", [("threshold", "max-margin"), ("cusum", "quantile"),
-                                             ("leakage", "max-margin"), ("threshold-normalized", "pot"),
-                                             ("cusum-normalized", "max-margin")])
+@pytest.mark.parametrize(
+    "detector,method",
+    [
+        ("threshold", "max-margin"),
+        ("cusum", "quantile"),
+        ("leakage", "max-margin"),
+        ("threshold-normalized", "pot"),
+        ("cusum-normalized", "max-margin"),
+    ],
+)
 def test_chunked_calibration_equals_whole(healthy_logs, small_blocks, detector, method):
     runs, paths = healthy_logs
     kw = dict(detector=detector, method=method, window_s=0.1 if method == "pot" else None)
@@ -66,7 +73,7 @@ def test_chunked_calibration_equals_whole(healthy_logs, small_blocks, detector, 
     assert _content(streamed) == _content(whole)
     assert whole.inputs[0]["samples"] == len(runs[0])
     if detector == "threshold":
-        assert whole.sizer and whole.bank              # the leak sizer and the bank were learned too
+        assert whole.sizer and whole.bank  # the leak sizer and the bank were learned too
 
 
 def test_residual_kept_between_passes_when_short(healthy_logs):
@@ -75,6 +82,7 @@ def test_residual_kept_between_passes_when_short(healthy_logs):
     from fdtde.calibration.healthy import HealthyLog
     from fdtde.estimation.lumped_tde import ResidualEstimator
     from fdtde.estimation.residual import compute_residual, model_of
+
     log = open_log(paths[0], samples=3000)
     rec = HealthyLog(log, model_of(log), ResidualEstimator.from_dict(log.metadata["estimator"]))
     h = HealthyRecords([rec])
@@ -92,6 +100,7 @@ def test_bank_on_stretches_of_a_long_log(healthy_logs, monkeypatch):
     runs, paths = healthy_logs
     from fdtde.diagnosis.settings import DiagnosisSettings
     from fdtde.model.presets import load_preset
+
     n = len(runs[0]) // 2 + 17
     settings = DiagnosisSettings(whole_samples=n)
     plant = load_preset("bench").plant
@@ -100,16 +109,20 @@ def test_bank_on_stretches_of_a_long_log(healthy_logs, monkeypatch):
     for r in runs:
         vals = []
         for sl in (slice(0, n), slice(n, None)):
-            part = type(r)(time=r.time[sl], signals={k: v[sl] for k, v in r.signals.items()},
-                           metadata=r.metadata, start_ns=r.start_ns)
+            part = type(r)(
+                time=r.time[sl],
+                signals={k: v[sl] for k, v in r.signals.items()},
+                metadata=r.metadata,
+                start_ns=r.start_ns,
+            )
             v = bank_healthy_max(part, plant, settle_s=2.0)
             if v is not None:
                 vals.append(v)
-        assert len(vals) == 2                     # both halves are long enough for the bank
+        assert len(vals) == 2  # both halves are long enough for the bank
         want.append(max(vals))
     assert got.healthy_max == max(want) and got.n_runs == 2
     whole = calibrate_bank(runs, plant, settle_s=2.0)
-    assert whole.healthy_max != got.healthy_max   # the whole log is not what was scanned
+    assert whole.healthy_max != got.healthy_max  # the whole log is not what was scanned
     stretches = list(LogChunks.of_run(runs[0], samples=777).stretches(n))
     assert [len(s) for s in stretches] == [n, len(runs[0]) - n]
     np.testing.assert_array_equal(np.concatenate([s.time for s in stretches]), runs[0].time)
@@ -119,11 +132,19 @@ def test_calibrate_streams_a_log_too_large_to_read_whole(healthy_logs, tmp_path)
     import json
     import subprocess
     import sys
+
     _, paths = healthy_logs
     out = tmp_path / "c.json"
-    p = subprocess.run([sys.executable, "-c", "import sys\nfrom fdtde.io.mcap import reader as mcap_reader\n"
-                        "mcap_reader.available_memory = lambda: 1000\nfrom fdtde.cli import main\n"
-                        f"sys.exit(main(['calibrate', r'{paths[0]}', r'{paths[1]}', '-o', r'{out}']))"],
-                       capture_output=True, text=True)
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "import sys\nfrom fdtde.io.mcap import reader as mcap_reader\n"
+            "mcap_reader.available_memory = lambda: 1000\nfrom fdtde.cli import main\n"
+            f"sys.exit(main(['calibrate', r'{paths[0]}', r'{paths[1]}', '-o', r'{out}']))",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert p.returncode == 0, p.stderr
     assert json.loads(out.read_text())["mu"] == api.calibrate(paths).mu

@@ -16,8 +16,9 @@ from fdtde.io.run import Run
 
 
 def fdtde(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "fdtde.cli", *map(str, args)],
-                          capture_output=True, text=True, cwd=cwd, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "fdtde.cli", *map(str, args)], capture_output=True, text=True, cwd=cwd, timeout=300
+    )
 
 
 def assert_clean_failure(proc, code, *words):
@@ -71,33 +72,49 @@ def test_twice_the_papers_leak_is_detected_after_onset(calibration, log_dir):
     assert r["alarm"] is True
     assert r["first_alarm_s"] >= 6.0
     assert r["alarms_before_onset"] == 0
-    assert 0.0 <= r["detection_delay_s"] < 1.0      # measured 0.1 s
+    assert 0.0 <= r["detection_delay_s"] < 1.0  # measured 0.1 s
     assert r["detection_delay_s"] == pytest.approx(r["first_alarm_s"] - 6.0)
 
 
 def test_papers_leak_is_at_the_edge_of_the_threshold(calibration, log_dir):
     # design.md §6: measured peak |δ̂| after onset about 1.1 μ (healthy: about 0.85 μ), so the
     # plain threshold sees C_t0 = 2.5e-8 only by its noise peaks. Reported in the README.
-    r = json.loads(fdtde("detect", log_dir / "leak25.mcap", "--calibration", calibration,
-                         "--json").stdout)
-    h = json.loads(fdtde("detect", log_dir / "h3.mcap", "--calibration", calibration,
-                         "--json").stdout)
+    r = json.loads(fdtde("detect", log_dir / "leak25.mcap", "--calibration", calibration, "--json").stdout)
+    h = json.loads(fdtde("detect", log_dir / "h3.mcap", "--calibration", calibration, "--json").stdout)
     assert 0.9 < r["peak_over_mu"] < 1.4
     assert h["peak_over_mu"] < r["peak_over_mu"]
 
 
 def test_simulate_and_residual(tmp_path):
     out = tmp_path / "run.mcap"
-    proc = fdtde("simulate", "--scenario", "leak-abrupt", "--duration", "5", "--seed", "3",
-                 "--ct0", "5e-8", "--fault-time", "2", "--pressure-noise", "0",
-                 "--position-quantum", "1e-5", "-o", out, "--json")
+    proc = fdtde(
+        "simulate",
+        "--scenario",
+        "leak-abrupt",
+        "--duration",
+        "5",
+        "--seed",
+        "3",
+        "--ct0",
+        "5e-8",
+        "--fault-time",
+        "2",
+        "--pressure-noise",
+        "0",
+        "--position-quantum",
+        "1e-5",
+        "-o",
+        out,
+        "--json",
+    )
     assert proc.returncode == 0, proc.stderr
     s = json.loads(proc.stdout)
     assert s["samples"] == 1001 and s["fault"]["onset_s"] == 2.0
     from fdtde.io.mcap.reader import read_run
+
     run = read_run(out)
     assert run.metadata["preset"]["sensors"]["pressure_noise_std"] == 0.0
-    np.testing.assert_allclose(run["p1"] + run["p2"], 16e6, rtol=1e-12)   # no noise
+    np.testing.assert_allclose(run["p1"] + run["p2"], 16e6, rtol=1e-12)  # no noise
     np.testing.assert_allclose(run["y"] / 1e-5, np.round(run["y"] / 1e-5), atol=1e-6)
     csv = tmp_path / "res.csv"
     assert fdtde("residual", out, "-o", csv).returncode == 0
@@ -138,15 +155,18 @@ def _run_with(path, **edit):
     write_run(Run(time=t, signals=sig, metadata={}), path)
 
 
-@pytest.mark.parametrize("case,words", [
-    ("missing", ["missing.mcap", "no such file"]),
-    ("empty", ["empty.mcap", "empty file"]),
-    ("text", ["text.mcap", "not an MCAP file"]),
-    ("topics", ["topics.mcap", "/eha/samples", "/camera/info"]),
-    ("nan", ["nan.mcap", "non-finite", "in y"]),
-    ("backwards", ["backwards.mcap", "go backwards"]),
-    ("truncated", ["truncated.mcap", "truncated"]),
-])
+@pytest.mark.parametrize(
+    "case,words",
+    [
+        ("missing", ["missing.mcap", "no such file"]),
+        ("empty", ["empty.mcap", "empty file"]),
+        ("text", ["text.mcap", "not an MCAP file"]),
+        ("topics", ["topics.mcap", "/eha/samples", "/camera/info"]),
+        ("nan", ["nan.mcap", "non-finite", "in y"]),
+        ("backwards", ["backwards.mcap", "go backwards"]),
+        ("truncated", ["truncated.mcap", "truncated"]),
+    ],
+)
 def test_bad_inputs_fail_cleanly(case, words, tmp_path, calibration, log_dir):
     p = tmp_path / f"{case}.mcap"
     if case == "empty":
@@ -171,8 +191,7 @@ def test_bad_inputs_fail_cleanly(case, words, tmp_path, calibration, log_dir):
 
 
 def test_usage_errors_exit_2(tmp_path):
-    assert_clean_failure(fdtde("simulate", "--preset", "nope", "-o", tmp_path / "x.mcap"), 2,
-                         "unknown preset")
+    assert_clean_failure(fdtde("simulate", "--preset", "nope", "-o", tmp_path / "x.mcap"), 2, "unknown preset")
     assert not (tmp_path / "x.mcap").exists()
     assert fdtde("simulate", "--scenario", "bogus", "-o", tmp_path / "x.mcap").returncode == 2
     assert fdtde("simulate", "--ct0", "-1", "-o", tmp_path / "x.mcap").returncode == 2

@@ -22,12 +22,12 @@ def test_events_delay_and_false_alarms_on_hand_made_sequences():
     np.testing.assert_array_equal(a.times, [1, 5, 7])
     assert a.first == 1
     assert a.before(4.0) == 1
-    assert a.delay(4.0) == 1.0          # first alarm at or after onset 4 is at 5
+    assert a.delay(4.0) == 1.0  # first alarm at or after onset 4 is at 5
     assert a.delay(5.0) == 0.0
-    assert a.delay(8.0) is None         # a miss: no alarm starts at or after 8
+    assert a.delay(8.0) is None  # a miss: no alarm starts at or after 8
     # with a re-arm time, an alarm back within that time of its last active sample is the same event
-    seq = [0, 1, 1, 0, 0, 1, 0, 1, 1, 1]       # on 1-2, 5, 7-9
-    np.testing.assert_array_equal(events(t, seq, rearm_s=2.0).times, [1, 5, 7])   # gaps 3 and 2
+    seq = [0, 1, 1, 0, 0, 1, 0, 1, 1, 1]  # on 1-2, 5, 7-9
+    np.testing.assert_array_equal(events(t, seq, rearm_s=2.0).times, [1, 5, 7])  # gaps 3 and 2
     np.testing.assert_array_equal(events(t, seq, rearm_s=2.5).times, [1, 5])
     np.testing.assert_array_equal(events(t, seq, rearm_s=3.5).times, [1])
     none = events(t, np.zeros(10))
@@ -43,23 +43,28 @@ def test_threshold_uses_magnitude_and_settling_time():
 
 def _residual(values, tau=0.005):
     t = np.arange(len(values)) * tau
-    return Residual(time=t, psi=np.zeros((len(values), 3)), delta_hat=np.asarray(values, float),
-                    estimator=ResidualEstimator(), model=load_preset("paper"))
+    return Residual(
+        time=t,
+        psi=np.zeros((len(values), 3)),
+        delta_hat=np.asarray(values, float),
+        estimator=ResidualEstimator(),
+        model=load_preset("paper"),
+    )
 
 
 def test_window_maxima():
     t = np.arange(0, 3.0, 0.5)
-    np.testing.assert_array_equal(window_maxima(t, np.array([1, 7, 2, 3, -1, 4.0]), 1.0, 0.0),
-                                  [7, 3, 4])
-    np.testing.assert_array_equal(window_maxima(t, np.array([1, 7, 2, 3, -1, -4.0]), 1.0, 0.5),
-                                  [7, 3])  # the incomplete last window is dropped
+    np.testing.assert_array_equal(window_maxima(t, np.array([1, 7, 2, 3, -1, 4.0]), 1.0, 0.0), [7, 3, 4])
+    np.testing.assert_array_equal(
+        window_maxima(t, np.array([1, 7, 2, 3, -1, -4.0]), 1.0, 0.5), [7, 3]
+    )  # the incomplete last window is dropped
 
 
 def test_max_margin_is_margin_times_healthy_peak():
     rng = np.random.default_rng(0)
     runs = [_residual(rng.normal(size=6000)) for _ in range(2)]
     runs[1].delta_hat[3000] = 9.0
-    runs[0].delta_hat[10] = 50.0            # inside the settling time: ignored
+    runs[0].delta_hat[10] = 50.0  # inside the settling time: ignored
     cal = calibrate_residuals(runs, [], CalibrationSettings(margin=1.25))
     assert cal.mu == pytest.approx(1.25 * 9.0)
     assert cal.healthy.n_runs == 2
@@ -98,7 +103,7 @@ def test_bad_settings_and_files(tmp_path):
 
 def test_calibration_to_a_target_rate_holds_on_held_out_runs(paper):
     """pot on 1 h of healthy runs for X = 10 alarms/h; measured on another hour: within 3x."""
-    
+
     from fdtde.sim.scenarios import make_scenario
     from fdtde.sim.simulate import simulate
 
@@ -106,8 +111,9 @@ def test_calibration_to_a_target_rate_holds_on_held_out_runs(paper):
         b = simulate(paper, make_scenario("healthy"), seeds=range(first, first + 120))
         return b.residuals(paper, ResidualEstimator())
 
-    cal = calibrate_residuals(hour(5000), [], CalibrationSettings(method="pot", margin=1.0, window_s=5.0,
-                                                        target_far_per_hour=10.0))
+    cal = calibrate_residuals(
+        hour(5000), [], CalibrationSettings(method="pot", margin=1.0, window_s=5.0, target_far_per_hour=10.0)
+    )
     assert cal.expected["far_per_hour"] == 10.0
     test = hour(9000)
     n = sum(cal.evaluate(r).alarms for r in test)
@@ -121,6 +127,7 @@ def test_pot_says_how_many_hours_of_healthy_data_it_needs(paper):
     from fdtde.estimation.lumped_tde import ResidualEstimator
     from fdtde.sim.scenarios import make_scenario
     from fdtde.sim.simulate import simulate
+
     est = ResidualEstimator()
     b = simulate(paper, make_scenario("healthy"), seeds=[1, 2], estimator=est)
     with pytest.raises(CalibrationError, match=r"0\.02 h of healthy signal and pot needs about 0\.42 h .*add 0\.40 h"):

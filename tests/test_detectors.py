@@ -29,7 +29,7 @@ def records(paper):
 @pytest.fixture(params=sorted(DETECTORS))
 def fitted(request, records):
     det = make_detector(request.param)
-    assert det.fit(records["calibration"]) is det          # fit returns the detector
+    assert det.fit(records["calibration"]) is det  # fit returns the detector
     return det
 
 
@@ -57,7 +57,7 @@ def test_alarms_are_monotone_in_the_threshold(fitted, records):
     assert all(a >= b for a, b in zip(active, active[1:]))
     seen = [f for f in first if f is not None]
     assert all(a <= b for a, b in zip(seen, seen[1:]))
-    assert fitted.alarms(r.time, z, float(z.max())).first is None   # nothing exceeds the maximum
+    assert fitted.alarms(r.time, z, float(z.max())).first is None  # nothing exceeds the maximum
 
 
 def test_a_healthy_run_is_quiet_and_a_5e8_leak_alarms(fitted, records):
@@ -75,7 +75,7 @@ def test_cusum_accumulates_the_excess_over_its_reference():
     np.testing.assert_allclose(cusum(x, 1.0), [0.0, 2.0, 4.0, 3.0, 2.0, 1.0, 5.0])
     rng = np.random.default_rng(0)
     y = rng.standard_normal(500)
-    g = cusum(y, 0.3)                                       # against a plain Python reference
+    g = cusum(y, 0.3)  # against a plain Python reference
     ref, acc = [], 0.0
     for v in y:
         acc = max(0.0, acc + v - 0.3)

@@ -33,8 +33,12 @@ def _calibration(preset, detector, profiles, duration_s):
     est = ResidualEstimator.from_preset_table(preset.estimator)
     res, runs = [], []
     for p in profiles:
-        b = simulate(preset, make_scenario("healthy", duration_s=duration_s, profile=p, profile_seed=1), seeds=[1, 2],
-                     days=[0, 1])
+        b = simulate(
+            preset,
+            make_scenario("healthy", duration_s=duration_s, profile=p, profile_seed=1),
+            seeds=[1, 2],
+            days=[0, 1],
+        )
         res += b.residuals(preset, est)
         runs += [b.run(0), b.run(1)]
     cal = calibrate_residuals(res, [], CalibrationSettings(method="max-margin"), make_detector(detector))
@@ -53,15 +57,23 @@ def bench_cal():
 
 
 def _run(preset, specs, seed=5, profile="sine", duration_s=20.0):
-    return simulate(preset, fault_scenario(specs, duration_s=duration_s, profile=profile, profile_seed=3),
-                    seeds=[seed], days=[100]).run(0)
+    return simulate(
+        preset, fault_scenario(specs, duration_s=duration_s, profile=profile, profile_seed=3), seeds=[seed], days=[100]
+    ).run(0)
 
 
-@pytest.mark.parametrize("name,size,tol", [
-    ("external-leakage", 3e-8, 0.10),          # measured 3.02e-8
-    ("supply-pressure-drop", 0.3, 0.35),       # measured 0.397: eq. 6 has no chamber equation; the linear signature overshoots
-    ("pressure-sensor-bias", 3e5, 0.25),       # measured 3.5e5 (the issue's target: within 25 %)
-])
+@pytest.mark.parametrize(
+    "name,size,tol",
+    [
+        ("external-leakage", 3e-8, 0.10),  # measured 3.02e-8
+        (
+            "supply-pressure-drop",
+            0.3,
+            0.35,
+        ),  # measured 0.397: eq. 6 has no chamber equation; the linear signature overshoots
+        ("pressure-sensor-bias", 3e5, 0.25),  # measured 3.5e5 (the issue's target: within 25 %)
+    ],
+)
 def test_paper_plant_faults_are_isolated_and_sized(paper_cal, name, size, tol):
     d = paper_cal.diagnose(_run(load_preset("paper"), [FaultSpec(name, size)]))
     assert d.diagnosis == name, d.to_dict()
@@ -75,7 +87,7 @@ def test_paper_plant_faults_are_isolated_and_sized(paper_cal, name, size, tol):
 def test_bench_valve_gain_loss_is_isolated_and_sized(bench_cal):
     d = bench_cal.diagnose(_run(load_preset("bench"), [FaultSpec("valve-gain-loss", 0.3)], profile="multisine"))
     assert d.diagnosis == "valve-gain-loss", d.to_dict()
-    assert d.candidates[0].size == pytest.approx(0.3, rel=0.25)      # measured 0.25
+    assert d.candidates[0].size == pytest.approx(0.3, rel=0.25)  # measured 0.25
 
 
 def test_bench_external_leak_is_told_from_a_supply_drop(bench_cal):
@@ -86,10 +98,10 @@ def test_bench_external_leak_is_told_from_a_supply_drop(bench_cal):
     bench = load_preset("bench")
     d = bench_cal.diagnose(_run(bench, [FaultSpec("external-leakage", 1e-8)], profile="multisine"))
     assert d.diagnosis == "external-leakage", d.to_dict()
-    assert d.candidates[0].size == pytest.approx(1e-8, rel=0.5)         # measured 1.3e-8 (β(P) of the bench)
+    assert d.candidates[0].size == pytest.approx(1e-8, rel=0.5)  # measured 1.3e-8 (β(P) of the bench)
     d = bench_cal.diagnose(_run(bench, [FaultSpec("supply-pressure-drop", 0.4)], profile="multisine"))
     assert d.diagnosis == "supply-pressure-drop", d.to_dict()
-    assert d.candidates[0].size == pytest.approx(0.4, rel=0.05)         # from where P1 + P2 settles: 0.40
+    assert d.candidates[0].size == pytest.approx(0.4, rel=0.05)  # from where P1 + P2 settles: 0.40
 
 
 def test_the_bank_detects_a_friction_increase_the_detector_does_not_see(bench_cal):
@@ -99,13 +111,13 @@ def test_the_bank_detects_a_friction_increase_the_detector_does_not_see(bench_ca
     and sizes 1.91-1.92.
     """
     run = _run(load_preset("bench"), [FaultSpec("friction-increase", 2.0)], profile="multisine", seed=1)
-    assert bench_cal.evaluate(run).alarms == 0                  # the calibration's detector: silent
+    assert bench_cal.evaluate(run).alarms == 0  # the calibration's detector: silent
     d = bench_cal.diagnose(run)
     assert d.detected_by == "bank" and d.diagnosis == "friction-increase", d.to_dict()
     assert 6.0 <= d.first_alarm_s <= 8.0
     assert d.candidates[0].size == pytest.approx(2.0, rel=0.1)
     assert bench_cal.bank.threshold == pytest.approx(max(2.0 * bench_cal.bank.healthy_max, 100.0))
-    old = type(bench_cal)(**{**bench_cal.__dict__, "bank": None})   # a calibration from before the bank
+    old = type(bench_cal)(**{**bench_cal.__dict__, "bank": None})  # a calibration from before the bank
     assert old.diagnose(run).diagnosis == "healthy"
 
 
@@ -114,8 +126,9 @@ def test_bench_position_sensor_drift_is_recovered(bench_cal):
 
     Measured 1.12e-3 (the issue's target: within 25 %).
     """
-    d = bench_cal.diagnose(_run(load_preset("bench"), [FaultSpec("position-sensor-drift", 1e-3)],
-                                profile="multisine", seed=1))
+    d = bench_cal.diagnose(
+        _run(load_preset("bench"), [FaultSpec("position-sensor-drift", 1e-3)], profile="multisine", seed=1)
+    )
     assert d.diagnosis == "position-sensor-drift", d.to_dict()
     assert d.candidates[0].size == pytest.approx(1e-3, rel=0.25)
 
@@ -148,7 +161,7 @@ def test_the_bank_does_not_judge_rest_or_a_saturated_valve(bench_cal):
     still = np.abs(res.v[sl]) < 5e-4
     assert still.any() and not judged[still].any()
     sat = np.abs(res.u_e[sl]) >= 0.95 * bench.plant.u_max
-    assert not judged[sat, 1:].any()                 # the hydraulics are not judged where the valve saturates
+    assert not judged[sat, 1:].any()  # the hydraulics are not judged where the valve saturates
     assert bench_cal.diagnose(run).diagnosis == "healthy"
 
 
@@ -157,12 +170,14 @@ def test_internal_leakage_and_valve_gain_loss_look_alike_and_are_reported_so(ben
     d = bench_cal.diagnose(_run(load_preset("bench"), [FaultSpec("internal-leakage", 2.5e-8)], profile="multisine"))
     assert d.diagnosis == "unknown" and set(d.indistinguishable) == {"internal-leakage", "valve-gain-loss"}
     leak = d.candidate("internal-leakage")
-    assert leak.size == pytest.approx(2.5e-8, rel=0.1)                # the size is right all the same
+    assert leak.size == pytest.approx(2.5e-8, rel=0.1)  # the size is right all the same
 
 
 def test_healthy_runs_are_diagnosed_healthy(paper_cal, bench_cal):
-    for preset, cal, profile in ((load_preset("paper"), paper_cal, "sine"),
-                                 (load_preset("bench"), bench_cal, "multisine")):
+    for preset, cal, profile in (
+        (load_preset("paper"), paper_cal, "sine"),
+        (load_preset("bench"), bench_cal, "multisine"),
+    ):
         for seed in (7, 8):
             assert cal.diagnose(_run(preset, [], seed=seed, profile=profile)).diagnosis == "healthy"
 
@@ -180,29 +195,45 @@ def test_a_change_no_hypothesis_explains_is_unknown(paper_cal):
 
 def test_two_faults_at_once_the_bank_names_one_of_them(paper_cal):
     """The bank is single-fault: with two at once its best candidate is one of them (or it says unknown)."""
-    d = paper_cal.diagnose(_run(load_preset("paper"), [FaultSpec("external-leakage", 3e-8),
-                                                       FaultSpec("pressure-sensor-bias", 3e5, onset_s=8.0)]))
+    d = paper_cal.diagnose(
+        _run(
+            load_preset("paper"),
+            [FaultSpec("external-leakage", 3e-8), FaultSpec("pressure-sensor-bias", 3e5, onset_s=8.0)],
+        )
+    )
     assert d.candidates[0].fault in {"external-leakage", "pressure-sensor-bias"}
     assert d.diagnosis in {"external-leakage", "pressure-sensor-bias", "unknown"}
 
 
 def test_decision_rule():
-    c = lambda f, s, e=0.9, ok=True: {"fault": f, "score": s, "explained": e, "physical": ok}   # noqa: E731
+    c = lambda f, s, e=0.9, ok=True: {"fault": f, "score": s, "explained": e, "physical": ok}  # noqa: E731
     assert decide([c("a", 500.0), c("b", 100.0)])[0] == "a"
-    assert decide([c("a", 500.0), c("b", 497.0)])[0] == "unknown"           # within the relative margin
-    assert decide([c("a", 20.0), c("b", 1.0)])[0] == "unknown"              # below the least score
-    assert decide([c("a", 500.0, e=0.05)])[0] == "unknown"                  # explains too little
-    assert decide([c("a", 500.0, ok=False)])[0] == "unknown"                # a non-physical size
+    assert decide([c("a", 500.0), c("b", 497.0)])[0] == "unknown"  # within the relative margin
+    assert decide([c("a", 20.0), c("b", 1.0)])[0] == "unknown"  # below the least score
+    assert decide([c("a", 500.0, e=0.05)])[0] == "unknown"  # explains too little
+    assert decide([c("a", 500.0, ok=False)])[0] == "unknown"  # a non-physical size
 
 
 def test_cli_diagnose_and_isolability(tmp_path):
     run = lambda *a: subprocess.run([sys.executable, "-m", "fdtde.cli", *map(str, a)], capture_output=True, text=True)  # noqa: E731
     for seed in (1, 2):
         assert run("simulate", "--seed", seed, "--duration", 20, "-o", tmp_path / f"h{seed}.mcap").returncode == 0
-    assert run("simulate", "--fault", "external-leakage", "--fault-size", "3e-8", "--duration", 20,
-               "-o", tmp_path / "ext.mcap").returncode == 0
+    assert (
+        run(
+            "simulate",
+            "--fault",
+            "external-leakage",
+            "--fault-size",
+            "3e-8",
+            "--duration",
+            20,
+            "-o",
+            tmp_path / "ext.mcap",
+        ).returncode
+        == 0
+    )
     assert run("calibrate", tmp_path / "h1.mcap", tmp_path / "h2.mcap", "-o", tmp_path / "c.json").returncode == 0
-    bank = json.loads((tmp_path / "c.json").read_text())["bank"]          # the bank's threshold, learned too
+    bank = json.loads((tmp_path / "c.json").read_text())["bank"]  # the bank's threshold, learned too
     assert bank["n_runs"] == 2 and bank["threshold"] >= max(2.0 * bank["healthy_max"], 100.0)
     p = run("diagnose", tmp_path / "ext.mcap", "--calibration", tmp_path / "c.json", "--json")
     assert p.returncode == 0, p.stderr
@@ -214,23 +245,49 @@ def test_cli_diagnose_and_isolability(tmp_path):
     p = run("isolability", "--json")
     doc = json.loads(p.stdout)
     assert ["internal-leakage", "valve-gain-loss", "only by signature shape"] in doc["pairs"]
-    assert ["internal-leakage", "external-leakage", "isolable"] in doc["pairs"]        # the chamber rate
+    assert ["internal-leakage", "external-leakage", "isolable"] in doc["pairs"]  # the chamber rate
     p = run("isolability", "--preset", "paper", "--json")
     assert ["internal-leakage", "external-leakage", "only by signature shape"] in json.loads(p.stdout)["pairs"]
 
 
 def test_sweep_faults_measures_the_confusion_matrix(tmp_path):
     out = tmp_path / "d.json"
-    p = subprocess.run([sys.executable, "-m", "fdtde.cli", "sweep", "--faults", "valve-gain-loss", "--seeds", "2",
-                        "--preset", "bench", "-q", "-o", out], capture_output=True, text=True, timeout=600)
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "fdtde.cli",
+            "sweep",
+            "--faults",
+            "valve-gain-loss",
+            "--seeds",
+            "2",
+            "--preset",
+            "bench",
+            "-q",
+            "-o",
+            out,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert p.returncode == 0, p.stderr
     doc = json.loads(out.read_text())
-    assert set(doc["confusion"]) == {"healthy", "healthy, unseen trapezoid", "healthy, unseen sine",
-                                     "valve-gain-loss 0.1", "valve-gain-loss 0.3", "valve-gain-loss 0.5"}
+    assert set(doc["confusion"]) == {
+        "healthy",
+        "healthy, unseen trapezoid",
+        "healthy, unseen sine",
+        "valve-gain-loss 0.1",
+        "valve-gain-loss 0.3",
+        "valve-gain-loss 0.5",
+    }
     assert sum(doc["confusion"]["valve-gain-loss 0.5"].values()) == 2 and doc["detector"] == "cusum-normalized"
     big = next(c for c in doc["cells"] if c["fault"] == "valve-gain-loss" and c["size"] == 0.5)
-    assert big["runs"] == 2 and big["correct"] == 1.0          # measured over 50 runs: 100 %
-    bad = subprocess.run([sys.executable, "-m", "fdtde.cli", "sweep", "--faults", "rust"], capture_output=True, text=True)
+    assert big["runs"] == 2 and big["correct"] == 1.0  # measured over 50 runs: 100 %
+    bad = subprocess.run(
+        [sys.executable, "-m", "fdtde.cli", "sweep", "--faults", "rust"], capture_output=True, text=True
+    )
     assert bad.returncode == 2 and "unknown fault" in bad.stderr
 
 
@@ -245,8 +302,9 @@ def test_the_diagnosis_window_default_is_written_once():
     from fdtde.diagnosis.settings import DiagnosisSettings
 
     # the callers leave it to the calibration's settings, whose default is the one place
-    defaults = [inspect.signature(f).parameters["window_s"].default
-                for f in (fdtde.diagnose, diagnose, Calibration.diagnose)]
+    defaults = [
+        inspect.signature(f).parameters["window_s"].default for f in (fdtde.diagnose, diagnose, Calibration.diagnose)
+    ]
     args = build_parser(only="diagnose").parse_args(["diagnose", "x.mcap", "--calibration", "c.json"])
     assert defaults + [args.window] == [None] * 4
     assert DiagnosisDesign().window_s == DiagnosisSettings().window_s == 3.0
@@ -260,16 +318,16 @@ def test_diagnosis_settings_travel_in_the_calibration_and_are_honoured(tmp_path)
     from fdtde.diagnosis.settings import DiagnosisSettings
 
     logs = fdtde.sample_logs()
-    strict = DiagnosisSettings(min_score=1e12)             # no hypothesis can reach it
+    strict = DiagnosisSettings(min_score=1e12)  # no hypothesis can reach it
     cal = fdtde.calibration.calibrate([logs["healthy-1"], logs["healthy-2"]], detector="leakage", diagnosis=strict)
     cal.save(tmp_path / "c.json")
     doc = json.loads((tmp_path / "c.json").read_text())
     assert doc["format"] == "fdtde-calibration/2" and doc["diagnosis"]["min_score"] == 1e12
     back = load_calibration(tmp_path / "c.json")
     assert back.diagnosis == strict and back.healthy.n_runs == 2
-    assert back.bank is not None and back.bank.n_runs == 2        # fdtde.calibration.calibrate learns the bank
+    assert back.bank is not None and back.bank.n_runs == 2  # fdtde.calibration.calibrate learns the bank
     assert back.estimator.to_dict() == cal.estimator.to_dict() and back.preset.plant == cal.preset.plant
-    assert back.to_dict() == cal.to_dict()                 # typed records write the file they read
+    assert back.to_dict() == cal.to_dict()  # typed records write the file they read
     d = back.diagnose(fdtde.open_log(logs["leak-5e-8"]))
     assert d.diagnosis == "unknown" and "no hypothesis explains" in d.reason
     relaxed = dataclasses.replace(back, diagnosis=DiagnosisSettings())
@@ -277,8 +335,9 @@ def test_diagnosis_settings_travel_in_the_calibration_and_are_honoured(tmp_path)
     # a file of format 1 (no diagnosis settings, counts without n_) loads with the defaults
     old = dict(doc, format="fdtde-calibration/1")
     del old["diagnosis"]
-    old["healthy"] = {("runs" if k == "n_runs" else "windows" if k == "n_windows" else k): v
-                      for k, v in doc["healthy"].items()}
+    old["healthy"] = {
+        ("runs" if k == "n_runs" else "windows" if k == "n_windows" else k): v for k, v in doc["healthy"].items()
+    }
     old["bank"] = {("runs" if k == "n_runs" else k): v for k, v in doc["bank"].items()}
     (tmp_path / "old.json").write_text(json.dumps(old))
     was = load_calibration(tmp_path / "old.json")
@@ -303,16 +362,33 @@ def test_a_diagnosis_is_typed():
     assert list(df.columns) == ["fault", "size", "ci95_low", "ci95_high", "unit", "score"]
     assert list(df["fault"]) == [c.fault for c in d.candidates] and len(df) == 7
     assert d.best is d.candidate(d.diagnosis)
-    assert set(d.to_dict()) == {"diagnosis", "candidates", "first_alarm_s", "isolated_at_s", "reason",
-                                "indistinguishable", "window_s", "detected_by"}
+    assert set(d.to_dict()) == {
+        "diagnosis",
+        "candidates",
+        "first_alarm_s",
+        "isolated_at_s",
+        "reason",
+        "indistinguishable",
+        "window_s",
+        "detected_by",
+    }
 
 
 def test_cli_calibrate_takes_diagnosis_settings(tmp_path):
     logs = fdtde.sample_logs()
     run = lambda *a: subprocess.run([sys.executable, "-m", "fdtde.cli", *map(str, a)], capture_output=True, text=True)  # noqa: E731
     out = tmp_path / "c.json"
-    p = run("calibrate", logs["healthy-1"], logs["healthy-2"], "--diagnosis", "min_score=50",
-            "--diagnosis", "window_s=4", "-o", out)
+    p = run(
+        "calibrate",
+        logs["healthy-1"],
+        logs["healthy-2"],
+        "--diagnosis",
+        "min_score=50",
+        "--diagnosis",
+        "window_s=4",
+        "-o",
+        out,
+    )
     assert p.returncode == 0, p.stderr
     settings = json.loads(out.read_text())["diagnosis"]
     assert settings["min_score"] == 50.0 and settings["window_s"] == 4.0 and settings["ci_z"] == 1.96

@@ -34,7 +34,7 @@ def _public_objects():
         for name, obj in sorted(vars(mod).items()):
             if name.startswith("_"):
                 continue
-            func = getattr(obj, "py_func", obj)                 # numba dispatcher -> Python function
+            func = getattr(obj, "py_func", obj)  # numba dispatcher -> Python function
             if getattr(func, "__module__", None) != mod.__name__ or id(func) in seen:
                 continue
             if inspect.isfunction(func):
@@ -69,8 +69,7 @@ def _problems(qual: str, obj, summary_only: bool) -> list[str]:
         return []
     params = [p for p in sig.parameters if p not in SKIP_PARAMS]
     params = [p if sig.parameters[p].kind not in (inspect.Parameter.VAR_KEYWORD,) else f"**{p}" for p in params]
-    params = [p if sig.parameters[p.lstrip("*")].kind != inspect.Parameter.VAR_POSITIONAL else f"*{p}"
-              for p in params]
+    params = [p if sig.parameters[p.lstrip("*")].kind != inspect.Parameter.VAR_POSITIONAL else f"*{p}" for p in params]
     documented = []
     for item in parsed["Parameters"]:
         documented += [n.strip() for n in item.name.split(",")]
@@ -84,8 +83,11 @@ def _problems(qual: str, obj, summary_only: bool) -> list[str]:
         if extra:
             out.append(f"{qual}: documents parameters it does not have: {', '.join(extra)}")
     returns = sig.return_annotation
-    if (len(params) > 1 and returns not in (inspect.Signature.empty, None, "None")
-            and not (parsed["Returns"] or parsed["Yields"])):
+    if (
+        len(params) > 1
+        and returns not in (inspect.Signature.empty, None, "None")
+        and not (parsed["Returns"] or parsed["Yields"])
+    ):
         out.append(f"{qual}: returns a value but has no Returns section")
     return out
 
@@ -95,8 +97,12 @@ OBJECTS = list(_public_objects())
 
 def test_the_check_sees_the_public_api():
     names = {q for q, _, _ in OBJECTS}
-    for must in ("fdtde.api.calibrate", "fdtde.calibration.result.Calibration.evaluate",
-                 "fdtde.detect.detection.Detection", "fdtde.estimation.soed.Soed"):
+    for must in (
+        "fdtde.api.calibrate",
+        "fdtde.calibration.result.Calibration.evaluate",
+        "fdtde.detect.detection.Detection",
+        "fdtde.estimation.soed.Soed",
+    ):
         assert must in names
 
 
@@ -115,5 +121,8 @@ def test_the_checker_catches_an_undocumented_parameter():
             One.
         """
         return a + b
-    assert _problems("f", f, False) == ["f: parameters not documented: b",
-                                        "f: returns a value but has no Returns section"]
+
+    assert _problems("f", f, False) == [
+        "f: parameters not documented: b",
+        "f: returns a value but has no Returns section",
+    ]

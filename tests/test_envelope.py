@@ -24,8 +24,14 @@ from fdtde.sim.simulate import simulate
 def _res(paper, speed, dhat):
     t = np.arange(speed.size) * 0.005
     psi = np.column_stack([np.zeros_like(t), speed, np.zeros_like(t)])
-    return Residual(time=t, psi=psi, delta_hat=np.asarray(dhat, float), estimator=ResidualEstimator(),
-                    model=paper, p_l=np.zeros_like(t))
+    return Residual(
+        time=t,
+        psi=psi,
+        delta_hat=np.asarray(dhat, float),
+        estimator=ResidualEstimator(),
+        model=paper,
+        p_l=np.zeros_like(t),
+    )
 
 
 def test_the_envelope_holds_its_own_calibration_data(paper):
@@ -34,23 +40,24 @@ def test_the_envelope_holds_its_own_calibration_data(paper):
     res = b.residuals(paper, est)
     env = learn_envelope(res)
     assert set(env.bounds()) == {"speed_m_s", "acceleration_m_s2", "load_pressure_pa", "command_v"}
-    assert env.conditions == {"at_rest": 0.0, "breakaway": 0.0}   # the sine never rests
-    assert 0.0126 < env.speed_m_s[1] < 0.016           # the sine's 12.6 mm/s, padded by 5 % of the span
+    assert env.conditions == {"at_rest": 0.0, "breakaway": 0.0}  # the sine never rests
+    assert 0.0126 < env.speed_m_s[1] < 0.016  # the sine's 12.6 mm/s, padded by 5 % of the span
     for r in res:
         assert outside(r, env)[r.time >= 1.0].mean() < 0.005
     faster = simulate(paper, make_scenario("healthy", profile="pick-and-place", profile_seed=1), seeds=[3])
-    assert outside(faster.residuals(paper, est)[0], env).mean() > 0.01   # its accelerations are not in the sine's
+    assert outside(faster.residuals(paper, est)[0], env).mean() > 0.01  # its accelerations are not in the sine's
 
 
 def test_rest_and_breakaway_unseen_at_calibration_are_outside(paper):
     n = 2000
     speed = np.full(n, 0.005)
-    speed[800:1000] = 0.0                                  # 1 s at rest from t = 4 s, then moving again
+    speed[800:1000] = 0.0  # 1 s at rest from t = 4 s, then moving again
     res = _res(paper, speed, np.zeros(n))
     from fdtde.detect.conditions import BREAKAWAY_S, HOLD_S, conditions
+
     c = conditions(res)
     t = res.time
-    assert not c["at_rest"][(t >= 4.0) & (t < 4.0 + HOLD_S - 0.01)].any()      # not yet a hold
+    assert not c["at_rest"][(t >= 4.0) & (t < 4.0 + HOLD_S - 0.01)].any()  # not yet a hold
     assert c["at_rest"][(t >= 4.0 + HOLD_S) & (t < 5.0)].all()
     assert c["breakaway"][(t >= 5.0) & (t < 5.0 + BREAKAWAY_S - 0.01)].all()
     assert not c["breakaway"][t >= 5.0 + BREAKAWAY_S + 0.01].any()
@@ -73,10 +80,10 @@ def test_load_pressure_and_command_are_recorded_not_judged(paper):
 def test_alarms_raised_outside_the_envelope_are_marked(paper):
     n = 2000
     speed = np.full(n, 0.005)
-    speed[1200:1300] = 0.05                                # the log leaves the envelope here
+    speed[1200:1300] = 0.05  # the log leaves the envelope here
     dhat = np.zeros(n)
-    dhat[600:610] = 100.0                                  # an alarm inside the envelope
-    dhat[1250:1260] = 100.0                                # and one outside
+    dhat[600:610] = 100.0  # an alarm inside the envelope
+    dhat[1250:1260] = 100.0  # and one outside
     env = Envelope(speed_m_s=(-0.01, 0.01))
     d = evaluate(_res(paper, speed, dhat), ThresholdDetector(), 50.0, envelope=env)
     assert d.alarms == 2
@@ -97,12 +104,22 @@ def test_alarms_outside_looks_near_each_start_across_chunks(paper, cut):
     dhat[[10, 46, 54, 60]] = 10.0
     res = _res(paper, speed, dhat)
     res.time = np.arange(100) * 0.1
-    stream = DetectionStream(ThresholdDetector(), 5.0, settle_s=0.0, envelope=Envelope(speed_m_s=(-0.5, 0.5)),
-                             rearm_s=0.0)
+    stream = DetectionStream(
+        ThresholdDetector(), 5.0, settle_s=0.0, envelope=Envelope(speed_m_s=(-0.5, 0.5)), rearm_s=0.0
+    )
     for a in range(0, 100, cut):
         sl = slice(a, a + cut)
-        stream.push(Residual(time=res.time[sl], psi=res.psi[sl], delta_hat=res.delta_hat[sl],
-                             estimator=res.estimator, model=paper, p_l=res.p_l[sl], dt=0.1))
+        stream.push(
+            Residual(
+                time=res.time[sl],
+                psi=res.psi[sl],
+                delta_hat=res.delta_hat[sl],
+                estimator=res.estimator,
+                model=paper,
+                p_l=res.p_l[sl],
+                dt=0.1,
+            )
+        )
     d = stream.result()
     np.testing.assert_allclose(d.alarm_events.times, [1.0, 4.6, 5.4, 6.0])
     np.testing.assert_array_equal(d.alarm_outside_calibration, [False, True, True, False])
@@ -110,12 +127,17 @@ def test_alarms_outside_looks_near_each_start_across_chunks(paper, cut):
 
 def test_the_envelope_travels_in_the_calibration_file(log_dir, tmp_path):
     cal = tmp_path / "c.json"
-    assert subprocess.run([sys.executable, "-m", "fdtde.cli", "calibrate", log_dir / "h1.mcap", log_dir / "h2.mcap",
-                           "-o", cal], capture_output=True).returncode == 0
+    assert (
+        subprocess.run(
+            [sys.executable, "-m", "fdtde.cli", "calibrate", log_dir / "h1.mcap", log_dir / "h2.mcap", "-o", cal],
+            capture_output=True,
+        ).returncode
+        == 0
+    )
     env = json.loads(cal.read_text())["envelope"]
     assert load_calibration(cal).envelope.to_dict() == env and env["load_pressure_pa"][1] > 5e6
     old = json.loads(cal.read_text())
-    del old["envelope"]                                   # files of earlier versions still load
+    del old["envelope"]  # files of earlier versions still load
     (tmp_path / "old.json").write_text(json.dumps(old))
     assert load_calibration(tmp_path / "old.json").envelope is None
 

@@ -9,25 +9,27 @@ QS = [0.0, 0.001, 0.1, 0.5, 0.9, 0.95, 0.999, 1.0]
 
 
 def _chunked(x, n):
-    return lambda k: ({"x": x[a:a + n]} for a in range(0, x.size, n))
+    return lambda k: ({"x": x[a : a + n]} for a in range(0, x.size, n))
 
 
 @pytest.mark.parametrize("kind", ["normal", "halfnormal", "repeats", "mixed-sign", "tiny", "one", "two"])
-@pytest.mark.parametrize("chunk", [1, 7, 1000, 10 ** 6])
+@pytest.mark.parametrize("chunk", [1, 7, 1000, 10**6])
 def test_equals_numpy(kind, chunk):
     rng = np.random.default_rng(len(kind) * 31 + chunk)
-    x = {"normal": lambda: rng.normal(3.0, 2.0, 20_001),
-         "halfnormal": lambda: np.abs(rng.normal(0, 1e-3, 12_345)),
-         "repeats": lambda: rng.integers(-3, 4, 5000).astype(float) * 0.25,
-         "mixed-sign": lambda: np.concatenate([rng.normal(0, 1e6, 999), [0.0, -0.0, 1e-300, -1e-300]]),
-         "tiny": lambda: rng.normal(0, 1, 3),
-         "one": lambda: np.array([2.5]),
-         "two": lambda: np.array([1.0, -1.0])}[kind]()
+    x = {
+        "normal": lambda: rng.normal(3.0, 2.0, 20_001),
+        "halfnormal": lambda: np.abs(rng.normal(0, 1e-3, 12_345)),
+        "repeats": lambda: rng.integers(-3, 4, 5000).astype(float) * 0.25,
+        "mixed-sign": lambda: np.concatenate([rng.normal(0, 1e6, 999), [0.0, -0.0, 1e-300, -1e-300]]),
+        "tiny": lambda: rng.normal(0, 1, 3),
+        "one": lambda: np.array([2.5]),
+        "two": lambda: np.array([1.0, -1.0]),
+    }[kind]()
     if chunk < 10 and x.size > 500:
         x = x[:500]
     got = exact_quantiles(_chunked(x, chunk), {"x": QS})["x"]
     want = np.quantile(x, QS)
-    assert got == [float(v) for v in want]        # bit for bit
+    assert got == [float(v) for v in want]  # bit for bit
 
 
 def test_non_finite_left_out_and_empty():
@@ -43,7 +45,8 @@ def test_several_quantities_one_pass_pair():
 
     def passes(k):
         calls.append(k)
-        return ({"a": a[i:i + 500], "b": b[i:i + 500]} for i in range(0, 3000, 500))
+        return ({"a": a[i : i + 500], "b": b[i : i + 500]} for i in range(0, 3000, 500))
+
     got = exact_quantiles(passes, {"a": [0.25, 0.75], "b": [0.5]})
     assert calls == [0, 1]
     assert got["a"] == list(np.quantile(a, [0.25, 0.75])) and got["b"] == [np.quantile(b, 0.5)]

@@ -22,7 +22,7 @@ def test_the_reference_stays_within_its_limits_and_starts_at_rest(kind, paper):
     acc_limit = paper.plant.g_a * 9e6 - (paper.plant.g_b + paper.plant.k_f) * 0.008
     assert exc.limits["acceleration_m_s2"] == pytest.approx(acc_limit)
     assert np.max(np.abs(d[:, 2])) <= acc_limit * 1.001
-    assert abs(d[0, 1]) < 1e-6 and np.max(np.abs(d[:, 1])) > 0.5 * 0.008       # moves, from rest
+    assert abs(d[0, 1]) < 1e-6 and np.max(np.abs(d[:, 1])) > 0.5 * 0.008  # moves, from rest
     assert exc.time[1] - exc.time[0] == paper.sensors.sample_period
 
 
@@ -33,6 +33,7 @@ def test_the_files_read_back(paper, tmp_path):
     ref = make_reference(f"csv:{tmp_path / 'e.csv'}")
     np.testing.assert_allclose(ref.derivatives(exc.time)[:, 0], exc.derivatives[:, 0], atol=1e-12)
     from mcap.reader import make_reader
+
     with open(tmp_path / "e.mcap", "rb") as fh:
         msgs = [json.loads(m.data) for _, _, m in make_reader(fh).iter_messages(topics=["/fdtde/reference"])]
     assert len(msgs) == exc.time.size and msgs[100]["y_d"] == pytest.approx(exc.derivatives[100, 0])
@@ -46,8 +47,23 @@ def test_limits_that_leave_no_room_are_refused(paper):
 
 
 def test_the_command_writes_csv_and_mcap(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "fdtde.cli", "excite", "--kind", "chirp", "--duration", "20",
-                           "-o", tmp_path / "x.csv", "--json"], capture_output=True, text=True)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "fdtde.cli",
+            "excite",
+            "--kind",
+            "chirp",
+            "--duration",
+            "20",
+            "-o",
+            tmp_path / "x.csv",
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 0, proc.stderr
     doc = json.loads(proc.stdout)
     assert doc["peaks"]["speed_m_s"] <= 0.010 * 1.001 and (tmp_path / "x.mcap").stat().st_size > 1000

@@ -19,24 +19,30 @@ from fdtde.io.foreign.sources import _read_mcap
 from test_ingest import _write_json, _write_ros2  # noqa: E402  (the same foreign writers)
 
 MAPS = shipped_dir("maps")
-SETTINGS = list(itertools.product([True, False], [CompressionType.NONE, CompressionType.LZ4, CompressionType.ZSTD],
-                                  [True, False]))
+SETTINGS = list(
+    itertools.product([True, False], [CompressionType.NONE, CompressionType.LZ4, CompressionType.ZSTD], [True, False])
+)
 
 
 def _rewrite(src: bytes, dest, chunked: bool, compression, indexed: bool):
     reader = make_reader(io.BytesIO(src))
     with open(dest, "wb") as fh:
-        w = Writer(fh, chunk_size=16384, compression=compression, use_chunking=chunked,
-                   index_types=IndexType.ALL if indexed else IndexType.NONE,
-                   use_summary_offsets=indexed, use_statistics=indexed)
+        w = Writer(
+            fh,
+            chunk_size=16384,
+            compression=compression,
+            use_chunking=chunked,
+            index_types=IndexType.ALL if indexed else IndexType.NONE,
+            use_summary_offsets=indexed,
+            use_statistics=indexed,
+        )
         w.start(profile="ros2")
         ids: dict = {}
         for schema, channel, message in reader.iter_messages(log_time_order=False):
             if channel.topic not in ids:
                 sid = w.register_schema(schema.name, schema.encoding, schema.data)
                 ids[channel.topic] = w.register_channel(channel.topic, channel.message_encoding, sid)
-            w.add_message(ids[channel.topic], message.log_time, message.data, message.publish_time,
-                          message.sequence)
+            w.add_message(ids[channel.topic], message.log_time, message.data, message.publish_time, message.sequence)
         w.finish()
 
 
@@ -44,8 +50,7 @@ def _rewrite(src: bytes, dest, chunked: bool, compression, indexed: bool):
 def originals(tmp_path_factory):
     d = tmp_path_factory.mktemp("fast")
     run = read_run(sample_logs()["leak-5e-8"])
-    short = type(run)(time=run.time[:1200], signals={k: v[:1200] for k, v in run.signals.items()},
-                      metadata={})
+    short = type(run)(time=run.time[:1200], signals={k: v[:1200] for k, v in run.signals.items()}, metadata={})
     out = {}
     for fmt, writer in (("ros2", _write_ros2), ("json", _write_json)):
         p = d / f"{fmt}.mcap"
@@ -71,6 +76,7 @@ def test_fast_path_equals_reference(fmt, map_name, chunked, compression, indexed
 def test_unknown_layouts_fall_back(originals, tmp_path):
     # a protobuf log is not for the fast path: None, and the reader still works
     from test_ingest import _write_protobuf
+
     run = read_run(sample_logs()["healthy-1"])
     p = tmp_path / "pb.mcap"
     _write_protobuf(type(run)(time=run.time[:300], signals={k: v[:300] for k, v in run.signals.items()}), p)

@@ -16,7 +16,7 @@ from fdtde.model.presets import load_preset
 from fdtde.sim.scenarios import fault_scenario, make_scenario
 from fdtde.sim.simulate import simulate
 
-ABRUPT = dict(alpha=1e6, onset_s=-1.0)           # there before the run began: at full size throughout
+ABRUPT = dict(alpha=1e6, onset_s=-1.0)  # there before the run began: at full size throughout
 
 
 @pytest.fixture(scope="module")
@@ -25,19 +25,27 @@ def quiet():
     return dataclasses.replace(p, sensors=dataclasses.replace(p.sensors, pressure_noise_std=0.0))
 
 
-@pytest.mark.parametrize("name,size,scale", [
-    ("valve-gain-loss", 0.3, {I_HA: 0.7}),
-    ("supply-pressure-drop", 0.25, {I_PS: 0.75}),
-    ("friction-increase", 1.5, {I_GB: 1.5, I_KF: 1.5, I_FC: 1.5}),
-])
+@pytest.mark.parametrize(
+    "name,size,scale",
+    [
+        ("valve-gain-loss", 0.3, {I_HA: 0.7}),
+        ("supply-pressure-drop", 0.25, {I_PS: 0.75}),
+        ("friction-increase", 1.5, {I_GB: 1.5, I_KF: 1.5, I_FC: 1.5}),
+    ],
+)
 def test_parameter_faults_on_eq6_are_the_plant_with_that_parameter(quiet, name, size, scale):
     """At full size from t = 0, the faulty run is the healthy run of a plant with the parameter changed."""
     faulty = simulate(quiet, fault_scenario([FaultSpec(name, size, **ABRUPT)], duration_s=5.0), seeds=[1])
     true = quiet.plant.pack()[None, :].copy()
     for i, k in scale.items():
         true[0, i] *= k
-    ref = simulate(quiet, make_scenario("healthy", duration_s=5.0), seeds=[1], plant_params=true,
-                   model_params=quiet.plant.pack()[None, :])
+    ref = simulate(
+        quiet,
+        make_scenario("healthy", duration_s=5.0),
+        seeds=[1],
+        plant_params=true,
+        model_params=quiet.plant.pack()[None, :],
+    )
     np.testing.assert_allclose(faulty["x1"], ref["x1"], rtol=0, atol=1e-12)
     np.testing.assert_allclose(faulty["x3"], ref["x3"], rtol=1e-9, atol=1e-3)
     np.testing.assert_allclose(faulty["u"], ref["u"], rtol=0, atol=1e-9)
@@ -45,15 +53,21 @@ def test_parameter_faults_on_eq6_are_the_plant_with_that_parameter(quiet, name, 
 
 
 def test_sensor_faults_change_the_readings_by_their_size(quiet):
-    bias = simulate(quiet, fault_scenario([FaultSpec("pressure-sensor-bias", 2e5, alpha=2.0, onset_s=3.0)],
-                                          duration_s=8.0), seeds=[1])
+    bias = simulate(
+        quiet,
+        fault_scenario([FaultSpec("pressure-sensor-bias", 2e5, alpha=2.0, onset_s=3.0)], duration_s=8.0),
+        seeds=[1],
+    )
     t = bias.time
-    read = bias["p1"][0] - 0.5 * (quiet.plant.P_s + bias["x3"][0])        # no noise: the reading's error
+    read = bias["p1"][0] - 0.5 * (quiet.plant.P_s + bias["x3"][0])  # no noise: the reading's error
     truth = np.where(t < 3.0, 0.0, 2e5 * -np.expm1(-2.0 * (t - 3.0)))
     np.testing.assert_allclose(read, truth, atol=1e-6)
     np.testing.assert_allclose(bias["p2"][0], 0.5 * (quiet.plant.P_s - bias["x3"][0]), atol=1e-6)
-    drift = simulate(quiet, fault_scenario([FaultSpec("position-sensor-drift", 1e-4, alpha=1.0, onset_s=2.0)],
-                                           duration_s=8.0), seeds=[1])
+    drift = simulate(
+        quiet,
+        fault_scenario([FaultSpec("position-sensor-drift", 1e-4, alpha=1.0, onset_s=2.0)], duration_s=8.0),
+        seeds=[1],
+    )
     f = fault_array([FaultSpec("position-sensor-drift", 1e-4, alpha=1.0, onset_s=2.0)])
     offset = np.array([drift_offset(tk, f) for tk in drift.time])
     assert offset[-1] == pytest.approx(1e-4 * (6.0 - (1 - np.exp(-6.0))), rel=1e-9)
@@ -85,20 +99,24 @@ def test_every_fault_on_the_bench_moves_what_it_should():
 
     def run(*specs):
         return simulate(bench, fault_scenario(list(specs), duration_s=12.0), seeds=[3])
+
     gain = run(FaultSpec("valve-gain-loss", 0.4, alpha=8.0, onset_s=4.0))
-    rms = lambda r: np.sqrt(np.mean(r["u"][0][late] ** 2))                     # noqa: E731
-    assert rms(gain) > 1.3 * rms(h)                                             # the loop opens the valve more
+    rms = lambda r: np.sqrt(np.mean(r["u"][0][late] ** 2))  # noqa: E731
+    assert rms(gain) > 1.3 * rms(h)  # the loop opens the valve more
     sup = run(FaultSpec("supply-pressure-drop", 0.3, alpha=8.0, onset_s=4.0))
     assert np.mean((sup["p1"][0] + sup["p2"][0])[late]) < 0.8 * np.mean((h["p1"][0] + h["p2"][0])[late])
     fr = run(FaultSpec("friction-increase", 3.0, alpha=8.0, onset_s=4.0))
     assert np.mean(np.abs(fr["p1"][0] - fr["p2"][0])[late]) > 1.5 * np.mean(np.abs(h["p1"][0] - h["p2"][0])[late])
-    two = run(FaultSpec("valve-gain-loss", 0.4, alpha=8.0, onset_s=4.0), FaultSpec("pressure-sensor-bias", 3e5, onset_s=4.0))
+    two = run(
+        FaultSpec("valve-gain-loss", 0.4, alpha=8.0, onset_s=4.0), FaultSpec("pressure-sensor-bias", 3e5, onset_s=4.0)
+    )
     assert [f["fault"] for f in two.metadata[0]["faults"]] == ["valve-gain-loss", "pressure-sensor-bias"]
     assert np.mean((two["p1"][0] - gain["p1"][0])[late]) == pytest.approx(3e5, rel=0.1)
 
 
 def test_fault_specs_refuse_what_no_actuator_has():
     from fdtde._util.errors import UsageError
+
     with pytest.raises(UsageError, match="unknown fault"):
         FaultSpec("rust", 1.0)
     with pytest.raises(UsageError, match="valve-gain-loss size must be in"):
@@ -110,17 +128,46 @@ def test_fault_specs_refuse_what_no_actuator_has():
 
 def test_cli_injects_two_faults_and_writes_the_truth(tmp_path):
     out = tmp_path / "two.mcap"
-    proc = subprocess.run([sys.executable, "-m", "fdtde.cli", "simulate", "--preset", "bench", "--duration", "8",
-                           "--fault", "internal-leakage", "--fault-size", "2.5e-8", "--fault", "friction-increase",
-                           "--fault-size", "1.5", "--alpha", "8", "--alpha", "0.5", "-o", out, "--json"],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "fdtde.cli",
+            "simulate",
+            "--preset",
+            "bench",
+            "--duration",
+            "8",
+            "--fault",
+            "internal-leakage",
+            "--fault-size",
+            "2.5e-8",
+            "--fault",
+            "friction-increase",
+            "--fault-size",
+            "1.5",
+            "--alpha",
+            "8",
+            "--alpha",
+            "0.5",
+            "-o",
+            out,
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 0, proc.stderr
     doc = json.loads(proc.stdout)
     assert [(f["fault"], f["alpha"]) for f in doc["faults"]] == [("internal-leakage", 8.0), ("friction-increase", 0.5)]
     assert doc["fault"]["ct0"] == 2.5e-8
     import fdtde
+
     back = fdtde.load_log(out)
     assert back.metadata["faults"] == doc["faults"] and back.healthy is False
-    bad = subprocess.run([sys.executable, "-m", "fdtde.cli", "simulate", "--fault", "valve-gain-loss", "-o",
-                          tmp_path / "x.mcap"], capture_output=True, text=True)
+    bad = subprocess.run(
+        [sys.executable, "-m", "fdtde.cli", "simulate", "--fault", "valve-gain-loss", "-o", tmp_path / "x.mcap"],
+        capture_output=True,
+        text=True,
+    )
     assert bad.returncode == 2 and "one size per fault" in bad.stderr and bad.stderr.count("\n") == 1

@@ -16,11 +16,20 @@ def _parse(tokens: list[bytes]):
 
 def test_random_doubles_round_trip_exactly():
     rng = np.random.default_rng(0)
-    x = np.concatenate([rng.normal(size=200_000), rng.normal(size=100_000) * 1e7,
-                        rng.uniform(-1e-6, 1e-6, 100_000), 10.0 ** rng.uniform(-300, 300, 100_000),
-                        rng.integers(-10**9, 10**9, 50_000).astype(float)])
-    tokens = [repr(float(v)).encode() for v in x] + [f"{v:.6f}".encode() for v in x[:50_000]] \
+    x = np.concatenate(
+        [
+            rng.normal(size=200_000),
+            rng.normal(size=100_000) * 1e7,
+            rng.uniform(-1e-6, 1e-6, 100_000),
+            10.0 ** rng.uniform(-300, 300, 100_000),
+            rng.integers(-(10**9), 10**9, 50_000).astype(float),
+        ]
+    )
+    tokens = (
+        [repr(float(v)).encode() for v in x]
+        + [f"{v:.6f}".encode() for v in x[:50_000]]
         + [f"{v:.9e}".encode() for v in x[:50_000]]
+    )
     vals, ok = _parse(tokens)
     ref = np.array([float(t) for t in tokens])
     assert ok.mean() > 0.999
@@ -29,10 +38,23 @@ def test_random_doubles_round_trip_exactly():
 
 
 def test_edge_cases():
-    tokens = [b"0", b"-0.0", b"1", b"1e0", b"5e-324", b"1.7976931348623157e308", b"2.2250738585072014e-308",
-              b"9007199254740993", b"0.1", b"123456789012345678901234", b"1e400", b"-", b"1.2.3"]
+    tokens = [
+        b"0",
+        b"-0.0",
+        b"1",
+        b"1e0",
+        b"5e-324",
+        b"1.7976931348623157e308",
+        b"2.2250738585072014e-308",
+        b"9007199254740993",
+        b"0.1",
+        b"123456789012345678901234",
+        b"1e400",
+        b"-",
+        b"1.2.3",
+    ]
     vals, ok = _parse(tokens)
     for t, v, good in zip(tokens, vals, ok):
         if good:
             assert v == float(t) or (v == 0 and float(t) == 0), t
-    assert not ok[-1] and not ok[-2]      # malformed: left to the exact parser, which refuses them
+    assert not ok[-1] and not ok[-2]  # malformed: left to the exact parser, which refuses them

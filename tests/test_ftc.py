@@ -30,9 +30,9 @@ def test_adaptive_gain_grows_only_outside_the_dead_zone(healthy_batch):
     eta = healthy_batch.signal("eta_hat")
     s = healthy_batch.signal("s")
     d_eta = np.diff(eta, axis=1)
-    assert (d_eta >= 0).all()                                      # monotone
+    assert (d_eta >= 0).all()  # monotone
     outside = np.abs(s[:, 1:]) > g.epsilon_d
-    assert (d_eta[~outside] == 0).all()                            # frozen in the dead zone
+    assert (d_eta[~outside] == 0).all()  # frozen in the dead zone
     np.testing.assert_allclose(d_eta[outside], paper_rate(s[:, 1:][outside], g), rtol=1e-9)
 
 
@@ -49,7 +49,7 @@ def test_adaptive_gain_stays_bounded_in_scenario_1(paper):
     assert eta[-1] - half <= half
     assert eta[-1] < 0.01
     leak = simulate(paper, make_scenario("leak-abrupt", ct0=5e-8, duration_s=60.0), seeds=[0])
-    assert leak.signal("eta_hat")[0, -1] > 10 * eta[-1]   # the fault makes it adapt
+    assert leak.signal("eta_hat")[0, -1] > 10 * eta[-1]  # the fault makes it adapt
 
 
 def test_sliding_variable_mostly_inside_the_boundary_layer(healthy_batch):

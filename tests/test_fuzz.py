@@ -19,17 +19,24 @@ from fdtde.io.mcap.reader import read_run
 from fdtde.io.mcap.writer import write_run
 from fdtde.io.run import Run
 
-SETTINGS = settings(max_examples=120, deadline=2000, derandomize=True,
-                    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+SETTINGS = settings(
+    max_examples=120,
+    deadline=2000,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
+)
 
 
 @pytest.fixture(scope="module")
 def valid(tmp_path_factory):
     t = np.arange(600) * 0.005
     rng = np.random.default_rng(0)
-    run = Run(time=t, signals={k: rng.normal(size=600) * 1e-3 for k in ("y", "y_d", "u")} |
-              {"p1": 8e6 + rng.normal(size=600), "p2": 8e6 + rng.normal(size=600)},
-              metadata={"source": "fuzz", "healthy": True})
+    run = Run(
+        time=t,
+        signals={k: rng.normal(size=600) * 1e-3 for k in ("y", "y_d", "u")}
+        | {"p1": 8e6 + rng.normal(size=600), "p2": 8e6 + rng.normal(size=600)},
+        metadata={"source": "fuzz", "healthy": True},
+    )
     p = tmp_path_factory.mktemp("fuzz") / "valid.mcap"
     write_run(run, p)
     read_run(p)  # load the compiled readers before the timed examples
@@ -47,8 +54,8 @@ def _mutate(raw: bytes, data) -> bytes:
             b[i] ^= 1 << data.draw(st.integers(0, 7))
         return bytes(b)
     i = data.draw(st.integers(8, len(b) - 8))
-    value = data.draw(st.sampled_from([0, 1, 2 ** 31, 2 ** 40, 2 ** 63 - 1, 2 ** 64 - 1])) if kind == "length" else 0
-    b[i:i + 8] = struct.pack("<Q", value)
+    value = data.draw(st.sampled_from([0, 1, 2**31, 2**40, 2**63 - 1, 2**64 - 1])) if kind == "length" else 0
+    b[i : i + 8] = struct.pack("<Q", value)
     return bytes(b)
 
 
@@ -61,8 +68,9 @@ def _check(fn):
     assert isinstance(out, Run)
     n = len(out.time)
     assert n >= 1 and np.isfinite(out.time).all()
-    assert all(np.asarray(v).shape == (n,) for v in out.signals.values()), \
-        {k: np.asarray(v).shape for k, v in out.signals.items()}
+    assert all(np.asarray(v).shape == (n,) for v in out.signals.values()), {
+        k: np.asarray(v).shape for k, v in out.signals.items()
+    }
 
 
 @SETTINGS
@@ -78,9 +86,13 @@ def test_mutated_fdtde_logs(valid, tmp_path, data):
 @given(data=st.data())
 def test_mutated_logs_through_a_map(valid, tmp_path, data):
     m = tmp_path / "map.toml"
-    m.write_text("[time]\nsource = 'log_time'\n" + "".join(
-        f"[signals.{s}]\ntopic = '/eha/samples'\nfield = '{f}'\n"
-        for s, f in (("y", "y"), ("y_d", "y_d"), ("P1", "p1"), ("P2", "p2"), ("u", "u"))))
+    m.write_text(
+        "[time]\nsource = 'log_time'\n"
+        + "".join(
+            f"[signals.{s}]\ntopic = '/eha/samples'\nfield = '{f}'\n"
+            for s, f in (("y", "y"), ("y_d", "y_d"), ("P1", "p1"), ("P2", "p2"), ("u", "u"))
+        )
+    )
     p = tmp_path / "m.mcap"
     p.write_bytes(_mutate(valid, data))
     _check(lambda: load_log(p, map=m, repair=True))
@@ -93,7 +105,7 @@ def test_truncation_at_every_chunk_boundary_is_recovered_or_refused(valid, tmp_p
         p = tmp_path / "c.mcap"
         p.write_bytes(valid[:cut])
         try:
-            whole = read_run(p)   # a cut in the summary section loses no data
+            whole = read_run(p)  # a cut in the summary section loses no data
             assert len(whole) == 600
             continue
         except FdtdeError:

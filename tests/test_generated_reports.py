@@ -39,6 +39,7 @@ def test_committed_reports_have_no_template_text(folder):
 
 def test_a_freshly_generated_reproduction_has_no_template_text(tmp_path):
     from fdtde.paper.reproduce import run_reproduction
+
     run_reproduction(tmp_path, n_seeds=2, n_small_seeds=1)
     text = (tmp_path / "README.md").read_text()
     assert "## Summary" in text and "bctde-notde, against" in text
@@ -47,5 +48,6 @@ def test_a_freshly_generated_reproduction_has_no_template_text(tmp_path):
 
 def test_the_demo_summary_has_no_template_text(tmp_path):
     from fdtde.paper.demo import run_demo
+
     run_demo(tmp_path)
     assert placeholders(tmp_path) == []

@@ -11,8 +11,7 @@ from fdtde.ops.history import SCHEMA_VERSION, History
 
 
 def _row(sha, night="2026-12-14", **kw):
-    return {"sha256": sha, "path": f"/inbox/{sha}.mcap", "night": night, "processed_at": "t",
-            "status": "ok", **kw}
+    return {"sha256": sha, "path": f"/inbox/{sha}.mcap", "night": night, "processed_at": "t", "status": "ok", **kw}
 
 
 def test_create_record_and_reopen(tmp_path):
@@ -43,7 +42,7 @@ def test_a_log_is_recorded_once_and_a_failed_insert_leaves_nothing(tmp_path):
 
 def test_migrates_an_older_database_and_refuses_a_newer_one(tmp_path):
     p = tmp_path / "old.sqlite"
-    sqlite3.connect(p).close()                 # version 0: empty
+    sqlite3.connect(p).close()  # version 0: empty
     assert History(p).version == SCHEMA_VERSION
     q = tmp_path / "new.sqlite"
     db = sqlite3.connect(q)
@@ -58,19 +57,32 @@ def test_migrates_an_older_database_and_refuses_a_newer_one(tmp_path):
 
 def test_a_version_1_history_is_upgraded_in_place(tmp_path):
     from fdtde.ops.history import MIGRATIONS
+
     db = sqlite3.connect(tmp_path / "old.sqlite")
     for stmt in MIGRATIONS[0]:
         db.execute(stmt)
     db.execute("PRAGMA user_version = 1")
-    db.execute("INSERT INTO logs (sha256, path, night, processed_at, status, alarms) "
-               "VALUES ('a', 'p', '2026-12-01', 't', 'ok', 1)")
+    db.execute(
+        "INSERT INTO logs (sha256, path, night, processed_at, status, alarms) "
+        "VALUES ('a', 'p', '2026-12-01', 't', 'ok', 1)"
+    )
     db.commit()
     db.close()
     h = History(tmp_path / "old.sqlite")
-    assert h.version == SCHEMA_VERSION == 4
+    assert h.version == SCHEMA_VERSION == 5
     row = h.rows()[0]
     assert row["alarms"] == 1 and row["alarms_outside"] is None and row["diagnosis"] is None and row["bench"] is None
-    h.record(_row("b", alarms=2, alarms_outside=1, outside_fraction=0.07, diagnosis="external-leakage",
-                  diagnosis_size=3e-8, diagnosis_unit="m^3/(s Pa^0.5)"))
+    assert row["model_fit_r2"] is None and row["model_fit_worse"] is None
+    h.record(
+        _row(
+            "b",
+            alarms=2,
+            alarms_outside=1,
+            outside_fraction=0.07,
+            diagnosis="external-leakage",
+            diagnosis_size=3e-8,
+            diagnosis_unit="m^3/(s Pa^0.5)",
+        )
+    )
     got = h.rows("sha256 = ?", ["b"])[0]
     assert got["alarms_outside"] == 1 and got["diagnosis"] == "external-leakage" and got["diagnosis_size"] == 3e-8

@@ -23,8 +23,7 @@ TOL = {"g_a": 0.05, "g_b": 0.05, "h_a": 0.03, "h_b": 0.03}
 
 @pytest.mark.parametrize("controller", ["ftc", "pid"])
 def test_recovers_the_true_parameters(paper, controller):
-    b = simulate(paper, make_scenario("healthy", duration_s=60.0), seeds=[3],
-                 controller=make_controller(controller))
+    b = simulate(paper, make_scenario("healthy", duration_s=60.0), seeds=[3], controller=make_controller(controller))
     r = identify(b.run(0), paper)
     for k, tol in TOL.items():
         true = getattr(paper.plant, k)
@@ -39,8 +38,11 @@ def test_recovers_the_true_parameters(paper, controller):
 
 def test_cli_writes_a_preset_the_other_commands_accept(tmp_path, log_dir):
     out = tmp_path / "identified.toml"
-    proc = subprocess.run([sys.executable, "-m", "fdtde.cli", "identify", log_dir / "h1.mcap", "-o", out,
-                           "--json"], capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "fdtde.cli", "identify", log_dir / "h1.mcap", "-o", out, "--json"],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 0, proc.stderr
     doc = json.loads(proc.stdout)
     assert (tmp_path / "identified.png").stat().st_size > 10_000
@@ -48,11 +50,17 @@ def test_cli_writes_a_preset_the_other_commands_accept(tmp_path, log_dir):
     assert ident.plant.g_a == pytest.approx(doc["estimates"]["g_a"])
     lo, hi = doc["ci95"]["g_a"]
     assert lo < doc["estimates"]["g_a"] < hi
-    proc = subprocess.run([sys.executable, "-m", "fdtde.cli", "simulate", "--preset", out, "--duration", "2",
-                           "-o", tmp_path / "x.mcap"], capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "fdtde.cli", "simulate", "--preset", out, "--duration", "2", "-o", tmp_path / "x.mcap"],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 0, proc.stderr
-    bad = subprocess.run([sys.executable, "-m", "fdtde.cli", "identify", log_dir / "leak5.mcap", "-o",
-                          tmp_path / "y.toml"], capture_output=True, text=True)
+    bad = subprocess.run(
+        [sys.executable, "-m", "fdtde.cli", "identify", log_dir / "leak5.mcap", "-o", tmp_path / "y.toml"],
+        capture_output=True,
+        text=True,
+    )
     assert bad.returncode == 2 and "faulty" in bad.stderr
 
 
@@ -60,13 +68,15 @@ def test_the_papers_sine_on_the_bench_is_within_15_percent_or_refused(tmp_path):
     """The paper's sine on the bench-grade plant: identified within 15 % of the day's truth, or refused."""
     import fdtde
     from fdtde.io.mcap.writer import write_run
+
     bench = load_preset("bench")
     for seed, day in ((3, 1), (4, 3)):
         log = tmp_path / f"bench-sine-{day}.mcap"
         write_run(fdtde.simulate(preset="bench", seed=seed, day=day, duration_s=60.0), log)
         out = tmp_path / f"p{day}.toml"
-        proc = subprocess.run([sys.executable, "-m", "fdtde.cli", "identify", log, "-o", out, "--json"],
-                              capture_output=True, text=True)
+        proc = subprocess.run(
+            [sys.executable, "-m", "fdtde.cli", "identify", log, "-o", out, "--json"], capture_output=True, text=True
+        )
         if proc.returncode == 10:
             assert "refused" in proc.stderr and proc.stderr.count("\n") == 1 and not out.exists()
             continue
@@ -81,9 +91,10 @@ def _day_truth(bench, day: int, duration_s: float = 60.0) -> dict:
     """The bench's linearized g_a, g_b, h_a, h_b on a day: its viscous friction at that day's mean oil temperature."""
     import math
     from fdtde.sim.simulate import day_conditions
+
     temp, _ = day_conditions(day, bench.bench)
     e = bench.bench
-    warm = e.warmup_k * (1 - e.warmup_s / duration_s * (1 - math.exp(-duration_s / e.warmup_s)))   # mean over the run
+    warm = e.warmup_k * (1 - e.warmup_s / duration_s * (1 - math.exp(-duration_s / e.warmup_s)))  # mean over the run
     p = bench.plant
     b = (p.g_b + p.k_f + p.f_c) * math.exp(-e.temp_coeff * (temp + warm))
     return {"g_a": p.g_a, "g_b": b - p.k_f - p.f_c, "h_a": p.h_a, "h_b": p.h_b}
@@ -92,8 +103,11 @@ def _day_truth(bench, day: int, duration_s: float = 60.0) -> dict:
 @pytest.fixture(scope="module")
 def excitation(tmp_path_factory):
     d = tmp_path_factory.mktemp("excite")
-    proc = subprocess.run([sys.executable, "-m", "fdtde.cli", "excite", "--preset", "bench", "-o", d / "ex.csv",
-                           "--no-mcap"], capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "fdtde.cli", "excite", "--preset", "bench", "-o", d / "ex.csv", "--no-mcap"],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 0, proc.stderr
     return d / "ex.csv"
 
@@ -101,15 +115,16 @@ def excitation(tmp_path_factory):
 def test_bench_excitation_log_identifies_within_15_percent_with_its_terms(excitation, tmp_path):
     """Target of issue 10: one 60 s excitation log of the bench, g_a ... h_b within 15 % of the linearized values."""
     import fdtde
+
     bench = load_preset("bench")
     run = fdtde.simulate(preset="bench", profile=f"csv:{excitation}", duration_s=60.0, seed=1, day=1)
     r = identify(run, bench)
     truth = _day_truth(bench, 1)
     err = {k: r.estimates[k] / truth[k] - 1 for k in truth}
-    assert all(abs(v) < 0.15 for v in err.values()), err          # measured: +10, +13, -4, -5 %
+    assert all(abs(v) < 0.15 for v in err.values()), err  # measured: +10, +13, -4, -5 %
     assert r.trusted, r.refused
     assert r.terms.get("overlap_v") == pytest.approx(0.1) and r.terms.get("delay_samples", 0) == 0
-    assert r.held_out_r2["hydraulics"] > 0.99                     # 0.74 without the overlap term
+    assert r.held_out_r2["hydraulics"] > 0.99  # 0.74 without the overlap term
     assert r.selection[0]["held_out_r2_before"] < r.selection[0]["held_out_r2_after"]
 
 
@@ -119,28 +134,36 @@ def test_the_command_delay_is_found_exactly_and_written_to_the_preset(excitation
 
     import fdtde
     from fdtde.io.mcap.writer import write_run
+
     bench = load_preset("bench")
     delayed = dataclasses.replace(bench, bench=dataclasses.replace(bench.bench, delay_samples=1.0))
-    run = fdtde.simulate(preset=delayed, profile=f"csv:{excitation}", duration_s=60.0, seed=1, day=1,
-                         controller="bctde")
+    run = fdtde.simulate(
+        preset=delayed, profile=f"csv:{excitation}", duration_s=60.0, seed=1, day=1, controller="bctde"
+    )
     log = tmp_path / "delayed.mcap"
     write_run(run, log)
     out = tmp_path / "ident.toml"
-    proc = subprocess.run([sys.executable, "-m", "fdtde.cli", "identify", log, "-o", out, "--force", "--json"],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "fdtde.cli", "identify", log, "-o", out, "--force", "--json"],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 0, proc.stderr
     doc = json.loads(proc.stdout)
     assert doc["terms"]["delay_samples"] == 1
     truth = _day_truth(bench, 1)
     for k in ("h_a", "h_b"):
-        assert abs(doc["estimates"][k] / truth[k] - 1) < 0.15, k   # measured -4, -5 %
+        assert abs(doc["estimates"][k] / truth[k] - 1) < 0.15, k  # measured -4, -5 %
     ident = load_preset(out)
     assert ident.estimator["command_delay"] == 1 and ident.plant.overlap_v == pytest.approx(0.1)
     # the residual replays with the recorded delay (the preset's, over the log's own estimator), and δ̂
     # is quieter with it (measured 12.8 against 14.0 m/s³: the unmodelled spool lag keeps the rest)
     from fdtde.estimation.residual import compute_residual
+
     with_delay = compute_residual(run, preset=ident)
-    without = compute_residual(run, preset=dataclasses.replace(ident, estimator={**ident.estimator, "command_delay": 0}))
+    without = compute_residual(
+        run, preset=dataclasses.replace(ident, estimator={**ident.estimator, "command_delay": 0})
+    )
     assert with_delay.estimator.command_delay == 1 and without.estimator.command_delay == 0
     ok = run.time > 1.0
     assert np.std(with_delay.delta_hat[ok]) < 0.95 * np.std(without.delta_hat[ok])
@@ -148,6 +171,7 @@ def test_the_command_delay_is_found_exactly_and_written_to_the_preset(excitation
 
 def test_refusal_rules():
     from fdtde.analysis.identify import refusal_reasons
+
     good = {"g_a": 1.5e-7, "g_b": 100.0, "h_a": 1.6e5, "h_b": 50.0, "h_c": 2e7}
     ci = {k: [0.99 * v, 1.01 * v] for k, v in good.items()}
     assert refusal_reasons(good, ci, {"mechanics": 0.99, "hydraulics": 0.98}) == []
@@ -161,9 +185,24 @@ def test_refusal_rules():
 def test_calibrate_refuses_a_non_physical_preset(tmp_path, log_dir):
     import subprocess
     import sys
+
     src = (Path(__file__).resolve().parents[1] / "datasets" / "presets" / "paper.toml").read_text()
     bad = tmp_path / "bad.toml"
     bad.write_text(src.replace("g_b = 100.0", "g_b = -13.0"))
-    proc = subprocess.run([sys.executable, "-m", "fdtde.cli", "calibrate", log_dir / "h1.mcap", log_dir / "h2.mcap",
-                           "--preset", bad, "-o", tmp_path / "c.json"], capture_output=True, text=True)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "fdtde.cli",
+            "calibrate",
+            log_dir / "h1.mcap",
+            log_dir / "h2.mcap",
+            "--preset",
+            bad,
+            "-o",
+            tmp_path / "c.json",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 4 and "non-physical" in proc.stderr and "g_b = -13 is negative" in proc.stderr

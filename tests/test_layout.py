@@ -10,8 +10,23 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1] / "fdtde"
 
 #: the flow, lowest first; a package may import only itself and those before it
-LAYERS = ["_util", "model", "io", "estimation", "control", "sim", "detect", "diagnosis", "calibration", "report",
-          "analysis", "paper", "ops", "api", "cli"]
+LAYERS = [
+    "_util",
+    "model",
+    "io",
+    "estimation",
+    "control",
+    "sim",
+    "detect",
+    "diagnosis",
+    "calibration",
+    "report",
+    "analysis",
+    "paper",
+    "ops",
+    "api",
+    "cli",
+]
 
 
 def _package_of(module: str) -> str | None:
@@ -56,8 +71,9 @@ def test_every_package_is_in_a_layer():
 
 
 def test_no_package_imports_one_above_it():
-    bad = [why for src, dst, why in _edges()
-           if src != "<top>" and dst != "<top>" and LAYERS.index(dst) > LAYERS.index(src)]
+    bad = [
+        why for src, dst, why in _edges() if src != "<top>" and dst != "<top>" and LAYERS.index(dst) > LAYERS.index(src)
+    ]
     assert not bad, "imports against the flow:\n" + "\n".join(bad)
 
 
@@ -126,7 +142,7 @@ def _module_graph() -> dict[str, set[str]]:
             if got and got != mod:
                 out.add(got)
         tree = ast.parse(path.read_text(encoding="utf-8"))
-        for node in ast.walk(tree):       # `from fdtde.io import chunks`: the submodule itself
+        for node in ast.walk(tree):  # `from fdtde.io import chunks`: the submodule itself
             if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
                 for a in node.names:
                     if f"{node.module}.{a.name}" in modules:
@@ -142,7 +158,7 @@ def test_no_cycles_between_modules():
     stack: list[str] = []
     cycles = []
 
-    def strong(v: str) -> None:            # Tarjan's strongly connected components
+    def strong(v: str) -> None:  # Tarjan's strongly connected components
         index[v] = low[v] = len(index)
         stack.append(v)
         for w in sorted(graph.get(v, ())):
@@ -188,8 +204,11 @@ def test_no_private_name_crosses_modules():
     for path in sorted(ROOT.rglob("*.py")):
         for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
             if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("fdtde"):
-                bad += [f"{path.relative_to(ROOT)}: {node.module}.{a.name}" for a in node.names
-                        if a.name.startswith("_") and not a.name.startswith("__")]
+                bad += [
+                    f"{path.relative_to(ROOT)}: {node.module}.{a.name}"
+                    for a in node.names
+                    if a.name.startswith("_") and not a.name.startswith("__")
+                ]
     assert not bad, "\n".join(bad)
 
 
@@ -214,8 +233,13 @@ def test_every_public_parameter_has_a_type_hint():
             continue
         tree = ast.parse(path.read_text(encoding="utf-8"))
         defs = [n for n in tree.body if isinstance(n, ast.FunctionDef)]
-        defs += [m for c in tree.body if isinstance(c, ast.ClassDef) and not c.name.startswith("_")
-                 for m in c.body if isinstance(m, ast.FunctionDef)]
+        defs += [
+            m
+            for c in tree.body
+            if isinstance(c, ast.ClassDef) and not c.name.startswith("_")
+            for m in c.body
+            if isinstance(m, ast.FunctionDef)
+        ]
         for node in defs:
             if node.name.startswith("_") or any("njit" in ast.unparse(d) for d in node.decorator_list):
                 continue

@@ -38,8 +38,8 @@ def test_reads_near_zero_when_healthy(paper, fitted):
     b = simulate(paper, make_scenario("healthy"), seeds=[41, 42, 43])
     for res in b.residuals(paper, ResidualEstimator()):
         z = fitted.statistic(res)[res.time > 1.0]
-        assert abs(np.mean(z)) < 2e-9           # measured: within 1e-9
-        assert np.max(np.abs(z)) < 1e-8         # measured: 6e-9, a quarter of the paper's leak
+        assert abs(np.mean(z)) < 2e-9  # measured: within 1e-9
+        assert np.max(np.abs(z)) < 1e-8  # measured: 6e-9, a quarter of the paper's leak
 
 
 def test_kalman_filter_matches_filterpy():
@@ -54,11 +54,11 @@ def test_kalman_filter_matches_filterpy():
     kf.x = np.zeros((n, 1))
     kf.P = np.diag(p0)
     kf.F = np.eye(n)
-    kf.Q = np.diag(q ** 2)
+    kf.Q = np.diag(q**2)
     kf.R = np.array([[0.09]])
     for k in range(T):
         kf.predict()
-        kf.H = H[k:k + 1]
+        kf.H = H[k : k + 1]
         kf.update(np.array([[y[k]]]))
         np.testing.assert_allclose(theta[k], kf.x[:, 0], rtol=1e-9, atol=1e-12)
         np.testing.assert_allclose(var[k], np.diag(kf.P), rtol=1e-9, atol=1e-14)

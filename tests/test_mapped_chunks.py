@@ -57,6 +57,7 @@ def _counting(monkeypatch):
     def counted_reference(*a, **k):
         calls["reference"] += 1
         return reference(*a, **k)
+
     monkeypatch.setattr(mapped_chunks, "_pieces", counted_pieces)
     monkeypatch.setattr(mapped_chunks, "_reference", counted_reference)
     return calls
@@ -64,7 +65,7 @@ def _counting(monkeypatch):
 
 @pytest.mark.parametrize("fmt", ["ros2", "json", "protobuf", "ros2-two-lengths"])
 def test_groups_of_chunks_equal_the_whole_read(fmt, logs, monkeypatch):
-    whole = load_log(logs[fmt], map=_map(fmt))            # one group: the whole file
+    whole = load_log(logs[fmt], map=_map(fmt))  # one group: the whole file
     monkeypatch.setattr(mapped_chunks, "GROUP_BYTES", 30_000)
     calls = _counting(monkeypatch)
     log = open_log(logs[fmt], map=_map(fmt), samples=997)
@@ -72,9 +73,9 @@ def test_groups_of_chunks_equal_the_whole_read(fmt, logs, monkeypatch):
     parts = list(log)
     assert calls["pieces"] > 5 and len(parts) > 5
     if fmt == "protobuf":
-        assert calls["reference"] == calls["pieces"]      # no fast path for protobuf: every group decoded
+        assert calls["reference"] == calls["pieces"]  # no fast path for protobuf: every group decoded
     if fmt == "ros2-two-lengths":
-        assert 0 < calls["reference"] < calls["pieces"]   # the groups with few of a length fell back
+        assert 0 < calls["reference"] < calls["pieces"]  # the groups with few of a length fell back
     np.testing.assert_array_equal(np.concatenate([p.time for p in parts]), whole.time)
     for k in whole.signals:
         np.testing.assert_array_equal(np.concatenate([p.signals[k] for p in parts]), whole.signals[k], err_msg=k)
@@ -89,7 +90,9 @@ def test_the_ground_truth_is_recovered(logs, original):
     n = len(run)
     assert n >= len(original) - shift - 2
     for k in ("y", "p1", "p2", "u"):
-        np.testing.assert_allclose(run[k], original[k][shift:shift + n], rtol=0, atol=1e-9 * max(1.0, np.abs(original[k]).max()))
+        np.testing.assert_allclose(
+            run[k], original[k][shift : shift + n], rtol=0, atol=1e-9 * max(1.0, np.abs(original[k]).max())
+        )
 
 
 def test_bad_stamps_are_found_across_groups(tmp_path, original, monkeypatch):
@@ -114,5 +117,7 @@ def test_a_topic_that_never_comes_is_named(logs, tmp_path, monkeypatch):
     m = tmp_path / "wrong.toml"
     m.write_text(text)
     monkeypatch.setattr(mapped_chunks, "GROUP_BYTES", 30_000)
-    with pytest.raises(InputError, match=r"no message on topic\(s\) /eha/valve_command \(topics in the file: .*/eha/valve_cmd"):
+    with pytest.raises(
+        InputError, match=r"no message on topic\(s\) /eha/valve_command \(topics in the file: .*/eha/valve_cmd"
+    ):
         list(open_log(logs["ros2"], map=m))

@@ -21,8 +21,9 @@ def _synthetic(T=2000, seed=0, **meta):
     rng = np.random.default_rng(seed)
     t = np.arange(T) * 0.005
     sig = {k: rng.standard_normal(T) for k in ("y", "y_d", "p1", "p2", "u")}
-    return Run(time=t, signals=sig, metadata={"source": "test", "healthy": True, **meta},
-               start_ns=1_700_000_000_000_000_000)
+    return Run(
+        time=t, signals=sig, metadata={"source": "test", "healthy": True, **meta}, start_ns=1_700_000_000_000_000_000
+    )
 
 
 def _same(a: Run, b: Run):
@@ -109,7 +110,7 @@ def test_ros2_tooling_decodes_the_messages(tmp_path):
 
 
 def test_writer_flushes_every_second_of_signal(tmp_path):
-    write_run(_synthetic(T=1000), tmp_path / "c.mcap")   # 5 s at 5 ms
+    write_run(_synthetic(T=1000), tmp_path / "c.mcap")  # 5 s at 5 ms
     with (tmp_path / "c.mcap").open("rb") as fh:
         chunks = make_reader(fh).get_summary().chunk_indexes
     assert len(chunks) >= 5
@@ -118,7 +119,7 @@ def test_writer_flushes_every_second_of_signal(tmp_path):
 
 def test_failed_write_leaves_nothing(tmp_path):
     run = _synthetic(T=10)
-    run.metadata["bad"] = float("nan")   # not JSON-serializable with allow_nan=False
+    run.metadata["bad"] = float("nan")  # not JSON-serializable with allow_nan=False
     with pytest.raises(ValueError):
         write_run(run, tmp_path / "x.mcap")
     assert list(tmp_path.iterdir()) == []

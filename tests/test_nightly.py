@@ -24,14 +24,21 @@ def _setup(root: Path, log_dir: Path, corrupt: bool = True) -> Path:
         (root / "inbox" / "cut.mcap").write_bytes(raw[: len(raw) // 2])
     shutil.copy(CAL, root / "calibration.json")
     cfg = root / "nightly.toml"
-    cfg.write_text('inbox = "inbox"\nreports = "reports"\nhistory = "history.sqlite"\n'
-                   'calibration = "calibration.json"\npreset = "paper"\nmap = ""\nmaintenance_limit_ct = 2e-8\n')
+    cfg.write_text(
+        'inbox = "inbox"\nreports = "reports"\nhistory = "history.sqlite"\n'
+        'calibration = "calibration.json"\npreset = "paper"\nmap = ""\nmaintenance_limit_ct = 2e-8\n'
+    )
     return cfg
 
 
 def _nightly(cfg, *extra, env=None):
-    return subprocess.run([sys.executable, "-m", "fdtde.cli", "nightly", "--config", cfg, "--date", "2026-12-14",
-                           *extra], capture_output=True, text=True, timeout=300, env=env)
+    return subprocess.run(
+        [sys.executable, "-m", "fdtde.cli", "nightly", "--config", cfg, "--date", "2026-12-14", *extra],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env,
+    )
 
 
 def _history(root: Path):
@@ -44,11 +51,11 @@ def _history(root: Path):
 def test_night_report_trend_and_rejects(tmp_path, log_dir):
     cfg = _setup(tmp_path, log_dir)
     proc = _nightly(cfg)
-    assert proc.returncode == 8, proc.stderr          # some logs rejected, the rest processed
-    assert proc.stdout == "" and proc.stderr == ""    # quiet by default
+    assert proc.returncode == 8, proc.stderr  # some logs rejected, the rest processed
+    assert proc.stdout == "" and proc.stderr == ""  # quiet by default
     night = (tmp_path / "reports" / "2026-12-14" / "summary.md").read_text()
     leak_row = next(line for line in night.splitlines() if line.startswith("| leak5.mcap"))
-    assert leak_row.split("|")[2].strip() != "0"      # the leak raised an alarm
+    assert leak_row.split("|")[2].strip() != "0"  # the leak raised an alarm
     healthy_row = next(line for line in night.splitlines() if line.startswith("| h3.mcap"))
     assert healthy_row.split("|")[2].strip() == "0"
     assert (tmp_path / "reports" / "trend" / "trend.png").stat().st_size > 10_000
@@ -80,7 +87,7 @@ def test_second_run_changes_nothing(tmp_path, log_dir):
     report = tmp_path / "reports" / "2026-12-14" / "index.html"
     stamp = report.stat().st_mtime_ns
     proc = _nightly(cfg)
-    assert proc.returncode == 7                       # nothing new
+    assert proc.returncode == 7  # nothing new
     assert _history(tmp_path) == before
     assert report.stat().st_mtime_ns == stamp
 
@@ -90,15 +97,28 @@ def test_a_killed_run_is_finished_by_the_next(tmp_path, log_dir):
     _nightly(_setup(ref, log_dir))
     crashed = tmp_path / "crashed"
     cfg = _setup(crashed, log_dir)
-    killed = subprocess.run([sys.executable, str(Path(__file__).parent / "helpers" / "nightly_killed.py"), "2",
-                             "nightly", "--config", cfg, "--date", "2026-12-14"], capture_output=True, text=True,
-                            timeout=300)
-    assert killed.returncode == 99, killed.stderr    # killed after two logs
+    killed = subprocess.run(
+        [
+            sys.executable,
+            str(Path(__file__).parent / "helpers" / "nightly_killed.py"),
+            "2",
+            "nightly",
+            "--config",
+            cfg,
+            "--date",
+            "2026-12-14",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert killed.returncode == 99, killed.stderr  # killed after two logs
     assert len(_history(crashed)) == 2
-    assert _nightly(cfg).returncode == 0             # the corrupt log was set aside before the kill
+    assert _nightly(cfg).returncode == 0  # the corrupt log was set aside before the kill
     assert _history(crashed) == _history(ref)
-    assert (crashed / "reports" / "2026-12-14" / "summary.md").read_text().count(".mcap |") == \
-        (ref / "reports" / "2026-12-14" / "summary.md").read_text().count(".mcap |")
+    assert (crashed / "reports" / "2026-12-14" / "summary.md").read_text().count(".mcap |") == (
+        ref / "reports" / "2026-12-14" / "summary.md"
+    ).read_text().count(".mcap |")
 
 
 def test_a_concurrent_run_is_refused(tmp_path, log_dir):
@@ -121,15 +141,18 @@ def test_a_fleet_of_benches_shares_one_history(tmp_path, log_dir):
     """Two benches, each its inbox; one history; pages per bench and a fleet overview ranking them."""
     from fdtde.ops.history import History
     from fdtde.ops.nightly import fleet_status, load_config
+
     for bench, logs in (("east", ("h1", "h3")), ("west", ("h2", "leak5", "leak25"))):
         (tmp_path / bench).mkdir()
         for name in logs:
             shutil.copy(log_dir / f"{name}.mcap", tmp_path / bench / f"{name}.mcap")
     shutil.copy(CAL, tmp_path / "calibration.json")
     cfg = tmp_path / "nightly.toml"
-    cfg.write_text('reports = "reports"\nhistory = "history.sqlite"\npreset = "paper"\n'
-                   '[benches.east]\ninbox = "east"\ncalibration = "calibration.json"\n'
-                   '[benches.west]\ninbox = "west"\ncalibration = "calibration.json"\nmaintenance_limit_ct = 2e-8\n')
+    cfg.write_text(
+        'reports = "reports"\nhistory = "history.sqlite"\npreset = "paper"\n'
+        '[benches.east]\ninbox = "east"\ncalibration = "calibration.json"\n'
+        '[benches.west]\ninbox = "west"\ncalibration = "calibration.json"\nmaintenance_limit_ct = 2e-8\n'
+    )
     proc = _nightly(cfg)
     assert proc.returncode == 0, proc.stderr
     rows = {Path(r[1]).name: r for r in _history(tmp_path)}
@@ -149,7 +172,7 @@ def test_a_fleet_of_benches_shares_one_history(tmp_path, log_dir):
     h.close()
     # west holds a 5e-8 leak, above its 2e-8 limit: it needs maintenance first
     assert [s["bench"] for s in status] == ["west", "east"] and status[0]["share_of_limit"] > 1
-    assert _nightly(cfg).returncode == 7                      # nothing new on either bench
+    assert _nightly(cfg).returncode == 7  # nothing new on either bench
     bad = tmp_path / "bad.toml"
     bad.write_text('reports = "r"\nhistory = "h.sqlite"\n[benches.a]\ninbox = "east"\n')
     p = _nightly(bad)
@@ -160,20 +183,20 @@ def test_the_per_log_work_on_a_dask_cluster_gives_the_same_history(tmp_path, log
     """scheduler = a LocalCluster: workers process the logs, the coordinator alone writes the history."""
     distributed = pytest.importorskip("distributed")
     from fdtde.ops.nightly import run_nightly
+
     roots = {}
     for kind in ("local", "dask"):
         root = tmp_path / kind
         roots[kind] = (root, _setup(root, log_dir))
-    assert run_nightly(roots["local"][1], night="2026-12-14") == 8          # the cut log is rejected
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as cluster:
+    assert run_nightly(roots["local"][1], night="2026-12-14") == 8  # the cut log is rejected
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         cfg = roots["dask"][1]
         cfg.write_text(cfg.read_text() + f'scheduler = "{cluster.scheduler_address}"\n')
         assert run_nightly(cfg, night="2026-12-14") == 8
     local, dask = (_history(roots[k][0]) for k in ("local", "dask"))
     assert local == dask and len(local) == 6
     for k in ("local", "dask"):
-        assert len(list((roots[k][0] / "reports" / ".figures").glob("*.png"))) == 2      # the two leaks
+        assert len(list((roots[k][0] / "reports" / ".figures").glob("*.png"))) == 2  # the two leaks
 
 
 def test_a_long_log_is_diagnosed_on_the_window_before_its_alarm(tmp_path, monkeypatch):
@@ -183,18 +206,28 @@ def test_a_long_log_is_diagnosed_on_the_window_before_its_alarm(tmp_path, monkey
     from fdtde.calibration.result import load_calibration
     from fdtde.io.mcap.writer import write_run
     from fdtde.ops import nightly
+
     log = tmp_path / "late-leak.mcap"
     write_run(api.simulate(scenario="leak-abrupt", ct0=5e-8, onset_s=75.0, duration_s=90.0, seed=4), log)
-    cfg = nightly.NightlyConfig(inbox=tmp_path, reports=tmp_path, history=tmp_path / "h.sqlite", calibration=CAL,
-                                preset="paper", map=None, maintenance_limit_ct=2e-8, log_file=tmp_path / "n.log")
+    cfg = nightly.NightlyConfig(
+        inbox=tmp_path,
+        reports=tmp_path,
+        history=tmp_path / "h.sqlite",
+        calibration=CAL,
+        preset="paper",
+        map=None,
+        maintenance_limit_ct=2e-8,
+        log_file=tmp_path / "n.log",
+    )
     cal = load_calibration(CAL)
     whole, det, _ = nightly.process_log(log, cfg, cal, "2026-12-14")
     assert det.alarm and det.first_alarm_s > 75.0 and whole["diagnosis"] not in (None, "healthy")
     import dataclasses
 
     from fdtde.diagnosis.settings import DiagnosisSettings
-    short = dataclasses.replace(cal, diagnosis=DiagnosisSettings(whole_samples=100))   # honoured from the calibration
+
+    short = dataclasses.replace(cal, diagnosis=DiagnosisSettings(whole_samples=100))  # honoured from the calibration
     cut, det2, preview = nightly.process_log(log, cfg, short, "2026-12-14")
     assert det2.to_dict() == det.to_dict()
-    assert cut == whole                                    # the diagnosis too
+    assert cut == whole  # the diagnosis too
     assert preview.arrays()["statistic"].max() == pytest.approx(det.peak_statistic)

@@ -20,8 +20,8 @@ def _synthetic(paper, seed: int, n: int = 40_000, leak_from: int | None = None):
     mean = 20 * np.tanh(v / 1e-3) + 1500 * v
     spread = 2 + 400 * np.abs(v)
     d = mean + spread * rng.standard_normal(n)
-    if leak_from is not None:                        # a shift where the healthy residual is quiet (slow),
-        slow = np.abs(v) < 0.002                     # far below its peaks at speed
+    if leak_from is not None:  # a shift where the healthy residual is quiet (slow),
+        slow = np.abs(v) < 0.002  # far below its peaks at speed
         d[leak_from:] += 12.0 * slow[leak_from:]
     psi = np.column_stack([np.zeros(n), v, a])
     return Residual(time=t, psi=psi, delta_hat=d, estimator=ResidualEstimator(), model=paper, p_l=1e8 * v)
@@ -30,7 +30,7 @@ def _synthetic(paper, seed: int, n: int = 40_000, leak_from: int | None = None):
 def test_the_mean_and_spread_are_learned(paper):
     healthy = [_synthetic(paper, s) for s in range(3)]
     m = OperatingPointModel.fit(healthy, smooth_s=0.0)
-    assert m.mean[1] == pytest.approx(20.0, rel=0.05)                 # Coulomb sign
+    assert m.mean[1] == pytest.approx(20.0, rel=0.05)  # Coulomb sign
     z = np.concatenate([m.normalize(r)[r.time >= 1] for r in healthy])
     assert abs(z.mean()) < 0.02 and np.std(z) == pytest.approx(1.0, rel=0.1)
     fresh = _synthetic(paper, 7)

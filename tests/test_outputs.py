@@ -23,6 +23,7 @@ def _cli(*args):
 @pytest.fixture(scope="module")
 def residual_ref(log_dir):
     import fdtde
+
     return fdtde.residual(log_dir / "leak5.mcap")
 
 
@@ -38,7 +39,7 @@ def test_residual_reads_back_bit_for_bit(ext, log_dir, tmp_path, residual_ref):
     for c in ref.columns:
         np.testing.assert_array_equal(df[c].to_numpy(), ref[c].to_numpy())
     if ext == ".parquet":
-        assert out.read_bytes()[:4] == b"PAR1"               # not CSV text under a .parquet name
+        assert out.read_bytes()[:4] == b"PAR1"  # not CSV text under a .parquet name
 
 
 def test_residual_to_mcap_carries_the_log_and_the_residual(log_dir, tmp_path, residual_ref):

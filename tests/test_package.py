@@ -27,9 +27,16 @@ def test_shipped_samples_calibrate_and_detect(tmp_path):
 
 def test_demo_writes_its_report(tmp_path):
     from fdtde.paper.demo import run_demo
+
     s = run_demo(tmp_path / "demo")
-    for f in ("summary.md", "fig3_residual.png", "fig_tracking.png", "results.json", "calibration.json",
-              "calibration-leakage.json"):
+    for f in (
+        "summary.md",
+        "fig3_residual.png",
+        "fig_tracking.png",
+        "results.json",
+        "calibration.json",
+        "calibration-leakage.json",
+    ):
         assert (tmp_path / "demo" / f).stat().st_size > 100
     assert s["results"]["healthy-3"]["alarm"] is False and s["results"]["leak-5e-8"]["alarm"] is True
     leak = s["leakage"]["results"]["leak-2.5e-8"]
@@ -42,6 +49,7 @@ def test_every_file_the_readme_and_docs_link_to_is_in_the_repository():
     reference reports) is a broken front door on a clean clone; CI runs this on one."""
     import re
     from pathlib import Path
+
     root = Path(__file__).resolve().parents[1]
     missing = []
     for page in [root / "README.md", *sorted((root / "docs").glob("*.md"))]:
@@ -56,9 +64,12 @@ def test_import_has_no_side_effects():
     """``import fdtde`` (and its plotting modules) sets no environment variable and no backend."""
     import subprocess
     import sys
-    code = ("import os, sys; before = dict(os.environ); import fdtde, fdtde.api, fdtde.report.figures, "
-            "fdtde.analysis.sweep.output; assert dict(os.environ) == before, 'environment changed'; "
-            "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot imported'")
+
+    code = (
+        "import os, sys; before = dict(os.environ); import fdtde, fdtde.api, fdtde.report.figures, "
+        "fdtde.analysis.sweep.output; assert dict(os.environ) == before, 'environment changed'; "
+        "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot imported'"
+    )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
 
@@ -66,6 +77,7 @@ def test_import_has_no_side_effects():
 def test_top_level_names_are_the_api():
     import fdtde
     import fdtde.api
+
     assert set(fdtde._API) == set(fdtde.api.__all__)
     for name in fdtde.api.__all__:
         assert getattr(fdtde, name) is getattr(fdtde.api, name)

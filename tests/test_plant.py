@@ -27,8 +27,7 @@ def test_equation_6_by_hand(paper):
     u, ct = 1.5, 1e-8
     d1 = -p.k_f * 0.005 - p.f_c * np.tanh(0.005) - p.F_ext
     dx2 = p.g_a * 2e6 - p.g_b * 0.005 + d1
-    dx3 = (-p.h_b * 2e6 - p.h_c * 0.005 + p.h_a * np.sqrt(p.P_s - 2e6) * u
-           + p.h_d * p.Q_Li - p.h_d * ct * np.sqrt(2e6))
+    dx3 = -p.h_b * 2e6 - p.h_c * 0.005 + p.h_a * np.sqrt(p.P_s - 2e6) * u + p.h_d * p.Q_Li - p.h_d * ct * np.sqrt(2e6)
     np.testing.assert_allclose(derivatives(x, np.array([u]), ct, p)[0], [0.005, dx2, dx3], rtol=1e-12)
 
 
@@ -50,7 +49,7 @@ def test_derivatives_is_pure_and_batched(paper):
     np.testing.assert_array_equal(x, x_copy)
     np.testing.assert_array_equal(u, u_copy)
     for i in range(5):
-        np.testing.assert_array_equal(derivatives(x[i:i + 1], u[i:i + 1], 0.0, paper.plant)[0], batch[i])
+        np.testing.assert_array_equal(derivatives(x[i : i + 1], u[i : i + 1], 0.0, paper.plant)[0], batch[i])
 
 
 def test_leakage_coefficient_equation_4():
@@ -66,7 +65,7 @@ def test_leakage_coefficient_equation_4():
 def test_paper_literal_saturates_and_cannot_track():
     b = simulate(load_preset("paper-literal"), make_scenario("healthy"), seeds=[0])
     err = b.signal("x1")[0] - b.signal("y_d")[0]
-    assert np.sqrt(np.mean(err ** 2)) > 0.01          # tens of mm (measured 44 mm)
+    assert np.sqrt(np.mean(err**2)) > 0.01  # tens of mm (measured 44 mm)
     assert np.mean(np.abs(b.signal("u")[0]) >= 10.0 - 1e-9) > 0.5
     # the load alone needs more than the supply: F_ext / g_a > P_s
     p = load_preset("paper-literal").plant
@@ -77,7 +76,7 @@ def test_paper_tracks(healthy_batch):
     err = healthy_batch.signal("x1") - healthy_batch.signal("y_d")
     late = healthy_batch.time > 1.0
     rms = np.sqrt(np.mean(err[:, late] ** 2, axis=1))
-    assert (rms < 1e-4).all()                         # measured 0.038 mm
+    assert (rms < 1e-4).all()  # measured 0.038 mm
     assert np.abs(healthy_batch.signal("u")).max() < 10.0
     p = load_preset("paper").plant
     assert np.abs(healthy_batch.signal("x3")).max() < 0.8 * p.P_s
@@ -85,7 +84,7 @@ def test_paper_tracks(healthy_batch):
 
 def test_preset_file_with_unknown_key_is_refused(tmp_path):
     bad = tmp_path / "bad.toml"
-    bad.write_text('[plant]\ng_a = 1.5e-7\nbogus = 1\n')
+    bad.write_text("[plant]\ng_a = 1.5e-7\nbogus = 1\n")
     with pytest.raises(InputError, match="bogus"):
         load_preset(bad)
     with pytest.raises(UsageError, match="unknown preset"):

@@ -6,8 +6,16 @@ import numpy as np
 import pytest
 
 from fdtde._util.errors import InputError, UsageError
-from fdtde.sim.references import (PROFILES, CsvReference, MultisineReference, SineReference, make_reference,
-                                  pick_and_place, reference_from_dict, trapezoid)
+from fdtde.sim.references import (
+    PROFILES,
+    CsvReference,
+    MultisineReference,
+    SineReference,
+    make_reference,
+    pick_and_place,
+    reference_from_dict,
+    trapezoid,
+)
 from fdtde.sim.scenarios import make_scenario
 from fdtde.sim.simulate import simulate
 
@@ -19,7 +27,7 @@ def test_derivatives_are_exact(profile):
     ref = make_reference(profile, seed=4)
     d = ref.derivatives(T)
     h = 1e-5
-    for k in range(3):                     # each column against a central difference of the one before
+    for k in range(3):  # each column against a central difference of the one before
         num = (ref.derivatives(T + h)[:, k] - ref.derivatives(T - h)[:, k]) / (2 * h)
         scale = np.max(np.abs(d[:, k + 1])) + 1e-12
         inner = (T > 0.01) & (T < 29.99)
@@ -37,7 +45,7 @@ def test_profiles_stay_within_travel_and_speed_and_start_at_rest(profile):
 def test_point_to_point_moves_hold_still_between_moves():
     d = trapezoid().derivatives(T)
     still = np.abs(d[:, 1]) < 1e-12
-    assert 0.15 < still.mean() < 0.5                  # holds of 1.5 s between 4.4 s moves
+    assert 0.15 < still.mean() < 0.5  # holds of 1.5 s between 4.4 s moves
     assert set(np.round(d[still, 0], 9)) <= {-0.01, 0.01}
 
 
@@ -64,12 +72,13 @@ def test_the_ftc_tracks_every_profile_and_its_residual_stays_healthy(paper):
     for s in scen:
         b = simulate(paper, s, seeds=[9])
         e = b["x1"][0] - b["y_d"][0]
-        assert np.sqrt(np.mean(e ** 2)) < 2e-5, (s.reference.to_dict()["type"], np.sqrt(np.mean(e ** 2)))
+        assert np.sqrt(np.mean(e**2)) < 2e-5, (s.reference.to_dict()["type"], np.sqrt(np.mean(e**2)))
         assert np.max(np.abs(b["delta_hat"][0][b.time >= 1.0])) < 60
 
 
 def test_replay_shadow_reproduces_a_pick_and_place_log(paper):
     from fdtde.analysis.replay import replay
+
     run = simulate(paper, make_scenario("leak-abrupt", profile="pick-and-place", profile_seed=2), seeds=[1]).run(0)
     r = replay(run, ["ftc"], "shadow")
     assert r.controllers["ftc"]["rms_command_diff_v"] < 1e-9
@@ -88,9 +97,14 @@ def test_a_csv_reference_follows_the_file(tmp_path):
     assert np.max(np.abs(got[inner, 1] - want[inner, 1])) < 0.05 * 0.010
 
 
-@pytest.mark.parametrize("text,words", [("time,pos\n0,1\n", r"columns t \[s\] and y_d \[m\]"),
-                                        ("t,y_d\n" + "".join(f"{k},{k}\n" for k in range(20)), "in metres"),
-                                        ("t,y_d\n0,0\n", "at least 10")])
+@pytest.mark.parametrize(
+    "text,words",
+    [
+        ("time,pos\n0,1\n", r"columns t \[s\] and y_d \[m\]"),
+        ("t,y_d\n" + "".join(f"{k},{k}\n" for k in range(20)), "in metres"),
+        ("t,y_d\n0,0\n", "at least 10"),
+    ],
+)
 def test_a_bad_csv_reference_is_refused(tmp_path, text, words):
     p = tmp_path / "r.csv"
     p.write_text(text)

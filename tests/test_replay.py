@@ -47,14 +47,31 @@ def test_twin_carries_the_leak_of_the_log(paper):
 
 
 def test_cli_json(log_dir, tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "fdtde.cli", "replay", log_dir / "leak5.mcap", "--mode", "twin",
-                           "--controllers", "pid,ftc", "--json", "-o", tmp_path], capture_output=True, text=True)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "fdtde.cli",
+            "replay",
+            log_dir / "leak5.mcap",
+            "--mode",
+            "twin",
+            "--controllers",
+            "pid,ftc",
+            "--json",
+            "-o",
+            tmp_path,
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 0, proc.stderr
     d = json.loads(proc.stdout)
     assert d["mode"] == "twin" and set(d["controllers"]) == {"pid", "ftc"}
     assert {"rms_error_mm", "rms_effort_v"} <= set(d["controllers"]["ftc"])
     assert (tmp_path / "replay_twin.png").stat().st_size > 10_000
-    proc = subprocess.run([sys.executable, "-m", "fdtde.cli", "replay", log_dir / "h1.mcap", "--json"],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "fdtde.cli", "replay", log_dir / "h1.mcap", "--json"], capture_output=True, text=True
+    )
     d = json.loads(proc.stdout)
     assert d["mode"] == "shadow" and d["controllers"]["ftc"]["rms_command_diff_v"] < 1e-9

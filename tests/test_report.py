@@ -15,8 +15,9 @@ from fdtde.report.html import Section, write_report
 
 
 def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "fdtde.cli", *map(str, args)], capture_output=True,
-                          text=True, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "fdtde.cli", *map(str, args)], capture_output=True, text=True, timeout=300
+    )
 
 
 @pytest.fixture(scope="module")
@@ -46,16 +47,25 @@ def test_folder_is_self_contained(report):
     html = (report / "index.html").read_text()
     for ext in ("http://", "https://", "<script", "@import", "<link"):
         assert ext not in html
-    for name in ("detect_peaks.png", "compare_index1.png", "replay_effort.png", "sweep_delay.png",
-                 "detect.csv", "summary.md"):
+    for name in (
+        "detect_peaks.png",
+        "compare_index1.png",
+        "replay_effort.png",
+        "sweep_delay.png",
+        "detect.csv",
+        "summary.md",
+    ):
         assert (report / name).stat().st_size > 100
-    assert "&lt;b&gt;of&lt;/b&gt;" in html and "<b>of</b>" not in html       # the title was escaped
+    assert "&lt;b&gt;of&lt;/b&gt;" in html and "<b>of</b>" not in html  # the title was escaped
     assert sum(p.stat().st_size for p in report.iterdir()) < 5_000_000
 
 
 def test_text_from_logs_is_escaped(tmp_path):
-    out = write_report(tmp_path / "r", "t", [Section("<img src=x onerror=alert(1)>", "a & b",
-                                                     ["<th>"], [["<script>alert(1)</script>"]])])
+    out = write_report(
+        tmp_path / "r",
+        "t",
+        [Section("<img src=x onerror=alert(1)>", "a & b", ["<th>"], [["<script>alert(1)</script>"]])],
+    )
     html = (out / "index.html").read_text()
     assert "<script>alert" not in html and "&lt;script&gt;" in html and "onerror=alert(1)>" not in html
 
@@ -77,8 +87,12 @@ def _browser():
 
 def test_report_renders_in_headless_chromium(report):
     node = _browser()
-    proc = subprocess.run([node, str(Path(__file__).with_name("browser_check.cjs")), (report / "index.html").as_uri()],
-                          capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [node, str(Path(__file__).with_name("browser_check.cjs")), (report / "index.html").as_uri()],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     result = json.loads(proc.stdout.strip().splitlines()[-1])
     print(f"report loaded in {result['load_ms']} ms")
     assert result["errors"] == []

@@ -33,16 +33,26 @@ def _write_one(run, path: Path, storage: str, rows: range) -> None:
     T = ts.types
     plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
     with Writer(path, version=9, storage_plugin=plugin) as w:
-        c = {topic: w.add_connection(topic, typ, typestore=ts) for topic, typ in (
-            ("/eha/joint_states", "sensor_msgs/msg/JointState"), ("/eha/pressures", "std_msgs/msg/Float64MultiArray"),
-            ("/eha/valve_cmd", "std_msgs/msg/Float64"), ("/eha/reference", "std_msgs/msg/Float64"))}
+        c = {
+            topic: w.add_connection(topic, typ, typestore=ts)
+            for topic, typ in (
+                ("/eha/joint_states", "sensor_msgs/msg/JointState"),
+                ("/eha/pressures", "std_msgs/msg/Float64MultiArray"),
+                ("/eha/valve_cmd", "std_msgs/msg/Float64"),
+                ("/eha/reference", "std_msgs/msg/Float64"),
+            )
+        }
         layout = T["std_msgs/msg/MultiArrayLayout"](dim=[], data_offset=0)
         for k in rows:
             ns = T0 + int(round(run.time[k] * 1e9))
             stamp = T["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9)
             js = T["sensor_msgs/msg/JointState"](
-                header=T["std_msgs/msg/Header"](stamp=stamp, frame_id="rod"), name=["rod"],
-                position=np.array([run["y"][k]]), velocity=np.array([], float), effort=np.array([], float))
+                header=T["std_msgs/msg/Header"](stamp=stamp, frame_id="rod"),
+                name=["rod"],
+                position=np.array([run["y"][k]]),
+                velocity=np.array([], float),
+                effort=np.array([], float),
+            )
             w.write(c["/eha/joint_states"], ns + 300_000, ts.serialize_cdr(js, js.__msgtype__))
             arr = T["std_msgs/msg/Float64MultiArray"](layout=layout, data=np.array([run["p1"][k], run["p2"][k]]) / 1e5)
             w.write(c["/eha/pressures"], ns, ts.serialize_cdr(arr, arr.__msgtype__))
@@ -79,8 +89,14 @@ def write_bag(run, path: Path, storage: str, splits: int = 1) -> Path:
     end = max(m["starting_time"]["nanoseconds_since_epoch"] + m["duration"]["nanoseconds"] for m in metas)
     info["duration"] = {"nanoseconds": end - info["starting_time"]["nanoseconds_since_epoch"]}
     for t in info["topics_with_message_count"]:
-        t["message_count"] = sum(next(x["message_count"] for x in m["topics_with_message_count"]
-                                      if x["topic_metadata"]["name"] == t["topic_metadata"]["name"]) for m in metas)
+        t["message_count"] = sum(
+            next(
+                x["message_count"]
+                for x in m["topics_with_message_count"]
+                if x["topic_metadata"]["name"] == t["topic_metadata"]["name"]
+            )
+            for m in metas
+        )
     out = YAML()
     out.default_flow_style = False
     with (path / "metadata.yaml").open("w") as fh:
@@ -113,9 +129,9 @@ def test_a_split_bag_reads_as_the_recording(storage, bags):
     assert n > 0.99 * len(ref)
     # epoch stamps as float seconds resolve 0.24 µs: interpolation moves y by ~1e-9 m (the quantum is
     # 5e-6 m) and the noisy pressures by a few Pa (their noise is 5 kPa)
-    np.testing.assert_allclose(split["y"][10:n - 10], ref["y"][10:n - 10], rtol=0, atol=1e-8)
-    np.testing.assert_allclose(split["p1"][10:n - 10], ref["p1"][10:n - 10], rtol=0, atol=10.0)  # noise 5 kPa
-    np.testing.assert_allclose(split["u"][10:n - 10], ref["u"][10:n - 10], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(split["y"][10 : n - 10], ref["y"][10 : n - 10], rtol=0, atol=1e-8)
+    np.testing.assert_allclose(split["p1"][10 : n - 10], ref["p1"][10 : n - 10], rtol=0, atol=10.0)  # noise 5 kPa
+    np.testing.assert_allclose(split["u"][10 : n - 10], ref["u"][10 : n - 10], rtol=0, atol=1e-12)
 
 
 def test_mcap_and_sqlite_storage_give_the_same_run(bags):
@@ -130,12 +146,29 @@ def test_calibrate_and_detect_on_bag_directories(storage, bags, tmp_path):
     files, _ = bags
     cal = tmp_path / "cal.json"
     cli = [sys.executable, "-m", "fdtde.cli"]
-    proc = subprocess.run(cli + ["calibrate", files[storage, "healthy-1", 2], files[storage, "healthy-2", 2],
-                                 "--map", MAP, "--detector", "leakage", "-o", cal], capture_output=True, text=True)
+    proc = subprocess.run(
+        cli
+        + [
+            "calibrate",
+            files[storage, "healthy-1", 2],
+            files[storage, "healthy-2", 2],
+            "--map",
+            MAP,
+            "--detector",
+            "leakage",
+            "-o",
+            cal,
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 0, proc.stderr
     for name, alarm in (("healthy-1", "no alarm"), ("leak-5e-8", "ALARM")):
-        proc = subprocess.run(cli + ["detect", files[storage, name, 2], "--map", MAP, "--calibration", cal],
-                              capture_output=True, text=True)
+        proc = subprocess.run(
+            cli + ["detect", files[storage, name, 2], "--map", MAP, "--calibration", cal],
+            capture_output=True,
+            text=True,
+        )
         assert proc.returncode == 0 and alarm in proc.stdout, proc.stdout + proc.stderr
 
 
@@ -143,8 +176,11 @@ def test_a_directory_that_is_not_a_bag_says_what_is_missing(tmp_path, bags):
     d = tmp_path / "notabag"
     d.mkdir()
     (d / "notes.txt").write_text("x")
-    proc = subprocess.run([sys.executable, "-m", "fdtde.cli", "residual", d, "--map", MAP, "-o", tmp_path / "r.csv"],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "fdtde.cli", "residual", d, "--map", MAP, "-o", tmp_path / "r.csv"],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 3 and proc.stderr.count("\n") == 1
     assert "no metadata.yaml" in proc.stderr and "notes.txt" in proc.stderr and "Traceback" not in proc.stderr
 
@@ -169,6 +205,7 @@ def test_an_mcap_bag_is_streamed_split_after_split(bags, monkeypatch):
     # same samples as the SQLite bag, which rosbags reads whole
     from fdtde.io.foreign import mapped as mapped_chunks
     from fdtde.io.reader import open_log
+
     files, _ = bags
     monkeypatch.setattr(mapped_chunks, "GROUP_BYTES", 20_000)
     log = open_log(files["mcap", "leak-5e-8", 2], map=MAP, samples=777)

@@ -7,8 +7,22 @@ from scipy.signal import savgol_filter as scipy_savgol
 from fdtde._util.savgol import savgol_filter
 
 
-@pytest.mark.parametrize("window,order,deriv", [(7, 3, 0), (7, 3, 1), (7, 3, 2), (51, 3, 1), (51, 3, 2),
-                                                (51, 2, 0), (51, 2, 1), (51, 1, 0), (11, 2, 1), (21, 4, 3), (21, 4, 1)])
+@pytest.mark.parametrize(
+    "window,order,deriv",
+    [
+        (7, 3, 0),
+        (7, 3, 1),
+        (7, 3, 2),
+        (51, 3, 1),
+        (51, 3, 2),
+        (51, 2, 0),
+        (51, 2, 1),
+        (51, 1, 0),
+        (11, 2, 1),
+        (21, 4, 3),
+        (21, 4, 1),
+    ],
+)
 def test_equals_scipy(window, order, deriv):
     rng = np.random.default_rng(window * 10 + order + deriv)
     t = np.arange(5000) * 1e-3

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from fdtde._util.errors import UsageError
-from fdtde.estimation.soed import (RECURSIVE_GAINS, Soed, rhs_nonrecursive, rhs_recursive)
+from fdtde.estimation.soed import RECURSIVE_GAINS, Soed, rhs_nonrecursive, rhs_recursive
 
 TAU = 0.005
 T = np.arange(0.0, 10.0, TAU)
@@ -14,18 +14,18 @@ LATE = T > 3.0  # after convergence
 
 
 def test_exact_on_t_squared_after_convergence():
-    out = Soed(lipschitz=5.0).run(T ** 2, TAU)
+    out = Soed(lipschitz=5.0).run(T**2, TAU)
     assert np.max(np.abs(out[LATE, 0] - T[LATE] ** 2)) < 1e-9
-    assert np.max(np.abs(out[LATE, 1] - 2 * T[LATE])) < 1e-8      # m/s
-    assert np.max(np.abs(out[LATE, 2] - 2.0)) < 1e-6              # m/s^2
+    assert np.max(np.abs(out[LATE, 1] - 2 * T[LATE])) < 1e-8  # m/s
+    assert np.max(np.abs(out[LATE, 2] - 2.0)) < 1e-6  # m/s^2
 
 
 def test_explicit_euler_is_not_exact_on_t_squared():
     # The reason for the implicit default: explicit Euler chatters at ~k3·L·τ on ψ3.
-    out = Soed(lipschitz=5.0, discretization="euler").run(T ** 2, TAU)
+    out = Soed(lipschitz=5.0, discretization="euler").run(T**2, TAU)
     err = np.max(np.abs(out[LATE, 2] - 2.0))
     assert err > 0.01
-    implicit = Soed(lipschitz=5.0).run(T ** 2, TAU)
+    implicit = Soed(lipschitz=5.0).run(T**2, TAU)
     assert err > 1e4 * np.max(np.abs(implicit[LATE, 2] - 2.0))
 
 
@@ -59,8 +59,7 @@ def test_recursive_and_nonrecursive_forms_are_one_vector_field():
         z = rng.normal(size=3)
         f = rng.normal()
         L = rng.uniform(0.1, 100)
-        np.testing.assert_allclose(rhs_recursive(z, f, L), rhs_nonrecursive(z, f, L, gains),
-                                   rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(rhs_recursive(z, f, L), rhs_nonrecursive(z, f, L, gains), rtol=1e-12, atol=1e-12)
 
 
 @pytest.mark.parametrize("method", ["implicit", "euler"])

@@ -53,7 +53,7 @@ def test_any_chunking_gives_the_whole_record(bench_runs, calibrations, detector)
     assert whole.alarm and whole.ct_hat is not None and whole.samples == len(leak)
     for n in (997, 4096, 3):
         if n == 3 and detector != "cusum-normalized":
-            continue                                  # three samples a chunk (the least): slow, once is enough
+            continue  # three samples a chunk (the least): slow, once is enough
         chunked = cal.evaluate(LogChunks.of_run(leak, samples=n), size=True)
         _same(whole, chunked)
 
@@ -72,6 +72,7 @@ def test_without_series_the_summary_is_the_same(bench_runs, calibrations):
 def test_the_residual_in_chunks_is_the_whole_residual(bench_runs):
     from fdtde.estimation.residual import ResidualStream
     from fdtde.estimation.residual import compute_residual, estimator_of, model_of
+
     _, leak = bench_runs
     whole = compute_residual(leak)
     model = model_of(leak)
@@ -80,12 +81,13 @@ def test_the_residual_in_chunks_is_the_whole_residual(bench_runs):
     np.testing.assert_array_equal(np.concatenate([p.psi for p in parts]), whole.psi)
     np.testing.assert_array_equal(np.concatenate([p.delta_hat for p in parts]), whole.delta_hat)
     from fdtde.detect.conditions import ConditionState, conditions, conditions_chunk
+
     at_once = conditions(whole)
     state = ConditionState()
     cut = [conditions_chunk(p.time, p.psi[:, 1], state) for p in parts]
     for c in ("at_rest", "breakaway"):
         np.testing.assert_array_equal(np.concatenate([x[c] for x in cut]), at_once[c])
-    assert at_once["at_rest"].any() and at_once["breakaway"].any()   # the profile rests
+    assert at_once["at_rest"].any() and at_once["breakaway"].any()  # the profile rests
 
 
 def test_a_streamed_mcap_log_reads_as_the_whole_file(bench_runs, tmp_path):
@@ -108,12 +110,14 @@ def test_a_gap_between_chunks_is_refused_with_its_time(bench_runs):
     _, leak = bench_runs
     cut = leak.time.size // 2
     keep = np.ones(leak.time.size, bool)
-    keep[cut] = False                                  # one sample missing, right at a boundary
-    holed = type(leak)(time=leak.time[keep], signals={k: v[keep] for k, v in leak.signals.items()},
-                       metadata=leak.metadata)
+    keep[cut] = False  # one sample missing, right at a boundary
+    holed = type(leak)(
+        time=leak.time[keep], signals={k: v[keep] for k, v in leak.signals.items()}, metadata=leak.metadata
+    )
     from fdtde.estimation.residual import ResidualStream
     from fdtde.estimation.residual import estimator_of, model_of
     from fdtde._util.errors import InputError
+
     model = model_of(holed)
     rs = ResidualStream(model, estimator_of(holed, model), path="holed.mcap")
     with pytest.raises(InputError, match=r"holed.mcap.*not uniformly sampled.*t = "):
@@ -137,20 +141,20 @@ def test_a_run_simulated_in_chunks_is_the_run_simulated_at_once(preset):
     from fdtde.model.presets import load_preset
     from fdtde.sim.scenarios import make_scenario
     from fdtde.sim.simulate import ClosedLoop, simulate
+
     p = load_preset(preset)
     scen = make_scenario("leak-incipient", duration_s=6.0, onset_s=2.0, profile="pick-and-place", profile_seed=2)
     steps = np.array([[3.0, 50.0], [np.inf, 0.0]])
     whole = simulate(p, scen, seeds=[3, 4], load_steps=steps, days=[1, 2])
     loop = ClosedLoop(p, scen, seeds=[3, 4], load_steps=steps, days=[1, 2])
     parts = []
-    for n in (1, 2, 500, 333, 10_000):                 # ragged chunks, the last one short
+    for n in (1, 2, 500, 333, 10_000):  # ragged chunks, the last one short
         if not loop.done:
             parts.append(loop.advance(n))
     assert loop.done and sum(b.time.size for b in parts) == whole.time.size
     np.testing.assert_array_equal(np.concatenate([b.time for b in parts]), whole.time)
     np.testing.assert_array_equal(np.concatenate([b.data for b in parts], axis=2), whole.data)
-    np.testing.assert_array_equal(np.concatenate([b.controller_states for b in parts], axis=2),
-                                  whole.controller_states)
+    np.testing.assert_array_equal(np.concatenate([b.controller_states for b in parts], axis=2), whole.controller_states)
     if whole.stamp_offsets is not None:
         np.testing.assert_array_equal(np.concatenate([b.stamp_offsets for b in parts], axis=1), whole.stamp_offsets)
     assert parts[0].metadata == whole.metadata
@@ -167,12 +171,16 @@ def test_simulate_to_writes_the_log_write_run_writes(tmp_path):
     for k in ra.signals:
         np.testing.assert_array_equal(ra.signals[k], rb.signals[k], err_msg=k)
     from fdtde._util.metrics import tracking_indices
+
     e, u = tracking_indices(ra["x1"] - ra["y_d"], ra["u"])
-    assert summary["rms_error_mm"] == pytest.approx(e, rel=1e-9) and summary["rms_effort_v"] == pytest.approx(u, rel=1e-9)
+    assert summary["rms_error_mm"] == pytest.approx(e, rel=1e-9) and summary["rms_effort_v"] == pytest.approx(
+        u, rel=1e-9
+    )
 
 
 def test_a_corrupt_chunk_far_into_a_streamed_log_is_named_by_its_file_offset(bench_runs, tmp_path):
     from fdtde._util.errors import InputError
+
     _, leak = bench_runs
     path = tmp_path / "leak.mcap"
     write_run(leak, path)
@@ -188,11 +196,12 @@ def test_a_corrupt_chunk_far_into_a_streamed_log_is_named_by_its_file_offset(ben
 
 def test_a_series_preview_stays_small_and_keeps_the_peaks():
     from fdtde.detect.stream import SeriesPreview
+
     rng = np.random.default_rng(2)
     n = 1_000_003
     t = np.arange(n) * 1e-3
     z = np.abs(rng.normal(size=n))
-    z[777_777] = 50.0                                    # one alarm-sized spike
+    z[777_777] = 50.0  # one alarm-sized spike
     c = np.linspace(0.0, 1e-8, n)
     pv = SeriesPreview(points=500)
     for a in range(0, n, 65_537):
@@ -221,6 +230,7 @@ def test_what_the_fast_reader_cannot_stream_is_read_whole_the_same(tmp_path):
     from mcap.writer import Writer
 
     from fdtde.io.mcap.logformat import SAMPLE_FIELDS, SAMPLES_SCHEMA, SAMPLES_TOPIC, schema_text
+
     path = tmp_path / "be.mcap"
     n = 3000
     t = np.arange(n) * 0.005
@@ -231,8 +241,12 @@ def test_what_the_fast_reader_cannot_stream_is_read_whole_the_same(tmp_path):
         sid = w.register_schema(SAMPLES_SCHEMA, "ros2msg", schema_text(SAMPLE_FIELDS, SAMPLES_SCHEMA).encode())
         cid = w.register_channel(SAMPLES_TOPIC, "cdr", sid)
         for k in range(n):
-            w.add_message(cid, log_time=int(t[k] * 1e9), publish_time=int(t[k] * 1e9),
-                          data=b"\x00\x00\x00\x00" + cols[k].astype(">f8").tobytes())
+            w.add_message(
+                cid,
+                log_time=int(t[k] * 1e9),
+                publish_time=int(t[k] * 1e9),
+                data=b"\x00\x00\x00\x00" + cols[k].astype(">f8").tobytes(),
+            )
         w.finish()
     log = open_log(path)
     assert not log.streamed
@@ -246,16 +260,24 @@ def test_a_log_too_large_to_read_whole_is_refused_by_the_whole_log_commands(benc
     import sys
     from fdtde._util.errors import InputError
     from fdtde.io.mcap import reader as mcap_reader
+
     _, leak = bench_runs
     path = tmp_path / "day.mcap"
     write_run(leak, path)
-    monkeypatch.setattr(mcap_reader, "available_memory", lambda: 1000)     # as if the log were too large
+    monkeypatch.setattr(mcap_reader, "available_memory", lambda: 1000)  # as if the log were too large
     with pytest.raises(InputError, match=r"day.mcap.*reading it whole needs about .* GiB.*shorter log"):
         read_run(path)
-    assert len(list(open_log(path))) >= 1                                    # streaming reads it anyway
-    p = subprocess.run([sys.executable, "-c", "import sys\nfrom fdtde.io.mcap import reader as mcap_reader\n"
-                        "mcap_reader.available_memory = lambda: 1000\nfrom fdtde.cli import main\n"
-                        f"sys.exit(main(['identify', r'{path}', '-o', r'{tmp_path / 'p.toml'}']))"],
-                       capture_output=True, text=True)
+    assert len(list(open_log(path))) >= 1  # streaming reads it anyway
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "import sys\nfrom fdtde.io.mcap import reader as mcap_reader\n"
+            "mcap_reader.available_memory = lambda: 1000\nfrom fdtde.cli import main\n"
+            f"sys.exit(main(['identify', r'{path}', '-o', r'{tmp_path / 'p.toml'}']))",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert p.returncode == 3 and len(p.stderr.strip().splitlines()) == 1 and "shorter log" in p.stderr
     assert not (tmp_path / "p.toml").exists()

@@ -15,13 +15,12 @@ from fdtde.analysis.sweep import worker
 from fdtde.analysis.sweep.grid import parse_values
 from fdtde.analysis.sweep.runner import Executor, SweepConfig, _censored_quantile, run_sweep
 
-SMALL = dict(alphas=[8.0], ct0s=[2.5e-8, 5e-8], n_seeds=4, healthy_hours=0.1, window_s=1.0,
-             chunk_runs=4, fit_runs=4)
+SMALL = dict(alphas=[8.0], ct0s=[2.5e-8, 5e-8], n_seeds=4, healthy_hours=0.1, window_s=1.0, chunk_runs=4, fit_runs=4)
 
 
 def test_censored_quantiles_on_hand_made_delays():
-    assert _censored_quantile([0.1, 0.3, None], 0.5) == 0.3       # a miss counts as +inf
-    assert _censored_quantile([0.1, None, None], 0.5) is None     # the median is a miss
+    assert _censored_quantile([0.1, 0.3, None], 0.5) == 0.3  # a miss counts as +inf
+    assert _censored_quantile([0.1, None, None], 0.5) is None  # the median is a miss
     assert _censored_quantile([0.2, 0.1, 0.4, 0.3], 0.5) == 0.2
     assert _censored_quantile([0.1] * 19 + [None], 0.95) == 0.1
     assert _censored_quantile([0.1] * 18 + [None] * 2, 0.95) is None
@@ -39,7 +38,7 @@ def test_value_lists_and_ranges():
 
 def test_pot_recovers_a_known_tail():
     rng = np.random.default_rng(0)
-    maxima = rng.exponential(1.0, 200_000)            # P(M > h) = exp(-h)
+    maxima = rng.exponential(1.0, 200_000)  # P(M > h) = exp(-h)
     h, fit = pot_threshold(maxima, target_per_window=1e-6, quantile=0.9)
     assert h == pytest.approx(np.log(1e6), rel=0.05)  # 13.8; beyond every sample but a few
     assert abs(fit["gpd_shape"]) < 0.05
@@ -66,8 +65,7 @@ def test_same_results_with_one_and_two_workers(sweep_results):
 
 def test_same_results_on_a_dask_local_cluster(sweep_results):
     distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as cluster:
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         ex = Executor(scheduler=cluster.scheduler_address)
         try:
             got = run_sweep(SweepConfig(**SMALL), ex).to_dict()
@@ -78,10 +76,18 @@ def test_same_results_on_a_dask_local_cluster(sweep_results):
 
 
 def test_cells_carry_the_metrics(sweep_results):
-    cell = next(c for c in sweep_results["one"]["cells"]
-                if c["detector"] == "leakage" and c["ct0"] == 5e-8)
-    assert set(cell) >= {"controller", "detector", "alpha", "ct0", "runs", "detected", "miss_rate",
-                         "median_delay_s", "p95_delay_s"}
+    cell = next(c for c in sweep_results["one"]["cells"] if c["detector"] == "leakage" and c["ct0"] == 5e-8)
+    assert set(cell) >= {
+        "controller",
+        "detector",
+        "alpha",
+        "ct0",
+        "runs",
+        "detected",
+        "miss_rate",
+        "median_delay_s",
+        "p95_delay_s",
+    }
     assert cell["runs"] == 4 and cell["detected"] == 4 and cell["median_delay_s"] < 0.5
     h = sweep_results["one"]["healthy"][0]
     assert set(h) >= {"controller", "detector", "hours", "false_alarms", "far_per_hour", "runs_with_alarm"}
@@ -96,6 +102,7 @@ def test_interrupted_sweep_resumes_from_persisted_chunks(tmp_path, monkeypatch, 
 
     def boom(spec):
         raise AssertionError("a persisted chunk was run again")
+
     monkeypatch.setattr("fdtde.analysis.sweep.executor.run_chunk", boom)
     again = run_sweep(cfg, Executor(workers=1, state_dir=tmp_path)).to_dict()
     assert again["cells"] == first["cells"]
@@ -109,28 +116,32 @@ def test_a_crashing_chunk_is_reported_and_the_rest_completes(monkeypatch):
         if spec["kind"] == "fault" and spec["ct0"] == 5e-8:
             raise RuntimeError("simulated worker crash")
         return real(spec)
+
     monkeypatch.setattr(worker, "_chunk", flaky)
     res = run_sweep(SweepConfig(**SMALL), Executor(workers=1)).to_dict()
-    assert res["failures"] and all(f["ct0"] == 5e-8 and "simulated worker crash" in f["error"]
-                                   for f in res["failures"])
+    assert res["failures"] and all(f["ct0"] == 5e-8 and "simulated worker crash" in f["error"] for f in res["failures"])
     assert {c["ct0"] for c in res["cells"]} == {2.5e-8}
 
 
 def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "fdtde.cli", "sweep", *map(str, args)],
-                          capture_output=True, text=True, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "fdtde.cli", "sweep", *map(str, args)], capture_output=True, text=True, timeout=120
+    )
 
 
-@pytest.mark.parametrize("args,words", [
-    (("--alpha", "", "--ct0", "1e-8"), "--alpha is empty"),
-    (("--alpha", "lin:8:1:3", "--ct0", "1e-8"), "inverted"),
-    (("--alpha", "-8", "--ct0", "1e-8"), "not allowed"),
-    (("--alpha", "8", "--ct0=-1e-8"), "not allowed"),
-    (("--alpha", "8", "--ct0", "1e-8", "--seeds", "0"), "--seeds must be >= 1"),
-    (("--alpha", "8", "--ct0", "1e-8", "--scheduler", "tcp://127.0.0.1:9"), "cannot reach the Dask scheduler"),
-    (("--alpha", "8", "--ct0", "1e-8", "-o", "r.xlsx"), "use one of .csv, .parquet"),
-    (("--alpha", "8", "--ct0", "1e-8", "--detectors", "magic"), "unknown detector"),
-])
+@pytest.mark.parametrize(
+    "args,words",
+    [
+        (("--alpha", "", "--ct0", "1e-8"), "--alpha is empty"),
+        (("--alpha", "lin:8:1:3", "--ct0", "1e-8"), "inverted"),
+        (("--alpha", "-8", "--ct0", "1e-8"), "not allowed"),
+        (("--alpha", "8", "--ct0=-1e-8"), "not allowed"),
+        (("--alpha", "8", "--ct0", "1e-8", "--seeds", "0"), "--seeds must be >= 1"),
+        (("--alpha", "8", "--ct0", "1e-8", "--scheduler", "tcp://127.0.0.1:9"), "cannot reach the Dask scheduler"),
+        (("--alpha", "8", "--ct0", "1e-8", "-o", "r.xlsx"), "use one of .csv, .parquet"),
+        (("--alpha", "8", "--ct0", "1e-8", "--detectors", "magic"), "unknown detector"),
+    ],
+)
 def test_bad_input_fails_before_any_work(args, words):
     proc = _cli(*args, "-q")
     assert proc.returncode == 2, proc.stderr
@@ -140,9 +151,26 @@ def test_bad_input_fails_before_any_work(args, words):
 
 def test_cli_json_and_tables(tmp_path):
     out = tmp_path / "r.csv"
-    proc = _cli("--alpha", "8", "--ct0", "2.5e-8", "--seeds", "3", "--healthy-hours", "0.5",
-                "--detectors", "threshold,leakage", "-o", out, "--figures", tmp_path / "fig",
-                "--json", "-q", "--workers", "1")
+    proc = _cli(
+        "--alpha",
+        "8",
+        "--ct0",
+        "2.5e-8",
+        "--seeds",
+        "3",
+        "--healthy-hours",
+        "0.5",
+        "--detectors",
+        "threshold,leakage",
+        "-o",
+        out,
+        "--figures",
+        tmp_path / "fig",
+        "--json",
+        "-q",
+        "--workers",
+        "1",
+    )
     assert proc.returncode == 0, proc.stderr
     doc = json.loads(proc.stdout)
     assert {c["detector"] for c in doc["cells"]} == {"threshold", "leakage"}

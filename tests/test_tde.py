@@ -25,14 +25,14 @@ def test_tracks_true_delta_with_ideal_sensors(noise_free):
         err, d = _tracking_error(simulate(noise_free, make_scenario(scen), seeds=[0]))
         # measured: max 0.15 (healthy) and 0.72 (at the leak onset) against |δ| up to 50
         assert np.max(np.abs(err)) < 1.0
-        assert np.sqrt(np.mean(err ** 2)) < 0.01 * np.sqrt(np.mean(d ** 2)) + 0.1
+        assert np.sqrt(np.mean(err**2)) < 0.01 * np.sqrt(np.mean(d**2)) + 0.1
 
 
 def test_tracks_true_delta_with_quantization_and_noise(healthy_batch, leak_batch):
     for batch in (healthy_batch, leak_batch):
         err, d = _tracking_error(batch)
         # measured: RMS 2.1, max 6.5, against an RMS δ of 18 (healthy) to 28 (leak)
-        assert np.sqrt(np.mean(err ** 2)) < 3.0
+        assert np.sqrt(np.mean(err**2)) < 3.0
         assert np.max(np.abs(err)) < 10.0
 
 
@@ -49,8 +49,7 @@ def test_psi3_sources_measured(paper):
     # error fused 0.005 mm, model 0.038 mm, soed 1.3 mm.
     peak, rms, s_med = {}, {}, {}
     for src in ("fused", "model", "soed"):
-        b = simulate(paper, make_scenario("healthy"), seeds=[0],
-                     estimator=ResidualEstimator(psi3=src))
+        b = simulate(paper, make_scenario("healthy"), seeds=[0], estimator=ResidualEstimator(psi3=src))
         late = b.time > 1
         peak[src] = np.abs(b.signal("delta_hat")[0, late]).max()
         rms[src] = np.sqrt(np.mean((b.signal("x1") - b.signal("y_d"))[0, late] ** 2))
@@ -58,7 +57,7 @@ def test_psi3_sources_measured(paper):
     assert peak["soed"] > 10 * peak["fused"]
     assert peak["fused"] < 1.1 * peak["model"]
     assert rms["fused"] < 0.5 * rms["model"] and rms["fused"] < 0.05 * rms["soed"]
-    assert s_med["model"] > 10 * s_med["fused"]      # the d1 bias of the model-only ψ3
+    assert s_med["model"] > 10 * s_med["fused"]  # the d1 bias of the model-only ψ3
 
 
 def test_damping_adaptation_corrects_the_fused_acceleration(paper):
@@ -67,10 +66,15 @@ def test_damping_adaptation_corrects_the_fused_acceleration(paper):
     from fdtde.estimation.lumped_tde import ResidualEstimator
     from fdtde.sim.scenarios import make_scenario
     from fdtde.sim.simulate import simulate
+
     rms = {}
     for tc in (0.0, 5.0):
-        r = simulate(paper, make_scenario("healthy", profile="multisine", duration_s=30), seeds=[1],
-                     estimator=ResidualEstimator(psi3_tc=0.1, damping_tc=tc))
+        r = simulate(
+            paper,
+            make_scenario("healthy", profile="multisine", duration_s=30),
+            seeds=[1],
+            estimator=ResidualEstimator(psi3_tc=0.1, damping_tc=tc),
+        )
         rms[tc] = float(np.sqrt(np.mean((r["x1"] - r["y_d"]) ** 2)))
     assert rms[5.0] < 0.5 * rms[0.0], rms
     assert ResidualEstimator.from_dict(ResidualEstimator(damping_tc=5.0).to_dict()).damping_tc == 5.0
@@ -83,6 +87,7 @@ def test_a_record_in_chunks_gives_the_whole_record_bit_for_bit(settings):
     from fdtde.model.presets import load_preset as _load
     from fdtde.sim.scenarios import make_scenario as _scen
     from fdtde.sim.simulate import simulate as _sim
+
     bench = _load("bench")
     run = _sim(bench, _scen("leak-abrupt", duration_s=20.0, profile="multisine"), seeds=[3], days=[1]).run(0)
     est = ResidualEstimator.from_preset_table({**(bench.estimator or {}), **settings})

@@ -30,7 +30,7 @@ def test_a_log_above_the_limit_is_reported_not_forecast():
 def test_a_steady_rise_is_forecast_on_every_log_of_the_stretch():
     fc = forecast(*_series([[0.2e-8, 0.25e-8], [0.5e-8, 0.55e-8], [0.8e-8, 0.85e-8], [1.1e-8, 1.15e-8]]), LIMIT)
     assert fc.points == 8 and fc.nights == 4 and fc.first_night == "2026-12-11"
-    assert 5.7 < fc.reach_day < 6.3                       # 0.3e-8 a day from 0.2e-8 at day 0: day 6
+    assert 5.7 < fc.reach_day < 6.3  # 0.3e-8 a day from 0.2e-8 at day 0: day 6
     assert "8 log(s) over 4 night(s)" in fc.text
 
 
@@ -48,7 +48,7 @@ def test_no_line_through_an_abrupt_step():
     assert fc.first_night == "2026-12-13" and fc.points == 4
     assert fc.reach_day is None and "No rising trend" in fc.text
     naive_k = np.polyfit(*_series(flat_step)[2:4], 1)[0]
-    assert naive_k > 0                                      # what a line through the step would claim
+    assert naive_k > 0  # what a line through the step would claim
 
 
 def test_too_few_points_say_so():

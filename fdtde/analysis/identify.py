@@ -361,7 +361,7 @@ def write_preset(result: Identification, base: Preset, path: str | Path, source:
     Preset
     """
     est = result.estimates
-    plant = replace(base.plant, **est, overlap_v=float(result.terms.get("overlap_v", 0.0)))
+    plant = base.plant.replace(**est, overlap_v=float(result.terms.get("overlap_v", 0.0)))
     estimator = dict(base.estimator or {})
     estimator["command_delay"] = int(result.terms.get("delay_samples", 0))
     lines = [
@@ -403,7 +403,11 @@ def write_preset(result: Identification, base: Preset, path: str | Path, source:
         "",
         "[plant]",
     ]
-    lines += [f"{k} = {getattr(plant, k)!r}" for k in plant.to_dict()]
+    # the identified model is the normalized eq. (6) (a bench's physics are not identified)
+    lines += [
+        f"{k} = {('eq6' if v == 'bench' else v)!r}" if k == "kind" else f"{k} = {v!r}"
+        for k, v in plant.to_dict().items()
+    ]
     lines += ["", "[sensors]"] + [f"{k} = {v!r}" for k, v in base.sensors.to_dict().items()]
     lines += ["", "[estimator]"] + [f"{k} = {v!r}" for k, v in estimator.items()]
     for name, table in (base.controllers or {}).items():

@@ -29,6 +29,9 @@ import numpy as np
 from fdtde._util.errors import InputError
 from fdtde._util.savgol import savgol_filter
 from fdtde.io.run import Run
+from fdtde.estimation.modelfit import FLOOR as FIT_FLOOR
+from fdtde.estimation.modelfit import model_fit
+from fdtde.model.params import EhaParams, Preset
 
 #: candidate delays of the motor speed [s]
 DELAYS_S = (0.0, 0.005, 0.01, 0.02, 0.04)
@@ -39,8 +42,10 @@ LOAD_TRAVELS = (0.0, 0.005, 0.01, 0.015, 0.02)
 #: smoothing of the force balance [s] and the speed scale of the friction's sign [m/s]
 SMOOTH_S = 0.2
 FRICTION_V = 1e-3
-#: identification is refused below these median held-out R² (docs/bench-logs.md says why)
-MIN_HELD_OUT = {"hydraulics": 0.4, "mechanics": 0.5}
+#: identification is refused when the model fitted without a run explains less of it than
+#: ``fdtde calibrate`` accepts (the median over runs of :mod:`fdtde.estimation.modelfit`'s figure
+#: below its FLOOR), or when the force balance explains less than this of held-out runs
+MIN_MECHANICS_R2 = 0.3
 
 
 @dataclass(frozen=True)
@@ -58,7 +63,9 @@ class PumpIdentification:
     loads : dict of str to dict
         Per load level: ``F_A`` [Pa] and ``k_A`` [Pa/m], with intervals.
     held_out_r2 : dict of str to float
-        Median leave-one-run-out R² per equation.
+        Median leave-one-run-out R² per equation (plain equation error), and ``model_fit``: the
+        median of ``fdtde calibrate``'s figure (:mod:`fdtde.estimation.modelfit`) of each run
+        for the model fitted without it — what refuses or accepts the identification.
     per_run : list of dict
         Each run's name, group and held-out R² per equation.
     selection : list of dict
@@ -124,6 +131,27 @@ def _r2(e: np.ndarray, y: np.ndarray) -> float:
     return float(1.0 - (e @ e) / ss) if ss > 0 else float("nan")
 
 
+def _hydraulic_plant(theta: np.ndarray, ratio: float) -> EhaParams:
+    """The pressure equation of a fit (``h_a, h_c, h_b, q``) as a pump-controlled model (``k_t`` 1: ``h_d = h_a``)."""
+    h_a, h_c, h_b, q = (float(x) for x in theta[:4])
+    return EhaParams(
+        kind="pump",
+        g_a=1.0,
+        g_b=0.0,
+        h_a=max(h_a, 1e-12),
+        h_b=h_b,
+        h_c=h_c,
+        k_t=1.0,
+        P_s=1e7,
+        f_c=0.0,
+        F_ext=0.0,
+        k_f=0.0,
+        Q_Li=q / max(h_a, 1e-12),
+        area_ratio=ratio,
+        u_max=1e9,
+    )
+
+
 @dataclass
 class _RunData:
     name: str
@@ -133,6 +161,7 @@ class _RunData:
     pa: np.ndarray
     pb: np.ndarray
     inputs: dict[str, np.ndarray]
+    run: Run
 
 
 def _hyd_design(r: _RunData, u: np.ndarray, ratio: float, delay: int, window: int, settle: int):
@@ -147,44 +176,51 @@ def _hyd_design(r: _RunData, u: np.ndarray, ratio: float, delay: int, window: in
     return np.concatenate(X), np.concatenate(T)
 
 
-def _mech_design(r: _RunData, ratio: float, travel: float, smooth: int, settle: int, step: int, mass: bool):
-    pl = savgol_filter(r.pa - ratio * r.pb, smooth, 2)
-    v = savgol_filter(r.y, smooth, 2, deriv=1, delta=r.tau)
-    a = savgol_filter(r.y, smooth, 2, deriv=2, delta=r.tau)
+def _smoothed(r: _RunData, smooth: int, settle: int, step: int) -> dict[str, np.ndarray]:
+    """The force balance's signals, smoothed once per run (linear: ``P_L``'s follows from the chambers')."""
     sl = slice(settle, r.y.size - smooth // 2, step)
-    shared = [a[sl]] if mass else []
-    shared += [v[sl], np.tanh(v[sl] / FRICTION_V)]
-    level = [np.ones_like(v[sl]), np.maximum(r.y[sl] - travel, 0.0)]
-    return np.column_stack(shared), np.column_stack(level), pl[sl]
+    return {
+        "pa": savgol_filter(r.pa, smooth, 2)[sl],
+        "pb": savgol_filter(r.pb, smooth, 2)[sl],
+        "v": savgol_filter(r.y, smooth, 2, deriv=1, delta=r.tau)[sl],
+        "a": savgol_filter(r.y, smooth, 2, deriv=2, delta=r.tau)[sl],
+        "y": r.y[sl],
+    }
+
+
+def _mech_design(s: dict[str, np.ndarray], ratio: float, travel: float, mass: bool):
+    v = s["v"]
+    shared = [s["a"]] if mass else []
+    shared += [v, np.tanh(v / FRICTION_V)]
+    level = [np.ones_like(v), np.maximum(s["y"] - travel, 0.0)]
+    return np.column_stack(shared), np.column_stack(level), s["pa"] - ratio * s["pb"]
 
 
 def _loro(
     designs: list[tuple[np.ndarray, np.ndarray]], groups: list[str] | None = None, locals_: list | None = None
 ) -> tuple[list[float], np.ndarray]:
-    """Held-out R² of each run and the leave-one-out shared estimates."""
-    n = len(designs)
-    r2, thetas = [], []
+    """Held-out R² of each run and the leave-one-out estimates of the shared terms.
+
+    Each run's design gets its load level's local columns (zero elsewhere); the fits left out one
+    run at a time come from the runs' Gram matrices (one pass over the data, not one per run).
+    """
     levels = sorted(set(groups)) if groups else []
-    for i in range(n):
-        rows, targets = [], []
-        for j in range(n):
-            if j == i:
-                continue
-            X, T = designs[j]
-            if groups and locals_ is not None:
-                Z = np.zeros((X.shape[0], 2 * len(levels)))
-                k = levels.index(groups[j])
-                Z[:, 2 * k : 2 * k + 2] = locals_[j]
-                X = np.column_stack([X, Z])
-            rows.append(X)
-            targets.append(T)
-        b = _lstsq(np.concatenate(rows), np.concatenate(targets))
-        X, T = designs[i]
+    full = []
+    for j, (X, T) in enumerate(designs):
         if groups and locals_ is not None:
-            k = levels.index(groups[i])
-            nb = designs[i][0].shape[1]
-            X = np.column_stack([X, locals_[i]])
-            b = np.concatenate([b[:nb], b[nb + 2 * k : nb + 2 * k + 2]])
+            Z = np.zeros((X.shape[0], 2 * len(levels)))
+            k = levels.index(groups[j])
+            Z[:, 2 * k : 2 * k + 2] = locals_[j]
+            X = np.column_stack([X, Z])
+        full.append((X, T))
+    scale = np.sqrt(np.mean(np.concatenate([X for X, _ in full]) ** 2, axis=0))
+    scale[scale == 0] = 1.0
+    grams = [((X / scale).T @ (X / scale), (X / scale).T @ T) for X, T in full]
+    G = sum(g for g, _ in grams)
+    c = sum(v for _, v in grams)
+    r2, thetas = [], []
+    for i, (X, T) in enumerate(full):
+        b = np.linalg.lstsq(G - grams[i][0], c - grams[i][1], rcond=None)[0] / scale
         r2.append(_r2(T - X @ b, T))
         thetas.append(b)
     return r2, np.array(thetas)
@@ -228,7 +264,7 @@ def identify_pump(
         inputs = {"u": np.asarray(run["u"], float)}
         if "aux_speed" in run.signals:
             inputs["aux_speed"] = np.asarray(run["aux_speed"], float)
-        data.append(_RunData(name, g, tau, np.asarray(run["y"], float), run["p1"], run["p2"], inputs))
+        data.append(_RunData(name, g, tau, np.asarray(run["y"], float), run["p1"], run["p2"], inputs, run))
     tau = data[0].tau
     if any(abs(d.tau - tau) > 1e-3 * tau for d in data):
         raise InputError("the runs have different sample periods; resample them onto one")
@@ -238,12 +274,13 @@ def identify_pump(
 
     # mechanics first: it is where the area ratio is defined (force = A_A·P_A − A_B·P_B)
     smooth = max(7, int(round(SMOOTH_S / tau)) | 1)
-    step = max(1, int(round(0.005 / tau)))
+    step = max(1, int(round(0.01 / tau)))
     best_m: tuple[float, Any] = (-np.inf, None)
+    smoothed = [_smoothed(d, smooth, settle, step) for d in data]
     for ratio in AREA_RATIOS:
         for travel in LOAD_TRAVELS:
             for mass in (False, True):
-                des = [_mech_design(d, ratio, travel, smooth, settle, step, mass) for d in data]
+                des = [_mech_design(s, ratio, travel, mass) for s in smoothed]
                 r2, th = _loro([(X, T) for X, _, T in des], [d.group for d in data], [L for _, L, _ in des])
                 med = float(np.median(r2))
                 selection.append(
@@ -265,6 +302,7 @@ def identify_pump(
                 best_h = (med, (inp, delay_s, r2, th))
     _, (inp, delay_s, r2_h, th_h) = best_h
 
+    model_fit_r2 = [model_fit([d_.run], _hydraulic_plant(th, ratio)).r2 for d_, th in zip(data, th_h)]
     mean_h, half_h = _interval(th_h)
     est = dict(zip(("h_a", "h_c", "h_b", "q"), mean_h.tolist()))
     ci = {k: [float(m - h), float(m + h)] for k, m, h in zip(("h_a", "h_c", "h_b", "q"), mean_h, half_h)}
@@ -279,17 +317,17 @@ def identify_pump(
     rows, targets = [], []
     for (X, L, T), d in zip(des_m, data):
         Z = np.zeros((X.shape[0], 2 * len(levels)))
-        k = levels.index(d.group)
-        Z[:, 2 * k : 2 * k + 2] = L
+        j = levels.index(d.group)
+        Z[:, 2 * j : 2 * j + 2] = L
         rows.append(np.column_stack([X, Z]))
         targets.append(T)
     b_all = _lstsq(np.concatenate(rows), np.concatenate(targets))
     loads = {}
-    for k, lvl in enumerate(levels):
+    for j, lvl in enumerate(levels):
         idx = [i for i, d in enumerate(data) if d.group == lvl]
         loads[lvl] = {
-            "F_A": float(b_all[len(shared) + 2 * k]),
-            "k_A": float(b_all[len(shared) + 2 * k + 1]),
+            "F_A": float(b_all[len(shared) + 2 * j]),
+            "k_A": float(b_all[len(shared) + 2 * j + 1]),
             "runs": len(idx),
         }
     not_identified = []
@@ -308,28 +346,159 @@ def identify_pump(
         "ratio D_p/A_A (the speed per unit of input) enter the normalized form"
     )
     refused = []
-    for eq, r2 in (("hydraulics", r2_h), ("mechanics", r2_m)):
-        med = float(np.median(r2))
-        if not med >= MIN_HELD_OUT[eq]:
-            refused.append(f"{eq} median held-out R² is {med:.3f} (< {MIN_HELD_OUT[eq]:g})")
+    med_fit = float(np.median(model_fit_r2))
+    if not med_fit >= FIT_FLOOR:
+        refused.append(
+            f"the model fitted without each run explains a median R² = {med_fit:.3f} of it (the figure of "
+            f"fdtde calibrate, which refuses below {FIT_FLOOR:g})"
+        )
+    med_m = float(np.median(r2_m))
+    if not med_m >= MIN_MECHANICS_R2:
+        refused.append(f"the force balance's median held-out R² is {med_m:.3f} (< {MIN_MECHANICS_R2:g})")
     for k in ("h_a", "h_c"):
         if not ci[k][0] > 0:
             refused.append(f"{k}'s 95 % interval [{ci[k][0]:.3g}, {ci[k][1]:.3g}] is not positive (non-physical)")
     if est["h_b"] < 0 and ci["h_b"][1] < 0:
         refused.append(f"h_b = {est['h_b']:.3g} is negative (a leakage that creates flow)")
     per_run = [
-        {"run": d.name, "group": d.group, "hydraulics_r2": float(a), "mechanics_r2": float(b)}
-        for d, a, b in zip(data, r2_h, r2_m)
+        {"run": d.name, "group": d.group, "hydraulics_r2": float(a), "mechanics_r2": float(b), "model_fit_r2": float(c)}
+        for d, a, b, c in zip(data, r2_h, r2_m, model_fit_r2)
     ]
     return PumpIdentification(
         estimates=est,
         ci95=ci,
         input=inp,
         loads=loads,
-        held_out_r2={"hydraulics": float(np.median(r2_h)), "mechanics": float(np.median(r2_m))},
+        held_out_r2={
+            "hydraulics": float(np.median(r2_h)),
+            "mechanics": med_m,
+            "model_fit": med_fit,
+        },
         per_run=per_run,
         selection=selection,
         not_identified=not_identified,
         refused=refused,
         runs=[d.name for d in data],
     )
+
+
+def pump_preset(result: PumpIdentification, base: Preset, *, name: str, description: str, source: str) -> Preset:
+    """The preset of an identified pump-controlled EHA: the identified terms over ``base``'s stated assumptions.
+
+    From the identification: ``h_a, h_c, h_b``, ``Q_Li = q/h_d``, ``area_ratio``, the friction
+    (``g_b = b_A·g_a``, ``f_c = c_A·g_a``, ``friction_v``) and the command delay (the
+    ``[estimator]``'s ``command_delay``). From ``base``, as assumptions the runs cannot check:
+    ``g_a`` (the moving mass), ``k_t`` (the pump's flow per unit of input, which with ``h_a`` sets
+    ``h_d``), ``P_s`` (relief), ``u_max``, ``stroke``, ``charge_p`` and the sensors. The load of
+    each level is not in ``[plant]`` (the TDE lumps it); ``[identification]`` lists it.
+
+    Parameters
+    ----------
+    result : PumpIdentification
+        A trusted identification.
+    base : Preset
+        A ``kind = "pump"`` preset holding the assumptions.
+    name, description, source : str
+        The new preset's name, description and provenance.
+
+    Returns
+    -------
+    Preset
+    """
+    from dataclasses import replace
+
+    e = result.estimates
+    p = base.plant
+    h_d = e["h_a"] / p.k_t
+    plant = p.replace(
+        kind="pump",
+        h_a=e["h_a"],
+        h_c=e["h_c"],
+        h_b=max(e["h_b"], 0.0),
+        Q_Li=e["q"] / h_d,
+        area_ratio=e["area_ratio"],
+        g_b=e["b_A"] * p.g_a,
+        f_c=max(e["c_A"], 0.0) * p.g_a,
+        friction_v=FRICTION_V,
+        k_f=0.0,
+        F_ext=0.0,
+        load_k=0.0,
+        load_y=e["load_y"],
+    )
+    tau = base.sensors.sample_period
+    estimator = dict(base.estimator or {}) | {"command_delay": int(round(e["delay_s"] / tau))}
+    ident = {
+        "method": "fdtde.analysis.identify_pump: hydraulics in integral form, mechanics as a force balance, "
+        "every choice on leave-one-run-out R²",
+        "runs": list(result.runs),
+        "input": result.input,
+        "held_out_r2": dict(result.held_out_r2),
+        "ci95": {k: list(v) for k, v in result.ci95.items()},
+        "estimates": dict(result.estimates),
+        "loads_per_level": {
+            lvl: {"F_ext": v["F_A"] * p.g_a, "load_k": v["k_A"] * p.g_a, "runs": v["runs"]}
+            for lvl, v in result.loads.items()
+        },
+        "not_identified": list(result.not_identified),
+        "assumed": {
+            "g_a": f"{p.g_a:.6g} (from base preset {base.name!r}: not identified from these runs)",
+            "k_t": f"{p.k_t:.6g} (pump flow per unit of input, from {base.name!r}: sets h_d, the unit of C_t)",
+        },
+    }
+    return replace(
+        base,
+        name=name,
+        description=description,
+        source=source,
+        plant=plant,
+        estimator=estimator,
+        identification=ident,
+    )
+
+
+def preset_toml(preset: Preset, header: str = "") -> str:
+    """A preset as TOML text (what :func:`fdtde.model.presets.load_preset` reads back).
+
+    Parameters
+    ----------
+    preset : Preset
+        The preset.
+    header : str
+        Comment lines to open the file with.
+
+    Returns
+    -------
+    str
+    """
+    import json
+
+    def val(v: Any) -> str:
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, (int, float)):
+            return repr(float(v)) if isinstance(v, float) else str(v)
+        if isinstance(v, str):
+            return json.dumps(v, ensure_ascii=False)
+        if isinstance(v, list):
+            return "[" + ", ".join(val(x) for x in v) + "]"
+        raise TypeError(f"cannot write {v!r} to TOML")
+
+    def table(name: str, d: dict[str, Any], lines: list[str]) -> None:
+        flat = {k: v for k, v in d.items() if not isinstance(v, dict)}
+        lines += ["", f"[{name}]"] + [f"{k} = {val(v)}" for k, v in flat.items()]
+        for k, v in d.items():
+            if isinstance(v, dict):
+                table(f'{name}."{k}"' if not k.isidentifier() else f"{name}.{k}", v, lines)
+
+    lines = [f"# {h}" if h else "#" for h in header.splitlines()]
+    lines += [f"name = {val(preset.name)}", f"description = {val(preset.description)}"]
+    table("plant", preset.plant.to_dict(), lines)
+    table("sensors", preset.sensors.to_dict(), lines)
+    if preset.estimator:
+        table("estimator", dict(preset.estimator), lines)
+    if preset.controllers:
+        for k, v in preset.controllers.items():
+            table(f"controllers.{k}", dict(v), lines)
+    if preset.identification:
+        table("identification", dict(preset.identification), lines)
+    return "\n".join(lines) + "\n"

@@ -464,12 +464,12 @@ class Calibration:
                 fit.push(res)
                 if on_chunk is not None:
                     on_chunk(chunk, cols)
-        det = stream.result(
+        found = stream.result(
             fault=fault,
             healthy_in_metadata=None if healthy is None else bool(healthy),
             input=None if path is None else str(path),
         )
-        return self._with_model_fit(det, fit.result())
+        return self._with_model_fit(found, fit.result())
 
     def _with_model_fit(self, det: Detection, fit: ModelFit) -> Detection:
         """The detection with the log's model-fit figure, marked when much worse than calibration's."""

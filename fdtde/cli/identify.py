@@ -17,13 +17,26 @@ DESCRIPTION = (
     "marked. Friction (k_f, f_c) and the "
     "supply pressure come from the base preset (--preset, default the log's own or paper); "
     "h_c cannot be told from the data at these speeds and is held at the base value. The "
-    "output is a preset the other commands accept (--preset FILE)."
+    "output is a preset the other commands accept (--preset FILE). With a pump-controlled base "
+    'preset ([plant] kind = "pump", e.g. --preset real-eha), several healthy logs are identified '
+    "together, every model term chosen on leave-one-run-out R^2, intervals by jackknife over the runs "
+    "(--groups names each log's load level); docs/bench-logs.md."
 )
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of ``fdtde identify``."""
-    p.add_argument("log", help="healthy log (.mcap; any format, or a rosbag2 directory, with --map)")
+    p.add_argument(
+        "log",
+        nargs="+",
+        help="healthy log(s) (.mcap; any format, or a rosbag2 directory, with --map); "
+        "one for a valve-controlled preset, several for a pump-controlled one",
+    )
+    p.add_argument(
+        "--groups",
+        metavar="G1,G2,...",
+        help="pump-controlled: each log's load level (logs of a level share their load terms; default one level)",
+    )
     p.add_argument("-o", "--output", required=True, help="preset .toml to write")
     p.add_argument("--preset", help="base preset (friction, supply, sensors); default the log's own, else paper")
     p.add_argument("--window", type=positive(), default=0.5, metavar="S", help="integration window [s] (default 0.5)")
@@ -47,6 +60,17 @@ def run(args: argparse.Namespace) -> int:
     from fdtde.io.series import output_format
 
     output_format(args.output, (".toml",))
+    from fdtde._util.errors import UsageError
+    from fdtde.model.presets import load_preset
+
+    if args.preset and load_preset(args.preset).plant.pump:
+        return _run_pump(args)
+    if len(args.log) != 1:
+        raise UsageError(
+            "a valve-controlled preset is identified from one log; several logs go with a pump-controlled "
+            'base preset (--preset real-eha, or one with [plant] kind = "pump")'
+        )
+    args.log = args.log[0]
     figure = args.figure or str(Path(args.output).with_suffix(".png"))
     output_format(figure, (".png",))
     log = api.load_log(args.log, preset=args.preset, **input_options(args))
@@ -96,3 +120,52 @@ def run(args: argparse.Namespace) -> int:
         lines.append(f"  REFUSED (written because of --force): {r}")
     emit(args, doc, "\n".join(lines))
     return salvage_exit([log.report])
+
+
+def _run_pump(args: argparse.Namespace) -> int:
+    """Identify a pump-controlled EHA from several logs and write its preset."""
+    from pathlib import Path
+
+    from fdtde import api
+    from fdtde._util.atomic import write_text_atomic
+    from fdtde._util.errors import IdentificationError, UsageError
+    from fdtde.analysis.identify_pump import identify_pump, preset_toml, pump_preset
+    from fdtde.model.presets import load_preset
+
+    base = load_preset(args.preset)
+    groups = args.groups.split(",") if args.groups else ["1"] * len(args.log)
+    if len(groups) != len(args.log):
+        raise UsageError(f"--groups names {len(groups)} load level(s) for {len(args.log)} log(s)")
+    runs = [api.load_log(p, preset=base, **input_options(args)) for p in args.log]
+    result = identify_pump(runs, groups=groups, names=[Path(p).name for p in args.log], window_s=args.window)
+    if result.refused and not args.force:
+        raise IdentificationError(
+            f"identification refused: {result.refused[0]}; nothing written (--force writes it anyway, marked)",
+            path=args.log[0],
+        )
+    preset = pump_preset(
+        result,
+        base,
+        name=Path(args.output).stem,
+        description=f"identified by fdtde identify from {len(runs)} logs over {base.name!r}",
+        source=str(args.output),
+    )
+    marked = "REFUSED identification written because of --force: " + "; ".join(result.refused) if result.refused else ""
+    write_text_atomic(args.output, preset_toml(preset, marked))
+    e, ci = result.estimates, result.ci95
+    lines = [f"wrote {args.output} (base {base.name}, {len(runs)} logs, input {result.input})"]
+    for k in ("h_a", "h_c", "h_b", "q", "b_A", "c_A", "m_A"):
+        if k in e:
+            lines.append(f"  {k:4s} = {e[k]:.6g}  95% [{ci[k][0]:.6g}, {ci[k][1]:.6g}] (jackknife over runs)")
+    lines.append(
+        f"  area ratio {e['area_ratio']:.2f}, delay {e['delay_s'] * 1e3:.0f} ms, load from {e['load_y'] * 1e3:.0f} mm"
+    )
+    lines.append(
+        f"  median leave-one-run-out R^2: hydraulics {result.held_out_r2['hydraulics']:.3f}, "
+        f"mechanics {result.held_out_r2['mechanics']:.3f}; the calibrate figure of each run for the model "
+        f"fitted without it: median {result.held_out_r2['model_fit']:.3f}"
+    )
+    lines += [f"  not identified: {n}" for n in result.not_identified]
+    lines += [f"  REFUSED (written because of --force): {r}" for r in result.refused]
+    emit(args, result.to_dict() | {"output": args.output}, "\n".join(lines))
+    return 0

@@ -214,5 +214,7 @@ def equation_residuals(run: Run, plant: EhaParams, *, command_delay: int = 0) ->
         run["u"],
         plant,
         command_delay=command_delay,
-        chambers=run.metadata.get("plant_kind") != "eq6",
+        # a pump circuit's low-pressure side is held by its charge circuit, not by a valve's lands:
+        # the chamber-sum equation is left out, as for a log of eq. (6)
+        chambers=run.metadata.get("plant_kind") != "eq6" and not plant.pump,
     )

@@ -77,7 +77,25 @@ class ModelFit:
 
     @classmethod
     def from_sums(cls, sse: float, s: float, s2: float, n: int, windows: int, duration_s: float) -> "ModelFit":
-        """The figure of the sums."""
+        """The figure of the sums.
+
+        Parameters
+        ----------
+        sse : float
+            ``Σe²``.
+        s, s2 : float
+            ``Σm`` and ``Σm²`` of the measured side.
+        n : int
+            Samples.
+        windows : int
+            Windows.
+        duration_s : float
+            Seconds in the windows.
+
+        Returns
+        -------
+        ModelFit
+        """
         sst = s2 - s * s / n if n else 0.0
         r2 = float(1.0 - sse / sst) if sst > 0 else float("nan")
         return cls(r2=r2, windows=windows, duration_s=duration_s, sse=sse, sst_sum=s, sst_sq=s2, n=n)

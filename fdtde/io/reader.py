@@ -80,7 +80,7 @@ def load_log(
     path: str | Path,
     *,
     map: str | Path | SignalMap | None = None,
-    preset: str | None = None,
+    preset: Any = None,
     repair: bool = False,
     salvage: bool = False,
 ) -> Run:
@@ -93,7 +93,7 @@ def load_log(
         rosbag2 bag directory (MCAP or SQLite storage, split files joined in order).
     map : path or SignalMap, optional
         Where the signals are in a foreign log.
-    preset : str, optional
+    preset : str or Preset, optional
         Model for a log without fdtde metadata (default ``paper``): supply pressure and stroke
         for the plausibility checks, and the model of the residual.
     repair : bool

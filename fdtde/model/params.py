@@ -36,6 +36,7 @@ PLANT_FIELDS = (
     "charge_p",
     "load_k",
     "load_y",
+    "friction_v",
 )
 (
     I_GA,
@@ -57,6 +58,7 @@ PLANT_FIELDS = (
     I_PC,
     I_LK,
     I_LY,
+    I_FV,
 ) = range(len(PLANT_FIELDS))
 I_HD = len(PLANT_FIELDS)  # derived h_d = h_a / k_t, appended by pack()
 I_PUMP = I_HD + 1  # 1.0 for a pump-controlled plant (kind = "pump"), else 0.0
@@ -109,6 +111,9 @@ class EhaParams:
     load_k, load_y : float
         A position-dependent external load per unit mass: ``load_k·max(y − load_y, 0)``
         [N/(kg·m)] beyond the travel ``load_y`` [m] (0: none, the paper's).
+    friction_v : float
+        Speed scale of the Coulomb term ``f_c·tanh(ẏ/friction_v)`` [m/s]; 1 is Remark 2's
+        ``tanh(x2)`` (linear at mm/s speeds), a real seal's is ~1e-3.
     kind : str
         ``eq6``, ``bench`` or ``pump`` (:data:`KINDS`). For ``pump``: ``u`` is the motor speed in
         the log's unit (rpm on the shipped ``real-eha``), ``k_t`` the pump's flow per unit of it
@@ -135,6 +140,7 @@ class EhaParams:
     charge_p: float = 0.0
     load_k: float = 0.0
     load_y: float = 0.0
+    friction_v: float = 1.0
     kind: str = "eq6"
 
     def __post_init__(self) -> None:
@@ -146,7 +152,7 @@ class EhaParams:
             v = getattr(self, f.name)
             if not np.isfinite(v):
                 raise UsageError(f"plant parameter {f.name} = {v} is not finite")
-        for name in ("g_a", "h_a", "k_t", "P_s", "u_max"):
+        for name in ("g_a", "h_a", "k_t", "P_s", "u_max", "friction_v"):
             if getattr(self, name) <= 0:
                 raise UsageError(f"plant parameter {name} must be positive, got {getattr(self, name)}")
         if not 0.0 <= self.overlap_v < self.u_max:
@@ -160,7 +166,18 @@ class EhaParams:
         return self.kind == "pump"
 
     def load_pressure(self, p1: Any, p2: Any) -> Any:
-        """``P_L = P_A − area_ratio·P_B`` from the chamber pressures (floats or arrays) [Pa]."""
+        """``P_L = P_A − area_ratio·P_B`` from the chamber pressures [Pa].
+
+        Parameters
+        ----------
+        p1, p2 : float or ndarray
+            Chamber A (cap side) and B pressures [Pa].
+
+        Returns
+        -------
+        float or ndarray
+            ``p1 − p2`` itself for a double-rod cylinder (bit for bit).
+        """
         if self.area_ratio == 1.0:
             return p1 - p2
         return p1 - self.area_ratio * p2
@@ -195,7 +212,19 @@ class EhaParams:
 
     @classmethod
     def from_packed(cls, v: np.ndarray, *, kind: str | None = None) -> "EhaParams":
-        """Inverse of :meth:`pack` (``h_d`` is derived, not read; ``kind`` ``eq6`` or ``pump`` from the flag)."""
+        """Inverse of :meth:`pack` (``h_d`` is derived, not read).
+
+        Parameters
+        ----------
+        v : ndarray
+            A packed vector.
+        kind : str, optional
+            The plant kind; default ``pump`` or ``eq6`` from the packed flag.
+
+        Returns
+        -------
+        EhaParams
+        """
         if kind is None:
             kind = "pump" if v.shape[-1] > I_PUMP and v[I_PUMP] > 0.0 else "eq6"
         return cls(**{name: float(v[i]) for i, name in enumerate(PLANT_FIELDS)}, kind=kind)

@@ -20,6 +20,7 @@ import numpy as np
 from fdtde.model.params import (
     I_FC,
     I_FEXT,
+    I_FV,
     I_GA,
     I_GB,
     I_HA,
@@ -70,7 +71,7 @@ def position_load(x1: float, p: np.ndarray) -> float:
 
 @nb.njit(cache=True, inline="always")
 def mismatched_disturbance(x1: float, x2: float, p: np.ndarray) -> float:
-    """``d1 = −k_f·x2 − f_c·tanh(x2) − F_ext − load_k·max(x1 − load_y, 0)``, eq. (8) with Remark 2.
+    """``d1 = −k_f·x2 − f_c·tanh(x2/friction_v) − F_ext − load_k·max(x1 − load_y, 0)``, eq. (8) with Remark 2.
 
     Parameters
     ----------
@@ -86,7 +87,7 @@ def mismatched_disturbance(x1: float, x2: float, p: np.ndarray) -> float:
     float
         [m/s²]
     """
-    return -p[I_KF] * x2 - p[I_FC] * math.tanh(x2) - p[I_FEXT] - position_load(x1, p)
+    return -p[I_KF] * x2 - p[I_FC] * math.tanh(x2 / p[I_FV]) - p[I_FEXT] - position_load(x1, p)
 
 
 @nb.njit(cache=True, inline="always")
@@ -213,8 +214,8 @@ def lumped_disturbance(x1: float, x2: float, x3: float, ct: float, p: np.ndarray
     """
     d1 = mismatched_disturbance(x1, x2, p)
     dx2 = p[I_GA] * x3 - p[I_GB] * x2 + d1
-    th = math.tanh(x2)
-    dd1 = -(p[I_KF] + p[I_FC] * (1.0 - th * th)) * dx2
+    th = math.tanh(x2 / p[I_FV])
+    dd1 = -(p[I_KF] + p[I_FC] * (1.0 - th * th) / p[I_FV]) * dx2
     if x1 > p[I_LY]:
         dd1 -= p[I_LK] * x2
     return dd1 - p[I_GB] * d1 + p[I_GA] * hydraulic_disturbance(x3, ct, p)

@@ -16,11 +16,13 @@ PIECE = 1 << 20
 
 def _signals(t: np.ndarray, rng: np.random.Generator) -> dict[str, np.ndarray]:
     n = t.size
-    return {"y": np.round(0.02 * np.sin(0.2 * np.pi * t) / 5e-6) * 5e-6,
-            "y_d": 0.02 * np.sin(0.2 * np.pi * t),
-            "p1": 8e6 + 2e6 * np.cos(0.2 * np.pi * t) + rng.normal(0, 5e3, n),
-            "p2": 8e6 - 2e6 * np.cos(0.2 * np.pi * t) + rng.normal(0, 5e3, n),
-            "u": 0.8 * np.cos(0.2 * np.pi * t)}
+    return {
+        "y": np.round(0.02 * np.sin(0.2 * np.pi * t) / 5e-6) * 5e-6,
+        "y_d": 0.02 * np.sin(0.2 * np.pi * t),
+        "p1": 8e6 + 2e6 * np.cos(0.2 * np.pi * t) + rng.normal(0, 5e3, n),
+        "p2": 8e6 - 2e6 * np.cos(0.2 * np.pi * t) + rng.normal(0, 5e3, n),
+        "u": 0.8 * np.cos(0.2 * np.pi * t),
+    }
 
 
 def synthetic_log(path: Path, n: int, period: float = 0.005, keep: bool = True) -> dict[str, np.ndarray] | None:
@@ -44,13 +46,15 @@ def synthetic_log(path: Path, n: int, period: float = 0.005, keep: bool = True) 
     return {k: np.concatenate(v) for k, v in kept.items()} if keep else None
 
 
-ARRAY_DEF = ("std_msgs/MultiArrayLayout layout\nfloat64[] data\n" + "=" * 80 + "\nMSG: std_msgs/MultiArrayLayout\n"
-             "MultiArrayDimension[] dim\nuint32 data_offset\n" + "=" * 80 + "\nMSG: std_msgs/MultiArrayDimension\n"
-             "string label\nuint32 size\nuint32 stride\n")
+ARRAY_DEF = (
+    "std_msgs/MultiArrayLayout layout\nfloat64[] data\n" + "=" * 80 + "\nMSG: std_msgs/MultiArrayLayout\n"
+    "MultiArrayDimension[] dim\nuint32 data_offset\n" + "=" * 80 + "\nMSG: std_msgs/MultiArrayDimension\n"
+    "string label\nuint32 size\nuint32 stride\n"
+)
 #: a signal map for :func:`synthetic_ros2_log`
-ROS2_MAP = ('[time]\nsource = "log_time"\nperiod = {period}\n'
-            + "".join(f'[signals.{s}]\ntopic = "/eha/all"\nfield = "data[{i}]"\n'
-                      for i, s in enumerate(("y", "y_d", "P1", "P2", "u"))))
+ROS2_MAP = '[time]\nsource = "log_time"\nperiod = {period}\n' + "".join(
+    f'[signals.{s}]\ntopic = "/eha/all"\nfield = "data[{i}]"\n' for i, s in enumerate(("y", "y_d", "P1", "P2", "u"))
+)
 
 
 def synthetic_ros2_log(path: Path, n: int, period: float = 0.001) -> None:
@@ -60,6 +64,7 @@ def synthetic_ros2_log(path: Path, n: int, period: float = 0.001) -> None:
     import struct
 
     from fdtde.io.mcap.records import ChunkedFile
+
     rng = np.random.default_rng(0)
     head = np.frombuffer(b"\x00\x01\x00\x00" + struct.pack("<III", 0, 0, 5) + b"\x00" * 4, np.uint8)
     with atomic_output(path) as fh:

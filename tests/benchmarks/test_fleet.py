@@ -29,8 +29,9 @@ N = 1000
 
 def _rows(root: Path):
     db = sqlite3.connect(root / "history.sqlite")
-    rows = db.execute("SELECT sha256, night, status, alarms, first_alarm_s, ct_hat, ct_hat_std, diagnosis "
-                      "FROM logs ORDER BY sha256").fetchall()
+    rows = db.execute(
+        "SELECT sha256, night, status, alarms, first_alarm_s, ct_hat, ct_hat_std, diagnosis FROM logs ORDER BY sha256"
+    ).fetchall()
     db.close()
     return rows
 
@@ -38,12 +39,17 @@ def _rows(root: Path):
 def test_1000_logs_on_a_local_cluster_within_twice_the_local_run(tmp_path):
     distributed = pytest.importorskip("distributed")
     from fdtde.ops.nightly import run_nightly
+
     logs = tmp_path / "logs"
     logs.mkdir()
     paper = load_preset("paper")
     for start in range(0, N, 100):
-        scen = [make_scenario("leak-abrupt", duration_s=60.0, ct0=3e-8) if (start + i) % 10 == 0 else
-                make_scenario("healthy", duration_s=60.0) for i in range(100)]
+        scen = [
+            make_scenario("leak-abrupt", duration_s=60.0, ct0=3e-8)
+            if (start + i) % 10 == 0
+            else make_scenario("healthy", duration_s=60.0)
+            for i in range(100)
+        ]
         batch = simulate(paper, scen, seeds=list(range(start, start + 100)))
         for i in range(100):
             write_run(batch.run(i), logs / f"log-{start + i:04d}.mcap")
@@ -53,15 +59,18 @@ def test_1000_logs_on_a_local_cluster_within_twice_the_local_run(tmp_path):
         shutil.copytree(logs, root / "inbox")
         shutil.copy(CAL, root / "calibration.json")
         cfg = root / "nightly.toml"
-        cfg.write_text('inbox = "inbox"\nreports = "reports"\nhistory = "history.sqlite"\n'
-                       'calibration = "calibration.json"\npreset = "paper"\n')
+        cfg.write_text(
+            'inbox = "inbox"\nreports = "reports"\nhistory = "history.sqlite"\n'
+            'calibration = "calibration.json"\npreset = "paper"\n'
+        )
         if kind == "local":
             t0 = time.perf_counter()
             assert run_nightly(cfg, night="2026-12-14") == 0
             took[kind] = time.perf_counter() - t0
         else:
-            with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                          dashboard_address=None) as cluster:
+            with distributed.LocalCluster(
+                n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+            ) as cluster:
                 cfg.write_text(cfg.read_text() + f'scheduler = "{cluster.scheduler_address}"\n')
                 # warm the workers (imports, compiled code) as a standing cluster would be
                 cluster_client = distributed.Client(cluster)
@@ -70,7 +79,9 @@ def test_1000_logs_on_a_local_cluster_within_twice_the_local_run(tmp_path):
                 t0 = time.perf_counter()
                 assert run_nightly(cfg, night="2026-12-14") == 0
                 took[kind] = time.perf_counter() - t0
-    print(f"\n{N} logs of 60 s: local {took['local']:.1f} s, LocalCluster (2 workers) {took['dask']:.1f} s, "
-          f"ratio {took['dask'] / took['local']:.2f}")
+    print(
+        f"\n{N} logs of 60 s: local {took['local']:.1f} s, LocalCluster (2 workers) {took['dask']:.1f} s, "
+        f"ratio {took['dask'] / took['local']:.2f}"
+    )
     assert _rows(tmp_path / "local") == _rows(tmp_path / "dask")
     assert took["dask"] <= 2.0 * took["local"]

@@ -39,8 +39,9 @@ def test_detect_on_a_long_1khz_log(tmp_path):
     cal_log = tmp_path / "healthy.mcap"
     synthetic_log(cal_log, 600_000, period=0.001, keep=False)
     cal = tmp_path / "c.json"
-    subprocess.run([*CLI, "calibrate", str(cal_log), "--preset", "paper", "-o", str(cal)], check=True,
-                   capture_output=True)
+    subprocess.run(
+        [*CLI, "calibrate", str(cal_log), "--preset", "paper", "-o", str(cal)], check=True, capture_output=True
+    )
     rows = []
     for h in (hours / 4, hours):
         n = int(h * 3600 * 1000)
@@ -51,8 +52,10 @@ def test_detect_on_a_long_1khz_log(tmp_path):
         wall, peak, p = _measured([*CLI, "detect", str(log), "--calibration", str(cal), "--json"])
         assert p.returncode == 0, p.stderr
         rows.append((h, n, wall, peak))
-        print(f"\n{h:g} h at 1 kHz ({n / 1e6:.1f} M samples, {log.stat().st_size / 2**30:.2f} GiB, written in "
-              f"{write_s:.1f} s): fdtde detect {wall:.1f} s = {n / wall / 1e6:.2f} M samples/s, peak RSS {peak:.2f} GiB")
+        print(
+            f"\n{h:g} h at 1 kHz ({n / 1e6:.1f} M samples, {log.stat().st_size / 2**30:.2f} GiB, written in "
+            f"{write_s:.1f} s): fdtde detect {wall:.1f} s = {n / wall / 1e6:.2f} M samples/s, peak RSS {peak:.2f} GiB"
+        )
         log.unlink()
     assert rows[1][3] <= 1.15 * rows[0][3] + 0.05, "peak memory grows with the log's length"
 
@@ -69,8 +72,10 @@ def test_calibrate_on_a_long_1khz_log(tmp_path):
         wall, peak, p = _measured([*CLI, "calibrate", str(log), "--preset", "paper", "-o", str(out), "--json"])
         assert p.returncode == 0, p.stderr
         rows.append(peak)
-        print(f"\nfdtde calibrate of one {h:g} h healthy log at 1 kHz ({n / 1e6:.1f} M samples): {wall:.1f} s = "
-              f"{n / wall / 1e6:.2f} M samples/s, peak RSS {peak:.2f} GiB")
+        print(
+            f"\nfdtde calibrate of one {h:g} h healthy log at 1 kHz ({n / 1e6:.1f} M samples): {wall:.1f} s = "
+            f"{n / wall / 1e6:.2f} M samples/s, peak RSS {peak:.2f} GiB"
+        )
         log.unlink()
     assert rows[1] <= 1.15 * rows[0] + 0.05, "peak memory grows with the log's length"
 
@@ -83,8 +88,11 @@ def test_detect_on_a_long_mapped_ros2_log(tmp_path):
     cal_log = tmp_path / "healthy.mcap"
     synthetic_ros2_log(cal_log, 600_000)
     cal = tmp_path / "c.json"
-    subprocess.run([*CLI, "calibrate", str(cal_log), "--map", str(m), "--preset", "paper", "-o", str(cal)],
-                   check=True, capture_output=True)
+    subprocess.run(
+        [*CLI, "calibrate", str(cal_log), "--map", str(m), "--preset", "paper", "-o", str(cal)],
+        check=True,
+        capture_output=True,
+    )
     rows = []
     for h in (hours / 4, hours):
         n = int(h * 3600 * 1000)
@@ -93,8 +101,10 @@ def test_detect_on_a_long_mapped_ros2_log(tmp_path):
         wall, peak, p = _measured([*CLI, "detect", str(log), "--map", str(m), "--calibration", str(cal), "--json"])
         assert p.returncode == 0, p.stderr
         rows.append(peak)
-        print(f"\n{h:g} h ROS 2 log at 1 kHz through a map ({n / 1e6:.1f} M messages, {log.stat().st_size / 2**30:.2f} GiB): "
-              f"fdtde detect {wall:.1f} s = {n / wall / 1e6:.2f} M samples/s, peak RSS {peak:.2f} GiB")
+        print(
+            f"\n{h:g} h ROS 2 log at 1 kHz through a map ({n / 1e6:.1f} M messages, {log.stat().st_size / 2**30:.2f} GiB): "
+            f"fdtde detect {wall:.1f} s = {n / wall / 1e6:.2f} M samples/s, peak RSS {peak:.2f} GiB"
+        )
         log.unlink()
     assert rows[1] <= 1.15 * rows[0] + 0.05, "peak memory grows with the log's length"
 
@@ -107,13 +117,16 @@ def test_simulate_a_long_1khz_run(tmp_path):
     rows = []
     for h in (hours / 4, hours):
         out = tmp_path / "sim.mcap"
-        wall, peak, p = _measured([*CLI, "simulate", "--preset", str(preset), "--duration", str(h * 3600),
-                                   "-o", str(out)])
+        wall, peak, p = _measured(
+            [*CLI, "simulate", "--preset", str(preset), "--duration", str(h * 3600), "-o", str(out)]
+        )
         assert p.returncode == 0, p.stderr
         n = int(h * 3600 * 1000) + 1
         rows.append(peak)
-        print(f"\nfdtde simulate {h:g} h at 1 kHz ({n / 1e6:.1f} M samples, {out.stat().st_size / 2**30:.2f} GiB): "
-              f"{wall:.1f} s = {n / wall / 1e6:.2f} M samples/s, peak RSS {peak:.2f} GiB")
+        print(
+            f"\nfdtde simulate {h:g} h at 1 kHz ({n / 1e6:.1f} M samples, {out.stat().st_size / 2**30:.2f} GiB): "
+            f"{wall:.1f} s = {n / wall / 1e6:.2f} M samples/s, peak RSS {peak:.2f} GiB"
+        )
         out.unlink()
     assert rows[1] <= 1.15 * rows[0] + 0.05, "peak memory grows with the run's length"
 
@@ -123,16 +136,21 @@ def test_nightly_on_a_long_1khz_log(tmp_path):
     cal_log = tmp_path / "healthy.mcap"
     synthetic_log(cal_log, 600_000, period=0.001, keep=False)
     cal = tmp_path / "calibration.json"
-    subprocess.run([*CLI, "calibrate", str(cal_log), "--preset", "paper", "-o", str(cal)], check=True,
-                   capture_output=True)
+    subprocess.run(
+        [*CLI, "calibrate", str(cal_log), "--preset", "paper", "-o", str(cal)], check=True, capture_output=True
+    )
     (tmp_path / "inbox").mkdir()
     n = int(hours * 3600 * 1000)
     synthetic_log(tmp_path / "inbox" / "day.mcap", n, period=0.001, keep=False)
     cfg = tmp_path / "nightly.toml"
-    cfg.write_text('inbox = "inbox"\nreports = "reports"\nhistory = "history.sqlite"\n'
-                   'calibration = "calibration.json"\npreset = "paper"\nmap = ""\nmaintenance_limit_ct = 2e-8\n')
+    cfg.write_text(
+        'inbox = "inbox"\nreports = "reports"\nhistory = "history.sqlite"\n'
+        'calibration = "calibration.json"\npreset = "paper"\nmap = ""\nmaintenance_limit_ct = 2e-8\n'
+    )
     wall, peak, p = _measured([*CLI, "nightly", "--config", str(cfg), "--date", "2026-12-15"])
     assert p.returncode == 0, p.stderr
-    print(f"\nfdtde nightly of one {hours:g} h log at 1 kHz ({n / 1e6:.1f} M samples): {wall:.1f} s = "
-          f"{n / wall / 1e6:.2f} M samples/s, peak RSS {peak:.2f} GiB")
+    print(
+        f"\nfdtde nightly of one {hours:g} h log at 1 kHz ({n / 1e6:.1f} M samples): {wall:.1f} s = "
+        f"{n / wall / 1e6:.2f} M samples/s, peak RSS {peak:.2f} GiB"
+    )
     assert peak < 1.5

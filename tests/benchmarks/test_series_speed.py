@@ -36,17 +36,21 @@ def test_residual_of_one_hour(benchmark, hour_log, tmp_path, ext, target, capsys
     out = tmp_path / f"r{ext}"
     args = ["residual", str(hour_log), "-o", str(out)]
     with capsys.disabled():
-        assert main(args) == 0                                   # start-up and JIT outside the measurement
+        assert main(args) == 0  # start-up and JIT outside the measurement
+
     def quiet():
         with contextlib.redirect_stdout(io.StringIO()):
             return main(args)
+
     benchmark.pedantic(quiet, rounds=3, iterations=1)
     rate = N / benchmark.stats.stats.mean
     t0 = time.perf_counter()
     subprocess.run([sys.executable, "-m", "fdtde.cli", *args], check=True, capture_output=True)
     wall = time.perf_counter() - t0
     with capsys.disabled():
-        print(f"\nresidual -> {ext}: {benchmark.stats.stats.mean:.3f} s in process = {rate / 1e6:.2f} M samples/s; "
-              f"whole command with start-up {wall:.2f} s; file {out.stat().st_size / 1e6:.1f} MB")
+        print(
+            f"\nresidual -> {ext}: {benchmark.stats.stats.mean:.3f} s in process = {rate / 1e6:.2f} M samples/s; "
+            f"whole command with start-up {wall:.2f} s; file {out.stat().st_size / 1e6:.1f} MB"
+        )
     if target is not None:
         assert rate >= target, f"{rate:.3g} samples/s < {target:.3g}"

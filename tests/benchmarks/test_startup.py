@@ -29,7 +29,7 @@ def _fdtde(*args, env=None) -> float:
 
 
 def test_help_starts_within_0_3_s():
-    _fdtde("--help")                                     # warm the OS file cache
+    _fdtde("--help")  # warm the OS file cache
     best = min(_fdtde("--help") for _ in range(5))
     print(f"\nfdtde --help: {best:.3f} s (best of 5)")
     assert best <= 0.3

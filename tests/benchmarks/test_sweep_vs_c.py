@@ -45,12 +45,39 @@ def cloop(tmp_path_factory):
     if shutil.which("gcc") is None:
         pytest.skip("no C compiler")
     lib = tmp_path_factory.mktemp("cloop") / "libcloop.so"
-    subprocess.run(["gcc", "-O2", "-ffp-contract=off", "-fopenmp", "-shared", "-fPIC",
-                    str(HERE / "cloop" / "closed_loop.c"), "-o", str(lib), "-lm"], check=True)
+    subprocess.run(
+        [
+            "gcc",
+            "-O2",
+            "-ffp-contract=off",
+            "-fopenmp",
+            "-shared",
+            "-fPIC",
+            str(HERE / "cloop" / "closed_loop.c"),
+            "-o",
+            str(lib),
+            "-lm",
+        ],
+        check=True,
+    )
     c = ctypes.CDLL(str(lib))
     d = ctypes.POINTER(ctypes.c_double)
-    c.closed_loop.argtypes = [ctypes.c_int, ctypes.c_int, d, d, d, d, d, ctypes.c_double, ctypes.c_double,
-                              ctypes.c_int, d, d, d, d]
+    c.closed_loop.argtypes = [
+        ctypes.c_int,
+        ctypes.c_int,
+        d,
+        d,
+        d,
+        d,
+        d,
+        ctypes.c_double,
+        ctypes.c_double,
+        ctypes.c_int,
+        d,
+        d,
+        d,
+        d,
+    ]
     c.set_threads.argtypes = [ctypes.c_int]
     return c
 
@@ -74,10 +101,23 @@ def _inputs(seeds, ct0s, alpha=8.0, duration_s=30.0):
     st = est.settings()
     from fdtde.estimation.lumped_tde import S_TC
     from fdtde.estimation.soed import S_K1, S_K2, S_K3, S_L
+
     settings = np.array([st[S_L], st[S_K1], st[S_K2], st[S_K3], st[S_TC]])
     gv = ctl.gains_vector()
-    return dict(paper=paper, est=est, ctl=ctl, tau=tau, T=T, ref=ref, plant=plant, fault=fault, noise=noise,
-                settings=settings, gains=np.ascontiguousarray(gv), quantum=paper.sensors.position_quantum)
+    return dict(
+        paper=paper,
+        est=est,
+        ctl=ctl,
+        tau=tau,
+        T=T,
+        ref=ref,
+        plant=plant,
+        fault=fault,
+        noise=noise,
+        settings=settings,
+        gains=np.ascontiguousarray(gv),
+        quantum=paper.sensors.position_quantum,
+    )
 
 
 def _run_c(c, inp, threads):
@@ -87,8 +127,22 @@ def _run_c(c, inp, threads):
     ptr = lambda a: a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))  # noqa: E731
     c.set_threads(threads)
     t0 = time.perf_counter()
-    c.closed_loop(n, T, ptr(inp["plant"]), ptr(inp["plant"]), ptr(inp["fault"]), ptr(inp["ref"]), ptr(inp["noise"]),
-                  inp["quantum"], inp["tau"], 10, ptr(inp["settings"]), ptr(inp["gains"]), ptr(out), ptr(cs))
+    c.closed_loop(
+        n,
+        T,
+        ptr(inp["plant"]),
+        ptr(inp["plant"]),
+        ptr(inp["fault"]),
+        ptr(inp["ref"]),
+        ptr(inp["noise"]),
+        inp["quantum"],
+        inp["tau"],
+        10,
+        ptr(inp["settings"]),
+        ptr(inp["gains"]),
+        ptr(out),
+        ptr(cs),
+    )
     return time.perf_counter() - t0, out, cs
 
 
@@ -96,8 +150,12 @@ def test_the_c_loop_computes_fdtdes_samples(cloop):
     seeds, ct0s = [3, 4, 5], [0.0, 2.5e-8, 5e-8]
     inp = _inputs(seeds, ct0s)
     _, out, cs = _run_c(cloop, inp, 1)
-    scen = [make_scenario("leak-incipient", duration_s=30.0, ct0=c, alpha=8.0, onset_s=6.0) if c else
-            make_scenario("healthy", duration_s=30.0) for c in ct0s]
+    scen = [
+        make_scenario("leak-incipient", duration_s=30.0, ct0=c, alpha=8.0, onset_s=6.0)
+        if c
+        else make_scenario("healthy", duration_s=30.0)
+        for c in ct0s
+    ]
     b = simulate(inp["paper"], scen, seeds=seeds, controller=inp["ctl"], estimator=inp["est"])
     scale = np.max(np.abs(b.data), axis=(0, 2), keepdims=True) + 1e-300
     worst = float(np.nanmax(np.abs(out - b.data) / scale))
@@ -112,13 +170,31 @@ def test_sweep_against_the_c_loop(cloop):
     one, _, _ = _run_c(cloop, inp, 1)
     cores = os.cpu_count() or 1
     allc, _, _ = _run_c(cloop, inp, cores)
+
     def cmd(n_ct0):
-        return [sys.executable, "-m", "fdtde.cli", "sweep", "--alpha", "log:0.5:16:10", "--ct0",
-                f"log:5e-9:5e-8:{n_ct0}", "--seeds", "10", "--healthy-hours", "0.5", "-q", "--json"]
-    subprocess.run(cmd(2), check=True, capture_output=True)                # warm the workers' JIT cache
+        return [
+            sys.executable,
+            "-m",
+            "fdtde.cli",
+            "sweep",
+            "--alpha",
+            "log:0.5:16:10",
+            "--ct0",
+            f"log:5e-9:5e-8:{n_ct0}",
+            "--seeds",
+            "10",
+            "--healthy-hours",
+            "0.5",
+            "-q",
+            "--json",
+        ]
+
+    subprocess.run(cmd(2), check=True, capture_output=True)  # warm the workers' JIT cache
     t0 = time.perf_counter()
     subprocess.run(cmd(10), check=True, capture_output=True)
     sweep = time.perf_counter() - t0
-    print(f"\n{n_faulty + n_healthy} runs of 30 s: plain C loop {one:.2f} s on 1 core, {allc:.2f} s on {cores} cores; "
-          f"fdtde sweep (whole command, 3 detectors, thresholds) {sweep:.2f} s = {sweep / allc:.2f}x the C loop "
-          f"on all cores (target <= 1.2x)")
+    print(
+        f"\n{n_faulty + n_healthy} runs of 30 s: plain C loop {one:.2f} s on 1 core, {allc:.2f} s on {cores} cores; "
+        f"fdtde sweep (whole command, 3 detectors, thresholds) {sweep:.2f} s = {sweep / allc:.2f}x the C loop "
+        f"on all cores (target <= 1.2x)"
+    )

@@ -1,0 +1,406 @@
+"""The real pump-controlled rig as fdtde's reference: its runs, its identified model, faults added to recordings.
+
+The runs (``../shared/data/real-eha/``, README there) are read through the shipped map
+``datasets/maps/real-eha.toml``; their load level and stroke come from the file name
+(``exp_data_<level>_<stroke>.csv``). What can be added to a recording exactly is a fault of a
+sensor the controller does not read: the rig's loop reads the position and the motor speed only,
+so a biased or drifting pressure sensor is the recorded samples plus ``b(t)``
+(:func:`with_pressure_bias`). Everything else needs the identified model.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fdtde.io.run import Run
+from fdtde.model.params import Preset
+
+#: stroke of each stroke index of the rig's runs [m]
+STROKES_M = {1: 0.0125, 2: 0.025, 3: 0.0375, 4: 0.05}
+_NAME = re.compile(r"exp_data_(\d+)_(\d+)$")
+
+
+def data_folder() -> Path:
+    """Where the real rig's runs belong: ``$FDTDE_REAL_EHA``, else ``../shared/data/real-eha`` beside the checkout.
+
+    Returns
+    -------
+    Path
+    """
+    env = os.environ.get("FDTDE_REAL_EHA")
+    if env:
+        return Path(env)
+    return Path(__file__).resolve().parents[3] / "shared" / "data" / "real-eha"
+
+
+def missing_data_message(folder: Path | None = None) -> str:
+    """The one line said when the rig's runs are absent."""
+    folder = folder or data_folder()
+    return (
+        f"the real rig's runs are not at {folder} (they belong in ../shared/data/real-eha/ beside the "
+        "checkout, or set FDTDE_REAL_EHA; they are never copied into the repository)"
+    )
+
+
+@dataclass
+class RigRun:
+    """One recorded run: its name, load level, stroke and signals."""
+
+    name: str
+    level: int
+    stroke: int
+    run: Run
+
+    @property
+    def stroke_m(self) -> float:
+        """The run's stroke [m]."""
+        return STROKES_M.get(self.stroke, float("nan"))
+
+
+def rig_files(folder: Path | None = None) -> list[Path]:
+    """The run files of every recorded day under ``folder`` (sorted)."""
+    folder = folder or data_folder()
+    return sorted(p for p in folder.glob("*/exp_data_*_*.csv") if _NAME.match(p.stem))
+
+
+def load_rig(files: list[Path], preset: Preset | str, map_path: str | Path) -> list[RigRun]:
+    """Read the rig's runs through the map.
+
+    Parameters
+    ----------
+    files : list of Path
+        Run files (``exp_data_<level>_<stroke>.csv``).
+    preset : Preset or str
+        The model they are read with (plausibility checks).
+    map_path : path
+        The signal map (``datasets/maps/real-eha.toml``).
+
+    Returns
+    -------
+    list of RigRun
+    """
+    from fdtde.io.reader import open_log
+
+    out = []
+    for f in files:
+        m = _NAME.match(Path(f).stem)
+        if m is None:
+            continue
+        run = open_log(f, map=map_path, preset=preset).read()
+        run.metadata["healthy"] = True
+        out.append(RigRun(Path(f).stem, int(m.group(1)), int(m.group(2)), run))
+    return out
+
+
+def bias_profile(t: np.ndarray, size_pa: float, onset_s: float, alpha: float | None) -> np.ndarray:
+    """``b(t)``: 0 before the onset, then ``size·(1 − e^{−α(t − onset)})`` (the paper's time profile).
+
+    Parameters
+    ----------
+    t : ndarray
+        Time since the start [s].
+    size_pa : float
+        Final bias [Pa].
+    onset_s : float
+        Onset [s].
+    alpha : float or None
+        Evolution rate [1/s]; None: abrupt.
+
+    Returns
+    -------
+    ndarray
+        ``b(t)`` [Pa].
+    """
+    dt = np.maximum(t - onset_s, 0.0)
+    if alpha is None:
+        return np.where(t >= onset_s, size_pa, 0.0)
+    return size_pa * (1.0 - np.exp(-alpha * dt)) * (t >= onset_s)
+
+
+def with_pressure_bias(run: Run, *, chamber: str, size_pa: float, onset_s: float, alpha: float | None) -> Run:
+    """The recording with a biased pressure sensor: exact, because the rig's controller does not read it.
+
+    Parameters
+    ----------
+    run : Run
+        A healthy recording.
+    chamber : {"A", "B"}
+        Which sensor (``p1`` is chamber A).
+    size_pa : float
+        Final bias [Pa].
+    onset_s : float
+        Onset [s since the start].
+    alpha : float or None
+        Evolution rate [1/s] of ``1 − e^{−α(t − onset)}``; None: abrupt.
+
+    Returns
+    -------
+    Run
+        A copy, its metadata saying the fault (``healthy`` False, ``fault``).
+    """
+    key = {"A": "p1", "B": "p2"}[chamber]
+    t = run.time - run.time[0]
+    signals = dict(run.signals)
+    signals[key] = np.asarray(run.signals[key], float) + bias_profile(t, size_pa, onset_s, alpha)
+    meta = dict(run.metadata)
+    meta["healthy"] = False
+    meta["fault"] = {
+        "kind": "pressure-sensor-bias",
+        "chamber": chamber,
+        "size_pa": float(size_pa),
+        "onset_s": float(onset_s + run.time[0]),
+        "alpha": alpha,
+    }
+    return replace(run, signals=signals, metadata=meta)
+
+
+def phase_times(run: Run) -> dict[str, float]:
+    """Onsets in a hold and in a move of the rig's reference [s since the start].
+
+    ``hold``: the middle of the first hold at the stroke; ``move``: when the first ramp is half-way.
+    """
+    t = run.time - run.time[0]
+    yd = np.asarray(run["y_d"], float)
+    top = float(np.max(yd))
+    reach = int(np.argmax(yd >= top - 1e-9))
+    leave = reach + int(np.argmax(yd[reach:] < top - 1e-9))
+    half = int(np.argmax(yd >= 0.5 * top))
+    return {"hold": float(0.5 * (t[reach] + t[leave])), "move": float(t[half])}
+
+
+def rest_noise(runs: list[RigRun], rest_s: float = 3.0) -> dict[str, float]:
+    """Per-chamber pressure noise at rest: std of the sample-to-sample difference / √2, median over runs.
+
+    Parameters
+    ----------
+    runs : list of RigRun
+        The runs.
+    rest_s : float
+        Their first seconds, at rest [s].
+
+    Returns
+    -------
+    dict
+        ``p1``, ``p2`` [Pa].
+    """
+    out = {}
+    for key in ("p1", "p2"):
+        vals = []
+        for r in runs:
+            t = r.run.time - r.run.time[0]
+            p = np.asarray(r.run[key], float)[t < rest_s]
+            vals.append(np.std(np.diff(p)) / math.sqrt(2.0))
+        out[key] = float(np.median(vals))
+    return out
+
+
+def describe(runs: list[RigRun]) -> dict[str, Any]:
+    """Counts of what the study rests on.
+
+    Parameters
+    ----------
+    runs : list of RigRun
+        The runs.
+
+    Returns
+    -------
+    dict
+        ``runs``, ``hours``, ``levels``, ``strokes``.
+    """
+    secs = sum(float(r.run.time[-1] - r.run.time[0]) for r in runs)
+    return {
+        "runs": len(runs),
+        "hours": secs / 3600.0,
+        "levels": sorted({r.level for r in runs}),
+        "strokes": sorted({r.stroke for r in runs}),
+    }
+
+
+def folds(runs: list[RigRun], scheme: str) -> list[tuple[str, list[RigRun], list[RigRun]]]:
+    """Leave-one-out folds: ``level`` (leave one load level out) or ``stroke`` (leave one stroke out).
+
+    Parameters
+    ----------
+    runs : list of RigRun
+        The runs.
+    scheme : {"level", "stroke"}
+        What a fold leaves out.
+
+    Returns
+    -------
+    list of (label, calibration runs, held-out runs)
+    """
+    key = {"level": lambda r: r.level, "stroke": lambda r: r.stroke}[scheme]
+    out = []
+    for v in sorted({key(r) for r in runs}):
+        out.append((f"{scheme} {v}", [r for r in runs if key(r) != v], [r for r in runs if key(r) == v]))
+    return out
+
+
+def false_alarm_study(runs: list[RigRun], preset: Preset, detectors: tuple[str, ...], scheme: str) -> list[dict]:
+    """Alarms on healthy held-out runs, each detector calibrated without the held-out level (or stroke).
+
+    Parameters
+    ----------
+    runs : list of RigRun
+        Healthy runs.
+    preset : Preset
+        The model.
+    detectors : tuple of str
+        Detector names.
+    scheme : {"level", "stroke"}
+        The folds (:func:`folds`).
+
+    Returns
+    -------
+    list of dict
+        One row per detector × held-out run: ``alarms``, ``alarms_outside`` (raised outside the
+        calibration's envelope), ``outside_fraction``, ``model_fit_r2``, ``mu``.
+    """
+    from fdtde.calibration.fitting import calibrate_runs
+
+    rows = []
+    for label, train, test in folds(runs, scheme):
+        for det in detectors:
+            cal = calibrate_runs([r.run for r in train], detector=det, preset=preset)
+            for r in test:
+                d = cal.evaluate(r.run, keep_series=False)
+                n_out = int(d.alarm_outside_calibration.sum())
+                rows.append(
+                    {
+                        "scheme": scheme,
+                        "fold": label,
+                        "detector": det,
+                        "run": r.name,
+                        "mu": cal.mu,
+                        "alarms": d.alarms,
+                        "alarms_outside": n_out,
+                        "outside_fraction": d.outside_envelope_fraction,
+                        "model_fit_r2": (d.model_fit or {}).get("r2"),
+                    }
+                )
+    return rows
+
+
+def bias_study(
+    runs: list[RigRun],
+    preset: Preset,
+    *,
+    detector: str,
+    sizes_bar: tuple[float, ...],
+    alphas: tuple[float | None, ...] = (8.0, 0.5),
+    within_s: float = 2.0,
+) -> list[dict]:
+    """Pressure-sensor biases added to each recording, detected with a calibration that never saw its load level.
+
+    Parameters
+    ----------
+    runs : list of RigRun
+        Healthy runs.
+    preset : Preset
+        The model.
+    detector : str
+        The detector.
+    sizes_bar : tuple of float
+        Bias sizes [bar].
+    alphas : tuple of float or None
+        Evolution rates [1/s] (None: abrupt).
+    within_s : float
+        Detected means an alarm within this time of the onset [s].
+
+    Returns
+    -------
+    list of dict
+        One row per run × chamber × size × onset phase × α: ``detected`` (an alarm inside the
+        envelope within ``within_s`` of the onset), ``delay_s``, ``false_before`` (alarms before
+        the onset), ``diagnosis``, ``named`` and the size error of the ``pressure-sensor-bias``
+        candidate when it is named.
+    """
+    from fdtde.calibration.fitting import calibrate_runs
+
+    cals = {}
+    for label, train, _ in folds(runs, "level"):
+        cals[label] = calibrate_runs([r.run for r in train], detector=detector, preset=preset)
+    rows = []
+    for r in runs:
+        cal = cals[f"level {r.level}"]
+        ph = phase_times(r.run)
+        for chamber in ("A", "B"):
+            for size in sizes_bar:
+                for phase, onset in ph.items():
+                    for alpha in alphas:
+                        f = with_pressure_bias(r.run, chamber=chamber, size_pa=size * 1e5, onset_s=onset, alpha=alpha)
+                        d = cal.evaluate(f, keep_series=False)
+                        t0 = float(f.metadata["fault"]["onset_s"])
+                        inside = d.alarm_events.times[~d.alarm_outside_calibration]
+                        after = inside[inside >= t0]
+                        delay = float(after[0] - t0) if after.size else None
+                        diag = cal.diagnose(f, detection=d) if after.size else None
+                        cand = diag.candidate("pressure-sensor-bias") if diag is not None else None
+                        rows.append(
+                            {
+                                "run": r.name,
+                                "level": r.level,
+                                "stroke": r.stroke,
+                                "chamber": chamber,
+                                "size_bar": size,
+                                "phase": phase,
+                                "alpha": alpha,
+                                "detected": delay is not None and delay <= within_s,
+                                "delay_s": delay,
+                                "false_before": int(np.count_nonzero(inside < t0)),
+                                "diagnosis": diag.diagnosis if diag is not None else "healthy",
+                                "named": bool(diag is not None and diag.diagnosis == "pressure-sensor-bias"),
+                                "size_error": (
+                                    abs(cand.size - size * 1e5) / (size * 1e5) if cand is not None else None
+                                ),
+                            }
+                        )
+    return rows
+
+
+def residual_stats(runs: list[RigRun], preset: Preset) -> list[dict]:
+    """Healthy ``δ̂`` per run, before and after the operating-point model (``threshold-normalized`` on all runs).
+
+    Parameters
+    ----------
+    runs : list of RigRun
+        Healthy runs.
+    preset : Preset
+        The model.
+
+    Returns
+    -------
+    list of dict
+        ``rms``, ``q999`` of ``|δ̂|`` [m/s³] and ``rms_z``, ``q999_z`` of the normalized statistic.
+    """
+    from fdtde.calibration.fitting import calibrate_runs
+    from fdtde.estimation.residual import SETTLE_S, compute_residual
+
+    cal = calibrate_runs([r.run for r in runs], detector="threshold-normalized", preset=preset)
+    rows = []
+    for r in runs:
+        res = compute_residual(r.run, preset=preset, estimator=cal.estimator)
+        keep = res.time - res.time[0] >= SETTLE_S
+        d = np.abs(res.delta_hat[keep])
+        det = cal.evaluate(r.run)
+        z = np.abs(det.series.statistic[keep[: det.series.statistic.size]]) if det.series is not None else d * np.nan
+        rows.append(
+            {
+                "run": r.name,
+                "level": r.level,
+                "stroke": r.stroke,
+                "rms": float(np.sqrt(np.mean(d**2))),
+                "q999": float(np.quantile(d, 0.999)),
+                "rms_z": float(np.sqrt(np.mean(z**2))),
+                "q999_z": float(np.quantile(z, 0.999)),
+            }
+        )
+    return rows

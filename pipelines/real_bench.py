@@ -1,0 +1,314 @@
+"""Regenerate reports/real-bench/ and the shipped preset `real-eha` from the real pump-controlled rig's runs.
+
+    python pipelines/real_bench.py [--data DIR] [--out reports/real-bench] [--quick]
+
+The runs are read from ../shared/data/real-eha/ beside the checkout (or --data, or
+$FDTDE_REAL_EHA) and never copied into the repository; without them this says where they belong
+and exits 3. Steps (definitions in fdtde.analysis.real_bench and fdtde.analysis.identify_pump):
+
+1. identify the rig from its 20 healthy runs (every choice on leave-one-run-out R²) over the
+   stated assumptions below, and write datasets/presets/real-eha.toml;
+2. the model-fit figure of fdtde calibrate per run, for the identified preset (its parameters
+   fitted without that run) and for the paper's valve preset;
+3. healthy residual statistics per load x stroke, before and after the operating-point model;
+4. false alarms of every detector under leave-one-load-level-out and leave-one-stroke-out
+   calibration;
+5. pressure-sensor biases added to the recordings (exact: the rig's loop does not read the
+   pressures), detected with a calibration that never saw the run's load level, and diagnosed.
+
+--quick: two levels' worth of bias sizes and one detector, for trying changes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+MAP = ROOT / "datasets" / "maps" / "real-eha.toml"
+PRESET = ROOT / "datasets" / "presets" / "real-eha.toml"
+DETECTORS = ("threshold", "threshold-normalized", "cusum", "cusum-normalized", "leakage")
+SIZES_BAR = (0.5, 1.0, 2.0, 5.0, 10.0, 20.0)
+
+#: what the runs cannot tell, stated (docs/model.md): the moving mass (50 kg on the 29 mm bore these imply),
+#: the pump's flow per rpm (0.6 cm³/rev: 1e-8 m³/s per rpm; sets h_d, the unit of C_t), the relief
+#: pressure (80 bar: above the 61 bar the runs reach), the speed limit (2000 rpm: above the
+#: 1494 rpm commanded), the stroke (the runs travel 50 mm), a charge pressure of 5 bar (the
+#: low side rests at 2-6 bar) and the rig's outer loop (160 rpm per mm, its README)
+ASSUMPTIONS = {
+    "name": "real-eha-assumptions",
+    "description": "what the real rig's runs cannot tell",
+    "plant": {
+        "kind": "pump",
+        "g_a": 1.32e-5,
+        "g_b": 1.0,
+        "h_a": 1.0e4,
+        "h_b": 0.0,
+        "h_c": 6.8e8,
+        "k_t": 1.0e-8,
+        "P_s": 8.0e6,
+        "f_c": 0.0,
+        "F_ext": 0.0,
+        "k_f": 0.0,
+        "Q_Li": 0.0,
+        "u_max": 2000.0,
+        "stroke": 0.05,
+        "charge_p": 5.0e5,
+    },
+    "sensors": {"sample_period": 0.001, "position_quantum": 2.5e-5, "pressure_noise_std": 1.5e5},
+    "controllers": {"pid": {"kp": 160000.0, "ki": 0.0, "kd": 0.0}},
+}
+
+
+def _fmt(v, spec=".3g"):
+    return "–" if v is None else format(v, spec)
+
+
+def identification(runs, base):
+    from fdtde.analysis.identify_pump import identify_pump, pump_preset, preset_toml
+    from fdtde.analysis.real_bench import rest_noise
+    from fdtde.model.presets import load_preset
+
+    noise = rest_noise(runs)
+    base = base.__class__(
+        **{
+            **base.__dict__,
+            "sensors": base.sensors.__class__(
+                sample_period=base.sensors.sample_period,
+                position_quantum=base.sensors.position_quantum,
+                pressure_noise_std=float((noise["p1"] ** 2 + noise["p2"] ** 2) ** 0.5 / 2**0.5),
+            ),
+        }
+    )
+    res = identify_pump([r.run for r in runs], groups=[str(r.level) for r in runs], names=[r.name for r in runs])
+    if res.refused:
+        raise SystemExit(f"identification refused: {res.refused[0]}")
+    preset = pump_preset(
+        res,
+        base,
+        name="real-eha",
+        description="the real pump-controlled laboratory rig (../shared/data/real-eha/), identified from "
+        "its 20 runs of 2024-10-18",
+        source="real-eha",
+    )
+    header = (
+        "The real pump-controlled rig, identified by pipelines/real_bench.py from its 20 healthy runs of 2024-10-18\n"
+        "(5 load levels x 4 strokes, 31 s at 1 kHz each). Do not edit: regenerate. [identification] says\n"
+        "how each number was found, its 95 % interval, and what the runs cannot tell (docs/bench-logs.md)."
+    )
+    PRESET.write_text(preset_toml(preset, header), encoding="utf-8")
+    return load_preset(PRESET), res, noise
+
+
+def model_fits(runs, res):
+    """The calibrate figure per run: the identified model fitted without the run, and the paper's preset."""
+    from fdtde.estimation.modelfit import model_fit
+    from fdtde.model.presets import load_preset
+
+    paper = load_preset("paper")
+    return [
+        {
+            "run": r.name,
+            "level": r.level,
+            "stroke": r.stroke,
+            "held_out": res.per_run[i]["model_fit_r2"],
+            "paper": model_fit([r.run], paper.plant).r2,
+            "identification_hydraulics_r2": res.per_run[i]["hydraulics_r2"],
+            "identification_mechanics_r2": res.per_run[i]["mechanics_r2"],
+        }
+        for i, r in enumerate(runs)
+    ]
+
+
+def write_readme(out: Path, doc: dict) -> None:
+    d = doc["data"]
+    ident = doc["identification"]
+    est, ci = ident["estimates"], ident["ci95"]
+    L = [
+        "# The real rig: fdtde on recorded runs of a pump-controlled EHA",
+        "",
+        f"Measured on **real recordings**: {d['runs']} runs of one day ({d['hours'] * 60:.1f} min of healthy data, "
+        f"load levels {d['levels']}, strokes {d['strokes']}), read from `../shared/data/real-eha/` (never "
+        "copied here). Regenerate: `python pipelines/real_bench.py` "
+        f"({doc['seconds']:.0f} s on this 2-core machine). Every run is healthy as far as anyone knows.",
+        "",
+        "## 1. Identification (`datasets/presets/real-eha.toml`)",
+        "",
+        f"Input chosen on held-out runs: `{ident['input']}` (motor-speed command; the measured, rig-filtered speed "
+        f"predicts worse), delay {est['delay_s'] * 1e3:.0f} ms, area ratio {est['area_ratio']:.2f}, load engaging "
+        f"from {est['load_y'] * 1e3:.0f} mm. Median leave-one-run-out R²: hydraulics "
+        f"{ident['held_out_r2']['hydraulics']:.3f}, mechanics {ident['held_out_r2']['mechanics']:.3f} "
+        "(plain equation error of the integral-form / force-balance regressions).",
+        "",
+        "| term | estimate | 95 % interval (jackknife over runs) |",
+        "|---|---|---|",
+    ]
+    for k in ("h_a", "h_c", "h_b", "q", "b_A", "c_A", "m_A"):
+        if k in est:
+            L.append(f"| {k} | {est[k]:.4g} | [{ci[k][0]:.4g}, {ci[k][1]:.4g}] |")
+    L += ["", "Not identified (said, not guessed): " + "; ".join(ident["not_identified"]) + ".", ""]
+    L += [
+        "Load per level (force per cap-side area: constant + slope beyond the engagement travel):",
+        "",
+        "| level | F/A [bar] | k/A [bar/mm] | runs |",
+        "|---|---|---|---|",
+    ]
+    for lvl, v in ident["loads"].items():
+        L.append(f"| {lvl} | {v['F_A'] / 1e5:.2f} | {v['k_A'] / 1e8:.3f} | {v['runs']} |")
+    L += [
+        "",
+        "## 2. Model-fit figure of `fdtde calibrate`, per run",
+        "",
+        "R² of the pressure equation in flow form (`fdtde.estimation.modelfit`; floor 0.5). `held-out`: the "
+        "identified model fitted on the other 19 runs; `paper`: the paper's valve preset.",
+        "",
+        "| run | held-out | paper | identification hydraulics / mechanics (held-out) |",
+        "|---|---|---|---|",
+    ]
+    for r in doc["model_fit"]:
+        L.append(
+            f"| {r['run']} | {r['held_out']:.3f} | {r['paper']:.3g} | "
+            f"{r['identification_hydraulics_r2']:.2f} / {r['identification_mechanics_r2']:.2f} |"
+        )
+    L += [
+        "",
+        "## 3. Healthy residual per load x stroke",
+        "",
+        "`|δ̂|` [m/s³] of the identified model, and the operating-point-normalized statistic (`threshold-normalized` "
+        "calibrated on all 20 runs), RMS and 99.9 % quantile; one run per cell.",
+        "",
+        "| run | level | stroke | RMS δ̂ | q99.9 δ̂ | RMS z | q99.9 z |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in doc["residual_stats"]:
+        L.append(
+            f"| {r['run']} | {r['level']} | {r['stroke']} | {r['rms']:.3g} | {r['q999']:.3g} | "
+            f"{r['rms_z']:.3g} | {r['q999_z']:.3g} |"
+        )
+    L += [
+        "",
+        "## 4. False alarms on held-out healthy runs",
+        "",
+        "Each detector calibrated without the held-out load level (5 folds) or stroke (4 folds), then run on it. "
+        "Alarms raised outside the calibration's envelope are counted apart.",
+        "",
+        "| detector | leave-one-level-out: alarms (outside envelope) | leave-one-stroke-out |",
+        "|---|---|---|",
+    ]
+    for det, v in doc["false_alarms_summary"].items():
+        L.append(
+            f"| {det} | {v['level']['inside']} ({v['level']['outside']}) in {v['level']['runs']} runs | "
+            f"{v['stroke']['inside']} ({v['stroke']['outside']}) in {v['stroke']['runs']} runs |"
+        )
+    b = doc["bias_summary"]
+    L += [
+        "",
+        f"## 5. Pressure-sensor bias added to the recordings (detector `{doc['bias_detector']}`)",
+        "",
+        "Exact faults: the rig's loop reads position and motor speed only, so a biased pressure sensor is the "
+        "recorded samples plus b(t) = b·(1 − e^(−α(t − t0))), α = 8 and 0.5 /s, chamber A and B, onset in the "
+        "middle of the first hold or half-way up the first ramp; calibration without the run's load level. "
+        f"Detected = an alarm inside the envelope within 2 s of the onset. {b['cases']} cases.",
+        "",
+        "| size [bar] | detected within 2 s | median delay [s] | named pressure-sensor-bias | size within 25 % |",
+        "|---|---|---|---|---|",
+    ]
+    for s, v in b["by_size"].items():
+        L.append(
+            f"| {s} | {v['detected']}/{v['n']} | {_fmt(v['median_delay_s'])} | {v['named']}/{v['n']} | "
+            f"{v['size_ok']}/{v['n']} |"
+        )
+    L += ["", "## What this says", ""] + [f"* {x}" for x in doc["findings"]] + [""]
+    (out / "README.md").write_text("\n".join(L), encoding="utf-8")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", help="folder of the rig's runs (default ../shared/data/real-eha)")
+    ap.add_argument("--out", default=str(ROOT / "reports" / "real-bench"))
+    ap.add_argument("--quick", action="store_true")
+    args = ap.parse_args(argv)
+    import numpy as np
+
+    from fdtde.analysis import real_bench as rb
+    from fdtde.model.presets import preset_from_dict
+
+    folder = Path(args.data) if args.data else rb.data_folder()
+    files = rb.rig_files(folder)
+    if not files:
+        print(rb.missing_data_message(folder), file=sys.stderr)
+        return 3
+    t0 = time.time()
+    base = preset_from_dict(ASSUMPTIONS, source="pipelines/real_bench.py ASSUMPTIONS")
+    runs = rb.load_rig(files, base, MAP)
+    preset, res, noise = identification(runs, base)
+    print(f"identified ({time.time() - t0:.0f} s)", flush=True)
+    doc = {"data": rb.describe(runs), "identification": res.to_dict(), "rest_noise_pa": noise}
+    doc["identification"].pop("selection")
+    doc["model_fit"] = model_fits(runs, res)
+    doc["residual_stats"] = rb.residual_stats(runs, preset)
+    print(f"fits and residuals ({time.time() - t0:.0f} s)", flush=True)
+    dets = ("threshold-normalized",) if args.quick else DETECTORS
+    fa = rb.false_alarm_study(runs, preset, dets, "level") + rb.false_alarm_study(runs, preset, dets, "stroke")
+    doc["false_alarms"] = fa
+    summary = {}
+    for det in dets:
+        summary[det] = {}
+        for scheme in ("level", "stroke"):
+            rows = [r for r in fa if r["detector"] == det and r["scheme"] == scheme]
+            summary[det][scheme] = {
+                "inside": sum(r["alarms"] - r["alarms_outside"] for r in rows),
+                "outside": sum(r["alarms_outside"] for r in rows),
+                "runs": len(rows),
+            }
+    doc["false_alarms_summary"] = summary
+    print(f"false alarms ({time.time() - t0:.0f} s)", flush=True)
+    best = min(dets, key=lambda d: (summary[d]["level"]["inside"] + summary[d]["stroke"]["inside"], DETECTORS.index(d)))
+    doc["bias_detector"] = best
+    sizes = (2.0, 10.0) if args.quick else SIZES_BAR
+    bias = rb.bias_study(runs, preset, detector=best, sizes_bar=sizes)
+    doc["bias"] = bias
+    by = {}
+    for s in sizes:
+        rows = [r for r in bias if r["size_bar"] == s]
+        delays = [r["delay_s"] for r in rows if r["detected"]]
+        by[str(s)] = {
+            "n": len(rows),
+            "detected": sum(r["detected"] for r in rows),
+            "median_delay_s": float(np.median(delays)) if delays else None,
+            "named": sum(r["named"] for r in rows),
+            "size_ok": sum(1 for r in rows if r["size_error"] is not None and r["size_error"] <= 0.25),
+        }
+    doc["bias_summary"] = {"cases": len(bias), "by_size": by}
+    caught = [s for s in sizes if by[str(s)]["detected"] >= 0.95 * by[str(s)]["n"]]
+    fa_best = summary[best]
+    doc["findings"] = [
+        f"The identified model explains the rig's pressure dynamics on runs it was not fitted on (model-fit R² "
+        f"median {np.median([r['held_out'] for r in doc['model_fit']]):.3f}); the paper's valve preset does not "
+        f"(median {np.median([r['paper'] for r in doc['model_fit']]):.3g}): `fdtde calibrate` refuses it.",
+        f"Best detector on held-out healthy runs: `{best}`, {fa_best['level']['inside']} false alarm(s) leaving one "
+        f"load level out and {fa_best['stroke']['inside']} leaving one stroke out (20 runs, "
+        f"{doc['data']['hours'] * 60:.0f} min each scheme).",
+        (
+            f"Pressure-sensor bias: smallest size caught in >= 95 % within 2 s: {caught[0]:g} bar."
+            if caught
+            else f"Pressure-sensor bias: no size up to {max(sizes):g} bar is caught in >= 95 % of cases within 2 s "
+            "by the TDE residual: on this rig the residual's noise (jerk from a 0.025 mm quantized position at "
+            "1 kHz) is far above what a pressure bias adds to it; the goal of 2 bar is not met (issue 20)."
+        ),
+    ]
+    doc["seconds"] = time.time() - t0
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "results.json").write_text(json.dumps(doc, indent=1, default=float) + "\n", encoding="utf-8")
+    write_readme(out, doc)
+    print(f"wrote {out} ({doc['seconds']:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
