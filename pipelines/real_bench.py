@@ -14,7 +14,10 @@ and exits 3. Steps (definitions in fdtde.analysis.real_bench and fdtde.analysis.
 4. false alarms of every detector under leave-one-load-level-out and leave-one-stroke-out
    calibration;
 5. pressure-sensor biases added to the recordings (exact: the rig's loop does not read the
-   pressures), detected with a calibration that never saw the run's load level, and diagnosed.
+   pressures), detected with a calibration that never saw the run's load level, and diagnosed;
+6. the sim-to-real gap: each run's twin (the identified model at its load level, the rig's
+   proportional loop, its recorded reference) against the run;
+7. LABELLED SIMULATION: a cross-port leak of 5 % of the pump's flow at full speed on those twins.
 
 --quick: two levels' worth of bias sizes and one detector, for trying changes.
 """
@@ -222,6 +225,32 @@ def write_readme(out: Path, doc: dict) -> None:
             f"| {s} | {v['detected']}/{v['n']} | {_fmt(v['median_delay_s'])} | {v['named']}/{v['n']} | "
             f"{v['size_ok']}/{v['n']} |"
         )
+    L += ["", "## 6. Sim-to-real gap: the identified model's twin of each run", "",
+          "Each run's twin: the identified model at the run's load level, the rig's proportional loop (160 rpm/mm), "
+          "the run's recorded reference, 0.025 mm quantization and the pressure noise measured at rest "
+          f"({doc['rest_noise_pa']['p1'] / 1e5:.2f} bar chamber A, {doc['rest_noise_pa']['p2'] / 1e5:.2f} bar B; the "
+          "preset holds their RMS). Healthy |δ̂| of twin and run:", "",
+          "| run | RMS δ̂ real | RMS δ̂ twin | ratio | q99.9 real | q99.9 twin | tracking RMS real / twin [mm] |",
+          "|---|---|---|---|---|---|---|"]
+    for r in doc["sim_to_real"]:
+        L.append(f"| {r['run']} | {r['rms_real']:.3g} | {r['rms_sim']:.3g} | {r['rms_ratio']:.2f} | "
+                 f"{r['q999_real']:.3g} | {r['q999_sim']:.3g} | {r['tracking_mm_real']:.2f} / {r['tracking_mm_sim']:.2f} |")
+    lk = doc["simulated_leak"]
+    any_ = next(iter(lk.values()))
+    L += ["", "## 7. SIMULATION: a cross-port leak on the identified model", "",
+          f"C_t0 = {any_['ct0']:.3g} m³/(s·Pa½): {any_['leak_l_per_min']:.3g} L/min at P_L = {any_['p_l'] / 1e5:.0f} bar "
+          f"(the 99th percentile of the runs' load pressure), 5 % of the pump's {any_['pump_flow_l_per_min']:.3g} L/min "
+          "at full speed (an assumed 1e-8 m³/s per rpm). Twins of all 20 runs, onset in the first hold and on the "
+          "first ramp, α = 8 and 0.5 /s; each detector calibrated on healthy twins (other seeds).", "",
+          "| detector | healthy twins: false alarms | caught within 2 s | median delay [s] |", "|---|---|---|---|"]
+    for d, v in lk.items():
+        L.append(f"| {d} | {v['healthy_false_alarms']} in {v['healthy_runs']} | {v['detected']}/{v['cases']} | "
+                 f"{_fmt(v['median_delay_s'])} |")
+    L += ["", f"Larger leaks, `{doc['bias_detector']}` (share of the pump's flow at full speed):", "",
+          "| share | L/min | caught within 2 s | median delay [s] | healthy false alarms |", "|---|---|---|---|---|"]
+    for s, v in doc["simulated_leak_sizes"].items():
+        L.append(f"| {float(s):.0%} | {v['leak_l_per_min']:.3g} | {v['detected']}/{v['cases']} | "
+                 f"{_fmt(v['median_delay_s'])} | {v['healthy_false_alarms']} in {v['healthy_runs']} |")
     L += ["", "## What this says", ""] + [f"* {x}" for x in doc["findings"]] + [""]
     (out / "README.md").write_text("\n".join(L), encoding="utf-8")
 
@@ -284,6 +313,22 @@ def main(argv=None) -> int:
             "size_ok": sum(1 for r in rows if r["size_error"] is not None and r["size_error"] <= 0.25),
         }
     doc["bias_summary"] = {"cases": len(bias), "by_size": by}
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        doc["sim_to_real"] = rb.sim_to_real(runs, preset, Path(tmp))
+        print(f"sim to real ({time.time() - t0:.0f} s)", flush=True)
+        leak = {}
+        for det in dets:
+            leak[det] = rb.simulated_leak_study(runs, preset, Path(tmp), detector=det)
+            leak[det].pop("rows") if det != best else None
+        doc["simulated_leak"] = leak
+        doc["simulated_leak_sizes"] = {
+            str(s): {k: v for k, v in rb.simulated_leak_study(runs, preset, Path(tmp), detector=best,
+                                                              share_of_flow=s).items() if k != "rows"}
+            for s in (0.2, 0.5, 1.0)
+        }
+    print(f"simulated leak ({time.time() - t0:.0f} s)", flush=True)
     caught = [s for s in sizes if by[str(s)]["detected"] >= 0.95 * by[str(s)]["n"]]
     fa_best = summary[best]
     doc["findings"] = [
@@ -297,10 +342,28 @@ def main(argv=None) -> int:
             f"Pressure-sensor bias: smallest size caught in >= 95 % within 2 s: {caught[0]:g} bar."
             if caught
             else f"Pressure-sensor bias: no size up to {max(sizes):g} bar is caught in >= 95 % of cases within 2 s "
-            "by the TDE residual: on this rig the residual's noise (jerk from a 0.025 mm quantized position at "
-            "1 kHz) is far above what a pressure bias adds to it; the goal of 2 bar is not met (issue 20)."
+            f"by the TDE residual. A 2 bar bias moves δ̂ by g_a·(g_b + h_b)·b = "
+            f"{preset.plant.g_a * (preset.plant.g_b + preset.plant.h_b) * 2e5:.3g} m/s³ in steady state, against a "
+            f"healthy RMS of {min(r['rms'] for r in doc['residual_stats']):.3g}-"
+            f"{max(r['rms'] for r in doc['residual_stats']):.3g} m/s³ and thresholds set on its 99.9 % tails; "
+            "decimating to 100 Hz or assuming a 30x heavier moving mass did not change that (measured, "
+            "docs/bench-logs.md). The goal of 2 bar is not met: a pressure-sensor fault on this rig needs a "
+            "residual of the pressures themselves (issue 20's note)."
         ),
     ]
+    ratios = [r["rms_ratio"] for r in doc["sim_to_real"]]
+    doc["findings"].append(
+        f"The twin (identified model, the rig's loop, the recorded reference) gives a healthy δ̂ RMS of "
+        f"{min(ratios):.2f}-{max(ratios):.2f} times the real run's in the 20 load x stroke cells "
+        f"({'within' if 0.5 <= min(ratios) and max(ratios) <= 2 else 'NOT within'} the 0.5-2x goal)."
+    )
+    lk = doc["simulated_leak"]
+    doc["findings"].append(
+        "Simulated cross-port leak of 5 % of the pump's flow at full speed ("
+        + f"{lk[best]['leak_l_per_min']:.3g} L/min of {lk[best]['pump_flow_l_per_min']:.3g}): caught within 2 s in "
+        + ", ".join(f"{d} {v['detected']}/{v['cases']}" for d, v in lk.items())
+        + " (goal 95 %): the leak moves δ̂ by g_a·h_d·Q, orders of magnitude below its healthy spread here."
+    )
     doc["seconds"] = time.time() - t0
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -311,4 +374,7 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
+    import fdtde
+
+    fdtde.configure_jit_cache()  # a cache keyed by the source: never stale compiled kernels (numba issue 6845)
     sys.exit(main())

@@ -231,4 +231,7 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
+    import fdtde
+
+    fdtde.configure_jit_cache()  # a cache keyed by the source: never stale compiled kernels (numba issue 6845)
     raise SystemExit(main())

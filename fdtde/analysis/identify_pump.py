@@ -35,8 +35,9 @@ from fdtde.model.params import EhaParams, Preset
 
 #: candidate delays of the motor speed [s]
 DELAYS_S = (0.0, 0.005, 0.01, 0.02, 0.04)
-#: candidate area ratios A_B/A_A
-AREA_RATIOS = (0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
+#: candidate area ratios A_B/A_A, the symmetric cylinder first: a ratio is chosen over it only
+#: when held-out runs demand it (R² better by more than 1e-3; a wrong ratio can mimic friction)
+AREA_RATIOS = (1.0, 0.9, 0.8, 0.7, 0.6, 0.5)
 #: candidate travels at which the load engages [m]
 LOAD_TRAVELS = (0.0, 0.005, 0.01, 0.015, 0.02)
 #: smoothing of the force balance [s] and the speed scale of the friction's sign [m/s]

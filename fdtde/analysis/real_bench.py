@@ -404,3 +404,193 @@ def residual_stats(runs: list[RigRun], preset: Preset) -> list[dict]:
             }
         )
     return rows
+
+
+def rig_model(preset: Preset, level_loads: dict[str, dict[str, float]], level: int) -> Preset:
+    """The identified model with one load level's load (``F_ext``, ``load_k`` from ``[identification]``).
+
+    Parameters
+    ----------
+    preset : Preset
+        The identified preset (``real-eha``).
+    level_loads : dict
+        ``loads_per_level`` of its ``[identification]`` table.
+    level : int
+        The load level.
+
+    Returns
+    -------
+    Preset
+    """
+    load = level_loads[str(level)]
+    return replace(preset, plant=preset.plant.replace(F_ext=float(load["F_ext"]), load_k=float(load["load_k"])))
+
+
+def simulated_twin(r: RigRun, preset: Preset, folder: Path, *, seed: int, faults: list | None = None) -> Run:
+    """The identified model at the run's load level, driven by the rig's controller through the run's reference.
+
+    The rig's outer loop (``[controllers.pid]``: 160 rpm per mm, proportional) tracks the recorded
+    reference; sensors as the preset states (0.025 mm quantum, the pressure noise measured at rest).
+
+    Parameters
+    ----------
+    r : RigRun
+        The recorded run whose reference and load level are used.
+    preset : Preset
+        The identified preset.
+    folder : Path
+        Where the reference CSV is written.
+    seed : int
+        Noise seed.
+    faults : list of FaultSpec, optional
+        Faults to inject (:mod:`fdtde.model.faults`).
+
+    Returns
+    -------
+    Run
+    """
+    import pandas as pd
+
+    from fdtde.api import simulate
+
+    t = r.run.time - r.run.time[0]
+    ref = folder / f"{r.name}-reference.csv"
+    if not ref.is_file():
+        pd.DataFrame({"t": t, "y_d": np.asarray(r.run["y_d"], float)}).to_csv(ref, index=False)
+    model = rig_model(preset, (preset.identification or {}).get("loads_per_level", {}), r.level)
+    return simulate(
+        preset=model,
+        controller="pid",
+        profile=f"csv:{ref}",
+        duration_s=float(t[-1]),
+        seed=seed,
+        faults=faults,
+    )
+
+
+def sim_to_real(runs: list[RigRun], preset: Preset, folder: Path) -> list[dict]:
+    """Healthy ``δ̂`` of the real runs against the identified model's twin of each, per load × stroke.
+
+    Parameters
+    ----------
+    runs : list of RigRun
+        Healthy recorded runs.
+    preset : Preset
+        The identified preset.
+    folder : Path
+        Scratch folder for the reference CSVs.
+
+    Returns
+    -------
+    list of dict
+        Per run: RMS and 99.9 % quantile of ``|δ̂|`` real and simulated, their ratio, and the
+        tracking error RMS of both [mm].
+    """
+    from fdtde.estimation.residual import SETTLE_S, compute_residual
+
+    rows = []
+    for i, r in enumerate(runs):
+        sim = simulated_twin(r, preset, folder, seed=i)
+        out = {"run": r.name, "level": r.level, "stroke": r.stroke}
+        for name, run in (("real", r.run), ("sim", sim)):
+            res = compute_residual(run, preset=preset)
+            keep = res.time - res.time[0] >= SETTLE_S
+            d = np.abs(res.delta_hat[keep])
+            e = np.asarray(run["y_d"], float) - np.asarray(run["y"], float)
+            out[f"rms_{name}"] = float(np.sqrt(np.mean(d**2)))
+            out[f"q999_{name}"] = float(np.quantile(d, 0.999))
+            out[f"tracking_mm_{name}"] = float(np.sqrt(np.mean(e**2)) * 1e3)
+        out["rms_ratio"] = out["rms_sim"] / out["rms_real"]
+        rows.append(out)
+    return rows
+
+
+def simulated_leak_study(
+    runs: list[RigRun],
+    preset: Preset,
+    folder: Path,
+    *,
+    detector: str,
+    share_of_flow: float = 0.05,
+    alphas: tuple[float, ...] = (8.0, 0.5),
+    within_s: float = 2.0,
+) -> dict[str, Any]:
+    """A cross-port leak on the identified model of the rig, LABELLED SIMULATION: detected within ``within_s``?
+
+    The leak's ``C_t0`` makes ``C_t0·√P_L`` equal ``share_of_flow`` of the pump's flow at full
+    speed (``k_t·u_max``) at the highest load pressure the real runs hold (the 99th percentile of
+    their ``P_L``). Calibration: the detector on the healthy twins of every run (seed 1000 + i);
+    faulty twins: each run's reference and load level, onset in its first hold and on its first ramp.
+
+    Parameters
+    ----------
+    runs : list of RigRun
+        The recorded runs (their references and load levels).
+    preset : Preset
+        The identified preset.
+    folder : Path
+        Scratch folder.
+    detector : str
+        The detector.
+    share_of_flow : float
+        The leak's size as a share of the pump's flow at full speed.
+    alphas : tuple of float
+        Evolution rates [1/s].
+    within_s : float
+        Detected means an alarm within this time of the onset [s].
+
+    Returns
+    -------
+    dict
+        ``ct0``, ``p_l``, ``rows`` and the summary ``detected``/``cases``/``median_delay_s``, and
+        the calibration's false alarms on healthy twins of other seeds.
+    """
+    from fdtde.calibration.fitting import calibrate_runs
+    from fdtde.model.faults import FaultSpec
+
+    p_l = float(
+        np.quantile(np.concatenate([np.abs(preset.plant.load_pressure(r.run["p1"], r.run["p2"])) for r in runs]), 0.99)
+    )
+    flow = preset.plant.k_t * preset.plant.u_max
+    ct0 = share_of_flow * flow / math.sqrt(p_l)
+    healthy = [simulated_twin(r, preset, folder, seed=1000 + i) for i, r in enumerate(runs)]
+    cal = calibrate_runs(healthy, detector=detector, preset=preset)
+    fa = [
+        cal.evaluate(simulated_twin(r, preset, folder, seed=2000 + i), keep_series=False).alarms
+        for i, r in enumerate(runs)
+    ]
+    rows = []
+    for i, r in enumerate(runs):
+        for phase, onset in phase_times(r.run).items():
+            for alpha in alphas:
+                f = FaultSpec("internal-leakage", size=ct0, alpha=alpha, onset_s=onset)
+                sim = simulated_twin(r, preset, folder, seed=3000 + i, faults=[f])
+                d = cal.evaluate(sim, keep_series=False)
+                inside = d.alarm_events.times[~d.alarm_outside_calibration]
+                after = inside[inside >= onset]
+                delay = float(after[0] - onset) if after.size else None
+                rows.append(
+                    {
+                        "run": r.name,
+                        "phase": phase,
+                        "alpha": alpha,
+                        "detected": delay is not None and delay <= within_s,
+                        "delay_s": delay,
+                        "false_before": int(np.count_nonzero(inside < onset)),
+                    }
+                )
+    delays = [x["delay_s"] for x in rows if x["detected"]]
+    return {
+        "simulation": True,
+        "detector": detector,
+        "ct0": ct0,
+        "p_l": p_l,
+        "leak_l_per_min": ct0 * math.sqrt(p_l) * 6e4,
+        "pump_flow_l_per_min": flow * 6e4,
+        "healthy_false_alarms": int(sum(fa)),
+        "healthy_runs": len(fa),
+        "cases": len(rows),
+        "detected": int(sum(x["detected"] for x in rows)),
+        "median_delay_s": float(np.median(delays)) if delays else None,
+        "rows": rows,
+    }

@@ -268,8 +268,11 @@ def replay(
             pressure_rate=w[None, :],
         )
         u = b.signal("u")[0]
-        e_mm, u_v = tracking_indices(b.signal("x1")[0] - ref[:, 0], u)
-        out["controllers"][name] = {"rms_error_mm": e_mm, "rms_effort_v": u_v}
+        x1 = b.signal("x1")[0]
+        e_mm, u_v = tracking_indices(x1 - ref[:, 0], u)
+        # a twin that leaves the cylinder's travel is no prediction of the bench: marked, never a result
+        diverged = bool(not np.all(np.isfinite(x1)) or np.max(np.abs(x1)) > 2.0 * model.plant.stroke)
+        out["controllers"][name] = {"rms_error_mm": e_mm, "rms_effort_v": u_v, "diverged": diverged}
         out["traces"][name] = {"y": b.signal("x1")[0], "u": u}
     e_mm, u_v = tracking_indices(run["y"] - run["y_d"], run["u"])
     out["logged"] = {"rms_error_mm": e_mm, "rms_effort_v": u_v}

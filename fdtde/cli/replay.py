@@ -58,6 +58,12 @@ def run(args: argparse.Namespace) -> int:
     key = "rms_command_diff_v" if args.mode == "shadow" else "rms_error_mm"
     lines = [f"{args.log}: {args.mode} replay on model {result.model}"]
     for name, d in result.controllers.items():
+        if d.get("diverged"):
+            lines.append(
+                f"  {name:12s} DIVERGED: the twin left the cylinder's travel (|y| > 2 x stroke); the model or "
+                "this controller's gains do not hold on this actuator, no figure is given"
+            )
+            continue
         lines.append(f"  {name:12s} {key} = {d[key]:.4g}   rms_effort_v = {d['rms_effort_v']:.4g}")
     emit(args, doc, "\n".join(lines))
     return salvage_exit([log.report])

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
+from fdtde._util.errors import UsageError
 from fdtde.control.base import Controller, check_positive
 from fdtde.model.params import I_UMAX
 
@@ -98,7 +99,11 @@ class PidGains:
     kd: float = 0.001
 
     def __post_init__(self) -> None:
-        check_positive("PID", self, ("kp", "ki", "kd"))
+        check_positive("PID", self, ("kp",))
+        for name in ("ki", "kd"):  # 0 is a P (or PI, PD) controller, e.g. a rig's proportional position loop
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and v >= 0 and v < float("inf")):
+                raise UsageError(f"PID gain {name} must be a number >= 0, got {v!r}")
 
 
 class Pid(Controller):

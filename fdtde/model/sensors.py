@@ -64,9 +64,10 @@ def chambers(pl: float, p: np.ndarray):
     """Noise-free chamber pressures ``(P_A, P_B)`` of the load pressure ``pl`` for the packed model ``p``.
 
     A valve-controlled plant: :func:`chamber_pressures`. A pump-controlled one (closed circuit with
-    a charge pressure ``charge_p`` kept on the low-pressure side by check valves): for ``P_L ≥ 0``
-    ``P_B = charge_p`` and ``P_A = P_L + area_ratio·charge_p``, else ``P_A = charge_p`` and
-    ``P_B = (charge_p − P_L)/area_ratio``; either way ``P_A − area_ratio·P_B = P_L``.
+    a charge pressure ``charge_p`` kept on the low-pressure side by check valves): for
+    ``P_L ≥ (1 − area_ratio)·charge_p`` ``P_B = charge_p`` and ``P_A = P_L + area_ratio·charge_p``,
+    else ``P_A = charge_p`` and ``P_B = (charge_p − P_L)/area_ratio``; either way
+    ``P_A − area_ratio·P_B = P_L``, neither below ``charge_p``, continuous where both equal it.
 
     Parameters
     ----------
@@ -83,7 +84,7 @@ def chambers(pl: float, p: np.ndarray):
     if p[I_PUMP] > 0.0:
         pc = p[I_PC]
         r = p[I_AR]
-        if pl >= 0.0:
+        if pl >= (1.0 - r) * pc:
             return pl + r * pc, pc
         return pc, (pc - pl) / r
     return 0.5 * (p[I_PS] + pl), 0.5 * (p[I_PS] - pl)
