@@ -251,6 +251,20 @@ def write_readme(out: Path, doc: dict) -> None:
     for s, v in doc["simulated_leak_sizes"].items():
         L.append(f"| {float(s):.0%} | {v['leak_l_per_min']:.3g} | {v['detected']}/{v['cases']} | "
                  f"{_fmt(v['median_delay_s'])} | {v['healthy_false_alarms']} in {v['healthy_runs']} |")
+    L += ["", "## 8. How other controllers would have driven the rig (`fdtde replay --mode twin`)", "",
+          "The twin: the identified model, the log's reconstructed load injected (docs/controllers.md, Replay), "
+          "the run's reference. `pid` is the rig's own loop (160 rpm/mm): its twin against the log checks the "
+          "twin; `bctde` and `ftc` run with the paper's gains (not tuned for this rig). Medians over the 20 runs:", "",
+          "| controller | tracking RMS [mm] | logged [mm] | effort RMS [rpm] | share at the 2000 rpm limit | diverged |",
+          "|---|---|---|---|---|---|"]
+    import numpy as np
+
+    for name in ("pid", "bctde", "ftc"):
+        rows = [r for r in doc["controllers"] if r["controller"] == name]
+        ok = [r for r in rows if not r["diverged"]]
+        med = (lambda k: float(np.median([r[k] for r in ok])) if ok else None)
+        L.append(f"| {name} | {_fmt(med('rms_error_mm'))} | {_fmt(med('logged_rms_error_mm'))} | "
+                 f"{_fmt(med('rms_effort'), '.0f')} | {_fmt(med('saturated'), '.0%')} | {len(rows) - len(ok)}/{len(rows)} |")
     L += ["", "## What this says", ""] + [f"* {x}" for x in doc["findings"]] + [""]
     (out / "README.md").write_text("\n".join(L), encoding="utf-8")
 
@@ -351,6 +365,8 @@ def main(argv=None) -> int:
             "residual of the pressures themselves (issue 20's note)."
         ),
     ]
+    doc["controllers"] = rb.controller_study(runs, preset)
+    print(f"controllers ({time.time() - t0:.0f} s)", flush=True)
     ratios = [r["rms_ratio"] for r in doc["sim_to_real"]]
     doc["findings"].append(
         f"The twin (identified model, the rig's loop, the recorded reference) gives a healthy δ̂ RMS of "

@@ -451,21 +451,22 @@ def simulated_twin(r: RigRun, preset: Preset, folder: Path, *, seed: int, faults
     """
     import pandas as pd
 
-    from fdtde.api import simulate
+    from fdtde.control import make_controller
+    from fdtde.sim.scenarios import fault_scenario, make_scenario
+    from fdtde.sim.simulate import ClosedLoop
 
     t = r.run.time - r.run.time[0]
     ref = folder / f"{r.name}-reference.csv"
     if not ref.is_file():
         pd.DataFrame({"t": t, "y_d": np.asarray(r.run["y_d"], float)}).to_csv(ref, index=False)
     model = rig_model(preset, (preset.identification or {}).get("loads_per_level", {}), r.level)
-    return simulate(
-        preset=model,
-        controller="pid",
-        profile=f"csv:{ref}",
-        duration_s=float(t[-1]),
-        seed=seed,
-        faults=faults,
-    )
+    profile, duration = f"csv:{ref}", float(t[-1])
+    if faults:
+        scen = fault_scenario(list(faults), duration_s=duration, profile=profile)
+    else:
+        scen = make_scenario("healthy", duration_s=duration, profile=profile)
+    ctrl = make_controller("pid", model.gains(), f"preset {model.name}")
+    return ClosedLoop(model, scen, seeds=[seed], controller=ctrl, days=[0]).advance().run(0)
 
 
 def sim_to_real(runs: list[RigRun], preset: Preset, folder: Path) -> list[dict]:
@@ -491,7 +492,7 @@ def sim_to_real(runs: list[RigRun], preset: Preset, folder: Path) -> list[dict]:
     rows = []
     for i, r in enumerate(runs):
         sim = simulated_twin(r, preset, folder, seed=i)
-        out = {"run": r.name, "level": r.level, "stroke": r.stroke}
+        out: dict[str, Any] = {"run": r.name, "level": r.level, "stroke": r.stroke}
         for name, run in (("real", r.run), ("sim", sim)):
             res = compute_residual(run, preset=preset)
             keep = res.time - res.time[0] >= SETTLE_S
@@ -559,7 +560,7 @@ def simulated_leak_study(
         cal.evaluate(simulated_twin(r, preset, folder, seed=2000 + i), keep_series=False).alarms
         for i, r in enumerate(runs)
     ]
-    rows = []
+    rows: list[dict[str, Any]] = []
     for i, r in enumerate(runs):
         for phase, onset in phase_times(r.run).items():
             for alpha in alphas:
@@ -594,3 +595,49 @@ def simulated_leak_study(
         "median_delay_s": float(np.median(delays)) if delays else None,
         "rows": rows,
     }
+
+
+def controller_study(
+    runs: list[RigRun], preset: Preset, controllers: tuple[str, ...] = ("pid", "bctde", "ftc")
+) -> list[dict]:
+    """``replay --mode twin`` of every run: how each controller would have driven the rig (the preset's gains).
+
+    ``pid`` with the preset's ``[controllers.pid]`` is the rig's own proportional loop: its twin
+    against the log validates the twin. The others use the gains the preset states (the paper's
+    where it states none).
+
+    Parameters
+    ----------
+    runs : list of RigRun
+        Recorded runs.
+    preset : Preset
+        The identified preset.
+    controllers : tuple of str
+        Controllers to replay.
+
+    Returns
+    -------
+    list of dict
+        Per run and controller: ``rms_error_mm``, ``rms_effort`` [rpm], ``saturated`` (share of
+        samples at the speed limit), ``diverged``; and the log's own ``logged_rms_error_mm``.
+    """
+    from fdtde.analysis.replay import replay
+
+    rows = []
+    u_max = preset.plant.u_max
+    for r in runs:
+        out = replay(r.run, list(controllers), mode="twin", preset=preset)
+        for name, c in out.controllers.items():
+            u = np.asarray(out.traces[name]["u"], float)
+            rows.append(
+                {
+                    "run": r.name,
+                    "controller": name,
+                    "rms_error_mm": c["rms_error_mm"],
+                    "rms_effort": c["rms_effort_v"],
+                    "saturated": float(np.mean(np.abs(u) >= 0.999 * u_max)),
+                    "diverged": c["diverged"],
+                    "logged_rms_error_mm": out.logged["rms_error_mm"],
+                }
+            )
+    return rows

@@ -39,7 +39,7 @@ from fdtde._util.errors import UsageError
 from fdtde.estimation.lumped_tde import N_ESTATE, residual_step
 from fdtde.model.fault import LeakageFault
 from fdtde.model.params import Preset
-from fdtde.estimation.residual import compute_residual, estimator_of, model_of, uniform_period
+from fdtde.estimation.residual import SETTLE_S, compute_residual, estimator_of, model_of, uniform_period
 from fdtde.io.run import Run
 from fdtde.sim.references import reference_from_dict
 from fdtde.sim.scenarios import Scenario
@@ -254,8 +254,23 @@ def replay(
     delta = savgol_filter(np.nan_to_num(res.delta_hat), win, 2)
     # what the model already produces along the logged trajectory is not injected again
     own = true_lumped_disturbance(np.column_stack([res.psi[:, 0], res.psi[:, 1], pl]), 0.0, p)
-    w = (delta - own) / p.g_a  # an extra δ enters as g_a·(pressure rate)
+    if p.pump:
+        # a pump rig's unexplained δ is mostly its load (mismatched: δ ≈ −g_b·d1 at the frequencies the
+        # smoothing keeps). Injected as a pressure rate it would need a steady pump flow to cancel (its
+        # leakage h_b is tiny), which a load does not; its matched equivalent, with the twin's pressure
+        # state shifted by d1/g_a, is the rate (ḋ1 + h_b·d1)/g_a (docs/controllers.md, "Replay")
+        # d1 measured from the mechanics equation on the smoothed log, ÿ − g_a·P_L + g_b·ẏ, rather
+        # than through δ̂ (whose g_b²·ψ2 terms carry the SOED's noise times 2e6 on such a model)
+        v_s = savgol_filter(np.asarray(run["y"], float), win, 2, deriv=1, delta=tau)
+        a_s = savgol_filter(np.asarray(run["y"], float), win, 2, deriv=2, delta=tau)
+        d1 = a_s - p.g_a * savgol_filter(pl, win, 2) + p.g_b * v_s
+        w = (np.gradient(d1, tau) + p.h_b * d1) / p.g_a
+    else:
+        w = (delta - own) / p.g_a  # an extra δ enters as g_a·(pressure rate)
     w = np.concatenate([w[1:], w[-1:]])  # δ̂_k describes the period before sample k
+    # the estimator's start-up transient is not a disturbance of the bench: nothing is injected before
+    # it settles (on a stiff model, e.g. a pump's, it is large enough to throw the twin off its travel)
+    w[res.time - res.time[0] < SETTLE_S] = 0.0
     scen = Scenario(name="twin", fault=LeakageFault(ct0=0.0), duration_s=float(run.time[-1]))
     for name in controllers:
         b = simulate(
