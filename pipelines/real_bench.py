@@ -162,6 +162,13 @@ def write_readme(out: Path, doc: dict) -> None:
     ]
     for lvl, v in ident["loads"].items():
         L.append(f"| {lvl} | {v['F_A'] / 1e5:.2f} | {v['k_A'] / 1e8:.3f} | {v['runs']} |")
+    L += ["", "Free run of the identified model (its load level's load) from the logged state every 2 s, driven by "
+          "the logged command alone, no feedback; median over a run's moving segments of the RMS error relative to "
+          "the segment's own variation:", "",
+          "| run | segments | y error / variation | y error [mm] | P_L error / variation |", "|---|---|---|---|---|"]
+    for r in doc["free_run"]:
+        L.append(f"| {r['run']} | {r['segments']} | {_fmt(r['y_relative'], '.0%')} | {_fmt(r['y_rms_mm'], '.2f')} | "
+                 f"{_fmt(r['p_l_relative'], '.0%')} |")
     L += [
         "",
         "## 2. Model-fit figure of `fdtde calibrate`, per run",
@@ -294,6 +301,7 @@ def main(argv=None) -> int:
     doc["identification"].pop("selection")
     doc["model_fit"] = model_fits(runs, res)
     doc["residual_stats"] = rb.residual_stats(runs, preset)
+    doc["free_run"] = rb.free_run_errors(runs, preset)
     print(f"fits and residuals ({time.time() - t0:.0f} s)", flush=True)
     dets = ("threshold-normalized",) if args.quick else DETECTORS
     fa = rb.false_alarm_study(runs, preset, dets, "level") + rb.false_alarm_study(runs, preset, dets, "stroke")
@@ -378,7 +386,10 @@ def main(argv=None) -> int:
         "Simulated cross-port leak of 5 % of the pump's flow at full speed ("
         + f"{lk[best]['leak_l_per_min']:.3g} L/min of {lk[best]['pump_flow_l_per_min']:.3g}): caught within 2 s in "
         + ", ".join(f"{d} {v['detected']}/{v['cases']}" for d, v in lk.items())
-        + " (goal 95 %): the leak moves δ̂ by g_a·h_d·Q, orders of magnitude below its healthy spread here."
+        + " (goal 95 %), nor larger ones (20-100 %). The rig's P loop answers a leak with more speed, and δ̂ "
+        "moves by about as much as it does between load levels, which the calibrated spread covers; the "
+        "identified model itself leaves 1 − R² ≈ 8 % of the flow's variance (28 % RMS) unexplained on held-out "
+        "runs, more than a 5 % leak."
     )
     doc["seconds"] = time.time() - t0
     out = Path(args.out)

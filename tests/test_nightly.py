@@ -78,6 +78,18 @@ def test_night_report_trend_and_rejects(tmp_path, log_dir):
     assert by_name["h3.mcap"] is None and by_name["leak5.mcap"] is not None
     trend = (tmp_path / "reports" / "trend" / "index.html").read_text()
     assert "Diagnoses" in trend and by_name["leak5.mcap"] in trend
+    # each log carries how much of it the calibration's model explains: all of a healthy log, less of a
+    # leaking one (the leak's flow is in no term of the model); the shipped calibration predates the
+    # figure, so nothing is marked against it
+    db = sqlite3.connect(tmp_path / "history.sqlite")
+    fits = {Path(p).name: (r2, w) for p, r2, w in db.execute(
+        "SELECT path, model_fit_r2, model_fit_worse FROM logs WHERE status = 'ok'").fetchall()}
+    db.close()
+    healthy = [v[0] for k, v in fits.items() if k.startswith("h")]
+    assert len(healthy) == 3 and min(healthy) > 0.99
+    assert max(fits["leak5.mcap"][0], fits["leak25.mcap"][0]) < 0.9 < min(healthy)
+    assert all(w == 0 for _, w in fits.values())
+    assert "model fit R²" in night
 
 
 def test_second_run_changes_nothing(tmp_path, log_dir):

@@ -641,3 +641,59 @@ def controller_study(
                 }
             )
     return rows
+
+
+def free_run_errors(runs: list[RigRun], preset: Preset, segment_s: float = 2.0) -> list[dict]:
+    """Open-loop prediction of the identified model against each run, from the logged state every ``segment_s``.
+
+    Each segment starts from the logged ``y``, a smoothed ``ẏ`` and ``P_L`` and is driven by the logged
+    command alone (the model at the run's load level, no feedback): the RMS error of ``y`` and ``P_L``
+    over the segment, relative to their RMS variation in it, median over the run's segments.
+
+    Parameters
+    ----------
+    runs : list of RigRun
+        Recorded runs.
+    preset : Preset
+        The identified preset (``[identification] loads_per_level``).
+    segment_s : float
+        Segment length [s].
+
+    Returns
+    -------
+    list of dict
+        Per run: ``segments``, ``y_relative``, ``p_l_relative``, ``y_rms_mm``.
+    """
+    from fdtde._util.savgol import savgol_filter
+    from fdtde.model.plant import free_run
+
+    loads = (preset.identification or {}).get("loads_per_level", {})
+    rows = []
+    for r in runs:
+        plant = rig_model(preset, loads, r.level).plant
+        tau = r.run.sample_period
+        n = int(round(segment_s / tau))
+        y = np.asarray(r.run["y"], float)
+        pl = np.asarray(plant.load_pressure(r.run["p1"], r.run["p2"]), float)
+        v = savgol_filter(y, max(7, int(round(0.05 / tau)) | 1), 2, deriv=1, delta=tau)
+        start = int(round(1.0 / tau))
+        S = (y.size - start) // n
+        cut = slice(start, start + S * n)
+        Y, P, V = (a[cut].reshape(S, n) for a in (y, pl, v))
+        U = np.asarray(r.run["u"], float)[cut].reshape(S, n)
+        sim = free_run(np.column_stack([Y[:, 0], V[:, 0], P[:, 0]]), U, plant, tau)
+        ey = np.sqrt(np.mean((sim[:, :, 0] - Y) ** 2, axis=1))
+        ep = np.sqrt(np.mean((sim[:, :, 2] - P) ** 2, axis=1))
+        vy = np.sqrt(np.mean((Y - Y[:, :1]) ** 2, axis=1))
+        vp = np.sqrt(np.mean((P - P.mean(axis=1, keepdims=True)) ** 2, axis=1))
+        moving = vy > 1e-3  # segments that move at least 1 mm (at rest the relative figure means nothing)
+        rows.append(
+            {
+                "run": r.name,
+                "segments": int(moving.sum()),
+                "y_relative": float(np.median(ey[moving] / vy[moving])) if moving.any() else None,
+                "p_l_relative": float(np.median(ep[moving] / np.maximum(vp[moving], 1e3))) if moving.any() else None,
+                "y_rms_mm": float(np.median(ey[moving]) * 1e3) if moving.any() else None,
+            }
+        )
+    return rows

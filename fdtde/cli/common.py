@@ -159,6 +159,6 @@ def model_fit_text(fit: dict | None) -> str:
     if fit.get("worse_than_calibration"):
         text += (
             " -- MUCH WORSE THAN CALIBRATION: the model does not describe this log as it did the healthy "
-            "ones; its alarms (or their absence) rest on model error"
+            "ones (a large fault, or an actuator the model no longer fits: the residual then carries model error)"
         )
     return text

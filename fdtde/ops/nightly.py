@@ -504,7 +504,8 @@ def write_night(hist: History, cfg: NightlyConfig, night: str, cal: Calibration)
     if worse:
         text += (
             f" The calibration's model describes {len(worse)} log(s) much worse than the healthy ones it was "
-            f"calibrated on (column 'model fit R²': {', '.join(worse[:5])}): their results rest on model error."
+            f"calibrated on (column 'model fit R²': {', '.join(worse[:5])}): a large fault, or an actuator the model "
+            "no longer fits (their residuals then carry model error)."
         )
     outside_alarms = sum(r["alarms_outside"] or 0 for r in ok)
     if outside_alarms:
