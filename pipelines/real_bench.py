@@ -15,7 +15,7 @@ and exits 3. Steps (definitions in fdtde.analysis.real_bench and fdtde.analysis.
    calibration;
 5. pressure-sensor biases added to the recordings (exact: the rig's loop does not read the
    pressures), detected with a calibration that never saw the run's load level, and diagnosed;
-6. the sim-to-real gap: each run's twin (the identified model at its load level, the rig's
+6. the sim-to-real gap: each run's twin (the identified model under the run's load, the rig's
    proportional loop, its recorded reference) against the run;
 7. LABELLED SIMULATION: a cross-port leak of 5 % of the pump's flow at full speed on those twins.
 
@@ -233,7 +233,9 @@ def write_readme(out: Path, doc: dict) -> None:
             f"{v['size_ok']}/{v['n']} |"
         )
     L += ["", "## 6. Sim-to-real gap: the identified model's twin of each run", "",
-          "Each run's twin: the identified model at the run's load level, the rig's proportional loop (160 rpm/mm), "
+          "Each run's twin: the identified model under the run's own load (a constant and a slope in position, "
+        "fitted on the run's force balance with the identified friction: the weights are an input of the run), "
+        "the rig's proportional loop (160 rpm/mm), "
           "the run's recorded reference, 0.025 mm quantization and the pressure noise measured at rest "
           f"({doc['rest_noise_pa']['p1'] / 1e5:.2f} bar chamber A, {doc['rest_noise_pa']['p2'] / 1e5:.2f} bar B; the "
           "preset holds their RMS). Healthy |δ̂| of twin and run:", "",

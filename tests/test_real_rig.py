@@ -6,6 +6,7 @@ Skipped, with one line saying where the data belong, when the folder is absent.
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -18,8 +19,9 @@ from fdtde.model.presets import load_preset
 
 ROOT = Path(__file__).resolve().parents[1]
 MAP = ROOT / "datasets" / "maps" / "real-eha.toml"
-FILES = rb.rig_files()
-needs_data = pytest.mark.skipif(not FILES, reason=rb.missing_data_message())
+DATA = Path(os.environ.get("FDTDE_REAL_EHA") or ROOT.parent / "shared" / "data" / "real-eha")
+FILES = rb.rig_files(DATA)
+needs_data = pytest.mark.skipif(not FILES, reason=rb.missing_data_message(DATA))
 
 
 def _cli(*args):

@@ -37,6 +37,12 @@ def data_folder() -> Path:
     env = os.environ.get("FDTDE_REAL_EHA")
     if env:
         return Path(env)
+    # beside a source checkout (fdtde/analysis/ -> the checkout -> its parent), else beside the
+    # working folder (an installed fdtde run from a checkout)
+    for base in (Path(__file__).resolve().parents[3], Path.cwd().resolve().parent):
+        folder = base / "shared" / "data" / "real-eha"
+        if folder.is_dir():
+            return folder
     return Path(__file__).resolve().parents[3] / "shared" / "data" / "real-eha"
 
 
@@ -426,8 +432,44 @@ def rig_model(preset: Preset, level_loads: dict[str, dict[str, float]], level: i
     return replace(preset, plant=preset.plant.replace(F_ext=float(load["F_ext"]), load_k=float(load["load_k"])))
 
 
-def simulated_twin(r: RigRun, preset: Preset, folder: Path, *, seed: int, faults: list | None = None) -> Run:
-    """The identified model at the run's load level, driven by the rig's controller through the run's reference.
+def run_load(r: RigRun, preset: Preset) -> dict[str, float]:
+    """The load of one recorded run: ``F_ext`` and ``load_k`` [per unit mass] from its own force balance.
+
+    ``P_L − b_A·ẏ − c_A·tanh(ẏ/v_c) = F/A + (k/A)·max(y − load_y, 0)`` by least squares on the run
+    (smoothed over 0.2 s), with the identified friction ``b_A, c_A``: the weights the bench put on
+    are an input of that run, not a parameter of the plant.
+
+    Parameters
+    ----------
+    r : RigRun
+        The run.
+    preset : Preset
+        The identified preset (its ``[identification] estimates``).
+
+    Returns
+    -------
+    dict
+        ``F_ext``, ``load_k`` (times ``g_a``: per unit mass, as ``[plant]`` holds them).
+    """
+    from fdtde._util.savgol import savgol_filter
+
+    p = preset.plant
+    est = (preset.identification or {}).get("estimates", {})
+    tau = r.run.sample_period
+    win = max(7, int(round(0.2 / tau)) | 1)
+    pl = savgol_filter(np.asarray(p.load_pressure(r.run["p1"], r.run["p2"]), float), win, 2)
+    v = savgol_filter(np.asarray(r.run["y"], float), win, 2, deriv=1, delta=tau)
+    keep = slice(int(round(1.0 / tau)), -(win // 2) or None)
+    rhs = pl - est.get("b_A", 0.0) * v - est.get("c_A", 0.0) * np.tanh(v / p.friction_v)
+    X = np.column_stack([np.ones_like(v), np.maximum(np.asarray(r.run["y"], float) - p.load_y, 0.0)])[keep]
+    b = np.linalg.lstsq(X, rhs[keep], rcond=None)[0]
+    return {"F_ext": float(b[0] * p.g_a), "load_k": float(b[1] * p.g_a)}
+
+
+def simulated_twin(
+    r: RigRun, preset: Preset, folder: Path, *, seed: int, faults: list | None = None, load: str = "run"
+) -> Run:
+    """The identified model under the run's load, driven by the rig's controller through the run's reference.
 
     The rig's outer loop (``[controllers.pid]``: 160 rpm per mm, proportional) tracks the recorded
     reference; sensors as the preset states (0.025 mm quantum, the pressure noise measured at rest).
@@ -444,6 +486,8 @@ def simulated_twin(r: RigRun, preset: Preset, folder: Path, *, seed: int, faults
         Noise seed.
     faults : list of FaultSpec, optional
         Faults to inject (:mod:`fdtde.model.faults`).
+    load : {"run", "level"}
+        The run's own load (:func:`run_load`), or its load level's from the identification.
 
     Returns
     -------
@@ -459,7 +503,10 @@ def simulated_twin(r: RigRun, preset: Preset, folder: Path, *, seed: int, faults
     ref = folder / f"{r.name}-reference.csv"
     if not ref.is_file():
         pd.DataFrame({"t": t, "y_d": np.asarray(r.run["y_d"], float)}).to_csv(ref, index=False)
-    model = rig_model(preset, (preset.identification or {}).get("loads_per_level", {}), r.level)
+    if load == "run":
+        model = replace(preset, plant=preset.plant.replace(**run_load(r, preset)))
+    else:
+        model = rig_model(preset, (preset.identification or {}).get("loads_per_level", {}), r.level)
     profile, duration = f"csv:{ref}", float(t[-1])
     if faults:
         scen = fault_scenario(list(faults), duration_s=duration, profile=profile)
