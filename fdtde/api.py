@@ -257,6 +257,9 @@ def calibrate(
     salvage: bool = False,
     diagnosis: DiagnosisSettings | dict[str, Any] | None = None,
     min_model_fit: float | None = MODEL_FIT_FLOOR,
+    validate: bool = True,
+    group_by: str | Sequence[str] = "log",
+    held_out_alarms: str = "mark",
 ) -> Calibration:
     """Calibrate a detector's threshold μ on healthy logs.
 
@@ -265,8 +268,10 @@ def calibrate(
     runs : sequence of Run, LogChunks, str or Path
         Healthy logs (paths are opened with :func:`open_log` and read chunk by chunk, once per
         pass the fits need); one whose metadata says it is faulty is refused.
-    detector : {"threshold", "cusum", "leakage"}
-        The statistic: ``|δ̂|`` (the paper's), a CUSUM of it, or the leak-size estimate Ĉ_t.
+    detector : {"threshold", "cusum", "leakage", "threshold-normalized", "cusum-normalized", "auto"}
+        The statistic: ``|δ̂|`` (the paper's), a CUSUM of it, the leak-size estimate Ĉ_t, or their
+        operating-point-normalized forms; ``auto`` cross-validates each and picks the most sensitive
+        whose held-out groups meet the rate (:func:`fdtde.calibration.validation.select_detector`).
     method : {"max-margin", "quantile", "pot"}, optional
         Default ``pot`` when ``target_far_per_hour`` is given, else ``max-margin``.
     target_far_per_hour : float, optional
@@ -294,6 +299,14 @@ def calibrate(
         Refused when the preset's model explains less of the healthy logs than this R² of the
         pressure equation (:mod:`fdtde.estimation.modelfit`; default 0.5); None: measured and
         stored, never refused.
+    validate : bool
+        Cross-validate: the detector's false alarms on each group of the logs left out of a
+        calibration on the others (``validation`` of the result; :mod:`fdtde.calibration.validation`).
+    group_by : str or sequence of str
+        ``log`` (each log a group), a metadata key (``day``, ``profile``, ``seed``...), or a label per log.
+    held_out_alarms : {"mark", "refuse"}
+        A calibration whose held-out groups alarm is returned marked (``validation["passed"]`` False)
+        or refused.
 
     Returns
     -------
@@ -326,6 +339,9 @@ def calibrate(
         salvage=salvage,
         diagnosis=DiagnosisSettings.from_dict(diagnosis) if isinstance(diagnosis, dict) else diagnosis,
         min_model_fit=min_model_fit,
+        validate=validate,
+        group_by=group_by,
+        held_out_alarms=held_out_alarms,
     )
 
 

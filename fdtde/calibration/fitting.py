@@ -17,7 +17,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from fdtde._util.errors import CalibrationError
+from fdtde._util.errors import CalibrationError, UsageError
 from fdtde.detect.base import Detector
 from fdtde.calibration.result import Calibration, CalibrationSettings, DetectorSpec, HealthySummary
 from fdtde.calibration.envelope import learn_envelope
@@ -25,6 +25,7 @@ from fdtde.detect.records import HealthyRecords
 from fdtde.detect.leakage import LeakageDetector
 from fdtde.detect.threshold import ThresholdDetector
 from fdtde.calibration.thresholds import WindowMaxima, threshold_from_maxima
+from fdtde.calibration.validation import cross_validate, group_labels, select_detector
 from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.estimation.modelfit import FLOOR as MODEL_FLOOR
 from fdtde.estimation.residual import Residual
@@ -158,6 +159,9 @@ def calibrate_runs(
     salvage: bool = False,
     diagnosis: DiagnosisSettings | None = None,
     min_model_fit: float | None = MODEL_FLOOR,
+    validate: bool = True,
+    group_by: str | Sequence[str] = "log",
+    held_out_alarms: str = "mark",
 ) -> Calibration:
     """Calibrate a detector on healthy logs (paths or runs): residuals, fit, threshold, the bank.
 
@@ -189,6 +193,15 @@ def calibrate_runs(
         Refuse when the preset's model explains less of the healthy logs than this R²
         (:mod:`fdtde.estimation.modelfit`, default its ``FLOOR``); None measures and stores the
         figure without refusing.
+    validate : bool
+        Cross-validate the detector on held-out groups of the logs (:mod:`fdtde.calibration.validation`)
+        and store the result in ``validation`` (with one group there is nothing to hold out).
+    group_by : str or sequence of str
+        What a group is: ``log`` (each log), a metadata key (``day``, ``profile``, ``seed``...), or one
+        label per log.
+    held_out_alarms : {"mark", "refuse"}
+        A calibration whose held-out groups alarm is written marked (``validation.passed`` False,
+        and said) or refused.
 
     Returns
     -------
@@ -198,7 +211,8 @@ def calibrate_runs(
     ------
     CalibrationError
         A log whose metadata says it is faulty, logs of different models, too little data, a
-        model that does not describe the logs (R² below ``min_model_fit``).
+        model that does not describe the logs (R² below ``min_model_fit``), held-out groups that
+        alarm with ``held_out_alarms="refuse"``.
     """
     from fdtde._util.files import sha256_of
     from fdtde.detect.factory import make_detector
@@ -242,6 +256,31 @@ def calibrate_runs(
             HealthyLog(log, model, estimator or estimator_of(log, model, explicit=chosen is not None), path=path)
         )
     fit = check_model_fit(records, min_r2=min_model_fit, settle_s=(settings or CalibrationSettings()).settle_s)
+    if held_out_alarms not in ("mark", "refuse"):
+        raise UsageError(f"held_out_alarms must be 'mark' or 'refuse', got {held_out_alarms!r}")
+    s = settings or CalibrationSettings()
+    validation: dict[str, Any] = {}
+    if detector == "auto" or validate:
+        labels, what = group_labels(records, group_by)
+
+        def fit_fold(recs: HealthyRecords, name: str) -> Calibration:
+            return calibrate_residuals(recs, [], s, make_detector(name))
+
+        if detector == "auto":
+            target = s.target_far_per_hour if s.method == "pot" else None
+            detector, vals, why = select_detector(records, labels, fit_fold, what=what, target_per_hour=target)
+            picked = next(val for val in vals if val.detector == detector)
+            validation = picked.to_dict() | {"selection": why, "candidates": [val.to_dict() for val in vals]}
+        else:
+            name = detector if isinstance(detector, str) else detector.name
+            validation = cross_validate(records, labels, fit_fold, name, what=what).to_dict()
+        if validation.get("groups") and not validation["passed"] and held_out_alarms == "refuse":
+            raise CalibrationError(
+                f"the calibration alarms on its own held-out data: {validation['alarms']} false alarm(s) in "
+                f"{validation['hours']:.3g} h of held-out {validation['group_by']} groups "
+                f"({validation['alarms_per_hour']:.3g} per h); try --detector auto, more healthy data, or "
+                "--held-out-alarms mark to write it marked"
+            )
     det = make_detector(detector) if isinstance(detector, str) else detector
     diagnosis = diagnosis or DiagnosisSettings()
     cal = calibrate_residuals(HealthyRecords(records), [], settings or CalibrationSettings(), det, diagnosis=diagnosis)
@@ -259,6 +298,7 @@ def calibrate_runs(
         for r in records
     ]
     cal.model_fit = fit
+    cal.validation = validation
     cal.bank = calibrate_bank(
         [r.raw() for r in records],
         records[0].model.plant,

@@ -280,6 +280,11 @@ class Calibration:
         The diagnosis bank's own threshold (None: no healthy log was long enough).
     diagnosis : DiagnosisSettings
         The diagnosis bank's settings, honoured by every diagnosis made with this calibration.
+    validation : dict
+        The detector's false alarms on held-out groups of the healthy logs
+        (:mod:`fdtde.calibration.validation`: ``alarms``, ``hours``, ``alarms_per_hour``, ``passed``,
+        ``folds``; with ``--detector auto`` also ``selection``, why it was chosen, and ``candidates``);
+        empty when not cross-validated.
     model_fit : dict
         How much of the healthy logs the preset's model explains (:mod:`fdtde.estimation.modelfit`):
         ``r2`` pooled over the logs, ``per_log``, ``floor``, ``windows``, ``duration_s`` (empty for a
@@ -301,6 +306,7 @@ class Calibration:
     bank: BankThreshold | None = None
     diagnosis: DiagnosisSettings = field(default_factory=DiagnosisSettings)
     model_fit: dict[str, Any] = field(default_factory=dict)
+    validation: dict[str, Any] = field(default_factory=dict)
     software_version: str = __version__
     created: str = field(default_factory=lambda: _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"))
 
@@ -497,6 +503,7 @@ class Calibration:
             "bank": self.bank.to_dict() if self.bank is not None else {},
             "diagnosis": self.diagnosis.to_dict(),
             "model_fit": self.model_fit,
+            "validation": self.validation,
             "software_version": self.software_version,
             "created": self.created,
         }
@@ -547,6 +554,7 @@ def load_calibration(path: str | Path) -> Calibration:
             bank=BankThreshold.from_dict(d.get("bank")),
             diagnosis=DiagnosisSettings.from_dict(d.get("diagnosis")),
             model_fit=dict(d.get("model_fit") or {}),
+            validation=dict(d.get("validation") or {}),
             software_version=d["software_version"],
             created=d["created"],
         )

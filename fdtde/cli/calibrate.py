@@ -42,10 +42,25 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--detector",
-        choices=list(DETECTORS),
+        choices=[*DETECTORS, "auto"],
         default="threshold",
-        help="statistic to calibrate: |delta_hat| (the paper's), a CUSUM of it, or the "
-        "leakage estimate C_t_hat (default threshold)",
+        help="statistic to calibrate: |delta_hat| (the paper's), a CUSUM of it, the "
+        "leakage estimate C_t_hat, their operating-point-normalized forms, or auto: the most sensitive "
+        "whose held-out groups meet the rate (default threshold)",
+    )
+    p.add_argument(
+        "--group",
+        default="log",
+        metavar="KEY|L1,L2,...",
+        help="what a held-out group is: log (each log; default), a metadata key (day, profile, seed, "
+        "scenario, bench) or one label per log, comma-separated",
+    )
+    p.add_argument("--no-validate", action="store_true", help="skip the cross-validation on held-out groups")
+    p.add_argument(
+        "--held-out-alarms",
+        choices=["mark", "refuse"],
+        default="mark",
+        help="a calibration that alarms on its own held-out groups is written marked (default) or refused (exit 4)",
     )
     p.add_argument(
         "--target-far-per-hour",
@@ -111,6 +126,9 @@ def run(args: argparse.Namespace) -> int:
         estimator=estimator(args),
         diagnosis=_diagnosis_settings(args.diagnosis),
         min_model_fit=args.min_model_fit,
+        validate=not args.no_validate,
+        group_by=args.group.split(",") if "," in args.group else args.group,
+        held_out_alarms=args.held_out_alarms,
     )
     cal.save(args.output)
     import sys
@@ -121,10 +139,35 @@ def run(args: argparse.Namespace) -> int:
     emit(
         args,
         cal.to_dict() | {"warnings": warnings},
-        f"wrote {args.output}: mu = {cal.mu:.4g} ({args.detector}, {cal.method}, "
-        f"{cal.healthy.n_runs} healthy run(s), {cal.healthy.duration_s:.0f} s)\n" + model_fit_line(cal),
+        f"wrote {args.output}: mu = {cal.mu:.4g} ({cal.detector.name}, {cal.method}, "
+        f"{cal.healthy.n_runs} healthy run(s), {cal.healthy.duration_s:.0f} s)\n"
+        + model_fit_line(cal)
+        + validation_lines(cal),
     )
     return salvage_exit([r.report for r in runs])
+
+
+def validation_lines(cal: object) -> str:
+    """The cross-validation's lines: the held-out record, why ``auto`` chose, and a loud mark when it alarmed."""
+    v = getattr(cal, "validation", None) or {}
+    if not v:
+        return "\nheld-out check: not made (--no-validate)"
+    if not v.get("groups"):
+        return f"\nheld-out check: not possible, one {v.get('group_by', 'log')} group (give more logs, or --group)"
+    out = ""
+    if v.get("selection"):
+        out += f"\ndetector auto: {v['selection']}"
+    out += (
+        f"\nheld-out check ({v['groups']} {v['group_by']} groups, each left out of a calibration on the others): "
+        f"{v['alarms']} false alarm(s) in {v['hours']:.3g} h ({v['alarms_per_hour']:.3g} per h)"
+        + (f", {v['alarms_outside']} more outside the envelope" if v.get("alarms_outside") else "")
+    )
+    if not v["passed"]:
+        out += (
+            "\nWARNING: this calibration ALARMS ON ITS OWN HELD-OUT DATA: expect false alarms on logs like those "
+            "(marked in the file; --held-out-alarms refuse refuses, --detector auto may find one that holds)"
+        )
+    return out
 
 
 def _r2_floor(text: str) -> float | None:

@@ -1,0 +1,289 @@
+"""A calibration that proves itself: false alarms on held-out groups of its own healthy data, and ``auto``.
+
+A threshold calibrated on some healthy logs says nothing about logs of other days or profiles
+(issue 21: a detector calibrated on two profiles raised dozens of false alarms per hour on the
+others). :func:`cross_validate` leaves each *group* of the healthy logs out in turn (a log, a day,
+a profile — what the metadata or the user says), calibrates the detector on the others with the
+same method and settings, and counts the alarms it raises on the group left out: alarms per
+held-out hour, with the hours they rest on. Alarms raised outside the fold's operating envelope
+are counted apart (they say the held-out group went where the others never did, not that the
+detector is wrong). :func:`select_detector` (``--detector auto``) cross-validates every detector
+and picks, in a stated order of sensitivity, the first whose held-out record meets the requested
+rate.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from fdtde.detect.records import HealthyRecords
+
+if TYPE_CHECKING:  # pragma: no cover
+    from fdtde.calibration.result import Calibration
+
+#: ``auto``'s candidates, most sensitive first (measured on the bench-grade plant,
+#: reports/robustness: the smallest leak each catches within 5 s)
+AUTO_ORDER = ("cusum-normalized", "leakage", "threshold-normalized", "threshold", "cusum")
+#: metadata keys a healthy log can be grouped by, besides ``log`` (each log its own group)
+GROUP_KEYS = ("log", "day", "profile", "seed", "scenario", "bench")
+
+
+@dataclass(frozen=True)
+class Fold:
+    """One held-out group: its logs, hours and the alarms the others' calibration raised on it."""
+
+    group: str
+    logs: int
+    hours: float
+    alarms: int
+    alarms_outside: int
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready."""
+        return {
+            "group": self.group,
+            "logs": self.logs,
+            "hours": self.hours,
+            "alarms": self.alarms,
+            "alarms_outside": self.alarms_outside,
+        }
+
+
+@dataclass(frozen=True)
+class Validation:
+    """Cross-validated false alarms of one detector.
+
+    Attributes
+    ----------
+    detector : str
+        The detector.
+    group_by : str
+        What a group is (``log``, ``day``, ``profile``... or ``given``).
+    folds : tuple of Fold
+        One per group.
+    """
+
+    detector: str
+    group_by: str
+    folds: tuple[Fold, ...] = field(default_factory=tuple)
+
+    @property
+    def hours(self) -> float:
+        """Held-out healthy hours the figure rests on."""
+        return float(sum(f.hours for f in self.folds))
+
+    @property
+    def alarms(self) -> int:
+        """Alarms inside the folds' envelopes."""
+        return int(sum(f.alarms for f in self.folds))
+
+    @property
+    def alarms_per_hour(self) -> float:
+        """``alarms / hours``."""
+        return self.alarms / self.hours if self.hours > 0 else float("nan")
+
+    @property
+    def passed(self) -> bool:
+        """No held-out group alarmed inside its envelope."""
+        return self.alarms == 0
+
+    def meets(self, target_per_hour: float | None) -> bool:
+        """Whether the held-out rate meets ``target_per_hour`` (None: no alarm at all).
+
+        Parameters
+        ----------
+        target_per_hour : float or None
+            The requested false-alarm rate.
+
+        Returns
+        -------
+        bool
+        """
+        if target_per_hour is None:
+            return self.passed
+        return bool(self.alarms_per_hour <= target_per_hour)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready: totals and folds."""
+        return {
+            "detector": self.detector,
+            "group_by": self.group_by,
+            "groups": len(self.folds),
+            "hours": self.hours,
+            "alarms": self.alarms,
+            "alarms_outside": int(sum(f.alarms_outside for f in self.folds)),
+            "alarms_per_hour": self.alarms_per_hour if self.hours > 0 else None,
+            "passed": self.passed,
+            "folds": [f.to_dict() for f in self.folds],
+        }
+
+    def line(self) -> str:
+        """One line for a person."""
+        if not self.folds:
+            return f"{self.detector}: not cross-validated (one group)"
+        out = int(sum(f.alarms_outside for f in self.folds))
+        return (
+            f"{self.detector}: {self.alarms} false alarm(s) in {self.hours:.3g} held-out h "
+            f"({self.alarms_per_hour:.3g} per h) over {len(self.folds)} {self.group_by} group(s)"
+            + (f", {out} more outside the envelope" if out else "")
+        )
+
+
+def group_labels(records: Sequence[Any], group_by: str | Sequence[str]) -> tuple[list[str], str]:
+    """Each healthy record's group: a metadata key (``log``: each its own) or the labels given.
+
+    Parameters
+    ----------
+    records : sequence of HealthyLog
+        The records (their ``log.metadata`` and ``path``).
+    group_by : str or sequence of str
+        A key of :data:`GROUP_KEYS`, or one label per record.
+
+    Returns
+    -------
+    (labels, what)
+    """
+    from fdtde._util.errors import UsageError
+
+    if not isinstance(group_by, str):
+        labels = [str(g) for g in group_by]
+        if len(labels) != len(records):
+            raise UsageError(f"{len(labels)} group label(s) for {len(records)} healthy log(s)")
+        return labels, "given"
+    if group_by not in GROUP_KEYS:
+        raise UsageError(f"unknown group {group_by!r} (known: {', '.join(GROUP_KEYS)}, or one label per log)")
+    if group_by == "log":
+        return [r.path or f"log {i}" for i, r in enumerate(records)], "log"
+    out = []
+    for r in records:
+        meta = r.log.metadata
+        v = (meta.get("reference") or {}).get("type") if group_by == "profile" else meta.get(group_by)
+        out.append(str(v) if v is not None else (r.path or "?"))
+    return out, group_by
+
+
+def _held_out_alarms(cal: "Calibration", record: Any) -> tuple[int, int, float]:
+    """Alarms (inside, outside the envelope) and healthy hours of one record under ``cal``."""
+    from fdtde.detect.stream import DetectionStream
+
+    stream = DetectionStream(cal.detector.make(), cal.mu, settle_s=cal.settle_s, envelope=cal.envelope,
+                             keep_series=False, level=False)  # fmt: skip
+    seconds = 0.0
+    for chunk in record:
+        stream.push(chunk)
+        if chunk.time.size:
+            seconds += float(np.count_nonzero(chunk.time >= cal.settle_s)) * chunk.period
+    det = stream.result()
+    outside = int(det.alarm_outside_calibration.sum())
+    return det.alarms - outside, outside, seconds / 3600.0
+
+
+def cross_validate(
+    records: Sequence[Any],
+    labels: Sequence[str],
+    fit: Callable[[HealthyRecords, str], "Calibration"],
+    detector: str,
+    *,
+    what: str = "log",
+) -> Validation:
+    """Leave each group out, calibrate ``detector`` on the others, count its alarms on the group.
+
+    Parameters
+    ----------
+    records : sequence of HealthyLog (or of residual records)
+        The healthy records, each iterable (again) as residual chunks.
+    labels : sequence of str
+        Each record's group.
+    fit : callable
+        ``fit(records, detector)`` calibrates ``detector`` on some records with the calibration's
+        method and settings (:func:`fdtde.calibration.fitting.calibrate_residuals`), for every fold.
+    detector : str
+        The detector's name.
+    what : str
+        What a group is, for the report.
+
+    Returns
+    -------
+    Validation
+        No folds when there is a single group.
+    """
+    from fdtde._util.errors import CalibrationError
+
+    groups = sorted(set(labels))
+    if len(groups) < 2:
+        return Validation(detector, what)
+    folds = []
+    for g in groups:
+        train = [r for r, lab in zip(records, labels) if lab != g]
+        test = [r for r, lab in zip(records, labels) if lab == g]
+        try:
+            cal = fit(HealthyRecords(train), detector)
+        except CalibrationError:  # too little data without this group: the fold says nothing
+            continue
+        inside = outside = 0
+        hours = 0.0
+        for rec in test:
+            a, o, h = _held_out_alarms(cal, rec)
+            inside, outside, hours = inside + a, outside + o, hours + h
+        folds.append(Fold(g, len(test), hours, inside, outside))
+    return Validation(detector, what, tuple(folds))
+
+
+def select_detector(
+    records: Sequence[Any],
+    labels: Sequence[str],
+    fit: Callable[[HealthyRecords, str], "Calibration"],
+    *,
+    what: str = "log",
+    target_per_hour: float | None = None,
+    candidates: Sequence[str] = AUTO_ORDER,
+) -> tuple[str, list[Validation], str]:
+    """``--detector auto``: the first of ``candidates`` whose held-out record meets the rate.
+
+    Parameters
+    ----------
+    records, labels, fit, what
+        As :func:`cross_validate`.
+    target_per_hour : float, optional
+        The requested false-alarm rate (default: none on any held-out group).
+    candidates : sequence of str
+        Detectors, most sensitive first (:data:`AUTO_ORDER`).
+
+    Returns
+    -------
+    (detector, validations, why)
+        ``why`` says what was chosen and why; when none meets the rate, the one with the fewest
+        held-out alarms per hour, and ``why`` says so.
+    """
+    vals = [cross_validate(records, labels, fit, d, what=what) for d in candidates]
+    rate = "no false alarm" if target_per_hour is None else f"<= {target_per_hour:g} false alarms per hour"
+    if not vals[0].folds:
+        return (
+            candidates[0],
+            vals,
+            (f"{candidates[0]}: the most sensitive; NOT cross-validated (one {what} group: give more, or --group)"),
+        )
+    for d, v in zip(candidates, vals):
+        if v.meets(target_per_hour):
+            skipped = [c for c in candidates[: candidates.index(d)]]
+            return (
+                d,
+                vals,
+                (
+                    f"{d}: the most sensitive detector with {rate} on held-out {what} groups ({v.line()})"
+                    + (f"; more sensitive ones alarmed: {', '.join(skipped)}" if skipped else "")
+                ),
+            )
+    best = min(zip(candidates, vals), key=lambda dv: (dv[1].alarms_per_hour, candidates.index(dv[0])))
+    return (
+        best[0],
+        vals,
+        (
+            f"{best[0]}: NO detector meets {rate} on held-out {what} groups; "
+            f"the fewest alarms per hour ({best[1].line()})"
+        ),
+    )
