@@ -1,0 +1,85 @@
+"""A calibration that proves itself on held-out groups of its healthy data (fdtde.calibration.validation).
+
+Ground truth: on the bench-grade plant, the paper's |δ̂| threshold calibrated on multisine and sine
+logs alarms on a pick-and-place log it never saw (its rest and breakaway transients), while the
+CUSUM-normalized detector does not; every log is healthy, so every held-out alarm is a false one.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+import fdtde
+from fdtde.calibration.validation import AUTO_ORDER
+
+PROFILES = [("multisine", 0), ("multisine", 1), ("sine", 2), ("pick-and-place", 3)]
+
+
+@pytest.fixture(scope="module")
+def logs():
+    return [fdtde.simulate(preset="bench", duration_s=30, seed=i, profile=p, day=d) for i, (p, d) in enumerate(PROFILES)]
+
+
+def test_held_out_groups_reveal_false_alarms_and_are_stored(logs, tmp_path):
+    cal = fdtde.calibrate(logs, detector="threshold")
+    v = cal.validation
+    assert v["groups"] == 4 and v["group_by"] == "log" and not v["passed"]
+    by_group = {f["group"]: f for f in v["folds"]}
+    assert [f["alarms"] for f in v["folds"]][-1] > 0 and sum(f["alarms"] for f in v["folds"][:3]) == 0
+    assert v["hours"] == pytest.approx(4 * 29.0 / 3600, rel=0.01)  # each log after its 1 s of settling
+    assert v["alarms_per_hour"] == pytest.approx(v["alarms"] / v["hours"])
+    assert len(by_group) == 4
+    cal.save(tmp_path / "c.json")
+    assert fdtde.load_calibration(tmp_path / "c.json").validation == json.loads(json.dumps(v))
+    with pytest.raises(fdtde.CalibrationError, match="alarms on its own held-out data"):
+        fdtde.calibrate(logs, detector="threshold", held_out_alarms="refuse")
+
+
+def test_groups_follow_the_metadata_or_the_labels(logs):
+    v = fdtde.calibrate(logs, detector="cusum", group_by="profile").validation
+    assert v["group_by"] == "profile" and sorted(f["group"] for f in v["folds"]) == ["multisine", "pick-and-place", "sine"]
+    assert [f["logs"] for f in v["folds"] if f["group"] == "multisine"] == [2]
+    v = fdtde.calibrate(logs, detector="cusum", group_by=["a", "a", "b", "b"]).validation
+    assert v["group_by"] == "given" and v["groups"] == 2
+    one = fdtde.calibrate(logs, detector="cusum", group_by=["x"] * 4).validation
+    assert one["groups"] == 0 and one["folds"] == []
+    assert fdtde.calibrate(logs, detector="cusum", validate=False).validation == {}
+    with pytest.raises(fdtde.UsageError, match="group label"):
+        fdtde.calibrate(logs, group_by=["a", "b"])
+
+
+def test_auto_picks_the_most_sensitive_detector_that_holds_and_says_why(logs):
+    cal = fdtde.calibrate(logs, detector="auto")
+    v = cal.validation
+    assert cal.detector.name == AUTO_ORDER[0] == "cusum-normalized" and v["passed"]
+    assert v["selection"].startswith("cusum-normalized: the most sensitive detector with no false alarm")
+    assert [c["detector"] for c in v["candidates"]] == list(AUTO_ORDER)
+    threshold = next(c for c in v["candidates"] if c["detector"] == "threshold")
+    assert not threshold["passed"]  # the same record as its own calibration's
+
+
+def test_cli_prints_the_check_marks_and_refuses(logs, tmp_path):
+    from fdtde.io.mcap.writer import write_run
+
+    paths = [str(tmp_path / f"h{i}.mcap") for i in range(len(logs))]
+    for r, p in zip(logs, paths):
+        write_run(r, p)
+    out = tmp_path / "c.json"
+    p = subprocess.run([sys.executable, "-m", "fdtde.cli", "calibrate", *paths, "-o", str(out)],
+                       capture_output=True, text=True)  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    assert "held-out check (4 log groups" in p.stdout and "WARNING: this calibration ALARMS ON ITS OWN HELD-OUT DATA" in p.stdout
+    assert json.loads(out.read_text())["validation"]["passed"] is False
+    out.unlink()
+    p = subprocess.run([sys.executable, "-m", "fdtde.cli", "calibrate", *paths, "-o", str(out),
+                        "--held-out-alarms", "refuse"], capture_output=True, text=True)  # fmt: skip
+    assert p.returncode == 4 and "alarms on its own held-out data" in p.stderr and p.stderr.count("\n") == 1
+    assert not out.exists()
+    p = subprocess.run([sys.executable, "-m", "fdtde.cli", "calibrate", *paths, "-o", str(out), "--detector", "auto",
+                        "--group", "profile"], capture_output=True, text=True)  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    assert "detector auto: cusum-normalized" in p.stdout and "profile groups" in p.stdout
