@@ -103,6 +103,12 @@ def write_readme(out: Path, doc: dict, ident, elapsed: float) -> None:
             "",
             f"Calibrated on {m['calibration_runs']} runs, {m['calibration_hours']:.2f} healthy hours.",
             "",
+            f"**`--detector auto`** (each calibration day held out of a calibration on the others, "
+            f"{m['auto'].get('hours', 0):.2f} held-out hours): picks `{m['auto']['picked']}` — {m['auto']['selection']}. "
+            "Held-out false alarms of each candidate: "
+            + ", ".join(f"`{c['detector']}` {c['alarms']}" for c in m["auto"].get("candidates", []))
+            + ". The held-out days and profiles below judge that choice too.",
+            "",
             "| detector | μ | healthy hours (runs) | false alarms | per hour | outside envelope | "
             f"C_t0 {d['faults'][0][0]:g}, α {d['faults'][0][1]:g}: detected (runs) | median delay [s] | "
             f"Ĉ_t within 30 % at +5 s | C_t0 {d['faults'][1][0]:g}, α {d['faults'][1][1]:g}: "

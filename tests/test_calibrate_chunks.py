@@ -41,6 +41,8 @@ def _content(cal):
     d = cal.to_dict()
     d.pop("created")
     d["inputs"] = [{k: v for k, v in i.items() if k not in ("path", "sha256")} for i in d["inputs"]]
+    # a held-out group is named by its log's path (provenance, like the inputs'): the counts must agree
+    d["validation"]["folds"] = [{k: v for k, v in f.items() if k != "group"} for f in d["validation"]["folds"]]
     return d
 
 

@@ -83,3 +83,17 @@ def test_cli_prints_the_check_marks_and_refuses(logs, tmp_path):
                         "--group", "profile"], capture_output=True, text=True)  # fmt: skip
     assert p.returncode == 0, p.stderr
     assert "detector auto: cusum-normalized" in p.stdout and "profile groups" in p.stdout
+
+
+def test_the_studies_selection_on_residuals_is_calibrates_auto(logs):
+    """The robustness and diagnosis studies pick with the residuals they hold: the same choice as calibrate."""
+    from fdtde.calibration.fitting import select_on_residuals
+    from fdtde.calibration.result import CalibrationSettings
+    from fdtde.estimation.residual import compute_residual
+
+    labels = [p for p, _ in PROFILES]
+    res = [compute_residual(r) for r in logs]
+    name, v = select_on_residuals(res, labels, CalibrationSettings(), what="profile")
+    cal = fdtde.calibrate(logs, detector="auto", group_by="profile")
+    assert name == cal.detector.name and v["alarms"] == cal.validation["alarms"]
+    assert [c["alarms"] for c in v["candidates"]] == [c["alarms"] for c in cal.validation["candidates"]]

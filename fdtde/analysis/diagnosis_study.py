@@ -210,7 +210,8 @@ def default_calibration(
     plant : Preset
         The simulated plant.
     detector : str
-        Detector name.
+        Detector name, or ``auto``: the one :func:`fdtde.calibration.fitting.select_on_residuals`
+        picks with the healthy days as held-out groups (``validation`` of the result says which, why).
     seconds : float
         Length of each of the six healthy runs [s].
     model : Preset, optional
@@ -222,7 +223,7 @@ def default_calibration(
     Calibration
     """
     from fdtde.calibration.result import CalibrationSettings
-    from fdtde.calibration.fitting import calibrate_residuals, calibrate_bank
+    from fdtde.calibration.fitting import calibrate_bank, calibrate_residuals, select_on_residuals
     from fdtde.detect.factory import make_detector
     from fdtde.estimation.lumped_tde import ResidualEstimator
     from fdtde.estimation.residual import compute_residual
@@ -243,9 +244,12 @@ def default_calibration(
             if model is plant
             else [compute_residual(r, preset=model, estimator=est) for r in runs[-3:]]
         )
-    cal = calibrate_residuals(
-        res, [], CalibrationSettings(method="pot", target_far_per_hour=0.1), make_detector(detector)
-    )
+    settings = CalibrationSettings(method="pot", target_far_per_hour=0.1)
+    validation: dict = {}
+    if detector == "auto":
+        detector, validation = select_on_residuals(res, [f"day {d}" for _ in range(2) for d in (0, 1, 2)], settings)
+    cal = calibrate_residuals(res, [], settings, make_detector(detector))
+    cal.validation = validation
     cal.bank = calibrate_bank(
         runs, model.plant, settle_s=cal.settle_s, command_delay=cal.estimator.command_delay, settings=cal.diagnosis
     )

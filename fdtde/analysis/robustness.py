@@ -39,7 +39,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from fdtde.calibration.result import Calibration, CalibrationSettings
-from fdtde.calibration.fitting import calibrate_residuals
+from fdtde.calibration.fitting import calibrate_residuals, select_on_residuals
 from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.estimation.residual import Residual
 from fdtde.model.params import Preset
@@ -224,7 +224,13 @@ def run_study(
             )
         ]
         cals = {d: _calibrate(cal_res, d, design.target_far_per_hour) for d in design.detectors}
+        # the self-validated choice (--detector auto), the calibration days as held-out groups
+        day_groups = [f"day {d}" for _ in design.calibration_profiles for d in design.calibration_days]
+        picked, validation = select_on_residuals(
+            cal_res, day_groups, CalibrationSettings(method="pot", target_far_per_hour=design.target_far_per_hour)
+        )
         entry: dict[str, Any] = {
+            "auto": {"picked": picked, **validation},
             "model": model.name,
             "calibration_hours": sum(float(r.time[-1]) for r in cal_res) / 3600,
             "calibration_runs": len(cal_res),

@@ -403,3 +403,43 @@ def calibrate_bank(
         vals = [v for v in maxima if v is not None]
         out.append(max(vals) if vals else None)
     return threshold_from(out, margin=s.bank_margin, floor=s.bank_floor)
+
+
+def select_on_residuals(
+    residuals: Sequence[Residual],
+    labels: Sequence[str],
+    settings: CalibrationSettings,
+    *,
+    what: str = "day",
+) -> tuple[str, dict[str, Any]]:
+    """``--detector auto`` on healthy residuals in memory (the studies' calibrations), one label per residual.
+
+    Parameters
+    ----------
+    residuals : sequence of Residual
+        Healthy residuals.
+    labels : sequence of str
+        Each one's group (a day, a profile...).
+    settings : CalibrationSettings
+        The calibration's method and settings.
+    what : str
+        What a group is.
+
+    Returns
+    -------
+    (detector, validation)
+        The pick and its ``validation`` record (with ``selection`` and ``candidates``), as
+        :func:`calibrate_runs` stores it.
+    """
+
+    def fit_fold(recs: HealthyRecords, name: str) -> Calibration:
+        return calibrate_residuals(recs, [], settings, make_detector(name))
+
+    from fdtde.detect.factory import make_detector
+
+    target = settings.target_far_per_hour if settings.method == "pot" else None
+    name, vals, why = select_detector(
+        [[r] for r in residuals], list(labels), fit_fold, what=what, target_per_hour=target
+    )
+    picked = next(val for val in vals if val.detector == name)
+    return name, picked.to_dict() | {"selection": why, "candidates": [val.to_dict() for val in vals]}

@@ -172,14 +172,15 @@ def _held_out_alarms(cal: "Calibration", record: Any) -> tuple[int, int, float]:
 
     stream = DetectionStream(cal.detector.make(), cal.mu, settle_s=cal.settle_s, envelope=cal.envelope,
                              keep_series=False, level=False)  # fmt: skip
-    seconds = 0.0
+    samples, period = 0, 0.0
     for chunk in record:
         stream.push(chunk)
         if chunk.time.size:
-            seconds += float(np.count_nonzero(chunk.time >= cal.settle_s)) * chunk.period
+            samples += int(np.count_nonzero(chunk.time >= cal.settle_s))
+            period = chunk.period
     det = stream.result()
     outside = int(det.alarm_outside_calibration.sum())
-    return det.alarms - outside, outside, seconds / 3600.0
+    return det.alarms - outside, outside, samples * period / 3600.0  # one product: the same however cut
 
 
 def cross_validate(
