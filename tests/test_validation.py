@@ -8,6 +8,8 @@ CUSUM-normalized detector does not; every log is healthy, so every held-out alar
 from __future__ import annotations
 
 import json
+
+import numpy as np
 import subprocess
 import sys
 
@@ -97,3 +99,16 @@ def test_the_studies_selection_on_residuals_is_calibrates_auto(logs):
     cal = fdtde.calibrate(logs, detector="auto", group_by="profile")
     assert name == cal.detector.name and v["alarms"] == cal.validation["alarms"]
     assert [c["alarms"] for c in v["candidates"]] == [c["alarms"] for c in cal.validation["candidates"]]
+
+
+def test_a_target_rate_is_judged_by_a_poisson_test_on_the_held_out_hours():
+    from fdtde.calibration.validation import Fold, Validation, poisson_tail
+
+    assert poisson_tail(0, 3.0) == 1.0
+    assert poisson_tail(1, 0.1) == pytest.approx(1 - np.exp(-0.1))
+    assert poisson_tail(4, 0.1) == pytest.approx(1 - np.exp(-0.1) * (1 + 0.1 + 0.005 + 0.1**3 / 6), rel=1e-9)
+    one = Validation("x", "day", (Fold("d0", 1, 0.5, 1, 0), Fold("d1", 1, 0.5, 0, 0)))
+    four = Validation("x", "day", (Fold("d0", 1, 0.5, 4, 0), Fold("d1", 1, 0.5, 0, 0)))
+    assert one.meets(0.1) and not one.meets(None) and not one.passed  # 1 in 1 h: consistent with 0.1/h
+    assert not four.meets(0.1) and four.p_value(0.1) < 1e-5
+    assert Validation("x", "day", (Fold("d0", 1, 100.0, 4, 0),)).meets(0.1)  # 4 in 100 h: fine

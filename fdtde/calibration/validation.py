@@ -28,6 +28,9 @@ if TYPE_CHECKING:  # pragma: no cover
 #: ``auto``'s candidates, most sensitive first (measured on the bench-grade plant,
 #: reports/robustness: the smallest leak each catches within 5 s)
 AUTO_ORDER = ("cusum-normalized", "leakage", "threshold-normalized", "threshold", "cusum")
+#: a held-out record whose alarm count would happen by chance less often than this, at the requested
+#: rate, fails it (a one-sided Poisson test)
+CONSISTENT = 0.05
 #: metadata keys a healthy log can be grouped by, besides ``log`` (each log its own group)
 GROUP_KEYS = ("log", "day", "profile", "seed", "scenario", "bench")
 
@@ -92,7 +95,13 @@ class Validation:
         return self.alarms == 0
 
     def meets(self, target_per_hour: float | None) -> bool:
-        """Whether the held-out rate meets ``target_per_hour`` (None: no alarm at all).
+        """Whether the held-out record is consistent with ``target_per_hour`` (None: no alarm at all).
+
+        With a target, the held-out alarms are a Poisson count of mean ``target·hours`` if the detector
+        holds it: the record fails when so many alarms would happen by chance less than
+        :data:`CONSISTENT` of the time (one alarm in one held-out hour is consistent with 0.1 per
+        hour, P = 0.095; four are not, P = 4e-6). Too few held-out hours cannot reject a rate: say so
+        by reading ``hours`` beside it.
 
         Parameters
         ----------
@@ -105,7 +114,21 @@ class Validation:
         """
         if target_per_hour is None:
             return self.passed
-        return bool(self.alarms_per_hour <= target_per_hour)
+        return poisson_tail(self.alarms, target_per_hour * self.hours) >= CONSISTENT
+
+    def p_value(self, target_per_hour: float) -> float:
+        """``P(N ≥ alarms)`` for a Poisson count of mean ``target_per_hour·hours``.
+
+        Parameters
+        ----------
+        target_per_hour : float
+            The requested false-alarm rate.
+
+        Returns
+        -------
+        float
+        """
+        return poisson_tail(self.alarms, target_per_hour * self.hours)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready: totals and folds."""
@@ -131,6 +154,29 @@ class Validation:
             f"({self.alarms_per_hour:.3g} per h) over {len(self.folds)} {self.group_by} group(s)"
             + (f", {out} more outside the envelope" if out else "")
         )
+
+
+def poisson_tail(n: int, mean: float) -> float:
+    """``P(N ≥ n)`` for ``N`` Poisson of ``mean``.
+
+    Parameters
+    ----------
+    n : int
+        The count.
+    mean : float
+        The Poisson mean.
+
+    Returns
+    -------
+    float
+    """
+    if n <= 0:
+        return 1.0
+    term = total = float(np.exp(-mean))
+    for k in range(1, n):
+        term *= mean / k
+        total += term
+    return float(max(0.0, 1.0 - total))
 
 
 def group_labels(records: Sequence[Any], group_by: str | Sequence[str]) -> tuple[list[str], str]:
@@ -261,7 +307,11 @@ def select_detector(
         held-out alarms per hour, and ``why`` says so.
     """
     vals = [cross_validate(records, labels, fit, d, what=what) for d in candidates]
-    rate = "no false alarm" if target_per_hour is None else f"<= {target_per_hour:g} false alarms per hour"
+    rate = (
+        "no false alarm"
+        if target_per_hour is None
+        else f"held-out alarms consistent with {target_per_hour:g} per hour (Poisson, P >= {CONSISTENT:g})"
+    )
     if not vals[0].folds:
         return (
             candidates[0],
