@@ -77,16 +77,10 @@ def identification(runs, base):
     from fdtde.model.presets import load_preset
 
     noise = rest_noise(runs)
-    base = base.__class__(
-        **{
-            **base.__dict__,
-            "sensors": base.sensors.__class__(
-                sample_period=base.sensors.sample_period,
-                position_quantum=base.sensors.position_quantum,
-                pressure_noise_std=float((noise["p1"] ** 2 + noise["p2"] ** 2) ** 0.5 / 2**0.5),
-            ),
-        }
-    )
+    from dataclasses import replace
+
+    rms = float((noise["p1"] ** 2 + noise["p2"] ** 2) ** 0.5 / 2**0.5)  # one std for both chambers
+    base = replace(base, sensors=replace(base.sensors, pressure_noise_std=rms))
     res = identify_pump([r.run for r in runs], groups=[str(r.level) for r in runs], names=[r.name for r in runs])
     if res.refused:
         raise SystemExit(f"identification refused: {res.refused[0]}")

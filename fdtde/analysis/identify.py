@@ -265,8 +265,6 @@ def free_run_error(run: Run, model: EhaParams, terms: Terms, psi2: np.ndarray) -
         ``segment_s``, ``segments``, and the median over segments of the RMS errors of ``y``
         [m] and ``P_L`` [Pa], each also relative to the segment's own RMS variation.
     """
-    from fdtde.model.plant import free_run
-
     tau = uniform_period(run)
     n = int(round(FREE_RUN_S / tau))
     first = int(np.searchsorted(run.time, SETTLE_S))
@@ -278,12 +276,7 @@ def free_run_error(run: Run, model: EhaParams, terms: Terms, psi2: np.ndarray) -
     ue = valve_command(run["u"], valve_terms, tau)
     cut = slice(first, first + S * n)
     y, p_l, u = (a[cut].reshape(S, n) for a in (run["y"], pl, ue))
-    x0 = np.column_stack([y[:, 0], psi2[cut].reshape(S, n)[:, 0], p_l[:, 0]])
-    sim = free_run(x0, u, model, tau)
-    ey = np.sqrt(np.mean((sim[:, :, 0] - y) ** 2, axis=1))
-    ep = np.sqrt(np.mean((sim[:, :, 2] - p_l) ** 2, axis=1))
-    vy = np.sqrt(np.mean((y - y[:, :1]) ** 2, axis=1))
-    vp = np.sqrt(np.mean((p_l - p_l.mean(axis=1, keepdims=True)) ** 2, axis=1))
+    ey, ep, vy, vp = segment_errors(y, psi2[cut].reshape(S, n)[:, 0], p_l, u, model, tau)
     return {
         "segment_s": FREE_RUN_S,
         "segments": int(S),
@@ -292,6 +285,37 @@ def free_run_error(run: Run, model: EhaParams, terms: Terms, psi2: np.ndarray) -
         "y_relative": float(np.median(ey / np.maximum(vy, 1e-12))),
         "p_l_relative": float(np.median(ep / np.maximum(vp, 1e-9))),
     }
+
+
+def segment_errors(
+    y: np.ndarray, v0: np.ndarray, p_l: np.ndarray, u: np.ndarray, model: EhaParams, tau: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Free runs of ``model`` from each segment's logged state, and their errors against the log.
+
+    Parameters
+    ----------
+    y, p_l, u : ndarray, shape (S, n)
+        Logged position, load pressure and command per segment.
+    v0 : ndarray, shape (S,)
+        Each segment's initial speed.
+    model : EhaParams
+        The model.
+    tau : float
+        Sample period [s].
+
+    Returns
+    -------
+    ey, ep, vy, vp : ndarray, shape (S,)
+        RMS errors of ``y`` and ``P_L``, and their segments' own RMS variations.
+    """
+    from fdtde.model.plant import free_run
+
+    sim = free_run(np.column_stack([y[:, 0], v0, p_l[:, 0]]), u, model, tau)
+    ey = np.sqrt(np.mean((sim[:, :, 0] - y) ** 2, axis=1))
+    ep = np.sqrt(np.mean((sim[:, :, 2] - p_l) ** 2, axis=1))
+    vy = np.sqrt(np.mean((y - y[:, :1]) ** 2, axis=1))
+    vp = np.sqrt(np.mean((p_l - p_l.mean(axis=1, keepdims=True)) ** 2, axis=1))
+    return ey, ep, vy, vp
 
 
 #: refusal rules: the least held-out R² of each equation, the widest 95 % interval (relative)

@@ -28,6 +28,7 @@ import numpy as np
 
 from fdtde._util.errors import InputError
 from fdtde._util.savgol import savgol_filter
+from fdtde.analysis.idterms import scaled_lstsq
 from fdtde.io.run import Run
 from fdtde.estimation.modelfit import FLOOR as FIT_FLOOR
 from fdtde.estimation.modelfit import model_fit
@@ -118,13 +119,6 @@ def _interval(thetas: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     mean = thetas.mean(axis=0)
     se = np.sqrt((n - 1) / n * np.sum((thetas - mean) ** 2, axis=0))
     return mean, 1.96 * se
-
-
-def _lstsq(X: np.ndarray, y: np.ndarray) -> np.ndarray:
-    s = np.std(X, axis=0)
-    s[s == 0] = 1.0
-    b, *_ = np.linalg.lstsq(X / s, y, rcond=None)
-    return b / s
 
 
 def _r2(e: np.ndarray, y: np.ndarray) -> float:
@@ -322,7 +316,7 @@ def identify_pump(
         Z[:, 2 * j : 2 * j + 2] = L
         rows.append(np.column_stack([X, Z]))
         targets.append(T)
-    b_all = _lstsq(np.concatenate(rows), np.concatenate(targets))
+    b_all = scaled_lstsq(np.concatenate(rows), np.concatenate(targets))
     loads = {}
     for j, lvl in enumerate(levels):
         idx = [i for i, d in enumerate(data) if d.group == lvl]

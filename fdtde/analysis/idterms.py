@@ -262,7 +262,20 @@ def hydraulics_design(w: Windows, terms: Terms, plant: EhaParams) -> tuple[np.nd
     return X, target, ["h_b", "h_a", "d2"]
 
 
-def _scaled_lstsq(X: np.ndarray, y: np.ndarray) -> np.ndarray:
+def scaled_lstsq(X: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Least squares with the columns scaled to unit spread first (they differ by 1e13 in size).
+
+    Parameters
+    ----------
+    X : ndarray, shape (N, k)
+        Design.
+    y : ndarray, shape (N,)
+        Target.
+
+    Returns
+    -------
+    ndarray, shape (k,)
+    """
     s = np.std(X, axis=0)
     s[s == 0] = 1.0  # the columns differ by 1e13 in size
     b, *_ = np.linalg.lstsq(X / s, y, rcond=None)
@@ -285,7 +298,7 @@ def held_out_r2(X: np.ndarray, target: np.ndarray) -> float:
     """
     W = X.shape[0]
     n_fit = min(W - 1, max(2, int(round(W * (1 - HELD_OUT)))))
-    b = _scaled_lstsq(X[:n_fit].reshape(-1, X.shape[2]), target[:n_fit].ravel())
+    b = scaled_lstsq(X[:n_fit].reshape(-1, X.shape[2]), target[:n_fit].ravel())
     e = (target[n_fit:] - X[n_fit:] @ b).ravel()
     y = target[n_fit:].ravel()
     ss = float(np.sum((y - y.mean()) ** 2))

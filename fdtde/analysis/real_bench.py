@@ -712,7 +712,7 @@ def free_run_errors(runs: list[RigRun], preset: Preset, segment_s: float = 2.0) 
         Per run: ``segments``, ``y_relative``, ``p_l_relative``, ``y_rms_mm``.
     """
     from fdtde._util.savgol import savgol_filter
-    from fdtde.model.plant import free_run
+    from fdtde.analysis.identify import segment_errors
 
     loads = (preset.identification or {}).get("loads_per_level", {})
     rows = []
@@ -728,11 +728,7 @@ def free_run_errors(runs: list[RigRun], preset: Preset, segment_s: float = 2.0) 
         cut = slice(start, start + S * n)
         Y, P, V = (a[cut].reshape(S, n) for a in (y, pl, v))
         U = np.asarray(r.run["u"], float)[cut].reshape(S, n)
-        sim = free_run(np.column_stack([Y[:, 0], V[:, 0], P[:, 0]]), U, plant, tau)
-        ey = np.sqrt(np.mean((sim[:, :, 0] - Y) ** 2, axis=1))
-        ep = np.sqrt(np.mean((sim[:, :, 2] - P) ** 2, axis=1))
-        vy = np.sqrt(np.mean((Y - Y[:, :1]) ** 2, axis=1))
-        vp = np.sqrt(np.mean((P - P.mean(axis=1, keepdims=True)) ** 2, axis=1))
+        ey, ep, vy, vp = segment_errors(Y, V[:, 0], P, U, plant, tau)
         moving = vy > 1e-3  # segments that move at least 1 mm (at rest the relative figure means nothing)
         rows.append(
             {

@@ -255,25 +255,18 @@ def calibrate_runs(
         records.append(
             HealthyLog(log, model, estimator or estimator_of(log, model, explicit=chosen is not None), path=path)
         )
-    fit = check_model_fit(records, min_r2=min_model_fit, settle_s=(settings or CalibrationSettings()).settle_s)
+    s = settings or CalibrationSettings()
+    fit = check_model_fit(records, min_r2=min_model_fit, settle_s=s.settle_s)
     if held_out_alarms not in ("mark", "refuse"):
         raise UsageError(f"held_out_alarms must be 'mark' or 'refuse', got {held_out_alarms!r}")
-    s = settings or CalibrationSettings()
     validation: dict[str, Any] = {}
     if detector == "auto" or validate:
         labels, what = group_labels(records, group_by)
-
-        def fit_fold(recs: HealthyRecords, name: str) -> Calibration:
-            return calibrate_residuals(recs, [], s, make_detector(name))
-
+        name, validation = held_out_record(
+            records, labels, s, detector if isinstance(detector, str) else detector.name, what=what
+        )
         if detector == "auto":
-            target = s.target_far_per_hour if s.method == "pot" else None
-            detector, vals, why = select_detector(records, labels, fit_fold, what=what, target_per_hour=target)
-            picked = next(val for val in vals if val.detector == detector)
-            validation = picked.to_dict() | {"selection": why, "candidates": [val.to_dict() for val in vals]}
-        else:
-            name = detector if isinstance(detector, str) else detector.name
-            validation = cross_validate(records, labels, fit_fold, name, what=what).to_dict()
+            detector = name
         if validation.get("groups") and not validation["passed"] and held_out_alarms == "refuse":
             raise CalibrationError(
                 f"the calibration alarms on its own held-out data: {validation['alarms']} false alarm(s) in "
@@ -283,7 +276,7 @@ def calibrate_runs(
             )
     det = make_detector(detector) if isinstance(detector, str) else detector
     diagnosis = diagnosis or DiagnosisSettings()
-    cal = calibrate_residuals(HealthyRecords(records), [], settings or CalibrationSettings(), det, diagnosis=diagnosis)
+    cal = calibrate_residuals(HealthyRecords(records), [], s, det, diagnosis=diagnosis)
     cal.inputs = [
         {
             "path": r.path,
@@ -405,6 +398,51 @@ def calibrate_bank(
     return threshold_from(out, margin=s.bank_margin, floor=s.bank_floor)
 
 
+def held_out_record(
+    records: Sequence[Any],
+    labels: Sequence[str],
+    settings: CalibrationSettings,
+    detector: str,
+    *,
+    what: str = "log",
+) -> tuple[str, dict[str, Any]]:
+    """A detector's false alarms on held-out groups, or for ``auto`` the pick and every candidate's.
+
+    Each fold is calibrated by :func:`calibrate_residuals` with ``settings``
+    (:mod:`fdtde.calibration.validation`).
+
+    Parameters
+    ----------
+    records : sequence of iterables of Residual
+        The healthy records (:class:`~fdtde.calibration.healthy.HealthyLog`, or ``[residual]``).
+    labels : sequence of str
+        Each record's group.
+    settings : CalibrationSettings
+        The calibration's method and settings.
+    detector : str
+        A detector's name, or ``auto``.
+    what : str
+        What a group is.
+
+    Returns
+    -------
+    (detector, validation)
+        The detector (``auto``'s pick) and its ``validation`` record as :func:`calibrate_runs` stores
+        it (with ``auto``, also ``selection`` and ``candidates``).
+    """
+    from fdtde.detect.factory import make_detector
+
+    def fit_fold(recs: HealthyRecords, name: str) -> Calibration:
+        return calibrate_residuals(recs, [], settings, make_detector(name))
+
+    if detector != "auto":
+        return detector, cross_validate(records, labels, fit_fold, detector, what=what).to_dict()
+    target = settings.target_far_per_hour if settings.method == "pot" else None
+    name, vals, why = select_detector(records, list(labels), fit_fold, what=what, target_per_hour=target)
+    picked = next(val for val in vals if val.detector == name)
+    return name, picked.to_dict() | {"selection": why, "candidates": [val.to_dict() for val in vals]}
+
+
 def select_on_residuals(
     residuals: Sequence[Residual],
     labels: Sequence[str],
@@ -428,18 +466,6 @@ def select_on_residuals(
     Returns
     -------
     (detector, validation)
-        The pick and its ``validation`` record (with ``selection`` and ``candidates``), as
-        :func:`calibrate_runs` stores it.
+        As :func:`held_out_record` with ``auto``.
     """
-
-    def fit_fold(recs: HealthyRecords, name: str) -> Calibration:
-        return calibrate_residuals(recs, [], settings, make_detector(name))
-
-    from fdtde.detect.factory import make_detector
-
-    target = settings.target_far_per_hour if settings.method == "pot" else None
-    name, vals, why = select_detector(
-        [[r] for r in residuals], list(labels), fit_fold, what=what, target_per_hour=target
-    )
-    picked = next(val for val in vals if val.detector == name)
-    return name, picked.to_dict() | {"selection": why, "candidates": [val.to_dict() for val in vals]}
+    return held_out_record([[r] for r in residuals], labels, settings, "auto", what=what)

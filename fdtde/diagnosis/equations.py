@@ -43,7 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fdtde.model.params import EhaParams
-from fdtde.model.plant import input_factor
+from fdtde.model.plant import effective_commands, input_factor
 
 if TYPE_CHECKING:  # pragma: no cover
     from fdtde.io.run import Run
@@ -126,8 +126,7 @@ def residual_equations(
     dpl = savgol_filter(pl, win, 2, deriv=1, delta=tau)
     d = int(command_delay)
     ud = np.concatenate([np.zeros(d), u[: u.size - d]]) if d else np.asarray(u, float)
-    o = plant.overlap_v
-    ue = np.sign(ud) * np.maximum(np.abs(ud) - o, 0.0) if o > 0 else ud
+    ue = effective_commands(ud, plant)
     # the valve acts on the command held over each period: centre it like the derivatives
     ue = 0.5 * (ue + np.concatenate([ue[:1], ue[:-1]]))
     sq = input_factor(plf, ue, plant)

@@ -36,7 +36,7 @@ import numpy as np
 
 from fdtde.io.run import Run
 from fdtde.model.params import EhaParams
-from fdtde.model.plant import input_factor
+from fdtde.model.plant import effective_commands, input_factor
 
 #: below this R² a calibration is refused: the model's input law explains less than half of the
 #: flow the healthy logs needed. Measured (docs/bench-logs.md): fdtde's presets on their own
@@ -127,19 +127,19 @@ class ModelFit:
 def _window_sums(
     y: np.ndarray, pl: np.ndarray, u: np.ndarray, plant: EhaParams, tau: float
 ) -> tuple[float, float, float]:
-    """``Σe², Σm, Σm²`` of one window: ``m`` the flow the motion and pressures needed, ``e`` its model error."""
-    o = plant.overlap_v
-    ue = np.sign(u) * np.maximum(np.abs(u) - o, 0.0) if o > 0 else u
-    # exclusive integrals over the window: both sides are 0 at its first sample
-    t = np.arange(y.size) * tau
+    """``Σe², Σm, Σm²`` over windows, one per row of ``(W, n)`` arrays: ``m`` the flow the motion and
+    pressures needed, ``e`` its model error."""
+    ue = effective_commands(u, plant)
+    # exclusive integrals over each window: both sides are 0 at its first sample
+    t = np.arange(y.shape[1]) * tau
 
     def integral(x: np.ndarray) -> np.ndarray:
-        return np.concatenate([[0.0], np.cumsum(x[:-1]) * tau])
+        return np.concatenate([np.zeros((x.shape[0], 1)), np.cumsum(x[:, :-1], axis=1) * tau], axis=1)
 
-    needed = pl - pl[0] + plant.h_b * integral(pl) + plant.h_c * (y - y[0]) - plant.h_d * plant.Q_Li * t
+    needed = pl - pl[:, :1] + plant.h_b * integral(pl) + plant.h_c * (y - y[:, :1]) - plant.h_d * plant.Q_Li * t
     given = plant.h_a * integral(input_factor(pl, ue, plant) * ue)
     e = needed - given
-    return float(e @ e), float(needed.sum()), float(needed @ needed)
+    return float(np.sum(e * e)), float(np.sum(needed)), float(np.sum(needed * needed))
 
 
 class ModelFitStream:
@@ -196,12 +196,12 @@ class ModelFitStream:
             return
         w = max(10, int(round(self.window_s / self._tau)))
         full = parts[0].size // w
-        for k in range(full):
-            sl = slice(k * w, (k + 1) * w)
-            for i, v in enumerate(_window_sums(parts[0][sl], parts[1][sl], parts[2][sl], self.plant, self._tau)):
+        if full:  # every complete window at once (a day at 1 kHz is 172 800 of them)
+            y, pl, u = (p[: full * w].reshape(full, w) for p in parts)
+            for i, v in enumerate(_window_sums(y, pl, u, self.plant, self._tau)):
                 self._sums[i] += v
-            self._n += w
-            self._windows += 1
+            self._n += full * w
+            self._windows += full
         self._carry = [p[full * w :] for p in parts]
 
     def result(self) -> ModelFit:

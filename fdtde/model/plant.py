@@ -274,6 +274,24 @@ def _delta_batch(x: np.ndarray, ct: np.ndarray, p: np.ndarray) -> np.ndarray:
     return out
 
 
+def effective_commands(u: np.ndarray, params: EhaParams) -> np.ndarray:
+    """:func:`effective_command` of an array of commands: ``sign(u)·max(|u| − overlap_v, 0)``.
+
+    Parameters
+    ----------
+    u : ndarray
+        Commands.
+    params : EhaParams
+        The model (``overlap_v`` 0: ``u`` itself).
+
+    Returns
+    -------
+    ndarray
+    """
+    o = params.overlap_v
+    return np.sign(u) * np.maximum(np.abs(u) - o, 0.0) if o > 0 else u
+
+
 def input_factor(p_l: np.ndarray, ue: np.ndarray, params: EhaParams, floor: float = 0.01) -> np.ndarray:
     """``√(P_s − P_L·sign u)`` (argument floored at ``floor·P_s``) for a valve, ones for a pump, per sample.
 
