@@ -126,9 +126,9 @@ class ModelFit:
 
 def _window_sums(
     y: np.ndarray, pl: np.ndarray, u: np.ndarray, plant: EhaParams, tau: float
-) -> tuple[float, float, float]:
-    """``Σe², Σm, Σm²`` over windows, one per row of ``(W, n)`` arrays: ``m`` the flow the motion and
-    pressures needed, ``e`` its model error."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``Σe², Σm, Σm²`` of each window, one per row of ``(W, n)`` arrays: ``m`` the flow the motion and
+    pressures needed, ``e`` its model error (each row's sums depend on that row alone)."""
     ue = effective_commands(u, plant)
     # exclusive integrals over each window: both sides are 0 at its first sample
     t = np.arange(y.shape[1]) * tau
@@ -139,7 +139,7 @@ def _window_sums(
     needed = pl - pl[:, :1] + plant.h_b * integral(pl) + plant.h_c * (y - y[:, :1]) - plant.h_d * plant.Q_Li * t
     given = plant.h_a * integral(input_factor(pl, ue, plant) * ue)
     e = needed - given
-    return float(np.sum(e * e)), float(np.sum(needed)), float(np.sum(needed * needed))
+    return np.sum(e * e, axis=1), np.sum(needed, axis=1), np.sum(needed * needed, axis=1)
 
 
 class ModelFitStream:
@@ -198,8 +198,11 @@ class ModelFitStream:
         full = parts[0].size // w
         if full:  # every complete window at once (a day at 1 kHz is 172 800 of them)
             y, pl, u = (p[: full * w].reshape(full, w) for p in parts)
-            for i, v in enumerate(_window_sums(y, pl, u, self.plant, self._tau)):
-                self._sums[i] += v
+            # added window by window in the record's order: the same sums however it is cut into chunks
+            for a, b, c in zip(*(v.tolist() for v in _window_sums(y, pl, u, self.plant, self._tau))):
+                self._sums[0] += a
+                self._sums[1] += b
+                self._sums[2] += c
             self._n += full * w
             self._windows += full
         self._carry = [p[full * w :] for p in parts]
