@@ -268,10 +268,11 @@ def calibrate(
     runs : sequence of Run, LogChunks, str or Path
         Healthy logs (paths are opened with :func:`open_log` and read chunk by chunk, once per
         pass the fits need); one whose metadata says it is faulty is refused.
-    detector : {"threshold", "cusum", "leakage", "threshold-normalized", "cusum-normalized", "auto"}
-        The statistic: ``|δ̂|`` (the paper's), a CUSUM of it, the leak-size estimate Ĉ_t, or their
-        operating-point-normalized forms; ``auto`` cross-validates each and picks the most sensitive
-        whose held-out groups meet the rate (:func:`fdtde.calibration.validation.select_detector`).
+    detector : {"threshold", "cusum", "leakage", "threshold-normalized", "cusum-normalized", "cusum-leak", "auto"}
+        The statistic: ``|δ̂|`` (the paper's), a CUSUM of it, the leak-size estimate Ĉ_t, their
+        operating-point-normalized forms, or a CUSUM of the normalized residual along the leak's
+        direction (:mod:`fdtde.detect.signature`); ``auto`` cross-validates each and picks the most
+        sensitive whose held-out groups meet the rate (:func:`fdtde.calibration.validation.select_detector`).
     method : {"max-margin", "quantile", "pot"}, optional
         Default ``pot`` when ``target_far_per_hour`` is given, else ``max-margin``.
     target_far_per_hour : float, optional

@@ -34,7 +34,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 MAP = ROOT / "datasets" / "maps" / "real-eha.toml"
 PRESET = ROOT / "datasets" / "presets" / "real-eha.toml"
-DETECTORS = ("threshold", "threshold-normalized", "cusum", "cusum-normalized", "leakage")
+DETECTORS = ("threshold", "threshold-normalized", "cusum", "cusum-normalized", "leakage", "cusum-leak")
 SIZES_BAR = (0.5, 1.0, 2.0, 5.0, 10.0, 20.0)
 
 #: what the runs cannot tell, stated (docs/model.md): the moving mass (50 kg on the 29 mm bore these imply),

@@ -8,7 +8,9 @@ Steps (fdtde.analysis.robustness has the definitions):
    way a bench engineer would, and keep the identified preset beside the report;
 2. for the nominal preset and the identified one: calibrate every detector on healthy runs of
    two profiles x three days, evaluate on held-out days and all four profiles;
-3. write results.json, README.md (tables with run counts) and a figure.
+3. the same calibration and evaluation on a held-out plant, datasets/presets/bench-variant.toml
+   (physics beyond the bench preset's; no fdtde setting tuned on it);
+4. write results.json, README.md (tables with run counts) and a figure.
 
 --quick runs a small design (a few minutes on two cores) for trying changes; the committed
 report is the full design.
@@ -24,7 +26,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-DETECTORS = ("threshold", "threshold-normalized", "cusum", "cusum-normalized", "leakage")
+DETECTORS = ("threshold", "threshold-normalized", "cusum", "cusum-normalized", "cusum-leak", "leakage")
+HELD_OUT = "held-out plant"
 
 
 def identified_preset(out: Path):
@@ -98,9 +101,19 @@ def write_readme(out: Path, doc: dict, ident, elapsed: float) -> None:
         "",
     ]
     for label, m in doc["models"].items():
-        lines += [
-            f"## {label} model",
+        lines += [f"## {label} model", ""] if label != HELD_OUT else [
+            f"## {label}: `{m['plant']}`",
             "",
+            f"The plant is `datasets/presets/{m['plant']}.toml`, a bench whose physics go beyond the `bench` "
+            "preset's: a one-sample command delay, a 60 Hz spool with 1.5 % overlap, 1.5× Coulomb and 1.7× "
+            "breakaway friction, twice the pressure-bias spread, softer oil with more air. The model is its own "
+            "Table 1 (the same as `bench`'s) with its estimator (the delay known, ψ3 fused at 0.5 s). Calibration, "
+            "evaluation, detectors and their settings are those above; nothing in fdtde was tuned on this plant "
+            "(the only choice made on it: the estimator's ψ3_tc and its lab's ±5 K oil, so that the FTC tracks "
+            "on every day; the preset says why).",
+            "",
+        ]
+        lines += [
             f"Calibrated on {m['calibration_runs']} runs, {m['calibration_hours']:.2f} healthy hours.",
             "",
             f"**`--detector auto`** (each calibration day held out of a calibration on the others, "
@@ -226,7 +239,16 @@ def main(argv=None) -> int:
         design(args.quick),
         progress=lambda m: print(f"[{time.time() - t0:6.0f} s] {m}", file=sys.stderr, flush=True),
     )
+    # the held-out plant: a bench variant no fdtde setting was tuned on, calibrated and judged the same way
+    variant = load_preset("bench-variant")
+    held = run_study(
+        variant,
+        {HELD_OUT: variant},
+        design(args.quick),
+        progress=lambda m: print(f"[{time.time() - t0:6.0f} s] {m}", file=sys.stderr, flush=True),
+    )
     doc = result.to_dict() | {"identification": ident.to_dict()}
+    doc["models"][HELD_OUT] = held.models[HELD_OUT] | {"plant": variant.name}
     tmp = out / "results.json.tmp"
     tmp.write_text(json.dumps(doc, indent=1, default=float))
     tmp.replace(out / "results.json")

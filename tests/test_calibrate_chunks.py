@@ -22,7 +22,7 @@ from fdtde.io.chunks import LogChunks
 from fdtde.io.reader import open_log
 from fdtde.io.mcap.writer import write_run
 
-DETECTORS = ("threshold", "cusum", "leakage", "threshold-normalized", "cusum-normalized")
+DETECTORS = ("threshold", "cusum", "leakage", "threshold-normalized", "cusum-normalized", "cusum-leak")
 
 
 @pytest.fixture(scope="module")

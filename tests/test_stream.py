@@ -17,7 +17,7 @@ from fdtde.io.reader import open_log
 from fdtde.io.mcap.reader import read_run
 from fdtde.io.mcap.writer import write_run
 
-DETECTORS = ("threshold", "cusum", "leakage", "threshold-normalized", "cusum-normalized")
+DETECTORS = ("threshold", "cusum", "leakage", "threshold-normalized", "cusum-normalized", "cusum-leak")
 
 
 @pytest.fixture(scope="module")

@@ -57,9 +57,14 @@ def test_groups_follow_the_metadata_or_the_labels(logs):
 def test_auto_picks_the_most_sensitive_detector_that_holds_and_says_why(logs):
     cal = fdtde.calibrate(logs, detector="auto")
     v = cal.validation
-    assert cal.detector.name == AUTO_ORDER[0] == "cusum-normalized" and v["passed"]
-    assert v["selection"].startswith("cusum-normalized: the most sensitive detector with no false alarm")
     assert [c["detector"] for c in v["candidates"]] == list(AUTO_ORDER)
+    # every log is healthy: the pick is the first candidate (most sensitive) with no held-out alarm
+    quiet = [c["detector"] for c in v["candidates"] if c["alarms"] == 0]
+    louder = [c["detector"] for c in v["candidates"][: AUTO_ORDER.index(quiet[0])]]
+    assert cal.detector.name == quiet[0] and v["passed"]
+    assert v["selection"].startswith(f"{quiet[0]}: the most sensitive detector with no false alarm")
+    if louder:  # here (30 s logs) cusum-leak, first in the order, alarms on the sine and pick-and-place held out
+        assert v["selection"].endswith("more sensitive ones alarmed: " + ", ".join(louder))
     threshold = next(c for c in v["candidates"] if c["detector"] == "threshold")
     assert not threshold["passed"]  # the same record as its own calibration's
 
@@ -84,7 +89,8 @@ def test_cli_prints_the_check_marks_and_refuses(logs, tmp_path):
     p = subprocess.run([sys.executable, "-m", "fdtde.cli", "calibrate", *paths, "-o", str(out), "--detector", "auto",
                         "--group", "profile"], capture_output=True, text=True)  # fmt: skip
     assert p.returncode == 0, p.stderr
-    assert "detector auto: cusum-normalized" in p.stdout and "profile groups" in p.stdout
+    picked = json.loads(out.read_text())["detector"]["name"]
+    assert f"detector auto: {picked}" in p.stdout and "profile groups" in p.stdout
 
 
 def test_the_studies_selection_on_residuals_is_calibrates_auto(logs):

@@ -41,7 +41,7 @@ import numpy as np
 from fdtde.calibration.result import Calibration, CalibrationSettings
 from fdtde.calibration.fitting import calibrate_residuals, select_on_residuals
 from fdtde.estimation.lumped_tde import ResidualEstimator
-from fdtde.estimation.residual import Residual
+from fdtde.estimation.residual import Residual, compute_residual
 from fdtde.model.params import Preset
 from fdtde.sim.scenarios import make_scenario
 from fdtde.sim.simulate import simulate
@@ -112,6 +112,7 @@ class StudyDesign:
     slow_leak: tuple[float, float] = (5e-8, 0.02)
     slow_s: float = 600.0
     slow_onset_s: float = 60.0
+    replay: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dictionary (the report's provenance)."""
@@ -141,6 +142,7 @@ def _runs(
     fault: tuple[float, float] | None,
     onset: float,
     profile_seed: int,
+    replay: dict[str, Any] | None = None,
 ) -> list[Residual]:
     """Simulate one batch and return the residuals as the model would compute them offline."""
     if fault is None:
@@ -157,7 +159,10 @@ def _runs(
         )
     est = ResidualEstimator.from_preset_table(model.estimator)
     batch = simulate(plant, scen, seeds=list(seeds), days=list(days), model=model, estimator=est)
-    return batch.residuals(model, est)
+    if not replay:
+        return batch.residuals(model, est)
+    again = dataclasses.replace(est, **replay)
+    return [compute_residual(batch.run(i), preset=model, estimator=again) for i in range(len(batch))]
 
 
 def _calibrate(residuals: list[Residual], detector: str, target: float) -> Calibration | str:
@@ -205,13 +210,17 @@ def run_study(
     StudyResult
     """
     say = progress or (lambda _m: None)
+
+    def runs(*args: Any) -> list[Residual]:
+        return _runs(*args, replay=design.replay)  # type: ignore[misc]  # the positional ones stop before replay
+
     out = StudyResult(design=design.to_dict(), plant=plant.name)
     for label, model in models.items():
         say(f"{label}: calibration runs")
         cal_res = [
             r
             for p in design.calibration_profiles
-            for r in _runs(
+            for r in runs(
                 plant,
                 model,
                 p,
@@ -240,7 +249,7 @@ def run_study(
         faulty: dict[tuple, dict[str, list[Residual]]] = {}
         for p in design.evaluation_profiles:
             say(f"{label}: healthy and faulty runs, {p}")
-            healthy[p] = _runs(
+            healthy[p] = runs(
                 plant,
                 model,
                 p,
@@ -253,14 +262,14 @@ def run_study(
             )
             for f in design.faults:
                 days = [design.evaluation_days[i % len(design.evaluation_days)] for i in range(design.faulty_runs)]
-                faulty.setdefault(f, {})[p] = _runs(
+                faulty.setdefault(f, {})[p] = runs(
                     plant, model, p, days, _seeds(f"f{f}{p}", design.faulty_runs), design.fault_s, f, design.onset_s, 3
                 )
         grid = {}
         for p in design.evaluation_profiles:
             for ct0 in design.smallest_grid:
                 days = [design.evaluation_days[i % len(design.evaluation_days)] for i in range(design.smallest_runs)]
-                grid[(p, ct0)] = _runs(
+                grid[(p, ct0)] = runs(
                     plant,
                     model,
                     p,
@@ -282,11 +291,11 @@ def run_study(
         )
         days = list(design.evaluation_days[: design.drift_runs])
         drift = {
-            p: _runs(warm, model, p, days, _seeds("d" + p, len(days)), design.drift_s, None, 0.0, 5)
+            p: runs(warm, model, p, days, _seeds("d" + p, len(days)), design.drift_s, None, 0.0, 5)
             for p in design.drift_profiles
         }
         slow = {
-            p: _runs(
+            p: runs(
                 plant,
                 model,
                 p,
@@ -306,6 +315,7 @@ def run_study(
                 continue
             entry["detectors"][name] = {
                 "mu": cal.mu,
+                "tail_fit": cal.expected.get("fit"),
                 "false_alarms": _false_alarms(cal, healthy),
                 "detection": {
                     f"{ct0:g}@{a:g}": _detection(cal, faulty[(ct0, a)], ct0, a, design.onset_s)

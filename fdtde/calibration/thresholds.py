@@ -15,6 +15,10 @@ from fdtde._util.errors import CalibrationError
 if TYPE_CHECKING:  # pragma: no cover
     from fdtde.calibration.result import CalibrationSettings
 
+#: the pot method refuses a tail fit heavier than this GPD shape (above 0.5 the tail's variance is
+#: infinite; measured: every calibration of reports/robustness on the bench plant has at most 0.40,
+#: those the held-out bench variant refuses 0.78-1.35, with levels 5-48x beyond every healthy value)
+MAX_GPD_SHAPE = 0.5
 #: the pot method needs at least this many window maxima above its quantile level
 MIN_EXCEEDANCES = 30
 
@@ -209,6 +213,18 @@ def threshold_from_maxima(
                 f"needs about {need_h:.2f} h (windows of {window_s:g} s): add "
                 f"{max(0.0, need_h - healthy_s / 3600.0):.2f} h of healthy logs"
             ) from None
+        shape = fit.get("gpd_shape")
+        if shape is not None and shape > MAX_GPD_SHAPE:
+            # a tail this heavy (infinite variance) is a mixture: rare healthy events far above the rest,
+            # which the fit extrapolates without bound; its level is no false-alarm rate
+            top = float(np.max(wmax))
+            raise CalibrationError(
+                f"pot: the healthy window maxima have a heavy tail (GPD shape {shape:.2f} > {MAX_GPD_SHAPE:g}: rare "
+                f"events far above the rest); the level for {s.target_far_per_hour:g} false alarms per hour, "
+                f"{margin * level:.4g}, lies {margin * level / top:.3g}x beyond the largest healthy value "
+                f"{top:.4g} and is not trusted: find the events (fdtde residual), take another detector "
+                "(--detector auto) or --method max-margin"
+            )
         mu = margin * level
         expected.update(
             far_per_hour=s.target_far_per_hour,

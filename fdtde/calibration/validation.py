@@ -25,9 +25,10 @@ from fdtde.detect.records import HealthyRecords
 if TYPE_CHECKING:  # pragma: no cover
     from fdtde.calibration.result import Calibration
 
-#: ``auto``'s candidates, most sensitive first (measured on the bench-grade plant,
-#: reports/robustness: the smallest leak each catches within 5 s)
-AUTO_ORDER = ("cusum-normalized", "leakage", "threshold-normalized", "threshold", "cusum")
+#: ``auto``'s candidates, most sensitive first (measured on the bench-grade plant and on the held-out
+#: bench variant, reports/robustness: the smallest leak each catches within 5 s, and which of them stay
+#: quiet on days and profiles the calibration lacked; cusum-leak first: docs/detection.md)
+AUTO_ORDER = ("cusum-leak", "cusum-normalized", "leakage", "threshold-normalized", "threshold", "cusum")
 #: a held-out record whose alarm count would happen by chance less often than this, at the requested
 #: rate, fails it (a one-sided Poisson test)
 CONSISTENT = 0.05
@@ -318,18 +319,32 @@ def select_detector(
             vals,
             (f"{candidates[0]}: the most sensitive; NOT cross-validated (one {what} group: give more, or --group)"),
         )
+    from fdtde._util.errors import CalibrationError
+
+    refused: dict[str, str] = {}
+
+    def usable(d: str) -> bool:  # its calibration on all the logs is not refused (e.g. a heavy pot tail)
+        try:
+            fit(HealthyRecords(list(records)), d)
+        except CalibrationError as exc:
+            refused[d] = exc.message
+            return False
+        return True
+
     for d, v in zip(candidates, vals):
-        if v.meets(target_per_hour):
-            skipped = [c for c in candidates[: candidates.index(d)]]
+        if v.meets(target_per_hour) and usable(d):
+            skipped = [c for c in candidates[: candidates.index(d)] if c not in refused]
             return (
                 d,
                 vals,
                 (
                     f"{d}: the most sensitive detector with {rate} on held-out {what} groups ({v.line()})"
                     + (f"; more sensitive ones alarmed: {', '.join(skipped)}" if skipped else "")
+                    + "".join(f"; {c} refused: {m}" for c, m in refused.items())
                 ),
             )
-    best = min(zip(candidates, vals), key=lambda dv: (dv[1].alarms_per_hour, candidates.index(dv[0])))
+    left = [(c, v) for c, v in zip(candidates, vals) if c not in refused]
+    best = min(left or list(zip(candidates, vals)), key=lambda dv: (dv[1].alarms_per_hour, candidates.index(dv[0])))
     return (
         best[0],
         vals,

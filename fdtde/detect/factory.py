@@ -9,6 +9,7 @@ from fdtde.detect.base import Detector
 from fdtde.detect.cusum import CusumDetector
 from fdtde.detect.leakage import LeakageDetector
 from fdtde.detect.normalized import NormalizedCusumDetector, NormalizedThresholdDetector
+from fdtde.detect.signature import LeakCusumDetector
 from fdtde.detect.threshold import ThresholdDetector
 
 DETECTORS: dict[str, type[Detector]] = {
@@ -17,6 +18,7 @@ DETECTORS: dict[str, type[Detector]] = {
     "leakage": LeakageDetector,
     "threshold-normalized": NormalizedThresholdDetector,
     "cusum-normalized": NormalizedCusumDetector,
+    "cusum-leak": LeakCusumDetector,
 }
 
 

@@ -22,7 +22,17 @@ from fdtde.detect.records import HealthyRecords
 from fdtde.estimation.residual import SETTLE_S, Residual
 
 
-class _Normalizing(Detector):
+class NormalizingDetector(Detector):
+    """Base of the detectors on the operating-point-normalized residual ``z`` (module docstring).
+
+    Parameters
+    ----------
+    smooth_s : float
+        Causal moving average on ``δ̂ − m(x)`` [s].
+    model : dict, optional
+        A fitted :class:`OperatingPointModel` (``to_dict``), as a calibration file records it.
+    """
+
     def __init__(self, *, smooth_s: float = 0.05, model: dict[str, Any] | None = None) -> None:
         if not smooth_s >= 0:
             raise UsageError(f"{self.name}: smooth_s must be >= 0, got {smooth_s}")
@@ -59,7 +69,7 @@ class _Normalizing(Detector):
         return {"smooth_s": self.smooth_s, "model": None if self.model is None else self.model.to_dict()}
 
 
-class NormalizedThresholdDetector(_Normalizing):
+class NormalizedThresholdDetector(NormalizingDetector):
     """Statistic ``|z|``: the paper's threshold test on the operating-point-normalized residual.
 
     Parameters
@@ -88,7 +98,7 @@ class NormalizedThresholdDetector(_Normalizing):
         return Score(statistic=np.abs(self.normalized(res, state)))
 
 
-class NormalizedCusumDetector(_Normalizing):
+class NormalizedCusumDetector(NormalizingDetector):
     """CUSUM of ``|z| − ν`` with ``ν`` the healthy ``quantile`` of ``|z|``.
 
     Parameters

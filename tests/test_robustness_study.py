@@ -1,0 +1,31 @@
+"""The robustness study's runs: in-loop residuals, or replayed offline with other estimator settings.
+
+Ground truth: fdtde's own offline replay of the same simulated log (``compute_residual``), which a
+bench's log gets; the in-loop residual is the replay with the loop's settings, bit for bit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from fdtde.analysis.robustness import _runs
+from fdtde.estimation.lumped_tde import ResidualEstimator
+from fdtde.estimation.residual import compute_residual
+from fdtde.model.presets import load_preset
+from fdtde.sim.scenarios import make_scenario
+from fdtde.sim.simulate import simulate
+
+
+def test_replayed_residuals_are_the_offline_replay_of_the_log():
+    bench = load_preset("bench")
+    loop = _runs(bench, bench, "multisine", [0], [7], 10.0, None, 0.0, 1)
+    again = _runs(bench, bench, "multisine", [0], [7], 10.0, None, 0.0, 1, replay={"damping_tc": 30.0})
+    est = ResidualEstimator.from_preset_table(bench.estimator)
+    scen = make_scenario("healthy", duration_s=10.0, profile="multisine", profile_seed=1)
+    run = simulate(bench, scen, seeds=[7], days=[0], model=bench, estimator=est).run(0)
+    np.testing.assert_array_equal(loop[0].delta_hat, compute_residual(run, preset=bench, estimator=est).delta_hat)
+    damped = compute_residual(run, preset=bench, estimator=dataclasses.replace(est, damping_tc=30.0))
+    np.testing.assert_array_equal(again[0].delta_hat, damped.delta_hat)
+    assert again[0].estimator.damping_tc == 30.0 and not np.array_equal(again[0].delta_hat, loop[0].delta_hat)
