@@ -149,6 +149,48 @@ def test_the_windowed_scan_equals_a_least_squares_fit_of_each_window(bench_cal):
         assert score[end] == pytest.approx(best, rel=1e-6, abs=1e-6)
 
 
+def test_the_scan_fits_a_signature_with_a_free_nuisance(bench_cal):
+    """The external leak's second column (its chamber level): the scan's closed form against least squares."""
+    bench = load_preset("bench")
+    run = _run(bench, [FaultSpec("external-leakage", 3e-9)], profile="multisine")
+    res = equation_residuals(run, bench.plant)
+    base, n = slice(300, 1100), 200
+    sl = slice(1100, res.time.size)
+    sigs = signatures(res, bench.plant)
+    assert sigs["external-leakage"].shape[2] == 2
+    y, cols, c_sum = whiten(res, bench.plant, base, sl, sigs)
+    one = {"external-leakage": cols["external-leakage"]}
+    score = scan(y, one, c_sum, n, {"external-leakage": (-np.inf, np.inf)})
+    for end in (250, 900, 1500):
+        w = slice(end - n + 1, end + 1)
+        S = np.concatenate([one["external-leakage"][w, j, :] for j in range(y.shape[1])], axis=0)
+        yy = y[w].T.ravel()
+        theta, *_ = np.linalg.lstsq(S, yy, rcond=None)
+        e = yy - S @ theta
+        glr = float(yy @ yy - e @ e) - 2 * np.log(max(n * c_sum, 2.0))
+        assert score[end] == pytest.approx(glr, rel=1e-6, abs=1e-6)
+
+
+@pytest.mark.parametrize("bias", [5e5, -5e5])
+def test_a_pressure_sensor_bias_is_seen_in_the_chamber_level_and_named(bench_cal, bias):
+    """A P1 bias moves P1 + P2 by exactly the bias; nothing else in the log moves (ground truth: the injected bias).
+
+    Before the chamber-level equation the bank never saw 0.3 MPa (0 of 100 report runs; the rate
+    equation cannot see a constant), and cusum-leak rejects offsets by design.
+    """
+    bench = load_preset("bench")
+    healthy = equation_residuals(_run(bench, [], profile="multisine"), bench.plant)
+    run = _run(bench, [FaultSpec("pressure-sensor-bias", bias)], profile="multisine")
+    res = equation_residuals(run, bench.plant)
+    t, lev = res.time, res.r[:, 3]
+    before, after = lev[(t > 2) & (t < 6)], lev[t > 7]
+    assert np.std(healthy.r[healthy.time > 2, 3]) < 20e3  # the lands hold P1 + P2 at P_s within 20 kPa
+    assert np.mean(after) - np.mean(before) == pytest.approx(bias, rel=0.02)
+    d = bench_cal.diagnose(run)
+    assert d.diagnosis == "pressure-sensor-bias", d.to_dict()
+    assert d.candidates[0].size == pytest.approx(bias, rel=0.15)
+
+
 def test_the_bank_does_not_judge_rest_or_a_saturated_valve(bench_cal):
     """A healthy trapezoid holds still between ramps: static friction and the spool overlap hold any P_L and
     small command there, which the model cannot say (it scored ~1200 before rest was left out)."""

@@ -53,6 +53,9 @@ if TYPE_CHECKING:  # pragma: no cover
     from fdtde.detect.detection import Detection
     import pandas as pd
 
+#: the chamber-level equation's column: it detects, it does not isolate (fit_bank)
+LEVEL = EQUATIONS.index("chamber_level")
+
 PHYSICAL = {
     "internal-leakage": (0.0, np.inf),
     "external-leakage": (0.0, np.inf),
@@ -320,6 +323,12 @@ def fit_bank(
         Per hypothesis ``fault, size, size_ci95, unit, score, explained, physical``, best first.
     """
     yw, colw, c_sum = whiten(res, plant, base, win, sigs, settings)
+    # the chamber level detects (bank_scores) but does not isolate: it moves by megapascals under a
+    # supply drop or a leak to tank, and its weight would drown the equations that tell those two apart
+    # (a 0.4 supply drop then scored within 0.5 % of a leak); the bias is named by the others
+    yw[:, LEVEL] = 0.0
+    for cw in colw.values():
+        cw[:, LEVEL, :] = 0.0
     y = yw.T.ravel()
     n_eff = c_sum * (win.stop - win.start)
     ssr0 = float(y @ y)
@@ -683,9 +692,10 @@ def covered(
 
     Returns
     -------
-    ndarray, shape (n, 3)
+    ndarray, shape (n, 4)
         Per equation (:data:`~fdtde.diagnosis.equations.EQUATIONS`): 1.0 where judged, else 0.0.
-        The mechanics need only the motion; the hydraulics and chamber rate the valve in range too.
+        The mechanics need only the motion; the hydraulics and the chamber equations the valve in
+        range too (at a hold the overlap closes the lands and the chambers drift towards each other).
     """
     vb = res.v[base]
     lo, hi = float(vb.min()), float(vb.max())
@@ -696,7 +706,7 @@ def covered(
     )
     motion = (v >= lo - m) & (v <= hi + m) & (np.abs(v) >= V_HOLD)
     # the mechanics do not involve the valve: a saturated command still says what the friction does
-    return np.column_stack([motion, motion & valve, motion & valve]).astype(float)
+    return np.column_stack([motion, motion & valve, motion & valve, motion & valve]).astype(float)
 
 
 def bank_healthy_max(

@@ -54,9 +54,9 @@ def scan(
     ----------
     y : ndarray, shape (T, E)
         Whitened residual change per equation.
-    cols : dict of str to ndarray, shape (T, E, 1)
-        Whitened signature of each hypothesis (one column: its size; every fault of
-        :mod:`fdtde.diagnosis.equations` has one).
+    cols : dict of str to ndarray, shape (T, E, k)
+        Whitened signature of each hypothesis: its size, and for ``k = 2`` a free nuisance column
+        (the external leak's chamber level), both fitted per window.
     n_eff_per_sample : float
         Effective samples per time sample (AR(1)-corrected, summed over the equations).
     window : int
@@ -86,9 +86,9 @@ def scan(
     if not np.any(active):
         return best
     for name, S in cols.items():
-        if S.shape[2] != 1:
-            raise ValueError(f"{name}: the scan takes one-column signatures (the size), got {S.shape[2]}")
-        if not np.any(S):
+        if S.shape[2] > 2:
+            raise ValueError(f"{name}: the scan takes one or two signature columns (size, a nuisance), got {S.shape[2]}")
+        if not np.any(S[:, :, 0]):
             continue
         s1 = S[:, :, 0] * judged
         G = np.einsum("te,te->t", active, _window_sums(s1 * s1, window))
@@ -96,9 +96,21 @@ def scan(
         seen = G > 0
         theta0 = np.where(seen, b / np.where(seen, G, 1.0), 0.0)
         glr = theta0 * b
+        k: int | np.ndarray = 1
+        if S.shape[2] == 2 and np.any(S[:, :, 1]):  # a free nuisance beside the size: b·G⁻¹·b in closed form
+            s2 = S[:, :, 1] * judged
+            G12 = np.einsum("te,te->t", active, _window_sums(s1 * s2, window))
+            G22 = np.einsum("te,te->t", active, _window_sums(s2 * s2, window))
+            b2 = np.einsum("te,te->t", active, _window_sums(s2 * y, window))
+            det = G * G22 - G12 * G12
+            two = seen & (G22 > 0) & (det > 1e-12 * np.maximum(G * G22, 1e-300))
+            safe = np.where(two, det, 1.0)
+            t0 = np.where(two, (G22 * b - G12 * b2) / safe, theta0)
+            t1 = np.where(two, (G * b2 - G12 * b) / safe, 0.0)
+            theta0, glr, k = t0, np.where(two, t0 * b + t1 * b2, glr), np.where(two, 2, 1)
         lo, hi = physical[name]
         ok = (theta0 > lo) & (theta0 < hi)
-        score = np.where(ok & seen, glr - pen, -np.inf)
+        score = np.where(ok & seen, glr - k * pen, -np.inf)
         best = np.maximum(best, score)
     return best
 

@@ -1,7 +1,7 @@
-"""Three residual equations of a log, and the signature each fault leaves in them.
+"""Four residual equations of a log, and the signature each fault leaves in them.
 
 With the logged ``y, P1, P2, u`` and the model (a preset), offline and at zero phase
-(Savitzky–Golay derivatives over ``SG_S``), three residuals are computed per sample:
+(Savitzky–Golay derivatives over ``SG_S``), four residuals are computed per sample:
 
 * **mechanics** ``r_m = ÿ − g_a·P_L + b·ẏ`` with ``b = g_b + k_f + f_c`` [m/s²];
 * **hydraulics** ``r_h = Ṗ_L + h_b·P_L + h_c·ẏ − h_a·√(P_s − P_L·sign u_e)·u_e`` [Pa/s], ``u_e`` the
@@ -11,27 +11,36 @@ With the logged ``y, P1, P2, u`` and the model (a preset), offline and at zero p
   ``P1 + P2 = P_s``). The piston flow and an internal leak cancel in it; a leak to tank, the supply
   and the lands' own flows do not. (Eq. 6's logs have no such equation: their P1, P2 are
   ``(P_s ± P_L)/2``.) It is a small difference of two large land flows, so its model error is taken
-  as :data:`LAND_ERROR` of their magnitudes, per sample.
+  as :data:`LAND_ERROR` of their magnitudes, per sample;
+* **chamber level** ``r_l = P1 + P2 − P_s`` [Pa]: a symmetric valve's lands hold the chamber sum at
+  the supply (tank at 0) whatever the motion — measured on the bench, 7 kPa of spread in motion, and
+  a valve gain loss, an internal leak, friction or a position drift move it by < 4 kPa. A
+  pressure-sensor bias moves it by exactly the bias, a supply drop by ``−P_s·f``, a leak to tank pulls
+  it down by megapascals (nonlinearly in its size: a free level of its own in its signature). The
+  rate equation above cannot see a constant bias; this one sees 0.3 MPa at 40 healthy spreads. The
+  bank *detects* with it (:mod:`fdtde.diagnosis.bank_scan`) but leaves it out of the isolation fit
+  (:func:`fdtde.diagnosis.bank.fit_bank`: its weight would drown what tells a supply drop from a leak
+  to tank). Left out (all zero) where the level has no such anchor: eq. (6)'s logs and a pump
+  circuit, whose low side sits at its charge pressure.
 
 A fault of size θ changes them by ``θ·s(x)``, its *signature* (first order in θ; the columns of
 :func:`signatures`, one row per equation):
 
-=========================  =========  ================================  ======================
-fault (size)               mechanics  hydraulics                        chamber rate
-=========================  =========  ================================  ======================
-internal-leakage (C_t)     —          −h_d·√|P_L|·sign P_L              —
-external-leakage (C_e)     —          −(h_d/2)·√P1                      −(h_d/2)·√P1
-valve-gain-loss (f)        —          −h_a·√(P_s − P_L·sgn u)·u         −(q̇1 + q̇2)
-supply-pressure-drop (f)   —          −h_a·u·P_s/(2√(P_s − P_L·sgn u))  −P_s·∂(q̇1 + q̇2)/∂P_s
-friction-increase (k − 1)  −b·ẏ       —                                 —
-pressure-sensor-bias (b)   −g_a       +h_b                              −∂q̇1/∂P1
-position-sensor-drift (r)  +b         +h_c                              —
-=========================  =========  ================================  ======================
+=========================  =========  ================================  ======================  =============
+fault (size)               mechanics  hydraulics                        chamber rate            chamber level
+=========================  =========  ================================  ======================  =============
+internal-leakage (C_t)     —          −h_d·√|P_L|·sign P_L              —                       —
+external-leakage (C_e)     —          −(h_d/2)·√P1                      −(h_d/2)·√P1            free
+valve-gain-loss (f)        —          −h_a·√(P_s − P_L·sgn u)·u         −(q̇1 + q̇2)             —
+supply-pressure-drop (f)   —          −h_a·u·P_s/(2√(P_s − P_L·sgn u))  −P_s·∂(q̇1 + q̇2)/∂P_s   −P_s
+friction-increase (k − 1)  −b·ẏ       —                                 —                       —
+pressure-sensor-bias (b)   −g_a       +h_b                              −∂q̇1/∂P1                +1
+position-sensor-drift (r)  +b         +h_c                              —                       —
+=========================  =========  ================================  ======================  =============
 
-The chamber-sum level ``P1 + P2`` is not an equation: it is a state, not algebraic in a fault (a leak
-to tank pulls it down over seconds), but where it settles sizes a supply drop
-(:mod:`fdtde.diagnosis.bank`). The bank fits each column to the change of the residuals after an
-alarm.
+("free": the external leak's level is a second, nuisance column of its signature, fitted beside its
+size.) Where the level settles also sizes a supply drop (:mod:`fdtde.diagnosis.bank`). The bank fits
+each column to the change of the residuals after an alarm.
 """
 
 from __future__ import annotations
@@ -55,7 +64,13 @@ SG_S = 0.1
 LAND_ERROR = 0.01
 #: the same for the mechanics and hydraulics: a share of the magnitude of their model terms
 TERM_ERROR = 0.02
-EQUATIONS = ("mechanics", "hydraulics", "chamber_rate")
+#: the chamber level's model error, a share of the supply pressure: the lands hold P1 + P2 at P_s only
+#: to first order (compressibility in transients; a supply drop's or a leak's level not quite linear).
+#: Measured on the bench (6 runs a fault): at 0.3 % a 0.5 MPa P1 bias is named in 12 of 12 (0.3 MPa:
+#: 4 of 6), with a supply drop and external leak still named; at 1 % half the 0.5 MPa biases go unseen;
+#: at 0 the level's 7 kPa healthy spread outweighs every other equation and a supply drop is unknown
+LEVEL_ERROR = 0.003
+EQUATIONS = ("mechanics", "hydraulics", "chamber_rate", "chamber_level")
 
 
 @dataclass(frozen=True)
@@ -66,11 +81,11 @@ class EquationResiduals:
     ----------
     time : ndarray, shape (T,)
     r : ndarray, shape (T, 4)
-        ``r_m, r_h, r_s`` (:data:`EQUATIONS`).
+        ``r_m, r_h, r_r, r_l`` (:data:`EQUATIONS`).
     v, a, p_l, p1, u_e, sq, p2 : ndarray, shape (T,)
         Velocity, acceleration, load pressure, chamber-1 pressure, effective command,
         ``√(P_s − P_L·sign u_e)`` and chamber-2 pressure.
-    model_error : ndarray, shape (T, 3)
+    model_error : ndarray, shape (T, 4)
         Per-sample model-error scale of each equation (added to the healthy spread when whitening).
     """
 
@@ -97,7 +112,7 @@ def residual_equations(
     command_delay: int = 0,
     chambers: bool = True,
 ) -> EquationResiduals:
-    """The three residuals of the module docstring.
+    """The four residuals of the module docstring.
 
     Parameters
     ----------
@@ -109,7 +124,7 @@ def residual_equations(
         Periods between the logged command and the valve.
     chambers : bool
         The chamber pressures are measured states. False for a log of eq. (6), whose ``P1, P2``
-        are ``(P_s ± P_L)/2``: its chamber-rate residual is then left out (all zero).
+        are ``(P_s ± P_L)/2``: its chamber-rate and chamber-level residuals are then left out (all zero).
 
     Returns
     -------
@@ -136,18 +151,21 @@ def residual_equations(
     p1f, p2f = savgol_filter(p1, win, 1), savgol_filter(p2, win, 1)
     land = lands(p1f, p2f, ue, plant)
     r_r = savgol_filter(p1 + p2, win, 2, deriv=1, delta=tau) - (land[0] + land[1])
+    r_l = p1f + p2f - plant.P_s
     if not chambers:
         r_r = np.zeros_like(r_r)
+        r_l = np.zeros_like(r_l)
     err = np.column_stack(
         [
             TERM_ERROR * (np.abs(plant.g_a * plf) + np.abs(b * v)),
             TERM_ERROR * (np.abs(plant.h_b * plf) + np.abs(plant.h_c * v) + np.abs(plant.h_a * sq * ue)),
             LAND_ERROR * (np.abs(land[0]) + np.abs(land[1])) * chambers,
+            np.full_like(r_l, LEVEL_ERROR * plant.P_s * chambers),
         ]
     )
     return EquationResiduals(
         time=np.asarray(time, float),
-        r=np.column_stack([r_m, r_h, r_r]),
+        r=np.column_stack([r_m, r_h, r_r, r_l]),
         v=v,
         a=a,
         p_l=plf,
@@ -190,7 +208,7 @@ def lands(p1: np.ndarray, p2: np.ndarray, ue: np.ndarray, plant: EhaParams, p_s:
 
 
 def equation_residuals(run: Run, plant: EhaParams, *, command_delay: int = 0) -> EquationResiduals:
-    """:func:`residual_equations` of a log (its chamber-rate residual left out for a log of eq. 6).
+    """:func:`residual_equations` of a log (its chamber equations left out for a log of eq. 6 or a pump).
 
     Parameters
     ----------
@@ -214,6 +232,6 @@ def equation_residuals(run: Run, plant: EhaParams, *, command_delay: int = 0) ->
         plant,
         command_delay=command_delay,
         # a pump circuit's low-pressure side is held by its charge circuit, not by a valve's lands:
-        # the chamber-sum equation is left out, as for a log of eq. (6)
+        # the chamber-sum equations are left out, as for a log of eq. (6)
         chambers=run.metadata.get("plant_kind") != "eq6" and not plant.pump,
     )

@@ -1,6 +1,6 @@
 """Which faults the logged sensors (y, P1, P2, u) can tell apart: structurally, and on a given log.
 
-**Structural** (from the model's structure alone): each fault enters a set of the three residual
+**Structural** (from the model's structure alone): each fault enters a set of the four residual
 equations of :mod:`fdtde.diagnosis.equations` (its column of the fault signature matrix). A fault
 entering none is not detectable; two faults with different sets are structurally isolable; two
 with the same set can only be told apart by the *shape* of their signatures over time, which
@@ -33,14 +33,14 @@ if TYPE_CHECKING:  # pragma: no cover
 #: the fault signature matrix: equations each fault enters (docs/diagnosis.md)
 FSM: dict[str, tuple[str, ...]] = {
     "internal-leakage": ("hydraulics",),
-    "external-leakage": ("hydraulics", "chamber_rate"),
+    "external-leakage": ("hydraulics", "chamber_rate", "chamber_level"),
     "valve-gain-loss": ("hydraulics",),
-    "supply-pressure-drop": ("hydraulics", "chamber_rate"),
+    "supply-pressure-drop": ("hydraulics", "chamber_rate", "chamber_level"),
     "friction-increase": ("mechanics",),
-    "pressure-sensor-bias": ("mechanics", "hydraulics", "chamber_rate"),
+    "pressure-sensor-bias": ("mechanics", "hydraulics", "chamber_rate", "chamber_level"),
     "position-sensor-drift": ("mechanics", "hydraulics"),
 }
-#: on eq. (6) P1 + P2 is P_s by construction: there is no chamber-rate equation
+#: on eq. (6) P1 + P2 is P_s by construction: there are no chamber equations
 ALIKE = 0.99
 
 
@@ -57,7 +57,7 @@ def structural(two_chambers: bool = True) -> dict[str, Any]:
     dict
         ``matrix`` (fault → equations), ``pairs`` (``[a, b, verdict]``), ``equations``.
     """
-    fsm = {f: tuple(e for e in eqs if two_chambers or e != "chamber_rate") for f, eqs in FSM.items()}
+    fsm = {f: tuple(e for e in eqs if two_chambers or not e.startswith("chamber")) for f, eqs in FSM.items()}
     pairs = []
     for a, b in combinations(ALL, 2):
         sa, sb = set(fsm[a]), set(fsm[b])
