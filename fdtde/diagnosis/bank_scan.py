@@ -87,7 +87,7 @@ def scan(
         return best
     for name, S in cols.items():
         if S.shape[2] > 2:
-            raise ValueError(f"{name}: the scan takes one or two signature columns (size, a nuisance), got {S.shape[2]}")
+            raise ValueError(f"{name}: the scan takes one or two signature columns (size, nuisance), got {S.shape[2]}")
         if not np.any(S[:, :, 0]):
             continue
         s1 = S[:, :, 0] * judged
