@@ -63,9 +63,9 @@ def signatures(res: EquationResiduals, plant: EhaParams, *, damping: float | Non
         "internal-leakage": col(z, -h_d * np.sqrt(np.abs(res.p_l)) * np.sign(res.p_l), z)[:, :, None],
         "external-leakage": np.stack([ext, col(z, z, z, plant.P_s * level)], axis=2),  # level in units of P_s
         "valve-gain-loss": col(z, -plant.h_a * res.sq * res.u_e, -(q1 + q2))[:, :, None],
-        "supply-pressure-drop": col(
-            z, -plant.h_a * res.u_e * plant.P_s / (2.0 * res.sq), d_supply, -plant.P_s * level
-        )[:, :, None],
+        "supply-pressure-drop": col(z, -plant.h_a * res.u_e * plant.P_s / (2.0 * res.sq), d_supply, -plant.P_s * level)[
+            :, :, None
+        ],
         "friction-increase": col(-b * res.v, z, z)[:, :, None],
         "pressure-sensor-bias": col(-plant.g_a * one, plant.h_b * one, d_bias, level)[:, :, None],
         "position-sensor-drift": col(b * one, plant.h_c * one, z)[:, :, None],
