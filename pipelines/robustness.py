@@ -124,13 +124,13 @@ def write_readme(out: Path, doc: dict, ident, elapsed: float) -> None:
             "",
             "| detector | μ | healthy hours (runs) | false alarms | per hour | outside envelope | "
             f"C_t0 {d['faults'][0][0]:g}, α {d['faults'][0][1]:g}: detected (runs) | median delay [s] | "
-            f"Ĉ_t within 30 % at +5 s | C_t0 {d['faults'][1][0]:g}, α {d['faults'][1][1]:g}: "
-            "within 10 s (runs) |",
-            "|---|---|---|---|---|---|---|---|---|---|",
+            f"Ĉ_t within 30 % at +5 s | onset estimated within 0.5 s (median error [s]) | "
+            f"C_t0 {d['faults'][1][0]:g}, α {d['faults'][1][1]:g}: within 10 s (runs) |",
+            "|---|---|---|---|---|---|---|---|---|---|---|",
         ]
         for name, e in m["detectors"].items():
             if "refused" in e:
-                lines.append(f"| {name} | refused: {e['refused']} | | | | | | | | |")
+                lines.append(f"| {name} | refused: {e['refused']} | | | | | | | | | |")
                 continue
             fa = e["false_alarms"]
             k1, k2 = (f"{c:g}@{a:g}" for c, a in d["faults"])
@@ -140,7 +140,12 @@ def write_readme(out: Path, doc: dict, ident, elapsed: float) -> None:
                 f"| {name} | {e['mu']:.4g} | {fa['hours']:.1f} ({runs_h}) | {fa['alarms']:g} | "
                 f"{fa['per_hour']:.3g} | {fa['alarms_outside_envelope']:g} | {a['rate']:.0%} ({a['runs']}) | "
                 f"{_fmt(a['median_delay_s'])} | {_fmt(a['size_within_30pct'], '.0%')} | "
-                f"{b['within_10s']:.0%} ({b['runs']}) |"
+                + (
+                    f"{a['change_time_within_0_5s']:.0%} ({a['change_time_error_s']:.2f}) | "
+                    if a.get("change_time_error_s") is not None
+                    else "— | "
+                )
+                + f"{b['within_10s']:.0%} ({b['runs']}) |"
             )
         lines += [
             "",
@@ -188,6 +193,9 @@ def write_readme(out: Path, doc: dict, ident, elapsed: float) -> None:
         "none counted as a leak outside the envelope; 2.5e-8 at α = 8 detected in ≥ 95 % with median "
         "delay ≤ 1 s; 5e-8 at α = 0.5 in ≥ 95 % within 10 s; Ĉ_t within 30 % of the truth 5 s after "
         "onset; the identified model not worse than the nominal one.",
+        "* The onset estimate is a CUSUM's change time (`change_time_s` of `fdtde detect --json`): the last "
+        "time before the first alarm its statistic sat at zero; share within 0.5 s of the true onset, over "
+        "the runs whose first alarm is the leak's (— for the detectors without a reset).",
         "* Ĉ_t is the leakage estimator's (beside another detector, its bias fitted at calibration); "
         "the truth it is compared with is C_t(t) = C_t0·(1 − e^{−α·5 s}).",
         "* `threshold` and `cusum` are the paper's statistics on |δ̂|; the `-normalized` ones work on "

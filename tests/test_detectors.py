@@ -67,6 +67,11 @@ def test_a_healthy_run_is_quiet_and_a_5e8_leak_alarms(fitted, records):
     assert not quiet.alarm, (det.name, quiet.peak_over_mu)
     leak = evaluate(records["leak"], det, cal.mu, settle_s=cal.settle_s, onset_s=6.0)
     assert leak.alarm and leak.alarms_before_onset == 0
+    if det.resets_at is None:
+        assert leak.change_time_s is None and quiet.change_time_s is None
+    else:  # Page's change time: before the first alarm, within 0.5 s of the true onset (6 s)
+        assert quiet.change_time_s is None
+        assert leak.change_time_s <= leak.first_alarm_s and abs(leak.change_time_s - 6.0) <= 0.5, leak.change_time_s
     assert leak.detection_delay_s is not None and leak.detection_delay_s < 2.0, (det.name, leak.detection_delay_s)
 
 

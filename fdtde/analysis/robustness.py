@@ -377,7 +377,7 @@ def _detection(
     cal: Calibration, runs_by_profile: dict[str, list[Residual]], ct0: float, alpha: float, onset: float
 ) -> dict[str, Any]:
     per = {}
-    all_delays, all_err, n_all, det_all = [], [], 0, 0
+    all_delays, all_err, all_onset, n_all, det_all = [], [], [], 0, 0
     for p, runs in runs_by_profile.items():
         delays, errs, before = [], [], 0
         for r in runs:
@@ -387,6 +387,8 @@ def _detection(
             t_first = t_first[t_first >= onset]
             if t_first.size:
                 delays.append(float(t_first[0] - onset))
+            if d.change_time_s is not None and d.first_alarm_s is not None and d.first_alarm_s >= onset:
+                all_onset.append(d.change_time_s - onset)  # the estimated onset, where the first alarm is the leak's
             size = _size_at(d, onset)
             if size is not None:
                 errs.append(size / (ct0 * (1.0 - np.exp(-alpha * SIZE_AT_S))) - 1.0)
@@ -409,6 +411,8 @@ def _detection(
         "rate": det_all / n_all if n_all else float("nan"),
         "median_delay_s": float(np.median(all_delays)) if all_delays else None,
         "within_10s": sum(d <= 10.0 for d in all_delays) / n_all if n_all else float("nan"),
+        "change_time_error_s": float(np.median(np.abs(all_onset))) if all_onset else None,
+        "change_time_within_0_5s": float(np.mean(np.abs(all_onset) <= 0.5)) if all_onset else None,
         "size_within_30pct": float(np.mean(np.abs(all_err) <= 0.3)) if all_err else None,
         "per_profile": per,
     }

@@ -56,6 +56,7 @@ def run(args: argparse.Namespace) -> int:
         n_out = int(r.alarm_outside_calibration.sum())
         text = (
             f"{args.log}: ALARM, {r.alarms} event(s), first at {r.first_alarm_s:.3f} s"
+            + (f" (change began at {r.change_time_s:.3f} s)" if r.change_time_s is not None else "")
             + (f", detection delay {r.detection_delay_s:.3f} s" if r.detection_delay_s is not None else "")
             + (f", leak estimate {r.ct_hat:.3g} ± {r.ct_hat_std:.2g} m^3/(s Pa^0.5)" if r.ct_hat is not None else "")
             + (

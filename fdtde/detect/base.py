@@ -162,6 +162,9 @@ class Detector(ABC):
     """
 
     name: str = "detector"
+    #: a CUSUM's reset level: the last time before an alarm its statistic sat there estimates the
+    #: fault's onset (Page's change-time estimate); None for a statistic without one
+    resets_at: float | None = None
 
     def fit(self, healthy: "Sequence[Residual] | HealthyRecords", *, settle_s: float = SETTLE_S) -> "Detector":
         """Learn reference levels from healthy records (default: nothing to learn).

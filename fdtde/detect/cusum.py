@@ -59,6 +59,7 @@ class CusumDetector(Detector):
     """
 
     name = "cusum"
+    resets_at = 0.0
 
     def __init__(self, *, quantile: float = 0.9, nu: float | None = None) -> None:
         if not 0.0 < quantile < 1.0:

@@ -123,6 +123,10 @@ class Detection:
         The per-sample series.
     onset_s : float, optional
         Ground-truth fault onset [s] of a simulated faulty log.
+    change_time_s : float, optional
+        The fault's estimated onset [s], before the first alarm: the last time a CUSUM detector's
+        statistic sat at zero (Page's change-time estimate; its allowance ν is learned from the
+        calibration's healthy data). None without an alarm or for a detector without a reset.
     fault : dict, optional
         Ground-truth fault of the log's metadata.
     healthy_in_metadata : bool, optional
@@ -148,6 +152,7 @@ class Detection:
     size_tail: tuple | None = None
     series: DetectionSeries | None = None
     onset_s: float | None = None
+    change_time_s: float | None = None
     fault: dict[str, Any] | None = None
     healthy_in_metadata: bool | None = None
     input: str | None = None
@@ -243,6 +248,7 @@ class Detection:
             "detector": self.detector,
             "alarm": self.alarm,
             "first_alarm_s": self.first_alarm_s,
+            "change_time_s": self.change_time_s,
             "ct_hat": self.ct_hat,
             "ct_hat_std": self.ct_hat_std,
             "detection_delay_s": self.detection_delay_s,

@@ -114,6 +114,7 @@ class NormalizedCusumDetector(NormalizingDetector):
     """
 
     name = "cusum-normalized"
+    resets_at = 0.0
 
     def __init__(
         self,

@@ -77,6 +77,7 @@ class LeakCusumDetector(NormalizingDetector):
     """
 
     name = "cusum-leak"
+    resets_at = 0.0
 
     def __init__(
         self,

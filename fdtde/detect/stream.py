@@ -89,6 +89,8 @@ class DetectionStream:
         self._size_std: float | None = None
         self._tail: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._series: dict[str, list[np.ndarray]] = {}
+        self._reset_t: float | None = None  # last time at the reset level, until the first alarm
+        self._change_t: float | None = None  # frozen at the first alarm
 
     def push(self, res: Residual, score: Score | None = None) -> dict[str, np.ndarray]:
         """Process the record's next chunk.
@@ -128,6 +130,8 @@ class DetectionStream:
         for _ in range(self._events.push(t, active)):
             self._flags.append(False)
             self._pending.append(len(self._flags) - 1)
+        if self.detector.resets_at is not None and self._change_t is None and t.size:
+            self._change_time(t, z, active)
         mask = outside(res, self.envelope) if self.envelope is not None else None
         self._outside(t, mask)
         after = t >= (self.onset_s if self.onset_s is not None else self.settle_s)
@@ -154,6 +158,15 @@ class DetectionStream:
         if score.size is not None and score.size_std is not None:
             cols.update(ct_hat=score.size, ct_hat_std=score.size_std)
         return cols
+
+    def _change_time(self, t: np.ndarray, z: np.ndarray, active: np.ndarray) -> None:
+        # Page's estimate: the fault began when the statistic last sat at its reset level
+        first = int(np.argmax(active)) if active.any() else t.size
+        reset = np.flatnonzero(z[:first] <= self.detector.resets_at)
+        if reset.size:
+            self._reset_t = float(t[reset[-1]])
+        if first < t.size:
+            self._change_t = self._reset_t if self._reset_t is not None else float(t[0])
 
     def _outside(self, t: np.ndarray, mask: np.ndarray | None) -> None:
         if mask is None:  # no envelope: no alarm is outside it
@@ -228,6 +241,7 @@ class DetectionStream:
             size_tail=self._tail,
             series=series,
             onset_s=self.onset_s,
+            change_time_s=self._change_t,
             **context,
         )
 
