@@ -272,10 +272,12 @@ def false_alarm_study(runs: list[RigRun], preset: Preset, detectors: tuple[str, 
     """
     from fdtde.calibration.fitting import calibrate_runs
 
+    # the study holds its own folds out: a calibration's inner check (one more calibration per log) is
+    # not needed here, and made this study 16x slower
     rows = []
     for label, train, test in folds(runs, scheme):
         for det in detectors:
-            cal = calibrate_runs([r.run for r in train], detector=det, preset=preset)
+            cal = calibrate_runs([r.run for r in train], detector=det, preset=preset, validate=False)
             for r in test:
                 d = cal.evaluate(r.run, keep_series=False)
                 n_out = int(d.alarm_outside_calibration.sum())
@@ -333,7 +335,7 @@ def bias_study(
 
     cals = {}
     for label, train, _ in folds(runs, "level"):
-        cals[label] = calibrate_runs([r.run for r in train], detector=detector, preset=preset)
+        cals[label] = calibrate_runs([r.run for r in train], detector=detector, preset=preset, validate=False)
     rows = []
     for r in runs:
         cal = cals[f"level {r.level}"]
@@ -390,7 +392,7 @@ def residual_stats(runs: list[RigRun], preset: Preset) -> list[dict]:
     from fdtde.calibration.fitting import calibrate_runs
     from fdtde.estimation.residual import SETTLE_S, compute_residual
 
-    cal = calibrate_runs([r.run for r in runs], detector="threshold-normalized", preset=preset)
+    cal = calibrate_runs([r.run for r in runs], detector="threshold-normalized", preset=preset, validate=False)
     rows = []
     for r in runs:
         res = compute_residual(r.run, preset=preset, estimator=cal.estimator)
@@ -602,7 +604,7 @@ def simulated_leak_study(
     flow = preset.plant.k_t * preset.plant.u_max
     ct0 = share_of_flow * flow / math.sqrt(p_l)
     healthy = [simulated_twin(r, preset, folder, seed=1000 + i) for i, r in enumerate(runs)]
-    cal = calibrate_runs(healthy, detector=detector, preset=preset)
+    cal = calibrate_runs(healthy, detector=detector, preset=preset, validate=False)
     fa = [
         cal.evaluate(simulated_twin(r, preset, folder, seed=2000 + i), keep_series=False).alarms
         for i, r in enumerate(runs)
