@@ -5,7 +5,9 @@
 Calibration as in reports/robustness/ (the bench, the detector `--detector auto` picks, healthy multisine and
 pick-and-place on days 0-2, 10 min each); faults on held-out days 100-109 and noise seeds. Twice:
 with the nominal bench preset as the model, and with the preset `fdtde identify` writes from one
-60 s excitation log of the bench (as a bench engineer would, written beside the report).
+60 s excitation log of the bench (as a bench engineer would, written beside the report). Then the
+same on the held-out plant datasets/presets/bench-variant.toml (physics beyond the bench's; nothing
+tuned on it), with its own preset as the model.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+HELD_OUT = "held-out plant `bench-variant` (its own Table 1)"
 
 
 def _model_section(name: str, doc: dict) -> list[str]:
@@ -71,7 +74,9 @@ def write_readme(out: Path, docs: dict, elapsed: float) -> None:
         f"**diagnosis** `fdtde diagnose` with a {d['window_s']:g} s window (docs/diagnosis.md). "
         "**Models**: `nominal` is the bench preset (Table 1, no valve overlap), `identified` the preset "
         "`fdtde identify` wrote from one 60 s excitation log of the bench (identified.toml here; it "
-        "finds the spool's 0.1 V overlap). "
+        "finds the spool's 0.1 V overlap); the **held-out plant** is `datasets/presets/bench-variant.toml` (a "
+        "one-sample command delay, a 60 Hz spool with 1.5 % overlap, more friction, sensor bias and air; no "
+        "fdtde setting tuned on it), calibrated and judged the same way with its own preset as the model. "
         "*Indistinguishable*: `unknown` naming the true fault and a partner that the isolability "
         "analysis calls confusable — not counted as an error. *Detected* counts the detector's alarms and "
         "the bank's own (its GLR over 1 s windows, judged only where the log moves inside its healthy "
@@ -108,10 +113,15 @@ def main(argv=None) -> int:
     identified, _ = identified_preset(out)
     design = DiagnosisDesign(runs=6, healthy_runs=20, unseen_runs=10) if args.quick else DiagnosisDesign()
     docs = {}
-    for name, model in (("nominal", bench), ("identified", identified)):
-        cal = default_calibration(bench, "auto", 300.0 if args.quick else 600.0, model=model)
+    variant = load_preset("bench-variant")  # the held-out plant: no fdtde setting was tuned on it
+    for name, plant, model in (
+        ("nominal", bench, bench),
+        ("identified", bench, identified),
+        (HELD_OUT, variant, variant),
+    ):
+        cal = default_calibration(plant, "auto", 300.0 if args.quick else 600.0, model=model)
         study = run_diagnosis_study(
-            bench,
+            plant,
             cal,
             design,
             progress=lambda m, name=name: print(
