@@ -1,13 +1,13 @@
-"""CUSUM along the leak's signature: ``cusum-leak``, the detector that holds on unseen days.
+"""CUSUM along the leak's signature: ``cusum-leak``, which a wider or offset residual does not drive.
 
 ``cusum-normalized`` accumulates ``|z| − ν`` with ``z = (δ̂ − m(x)) / s(x)``
 (:mod:`fdtde.detect.operating_point`). ``|z|`` grows with *anything* that widens or shifts the
 healthy residual, and a CUSUM turns a small persistent excess into a linear climb: measured on
 a bench variant the calibration never saw (``datasets/presets/bench-variant.toml``; docs/detection.md,
-"Why the CUSUM drifted"), a day whose residual is 1.5–2× wider than the calibration days' (a
-larger pressure-sensor bias, another oil temperature, a motion profile the calibration lacked)
-has ``|z| > ν`` 20–60 % of the time instead of 10 % — a climb of thousands in a quarter hour and
-dozens of false alarms per hour, with no leak.
+"Why the CUSUM and leakage statistics drifted"), a day whose residual is 1.5–2.5× wider than the
+calibration days' (a larger pressure-sensor bias, colder oil, a motion profile the calibration
+lacked) has ``|z| > ν`` 38–75 % of the time instead of 7–14 % — a climb to 5.6e4 in 300 s and dozens
+of false alarms per hour, with no leak.
 
 An internal leak does not widen the residual: it *moves* it, in a known direction. Its flow
 ``C_t·√|P_L|·sign(P_L)`` enters δ with ``φ = −g_a·h_d·√|P_L|·sign(P_L)`` (eq. 7, Appendix A), so
@@ -21,8 +21,11 @@ records. A wider healthy residual only widens ``ζ`` around zero (no drift); a c
 the day (a sensor bias) averages out wherever ``P_L`` changes sign. What it does not reject: on a
 log whose ``P_L`` keeps one sign (a constant external load), an offset along ``−sign(P_L)`` is
 indistinguishable from a leak (the bias/leak confusion of docs/bench-logs.md) and is accumulated
-like one. Other faults are seen as far as they project on the leak's direction; naming them is
-the diagnosis bank's job (docs/diagnosis.md).
+like one (the real rig, a loaded pump: 6 false alarms in 20 runs when a load level is held out).
+Nor does it reject a change of viscous friction: in a move ``P_L`` follows the velocity, so oil
+warmer than the calibration's reads partly as a leak (its sensitivity on the held-out variant).
+Other faults are seen as far as they project on the leak's direction; naming them is the diagnosis
+bank's job (docs/diagnosis.md).
 """
 
 from __future__ import annotations
