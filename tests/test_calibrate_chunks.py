@@ -13,6 +13,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from fdtde._util.errors import CalibrationError
+
 from fdtde import api
 from fdtde._util import normal_sums
 from fdtde.detect import records as records_mod
@@ -60,8 +62,9 @@ def small_blocks(monkeypatch):
         ("threshold", "max-margin"),
         ("cusum", "quantile"),
         ("leakage", "max-margin"),
-        ("threshold-normalized", "pot"),
-        ("cusum-normalized", "max-margin"),
+        ("threshold-normalized", "max-margin"),
+        ("cusum-normalized", "pot"),
+        ("cusum-leak", "max-margin"),
     ],
 )
 def test_chunked_calibration_equals_whole(healthy_logs, small_blocks, detector, method):
@@ -76,6 +79,22 @@ def test_chunked_calibration_equals_whole(healthy_logs, small_blocks, detector, 
     assert whole.inputs[0]["samples"] == len(runs[0])
     if detector == "threshold":
         assert whole.sizer and whole.bank  # the leak sizer and the bank were learned too
+
+
+def test_a_refused_tail_is_refused_however_the_logs_are_cut(healthy_logs, small_blocks):
+    # 48 s of pick-and-place in 0.1 s windows: the normalized |z| has a heavy tail here (GPD shape 0.65)
+    runs, paths = healthy_logs
+    kw = dict(detector="threshold-normalized", method="pot", window_s=0.1)
+    messages = set()
+    for logs in (
+        runs,
+        [LogChunks.of_run(r, samples=n) for r, n in zip(runs, (997, 4099))],
+        [open_log(p, samples=3000) for p in paths],
+    ):
+        with pytest.raises(CalibrationError, match="heavy tail") as info:
+            api.calibrate(logs, **kw)
+        messages.add(info.value.message)
+    assert len(messages) == 1
 
 
 def test_residual_kept_between_passes_when_short(healthy_logs):
