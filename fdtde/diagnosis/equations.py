@@ -26,17 +26,17 @@ With the logged ``y, P1, P2, u`` and the model (a preset), offline and at zero p
 A fault of size θ changes them by ``θ·s(x)``, its *signature* (first order in θ; the columns of
 :func:`signatures`, one row per equation):
 
-=========================  =========  ================================  ======================  =============
-fault (size)               mechanics  hydraulics                        chamber rate            chamber level
-=========================  =========  ================================  ======================  =============
-internal-leakage (C_t)     —          −h_d·√|P_L|·sign P_L              —                       —
-external-leakage (C_e)     —          −(h_d/2)·√P1                      −(h_d/2)·√P1            free
-valve-gain-loss (f)        —          −h_a·√(P_s − P_L·sgn u)·u         −(q̇1 + q̇2)             —
-supply-pressure-drop (f)   —          −h_a·u·P_s/(2√(P_s − P_L·sgn u))  −P_s·∂(q̇1 + q̇2)/∂P_s   −P_s
-friction-increase (k − 1)  −b·ẏ       —                                 —                       —
-pressure-sensor-bias (b)   −g_a       +h_b                              −∂q̇1/∂P1                +1
-position-sensor-drift (r)  +b         +h_c                              —                       —
-=========================  =========  ================================  ======================  =============
+=========================  =========  ================================  ====================  =============
+fault (size)               mechanics  hydraulics                        chamber rate          chamber level
+=========================  =========  ================================  ====================  =============
+internal-leakage (C_t)     —          −h_d·√|P_L|·sign P_L              —                     —
+external-leakage (C_e)     —          −(h_d/2)·√P1                      −(h_d/2)·√P1          free
+valve-gain-loss (f)        —          −h_a·√(P_s − P_L·sgn u)·u         −(q̇1 + q̇2)            —
+supply-pressure-drop (f)   —          −h_a·u·P_s/(2√(P_s − P_L·sgn u))  −P_s·∂(q̇1 + q̇2)/∂P_s  −P_s
+friction-increase (k − 1)  −b·ẏ       —                                 —                     —
+pressure-sensor-bias (b)   −g_a       +h_b                              −∂q̇1/∂P1              +1
+position-sensor-drift (r)  +b         +h_c                              —                     —
+=========================  =========  ================================  ====================  =============
 
 ("free": the external leak's level is a second, nuisance column of its signature, fitted beside its
 size.) Where the level settles also sizes a supply drop (:mod:`fdtde.diagnosis.bank`). The bank fits
