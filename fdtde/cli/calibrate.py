@@ -45,8 +45,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         choices=[*DETECTORS, "auto"],
         default="threshold",
         help="statistic to calibrate: |delta_hat| (the paper's), a CUSUM of it, the "
-        "leakage estimate C_t_hat, their operating-point-normalized forms, or auto: the most sensitive "
-        "whose held-out groups meet the rate (default threshold)",
+        "leakage estimate C_t_hat, their operating-point-normalized forms, a CUSUM of the normalized "
+        "residual along the leak's direction (cusum-leak), or auto: the most sensitive whose "
+        "held-out groups meet the rate (default threshold)",
     )
     p.add_argument(
         "--group",
