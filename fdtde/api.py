@@ -143,7 +143,7 @@ def residual(
     run: Run | str | Path,
     *,
     preset: str | Preset | None = None,
-    estimator: ResidualEstimator | None = None,
+    estimator: ResidualEstimator | dict | None = None,
     map: str | Path | None = None,
     repair: bool = False,
     salvage: bool = False,
@@ -156,8 +156,9 @@ def residual(
         A log (a path is read with :func:`load_log`).
     preset : str or Preset, optional
         Model; default the log's own (its metadata), else ``paper``.
-    estimator : ResidualEstimator, optional
-        SOED and ψ3 settings; default the log's own, else the defaults.
+    estimator : ResidualEstimator or dict, optional
+        SOED and ψ3 settings; default the log's own, else the defaults; a dict (``psi3_tc``,
+        ``lipschitz``, ...) changes only those settings of the log's own.
     map : path, optional
         Signal map for a log of another tool (it is then read with ``preset``).
     repair, salvage : bool
@@ -178,7 +179,7 @@ def write_residual(
     output: str | Path,
     *,
     preset: str | Preset | None = None,
-    estimator: ResidualEstimator | None = None,
+    estimator: ResidualEstimator | dict | None = None,
     map: str | Path | None = None,
     repair: bool = False,
     salvage: bool = False,
@@ -202,7 +203,7 @@ def write_residual(
     dict
         ``input``, ``output``, ``format``, ``samples``, ``max_abs_delta_hat``.
     """
-    from fdtde.estimation.residual import ResidualStream, estimator_of
+    from fdtde.estimation.residual import ResidualStream, resolve_estimator
     from fdtde.io.series import SeriesWriter
 
     log = (
@@ -213,7 +214,7 @@ def write_residual(
     path = _path_of(run)
     explicit = preset if map is None else None
     model = model_of(log, explicit)
-    rs = ResidualStream(model, estimator or estimator_of(log, model, explicit=explicit is not None), path=path)
+    rs = ResidualStream(model, resolve_estimator(estimator, log, model, explicit=explicit is not None), path=path)
     n, peak = 0, 0.0
     with SeriesWriter(output) as w:
         for chunk in chunks_of(log) if isinstance(log, Run) else log:
@@ -251,7 +252,7 @@ def calibrate(
     window_s: float | None = None,
     settle_s: float = SETTLE_S,
     preset: str | Preset | None = None,
-    estimator: ResidualEstimator | None = None,
+    estimator: ResidualEstimator | dict | None = None,
     map: str | Path | None = None,
     repair: bool = False,
     salvage: bool = False,
@@ -435,7 +436,7 @@ def simulate(
     ct0: float | None = None,
     alpha: float | None = None,
     onset_s: float | None = None,
-    estimator: ResidualEstimator | None = None,
+    estimator: ResidualEstimator | dict | None = None,
     pressure_noise: float | None = None,
     position_quantum: float | None = None,
     profile: str = "sine",
@@ -519,7 +520,7 @@ def _closed_loop(
     ct0: float | None = None,
     alpha: float | None = None,
     onset_s: float | None = None,
-    estimator: ResidualEstimator | None = None,
+    estimator: ResidualEstimator | dict | None = None,
     pressure_noise: float | None = None,
     position_quantum: float | None = None,
     profile: str = "sine",
@@ -556,6 +557,8 @@ def _closed_loop(
         )
     source = str(gains) if gains else (f"preset {p.name}" if p.controllers else "defaults")
     ctrl = make_controller(controller, p.gains(load_gains(gains) if gains else None), source)
+    if isinstance(estimator, dict):  # some settings changed: on top of the preset's
+        estimator = ResidualEstimator.from_preset_table(p.estimator).with_overrides(estimator)
     return ClosedLoop(p, scen, seeds=[seed], controller=ctrl, estimator=estimator, days=[day])
 
 

@@ -98,3 +98,25 @@ def test_an_open_log_is_named_by_its_file(log_dir):
     cal = fdtde.calibrate([log_dir / "h1.mcap", log_dir / "h2.mcap"], detector="leakage")
     det = fdtde.evaluate(fdtde.open_log(log_dir / "leak5.mcap"), cal)
     assert det.to_dict()["input"] == str(log_dir / "leak5.mcap")
+
+
+def test_estimator_settings_change_only_what_they_name():
+    """A log of a bench with a one-sample command delay: --psi3-tc (a dict here) keeps the delay.
+
+    Ground truth: the same replay with the full estimator written out.
+    """
+    from fdtde.estimation.lumped_tde import ResidualEstimator
+
+    log = fdtde.simulate(preset="bench-variant", duration_s=22.0, seed=3, profile="multisine")
+    own = ResidualEstimator.from_dict(log.metadata["estimator"])
+    assert own.command_delay == 1
+    changed = fdtde.residual(log, estimator={"psi3_tc": 0.3, "lipschitz": 2.0})
+    d = own.to_dict()
+    d["psi3_tc"], d["differentiator"]["lipschitz"] = 0.3, 2.0  # written out by hand
+    want = ResidualEstimator.from_dict(d)
+    assert changed.estimator.to_dict() == want.to_dict() and changed.estimator.command_delay == 1
+    np.testing.assert_array_equal(changed.delta_hat, fdtde.residual(log, estimator=want).delta_hat)
+    cal = fdtde.calibrate([log], estimator={"psi3_tc": 0.3}, validate=False, min_model_fit=None)
+    assert cal.estimator.command_delay == 1 and cal.estimator.psi3_tc == 0.3
+    run = fdtde.simulate(preset="bench-variant", duration_s=1.0, estimator={"psi3_tc": 0.3})
+    assert run.metadata["estimator"]["command_delay"] == 1 and run.metadata["estimator"]["psi3_tc"] == 0.3

@@ -153,7 +153,7 @@ def calibrate_runs(
     detector: str | Detector = "threshold",
     settings: CalibrationSettings | None = None,
     preset: str | Preset | None = None,
-    estimator: ResidualEstimator | None = None,
+    estimator: ResidualEstimator | dict | None = None,
     map: str | Path | None = None,
     repair: bool = False,
     salvage: bool = False,
@@ -180,8 +180,9 @@ def calibrate_runs(
         Method and its settings (default max-margin).
     preset : str or Preset, optional
         Model for the residual; default each log's own, else ``paper``.
-    estimator : ResidualEstimator, optional
-        SOED and TDE settings; default each log's own, else the defaults.
+    estimator : ResidualEstimator or dict, optional
+        SOED and TDE settings; default each log's own, else the defaults; a dict changes only those
+        settings of each log's own (:func:`fdtde.estimation.residual.resolve_estimator`).
     map : path, optional
         Signal map for logs of other tools.
     repair, salvage : bool
@@ -217,7 +218,7 @@ def calibrate_runs(
     from fdtde._util.files import sha256_of
     from fdtde.detect.factory import make_detector
     from fdtde.calibration.healthy import HealthyLog
-    from fdtde.estimation.residual import estimator_of, model_of
+    from fdtde.estimation.residual import model_of, resolve_estimator
     from fdtde.io.reader import open_log
 
     records: list[HealthyLog] = []
@@ -253,7 +254,7 @@ def calibrate_runs(
                 "input; pass a preset to use one model for all"
             )
         records.append(
-            HealthyLog(log, model, estimator or estimator_of(log, model, explicit=chosen is not None), path=path)
+            HealthyLog(log, model, resolve_estimator(estimator, log, model, explicit=chosen is not None), path=path)
         )
     s = settings or CalibrationSettings()
     fit = check_model_fit(records, min_r2=min_model_fit, settle_s=s.settle_s)

@@ -51,7 +51,7 @@ def nonneg(text: str) -> float:
 
 def add_estimator_args(p: argparse.ArgumentParser) -> None:
     """``--lipschitz``, ``--discretization``, ``--psi3``: the residual estimator's settings."""
-    g = p.add_argument_group("residual estimator (default: the log's own settings)")
+    g = p.add_argument_group("residual estimator (default: the log's own settings; a flag changes only its own)")
     g.add_argument(
         "--lipschitz",
         type=positive(),
@@ -73,22 +73,19 @@ def add_estimator_args(p: argparse.ArgumentParser) -> None:
     )
 
 
-def estimator(args: argparse.Namespace):
-    """The estimator the arguments ask for, or None for the log's own (defaults in the classes)."""
-    if args.lipschitz is None and args.discretization is None and args.psi3 is None and args.psi3_tc is None:
-        return None
-    from fdtde.estimation.lumped_tde import ResidualEstimator
-
-    d: dict[str, Any] = {
-        "differentiator": {
-            k: v for k, v in (("lipschitz", args.lipschitz), ("discretization", args.discretization)) if v is not None
-        }
+def estimator(args: argparse.Namespace) -> dict[str, Any] | None:
+    """The estimator settings the flags change (on top of the log's own or the preset's), or None."""
+    d = {
+        k: v
+        for k, v in (
+            ("lipschitz", args.lipschitz),
+            ("discretization", args.discretization),
+            ("psi3", args.psi3),
+            ("psi3_tc", args.psi3_tc),
+        )
+        if v is not None
     }
-    if args.psi3 is not None:
-        d["psi3"] = args.psi3
-    if args.psi3_tc is not None:
-        d["psi3_tc"] = args.psi3_tc
-    return ResidualEstimator.from_dict(d)
+    return d or None
 
 
 def add_input_args(p: argparse.ArgumentParser) -> None:

@@ -274,6 +274,32 @@ class ResidualEstimator:
             "tde_delay": "one sample period",
         }
 
+    def with_overrides(self, changes: dict) -> "ResidualEstimator":
+        """These settings with some changed: ``changes`` in :meth:`from_preset_table`'s flat keys.
+
+        What a command line's estimator flags mean: the log's own settings (its command delay, its
+        damping adaptation) with only the flags given replaced.
+
+        Parameters
+        ----------
+        changes : dict
+            ``psi3``, ``psi3_tc``, ``command_delay``, ``damping_tc``, ``damping_prior_v``,
+            ``lipschitz``, ``discretization``.
+
+        Returns
+        -------
+        ResidualEstimator
+        """
+        d = self.to_dict()
+        diff = dict(d["differentiator"])  # type: ignore[call-overload]
+        for k, v in changes.items():
+            if k in ("lipschitz", "discretization"):
+                diff[k] = v
+            else:
+                d[k] = v
+        d["differentiator"] = diff
+        return type(self).from_dict(d)
+
     @classmethod
     def from_preset_table(cls, table: dict | None) -> "ResidualEstimator":
         """The estimator of a preset's ``[estimator]`` table (flat keys), or the defaults.

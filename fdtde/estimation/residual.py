@@ -94,6 +94,33 @@ def estimator_of(run: Run | LogChunks, model: Preset | None = None, *, explicit:
     return ResidualEstimator.from_preset_table(model.estimator if model is not None else None)
 
 
+def resolve_estimator(
+    chosen: "ResidualEstimator | dict | None", run: Run | LogChunks, model: Preset, *, explicit: bool = False
+) -> ResidualEstimator:
+    """The estimator to replay ``run`` with, given what the caller chose.
+
+    Parameters
+    ----------
+    chosen : ResidualEstimator, dict or None
+        An estimator (used as it is), some settings (:meth:`ResidualEstimator.with_overrides`: on top
+        of :func:`estimator_of`'s), or None (:func:`estimator_of`'s).
+    run : Run or LogChunks
+        The log.
+    model : Preset
+        The preset it is replayed with.
+    explicit : bool
+        ``model`` was chosen by the user.
+
+    Returns
+    -------
+    ResidualEstimator
+    """
+    if isinstance(chosen, ResidualEstimator):
+        return chosen
+    base = estimator_of(run, model, explicit=explicit)
+    return base.with_overrides(chosen) if chosen else base
+
+
 def model_of(run: Run | LogChunks, preset: str | Preset | None = None) -> Preset:
     """The model to replay ``run`` with: an explicit preset, else the log's own, else ``paper``.
 
@@ -169,7 +196,11 @@ def uniform_period(run: Run, path: str | None = None) -> float:
 
 
 def compute_residual(
-    run: Run, *, preset: str | Preset | None = None, estimator: ResidualEstimator | None = None, path: str | None = None
+    run: Run,
+    *,
+    preset: str | Preset | None = None,
+    estimator: ResidualEstimator | dict | None = None,
+    path: str | None = None,
 ) -> Residual:
     """ψ and δ̂ of a run.
 
@@ -179,8 +210,9 @@ def compute_residual(
         A log with ``y, p1, p2, u``.
     preset : str or Preset, optional
         Model parameters; default the log's own (``model`` metadata), else ``paper``.
-    estimator : ResidualEstimator, optional
-        SOED and ψ3 settings; default the log's own, else the defaults.
+    estimator : ResidualEstimator or dict, optional
+        SOED and ψ3 settings; default the log's own, else the defaults; a dict changes only those
+        settings of the log's own (:func:`resolve_estimator`).
     path : str, optional
         Used in error messages.
 
@@ -194,8 +226,8 @@ def compute_residual(
         A log that is not uniformly sampled or too short.
     """
     model = model_of(run, preset)
-    estimator = estimator or estimator_of(run, model, explicit=preset is not None)
-    return ResidualStream(model, estimator, path=path).push(run)  # a record of one chunk
+    est = resolve_estimator(estimator, run, model, explicit=preset is not None)
+    return ResidualStream(model, est, path=path).push(run)  # a record of one chunk
 
 
 def _on_grid(t: np.ndarray, period: float) -> bool:
