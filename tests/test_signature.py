@@ -64,10 +64,10 @@ def test_an_offset_does_not_drift_a_leak_does(variant_logs):
         leak = dataclasses.replace(res, delta_hat=res.delta_hat + size * w / np.sqrt(np.mean(w**2)))  # C_t * phi
 
         def zeta_shift(r):
-            return float(np.mean(leak_cusum.along(r)[ok] - leak_cusum.along(res)[ok]))
+            return float(np.mean(leak_cusum.increments(r)[ok] - leak_cusum.increments(res)[ok]))
 
         z_shift = float(np.mean(np.abs(normalized.normalized(offset))[ok] - np.abs(normalized.normalized(res))[ok]))
-        assert zeta_shift(leak) > 2.0 * np.std(leak_cusum.along(res)[ok])  # the leak moves zeta up, clearly
+        assert zeta_shift(leak) > 2.0 * np.std(leak_cusum.increments(res)[ok])  # the leak moves zeta up, clearly
         assert abs(zeta_shift(offset)) < 0.05 * zeta_shift(leak)  # the offset hardly
         assert z_shift > 10 * abs(zeta_shift(offset))  # while |z|, cusum-normalized's input, climbs with it
 

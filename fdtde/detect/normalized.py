@@ -126,31 +126,50 @@ class NormalizedCusumDetector(NormalizingDetector):
     ) -> None:
         super().__init__(smooth_s=smooth_s, model=model)
         if not 0.0 < quantile < 1.0:
-            raise UsageError(f"cusum quantile must be in (0, 1), got {quantile}")
+            raise UsageError(f"{self.name} quantile must be in (0, 1), got {quantile}")
         self.quantile = float(quantile)
         self.nu = None if nu is None else float(nu)
+
+    def increments(self, res: Residual, state: dict | None = None) -> np.ndarray:
+        """What the CUSUM accumulates before ``ν`` is taken off: ``|z|`` (a subclass may say otherwise).
+
+        Parameters
+        ----------
+        res : Residual
+            One residual record, or the next chunk of one.
+        state : dict, optional
+            The record's state (:meth:`Detector.start`) when it comes in chunks.
+
+        Returns
+        -------
+        ndarray, shape (T,)
+        """
+        return np.abs(self.normalized(res, state))
+
+    def _fit_more(self, healthy: HealthyRecords, settle_s: float) -> None:
+        """What a subclass learns after ``m(x)``, ``s(x)`` and before ``ν`` (nothing here)."""
 
     def fit(
         self, healthy: "Sequence[Residual] | HealthyRecords", *, settle_s: float = SETTLE_S
     ) -> "NormalizedCusumDetector":
         """Learn ``m(x)``, ``s(x)`` and ``ν`` from healthy records; returns ``self``."""
-        self._fit_model(healthy, settle_s)
         from fdtde.detect.records import healthy_quantile
 
-        self.nu = healthy_quantile(
-            healthy, lambda r, st: np.abs(self.normalized(r, st))[r.time >= settle_s], self.quantile
-        )
+        h = HealthyRecords.of(healthy)
+        self._fit_model(h, settle_s)
+        self._fit_more(h, settle_s)
+        self.nu = healthy_quantile(h, lambda r, st: self.increments(r, st)[r.time >= settle_s], self.quantile)
         return self
 
     def statistic(self, res: Residual) -> np.ndarray:
-        """The CUSUM of ``|z| − ν``."""
+        """The CUSUM of the increments less ``ν``."""
         return self.score(res).statistic
 
     def score_chunk(self, res: Residual, state: dict) -> Score:
-        """The CUSUM of ``|z| − ν`` of the next chunk of a record (:meth:`Detector.score_chunk`)."""
+        """The CUSUM of the next chunk of a record (:meth:`Detector.score_chunk`)."""
         if self.nu is None:
-            raise UsageError("cusum-normalized detector used before fit()")
-        g = cusum(np.ascontiguousarray(np.abs(self.normalized(res, state))), self.nu, state.get("g", 0.0))
+            raise UsageError(f"{self.name} detector used before fit()")
+        g = cusum(np.ascontiguousarray(self.increments(res, state)), self.nu, state.get("g", 0.0))
         if g.size:
             state["g"] = float(g[-1])
         return Score(statistic=g)

@@ -31,16 +31,13 @@ bank's job (docs/diagnosis.md).
 from __future__ import annotations
 
 from typing import Any
-from collections.abc import Sequence
 
 import numpy as np
 
 from fdtde._util.errors import UsageError
-from fdtde.detect.base import Score
-from fdtde.detect.cusum import cusum
-from fdtde.detect.normalized import NormalizingDetector
+from fdtde.detect.normalized import NormalizedCusumDetector
 from fdtde.detect.records import HealthyRecords
-from fdtde.estimation.residual import SETTLE_S, Residual
+from fdtde.estimation.residual import Residual
 
 #: load pressure scale of the leak direction's weight [Pa]
 P_WEIGHT = 1e7
@@ -62,7 +59,7 @@ def leak_direction(p_l: np.ndarray) -> np.ndarray:
     return -np.sign(p_l) * np.sqrt(np.abs(p_l) / P_WEIGHT)
 
 
-class LeakCusumDetector(NormalizingDetector):
+class LeakCusumDetector(NormalizedCusumDetector):
     """CUSUM of ``ζ − ν``, ``ζ`` the normalized residual along the leak's direction (module docstring).
 
     Parameters
@@ -80,7 +77,6 @@ class LeakCusumDetector(NormalizingDetector):
     """
 
     name = "cusum-leak"
-    resets_at = 0.0
 
     def __init__(
         self,
@@ -91,16 +87,12 @@ class LeakCusumDetector(NormalizingDetector):
         w_scale: float | None = None,
         model: dict[str, Any] | None = None,
     ) -> None:
-        super().__init__(smooth_s=smooth_s, model=model)
-        if not 0.0 < quantile < 1.0:
-            raise UsageError(f"cusum-leak quantile must be in (0, 1), got {quantile}")
+        super().__init__(smooth_s=smooth_s, quantile=quantile, nu=nu, model=model)
         if w_scale is not None and not w_scale > 0:
             raise UsageError(f"cusum-leak w_scale must be > 0, got {w_scale}")
-        self.quantile = float(quantile)
-        self.nu = None if nu is None else float(nu)
         self.w_scale = None if w_scale is None else float(w_scale)
 
-    def along(self, res: Residual, state: dict | None = None) -> np.ndarray:
+    def increments(self, res: Residual, state: dict | None = None) -> np.ndarray:
         """``ζ`` of one record (or the next chunk of one, with its ``state``).
 
         Parameters
@@ -120,38 +112,20 @@ class LeakCusumDetector(NormalizingDetector):
             raise UsageError("cusum-leak needs the load pressure: the log has no chamber pressures")
         return self.normalized(res, state) * (leak_direction(res.p_l) / self.w_scale)
 
-    def fit(self, healthy: "Sequence[Residual] | HealthyRecords", *, settle_s: float = SETTLE_S) -> "LeakCusumDetector":
-        """Learn ``m(x)``, ``s(x)``, ``w_scale`` and ``ν`` from healthy records; returns ``self``."""
+    def _fit_more(self, healthy: HealthyRecords, settle_s: float) -> None:
+        """``w_scale``: the median ``|w|`` of the healthy records (exact, however they are cut)."""
         from fdtde.detect.records import healthy_quantile
-
-        self._fit_model(healthy, settle_s)
-        h = HealthyRecords.of(healthy)
 
         def size(r: Residual, st: dict) -> np.ndarray:
             if r.p_l is None:
                 raise UsageError("cusum-leak needs the load pressure: a healthy log has no chamber pressures")
             return np.abs(leak_direction(r.p_l[r.time >= settle_s]))
 
-        scale = healthy_quantile(h, size, 0.5)  # exact, so the same however the records are cut
+        scale = healthy_quantile(healthy, size, 0.5)
         if not scale > 0:
             raise UsageError("cusum-leak: the healthy records hold no load pressure to learn the leak direction from")
         self.w_scale = float(scale)
-        self.nu = healthy_quantile(h, lambda r, st: self.along(r, st)[r.time >= settle_s], self.quantile)
-        return self
-
-    def statistic(self, res: Residual) -> np.ndarray:
-        """The CUSUM of ``ζ − ν``."""
-        return self.score(res).statistic
-
-    def score_chunk(self, res: Residual, state: dict) -> Score:
-        """The CUSUM of the next chunk of a record (:meth:`Detector.score_chunk`)."""
-        if self.nu is None:
-            raise UsageError("cusum-leak detector used before fit()")
-        g = cusum(np.ascontiguousarray(self.along(res, state)), self.nu, state.get("g", 0.0))
-        if g.size:
-            state["g"] = float(g[-1])
-        return Score(statistic=g)
 
     def params(self) -> dict[str, Any]:
         """``smooth_s``, ``quantile``, the fitted ``nu``, ``w_scale`` and operating-point model."""
-        return {**super().params(), "quantile": self.quantile, "nu": self.nu, "w_scale": self.w_scale}
+        return {**super().params(), "w_scale": self.w_scale}
