@@ -627,6 +627,7 @@ def identify(
     *,
     preset: str | Preset | None = None,
     window_s: float = 0.5,
+    pressure_lag_s: float | None = None,
     map: str | Path | None = None,
     repair: bool = False,
     salvage: bool = False,
@@ -641,6 +642,9 @@ def identify(
         Base preset (friction, supply, sensors); default the log's own, else ``paper``.
     window_s : float
         Integration window [s].
+    pressure_lag_s : float, optional
+        The pressure sensors' time constant [s] (their datasheet's); default the base preset's
+        ``[bench] p_lag_s``, else 0. Held, never fitted.
     map : path, optional
         Signal map for a log of another tool.
     repair, salvage : bool
@@ -660,7 +664,7 @@ def identify(
         )
     from fdtde.analysis.identify import identify as _identify
 
-    return _identify(r, model_of(r, preset), window_s=window_s)
+    return _identify(r, model_of(r, preset), window_s=window_s, pressure_lag_s=pressure_lag_s)
 
 
 def replay(

@@ -10,7 +10,7 @@ import sys
 import numpy as np
 import pytest
 
-from fdtde.analysis.identify import identify
+from fdtde.analysis.identify import bench_day_truth, identify
 from fdtde.model.presets import load_preset
 from fdtde.sim.scenarios import make_scenario
 from fdtde.sim.simulate import simulate
@@ -82,22 +82,9 @@ def test_the_papers_sine_on_the_bench_is_within_15_percent_or_refused(tmp_path):
             continue
         assert proc.returncode == 0, proc.stderr
         est = json.loads(proc.stdout)["estimates"]
-        truth = _day_truth(bench, day)
+        truth = bench_day_truth(bench, day)
         for k in ("g_a", "g_b", "h_a", "h_b"):
             assert abs(est[k] / truth[k] - 1) < 0.15, (day, k, est[k], truth[k])
-
-
-def _day_truth(bench, day: int, duration_s: float = 60.0) -> dict:
-    """The bench's linearized g_a, g_b, h_a, h_b on a day: its viscous friction at that day's mean oil temperature."""
-    import math
-    from fdtde.sim.simulate import day_conditions
-
-    temp, _ = day_conditions(day, bench.bench)
-    e = bench.bench
-    warm = e.warmup_k * (1 - e.warmup_s / duration_s * (1 - math.exp(-duration_s / e.warmup_s)))  # mean over the run
-    p = bench.plant
-    b = (p.g_b + p.k_f + p.f_c) * math.exp(-e.temp_coeff * (temp + warm))
-    return {"g_a": p.g_a, "g_b": b - p.k_f - p.f_c, "h_a": p.h_a, "h_b": p.h_b}
 
 
 @pytest.fixture(scope="module")
@@ -119,9 +106,9 @@ def test_bench_excitation_log_identifies_within_15_percent_with_its_terms(excita
     bench = load_preset("bench")
     run = fdtde.simulate(preset="bench", profile=f"csv:{excitation}", duration_s=60.0, seed=1, day=1)
     r = identify(run, bench)
-    truth = _day_truth(bench, 1)
+    truth = bench_day_truth(bench, 1)
     err = {k: r.estimates[k] / truth[k] - 1 for k in truth}
-    assert all(abs(v) < 0.15 for v in err.values()), err  # measured: +10, +13, -4, -5 %
+    assert all(abs(v) < 0.15 for v in err.values()), err  # measured: -3.0, -4.2, +3.4, +2.4 %
     assert r.trusted, r.refused
     assert r.terms.get("overlap_v") == pytest.approx(0.1) and r.terms.get("delay_samples", 0) == 0
     assert r.held_out_r2["hydraulics"] > 0.99  # 0.74 without the overlap term
@@ -151,9 +138,9 @@ def test_the_command_delay_is_found_exactly_and_written_to_the_preset(excitation
     assert proc.returncode == 0, proc.stderr
     doc = json.loads(proc.stdout)
     assert doc["terms"]["delay_samples"] == 1
-    truth = _day_truth(bench, 1)
+    truth = bench_day_truth(bench, 1)
     for k in ("h_a", "h_b"):
-        assert abs(doc["estimates"][k] / truth[k] - 1) < 0.15, k  # measured -4, -5 %
+        assert abs(doc["estimates"][k] / truth[k] - 1) < 0.15, k
     ident = load_preset(out)
     assert ident.estimator["command_delay"] == 1 and ident.plant.overlap_v == pytest.approx(0.1)
     # the residual replays with the recorded delay (the preset's, over the log's own estimator), and δ̂
@@ -206,3 +193,36 @@ def test_calibrate_refuses_a_non_physical_preset(tmp_path, log_dir):
         text=True,
     )
     assert proc.returncode == 4 and "non-physical" in proc.stderr and "g_b = -13 is negative" in proc.stderr
+
+
+@pytest.mark.parametrize("day", [0, 3])
+def test_the_documented_experiment_on_the_held_out_variant_is_accepted_and_right(day, tmp_path):
+    """Issue 21 §3: `fdtde excite` (defaults, 60 s) on the held-out plant, then `fdtde identify` against `bench`.
+
+    The variant (datasets/presets/bench-variant.toml) has a one-sample command delay, a 60 Hz spool with
+    0.15 V overlap, 1.2 N Coulomb / 2.0 N breakaway friction, softer oil and 1 ms pressure sensors; the
+    base preset `bench` knows only its Table 1 and the sensors' lag. Accepted, within 15 % of the day's
+    truth, the delay and the overlap exact. Measured on days 0-7 (reports/identification): g_a -0.9..-2.0 %,
+    g_b within 4.5 % of the day's, h_a, h_b within 8 %; held-out mechanics R² 0.987-0.996 (it was
+    0.925-0.967 with the SOED's velocity for the friction's sign and no sensor lag, and g_a +15 %).
+    """
+    import fdtde
+
+    ex = tmp_path / "ex.csv"
+    proc = subprocess.run(
+        [sys.executable, "-m", "fdtde.cli", "excite", "--preset", "bench-variant", "-o", ex, "--no-mcap"],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 0, proc.stderr
+    variant = load_preset("bench-variant")
+    run = fdtde.simulate(preset=variant, profile=f"csv:{ex}", duration_s=60.0, seed=day, day=day)
+    r = identify(run, load_preset("bench"))
+    assert r.trusted, r.refused
+    truth = bench_day_truth(variant, day)
+    err = {k: r.estimates[k] / truth[k] - 1 for k in truth}
+    assert all(abs(v) < 0.15 for v in err.values()), err
+    assert r.terms["delay_samples"] == 1 and r.terms["overlap_v"] == pytest.approx(0.15)
+    # the lag is given, not chosen: a wrong one biases g_a (0 instead of 1 ms: +15 %): a datasheet input
+    wrong = identify(run, load_preset("bench"), pressure_lag_s=0.0)
+    assert wrong.estimates["g_a"] / truth["g_a"] - 1 > 0.05

@@ -105,3 +105,28 @@ def test_cli_calibrate_exits_4_with_one_line_and_writes_nothing(pump_runs, tmp_p
     assert p.returncode == 0, p.stderr
     assert json.loads(p.stdout)["model_fit"]["r2"] < -100
     assert np.isfinite(json.loads(out.read_text())["model_fit"]["r2"])
+
+
+def test_calibrate_refuses_a_healthy_log_whose_loop_is_in_a_limit_cycle(tmp_path):
+    """Ground truth: the bench under the FTC with the previous ψ3 time constant (0.15 s) on a warm day
+    (day 0, +9.1 K) falls into a ±10 V limit cycle at pick-and-place's holds (from 20 s: 47 % of 60 s at
+    the limit); the same run at the preset's 0.5 s tracks (0 %). Refused with one line, whatever the
+    model-fit floor; the tracking run calibrates."""
+    from fdtde.io.mcap.writer import write_run
+
+    hunting = fdtde.simulate(preset="bench", profile="pick-and-place", duration_s=60.0, estimator={"psi3_tc": 0.15})
+    tracking = fdtde.simulate(preset="bench", profile="pick-and-place", duration_s=60.0)
+    fit = model_fit([hunting], load_preset("bench").plant)
+    assert fit.saturated_share > 0.3 and model_fit([tracking], load_preset("bench").plant).saturated_share == 0.0
+    with pytest.raises(fdtde.CalibrationError, match=r"at the limit .* in \d+% of the samples"):
+        fdtde.calibrate([hunting], validate=False, min_model_fit=None)
+    assert fdtde.calibrate([tracking], validate=False).mu > 0
+    log = tmp_path / "hunting.mcap"
+    write_run(hunting, log)
+    p = subprocess.run(
+        [sys.executable, "-m", "fdtde.cli", "calibrate", str(log), "--no-validate", "-o", str(tmp_path / "c.json")],
+        capture_output=True,
+        text=True,
+    )
+    assert p.returncode == 4 and p.stderr.count("\n") == 1 and "limit cycle" in p.stderr, p.stderr
+    assert not (tmp_path / "c.json").exists()

@@ -22,6 +22,7 @@ bootstrap standard error (the residuals are autocorrelated).
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -39,6 +40,7 @@ from fdtde.analysis.idterms import (
     mechanics_design,
     ols,
     select_terms,
+    sign_velocity,
     valve_command,
     windows,
 )
@@ -132,7 +134,13 @@ class Identification:
 
 
 def identify(
-    run: Run, base: Preset, *, window_s: float = 0.5, settle_s: float = SETTLE_S, terms: Terms | None = None
+    run: Run,
+    base: Preset,
+    *,
+    window_s: float = 0.5,
+    settle_s: float = SETTLE_S,
+    terms: Terms | None = None,
+    pressure_lag_s: float | None = None,
 ) -> Identification:
     """Identify the plant parameters of ``run``, and the model terms beyond eq. (6) it needs.
 
@@ -144,7 +152,7 @@ def identify(
     * ``P_L − P_L0 + h_c·(y − y0) = −h_b·I[P_L] + h_a·I[√(P_s − P_L·sign u)·u] + d·(t − t0)``,
 
     with the terms of :mod:`fdtde.analysis.idterms` (command delay, spool overlap and lag,
-    Coulomb friction, drifting viscous friction) added where held-out windows demand them.
+    Coulomb friction, drifting viscous friction, pressure-sensor lag) added where held-out windows demand them.
 
     Parameters
     ----------
@@ -158,6 +166,9 @@ def identify(
         Samples before this time [s] are not used.
     terms : Terms, optional
         Use these terms instead of choosing them.
+    pressure_lag_s : float, optional
+        The pressure sensors' time constant [s] (their datasheet's); default the base preset's
+        ``[bench] p_lag_s``, else 0. Given, never fitted (see :mod:`fdtde.analysis.idterms`).
 
     Returns
     -------
@@ -174,10 +185,15 @@ def identify(
     p = base.plant
     pl_all = p.load_pressure(run["p1"], run["p2"])
     psi2 = ResidualEstimator().run(run["y"], pl_all, run["u"], params=p.pack(), dt=tau)[:, 1]
-    w = windows(run.time, run["y"], pl_all, run["u"], psi2, tau=tau, window_s=window_s, settle_s=settle_s)
+    v = sign_velocity(run["y"], tau)
+    w = windows(run.time, run["y"], pl_all, run["u"], v, tau=tau, window_s=window_s, settle_s=settle_s)
     steps: list[dict[str, Any]] = []
+    if pressure_lag_s is None:
+        pressure_lag_s = float(base.bench.p_lag_s) if base.bench is not None else 0.0
+    if not (np.isfinite(pressure_lag_s) and pressure_lag_s >= 0):
+        raise UsageError(f"the pressure sensors' time constant must be >= 0 s, got {pressure_lag_s!r}")
     if terms is None:
-        terms, steps = select_terms(w, p)
+        terms, steps = select_terms(w, p, pressure_lag_s=pressure_lag_s)
     Xm, ym, names_m = mechanics_design(w, terms)
     Xh, yh, names_h = hydraulics_design(w, terms, p)
     mech = ols(Xm.reshape(-1, Xm.shape[2]), ym.ravel())
@@ -214,7 +230,10 @@ def identify(
         extras=extras,
         fixed={
             "h_c": "held at the base preset's value: h_c·ẏ is below 0.1 % of the valve "
-            "flow, so the data cannot tell it (free, it came out 100-4000x off)"
+            "flow, so the data cannot tell it (free, it came out 100-4000x off)",
+            "pressure_lag_s": f"{terms.pressure_lag_s:g} s, given (the base preset's sensors or "
+            "--pressure-lag): with a mechanical time constant of a few ms the data trade a sensor "
+            "lag against the mass, so it is never fitted",
         },
         fit={
             "time": time,
@@ -396,12 +415,12 @@ def write_preset(result: Identification, base: Preset, path: str | Path, source:
     lines += [f"#   {k} in [{lo:.6g}, {hi:.6g}]" for k, (lo, hi) in result.ci95.items()]
     lines += ["# damping b = g_b + k_f + f_c identified; g_b = b - k_f - f_c with k_f, f_c from the base"]
     lines += [
-        "# model terms beyond eq. (6), chosen on held-out windows: "
+        "# model terms beyond eq. (6) (pressure_lag_s given, the others chosen on held-out windows): "
         + (", ".join(f"{k} = {v}" for k, v in result.terms.items()) or "none")
     ]
     lines += [
         "#   (overlap_v goes to [plant], the delay to [estimator] command_delay; a spool lag, Coulomb"
-        " friction or a viscous drift are reported, not modelled by eq. (6))"
+        " friction, a viscous drift or a pressure-sensor lag are reported, not modelled by eq. (6))"
     ]
     if result.free_run:
         fr = result.free_run
@@ -466,3 +485,35 @@ def fit_figure(result: Identification, path: str | Path) -> None:
         ax.grid(alpha=0.3)
     fig.suptitle("Identification fit: mechanics (top) and hydraulics (bottom) of eq. (6)")
     save_png(fig, path, dpi=100)
+
+
+def bench_day_truth(preset: Preset, day: int, duration_s: float = 60.0) -> dict[str, float]:
+    """What identification should find on a bench-grade plant's day: its viscous friction at that day's oil.
+
+    The ground truth of :func:`identify` on a simulated bench log: ``g_a, h_a, h_b`` of the preset's
+    Table 1, and ``g_b`` the viscous damping at the day's mean oil temperature (day offset plus the
+    mean warm-up over the run) less ``k_f + f_c`` — the Coulomb part is a term of its own.
+
+    Parameters
+    ----------
+    preset : Preset
+        A preset with a ``[bench]`` table.
+    day : int
+        The day seed.
+    duration_s : float
+        The log's length [s] (the warm-up's mean over it).
+
+    Returns
+    -------
+    dict of str to float
+    """
+    from fdtde.sim.simulate import day_conditions
+
+    if preset.bench is None:
+        raise UsageError(f"preset {preset.name} has no [bench] table: its truth is its own [plant]")
+    e = preset.bench
+    temp, _ = day_conditions(day, e)
+    warm = e.warmup_k * (1 - e.warmup_s / duration_s * (1 - math.exp(-duration_s / e.warmup_s)))
+    p = preset.plant
+    b = (p.g_b + p.k_f + p.f_c) * math.exp(-e.temp_coeff * (temp + warm))
+    return {"g_a": p.g_a, "g_b": b - p.k_f - p.f_c, "h_a": p.h_a, "h_b": p.h_b}

@@ -40,6 +40,11 @@ if TYPE_CHECKING:  # pragma: no cover
     from fdtde.model.params import EhaParams
 
 
+#: a healthy log's command may sit at its limit in at most this share of its samples after settling
+#: (healthy bench runs: 0 %; a warm day's limit cycle at pick-and-place's holds: 28-59 %)
+MAX_SATURATED_SHARE = 0.05
+
+
 def calibrate_residuals(
     residuals: "Sequence[Residual] | HealthyRecords",
     inputs: list[dict[str, Any]],
@@ -326,9 +331,10 @@ def check_model_fit(records: Sequence[Any], *, min_r2: float | None, settle_s: f
     Raises
     ------
     CalibrationError
-        The pooled R² is below ``min_r2``.
+        The pooled R² is below ``min_r2``, or a log's command sits at its limit in more than
+        :data:`MAX_SATURATED_SHARE` of its samples (a limit cycle, whatever ``min_r2``).
     """
-    from fdtde.estimation.modelfit import ModelFit, model_fit
+    from fdtde.estimation.modelfit import SATURATED, ModelFit, model_fit
 
     fits = [model_fit(iter(r), r.model.plant, settle_s=settle_s) for r in records]
     pooled = ModelFit.pooled(fits)
@@ -349,6 +355,14 @@ def check_model_fit(records: Sequence[Any], *, min_r2: float | None, settle_s: f
             f"{records[worst].path or 'log ' + str(worst)}: {fits[worst].r2:.3g}); every threshold built on it "
             "would measure model error — identify this actuator (`fdtde identify`) and calibrate with that preset",
         )
+    for i, f in enumerate(fits):
+        if f.saturated_share > MAX_SATURATED_SHARE:
+            raise CalibrationError(
+                f"{records[i].path or 'log ' + str(i)}: its command is at the limit (|u| within {1 - SATURATED:.0%} "
+                f"of u_max = {records[i].model.plant.u_max:g}) in {f.saturated_share:.0%} of the samples after "
+                f"settling (more than {MAX_SATURATED_SHARE:.0%}): a loop in a limit cycle, or one that cannot "
+                "follow its reference, is not a healthy log to calibrate on"
+            )
     return doc
 
 

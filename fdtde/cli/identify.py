@@ -40,6 +40,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("-o", "--output", required=True, help="preset .toml to write")
     p.add_argument("--preset", help="base preset (friction, supply, sensors); default the log's own, else paper")
     p.add_argument("--window", type=positive(), default=0.5, metavar="S", help="integration window [s] (default 0.5)")
+    p.add_argument(
+        "--pressure-lag",
+        type=float,
+        metavar="S",
+        help="the pressure sensors' time constant [s], from their datasheet (default the base preset's "
+        "[bench] p_lag_s, else 0); held, never fitted: the data trade it against the mass",
+    )
     p.add_argument("--figure", metavar="PNG", help="fit figure (default: beside the output)")
     p.add_argument(
         "--force",
@@ -76,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
     log = api.load_log(args.log, preset=args.preset, **input_options(args))
     from fdtde._util.errors import IdentificationError
 
-    result = api.identify(log, preset=args.preset, window_s=args.window)
+    result = api.identify(log, preset=args.preset, window_s=args.window, pressure_lag_s=args.pressure_lag)
     if result.refused and not result.physical:
         raise IdentificationError(
             f"identification refused: {result.refused[0]}; a non-physical model is not written, "
@@ -106,9 +113,13 @@ def run(args: argparse.Namespace) -> int:
             f"  held-out R^2: mechanics {result.held_out_r2['mechanics']:.5f}, "
             f"hydraulics {result.held_out_r2['hydraulics']:.5f}"
         )
+    chosen = {k: v for k, v in result.terms.items() if k != "pressure_lag_s"}
     lines.append(
         "  terms beyond eq. (6), chosen on held-out windows: "
-        + (", ".join(f"{k} = {v}" for k, v in result.terms.items()) or "none")
+        + (", ".join(f"{k} = {v}" for k, v in chosen.items()) or "none")
+    )
+    lines.append(
+        f"  pressure sensors' lag {result.terms.get('pressure_lag_s', 0.0) * 1e3:g} ms, given (--pressure-lag)"
     )
     if result.free_run:
         fr = result.free_run

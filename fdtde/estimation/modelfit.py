@@ -28,6 +28,8 @@ same figure as the whole log (tests/test_modelfit.py).
 
 from __future__ import annotations
 
+import dataclasses
+
 from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
@@ -46,6 +48,8 @@ FLOOR = 0.5
 #: a log whose unexplained share (1 − R²) exceeds this many times the calibration's is marked
 WORSE_FACTOR = 2.0
 WINDOW_S = 0.5
+#: a command within this share of ``u_max`` (either side) is at its limit
+SATURATED = 0.98
 
 
 @dataclass(frozen=True)
@@ -65,6 +69,11 @@ class ModelFit:
         several logs pool exactly (:meth:`pooled`).
     n : int
         Samples in the sums.
+    saturated : int
+        Samples after settling whose command sits at its limit (``|u|`` within ``1 ±`` (1 − :data:`SATURATED`)
+        of ``u_max``; a command far beyond it is in other units, not saturated).
+    samples : int
+        Samples after settling.
     """
 
     r2: float
@@ -74,6 +83,13 @@ class ModelFit:
     sst_sum: float = 0.0
     sst_sq: float = 0.0
     n: int = 0
+    saturated: int = 0
+    samples: int = 0
+
+    @property
+    def saturated_share(self) -> float:
+        """Share of the samples after settling with the command at its limit (0 when there are none)."""
+        return self.saturated / self.samples if self.samples else 0.0
 
     @classmethod
     def from_sums(cls, sse: float, s: float, s2: float, n: int, windows: int, duration_s: float) -> "ModelFit":
@@ -104,7 +120,7 @@ class ModelFit:
     def pooled(cls, fits: Iterable["ModelFit"]) -> "ModelFit":
         """One figure over several logs (their windows together)."""
         fs = list(fits)
-        return cls.from_sums(
+        out = cls.from_sums(
             sum(f.sse for f in fs),
             sum(f.sst_sum for f in fs),
             sum(f.sst_sq for f in fs),
@@ -112,6 +128,7 @@ class ModelFit:
             sum(f.windows for f in fs),
             sum(f.duration_s for f in fs),
         )
+        return dataclasses.replace(out, saturated=sum(f.saturated for f in fs), samples=sum(f.samples for f in fs))
 
     def worse_than(self, reference: float) -> bool:
         """Whether this log's unexplained share is :data:`WORSE_FACTOR` times ``reference``'s (an R²) or more."""
@@ -163,6 +180,7 @@ class ModelFitStream:
         self.plant, self.settle_s, self.window_s = plant, float(settle_s), float(window_s)
         self._sums = [0.0, 0.0, 0.0]
         self._n = self._windows = 0
+        self._saturated = self._samples = 0
         self._tau: float | None = None
         self._t0: float | None = None
         self._carry: list[np.ndarray] | None = None
@@ -188,6 +206,10 @@ class ModelFitStream:
         keep = time >= self._t0 + self.settle_s
         if not keep.any():
             return
+        self._samples += int(np.count_nonzero(keep))
+        au = np.abs(u[keep])  # at the limit: a clipped command sits there (one far beyond is in other units)
+        lim = self.plant.u_max
+        self._saturated += int(np.count_nonzero((au >= SATURATED * lim) & (au <= (2.0 - SATURATED) * lim)))
         parts = [y[keep], pl[keep], u[keep]]
         if self._carry is not None:
             parts = [np.concatenate([c, p]) for c, p in zip(self._carry, parts)]
@@ -210,7 +232,8 @@ class ModelFitStream:
     def result(self) -> ModelFit:
         """The figure of the chunks so far."""
         sse, s, s2 = self._sums
-        return ModelFit.from_sums(sse, s, s2, self._n, self._windows, self._windows * self.window_s)
+        fit = ModelFit.from_sums(sse, s, s2, self._n, self._windows, self._windows * self.window_s)
+        return dataclasses.replace(fit, saturated=self._saturated, samples=self._samples)
 
 
 def model_fit(

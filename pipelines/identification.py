@@ -1,0 +1,149 @@
+"""Regenerate reports/identification/: the documented experiment on the bench and on a held-out plant.
+
+    python pipelines/identification.py [--out reports/identification] [--days 8]
+
+What a bench engineer does (docs/bench-logs.md, "Identification"): `fdtde excite` with its defaults
+(60 s multisine, for the bench's preset), the log recorded under the FTC, then `fdtde identify`
+against the team's preset `bench`. Done on the bench-grade plant `bench` and on the held-out plant
+`bench-variant` (a one-sample command delay, a 60 Hz spool with 1.5 % overlap, more friction and air;
+nothing tuned on it), on days 0..N-1 (oil temperature and sensor biases from the day seed; noise seed =
+day). Ground truth: `bench_day_truth` (g_b is the day's viscous friction). Each log is identified
+twice: with the pressure sensors' lag the base preset states (1 ms, a datasheet figure), and as a
+user who leaves it out (0) would.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+KEYS = ("g_a", "g_b", "h_a", "h_b")
+
+
+def _one(plant: str, day: int, reference: Path) -> dict:
+    import fdtde
+    from fdtde.analysis.identify import bench_day_truth, identify
+    from fdtde.model.presets import load_preset
+
+    preset, base = load_preset(plant), load_preset("bench")
+    run = fdtde.simulate(preset=preset, profile=f"csv:{reference}", duration_s=60.0, seed=day, day=day)
+    truth = bench_day_truth(preset, day)
+    out = {
+        "plant": plant,
+        "day": day,
+        "true_delay": int(preset.bench.delay_samples),
+        "true_overlap": preset.bench.overlap_v,
+    }
+    for label, lag in (("given", None), ("no_lag", 0.0)):
+        r = identify(run, base, pressure_lag_s=lag)
+        out[label] = {
+            "accepted": r.trusted,
+            "refused": r.refused,
+            "error": {k: r.estimates[k] / truth[k] - 1 for k in KEYS},
+            "held_out_r2": r.held_out_r2,
+            "terms": r.terms,
+        }
+    return out
+
+
+def _excite(plant: str, out: Path) -> Path:
+    from fdtde.analysis.excite import excitation, write_excitation
+    from fdtde.model.presets import load_preset
+
+    path = out / f"excitation-{plant}.csv"
+    write_excitation(excitation(load_preset(plant)), path, None)
+    return path
+
+
+def _table(rows: list[dict], label: str) -> list[str]:
+    lines = [
+        "| plant | day | accepted | held-out R² mech / hyd | g_a | g_b (of the day's) | h_a | h_b "
+        "| delay found (true) | overlap found (true) | spool [Hz] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        g = r[label]
+        e, t, h = g["error"], g["terms"], g["held_out_r2"]
+        lines.append(
+            f"| {r['plant']} | {r['day']} | {'yes' if g['accepted'] else '**refused**'} | "
+            f"{h['mechanics']:.3f} / {h['hydraulics']:.4f} | "
+            + " | ".join(f"{e[k]:+.1%}" for k in KEYS)
+            + f" | {t.get('delay_samples', 0)} ({r['true_delay']}) "
+            f"| {t.get('overlap_v', 0.0):g} ({r['true_overlap']:g}) | {t.get('spool_hz', 0.0):g} |"
+        )
+    return lines
+
+
+def _summary(rows: list[dict], label: str) -> list[str]:
+    lines = []
+    for plant in dict.fromkeys(r["plant"] for r in rows):
+        rs = [r for r in rows if r["plant"] == plant]
+        ok = [r for r in rs if r[label]["accepted"]]
+        within = [r for r in ok if all(abs(r[label]["error"][k]) < 0.15 for k in KEYS)]
+        delay = [r for r in ok if r[label]["terms"].get("delay_samples", 0) == r["true_delay"]]
+        worst = {k: max((abs(r[label]["error"][k]) for r in ok), default=float("nan")) for k in KEYS}
+        lines.append(
+            f"* `{plant}`: accepted {len(ok)}/{len(rs)}; of those, all four within 15 % {len(within)}/{len(ok)}, "
+            f"delay exact {len(delay)}/{len(ok)}; largest errors " + ", ".join(f"{k} {v:.1%}" for k, v in worst.items())
+        )
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--out", default=str(ROOT / "reports" / "identification"))
+    ap.add_argument("--days", type=int, default=8)
+    args = ap.parse_args(argv)
+    import fdtde
+
+    fdtde.configure_jit_cache()
+    from fdtde._util.atomic import write_text_atomic
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.time()
+    rows = []
+    for plant in ("bench", "bench-variant"):
+        ref = _excite(plant, out)
+        for day in range(args.days):
+            rows.append(_one(plant, day, ref))
+            print(f"{plant} day {day}: {'accepted' if rows[-1]['given']['accepted'] else 'refused'}", file=sys.stderr)
+        ref.unlink()
+    lines = [
+        "# Identification: the documented experiment on the bench and on a held-out plant",
+        "",
+        "Own simulation. Generated by `python pipelines/identification.py` "
+        f"({time.time() - t0:.0f} s; {len(rows)} logs of 60 s, {len(rows)} min of signal). Each log: `fdtde excite` "
+        "defaults for its plant's preset, run under the FTC, identified against the preset `bench` (its Table 1, its "
+        "friction k_f + f_c, its sensors). Errors are against that day's truth (`bench_day_truth`: g_b is the day's "
+        "viscous friction, ±10 % on the variant's ±5 K days, ±20 % on the bench's ±10 K).",
+        "",
+        "## With the pressure sensors' lag given (1 ms, the base preset's `[bench] p_lag_s`)",
+        "",
+        *_summary(rows, "given"),
+        "",
+        *_table(rows, "given"),
+        "",
+        "## The same logs with the lag left out (`--pressure-lag 0`)",
+        "",
+        "A 1 ms lag of the pressure behind the chambers reads, through a mechanical time constant of 8 ms "
+        "(1/b), as a lighter ram: g_a comes out 8-14 % high (g_b with it). The data cannot choose the lag (held-out R² "
+        "rises monotonically through the true value while g_a falls), so it is a datasheet input.",
+        "",
+        *_summary(rows, "no_lag"),
+        "",
+        *_table(rows, "no_lag"),
+        "",
+    ]
+    write_text_atomic(out / "README.md", "\n".join(lines))
+    write_text_atomic(out / "results.json", json.dumps(rows, indent=1, default=float) + "\n")
+    print(f"wrote {out}/README.md, results.json in {time.time() - t0:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
