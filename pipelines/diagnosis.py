@@ -26,7 +26,15 @@ def _model_section(name: str, doc: dict) -> list[str]:
     lines = [
         f"## Model: {name}",
         "",
-        f"Detector `{doc['detector']}`, chosen by `--detector auto` ({doc.get('selection', 'not recorded')}); "
+        (
+            "**Calibration logs in a ±u_max limit cycle** (kept, so that the figures stay comparable; "
+            "`fdtde calibrate` refuses such a log): "
+            + ", ".join(f"{c['group']} ({c['share_at_limit']:.0%} at the limit)" for c in doc["calibration_limit_cycles"])
+            + ". "
+            if doc.get("calibration_limit_cycles")
+            else ""
+        )
+        + f"Detector `{doc['detector']}`, chosen by `--detector auto` ({doc.get('selection', 'not recorded')}); "
         f"threshold μ = {doc['mu']:.4g}; bank threshold {doc['bank'].get('threshold', float('nan')):.0f} "
         f"(twice the highest held bank score on the {doc['bank'].get('n_runs', 0)} healthy calibration logs, "
         f"{doc['bank'].get('healthy_max', float('nan')):.3g}, and at least 100).",
@@ -131,6 +139,7 @@ def main(argv=None) -> int:
         docs[name] = study.to_dict() | {
             "detector": cal.detector.name,
             "selection": cal.validation.get("selection"),
+            "calibration_limit_cycles": cal.validation.get("calibration_limit_cycles", []),
             "mu": cal.mu,
             "bank": cal.bank.to_dict() if cal.bank else {},
         }

@@ -114,7 +114,18 @@ def write_readme(out: Path, doc: dict, ident, elapsed: float) -> None:
             "",
         ]
         lines += [
-            f"Calibrated on {m['calibration_runs']} runs, {m['calibration_hours']:.2f} healthy hours.",
+            f"Calibrated on {m['calibration_runs']} runs, {m['calibration_hours']:.2f} healthy hours."
+            + (
+                " **Of these, in a ±u_max limit cycle** (the FTC on warm days at pick-and-place's holds; "
+                "`fdtde calibrate` refuses such a log, the study keeps them so that its figures stay comparable, "
+                "docs/model.md \"Not held on warm days\"): "
+                + ", ".join(
+                    f"{c['group']} ({c['share_at_limit']:.0%} at the limit)" for c in m["calibration_limit_cycles"]
+                )
+                + "."
+                if m.get("calibration_limit_cycles")
+                else ""
+            ),
             "",
             f"**`--detector auto`** (each calibration day held out of a calibration on the others, "
             f"{m['auto'].get('hours', 0):.2f} held-out hours): picks `{m['auto']['picked']}` — {m['auto']['selection']}. "
@@ -147,6 +158,18 @@ def write_readme(out: Path, doc: dict, ident, elapsed: float) -> None:
                 )
                 + f"{b['within_10s']:.0%} ({b['runs']}) |"
             )
+        cyc = next((e["false_alarms"].get("limit_cycle_runs") for e in m["detectors"].values() if "false_alarms" in e), None)
+        if cyc:
+            lines += [
+                "",
+                f"Healthy evaluation runs whose loop fell into a ±u_max limit cycle (counted in the hours and false "
+                f"alarms above): {len(cyc)} — "
+                + ", ".join(
+                    f"{c['profile']} run {c['run']} ({c['share_at_limit']:.0%} at the limit, {c['alarms']} alarms)"
+                    for c in cyc
+                )
+                + ".",
+            ]
         lines += [
             "",
             "Per profile (false alarms per hour · share of "

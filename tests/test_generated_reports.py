@@ -31,7 +31,7 @@ def test_the_check_finds_a_placeholder(tmp_path):
     assert placeholders(tmp_path) == ["README.md: {ab['bctde-notde'][1]}", "index.html: {mu:.3f}"]
 
 
-@pytest.mark.parametrize("folder", ["reproduction", "sweeps", "nightly"])
+@pytest.mark.parametrize("folder", ["reproduction", "sweeps", "nightly", "robustness", "diagnosis", "identification"])
 def test_committed_reports_have_no_template_text(folder):
     assert (ROOT / "reports" / folder).is_dir()
     assert placeholders(ROOT / "reports" / folder) == []

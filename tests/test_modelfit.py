@@ -108,14 +108,13 @@ def test_cli_calibrate_exits_4_with_one_line_and_writes_nothing(pump_runs, tmp_p
 
 
 def test_calibrate_refuses_a_healthy_log_whose_loop_is_in_a_limit_cycle(tmp_path):
-    """Ground truth: the bench under the FTC with the previous ψ3 time constant (0.15 s) on a warm day
-    (day 0, +9.1 K) falls into a ±10 V limit cycle at pick-and-place's holds (from 20 s: 47 % of 60 s at
-    the limit); the same run at the preset's 0.5 s tracks (0 %). Refused with one line, whatever the
-    model-fit floor; the tracking run calibrates."""
+    """Ground truth: the bench under the FTC on a warm day (day 0, +9.1 K) falls into a ±10 V limit cycle at
+    pick-and-place's holds (from 20 s: 47 % of 60 s at the limit); on day 1 (0 K) it tracks (0 %).
+    Refused with one line, whatever the model-fit floor; the tracking run calibrates."""
     from fdtde.io.mcap.writer import write_run
 
-    hunting = fdtde.simulate(preset="bench", profile="pick-and-place", duration_s=60.0, estimator={"psi3_tc": 0.15})
-    tracking = fdtde.simulate(preset="bench", profile="pick-and-place", duration_s=60.0)
+    hunting = fdtde.simulate(preset="bench", profile="pick-and-place", duration_s=60.0, day=0)
+    tracking = fdtde.simulate(preset="bench", profile="pick-and-place", duration_s=60.0, day=1)
     fit = model_fit([hunting], load_preset("bench").plant)
     assert fit.saturated_share > 0.3 and model_fit([tracking], load_preset("bench").plant).saturated_share == 0.0
     with pytest.raises(fdtde.CalibrationError, match=r"at the limit .* in \d+% of the samples"):
@@ -130,3 +129,18 @@ def test_calibrate_refuses_a_healthy_log_whose_loop_is_in_a_limit_cycle(tmp_path
     )
     assert p.returncode == 4 and p.stderr.count("\n") == 1 and "limit cycle" in p.stderr, p.stderr
     assert not (tmp_path / "c.json").exists()
+
+
+def test_the_studies_name_the_logs_calibrate_refuses():
+    """limit_cycles (the robustness and diagnosis studies) applies calibrate's rule to residuals in memory:
+    the warm day's limit cycle is named, the tracking day is not."""
+    from fdtde.calibration.fitting import limit_cycles
+    from fdtde.estimation.modelfit import MAX_AT_LIMIT, share_at_limit
+    from fdtde.estimation.residual import compute_residual
+
+    runs = [fdtde.simulate(preset="bench", profile="pick-and-place", duration_s=60.0, day=d) for d in (0, 1)]
+    res = [compute_residual(r) for r in runs]
+    assert share_at_limit(res[0], 10.0) == pytest.approx(share_at_limit(runs[0], 10.0))
+    assert share_at_limit(res[0], 10.0) > MAX_AT_LIMIT and share_at_limit(res[1], 10.0) == 0.0
+    cyc = limit_cycles(res, ["day 0", "day 1"])
+    assert [c["group"] for c in cyc] == ["day 0"] and cyc[0]["share_at_limit"] > 0.3

@@ -38,3 +38,29 @@ def test_rare_events_far_above_the_bulk_are_refused():
     # max-margin on the same maxima is not a tail fit: it answers (above every value seen)
     mu, _ = threshold_from_maxima("max-margin", CalibrationSettings(), [float(wmax.max())], wmax, 3600.0)
     assert mu == pytest.approx(1.2 * wmax.max())
+
+
+def test_auto_never_falls_back_to_a_detector_whose_calibration_is_refused(monkeypatch):
+    """When no candidate meets the rate, `auto` takes the fewest held-out alarms among the candidates that
+    can be calibrated at all (before: the fewest, refused or not — the diagnosis study then failed on the
+    identified model's pot refusal); when none can, one line says why."""
+    import fdtde.calibration.validation as v
+
+    alarms = {"a": 1, "b": 3, "c": 9}  # held-out alarms in 1 h each: none meets "no false alarm"
+    monkeypatch.setattr(
+        v,
+        "cross_validate",
+        lambda records, labels, fit, d, what="log": v.Validation(d, what, (v.Fold("g", 1, 1.0, alarms[d], 0),)),
+    )
+    refused = {"a"}
+
+    def fit(records, d):
+        if d in refused:
+            raise CalibrationError(f"{d}: heavy tail")
+        return None
+
+    name, _, why = v.select_detector([], [], fit, candidates=("a", "b", "c"))
+    assert name == "b" and "NO detector meets" in why and "a refused: a: heavy tail" in why
+    refused.update({"b", "c"})
+    with pytest.raises(CalibrationError, match="no detector can be calibrated on these logs: a: a: heavy tail"):
+        v.select_detector([], [], fit, candidates=("a", "b", "c"))

@@ -223,7 +223,7 @@ def default_calibration(
     Calibration
     """
     from fdtde.calibration.result import CalibrationSettings
-    from fdtde.calibration.fitting import calibrate_bank, calibrate_residuals, select_on_residuals
+    from fdtde.calibration.fitting import calibrate_bank, calibrate_residuals, limit_cycles, select_on_residuals
     from fdtde.detect.factory import make_detector
     from fdtde.estimation.lumped_tde import ResidualEstimator
     from fdtde.estimation.residual import compute_residual
@@ -245,11 +245,14 @@ def default_calibration(
             else [compute_residual(r, preset=model, estimator=est) for r in runs[-3:]]
         )
     settings = CalibrationSettings(method="pot", target_far_per_hour=0.1)
+    # logs `fdtde calibrate` would refuse (a loop in a limit cycle): kept (figures comparable), named
+    tags = [f"{p}, day {d}" for p in ("multisine", "pick-and-place") for d in (0, 1, 2)]
+    cycling = limit_cycles(res, tags)
     validation: dict = {}
     if detector == "auto":
         detector, validation = select_on_residuals(res, [f"day {d}" for _ in range(2) for d in (0, 1, 2)], settings)
     cal = calibrate_residuals(res, [], settings, make_detector(detector))
-    cal.validation = validation
+    cal.validation = validation | {"calibration_limit_cycles": cycling}
     cal.bank = calibrate_bank(
         runs, model.plant, settle_s=cal.settle_s, command_delay=cal.estimator.command_delay, settings=cal.diagnosis
     )

@@ -39,7 +39,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from fdtde.calibration.result import Calibration, CalibrationSettings
-from fdtde.calibration.fitting import calibrate_residuals, select_on_residuals
+from fdtde.calibration.fitting import calibrate_residuals, limit_cycles, select_on_residuals
 from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.estimation.residual import Residual, compute_residual
 from fdtde.model.params import Preset
@@ -232,9 +232,13 @@ def run_study(
                 1,
             )
         ]
-        cals = {d: _calibrate(cal_res, d, design.target_far_per_hour) for d in design.detectors}
         # the self-validated choice (--detector auto), the calibration days as held-out groups
         day_groups = [f"day {d}" for _ in design.calibration_profiles for d in design.calibration_days]
+        tags = [f"{p}, day {d}" for p in design.calibration_profiles for d in design.calibration_days]
+        # logs `fdtde calibrate` would refuse (a loop in a limit cycle): kept, so that the figures stay
+        # comparable with earlier reports, and named in the report (docs/model.md, "Not held on warm days")
+        cycling = limit_cycles(cal_res, tags)
+        cals = {d: _calibrate(cal_res, d, design.target_far_per_hour) for d in design.detectors}
         picked, validation = select_on_residuals(
             cal_res, day_groups, CalibrationSettings(method="pot", target_far_per_hour=design.target_far_per_hour)
         )
@@ -243,6 +247,7 @@ def run_study(
             "model": model.name,
             "calibration_hours": sum(float(r.time[-1]) for r in cal_res) / 3600,
             "calibration_runs": len(cal_res),
+            "calibration_limit_cycles": cycling,
             "detectors": {},
         }
         healthy = {}
@@ -332,12 +337,18 @@ def run_study(
 
 
 def _false_alarms(cal: Calibration, healthy: dict[str, list[Residual]]) -> dict[str, Any]:
+    from fdtde.estimation.modelfit import MAX_AT_LIMIT, share_at_limit
+
     per = {}
     tot_h = tot_in = tot_out = 0.0
+    cycling: list[dict[str, Any]] = []  # healthy runs whose loop hunts (counted, and named)
     for p, runs in healthy.items():
         hours = n_in = n_out = 0.0
-        for r in runs:
+        for i, r in enumerate(runs):
             d = cal.evaluate(r)
+            share = share_at_limit(r, r.model.plant.u_max, settle_s=cal.settle_s)
+            if share > MAX_AT_LIMIT:
+                cycling.append({"profile": p, "run": i, "share_at_limit": share, "alarms": int(d.alarms)})
             outside = d.alarm_outside_calibration
             n_out += int(np.count_nonzero(outside))
             n_in += int(outside.size - np.count_nonzero(outside))
@@ -358,6 +369,7 @@ def _false_alarms(cal: Calibration, healthy: dict[str, list[Residual]]) -> dict[
         "alarms_outside_envelope": tot_out,
         "per_hour": tot_in / tot_h if tot_h else float("nan"),
         "per_profile": per,
+        "limit_cycle_runs": cycling,
     }
 
 

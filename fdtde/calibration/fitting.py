@@ -28,7 +28,7 @@ from fdtde.calibration.thresholds import WindowMaxima, threshold_from_maxima
 from fdtde.calibration.validation import cross_validate, group_labels, select_detector
 from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.estimation.modelfit import FLOOR as MODEL_FLOOR
-from fdtde.estimation.residual import Residual
+from fdtde.estimation.residual import SETTLE_S, Residual
 from fdtde.io.chunks import LogChunks
 from fdtde.io.run import Run
 from fdtde.model.params import Preset
@@ -38,11 +38,6 @@ from fdtde.diagnosis.settings import DiagnosisSettings
 
 if TYPE_CHECKING:  # pragma: no cover
     from fdtde.model.params import EhaParams
-
-
-#: a healthy log's command may sit at its limit in at most this share of its samples after settling
-#: (healthy bench runs: 0 %; a warm day's limit cycle at pick-and-place's holds: 28-59 %)
-MAX_SATURATED_SHARE = 0.05
 
 
 def calibrate_residuals(
@@ -332,9 +327,9 @@ def check_model_fit(records: Sequence[Any], *, min_r2: float | None, settle_s: f
     ------
     CalibrationError
         The pooled R² is below ``min_r2``, or a log's command sits at its limit in more than
-        :data:`MAX_SATURATED_SHARE` of its samples (a limit cycle, whatever ``min_r2``).
+        :data:`~fdtde.estimation.modelfit.MAX_AT_LIMIT` of its samples (a limit cycle, whatever ``min_r2``).
     """
-    from fdtde.estimation.modelfit import SATURATED, ModelFit, model_fit
+    from fdtde.estimation.modelfit import MAX_AT_LIMIT, SATURATED, ModelFit, model_fit
 
     fits = [model_fit(iter(r), r.model.plant, settle_s=settle_s) for r in records]
     pooled = ModelFit.pooled(fits)
@@ -356,11 +351,11 @@ def check_model_fit(records: Sequence[Any], *, min_r2: float | None, settle_s: f
             "would measure model error — identify this actuator (`fdtde identify`) and calibrate with that preset",
         )
     for i, f in enumerate(fits):
-        if f.saturated_share > MAX_SATURATED_SHARE:
+        if f.saturated_share > MAX_AT_LIMIT:
             raise CalibrationError(
                 f"{records[i].path or 'log ' + str(i)}: its command is at the limit (|u| within {1 - SATURATED:.0%} "
                 f"of u_max = {records[i].model.plant.u_max:g}) in {f.saturated_share:.0%} of the samples after "
-                f"settling (more than {MAX_SATURATED_SHARE:.0%}): a loop in a limit cycle, or one that cannot "
+                f"settling (more than {MAX_AT_LIMIT:.0%}): a loop in a limit cycle, or one that cannot "
                 "follow its reference, is not a healthy log to calibrate on"
             )
     return doc
@@ -456,6 +451,39 @@ def held_out_record(
     name, vals, why = select_detector(records, list(labels), fit_fold, what=what, target_per_hour=target)
     picked = next(val for val in vals if val.detector == name)
     return name, picked.to_dict() | {"selection": why, "candidates": [val.to_dict() for val in vals]}
+
+
+def limit_cycles(
+    residuals: Sequence[Residual], labels: Sequence[str], *, settle_s: float = SETTLE_S
+) -> list[dict[str, Any]]:
+    """The records :func:`check_model_fit` would refuse as limit cycles, for the studies to report.
+
+    A record whose command sits at its limit in more than
+    :data:`~fdtde.estimation.modelfit.MAX_AT_LIMIT` of its samples after settling is not a healthy
+    log to calibrate on (``fdtde calibrate`` refuses it).
+
+    Parameters
+    ----------
+    residuals : sequence of Residual
+        Healthy records.
+    labels : sequence of str
+        Each one's name.
+    settle_s : float
+        Settling time [s].
+
+    Returns
+    -------
+    list of dict
+        ``{"group", "share_at_limit"}`` per such record.
+    """
+    from fdtde.estimation.modelfit import MAX_AT_LIMIT, share_at_limit
+
+    out = []
+    for r, g in zip(residuals, labels):
+        share = share_at_limit(r, r.model.plant.u_max, settle_s=settle_s)
+        if share > MAX_AT_LIMIT:
+            out.append({"group": g, "share_at_limit": share})
+    return out
 
 
 def select_on_residuals(

@@ -343,13 +343,19 @@ def select_detector(
                     + "".join(f"; {c} refused: {m}" for c, m in refused.items())
                 ),
             )
-    left = [(c, v) for c, v in zip(candidates, vals) if c not in refused]
-    best = min(left or list(zip(candidates, vals)), key=lambda dv: (dv[1].alarms_per_hour, candidates.index(dv[0])))
+    # none meets the rate: the fewest alarms per hour among those whose calibration is not refused
+    order = sorted(zip(candidates, vals), key=lambda dv: (dv[1].alarms_per_hour, candidates.index(dv[0])))
+    best = next(((c, v) for c, v in order if c not in refused and usable(c)), None)
+    if best is None:
+        raise CalibrationError(
+            "no detector can be calibrated on these logs: " + "; ".join(f"{c}: {m}" for c, m in refused.items())
+        )
     return (
         best[0],
         vals,
         (
             f"{best[0]}: NO detector meets {rate} on held-out {what} groups; "
             f"the fewest alarms per hour ({best[1].line()})"
+            + "".join(f"; {c} refused: {m}" for c, m in refused.items())
         ),
     )

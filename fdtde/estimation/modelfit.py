@@ -50,6 +50,52 @@ WORSE_FACTOR = 2.0
 WINDOW_S = 0.5
 #: a command within this share of ``u_max`` (either side) is at its limit
 SATURATED = 0.98
+#: a healthy log's command may sit at its limit in at most this share of its samples after settling
+#: (healthy bench runs: 0 %; a warm day's limit cycle at pick-and-place's holds: 27-60 %)
+MAX_AT_LIMIT = 0.05
+
+
+def at_limit(u: np.ndarray, u_max: float) -> np.ndarray:
+    """Where a command sits at its limit: ``|u|`` within ``1 − SATURATED`` of ``u_max``, either side.
+
+    A clipped command sits there; one far beyond is in other units (a pump's rpm read as volts),
+    not saturated.
+
+    Parameters
+    ----------
+    u : ndarray
+        Command.
+    u_max : float
+        Its limit.
+
+    Returns
+    -------
+    ndarray of bool
+    """
+    au = np.abs(np.asarray(u, float))
+    return (au >= SATURATED * u_max) & (au <= (2.0 - SATURATED) * u_max)
+
+
+def share_at_limit(res: Any, u_max: float, *, settle_s: float = 1.0) -> float:
+    """Share of a record's samples after ``settle_s`` whose command sits at its limit (:func:`at_limit`).
+
+    Parameters
+    ----------
+    res : Run or Residual
+        The record (its ``u``).
+    u_max : float
+        The command's limit.
+    settle_s : float
+        Samples before this time since the record's start are not counted [s].
+
+    Returns
+    -------
+    float
+        0 when the record has no sample after ``settle_s``.
+    """
+    u = np.asarray(res["u"] if isinstance(res, Run) else res.u, float)
+    keep = res.time >= res.time[0] + settle_s if len(res.time) else np.zeros(0, bool)
+    return float(np.count_nonzero(at_limit(u[keep], u_max)) / np.count_nonzero(keep)) if keep.any() else 0.0
 
 
 @dataclass(frozen=True)
@@ -207,9 +253,7 @@ class ModelFitStream:
         if not keep.any():
             return
         self._samples += int(np.count_nonzero(keep))
-        au = np.abs(u[keep])  # at the limit: a clipped command sits there (one far beyond is in other units)
-        lim = self.plant.u_max
-        self._saturated += int(np.count_nonzero((au >= SATURATED * lim) & (au <= (2.0 - SATURATED) * lim)))
+        self._saturated += int(np.count_nonzero(at_limit(u[keep], self.plant.u_max)))
         parts = [y[keep], pl[keep], u[keep]]
         if self._carry is not None:
             parts = [np.concatenate([c, p]) for c, p in zip(self._carry, parts)]
