@@ -29,7 +29,7 @@ DETECTORS = ("threshold", "cusum", "leakage", "threshold-normalized", "cusum-nor
 
 @pytest.fixture(scope="module")
 def healthy_logs(tmp_path_factory):
-    kw = dict(preset="bench", profile="pick-and-place", duration_s=24.0)
+    kw = dict(preset="bench", profile="pick-and-place", duration_s=24.0, day=1)  # day 0 (+9 K) limit-cycles
     runs = [api.simulate(seed=s, profile_seed=s, **kw) for s in (11, 12)]
     d = tmp_path_factory.mktemp("healthy")
     paths = []
@@ -62,8 +62,8 @@ def small_blocks(monkeypatch):
         ("threshold", "max-margin"),
         ("cusum", "quantile"),
         ("leakage", "max-margin"),
-        ("threshold-normalized", "max-margin"),
-        ("cusum-normalized", "pot"),
+        ("threshold-normalized", "pot"),
+        ("cusum-normalized", "max-margin"),
         ("cusum-leak", "max-margin"),
     ],
 )
@@ -82,9 +82,9 @@ def test_chunked_calibration_equals_whole(healthy_logs, small_blocks, detector, 
 
 
 def test_a_refused_tail_is_refused_however_the_logs_are_cut(healthy_logs, small_blocks):
-    # 48 s of pick-and-place in 0.1 s windows: the normalized |z| has a heavy tail here (GPD shape 0.65)
+    # 48 s of pick-and-place in 0.1 s windows: the normalized CUSUM has a heavy tail here (GPD shape 0.69)
     runs, paths = healthy_logs
-    kw = dict(detector="threshold-normalized", method="pot", window_s=0.1)
+    kw = dict(detector="cusum-normalized", method="pot", window_s=0.1)
     messages = set()
     for logs in (
         runs,
