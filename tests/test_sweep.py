@@ -178,3 +178,26 @@ def test_cli_json_and_tables(tmp_path):
     assert out.exists() and (tmp_path / "r.healthy.csv").exists()
     assert (tmp_path / "fig" / "heatmap_ftc.png").stat().st_size > 10_000
     assert (tmp_path / "fig" / "tradeoff.png").stat().st_size > 10_000
+
+
+def test_a_heavy_tail_threshold_is_marked_as_calibrate_refuses_it(monkeypatch, sweep_results):
+    """The sweep's pot levels follow calibrate's rule (thresholds.tail_refusal): a fit heavier than
+    MAX_GPD_SHAPE is marked, measured anyway, and said in the report; a light one is not marked."""
+    import fdtde.analysis.sweep.runner as runner
+    from fdtde.analysis.sweep.output import markdown_report
+    from fdtde.calibration.thresholds import MAX_GPD_SHAPE
+
+    assert all("threshold_refused" not in h for h in sweep_results["one"]["healthy"])  # the light tails
+    real = runner.pot_threshold
+
+    def heavy(maxima, **kw):
+        h, fit = real(maxima, **kw)
+        return h, fit | {"gpd_shape": MAX_GPD_SHAPE + 0.3}
+
+    monkeypatch.setattr(runner, "pot_threshold", heavy)
+    res = run_sweep(SweepConfig(**SMALL), Executor(workers=1))
+    rows = res.to_dict()["healthy"]
+    assert rows and all("heavy tail" in h["threshold_refused"] for h in rows)
+    assert all("not trusted" in h["threshold_refused"] for h in rows)
+    assert [h["threshold"] for h in rows] == [h["threshold"] for h in sweep_results["one"]["healthy"]]
+    assert "not trusted: heavy tail" in markdown_report(res, "fdtde sweep ...")

@@ -64,3 +64,20 @@ def test_auto_never_falls_back_to_a_detector_whose_calibration_is_refused(monkey
     refused.update({"b", "c"})
     with pytest.raises(CalibrationError, match="no detector can be calibrated on these logs: a: a: heavy tail"):
         v.select_detector([], [], fit, candidates=("a", "b", "c"))
+
+
+def test_calibrate_and_the_sweep_share_one_tail_rule():
+    """threshold_from_maxima's refusal is tail_refusal's words (what a sweep marks), plus what to do."""
+    from fdtde.calibration.thresholds import pot_threshold, tail_refusal
+
+    rng = np.random.default_rng(3)
+    wmax = rng.exponential(1.0, 700)
+    wmax[rng.choice(wmax.size, 12, replace=False)] = rng.uniform(30.0, 60.0, 12)
+    level, fit = pot_threshold(wmax, target_per_window=0.1 * WINDOW_S / 3600.0, quantile=SETTINGS.pot_quantile)
+    why = tail_refusal(fit, wmax, SETTINGS.resolved()[0] * level, 0.1)
+    with pytest.raises(CalibrationError) as info:
+        threshold_from_maxima("pot", SETTINGS, [float(wmax.max())], wmax, wmax.size * WINDOW_S)
+    assert why and info.value.message.startswith(why)
+    light = rng.exponential(1.0, 20_000)
+    level, fit = pot_threshold(light, target_per_window=1e-4, quantile=SETTINGS.pot_quantile)
+    assert tail_refusal(fit, light, level, 0.1) is None

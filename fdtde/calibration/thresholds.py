@@ -151,6 +151,39 @@ def pot_threshold(maxima: np.ndarray, *, target_per_window: float, quantile: flo
     }
 
 
+def tail_refusal(fit: dict[str, Any], wmax: np.ndarray, level: float, target_far_per_hour: float) -> str | None:
+    """Why a peaks-over-threshold level cannot be trusted, or None: a tail heavier than :data:`MAX_GPD_SHAPE`.
+
+    A tail this heavy (infinite variance) is a mixture — rare healthy events far above the rest,
+    which the fit extrapolates without bound — and its level is no false-alarm rate. The one rule
+    for calibrations (:func:`threshold_from_maxima` refuses) and sweeps (which mark the level).
+
+    Parameters
+    ----------
+    fit : dict
+        :func:`pot_threshold`'s fit (``gpd_shape``).
+    wmax : ndarray
+        The window maxima it was fitted on.
+    level : float
+        The level it gave (with any margin).
+    target_far_per_hour : float
+        The rate asked for.
+
+    Returns
+    -------
+    str or None
+    """
+    shape = fit.get("gpd_shape")
+    if shape is None or not shape > MAX_GPD_SHAPE:
+        return None
+    top = float(np.max(wmax))
+    return (
+        f"pot: the healthy window maxima have a heavy tail (GPD shape {shape:.2f} > {MAX_GPD_SHAPE:g}: rare "
+        f"events far above the rest); the level for {target_far_per_hour:g} false alarms per hour, "
+        f"{level:.4g}, lies {level / top:.3g}x beyond the largest healthy value {top:.4g} and is not trusted"
+    )
+
+
 def threshold_from_maxima(
     method: str, s: "CalibrationSettings", peaks: list[float], wmax: np.ndarray, healthy_s: float
 ) -> tuple[float, dict[str, Any]]:
@@ -213,16 +246,10 @@ def threshold_from_maxima(
                 f"needs about {need_h:.2f} h (windows of {window_s:g} s): add "
                 f"{max(0.0, need_h - healthy_s / 3600.0):.2f} h of healthy logs"
             ) from None
-        shape = fit.get("gpd_shape")
-        if shape is not None and shape > MAX_GPD_SHAPE:
-            # a tail this heavy (infinite variance) is a mixture: rare healthy events far above the rest,
-            # which the fit extrapolates without bound; its level is no false-alarm rate
-            top = float(np.max(wmax))
+        refusal = tail_refusal(fit, wmax, margin * level, s.target_far_per_hour)
+        if refusal:
             raise CalibrationError(
-                f"pot: the healthy window maxima have a heavy tail (GPD shape {shape:.2f} > {MAX_GPD_SHAPE:g}: rare "
-                f"events far above the rest); the level for {s.target_far_per_hour:g} false alarms per hour, "
-                f"{margin * level:.4g}, lies {margin * level / top:.3g}x beyond the largest healthy value "
-                f"{top:.4g} and is not trusted: find the events (fdtde residual), take another detector "
+                refusal + ": find the events (fdtde residual), take another detector "
                 "(--detector auto) or --method max-margin"
             )
         mu = margin * level

@@ -237,7 +237,8 @@ def markdown_report(result: "SweepResult", command: str) -> str:
                     h["false_alarms"],
                     fmt(h["far_per_hour"]),
                     fmt(h["runs_with_alarm"]),
-                    fmt(h["threshold"]),
+                    fmt(h["threshold"])
+                    + (" **not trusted: heavy tail** (calibrate's pot rule)" if h.get("threshold_refused") else ""),
                 ]
                 for h in result.healthy
             ],

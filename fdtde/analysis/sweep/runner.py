@@ -29,7 +29,7 @@ if TYPE_CHECKING:  # pragma: no cover
     import pandas as pd
 
 from fdtde.detect import make_detector
-from fdtde.calibration.thresholds import MIN_EXCEEDANCES, pot_threshold
+from fdtde.calibration.thresholds import MIN_EXCEEDANCES, pot_threshold, tail_refusal
 from fdtde._util.errors import CalibrationError, UsageError
 from fdtde.model.presets import load_preset
 from fdtde.analysis.sweep.executor import Executor
@@ -232,7 +232,9 @@ def run_sweep(cfg: SweepConfig, executor: Executor) -> SweepResult:
             for target in targets:
                 h, fit = pot_threshold(maxima, target_per_window=target * cfg.window_s / 3600.0, quantile=POT_QUANTILE)
                 levels.append(h)
-                fits.append(fit)
+                # calibrate's rule: a heavy tail's level is no false-alarm rate (measured anyway, marked)
+                refused = tail_refusal(fit, maxima, h, target)
+                fits.append(fit | ({"refused": refused} if refused else {}))
             thresholds[ctrl][name] = {
                 "params": params[name],
                 "targets_per_hour": targets,
@@ -316,6 +318,11 @@ def _aggregate(cfg: SweepConfig, specs, results, thresholds, failures) -> SweepR
                     "target_far_per_hour": cfg.target_far_per_hour,
                     "threshold": thresholds[ctrl][name]["thresholds"][j_op],
                 }
+                | (
+                    {"threshold_refused": thresholds[ctrl][name]["fits"][j_op]["refused"]}
+                    if "refused" in thresholds[ctrl][name]["fits"][j_op]
+                    else {}
+                )
             )
             for alpha in cfg.alphas:
                 for ct0 in cfg.ct0s:
