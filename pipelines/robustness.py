@@ -110,7 +110,13 @@ def write_readme(out: Path, doc: dict, ident, elapsed: float) -> None:
             "Table 1 (the same as `bench`'s) with its estimator (the delay known, ψ3 fused at 0.5 s). Calibration, "
             "evaluation, detectors and their settings are those above; nothing in fdtde was tuned on this plant "
             "(the only choice made on it: the estimator's ψ3_tc and its lab's ±5 K oil, so that the FTC tracks "
-            "on every day; the preset says why).",
+            "on every day; the preset says why)."
+            + (
+                f" **Its residuals are replayed with ψ3_tc = {m['replay']['psi3_tc']:g} s** for detection "
+                "(`--held-out-replay-psi3-tc`; the loop keeps 0.5 s)."
+                if m.get("replay")
+                else ""
+            ),
             "",
         ]
         lines += [
@@ -255,6 +261,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(ROOT / "reports" / "robustness"))
     ap.add_argument("--quick", action="store_true", help="a small design, for trying changes")
+    ap.add_argument(
+        "--held-out-replay-psi3-tc",
+        type=float,
+        metavar="S",
+        help="replay the held-out plant's residuals with this ψ3 time constant (its loop keeps the preset's)",
+    )
     args = ap.parse_args(argv)
     from fdtde.analysis.robustness import run_study
     from fdtde.model.presets import load_preset
@@ -272,14 +284,19 @@ def main(argv=None) -> int:
     )
     # the held-out plant: a bench variant no fdtde setting was tuned on, calibrated and judged the same way
     variant = load_preset("bench-variant")
+    held_design = design(args.quick)
+    if args.held_out_replay_psi3_tc is not None:
+        import dataclasses
+
+        held_design = dataclasses.replace(held_design, replay={"psi3_tc": args.held_out_replay_psi3_tc})
     held = run_study(
         variant,
         {HELD_OUT: variant},
-        design(args.quick),
+        held_design,
         progress=lambda m: print(f"[{time.time() - t0:6.0f} s] {m}", file=sys.stderr, flush=True),
     )
     doc = result.to_dict() | {"identification": ident.to_dict()}
-    doc["models"][HELD_OUT] = held.models[HELD_OUT] | {"plant": variant.name}
+    doc["models"][HELD_OUT] = held.models[HELD_OUT] | {"plant": variant.name, "replay": dict(held_design.replay)}
     tmp = out / "results.json.tmp"
     tmp.write_text(json.dumps(doc, indent=1, default=float))
     tmp.replace(out / "results.json")
