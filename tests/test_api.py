@@ -120,3 +120,24 @@ def test_estimator_settings_change_only_what_they_name():
     assert cal.estimator.command_delay == 1 and cal.estimator.psi3_tc == 0.3
     run = fdtde.simulate(preset="bench-variant", duration_s=1.0, estimator={"psi3_tc": 0.3})
     assert run.metadata["estimator"]["command_delay"] == 1 and run.metadata["estimator"]["psi3_tc"] == 0.3
+
+
+def test_a_presets_detection_table_sets_the_replay_not_the_loop(tmp_path):
+    """bench-variant's [detection] psi3_tc = 0.15: its loop fuses ψ3 at 0.5 s (the [estimator]), the residuals
+    calibrate and detect replay at 0.15 s, bit for bit the replay with that estimator written out; a setting
+    given by the caller goes on top; an unknown key is refused with one line."""
+    from fdtde.estimation.lumped_tde import ResidualEstimator
+    from fdtde.model.presets import preset_from_dict
+
+    log = fdtde.simulate(preset="bench-variant", duration_s=22.0, seed=4, profile="multisine")
+    assert log.metadata["estimator"]["psi3_tc"] == 0.5
+    d = ResidualEstimator.from_dict(log.metadata["estimator"]).to_dict()
+    d["psi3_tc"] = 0.15
+    want = ResidualEstimator.from_dict(d)
+    got = fdtde.residual(log)
+    assert got.estimator.to_dict() == want.to_dict() and got.estimator.command_delay == 1
+    np.testing.assert_array_equal(got.delta_hat, fdtde.residual(log, estimator=want).delta_hat)
+    assert fdtde.calibrate([log], validate=False, min_model_fit=None).estimator.psi3_tc == 0.15
+    assert fdtde.residual(log, estimator={"psi3_tc": 0.3}).estimator.psi3_tc == 0.3
+    with pytest.raises(fdtde.InputError, match=r"unknown \[detection\] key\(s\) psi4"):
+        preset_from_dict({"plant": {}, "detection": {"psi4": 1}}, source="p.toml")

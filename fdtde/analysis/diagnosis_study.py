@@ -229,7 +229,8 @@ def default_calibration(
     from fdtde.estimation.residual import compute_residual
 
     model = model or plant
-    est = ResidualEstimator.from_preset_table(model.estimator)
+    loop = ResidualEstimator.from_preset_table(model.estimator)
+    est = loop.with_overrides(model.detection) if model.detection else loop  # the replay's: [detection] on top
     res, runs = [], []
     for j, p in enumerate(("multisine", "pick-and-place")):
         b = simulate(

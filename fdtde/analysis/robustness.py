@@ -159,6 +159,7 @@ def _runs(
         )
     est = ResidualEstimator.from_preset_table(model.estimator)
     batch = simulate(plant, scen, seeds=list(seeds), days=list(days), model=model, estimator=est)
+    replay = {**(model.detection or {}), **(replay or {})}  # the preset's [detection], then the study's
     if not replay:
         return batch.residuals(model, est)
     again = dataclasses.replace(est, **replay)

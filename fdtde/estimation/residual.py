@@ -103,7 +103,7 @@ def resolve_estimator(
     ----------
     chosen : ResidualEstimator, dict or None
         An estimator (used as it is), some settings (:meth:`ResidualEstimator.with_overrides`: on top
-        of :func:`estimator_of`'s), or None (:func:`estimator_of`'s).
+        of :func:`estimator_of`'s and the model's ``[detection]`` table), or None (those).
     run : Run or LogChunks
         The log.
     model : Preset
@@ -118,6 +118,8 @@ def resolve_estimator(
     if isinstance(chosen, ResidualEstimator):
         return chosen
     base = estimator_of(run, model, explicit=explicit)
+    if model.detection:  # the preset's [detection] settings: the replay's, not the loop's
+        base = base.with_overrides(model.detection)
     return base.with_overrides(chosen) if chosen else base
 
 

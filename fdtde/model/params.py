@@ -291,6 +291,11 @@ class Preset:
     identification : dict, optional
         An ``[identification]`` table: how the numbers were found (``method``, ``runs``,
         ``ci95``, ``held_out_r2``, ``not_identified``), shown by ``fdtde preset show``.
+    detection : dict, optional
+        A ``[detection]`` table: estimator settings (the ``[estimator]`` keys) that the residuals
+        ``calibrate``, ``detect``, ``residual`` and ``diagnose`` replay use on top of the log's own,
+        while the loop keeps ``[estimator]`` (a loop that needs a slow ψ3 fusion to hold need not
+        blunt its detector).
     """
 
     name: str
@@ -302,6 +307,7 @@ class Preset:
     estimator: Any = None
     controllers: Any = None
     identification: Any = None
+    detection: Any = None
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dictionary for logs and calibration files."""
@@ -320,6 +326,8 @@ class Preset:
             d["controllers"] = {k: dict(v) for k, v in self.controllers.items()}
         if self.identification is not None:
             d["identification"] = dict(self.identification)
+        if self.detection is not None:
+            d["detection"] = dict(self.detection)
         return d
 
     def gains(self, config: dict[str, Any] | None = None) -> dict[str, Any]:

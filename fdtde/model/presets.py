@@ -78,15 +78,18 @@ def preset_from_dict(data: dict[str, Any], *, source: str) -> Preset:
     plant_table["kind"] = kind
     if data.get("bench") is not None:
         bench = bench_from_dict(dict(data["bench"]), source)
-    estimator = None
-    if data.get("estimator") is not None:
-        estimator = dict(data["estimator"])
-        unknown = sorted(set(estimator) - ESTIMATOR_KEYS)
-        if unknown:
-            raise InputError(
-                f"unknown [estimator] key(s) {', '.join(unknown)} (known: {', '.join(sorted(ESTIMATOR_KEYS))})",
-                path=source,
-            )
+    tables: dict[str, dict | None] = {}
+    for table in ("estimator", "detection"):
+        tables[table] = None
+        if data.get(table) is not None:
+            tables[table] = dict(data[table])
+            unknown = sorted(set(tables[table] or {}) - ESTIMATOR_KEYS)
+            if unknown:
+                raise InputError(
+                    f"unknown [{table}] key(s) {', '.join(unknown)} (known: {', '.join(sorted(ESTIMATOR_KEYS))})",
+                    path=source,
+                )
+    estimator = tables["estimator"]
     controllers = None
     if data.get("controllers") is not None:
         controllers = data["controllers"]
@@ -105,6 +108,7 @@ def preset_from_dict(data: dict[str, Any], *, source: str) -> Preset:
         estimator=estimator,
         controllers=controllers,
         identification=dict(data["identification"]) if isinstance(data.get("identification"), dict) else None,
+        detection=tables["detection"],
     )
 
 
