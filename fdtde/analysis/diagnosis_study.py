@@ -226,11 +226,10 @@ def default_calibration(
     from fdtde.calibration.fitting import calibrate_bank, calibrate_residuals, limit_cycles, select_on_residuals
     from fdtde.detect.factory import make_detector
     from fdtde.estimation.lumped_tde import ResidualEstimator
-    from fdtde.estimation.residual import compute_residual
+    from fdtde.estimation.residual import compute_residual, replay_estimator
 
     model = model or plant
-    loop = ResidualEstimator.from_preset_table(model.estimator)
-    est = loop.with_overrides(model.detection) if model.detection else loop  # the replay's: [detection] on top
+    est = replay_estimator(ResidualEstimator.from_preset_table(model.estimator), model)  # [detection] on top
     res, runs = [], []
     for j, p in enumerate(("multisine", "pick-and-place")):
         b = simulate(

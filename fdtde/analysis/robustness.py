@@ -41,7 +41,7 @@ import numpy as np
 from fdtde.calibration.result import Calibration, CalibrationSettings
 from fdtde.calibration.fitting import calibrate_residuals, limit_cycles, select_on_residuals
 from fdtde.estimation.lumped_tde import ResidualEstimator
-from fdtde.estimation.residual import Residual, compute_residual
+from fdtde.estimation.residual import Residual, compute_residual, replay_estimator
 from fdtde.model.params import Preset
 from fdtde.sim.scenarios import make_scenario
 from fdtde.sim.simulate import simulate
@@ -88,6 +88,9 @@ class StudyDesign:
         ``(C_t0, α)`` of the slow leak.
     slow_s, slow_onset_s : float
         Length of a slow-leak run and its onset [s].
+    replay : dict
+        Estimator settings (the ``[estimator]`` keys) the residuals are replayed with, on top of the
+        model's ``[detection]`` (:func:`~fdtde.estimation.residual.replay_estimator`); empty: that alone.
     """
 
     calibration_profiles: tuple[str, ...] = ("sine", "multisine")
@@ -159,10 +162,9 @@ def _runs(
         )
     est = ResidualEstimator.from_preset_table(model.estimator)
     batch = simulate(plant, scen, seeds=list(seeds), days=list(days), model=model, estimator=est)
-    replay = {**(model.detection or {}), **(replay or {})}  # the preset's [detection], then the study's
-    if not replay:
+    again = replay_estimator(est, model, replay)  # the preset's [detection], then the study's replay
+    if again is est:
         return batch.residuals(model, est)
-    again = dataclasses.replace(est, **replay)
     return [compute_residual(batch.run(i), preset=model, estimator=again) for i in range(len(batch))]
 
 

@@ -117,10 +117,28 @@ def resolve_estimator(
     """
     if isinstance(chosen, ResidualEstimator):
         return chosen
-    base = estimator_of(run, model, explicit=explicit)
-    if model.detection:  # the preset's [detection] settings: the replay's, not the loop's
-        base = base.with_overrides(model.detection)
-    return base.with_overrides(chosen) if chosen else base
+    return replay_estimator(estimator_of(run, model, explicit=explicit), model, chosen)
+
+
+def replay_estimator(loop: ResidualEstimator, model: Preset, changes: dict | None = None) -> ResidualEstimator:
+    """The estimator a residual is replayed with: the loop's, the model's ``[detection]`` on top, then ``changes``.
+
+    Parameters
+    ----------
+    loop : ResidualEstimator
+        The estimator the log was made with (or its preset's ``[estimator]``).
+    model : Preset
+        The preset it is replayed with (its ``detection`` table: the replay's settings, not the loop's).
+    changes : dict, optional
+        A caller's settings (:meth:`ResidualEstimator.with_overrides`), on top of both.
+
+    Returns
+    -------
+    ResidualEstimator
+        ``loop`` itself when nothing changes.
+    """
+    merged = {**(model.detection or {}), **(changes or {})}
+    return loop.with_overrides(merged) if merged else loop
 
 
 def model_of(run: Run | LogChunks, preset: str | Preset | None = None) -> Preset:
