@@ -83,7 +83,9 @@ def write_readme(out: Path, doc: dict, ident, elapsed: float) -> None:
         f"({elapsed / 60:.1f} min on the machine that wrote it; results.json has every number).",
         "",
         "**Plant**: the `bench` preset (two chambers, air, 80 Hz spool with 1 % overlap, Coulomb/Stribeck "
-        "friction, oil temperature by day, biased and lagging pressure sensors; docs/model.md). "
+        "friction, oil temperature by day, biased and lagging pressure sensors; docs/model.md), its loop's "
+        "SOED at L = 2 m/s³ (above pick-and-place's jerk), its residuals replayed with the damping adaptation "
+        "(`[detection] damping_tc = 30`; docs/estimation.md). "
         "**Calibration**: healthy runs of "
         f"{' and '.join(d['calibration_profiles'])} on days {', '.join(map(str, d['calibration_days']))} "
         f"({d['calibration_s']:g} s each), peaks-over-threshold for {d['target_far_per_hour']:g} false alarms "
@@ -108,10 +110,11 @@ def write_readme(out: Path, doc: dict, ident, elapsed: float) -> None:
             "preset's: a one-sample command delay, a 60 Hz spool with 1.5 % overlap, 1.5× Coulomb and 1.7× "
             "breakaway friction, twice the pressure-bias spread, softer oil with more air. The model is its own "
             "Table 1 (the same as `bench`'s) with its estimator (the delay known, ψ3 fused at 0.5 s in the loop; "
-            "its residuals replayed with its `[detection]` ψ3 of 0.15 s, the bench's value). Calibration, "
+            "its residuals replayed with its `[detection]` table, the bench's detection settings: ψ3 at 0.15 s "
+            "and the damping adaptation, damping_tc 30 s). Calibration, "
             "evaluation, detectors and their settings are those above; nothing in fdtde was tuned on this plant "
-            "(the only choice made on it: the estimator's ψ3_tc and its lab's ±5 K oil, so that the FTC tracks "
-            "on every day; the preset says why)."
+            "(the only choice made on it: the loop estimator's ψ3_tc and its lab's ±5 K oil, so that the FTC "
+            "tracks on every day at the SOED's default L = 1; the preset says why)."
             + (
                 f" **Its residuals are replayed with ψ3_tc = {m['replay']['psi3_tc']:g} s** for detection "
                 "(`--held-out-replay-psi3-tc`; the loop keeps 0.5 s)."

@@ -106,13 +106,15 @@ def test_estimator_settings_change_only_what_they_name():
     Ground truth: the same replay with the full estimator written out.
     """
     from fdtde.estimation.lumped_tde import ResidualEstimator
+    from fdtde.model.presets import load_preset
 
     log = fdtde.simulate(preset="bench-variant", duration_s=22.0, seed=3, profile="multisine")
     own = ResidualEstimator.from_dict(log.metadata["estimator"])
     assert own.command_delay == 1
-    changed = fdtde.residual(log, estimator={"psi3_tc": 0.3, "lipschitz": 2.0})
+    changed = fdtde.residual(log, estimator={"psi3_tc": 0.3, "lipschitz": 3.0})
     d = own.to_dict()
-    d["psi3_tc"], d["differentiator"]["lipschitz"] = 0.3, 2.0  # written out by hand
+    d.update(load_preset("bench-variant").detection)  # the preset's [detection], then the caller's
+    d["psi3_tc"], d["differentiator"]["lipschitz"] = 0.3, 3.0  # written out by hand
     want = ResidualEstimator.from_dict(d)
     assert changed.estimator.to_dict() == want.to_dict() and changed.estimator.command_delay == 1
     np.testing.assert_array_equal(changed.delta_hat, fdtde.residual(log, estimator=want).delta_hat)
@@ -123,13 +125,19 @@ def test_estimator_settings_change_only_what_they_name():
 
 
 def test_a_presets_detection_table_sets_the_replay_not_the_loop(tmp_path):
-    """bench-variant's [detection] psi3_tc = 0.15: its loop fuses ψ3 at 0.5 s (the [estimator]), the residuals
+    """A preset whose loop fuses ψ3 at 0.5 s (its [estimator]) and whose [detection] says 0.15 s: the residuals
     calibrate and detect replay at 0.15 s, bit for bit the replay with that estimator written out; a setting
     given by the caller goes on top; an unknown key is refused with one line."""
-    from fdtde.estimation.lumped_tde import ResidualEstimator
-    from fdtde.model.presets import preset_from_dict
+    import dataclasses
 
-    log = fdtde.simulate(preset="bench-variant", duration_s=22.0, seed=4, profile="multisine")
+    from fdtde.estimation.lumped_tde import ResidualEstimator
+    from fdtde.model.presets import load_preset, preset_from_dict
+
+    variant = load_preset("bench-variant")
+    slow = dataclasses.replace(
+        variant, estimator={**variant.estimator, "psi3_tc": 0.5}, detection={"psi3_tc": 0.15}
+    )
+    log = fdtde.simulate(preset=slow, duration_s=22.0, seed=4, profile="multisine")
     assert log.metadata["estimator"]["psi3_tc"] == 0.5
     d = ResidualEstimator.from_dict(log.metadata["estimator"]).to_dict()
     d["psi3_tc"] = 0.15

@@ -110,12 +110,36 @@ def test_day_seeds_set_the_slow_conditions_apart_from_the_noise(bench):
 
 
 def test_the_ftc_tracks_the_bench_on_every_day_with_every_profile(bench):
-    assert bench.estimator == {"psi3_tc": 0.15} and bench.gains() == {}
+    assert bench.estimator == {"lipschitz": 2.0, "psi3_tc": 0.15} and bench.gains() == {}
     for profile in ("sine", "multisine", "trapezoid", "pick-and-place"):
         r = simulate(bench, make_scenario("healthy", profile=profile, profile_seed=1), seeds=[1] * 6, days=range(6))
         rms = np.sqrt(np.mean((r["x1"] - r["y_d"]) ** 2, axis=1))
         assert rms.max() < 1e-4, (profile, rms)
         assert r.metadata[0]["estimator"]["psi3_tc"] == 0.15
+
+
+def test_a_lipschitz_constant_below_the_references_jerk_makes_the_ftc_hunt_on_a_warm_day(bench, caplog):
+    """Pick-and-place's short moves reach 1.5 m/s³: at L = 1 the SOED's velocity lags at them and on
+    the warm day seed 0 (+8.5 K) the FTC falls into the ±10 V limit cycle ~20 s in; at the preset's
+    L = 2 it holds. Ground truth: the plant's true position against the reference; the loop warns."""
+    from fdtde.estimation.lumped_tde import ResidualEstimator
+    from fdtde.estimation.soed import Soed
+
+    scen = make_scenario("healthy", profile="pick-and-place", profile_seed=0, duration_s=60.0)
+    est = ResidualEstimator.from_preset_table(bench.estimator)
+    assert est.soed.lipschitz == 2.0
+    at = {}
+    for lip in (1.0, 2.0):
+        caplog.clear()
+        e = dataclasses.replace(est, soed=Soed(lipschitz=lip))
+        r = simulate(bench, scen, seeds=[0], days=[0], estimator=e)
+        at[lip] = (
+            float(np.mean(np.abs(r["u"][0]) > 0.98 * bench.plant.u_max)),
+            float(np.sqrt(np.mean((r["x1"][0] - r["y_d"][0]) ** 2))),
+            any("above the SOED's Lipschitz constant" in m for m in caplog.messages),
+        )
+    assert at[1.0][0] > 0.2 and at[1.0][1] > 5e-4 and at[1.0][2], at
+    assert at[2.0][0] == 0.0 and at[2.0][1] < 1e-4 and not at[2.0][2], at
 
 
 def test_the_fused_psi3_time_constant_decides_whether_a_damping_mismatch_is_survived(paper):
@@ -157,6 +181,7 @@ def test_jittered_time_stamps_are_read_as_samples_taken_on_time(tmp_path):
     """The bench's logger stamps samples with 0.2 ms jitter; replaying its log gives the in-loop δ̂ exactly."""
     import fdtde
     from fdtde._util.errors import InputError
+    from fdtde.estimation.lumped_tde import ResidualEstimator
     from fdtde.estimation.residual import compute_residual
     from fdtde.io.mcap.writer import write_run
     from fdtde.io.run import Run
@@ -166,7 +191,7 @@ def test_jittered_time_stamps_are_read_as_samples_taken_on_time(tmp_path):
     assert steps.max() - steps.min() > 0.2 * 0.005  # far beyond the 1 % a uniform log allows
     write_run(run, tmp_path / "j.mcap")
     back = fdtde.load_log(tmp_path / "j.mcap")
-    res = compute_residual(back)
+    res = compute_residual(back, estimator=ResidualEstimator.from_dict(back.metadata["estimator"]))  # the loop's
     np.testing.assert_array_equal(res.delta_hat, run["delta_hat"])
     dropped = Run(
         time=np.delete(run.time, 500),

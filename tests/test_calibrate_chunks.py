@@ -81,10 +81,15 @@ def test_chunked_calibration_equals_whole(healthy_logs, small_blocks, detector, 
         assert whole.sizer and whole.bank  # the leak sizer and the bank were learned too
 
 
-def test_a_refused_tail_is_refused_however_the_logs_are_cut(healthy_logs, small_blocks):
-    # 48 s of pick-and-place in 0.1 s windows: the normalized CUSUM has a heavy tail here (GPD shape 0.69)
-    runs, paths = healthy_logs
-    kw = dict(detector="cusum-normalized", method="pot", window_s=0.1)
+def test_a_refused_tail_is_refused_however_the_logs_are_cut(tmp_path, small_blocks):
+    # 48 s of pick-and-place in 0.1 s windows, the loop's SOED at L = 1 (below the profile's jerk: its
+    # velocity lags at the short moves) and no damping adaptation: the normalized CUSUM has a heavy tail here
+    kw = dict(preset="bench", profile="pick-and-place", duration_s=24.0, day=1, estimator={"lipschitz": 1.0})
+    runs = [api.simulate(seed=s, profile_seed=s, **kw) for s in (11, 12)]
+    paths = [tmp_path / f"l1-{i}.mcap" for i in range(2)]
+    for r, p in zip(runs, paths):
+        write_run(r, p)
+    kw = dict(detector="cusum-normalized", method="pot", window_s=0.1, estimator={"damping_tc": 0.0})
     messages = set()
     for logs in (
         runs,
@@ -110,7 +115,7 @@ def test_residual_kept_between_passes_when_short(healthy_logs):
     first = [r.delta_hat.copy() for r, _ in h.chunks()]
     again = [r.delta_hat for r, _ in h.chunks()]
     assert rec.passes == 1 and rec.samples == len(runs[0])
-    whole = compute_residual(runs[0])
+    whole = compute_residual(runs[0], estimator=ResidualEstimator.from_dict(log.metadata["estimator"]))
     np.testing.assert_array_equal(np.concatenate(first), whole.delta_hat)
     np.testing.assert_array_equal(np.concatenate(again), whole.delta_hat)
 

@@ -104,21 +104,51 @@ def test_bench_external_leak_is_told_from_a_supply_drop(bench_cal):
     assert d.candidates[0].size == pytest.approx(0.4, rel=0.05)  # from where P1 + P2 settles: 0.40
 
 
-def test_the_bank_detects_a_friction_increase_the_detector_does_not_see(bench_cal):
+def test_the_bank_detects_a_friction_increase_on_its_own(bench_cal):
     """Seal friction × 2 moves the mechanics residual far more than δ̂ (the controller absorbs it).
 
-    Measured with this calibration on seeds 1-4: the detector silent in all, the bank alarms at 7.2-12.4 s
-    and sizes 1.91-1.92.
+    Measured with this calibration on seeds 1-4 (2026-12-19, the SOED at L = 1): the detector silent in
+    all, the bank alarms at 7.2-12.4 s and sizes 1.91-1.92. Since 2026-12-20 (the bench's L = 2, its
+    replay's damping adaptation) the detector catches it too (seed 1: 6.4 s); the bank is checked on its
+    own here, with the detector's alarms taken away.
     """
+    import dataclasses
+
+    from fdtde.detect.base import Alarms
+
     run = _run(load_preset("bench"), [FaultSpec("friction-increase", 2.0)], profile="multisine", seed=1)
-    assert bench_cal.evaluate(run).alarms == 0  # the calibration's detector: silent
-    d = bench_cal.diagnose(run)
+    silent = dataclasses.replace(
+        bench_cal.evaluate(run), alarm_events=Alarms(np.zeros(0), None), alarm_outside_calibration=np.zeros(0, bool)
+    )
+    d = bench_cal.diagnose(run, detection=silent)
     assert d.detected_by == "bank" and d.diagnosis == "friction-increase", d.to_dict()
     assert 6.0 <= d.first_alarm_s <= 8.0
     assert d.candidates[0].size == pytest.approx(2.0, rel=0.1)
     assert bench_cal.bank.threshold == pytest.approx(max(2.0 * bench_cal.bank.healthy_max, 100.0))
     old = type(bench_cal)(**{**bench_cal.__dict__, "bank": None})  # a calibration from before the bank
-    assert old.diagnose(run).diagnosis == "healthy"
+    assert old.diagnose(run, detection=silent).diagnosis == "healthy"
+
+
+def test_alarms_outside_the_envelope_do_not_stop_the_bank(bench_cal):
+    """A detector alarm raised outside the calibration envelope is no detection, but the bank still scans:
+    the friction increase it sees is named (it answered `unknown` unseen before 2026-12-20); with nothing
+    for the bank either, the answer stays `unknown`, never `healthy`."""
+    import dataclasses
+
+    from fdtde.detect.base import Alarms
+
+    def outside(det):
+        return dataclasses.replace(
+            det, alarm_events=Alarms(np.array([6.5]), None), alarm_outside_calibration=np.array([True])
+        )
+
+    run = _run(load_preset("bench"), [FaultSpec("friction-increase", 2.0)], profile="multisine", seed=1)
+    d = bench_cal.diagnose(run, detection=outside(bench_cal.evaluate(run)))
+    assert d.detected_by == "bank" and d.diagnosis == "friction-increase", d.to_dict()
+    scen = make_scenario("healthy", duration_s=20.0, profile="multisine", profile_seed=3)
+    healthy = simulate(load_preset("bench"), scen, seeds=[2], days=[100]).run(0)
+    d = bench_cal.diagnose(healthy, detection=outside(bench_cal.evaluate(healthy)))
+    assert d.diagnosis == "unknown" and "outside the calibration envelope" in d.reason, d.to_dict()
 
 
 def test_bench_position_sensor_drift_is_recovered(bench_cal):

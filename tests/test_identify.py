@@ -85,6 +85,10 @@ def test_the_papers_sine_on_the_bench_is_within_15_percent_or_refused(tmp_path):
         truth = bench_day_truth(bench, day)
         for k in ("g_a", "g_b", "h_a", "h_b"):
             assert abs(est[k] / truth[k] - 1) < 0.15, (day, k, est[k], truth[k])
+        # the written preset keeps the base's estimator (its L, its ψ3) and its [detection] table
+        ident = load_preset(out)
+        assert ident.estimator == {**bench.estimator, "command_delay": 0}, ident.estimator
+        assert ident.detection == bench.detection and bench.detection == {"damping_tc": 30.0}
 
 
 @pytest.fixture(scope="module")

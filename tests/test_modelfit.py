@@ -108,12 +108,17 @@ def test_cli_calibrate_exits_4_with_one_line_and_writes_nothing(pump_runs, tmp_p
 
 
 def test_calibrate_refuses_a_healthy_log_whose_loop_is_in_a_limit_cycle(tmp_path):
-    """Ground truth: the bench under the FTC on a warm day (day 0, +9.1 K) falls into a ±10 V limit cycle at
-    pick-and-place's holds (from 20 s: 47 % of 60 s at the limit); on day 1 (0 K) it tracks (0 %).
+    """Ground truth: the bench under the FTC on a warm day (day 0, +9.1 K), its SOED at L = 1 (below
+    pick-and-place's jerk: docs/estimation.md), falls into a ±10 V limit cycle at the profile's holds (from
+    20 s: 47 % of 60 s at the limit); at the preset's L = 2, and on day 1 (0 K), it tracks (0 %).
     Refused with one line, whatever the model-fit floor; the tracking run calibrates."""
     from fdtde.io.mcap.writer import write_run
 
-    hunting = fdtde.simulate(preset="bench", profile="pick-and-place", duration_s=60.0, day=0)
+    hunting = fdtde.simulate(
+        preset="bench", profile="pick-and-place", duration_s=60.0, day=0, estimator={"lipschitz": 1.0}
+    )
+    held = fdtde.simulate(preset="bench", profile="pick-and-place", duration_s=60.0, day=0)
+    assert model_fit([held], load_preset("bench").plant).saturated_share == 0.0
     tracking = fdtde.simulate(preset="bench", profile="pick-and-place", duration_s=60.0, day=1)
     fit = model_fit([hunting], load_preset("bench").plant)
     assert fit.saturated_share > 0.3 and model_fit([tracking], load_preset("bench").plant).saturated_share == 0.0
@@ -138,7 +143,10 @@ def test_the_studies_name_the_logs_calibrate_refuses():
     from fdtde.estimation.modelfit import MAX_AT_LIMIT, share_at_limit
     from fdtde.estimation.residual import compute_residual
 
-    runs = [fdtde.simulate(preset="bench", profile="pick-and-place", duration_s=60.0, day=d) for d in (0, 1)]
+    runs = [
+        fdtde.simulate(preset="bench", profile="pick-and-place", duration_s=60.0, day=d, estimator={"lipschitz": 1.0})
+        for d in (0, 1)
+    ]
     res = [compute_residual(r) for r in runs]
     assert share_at_limit(res[0], 10.0) == pytest.approx(share_at_limit(runs[0], 10.0))
     assert share_at_limit(res[0], 10.0) > MAX_AT_LIMIT and share_at_limit(res[1], 10.0) == 0.0

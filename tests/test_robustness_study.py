@@ -20,12 +20,14 @@ from fdtde.sim.simulate import simulate
 
 def test_replayed_residuals_are_the_offline_replay_of_the_log():
     bench = load_preset("bench")
-    loop = _runs(bench, bench, "multisine", [0], [7], 10.0, None, 0.0, 1)
-    again = _runs(bench, bench, "multisine", [0], [7], 10.0, None, 0.0, 1, replay={"damping_tc": 30.0})
+    # the study replays with the preset's [detection] (the bench's: damping_tc 30) on the loop's estimator
+    replayed = _runs(bench, bench, "multisine", [0], [7], 10.0, None, 0.0, 1)
+    undamped = _runs(bench, bench, "multisine", [0], [7], 10.0, None, 0.0, 1, replay={"damping_tc": 0.0})
     est = ResidualEstimator.from_preset_table(bench.estimator)
     scen = make_scenario("healthy", duration_s=10.0, profile="multisine", profile_seed=1)
     run = simulate(bench, scen, seeds=[7], days=[0], model=bench, estimator=est).run(0)
-    np.testing.assert_array_equal(loop[0].delta_hat, compute_residual(run, preset=bench, estimator=est).delta_hat)
     damped = compute_residual(run, preset=bench, estimator=dataclasses.replace(est, damping_tc=30.0))
-    np.testing.assert_array_equal(again[0].delta_hat, damped.delta_hat)
-    assert again[0].estimator.damping_tc == 30.0 and not np.array_equal(again[0].delta_hat, loop[0].delta_hat)
+    np.testing.assert_array_equal(replayed[0].delta_hat, damped.delta_hat)
+    np.testing.assert_array_equal(undamped[0].delta_hat, compute_residual(run, preset=bench, estimator=est).delta_hat)
+    assert replayed[0].estimator.damping_tc == 30.0 and undamped[0].estimator.damping_tc == 0.0
+    assert not np.array_equal(replayed[0].delta_hat, undamped[0].delta_hat)

@@ -71,12 +71,14 @@ def test_without_series_the_summary_is_the_same(bench_runs, calibrations):
 
 def test_the_residual_in_chunks_is_the_whole_residual(bench_runs):
     from fdtde.estimation.residual import ResidualStream
-    from fdtde.estimation.residual import compute_residual, estimator_of, model_of
+    from fdtde.estimation.residual import compute_residual, estimator_of, model_of, replay_estimator
 
     _, leak = bench_runs
-    whole = compute_residual(leak)
+    whole = compute_residual(leak)  # the replay: the log's estimator, the bench's [detection] on top
     model = model_of(leak)
-    rs = ResidualStream(model, estimator_of(leak, model))
+    est = replay_estimator(estimator_of(leak, model), model)
+    assert est.damping_tc == 30.0  # the damping adaptation's state crosses the cuts too
+    rs = ResidualStream(model, est)
     parts = [rs.push(c) for c in chunks_of(leak, 1234)]
     np.testing.assert_array_equal(np.concatenate([p.psi for p in parts]), whole.psi)
     np.testing.assert_array_equal(np.concatenate([p.delta_hat for p in parts]), whole.delta_hat)

@@ -453,6 +453,8 @@ def write_preset(result: Identification, base: Preset, path: str | Path, source:
     ]
     lines += ["", "[sensors]"] + [f"{k} = {v!r}" for k, v in base.sensors.to_dict().items()]
     lines += ["", "[estimator]"] + [f"{k} = {v!r}" for k, v in estimator.items()]
+    if base.detection:
+        lines += ["", "[detection]"] + [f"{k} = {v!r}" for k, v in base.detection.items()]
     for name, table in (base.controllers or {}).items():
         lines += ["", f"[controllers.{name}]"] + [f"{k} = {v!r}" for k, v in table.items()]
     write_text_atomic(path, "\n".join(lines) + "\n")

@@ -26,9 +26,12 @@ if TYPE_CHECKING:  # pragma: no cover
     from fdtde.calibration.result import Calibration
 
 #: ``auto``'s candidates, most sensitive first (measured on the bench-grade plant and on the held-out
-#: bench variant, reports/robustness: the smallest leak each catches within 5 s, and which of them stay
-#: quiet on days and profiles the calibration lacked; cusum-leak first: docs/detection.md)
-AUTO_ORDER = ("cusum-leak", "cusum-normalized", "leakage", "threshold-normalized", "threshold", "cusum")
+#: bench variant, reports/robustness: the smallest leak each catches within 5 s and its median delay;
+#: cusum-leak first: docs/detection.md). threshold-normalized before leakage since 2026-12-20: with the
+#: bench's calibration logs free of limit cycles it catches 1.5e-8 within 5 s and 2.5e-8 in a median
+#: 0.46 s on the bench where leakage needs 2-5e-8 and 2.8 s (1.65 s on the variant, where
+#: threshold-normalized's calibration is refused: a heavy tail)
+AUTO_ORDER = ("cusum-leak", "cusum-normalized", "threshold-normalized", "leakage", "threshold", "cusum")
 #: a held-out record whose alarm count would happen by chance less often than this, at the requested
 #: rate, fails it (a one-sided Poisson test)
 CONSISTENT = 0.05

@@ -487,12 +487,10 @@ def diagnose(
         detection = det
     det = detection if detection is not None else calibration.evaluate(run, path=path)
     times = det.alarm_events.times[~det.alarm_outside_calibration]
-    if det.alarms and times.size == 0:
-        return Diagnosis(
-            "unknown",
-            window_s=window_s,
-            reason=f"{det.alarms} alarm(s), all outside the calibration envelope: not a fault diagnosis",
-        )
+    # alarms raised outside the calibration envelope are no detection; the bank still scans the log
+    outside_only = (
+        f"{det.alarms} alarm(s), all outside the calibration envelope" if det.alarms and not times.size else None
+    )
     t_det = float(times[0]) if times.size else None
     model = calibration.preset
     whole = cast("Run", run)  # a log read chunk by chunk was read (or cut to its window) above
@@ -501,6 +499,8 @@ def diagnose(
     b0, b1 = healthy_segment(t, calibration.settle_s, t_det, cfg)
     if t[min(b1, t.size - 1)] - t[min(b0, t.size - 1)] < cfg.min_baseline_s:
         if t_det is None:
+            if outside_only:
+                return Diagnosis("unknown", window_s=window_s, reason=f"{outside_only}: not a fault diagnosis")
             return Diagnosis(
                 "healthy",
                 window_s=window_s,
@@ -524,6 +524,12 @@ def diagnose(
         t_alarm, detected_by = t_bank, "bank"
     elif t_det is not None:
         t_alarm = t_det
+    elif outside_only:
+        return Diagnosis(
+            "unknown",
+            window_s=window_s,
+            reason=f"{outside_only}, and no change in the residual equations: not a fault diagnosis",
+        )
     else:
         return Diagnosis("healthy", window_s=window_s, reason="no alarm, and no change in the residual equations")
     w1 = int(np.searchsorted(t, t_alarm + window_s))

@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 import dataclasses
+import logging
 from dataclasses import dataclass
 from collections.abc import Sequence
 
@@ -23,6 +24,9 @@ from fdtde.sim.scenarios import Scenario
 
 if TYPE_CHECKING:  # pragma: no cover
     from fdtde.model.bench import BenchEffects
+
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -282,6 +286,7 @@ class ClosedLoop:
                 x0[i] = bench_initial_state(bp, y0)
             self.bench_p = np.ascontiguousarray(bench_p)
             self.carry = bench_initial_carry(x0)
+        self._jerk_warned = False
         self._jitter = None
         if preset.bench is not None and preset.bench.stamp_jitter_s > 0:
             self._jitter = [np.random.default_rng([int(s), 7]) for s in seeds]
@@ -314,6 +319,20 @@ class ClosedLoop:
             return np.ascontiguousarray(self._reference[k0 : k0 + m], dtype=float)
         return np.ascontiguousarray(self.scen[0].reference.derivatives(np.arange(k0, k0 + m) * self.tau), dtype=float)
 
+    def _check_jerk(self, ref: np.ndarray) -> None:
+        # The SOED is exact only while L bounds the jerk of what it differentiates; the plant
+        # follows the reference, so a reference beyond L makes ψ lag (docs/estimation.md).
+        lip = self.estimator.soed.lipschitz
+        jerk = float(np.max(np.abs(ref[:, 3]))) if ref.size else 0.0
+        if jerk > lip and not self._jerk_warned:
+            self._jerk_warned = True
+            log.warning(
+                "WARNING: the reference's jerk reaches %.3g m/s^3, above the SOED's Lipschitz constant L = %.3g: "
+                "psi is not exact at those moves and the loop may hunt (set [estimator] lipschitz)",
+                jerk,
+                lip,
+            )
+
     @property
     def done(self) -> bool:
         """True when every sample has been simulated."""
@@ -337,6 +356,7 @@ class ClosedLoop:
         n, tau = len(self.seeds), self.tau
         time = np.arange(k0, k0 + m) * tau
         ref = self._ref(k0, m)
+        self._check_jerk(ref)
         std = self.preset.sensors.pressure_noise_std
         noise = np.empty((n, m, 2))
         for i, rng in enumerate(self._noise):
