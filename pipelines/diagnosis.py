@@ -7,7 +7,7 @@ pick-and-place on days 0-2, 10 min each); faults on held-out days 100-109 and no
 with the nominal bench preset as the model, and with the preset `fdtde identify` writes from one
 60 s excitation log of the bench (as a bench engineer would, written beside the report). Then the
 same on the held-out plant datasets/presets/bench-variant.toml (physics beyond the bench's; nothing
-tuned on it), with its own preset as the model.
+tuned on it), with its own preset as the model, and with the preset `fdtde identify` writes for it.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 HELD_OUT = "held-out plant `bench-variant` (its own Table 1)"
+HELD_OUT_ID = "held-out plant `bench-variant`, identified"
 
 
 def _model_section(name: str, doc: dict) -> list[str]:
@@ -84,7 +85,9 @@ def write_readme(out: Path, docs: dict, elapsed: float) -> None:
         "`fdtde identify` wrote from one 60 s excitation log of the bench (identified.toml here; it "
         "finds the spool's 0.1 V overlap); the **held-out plant** is `datasets/presets/bench-variant.toml` (a "
         "one-sample command delay, a 60 Hz spool with 1.5 % overlap, more friction, sensor bias and air; no "
-        "fdtde setting tuned on it), calibrated and judged the same way with its own preset as the model. "
+        "fdtde setting tuned on it), calibrated and judged the same way with its own preset as the model, and "
+        "with the preset `fdtde identify` wrote from one 60 s excitation log of it (identified-variant.toml "
+        "here; what a bench engineer would do first). "
         "*Indistinguishable*: `unknown` naming the true fault and a partner that the isolability "
         "analysis calls confusable — not counted as an error. *Detected* counts the detector's alarms and "
         "the bank's own (its GLR over 1 s windows, judged only where the log moves inside its healthy "
@@ -119,6 +122,7 @@ def main(argv=None) -> int:
     from robustness import identified_preset
 
     identified, _ = identified_preset(out)
+    identified_variant, _ = identified_preset(out, "bench-variant", "identified-variant.toml")
     design = DiagnosisDesign(runs=6, healthy_runs=20, unseen_runs=10) if args.quick else DiagnosisDesign()
     docs = {}
     variant = load_preset("bench-variant")  # the held-out plant: no fdtde setting was tuned on it
@@ -126,6 +130,7 @@ def main(argv=None) -> int:
         ("nominal", bench, bench),
         ("identified", bench, identified),
         (HELD_OUT, variant, variant),
+        (HELD_OUT_ID, variant, identified_variant),
     ):
         cal = default_calibration(plant, "auto", 300.0 if args.quick else 600.0, model=model)
         study = run_diagnosis_study(

@@ -28,25 +28,26 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 DETECTORS = ("threshold", "threshold-normalized", "cusum", "cusum-normalized", "cusum-leak", "leakage")
 HELD_OUT = "held-out plant"
+HELD_OUT_ID = "held-out plant, identified"
 
 
-def identified_preset(out: Path):
-    """Identify the bench from an excitation log; write identified.toml into ``out``."""
+def identified_preset(out: Path, plant: str = "bench", name: str = "identified.toml"):
+    """Identify ``plant`` from an excitation log against its own preset; write ``name`` into ``out``."""
     import fdtde
     from fdtde.analysis.excite import excitation, write_excitation
     from fdtde.analysis.identify import identify, write_preset
     from fdtde.model.presets import load_preset
 
-    bench = load_preset("bench")
+    base = load_preset(plant)
     with tempfile.TemporaryDirectory() as tmp:
         ref = Path(tmp) / "excite.csv"
-        write_excitation(excitation(bench), ref, None)
-        run = fdtde.simulate(preset=bench, profile=f"csv:{ref}", duration_s=60.0, seed=1, day=1)
-    result = identify(run, bench)
+        write_excitation(excitation(base), ref, None)
+        run = fdtde.simulate(preset=base, profile=f"csv:{ref}", duration_s=60.0, seed=1, day=1)
+    result = identify(run, base)
     if result.refused:
-        raise SystemExit(f"identification refused: {result.refused[0]}")
-    write_preset(result, bench, out / "identified.toml", "the bench's 60 s excitation log (day 1, seed 1)")
-    return load_preset(out / "identified.toml"), result
+        raise SystemExit(f"identification of {plant} refused: {result.refused[0]}")
+    write_preset(result, base, out / name, f"the {plant} plant's 60 s excitation log (day 1, seed 1)")
+    return load_preset(out / name), result
 
 
 def design(quick: bool):
@@ -103,32 +104,48 @@ def write_readme(out: Path, doc: dict, ident, elapsed: float) -> None:
         "",
     ]
     for label, m in doc["models"].items():
-        lines += [f"## {label} model", ""] if label != HELD_OUT else [
-            f"## {label}: `{m['plant']}`",
-            "",
-            f"The plant is `datasets/presets/{m['plant']}.toml`, a bench whose physics go beyond the `bench` "
-            "preset's: a one-sample command delay, a 60 Hz spool with 1.5 % overlap, 1.5× Coulomb and 1.7× "
-            "breakaway friction, twice the pressure-bias spread, softer oil with more air. The model is its own "
-            "Table 1 (the same as `bench`'s) with its estimator (the delay known, ψ3 fused at 0.5 s in the loop; "
-            "its residuals replayed with its `[detection]` table, the bench's detection settings: ψ3 at 0.15 s "
-            "and the damping adaptation, damping_tc 30 s). Calibration, "
-            "evaluation, detectors and their settings are those above; nothing in fdtde was tuned on this plant "
-            "(the only choice made on it: the loop estimator's ψ3_tc and its lab's ±5 K oil, so that the FTC "
-            "tracks on every day at the SOED's default L = 1; the preset says why)."
-            + (
-                f" **Its residuals are replayed with ψ3_tc = {m['replay']['psi3_tc']:g} s** for detection "
-                "(`--held-out-replay-psi3-tc`; the loop keeps 0.5 s)."
-                if m.get("replay")
-                else ""
-            ),
-            "",
-        ]
+        if label == HELD_OUT_ID:
+            h = doc["held_out_identification"]
+            lines += [
+                f"## {label}: `{m['plant']}` with the model `fdtde identify` wrote for it",
+                "",
+                "The same plant, calibrated and judged the same way, with the model a bench engineer would "
+                "write first: `fdtde identify` of one 60 s `fdtde excite` log of the variant (day 1), against "
+                "the variant's own preset (its loop and detection settings; `identified-variant.toml` here; "
+                f"terms chosen on held-out windows: {', '.join(f'{k} = {v}' for k, v in h['terms'].items())}; "
+                f"held-out R² mechanics {h['held_out_r2']['mechanics']:.4f}, hydraulics "
+                f"{h['held_out_r2']['hydraulics']:.4f}).",
+                "",
+            ]
+        elif label == HELD_OUT:
+            lines += [
+                f"## {label}: `{m['plant']}`",
+                "",
+                f"The plant is `datasets/presets/{m['plant']}.toml`, a bench whose physics go beyond the `bench` "
+                "preset's: a one-sample command delay, a 60 Hz spool with 1.5 % overlap, 1.5× Coulomb and 1.7× "
+                "breakaway friction, twice the pressure-bias spread, softer oil with more air. The model is its own "
+                "Table 1 (the same as `bench`'s) with its estimator (the delay known, ψ3 fused at 0.5 s in the loop; "
+                "its residuals replayed with its `[detection]` table, the bench's detection settings: ψ3 at 0.15 s "
+                "and the damping adaptation, damping_tc 30 s). Calibration, "
+                "evaluation, detectors and their settings are those above; nothing in fdtde was tuned on this plant "
+                "(the only choice made on it: the loop estimator's ψ3_tc and its lab's ±5 K oil, so that the FTC "
+                "tracks on every day at the SOED's default L = 1; the preset says why)."
+                + (
+                    f" **Its residuals are replayed with ψ3_tc = {m['replay']['psi3_tc']:g} s** for detection "
+                    "(`--held-out-replay-psi3-tc`; the loop keeps 0.5 s)."
+                    if m.get("replay")
+                    else ""
+                ),
+                "",
+            ]
+        else:
+            lines += [f"## {label} model", ""]
         lines += [
             f"Calibrated on {m['calibration_runs']} runs, {m['calibration_hours']:.2f} healthy hours."
             + (
                 " **Of these, in a ±u_max limit cycle** (the FTC on warm days at pick-and-place's holds; "
                 "`fdtde calibrate` refuses such a log, the study keeps them so that its figures stay comparable, "
-                "docs/model.md \"Not held on warm days\"): "
+                'docs/model.md "Not held on warm days"): '
                 + ", ".join(
                     f"{c['group']} ({c['share_at_limit']:.0%} at the limit)" for c in m["calibration_limit_cycles"]
                 )
@@ -138,7 +155,8 @@ def write_readme(out: Path, doc: dict, ident, elapsed: float) -> None:
             ),
             "",
             f"**`--detector auto`** (each calibration day held out of a calibration on the others, "
-            f"{m['auto'].get('hours', 0):.2f} held-out hours): picks `{m['auto']['picked']}` — {m['auto']['selection']}. "
+            f"{m['auto'].get('hours', 0):.2f} held-out hours): picks `{m['auto']['picked']}` — "
+            f"{m['auto']['selection']}. "
             "Held-out false alarms of each candidate: "
             + ", ".join(f"`{c['detector']}` {c['alarms']}" for c in m["auto"].get("candidates", []))
             + ". The held-out days and profiles below judge that choice too.",
@@ -168,7 +186,9 @@ def write_readme(out: Path, doc: dict, ident, elapsed: float) -> None:
                 )
                 + f"{b['within_10s']:.0%} ({b['runs']}) |"
             )
-        cyc = next((e["false_alarms"].get("limit_cycle_runs") for e in m["detectors"].values() if "false_alarms" in e), None)
+        cyc = next(
+            (e["false_alarms"].get("limit_cycle_runs") for e in m["detectors"].values() if "false_alarms" in e), None
+        )
         if cyc:
             lines += [
                 "",
@@ -299,14 +319,26 @@ def main(argv=None) -> int:
         held_design,
         progress=lambda m: print(f"[{time.time() - t0:6.0f} s] {m}", file=sys.stderr, flush=True),
     )
-    doc = result.to_dict() | {"identification": ident.to_dict()}
+    # and with the model `fdtde identify` writes for it, as a bench engineer would do first
+    ident_variant, ident_v = identified_preset(out, "bench-variant", "identified-variant.toml")
+    held_id = run_study(
+        variant,
+        {HELD_OUT_ID: ident_variant},
+        held_design,
+        progress=lambda m: print(f"[{time.time() - t0:6.0f} s] {m}", file=sys.stderr, flush=True),
+    )
+    doc = result.to_dict() | {"identification": ident.to_dict(), "held_out_identification": ident_v.to_dict()}
     doc["models"][HELD_OUT] = held.models[HELD_OUT] | {"plant": variant.name, "replay": dict(held_design.replay)}
+    doc["models"][HELD_OUT_ID] = held_id.models[HELD_OUT_ID] | {"plant": variant.name}
     tmp = out / "results.json.tmp"
     tmp.write_text(json.dumps(doc, indent=1, default=float))
     tmp.replace(out / "results.json")
     write_readme(out, doc, ident, time.time() - t0)
     figure(out, doc)
-    print(f"wrote {out}/README.md, results.json, smallest_leak.png, identified.toml in {time.time() - t0:.0f} s")
+    print(
+        f"wrote {out}/README.md, results.json, smallest_leak.png, identified.toml, identified-variant.toml "
+        f"in {time.time() - t0:.0f} s"
+    )
     return 0
 
 
