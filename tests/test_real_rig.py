@@ -103,3 +103,19 @@ def test_a_pressure_bias_added_to_a_recording_is_exact_and_only_where_it_was_add
     d = f["p2"] - r.run["p2"]
     assert (d[t < onset] == 0).all() and d[t >= onset] == pytest.approx(2e5)
     assert (f["p1"] == r.run["p1"]).all() and f.metadata["fault"]["kind"] == "pressure-sensor-bias"
+
+
+@needs_data
+def test_auto_grouped_by_load_level_on_the_real_rig_picks_a_detector_whose_folds_stay_silent():
+    """**Real** data, 20 runs: each load level held out of a calibration on the others. cusum-leak raises
+    alarms on a level it did not see (a new load moves its residual along the leak's direction), so `auto`
+    passes it and cusum-normalized and takes threshold-normalized, whose held-out levels stay silent."""
+    from fdtde.calibration.fitting import calibrate_runs
+
+    preset = load_preset("real-eha")
+    runs = rb.load_rig(FILES, preset, MAP)
+    cal = calibrate_runs([r.run for r in runs], detector="auto", preset=preset, group_by=[f"L{r.level}" for r in runs])
+    v = cal.validation
+    alarms = {c["detector"]: c["alarms"] for c in v["candidates"]}
+    assert cal.detector.name == "threshold-normalized" and alarms["threshold-normalized"] == 0, v["selection"]
+    assert alarms["cusum-leak"] > 0 and v["groups"] == 5
