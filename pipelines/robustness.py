@@ -50,12 +50,14 @@ def identified_preset(out: Path, plant: str = "bench", name: str = "identified.t
     return load_preset(out / name), result
 
 
-def design(quick: bool):
+def design(quick: bool, calibration_days: tuple[int, ...] | None = None):
     from fdtde.analysis.robustness import StudyDesign
 
     # calibration: a continuous profile and one with holds (so that rest and breakaway are calibrated);
     # the paper's sine and the trapezoid are seen only at evaluation
-    base = dict(calibration_profiles=("multisine", "pick-and-place"), detectors=DETECTORS)
+    base: dict = dict(calibration_profiles=("multisine", "pick-and-place"), detectors=DETECTORS)
+    if calibration_days:
+        base["calibration_days"] = tuple(calibration_days)
     if quick:
         return StudyDesign(
             **base,
@@ -291,7 +293,14 @@ def main(argv=None) -> int:
         metavar="S",
         help="replay the held-out plant's residuals with this ψ3 time constant (its loop keeps the preset's)",
     )
+    ap.add_argument(
+        "--calibration-days",
+        metavar="D1,D2,...",
+        help="day seeds of the calibration runs (default 0,1,2: +9, 0, +9 K on the bench; 0,1,3 spans "
+        "+9..-10 K, docs/detection.md); the committed report is the default",
+    )
     args = ap.parse_args(argv)
+    days = tuple(int(d) for d in args.calibration_days.split(",")) if args.calibration_days else None
     from fdtde.analysis.robustness import run_study
     from fdtde.model.presets import load_preset
 
@@ -303,12 +312,12 @@ def main(argv=None) -> int:
     result = run_study(
         bench,
         {"nominal": bench, "identified": ident_preset},
-        design(args.quick),
+        design(args.quick, days),
         progress=lambda m: print(f"[{time.time() - t0:6.0f} s] {m}", file=sys.stderr, flush=True),
     )
     # the held-out plant: a bench variant no fdtde setting was tuned on, calibrated and judged the same way
     variant = load_preset("bench-variant")
-    held_design = design(args.quick)
+    held_design = design(args.quick, days)
     if args.held_out_replay_psi3_tc is not None:
         import dataclasses
 
