@@ -35,6 +35,8 @@ _API = (
     "load_calibration",
     "evaluate",
     "diagnose",
+    "excitation",
+    "design_separation",
     "simulate",
     "identify",
     "replay",

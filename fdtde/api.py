@@ -47,6 +47,8 @@ if TYPE_CHECKING:  # the lazy names below, for type checkers and linters
     from fdtde.analysis.replay import Replay
     from fdtde.analysis.sweep.runner import SweepResult, sweep
     from fdtde.io.series import write_series
+    from fdtde.analysis.excite import excitation
+    from fdtde.analysis.separation import design_separation
     from fdtde.ops.nightly import run_nightly
     from fdtde.paper.compare import Comparison
     from fdtde.paper.demo import run_demo
@@ -58,6 +60,8 @@ if TYPE_CHECKING:  # the lazy names below, for type checkers and linters
 _LAZY = {
     "Identification": ("fdtde.analysis.identify", "Identification"),
     "Replay": ("fdtde.analysis.replay", "Replay"),
+    "design_separation": ("fdtde.analysis.separation", "design_separation"),
+    "excitation": ("fdtde.analysis.excite", "excitation"),
     "SweepResult": ("fdtde.analysis.sweep.runner", "SweepResult"),
     "sweep": ("fdtde.analysis.sweep.runner", "sweep"),
     "write_series": ("fdtde.io.series", "write_series"),
@@ -91,6 +95,8 @@ __all__ = [
     "load_calibration",
     "evaluate",
     "diagnose",
+    "excitation",
+    "design_separation",
     "simulate",
     "identify",
     "replay",
@@ -393,6 +399,7 @@ def diagnose(
     map: str | Path | None = None,
     repair: bool = False,
     salvage: bool = False,
+    separation: Run | str | Path | None = None,
 ) -> Diagnosis:
     """Which fault a log's alarm is, and how big (``fdtde diagnose``; ``calibration.diagnose(run)``).
 
@@ -413,16 +420,20 @@ def diagnose(
         Signal map for a log of another tool.
     repair, salvage : bool
         See :func:`load_log`.
+    separation : Run, str or Path, optional
+        A separation experiment's log of the same bench (``fdtde diagnose --separation``; designed by
+        :func:`design_separation`), used when the log alone leaves two faults indistinguishable.
 
     Returns
     -------
     Diagnosis
-        ``diagnosis``, ``candidates`` (size, 95 % interval, score), ``to_dict()``.
+        ``diagnosis``, ``candidates`` (size, 95 % interval, score), ``separation``, ``to_dict()``.
     """
     cal = calibration if isinstance(calibration, Calibration) else load_calibration(calibration)
     path = _path_of(run)
     log = run if isinstance(run, (Run, LogChunks)) else open_log(run, map=map, repair=repair, salvage=salvage)
-    return cal.diagnose(log, window_s=window_s, path=path)
+    sep = separation if isinstance(separation, Run) or separation is None else load_log(separation, map=map)
+    return cal.diagnose(log, window_s=window_s, path=path, separation=sep)
 
 
 def simulate(

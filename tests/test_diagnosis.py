@@ -443,6 +443,7 @@ def test_a_diagnosis_is_typed():
         "indistinguishable",
         "window_s",
         "detected_by",
+        "separation",
     }
 
 

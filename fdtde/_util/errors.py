@@ -24,6 +24,7 @@ class ExitCode(IntEnum):
     REJECTED = 8
     LOCKED = 9
     IDENTIFICATION_REFUSED = 10
+    SEPARATION_REFUSED = 11
     INTERRUPTED = 130
 
     @property
@@ -44,6 +45,7 @@ _MEANINGS = {
     ExitCode.REJECTED: "nightly: some logs rejected",
     ExitCode.LOCKED: "nightly: another run holds the lock",
     ExitCode.IDENTIFICATION_REFUSED: "identification refused",
+    ExitCode.SEPARATION_REFUSED: "no experiment separates the faults",
     ExitCode.INTERRUPTED: "interrupted",
 }
 
@@ -94,3 +96,9 @@ class IdentificationError(FdtdeError):
     """Identification refused: a poor fit on held-out data, a non-physical or undetermined parameter."""
 
     exit_code = int(ExitCode.IDENTIFICATION_REFUSED)
+
+
+class SeparationError(FdtdeError):
+    """No experiment within the limits separates two fault hypotheses on the model (``fdtde excite --separate``)."""
+
+    exit_code = int(ExitCode.SEPARATION_REFUSED)

@@ -97,9 +97,9 @@ def excitation(
     duration_s : float
         Length [s].
     travel : float
-        Largest |y_d| [m].
+        Largest ``|y_d|`` [m].
     speed : float
-        Largest |ẏ_d| [m/s].
+        Largest ``|ẏ_d|`` [m/s].
     pressure : float, optional
         Largest load pressure the motion may need [Pa]; default 60 % of the supply.
     f_min, f_max : float

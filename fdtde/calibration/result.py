@@ -344,6 +344,7 @@ class Calibration:
         settings: DiagnosisSettings | None = None,
         path: str | None = None,
         detection: Detection | None = None,
+        separation: Run | None = None,
     ):
         """Which fault a log's alarm is, and its size (:func:`fdtde.diagnosis.bank.diagnose`).
 
@@ -360,12 +361,17 @@ class Calibration:
             Named in errors.
         detection : Detection, optional
             :meth:`evaluate` of ``run`` when already made (not computed again).
+        separation : Run, optional
+            A separation experiment's log of the same bench, recorded after the alarm (``fdtde excite
+            --separate``); used when the log alone leaves two hypotheses indistinguishable.
 
         Returns
         -------
         Diagnosis
         """
-        return diagnose(run, self, window_s=window_s, settings=settings, path=path, detection=detection)
+        return diagnose(
+            run, self, window_s=window_s, settings=settings, path=path, detection=detection, separation=separation
+        )
 
     def coverage_warnings(self, target_far_per_hour: float | None = None) -> list[str]:
         """What the healthy data did not cover: conditions never seen, and hours too few for a rate.

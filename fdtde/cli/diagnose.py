@@ -30,6 +30,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="S",
         help="seconds after the first alarm that are fitted (default: the calibration's diagnosis settings, 3 s)",
     )
+    p.add_argument(
+        "--separation",
+        metavar="LOG",
+        help="a log of the same bench recorded after the alarm on `fdtde excite --separate A,B`: used when "
+        "this log alone leaves two faults indistinguishable (docs/diagnosis.md)",
+    )
     p.add_argument("--json", action="store_true", help="print the diagnosis and every candidate as JSON")
     add_input_args(p)
 
@@ -41,7 +47,8 @@ def run(args: argparse.Namespace) -> int:
     cal = api.load_calibration(args.calibration)
     log = api.open_log(args.log, preset=cal.preset, **input_options(args))  # a map reads with its model
     det = cal.evaluate(log, path=args.log, keep_series=False)
-    d = cal.diagnose(log, window_s=args.window, path=args.log, detection=det)
+    sep = api.load_log(args.separation, **input_options(args)) if args.separation else None
+    d = cal.diagnose(log, window_s=args.window, path=args.log, detection=det, separation=sep)
     lines = [
         f"{args.log}: {d.diagnosis.upper()}"
         + (
@@ -57,5 +64,10 @@ def run(args: argparse.Namespace) -> int:
     for c in d.candidates[:4]:
         lo, hi = c.size_ci95
         lines.append(f"  {c.fault:22s} size {c.size:.3g} [{lo:.3g}, {hi:.3g}] {c.unit:15s} score {c.score:.1f}")
+    if d.separation is not None:
+        lines.append(f"  with {args.separation}:")
+        for c in d.separation[:4]:
+            lo, hi = c.size_ci95
+            lines.append(f"  {c.fault:22s} size {c.size:.3g} [{lo:.3g}, {hi:.3g}] {c.unit:15s} score {c.score:.1f}")
     emit(args, d.to_dict() | {"model_fit": det.model_fit}, "\n".join(lines))
-    return salvage_exit([log.report])
+    return salvage_exit([log.report] + ([sep.report] if sep is not None else []))

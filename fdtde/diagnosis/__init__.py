@@ -2,9 +2,11 @@
 
 Three residual equations of a log (:mod:`fdtde.diagnosis.equations`: mechanics, hydraulics,
 chamber rate), the signature each fault leaves in them (:mod:`fdtde.diagnosis.signatures`), the
-bank of signature regressions that names and sizes a fault (:mod:`fdtde.diagnosis.bank`), its
-own change detection (:mod:`fdtde.diagnosis.bank_scan`) and which faults the sensors can tell apart
-(:mod:`fdtde.diagnosis.isolability`).
+bank of signature regressions that names and sizes a fault (:mod:`fdtde.diagnosis.bank`, on the
+whitened equations of :mod:`fdtde.diagnosis.whitening`), its own change detection
+(:mod:`fdtde.diagnosis.bank_scan`), which faults the sensors can tell apart
+(:mod:`fdtde.diagnosis.isolability`) and the joint fit with a separation experiment's log
+(:mod:`fdtde.diagnosis.separation`).
 """
 
 from __future__ import annotations

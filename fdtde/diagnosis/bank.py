@@ -37,11 +37,11 @@ import numpy as np
 from fdtde.diagnosis.bank_scan import first_change, held_max, scan
 from fdtde.diagnosis.settings import DEFAULT, DiagnosisSettings
 from fdtde.detect.conditions import V_HOLD
-from fdtde.diagnosis.equations import EQUATIONS, equation_residuals
+from fdtde.diagnosis.equations import equation_residuals
 from fdtde.diagnosis.signatures import signatures
+from fdtde.diagnosis.whitening import PHYSICAL, nuisance, fit_whitened, whiten
 from fdtde.estimation.residual import SETTLE_S
 from fdtde.io.chunks import LogChunks
-from fdtde.model.faults import UNITS
 
 if TYPE_CHECKING:  # pragma: no cover
     from fdtde.diagnosis.bank_scan import BankThreshold
@@ -52,19 +52,6 @@ if TYPE_CHECKING:  # pragma: no cover
     from fdtde.io.run import Run
     from fdtde.detect.detection import Detection
     import pandas as pd
-
-#: the chamber-level equation's column: it detects, it does not isolate (fit_bank)
-LEVEL = EQUATIONS.index("chamber_level")
-
-PHYSICAL = {
-    "internal-leakage": (0.0, np.inf),
-    "external-leakage": (0.0, np.inf),
-    "valve-gain-loss": (0.0, 1.0),
-    "supply-pressure-drop": (0.0, 1.0),
-    "friction-increase": (0.0, np.inf),
-    "pressure-sensor-bias": (-np.inf, np.inf),
-    "position-sensor-drift": (-np.inf, np.inf),
-}
 
 
 class CalibrationLike(Protocol):
@@ -157,6 +144,9 @@ class Diagnosis:
     detected_by : str or None
         ``"detector"`` (the calibration's) or ``"bank"`` (the residual equations saw the change
         first, :mod:`fdtde.diagnosis.bank_scan`).
+    separation : list of Candidate or None
+        The hypotheses fitted jointly with a separation log, best first (then ``diagnosis`` is their
+        decision; ``candidates`` stay the log's own), or None.
     """
 
     diagnosis: str
@@ -167,6 +157,7 @@ class Diagnosis:
     indistinguishable: list[str] = field(default_factory=list)
     window_s: float = 0.0
     detected_by: str | None = None
+    separation: list[Candidate] | None = None
 
     @property
     def best(self) -> Candidate | None:
@@ -216,82 +207,12 @@ class Diagnosis:
             "indistinguishable": self.indistinguishable,
             "window_s": self.window_s,
             "detected_by": self.detected_by,
+            "separation": None if self.separation is None else [c.to_dict() for c in self.separation],
         }
 
 
-def _nuisance(res, sl, friction_v: float) -> np.ndarray:
-    v = res.v[sl]
-    return np.column_stack([np.ones_like(v), v, np.tanh(v / friction_v)])
-
-
-def _ar1_factor(e: np.ndarray) -> float:
-    if e.size < 3:
-        return 1.0
-    rho = float(np.corrcoef(e[:-1], e[1:])[0, 1])
-    rho = min(max(rho, 0.0), 0.999)
-    return (1.0 - rho) / (1.0 + rho)
-
-
-def whiten(
-    res: EquationResiduals,
-    plant: EhaParams,
-    base: slice,
-    sl: slice,
-    sigs: dict | None = None,
-    settings: DiagnosisSettings = DEFAULT,
-):
-    """Residual change and signatures over ``sl``, whitened against the healthy segment ``base``.
-
-    Per equation: the healthy segment's nuisance regression is removed, and the result and every
-    signature divided by the healthy spread (floored; with the equation's per-sample model error
-    added) and multiplied by the square root of the AR(1) effective-sample factor.
-
-    Parameters
-    ----------
-    res : EquationResiduals
-        :func:`~fdtde.diagnosis.equations.residual_equations` of the log.
-    plant : EhaParams
-        The model.
-    base, sl : slice
-        Sample ranges: healthy, and judged.
-    sigs : dict, optional
-        :func:`~fdtde.diagnosis.signatures.signatures` of ``res``, when already computed.
-    settings : DiagnosisSettings
-        The bank's settings (``sd_floor``, ``friction_v``).
-
-    Returns
-    -------
-    y : ndarray, shape (n, E)
-    cols : dict of str to ndarray, shape (n, E, k)
-    n_eff_per_sample : float
-    """
-    Xb, Xw = _nuisance(res, base, settings.friction_v), _nuisance(res, sl, settings.friction_v)
-    sigs = sigs if sigs is not None else signatures(res, plant)
-    n = sl.stop - sl.start
-    E = len(EQUATIONS)
-    y = np.empty((n, E))
-    W = np.empty((n, E))
-    c_sum = 0.0
-    for j in range(E):
-        rb = res.r[base, j]
-        coef, *_ = np.linalg.lstsq(Xb, rb, rcond=None)
-        eb = rb - Xb @ coef
-        # a piston at rest makes a residual all but constant (the position is quantized): floor the
-        # spread at settings.sd_floor of the equation's robust scale over the whole log
-        full = res.r[:, j]
-        floor = settings.sd_floor * 1.4826 * float(np.median(np.abs(full - np.median(full))))
-        sd = max(float(np.std(eb)), floor) or 1.0
-        if not np.any(full):  # an equation the log cannot have (eq. 6's chamber rate)
-            W[:, j], y[:, j] = 0.0, 0.0
-            continue
-        c = _ar1_factor(eb / sd)
-        # per sample: the healthy spread, and where the equation's model error grows with the
-        # operating point (res.model_error), that too
-        W[:, j] = np.sqrt(c) / np.sqrt(sd**2 + res.model_error[sl, j] ** 2)
-        y[:, j] = (res.r[sl, j] - Xw @ coef) * W[:, j]
-        c_sum += c
-    cols = {name: s[sl] * W[:, :, None] for name, s in sigs.items()}
-    return y, cols, c_sum
+def _candidate(c: dict[str, Any]) -> Candidate:
+    return Candidate(c["fault"], c["size"], (c["size_ci95"][0], c["size_ci95"][1]), c["unit"], c["score"])
 
 
 def fit_bank(
@@ -323,46 +244,7 @@ def fit_bank(
         Per hypothesis ``fault, size, size_ci95, unit, score, explained, physical``, best first.
     """
     yw, colw, c_sum = whiten(res, plant, base, win, sigs, settings)
-    # the chamber level detects (bank_scores) but does not isolate: it moves by megapascals under a
-    # supply drop or a leak to tank, and its weight would drown the equations that tell those two apart
-    # (a 0.4 supply drop then scored within 0.5 % of a leak); the bias is named by the others
-    yw[:, LEVEL] = 0.0
-    for cw in colw.values():
-        cw[:, LEVEL, :] = 0.0
-    y = yw.T.ravel()
-    n_eff = c_sum * (win.stop - win.start)
-    ssr0 = float(y @ y)
-    out = []
-    for name, cw in colw.items():
-        S = np.concatenate([cw[:, j, :] for j in range(cw.shape[1])], axis=0)
-        keep = np.any(S != 0.0, axis=0)
-        if not keep[0]:
-            continue
-        S = S[:, keep]
-        theta, *_ = np.linalg.lstsq(S, y, rcond=None)
-        e = y - S @ theta
-        glr = ssr0 - float(e @ e)
-        cov = np.linalg.pinv(S.T @ S)
-        se = float(np.sqrt(max(cov[0, 0], 0.0)))
-        size = float(theta[0])
-        lo, hi = PHYSICAL[name]
-        physical = lo < size < hi
-        if name == "friction-increase":  # reported as the factor k
-            z = settings.ci_z
-            size, lo_ci, hi_ci = 1.0 + size, 1.0 + size - z * se, 1.0 + size + z * se
-        else:
-            lo_ci, hi_ci = size - settings.ci_z * se, size + settings.ci_z * se
-        out.append(
-            {
-                "fault": name,
-                "size": size,
-                "size_ci95": [lo_ci, hi_ci],
-                "unit": UNITS[name],
-                "score": glr - S.shape[1] * np.log(max(n_eff, 2.0)),
-                "explained": glr / ssr0 if ssr0 else 0.0,
-                "physical": bool(physical),
-            }
-        )
+    out = fit_whitened([(yw, colw)], c_sum * (win.stop - win.start), settings)
     _supply_from_level(out, res, plant, base, win, settings.ci_z)
     out.sort(key=lambda c: (c["physical"], c["score"]), reverse=True)
     return out
@@ -440,6 +322,7 @@ def diagnose(
     settings: DiagnosisSettings | None = None,
     path: str | None = None,
     detection: Detection | None = None,
+    separation: Run | None = None,
 ) -> Diagnosis:
     """Diagnose a log: detect with ``calibration``, then isolate and size (module docstring).
 
@@ -462,6 +345,11 @@ def diagnose(
         Named in errors.
     detection : Detection, optional
         ``calibration.evaluate(run)`` when the caller already has it (not computed again).
+    separation : Run, optional
+        A log of the same bench recorded after the alarm on a separation experiment (``fdtde excite
+        --separate``): when the log alone leaves two hypotheses indistinguishable, every hypothesis is
+        fitted again with one size to the log's window and this log together
+        (:mod:`fdtde.diagnosis.separation`), and that decides.
 
     Returns
     -------
@@ -544,6 +432,26 @@ def diagnose(
     w0 = int(np.searchsorted(t, t_alarm))
     cands = fit_bank(res, model.plant, base, slice(w0, w1), sigs, cfg)
     name, why, same = decide(cands, cfg)
+    joint = None
+    if separation is not None and same:
+        from fdtde.diagnosis.separation import joint_candidates
+
+        sep = equation_residuals(separation, model.plant, command_delay=calibration.estimator.command_delay)
+        joint = joint_candidates(
+            res,
+            model.plant,
+            base,
+            slice(w0, w1),
+            sigs,
+            sep,
+            start_s=float(sep.time[0]) + max(SETTLE_S, calibration.settle_s) + cfg.settle_guard_s,
+            damping=measured_damping(res, model.plant, base, cfg.friction_v),
+            settings=cfg,
+        )
+        first = (name, why, same)
+        name, why, same = decide(joint, cfg)
+        judged = joint[0]["separation_samples"] if joint else 0
+        why = f"with the separation log ({judged} samples judged): {why} (the log alone: {first[1]})"
     settled = None
     for end in np.arange(t_alarm + cfg.first_isolation_s, t[w1 - 1] + 1e-9, cfg.isolation_step_s):
         e = int(np.searchsorted(t, end))
@@ -556,16 +464,19 @@ def diagnose(
             settled = None
     return Diagnosis(
         name,
-        candidates=[
-            Candidate(c["fault"], c["size"], (c["size_ci95"][0], c["size_ci95"][1]), c["unit"], c["score"])
-            for c in cands
-        ],
+        candidates=[_candidate(c) for c in cands],
         first_alarm_s=t_alarm,
         isolated_at_s=settled,
         reason=why,
         indistinguishable=same,
         window_s=window_s,
         detected_by=detected_by,
+        separation=None
+        if joint is None
+        else [
+            Candidate(c["fault"], c["size"], (c["size_ci95"][0], c["size_ci95"][1]), c["unit"], c["score"])
+            for c in joint
+        ],
     )
 
 
@@ -590,7 +501,7 @@ def measured_damping(
     -------
     float or None
     """
-    X = _nuisance(res, base, friction_v)
+    X = nuisance(res, base, friction_v)
     if X.shape[0] < 10 or float(np.ptp(res.v[base])) < 2 * V_HOLD:
         return None
     coef, *_ = np.linalg.lstsq(X, res.r[base, 0], rcond=None)

@@ -199,7 +199,7 @@ class PointToPointReference(Reference):
     holds : tuple of float
         Hold before each move [s] (one per target); the last target is held to the end.
     kind : str
-        ``trapezoid`` or ``pick-and-place`` (for the metadata).
+        ``trapezoid``, ``pick-and-place`` or ``separation`` (:mod:`fdtde.analysis.separation`; for the metadata).
     seed : int, optional
         The seed that drew a pick-and-place profile.
     """
@@ -431,7 +431,7 @@ def reference_from_dict(d: dict[str, Any]) -> Reference | None:
             fade_s=d["fade_s"],
             offset=d["offset_m"],
         )
-    if kind in ("trapezoid", "pick-and-place"):
+    if kind in ("trapezoid", "pick-and-place", "separation"):
         return PointToPointReference(
             positions=tuple(d["positions_m"]),
             moves=tuple(d["moves_s"]),
