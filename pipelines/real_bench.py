@@ -156,13 +156,20 @@ def write_readme(out: Path, doc: dict) -> None:
     ]
     for lvl, v in ident["loads"].items():
         L.append(f"| {lvl} | {v['F_A'] / 1e5:.2f} | {v['k_A'] / 1e8:.3f} | {v['runs']} |")
-    L += ["", "Free run of the identified model (its load level's load) from the logged state every 2 s, driven by "
-          "the logged command alone, no feedback; median over a run's moving segments of the RMS error relative to "
-          "the segment's own variation:", "",
-          "| run | segments | y error / variation | y error [mm] | P_L error / variation |", "|---|---|---|---|---|"]
+    L += [
+        "",
+        "Free run of the identified model (its load level's load) from the logged state every 2 s, driven by "
+        "the logged command alone, no feedback; median over a run's moving segments of the RMS error relative to "
+        "the segment's own variation:",
+        "",
+        "| run | segments | y error / variation | y error [mm] | P_L error / variation |",
+        "|---|---|---|---|---|",
+    ]
     for r in doc["free_run"]:
-        L.append(f"| {r['run']} | {r['segments']} | {_fmt(r['y_relative'], '.0%')} | {_fmt(r['y_rms_mm'], '.2f')} | "
-                 f"{_fmt(r['p_l_relative'], '.0%')} |")
+        L.append(
+            f"| {r['run']} | {r['segments']} | {_fmt(r['y_relative'], '.0%')} | {_fmt(r['y_rms_mm'], '.2f')} | "
+            f"{_fmt(r['p_l_relative'], '.0%')} |"
+        )
     L += [
         "",
         "## 2. Model-fit figure of `fdtde calibrate`, per run",
@@ -226,48 +233,77 @@ def write_readme(out: Path, doc: dict) -> None:
             f"| {s} | {v['detected']}/{v['n']} | {_fmt(v['median_delay_s'])} | {v['named']}/{v['n']} | "
             f"{v['size_ok']}/{v['n']} |"
         )
-    L += ["", "## 6. Sim-to-real gap: the identified model's twin of each run", "",
-          "Each run's twin: the identified model under the run's own load (a constant and a slope in position, "
+    L += [
+        "",
+        "## 6. Sim-to-real gap: the identified model's twin of each run",
+        "",
+        "Each run's twin: the identified model under the run's own load (a constant and a slope in position, "
         "fitted on the run's force balance with the identified friction: the weights are an input of the run), "
         "the rig's proportional loop (160 rpm/mm), "
-          "the run's recorded reference, 0.025 mm quantization and the pressure noise measured at rest "
-          f"({doc['rest_noise_pa']['p1'] / 1e5:.2f} bar chamber A, {doc['rest_noise_pa']['p2'] / 1e5:.2f} bar B; the "
-          "preset holds their RMS). Healthy |δ̂| of twin and run:", "",
-          "| run | RMS δ̂ real | RMS δ̂ twin | ratio | q99.9 real | q99.9 twin | tracking RMS real / twin [mm] |",
-          "|---|---|---|---|---|---|---|"]
+        "the run's recorded reference, 0.025 mm quantization and the pressure noise measured at rest "
+        f"({doc['rest_noise_pa']['p1'] / 1e5:.2f} bar chamber A, {doc['rest_noise_pa']['p2'] / 1e5:.2f} bar B; the "
+        "preset holds their RMS). Healthy |δ̂| of twin and run:",
+        "",
+        "| run | RMS δ̂ real | RMS δ̂ twin | ratio | q99.9 real | q99.9 twin | tracking RMS real / twin [mm] |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for r in doc["sim_to_real"]:
-        L.append(f"| {r['run']} | {r['rms_real']:.3g} | {r['rms_sim']:.3g} | {r['rms_ratio']:.2f} | "
-                 f"{r['q999_real']:.3g} | {r['q999_sim']:.3g} | {r['tracking_mm_real']:.2f} / {r['tracking_mm_sim']:.2f} |")
+        L.append(
+            f"| {r['run']} | {r['rms_real']:.3g} | {r['rms_sim']:.3g} | {r['rms_ratio']:.2f} | "
+            f"{r['q999_real']:.3g} | {r['q999_sim']:.3g} | {r['tracking_mm_real']:.2f} / {r['tracking_mm_sim']:.2f} |"
+        )
     lk = doc["simulated_leak"]
     any_ = next(iter(lk.values()))
-    L += ["", "## 7. SIMULATION: a cross-port leak on the identified model", "",
-          f"C_t0 = {any_['ct0']:.3g} m³/(s·Pa½): {any_['leak_l_per_min']:.3g} L/min at P_L = {any_['p_l'] / 1e5:.0f} bar "
-          f"(the 99th percentile of the runs' load pressure), 5 % of the pump's {any_['pump_flow_l_per_min']:.3g} L/min "
-          "at full speed (an assumed 1e-8 m³/s per rpm). Twins of all 20 runs, onset in the first hold and on the "
-          "first ramp, α = 8 and 0.5 /s; each detector calibrated on healthy twins (other seeds).", "",
-          "| detector | healthy twins: false alarms | caught within 2 s | median delay [s] |", "|---|---|---|---|"]
+    L += [
+        "",
+        "## 7. SIMULATION: a cross-port leak on the identified model",
+        "",
+        f"C_t0 = {any_['ct0']:.3g} m³/(s·Pa½): {any_['leak_l_per_min']:.3g} L/min at P_L = {any_['p_l'] / 1e5:.0f} bar "
+        f"(the 99th percentile of the runs' load pressure), 5 % of the pump's {any_['pump_flow_l_per_min']:.3g} L/min "
+        "at full speed (an assumed 1e-8 m³/s per rpm). Twins of all 20 runs, onset in the first hold and on the "
+        "first ramp, α = 8 and 0.5 /s; each detector calibrated on healthy twins (other seeds).",
+        "",
+        "| detector | healthy twins: false alarms | caught within 2 s | median delay [s] |",
+        "|---|---|---|---|",
+    ]
     for d, v in lk.items():
-        L.append(f"| {d} | {v['healthy_false_alarms']} in {v['healthy_runs']} | {v['detected']}/{v['cases']} | "
-                 f"{_fmt(v['median_delay_s'])} |")
-    L += ["", f"Larger leaks, `{doc['bias_detector']}` (share of the pump's flow at full speed):", "",
-          "| share | L/min | caught within 2 s | median delay [s] | healthy false alarms |", "|---|---|---|---|---|"]
+        L.append(
+            f"| {d} | {v['healthy_false_alarms']} in {v['healthy_runs']} | {v['detected']}/{v['cases']} | "
+            f"{_fmt(v['median_delay_s'])} |"
+        )
+    L += [
+        "",
+        f"Larger leaks, `{doc['bias_detector']}` (share of the pump's flow at full speed):",
+        "",
+        "| share | L/min | caught within 2 s | median delay [s] | healthy false alarms |",
+        "|---|---|---|---|---|",
+    ]
     for s, v in doc["simulated_leak_sizes"].items():
-        L.append(f"| {float(s):.0%} | {v['leak_l_per_min']:.3g} | {v['detected']}/{v['cases']} | "
-                 f"{_fmt(v['median_delay_s'])} | {v['healthy_false_alarms']} in {v['healthy_runs']} |")
-    L += ["", "## 8. How other controllers would have driven the rig (`fdtde replay --mode twin`)", "",
-          "The twin: the identified model, the log's reconstructed load injected (docs/controllers.md, Replay), "
-          "the run's reference. `pid` is the rig's own loop (160 rpm/mm): its twin against the log checks the "
-          "twin; `bctde` and `ftc` run with the paper's gains (not tuned for this rig). Medians over the 20 runs:", "",
-          "| controller | tracking RMS [mm] | logged [mm] | effort RMS [rpm] | share at the 2000 rpm limit | diverged |",
-          "|---|---|---|---|---|---|"]
+        L.append(
+            f"| {float(s):.0%} | {v['leak_l_per_min']:.3g} | {v['detected']}/{v['cases']} | "
+            f"{_fmt(v['median_delay_s'])} | {v['healthy_false_alarms']} in {v['healthy_runs']} |"
+        )
+    L += [
+        "",
+        "## 8. How other controllers would have driven the rig (`fdtde replay --mode twin`)",
+        "",
+        "The twin: the identified model, the log's reconstructed load injected (docs/controllers.md, Replay), "
+        "the run's reference. `pid` is the rig's own loop (160 rpm/mm): its twin against the log checks the "
+        "twin; `bctde` and `ftc` run with the paper's gains (not tuned for this rig). Medians over the 20 runs:",
+        "",
+        "| controller | tracking RMS [mm] | logged [mm] | effort RMS [rpm] | share at the 2000 rpm limit | diverged |",
+        "|---|---|---|---|---|---|",
+    ]
     import numpy as np
 
     for name in ("pid", "bctde", "ftc"):
         rows = [r for r in doc["controllers"] if r["controller"] == name]
         ok = [r for r in rows if not r["diverged"]]
-        med = (lambda k: float(np.median([r[k] for r in ok])) if ok else None)
-        L.append(f"| {name} | {_fmt(med('rms_error_mm'))} | {_fmt(med('logged_rms_error_mm'))} | "
-                 f"{_fmt(med('rms_effort'), '.0f')} | {_fmt(med('saturated'), '.0%')} | {len(rows) - len(ok)}/{len(rows)} |")
+        med = lambda k: float(np.median([r[k] for r in ok])) if ok else None
+        L.append(
+            f"| {name} | {_fmt(med('rms_error_mm'))} | {_fmt(med('logged_rms_error_mm'))} | "
+            f"{_fmt(med('rms_effort'), '.0f')} | {_fmt(med('saturated'), '.0%')} | {len(rows) - len(ok)}/{len(rows)} |"
+        )
     L += ["", "## What this says", ""] + [f"* {x}" for x in doc["findings"]] + [""]
     (out / "README.md").write_text("\n".join(L), encoding="utf-8")
 
@@ -342,8 +378,11 @@ def main(argv=None) -> int:
             leak[det].pop("rows") if det != best else None
         doc["simulated_leak"] = leak
         doc["simulated_leak_sizes"] = {
-            str(s): {k: v for k, v in rb.simulated_leak_study(runs, preset, Path(tmp), detector=best,
-                                                              share_of_flow=s).items() if k != "rows"}
+            str(s): {
+                k: v
+                for k, v in rb.simulated_leak_study(runs, preset, Path(tmp), detector=best, share_of_flow=s).items()
+                if k != "rows"
+            }
             for s in (0.2, 0.5, 1.0)
         }
     print(f"simulated leak ({time.time() - t0:.0f} s)", flush=True)

@@ -296,8 +296,8 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--calibration-days",
         metavar="D1,D2,...",
-        help="day seeds of the calibration runs (default 0,1,2: +9, 0, +9 K on the bench; 0,1,3 spans "
-        "+9..-10 K, docs/detection.md); the committed report is the default",
+        help="day seeds of the calibration runs (default 0-5: +9 .. -10 K on the bench; docs/detection.md); "
+        "the committed report is the default",
     )
     args = ap.parse_args(argv)
     days = tuple(int(d) for d in args.calibration_days.split(",")) if args.calibration_days else None

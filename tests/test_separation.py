@@ -39,7 +39,7 @@ def test_external_leak_and_supply_drop_are_separated(bench):
     assert worst > d.required and worst > 0.05  # measured 0.52 (load-passes)
     assert len(d.margins[d.family]["cases"]) == 4  # two truths x two days
     pk = d.excitation.to_dict()["peaks"]
-    assert pk["travel_m"] <= 0.015 / 2 + 1e-9 and pk["speed_m_s"] <= 0.010 + 1e-9
+    assert pk["travel_m"] <= 0.015 + 1e-9 and pk["speed_m_s"] <= 0.010 + 1e-9
 
 
 def test_internal_leak_and_gain_loss_are_not_separated_on_the_bench_model(bench):

@@ -31,6 +31,11 @@ from fdtde.model.params import Preset
 from fdtde.sim.scenarios import fault_scenario, make_scenario
 from fdtde.sim.simulate import simulate
 
+#: day seeds of the studies' healthy calibration runs (each profile once a day): on the bench their oil is
+#: +9.1, -0.1, +8.7, -9.8, -8.8, -3.3 K from nominal, spanning the held-out days' -8.9 .. +7.3 K (days 0-2
+#: alone, +9 .. 0 K, never reached the cold days: docs/detection.md, 2026-12-20)
+CALIBRATION_DAYS = (0, 1, 2, 3, 4, 5)
+
 #: three sizes per fault, small to large (below, near and above what the bench's detectors see)
 SIZES: dict[str, tuple[float, float, float]] = {
     "internal-leakage": (1e-8, 2.5e-8, 5e-8),
@@ -199,9 +204,13 @@ def run_diagnosis_study(
 
 
 def default_calibration(
-    plant: Preset, detector: str = "cusum-normalized", seconds: float = 600.0, model: Preset | None = None
+    plant: Preset,
+    detector: str = "cusum-normalized",
+    seconds: float = 600.0,
+    model: Preset | None = None,
+    days: tuple[int, ...] = CALIBRATION_DAYS,
 ) -> Calibration:
-    """The calibration the diagnosis report uses: healthy multisine and pick-and-place on days 0-2.
+    """The calibration the diagnosis report uses: healthy multisine and pick-and-place on ``days``.
 
     Peaks over threshold for 0.1 false alarms per hour, as in reports/robustness/.
 
@@ -217,6 +226,8 @@ def default_calibration(
     model : Preset, optional
         The model the residuals assume (e.g. what ``fdtde identify`` wrote); default ``plant``
         itself. The loop's controller always runs on ``plant``'s own preset.
+    days : tuple of int
+        Day seeds of the healthy runs (each profile once a day), also the held-out groups of ``auto``.
 
     Returns
     -------
@@ -235,22 +246,22 @@ def default_calibration(
         b = simulate(
             plant,
             make_scenario("healthy", duration_s=seconds, profile=p, profile_seed=1),
-            seeds=[900 + 3 * j + d for d in range(3)],
-            days=[0, 1, 2],
+            seeds=[900 + 3 * j + d for d in range(len(days))],
+            days=list(days),
         )
-        runs += [b.run(k) for k in range(3)]
+        runs += [b.run(k) for k in range(len(days))]
         res += (
             b.residuals(plant, est)
             if model is plant
-            else [compute_residual(r, preset=model, estimator=est) for r in runs[-3:]]
+            else [compute_residual(r, preset=model, estimator=est) for r in runs[-len(days) :]]
         )
     settings = CalibrationSettings(method="pot", target_far_per_hour=0.1)
     # logs `fdtde calibrate` would refuse (a loop in a limit cycle): kept (figures comparable), named
-    tags = [f"{p}, day {d}" for p in ("multisine", "pick-and-place") for d in (0, 1, 2)]
+    tags = [f"{p}, day {d}" for p in ("multisine", "pick-and-place") for d in days]
     cycling = limit_cycles(res, tags)
     validation: dict = {}
     if detector == "auto":
-        detector, validation = select_on_residuals(res, [f"day {d}" for _ in range(2) for d in (0, 1, 2)], settings)
+        detector, validation = select_on_residuals(res, [f"day {d}" for _ in range(2) for d in days], settings)
     cal = calibrate_residuals(res, [], settings, make_detector(detector))
     cal.validation = validation | {"calibration_limit_cycles": cycling}
     cal.bank = calibrate_bank(

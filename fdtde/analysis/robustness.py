@@ -38,6 +38,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from fdtde.analysis.diagnosis_study import CALIBRATION_DAYS
 from fdtde.calibration.result import Calibration, CalibrationSettings
 from fdtde.calibration.fitting import calibrate_residuals, limit_cycles, select_on_residuals
 from fdtde.estimation.lumped_tde import ResidualEstimator
@@ -94,7 +95,7 @@ class StudyDesign:
     """
 
     calibration_profiles: tuple[str, ...] = ("sine", "multisine")
-    calibration_days: tuple[int, ...] = (0, 1, 2)
+    calibration_days: tuple[int, ...] = CALIBRATION_DAYS
     calibration_s: float = 600.0
     evaluation_profiles: tuple[str, ...] = ("sine", "multisine", "trapezoid", "pick-and-place")
     evaluation_days: tuple[int, ...] = tuple(range(100, 110))

@@ -107,10 +107,10 @@ class SeparationDesign:
 
 
 def _moves(speeds: list[float], travel: float, hold_s: float = 0.3, pass_s: float = 3.0):
-    """Out-and-back septic moves (``+L/2, −L, +L/2`` from 0) at each peak speed."""
+    """Out-and-back septic moves (``+L/2, −L, +L/2`` from 0, ``L/2 ≤ travel``) at each peak speed."""
     pos, moves, holds = [0.0], [], []
     for s in speeds:
-        L = min(travel, s * pass_s)
+        L = min(2.0 * travel, s * pass_s)
         for target in (L / 2, -L / 2, 0.0):
             moves.append(SEPTIC_PEAK_SPEED * abs(target - pos[-1]) / s)
             holds.append(hold_s)
@@ -126,7 +126,7 @@ def candidates(preset: Preset, *, travel: float, speed: float, pressure: float) 
     preset : Preset
         The model (``g_a`` and the damping turn the pressure limit into a speed).
     travel, speed, pressure : float
-        Largest stroke from the centre ×2 [m], speed [m/s], load pressure [Pa].
+        Largest ``|y_d|`` [m], speed [m/s], load pressure [Pa].
 
     Returns
     -------
