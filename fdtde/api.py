@@ -386,7 +386,11 @@ def evaluate(
         ``alarm``, ``first_alarm_s``, ``detection_delay_s`` (simulated logs), ``to_dict()``.
     """
     cal = calibration if isinstance(calibration, Calibration) else load_calibration(calibration)
-    log = run if isinstance(run, (Run, LogChunks)) else open_log(run, map=map, repair=repair, salvage=salvage)
+    log = (
+        run
+        if isinstance(run, (Run, LogChunks))
+        else open_log(run, map=map, repair=repair, salvage=salvage, extra=False)  # detection reads the core only
+    )
     path = _path_of(run)
     return cal.evaluate(log, path=path, keep_series=keep_series)
 
@@ -431,7 +435,11 @@ def diagnose(
     """
     cal = calibration if isinstance(calibration, Calibration) else load_calibration(calibration)
     path = _path_of(run)
-    log = run if isinstance(run, (Run, LogChunks)) else open_log(run, map=map, repair=repair, salvage=salvage)
+    log = (
+        run
+        if isinstance(run, (Run, LogChunks))
+        else open_log(run, map=map, repair=repair, salvage=salvage, extra=False)
+    )
     sep = separation if isinstance(separation, Run) or separation is None else load_log(separation, map=map)
     return cal.diagnose(log, window_s=window_s, path=path, separation=sep)
 

@@ -38,7 +38,13 @@ def valid(tmp_path_factory):
         metadata={"source": "fuzz", "healthy": True},
     )
     p = tmp_path_factory.mktemp("fuzz") / "valid.mcap"
-    write_run(run, p)
+    import fdtde.io.mcap.writer as writer
+
+    kept, writer.MIN_CHUNK_SAMPLES = writer.MIN_CHUNK_SAMPLES, 200  # three chunks of 1 s, as at 200 Hz before
+    try:
+        write_run(run, p)
+    finally:
+        writer.MIN_CHUNK_SAMPLES = kept
     read_run(p)  # load the compiled readers before the timed examples
     return p.read_bytes()
 

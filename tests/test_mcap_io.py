@@ -109,12 +109,19 @@ def test_ros2_tooling_decodes_the_messages(tmp_path):
     assert [m.delta_hat for m in got["/fdtde/extra"]] == list(range(20))
 
 
-def test_writer_flushes_every_second_of_signal(tmp_path):
-    write_run(_synthetic(T=1000), tmp_path / "c.mcap")  # 5 s at 5 ms
+def test_writer_flushes_every_second_and_at_least_a_thousand_samples(tmp_path):
+    from fdtde.io.mcap.writer import MIN_CHUNK_SAMPLES
+
+    write_run(_synthetic(T=5000), tmp_path / "c.mcap")  # 25 s at 5 ms: chunks of 1000 samples (5 s)
     with (tmp_path / "c.mcap").open("rb") as fh:
         chunks = make_reader(fh).get_summary().chunk_indexes
-    assert len(chunks) >= 5
-    assert max(c.message_end_time - c.message_start_time for c in chunks) < 1_000_000_000
+    assert MIN_CHUNK_SAMPLES == 1000 and len(chunks) == 5
+    assert max(c.message_end_time - c.message_start_time for c in chunks) < 5_000_000_000
+    slow = _synthetic(T=5000)
+    fast = Run(time=np.arange(5000) * 1e-4, signals=slow.signals, metadata=slow.metadata, start_ns=slow.start_ns)
+    write_run(fast, tmp_path / "f.mcap")  # 10 kHz: a chunk a second of signal (10 000 samples): one
+    with (tmp_path / "f.mcap").open("rb") as fh:
+        assert len(make_reader(fh).get_summary().chunk_indexes) == 1
 
 
 def test_failed_write_leaves_nothing(tmp_path):
@@ -177,3 +184,23 @@ def test_bad_samples(case, tmp_path):
     with pytest.raises(InputError, match=msg):
         read_run(tmp_path / f"{case}.mcap")
     assert SAMPLES_TOPIC == "/eha/samples"
+
+
+def test_samples_and_extras_in_chunks_of_their_own_and_a_cut_between_them_salvaged(tmp_path):
+    from fdtde.io.mcap.streamed import mcap_index
+
+    run = _synthetic(T=3000)
+    run.signals["delta_hat"] = np.arange(3000.0)
+    p = tmp_path / "e.mcap"
+    write_run(run, p)
+    idx = mcap_index(p)
+    assert [sorted(c) for c in idx.chunk_channels] == [[1], [2]] * 3  # samples, then their extras
+    _same(read_run(p), run)
+    pos, length = idx.chunks[2][:2]  # the second samples chunk, without its extras
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(p.read_bytes()[: pos + length + 5])
+    got = read_run(cut, salvage=True)
+    assert len(got) == 2000 and got.metadata["_salvage"]["extras_missing_from_s"] == pytest.approx(5.0)
+    np.testing.assert_array_equal(got["delta_hat"][:1000], np.arange(1000.0))
+    assert np.isnan(got["delta_hat"][1000:]).all()
+    np.testing.assert_array_equal(got["p2"], run["p2"][:2000])

@@ -186,8 +186,12 @@ def test_a_corrupt_chunk_far_into_a_streamed_log_is_named_by_its_file_offset(ben
     _, leak = bench_runs
     path = tmp_path / "leak.mcap"
     write_run(leak, path)
+    from fdtde.io.mcap.streamed import mcap_index
+
+    chunks = mcap_index(path).chunks
+    pos, length = chunks[int(len(chunks) * 0.7)][:2]  # a chunk 70 % into the file
     data = bytearray(path.read_bytes())
-    data[int(len(data) * 0.7)] ^= 0xFF
+    data[pos + length // 2] ^= 0xFF
     path.write_bytes(bytes(data))
     with pytest.raises(InputError) as whole:
         read_run(path)
@@ -283,3 +287,21 @@ def test_a_log_too_large_to_read_whole_is_refused_by_the_whole_log_commands(benc
     )
     assert p.returncode == 3 and len(p.stderr.strip().splitlines()) == 1 and "shorter log" in p.stderr
     assert not (tmp_path / "p.toml").exists()
+
+
+def test_core_only_reading_gives_the_same_core_and_detection(tmp_path, bench_runs, calibrations):
+    # a simulated log carries its ground truth on /fdtde/extra; detection reads without it
+    _, run = bench_runs
+    assert set(run.signals) - {"y", "y_d", "p1", "p2", "u"}, "the simulated log should carry extras"
+    path = tmp_path / "x.mcap"
+    write_run(run, path)
+    full = open_log(path, samples=3000).read()
+    core = open_log(path, samples=3000, extra=False).read()
+    assert set(core.signals) == {"y", "y_d", "p1", "p2", "u"}
+    for k in core.signals:
+        np.testing.assert_array_equal(core.signals[k], full.signals[k])
+    np.testing.assert_array_equal(core.time, full.time)
+    for d in ("threshold", "cusum-leak"):
+        a = calibrations[d].evaluate(open_log(path, samples=3000), keep_series=False)
+        b = calibrations[d].evaluate(open_log(path, samples=3000, extra=False), keep_series=False)
+        assert a.to_dict() == b.to_dict() and a.alarms > 0

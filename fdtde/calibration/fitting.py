@@ -231,7 +231,12 @@ def calibrate_runs(
         else:
             path = str(item)
             log = open_log(
-                item, map=map, preset=preset if isinstance(preset, str) else None, repair=repair, salvage=salvage
+                item,
+                map=map,
+                preset=preset if isinstance(preset, str) else None,
+                repair=repair,
+                salvage=salvage,
+                extra=False,  # a calibration needs the core signals only
             )
         name = path or f"run {len(records)}"
         if log.metadata.get("healthy") is not None and not log.metadata["healthy"]:

@@ -113,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
     from fdtde.io.series import output_format
 
     output_format(args.output, (".json",))
-    runs = [api.open_log(p, preset=args.preset, **input_options(args)) for p in args.logs]
+    runs = [api.open_log(p, preset=args.preset, extra=False, **input_options(args)) for p in args.logs]
     cal = api.calibrate(
         runs,
         detector=args.detector,

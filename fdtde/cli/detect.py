@@ -38,7 +38,8 @@ def run(args: argparse.Namespace) -> int:
     if args.output:
         output_format(args.output)
     cal = api.load_calibration(args.calibration)
-    log = api.open_log(args.log, preset=cal.preset, **input_options(args))  # a map reads with its model
+    # a map reads with its model; without --output only the core signals are needed
+    log = api.open_log(args.log, preset=cal.preset, extra=bool(args.output), **input_options(args))
     # read, detected and written chunk by chunk: memory does not grow with the log
     if args.output:
         with SeriesWriter(args.output) as w:

@@ -45,7 +45,8 @@ def run(args: argparse.Namespace) -> int:
     from fdtde import api
 
     cal = api.load_calibration(args.calibration)
-    log = api.open_log(args.log, preset=cal.preset, **input_options(args))  # a map reads with its model
+    # a map reads with its model; the bank needs the core signals only
+    log = api.open_log(args.log, preset=cal.preset, extra=False, **input_options(args))
     det = cal.evaluate(log, path=args.log, keep_series=False)
     sep = api.load_log(args.separation, **input_options(args)) if args.separation else None
     d = cal.diagnose(log, window_s=args.window, path=args.log, detection=det, separation=sep)

@@ -29,6 +29,7 @@ def open_log(
     repair: bool = False,
     salvage: bool = False,
     samples: int = CHUNK_SAMPLES,
+    extra: bool = True,
 ) -> LogChunks:
     """Open a log for chunked processing.
 
@@ -40,6 +41,9 @@ def open_log(
         As :func:`load_log`.
     samples : int
         About this many samples per chunk.
+    extra : bool
+        Read the signals beyond :data:`~fdtde.io.run.CORE_SIGNALS` (a simulated log's ground truth);
+        False reads an fdtde MCAP log's core signals only, which is faster (detection needs no more).
 
     Returns
     -------
@@ -54,7 +58,7 @@ def open_log(
     p = Path(path)
     if map is None and not salvage and p.is_file():
         index = mcap_index(p)
-        log = None if index is None else streamed_log(p, index, samples, LoadReport(path=str(p)))
+        log = None if index is None else streamed_log(p, index, samples, LoadReport(path=str(p)), extra)
         if log is not None:
             return log
     if map is not None:

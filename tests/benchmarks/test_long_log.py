@@ -109,6 +109,39 @@ def test_detect_on_a_long_mapped_ros2_log(tmp_path):
     assert rows[1] <= 1.15 * rows[0] + 0.05, "peak memory grows with the log's length"
 
 
+def test_detect_on_a_long_simulated_200hz_log(tmp_path):
+    """`fdtde detect` of what `fdtde simulate` writes (200 Hz, the ground truth on /fdtde/extra), whole command.
+
+    ``FDTDE_SIM_DETECT_HOURS`` (default 1; issue 22: a day, >= 3 M samples/s, <= 1 GiB). Prints the command's
+    rate and, in process, the read and detection without start-up.
+    """
+    hours = float(os.environ.get("FDTDE_SIM_DETECT_HOURS", "1"))
+    cal_log, cal = tmp_path / "healthy.mcap", tmp_path / "c.json"
+    subprocess.run([*CLI, "simulate", "--duration", "600", "--seed", "3", "-o", str(cal_log)], check=True)
+    subprocess.run([*CLI, "calibrate", str(cal_log), "-o", str(cal)], check=True, capture_output=True)
+    rows = []
+    for h in (hours / 4, hours):
+        log = tmp_path / "sim.mcap"
+        subprocess.run([*CLI, "simulate", "--duration", str(h * 3600), "-o", str(log)], check=True, capture_output=True)
+        n = int(h * 3600 * 200) + 1
+        wall, peak, p = _measured([*CLI, "detect", str(log), "--calibration", str(cal), "--json"])
+        assert p.returncode == 0, p.stderr
+        code = (
+            "import time, fdtde; fdtde.configure_jit_cache(); from fdtde import api; "
+            f"c = api.load_calibration({str(cal)!r}); api.evaluate({str(log)!r}, c); t = time.perf_counter(); "
+            f"api.evaluate({str(log)!r}, c); print(time.perf_counter() - t)"
+        )
+        inproc = float(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout)
+        rows.append(peak)
+        print(
+            f"\n{h:g} h simulated at 200 Hz ({n / 1e6:.1f} M samples, {log.stat().st_size / 2**30:.2f} GiB): "
+            f"fdtde detect {wall:.1f} s = {n / wall / 1e6:.2f} M samples/s, peak RSS {peak:.2f} GiB; "
+            f"in process (second call) {inproc:.2f} s = {n / inproc / 1e6:.2f} M samples/s"
+        )
+        log.unlink()
+    assert rows[1] <= 1.15 * rows[0] + 0.05, "peak memory grows with the log's length"
+
+
 def test_simulate_a_long_1khz_run(tmp_path):
     hours = float(os.environ.get("FDTDE_SIM_HOURS", "0.25"))
     preset = tmp_path / "paper-1khz.toml"

@@ -121,7 +121,12 @@ gather_serial = nb.njit(cache=True, nogil=True)(renamed(_gather.py_func, "gather
 
 
 def topic_columns(
-    allrec: np.ndarray, schemas: dict, channels: dict, path: Path, gather: Callable[..., Any] | None = None
+    allrec: np.ndarray,
+    schemas: dict,
+    channels: dict,
+    path: Path,
+    gather: Callable[..., Any] | None = None,
+    topics: tuple[str, ...] = (SAMPLES_TOPIC, EXTRA_TOPIC),
 ) -> dict:
     """The fdtde topics' columns in a concatenation of chunk record areas (both readers' shared step).
 
@@ -139,6 +144,8 @@ def topic_columns(
         Named in errors.
     gather : callable, optional
         ``_gather`` (parallel, default) or ``gather_serial`` (for a caller on several threads).
+    topics : tuple of str
+        The topics gathered (a caller that needs only the core signals skips ``/fdtde/extra``).
 
     Returns
     -------
@@ -171,7 +178,7 @@ def topic_columns(
     )
     columns = {}
     for cid, (sid, topic, enc) in list(channels.items()):
-        if topic not in (SAMPLES_TOPIC, EXTRA_TOPIC):
+        if topic not in topics:
             continue
         if enc != "cdr" or sid not in schemas:
             raise Fallback("encoding")
@@ -420,6 +427,14 @@ def read_run(path: str | Path, *, fast: bool = True, salvage: bool = False) -> R
         if xns.shape == ns.shape and (xns == ns).all():
             for j, f in enumerate(xfields):
                 signals[f] = np.ascontiguousarray(xcols[:, j])
+        elif salvage and 0 < xns.size < ns.size and (xns == ns[: xns.size]).all():
+            # a file cut between a chunk of samples and the chunk of their extras: the extras of
+            # the last samples were not written (NaN), the samples were
+            for j, f in enumerate(xfields):
+                col = np.full(ns.size, np.nan)
+                col[: xns.size] = xcols[:, j]
+                signals[f] = col
+            metadata.setdefault("_salvage", {})["extras_missing_from_s"] = float((ns[xns.size] - ns[0]) / 1e9)
     for name in CORE_SIGNALS:
         bad = ~np.isfinite(signals[name])
         if bad.any():

@@ -14,7 +14,7 @@ import queue
 import struct
 import threading
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -52,6 +52,8 @@ class _Index:
     schemas: dict
     channels: dict
     per_chunk: int = 1  # samples in the first chunk (sizes the groups)
+    #: per chunk, the channel ids its message indexes name (empty: not known, read it)
+    chunk_channels: list[frozenset[int]] = field(default_factory=list)
 
 
 def mcap_index(path: Path) -> _Index | None:
@@ -65,6 +67,7 @@ def mcap_index(path: Path) -> _Index | None:
 def _index_records(path: Path) -> _Index | None:
     size = path.stat().st_size
     chunks: list[tuple[int, int, int, int]] = []
+    chunk_channels: list[set[int]] = []
     schemas: dict[int, Any] = {}
     channels: dict[int, Any] = {}
     metadata: dict[str, str] = {}
@@ -84,6 +87,10 @@ def _index_records(path: Path) -> _Index | None:
                         return None
                     t0, t1 = struct.unpack_from("<QQ", head, RECORD_HEAD)
                     chunks.append((rec.pos, RECORD_HEAD + rec.length, int(t0), int(t1)))
+                    chunk_channels.append(set())
+                elif rec.op == Op.MESSAGE_INDEX and chunks:  # follows its chunk: the channel it indexes
+                    (cid,) = struct.unpack_from("<H", read(rec.pos, RECORD_HEAD + 2), RECORD_HEAD)
+                    chunk_channels[-1].add(int(cid))
                 elif rec.op in (Op.SCHEMA, Op.CHANNEL, Op.METADATA):
                     fh.seek(rec.body)
                     body = memoryview(fh.read(rec.length))
@@ -100,13 +107,14 @@ def _index_records(path: Path) -> _Index | None:
                 elif rec.op == Op.MESSAGE:
                     return None  # unchunked messages: the reference reader
                 elif rec.op in (Op.DATA_END, Op.FOOTER):
-                    return _Index(chunks, metadata, schemas, channels) if chunks else None
+                    kinds = [frozenset(c) for c in chunk_channels]
+                    return _Index(chunks, metadata, schemas, channels, chunk_channels=kinds) if chunks else None
         except Cut:
             return None  # cut off: load_log refuses it (or salvages)
     return None
 
 
-def streamed_log(path: Path, index: _Index, samples: int, report: Any) -> LogChunks | None:
+def streamed_log(path: Path, index: _Index, samples: int, report: Any, extra: bool = True) -> LogChunks | None:
     """An fdtde MCAP log read chunk by chunk from the file, or None where the streamed reader does not apply.
 
     Parameters
@@ -119,6 +127,9 @@ def streamed_log(path: Path, index: _Index, samples: int, report: Any) -> LogChu
         About this many samples per chunk.
     report : LoadReport
         Carried by the log.
+    extra : bool
+        Read the non-core signals (``/fdtde/extra``); False skips gathering them (a detector needs
+        only the core signals).
 
     Returns
     -------
@@ -142,13 +153,20 @@ def streamed_log(path: Path, index: _Index, samples: int, report: Any) -> LogChu
     index.per_chunk = max(1, probe.ns.size)  # the probe also learned the channels the first chunk defines
     first = index.chunks[0][2]  # the first chunk's message_start_time
     log = LogChunks(path=path, metadata=meta, start_ns=first, report=report, streamed=True)
-    log._chunks = lambda: _read_ahead(lambda: _groups(path, index, samples, meta, first))
+    log._chunks = lambda: _read_ahead(lambda: _groups(path, index, samples, meta, first, extra))
 
     def between(t0: float, t1: float) -> Iterator[Run]:
         lo, hi = first + int(t0 * 1e9) - 1, first + int(t1 * 1e9) + 1
-        some = [c for i, c in enumerate(index.chunks) if i == 0 or (c[3] >= lo and c[2] <= hi)]
-        sub = _Index(some, index.metadata, index.schemas, index.channels, index.per_chunk)
-        return _groups(path, sub, samples, meta, first)
+        keep = [i for i, c in enumerate(index.chunks) if i == 0 or (c[3] >= lo and c[2] <= hi)]
+        sub = _Index(
+            [index.chunks[i] for i in keep],
+            index.metadata,
+            index.schemas,
+            index.channels,
+            index.per_chunk,
+            [index.chunk_channels[i] for i in keep] if index.chunk_channels else [],
+        )
+        return _groups(path, sub, samples, meta, first, extra)
 
     log._between = between
     return log
@@ -199,12 +217,18 @@ class _Group:
 
 
 def _decode(
-    path: Path, group: list[tuple[int, int, int, int]], schemas: dict, channels: dict, probe: bool = False
+    path: Path,
+    group: list[tuple[int, int, int, int]],
+    schemas: dict,
+    channels: dict,
+    probe: bool = False,
+    extra: bool = True,
 ) -> _Group:
     """Read, decompress and gather one group of MCAP chunks (learns schemas and channels it holds).
 
     ``probe``: raise ``Fallback`` for what only the reference reader handles (another
     compression, another payload layout such as big-endian CDR), so the log is read whole by it.
+    ``extra``: gather ``/fdtde/extra`` too (else the core signals only).
     """
 
     start = group[0][0]
@@ -226,7 +250,8 @@ def _decode(
             ) from None
     allrec = np.frombuffer(b"".join(blobs) if len(blobs) > 1 else blobs[0], dtype=np.uint8)
     try:
-        cols = topic_columns(allrec, schemas, channels, path, gather_serial)
+        topics = (SAMPLES_TOPIC, EXTRA_TOPIC) if extra else (SAMPLES_TOPIC,)
+        cols = topic_columns(allrec, schemas, channels, path, gather_serial, topics)
     except Fallback as exc:
         if probe:
             raise
@@ -247,16 +272,16 @@ def _decode(
 READ_THREADS = 2
 
 
-def _groups(path: Path, index: _Index, samples: int, meta: dict, first_ns: int) -> Iterator[Run]:
+def _groups(path: Path, index: _Index, samples: int, meta: dict, first_ns: int, extra: bool = True) -> Iterator[Run]:
     from concurrent.futures import ThreadPoolExecutor
 
     schemas, channels = index.schemas, index.channels
-    todo = list(index.chunks)
-    n = max(1, samples // index.per_chunk)
-    groups = [todo[a : a + n] for a in range(0, len(todo), n)]
+    groups = chunk_groups(index, max(1, samples // index.per_chunk), extra)
     last_ns, k0 = None, 0
     with ThreadPoolExecutor(READ_THREADS, thread_name_prefix="fdtde-inflate") as ex:
-        pending = [ex.submit(_decode, path, g, dict(schemas), dict(channels)) for g in groups[: READ_AHEAD + 1]]
+        pending = [
+            ex.submit(_decode, path, g, dict(schemas), dict(channels), False, extra) for g in groups[: READ_AHEAD + 1]
+        ]
         nxt = len(pending)
 
         def results() -> Iterator[_Group]:
@@ -264,7 +289,7 @@ def _groups(path: Path, index: _Index, samples: int, meta: dict, first_ns: int) 
             while pending:
                 g = pending.pop(0).result()
                 if nxt < len(groups):
-                    pending.append(ex.submit(_decode, path, groups[nxt], dict(schemas), dict(channels)))
+                    pending.append(ex.submit(_decode, path, groups[nxt], dict(schemas), dict(channels), False, extra))
                     nxt += 1
                 yield g
 
@@ -281,6 +306,47 @@ def _groups(path: Path, index: _Index, samples: int, meta: dict, first_ns: int) 
                 f.cancel()
     if k0 == 0:
         raise InputError(f"topic {SAMPLES_TOPIC} has no messages", path=path)
+
+
+def chunk_groups(index: _Index, n: int, extra: bool = True) -> list[list[tuple[int, int, int, int]]]:
+    """The chunks decoded together: about ``n`` chunks of samples a group, never splitting a time range.
+
+    fdtde writes a log's ``/fdtde/extra`` messages in chunks of their own beside the samples' (a
+    reader that needs the core signals skips them, ``extra=False``); a group ends only where the next
+    chunk starts after every chunk of the group has ended, so that a group holds the extras of its
+    samples. Chunks whose message indexes name no samples channel are left out with ``extra=False``.
+
+    Parameters
+    ----------
+    index : _Index
+        The file's chunks and the channels each indexes.
+    n : int
+        Chunks of samples a group.
+    extra : bool
+        Keep the chunks that hold only other channels.
+
+    Returns
+    -------
+    list of list
+    """
+    samples_ids = {cid for cid, (_, topic, _) in index.channels.items() if topic == SAMPLES_TOPIC}
+    kinds = index.chunk_channels or [frozenset()] * len(index.chunks)
+    groups: list[list[tuple[int, int, int, int]]] = []
+    cur: list[tuple[int, int, int, int]] = []
+    count, end = 0, -1
+    for c, ids in zip(index.chunks, kinds):
+        has_samples = not ids or bool(ids & samples_ids)
+        if not has_samples and not extra:
+            continue
+        if cur and count >= n and c[2] > end:
+            groups.append(cur)
+            cur, count, end = [], 0, -1
+        cur.append(c)
+        count += has_samples
+        end = max(end, c[3])
+    if cur:
+        groups.append(cur)
+    return groups
 
 
 def _chunk_run(path: Path, g: _Group, meta: dict, first_ns: int, k0: int) -> Run:

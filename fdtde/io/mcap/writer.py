@@ -27,8 +27,11 @@ from fdtde.io.mcap.logformat import (
 from fdtde.io.mcap.records import ChunkedFile
 from fdtde.io.run import CORE_SIGNALS, Run
 
-#: a chunk is closed and flushed to disk after this much signal time
+#: a chunk is closed and flushed to disk after this much signal time ...
 FLUSH_EVERY_S = 1.0
+#: ... and at least this many samples: a reader pays per chunk (a day at 200 Hz in 1 s chunks is 86 400
+#: of them; 5 s chunks read that log 1.3x faster, tests/benchmarks/test_long_log.py, 2026-12-20)
+MIN_CHUNK_SAMPLES = 1000
 
 
 def _payloads(columns: list[np.ndarray]) -> np.ndarray:
@@ -85,8 +88,9 @@ def write_run(
 
     Notes
     -----
-    A chunk is closed and flushed every :data:`FLUSH_EVERY_S` of signal, so a
-    crash while writing loses at most that much. A log too long for memory is written
+    A chunk is closed and flushed every :data:`FLUSH_EVERY_S` of signal and at least
+    :data:`MIN_CHUNK_SAMPLES` samples (5 s at 200 Hz, 1 s at 1 kHz), so a crash while writing loses at
+    most that much. A log too long for memory is written
     chunk by chunk with :class:`RunWriter` (``write_run`` is one chunk of it).
     """
     missing = [s for s in CORE_SIGNALS if s not in run.signals]
@@ -116,7 +120,9 @@ class RunWriter:
     """An fdtde MCAP log written chunk by chunk: memory holds one chunk, whatever the log's length.
 
     The MCAP records are built by :class:`~fdtde.io.mcap.records.ChunkedFile` (one NumPy record
-    array a chunk); an MCAP chunk is closed every :data:`FLUSH_EVERY_S` of signal.
+    array a chunk); an MCAP chunk is closed every :data:`FLUSH_EVERY_S` of signal, and at least
+    every :data:`MIN_CHUNK_SAMPLES` samples. The samples and the extra signals of the same samples go in
+    chunks of their own, side by side (a reader of the core signals skips the extras' chunks).
 
     Parameters
     ----------
@@ -159,7 +165,7 @@ class RunWriter:
             self._cids.append(2)
         self._k = 0
         p = self.period if math.isfinite(self.period) and self.period > 0 else FLUSH_EVERY_S
-        self._per_flush = max(1, int(math.floor(FLUSH_EVERY_S / p)))
+        self._per_flush = max(MIN_CHUNK_SAMPLES, int(math.floor(FLUSH_EVERY_S / p)))
         self._pending: list[tuple[np.ndarray, list[np.ndarray]]] = []
 
     def write(self, run: Run) -> None:
@@ -190,11 +196,16 @@ class RunWriter:
             a = 0
             while a < full:
                 b = a + min(self._per_flush - (self._k % self._per_flush), full - a)
-                self._f.chunk(self._cids, [p[a:b] for p in pl], ns[a:b], self._k)
+                self._chunks([p[a:b] for p in pl], ns[a:b])
                 self._k += b - a
                 a = b
             if a < ns.size:
                 self._pending = [(ns[a:], [p[a:] for p in pl])]
+
+    def _chunks(self, payloads: list[np.ndarray], ns: np.ndarray) -> None:
+        # one chunk a channel over the same samples: a reader of the core signals skips the extras'
+        for cid, p in zip(self._cids, payloads):
+            self._f.chunk([cid], [p], ns, self._k)
 
     def _take(self) -> tuple[np.ndarray, list[np.ndarray]]:
         ns = np.concatenate([x[0] for x in self._pending])
@@ -206,6 +217,6 @@ class RunWriter:
         """Write the last samples, the summary and the footer."""
         if self._pending:
             ns, pl = self._take()
-            self._f.chunk(self._cids, pl, ns, self._k)
+            self._chunks(pl, ns)
             self._k += ns.size
         self._f.close()
