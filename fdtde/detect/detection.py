@@ -12,14 +12,18 @@ events before the onset are false alarms.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from fdtde._util.errors import UsageError
 from fdtde.detect.base import Alarms
+
+if TYPE_CHECKING:  # pragma: no cover
+    import pandas as pd
 
 #: Ĉ_t of a log is summarized as its mean over this final stretch [s]
 SIZE_WINDOW_S = 5.0
@@ -272,4 +276,6 @@ class Detection:
         d = {"t": ser.time, "statistic": ser.statistic, "alarm": ser.active}
         if ser.size is not None and ser.size_std is not None:
             d.update(ct_hat=ser.size, ct_hat_std=ser.size_std)
+        import pandas as pd  # imported on use: a detection does not need it
+
         return pd.DataFrame(d)

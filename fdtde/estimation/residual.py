@@ -6,10 +6,11 @@ simulated loop, so replaying a simulated log reproduces the in-loop δ̂ exactly
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from dataclasses import dataclass
 
 import numpy as np
-import pandas as pd
 
 from fdtde._util.errors import InputError
 from fdtde.estimation.lumped_tde import EstimatorState, ResidualEstimator
@@ -17,6 +18,9 @@ from fdtde.model.params import Preset
 from fdtde.model.presets import load_preset, preset_from_dict
 from fdtde.io.chunks import LogChunks
 from fdtde.io.run import Run
+
+if TYPE_CHECKING:  # pragma: no cover
+    import pandas as pd
 
 #: the estimator's start-up transient [s]: statistics, alarms and fits ignore the samples before it
 SETTLE_S = 1.0
@@ -55,6 +59,8 @@ class Residual:
 
     def to_dataframe(self) -> pd.DataFrame:
         """Columns ``t, psi1, psi2, psi3, delta_hat``."""
+        import pandas as pd  # imported on use: a detection does not need it
+
         return pd.DataFrame(
             {
                 "t": self.time,

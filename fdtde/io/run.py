@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
+
+if TYPE_CHECKING:  # pragma: no cover
+    import pandas as pd
 
 #: the signals every log carries, in SI units
 CORE_SIGNALS = ("y", "y_d", "p1", "p2", "u")
@@ -86,4 +88,6 @@ class Run:
 
     def to_dataframe(self) -> pd.DataFrame:
         """Signals as columns, time [s] as the index."""
+        import pandas as pd  # imported on use: a detection does not need it
+
         return pd.DataFrame(dict(self.signals), index=pd.Index(self.time, name="t"))

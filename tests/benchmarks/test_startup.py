@@ -46,3 +46,34 @@ def test_first_detect_after_install(tmp_path: Path):
     warm = min(_fdtde("detect", logs / "leak-5e-8.mcap", "--calibration", cal, env=env) for _ in range(3))
     print(f"\nfirst fdtde detect (empty JIT cache): {cold:.1f} s; warm: {warm:.2f} s")
     assert warm < cold
+
+
+def test_short_detect_beyond_its_dependencies(tmp_path: Path):
+    """``fdtde detect`` of a 30 s log (warm) against importing its dependencies in a bare interpreter (issue 22).
+
+    The reference imports numpy, pandas, numba, pyarrow and mcap (what the issue measured) and, apart, what the
+    command actually loads: numpy and numba and a first call of a cached kernel (Numba's registries and its BLAS
+    check via SciPy, paid by any compiled call). Target: <= 0.5 s beyond the first reference. Best of 5 each.
+    """
+    logs = tmp_path / "logs"
+    _fdtde("samples", "--copy", logs)
+    cal = tmp_path / "c.json"
+    _fdtde("calibrate", logs / "healthy-1.mcap", logs / "healthy-2.mcap", "-o", cal)
+    _fdtde("detect", logs / "leak-5e-8.mcap", "--calibration", cal)  # warm the JIT cache
+
+    def bare(code: str) -> float:
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-c", code], check=True)
+        return time.perf_counter() - t0
+
+    deps = min(bare("import numpy, pandas, numba, pyarrow, mcap") for _ in range(5))
+    kernel = (
+        "import fdtde; fdtde.configure_jit_cache(); import numpy as np; "
+        "from fdtde.io.mcap.format import walk_chunk_records; walk_chunk_records(np.zeros(0, np.uint8))"
+    )
+    numba_call = min(bare(kernel) for _ in range(5))
+    detect = min(_fdtde("detect", logs / "leak-5e-8.mcap", "--calibration", cal) for _ in range(5))
+    print(
+        f"\nfdtde detect of a 30 s log (warm): {detect:.2f} s; bare imports of numpy, pandas, numba, pyarrow, mcap: "
+        f"{deps:.2f} s (beyond: {detect - deps:.2f} s); numpy + numba + one cached kernel call: {numba_call:.2f} s"
+    )
