@@ -77,3 +77,23 @@ def _prune(current: Path, days: float = 30.0) -> None:
                 shutil.rmtree(d, ignore_errors=True)
     except OSError:
         pass
+
+
+def cache_is_cold(dispatcher: object) -> bool | None:
+    """True when a cached Numba function has nothing on disk yet (its first call compiles it).
+
+    Parameters
+    ----------
+    dispatcher : numba dispatcher
+        An ``@njit(cache=True)`` function.
+
+    Returns
+    -------
+    bool or None
+        None when it cannot be told (not a cached dispatcher, another Numba layout).
+    """
+    try:
+        index = dispatcher._cache._cache_file._index_path  # type: ignore[attr-defined]
+    except AttributeError:
+        return None
+    return not os.path.exists(index)

@@ -160,7 +160,7 @@ def effective_command(u: float, p: np.ndarray) -> float:
     return 0.0
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def rhs(x1: float, x2: float, x3: float, u: float, ct: float, p: np.ndarray):
     """Right-hand side of eq. (6) for one actuator.
 
