@@ -196,9 +196,13 @@ def check(
     from fdtde.diagnosis.equations import equation_residuals
     from fdtde.diagnosis.separation import joint_candidates
     from fdtde.diagnosis.signatures import signatures
+    from fdtde.estimation.lumped_tde import ResidualEstimator
+    from fdtde.estimation.residual import replay_estimator
     from fdtde.sim.scenarios import fault_scenario
     from fdtde.sim.simulate import simulate
 
+    # the residuals as a calibration on this preset computes them (its estimator's command delay)
+    delay = replay_estimator(ResidualEstimator.from_preset_table(preset.estimator), preset).command_delay
     out = []
     for k, (truth, size) in enumerate(zip(pair, sizes)):
         other = pair[1 - k]
@@ -209,7 +213,7 @@ def check(
                 fault_scenario([FaultSpec(truth, size, 8.0, ONSET_S)], duration_s=duration), reference=joined
             )
             run = simulate(preset, scen, seeds=[7_000 + 10 * j + k], days=[day]).run(0)
-            res = equation_residuals(run, preset.plant, command_delay=0)
+            res = equation_residuals(run, preset.plant, command_delay=delay)
             t = res.time
             base = slice(int(np.searchsorted(t, BASE_S[0])), int(np.searchsorted(t, BASE_S[1])))
             damping = measured_damping(res, preset.plant, base, settings.friction_v)

@@ -39,7 +39,7 @@ from fdtde.diagnosis.settings import DEFAULT, DiagnosisSettings
 from fdtde.detect.conditions import V_HOLD
 from fdtde.diagnosis.equations import equation_residuals
 from fdtde.diagnosis.signatures import signatures
-from fdtde.diagnosis.whitening import PHYSICAL, nuisance, fit_whitened, whiten
+from fdtde.diagnosis.whitening import PHYSICAL, fit_whitened, judged, nuisance, whiten
 from fdtde.estimation.residual import SETTLE_S
 from fdtde.io.chunks import LogChunks
 
@@ -401,7 +401,8 @@ def diagnose(
             reason=f"less than {cfg.min_baseline_s:g} s of healthy log before the alarm to learn its residuals on",
         )
     base = slice(b0, b1)
-    sigs = signatures(res, model.plant, damping=measured_damping(res, model.plant, base, cfg.friction_v))
+    damping = measured_damping(res, model.plant, base, cfg.friction_v)
+    sigs = signatures(res, model.plant, damping=damping)
     threshold = calibration.bank.threshold if calibration.bank is not None else None
     t_bank = None
     if threshold is not None:
@@ -445,7 +446,7 @@ def diagnose(
             sigs,
             sep,
             start_s=float(sep.time[0]) + max(SETTLE_S, calibration.settle_s) + cfg.settle_guard_s,
-            damping=measured_damping(res, model.plant, base, cfg.friction_v),
+            damping=damping,
             settings=cfg,
         )
         first = (name, why, same)
@@ -618,12 +619,7 @@ def covered(
     lo, hi = float(vb.min()), float(vb.max())
     m = min(settings.cover_margin * (hi - lo), settings.cover_max_v)
     v = res.v[sl]
-    valve = (res.sq[sl] ** 2 > settings.valve_min_drop * plant.P_s) & (
-        np.abs(res.u_e[sl]) < settings.saturation * plant.u_max
-    )
-    motion = (v >= lo - m) & (v <= hi + m) & (np.abs(v) >= V_HOLD)
-    # the mechanics do not involve the valve: a saturated command still says what the friction does
-    return np.column_stack([motion, motion & valve, motion & valve, motion & valve]).astype(float)
+    return judged(res, sl, (v >= lo - m) & (v <= hi + m) & (np.abs(v) >= V_HOLD), plant, settings)
 
 
 def bank_healthy_max(

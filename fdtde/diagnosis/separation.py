@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from fdtde.detect.conditions import V_HOLD
-from fdtde.diagnosis.whitening import apply_whitening, fit_whitened, whitening
+from fdtde.diagnosis.whitening import apply_whitening, fit_whitened, judged, whitening
 from fdtde.diagnosis.settings import DEFAULT, DiagnosisSettings
 from fdtde.diagnosis.signatures import signatures
 
@@ -29,9 +29,10 @@ if TYPE_CHECKING:  # pragma: no cover
 def model_applies(res: EquationResiduals, plant: EhaParams, start_s: float, settings: DiagnosisSettings) -> np.ndarray:
     """Per sample and equation, 1.0 where a separation log is judged (else 0.0).
 
-    After ``start_s``; moving (``|ẏ| ≥ V_HOLD``: at rest static friction holds any load); for the
-    hydraulics and chamber equations also the valve in its range (not saturated, enough pressure drop
-    across the metering land), as :func:`fdtde.diagnosis.bank.covered` judges a log after its alarm.
+    After ``start_s`` and moving (``|ẏ| ≥ V_HOLD``: at rest static friction holds any load), the valve
+    in range for the hydraulics and chamber equations (:func:`fdtde.diagnosis.whitening.judged`) —
+    as the bank judges a log after its alarm, without its healthy segment's velocity range (the
+    experiment moves differently by design).
 
     Parameters
     ----------
@@ -48,9 +49,8 @@ def model_applies(res: EquationResiduals, plant: EhaParams, start_s: float, sett
     -------
     ndarray, shape (T, 4)
     """
-    motion = (res.time >= start_s) & (np.abs(res.v) >= V_HOLD)
-    valve = (res.sq**2 > settings.valve_min_drop * plant.P_s) & (np.abs(res.u_e) < settings.saturation * plant.u_max)
-    return np.column_stack([motion, motion & valve, motion & valve, motion & valve]).astype(float)
+    whole = slice(0, res.time.size)
+    return judged(res, whole, (res.time >= start_s) & (np.abs(res.v) >= V_HOLD), plant, settings)
 
 
 def joint_candidates(

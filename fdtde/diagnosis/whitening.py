@@ -269,3 +269,36 @@ def fit_whitened(
             }
         )
     return out
+
+
+def judged(
+    res: EquationResiduals, sl: slice, motion: np.ndarray, plant: EhaParams, settings: DiagnosisSettings
+) -> np.ndarray:
+    """Per sample of ``sl`` and equation, 1.0 where the bank may judge it (else 0.0).
+
+    The mechanics need only ``motion`` (a saturated command still says what the friction does); the
+    hydraulics and the chamber equations also the valve in its range: not saturated
+    (``settings.saturation`` of ``u_max``) and enough pressure drop across the metering land
+    (``settings.valve_min_drop`` of the supply), where the orifice model holds.
+
+    Parameters
+    ----------
+    res : EquationResiduals
+        The log's residual equations.
+    sl : slice
+        Its samples.
+    motion : ndarray of bool
+        Where the motion is judged (per sample of ``sl``).
+    plant : EhaParams
+        The model (``P_s``, ``u_max``).
+    settings : DiagnosisSettings
+        The bank's settings.
+
+    Returns
+    -------
+    ndarray, shape (n, 4)
+    """
+    valve = (res.sq[sl] ** 2 > settings.valve_min_drop * plant.P_s) & (
+        np.abs(res.u_e[sl]) < settings.saturation * plant.u_max
+    )
+    return np.column_stack([motion, motion & valve, motion & valve, motion & valve]).astype(float)
