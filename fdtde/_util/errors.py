@@ -62,13 +62,13 @@ class FdtdeError(Exception):
     ----------
     message : str
         What is wrong, in one line.
-    path : str or Path, optional
-        The file the problem is in; it is put at the front of the message.
+    path : str, Path or Remote, optional
+        The file (or object in a store) the problem is in; its ``str`` is put at the front of the message.
     """
 
     exit_code = int(ExitCode.ERROR)
 
-    def __init__(self, message: str, *, path: str | Path | None = None) -> None:
+    def __init__(self, message: str, *, path: str | Path | object | None = None) -> None:
         self.path = None if path is None else str(path)
         self.message = message
         super().__init__(f"{self.path}: {message}" if self.path else message)

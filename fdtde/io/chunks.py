@@ -14,10 +14,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 from collections.abc import Callable, Iterable, Iterator
 
 import numpy as np
+
+if TYPE_CHECKING:  # pragma: no cover
+    from fdtde._util.location import Remote
 
 from fdtde._util.errors import InputError
 from fdtde.io.run import Run
@@ -32,8 +35,8 @@ class LogChunks:
 
     Attributes
     ----------
-    path : Path
-        The log.
+    path : Path or Remote
+        The log (a :class:`~fdtde._util.location.Remote` for an object in a store).
     metadata : dict
         The log's metadata (as :attr:`Run.metadata`).
     start_ns : int
@@ -45,7 +48,7 @@ class LogChunks:
         was read whole and is cut into chunks in memory.
     """
 
-    path: Path
+    path: "Path | Remote"
     metadata: dict[str, Any]
     start_ns: int
     report: Any = None

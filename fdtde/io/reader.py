@@ -11,7 +11,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from fdtde._util.errors import InputError
+from fdtde._util.errors import FdtdeError, InputError
+from fdtde._util.location import Remote, as_path, local_copy
 from fdtde.io.chunks import CHUNK_SAMPLES, LogChunks
 from fdtde.io.mcap.streamed import mcap_index, streamed_log
 from fdtde.io.foreign.mapped import open_mapped
@@ -22,7 +23,7 @@ from fdtde.io.foreign.signalmap import SignalMap, load_map
 
 
 def open_log(
-    path: str | Path,
+    path: str | Path | Remote,
     *,
     map: Any = None,
     preset: Any = None,
@@ -55,7 +56,9 @@ def open_log(
         As :func:`load_log`; a streamed log can also raise while its chunks are
         read (a corrupt chunk, a time stamp that goes backwards).
     """
-    p = Path(path)
+    p = as_path(path)
+    if isinstance(p, Remote):
+        return _open_remote(p, map=map, preset=preset, repair=repair, salvage=salvage, samples=samples, extra=extra)
     if map is None and not salvage and p.is_file():
         index = mcap_index(p)
         log = None if index is None else streamed_log(p, index, samples, LoadReport(path=str(p)), extra)
@@ -63,7 +66,7 @@ def open_log(
             return log
     if map is not None:
         smap = map if isinstance(map, SignalMap) else load_map(map)
-        return open_mapped(path, smap, preset=preset, repair=repair, salvage=salvage, samples=samples)
+        return open_mapped(p, smap, preset=preset, repair=repair, salvage=salvage, samples=samples)
     if p.is_dir():
         from fdtde.io.foreign.rosbag2 import bag_layout
 
@@ -77,11 +80,31 @@ def open_log(
     # whole-file reference reader, which also words what is wrong with a bad file
     run = read_run(p, salvage=salvage)
     run.report = LoadReport(path=str(p), salvage=run.metadata.pop("_salvage", {}))
-    return LogChunks.of_run(run, path, samples)
+    return LogChunks.of_run(run, p, samples)
+
+
+def _open_remote(p: Remote, *, map: Any, salvage: bool, samples: int, extra: bool, **kw: Any) -> LogChunks:
+    """A log in an object store: an fdtde MCAP log by range requests, anything else from a local copy."""
+    if not p.exists():
+        raise InputError("no such object in the store", path=p)
+    if map is None and not salvage and p.is_file():
+        index = mcap_index(p)
+        log = None if index is None else streamed_log(p, index, samples, LoadReport(path=str(p)), extra)
+        if log is not None:
+            return log
+    local = local_copy(p)
+    try:
+        log = open_log(local, map=map, salvage=salvage, samples=samples, extra=extra, **kw)
+    except FdtdeError as exc:  # named as the user named it, not as the copy
+        raise type(exc)(exc.message.replace(str(local), str(p)), path=p if exc.path else None) from None
+    log.path = p
+    if log.report is not None:
+        log.report.path = str(p)
+    return log
 
 
 def load_log(
-    path: str | Path,
+    path: str | Path | Remote,
     *,
     map: str | Path | SignalMap | None = None,
     preset: Any = None,
@@ -92,9 +115,11 @@ def load_log(
 
     Parameters
     ----------
-    path : path
+    path : path or URL
         An fdtde MCAP log, or (with ``map``) an MCAP, CSV, MAT or TDMS log of another tool, or a
-        rosbag2 bag directory (MCAP or SQLite storage, split files joined in order).
+        rosbag2 bag directory (MCAP or SQLite storage, split files joined in order); or any of
+        these in an object store (``s3://bucket/key``, any fsspec URL: :mod:`fdtde._util.location`),
+        an fdtde MCAP log read there by range requests, the others from a local copy.
     map : path or SignalMap, optional
         Where the signals are in a foreign log.
     preset : str or Preset, optional
@@ -117,5 +142,6 @@ def load_log(
     """
     log = open_log(path, map=map, preset=preset, repair=repair, salvage=salvage)
     if log.streamed and map is None:
-        check_memory(Path(path), Path(path).stat().st_size)  # refused as the whole-file reader refuses
+        p = as_path(path)
+        check_memory(p, p.stat().st_size)  # type: ignore[arg-type]  # refused as the whole-file reader refuses
     return log.read()

@@ -20,6 +20,13 @@ own ``inbox``, ``calibration``, ``preset``, ``map`` and ``maintenance_limit_ct``
 pages under ``reports/NAME/``, and ``reports/fleet/`` ranks the benches by which needs maintenance
 first. A configuration without ``[benches]`` is one bench whose pages are at the top of ``reports``.
 
+**Buckets.** ``inbox`` and ``reports`` may be object-store URLs (``s3://bucket/inbox``: see
+:mod:`fdtde._util.location`). A bucket inbox is listed, its logs read by range requests and a bad one
+moved to ``<inbox>/rejected/``; a bucket's reports are written to a local mirror beside the history
+(``<history folder>/.nightly-reports/<bucket and prefix>/``, filled from the bucket on its first run)
+and every file the run changed is then put to the bucket, one object each, after the local pages are
+complete. The history and the lock stay local files.
+
 Exit codes: 0 new logs processed, 7 nothing new, 8 some logs rejected (the rest processed),
 9 another run holds the lock, 1 failure (logged).
 """
@@ -28,6 +35,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import fcntl
+import json
 import logging
 import math
 import shutil
@@ -44,6 +52,7 @@ from fdtde._util.tomlfile import read_toml
 from fdtde.calibration.result import Calibration, load_calibration
 from fdtde.detect.detection import Detection
 from fdtde.detect.stream import SeriesPreview
+from fdtde._util.location import Remote, as_path, is_url
 from fdtde.io.reader import open_log
 from fdtde.ops.history import History
 
@@ -71,7 +80,7 @@ class NightlyConfig:
     a single bench, ``reports/NAME`` in a fleet); ``bench`` is its name (``""`` for a single bench).
     """
 
-    inbox: Path
+    inbox: Path | Remote
     reports: Path
     history: Path
     calibration: Path
@@ -91,6 +100,8 @@ class FleetConfig:
     history: Path
     log_file: Path
     scheduler: str | None = None
+    #: the bucket the reports go to (``reports`` is then its local mirror)
+    reports_url: Remote | None = None
 
     @property
     def is_fleet(self) -> bool:
@@ -115,7 +126,16 @@ def load_config(path: str | Path) -> FleetConfig:
     def rel(v: str) -> Path:
         return (base / v).resolve()
 
-    reports, history = rel(d["reports"]), rel(d["history"])
+    def place(v: str) -> Path | Remote:
+        return as_path(v) if is_url(v) else rel(v)
+
+    history = rel(d["history"])
+    reports_url = as_path(d["reports"]) if is_url(d["reports"]) else None
+    if isinstance(reports_url, Remote):
+        mirror = "".join(c if c.isalnum() or c in "-_." else "_" for c in reports_url.url)
+        reports = history.parent / ".nightly-reports" / mirror
+    else:
+        reports = rel(d["reports"])
     log_file = rel(d["log_file"]) if d.get("log_file") else reports / "nightly.log"
 
     def bench(name: str, t: dict, where: Path) -> NightlyConfig:
@@ -128,7 +148,7 @@ def load_config(path: str | Path) -> FleetConfig:
         if not (limit > 0 and math.isfinite(limit)):
             raise InputError("maintenance_limit_ct must be positive", path=path)
         return NightlyConfig(
-            inbox=rel(t["inbox"]),
+            inbox=place(t["inbox"]),
             reports=where,
             history=history,
             calibration=rel(t["calibration"]),
@@ -142,7 +162,12 @@ def load_config(path: str | Path) -> FleetConfig:
     scheduler = str(d["scheduler"]) if d.get("scheduler") else None
     if not fleet:
         return FleetConfig(
-            benches=(bench("", d, reports),), reports=reports, history=history, log_file=log_file, scheduler=scheduler
+            benches=(bench("", d, reports),),
+            reports=reports,
+            history=history,
+            log_file=log_file,
+            scheduler=scheduler,
+            reports_url=reports_url,  # type: ignore[arg-type]
         )
     if not isinstance(fleet, dict) or not all(isinstance(t, dict) for t in fleet.values()):
         raise InputError("benches must be tables: [benches.NAME] with inbox, calibration, ...", path=path)
@@ -156,7 +181,14 @@ def load_config(path: str | Path) -> FleetConfig:
         if not name or name in ("fleet", ".figures") or "/" in name:
             raise InputError(f"bench name {name!r} is not usable as a folder name", path=path)
         benches.append(bench(name, t, reports / name))
-    return FleetConfig(benches=tuple(benches), reports=reports, history=history, log_file=log_file, scheduler=scheduler)
+    return FleetConfig(
+        benches=tuple(benches),
+        reports=reports,
+        history=history,
+        log_file=log_file,
+        scheduler=scheduler,
+        reports_url=reports_url,  # type: ignore[arg-type]
+    )
 
 
 class Locked(Exception):
@@ -179,7 +211,7 @@ class _Lock:
 
 
 def process_log(
-    path: Path, cfg: NightlyConfig, cal: Calibration, night: str
+    path: Path | Remote, cfg: NightlyConfig, cal: Calibration, night: str
 ) -> tuple[dict[str, Any], Detection, SeriesPreview]:
     """Numbers of one log for the history, its detection and a preview of its series (raises FdtdeError for a bad log).
 
@@ -190,8 +222,8 @@ def process_log(
 
     Parameters
     ----------
-    path : Path
-        The log.
+    path : Path or Remote
+        The log (a local file or an object in a store).
     cfg : NightlyConfig
         The pipeline's configuration (map and preset of the bench's logs).
     cal : Calibration
@@ -274,6 +306,8 @@ def run_nightly(config: str | Path, *, night: str | None = None) -> int:
         The exit code (see the module docstring).
     """
     fleet = load_config(config)
+    if fleet.reports_url is not None and not fleet.reports.exists():
+        _pull(fleet.reports_url, fleet.reports)  # the mirror's first run: what the bucket holds already
     fleet.reports.mkdir(parents=True, exist_ok=True)
     log = logging.getLogger("fdtde.ops.nightly")
     log.setLevel(logging.INFO)
@@ -294,6 +328,9 @@ def run_nightly(config: str | Path, *, night: str | None = None) -> int:
                 codes.append(_run(cfg, night, log, work))
         if fleet.is_fleet:
             write_fleet(fleet)
+        if fleet.reports_url is not None:
+            n = _push(fleet.reports, fleet.reports_url, skip=fleet.log_file)
+            log.info("put %d report file(s) to %s", n, fleet.reports_url)
         if ExitCode.REJECTED in codes:
             return ExitCode.REJECTED
         return ExitCode.OK if ExitCode.OK in codes else ExitCode.NOTHING_NEW
@@ -310,7 +347,7 @@ def _run(cfg: NightlyConfig, night: str, log: logging.Logger, work: "_Workers") 
     cal = load_calibration(cfg.calibration)
     cal_sha = sha256_of(cfg.calibration)
     _CALIBRATIONS[(str(cfg.calibration), cal_sha)] = cal  # the local work uses this one, not a second load
-    if not cfg.inbox.is_dir():
+    if not _inbox_exists(cfg.inbox):
         raise UsageError(f"{cfg.inbox}: the inbox folder does not exist")
     rejected_dir = cfg.inbox / "rejected"
     hist = History(cfg.history)
@@ -320,7 +357,8 @@ def _run(cfg: NightlyConfig, night: str, log: logging.Logger, work: "_Workers") 
         if cfg.bench:
             log.info("bench %s", cfg.bench)
         todo = []
-        for path in sorted(p for p in cfg.inbox.iterdir() if p.is_file() and p.suffix.lower() in LOG_SUFFIXES):
+        inbox: list[Any] = list(cfg.inbox.iterdir())
+        for path in sorted((p for p in inbox if p.is_file() and p.suffix.lower() in LOG_SUFFIXES), key=str):
             sha = sha256_of(path)
             if hist.has(sha):
                 if sha in known_rejected:  # recorded, but the move did not happen
@@ -395,7 +433,7 @@ def work_on_log(path: str, cfg: NightlyConfig, cal_sha: str, night: str) -> dict
     if cal is None:
         cal = _CALIBRATIONS.setdefault(key, load_calibration(cfg.calibration))
     try:
-        row, det, preview = process_log(Path(path), cfg, cal, night)
+        row, det, preview = process_log(as_path(path), cfg, cal, night)
     except FdtdeError as exc:
         return {"error": str(exc)}
     png = None
@@ -445,7 +483,18 @@ def _figure_path(cfg: NightlyConfig, sha: str) -> Path:
     return cfg.reports / ".figures" / f"{sha[:16]}.png"
 
 
-def _set_aside(path: Path, rejected_dir: Path, reason: str | None) -> None:
+def _inbox_exists(inbox: Path | Remote) -> bool:
+    if isinstance(inbox, Remote):  # a prefix with no object in it is an empty inbox, if its bucket exists
+        return inbox.exists() or Remote(inbox.url.split("://")[0] + "://" + inbox.key.split("/")[0]).exists()
+    return inbox.is_dir()
+
+
+def _set_aside(path: Any, rejected_dir: Any, reason: str | None) -> None:
+    if isinstance(path, Remote):
+        if reason is not None:
+            (rejected_dir / f"{path.name}.reason.txt").write_text(reason + "\n")
+        path.move_to(rejected_dir / path.name)
+        return
     rejected_dir.mkdir(exist_ok=True)
     if reason is not None:
         (rejected_dir / f"{path.name}.reason.txt").write_text(reason + "\n", encoding="utf-8")
@@ -831,3 +880,59 @@ def write_fleet(fleet: FleetConfig) -> Path:
             )
         ],
     )
+
+
+#: in a bucket's local mirror: each file's size and modification time when it was last put to the bucket
+PUSHED = ".pushed.json"
+
+
+def _files_state(root: Path) -> dict[str, list[int]]:
+    """Every file below ``root`` (by relative name) with its size and modification time."""
+    return {
+        f.relative_to(root).as_posix(): [f.stat().st_size, f.stat().st_mtime_ns]
+        for f in root.rglob("*")
+        if f.is_file() and f.name != PUSHED and not f.name.endswith(".tmp")
+    }
+
+
+def _push(root: Path, bucket: Remote, *, skip: Path | None = None) -> int:
+    """Put the files below ``root`` that the bucket does not have as they are now (same relative keys).
+
+    What was put is kept in ``root/.pushed.json`` (written after the puts), so a run killed before or
+    during its puts has them made by the next run.
+    """
+    manifest = root / PUSHED
+    try:
+        pushed = json.loads(manifest.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        pushed = {}
+    skipped = skip.relative_to(root).as_posix() if skip is not None and skip.is_relative_to(root) else None
+    n = 0
+    now = _files_state(root)
+    for rel, state in sorted(now.items()):
+        if pushed.get(rel) == state or rel == skipped:
+            continue
+        (bucket / rel).upload(root / rel)
+        pushed[rel] = state
+        n += 1
+    if skipped is not None and skipped in now:
+        (bucket / skipped).upload(root / skipped)  # the run's log, up to here
+    tmp = manifest.with_name(PUSHED + ".tmp")
+    tmp.write_text(json.dumps(pushed, sort_keys=True), encoding="utf-8")
+    tmp.replace(manifest)
+    return n
+
+
+def _pull(bucket: Remote, root: Path) -> None:
+    """Fill a new local mirror with what the bucket's reports prefix holds (figures, earlier nights)."""
+    tmp = root.with_name(root.name + ".pulling")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    if bucket.exists():
+        for key in bucket.fs.find(bucket.key):
+            rel = key[len(bucket.key.rstrip("/")) + 1 :]
+            dest = tmp / rel
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            bucket.fs.get_file(key, str(dest))
+    (tmp / PUSHED).write_text(json.dumps(_files_state(tmp), sort_keys=True), encoding="utf-8")
+    tmp.replace(root)

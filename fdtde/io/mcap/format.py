@@ -17,12 +17,16 @@ import zlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from enum import IntEnum
+from typing import TYPE_CHECKING
 from pathlib import Path
 
 import numba as nb
 import numpy as np
 
 from fdtde._util.errors import InputError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from fdtde._util.location import Remote
 
 MAGIC = b"\x89MCAP0\r\n"
 
@@ -218,7 +222,7 @@ def parse_channel(buf: memoryview, pos: int) -> tuple[int, int, str, str]:
 _LOCAL = threading.local()  # one zstd decompressor per thread (they are not thread-safe)
 
 
-def decompress(compression: str, data: memoryview, size: int, path: Path, offset: int) -> bytes | memoryview:
+def decompress(compression: str, data: memoryview, size: int, path: "Path | Remote", offset: int) -> bytes | memoryview:
     """A chunk's records from their stored bytes, refusing an implausible declared size.
 
     Parameters
@@ -271,7 +275,7 @@ def decompress(compression: str, data: memoryview, size: int, path: Path, offset
     raise Fallback(compression)
 
 
-def inflate(buf: memoryview, pos: int, path: Path, at: int | None = None) -> bytes | memoryview:
+def inflate(buf: memoryview, pos: int, path: "Path | Remote", at: int | None = None) -> bytes | memoryview:
     """The records of the chunk record at ``pos``: decompressed and CRC-checked.
 
     Parameters

@@ -40,6 +40,7 @@ from fdtde.io.mcap.logformat import EXTRA_TOPIC, METADATA_NAME, SAMPLE_FIELDS, S
 from fdtde.io.run import CORE_SIGNALS, Run
 
 if TYPE_CHECKING:  # pragma: no cover
+    from fdtde._util.location import Remote
     from collections.abc import Callable
 
 _MSG_HEAD = 9 + 22  # opcode + length, then channel u16, sequence u32, log_time, publish_time
@@ -124,7 +125,7 @@ def topic_columns(
     allrec: np.ndarray,
     schemas: dict,
     channels: dict,
-    path: Path,
+    path: "Path | Remote",
     gather: Callable[..., Any] | None = None,
     topics: tuple[str, ...] = (SAMPLES_TOPIC, EXTRA_TOPIC),
 ) -> dict:

@@ -22,12 +22,14 @@ import numpy as np
 
 from fdtde._util.errors import InputError
 from fdtde.io.chunks import LogChunks
+from fdtde._util.location import Remote, read_range
 from fdtde.io.mcap.format import (
     MAGIC,
     RECORD_HEAD,
     Cut,
     Fallback,
     Op,
+    buffer_reader,
     inflate,
     parse_channel,
     parse_schema,
@@ -56,15 +58,91 @@ class _Index:
     chunk_channels: list[frozenset[int]] = field(default_factory=list)
 
 
-def mcap_index(path: Path) -> _Index | None:
-    """The top-level records of an MCAP file, or None when the fast reader does not handle it (or they do not parse)."""
+def mcap_index(path: Path | Remote) -> _Index | None:
+    """The top-level records of an MCAP file, or None when the fast reader does not handle it (or they do not parse).
+
+    A local file's top level is walked record by record (its headers only); an object in a store is
+    indexed from the file's summary (its chunk, schema, channel and metadata indexes: two or three
+    range requests), and walked like a local file only when it has no summary.
+    """
     try:
+        if isinstance(path, Remote):
+            index = summary_index(path)
+            if index is not None:
+                return index
         return _index_records(path)
     except (struct.error, UnicodeDecodeError, ValueError, IndexError):
         return None  # load_log's reader words what is wrong
 
 
-def _index_records(path: Path) -> _Index | None:
+def _learn(op: int, body: memoryview, schemas: dict, channels: dict) -> None:
+    """Keep a schema or channel record's fields (by id)."""
+    if op == Op.SCHEMA:
+        sid, name, enc, data = parse_schema(body, 0)
+        schemas[sid] = (name, enc, data)
+    else:
+        cid, sid, topic, enc = parse_channel(body, 0)
+        channels[cid] = (sid, topic, enc)
+
+
+#: the footer record and the closing magic [bytes]
+FOOTER_BYTES = RECORD_HEAD + 20 + len(MAGIC)
+
+
+def summary_index(path: Path | Remote) -> _Index | None:
+    """The index of an MCAP file from its summary section, or None when it has none (or lacks chunk indexes).
+
+    Reads the footer, then the summary in one request, then each metadata record it indexes: what
+    a reader of an object in a store needs instead of walking the file's top level (one request a
+    record). For a file fdtde wrote it equals the walked index (tests/test_remote.py).
+
+    Parameters
+    ----------
+    path : Path or Remote
+
+    Returns
+    -------
+    _Index or None
+    """
+    size = path.stat().st_size
+    if size < 2 * len(MAGIC) + FOOTER_BYTES:
+        return None
+    tail = read_range(path, size - FOOTER_BYTES, size)
+    if tail[-len(MAGIC) :] != MAGIC or tail[0] != Op.FOOTER:
+        return None
+    (summary_start,) = struct.unpack_from("<Q", tail, RECORD_HEAD)
+    if not len(MAGIC) <= summary_start < size - FOOTER_BYTES:
+        return None
+    buf = memoryview(read_range(path, summary_start, size - len(MAGIC)))
+    chunks: list[tuple[int, int, int, int, frozenset[int]]] = []
+    schemas: dict[int, Any] = {}
+    channels: dict[int, Any] = {}
+    metadata: dict[str, str] = {}
+    try:
+        for rec in top_records(buffer_reader(buf), len(buf), start=0, stop_at=(Op.FOOTER,)):
+            body = buf[rec.body : rec.end]
+            if rec.op == Op.CHUNK_INDEX:
+                t0, t1, offset, length, nmap = struct.unpack_from("<QQQQI", body, 0)
+                ids = frozenset(int(c) for (c,) in struct.iter_unpack("<H8x", body[36 : 36 + nmap]))
+                chunks.append((int(offset), int(length), int(t0), int(t1), ids))
+            elif rec.op in (Op.SCHEMA, Op.CHANNEL):
+                _learn(rec.op, body, schemas, channels)
+            elif rec.op == Op.METADATA_INDEX:
+                offset, length = struct.unpack_from("<QQ", body, 0)
+                name, _ = read_str(body, 16)
+                if name == METADATA_NAME:
+                    md = memoryview(read_range(path, int(offset), int(offset) + int(length)))
+                    _, q = read_str(md, RECORD_HEAD)
+                    metadata, _ = read_string_map(md, q)
+    except Cut:
+        return None
+    if not chunks:
+        return None
+    chunks.sort()
+    return _Index([c[:4] for c in chunks], metadata, schemas, channels, chunk_channels=[c[4] for c in chunks])
+
+
+def _index_records(path: Path | Remote) -> _Index | None:
     size = path.stat().st_size
     chunks: list[tuple[int, int, int, int]] = []
     chunk_channels: list[set[int]] = []
@@ -94,12 +172,8 @@ def _index_records(path: Path) -> _Index | None:
                 elif rec.op in (Op.SCHEMA, Op.CHANNEL, Op.METADATA):
                     fh.seek(rec.body)
                     body = memoryview(fh.read(rec.length))
-                    if rec.op == Op.SCHEMA:
-                        sid, name, enc, data = parse_schema(body, 0)
-                        schemas[sid] = (name, enc, data)
-                    elif rec.op == Op.CHANNEL:
-                        cid, sid, topic, enc = parse_channel(body, 0)
-                        channels[cid] = (sid, topic, enc)
+                    if rec.op in (Op.SCHEMA, Op.CHANNEL):
+                        _learn(rec.op, body, schemas, channels)
                     else:
                         name, q = read_str(body, 0)
                         if name == METADATA_NAME:
@@ -114,7 +188,7 @@ def _index_records(path: Path) -> _Index | None:
     return None
 
 
-def streamed_log(path: Path, index: _Index, samples: int, report: Any, extra: bool = True) -> LogChunks | None:
+def streamed_log(path: Path | Remote, index: _Index, samples: int, report: Any, extra: bool = True) -> LogChunks | None:
     """An fdtde MCAP log read chunk by chunk from the file, or None where the streamed reader does not apply.
 
     Parameters
@@ -217,7 +291,7 @@ class _Group:
 
 
 def _decode(
-    path: Path,
+    path: Path | Remote,
     group: list[tuple[int, int, int, int]],
     schemas: dict,
     channels: dict,
@@ -233,9 +307,7 @@ def _decode(
 
     start = group[0][0]
     end = group[-1][0] + group[-1][1]
-    with path.open("rb") as fh:
-        fh.seek(start)
-        raw = memoryview(fh.read(end - start))
+    raw = memoryview(read_range(path, start, end))
     blobs = []
     for pos, *_ in group:
         try:
@@ -272,7 +344,9 @@ def _decode(
 READ_THREADS = 2
 
 
-def _groups(path: Path, index: _Index, samples: int, meta: dict, first_ns: int, extra: bool = True) -> Iterator[Run]:
+def _groups(
+    path: Path | Remote, index: _Index, samples: int, meta: dict, first_ns: int, extra: bool = True
+) -> Iterator[Run]:
     from concurrent.futures import ThreadPoolExecutor
 
     schemas, channels = index.schemas, index.channels
@@ -349,7 +423,7 @@ def chunk_groups(index: _Index, n: int, extra: bool = True) -> list[list[tuple[i
     return groups
 
 
-def _chunk_run(path: Path, g: _Group, meta: dict, first_ns: int, k0: int) -> Run:
+def _chunk_run(path: Path | Remote, g: _Group, meta: dict, first_ns: int, k0: int) -> Run:
     fields, block, ns = g.fields, g.block, g.ns
     signals = {f: np.ascontiguousarray(block[:, fields.index(f)]) for f in CORE_SIGNALS}
     if g.extra is not None:
@@ -372,7 +446,7 @@ def _chunk_run(path: Path, g: _Group, meta: dict, first_ns: int, k0: int) -> Run
     return Run(time=time, signals=signals, metadata=meta, start_ns=first_ns)
 
 
-def _check_times(path: Path, ns: np.ndarray, last_ns: int | None, k0: int, first_ns: int) -> None:
+def _check_times(path: Path | Remote, ns: np.ndarray, last_ns: int | None, k0: int, first_ns: int) -> None:
     d = np.diff(ns if last_ns is None else np.concatenate([[last_ns], ns]))
     if (d <= 0).any():
         j = int(np.argmax(d <= 0))

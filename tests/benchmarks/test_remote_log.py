@@ -1,0 +1,74 @@
+"""A long log read from object storage against the same log on local disk (issue 22: >= 80 % of local speed).
+
+Run: ``pytest tests/benchmarks/test_remote_log.py -m benchmark -s``; ``FDTDE_REMOTE_HOURS`` sets the simulated
+log's length (default 1 h at 200 Hz; the issue asks for a day). The store is moto's S3 server on loopback
+(tests/s3server.py) on this machine's two cores, serving GETs by range (moto as it is builds the whole
+object for each one; printed too, for one run). Prints `fdtde detect`'s whole command from the bucket and
+from the local file, best of two each, and the CPU the server and the command spent.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.benchmark
+pytest.importorskip("s3fs")
+pytest.importorskip("moto.server")
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from s3server import ranged_reads, s3_server  # noqa: E402
+
+CLI = [sys.executable, "-m", "fdtde.cli"]
+
+
+def _cpu(who: int) -> float:
+    r = resource.getrusage(who)
+    return r.ru_utime + r.ru_stime
+
+
+def _detect(src: str, cal: Path, env: dict) -> tuple[float, float, float, dict]:
+    s0, c0, t0 = _cpu(resource.RUSAGE_SELF), _cpu(resource.RUSAGE_CHILDREN), time.perf_counter()
+    p = subprocess.run(
+        [*CLI, "detect", src, "--calibration", str(cal), "--json"], capture_output=True, text=True, env=env
+    )
+    wall = time.perf_counter() - t0
+    assert p.returncode == 0, p.stderr
+    return wall, _cpu(resource.RUSAGE_SELF) - s0, _cpu(resource.RUSAGE_CHILDREN) - c0, json.loads(p.stdout)
+
+
+def test_detect_a_long_log_from_s3_against_local_disk(tmp_path):
+    hours = float(os.environ.get("FDTDE_REMOTE_HOURS", "1"))
+    cal_log, cal, log = tmp_path / "healthy.mcap", tmp_path / "c.json", tmp_path / "sim.mcap"
+    subprocess.run([*CLI, "simulate", "--duration", "600", "--seed", "3", "-o", str(cal_log)], check=True)
+    subprocess.run([*CLI, "calibrate", str(cal_log), "-o", str(cal)], check=True, capture_output=True)
+    subprocess.run([*CLI, "simulate", "--duration", str(hours * 3600), "-o", str(log)], check=True, capture_output=True)
+    n = int(hours * 3600 * 200) + 1
+    with s3_server() as (fs, env):
+        fs.mkdir("bench")
+        fs.put_file(str(log), "bench/sim.mcap")
+        url = "s3://bench/sim.mcap"
+        as_is = _detect(url, cal, env)
+        with ranged_reads():
+            runs = {"local": [], "s3": []}
+            for _ in range(2):
+                runs["local"].append(_detect(str(log), cal, env))
+                runs["s3"].append(_detect(url, cal, env))
+    local, remote = min(runs["local"]), min(runs["s3"])
+    for k in ("alarms", "first_alarm_s", "max_abs"):
+        if k in local[3]:
+            assert remote[3][k] == local[3][k] == as_is[3][k], k
+    print(
+        f"\n{hours:g} h at 200 Hz ({n / 1e6:.1f} M samples, {log.stat().st_size / 2**30:.2f} GiB): fdtde detect "
+        f"local {local[0]:.2f} s = {n / local[0] / 1e6:.2f} M samples/s (CPU {local[2]:.1f} s); from S3 "
+        f"{remote[0]:.2f} s = {n / remote[0] / 1e6:.2f} M samples/s (CPU {remote[2]:.1f} s, the server's "
+        f"{remote[1]:.1f} s): {local[0] / remote[0]:.0%} of the local speed; moto as it is (whole object "
+        f"built per GET): {as_is[0]:.2f} s"
+    )
