@@ -642,7 +642,7 @@ def simulate_to(
 
 
 def identify(
-    run: Run | str | Path,
+    run: "Run | LogChunks | str | Path",
     *,
     preset: str | Preset | None = None,
     window_s: float = 0.5,
@@ -653,10 +653,14 @@ def identify(
 ) -> Identification:
     """Identify g_a, g_b, h_a, h_b (h_c held) from a healthy log by integral-form least squares.
 
+    A log of more than :data:`fdtde.analysis.identify_stretch.MAX_SAMPLES` samples is identified on
+    its stretch of that many samples whose command varies most, read in one pass in bounded memory
+    (``result.settings["stretch"]`` says which; absent for a whole log).
+
     Parameters
     ----------
-    run : Run, str or Path
-        A healthy log.
+    run : Run, LogChunks, str or Path
+        A healthy log (a path or URL is opened with :func:`open_log`, its core signals only).
     preset : str or Preset, optional
         Base preset (friction, supply, sensors); default the log's own, else ``paper``.
     window_s : float
@@ -675,19 +679,47 @@ def identify(
     """
     from fdtde._util.errors import UsageError
 
-    r = _as_run(run, map=map, preset=preset if isinstance(preset, str) else None, repair=repair, salvage=salvage)
-    if r.healthy is False:
+    from fdtde.analysis.identify_stretch import MAX_SAMPLES, identification_stretch
+    from fdtde.estimation.residual import SETTLE_S
+
+    if isinstance(run, Run):
+        log = None if len(run) <= MAX_SAMPLES else LogChunks.of_run(run)
+    else:
+        log = (
+            run
+            if isinstance(run, LogChunks)
+            else open_log(
+                run,
+                map=map,
+                preset=preset if isinstance(preset, str) else None,
+                repair=repair,
+                salvage=salvage,
+                extra=False,  # identification reads the core signals only
+            )
+        )
+    meta = log.metadata if log is not None else run.metadata  # type: ignore[union-attr]
+    if meta.get("healthy") is not None and not meta["healthy"]:  # refused before the log is read
         raise UsageError(
             f"{run if not isinstance(run, Run) else 'run'}: its metadata says the run is "
             "faulty; identify on a healthy log"
         )
+    stretch: dict[str, Any] | None = None
+    if log is None:
+        assert isinstance(run, Run)
+        r = run
+    else:
+        r, stretch = identification_stretch(log)
     from fdtde.analysis.identify import identify as _identify
 
-    return _identify(r, model_of(r, preset), window_s=window_s, pressure_lag_s=pressure_lag_s)
+    settle = SETTLE_S if stretch is None else stretch["t0_s"] + SETTLE_S  # the estimator starts afresh there
+    result = _identify(r, model_of(r, preset), window_s=window_s, pressure_lag_s=pressure_lag_s, settle_s=settle)
+    if stretch is not None:
+        result.settings["stretch"] = stretch
+    return result
 
 
 def replay(
-    run: Run | str | Path,
+    run: "Run | LogChunks | str | Path",
     controllers: Sequence[str] = ("pid", "bctde", "ftc"),
     *,
     mode: str = "shadow",
@@ -696,12 +728,17 @@ def replay(
     map: str | Path | None = None,
     repair: bool = False,
     salvage: bool = False,
+    window: tuple[float, float] | None = None,
 ) -> Replay:
     """Replay a log through alternative controllers (``shadow`` or ``twin``).
 
+    A replay holds the log and every controller's traces whole: a log of more than
+    :data:`fdtde.analysis.replay.MAX_SAMPLES` samples is refused (read no further than that), and
+    ``window`` replays a part of it, read alone (:meth:`LogChunks.window`).
+
     Parameters
     ----------
-    run : Run, str or Path
+    run : Run, LogChunks, str or Path
         The log.
     controllers : sequence of str
         Controller names.
@@ -716,14 +753,31 @@ def replay(
         Signal map for a log of another tool.
     repair, salvage : bool
         See :func:`load_log`.
+    window : (float, float), optional
+        Replay the samples with ``t0 <= time <= t1`` [s of log time] only: the controllers start
+        afresh at ``t0``, on the window's time from 0, and a simulated log's reference is
+        differentiated from its logged ``y_d`` there (its exact form is for the log's own clock).
 
     Returns
     -------
     Replay
+
+    Raises
+    ------
+    UsageError
+        A log too long to replay whole without ``window``.
     """
+    from fdtde.analysis.replay import bounded_run, replay as _replay
+
     path = _path_of(run)
-    r = _as_run(run, map=map, preset=preset if isinstance(preset, str) else None, repair=repair, salvage=salvage)
-    from fdtde.analysis.replay import replay as _replay
+    log = (
+        LogChunks.of_run(run)
+        if isinstance(run, Run)
+        else run
+        if isinstance(run, LogChunks)
+        else open_log(run, map=map, preset=preset if isinstance(preset, str) else None, repair=repair, salvage=salvage)
+    )
+    r = bounded_run(log, window, path=path)
 
     return _replay(
         r,

@@ -230,3 +230,39 @@ def test_the_documented_experiment_on_the_held_out_variant_is_accepted_and_right
     # the lag is given, not chosen: a wrong one biases g_a (0 instead of 1 ms: +15 %): a datasheet input
     wrong = identify(run, load_preset("bench"), pressure_lag_s=0.0)
     assert wrong.estimates["g_a"] / truth["g_a"] - 1 > 0.05
+
+
+def test_a_long_log_is_identified_on_one_stretch_in_bounded_memory(paper, monkeypatch):
+    """Over MAX_SAMPLES, the stretch whose command varies most is identified, and said so; a short log whole."""
+    import fdtde.analysis.identify_stretch as st
+    from fdtde import api
+    from fdtde.estimation.residual import SETTLE_S
+    from fdtde.io.chunks import LogChunks
+
+    run = simulate(paper, make_scenario("healthy", duration_s=90.0), seeds=[5]).run(0)
+    monkeypatch.setattr(st, "MAX_SAMPLES", 6000)  # 30 s at 200 Hz: three full stretches and one sample
+    r = api.identify(run, preset=paper)
+    s = r.settings["stretch"]
+    assert s["stretches"] == 4 and s["log_s"] == pytest.approx(90.0)
+    # the chosen stretch is the full one with the largest std of u after settling, computed here apart
+    stds = []
+    for k in range(3):
+        part = run.time[k * 6000 : (k + 1) * 6000]
+        u = run["u"][k * 6000 : (k + 1) * 6000][part >= part[0] + SETTLE_S]
+        stds.append(np.std(u))
+    k = int(np.argmax(stds))
+    assert s["t0_s"] == run.time[k * 6000] and s["t1_s"] == run.time[(k + 1) * 6000 - 1]
+    assert s["u_std"] == pytest.approx(stds[k], rel=1e-12)
+    for name, tol in TOL.items():  # 30 s of the paper's sine still identify within the stated tolerances
+        assert abs(r.estimates[name] / getattr(paper.plant, name) - 1) < tol, name
+    # the same as identifying that stretch directly, settling from its start
+    sl = slice(k * 6000, (k + 1) * 6000)
+    from fdtde.io.run import Run
+
+    part = Run(time=run.time[sl], signals={n: v[sl] for n, v in run.signals.items()}, metadata=run.metadata)
+    direct = identify(part, paper, settle_s=float(run.time[k * 6000]) + SETTLE_S)
+    assert direct.estimates == r.estimates
+    # a log read chunk by chunk gives the same; a short one is identified whole (no stretch)
+    assert api.identify(LogChunks.of_run(run, samples=2500), preset=paper).estimates == r.estimates
+    monkeypatch.setattr(st, "MAX_SAMPLES", 20_000)
+    assert "stretch" not in api.identify(run, preset=paper).settings

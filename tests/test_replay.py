@@ -75,3 +75,35 @@ def test_cli_json(log_dir, tmp_path):
     )
     d = json.loads(proc.stdout)
     assert d["mode"] == "shadow" and d["controllers"]["ftc"]["rms_command_diff_v"] < 1e-9
+
+
+def test_a_long_log_is_replayed_by_windows_in_bounded_memory(log_dir, monkeypatch, tmp_path):
+    """Over MAX_SAMPLES a replay is refused, naming --window; a window is read alone and replayed from t = 0."""
+    import fdtde.analysis.replay as rp
+    from fdtde import api
+    from fdtde._util.errors import UsageError
+
+    log = log_dir / "h3.mcap"  # 30 s at 200 Hz, made by the FTC
+    full = api.replay(log, ["ftc"], mode="twin")
+    monkeypatch.setattr(rp, "MAX_SAMPLES", 4000)
+    with pytest.raises(UsageError, match="log spans 30 s, more than 4000 samples.*--window T0,T1"):
+        api.replay(log, ["ftc"], mode="twin")  # refused from the index, before reading
+    from fdtde.io.reader import load_log
+
+    with pytest.raises(UsageError, match="log has more than 4000 samples"):
+        api.replay(load_log(log), ["ftc"])  # a run in memory
+    w = api.replay(log, ["ftc"], mode="twin", window=(10.0, 25.0))
+    assert w.time[0] == 0.0 and len(w.time) == 3001 and w.time[-1] == pytest.approx(15.0)
+    assert not w.controllers["ftc"]["diverged"]
+    # the FTC's twin tracks the window as it tracks the whole log (measured: see the assertion's message)
+    ratio = w.controllers["ftc"]["rms_error_mm"] / full.controllers["ftc"]["rms_error_mm"]
+    assert 0.5 < ratio < 2.0, (w.controllers, full.controllers)
+    with pytest.raises(UsageError, match="window has 4001 samples"):
+        api.replay(log, ["ftc"], window=(0.0, 20.0))  # the window itself too long
+    monkeypatch.undo()
+    cli = [sys.executable, "-m", "fdtde.cli", "replay", log, "--controllers", "ftc"]
+    proc = subprocess.run([*cli, "--window", "10,25", "--json"], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["controllers"]["ftc"]["rms_command_diff_v"] >= 0
+    bad = subprocess.run([*cli, "--window", "10"], capture_output=True, text=True)
+    assert bad.returncode == 2 and "--window takes T0,T1" in bad.stderr and "Traceback" not in bad.stderr

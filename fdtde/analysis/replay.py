@@ -48,6 +48,8 @@ from fdtde.sim.simulate import simulate
 if TYPE_CHECKING:  # pragma: no cover
     from pathlib import Path
 
+    from fdtde.io.chunks import LogChunks
+
 MODES = ("shadow", "twin")
 SMOOTH_S = 0.05
 
@@ -183,6 +185,82 @@ class Replay:
         for name, tr in self.traces.items():
             d.update({f"{name}_{k}": v for k, v in tr.items()})
         return pd.DataFrame(d)
+
+
+#: samples of the longest log replayed whole (~1.4 h at 200 Hz: a twin replay of three controllers holds
+#: ~0.65 kB a sample, 0.72 GiB for 720 k samples, tests/benchmarks/test_long_log.py)
+MAX_SAMPLES = 1_000_000
+
+
+def bounded_run(log: "LogChunks", window: tuple[float, float] | None, *, path: str | None = None) -> Run:
+    """The run a replay holds: the log, read no further than :data:`MAX_SAMPLES`, or its ``window``.
+
+    Parameters
+    ----------
+    log : LogChunks
+        The log.
+    window : (float, float) or None
+        ``t0, t1`` [s of log time]; the run returned starts at time 0 and carries no exact
+        reference (a simulated log's is for the log's own clock: :func:`reference_of` then
+        differentiates ``y_d``).
+    path : str, optional
+        Named in errors.
+
+    Returns
+    -------
+    Run
+
+    Raises
+    ------
+    UsageError
+        More than :data:`MAX_SAMPLES` samples (without a window, or in it).
+    """
+    over = False
+    if window is not None:
+        t0, t1 = (float(x) for x in window)
+        if not (np.isfinite(t0) and np.isfinite(t1) and t1 > t0):
+            raise UsageError(f"a replay window needs T0 < T1 [s], got {t0:g}, {t1:g}")
+        run = log.window(t0, t1)
+        md = {k: v for k, v in run.metadata.items() if k != "reference"}
+        md["replay_window_s"] = [t0, t1]
+        run = Run(
+            time=run.time - run.time[0], signals=run.signals, metadata=md, start_ns=run.start_ns, report=run.report
+        )
+        over = len(run) > MAX_SAMPLES
+    elif log._run is not None:
+        run = log._run
+        over = len(run) > MAX_SAMPLES
+    elif log.span_s is not None and _period(log) * MAX_SAMPLES < log.span_s:
+        # known from the index: refused before reading
+        raise UsageError(_too_long(path, f"log spans {log.span_s:.0f} s, more than {MAX_SAMPLES} samples"))
+    else:
+        parts, n = [], 0
+        for chunk in log:  # read no further than the cap
+            n += len(chunk)
+            over = n > MAX_SAMPLES
+            if over:
+                break
+            parts.append(chunk)
+        run = log._join(parts) if parts else log.read()  # (an empty log: read() words what is wrong)
+    if over:
+        what = f"window has {len(run)} samples" if window else f"log has more than {MAX_SAMPLES} samples"
+        raise UsageError(_too_long(path, what))
+    return run
+
+
+def _period(log: "LogChunks") -> float:
+    try:
+        p = float(log.metadata.get("sample_period_s", float("nan")))
+    except (TypeError, ValueError):
+        p = float("nan")
+    return p if np.isfinite(p) and p > 0 else float("inf")  # unknown: never refused before reading
+
+
+def _too_long(path: str | None, what: str) -> str:
+    return (
+        f"{path + ': ' if path else ''}a replay holds the log and every controller's traces whole and this "
+        f"{what} (at most {MAX_SAMPLES}); replay a window of it: --window T0,T1 [s]"
+    )
 
 
 def replay(

@@ -80,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
     args.log = args.log[0]
     figure = args.figure or str(Path(args.output).with_suffix(".png"))
     output_format(figure, (".png",))
-    log = api.load_log(args.log, preset=args.preset, **input_options(args))
+    log = api.open_log(args.log, preset=args.preset, extra=False, **input_options(args))
     from fdtde._util.errors import IdentificationError
 
     result = api.identify(log, preset=args.preset, window_s=args.window, pressure_lag_s=args.pressure_lag)
@@ -103,6 +103,12 @@ def run(args: argparse.Namespace) -> int:
     fit_figure(result, figure)
     doc = result.to_dict() | {"output": args.output, "figure": figure}
     lines = [f"wrote {args.output} (base {base.name}) and {figure}"]
+    st = result.settings.get("stretch")
+    if st:
+        lines.append(
+            f"  identified on t = {st['t0_s']:.0f}-{st['t1_s']:.0f} s of a {st['log_s'] / 3600:.3g} h log "
+            f"({st['chosen_by']}; docs/bench-logs.md)"
+        )
     for k, v in result.estimates.items():
         lo, hi = result.ci95[k]
         fixed = " (held: not identifiable)" if k in result.fixed else ""

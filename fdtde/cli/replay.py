@@ -29,6 +29,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--gains", metavar="FILE", help="controller gains TOML")
     p.add_argument("-o", "--output", metavar="DIR", help="write the figure, the JSON and the traces here")
     p.add_argument(
+        "--window",
+        metavar="T0,T1",
+        help="replay only the samples with T0 <= t <= T1 [s of log time], read alone (a log of more than "
+        "1 M samples is replayed by windows); the controllers start afresh at T0",
+    )
+    p.add_argument(
         "--json", action="store_true", help='print {"mode": ..., "controllers": {"ftc": {"rms_effort_v": ..., ...}}}'
     )
     add_input_args(p)
@@ -45,8 +51,18 @@ def run(args: argparse.Namespace) -> int:
     from fdtde.control import parse_controller_list
     from fdtde.io.series import write_series
 
+    from fdtde._util.errors import UsageError
+    from fdtde.analysis.replay import bounded_run
+
     names = parse_controller_list(args.controllers)
-    log = api.load_log(args.log, preset=args.preset, **input_options(args))
+    window = None
+    if args.window:
+        try:
+            t0, t1 = (float(x) for x in args.window.split(","))
+        except ValueError:
+            raise UsageError(f"--window takes T0,T1 in seconds, got {args.window!r}") from None
+        window = (t0, t1)
+    log = bounded_run(api.open_log(args.log, preset=args.preset, **input_options(args)), window, path=str(args.log))
     result = api.replay(log, names, mode=args.mode, preset=args.preset if args.map is None else None, gains=args.gains)
     doc = result.to_dict()
     if args.output:
@@ -56,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
         df = result.to_dataframe()
         write_series(out / f"replay_{args.mode}.parquet", {k: df[k].to_numpy() for k in df.columns})
     key = "rms_command_diff_v" if args.mode == "shadow" else "rms_error_mm"
-    lines = [f"{args.log}: {args.mode} replay on model {result.model}"]
+    lines = [f"{args.log}: {args.mode} replay on model {result.model}" + (f", t = {args.window} s" if window else "")]
     for name, d in result.controllers.items():
         if d.get("diverged"):
             lines.append(

@@ -53,6 +53,8 @@ class LogChunks:
     start_ns: int
     report: Any = None
     streamed: bool = False
+    #: time from the first sample to the last [s], when known before reading (a streamed log's index)
+    span_s: float | None = None
     _chunks: Callable[[], Iterator[Run]] | None = field(default=None, repr=False)
 
     def __iter__(self) -> Iterator[Run]:

@@ -142,6 +142,43 @@ def test_detect_on_a_long_simulated_200hz_log(tmp_path):
     assert rows[1] <= 1.15 * rows[0] + 0.05, "peak memory grows with the log's length"
 
 
+def test_identify_on_a_long_simulated_200hz_log(tmp_path):
+    """`fdtde identify` of what `fdtde simulate` writes: one stretch of MAX_SAMPLES, so memory does not grow.
+
+    ``FDTDE_IDENTIFY_HOURS`` (default 1; issue 22: a day in <= 1 GiB). Before, a 6 h log took 3.5 min and 2.4 GiB.
+    """
+    hours = float(os.environ.get("FDTDE_IDENTIFY_HOURS", "1"))
+    rows = []
+    for h in (hours / 4, hours):
+        log, out = tmp_path / "sim.mcap", tmp_path / "id.toml"
+        subprocess.run([*CLI, "simulate", "--duration", str(h * 3600), "-o", str(log)], check=True, capture_output=True)
+        wall, peak, p = _measured([*CLI, "identify", str(log), "-o", str(out)])
+        assert p.returncode == 0, p.stderr
+        rows.append(peak)
+        print(f"\n{h:g} h simulated at 200 Hz: fdtde identify {wall:.1f} s, peak RSS {peak:.2f} GiB")
+        log.unlink()
+    assert rows[1] <= 1.15 * rows[0] + 0.05, "peak memory grows with the log's length"
+
+
+def test_replay_a_window_of_a_long_simulated_200hz_log(tmp_path):
+    """`fdtde replay` of a long log: refused whole (read no further than its cap), a window of it read alone.
+
+    ``FDTDE_REPLAY_HOURS`` (default 1; issue 22: a day in <= 1 GiB): the whole log is refused with exit 2, an
+    hour's window (720 k samples, the twin of three controllers) is replayed; both commands' peak RSS printed.
+    """
+    hours = float(os.environ.get("FDTDE_REPLAY_HOURS", "1"))
+    log = tmp_path / "sim.mcap"
+    subprocess.run([*CLI, "simulate", "--duration", str(hours * 3600), "-o", str(log)], check=True, capture_output=True)
+    wall, peak, p = _measured([*CLI, "replay", str(log), "--mode", "twin"])
+    refused = "replay a window" in p.stderr
+    assert (p.returncode == 2 and refused) if hours * 3600 * 200 > 1_000_000 else p.returncode == 0, p.stderr
+    print(f"\n{hours:g} h at 200 Hz, whole: exit {p.returncode} in {wall:.1f} s, peak RSS {peak:.2f} GiB")
+    t1 = min(hours * 3600, 3600 + min(3600, hours * 1800))
+    wall, peak, p = _measured([*CLI, "replay", str(log), "--mode", "twin", "--window", f"{t1 - 3600:g},{t1:g}"])
+    assert p.returncode == 0, p.stderr
+    print(f"a window of {min(3600, t1):g} s: {wall:.1f} s, peak RSS {peak:.2f} GiB")
+
+
 def test_simulate_a_long_1khz_run(tmp_path):
     hours = float(os.environ.get("FDTDE_SIM_HOURS", "0.25"))
     preset = tmp_path / "paper-1khz.toml"

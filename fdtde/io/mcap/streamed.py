@@ -226,7 +226,8 @@ def streamed_log(path: Path | Remote, index: _Index, samples: int, report: Any, 
         return None
     index.per_chunk = max(1, probe.ns.size)  # the probe also learned the channels the first chunk defines
     first = index.chunks[0][2]  # the first chunk's message_start_time
-    log = LogChunks(path=path, metadata=meta, start_ns=first, report=report, streamed=True)
+    span = (max(c[3] for c in index.chunks) - first) / 1e9
+    log = LogChunks(path=path, metadata=meta, start_ns=first, report=report, streamed=True, span_s=span)
     log._chunks = lambda: _read_ahead(lambda: _groups(path, index, samples, meta, first, extra))
 
     def between(t0: float, t1: float) -> Iterator[Run]:
