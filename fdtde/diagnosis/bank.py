@@ -30,6 +30,7 @@ the calibration. Sizes come with 95 % intervals from the whitened least squares 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any, Protocol, cast
 
 import numpy as np
@@ -38,7 +39,7 @@ from fdtde.diagnosis.bank_scan import first_change, held_max, scan
 from fdtde.diagnosis.settings import DEFAULT, DiagnosisSettings
 from fdtde.detect.conditions import V_HOLD
 from fdtde.diagnosis.equations import equation_residuals
-from fdtde.diagnosis.signatures import signatures
+from fdtde.diagnosis.signatures import Signatures, signatures
 from fdtde.diagnosis.whitening import PHYSICAL, fit_whitened, judged, nuisance, whiten
 from fdtde.estimation.residual import SETTLE_S
 from fdtde.io.chunks import LogChunks
@@ -544,7 +545,7 @@ def bank_scores(
     res: EquationResiduals,
     plant: EhaParams,
     base: slice,
-    sigs: dict | None = None,
+    sigs: Mapping[str, np.ndarray] | None = None,
     settings: DiagnosisSettings = DEFAULT,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The bank's best physical score on every window of ``settings.scan_s`` after ``base``.
@@ -575,7 +576,7 @@ def bank_scores(
     sl = slice(base.stop, t.size)
     if sl.stop - sl.start <= n:
         return t[:0], np.zeros(0)
-    y, cols, c_sum = whiten(res, plant, base, sl, sigs, settings)
+    y, cols, c_sum = whiten(res, plant, base, sl, sigs, settings, lazy=True)  # one signature whitened at a time
     judged = covered(res, base, sl, plant, settings)
     score = scan(y, cols, c_sum, n, PHYSICAL, judged, settings.min_covered)
     return t[sl][n:], score[n:]
@@ -656,5 +657,6 @@ def bank_healthy_max(
         return None
     base = slice(b0, b1)
     damping = measured_damping(res, plant, base, settings.friction_v)
-    st, score = bank_scores(res, plant, base, signatures(res, plant, damping=damping), settings)
+    # the signatures made one at a time as the scan asks (the same values as signatures(): memory)
+    st, score = bank_scores(res, plant, base, Signatures(res, plant, damping=damping), settings)
     return held_max(st, score, settings.bank_hold_s) if st.size else None

@@ -19,7 +19,7 @@ few array passes per hypothesis, not a least-squares solve per window.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -41,7 +41,7 @@ def _window_sums(x: np.ndarray, n: int) -> np.ndarray:
 
 def scan(
     y: np.ndarray,
-    cols: dict[str, np.ndarray],
+    cols: Mapping[str, np.ndarray],
     n_eff_per_sample: float,
     window: int,
     physical: dict[str, tuple[float, float]],

@@ -6,6 +6,8 @@ columns ``s`` (the table in :mod:`fdtde.diagnosis.equations`).
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Mapping
+
 import numpy as np
 
 from fdtde.diagnosis.equations import EquationResiduals, lands
@@ -33,40 +35,98 @@ def signatures(res: EquationResiduals, plant: EhaParams, *, damping: float | Non
     -------
     dict of str to ndarray
     """
-    T = res.time.size
-    z = np.zeros(T)
-    one = np.ones(T)
-    b = plant.g_b + plant.k_f + plant.f_c if damping is None else float(damping)
-    h_d = plant.h_d
+    return dict(Signatures(res, plant, damping=damping).items())
 
-    def col(m, h, r, lev=z):
-        return np.stack([m, h, r, lev], axis=1)
 
-    level = one if np.any(res.r[:, 3]) else z  # the chamber level exists on this log
+class Signatures(Mapping):
+    """:func:`signatures` made when asked for, one fault at a time (the same values).
 
-    q1, q2 = lands(res.p1, res.p2, res.u_e, plant)
-    # the sum rate's change per unit fault, by a small step of the model (supply, P1 offset)
-    eps_s = 1e-3
-    s1, s2 = lands(res.p1, res.p2, res.u_e, plant, p_s=plant.P_s * (1.0 - eps_s))
-    d_supply = ((s1 + s2) - (q1 + q2)) / eps_s
-    eps_p = 1e3
-    b1, _ = lands(res.p1 + eps_p, res.p2, res.u_e, plant)
-    d_bias = -(b1 - q1) / eps_p
-    leak1 = -0.5 * h_d * np.sqrt(np.maximum(res.p1, 0.0))
-    if not np.any(res.r[:, 2]):  # no chamber-rate equation (eq. 6's log, a pump)
-        d_supply, d_bias, q1, q2 = z, z, z, z
-        leak_r = z
-    else:
-        leak_r = leak1
-    ext = col(z, leak1, leak_r)
-    return {
-        "internal-leakage": col(z, -h_d * np.sqrt(np.abs(res.p_l)) * np.sign(res.p_l), z)[:, :, None],
-        "external-leakage": np.stack([ext, col(z, z, z, plant.P_s * level)], axis=2),  # level in units of P_s
-        "valve-gain-loss": col(z, -plant.h_a * res.sq * res.u_e, -(q1 + q2))[:, :, None],
-        "supply-pressure-drop": col(z, -plant.h_a * res.u_e * plant.P_s / (2.0 * res.sq), d_supply, -plant.P_s * level)[
-            :, :, None
-        ],
-        "friction-increase": col(-b * res.v, z, z)[:, :, None],
-        "pressure-sensor-bias": col(-plant.g_a * one, plant.h_b * one, d_bias, level)[:, :, None],
-        "position-sensor-drift": col(b * one, plant.h_c * one, z)[:, :, None],
-    }
+    A calibration's bank scans stretches of a million samples: seven signatures at once are
+    ~300 MB there, one at a time ~40 MB (the terms several faults share are made once).
+
+    Parameters
+    ----------
+    res, plant, damping
+        As :func:`signatures`.
+    """
+
+    def __init__(self, res: EquationResiduals, plant: EhaParams, *, damping: float | None = None) -> None:
+        self.res, self.plant = res, plant
+        self.b = plant.g_b + plant.k_f + plant.f_c if damping is None else float(damping)
+        self._shared: dict[str, np.ndarray] | None = None
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(NAMES)
+
+    def __len__(self) -> int:
+        return len(NAMES)
+
+    def _terms(self) -> dict[str, np.ndarray]:
+        if self._shared is not None:
+            return self._shared
+        res, plant = self.res, self.plant
+        T = res.time.size
+        z = np.zeros(T)
+        h_d = plant.h_d
+        q1, q2 = lands(res.p1, res.p2, res.u_e, plant)
+        # the sum rate's change per unit fault, by a small step of the model (supply, P1 offset)
+        eps_s = 1e-3
+        s1, s2 = lands(res.p1, res.p2, res.u_e, plant, p_s=plant.P_s * (1.0 - eps_s))
+        d_supply = ((s1 + s2) - (q1 + q2)) / eps_s
+        eps_p = 1e3
+        b1, _ = lands(res.p1 + eps_p, res.p2, res.u_e, plant)
+        d_bias = -(b1 - q1) / eps_p
+        leak1 = -0.5 * h_d * np.sqrt(np.maximum(res.p1, 0.0))
+        if not np.any(res.r[:, 2]):  # no chamber-rate equation (eq. 6's log, a pump)
+            d_supply, d_bias, q1, q2 = z, z, z, z
+            leak_r = z
+        else:
+            leak_r = leak1
+        self._shared = {
+            "z": z,
+            "one": np.ones(T),
+            "level": np.ones(T) if np.any(res.r[:, 3]) else z,  # the chamber level exists on this log
+            "q12": q1 + q2,
+            "d_supply": d_supply,
+            "d_bias": d_bias,
+            "leak1": leak1,
+            "leak_r": leak_r,
+        }
+        return self._shared
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        res, plant, b = self.res, self.plant, self.b
+        t = self._terms()
+        z, one, level = t["z"], t["one"], t["level"]
+
+        def col(m, h, r, lev=z):
+            return np.stack([m, h, r, lev], axis=1)
+
+        if name == "internal-leakage":
+            return col(z, -plant.h_d * np.sqrt(np.abs(res.p_l)) * np.sign(res.p_l), z)[:, :, None]
+        if name == "external-leakage":  # level in units of P_s
+            return np.stack([col(z, t["leak1"], t["leak_r"]), col(z, z, z, plant.P_s * level)], axis=2)
+        if name == "valve-gain-loss":
+            return col(z, -plant.h_a * res.sq * res.u_e, -t["q12"])[:, :, None]
+        if name == "supply-pressure-drop":
+            h = -plant.h_a * res.u_e * plant.P_s / (2.0 * res.sq)
+            return col(z, h, t["d_supply"], -plant.P_s * level)[:, :, None]
+        if name == "friction-increase":
+            return col(-b * res.v, z, z)[:, :, None]
+        if name == "pressure-sensor-bias":
+            return col(-plant.g_a * one, plant.h_b * one, t["d_bias"], level)[:, :, None]
+        if name == "position-sensor-drift":
+            return col(b * one, plant.h_c * one, z)[:, :, None]
+        raise KeyError(name)
+
+
+#: the faults :class:`Signatures` knows, in :func:`signatures`' order
+NAMES = (
+    "internal-leakage",
+    "external-leakage",
+    "valve-gain-loss",
+    "supply-pressure-drop",
+    "friction-increase",
+    "pressure-sensor-bias",
+    "position-sensor-drift",
+)

@@ -9,6 +9,7 @@ fits every fault hypothesis, one size for all stretches, and scores it (GLR with
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -121,9 +122,31 @@ def whitening(res: EquationResiduals, base: slice, settings: DiagnosisSettings =
     return Whitening(coef, sd, ar1, active)
 
 
+class _Whitened(Mapping):
+    """Whitened signatures made when asked for, one at a time (a scan over a long stretch holds one, not seven)."""
+
+    def __init__(self, sigs: Mapping[str, np.ndarray], sl: slice, W: np.ndarray) -> None:
+        self._sigs, self._sl, self._W = sigs, sl, W
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self._sigs[name][self._sl] * self._W[:, :, None]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._sigs)
+
+    def __len__(self) -> int:
+        return len(self._sigs)
+
+
 def apply_whitening(
-    w: Whitening, res: EquationResiduals, sl: slice, sigs: dict, settings: DiagnosisSettings = DEFAULT
-) -> tuple[np.ndarray, dict[str, np.ndarray], float]:
+    w: Whitening,
+    res: EquationResiduals,
+    sl: slice,
+    sigs: Mapping[str, np.ndarray],
+    settings: DiagnosisSettings = DEFAULT,
+    *,
+    lazy: bool = False,
+) -> tuple[np.ndarray, Mapping[str, np.ndarray], float]:
     """Residual change and signatures of ``res`` over ``sl``, whitened by ``w`` (:func:`whiten`).
 
     ``res`` may be another log of the same bench than the one ``w`` was learned on (a separation
@@ -141,11 +164,14 @@ def apply_whitening(
         :func:`~fdtde.diagnosis.signatures.signatures` of ``res``.
     settings : DiagnosisSettings
         The bank's settings.
+    lazy : bool
+        Whiten each signature when ``cols`` is asked for it (the same values; memory for one at a
+        time: the bank's scan over a calibration's long stretches).
 
     Returns
     -------
     y : ndarray, shape (n, E)
-    cols : dict of str to ndarray, shape (n, E, k)
+    cols : mapping of str to ndarray, shape (n, E, k)
     n_eff_per_sample : float
     """
     Xw = nuisance(res, sl, settings.friction_v)
@@ -162,6 +188,8 @@ def apply_whitening(
         W[:, j] = np.sqrt(w.ar1[j]) / np.sqrt(w.sd[j] ** 2 + res.model_error[sl, j] ** 2)
         y[:, j] = (res.r[sl, j] - Xw @ w.coef[j]) * W[:, j]
         c_sum += float(w.ar1[j])
+    if lazy:
+        return y, _Whitened(sigs, sl, W), c_sum
     cols = {name: s[sl] * W[:, :, None] for name, s in sigs.items()}
     return y, cols, c_sum
 
@@ -171,8 +199,10 @@ def whiten(
     plant: EhaParams,
     base: slice,
     sl: slice,
-    sigs: dict | None = None,
+    sigs: Mapping[str, np.ndarray] | None = None,
     settings: DiagnosisSettings = DEFAULT,
+    *,
+    lazy: bool = False,
 ):
     """Residual change and signatures over ``sl``, whitened against the healthy segment ``base``.
 
@@ -193,19 +223,21 @@ def whiten(
         :func:`~fdtde.diagnosis.signatures.signatures` of ``res``, when already computed.
     settings : DiagnosisSettings
         The bank's settings (``sd_floor``, ``friction_v``).
+    lazy : bool
+        As :func:`apply_whitening`.
 
     Returns
     -------
     y : ndarray, shape (n, E)
-    cols : dict of str to ndarray, shape (n, E, k)
+    cols : mapping of str to ndarray, shape (n, E, k)
     n_eff_per_sample : float
     """
     sigs = sigs if sigs is not None else signatures(res, plant)
-    return apply_whitening(whitening(res, base, settings), res, sl, sigs, settings)
+    return apply_whitening(whitening(res, base, settings), res, sl, sigs, settings, lazy=lazy)
 
 
 def fit_whitened(
-    parts: list[tuple[np.ndarray, dict[str, np.ndarray]]], n_eff: float, settings: DiagnosisSettings = DEFAULT
+    parts: list[tuple[np.ndarray, Mapping[str, np.ndarray]]], n_eff: float, settings: DiagnosisSettings = DEFAULT
 ) -> list[dict[str, Any]]:
     """Fit every hypothesis, one size for all ``parts``, to whitened residual changes (unsorted).
 
