@@ -106,6 +106,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     argv = list(sys.argv[1:] if argv is None else argv)
     configure_jit_cache()  # the command's, not the library's: import has no side effects
+    from fdtde._util.malloc import tune_malloc
+
+    tune_malloc()  # peak memory that does not drift from run to run (fdtde/_util/malloc.py)
     names = set(COMMANDS)
     # the subcommand is the first word that names one; options before it are the top level's
     chosen = next((a for a in argv if a in names), None)

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+import numba as nb
 import numpy as np
 
 from fdtde.diagnosis.settings import DEFAULT
@@ -31,12 +32,23 @@ from fdtde.diagnosis.settings import DEFAULT
 # are ~1) are DiagnosisSettings (fdtde.diagnosis.settings)
 
 
-def _window_sums(x: np.ndarray, n: int) -> np.ndarray:
-    """Sum over the ``n`` samples ending at each sample (fewer at the start), along axis 0."""
-    c = np.cumsum(x, axis=0)
-    out = c.copy()
-    out[n:] -= c[:-n]
-    return out
+@nb.njit(cache=True)
+def _minus_lagged(c: np.ndarray, n: int) -> None:  # pragma: no cover - compiled
+    """``c[i] -= c[i - n]`` for ``i >= n``, in place: from the end, so every ``c[i - n]`` is still the original."""
+    for i in range(c.shape[0] - 1, n - 1, -1):
+        for j in range(c.shape[1]):
+            c[i, j] -= c[i - n, j]
+
+
+def _window_sums(x: np.ndarray, n: int, *, own: bool = False) -> np.ndarray:
+    """Sum over the ``n`` samples ending at each sample (fewer at the start), along axis 0.
+
+    The cumulative sum minus itself ``n`` samples earlier, in place (``own``: in ``x`` itself, a
+    temporary of the caller's): a stretch of a million samples needs no copies beside it.
+    """
+    c = np.cumsum(x, axis=0, out=x if own else None)
+    _minus_lagged(c, n)
+    return c
 
 
 def scan(
@@ -91,17 +103,17 @@ def scan(
         if not np.any(S[:, :, 0]):
             continue
         s1 = S[:, :, 0] * judged
-        G = np.einsum("te,te->t", active, _window_sums(s1 * s1, window))
-        b = np.einsum("te,te->t", active, _window_sums(s1 * y, window))
+        G = np.einsum("te,te->t", active, _window_sums(s1 * s1, window, own=True))
+        b = np.einsum("te,te->t", active, _window_sums(s1 * y, window, own=True))
         seen = G > 0
         theta0 = np.where(seen, b / np.where(seen, G, 1.0), 0.0)
         glr = theta0 * b
         k: int | np.ndarray = 1
         if S.shape[2] == 2 and np.any(S[:, :, 1]):  # a free nuisance beside the size: b·G⁻¹·b in closed form
             s2 = S[:, :, 1] * judged
-            G12 = np.einsum("te,te->t", active, _window_sums(s1 * s2, window))
-            G22 = np.einsum("te,te->t", active, _window_sums(s2 * s2, window))
-            b2 = np.einsum("te,te->t", active, _window_sums(s2 * y, window))
+            G12 = np.einsum("te,te->t", active, _window_sums(s1 * s2, window, own=True))
+            G22 = np.einsum("te,te->t", active, _window_sums(s2 * s2, window, own=True))
+            b2 = np.einsum("te,te->t", active, _window_sums(s2 * y, window, own=True))
             det = G * G22 - G12 * G12
             two = seen & (G22 > 0) & (det > 1e-12 * np.maximum(G * G22, 1e-300))
             safe = np.where(two, det, 1.0)
