@@ -40,7 +40,9 @@ def test_detect_on_a_long_1khz_log(tmp_path):
     synthetic_log(cal_log, 600_000, period=0.001, keep=False)
     cal = tmp_path / "c.json"
     subprocess.run(
-        [*CLI, "calibrate", str(cal_log), "--preset", "paper", "-o", str(cal)], check=True, capture_output=True
+        [*CLI, "calibrate", str(cal_log), "--preset", "paper", "--min-model-fit", "off", "-o", str(cal)],
+        check=True,
+        capture_output=True,
     )
     rows = []
     for h in (hours / 4, hours):
@@ -69,11 +71,36 @@ def test_calibrate_on_a_long_1khz_log(tmp_path):
         log = tmp_path / "healthy-long.mcap"
         synthetic_log(log, n, period=0.001, keep=False)
         out = tmp_path / "c.json"
-        wall, peak, p = _measured([*CLI, "calibrate", str(log), "--preset", "paper", "-o", str(out), "--json"])
+        wall, peak, p = _measured(
+            [*CLI, "calibrate", str(log), "--preset", "paper", "--min-model-fit", "off", "-o", str(out), "--json"]
+        )
         assert p.returncode == 0, p.stderr
         rows.append(peak)
         print(
             f"\nfdtde calibrate of one {h:g} h healthy log at 1 kHz ({n / 1e6:.1f} M samples): {wall:.1f} s = "
+            f"{n / wall / 1e6:.2f} M samples/s, peak RSS {peak:.2f} GiB"
+        )
+        log.unlink()
+    assert rows[1] <= 1.15 * rows[0] + 0.05, "peak memory grows with the log's length"
+
+
+def test_calibrate_on_a_long_simulated_200hz_log(tmp_path):
+    """`fdtde calibrate` (default detector and the diagnosis bank) of what `fdtde simulate` writes, whole command.
+
+    ``FDTDE_SIM_CALIBRATE_HOURS`` (default 1; issue 22: >= 1.5 M samples/s, <= 1 GiB). Prints the rate and peak RSS
+    of the log and of one a quarter as long.
+    """
+    hours = float(os.environ.get("FDTDE_SIM_CALIBRATE_HOURS", "1"))
+    rows = []
+    for h in (hours / 4, hours):
+        log, out = tmp_path / "sim.mcap", tmp_path / "c.json"
+        subprocess.run([*CLI, "simulate", "--duration", str(h * 3600), "-o", str(log)], check=True, capture_output=True)
+        n = int(h * 3600 * 200) + 1
+        wall, peak, p = _measured([*CLI, "calibrate", str(log), "-o", str(out), "--json"])
+        assert p.returncode == 0, p.stderr
+        rows.append(peak)
+        print(
+            f"\n{h:g} h simulated at 200 Hz ({n / 1e6:.1f} M samples): fdtde calibrate {wall:.1f} s = "
             f"{n / wall / 1e6:.2f} M samples/s, peak RSS {peak:.2f} GiB"
         )
         log.unlink()
@@ -89,7 +116,19 @@ def test_detect_on_a_long_mapped_ros2_log(tmp_path):
     synthetic_ros2_log(cal_log, 600_000)
     cal = tmp_path / "c.json"
     subprocess.run(
-        [*CLI, "calibrate", str(cal_log), "--map", str(m), "--preset", "paper", "-o", str(cal)],
+        [
+            *CLI,
+            "calibrate",
+            str(cal_log),
+            "--map",
+            str(m),
+            "--preset",
+            "paper",
+            "--min-model-fit",
+            "off",
+            "-o",
+            str(cal),
+        ],
         check=True,
         capture_output=True,
     )
@@ -102,7 +141,8 @@ def test_detect_on_a_long_mapped_ros2_log(tmp_path):
         assert p.returncode == 0, p.stderr
         rows.append(peak)
         print(
-            f"\n{h:g} h ROS 2 log at 1 kHz through a map ({n / 1e6:.1f} M messages, {log.stat().st_size / 2**30:.2f} GiB): "
+            f"\n{h:g} h ROS 2 log at 1 kHz through a map ({n / 1e6:.1f} M messages, "
+            f"{log.stat().st_size / 2**30:.2f} GiB): "
             f"fdtde detect {wall:.1f} s = {n / wall / 1e6:.2f} M samples/s, peak RSS {peak:.2f} GiB"
         )
         log.unlink()
@@ -207,7 +247,9 @@ def test_nightly_on_a_long_1khz_log(tmp_path):
     synthetic_log(cal_log, 600_000, period=0.001, keep=False)
     cal = tmp_path / "calibration.json"
     subprocess.run(
-        [*CLI, "calibrate", str(cal_log), "--preset", "paper", "-o", str(cal)], check=True, capture_output=True
+        [*CLI, "calibrate", str(cal_log), "--preset", "paper", "--min-model-fit", "off", "-o", str(cal)],
+        check=True,
+        capture_output=True,
     )
     (tmp_path / "inbox").mkdir()
     n = int(hours * 3600 * 1000)
