@@ -54,6 +54,7 @@ def small_blocks(monkeypatch):
     # boundary is crossed, and every pass recomputes the residual from the file
     monkeypatch.setattr(normal_sums, "BLOCK_ROWS", 1000)
     monkeypatch.setattr(records_mod, "KEEP_SAMPLES", 0)
+    monkeypatch.setattr(records_mod, "KEEP_VALUE_BYTES", 0)
 
 
 @pytest.mark.parametrize(
@@ -174,3 +175,14 @@ def test_calibrate_streams_a_log_too_large_to_read_whole(healthy_logs, tmp_path)
     )
     assert p.returncode == 0, p.stderr
     assert json.loads(out.read_text())["mu"] == api.calibrate(paths).mu
+
+
+@pytest.mark.parametrize("detector", ["leakage", "cusum-normalized"])
+def test_values_kept_between_passes_equal_values_computed_again(healthy_logs, monkeypatch, detector):
+    """The second pass of a quantile from the first pass's kept values, or from the log read again: the same."""
+    _, paths = healthy_logs
+    kept = api.calibrate([open_log(p, samples=3000) for p in paths], detector=detector)
+    monkeypatch.setattr(records_mod, "KEEP_SAMPLES", 0)
+    monkeypatch.setattr(records_mod, "KEEP_VALUE_BYTES", 0)
+    again = api.calibrate([open_log(p, samples=3000) for p in paths], detector=detector)
+    assert _content(kept) == _content(again)

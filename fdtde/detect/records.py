@@ -22,6 +22,9 @@ if TYPE_CHECKING:  # pragma: no cover
 
 #: a record is kept between passes when it has at most this many samples (~160 MB of residual)
 KEEP_SAMPLES = 1 << 21
+#: a quantile's first-pass values are kept for its second pass while they take at most this many bytes
+#: (a 6 h log at 200 Hz: the leak sizer's 35 MB, the envelope's 140 MB; a day at 1 kHz is evaluated again)
+KEEP_VALUE_BYTES = 256 << 20
 
 
 class HealthyRecords:
@@ -68,9 +71,9 @@ class HealthyRecords:
     def values(self, fn: Callable[["Residual", dict[str, Any]], dict[str, np.ndarray]]) -> Callable[[int], Iterator]:
         """What :func:`~fdtde._util.exact_quantile.exact_quantiles` takes: ``fn(chunk, state)`` on every pass.
 
-        The first pass's values are kept for the second while they hold at most
-        :data:`KEEP_SAMPLES` samples (a filter run on short records is not run twice); beyond
-        that, ``fn`` is evaluated again.
+        The first pass's values are kept for the second while they take at most
+        :data:`KEEP_VALUE_BYTES` (the records' residual is then not computed again, nor a filter
+        run twice); beyond that, ``fn`` is evaluated again. The values are the same either way.
 
         Parameters
         ----------
@@ -94,8 +97,8 @@ class HealthyRecords:
             for res, state in self.chunks():
                 v = fn(res, state)
                 if k == 0 and memo is not None:
-                    held += res.time.size
-                    memo = memo if held <= KEEP_SAMPLES else None
+                    held += sum(np.asarray(x).nbytes for x in v.values())
+                    memo = memo if held <= KEEP_VALUE_BYTES else None
                     if memo is not None:
                         memo.append(v)
                 yield v
