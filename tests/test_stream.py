@@ -7,6 +7,8 @@ re-arms and Ĉ_t are all exercised; every detector, with the envelope and the le
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -274,18 +276,22 @@ def test_a_log_too_large_to_read_whole_is_refused_by_the_whole_log_commands(benc
     with pytest.raises(InputError, match=r"day.mcap.*reading it whole needs about .* GiB.*shorter log"):
         read_run(path)
     assert len(list(open_log(path))) >= 1  # streaming reads it anyway
-    p = subprocess.run(
-        [
-            sys.executable,
-            "-c",
+    cal = Path(__file__).resolve().parents[1] / "pipelines" / "calibration.json"
+
+    def cli(*args):
+        code = (
             "import sys\nfrom fdtde.io.mcap import reader as mcap_reader\n"
-            "mcap_reader.available_memory = lambda: 1000\nfrom fdtde.cli import main\n"
-            f"sys.exit(main(['identify', r'{path}', '-o', r'{tmp_path / 'p.toml'}']))",
-        ],
-        capture_output=True,
-        text=True,
-    )
-    assert p.returncode == 3 and len(p.stderr.strip().splitlines()) == 1 and "shorter log" in p.stderr
+            f"mcap_reader.available_memory = lambda: 1000\nfrom fdtde.cli import main\nsys.exit(main({list(args)!r}))"
+        )
+        return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+
+    # a command that reads the log whole refuses it in one line
+    p = cli("isolability", "--log", str(path), "--calibration", str(cal))
+    assert p.returncode == 3 and len(p.stderr.strip().splitlines()) == 1 and "shorter log" in p.stderr, p.stderr
+    # identify reads a stretch of it, chunk by chunk: not refused for its size (this log is a leak's: refused as that)
+    p = cli("identify", str(path), "-o", str(tmp_path / "p.toml"))
+    assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1, p.stderr
+    assert f"{path}: its metadata says the run is faulty" in p.stderr and "shorter log" not in p.stderr
     assert not (tmp_path / "p.toml").exists()
 
 
