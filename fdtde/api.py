@@ -699,9 +699,7 @@ def identify(
         )
     meta = log.metadata if log is not None else run.metadata  # type: ignore[union-attr]
     if meta.get("healthy") is not None and not meta["healthy"]:  # refused before the log is read
-        raise UsageError(
-            f"{_path_of(run) or 'run'}: its metadata says the run is faulty; identify on a healthy log"
-        )
+        raise UsageError(f"{_path_of(run) or 'run'}: its metadata says the run is faulty; identify on a healthy log")
     stretch: dict[str, Any] | None = None
     if log is None:
         assert isinstance(run, Run)

@@ -128,6 +128,22 @@ def test_bad_objects_fail_in_one_line_naming_the_url(s3, bucket, tmp_path):
         assert "fdtde-remote-" not in lines[0]  # the local copy is never named
 
 
+def test_an_empty_bucket_inbox_is_nothing_new(s3, tmp_path):
+    fs, env = s3
+    fs.mkdir("empty-inbox")
+    shutil.copy(CAL, tmp_path / "calibration.json")
+    cfg = tmp_path / "nightly.toml"
+    cfg.write_text(
+        'inbox = "s3://empty-inbox/bench"\nreports = "reports"\nhistory = "history.sqlite"\n'
+        'calibration = "calibration.json"\n'
+    )
+    proc = _fdtde(env, "nightly", "--config", cfg, "--date", "2026-12-14")
+    assert proc.returncode == 7 and "Traceback" not in proc.stderr, proc.stderr
+    cfg.write_text(cfg.read_text().replace("s3://empty-inbox/bench", "s3://no-such-bucket/bench"))
+    proc = _fdtde(env, "nightly", "--config", cfg, "--date", "2026-12-14")
+    assert proc.returncode == 2 and "the inbox folder does not exist" in proc.stderr, proc.stderr
+
+
 def test_a_nightly_whose_inbox_and_reports_are_buckets(s3, log_dir, tmp_path):
     fs, env = s3
     fs.mkdir("bench-inbox")

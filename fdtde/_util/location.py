@@ -140,7 +140,11 @@ class Remote:
         """The objects and prefixes directly below this prefix."""
         proto = self.url.split("://", 1)[0]
         out = []
-        for info in self.fs.ls(self.key, detail=True, refresh=True):
+        try:
+            listing = self.fs.ls(self.key, detail=True, refresh=True)
+        except FileNotFoundError:
+            return []  # a prefix with nothing under it (an empty inbox): S3 has no empty folders
+        for info in listing:
             r = Remote(f"{proto}://{info['name'].rstrip('/')}")
             r.__dict__["_info"] = info  # what ls said: no request a child
             out.append(r)
