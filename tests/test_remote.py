@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 pytest.importorskip("s3fs", reason="S3 tests need s3fs and moto (pip install '.[test]')")
-pytest.importorskip("moto.server", reason="S3 tests need moto[server] (pip install '.[test]')")
+pytest.importorskip("moto.server", reason="S3 tests need moto with flask (pip install '.[test]')")
 
 from fdtde._util.location import Remote, as_path, is_url  # noqa: E402
 from fdtde.io.mcap.streamed import _index_records, summary_index  # noqa: E402

@@ -21,7 +21,7 @@ import pytest
 
 pytestmark = pytest.mark.benchmark
 pytest.importorskip("s3fs")
-pytest.importorskip("moto.server")
+pytest.importorskip("moto.server")  # moto[s3] with flask and flask-cors (the test extra)
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from s3server import ranged_reads, s3_server  # noqa: E402
