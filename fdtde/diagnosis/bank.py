@@ -578,7 +578,8 @@ def bank_scores(
         return t[:0], np.zeros(0)
     y, cols, c_sum = whiten(res, plant, base, sl, sigs, settings, lazy=True)  # one signature whitened at a time
     judged = covered(res, base, sl, plant, settings)
-    score = scan(y, cols, c_sum, n, PHYSICAL, judged, settings.min_covered)
+    # y and each lazily whitened signature are this call's own: masked in place
+    score = scan(y, cols, c_sum, n, PHYSICAL, judged, settings.min_covered, own=True)
     return t[sl][n:], score[n:]
 
 

@@ -59,6 +59,8 @@ def scan(
     physical: dict[str, tuple[float, float]],
     judged: np.ndarray | None = None,
     min_share: float = 0.5,
+    *,
+    own: bool = False,
 ) -> np.ndarray:
     """Best physical hypothesis score of the window ending at each sample.
 
@@ -81,6 +83,9 @@ def scan(
     min_share : float
         An equation counts in a window only where at least this share of its samples are judged
         (a window mostly outside the range is not judged on the few samples left in it).
+    own : bool
+        ``y`` and each array ``cols`` gives are the caller's temporaries: masked in place (the same
+        products, without a copy of each beside it).
 
     Returns
     -------
@@ -93,7 +98,10 @@ def scan(
     pen = np.log(np.maximum(n, 2.0))
     if judged is None:
         judged = np.ones((T, E))
-    y = y * judged
+    if own:
+        y *= judged
+    else:
+        y = y * judged
     active = (_window_sums(judged, window) >= min_share * window).astype(float)  # (T, E)
     if not np.any(active):
         return best
@@ -102,7 +110,11 @@ def scan(
             raise ValueError(f"{name}: the scan takes one or two signature columns (size, nuisance), got {S.shape[2]}")
         if not np.any(S[:, :, 0]):
             continue
-        s1 = S[:, :, 0] * judged
+        if own:
+            s1 = S[:, :, 0]
+            s1 *= judged
+        else:
+            s1 = S[:, :, 0] * judged
         G = np.einsum("te,te->t", active, _window_sums(s1 * s1, window, own=True))
         b = np.einsum("te,te->t", active, _window_sums(s1 * y, window, own=True))
         seen = G > 0
@@ -110,7 +122,11 @@ def scan(
         glr = theta0 * b
         k: int | np.ndarray = 1
         if S.shape[2] == 2 and np.any(S[:, :, 1]):  # a free nuisance beside the size: b·G⁻¹·b in closed form
-            s2 = S[:, :, 1] * judged
+            if own:
+                s2 = S[:, :, 1]
+                s2 *= judged
+            else:
+                s2 = S[:, :, 1] * judged
             G12 = np.einsum("te,te->t", active, _window_sums(s1 * s2, window, own=True))
             G22 = np.einsum("te,te->t", active, _window_sums(s2 * s2, window, own=True))
             b2 = np.einsum("te,te->t", active, _window_sums(s2 * y, window, own=True))
