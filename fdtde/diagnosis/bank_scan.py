@@ -98,38 +98,32 @@ def scan(
     pen = np.log(np.maximum(n, 2.0))
     if judged is None:
         judged = np.ones((T, E))
-    if own:
-        y *= judged
-    else:
-        y = y * judged
+
+    def masked(x: np.ndarray) -> np.ndarray:  # judged samples only: in place when the array is ours
+        return np.multiply(x, judged, out=x if own else None)
+
+    y = masked(y)
     active = (_window_sums(judged, window) >= min_share * window).astype(float)  # (T, E)
     if not np.any(active):
         return best
+
+    def summed(x: np.ndarray) -> np.ndarray:  # per sample: the window's sum over the counted equations
+        return np.einsum("te,te->t", active, _window_sums(x, window, own=True))
+
     for name, S in cols.items():
         if S.shape[2] > 2:
             raise ValueError(f"{name}: the scan takes one or two signature columns (size, nuisance), got {S.shape[2]}")
         if not np.any(S[:, :, 0]):
             continue
-        if own:
-            s1 = S[:, :, 0]
-            s1 *= judged
-        else:
-            s1 = S[:, :, 0] * judged
-        G = np.einsum("te,te->t", active, _window_sums(s1 * s1, window, own=True))
-        b = np.einsum("te,te->t", active, _window_sums(s1 * y, window, own=True))
+        s1 = masked(S[:, :, 0])
+        G, b = summed(s1 * s1), summed(s1 * y)
         seen = G > 0
         theta0 = np.where(seen, b / np.where(seen, G, 1.0), 0.0)
         glr = theta0 * b
         k: int | np.ndarray = 1
         if S.shape[2] == 2 and np.any(S[:, :, 1]):  # a free nuisance beside the size: b·G⁻¹·b in closed form
-            if own:
-                s2 = S[:, :, 1]
-                s2 *= judged
-            else:
-                s2 = S[:, :, 1] * judged
-            G12 = np.einsum("te,te->t", active, _window_sums(s1 * s2, window, own=True))
-            G22 = np.einsum("te,te->t", active, _window_sums(s2 * s2, window, own=True))
-            b2 = np.einsum("te,te->t", active, _window_sums(s2 * y, window, own=True))
+            s2 = masked(S[:, :, 1])
+            G12, G22, b2 = summed(s1 * s2), summed(s2 * s2), summed(s2 * y)
             det = G * G22 - G12 * G12
             two = seen & (G22 > 0) & (det > 1e-12 * np.maximum(G * G22, 1e-300))
             safe = np.where(two, det, 1.0)

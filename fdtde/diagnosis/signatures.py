@@ -11,6 +11,7 @@ from collections.abc import Iterator, Mapping
 import numpy as np
 
 from fdtde.diagnosis.equations import EquationResiduals, lands
+from fdtde.model.faults import ALL as NAMES  # every fault, in signatures()' order
 from fdtde.model.params import EhaParams
 
 
@@ -118,15 +119,3 @@ class Signatures(Mapping):
         if name == "position-sensor-drift":
             return col(b * one, plant.h_c * one, z)[:, :, None]
         raise KeyError(name)
-
-
-#: the faults :class:`Signatures` knows, in :func:`signatures`' order
-NAMES = (
-    "internal-leakage",
-    "external-leakage",
-    "valve-gain-loss",
-    "supply-pressure-drop",
-    "friction-increase",
-    "pressure-sensor-bias",
-    "position-sensor-drift",
-)
