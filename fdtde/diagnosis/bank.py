@@ -578,8 +578,7 @@ def bank_scores(
         return t[:0], np.zeros(0)
     y, cols, c_sum = whiten(res, plant, base, sl, sigs, settings, lazy=True)  # one signature whitened at a time
     judged = covered(res, base, sl, plant, settings)
-    # y and each lazily whitened signature are this call's own: masked in place
-    score = scan(y, cols, c_sum, n, PHYSICAL, judged, settings.min_covered, own=True)
+    score = scan(y, cols, c_sum, n, PHYSICAL, judged, settings.min_covered)
     return t[sl][n:], score[n:]
 
 

@@ -12,8 +12,8 @@ start to its end — so a calibration on long logs covers how far a log drifts f
 
 For a hypothesis with whitened signature ``s`` (one column, its size) and whitened residual
 change ``y``, both stacked over the equations, the window's ``GLR = b²/G`` with ``G = Σ s²`` and
-``b = Σ s·y``; ``G`` and ``b`` of every window come from cumulative sums, so a day-long log costs a
-few array passes per hypothesis, not a least-squares solve per window.
+``b = Σ s·y``; ``G`` and ``b`` of every window come from running sums, so a day-long log costs one
+compiled pass per hypothesis (:mod:`fdtde.diagnosis.scan_kernel`), not a least-squares solve per window.
 """
 
 from __future__ import annotations
@@ -25,7 +25,10 @@ from typing import Any
 import numba as nb
 import numpy as np
 
+from fdtde.diagnosis.scan_kernel import E as EQUATIONS
+from fdtde.diagnosis.scan_kernel import any_weighted, score_into
 from fdtde.diagnosis.settings import DEFAULT
+from fdtde.diagnosis.signatures import signature_columns
 
 # the window (scan_s), the hold (bank_hold_s), the threshold's margin on the highest held healthy
 # score (bank_margin) and its floor (bank_floor: on a plant as clean as eq. 6 the healthy maxima
@@ -40,15 +43,23 @@ def _minus_lagged(c: np.ndarray, n: int) -> None:  # pragma: no cover - compiled
             c[i, j] -= c[i - n, j]
 
 
-def _window_sums(x: np.ndarray, n: int, *, own: bool = False) -> np.ndarray:
+def _window_sums(x: np.ndarray, n: int) -> np.ndarray:
     """Sum over the ``n`` samples ending at each sample (fewer at the start), along axis 0.
 
-    The cumulative sum minus itself ``n`` samples earlier, in place (``own``: in ``x`` itself, a
-    temporary of the caller's): a stretch of a million samples needs no copies beside it.
+    The cumulative sum minus itself ``n`` samples earlier (the same operations as the compiled scan's ring).
     """
-    c = np.cumsum(x, axis=0, out=x if own else None)
+    c = np.cumsum(x, axis=0)
     _minus_lagged(c, n)
     return c
+
+
+def _parts(cols: Mapping[str, np.ndarray], name: str) -> tuple[list[tuple[np.ndarray, ...]], np.ndarray]:
+    """Hypothesis ``name``'s signature columns per equation, and the weight that whitens them."""
+    parts = getattr(cols, "parts", None)
+    if parts is not None:  # fdtde.diagnosis.whitening's lazy mapping: unwhitened columns and W
+        return parts(name)
+    S = cols[name]  # already whitened: weight one (s·1.0 is s, bit for bit)
+    return signature_columns({name: S}, name, slice(None)), np.ones(S.shape[:2])
 
 
 def scan(
@@ -59,18 +70,20 @@ def scan(
     physical: dict[str, tuple[float, float]],
     judged: np.ndarray | None = None,
     min_share: float = 0.5,
-    *,
-    own: bool = False,
 ) -> np.ndarray:
     """Best physical hypothesis score of the window ending at each sample.
+
+    One compiled pass per hypothesis (:func:`fdtde.diagnosis.scan_kernel.score_into`): no
+    temporaries of the stretch's length beside the inputs.
 
     Parameters
     ----------
     y : ndarray, shape (T, E)
-        Whitened residual change per equation.
+        Whitened residual change per equation (E = 4, :data:`fdtde.diagnosis.equations.EQUATIONS`).
     cols : dict of str to ndarray, shape (T, E, k)
         Whitened signature of each hypothesis: its size, and for ``k = 2`` a free nuisance column
-        (the external leak's chamber level), both fitted per window.
+        (the external leak's chamber level), both fitted per window. The lazy mapping of
+        :func:`fdtde.diagnosis.whitening.apply_whitening` gives them unwhitened with their weight.
     n_eff_per_sample : float
         Effective samples per time sample (AR(1)-corrected, summed over the equations).
     window : int
@@ -83,9 +96,6 @@ def scan(
     min_share : float
         An equation counts in a window only where at least this share of its samples are judged
         (a window mostly outside the range is not judged on the few samples left in it).
-    own : bool
-        ``y`` and each array ``cols`` gives are the caller's temporaries: masked in place (the same
-        products, without a copy of each beside it).
 
     Returns
     -------
@@ -93,47 +103,26 @@ def scan(
         The best score (``-inf`` where no hypothesis is physical or no equation counts).
     """
     T, E = y.shape
+    if E != EQUATIONS:
+        raise ValueError(f"the scan takes the {EQUATIONS} residual equations, got {E}")
     best = np.full(T, -np.inf)
     n = np.minimum(np.arange(1, T + 1), window) * n_eff_per_sample
     pen = np.log(np.maximum(n, 2.0))
-    if judged is None:
-        judged = np.ones((T, E))
-
-    def masked(x: np.ndarray) -> np.ndarray:  # judged samples only: in place when the array is ours
-        return np.multiply(x, judged, out=x if own else None)
-
-    y = masked(y)
+    judged = np.ones((T, E)) if judged is None else np.ascontiguousarray(judged, dtype=float)
     active = (_window_sums(judged, window) >= min_share * window).astype(float)  # (T, E)
     if not np.any(active):
         return best
-
-    def summed(x: np.ndarray) -> np.ndarray:  # per sample: the window's sum over the counted equations
-        return np.einsum("te,te->t", active, _window_sums(x, window, own=True))
-
-    for name, S in cols.items():
-        if S.shape[2] > 2:
-            raise ValueError(f"{name}: the scan takes one or two signature columns (size, nuisance), got {S.shape[2]}")
-        if not np.any(S[:, :, 0]):
+    y = np.ascontiguousarray(y, dtype=float)
+    for name in cols:
+        columns, weight = _parts(cols, name)
+        if len(columns) > 2:
+            raise ValueError(f"{name}: one or two signature columns (size, nuisance), not {len(columns)}")
+        weight = np.ascontiguousarray(weight, dtype=float)
+        if not any_weighted(columns[0], weight):
             continue
-        s1 = masked(S[:, :, 0])
-        G, b = summed(s1 * s1), summed(s1 * y)
-        seen = G > 0
-        theta0 = np.where(seen, b / np.where(seen, G, 1.0), 0.0)
-        glr = theta0 * b
-        k: int | np.ndarray = 1
-        if S.shape[2] == 2 and np.any(S[:, :, 1]):  # a free nuisance beside the size: b·G⁻¹·b in closed form
-            s2 = masked(S[:, :, 1])
-            G12, G22, b2 = summed(s1 * s2), summed(s2 * s2), summed(s2 * y)
-            det = G * G22 - G12 * G12
-            two = seen & (G22 > 0) & (det > 1e-12 * np.maximum(G * G22, 1e-300))
-            safe = np.where(two, det, 1.0)
-            t0 = np.where(two, (G22 * b - G12 * b2) / safe, theta0)
-            t1 = np.where(two, (G * b2 - G12 * b) / safe, 0.0)
-            theta0, glr, k = t0, np.where(two, t0 * b + t1 * b2, glr), np.where(two, 2, 1)
+        two = len(columns) == 2 and any_weighted(columns[1], weight)
         lo, hi = physical[name]
-        ok = (theta0 > lo) & (theta0 < hi)
-        score = np.where(ok & seen, glr - k * pen, -np.inf)
-        best = np.maximum(best, score)
+        score_into(best, y, judged, active, weight, columns[0], columns[-1], two, window, pen, float(lo), float(hi))
     return best
 
 

@@ -96,26 +96,56 @@ class Signatures(Mapping):
         return self._shared
 
     def __getitem__(self, name: str) -> np.ndarray:
+        return np.stack([np.stack(c, axis=1) for c in self.columns(name)], axis=2)
+
+    def columns(self, name: str) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+        """Fault ``name``'s signature unstacked: per column (size, then nuisance), its four equations' arrays.
+
+        ``self[name][:, e, j]`` is ``self.columns(name)[j][e]`` (the same arrays, without the copy
+        into one ``(T, 4, k)`` array; the zero column is one shared array).
+        """
         res, plant, b = self.res, self.plant, self.b
         t = self._terms()
         z, one, level = t["z"], t["one"], t["level"]
 
         def col(m, h, r, lev=z):
-            return np.stack([m, h, r, lev], axis=1)
+            return (m, h, r, lev)
 
         if name == "internal-leakage":
-            return col(z, -plant.h_d * np.sqrt(np.abs(res.p_l)) * np.sign(res.p_l), z)[:, :, None]
+            return [col(z, -plant.h_d * np.sqrt(np.abs(res.p_l)) * np.sign(res.p_l), z)]
         if name == "external-leakage":  # level in units of P_s
-            return np.stack([col(z, t["leak1"], t["leak_r"]), col(z, z, z, plant.P_s * level)], axis=2)
+            return [col(z, t["leak1"], t["leak_r"]), col(z, z, z, plant.P_s * level)]
         if name == "valve-gain-loss":
-            return col(z, -plant.h_a * res.sq * res.u_e, -t["q12"])[:, :, None]
+            return [col(z, -plant.h_a * res.sq * res.u_e, -t["q12"])]
         if name == "supply-pressure-drop":
             h = -plant.h_a * res.u_e * plant.P_s / (2.0 * res.sq)
-            return col(z, h, t["d_supply"], -plant.P_s * level)[:, :, None]
+            return [col(z, h, t["d_supply"], -plant.P_s * level)]
         if name == "friction-increase":
-            return col(-b * res.v, z, z)[:, :, None]
+            return [col(-b * res.v, z, z)]
         if name == "pressure-sensor-bias":
-            return col(-plant.g_a * one, plant.h_b * one, t["d_bias"], level)[:, :, None]
+            return [col(-plant.g_a * one, plant.h_b * one, t["d_bias"], level)]
         if name == "position-sensor-drift":
-            return col(b * one, plant.h_c * one, z)[:, :, None]
+            return [col(b * one, plant.h_c * one, z)]
         raise KeyError(name)
+
+
+def signature_columns(sigs: Mapping[str, np.ndarray], name: str, sl: slice) -> list[tuple[np.ndarray, ...]]:
+    """Fault ``name``'s signature over ``sl`` as :meth:`Signatures.columns` gives it, from any mapping of them.
+
+    A :class:`Signatures` gives its arrays (views); a mapping of ``(T, 4, k)`` arrays contiguous copies
+    of each column.
+
+    Parameters
+    ----------
+    sigs : mapping of str to ndarray, or Signatures
+    name : str
+    sl : slice
+
+    Returns
+    -------
+    list of tuple of ndarray, shape (n,)
+    """
+    if isinstance(sigs, Signatures):
+        return [tuple(np.ascontiguousarray(a[sl]) for a in c) for c in sigs.columns(name)]
+    S = sigs[name][sl]
+    return [tuple(np.ascontiguousarray(S[:, e, j]) for e in range(S.shape[1])) for j in range(S.shape[2])]

@@ -17,7 +17,7 @@ import numpy as np
 
 from fdtde.diagnosis.equations import EQUATIONS
 from fdtde.diagnosis.settings import DEFAULT, DiagnosisSettings
-from fdtde.diagnosis.signatures import signatures
+from fdtde.diagnosis.signatures import signature_columns, signatures
 from fdtde.model.faults import UNITS
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -130,6 +130,13 @@ class _Whitened(Mapping):
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self._sigs[name][self._sl] * self._W[:, :, None]
+
+    def parts(self, name: str) -> tuple[list[tuple[np.ndarray, ...]], np.ndarray]:
+        """Signature ``name`` before whitening, per column and equation, and its weight: ``self[name] = s·W``.
+
+        What the compiled scan takes (:mod:`fdtde.diagnosis.scan_kernel`): it whitens sample by sample.
+        """
+        return signature_columns(self._sigs, name, self._sl), self._W
 
     def __iter__(self) -> Iterator[str]:
         return iter(self._sigs)
