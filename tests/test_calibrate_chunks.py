@@ -55,6 +55,7 @@ def small_blocks(monkeypatch):
     monkeypatch.setattr(normal_sums, "BLOCK_ROWS", 1000)
     monkeypatch.setattr(records_mod, "KEEP_SAMPLES", 0)
     monkeypatch.setattr(records_mod, "KEEP_VALUE_BYTES", 0)
+    monkeypatch.setenv("FDTDE_SPILL_BYTES", "0")  # no temporary file either (test_spilled_passes_...)
 
 
 @pytest.mark.parametrize(
@@ -186,3 +187,70 @@ def test_values_kept_between_passes_equal_values_computed_again(healthy_logs, mo
     monkeypatch.setattr(records_mod, "KEEP_VALUE_BYTES", 0)
     again = api.calibrate([open_log(p, samples=3000) for p in paths], detector=detector)
     assert _content(kept) == _content(again)
+
+
+def _healthy_log(path):
+    from fdtde.calibration.healthy import HealthyLog
+    from fdtde.estimation.lumped_tde import ResidualEstimator
+    from fdtde.estimation.residual import model_of
+
+    log = open_log(path, samples=500)
+    return HealthyLog(log, model_of(log), ResidualEstimator.from_dict(log.metadata["estimator"]))
+
+
+def _passes(rec):
+    """One pass over ``rec``: every array of its chunks, concatenated."""
+    chunks = list(rec)
+    return [np.concatenate([getattr(r, k) for r in chunks]) for k in ("time", "psi", "delta_hat", "p_l", "u")] + [
+        np.concatenate([r.cond[k] for r in chunks]) for k in ("at_rest", "breakaway")
+    ]
+
+
+@pytest.mark.parametrize("detector", ["threshold", "cusum-normalized", "cusum-leak"])
+def test_spilled_passes_equal_passes_computed_again(healthy_logs, monkeypatch, detector):
+    """A log too long to keep is written to a temporary file on its first pass and read back: the same calibration."""
+    _, paths = healthy_logs
+    monkeypatch.setattr(records_mod, "KEEP_SAMPLES", 0)
+    monkeypatch.setattr(records_mod, "KEEP_VALUE_BYTES", 0)
+    spilled = api.calibrate([open_log(p, samples=3000) for p in paths], detector=detector)
+    monkeypatch.setenv("FDTDE_SPILL_BYTES", "0")
+    again = api.calibrate([open_log(p, samples=3000) for p in paths], detector=detector)
+    assert _content(spilled) == _content(again)
+
+
+def test_a_spill_is_read_back_bit_for_bit_and_gives_up_past_its_budget(healthy_logs, monkeypatch):
+    from fdtde._util import spill
+
+    _, paths = healthy_logs
+    monkeypatch.setattr(records_mod, "KEEP_SAMPLES", 0)
+    rec = _healthy_log(paths[0])
+    first = _passes(rec)
+    assert rec.passes == 1 and rec._spill is not None and len(rec._spill) > 3
+    for a, b in zip(first, _passes(rec)):  # read back from the file: every array, bit for bit
+        np.testing.assert_array_equal(a, b)
+        assert a.dtype == b.dtype
+    assert rec.passes == 1
+    # a budget smaller than the log: the spill gives up mid-pass, and each pass computes again
+    monkeypatch.setattr(spill, "SPILL_BYTES", 50_000)
+    small = _healthy_log(paths[0])
+    assert all(np.array_equal(a, b) for a, b in zip(first, _passes(small)))
+    assert small._spill is None
+    _passes(small)
+    assert small.passes == 2
+    monkeypatch.setenv("FDTDE_SPILL_BYTES", "0")
+    assert spill.spill_budget() == 0 and not spill.Spill().add({"x": np.zeros(3)})
+
+
+def test_a_pass_left_early_leaves_no_spill(healthy_logs, monkeypatch):
+    _, paths = healthy_logs
+    monkeypatch.setattr(records_mod, "KEEP_SAMPLES", 0)
+    rec = _healthy_log(paths[0])
+    it = iter(rec)
+    for _ in range(3):
+        next(it)
+    it.close()  # as HealthyRecords.first_chunks does
+    assert rec._spill is None
+    whole = _passes(rec)  # a whole pass: computed, and spilled
+    assert rec.passes == 2 and rec._spill is not None
+    assert all(np.array_equal(a, b) for a, b in zip(whole, _passes(rec)))
+    assert rec.passes == 2

@@ -2,16 +2,22 @@
 
 A detector's fit, the envelope and the threshold read the healthy records through
 :class:`fdtde.detect.records.HealthyRecords`, as many times as they ask. A log read chunk by chunk
-(:func:`fdtde.io.reader.open_log`) is one :class:`HealthyLog`: its residual is computed again on
-each pass unless it is short enough to keep (:data:`fdtde.detect.records.KEEP_SAMPLES`). Every fit
-gives the same result however the records are cut (tests/test_calibrate_chunks.py).
+(:func:`fdtde.io.reader.open_log`) is one :class:`HealthyLog`: its residual is kept in memory when
+the log is short enough (:data:`fdtde.detect.records.KEEP_SAMPLES`), else written on its first pass
+to a temporary file and read back from there on the later ones (:class:`fdtde._util.spill.Spill`;
+computed again only where the spill gave up). Every fit gives the same result however the records
+are cut (tests/test_calibrate_chunks.py).
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from dataclasses import fields
+from typing import TYPE_CHECKING, Any
 from collections.abc import Iterator
 
+import numpy as np
+
+from fdtde._util.spill import Spill
 from fdtde.detect.conditions import ConditionedResidual, ConditionState
 from fdtde.detect import records
 
@@ -47,6 +53,7 @@ class HealthyLog:
         self.passes = 0
         self._kept: list | None = None
         self._raw: list | None = None
+        self._spill: Spill | None = None
 
     def raw(self) -> "LogChunks":
         """The log's samples, as chunks: those kept from the last pass when short, else read again.
@@ -66,26 +73,64 @@ class HealthyLog:
         if self._kept is not None:
             yield from self._kept
             return
+        if self._spill is not None:
+            for arrays, rest in self._spill:
+                yield _unpack(arrays, rest)
+            return
         from fdtde.estimation.residual import ResidualStream
 
         self.passes += 1
         rs, cond = ResidualStream(self.model, self.estimator, path=self.path), ConditionState()
         kept: list | None = []
         raw: list = []
+        spill: Spill | None = None
         n = 0
-        for chunk in self.log:
-            res = ConditionedResidual.of(rs.push(chunk), cond)
-            if res.time.size and self.t_first is None:
-                self.t_first = float(res.time[0])
-            if res.time.size:
-                self.t_last = float(res.time[-1])
-            n += res.time.size
-            if kept is not None:
-                kept = kept if n <= records.KEEP_SAMPLES else None
+        done = False
+        try:
+            for chunk in self.log:
+                res = ConditionedResidual.of(rs.push(chunk), cond)
+                if res.time.size and self.t_first is None:
+                    self.t_first = float(res.time[0])
+                if res.time.size:
+                    self.t_last = float(res.time[-1])
+                n += res.time.size
+                if kept is not None and n > records.KEEP_SAMPLES:  # too long to keep: spill it instead
+                    spill = Spill()
+                    for r in kept:
+                        spill.add(*_pack(r))
+                    kept, raw = None, []
                 if kept is not None:
                     kept.append(res)
                     raw.append(chunk)
-            yield res
+                elif spill is not None and spill.ok:
+                    spill.add(*_pack(res))
+                yield res
+            done = True
+        finally:
+            if not done and spill is not None:  # a pass left before its end: its spill is incomplete
+                spill.drop()
         self.samples = n
         self._kept = kept
         self._raw = raw if kept is not None else None
+        self._spill = spill if spill is not None and spill.ok else None
+
+
+def _pack(res: ConditionedResidual) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """A chunk's arrays (``cond``'s as ``cond.<name>``), and the rest of its fields (settings, None)."""
+    arrays: dict[str, np.ndarray] = {}
+    rest: dict[str, Any] = {}
+    for f in fields(res):
+        v = getattr(res, f.name)
+        if isinstance(v, np.ndarray):
+            arrays[f.name] = v
+        elif f.name == "cond":
+            arrays.update({f"cond.{k}": c for k, c in v.items()})
+        else:
+            rest[f.name] = v
+    return arrays, rest
+
+
+def _unpack(arrays: dict[str, np.ndarray], rest: dict[str, Any]) -> ConditionedResidual:
+    cond = {k[5:]: v for k, v in arrays.items() if k.startswith("cond.")}
+    own = {k: v for k, v in arrays.items() if not k.startswith("cond.")}
+    return ConditionedResidual(**own, **rest, cond=cond)

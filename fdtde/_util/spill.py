@@ -1,0 +1,127 @@
+"""Chunks of arrays written once to an anonymous temporary file and read back on every later pass.
+
+A calibration reads its healthy records several times (quantiles, maxima, the envelope). A record
+too long to keep in memory had its residual computed afresh on each pass (~1.4 s per pass of a 6 h
+log at 200 Hz: reading, ψ and δ̂, the operating conditions); read back from a :class:`Spill` the same
+pass takes ~0.03 s. The arrays come back bit for bit (raw bytes, their dtype and shape).
+
+The file is unnamed (:func:`tempfile.TemporaryFile`: gone when closed or when the process ends,
+also on a crash) in the temporary folder (``TMPDIR``). A spill gives up — it is then not used, and
+the passes compute again — past :data:`SPILL_BYTES` (``FDTDE_SPILL_BYTES``; ``0`` turns spilling
+off), when the folder's free space would fall under :data:`KEEP_FREE` or on any write error.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from collections.abc import Iterator
+from typing import IO, Any
+
+import numpy as np
+
+#: the most a spill writes [bytes] (FDTDE_SPILL_BYTES overrides; 0: never spill)
+SPILL_BYTES = 16 << 30
+#: the free space a spill leaves in its folder [bytes]
+KEEP_FREE = 2 << 30
+
+
+def spill_budget() -> int:
+    """The bytes a spill may write: ``FDTDE_SPILL_BYTES`` or :data:`SPILL_BYTES`, within the free space."""
+    raw = os.environ.get("FDTDE_SPILL_BYTES")
+    try:
+        budget = int(float(raw)) if raw else SPILL_BYTES
+    except ValueError:
+        budget = SPILL_BYTES
+    if budget <= 0:
+        return 0
+    try:
+        free = shutil.disk_usage(tempfile.gettempdir()).free
+    except OSError:
+        return 0
+    return max(0, min(budget, free - KEEP_FREE))
+
+
+class Spill:
+    """Named arrays of chunks, in order, with a small object each (what is not an array).
+
+    Parameters
+    ----------
+    budget : int, optional
+        Bytes it may write (default :func:`spill_budget`).
+    """
+
+    def __init__(self, budget: int | None = None) -> None:
+        self.budget = spill_budget() if budget is None else budget
+        self.nbytes = 0
+        self._entries: list[tuple[Any, list[tuple[str, str, tuple[int, ...], int]]]] = []
+        self._file: IO[bytes] | None = None
+        self.ok = self.budget > 0
+
+    def add(self, arrays: dict[str, np.ndarray], rest: Any = None) -> bool:
+        """Append one chunk; False once the spill has given up (then it holds nothing).
+
+        Parameters
+        ----------
+        arrays : dict of str to ndarray
+        rest : object
+            Given back beside the arrays.
+
+        Returns
+        -------
+        bool
+        """
+        if not self.ok:
+            return False
+        size = sum(int(np.asarray(a).nbytes) for a in arrays.values())
+        if self.nbytes + size > self.budget:
+            self.drop()
+            return False
+        try:
+            if self._file is None:
+                self._file = tempfile.TemporaryFile(prefix="fdtde-spill-")
+            meta = []
+            for name, a in arrays.items():
+                a = np.ascontiguousarray(a)
+                meta.append((name, a.dtype.str, a.shape, self.nbytes))
+                self._file.write(a.data)
+                self.nbytes += a.nbytes
+        except OSError:
+            self.drop()
+            return False
+        self._entries.append((rest, meta))
+        return True
+
+    def __iter__(self) -> Iterator[tuple[dict[str, np.ndarray], Any]]:
+        if not self.ok or self._file is None:
+            return
+        f = self._file
+        f.flush()
+        for rest, meta in self._entries:
+            arrays = {}
+            for name, dtype, shape, offset in meta:
+                f.seek(offset)
+                count = int(np.prod(shape, dtype=np.int64))
+                a = np.fromfile(f, dtype=np.dtype(dtype), count=count)
+                if a.size != count:
+                    raise OSError(f"the calibration's temporary file is short ({a.size} of {count} values)")
+                arrays[name] = a.reshape(shape)
+            yield arrays, rest
+
+    def __len__(self) -> int:
+        return len(self._entries)
+
+    def drop(self) -> None:
+        """Give up: close and forget the file (nothing of it is used again)."""
+        self.ok = False
+        self._entries = []
+        if self._file is not None:
+            try:
+                self._file.close()
+            except OSError:
+                pass
+            self._file = None
+
+
+__all__ = ["KEEP_FREE", "SPILL_BYTES", "Spill", "spill_budget"]
