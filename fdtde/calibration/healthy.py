@@ -132,5 +132,5 @@ def _pack(res: ConditionedResidual) -> tuple[dict[str, np.ndarray], dict[str, An
 
 def _unpack(arrays: dict[str, np.ndarray], rest: dict[str, Any]) -> ConditionedResidual:
     cond = {k[5:]: v for k, v in arrays.items() if k.startswith("cond.")}
-    own = {k: v for k, v in arrays.items() if not k.startswith("cond.")}
+    own: dict[str, Any] = {k: v for k, v in arrays.items() if not k.startswith("cond.")}
     return ConditionedResidual(**own, **rest, cond=cond)
