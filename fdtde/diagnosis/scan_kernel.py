@@ -8,10 +8,10 @@ the same floating-point operations in the same order, so its scores are bit for 
 NumPy formulation (tests/test_scan_kernel.py keeps it as the reference). Its only state is a ring
 of ``window`` cumulative sums: a stretch of a million samples needs no temporaries of its length,
 where the NumPy passes held ~10 arrays of ``(T, 4)`` float64 and took ~1 µs a sample for the seven
-hypotheses against ~0.05 µs here.
+hypotheses against ~0.25 µs here (memory-bound: each hypothesis reads the stretch's ``y``, weights and masks).
 
 The one order that is NumPy's own is the sum over the four equations: ``np.einsum("te,te->t", a, w)``
-adds ``(a0·w0 + a2·w2) + (a1·w1 + a3·w3)`` (two SIMD lanes); :func:`equation_sum` does the same.
+adds ``(a0·w0 + a2·w2) + (a1·w1 + a3·w3)`` (two SIMD lanes); the kernel adds in that order.
 """
 
 from __future__ import annotations
@@ -21,12 +21,6 @@ import numpy as np
 
 #: the equations the kernel sums over (fdtde.diagnosis.equations.EQUATIONS)
 E = 4
-
-
-@nb.njit(cache=True, inline="always")
-def equation_sum(a: np.ndarray, w: np.ndarray, t: int, q: int) -> float:  # pragma: no cover - compiled
-    """``einsum("te,te->t")``'s sum of ``a[t, e]·w[q, e]`` over the four equations, in its order."""
-    return (a[t, 0] * w[q, 0] + a[t, 2] * w[q, 2]) + (a[t, 1] * w[q, 1] + a[t, 3] * w[q, 3])
 
 
 @nb.njit(cache=True)
@@ -77,38 +71,60 @@ def score_into(
     """
     T = y.shape[0]
     nq = 5 if two else 2
-    cum = np.zeros((nq, E))
-    ring = np.empty((window, nq, E))
-    x = np.empty((nq, E))
-    ws = np.empty((nq, E))
-    s = np.empty(nq)
+    cum = np.zeros(nq * E)  # the running sums, product-major: cum[q * E + e]
+    ring = np.empty((window, nq * E))  # the running sums of the last ``window`` samples
+    ws = np.empty(nq * E)  # the window sums at this sample
+    f0, f1, f2, f3 = first
+    g0, g1, g2, g3 = second
     for t in range(T):
-        slot = t % window
+        old = ring[t % window]
+        full = t >= window
         for e in range(E):
             j = judged[t, e]
+            w = weight[t, e]
             ye = y[t, e] * j
-            s1 = first[e][t] * weight[t, e] * j
-            x[0, e] = s1 * s1
-            x[1, e] = s1 * ye
+            if e == 0:
+                s1 = f0[t] * w * j
+            elif e == 1:
+                s1 = f1[t] * w * j
+            elif e == 2:
+                s1 = f2[t] * w * j
+            else:
+                s1 = f3[t] * w * j
+            c = cum[e] + s1 * s1
+            cum[e] = c
+            ws[e] = c - old[e] if full else c
+            old[e] = c
+            c = cum[E + e] + s1 * ye
+            cum[E + e] = c
+            ws[E + e] = c - old[E + e] if full else c
+            old[E + e] = c
             if two:
-                s2 = second[e][t] * weight[t, e] * j
-                x[2, e] = s1 * s2
-                x[3, e] = s2 * s2
-                x[4, e] = s2 * ye
-            for q in range(nq):
-                c = cum[q, e] + x[q, e]
-                cum[q, e] = c
-                ws[q, e] = c - ring[slot, q, e] if t >= window else c
-                ring[slot, q, e] = c
-        for q in range(nq):
-            s[q] = equation_sum(active, ws, t, q)
-        G, b = s[0], s[1]
+                if e == 0:
+                    s2 = g0[t] * w * j
+                elif e == 1:
+                    s2 = g1[t] * w * j
+                elif e == 2:
+                    s2 = g2[t] * w * j
+                else:
+                    s2 = g3[t] * w * j
+                for q, x in ((2, s1 * s2), (3, s2 * s2), (4, s2 * ye)):
+                    i = q * E + e
+                    c = cum[i] + x
+                    cum[i] = c
+                    ws[i] = c - old[i] if full else c
+                    old[i] = c
+        a0, a1, a2, a3 = active[t, 0], active[t, 1], active[t, 2], active[t, 3]
+        G = (a0 * ws[0] + a2 * ws[2]) + (a1 * ws[1] + a3 * ws[3])
+        b = (a0 * ws[4] + a2 * ws[6]) + (a1 * ws[5] + a3 * ws[7])
         seen = G > 0
         theta0 = b / G if seen else 0.0
         glr = theta0 * b
         k = 1.0
         if two:
-            G12, G22, b2 = s[2], s[3], s[4]
+            G12 = (a0 * ws[8] + a2 * ws[10]) + (a1 * ws[9] + a3 * ws[11])
+            G22 = (a0 * ws[12] + a2 * ws[14]) + (a1 * ws[13] + a3 * ws[15])
+            b2 = (a0 * ws[16] + a2 * ws[18]) + (a1 * ws[17] + a3 * ws[19])
             gg = G * G22
             det = gg - G12 * G12
             floor = 1e-300 if gg <= 1e-300 else gg  # np.maximum(gg, 1e-300), NaN kept
@@ -122,4 +138,4 @@ def score_into(
                 best[t] = score
 
 
-__all__ = ["any_weighted", "equation_sum", "score_into"]
+__all__ = ["any_weighted", "score_into"]
