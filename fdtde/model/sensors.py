@@ -35,7 +35,7 @@ def quantize(y: float, quantum: float) -> float:
     """
     if quantum <= 0.0:
         return y
-    return np.round(y / quantum) * quantum
+    return np.rint(y / quantum) * quantum  # np.round(x) (half to even) without its ndigits code
 
 
 @nb.njit(cache=True, inline="always")

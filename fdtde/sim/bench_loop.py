@@ -22,7 +22,7 @@ from fdtde.model.bench import B_A, B_FEXT, B_M, B_PS, apply_bench_faults, bench_
 from fdtde.model.faults import K_PBIAS, any_active, drift_offset, level
 from fdtde.model.fault import leakage_coefficient
 from fdtde.model.sensors import quantize
-from fdtde.sim.loop import record_sample
+from fdtde.sim.loop import put, record_sample
 
 
 #: the bench loop's carry per run: plant state (5), lagged pressures, the last two commands,
@@ -168,14 +168,14 @@ def bench_closed_loop(
                 bench_rk4(x, u_valve, ct, t + j * h, h, b, scratch)
                 pf1 = keep * pf1 + (1.0 - keep) * x[2]
                 pf2 = keep * pf2 + (1.0 - keep) * x[3]
-        c[:5] = x
+        put(c, 0, x)
         c[BC_PF1] = pf1
         c[BC_PF2] = pf2
         c[BC_U] = u
         c[BC_UPREV] = u_prev
         c[BC_STEP] = 1.0 if stepped else 0.0
-        c[BC_ES:] = es
-        cs0[i] = cs
+        put(c, BC_ES, es)
+        put(cs0[i], 0, cs)
 
 
 #: the same loop without Numba's threads, for worker processes that parallelize over chunks

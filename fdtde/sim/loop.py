@@ -41,6 +41,17 @@ def initial_carry(x0: np.ndarray) -> np.ndarray:
 
 
 @nb.njit(cache=True, inline="always")
+def put(dst, start, src):  # pragma: no cover - compiled
+    """``dst[start:start + src.size] = src``, element by element.
+
+    A slice or row assigned from an array makes Numba compile its shape-mismatch message (string
+    formatting, ~5 s of a cold start); a loop does not, and copies the same values.
+    """
+    for q in range(src.shape[0]):
+        dst[start + q] = src[q]
+
+
+@nb.njit(cache=True, inline="always")
 def record_sample(o, cso, k, y, p1, p2, u, dhat, psi1, psi2, psi3, x1, x2, x3, ct, delta, cs):
     """Store sample ``k`` of one run: the signals of :data:`SIGNALS` and the controller state.
 
@@ -217,8 +228,8 @@ def closed_loop(
         c[2] = x3
         c[C_U] = u
         c[C_STEP] = 1.0 if stepped else 0.0
-        c[C_ES:] = es
-        cs0[i] = cs
+        put(c, C_ES, es)
+        put(cs0[i], 0, cs)
 
 
 #: the same loop without Numba's threads, for worker processes that parallelize over chunks
