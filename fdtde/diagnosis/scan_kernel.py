@@ -25,7 +25,19 @@ E = 4
 
 @nb.njit(cache=True)
 def any_weighted(cols: tuple, weight: np.ndarray) -> bool:  # pragma: no cover - compiled
-    """``np.any(s·W)`` over the four equations' columns (NaN counts, as in NumPy)."""
+    """``np.any(s·W)`` over the four equations' columns (NaN counts, as in NumPy).
+
+    Parameters
+    ----------
+    cols : tuple of four ndarray, shape (T,)
+        A signature column per equation, unwhitened.
+    weight : ndarray, shape (T, 4)
+        The whitening weight.
+
+    Returns
+    -------
+    bool
+    """
     for t in range(weight.shape[0]):
         for e in range(E):
             if cols[e][t] * weight[t, e] != 0.0:

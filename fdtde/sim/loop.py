@@ -46,6 +46,13 @@ def put(dst, start, src):  # pragma: no cover - compiled
 
     A slice or row assigned from an array makes Numba compile its shape-mismatch message (string
     formatting, ~5 s of a cold start); a loop does not, and copies the same values.
+
+    Parameters
+    ----------
+    dst : ndarray, shape (n,)
+        Written from ``start`` on.
+    start : int
+    src : ndarray, shape (m,)
     """
     for q in range(src.shape[0]):
         dst[start + q] = src[q]
