@@ -81,8 +81,52 @@ def _records(raw: bytes, path) -> tuple[np.ndarray, np.ndarray, dict, dict]:
 
 
 @nb.njit(cache=True)
+def fields_at(buf: np.ndarray, offs: np.ndarray, ats: np.ndarray, widths: np.ndarray) -> np.ndarray:
+    """Little-endian unsigned integers of every record, several fields in one pass (compiled).
+
+    A record's fields share its cache lines: one pass reading all of them costs about what one
+    field's pass did (a field a pass read each record's line once per field).
+
+    Parameters
+    ----------
+    buf : ndarray of uint8
+    offs : ndarray of int64
+        Record offsets.
+    ats : ndarray of int64, shape (k,)
+        Offset of each field in a record.
+    widths : ndarray of int64, shape (k,)
+        Bytes of each field (1 to 8).
+
+    Returns
+    -------
+    ndarray of uint64, shape (k, n)
+    """
+    k = ats.shape[0]
+    out = np.empty((k, offs.shape[0]), np.uint64)
+    for i in range(offs.shape[0]):
+        for f in range(k):
+            o = offs[i] + ats[f]
+            if widths[f] == 8:  # the common width, unrolled: the compiler makes it one load
+                v = (
+                    np.uint64(buf[o])
+                    | np.uint64(buf[o + 1]) << np.uint64(8)
+                    | np.uint64(buf[o + 2]) << np.uint64(16)
+                    | np.uint64(buf[o + 3]) << np.uint64(24)
+                    | np.uint64(buf[o + 4]) << np.uint64(32)
+                    | np.uint64(buf[o + 5]) << np.uint64(40)
+                    | np.uint64(buf[o + 6]) << np.uint64(48)
+                    | np.uint64(buf[o + 7]) << np.uint64(56)
+                )
+            else:
+                v = np.uint64(0)
+                for b in range(widths[f]):
+                    v |= np.uint64(buf[o + b]) << np.uint64(8 * b)
+            out[f, i] = v
+    return out
+
+
 def uint_at(buf: np.ndarray, offs: np.ndarray, at: int, width: int) -> np.ndarray:
-    """The little-endian unsigned integer of ``width`` bytes at ``offs + at`` of every record (compiled).
+    """The little-endian unsigned integer of ``width`` bytes at ``offs + at`` of every record.
 
     Parameters
     ----------
@@ -98,14 +142,7 @@ def uint_at(buf: np.ndarray, offs: np.ndarray, at: int, width: int) -> np.ndarra
     -------
     ndarray of uint64
     """
-    out = np.empty(offs.shape[0], np.uint64)
-    for i in range(offs.shape[0]):
-        v = np.uint64(0)
-        o = offs[i] + at
-        for b in range(width):
-            v |= np.uint64(buf[o + b]) << np.uint64(8 * b)
-        out[i] = v
-    return out
+    return fields_at(buf, offs, np.array([at], np.int64), np.array([width], np.int64))[0]
 
 
 def u64_at(buf: np.ndarray, offs: np.ndarray, at: int) -> np.ndarray:
@@ -183,11 +220,12 @@ def _fast_series(records: tuple, smap: SignalMap, allow_missing: bool = False):
     offs, buf, schemas, channels = records
     if offs.size == 0 and not allow_missing:
         return None
-    chan_ids = uint_at(buf, offs, 9, 2).astype(np.int64)
-    lengths = u64_at(buf, offs, 1).astype(np.int64)
+    head = fields_at(buf, offs, np.array([9, 1], np.int64), np.array([2, 8], np.int64)).astype(np.int64)
+    chan_ids, lengths = head[0], head[1]
     by_topic = {topic: (cid, sid, enc) for cid, (sid, topic, enc) in channels.items()}
     out = {}
     cache: dict[str, Any] = {}
+    got: dict[str, dict] = {}  # per topic: every mapped field's (time, values), read together
     for name, spec in smap.signals.items():
         sel = offs[chan_ids == by_topic[spec.topic][0]] if spec.topic in by_topic else offs[:0]
         if sel.size == 0:
@@ -202,7 +240,11 @@ def _fast_series(records: tuple, smap: SignalMap, allow_missing: bool = False):
         reader = cache[topic]
         if reader is None:
             return None
-        t, v = reader(spec.field)
+        if topic not in got:
+            fields = list(dict.fromkeys(s.field for s in smap.signals.values() if s.topic == spec.topic))
+            many = getattr(reader, "many", None)
+            got[topic] = many(fields) if many is not None else {f: reader(f) for f in fields}
+        t, v = got[topic][spec.field]
         out[name] = (t, v.astype(float) * spec.scale + spec.offset)
     return out
 
@@ -389,19 +431,29 @@ def _topic_reader(buf, sel, lens, enc, schema, smap):
         return None
     readers = [_fixed_cdr(buf, sel[g], int(sizes[k]) - 22, decode, smap) for k, g in enumerate(groups)]
 
-    def read_all(field):
-        t_out, v_out = np.empty(sel.size), np.empty(sel.size)
-        t_none = False
+    def read_many(fields):
+        t_out, t_none = np.empty(sel.size), False
+        v_out = {f: np.empty(sel.size) for f in fields}
         for g, rd in zip(groups, readers):
-            t, v = rd(field)
-            v_out[g] = v
-            if t is None:
-                t_none = True
-            else:
-                t_out[g] = t
-        return (None if t_none else t_out), v_out
+            for f, (t, v) in rd.many(fields).items():
+                v_out[f][g] = v
+                if t is None:
+                    t_none = True
+                else:
+                    t_out[g] = t
+        return {f: ((None if t_none else t_out), v_out[f]) for f in fields}
 
-    return read_all
+    return _Reader(read_many)
+
+
+class _Reader:
+    """A topic's fields: ``reader(field)`` for one, ``reader.many(fields)`` for several in one pass."""
+
+    def __init__(self, many) -> None:
+        self.many = many
+
+    def __call__(self, field):
+        return self.many([field])[field]
 
 
 def _fixed_cdr(buf, sel, size, decode, smap):
@@ -413,7 +465,8 @@ def _fixed_cdr(buf, sel, size, decode, smap):
     sample = buf[sel[checks][:, None] + start + np.arange(size)]
     decoded = {i: decode(sample[j].tobytes()) for j, i in enumerate(checks)}
 
-    def learn(getter, dtype, width):
+    def offset(getter, dtype, width) -> int:
+        """The field's byte offset in a payload, learned on the first message and checked on the others."""
         first = decoded[checks[0]]
         target = np.array([getter(first)], dtype=dtype).view(np.uint8)
         want = np.array([getter(decoded[i]) for i in checks], dtype=dtype)
@@ -422,22 +475,32 @@ def _fixed_cdr(buf, sel, size, decode, smap):
                 continue
             if not np.array_equal(sample[:, p : p + width].copy().view(dtype).ravel(), want):
                 continue
-            # one compiled pass over the records (a fancy-index gather built an (n, width) index)
-            return uint_at(buf, sel, start + p, width).astype(f"<u{width}").view(dtype)
+            return start + p
         raise Fallback("no stable offset")
 
-    def stamp():
-        parts = parse_field_path(smap.time.source)
-        try:
-            sec = learn(lambda m: get_path(m, parts + ["sec"], smap.time.source), "<i4", 4)
-            nsec = learn(lambda m: get_path(m, parts + ["nanosec"], smap.time.source), "<u4", 4)
-        except FieldError:
-            return u64_at(buf, sel, 15).astype(np.int64) * 1e-9
-        return sec.astype(float) + nsec.astype(float) * 1e-9
+    def many(fields):
+        # every field's offset first, then one compiled pass over the records for all of them and the stamp
+        cols = []  # (record offset, width, dtype)
+        for field in fields:
+            parts = parse_field_path(field) if field else []
+            cols.append((offset(lambda m, p=parts, f=field: float(get_path(m, p, f or "")), "<f8", 8), 8, "<f8"))
+        stamp = "record"
+        if smap.time.source in ("log_time", "publish_time"):
+            cols.append((15 if smap.time.source == "log_time" else 23, 8, "<i8"))
+        else:
+            parts = parse_field_path(smap.time.source)
+            try:
+                cols.append((offset(lambda m: get_path(m, parts + ["sec"], smap.time.source), "<i4", 4), 4, "<i4"))
+                cols.append((offset(lambda m: get_path(m, parts + ["nanosec"], smap.time.source), "<u4", 4), 4, "<u4"))
+                stamp = "header"
+            except FieldError:
+                cols.append((15, 8, "<i8"))  # no header stamp: the log time
+        raw = fields_at(buf, sel, np.array([c[0] for c in cols], np.int64), np.array([c[1] for c in cols], np.int64))
+        vals = [raw[j].astype(f"<u{w}").view(dt) for j, (_, w, dt) in enumerate(cols)]
+        if stamp == "header":
+            t = vals[-2].astype(float) + vals[-1].astype(float) * 1e-9
+        else:
+            t = vals[-1].astype(np.int64) * 1e-9
+        return {f: (t, vals[j]) for j, f in enumerate(fields)}
 
-    def read(field):
-        parts = parse_field_path(field) if field else []
-        vals = learn(lambda m: float(get_path(m, parts, field or "")), "<f8", 8)
-        return _times(buf, sel, smap, stamp), vals
-
-    return read
+    return _Reader(many)
