@@ -141,3 +141,45 @@ def test_the_scan_of_a_simulated_log_is_the_numpy_scan_bit_for_bit():
     assert np.isfinite(want).sum() > 1000
     np.testing.assert_array_equal(scan(y, lazy, c_sum, 200, PHYSICAL, judged), want)
     np.testing.assert_array_equal(scan(y, eager, c_sum, 200, PHYSICAL, judged), want)
+
+
+@pytest.mark.parametrize("need_s", [0.001, 0.05, 0.25])
+def test_the_held_maximum_is_the_sliding_windows_bit_for_bit(need_s):
+    from fdtde.diagnosis.bank_scan import held_max
+
+    rng = np.random.default_rng(7)
+    t = np.arange(20_000) * 0.005
+    score = rng.standard_normal(t.size) * 50.0
+    score[rng.random(t.size) < 0.3] = -np.inf
+    need = max(1, int(round(need_s / 0.005)))
+    want = float(np.lib.stride_tricks.sliding_window_view(score, need).min(axis=1).max())
+    assert held_max(t, score, need_s) == want
+    score[5000] = np.nan
+    assert np.isnan(held_max(t, score, need_s))
+    assert held_max(t, np.full(t.size, -np.inf), need_s) == -np.inf
+
+
+def test_the_compiled_lands_are_numpys_bit_for_bit():
+    from fdtde.diagnosis.equations import lands
+    from fdtde.model.presets import load_preset
+
+    plant = load_preset("bench").plant
+    rng = np.random.default_rng(8)
+    n = 50_000
+    p1 = rng.uniform(-0.1, 1.2, n) * plant.P_s
+    p2 = rng.uniform(-0.1, 1.2, n) * plant.P_s
+    ue = rng.standard_normal(n) * 3.0
+    ue[:10] = 0.0
+    ue[10:20] = -0.0
+    p1[20:30] = np.nan
+    ue[30:40] = np.nan
+    for ps in (plant.P_s, 0.97 * plant.P_s):
+        k = plant.h_a / np.sqrt(2.0)
+        pos = ue >= 0.0
+        with np.errstate(invalid="ignore"):
+            w1 = k * ue * np.sqrt(np.maximum(np.where(pos, ps - p1, p1), 0.0))
+            w2 = -k * ue * np.sqrt(np.maximum(np.where(pos, p2, ps - p2), 0.0))
+        q1, q2 = lands(p1, p2, ue, plant, p_s=ps)
+        for got, want in ((q1, w1), (q2, w2)):
+            np.testing.assert_array_equal(got, want)
+            assert np.array_equal(np.signbit(got), np.signbit(want))  # signed zeros too

@@ -8,7 +8,9 @@ pass takes ~0.03 s. The arrays come back bit for bit (raw bytes, their dtype and
 The file is unnamed (:func:`tempfile.TemporaryFile`: gone when closed or when the process ends,
 also on a crash) in the temporary folder (``TMPDIR``). A spill gives up — it is then not used, and
 the passes compute again — past :data:`SPILL_BYTES` (``FDTDE_SPILL_BYTES``; ``0`` turns spilling
-off), when the folder's free space would fall under :data:`KEEP_FREE` or on any write error.
+off), when the folder's free space would fall under :data:`KEEP_FREE` or on any write error. A
+temporary folder on a file system held in memory (tmpfs, as ``/tmp`` is on many distributions) is not
+spilled to unless ``FDTDE_SPILL_BYTES`` asks for it: the memory would only move out of the process's sight.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import os
 import shutil
 import tempfile
 from collections.abc import Iterator
+from pathlib import Path
 from typing import IO, Any
 
 import numpy as np
@@ -36,11 +39,44 @@ def spill_budget() -> int:
         budget = SPILL_BYTES
     if budget <= 0:
         return 0
+    folder = tempfile.gettempdir()
+    if not raw and in_memory(folder):  # a tmpfs is RAM: spilling there only moves the memory out of sight
+        return 0
     try:
-        free = shutil.disk_usage(tempfile.gettempdir()).free
+        free = shutil.disk_usage(folder).free
     except OSError:
         return 0
     return max(0, min(budget, free - KEEP_FREE))
+
+
+def in_memory(folder: str, mounts: str = "/proc/self/mounts") -> bool:
+    """Whether ``folder`` lies on a file system held in memory (tmpfs, ramfs), from the mount table.
+
+    Parameters
+    ----------
+    folder : str
+    mounts : str
+        The mount table (Linux); absent elsewhere, where this says False.
+
+    Returns
+    -------
+    bool
+    """
+    try:
+        table = Path(mounts).read_text().splitlines()
+    except OSError:
+        return False
+    where = os.path.realpath(folder)
+    best, kind = "", ""
+    for line in table:
+        parts = line.split()
+        if len(parts) < 3:
+            continue
+        point = parts[1].replace("\\040", " ")
+        inside = where == point or where.startswith(point.rstrip("/") + "/")
+        if inside and len(point) >= len(best):
+            best, kind = point, parts[2]
+    return kind in ("tmpfs", "ramfs")
 
 
 class Spill:
@@ -124,4 +160,4 @@ class Spill:
             self._file = None
 
 
-__all__ = ["KEEP_FREE", "SPILL_BYTES", "Spill", "spill_budget"]
+__all__ = ["KEEP_FREE", "SPILL_BYTES", "Spill", "in_memory", "spill_budget"]

@@ -142,7 +142,27 @@ def held_max(time: np.ndarray, score: np.ndarray, hold_s: float = DEFAULT.bank_h
     need = max(1, int(round(hold_s / tau)))
     if score.size < need:
         return float(np.max(score, initial=-np.inf))
-    return float(np.lib.stride_tricks.sliding_window_view(score, need).min(axis=1).max())
+    if np.isnan(score).any():  # every sample is in a window: NaN, as the windows' minima give it
+        return float("nan")
+    return float(_max_of_window_minima(np.ascontiguousarray(score, dtype=float), need))
+
+
+@nb.njit(cache=True)
+def _max_of_window_minima(x: np.ndarray, n: int) -> float:  # pragma: no cover - compiled
+    """``sliding_window_view(x, n).min(axis=1).max()`` for ``x`` without NaN, in O(T): a queue of candidates."""
+    q = np.empty(x.shape[0], np.int64)  # indices of increasing values, the window's minimum first
+    head, tail = 0, 0
+    best = -np.inf
+    for i in range(x.shape[0]):
+        while tail > head and x[q[tail - 1]] >= x[i]:
+            tail -= 1
+        q[tail] = i
+        tail += 1
+        if q[head] <= i - n:
+            head += 1
+        if i >= n - 1 and x[q[head]] > best:
+            best = x[q[head]]
+    return best
 
 
 @dataclass(frozen=True)

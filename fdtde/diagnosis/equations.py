@@ -49,6 +49,7 @@ from typing import TYPE_CHECKING
 
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
 from fdtde.model.params import EhaParams
@@ -201,10 +202,24 @@ def lands(p1: np.ndarray, p2: np.ndarray, ue: np.ndarray, plant: EhaParams, p_s:
     """
     ps = plant.P_s if p_s is None else p_s
     k = plant.h_a / np.sqrt(2.0)
-    pos = ue >= 0.0
-    q1 = k * ue * np.sqrt(np.maximum(np.where(pos, ps - p1, p1), 0.0))
-    q2 = -k * ue * np.sqrt(np.maximum(np.where(pos, p2, ps - p2), 0.0))
+    p1, p2, ue = (np.ascontiguousarray(a, dtype=float) for a in (p1, p2, ue))
+    q1, q2 = np.empty(ue.shape), np.empty(ue.shape)
+    _lands(p1.ravel(), p2.ravel(), ue.ravel(), float(ps), float(k), q1.ravel(), q2.ravel())
     return q1, q2
+
+
+@nb.njit(cache=True)
+def _lands(p1, p2, ue, ps, k, q1, q2):  # pragma: no cover - compiled
+    """:func:`lands` sample by sample, with NumPy's operations in its order (``np.maximum`` keeps NaN and −0)."""
+    mk = -k
+    for i in range(ue.shape[0]):
+        u = ue[i]
+        a = ps - p1[i] if u >= 0.0 else p1[i]
+        b = p2[i] if u >= 0.0 else ps - p2[i]
+        a = a if (a >= 0.0 or a != a) else 0.0
+        b = b if (b >= 0.0 or b != b) else 0.0
+        q1[i] = k * u * np.sqrt(a)
+        q2[i] = mk * u * np.sqrt(b)
 
 
 def equation_residuals(run: Run, plant: EhaParams, *, command_delay: int = 0) -> EquationResiduals:
