@@ -10,6 +10,7 @@ The calibration methods themselves are described in :mod:`fdtde.calibration.resu
 from __future__ import annotations
 
 import json
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -37,6 +38,7 @@ from fdtde.diagnosis.bank_scan import BankThreshold, threshold_from
 from fdtde.diagnosis.settings import DiagnosisSettings
 
 if TYPE_CHECKING:  # pragma: no cover
+    from fdtde.calibration.healthy import HealthyLog
     from fdtde.model.params import EhaParams
 
 
@@ -216,7 +218,6 @@ def calibrate_runs(
         alarm with ``held_out_alarms="refuse"``.
     """
     from fdtde._util.files import sha256_of
-    from fdtde.detect.factory import make_detector
     from fdtde.calibration.healthy import HealthyLog
     from fdtde.estimation.residual import model_of, resolve_estimator
     from fdtde.io.reader import open_log
@@ -261,6 +262,40 @@ def calibrate_runs(
         records.append(
             HealthyLog(log, model, resolve_estimator(estimator, log, model, explicit=chosen is not None), path=path)
         )
+    # the inputs' hashes (provenance) on a thread beside the fits: hashlib releases the GIL
+    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="fdtde-sha256")
+    try:
+        hashes = [pool.submit(sha256_of, r.path) if r.path else None for r in records]
+        return _calibrate_records(
+            records,
+            hashes,
+            settings=settings,
+            detector=detector,
+            validate=validate,
+            group_by=group_by,
+            held_out_alarms=held_out_alarms,
+            min_model_fit=min_model_fit,
+            diagnosis=diagnosis,
+        )
+    finally:
+        pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _calibrate_records(
+    records: list[HealthyLog],
+    hashes: list[Future | None],
+    *,
+    settings: CalibrationSettings | None,
+    detector: str | Detector,
+    validate: bool,
+    group_by: str | Sequence[str],
+    held_out_alarms: str,
+    min_model_fit: float | None,
+    diagnosis: DiagnosisSettings | None,
+) -> Calibration:
+    """:func:`calibrate_runs` on its opened records (``hashes``: each input's SHA-256, being computed)."""
+    from fdtde.detect.factory import make_detector
+
     s = settings or CalibrationSettings()
     fit = check_model_fit(records, min_r2=min_model_fit, settle_s=s.settle_s)
     if held_out_alarms not in ("mark", "refuse"):
@@ -286,7 +321,7 @@ def calibrate_runs(
     cal.inputs = [
         {
             "path": r.path,
-            "sha256": sha256_of(r.path) if r.path else None,
+            "sha256": h.result() if h is not None else None,
             "samples": r.samples,
             "duration_s": float(r.t_last - r.t_first) if r.t_last is not None and r.t_first is not None else 0.0,
             "scenario": r.log.metadata.get("scenario"),
@@ -294,7 +329,7 @@ def calibrate_runs(
             "profile": (r.log.metadata.get("reference") or {}).get("type"),
             "healthy_in_metadata": (None if r.log.metadata.get("healthy") is None else bool(r.log.metadata["healthy"])),
         }
-        for r in records
+        for r, h in zip(records, hashes)
     ]
     cal.model_fit = fit
     cal.validation = validation
