@@ -230,6 +230,14 @@ def test_a_spill_is_read_back_bit_for_bit_and_gives_up_past_its_budget(healthy_l
         np.testing.assert_array_equal(a, b)
         assert a.dtype == b.dtype
     assert rec.passes == 1
+    # the samples come back from the spill too (the bank's stretches), as the file gives them
+    back, log = list(rec.raw()), list(open_log(paths[0], samples=500))
+    assert not rec.raw().streamed and len(back) == len(log)
+    for a, b in zip(back, log):
+        np.testing.assert_array_equal(a.time, b.time)
+        assert a.signals.keys() == b.signals.keys() and a.metadata == b.metadata and a.start_ns == b.start_ns
+        for k in a.signals:
+            np.testing.assert_array_equal(a.signals[k], b.signals[k])
     # a budget smaller than the log: the spill gives up mid-pass, and each pass computes again
     monkeypatch.setattr(spill, "SPILL_BYTES", 50_000)
     small = _healthy_log(paths[0])

@@ -130,6 +130,19 @@ class Spill:
         return True
 
     def __iter__(self) -> Iterator[tuple[dict[str, np.ndarray], Any]]:
+        return self.read()
+
+    def read(self, prefix: str | None = None) -> Iterator[tuple[dict[str, np.ndarray], Any]]:
+        """Every chunk's arrays and object, in order (only the arrays whose name starts with ``prefix``).
+
+        Parameters
+        ----------
+        prefix : str, optional
+
+        Yields
+        ------
+        tuple of (dict of str to ndarray, object)
+        """
         if not self.ok or self._file is None:
             return
         f = self._file
@@ -137,6 +150,8 @@ class Spill:
         for rest, meta in self._entries:
             arrays = {}
             for name, dtype, shape, offset in meta:
+                if prefix is not None and not name.startswith(prefix):
+                    continue
                 f.seek(offset)
                 count = int(np.prod(shape, dtype=np.int64))
                 a = np.fromfile(f, dtype=np.dtype(dtype), count=count)

@@ -22,6 +22,7 @@ from fdtde.detect.conditions import ConditionedResidual, ConditionState
 from fdtde.detect import records
 
 if TYPE_CHECKING:  # pragma: no cover
+    from fdtde.io.run import Run
     from fdtde.estimation.lumped_tde import ResidualEstimator
     from fdtde.estimation.residual import Residual
     from fdtde.io.chunks import LogChunks
@@ -64,17 +65,24 @@ class HealthyLog:
         """
         from dataclasses import replace
 
-        if self._raw is None:
-            return self.log
-        kept = self._raw
-        return replace(self.log, streamed=False, _chunks=lambda: iter(kept), _between=None)
+        if self._raw is not None:
+            kept = self._raw
+            return replace(self.log, streamed=False, _chunks=lambda: iter(kept), _between=None)
+        if self._spill is not None:  # the samples spilled beside the residual: not decoded again
+            spill = self._spill
+
+            def chunks() -> Iterator[Run]:
+                return (_unpack_raw(a, r) for a, r in spill.read("raw."))
+
+            return replace(self.log, streamed=False, _chunks=chunks, _between=None)
+        return self.log
 
     def __iter__(self) -> Iterator["Residual"]:
         if self._kept is not None:
             yield from self._kept
             return
         if self._spill is not None:
-            for arrays, rest in self._spill:
+            for arrays, rest in self._spill.read("res."):
                 yield _unpack(arrays, rest)
             return
         from fdtde.estimation.residual import ResidualStream
@@ -96,14 +104,14 @@ class HealthyLog:
                 n += res.time.size
                 if kept is not None and n > records.KEEP_SAMPLES:  # too long to keep: spill it instead
                     spill = Spill()
-                    for r in kept:
-                        spill.add(*_pack(r))
+                    for r, c in zip(kept, raw):
+                        spill.add(*_pack(r, c))
                     kept, raw = None, []
                 if kept is not None:
                     kept.append(res)
                     raw.append(chunk)
                 elif spill is not None and spill.ok:
-                    spill.add(*_pack(res))
+                    spill.add(*_pack(res, chunk))
                 yield res
             done = True
         finally:
@@ -115,22 +123,32 @@ class HealthyLog:
         self._spill = spill if spill is not None and spill.ok else None
 
 
-def _pack(res: ConditionedResidual) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    """A chunk's arrays (``cond``'s as ``cond.<name>``), and the rest of its fields (settings, None)."""
-    arrays: dict[str, np.ndarray] = {}
+def _pack(res: ConditionedResidual, chunk: Any) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """A chunk's residual arrays (``res.<field>``, ``res.cond.<name>``) and samples (``raw.time``,
+    ``raw.<signal>``), and the rest of both (settings, metadata, None)."""
+    arrays: dict[str, np.ndarray] = {"raw.time": chunk.time}
+    arrays.update({f"raw.{k}": v for k, v in chunk.signals.items()})
     rest: dict[str, Any] = {}
     for f in fields(res):
         v = getattr(res, f.name)
         if isinstance(v, np.ndarray):
-            arrays[f.name] = v
+            arrays[f"res.{f.name}"] = v
         elif f.name == "cond":
-            arrays.update({f"cond.{k}": c for k, c in v.items()})
+            arrays.update({f"res.cond.{k}": c for k, c in v.items()})
         else:
             rest[f.name] = v
-    return arrays, rest
+    raw = {f.name: getattr(chunk, f.name) for f in fields(chunk) if f.name not in ("time", "signals")}
+    return arrays, {"res": rest, "raw": raw}
 
 
 def _unpack(arrays: dict[str, np.ndarray], rest: dict[str, Any]) -> ConditionedResidual:
-    cond = {k[5:]: v for k, v in arrays.items() if k.startswith("cond.")}
-    own: dict[str, Any] = {k: v for k, v in arrays.items() if not k.startswith("cond.")}
-    return ConditionedResidual(**own, **rest, cond=cond)
+    cond = {k[9:]: v for k, v in arrays.items() if k.startswith("res.cond.")}
+    own: dict[str, Any] = {k[4:]: v for k, v in arrays.items() if not k.startswith("res.cond.")}
+    return ConditionedResidual(**own, **rest["res"], cond=cond)
+
+
+def _unpack_raw(arrays: dict[str, np.ndarray], rest: dict[str, Any]) -> Run:
+    from fdtde.io.run import Run
+
+    signals = {k[4:]: v for k, v in arrays.items() if k != "raw.time"}
+    return Run(time=arrays["raw.time"], signals=signals, **rest["raw"])
