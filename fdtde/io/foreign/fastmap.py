@@ -80,7 +80,7 @@ def _records(raw: bytes, path) -> tuple[np.ndarray, np.ndarray, dict, dict]:
     return np.concatenate(msg), allbuf, schemas, channels
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def fields_at(buf: np.ndarray, offs: np.ndarray, ats: np.ndarray, widths: np.ndarray) -> np.ndarray:
     """Little-endian unsigned integers of every record, several fields in one pass (compiled).
 

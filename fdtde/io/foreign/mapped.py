@@ -292,8 +292,13 @@ def _files(files: list, smap: SignalMap, path: Path) -> Iterator[Series]:
     """The pieces of MCAP files one after the other, then a check that every signal got a sample."""
     counts = dict.fromkeys(smap.signals, 0)
     channels: dict = {}
+    from functools import partial
+
+    from fdtde.io.mcap.streamed import read_ahead
+
     for f, index in files:
-        for piece in _pieces(f, index, smap, channels):
+        # a group read, inflated and gathered on a thread while the one before is resampled and used
+        for piece in read_ahead(partial(_pieces, f, index, smap, channels)):
             for k, (t, _) in piece.items():
                 counts[k] += t.size
             yield piece

@@ -228,7 +228,7 @@ def streamed_log(path: Path | Remote, index: _Index, samples: int, report: Any, 
     first = index.chunks[0][2]  # the first chunk's message_start_time
     span = (max(c[3] for c in index.chunks) - first) / 1e9
     log = LogChunks(path=path, metadata=meta, start_ns=first, report=report, streamed=True, span_s=span)
-    log._chunks = lambda: _read_ahead(lambda: _groups(path, index, samples, meta, first, extra))
+    log._chunks = lambda: read_ahead(lambda: _groups(path, index, samples, meta, first, extra))
 
     def between(t0: float, t1: float) -> Iterator[Run]:
         lo, hi = first + int(t0 * 1e9) - 1, first + int(t1 * 1e9) + 1
@@ -247,8 +247,22 @@ def streamed_log(path: Path | Remote, index: _Index, samples: int, report: Any, 
     return log
 
 
-def _read_ahead(make: Callable[[], Iterator[Run]]) -> Iterator[Run]:
-    """Iterate ``make()`` on a background thread, :data:`READ_AHEAD` items ahead."""
+def read_ahead(make: Callable[[], Iterator[Any]]) -> Iterator[Any]:
+    """Iterate ``make()`` on a background thread, :data:`READ_AHEAD` items ahead.
+
+    What the thread does without the GIL (reading, zstd, CRC, compiled ``nogil`` kernels) overlaps
+    what the consumer does with the items; its exceptions are raised in the consumer.
+
+    Parameters
+    ----------
+    make : callable
+        Returns the iterator to run ahead (called on the thread).
+
+    Yields
+    ------
+    object
+        ``make()``'s items, in order.
+    """
     q: queue.Queue = queue.Queue(READ_AHEAD)
     done = object()
     stop = threading.Event()
