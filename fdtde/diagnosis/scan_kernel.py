@@ -8,7 +8,7 @@ the same floating-point operations in the same order, so its scores are bit for 
 NumPy formulation (tests/test_scan_kernel.py keeps it as the reference). Its only state is a ring
 of ``window`` cumulative sums: a stretch of a million samples needs no temporaries of its length,
 where the NumPy passes held ~10 arrays of ``(T, 4)`` float64 and took ~1 µs a sample for the seven
-hypotheses against ~0.25 µs here (memory-bound: each hypothesis reads the stretch's ``y``, weights and masks).
+hypotheses against 0.14-0.25 µs here (memory-bound: each hypothesis reads the stretch's ``y``, weights and masks).
 
 The one order that is NumPy's own is the sum over the four equations: ``np.einsum("te,te->t", a, w)``
 adds ``(a0·w0 + a2·w2) + (a1·w1 + a3·w3)`` (two SIMD lanes); the kernel adds in that order.
