@@ -54,12 +54,12 @@ def run_demo(
     t0 = _time.perf_counter()
     p = load_preset(preset)
     from fdtde._util.jitcache import cache_is_cold
-    from fdtde.sim.loop import closed_loop
+    from fdtde.sim.loop import closed_loop_serial  # a batch this small runs in one thread
 
-    cold = cache_is_cold(closed_loop)
+    cold = cache_is_cold(closed_loop_serial)
     say(
         f"simulating {len(RUNS)} closed-loop runs of 30 s (preset {p.name}, FTC)"
-        + (": the first run after install compiles the simulator first (about 20 s)" if cold else "")
+        + (": the first run after install compiles the simulator first (about 10 s)" if cold else "")
     )
     scen = [make_scenario(s, ct0=ct) for _, s, ct, _ in RUNS]
     batch = simulate(p, scen, seeds=[seed for *_, seed in RUNS])

@@ -107,6 +107,10 @@ class SimBatch:
         return Run(time=time, signals=sig, metadata=dict(self.metadata[i]))
 
 
+#: run-samples from which a batch is spread over Numba's threads by default (fewer: this thread)
+PARALLEL_SAMPLES = 1_000_000
+
+
 def simulate(
     preset: Preset,
     scenarios: Scenario | Sequence[Scenario],
@@ -119,7 +123,7 @@ def simulate(
     plant_params: np.ndarray | None = None,
     model_params: np.ndarray | None = None,
     load_steps: np.ndarray | None = None,
-    threads: bool = True,
+    threads: bool | None = None,
     reference: np.ndarray | None = None,
     pressure_rate: np.ndarray | None = None,
     days: Sequence[int] | int = 0,
@@ -149,9 +153,11 @@ def simulate(
         Packed parameters the controller and estimator assume, per run; default ``model``'s.
     load_steps : ndarray, shape (n, 2), optional
         ``[t_step, ΔF_ext]`` per run: a step of the external load; default none.
-    threads : bool
-        Spread runs over Numba's threads (default); False runs them in this thread
-        (worker processes of a sweep, which parallelize over chunks instead).
+    threads : bool, optional
+        Spread runs over Numba's threads; False runs them in this thread (worker processes of a
+        sweep, which parallelize over chunks instead). Default: threads for a batch of at least
+        :data:`PARALLEL_SAMPLES` run-samples, this thread below (the threaded kernel takes ~18 s to
+        compile on a first run, the serial one ~8 s, and a few runs gain nothing from threads).
     reference : ndarray, shape (T, 4), optional
         ``[y_d, ẏ_d, ÿ_d, ⃛y_d]`` at the samples, replacing the scenario's sine (replay twin).
     pressure_rate : ndarray, shape (n, T), optional
@@ -210,7 +216,7 @@ class ClosedLoop:
         plant_params: np.ndarray | None = None,
         model_params: np.ndarray | None = None,
         load_steps: np.ndarray | None = None,
-        threads: bool = True,
+        threads: bool | None = None,
         reference: np.ndarray | None = None,
         pressure_rate: np.ndarray | None = None,
         days: Sequence[int] | int = 0,
@@ -258,6 +264,8 @@ class ClosedLoop:
         if preset.bench is not None and pressure_rate is not None:
             raise UsageError("an extra pressure rate (replay twin) needs the model plant, not a bench preset")
         self.preset, self.model, self.scen, self.seeds, self.days = preset, model, scen, seeds, days
+        if threads is None:  # a few runs in this thread: the serial kernel compiles in half the time
+            threads = n > 1 and n * T >= PARALLEL_SAMPLES
         self.controller, self.estimator, self.substeps, self.threads = controller, estimator, int(substeps), threads
         self.tau, self.samples, self.k = tau, T, 0
         self._reference, self._pressure_rate = reference, pressure_rate

@@ -185,7 +185,7 @@ def fit_detectors(cfg: SweepConfig, preset: dict, controller: str) -> dict[str, 
     spec = dict(
         _base_spec(cfg, preset, controller), kind="healthy-fit", alpha=0.0, ct0=0.0, first=0, count=cfg.fit_runs
     )
-    _, residuals = simulate_chunk(spec, threads=True)
+    _, residuals = simulate_chunk(spec, threads=None)  # threads only for a large fit batch
     out = {}
     for name in cfg.detectors:
         det = make_detector(name)

@@ -56,15 +56,15 @@ def spec_key(spec: dict[str, Any]) -> str:
     return hashlib.sha1(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:20]
 
 
-def simulate_chunk(spec: dict[str, Any], *, threads: bool = False):
+def simulate_chunk(spec: dict[str, Any], *, threads: bool | None = False):
     """Simulate the runs of ``spec``.
 
     Parameters
     ----------
     spec : dict
         A chunk specification.
-    threads : bool
-        Spread runs over Numba threads.
+    threads : bool or None
+        Spread runs over Numba threads (None: as :func:`fdtde.sim.simulate.simulate` decides).
 
     Returns
     -------
