@@ -24,6 +24,34 @@ E = 4
 
 
 @nb.njit(cache=True)
+def _column(cols: tuple, e: int, t: int) -> float:  # pragma: no cover - compiled
+    """Sample ``t`` of equation ``e``'s column (a tuple indexed by a literal branch: no dynamic tuple index)."""
+    if e == 0:
+        return cols[0][t]
+    if e == 1:
+        return cols[1][t]
+    if e == 2:
+        return cols[2][t]
+    return cols[3][t]
+
+
+@nb.njit(cache=True)
+def _push(cum: np.ndarray, old: np.ndarray, ws: np.ndarray, i: int, x: float, full: bool) -> None:  # pragma: no cover
+    """Add ``x`` to running sum ``i``; its window sum is that minus the sum ``window`` samples ago (kept in ``old``)."""
+    c = cum[i] + x
+    cum[i] = c
+    ws[i] = c - old[i] if full else c
+    old[i] = c
+
+
+@nb.njit(cache=True)
+def _over_equations(active: np.ndarray, t: int, ws: np.ndarray, q: int) -> float:  # pragma: no cover - compiled
+    """Product ``q``'s window sum over the counted equations, in ``np.einsum``'s order ``(0 + 2) + (1 + 3)``."""
+    o = q * E
+    return (active[t, 0] * ws[o] + active[t, 2] * ws[o + 2]) + (active[t, 1] * ws[o + 1] + active[t, 3] * ws[o + 3])
+
+
+@nb.njit(cache=True)
 def any_weighted(cols: tuple, weight: np.ndarray) -> bool:  # pragma: no cover - compiled
     """``np.any(s·W)`` over the four equations' columns (NaN counts, as in NumPy).
 
@@ -86,8 +114,6 @@ def score_into(
     cum = np.zeros(nq * E)  # the running sums, product-major: cum[q * E + e]
     ring = np.empty((window, nq * E))  # the running sums of the last ``window`` samples
     ws = np.empty(nq * E)  # the window sums at this sample
-    f0, f1, f2, f3 = first
-    g0, g1, g2, g3 = second
     for t in range(T):
         old = ring[t % window]
         full = t >= window
@@ -95,48 +121,22 @@ def score_into(
             j = judged[t, e]
             w = weight[t, e]
             ye = y[t, e] * j
-            if e == 0:
-                s1 = f0[t] * w * j
-            elif e == 1:
-                s1 = f1[t] * w * j
-            elif e == 2:
-                s1 = f2[t] * w * j
-            else:
-                s1 = f3[t] * w * j
-            c = cum[e] + s1 * s1
-            cum[e] = c
-            ws[e] = c - old[e] if full else c
-            old[e] = c
-            c = cum[E + e] + s1 * ye
-            cum[E + e] = c
-            ws[E + e] = c - old[E + e] if full else c
-            old[E + e] = c
+            s1 = _column(first, e, t) * w * j
+            _push(cum, old, ws, e, s1 * s1, full)
+            _push(cum, old, ws, E + e, s1 * ye, full)
             if two:
-                if e == 0:
-                    s2 = g0[t] * w * j
-                elif e == 1:
-                    s2 = g1[t] * w * j
-                elif e == 2:
-                    s2 = g2[t] * w * j
-                else:
-                    s2 = g3[t] * w * j
-                for q, x in ((2, s1 * s2), (3, s2 * s2), (4, s2 * ye)):
-                    i = q * E + e
-                    c = cum[i] + x
-                    cum[i] = c
-                    ws[i] = c - old[i] if full else c
-                    old[i] = c
-        a0, a1, a2, a3 = active[t, 0], active[t, 1], active[t, 2], active[t, 3]
-        G = (a0 * ws[0] + a2 * ws[2]) + (a1 * ws[1] + a3 * ws[3])
-        b = (a0 * ws[4] + a2 * ws[6]) + (a1 * ws[5] + a3 * ws[7])
+                s2 = _column(second, e, t) * w * j
+                _push(cum, old, ws, 2 * E + e, s1 * s2, full)
+                _push(cum, old, ws, 3 * E + e, s2 * s2, full)
+                _push(cum, old, ws, 4 * E + e, s2 * ye, full)
+        G, b = _over_equations(active, t, ws, 0), _over_equations(active, t, ws, 1)
         seen = G > 0
         theta0 = b / G if seen else 0.0
         glr = theta0 * b
         k = 1.0
         if two:
-            G12 = (a0 * ws[8] + a2 * ws[10]) + (a1 * ws[9] + a3 * ws[11])
-            G22 = (a0 * ws[12] + a2 * ws[14]) + (a1 * ws[13] + a3 * ws[15])
-            b2 = (a0 * ws[16] + a2 * ws[18]) + (a1 * ws[17] + a3 * ws[19])
+            G12, G22 = _over_equations(active, t, ws, 2), _over_equations(active, t, ws, 3)
+            b2 = _over_equations(active, t, ws, 4)
             gg = G * G22
             det = gg - G12 * G12
             floor = 1e-300 if gg <= 1e-300 else gg  # np.maximum(gg, 1e-300), NaN kept

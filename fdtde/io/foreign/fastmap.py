@@ -48,6 +48,10 @@ MAX_LAYOUTS = 8
 MIN_LAYOUT_MESSAGES = 256
 
 
+#: offset of a message record's log and publish time (uint64 ns) from the record's start
+STAMP_AT = {"log_time": 15, "publish_time": 23}
+
+
 def _records(raw: bytes, path) -> tuple[np.ndarray, np.ndarray, dict, dict]:
     """All message records (offsets into one buffer), that buffer, schemas and channels."""
     top = np.frombuffer(raw, dtype=np.uint8)[len(MAGIC) :]
@@ -382,9 +386,8 @@ def _extract(msgs: list, parts: list, text: str) -> list:
 
 
 def _times(buf, sel, smap: SignalMap, stamp_of=None):
-    if smap.time.source in ("log_time", "publish_time"):
-        at = 15 if smap.time.source == "log_time" else 23
-        return u64_at(buf, sel, at).astype(np.int64) * 1e-9
+    if smap.time.source in STAMP_AT:
+        return u64_at(buf, sel, STAMP_AT[smap.time.source]).astype(np.int64) * 1e-9
     return stamp_of() if stamp_of is not None else None
 
 
@@ -404,7 +407,7 @@ def _topic_reader(buf, sel, lens, enc, schema, smap):
             try:
                 return np.array([as_seconds(get_path(m, tpath, smap.time.source)) for m in msgs])
             except (FieldError, TypeError):
-                return u64_at(buf, sel, 15).astype(np.int64) * 1e-9
+                return u64_at(buf, sel, STAMP_AT["log_time"]).astype(np.int64) * 1e-9
 
         def read(field):
             parts = parse_field_path(field) if field else []
@@ -485,8 +488,8 @@ def _fixed_cdr(buf, sel, size, decode, smap):
             parts = parse_field_path(field) if field else []
             cols.append((offset(lambda m, p=parts, f=field: float(get_path(m, p, f or "")), "<f8", 8), 8, "<f8"))
         stamp = "record"
-        if smap.time.source in ("log_time", "publish_time"):
-            cols.append((15 if smap.time.source == "log_time" else 23, 8, "<i8"))
+        if smap.time.source in STAMP_AT:
+            cols.append((STAMP_AT[smap.time.source], 8, "<i8"))
         else:
             parts = parse_field_path(smap.time.source)
             try:
@@ -494,7 +497,7 @@ def _fixed_cdr(buf, sel, size, decode, smap):
                 cols.append((offset(lambda m: get_path(m, parts + ["nanosec"], smap.time.source), "<u4", 4), 4, "<u4"))
                 stamp = "header"
             except FieldError:
-                cols.append((15, 8, "<i8"))  # no header stamp: the log time
+                cols.append((STAMP_AT["log_time"], 8, "<i8"))  # no header stamp: the log time
         raw = fields_at(buf, sel, np.array([c[0] for c in cols], np.int64), np.array([c[1] for c in cols], np.int64))
         vals = [raw[j].astype(f"<u{w}").view(dt) for j, (_, w, dt) in enumerate(cols)]
         if stamp == "header":
