@@ -187,7 +187,7 @@ def test_bad_samples(case, tmp_path):
 
 
 def test_samples_and_extras_in_chunks_of_their_own_and_a_cut_between_them_salvaged(tmp_path):
-    from fdtde.io.mcap.streamed import mcap_index
+    from fdtde.io.mcap.index import mcap_index
 
     run = _synthetic(T=3000)
     run.signals["delta_hat"] = np.arange(3000.0)

@@ -20,7 +20,7 @@ pytest.importorskip("s3fs", reason="S3 tests need s3fs and moto (pip install '.[
 pytest.importorskip("moto.server", reason="S3 tests need moto with flask (pip install '.[test]')")
 
 from fdtde._util.location import Remote, as_path, is_url  # noqa: E402
-from fdtde.io.mcap.streamed import _index_records, summary_index  # noqa: E402
+from fdtde.io.mcap.index import _index_records, summary_index  # noqa: E402
 from fdtde.io.reader import open_log  # noqa: E402
 from s3server import s3_server  # noqa: E402
 

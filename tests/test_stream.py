@@ -188,7 +188,7 @@ def test_a_corrupt_chunk_far_into_a_streamed_log_is_named_by_its_file_offset(ben
     _, leak = bench_runs
     path = tmp_path / "leak.mcap"
     write_run(leak, path)
-    from fdtde.io.mcap.streamed import mcap_index
+    from fdtde.io.mcap.index import mcap_index
 
     chunks = mcap_index(path).chunks
     pos, length = chunks[int(len(chunks) * 0.7)][:2]  # a chunk 70 % into the file

@@ -58,7 +58,7 @@ from fdtde.diagnosis.bank_scan import BankThreshold
 from fdtde.diagnosis.settings import DiagnosisSettings
 
 if TYPE_CHECKING:  # pragma: no cover
-    from collections.abc import Callable
+    from collections.abc import Callable, Iterator
     import numpy as np
 
 METHODS = ("max-margin", "quantile", "pot")
@@ -444,6 +444,7 @@ class Calibration:
         -------
         Detection
         """
+        from fdtde._util.ahead import ahead
         from fdtde.detect.stream import DetectionStream
         from fdtde.estimation.residual import ResidualStream
         from fdtde.io.chunks import chunks_of
@@ -470,8 +471,14 @@ class Calibration:
             fit.push(run)
         else:
             rs = ResidualStream(self.preset, self.estimator, path=path)
-            for chunk in chunks_of(run) if isinstance(run, Run) else run:
-                res = rs.push(chunk)
+            chunks = chunks_of(run) if isinstance(run, Run) else run
+
+            def residuals() -> Iterator[tuple[Run, Residual]]:
+                for chunk in chunks:
+                    yield chunk, rs.push(chunk)
+
+            # the next chunk's residual (a compiled nogil pass) on a thread while this one is scored
+            for chunk, res in ahead(residuals, name="fdtde-residual"):
                 cols = stream.push(res)
                 fit.push(res)
                 if on_chunk is not None:

@@ -14,7 +14,8 @@ from typing import Any
 from fdtde._util.errors import FdtdeError, InputError
 from fdtde._util.location import Remote, as_path, local_copy
 from fdtde.io.chunks import CHUNK_SAMPLES, LogChunks
-from fdtde.io.mcap.streamed import mcap_index, streamed_log
+from fdtde.io.mcap.index import mcap_index
+from fdtde.io.mcap.streamed import streamed_log
 from fdtde.io.foreign.mapped import open_mapped
 from fdtde.io.mcap.reader import check_memory, read_run
 from fdtde.io.report import LoadReport

@@ -23,7 +23,7 @@ import numpy as np
 
 from fdtde._util.errors import InputError
 from fdtde.io.chunks import CHUNK_SAMPLES, LogChunks
-from fdtde.io.mcap.streamed import mcap_index
+from fdtde.io.mcap.index import mcap_index
 from fdtde.io.report import LoadReport
 from fdtde.io.foreign.resample import Aligner, plausibility
 from fdtde.io.run import Run

@@ -1,8 +1,7 @@
 """fdtde's MCAP logs read chunk by chunk from the file: bounded memory for logs of any length.
 
-:func:`mcap_index` walks the file's top level reading only the record headers (and the schema,
-channel and metadata records); :func:`streamed_log` then decodes groups of chunks on demand, ahead
-of the caller on a thread, with the whole-file reader's kernels
+:func:`fdtde.io.mcap.index.mcap_index` says where the file's chunks are; :func:`streamed_log` then
+decodes groups of chunks on demand, ahead of the caller on a thread, with the whole-file reader's kernels
 (:func:`fdtde.io.mcap.reader.topic_columns`): a streamed log and a whole read give the same arrays
 (tests/test_stream.py). What it does not handle (unchunked messages, another compression, a file
 cut short) is left to the whole-file reader, which words what is wrong.
@@ -10,192 +9,42 @@ cut short) is left to the whole-file reader, which words what is wrong.
 
 from __future__ import annotations
 
-import queue
+import io
 import struct
-import threading
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from fdtde._util.ahead import ahead
 from fdtde._util.errors import InputError
 from fdtde.io.chunks import LogChunks
 from fdtde._util.location import Remote, read_range
 from fdtde.io.mcap.format import (
-    MAGIC,
-    RECORD_HEAD,
-    Cut,
     Fallback,
-    Op,
-    buffer_reader,
     inflate,
-    parse_channel,
-    parse_schema,
-    read_str,
-    read_string_map,
-    top_records,
 )
-from fdtde.io.mcap.logformat import EXTRA_TOPIC, METADATA_NAME, SAMPLE_FIELDS, SAMPLES_TOPIC
+from fdtde.io.mcap.logformat import EXTRA_TOPIC, SAMPLE_FIELDS, SAMPLES_TOPIC
+from fdtde.io.mcap.index import LogIndex
 from fdtde.io.mcap.reader import gather_serial, topic_columns
 from fdtde.io.run import CORE_SIGNALS, Run
 
-#: bytes of a chunk record's header read to learn its times: opcode, length, start and end times
-CHUNK_HEAD = RECORD_HEAD + 16
 #: groups of chunks decoded ahead of the caller
 READ_AHEAD = 2
 
 
-@dataclass
-class _Index:
-    chunks: list[tuple[int, int, int, int]]  # offset, record length, first and last log time [ns] per chunk
-    metadata: dict[str, str]
-    schemas: dict
-    channels: dict
-    per_chunk: int = 1  # samples in the first chunk (sizes the groups)
-    #: per chunk, the channel ids its message indexes name (empty: not known, read it)
-    chunk_channels: list[frozenset[int]] = field(default_factory=list)
-
-
-def mcap_index(path: Path | Remote) -> _Index | None:
-    """The top-level records of an MCAP file, or None when the fast reader does not handle it (or they do not parse).
-
-    A local file's top level is walked record by record (its headers only); an object in a store is
-    indexed from the file's summary (its chunk, schema, channel and metadata indexes: two or three
-    range requests), and walked like a local file only when it has no summary.
-    """
-    try:
-        if isinstance(path, Remote):
-            index = summary_index(path)
-            if index is not None:
-                return index
-        return _index_records(path)
-    except (struct.error, UnicodeDecodeError, ValueError, IndexError):
-        return None  # load_log's reader words what is wrong
-
-
-def _learn(op: int, body: memoryview, schemas: dict, channels: dict) -> None:
-    """Keep a schema or channel record's fields (by id)."""
-    if op == Op.SCHEMA:
-        sid, name, enc, data = parse_schema(body, 0)
-        schemas[sid] = (name, enc, data)
-    else:
-        cid, sid, topic, enc = parse_channel(body, 0)
-        channels[cid] = (sid, topic, enc)
-
-
-#: the footer record and the closing magic [bytes]
-FOOTER_BYTES = RECORD_HEAD + 20 + len(MAGIC)
-
-
-def summary_index(path: Path | Remote) -> _Index | None:
-    """The index of an MCAP file from its summary section, or None when it has none (or lacks chunk indexes).
-
-    Reads the footer, then the summary in one request, then each metadata record it indexes: what
-    a reader of an object in a store needs instead of walking the file's top level (one request a
-    record). For a file fdtde wrote it equals the walked index (tests/test_remote.py).
-
-    Parameters
-    ----------
-    path : Path or Remote
-
-    Returns
-    -------
-    _Index or None
-    """
-    size = path.stat().st_size
-    if size < 2 * len(MAGIC) + FOOTER_BYTES:
-        return None
-    tail = read_range(path, size - FOOTER_BYTES, size)
-    if tail[-len(MAGIC) :] != MAGIC or tail[0] != Op.FOOTER:
-        return None
-    (summary_start,) = struct.unpack_from("<Q", tail, RECORD_HEAD)
-    if not len(MAGIC) <= summary_start < size - FOOTER_BYTES:
-        return None
-    buf = memoryview(read_range(path, summary_start, size - len(MAGIC)))
-    chunks: list[tuple[int, int, int, int, frozenset[int]]] = []
-    schemas: dict[int, Any] = {}
-    channels: dict[int, Any] = {}
-    metadata: dict[str, str] = {}
-    try:
-        for rec in top_records(buffer_reader(buf), len(buf), start=0, stop_at=(Op.FOOTER,)):
-            body = buf[rec.body : rec.end]
-            if rec.op == Op.CHUNK_INDEX:
-                t0, t1, offset, length, nmap = struct.unpack_from("<QQQQI", body, 0)
-                ids = frozenset(int(c) for (c,) in struct.iter_unpack("<H8x", body[36 : 36 + nmap]))
-                chunks.append((int(offset), int(length), int(t0), int(t1), ids))
-            elif rec.op in (Op.SCHEMA, Op.CHANNEL):
-                _learn(rec.op, body, schemas, channels)
-            elif rec.op == Op.METADATA_INDEX:
-                offset, length = struct.unpack_from("<QQ", body, 0)
-                name, _ = read_str(body, 16)
-                if name == METADATA_NAME:
-                    md = memoryview(read_range(path, int(offset), int(offset) + int(length)))
-                    _, q = read_str(md, RECORD_HEAD)
-                    metadata, _ = read_string_map(md, q)
-    except Cut:
-        return None
-    if not chunks:
-        return None
-    chunks.sort()
-    return _Index([c[:4] for c in chunks], metadata, schemas, channels, chunk_channels=[c[4] for c in chunks])
-
-
-def _index_records(path: Path | Remote) -> _Index | None:
-    size = path.stat().st_size
-    chunks: list[tuple[int, int, int, int]] = []
-    chunk_channels: list[set[int]] = []
-    schemas: dict[int, Any] = {}
-    channels: dict[int, Any] = {}
-    metadata: dict[str, str] = {}
-    with path.open("rb") as fh:
-        if fh.read(len(MAGIC)) != MAGIC:
-            return None  # load_log says what is wrong with it
-
-        def read(pos: int, n: int) -> bytes:
-            fh.seek(pos)
-            return fh.read(max(n, CHUNK_HEAD))  # a chunk's header holds its first and last times
-
-        try:
-            for rec in top_records(read, size):
-                if rec.op == Op.CHUNK:
-                    head = read(rec.pos, CHUNK_HEAD)
-                    if len(head) < CHUNK_HEAD:
-                        return None
-                    t0, t1 = struct.unpack_from("<QQ", head, RECORD_HEAD)
-                    chunks.append((rec.pos, RECORD_HEAD + rec.length, int(t0), int(t1)))
-                    chunk_channels.append(set())
-                elif rec.op == Op.MESSAGE_INDEX and chunks:  # follows its chunk: the channel it indexes
-                    (cid,) = struct.unpack_from("<H", read(rec.pos, RECORD_HEAD + 2), RECORD_HEAD)
-                    chunk_channels[-1].add(int(cid))
-                elif rec.op in (Op.SCHEMA, Op.CHANNEL, Op.METADATA):
-                    fh.seek(rec.body)
-                    body = memoryview(fh.read(rec.length))
-                    if rec.op in (Op.SCHEMA, Op.CHANNEL):
-                        _learn(rec.op, body, schemas, channels)
-                    else:
-                        name, q = read_str(body, 0)
-                        if name == METADATA_NAME:
-                            metadata, _ = read_string_map(body, q)
-                elif rec.op == Op.MESSAGE:
-                    return None  # unchunked messages: the reference reader
-                elif rec.op in (Op.DATA_END, Op.FOOTER):
-                    kinds = [frozenset(c) for c in chunk_channels]
-                    return _Index(chunks, metadata, schemas, channels, chunk_channels=kinds) if chunks else None
-        except Cut:
-            return None  # cut off: load_log refuses it (or salvages)
-    return None
-
-
-def streamed_log(path: Path | Remote, index: _Index, samples: int, report: Any, extra: bool = True) -> LogChunks | None:
+def streamed_log(
+    path: Path | Remote, index: LogIndex, samples: int, report: Any, extra: bool = True
+) -> LogChunks | None:
     """An fdtde MCAP log read chunk by chunk from the file, or None where the streamed reader does not apply.
 
     Parameters
     ----------
     path : Path
         The log.
-    index : _Index
+    index : LogIndex
         :func:`mcap_index` of it.
     samples : int
         About this many samples per chunk.
@@ -233,7 +82,7 @@ def streamed_log(path: Path | Remote, index: _Index, samples: int, report: Any, 
     def between(t0: float, t1: float) -> Iterator[Run]:
         lo, hi = first + int(t0 * 1e9) - 1, first + int(t1 * 1e9) + 1
         keep = [i for i, c in enumerate(index.chunks) if i == 0 or (c[3] >= lo and c[2] <= hi)]
-        sub = _Index(
+        sub = LogIndex(
             [index.chunks[i] for i in keep],
             index.metadata,
             index.schemas,
@@ -248,10 +97,7 @@ def streamed_log(path: Path | Remote, index: _Index, samples: int, report: Any, 
 
 
 def read_ahead(make: Callable[[], Iterator[Any]]) -> Iterator[Any]:
-    """Iterate ``make()`` on a background thread, :data:`READ_AHEAD` items ahead.
-
-    What the thread does without the GIL (reading, zstd, CRC, compiled ``nogil`` kernels) overlaps
-    what the consumer does with the items; its exceptions are raised in the consumer.
+    """Iterate ``make()`` on a background thread, :data:`READ_AHEAD` items ahead (:func:`fdtde._util.ahead.ahead`).
 
     Parameters
     ----------
@@ -263,37 +109,7 @@ def read_ahead(make: Callable[[], Iterator[Any]]) -> Iterator[Any]:
     object
         ``make()``'s items, in order.
     """
-    q: queue.Queue = queue.Queue(READ_AHEAD)
-    done = object()
-    stop = threading.Event()
-
-    def work() -> None:
-        try:
-            for item in make():
-                while not stop.is_set():
-                    try:
-                        q.put(item, timeout=0.1)
-                        break
-                    except queue.Full:
-                        continue
-                if stop.is_set():
-                    return
-            q.put(done)
-        except BaseException as exc:  # re-raised in the consumer
-            q.put(exc)
-
-    th = threading.Thread(target=work, name="fdtde-read", daemon=True)
-    th.start()
-    try:
-        while True:
-            item = q.get()
-            if item is done:
-                return
-            if isinstance(item, BaseException):
-                raise item
-            yield item
-    finally:
-        stop.set()
+    return ahead(make, READ_AHEAD, name="fdtde-read")
 
 
 @dataclass
@@ -321,12 +137,11 @@ def _decode(
     """
 
     start = group[0][0]
-    end = group[-1][0] + group[-1][1]
-    raw = memoryview(read_range(path, start, end))
+    raw, at = _read_chunks(path, group)
     blobs = []
-    for pos, *_ in group:
+    for (pos, *_), rel in zip(group, at):
         try:
-            blobs.append(inflate(raw, pos - start, path, at=pos))
+            blobs.append(inflate(raw, rel, path, at=pos))
         except (struct.error, UnicodeDecodeError) as exc:
             raise InputError(f"chunk at byte {pos} is malformed ({exc})", path=path) from None
         except Fallback as exc:
@@ -355,12 +170,37 @@ def _decode(
     return _Group(ns=ns, block=block, fields=list(fields), extra=cols.get(EXTRA_TOPIC), start=start)
 
 
+def _read_chunks(path: Path | Remote, group: list[tuple[int, int, int, int]]) -> tuple[memoryview, list[int]]:
+    """The bytes of a group's chunks and where each starts in them.
+
+    From a local file, the chunks themselves, one read each, into one buffer: a simulated log's
+    samples are a third of its bytes (each chunk is followed by its message indexes, ~16 kB, and a
+    samples chunk by the ground truth's, ~86 kB, which a detection skips), and reading past the rest
+    was 1.0 s of a simulated day's 3.4 s of reading (2026-12-22). From an object in a store, the
+    span from the group's first chunk to the end of its last, in one range request.
+    """
+    start = group[0][0]
+    if isinstance(path, Remote):
+        return memoryview(read_range(path, start, group[-1][0] + group[-1][1])), [pos - start for pos, *_ in group]
+    buf = memoryview(bytearray(sum(length for _, length, *_ in group)))
+    at: list[int] = []
+    k = 0
+    with io.FileIO(path, "rb") as fh:
+        for pos, length, *_ in group:
+            fh.seek(pos)
+            if fh.readinto(buf[k : k + length]) != length:
+                raise InputError(f"chunk at byte {pos} is cut short", path=path)
+            at.append(k)
+            k += length
+    return buf, at
+
+
 #: threads that read and decompress groups (the caller's processing runs beside them)
 READ_THREADS = 2
 
 
 def _groups(
-    path: Path | Remote, index: _Index, samples: int, meta: dict, first_ns: int, extra: bool = True
+    path: Path | Remote, index: LogIndex, samples: int, meta: dict, first_ns: int, extra: bool = True
 ) -> Iterator[Run]:
     from concurrent.futures import ThreadPoolExecutor
 
@@ -397,7 +237,7 @@ def _groups(
         raise InputError(f"topic {SAMPLES_TOPIC} has no messages", path=path)
 
 
-def chunk_groups(index: _Index, n: int, extra: bool = True) -> list[list[tuple[int, int, int, int]]]:
+def chunk_groups(index: LogIndex, n: int, extra: bool = True) -> list[list[tuple[int, int, int, int]]]:
     """The chunks decoded together: about ``n`` chunks of samples a group, never splitting a time range.
 
     fdtde writes a log's ``/fdtde/extra`` messages in chunks of their own beside the samples' (a
@@ -407,7 +247,7 @@ def chunk_groups(index: _Index, n: int, extra: bool = True) -> list[list[tuple[i
 
     Parameters
     ----------
-    index : _Index
+    index : LogIndex
         The file's chunks and the channels each indexes.
     n : int
         Chunks of samples a group.
