@@ -35,7 +35,7 @@ import numpy as np
 
 from fdtde.io.foreign.fieldpath import FieldError, as_seconds, get_path
 from fdtde.io.foreign.floatparse import T_HI, T_LO, parse_numbers
-from fdtde.io.mcap.format import MAGIC, Fallback, Op, inflate, parse_channel, parse_schema, walk_chunk_records
+from fdtde.io.mcap.format import MAGIC, Fallback, Op, inflate_all, parse_channel, parse_schema, walk_chunk_records
 from fdtde.io.foreign.signalmap import SignalMap, parse_field_path
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -52,26 +52,29 @@ MIN_LAYOUT_MESSAGES = 256
 STAMP_AT = {"log_time": 15, "publish_time": 23}
 
 
-def _records(raw: bytes, path) -> tuple[np.ndarray, np.ndarray, dict, dict]:
+def _records(raw: bytes | memoryview, path) -> tuple[np.ndarray, np.ndarray, dict, dict]:
     """All message records (offsets into one buffer), that buffer, schemas and channels."""
     top = np.frombuffer(raw, dtype=np.uint8)[len(MAGIC) :]
     offs, others, _ = walk_chunk_records(top)
-    blobs = [top]
+    # the top level's bytes join the buffer only when messages sit there (unchunked): a chunked
+    # file's buffer is its chunks' records alone (no copy of the compressed bytes)
+    blobs = [top] if offs.size else []
     msg = [offs]
-    base = top.size
+    base = top.size if offs.size else 0
     buf_top = memoryview(raw)[len(MAGIC) :]
     schemas: dict[int, tuple] = {}
     channels: dict[int, tuple] = {}
     pending = [(buf_top, others)]
-    for o, op in others:
-        if op == Op.CHUNK:
-            recs = inflate(buf_top, int(o), path)
-            arr = np.frombuffer(recs, dtype=np.uint8)
-            co, cother, _ = walk_chunk_records(arr)
-            blobs.append(arr)
-            msg.append(co + base)
-            base += arr.size
-            pending.append((memoryview(recs), cother))
+    chunks = [int(o) for o, op in others if op == Op.CHUNK]
+    records, starts = inflate_all(buf_top, chunks, path)
+    ends = [*starts[1:], records.size]
+    for a, b in zip(starts, ends):
+        arr = records[a:b]
+        co, cother, _ = walk_chunk_records(arr)
+        msg.append(co + base + a)
+        pending.append((arr.data, cother))
+    if chunks:
+        blobs.append(records)
     for buf, oth in pending:
         for o, op in oth:
             if op == Op.SCHEMA:
@@ -80,7 +83,7 @@ def _records(raw: bytes, path) -> tuple[np.ndarray, np.ndarray, dict, dict]:
             elif op == Op.CHANNEL:
                 cid, sid, topic, enc = parse_channel(buf, int(o) + 9)
                 channels[cid] = (sid, topic, enc)
-    allbuf = np.concatenate(blobs) if len(blobs) > 1 else blobs[0]
+    allbuf = np.concatenate(blobs) if len(blobs) > 1 else blobs[0] if blobs else top[:0]
     return np.concatenate(msg), allbuf, schemas, channels
 
 
@@ -166,13 +169,18 @@ def u64_at(buf: np.ndarray, offs: np.ndarray, at: int) -> np.ndarray:
 
 
 def fast_series(
-    raw: bytes, smap: SignalMap, path: str | Path, *, records: tuple | None = None, allow_missing: bool = False
+    raw: bytes | memoryview,
+    smap: SignalMap,
+    path: str | Path,
+    *,
+    records: tuple | None = None,
+    allow_missing: bool = False,
 ) -> dict[str, tuple[np.ndarray, np.ndarray]] | None:
     """Series of every mapped signal, or None when the fast path does not apply.
 
     Parameters
     ----------
-    raw : bytes
+    raw : bytes or memoryview
         The MCAP file's content (or, for a file read in pieces, the magic and a stretch of its
         top-level records).
     smap : SignalMap
@@ -195,12 +203,12 @@ def fast_series(
         return None
 
 
-def message_records(raw: bytes, path: str | Path, known: tuple[dict, dict] | None = None) -> tuple:
+def message_records(raw: bytes | memoryview, path: str | Path, known: tuple[dict, dict] | None = None) -> tuple:
     """Message records of ``raw`` (offsets into one buffer), that buffer, schemas and channels.
 
     Parameters
     ----------
-    raw : bytes
+    raw : bytes or memoryview
         The magic and top-level records.
     path : str or Path
         Named in errors.

@@ -314,7 +314,6 @@ def _files(files: list, smap: SignalMap, path: Path) -> Iterator[Series]:
 def _pieces(path: Path, index, smap: SignalMap, channels: dict) -> Iterator[Series]:
     """Raw series of each group of ``path``'s chunks; the channels it defines are added to ``channels``."""
     from fdtde.io.foreign.fastmap import fast_series, message_records
-    from fdtde.io.mcap.format import MAGIC
 
     known = (dict(index.schemas), dict(index.channels))
     groups, cur, size = [], [], 0
@@ -329,8 +328,7 @@ def _pieces(path: Path, index, smap: SignalMap, channels: dict) -> Iterator[Seri
     with path.open("rb") as fh:
         for g in groups:
             a, b = g[0][0], g[-1][0] + g[-1][1]
-            fh.seek(a)
-            raw = MAGIC + fh.read(b - a)
+            raw = _read_group(fh, a, b, path)
             try:
                 rec = message_records(raw, path, known)
                 piece = fast_series(raw, smap, path, records=rec, allow_missing=True)
@@ -344,6 +342,20 @@ def _pieces(path: Path, index, smap: SignalMap, channels: dict) -> Iterator[Seri
                 ) from None
             yield piece
     channels.update(known[1])
+
+
+def _read_group(fh: Any, a: int, b: int, path: Path) -> memoryview:
+    """Bytes ``[a, b)`` of the file behind the magic, read into one buffer (no copy to prepend it)."""
+    from fdtde.io.mcap.format import MAGIC
+
+    buf = bytearray(len(MAGIC) + b - a)
+    buf[: len(MAGIC)] = MAGIC
+    view = memoryview(buf)
+    fh.seek(a)
+    got = fh.readinto(view[len(MAGIC) :])
+    if got != b - a:
+        raise InputError(f"the chunks at bytes {a}-{b} are cut short", path=path)
+    return view
 
 
 def _reference(records: tuple, smap: SignalMap, path: Path) -> Series:

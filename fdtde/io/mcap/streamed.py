@@ -24,7 +24,7 @@ from fdtde.io.chunks import LogChunks
 from fdtde._util.location import Remote, read_range
 from fdtde.io.mcap.format import (
     Fallback,
-    inflate,
+    inflate_all,
 )
 from fdtde.io.mcap.logformat import EXTRA_TOPIC, SAMPLE_FIELDS, SAMPLES_TOPIC
 from fdtde.io.mcap.index import LogIndex
@@ -138,19 +138,17 @@ def _decode(
 
     start = group[0][0]
     raw, at = _read_chunks(path, group)
-    blobs = []
-    for (pos, *_), rel in zip(group, at):
-        try:
-            blobs.append(inflate(raw, rel, path, at=pos))
-        except (struct.error, UnicodeDecodeError) as exc:
-            raise InputError(f"chunk at byte {pos} is malformed ({exc})", path=path) from None
-        except Fallback as exc:
-            if probe:
-                raise
-            raise InputError(
-                f"chunk at byte {pos} uses compression {exc} (the log's first chunk did not)", path=path
-            ) from None
-    allrec = np.frombuffer(b"".join(blobs) if len(blobs) > 1 else blobs[0], dtype=np.uint8)
+    try:
+        allrec, _ = inflate_all(raw, at, path, ats=[pos for pos, *_ in group])
+    except (struct.error, UnicodeDecodeError) as exc:
+        where = getattr(exc, "chunk_at", start)
+        raise InputError(f"chunk at byte {where} is malformed ({exc})", path=path) from None
+    except Fallback as exc:
+        if probe:
+            raise
+        raise InputError(
+            f"chunk at byte {exc.chunk_at} uses compression {exc} (the log's first chunk did not)", path=path
+        ) from None
     try:
         topics = (SAMPLES_TOPIC, EXTRA_TOPIC) if extra else (SAMPLES_TOPIC,)
         cols = topic_columns(allrec, schemas, channels, path, gather_serial, topics)
