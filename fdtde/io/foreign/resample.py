@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from fdtde._util.errors import InputError
+from fdtde.io.foreign.resample_kernel import hold_grid, interp_grid, steady_stretch
 
 GAP_FACTOR = 1.5
 MAX_GAP_S = 0.05
@@ -51,6 +52,16 @@ class _Signal:
 
     def clean(self, t: np.ndarray, v: np.ndarray, period: float, repair: bool, max_gap_s: float, path: str) -> None:
         """Check (and with ``repair`` mend) the next stretch of raw samples; append what is kept."""
+        med = period if self.med is None else self.med
+        steady, jitter = steady_stretch(t, v, self.last_t, self.kept, med, GAP_FACTOR * max(period, med))
+        if steady:  # finite, increasing, no gap: one compiled pass says what the checks below would
+            self.raw += t.size
+            self.rep["raw_samples"] = self.raw
+            if t.size:
+                if jitter >= 0.0:
+                    self.jitter = max(self.jitter, jitter)
+                self._keep(t, v)
+            return
         base = self.raw
         self.raw += t.size
         self.rep["raw_samples"] = self.raw
@@ -99,10 +110,13 @@ class _Signal:
                             + ("" if repair else f"; --repair bridges gaps up to {max_gap_s:g} s"),
                             path=path,
                         )
-            self.last_t = float(t[-1])
-            self.kept += t.size
-            self.t = np.concatenate([self.t, t])
-            self.v = np.concatenate([self.v, v])
+            self._keep(t, v)
+
+    def _keep(self, t: np.ndarray, v: np.ndarray) -> None:
+        self.last_t = float(t[-1])
+        self.kept += t.size
+        self.t = np.concatenate([self.t, t])
+        self.v = np.concatenate([self.v, v])
 
     def report(self) -> dict[str, Any]:
         out = dict(self.rep)
@@ -268,14 +282,15 @@ class Aligner:
         if n <= self.k:
             return np.empty(0), {name: np.empty(0) for name in self._sig}
         k = np.arange(self.k, n)
-        grid = t0 + k * tau
         out = {}
         for name, s in self._sig.items():
+            # NumPy's interp and hold at t0 + k * tau, bit for bit, in one compiled pass each
             if name == "u":
-                idx = np.clip(np.searchsorted(s.t, grid + HOLD_TOL * tau, side="right") - 1, 0, s.t.size - 1)
-                out[name] = s.v[idx]
+                out[name] = hold_grid(t0, tau, self.k, n, HOLD_TOL * tau, s.t, s.v)
+            elif s.t.size >= 2:
+                out[name] = interp_grid(t0, tau, self.k, n, s.t, s.v)
             else:
-                out[name] = np.interp(grid, s.t, s.v)
+                out[name] = np.interp(t0 + k * tau, s.t, s.v)
             # keep what the next instants can still need: the sample before the next instant on
             nxt = t0 + n * tau
             j = max(0, int(np.searchsorted(s.t, nxt, side="right")) - 2)
