@@ -102,3 +102,24 @@ def test_a_gap_is_walked_and_must_hold_no_chunk_or_message():
     assert schemas[7][0] == "s" and channels[3][1:] == ("/t", "cdr")
     assert not _walk_gap(memoryview(schema + message), {}, {}, {})  # an unchunked message: walk the file
     assert not _walk_gap(memoryview((schema + channel)[:-1]), {}, {}, {})  # does not end flush
+
+
+def test_a_summary_that_does_not_parse_or_is_too_large_is_walked_instead(log_dir, tmp_path, monkeypatch):
+    from fdtde.io.mcap import index as index_module
+
+    src = log_dir / "h1.mcap"
+    walked = _index_records(src)
+    data = bytearray(src.read_bytes())
+    s = _summary(src)
+    assert s is not None
+    # the first chunk index's map length made huge: its channel ids run past the record
+    pos = s.start
+    while data[pos] != Op.CHUNK_INDEX:
+        pos += RECORD_HEAD + struct.unpack_from("<Q", data, pos + 1)[0]
+    struct.pack_into("<I", data, pos + RECORD_HEAD + 32, 1 << 30)
+    p = tmp_path / "odd-summary.mcap"
+    p.write_bytes(bytes(data))
+    _same(mcap_index(p), walked)
+    monkeypatch.setattr(index_module, "MAX_SUMMARY_BYTES", 100)
+    assert local_summary_index(src) is None
+    _same(mcap_index(src), walked)

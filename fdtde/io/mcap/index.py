@@ -47,6 +47,8 @@ CHUNK_HEAD = RECORD_HEAD + 16
 FOOTER_BYTES = RECORD_HEAD + 20 + len(MAGIC)
 #: the data-end record (its body: the data section's CRC) [bytes]
 DATA_END_BYTES = RECORD_HEAD + 4
+#: a summary section larger than this is not read (a simulated day at 200 Hz has 2.4 MB of it)
+MAX_SUMMARY_BYTES = 128 << 20
 
 
 @dataclass
@@ -86,16 +88,25 @@ def mcap_index(path: Path | Remote) -> LogIndex | None:
     -------
     LogIndex or None
     """
+    bad = (struct.error, UnicodeDecodeError, ValueError, IndexError)
     try:
         if isinstance(path, Remote):
             index = summary_index(path)
-        else:
+            if index is not None:
+                return index
+    except bad:
+        return None  # load_log's reader words what is wrong
+    if not isinstance(path, Remote):
+        try:
             index = local_summary_index(path)
+        except bad:
+            index = None  # a summary that does not parse: walk the file, which does not need it
         if index is not None:
             return index
+    try:
         return _index_records(path)
-    except (struct.error, UnicodeDecodeError, ValueError, IndexError):
-        return None  # load_log's reader words what is wrong
+    except bad:
+        return None
 
 
 def _learn(op: int, body: memoryview, schemas: dict, channels: dict) -> None:
@@ -130,6 +141,8 @@ def _summary(path: Path | Remote) -> _Summary | None:
     (summary_start,) = struct.unpack_from("<Q", tail, RECORD_HEAD)
     if not len(MAGIC) <= summary_start < size - FOOTER_BYTES:
         return None
+    if size - summary_start > MAX_SUMMARY_BYTES:
+        return None  # a footer pointing into the data, or chunks so many the walk is as cheap
     buf = memoryview(read_range(path, summary_start, size - len(MAGIC)))
     out = _Summary(int(summary_start), [], {}, {}, [])
     try:
