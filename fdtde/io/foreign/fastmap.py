@@ -56,11 +56,10 @@ def _records(raw: bytes | memoryview, path) -> tuple[np.ndarray, np.ndarray, dic
     """All message records (offsets into one buffer), that buffer, schemas and channels."""
     top = np.frombuffer(raw, dtype=np.uint8)[len(MAGIC) :]
     offs, others, _ = walk_chunk_records(top)
-    # the top level's bytes join the buffer only when messages sit there (unchunked): a chunked
+    # the top level's bytes lead the buffer only when messages sit there (unchunked): a chunked
     # file's buffer is its chunks' records alone (no copy of the compressed bytes)
-    blobs = [top] if offs.size else []
+    lead = top if offs.size else top[:0]
     msg = [offs]
-    base = top.size if offs.size else 0
     buf_top = memoryview(raw)[len(MAGIC) :]
     schemas: dict[int, tuple] = {}
     channels: dict[int, tuple] = {}
@@ -71,10 +70,8 @@ def _records(raw: bytes | memoryview, path) -> tuple[np.ndarray, np.ndarray, dic
     for a, b in zip(starts, ends):
         arr = records[a:b]
         co, cother, _ = walk_chunk_records(arr)
-        msg.append(co + base + a)
+        msg.append(co + lead.size + a)
         pending.append((arr.data, cother))
-    if chunks:
-        blobs.append(records)
     for buf, oth in pending:
         for o, op in oth:
             if op == Op.SCHEMA:
@@ -83,7 +80,7 @@ def _records(raw: bytes | memoryview, path) -> tuple[np.ndarray, np.ndarray, dic
             elif op == Op.CHANNEL:
                 cid, sid, topic, enc = parse_channel(buf, int(o) + 9)
                 channels[cid] = (sid, topic, enc)
-    allbuf = np.concatenate(blobs) if len(blobs) > 1 else blobs[0] if blobs else top[:0]
+    allbuf = np.concatenate([lead, records]) if lead.size and records.size else records if records.size else lead
     return np.concatenate(msg), allbuf, schemas, channels
 
 

@@ -96,7 +96,6 @@ class _Signal:
             prev = np.concatenate([[self.last_t], t[:-1]]) if self.kept else t[:-1]
             d = (t if self.kept else t[1:]) - prev
             if d.size:
-                med = period if self.med is None else self.med
                 self.jitter = max(self.jitter, float(np.max(np.abs(d - med))))
                 gaps = np.flatnonzero(d > GAP_FACTOR * max(period, med))
                 if gaps.size:

@@ -109,14 +109,23 @@ def mcap_index(path: Path | Remote) -> LogIndex | None:
         return None
 
 
-def _learn(op: int, body: memoryview, schemas: dict, channels: dict) -> None:
-    """Keep a schema or channel record's fields (by id)."""
+#: the records an index learns from (the others are skipped)
+LEARNED = (Op.SCHEMA, Op.CHANNEL, Op.METADATA)
+
+
+def _learn(op: int, body: memoryview, schemas: dict, channels: dict, metadata: dict[str, str]) -> None:
+    """Keep a schema's or channel's fields (by id), or fdtde's metadata record (the last one holds)."""
     if op == Op.SCHEMA:
         sid, name, enc, data = parse_schema(body, 0)
         schemas[sid] = (name, enc, data)
-    else:
+    elif op == Op.CHANNEL:
         cid, sid, topic, enc = parse_channel(body, 0)
         channels[cid] = (sid, topic, enc)
+    elif op == Op.METADATA:
+        name, q = read_str(body, 0)
+        if name == METADATA_NAME:
+            metadata.clear()
+            metadata.update(read_string_map(body, q)[0])
 
 
 @dataclass
@@ -128,6 +137,11 @@ class _Summary:
     schemas: dict[int, Any]
     channels: dict[int, Any]
     metadata_at: list[tuple[int, int]]  # fdtde's metadata record(s): offset, length
+
+    def index(self, metadata: dict[str, str], schemas: dict, channels: dict) -> LogIndex:
+        """The index these chunks make, with what was learned besides."""
+        chunks = self.chunks
+        return LogIndex([c[:4] for c in chunks], metadata, schemas, channels, chunk_channels=[c[4] for c in chunks])
 
 
 def _summary(path: Path | Remote) -> _Summary | None:
@@ -154,7 +168,7 @@ def _summary(path: Path | Remote) -> _Summary | None:
                 (mil,) = struct.unpack_from("<Q", body, 36 + nmap)
                 out.chunks.append((int(offset), int(length), int(t0), int(t1), ids, int(mil)))
             elif rec.op in (Op.SCHEMA, Op.CHANNEL):
-                _learn(rec.op, body, out.schemas, out.channels)
+                _learn(rec.op, body, out.schemas, out.channels, {})
             elif rec.op == Op.METADATA_INDEX:
                 offset, length = struct.unpack_from("<QQ", body, 0)
                 name, _ = read_str(body, 16)
@@ -191,8 +205,7 @@ def summary_index(path: Path | Remote) -> LogIndex | None:
         md = memoryview(read_range(path, offset, offset + length))
         _, q = read_str(md, RECORD_HEAD)
         metadata, _ = read_string_map(md, q)
-    chunks = s.chunks
-    return LogIndex([c[:4] for c in chunks], metadata, s.schemas, s.channels, chunk_channels=[c[4] for c in chunks])
+    return s.index(metadata, s.schemas, s.channels)
 
 
 def local_summary_index(path: Path) -> LogIndex | None:
@@ -238,8 +251,7 @@ def local_summary_index(path: Path) -> LogIndex | None:
             buf = memoryview(fh.read(b - a))
             if len(buf) != b - a or not _walk_gap(buf, schemas, channels, metadata):
                 return None
-    chunks = s.chunks
-    return LogIndex([c[:4] for c in chunks], metadata, schemas, channels, chunk_channels=[c[4] for c in chunks])
+    return s.index(metadata, schemas, channels)
 
 
 def _walk_gap(buf: memoryview, schemas: dict, channels: dict, metadata: dict[str, str]) -> bool:
@@ -248,14 +260,8 @@ def _walk_gap(buf: memoryview, schemas: dict, channels: dict, metadata: dict[str
         for rec in top_records(buffer_reader(buf), len(buf), start=0, stop_at=()):
             if rec.op in (Op.CHUNK, Op.MESSAGE, Op.DATA_END, Op.FOOTER):
                 return False
-            body = buf[rec.body : rec.end]
-            if rec.op in (Op.SCHEMA, Op.CHANNEL):
-                _learn(rec.op, body, schemas, channels)
-            elif rec.op == Op.METADATA:
-                name, q = read_str(body, 0)
-                if name == METADATA_NAME:
-                    metadata.clear()
-                    metadata.update(read_string_map(body, q)[0])  # the last one holds, as in a walk
+            if rec.op in LEARNED:
+                _learn(rec.op, buf[rec.body : rec.end], schemas, channels, metadata)
     except Cut as cut:
         return cut.record is None and cut.offset == len(buf)
     return False  # top_records ends by Cut when there is no stop record
@@ -289,15 +295,9 @@ def _index_records(path: Path | Remote) -> LogIndex | None:
                 elif rec.op == Op.MESSAGE_INDEX and chunks:  # follows its chunk: the channel it indexes
                     (cid,) = struct.unpack_from("<H", read(rec.pos, RECORD_HEAD + 2), RECORD_HEAD)
                     chunk_channels[-1].add(int(cid))
-                elif rec.op in (Op.SCHEMA, Op.CHANNEL, Op.METADATA):
+                elif rec.op in LEARNED:
                     fh.seek(rec.body)
-                    body = memoryview(fh.read(rec.length))
-                    if rec.op in (Op.SCHEMA, Op.CHANNEL):
-                        _learn(rec.op, body, schemas, channels)
-                    else:
-                        name, q = read_str(body, 0)
-                        if name == METADATA_NAME:
-                            metadata, _ = read_string_map(body, q)
+                    _learn(rec.op, memoryview(fh.read(rec.length)), schemas, channels, metadata)
                 elif rec.op == Op.MESSAGE:
                     return None  # unchunked messages: the reference reader
                 elif rec.op in (Op.DATA_END, Op.FOOTER):
