@@ -12,7 +12,7 @@ from collections.abc import Callable, Sequence
 
 from fdtde._util.atomic import write_text_atomic
 from fdtde._util.errors import UsageError
-from fdtde.analysis.sweep.worker import init_worker, run_chunk, spec_key
+from fdtde.analysis.sweep.worker import init_worker, run_chunk, spec_key, warm_up
 
 
 class Executor:
@@ -47,11 +47,36 @@ class Executor:
 
     def close(self) -> None:
         """Release the worker processes or the Dask client."""
-        if self._pool is not None:
-            self._pool.shutdown(cancel_futures=True)
+        if self._pool is not None:  # idle workers exit (~0.5 s) while the caller writes its outputs
+            self._pool.shutdown(wait=False, cancel_futures=True)
             self._pool = None
         if self.client is not None:
             self.client.close()
+
+    def start(self, warm: dict[str, Any] | None = None) -> None:
+        """Start the local worker processes now, so that their start-up overlaps the caller's own work.
+
+        A spawned worker imports fdtde and starts Numba (~0.8 s) before its first chunk; started
+        here, it does so while the caller fits the detectors. Nothing happens on Dask or with one
+        worker (chunks then run in this process).
+
+        Parameters
+        ----------
+        warm : dict, optional
+            A short chunk specification each worker simulates once (its result dropped): its
+            compiled loop is loaded before the first real chunk.
+        """
+        if self.client is None and self.workers > 1:
+            pool = self._local_pool()
+            for _ in range(self.workers):
+                pool.submit(warm_up, warm)
+
+    def _local_pool(self) -> ProcessPoolExecutor:
+        if self._pool is None:  # one pool for every phase: workers start (and load code) once
+            self._pool = ProcessPoolExecutor(
+                max_workers=self.workers, mp_context=mp.get_context("spawn"), initializer=init_worker
+            )
+        return self._pool
 
     def run(self, specs: Sequence[dict[str, Any]], label: str) -> list[dict[str, Any]]:
         """Results of ``specs`` in order, from the state folder when already there.
@@ -110,11 +135,8 @@ class Executor:
             for s, i in zip(specs, idx):
                 yield i, run_chunk(s)
             return
-        if self._pool is None:  # one pool for every phase: workers start (and load code) once
-            self._pool = ProcessPoolExecutor(
-                max_workers=self.workers, mp_context=mp.get_context("spawn"), initializer=init_worker
-            )
-        pooled: dict[Any, int] = {self._pool.submit(run_chunk, s): i for s, i in zip(specs, idx)}
+        pool = self._local_pool()
+        pooled: dict[Any, int] = {pool.submit(run_chunk, s): i for s, i in zip(specs, idx)}
         for fut in as_completed(pooled):
             try:
                 res = fut.result()

@@ -7,7 +7,6 @@ from typing import TYPE_CHECKING
 
 from fdtde._util.figure import save_png, subplots
 import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
 
 from fdtde._util.atomic import atomic_output  # noqa: E402
 from fdtde.io.series import output_format  # noqa: E402
@@ -72,6 +71,8 @@ def write_tables(result: "SweepResult", path: str | Path) -> list[str]:
     list of str
         Files written.
     """
+    import pandas as pd  # here: 0.3-0.5 s to import, which a sweep does on a thread meanwhile
+
     path = Path(path)
     written = []
     for suffix, rows in (("", result.cells), (".healthy", result.healthy), (".tradeoff", result.tradeoff)):

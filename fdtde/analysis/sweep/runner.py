@@ -28,6 +28,7 @@ import numpy as np
 if TYPE_CHECKING:  # pragma: no cover
     import pandas as pd
 
+from fdtde._util.ahead import import_ahead
 from fdtde.detect import make_detector
 from fdtde.calibration.thresholds import MIN_EXCEEDANCES, pot_threshold, tail_refusal
 from fdtde._util.errors import CalibrationError, UsageError
@@ -209,16 +210,23 @@ def run_sweep(cfg: SweepConfig, executor: Executor) -> SweepResult:
     SweepResult
     """
     preset = load_preset(cfg.preset).to_dict()
+    # off the critical path: the tail fits' SciPy and the tables' pandas load while the runs simulate
+    import_ahead("scipy.stats", "pandas")
     targets = cfg.targets
     thresholds: dict[str, Any] = {}
     failures: list[dict[str, Any]] = []
     measure_specs: list[dict[str, Any]] = []
+    # the workers start (imports, Numba, the compiled loop on a second's run) while this process fits
+    first = _base_spec(cfg, preset, cfg.controllers[0])
+    executor.start(dict(first, kind="warm", alpha=0.0, ct0=0.0, first=0, count=1, duration=1.0, onset=0.5))
+    # the calibration runs split evenly over the local workers (the same runs, in the same order)
+    cal_size = min(cfg.chunk_runs, -(-cfg.healthy_runs // max(1, executor.workers)))
     for ctrl in cfg.controllers:
         params = fit_detectors(cfg, preset, ctrl)
         base = _base_spec(cfg, preset, ctrl)
         dets: dict[str, dict[str, Any]] = {n: {"params": p} for n, p in params.items()}
         cal = executor.run(
-            _chunks(base, "healthy-cal", 0.0, 0.0, cfg.healthy_runs, cfg.chunk_runs, dets),
+            _chunks(base, "healthy-cal", 0.0, 0.0, cfg.healthy_runs, cal_size, dets),
             f"{ctrl}: calibrating on {cfg.healthy_runs} healthy runs",
         )
         failures += [r for r in cal if not r.get("ok")]

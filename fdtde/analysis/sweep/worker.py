@@ -153,6 +153,18 @@ def run_chunk(spec: dict[str, Any]) -> dict[str, Any]:
         }
 
 
+def warm_up(spec: dict[str, Any] | None) -> None:
+    """Load a worker's code and compiled loop before its first chunk: simulate ``spec`` (a short run), keep nothing.
+
+    Parameters
+    ----------
+    spec : dict or None
+        A chunk specification of a second or so (None: the imports only).
+    """
+    if spec is not None:
+        simulate_chunk(spec)
+
+
 def init_worker() -> None:
     """Process-pool initializer: one Numba thread per worker process."""
     import numba
