@@ -11,6 +11,7 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 from fdtde._util.errors import ExitCode, FdtdeError
 from fdtde._util.jitcache import configure as configure_jit_cache
@@ -89,6 +90,17 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
             mod.add_arguments(p)
         p.set_defaults(func=mod.run)
     return top
+
+
+def command() -> NoReturn:
+    """The installed ``fdtde`` command and ``python -m fdtde.cli``: :func:`main`, then a quick exit.
+
+    The process ends as soon as the command's output is flushed and its exit handlers have run
+    (:func:`fdtde._util.fastexit.exit_now`: 0.25-0.75 s of interpreter teardown saved a command).
+    """
+    from fdtde._util.fastexit import exit_now
+
+    exit_now(main())
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -1,7 +1,5 @@
 """``python -m fdtde.cli``: the ``fdtde`` command."""
 
-import sys
+from fdtde.cli import command
 
-from fdtde.cli import main
-
-sys.exit(main())
+command()

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import multiprocessing as mp
 import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
@@ -12,6 +11,7 @@ from collections.abc import Callable, Sequence
 
 from fdtde._util.atomic import write_text_atomic
 from fdtde._util.errors import UsageError
+from fdtde._util.fastexit import spawn_context
 from fdtde.analysis.sweep.worker import init_worker, run_chunk, spec_key, warm_up
 
 
@@ -47,8 +47,8 @@ class Executor:
 
     def close(self) -> None:
         """Release the worker processes or the Dask client."""
-        if self._pool is not None:  # idle workers exit (~0.5 s) while the caller writes its outputs
-            self._pool.shutdown(wait=False, cancel_futures=True)
+        if self._pool is not None:  # the workers end at once (fastexit.spawn_context), so may the command
+            self._pool.shutdown(cancel_futures=True)
             self._pool = None
         if self.client is not None:
             self.client.close()
@@ -74,7 +74,7 @@ class Executor:
     def _local_pool(self) -> ProcessPoolExecutor:
         if self._pool is None:  # one pool for every phase: workers start (and load code) once
             self._pool = ProcessPoolExecutor(
-                max_workers=self.workers, mp_context=mp.get_context("spawn"), initializer=init_worker
+                max_workers=self.workers, mp_context=spawn_context(), initializer=init_worker
             )
         return self._pool
 
