@@ -163,6 +163,7 @@ def test_detect_on_a_long_simulated_200hz_log(tmp_path):
     for h in (hours / 4, hours):
         log = tmp_path / "sim.mcap"
         subprocess.run([*CLI, "simulate", "--duration", str(h * 3600), "-o", str(log)], check=True, capture_output=True)
+        os.sync()  # the simulation's 3.5 GB a day written back to disk before, not during, the detection
         n = int(h * 3600 * 200) + 1
         wall, peak, p = _measured([*CLI, "detect", str(log), "--calibration", str(cal), "--json"])
         assert p.returncode == 0, p.stderr
