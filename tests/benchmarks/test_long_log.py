@@ -183,6 +183,50 @@ def test_detect_on_a_long_simulated_200hz_log(tmp_path):
     assert rows[1] <= 1.15 * rows[0] + 0.05, "peak memory grows with the log's length"
 
 
+def test_diagnose_on_a_long_simulated_200hz_log(tmp_path):
+    """`fdtde diagnose` of a simulated day whose leak begins 10 min before its end, whole command (issue 22).
+
+    ``FDTDE_SIM_DETECT_HOURS`` (default 1; the target: a day, >= 3 M samples/s, <= 1 GiB). The command
+    detects over the whole log, then fits the bank on the window after the first alarm; its best
+    hypothesis must be the simulated fault (the internal leak of eq. 3-4, abrupt: alpha 8) with its size
+    within 10 %. On the paper's sine it is not isolated ("unknown": the valve's gain loss explains the
+    change almost as well; a separation experiment tells them apart, docs/diagnosis.md).
+    """
+    import json
+
+    from fdtde.diagnosis.settings import DiagnosisSettings
+
+    hours = float(os.environ.get("FDTDE_SIM_DETECT_HOURS", "1"))
+    cal_log, cal = tmp_path / "healthy.mcap", tmp_path / "c.json"
+    subprocess.run([*CLI, "simulate", "--duration", "600", "--seed", "3", "-o", str(cal_log)], check=True)
+    subprocess.run([*CLI, "calibrate", str(cal_log), "-o", str(cal)], check=True, capture_output=True)
+    rows = []
+    for h in (hours / 4, hours):
+        log, dur = tmp_path / "leak.mcap", h * 3600
+        sim = ["simulate", "--duration", str(dur), "--scenario", "leak-abrupt", "--fault-time", str(dur - 600)]
+        subprocess.run([*CLI, *sim, "--seed", "5", "-o", str(log)], check=True, capture_output=True)
+        os.sync()  # the simulation written back to disk before, not during, the diagnosis
+        n = int(dur * 200) + 1
+        wall, peak, p = _measured([*CLI, "diagnose", str(log), "--calibration", str(cal), "--json"])
+        assert p.returncode == 0, p.stderr
+        d = json.loads(p.stdout)
+        rows.append(peak)
+        print(
+            f"\n{h:g} h simulated at 200 Hz, leak at {dur - 600:g} s ({n / 1e6:.1f} M samples): fdtde diagnose "
+            f"{wall:.1f} s = {n / wall / 1e6:.2f} M samples/s, peak RSS {peak:.2f} GiB; diagnosis {d['diagnosis']}, "
+            f"first alarm {d['first_alarm_s']}"
+        )
+        assert d["first_alarm_s"] is not None and d["first_alarm_s"] >= dur - 600
+        top = d["candidates"][0]
+        print(f"the best hypothesis {top['fault']}, size {top['size']:.3g} (simulated: internal-leakage, 2.5e-08)")
+        assert top["fault"] == "internal-leakage", d["candidates"][:2]
+        assert abs(top["size"] - 2.5e-8) <= 0.1 * 2.5e-8  # the simulate default C_t0, within 10 %
+        log.unlink()
+    # a log of up to whole_samples is diagnosed whole (by design); beyond, on the alarm's window: bounded
+    if hours / 4 * 3600 * 200 > DiagnosisSettings().whole_samples:
+        assert rows[1] <= 1.15 * rows[0] + 0.05, "peak memory grows with the log's length"
+
+
 def test_identify_on_a_long_simulated_200hz_log(tmp_path):
     """`fdtde identify` of what `fdtde simulate` writes: one stretch of MAX_SAMPLES, so memory does not grow.
 
