@@ -35,6 +35,10 @@ def _flush() -> None:
             pass
 
 
+def _alone() -> bool:  # no other non-daemon thread that Python's exit would wait for
+    return not any(t is not threading.main_thread() and not t.daemon for t in threading.enumerate())
+
+
 def exit_now(code: int) -> NoReturn:
     """Flush, run the ``atexit`` handlers and end the process with ``code``.
 
@@ -44,15 +48,11 @@ def exit_now(code: int) -> NoReturn:
         The exit code.
     """
     if not _alone():
-        sys.exit(code)  # Python's own exit joins them
+        sys.exit(code)  # Python's own exit joins those threads
     _flush()
     atexit._run_exitfuncs()  # what the interpreter would run first on its way out
     _flush()
     os._exit(code)
-
-
-def _alone() -> bool:
-    return not [t for t in threading.enumerate() if t is not threading.main_thread() and not t.daemon]
 
 
 class _QuickSpawnProcess(mpc.SpawnProcess):

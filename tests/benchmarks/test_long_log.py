@@ -10,6 +10,7 @@ beside it, and the longer one may use at most 15 % more.
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -17,6 +18,7 @@ import time
 from pathlib import Path
 
 import pytest
+from fdtde.diagnosis.settings import DiagnosisSettings
 from synthetic import ROS2_MAP, synthetic_log, synthetic_ros2_log
 
 pytestmark = pytest.mark.benchmark
@@ -149,6 +151,21 @@ def test_detect_on_a_long_mapped_ros2_log(tmp_path):
     assert rows[1] <= 1.15 * rows[0] + 0.05, "peak memory grows with the log's length"
 
 
+def _simulated(log: Path, seconds: float, *args: str) -> None:
+    """`fdtde simulate` a log, then sync it to disk so its write-back does not run during a timed command."""
+    sim = [*CLI, "simulate", "--duration", str(seconds), *args, "-o", str(log)]
+    subprocess.run(sim, check=True, capture_output=True)
+    os.sync()
+
+
+def _simulated_calibration(tmp_path: Path) -> Path:
+    """The calibration the simulated-log benchmarks detect with: default detector and bank, 10 min healthy."""
+    cal_log, cal = tmp_path / "healthy.mcap", tmp_path / "c.json"
+    _simulated(cal_log, 600, "--seed", "3")
+    subprocess.run([*CLI, "calibrate", str(cal_log), "-o", str(cal)], check=True, capture_output=True)
+    return cal
+
+
 def test_detect_on_a_long_simulated_200hz_log(tmp_path):
     """`fdtde detect` of what `fdtde simulate` writes (200 Hz, the ground truth on /fdtde/extra), whole command.
 
@@ -156,14 +173,11 @@ def test_detect_on_a_long_simulated_200hz_log(tmp_path):
     rate and, in process, the read and detection without start-up.
     """
     hours = float(os.environ.get("FDTDE_SIM_DETECT_HOURS", "1"))
-    cal_log, cal = tmp_path / "healthy.mcap", tmp_path / "c.json"
-    subprocess.run([*CLI, "simulate", "--duration", "600", "--seed", "3", "-o", str(cal_log)], check=True)
-    subprocess.run([*CLI, "calibrate", str(cal_log), "-o", str(cal)], check=True, capture_output=True)
+    cal = _simulated_calibration(tmp_path)
     rows = []
     for h in (hours / 4, hours):
         log = tmp_path / "sim.mcap"
-        subprocess.run([*CLI, "simulate", "--duration", str(h * 3600), "-o", str(log)], check=True, capture_output=True)
-        os.sync()  # the simulation's 3.5 GB a day written back to disk before, not during, the detection
+        _simulated(log, h * 3600)
         n = int(h * 3600 * 200) + 1
         wall, peak, p = _measured([*CLI, "detect", str(log), "--calibration", str(cal), "--json"])
         assert p.returncode == 0, p.stderr
@@ -192,20 +206,12 @@ def test_diagnose_on_a_long_simulated_200hz_log(tmp_path):
     within 10 %. On the paper's sine it is not isolated ("unknown": the valve's gain loss explains the
     change almost as well; a separation experiment tells them apart, docs/diagnosis.md).
     """
-    import json
-
-    from fdtde.diagnosis.settings import DiagnosisSettings
-
     hours = float(os.environ.get("FDTDE_SIM_DETECT_HOURS", "1"))
-    cal_log, cal = tmp_path / "healthy.mcap", tmp_path / "c.json"
-    subprocess.run([*CLI, "simulate", "--duration", "600", "--seed", "3", "-o", str(cal_log)], check=True)
-    subprocess.run([*CLI, "calibrate", str(cal_log), "-o", str(cal)], check=True, capture_output=True)
+    cal = _simulated_calibration(tmp_path)
     rows = []
     for h in (hours / 4, hours):
         log, dur = tmp_path / "leak.mcap", h * 3600
-        sim = ["simulate", "--duration", str(dur), "--scenario", "leak-abrupt", "--fault-time", str(dur - 600)]
-        subprocess.run([*CLI, *sim, "--seed", "5", "-o", str(log)], check=True, capture_output=True)
-        os.sync()  # the simulation written back to disk before, not during, the diagnosis
+        _simulated(log, dur, "--scenario", "leak-abrupt", "--fault-time", str(dur - 600), "--seed", "5")
         n = int(dur * 200) + 1
         wall, peak, p = _measured([*CLI, "diagnose", str(log), "--calibration", str(cal), "--json"])
         assert p.returncode == 0, p.stderr
