@@ -62,7 +62,13 @@ ASSUMPTIONS = {
         "stroke": 0.05,
         "charge_p": 5.0e5,
     },
-    "sensors": {"sample_period": 0.001, "position_quantum": 2.5e-5, "pressure_noise_std": 1.5e5},
+    # the rig's loop reads the position and its motor speed, not the pressures (its README)
+    "sensors": {
+        "sample_period": 0.001,
+        "position_quantum": 2.5e-5,
+        "pressure_noise_std": 1.5e5,
+        "controller_reads": ["y", "aux_speed"],
+    },
     "controllers": {"pid": {"kp": 160000.0, "ki": 0.0, "kd": 0.0}},
 }
 

@@ -14,6 +14,7 @@ LAYERS = [
     "_util",
     "model",
     "io",
+    "sensors",
     "estimation",
     "control",
     "sim",

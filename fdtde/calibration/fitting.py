@@ -340,6 +340,13 @@ def _calibrate_records(
         command_delay=cal.estimator.command_delay,
         settings=diagnosis,
     )
+    # the signal checks before any model, and what they detect on held-out groups
+    from fdtde.calibration.sensing import learn_sensors
+
+    labels, _ = group_labels(records, group_by)
+    cal.sensors, cal.sensor_coverage = learn_sensors(
+        [r.raw() for r in records], records[0].model, settle_s=cal.settle_s, labels=labels if validate else None
+    )
     # the reference profiles the healthy logs followed (where the logs say), for the report
     if cal.envelope is not None:
         cal.envelope = replace(cal.envelope, profiles=tuple(sorted({i["profile"] for i in cal.inputs if i["profile"]})))

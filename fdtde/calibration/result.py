@@ -56,6 +56,7 @@ from fdtde.detect.conditions import Envelope
 from fdtde.diagnosis.bank import diagnose
 from fdtde.diagnosis.bank_scan import BankThreshold
 from fdtde.diagnosis.settings import DiagnosisSettings
+from fdtde.sensors.model import SensorModel
 
 if TYPE_CHECKING:  # pragma: no cover
     from collections.abc import Callable, Iterator
@@ -289,6 +290,12 @@ class Calibration:
         How much of the healthy logs the preset's model explains (:mod:`fdtde.estimation.modelfit`):
         ``r2`` pooled over the logs, ``per_log``, ``floor``, ``windows``, ``duration_s`` (empty for a
         calibration of residuals alone, or a file older than the figure).
+    sensors : SensorModel or None
+        The signal checks learned from the healthy logs (:mod:`fdtde.sensors`; None for a
+        calibration of residuals alone, or a file older than them).
+    sensor_coverage : dict
+        What the signal checks detect on held-out healthy logs with sensor faults added
+        (:func:`fdtde.sensors.coverage.measure_coverage`; empty with one group).
     software_version, created : str
         Which fdtde made it, and when.
     """
@@ -307,6 +314,8 @@ class Calibration:
     diagnosis: DiagnosisSettings = field(default_factory=DiagnosisSettings)
     model_fit: dict[str, Any] = field(default_factory=dict)
     validation: dict[str, Any] = field(default_factory=dict)
+    sensors: SensorModel | None = None
+    sensor_coverage: dict[str, Any] = field(default_factory=dict)
     software_version: str = __version__
     created: str = field(default_factory=lambda: _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"))
 
@@ -369,8 +378,27 @@ class Calibration:
         -------
         Diagnosis
         """
-        return diagnose(
+        if detection is None:
+            detection = self.evaluate(run, path=path, keep_series=not isinstance(run, LogChunks))
+        d = diagnose(
             run, self, window_s=window_s, settings=settings, path=path, detection=detection, separation=separation
+        )
+        if not detection.sensor_faults:
+            return d
+        # a signal check's finding comes before any model: the bank's fit rests on the suspect signal
+        first = detection.sensor_faults[0]
+        bank_said = d.diagnosis if d.diagnosis != first.fault else None
+        reason = f"a signal check found {first.fault} on {first.signal} before any model" + (
+            f" (the residual bank, fitted on that signal and not trusted, said {bank_said})" if bank_said else ""
+        )
+        return replace(
+            d,
+            diagnosis=first.fault,
+            reason=reason,
+            first_alarm_s=first.time_s if d.first_alarm_s is None else min(first.time_s, d.first_alarm_s),
+            isolated_at_s=first.time_s,
+            detected_by="signal-checks",
+            sensor_faults=list(detection.sensor_faults),
         )
 
     def coverage_warnings(self, target_far_per_hour: float | None = None) -> list[str]:
@@ -466,6 +494,11 @@ class Calibration:
             keep_series=keep_series,
         )
         fit = ModelFitStream(self.preset.plant, settle_s=self.settle_s)
+        monitor = None
+        if self.sensors is not None and not isinstance(run, Residual):
+            from fdtde.sensors.monitor import SensorMonitor
+
+            monitor = SensorMonitor(self.sensors)
         if isinstance(run, Residual):
             stream.push(run)
             fit.push(run)
@@ -481,6 +514,8 @@ class Calibration:
             for chunk, res in ahead(residuals, name="fdtde-residual"):
                 cols = stream.push(res)
                 fit.push(res)
+                if monitor is not None:
+                    monitor.push(chunk)
                 if on_chunk is not None:
                     on_chunk(chunk, cols)
         found = stream.result(
@@ -488,7 +523,24 @@ class Calibration:
             healthy_in_metadata=None if healthy is None else bool(healthy),
             input=None if path is None else str(path),
         )
-        return self._with_model_fit(found, fit.result())
+        found = self._with_model_fit(found, fit.result())
+        if monitor is not None:
+            found = replace(found, sensor_faults=tuple(monitor.result()), coverage=self.coverage_summary())
+        return found
+
+    def coverage_summary(self) -> dict[str, Any]:
+        """What this calibration's signal checks see and cannot see, for a detection to carry.
+
+        Returns
+        -------
+        dict
+            ``sees`` and ``cannot_see`` (phrases), ``held_out`` (logs, hours, false findings on
+            them), ``smallest`` (per fault and signal, the smallest size detected in ≥ 95 % of the
+            held-out cases).
+        """
+        from fdtde.sensors.summary import coverage_summary
+
+        return coverage_summary(self.sensors, self.sensor_coverage)
 
     def _with_model_fit(self, det: Detection, fit: ModelFit) -> Detection:
         """The detection with the log's model-fit figure, marked when much worse than calibration's."""
@@ -517,6 +569,8 @@ class Calibration:
             "diagnosis": self.diagnosis.to_dict(),
             "model_fit": self.model_fit,
             "validation": self.validation,
+            "sensors": self.sensors.to_dict() if self.sensors is not None else {},
+            "sensor_coverage": self.sensor_coverage,
             "software_version": self.software_version,
             "created": self.created,
         }
@@ -568,6 +622,8 @@ def load_calibration(path: str | Path) -> Calibration:
             diagnosis=DiagnosisSettings.from_dict(d.get("diagnosis")),
             model_fit=dict(d.get("model_fit") or {}),
             validation=dict(d.get("validation") or {}),
+            sensors=SensorModel.from_dict(d.get("sensors")),
+            sensor_coverage=dict(d.get("sensor_coverage") or {}),
             software_version=d["software_version"],
             created=d["created"],
         )

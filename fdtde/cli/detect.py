@@ -72,6 +72,15 @@ def run(args: argparse.Namespace) -> int:
             f"{args.log}: no alarm (peak statistic = {r.peak_over_mu:.2f} mu"
             f"{' after the fault onset' if r.fault else ''})"
         )
+    from fdtde.sensors.summary import healthy_text
+
+    if r.sensor_faults:  # a named sensor or circuit fault comes first; the detector's own answer after it
+        detector_said = text.split(": ", 1)[1]
+        text = "\n".join(
+            [f"{args.log}: SENSOR FAULT"] + ["  " + f.line() for f in r.sensor_faults] + [f"  detector: {detector_said}"]
+        )
+    elif not r.alarm:
+        text += "\n" + healthy_text(r.coverage)
     doc = r.to_dict()
     frac = doc["outside_envelope_fraction"]
     if frac:

@@ -62,6 +62,12 @@ def run(args: argparse.Namespace) -> int:
         f"  {d.reason}",
         "  " + model_fit_text(det.model_fit),
     ]
+    if d.sensor_faults:
+        lines += ["  " + f.line() for f in d.sensor_faults]
+    if d.diagnosis == "healthy":
+        from fdtde.sensors.summary import healthy_text
+
+        lines.append(healthy_text(det.coverage))
     for c in d.candidates[:4]:
         lo, hi = c.size_ci95
         lines.append(f"  {c.fault:22s} size {c.size:.3g} [{lo:.3g}, {hi:.3g}] {c.unit:15s} score {c.score:.1f}")
@@ -70,5 +76,5 @@ def run(args: argparse.Namespace) -> int:
         for c in d.separation[:4]:
             lo, hi = c.size_ci95
             lines.append(f"  {c.fault:22s} size {c.size:.3g} [{lo:.3g}, {hi:.3g}] {c.unit:15s} score {c.score:.1f}")
-    emit(args, d.to_dict() | {"model_fit": det.model_fit}, "\n".join(lines))
+    emit(args, d.to_dict() | {"model_fit": det.model_fit, "coverage": det.coverage}, "\n".join(lines))
     return salvage_exit([log.report] + ([sep.report] if sep is not None else []))

@@ -140,6 +140,10 @@ class Detection:
     model_fit : dict, optional
         How much of this log the calibration's model explains (:mod:`fdtde.estimation.modelfit`):
         ``r2``, ``windows``, ``calibration_r2`` and ``worse_than_calibration``.
+    sensor_faults : tuple of SensorFinding
+        What the calibration's signal checks found (:mod:`fdtde.sensors.monitor`), earliest first.
+    coverage : dict, optional
+        What those checks see and cannot see (:meth:`Calibration.coverage_summary`).
     """
 
     detector: str
@@ -161,6 +165,18 @@ class Detection:
     healthy_in_metadata: bool | None = None
     input: str | None = None
     model_fit: dict[str, Any] | None = None
+    sensor_faults: tuple = ()
+    coverage: dict[str, Any] | None = None
+
+    @property
+    def sensor_alarm(self) -> bool:
+        """True when a signal check found a sensor or circuit fault."""
+        return bool(self.sensor_faults)
+
+    @property
+    def healthy(self) -> bool:
+        """No alarm of the detector and no finding of the signal checks."""
+        return not self.alarm and not self.sensor_faults
 
     def _series(self) -> DetectionSeries:
         if self.series is None:
@@ -268,6 +284,8 @@ class Detection:
             "outside_envelope_fraction": self.outside_envelope_fraction,
             "alarms_outside_calibration": int(np.count_nonzero(self.alarm_outside_calibration)),
             "model_fit": self.model_fit,
+            "sensor_faults": [f.to_dict() for f in self.sensor_faults],
+            "coverage": self.coverage,
         }
 
     def to_dataframe(self) -> pd.DataFrame:

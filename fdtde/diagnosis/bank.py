@@ -148,6 +148,10 @@ class Diagnosis:
     separation : list of Candidate or None
         The hypotheses fitted jointly with a separation log, best first (then ``diagnosis`` is their
         decision; ``candidates`` stay the log's own), or None.
+    sensor_faults : list of SensorFinding
+        What the signal checks found before any model (:mod:`fdtde.sensors`); when any, the
+        diagnosis is the first of them (``detected_by`` ``"signal-checks"``) and the bank's
+        candidates, fitted on the suspect signals, are shown but not trusted.
     """
 
     diagnosis: str
@@ -159,6 +163,12 @@ class Diagnosis:
     window_s: float = 0.0
     detected_by: str | None = None
     separation: list[Candidate] | None = None
+    sensor_faults: list = field(default_factory=list)
+
+    @property
+    def signal(self) -> str | None:
+        """The signal of a sensor-fault diagnosis (``P1``, ``P2``...), else None."""
+        return self.sensor_faults[0].signal if self.sensor_faults else None
 
     @property
     def best(self) -> Candidate | None:
@@ -209,6 +219,8 @@ class Diagnosis:
             "window_s": self.window_s,
             "detected_by": self.detected_by,
             "separation": None if self.separation is None else [c.to_dict() for c in self.separation],
+            "signal": self.signal,
+            "sensor_faults": [f.to_dict() for f in self.sensor_faults],
         }
 
 

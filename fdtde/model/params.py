@@ -250,21 +250,32 @@ class SensorParams:
         Resolution of the displacement transducer [m]; 0 disables quantization.
     pressure_noise_std : float
         Standard deviation of white noise added to each chamber pressure [Pa].
+    controller_reads : tuple of str
+        The signals the plant's controller reads (a sensor fault on any other can be added exactly
+        to a recording; :mod:`fdtde.sensors.coverage`). fdtde's controllers read ``y`` and the
+        chamber pressures; the real pump rig's loop reads ``y`` and its motor speed.
     """
 
     sample_period: float = 0.005
     position_quantum: float = 5e-6
     pressure_noise_std: float = 5e3
+    controller_reads: tuple[str, ...] = ("y", "p1", "p2")
 
     def __post_init__(self) -> None:
         if not (self.sample_period > 0 and np.isfinite(self.sample_period)):
             raise UsageError(f"sample_period must be positive, got {self.sample_period}")
         if self.position_quantum < 0 or self.pressure_noise_std < 0:
             raise UsageError("position_quantum and pressure_noise_std must be >= 0")
+        reads = self.controller_reads
+        if isinstance(reads, str) or not all(isinstance(r, str) for r in reads):
+            raise UsageError(f"controller_reads must be a list of signal names, got {reads!r}")
+        object.__setattr__(self, "controller_reads", tuple(reads))
 
-    def to_dict(self) -> dict[str, float]:
-        """Plain dictionary of every field."""
-        return dataclasses.asdict(self)
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dictionary of every field (``controller_reads`` as a list)."""
+        d = dataclasses.asdict(self)
+        d["controller_reads"] = list(self.controller_reads)
+        return d
 
 
 @dataclass(frozen=True)

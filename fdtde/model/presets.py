@@ -31,13 +31,24 @@ def available_presets() -> list[str]:
     return sorted(p.stem for p in presets_dir().glob("*.toml"))
 
 
+def _value(key: str, v: Any) -> Any:
+    """A table's value as its field takes it: a name, a list of names, or a number."""
+    if key == "kind":
+        return str(v)
+    if key == "controller_reads":
+        if not isinstance(v, (list, tuple)) or not all(isinstance(x, str) for x in v):
+            raise ValueError(f"controller_reads must be a list of signal names, got {v!r}")
+        return tuple(v)
+    return float(v)
+
+
 def _build(cls: type, table: dict[str, Any], where: str) -> Any:
     known = {f.name for f in fields(cls)}
     unknown = sorted(set(table) - known)
     if unknown:
         raise InputError(f"unknown key(s) {', '.join(unknown)} (known: {', '.join(sorted(known))})", path=where)
     try:
-        return cls(**{k: (str(v) if k == "kind" else float(v)) for k, v in table.items()})
+        return cls(**{k: _value(k, v) for k, v in table.items()})
     except TypeError as exc:
         raise InputError(f"incomplete table: {exc}", path=where) from None
     except (ValueError, UsageError) as exc:

@@ -1,0 +1,303 @@
+"""The pump circuit's own redundancies (``kind = "pump"``): the charge level and the hold leak.
+
+**Charge level.** In a pump-controlled circuit the low-pressure chamber sits near the circuit's
+charge level, whatever the load. For each state of the rod (at rest after an extension, after a
+retraction, before the first move; extending; retracting) and each chamber, the healthy windows
+give a band: the chamber's window mean against a small linear model of what is not a pressure
+sensor fault (a constant, the command, the rod speed; never the other chamber, whose bias would
+then be named on this one). Only bands narrow enough to see a sensor fault are kept (the low side; the
+high side carries the unknown load). A reading that leaves its band for :data:`PERSIST` windows
+in a row (the least deviation over them beyond the healthy logs' own largest, with a margin) is a
+pressure-sensor bias, sized by its mean deviation.
+
+**Hold leak.** With the rod at rest the pump's flow *is* the leakage: the speed the loop needs at a
+given ``ΔP = P1 − P2`` (the measured motor speed where a map gives ``aux_speed``, else the command)
+follows a line in the healthy logs (the pump's own leakage ∝ ΔP). A speed above it, pushing
+towards the high side, for :data:`HOLD_PERSIST` hold windows is a cross-port leak; its size is the
+excess speed as a share of the pump's full flow (``u_max``).
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from fdtde.sensors.features import BAND_STATES, REST_STATES, STATE_REST_DOWN, STATE_REST_UP, Windows
+
+#: windows a deviation must persist (the least of them is compared)
+PERSIST = 3
+#: hold windows a speed excess must persist
+HOLD_PERSIST = 5
+#: the thresholds are the healthy logs' largest persistent deviation times this
+MARGIN = 1.4
+#: a band is kept only when its threshold is below this [Pa] (a wide band still sees a large bias)
+MAX_BAND_PA = 1.0e6
+#: a band needs this many healthy windows, from at least two logs
+MIN_WINDOWS = 20
+#: regressor sets tried for a band (never the other chamber: a bias there would be named on this one)
+REGRESSORS = ((), ("u",), ("v",), ("u", "v"))
+
+
+def running_min(d: np.ndarray, mask: np.ndarray, k: int) -> np.ndarray:
+    """The least of ``d`` over each run of ``k`` consecutive windows where ``mask`` holds (NaN elsewhere).
+
+    Parameters
+    ----------
+    d : ndarray, shape (W,)
+    mask : ndarray of bool, shape (W,)
+    k : int
+
+    Returns
+    -------
+    ndarray, shape (W,)
+    """
+    out = np.full(d.size, np.nan)
+    if d.size < k:
+        return out
+    run = np.zeros(d.size, int)
+    c = 0
+    for i, m in enumerate(mask):
+        c = c + 1 if m else 0
+        run[i] = c
+    win = np.lib.stride_tricks.sliding_window_view(d, k).min(axis=1)
+    ok = run[k - 1 :] >= k
+    out[k - 1 :][ok] = win[ok]
+    return out
+
+
+def _design(w: Windows, chamber: str, regs: tuple[str, ...]) -> np.ndarray:
+    cols = [np.ones(len(w))]
+    for r in regs:
+        cols.append({"u": w.mean.get("u"), "v": w.velocity}[r])
+    return np.column_stack(cols)
+
+
+@dataclass(frozen=True)
+class ChargeBand:
+    """The healthy band of one chamber's pressure in one rod state.
+
+    Attributes
+    ----------
+    state : int
+        The rod state (:data:`fdtde.sensors.features.BAND_STATES`).
+    signal : str
+        ``p1`` or ``p2``.
+    regressors : tuple of str
+        What the level is modelled on beside a constant (``u``, ``v``).
+    coef : tuple of float
+        The model's coefficients (constant first).
+    threshold_high, threshold_low : float
+        A persistent deviation above ``+threshold_high`` or below ``−threshold_low`` [Pa] is a fault.
+    windows, logs : int
+        What the band rests on.
+    """
+
+    state: int
+    signal: str
+    regressors: tuple[str, ...]
+    coef: tuple[float, ...]
+    threshold_high: float
+    threshold_low: float
+    windows: int
+    logs: int
+
+    def deviation(self, w: Windows) -> np.ndarray:
+        """The chamber's window mean minus the band's model [Pa] (NaN where an input is missing)."""
+        if self.signal not in w.mean:
+            return np.full(len(w), np.nan)
+        if "u" in self.regressors and "u" not in w.mean:
+            return np.full(len(w), np.nan)
+        return w.mean[self.signal] - _design(w, self.signal, self.regressors) @ np.asarray(self.coef)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready."""
+        return {
+            "state": int(self.state),
+            "signal": self.signal,
+            "regressors": list(self.regressors),
+            "coef": list(self.coef),
+            "threshold_high": self.threshold_high,
+            "threshold_low": self.threshold_low,
+            "windows": self.windows,
+            "logs": self.logs,
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "ChargeBand":
+        """From :meth:`to_dict`."""
+        return cls(
+            int(d["state"]), str(d["signal"]), tuple(d["regressors"]), tuple(float(c) for c in d["coef"]),
+            float(d["threshold_high"]), float(d["threshold_low"]), int(d["windows"]), int(d["logs"]),
+        )
+
+
+def _log_extremes(w: Windows, d: np.ndarray, state: int) -> tuple[float, float]:
+    """The largest persistent deviation of one log above and below its band [Pa]."""
+    m = (w.state == state) & np.isfinite(d)
+    if m.sum() < PERSIST:
+        return 0.0, 0.0
+    up, down = running_min(d, m, PERSIST), running_min(-d, m, PERSIST)
+    return (
+        float(np.nanmax(up)) if np.isfinite(up).any() else 0.0,
+        float(np.nanmax(down)) if np.isfinite(down).any() else 0.0,
+    )
+
+
+def _held_out_extremes(logs: list[Windows], state: int, chamber: str, regs: tuple[str, ...]) -> tuple[float, float, tuple]:
+    """Each log against the band fitted without it: the largest persistent deviations, and the coefficients
+    fitted on every log (the band's thresholds are then checked on data their model did not see)."""
+    parts = [w.select(w.state == state) for w in logs]
+    X = [_design(p, chamber, regs) for p in parts]
+    Y = [p.mean[chamber] for p in parts]
+    XA, YA = np.concatenate(X), np.concatenate(Y)
+    coef_all, *_ = np.linalg.lstsq(XA, YA, rcond=None)
+    hi = lo = 0.0
+    for i, w in enumerate(logs):
+        if not len(parts[i]):
+            continue
+        keep = np.concatenate([np.full(len(Y[j]), j != i) for j in range(len(Y))])
+        if keep.sum() < MIN_WINDOWS // 2:
+            continue
+        coef, *_ = np.linalg.lstsq(XA[keep], YA[keep], rcond=None)
+        d = w.mean[chamber] - _design(w, chamber, regs) @ coef
+        h, l = _log_extremes(w, d, state)
+        hi, lo = max(hi, h), max(lo, l)
+    return hi, lo, tuple(float(c) for c in coef_all)
+
+
+def fit_charge_bands(logs: list[Windows], *, max_band_pa: float = MAX_BAND_PA) -> list[ChargeBand]:
+    """The narrow bands of the healthy logs (module docstring).
+
+    Each band's model is chosen, and its thresholds set, on held-out logs: every log is compared with
+    the band fitted without it, and the thresholds are the largest persistent deviation so found
+    times :data:`MARGIN`.
+
+    Parameters
+    ----------
+    logs : list of Windows
+        One per healthy log (after settling).
+    max_band_pa : float
+        Bands whose threshold would exceed this are dropped (the high side).
+
+    Returns
+    -------
+    list of ChargeBand
+    """
+    out = []
+    logs = [w for w in logs if {"p1", "p2"} <= set(w.mean)]
+    for state, chamber in itertools.product(BAND_STATES, ("p1", "p2")):
+        counts = [int(np.count_nonzero(w.state == state)) for w in logs]
+        if sum(c > 0 for c in counts) < 3 or sum(counts) < MIN_WINDOWS:
+            continue
+        best: tuple[float, ChargeBand] | None = None
+        for regs in REGRESSORS:
+            if "u" in regs and not all("u" in w.mean for w in logs):
+                continue
+            hi, lo, coef = _held_out_extremes(logs, state, chamber, regs)
+            band = ChargeBand(
+                state, chamber, regs, coef, MARGIN * hi, MARGIN * lo, sum(counts), sum(c > 0 for c in counts)
+            )
+            worst = max(hi, lo)
+            if best is None or worst < best[0]:
+                best = (worst, band)
+        if best is not None and max(best[1].threshold_high, best[1].threshold_low) <= max_band_pa:
+            out.append(best[1])
+    return out
+
+
+@dataclass(frozen=True)
+class HoldModel:
+    """The speed a healthy hold needs at a given ΔP, and how far above it a leak shows.
+
+    Attributes
+    ----------
+    speed : str
+        The speed signal (``aux_speed`` where the map gives it, else ``u``).
+    coef : tuple of float
+        ``(c0, c1)``: speed = c0 + c1·ΔP [speed unit, per Pa].
+    threshold : float
+        A persistent excess above this [speed unit] is a cross-port leak.
+    full_speed : float
+        The pump's full speed (``u_max``): sizes are shares of it.
+    windows, logs : int
+        What the model rests on.
+    """
+
+    speed: str
+    coef: tuple[float, float]
+    threshold: float
+    full_speed: float
+    windows: int
+    logs: int
+
+    def excess(self, w: Windows) -> np.ndarray:
+        """Speed above the healthy line, signed towards the high side (NaN where inputs are missing)."""
+        if not {"p1", "p2", self.speed} <= set(w.mean):
+            return np.full(len(w), np.nan)
+        dp = w.mean["p1"] - w.mean["p2"]
+        return (w.mean[self.speed] - (self.coef[0] + self.coef[1] * dp)) * np.sign(dp)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready."""
+        return {
+            "speed": self.speed,
+            "coef": list(self.coef),
+            "threshold": self.threshold,
+            "full_speed": self.full_speed,
+            "windows": self.windows,
+            "logs": self.logs,
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any] | None) -> "HoldModel | None":
+        """From :meth:`to_dict` (None stays None)."""
+        if not d:
+            return None
+        c = d["coef"]
+        return cls(str(d["speed"]), (float(c[0]), float(c[1])), float(d["threshold"]), float(d["full_speed"]),
+                   int(d["windows"]), int(d["logs"]))
+
+
+HOLD_STATES = (STATE_REST_UP, STATE_REST_DOWN)
+
+
+def fit_hold(logs: list[Windows], *, full_speed: float) -> HoldModel | None:
+    """The hold-speed line of the healthy logs (None: too few holds, or no speed and pressures).
+
+    Parameters
+    ----------
+    logs : list of Windows
+        One per healthy log.
+    full_speed : float
+        The pump's full speed (the plant's ``u_max``).
+
+    Returns
+    -------
+    HoldModel or None
+    """
+    speed = "aux_speed" if all("aux_speed" in w.mean for w in logs) else "u"
+    parts = [w.select(np.isin(w.state, HOLD_STATES)) for w in logs if {"p1", "p2", speed} <= set(w.mean)]
+    used = [p for p in parts if len(p)]
+    if len(used) < 2 or sum(len(p) for p in used) < MIN_WINDOWS:
+        return None
+    every = Windows.concat(used)
+    dp = every.mean["p1"] - every.mean["p2"]
+    X = np.column_stack([np.ones(dp.size), dp])
+    coef, *_ = np.linalg.lstsq(X, every.mean[speed], rcond=None)
+    model = HoldModel(speed, (float(coef[0]), float(coef[1])), 0.0, float(full_speed), len(every), len(used))
+    hi = 0.0
+    for w in logs:
+        e = model.excess(w)
+        m = np.isin(w.state, HOLD_STATES) & np.isfinite(e)
+        r = running_min(e, m, HOLD_PERSIST)
+        if np.isfinite(r).any():
+            hi = max(hi, float(np.nanmax(r)))
+    if hi <= 0:
+        return None
+    return HoldModel(speed, model.coef, MARGIN * hi, float(full_speed), len(every), len(used))
+
+
+__all__ = ["ChargeBand", "HoldModel", "REST_STATES", "fit_charge_bands", "fit_hold", "running_min"]
