@@ -41,6 +41,8 @@ def _read(chunks: "Iterable[Run]", samples: int | None) -> tuple[Windows, "Run |
         parts.append(stream.push(chunk))
         if t_first is not None and float(chunk.time[0]) - t_first < MAX_CASE_S:
             kept.append(chunk)
+    if stream is not None:
+        parts.append(stream.flush())
     run = None
     if kept:
         names = [k for k in kept[0].signals if all(k in c.signals for c in kept)]

@@ -40,8 +40,8 @@ COVERED = 0.95
 def _with_signal(w: Windows, run: "Run", signal: str, x: np.ndarray, samples: int) -> Windows:
     """``w`` with ``signal``'s features computed again from the reading ``x`` (the others unchanged)."""
     stream = WindowStream(samples, [signal])
-    part = stream.push(replace(run, signals={"y": run.signals["y"], signal: x}) if "y" in run.signals else
-                       replace(run, signals={signal: x}))
+    keep = {"y": run.signals["y"], signal: x} if "y" in run.signals else {signal: x}
+    part = Windows.concat([stream.push(replace(run, signals=keep)), stream.flush()])
     n = len(part)
     out = w.select(np.arange(len(w)) < n)
     for attr in ("mean", "noise", "spike", "nonfinite"):

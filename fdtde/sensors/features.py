@@ -76,7 +76,17 @@ def checked_signals(names: "list[str] | tuple[str, ...]") -> list[str]:
     return [s for s in core if s in names] + sorted(s for s in names if s.startswith("aux_"))
 
 
-def _block_stats(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _spikes(flat: np.ndarray, before: float, after: float) -> np.ndarray:
+    """``|x − med3(x)|`` of every sample, its neighbours across window and chunk edges included
+    (``before``/``after``: the samples beside ``flat``, NaN where there is none)."""
+    x = np.concatenate([[before], flat, [after]])
+    a, b, c = x[:-2], x[1:-1], x[2:]
+    med = np.maximum(np.minimum(a, b), np.minimum(np.maximum(a, b), c))
+    out = np.abs(b - med)
+    return np.where(np.isfinite(out), out, 0.0)
+
+
+def _block_stats(x: np.ndarray, spikes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Mean, noise, spike and non-finite count of each row of ``x`` (windows × samples)."""
     bad = ~np.isfinite(x)
     nonfinite = bad.sum(axis=1)
@@ -86,10 +96,7 @@ def _block_stats(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.
     mean = x.mean(axis=1)
     d = np.diff(x, axis=1)
     noise = np.sqrt(np.mean(d * d, axis=1) / 2.0)
-    a, b, c = x[:, :-2], x[:, 1:-1], x[:, 2:]
-    med = np.maximum(np.minimum(a, b), np.minimum(np.maximum(a, b), c))
-    spike = np.abs(b - med).max(axis=1)
-    return mean, noise, spike, nonfinite
+    return mean, noise, spikes.reshape(x.shape).max(axis=1), nonfinite
 
 
 @dataclass
@@ -187,6 +194,7 @@ class WindowStream:
         self.signals = signals
         self._time = np.zeros(0)
         self._buf: dict[str, np.ndarray] = {}
+        self._prev: dict[str, float] = {}  # the sample before the buffer (a spike's left neighbour)
         # the motion state machine's carry: last direction, windows at rest / moving one way
         self._last_dir = 0
         self._rest_run = 0
@@ -206,22 +214,43 @@ class WindowStream:
         """
         if self.signals is None:
             self.signals = checked_signals(list(chunk.signals))
-        names = [s for s in self.signals if s in chunk.signals]
-        need = set(names) | ({"y"} if "y" in chunk.signals else set())
+        self._names = [s for s in self.signals if s in chunk.signals]
+        need = set(self._names) | ({"y"} if "y" in chunk.signals else set())
         time = np.concatenate([self._time, np.asarray(chunk.time, float)])
         data = {
             k: np.concatenate([self._buf.get(k, np.zeros(0)), np.asarray(chunk.signals[k], float)]) for k in need
         }
+        return self._emit(time, data, final=False)
+
+    def flush(self) -> Windows:
+        """The features of the whole windows still held back (call once, after the last chunk).
+
+        Returns
+        -------
+        Windows
+        """
+        return self._emit(self._time, self._buf, final=True)
+
+    def _emit(self, time: np.ndarray, data: dict[str, np.ndarray], *, final: bool) -> Windows:
+        names = getattr(self, "_names", [])
         w = time.size // self.n
         cut = w * self.n
+        # a window's last sample needs its right neighbour: the samples after the cut, else wait for them
+        if w and cut == time.size and not final:
+            w -= 1
+            cut -= self.n
+        prev = dict(self._prev)
         self._time = time[cut:]
         self._buf = {k: v[cut:] for k, v in data.items()}
+        self._prev = {k: float(v[cut - 1]) if cut else self._prev.get(k, np.nan) for k, v in data.items()}
         if w == 0:
             empty = {k: np.zeros(0) for k in names}
             return Windows(np.zeros(0), dict(empty), dict(empty), dict(empty), dict(empty))
         out = Windows(time[self.n - 1 : cut : self.n])
         for k in names:
-            m, s, sp, nf = _block_stats(data[k][:cut].reshape(w, self.n))
+            flat = data[k][:cut]
+            sp_all = _spikes(flat, prev.get(k, np.nan), float(data[k][cut]) if cut < data[k].size else np.nan)
+            m, s, sp, nf = _block_stats(flat.reshape(w, self.n), sp_all)
             out.mean[k], out.noise[k], out.spike[k], out.nonfinite[k] = m, s, sp, nf
         if "y" in data:
             y = data["y"][:cut].reshape(w, self.n)
@@ -283,4 +312,6 @@ def log_windows(chunks: "object", samples: int | None = None, signals: list[str]
         if stream is None:
             stream = WindowStream(samples or window_samples(chunk.sample_period), signals)
         parts.append(stream.push(chunk))
+    if stream is not None:
+        parts.append(stream.flush())
     return Windows.concat(parts)

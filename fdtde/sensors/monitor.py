@@ -216,28 +216,32 @@ class SensorMonitor:
         self._hold(w, live)
 
     def _bands(self, w: Windows, live: np.ndarray) -> None:
+        hits: dict[str, list[tuple[float, str]]] = {}  # per signal: (time, evidence) of each band's first hit
+        seen = []
         for band in self.model.bands:
             sig = band.signal
             if sig in self._out or sig not in w.mean:
                 continue
             d = band.deviation(w)
             m = live & (w.state == band.state) & np.isfinite(d)
+            seen.append((band, d, m))
             for sign, thr, side in ((1.0, band.threshold_high, "high"), (-1.0, band.threshold_low, "low")):
-                key = f"band:{band.state}:{sig}:{side}"
-                hit = m & (sign * d > thr)
-                i = self._persist(key, hit, PERSIST)
-                name = display_name(sig)
-                if i is not None and ("pressure-sensor-bias", name) not in self.findings:
-                    self._raise(
-                        "pressure-sensor-bias", name, float(w.t_end[i]),
+                i = self._persist(f"band:{band.state}:{sig}:{side}", m & (sign * d > thr), PERSIST)
+                if i is not None:
+                    hits.setdefault(sig, []).append((
+                        float(w.t_end[i]),
                         f"{STATE_NAMES[band.state]}: {d[i] / 1e5:+.2f} bar from its healthy level "
                         f"(healthy within +{band.threshold_high / 1e5:.2f}/-{band.threshold_low / 1e5:.2f} bar)",
-                    ).unit = "Pa"
-            f = self.findings.get(("pressure-sensor-bias", display_name(sig)))
+                    ))
+        for sig, found in hits.items():  # the earliest band that saw it, whichever band came first in the list
+            if ("pressure-sensor-bias", display_name(sig)) not in self.findings:
+                t, evidence = min(found)
+                self._raise("pressure-sensor-bias", display_name(sig), t, evidence).unit = "Pa"
+        for band, d, m in seen:
+            f = self.findings.get(("pressure-sensor-bias", display_name(band.signal)))
             if f is not None and f.size_is == "estimate":
-                # sized on every window of the band's state from the finding on (not only those
-                # beyond the threshold, which would bias the size upwards)
-                # weighted by the band's narrowness: a narrow band's windows say most about the size
+                # sized on every window of the band's state from the finding on (not only those beyond
+                # the threshold, which would bias the size upwards), weighted by the band's narrowness
                 thr = max(band.threshold_high, band.threshold_low, 1.0)
                 self._accumulate(f, d[m & (w.t_end >= f.time_s)], weight=1.0 / thr**2)
 
@@ -294,7 +298,9 @@ class SensorMonitor:
             f.size = f._sum / f._n
 
     def result(self) -> list[SensorFinding]:
-        """The findings, earliest first."""
+        """The findings, earliest first (the windows a pushed log still held back are checked first)."""
+        if self.stream is not None:
+            self.push_windows(self.stream.flush())
         return sorted(self.findings.values(), key=lambda f: f.time_s)
 
 

@@ -33,8 +33,10 @@ PERSIST = 3
 HOLD_PERSIST = 5
 #: the thresholds are the healthy logs' largest persistent deviation times this
 MARGIN = 1.4
+#: the bound on a log's persistent deviation: at least the held-out mean plus this many standard deviations
+SPREAD = 4.0
 #: a band is kept only when its threshold is below this [Pa] (a wide band still sees a large bias)
-MAX_BAND_PA = 1.0e6
+MAX_BAND_PA = 1.5e6
 #: a band needs this many healthy windows, from at least two logs
 MIN_WINDOWS = 20
 #: regressor sets tried for a band (never the other chamber: a bias there would be named on this one)
@@ -146,6 +148,16 @@ def _log_extremes(w: Windows, d: np.ndarray, state: int) -> tuple[float, float]:
     )
 
 
+def _bound(extremes: list[float]) -> float:
+    """A bound on the next log's persistent deviation from the held-out logs' own: their largest, or
+    their mean plus :data:`SPREAD` standard deviations where that is higher (few logs, a level that
+    moves from log to log)."""
+    if not extremes:
+        return 0.0
+    e = np.asarray(extremes, float)
+    return float(max(e.max(), (e.mean() + SPREAD * e.std(ddof=1) if e.size > 2 else e.max()) / MARGIN))
+
+
 def _held_out_extremes(logs: list[Windows], state: int, chamber: str, regs: tuple[str, ...]) -> tuple[float, float, tuple]:
     """Each log against the band fitted without it: the largest persistent deviations, and the coefficients
     fitted on every log (the band's thresholds are then checked on data their model did not see)."""
@@ -154,7 +166,7 @@ def _held_out_extremes(logs: list[Windows], state: int, chamber: str, regs: tupl
     Y = [p.mean[chamber] for p in parts]
     XA, YA = np.concatenate(X), np.concatenate(Y)
     coef_all, *_ = np.linalg.lstsq(XA, YA, rcond=None)
-    hi = lo = 0.0
+    his, los = [], []
     for i, w in enumerate(logs):
         if not len(parts[i]):
             continue
@@ -164,7 +176,9 @@ def _held_out_extremes(logs: list[Windows], state: int, chamber: str, regs: tupl
         coef, *_ = np.linalg.lstsq(XA[keep], YA[keep], rcond=None)
         d = w.mean[chamber] - _design(w, chamber, regs) @ coef
         h, l = _log_extremes(w, d, state)
-        hi, lo = max(hi, h), max(lo, l)
+        his.append(h)
+        los.append(l)
+    hi, lo = _bound(his), _bound(los)
     return hi, lo, tuple(float(c) for c in coef_all)
 
 

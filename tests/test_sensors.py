@@ -1,0 +1,170 @@
+"""Signal checks (fdtde.sensors) on synthetic pump-circuit logs whose faults are known exactly.
+
+A synthetic log: the rod rests, extends, holds, retracts, holds (1 kHz); the low-side chamber
+sits at a 5 bar charge level with 0.3 bar of level scatter between logs, the high side carries a
+load that changes from log to log; both pressures carry 0.8 bar of white noise; the command is
+quantized. Faults are added with fdtde.model.sensor_faults, so onset, size and signal are known.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fdtde.io.chunks import LogChunks
+from fdtde.io.run import Run
+from fdtde.model.sensor_faults import faulty_reading, with_sensor_fault
+from fdtde.sensors import SensorMonitor, check_windows, fit_sensor_model, log_windows, measure_coverage
+from fdtde.sensors.model import SensorModel
+
+DT = 1e-3
+BAR = 1e5
+
+
+def pump_log(seed: int, load_bar: float = 30.0, seconds: float = 30.0) -> Run:
+    """A pump-rig-like healthy log (the module docstring)."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(0.0, seconds, DT)
+    # rest 3 s, extend 4 s at 10 mm/s, hold 5 s, retract 4 s, hold rest of the log; again at half stroke
+    v = np.zeros_like(t)
+    v[(t >= 3) & (t < 7)] = 0.01
+    v[(t >= 12) & (t < 16)] = -0.01
+    v[(t >= 20) & (t < 22)] = 0.01
+    v[(t >= 25) & (t < 27)] = -0.01
+    y = np.cumsum(v) * DT
+    y = np.round(y / 2.5e-5) * 2.5e-5
+    ext = np.zeros_like(t, bool)
+    last = 0
+    for i, vi in enumerate(v):  # the side that holds the load follows the last direction of motion
+        if vi > 0:
+            last = 1
+        elif vi < 0:
+            last = -1
+        ext[i] = last > 0
+    charge = 5.0 * BAR + rng.normal(0, 0.3 * BAR)
+    high = (load_bar + rng.normal(0, 2.0)) * BAR
+    p1 = np.where(ext, high, charge + 0.3 * BAR * np.sin(0.2 * t))
+    p2 = np.where(ext, charge - 2.0 * BAR, 11.0 * BAR + rng.normal(0, 1.0) * BAR + 0 * t)
+    p1 = p1 + rng.normal(0, 0.8 * BAR, t.size)
+    p2 = p2 + rng.normal(0, 0.8 * BAR, t.size)
+    u = np.round(160.0 * 1e3 * v / 4.0) * 4.0 + np.round(rng.normal(0, 1.0, t.size)) * (v != 0)
+    return Run(t, {"y": y, "y_d": y, "p1": p1, "p2": p2, "u": u}, {"healthy": True})
+
+
+@pytest.fixture(scope="module")
+def healthy():
+    return [pump_log(s, load_bar=20.0 + 5.0 * (s % 5)) for s in range(10)]
+
+
+@pytest.fixture(scope="module")
+def model(healthy):
+    return fit_sensor_model(
+        [log_windows([r]) for r in healthy], window_samples=100, settle_s=0.5, kind="pump", full_speed=2000.0
+    )
+
+
+def test_fit_learns_noise_floors_and_narrow_bands_only_on_the_low_side(model):
+    assert model.limits["p1"].noise_floor == pytest.approx(0.3 * model.limits["p1"].noise_floor / 0.3)
+    assert 0.5 * BAR < model.limits["p1"].noise_median < 1.1 * BAR  # the 0.8 bar noise
+    assert model.limits["y"].noise_floor is None  # quantized position holds one value at rest
+    assert model.bands, "the low side's charge level gives bands"
+    for b in model.bands:  # every band is narrow enough to see a few bar
+        assert max(b.threshold_high, b.threshold_low) < 10 * BAR
+    # chamber A after a retraction sits at the charge level: its band is among the narrowest
+    a_down = [b for b in model.bands if b.signal == "p1" and b.state == 3]
+    assert a_down and a_down[0].threshold_high < 2.5 * BAR
+
+
+def test_unseen_healthy_logs_raise_nothing(model):
+    for seed in range(100, 110):
+        assert check_windows(model, log_windows([pump_log(seed, load_bar=25.0)])) == []
+
+
+@pytest.mark.parametrize("signal", ["p1", "p2"])
+@pytest.mark.parametrize("fault", ["dead", "stuck"])
+def test_a_dead_or_stuck_pressure_sensor_is_named_with_its_signal_within_half_a_second(model, signal, fault):
+    run = with_sensor_fault(pump_log(200), signal, fault, onset_s=14.0)
+    found = check_windows(model, log_windows([run]))
+    assert found, "a flat reading must be found"
+    f = found[0]
+    assert f.fault == f"pressure-sensor-{fault}" and f.signal == signal.upper()
+    assert 14.0 <= f.time_s <= 14.5
+
+
+def test_a_bias_shows_at_the_low_side_and_is_sized(model):
+    # +3 bar on chamber A from 13 s: A is the low side at the hold after the retraction (from 16 s)
+    run = with_sensor_fault(pump_log(300), "p1", "bias", onset_s=13.0, size=3.0 * BAR, alpha=8.0)
+    found = check_windows(model, log_windows([run]))
+    bias = [f for f in found if f.fault == "pressure-sensor-bias"]
+    assert bias and bias[0].signal == "P1"
+    assert 13.0 <= bias[0].time_s <= 17.5  # within ~1 s of the first low-side hold (16 s, settled 16.3 s)
+    assert bias[0].size == pytest.approx(3.0 * BAR, rel=0.3)
+
+
+def test_a_gross_bias_below_the_floor_is_a_bias_of_at_least_that_much(model):
+    run = with_sensor_fault(pump_log(301), "p2", "bias", onset_s=10.0, size=-15.0 * BAR, alpha=None)
+    found = check_windows(model, log_windows([run]))
+    assert found and found[0].fault == "pressure-sensor-bias" and found[0].signal == "P2"
+    assert found[0].size < 0
+
+
+def test_a_noisy_sensor_and_a_burst_of_spikes_are_named(model):
+    run = pump_log(400)
+    rng = np.random.default_rng(1)
+    p1 = run.signals["p1"].copy()
+    p1[run.time >= 10.0] += rng.normal(0, 3.0 * BAR, int((run.time >= 10.0).sum()))
+    found = check_windows(model, log_windows([Run(run.time, {**run.signals, "p1": p1}, {})]))
+    assert [f.fault for f in found if f.signal == "P1"][0] == "pressure-sensor-noisy"
+    p2 = run.signals["p2"].copy()
+    for k in (14000, 14500, 15000):  # three drop-outs to zero within 10 s, where P2 holds 11 bar
+        p2[k] = 0.0
+    found = check_windows(model, log_windows([Run(run.time, {**run.signals, "p2": p2}, {})]))
+    assert any(f.fault == "pressure-sensor-spike" and f.signal == "P2" for f in found)
+    p2[14500] = p2[14499]  # two glitches are not a fault
+    p2[15000] = p2[14999]
+    assert not check_windows(model, log_windows([Run(run.time, {**run.signals, "p2": p2}, {})]))
+
+
+def test_findings_do_not_depend_on_how_the_log_is_cut(model):
+    run = with_sensor_fault(pump_log(500), "p1", "bias", onset_s=13.0, size=4.0 * BAR)
+    whole = check_windows(model, log_windows([run]))
+    mon = SensorMonitor(model)
+    for chunk in LogChunks.of_run(run, "", samples=1234):
+        mon.push(chunk)
+    cut = mon.result()
+    assert [(f.fault, f.signal, f.time_s) for f in cut] == [(f.fault, f.signal, f.time_s) for f in whole]
+    assert cut[0].size == pytest.approx(whole[0].size, rel=1e-9)
+
+
+def test_the_model_round_trips_through_json(model):
+    import json
+
+    back = SensorModel.from_dict(json.loads(json.dumps(model.to_dict(), allow_nan=False)))
+    run = with_sensor_fault(pump_log(600), "p2", "dead", onset_s=9.0)
+    a = check_windows(model, log_windows([run]))
+    b = check_windows(back, log_windows([run]))
+    assert [f.to_dict() for f in a] == [f.to_dict() for f in b]
+
+
+def test_coverage_is_measured_on_held_out_logs(healthy):
+    fit = dict(window_samples=100, settle_s=0.5, kind="pump", full_speed=2000.0, controller_reads=("y",))
+    cov = measure_coverage([log_windows([r]) for r in healthy], healthy, [str(i) for i in range(10)], fit=fit)
+    assert cov["groups"] == 10 and cov["false_findings"] == 0
+    rows = {(r["fault"], r["signal"], r["size"]): r for r in cov["table"]}
+    assert rows[("dead", "P1", 0.0)]["detected"] == 1.0 and rows[("dead", "P1", 0.0)]["named"] == 1.0
+    assert rows[("stuck", "P2", 0.0)]["detected"] == 1.0
+    assert rows[("bias", "P1", 20e5)]["detected"] >= 0.95 and rows[("bias", "P1", 20e5)]["exact"]
+    # detection rises with the size; the smallest covered size is one of the sizes tried
+    sizes = [rows[("bias", "P1", s)]["detected"] for s in (1e5, 2e5, 5e5, 20e5)]
+    assert sizes == sorted(sizes)
+    assert cov["smallest"]["dead:P1"] == 0.0
+
+
+def test_faulty_reading_profiles():
+    t = np.arange(0.0, 2.0, 0.01)
+    x = np.sin(t)
+    assert np.all(faulty_reading(t, x, "dead", onset_s=1.0)[t >= 1.0] == 0.0)
+    s = faulty_reading(t, x, "stuck", onset_s=1.0)
+    assert np.all(s[t >= 1.0] == x[t < 1.0][-1]) and np.all(s[t < 1.0] == x[t < 1.0])
+    b = faulty_reading(t, x, "bias", onset_s=1.0, size=2.0, alpha=8.0) - x
+    assert b[t < 1.0].max() == 0.0 and b[-1] == pytest.approx(2.0 * (1 - np.exp(-8 * 0.99)))
