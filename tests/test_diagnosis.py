@@ -444,7 +444,10 @@ def test_a_diagnosis_is_typed():
         "window_s",
         "detected_by",
         "separation",
+        "signal",
+        "sensor_faults",
     }
+    assert d.sensor_faults == [] and d.signal is None  # a leak is a process fault: no signal check fires
 
 
 def test_cli_calibrate_takes_diagnosis_settings(tmp_path):

@@ -17,12 +17,12 @@ finding                        when                                             
                                                                                   10 s
 ``pressure-sensor-bias``       window mean outside the healthy range (size: a     2 windows
                                lower bound), or outside its charge band (pump)    3 windows
-``<kind>-out-of-range``        the same, for a signal that is not a pressure      2 windows
 ``cross-port-leak``            hold speed above the healthy line (pump)           5 windows
 =============================  =================================================  ==============
 
 ``<kind>`` is ``pressure-sensor``, ``position-sensor``, ``command-signal``, ``speed-sensor`` or
-``sensor``. A signal already found dead, stuck or noisy is not checked further; the hold leak is
+``sensor``. A command or a speed outside its healthy range is the loop's answer to a process fault,
+not a sensor fault: the range is checked on the pressures only. A signal already found dead, stuck or noisy is not checked further; the hold leak is
 not checked once a pressure sensor is at fault (its ΔP would be wrong).
 """
 
@@ -193,22 +193,25 @@ class SensorMonitor:
                     f"a sample {w.spike[sig][i]:.3g} from its neighbours' median (healthy at most "
                     f"{(lim.spike_limit or 0) / 1.5:.3g})" if not (bad is not None and bad[i]) else "a sample not finite",
                 )
+            if sig not in ("p1", "p2"):
+                # a command or a speed follows the plant: outside its healthy range it is the loop's
+                # answer to a process fault, not a sensor fault
+                continue
             over = mean - (lim.high + lim.margin_high)
             under = (lim.low - lim.margin) - mean
             beyond = np.maximum(over, under)
             i = self._persist(f"range:{sig}", live & (beyond > 0), RANGE_PERSIST)
-            pressure = sig in ("p1", "p2")
             if i is not None:
                 side = "above" if over[i] > 0 else "below"
                 f = self._raise(
-                    f"{kind}-bias" if pressure else f"{kind}-out-of-range", name, float(w.t_end[i]),
-                    f"reading {mean[i]:.4g}, {side} the healthy range [{lim.low:.4g}, {lim.high:.4g}] by more "
-                    f"than {lim.margin if side == 'below' else lim.margin_high:.3g}",
+                    "pressure-sensor-bias", name, float(w.t_end[i]),
+                    f"reading {mean[i] / 1e5:.2f} bar, {side} the healthy range [{lim.low / 1e5:.2f}, "
+                    f"{lim.high / 1e5:.2f}] bar by more than "
+                    f"{(lim.margin if side == 'below' else lim.margin_high) / 1e5:.2f} bar",
                 )
-                f.size_is, f.unit = "lower bound", "Pa" if pressure else ""
-            key = (f"{kind}-bias" if pressure else f"{kind}-out-of-range", name)
-            if key in self.findings and self.findings[key].size_is == "lower bound":
-                f = self.findings[key]
+                f.size_is, f.unit = "lower bound", "Pa"
+            f = self.findings.get(("pressure-sensor-bias", name))
+            if f is not None and f.size_is == "lower bound":
                 m = live & (beyond > 0) & (w.t_end >= f.time_s)
                 sgn = np.where(over > 0, 1.0, -1.0)
                 self._accumulate(f, (sgn * (beyond + np.where(over > 0, lim.margin_high, lim.margin)))[m])
