@@ -548,7 +548,7 @@ def _closed_loop(
     faults: Sequence[FaultSpec] | None = None,
 ) -> ClosedLoop:
     p = preset if isinstance(preset, Preset) else load_preset(preset)
-    changes = {
+    changes: dict[str, Any] = {
         k: v
         for k, v in (("pressure_noise_std", pressure_noise), ("position_quantum", position_quantum))
         if v is not None

@@ -427,6 +427,12 @@ class Calibration:
                 "calibration and its alarms there are not reported as a leak; calibrate on healthy logs "
                 "that do (a profile with holds)"
             )
+        if self.healthy.window_max_median is not None and self.healthy.window_max_median == 0.0:
+            out.append(
+                f"the {self.detector.name} statistic does not move on the healthy logs (the median of its window "
+                "maxima is 0): they cannot show how close a log comes to mu, and its threshold rests on a few "
+                "excursions; prefer a detector whose statistic varies on healthy data"
+            )
         own = self.settings.target_far_per_hour if self.settings.method == "pot" else None
         target = target_far_per_hour or own or 0.1
         hours = float(self.healthy.duration_s) / 3600.0

@@ -89,7 +89,7 @@ def learn_sensors(
         runs.append(run)
     if not any(len(w) for w in windows) or not samples:
         return None, {}
-    fit = {
+    fit: dict[str, Any] = {
         "window_samples": samples,
         "settle_s": settle_s,
         "kind": preset.plant.kind,

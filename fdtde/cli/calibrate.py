@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
 from fdtde.cli.common import (
     add_estimator_args,
@@ -143,9 +144,29 @@ def run(args: argparse.Namespace) -> int:
         f"wrote {args.output}: mu = {cal.mu:.4g} ({cal.detector.name}, {cal.method}, "
         f"{cal.healthy.n_runs} healthy run(s), {cal.healthy.duration_s:.0f} s)\n"
         + model_fit_line(cal)
-        + validation_lines(cal),
+        + validation_lines(cal)
+        + sensor_lines(cal),
     )
     return salvage_exit([r.report for r in runs])
+
+
+def sensor_lines(cal: Any) -> str:
+    """The signal checks' lines: what they learned, their held-out false findings and what they see."""
+    from fdtde.sensors.summary import healthy_text
+
+    model = getattr(cal, "sensors", None)
+    if model is None:
+        return "\nsignal checks: none (no log long enough)"
+    cov = getattr(cal, "sensor_coverage", {}) or {}
+    out = f"\nsignal checks: {len(model.limits)} signals" + (
+        f", {len(model.bands)} charge bands, a hold-speed line" if model.kind == "pump" and model.hold else ""
+    )
+    if cov and cov.get("false_findings"):
+        out += (
+            f"\nWARNING: the signal checks raised {cov['false_findings']} finding(s) on held-out healthy logs "
+            f"({cov['logs_with_findings']} group(s)): expect false sensor-fault findings on logs like those"
+        )
+    return out + "\n" + healthy_text(cal.coverage_summary()).replace("  ", "", 1)
 
 
 def validation_lines(cal: object) -> str:

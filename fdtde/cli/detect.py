@@ -59,7 +59,15 @@ def run(args: argparse.Namespace) -> int:
             f"{args.log}: ALARM, {r.alarms} event(s), first at {r.first_alarm_s:.3f} s"
             + (f" (change began at {r.change_time_s:.3f} s)" if r.change_time_s is not None else "")
             + (f", detection delay {r.detection_delay_s:.3f} s" if r.detection_delay_s is not None else "")
-            + (f", leak estimate {r.ct_hat:.3g} ± {r.ct_hat_std:.2g} m^3/(s Pa^0.5)" if r.ct_hat is not None else "")
+            + (
+                (
+                    f", leak estimate {r.ct_hat:.3g} ± {r.ct_hat_std:.2g} m^3/(s Pa^0.5)"
+                    if r.ct_hat > 0
+                    else ", leak estimate at or below the healthy level"
+                )
+                if r.ct_hat is not None
+                else ""
+            )
             + (
                 f"; {n_out} of them OUTSIDE CALIBRATION (the log left the operating envelope the "
                 "calibration saw: not evidence of a leak)"
@@ -77,7 +85,9 @@ def run(args: argparse.Namespace) -> int:
     if r.sensor_faults:  # a named sensor or circuit fault comes first; the detector's own answer after it
         detector_said = text.split(": ", 1)[1]
         text = "\n".join(
-            [f"{args.log}: SENSOR FAULT"] + ["  " + f.line() for f in r.sensor_faults] + [f"  detector: {detector_said}"]
+            [f"{args.log}: SENSOR FAULT"]
+            + ["  " + f.line() for f in r.sensor_faults]
+            + [f"  detector: {detector_said}"]
         )
     elif not r.alarm:
         text += "\n" + healthy_text(r.coverage)

@@ -39,7 +39,8 @@ def run(args: argparse.Namespace) -> int:
     lines = [f"{p.name}: {p.description}", "plant (normalized, what controllers and estimators assume):"]
     lines += [f"  {k:10s} = {v if isinstance(v, str) else format(v, '.6g')}" for k, v in p.plant.to_dict().items()]
     lines += ["sensors:"] + [
-        f"  {k:18s} = {', '.join(v) if isinstance(v, list) else format(v, '.6g')}" for k, v in p.sensors.to_dict().items()
+        f"  {k:18s} = {', '.join(v) if isinstance(v, list) else format(v, '.6g')}"
+        for k, v in p.sensors.to_dict().items()
     ]
     if p.bench is not None:
         phys = p.bench.physical(p.plant)

@@ -16,6 +16,7 @@ bias       ``+ b·(1 − e^{−α(t − onset)})`` (abrupt with α None)  ``b`` 
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 
@@ -83,13 +84,15 @@ def faulty_reading(
     raise UsageError(f"unknown sensor fault {fault!r} (known: {', '.join(SENSOR_FAULTS)})")
 
 
-def with_sensor_fault(run, signal: str, fault: str, *, onset_s: float, size: float = 0.0, alpha: float | None = 8.0):
+def with_sensor_fault(
+    run: Any, signal: str, fault: str, *, onset_s: float, size: float = 0.0, alpha: float | None = 8.0
+) -> Any:
     """A copy of ``run`` whose ``signal`` has the sensor fault, its metadata saying so.
 
     Parameters
     ----------
     run : Run
-        A healthy log.
+        A healthy log (:class:`fdtde.io.run.Run`; the model layer does not import it).
     signal : str
         Internal name (``p1``, ``p2``, ``y``, ``aux_speed``...).
     fault : {"dead", "stuck", "bias"}

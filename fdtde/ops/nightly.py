@@ -281,7 +281,12 @@ def process_log(
         "model_fit_r2": (det.model_fit or {}).get("r2"),
         "model_fit_worse": bool((det.model_fit or {}).get("worse_than_calibration")),
     }
-    if det.alarms > n_outside:  # an alarm inside the envelope: which fault, how big
+    if det.sensor_faults:  # a signal check's finding comes before any model: named with its signal
+        first = det.sensor_faults[0]
+        row["diagnosis"] = f"{first.fault} ({first.signal})"
+        if first.size is not None:
+            row["diagnosis_size"], row["diagnosis_unit"] = first.size, first.unit
+    elif det.alarms > n_outside:  # an alarm inside the envelope: which fault, how big
         diag = cal.diagnose(log, path=str(path), detection=det)
         row["diagnosis"] = diag.diagnosis
         best = diag.best

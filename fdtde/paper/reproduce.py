@@ -31,7 +31,7 @@ MISMATCH = ("g_a", "h_a", "h_b", "h_c")
 NOISE_LEVELS = (0.0, 5e3, 2e4, 5e4, 1e5)
 
 
-def _sensors(p: Preset, **changes: float) -> Preset:
+def _sensors(p: Preset, **changes: Any) -> Preset:
     return dataclasses.replace(p, sensors=dataclasses.replace(p.sensors, **changes))
 
 

@@ -19,10 +19,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from fdtde.model.sensor_faults import faulty_reading
-from fdtde.sensors.features import Windows, WindowStream
+from fdtde.sensors.features import REST_STATES, SETTLE_WINDOWS, Windows, WindowStream
 from fdtde.sensors.limits import display_name
 from fdtde.sensors.model import SensorModel, fit_sensor_model
 from fdtde.sensors.monitor import check_windows
+from fdtde.sensors.pump import NARROW_PA
 
 if TYPE_CHECKING:  # pragma: no cover
     from fdtde.io.run import Run
@@ -64,13 +65,36 @@ def _cases(model: SensorModel, run: "Run", w: Windows, *, exact: dict[str, bool]
             faults += [(sig, "dead", 0.0), (sig, "stuck", 0.0)]
         if sig in ("p1", "p2"):
             faults += [(sig, "bias", b) for b in BIASES_PA]
+    # where each pressure is the low side at rest (a narrow charge band): where a small bias can show
+    low_rest = {
+        sig: np.any(
+            [
+                b.mask(w)
+                for b in model.bands
+                if b.signal == sig and b.state in REST_STATES and max(b.threshold_high, b.threshold_low) <= NARROW_PA
+            ],
+            axis=0,
+        )
+        if any(b.signal == sig and b.state in REST_STATES for b in model.bands)
+        else np.zeros(len(w), bool)
+        for sig in ("p1", "p2")
+    }
+    rest_lead = (
+        SETTLE_WINDOWS * model.window_samples * float(np.median(np.diff(t)))
+    )  # a rest begins before it is settled
     for share in ONSETS:
         onset = start + share * (t_end - start)
         for sig, fault, size in faults:
             x = faulty_reading(t, run.signals[sig], fault, onset_s=onset, size=size)
-            found = [f for f in check_windows(model, _with_signal(w, run, sig, x, model.window_samples)) if f.time_s >= onset]
+            found = [
+                f for f in check_windows(model, _with_signal(w, run, sig, x, model.window_samples)) if f.time_s >= onset
+            ]
             first = found[0] if found else None
             named = first is not None and first.signal == display_name(sig) and first.fault.endswith(fault)
+            rest_at = None
+            if sig in low_rest:
+                after = np.flatnonzero(low_rest[sig] & (w.t_end >= onset + rest_lead))
+                rest_at = float(w.t_end[after[0]]) - rest_lead if after.size else None
             out.append(
                 {
                     "signal": display_name(sig),
@@ -79,8 +103,9 @@ def _cases(model: SensorModel, run: "Run", w: Windows, *, exact: dict[str, bool]
                     "detected": first is not None,
                     "named": bool(named),
                     "delay_s": None if first is None else first.time_s - onset,
-                    "size_found": None if not named or first.size is None else float(first.size),
+                    "size_found": None if first is None or not named or first.size is None else float(first.size),
                     "exact": exact.get(sig, True),
+                    "low_side_rest_s": None if rest_at is None else rest_at - onset,
                 }
             )
     return out
@@ -93,6 +118,14 @@ def _table(cases: list[dict[str, Any]]) -> list[dict[str, Any]]:
         cs = [c for c in cases if (c["fault"], c["signal"], c["size"]) == (fault, signal, size)]
         delays = [c["delay_s"] for c in cs if c["delay_s"] is not None]
         errs = [abs(c["size_found"] / size - 1.0) for c in cs if size and c["size_found"] is not None]
+        # cases with a rest after the onset where this chamber is the low side, and those named within
+        # 1 s of that rest's start (or of the onset, when it is later)
+        rest = [c for c in cs if c["low_side_rest_s"] is not None]
+        near = [
+            c
+            for c in rest
+            if c["named"] and c["delay_s"] is not None and c["delay_s"] <= max(c["low_side_rest_s"], 0.0) + 1.0
+        ]
         rows.append(
             {
                 "fault": fault,
@@ -105,6 +138,8 @@ def _table(cases: list[dict[str, Any]]) -> list[dict[str, Any]]:
                 "median_delay_s": float(np.median(delays)) if delays else None,
                 "p90_delay_s": float(np.quantile(delays, 0.9)) if delays else None,
                 "size_within_25pct": (sum(e <= 0.25 for e in errs) / len(errs)) if errs else None,
+                "cases_with_low_side_rest": len(rest),
+                "named_within_1s_of_low_side_rest": (len(near) / len(rest)) if rest else None,
                 "exact": all(c["exact"] for c in cs),
             }
         )

@@ -217,9 +217,7 @@ class WindowStream:
         self._names = [s for s in self.signals if s in chunk.signals]
         need = set(self._names) | ({"y"} if "y" in chunk.signals else set())
         time = np.concatenate([self._time, np.asarray(chunk.time, float)])
-        data = {
-            k: np.concatenate([self._buf.get(k, np.zeros(0)), np.asarray(chunk.signals[k], float)]) for k in need
-        }
+        data = {k: np.concatenate([self._buf.get(k, np.zeros(0)), np.asarray(chunk.signals[k], float)]) for k in need}
         return self._emit(time, data, final=False)
 
     def flush(self) -> Windows:

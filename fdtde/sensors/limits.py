@@ -6,7 +6,8 @@ further than :attr:`SignalLimits.spike_limit` from the median of its neighbours 
 drop-out); a window mean below ``low − margin`` is below the range the healthy logs covered by more
 than the sensor's healthy spread (a pressure below the circuit's floor: tank, or a pump circuit's
 charge level), and one above ``high + margin_high`` grossly above it (a quarter of the healthy span:
-a pressure's upper side carries the load, which a later log may raise). Every limit comes from the healthy windows with a margin; a
+a pressure's upper side carries the load, which a later log may raise). Every limit comes from the
+healthy windows with a margin; a
 limit the healthy logs cannot support (a position that holds one value at rest, so its noise
 floor is 0) is None, and said (:meth:`SignalLimits.blind_spots`).
 """
@@ -174,4 +175,6 @@ def fit_limits(signal: str, mean: np.ndarray, noise: np.ndarray, spike: np.ndarr
     margin_high = max(margin, wide)
     if signal not in ("p1", "p2"):  # a command or a speed: only a gross departure is out of range
         margin = max(margin, wide)
-    return SignalLimits(signal, int(mean.size), n_med, floor, ceiling, spike_limit, low, high, float(margin), float(margin_high))
+    return SignalLimits(
+        signal, int(mean.size), n_med, floor, ceiling, spike_limit, low, high, float(margin), float(margin_high)
+    )

@@ -16,7 +16,7 @@ import numpy as np
 
 from fdtde.sensors.features import Windows
 from fdtde.sensors.limits import SignalLimits, display_name, fit_limits
-from fdtde.sensors.pump import ChargeBand, HoldModel, fit_charge_bands, fit_hold
+from fdtde.sensors.pump import QUIET_SHARE, ChargeBand, HoldModel, fit_charge_bands, fit_hold
 from fdtde.sensors.features import STATE_NAMES
 
 
@@ -61,13 +61,16 @@ class SensorModel:
                 out.append("a cross-port leak at holds (no healthy holds with speed and pressures)")
             out.append("a loss of the pump's volumetric efficiency (no flow-balance check yet)")
         else:
-            out.append("a pressure-sensor bias inside the healthy range (valve plants: the bank's residual equations only)")
+            out.append(
+                "a pressure-sensor bias inside the healthy range (valve plants: the bank's residual equations only)"
+            )
         return out
 
     def describe_bands(self) -> list[str]:
         """One line per charge band."""
         return [
-            f"{display_name(b.signal)} {STATE_NAMES[b.state]}: +{b.threshold_high / 1e5:.2f}/-{b.threshold_low / 1e5:.2f} bar"
+            f"{display_name(b.signal)} {STATE_NAMES[b.state]}: "
+            f"+{b.threshold_high / 1e5:.2f}/-{b.threshold_low / 1e5:.2f} bar"
             + (f" (modelled on {', '.join(b.regressors)})" if b.regressors else "")
             for b in self.bands
         ]
@@ -149,7 +152,7 @@ def fit_sensor_model(
     bands: list[ChargeBand] = []
     hold = None
     if kind == "pump" and {"p1", "p2"} <= set(limits):
-        bands = fit_charge_bands(logs)
+        bands = fit_charge_bands(logs, quiet_command=QUIET_SHARE * full_speed)
         hold = fit_hold(logs, full_speed=full_speed)
     return SensorModel(int(window_samples), float(settle_s), limits, bands, hold, tuple(controller_reads), kind)
 

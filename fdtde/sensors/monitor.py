@@ -22,7 +22,8 @@ finding                        when                                             
 
 ``<kind>`` is ``pressure-sensor``, ``position-sensor``, ``command-signal``, ``speed-sensor`` or
 ``sensor``. A command or a speed outside its healthy range is the loop's answer to a process fault,
-not a sensor fault: the range is checked on the pressures only. A signal already found dead, stuck or noisy is not checked further; the hold leak is
+not a sensor fault: the range is checked on the pressures only. A signal already found dead, stuck
+or noisy is not checked further; the hold leak is
 not checked once a pressure sensor is at fault (its ΔP would be wrong).
 """
 
@@ -165,7 +166,9 @@ class SensorMonitor:
                 if i is not None:
                     dead = bool(low[i])
                     f = self._raise(
-                        f"{kind}-{'dead' if dead else 'stuck'}", name, float(w.t_end[i]),
+                        f"{kind}-{'dead' if dead else 'stuck'}",
+                        name,
+                        float(w.t_end[i]),
                         f"its noise fell to {noise[i]:.3g} (healthy floor {lim.noise_floor:.3g}), "
                         f"reading {mean[i]:.4g}" + (" (zero or below its healthy range)" if dead else ""),
                     )
@@ -177,7 +180,9 @@ class SensorMonitor:
                 i = self._persist(f"noisy:{sig}", live & (noise > lim.noise_ceiling), NOISY_PERSIST)
                 if i is not None:
                     f = self._raise(
-                        f"{kind}-noisy", name, float(w.t_end[i]),
+                        f"{kind}-noisy",
+                        name,
+                        float(w.t_end[i]),
                         f"its noise rose to {noise[i]:.3g} (healthy at most {lim.noise_ceiling / 2:.3g})",
                     )
                     self._out.add(sig)
@@ -189,9 +194,13 @@ class SensorMonitor:
             i = self._spike_burst(sig, w.t_end, spikes)
             if i is not None:
                 self._raise(
-                    f"{kind}-spike", name, float(w.t_end[i]),
+                    f"{kind}-spike",
+                    name,
+                    float(w.t_end[i]),
                     f"a sample {w.spike[sig][i]:.3g} from its neighbours' median (healthy at most "
-                    f"{(lim.spike_limit or 0) / 1.5:.3g})" if not (bad is not None and bad[i]) else "a sample not finite",
+                    f"{(lim.spike_limit or 0) / 1.5:.3g})"
+                    if not (bad is not None and bad[i])
+                    else "a sample not finite",
                 )
             if sig not in ("p1", "p2"):
                 # a command or a speed follows the plant: outside its healthy range it is the loop's
@@ -204,14 +213,17 @@ class SensorMonitor:
             if i is not None:
                 side = "above" if over[i] > 0 else "below"
                 f = self._raise(
-                    "pressure-sensor-bias", name, float(w.t_end[i]),
+                    "pressure-sensor-bias",
+                    name,
+                    float(w.t_end[i]),
                     f"reading {mean[i] / 1e5:.2f} bar, {side} the healthy range [{lim.low / 1e5:.2f}, "
                     f"{lim.high / 1e5:.2f}] bar by more than "
                     f"{(lim.margin if side == 'below' else lim.margin_high) / 1e5:.2f} bar",
                 )
                 f.size_is, f.unit = "lower bound", "Pa"
-            f = self.findings.get(("pressure-sensor-bias", name))
-            if f is not None and f.size_is == "lower bound":
+            found = self.findings.get(("pressure-sensor-bias", name))
+            if found is not None and found.size_is == "lower bound":
+                f = found
                 m = live & (beyond > 0) & (w.t_end >= f.time_s)
                 sgn = np.where(over > 0, 1.0, -1.0)
                 self._accumulate(f, (sgn * (beyond + np.where(over > 0, lim.margin_high, lim.margin)))[m])
@@ -226,16 +238,18 @@ class SensorMonitor:
             if sig in self._out or sig not in w.mean:
                 continue
             d = band.deviation(w)
-            m = live & (w.state == band.state) & np.isfinite(d)
+            m = live & band.mask(w) & np.isfinite(d)
             seen.append((band, d, m))
             for sign, thr, side in ((1.0, band.threshold_high, "high"), (-1.0, band.threshold_low, "low")):
                 i = self._persist(f"band:{band.state}:{sig}:{side}", m & (sign * d > thr), PERSIST)
                 if i is not None:
-                    hits.setdefault(sig, []).append((
-                        float(w.t_end[i]),
-                        f"{STATE_NAMES[band.state]}: {d[i] / 1e5:+.2f} bar from its healthy level "
-                        f"(healthy within +{band.threshold_high / 1e5:.2f}/-{band.threshold_low / 1e5:.2f} bar)",
-                    ))
+                    hits.setdefault(sig, []).append(
+                        (
+                            float(w.t_end[i]),
+                            f"{STATE_NAMES[band.state]}: {d[i] / 1e5:+.2f} bar from its healthy level "
+                            f"(healthy within +{band.threshold_high / 1e5:.2f}/-{band.threshold_low / 1e5:.2f} bar)",
+                        )
+                    )
         for sig, found in hits.items():  # the earliest band that saw it, whichever band came first in the list
             if ("pressure-sensor-bias", display_name(sig)) not in self.findings:
                 t, evidence = min(found)
@@ -260,7 +274,9 @@ class SensorMonitor:
         i = self._persist("hold", hit, HOLD_PERSIST)
         if i is not None:
             self._raise(
-                "cross-port-leak", "ΔP", float(w.t_end[i]),
+                "cross-port-leak",
+                "ΔP",
+                float(w.t_end[i]),
                 f"at a hold the pump runs {e[i]:.3g} {'rpm' if hold.full_speed > 100 else ''} faster than the "
                 f"healthy line at this ΔP (threshold {hold.threshold:.3g})",
             ).unit = "% of full flow"

@@ -20,7 +20,7 @@ excess speed as a share of the pump's full flow (``u_max``).
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -37,6 +37,11 @@ MARGIN = 1.4
 SPREAD = 4.0
 #: a band is kept only when its threshold is below this [Pa] (a wide band still sees a large bias)
 MAX_BAND_PA = 1.5e6
+#: a band wider than this [Pa] (the side that carries part of the load) gets WIDE_MARGIN more
+NARROW_PA = 3.0e5
+WIDE_MARGIN = 1.25
+#: at rest, a window is "quiet" when the command is at most this share of the full speed
+QUIET_SHARE = 0.0125
 #: a band needs this many healthy windows, from at least two logs
 MIN_WINDOWS = 20
 #: regressor sets tried for a band (never the other chamber: a bias there would be named on this one)
@@ -70,10 +75,32 @@ def running_min(d: np.ndarray, mask: np.ndarray, k: int) -> np.ndarray:
     return out
 
 
+def state_mask(w: Windows, state: int, quiet_command: float | None) -> np.ndarray:
+    """The windows of ``state``; at rest, only those where the loop is quiet (``|u| <= quiet_command``:
+    a rod that creeps under a position error is pressurized by the pump, not resting at charge).
+
+    Parameters
+    ----------
+    w : Windows
+    state : int
+    quiet_command : float or None
+        None: every window of the state.
+
+    Returns
+    -------
+    ndarray of bool
+    """
+    m = w.state == state
+    if quiet_command is not None and state in REST_STATES and "u" in w.mean:
+        m = m & (np.abs(w.mean["u"]) <= quiet_command)
+    return m
+
+
 def _design(w: Windows, chamber: str, regs: tuple[str, ...]) -> np.ndarray:
-    cols = [np.ones(len(w))]
+    cols: list[np.ndarray] = [np.ones(len(w))]
     for r in regs:
-        cols.append({"u": w.mean.get("u"), "v": w.velocity}[r])
+        col = w.velocity if r == "v" else w.mean.get("u")
+        cols.append(np.full(len(w), np.nan) if col is None else col)
     return np.column_stack(cols)
 
 
@@ -95,6 +122,8 @@ class ChargeBand:
         A persistent deviation above ``+threshold_high`` or below ``−threshold_low`` [Pa] is a fault.
     windows, logs : int
         What the band rests on.
+    quiet_command : float or None
+        At rest, only windows with ``|u|`` at most this are in the band (:func:`state_mask`).
     """
 
     state: int
@@ -105,6 +134,11 @@ class ChargeBand:
     threshold_low: float
     windows: int
     logs: int
+    quiet_command: float | None = None
+
+    def mask(self, w: Windows) -> np.ndarray:
+        """The windows of ``w`` this band looks at."""
+        return state_mask(w, self.state, self.quiet_command)
 
     def deviation(self, w: Windows) -> np.ndarray:
         """The chamber's window mean minus the band's model [Pa] (NaN where an input is missing)."""
@@ -125,20 +159,29 @@ class ChargeBand:
             "threshold_low": self.threshold_low,
             "windows": self.windows,
             "logs": self.logs,
+            "quiet_command": self.quiet_command,
         }
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "ChargeBand":
         """From :meth:`to_dict`."""
+        q = d.get("quiet_command")
         return cls(
-            int(d["state"]), str(d["signal"]), tuple(d["regressors"]), tuple(float(c) for c in d["coef"]),
-            float(d["threshold_high"]), float(d["threshold_low"]), int(d["windows"]), int(d["logs"]),
+            int(d["state"]),
+            str(d["signal"]),
+            tuple(d["regressors"]),
+            tuple(float(c) for c in d["coef"]),
+            float(d["threshold_high"]),
+            float(d["threshold_low"]),
+            int(d["windows"]),
+            int(d["logs"]),
+            None if q is None else float(q),
         )
 
 
-def _log_extremes(w: Windows, d: np.ndarray, state: int) -> tuple[float, float]:
+def _log_extremes(w: Windows, d: np.ndarray, mask: np.ndarray) -> tuple[float, float]:
     """The largest persistent deviation of one log above and below its band [Pa]."""
-    m = (w.state == state) & np.isfinite(d)
+    m = mask & np.isfinite(d)
     if m.sum() < PERSIST:
         return 0.0, 0.0
     up, down = running_min(d, m, PERSIST), running_min(-d, m, PERSIST)
@@ -158,10 +201,13 @@ def _bound(extremes: list[float]) -> float:
     return float(max(e.max(), (e.mean() + SPREAD * e.std(ddof=1) if e.size > 2 else e.max()) / MARGIN))
 
 
-def _held_out_extremes(logs: list[Windows], state: int, chamber: str, regs: tuple[str, ...]) -> tuple[float, float, tuple]:
+def _held_out_extremes(
+    logs: list[Windows], state: int, chamber: str, regs: tuple[str, ...], quiet: float | None
+) -> tuple[float, float, tuple]:
     """Each log against the band fitted without it: the largest persistent deviations, and the coefficients
     fitted on every log (the band's thresholds are then checked on data their model did not see)."""
-    parts = [w.select(w.state == state) for w in logs]
+    masks = [state_mask(w, state, quiet) for w in logs]
+    parts = [w.select(m) for w, m in zip(logs, masks)]
     X = [_design(p, chamber, regs) for p in parts]
     Y = [p.mean[chamber] for p in parts]
     XA, YA = np.concatenate(X), np.concatenate(Y)
@@ -175,14 +221,16 @@ def _held_out_extremes(logs: list[Windows], state: int, chamber: str, regs: tupl
             continue
         coef, *_ = np.linalg.lstsq(XA[keep], YA[keep], rcond=None)
         d = w.mean[chamber] - _design(w, chamber, regs) @ coef
-        h, l = _log_extremes(w, d, state)
-        his.append(h)
-        los.append(l)
+        up, down = _log_extremes(w, d, masks[i])
+        his.append(up)
+        los.append(down)
     hi, lo = _bound(his), _bound(los)
     return hi, lo, tuple(float(c) for c in coef_all)
 
 
-def fit_charge_bands(logs: list[Windows], *, max_band_pa: float = MAX_BAND_PA) -> list[ChargeBand]:
+def fit_charge_bands(
+    logs: list[Windows], *, max_band_pa: float = MAX_BAND_PA, quiet_command: float | None = None
+) -> list[ChargeBand]:
     """The narrow bands of the healthy logs (module docstring).
 
     Each band's model is chosen, and its thresholds set, on held-out logs: every log is compared with
@@ -195,6 +243,8 @@ def fit_charge_bands(logs: list[Windows], *, max_band_pa: float = MAX_BAND_PA) -
         One per healthy log (after settling).
     max_band_pa : float
         Bands whose threshold would exceed this are dropped (the high side).
+    quiet_command : float, optional
+        At rest, only windows whose ``|u|`` is at most this (:func:`state_mask`).
 
     Returns
     -------
@@ -203,22 +253,37 @@ def fit_charge_bands(logs: list[Windows], *, max_band_pa: float = MAX_BAND_PA) -
     out = []
     logs = [w for w in logs if {"p1", "p2"} <= set(w.mean)]
     for state, chamber in itertools.product(BAND_STATES, ("p1", "p2")):
-        counts = [int(np.count_nonzero(w.state == state)) for w in logs]
+        counts = [int(np.count_nonzero(state_mask(w, state, quiet_command))) for w in logs]
         if sum(c > 0 for c in counts) < 3 or sum(counts) < MIN_WINDOWS:
             continue
         best: tuple[float, ChargeBand] | None = None
         for regs in REGRESSORS:
             if "u" in regs and not all("u" in w.mean for w in logs):
                 continue
-            hi, lo, coef = _held_out_extremes(logs, state, chamber, regs)
+            hi, lo, coef = _held_out_extremes(logs, state, chamber, regs, quiet_command)
             band = ChargeBand(
-                state, chamber, regs, coef, MARGIN * hi, MARGIN * lo, sum(counts), sum(c > 0 for c in counts)
+                state,
+                chamber,
+                regs,
+                coef,
+                MARGIN * hi,
+                MARGIN * lo,
+                sum(counts),
+                sum(c > 0 for c in counts),
+                quiet_command,
             )
             worst = max(hi, lo)
             if best is None or worst < best[0]:
                 best = (worst, band)
-        if best is not None and max(best[1].threshold_high, best[1].threshold_low) <= max_band_pa:
-            out.append(best[1])
+        if best is None:
+            continue
+        band = best[1]
+        if max(band.threshold_high, band.threshold_low) > NARROW_PA:  # a wide band: for gross biases only
+            band = replace(
+                band, threshold_high=WIDE_MARGIN * band.threshold_high, threshold_low=WIDE_MARGIN * band.threshold_low
+            )
+        if max(band.threshold_high, band.threshold_low) <= max_band_pa:
+            out.append(band)
     return out
 
 
@@ -271,8 +336,14 @@ class HoldModel:
         if not d:
             return None
         c = d["coef"]
-        return cls(str(d["speed"]), (float(c[0]), float(c[1])), float(d["threshold"]), float(d["full_speed"]),
-                   int(d["windows"]), int(d["logs"]))
+        return cls(
+            str(d["speed"]),
+            (float(c[0]), float(c[1])),
+            float(d["threshold"]),
+            float(d["full_speed"]),
+            int(d["windows"]),
+            int(d["logs"]),
+        )
 
 
 HOLD_STATES = (STATE_REST_UP, STATE_REST_DOWN)

@@ -44,7 +44,8 @@ def coverage_summary(model: SensorModel | None, coverage: dict[str, Any]) -> dic
             worst = max((r["p90_delay_s"] or 0.0) for r in flat)
             n = sum(r["cases"] for r in flat)
             if ok:
-                sees.append(f"a dead or stuck {sig} within {worst:.1f} s (90 % of {n} held-out cases)")
+                rate = min(r["detected"] for r in flat)
+                sees.append(f"a dead or stuck {sig} ({rate:.0%} of {n} held-out cases, 90 % within {worst:.1f} s)")
             else:
                 rate = min(r["detected"] for r in flat)
                 cannot.append(f"a dead or stuck {sig} reliably (only {rate:.0%} of held-out cases)")
