@@ -95,6 +95,7 @@ def learn_sensors(
         "kind": preset.plant.kind,
         "full_speed": float(preset.plant.u_max),
         "controller_reads": tuple(preset.sensors.controller_reads),
+        "supply_pa": float(preset.plant.P_s),
     }
     model = fit_sensor_model(windows, **fit)
     coverage = measure_coverage(windows, runs, labels, fit=fit) if labels is not None else {}

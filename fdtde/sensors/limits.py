@@ -91,7 +91,8 @@ class SignalLimits:
     spike_limit : float or None
         A sample this far from its neighbours' median is a spike.
     low, high : float
-        Least and largest healthy window mean.
+        Least and largest healthy window mean (for a pressure, widened to the circuit's floor and
+        ceiling: :func:`fdtde.sensors.model.fit_sensor_model`).
     margin : float
         How far below ``low`` a window mean must be to be out of range.
     margin_high : float

@@ -9,7 +9,7 @@ themselves, so it applies to every plant kind; the pump's redundancies
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -120,6 +120,7 @@ def fit_sensor_model(
     kind: str,
     full_speed: float,
     controller_reads: tuple[str, ...] = (),
+    supply_pa: float | None = None,
 ) -> SensorModel:
     """Fit the checks on healthy logs' window features.
 
@@ -137,6 +138,9 @@ def fit_sensor_model(
         The pump's full speed (the plant's ``u_max``), for leak sizes.
     controller_reads : tuple of str
         What the logs' controller reads.
+    supply_pa : float, optional
+        The plant's supply (valve) or relief (pump) pressure: no pressure reading above it is out of
+        range (a process fault may raise a chamber that far).
 
     Returns
     -------
@@ -147,6 +151,13 @@ def fit_sensor_model(
     limits = {}
     for sig in every.mean:
         lim = fit_limits(sig, every.mean[sig], every.noise[sig], every.spike[sig])
+        if lim is not None and sig in ("p1", "p2"):
+            # the circuit's floor: a pump's low side rests at its charge level (the healthy least), a
+            # valve's chambers may fall to the tank under a process fault (a supply drop); its ceiling
+            # the supply or relief pressure
+            low = lim.low if kind == "pump" else min(lim.low, 0.0)
+            high = max(lim.high, supply_pa) if supply_pa else lim.high
+            lim = replace(lim, low=low, high=high)
         if lim is not None:
             limits[sig] = lim
     bands: list[ChargeBand] = []
