@@ -36,7 +36,7 @@ import numpy as np
 
 from fdtde.sensors.features import STATE_NAMES, Windows, WindowStream
 from fdtde.sensors.limits import display_name, fault_prefix
-from fdtde.sensors.pump import HOLD_PERSIST, HOLD_STATES, PERSIST
+from fdtde.sensors.pump import HOLD_PERSIST, PERSIST, hold_mask
 
 if TYPE_CHECKING:  # pragma: no cover
     from fdtde.io.run import Run
@@ -269,7 +269,8 @@ class SensorMonitor:
         if any(k[0].startswith("pressure-sensor") for k in self.findings):
             return
         e = hold.excess(w)
-        m = live & np.isin(w.state, HOLD_STATES) & np.isfinite(e)
+        held, self._carry["holdlen"] = hold_mask(w, self._carry.get("holdlen", 0))
+        m = live & held & np.isfinite(e)
         hit = m & (e > hold.threshold)
         i = self._persist("hold", hit, HOLD_PERSIST)
         if i is not None:
@@ -279,10 +280,10 @@ class SensorMonitor:
                 float(w.t_end[i]),
                 f"at a hold the pump runs {e[i]:.3g} {'rpm' if hold.full_speed > 100 else ''} faster than the "
                 f"healthy line at this ΔP (threshold {hold.threshold:.3g})",
-            ).unit = "% of full flow"
+            ).unit = "% of full flow at the highest healthy load"
         f = self.findings.get(("cross-port-leak", "ΔP"))
         if f is not None:
-            self._accumulate(f, 100.0 * e[hit & (w.t_end >= f.time_s)] / hold.full_speed)
+            self._accumulate(f, hold.size(e, w)[hit & (w.t_end >= f.time_s)])
 
     def _spike_burst(self, sig: str, t: np.ndarray, spikes: np.ndarray) -> int | None:
         """The window of the :data:`SPIKES`-th spike within :data:`SPIKE_SPAN_S` (recent spikes carried)."""

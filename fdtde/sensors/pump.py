@@ -303,6 +303,9 @@ class HoldModel:
         The pump's full speed (``u_max``): sizes are shares of it.
     windows, logs : int
         What the model rests on.
+    p_ref : float
+        The healthy logs' highest load pressure (99th percentile of ``|ΔP|`` over their windows) [Pa]: a
+        leak is sized as its flow there (an orifice leak grows with ``√|ΔP|``), as a share of full flow.
     """
 
     speed: str
@@ -311,6 +314,24 @@ class HoldModel:
     full_speed: float
     windows: int
     logs: int
+    p_ref: float = 0.0
+
+    def size(self, excess: np.ndarray, w: Windows) -> np.ndarray:
+        """A speed excess as the leak's flow at :attr:`p_ref`, in % of the pump's full flow.
+
+        Parameters
+        ----------
+        excess : ndarray
+            :meth:`excess` of ``w``.
+        w : Windows
+
+        Returns
+        -------
+        ndarray
+        """
+        dp = np.abs(w.mean["p1"] - w.mean["p2"])
+        scale = np.sqrt(self.p_ref / np.maximum(dp, 1e4)) if self.p_ref > 0 else 1.0
+        return 100.0 * excess * scale / self.full_speed
 
     def excess(self, w: Windows) -> np.ndarray:
         """Speed above the healthy line, signed towards the high side (NaN where inputs are missing)."""
@@ -328,6 +349,7 @@ class HoldModel:
             "full_speed": self.full_speed,
             "windows": self.windows,
             "logs": self.logs,
+            "p_ref": self.p_ref,
         }
 
     @classmethod
@@ -343,10 +365,37 @@ class HoldModel:
             float(d["full_speed"]),
             int(d["windows"]),
             int(d["logs"]),
+            float(d.get("p_ref", 0.0)),
         )
 
 
 HOLD_STATES = (STATE_REST_UP, STATE_REST_DOWN)
+#: hold windows the loop is given to settle before the hold speed is judged (after the rest's own settling)
+HOLD_SETTLE = 7
+
+
+def hold_mask(w: Windows, carry: int = 0) -> tuple[np.ndarray, int]:
+    """The hold windows the hold check judges: at rest after a move, :data:`HOLD_SETTLE` windows in.
+
+    Parameters
+    ----------
+    w : Windows
+    carry : int
+        Hold windows in a row before ``w`` (a log pushed chunk by chunk).
+
+    Returns
+    -------
+    ndarray of bool
+        Per window.
+    int
+        The carry for the next windows.
+    """
+    hold = np.isin(w.state, HOLD_STATES)
+    idx = np.arange(hold.size)
+    last_false = np.maximum.accumulate(np.where(~hold, idx, -1))
+    runs = np.where(last_false < 0, idx + 1 + carry, idx - last_false)
+    out = hold & (runs > HOLD_SETTLE)
+    return out, (int(runs[-1]) if hold.size and hold[-1] else (carry if not hold.size else 0))
 
 
 def fit_hold(logs: list[Windows], *, full_speed: float) -> HoldModel | None:
@@ -364,7 +413,7 @@ def fit_hold(logs: list[Windows], *, full_speed: float) -> HoldModel | None:
     HoldModel or None
     """
     speed = "aux_speed" if all("aux_speed" in w.mean for w in logs) else "u"
-    parts = [w.select(np.isin(w.state, HOLD_STATES)) for w in logs if {"p1", "p2", speed} <= set(w.mean)]
+    parts = [w.select(hold_mask(w)[0]) for w in logs if {"p1", "p2", speed} <= set(w.mean)]
     used = [p for p in parts if len(p)]
     if len(used) < 2 or sum(len(p) for p in used) < MIN_WINDOWS:
         return None
@@ -376,13 +425,14 @@ def fit_hold(logs: list[Windows], *, full_speed: float) -> HoldModel | None:
     hi = 0.0
     for w in logs:
         e = model.excess(w)
-        m = np.isin(w.state, HOLD_STATES) & np.isfinite(e)
+        m = hold_mask(w)[0] & np.isfinite(e)
         r = running_min(e, m, HOLD_PERSIST)
         if np.isfinite(r).any():
             hi = max(hi, float(np.nanmax(r)))
     if hi <= 0:
         return None
-    return HoldModel(speed, model.coef, MARGIN * hi, float(full_speed), len(every), len(used))
+    p_ref = float(np.quantile(np.abs(np.concatenate([w.mean["p1"] - w.mean["p2"] for w in logs])), 0.99))
+    return HoldModel(speed, model.coef, MARGIN * hi, float(full_speed), len(every), len(used), p_ref)
 
 
 __all__ = ["ChargeBand", "HoldModel", "REST_STATES", "fit_charge_bands", "fit_hold", "running_min"]
