@@ -73,6 +73,10 @@ ASSUMPTIONS = {
 }
 
 
+def _pct(x) -> str:
+    return "–" if x is None else f"{x:.0%}"
+
+
 def _fmt(v, spec=".3g"):
     return "–" if v is None else format(v, spec)
 
@@ -310,6 +314,9 @@ def write_readme(out: Path, doc: dict) -> None:
             f"| {name} | {_fmt(med('rms_error_mm'))} | {_fmt(med('logged_rms_error_mm'))} | "
             f"{_fmt(med('rms_effort'), '.0f')} | {_fmt(med('saturated'), '.0%')} | {len(rows) - len(ok)}/{len(rows)} |"
         )
+    import real_bench_sensors as rs
+
+    L += rs.readme_section(doc)
     L += ["", "## What this says", ""] + [f"* {x}" for x in doc["findings"]] + [""]
     (out / "README.md").write_text("\n".join(L), encoding="utf-8")
 
@@ -416,6 +423,12 @@ def main(argv=None) -> int:
     ]
     doc["controllers"] = rb.controller_study(runs, preset)
     print(f"controllers ({time.time() - t0:.0f} s)", flush=True)
+    import real_bench_sensors as rs
+
+    doc["signal_checks"] = rs.coverage_study(runs, preset)
+    with tempfile.TemporaryDirectory() as tmp:
+        doc["twin_hold_leak"] = rs.twin_leak_study(runs, preset, Path(tmp))
+    print(f"signal checks ({time.time() - t0:.0f} s)", flush=True)
     ratios = [r["rms_ratio"] for r in doc["sim_to_real"]]
     doc["findings"].append(
         f"The twin (identified model, the rig's loop, the recorded reference) gives a healthy δ̂ RMS of "
@@ -431,6 +444,21 @@ def main(argv=None) -> int:
         "moves by about as much as it does between load levels, which the calibrated spread covers; the "
         "identified model itself leaves 1 − R² ≈ 8 % of the flow's variance (28 % RMS) unexplained on held-out "
         "runs, more than a 5 % leak."
+    )
+    cov = doc["signal_checks"]["run"]
+    rows = {(r["fault"], r["signal"], r["size"]): r for r in cov["table"]}
+    a2, b2 = rows[("bias", "P1", 2e5)], rows[("bias", "P2", 2e5)]
+    tw = doc["twin_hold_leak"]["by_share"]["0.05"]
+    doc["findings"].append(
+        "The signal checks (section 9) see what the TDE residual cannot: on held-out real runs a dead or stuck "
+        f"pressure sensor is named within {max(rows[(f, s, 0.0)]['p90_delay_s'] for f in ('dead', 'stuck') for s in ('P1', 'P2')):.2f} s "
+        f"(90 %), a 2 bar bias on chamber A is named within 1 s of its next low-side rest in "
+        f"{_pct(a2['named_within_1s_of_low_side_rest'])} of the cases that have one and sized within 25 % in "
+        f"{_pct(a2['size_within_25pct'])}, with {cov['false_findings']} false finding(s) on the held-out runs. "
+        f"Chamber B is the low side only after an extension and spreads more there: a 2 bar bias on it is named "
+        f"in {_pct(b2['named_within_1s_of_low_side_rest'])} (goal 90 %, not met). On the twins (simulation) the "
+        f"hold check names a 5 % leak in {tw['named']} of {tw['cases']} cases (goal 95 %, not met): the twin's "
+        "loop needs speed at a hold that varies by about as much."
     )
     doc["seconds"] = time.time() - t0
     out = Path(args.out)

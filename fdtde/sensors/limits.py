@@ -97,6 +97,9 @@ class SignalLimits:
         How far below ``low`` a window mean must be to be out of range.
     margin_high : float
         How far above ``high``.
+    dead_band : float
+        A flat reading this close to zero (or below the range) is a dead sensor, else a stuck one
+        (:data:`DEAD_SPAN` of the healthy span).
     """
 
     signal: str
@@ -109,11 +112,7 @@ class SignalLimits:
     high: float
     margin: float
     margin_high: float
-
-    @property
-    def dead_tolerance(self) -> float:
-        """A flat reading this close to zero (or out of range) is a dead sensor, else a stuck one."""
-        return DEAD_SPAN * max(self.high - self.low, 0.0)
+    dead_band: float = 0.0
 
     def blind_spots(self) -> list[str]:
         """What these limits cannot see, one phrase each."""
@@ -141,7 +140,7 @@ class SignalLimits:
         -------
         SignalLimits
         """
-        return cls(**{k: d[k] for k in cls.__dataclass_fields__})
+        return cls(**{k: d[k] for k in cls.__dataclass_fields__ if k in d})
 
 
 def fit_limits(signal: str, mean: np.ndarray, noise: np.ndarray, spike: np.ndarray) -> SignalLimits | None:
@@ -177,5 +176,15 @@ def fit_limits(signal: str, mean: np.ndarray, noise: np.ndarray, spike: np.ndarr
     if signal not in ("p1", "p2"):  # a command or a speed: only a gross departure is out of range
         margin = max(margin, wide)
     return SignalLimits(
-        signal, int(mean.size), n_med, floor, ceiling, spike_limit, low, high, float(margin), float(margin_high)
+        signal,
+        int(mean.size),
+        n_med,
+        floor,
+        ceiling,
+        spike_limit,
+        low,
+        high,
+        float(margin),
+        float(margin_high),
+        DEAD_SPAN * (high - low),
     )

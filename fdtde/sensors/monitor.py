@@ -161,7 +161,7 @@ class SensorMonitor:
             mean, noise = w.mean[sig], w.noise[sig]
             if lim.noise_floor is not None:
                 flat = live & (noise < lim.noise_floor)
-                low = (np.abs(mean) <= lim.dead_tolerance) | (mean < lim.low - lim.margin)
+                low = (np.abs(mean) <= lim.dead_band) | (mean < lim.low - lim.margin)
                 i = self._persist(f"flat:{sig}", flat, FLAT_PERSIST)
                 if i is not None:
                     dead = bool(low[i])
