@@ -118,3 +118,24 @@ def test_a_target_rate_is_judged_by_a_poisson_test_on_the_held_out_hours():
     assert one.meets(0.1) and not one.meets(None) and not one.passed  # 1 in 1 h: consistent with 0.1/h
     assert not four.meets(0.1) and four.p_value(0.1) < 1e-5
     assert Validation("x", "day", (Fold("d0", 1, 100.0, 4, 0),)).meets(0.1)  # 4 in 100 h: fine
+
+
+def test_a_rate_is_vouched_for_by_its_upper_bound_and_folds_can_hold_out_a_day_and_a_profile():
+    from types import SimpleNamespace
+
+    from fdtde._util.folds import unseen
+    from fdtde.calibration.validation import Fold, Validation, group_labels
+
+    none = Validation("x", "day", (Fold("d0", 1, 0.2, 0, 0),))
+    assert none.upper_bound_per_hour() == pytest.approx(-np.log(0.05) / 0.2, rel=1e-9)  # about 3/h: 15 per hour
+    assert none.meets(0.1) and none.upper_bound_per_hour() > 0.1  # consistent with 0.1/h, yet not vouched for
+    assert Validation("x", "day", (Fold("d0", 1, 100.0, 0, 0),)).upper_bound_per_hour() < 0.1
+    recs = [
+        SimpleNamespace(path=f"l{i}", log=SimpleNamespace(metadata={"day": d, "reference": {"type": p}}))
+        for i, (d, p) in enumerate([(0, "sine"), (0, "pnp"), (1, "sine"), (1, "pnp")])
+    ]
+    labels, what = group_labels(recs, "day+profile")
+    assert labels == ["0|sine", "0|pnp", "1|sine", "1|pnp"] and what == "day+profile"
+    # the fold of day 0's sine is trained on day 1's pick-and-place only: its day and profile both unseen
+    assert [lab for lab in labels if unseen(lab, "0|sine")] == ["1|pnp"]
+    assert unseen("0", "1") and not unseen("0", "0")

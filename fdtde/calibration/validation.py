@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from fdtde._util.folds import unseen
 from fdtde.detect.records import HealthyRecords
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -32,6 +33,9 @@ if TYPE_CHECKING:  # pragma: no cover
 #: 0.46 s on the bench where leakage needs 2-5e-8 and 2.8 s (1.65 s on the variant, where
 #: threshold-normalized's calibration is refused: a heavy tail)
 AUTO_ORDER = ("cusum-leak", "cusum-normalized", "threshold-normalized", "leakage", "threshold", "cusum")
+#: the detectors by how well they held on logs unlike their calibration's (unseen days, profiles, load
+#: levels: docs/detection.md), most robust first: ``auto``'s pick when none can be vouched for at the target
+ROBUST_ORDER = ("threshold-normalized", "leakage", "threshold", "cusum-leak", "cusum-normalized", "cusum")
 #: a held-out record whose alarm count would happen by chance less often than this, at the requested
 #: rate, fails it (a one-sided Poisson test)
 CONSISTENT = 0.05
@@ -120,6 +124,22 @@ class Validation:
             return self.passed
         return poisson_tail(self.alarms, target_per_hour * self.hours) >= CONSISTENT
 
+    def upper_bound_per_hour(self) -> float:
+        """The 95 % upper bound on the false-alarm rate the held-out record supports [1/h].
+
+        Poisson: ``χ²₀.₉₅(2(n + 1)) / (2·hours)`` for ``n`` held-out alarms (``3/hours`` for none, the
+        rule of three); infinite without held-out hours.
+
+        Returns
+        -------
+        float
+        """
+        if self.hours <= 0:
+            return float("inf")
+        from scipy.stats import chi2
+
+        return float(chi2.ppf(0.95, 2 * (self.alarms + 1)) / (2.0 * self.hours))
+
     def p_value(self, target_per_hour: float) -> float:
         """``P(N ≥ alarms)`` for a Poisson count of mean ``target_per_hour·hours``.
 
@@ -204,8 +224,14 @@ def group_labels(records: Sequence[Any], group_by: str | Sequence[str]) -> tuple
         if len(labels) != len(records):
             raise UsageError(f"{len(labels)} group label(s) for {len(records)} healthy log(s)")
         return labels, "given"
+    if "+" in group_by:  # e.g. day+profile: a fold holds out one day of one profile, trained without both
+        keys = group_by.split("+")
+        parts = [group_labels(records, k)[0] for k in keys]
+        return ["|".join(p) for p in zip(*parts)], group_by
     if group_by not in GROUP_KEYS:
-        raise UsageError(f"unknown group {group_by!r} (known: {', '.join(GROUP_KEYS)}, or one label per log)")
+        raise UsageError(
+            f"unknown group {group_by!r} (known: {', '.join(GROUP_KEYS)}, two joined by +, or one label per log)"
+        )
     if group_by == "log":
         return [r.path or f"log {i}" for i, r in enumerate(records)], "log"
     out = []
@@ -269,8 +295,10 @@ def cross_validate(
         return Validation(detector, what)
     folds = []
     for g in groups:
-        train = [r for r, lab in zip(records, labels) if lab != g]
+        train = [r for r, lab in zip(records, labels) if unseen(lab, g)]
         test = [r for r, lab in zip(records, labels) if lab == g]
+        if not train:
+            continue
         try:
             cal = fit(HealthyRecords(train), detector)
         except CalibrationError:  # too little data without this group: the fold says nothing
@@ -328,21 +356,49 @@ def select_detector(
 
     def usable(d: str) -> bool:  # its calibration on all the logs is not refused (e.g. a heavy pot tail)
         try:
-            fit(HealthyRecords(list(records)), d)
+            cal = fit(HealthyRecords(list(records)), d)
         except CalibrationError as exc:
             refused[d] = exc.message
+            return False
+        if cal.healthy.window_max_median is not None and cal.healthy.window_max_median == 0.0:
+            refused[d] = (
+                "its statistic does not move on the healthy logs (window maxima median 0): it cannot be vouched for"
+            )
             return False
         return True
 
     for d, v in zip(candidates, vals):
-        if v.meets(target_per_hour) and usable(d):
+        vouched = target_per_hour is None or v.upper_bound_per_hour() < target_per_hour
+        if v.meets(target_per_hour) and vouched and usable(d):
             skipped = [c for c in candidates[: candidates.index(d)] if c not in refused]
             return (
                 d,
                 vals,
                 (
                     f"{d}: the most sensitive detector with {rate} on held-out {what} groups ({v.line()})"
+                    + (
+                        f", its 95 % bound {v.upper_bound_per_hour():.3g} per hour below the target"
+                        if target_per_hour is not None
+                        else ""
+                    )
                     + (f"; more sensitive ones alarmed: {', '.join(skipped)}" if skipped else "")
+                    + "".join(f"; {c} refused: {m}" for c, m in refused.items())
+                ),
+            )
+    if target_per_hour is not None and any(v.meets(target_per_hour) for v in vals):
+        # records consistent with the target, but too few held-out hours to vouch for it: the most robust
+        hours = max(v.hours for v in vals)
+        ok = [c for c, v in zip(candidates, vals) if v.meets(target_per_hour)]
+        pick = next((c for c in ROBUST_ORDER if c in ok and usable(c)), None)
+        if pick is not None:
+            v = vals[candidates.index(pick)]
+            return (
+                pick,
+                vals,
+                (
+                    f"{pick}: NO detector can be vouched for at {target_per_hour:g} per hour: {hours:.3g} held-out "
+                    f"h verify a rate only down to {3.0 / max(hours, 1e-9):.3g} per hour; the most robust detector "
+                    f"with {rate} ({v.line()}); more healthy hours would let a more sensitive one be chosen"
                     + "".join(f"; {c} refused: {m}" for c, m in refused.items())
                 ),
             )

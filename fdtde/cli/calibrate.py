@@ -55,7 +55,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default="log",
         metavar="KEY|L1,L2,...",
         help="what a held-out group is: log (each log; default), a metadata key (day, profile, seed, "
-        "scenario, bench) or one label per log, comma-separated",
+        "scenario, bench), two keys joined by + (day+profile: each fold holds out one day of one profile and "
+        "is calibrated on the other days' other profiles), or one label per log, comma-separated",
     )
     p.add_argument("--no-validate", action="store_true", help="skip the cross-validation on held-out groups")
     p.add_argument(

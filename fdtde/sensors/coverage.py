@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from fdtde._util.folds import unseen
 from fdtde.model.sensor_faults import faulty_reading
 from fdtde.sensors.features import REST_STATES, SETTLE_WINDOWS, Windows, WindowStream
 from fdtde.sensors.limits import display_name
@@ -205,7 +206,9 @@ def measure_coverage(
     false = []
     hours = 0.0
     for g in groups:
-        train = [w for w, lab in zip(windows, labels) if lab != g]
+        train = [w for w, lab in zip(windows, labels) if unseen(lab, g)]
+        if not train:
+            continue
         model = fit_sensor_model(train, **fit)
         for w, run, lab in zip(windows, runs, labels):
             if lab != g:
