@@ -340,6 +340,7 @@ def _calibrate_records(
         command_delay=cal.estimator.command_delay,
         settings=diagnosis,
     )
+    cal.leak_spread = leak_spread(cal, records)
     # the signal checks before any model, and what they detect on held-out groups
     from fdtde.calibration.sensing import learn_sensors
 
@@ -351,6 +352,43 @@ def _calibrate_records(
     if cal.envelope is not None:
         cal.envelope = replace(cal.envelope, profiles=tuple(sorted({i["profile"] for i in cal.inputs if i["profile"]})))
     return cal
+
+
+def leak_spread(cal: Calibration, records: Sequence[Any]) -> dict[str, Any]:
+    """Each healthy log's leak estimate Ĉ_t under the calibration, and their spread (what a later estimate
+    is read against: :meth:`Calibration.read_leak`); empty with fewer than two logs or no estimate.
+
+    Parameters
+    ----------
+    cal : Calibration
+        The calibration (its detector's or sizer's Ĉ_t).
+    records : sequence of HealthyLog
+        Its healthy logs.
+
+    Returns
+    -------
+    dict
+    """
+    per_log, p_l = [], []
+    for r in records:
+        det = cal.evaluate(r.raw(), size=True, keep_series=False)
+        s = det.size_summary()
+        if s is not None and np.isfinite(s[0]):
+            per_log.append(float(s[0]))
+    if len(per_log) < 2:
+        return {}
+    for r in records[:8]:  # the load pressure the healthy logs hold (a few logs suffice for its median)
+        for chunk in r.raw():
+            p_l.append(np.median(np.abs(cal.preset.plant.load_pressure(chunk["p1"], chunk["p2"]))))
+            break
+    v = np.asarray(per_log)
+    return {
+        "per_log": per_log,
+        "mean": float(v.mean()),
+        "std": float(v.std(ddof=1)),
+        "n_logs": len(per_log),
+        "p_ref": float(np.median(p_l)) if p_l else 0.0,
+    }
 
 
 def check_model_fit(records: Sequence[Any], *, min_r2: float | None, settle_s: float) -> dict[str, Any]:

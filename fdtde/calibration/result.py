@@ -296,6 +296,10 @@ class Calibration:
     sensor_coverage : dict
         What the signal checks detect on held-out healthy logs with sensor faults added
         (:func:`fdtde.sensors.coverage.measure_coverage`; empty with one group).
+    leak_spread : dict
+        The leak estimate Ĉ_t of each healthy log (``per_log``, its ``mean`` and ``std`` across logs,
+        ``n_logs``) and the healthy logs' median ``|P_L|`` (``p_ref``): a later estimate is read against
+        that spread, not against its formal σ (empty: not measured).
     software_version, created : str
         Which fdtde made it, and when.
     """
@@ -316,6 +320,7 @@ class Calibration:
     validation: dict[str, Any] = field(default_factory=dict)
     sensors: SensorModel | None = None
     sensor_coverage: dict[str, Any] = field(default_factory=dict)
+    leak_spread: dict[str, Any] = field(default_factory=dict)
     software_version: str = __version__
     created: str = field(default_factory=lambda: _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"))
 
@@ -530,9 +535,52 @@ class Calibration:
             input=None if path is None else str(path),
         )
         found = self._with_model_fit(found, fit.result())
+        if found.ct_hat is not None and self.leak_spread.get("n_logs", 0) >= 2:
+            found = replace(found, leak=self.read_leak(found.ct_hat, found.ct_hat_std or 0.0))
         if monitor is not None:
             found = replace(found, sensor_faults=tuple(monitor.result()), coverage=self.coverage_summary())
         return found
+
+    def read_leak(self, ct_hat: float, ct_std: float) -> dict[str, Any]:
+        """A leak estimate read against the healthy logs' own spread of it.
+
+        Parameters
+        ----------
+        ct_hat, ct_std : float
+            The estimate Ĉ_t and its formal σ [m³/(s·Pa½)].
+
+        Returns
+        -------
+        dict
+            ``above_healthy`` (the estimate less the healthy mean exceeds twice the healthy spread),
+            ``excess`` (Ĉ_t − healthy mean, never below 0), its 95 % ``interval`` (± twice the larger of
+            the healthy spread and the formal σ), ``l_per_min`` (the excess's flow at ``p_ref``),
+            ``p_ref_pa``, ``healthy_std``, ``n_logs`` and ``reading`` (words).
+        """
+        sp = self.leak_spread
+        mean, std = float(sp["mean"]), float(sp["std"])
+        half = 2.0 * max(std, ct_std)
+        excess = ct_hat - mean
+        above = excess > half
+        p_ref = float(sp.get("p_ref", 0.0))
+        lpm = max(excess, 0.0) * math.sqrt(max(p_ref, 0.0)) * 6e4
+        reading = (
+            f"{excess:.3g} m^3/(s Pa^0.5) above the healthy level (95 %: {max(excess - half, 0.0):.3g} to "
+            f"{excess + half:.3g}; about {lpm:.3g} L/min at {p_ref / 1e5:.0f} bar)"
+            if above
+            else f"at or below the healthy level (within twice the spread of {sp['n_logs']} healthy logs, "
+            f"{2 * std:.2g} m^3/(s Pa^0.5))"
+        )
+        return {
+            "above_healthy": bool(above),
+            "excess": max(excess, 0.0),
+            "interval": [max(excess - half, 0.0), excess + half],
+            "l_per_min": lpm,
+            "p_ref_pa": p_ref,
+            "healthy_std": std,
+            "n_logs": int(sp["n_logs"]),
+            "reading": reading,
+        }
 
     def coverage_summary(self) -> dict[str, Any]:
         """What this calibration's signal checks see and cannot see, for a detection to carry.
@@ -577,6 +625,7 @@ class Calibration:
             "validation": self.validation,
             "sensors": self.sensors.to_dict() if self.sensors is not None else {},
             "sensor_coverage": self.sensor_coverage,
+            "leak_spread": self.leak_spread,
             "software_version": self.software_version,
             "created": self.created,
         }
@@ -630,6 +679,7 @@ def load_calibration(path: str | Path) -> Calibration:
             validation=dict(d.get("validation") or {}),
             sensors=SensorModel.from_dict(d.get("sensors")),
             sensor_coverage=dict(d.get("sensor_coverage") or {}),
+            leak_spread=dict(d.get("leak_spread") or {}),
             software_version=d["software_version"],
             created=d["created"],
         )

@@ -61,7 +61,10 @@ def run(args: argparse.Namespace) -> int:
             + (f", detection delay {r.detection_delay_s:.3f} s" if r.detection_delay_s is not None else "")
             + (
                 (
-                    f", leak estimate {r.ct_hat:.3g} ± {r.ct_hat_std:.2g} m^3/(s Pa^0.5)"
+                    f", leak estimate {r.leak['reading']}"
+                    if r.leak is not None
+                    else f", leak estimate {r.ct_hat:.3g} ± {r.ct_hat_std:.2g} m^3/(s Pa^0.5) (formal σ; the "
+                    "calibration has no healthy spread of it)"
                     if r.ct_hat > 0
                     else ", leak estimate at or below the healthy level"
                 )

@@ -144,6 +144,10 @@ class Detection:
         What the calibration's signal checks found (:mod:`fdtde.sensors.monitor`), earliest first.
     coverage : dict, optional
         What those checks see and cannot see (:meth:`Calibration.coverage_summary`).
+    leak : dict, optional
+        The leak estimate read against the calibration's healthy spread of it
+        (:meth:`Calibration.read_leak`: ``above_healthy``, ``excess``, ``interval``, ``l_per_min``,
+        ``reading``); None when the calibration did not measure that spread.
     """
 
     detector: str
@@ -167,6 +171,7 @@ class Detection:
     model_fit: dict[str, Any] | None = None
     sensor_faults: tuple = ()
     coverage: dict[str, Any] | None = None
+    leak: dict[str, Any] | None = None
 
     @property
     def sensor_alarm(self) -> bool:
@@ -286,6 +291,7 @@ class Detection:
             "model_fit": self.model_fit,
             "sensor_faults": [f.to_dict() for f in self.sensor_faults],
             "coverage": self.coverage,
+            "leak": self.leak,
         }
 
     def to_dataframe(self) -> pd.DataFrame:
