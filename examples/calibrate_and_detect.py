@@ -29,7 +29,7 @@ print(f"mu = {cal.mu:.3g} from {cal.healthy.n_runs} healthy runs ({cal.healthy.d
 run = fdtde.load_log(logs["leak-5e-8"])
 det = cal.evaluate(run)
 print(f"alarm: {det.alarm}, first at {det.first_alarm_s:.2f} s, delay {det.detection_delay_s:.2f} s "
-      f"after the simulated onset; leak estimate {det.ct_hat:.3g} ± {det.ct_hat_std:.2g} m^3/(s Pa^0.5)")
+      f"after the simulated onset; leak estimate {det.leak['reading']}")
 assert det.alarm and abs(det.ct_hat - 5e-8) < 1e-8          # the sample's true leak is 5e-8
 
 # 3. the same as a DataFrame, and a figure

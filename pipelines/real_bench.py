@@ -417,8 +417,8 @@ def main(argv=None) -> int:
             f"healthy RMS of {min(r['rms'] for r in doc['residual_stats']):.3g}-"
             f"{max(r['rms'] for r in doc['residual_stats']):.3g} m/s³ and thresholds set on its 99.9 % tails; "
             "decimating to 100 Hz or assuming a 30x heavier moving mass did not change that (measured, "
-            "docs/bench-logs.md). The goal of 2 bar is not met: a pressure-sensor fault on this rig needs a "
-            "residual of the pressures themselves (issue 20's note)."
+            "docs/bench-logs.md). The TDE residual cannot meet the 2 bar goal; the signal checks on the pressures "
+            "themselves can (section 9)."
         ),
     ]
     doc["controllers"] = rb.controller_study(runs, preset)
@@ -456,9 +456,11 @@ def main(argv=None) -> int:
         f"{_pct(a2['named_within_1s_of_low_side_rest'])} of the cases that have one and sized within 25 % in "
         f"{_pct(a2['size_within_25pct'])}, with {cov['false_findings']} false finding(s) on the held-out runs. "
         f"Chamber B is the low side only after an extension and spreads more there: a 2 bar bias on it is named "
-        f"in {_pct(b2['named_within_1s_of_low_side_rest'])} (goal 90 %, not met). On the twins (simulation) the "
-        f"hold check names a 5 % leak in {tw['named']} of {tw['cases']} cases (goal 95 %, not met): the twin's "
-        "loop needs speed at a hold that varies by about as much."
+        f"within 1 s of a low-side rest in {_pct(b2['named_within_1s_of_low_side_rest'])} of the "
+        f"{b2['cases_with_low_side_rest']} cases that have one (goal 90 %, not met: its narrowest band at rest is "
+        f"+{doc['signal_checks']['narrowest_rest_band_bar']['P2']:.2f} bar, wider than the bias). On the twins "
+        f"(simulation) the hold check names a 5 % leak in {tw['named']} of {tw['cases']} cases (goal 95 %, not "
+        f"met): its healthy margin at a hold is {doc['twin_hold_leak']['threshold_pct']:.1f} % of full speed."
     )
     doc["seconds"] = time.time() - t0
     out = Path(args.out)

@@ -38,8 +38,17 @@ def coverage_study(runs, preset) -> dict[str, Any]:
     """The coverage table leaving one run out and leaving one load level out (real recordings)."""
     from fdtde.sensors import log_windows, measure_coverage
 
+    from fdtde.sensors import fit_sensor_model
+
     windows = [log_windows([r.run]) for r in runs]
-    out = {}
+    whole = fit_sensor_model(windows, **_fit_kwargs(preset))  # what `fdtde calibrate` of all the runs stores
+    out: dict[str, Any] = {
+        "bands": whole.describe_bands(),
+        "narrowest_rest_band_bar": {
+            name: min((b.threshold_high / 1e5 for b in whole.bands if b.signal == sig and b.state <= 3), default=None)
+            for sig, name in (("p1", "P1"), ("p2", "P2"))
+        },
+    }
     for scheme, labels in (("run", [r.name for r in runs]), ("level", [str(r.level) for r in runs])):
         cov = measure_coverage(windows, [r.run for r in runs], labels, fit=_fit_kwargs(preset))
         out[scheme] = cov
@@ -65,6 +74,7 @@ def twin_leak_study(runs, preset, folder: Path) -> dict[str, Any]:
     out: dict[str, Any] = {
         "simulation": True,
         "hold": model.hold.to_dict() if model.hold is not None else None,
+        "threshold_pct": 100.0 * model.hold.threshold / model.hold.full_speed if model.hold is not None else None,
         "healthy_false_findings": sum(len(f) for f in false),
         "healthy_runs": len(false),
         "false_examples": [x.line() for f in false for x in f][:3],
@@ -130,6 +140,17 @@ def readme_section(doc: dict[str, Any]) -> list[str]:
         "level (a narrow band), where a small bias shows; *within 1 s*: named within 1 s of that rest's start.",
         "",
     ]
+    L += [
+        "**What limits the small biases (measured)**: the checks fitted on all 20 runs, as `fdtde calibrate` of "
+        "the day stores them, hold each chamber's level at rest and in motion in a band (its threshold: the "
+        "largest persistent deviation the healthy runs, left out one at a time, show, with a 1.4x margin). A "
+        "bias is named once it leaves its band; the narrowest band at rest is "
+        + ", ".join(f"{k} +{v:.2f} bar" for k, v in cov["narrowest_rest_band_bar"].items() if v is not None)
+        + ". Chamber B is the low side at rest only after an extension (the cases with a low-side rest below).",
+        "",
+        *[f"* {b}" for b in cov["bands"]],
+        "",
+    ]
     for scheme, what in (("run", "one run left out (20 groups)"), ("level", "one load level left out (5 groups)")):
         c = cov[scheme]
         L += [
@@ -154,6 +175,10 @@ def readme_section(doc: dict[str, Any]) -> list[str]:
         f"against ΔP) fitted on 20 healthy twins; {tw['healthy_false_findings']} false finding(s) on "
         f"{tw['healthy_runs']} other healthy twins. A leak's size is its flow at the runs' highest load pressure "
         f"({tw['p_l'] / 1e5:.0f} bar), as a share of the pump's full flow.",
+        "",
+        f"The hold check's healthy line leaves {tw['threshold_pct']:.1f} % of full speed of margin at a hold "
+        "(the healthy twins' spread of the speed a hold needs, leave-one-twin-out, with its margin): a leak "
+        "smaller than that is not named.",
         "",
         "| leak [% of full flow] | cases | named cross-port-leak | onset in the first hold / on the first ramp "
         "| median delay [s] | median size [%] | size within 30 % |",

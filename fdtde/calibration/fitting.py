@@ -354,6 +354,10 @@ def _calibrate_records(
     return cal
 
 
+#: the load pressure's median is taken over every P_STRIDE-th sample of a healthy log
+P_STRIDE = 20
+
+
 def leak_spread(cal: Calibration, records: Sequence[Any]) -> dict[str, Any]:
     """Each healthy log's leak estimate Ĉ_t under the calibration, and their spread (what a later estimate
     is read against: :meth:`Calibration.read_leak`); empty with fewer than two logs or no estimate.
@@ -378,16 +382,20 @@ def leak_spread(cal: Calibration, records: Sequence[Any]) -> dict[str, Any]:
     if len(per_log) < 2:
         return {}
     for r in records[:8]:  # the load pressure the healthy logs hold (a few logs suffice for its median)
+        start = 0  # every P_STRIDE-th sample by its index in the log: the same however the log is chunked
         for chunk in r.raw():
-            p_l.append(np.median(np.abs(cal.preset.plant.load_pressure(chunk["p1"], chunk["p2"]))))
-            break
+            n = len(chunk["p1"])
+            pick = slice((-start) % P_STRIDE, n, P_STRIDE)
+            p1, p2 = np.asarray(chunk["p1"])[pick], np.asarray(chunk["p2"])[pick]
+            p_l.append(np.abs(cal.preset.plant.load_pressure(p1, p2)))
+            start += n
     v = np.asarray(per_log)
     return {
         "per_log": per_log,
         "mean": float(v.mean()),
         "std": float(v.std(ddof=1)),
         "n_logs": len(per_log),
-        "p_ref": float(np.median(p_l)) if p_l else 0.0,
+        "p_ref": float(np.median(np.concatenate(p_l))) if p_l else 0.0,
     }
 
 

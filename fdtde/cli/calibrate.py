@@ -162,12 +162,13 @@ def sensor_lines(cal: Any) -> str:
     out = f"\nsignal checks: {len(model.limits)} signals" + (
         f", {len(model.bands)} charge bands, a hold-speed line" if model.kind == "pump" and model.hold else ""
     )
+    out += ":\n" + healthy_text(cal.coverage_summary())
     if cov and cov.get("false_findings"):
         out += (
             f"\nWARNING: the signal checks raised {cov['false_findings']} finding(s) on held-out healthy logs "
             f"({cov['logs_with_findings']} group(s)): expect false sensor-fault findings on logs like those"
         )
-    return out + "\n" + healthy_text(cal.coverage_summary()).replace("  ", "", 1)
+    return out
 
 
 def validation_lines(cal: object) -> str:

@@ -9,7 +9,7 @@ charge level), and one above ``high + margin_high`` grossly above it (a quarter 
 a pressure's upper side carries the load, which a later log may raise). Every limit comes from the
 healthy windows with a margin; a
 limit the healthy logs cannot support (a position that holds one value at rest, so its noise
-floor is 0) is None, and said (:meth:`SignalLimits.blind_spots`).
+floor is 0) is None, and said (:meth:`fdtde.sensors.model.SensorModel.blind_spots`).
 """
 
 from __future__ import annotations
@@ -113,16 +113,6 @@ class SignalLimits:
     margin: float
     margin_high: float
     dead_band: float = 0.0
-
-    def blind_spots(self) -> list[str]:
-        """What these limits cannot see, one phrase each."""
-        name = display_name(self.signal)
-        out = []
-        if self.noise_floor is None:
-            out.append(f"a stuck or dead {name} (its healthy reading holds one value at times)")
-        if self.spike_limit is None:
-            out.append(f"spikes on {name}")
-        return out
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready: the attributes by name."""

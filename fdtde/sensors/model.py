@@ -52,7 +52,17 @@ class SensorModel:
 
     def blind_spots(self) -> list[str]:
         """What these checks cannot see, one phrase each."""
-        out = [b for lim in self.limits.values() for b in lim.blind_spots()]
+        flat = [display_name(k) for k, lim in self.limits.items() if lim.noise_floor is None]
+        spiky = [display_name(k) for k, lim in self.limits.items() if lim.spike_limit is None]
+        out = []
+        if flat:
+            out.append(
+                f"a stuck or dead {', '.join(flat)} (the healthy reading holds one value at times)"
+                if len(flat) == 1
+                else f"a stuck or dead {', '.join(flat)} (their healthy readings hold one value at times)"
+            )
+        if spiky:
+            out.append(f"spikes on {', '.join(spiky)}")
         if self.kind == "pump":
             for sig in ("p1", "p2"):
                 if sig in self.limits and not any(b.signal == sig for b in self.bands):

@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 from fdtde.sensors.coverage import COVERED
+from fdtde.sensors.limits import display_name
 from fdtde.sensors.model import SensorModel
 
 
@@ -70,8 +71,9 @@ def coverage_summary(model: SensorModel | None, coverage: dict[str, Any]) -> dic
         h = model.hold
         share = 100.0 * h.threshold / h.full_speed
         sees.append(
-            f"a cross-port leak at holds above {share:.2g} % of the pump's full flow (the hold speed's healthy "
-            f"line; on twins only: pipelines/real_bench.py)"
+            f"a cross-port leak at holds that needs more than {h.threshold:.3g} of {display_name(h.speed)} beyond "
+            f"the healthy hold-speed line ({share:.2g} % of full speed; its detection measured on twins only, "
+            "in simulation: reports/real-bench)"
         )
     if not rows and coverage == {}:
         cannot.append("how much of this the checks detect: not measured (one group of healthy logs)")
