@@ -8,6 +8,8 @@ rate, and is refused with a line that says why.
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
@@ -57,7 +59,7 @@ def test_auto_never_falls_back_to_a_detector_whose_calibration_is_refused(monkey
     def fit(records, d):
         if d in refused:
             raise CalibrationError(f"{d}: heavy tail")
-        return None
+        return SimpleNamespace(healthy=SimpleNamespace(window_max_median=1.0))  # a statistic that moves
 
     name, _, why = v.select_detector([], [], fit, candidates=("a", "b", "c"))
     assert name == "b" and "NO detector meets" in why and "a refused: a: heavy tail" in why
