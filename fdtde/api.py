@@ -44,6 +44,7 @@ from fdtde.sim.simulate import ClosedLoop
 
 if TYPE_CHECKING:  # the lazy names below, for type checkers and linters
     from fdtde.analysis.identify import Identification
+    from fdtde.analysis.identify_pump import PumpIdentification
     from fdtde.analysis.replay import Replay
     from fdtde.analysis.sweep.runner import SweepResult, sweep
     from fdtde.io.series import write_series
@@ -358,6 +359,7 @@ def evaluate(
     calibration: Calibration | str | Path,
     *,
     map: str | Path | None = None,
+    preset: str | Preset | None = None,
     repair: bool = False,
     salvage: bool = False,
     keep_series: bool = True,
@@ -375,6 +377,8 @@ def evaluate(
         A calibration or its file.
     map : path, optional
         Signal map for a log of another tool.
+    preset : str or Preset, optional
+        The model a foreign log is read with; default the calibration's.
     repair, salvage : bool
         See :func:`load_log`.
     keep_series : bool
@@ -386,13 +390,8 @@ def evaluate(
         ``alarm``, ``first_alarm_s``, ``detection_delay_s`` (simulated logs), ``to_dict()``.
     """
     cal = calibration if isinstance(calibration, Calibration) else load_calibration(calibration)
-    log = (
-        run
-        if isinstance(run, (Run, LogChunks))
-        else open_log(run, map=map, repair=repair, salvage=salvage, extra=False)  # detection reads the core only
-    )
-    path = _path_of(run)
-    return cal.evaluate(log, path=path, keep_series=keep_series)
+    opts = {"map": map, "preset": preset, "repair": repair, "salvage": salvage}
+    return cal.evaluate(run, path=_path_of(run), keep_series=keep_series, **opts)
 
 
 def diagnose(
@@ -401,6 +400,7 @@ def diagnose(
     *,
     window_s: float | None = None,
     map: str | Path | None = None,
+    preset: str | Preset | None = None,
     repair: bool = False,
     salvage: bool = False,
     separation: Run | str | Path | None = None,
@@ -421,7 +421,9 @@ def diagnose(
         Seconds after the first alarm that are fitted; default the calibration's
         (``calibration.diagnosis.window_s``, 3 s unless the calibration says otherwise).
     map : path, optional
-        Signal map for a log of another tool.
+        Signal map for a log of another tool (and of ``separation``).
+    preset : str or Preset, optional
+        The model a foreign log is read with; default the calibration's.
     repair, salvage : bool
         See :func:`load_log`.
     separation : Run, str or Path, optional
@@ -434,14 +436,8 @@ def diagnose(
         ``diagnosis``, ``candidates`` (size, 95 % interval, score), ``separation``, ``to_dict()``.
     """
     cal = calibration if isinstance(calibration, Calibration) else load_calibration(calibration)
-    path = _path_of(run)
-    log = (
-        run
-        if isinstance(run, (Run, LogChunks))
-        else open_log(run, map=map, repair=repair, salvage=salvage, extra=False)
-    )
-    sep = separation if isinstance(separation, Run) or separation is None else load_log(separation, map=map)
-    return cal.diagnose(log, window_s=window_s, path=path, separation=sep)
+    opts = {"map": map, "preset": preset, "repair": repair, "salvage": salvage}
+    return cal.diagnose(run, window_s=window_s, path=_path_of(run), separation=separation, **opts)
 
 
 def simulate(
@@ -641,33 +637,55 @@ def simulate_to(
     }
 
 
+def _base_preset(preset: str | Preset | None, map: str | Path | None) -> Preset | None:
+    """The base preset an identification starts from: the one given, else the map's, else none (the log's)."""
+    if isinstance(preset, Preset):
+        return preset
+    if preset is not None:
+        return load_preset(preset)
+    if map is not None:
+        from fdtde.io.foreign.signalmap import load_map
+
+        named = load_map(map).default_preset()
+        return load_preset(named) if named else None
+    return None
+
+
 def identify(
-    run: "Run | LogChunks | str | Path",
+    run: "Run | LogChunks | str | Path | Sequence[Run | LogChunks | str | Path]",
     *,
     preset: str | Preset | None = None,
     window_s: float = 0.5,
     pressure_lag_s: float | None = None,
+    groups: Sequence[str] | None = None,
     map: str | Path | None = None,
     repair: bool = False,
     salvage: bool = False,
-) -> Identification:
-    """Identify g_a, g_b, h_a, h_b (h_c held) from a healthy log by integral-form least squares.
+) -> "Identification | PumpIdentification":
+    """Identify a plant's parameters from healthy logs (``fdtde identify``), for either kind of EHA.
 
-    A log of more than :data:`fdtde.analysis.identify_stretch.MAX_SAMPLES` samples is identified on
-    its stretch of that many samples whose command varies most, read in one pass in bounded memory
-    (``result.settings["stretch"]`` says which; absent for a whole log).
+    A valve-controlled base preset: g_a, g_b, h_a, h_b (h_c held) from one log by integral-form
+    least squares; a log of more than :data:`fdtde.analysis.identify_stretch.MAX_SAMPLES` samples is
+    identified on its stretch of that many samples whose command varies most, read in one pass in
+    bounded memory (``result.settings["stretch"]`` says which; absent for a whole log). A
+    pump-controlled one (``[plant] kind = "pump"``, e.g. ``real-eha``): from several logs, every
+    choice made on held-out runs (:func:`fdtde.analysis.identify_pump.identify_pump`; write its
+    preset with :func:`fdtde.analysis.identify_pump.pump_preset` and ``preset_toml``).
 
     Parameters
     ----------
-    run : Run, LogChunks, str or Path
-        A healthy log (a path or URL is opened with :func:`open_log`, its core signals only).
+    run : Run, LogChunks, str or Path, or a sequence of them
+        Healthy logs (a path or URL is opened with :func:`open_log`); one for a valve plant.
     preset : str or Preset, optional
-        Base preset (friction, supply, sensors); default the log's own, else ``paper``.
+        Base preset (friction, supply, sensors); default the map's ``preset``, else the log's own,
+        else ``paper``. Its plant kind decides which identification runs.
     window_s : float
         Integration window [s].
     pressure_lag_s : float, optional
         The pressure sensors' time constant [s] (their datasheet's); default the base preset's
         ``[bench] p_lag_s``, else 0. Held, never fitted.
+    groups : sequence of str, optional
+        A pump's runs' load levels (runs of a level share their load terms); default one level.
     map : path, optional
         Signal map for a log of another tool.
     repair, salvage : bool
@@ -675,9 +693,33 @@ def identify(
 
     Returns
     -------
-    Identification
+    Identification or PumpIdentification
+        ``estimates``, ``ci95``, ``refused`` (empty when it can be trusted), ``to_dict()``.
     """
     from fdtde._util.errors import UsageError
+
+    runs = list(run) if isinstance(run, (list, tuple)) else [run]
+    base = _base_preset(preset, map)
+    if base is not None and base.plant.pump:
+        from fdtde.analysis.identify_pump import identify_pump
+        from fdtde.io.reader import as_log
+
+        levels = [str(g) for g in groups] if groups is not None else ["1"] * len(runs)
+        if len(levels) != len(runs):
+            raise UsageError(f"groups= names {len(levels)} load level(s) for {len(runs)} log(s)")
+        logs = []
+        for r in runs:
+            log = as_log(r, map=map, preset=base, repair=repair, salvage=salvage)
+            logs.append(log if isinstance(log, Run) else log.read())
+        names = [Path(p).name if (p := _path_of(r)) else f"run {i + 1}" for i, r in enumerate(runs)]
+        return identify_pump(logs, groups=levels, names=names, window_s=window_s)
+    if len(runs) != 1:
+        raise UsageError(
+            "a valve-controlled preset is identified from one log; several logs go with a pump-controlled "
+            "base preset (preset='real-eha', or one with [plant] kind = \"pump\")"
+        )
+    run = runs[0]
+    preset = base if base is not None else preset
 
     from fdtde.analysis.identify_stretch import MAX_SAMPLES, identification_stretch
     from fdtde.estimation.residual import SETTLE_S

@@ -38,6 +38,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--target", type=float, default=None, help="false alarms per hour asked of auto (default: none held out)"
     )
+    ap.add_argument("--group", default="day+profile", help="auto's folds (default day+profile; log for contrast)")
     args = ap.parse_args(argv)
     t0 = time.time()
     from fdtde.model.presets import load_preset
@@ -51,7 +52,7 @@ def main(argv: list[str] | None = None) -> int:
     test_runs = [(p, d, run(p, d, 1000 + 10 * d + i)) for d in TEST_DAYS for i, p in enumerate(TEST_PROFILES)]
     print(f"simulated {len(cal_runs)} + {len(test_runs)} runs ({time.time() - t0:.0f} s)", flush=True)
     cal = fdtde.calibrate(
-        cal_runs, preset=model, detector="auto", group_by="day+profile", target_far_per_hour=args.target
+        cal_runs, preset=model, detector="auto", group_by=args.group, target_far_per_hour=args.target
     )
     print(f"calibrated: {cal.detector.name} ({time.time() - t0:.0f} s)", flush=True)
     rows = []
@@ -67,6 +68,7 @@ def main(argv: list[str] | None = None) -> int:
         "calibration": {"days": CAL_DAYS, "profiles": CAL_PROFILES, "runs": len(cal_runs)},
         "judged": {"days": TEST_DAYS, "profiles": TEST_PROFILES, "runs": len(test_runs), "hours": hours},
         "target_far_per_hour": args.target,
+        "group_by": args.group,
         "detector": cal.detector.name,
         "why": cal.validation.get("selection"),
         "held_out": {k: cal.validation.get(k) for k in ("groups", "hours", "alarms", "group_by")},
@@ -76,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
         "rows": rows,
         "seconds": time.time() - t0,
     }
-    out = Path(args.out or ROOT / "reports" / "robustness" / f"auto-unseen-{Path(args.model).stem}.json")
+    out = Path(args.out or ROOT / "reports" / "robustness" / f"auto-unseen-{Path(args.model).stem}{'' if args.group == 'day+profile' else '-' + args.group}.json")
     tmp = out.with_suffix(".tmp")
     tmp.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
     tmp.replace(out)

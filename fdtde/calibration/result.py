@@ -350,22 +350,38 @@ class Calibration:
         """
         return compute_residual(run, preset=self.preset, estimator=self.estimator, path=path)
 
+    def _log(self, run: Any, path: str | None, options: dict[str, Any], extra: bool = False) -> tuple[Any, str | None]:
+        """A path opened as :func:`fdtde.io.reader.as_log` opens it, with this calibration's preset by default."""
+        from fdtde.io.reader import as_log
+
+        if isinstance(run, (Run, LogChunks, Residual)):
+            return run, path
+        opts = {k: v for k, v in options.items() if v is not None}
+        opts.setdefault("preset", self.preset)
+        return as_log(run, extra=extra, **opts), path or str(run)
+
     def diagnose(
         self,
-        run: Run | LogChunks,
+        run: Run | LogChunks | str | Path,
         *,
         window_s: float | None = None,
         settings: DiagnosisSettings | None = None,
         path: str | None = None,
         detection: Detection | None = None,
-        separation: Run | None = None,
+        separation: Run | str | Path | None = None,
+        map: str | Path | None = None,
+        preset: Any = None,
+        repair: bool = False,
+        salvage: bool = False,
     ):
         """Which fault a log's alarm is, and its size (:func:`fdtde.diagnosis.bank.diagnose`).
 
         Parameters
         ----------
-        run : Run or LogChunks
-            A log (read chunk by chunk: a long one is diagnosed on the window before its alarm).
+        run : Run, LogChunks, str or Path
+            A log (read chunk by chunk: a long one is diagnosed on the window before its alarm); a
+            path is opened with ``map``, ``preset`` (default this calibration's), ``repair`` and
+            ``salvage`` (:func:`fdtde.io.reader.load_log`).
         window_s : float, optional
             Seconds after the first alarm that are fitted; default this calibration's
             (``diagnosis.window_s``).
@@ -375,14 +391,20 @@ class Calibration:
             Named in errors.
         detection : Detection, optional
             :meth:`evaluate` of ``run`` when already made (not computed again).
-        separation : Run, optional
+        separation : Run, str or Path, optional
             A separation experiment's log of the same bench, recorded after the alarm (``fdtde excite
             --separate``); used when the log alone leaves two hypotheses indistinguishable.
+        map, preset, repair, salvage
+            How a path is read (above).
 
         Returns
         -------
         Diagnosis
         """
+        opts = {"map": map, "preset": preset, "repair": repair, "salvage": salvage}
+        run, path = self._log(run, path, opts)
+        if separation is not None and not isinstance(separation, Run):
+            separation = self._log(separation, None, opts, extra=True)[0].read()
         if detection is None:
             detection = self.evaluate(run, path=path, keep_series=not isinstance(run, LogChunks))
         d = diagnose(
@@ -452,12 +474,16 @@ class Calibration:
 
     def evaluate(
         self,
-        run: Run | Residual | LogChunks,
+        run: Run | Residual | LogChunks | str | Path,
         *,
         size: bool = False,
         path: str | None = None,
         keep_series: bool = True,
         on_chunk: Callable[[Run, dict[str, np.ndarray]], None] | None = None,
+        map: str | Path | None = None,
+        preset: Any = None,
+        repair: bool = False,
+        salvage: bool = False,
     ) -> Detection:
         """Alarms of a log against this calibration (what ``fdtde detect`` reports).
 
@@ -466,9 +492,10 @@ class Calibration:
 
         Parameters
         ----------
-        run : Run, Residual or LogChunks
+        run : Run, Residual, LogChunks, str or Path
             A log (its residual is computed with the calibration's settings), a residual
-            already computed with them, or a log read chunk by chunk.
+            already computed with them, a log read chunk by chunk, or its path (opened with
+            ``map``, ``preset`` — default this calibration's —, ``repair`` and ``salvage``).
         size : bool
             Also estimate the leak size Ĉ_t ± σ when the detector does not (the nightly trend).
         path : str, optional
@@ -478,11 +505,16 @@ class Calibration:
         on_chunk : callable, optional
             ``on_chunk(run_chunk, columns)`` after each chunk, with the chunk's series (the
             columns of ``to_dataframe``): ``fdtde detect -o`` writes them as they come.
+        map, preset, repair, salvage
+            How a path is read (:func:`fdtde.io.reader.load_log`).
 
         Returns
         -------
         Detection
         """
+        run, path = self._log(
+            run, path, {"map": map, "preset": preset, "repair": repair, "salvage": salvage}, extra=on_chunk is not None
+        )
         from fdtde._util.ahead import ahead
         from fdtde.detect.stream import DetectionStream
         from fdtde.estimation.residual import ResidualStream

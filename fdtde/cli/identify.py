@@ -70,6 +70,10 @@ def run(args: argparse.Namespace) -> int:
     from fdtde._util.errors import UsageError
     from fdtde.model.presets import load_preset
 
+    if args.preset is None and args.map:  # a map may name its actuator's preset
+        from fdtde.io.foreign.signalmap import load_map
+
+        args.preset = load_map(args.map).default_preset()
     if args.preset and load_preset(args.preset).plant.pump:
         return _run_pump(args)
     if len(args.log) != 1:
@@ -146,15 +150,15 @@ def _run_pump(args: argparse.Namespace) -> int:
     from fdtde import api
     from fdtde._util.atomic import write_text_atomic
     from fdtde._util.errors import IdentificationError, UsageError
-    from fdtde.analysis.identify_pump import identify_pump, preset_toml, pump_preset
+    from fdtde.analysis.identify_pump import preset_toml, pump_preset
     from fdtde.model.presets import load_preset
 
     base = load_preset(args.preset)
     groups = args.groups.split(",") if args.groups else ["1"] * len(args.log)
     if len(groups) != len(args.log):
         raise UsageError(f"--groups names {len(groups)} load level(s) for {len(args.log)} log(s)")
-    runs = [api.load_log(p, preset=base, **input_options(args)) for p in args.log]
-    result = identify_pump(runs, groups=groups, names=[Path(p).name for p in args.log], window_s=args.window)
+    result = api.identify(args.log, preset=base, groups=groups, window_s=args.window, **input_options(args))
+    runs = args.log
     if result.refused and not args.force:
         raise IdentificationError(
             f"identification refused: {result.refused[0]}; nothing written (--force writes it anyway, marked)",

@@ -77,11 +77,34 @@ def open_log(
             "signals: pass --map FILE (e.g. datasets/maps/ros2-bench.toml)",
             path=p,
         )
+    _needs_a_map(p)
     # what the streamed reader does not take (salvage, unchunked files, a damaged index): the
     # whole-file reference reader, which also words what is wrong with a bad file
     run = read_run(p, salvage=salvage)
     run.report = LoadReport(path=str(p), salvage=run.metadata.pop("_salvage", {}))
     return LogChunks.of_run(run, p, samples)
+
+
+_KIND_NAMES = {"csv": "CSV", "mat5": "MATLAB", "mat73": "MATLAB v7.3", "tdms": "TDMS"}
+
+
+def _needs_a_map(p: Path) -> None:
+    """Refuse a CSV, MAT or TDMS file read without a map, saying which maps fdtde ships for it."""
+    if not p.is_file() or p.suffix.lower() == ".mcap" or p.stat().st_size == 0:
+        return  # the MCAP reader words what is wrong with those
+    from fdtde.io.foreign.signalmap import shipped_map_hint
+    from fdtde.io.foreign.sources import sniff
+
+    try:
+        kind = sniff(p)
+    except InputError:
+        return
+    if kind in _KIND_NAMES:
+        raise InputError(
+            f"a {_KIND_NAMES[kind]} file is read through a signal map saying which columns hold the signals: "
+            f"pass --map FILE (map= in Python); fdtde ships {shipped_map_hint('columns')}",
+            path=p,
+        )
 
 
 def _open_remote(p: Remote, *, map: Any, salvage: bool, samples: int, extra: bool, **kw: Any) -> LogChunks:
@@ -102,6 +125,46 @@ def _open_remote(p: Remote, *, map: Any, salvage: bool, samples: int, extra: boo
     if log.report is not None:
         log.report.path = str(p)
     return log
+
+
+def as_log(
+    source: Any,
+    *,
+    map: Any = None,
+    preset: Any = None,
+    repair: bool = False,
+    salvage: bool = False,
+    extra: bool = True,
+) -> "Run | LogChunks":
+    """The one way a log reaches a function: a :class:`Run` or an open log as it is, a path opened.
+
+    Parameters
+    ----------
+    source : Run, LogChunks, str, Path or URL
+        The log.
+    map, preset, repair, salvage
+        As :func:`load_log`, for a path (a Run or an open log was read already).
+    extra : bool
+        As :func:`open_log`.
+
+    Returns
+    -------
+    Run or LogChunks
+
+    Raises
+    ------
+    UsageError
+        ``source`` is none of these.
+    InputError
+        As :func:`open_log`.
+    """
+    if isinstance(source, (Run, LogChunks)):
+        return source
+    if isinstance(source, (str, Path, Remote)):
+        return open_log(source, map=map, preset=preset, repair=repair, salvage=salvage, extra=extra)
+    from fdtde._util.errors import UsageError
+
+    raise UsageError(f"a log is a path, a Run or an open log (fdtde.open_log), not a {type(source).__name__}")
 
 
 def load_log(

@@ -172,7 +172,7 @@ def open_mapped(
     smap : SignalMap
         Its map.
     preset : str or Preset, optional
-        Model for the plausibility checks and the residual (default ``paper``).
+        Model for the plausibility checks and the residual (default: the map's ``preset``, else ``paper``).
     repair, salvage : bool
         As :func:`~fdtde.io.reader.load_log`.
     report : LoadReport, optional
@@ -191,7 +191,7 @@ def open_mapped(
     path = Path(path)
     report = report or LoadReport(path=str(path))
     report.map = smap.path
-    model = preset if isinstance(preset, Preset) else load_preset(preset or "paper")
+    model = preset if isinstance(preset, Preset) else load_preset(preset or smap.default_preset() or "paper")
     if not salvage and path.is_file() and sniff(path) == "mcap":
         log = open_mapped_mcap(path, smap, model=model, repair=repair, report=report, samples=samples)
         if log is not None:

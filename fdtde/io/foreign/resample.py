@@ -386,11 +386,22 @@ def plausibility(
         if name in scaled:  # the map converts this signal already: another unit would be a guess
             return (
                 f"; the map already scales {name}: if that scale is right, {model} does not describe this "
-                "actuator — pass --preset with its stroke and supply (or `fdtde identify` one)"
+                "actuator — pass its preset (--preset; preset= in Python) with its stroke and supply, or "
+                "`fdtde identify` one"
+            )
+        if name != "u" and counts(name):
+            return (
+                f"; its values are whole numbers, like an ADC's raw counts: give the map this signal's scale and "
+                f"offset from the sensor's range, or {model} is not this actuator's"
             )
         if fits:
             return f"; scale = {fits[0]:g} ({SCALES[fits[0]]}) would fit, or {model} is not this actuator's"
-        return f"; {model} may not be this actuator's (pass --preset)"
+        return f"; {model} may not be this actuator's (pass its preset: --preset; preset= in Python)"
+
+    def counts(name: str) -> bool:  # raw ADC counts: integers over a wide range, not a unit to convert
+        v = np.asarray(signals[name], float)
+        v = v[np.isfinite(v)]
+        return v.size > 10 and bool(np.all(v == np.round(v))) and float(np.ptp(v)) >= 50.0
 
     checks = [
         ("y", 2.0 * stroke, "position", (1e-3, 1e-2)),

@@ -14,6 +14,11 @@ A map is a TOML file (examples in ``datasets/maps/``)::
     scale = 1.0                  # SI value = raw * scale + offset
     offset = 0.0
 
+A map may name the preset of the actuator it reads (``preset = "real-eha"``, a shipped name or a
+TOML path relative to the map): a log read through it without a preset is read with that one.
+A map whose signals name topics is for MCAP logs and bags; one whose signals name columns is for
+CSV, MAT and TDMS files (:attr:`SignalMap.kind`).
+
 With only ``P_L`` mapped, the chamber pressures are taken as ``P1, P2 = (P_s ± P_L)/2``
 (the preset's supply pressure), as the simulator does.
 """
@@ -73,6 +78,21 @@ class SignalMap:
     path: str
     time: TimeSpec
     signals: dict[str, SignalSpec]
+    preset: str | None = None
+
+    @property
+    def kind(self) -> str:
+        """``mcap`` when its signals name topics (MCAP logs, rosbag2 bags), else ``columns`` (CSV, MAT, TDMS)."""
+        return "mcap" if all(s.topic for s in self.signals.values()) else "columns"
+
+    def default_preset(self) -> str | None:
+        """The preset the map names, as a shipped name or a path resolved against the map's folder."""
+        if not self.preset:
+            return None
+        p = Path(self.preset)
+        if p.suffix == ".toml" and not p.is_absolute():
+            return str(Path(self.path).parent / p)
+        return self.preset
 
     @property
     def needs_pressure_split(self) -> bool:
@@ -116,9 +136,12 @@ def load_map(path: str | Path) -> SignalMap:
 
 
 def _build(data: dict, source: str) -> SignalMap:
-    unknown = sorted(set(data) - {"time", "signals"})
+    unknown = sorted(set(data) - {"time", "signals", "preset"})
     if unknown:
-        raise InputError(f"unknown table(s) {', '.join(unknown)} (known: time, signals)")
+        raise InputError(f"unknown table(s) or key(s) {', '.join(unknown)} (known: time, signals, preset)")
+    preset = data.get("preset")
+    if preset is not None and not (isinstance(preset, str) and preset):
+        raise InputError(f"preset must be a preset's name or a TOML path, got {preset!r}")
     t = data.get("time", {})
     bad = sorted(set(t) - _TIME_KEYS)
     if bad:
@@ -175,4 +198,23 @@ def _build(data: dict, source: str) -> SignalMap:
         missing.append("P1 and P2 (or P_L)")
     if missing:
         raise InputError(f"the map lacks signal(s) {', '.join(missing)}")
-    return SignalMap(path=source, time=time, signals=out)
+    return SignalMap(path=source, time=time, signals=out, preset=preset)
+
+
+def shipped_maps() -> dict[str, SignalMap]:
+    """The maps fdtde ships (``datasets/maps/``), by file name."""
+    from fdtde._util.shipped import shipped_dir
+
+    out = {}
+    for f in sorted(shipped_dir("maps").glob("*.toml")):
+        try:
+            out[f.name] = load_map(f)
+        except InputError:  # pragma: no cover - the shipped maps are tested
+            continue
+    return out
+
+
+def shipped_map_hint(kind: str) -> str:
+    """``e.g. datasets/maps/csv-bench.toml, ...``: the shipped maps of a kind (``mcap`` or ``columns``)."""
+    names = [n for n, m in shipped_maps().items() if m.kind == kind]
+    return ", ".join(f"datasets/maps/{n}" for n in names) if names else "none"

@@ -176,6 +176,15 @@ def _tdms_columns(path: Path) -> dict[str, np.ndarray]:
 
 def _read_columns(path: Path, smap: SignalMap, cols: dict[str, np.ndarray]) -> Series:
     tcol = smap.time.column
+    if smap.kind == "mcap":
+        from fdtde.io.foreign.signalmap import shipped_map_hint
+
+        raise InputError(
+            f"the map {Path(smap.path).name} is for MCAP logs and ROS 2 bags (its signals name topics), not for a "
+            f"{path.suffix.lstrip('.').upper() or 'column'} file: use a map whose signals name columns "
+            f"(shipped: {shipped_map_hint('columns')})",
+            path=path,
+        )
     if not tcol:
         raise InputError('column formats need [time] column = "..." in the map', path=path)
     have = ", ".join(sorted(cols)) or "none"
