@@ -129,8 +129,11 @@ def test_a_lipschitz_constant_below_the_references_jerk_makes_the_ftc_hunt_on_a_
     est = ResidualEstimator.from_preset_table(bench.estimator)
     assert est.soed.lipschitz == 2.0
     at = {}
+    from fdtde._util.logonce import ONCE
+
     for lip in (1.0, 2.0):
         caplog.clear()
+        ONCE.reset()  # a warning is said once per cause per process: this test asks for it afresh
         e = dataclasses.replace(est, soed=Soed(lipschitz=lip))
         r = simulate(bench, scen, seeds=[0], days=[0], estimator=e)
         at[lip] = (

@@ -26,6 +26,7 @@ class ExitCode(IntEnum):
     IDENTIFICATION_REFUSED = 10
     SEPARATION_REFUSED = 11
     INTERRUPTED = 130
+    CLOSED_PIPE = 141
 
     @property
     def meaning(self) -> str:
@@ -47,6 +48,7 @@ _MEANINGS = {
     ExitCode.IDENTIFICATION_REFUSED: "identification refused",
     ExitCode.SEPARATION_REFUSED: "no experiment separates the faults",
     ExitCode.INTERRUPTED: "interrupted",
+    ExitCode.CLOSED_PIPE: "the reader of the output went away (| head): 128 + SIGPIPE, as Unix tools end",
 }
 
 

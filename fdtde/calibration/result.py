@@ -46,6 +46,7 @@ from fdtde.detect.base import Detector
 from fdtde.detect.detection import Detection
 from fdtde.detect.leakage import LeakageDetector
 from fdtde.estimation.lumped_tde import ResidualEstimator
+from fdtde.estimation.modelfit import FLOOR as MODEL_FIT_FLOOR
 from fdtde.estimation.modelfit import ModelFit, ModelFitStream
 from fdtde.estimation.residual import SETTLE_S, Residual, compute_residual
 from fdtde.io.chunks import LogChunks
@@ -634,7 +635,17 @@ class Calibration:
         doc: dict[str, Any] = fit.to_dict() | {"r2": fit.r2 if np.isfinite(fit.r2) else None}
         doc["calibration_r2"] = ref
         doc["worse_than_calibration"] = bool(ref is not None and fit.worse_than(float(ref)))
+        # a calibration forced past the floor (--min-model-fit off) says so on every result it gives
+        doc["calibration_below_floor"] = self.below_model_fit_floor
+        doc["floor"] = MODEL_FIT_FLOOR
+        doc["below_floor"] = bool(doc["r2"] is not None and doc["r2"] < MODEL_FIT_FLOOR)
         return replace(det, model_fit=doc)
+
+    @property
+    def below_model_fit_floor(self) -> bool:
+        """True when this calibration's model explains less of its healthy logs than the floor (it was forced)."""
+        r2 = self.model_fit.get("r2") if self.model_fit else None
+        return bool(r2 is not None and r2 < MODEL_FIT_FLOOR)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary: what the calibration file holds (format :data:`FORMAT`)."""

@@ -206,6 +206,8 @@ def _r2_floor(text: str) -> float | None:
 
 def model_fit_line(cal: object) -> str:
     """One line: how much of the healthy logs the calibration's model explains."""
+    from fdtde.estimation.modelfit import FLOOR as MODEL_FIT_FLOOR
+
     fit = getattr(cal, "model_fit", None) or {}
     if not fit:
         return "model fit: not measured (a calibration of residuals alone, or an older file)"
@@ -219,6 +221,13 @@ def model_fit_line(cal: object) -> str:
         f"({fit.get('windows', 0)} windows, {fit.get('duration_s', 0):.0f} s"
         + (f"; worst log {worst:.3f}" if worst is not None and len(logs) > 1 else "")
         + (f"; floor {floor:g})" if floor is not None else "; not checked against a floor)")
+        + (
+            "\nWARNING: THIS CALIBRATION IS BELOW THE MODEL-FIT FLOOR "
+            f"({MODEL_FIT_FLOOR:g}): written because --min-model-fit is off; every detect, diagnose and nightly "
+            "result of it will say so"
+            if getattr(cal, "below_model_fit_floor", False)
+            else ""
+        )
     )
 
 

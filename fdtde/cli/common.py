@@ -158,4 +158,19 @@ def model_fit_text(fit: dict | None) -> str:
             " -- MUCH WORSE THAN CALIBRATION: the model does not describe this log as it did the healthy "
             "ones (a large fault, or an actuator the model no longer fits: the residual then carries model error)"
         )
+    if fit.get("calibration_below_floor"):
+        text += (
+            "\n  WARNING: THE CALIBRATION ITSELF IS BELOW THE MODEL-FIT FLOOR "
+            f"(R^2 {ref:.3g} < {fit.get('floor', 0.5):g} on its healthy logs, forced with --min-model-fit off): "
+            "its model does not describe these logs, and "
+            "every result of it rests on model error"
+        )
+    elif fit.get("below_floor"):
+        text += f" -- BELOW THE MODEL-FIT FLOOR ({fit.get('floor', 0.5):g}): the model does not describe this log"
     return text
+
+
+def format_table(rows: Sequence[Sequence[str]]) -> str:
+    """Rows of strings (the first is the header) as columns padded to their widest cell."""
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    return "\n".join("  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from fdtde.cli.common import add_input_args, emit, input_options, model_fit_text, salvage_exit
+from fdtde.cli.common import add_input_args, emit, format_table, input_options, model_fit_text, salvage_exit
 
 NAME = "detect"
 HELP = "raise alarms on a log against a calibration"
@@ -19,25 +19,68 @@ DESCRIPTION = (
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of ``fdtde detect``."""
-    p.add_argument("log", help="input log (.mcap; any format, or a rosbag2 directory, with --map)")
-    p.add_argument("--calibration", required=True, help="calibration.json from `fdtde calibrate`")
-    p.add_argument("-o", "--output", metavar="FILE", help="write t, statistic, alarm (.csv, .parquet, .mcap)")
     p.add_argument(
-        "--json", action="store_true", help="print one JSON object (alarm, first_alarm_s, detection_delay_s, ...)"
+        "logs", nargs="+", metavar="LOG", help="input log(s) (.mcap; any format, or a rosbag2 directory, with --map)"
+    )
+    p.add_argument("--calibration", required=True, help="calibration.json from `fdtde calibrate`")
+    p.add_argument(
+        "-o", "--output", metavar="FILE", help="write t, statistic, alarm (.csv, .parquet, .mcap); one log only"
+    )
+    p.add_argument(
+        "--json",
+        action="store_true",
+        help="print one JSON object (alarm, first_alarm_s, detection_delay_s, ...); a list of them for several logs",
     )
     add_input_args(p)
 
 
 def run(args: argparse.Namespace) -> int:
-    """Detect and print the result."""
+    """Detect on each log and print the results (a table after them for several logs)."""
+    from fdtde import api
+    from fdtde._util.errors import UsageError
+    from fdtde.io.series import output_format
+
+    if args.output:
+        if len(args.logs) > 1:
+            raise UsageError("-o writes one log's series: give one log with -o")
+        output_format(args.output)
+    cal = api.load_calibration(args.calibration)
+    results = [_detect(args, cal, path) for path in args.logs]
+    if len(results) == 1:
+        doc, text, report = results[0]
+        emit(args, doc, text)
+        return salvage_exit([report])
+    emit(args, [r[0] for r in results], "\n".join(r[1] for r in results) + "\n\n" + results_table(results))
+    return salvage_exit([r[2] for r in results])
+
+
+def results_table(results: list[tuple[dict, str, object]]) -> str:
+    """One row per log: what it came to, its first alarm, its peak statistic, its sensor findings."""
+    rows = [("log", "result", "first alarm [s]", "peak/mu", "sensor findings")]
+    for doc, _, _ in results:
+        found = doc.get("sensor_faults") or []
+        result = "SENSOR FAULT" if found else ("ALARM" if doc["alarm"] else "no alarm")
+        first = doc.get("first_alarm_s")
+        rows.append(
+            (
+                str(doc.get("path") or doc.get("input") or "?"),
+                result,
+                "-" if first is None else f"{first:.3f}",
+                "-" if doc.get("peak_over_mu") is None else f"{doc['peak_over_mu']:.2f}",
+                ", ".join(f"{f['fault']} {f['signal']}" for f in found) or "-",
+            )
+        )
+    return format_table(rows)
+
+
+def _detect(args: argparse.Namespace, cal, path: str) -> tuple[dict, str, object]:
+    """One log's detection: its JSON document, its text and its load report."""
     import numpy as np
 
     from fdtde import api
-    from fdtde.io.series import SeriesWriter, output_format
+    from fdtde.io.series import SeriesWriter
 
-    if args.output:
-        output_format(args.output)
-    cal = api.load_calibration(args.calibration)
+    args.log = path
     # a map reads with its model; without --output only the core signals are needed
     log = api.open_log(args.log, preset=cal.preset, extra=bool(args.output), **input_options(args))
     # read, detected and written chunk by chunk: memory does not grow with the log
@@ -99,5 +142,4 @@ def run(args: argparse.Namespace) -> int:
     if frac:
         text += f"\n  {frac:.2%} of the log is outside the calibration's operating envelope"
     text += "\n  " + model_fit_text(r.model_fit)
-    emit(args, doc, text)
-    return salvage_exit([log.report])
+    return doc | {"path": str(path)}, text, log.report

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from fdtde.cli.common import add_input_args, emit, input_options, model_fit_text, positive, salvage_exit
+from fdtde.cli.common import add_input_args, emit, format_table, input_options, model_fit_text, positive, salvage_exit
 
 NAME = "diagnose"
 HELP = "tell which fault a log's alarm is, and its size"
@@ -21,7 +21,9 @@ DESCRIPTION = (
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of ``fdtde diagnose``."""
-    p.add_argument("log", help="input log (.mcap; any format, or a rosbag2 directory, with --map)")
+    p.add_argument(
+        "logs", nargs="+", metavar="LOG", help="input log(s) (.mcap; any format, or a rosbag2 directory, with --map)"
+    )
     p.add_argument("--calibration", required=True, help="calibration.json from `fdtde calibrate`")
     p.add_argument(
         "--window",
@@ -36,19 +38,52 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="a log of the same bench recorded after the alarm on `fdtde excite --separate A,B`: used when "
         "this log alone leaves two faults indistinguishable (docs/diagnosis.md)",
     )
-    p.add_argument("--json", action="store_true", help="print the diagnosis and every candidate as JSON")
+    p.add_argument(
+        "--json", action="store_true", help="print the diagnosis and every candidate as JSON (a list for several logs)"
+    )
     add_input_args(p)
 
 
 def run(args: argparse.Namespace) -> int:
-    """Diagnose and print."""
+    """Diagnose each log and print (a table after them for several logs)."""
+    from fdtde import api
+    from fdtde._util.errors import UsageError
+
+    if args.separation and len(args.logs) > 1:
+        raise UsageError("--separation goes with the one log it separates: give one log with --separation")
+    cal = api.load_calibration(args.calibration)
+    results = [_diagnose(args, cal, path) for path in args.logs]
+    if len(results) == 1:
+        doc, text, reports = results[0]
+        emit(args, doc, text)
+        return salvage_exit(reports)
+    rows = [("log", "diagnosis", "first alarm [s]", "isolated [s]", "signal", "size (first candidate)")]
+    for doc, _, _ in results:
+        top = (doc.get("candidates") or [None])[0]
+        rows.append(
+            (
+                str(doc["path"]),
+                str(doc["diagnosis"]).upper(),
+                "-" if doc.get("first_alarm_s") is None else f"{doc['first_alarm_s']:.3f}",
+                "-" if not doc.get("isolated_at_s") else f"{doc['isolated_at_s']:.3f}",
+                doc.get("signal") or "-",
+                "-" if top is None or doc["diagnosis"] == "healthy" else f"{top['fault']} {top['size']:.3g}",
+            )
+        )
+    table = format_table(rows)
+    emit(args, [r[0] for r in results], "\n".join(r[1] for r in results) + "\n\n" + table)
+    return salvage_exit([x for r in results for x in r[2]])
+
+
+def _diagnose(args: argparse.Namespace, cal, path: str) -> tuple[dict, str, list]:
+    """One log's diagnosis: its JSON document, its text and its load reports."""
     from fdtde import api
 
-    cal = api.load_calibration(args.calibration)
+    args.log = path
     # a map reads with its model; the bank needs the core signals only
     log = api.open_log(args.log, preset=cal.preset, extra=False, **input_options(args))
     det = cal.evaluate(log, path=args.log, keep_series=False)
-    sep = api.load_log(args.separation, **input_options(args)) if args.separation else None
+    sep = api.load_log(args.separation, preset=cal.preset, **input_options(args)) if args.separation else None
     d = cal.diagnose(log, window_s=args.window, path=args.log, detection=det, separation=sep)
     lines = [
         f"{args.log}: {d.diagnosis.upper()}"
@@ -76,5 +111,5 @@ def run(args: argparse.Namespace) -> int:
         for c in d.separation[:4]:
             lo, hi = c.size_ci95
             lines.append(f"  {c.fault:22s} size {c.size:.3g} [{lo:.3g}, {hi:.3g}] {c.unit:15s} score {c.score:.1f}")
-    emit(args, d.to_dict() | {"model_fit": det.model_fit, "coverage": det.coverage}, "\n".join(lines))
-    return salvage_exit([log.report] + ([sep.report] if sep is not None else []))
+    doc = d.to_dict() | {"model_fit": det.model_fit, "coverage": det.coverage, "path": str(path)}
+    return doc, "\n".join(lines), [log.report] + ([sep.report] if sep is not None else [])

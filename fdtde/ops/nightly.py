@@ -279,7 +279,9 @@ def process_log(
         "outside_fraction": det.outside_envelope_fraction,
         # how much of this log the calibration's model explains, and whether much worse than calibration's
         "model_fit_r2": (det.model_fit or {}).get("r2"),
-        "model_fit_worse": bool((det.model_fit or {}).get("worse_than_calibration")),
+        "model_fit_worse": bool(
+            (det.model_fit or {}).get("worse_than_calibration") or (det.model_fit or {}).get("calibration_below_floor")
+        ),
     }
     if det.sensor_faults:  # a signal check's finding comes before any model: named with its signal
         first = det.sensor_faults[0]

@@ -11,6 +11,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from fdtde._util.logonce import ONCE
 from fdtde._util.version import __version__
 from fdtde.control import Controller, make_controller
 from fdtde._util.errors import UsageError
@@ -27,6 +28,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
 
 log = logging.getLogger(__name__)
+log.addFilter(ONCE)  # a warning once per cause per process: a sweep says a reference's jerk once
 
 
 @dataclass
