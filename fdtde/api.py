@@ -32,7 +32,7 @@ from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.estimation.modelfit import FLOOR as MODEL_FIT_FLOOR
 from fdtde.estimation.residual import SETTLE_S, Residual, compute_residual, model_of
 from fdtde.io.chunks import CHUNK_SAMPLES, LogChunks, chunks_of
-from fdtde.io.reader import open_log
+from fdtde.io.reader import as_log, open_log
 from fdtde.io.reader import load_log
 from fdtde.io.run import CORE_SIGNALS, Run
 from fdtde._util.errors import UsageError
@@ -136,18 +136,19 @@ def _path_of(run: Run | LogChunks | str | Path) -> str | None:
 
 
 def _as_run(
-    run: Run | str | Path,
+    run: Run | LogChunks | str | Path,
     *,
     map: str | Path | None = None,
-    preset: str | None = None,
+    preset: str | Preset | None = None,
     repair: bool = False,
     salvage: bool = False,
 ) -> Run:
-    return run if isinstance(run, Run) else load_log(run, map=map, preset=preset, repair=repair, salvage=salvage)
+    log = as_log(run, map=map, preset=preset, repair=repair, salvage=salvage)
+    return log if isinstance(log, Run) else log.read()
 
 
 def residual(
-    run: Run | str | Path,
+    run: Run | LogChunks | str | Path,
     *,
     preset: str | Preset | None = None,
     estimator: ResidualEstimator | dict | None = None,
@@ -177,7 +178,7 @@ def residual(
         ``time, psi, delta_hat, p_l``; ``to_dataframe()`` gives ``t, psi1, psi2, psi3, delta_hat``.
     """
     path = _path_of(run)
-    r = _as_run(run, map=map, preset=preset if isinstance(preset, str) else None, repair=repair, salvage=salvage)
+    r = _as_run(run, map=map, preset=preset, repair=repair, salvage=salvage)
     return compute_residual(r, preset=preset, estimator=estimator, path=path)
 
 
@@ -216,7 +217,7 @@ def write_residual(
     log = (
         run
         if isinstance(run, (Run, LogChunks))
-        else open_log(run, map=map, preset=preset if isinstance(preset, str) else None, repair=repair, salvage=salvage)
+        else open_log(run, map=map, preset=preset, repair=repair, salvage=salvage)
     )
     path = _path_of(run)
     explicit = preset if map is None else None
@@ -390,8 +391,9 @@ def evaluate(
         ``alarm``, ``first_alarm_s``, ``detection_delay_s`` (simulated logs), ``to_dict()``.
     """
     cal = calibration if isinstance(calibration, Calibration) else load_calibration(calibration)
-    opts = {"map": map, "preset": preset, "repair": repair, "salvage": salvage}
-    return cal.evaluate(run, path=_path_of(run), keep_series=keep_series, **opts)
+    return cal.evaluate(
+        run, path=_path_of(run), keep_series=keep_series, map=map, preset=preset, repair=repair, salvage=salvage
+    )
 
 
 def diagnose(
@@ -436,8 +438,16 @@ def diagnose(
         ``diagnosis``, ``candidates`` (size, 95 % interval, score), ``separation``, ``to_dict()``.
     """
     cal = calibration if isinstance(calibration, Calibration) else load_calibration(calibration)
-    opts = {"map": map, "preset": preset, "repair": repair, "salvage": salvage}
-    return cal.diagnose(run, window_s=window_s, path=_path_of(run), separation=separation, **opts)
+    return cal.diagnose(
+        run,
+        window_s=window_s,
+        path=_path_of(run),
+        separation=separation,
+        map=map,
+        preset=preset,
+        repair=repair,
+        salvage=salvage,
+    )
 
 
 def simulate(
@@ -696,9 +706,7 @@ def identify(
     Identification or PumpIdentification
         ``estimates``, ``ci95``, ``refused`` (empty when it can be trusted), ``to_dict()``.
     """
-    from fdtde._util.errors import UsageError
-
-    runs = list(run) if isinstance(run, (list, tuple)) else [run]
+    runs: list[Run | LogChunks | str | Path] = list(run) if isinstance(run, (list, tuple)) else [run]  # type: ignore[list-item]
     base = _base_preset(preset, map)
     if base is not None and base.plant.pump:
         from fdtde.analysis.identify_pump import identify_pump
@@ -718,9 +726,28 @@ def identify(
             "a valve-controlled preset is identified from one log; several logs go with a pump-controlled "
             "base preset (preset='real-eha', or one with [plant] kind = \"pump\")"
         )
-    run = runs[0]
-    preset = base if base is not None else preset
+    return _identify_valve(
+        runs[0],
+        preset=base if base is not None else preset,
+        window_s=window_s,
+        pressure_lag_s=pressure_lag_s,
+        map=map,
+        repair=repair,
+        salvage=salvage,
+    )
 
+
+def _identify_valve(
+    run: "Run | LogChunks | str | Path",
+    *,
+    preset: str | Preset | None,
+    window_s: float,
+    pressure_lag_s: float | None,
+    map: str | Path | None,
+    repair: bool,
+    salvage: bool,
+) -> Identification:
+    """A valve-controlled plant's identification from one log (:func:`identify`)."""
     from fdtde.analysis.identify_stretch import MAX_SAMPLES, identification_stretch
     from fdtde.estimation.residual import SETTLE_S
 
@@ -733,7 +760,7 @@ def identify(
             else open_log(
                 run,
                 map=map,
-                preset=preset if isinstance(preset, str) else None,
+                preset=preset,
                 repair=repair,
                 salvage=salvage,
                 extra=False,  # identification reads the core signals only
@@ -814,7 +841,7 @@ def replay(
         if isinstance(run, Run)
         else run
         if isinstance(run, LogChunks)
-        else open_log(run, map=map, preset=preset if isinstance(preset, str) else None, repair=repair, salvage=salvage)
+        else open_log(run, map=map, preset=preset, repair=repair, salvage=salvage)
     )
     r = bounded_run(log, window, path=path)
 

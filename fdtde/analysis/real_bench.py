@@ -683,7 +683,7 @@ def controller_study(
                     "run": r.name,
                     "controller": name,
                     "rms_error_mm": c["rms_error_mm"],
-                    "rms_effort": c["rms_effort_v"],
+                    "rms_effort": c[out.effort_key],
                     "saturated": float(np.mean(np.abs(u) >= 0.999 * u_max)),
                     "diverged": c["diverged"],
                     "logged_rms_error_mm": out.logged["rms_error_mm"],

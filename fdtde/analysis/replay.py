@@ -158,8 +158,8 @@ class Replay:
     model : str
         Name of the model preset.
     controllers : dict of str to dict
-        Per controller: ``rms_effort_v`` and ``rms_command_diff_v`` (shadow) or
-        ``rms_error_mm`` (twin).
+        Per controller: ``rms_effort_<unit>`` and ``rms_command_diff_<unit>`` (shadow) or
+        ``rms_error_mm`` (twin), ``<unit>`` the command's: ``v`` on a valve, ``rpm`` on a pump.
     logged : dict
         The same indices of the logged run.
     time : ndarray, shape (T,)
@@ -174,10 +174,27 @@ class Replay:
     logged: dict[str, float]
     time: np.ndarray
     traces: dict[str, dict[str, np.ndarray]]
+    command_unit: str = "V"
+
+    @property
+    def effort_key(self) -> str:
+        """``rms_effort_v`` or ``rms_effort_rpm``: the RMS command's key in :attr:`controllers`."""
+        return f"rms_effort_{self.command_unit.lower()}"
+
+    @property
+    def diff_key(self) -> str:
+        """``rms_command_diff_v`` or ``_rpm``: the shadow replay's RMS command difference's key."""
+        return f"rms_command_diff_{self.command_unit.lower()}"
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready: mode, model, indices per controller and of the log (no traces)."""
-        return {"mode": self.mode, "model": self.model, "controllers": self.controllers, "logged": self.logged}
+        """JSON-ready: mode, model, the command's unit, indices per controller and of the log (no traces)."""
+        return {
+            "mode": self.mode,
+            "model": self.model,
+            "command_unit": self.command_unit,
+            "controllers": self.controllers,
+            "logged": self.logged,
+        }
 
     def to_dataframe(self) -> pd.DataFrame:
         """Traces as columns ``t, <controller>_u`` (and ``<controller>_y`` in twin mode)."""
@@ -300,7 +317,15 @@ def replay(
     est = estimator_of(run, model, explicit=preset is not None)
     ref = reference_of(run, tau)
     pl = model.plant.load_pressure(run["p1"], run["p2"])
-    out: dict[str, Any] = {"mode": mode, "model": model.name, "controllers": {}, "traces": {}, "time": run.time}
+    out: dict[str, Any] = {
+        "mode": mode,
+        "model": model.name,
+        "controllers": {},
+        "traces": {},
+        "time": run.time,
+        "command_unit": model.plant.command_unit,
+    }
+    effort, diff = f"rms_effort_{model.plant.command_key}", f"rms_command_diff_{model.plant.command_key}"
     if mode == "shadow":
         for name in controllers:
             c = make_controller(name, model.gains(gains))
@@ -316,9 +341,9 @@ def replay(
                 ref,
                 tau,
             )
-            out["controllers"][name] = {"rms_effort_v": rms(u), "rms_command_diff_v": rms(u - run["u"])}
+            out["controllers"][name] = {effort: rms(u), diff: rms(u - run["u"])}
             out["traces"][name] = {"u": u}
-        out["logged"] = {"rms_effort_v": rms(run["u"])}
+        out["logged"] = {effort: rms(run["u"])}
         return Replay(**out)
     res = compute_residual(run, preset=model, estimator=est, path=path)
     p = model.plant
@@ -365,10 +390,10 @@ def replay(
         e_mm, u_v = tracking_indices(x1 - ref[:, 0], u)
         # a twin that leaves the cylinder's travel is no prediction of the bench: marked, never a result
         diverged = bool(not np.all(np.isfinite(x1)) or np.max(np.abs(x1)) > 2.0 * model.plant.stroke)
-        out["controllers"][name] = {"rms_error_mm": e_mm, "rms_effort_v": u_v, "diverged": diverged}
+        out["controllers"][name] = {"rms_error_mm": e_mm, effort: u_v, "diverged": diverged}
         out["traces"][name] = {"y": b.signal("x1")[0], "u": u}
     e_mm, u_v = tracking_indices(run["y"] - run["y_d"], run["u"])
-    out["logged"] = {"rms_error_mm": e_mm, "rms_effort_v": u_v}
+    out["logged"] = {"rms_error_mm": e_mm, effort: u_v}
     return Replay(**out)
 
 

@@ -403,9 +403,23 @@ class Calibration:
         Diagnosis
         """
         opts = {"map": map, "preset": preset, "repair": repair, "salvage": salvage}
-        run, path = self._log(run, path, opts)
-        if separation is not None and not isinstance(separation, Run):
-            separation = self._log(separation, None, opts, extra=True)[0].read()
+        log, path = self._log(run, path, opts)
+        sep: Run | None = None
+        if separation is not None:
+            sep = separation if isinstance(separation, Run) else self._log(separation, None, opts, extra=True)[0].read()
+        return self._diagnose(log, window_s=window_s, settings=settings, path=path, detection=detection, separation=sep)
+
+    def _diagnose(
+        self,
+        run: Run | LogChunks,
+        *,
+        window_s: float | None,
+        settings: DiagnosisSettings | None,
+        path: str | None,
+        detection: Detection | None,
+        separation: Run | None,
+    ):
+        """:meth:`diagnose` of a log already opened."""
         if detection is None:
             detection = self.evaluate(run, path=path, keep_series=not isinstance(run, LogChunks))
         d = diagnose(
@@ -513,9 +527,21 @@ class Calibration:
         -------
         Detection
         """
-        run, path = self._log(
+        log, path = self._log(
             run, path, {"map": map, "preset": preset, "repair": repair, "salvage": salvage}, extra=on_chunk is not None
         )
+        return self._evaluate(log, size=size, path=path, keep_series=keep_series, on_chunk=on_chunk)
+
+    def _evaluate(
+        self,
+        run: Run | Residual | LogChunks,
+        *,
+        size: bool,
+        path: str | None,
+        keep_series: bool,
+        on_chunk: Callable[[Run, dict[str, np.ndarray]], None] | None,
+    ) -> Detection:
+        """:meth:`evaluate` of a log already opened."""
         from fdtde._util.ahead import ahead
         from fdtde.detect.stream import DetectionStream
         from fdtde.estimation.residual import ResidualStream

@@ -128,15 +128,15 @@ def salvage_exit(reports: Sequence[Any]) -> int:
     return int(ExitCode.SALVAGED_WITH_LOSS if lossy else ExitCode.OK)
 
 
-def emit(args: argparse.Namespace, result: dict[str, Any], text: str) -> None:
+def emit(args: argparse.Namespace, result: dict[str, Any] | list[dict[str, Any]], text: str) -> None:
     """Print ``result`` as JSON with ``--json``, else ``text``.
 
     Parameters
     ----------
     args : argparse.Namespace
         The parsed arguments.
-    result : dict
-        The machine-readable result.
+    result : dict or list of dict
+        The machine-readable result (a list: one per log).
     text : str
         The human-readable one.
     """

@@ -63,7 +63,7 @@ def results_table(results: list[tuple[dict, str, object]]) -> str:
         first = doc.get("first_alarm_s")
         rows.append(
             (
-                str(doc.get("path") or doc.get("input") or "?"),
+                str(doc.get("input") or "?"),
                 result,
                 "-" if first is None else f"{first:.3f}",
                 "-" if doc.get("peak_over_mu") is None else f"{doc['peak_over_mu']:.2f}",
@@ -142,4 +142,4 @@ def _detect(args: argparse.Namespace, cal, path: str) -> tuple[dict, str, object
     if frac:
         text += f"\n  {frac:.2%} of the log is outside the calibration's operating envelope"
     text += "\n  " + model_fit_text(r.model_fit)
-    return doc | {"path": str(path)}, text, log.report
+    return doc, text, log.report

@@ -111,5 +111,7 @@ def _diagnose(args: argparse.Namespace, cal, path: str) -> tuple[dict, str, list
         for c in d.separation[:4]:
             lo, hi = c.size_ci95
             lines.append(f"  {c.fault:22s} size {c.size:.3g} [{lo:.3g}, {hi:.3g}] {c.unit:15s} score {c.score:.1f}")
-    doc = d.to_dict() | {"model_fit": det.model_fit, "coverage": det.coverage, "path": str(path)}
+    doc = d.to_dict() | {"model_fit": det.model_fit, "coverage": det.coverage}
+    if len(args.logs) > 1:  # in a list, each document names its log
+        doc["path"] = str(path)
     return doc, "\n".join(lines), [log.report] + ([sep.report] if sep is not None else [])

@@ -88,6 +88,9 @@ def run(args: argparse.Namespace) -> int:
     from fdtde._util.errors import IdentificationError
 
     result = api.identify(log, preset=args.preset, window_s=args.window, pressure_lag_s=args.pressure_lag)
+    from fdtde.analysis.identify import Identification
+
+    assert isinstance(result, Identification)  # a valve preset's (a pump's went to _run_pump)
     if result.refused and not result.physical:
         raise IdentificationError(
             f"identification refused: {result.refused[0]}; a non-physical model is not written, "
@@ -158,6 +161,9 @@ def _run_pump(args: argparse.Namespace) -> int:
     if len(groups) != len(args.log):
         raise UsageError(f"--groups names {len(groups)} load level(s) for {len(args.log)} log(s)")
     result = api.identify(args.log, preset=base, groups=groups, window_s=args.window, **input_options(args))
+    from fdtde.analysis.identify_pump import PumpIdentification
+
+    assert isinstance(result, PumpIdentification)  # the base preset is a pump's
     runs = args.log
     if result.refused and not args.force:
         raise IdentificationError(

@@ -35,7 +35,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "1 M samples is replayed by windows); the controllers start afresh at T0",
     )
     p.add_argument(
-        "--json", action="store_true", help='print {"mode": ..., "controllers": {"ftc": {"rms_effort_v": ..., ...}}}'
+        "--json",
+        action="store_true",
+        help='print {"mode": ..., "command_unit": "V", "controllers": {"ftc": {"rms_effort_v": ..., ...}}} '
+        "(rms_effort_rpm on a pump)",
     )
     add_input_args(p)
 
@@ -71,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
         write_text_atomic(out / f"replay_{args.mode}.json", json.dumps(doc, indent=2) + "\n")
         df = result.to_dataframe()
         write_series(out / f"replay_{args.mode}.parquet", {k: df[k].to_numpy() for k in df.columns})
-    key = "rms_command_diff_v" if args.mode == "shadow" else "rms_error_mm"
+    key = result.diff_key if args.mode == "shadow" else "rms_error_mm"
     lines = [f"{args.log}: {args.mode} replay on model {result.model}" + (f", t = {args.window} s" if window else "")]
     for name, d in result.controllers.items():
         if d.get("diverged"):
@@ -80,6 +83,6 @@ def run(args: argparse.Namespace) -> int:
                 "this controller's gains do not hold on this actuator, no figure is given"
             )
             continue
-        lines.append(f"  {name:12s} {key} = {d[key]:.4g}   rms_effort_v = {d['rms_effort_v']:.4g}")
+        lines.append(f"  {name:12s} {key} = {d[key]:.4g}   {result.effort_key} = {d[result.effort_key]:.4g}")
     emit(args, doc, "\n".join(lines))
     return salvage_exit([log.report])

@@ -165,6 +165,16 @@ class EhaParams:
         """True for a pump-controlled plant (``kind = "pump"``)."""
         return self.kind == "pump"
 
+    @property
+    def command_unit(self) -> str:
+        """The command's unit: a valve's is a voltage (``V``), a pump's a motor speed (``rpm``)."""
+        return "rpm" if self.pump else "V"
+
+    @property
+    def command_key(self) -> str:
+        """The suffix of a command index's name in results: ``v`` or ``rpm`` (``rms_effort_v``, ``rms_effort_rpm``)."""
+        return self.command_unit.lower()
+
     def load_pressure(self, p1: Any, p2: Any) -> Any:
         """``P_L = P_A − area_ratio·P_B`` from the chamber pressures [Pa].
 

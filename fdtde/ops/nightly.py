@@ -582,7 +582,7 @@ def write_night(hist: History, cfg: NightlyConfig, night: str, cal: Calibration)
                 "Ĉ_t [m³/(s·Pa½)]",
                 "σ(Ĉ_t)",
                 "RMS error [mm]",
-                "RMS command [V]",
+                f"RMS command [{cal.preset.plant.command_unit}]",
                 "model fit R²",
                 "against calibration",
             ],

@@ -210,20 +210,33 @@ def replay_section(items: list[tuple[str, dict]], figdir: Path) -> Section:
     Section
     """
     rows = []
+    units = set()
     for p, d in items:
+        unit = d.get("command_unit", "V")  # replay files written before the key say volts
+        units.add(unit)
+        k = unit.lower()
         for c, v in d["controllers"].items():
             rows.append(
-                [Path(p).name, d["mode"], c, v.get("rms_error_mm"), v.get("rms_command_diff_v"), v["rms_effort_v"]]
+                [
+                    Path(p).name,
+                    d["mode"],
+                    c,
+                    v.get("rms_error_mm"),
+                    v.get(f"rms_command_diff_{k}"),
+                    v.get(f"rms_effort_{k}"),
+                    unit,
+                ]
             )
     fig, ax = subplots(figsize=(8, 3.2))
     ax.bar([f"{r[2]} ({r[1]})" for r in rows], [r[5] for r in rows], label="RMS command")
-    ax.set_ylabel("RMS valve command [V]")
+    label = {"V": "valve command [V]", "rpm": "motor speed command [rpm]"}
+    ax.set_ylabel("RMS " + (label.get(next(iter(units)), "command") if len(units) == 1 else "command (see the table)"))
     ax.legend(fontsize=8)
     save_png(fig, figdir / "replay_effort.png")
     return Section(
         "Replay",
         "How other controllers would have done on these logs.",
-        ["result", "mode", "controller", "index 1 [mm]", "command diff [V]", "index 2 [V]"],
+        ["result", "mode", "controller", "index 1 [mm]", "command diff", "index 2 (RMS command)", "command unit"],
         rows,
         [
             Figure(

@@ -398,10 +398,10 @@ def plausibility(
             return f"; scale = {fits[0]:g} ({SCALES[fits[0]]}) would fit, or {model} is not this actuator's"
         return f"; {model} may not be this actuator's (pass its preset: --preset; preset= in Python)"
 
-    def counts(name: str) -> bool:  # raw ADC counts: integers over a wide range, not a unit to convert
+    def counts(name: str) -> bool:  # raw ADC counts: whole numbers (to resampling's rounding), not a unit
         v = np.asarray(signals[name], float)
         v = v[np.isfinite(v)]
-        return v.size > 10 and bool(np.all(v == np.round(v))) and float(np.ptp(v)) >= 50.0
+        return v.size > 0 and float(np.max(np.abs(v))) >= 10.0 and bool(np.all(np.abs(v - np.round(v)) < 1e-6))
 
     checks = [
         ("y", 2.0 * stroke, "position", (1e-3, 1e-2)),
