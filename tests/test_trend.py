@@ -54,3 +54,16 @@ def test_no_line_through_an_abrupt_step():
 def test_too_few_points_say_so():
     fc = forecast(*_series([[0.3e-8], [0.2e-8], [0.4e-8]]), LIMIT)
     assert fc.reach_day is None and "at least 3 logs over 2 nights" in fc.text and fc.points == 2
+
+
+def test_one_nights_logs_are_plotted_on_their_own_time_not_as_days():
+    """Five logs processed within 4 s are seconds apart, not 0.0-0.4 'days'; logs without a start time
+    are plotted in their order, and said so."""
+    from fdtde.ops.nightly import _one_night_axis
+
+    x, label = _one_night_axis([{"t_start_s": 1.7e9 + k} for k in range(5)])
+    assert label.startswith("seconds since") and list(x) == [0.0, 1.0, 2.0, 3.0, 4.0]
+    x, label = _one_night_axis([{"t_start_s": 1.7e9 + 600.0 * k} for k in range(5)])
+    assert label.startswith("minutes since") and x[-1] == 40.0
+    x, label = _one_night_axis([{"t_start_s": None} for _ in range(3)])
+    assert "order processed" in label and list(x) == [0.0, 1.0, 2.0]

@@ -543,7 +543,9 @@ def write_night(hist: History, cfg: NightlyConfig, night: str, cal: Calibration)
             r["rms_error_mm"],
             r["rms_effort_v"],
             r["model_fit_r2"],
-            "MUCH WORSE" if r["model_fit_worse"] else "",
+            "MUCH WORSE"
+            if r["model_fit_worse"]
+            else ("as calibrated" if r["model_fit_r2"] is not None else "not measured"),
         ]
         for r in ok
     ]
@@ -562,6 +564,16 @@ def write_night(hist: History, cfg: NightlyConfig, night: str, cal: Calibration)
             f" The calibration's model describes {len(worse)} log(s) much worse than the healthy ones it was "
             f"calibrated on (column 'model fit R²': {', '.join(worse[:5])}): a large fault, or an actuator the model "
             "no longer fits (their residuals then carry model error)."
+        )
+    from fdtde.sensors.summary import healthy_text
+
+    text += " What this calibration can see, and cannot: " + " ".join(
+        line.strip() for line in healthy_text(cal.coverage_summary()).splitlines()
+    )
+    if cal.below_model_fit_floor:
+        text += (
+            " WARNING: the calibration itself is below the model-fit floor (forced with --min-model-fit off): every "
+            "result on this page rests on a model that does not describe the logs."
         )
     outside_alarms = sum(r["alarms_outside"] or 0 for r in ok)
     if outside_alarms:
@@ -667,9 +679,10 @@ def write_trend(hist: History, cfg: NightlyConfig, cal: Calibration) -> Path:
         np.median([r["healthy_level"] for r in rows if r["night"] == n and not r["alarms"]] or [np.nan]) for n in nights
     ]
     ref = cal.healthy.window_max_median
+    x_plot, xlabel = _one_night_axis(rows) if len(nights) == 1 else (x, None)
     with tempfile.TemporaryDirectory() as figdir:
         trend_figure(
-            x,
+            x_plot,
             c,
             s,
             nights,
@@ -677,13 +690,16 @@ def write_trend(hist: History, cfg: NightlyConfig, cal: Calibration) -> Path:
             level,
             limit=cfg.maintenance_limit_ct,
             fc=fc,
-            fit_from=float(x[fit].min()) if fit.any() else None,
+            fit_from=float(x[fit].min()) if fit.any() and xlabel is None else None,
             day0=day0.isoformat(),
             ref_level=ref / cal.mu if ref else None,
             detector=cal.detector.name,
             path=Path(figdir) / "trend.png",
+            xlabel=xlabel,
         )
         text = f"{len(rows)} log(s) over {len(nights)} night(s). {fc.text}"
+        if not any(counts):
+            text += " No log raised an alarm (the figure has no alarm panel)."
         table = [[n, sum(1 for r in rows if r["night"] == n), cnt] for n, cnt in zip(nights, counts)]
         return write_report(
             cfg.reports / "trend",
@@ -711,6 +727,18 @@ def write_trend(hist: History, cfg: NightlyConfig, cal: Calibration) -> Path:
             + _diagnosis_section(rows, nights, day0, Path(figdir)),
             figures_dir=figdir,
         )
+
+
+def _one_night_axis(rows: list[dict]) -> tuple[np.ndarray, str]:
+    """The logs of one night on their own time axis (seconds to hours, as they span), else in their order."""
+    t = np.array([np.nan if r.get("t_start_s") is None else float(r["t_start_s"]) for r in rows], float)
+    if len(t) > 1 and np.isfinite(t).all() and np.ptp(t) > 0:
+        span = float(np.ptp(t))
+        unit, scale = next(
+            (u, k) for u, k in (("hours", 3600.0), ("minutes", 60.0), ("seconds", 1.0)) if span >= 2 * k or k == 1.0
+        )
+        return (t - t.min()) / scale, f"{unit} since the night's first log"
+    return np.arange(len(rows), dtype=float), "log, in the order processed (the logs carry no start time)"
 
 
 def _diagnosis_section(rows: list[dict], nights: list[str], day0: _dt.date, figdir: Path) -> list:

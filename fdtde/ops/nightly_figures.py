@@ -84,6 +84,7 @@ def trend_figure(
     ref_level: float | None,
     detector: str,
     path: str | Path,
+    xlabel: str | None = None,
 ) -> None:
     """Ĉ_t per log with ±2σ and the forecast line, alarms per night, the healthy level against μ.
 
@@ -105,6 +106,9 @@ def trend_figure(
         Day of the first log of that stretch.
     day0 : str
         The first night.
+    xlabel : str, optional
+        The top panel's time axis when ``x`` is not days since ``day0`` (the logs of one night: their own
+        times, or their order).
     ref_level : float, optional
         The calibration's median window maximum / μ.
     detector : str
@@ -112,7 +116,8 @@ def trend_figure(
     path : str or Path
         PNG file to write.
     """
-    fig, axes = subplots(3, 1, figsize=(9, 8))
+    alarms = any(counts)  # a panel of zero bars says nothing: the caption says no log alarmed instead
+    fig, axes = subplots(3 if alarms else 2, 1, figsize=(9, 8 if alarms else 5.8))
     ax = axes[0]
     ax.fill_between(x, c - 2 * s, c + 2 * s, alpha=0.3, label="±2σ")
     ax.plot(x, c, "o-", ms=3, label="Ĉ_t per log")
@@ -126,19 +131,19 @@ def trend_figure(
             label=f"trend over {fc.points} logs: limit at day {fc.reach_day:.1f}",
         )
     ax.set_ylabel("Ĉ_t [m³/(s·Pa½)]")
-    ax.set_xlabel(f"days since {day0}")
+    ax.set_xlabel(xlabel or f"days since {day0}")
     ax.legend(fontsize=7)
-    axes[1].bar(list(nights), counts, label="logs with an alarm")
-    axes[1].set_ylabel("logs with an alarm [1]")
-    axes[1].legend(fontsize=7)
-    axes[2].plot(list(nights), level, "o-", label="0.95 quantile of the statistic, logs without alarm")
+    if alarms:
+        axes[1].bar(list(nights), counts, label="logs with an alarm")
+        axes[1].set_ylabel("logs with an alarm [1]")
+        axes[1].legend(fontsize=7)
+    last = axes[-1]
+    last.plot(list(nights), level, "o-", label="0.95 quantile of the statistic, logs without alarm")
     if ref_level:
-        axes[2].axhline(
-            ref_level, color="tab:gray", ls="--", label="calibration: median window maximum of the statistic"
-        )
-    axes[2].axhline(1.0, color="tab:red", ls=":", label="threshold μ")
-    axes[2].set_ylabel(f"{detector} statistic / μ [1]")
-    axes[2].legend(fontsize=7)
+        last.axhline(ref_level, color="tab:gray", ls="--", label="calibration: median window maximum of the statistic")
+    last.axhline(1.0, color="tab:red", ls=":", label="threshold μ")
+    last.set_ylabel(f"{detector} statistic / μ [1]")
+    last.legend(fontsize=7)
     for a in axes[1:]:
         a.tick_params(axis="x", labelrotation=30, labelsize=7)
     save_png(fig, Path(path), dpi=90)
