@@ -6,6 +6,7 @@ there).
 
 from __future__ import annotations
 
+import os
 import re
 from pathlib import Path
 
@@ -23,6 +24,8 @@ def _blocks(page: Path) -> list[str]:
 @pytest.mark.parametrize("page", [p for p in PAGES if _blocks(p)], ids=lambda p: p.name)
 def test_code_blocks_run(page, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
+    # a block about the real rig finds its recordings where the tests do (and skips itself without them)
+    monkeypatch.setenv("FDTDE_REAL_EHA", os.environ.get("FDTDE_REAL_EHA") or str(ROOT.parent / "shared/data/real-eha"))
     namespace: dict = {"__name__": "__doc_block__"}
     for i, code in enumerate(_blocks(page)):
         exec(compile(code, f"{page.name}[block {i}]", "exec"), namespace)

@@ -94,7 +94,8 @@ def add_input_args(p: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--map",
         metavar="FILE",
-        help="signal map (TOML) for an MCAP, CSV, MAT or TDMS log or a rosbag2 bag directory not written by fdtde",
+        help="signal map (TOML, or a shipped one by name: real-eha, csv-bench, ros2-bench, ...) for an MCAP, CSV, "
+        "MAT or TDMS log or a rosbag2 bag directory not written by fdtde",
     )
     g.add_argument(
         "--repair",

@@ -120,7 +120,7 @@ def _num(table: dict, key: str, where: str, default: float) -> float:
 
 
 def load_map(path: str | Path) -> SignalMap:
-    """Read and validate a signal map.
+    """Read and validate a signal map (a TOML path, or a shipped map's name: ``real-eha``, ``csv-bench``, ...).
 
     Raises
     ------
@@ -128,6 +128,12 @@ def load_map(path: str | Path) -> SignalMap:
         Missing file, bad TOML, unknown tables or keys, a missing signal, a bad field path.
     """
     path = Path(path)
+    if not path.exists() and path.suffix == "" and len(path.parts) == 1:  # a shipped map by name: "real-eha"
+        from fdtde._util.shipped import shipped_dir
+
+        shipped = shipped_dir("maps") / f"{path.name}.toml"
+        if shipped.is_file():
+            path = shipped
     data = read_toml(path, "signal map")
     try:
         return _build(data, str(path))
