@@ -64,7 +64,7 @@ def test_calibrate_and_detect_with_the_rigs_preset_report_a_fit_the_paper_preset
     # the paper's valve preset, with the speed read as a ±15 "V" command so that it passes plausibility
     volts = tmp_path / "volts.toml"
     volts.write_text(MAP.read_text().replace('column = "ADC1_Channel_9"', 'column = "ADC1_Channel_9"\nscale = 0.01'))
-    p = _cli("calibrate", _file(1, 1), _file(2, 1), "--map", volts, "-o", tmp_path / "x.json")
+    p = _cli("calibrate", _file(1, 1), _file(2, 1), "--map", volts, "--preset", "paper", "-o", tmp_path / "x.json")
     assert p.returncode == 4 and "preset 'paper' does not describe these logs" in p.stderr
     assert "fdtde identify" in p.stderr and p.stderr.count("\n") == 1
     assert not (tmp_path / "x.json").exists()
@@ -74,7 +74,7 @@ def test_calibrate_and_detect_with_the_rigs_preset_report_a_fit_the_paper_preset
 def test_identify_refuses_with_exit_10_never_a_usage_error(tmp_path):
     volts = tmp_path / "volts.toml"
     volts.write_text(MAP.read_text().replace('column = "ADC1_Channel_9"', 'column = "ADC1_Channel_9"\nscale = 0.01'))
-    p = _cli("identify", _file(1, 1), "--map", volts, "-o", tmp_path / "id.toml")
+    p = _cli("identify", _file(1, 1), "--map", volts, "--preset", "paper", "-o", tmp_path / "id.toml")
     assert p.returncode == 10, p.stderr
     assert "non-physical" in p.stderr and not (tmp_path / "id.toml").exists()
 
