@@ -33,9 +33,12 @@ if TYPE_CHECKING:  # pragma: no cover
 #: 0.46 s on the bench where leakage needs 2-5e-8 and 2.8 s (1.65 s on the variant, where
 #: threshold-normalized's calibration is refused: a heavy tail)
 AUTO_ORDER = ("cusum-leak", "cusum-normalized", "threshold-normalized", "leakage", "threshold", "cusum")
-#: the detectors by how well they held on logs unlike their calibration's (unseen days, profiles, load
-#: levels: docs/detection.md), most robust first: ``auto``'s pick when none can be vouched for at the target
-ROBUST_ORDER = ("threshold-normalized", "leakage", "threshold", "cusum-leak", "cusum-normalized", "cusum")
+#: the detectors by how well they held on logs unlike their calibration's, most robust first: ``auto``'s
+#: pick when none can be vouched for at the target. Measured in reports/robustness (10 held-out hours of
+#: unseen days and all four profiles, on the bench and the held-out variant, each with its nominal and its
+#: identified model: false alarms 0/0/0/0 threshold-normalized, 0/0/0/0 cusum-leak, 1/0/0/0 threshold,
+#: 0/0/1/0 cusum-normalized, 2/9/6/0 leakage, 2/0/3/12 cusum)
+ROBUST_ORDER = ("threshold-normalized", "cusum-leak", "threshold", "cusum-normalized", "leakage", "cusum")
 #: a held-out record whose alarm count would happen by chance less often than this, at the requested
 #: rate, fails it (a one-sided Poisson test)
 CONSISTENT = 0.05
