@@ -276,7 +276,8 @@ def _period(log: "LogChunks") -> float:
 def _too_long(path: str | None, what: str) -> str:
     return (
         f"{path + ': ' if path else ''}a replay holds the log and every controller's traces whole and this "
-        f"{what} (at most {MAX_SAMPLES}); replay a window of it: --window T0,T1 [s]"
+        f"{what} (at most {MAX_SAMPLES}); replay a window of it: "
+        "--window T0,T1 [s] (in Python: a Run cut to that window)"
     )
 
 

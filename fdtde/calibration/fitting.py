@@ -312,8 +312,9 @@ def _calibrate_records(
             raise CalibrationError(
                 f"the calibration alarms on its own held-out data: {validation['alarms']} false alarm(s) in "
                 f"{validation['hours']:.3g} h of held-out {validation['group_by']} groups "
-                f"({validation['alarms_per_hour']:.3g} per h); try --detector auto, more healthy data, or "
-                "--held-out-alarms mark to write it marked"
+                f"({validation['alarms_per_hour']:.3g} per h); try --detector auto "
+                "(detector='auto'), more healthy data, or "
+                "--held-out-alarms mark (held_out_alarms='mark') to write it marked"
             )
     det = make_detector(detector) if isinstance(detector, str) else detector
     diagnosis = diagnosis or DiagnosisSettings()

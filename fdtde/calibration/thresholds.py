@@ -250,7 +250,7 @@ def threshold_from_maxima(
         if refusal:
             raise CalibrationError(
                 refusal + ": find the events (fdtde residual), take another detector "
-                "(--detector auto) or --method max-margin"
+                '(--detector auto; detector="auto" in Python) or --method max-margin (method="max-margin")'
             )
         mu = margin * level
         expected.update(

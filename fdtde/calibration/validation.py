@@ -351,7 +351,10 @@ def select_detector(
         return (
             candidates[0],
             vals,
-            (f"{candidates[0]}: the most sensitive; NOT cross-validated (one {what} group: give more, or --group)"),
+            (
+                f"{candidates[0]}: the most sensitive; NOT cross-validated (one {what} group: give more, or "
+                "--group / group_by=)"
+            ),
         )
     from fdtde._util.errors import CalibrationError
 

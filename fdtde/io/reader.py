@@ -74,7 +74,7 @@ def open_log(
         bag_layout(p)  # says what a directory that is not a bag lacks
         raise InputError(
             "a rosbag2 bag is read through a signal map saying which topics hold the "
-            "signals: pass --map FILE (e.g. datasets/maps/ros2-bench.toml)",
+            "signals: pass --map FILE (map= in Python; e.g. datasets/maps/ros2-bench.toml)",
             path=p,
         )
     _needs_a_map(p)

@@ -73,7 +73,7 @@ class _Signal:
                 k = int(np.argmax(bad))
                 raise InputError(
                     f"signal {self.name}: a non-finite sample at index {idx[k]} "
-                    f"(t = {t[k]:.6f} s); --repair drops them and interpolates",
+                    f"(t = {t[k]:.6f} s); --repair (repair=True in Python) drops them and interpolates",
                     path=path,
                 )
             t, v, idx = t[~bad], v[~bad], idx[~bad]
@@ -87,7 +87,7 @@ class _Signal:
                 what = "go backwards" if back[k] else "repeat"
                 raise InputError(
                     f"signal {self.name}: timestamps {what} at sample {idx[k]} (t = {t[k]:.6f} s); "
-                    "--repair drops such samples",
+                    "--repair (repair=True in Python) drops such samples",
                     path=path,
                 )
             keep = t > np.maximum.accumulate(np.concatenate([[self.last_t], t]))[:-1]
@@ -106,7 +106,11 @@ class _Signal:
                         k = int((long if long.size else gaps)[0])
                         raise InputError(
                             f"signal {self.name}: a gap of {d[k]:.4g} s at t = {prev[k]:.6f} s"
-                            + ("" if repair else f"; --repair bridges gaps up to {max_gap_s:g} s"),
+                            + (
+                                ""
+                                if repair
+                                else f"; --repair (repair=True in Python) bridges gaps up to {max_gap_s:g} s"
+                            ),
                             path=path,
                         )
             self._keep(t, v)

@@ -271,7 +271,7 @@ def _read_mcap(path: Path, smap: SignalMap, salvage: bool, fast: bool = True) ->
         if not salvage:
             raise InputError(
                 f"truncated at byte {cut.offset} of {len(raw)}: the recording was cut off; "
-                "--salvage recovers the complete chunks",
+                "--salvage (salvage=True in Python) recovers the complete chunks",
                 path=path,
             ) from None
         report.truncated = True

@@ -258,7 +258,7 @@ def _fast(path: Path, raw: bytes, salvage: bool = False):
         if not salvage:
             raise InputError(
                 f"truncated at byte {pos} of {end}: the recording was cut off before "
-                "its end (no data-end record); --salvage recovers the complete chunks",
+                "its end (no data-end record); --salvage (salvage=True in Python) recovers the complete chunks",
                 path=path,
             )
         lost["cut_at_byte"] = pos
