@@ -102,11 +102,34 @@ def read_sources(path: str | Path, smap: SignalMap, *, salvage: bool = False) ->
 # --- column formats -------------------------------------------------------------------------
 
 
+def _csv_delimiter(path: Path) -> str | None:
+    """The delimiter of a CSV's first data line (``,``, ``;``, tab or ``|``), as pandas' sniffer would find it."""
+    import csv
+
+    try:
+        with path.open("r", encoding="utf-8", errors="replace") as fh:
+            lines = [ln for ln in (fh.readline() for _ in range(64)) if ln and not ln.lstrip().startswith("#")]
+    except OSError:
+        return None
+    if not lines:
+        return None
+    try:
+        return csv.Sniffer().sniff(lines[0], delimiters=",;\t|").delimiter
+    except csv.Error:
+        return None
+
+
 def _csv_columns(path: Path) -> dict[str, np.ndarray]:
     import pandas as pd
 
+    sep = _csv_delimiter(path)
     try:
-        df = pd.read_csv(path, sep=None, engine="python", comment="#")
+        try:  # the C parser once the delimiter is known: some 50x faster than the sniffing python one
+            df = pd.read_csv(path, sep=sep, engine="c", comment="#") if sep else None
+        except (ValueError, pd.errors.ParserError):
+            df = None
+        if df is None:
+            df = pd.read_csv(path, sep=None, engine="python", comment="#")
     except (ValueError, pd.errors.ParserError, UnicodeDecodeError) as exc:
         raise InputError(f"not a readable CSV file ({exc})", path=path) from None
     out = {}
