@@ -70,6 +70,7 @@ class SensorModel:
             if self.hold is None:
                 out.append("a cross-port leak at holds (no healthy holds with speed and pressures)")
             out.append("a loss of the pump's volumetric efficiency (no flow-balance check yet)")
+            out.append("a bias or drift of the position sensor (nothing else measures y, and the loop follows it)")
         else:
             out.append(
                 "a pressure-sensor bias inside the healthy range (valve plants: the bank's residual equations only)"
