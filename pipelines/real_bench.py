@@ -427,7 +427,9 @@ def main(argv=None) -> int:
 
     doc["signal_checks"] = rs.coverage_study(runs, preset)
     with tempfile.TemporaryDirectory() as tmp:
-        doc["twin_hold_leak"] = rs.twin_leak_study(runs, preset, Path(tmp))
+        twins = rs.twin_model(runs, preset, Path(tmp))
+        doc["twin_hold_leak"] = rs.twin_leak_study(runs, preset, Path(tmp), twins)
+        doc["twin_volumetric_loss"] = rs.twin_volumetric_study(runs, preset, Path(tmp), twins)
     print(f"signal checks ({time.time() - t0:.0f} s)", flush=True)
     ratios = [r["rms_ratio"] for r in doc["sim_to_real"]]
     doc["findings"].append(

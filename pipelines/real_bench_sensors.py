@@ -8,6 +8,9 @@
   the rig's loop: the hold check fitted on 20 healthy twins, false findings on 20 other healthy
   twins, and a cross-port leak of 5, 20 and 100 % of the pump's full flow (at the runs' highest load
   pressure) with its onset in the first hold or on the first ramp, α = 8 and 0.5.
+* **Volumetric loss on the twins (simulation).** The same healthy twins fit the flow balance in
+  motion; a pump that delivers 3, 5, 10 or 20 % less flow per revolution over the whole run (a
+  worn pump: the fault present from the start) on each of the 20 runs.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import numpy as np
 from fdtde.estimation.residual import SETTLE_S
 
 LEAK_SHARES = (0.05, 0.2, 1.0)
+VOLUMETRIC_LOSSES = (0.03, 0.05, 0.1, 0.2)
 
 
 def _fit_kwargs(preset) -> dict[str, Any]:
@@ -52,18 +56,90 @@ def coverage_study(runs, preset) -> dict[str, Any]:
     for scheme, labels in (("run", [r.name for r in runs]), ("level", [str(r.level) for r in runs])):
         cov = measure_coverage(windows, [r.run for r in runs], labels, fit=_fit_kwargs(preset))
         out[scheme] = cov
+    out["flow_real"] = flow_balance_real(windows, runs, whole)
     return out
 
 
-def twin_leak_study(runs, preset, folder: Path) -> dict[str, Any]:
-    """The hold check on the identified twins, LABELLED SIMULATION (module docstring)."""
+def flow_balance_real(windows, runs, whole) -> dict[str, Any]:
+    """The flow balance on the real runs: its held-out spread and false findings leaving a run or a level out."""
+    from fdtde.estimation.residual import SETTLE_S
+    from fdtde.sensors.flow import FlowBalance, fit_flow
+
+    settled = [w.select(w.t_end >= SETTLE_S) for w in windows]
+    out: dict[str, Any] = {"runs": len(runs), "spread_pct": None, "threshold_pct": None}
+    if whole.flow is not None:
+        out["spread_pct"], out["threshold_pct"] = 100 * whole.flow.spread, 100 * whole.flow.threshold
+    for key, labels in (("false_findings", [r.name for r in runs]), ("false_findings_level", [r.level for r in runs])):
+        false, ks = 0, []
+        for g in sorted(set(labels)):
+            model = fit_flow([w for w, lab in zip(settled, labels) if lab != g])
+            if model is None:
+                continue
+            for w, lab in zip(settled, labels):
+                if lab == g:
+                    fb = FlowBalance(model)
+                    fb.push(w, np.ones(len(w), bool))
+                    false += fb.deficit() is not None
+                    ks.append(fb.k)
+        out[key] = false
+        out[key.replace("false_findings", "k_range")] = [float(np.nanmin(ks)), float(np.nanmax(ks))] if ks else None
+    return out
+
+
+def twin_model(runs, preset, folder: Path):
+    """The signal checks fitted on 20 healthy twins (simulation; the twins' loop reads y only)."""
     from fdtde.analysis import real_bench as rb
-    from fdtde.model.faults import FaultSpec
-    from fdtde.sensors import check_windows, fit_sensor_model, log_windows
+    from fdtde.sensors import fit_sensor_model, log_windows
 
     fit = _fit_kwargs(preset) | {"controller_reads": ("y",)}
     healthy = [rb.simulated_twin(r, preset, folder, seed=1000 + i) for i, r in enumerate(runs)]
-    model = fit_sensor_model([log_windows([h]) for h in healthy], **fit)
+    return fit_sensor_model([log_windows([h]) for h in healthy], **fit)
+
+
+def twin_volumetric_study(runs, preset, folder: Path, model) -> dict[str, Any]:
+    """The flow balance on the identified twins with a worn pump, LABELLED SIMULATION (module docstring)."""
+    from fdtde.analysis import real_bench as rb
+    from fdtde.model.faults import FaultSpec
+    from fdtde.sensors import check_windows, log_windows
+
+    out: dict[str, Any] = {
+        "simulation": True,
+        "flow": model.flow.to_dict() if model.flow is not None else None,
+        "by_loss": {},
+    }
+    for loss in VOLUMETRIC_LOSSES:
+        rows = []
+        for i, r in enumerate(runs):
+            f = FaultSpec("valve-gain-loss", size=loss, alpha=50.0, onset_s=0.0)
+            found = check_windows(model, log_windows([rb.simulated_twin(r, preset, folder, seed=4000 + i, faults=[f])]))
+            named = [x for x in found if x.fault == "pump-volumetric-loss"]
+            rows.append(
+                {
+                    "run": r.name,
+                    "detected": bool(found),
+                    "named": bool(named),
+                    "other": [x.fault for x in found if x.fault != "pump-volumetric-loss"],
+                    "size_pct": named[0].size if named else None,
+                }
+            )
+        sizes = [x["size_pct"] for x in rows if x["size_pct"] is not None]
+        out["by_loss"][str(loss)] = {
+            "cases": len(rows),
+            "named": sum(x["named"] for x in rows),
+            "other_findings": sum(len(x["other"]) for x in rows),
+            "median_size_pct": float(np.median(sizes)) if sizes else None,
+            "size_within_30pct": (sum(abs(s / (100 * loss) - 1.0) <= 0.3 for s in sizes) / len(sizes) if sizes else None),
+        }
+    return out
+
+
+def twin_leak_study(runs, preset, folder: Path, model=None) -> dict[str, Any]:
+    """The hold check on the identified twins, LABELLED SIMULATION (module docstring)."""
+    from fdtde.analysis import real_bench as rb
+    from fdtde.model.faults import FaultSpec
+    from fdtde.sensors import check_windows, log_windows
+
+    model = model if model is not None else twin_model(runs, preset, folder)
     false = [
         check_windows(model, log_windows([rb.simulated_twin(r, preset, folder, seed=2000 + i)]))
         for i, r in enumerate(runs)
@@ -94,6 +170,7 @@ def twin_leak_study(runs, preset, folder: Path) -> dict[str, Any]:
                     leak = first is not None and first.fault == "cross-port-leak"
                     rows.append(
                         {
+                            "volumetric": any(x.fault == "pump-volumetric-loss" for x in found),
                             "run": r.name,
                             "phase": phase,
                             "alpha": alpha,
@@ -110,6 +187,7 @@ def twin_leak_study(runs, preset, folder: Path) -> dict[str, Any]:
             "cases": len(rows),
             "named": sum(x["named"] for x in rows),
             "detected": sum(x["detected"] for x in rows),
+            "named_volumetric_loss": sum(x["volumetric"] for x in rows),
             "median_delay_s": float(np.median(delays)) if delays else None,
             "median_size_pct": float(np.median(sizes)) if sizes else None,
             "size_within_30pct": (
@@ -181,16 +259,51 @@ def readme_section(doc: dict[str, Any]) -> list[str]:
         "smaller than that is not named.",
         "",
         "| leak [% of full flow] | cases | named cross-port-leak | onset in the first hold / on the first ramp "
-        "| median delay [s] | median size [%] | size within 30 % |",
-        "|---|---|---|---|---|---|---|",
+        "| median delay [s] | median size [%] | size within 30 % | named volumetric loss |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for share, v in tw["by_share"].items():
         ph = v["by_phase"]
         L.append(
             f"| {float(share) * 100:g} | {v['cases']} | {v['named']} | {ph.get('hold', 0)} / {ph.get('move', 0)} | "
-            f"{_f(v['median_delay_s'])} | {_f(v['median_size_pct'])} | {_pct(v['size_within_30pct'])} |"
+            f"{_f(v['median_delay_s'])} | {_f(v['median_size_pct'])} | {_pct(v['size_within_30pct'])} | "
+            f"{v.get('named_volumetric_loss', 0)} |"
         )
     L.append("")
+    vol = doc.get("twin_volumetric_loss")
+    if vol and vol["flow"]:
+        fl = vol["flow"]
+        real = cov.get("flow_real") or {}
+        kr = real.get("k_range") or [float("nan")] * 2
+        L += [
+            "**Pump volumetric loss: the flow balance in motion** (`fdtde.sensors.flow`): the rod speed against "
+            "the pump's speed, ΔP and the chamber pressures' rates over the steady-motion windows, its gain "
+            "`k = Σ v·v̂ / Σ v̂²` judged over each log. On the **real recordings** (the measured motor speed), "
+            f"left out one run at a time, `k` spread {_f(real.get('spread_pct'))} % ({_f(kr[0], '.3f')}-"
+            f"{_f(kr[1], '.3f')}) and the threshold came to "
+            f"{_f(real.get('threshold_pct'))} %: {real.get('false_findings', '–')} false volumetric-loss finding(s) "
+            f"in {real.get('runs', '–')} runs leaving one run out, {real.get('false_findings_level', '–')} leaving "
+            "one load level out. A volumetric loss cannot be added to a recording (the loop closes through the "
+            "rod), so its detection is measured on the **twins (SIMULATION)**: the check fitted on the 20 healthy "
+            f"twins (threshold {100 * fl['threshold']:.1f} %, spread {100 * fl['spread']:.1f} %), a pump that "
+            "delivers less flow per revolution over a whole run.",
+            "",
+            "| volumetric loss [%] | runs | named pump-volumetric-loss | other findings | median size [%] "
+            "| size within 30 % |",
+            "|---|---|---|---|---|---|",
+        ]
+        for loss, v in vol["by_loss"].items():
+            L.append(
+                f"| {float(loss) * 100:g} | {v['cases']} | {v['named']} | {v['other_findings']} | "
+                f"{_f(v['median_size_pct'])} | {_pct(v['size_within_30pct'])} |"
+            )
+        L += [
+            "",
+            "The last column of the leak table counts leak cases the flow balance named a volumetric loss "
+            "(a leak the hold check missed lowers `k` too: the two share a direction in motion, and only a hold "
+            "tells them apart).",
+            "",
+        ]
     return L
 
 

@@ -46,6 +46,10 @@ def test_the_calibration_stores_checks_bands_and_a_coverage_table(cal):
     assert s is not None and s.kind == "pump" and s.controller_reads == ("y", "aux_speed")
     assert {"p1", "p2"} <= set(s.limits) and s.hold is not None
     assert any(b.signal == "p1" and b.state == 3 for b in s.bands)  # A after a retraction: the low side
+    # the flow balance on the measured motor speed: the held-out runs' gain spreads little (measured 1.1 %
+    # on these 16 runs, 0.7 % on all 20; threshold 4.7 %), so a pump that lost 6 % of its flow is seen
+    assert s.flow is not None and s.flow.speed == "aux_speed" and s.flow.logs == 16
+    assert s.flow.spread < 0.015 and s.flow.threshold < 0.06
     cov = cal.sensor_coverage
     assert cov["groups"] == 16 and cov["false_findings"] == 0
     rows = {(r["fault"], r["signal"], r["size"]): r for r in cov["table"]}

@@ -1,6 +1,7 @@
 """Signal checks (fdtde.sensors) on synthetic pump-circuit logs whose faults are known exactly.
 
-A synthetic log: the rod rests, extends, holds, retracts, holds (1 kHz); the low-side chamber
+A synthetic log: the rod rests, extends, holds, retracts, holds (1 kHz, the speed varying by 30 %
+along each move, the command following it); the low-side chamber
 sits at a 5 bar charge level with 0.3 bar of level scatter between logs, the high side carries a
 load that changes from log to log; both pressures carry 0.8 bar of white noise; the command is
 quantized. Faults are added with fdtde.model.sensor_faults, so onset, size and signal are known.
@@ -31,6 +32,7 @@ def pump_log(seed: int, load_bar: float = 30.0, seconds: float = 30.0) -> Run:
     v[(t >= 12) & (t < 16)] = -0.01
     v[(t >= 20) & (t < 22)] = 0.01
     v[(t >= 25) & (t < 27)] = -0.01
+    v = v * (1.0 + 0.3 * np.sin(3.0 * t))  # the speed varies along a move (a command that is not constant)
     y = np.cumsum(v) * DT
     y = np.round(y / 2.5e-5) * 2.5e-5
     ext = np.zeros_like(t, bool)
@@ -168,3 +170,34 @@ def test_faulty_reading_profiles():
     assert np.all(s[t >= 1.0] == x[t < 1.0][-1]) and np.all(s[t < 1.0] == x[t < 1.0])
     b = faulty_reading(t, x, "bias", onset_s=1.0, size=2.0, alpha=8.0) - x
     assert b[t < 1.0].max() == 0.0 and b[-1] == pytest.approx(2.0 * (1 - np.exp(-8 * 0.99)))
+
+
+def _worn(run: Run, loss: float) -> Run:
+    """The log of a pump that delivers ``loss`` less flow per revolution: the same motion needs more speed."""
+    sig = dict(run.signals)
+    sig["u"] = np.asarray(sig["u"], float) / (1.0 - loss)
+    return Run(run.time, sig, dict(run.metadata))
+
+
+def test_the_flow_balance_is_fitted_with_a_threshold_from_held_out_logs(model):
+    fl = model.flow
+    assert fl is not None and fl.speed == "u" and fl.logs == 10
+    # the synthetic rod speed is the command's exactly, up to quantization: the held-out gain spreads little
+    assert 0.0 < fl.threshold < 0.03 and fl.spread < 0.01
+
+
+def test_a_worn_pump_is_named_a_volumetric_loss_and_sized(model):
+    for seed in (700, 701, 702):
+        assert not [f for f in check_windows(model, log_windows([pump_log(seed)])) if f.fault == "pump-volumetric-loss"]
+        found = check_windows(model, log_windows([_worn(pump_log(seed), 0.10)]))
+        vol = [f for f in found if f.fault == "pump-volumetric-loss"]
+        assert len(vol) == 1 and vol[0].signal == "pump", found
+        assert vol[0].size == pytest.approx(10.0, abs=1.5)  # 1 − k of a 10 % loss
+        assert vol[0].unit == "% of the pump's flow"
+
+
+def test_a_flow_deficit_is_not_named_a_volumetric_loss_where_a_pressure_sensor_is_at_fault(model):
+    run = with_sensor_fault(_worn(pump_log(703), 0.10), "p1", "dead", onset_s=9.0)
+    found = check_windows(model, log_windows([run]))
+    assert found[0].fault == "pressure-sensor-dead"
+    assert not [f for f in found if f.fault == "pump-volumetric-loss"]

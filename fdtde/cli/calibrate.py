@@ -159,8 +159,10 @@ def sensor_lines(cal: Any) -> str:
     if model is None:
         return "\nsignal checks: none (no log long enough)"
     cov = getattr(cal, "sensor_coverage", {}) or {}
-    out = f"\nsignal checks: {len(model.limits)} signals" + (
-        f", {len(model.bands)} charge bands, a hold-speed line" if model.kind == "pump" and model.hold else ""
+    out = (
+        f"\nsignal checks: {len(model.limits)} signals"
+        + (f", {len(model.bands)} charge bands, a hold-speed line" if model.kind == "pump" and model.hold else "")
+        + (", a flow balance in motion" if getattr(model, "flow", None) is not None else "")
     )
     out += ":\n" + healthy_text(cal.coverage_summary())
     if cov and cov.get("false_findings"):

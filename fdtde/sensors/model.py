@@ -1,4 +1,4 @@
-"""A fitted set of signal checks: per-signal limits, the pump's charge bands and hold line.
+"""A fitted set of signal checks: per-signal limits, the pump's charge bands, hold line and flow balance.
 
 :func:`fit_sensor_model` learns them from healthy logs (their window features after settling);
 :class:`SensorModel` is what a calibration file stores under ``sensors`` and what
@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from fdtde.sensors.features import Windows
+from fdtde.sensors.flow import FlowModel, fit_flow
 from fdtde.sensors.limits import SignalLimits, display_name, fit_limits
 from fdtde.sensors.pump import QUIET_SHARE, ChargeBand, HoldModel, fit_charge_bands, fit_hold
 from fdtde.sensors.features import STATE_NAMES
@@ -40,6 +41,8 @@ class SensorModel:
         The signals the logs' controller reads (a sensor fault on any other is exact on a recording).
     kind : str
         The plant kind the checks were fitted for.
+    flow : FlowModel or None
+        The pump's flow balance in motion (None on other plants, or without enough steady motion).
     """
 
     window_samples: int
@@ -49,6 +52,7 @@ class SensorModel:
     hold: HoldModel | None = None
     controller_reads: tuple[str, ...] = ()
     kind: str = "eq6"
+    flow: FlowModel | None = None
 
     def blind_spots(self) -> list[str]:
         """What these checks cannot see, one phrase each."""
@@ -69,7 +73,16 @@ class SensorModel:
                     out.append(f"a small bias on {display_name(sig)} (no narrow charge band in the healthy logs)")
             if self.hold is None:
                 out.append("a cross-port leak at holds (no healthy holds with speed and pressures)")
-            out.append("a loss of the pump's volumetric efficiency (no flow-balance check yet)")
+            if self.flow is None:
+                out.append(
+                    "a loss of the pump's volumetric efficiency (no flow balance: too few healthy logs with "
+                    "steady motion, speed and pressures)"
+                )
+            else:
+                out.append(
+                    "a volumetric loss within a log's first seconds of motion (the flow balance is judged "
+                    "over a log's whole motion)"
+                )
             out.append("a bias or drift of the position sensor (nothing else measures y, and the loop follows it)")
         else:
             out.append(
@@ -96,6 +109,7 @@ class SensorModel:
             "hold": self.hold.to_dict() if self.hold is not None else None,
             "controller_reads": list(self.controller_reads),
             "kind": self.kind,
+            "flow": self.flow.to_dict() if self.flow is not None else None,
         }
 
     @classmethod
@@ -120,6 +134,7 @@ class SensorModel:
             HoldModel.from_dict(d.get("hold")),
             tuple(d.get("controller_reads", ())),
             str(d.get("kind", "eq6")),
+            FlowModel.from_dict(d.get("flow")),
         )
 
 
@@ -172,11 +187,14 @@ def fit_sensor_model(
         if lim is not None:
             limits[sig] = lim
     bands: list[ChargeBand] = []
-    hold = None
+    hold = flow = None
     if kind == "pump" and {"p1", "p2"} <= set(limits):
         bands = fit_charge_bands(logs, quiet_command=QUIET_SHARE * full_speed)
         hold = fit_hold(logs, full_speed=full_speed)
-    return SensorModel(int(window_samples), float(settle_s), limits, bands, hold, tuple(controller_reads), kind)
+        flow = fit_flow(logs)
+    return SensorModel(
+        int(window_samples), float(settle_s), limits, bands, hold, tuple(controller_reads), kind, flow=flow
+    )
 
 
 def finite_or_none(x: float) -> float | None:

@@ -18,6 +18,8 @@ finding                        when                                             
 ``pressure-sensor-bias``       window mean outside the healthy range (size: a     2 windows
                                lower bound), or outside its charge band (pump)    3 windows
 ``cross-port-leak``            hold speed above the healthy line (pump)           5 windows
+``pump-volumetric-loss``       the log's flow-balance gain below its healthy      a log's whole
+                               spread, no leak seen at the holds (pump)           motion
 =============================  =================================================  ==============
 
 ``<kind>`` is ``pressure-sensor``, ``position-sensor``, ``command-signal``, ``speed-sensor`` or
@@ -35,6 +37,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from fdtde.sensors.features import STATE_NAMES, Windows, WindowStream
+from fdtde.sensors.flow import FlowBalance
 from fdtde.sensors.limits import display_name, fault_prefix
 from fdtde.sensors.pump import HOLD_PERSIST, PERSIST, hold_mask
 
@@ -131,6 +134,7 @@ class SensorMonitor:
         self._out: set[str] = set()  # signals found dead, stuck or noisy
         self._spikes: dict[str, list[float]] = {}
         self.windows = 0
+        self.flow = FlowBalance(model.flow) if model.flow is not None else None
 
     def push(self, chunk: "Run") -> None:
         """Check the next chunk of the log.
@@ -229,6 +233,8 @@ class SensorMonitor:
                 self._accumulate(f, (sgn * (beyond + np.where(over > 0, lim.margin_high, lim.margin)))[m])
         self._bands(w, live)
         self._hold(w, live)
+        if self.flow is not None:
+            self.flow.push(w, live)
 
     def _bands(self, w: Windows, live: np.ndarray) -> None:
         hits: dict[str, list[tuple[float, str]]] = {}  # per signal: (time, evidence) of each band's first hit
@@ -285,6 +291,26 @@ class SensorMonitor:
         if f is not None:
             self._accumulate(f, hold.size(e, w)[hit & (w.t_end >= f.time_s)])
 
+    def _flow_balance(self) -> None:
+        """The log's flow deficit, named a volumetric loss where no sensor or leak finding explains it."""
+        fb = self.flow
+        if fb is None or self._out & {"p1", "p2", fb.model.speed}:
+            return
+        if any(k[0].startswith("pressure-sensor") or k[0] == "cross-port-leak" for k in self.findings):
+            return
+        loss = fb.deficit()
+        if loss is None or ("pump-volumetric-loss", "pump") in self.findings:
+            return
+        f = self._raise(
+            "pump-volumetric-loss",
+            "pump",
+            fb.t_last,
+            f"over {fb.windows} windows of steady motion the rod moved {100 * fb.k:.1f} % of what the pump's "
+            f"{display_name(fb.model.speed)} delivers on the healthy logs (healthy down to "
+            f"{100 * (1 - fb.model.threshold):.1f} %)",
+        )
+        f.size, f.unit, f.size_is = 100.0 * loss, "% of the pump's flow", "estimate"
+
     def _spike_burst(self, sig: str, t: np.ndarray, spikes: np.ndarray) -> int | None:
         """The window of the :data:`SPIKES`-th spike within :data:`SPIKE_SPAN_S` (recent spikes carried)."""
         recent = self._spikes.setdefault(sig, [])
@@ -321,6 +347,7 @@ class SensorMonitor:
         """The findings, earliest first (the windows a pushed log still held back are checked first)."""
         if self.stream is not None:
             self.push_windows(self.stream.flush())
+        self._flow_balance()
         return sorted(self.findings.values(), key=lambda f: f.time_s)
 
 

@@ -75,6 +75,13 @@ def coverage_summary(model: SensorModel | None, coverage: dict[str, Any]) -> dic
             f"the healthy hold-speed line ({share:.2g} % of full speed; its detection measured on twins only, "
             "in simulation: reports/real-bench)"
         )
+    if model.flow is not None:
+        fl = model.flow
+        sees.append(
+            f"a loss of the pump's volumetric efficiency above {100 * fl.threshold:.2g} % over a log with "
+            f"3 s of steady motion (the flow balance; healthy logs spread {100 * fl.spread:.2g} %; its detection "
+            "measured on twins only, in simulation: reports/real-bench)"
+        )
     if not rows and coverage == {}:
         cannot.append("how much of this the checks detect: not measured (one group of healthy logs)")
     held = None
