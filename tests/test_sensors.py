@@ -4,7 +4,7 @@ A synthetic log: the rod rests, extends, holds, retracts, holds (1 kHz, the spee
 along each move, the command following it); the low-side chamber
 sits at a 5 bar charge level with 0.3 bar of level scatter between logs, the high side carries a
 load that changes from log to log; both pressures carry 0.8 bar of white noise; the command is
-quantized. Faults are added with fdtde.model.sensor_faults, so onset, size and signal are known.
+quantized, and at a hold it makes up the pump's own leakage (0.5 rpm per bar of ΔP). Faults are added with fdtde.model.sensor_faults, so onset, size and signal are known.
 """
 
 from __future__ import annotations
@@ -50,6 +50,11 @@ def pump_log(seed: int, load_bar: float = 30.0, seconds: float = 30.0) -> Run:
     p1 = p1 + rng.normal(0, 0.8 * BAR, t.size)
     p2 = p2 + rng.normal(0, 0.8 * BAR, t.size)
     u = np.round(160.0 * 1e3 * v / 4.0) * 4.0 + np.round(rng.normal(0, 1.0, t.size)) * (v != 0)
+    # at a hold the pump turns just fast enough to make up its own leakage: 0.5 rpm per bar of ΔP
+    # (plus a log's own offset towards the high side: 2 rpm of scatter from log to log)
+    dp = p1 - p2
+    hold_speed = 0.5 * dp / BAR + rng.normal(0, 2.0) * np.sign(dp) + rng.normal(0, 3.0, t.size)
+    u = u + np.round(hold_speed) * (v == 0)
     return Run(t, {"y": y, "y_d": y, "p1": p1, "p2": p2, "u": u}, {"healthy": True})
 
 
@@ -201,3 +206,23 @@ def test_a_flow_deficit_is_not_named_a_volumetric_loss_where_a_pressure_sensor_i
     found = check_windows(model, log_windows([run]))
     assert found[0].fault == "pressure-sensor-dead"
     assert not [f for f in found if f.fault == "pump-volumetric-loss"]
+
+
+def _leaking(run: Run, rpm: float) -> Run:
+    """The log of a circuit with a cross-port leak the pump makes up with ``rpm`` more speed towards the high side."""
+    sig = dict(run.signals)
+    dp = np.asarray(sig["p1"]) - np.asarray(sig["p2"])
+    sig["u"] = np.asarray(sig["u"], float) + rpm * np.sign(dp)
+    return Run(run.time, sig, dict(run.metadata))
+
+
+def test_a_leak_is_told_from_a_worn_pump_at_the_holds(model):
+    h = model.hold
+    assert h is not None and h.mean_threshold is not None and h.mean_healthy_max is not None
+    assert h.mean_healthy_max < h.mean_threshold
+    for seed in (710, 711, 712):
+        found = check_windows(model, log_windows([_leaking(pump_log(seed), 6.0)]))
+        assert [f.fault for f in found] == ["cross-port-leak"], found
+        assert found[0].size > 0
+        worn = check_windows(model, log_windows([_worn(pump_log(seed), 0.10)]))
+        assert [f.fault for f in worn] == ["pump-volumetric-loss"], worn

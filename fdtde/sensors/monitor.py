@@ -17,7 +17,10 @@ finding                        when                                             
                                                                                   10 s
 ``pressure-sensor-bias``       window mean outside the healthy range (size: a     2 windows
                                lower bound), or outside its charge band (pump)    3 windows
-``cross-port-leak``            hold speed above the healthy line (pump)           5 windows
+``cross-port-leak``            hold speed above the healthy line (pump), or its   5 windows /
+                               mean over the log's holds above the healthy logs'  a log's holds
+                               (or above the largest healthy log's where the flow
+                               balance finds a deficit in motion)
 ``pump-volumetric-loss``       the log's flow-balance gain below its healthy      a log's whole
                                spread, no leak seen at the holds (pump)           motion
 =============================  =================================================  ==============
@@ -39,7 +42,7 @@ import numpy as np
 from fdtde.sensors.features import STATE_NAMES, Windows, WindowStream
 from fdtde.sensors.flow import FlowBalance
 from fdtde.sensors.limits import display_name, fault_prefix
-from fdtde.sensors.pump import HOLD_PERSIST, PERSIST, hold_mask
+from fdtde.sensors.pump import HOLD_MEAN_MIN, HOLD_PERSIST, PERSIST, hold_mask
 
 if TYPE_CHECKING:  # pragma: no cover
     from fdtde.io.run import Run
@@ -135,6 +138,9 @@ class SensorMonitor:
         self._spikes: dict[str, list[float]] = {}
         self.windows = 0
         self.flow = FlowBalance(model.flow) if model.flow is not None else None
+        # hold windows; the sums over them of the excess, the leak size, the healthy line's speed
+        self._hold_sum: tuple[int, float, float, float] = (0, 0.0, 0.0, 0.0)
+        self._hold_t = float("nan")
 
     def push(self, chunk: "Run") -> None:
         """Check the next chunk of the log.
@@ -278,36 +284,94 @@ class SensorMonitor:
         held, self._carry["holdlen"] = hold_mask(w, self._carry.get("holdlen", 0))
         m = live & held & np.isfinite(e)
         hit = m & (e > hold.threshold)
+        unit = "rpm " if hold.full_speed > 100 else ""
         i = self._persist("hold", hit, HOLD_PERSIST)
         if i is not None:
             self._raise(
                 "cross-port-leak",
                 "ΔP",
                 float(w.t_end[i]),
-                f"at a hold the pump runs {e[i]:.3g} {'rpm' if hold.full_speed > 100 else ''} faster than the "
+                f"at a hold the pump runs {e[i]:.3g} {unit}faster than the "
                 f"healthy line at this ΔP (threshold {hold.threshold:.3g})",
             ).unit = "% of full flow at the highest healthy load"
+        n0, s0, z0, l0 = self._hold_sum
+        size = hold.size(e, w)
+        line = hold.line(w)
+        self._hold_sum = (
+            n0 + int(m.sum()),
+            s0 + float(np.where(m, e, 0.0).sum()),
+            z0 + float(np.where(m, size, 0.0).sum()),
+            l0 + float(np.where(m, line, 0.0).sum()),
+        )
+        if m.any():
+            self._hold_t = float(w.t_end[m][-1])
         f = self.findings.get(("cross-port-leak", "ΔP"))
-        if f is not None:
-            self._accumulate(f, hold.size(e, w)[hit & (w.t_end >= f.time_s)])
+        if f is not None and f.size_is == "estimate":
+            self._accumulate(f, size[hit & (w.t_end >= f.time_s)])
 
-    def _flow_balance(self) -> None:
-        """The log's flow deficit, named a volumetric loss where no sensor or leak finding explains it."""
+    def _hold_mean(self) -> float | None:
+        """The log's mean hold excess (None: no hold model, too few hold windows, or a pressure at fault)."""
+        hold, (n, total, _, _) = self.model.hold, self._hold_sum
+        if hold is None or n < HOLD_MEAN_MIN or self._out & {"p1", "p2"}:
+            return None
+        if any(k[0].startswith("pressure-sensor") for k in self.findings):
+            return None
+        return total / n
+
+    def _leak_at_end(self, evidence: str) -> None:
+        n, _, sizes, _ = self._hold_sum
+        f = self._raise("cross-port-leak", "ΔP", self._hold_t, evidence)
+        f.unit, f.size, f.size_is = "% of full flow at the highest healthy load", sizes / n, "mean over the holds"
+
+    def _end_of_log(self) -> None:
+        """The judgements over a whole log: the mean hold excess, then the flow balance in motion."""
+        if ("cross-port-leak", "ΔP") in self.findings or ("pump-volumetric-loss", "pump") in self.findings:
+            return
+        hold, mean = self.model.hold, self._hold_mean()
+        unit = "rpm " if hold is not None and hold.full_speed > 100 else ""
+        if hold is not None and mean is not None and hold.mean_threshold is not None and mean > hold.mean_threshold:
+            self._leak_at_end(
+                f"over the log's {self._hold_sum[0]} hold windows the pump ran {mean:.3g} {unit}faster on average "
+                f"than the healthy line (healthy logs at most {hold.mean_threshold:.3g} with margin)"
+            )
+            return
         fb = self.flow
         if fb is None or self._out & {"p1", "p2", fb.model.speed}:
             return
-        if any(k[0].startswith("pressure-sensor") or k[0] == "cross-port-leak" for k in self.findings):
+        if any(k[0].startswith("pressure-sensor") for k in self.findings):
             return
         loss = fb.deficit()
-        if loss is None or ("pump-volumetric-loss", "pump") in self.findings:
+        if loss is None:
+            return
+        moved = (
+            f"over {fb.windows} windows of steady motion the rod moved {100 * fb.k:.1f} % of what the pump's "
+            f"{display_name(fb.model.speed)} delivers on the healthy logs (healthy down to "
+            f"{100 * (1 - fb.model.threshold):.1f} %)"
+        )
+        # a worn pump needs more speed at a hold too, in proportion: 1/(1 − loss) of the healthy line's
+        worn = self._hold_sum[3] / self._hold_sum[0] * loss / (1.0 - loss) if self._hold_sum[0] else 0.0
+        if (
+            hold is not None
+            and mean is not None
+            and hold.mean_healthy_max is not None
+            and mean - worn > hold.mean_healthy_max
+        ):
+            # the flow is lost in motion and at the holds beyond what a worn pump would need: a leak
+            self._leak_at_end(
+                f"{moved}, and at the holds the pump ran {mean:.3g} {unit}faster on average than the healthy line "
+                f"(no healthy log more than {hold.mean_healthy_max:.3g})"
+            )
             return
         f = self._raise(
             "pump-volumetric-loss",
             "pump",
             fb.t_last,
-            f"over {fb.windows} windows of steady motion the rod moved {100 * fb.k:.1f} % of what the pump's "
-            f"{display_name(fb.model.speed)} delivers on the healthy logs (healthy down to "
-            f"{100 * (1 - fb.model.threshold):.1f} %)",
+            moved
+            + (
+                f"; its holds need no more speed than healthy ones ({mean:.3g} {unit}on average)"
+                if mean is not None
+                else ""
+            ),
         )
         f.size, f.unit, f.size_is = 100.0 * loss, "% of the pump's flow", "estimate"
 
@@ -347,7 +411,7 @@ class SensorMonitor:
         """The findings, earliest first (the windows a pushed log still held back are checked first)."""
         if self.stream is not None:
             self.push_windows(self.stream.flush())
-        self._flow_balance()
+        self._end_of_log()
         return sorted(self.findings.values(), key=lambda f: f.time_s)
 
 

@@ -13,8 +13,13 @@ pressure-sensor bias, sized by its mean deviation.
 **Hold leak.** With the rod at rest the pump's flow *is* the leakage: the speed the loop needs at a
 given ``ΔP = P1 − P2`` (the measured motor speed where a map gives ``aux_speed``, else the command)
 follows a line in the healthy logs (the pump's own leakage ∝ ΔP). A speed above it, pushing
-towards the high side, for :data:`HOLD_PERSIST` hold windows is a cross-port leak; its size is the
-excess speed as a share of the pump's full flow (``u_max``).
+towards the high side, for :data:`HOLD_PERSIST` hold windows is a cross-port leak. Window by window a
+hold's speed scatters; its mean over all of a log's holds (at least :data:`HOLD_MEAN_MIN` windows)
+much less: at the end of a log, a mean excess above the healthy logs' bound (:attr:`HoldModel.mean_threshold`)
+is a leak too, and where the flow balance in motion (:mod:`fdtde.sensors.flow`) finds a deficit, a
+mean excess above the largest healthy log's (:attr:`HoldModel.mean_healthy_max`) tells a leak from a
+volumetric loss (on the real rig's twins a 5 % leak gave 18-42 rpm, a 5 % volumetric loss −7-21, the
+healthy logs −4-16). A leak's size is the excess speed as a share of the pump's full flow (``u_max``).
 """
 
 from __future__ import annotations
@@ -31,6 +36,8 @@ from fdtde.sensors.features import BAND_STATES, REST_STATES, STATE_REST_DOWN, ST
 PERSIST = 3
 #: hold windows a speed excess must persist
 HOLD_PERSIST = 5
+#: hold windows the mean excess needs before it is judged
+HOLD_MEAN_MIN = 20
 #: the thresholds are the healthy logs' largest persistent deviation times this
 MARGIN = 1.4
 #: the bound on a log's persistent deviation: at least the held-out mean plus this many standard deviations
@@ -306,6 +313,11 @@ class HoldModel:
     p_ref : float
         The healthy logs' highest load pressure (99th percentile of ``|ΔP|`` over their windows) [Pa]: a
         leak is sized as its flow there (an orifice leak grows with ``√|ΔP|``), as a share of full flow.
+    mean_threshold : float or None
+        A mean excess over all of a log's hold windows (at least :data:`HOLD_MEAN_MIN`) above this
+        [speed unit] is a cross-port leak (None: not fitted, too few logs with holds).
+    mean_healthy_max : float or None
+        The largest healthy log's mean excess: above it, a flow deficit in motion is a leak.
     """
 
     speed: str
@@ -315,6 +327,8 @@ class HoldModel:
     windows: int
     logs: int
     p_ref: float = 0.0
+    mean_threshold: float | None = None
+    mean_healthy_max: float | None = None
 
     def size(self, excess: np.ndarray, w: Windows) -> np.ndarray:
         """A speed excess as the leak's flow at :attr:`p_ref`, in % of the pump's full flow.
@@ -333,6 +347,13 @@ class HoldModel:
         scale = np.sqrt(self.p_ref / np.maximum(dp, 1e4)) if self.p_ref > 0 else 1.0
         return 100.0 * excess * scale / self.full_speed
 
+    def line(self, w: Windows) -> np.ndarray:
+        """The healthy line's speed at each window's ΔP, signed towards the high side (NaN where inputs are missing)."""
+        if not {"p1", "p2"} <= set(w.mean):
+            return np.full(len(w), np.nan)
+        dp = w.mean["p1"] - w.mean["p2"]
+        return (self.coef[0] + self.coef[1] * dp) * np.sign(dp)
+
     def excess(self, w: Windows) -> np.ndarray:
         """Speed above the healthy line, signed towards the high side (NaN where inputs are missing)."""
         if not {"p1", "p2", self.speed} <= set(w.mean):
@@ -350,6 +371,8 @@ class HoldModel:
             "windows": self.windows,
             "logs": self.logs,
             "p_ref": self.p_ref,
+            "mean_threshold": self.mean_threshold,
+            "mean_healthy_max": self.mean_healthy_max,
         }
 
     @classmethod
@@ -366,6 +389,8 @@ class HoldModel:
             int(d["windows"]),
             int(d["logs"]),
             float(d.get("p_ref", 0.0)),
+            None if d.get("mean_threshold") is None else float(d["mean_threshold"]),
+            None if d.get("mean_healthy_max") is None else float(d["mean_healthy_max"]),
         )
 
 
@@ -422,17 +447,25 @@ def fit_hold(logs: list[Windows], *, full_speed: float) -> HoldModel | None:
     X = np.column_stack([np.ones(dp.size), dp])
     coef, *_ = np.linalg.lstsq(X, every.mean[speed], rcond=None)
     model = HoldModel(speed, (float(coef[0]), float(coef[1])), 0.0, float(full_speed), len(every), len(used))
-    hi = 0.0
+    peaks, means = [], []
     for w in logs:
         e = model.excess(w)
         m = hold_mask(w)[0] & np.isfinite(e)
         r = running_min(e, m, HOLD_PERSIST)
         if np.isfinite(r).any():
-            hi = max(hi, float(np.nanmax(r)))
+            peaks.append(float(np.nanmax(r)))
+        if m.sum() >= HOLD_MEAN_MIN:
+            means.append(float(np.mean(e[m])))
+    # a bound on the next log's, not only the largest seen (a log's own offset moves its holds)
+    hi = _bound(peaks)
     if hi <= 0:
         return None
     p_ref = float(np.quantile(np.abs(np.concatenate([w.mean["p1"] - w.mean["p2"] for w in logs])), 0.99))
-    return HoldModel(speed, model.coef, MARGIN * hi, float(full_speed), len(every), len(used), p_ref)
+    mean_thr = MARGIN * _bound(means) if len(means) >= 3 else None
+    mean_max = max(means) if len(means) >= 3 else None
+    return HoldModel(
+        speed, model.coef, MARGIN * hi, float(full_speed), len(every), len(used), p_ref, mean_thr, mean_max
+    )
 
 
 __all__ = ["ChargeBand", "HoldModel", "REST_STATES", "fit_charge_bands", "fit_hold", "running_min"]
