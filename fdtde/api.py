@@ -252,7 +252,7 @@ def write_residual(
 def calibrate(
     runs: Sequence[Run | LogChunks | str | Path],
     *,
-    detector: str = "threshold",
+    detector: str | None = None,
     method: str | None = None,
     target_far_per_hour: float | None = None,
     margin: float | None = None,
@@ -282,6 +282,9 @@ def calibrate(
         operating-point-normalized forms, or a CUSUM of the normalized residual along the leak's
         direction (:mod:`fdtde.detect.signature`); ``auto`` cross-validates each and picks the most
         sensitive whose held-out groups meet the rate (:func:`fdtde.calibration.validation.select_detector`).
+        Default None: ``auto`` where the logs allow its check (two groups or more and a quarter of an
+        hour of healthy logs), else ``threshold``; ``cal.validation["default"]`` says which and why
+        (:mod:`fdtde.calibration.default_detector`).
     method : {"max-margin", "quantile", "pot"}, optional
         Default ``pot`` when ``target_far_per_hour`` is given, else ``max-margin``.
     target_far_per_hour : float, optional

@@ -152,7 +152,7 @@ def _describe_fault(metadata: dict[str, Any]) -> str:
 def calibrate_runs(
     runs: Sequence[Run | LogChunks | str | Path],
     *,
-    detector: str | Detector = "threshold",
+    detector: str | Detector | None = None,
     settings: CalibrationSettings | None = None,
     preset: str | Preset | None = None,
     estimator: ResidualEstimator | dict | None = None,
@@ -176,8 +176,11 @@ def calibrate_runs(
     runs : sequence of Run, LogChunks, str or Path
         Healthy logs; paths are opened with :func:`fdtde.io.reader.open_log`. A log read from a
         file is recorded with its path and SHA-256.
-    detector : str or Detector
-        ``"threshold"`` (the paper's ``|δ̂| > μ``), ``"cusum"``, ``"leakage"``, or an unfitted detector.
+    detector : str, Detector or None
+        ``"threshold"`` (the paper's ``|δ̂| > μ``), ``"cusum"``, ``"leakage"``, ``"auto"``, or an unfitted
+        detector; None: ``auto`` where the logs allow its held-out check, else ``threshold``
+        (:func:`fdtde.calibration.default_detector.default_detector`; the sentence is stored as
+        ``validation["default"]``).
     settings : CalibrationSettings, optional
         Method and its settings (default max-margin).
     preset : str or Preset, optional
@@ -286,7 +289,7 @@ def _calibrate_records(
     hashes: list[Future | None],
     *,
     settings: CalibrationSettings | None,
-    detector: str | Detector,
+    detector: str | Detector | None,
     validate: bool,
     group_by: str | Sequence[str],
     held_out_alarms: str,
@@ -301,6 +304,13 @@ def _calibrate_records(
     if held_out_alarms not in ("mark", "refuse"):
         raise UsageError(f"held_out_alarms must be 'mark' or 'refuse', got {held_out_alarms!r}")
     validation: dict[str, Any] = {}
+    default_why = None
+    if detector is None:
+        from fdtde.calibration.default_detector import default_detector
+
+        labels, what = group_labels(records, group_by)
+        hours = sum(float(r.t_last - r.t_first) for r in records if r.t_last is not None and r.t_first is not None)
+        detector, default_why = default_detector(len(set(labels)), hours / 3600.0, what=what)
     if detector == "auto" or validate:
         labels, what = group_labels(records, group_by)
         name, validation = held_out_record(
@@ -334,6 +344,8 @@ def _calibrate_records(
     ]
     cal.model_fit = fit
     cal.validation = validation
+    if default_why is not None:
+        cal.validation["default"] = default_why
     cal.bank = calibrate_bank(
         [r.raw() for r in records],
         records[0].model.plant,

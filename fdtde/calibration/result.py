@@ -1,6 +1,7 @@
 """Calibrate a detector's threshold μ from healthy residuals; read/write calibration files.
 
-The detector (default ``threshold``: ``z = |δ̂|``) first learns its reference
+The detector (the paper's ``threshold``: ``z = |δ̂|``; which one a calibration without one asked for
+uses: :mod:`fdtde.calibration.default_detector`) first learns its reference
 levels from the healthy records (:meth:`Detector.fit`), then μ is set on its
 statistic ``z``. Methods (docs/detection.md: residuals are strongly autocorrelated, so
 statistics are taken over run-level or window-level maxima, never over samples as

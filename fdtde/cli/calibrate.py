@@ -44,11 +44,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--detector",
         choices=[*DETECTORS, "auto"],
-        default="threshold",
+        default=None,
         help="statistic to calibrate: |delta_hat| (the paper's), a CUSUM of it, the "
         "leakage estimate C_t_hat, their operating-point-normalized forms, a CUSUM of the normalized "
         "residual along the leak's direction (cusum-leak), or auto: the most sensitive whose "
-        "held-out groups meet the rate (default threshold)",
+        "held-out groups meet the rate. Default: auto where the logs allow its held-out check (two groups "
+        "or more and 0.25 h of healthy logs), else threshold; the output says which and why",
     )
     p.add_argument(
         "--group",
@@ -176,11 +177,13 @@ def sensor_lines(cal: Any) -> str:
 def validation_lines(cal: object) -> str:
     """The cross-validation's lines: the held-out record, why ``auto`` chose, and a loud mark when it alarmed."""
     v = getattr(cal, "validation", None) or {}
-    if not v:
-        return "\nheld-out check: not made (--no-validate)"
+    out = f"\ndetector: {v['default']}" if v.get("default") else ""
+    if not set(v) - {"default"}:
+        return out + "\nheld-out check: not made (--no-validate)"
     if not v.get("groups"):
-        return f"\nheld-out check: not possible, one {v.get('group_by', 'log')} group (give more logs, or --group)"
-    out = ""
+        return out + (
+            f"\nheld-out check: not possible, one {v.get('group_by', 'log')} group (give more logs, or --group)"
+        )
     if v.get("selection"):
         out += f"\ndetector auto: {v['selection']}"
     out += (

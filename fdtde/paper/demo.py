@@ -69,7 +69,7 @@ def run_demo(
         write_run(batch.run(i), paths[name])
     say("calibrating mu on healthy-1 and healthy-2 (max-margin)")
     healthy = [load_log(paths["healthy-1"]), load_log(paths["healthy-2"])]
-    cal = calibrate_runs(healthy)
+    cal = calibrate_runs(healthy, detector="threshold")  # the paper's, as its Fig. 3
     cal.save(out / "calibration.json")
     say("calibrating the leakage detector (Ĉ_t, max-margin) on the same runs")
     cal_leak = calibrate_runs(healthy, detector="leakage")
