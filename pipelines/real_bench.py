@@ -461,8 +461,14 @@ def main(argv=None) -> int:
         f"within 1 s of a low-side rest in {_pct(b2['named_within_1s_of_low_side_rest'])} of the "
         f"{b2['cases_with_low_side_rest']} cases that have one (goal 90 %, not met: its narrowest band at rest is "
         f"+{doc['signal_checks']['narrowest_rest_band_bar']['P2']:.2f} bar, wider than the bias). On the twins "
-        f"(simulation) the hold check names a 5 % leak in {tw['named']} of {tw['cases']} cases (goal 95 %, not "
-        f"met): its healthy margin at a hold is {doc['twin_hold_leak']['threshold_pct']:.1f} % of full speed."
+        f"(simulation) the hold check names a 5 % leak in {tw['named']} of {tw['cases']} cases, "
+        f"{tw['named_at_hold']} of them at a hold (goal: 95 % by the end of the next hold, not met): window by "
+        f"window its healthy margin at a hold is {doc['twin_hold_leak']['threshold_pct']:.1f} % of full speed, and "
+        f"the mean over a log's holds is judged at its end (median delay {tw['median_delay_s']:.1f} s). A 5 % "
+        f"volumetric loss is named in {doc['twin_volumetric_loss']['by_loss']['0.05']['named']} of "
+        f"{doc['twin_volumetric_loss']['by_loss']['0.05']['cases']} twins by the flow balance in motion, with "
+        f"{doc['signal_checks']['flow_real']['false_findings']} false finding(s) on the "
+        f"{doc['signal_checks']['flow_real']['runs']} real runs left out one at a time."
     )
     doc["seconds"] = time.time() - t0
     out = Path(args.out)

@@ -176,6 +176,8 @@ def twin_leak_study(runs, preset, folder: Path, model=None) -> dict[str, Any]:
                             "alpha": alpha,
                             "detected": first is not None,
                             "named": leak,
+                            # named at a hold (the per-window check), not by the mean over the log's holds
+                            "at_hold": leak and first.evidence.startswith("at a hold"),
                             "delay_s": None if first is None else first.time_s - onset,
                             "size_pct": first.size if leak else None,
                         }
@@ -188,6 +190,7 @@ def twin_leak_study(runs, preset, folder: Path, model=None) -> dict[str, Any]:
             "named": sum(x["named"] for x in rows),
             "detected": sum(x["detected"] for x in rows),
             "named_volumetric_loss": sum(x["volumetric"] for x in rows),
+            "named_at_hold": sum(x["at_hold"] for x in rows),
             "median_delay_s": float(np.median(delays)) if delays else None,
             "median_size_pct": float(np.median(sizes)) if sizes else None,
             "size_within_30pct": (
@@ -198,6 +201,13 @@ def twin_leak_study(runs, preset, folder: Path, model=None) -> dict[str, Any]:
             },
         }
     return out
+
+
+def _share(hold: dict[str, Any] | None, key: str) -> str:
+    """A hold speed of ``hold`` as a share of full speed [%]."""
+    if not hold or hold.get(key) is None:
+        return "–"
+    return f"{100.0 * hold[key] / hold['full_speed']:.1f}"
 
 
 def _pct(x) -> str:
@@ -254,18 +264,22 @@ def readme_section(doc: dict[str, Any]) -> list[str]:
         f"{tw['healthy_runs']} other healthy twins. A leak's size is its flow at the runs' highest load pressure "
         f"({tw['p_l'] / 1e5:.0f} bar), as a share of the pump's full flow.",
         "",
-        f"The hold check's healthy line leaves {tw['threshold_pct']:.1f} % of full speed of margin at a hold "
-        "(the healthy twins' spread of the speed a hold needs, leave-one-twin-out, with its margin): a leak "
-        "smaller than that is not named.",
+        f"Window by window the hold check's healthy line leaves {tw['threshold_pct']:.1f} % of full speed of "
+        "margin at a hold (a bound on the next twin's from the healthy twins' own, with its margin): a smaller "
+        "leak is not named at the hold itself. Over all of a log's holds the mean excess scatters less: its "
+        f"bound is {_share(tw['hold'], 'mean_threshold')} % of full speed, and where the flow balance finds a "
+        f"deficit in motion the largest healthy twin's mean, {_share(tw['hold'], 'mean_healthy_max')} %, tells a "
+        "leak from a worn pump; those are judged at the end of the log (the delays below).",
         "",
         "| leak [% of full flow] | cases | named cross-port-leak | onset in the first hold / on the first ramp "
-        "| median delay [s] | median size [%] | size within 30 % | named volumetric loss |",
-        "|---|---|---|---|---|---|---|---|",
+        "| named at a hold | median delay [s] | median size [%] | size within 30 % | named volumetric loss |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for share, v in tw["by_share"].items():
         ph = v["by_phase"]
         L.append(
             f"| {float(share) * 100:g} | {v['cases']} | {v['named']} | {ph.get('hold', 0)} / {ph.get('move', 0)} | "
+            f"{v.get('named_at_hold', '–')} | "
             f"{_f(v['median_delay_s'])} | {_f(v['median_size_pct'])} | {_pct(v['size_within_30pct'])} | "
             f"{v.get('named_volumetric_loss', 0)} |"
         )
@@ -299,9 +313,9 @@ def readme_section(doc: dict[str, Any]) -> list[str]:
             )
         L += [
             "",
-            "The last column of the leak table counts leak cases the flow balance named a volumetric loss "
-            "(a leak the hold check missed lowers `k` too: the two share a direction in motion, and only a hold "
-            "tells them apart).",
+            "The last column of the leak table counts leak cases named a volumetric loss: a leak lowers `k` too "
+            "(the two share a direction in motion); only the holds tell them apart, and a leak whose holds stay "
+            "within the healthy twins' spread is taken for a worn pump.",
             "",
         ]
     return L

@@ -131,7 +131,20 @@ class FlowModel:
 
 
 def gain(v: np.ndarray, vhat: np.ndarray) -> float:
-    """The least-squares gain ``Σ v·v̂ / Σ v̂²`` (NaN on no motion)."""
+    """The least-squares gain ``Σ v·v̂ / Σ v̂²``.
+
+    Parameters
+    ----------
+    v : ndarray
+        Measured rod speeds [m/s].
+    vhat : ndarray
+        What the flow balance expects at the same windows [m/s].
+
+    Returns
+    -------
+    float
+        NaN without motion.
+    """
     den = float(vhat @ vhat)
     return float(v @ vhat) / den if den > 0 else float("nan")
 
