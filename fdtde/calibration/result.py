@@ -431,8 +431,20 @@ class Calibration:
         # a signal check's finding comes before any model: the bank's fit rests on the suspect signal
         first = detection.sensor_faults[0]
         bank_said = d.diagnosis if d.diagnosis != first.fault else None
-        reason = f"a signal check found {first.fault} on {first.signal} before any model" + (
-            f" (the residual bank, fitted on that signal and not trusted, said {bank_said})" if bank_said else ""
+        circuit = first.fault in ("cross-port-leak", "pump-volumetric-loss")  # the pump's redundancies, not a sensor
+        what = (
+            f"the pump circuit's own redundancies found {first.fault} ({first.evidence})"
+            if circuit
+            else f"a signal check found {first.fault} on {first.signal} before any model"
+        )
+        reason = what + (
+            (
+                f" (the residual bank said {bank_said})"
+                if circuit
+                else f" (the residual bank, fitted on that signal and not trusted, said {bank_said})"
+            )
+            if bank_said
+            else ""
         )
         return replace(
             d,

@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from fdtde.sensors.features import Windows
-from fdtde.sensors.flow import FlowModel, fit_flow
+from fdtde.sensors.features import WINDOW_S, Windows
+from fdtde.sensors.flow import MIN_MOTION, FlowModel, fit_flow
 from fdtde.sensors.limits import SignalLimits, display_name, fit_limits
 from fdtde.sensors.pump import QUIET_SHARE, ChargeBand, HoldModel, fit_charge_bands, fit_hold
 from fdtde.sensors.features import STATE_NAMES
@@ -80,8 +80,8 @@ class SensorModel:
                 )
             else:
                 out.append(
-                    "a volumetric loss within a log's first seconds of motion (the flow balance is judged "
-                    "over a log's whole motion)"
+                    f"a volumetric loss in a log with less than {MIN_MOTION * WINDOW_S:g} s of steady motion, or "
+                    "before a log ends (the flow balance is judged over a log's whole motion)"
                 )
             out.append("a bias or drift of the position sensor (nothing else measures y, and the loop follows it)")
         else:

@@ -5,6 +5,8 @@ from __future__ import annotations
 from typing import Any
 
 from fdtde.sensors.coverage import COVERED
+from fdtde.sensors.features import WINDOW_S
+from fdtde.sensors.flow import MIN_MOTION
 from fdtde.sensors.limits import display_name
 from fdtde.sensors.model import SensorModel
 
@@ -72,15 +74,21 @@ def coverage_summary(model: SensorModel | None, coverage: dict[str, Any]) -> dic
         share = 100.0 * h.threshold / h.full_speed
         sees.append(
             f"a cross-port leak at holds that needs more than {h.threshold:.3g} of {display_name(h.speed)} beyond "
-            f"the healthy hold-speed line ({share:.2g} % of full speed; its detection measured on twins only, "
-            "in simulation: reports/real-bench)"
+            f"the healthy hold-speed line ({share:.2g} % of full speed)"
+            + (
+                f", or {h.mean_threshold:.3g} on average over a log's holds"
+                f" ({100.0 * h.mean_threshold / h.full_speed:.2g} %, at the log's end)"
+                if h.mean_threshold is not None
+                else ""
+            )
+            + " (its detection measured on twins only, in simulation: reports/real-bench)"
         )
     if model.flow is not None:
         fl = model.flow
         sees.append(
             f"a loss of the pump's volumetric efficiency above {100 * fl.threshold:.2g} % over a log with "
-            f"3 s of steady motion (the flow balance; healthy logs spread {100 * fl.spread:.2g} %; its detection "
-            "measured on twins only, in simulation: reports/real-bench)"
+            f"{MIN_MOTION * WINDOW_S:g} s of steady motion (the flow balance; healthy logs spread "
+            f"{100 * fl.spread:.2g} %; its detection measured on twins only, in simulation: reports/real-bench)"
         )
     if not rows and coverage == {}:
         cannot.append("how much of this the checks detect: not measured (one group of healthy logs)")
