@@ -13,12 +13,13 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 PAGES = [ROOT / "README.md", ROOT / "pipelines" / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 #: a pipeline's command and, on the same line, a duration (``7.5 min``, ``about 3 minutes``, ``295 s``)
-HAND_TIMED = re.compile(r"pipelines/\w+\.py[^\n]*?\b\d+(\.\d+)?\s*(min|minutes|s|seconds)\b")
+HAND_TIMED = re.compile(r"pipelines[/.][\w./]+[^\n]*?\b\d+(\.\d+)?\s*(min|minutes|s|seconds)\b")
 
 
 def test_the_check_finds_a_hand_written_duration():
     assert HAND_TIMED.search("python pipelines/robustness.py   # reports/robustness (about 3 minutes)")
-    assert not HAND_TIMED.search("python pipelines/robustness.py   # reports/robustness (its header says)")
+    assert HAND_TIMED.search("python -m pipelines.robustness   # reports/robustness (about 3 minutes)")
+    assert not HAND_TIMED.search("python -m pipelines.robustness   # reports/robustness (its header says)")
 
 
 def test_no_page_writes_a_pipelines_duration_by_hand():

@@ -249,3 +249,16 @@ def test_every_public_parameter_has_a_type_hint():
                 if x.arg not in ("self", "cls") and x.annotation is None:
                     missing.append(f"{rel}:{node.lineno} {node.name}({x.arg})")
     assert not missing, f"{len(missing)} public parameter(s) without a hint:\n" + "\n".join(missing)
+
+
+def test_the_library_imports_no_study():
+    # the studies live in pipelines/<study>/ and use fdtde; fdtde never imports them, nor finds data from __file__
+    bad = [
+        f"{path.relative_to(ROOT)}:{line} imports {mod}"
+        for path in sorted(ROOT.rglob("*.py"))
+        for line, mod in _imports(path)
+        if mod.split(".")[0] == "pipelines"
+    ]
+    assert bad == []
+    assert not (ROOT / "analysis" / "real_bench.py").exists() and not (ROOT / "analysis" / "robustness.py").exists()
+    assert not [p for p in ROOT.rglob("*.py") if "shared\" / \"data" in p.read_text(encoding="utf-8")]

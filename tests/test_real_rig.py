@@ -14,7 +14,8 @@ from pathlib import Path
 import pytest
 
 import fdtde
-from fdtde.analysis import real_bench as rb
+from fdtde.model.sensor_faults import with_sensor_fault
+from pipelines.real_bench import study as rb
 from fdtde.model.presets import load_preset
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -34,7 +35,7 @@ def _file(level: int, stroke: int) -> Path:
 
 def test_the_pipeline_says_where_the_data_belong_when_they_are_absent(tmp_path, monkeypatch):
     monkeypatch.setenv("FDTDE_REAL_EHA", str(tmp_path / "nowhere"))
-    p = subprocess.run([sys.executable, str(ROOT / "pipelines" / "real_bench.py")], capture_output=True, text=True)
+    p = subprocess.run([sys.executable, "-m", "pipelines.real_bench"], cwd=ROOT, capture_output=True, text=True)
     assert p.returncode == 3
     assert p.stderr.count("\n") == 1 and "../shared/data/real-eha/" in p.stderr and "nowhere" in p.stderr
 
@@ -98,11 +99,11 @@ def test_the_pump_identification_of_the_rig_matches_the_shipped_preset(tmp_path)
 def test_a_pressure_bias_added_to_a_recording_is_exact_and_only_where_it_was_added():
     r = rb.load_rig([_file(3, 2)], load_preset("real-eha"), MAP)[0]
     onset = rb.phase_times(r.run)["hold"]
-    f = rb.with_pressure_bias(r.run, chamber="B", size_pa=2e5, onset_s=onset, alpha=None)
+    f = with_sensor_fault(r.run, "p2", "bias", onset_s=onset, size=2e5, alpha=None)
     t = r.run.time - r.run.time[0]
     d = f["p2"] - r.run["p2"]
     assert (d[t < onset] == 0).all() and d[t >= onset] == pytest.approx(2e5)
-    assert (f["p1"] == r.run["p1"]).all() and f.metadata["fault"]["kind"] == "pressure-sensor-bias"
+    assert (f["p1"] == r.run["p1"]).all() and f.metadata["sensor_fault"]["fault"] == "bias"
 
 
 @needs_data

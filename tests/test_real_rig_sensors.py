@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import fdtde
-from fdtde.analysis import real_bench as rb
+from pipelines.real_bench import study as rb
 from fdtde.model.sensor_faults import with_sensor_fault
 
 ROOT = Path(__file__).resolve().parents[1]

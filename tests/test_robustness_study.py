@@ -10,7 +10,7 @@ import dataclasses
 
 import numpy as np
 
-from fdtde.analysis.robustness import _runs
+from pipelines.robustness.study import _runs
 from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.estimation.residual import compute_residual
 from fdtde.model.presets import load_preset

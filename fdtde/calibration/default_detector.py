@@ -6,14 +6,14 @@ needs at least two groups and enough healthy time to mean something: on two 30 s
 picked ``threshold-normalized``, whose threshold, learned on a minute, alarmed on an unseen healthy
 run of the same bench. Calibrated on a quarter of an hour over six days and two profiles, its pick
 raised no false alarm in half an hour of unseen days and all four profiles
-(``python pipelines/auto_unseen.py``, own simulation). So the default is ``auto`` from
+(``python -m pipelines.robustness.auto_unseen``, own simulation). So the default is ``auto`` from
 :data:`AUTO_MIN_HOURS` of healthy logs in :data:`AUTO_MIN_GROUPS` groups or more, and the paper's
 ``threshold`` below that, with a sentence saying which and why.
 """
 
 from __future__ import annotations
 
-#: healthy hours the default needs before it lets ``auto`` choose (what pipelines/auto_unseen.py measured)
+#: healthy hours the default needs before it lets ``auto`` choose (what pipelines/robustness/auto_unseen.py measured)
 AUTO_MIN_HOURS = 0.25
 #: held-out groups ``auto``'s check needs
 AUTO_MIN_GROUPS = 2

@@ -8,7 +8,7 @@ one it reads the case is marked ``exact: false`` (the loop would have reacted). 
 says, per fault and signal, how often it was detected after its onset, how often named right (the
 fault and its signal), the median delay and, for biases, the smallest size detected in at least
 95 % of cases. Process faults (a leak) cannot be added to a recording: they need a twin
-(``pipelines/real_bench.py`` measures them on the identified model's twins).
+(``pipelines/real_bench/`` measures them on the identified model's twins).
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ The runs (``../shared/data/real-eha/``, README there) are read through the shipp
 (``exp_data_<level>_<stroke>.csv``). What can be added to a recording exactly is a fault of a
 sensor the controller does not read: the rig's loop reads the position and the motor speed only,
 so a biased or drifting pressure sensor is the recorded samples plus ``b(t)``
-(:func:`with_pressure_bias`). Everything else needs the identified model.
+(:func:`fdtde.model.sensor_faults.with_sensor_fault`). Everything else needs the identified model.
 """
 
 from __future__ import annotations
@@ -21,10 +21,16 @@ import numpy as np
 
 from fdtde.io.run import Run
 from fdtde.model.params import Preset
+from fdtde.model.sensor_faults import with_sensor_fault
+
+#: the rig's chambers and the signals of their pressure sensors
+CHAMBERS = {"A": "p1", "B": "p2"}
 
 #: stroke of each stroke index of the rig's runs [m]
 STROKES_M = {1: 0.0125, 2: 0.025, 3: 0.0375, 4: 0.05}
 _NAME = re.compile(r"exp_data_(\d+)_(\d+)$")
+#: the checkout this study belongs to (the data sit beside it, never inside)
+REPOSITORY = Path(__file__).resolve().parents[2]
 
 
 def data_folder() -> Path:
@@ -37,13 +43,7 @@ def data_folder() -> Path:
     env = os.environ.get("FDTDE_REAL_EHA")
     if env:
         return Path(env)
-    # beside a source checkout (fdtde/analysis/ -> the checkout -> its parent), else beside the
-    # working folder (an installed fdtde run from a checkout)
-    for base in (Path(__file__).resolve().parents[3], Path.cwd().resolve().parent):
-        folder = base / "shared" / "data" / "real-eha"
-        if folder.is_dir():
-            return folder
-    return Path(__file__).resolve().parents[3] / "shared" / "data" / "real-eha"
+    return REPOSITORY.parent / "shared" / "data" / "real-eha"
 
 
 def missing_data_message(folder: Path | None = None) -> str:
@@ -103,68 +103,6 @@ def load_rig(files: list[Path], preset: Preset | str, map_path: str | Path) -> l
         run.metadata["healthy"] = True
         out.append(RigRun(Path(f).stem, int(m.group(1)), int(m.group(2)), run))
     return out
-
-
-def bias_profile(t: np.ndarray, size_pa: float, onset_s: float, alpha: float | None) -> np.ndarray:
-    """``b(t)``: 0 before the onset, then ``size·(1 − e^{−α(t − onset)})`` (the paper's time profile).
-
-    Parameters
-    ----------
-    t : ndarray
-        Time since the start [s].
-    size_pa : float
-        Final bias [Pa].
-    onset_s : float
-        Onset [s].
-    alpha : float or None
-        Evolution rate [1/s]; None: abrupt.
-
-    Returns
-    -------
-    ndarray
-        ``b(t)`` [Pa].
-    """
-    dt = np.maximum(t - onset_s, 0.0)
-    if alpha is None:
-        return np.where(t >= onset_s, size_pa, 0.0)
-    return size_pa * (1.0 - np.exp(-alpha * dt)) * (t >= onset_s)
-
-
-def with_pressure_bias(run: Run, *, chamber: str, size_pa: float, onset_s: float, alpha: float | None) -> Run:
-    """The recording with a biased pressure sensor: exact, because the rig's controller does not read it.
-
-    Parameters
-    ----------
-    run : Run
-        A healthy recording.
-    chamber : {"A", "B"}
-        Which sensor (``p1`` is chamber A).
-    size_pa : float
-        Final bias [Pa].
-    onset_s : float
-        Onset [s since the start].
-    alpha : float or None
-        Evolution rate [1/s] of ``1 − e^{−α(t − onset)}``; None: abrupt.
-
-    Returns
-    -------
-    Run
-        A copy, its metadata saying the fault (``healthy`` False, ``fault``).
-    """
-    key = {"A": "p1", "B": "p2"}[chamber]
-    t = run.time - run.time[0]
-    signals = dict(run.signals)
-    signals[key] = np.asarray(run.signals[key], float) + bias_profile(t, size_pa, onset_s, alpha)
-    meta = dict(run.metadata)
-    meta["healthy"] = False
-    meta["fault"] = {
-        "kind": "pressure-sensor-bias",
-        "chamber": chamber,
-        "size_pa": float(size_pa),
-        "onset_s": float(onset_s + run.time[0]),
-        "alpha": alpha,
-    }
-    return replace(run, signals=signals, metadata=meta)
 
 
 def phase_times(run: Run) -> dict[str, float]:
@@ -344,9 +282,11 @@ def bias_study(
             for size in sizes_bar:
                 for phase, onset in ph.items():
                     for alpha in alphas:
-                        f = with_pressure_bias(r.run, chamber=chamber, size_pa=size * 1e5, onset_s=onset, alpha=alpha)
+                        f = with_sensor_fault(
+                            r.run, CHAMBERS[chamber], "bias", onset_s=onset, size=size * 1e5, alpha=alpha
+                        )
                         d = cal.evaluate(f, keep_series=False)
-                        t0 = float(f.metadata["fault"]["onset_s"])
+                        t0 = float(f.metadata["sensor_fault"]["onset_s"])
                         inside = d.alarm_events.times[~d.alarm_outside_calibration]
                         after = inside[inside >= t0]
                         delay = float(after[0] - t0) if after.size else None

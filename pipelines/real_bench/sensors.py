@@ -88,7 +88,7 @@ def flow_balance_real(windows, runs, whole) -> dict[str, Any]:
 
 def twin_model(runs, preset, folder: Path):
     """The signal checks fitted on 20 healthy twins (simulation; the twins' loop reads y only)."""
-    from fdtde.analysis import real_bench as rb
+    from pipelines.real_bench import study as rb
     from fdtde.sensors import fit_sensor_model, log_windows
 
     fit = _fit_kwargs(preset) | {"controller_reads": ("y",)}
@@ -98,7 +98,7 @@ def twin_model(runs, preset, folder: Path):
 
 def twin_volumetric_study(runs, preset, folder: Path, model) -> dict[str, Any]:
     """The flow balance on the identified twins with a worn pump, LABELLED SIMULATION (module docstring)."""
-    from fdtde.analysis import real_bench as rb
+    from pipelines.real_bench import study as rb
     from fdtde.model.faults import FaultSpec
     from fdtde.sensors import check_windows, log_windows
 
@@ -128,14 +128,16 @@ def twin_volumetric_study(runs, preset, folder: Path, model) -> dict[str, Any]:
             "named": sum(x["named"] for x in rows),
             "other_findings": sum(len(x["other"]) for x in rows),
             "median_size_pct": float(np.median(sizes)) if sizes else None,
-            "size_within_30pct": (sum(abs(s / (100 * loss) - 1.0) <= 0.3 for s in sizes) / len(sizes) if sizes else None),
+            "size_within_30pct": (
+                sum(abs(s / (100 * loss) - 1.0) <= 0.3 for s in sizes) / len(sizes) if sizes else None
+            ),
         }
     return out
 
 
 def twin_leak_study(runs, preset, folder: Path, model=None) -> dict[str, Any]:
     """The hold check on the identified twins, LABELLED SIMULATION (module docstring)."""
-    from fdtde.analysis import real_bench as rb
+    from pipelines.real_bench import study as rb
     from fdtde.model.faults import FaultSpec
     from fdtde.sensors import check_windows, log_windows
 
@@ -201,125 +203,3 @@ def twin_leak_study(runs, preset, folder: Path, model=None) -> dict[str, Any]:
             },
         }
     return out
-
-
-def _share(hold: dict[str, Any] | None, key: str) -> str:
-    """A hold speed of ``hold`` as a share of full speed [%]."""
-    if not hold or hold.get(key) is None:
-        return "–"
-    return f"{100.0 * hold[key] / hold['full_speed']:.1f}"
-
-
-def _pct(x) -> str:
-    return "–" if x is None else f"{x:.0%}"
-
-
-def readme_section(doc: dict[str, Any]) -> list[str]:
-    """Section 9 of reports/real-bench/README.md."""
-    cov = doc["signal_checks"]
-    L = [
-        "",
-        "## 9. Signal checks before any model (`fdtde.sensors`; docs/detection.md, Signal checks)",
-        "",
-        "Measured on **real recordings** with pressure-sensor faults added exactly (the rig's loop reads the "
-        "position and the motor speed, not the pressures): the checks fitted on the day's runs leaving one group "
-        "out, judged on that group as recorded and with each fault added at 3 onsets per run (30 %, 55 %, 80 % of "
-        "the run after settling). *Low-side rest*: a rest after the onset where that chamber sits at the charge "
-        "level (a narrow band), where a small bias shows; *within 1 s*: named within 1 s of that rest's start.",
-        "",
-    ]
-    L += [
-        "**What limits the small biases (measured)**: the checks fitted on all 20 runs, as `fdtde calibrate` of "
-        "the day stores them, hold each chamber's level at rest and in motion in a band (its threshold: the "
-        "largest persistent deviation the healthy runs, left out one at a time, show, with a 1.4x margin). A "
-        "bias is named once it leaves its band; the narrowest band at rest is "
-        + ", ".join(f"{k} +{v:.2f} bar" for k, v in cov["narrowest_rest_band_bar"].items() if v is not None)
-        + ". Chamber B is the low side at rest only after an extension (the cases with a low-side rest below).",
-        "",
-        *[f"* {b}" for b in cov["bands"]],
-        "",
-    ]
-    for scheme, what in (("run", "one run left out (20 groups)"), ("level", "one load level left out (5 groups)")):
-        c = cov[scheme]
-        L += [
-            f"**{what}**: {c['false_findings']} false finding(s) on the held-out healthy runs "
-            f"({c['held_out_hours'] * 60:.1f} min), {c['cases']} cases with faults added.",
-            "",
-            "| fault | signal | size [bar] | cases | detected | named | median delay [s] | p90 delay [s] "
-            "| size within 25 % | cases with a low-side rest | named within 1 s of it |",
-            "|---|---|---|---|---|---|---|---|---|---|---|",
-        ]
-        for r in c["table"]:
-            L.append(
-                f"| {r['fault']} | {r['signal']} | {r['size'] / 1e5:g} | {r['cases']} | {_pct(r['detected'])} | "
-                f"{_pct(r['named'])} | {_f(r['median_delay_s'])} | {_f(r['p90_delay_s'])} | "
-                f"{_pct(r['size_within_25pct'])} | {r['cases_with_low_side_rest']} | "
-                f"{_pct(r['named_within_1s_of_low_side_rest'])} |"
-            )
-        L.append("")
-    tw = doc["twin_hold_leak"]
-    L += [
-        "**Hold leak on the identified twins (SIMULATION)**: the hold check (the speed the loop needs at a hold "
-        f"against ΔP) fitted on 20 healthy twins; {tw['healthy_false_findings']} false finding(s) on "
-        f"{tw['healthy_runs']} other healthy twins. A leak's size is its flow at the runs' highest load pressure "
-        f"({tw['p_l'] / 1e5:.0f} bar), as a share of the pump's full flow.",
-        "",
-        f"Window by window the hold check's healthy line leaves {tw['threshold_pct']:.1f} % of full speed of "
-        "margin at a hold (a bound on the next twin's from the healthy twins' own, with its margin): a smaller "
-        "leak is not named at the hold itself. Over all of a log's holds the mean excess scatters less: its "
-        f"bound is {_share(tw['hold'], 'mean_threshold')} % of full speed, and where the flow balance finds a "
-        f"deficit in motion the largest healthy twin's mean, {_share(tw['hold'], 'mean_healthy_max')} %, tells a "
-        "leak from a worn pump; those are judged at the end of the log (the delays below).",
-        "",
-        "| leak [% of full flow] | cases | named cross-port-leak | onset in the first hold / on the first ramp "
-        "| named at a hold | median delay [s] | median size [%] | size within 30 % | named volumetric loss |",
-        "|---|---|---|---|---|---|---|---|---|",
-    ]
-    for share, v in tw["by_share"].items():
-        ph = v["by_phase"]
-        L.append(
-            f"| {float(share) * 100:g} | {v['cases']} | {v['named']} | {ph.get('hold', 0)} / {ph.get('move', 0)} | "
-            f"{v.get('named_at_hold', '–')} | "
-            f"{_f(v['median_delay_s'])} | {_f(v['median_size_pct'])} | {_pct(v['size_within_30pct'])} | "
-            f"{v.get('named_volumetric_loss', 0)} |"
-        )
-    L.append("")
-    vol = doc.get("twin_volumetric_loss")
-    if vol and vol["flow"]:
-        fl = vol["flow"]
-        real = cov.get("flow_real") or {}
-        kr = real.get("k_range") or [float("nan")] * 2
-        L += [
-            "**Pump volumetric loss: the flow balance in motion** (`fdtde.sensors.flow`): the rod speed against "
-            "the pump's speed, ΔP and the chamber pressures' rates over the steady-motion windows, its gain "
-            "`k = Σ v·v̂ / Σ v̂²` judged over each log. On the **real recordings** (the measured motor speed), "
-            f"left out one run at a time, `k` spread {_f(real.get('spread_pct'))} % ({_f(kr[0], '.3f')}-"
-            f"{_f(kr[1], '.3f')}) and the threshold came to "
-            f"{_f(real.get('threshold_pct'))} %: {real.get('false_findings', '–')} false volumetric-loss finding(s) "
-            f"in {real.get('runs', '–')} runs leaving one run out, {real.get('false_findings_level', '–')} leaving "
-            "one load level out. A volumetric loss cannot be added to a recording (the loop closes through the "
-            "rod), so its detection is measured on the **twins (SIMULATION)**: the check fitted on the 20 healthy "
-            f"twins (threshold {100 * fl['threshold']:.1f} %, spread {100 * fl['spread']:.1f} %), a pump that "
-            "delivers less flow per revolution over a whole run.",
-            "",
-            "| volumetric loss [%] | runs | named pump-volumetric-loss | other findings | median size [%] "
-            "| size within 30 % |",
-            "|---|---|---|---|---|---|",
-        ]
-        for loss, v in vol["by_loss"].items():
-            L.append(
-                f"| {float(loss) * 100:g} | {v['cases']} | {v['named']} | {v['other_findings']} | "
-                f"{_f(v['median_size_pct'])} | {_pct(v['size_within_30pct'])} |"
-            )
-        L += [
-            "",
-            "The last column of the leak table counts leak cases named a volumetric loss: a leak lowers `k` too "
-            "(the two share a direction in motion); only the holds tell them apart, and a leak whose holds stay "
-            "within the healthy twins' spread is taken for a worn pump.",
-            "",
-        ]
-    return L
-
-
-def _f(x, spec: str = ".2f") -> str:
-    return "–" if x is None else format(x, spec)

@@ -1,10 +1,10 @@
 """Regenerate reports/real-bench/ and the shipped preset `real-eha` from the real pump-controlled rig's runs.
 
-    python pipelines/real_bench.py [--data DIR] [--out reports/real-bench] [--quick]
+    python -m pipelines.real_bench [--data DIR] [--out reports/real-bench] [--quick]
 
 The runs are read from ../shared/data/real-eha/ beside the checkout (or --data, or
 $FDTDE_REAL_EHA) and never copied into the repository; without them this says where they belong
-and exits 3. Steps (definitions in fdtde.analysis.real_bench and fdtde.analysis.identify_pump):
+and exits 3. Steps (definitions in pipelines/real_bench/study.py and fdtde.analysis.identify_pump):
 
 1. identify the rig from its 20 healthy runs (every choice on leave-one-run-out R²) over the
    stated assumptions below, and write datasets/presets/real-eha.toml;
@@ -30,8 +30,9 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from pipelines.real_bench.report import _pct, write_readme
+
+ROOT = Path(__file__).resolve().parents[2]
 MAP = ROOT / "datasets" / "maps" / "real-eha.toml"
 PRESET = ROOT / "datasets" / "presets" / "real-eha.toml"
 DETECTORS = ("threshold", "threshold-normalized", "cusum", "cusum-normalized", "leakage", "cusum-leak")
@@ -73,17 +74,9 @@ ASSUMPTIONS = {
 }
 
 
-def _pct(x) -> str:
-    return "–" if x is None else f"{x:.0%}"
-
-
-def _fmt(v, spec=".3g"):
-    return "–" if v is None else format(v, spec)
-
-
 def identification(runs, base):
     from fdtde.analysis.identify_pump import identify_pump, pump_preset, preset_toml
-    from fdtde.analysis.real_bench import rest_noise
+    from pipelines.real_bench.study import rest_noise
     from fdtde.model.presets import load_preset
 
     noise = rest_noise(runs)
@@ -103,7 +96,7 @@ def identification(runs, base):
         source="real-eha",
     )
     header = (
-        "The real pump-controlled rig, identified by pipelines/real_bench.py from its 20 healthy runs of 2024-10-18\n"
+        "The real pump-controlled rig, identified by `python -m pipelines.real_bench` from its 20 healthy runs of 2024-10-18\n"
         "(5 load levels x 4 strokes, 31 s at 1 kHz each). Do not edit: regenerate. [identification] says\n"
         "how each number was found, its 95 % interval, and what the runs cannot tell (docs/bench-logs.md)."
     )
@@ -131,196 +124,6 @@ def model_fits(runs, res):
     ]
 
 
-def write_readme(out: Path, doc: dict) -> None:
-    d = doc["data"]
-    ident = doc["identification"]
-    est, ci = ident["estimates"], ident["ci95"]
-    L = [
-        "# The real rig: fdtde on recorded runs of a pump-controlled EHA",
-        "",
-        f"Measured on **real recordings**: {d['runs']} runs of one day ({d['hours'] * 60:.1f} min of healthy data, "
-        f"load levels {d['levels']}, strokes {d['strokes']}), read from `../shared/data/real-eha/` (never "
-        "copied here). Regenerate: `python pipelines/real_bench.py` "
-        f"({doc['seconds']:.0f} s on this 2-core machine). Every run is healthy as far as anyone knows.",
-        "",
-        "## 1. Identification (`datasets/presets/real-eha.toml`)",
-        "",
-        f"Input chosen on held-out runs: `{ident['input']}` (motor-speed command; the measured, rig-filtered speed "
-        f"predicts worse), delay {est['delay_s'] * 1e3:.0f} ms, area ratio {est['area_ratio']:.2f}, load engaging "
-        f"from {est['load_y'] * 1e3:.0f} mm. Median leave-one-run-out R²: hydraulics "
-        f"{ident['held_out_r2']['hydraulics']:.3f}, mechanics {ident['held_out_r2']['mechanics']:.3f} "
-        "(plain equation error of the integral-form / force-balance regressions).",
-        "",
-        "| term | estimate | 95 % interval (jackknife over runs) |",
-        "|---|---|---|",
-    ]
-    for k in ("h_a", "h_c", "h_b", "q", "b_A", "c_A", "m_A"):
-        if k in est:
-            L.append(f"| {k} | {est[k]:.4g} | [{ci[k][0]:.4g}, {ci[k][1]:.4g}] |")
-    L += ["", "Not identified (said, not guessed): " + "; ".join(ident["not_identified"]) + ".", ""]
-    L += [
-        "Load per level (force per cap-side area: constant + slope beyond the engagement travel):",
-        "",
-        "| level | F/A [bar] | k/A [bar/mm] | runs |",
-        "|---|---|---|---|",
-    ]
-    for lvl, v in ident["loads"].items():
-        L.append(f"| {lvl} | {v['F_A'] / 1e5:.2f} | {v['k_A'] / 1e8:.3f} | {v['runs']} |")
-    L += [
-        "",
-        "Free run of the identified model (its load level's load) from the logged state every 2 s, driven by "
-        "the logged command alone, no feedback; median over a run's moving segments of the RMS error relative to "
-        "the segment's own variation:",
-        "",
-        "| run | segments | y error / variation | y error [mm] | P_L error / variation |",
-        "|---|---|---|---|---|",
-    ]
-    for r in doc["free_run"]:
-        L.append(
-            f"| {r['run']} | {r['segments']} | {_fmt(r['y_relative'], '.0%')} | {_fmt(r['y_rms_mm'], '.2f')} | "
-            f"{_fmt(r['p_l_relative'], '.0%')} |"
-        )
-    L += [
-        "",
-        "## 2. Model-fit figure of `fdtde calibrate`, per run",
-        "",
-        "R² of the pressure equation in flow form (`fdtde.estimation.modelfit`; floor 0.5). `held-out`: the "
-        "identified model fitted on the other 19 runs; `paper`: the paper's valve preset.",
-        "",
-        "| run | held-out | paper | identification hydraulics / mechanics (held-out) |",
-        "|---|---|---|---|",
-    ]
-    for r in doc["model_fit"]:
-        L.append(
-            f"| {r['run']} | {r['held_out']:.3f} | {r['paper']:.3g} | "
-            f"{r['identification_hydraulics_r2']:.2f} / {r['identification_mechanics_r2']:.2f} |"
-        )
-    L += [
-        "",
-        "## 3. Healthy residual per load x stroke",
-        "",
-        "`|δ̂|` [m/s³] of the identified model, and the operating-point-normalized statistic (`threshold-normalized` "
-        "calibrated on all 20 runs), RMS and 99.9 % quantile; one run per cell.",
-        "",
-        "| run | level | stroke | RMS δ̂ | q99.9 δ̂ | RMS z | q99.9 z |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    for r in doc["residual_stats"]:
-        L.append(
-            f"| {r['run']} | {r['level']} | {r['stroke']} | {r['rms']:.3g} | {r['q999']:.3g} | "
-            f"{r['rms_z']:.3g} | {r['q999_z']:.3g} |"
-        )
-    L += [
-        "",
-        "## 4. False alarms on held-out healthy runs",
-        "",
-        "Each detector calibrated without the held-out load level (5 folds) or stroke (4 folds), then run on it. "
-        "Alarms raised outside the calibration's envelope are counted apart.",
-        "",
-        "| detector | leave-one-level-out: alarms (outside envelope) | leave-one-stroke-out |",
-        "|---|---|---|",
-    ]
-    for det, v in doc["false_alarms_summary"].items():
-        L.append(
-            f"| {det} | {v['level']['inside']} ({v['level']['outside']}) in {v['level']['runs']} runs | "
-            f"{v['stroke']['inside']} ({v['stroke']['outside']}) in {v['stroke']['runs']} runs |"
-        )
-    b = doc["bias_summary"]
-    L += [
-        "",
-        f"## 5. Pressure-sensor bias added to the recordings (detector `{doc['bias_detector']}`)",
-        "",
-        "Exact faults: the rig's loop reads position and motor speed only, so a biased pressure sensor is the "
-        "recorded samples plus b(t) = b·(1 − e^(−α(t − t0))), α = 8 and 0.5 /s, chamber A and B, onset in the "
-        "middle of the first hold or half-way up the first ramp; calibration without the run's load level. "
-        f"Detected = an alarm inside the envelope within 2 s of the onset. {b['cases']} cases.",
-        "",
-        "| size [bar] | detected within 2 s | median delay [s] | named pressure-sensor-bias | size within 25 % |",
-        "|---|---|---|---|---|",
-    ]
-    for s, v in b["by_size"].items():
-        L.append(
-            f"| {s} | {v['detected']}/{v['n']} | {_fmt(v['median_delay_s'])} | {v['named']}/{v['n']} | "
-            f"{v['size_ok']}/{v['n']} |"
-        )
-    L += [
-        "",
-        "## 6. Sim-to-real gap: the identified model's twin of each run",
-        "",
-        "Each run's twin: the identified model under the run's own load (a constant and a slope in position, "
-        "fitted on the run's force balance with the identified friction: the weights are an input of the run), "
-        "the rig's proportional loop (160 rpm/mm), "
-        "the run's recorded reference, 0.025 mm quantization and the pressure noise measured at rest "
-        f"({doc['rest_noise_pa']['p1'] / 1e5:.2f} bar chamber A, {doc['rest_noise_pa']['p2'] / 1e5:.2f} bar B; the "
-        "preset holds their RMS). Healthy |δ̂| of twin and run:",
-        "",
-        "| run | RMS δ̂ real | RMS δ̂ twin | ratio | q99.9 real | q99.9 twin | tracking RMS real / twin [mm] |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    for r in doc["sim_to_real"]:
-        L.append(
-            f"| {r['run']} | {r['rms_real']:.3g} | {r['rms_sim']:.3g} | {r['rms_ratio']:.2f} | "
-            f"{r['q999_real']:.3g} | {r['q999_sim']:.3g} | {r['tracking_mm_real']:.2f} / {r['tracking_mm_sim']:.2f} |"
-        )
-    lk = doc["simulated_leak"]
-    any_ = next(iter(lk.values()))
-    L += [
-        "",
-        "## 7. SIMULATION: a cross-port leak on the identified model",
-        "",
-        f"C_t0 = {any_['ct0']:.3g} m³/(s·Pa½): {any_['leak_l_per_min']:.3g} L/min at P_L = {any_['p_l'] / 1e5:.0f} bar "
-        f"(the 99th percentile of the runs' load pressure), 5 % of the pump's {any_['pump_flow_l_per_min']:.3g} L/min "
-        "at full speed (an assumed 1e-8 m³/s per rpm). Twins of all 20 runs, onset in the first hold and on the "
-        "first ramp, α = 8 and 0.5 /s; each detector calibrated on healthy twins (other seeds).",
-        "",
-        "| detector | healthy twins: false alarms | caught within 2 s | median delay [s] |",
-        "|---|---|---|---|",
-    ]
-    for d, v in lk.items():
-        L.append(
-            f"| {d} | {v['healthy_false_alarms']} in {v['healthy_runs']} | {v['detected']}/{v['cases']} | "
-            f"{_fmt(v['median_delay_s'])} |"
-        )
-    L += [
-        "",
-        f"Larger leaks, `{doc['bias_detector']}` (share of the pump's flow at full speed):",
-        "",
-        "| share | L/min | caught within 2 s | median delay [s] | healthy false alarms |",
-        "|---|---|---|---|---|",
-    ]
-    for s, v in doc["simulated_leak_sizes"].items():
-        L.append(
-            f"| {float(s):.0%} | {v['leak_l_per_min']:.3g} | {v['detected']}/{v['cases']} | "
-            f"{_fmt(v['median_delay_s'])} | {v['healthy_false_alarms']} in {v['healthy_runs']} |"
-        )
-    L += [
-        "",
-        "## 8. How other controllers would have driven the rig (`fdtde replay --mode twin`)",
-        "",
-        "The twin: the identified model, the log's reconstructed load injected (docs/controllers.md, Replay), "
-        "the run's reference. `pid` is the rig's own loop (160 rpm/mm): its twin against the log checks the "
-        "twin; `bctde` and `ftc` run with the paper's gains (not tuned for this rig). Medians over the 20 runs:",
-        "",
-        "| controller | tracking RMS [mm] | logged [mm] | effort RMS [rpm] | share at the 2000 rpm limit | diverged |",
-        "|---|---|---|---|---|---|",
-    ]
-    import numpy as np
-
-    for name in ("pid", "bctde", "ftc"):
-        rows = [r for r in doc["controllers"] if r["controller"] == name]
-        ok = [r for r in rows if not r["diverged"]]
-        med = lambda k: float(np.median([r[k] for r in ok])) if ok else None
-        L.append(
-            f"| {name} | {_fmt(med('rms_error_mm'))} | {_fmt(med('logged_rms_error_mm'))} | "
-            f"{_fmt(med('rms_effort'), '.0f')} | {_fmt(med('saturated'), '.0%')} | {len(rows) - len(ok)}/{len(rows)} |"
-        )
-    import real_bench_sensors as rs
-
-    L += rs.readme_section(doc)
-    L += ["", "## What this says", ""] + [f"* {x}" for x in doc["findings"]] + [""]
-    (out / "README.md").write_text("\n".join(L), encoding="utf-8")
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", help="folder of the rig's runs (default ../shared/data/real-eha)")
@@ -329,7 +132,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     import numpy as np
 
-    from fdtde.analysis import real_bench as rb
+    from pipelines.real_bench import study as rb
     from fdtde.model.presets import preset_from_dict
 
     folder = Path(args.data) if args.data else rb.data_folder()
@@ -338,7 +141,7 @@ def main(argv=None) -> int:
         print(rb.missing_data_message(folder), file=sys.stderr)
         return 3
     t0 = time.time()
-    base = preset_from_dict(ASSUMPTIONS, source="pipelines/real_bench.py ASSUMPTIONS")
+    base = preset_from_dict(ASSUMPTIONS, source="pipelines/real_bench ASSUMPTIONS")
     runs = rb.load_rig(files, base, MAP)
     preset, res, noise = identification(runs, base)
     print(f"identified ({time.time() - t0:.0f} s)", flush=True)
@@ -423,7 +226,7 @@ def main(argv=None) -> int:
     ]
     doc["controllers"] = rb.controller_study(runs, preset)
     print(f"controllers ({time.time() - t0:.0f} s)", flush=True)
-    import real_bench_sensors as rs
+    from pipelines.real_bench import sensors as rs
 
     doc["signal_checks"] = rs.coverage_study(runs, preset)
     with tempfile.TemporaryDirectory() as tmp:

@@ -7,7 +7,7 @@ fdtde was tuned on it), read through the identified bench model a team would hav
 healthy logs over six days and two profiles (sine, multisine; 75 s runs), grouped ``day+profile``
 (each fold leaves out one day of one profile and is calibrated on the other days' other
 profiles); judged on 0.5 h of healthy logs of six other days and all four profiles. Writes
-``reports/robustness/auto-unseen-<model>.json`` and prints a summary; ``python pipelines/auto_unseen.py``.
+``reports/robustness/auto-unseen-<model>.json`` and prints a summary; ``python -m pipelines.robustness.auto_unseen``.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 CAL_DAYS = (0, 1, 2, 3, 4, 5)
 CAL_PROFILES = ("sine", "multisine")
 TEST_DAYS = (101, 102, 103, 104, 105, 106)
@@ -33,7 +33,11 @@ def main(argv: list[str] | None = None) -> int:
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--plant", default=str(ROOT / "datasets" / "presets" / "bench-variant.toml"))
-    ap.add_argument("--model", default="bench", help="the model a team has: a preset name or TOML (e.g. reports/diagnosis/identified-variant.toml)")
+    ap.add_argument(
+        "--model",
+        default="bench",
+        help="the model a team has: a preset name or TOML (e.g. reports/diagnosis/identified-variant.toml)",
+    )
     ap.add_argument("--out", default=None, help="default reports/robustness/auto-unseen-MODEL.json")
     ap.add_argument(
         "--target", type=float, default=None, help="false alarms per hour asked of auto (default: none held out)"
@@ -51,14 +55,20 @@ def main(argv: list[str] | None = None) -> int:
     cal_runs = [run(p, d, 10 * d + i) for d in CAL_DAYS for i, p in enumerate(CAL_PROFILES)]
     test_runs = [(p, d, run(p, d, 1000 + 10 * d + i)) for d in TEST_DAYS for i, p in enumerate(TEST_PROFILES)]
     print(f"simulated {len(cal_runs)} + {len(test_runs)} runs ({time.time() - t0:.0f} s)", flush=True)
-    cal = fdtde.calibrate(
-        cal_runs, preset=model, detector="auto", group_by=args.group, target_far_per_hour=args.target
-    )
+    cal = fdtde.calibrate(cal_runs, preset=model, detector="auto", group_by=args.group, target_far_per_hour=args.target)
     print(f"calibrated: {cal.detector.name} ({time.time() - t0:.0f} s)", flush=True)
     rows = []
     for p, d, r in test_runs:
         det = cal.evaluate(r)
-        rows.append({"profile": p, "day": d, "alarms": int(det.alarms), "outside": int(np.count_nonzero(det.alarm_outside_calibration)), "sensor_findings": len(det.sensor_faults)})
+        rows.append(
+            {
+                "profile": p,
+                "day": d,
+                "alarms": int(det.alarms),
+                "outside": int(np.count_nonzero(det.alarm_outside_calibration)),
+                "sensor_findings": len(det.sensor_faults),
+            }
+        )
     hours = len(test_runs) * RUN_S / 3600
     doc = {
         "simulation": True,
@@ -78,7 +88,13 @@ def main(argv: list[str] | None = None) -> int:
         "rows": rows,
         "seconds": time.time() - t0,
     }
-    out = Path(args.out or ROOT / "reports" / "robustness" / f"auto-unseen-{Path(args.model).stem}{'' if args.group == 'day+profile' else '-' + args.group}.json")
+    out = Path(
+        args.out
+        or ROOT
+        / "reports"
+        / "robustness"
+        / f"auto-unseen-{Path(args.model).stem}{'' if args.group == 'day+profile' else '-' + args.group}.json"
+    )
     tmp = out.with_suffix(".tmp")
     tmp.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
     tmp.replace(out)

@@ -1,0 +1,1 @@
+"""The bank on seven faults at three sizes: ``python -m pipelines.diagnosis`` writes reports/diagnosis/."""

@@ -1,0 +1,1 @@
+"""The documented identification experiment: ``python -m pipelines.identification`` writes reports/identification/."""

@@ -1,0 +1,1 @@
+"""Detectors on the bench-grade plant and a held-out variant: study.py, ``python -m pipelines.robustness`` writes reports/robustness/, ``python -m pipelines.robustness.auto_unseen`` its auto-unseen records."""
