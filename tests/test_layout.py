@@ -262,3 +262,17 @@ def test_the_library_imports_no_study():
     assert bad == []
     assert not (ROOT / "analysis" / "real_bench.py").exists() and not (ROOT / "analysis" / "robustness.py").exists()
     assert not [p for p in ROOT.rglob("*.py") if "shared\" / \"data" in p.read_text(encoding="utf-8")]
+
+
+def test_the_source_carries_no_dates_or_issue_numbers():
+    # what the code does and why, not when or under which ticket (history is in git and CHANGELOG.md)
+    import re
+
+    pattern = re.compile(r"\b20\d\d-\d\d-\d\d\b|(?<!numba )\bissue \d+", re.IGNORECASE)
+    found = [
+        f"{path.relative_to(ROOT)}:{i}"
+        for path in sorted(ROOT.rglob("*.py"))
+        for i, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1)
+        if pattern.search(line)
+    ]
+    assert found == []

@@ -3,7 +3,7 @@
 After a command's last output, Python's finalization (every module's objects freed, Numba's and
 LLVM's with them, then the C library's exit handlers) took 0.13 s for the imports alone and
 0.25-0.75 s after real work (a 30 s detection 0.25-0.4 s, a sweep's main process 0.73 s; measured
-from the command's last statement to the process's end, 2026-12-22) — time every command spent
+from the command's last statement to the process's end) — time every command spent
 after its work was done. :func:`exit_now` does what that exit owes the user and then ends the
 process: the standard streams flushed, the ``atexit`` handlers run (``logging``'s, temporary
 folders', ``weakref.finalize``'s), then :func:`os._exit`. Where another non-daemon thread is still

@@ -33,7 +33,7 @@ from fdtde.sim.simulate import simulate
 
 #: day seeds of the studies' healthy calibration runs (each profile once a day): on the bench their oil is
 #: +9.1, -0.1, +8.7, -9.8, -8.8, -3.3 K from nominal, spanning the held-out days' -8.9 .. +7.3 K (days 0-2
-#: alone, +9 .. 0 K, never reached the cold days: docs/detection.md, 2026-12-20)
+#: alone, +9 .. 0 K, never reached the cold days: docs/detection.md)
 CALIBRATION_DAYS = (0, 1, 2, 3, 4, 5)
 
 #: three sizes per fault, small to large (below, near and above what the bench's detectors see)

@@ -1,7 +1,7 @@
 """A calibration that proves itself: false alarms on held-out groups of its own healthy data, and ``auto``.
 
-A threshold calibrated on some healthy logs says nothing about logs of other days or profiles
-(issue 21: a detector calibrated on two profiles raised dozens of false alarms per hour on the
+A threshold calibrated on some healthy logs says nothing about logs of other days or profiles (a
+detector calibrated on two profiles of the bench raised dozens of false alarms per hour on the
 others). :func:`cross_validate` leaves each *group* of the healthy logs out in turn (a log, a day,
 a profile — what the metadata or the user says), calibrates the detector on the others with the
 same method and settings, and counts the alarms it raises on the group left out: alarms per
@@ -28,7 +28,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
 #: ``auto``'s candidates, most sensitive first (measured on the bench-grade plant and on the held-out
 #: bench variant, reports/robustness: the smallest leak each catches within 5 s and its median delay;
-#: cusum-leak first: docs/detection.md). threshold-normalized before leakage since 2026-12-20: with the
+#: cusum-leak first: docs/detection.md). threshold-normalized before leakage: with the
 #: bench's calibration logs free of limit cycles it catches 1.5e-8 within 5 s and 2.5e-8 in a median
 #: 0.46 s on the bench where leakage needs 2-5e-8 and 2.8 s (1.65 s on the variant, where
 #: threshold-normalized's calibration is refused: a heavy tail)

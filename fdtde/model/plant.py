@@ -161,7 +161,7 @@ def effective_command(u: float, p: np.ndarray) -> float:
 
 
 # not inline="always": RK4 calls it four times a step, and Numba inlining it at IR level made the closed
-# loop's first compile 47 s instead of 19 s; LLVM inlines the call anyway (samples bit for bit, 2026-12-20)
+# loop's first compile 47 s instead of 19 s; LLVM inlines the call anyway (samples bit for bit)
 @nb.njit(cache=True)
 def rhs(x1: float, x2: float, x3: float, u: float, ct: float, p: np.ndarray):
     """Right-hand side of eq. (6) for one actuator.

@@ -3,7 +3,7 @@
 :class:`~fdtde.io.foreign.resample.Aligner` puts a mapped log's signals onto ``t_k = t0 + k·τ``.
 For a day at 1 kHz (86 M samples, five signals) its NumPy form — ``np.interp``, ``np.searchsorted``
 and the checks of each stretch of samples, one array pass per check — was about a fifth of
-`fdtde detect --map`'s CPU time (2026-12-22). Here each is one pass:
+`fdtde detect --map`'s CPU time. Here each is one pass:
 
 * :func:`interp_grid` is ``np.interp(t0 + k * tau, xp, fp)`` over consecutive ``k``: the grid is
   increasing, so the interval is found by walking forward, not by bisection; every value is

@@ -10,7 +10,7 @@ not apply (unchunked messages, a file cut short: the whole-file reader words wha
   schemas, channels, metadata). Anything else — a chunk or message the summary does not name, a
   gap that does not end where the next chunk starts, a data section that does not end at the
   summary — and the file is walked whole. A simulated day at 200 Hz (17 280 chunks, 69 k
-  top-level records) is indexed in ~0.1 s instead of 0.9 s (2026-12-22).
+  top-level records) is indexed in ~0.1 s instead of 0.9 s.
 * A file without a summary is walked record by record, reading only the headers (and the schema,
   channel and metadata records).
 * An object in a store is indexed from its summary (two or three range requests), and walked like

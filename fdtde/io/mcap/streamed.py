@@ -174,7 +174,7 @@ def _read_chunks(path: Path | Remote, group: list[tuple[int, int, int, int]]) ->
     From a local file, the chunks themselves, one read each, into one buffer: a simulated log's
     samples are a third of its bytes (each chunk is followed by its message indexes, ~16 kB, and a
     samples chunk by the ground truth's, ~86 kB, which a detection skips), and reading past the rest
-    was 1.0 s of a simulated day's 3.4 s of reading (2026-12-22). From an object in a store, the
+    was 1.0 s of a simulated day's 3.4 s of reading. From an object in a store, the
     span from the group's first chunk to the end of its last, in one range request.
     """
     start = group[0][0]

@@ -30,7 +30,7 @@ from fdtde.io.run import CORE_SIGNALS, Run
 #: a chunk is closed and flushed to disk after this much signal time ...
 FLUSH_EVERY_S = 1.0
 #: ... and at least this many samples: a reader pays per chunk (a day at 200 Hz in 1 s chunks is 86 400
-#: of them; 5 s chunks read that log 1.3x faster, tests/benchmarks/test_long_log.py, 2026-12-20)
+#: of them; 5 s chunks read that log 1.3x faster, tests/benchmarks/test_long_log.py)
 MIN_CHUNK_SAMPLES = 1000
 
 
