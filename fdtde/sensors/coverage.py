@@ -42,7 +42,8 @@ COVERED = 0.95
 def _with_signal(w: Windows, run: "Run", signal: str, x: np.ndarray, samples: int) -> Windows:
     """``w`` with ``signal``'s features computed again from the reading ``x`` (the others unchanged)."""
     stream = WindowStream(samples, [signal])
-    keep = {"y": run.signals["y"], signal: x} if "y" in run.signals else {signal: x}
+    # only the faulty signal's features are recomputed (the rod's states stay the recording's)
+    keep = {signal: x}
     part = Windows.concat([stream.push(replace(run, signals=keep)), stream.flush()])
     n = len(part)
     out = w.select(np.arange(len(w)) < n)

@@ -71,12 +71,12 @@ def running_min(d: np.ndarray, mask: np.ndarray, k: int) -> np.ndarray:
     out = np.full(d.size, np.nan)
     if d.size < k:
         return out
-    run = np.zeros(d.size, int)
-    c = 0
-    for i, m in enumerate(mask):
-        c = c + 1 if m else 0
-        run[i] = c
-    win = np.lib.stride_tricks.sliding_window_view(d, k).min(axis=1)
+    # the length of the run of True ending at each window: its index less that of the last False
+    idx = np.arange(d.size)
+    run = idx - np.maximum.accumulate(np.where(mask, -1, idx))
+    win = d[: d.size - k + 1].copy()  # the least of each k consecutive values (k is a few windows)
+    for j in range(1, k):
+        np.minimum(win, d[j : d.size - k + 1 + j], out=win)
     ok = run[k - 1 :] >= k
     out[k - 1 :][ok] = win[ok]
     return out
@@ -212,22 +212,30 @@ def _held_out_extremes(
     logs: list[Windows], state: int, chamber: str, regs: tuple[str, ...], quiet: float | None
 ) -> tuple[float, float, tuple]:
     """Each log against the band fitted without it: the largest persistent deviations, and the coefficients
-    fitted on every log (the band's thresholds are then checked on data their model did not see)."""
+    fitted on every log (the band's thresholds are then checked on data their model did not see).
+
+    The fits are least squares through the normal equations of each log's windows, summed (the fit
+    without a log is the sum without its share), on columns scaled to unit RMS so that the sums stay
+    well conditioned: one small solve per left-out log instead of a fit of every other log's windows.
+    """
     masks = [state_mask(w, state, quiet) for w in logs]
-    parts = [w.select(m) for w, m in zip(logs, masks)]
-    X = [_design(p, chamber, regs) for p in parts]
-    Y = [p.mean[chamber] for p in parts]
-    XA, YA = np.concatenate(X), np.concatenate(Y)
-    coef_all, *_ = np.linalg.lstsq(XA, YA, rcond=None)
+    full = [_design(w, chamber, regs) for w in logs]
+    X = [f[m] for f, m in zip(full, masks)]
+    Y = [w.mean[chamber][m] for w, m in zip(logs, masks)]
+    XA = np.concatenate(X)
+    scale = np.sqrt(np.mean(XA * XA, axis=0))
+    scale = np.where(np.isfinite(scale) & (scale > 0), scale, 1.0)
+    G = [(x / scale).T @ (x / scale) for x in X]
+    B = [(x / scale).T @ y for x, y in zip(X, Y)]
+    g_all, b_all = np.sum(G, axis=0), np.sum(B, axis=0)
+    coef_all = np.linalg.lstsq(g_all, b_all, rcond=None)[0] / scale
+    total = sum(len(y) for y in Y)
     his, los = [], []
     for i, w in enumerate(logs):
-        if not len(parts[i]):
+        if not len(Y[i]) or total - len(Y[i]) < MIN_WINDOWS // 2:
             continue
-        keep = np.concatenate([np.full(len(Y[j]), j != i) for j in range(len(Y))])
-        if keep.sum() < MIN_WINDOWS // 2:
-            continue
-        coef, *_ = np.linalg.lstsq(XA[keep], YA[keep], rcond=None)
-        d = w.mean[chamber] - _design(w, chamber, regs) @ coef
+        coef = np.linalg.lstsq(g_all - G[i], b_all - B[i], rcond=None)[0] / scale
+        d = w.mean[chamber] - full[i] @ coef
         up, down = _log_extremes(w, d, masks[i])
         his.append(up)
         los.append(down)
