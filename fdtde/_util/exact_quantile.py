@@ -24,6 +24,8 @@ import numpy as np
 BITS = 20
 _SHIFT = np.uint64(64 - BITS)
 _SIGN = np.uint64(1 << 63)
+#: values whose bins are held before they are counted (8 MB of bins)
+PENDING = 1 << 20
 
 
 def _bins(x: np.ndarray) -> np.ndarray:
@@ -45,18 +47,27 @@ class _Quantity:
         self.counts = np.zeros(1 << BITS, dtype=np.int64)
         self.n = 0
         self.parts: list[tuple[np.ndarray, np.ndarray]] = []
+        # bins of chunks not yet counted: many small chunks (many short logs) share one full-length bincount
+        self._pending: list[np.ndarray] = []
+        self._pending_n = 0
 
     def count(self, x: np.ndarray) -> None:
         if x.size:
             x = x + 0.0  # -0.0 is 0.0: one bin
-            if x.size < 1 << 14:  # a small chunk: no full-length bincount
-                np.add.at(self.counts, _bins(x), 1)
-            else:
-                self.counts += np.bincount(_bins(x), minlength=self.counts.size)
+            self._pending.append(_bins(x))
+            self._pending_n += x.size
             self.n += x.size
+            if self._pending_n >= PENDING:
+                self._flush()
+
+    def _flush(self) -> None:
+        if self._pending:
+            self.counts += np.bincount(np.concatenate(self._pending), minlength=self.counts.size)
+            self._pending, self._pending_n = [], 0
 
     def plan(self) -> None:
         """Ranks each quantile needs, their bins, and how many values lie below each bin."""
+        self._flush()
         n = self.n
         self.ranks = []
         for q in self.qs:

@@ -49,6 +49,7 @@ def calibrate_residuals(
     detector: Detector | None = None,
     *,
     diagnosis: DiagnosisSettings | None = None,
+    sizer: bool = True,
 ) -> Calibration:
     """Fit ``detector`` on healthy residuals and compute its threshold μ.
 
@@ -73,6 +74,9 @@ def calibrate_residuals(
         Default :class:`ThresholdDetector` (the paper's ``|δ̂| > μ``).
     diagnosis : DiagnosisSettings, optional
         The diagnosis bank's settings, stored in the calibration (default the defaults).
+    sizer : bool
+        Fit the leak sizer reported beside a detector that does not size (a held-out fold, which
+        only counts alarms, leaves it out).
 
     Returns
     -------
@@ -120,12 +124,12 @@ def calibrate_residuals(
     if not peaks:
         raise CalibrationError("no healthy signal after the settling time")
     mu, expected = threshold_from_maxima(s.method, s, peaks, wmax, healthy_s)
-    sizer: dict[str, Any] = {}
-    if detector.score(firsts[0]).size is None and all(r.p_l is not None for r in firsts):
+    size_params: dict[str, Any] = {}
+    if sizer and detector.score(firsts[0]).size is None and all(r.p_l is not None for r in firsts):
         # the leak size Ĉ_t ± σ reported beside this detector, its healthy bias learned here too
-        sizer = LeakageDetector().fit(h, settle_s=s.settle_s).params()
+        size_params = LeakageDetector().fit(h, settle_s=s.settle_s).params()
     return Calibration(
-        sizer=sizer,
+        sizer=size_params,
         mu=mu,
         settings=s,
         detector=DetectorSpec(detector.name, detector.params()),
@@ -549,7 +553,8 @@ def held_out_record(
     from fdtde.detect.factory import make_detector
 
     def fit_fold(recs: HealthyRecords, name: str) -> Calibration:
-        return calibrate_residuals(recs, [], settings, make_detector(name))
+        # a fold counts alarms only: no leak sizer
+        return calibrate_residuals(recs, [], settings, make_detector(name), sizer=False)
 
     if detector != "auto":
         return detector, cross_validate(records, labels, fit_fold, detector, what=what).to_dict()

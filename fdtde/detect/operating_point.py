@@ -25,6 +25,7 @@ calibration covered. Operating points it did not cover are the envelope's busine
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 from collections.abc import Sequence
@@ -50,7 +51,32 @@ MEAN_FEATURES = ("const", "coulomb_sign", "velocity", "acceleration", "load_pres
 SPREAD_FEATURES = ("const", "speed", "abs_acceleration", "abs_load_pressure", "at_rest", "breakaway")
 
 
+#: the features of records still alive, by ``id``: a calibration's held-out folds fit the model again on
+#: the same kept records (20 folds of 20 short logs: 2500 computations of 400 distinct ones)
+_FEATURES: dict[int, tuple[Any, np.ndarray, np.ndarray]] = {}
+
+
 def _features(res: "Residual") -> tuple[np.ndarray, np.ndarray]:
+    """The mean's and the spread's regressors of each sample of ``res`` (read-only: they may be shared)."""
+    key = id(res)
+    hit = _FEATURES.get(key)
+    if hit is not None and hit[0]() is res:
+        return hit[1], hit[2]
+    f, g = _compute_features(res)
+    f.flags.writeable = g.flags.writeable = False
+
+    def forget(_: object, k: int = key) -> None:
+        _FEATURES.pop(k, None)
+
+    try:
+        ref = weakref.ref(res, forget)
+    except TypeError:  # pragma: no cover - a record type without weak references
+        return f, g
+    _FEATURES[key] = (ref, f, g)
+    return f, g
+
+
+def _compute_features(res: "Residual") -> tuple[np.ndarray, np.ndarray]:
     from fdtde.detect.conditions import conditions
 
     v, a = res.psi[:, 1], res.psi[:, 2]
