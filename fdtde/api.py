@@ -43,13 +43,13 @@ from fdtde.sim.scenarios import fault_scenario, make_scenario
 from fdtde.sim.simulate import ClosedLoop
 
 if TYPE_CHECKING:  # the lazy names below, for type checkers and linters
-    from fdtde.analysis.identify import Identification
-    from fdtde.analysis.identify_pump import PumpIdentification
-    from fdtde.analysis.replay import Replay
-    from fdtde.analysis.sweep.runner import SweepResult, sweep
+    from fdtde.identification.identify import Identification
+    from fdtde.identification.pump import PumpIdentification
+    from fdtde.replay import Replay
+    from fdtde.sweep.runner import SweepResult, sweep
     from fdtde.io.series import write_series
-    from fdtde.analysis.excite import excitation
-    from fdtde.analysis.separation import design_separation
+    from fdtde.experiments.excite import excitation
+    from fdtde.experiments.separation import design_separation
     from fdtde.ops.nightly import run_nightly
     from fdtde.paper.compare import Comparison
     from fdtde.paper.demo import run_demo
@@ -59,12 +59,12 @@ if TYPE_CHECKING:  # the lazy names below, for type checkers and linters
 #: re-exported names whose modules are heavy (SciPy fits, Matplotlib, Dask, pandas): imported on
 #: first use, so that ``fdtde detect`` does not pay for ``fdtde identify``'s or the reports' imports
 _LAZY = {
-    "Identification": ("fdtde.analysis.identify", "Identification"),
-    "Replay": ("fdtde.analysis.replay", "Replay"),
-    "design_separation": ("fdtde.analysis.separation", "design_separation"),
-    "excitation": ("fdtde.analysis.excite", "excitation"),
-    "SweepResult": ("fdtde.analysis.sweep.runner", "SweepResult"),
-    "sweep": ("fdtde.analysis.sweep.runner", "sweep"),
+    "Identification": ("fdtde.identification.identify", "Identification"),
+    "Replay": ("fdtde.replay", "Replay"),
+    "design_separation": ("fdtde.experiments.separation", "design_separation"),
+    "excitation": ("fdtde.experiments.excite", "excitation"),
+    "SweepResult": ("fdtde.sweep.runner", "SweepResult"),
+    "sweep": ("fdtde.sweep.runner", "sweep"),
     "write_series": ("fdtde.io.series", "write_series"),
     "Comparison": ("fdtde.paper.compare", "Comparison"),
     "run_nightly": ("fdtde.ops.nightly", "run_nightly"),
@@ -678,12 +678,12 @@ def identify(
     """Identify a plant's parameters from healthy logs (``fdtde identify``), for either kind of EHA.
 
     A valve-controlled base preset: g_a, g_b, h_a, h_b (h_c held) from one log by integral-form
-    least squares; a log of more than :data:`fdtde.analysis.identify_stretch.MAX_SAMPLES` samples is
+    least squares; a log of more than :data:`fdtde.identification.stretch.MAX_SAMPLES` samples is
     identified on its stretch of that many samples whose command varies most, read in one pass in
     bounded memory (``result.settings["stretch"]`` says which; absent for a whole log). A
     pump-controlled one (``[plant] kind = "pump"``, e.g. ``real-eha``): from several logs, every
-    choice made on held-out runs (:func:`fdtde.analysis.identify_pump.identify_pump`; write its
-    preset with :func:`fdtde.analysis.identify_pump.pump_preset` and ``preset_toml``).
+    choice made on held-out runs (:func:`fdtde.identification.pump.identify_pump`; write its
+    preset with :func:`fdtde.identification.pump.pump_preset` and ``preset_toml``).
 
     Parameters
     ----------
@@ -712,7 +712,7 @@ def identify(
     runs: list[Run | LogChunks | str | Path] = list(run) if isinstance(run, (list, tuple)) else [run]  # type: ignore[list-item]
     base = _base_preset(preset, map)
     if base is not None and base.plant.pump:
-        from fdtde.analysis.identify_pump import identify_pump
+        from fdtde.identification.pump import identify_pump
         from fdtde.io.reader import as_log
 
         levels = [str(g) for g in groups] if groups is not None else ["1"] * len(runs)
@@ -751,7 +751,7 @@ def _identify_valve(
     salvage: bool,
 ) -> Identification:
     """A valve-controlled plant's identification from one log (:func:`identify`)."""
-    from fdtde.analysis.identify_stretch import MAX_SAMPLES, identification_stretch
+    from fdtde.identification.stretch import MAX_SAMPLES, identification_stretch
     from fdtde.estimation.residual import SETTLE_S
 
     if isinstance(run, Run):
@@ -778,7 +778,7 @@ def _identify_valve(
         r = run
     else:
         r, stretch = identification_stretch(log)
-    from fdtde.analysis.identify import identify as _identify
+    from fdtde.identification.identify import identify as _identify
 
     settle = SETTLE_S if stretch is None else stretch["t0_s"] + SETTLE_S  # the estimator starts afresh there
     result = _identify(r, model_of(r, preset), window_s=window_s, pressure_lag_s=pressure_lag_s, settle_s=settle)
@@ -802,7 +802,7 @@ def replay(
     """Replay a log through alternative controllers (``shadow`` or ``twin``).
 
     A replay holds the log and every controller's traces whole: a log of more than
-    :data:`fdtde.analysis.replay.MAX_SAMPLES` samples is refused (read no further than that), and
+    :data:`fdtde.replay.MAX_SAMPLES` samples is refused (read no further than that), and
     ``window`` replays a part of it, read alone (:meth:`LogChunks.window`).
 
     Parameters
@@ -836,7 +836,7 @@ def replay(
     UsageError
         A log too long to replay whole without ``window``.
     """
-    from fdtde.analysis.replay import bounded_run, replay as _replay
+    from fdtde.replay import bounded_run, replay as _replay
 
     path = _path_of(run)
     log = (

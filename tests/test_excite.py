@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from fdtde._util.errors import UsageError
-from fdtde.analysis.excite import excitation, write_excitation
+from fdtde.experiments.excite import excitation, write_excitation
 from fdtde.sim.references import make_reference
 
 

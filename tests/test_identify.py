@@ -10,7 +10,7 @@ import sys
 import numpy as np
 import pytest
 
-from fdtde.analysis.identify import bench_day_truth, identify
+from fdtde.identification.identify import bench_day_truth, identify
 from fdtde.model.presets import load_preset
 from fdtde.sim.scenarios import make_scenario
 from fdtde.sim.simulate import simulate
@@ -161,7 +161,7 @@ def test_the_command_delay_is_found_exactly_and_written_to_the_preset(excitation
 
 
 def test_refusal_rules():
-    from fdtde.analysis.identify import refusal_reasons
+    from fdtde.identification.identify import refusal_reasons
 
     good = {"g_a": 1.5e-7, "g_b": 100.0, "h_a": 1.6e5, "h_b": 50.0, "h_c": 2e7}
     ci = {k: [0.99 * v, 1.01 * v] for k, v in good.items()}
@@ -234,7 +234,7 @@ def test_the_documented_experiment_on_the_held_out_variant_is_accepted_and_right
 
 def test_a_long_log_is_identified_on_one_stretch_in_bounded_memory(paper, monkeypatch):
     """Over MAX_SAMPLES, the stretch whose command varies most is identified, and said so; a short log whole."""
-    import fdtde.analysis.identify_stretch as st
+    import fdtde.identification.stretch as st
     from fdtde import api
     from fdtde.estimation.residual import SETTLE_S
     from fdtde.io.chunks import LogChunks

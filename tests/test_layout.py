@@ -22,7 +22,10 @@ LAYERS = [
     "diagnosis",
     "calibration",
     "report",
-    "analysis",
+    "identification",
+    "experiments",
+    "replay",
+    "sweep",
     "paper",
     "ops",
     "api",
@@ -260,7 +263,7 @@ def test_the_library_imports_no_study():
         if mod.split(".")[0] == "pipelines"
     ]
     assert bad == []
-    assert not (ROOT / "analysis" / "real_bench.py").exists() and not (ROOT / "analysis" / "robustness.py").exists()
+    assert not (ROOT / "analysis").exists()  # a package named for an activity held the studies once
     assert not [p for p in ROOT.rglob("*.py") if "shared\" / \"data" in p.read_text(encoding="utf-8")]
 
 

@@ -134,7 +134,7 @@ def _sim_rig(n_per_level: int = 3, shuffle: bool = False):
 
 
 def test_identification_recovers_a_simulated_pump_rig_within_5_percent():
-    from fdtde.analysis.identify_pump import identify_pump
+    from fdtde.identification.pump import identify_pump
 
     base, runs, groups = _sim_rig()
     res = identify_pump(runs, groups=groups, names=[str(i) for i in range(len(runs))])
@@ -151,7 +151,7 @@ def test_identification_recovers_a_simulated_pump_rig_within_5_percent():
 
 
 def test_identification_refuses_a_rig_its_input_does_not_drive():
-    from fdtde.analysis.identify_pump import identify_pump
+    from fdtde.identification.pump import identify_pump
 
     _, runs, groups = _sim_rig(shuffle=True)
     res = identify_pump(runs, groups=groups, names=[str(i) for i in range(len(runs))])

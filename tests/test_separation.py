@@ -14,7 +14,7 @@ import sys
 
 import pytest
 
-from fdtde.analysis.separation import design_separation
+from fdtde.experiments.separation import design_separation
 from fdtde.calibration.fitting import calibrate_bank, calibrate_residuals
 from fdtde.calibration.result import CalibrationSettings
 from fdtde.detect.factory import make_detector

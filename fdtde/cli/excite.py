@@ -51,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
     """Build and write the excitation."""
     from pathlib import Path
 
-    from fdtde.analysis.excite import excitation, write_excitation
+    from fdtde.experiments.excite import excitation, write_excitation
     from fdtde.io.series import output_format
     from fdtde.model.presets import load_preset
 
@@ -87,8 +87,8 @@ def _separate(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from fdtde._util.errors import SeparationError, UsageError
-    from fdtde.analysis.excite import write_excitation
-    from fdtde.analysis.separation import design_separation
+    from fdtde.experiments.excite import write_excitation
+    from fdtde.experiments.separation import design_separation
     from fdtde.model.presets import load_preset
 
     pair = tuple(s.strip() for s in args.separate.split(","))

@@ -62,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from fdtde import api
-    from fdtde.analysis.identify import fit_figure, write_preset
+    from fdtde.identification.identify import fit_figure, write_preset
     from fdtde.estimation.residual import model_of
     from fdtde.io.series import output_format
 
@@ -88,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
     from fdtde._util.errors import IdentificationError
 
     result = api.identify(log, preset=args.preset, window_s=args.window, pressure_lag_s=args.pressure_lag)
-    from fdtde.analysis.identify import Identification
+    from fdtde.identification.identify import Identification
 
     assert isinstance(result, Identification)  # a valve preset's (a pump's went to _run_pump)
     if result.refused and not result.physical:
@@ -153,7 +153,7 @@ def _run_pump(args: argparse.Namespace) -> int:
     from fdtde import api
     from fdtde._util.atomic import write_text_atomic
     from fdtde._util.errors import IdentificationError, UsageError
-    from fdtde.analysis.identify_pump import preset_toml, pump_preset
+    from fdtde.identification.pump import preset_toml, pump_preset
     from fdtde.model.presets import load_preset
 
     base = load_preset(args.preset)
@@ -161,7 +161,7 @@ def _run_pump(args: argparse.Namespace) -> int:
     if len(groups) != len(args.log):
         raise UsageError(f"--groups names {len(groups)} load level(s) for {len(args.log)} log(s)")
     result = api.identify(args.log, preset=base, groups=groups, window_s=args.window, **input_options(args))
-    from fdtde.analysis.identify_pump import PumpIdentification
+    from fdtde.identification.pump import PumpIdentification
 
     assert isinstance(result, PumpIdentification)  # the base preset is a pump's
     runs = args.log

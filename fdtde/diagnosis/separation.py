@@ -2,7 +2,7 @@
 
 When two hypotheses explain a log's change alike (``Diagnosis.indistinguishable``), a second log of
 the same bench, recorded after the alarm on an experiment that moves it differently
-(:mod:`fdtde.analysis.separation`, ``fdtde excite --separate A,B``), may tell them apart: a fault
+(:mod:`fdtde.experiments.separation`, ``fdtde excite --separate A,B``), may tell them apart: a fault
 has one size, and its signature's shape differs between the two motions by a different amount for
 each hypothesis. :func:`joint_candidates` whitens the separation log by the *first* log's healthy
 segment (same bench, same day: its nuisance regression and spreads), keeps the samples where the

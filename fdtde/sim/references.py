@@ -199,7 +199,7 @@ class PointToPointReference(Reference):
     holds : tuple of float
         Hold before each move [s] (one per target); the last target is held to the end.
     kind : str
-        ``trapezoid``, ``pick-and-place`` or ``separation`` (:mod:`fdtde.analysis.separation`; for the metadata).
+        ``trapezoid``, ``pick-and-place`` or ``separation`` (:mod:`fdtde.experiments.separation`; for the metadata).
     seed : int, optional
         The seed that drew a pick-and-place profile.
     """

@@ -26,7 +26,7 @@ KEYS = ("g_a", "g_b", "h_a", "h_b")
 
 def _one(plant: str, day: int, reference: Path) -> dict:
     import fdtde
-    from fdtde.analysis.identify import bench_day_truth, identify
+    from fdtde.identification.identify import bench_day_truth, identify
     from fdtde.model.presets import load_preset
 
     preset, base = load_preset(plant), load_preset("bench")
@@ -51,7 +51,7 @@ def _one(plant: str, day: int, reference: Path) -> dict:
 
 
 def _excite(plant: str, out: Path) -> Path:
-    from fdtde.analysis.excite import excitation, write_excitation
+    from fdtde.experiments.excite import excitation, write_excitation
     from fdtde.model.presets import load_preset
 
     path = out / f"excitation-{plant}.csv"

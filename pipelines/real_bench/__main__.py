@@ -4,7 +4,7 @@
 
 The runs are read from ../shared/data/real-eha/ beside the checkout (or --data, or
 $FDTDE_REAL_EHA) and never copied into the repository; without them this says where they belong
-and exits 3. Steps (definitions in pipelines/real_bench/study.py and fdtde.analysis.identify_pump):
+and exits 3. Steps (definitions in pipelines/real_bench/study.py and fdtde.identification.pump):
 
 1. identify the rig from its 20 healthy runs (every choice on leave-one-run-out R²) over the
    stated assumptions below, and write datasets/presets/real-eha.toml;
@@ -75,7 +75,7 @@ ASSUMPTIONS = {
 
 
 def identification(runs, base):
-    from fdtde.analysis.identify_pump import identify_pump, pump_preset, preset_toml
+    from fdtde.identification.pump import identify_pump, pump_preset, preset_toml
     from pipelines.real_bench.study import rest_noise
     from fdtde.model.presets import load_preset
 

@@ -610,7 +610,7 @@ def controller_study(
         Per run and controller: ``rms_error_mm``, ``rms_effort`` [rpm], ``saturated`` (share of
         samples at the speed limit), ``diverged``; and the log's own ``logged_rms_error_mm``.
     """
-    from fdtde.analysis.replay import replay
+    from fdtde.replay import replay
 
     rows = []
     u_max = preset.plant.u_max
@@ -654,7 +654,7 @@ def free_run_errors(runs: list[RigRun], preset: Preset, segment_s: float = 2.0) 
         Per run: ``segments``, ``y_relative``, ``p_l_relative``, ``y_rms_mm``.
     """
     from fdtde._util.savgol import savgol_filter
-    from fdtde.analysis.identify import segment_errors
+    from fdtde.identification.identify import segment_errors
 
     loads = (preset.identification or {}).get("loads_per_level", {})
     rows = []

@@ -34,8 +34,8 @@ DETECTORS = ("threshold", "threshold-normalized", "cusum", "cusum-normalized", "
 def identified_preset(out: Path, plant: str = "bench", name: str = "identified.toml"):
     """Identify ``plant`` from an excitation log against its own preset; write ``name`` into ``out``."""
     import fdtde
-    from fdtde.analysis.excite import excitation, write_excitation
-    from fdtde.analysis.identify import identify, write_preset
+    from fdtde.experiments.excite import excitation, write_excitation
+    from fdtde.identification.identify import identify, write_preset
     from fdtde.model.presets import load_preset
 
     base = load_preset(plant)

@@ -28,7 +28,7 @@ import numpy as np
 
 from fdtde._util.errors import InputError
 from fdtde._util.savgol import savgol_filter
-from fdtde.analysis.idterms import scaled_lstsq
+from fdtde.identification.terms import scaled_lstsq
 from fdtde.io.run import Run
 from fdtde.estimation.modelfit import FLOOR as FIT_FLOOR
 from fdtde.estimation.modelfit import model_fit
@@ -423,7 +423,7 @@ def pump_preset(result: PumpIdentification, base: Preset, *, name: str, descript
     tau = base.sensors.sample_period
     estimator = dict(base.estimator or {}) | {"command_delay": int(round(e["delay_s"] / tau))}
     ident = {
-        "method": "fdtde.analysis.identify_pump: hydraulics in integral form, mechanics as a force balance, "
+        "method": "fdtde.identification.pump: hydraulics in integral form, mechanics as a force balance, "
         "every choice on leave-one-run-out R²",
         "runs": list(result.runs),
         "input": result.input,

@@ -32,7 +32,7 @@ import pandas as pd
 
 from fdtde._util.errors import InputError, UsageError
 from fdtde._util.atomic import write_text_atomic
-from fdtde.analysis.idterms import (
+from fdtde.identification.terms import (
     HELD_OUT,
     Terms,
     hydraulics_design,
@@ -79,7 +79,7 @@ class Identification:
     refused : list of str
         Why the result cannot be trusted (empty when it can); see :func:`refusal_reasons`.
     terms : dict
-        Model terms beyond eq. (6) the held-out data chose (:mod:`fdtde.analysis.idterms`).
+        Model terms beyond eq. (6) the held-out data chose (:mod:`fdtde.identification.terms`).
     selection : list of dict
         Each step of that choice: term, value, held-out R² before and after.
     free_run : dict
@@ -151,7 +151,7 @@ def identify(
       initial speed ``v0`` per window);
     * ``P_L − P_L0 + h_c·(y − y0) = −h_b·I[P_L] + h_a·I[√(P_s − P_L·sign u)·u] + d·(t − t0)``,
 
-    with the terms of :mod:`fdtde.analysis.idterms` (command delay, spool overlap and lag,
+    with the terms of :mod:`fdtde.identification.terms` (command delay, spool overlap and lag,
     Coulomb friction, drifting viscous friction, pressure-sensor lag) added where held-out windows demand them.
 
     Parameters
@@ -168,7 +168,7 @@ def identify(
         Use these terms instead of choosing them.
     pressure_lag_s : float, optional
         The pressure sensors' time constant [s] (their datasheet's); default the base preset's
-        ``[bench] p_lag_s``, else 0. Given, never fitted (see :mod:`fdtde.analysis.idterms`).
+        ``[bench] p_lag_s``, else 0. Given, never fitted (see :mod:`fdtde.identification.terms`).
 
     Returns
     -------

@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from fdtde._util.errors import UsageError
-from fdtde.analysis.excite import Excitation
+from fdtde.experiments.excite import Excitation
 from fdtde.diagnosis.settings import DEFAULT, DiagnosisSettings
 from fdtde.model.faults import ALL, FaultSpec
 from fdtde.model.params import Preset
@@ -73,7 +73,7 @@ class SeparationDesign:
     reference : PointToPointReference
         Its motion.
     excitation : Excitation
-        The motion sampled at the preset's period, for :func:`fdtde.analysis.excite.write_excitation`.
+        The motion sampled at the preset's period, for :func:`fdtde.experiments.excite.write_excitation`.
     margins : dict
         Per family: ``worst`` (the smallest relative score margin of the truth over the other),
         ``cases`` (truth, day, scores, margin).

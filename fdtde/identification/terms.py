@@ -1,7 +1,7 @@
 """Identification's design matrices, and the model terms beyond eq. (6) chosen on held-out data.
 
 The log is cut into consecutive windows (:class:`Windows`); in each, eq. (6) is written in
-integral form (no measured signal is differentiated; see :func:`fdtde.analysis.identify.identify`).
+integral form (no measured signal is differentiated; see :func:`fdtde.identification.identify.identify`).
 Beside the paper's terms, a bench may need (docs/bench-logs.md, "Identification"):
 
 * ``delay_samples``: the valve acts on the command logged ``d`` periods earlier (a

@@ -1,1 +1,0 @@
-"""Workflows over logs and simulations: identification, replay through other controllers, sweeps."""
