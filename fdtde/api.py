@@ -45,8 +45,8 @@ from fdtde.sim.simulate import ClosedLoop
 if TYPE_CHECKING:  # the lazy names below, for type checkers and linters
     from fdtde.identification.identify import Identification
     from fdtde.identification.pump import PumpIdentification
-    from fdtde.replay import Replay
-    from fdtde.sweep.runner import SweepResult, sweep
+    from fdtde.replays import Replay
+    from fdtde.sweeps.runner import SweepResult, sweep
     from fdtde.io.series import write_series
     from fdtde.experiments.excite import excitation
     from fdtde.experiments.separation import design_separation
@@ -60,11 +60,11 @@ if TYPE_CHECKING:  # the lazy names below, for type checkers and linters
 #: first use, so that ``fdtde detect`` does not pay for ``fdtde identify``'s or the reports' imports
 _LAZY = {
     "Identification": ("fdtde.identification.identify", "Identification"),
-    "Replay": ("fdtde.replay", "Replay"),
+    "Replay": ("fdtde.replays", "Replay"),
     "design_separation": ("fdtde.experiments.separation", "design_separation"),
     "excitation": ("fdtde.experiments.excite", "excitation"),
-    "SweepResult": ("fdtde.sweep.runner", "SweepResult"),
-    "sweep": ("fdtde.sweep.runner", "sweep"),
+    "SweepResult": ("fdtde.sweeps.runner", "SweepResult"),
+    "sweep": ("fdtde.sweeps.runner", "sweep"),
     "write_series": ("fdtde.io.series", "write_series"),
     "Comparison": ("fdtde.paper.compare", "Comparison"),
     "run_nightly": ("fdtde.ops.nightly", "run_nightly"),
@@ -802,7 +802,7 @@ def replay(
     """Replay a log through alternative controllers (``shadow`` or ``twin``).
 
     A replay holds the log and every controller's traces whole: a log of more than
-    :data:`fdtde.replay.MAX_SAMPLES` samples is refused (read no further than that), and
+    :data:`fdtde.replays.MAX_SAMPLES` samples is refused (read no further than that), and
     ``window`` replays a part of it, read alone (:meth:`LogChunks.window`).
 
     Parameters
@@ -836,7 +836,7 @@ def replay(
     UsageError
         A log too long to replay whole without ``window``.
     """
-    from fdtde.replay import bounded_run, replay as _replay
+    from fdtde.replays import bounded_run, replay as _replay
 
     path = _path_of(run)
     log = (

@@ -367,7 +367,7 @@ def test_the_diagnosis_window_default_is_written_once():
     import inspect
 
     import fdtde
-    from fdtde.sweep.faults import DiagnosisDesign
+    from fdtde.sweeps.faults import DiagnosisDesign
     from fdtde.calibration.result import Calibration
     from fdtde.cli import build_parser
     from fdtde.diagnosis.bank import diagnose

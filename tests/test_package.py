@@ -67,7 +67,7 @@ def test_import_has_no_side_effects():
 
     code = (
         "import os, sys; before = dict(os.environ); import fdtde, fdtde.api, fdtde.report.figures, "
-        "fdtde.sweep.output; assert dict(os.environ) == before, 'environment changed'; "
+        "fdtde.sweeps.output; assert dict(os.environ) == before, 'environment changed'; "
         "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot imported'"
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)

@@ -13,7 +13,7 @@ from fdtde.paper.compare import indices
 from fdtde.control import make_controller
 from fdtde.io.mcap.reader import read_run
 from fdtde.io.mcap.writer import write_run
-from fdtde.replay import replay
+from fdtde.replays import replay
 from fdtde.sim.scenarios import make_scenario
 from fdtde.sim.simulate import simulate
 
@@ -79,7 +79,7 @@ def test_cli_json(log_dir, tmp_path):
 
 def test_a_long_log_is_replayed_by_windows_in_bounded_memory(log_dir, monkeypatch, tmp_path):
     """Over MAX_SAMPLES a replay is refused, naming --window; a window is read alone and replayed from t = 0."""
-    import fdtde.replay as rp
+    import fdtde.replays as rp
     from fdtde import api
     from fdtde._util.errors import UsageError
 

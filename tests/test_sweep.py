@@ -11,9 +11,9 @@ import pytest
 
 from fdtde.calibration.thresholds import pot_threshold
 from fdtde._util.errors import UsageError
-from fdtde.sweep import worker
-from fdtde.sweep.grid import parse_values
-from fdtde.sweep.runner import Executor, SweepConfig, _censored_quantile, run_sweep
+from fdtde.sweeps import worker
+from fdtde.sweeps.grid import parse_values
+from fdtde.sweeps.runner import Executor, SweepConfig, _censored_quantile, run_sweep
 
 SMALL = dict(alphas=[8.0], ct0s=[2.5e-8, 5e-8], n_seeds=4, healthy_hours=0.1, window_s=1.0, chunk_runs=4, fit_runs=4)
 
@@ -103,7 +103,7 @@ def test_interrupted_sweep_resumes_from_persisted_chunks(tmp_path, monkeypatch, 
     def boom(spec):
         raise AssertionError("a persisted chunk was run again")
 
-    monkeypatch.setattr("fdtde.sweep.executor.run_chunk", boom)
+    monkeypatch.setattr("fdtde.sweeps.executor.run_chunk", boom)
     again = run_sweep(cfg, Executor(workers=1, state_dir=tmp_path)).to_dict()
     assert again["cells"] == first["cells"]
     assert sorted(p.name for p in tmp_path.iterdir()) == saved
@@ -183,8 +183,8 @@ def test_cli_json_and_tables(tmp_path):
 def test_a_heavy_tail_threshold_is_marked_as_calibrate_refuses_it(monkeypatch, sweep_results):
     """The sweep's pot levels follow calibrate's rule (thresholds.tail_refusal): a fit heavier than
     MAX_GPD_SHAPE is marked, measured anyway, and said in the report; a light one is not marked."""
-    import fdtde.sweep.runner as runner
-    from fdtde.sweep.output import markdown_report
+    import fdtde.sweeps.runner as runner
+    from fdtde.sweeps.output import markdown_report
     from fdtde.calibration.thresholds import MAX_GPD_SHAPE
 
     assert all("threshold_refused" not in h for h in sweep_results["one"]["healthy"])  # the light tails

@@ -20,7 +20,7 @@ DESCRIPTION = (
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of ``fdtde replay``."""
-    from fdtde.replay import MODES
+    from fdtde.replays import MODES
 
     p.add_argument("log", help="log (.mcap; any format, or a rosbag2 directory, with --map)")
     p.add_argument("--controllers", default="pid,bctde,ftc", help="comma-separated (default pid,bctde,ftc)")
@@ -50,12 +50,12 @@ def run(args: argparse.Namespace) -> int:
 
     from fdtde import api
     from fdtde._util.atomic import write_text_atomic
-    from fdtde.replay import replay_figure
+    from fdtde.replays import replay_figure
     from fdtde.control import parse_controller_list
     from fdtde.io.series import write_series
 
     from fdtde._util.errors import UsageError
-    from fdtde.replay import bounded_run
+    from fdtde.replays import bounded_run
 
     names = parse_controller_list(args.controllers)
     window = None

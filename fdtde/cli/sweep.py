@@ -75,7 +75,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the sweep, write tables and figures, print the healthy summary."""
     from fdtde._util.errors import ExitCode
-    from fdtde.sweep.output import check_output_path, write_outputs
+    from fdtde.sweeps.output import check_output_path, write_outputs
     from fdtde.api import sweep
 
     if args.faults:
@@ -126,12 +126,12 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _diagnosis_sweep(args: argparse.Namespace) -> int:
-    """``fdtde sweep --faults``: the diagnosis study of :mod:`fdtde.sweep.faults`."""
+    """``fdtde sweep --faults``: the diagnosis study of :mod:`fdtde.sweeps.faults`."""
     import json
 
     from fdtde._util.atomic import write_text_atomic
     from fdtde._util.errors import UsageError
-    from fdtde.sweep.faults import DiagnosisDesign, default_calibration, run_diagnosis_study
+    from fdtde.sweeps.faults import DiagnosisDesign, default_calibration, run_diagnosis_study
     from fdtde.cli.common import emit
     from fdtde.model.faults import ALL
     from fdtde.model.presets import load_preset

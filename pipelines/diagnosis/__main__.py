@@ -35,7 +35,7 @@ def main(argv=None) -> int:
         help="day seeds of the healthy calibration runs (default 0-5, spanning the oil temperature; docs/detection.md)",
     )
     args = ap.parse_args(argv)
-    from fdtde.sweep.faults import (
+    from fdtde.sweeps.faults import (
         CALIBRATION_DAYS,
         DiagnosisDesign,
         default_calibration,

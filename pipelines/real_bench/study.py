@@ -610,7 +610,7 @@ def controller_study(
         Per run and controller: ``rms_error_mm``, ``rms_effort`` [rpm], ``saturated`` (share of
         samples at the speed limit), ``diverged``; and the log's own ``logged_rms_error_mm``.
     """
-    from fdtde.replay import replay
+    from fdtde.replays import replay
 
     rows = []
     u_max = preset.plant.u_max

@@ -38,7 +38,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from fdtde.sweep.faults import CALIBRATION_DAYS
+from fdtde.sweeps.faults import CALIBRATION_DAYS
 from fdtde.calibration.result import Calibration, CalibrationSettings
 from fdtde.calibration.fitting import calibrate_residuals, limit_cycles, select_on_residuals
 from fdtde.estimation.lumped_tde import ResidualEstimator

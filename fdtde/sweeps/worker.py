@@ -24,7 +24,7 @@ from fdtde.model.presets import preset_from_dict
 
 from fdtde.sim.scenarios import Scenario
 from fdtde.sim.simulate import simulate
-from fdtde.sweep import nuisance
+from fdtde.sweeps import nuisance
 
 
 def run_seed(base_seed: int, kind: str, controller: str, alpha: float, ct0: float, index: int) -> int:

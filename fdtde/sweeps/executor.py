@@ -12,7 +12,7 @@ from collections.abc import Callable, Sequence
 from fdtde._util.atomic import write_text_atomic
 from fdtde._util.errors import UsageError
 from fdtde._util.fastexit import spawn_context
-from fdtde.sweep.worker import init_worker, run_chunk, spec_key, warm_up
+from fdtde.sweeps.worker import init_worker, run_chunk, spec_key, warm_up
 
 
 class Executor:

@@ -33,8 +33,8 @@ from fdtde.detect import make_detector
 from fdtde.calibration.thresholds import MIN_EXCEEDANCES, pot_threshold, tail_refusal
 from fdtde._util.errors import CalibrationError, UsageError
 from fdtde.model.presets import load_preset
-from fdtde.sweep.executor import Executor
-from fdtde.sweep.worker import simulate_chunk
+from fdtde.sweeps.executor import Executor
+from fdtde.sweeps.worker import simulate_chunk
 from fdtde.estimation.residual import SETTLE_S
 
 #: false-alarm targets [per hour] of the trade-off curve (the operating target is added)
@@ -451,7 +451,7 @@ def sweep(
     -------
     SweepResult
     """
-    from fdtde.sweep.grid import parse_values
+    from fdtde.sweeps.grid import parse_values
     from fdtde.control import load_gains, parse_controller_list
     from fdtde.detect.factory import parse_detector_list
 

@@ -12,7 +12,7 @@ from fdtde._util.atomic import atomic_output  # noqa: E402
 from fdtde.io.series import output_format  # noqa: E402
 
 if TYPE_CHECKING:  # pragma: no cover
-    from fdtde.sweep.runner import SweepResult
+    from fdtde.sweeps.runner import SweepResult
 
 
 def check_output_path(path: str | Path) -> None:
