@@ -29,14 +29,12 @@ from typing import Any
 import numpy as np
 
 from fdtde.sensors.features import STATE_MOVE_DOWN, STATE_MOVE_UP, Windows
+from fdtde.sensors.pump import MARGIN, bound_next
 
 #: steady-motion windows a log needs before its flow balance is judged
 MIN_MOTION = 30
 #: healthy logs the check needs (each judged against the fit without it)
 MIN_LOGS = 4
-#: the threshold is the healthy logs' largest deviation of ``k`` (or their mean + SPREAD σ) times this
-MARGIN = 1.4
-SPREAD = 4.0
 #: the regressors beside the speed
 TERMS = ("speed", "dP", "dP1/dt", "dP2/dt")
 
@@ -182,8 +180,8 @@ def fit_flow(logs: list[Windows]) -> FlowModel | None:
     k = np.asarray(ks)
     if not np.isfinite(k).all():
         return None
-    dev = 1.0 - k
-    bound = max(float(dev.max()), float(dev.mean() + SPREAD * k.std(ddof=1)) / MARGIN)
+    # the threshold: a bound on the next log's deficit 1 − k, as for the charge bands and the hold line
+    bound = bound_next([float(d) for d in 1.0 - k])
     return FlowModel(
         speed, tuple(float(c) for c in coef), MARGIN * max(bound, 0.0), float(k.std(ddof=1)), len(parts), len(vA)
     )

@@ -198,7 +198,7 @@ def _log_extremes(w: Windows, d: np.ndarray, mask: np.ndarray) -> tuple[float, f
     )
 
 
-def _bound(extremes: list[float]) -> float:
+def bound_next(extremes: list[float]) -> float:
     """A bound on the next log's persistent deviation from the held-out logs' own: their largest, or
     their mean plus :data:`SPREAD` standard deviations where that is higher (few logs, a level that
     moves from log to log)."""
@@ -239,7 +239,7 @@ def _held_out_extremes(
         up, down = _log_extremes(w, d, masks[i])
         his.append(up)
         los.append(down)
-    hi, lo = _bound(his), _bound(los)
+    hi, lo = bound_next(his), bound_next(los)
     return hi, lo, tuple(float(c) for c in coef_all)
 
 
@@ -465,15 +465,15 @@ def fit_hold(logs: list[Windows], *, full_speed: float) -> HoldModel | None:
         if m.sum() >= HOLD_MEAN_MIN:
             means.append(float(np.mean(e[m])))
     # a bound on the next log's, not only the largest seen (a log's own offset moves its holds)
-    hi = _bound(peaks)
+    hi = bound_next(peaks)
     if hi <= 0:
         return None
     p_ref = float(np.quantile(np.abs(np.concatenate([w.mean["p1"] - w.mean["p2"] for w in logs])), 0.99))
-    mean_thr = MARGIN * _bound(means) if len(means) >= 3 else None
+    mean_thr = MARGIN * bound_next(means) if len(means) >= 3 else None
     mean_max = max(means) if len(means) >= 3 else None
     return HoldModel(
         speed, model.coef, MARGIN * hi, float(full_speed), len(every), len(used), p_ref, mean_thr, mean_max
     )
 
 
-__all__ = ["ChargeBand", "HoldModel", "REST_STATES", "fit_charge_bands", "fit_hold", "running_min"]
+__all__ = ["ChargeBand", "HoldModel", "REST_STATES", "bound_next", "fit_charge_bands", "fit_hold", "running_min"]
