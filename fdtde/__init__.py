@@ -18,72 +18,47 @@ file. The ``fdtde`` command points Numba's on-disk cache at a folder keyed by fd
 (:func:`configure_jit_cache`); a script or notebook that wants the same calls it first.
 """
 
-from fdtde._util.errors import CalibrationError, ExitCode, FdtdeError, InputError, UsageError
-from fdtde._util.jitcache import configure as configure_jit_cache
-from fdtde._util.version import __version__
+from typing import TYPE_CHECKING, Any
 
-#: the names of :mod:`fdtde.api` (its ``__all__``, which linters need written out there; the two
-#: lists are held equal by tests/test_package.py)
-_API = (
-    "load_log",
-    "open_log",
-    "simulate_to",
-    "write_residual",
-    "LogChunks",
-    "residual",
-    "calibrate",
-    "load_calibration",
-    "evaluate",
-    "diagnose",
-    "excitation",
-    "design_separation",
-    "simulate",
-    "identify",
-    "replay",
-    "compare",
-    "sweep",
-    "write_series",
-    "sample_logs",
-    "run_demo",
-    "run_nightly",
-    "run_reproduction",
-    "write_results_report",
-    "Run",
-    "Residual",
-    "Calibration",
-    "CalibrationSettings",
-    "Detection",
-    "Identification",
-    "Replay",
-    "Comparison",
-    "SweepResult",
-    "ResidualEstimator",
-    "Diagnosis",
-    "DiagnosisSettings",
-    "FaultSpec",
-)
+# the redundant aliases say "re-exported" (``__all__`` is computed: :func:`__getattr__`)
+from fdtde._util.errors import CalibrationError as CalibrationError
+from fdtde._util.errors import ExitCode as ExitCode
+from fdtde._util.errors import FdtdeError as FdtdeError
+from fdtde._util.errors import InputError as InputError
+from fdtde._util.errors import UsageError as UsageError
+from fdtde._util.jitcache import configure as _configure
+from fdtde._util.version import __version__ as __version__
 
-__all__ = [
-    "__version__",
-    "FdtdeError",
-    "InputError",
-    "UsageError",
-    "CalibrationError",
-    "ExitCode",
-    "configure_jit_cache",
-    *_API,
-]
+#: point Numba's on-disk cache at a folder keyed by fdtde's sources (what the ``fdtde`` command does)
+configure_jit_cache = _configure
+
+#: what the top level has without importing :mod:`fdtde.api`; its names (``api.__all__``, the one
+#: list of public names) are re-exported on first use
+_OWN = ["__version__", "FdtdeError", "InputError", "UsageError", "CalibrationError", "ExitCode", "configure_jit_cache"]
+
+if TYPE_CHECKING:  # the re-exported names, for type checkers and editors
+    from fdtde.api import *  # noqa: F403
 
 
-def __getattr__(name: str):
-    if name in _API:
-        from fdtde import api
+def _api() -> Any:
+    import importlib
 
-        value = getattr(api, name)
+    return importlib.import_module("fdtde.api")
+
+
+def _api_names() -> list[str]:
+    return list(_api().__all__)
+
+
+def __getattr__(name: str) -> Any:
+    if name == "__all__":  # ``from fdtde import *``
+        return _OWN + _api_names()
+    if not name.startswith("_") and name != "api" and name in _api_names():
+        value = getattr(_api(), name)
         globals()[name] = value
         return value
     raise AttributeError(f"module 'fdtde' has no attribute {name!r}")
 
 
-def __dir__():
-    return sorted(set(globals()) | set(_API))
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_api_names()))

@@ -41,6 +41,7 @@ from fdtde.model.fault import LeakageFault
 from fdtde.model.params import Preset
 from fdtde.estimation.residual import SETTLE_S, compute_residual, estimator_of, model_of, uniform_period
 from fdtde.io.run import Run
+from fdtde.io.source import ReadOptions, source_path
 from fdtde.sim.references import reference_from_dict
 from fdtde.sim.scenarios import Scenario
 from fdtde.sim.simulate import simulate
@@ -281,7 +282,7 @@ def _too_long(path: str | None, what: str) -> str:
     )
 
 
-def replay(
+def replay_run(
     run: Run,
     controllers: Sequence[str],
     mode: str,
@@ -290,7 +291,7 @@ def replay(
     gains: dict | None = None,
     path: str | None = None,
 ) -> Replay:
-    """Replay ``run`` through ``controllers`` in ``mode``.
+    """Replay ``run`` (in memory) through ``controllers`` in ``mode``.
 
     Parameters
     ----------
@@ -317,7 +318,6 @@ def replay(
     tau = uniform_period(run, path)
     est = estimator_of(run, model, explicit=preset is not None)
     ref = reference_of(run, tau)
-    pl = model.plant.load_pressure(run["p1"], run["p2"])
     out: dict[str, Any] = {
         "mode": mode,
         "model": model.name,
@@ -326,32 +326,49 @@ def replay(
         "time": run.time,
         "command_unit": model.plant.command_unit,
     }
-    effort, diff = f"rms_effort_{model.plant.command_key}", f"rms_command_diff_{model.plant.command_key}"
+    effort = f"rms_effort_{model.plant.command_key}"
     if mode == "shadow":
-        for name in controllers:
-            c = make_controller(name, model.gains(gains))
-            u = shadow_run(
-                c.kernel_id,
-                c.gains_vector(),
-                c.initial_state(),
-                model.plant.pack(),
-                est.settings(),
-                np.ascontiguousarray(run["y"]),
-                np.ascontiguousarray(pl),
-                np.ascontiguousarray(run["u"]),
-                ref,
-                tau,
-            )
-            out["controllers"][name] = {effort: rms(u), diff: rms(u - run["u"])}
-            out["traces"][name] = {"u": u}
+        _shadow(run, controllers, model, est, ref, tau, gains, out)
         out["logged"] = {effort: rms(run["u"])}
-        return Replay(**out)
-    res = compute_residual(run, preset=model, estimator=est, path=path)
-    p = model.plant
-    twin = dataclasses.replace(model, bench=None)  # the twin is the model of eq. (6), whatever made the log
+    else:
+        _twin(run, controllers, model, est, ref, tau, gains, out, path=path)
+        e_mm, u_v = tracking_indices(run["y"] - run["y_d"], run["u"])
+        out["logged"] = {"rms_error_mm": e_mm, effort: u_v}
+    return Replay(**out)
+
+
+def _shadow(
+    run: Run, controllers: Sequence[str], model: Preset, est: Any, ref: np.ndarray, tau: float, gains: Any, out: dict
+) -> None:
+    """Each controller's commands on the recorded measurements, into ``out``."""
+    pl = model.plant.load_pressure(run["p1"], run["p2"])
+    effort, diff = f"rms_effort_{model.plant.command_key}", f"rms_command_diff_{model.plant.command_key}"
+    for name in controllers:
+        c = make_controller(name, model.gains(gains))
+        u = shadow_run(
+            c.kernel_id,
+            c.gains_vector(),
+            c.initial_state(),
+            model.plant.pack(),
+            est.settings(),
+            np.ascontiguousarray(run["y"]),
+            np.ascontiguousarray(pl),
+            np.ascontiguousarray(run["u"]),
+            ref,
+            tau,
+        )
+        out["controllers"][name] = {effort: rms(u), diff: rms(u - run["u"])}
+        out["traces"][name] = {"u": u}
+
+
+def _injected_rate(run: Run, model: Preset, est: Any, tau: float, path: str | None) -> np.ndarray:
+    """The pressure rate the twin is driven with: what the log shows beyond the model."""
     from fdtde._util.savgol import savgol_filter
     from fdtde.model.plant import true_lumped_disturbance
 
+    res = compute_residual(run, preset=model, estimator=est, path=path)
+    p = model.plant
+    pl = p.load_pressure(run["p1"], run["p2"])
     # the log's δ̂ carries the TDE's own noise (RMS ~2 m/s³ per sample); injected raw, the
     # twin's TDE would see it twice. Smoothed at zero phase over SMOOTH_S it keeps the leak's step.
     win = max(5, int(round(SMOOTH_S / tau)) | 1)
@@ -375,6 +392,25 @@ def replay(
     # the estimator's start-up transient is not a disturbance of the bench: nothing is injected before
     # it settles (on a stiff model, e.g. a pump's, it is large enough to throw the twin off its travel)
     w[res.time - res.time[0] < SETTLE_S] = 0.0
+    return w
+
+
+def _twin(
+    run: Run,
+    controllers: Sequence[str],
+    model: Preset,
+    est: Any,
+    ref: np.ndarray,
+    tau: float,
+    gains: Any,
+    out: dict,
+    *,
+    path: str | None,
+) -> None:
+    """Each controller's loop closed on the model plus the log's extra disturbance, into ``out``."""
+    w = _injected_rate(run, model, est, tau, path)
+    twin = dataclasses.replace(model, bench=None)  # the twin is the model of eq. (6), whatever made the log
+    effort = f"rms_effort_{model.plant.command_key}"
     scen = Scenario(name="twin", fault=LeakageFault(ct0=0.0), duration_s=float(run.time[-1]))
     for name in controllers:
         b = simulate(
@@ -393,9 +429,63 @@ def replay(
         diverged = bool(not np.all(np.isfinite(x1)) or np.max(np.abs(x1)) > 2.0 * model.plant.stroke)
         out["controllers"][name] = {"rms_error_mm": e_mm, effort: u_v, "diverged": diverged}
         out["traces"][name] = {"y": b.signal("x1")[0], "u": u}
-    e_mm, u_v = tracking_indices(run["y"] - run["y_d"], run["u"])
-    out["logged"] = {"rms_error_mm": e_mm, effort: u_v}
-    return Replay(**out)
+
+
+def replay(
+    run: Run | LogChunks | str | Path,
+    controllers: Sequence[str] = ("pid", "bctde", "ftc"),
+    *,
+    mode: str = "shadow",
+    preset: str | Preset | None = None,
+    gains: str | Path | None = None,
+    read: ReadOptions | dict[str, Any] | None = None,
+    window: tuple[float, float] | None = None,
+) -> Replay:
+    """Replay a log through alternative controllers (``shadow`` or ``twin``; ``fdtde replay``).
+
+    A replay holds the log and every controller's traces whole: a log of more than
+    :data:`MAX_SAMPLES` samples is refused (read no further than that), and ``window`` replays a
+    part of it, read alone (:meth:`LogChunks.window`).
+
+    Parameters
+    ----------
+    run : Run, LogChunks, str or Path
+        The log.
+    controllers : sequence of str
+        Controller names.
+    mode : {"shadow", "twin"}
+        shadow: each controller's commands on the recorded measurements; twin: each
+        controller's loop closed on the model plus the log's extra disturbance.
+    preset : str or Preset, optional
+        Model; default the log's own, else ``paper``.
+    gains : path, optional
+        Controller gains TOML.
+    read : ReadOptions or dict, optional
+        How a path is read (``map``, ``repair``, ``salvage``; :class:`~fdtde.io.source.ReadOptions`);
+        through a map the log carries its model and ``preset`` is the one it is read with.
+    window : (float, float), optional
+        Replay the samples with ``t0 <= time <= t1`` [s of log time] only: the controllers start
+        afresh at ``t0``, on the window's time from 0, and a simulated log's reference is
+        differentiated from its logged ``y_d`` there (its exact form is for the log's own clock).
+
+    Returns
+    -------
+    Replay
+
+    Raises
+    ------
+    UsageError
+        A log too long to replay whole without ``window``.
+    """
+    from fdtde.control import load_gains
+
+    opts = ReadOptions.of(read, preset=preset)
+    path = source_path(run)
+    r = bounded_run(opts.chunks(run), window, path=path)
+    explicit = preset if opts.map is None else None
+    return replay_run(
+        r, list(controllers), mode, preset=explicit, gains=load_gains(gains) if gains else None, path=path
+    )
 
 
 def replay_figure(run: Run, result: Replay, path: str | Path) -> None:

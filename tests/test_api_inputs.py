@@ -47,7 +47,7 @@ def rig(tmp_path_factory):
     runs = {f"h{s}": fdtde.simulate(preset="real-eha", controller="pid", duration_s=12.0, seed=s) for s in (1, 2, 3)}
     paths = {k: write_rig_csv(d / f"{k}.csv", r) for k, r in runs.items()}
     paths["dead"] = write_rig_csv(d / "dead.csv", runs["h3"], dead_p1_from_s=8.0)
-    cal = fdtde.calibrate([paths["h1"], paths["h2"]], map=MAP, detector="threshold-normalized")
+    cal = fdtde.calibrate([paths["h1"], paths["h2"]], read={"map": MAP}, detector="threshold-normalized")
     return paths, cal
 
 
@@ -71,32 +71,47 @@ def test_every_function_takes_a_path_a_run_and_chunks(rig, form):
     paths, cal = rig
     healthy, dead = _forms(paths["h3"])[form], _forms(paths["dead"])[form]
     assert cal.preset.plant.pump
-    for det in (fdtde.evaluate(healthy, cal, map=MAP), cal.evaluate(_forms(paths["h3"])[form], map=MAP)):
+    rig_read = fdtde.ReadOptions(map=MAP)
+    for det in (fdtde.evaluate(healthy, cal, read=rig_read), cal.evaluate(_forms(paths["h3"])[form], read=rig_read)):
         assert not det.sensor_faults and det.coverage is not None
-    d = fdtde.diagnose(dead, cal, map=MAP)
+    d = fdtde.diagnose(dead, cal, read=rig_read)
     assert d.diagnosis == "pressure-sensor-dead" and d.signal == "P1"
-    d2 = cal.diagnose(_forms(paths["dead"])[form], map=MAP)
+    d2 = cal.diagnose(_forms(paths["dead"])[form], read={"map": MAP})
     assert d2.diagnosis == "pressure-sensor-dead" and abs(d2.isolated_at_s - 8.0) < 0.5
-    res = fdtde.residual(_forms(paths["h3"])[form], map=MAP)
+    res = fdtde.residual(_forms(paths["h3"])[form], read=rig_read)
     assert np.isfinite(res.delta_hat[len(res.delta_hat) // 2 :]).all()
 
 
 def test_identify_takes_several_pump_logs_and_speaks_of_a_pump(rig):
     paths, _ = rig
-    r = fdtde.identify([paths["h1"], fdtde.load_log(paths["h2"], map=MAP), paths["h3"]], map=MAP)
+    r = fdtde.identify([paths["h1"], fdtde.load_log(paths["h2"], map=MAP), paths["h3"]], read={"map": MAP})
     assert type(r).__name__ == "PumpIdentification"
     assert {"h_a", "h_c", "h_b"} <= set(r.estimates)
     assert not any("valve" in why for why in r.refused)
     with pytest.raises(UsageError, match="groups="):
-        fdtde.identify([paths["h1"], paths["h2"]], map=MAP, groups=["1"])
+        fdtde.identify([paths["h1"], paths["h2"]], read={"map": MAP}, groups=["1"])
 
 
 def test_replay_names_a_pumps_command_a_speed(rig):
     paths, _ = rig
-    rep = fdtde.replay(paths["h1"], map=MAP, controllers=("pid",))
+    rep = fdtde.replay(paths["h1"], read={"map": MAP}, controllers=("pid",))
     d = rep.to_dict()
     assert d["command_unit"] == "rpm" and "rms_effort_rpm" in d["controllers"]["pid"]
     assert "rms_command_diff_rpm" in d["controllers"]["pid"] and "rms_effort_v" not in d["controllers"]["pid"]
+
+
+def test_read_options_are_one_object_and_refuse_what_they_do_not_know(rig):
+    paths, cal = rig
+    # a dict names some options; the function's preset reads a foreign log unless read= names one
+    assert fdtde.ReadOptions.of({"map": MAP}, preset="real-eha") == fdtde.ReadOptions(map=MAP, preset="real-eha")
+    assert fdtde.ReadOptions.of(fdtde.ReadOptions(preset="paper"), preset="real-eha").preset == "paper"
+    with pytest.raises(UsageError, match="read= has no option 'mapp'"):
+        fdtde.evaluate(paths["h3"], cal, read={"mapp": MAP})
+    with pytest.raises(UsageError, match="read= is a ReadOptions or a dict"):
+        fdtde.residual(paths["h3"], read=str(MAP))
+    # without the map the rig's CSV is refused with the way to read it, from every function alike
+    with pytest.raises(InputError, match="pass --map FILE"):
+        fdtde.evaluate(paths["h3"], cal)
 
 
 def test_errors_lead_to_the_right_map(rig, tmp_path):

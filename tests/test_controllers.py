@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from fdtde.paper.compare import compare, indices
+from fdtde.paper.compare import compare_preset as compare, indices
 from fdtde.control import CONTROLLERS, load_gains, make_controller, parse_controller_list
 from fdtde._util.errors import InputError, UsageError
 from fdtde.sim.scenarios import make_scenario

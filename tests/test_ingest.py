@@ -202,9 +202,9 @@ def test_read_through_a_map_matches_the_original(fmt, foreign, samples):
 @pytest.mark.parametrize("fmt", ["ros2", "csv", "mat", "protobuf"])
 def test_calibrate_and_detect_a_leak_through_maps(fmt, foreign, tmp_path):
     m = str(MAPS / FORMATS[fmt][1])
-    cal = fdtde.calibrate([foreign[fmt, "healthy-1"], foreign[fmt, "healthy-2"]], map=m)
-    healthy = fdtde.evaluate(foreign[fmt, "healthy-2"], cal, map=m)
-    leak = fdtde.evaluate(foreign[fmt, "leak-5e-8"], cal, map=m)
+    cal = fdtde.calibrate([foreign[fmt, "healthy-1"], foreign[fmt, "healthy-2"]], read={"map": m})
+    healthy = fdtde.evaluate(foreign[fmt, "healthy-2"], cal, read={"map": m})
+    leak = fdtde.evaluate(foreign[fmt, "leak-5e-8"], cal, read={"map": m})
     assert healthy.alarm is False
     assert leak.alarm is True and leak.first_alarm_s > 5.5  # the leak starts at 6 s of the log
 

@@ -78,6 +78,6 @@ def test_top_level_names_are_the_api():
     import fdtde
     import fdtde.api
 
-    assert set(fdtde._API) == set(fdtde.api.__all__)
+    assert set(fdtde.__all__) == set(fdtde._OWN) | set(fdtde.api.__all__)
     for name in fdtde.api.__all__:
         assert getattr(fdtde, name) is getattr(fdtde.api, name)

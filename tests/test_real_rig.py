@@ -111,7 +111,7 @@ def test_auto_grouped_by_load_level_on_the_real_rig_picks_a_detector_whose_folds
     """**Real** data, 20 runs: each load level held out of a calibration on the others. cusum-leak raises
     alarms on a level it did not see (a new load moves its residual along the leak's direction), so `auto`
     passes it and cusum-normalized and takes threshold-normalized, whose held-out levels stay silent."""
-    from fdtde.calibration.fitting import calibrate_runs
+    from fdtde.calibration.from_logs import calibrate_runs
 
     preset = load_preset("real-eha")
     runs = rb.load_rig(FILES, preset, MAP)

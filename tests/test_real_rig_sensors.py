@@ -33,7 +33,7 @@ def _level(f: Path) -> int:
 @pytest.fixture(scope="module")
 def cal():
     train = [f for f in FILES if _level(f) != 3]
-    return fdtde.calibrate(train, map=MAP, preset="real-eha", detector="threshold-normalized")
+    return fdtde.calibrate(train, read={"map": MAP}, preset="real-eha", detector="threshold-normalized")
 
 
 @pytest.fixture(scope="module")

@@ -77,7 +77,7 @@ def test_the_ftc_tracks_every_profile_and_its_residual_stays_healthy(paper):
 
 
 def test_replay_shadow_reproduces_a_pick_and_place_log(paper):
-    from fdtde.replays import replay
+    from fdtde.replays import replay_run as replay
 
     run = simulate(paper, make_scenario("leak-abrupt", profile="pick-and-place", profile_seed=2), seeds=[1]).run(0)
     r = replay(run, ["ftc"], "shadow")

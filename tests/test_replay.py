@@ -13,7 +13,7 @@ from fdtde.paper.compare import indices
 from fdtde.control import make_controller
 from fdtde.io.mcap.reader import read_run
 from fdtde.io.mcap.writer import write_run
-from fdtde.replays import replay
+from fdtde.replays import replay_run as replay
 from fdtde.sim.scenarios import make_scenario
 from fdtde.sim.simulate import simulate
 

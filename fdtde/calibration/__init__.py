@@ -9,10 +9,8 @@ returns a :class:`Calibration` that evaluates and diagnoses later logs.
 from __future__ import annotations
 
 from fdtde.calibration.result import Calibration, CalibrationSettings, load_calibration
-from fdtde.calibration.fitting import calibrate_residuals, calibrate_runs
-
-#: calibrate healthy logs (paths, runs or open logs): the whole calibration, the bank included
-calibrate = calibrate_runs
+from fdtde.calibration.fitting import calibrate_residuals
+from fdtde.calibration.from_logs import calibrate, calibrate_runs
 
 __all__ = [
     "Calibration",

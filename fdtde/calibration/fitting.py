@@ -2,17 +2,16 @@
 
 Every step reads the records chunk by chunk (:mod:`fdtde.calibration.healthy`), so a day-long healthy
 log calibrates in bounded memory and the result does not depend on how the records are cut:
-:func:`calibrate` takes residual records, :func:`calibrate_runs` logs (paths, runs or
-:class:`~fdtde.io.chunks.LogChunks`), :func:`calibrate_bank` the diagnosis bank's own threshold.
+:func:`calibrate_residuals` takes residual records, :func:`calibrate_records` healthy logs opened by
+:func:`fdtde.calibration.from_logs.calibrate_runs`, :func:`calibrate_bank` the diagnosis bank's own threshold.
 The calibration methods themselves are described in :mod:`fdtde.calibration.result`.
 """
 
 from __future__ import annotations
 
 import json
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import Future
 from dataclasses import replace
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 from collections.abc import Sequence
 
@@ -20,19 +19,17 @@ import numpy as np
 
 from fdtde._util.errors import CalibrationError, UsageError
 from fdtde.detect.base import Detector
-from fdtde.calibration.result import Calibration, CalibrationSettings, DetectorSpec, HealthySummary
+from fdtde.calibration.result import Calibration
+from fdtde.calibration.settings import CalibrationSettings, DetectorSpec, HealthySummary
 from fdtde.calibration.envelope import learn_envelope
 from fdtde.detect.records import HealthyRecords
 from fdtde.detect.leakage import LeakageDetector
 from fdtde.detect.threshold import ThresholdDetector
 from fdtde.calibration.thresholds import WindowMaxima, threshold_from_maxima
 from fdtde.calibration.validation import cross_validate, group_labels, select_detector
-from fdtde.estimation.lumped_tde import ResidualEstimator
-from fdtde.estimation.modelfit import FLOOR as MODEL_FLOOR
 from fdtde.estimation.residual import SETTLE_S, Residual
 from fdtde.io.chunks import LogChunks
 from fdtde.io.run import Run
-from fdtde.model.params import Preset
 from fdtde.diagnosis.bank import bank_healthy_max
 from fdtde.diagnosis.bank_scan import BankThreshold, threshold_from
 from fdtde.diagnosis.settings import DiagnosisSettings
@@ -148,147 +145,7 @@ def _same_estimator(firsts: Sequence[Residual]) -> None:
         raise CalibrationError("inputs were processed with different estimator settings")
 
 
-def _describe_fault(metadata: dict[str, Any]) -> str:
-    f = metadata.get("fault") or {}
-    return f"scenario {metadata.get('scenario', '?')}, C_t0 = {f.get('ct0', '?')}"
-
-
-def calibrate_runs(
-    runs: Sequence[Run | LogChunks | str | Path],
-    *,
-    detector: str | Detector | None = None,
-    settings: CalibrationSettings | None = None,
-    preset: str | Preset | None = None,
-    estimator: ResidualEstimator | dict | None = None,
-    map: str | Path | None = None,
-    repair: bool = False,
-    salvage: bool = False,
-    diagnosis: DiagnosisSettings | None = None,
-    min_model_fit: float | None = MODEL_FLOOR,
-    validate: bool = True,
-    group_by: str | Sequence[str] = "log",
-    held_out_alarms: str = "mark",
-) -> Calibration:
-    """Calibrate a detector on healthy logs (paths or runs): residuals, fit, threshold, the bank.
-
-    A log is read chunk by chunk (:func:`fdtde.io.reader.open_log`) and again for each pass the
-    fits need (a log of up to :data:`fdtde.detect.records.KEEP_SAMPLES` samples has its residual
-    kept between passes): a day-long healthy log calibrates in bounded memory.
-
-    Parameters
-    ----------
-    runs : sequence of Run, LogChunks, str or Path
-        Healthy logs; paths are opened with :func:`fdtde.io.reader.open_log`. A log read from a
-        file is recorded with its path and SHA-256.
-    detector : str, Detector or None
-        ``"threshold"`` (the paper's ``|δ̂| > μ``), ``"cusum"``, ``"leakage"``, ``"auto"``, or an unfitted
-        detector; None: ``auto`` where the logs allow its held-out check, else ``threshold``
-        (:func:`fdtde.calibration.default_detector.default_detector`; the sentence is stored as
-        ``validation["default"]``).
-    settings : CalibrationSettings, optional
-        Method and its settings (default max-margin).
-    preset : str or Preset, optional
-        Model for the residual; default each log's own, else ``paper``.
-    estimator : ResidualEstimator or dict, optional
-        SOED and TDE settings; default each log's own, else the defaults; a dict changes only those
-        settings of each log's own (:func:`fdtde.estimation.residual.resolve_estimator`).
-    map : path, optional
-        Signal map for logs of other tools.
-    repair, salvage : bool
-        Passed to :func:`fdtde.io.reader.load_log`.
-    diagnosis : DiagnosisSettings, optional
-        The diagnosis bank's settings: its threshold is learned with them, and they are stored in
-        the calibration for every later diagnosis (default the defaults).
-    min_model_fit : float or None
-        Refuse when the preset's model explains less of the healthy logs than this R²
-        (:mod:`fdtde.estimation.modelfit`, default its ``FLOOR``); None measures and stores the
-        figure without refusing.
-    validate : bool
-        Cross-validate the detector on held-out groups of the logs (:mod:`fdtde.calibration.validation`)
-        and store the result in ``validation`` (with one group there is nothing to hold out).
-    group_by : str or sequence of str
-        What a group is: ``log`` (each log), a metadata key (``day``, ``profile``, ``seed``...), or one
-        label per log.
-    held_out_alarms : {"mark", "refuse"}
-        A calibration whose held-out groups alarm is written marked (``validation.passed`` False,
-        and said) or refused.
-
-    Returns
-    -------
-    Calibration
-
-    Raises
-    ------
-    CalibrationError
-        A log whose metadata says it is faulty, logs of different models, too little data, a
-        model that does not describe the logs (R² below ``min_model_fit``), held-out groups that
-        alarm with ``held_out_alarms="refuse"``.
-    """
-    from fdtde._util.files import sha256_of
-    from fdtde.calibration.healthy import HealthyLog
-    from fdtde.estimation.residual import model_of, resolve_estimator
-    from fdtde.io.reader import open_log
-
-    records: list[HealthyLog] = []
-    for item in runs:
-        if isinstance(item, Run):
-            path = item.report.path if item.report else None
-            log = LogChunks.of_run(item, path or "")
-        elif isinstance(item, LogChunks):
-            path, log = (item.report.path if item.report is not None else None), item
-        else:
-            path = str(item)
-            log = open_log(
-                item,
-                map=map,
-                preset=preset if isinstance(preset, str) else None,
-                repair=repair,
-                salvage=salvage,
-                extra=False,  # a calibration needs the core signals only
-            )
-        name = path or f"run {len(records)}"
-        if log.metadata.get("healthy") is not None and not log.metadata["healthy"]:
-            raise CalibrationError(
-                f"{name}: its metadata says the run is faulty ({_describe_fault(log.metadata)}); "
-                "calibrate on healthy runs only"
-            )
-        # a log read through a map carries the preset it was read with
-        chosen = preset if preset is not None or "map" not in log.metadata else None
-        model = model_of(log, chosen)
-        problems = model.plant.physical_problems()
-        if problems:
-            raise CalibrationError(
-                f"{name}: the model {model.name!r} is non-physical ({'; '.join(problems)}); "
-                "calibrate with a physical preset"
-            )
-        if records and model.plant != records[0].model.plant:
-            raise CalibrationError(
-                f"{name}: recorded with other model parameters than the first "
-                "input; pass a preset to use one model for all"
-            )
-        records.append(
-            HealthyLog(log, model, resolve_estimator(estimator, log, model, explicit=chosen is not None), path=path)
-        )
-    # the inputs' hashes (provenance) on a thread beside the fits: hashlib releases the GIL
-    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="fdtde-sha256")
-    try:
-        hashes = [pool.submit(sha256_of, r.path) if r.path else None for r in records]
-        return _calibrate_records(
-            records,
-            hashes,
-            settings=settings,
-            detector=detector,
-            validate=validate,
-            group_by=group_by,
-            held_out_alarms=held_out_alarms,
-            min_model_fit=min_model_fit,
-            diagnosis=diagnosis,
-        )
-    finally:
-        pool.shutdown(wait=False, cancel_futures=True)
-
-
-def _calibrate_records(
+def calibrate_records(
     records: list[HealthyLog],
     hashes: list[Future | None],
     *,
@@ -300,7 +157,10 @@ def _calibrate_records(
     min_model_fit: float | None,
     diagnosis: DiagnosisSettings | None,
 ) -> Calibration:
-    """:func:`calibrate_runs` on its opened records (``hashes``: each input's SHA-256, being computed)."""
+    """:func:`~fdtde.calibration.from_logs.calibrate_runs` on its opened records.
+
+    ``hashes``: each input's SHA-256, being computed on a thread.
+    """
     from fdtde.detect.factory import make_detector
 
     s = settings or CalibrationSettings()

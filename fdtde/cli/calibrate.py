@@ -10,7 +10,7 @@ from fdtde.cli.common import (
     add_input_args,
     emit,
     estimator,
-    input_options,
+    read_options,
     nonneg,
     positive,
     salvage_exit,
@@ -30,7 +30,7 @@ DESCRIPTION = (
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of ``fdtde calibrate``."""
-    from fdtde.calibration.result import METHODS
+    from fdtde.calibration.settings import METHODS
     from fdtde.detect.factory import DETECTORS
     from fdtde.estimation.residual import SETTLE_S
 
@@ -116,7 +116,8 @@ def run(args: argparse.Namespace) -> int:
     from fdtde.io.series import output_format
 
     output_format(args.output, (".json",))
-    runs = [api.open_log(p, preset=args.preset, extra=False, **input_options(args)) for p in args.logs]
+    opts = read_options(args, args.preset)
+    runs = [opts.chunks(p, extra=False) for p in args.logs]
     cal = api.calibrate(
         runs,
         detector=args.detector,

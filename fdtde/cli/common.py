@@ -109,9 +109,11 @@ def add_input_args(p: argparse.ArgumentParser) -> None:
     )
 
 
-def input_options(args: argparse.Namespace) -> dict[str, Any]:
-    """Keyword arguments of :func:`fdtde.load_log` from the input arguments."""
-    return {"map": args.map, "repair": args.repair, "salvage": args.salvage}
+def read_options(args: argparse.Namespace, preset: Any = None) -> Any:
+    """The :class:`~fdtde.io.source.ReadOptions` the input arguments name, read with ``preset``."""
+    from fdtde.io.source import ReadOptions
+
+    return ReadOptions(map=args.map, preset=preset, repair=args.repair, salvage=args.salvage)
 
 
 def salvage_exit(reports: Sequence[Any]) -> int:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from fdtde.cli.common import add_input_args, emit, format_table, input_options, model_fit_text, salvage_exit
+from fdtde.cli.common import add_input_args, emit, format_table, read_options, model_fit_text, salvage_exit
 
 NAME = "detect"
 HELP = "raise alarms on a log against a calibration"
@@ -77,12 +77,11 @@ def _detect(args: argparse.Namespace, cal, path: str) -> tuple[dict, str, object
     """One log's detection: its JSON document, its text and its load report."""
     import numpy as np
 
-    from fdtde import api
     from fdtde.io.series import SeriesWriter
 
     args.log = path
     # a map reads with its model; without --output only the core signals are needed
-    log = api.open_log(args.log, preset=cal.preset, extra=bool(args.output), **input_options(args))
+    log = read_options(args, cal.preset).chunks(args.log, extra=bool(args.output))
     # read, detected and written chunk by chunk: memory does not grow with the log
     if args.output:
         with SeriesWriter(args.output) as w:

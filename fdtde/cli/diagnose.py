@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from fdtde.cli.common import add_input_args, emit, format_table, input_options, model_fit_text, positive, salvage_exit
+from fdtde.cli.common import add_input_args, emit, format_table, read_options, model_fit_text, positive, salvage_exit
 
 NAME = "diagnose"
 HELP = "tell which fault a log's alarm is, and its size"
@@ -77,13 +77,12 @@ def run(args: argparse.Namespace) -> int:
 
 def _diagnose(args: argparse.Namespace, cal, path: str) -> tuple[dict, str, list]:
     """One log's diagnosis: its JSON document, its text and its load reports."""
-    from fdtde import api
 
     args.log = path
     # a map reads with its model; the bank needs the core signals only
-    log = api.open_log(args.log, preset=cal.preset, extra=False, **input_options(args))
+    log = read_options(args, cal.preset).chunks(args.log, extra=False)
     det = cal.evaluate(log, path=args.log, keep_series=False)
-    sep = api.load_log(args.separation, preset=cal.preset, **input_options(args)) if args.separation else None
+    sep = read_options(args, cal.preset).run(args.separation) if args.separation else None
     d = cal.diagnose(log, window_s=args.window, path=args.log, detection=det, separation=sep)
     lines = [
         f"{args.log}: {d.diagnosis.upper()}"

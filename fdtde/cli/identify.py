@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from fdtde.cli.common import add_input_args, emit, input_options, positive, salvage_exit
+from fdtde.cli.common import add_input_args, emit, read_options, positive, salvage_exit
 
 NAME = "identify"
 HELP = "identify g_a, g_b, h_a, h_b, h_c from a healthy log and write a preset"
@@ -84,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
     args.log = args.log[0]
     figure = args.figure or str(Path(args.output).with_suffix(".png"))
     output_format(figure, (".png",))
-    log = api.open_log(args.log, preset=args.preset, extra=False, **input_options(args))
+    log = read_options(args, args.preset).chunks(args.log, extra=False)
     from fdtde._util.errors import IdentificationError
 
     result = api.identify(log, preset=args.preset, window_s=args.window, pressure_lag_s=args.pressure_lag)
@@ -160,7 +160,7 @@ def _run_pump(args: argparse.Namespace) -> int:
     groups = args.groups.split(",") if args.groups else ["1"] * len(args.log)
     if len(groups) != len(args.log):
         raise UsageError(f"--groups names {len(groups)} load level(s) for {len(args.log)} log(s)")
-    result = api.identify(args.log, preset=base, groups=groups, window_s=args.window, **input_options(args))
+    result = api.identify(args.log, preset=base, groups=groups, window_s=args.window, read=read_options(args))
     from fdtde.identification.pump import PumpIdentification
 
     assert isinstance(result, PumpIdentification)  # the base preset is a pump's

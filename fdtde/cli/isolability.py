@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from fdtde.cli.common import add_input_args, emit, input_options, salvage_exit
+from fdtde.cli.common import add_input_args, emit, salvage_exit
 
 NAME = "isolability"
 HELP = "which pairs of faults y, P1, P2 and u can tell apart"
@@ -27,42 +27,25 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Analyse and print."""
-    import numpy as np
-
     from fdtde import api
-    from fdtde._util.errors import UsageError
-    from fdtde.diagnosis.isolability import on_log, structural
-    from fdtde.diagnosis.equations import equation_residuals
-    from fdtde.model.presets import load_preset
+    from fdtde.cli.common import read_options
 
-    preset = load_preset(args.preset)
-    doc = {"preset": preset.name, **structural(two_chambers=preset.bench is not None)}
+    found = api.isolability(
+        args.preset, log=args.log, calibration=args.calibration, read=read_options(args) if args.log else None
+    )
+    doc = found.to_dict()
     lines = [
-        f"fault signature matrix ({preset.name}: "
-        + ("two chamber pressures" if preset.bench is not None else "eq. (6), P1 + P2 = P_s")
+        f"fault signature matrix ({doc['preset']}: "
+        + ("two chamber pressures" if doc["two_chambers"] else "eq. (6), P1 + P2 = P_s")
         + ")"
     ]
     for f, eqs in doc["matrix"].items():
         lines.append(f"  {f:22s} " + (", ".join(eqs) or "— (not detectable)"))
     lines.append("pairs not structurally isolable (only by signature shape):")
     lines += [f"  {a} / {b}" for a, b, v in doc["pairs"] if v != "isolable"]
-    if args.log:
-        if not args.calibration:
-            raise UsageError("--log needs --calibration (the model to compute the residuals with)")
-        cal = api.load_calibration(args.calibration)
-        log = api.load_log(args.log, **input_options(args))
-        res = equation_residuals(log, cal.preset.plant, command_delay=cal.estimator.command_delay)
-        t = res.time
-        first = cal.evaluate(log).first_alarm_s
-        split = first if first is not None and first > t[0] + 3.0 else t[0] + 0.5 * (t[-1] - t[0])
-        base = slice(int(np.searchsorted(t, t[0] + 1.0)), int(np.searchsorted(t, split - 0.5)))
-        win = slice(int(np.searchsorted(t, split)), t.size)
-        doc["on_log"] = {
-            "log": str(args.log),
-            "from_s": float(split),
-            "pairs": on_log(res, cal.preset.plant, base, win),
-        }
+    if "on_log" in doc:
+        split = doc["on_log"]["from_s"]
         lines.append(f"on {args.log} (from {split:.2f} s): pairs alike (|cos| > 0.99), not isolable there:")
         lines += [f"  {a} / {b}: {c:.3f}" for a, b, c, v in doc["on_log"]["pairs"] if v != "isolable"] or ["  none"]
     emit(args, doc, "\n".join(lines))
-    return salvage_exit([log.report] if args.log else [])
+    return salvage_exit([found.report])

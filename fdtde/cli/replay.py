@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from fdtde.cli.common import add_input_args, emit, input_options, salvage_exit
+from fdtde.cli.common import add_input_args, emit, read_options, salvage_exit
 
 NAME = "replay"
 HELP = "replay a log through alternative controllers (shadow or twin)"
@@ -65,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
         except ValueError:
             raise UsageError(f"--window takes T0,T1 in seconds, got {args.window!r}") from None
         window = (t0, t1)
-    log = bounded_run(api.open_log(args.log, preset=args.preset, **input_options(args)), window, path=str(args.log))
+    log = bounded_run(read_options(args, args.preset).chunks(args.log), window, path=str(args.log))
     result = api.replay(log, names, mode=args.mode, preset=args.preset if args.map is None else None, gains=args.gains)
     doc = result.to_dict()
     if args.output:

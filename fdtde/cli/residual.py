@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from fdtde.cli.common import add_estimator_args, add_input_args, emit, estimator, input_options, salvage_exit
+from fdtde.cli.common import add_estimator_args, add_input_args, emit, estimator, read_options, salvage_exit
 
 NAME = "residual"
 HELP = "write psi and the TDE residual of a log (CSV, Parquet or MCAP)"
@@ -33,7 +33,7 @@ def run(args: argparse.Namespace) -> int:
 
     output_format(args.output)
     # read, computed and written chunk by chunk: memory does not grow with the log
-    log = api.open_log(args.log, preset=args.preset, **input_options(args))
+    log = read_options(args, args.preset).chunks(args.log)
     # a log read through a map carries the preset it was read with
     doc = api.write_residual(
         log, args.output, preset=args.preset if args.map is None else None, estimator=estimator(args)

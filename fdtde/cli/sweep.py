@@ -129,39 +129,24 @@ def _diagnosis_sweep(args: argparse.Namespace) -> int:
     """``fdtde sweep --faults``: the diagnosis study of :mod:`fdtde.sweeps.faults`."""
     import json
 
+    from fdtde import api
     from fdtde._util.atomic import write_text_atomic
     from fdtde._util.errors import UsageError
-    from fdtde.sweeps.faults import DiagnosisDesign, default_calibration, run_diagnosis_study
     from fdtde.cli.common import emit
-    from fdtde.model.faults import ALL
-    from fdtde.model.presets import load_preset
 
-    names = list(ALL) if args.faults.strip() == "all" else [n.strip() for n in args.faults.split(",") if n.strip()]
-    unknown = [n for n in names if n not in ALL]
-    if unknown or not names:
-        raise UsageError(f"unknown fault(s) {', '.join(unknown) or args.faults!r} (known: {', '.join(ALL)})")
     if args.output and not str(args.output).endswith(".json"):
         raise UsageError(f"{args.output}: a diagnosis sweep writes .json")
-    preset = load_preset(args.preset)
     # the leak sweep's default detectors are the paper's; diagnosis starts from the bench's best
     detector = (
         "cusum-normalized" if args.detectors == "threshold,cusum,leakage" else args.detectors.split(",")[0].strip()
     )
-    cal = default_calibration(preset, detector)
     say = None if args.quiet else (lambda m: print(f"diagnosing {m}", file=sys.stderr, flush=True))
-    study = run_diagnosis_study(
-        preset,
-        cal,
-        DiagnosisDesign(
-            faults=tuple(names), runs=args.seeds, healthy_runs=max(args.seeds, 20), unseen_runs=max(args.seeds, 10)
-        ),
-        progress=say,
-    )
-    doc = study.to_dict() | {"detector": detector, "mu": cal.mu, "preset": preset.name}
+    study = api.diagnosis_sweep(args.faults, preset=args.preset, detector=detector, runs=args.seeds, progress=say)
+    doc = study.to_dict()
     if args.output:
         write_text_atomic(args.output, json.dumps(doc, indent=1, default=float))
     faulty = [c for c in study.cells if not c["fault"].startswith("healthy")]
-    lines = [f"{len(faulty)} cells, {args.seeds} runs each, {detector} on {preset.name}"]
+    lines = [f"{len(faulty)} cells, {args.seeds} runs each, {detector} on {study.preset}"]
     for c in study.cells:
         if c["fault"].startswith("healthy"):
             lines.append(f"  {c['fault']}: {c['healthy_share']:.1%} of {c['runs']} diagnosed healthy")

@@ -8,6 +8,7 @@ the true (simulated) position; index 2 the RMS command [V]. Scenario 1 is
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 from collections.abc import Sequence
 
@@ -109,7 +110,7 @@ class Comparison:
         return pd.DataFrame(rows, columns=["controller", "seed", "rms_error_mm", "rms_effort_v"])
 
 
-def compare(
+def compare_preset(
     preset: Preset,
     scenario: int,
     controllers: Sequence[str],
@@ -186,3 +187,49 @@ def calibrated_mu(preset: Preset, *, seeds: Sequence[int] = (1001, 1002)) -> flo
     est = ResidualEstimator.from_preset_table(preset.estimator)
     b = simulate(preset, make_scenario("healthy"), seeds=list(seeds), estimator=est)
     return calibrate_residuals(b.residuals(preset, est), [], CalibrationSettings()).mu
+
+
+def compare(
+    scenario: int | str = 1,
+    controllers: Sequence[str] = ("pid", "bctde", "ftc"),
+    *,
+    n_seeds: int = 1,
+    preset: str | Preset = "paper",
+    gains: str | Path | None = None,
+    keep_traces: bool = False,
+) -> Comparison:
+    """The paper's performance indices (eq. 39) per controller on scenario 1 or 2 (Table 2; ``fdtde compare``).
+
+    Parameters
+    ----------
+    scenario : {1, 2}
+        1: disturbances, no fault; 2: plus the abrupt leak C_t0 = 2.5e-8 at 6 s.
+    controllers : sequence of str
+        Controller names.
+    n_seeds : int
+        Noise seeds (mean and spread are reported).
+    preset : str or Preset
+        The plant.
+    gains : path, optional
+        Controller gains TOML.
+    keep_traces : bool
+        Keep the simulated runs (for figures).
+
+    Returns
+    -------
+    Comparison
+    """
+    from fdtde.control import load_gains
+    from fdtde.model.presets import load_preset
+
+    scenario_name(scenario)
+    p = preset if isinstance(preset, Preset) else load_preset(preset)
+    return compare_preset(
+        p,
+        int(scenario),
+        list(controllers),
+        n_seeds=n_seeds,
+        gains=load_gains(gains) if gains else None,
+        gains_source=str(gains or "defaults"),
+        keep_traces=keep_traces,
+    )

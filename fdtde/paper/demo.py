@@ -11,7 +11,7 @@ from collections.abc import Callable
 
 from fdtde._util.version import __version__
 from fdtde._util.atomic import write_text_atomic
-from fdtde.calibration.fitting import calibrate_runs
+from fdtde.calibration.from_logs import calibrate_runs
 from fdtde.io.reader import load_log  # the demo reads its own logs back
 from fdtde.io.mcap.writer import write_run
 from fdtde.model.presets import load_preset

@@ -17,7 +17,7 @@ from collections.abc import Callable
 import numpy as np
 
 from fdtde._util.version import __version__
-from fdtde.paper.compare import PAPER_MU, PAPER_TABLE2, calibrated_mu, compare
+from fdtde.paper.compare import PAPER_MU, PAPER_TABLE2, calibrated_mu, compare_preset
 from fdtde.paper.compare_figures import write_comparison_figures
 from fdtde.control import PAPER_CONTROLLERS
 from fdtde.estimation.lumped_tde import ResidualEstimator
@@ -36,7 +36,7 @@ def _sensors(p: Preset, **changes: Any) -> Preset:
 
 
 def _index1(p: Preset, scenario: int, ctrl: str, n_seeds: int, **kw: Any) -> float:
-    c = compare(p, scenario, [ctrl], n_seeds=n_seeds, keep_traces=False, **kw)
+    c = compare_preset(p, scenario, [ctrl], n_seeds=n_seeds, keep_traces=False, **kw)
     return float(np.mean(c.indices[ctrl][0]))
 
 
@@ -78,7 +78,7 @@ def run_reproduction(
     say(f"Table 2 and ablations: {len(names)} controllers x 2 scenarios x {n_seeds} seeds")
     cmps = {}
     for s in (1, 2):
-        cmps[s] = compare(paper, s, names, n_seeds=n_seeds)
+        cmps[s] = compare_preset(paper, s, names, n_seeds=n_seeds)
         figures[s] = write_comparison_figures(cmps[s], out, mu=mu, paper_mu=PAPER_MU)
         results[f"scenario{s}"] = cmps[s].to_dict()
     ftc2 = cmps[2].traces["ftc"]
@@ -205,7 +205,7 @@ def _explanations(paper: Preset, n: int) -> dict[str, Any]:
     lit = load_preset("paper-literal")
     e["paper_literal"] = {}
     for c in PAPER_CONTROLLERS:
-        cm = compare(lit, 1, [c], n_seeds=2, keep_traces=True)
+        cm = compare_preset(lit, 1, [c], n_seeds=2, keep_traces=True)
         sat = float(np.mean(np.abs(cm.traces[c].signal("u")) >= lit.plant.u_max - 1e-9))
         e["paper_literal"][c] = [float(np.mean(cm.indices[c][0])), float(np.mean(cm.indices[c][1])), sat]
     return e

@@ -19,7 +19,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -95,10 +95,15 @@ class DiagnosisStudy:
     design: dict[str, Any]
     confusion: dict[str, dict[str, int]] = field(default_factory=dict)
     cells: list[dict[str, Any]] = field(default_factory=list)
+    #: what :func:`diagnosis_sweep` ran on: the detector, its μ and the preset (None in a study)
+    detector: str | None = None
+    mu: float | None = None
+    preset: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready."""
-        return {"design": self.design, "confusion": self.confusion, "cells": self.cells}
+        """JSON-ready (``detector``, ``mu``, ``preset`` where known)."""
+        doc = {"design": self.design, "confusion": self.confusion, "cells": self.cells}
+        return doc | {k: v for k, v in (("detector", self.detector), ("mu", self.mu), ("preset", self.preset)) if v}
 
 
 def _confusable(two_chambers: bool) -> set[frozenset]:
@@ -268,3 +273,58 @@ def default_calibration(
         runs, model.plant, settle_s=cal.settle_s, command_delay=cal.estimator.command_delay, settings=cal.diagnosis
     )
     return cal
+
+
+def diagnosis_sweep(
+    faults: str | Sequence[str] = "all",
+    *,
+    preset: str | Preset = "paper",
+    detector: str = "cusum-normalized",
+    runs: int = 1,
+    progress: Callable[[str], None] | None = None,
+) -> DiagnosisStudy:
+    """Diagnosis measured over simulated faults (``fdtde sweep --faults``): the module's study, at a user's size.
+
+    A detector is calibrated on the preset's healthy days (:func:`default_calibration`), each fault is
+    injected at its three :data:`SIZES` into ``runs`` runs, healthy runs are diagnosed too (at least
+    20, and 10 per profile the calibration never saw), and every answer is counted.
+
+    Parameters
+    ----------
+    faults : "all" or sequence of str
+        Faults of :data:`fdtde.model.faults.ALL` (or a comma-separated string of them).
+    preset : str or Preset
+        The simulated plant.
+    detector : str
+        The detector the diagnosis starts from.
+    runs : int
+        Runs per (fault, size) cell.
+    progress : callable, optional
+        Called with a short message per cell.
+
+    Returns
+    -------
+    DiagnosisStudy
+        ``confusion``, ``cells`` (share detected, correct, indistinguishable, unknown, delays, size
+        error), ``to_dict()`` (with the detector, its μ and the preset).
+
+    Raises
+    ------
+    UsageError
+        An unknown fault, or none.
+    """
+    from fdtde._util.errors import UsageError
+    from fdtde.model.presets import load_preset
+
+    if isinstance(faults, str):
+        names = list(ALL) if faults.strip() == "all" else [n.strip() for n in faults.split(",") if n.strip()]
+    else:
+        names = [str(n) for n in faults]
+    unknown = [n for n in names if n not in ALL]
+    if unknown or not names:
+        raise UsageError(f"unknown fault(s) {', '.join(unknown) or repr(faults)} (known: {', '.join(ALL)})")
+    plant = preset if isinstance(preset, Preset) else load_preset(preset)
+    cal = default_calibration(plant, detector)
+    design = DiagnosisDesign(faults=tuple(names), runs=runs, healthy_runs=max(runs, 20), unseen_runs=max(runs, 10))
+    study = run_diagnosis_study(plant, cal, design, progress=progress)
+    return dataclasses.replace(study, detector=detector, mu=cal.mu, preset=plant.name)

@@ -208,7 +208,7 @@ def false_alarm_study(runs: list[RigRun], preset: Preset, detectors: tuple[str, 
         One row per detector × held-out run: ``alarms``, ``alarms_outside`` (raised outside the
         calibration's envelope), ``outside_fraction``, ``model_fit_r2``, ``mu``.
     """
-    from fdtde.calibration.fitting import calibrate_runs
+    from fdtde.calibration.from_logs import calibrate_runs
 
     # the study holds its own folds out: a calibration's inner check (one more calibration per log) is
     # not needed here, and made this study 16x slower
@@ -269,7 +269,7 @@ def bias_study(
         the onset), ``diagnosis``, ``named`` and the size error of the ``pressure-sensor-bias``
         candidate when it is named.
     """
-    from fdtde.calibration.fitting import calibrate_runs
+    from fdtde.calibration.from_logs import calibrate_runs
 
     cals = {}
     for label, train, _ in folds(runs, "level"):
@@ -329,7 +329,7 @@ def residual_stats(runs: list[RigRun], preset: Preset) -> list[dict]:
     list of dict
         ``rms``, ``q999`` of ``|δ̂|`` [m/s³] and ``rms_z``, ``q999_z`` of the normalized statistic.
     """
-    from fdtde.calibration.fitting import calibrate_runs
+    from fdtde.calibration.from_logs import calibrate_runs
     from fdtde.estimation.residual import SETTLE_S, compute_residual
 
     cal = calibrate_runs([r.run for r in runs], detector="threshold-normalized", preset=preset, validate=False)
@@ -535,7 +535,7 @@ def simulated_leak_study(
         ``ct0``, ``p_l``, ``rows`` and the summary ``detected``/``cases``/``median_delay_s``, and
         the calibration's false alarms on healthy twins of other seeds.
     """
-    from fdtde.calibration.fitting import calibrate_runs
+    from fdtde.calibration.from_logs import calibrate_runs
     from fdtde.model.faults import FaultSpec
 
     p_l = float(
@@ -610,12 +610,12 @@ def controller_study(
         Per run and controller: ``rms_error_mm``, ``rms_effort`` [rpm], ``saturated`` (share of
         samples at the speed limit), ``diverged``; and the log's own ``logged_rms_error_mm``.
     """
-    from fdtde.replays import replay
+    from fdtde.replays import replay_run
 
     rows = []
     u_max = preset.plant.u_max
     for r in runs:
-        out = replay(r.run, list(controllers), mode="twin", preset=preset)
+        out = replay_run(r.run, list(controllers), "twin", preset=preset)
         for name, c in out.controllers.items():
             u = np.asarray(out.traces[name]["u"], float)
             rows.append(
