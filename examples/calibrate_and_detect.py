@@ -3,7 +3,7 @@
 Run: python examples/calibrate_and_detect.py [OUTPUT_DIR]
 
 Uses the sample logs shipped with fdtde (two healthy runs, one abrupt leak of C_t0 = 5e-8
-at 6 s). With your own bench logs, pass paths and, for logs of other tools, ``map=``.
+at 6 s). With your own bench logs, pass paths and, for logs of other tools, ``read=fdtde.ReadOptions(map=...)``.
 """
 
 import sys

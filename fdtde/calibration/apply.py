@@ -132,8 +132,9 @@ def isolability(
     Returns
     -------
     Isolability
-        ``to_dict()``: ``preset``, ``two_chambers``, ``matrix`` (fault → residuals), ``pairs`` (``[a, b, verdict]``) and,
-        with a log, ``on_log`` (``log``, ``from_s``, ``pairs`` (``[a, b, |cos|, verdict]``)).
+        ``to_dict()``: ``preset``, ``two_chambers``, ``matrix`` (fault → residuals), ``pairs``
+        (``[a, b, verdict]``) and, with a log, ``on_log`` (``log``, ``from_s``, ``pairs``:
+        ``[a, b, |cos|, verdict]``).
 
     Raises
     ------

@@ -51,15 +51,15 @@ def run(args: argparse.Namespace) -> int:
     """Build and write the excitation."""
     from pathlib import Path
 
-    from fdtde.experiments.excite import excitation, write_excitation
+    from fdtde import api
+    from fdtde.experiments.excite import write_excitation
     from fdtde.io.series import output_format
-    from fdtde.model.presets import load_preset
 
     output_format(args.output, (".csv",))
     if args.separate:
         return _separate(args)
-    exc = excitation(
-        load_preset(args.preset),
+    exc = api.excitation(
+        args.preset,
         kind=args.kind,
         duration_s=args.duration,
         travel=args.travel,
@@ -87,9 +87,8 @@ def _separate(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from fdtde._util.errors import SeparationError, UsageError
+    from fdtde import api
     from fdtde.experiments.excite import write_excitation
-    from fdtde.experiments.separation import design_separation
-    from fdtde.model.presets import load_preset
 
     pair = tuple(s.strip() for s in args.separate.split(","))
     if len(pair) != 2:
@@ -103,8 +102,8 @@ def _separate(args: argparse.Namespace) -> int:
         if len(sizes) != 2:
             raise UsageError("--sizes takes two numbers, comma-separated")
     say = None if args.json else (lambda m: print(f"[excite] {m}", file=sys.stderr, flush=True))
-    d = design_separation(
-        load_preset(args.preset),
+    d = api.design_separation(
+        args.preset,
         (pair[0], pair[1]),
         sizes=None if sizes is None else (sizes[0], sizes[1]),
         travel=args.travel,

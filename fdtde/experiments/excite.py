@@ -75,7 +75,7 @@ class Excitation:
 
 
 def excitation(
-    preset: Preset,
+    preset: str | Preset,
     *,
     kind: str = "multisine",
     duration_s: float = 60.0,
@@ -90,8 +90,8 @@ def excitation(
 
     Parameters
     ----------
-    preset : Preset
-        The bench's preset (``g_a``, ``g_b`` turn the pressure limit into an acceleration limit).
+    preset : str or Preset
+        The bench's preset or its name (``g_a``, ``g_b`` turn the pressure limit into an acceleration limit).
     kind : {"multisine", "chirp"}
         The signal.
     duration_s : float
@@ -119,6 +119,10 @@ def excitation(
     """
     if kind not in KINDS:
         raise UsageError(f"unknown excitation {kind!r} (known: {', '.join(KINDS)})")
+    if not isinstance(preset, Preset):
+        from fdtde.model.presets import load_preset
+
+        preset = load_preset(preset)
     p = preset.plant
     pressure = 0.6 * p.P_s if pressure is None else float(pressure)
     if not (0 < f_min < f_max and duration_s > 10.0 and travel > 0 and speed > 0 and pressure > 0):

@@ -237,7 +237,7 @@ def check(
 
 
 def design_separation(
-    preset: Preset,
+    preset: str | Preset,
     pair: tuple[str, str],
     *,
     sizes: tuple[float, float] | None = None,
@@ -252,8 +252,8 @@ def design_separation(
 
     Parameters
     ----------
-    preset : Preset
-        The bank's model (the calibration's preset).
+    preset : str or Preset
+        The bank's model (the calibration's preset), or its name.
     pair : tuple of str
         Two faults of :data:`fdtde.model.faults.ALL`.
     sizes : tuple of float, optional
@@ -282,6 +282,10 @@ def design_separation(
     if a not in ALL or b not in ALL or a == b:
         raise UsageError(f"--separate needs two different faults of: {', '.join(ALL)}")
     sizes = sizes if sizes is not None else (DEFAULT_SIZES[a], DEFAULT_SIZES[b])
+    if not isinstance(preset, Preset):
+        from fdtde.model.presets import load_preset
+
+        preset = load_preset(preset)
     pressure = 0.6 * preset.plant.P_s if pressure is None else float(pressure)
     if not (travel > 0 and speed > 0 and pressure > 0):
         raise UsageError("--separate needs positive travel, speed and pressure limits")
