@@ -15,7 +15,8 @@ from pathlib import Path
 
 from fdtde.io.mcap.writer import write_run
 from fdtde.model.presets import load_preset
-from fdtde.ops.nightly import load_config, run_nightly
+from fdtde.ops.config import load_config
+from fdtde.ops.nightly import run_nightly
 from fdtde.sim.scenarios import make_scenario
 from fdtde.sim.simulate import simulate
 

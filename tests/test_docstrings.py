@@ -98,7 +98,8 @@ OBJECTS = list(_public_objects())
 def test_the_check_sees_the_public_api():
     names = {q for q, _, _ in OBJECTS}
     for must in (
-        "fdtde.api.calibrate",
+        "fdtde.calibration.from_logs.calibrate",
+        "fdtde.io.source.ReadOptions",
         "fdtde.calibration.result.Calibration.evaluate",
         "fdtde.detect.detection.Detection",
         "fdtde.estimation.soed.Soed",

@@ -23,9 +23,9 @@ def test_create_record_and_reopen(tmp_path):
     h.close()
     h = History(tmp_path / "h.sqlite")
     rows = h.rows()
-    assert [r["sha256"] for r in rows] == ["a", "b"]
-    assert rows[0]["ct_hat"] == 2.4e-8 and rows[1]["reason"] == "truncated"
-    assert [r["sha256"] for r in h.rows("status = ?", ["ok"])] == ["a"]
+    assert [r.sha256 for r in rows] == ["a", "b"]
+    assert rows[0].ct_hat == 2.4e-8 and rows[1].reason == "truncated"
+    assert [r.sha256 for r in h.rows("status = ?", ["ok"])] == ["a"]
 
 
 def test_a_log_is_recorded_once_and_a_failed_insert_leaves_nothing(tmp_path):
@@ -37,7 +37,7 @@ def test_a_log_is_recorded_once_and_a_failed_insert_leaves_nothing(tmp_path):
         h.record(_row("x", status="maybe"))
     with pytest.raises(ValueError):
         h.record(_row("y", colour="red"))
-    assert [r["sha256"] for r in h.rows()] == ["a"]
+    assert [r.sha256 for r in h.rows()] == ["a"]
 
 
 def test_migrates_an_older_database_and_refuses_a_newer_one(tmp_path):
@@ -71,8 +71,8 @@ def test_a_version_1_history_is_upgraded_in_place(tmp_path):
     h = History(tmp_path / "old.sqlite")
     assert h.version == SCHEMA_VERSION == 5
     row = h.rows()[0]
-    assert row["alarms"] == 1 and row["alarms_outside"] is None and row["diagnosis"] is None and row["bench"] is None
-    assert row["model_fit_r2"] is None and row["model_fit_worse"] is None
+    assert row.alarms == 1 and row.alarms_outside is None and row.diagnosis is None and row.bench is None
+    assert row.model_fit_r2 is None and row.model_fit_worse is None
     h.record(
         _row(
             "b",
@@ -85,4 +85,4 @@ def test_a_version_1_history_is_upgraded_in_place(tmp_path):
         )
     )
     got = h.rows("sha256 = ?", ["b"])[0]
-    assert got["alarms_outside"] == 1 and got["diagnosis"] == "external-leakage" and got["diagnosis_size"] == 3e-8
+    assert got.alarms_outside == 1 and got.diagnosis == "external-leakage" and got.diagnosis_size == 3e-8

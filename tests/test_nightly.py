@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import fcntl
+import re
 import shutil
 import sqlite3
 import subprocess
@@ -10,6 +11,8 @@ import sys
 from pathlib import Path
 
 import pytest
+
+from fdtde._util.errors import InputError
 
 
 CAL = Path(__file__).resolve().parents[1] / "pipelines" / "calibration.json"
@@ -149,10 +152,43 @@ def test_bad_configuration(tmp_path):
     assert proc.returncode == 3 and "unknown key(s) colour" in proc.stderr
 
 
+@pytest.mark.parametrize(
+    "text, said",
+    [
+        ('inbox = 3\nreports = "r"\nhistory = "h"\ncalibration = "c"\n', "inbox must be a string, got int"),
+        (
+            'inbox = "i"\nreports = "r"\nhistory = "h"\ncalibration = "c"\nmaintenance_limit_ct = "2e-8"\n',
+            "maintenance_limit_ct must be a number, got str",
+        ),
+        (
+            'reports = "r"\nhistory = "h"\n[benches.west]\ninbox = "i"\ncalibration = "c"\ncolour = 1\n',
+            "bench 'west': unknown key(s) colour",
+        ),
+        (
+            'reports = "r"\nhistory = "h"\n[benches.west]\ninbox = "i"\ncalibration = ["c"]\n',
+            "bench 'west': calibration must be a string, got list",
+        ),
+        ('inbox = "i"\nreports = "r"\ncalibration = "c"\n', "missing key(s) history"),
+    ],
+)
+def test_a_configuration_is_typed_and_refused_by_name(tmp_path, text, said):
+    """The keys a file may hold are the configuration classes' fields; each value's type is checked."""
+    from fdtde.ops.config import BENCH_KEYS, NightlyConfig, load_config
+
+    assert BENCH_KEYS == {"inbox", "calibration", "preset", "map", "maintenance_limit_ct"}
+    assert BENCH_KEYS < {f.name for f in __import__("dataclasses").fields(NightlyConfig)}
+    cfg = tmp_path / "n.toml"
+    cfg.write_text(text)
+    with pytest.raises(InputError, match=re.escape(said)) as exc:
+        load_config(cfg)
+    assert "n.toml" in str(exc.value)
+
+
 def test_a_fleet_of_benches_shares_one_history(tmp_path, log_dir):
     """Two benches, each its inbox; one history; pages per bench and a fleet overview ranking them."""
     from fdtde.ops.history import History
-    from fdtde.ops.nightly import fleet_status, load_config
+    from fdtde.ops.config import load_config
+    from fdtde.ops.fleet import fleet_status
 
     for bench, logs in (("east", ("h1", "h3")), ("west", ("h2", "leak5", "leak25"))):
         (tmp_path / bench).mkdir()
@@ -217,11 +253,12 @@ def test_a_long_log_is_diagnosed_on_the_window_before_its_alarm(tmp_path, monkey
     from fdtde import api
     from fdtde.calibration.result import load_calibration
     from fdtde.io.mcap.writer import write_run
-    from fdtde.ops import nightly
+    from fdtde.ops import per_log
+    from fdtde.ops.config import NightlyConfig
 
     log = tmp_path / "late-leak.mcap"
     write_run(api.simulate(scenario="leak-abrupt", ct0=5e-8, onset_s=75.0, duration_s=90.0, seed=4), log)
-    cfg = nightly.NightlyConfig(
+    cfg = NightlyConfig(
         inbox=tmp_path,
         reports=tmp_path,
         history=tmp_path / "h.sqlite",
@@ -232,14 +269,14 @@ def test_a_long_log_is_diagnosed_on_the_window_before_its_alarm(tmp_path, monkey
         log_file=tmp_path / "n.log",
     )
     cal = load_calibration(CAL)
-    whole, det, _ = nightly.process_log(log, cfg, cal, "2026-12-14")
+    whole, det, _ = per_log.process_log(log, cfg, cal, "2026-12-14")
     assert det.alarm and det.first_alarm_s > 75.0 and whole["diagnosis"] not in (None, "healthy")
     import dataclasses
 
     from fdtde.diagnosis.settings import DiagnosisSettings
 
     short = dataclasses.replace(cal, diagnosis=DiagnosisSettings(whole_samples=100))  # honoured from the calibration
-    cut, det2, preview = nightly.process_log(log, cfg, short, "2026-12-14")
+    cut, det2, preview = per_log.process_log(log, cfg, short, "2026-12-14")
     assert det2.to_dict() == det.to_dict()
     assert cut == whole  # the diagnosis too
     assert preview.arrays()["statistic"].max() == pytest.approx(det.peak_statistic)

@@ -59,11 +59,15 @@ def test_too_few_points_say_so():
 def test_one_nights_logs_are_plotted_on_their_own_time_not_as_days():
     """Five logs processed within 4 s are seconds apart, not 0.0-0.4 'days'; logs without a start time
     are plotted in their order, and said so."""
-    from fdtde.ops.nightly import _one_night_axis
+    from fdtde.ops.history import HistoryRow
+    from fdtde.ops.pages import one_night_axis
 
-    x, label = _one_night_axis([{"t_start_s": 1.7e9 + k} for k in range(5)])
+    def rows(starts):
+        return [HistoryRow(f"s{k}", "p", "2026-12-14", "t", "ok", t_start_s=t) for k, t in enumerate(starts)]
+
+    x, label = one_night_axis(rows([1.7e9 + k for k in range(5)]))
     assert label.startswith("seconds since") and list(x) == [0.0, 1.0, 2.0, 3.0, 4.0]
-    x, label = _one_night_axis([{"t_start_s": 1.7e9 + 600.0 * k} for k in range(5)])
+    x, label = one_night_axis(rows([1.7e9 + 600.0 * k for k in range(5)]))
     assert label.startswith("minutes since") and x[-1] == 40.0
-    x, label = _one_night_axis([{"t_start_s": None} for _ in range(3)])
+    x, label = one_night_axis(rows([None] * 3))
     assert "order processed" in label and list(x) == [0.0, 1.0, 2.0]

@@ -157,9 +157,26 @@ def calibrate_records(
     min_model_fit: float | None,
     diagnosis: DiagnosisSettings | None,
 ) -> Calibration:
-    """:func:`~fdtde.calibration.from_logs.calibrate_runs` on its opened records.
+    """The calibration of opened healthy logs (:func:`~fdtde.calibration.from_logs.calibrate_runs`' fit).
 
-    ``hashes``: each input's SHA-256, being computed on a thread.
+    Parameters
+    ----------
+    records : list of HealthyLog
+        The healthy logs, each with its model and estimator.
+    hashes : list of Future or None
+        Each input's SHA-256, being computed on a thread (None for a log without a file).
+    settings : CalibrationSettings or None
+        Method and its settings (default max-margin).
+    detector : str, Detector or None
+        As :func:`fdtde.calibrate` (None: the default detector for these logs).
+    validate, group_by, held_out_alarms, min_model_fit
+        As :func:`fdtde.calibrate`.
+    diagnosis : DiagnosisSettings or None
+        The bank's settings (default the defaults).
+
+    Returns
+    -------
+    Calibration
     """
     from fdtde.detect.factory import make_detector
 

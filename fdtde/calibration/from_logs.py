@@ -199,6 +199,19 @@ def healthy_logs(
 ) -> list["HealthyLog"]:
     """Each input opened once as a healthy log with its model and estimator, or refused with its name.
 
+    Parameters
+    ----------
+    runs : sequence of Run, LogChunks, str or Path
+        The inputs.
+    preset, estimator
+        As :func:`calibrate`.
+    read : ReadOptions
+        How a path is read.
+
+    Returns
+    -------
+    list of HealthyLog
+
     Raises
     ------
     CalibrationError

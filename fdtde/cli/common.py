@@ -110,7 +110,19 @@ def add_input_args(p: argparse.ArgumentParser) -> None:
 
 
 def read_options(args: argparse.Namespace, preset: Any = None) -> Any:
-    """The :class:`~fdtde.io.source.ReadOptions` the input arguments name, read with ``preset``."""
+    """The :class:`~fdtde.io.source.ReadOptions` the input arguments name.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        With ``map``, ``repair``, ``salvage`` (:func:`add_input_args`).
+    preset : str or Preset, optional
+        The preset a foreign log is read with.
+
+    Returns
+    -------
+    ReadOptions
+    """
     from fdtde.io.source import ReadOptions
 
     return ReadOptions(map=args.map, preset=preset, repair=args.repair, salvage=args.salvage)

@@ -20,7 +20,19 @@ if TYPE_CHECKING:
 
 
 def base_preset(preset: str | Preset | None, map: Any) -> Preset | None:
-    """The base preset an identification starts from: the one given, else the map's, else none (the log's)."""
+    """The base preset an identification starts from: the one given, else the map's, else none (the log's).
+
+    Parameters
+    ----------
+    preset : str, Preset or None
+        The caller's.
+    map : str, Path, SignalMap or None
+        The signal map the logs are read through.
+
+    Returns
+    -------
+    Preset or None
+    """
     if isinstance(preset, Preset):
         return preset
     if preset is not None:
@@ -119,6 +131,21 @@ def identify_valve(
     stretch of that many samples whose command varies most, read in one pass in bounded memory
     (``result.settings["stretch"]`` says which). A log whose metadata says it is faulty is refused
     before it is read.
+
+    Parameters
+    ----------
+    run : Run, LogChunks, str or Path
+        The log.
+    preset : str, Preset or None
+        The base preset (default the log's own, else ``paper``).
+    window_s, pressure_lag_s
+        As :func:`identify`.
+    read : ReadOptions
+        How a path is read.
+
+    Returns
+    -------
+    Identification
     """
     from fdtde.estimation.residual import SETTLE_S, model_of
     from fdtde.identification.identify import identify as identify_log

@@ -108,14 +108,49 @@ class ReadOptions:
         return as_log(source, map=self.map, preset=self.preset, repair=self.repair, salvage=self.salvage, extra=extra)
 
     def chunks(self, source: Any, *, extra: bool = True) -> LogChunks:
-        """The log as chunks: an open log as it is, a Run cut into chunks, a path opened."""
+        """The log as chunks: an open log as it is, a Run cut into chunks, a path opened.
+
+        Parameters
+        ----------
+        source : Run, LogChunks, str, Path or URL
+            The log.
+        extra : bool
+            As :meth:`log`.
+
+        Returns
+        -------
+        LogChunks
+        """
         log = self.log(source, extra=extra)
         return LogChunks.of_run(log, source_path(source) or "") if isinstance(log, Run) else log
 
-    def run(self, source: Any, *, extra: bool = True) -> Run:
-        """The log in memory: a Run as it is, an open log or a path read whole."""
-        log = self.log(source, extra=extra)
-        return log if isinstance(log, Run) else log.read()
+    def run(self, source: Any) -> Run:
+        """The log in memory: a Run as it is, an open log read, a path read whole (:func:`fdtde.io.reader.load_log`).
+
+        Parameters
+        ----------
+        source : Run, LogChunks, str, Path or URL
+            The log.
+
+        Returns
+        -------
+        Run
+
+        Raises
+        ------
+        InputError
+            As :func:`fdtde.io.reader.load_log` (a log too large to hold whole is refused).
+        """
+        if isinstance(source, Run):
+            return source
+        if isinstance(source, LogChunks):
+            return source.read()
+        from fdtde._util.location import Remote
+        from fdtde.io.reader import load_log
+
+        if not isinstance(source, (str, Path, Remote)):
+            self.log(source)  # refused, naming what it is
+        return load_log(source, map=self.map, preset=self.preset, repair=self.repair, salvage=self.salvage)
 
 
 def source_path(source: Any) -> str | None:

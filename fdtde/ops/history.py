@@ -7,10 +7,12 @@ Each log is recorded in one transaction: a crash leaves either the whole row or 
 
 from __future__ import annotations
 
+import dataclasses
 import sqlite3
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 
 from fdtde._util.errors import InputError
 
@@ -52,34 +54,53 @@ MIGRATIONS: list[list[str]] = [
     ],
 ]
 SCHEMA_VERSION = len(MIGRATIONS)
-COLUMNS = (
-    "sha256",
-    "path",
-    "night",
-    "processed_at",
-    "status",
-    "reason",
-    "t_start_s",
-    "t_end_s",
-    "calibration_sha256",
-    "detector",
-    "mu",
-    "alarms",
-    "first_alarm_s",
-    "ct_hat",
-    "ct_hat_std",
-    "rms_error_mm",
-    "rms_effort_v",
-    "healthy_level",
-    "alarms_outside",
-    "outside_fraction",
-    "diagnosis",
-    "diagnosis_size",
-    "diagnosis_unit",
-    "bench",
-    "model_fit_r2",
-    "model_fit_worse",
-)
+
+
+@dataclass(frozen=True)
+class HistoryRow:
+    """One log's row: what the nightly recorded of it (the ``logs`` table's columns, SI units).
+
+    A rejected log has ``status == "rejected"`` and its ``reason``; a processed one its numbers.
+    """
+
+    sha256: str
+    path: str
+    night: str
+    processed_at: str
+    status: str
+    reason: str | None = None
+    t_start_s: float | None = None
+    t_end_s: float | None = None
+    calibration_sha256: str | None = None
+    detector: str | None = None
+    mu: float | None = None
+    alarms: int | None = None
+    first_alarm_s: float | None = None
+    #: the leak-size estimate Ĉ_t [m³/(s·Pa½)] and its σ
+    ct_hat: float | None = None
+    ct_hat_std: float | None = None
+    rms_error_mm: float | None = None
+    rms_effort_v: float | None = None
+    #: the detector statistic's healthy level, in units of μ (a drift towards 1 means recalibrate)
+    healthy_level: float | None = None
+    #: alarms raised outside the calibration's operating envelope, and the share of the log outside it
+    alarms_outside: int | None = None
+    outside_fraction: float | None = None
+    diagnosis: str | None = None
+    diagnosis_size: float | None = None
+    diagnosis_unit: str | None = None
+    #: the bench of a fleet ('' or None for a single bench)
+    bench: str | None = None
+    model_fit_r2: float | None = None
+    model_fit_worse: bool | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The row as a dict of its columns."""
+        return dataclasses.asdict(self)
+
+
+#: the table's columns, in order: :class:`HistoryRow`'s fields
+COLUMNS = tuple(f.name for f in dataclasses.fields(HistoryRow))
 
 
 class History:
@@ -116,24 +137,27 @@ class History:
         """Whether a log with this content was already recorded."""
         return self.db.execute("SELECT 1 FROM logs WHERE sha256 = ?", (sha256,)).fetchone() is not None
 
-    def record(self, row: dict[str, Any]) -> None:
-        """Insert one log's row in its own transaction (unknown keys are refused)."""
-        unknown = set(row) - set(COLUMNS)
-        if unknown:
-            raise ValueError(f"unknown history columns {sorted(unknown)}")
-        cols = [c for c in COLUMNS if c in row]
+    def record(self, row: HistoryRow | Mapping[str, Any]) -> None:
+        """Insert one log's row in its own transaction (a dict's unknown keys are refused)."""
+        if not isinstance(row, HistoryRow):
+            unknown = set(row) - set(COLUMNS)
+            if unknown:
+                raise ValueError(f"unknown history columns {sorted(unknown)}")
+            row = HistoryRow(**row)
+        values = row.to_dict()
+        cols = [c for c in COLUMNS if values[c] is not None]
         self.db.execute("BEGIN IMMEDIATE")
         try:
             self.db.execute(
-                f"INSERT INTO logs ({', '.join(cols)}) VALUES ({', '.join('?' * len(cols))})", [row[c] for c in cols]
+                f"INSERT INTO logs ({', '.join(cols)}) VALUES ({', '.join('?' * len(cols))})", [values[c] for c in cols]
             )
             self.db.execute("COMMIT")
         except BaseException:
             self.db.execute("ROLLBACK")
             raise
 
-    def rows(self, where: str = "", params: Iterable[Any] = ()) -> list[dict[str, Any]]:
-        """Rows as dictionaries, oldest first.
+    def rows(self, where: str = "", params: Iterable[Any] = ()) -> list[HistoryRow]:
+        """Rows, oldest first.
 
         Parameters
         ----------
@@ -144,13 +168,13 @@ class History:
 
         Returns
         -------
-        list of dict
+        list of HistoryRow
         """
         cur = self.db.execute(
             f"SELECT {', '.join(COLUMNS)} FROM logs {('WHERE ' + where) if where else ''} ORDER BY night, id",
             tuple(params),
         )
-        return [dict(zip(COLUMNS, r)) for r in cur.fetchall()]
+        return [HistoryRow(*r) for r in cur.fetchall()]
 
     def close(self) -> None:
         """Close the connection."""
