@@ -19,7 +19,7 @@ from fdtde import api
 from fdtde._util import normal_sums
 from fdtde.detect import records as records_mod
 from fdtde.calibration.fitting import calibrate_bank
-from fdtde.diagnosis.bank import bank_healthy_max
+from fdtde.diagnosis.bank_healthy import bank_healthy_max
 from fdtde.io.chunks import LogChunks
 from fdtde.io.reader import open_log
 from fdtde.io.mcap.writer import write_run

@@ -18,7 +18,9 @@ import fdtde
 from fdtde.diagnosis.bank_scan import scan
 from fdtde.calibration.result import CalibrationSettings
 from fdtde.calibration.fitting import calibrate_residuals, calibrate_bank
-from fdtde.diagnosis.bank import PHYSICAL, covered, decide, fit_bank, healthy_segment, whiten
+from fdtde.diagnosis.bank import decide, fit_bank
+from fdtde.diagnosis.bank_healthy import covered, healthy_segment
+from fdtde.diagnosis.whitening import PHYSICAL, whiten
 from fdtde.diagnosis.equations import equation_residuals
 from fdtde.diagnosis.signatures import signatures
 from fdtde.detect.factory import make_detector

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from fdtde._util.errors import InputError
-from fdtde.io.mcap.format import Fallback, inflate, inflate_all
+from fdtde.io.mcap.format import Fallback
+from fdtde.io.mcap.inflate import inflate, inflate_all
 
 
 def _chunk(records: bytes, compression: str, *, size: int | None = None, crc: int | None = None) -> bytes:

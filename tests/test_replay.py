@@ -79,7 +79,7 @@ def test_cli_json(log_dir, tmp_path):
 
 def test_a_long_log_is_replayed_by_windows_in_bounded_memory(log_dir, monkeypatch, tmp_path):
     """Over MAX_SAMPLES a replay is refused, naming --window; a window is read alone and replayed from t = 0."""
-    import fdtde.replays as rp
+    import fdtde.replays.core as rp
     from fdtde import api
     from fdtde._util.errors import UsageError
 

@@ -119,7 +119,7 @@ def test_no_counted_equation_scores_minus_infinity():
 
 def test_the_scan_of_a_simulated_log_is_the_numpy_scan_bit_for_bit():
     """A bench log's own whitened signatures (both the lazy mapping and whitened arrays)."""
-    from fdtde.diagnosis.bank import covered, healthy_segment
+    from fdtde.diagnosis.bank_healthy import covered, healthy_segment
     from fdtde.diagnosis.equations import equation_residuals
     from fdtde.diagnosis.signatures import Signatures
     from fdtde.diagnosis.whitening import whiten

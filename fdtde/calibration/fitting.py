@@ -22,15 +22,16 @@ from fdtde.detect.base import Detector
 from fdtde.calibration.result import Calibration
 from fdtde.calibration.settings import CalibrationSettings, DetectorSpec, HealthySummary
 from fdtde.calibration.envelope import learn_envelope
+from fdtde.calibration.leak_reading import leak_spread
 from fdtde.detect.records import HealthyRecords
 from fdtde.detect.leakage import LeakageDetector
 from fdtde.detect.threshold import ThresholdDetector
 from fdtde.calibration.thresholds import WindowMaxima, threshold_from_maxima
 from fdtde.calibration.validation import cross_validate, group_labels, select_detector
-from fdtde.estimation.residual import SETTLE_S, Residual
+from fdtde.estimation.residual import Residual
 from fdtde.io.chunks import LogChunks
 from fdtde.io.run import Run
-from fdtde.diagnosis.bank import bank_healthy_max
+from fdtde.diagnosis.bank_healthy import bank_healthy_max
 from fdtde.diagnosis.bank_scan import BankThreshold, threshold_from
 from fdtde.diagnosis.settings import DiagnosisSettings
 
@@ -248,51 +249,6 @@ def calibrate_records(
     return cal
 
 
-#: the load pressure's median is taken over every P_STRIDE-th sample of a healthy log
-P_STRIDE = 20
-
-
-def leak_spread(cal: Calibration, records: Sequence[Any]) -> dict[str, Any]:
-    """Each healthy log's leak estimate Ĉ_t under the calibration, and their spread (what a later estimate
-    is read against: :meth:`Calibration.read_leak`); empty with fewer than two logs or no estimate.
-
-    Parameters
-    ----------
-    cal : Calibration
-        The calibration (its detector's or sizer's Ĉ_t).
-    records : sequence of HealthyLog
-        Its healthy logs.
-
-    Returns
-    -------
-    dict
-    """
-    per_log, p_l = [], []
-    for r in records:
-        det = cal.evaluate(r.raw(), size=True, keep_series=False)
-        s = det.size_summary()
-        if s is not None and np.isfinite(s[0]):
-            per_log.append(float(s[0]))
-    if len(per_log) < 2:
-        return {}
-    for r in records[:8]:  # the load pressure the healthy logs hold (a few logs suffice for its median)
-        start = 0  # every P_STRIDE-th sample by its index in the log: the same however the log is chunked
-        for chunk in r.raw():
-            n = len(chunk["p1"])
-            pick = slice((-start) % P_STRIDE, n, P_STRIDE)
-            p1, p2 = np.asarray(chunk["p1"])[pick], np.asarray(chunk["p2"])[pick]
-            p_l.append(np.abs(cal.preset.plant.load_pressure(p1, p2)))
-            start += n
-    v = np.asarray(per_log)
-    return {
-        "per_log": per_log,
-        "mean": float(v.mean()),
-        "std": float(v.std(ddof=1)),
-        "n_logs": len(per_log),
-        "p_ref": float(np.median(np.concatenate(p_l))) if p_l else 0.0,
-    }
-
-
 def check_model_fit(records: Sequence[Any], *, min_r2: float | None, settle_s: float) -> dict[str, Any]:
     """The model-fit figure of healthy records (:func:`fdtde.estimation.modelfit.model_fit`), refused below ``min_r2``.
 
@@ -439,39 +395,6 @@ def held_out_record(
     name, vals, why = select_detector(records, list(labels), fit_fold, what=what, target_per_hour=target)
     picked = next(val for val in vals if val.detector == name)
     return name, picked.to_dict() | {"selection": why, "candidates": [val.to_dict() for val in vals]}
-
-
-def limit_cycles(
-    residuals: Sequence[Residual], labels: Sequence[str], *, settle_s: float = SETTLE_S
-) -> list[dict[str, Any]]:
-    """The records :func:`check_model_fit` would refuse as limit cycles, for the studies to report.
-
-    A record whose command sits at its limit in more than
-    :data:`~fdtde.estimation.modelfit.MAX_AT_LIMIT` of its samples after settling is not a healthy
-    log to calibrate on (``fdtde calibrate`` refuses it).
-
-    Parameters
-    ----------
-    residuals : sequence of Residual
-        Healthy records.
-    labels : sequence of str
-        Each one's name.
-    settle_s : float
-        Settling time [s].
-
-    Returns
-    -------
-    list of dict
-        ``{"group", "share_at_limit"}`` per such record.
-    """
-    from fdtde.estimation.modelfit import MAX_AT_LIMIT, share_at_limit
-
-    out = []
-    for r, g in zip(residuals, labels):
-        share = share_at_limit(r, r.model.plant.u_max, settle_s=settle_s)
-        if share > MAX_AT_LIMIT:
-            out.append({"group": g, "share_at_limit": share})
-    return out
 
 
 def select_on_residuals(

@@ -13,7 +13,6 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-
 import numpy as np
 
 from fdtde._util.version import __version__
@@ -43,7 +42,6 @@ FORMATS = ("fdtde-calibration/1", FORMAT)
 
 if TYPE_CHECKING:  # pragma: no cover
     from collections.abc import Callable, Iterator
-    import numpy as np
 
 
 @dataclass
@@ -244,10 +242,7 @@ class Calibration:
         )
 
     def coverage_warnings(self, target_far_per_hour: float | None = None) -> list[str]:
-        """What the healthy data did not cover: conditions never seen, and hours too few for a rate.
-
-        A false-alarm rate can be verified on healthy data only down to ``3/H`` per hour after
-        ``H`` hours without an alarm (the rule of three, 95 %); a target below it needs more.
+        """What the healthy data did not cover (:func:`~fdtde.calibration.data_coverage.coverage_warnings`).
 
         Parameters
         ----------
@@ -257,35 +252,10 @@ class Calibration:
         Returns
         -------
         list of str
-            One line per warning; empty when the data cover what they should.
         """
-        from fdtde.detect.conditions import unseen_conditions
+        from fdtde.calibration.data_coverage import coverage_warnings
 
-        out = []
-        what = {"at_rest": "rest (|speed| < 0.5 mm/s for 0.3 s or more)", "breakaway": "break away from rest"}
-        for c in unseen_conditions(self.envelope) if self.envelope is not None else []:
-            out.append(
-                f"the healthy logs never {what.get(c, c)}: a later log's samples there are outside "
-                "calibration and its alarms there are not reported as a leak; calibrate on healthy logs "
-                "that do (a profile with holds)"
-            )
-        if self.healthy.window_max_median is not None and self.healthy.window_max_median == 0.0:
-            out.append(
-                f"the {self.detector.name} statistic does not move on the healthy logs (the median of its window "
-                "maxima is 0): they cannot show how close a log comes to mu, and its threshold rests on a few "
-                "excursions; prefer a detector whose statistic varies on healthy data"
-            )
-        own = self.settings.target_far_per_hour if self.settings.method == "pot" else None
-        target = target_far_per_hour or own or 0.1
-        hours = float(self.healthy.duration_s) / 3600.0
-        need = 3.0 / target
-        if hours < need:
-            out.append(
-                f"{hours:.2f} h of healthy data verify a false-alarm rate only down to "
-                f"{3.0 / max(hours, 1e-9):.3g} per hour; {target:g} per hour needs {need:.3g} h "
-                f"({need - hours:.3g} h more)"
-            )
-        return out
+        return coverage_warnings(self, target_far_per_hour)
 
     def evaluate(
         self,
@@ -396,7 +366,7 @@ class Calibration:
         return found
 
     def read_leak(self, ct_hat: float, ct_std: float) -> dict[str, Any]:
-        """A leak estimate read against the healthy logs' own spread of it.
+        """A leak estimate read against the healthy logs' spread (:func:`~fdtde.calibration.leak_reading.read_leak`).
 
         Parameters
         ----------
@@ -406,35 +376,10 @@ class Calibration:
         Returns
         -------
         dict
-            ``above_healthy`` (the estimate less the healthy mean exceeds twice the healthy spread),
-            ``excess`` (Ĉ_t − healthy mean, never below 0), its 95 % ``interval`` (± twice the larger of
-            the healthy spread and the formal σ), ``l_per_min`` (the excess's flow at ``p_ref``),
-            ``p_ref_pa``, ``healthy_std``, ``n_logs`` and ``reading`` (words).
         """
-        sp = self.leak_spread
-        mean, std = float(sp["mean"]), float(sp["std"])
-        half = 2.0 * max(std, ct_std)
-        excess = ct_hat - mean
-        above = excess > half
-        p_ref = float(sp.get("p_ref", 0.0))
-        lpm = max(excess, 0.0) * math.sqrt(max(p_ref, 0.0)) * 6e4
-        reading = (
-            f"{excess:.3g} m^3/(s Pa^0.5) above the healthy level (95 %: {max(excess - half, 0.0):.3g} to "
-            f"{excess + half:.3g}; about {lpm:.3g} L/min at {p_ref / 1e5:.0f} bar)"
-            if above
-            else f"at or below the healthy level (within twice the spread of {sp['n_logs']} healthy logs, "
-            f"{2 * std:.2g} m^3/(s Pa^0.5))"
-        )
-        return {
-            "above_healthy": bool(above),
-            "excess": max(excess, 0.0),
-            "interval": [max(excess - half, 0.0), excess + half],
-            "l_per_min": lpm,
-            "p_ref_pa": p_ref,
-            "healthy_std": std,
-            "n_logs": int(sp["n_logs"]),
-            "reading": reading,
-        }
+        from fdtde.calibration.leak_reading import read_leak
+
+        return read_leak(self.leak_spread, ct_hat, ct_std)
 
     def coverage_summary(self) -> dict[str, Any]:
         """What this calibration's signal checks see and cannot see, for a detection to carry.

@@ -62,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from fdtde import api
-    from fdtde.identification.identify import fit_figure, write_preset
+    from fdtde.identification.output import fit_figure, write_preset
     from fdtde.estimation.residual import model_of
     from fdtde.io.series import output_format
 

@@ -30,15 +30,19 @@ from __future__ import annotations
 
 import dataclasses
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from fdtde.io.run import Run
 from fdtde.model.params import EhaParams
 from fdtde.model.plant import effective_commands, input_factor
+from fdtde.estimation.residual import SETTLE_S
+
+if TYPE_CHECKING:  # pragma: no cover
+    from fdtde.estimation.residual import Residual
 
 #: below this R² a calibration is refused: the model's input law explains less than half of the
 #: flow the healthy logs needed. Measured (docs/bench-logs.md): fdtde's presets on their own
@@ -304,3 +308,34 @@ def model_fit(
     for chunk in chunks:
         stream.push(chunk)
     return stream.result()
+
+
+def limit_cycles(
+    residuals: Sequence[Residual], labels: Sequence[str], *, settle_s: float = SETTLE_S
+) -> list[dict[str, Any]]:
+    """The records :func:`fdtde.calibration.fitting.check_model_fit` would refuse as limit cycles.
+
+    A record whose command sits at its limit in more than
+    :data:`~fdtde.estimation.modelfit.MAX_AT_LIMIT` of its samples after settling is not a healthy
+    log to calibrate on (``fdtde calibrate`` refuses it).
+
+    Parameters
+    ----------
+    residuals : sequence of Residual
+        Healthy records.
+    labels : sequence of str
+        Each one's name.
+    settle_s : float
+        Settling time [s].
+
+    Returns
+    -------
+    list of dict
+        ``{"group", "share_at_limit"}`` per such record.
+    """
+    out = []
+    for r, g in zip(residuals, labels):
+        share = share_at_limit(r, r.model.plant.u_max, settle_s=settle_s)
+        if share > MAX_AT_LIMIT:
+            out.append({"group": g, "share_at_limit": share})
+    return out

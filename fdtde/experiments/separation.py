@@ -192,7 +192,7 @@ def check(
     list of dict
         ``truth, day, score_truth, score_other, margin`` (relative: ``(truth − other)/truth``).
     """
-    from fdtde.diagnosis.bank import measured_damping
+    from fdtde.diagnosis.bank_healthy import measured_damping
     from fdtde.diagnosis.equations import equation_residuals
     from fdtde.diagnosis.separation import joint_candidates
     from fdtde.diagnosis.signatures import signatures

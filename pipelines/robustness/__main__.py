@@ -35,7 +35,8 @@ def identified_preset(out: Path, plant: str = "bench", name: str = "identified.t
     """Identify ``plant`` from an excitation log against its own preset; write ``name`` into ``out``."""
     import fdtde
     from fdtde.experiments.excite import excitation, write_excitation
-    from fdtde.identification.identify import identify, write_preset
+    from fdtde.identification.identify import identify
+    from fdtde.identification.output import write_preset
     from fdtde.model.presets import load_preset
 
     base = load_preset(plant)

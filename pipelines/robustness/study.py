@@ -40,7 +40,8 @@ import numpy as np
 
 from fdtde.sweeps.faults import CALIBRATION_DAYS
 from fdtde.calibration.result import Calibration, CalibrationSettings
-from fdtde.calibration.fitting import calibrate_residuals, limit_cycles, select_on_residuals
+from fdtde.calibration.fitting import calibrate_residuals, select_on_residuals
+from fdtde.estimation.modelfit import limit_cycles
 from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.estimation.residual import Residual, compute_residual, replay_estimator
 from fdtde.model.params import Preset

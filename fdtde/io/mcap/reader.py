@@ -28,7 +28,6 @@ from fdtde.io.mcap.format import (
     Fallback,
     Op,
     buffer_reader,
-    inflate,
     parse_channel,
     parse_schema,
     read_str,
@@ -36,6 +35,7 @@ from fdtde.io.mcap.format import (
     top_records,
     walk_chunk_records,
 )
+from fdtde.io.mcap.inflate import inflate
 from fdtde.io.mcap.logformat import EXTRA_TOPIC, METADATA_NAME, SAMPLE_FIELDS, SAMPLES_TOPIC, parse_schema_fields
 from fdtde.io.run import CORE_SIGNALS, Run
 

@@ -22,10 +22,8 @@ from fdtde._util.ahead import ahead
 from fdtde._util.errors import InputError
 from fdtde.io.chunks import LogChunks
 from fdtde._util.location import Remote, read_range
-from fdtde.io.mcap.format import (
-    Fallback,
-    inflate_all,
-)
+from fdtde.io.mcap.format import Fallback
+from fdtde.io.mcap.inflate import inflate_all
 from fdtde.io.mcap.logformat import EXTRA_TOPIC, SAMPLE_FIELDS, SAMPLES_TOPIC
 from fdtde.io.mcap.index import LogIndex
 from fdtde.io.mcap.reader import gather_serial, topic_columns

@@ -1,48 +1,23 @@
-"""``fdtde replay``: how would other controllers have done on this log?
-
-``shadow``
-    Each controller is fed the recorded measurements and reference sample by sample,
-    through the same estimator (:func:`~fdtde.estimation.lumped_tde.residual_step`, with
-    the *logged* command as the held input) and the same kernel dispatch as the
-    simulator; its commands are compared with the logged command. Replaying the
-    controller that produced a simulated log reproduces its command exactly (tested).
-``twin``
-    Each controller closes the loop on a model (the log's own, ``--preset``, or an
-    identified preset), driven by the log's reference, with the part of the lumped
-    disturbance that the log reveals and the model lacks: ``δ̂ − δ_model`` (δ̂ of the log,
-    smoothed at zero phase over 50 ms to drop the TDE's own noise; ``δ_model`` the model's
-    own friction, load and matched terms along the logged trajectory), injected as the
-    load-pressure rate ``(δ̂ − δ_model)/g_a``. A leak in the log thus reaches the twin; the
-    model's friction stays (the paper's FTC limit-cycles on this plant without it:
-    measured 1.75 mm, 7.5 V RMS). Indices as in Table 2.
-
-The reference derivatives come from the log's metadata when it was simulated, else
-from a Savitzky–Golay differentiation of the logged ``y_d`` (zero phase, 0.1 s).
-"""
+"""A log replayed: bounded to what a replay may hold, then through each controller, shadow or twin."""
 
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 from collections.abc import Sequence
 
-import numba as nb
 import numpy as np
-import pandas as pd
 
-from fdtde._util.metrics import rms, tracking_indices
-
-from fdtde.control import make_controller
-from fdtde.control.dispatch import controller_step
 from fdtde._util.errors import UsageError
-from fdtde.estimation.lumped_tde import N_ESTATE, residual_step
-from fdtde.model.fault import LeakageFault
-from fdtde.model.params import Preset
+from fdtde._util.metrics import rms, tracking_indices
+from fdtde.control import make_controller
 from fdtde.estimation.residual import SETTLE_S, compute_residual, estimator_of, model_of, uniform_period
 from fdtde.io.run import Run
 from fdtde.io.source import ReadOptions, source_path
-from fdtde.sim.references import reference_from_dict
+from fdtde.model.fault import LeakageFault
+from fdtde.model.params import Preset
+from fdtde.replays.result import Replay
+from fdtde.replays.shadow import reference_of, shadow_run
 from fdtde.sim.scenarios import Scenario
 from fdtde.sim.simulate import simulate
 
@@ -51,159 +26,10 @@ if TYPE_CHECKING:  # pragma: no cover
 
     from fdtde.io.chunks import LogChunks
 
+#: the replay modes (the package's docstring)
 MODES = ("shadow", "twin")
+#: the log's δ̂ is smoothed at zero phase over this long before the twin is driven with it [s]
 SMOOTH_S = 0.05
-
-
-@nb.njit(cache=True)
-def shadow_run(
-    kernel_id: int,
-    gains: np.ndarray,
-    cs0: np.ndarray,
-    model_p: np.ndarray,
-    est: np.ndarray,
-    y: np.ndarray,
-    pl: np.ndarray,
-    u_log: np.ndarray,
-    ref: np.ndarray,
-    tau: float,
-) -> np.ndarray:
-    """Commands a controller would have given on a recorded run (the logged ``u`` drove the plant).
-
-    Parameters
-    ----------
-    kernel_id : int
-        Controller kernel.
-    gains : ndarray
-        Its gains vector.
-    cs0 : ndarray
-        Its initial state.
-    model_p : ndarray
-        Packed model parameters.
-    est : ndarray
-        Estimator settings.
-    y, pl, u_log : ndarray, shape (T,)
-        Logged position, load pressure and command.
-    ref : ndarray, shape (T, 4)
-        Reference and its derivatives.
-    tau : float
-        Sample period [s].
-
-    Returns
-    -------
-    ndarray, shape (T,)
-        The commands [V].
-    """
-    T = y.shape[0]
-    out = np.empty(T)
-    es = np.zeros(N_ESTATE)
-    cs = cs0.copy()
-    u_prev = 0.0
-    for k in range(T):
-        psi1, psi2, psi3, dhat = residual_step(es, est, model_p, y[k], pl[k], u_prev, tau)
-        out[k] = controller_step(
-            kernel_id,
-            cs,
-            gains,
-            model_p,
-            psi1,
-            psi2,
-            psi3,
-            dhat,
-            pl[k],
-            ref[k, 0],
-            ref[k, 1],
-            ref[k, 2],
-            ref[k, 3],
-            tau,
-        )
-        u_prev = u_log[k]
-    return out
-
-
-def reference_of(run: Run, tau: float) -> np.ndarray:
-    """``[y_d, ẏ_d, ÿ_d, ⃛y_d]`` at the samples: exact from simulation metadata, else differentiated.
-
-    Parameters
-    ----------
-    run : Run
-        The log.
-    tau : float
-        Sample period [s].
-
-    Returns
-    -------
-    ndarray, shape (T, 4)
-    """
-    ref_md = run.metadata.get("reference")
-    ref = reference_from_dict(ref_md) if isinstance(ref_md, dict) else None
-    if ref is not None:
-        return np.ascontiguousarray(ref.derivatives(run.time))
-    from fdtde._util.savgol import savgol_filter
-
-    w = max(7, int(round(0.1 / tau)) | 1)
-    yd = run["y_d"]
-    return np.ascontiguousarray(
-        np.stack([yd] + [savgol_filter(yd, w, 4, deriv=d, delta=tau) for d in (1, 2, 3)], axis=1)
-    )
-
-
-@dataclass(frozen=True)
-class Replay:
-    """Indices of each controller replayed on a log, and their traces.
-
-    Attributes
-    ----------
-    mode : {"shadow", "twin"}
-        How the log was replayed (see the module docstring).
-    model : str
-        Name of the model preset.
-    controllers : dict of str to dict
-        Per controller: ``rms_effort_<unit>`` and ``rms_command_diff_<unit>`` (shadow) or
-        ``rms_error_mm`` (twin), ``<unit>`` the command's: ``v`` on a valve, ``rpm`` on a pump.
-    logged : dict
-        The same indices of the logged run.
-    time : ndarray, shape (T,)
-        Sample times [s].
-    traces : dict of str to dict of ndarray
-        Per controller: ``u`` (and ``y`` in twin mode).
-    """
-
-    mode: str
-    model: str
-    controllers: dict[str, dict[str, float]]
-    logged: dict[str, float]
-    time: np.ndarray
-    traces: dict[str, dict[str, np.ndarray]]
-    command_unit: str = "V"
-
-    @property
-    def effort_key(self) -> str:
-        """``rms_effort_v`` or ``rms_effort_rpm``: the RMS command's key in :attr:`controllers`."""
-        return f"rms_effort_{self.command_unit.lower()}"
-
-    @property
-    def diff_key(self) -> str:
-        """``rms_command_diff_v`` or ``_rpm``: the shadow replay's RMS command difference's key."""
-        return f"rms_command_diff_{self.command_unit.lower()}"
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready: mode, model, the command's unit, indices per controller and of the log (no traces)."""
-        return {
-            "mode": self.mode,
-            "model": self.model,
-            "command_unit": self.command_unit,
-            "controllers": self.controllers,
-            "logged": self.logged,
-        }
-
-    def to_dataframe(self) -> pd.DataFrame:
-        """Traces as columns ``t, <controller>_u`` (and ``<controller>_y`` in twin mode)."""
-        d: dict[str, np.ndarray] = {"t": self.time}
-        for name, tr in self.traces.items():
-            d.update({f"{name}_{k}": v for k, v in tr.items()})
-        return pd.DataFrame(d)
-
 
 #: samples of the longest log replayed whole (~1.4 h at 200 Hz: a twin replay of three controllers holds
 #: ~0.65 kB a sample, 0.72 GiB for 720 k samples, tests/benchmarks/test_long_log.py)
@@ -486,39 +312,3 @@ def replay(
     return replay_run(
         r, list(controllers), mode, preset=explicit, gains=load_gains(gains) if gains else None, path=path
     )
-
-
-def replay_figure(run: Run, result: Replay, path: str | Path) -> None:
-    """Logged against replayed commands (shadow) or positions and commands (twin).
-
-    Parameters
-    ----------
-    run : Run
-        The log that was replayed.
-    result : Replay
-        What :func:`replay` returned.
-    path : str or Path
-        The PNG file to write.
-    """
-    from fdtde._util.figure import save_png, subplots
-
-    twin = result.mode == "twin"
-    fig, axes = subplots(2 if twin else 1, 1, figsize=(9, 6 if twin else 3.5), sharex=True, squeeze=False)
-    t = run.time
-    if twin:
-        axes[0, 0].plot(t, run["y_d"] * 1e3, "k--", lw=0.8, label="reference")
-        axes[0, 0].plot(t, run["y"] * 1e3, lw=0.8, label="logged")
-        for name, tr in result.traces.items():
-            axes[0, 0].plot(t, tr["y"] * 1e3, lw=0.7, label=name)
-        axes[0, 0].set_ylabel("position [mm]")
-    ax = axes[-1, 0]
-    ax.plot(t, run["u"], "k", lw=0.8, label="logged command")
-    for name, tr in result.traces.items():
-        ax.plot(t, tr["u"], lw=0.6, label=name)
-    ax.set_ylabel("command u [V]")
-    ax.set_xlabel("time [s]")
-    for a in axes[:, 0]:
-        a.legend(fontsize=7, ncol=3)
-        a.grid(alpha=0.3)
-    fig.suptitle(f"replay ({result.mode}, model {result.model})", fontsize=10)
-    save_png(fig, path, dpi=100)
