@@ -53,7 +53,7 @@ from fdtde.calibration.from_logs import calibrate
 from fdtde.calibration.result import Calibration, load_calibration
 from fdtde.calibration.settings import CalibrationSettings
 from fdtde.detect.detection import Detection
-from fdtde.diagnosis.bank import Diagnosis
+from fdtde.diagnosis.result import Diagnosis
 from fdtde.diagnosis.settings import DiagnosisSettings
 from fdtde.estimation.log_residual import residual, write_residual
 from fdtde.estimation.lumped_tde import ResidualEstimator

@@ -279,3 +279,56 @@ def test_the_source_carries_no_dates_or_issue_numbers():
         if pattern.search(line)
     ]
     assert found == []
+
+
+#: modules allowed over MODULE_LINES, each with the reason it stays whole (none today)
+LONG_MODULES: dict[str, str] = {}
+MODULE_LINES = 500
+FUNCTION_LINES = 100
+
+
+def test_no_module_is_over_500_lines():
+    long = {
+        str(p.relative_to(ROOT)): n
+        for p in sorted(ROOT.rglob("*.py"))
+        if (n := len(p.read_text(encoding="utf-8").splitlines())) > MODULE_LINES
+    }
+    assert set(long) <= set(LONG_MODULES), f"modules over {MODULE_LINES} lines without a reason: {long}"
+
+
+def _code_lines(node: ast.FunctionDef) -> int:
+    """A function's lines without its docstring (documentation is not length of logic)."""
+    n = node.end_lineno - node.lineno + 1  # type: ignore[operator]
+    first = node.body[0]
+    if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant) and isinstance(first.value.value, str):
+        n -= first.end_lineno - first.lineno + 1  # type: ignore[operator]
+    return n
+
+
+def test_no_function_is_over_100_lines_of_code():
+    long = [
+        f"{p.relative_to(ROOT)}:{node.lineno} {node.name} ({_code_lines(node)} lines)"
+        for p in sorted(ROOT.rglob("*.py"))
+        for node in ast.walk(ast.parse(p.read_text(encoding="utf-8")))
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and _code_lines(node) > FUNCTION_LINES
+    ]
+    assert long == [], "split these (a compiled kernel's one loop would be named here with its reason):\n" + "\n".join(
+        long
+    )
+
+
+def test_the_api_is_a_facade_of_one_list_of_names():
+    import fdtde
+    import fdtde.api as api
+
+    src = (ROOT / "api.py").read_text(encoding="utf-8")
+    assert len(src.splitlines()) < 300
+    tree = ast.parse(src)
+    defined = [n.name for n in tree.body if isinstance(n, (ast.FunctionDef, ast.ClassDef))]
+    assert defined == ["__getattr__"], f"api.py defines {defined}: the work belongs to its owner modules"
+    # one list: the top level's names are api.__all__ (plus its own few), none written out twice
+    assert "_API" not in vars(fdtde) and set(fdtde.__all__) == set(fdtde._OWN) | set(api.__all__)
+    for name in api.__all__:
+        obj = getattr(api, name)
+        owner = getattr(obj, "__module__", "") or ""
+        assert owner.startswith("fdtde.") and owner != "fdtde.api", f"{name} is defined in the facade"

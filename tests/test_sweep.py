@@ -13,7 +13,8 @@ from fdtde.calibration.thresholds import pot_threshold
 from fdtde._util.errors import UsageError
 from fdtde.sweeps import worker
 from fdtde.sweeps.grid import parse_values
-from fdtde.sweeps.runner import Executor, SweepConfig, _censored_quantile, run_sweep
+from fdtde.sweeps.aggregate import _censored_quantile
+from fdtde.sweeps.runner import Executor, SweepConfig, run_sweep
 
 SMALL = dict(alphas=[8.0], ct0s=[2.5e-8, 5e-8], n_seeds=4, healthy_hours=0.1, window_s=1.0, chunk_runs=4, fit_runs=4)
 

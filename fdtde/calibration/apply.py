@@ -8,7 +8,7 @@ from typing import Any
 
 from fdtde.calibration.result import Calibration, load_calibration
 from fdtde.detect.detection import Detection
-from fdtde.diagnosis.bank import Diagnosis
+from fdtde.diagnosis.result import Diagnosis
 from fdtde.io.chunks import LogChunks
 from fdtde.io.run import Run
 from fdtde.io.source import ReadOptions, source_path

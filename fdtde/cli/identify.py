@@ -153,7 +153,7 @@ def _run_pump(args: argparse.Namespace) -> int:
     from fdtde import api
     from fdtde._util.atomic import write_text_atomic
     from fdtde._util.errors import IdentificationError, UsageError
-    from fdtde.identification.pump import preset_toml, pump_preset
+    from fdtde.identification.output import preset_toml, pump_preset
     from fdtde.model.presets import load_preset
 
     base = load_preset(args.preset)

@@ -11,7 +11,8 @@ whitened equations of :mod:`fdtde.diagnosis.whitening`), its own change detectio
 
 from __future__ import annotations
 
-from fdtde.diagnosis.bank import Diagnosis, diagnose
+from fdtde.diagnosis.bank import diagnose
+from fdtde.diagnosis.result import Diagnosis
 from fdtde.diagnosis.equations import EQUATIONS, EquationResiduals, equation_residuals
 from fdtde.diagnosis.signatures import signatures
 

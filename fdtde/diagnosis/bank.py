@@ -29,11 +29,11 @@ the calibration. Sizes come with 95 % intervals from the whitened least squares 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol, cast
 
 import numpy as np
 
+from fdtde.diagnosis.result import Candidate, Diagnosis
 from fdtde.diagnosis.bank_healthy import bank_scores, healthy_segment, measured_damping
 from fdtde.diagnosis.bank_scan import first_change
 from fdtde.diagnosis.settings import DEFAULT, DiagnosisSettings
@@ -51,7 +51,6 @@ if TYPE_CHECKING:  # pragma: no cover
     from fdtde.model.params import EhaParams
     from fdtde.io.run import Run
     from fdtde.detect.detection import Detection
-    import pandas as pd
 
 
 class CalibrationLike(Protocol):
@@ -84,143 +83,6 @@ class CalibrationLike(Protocol):
         Detection
         """
         ...
-
-
-@dataclass(frozen=True)
-class Candidate:
-    """One fault hypothesis fitted by the bank.
-
-    Attributes
-    ----------
-    fault : str
-        The fault (:data:`fdtde.model.faults.ALL`).
-    size : float
-        Its fitted size, in ``unit``.
-    size_ci95 : tuple of float
-        The 95 % interval of the size (``ci_z`` of the settings).
-    unit : str
-        The size's unit.
-    score : float
-        Its BIC-penalized GLR score (higher: better).
-    """
-
-    fault: str
-    size: float
-    size_ci95: tuple[float, float]
-    unit: str
-    score: float
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready: the attributes by name."""
-        return {
-            "fault": self.fault,
-            "size": self.size,
-            "size_ci95": list(self.size_ci95),
-            "unit": self.unit,
-            "score": self.score,
-        }
-
-
-@dataclass
-class Diagnosis:
-    """The answer of :func:`diagnose` (``to_dict()`` is what ``fdtde diagnose --json`` prints).
-
-    Attributes
-    ----------
-    diagnosis : str
-        A fault name, ``"healthy"`` or ``"unknown"``.
-    candidates : list of Candidate
-        Every hypothesis, best first.
-    first_alarm_s, isolated_at_s : float or None
-        The first alarm (where the fitted window starts: a fault the detector saw late was already
-        in the healthy segment, and its change is underestimated, docs/detection.md), and when the
-        diagnosis settled.
-    reason : str
-        Why, in one line.
-    indistinguishable : list of str
-        Hypotheses this log could not tell apart.
-    window_s : float
-        The window after the alarm that was fitted.
-    detected_by : str or None
-        ``"detector"`` (the calibration's) or ``"bank"`` (the residual equations saw the change
-        first, :mod:`fdtde.diagnosis.bank_scan`).
-    separation : list of Candidate or None
-        The hypotheses fitted jointly with a separation log, best first (then ``diagnosis`` is their
-        decision; ``candidates`` stay the log's own), or None.
-    sensor_faults : list of SensorFinding
-        What the signal checks found before any model (:mod:`fdtde.sensors`); when any, the
-        diagnosis is the first of them (``detected_by`` ``"signal-checks"``) and the bank's
-        candidates, fitted on the suspect signals, are shown but not trusted.
-    """
-
-    diagnosis: str
-    candidates: list[Candidate] = field(default_factory=list)
-    first_alarm_s: float | None = None
-    isolated_at_s: float | None = None
-    reason: str = ""
-    indistinguishable: list[str] = field(default_factory=list)
-    window_s: float = 0.0
-    detected_by: str | None = None
-    separation: list[Candidate] | None = None
-    sensor_faults: list = field(default_factory=list)
-
-    @property
-    def signal(self) -> str | None:
-        """The signal of a sensor-fault diagnosis (``P1``, ``P2``...), else None."""
-        return self.sensor_faults[0].signal if self.sensor_faults else None
-
-    @property
-    def best(self) -> Candidate | None:
-        """The candidate of the diagnosed fault (None when the answer is ``healthy`` or ``unknown``)."""
-        return self.candidate(self.diagnosis)
-
-    def candidate(self, fault: str) -> Candidate | None:
-        """The hypothesis ``fault`` as the bank fitted it (None when it was not fitted).
-
-        Parameters
-        ----------
-        fault : str
-
-        Returns
-        -------
-        Candidate or None
-        """
-        return next((c for c in self.candidates if c.fault == fault), None)
-
-    def to_dataframe(self) -> pd.DataFrame:
-        """One row per candidate: ``fault, size, ci95_low, ci95_high, unit, score`` (best first)."""
-        import pandas as pd
-
-        return pd.DataFrame(
-            [
-                {
-                    "fault": c.fault,
-                    "size": c.size,
-                    "ci95_low": c.size_ci95[0],
-                    "ci95_high": c.size_ci95[1],
-                    "unit": c.unit,
-                    "score": c.score,
-                }
-                for c in self.candidates
-            ],
-            columns=["fault", "size", "ci95_low", "ci95_high", "unit", "score"],
-        )
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready."""
-        return {
-            "diagnosis": self.diagnosis,
-            "candidates": [c.to_dict() for c in self.candidates],
-            "first_alarm_s": self.first_alarm_s,
-            "isolated_at_s": self.isolated_at_s,
-            "reason": self.reason,
-            "indistinguishable": self.indistinguishable,
-            "window_s": self.window_s,
-            "detected_by": self.detected_by,
-            "separation": None if self.separation is None else [c.to_dict() for c in self.separation],
-            "signal": self.signal,
-            "sensor_faults": [f.to_dict() for f in self.sensor_faults],
-        }
 
 
 def _candidate(c: dict[str, Any]) -> Candidate:
@@ -370,21 +232,10 @@ def diagnose(
     cfg = settings if settings is not None else calibration.diagnosis
     window_s = cfg.window_s if window_s is None else float(window_s)
     if isinstance(run, LogChunks):  # a log read chunk by chunk: whole if short, else the window
-        det = detection if detection is not None else calibration.evaluate(run, path=path, keep_series=False)
-        times = det.alarm_events.times[~det.alarm_outside_calibration]
-        if det.samples <= cfg.whole_samples:
-            run = run.read()
-        elif times.size:
-            t_a = float(times[0])
-            run = run.window(max(0.0, t_a - cfg.before_s), t_a + window_s + 1.0)
-        elif not det.alarms:
-            return Diagnosis(
-                "healthy",
-                window_s=window_s,
-                reason=f"no alarm (the bank scans a log of over {cfg.whole_samples} samples only around "
-                "an alarm of the detector)",
-            )
-        detection = det
+        read = _read_chunks(run, calibration, cfg, window_s, detection, path)
+        if isinstance(read, Diagnosis):
+            return read
+        run, detection = read
     det = detection if detection is not None else calibration.evaluate(run, path=path)
     times = det.alarm_events.times[~det.alarm_outside_calibration]
     # alarms raised outside the calibration envelope are no detection; the bank still scans the log
@@ -398,20 +249,7 @@ def diagnose(
     t = res.time
     b0, b1 = healthy_segment(t, calibration.settle_s, t_det, cfg)
     if t[min(b1, t.size - 1)] - t[min(b0, t.size - 1)] < cfg.min_baseline_s:
-        if t_det is None:
-            if outside_only:
-                return Diagnosis("unknown", window_s=window_s, reason=f"{outside_only}: not a fault diagnosis")
-            return Diagnosis(
-                "healthy",
-                window_s=window_s,
-                reason=f"no alarm (the log is too short for the bank: under {cfg.min_baseline_s:g} s after settling)",
-            )
-        return Diagnosis(
-            "unknown",
-            first_alarm_s=t_det,
-            window_s=window_s,
-            reason=f"less than {cfg.min_baseline_s:g} s of healthy log before the alarm to learn its residuals on",
-        )
+        return _too_short(t_det, outside_only, cfg, window_s)
     base = slice(b0, b1)
     damping = measured_damping(res, model.plant, base, cfg.friction_v)
     sigs = signatures(res, model.plant, damping=damping)
@@ -420,19 +258,17 @@ def diagnose(
     if threshold is not None:
         st, score = bank_scores(res, model.plant, base, sigs, cfg)
         t_bank = first_change(st, score, 0, threshold=float(threshold), hold_s=cfg.bank_hold_s)
-    detected_by = "detector"
     if t_bank is not None and (t_det is None or t_bank < t_det):
         t_alarm, detected_by = t_bank, "bank"
     elif t_det is not None:
-        t_alarm = t_det
-    elif outside_only:
-        return Diagnosis(
-            "unknown",
-            window_s=window_s,
-            reason=f"{outside_only}, and no change in the residual equations: not a fault diagnosis",
-        )
+        t_alarm, detected_by = t_det, "detector"
     else:
-        return Diagnosis("healthy", window_s=window_s, reason="no alarm, and no change in the residual equations")
+        why = f"{outside_only}, and no change" if outside_only else "no alarm, and no change"
+        return Diagnosis(
+            "unknown" if outside_only else "healthy",
+            window_s=window_s,
+            reason=f"{why} in the residual equations" + (": not a fault diagnosis" if outside_only else ""),
+        )
     w1 = int(np.searchsorted(t, t_alarm + window_s))
     if w1 - int(np.searchsorted(t, t_alarm)) < 20:
         return Diagnosis(
@@ -461,20 +297,11 @@ def diagnose(
             damping=damping,
             settings=cfg,
         )
-        first = (name, why, same)
+        alone = why
         name, why, same = decide(joint, cfg)
         judged = joint[0]["separation_samples"] if joint else 0
-        why = f"with the separation log ({judged} samples judged): {why} (the log alone: {first[1]})"
-    settled = None
-    for end in np.arange(t_alarm + cfg.first_isolation_s, t[w1 - 1] + 1e-9, cfg.isolation_step_s):
-        e = int(np.searchsorted(t, end))
-        if e - w0 < 20:
-            continue
-        n2, _, _ = decide(fit_bank(res, model.plant, base, slice(w0, e), sigs, cfg), cfg)
-        if n2 == name:
-            settled = settled if settled is not None else float(end)
-        else:
-            settled = None
+        why = f"with the separation log ({judged} samples judged): {why} (the log alone: {alone})"
+    settled = _isolated_at(res, model.plant, base, w0, w1, t_alarm, sigs, cfg, name)
     return Diagnosis(
         name,
         candidates=[_candidate(c) for c in cands],
@@ -490,4 +317,82 @@ def diagnose(
             Candidate(c["fault"], c["size"], (c["size_ci95"][0], c["size_ci95"][1]), c["unit"], c["score"])
             for c in joint
         ],
+    )
+
+
+def _read_chunks(
+    run: LogChunks,
+    calibration: CalibrationLike,
+    cfg: DiagnosisSettings,
+    window_s: float,
+    detection: Detection | None,
+    path: str | None,
+) -> "tuple[Run, Detection] | Diagnosis":
+    """A log read chunk by chunk, detected in bounded memory, then read whole if short, else its window.
+
+    A long log without an alarm inside the envelope is answered without being read again (a
+    :class:`Diagnosis`: healthy, or unknown when its alarms all fall outside the envelope).
+    """
+    det = detection if detection is not None else calibration.evaluate(run, path=path, keep_series=False)
+    times = det.alarm_events.times[~det.alarm_outside_calibration]
+    if det.samples <= cfg.whole_samples:
+        return run.read(), det
+    if times.size:
+        t_a = float(times[0])
+        return run.window(max(0.0, t_a - cfg.before_s), t_a + window_s + 1.0), det
+    if not det.alarms:
+        return Diagnosis(
+            "healthy",
+            window_s=window_s,
+            reason=f"no alarm (the bank scans a log of over {cfg.whole_samples} samples only around "
+            "an alarm of the detector)",
+        )
+    return Diagnosis(  # only alarms outside the envelope, and the bank scans a long log only around an alarm
+        "unknown",
+        window_s=window_s,
+        reason=f"{det.alarms} alarm(s), all outside the calibration envelope: not a fault diagnosis",
+    )
+
+
+def _isolated_at(
+    res: EquationResiduals,
+    plant: EhaParams,
+    base: slice,
+    w0: int,
+    w1: int,
+    t_alarm: float,
+    sigs: Any,
+    cfg: DiagnosisSettings,
+    name: str,
+) -> float | None:
+    """The first end of a growing window after which every longer window gives ``name`` (None if none)."""
+    t = res.time
+    settled = None
+    for end in np.arange(t_alarm + cfg.first_isolation_s, t[w1 - 1] + 1e-9, cfg.isolation_step_s):
+        e = int(np.searchsorted(t, end))
+        if e - w0 < 20:
+            continue
+        n2, _, _ = decide(fit_bank(res, plant, base, slice(w0, e), sigs, cfg), cfg)
+        if n2 == name:
+            settled = settled if settled is not None else float(end)
+        else:
+            settled = None
+    return settled
+
+
+def _too_short(t_det: float | None, outside_only: str | None, cfg: DiagnosisSettings, window_s: float) -> Diagnosis:
+    """The answer when the log holds too little healthy signal before its alarm to learn the residuals on."""
+    if t_det is not None:
+        return Diagnosis(
+            "unknown",
+            first_alarm_s=t_det,
+            window_s=window_s,
+            reason=f"less than {cfg.min_baseline_s:g} s of healthy log before the alarm to learn its residuals on",
+        )
+    if outside_only:
+        return Diagnosis("unknown", window_s=window_s, reason=f"{outside_only}: not a fault diagnosis")
+    return Diagnosis(
+        "healthy",
+        window_s=window_s,
+        reason=f"no alarm (the log is too short for the bank: under {cfg.min_baseline_s:g} s after settling)",
     )

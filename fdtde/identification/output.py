@@ -1,13 +1,16 @@
-"""What a valve plant's identification writes: its preset (TOML, with the intervals and the chosen terms
-as comments) and its fit figure."""
+"""What an identification writes: a valve plant's preset file and fit figure (:func:`write_preset`,
+:func:`fit_figure`), a pump circuit's preset (:func:`pump_preset`) and any preset as TOML
+(:func:`preset_toml`), with the intervals and the chosen terms as comments."""
 
 from __future__ import annotations
 
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 from fdtde._util.atomic import write_text_atomic
 from fdtde.identification.identify import Identification
+from fdtde.identification.pump import FRICTION_V, PumpIdentification
 from fdtde.model.params import Preset
 
 
@@ -113,3 +116,125 @@ def fit_figure(result: Identification, path: str | Path) -> None:
         ax.grid(alpha=0.3)
     fig.suptitle("Identification fit: mechanics (top) and hydraulics (bottom) of eq. (6)")
     save_png(fig, path, dpi=100)
+
+
+def pump_preset(result: PumpIdentification, base: Preset, *, name: str, description: str, source: str) -> Preset:
+    """The preset of an identified pump-controlled EHA: the identified terms over ``base``'s stated assumptions.
+
+    From the identification: ``h_a, h_c, h_b``, ``Q_Li = q/h_d``, ``area_ratio``, the friction
+    (``g_b = b_A·g_a``, ``f_c = c_A·g_a``, ``friction_v``) and the command delay (the
+    ``[estimator]``'s ``command_delay``). From ``base``, as assumptions the runs cannot check:
+    ``g_a`` (the moving mass), ``k_t`` (the pump's flow per unit of input, which with ``h_a`` sets
+    ``h_d``), ``P_s`` (relief), ``u_max``, ``stroke``, ``charge_p`` and the sensors. The load of
+    each level is not in ``[plant]`` (the TDE lumps it); ``[identification]`` lists it.
+
+    Parameters
+    ----------
+    result : PumpIdentification
+        A trusted identification.
+    base : Preset
+        A ``kind = "pump"`` preset holding the assumptions.
+    name, description, source : str
+        The new preset's name, description and provenance.
+
+    Returns
+    -------
+    Preset
+    """
+    from dataclasses import replace
+
+    e = result.estimates
+    p = base.plant
+    h_d = e["h_a"] / p.k_t
+    plant = p.replace(
+        kind="pump",
+        h_a=e["h_a"],
+        h_c=e["h_c"],
+        h_b=max(e["h_b"], 0.0),
+        Q_Li=e["q"] / h_d,
+        area_ratio=e["area_ratio"],
+        g_b=e["b_A"] * p.g_a,
+        f_c=max(e["c_A"], 0.0) * p.g_a,
+        friction_v=FRICTION_V,
+        k_f=0.0,
+        F_ext=0.0,
+        load_k=0.0,
+        load_y=e["load_y"],
+    )
+    tau = base.sensors.sample_period
+    estimator = dict(base.estimator or {}) | {"command_delay": int(round(e["delay_s"] / tau))}
+    ident = {
+        "method": "fdtde.identification.pump: hydraulics in integral form, mechanics as a force balance, "
+        "every choice on leave-one-run-out R²",
+        "runs": list(result.runs),
+        "input": result.input,
+        "held_out_r2": dict(result.held_out_r2),
+        "ci95": {k: list(v) for k, v in result.ci95.items()},
+        "estimates": dict(result.estimates),
+        "loads_per_level": {
+            lvl: {"F_ext": v["F_A"] * p.g_a, "load_k": v["k_A"] * p.g_a, "runs": v["runs"]}
+            for lvl, v in result.loads.items()
+        },
+        "not_identified": list(result.not_identified),
+        "assumed": {
+            "g_a": f"{p.g_a:.6g} (from base preset {base.name!r}: not identified from these runs)",
+            "k_t": f"{p.k_t:.6g} (pump flow per unit of input, from {base.name!r}: sets h_d, the unit of C_t)",
+        },
+    }
+    return replace(
+        base,
+        name=name,
+        description=description,
+        source=source,
+        plant=plant,
+        estimator=estimator,
+        identification=ident,
+    )
+
+
+def preset_toml(preset: Preset, header: str = "") -> str:
+    """A preset as TOML text (what :func:`fdtde.model.presets.load_preset` reads back).
+
+    Parameters
+    ----------
+    preset : Preset
+        The preset.
+    header : str
+        Comment lines to open the file with.
+
+    Returns
+    -------
+    str
+    """
+    import json
+
+    def val(v: Any) -> str:
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, (int, float)):
+            return repr(float(v)) if isinstance(v, float) else str(v)
+        if isinstance(v, str):
+            return json.dumps(v, ensure_ascii=False)
+        if isinstance(v, list):
+            return "[" + ", ".join(val(x) for x in v) + "]"
+        raise TypeError(f"cannot write {v!r} to TOML")
+
+    def table(name: str, d: dict[str, Any], lines: list[str]) -> None:
+        flat = {k: v for k, v in d.items() if not isinstance(v, dict)}
+        lines += ["", f"[{name}]"] + [f"{k} = {val(v)}" for k, v in flat.items()]
+        for k, v in d.items():
+            if isinstance(v, dict):
+                table(f'{name}."{k}"' if not k.isidentifier() else f"{name}.{k}", v, lines)
+
+    lines = [f"# {h}" if h else "#" for h in header.splitlines()]
+    lines += [f"name = {val(preset.name)}", f"description = {val(preset.description)}"]
+    table("plant", preset.plant.to_dict(), lines)
+    table("sensors", preset.sensors.to_dict(), lines)
+    if preset.estimator:
+        table("estimator", dict(preset.estimator), lines)
+    if preset.controllers:
+        for k, v in preset.controllers.items():
+            table(f"controllers.{k}", dict(v), lines)
+    if preset.identification:
+        table("identification", dict(preset.identification), lines)
+    return "\n".join(lines) + "\n"

@@ -60,7 +60,7 @@ def identify(
     least squares (:func:`identify_valve`; a long log on its most exciting stretch). A
     pump-controlled one (``[plant] kind = "pump"``, e.g. ``real-eha``): from several logs, every
     choice made on held-out runs (:func:`fdtde.identification.pump.identify_pump`; write its
-    preset with :func:`fdtde.identification.pump.pump_preset` and ``preset_toml``).
+    preset with :func:`fdtde.identification.output.pump_preset` and ``preset_toml``).
 
     Parameters
     ----------

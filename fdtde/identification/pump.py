@@ -32,7 +32,7 @@ from fdtde.identification.terms import scaled_lstsq
 from fdtde.io.run import Run
 from fdtde.estimation.modelfit import FLOOR as FIT_FLOOR
 from fdtde.estimation.modelfit import model_fit
-from fdtde.model.params import EhaParams, Preset
+from fdtde.model.params import EhaParams
 
 #: candidate delays of the motor speed [s]
 DELAYS_S = (0.0, 0.005, 0.01, 0.02, 0.04)
@@ -221,6 +221,63 @@ def _loro(
     return r2, np.array(thetas)
 
 
+def _fit_loads(des_m: list, data: list[_RunData], n_shared: int) -> dict[str, dict[str, Any]]:
+    """Each load level's force terms (F_A, k_A) from one fit of the mechanics on every run."""
+    levels = sorted({d.group for d in data})
+    rows, targets = [], []
+    for (X, L, T), d in zip(des_m, data):
+        Z = np.zeros((X.shape[0], 2 * len(levels)))
+        j = levels.index(d.group)
+        Z[:, 2 * j : 2 * j + 2] = L
+        rows.append(np.column_stack([X, Z]))
+        targets.append(T)
+    b_all = scaled_lstsq(np.concatenate(rows), np.concatenate(targets))
+    loads = {}
+    for j, lvl in enumerate(levels):
+        idx = [i for i, d in enumerate(data) if d.group == lvl]
+        loads[lvl] = {
+            "F_A": float(b_all[n_shared + 2 * j]),
+            "k_A": float(b_all[n_shared + 2 * j + 1]),
+            "runs": len(idx),
+        }
+    return loads
+
+
+def _caveats(
+    mass: bool, est: dict[str, float], ci: dict[str, list[float]], med_fit: float, med_m: float
+) -> tuple[list[str], list[str]]:
+    """What the runs could not identify, and why the identification is refused (empty: it can be trusted)."""
+    not_identified = []
+    if not mass:
+        not_identified.append(
+            "the moving mass (g_a = A_A/m): held-out runs are predicted better without an inertia "
+            "term; the accelerations of these runs are below the pressure noise"
+        )
+    elif ci["m_A"][0] <= 0:
+        not_identified.append(
+            f"the moving mass (g_a = A_A/m): m/A_A's 95 % interval [{ci['m_A'][0]:.3g}, {ci['m_A'][1]:.3g}] "
+            "reaches zero"
+        )
+    not_identified.append(
+        "A_A, D_p, V and the bulk modulus separately: only h_a = β·D_p/V, h_c = β·A_A/V and their "
+        "ratio D_p/A_A (the speed per unit of input) enter the normalized form"
+    )
+    refused = []
+    if not med_fit >= FIT_FLOOR:
+        refused.append(
+            f"the model fitted without each run explains a median R² = {med_fit:.3f} of it (the figure of "
+            f"fdtde calibrate, which refuses below {FIT_FLOOR:g})"
+        )
+    if not med_m >= MIN_MECHANICS_R2:
+        refused.append(f"the force balance's median held-out R² is {med_m:.3f} (< {MIN_MECHANICS_R2:g})")
+    for k in ("h_a", "h_c"):
+        if not ci[k][0] > 0:
+            refused.append(f"{k}'s 95 % interval [{ci[k][0]:.3g}, {ci[k][1]:.3g}] is not positive (non-physical)")
+    if est["h_b"] < 0 and ci["h_b"][1] < 0:
+        refused.append(f"h_b = {est['h_b']:.3g} is negative (a leakage that creates flow)")
+    return not_identified, refused
+
+
 def identify_pump(
     runs: list[Run], *, groups: list[str], names: list[str], window_s: float = 0.5, settle_s: float = 1.0
 ) -> PumpIdentification:
@@ -307,54 +364,9 @@ def identify_pump(
         est[k] = float(m)
         ci[k] = [float(m - h), float(m + h)]
     est.update(area_ratio=float(ratio), delay_s=float(delay_s), load_y=float(travel))
-    # the loads: a fit on every run (each level's terms rest on its runs)
-    levels = sorted(set(groups))
-    rows, targets = [], []
-    for (X, L, T), d in zip(des_m, data):
-        Z = np.zeros((X.shape[0], 2 * len(levels)))
-        j = levels.index(d.group)
-        Z[:, 2 * j : 2 * j + 2] = L
-        rows.append(np.column_stack([X, Z]))
-        targets.append(T)
-    b_all = scaled_lstsq(np.concatenate(rows), np.concatenate(targets))
-    loads = {}
-    for j, lvl in enumerate(levels):
-        idx = [i for i, d in enumerate(data) if d.group == lvl]
-        loads[lvl] = {
-            "F_A": float(b_all[len(shared) + 2 * j]),
-            "k_A": float(b_all[len(shared) + 2 * j + 1]),
-            "runs": len(idx),
-        }
-    not_identified = []
-    if not mass:
-        not_identified.append(
-            "the moving mass (g_a = A_A/m): held-out runs are predicted better without an inertia "
-            "term; the accelerations of these runs are below the pressure noise"
-        )
-    elif ci["m_A"][0] <= 0:
-        not_identified.append(
-            f"the moving mass (g_a = A_A/m): m/A_A's 95 % interval [{ci['m_A'][0]:.3g}, {ci['m_A'][1]:.3g}] "
-            "reaches zero"
-        )
-    not_identified.append(
-        "A_A, D_p, V and the bulk modulus separately: only h_a = β·D_p/V, h_c = β·A_A/V and their "
-        "ratio D_p/A_A (the speed per unit of input) enter the normalized form"
-    )
-    refused = []
-    med_fit = float(np.median(model_fit_r2))
-    if not med_fit >= FIT_FLOOR:
-        refused.append(
-            f"the model fitted without each run explains a median R² = {med_fit:.3f} of it (the figure of "
-            f"fdtde calibrate, which refuses below {FIT_FLOOR:g})"
-        )
-    med_m = float(np.median(r2_m))
-    if not med_m >= MIN_MECHANICS_R2:
-        refused.append(f"the force balance's median held-out R² is {med_m:.3f} (< {MIN_MECHANICS_R2:g})")
-    for k in ("h_a", "h_c"):
-        if not ci[k][0] > 0:
-            refused.append(f"{k}'s 95 % interval [{ci[k][0]:.3g}, {ci[k][1]:.3g}] is not positive (non-physical)")
-    if est["h_b"] < 0 and ci["h_b"][1] < 0:
-        refused.append(f"h_b = {est['h_b']:.3g} is negative (a leakage that creates flow)")
+    loads = _fit_loads(des_m, data, len(shared))  # a fit on every run (each level's terms rest on its runs)
+    med_fit, med_m = float(np.median(model_fit_r2)), float(np.median(r2_m))
+    not_identified, refused = _caveats(mass, est, ci, med_fit, med_m)
     per_run = [
         {"run": d.name, "group": d.group, "hydraulics_r2": float(a), "mechanics_r2": float(b), "model_fit_r2": float(c)}
         for d, a, b, c in zip(data, r2_h, r2_m, model_fit_r2)
@@ -375,125 +387,3 @@ def identify_pump(
         refused=refused,
         runs=[d.name for d in data],
     )
-
-
-def pump_preset(result: PumpIdentification, base: Preset, *, name: str, description: str, source: str) -> Preset:
-    """The preset of an identified pump-controlled EHA: the identified terms over ``base``'s stated assumptions.
-
-    From the identification: ``h_a, h_c, h_b``, ``Q_Li = q/h_d``, ``area_ratio``, the friction
-    (``g_b = b_A·g_a``, ``f_c = c_A·g_a``, ``friction_v``) and the command delay (the
-    ``[estimator]``'s ``command_delay``). From ``base``, as assumptions the runs cannot check:
-    ``g_a`` (the moving mass), ``k_t`` (the pump's flow per unit of input, which with ``h_a`` sets
-    ``h_d``), ``P_s`` (relief), ``u_max``, ``stroke``, ``charge_p`` and the sensors. The load of
-    each level is not in ``[plant]`` (the TDE lumps it); ``[identification]`` lists it.
-
-    Parameters
-    ----------
-    result : PumpIdentification
-        A trusted identification.
-    base : Preset
-        A ``kind = "pump"`` preset holding the assumptions.
-    name, description, source : str
-        The new preset's name, description and provenance.
-
-    Returns
-    -------
-    Preset
-    """
-    from dataclasses import replace
-
-    e = result.estimates
-    p = base.plant
-    h_d = e["h_a"] / p.k_t
-    plant = p.replace(
-        kind="pump",
-        h_a=e["h_a"],
-        h_c=e["h_c"],
-        h_b=max(e["h_b"], 0.0),
-        Q_Li=e["q"] / h_d,
-        area_ratio=e["area_ratio"],
-        g_b=e["b_A"] * p.g_a,
-        f_c=max(e["c_A"], 0.0) * p.g_a,
-        friction_v=FRICTION_V,
-        k_f=0.0,
-        F_ext=0.0,
-        load_k=0.0,
-        load_y=e["load_y"],
-    )
-    tau = base.sensors.sample_period
-    estimator = dict(base.estimator or {}) | {"command_delay": int(round(e["delay_s"] / tau))}
-    ident = {
-        "method": "fdtde.identification.pump: hydraulics in integral form, mechanics as a force balance, "
-        "every choice on leave-one-run-out R²",
-        "runs": list(result.runs),
-        "input": result.input,
-        "held_out_r2": dict(result.held_out_r2),
-        "ci95": {k: list(v) for k, v in result.ci95.items()},
-        "estimates": dict(result.estimates),
-        "loads_per_level": {
-            lvl: {"F_ext": v["F_A"] * p.g_a, "load_k": v["k_A"] * p.g_a, "runs": v["runs"]}
-            for lvl, v in result.loads.items()
-        },
-        "not_identified": list(result.not_identified),
-        "assumed": {
-            "g_a": f"{p.g_a:.6g} (from base preset {base.name!r}: not identified from these runs)",
-            "k_t": f"{p.k_t:.6g} (pump flow per unit of input, from {base.name!r}: sets h_d, the unit of C_t)",
-        },
-    }
-    return replace(
-        base,
-        name=name,
-        description=description,
-        source=source,
-        plant=plant,
-        estimator=estimator,
-        identification=ident,
-    )
-
-
-def preset_toml(preset: Preset, header: str = "") -> str:
-    """A preset as TOML text (what :func:`fdtde.model.presets.load_preset` reads back).
-
-    Parameters
-    ----------
-    preset : Preset
-        The preset.
-    header : str
-        Comment lines to open the file with.
-
-    Returns
-    -------
-    str
-    """
-    import json
-
-    def val(v: Any) -> str:
-        if isinstance(v, bool):
-            return "true" if v else "false"
-        if isinstance(v, (int, float)):
-            return repr(float(v)) if isinstance(v, float) else str(v)
-        if isinstance(v, str):
-            return json.dumps(v, ensure_ascii=False)
-        if isinstance(v, list):
-            return "[" + ", ".join(val(x) for x in v) + "]"
-        raise TypeError(f"cannot write {v!r} to TOML")
-
-    def table(name: str, d: dict[str, Any], lines: list[str]) -> None:
-        flat = {k: v for k, v in d.items() if not isinstance(v, dict)}
-        lines += ["", f"[{name}]"] + [f"{k} = {val(v)}" for k, v in flat.items()]
-        for k, v in d.items():
-            if isinstance(v, dict):
-                table(f'{name}."{k}"' if not k.isidentifier() else f"{name}.{k}", v, lines)
-
-    lines = [f"# {h}" if h else "#" for h in header.splitlines()]
-    lines += [f"name = {val(preset.name)}", f"description = {val(preset.description)}"]
-    table("plant", preset.plant.to_dict(), lines)
-    table("sensors", preset.sensors.to_dict(), lines)
-    if preset.estimator:
-        table("estimator", dict(preset.estimator), lines)
-    if preset.controllers:
-        for k, v in preset.controllers.items():
-            table(f"controllers.{k}", dict(v), lines)
-    if preset.identification:
-        table("identification", dict(preset.identification), lines)
-    return "\n".join(lines) + "\n"

@@ -73,36 +73,7 @@ def write_night(hist: History, cfg: NightlyConfig, night: str, cal: Calibration)
     ]
     rej = [[Path(r.path).name, r.reason] for r in rows if r.status == "rejected"]
     alarmed = [r for r in ok if r.alarms]
-    worst = max(ok, key=lambda r: r.ct_hat or 0.0, default=None)  # a processed row has its estimate
-    text = f"{len(ok)} log(s) processed, {len(alarmed)} with an alarm ({cal.detector.name}, μ = {cal.mu:.4g}); " + (
-        f"largest leakage estimate {worst.ct_hat:.3g} in {Path(worst.path).name} "
-        f"(maintenance limit {cfg.maintenance_limit_ct:.3g})."
-        if worst
-        else ""
-    )
-    worse = [Path(r.path).name for r in ok if r.model_fit_worse]
-    if worse:
-        text += (
-            f" The calibration's model describes {len(worse)} log(s) much worse than the healthy ones it was "
-            f"calibrated on (column 'model fit R²': {', '.join(worse[:5])}): a large fault, or an actuator the model "
-            "no longer fits (their residuals then carry model error)."
-        )
-    from fdtde.sensors.summary import healthy_text
-
-    text += " What this calibration can see, and cannot: " + " ".join(
-        line.strip() for line in healthy_text(cal.coverage_summary()).splitlines()
-    )
-    if cal.below_model_fit_floor:
-        text += (
-            " WARNING: the calibration itself is below the model-fit floor (forced with --min-model-fit off): every "
-            "result on this page rests on a model that does not describe the logs."
-        )
-    outside_alarms = sum(r.alarms_outside or 0 for r in ok)
-    if outside_alarms:
-        text += (
-            f" {outside_alarms} alarm(s) were raised outside the operating envelope the calibration saw "
-            "(column 'outside calibration'): not evidence of a leak."
-        )
+    text = _night_text(ok, alarmed, cfg, cal)
     sections = [
         Section(
             "Logs",
@@ -162,6 +133,41 @@ def write_night(hist: History, cfg: NightlyConfig, night: str, cal: Calibration)
             figures_dir=figdir,
             intro=f"History {cfg.history.name}, calibration {cfg.calibration.name}.",
         )
+
+
+def _night_text(ok: list[HistoryRow], alarmed: list[HistoryRow], cfg: NightlyConfig, cal: Calibration) -> str:
+    """The night's summary: logs and alarms, the largest leak estimate, what the model and the checks cover."""
+    worst = max(ok, key=lambda r: r.ct_hat or 0.0, default=None)  # a processed row has its estimate
+    text = f"{len(ok)} log(s) processed, {len(alarmed)} with an alarm ({cal.detector.name}, μ = {cal.mu:.4g}); " + (
+        f"largest leakage estimate {worst.ct_hat:.3g} in {Path(worst.path).name} "
+        f"(maintenance limit {cfg.maintenance_limit_ct:.3g})."
+        if worst
+        else ""
+    )
+    worse = [Path(r.path).name for r in ok if r.model_fit_worse]
+    if worse:
+        text += (
+            f" The calibration's model describes {len(worse)} log(s) much worse than the healthy ones it was "
+            f"calibrated on (column 'model fit R²': {', '.join(worse[:5])}): a large fault, or an actuator the model "
+            "no longer fits (their residuals then carry model error)."
+        )
+    from fdtde.sensors.summary import healthy_text
+
+    text += " What this calibration can see, and cannot: " + " ".join(
+        line.strip() for line in healthy_text(cal.coverage_summary()).splitlines()
+    )
+    if cal.below_model_fit_floor:
+        text += (
+            " WARNING: the calibration itself is below the model-fit floor (forced with --min-model-fit off): every "
+            "result on this page rests on a model that does not describe the logs."
+        )
+    outside_alarms = sum(r.alarms_outside or 0 for r in ok)
+    if outside_alarms:
+        text += (
+            f" {outside_alarms} alarm(s) were raised outside the operating envelope the calibration saw "
+            "(column 'outside calibration'): not evidence of a leak."
+        )
+    return text
 
 
 def write_trend(hist: History, cfg: NightlyConfig, cal: Calibration) -> Path:

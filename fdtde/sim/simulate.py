@@ -195,6 +195,33 @@ def simulate(
     ).advance()
 
 
+def _batch_arrays(
+    preset: Preset,
+    model: Preset,
+    n: int,
+    plant_params: np.ndarray | None,
+    model_params: np.ndarray | None,
+    load_steps: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-run plant and model parameters and load steps, the preset's where not given, shapes checked."""
+    plant_p = (
+        np.tile(preset.plant.pack(), (n, 1))
+        if plant_params is None
+        else np.ascontiguousarray(plant_params, dtype=float)
+    )
+    if plant_p.shape != (n, preset.plant.pack().size):
+        raise UsageError(f"plant_params must have shape ({n}, {preset.plant.pack().size})")
+    steps = np.full((n, 2), [np.inf, 0.0]) if load_steps is None else np.ascontiguousarray(load_steps, float)
+    if steps.shape != (n, 2):
+        raise UsageError(f"load_steps must have shape ({n}, 2)")
+    model_p = (
+        np.tile(model.plant.pack(), (n, 1)) if model_params is None else np.ascontiguousarray(model_params, dtype=float)
+    )
+    if model_p.shape != plant_p.shape:
+        raise UsageError(f"model_params must have shape {plant_p.shape}")
+    return plant_p, model_p, steps
+
+
 class ClosedLoop:
     """A batch of closed-loop runs simulated chunk after chunk (the arguments of :func:`simulate`).
 
@@ -243,23 +270,7 @@ class ClosedLoop:
             T = int(reference.shape[0])
         n = len(seeds)
         model = model or preset
-        plant_p = (
-            np.tile(preset.plant.pack(), (n, 1))
-            if plant_params is None
-            else np.ascontiguousarray(plant_params, dtype=float)
-        )
-        if plant_p.shape != (n, preset.plant.pack().size):
-            raise UsageError(f"plant_params must have shape ({n}, {preset.plant.pack().size})")
-        steps = np.full((n, 2), [np.inf, 0.0]) if load_steps is None else np.ascontiguousarray(load_steps, float)
-        if steps.shape != (n, 2):
-            raise UsageError(f"load_steps must have shape ({n}, 2)")
-        model_p = (
-            np.tile(model.plant.pack(), (n, 1))
-            if model_params is None
-            else np.ascontiguousarray(model_params, dtype=float)
-        )
-        if model_p.shape != plant_p.shape:
-            raise UsageError(f"model_params must have shape {plant_p.shape}")
+        plant_p, model_p, steps = _batch_arrays(preset, model, n, plant_params, model_params, load_steps)
         days = [int(days)] * n if isinstance(days, (int, np.integer)) else [int(d) for d in days]
         if len(days) != n:
             raise UsageError(f"{len(days)} day seeds for {n} runs")
@@ -276,53 +287,59 @@ class ClosedLoop:
         self.faults = np.ascontiguousarray(np.stack([fault_array(s.faults) for s in scen]))
         self.cs = np.tile(controller.initial_state(), (n, 1))
         self._noise = [np.random.default_rng(int(seed)) for seed in seeds]  # as pressure_noise draws
-        y0 = float(self._ref(0, 1)[0, 0])
-        if preset.bench is None:
-            from fdtde.sim.loop import initial_carry
-
-            x0 = np.zeros((n, 3))
-            x0[:, 0] = y0
-            x0[:, 2] = plant_p[:, I_FEXT] / plant_p[:, I_GA]  # static balance of the load
-            self.carry = initial_carry(x0)
-        else:
-            from fdtde.sim.bench_loop import bench_initial_carry, bench_initial_state
-
-            bench = preset.bench
-            bench_p, self.bias, x0 = [], np.empty((n, 2)), np.empty((n, 5))
-            for i in range(n):
-                temp, self.bias[i] = day_conditions(days[i], bench)
-                bp = bench.pack(EhaParams.from_packed(plant_p[i]), day_temp_k=temp)
-                bench_p.append(bp)
-                x0[i] = bench_initial_state(bp, y0)
-            self.bench_p = np.ascontiguousarray(bench_p)
-            self.carry = bench_initial_carry(x0)
+        self._start(float(self._ref(0, 1)[0, 0]))
         self._jerk_warned = False
         self._jitter = None
         if preset.bench is not None and preset.bench.stamp_jitter_s > 0:
             self._jitter = [np.random.default_rng([int(s), 7]) for s in seeds]
-        self.metadata = []
-        for s, seed, day in zip(scen, seeds, days):
-            md = {
-                "source": "simulation",
-                "software_version": __version__,
-                "preset": preset.to_dict(),
-                "model": model.to_dict(),
-                "scenario": s.name,
-                "duration_s": s.duration_s,
-                "seed": int(seed),
-                "healthy": s.healthy,
-                "fault": s.fault.to_dict(),
-                "faults": [f.to_dict() for f in s.fault_specs()],
-                "reference": s.reference.to_dict(),
-                "controller": controller.to_dict(),
-                "estimator": estimator.to_dict(),
-                "substeps": int(substeps),
-                "sample_period_s": tau,
-                "plant_kind": "bench" if preset.bench is not None else "eq6",
-            }
-            if preset.bench is not None:
-                md["day"] = day
-            self.metadata.append(md)
+        self.metadata = [self._metadata(sc, seed, day) for sc, seed, day in zip(scen, seeds, days)]
+
+    def _start(self, y0: float) -> None:
+        """The plant's and sensors' state at the runs' start: at rest at ``y0``, the load balanced."""
+        n = len(self.seeds)
+        if self.preset.bench is None:
+            from fdtde.sim.loop import initial_carry
+
+            x0 = np.zeros((n, 3))
+            x0[:, 0] = y0
+            x0[:, 2] = self.plant_p[:, I_FEXT] / self.plant_p[:, I_GA]  # static balance of the load
+            self.carry = initial_carry(x0)
+        else:
+            from fdtde.sim.bench_loop import bench_initial_carry, bench_initial_state
+
+            bench = self.preset.bench
+            bench_p, self.bias, x0 = [], np.empty((n, 2)), np.empty((n, 5))
+            for i in range(n):
+                temp, self.bias[i] = day_conditions(self.days[i], bench)
+                bp = bench.pack(EhaParams.from_packed(self.plant_p[i]), day_temp_k=temp)
+                bench_p.append(bp)
+                x0[i] = bench_initial_state(bp, y0)
+            self.bench_p = np.ascontiguousarray(bench_p)
+            self.carry = bench_initial_carry(x0)
+
+    def _metadata(self, sc: Scenario, seed: int, day: int) -> dict[str, Any]:
+        """What a simulated run's log says of itself (its preset, scenario, seed, controller...)."""
+        md = {
+            "source": "simulation",
+            "software_version": __version__,
+            "preset": self.preset.to_dict(),
+            "model": self.model.to_dict(),
+            "scenario": sc.name,
+            "duration_s": sc.duration_s,
+            "seed": int(seed),
+            "healthy": sc.healthy,
+            "fault": sc.fault.to_dict(),
+            "faults": [f.to_dict() for f in sc.fault_specs()],
+            "reference": sc.reference.to_dict(),
+            "controller": self.controller.to_dict(),
+            "estimator": self.estimator.to_dict(),
+            "substeps": self.substeps,
+            "sample_period_s": self.tau,
+            "plant_kind": "bench" if self.preset.bench is not None else "eq6",
+        }
+        if self.preset.bench is not None:
+            md["day"] = day
+        return md
 
     def _ref(self, k0: int, m: int) -> np.ndarray:
         if self._reference is not None:

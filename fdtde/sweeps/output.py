@@ -196,6 +196,46 @@ def tradeoff_figure(result: "SweepResult", out: str | Path) -> str:
     return save_png(fig, Path(out) / "tradeoff.png", dpi=100)
 
 
+def _tradeoff_section(result: "SweepResult") -> list[str]:
+    """The report's trade-off table at the reference cell: target, measured rate, delay, misses."""
+    from fdtde.report.markdown import fmt, md_table
+
+    ref = result.tradeoff[0] if result.tradeoff else None
+    if not ref:
+        return []
+    return [
+        f"## Trade-off at α = {ref['alpha']:g}, C_t0 = {ref['ct0']:.3g}",
+        "",
+        "Each row: the threshold calibrated for the target rate, the rate measured on the "
+        "held-out healthy hours, and the median delay (— : more than half the runs missed).",
+        "",
+        md_table(
+            [
+                "controller",
+                "detector",
+                "target per hour",
+                "measured per hour",
+                "false alarms",
+                "median delay [s]",
+                "miss rate",
+            ],
+            [
+                [
+                    t["controller"],
+                    t["detector"],
+                    fmt(t["target_far_per_hour"]),
+                    fmt(t["far_per_hour"]),
+                    t["false_alarms"],
+                    fmt(t["median_delay_s"]),
+                    fmt(t["miss_rate"]),
+                ]
+                for t in result.tradeoff
+            ],
+        ),
+        "",
+    ]
+
+
 def markdown_report(result: "SweepResult", command: str) -> str:
     """README.md of a sweep's figures folder: what was run and what it found.
 
@@ -246,39 +286,7 @@ def markdown_report(result: "SweepResult", command: str) -> str:
         ),
         "",
     ]
-    ref = result.tradeoff[0] if result.tradeoff else None
-    if ref:
-        lines += [
-            f"## Trade-off at α = {ref['alpha']:g}, C_t0 = {ref['ct0']:.3g}",
-            "",
-            "Each row: the threshold calibrated for the target rate, the rate measured on the "
-            "held-out healthy hours, and the median delay (— : more than half the runs missed).",
-            "",
-            md_table(
-                [
-                    "controller",
-                    "detector",
-                    "target per hour",
-                    "measured per hour",
-                    "false alarms",
-                    "median delay [s]",
-                    "miss rate",
-                ],
-                [
-                    [
-                        t["controller"],
-                        t["detector"],
-                        fmt(t["target_far_per_hour"]),
-                        fmt(t["far_per_hour"]),
-                        t["false_alarms"],
-                        fmt(t["median_delay_s"]),
-                        fmt(t["miss_rate"]),
-                    ]
-                    for t in result.tradeoff
-                ],
-            ),
-            "",
-        ]
+    lines += _tradeoff_section(result)
     lines += [
         "## Smallest C_t0 detected in at least 95 % of runs within 5 s",
         "",

@@ -75,7 +75,8 @@ ASSUMPTIONS = {
 
 
 def identification(runs, base):
-    from fdtde.identification.pump import identify_pump, pump_preset, preset_toml
+    from fdtde.identification.output import preset_toml, pump_preset
+    from fdtde.identification.pump import identify_pump
     from pipelines.real_bench.study import rest_noise
     from fdtde.model.presets import load_preset
 
