@@ -139,7 +139,7 @@ def test_calibrate_refuses_a_healthy_log_whose_loop_is_in_a_limit_cycle(tmp_path
 def test_the_studies_name_the_logs_calibrate_refuses():
     """limit_cycles (the robustness and diagnosis studies) applies calibrate's rule to residuals in memory:
     the warm day's limit cycle is named, the tracking day is not."""
-    from fdtde.calibration.fitting import limit_cycles
+    from fdtde.estimation.modelfit import limit_cycles
     from fdtde.estimation.modelfit import MAX_AT_LIMIT, share_at_limit
     from fdtde.estimation.residual import compute_residual
 

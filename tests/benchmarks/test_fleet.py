@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 import pytest
+from perf import record
 
 from fdtde.io.mcap.writer import write_run
 from fdtde.model.presets import load_preset
@@ -84,4 +85,6 @@ def test_1000_logs_on_a_local_cluster_within_twice_the_local_run(tmp_path):
         f"ratio {took['dask'] / took['local']:.2f}"
     )
     assert _rows(tmp_path / "local") == _rows(tmp_path / "dask")
+    ratio = took["dask"] / took["local"]
+    record("nightly-dask-1000", f"{ratio:.2f}×, histories identical", ratio <= 2.0)
     assert took["dask"] <= 2.0 * took["local"]

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import pytest
 from fdtde.diagnosis.settings import DiagnosisSettings
+from perf import record
 from synthetic import ROS2_MAP, synthetic_log, synthetic_ros2_log
 
 pytestmark = pytest.mark.benchmark
@@ -60,6 +61,9 @@ def test_detect_on_a_long_1khz_log(tmp_path):
             f"\n{h:g} h at 1 kHz ({n / 1e6:.1f} M samples, {log.stat().st_size / 2**30:.2f} GiB, written in "
             f"{write_s:.1f} s): fdtde detect {wall:.1f} s = {n / wall / 1e6:.2f} M samples/s, peak RSS {peak:.2f} GiB"
         )
+        if h == hours and hours >= 24:  # the row is a day's
+            rate = n / wall / 1e6
+            record("detect-day-1khz", f"{rate:.2f} M samples/s, {peak:.2f} GiB", rate >= 3.0 and peak <= 1.5)
         log.unlink()
     assert rows[1][3] <= 1.15 * rows[0][3] + 0.05, "peak memory grows with the log's length"
 
@@ -82,6 +86,9 @@ def test_calibrate_on_a_long_1khz_log(tmp_path):
             f"\nfdtde calibrate of one {h:g} h healthy log at 1 kHz ({n / 1e6:.1f} M samples): {wall:.1f} s = "
             f"{n / wall / 1e6:.2f} M samples/s, peak RSS {peak:.2f} GiB"
         )
+        if h == hours and hours >= 24:  # the row is a day's
+            rate = n / wall / 1e6
+            record("calibrate-day-1khz", f"{rate:.2f} M samples/s, {peak:.2f} GiB", rate >= 1.5 and peak <= 1.0)
         log.unlink()
     assert rows[1] <= 1.15 * rows[0] + 0.05, "peak memory grows with the log's length"
 
@@ -105,6 +112,9 @@ def test_calibrate_on_a_long_simulated_200hz_log(tmp_path):
             f"\n{h:g} h simulated at 200 Hz ({n / 1e6:.1f} M samples): fdtde calibrate {wall:.1f} s = "
             f"{n / wall / 1e6:.2f} M samples/s, peak RSS {peak:.2f} GiB"
         )
+        if h == hours and hours >= 6:  # the row is a 6 h log's
+            rate = n / wall / 1e6
+            record("calibrate-6h-sim", f"{rate:.2f} M samples/s, {peak:.2f} GiB", rate >= 1.5 and peak <= 1.0)
         log.unlink()
     assert rows[1] <= 1.15 * rows[0] + 0.05, "peak memory grows with the log's length"
 
@@ -147,6 +157,9 @@ def test_detect_on_a_long_mapped_ros2_log(tmp_path):
             f"{log.stat().st_size / 2**30:.2f} GiB): "
             f"fdtde detect {wall:.1f} s = {n / wall / 1e6:.2f} M samples/s, peak RSS {peak:.2f} GiB"
         )
+        if h == hours and hours >= 24:  # the row is a day's
+            rate = n / wall / 1e6
+            record("detect-ros2-day", f"{rate:.2f} M samples/s, {peak:.2f} GiB", rate >= 3.0 and peak <= 1.5)
         log.unlink()
     assert rows[1] <= 1.15 * rows[0] + 0.05, "peak memory grows with the log's length"
 
@@ -193,6 +206,9 @@ def test_detect_on_a_long_simulated_200hz_log(tmp_path):
             f"fdtde detect {wall:.1f} s = {n / wall / 1e6:.2f} M samples/s, peak RSS {peak:.2f} GiB; "
             f"in process (second call) {inproc:.2f} s = {n / inproc / 1e6:.2f} M samples/s"
         )
+        if h == hours and hours >= 24:  # the row is a day's
+            rate = n / wall / 1e6
+            record("detect-sim-day", f"{rate:.2f} M samples/s, {peak:.2f} GiB", rate >= 3.0 and peak <= 1.0)
         log.unlink()
     assert rows[1] <= 1.15 * rows[0] + 0.05, "peak memory grows with the log's length"
 
@@ -227,6 +243,9 @@ def test_diagnose_on_a_long_simulated_200hz_log(tmp_path):
         print(f"the best hypothesis {top['fault']}, size {top['size']:.3g} (simulated: internal-leakage, 2.5e-08)")
         assert top["fault"] == "internal-leakage", d["candidates"][:2]
         assert abs(top["size"] - 2.5e-8) <= 0.1 * 2.5e-8  # the simulate default C_t0, within 10 %
+        if h == hours and hours >= 24:  # the row is a day's
+            rate = n / wall / 1e6
+            record("diagnose-sim-day", f"{rate:.2f} M samples/s, {peak:.2f} GiB", rate >= 3.0 and peak <= 1.0)
         log.unlink()
     # a log of up to whole_samples is diagnosed whole (by design); beyond, on the alarm's window: bounded
     if hours / 4 * 3600 * 200 > DiagnosisSettings().whole_samples:
@@ -247,6 +266,8 @@ def test_identify_on_a_long_simulated_200hz_log(tmp_path):
         assert p.returncode == 0, p.stderr
         rows.append(peak)
         print(f"\n{h:g} h simulated at 200 Hz: fdtde identify {wall:.1f} s, peak RSS {peak:.2f} GiB")
+        if h == hours and hours >= 24:  # the row is a day's
+            record("identify-sim-day", f"{wall:.0f} s, {peak:.2f} GiB", peak <= 1.0)
         log.unlink()
     assert rows[1] <= 1.15 * rows[0] + 0.05, "peak memory grows with the log's length"
 
@@ -264,10 +285,14 @@ def test_replay_a_window_of_a_long_simulated_200hz_log(tmp_path):
     refused = "replay a window" in p.stderr
     assert (p.returncode == 2 and refused) if hours * 3600 * 200 > 1_000_000 else p.returncode == 0, p.stderr
     print(f"\n{hours:g} h at 200 Hz, whole: exit {p.returncode} in {wall:.1f} s, peak RSS {peak:.2f} GiB")
+    whole = f"refused in {wall:.1f} s at {peak:.2f} GiB" if p.returncode == 2 else f"{wall:.1f} s, {peak:.2f} GiB"
+    whole_peak = peak
     t1 = min(hours * 3600, 3600 + min(3600, hours * 1800))
     wall, peak, p = _measured([*CLI, "replay", str(log), "--mode", "twin", "--window", f"{t1 - 3600:g},{t1:g}"])
     assert p.returncode == 0, p.stderr
     print(f"a window of {min(3600, t1):g} s: {wall:.1f} s, peak RSS {peak:.2f} GiB")
+    if hours >= 24:  # the row is a day's
+        record("replay-twin-day", f"{whole} / {wall:.1f} s, {peak:.2f} GiB", max(whole_peak, peak) <= 1.0)
 
 
 def test_simulate_a_long_1khz_run(tmp_path):
@@ -289,6 +314,8 @@ def test_simulate_a_long_1khz_run(tmp_path):
             f"{wall:.1f} s = {n / wall / 1e6:.2f} M samples/s, peak RSS {peak:.2f} GiB"
         )
         out.unlink()
+        if h == hours and hours >= 24:  # the row is a day's
+            record("simulate-day", f"{wall:.0f} s, {peak:.2f} GiB", peak <= 1.0)
     assert rows[1] <= 1.15 * rows[0] + 0.05, "peak memory grows with the run's length"
 
 
@@ -317,3 +344,5 @@ def test_nightly_on_a_long_1khz_log(tmp_path):
         f"{n / wall / 1e6:.2f} M samples/s, peak RSS {peak:.2f} GiB"
     )
     assert peak < 1.5
+    if hours >= 24:  # the row is a day's
+        record("nightly-day-log", f"{wall:.0f} s, {peak:.2f} GiB", peak < 1.5)

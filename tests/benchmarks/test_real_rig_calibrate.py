@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 import pytest
+from perf import record
 
 pytestmark = pytest.mark.benchmark
 ROOT = Path(__file__).resolve().parents[2]
@@ -50,3 +51,5 @@ def test_calibrate_the_real_rigs_day(tmp_path, detector):
         f"chose {doc['detector']['name']}, mu = {doc['mu']:.4g}"
     )
     assert doc["sensor_coverage"]["groups"] == len(FILES)
+    limit = 5.0 if detector == "auto" else 3.0
+    record("calibrate-real-rig", f"{best:.1f} s", best <= limit, part=detector)

@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 import pytest
+from perf import record
 
 pytestmark = pytest.mark.benchmark
 pytest.importorskip("s3fs")
@@ -72,3 +73,5 @@ def test_detect_a_long_log_from_s3_against_local_disk(tmp_path):
         f"{remote[1]:.1f} s): {local[0] / remote[0]:.0%} of the local speed; moto as it is (whole object "
         f"built per GET): {as_is[0]:.2f} s"
     )
+    cpu = remote[2] / local[2]
+    record("detect-s3", f"client CPU {cpu:.2f}× local (wall {local[0] / remote[0]:.0%} of local)", cpu <= 1.3)

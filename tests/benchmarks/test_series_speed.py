@@ -16,6 +16,7 @@ import sys
 import time
 
 import pytest
+from perf import record
 from synthetic import synthetic_log
 
 from fdtde.cli import main
@@ -53,4 +54,6 @@ def test_residual_of_one_hour(benchmark, hour_log, tmp_path, ext, target, capsys
             f"whole command with start-up {wall:.2f} s; file {out.stat().st_size / 1e6:.1f} MB"
         )
     if target is not None:
+        row = "residual-parquet" if ext == ".parquet" else "residual-csv"
+        record(row, f"{rate / 1e6:.2f} M samples/s (whole command {wall:.1f} s)", rate >= target)
         assert rate >= target, f"{rate:.3g} samples/s < {target:.3g}"

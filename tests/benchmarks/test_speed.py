@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from perf import record, seconds
 from synthetic import synthetic_log
 
 from fdtde.estimation.lumped_tde import ResidualEstimator
@@ -31,6 +32,8 @@ def test_closed_loop_1000_runs(benchmark):
     simulate(preset, scen, seeds=range(2))  # compile outside the measurement
     batch = benchmark.pedantic(simulate, args=(preset, scen), kwargs={"seeds": range(1000)}, rounds=3, iterations=1)
     assert batch.data.shape == (1000, 13, 6001) and np.isfinite(batch.data).all()
+    lo, hi, text = seconds(benchmark)
+    record("closed-loop-1000", text, hi <= 15.0)
 
 
 def test_offline_residual_one_hour_at_1khz(benchmark):
@@ -44,6 +47,8 @@ def test_offline_residual_one_hour_at_1khz(benchmark):
     est.run(y[:1000], pl[:1000], u[:1000], params=p, dt=1e-3)
     out = benchmark.pedantic(est.run, args=(y, pl, u), kwargs={"params": p, "dt": 1e-3}, rounds=3, iterations=1)
     assert out.shape == (n, 4) and np.isfinite(out).all()
+    lo, hi, text = seconds(benchmark)
+    record("offline-residual-1h-1khz", text, hi <= 2.0)
 
 
 @pytest.fixture(scope="module")
@@ -57,6 +62,8 @@ def test_load_one_million_samples(benchmark, million_sample_log):
     read_run(path)
     run = benchmark.pedantic(read_run, args=(path,), rounds=5, iterations=1)
     np.testing.assert_array_equal(run["p1"], sig["p1"])
+    lo, hi, text = seconds(benchmark)
+    record("load-1m-samples", text, hi <= 0.5)
 
 
 def _compare_both_scenarios():
@@ -87,6 +94,8 @@ def test_compare_both_scenarios_all_controllers_20_seeds(benchmark):
     """``fdtde compare`` twice (scenarios 1 and 2), 6 controllers x 20 seeds: <= 10 s wall."""
     _compare_both_scenarios()  # warm the compiled-code cache
     benchmark.pedantic(_compare_both_scenarios, rounds=3, iterations=1)
+    lo, hi, text = seconds(benchmark)
+    record("compare-20-seeds", text, hi <= 10.0)
 
 
 def _sweep(n_ct0: int):
@@ -119,6 +128,8 @@ def test_sweep_1000_runs(benchmark):
     """10 x 10 grid x 10 seeds = 1000 faulty runs (+140 healthy), all cores: <= 15 s wall."""
     _sweep(2)  # warm the compiled-code cache of the workers
     benchmark.pedantic(_sweep, args=(10,), rounds=2, iterations=1)
+    lo, hi, text = seconds(benchmark)
+    record("sweep-1140-runs", text, hi <= 15.0)
 
 
 def test_sweep_500_runs(benchmark):
@@ -298,6 +309,9 @@ def test_fast_ingest_of_one_million_foreign_messages(benchmark, fmt, million_for
         f"\n{fmt}: fast {benchmark.stats.stats.mean:.3f} s, reference {ref_s:.2f} s, "
         f"speed-up {ref_s / benchmark.stats.stats.mean:.1f}x"
     )
+    speedup = ref_s / benchmark.stats.stats.mean
+    part = {"ros2": "ROS 2", "json": "JSON"}.get(fmt, "JointState")
+    record("mapped-ingest-1m", f"{speedup:.1f}×", speedup >= 10.0, part=part)
 
 
 def test_nightly_100_logs(benchmark, tmp_path):
@@ -336,6 +350,8 @@ def test_nightly_100_logs(benchmark, tmp_path):
     benchmark.extra_info["report_bytes"] = size
     print(f"\nnight report: {size} bytes")
     assert size < 5_000_000
+    lo, hi, text = seconds(benchmark)
+    record("nightly-100-logs", text, hi <= 60.0)
 
 
 @pytest.mark.parametrize("fmt", ["json", "jointstate"])
@@ -409,3 +425,6 @@ def test_whole_calibrate_command_on_one_million_foreign_messages(fmt, million_fo
         f"\n{fmt}: fdtde calibrate (whole command) {cmd:.2f} s, peak RSS {peak:.2f} GiB, library iteration "
         f"{ref:.2f} s: {ref / cmd:.1f}x (exit {p.returncode}: {lines[-2] if len(lines) > 1 else ''})"
     )
+    if p.returncode == 0:
+        part = "JSON" if fmt == "json" else "JointState"
+        record("calibrate-1m-foreign", f"{ref / cmd:.1f}×", ref / cmd >= 10.0, part=part)

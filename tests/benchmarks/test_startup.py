@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 import pytest
+from perf import record
 
 pytestmark = pytest.mark.benchmark
 
@@ -32,6 +33,7 @@ def test_help_starts_within_0_3_s():
     _fdtde("--help")  # warm the OS file cache
     best = min(_fdtde("--help") for _ in range(5))
     print(f"\nfdtde --help: {best:.3f} s (best of 5)")
+    record("help", f"{best:.2f} s", best <= 0.3)
     assert best <= 0.3
 
 
@@ -77,3 +79,4 @@ def test_short_detect_beyond_its_dependencies(tmp_path: Path):
         f"\nfdtde detect of a 30 s log (warm): {detect:.2f} s; bare imports of numpy, pandas, numba, pyarrow, mcap: "
         f"{deps:.2f} s (beyond: {detect - deps:.2f} s); numpy + numba + one cached kernel call: {numba_call:.2f} s"
     )
+    record("detect-30s-startup", f"{detect - deps:.2f} s", detect - deps <= 0.5)

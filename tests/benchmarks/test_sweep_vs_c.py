@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from perf import record
 
 from fdtde.control import make_controller
 from fdtde.estimation.lumped_tde import ResidualEstimator
@@ -202,3 +203,5 @@ def test_sweep_against_the_c_loop(cloop):
             f"fdtde sweep --detectors {detectors} (whole command, thresholds calibrated): {sweep:.2f} s = "
             f"{sweep / allc:.2f}x the C loop on all cores" + (f" (target <= {target}x)" if target else "")
         )
+        if target is not None:
+            record("sweep-vs-c", f"{sweep / allc:.2f}×", sweep / allc <= 1.2)
