@@ -127,46 +127,6 @@ def _open_remote(p: Remote, *, map: Any, salvage: bool, samples: int, extra: boo
     return log
 
 
-def as_log(
-    source: Any,
-    *,
-    map: Any = None,
-    preset: Any = None,
-    repair: bool = False,
-    salvage: bool = False,
-    extra: bool = True,
-) -> "Run | LogChunks":
-    """The one way a log reaches a function: a :class:`Run` or an open log as it is, a path opened.
-
-    Parameters
-    ----------
-    source : Run, LogChunks, str, Path or URL
-        The log.
-    map, preset, repair, salvage
-        As :func:`load_log`, for a path (a Run or an open log was read already).
-    extra : bool
-        As :func:`open_log`.
-
-    Returns
-    -------
-    Run or LogChunks
-
-    Raises
-    ------
-    UsageError
-        ``source`` is none of these.
-    InputError
-        As :func:`open_log`.
-    """
-    if isinstance(source, (Run, LogChunks)):
-        return source
-    if isinstance(source, (str, Path, Remote)):
-        return open_log(source, map=map, preset=preset, repair=repair, salvage=salvage, extra=extra)
-    from fdtde._util.errors import UsageError
-
-    raise UsageError(f"a log is a path, a Run or an open log (fdtde.open_log), not a {type(source).__name__}")
-
-
 def load_log(
     path: str | Path | Remote,
     *,

@@ -103,9 +103,16 @@ class ReadOptions:
         InputError
             As :func:`fdtde.io.reader.open_log`.
         """
-        from fdtde.io.reader import as_log
+        from fdtde._util.location import Remote
+        from fdtde.io.reader import open_log
 
-        return as_log(source, map=self.map, preset=self.preset, repair=self.repair, salvage=self.salvage, extra=extra)
+        if isinstance(source, (Run, LogChunks)):
+            return source
+        if isinstance(source, (str, Path, Remote)):
+            return open_log(
+                source, map=self.map, preset=self.preset, repair=self.repair, salvage=self.salvage, extra=extra
+            )
+        raise UsageError(f"a log is a path, a Run or an open log (fdtde.open_log), not a {type(source).__name__}")
 
     def chunks(self, source: Any, *, extra: bool = True) -> LogChunks:
         """The log as chunks: an open log as it is, a Run cut into chunks, a path opened.
