@@ -74,4 +74,6 @@ def test_detect_a_long_log_from_s3_against_local_disk(tmp_path):
         f"built per GET): {as_is[0]:.2f} s"
     )
     cpu = remote[2] / local[2]
-    record("detect-s3", f"client CPU {cpu:.2f}× local (wall {local[0] / remote[0]:.0%} of local)", cpu <= 1.3)
+    if hours >= 24:  # the row is a day's
+        text = f"client CPU {cpu:.2f}× local ({remote[2]:.1f} s against {local[2]:.1f} s; the server's {remote[1]:.1f} s apart)"
+        record("detect-s3", text + f", wall {local[0] / remote[0]:.0%} of local", cpu <= 1.3)
