@@ -202,3 +202,19 @@ def test_a_heavy_tail_threshold_is_marked_as_calibrate_refuses_it(monkeypatch, s
     assert all("not trusted" in h["threshold_refused"] for h in rows)
     assert [h["threshold"] for h in rows] == [h["threshold"] for h in sweep_results["one"]["healthy"]]
     assert "not trusted: heavy tail" in markdown_report(res, "fdtde sweep ...")
+
+
+@pytest.mark.parametrize("window_s, duration_s", [(5.0, 30.0), (1.0, 30.0), (5.0, 12.0)])
+def test_too_few_healthy_hours_are_refused_with_a_figure_that_is_enough(window_s, duration_s):
+    """The refusal names the healthy hours the tail fit needs, counted in whole runs after settling."""
+    import re
+
+    from fdtde._util.errors import UsageError
+
+    kw = dict(alphas=[8.0], ct0s=[1e-8], n_seeds=1, window_s=window_s, duration_s=duration_s, onset_s=6.0)
+    with pytest.raises(UsageError, match="the tail fit needs") as exc:
+        SweepConfig(healthy_hours=0.01, **kw)
+    need = float(re.search(r"needs ([0-9.e+-]+) h", str(exc.value)).group(1))
+    SweepConfig(healthy_hours=need, **kw)  # the figure given is enough
+    with pytest.raises(UsageError):
+        SweepConfig(healthy_hours=need * 0.9, **kw)  # and not more than needed, by a run or so

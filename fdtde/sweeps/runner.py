@@ -75,12 +75,15 @@ class SweepConfig:
             raise UsageError("--target-far-per-hour must be positive")
         if not 0 < self.onset_s < self.duration_s:
             raise UsageError("the fault onset must lie inside the run")
-        windows = self.healthy_runs * int((self.duration_s - self.settle_s) // self.window_s)
+        per_run = int((self.duration_s - self.settle_s) // self.window_s)
+        windows = self.healthy_runs * per_run
         if windows * (1 - POT_QUANTILE) < MIN_EXCEEDANCES - 1e-6:
-            need = MIN_EXCEEDANCES / (1 - POT_QUANTILE) * self.window_s / 3600.0
+            # the runs that hold enough windows (each run's first settle_s seconds hold none)
+            runs = math.ceil(MIN_EXCEEDANCES / (1 - POT_QUANTILE) / max(per_run, 1) - 1e-9)
+            need = runs * self.duration_s / 3600.0
             raise UsageError(
                 f"--healthy-hours {self.healthy_hours:g} gives {windows} windows of "
-                f"{self.window_s:g} s; the tail fit needs about {need:.2g} h or more"
+                f"{self.window_s:g} s; the tail fit needs {need:.3g} h or more"
             )
 
     @property
