@@ -115,6 +115,13 @@ def test_calibrate_on_a_long_simulated_200hz_log(tmp_path):
         if h == hours and hours >= 6:  # the row is a 6 h log's
             rate = n / wall / 1e6
             record("calibrate-6h-sim", f"{rate:.2f} M samples/s, {peak:.2f} GiB", rate >= 1.5 and peak <= 1.0)
+            # auto's held-out check against one detector, on the same log (one log: auto picks without folds)
+            t_one, _, p1 = _measured([*CLI, "calibrate", str(log), "--detector", "threshold", "-o", str(out)])
+            t_auto, _, p2 = _measured([*CLI, "calibrate", str(log), "--detector", "auto", "-o", str(out)])
+            assert p1.returncode == 0 and p2.returncode == 0, p1.stderr + p2.stderr
+            ratio = t_auto / t_one
+            print(f"--detector auto {t_auto:.1f} s, --detector threshold {t_one:.1f} s: {ratio:.2f}x")
+            record("calibrate-6h-auto", f"{ratio:.2f}× ({t_auto:.1f} s against {t_one:.1f} s)", ratio <= 2.0)
         log.unlink()
     assert rows[1] <= 1.15 * rows[0] + 0.05, "peak memory grows with the log's length"
 
