@@ -22,6 +22,7 @@ from fdtde.detect.base import Detector
 from fdtde.calibration.result import Calibration
 from fdtde.calibration.settings import CalibrationSettings, DetectorSpec, HealthySummary
 from fdtde.calibration.envelope import learn_envelope
+from fdtde.detect.conditions import Envelope
 from fdtde.calibration.leak_reading import leak_spread
 from fdtde.detect.records import HealthyRecords
 from fdtde.detect.leakage import LeakageDetector
@@ -48,6 +49,7 @@ def calibrate_residuals(
     *,
     diagnosis: DiagnosisSettings | None = None,
     sizer: bool = True,
+    envelope: Envelope | None = None,
 ) -> Calibration:
     """Fit ``detector`` on healthy residuals and compute its threshold μ.
 
@@ -75,6 +77,9 @@ def calibrate_residuals(
     sizer : bool
         Fit the leak sizer reported beside a detector that does not size (a held-out fold, which
         only counts alarms, leaves it out).
+    envelope : Envelope, optional
+        The envelope of these very records when already learned (``auto``'s folds calibrate every
+        detector on the same records: their envelope, which no detector changes, is learned once).
 
     Returns
     -------
@@ -136,7 +141,7 @@ def calibrate_residuals(
         inputs=inputs,
         healthy=stats,
         expected=expected,
-        envelope=learn_envelope(h, settle_s=s.settle_s),
+        envelope=envelope if envelope is not None else learn_envelope(h, settle_s=s.settle_s),
         diagnosis=diagnosis or DiagnosisSettings(),
     )
 
@@ -385,9 +390,14 @@ def held_out_record(
     """
     from fdtde.detect.factory import make_detector
 
+    envelopes: dict[tuple[int, ...], Envelope] = {}  # by the fold's records: the same for every detector
+
     def fit_fold(recs: HealthyRecords, name: str) -> Calibration:
+        key = tuple(id(r) for r in recs.records)
+        if key not in envelopes:
+            envelopes[key] = learn_envelope(recs, settle_s=settings.settle_s)
         # a fold counts alarms only: no leak sizer
-        return calibrate_residuals(recs, [], settings, make_detector(name), sizer=False)
+        return calibrate_residuals(recs, [], settings, make_detector(name), sizer=False, envelope=envelopes[key])
 
     if detector != "auto":
         return detector, cross_validate(records, labels, fit_fold, detector, what=what).to_dict()
