@@ -73,6 +73,20 @@ def test_simulate_matches_the_command_line_log(tmp_path):
     assert api.fault["ct0"] == 2.5e-8 and api.healthy is False
 
 
+def test_simulate_names_exactly_the_run_specs_fields():
+    """``fdtde.simulate``'s keywords are :class:`RunSpec`'s fields with the same defaults (one list, checked)."""
+    import dataclasses
+    import inspect
+
+    from fdtde.sim.one_run import RunSpec
+
+    params = inspect.signature(fdtde.simulate).parameters
+    fields = {f.name: f.default for f in dataclasses.fields(RunSpec)}
+    assert {k: p.default for k, p in params.items()} == fields
+    with pytest.raises(fdtde.UsageError, match="simulate has no parameter 'seeds'"):
+        fdtde.simulate_to("x.mcap", seeds=3)
+
+
 def test_typed_results_convert(log_dir):
     res = fdtde.residual(log_dir / "h1.mcap")
     assert list(res.to_dataframe().columns) == ["t", "psi1", "psi2", "psi3", "delta_hat"]

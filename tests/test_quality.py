@@ -39,4 +39,4 @@ def test_reference_builds_without_warnings(tmp_path):
     proc = _run("sphinx", "-W", "-q", "-b", "html", "docs/reference", str(tmp_path / "html"))
     assert proc.returncode == 0, proc.stdout + proc.stderr
     page = (tmp_path / "html" / "calibration.html").read_text(encoding="utf-8")
-    assert "load_calibration" in page and "calibrate_runs" in page  # the reference holds the API
+    assert "load_calibration" in page and "from_logs.calibrate" in page  # the reference holds the API

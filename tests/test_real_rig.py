@@ -111,11 +111,11 @@ def test_auto_grouped_by_load_level_on_the_real_rig_picks_a_detector_whose_folds
     """**Real** data, 20 runs: each load level held out of a calibration on the others. cusum-leak raises
     alarms on a level it did not see (a new load moves its residual along the leak's direction), so `auto`
     passes it and cusum-normalized and takes threshold-normalized, whose held-out levels stay silent."""
-    from fdtde.calibration.from_logs import calibrate_runs
+    from fdtde.calibration.from_logs import calibrate
 
     preset = load_preset("real-eha")
     runs = rb.load_rig(FILES, preset, MAP)
-    cal = calibrate_runs([r.run for r in runs], detector="auto", preset=preset, group_by=[f"L{r.level}" for r in runs])
+    cal = calibrate([r.run for r in runs], detector="auto", preset=preset, group_by=[f"L{r.level}" for r in runs])
     v = cal.validation
     alarms = {c["detector"]: c["alarms"] for c in v["candidates"]}
     assert cal.detector.name == "threshold-normalized" and alarms["threshold-normalized"] == 0, v["selection"]

@@ -156,7 +156,14 @@ class Executor:
                 res = on_lost(exc)
             yield pooled[fut], res
 
-    def map(self, fn: Callable[..., Any], items: Sequence[Any], **kwargs: Any) -> Iterator[Any]:
+    def map(
+        self,
+        fn: Callable[..., Any],
+        items: Sequence[Any],
+        *,
+        on_lost: Callable[[BaseException], Any] = lost_worker,
+        **kwargs: Any,
+    ) -> Iterator[Any]:
         """``fn(item, **kwargs)`` for each item, in the items' order (one at a time when in process).
 
         Parameters
@@ -165,8 +172,10 @@ class Executor:
             A module-level function.
         items : sequence
             Its first arguments.
+        on_lost : callable
+            As :meth:`completed`.
         **kwargs
-            Passed to every call (and ``on_lost``, as :meth:`completed`).
+            Passed to every call.
 
         Yields
         ------
@@ -174,11 +183,11 @@ class Executor:
         """
         if self.local:
             for it in items:
-                yield fn(it, **{k: v for k, v in kwargs.items() if k != "on_lost"})
+                yield fn(it, **kwargs)
             return
         done: dict[int, Any] = {}
         nxt = 0
-        for i, res in self.completed(fn, items, **kwargs):
+        for i, res in self.completed(fn, items, on_lost=on_lost, **kwargs):
             done[i] = res
             while nxt in done:
                 yield done.pop(nxt)

@@ -10,13 +10,12 @@ from __future__ import annotations
 
 from fdtde.calibration.result import Calibration, CalibrationSettings, load_calibration
 from fdtde.calibration.fitting import calibrate_residuals
-from fdtde.calibration.from_logs import calibrate, calibrate_runs
+from fdtde.calibration.from_logs import calibrate
 
 __all__ = [
     "Calibration",
     "CalibrationSettings",
     "calibrate",
     "calibrate_residuals",
-    "calibrate_runs",
     "load_calibration",
 ]

@@ -3,7 +3,7 @@
 Every step reads the records chunk by chunk (:mod:`fdtde.calibration.healthy`), so a day-long healthy
 log calibrates in bounded memory and the result does not depend on how the records are cut:
 :func:`calibrate_residuals` takes residual records, :func:`calibrate_records` healthy logs opened by
-:func:`fdtde.calibration.from_logs.calibrate_runs`, :func:`calibrate_bank` the diagnosis bank's own threshold.
+:func:`fdtde.calibration.from_logs.calibrate`, :func:`calibrate_bank` the diagnosis bank's own threshold.
 The calibration methods themselves are described in :mod:`fdtde.calibration.result`.
 """
 
@@ -55,7 +55,7 @@ def calibrate_residuals(
 
     Residuals carry no chamber pressures, so the diagnosis bank's own threshold is not learned here
     (``bank`` is None: a diagnosis with this calibration relies on the detector's alarms alone);
-    :func:`calibrate_runs` learns it from the logs, and :func:`calibrate_bank` adds it.
+    :func:`fdtde.calibration.from_logs.calibrate` learns it from the logs, and :func:`calibrate_bank` adds it.
 
     Every step reads the records chunk by chunk (:mod:`fdtde.calibration.healthy`): the fits' exact
     quantiles and least squares, the window maxima, the envelope; memory does not grow with the
@@ -163,7 +163,7 @@ def calibrate_records(
     min_model_fit: float | None,
     diagnosis: DiagnosisSettings | None,
 ) -> Calibration:
-    """The calibration of opened healthy logs (:func:`~fdtde.calibration.from_logs.calibrate_runs`' fit).
+    """The calibration of opened healthy logs (:func:`~fdtde.calibration.from_logs.calibrate`' fit).
 
     Parameters
     ----------
@@ -385,8 +385,9 @@ def held_out_record(
     Returns
     -------
     (detector, validation)
-        The detector (``auto``'s pick) and its ``validation`` record as :func:`calibrate_runs` stores
-        it (with ``auto``, also ``selection`` and ``candidates``).
+        The detector (``auto``'s pick) and its ``validation`` record as
+        :func:`~fdtde.calibration.from_logs.calibrate` stores it (with ``auto``, also ``selection`` and
+        ``candidates``).
     """
     from fdtde.detect.factory import make_detector
 

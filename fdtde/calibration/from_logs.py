@@ -14,9 +14,9 @@ from typing import TYPE_CHECKING, Any
 from collections.abc import Sequence
 
 from fdtde._util.errors import CalibrationError, UsageError
+from fdtde._util.files import sha256_of
 from fdtde.calibration.fitting import calibrate_records
 from fdtde.calibration.result import Calibration, CalibrationSettings
-from fdtde.detect.base import Detector
 from fdtde.diagnosis.settings import DiagnosisSettings
 from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.estimation.modelfit import FLOOR as MODEL_FLOOR
@@ -117,59 +117,8 @@ def calibrate(
     settings = CalibrationSettings(
         method=method, margin=margin, settle_s=settle_s, quantile=quantile, window_s=window_s, **kw
     )
-    return calibrate_runs(
-        runs,
-        detector=detector,
-        settings=settings,
-        preset=preset,
-        estimator=estimator,
-        read=read,
-        diagnosis=DiagnosisSettings.from_dict(diagnosis) if isinstance(diagnosis, dict) else diagnosis,
-        min_model_fit=min_model_fit,
-        validate=validate,
-        group_by=group_by,
-        held_out_alarms=held_out_alarms,
-    )
-
-
-def calibrate_runs(
-    runs: Sequence[Run | LogChunks | str | Path],
-    *,
-    detector: str | Detector | None = None,
-    settings: CalibrationSettings | None = None,
-    preset: str | Preset | None = None,
-    estimator: ResidualEstimator | dict | None = None,
-    read: ReadOptions | dict[str, Any] | None = None,
-    diagnosis: DiagnosisSettings | None = None,
-    min_model_fit: float | None = MODEL_FLOOR,
-    validate: bool = True,
-    group_by: str | Sequence[str] = "log",
-    held_out_alarms: str = "mark",
-) -> Calibration:
-    """:func:`calibrate` with its settings made (a :class:`CalibrationSettings`) and a detector object allowed.
-
-    Parameters
-    ----------
-    runs, preset, estimator, read, min_model_fit, validate, group_by, held_out_alarms
-        As :func:`calibrate`. A log read from a file is recorded with its path and SHA-256.
-    detector : str, Detector or None
-        A detector's name (as :func:`calibrate`), or an unfitted detector.
-    settings : CalibrationSettings, optional
-        Method and its settings (default max-margin).
-    diagnosis : DiagnosisSettings, optional
-        The diagnosis bank's settings (default the defaults).
-
-    Returns
-    -------
-    Calibration
-
-    Raises
-    ------
-    CalibrationError
-        As :func:`calibrate`.
-    """
-    from fdtde._util.files import sha256_of
-
+    if isinstance(diagnosis, dict):
+        diagnosis = DiagnosisSettings.from_dict(diagnosis)
     opts = ReadOptions.of(read, preset=preset if isinstance(preset, str) else None)
     records = healthy_logs(runs, preset=preset, estimator=estimator, read=opts)
     pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="fdtde-sha256")  # hashlib releases the GIL

@@ -11,7 +11,7 @@ from collections.abc import Callable
 
 from fdtde._util.version import __version__
 from fdtde._util.atomic import write_text_atomic
-from fdtde.calibration.from_logs import calibrate_runs
+from fdtde.calibration.from_logs import calibrate
 from fdtde.io.reader import load_log  # the demo reads its own logs back
 from fdtde.io.mcap.writer import write_run
 from fdtde.model.presets import load_preset
@@ -69,10 +69,10 @@ def run_demo(
         write_run(batch.run(i), paths[name])
     say("calibrating mu on healthy-1 and healthy-2 (max-margin)")
     healthy = [load_log(paths["healthy-1"]), load_log(paths["healthy-2"])]
-    cal = calibrate_runs(healthy, detector="threshold")  # the paper's, as its Fig. 3
+    cal = calibrate(healthy, detector="threshold")  # the paper's, as its Fig. 3
     cal.save(out / "calibration.json")
     say("calibrating the leakage detector (Ĉ_t, max-margin) on the same runs")
-    cal_leak = calibrate_runs(healthy, detector="leakage")
+    cal_leak = calibrate(healthy, detector="leakage")
     cal_leak.save(out / "calibration-leakage.json")
     results, leakage, panels = {}, {}, []
     for name, label in (

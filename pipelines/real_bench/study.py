@@ -208,14 +208,14 @@ def false_alarm_study(runs: list[RigRun], preset: Preset, detectors: tuple[str, 
         One row per detector × held-out run: ``alarms``, ``alarms_outside`` (raised outside the
         calibration's envelope), ``outside_fraction``, ``model_fit_r2``, ``mu``.
     """
-    from fdtde.calibration.from_logs import calibrate_runs
+    from fdtde.calibration.from_logs import calibrate
 
     # the study holds its own folds out: a calibration's inner check (one more calibration per log) is
     # not needed here, and made this study 16x slower
     rows = []
     for label, train, test in folds(runs, scheme):
         for det in detectors:
-            cal = calibrate_runs([r.run for r in train], detector=det, preset=preset, validate=False)
+            cal = calibrate([r.run for r in train], detector=det, preset=preset, validate=False)
             for r in test:
                 d = cal.evaluate(r.run, keep_series=False)
                 n_out = int(d.alarm_outside_calibration.sum())
@@ -269,11 +269,11 @@ def bias_study(
         the onset), ``diagnosis``, ``named`` and the size error of the ``pressure-sensor-bias``
         candidate when it is named.
     """
-    from fdtde.calibration.from_logs import calibrate_runs
+    from fdtde.calibration.from_logs import calibrate
 
     cals = {}
     for label, train, _ in folds(runs, "level"):
-        cals[label] = calibrate_runs([r.run for r in train], detector=detector, preset=preset, validate=False)
+        cals[label] = calibrate([r.run for r in train], detector=detector, preset=preset, validate=False)
     rows = []
     for r in runs:
         cal = cals[f"level {r.level}"]
@@ -329,10 +329,10 @@ def residual_stats(runs: list[RigRun], preset: Preset) -> list[dict]:
     list of dict
         ``rms``, ``q999`` of ``|δ̂|`` [m/s³] and ``rms_z``, ``q999_z`` of the normalized statistic.
     """
-    from fdtde.calibration.from_logs import calibrate_runs
+    from fdtde.calibration.from_logs import calibrate
     from fdtde.estimation.residual import SETTLE_S, compute_residual
 
-    cal = calibrate_runs([r.run for r in runs], detector="threshold-normalized", preset=preset, validate=False)
+    cal = calibrate([r.run for r in runs], detector="threshold-normalized", preset=preset, validate=False)
     rows = []
     for r in runs:
         res = compute_residual(r.run, preset=preset, estimator=cal.estimator)
@@ -535,7 +535,7 @@ def simulated_leak_study(
         ``ct0``, ``p_l``, ``rows`` and the summary ``detected``/``cases``/``median_delay_s``, and
         the calibration's false alarms on healthy twins of other seeds.
     """
-    from fdtde.calibration.from_logs import calibrate_runs
+    from fdtde.calibration.from_logs import calibrate
     from fdtde.model.faults import FaultSpec
 
     p_l = float(
@@ -544,7 +544,7 @@ def simulated_leak_study(
     flow = preset.plant.k_t * preset.plant.u_max
     ct0 = share_of_flow * flow / math.sqrt(p_l)
     healthy = [simulated_twin(r, preset, folder, seed=1000 + i) for i, r in enumerate(runs)]
-    cal = calibrate_runs(healthy, detector=detector, preset=preset, validate=False)
+    cal = calibrate(healthy, detector=detector, preset=preset, validate=False)
     fa = [
         cal.evaluate(simulated_twin(r, preset, folder, seed=2000 + i), keep_series=False).alarms
         for i, r in enumerate(runs)
