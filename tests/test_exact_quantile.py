@@ -3,7 +3,16 @@
 import numpy as np
 import pytest
 
+from fdtde._util import exact_quantile
 from fdtde._util.exact_quantile import exact_quantiles
+
+
+@pytest.fixture(params=["kept", "two-pass"], autouse=True)
+def path(request, monkeypatch):
+    """Every test on both paths: values kept on the first pass, and the histogram's two passes."""
+    if request.param == "two-pass":
+        monkeypatch.setattr(exact_quantile, "KEEP", 0)
+    return request.param
 
 QS = [0.0, 0.001, 0.1, 0.5, 0.9, 0.95, 0.999, 1.0]
 
@@ -38,7 +47,7 @@ def test_non_finite_left_out_and_empty():
     assert exact_quantiles(_chunked(np.array([np.nan]), 2), {"x": [0.5]})["x"] is None
 
 
-def test_several_quantities_one_pass_pair():
+def test_several_quantities_one_pass_pair(path):
     rng = np.random.default_rng(3)
     a, b = rng.normal(size=3000), rng.exponential(size=3000)
     calls = []
@@ -48,5 +57,21 @@ def test_several_quantities_one_pass_pair():
         return ({"a": a[i : i + 500], "b": b[i : i + 500]} for i in range(0, 3000, 500))
 
     got = exact_quantiles(passes, {"a": [0.25, 0.75], "b": [0.5]})
-    assert calls == [0, 1]
+    assert calls == ([0] if path == "kept" else [0, 1])  # kept: no second pass
     assert got["a"] == list(np.quantile(a, [0.25, 0.75])) and got["b"] == [np.quantile(b, 0.5)]
+
+
+def test_switches_to_histogram_past_keep(monkeypatch):
+    """Past KEEP values the kept chunks are counted and the second pass runs: the same quantiles."""
+    monkeypatch.setattr(exact_quantile, "KEEP", 2500)
+    rng = np.random.default_rng(5)
+    a, b = rng.normal(size=3000), rng.exponential(size=3000)
+    calls = []
+
+    def passes(k):
+        calls.append(k)
+        return ({"a": a[i : i + 700], "b": b[i : i + 700]} for i in range(0, 3000, 700))
+
+    got = exact_quantiles(passes, {"a": QS, "b": [0.5]})
+    assert calls == [0, 1]
+    assert got["a"] == [float(v) for v in np.quantile(a, QS)] and got["b"] == [np.quantile(b, 0.5)]

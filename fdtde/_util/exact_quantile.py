@@ -12,6 +12,10 @@ the same values without holding the data:
 
 The result is ``np.quantile``'s (method ``linear``) bit for bit (tests/test_exact_quantile.py),
 whatever the cut into chunks. Non-finite values are left out.
+
+Data that fit in :data:`KEEP` values (a calibration's short logs, each of its held-out folds) are
+kept as they come on the first pass and given to ``np.quantile`` itself: the same values, without
+the histogram and without the second pass.
 """
 
 from __future__ import annotations
@@ -26,6 +30,8 @@ _SHIFT = np.uint64(64 - BITS)
 _SIGN = np.uint64(1 << 63)
 #: values whose bins are held before they are counted (8 MB of bins)
 PENDING = 1 << 20
+#: values of all quantities together kept on the first pass, to skip the second (32 MB)
+KEEP = 1 << 22
 
 
 def _bins(x: np.ndarray) -> np.ndarray:
@@ -128,10 +134,28 @@ def exact_quantiles(
         quantity without a finite value.
     """
     qty = {k: _Quantity(qs) for k, qs in quantiles.items()}
+    kept: dict[str, list[np.ndarray]] | None = {k: [] for k in qty}
+    n_kept = 0
     for chunk in passes(0):
         for k, q in qty.items():
             x = np.asarray(chunk[k], dtype=np.float64).ravel()
-            q.count(x[np.isfinite(x)])
+            x = x[np.isfinite(x)]
+            if kept is not None:
+                kept[k].append(x + 0.0)
+                n_kept += x.size
+                if n_kept > KEEP:  # too many to keep: count what was kept, then every chunk as it comes
+                    for kk, parts in kept.items():
+                        for part in parts:
+                            qty[kk].count(part)
+                    kept = None
+            else:
+                q.count(x)
+    if kept is not None:  # every value in hand: np.quantile's own, no second pass
+        out: dict[str, list[float] | None] = {}
+        for k, q in qty.items():
+            x = np.concatenate(kept[k]) if kept[k] else np.empty(0)
+            out[k] = [float(v) for v in np.quantile(x, q.qs)] if x.size else None
+        return out
     for q in qty.values():
         if q.n:
             q.plan()

@@ -81,7 +81,13 @@ class WindowMaxima:
         top = int(idx[-1]) + 1
         if top > self._max.size:
             self._max = np.concatenate([self._max, np.full(max(top - self._max.size, self._max.size), -np.inf)])
-        np.maximum.at(self._max, idx, v)
+        steps = np.diff(idx)
+        if steps.size and steps.min() >= 0:  # time-ordered (every log): each window's samples are one run
+            first = np.flatnonzero(np.concatenate([[True], steps > 0]))
+            at = idx[first]
+            self._max[at] = np.maximum(self._max[at], np.maximum.reduceat(v, first))
+        else:
+            np.maximum.at(self._max, idx, v)
         self._t_last = float(t[-1])
         return self
 

@@ -186,16 +186,19 @@ class ChargeBand:
         )
 
 
-def _log_extremes(w: Windows, d: np.ndarray, mask: np.ndarray) -> tuple[float, float]:
-    """The largest persistent deviation of one log above and below its band [Pa]."""
-    m = mask & np.isfinite(d)
-    if m.sum() < PERSIST:
-        return 0.0, 0.0
-    up, down = running_min(d, m, PERSIST), running_min(-d, m, PERSIST)
-    return (
-        float(np.nanmax(up)) if np.isfinite(up).any() else 0.0,
-        float(np.nanmax(down)) if np.isfinite(down).any() else 0.0,
-    )
+def _extremes_by_log(d: list[np.ndarray], masks: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """The largest persistent deviation of each log above and below its band [Pa] (0 where it has no run of
+    :data:`PERSIST` windows): the logs end to end, one window apart that no run crosses."""
+    gap = np.full(1, np.nan)
+    dd = np.concatenate([x for di in d for x in (di, gap)])
+    mm = np.concatenate([x for mi in masks for x in (mi, np.zeros(1, bool))]) & np.isfinite(dd)
+    starts = np.cumsum([0] + [di.size + 1 for di in d[:-1]])
+    out = []
+    for sign in (1.0, -1.0):
+        r = running_min(sign * dd, mm, PERSIST)
+        top = np.fmax.reduceat(r, starts) if r.size else np.empty(0)  # NaN only where a log has no run
+        out.append(np.where(np.isfinite(top), top, 0.0))
+    return out[0], out[1]
 
 
 def bound_next(extremes: list[float]) -> float:
@@ -216,7 +219,8 @@ def _held_out_extremes(
 
     The fits are least squares through the normal equations of each log's windows, summed (the fit
     without a log is the sum without its share), on columns scaled to unit RMS so that the sums stay
-    well conditioned: one small solve per left-out log instead of a fit of every other log's windows.
+    well conditioned: one batch of small solves (one per left-out log) instead of a fit of every other
+    log's windows.
     """
     masks = [state_mask(w, state, quiet) for w in logs]
     full = [_design(w, chamber, regs) for w in logs]
@@ -230,15 +234,17 @@ def _held_out_extremes(
     g_all, b_all = np.sum(G, axis=0), np.sum(B, axis=0)
     coef_all = np.linalg.lstsq(g_all, b_all, rcond=None)[0] / scale
     total = sum(len(y) for y in Y)
-    his, los = [], []
-    for i, w in enumerate(logs):
-        if not len(Y[i]) or total - len(Y[i]) < MIN_WINDOWS // 2:
-            continue
-        coef = np.linalg.lstsq(g_all - G[i], b_all - B[i], rcond=None)[0] / scale
-        d = w.mean[chamber] - full[i] @ coef
-        up, down = _log_extremes(w, d, masks[i])
-        his.append(up)
-        los.append(down)
+    # every log left out at once: one batch of small solves (lstsq's cut-off of small singular values)
+    keep = [i for i in range(len(logs)) if len(Y[i]) and total - len(Y[i]) >= MIN_WINDOWS // 2]
+    if keep:
+        gs = g_all - np.stack([G[i] for i in keep])
+        bs = b_all - np.stack([B[i] for i in keep])
+        coefs = np.einsum("lij,lj->li", np.linalg.pinv(gs, rcond=np.finfo(float).eps * gs.shape[-1]), bs) / scale
+        d = [logs[i].mean[chamber] - full[i] @ c for i, c in zip(keep, coefs)]
+        his, los = _extremes_by_log(d, [masks[i] for i in keep])
+    else:
+        his = los = np.empty(0)
+    his, los = list(his), list(los)
     hi, lo = bound_next(his), bound_next(los)
     return hi, lo, tuple(float(c) for c in coef_all)
 
