@@ -269,6 +269,7 @@ def cross_validate(
     detector: str,
     *,
     what: str = "log",
+    workers: int | None = None,
 ) -> Validation:
     """Leave each group out, calibrate ``detector`` on the others, count its alarms on the group.
 
@@ -285,34 +286,79 @@ def cross_validate(
         The detector's name.
     what : str
         What a group is, for the report.
+    workers : int, optional
+        Processes the folds run on (:func:`held_out_folds`).
 
     Returns
     -------
     Validation
         No folds when there is a single group.
     """
+    return held_out_folds(records, labels, fit, [detector], what=what, workers=workers)[0]
+
+
+def held_out_folds(
+    records: Sequence[Any],
+    labels: Sequence[str],
+    fit: Callable[[HealthyRecords, str], "Calibration"],
+    detectors: Sequence[str],
+    *,
+    what: str = "log",
+    workers: int | None = None,
+) -> list[Validation]:
+    """:func:`cross_validate` of several detectors, fold by fold: each left-out group is one task, which
+    calibrates every detector on the same records (whatever ``fit`` learns once per set of records, such
+    as the envelope, it learns once per fold).
+
+    The folds run on forked workers (:func:`fdtde._util.forked.fork_map`: they inherit the records, and
+    only the folds' counts come back); the counts are those of the folds run one after the other.
+
+    Parameters
+    ----------
+    records, labels, fit, what
+        As :func:`cross_validate`.
+    detectors : sequence of str
+        The detectors' names.
+    workers : int, optional
+        Processes (default this process's CPUs; 1: here).
+
+    Returns
+    -------
+    list of Validation
+        One per detector, in ``detectors``' order.
+    """
     from fdtde._util.errors import CalibrationError
+    from fdtde._util.forked import fork_map
 
     groups = sorted(set(labels))
     if len(groups) < 2:
-        return Validation(detector, what)
-    folds = []
-    for g in groups:
+        return [Validation(d, what) for d in detectors]
+
+    def fold(g: str) -> list[Fold | None]:
         train = [r for r, lab in zip(records, labels) if unseen(lab, g)]
         test = [r for r, lab in zip(records, labels) if lab == g]
         if not train:
-            continue
-        try:
-            cal = fit(HealthyRecords(train), detector)
-        except CalibrationError:  # too little data without this group: the fold says nothing
-            continue
-        inside = outside = 0
-        hours = 0.0
-        for rec in test:
-            a, o, h = _held_out_alarms(cal, rec)
-            inside, outside, hours = inside + a, outside + o, hours + h
-        folds.append(Fold(g, len(test), hours, inside, outside))
-    return Validation(detector, what, tuple(folds))
+            return [None] * len(detectors)
+        out: list[Fold | None] = []
+        recs = HealthyRecords(train)
+        for d in detectors:
+            try:
+                cal = fit(recs, d)
+            except CalibrationError:  # too little data without this group: the fold says nothing
+                out.append(None)
+                continue
+            inside = outside = 0
+            hours = 0.0
+            for rec in test:
+                a, o, h = _held_out_alarms(cal, rec)
+                inside, outside, hours = inside + a, outside + o, hours + h
+            out.append(Fold(g, len(test), hours, inside, outside))
+        return out
+
+    per_group = fork_map(fold, groups, workers=workers)
+    return [
+        Validation(d, what, tuple(f[i] for f in per_group if f[i] is not None)) for i, d in enumerate(detectors)
+    ]
 
 
 def select_detector(
@@ -323,6 +369,7 @@ def select_detector(
     what: str = "log",
     target_per_hour: float | None = None,
     candidates: Sequence[str] = AUTO_ORDER,
+    workers: int | None = None,
 ) -> tuple[str, list[Validation], str]:
     """``--detector auto``: the first of ``candidates`` whose held-out record meets the rate.
 
@@ -334,6 +381,8 @@ def select_detector(
         The requested false-alarm rate (default: none on any held-out group).
     candidates : sequence of str
         Detectors, most sensitive first (:data:`AUTO_ORDER`).
+    workers : int, optional
+        Processes the folds run on (:func:`held_out_folds`).
 
     Returns
     -------
@@ -341,7 +390,7 @@ def select_detector(
         ``why`` says what was chosen and why; when none meets the rate, the one with the fewest
         held-out alarms per hour, and ``why`` says so.
     """
-    vals = [cross_validate(records, labels, fit, d, what=what) for d in candidates]
+    vals = held_out_folds(records, labels, fit, candidates, what=what, workers=workers)
     rate = (
         "no false alarm"
         if target_per_hour is None

@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from fdtde._util.folds import unseen
+from fdtde._util.forked import fork_map
 from fdtde.model.sensor_faults import faulty_reading
 from fdtde.sensors.features import REST_STATES, SETTLE_WINDOWS, Windows, WindowStream
 from fdtde.sensors.limits import display_name
@@ -178,6 +179,7 @@ def measure_coverage(
     labels: list[str],
     *,
     fit: dict[str, Any],
+    workers: int | None = None,
 ) -> dict[str, Any]:
     """Held-out false alarms and coverage of the signal checks (the module docstring).
 
@@ -191,6 +193,8 @@ def measure_coverage(
         Each log's group (leave one group out).
     fit : dict
         Keyword arguments of :func:`~fdtde.sensors.model.fit_sensor_model`.
+    workers : int, optional
+        Processes the groups run on (default this process's CPUs; 1: here).
 
     Returns
     -------
@@ -203,23 +207,28 @@ def measure_coverage(
     if len(groups) < 2:
         return {}
     reads = set(fit.get("controller_reads", ()))
-    cases: list[dict[str, Any]] = []
-    false = []
-    hours = 0.0
-    for g in groups:
+
+    def fold(g: str) -> tuple[float, list[dict[str, Any]], list[dict[str, Any]]]:
         train = [w for w, lab in zip(windows, labels) if unseen(lab, g)]
         if not train:
-            continue
+            return 0.0, [], []
         model = fit_sensor_model(train, **fit)
+        hours, false, cases = 0.0, [], []
         for w, run, lab in zip(windows, runs, labels):
             if lab != g:
                 continue
             live = w.t_end[w.t_end >= model.settle_s]
             hours += (float(live[-1] - live[0]) if live.size > 1 else 0.0) / 3600.0
-            found = check_windows(model, w)
-            false += [f.to_dict() | {"group": g} for f in found]
+            false += [f.to_dict() | {"group": g} for f in check_windows(model, w)]
             if run is not None:
                 cases += _cases(model, run, w, exact={s: s not in reads for s in model.limits})
+        return hours, false, cases
+
+    # each group a task on a forked worker (:func:`fdtde._util.forked.fork_map`), in the groups' order
+    folds = fork_map(fold, groups, workers=workers)
+    hours = sum(f[0] for f in folds)
+    false = [x for f in folds for x in f[1]]
+    cases = [x for f in folds for x in f[2]]
     table = _table(cases)
     return {
         "groups": len(groups),
