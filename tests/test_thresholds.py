@@ -51,8 +51,10 @@ def test_auto_never_falls_back_to_a_detector_whose_calibration_is_refused(monkey
     alarms = {"a": 1, "b": 3, "c": 9}  # held-out alarms in 1 h each: none meets "no false alarm"
     monkeypatch.setattr(
         v,
-        "cross_validate",
-        lambda records, labels, fit, d, what="log": v.Validation(d, what, (v.Fold("g", 1, 1.0, alarms[d], 0),)),
+        "held_out_folds",
+        lambda records, labels, fit, ds, what="log", workers=None: [
+            v.Validation(d, what, (v.Fold("g", 1, 1.0, alarms[d], 0),)) for d in ds
+        ],
     )
     refused = {"a"}
 

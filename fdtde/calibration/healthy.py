@@ -56,6 +56,11 @@ class HealthyLog:
         self._raw: list | None = None
         self._spill: Spill | None = None
 
+    @property
+    def in_memory(self) -> bool:
+        """Whether the residual is kept in memory (a later pass reads no file: forked workers may share it)."""
+        return self._kept is not None
+
     def raw(self) -> "LogChunks":
         """The log's samples, as chunks: those kept from the last pass when short, else read again.
 

@@ -311,7 +311,9 @@ def held_out_folds(
     as the envelope, it learns once per fold).
 
     The folds run on forked workers (:func:`fdtde._util.forked.fork_map`: they inherit the records, and
-    only the folds' counts come back); the counts are those of the folds run one after the other.
+    only the folds' counts come back) when every record is held in memory (a record read again from its
+    file or its spill would share the file's offset between the workers), else here; the counts are
+    those of the folds run one after the other.
 
     Parameters
     ----------
@@ -355,6 +357,9 @@ def held_out_folds(
             out.append(Fold(g, len(test), hours, inside, outside))
         return out
 
+    # forked workers share the parent's open files: only records held in memory are read by several at once
+    if not all(getattr(r, "in_memory", isinstance(r, (list, tuple))) for r in records):
+        workers = 1
     per_group = fork_map(fold, groups, workers=workers)
     return [
         Validation(d, what, tuple(f[i] for f in per_group if f[i] is not None)) for i, d in enumerate(detectors)

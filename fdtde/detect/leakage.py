@@ -26,12 +26,15 @@ from collections.abc import Sequence
 import numba as nb
 import numpy as np
 
+from fdtde._util.chunk_memo import MISS, ChunkMemo
 from fdtde.detect.base import Detector, Score
 from fdtde.detect.records import HealthyRecords
 from fdtde.estimation.residual import SETTLE_S, Residual
 from fdtde._util.errors import UsageError
 from fdtde.model.params import I_GA, I_HD
 
+#: the last leak estimate of each live chunk (:meth:`LeakageDetector.estimate`)
+_ESTIMATES = ChunkMemo()
 #: scale of C_t inside the filter
 CT_UNIT = 1e-8
 SCALES = (1.0, 1e3, 1e3, CT_UNIT)  # multipliers of [1, ψ2, ψ3, φ]
@@ -233,6 +236,28 @@ class LeakageDetector(Detector):
         """
         if res.p_l is None:
             raise UsageError("the leakage estimate needs the load pressure of the record")
+        kf = None
+        if state is not None:
+            kf = state.setdefault("kalman", None)
+        # the estimate depends on the chunk, the filter's settings and its state only: every fold of a
+        # calibration asks for the same chunks' (:mod:`fdtde._util.chunk_memo`)
+        key = (self.r, self.q, self.nuisance, None if kf is None else (kf[0].tobytes(), kf[1].tobytes()))
+        hit = _ESTIMATES.get(res, key)
+        if hit is not MISS:
+            c, sd, after = hit
+            if state is not None:
+                state["kalman"] = (after[0].copy(), after[1].copy())
+            return c, sd
+        c, sd, after = self._estimate(res, kf)
+        c.flags.writeable = sd.flags.writeable = False
+        _ESTIMATES.put(res, key, (c, sd, (after[0].copy(), after[1].copy())))
+        if state is not None:
+            state["kalman"] = after
+        return c, sd
+
+    def _estimate(
+        self, res: Residual, kf: tuple[np.ndarray, np.ndarray] | None
+    ) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]]:
         H = regressors(res.psi[:, 1], res.psi[:, 2], res.p_l, res.model.plant.pack())
         q, p0 = list(self.q), [1e3, 1e2, 1e2, 1e2]
         if self.nuisance:
@@ -240,11 +265,10 @@ class LeakageDetector(Detector):
             H = np.ascontiguousarray(np.column_stack([H[:, :3], extra, H[:, 3]]))
             q = q[:3] + [self.q[0]] * extra.shape[1] + q[3:]
             p0 = p0[:3] + [1e2] * extra.shape[1] + p0[3:]
-        kf = None
-        if state is not None:
-            kf = state.setdefault("kalman", (np.zeros(len(p0)), np.diag(np.asarray(p0, float))))
+        if kf is None:
+            kf = (np.zeros(len(p0)), np.diag(np.asarray(p0, float)))
         theta, var = kalman_regression(H, res.delta_hat, np.asarray(q), self.r, np.asarray(p0), kf)
-        return theta[:, -1] * CT_UNIT, np.sqrt(var[:, -1]) * CT_UNIT
+        return theta[:, -1] * CT_UNIT, np.sqrt(var[:, -1]) * CT_UNIT, kf
 
     def fit(self, healthy: "Sequence[Residual] | HealthyRecords", *, settle_s: float = SETTLE_S) -> "LeakageDetector":
         """Set the bias to the median healthy Ĉ_t after ``settle_s``; returns ``self``.

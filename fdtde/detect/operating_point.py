@@ -25,7 +25,6 @@ calibration covered. Operating points it did not cover are the envelope's busine
 
 from __future__ import annotations
 
-import weakref
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 from collections.abc import Sequence
@@ -33,6 +32,7 @@ from collections.abc import Sequence
 import numba as nb
 import numpy as np
 
+from fdtde._util.chunk_memo import MISS, ChunkMemo
 from fdtde.estimation.residual import SETTLE_S
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -51,28 +51,23 @@ MEAN_FEATURES = ("const", "coulomb_sign", "velocity", "acceleration", "load_pres
 SPREAD_FEATURES = ("const", "speed", "abs_acceleration", "abs_load_pressure", "at_rest", "breakaway")
 
 
-#: the features of records still alive, by ``id``: a calibration's held-out folds fit the model again on
-#: the same kept records (20 folds of 20 short logs: 2500 computations of 400 distinct ones)
-_FEATURES: dict[int, tuple[Any, np.ndarray, np.ndarray]] = {}
+#: the features of records still alive: a calibration's held-out folds fit the model again on the same
+#: kept records (20 folds of 20 short logs: 2500 computations of 400 distinct ones)
+_FEATURES = ChunkMemo()
+#: the last ``z`` of each record still alive, with the model and moving-average state it was computed
+#: from: the normalized detectors of one calibration (``auto``'s three, each fold's fit and scores) ask
+#: for the same record's ``z`` under the same model several times
+_NORMALIZED = ChunkMemo()
 
 
 def _features(res: "Residual") -> tuple[np.ndarray, np.ndarray]:
     """The mean's and the spread's regressors of each sample of ``res`` (read-only: they may be shared)."""
-    key = id(res)
-    hit = _FEATURES.get(key)
-    if hit is not None and hit[0]() is res:
-        return hit[1], hit[2]
+    hit = _FEATURES.get(res, None)
+    if hit is not MISS:
+        return hit
     f, g = _compute_features(res)
     f.flags.writeable = g.flags.writeable = False
-
-    def forget(_: object, k: int = key) -> None:
-        _FEATURES.pop(k, None)
-
-    try:
-        ref = weakref.ref(res, forget)
-    except TypeError:  # pragma: no cover - a record type without weak references
-        return f, g
-    _FEATURES[key] = (ref, f, g)
+    _FEATURES.put(res, None, (f, g))
     return f, g
 
 
@@ -194,10 +189,19 @@ class OperatingPointModel:
         -------
         OperatingPointModel
         """
-        from fdtde.detect.records import HealthyRecords, healthy_quantile
-        from fdtde._util.normal_sums import NormalSums
+        from fdtde.detect.records import HealthyRecords
 
         h = HealthyRecords.of(healthy)
+        key = ("operating-point", float(smooth_s), float(settle_s))
+        if key not in h.memo:  # the same records fit the same model for every detector that asks
+            h.memo[key] = cls._fit(h, smooth_s=smooth_s, settle_s=settle_s)
+        return h.memo[key]
+
+    @classmethod
+    def _fit(cls, h: "HealthyRecords", *, smooth_s: float, settle_s: float) -> "OperatingPointModel":
+        from fdtde.detect.records import healthy_quantile
+        from fdtde._util.normal_sums import NormalSums
+
         mean = NormalSums(len(MEAN_FEATURES))
         for r, _ in h.chunks():  # pass 1: the mean
             f, _ = _features(r)
@@ -263,9 +267,19 @@ class OperatingPointModel:
         -------
         ndarray, shape (T,)
         """
+        key = (self, None if state is None else state.tobytes())
+        hit = _NORMALIZED.get(res, key)
+        if hit is not MISS:
+            z, after = hit
+            if state is not None:  # the moving average where this chunk left it
+                state[:] = after
+            return z
         _, g = _features(res)
         s = np.maximum(np.exp(_rowdot(g, self.spread)), self.floor)
-        return self._smoothed(res, self.mean, self.smooth_s, state) / s
+        z = self._smoothed(res, self.mean, self.smooth_s, state) / s
+        z.flags.writeable = False
+        _NORMALIZED.put(res, key, (z, None if state is None else state.copy()))
+        return z
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready, with the feature names."""

@@ -40,6 +40,9 @@ class HealthyRecords:
     def __init__(self, records: Sequence[Iterable["Residual"]]) -> None:
         self.records = list(records)
         self._first: list | None = None
+        #: fits of these very records that several detectors share, by what they depend on (the
+        #: operating-point model of the normalized detectors: ``auto``'s fold fits it once, not three times)
+        self.memo: dict[Any, Any] = {}
 
     @classmethod
     def of(cls, healthy: "HealthyRecords | Sequence[Residual]") -> "HealthyRecords":
