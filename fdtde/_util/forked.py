@@ -42,6 +42,48 @@ def _run(i: int) -> Any:
     return fn(items[i])
 
 
+class Forked:
+    """Tasks started by :func:`fork_start`: :meth:`result` waits for them (or, where nothing forked, runs them)."""
+
+    def __init__(self, fn: Callable[[Any], Any], items: Sequence[Any], pool: Any = None, job: Any = None) -> None:
+        self._fn, self._items, self._pool, self._job = fn, items, pool, job
+
+    def result(self) -> list[Any]:
+        """The results in the items' order; an exception a task raised is raised here.
+
+        Returns
+        -------
+        list
+        """
+        if self._pool is None:
+            return [self._fn(x) for x in self._items]
+        try:
+            return self._job.get()
+        finally:
+            self._pool.terminate()
+            self._pool.join()
+            self._pool = None
+
+
+def fork_start(fn: Callable[[Any], T], items: Sequence[Any], *, workers: int | None = None) -> Forked:
+    """Start ``[fn(x) for x in items]`` on forked workers and return at once (this process goes on with
+    other work meanwhile); :meth:`Forked.result` collects. Parameters as :func:`fork_map`.
+
+    The workers are forked here, so they see the objects as they are now: what this process changes
+    afterwards they do not see.
+    """
+    global _TASK
+    n = min(workers or cores(), len(items))
+    if n <= 1 or not can_fork() or _TASK is not None:  # in a worker's task: run where it is asked for
+        return Forked(fn, items)
+    _TASK = (fn, items)
+    try:
+        pool = mp.get_context("fork").Pool(n)  # the workers fork now, inheriting _TASK
+    finally:
+        _TASK = None
+    return Forked(fn, items, pool, pool.map_async(_run, range(len(items)), chunksize=1))
+
+
 def fork_map(fn: Callable[[Any], T], items: Sequence[Any], *, workers: int | None = None) -> list[T]:
     """``[fn(x) for x in items]``, on forked workers that inherit ``fn``, ``items`` and every object they use.
 
@@ -60,16 +102,7 @@ def fork_map(fn: Callable[[Any], T], items: Sequence[Any], *, workers: int | Non
     list
         The results in the items' order. An exception ``fn`` raises is raised here.
     """
-    global _TASK
-    n = min(workers or cores(), len(items))
-    if n <= 1 or not can_fork() or _TASK is not None:  # a fork_map inside a worker's task runs in the worker
-        return [fn(x) for x in items]
-    _TASK = (fn, items)
-    try:
-        with mp.get_context("fork").Pool(n) as pool:
-            return pool.map(_run, range(len(items)), chunksize=1)
-    finally:
-        _TASK = None
+    return fork_start(fn, items, workers=workers).result()
 
 
-__all__ = ["can_fork", "cores", "fork_map"]
+__all__ = ["Forked", "can_fork", "cores", "fork_map", "fork_start"]

@@ -13,7 +13,7 @@ import json
 from concurrent.futures import Future
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -28,7 +28,7 @@ from fdtde.detect.records import HealthyRecords
 from fdtde.detect.leakage import LeakageDetector
 from fdtde.detect.threshold import ThresholdDetector
 from fdtde.calibration.thresholds import WindowMaxima, threshold_from_maxima
-from fdtde.calibration.validation import cross_validate, group_labels, select_detector
+from fdtde.calibration.validation import AUTO_ORDER, group_labels, select_detector, start_held_out_folds
 from fdtde.estimation.residual import Residual
 from fdtde.io.chunks import LogChunks
 from fdtde.io.run import Run
@@ -198,11 +198,26 @@ def calibrate_records(
         labels, what = group_labels(records, group_by)
         hours = sum(float(r.t_last - r.t_first) for r in records if r.t_last is not None and r.t_first is not None)
         detector, default_why = default_detector(len(set(labels)), hours / 3600.0, what=what)
-    if detector == "auto" or validate:
+    diagnosis = diagnosis or DiagnosisSettings()
+    cal = None
+    if detector != "auto":  # first, so that the folds' workers inherit what it computed (features, JIT code)
+        det = make_detector(detector) if isinstance(detector, str) else detector
+        cal = calibrate_residuals(HealthyRecords(records), [], s, det, diagnosis=diagnosis)
+    finish = None
+    if detector == "auto" or validate:  # the held-out folds on forked workers, while the signal checks are learned
         labels, what = group_labels(records, group_by)
-        name, validation = held_out_record(
+        finish = start_held_out_record(
             records, labels, s, detector if isinstance(detector, str) else detector.name, what=what
         )
+    # the signal checks before any model, and what they detect on held-out groups
+    from fdtde.calibration.sensing import learn_sensors
+
+    labels, _ = group_labels(records, group_by)
+    sensors, coverage = learn_sensors(
+        [r.raw() for r in records], records[0].model, settle_s=s.settle_s, labels=labels if validate else None
+    )
+    if finish is not None:
+        name, validation = finish()
         if detector == "auto":
             detector = name
         if validation.get("groups") and not validation["passed"] and held_out_alarms == "refuse":
@@ -213,9 +228,8 @@ def calibrate_records(
                 "(detector='auto'), more healthy data, or "
                 "--held-out-alarms mark (held_out_alarms='mark') to write it marked"
             )
-    det = make_detector(detector) if isinstance(detector, str) else detector
-    diagnosis = diagnosis or DiagnosisSettings()
-    cal = calibrate_residuals(HealthyRecords(records), [], s, det, diagnosis=diagnosis)
+    if cal is None:
+        cal = calibrate_residuals(HealthyRecords(records), [], s, make_detector(detector), diagnosis=diagnosis)
     cal.inputs = [
         {
             "path": r.path,
@@ -241,13 +255,7 @@ def calibrate_records(
         settings=diagnosis,
     )
     cal.leak_spread = leak_spread(cal, records)
-    # the signal checks before any model, and what they detect on held-out groups
-    from fdtde.calibration.sensing import learn_sensors
-
-    labels, _ = group_labels(records, group_by)
-    cal.sensors, cal.sensor_coverage = learn_sensors(
-        [r.raw() for r in records], records[0].model, settle_s=cal.settle_s, labels=labels if validate else None
-    )
+    cal.sensors, cal.sensor_coverage = sensors, coverage
     # the reference profiles the healthy logs followed (where the logs say), for the report
     if cal.envelope is not None:
         cal.envelope = replace(cal.envelope, profiles=tuple(sorted({i["profile"] for i in cal.inputs if i["profile"]})))
@@ -389,6 +397,21 @@ def held_out_record(
         :func:`~fdtde.calibration.from_logs.calibrate` stores it (with ``auto``, also ``selection`` and
         ``candidates``).
     """
+    return start_held_out_record(records, labels, settings, detector, what=what)()
+
+
+def start_held_out_record(
+    records: Sequence[Any],
+    labels: Sequence[str],
+    settings: CalibrationSettings,
+    detector: str,
+    *,
+    what: str = "log",
+) -> Callable[[], tuple[str, dict[str, Any]]]:
+    """:func:`held_out_record`, started on forked workers (:func:`~fdtde.calibration.validation.start_held_out_folds`):
+    called, the returned function waits for the folds and returns what :func:`held_out_record` does.
+    Parameters as :func:`held_out_record`.
+    """
     from fdtde.detect.factory import make_detector
 
     envelopes: dict[tuple[int, ...], Envelope] = {}  # by the fold's records: the same for every detector
@@ -400,12 +423,21 @@ def held_out_record(
         # a fold counts alarms only: no leak sizer
         return calibrate_residuals(recs, [], settings, make_detector(name), sizer=False, envelope=envelopes[key])
 
-    if detector != "auto":
-        return detector, cross_validate(records, labels, fit_fold, detector, what=what).to_dict()
-    target = settings.target_far_per_hour if settings.method == "pot" else None
-    name, vals, why = select_detector(records, list(labels), fit_fold, what=what, target_per_hour=target)
-    picked = next(val for val in vals if val.detector == name)
-    return name, picked.to_dict() | {"selection": why, "candidates": [val.to_dict() for val in vals]}
+    names = list(AUTO_ORDER) if detector == "auto" else [detector]
+    pending = start_held_out_folds(records, labels, fit_fold, names, what=what)
+
+    def finish() -> tuple[str, dict[str, Any]]:
+        vals = pending()
+        if detector != "auto":
+            return detector, vals[0].to_dict()
+        target = settings.target_far_per_hour if settings.method == "pot" else None
+        name, vals, why = select_detector(
+            records, list(labels), fit_fold, what=what, target_per_hour=target, candidates=names, folds=vals
+        )
+        picked = next(val for val in vals if val.detector == name)
+        return name, picked.to_dict() | {"selection": why, "candidates": [val.to_dict() for val in vals]}
+
+    return finish
 
 
 def select_on_residuals(

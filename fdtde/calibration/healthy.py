@@ -99,13 +99,15 @@ class HealthyLog:
         spill: Spill | None = None
         n = 0
         done = False
+        t_first: float | None = None
+        t_last: float | None = None
         try:
             for chunk in self.log:
                 res = ConditionedResidual.of(rs.push(chunk), cond)
-                if res.time.size and self.t_first is None:
-                    self.t_first = float(res.time[0])
+                if res.time.size and t_first is None:
+                    t_first = float(res.time[0])
                 if res.time.size:
-                    self.t_last = float(res.time[-1])
+                    t_last = float(res.time[-1])
                 n += res.time.size
                 if kept is not None and n > records.KEEP_SAMPLES:  # too long to keep: spill it instead
                     spill = Spill()
@@ -122,7 +124,8 @@ class HealthyLog:
         finally:
             if not done and spill is not None:  # a pass left before its end: its spill is incomplete
                 spill.drop()
-        self.samples = n
+        # a complete pass says where the log starts and ends (one left early, e.g. for a first chunk, does not)
+        self.samples, self.t_first, self.t_last = n, t_first, t_last
         self._kept = kept
         self._raw = raw if kept is not None else None
         self._spill = spill if spill is not None and spill.ok else None

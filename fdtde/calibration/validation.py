@@ -306,6 +306,30 @@ def held_out_folds(
     what: str = "log",
     workers: int | None = None,
 ) -> list[Validation]:
+    """:func:`cross_validate` of several detectors (:func:`start_held_out_folds`, waited for).
+
+    Parameters
+    ----------
+    records, labels, fit, detectors, what, workers
+        As :func:`start_held_out_folds`.
+
+    Returns
+    -------
+    list of Validation
+        One per detector, in ``detectors``' order.
+    """
+    return start_held_out_folds(records, labels, fit, detectors, what=what, workers=workers)()
+
+
+def start_held_out_folds(
+    records: Sequence[Any],
+    labels: Sequence[str],
+    fit: Callable[[HealthyRecords, str], "Calibration"],
+    detectors: Sequence[str],
+    *,
+    what: str = "log",
+    workers: int | None = None,
+) -> Callable[[], list[Validation]]:
     """:func:`cross_validate` of several detectors, fold by fold: each left-out group is one task, which
     calibrates every detector on the same records (whatever ``fit`` learns once per set of records, such
     as the envelope, it learns once per fold).
@@ -326,15 +350,16 @@ def held_out_folds(
 
     Returns
     -------
-    list of Validation
-        One per detector, in ``detectors``' order.
+    callable
+        Started: called, it waits for the folds and returns one Validation per detector, in
+        ``detectors``' order (this process may do other work in between).
     """
     from fdtde._util.errors import CalibrationError
-    from fdtde._util.forked import fork_map
+    from fdtde._util.forked import fork_start
 
     groups = sorted(set(labels))
     if len(groups) < 2:
-        return [Validation(d, what) for d in detectors]
+        return lambda: [Validation(d, what) for d in detectors]
 
     def fold(g: str) -> list[Fold | None]:
         train = [r for r, lab in zip(records, labels) if unseen(lab, g)]
@@ -360,10 +385,15 @@ def held_out_folds(
     # forked workers share the parent's open files: only records held in memory are read by several at once
     if not all(getattr(r, "in_memory", isinstance(r, (list, tuple))) for r in records):
         workers = 1
-    per_group = fork_map(fold, groups, workers=workers)
-    return [
-        Validation(d, what, tuple(f[i] for f in per_group if f[i] is not None)) for i, d in enumerate(detectors)
-    ]
+    pending = fork_start(fold, groups, workers=workers)
+
+    def finish() -> list[Validation]:
+        per_group = pending.result()
+        return [
+            Validation(d, what, tuple(f[i] for f in per_group if f[i] is not None)) for i, d in enumerate(detectors)
+        ]
+
+    return finish
 
 
 def select_detector(
@@ -375,6 +405,7 @@ def select_detector(
     target_per_hour: float | None = None,
     candidates: Sequence[str] = AUTO_ORDER,
     workers: int | None = None,
+    folds: list[Validation] | None = None,
 ) -> tuple[str, list[Validation], str]:
     """``--detector auto``: the first of ``candidates`` whose held-out record meets the rate.
 
@@ -388,6 +419,8 @@ def select_detector(
         Detectors, most sensitive first (:data:`AUTO_ORDER`).
     workers : int, optional
         Processes the folds run on (:func:`held_out_folds`).
+    folds : list of Validation, optional
+        The candidates' held-out records when already measured (:func:`start_held_out_folds`).
 
     Returns
     -------
@@ -395,7 +428,7 @@ def select_detector(
         ``why`` says what was chosen and why; when none meets the rate, the one with the fewest
         held-out alarms per hour, and ``why`` says so.
     """
-    vals = held_out_folds(records, labels, fit, candidates, what=what, workers=workers)
+    vals = folds if folds is not None else held_out_folds(records, labels, fit, candidates, what=what, workers=workers)
     rate = (
         "no false alarm"
         if target_per_hour is None
