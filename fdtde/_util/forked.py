@@ -72,16 +72,37 @@ def fork_start(fn: Callable[[Any], T], items: Sequence[Any], *, workers: int | N
     The workers are forked here, so they see the objects as they are now: what this process changes
     afterwards they do not see.
     """
-    global _TASK
     n = min(workers or cores(), len(items))
-    if n <= 1 or not can_fork() or _TASK is not None:  # in a worker's task: run where it is asked for
+    return _start(fn, items, n if n > 1 else 0)
+
+
+def _start(fn: Callable[[Any], Any], items: Sequence[Any], processes: int) -> Forked:
+    global _TASK
+    if processes < 1 or not can_fork() or _TASK is not None:  # in a worker's task: run where it is asked for
         return Forked(fn, items)
     _TASK = (fn, items)
     try:
-        pool = mp.get_context("fork").Pool(n)  # the workers fork now, inheriting _TASK
+        pool = mp.get_context("fork").Pool(processes)  # the workers fork now, inheriting _TASK
     finally:
         _TASK = None
     return Forked(fn, items, pool, pool.map_async(_run, range(len(items)), chunksize=1))
+
+
+def fork_call(fn: Callable[[], T], *, fork: bool = True) -> Forked:
+    """Start ``fn()`` on one forked worker and return at once; :meth:`Forked.result` gives ``[fn()]``.
+
+    Parameters
+    ----------
+    fn : callable
+        Inherited, not sent; its result must pickle.
+    fork : bool
+        False (or a platform that does not fork safely): ``fn`` runs when the result is asked for.
+
+    Returns
+    -------
+    Forked
+    """
+    return _start(lambda _: fn(), [None], 1 if fork else 0)
 
 
 def fork_map(fn: Callable[[Any], T], items: Sequence[Any], *, workers: int | None = None) -> list[T]:
@@ -105,4 +126,4 @@ def fork_map(fn: Callable[[Any], T], items: Sequence[Any], *, workers: int | Non
     return fork_start(fn, items, workers=workers).result()
 
 
-__all__ = ["Forked", "can_fork", "cores", "fork_map", "fork_start"]
+__all__ = ["Forked", "can_fork", "cores", "fork_call", "fork_map", "fork_start"]

@@ -145,20 +145,20 @@ class Spill:
         """
         if not self.ok or self._file is None:
             return
-        f = self._file
-        f.flush()
+        self.flush()
+        fd = self._file.fileno()
         for rest, meta in self._entries:
             arrays = {}
             for name, dtype, shape, offset in meta:
                 if prefix is not None and not name.startswith(prefix):
                     continue
-                f.seek(offset)
-                count = int(np.prod(shape, dtype=np.int64))
-                a = np.fromfile(f, dtype=np.dtype(dtype), count=count)
-                if a.size != count:
-                    raise OSError(f"the calibration's temporary file is short ({a.size} of {count} values)")
-                arrays[name] = a.reshape(shape)
+                arrays[name] = _pread(fd, np.dtype(dtype), shape, offset)
             yield arrays, rest
+
+    def flush(self) -> None:
+        """Write what is buffered (before forked workers read the file: they must not write it again)."""
+        if self._file is not None:
+            self._file.flush()
 
     def __len__(self) -> int:
         return len(self._entries)
@@ -176,3 +176,22 @@ class Spill:
 
 
 __all__ = ["KEEP_FREE", "SPILL_BYTES", "Spill", "in_memory", "spill_budget"]
+
+
+def _pread(fd: int, dtype: np.dtype, shape: tuple[int, ...], offset: int) -> np.ndarray:
+    """An array read at ``offset`` without moving the file's offset (forked readers share the file)."""
+    a = np.empty(shape, dtype=dtype)
+    view = memoryview(a.reshape(-1).view(np.uint8))
+    done = 0
+    while done < view.nbytes:
+        if hasattr(os, "preadv"):
+            got = os.preadv(fd, [view[done:]], offset + done)
+        else:  # pragma: no cover - no preadv (Windows, which does not fork either)
+            os.lseek(fd, offset + done, os.SEEK_SET)
+            chunk = os.read(fd, view.nbytes - done)
+            view[done : done + len(chunk)] = chunk
+            got = len(chunk)
+        if got <= 0:
+            raise OSError(f"the calibration's temporary file is short ({done} of {view.nbytes} bytes)")
+        done += got
+    return a

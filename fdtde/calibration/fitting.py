@@ -28,7 +28,8 @@ from fdtde.detect.records import HealthyRecords
 from fdtde.detect.leakage import LeakageDetector
 from fdtde.detect.threshold import ThresholdDetector
 from fdtde.calibration.thresholds import WindowMaxima, threshold_from_maxima
-from fdtde.calibration.validation import AUTO_ORDER, group_labels, select_detector, start_held_out_folds
+from fdtde._util.forked import fork_call
+from fdtde.calibration.validation import AUTO_ORDER, group_labels, select_detector, shareable, start_held_out_folds
 from fdtde.estimation.residual import Residual
 from fdtde.io.chunks import LogChunks
 from fdtde.io.run import Run
@@ -199,6 +200,17 @@ def calibrate_records(
         hours = sum(float(r.t_last - r.t_first) for r in records if r.t_last is not None and r.t_first is not None)
         detector, default_why = default_detector(len(set(labels)), hours / 3600.0, what=what)
     diagnosis = diagnosis or DiagnosisSettings()
+    # the bank's threshold reads the raw logs only: on a forked worker from the start (where they may be shared)
+    bank = fork_call(
+        lambda: calibrate_bank(
+            [r.raw() for r in records],
+            records[0].model.plant,
+            settle_s=s.settle_s,
+            command_delay=records[0].estimator.command_delay,
+            settings=diagnosis,
+        ),
+        fork=all(shareable(r) for r in records),
+    )
     cal = None
     if detector != "auto":  # first, so that the folds' workers inherit what it computed (features, JIT code)
         det = make_detector(detector) if isinstance(detector, str) else detector
@@ -247,15 +259,9 @@ def calibrate_records(
     cal.validation = validation
     if default_why is not None:
         cal.validation["default"] = default_why
-    cal.bank = calibrate_bank(
-        [r.raw() for r in records],
-        records[0].model.plant,
-        settle_s=cal.settle_s,
-        command_delay=cal.estimator.command_delay,
-        settings=diagnosis,
-    )
     cal.leak_spread = leak_spread(cal, records)
     cal.sensors, cal.sensor_coverage = sensors, coverage
+    cal.bank = bank.result()[0]
     # the reference profiles the healthy logs followed (where the logs say), for the report
     if cal.envelope is not None:
         cal.envelope = replace(cal.envelope, profiles=tuple(sorted({i["profile"] for i in cal.inputs if i["profile"]})))

@@ -57,9 +57,10 @@ class HealthyLog:
         self._spill: Spill | None = None
 
     @property
-    def in_memory(self) -> bool:
-        """Whether the residual is kept in memory (a later pass reads no file: forked workers may share it)."""
-        return self._kept is not None
+    def shareable(self) -> bool:
+        """Whether forked workers may read it at once: kept in memory, or spilled (read at explicit
+        offsets); a log read again from its file is not (the workers would share the file's offset)."""
+        return self._kept is not None or self._spill is not None
 
     def raw(self) -> "LogChunks":
         """The log's samples, as chunks: those kept from the last pass when short, else read again.
@@ -129,6 +130,8 @@ class HealthyLog:
         self._kept = kept
         self._raw = raw if kept is not None else None
         self._spill = spill if spill is not None and spill.ok else None
+        if self._spill is not None:
+            self._spill.flush()
 
 
 def _pack(res: ConditionedResidual, chunk: Any) -> tuple[dict[str, np.ndarray], dict[str, Any]]:

@@ -262,6 +262,12 @@ def _held_out_alarms(cal: "Calibration", record: Any) -> tuple[int, int, float]:
     return det.alarms - outside, outside, samples * period / 3600.0  # one product: the same however cut
 
 
+def shareable(record: Any) -> bool:
+    """Whether forked workers may read ``record`` at once: a list of residuals in memory, or a
+    :class:`~fdtde.calibration.healthy.HealthyLog` kept or spilled (:attr:`~fdtde.calibration.healthy.HealthyLog.shareable`)."""
+    return bool(getattr(record, "shareable", isinstance(record, (list, tuple))))
+
+
 def cross_validate(
     records: Sequence[Any],
     labels: Sequence[str],
@@ -335,9 +341,8 @@ def start_held_out_folds(
     as the envelope, it learns once per fold).
 
     The folds run on forked workers (:func:`fdtde._util.forked.fork_map`: they inherit the records, and
-    only the folds' counts come back) when every record is held in memory (a record read again from its
-    file or its spill would share the file's offset between the workers), else here; the counts are
-    those of the folds run one after the other.
+    only the folds' counts come back) when every record may be read by several at once (:func:`shareable`),
+    else here; the counts are those of the folds run one after the other.
 
     Parameters
     ----------
@@ -382,8 +387,7 @@ def start_held_out_folds(
             out.append(Fold(g, len(test), hours, inside, outside))
         return out
 
-    # forked workers share the parent's open files: only records held in memory are read by several at once
-    if not all(getattr(r, "in_memory", isinstance(r, (list, tuple))) for r in records):
+    if not all(shareable(r) for r in records):
         workers = 1
     pending = fork_start(fold, groups, workers=workers)
 
