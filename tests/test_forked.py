@@ -79,3 +79,22 @@ def test_held_out_folds_on_workers_equal_folds_here(tmp_path, monkeypatch):
     assert a["validation"]["groups"] == 4
     for k in ("validation", "sensor_coverage", "mu", "detector"):
         assert a[k] == b[k]
+
+
+@needs_fork
+def test_fork_call_runs_beside_this_process_and_a_forgotten_one_is_stopped():
+    import multiprocessing as mp
+    import time
+
+    from fdtde._util.forked import fork_call
+
+    job = fork_call(lambda: os.getpid())
+    assert job.result()[0] != os.getpid()
+    slow = fork_call(lambda: time.sleep(30))
+    assert mp.active_children()  # its worker runs
+    t0 = time.perf_counter()
+    del slow  # an error before its result was asked for: the worker is stopped, not waited for
+    gc.collect()
+    assert not mp.active_children() and time.perf_counter() - t0 < 5
+    here = fork_call(lambda: os.getpid(), fork=False)
+    assert here.result() == [os.getpid()]

@@ -42,20 +42,14 @@ def test_rare_events_far_above_the_bulk_are_refused():
     assert mu == pytest.approx(1.2 * wmax.max())
 
 
-def test_auto_never_falls_back_to_a_detector_whose_calibration_is_refused(monkeypatch):
+def test_auto_never_falls_back_to_a_detector_whose_calibration_is_refused():
     """When no candidate meets the rate, `auto` takes the fewest held-out alarms among the candidates that
     can be calibrated at all (before: the fewest, refused or not — the diagnosis study then failed on the
     identified model's pot refusal); when none can, one line says why."""
     import fdtde.calibration.validation as v
 
     alarms = {"a": 1, "b": 3, "c": 9}  # held-out alarms in 1 h each: none meets "no false alarm"
-    monkeypatch.setattr(
-        v,
-        "held_out_folds",
-        lambda records, labels, fit, ds, what="log", workers=None: [
-            v.Validation(d, what, (v.Fold("g", 1, 1.0, alarms[d], 0),)) for d in ds
-        ],
-    )
+    vals = [v.Validation(d, "log", (v.Fold("g", 1, 1.0, alarms[d], 0),)) for d in ("a", "b", "c")]
     refused = {"a"}
 
     def fit(records, d):
@@ -63,11 +57,11 @@ def test_auto_never_falls_back_to_a_detector_whose_calibration_is_refused(monkey
             raise CalibrationError(f"{d}: heavy tail")
         return SimpleNamespace(healthy=SimpleNamespace(window_max_median=1.0))  # a statistic that moves
 
-    name, _, why = v.select_detector([], [], fit, candidates=("a", "b", "c"))
+    name, _, why = v.select_detector([], fit, vals, candidates=("a", "b", "c"))
     assert name == "b" and "NO detector meets" in why and "a refused: a: heavy tail" in why
     refused.update({"b", "c"})
     with pytest.raises(CalibrationError, match="no detector can be calibrated on these logs: a: a: heavy tail"):
-        v.select_detector([], [], fit, candidates=("a", "b", "c"))
+        v.select_detector([], fit, vals, candidates=("a", "b", "c"))
 
 
 def test_calibrate_and_the_sweep_share_one_tail_rule():

@@ -45,8 +45,12 @@ class ChunkMemo:
     def put(self, chunk: object, key: Any, value: Any) -> None:
         """Keep ``value`` for ``chunk`` under ``key`` (replacing what the chunk had)."""
         k = id(chunk)
+
+        def forget(_: object) -> None:
+            self._entries.pop(k, None)
+
         try:
-            ref = weakref.ref(chunk, lambda _, k=k: self._entries.pop(k, None))
+            ref = weakref.ref(chunk, forget)
         except TypeError:  # pragma: no cover - a chunk type without weak references: not kept
             return
         self._entries[k] = (ref, key, value)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import sys
+import weakref
 from typing import Any, TypeVar
 from collections.abc import Callable, Sequence
 
@@ -36,6 +37,11 @@ def cores() -> int:
         return os.cpu_count() or 1
 
 
+def _stop_pool(pool: Any) -> None:
+    pool.terminate()
+    pool.join()
+
+
 def _run(i: int) -> Any:
     assert _TASK is not None
     fn, items = _TASK
@@ -47,6 +53,9 @@ class Forked:
 
     def __init__(self, fn: Callable[[Any], Any], items: Sequence[Any], pool: Any = None, job: Any = None) -> None:
         self._fn, self._items, self._pool, self._job = fn, items, pool, job
+        # workers never collected (an error raised before the result was asked for) are stopped when
+        # this is forgotten, or at the latest when the process exits
+        self._stop = weakref.finalize(self, _stop_pool, pool) if pool is not None else None
 
     def result(self) -> list[Any]:
         """The results in the items' order; an exception a task raised is raised here.
@@ -56,21 +65,44 @@ class Forked:
         list
         """
         if self._pool is None:
+            if self._job == "cancelled":
+                raise RuntimeError("the forked tasks were cancelled")
             return [self._fn(x) for x in self._items]
         try:
             return self._job.get()
         finally:
-            self._pool.terminate()
-            self._pool.join()
+            self.cancel()
+            self._job = None
+
+    def cancel(self) -> None:
+        """Stop the workers (a result not asked for yet is not computed); nothing once collected."""
+        if self._pool is not None and self._stop is not None:
+            self._stop()
             self._pool = None
+            self._job = "cancelled"
+
+    def __enter__(self) -> "Forked":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.cancel()
 
 
 def fork_start(fn: Callable[[Any], T], items: Sequence[Any], *, workers: int | None = None) -> Forked:
     """Start ``[fn(x) for x in items]`` on forked workers and return at once (this process goes on with
-    other work meanwhile); :meth:`Forked.result` collects. Parameters as :func:`fork_map`.
+    other work meanwhile); :meth:`Forked.result` collects.
 
     The workers are forked here, so they see the objects as they are now: what this process changes
     afterwards they do not see.
+
+    Parameters
+    ----------
+    fn, items, workers
+        As :func:`fork_map`.
+
+    Returns
+    -------
+    Forked
     """
     n = min(workers or cores(), len(items))
     return _start(fn, items, n if n > 1 else 0)

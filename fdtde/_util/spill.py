@@ -181,7 +181,7 @@ __all__ = ["KEEP_FREE", "SPILL_BYTES", "Spill", "in_memory", "spill_budget"]
 def _pread(fd: int, dtype: np.dtype, shape: tuple[int, ...], offset: int) -> np.ndarray:
     """An array read at ``offset`` without moving the file's offset (forked readers share the file)."""
     a = np.empty(shape, dtype=dtype)
-    view = memoryview(a.reshape(-1).view(np.uint8))
+    view = a.data.cast("B") if a.size else memoryview(b"")
     done = 0
     while done < view.nbytes:
         if hasattr(os, "preadv"):

@@ -29,7 +29,8 @@ from fdtde.detect.leakage import LeakageDetector
 from fdtde.detect.threshold import ThresholdDetector
 from fdtde.calibration.thresholds import WindowMaxima, threshold_from_maxima
 from fdtde._util.forked import fork_call
-from fdtde.calibration.validation import AUTO_ORDER, group_labels, select_detector, shareable, start_held_out_folds
+from fdtde.calibration.held_out import shareable, start_held_out_folds
+from fdtde.calibration.validation import AUTO_ORDER, group_labels, select_detector
 from fdtde.estimation.residual import Residual
 from fdtde.io.chunks import LogChunks
 from fdtde.io.run import Run
@@ -225,9 +226,15 @@ def calibrate_records(
     from fdtde.calibration.sensing import learn_sensors
 
     labels, _ = group_labels(records, group_by)
-    sensors, coverage = learn_sensors(
-        [r.raw() for r in records], records[0].model, settle_s=s.settle_s, labels=labels if validate else None
+    # without held-out groups to measure them on (one group), on a forked worker beside what follows
+    folds = validate and len(set(labels)) > 1
+    sensing = fork_call(
+        lambda: learn_sensors(
+            [r.raw() for r in records], records[0].model, settle_s=s.settle_s, labels=labels if validate else None
+        ),
+        fork=not folds and all(shareable(r) for r in records),
     )
+    sensed = sensing.result()[0] if folds else None  # the coverage folds fork workers of their own
     if finish is not None:
         name, validation = finish()
         if detector == "auto":
@@ -241,7 +248,8 @@ def calibrate_records(
                 "--held-out-alarms mark (held_out_alarms='mark') to write it marked"
             )
     if cal is None:
-        cal = calibrate_residuals(HealthyRecords(records), [], s, make_detector(detector), diagnosis=diagnosis)
+        det = make_detector(detector) if isinstance(detector, str) else detector
+        cal = calibrate_residuals(HealthyRecords(records), [], s, det, diagnosis=diagnosis)
     cal.inputs = [
         {
             "path": r.path,
@@ -260,7 +268,7 @@ def calibrate_records(
     if default_why is not None:
         cal.validation["default"] = default_why
     cal.leak_spread = leak_spread(cal, records)
-    cal.sensors, cal.sensor_coverage = sensors, coverage
+    cal.sensors, cal.sensor_coverage = sensed if sensed is not None else sensing.result()[0]
     cal.bank = bank.result()[0]
     # the reference profiles the healthy logs followed (where the logs say), for the report
     if cal.envelope is not None:
@@ -414,9 +422,17 @@ def start_held_out_record(
     *,
     what: str = "log",
 ) -> Callable[[], tuple[str, dict[str, Any]]]:
-    """:func:`held_out_record`, started on forked workers (:func:`~fdtde.calibration.validation.start_held_out_folds`):
-    called, the returned function waits for the folds and returns what :func:`held_out_record` does.
-    Parameters as :func:`held_out_record`.
+    """:func:`held_out_record`, started on forked workers (:func:`~fdtde.calibration.held_out.start_held_out_folds`).
+
+    Parameters
+    ----------
+    records, labels, settings, detector, what
+        As :func:`held_out_record`.
+
+    Returns
+    -------
+    callable
+        Called, it waits for the folds and returns ``(detector, validation)`` as :func:`held_out_record`.
     """
     from fdtde.detect.factory import make_detector
 
@@ -437,9 +453,7 @@ def start_held_out_record(
         if detector != "auto":
             return detector, vals[0].to_dict()
         target = settings.target_far_per_hour if settings.method == "pot" else None
-        name, vals, why = select_detector(
-            records, list(labels), fit_fold, what=what, target_per_hour=target, candidates=names, folds=vals
-        )
+        name, vals, why = select_detector(records, fit_fold, vals, what=what, target_per_hour=target, candidates=names)
         picked = next(val for val in vals if val.detector == name)
         return name, picked.to_dict() | {"selection": why, "candidates": [val.to_dict() for val in vals]}
 

@@ -30,6 +30,8 @@ def leak_spread(cal: Any, records: Sequence[Any]) -> dict[str, Any]:
     dict
     """
     per_log, p_l = [], []
+    if len(records) < 2:  # no spread to learn: not worth a pass over the log
+        return {}
     for r in records:
         det = cal.evaluate(r.raw(), size=True, keep_series=False)
         s = det.size_summary()

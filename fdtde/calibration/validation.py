@@ -2,12 +2,13 @@
 
 A threshold calibrated on some healthy logs says nothing about logs of other days or profiles (a
 detector calibrated on two profiles of the bench raised dozens of false alarms per hour on the
-others). :func:`cross_validate` leaves each *group* of the healthy logs out in turn (a log, a day,
-a profile — what the metadata or the user says), calibrates the detector on the others with the
+others). :func:`~fdtde.calibration.held_out.cross_validate` leaves each *group* of the healthy logs out
+in turn (a log, a day, a profile — what the metadata or the user says), calibrates the detector on the others with the
 same method and settings, and counts the alarms it raises on the group left out: alarms per
 held-out hour, with the hours they rest on. Alarms raised outside the fold's operating envelope
 are counted apart (they say the held-out group went where the others never did, not that the
-detector is wrong). :func:`select_detector` (``--detector auto``) cross-validates every detector
+detector is wrong; the folds run in :mod:`fdtde.calibration.held_out`). :func:`select_detector`
+(``--detector auto``) cross-validates every detector
 and picks, in a stated order of sensitivity, the first whose held-out record meets the requested
 rate.
 """
@@ -20,7 +21,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from fdtde._util.folds import unseen
 from fdtde.detect.records import HealthyRecords
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -245,186 +245,32 @@ def group_labels(records: Sequence[Any], group_by: str | Sequence[str]) -> tuple
     return out, group_by
 
 
-def _held_out_alarms(cal: "Calibration", record: Any) -> tuple[int, int, float]:
-    """Alarms (inside, outside the envelope) and healthy hours of one record under ``cal``."""
-    from fdtde.detect.stream import DetectionStream
-
-    stream = DetectionStream(cal.detector.make(), cal.mu, settle_s=cal.settle_s, envelope=cal.envelope,
-                             keep_series=False, level=False)  # fmt: skip
-    samples, period = 0, 0.0
-    for chunk in record:
-        stream.push(chunk)
-        if chunk.time.size:
-            samples += int(np.count_nonzero(chunk.time >= cal.settle_s))
-            period = chunk.period
-    det = stream.result()
-    outside = int(det.alarm_outside_calibration.sum())
-    return det.alarms - outside, outside, samples * period / 3600.0  # one product: the same however cut
-
-
-def shareable(record: Any) -> bool:
-    """Whether forked workers may read ``record`` at once: a list of residuals in memory, or a
-    :class:`~fdtde.calibration.healthy.HealthyLog` kept or spilled (:attr:`~fdtde.calibration.healthy.HealthyLog.shareable`)."""
-    return bool(getattr(record, "shareable", isinstance(record, (list, tuple))))
-
-
-def cross_validate(
-    records: Sequence[Any],
-    labels: Sequence[str],
-    fit: Callable[[HealthyRecords, str], "Calibration"],
-    detector: str,
-    *,
-    what: str = "log",
-    workers: int | None = None,
-) -> Validation:
-    """Leave each group out, calibrate ``detector`` on the others, count its alarms on the group.
-
-    Parameters
-    ----------
-    records : sequence of HealthyLog (or of residual records)
-        The healthy records, each iterable (again) as residual chunks.
-    labels : sequence of str
-        Each record's group.
-    fit : callable
-        ``fit(records, detector)`` calibrates ``detector`` on some records with the calibration's
-        method and settings (:func:`fdtde.calibration.fitting.calibrate_residuals`), for every fold.
-    detector : str
-        The detector's name.
-    what : str
-        What a group is, for the report.
-    workers : int, optional
-        Processes the folds run on (:func:`held_out_folds`).
-
-    Returns
-    -------
-    Validation
-        No folds when there is a single group.
-    """
-    return held_out_folds(records, labels, fit, [detector], what=what, workers=workers)[0]
-
-
-def held_out_folds(
-    records: Sequence[Any],
-    labels: Sequence[str],
-    fit: Callable[[HealthyRecords, str], "Calibration"],
-    detectors: Sequence[str],
-    *,
-    what: str = "log",
-    workers: int | None = None,
-) -> list[Validation]:
-    """:func:`cross_validate` of several detectors (:func:`start_held_out_folds`, waited for).
-
-    Parameters
-    ----------
-    records, labels, fit, detectors, what, workers
-        As :func:`start_held_out_folds`.
-
-    Returns
-    -------
-    list of Validation
-        One per detector, in ``detectors``' order.
-    """
-    return start_held_out_folds(records, labels, fit, detectors, what=what, workers=workers)()
-
-
-def start_held_out_folds(
-    records: Sequence[Any],
-    labels: Sequence[str],
-    fit: Callable[[HealthyRecords, str], "Calibration"],
-    detectors: Sequence[str],
-    *,
-    what: str = "log",
-    workers: int | None = None,
-) -> Callable[[], list[Validation]]:
-    """:func:`cross_validate` of several detectors, fold by fold: each left-out group is one task, which
-    calibrates every detector on the same records (whatever ``fit`` learns once per set of records, such
-    as the envelope, it learns once per fold).
-
-    The folds run on forked workers (:func:`fdtde._util.forked.fork_map`: they inherit the records, and
-    only the folds' counts come back) when every record may be read by several at once (:func:`shareable`),
-    else here; the counts are those of the folds run one after the other.
-
-    Parameters
-    ----------
-    records, labels, fit, what
-        As :func:`cross_validate`.
-    detectors : sequence of str
-        The detectors' names.
-    workers : int, optional
-        Processes (default this process's CPUs; 1: here).
-
-    Returns
-    -------
-    callable
-        Started: called, it waits for the folds and returns one Validation per detector, in
-        ``detectors``' order (this process may do other work in between).
-    """
-    from fdtde._util.errors import CalibrationError
-    from fdtde._util.forked import fork_start
-
-    groups = sorted(set(labels))
-    if len(groups) < 2:
-        return lambda: [Validation(d, what) for d in detectors]
-
-    def fold(g: str) -> list[Fold | None]:
-        train = [r for r, lab in zip(records, labels) if unseen(lab, g)]
-        test = [r for r, lab in zip(records, labels) if lab == g]
-        if not train:
-            return [None] * len(detectors)
-        out: list[Fold | None] = []
-        recs = HealthyRecords(train)
-        for d in detectors:
-            try:
-                cal = fit(recs, d)
-            except CalibrationError:  # too little data without this group: the fold says nothing
-                out.append(None)
-                continue
-            inside = outside = 0
-            hours = 0.0
-            for rec in test:
-                a, o, h = _held_out_alarms(cal, rec)
-                inside, outside, hours = inside + a, outside + o, hours + h
-            out.append(Fold(g, len(test), hours, inside, outside))
-        return out
-
-    if not all(shareable(r) for r in records):
-        workers = 1
-    pending = fork_start(fold, groups, workers=workers)
-
-    def finish() -> list[Validation]:
-        per_group = pending.result()
-        return [
-            Validation(d, what, tuple(f[i] for f in per_group if f[i] is not None)) for i, d in enumerate(detectors)
-        ]
-
-    return finish
-
-
 def select_detector(
     records: Sequence[Any],
-    labels: Sequence[str],
     fit: Callable[[HealthyRecords, str], "Calibration"],
+    vals: list[Validation],
     *,
     what: str = "log",
     target_per_hour: float | None = None,
     candidates: Sequence[str] = AUTO_ORDER,
-    workers: int | None = None,
-    folds: list[Validation] | None = None,
 ) -> tuple[str, list[Validation], str]:
     """``--detector auto``: the first of ``candidates`` whose held-out record meets the rate.
 
     Parameters
     ----------
-    records, labels, fit, what
-        As :func:`cross_validate`.
+    records : sequence
+        The healthy records (a candidate is calibrated on all of them before it is picked).
+    fit : callable
+        ``fit(records, detector)``, as the folds calibrated.
+    vals : list of Validation
+        Each candidate's held-out record, in ``candidates``' order
+        (:func:`~fdtde.calibration.held_out.held_out_folds`).
+    what : str
+        What a group is.
     target_per_hour : float, optional
         The requested false-alarm rate (default: none on any held-out group).
     candidates : sequence of str
         Detectors, most sensitive first (:data:`AUTO_ORDER`).
-    workers : int, optional
-        Processes the folds run on (:func:`held_out_folds`).
-    folds : list of Validation, optional
-        The candidates' held-out records when already measured (:func:`start_held_out_folds`).
 
     Returns
     -------
@@ -432,7 +278,6 @@ def select_detector(
         ``why`` says what was chosen and why; when none meets the rate, the one with the fewest
         held-out alarms per hour, and ``why`` says so.
     """
-    vals = folds if folds is not None else held_out_folds(records, labels, fit, candidates, what=what, workers=workers)
     rate = (
         "no false alarm"
         if target_per_hour is None

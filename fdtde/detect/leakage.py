@@ -258,6 +258,7 @@ class LeakageDetector(Detector):
     def _estimate(
         self, res: Residual, kf: tuple[np.ndarray, np.ndarray] | None
     ) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]]:
+        assert res.p_l is not None  # estimate() refuses a record without it
         H = regressors(res.psi[:, 1], res.psi[:, 2], res.p_l, res.model.plant.pack())
         q, p0 = list(self.q), [1e3, 1e2, 1e2, 1e2]
         if self.nuisance:

@@ -241,10 +241,10 @@ def _held_out_extremes(
         bs = b_all - np.stack([B[i] for i in keep])
         coefs = np.einsum("lij,lj->li", np.linalg.pinv(gs, rcond=np.finfo(float).eps * gs.shape[-1]), bs) / scale
         d = [logs[i].mean[chamber] - full[i] @ c for i, c in zip(keep, coefs)]
-        his, los = _extremes_by_log(d, [masks[i] for i in keep])
+        up, down = _extremes_by_log(d, [masks[i] for i in keep])
     else:
-        his = los = np.empty(0)
-    his, los = list(his), list(los)
+        up = down = np.empty(0)
+    his, los = [float(v) for v in up], [float(v) for v in down]
     hi, lo = bound_next(his), bound_next(los)
     return hi, lo, tuple(float(c) for c in coef_all)
 
