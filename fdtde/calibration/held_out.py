@@ -69,38 +69,14 @@ def cross_validate(
     what : str
         What a group is, for the report.
     workers : int, optional
-        Processes the folds run on (:func:`held_out_folds`).
+        Processes the folds run on (:func:`start_held_out_folds`).
 
     Returns
     -------
     Validation
         No folds when there is a single group.
     """
-    return held_out_folds(records, labels, fit, [detector], what=what, workers=workers)[0]
-
-
-def held_out_folds(
-    records: Sequence[Any],
-    labels: Sequence[str],
-    fit: Callable[[HealthyRecords, str], "Calibration"],
-    detectors: Sequence[str],
-    *,
-    what: str = "log",
-    workers: int | None = None,
-) -> list[Validation]:
-    """:func:`cross_validate` of several detectors (:func:`start_held_out_folds`, waited for).
-
-    Parameters
-    ----------
-    records, labels, fit, detectors, what, workers
-        As :func:`start_held_out_folds`.
-
-    Returns
-    -------
-    list of Validation
-        One per detector, in ``detectors``' order.
-    """
-    return start_held_out_folds(records, labels, fit, detectors, what=what, workers=workers)()
+    return start_held_out_folds(records, labels, fit, [detector], what=what, workers=workers)()[0]
 
 
 def start_held_out_folds(
@@ -176,4 +152,4 @@ def start_held_out_folds(
     return finish
 
 
-__all__ = ["cross_validate", "held_out_folds", "shareable", "start_held_out_folds"]
+__all__ = ["cross_validate", "shareable", "start_held_out_folds"]

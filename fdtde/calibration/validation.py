@@ -264,7 +264,7 @@ def select_detector(
         ``fit(records, detector)``, as the folds calibrated.
     vals : list of Validation
         Each candidate's held-out record, in ``candidates``' order
-        (:func:`~fdtde.calibration.held_out.held_out_folds`).
+        (:func:`~fdtde.calibration.held_out.start_held_out_folds`).
     what : str
         What a group is.
     target_per_hour : float, optional
