@@ -98,3 +98,15 @@ def test_fork_call_runs_beside_this_process_and_a_forgotten_one_is_stopped():
     assert not mp.active_children() and time.perf_counter() - t0 < 5
     here = fork_call(lambda: os.getpid(), fork=False)
     assert here.result() == [os.getpid()]
+
+
+@needs_fork
+def test_a_result_asked_for_twice_is_not_computed_again():
+    from fdtde._util.forked import fork_start
+
+    calls = []
+    job = fork_start(lambda i: (calls.append(i), os.getpid())[1], [0, 1], workers=2)
+    first = job.result()
+    assert job.result() == first and not calls  # the workers' results, kept; nothing ran here
+    here = fork_start(lambda i: calls.append(i) or i, [0, 1], workers=1)
+    assert here.result() == here.result() == [0, 1] and calls == [0, 1]  # run here once

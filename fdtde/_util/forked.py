@@ -53,39 +53,29 @@ class Forked:
 
     def __init__(self, fn: Callable[[Any], Any], items: Sequence[Any], pool: Any = None, job: Any = None) -> None:
         self._fn, self._items, self._pool, self._job = fn, items, pool, job
+        self._results: list[Any] | None = None
         # workers never collected (an error raised before the result was asked for) are stopped when
         # this is forgotten, or at the latest when the process exits
         self._stop = weakref.finalize(self, _stop_pool, pool) if pool is not None else None
 
     def result(self) -> list[Any]:
-        """The results in the items' order; an exception a task raised is raised here.
+        """The results in the items' order (computed once); an exception a task raised is raised here.
 
         Returns
         -------
         list
         """
-        if self._pool is None:
-            if self._job == "cancelled":
-                raise RuntimeError("the forked tasks were cancelled")
-            return [self._fn(x) for x in self._items]
-        try:
-            return self._job.get()
-        finally:
-            self.cancel()
-            self._job = None
-
-    def cancel(self) -> None:
-        """Stop the workers (a result not asked for yet is not computed); nothing once collected."""
-        if self._pool is not None and self._stop is not None:
-            self._stop()
-            self._pool = None
-            self._job = "cancelled"
-
-    def __enter__(self) -> "Forked":
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.cancel()
+        if self._results is None:
+            if self._pool is None:
+                self._results = [self._fn(x) for x in self._items]
+            else:
+                try:
+                    self._results = self._job.get()
+                finally:
+                    if self._stop is not None:
+                        self._stop()  # the workers are done: stopped at once, not when this is forgotten
+                    self._pool = self._job = None
+        return self._results
 
 
 def fork_start(fn: Callable[[Any], T], items: Sequence[Any], *, workers: int | None = None) -> Forked:

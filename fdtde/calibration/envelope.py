@@ -45,6 +45,13 @@ def learn_envelope(residuals: "Sequence[Residual] | HealthyRecords", *, settle_s
         ``command_v``, and the share of samples at rest and breaking away.
     """
     h = HealthyRecords.of(residuals)
+    key = ("envelope", float(settle_s))
+    if key not in h.memo:  # the same records' envelope for every detector calibrated on them (auto's folds)
+        h.memo[key] = _learn(h, settle_s)
+    return h.memo[key]
+
+
+def _learn(h: HealthyRecords, settle_s: float) -> Envelope:
     n, seen = [0], dict.fromkeys(CONDITIONS, 0)
 
     def passes(k: int):

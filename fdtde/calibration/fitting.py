@@ -22,7 +22,6 @@ from fdtde.detect.base import Detector
 from fdtde.calibration.result import Calibration
 from fdtde.calibration.settings import CalibrationSettings, DetectorSpec, HealthySummary
 from fdtde.calibration.envelope import learn_envelope
-from fdtde.detect.conditions import Envelope
 from fdtde.calibration.leak_reading import leak_spread
 from fdtde.detect.records import HealthyRecords
 from fdtde.detect.leakage import LeakageDetector
@@ -51,7 +50,6 @@ def calibrate_residuals(
     *,
     diagnosis: DiagnosisSettings | None = None,
     sizer: bool = True,
-    envelope: Envelope | None = None,
 ) -> Calibration:
     """Fit ``detector`` on healthy residuals and compute its threshold μ.
 
@@ -79,9 +77,6 @@ def calibrate_residuals(
     sizer : bool
         Fit the leak sizer reported beside a detector that does not size (a held-out fold, which
         only counts alarms, leaves it out).
-    envelope : Envelope, optional
-        The envelope of these very records when already learned (``auto``'s folds calibrate every
-        detector on the same records: their envelope, which no detector changes, is learned once).
 
     Returns
     -------
@@ -143,7 +138,7 @@ def calibrate_residuals(
         inputs=inputs,
         healthy=stats,
         expected=expected,
-        envelope=envelope if envelope is not None else learn_envelope(h, settle_s=s.settle_s),
+        envelope=learn_envelope(h, settle_s=s.settle_s),  # once per set of records (HealthyRecords.memo)
         diagnosis=diagnosis or DiagnosisSettings(),
     )
 
@@ -194,10 +189,10 @@ def calibrate_records(
         raise UsageError(f"held_out_alarms must be 'mark' or 'refuse', got {held_out_alarms!r}")
     validation: dict[str, Any] = {}
     default_why = None
+    labels, what = group_labels(records, group_by)
     if detector is None:
         from fdtde.calibration.default_detector import default_detector
 
-        labels, what = group_labels(records, group_by)
         hours = sum(float(r.t_last - r.t_first) for r in records if r.t_last is not None and r.t_first is not None)
         detector, default_why = default_detector(len(set(labels)), hours / 3600.0, what=what)
     diagnosis = diagnosis or DiagnosisSettings()
@@ -218,14 +213,12 @@ def calibrate_records(
         cal = calibrate_residuals(HealthyRecords(records), [], s, det, diagnosis=diagnosis)
     finish = None
     if detector == "auto" or validate:  # the held-out folds on forked workers, while the signal checks are learned
-        labels, what = group_labels(records, group_by)
         finish = start_held_out_record(
             records, labels, s, detector if isinstance(detector, str) else detector.name, what=what
         )
     # the signal checks before any model, and what they detect on held-out groups
     from fdtde.calibration.sensing import learn_sensors
 
-    labels, _ = group_labels(records, group_by)
     # without held-out groups to measure them on (one group), on a forked worker beside what follows
     folds = validate and len(set(labels)) > 1
     sensing = fork_call(
@@ -436,14 +429,9 @@ def start_held_out_record(
     """
     from fdtde.detect.factory import make_detector
 
-    envelopes: dict[tuple[int, ...], Envelope] = {}  # by the fold's records: the same for every detector
-
     def fit_fold(recs: HealthyRecords, name: str) -> Calibration:
-        key = tuple(id(r) for r in recs.records)
-        if key not in envelopes:
-            envelopes[key] = learn_envelope(recs, settle_s=settings.settle_s)
         # a fold counts alarms only: no leak sizer
-        return calibrate_residuals(recs, [], settings, make_detector(name), sizer=False, envelope=envelopes[key])
+        return calibrate_residuals(recs, [], settings, make_detector(name), sizer=False)
 
     names = list(AUTO_ORDER) if detector == "auto" else [detector]
     pending = start_held_out_folds(records, labels, fit_fold, names, what=what)

@@ -40,8 +40,8 @@ class HealthyRecords:
     def __init__(self, records: Sequence[Iterable["Residual"]]) -> None:
         self.records = list(records)
         self._first: list | None = None
-        #: fits of these very records that several detectors share, by what they depend on (the
-        #: operating-point model of the normalized detectors: ``auto``'s fold fits it once, not three times)
+        #: fits of these very records that several detectors share, by what they depend on (the envelope,
+        #: the normalized detectors' operating-point model: ``auto``'s fold learns each once, not per detector)
         self.memo: dict[Any, Any] = {}
 
     @classmethod
