@@ -199,6 +199,15 @@ def fit_detectors(cfg: SweepConfig, preset: dict, controller: str) -> dict[str, 
     return out
 
 
+def _fit_task(item: tuple[SweepConfig, dict, str]) -> dict[str, dict[str, Any]]:
+    """:func:`fit_detectors` of ``(cfg, preset, controller)``, where the executor runs it."""
+    return fit_detectors(*item)
+
+
+def _reraise(exc: BaseException) -> Any:
+    raise exc  # a fit that fails (or whose worker is lost) ends the sweep: nothing can be calibrated without it
+
+
 def run_sweep(cfg: SweepConfig, executor: Executor) -> SweepResult:
     """Run all phases; see the module docstring.
 
@@ -223,10 +232,13 @@ def run_sweep(cfg: SweepConfig, executor: Executor) -> SweepResult:
     # the workers start (imports, Numba, the compiled loop on a second's run) while this process fits
     first = _base_spec(cfg, preset, cfg.controllers[0])
     executor.start(dict(first, kind="warm", alpha=0.0, ct0=0.0, first=0, count=1, duration=1.0, onset=0.5))
-    # the calibration runs split evenly over the local workers (the same runs, in the same order)
+    # the healthy runs split evenly over the local workers (the same runs, in the same order): a small sweep's
+    # 60 held-out runs went as 50 + 10, one worker idle for most of the phase
     cal_size = min(cfg.chunk_runs, -(-cfg.healthy_runs // max(1, executor.workers)))
-    for ctrl in cfg.controllers:
-        params = fit_detectors(cfg, preset, ctrl)
+    # phase 1 on the workers too: this process never loads the compiled loop (1-2 s of a small sweep's start,
+    # spent while the workers it waits for were loading theirs on the same cores)
+    fitted = executor.map(_fit_task, [(cfg, preset, ctrl) for ctrl in cfg.controllers], on_lost=_reraise)
+    for ctrl, params in zip(cfg.controllers, list(fitted)):
         base = _base_spec(cfg, preset, ctrl)
         dets: dict[str, dict[str, Any]] = {n: {"params": p} for n, p in params.items()}
         cal = executor.run(
@@ -255,7 +267,7 @@ def run_sweep(cfg: SweepConfig, executor: Executor) -> SweepResult:
                 "windows": int(maxima.size),
             }
             dets[name] = {"params": params[name], "thresholds": levels}
-        measure_specs += _chunks(base, "healthy-test", 0.0, 0.0, cfg.healthy_runs, cfg.chunk_runs, dets)
+        measure_specs += _chunks(base, "healthy-test", 0.0, 0.0, cfg.healthy_runs, cal_size, dets)
         for alpha in cfg.alphas:
             for ct0 in cfg.ct0s:
                 measure_specs += _chunks(base, "fault", alpha, ct0, cfg.n_seeds, cfg.chunk_runs, dets)
