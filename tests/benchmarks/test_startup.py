@@ -80,3 +80,43 @@ def test_short_detect_beyond_its_dependencies(tmp_path: Path):
         f"{deps:.2f} s (beyond: {detect - deps:.2f} s); numpy + numba + one cached kernel call: {numba_call:.2f} s"
     )
     record("detect-30s-startup", f"{detect - deps:.2f} s", detect - deps <= 0.5)
+
+
+def test_sweep_fixed_start_up(tmp_path: Path):
+    """The fixed start-up of ``fdtde sweep`` (issue 37): what a sweep costs beyond its runs.
+
+    ``t(h) = F + h·c`` for sweeps of one cell and ``h`` healthy hours (calibration and held-out): F = 2·t(0.5) − t(1),
+    best of 3 of each, interleaved. Printed beside it, the floor of any process that needs what a sweep's processes
+    need: numpy, Numba and scipy.stats imported and one cached kernel called, in a bare interpreter.
+    """
+
+    def sweep(hours: float) -> float:
+        out = tmp_path / f"s{hours}.csv"
+        for p in tmp_path.glob(f"s{hours}.*"):
+            if p.is_dir():
+                import shutil
+
+                shutil.rmtree(p)
+        args = ["sweep", "--alpha", "8", "--ct0", "5e-8", "--seeds", "1", "--healthy-hours", hours]
+        return _fdtde(*args, "--detectors", "threshold", "-q", "-o", out)
+
+    sweep(0.5)  # the JIT cache warm
+    half, one = [], []
+    for _ in range(3):
+        half.append(sweep(0.5))
+        one.append(sweep(1.0))
+    fixed = 2 * min(half) - min(one)
+    code = (
+        "import fdtde; fdtde.configure_jit_cache(); import numpy as np, scipy.stats; "
+        "from fdtde.io.mcap.format import walk_chunk_records; walk_chunk_records(np.zeros(0, np.uint8))"
+    )
+    floor = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-c", code], check=True)
+        floor.append(time.perf_counter() - t0)
+    print(
+        f"\nfdtde sweep, 1 cell: 0.5 h {min(half):.2f} s, 1 h {min(one):.2f} s -> fixed {fixed:.2f} s; "
+        f"one process's floor (numpy, numba, scipy.stats, one cached kernel): {min(floor):.2f} s"
+    )
+    record("sweep-startup", f"{fixed:.1f} s (a bare process's floor {min(floor):.1f} s)", fixed <= 2.0)

@@ -205,3 +205,45 @@ def test_sweep_against_the_c_loop(cloop):
         )
         if target is not None:
             record("sweep-vs-c", f"{sweep / allc:.2f}×", sweep / allc <= 1.2)
+
+
+@pytest.mark.skipif(os.environ.get("FDTDE_SWEEP_REPRO") != "1", reason="~11 min: FDTDE_SWEEP_REPRO=1")
+def test_reproduction_sweep_against_the_c_loop(cloop):
+    """The README's reproduction sweep (6 × 6 cells × 20 seeds, 100 + 100 healthy hours) against the C loop (issue 37).
+
+    The C loop runs the sweep's 24 720 runs (720 faulty, 24 000 healthy: the 20 fit runs are left to fdtde) on
+    every core in batches of 1236 (the arrays of every run at once would be 15 GB), before and after the sweep;
+    the ratio uses their mean, since this machine's speed drifts by 20-30 % between minutes. fdtde's command
+    is the threshold detector's (the statistic the C loop computes), whole command, JIT cache warm.
+    """
+    alphas, ct0s, seeds = [0.5, 1, 2, 4, 8, 16], [5e-9, 1e-8, 1.5e-8, 2.5e-8, 3.5e-8, 5e-8], 20
+    healthy = 2 * int(100 * 3600 / 30)
+    ct0_runs = [c for _ in alphas for c in ct0s for _ in range(seeds)] + [0.0] * healthy
+    cores = os.cpu_count() or 1
+    batch = 1236
+
+    def c_loop() -> float:
+        total = 0.0
+        for first in range(0, len(ct0_runs), batch):
+            part = ct0_runs[first : first + batch]
+            inp = _inputs(list(range(first, first + len(part))), part)
+            total += _run_c(cloop, inp, cores)[0]
+        return total
+
+    cmd = [sys.executable, "-m", "fdtde.cli", "sweep", "--alpha", ",".join(map(str, alphas))]
+    cmd += ["--ct0", ",".join(map(str, ct0s)), "--seeds", str(seeds), "--healthy-hours", "100"]
+    cmd += ["--target-far-per-hour", "0.01", "--detectors", "threshold", "-q", "--json"]
+    warm = [sys.executable, "-m", "fdtde.cli", "sweep", "--alpha", "8", "--ct0", "5e-8", "--seeds", "1"]
+    subprocess.run(warm + ["--healthy-hours", "0.5", "--detectors", "threshold", "-q"], check=True, capture_output=True)
+    before = c_loop()
+    t0 = time.perf_counter()
+    subprocess.run(cmd, check=True, capture_output=True)
+    sweep = time.perf_counter() - t0
+    after = c_loop()
+    c = (before + after) / 2
+    print(
+        f"\nreproduction sweep, {len(ct0_runs)} runs: C loop on {cores} cores {before:.1f} s before, "
+        f"{after:.1f} s after; "
+        f"fdtde sweep --detectors threshold {sweep:.1f} s = {sweep / c:.2f}x"
+    )
+    record("sweep-repro-vs-c", f"{sweep / c:.2f}× ({sweep:.0f} s against {c:.0f} s)", sweep / c <= 1.2)

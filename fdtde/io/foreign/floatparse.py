@@ -69,9 +69,39 @@ def _clz(x):
     return n
 
 
+#: 10^0 … 10^22, each exact in a double (Clinger's fast path)
+POW10 = np.array([10.0**i for i in range(23)])
+TWO53 = np.uint64(1) << np.uint64(53)
+SIGN = np.uint64(1) << np.uint64(63)
+
+
 @nb.njit(cache=True)
 def to_double(w, q, t_hi, t_lo):
-    """``w·10^q`` correctly rounded.
+    """``w·10^q`` correctly rounded (:func:`to_bits` as a float).
+
+    Parameters
+    ----------
+    w : int
+        Decimal significand.
+    q : int
+        Decimal exponent.
+    t_hi, t_lo : ndarray
+        The power-of-five tables.
+
+    Returns
+    -------
+    tuple
+        ``(value, ok)``; ``ok`` False: use an exact parser.
+    """
+    bits, ok = to_bits(w, q, t_hi, t_lo)
+    out = np.empty(1, np.uint64)
+    out[0] = bits
+    return out.view(np.float64)[0], ok
+
+
+@nb.njit(cache=True, inline="always")
+def to_bits(w, q, t_hi, t_lo):
+    """The bits of ``w·10^q`` correctly rounded (the caller writes them into a float's memory).
 
     Parameters
     ----------
@@ -88,9 +118,9 @@ def to_double(w, q, t_hi, t_lo):
         ``(value, ok)``; ``ok`` False: use an exact parser.
     """
     if w == np.uint64(0):
-        return 0.0, True
+        return np.uint64(0), True
     if q < Q_MIN or q > Q_MAX:
-        return 0.0, False
+        return np.uint64(0), False
     lz = _clz(w)
     w = w << np.uint64(lz)
     idx = q - Q_MIN
@@ -102,12 +132,12 @@ def to_double(w, q, t_hi, t_lo):
             hi += np.uint64(1)
         lo = lo2
         if lo == np.uint64(0xFFFFFFFFFFFFFFFF) and (q < -27 or q > 55):
-            return 0.0, False
+            return np.uint64(0), False
     upper = int(hi >> np.uint64(63))
     mantissa = hi >> np.uint64(upper + 9)
     power2 = ((((152170 + 65536) * q) >> 16) + 63) + upper - lz + 1023
     if power2 <= 0:
-        return 0.0, False  # subnormal: rare, leave it to the exact parser
+        return np.uint64(0), False  # subnormal: rare, leave it to the exact parser
     if lo <= np.uint64(1) and -4 <= q <= 23 and (mantissa & np.uint64(3)) == np.uint64(1):
         if (mantissa << np.uint64(upper + 9)) == hi:
             mantissa &= ~np.uint64(1)
@@ -118,11 +148,8 @@ def to_double(w, q, t_hi, t_lo):
         power2 += 1
     mantissa &= ~(np.uint64(1) << np.uint64(52))
     if power2 >= 0x7FF:
-        return 0.0, False
-    bits = mantissa | (np.uint64(power2) << np.uint64(52))
-    out = np.empty(1, np.uint64)
-    out[0] = bits
-    return out.view(np.float64)[0], True
+        return np.uint64(0), False
+    return mantissa | (np.uint64(power2) << np.uint64(52)), True
 
 
 @nb.njit(cache=True)
@@ -145,6 +172,7 @@ def parse_numbers(buf, starts, ends, t_hi, t_lo):
     """
     n = starts.shape[0]
     vals = np.empty(n)
+    raw = vals.view(np.uint64)  # Eisel-Lemire's results are written as bits (no array per number)
     ok = np.ones(n, np.bool_)
     for i in range(n):
         j = starts[i]
@@ -196,7 +224,11 @@ def parse_numbers(buf, starts, ends, t_hi, t_lo):
             ok[i] = False
             vals[i] = 0.0
             continue
-        v, good = to_double(w, q, t_hi, t_lo)
+        if w <= TWO53 and -22 <= q <= 22:  # Clinger: w and 10^|q| exact, one rounding
+            v = float(w) * POW10[q] if q >= 0 else float(w) / POW10[-q]
+            vals[i] = -v if neg else v
+            continue
+        bits, good = to_bits(w, q, t_hi, t_lo)
         ok[i] = good
-        vals[i] = -v if neg else v
+        raw[i] = bits | (SIGN if neg else np.uint64(0))
     return vals, ok

@@ -120,9 +120,18 @@ def _csv_delimiter(path: Path) -> str | None:
 
 
 def _csv_columns(path: Path) -> dict[str, np.ndarray]:
+    sep = _csv_delimiter(path)
+    if sep:
+        from fdtde.io.foreign.numeric_csv import numeric_columns
+
+        try:
+            plain = numeric_columns(path.read_bytes(), sep)
+        except OSError as exc:
+            raise InputError(f"cannot read ({exc.strerror or exc})", path=path) from None
+        if plain is not None:
+            return plain
     import pandas as pd
 
-    sep = _csv_delimiter(path)
     try:
         try:  # the C parser once the delimiter is known: some 50x faster than the sniffing python one
             df = pd.read_csv(path, sep=sep, engine="c", comment="#") if sep else None
