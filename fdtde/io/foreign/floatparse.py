@@ -8,6 +8,12 @@ truncated (positive ``q``) or rounded-up (negative ``q``) power of five from a t
 result is correctly rounded except in rare, detected cases, which the caller parses with
 Python's ``float`` instead. Written from the paper's description, not from its code; checked
 against ``float`` on millions of random numbers (tests/test_floatparse.py).
+
+Before it, Clinger's fast path: a significand below 2^53 times or over an exact power of ten up
+to 10^22 is one correctly rounded operation (a DAQ's integers and short decimals all take it).
+The result's bits are written into the output's memory directly: building a float from its bits
+through a one-element array per number had made the parser 135 ns a number, against 20 ns now
+(a real-rig CSV of 0.53 M numbers, 11 ms).
 """
 
 from __future__ import annotations
@@ -75,30 +81,6 @@ TWO53 = np.uint64(1) << np.uint64(53)
 SIGN = np.uint64(1) << np.uint64(63)
 
 
-@nb.njit(cache=True)
-def to_double(w, q, t_hi, t_lo):
-    """``w·10^q`` correctly rounded (:func:`to_bits` as a float).
-
-    Parameters
-    ----------
-    w : int
-        Decimal significand.
-    q : int
-        Decimal exponent.
-    t_hi, t_lo : ndarray
-        The power-of-five tables.
-
-    Returns
-    -------
-    tuple
-        ``(value, ok)``; ``ok`` False: use an exact parser.
-    """
-    bits, ok = to_bits(w, q, t_hi, t_lo)
-    out = np.empty(1, np.uint64)
-    out[0] = bits
-    return out.view(np.float64)[0], ok
-
-
 @nb.njit(cache=True, inline="always")
 def to_bits(w, q, t_hi, t_lo):
     """The bits of ``w·10^q`` correctly rounded (the caller writes them into a float's memory).
@@ -115,7 +97,7 @@ def to_bits(w, q, t_hi, t_lo):
     Returns
     -------
     tuple
-        ``(value, ok)``; ``ok`` False: use an exact parser.
+        ``(bits, ok)``: the double's IEEE 754 bits as uint64; ``ok`` False: use an exact parser.
     """
     if w == np.uint64(0):
         return np.uint64(0), True
