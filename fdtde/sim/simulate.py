@@ -12,7 +12,6 @@ from collections.abc import Sequence
 import numpy as np
 
 from fdtde._util.logonce import ONCE
-from fdtde._util.version import __version__
 from fdtde.control import Controller, make_controller
 from fdtde._util.errors import UsageError
 from fdtde.estimation.lumped_tde import ResidualEstimator
@@ -21,6 +20,7 @@ from fdtde.model.faults import fault_array
 from fdtde.model.params import I_FEXT, I_GA, EhaParams, Preset
 from fdtde.io.run import Run
 from fdtde.sim.loop import O_Y, SIGNALS, closed_loop, closed_loop_serial
+from fdtde.sim.metadata import batch_metadata, run_metadata
 from fdtde.sim.scenarios import Scenario
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -292,8 +292,9 @@ class ClosedLoop:
         self._jitter = None
         if preset.bench is not None and preset.bench.stamp_jitter_s > 0:
             self._jitter = [np.random.default_rng([int(s), 7]) for s in seeds]
-        common = self._common_metadata()  # built once: a sweep's chunk of 50 runs spent 0.9 ms per run on it
-        self.metadata = [self._metadata(common, sc, seed, day) for sc, seed, day in zip(scen, seeds, days)]
+        common = batch_metadata(preset, model, scen[0], controller, estimator, substeps=self.substeps, tau=tau)
+        on_bench = preset.bench is not None
+        self.metadata = [run_metadata(common, sc, s, d if on_bench else None) for sc, s, d in zip(scen, seeds, days)]
 
     def _start(self, y0: float) -> None:
         """The plant's and sensors' state at the runs' start: at rest at ``y0``, the load balanced."""
@@ -317,46 +318,6 @@ class ClosedLoop:
                 x0[i] = bench_initial_state(bp, y0)
             self.bench_p = np.ascontiguousarray(bench_p)
             self.carry = bench_initial_carry(x0)
-
-    def _common_metadata(self) -> dict[str, Any]:
-        """What every run of the batch says alike: its preset, model, reference, controller and estimator."""
-        return {
-            "source": "simulation",
-            "software_version": __version__,
-            "preset": self.preset.to_dict(),
-            "model": self.model.to_dict(),
-            "reference": self.scen[0].reference.to_dict(),  # one reference per batch (checked above)
-            "controller": self.controller.to_dict(),
-            "estimator": self.estimator.to_dict(),
-            "substeps": self.substeps,
-            "sample_period_s": self.tau,
-            "plant_kind": "bench" if self.preset.bench is not None else "eq6",
-        }
-
-    def _metadata(self, common: dict[str, Any], sc: Scenario, seed: int, day: int) -> dict[str, Any]:
-        """What a simulated run's log says of itself: ``common`` (shared, not copied) and its own scenario and seed."""
-        c = common
-        md = {  # the keys in the order logs have always listed them
-            "source": c["source"],
-            "software_version": c["software_version"],
-            "preset": c["preset"],
-            "model": c["model"],
-            "scenario": sc.name,
-            "duration_s": sc.duration_s,
-            "seed": int(seed),
-            "healthy": sc.healthy,
-            "fault": sc.fault.to_dict(),
-            "faults": [f.to_dict() for f in sc.fault_specs()],
-            "reference": c["reference"],
-            "controller": c["controller"],
-            "estimator": c["estimator"],
-            "substeps": c["substeps"],
-            "sample_period_s": c["sample_period_s"],
-            "plant_kind": c["plant_kind"],
-        }
-        if self.preset.bench is not None:
-            md["day"] = day
-        return md
 
     def _ref(self, k0: int, m: int) -> np.ndarray:
         if self._reference is not None:

@@ -2,7 +2,7 @@
 
 Phases (docs/detection.md for the metric definitions):
 
-1. *fit*: a few healthy runs per controller, in this process, fit each detector's
+1. *fit*: a few healthy runs per controller, on a worker, fit each detector's
    reference levels (CUSUM reference, leakage bias);
 2. *calibrate*: healthy runs (as many hours as ``--healthy-hours``) give window
    maxima of each statistic; a generalized Pareto tail gives the threshold for the
@@ -205,7 +205,12 @@ def _fit_task(item: tuple[SweepConfig, dict, str]) -> dict[str, dict[str, Any]]:
 
 
 def _reraise(exc: BaseException) -> Any:
-    raise exc  # a fit that fails (or whose worker is lost) ends the sweep: nothing can be calibrated without it
+    """A fit that fails, or whose worker is lost, ends the sweep: nothing can be calibrated without it."""
+    from concurrent.futures.process import BrokenProcessPool
+
+    if isinstance(exc, BrokenProcessPool):
+        raise CalibrationError(f"the worker process fitting the detectors was lost ({exc})") from None
+    raise exc  # the fit's own error (an FdtdeError says what is wrong in one line)
 
 
 def run_sweep(cfg: SweepConfig, executor: Executor) -> SweepResult:
@@ -229,7 +234,7 @@ def run_sweep(cfg: SweepConfig, executor: Executor) -> SweepResult:
     thresholds: dict[str, Any] = {}
     failures: list[dict[str, Any]] = []
     measure_specs: list[dict[str, Any]] = []
-    # the workers start (imports, Numba, the compiled loop on a second's run) while this process fits
+    # the workers start (imports, Numba, the compiled loop on a second's run); the first ready takes the fit
     first = _base_spec(cfg, preset, cfg.controllers[0])
     executor.start(dict(first, kind="warm", alpha=0.0, ct0=0.0, first=0, count=1, duration=1.0, onset=0.5))
     # the healthy runs split evenly over the local workers (the same runs, in the same order): a small sweep's
