@@ -50,7 +50,7 @@ def test_random_numbers_read_as_pandas_reads_them(sep, newline):
 
 
 def test_cells_that_are_not_plain_numbers_are_coerced_as_pandas_coerces_them():
-    text = b"t;x;y\n0;1.5;nan\n1;;2\n2;NA;inf\n3; 4 ;-inf\n4;1e-3;abc\n5;-0;1E+2\n6;1_000;.5\n"
+    text = b"t;x;y\n0;1.5;nan\n1;;2\n2;NA;inf\n3; 4 ;-inf\n4;1e-3;abc\n5;-0;1E+2\n6;1_000;.5\n7;1e;+5\n8;.;1.\n"
     got = numeric_columns(text, ";")
     assert got is not None
     _same(got, _pandas(text, ";"))

@@ -197,10 +197,13 @@ def parse_numbers(buf, starts, ends, t_hi, t_lo):
                     es = -1
                 j += 1
             ex = 0
+            k = j
             while j < e and 48 <= buf[j] <= 57:
                 if ex < 100000:
                     ex = ex * 10 + (buf[j] - 48)
                 j += 1
+            if j == k:
+                seen = False  # "1e", "1e+": no number (float() refuses them too)
             q += es * ex
         if not seen or j != e or digits > 19:
             ok[i] = False
