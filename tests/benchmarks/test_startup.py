@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -91,12 +92,7 @@ def test_sweep_fixed_start_up(tmp_path: Path):
     """
 
     def sweep(hours: float) -> float:
-        out = tmp_path / f"s{hours}.csv"
-        for p in tmp_path.glob(f"s{hours}.*"):
-            if p.is_dir():
-                import shutil
-
-                shutil.rmtree(p)
+        out = Path(tempfile.mkdtemp(dir=tmp_path)) / "s.csv"  # a fresh state folder: no chunk resumed
         args = ["sweep", "--alpha", "8", "--ct0", "5e-8", "--seeds", "1", "--healthy-hours", hours]
         return _fdtde(*args, "--detectors", "threshold", "-q", "-o", out)
 

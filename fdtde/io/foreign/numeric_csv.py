@@ -15,15 +15,11 @@ file with pandas as before.
 
 from __future__ import annotations
 
-import re
-
 import numpy as np
 
 from fdtde.io.foreign.floatparse import T_HI, T_LO, parse_numbers
 
 _NL, _CR = 10, 13
-#: what Python's float accepts that pandas does not read as a number (digit grouping)
-_NOT_PANDAS = re.compile(r"_")
 
 
 def numeric_columns(data: bytes, sep: str) -> dict[str, np.ndarray] | None:
@@ -100,7 +96,7 @@ def numeric_columns(data: bytes, sep: str) -> dict[str, np.ndarray] | None:
 def _coerce(text: bytes) -> float:
     """A cell as ``pandas.to_numeric(errors="coerce")`` reads it: its number, else NaN."""
     s = text.decode("utf-8").strip()
-    if not s or _NOT_PANDAS.search(s):
+    if not s or "_" in s:  # Python's float reads digit grouping ("1_000"); pandas does not
         return float("nan")
     try:
         return float(s)
