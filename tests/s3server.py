@@ -69,6 +69,28 @@ def s3_server() -> Iterator[tuple[object, dict[str, str]]]:
         srv.stop()
 
 
+def put_file(path: str, bucket: str, key: str, *, piece: int = 1 << 26) -> None:
+    """Put a local file into a bucket of the :func:`s3_server` running in this process, streamed into moto's
+    buffer without HTTP (an upload of gigabytes through moto's server kept several copies in memory: 20 GB
+    for a 2.9 GB file, and its multipart path lost parts); the bucket must exist.
+    """
+    import hashlib
+
+    from moto.core import DEFAULT_ACCOUNT_ID
+    from moto.s3.models import s3_backends
+
+    md5 = hashlib.md5()
+    with open(path, "rb") as f:
+        while block := f.read(piece):
+            md5.update(block)
+    backend = s3_backends[DEFAULT_ACCOUNT_ID]["aws"]
+    obj = backend.put_object(bucket, key, b"", etag=md5.hexdigest())
+    with obj.lock, open(path, "rb") as f:
+        while block := f.read(piece):
+            obj._value_buffer.write(block)
+        obj.contentsize = obj._value_buffer.tell()
+
+
 @contextlib.contextmanager
 def ranged_reads() -> Iterator[None]:
     """Within: moto serves an object's GET from its buffer by range (upload before, not within)."""
