@@ -226,3 +226,46 @@ def test_a_leak_is_told_from_a_worn_pump_at_the_holds(model):
         assert found[0].size > 0
         worn = check_windows(model, log_windows([_worn(pump_log(seed), 0.10)]))
         assert [f.fault for f in worn] == ["pump-volumetric-loss"], worn
+
+
+def _states_reference(v, carry):
+    """The window states' rule written out in Python (what the compiled state machine must give)."""
+    from fdtde.sensors import features as F
+
+    last, rest, move = carry
+    out = []
+    for vi in v:
+        s = F.STATE_OTHER
+        if not np.isfinite(vi):
+            rest = move = 0
+        elif abs(vi) < F.V_REST:
+            rest, move = rest + 1, 0
+            if rest >= F.SETTLE_WINDOWS:
+                s = F.STATE_REST_START if last == 0 else (F.STATE_REST_UP if last > 0 else F.STATE_REST_DOWN)
+        elif abs(vi) > F.V_MOVE:
+            d = 1 if vi > 0 else -1
+            move = move + 1 if d == last else 1
+            last, rest = d, 0
+            if move >= F.SETTLE_WINDOWS:
+                s = F.STATE_MOVE_UP if d > 0 else F.STATE_MOVE_DOWN
+        else:
+            rest = move = 0
+        out.append(s)
+    return np.array(out, np.int8), (last, rest, move)
+
+
+def test_window_states_follow_the_rule_across_chunks():
+    from fdtde.sensors.features import WindowStream
+
+    rng = np.random.default_rng(7)
+    # runs of rest, slow creep, motion either way and missing speeds, in random order
+    levels = np.array([0.0, 1e-4, -3e-4, 1e-3, -1.5e-3, 5e-3, -8e-3, np.nan])
+    v = np.repeat(levels[rng.integers(0, levels.size, 400)], rng.integers(1, 8, 400))
+    v = np.concatenate([np.zeros(5), v])  # at rest before the first motion
+    want, carry = _states_reference(v, (0, 0, 0))
+    assert len(set(want.tolist())) == 6  # every state occurs
+    stream = WindowStream(20)
+    cuts = np.sort(rng.choice(np.arange(1, v.size), 9, replace=False))
+    got = np.concatenate([stream._states(part) for part in np.split(v, cuts)])
+    np.testing.assert_array_equal(got, want)
+    assert tuple(int(c) for c in stream._carry) == carry

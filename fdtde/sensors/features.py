@@ -17,6 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
+import numba as nb
 import numpy as np
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -196,9 +197,7 @@ class WindowStream:
         self._buf: dict[str, np.ndarray] = {}
         self._prev: dict[str, float] = {}  # the sample before the buffer (a spike's left neighbour)
         # the motion state machine's carry: last direction, windows at rest / moving one way
-        self._last_dir = 0
-        self._rest_run = 0
-        self._move_run = 0
+        self._carry = np.zeros(3, np.int64)
 
     def push(self, chunk: "Run") -> Windows:
         """The features of the windows ``chunk`` completes.
@@ -265,27 +264,37 @@ class WindowStream:
 
     def _states(self, v: np.ndarray) -> np.ndarray:
         """The state of each window from its rod speed (sequential: the carry crosses chunks)."""
-        state = np.zeros(v.size, np.int8)
-        last, rest, move = self._last_dir, self._rest_run, self._move_run
-        for i, vi in enumerate(v):
-            if not np.isfinite(vi):
-                rest = move = 0
-                continue
-            if abs(vi) < V_REST:
-                rest += 1
-                move = 0
-                if rest >= SETTLE_WINDOWS:
-                    state[i] = STATE_REST_START if last == 0 else (STATE_REST_UP if last > 0 else STATE_REST_DOWN)
-            elif abs(vi) > V_MOVE:
-                d = 1 if vi > 0 else -1
-                move = move + 1 if d == last else 1
-                last, rest = d, 0
-                if move >= SETTLE_WINDOWS:
-                    state[i] = STATE_MOVE_UP if d > 0 else STATE_MOVE_DOWN
-            else:
-                rest = move = 0
-        self._last_dir, self._rest_run, self._move_run = last, rest, move
-        return state
+        return _window_states(np.ascontiguousarray(v, dtype=np.float64), self._carry)
+
+
+@nb.njit(cache=True, nogil=True)
+def _window_states(v: np.ndarray, carry: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    # compiled: a Python loop over a day's 864 000 windows at 200 Hz was 3.7 s of a detection
+    state = np.zeros(v.size, np.int8)
+    last, rest, move = carry[0], carry[1], carry[2]
+    for i in range(v.size):
+        vi = v[i]
+        if not np.isfinite(vi):
+            rest = 0
+            move = 0
+            continue
+        if abs(vi) < V_REST:
+            rest += 1
+            move = 0
+            if rest >= SETTLE_WINDOWS:
+                state[i] = STATE_REST_START if last == 0 else (STATE_REST_UP if last > 0 else STATE_REST_DOWN)
+        elif abs(vi) > V_MOVE:
+            d = 1 if vi > 0 else -1
+            move = move + 1 if d == last else 1
+            last = d
+            rest = 0
+            if move >= SETTLE_WINDOWS:
+                state[i] = STATE_MOVE_UP if d > 0 else STATE_MOVE_DOWN
+        else:
+            rest = 0
+            move = 0
+    carry[0], carry[1], carry[2] = last, rest, move
+    return state
 
 
 def log_windows(chunks: "object", samples: int | None = None, signals: list[str] | None = None) -> Windows:
