@@ -132,3 +132,35 @@ def test_pot_says_how_many_hours_of_healthy_data_it_needs(paper):
     b = simulate(paper, make_scenario("healthy"), seeds=[1, 2], estimator=est)
     with pytest.raises(CalibrationError, match=r"0\.02 h of healthy signal and pot needs about 0\.42 h .*add 0\.40 h"):
         calibrate_residuals(b.residuals(paper, est), [], CalibrationSettings(method="pot"))
+
+
+def _events_reference(time, active, rearm_s):
+    """The re-arm rule sample by sample: an event starts where the alarm turns on, unless the last active
+    sample before lies less than ``rearm_s`` back."""
+    starts, last_active, prev = [], None, False
+    for t, a in zip(time, active):
+        if a and not prev and (last_active is None or rearm_s <= 0 or t - last_active >= rearm_s):
+            starts.append(float(t))
+        if a:
+            last_active = float(t)
+        prev = bool(a)
+    return starts
+
+
+@pytest.mark.parametrize("rearm_s", [0.0, 0.05, 1.0])
+def test_event_starts_follow_the_rearm_rule_whatever_the_chunks(rearm_s):
+    from fdtde.detect.base import EventTracker
+
+    rng = np.random.default_rng(11)
+    for trial in range(20):
+        n = int(rng.integers(1, 3000))
+        time = np.arange(n) * 0.005
+        # bursts of alarm of random lengths and gaps, some shorter than the re-arm time
+        active = np.repeat(rng.random(n) < 0.5, rng.integers(1, 40, n))[:n]
+        want = _events_reference(time, active, rearm_s)
+        tracker = EventTracker(rearm_s)
+        cuts = np.sort(rng.choice(np.arange(1, n), min(n - 1, 5), replace=False)) if n > 1 else []
+        for t, a in zip(np.split(time, cuts), np.split(active, cuts)):
+            tracker.push(t, a)
+        assert tracker.starts == want, trial
+        assert events(time, active, rearm_s).times.tolist() == want

@@ -218,3 +218,37 @@ def test_too_few_healthy_hours_are_refused_with_a_figure_that_is_enough(window_s
     SweepConfig(healthy_hours=need, **kw)  # the figure given is enough
     with pytest.raises(UsageError):
         SweepConfig(healthy_hours=need * 0.9, **kw)  # and not more than needed, by a run or so
+
+
+@pytest.mark.parametrize("kind", ["fault", "healthy-test"])
+def test_a_chunks_alarms_are_those_evaluate_finds(kind):
+    """The sweep counts alarm events itself; they must be what a detection of each run finds."""
+    from fdtde.detect.factory import make_detector
+    from fdtde.detect.stream import evaluate
+    from fdtde.model.presets import load_preset
+    from fdtde.sweeps.worker import run_chunk, simulate_chunk
+
+    spec = dict(
+        preset=load_preset("paper").to_dict(), controller="ftc", gains=None, duration=12.0, onset=4.0,
+        settle_s=1.0, window_s=1.0, base_seed=3, nuisance=True, mismatch=False, kind=kind,
+        alpha=8.0 if kind == "fault" else 0.0, ct0=5e-8 if kind == "fault" else 0.0, first=0, count=4,
+        detectors={"threshold": {"params": {}, "thresholds": [5.0, 20.0, 40.0, 80.0]}},
+    )  # fmt: skip
+    out = run_chunk(spec)
+    assert out["ok"], out
+    _, residuals = simulate_chunk(spec)
+    det = make_detector("threshold", {})
+    got = out["detectors"]["threshold"]
+    onset = spec["onset"] if kind == "fault" else None
+    many = 0
+    for k, h in enumerate(spec["detectors"]["threshold"]["thresholds"]):
+        found = [evaluate(r, det, h, settle_s=1.0, onset_s=onset, keep_series=False, level=False) for r in residuals]
+        many += sum(f.alarms > 1 for f in found)
+        if onset is None:
+            assert got["alarms"][k] == [f.alarms for f in found]
+        else:
+            assert got["delays"][k] == [f.detection_delay_s for f in found]
+            assert got["before"][k] == [f.alarms_before_onset for f in found]
+    assert many  # some runs alarm more than once: the re-arm rule is exercised
+    if onset is not None:
+        assert any(d is not None for row in got["delays"] for d in row)  # and some detect the leak

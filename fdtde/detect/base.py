@@ -99,12 +99,18 @@ class EventTracker:
         before = len(self.starts)
         starts = np.flatnonzero(active & ~np.concatenate([[self._prev], active[:-1]]))
         if starts.size:
-            last = np.maximum.accumulate(np.where(active, np.arange(time.size), -1))
-            for s in starts:
-                j = last[s - 1] if s > 0 else -1
-                prev_end = time[j] if j >= 0 else self._last_active_t
-                if prev_end is None or self.rearm_s <= 0 or time[s] - prev_end >= self.rearm_s:
-                    self.starts.append(float(time[s]))
+            if self.rearm_s <= 0:
+                self.starts.extend(time[starts].tolist())
+            else:
+                # the last active sample before each start (in this chunk, else the carried one), all at once:
+                # a statistic that hovers at its threshold starts thousands of times in a run
+                last = np.maximum.accumulate(np.where(active, np.arange(time.size), -1))
+                j = np.where(starts > 0, last[np.maximum(starts - 1, 0)], -1)
+                carried = np.nan if self._last_active_t is None else self._last_active_t
+                prev_end = np.where(j >= 0, time[np.maximum(j, 0)], carried)
+                first = (j < 0) & (self._last_active_t is None)  # nothing active before: a new event
+                keep = first | (time[starts] - prev_end >= self.rearm_s)
+                self.starts.extend(time[starts[keep]].tolist())
         if active.any():
             self._last_active_t = float(time[np.flatnonzero(active)[-1]])
         self._prev = bool(active[-1])

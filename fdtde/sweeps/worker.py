@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from fdtde.calibration.thresholds import window_maxima
-from fdtde.detect.stream import evaluate
+from fdtde.detect.base import REARM_S, events
 from fdtde.detect.factory import make_detector
 from fdtde.estimation.lumped_tde import ResidualEstimator
 from fdtde.model.fault import LeakageFault
@@ -119,19 +119,21 @@ def _chunk(spec: dict[str, Any]) -> dict[str, Any]:
             out["detectors"][name] = {"maxima": np.concatenate(maxima).tolist()}
             continue
         res: dict[str, Any] = {"alarms": [], "delays": [], "before": []}
+        live = [r.time >= float(settle) for r in residuals]
         for h in d["thresholds"]:
+            # the alarm events of :func:`fdtde.detect.stream.evaluate` (``z > μ`` after settling, re-armed
+            # after REARM_S), without a whole detection per run and threshold
             found = [
-                evaluate(r, det, h, settle_s=settle, onset_s=onset_s, score=sc, keep_series=False, level=False)
-                for r, sc in zip(residuals, scores)
+                events(r.time, (sc.statistic > float(h)) & ok, REARM_S) for r, sc, ok in zip(residuals, scores, live)
             ]
             if onset_s is None:
-                res["alarms"].append([f.alarms for f in found])
+                res["alarms"].append([int(a.times.size) for a in found])
                 res["delays"].append([])
                 res["before"].append([])
             else:
                 res["alarms"].append([])
-                res["delays"].append([f.detection_delay_s for f in found])
-                res["before"].append([f.alarms_before_onset for f in found])
+                res["delays"].append([a.delay(onset_s) for a in found])
+                res["before"].append([a.before(onset_s) for a in found])
         out["detectors"][name] = res
     healthy_s = (t[-1] - settle + tau) if onset_s is None else max(0.0, onset_s - settle)
     out["healthy_s_per_run"] = float(healthy_s)
