@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 from collections.abc import Sequence
 
+import numba as nb
 import numpy as np
 
 from fdtde.detect.records import HealthyRecords
@@ -75,8 +76,8 @@ class EventTracker:
     def __init__(self, rearm_s: float = 0.0) -> None:
         self.rearm_s = float(rearm_s)
         self.starts: list[float] = []
-        self._prev = False
-        self._last_active_t: float | None = None
+        # carried across chunks: the last sample's alarm, whether any sample was active, the last active time
+        self._carry = np.zeros(3)
 
     def push(self, time: np.ndarray, active: np.ndarray) -> int:
         """Take the next chunk of the alarm signal.
@@ -93,28 +94,37 @@ class EventTracker:
         int
             Events that started in the chunk (appended to :attr:`starts`).
         """
-        time, active = np.asarray(time), np.asarray(active, dtype=bool)
+        time = np.ascontiguousarray(time, dtype=np.float64)
+        active = np.ascontiguousarray(active, dtype=np.bool_)
         if not time.size:
             return 0
-        before = len(self.starts)
-        starts = np.flatnonzero(active & ~np.concatenate([[self._prev], active[:-1]]))
-        if starts.size:
-            if self.rearm_s <= 0:
-                self.starts.extend(time[starts].tolist())
-            else:
-                # the last active sample before each start (in this chunk, else the carried one), all at once:
-                # a statistic that hovers at its threshold starts thousands of times in a run
-                last = np.maximum.accumulate(np.where(active, np.arange(time.size), -1))
-                j = np.where(starts > 0, last[np.maximum(starts - 1, 0)], -1)
-                carried = np.nan if self._last_active_t is None else self._last_active_t
-                prev_end = np.where(j >= 0, time[np.maximum(j, 0)], carried)
-                first = (j < 0) & (self._last_active_t is None)  # nothing active before: a new event
-                keep = first | (time[starts] - prev_end >= self.rearm_s)
-                self.starts.extend(time[starts[keep]].tolist())
-        if active.any():
-            self._last_active_t = float(time[np.flatnonzero(active)[-1]])
-        self._prev = bool(active[-1])
-        return len(self.starts) - before
+        found = _event_starts(time, active, self.rearm_s, self._carry)
+        self.starts.extend(found.tolist())
+        return int(found.size)
+
+
+@nb.njit(cache=True, nogil=True)
+def _event_starts(
+    time: np.ndarray, active: np.ndarray, rearm_s: float, carry: np.ndarray
+) -> np.ndarray:  # pragma: no cover - compiled
+    # one pass in compiled code: a sweep asks for every run's events at several thresholds, and the
+    # array operations around a Python loop over the starts were ~1 ms of a run's 18
+    out = np.empty(time.size)
+    k = 0
+    prev, seen, last = carry[0] != 0.0, carry[1] != 0.0, carry[2]
+    for i in range(time.size):
+        a = active[i]
+        if a and not prev and (not seen or rearm_s <= 0.0 or time[i] - last >= rearm_s):
+            out[k] = time[i]
+            k += 1
+        if a:
+            seen = True
+            last = time[i]
+        prev = a
+    carry[0] = 1.0 if prev else 0.0
+    carry[1] = 1.0 if seen else 0.0
+    carry[2] = last
+    return out[:k]
 
 
 def events(time: np.ndarray, active: np.ndarray, rearm_s: float = 0.0) -> Alarms:
