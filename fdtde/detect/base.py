@@ -96,6 +96,8 @@ class EventTracker:
         """
         time = np.ascontiguousarray(time, dtype=np.float64)
         active = np.ascontiguousarray(active, dtype=np.bool_)
+        if time.shape != active.shape or time.ndim != 1:  # the compiled pass reads both sample by sample
+            raise ValueError(f"an alarm signal of shape {active.shape} for times of shape {time.shape}")
         if not time.size:
             return 0
         found = _event_starts(time, active, self.rearm_s, self._carry)
