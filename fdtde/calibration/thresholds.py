@@ -23,7 +23,9 @@ MAX_GPD_SHAPE = 0.5
 MIN_EXCEEDANCES = 30
 
 
-def window_maxima(time: np.ndarray, values: np.ndarray, window_s: float, start: float) -> np.ndarray:
+def window_maxima(
+    time: np.ndarray, values: np.ndarray, window_s: float, start: float, *, period: float | None = None
+) -> np.ndarray:
     """Maxima of ``values`` over complete non-overlapping windows starting at ``start``.
 
     Parameters
@@ -36,12 +38,17 @@ def window_maxima(time: np.ndarray, values: np.ndarray, window_s: float, start: 
         Window [s].
     start : float
         Start of the first window [s].
+    period : float, optional
+        The sample period [s], when the caller knows it (many records of the same times); default
+        the median step of ``time``.
 
     Returns
     -------
     ndarray
     """
-    tau = float(np.median(np.diff(time))) if time.size > 1 else window_s
+    if period is None:
+        period = float(np.median(np.diff(time))) if time.size > 1 else window_s
+    tau = float(period)
     return WindowMaxima(window_s, start).push(time, values).result(tau)
 
 

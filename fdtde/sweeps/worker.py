@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from fdtde.calibration.thresholds import WindowMaxima
+from fdtde.calibration.thresholds import window_maxima
 from fdtde.detect.base import REARM_S, events
 from fdtde.detect.factory import make_detector
 from fdtde.estimation.lumped_tde import ResidualEstimator
@@ -115,9 +115,8 @@ def _chunk(spec: dict[str, Any]) -> dict[str, Any]:
         det = make_detector(name, d["params"])
         scores = [det.score(r) for r in residuals]  # one statistic per run, many thresholds
         if spec["kind"] == "healthy-cal":
-            # :func:`window_maxima` of each run, the runs' shared sample period found once
-            period = float(np.median(np.diff(t))) if t.size > 1 else float(window)
-            maxima = [WindowMaxima(window, settle).push(t, sc.statistic).result(period) for sc in scores]
+            period = float(np.median(np.diff(t)))  # the runs share their times: their period found once
+            maxima = [window_maxima(t, sc.statistic, window, settle, period=period) for sc in scores]
             out["detectors"][name] = {"maxima": np.concatenate(maxima).tolist()}
             continue
         res: dict[str, Any] = {"alarms": [], "delays": [], "before": []}
