@@ -18,7 +18,7 @@ from fdtde._util.errors import CalibrationError
 from fdtde import api
 from fdtde._util import normal_sums
 from fdtde.detect import records as records_mod
-from fdtde.calibration.fitting import calibrate_bank
+from fdtde.calibration.bank import calibrate_bank
 from fdtde.diagnosis.bank_healthy import bank_healthy_max
 from fdtde.io.chunks import LogChunks
 from fdtde.io.reader import open_log
@@ -154,6 +154,30 @@ def test_bank_on_stretches_of_a_long_log(healthy_logs, monkeypatch):
     stretches = list(LogChunks.of_run(runs[0], samples=777).stretches(n))
     assert [len(s) for s in stretches] == [n, len(runs[0]) - n]
     np.testing.assert_array_equal(np.concatenate([s.time for s in stretches]), runs[0].time)
+
+
+def test_bank_stretches_on_forked_workers_are_those_of_one_process(healthy_logs):
+    # start_bank scores stretch k of all the logs' stretches on worker k mod W: every stretch once, with its
+    # log, and the same threshold as calibrate_bank in this process
+    from fdtde.calibration import bank
+    from fdtde.diagnosis.settings import DiagnosisSettings
+    from fdtde.model.presets import load_preset
+
+    runs, paths = healthy_logs
+    settings = DiagnosisSettings(whole_samples=len(runs[0]) // 2 + 17)  # two stretches a log, each long enough
+    plant = load_preset("bench").plant
+    logs = [open_log(p, samples=2000) for p in paths]
+    one = bank._stretch_maxima(logs, plant, 2.0, 0, settings, 0, 1)
+    assert [(k, j) for k, j, _ in one] == [(0, 0), (1, 0), (2, 1), (3, 1)]
+    assert sum(bool(np.isfinite(v)) for *_, v in one) >= 3  # scores to tell the stretches apart
+    for workers in (2, 3):
+        shares = [bank._stretch_maxima(logs, plant, 2.0, 0, settings, i, workers) for i in range(workers)]
+        assert sorted(x for s in shares for x in s) == sorted(one)
+        assert [len(s) for s in shares] == [len(one[i::workers]) for i in range(workers)]
+    want = bank.calibrate_bank(logs, plant, settle_s=2.0, settings=settings)
+    assert want.healthy_max == max(v for *_, v in one) and want.n_runs == 2
+    for fork in (True, False):
+        assert bank.start_bank(logs, plant, settle_s=2.0, settings=settings, fork=fork)() == want
 
 
 def test_calibrate_streams_a_log_too_large_to_read_whole(healthy_logs, tmp_path):

@@ -17,7 +17,8 @@ import pytest
 import fdtde
 from fdtde.diagnosis.bank_scan import scan
 from fdtde.calibration.result import CalibrationSettings
-from fdtde.calibration.fitting import calibrate_residuals, calibrate_bank
+from fdtde.calibration.bank import calibrate_bank
+from fdtde.calibration.fitting import calibrate_residuals
 from fdtde.diagnosis.bank import decide, fit_bank
 from fdtde.diagnosis.bank_healthy import covered, healthy_segment
 from fdtde.diagnosis.whitening import PHYSICAL, whiten

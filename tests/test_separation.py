@@ -15,7 +15,8 @@ import sys
 import pytest
 
 from fdtde.experiments.separation import design_separation
-from fdtde.calibration.fitting import calibrate_bank, calibrate_residuals
+from fdtde.calibration.bank import calibrate_bank
+from fdtde.calibration.fitting import calibrate_residuals
 from fdtde.calibration.result import CalibrationSettings
 from fdtde.detect.factory import make_detector
 from fdtde.estimation.lumped_tde import ResidualEstimator

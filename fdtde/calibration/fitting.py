@@ -3,7 +3,7 @@
 Every step reads the records chunk by chunk (:mod:`fdtde.calibration.healthy`), so a day-long healthy
 log calibrates in bounded memory and the result does not depend on how the records are cut:
 :func:`calibrate_residuals` takes residual records, :func:`calibrate_records` healthy logs opened by
-:func:`fdtde.calibration.from_logs.calibrate`, :func:`calibrate_bank` the diagnosis bank's own threshold.
+:func:`fdtde.calibration.from_logs.calibrate` (the diagnosis bank's own threshold: :mod:`fdtde.calibration.bank`).
 The calibration methods themselves are described in :mod:`fdtde.calibration.result`.
 """
 
@@ -29,17 +29,13 @@ from fdtde.detect.threshold import ThresholdDetector
 from fdtde.calibration.thresholds import WindowMaxima, threshold_from_maxima
 from fdtde._util.forked import fork_call
 from fdtde.calibration.held_out import shareable, start_held_out_folds
+from fdtde.calibration.bank import start_bank
 from fdtde.calibration.validation import AUTO_ORDER, group_labels, select_detector
 from fdtde.estimation.residual import Residual
-from fdtde.io.chunks import LogChunks
-from fdtde.io.run import Run
-from fdtde.diagnosis.bank_healthy import bank_healthy_max
-from fdtde.diagnosis.bank_scan import BankThreshold, threshold_from
 from fdtde.diagnosis.settings import DiagnosisSettings
 
 if TYPE_CHECKING:  # pragma: no cover
     from fdtde.calibration.healthy import HealthyLog
-    from fdtde.model.params import EhaParams
 
 
 def calibrate_residuals(
@@ -55,7 +51,8 @@ def calibrate_residuals(
 
     Residuals carry no chamber pressures, so the diagnosis bank's own threshold is not learned here
     (``bank`` is None: a diagnosis with this calibration relies on the detector's alarms alone);
-    :func:`fdtde.calibration.from_logs.calibrate` learns it from the logs, and :func:`calibrate_bank` adds it.
+    :func:`fdtde.calibration.from_logs.calibrate` learns it from the logs, and
+    :func:`fdtde.calibration.bank.calibrate_bank` adds it.
 
     Every step reads the records chunk by chunk (:mod:`fdtde.calibration.healthy`): the fits' exact
     quantiles and least squares, the window maxima, the envelope; memory does not grow with the
@@ -196,17 +193,29 @@ def calibrate_records(
         hours = sum(float(r.t_last - r.t_first) for r in records if r.t_last is not None and r.t_first is not None)
         detector, default_why = default_detector(len(set(labels)), hours / 3600.0, what=what)
     diagnosis = diagnosis or DiagnosisSettings()
-    # the bank's threshold reads the raw logs only: on a forked worker from the start (where they may be shared)
-    bank = fork_call(
-        lambda: calibrate_bank(
-            [r.raw() for r in records],
-            records[0].model.plant,
-            settle_s=s.settle_s,
-            command_delay=records[0].estimator.command_delay,
-            settings=diagnosis,
-        ),
-        fork=all(shareable(r) for r in records),
+    from fdtde.calibration.sensing import learn_sensors
+
+    shared = all(shareable(r) for r in records)
+    # the bank's threshold reads the raw logs only: its stretches on forked workers from the start (where the
+    # logs may be shared)
+    bank = start_bank(
+        [r.raw() for r in records],
+        records[0].model.plant,
+        settle_s=s.settle_s,
+        command_delay=records[0].estimator.command_delay,
+        settings=diagnosis,
+        fork=shared,
     )
+
+    def sense() -> Any:  # the signal checks before any model, and what they detect on held-out groups
+        return learn_sensors(
+            [r.raw() for r in records], records[0].model, settle_s=s.settle_s, labels=labels if validate else None
+        )
+
+    # without held-out groups to measure them on (one group), on a forked worker from the start too; with them,
+    # below, in this process (the coverage folds fork workers of their own)
+    folds = validate and len(set(labels)) > 1
+    sensing = None if folds else fork_call(sense, fork=shared)
     cal = None
     if detector != "auto":  # first, so that the folds' workers inherit what it computed (features, JIT code)
         det = make_detector(detector) if isinstance(detector, str) else detector
@@ -216,18 +225,7 @@ def calibrate_records(
         finish = start_held_out_record(
             records, labels, s, detector if isinstance(detector, str) else detector.name, what=what
         )
-    # the signal checks before any model, and what they detect on held-out groups
-    from fdtde.calibration.sensing import learn_sensors
-
-    # without held-out groups to measure them on (one group), on a forked worker beside what follows
-    folds = validate and len(set(labels)) > 1
-    sensing = fork_call(
-        lambda: learn_sensors(
-            [r.raw() for r in records], records[0].model, settle_s=s.settle_s, labels=labels if validate else None
-        ),
-        fork=not folds and all(shareable(r) for r in records),
-    )
-    sensed = sensing.result()[0] if folds else None  # the coverage folds fork workers of their own
+    sensed: Any = sense() if sensing is None else None
     if finish is not None:
         name, validation = finish()
         if detector == "auto":
@@ -261,8 +259,8 @@ def calibrate_records(
     if default_why is not None:
         cal.validation["default"] = default_why
     cal.leak_spread = leak_spread(cal, records)
-    cal.sensors, cal.sensor_coverage = sensed if sensed is not None else sensing.result()[0]
-    cal.bank = bank.result()[0]
+    cal.sensors, cal.sensor_coverage = sensed if sensing is None else sensing.result()[0]
+    cal.bank = bank()
     # the reference profiles the healthy logs followed (where the logs say), for the report
     if cal.envelope is not None:
         cal.envelope = replace(cal.envelope, profiles=tuple(sorted({i["profile"] for i in cal.inputs if i["profile"]})))
@@ -326,49 +324,6 @@ def check_model_fit(records: Sequence[Any], *, min_r2: float | None, settle_s: f
 
 def _finite(x: float) -> float | None:
     return float(x) if np.isfinite(x) else None
-
-
-def calibrate_bank(
-    runs: Sequence[Run | LogChunks],
-    plant: EhaParams,
-    *,
-    settle_s: float,
-    command_delay: int = 0,
-    settings: DiagnosisSettings | None = None,
-) -> BankThreshold | None:
-    """The diagnosis bank's own change threshold from healthy logs (:mod:`fdtde.diagnosis.bank_scan`).
-
-    A log longer than ``settings.whole_samples`` is scanned in consecutive
-    stretches of that many samples, each with its own healthy segment at its start: what
-    :func:`fdtde.diagnosis.bank.diagnose` scans of a long log is a window no longer than one.
-
-    Parameters
-    ----------
-    runs : sequence of Run or LogChunks
-        Healthy logs (with both chamber pressures).
-    plant : EhaParams
-        The model.
-    settle_s : float
-        Settling time [s].
-    command_delay : int
-        Periods between the logged command and the valve.
-    settings : DiagnosisSettings, optional
-        The bank's settings (default the defaults).
-
-    Returns
-    -------
-    BankThreshold or None
-        :func:`fdtde.diagnosis.bank_scan.threshold_from`'s; None when no log is long enough.
-    """
-    s = settings or DiagnosisSettings()
-
-    out = []
-    for r in runs:
-        parts = [r] if isinstance(r, Run) else r.stretches(s.whole_samples)
-        maxima = (bank_healthy_max(p, plant, settle_s=settle_s, command_delay=command_delay, settings=s) for p in parts)
-        vals = [v for v in maxima if v is not None]
-        out.append(max(vals) if vals else None)
-    return threshold_from(out, margin=s.bank_margin, floor=s.bank_floor)
 
 
 def held_out_record(

@@ -239,7 +239,8 @@ def default_calibration(
     Calibration
     """
     from fdtde.calibration.result import CalibrationSettings
-    from fdtde.calibration.fitting import calibrate_bank, calibrate_residuals, select_on_residuals
+    from fdtde.calibration.bank import calibrate_bank
+    from fdtde.calibration.fitting import calibrate_residuals, select_on_residuals
     from fdtde.estimation.modelfit import limit_cycles
     from fdtde.detect.factory import make_detector
     from fdtde.estimation.lumped_tde import ResidualEstimator
