@@ -269,3 +269,58 @@ def test_window_states_follow_the_rule_across_chunks():
     got = np.concatenate([stream._states(part) for part in np.split(v, cuts)])
     np.testing.assert_array_equal(got, want)
     assert tuple(int(c) for c in stream._carry) == carry
+
+
+def _windows_equal(a, b) -> None:
+    np.testing.assert_array_equal(a.t_end, b.t_end)
+    for attr in ("mean", "noise", "spike", "nonfinite"):
+        assert getattr(a, attr).keys() == getattr(b, attr).keys()
+        for k in getattr(a, attr):
+            np.testing.assert_array_equal(getattr(a, attr)[k], getattr(b, attr)[k])
+    np.testing.assert_array_equal(a.velocity, b.velocity)
+    np.testing.assert_array_equal(a.state, b.state)
+
+
+def test_windows_hold_their_features_not_their_chunks_samples():
+    # a window's end time was a strided view of its chunk's sample times: a day's windows kept every
+    # sample time alive (8 bytes a sample instead of 8 a window)
+    import tracemalloc
+
+    from fdtde.sensors.features import WindowStream, Windows
+
+    log = pump_log(3, seconds=30.0)
+    WindowStream(100).push(log)  # compiled code loaded before memory is traced
+    tracemalloc.start()
+    try:
+        stream = WindowStream(100)
+        parts = []
+        for k in range(8):  # 8 chunks of the log's 30 000 samples again and again: 240 000 samples
+            chunk = Run(log.time + 30.0 * k, {n: v.copy() for n, v in log.signals.items()}, log.metadata)
+            parts.append(stream.push(chunk))
+            del chunk
+        parts.append(stream.flush())
+        del stream
+        held = tracemalloc.get_traced_memory()[0]
+    finally:
+        tracemalloc.stop()
+    windows = sum(len(p) for p in parts)
+    assert windows >= 2390
+    # what 2400 windows of 4 signals take (a few hundred bytes each), far below the chunks' 240 000 times (1.9 MB)
+    assert held < 1.0e6, f"{held} bytes held for {windows} windows"
+    whole = Windows.concat(parts)
+    joined = Windows.concat(parts, consume=True)
+    _windows_equal(joined, whole)
+    assert all(not p.mean and p.t_end.size == 0 for p in parts)  # emptied as they were joined
+
+
+def test_windows_since_is_select_without_a_copy():
+    from fdtde.sensors.features import log_windows
+
+    w = log_windows(LogChunks.of_run(pump_log(4), samples=7000))
+    for t in (-1.0, 0.0, 2.05, float(w.t_end[17]), 1e9):
+        got = w.since(t)
+        _windows_equal(got, w.select(w.t_end >= t))
+        assert len(got) == 0 or np.shares_memory(got.mean["p1"], w.mean["p1"])
+    shuffled = w.select(np.ones(len(w), bool))
+    shuffled.t_end = shuffled.t_end[::-1].copy()  # out of time order: a mask, as select
+    _windows_equal(shuffled.since(10.0), shuffled.select(shuffled.t_end >= 10.0))

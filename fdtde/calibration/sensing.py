@@ -51,7 +51,7 @@ def _read(chunks: "Iterable[Run]", samples: int | None) -> tuple[Windows, "Run |
             time=np.concatenate([c.time for c in kept]),
             signals={k: np.concatenate([np.asarray(c.signals[k], float) for c in kept]) for k in names},
         )
-    return Windows.concat(parts), run, int(samples or 0)
+    return Windows.concat(parts, consume=True), run, int(samples or 0)
 
 
 def learn_sensors(

@@ -128,12 +128,15 @@ class Windows:
         return int(self.t_end.size)
 
     @classmethod
-    def concat(cls, parts: "list[Windows]") -> "Windows":
+    def concat(cls, parts: "list[Windows]", *, consume: bool = False) -> "Windows":
         """One :class:`Windows` of several in order (their signals must agree).
 
         Parameters
         ----------
         parts : list of Windows
+        consume : bool
+            Empty the parts as they are joined, one feature at a time (the parts of a day's log are not
+            held beside their join): the parts are not to be used afterwards.
 
         Returns
         -------
@@ -142,19 +145,51 @@ class Windows:
         parts = [p for p in parts if len(p)]
         if not parts:
             return cls(np.zeros(0))
-        keys = parts[0].mean.keys()
+        keys = list(parts[0].mean.keys())
 
         def cat(attr: str) -> dict[str, np.ndarray]:
-            return {k: np.concatenate([getattr(p, attr)[k] for p in parts]) for k in keys}
+            out = {}
+            for k in keys:
+                out[k] = np.concatenate([getattr(p, attr)[k] for p in parts])
+                if consume:
+                    for p in parts:
+                        del getattr(p, attr)[k]
+            return out
 
-        return cls(
-            np.concatenate([p.t_end for p in parts]),
-            cat("mean"),
-            cat("noise"),
-            cat("spike"),
-            cat("nonfinite"),
-            np.concatenate([p.velocity for p in parts]),
-            np.concatenate([p.state for p in parts]),
+        def cat1(attr: str) -> np.ndarray:
+            out = np.concatenate([getattr(p, attr) for p in parts])
+            if consume:
+                for p in parts:
+                    setattr(p, attr, out[:0])
+            return out
+
+        t_end = cat1("t_end")
+        return cls(t_end, cat("mean"), cat("noise"), cat("spike"), cat("nonfinite"), cat1("velocity"), cat1("state"))
+
+    def since(self, t: float) -> "Windows":
+        """The windows ending at or after ``t`` [s]: ``select(t_end >= t)``, as views where the windows are in
+        time order (one log's always are), so that a day's windows are not copied to leave out its first seconds.
+
+        Parameters
+        ----------
+        t : float
+
+        Returns
+        -------
+        Windows
+        """
+        te = self.t_end
+        if te.size > 1 and not np.all(te[1:] >= te[:-1]):
+            return self.select(te >= t)
+        i = int(np.searchsorted(te, t, side="left"))
+        return Windows(
+            te[i:],
+            {k: v[i:] for k, v in self.mean.items()},
+            {k: v[i:] for k, v in self.noise.items()},
+            {k: v[i:] for k, v in self.spike.items()},
+            {k: v[i:] for k, v in self.nonfinite.items()},
+            self.velocity[i:],
+            self.state[i:],
         )
 
     def select(self, keep: np.ndarray) -> "Windows":
@@ -243,7 +278,9 @@ class WindowStream:
         if w == 0:
             empty = {k: np.zeros(0) for k in names}
             return Windows(np.zeros(0), dict(empty), dict(empty), dict(empty), dict(empty))
-        out = Windows(time[self.n - 1 : cut : self.n])
+        # a copy: a view would keep the chunk's every sample time alive as long as its windows (a day's log's
+        # windows held 8 bytes a sample, 0.7 GB at 1 kHz, instead of 8 a window)
+        out = Windows(time[self.n - 1 : cut : self.n].copy())
         for k in names:
             flat = data[k][:cut]
             sp_all = _spikes(flat, prev.get(k, np.nan), float(data[k][cut]) if cut < data[k].size else np.nan)

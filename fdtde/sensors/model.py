@@ -172,8 +172,8 @@ def fit_sensor_model(
     -------
     SensorModel
     """
-    logs = [w.select(w.t_end >= settle_s) for w in logs]
-    every = Windows.concat(logs)
+    logs = [w.since(settle_s) for w in logs]
+    every = logs[0] if len(logs) == 1 else Windows.concat(logs)  # one log: its windows, not a copy (a day's 157 MB)
     limits = {}
     for sig in every.mean:
         lim = fit_limits(sig, every.mean[sig], every.noise[sig], every.spike[sig])
