@@ -156,7 +156,7 @@ def test_bank_on_stretches_of_a_long_log(healthy_logs, monkeypatch):
     np.testing.assert_array_equal(np.concatenate([s.time for s in stretches]), runs[0].time)
 
 
-def test_bank_stretches_on_forked_workers_are_those_of_one_process(healthy_logs):
+def test_bank_stretches_on_forked_workers_are_those_of_one_process(healthy_logs, monkeypatch):
     # start_bank scores stretch k of all the logs' stretches on worker k mod W: every stretch once, with its
     # log, and the same threshold as calibrate_bank in this process
     from fdtde.calibration import bank
@@ -178,6 +178,15 @@ def test_bank_stretches_on_forked_workers_are_those_of_one_process(healthy_logs)
     assert want.healthy_max == max(v for *_, v in one) and want.n_runs == 2
     for fork in (True, False):
         assert bank.start_bank(logs, plant, settle_s=2.0, settings=settings, fork=fork)() == want
+    # where nothing forks (here: already in a forked worker's task), each log is read once, not once a share
+    from fdtde._util import forked
+
+    reads: list[int] = []
+    orig = LogChunks.stretches
+    monkeypatch.setattr(LogChunks, "stretches", lambda self, n: reads.append(n) or orig(self, n))
+    monkeypatch.setattr(forked, "_TASK", (None, ()))
+    assert bank.start_bank(logs, plant, settle_s=2.0, settings=settings, fork=True)() == want
+    assert len(reads) == len(logs)
 
 
 def test_calibrate_streams_a_log_too_large_to_read_whole(healthy_logs, tmp_path):

@@ -53,10 +53,16 @@ class Forked:
 
     def __init__(self, fn: Callable[[Any], Any], items: Sequence[Any], pool: Any = None, job: Any = None) -> None:
         self._fn, self._items, self._pool, self._job = fn, items, pool, job
+        self._forked = pool is not None
         self._results: list[Any] | None = None
         # workers never collected (an error raised before the result was asked for) are stopped when
         # this is forgotten, or at the latest when the process exits
         self._stop = weakref.finalize(self, _stop_pool, pool) if pool is not None else None
+
+    @property
+    def forked(self) -> bool:
+        """Whether the tasks run on forked workers (False: :meth:`result` runs them here)."""
+        return self._forked
 
     def result(self) -> list[Any]:
         """The results in the items' order (computed once); an exception a task raised is raised here.

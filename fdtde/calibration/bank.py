@@ -88,6 +88,8 @@ def start_bank(
         range(workers),
         workers=workers,
     )
+    if not job.forked:  # nothing forked (one core, a platform that does not fork, a forked worker's own task)
+        return lambda: calibrate_bank(runs, plant, settle_s=settle_s, command_delay=command_delay, settings=s)
     return lambda: _threshold(len(runs), job.result(), s)
 
 
