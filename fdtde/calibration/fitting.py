@@ -215,7 +215,7 @@ def calibrate_records(
     # without held-out groups to measure them on (one group), on a forked worker from the start too; with them,
     # below, in this process (the coverage folds fork workers of their own)
     folds = validate and len(set(labels)) > 1
-    sensing = None if folds else fork_call(sense, fork=shared)
+    sensing = fork_call(sense, fork=shared and not folds)
     cal = None
     if detector != "auto":  # first, so that the folds' workers inherit what it computed (features, JIT code)
         det = make_detector(detector) if isinstance(detector, str) else detector
@@ -225,7 +225,8 @@ def calibrate_records(
         finish = start_held_out_record(
             records, labels, s, detector if isinstance(detector, str) else detector.name, what=what
         )
-    sensed: Any = sense() if sensing is None else None
+    if folds:  # here, while the held-out folds run on their workers
+        sensing.result()
     if finish is not None:
         name, validation = finish()
         if detector == "auto":
@@ -259,7 +260,7 @@ def calibrate_records(
     if default_why is not None:
         cal.validation["default"] = default_why
     cal.leak_spread = leak_spread(cal, records)
-    cal.sensors, cal.sensor_coverage = sensed if sensing is None else sensing.result()[0]
+    cal.sensors, cal.sensor_coverage = sensing.result()[0]
     cal.bank = bank()
     # the reference profiles the healthy logs followed (where the logs say), for the report
     if cal.envelope is not None:

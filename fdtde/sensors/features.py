@@ -181,23 +181,14 @@ class Windows:
         te = self.t_end
         if te.size > 1 and not np.all(te[1:] >= te[:-1]):
             return self.select(te >= t)
-        i = int(np.searchsorted(te, t, side="left"))
-        return Windows(
-            te[i:],
-            {k: v[i:] for k, v in self.mean.items()},
-            {k: v[i:] for k, v in self.noise.items()},
-            {k: v[i:] for k, v in self.spike.items()},
-            {k: v[i:] for k, v in self.nonfinite.items()},
-            self.velocity[i:],
-            self.state[i:],
-        )
+        return self.select(slice(int(np.searchsorted(te, t, side="left")), None))
 
-    def select(self, keep: np.ndarray) -> "Windows":
-        """The windows where ``keep`` is True.
+    def select(self, keep: "np.ndarray | slice") -> "Windows":
+        """The windows where ``keep`` is True (copies), or those of a slice (views).
 
         Parameters
         ----------
-        keep : ndarray of bool, shape (W,)
+        keep : ndarray of bool, shape (W,), or slice
 
         Returns
         -------
