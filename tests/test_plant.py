@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from fdtde._util.errors import InputError, UsageError
 from fdtde.model.fault import LeakageFault
 from fdtde.model.presets import available_presets, load_preset
-from fdtde.model.plant import derivatives, true_lumped_disturbance
+from fdtde.model.plant import derivatives, rhs, rk4_step, true_lumped_disturbance
 from fdtde.sim.scenarios import make_scenario
 from fdtde.sim.simulate import simulate
 
@@ -50,6 +52,33 @@ def test_derivatives_is_pure_and_batched(paper):
     np.testing.assert_array_equal(u, u_copy)
     for i in range(5):
         np.testing.assert_array_equal(derivatives(x[i : i + 1], u[i : i + 1], 0.0, paper.plant)[0], batch[i])
+
+
+def test_rk4_step_is_the_classical_four_stages_bit_for_bit(paper):
+    """The compiled step (its stages in one loop) against the four stages written out, evaluated by Python.
+
+    Python's floats are IEEE doubles and ``math.tanh`` is libm's, as in the compiled code: equal bits show the
+    loop kept the classical sums' order (``a + 2·b + 2·c + e`` left to right) and that no operation was fused.
+    """
+    f = rhs.py_func
+    rng = np.random.default_rng(1)
+    other = dataclasses.replace(paper.plant, overlap_v=0.2, load_k=3e3, load_y=0.005, friction_v=0.02, kind="pump")
+    for params in (paper.plant, other):
+        p = params.pack()
+        for _ in range(200):
+            x1, x2, x3 = rng.normal(size=3) * [0.02, 0.05, 3e6]
+            u, ct, h, w = rng.normal() * 5, abs(rng.normal()) * 5e-8, 1e-4 * rng.uniform(0.5, 2), rng.normal() * 1e5
+            a1, a2, a3 = f(x1, x2, x3, u, ct, p)
+            b1, b2, b3 = f(x1 + 0.5 * h * a1, x2 + 0.5 * h * a2, x3 + 0.5 * h * a3, u, ct, p)
+            c1, c2, c3 = f(x1 + 0.5 * h * b1, x2 + 0.5 * h * b2, x3 + 0.5 * h * b3, u, ct, p)
+            e1, e2, e3 = f(x1 + h * c1, x2 + h * c2, x3 + h * c3, u, ct, p)
+            s = h / 6.0
+            want = (
+                x1 + s * (a1 + 2 * b1 + 2 * c1 + e1),
+                x2 + s * (a2 + 2 * b2 + 2 * c2 + e2),
+                x3 + s * (a3 + 2 * b3 + 2 * c3 + e3) + h * w,
+            )
+            assert rk4_step(x1, x2, x3, u, ct, h, p, w) == want
 
 
 def test_leakage_coefficient_equation_4():

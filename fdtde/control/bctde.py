@@ -35,7 +35,7 @@ G_KB1, G_KB2, G_KB3, G_TDE = range(4)
 C_D1, C_D2, C_X3D, C_PSI2, C_PL, C_U, C_STARTED, C_PSI3 = range(8)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def bctde_kernel(
     cs: np.ndarray,
     g: np.ndarray,

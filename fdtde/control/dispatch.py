@@ -14,7 +14,7 @@ from fdtde.control.ftc import ftc_kernel
 from fdtde.control.pid import pid_kernel
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def controller_step(
     kernel_id: int,
     cs: np.ndarray,

@@ -38,7 +38,7 @@ G_K0, G_K1, G_K2, G_KS, G_GAMMA, G_EPS, G_EPSD, G_ETA0, G_TDE, G_ADAPT, G_LPF = 
 C_INT, C_ETA, C_S, C_DF = range(4)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def ftc_kernel(
     cs: np.ndarray,
     g: np.ndarray,

@@ -21,7 +21,7 @@ G_KP, G_KI, G_KD = range(3)
 C_INT = 0
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def pid_kernel(
     cs: np.ndarray,
     g: np.ndarray,

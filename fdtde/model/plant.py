@@ -160,9 +160,10 @@ def effective_command(u: float, p: np.ndarray) -> float:
     return 0.0
 
 
-# not inline="always": RK4 calls it four times a step, and Numba inlining it at IR level made the closed
-# loop's first compile 47 s instead of 19 s; LLVM inlines the call anyway (samples bit for bit)
-@nb.njit(cache=True)
+# inlined at Numba's IR level into :func:`rk4_step`'s one call site (four call sites made the closed
+# loop's first compile 47 s instead of 19 s); called, not inlined, it cost a call with its status check
+# per stage, 40 a sample
+@nb.njit(cache=True, inline="always")
 def rhs(x1: float, x2: float, x3: float, u: float, ct: float, p: np.ndarray):
     """Right-hand side of eq. (6) for one actuator.
 
@@ -223,7 +224,11 @@ def lumped_disturbance(x1: float, x2: float, x3: float, ct: float, p: np.ndarray
     return dd1 - p[I_GB] * d1 + p[I_GA] * hydraulic_disturbance(x3, ct, p)
 
 
-@nb.njit(cache=True, inline="always")
+# A compiled function of its own, with NumPy's error model (a zero divisor gives inf or NaN, as in C, instead
+# of raising ZeroDivisionError; every divisor here is a validated parameter): with nothing to raise, Numba
+# needs no reference counts on ``p`` and LLVM inlines the step into the loops. Inlined at Numba's IR level
+# instead, each step took and dropped a reference to ``p`` (two atomic operations, ten steps a sample).
+@nb.njit(cache=True, error_model="numpy")
 def rk4_step(x1: float, x2: float, x3: float, u: float, ct: float, h: float, p: np.ndarray, w: float = 0.0):
     """One classical Runge-Kutta step of length ``h`` with ``u``, ``C_t`` and ``w`` held.
 
@@ -248,16 +253,24 @@ def rk4_step(x1: float, x2: float, x3: float, u: float, ct: float, h: float, p: 
     tuple of float
         The state after the step.
     """
-    a1, a2, a3 = rhs(x1, x2, x3, u, ct, p)
-    b1, b2, b3 = rhs(x1 + 0.5 * h * a1, x2 + 0.5 * h * a2, x3 + 0.5 * h * a3, u, ct, p)
-    c1, c2, c3 = rhs(x1 + 0.5 * h * b1, x2 + 0.5 * h * b2, x3 + 0.5 * h * b3, u, ct, p)
-    e1, e2, e3 = rhs(x1 + h * c1, x2 + h * c2, x3 + h * c3, u, ct, p)
+    # the four stages in one loop, so that `rhs` is inlined once; the same operations in the same order
+    # as the four stages written out (a1 + 2·b1 + 2·c1 + e1 summed left to right), bit for bit
+    k1 = k2 = k3 = 0.0
+    s1 = s2 = s3 = 0.0
+    for stage in range(4):
+        z1, z2, z3 = x1, x2, x3
+        if stage > 0:
+            f = h if stage == 3 else 0.5 * h
+            z1, z2, z3 = x1 + f * k1, x2 + f * k2, x3 + f * k3
+        k1, k2, k3 = rhs(z1, z2, z3, u, ct, p)
+        if stage == 0:
+            s1, s2, s3 = k1, k2, k3
+        elif stage == 3:
+            s1, s2, s3 = s1 + k1, s2 + k2, s3 + k3
+        else:
+            s1, s2, s3 = s1 + 2 * k1, s2 + 2 * k2, s3 + 2 * k3
     s = h / 6.0
-    return (
-        x1 + s * (a1 + 2 * b1 + 2 * c1 + e1),
-        x2 + s * (a2 + 2 * b2 + 2 * c2 + e2),
-        x3 + s * (a3 + 2 * b3 + 2 * c3 + e3) + h * w,
-    )
+    return x1 + s * s1, x2 + s * s2, x3 + s * s3 + h * w
 
 
 @nb.njit(cache=True)

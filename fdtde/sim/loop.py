@@ -7,6 +7,12 @@ chamber pressures), :func:`fdtde.estimation.lumped_tde.residual_step` gives ψ a
 hold) and ``C_t`` evaluated at each substep's start. Runs are independent and
 spread over the cores by Numba's ``prange``; noise is drawn per run from its own
 seed before the loop, so results do not depend on the number of threads.
+
+The loop, the RK4 step and the controller kernels are compiled with NumPy's error model:
+a zero divisor gives inf or NaN (as the C reference loop does) instead of raising, so that
+the calls in the sample loop have no error paths and LLVM drops most of the reference
+counts on the arrays they share (atomic operations that were 11 % of the loop's CPU time).
+The divisors are validated parameters; the samples are the same bits.
 """
 
 from __future__ import annotations
@@ -92,7 +98,7 @@ def record_sample(o, cso, k, y, p1, p2, u, dhat, psi1, psi2, psi3, x1, x2, x3, c
         cso[j, k] = cs[j]
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, parallel=True, error_model="numpy")
 def closed_loop(
     kernel_id,
     plant_p,
@@ -240,4 +246,4 @@ def closed_loop(
 
 
 #: the same loop without Numba's threads, for worker processes that parallelize over chunks
-closed_loop_serial = nb.njit(cache=True)(renamed(closed_loop.py_func, "closed_loop_serial"))
+closed_loop_serial = nb.njit(cache=True, error_model="numpy")(renamed(closed_loop.py_func, "closed_loop_serial"))
