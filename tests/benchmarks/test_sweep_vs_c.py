@@ -247,3 +247,38 @@ def test_reproduction_sweep_against_the_c_loop(cloop):
         f"fdtde sweep --detectors threshold {sweep:.1f} s = {sweep / c:.2f}x"
     )
     record("sweep-repro-vs-c", f"{sweep / c:.2f}× ({sweep:.0f} s against {c:.0f} s)", sweep / c <= 1.2)
+
+
+def test_the_loop_against_the_c_loop_in_one_process(cloop):
+    """fdtde's serial compiled loop against the C loop on one thread, alternating in one process.
+
+    The machine's speed drifts 10-20 % within minutes, more than the gap being measured; alternating 20
+    batches of 50 runs and taking the median of the 20 ratios puts both under the same drift. The
+    simulation includes its noise draw and setup (~1 % of it), which the C loop is given ready.
+    """
+    import statistics
+
+    import numba
+
+    n = 50
+    seeds = list(range(n))
+    inp = _inputs(seeds, [0.0] * n)
+    scen = make_scenario("healthy", duration_s=30.0)
+    numba.set_num_threads(1)
+
+    def fdtde_loop():
+        return simulate(inp["paper"], scen, seeds=seeds, controller=inp["ctl"], estimator=inp["est"], threads=False)
+
+    fdtde_loop()  # compiled or loaded from the cache
+    ratios = []
+    for _ in range(20):
+        c, _, _ = _run_c(cloop, inp, 1)
+        t0 = time.perf_counter()
+        fdtde_loop()
+        ratios.append((time.perf_counter() - t0) / c)
+    med = statistics.median(ratios)
+    print(
+        f"\nfdtde's loop against the C loop, one thread, 20 x {n} runs alternating: median {med:.3f}x "
+        f"(range {min(ratios):.3f}-{max(ratios):.3f})"
+    )
+    assert 0.5 < med < 3.0  # the same work: a ratio outside this is a broken measurement, not a slow loop
